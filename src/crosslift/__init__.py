@@ -1,0 +1,9 @@
+"""CrossLift: feature-aligned cross fields and quad meshes guided by 2D images.
+
+Implements "Look Both Ways Before You Cross: Lifting Cross Fields From 2D Visual Priors".
+"""
+
+__version__ = "0.1.0"
+
+from .errors import CrossLiftError  # noqa: F401
+from .mesh import Mesh, load_mesh  # noqa: F401

@@ -1,0 +1,103 @@
+"""Geometric constraints for power-field solves: principal curvature directions (the paper's
+"curvature-aligned" baseline) and sharp edges (CrossLift appendix, "Sharp Edge Constraints")."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .geometry import dihedral_angles, edge_topology, tangent_basis, to_complex
+
+__all__ = ["Constraints", "curvature_constraints", "sharp_edges", "sharp_edge_constraints"]
+
+
+@dataclass
+class Constraints:
+    """Soft constraints of a power-field solve: ``faces`` (c,) int64, ``values`` (c,) complex
+    unit power values, ``weights`` (c,) float64."""
+
+    faces: np.ndarray
+    values: np.ndarray
+    weights: np.ndarray
+
+    @staticmethod
+    def empty() -> "Constraints":
+        return Constraints(np.zeros(0, np.int64), np.zeros(0, complex), np.zeros(0))
+
+    def __len__(self) -> int:
+        return len(self.faces)
+
+
+def curvature_constraints(V, F, n: int = 4, radius: int = 5, min_anisotropy: float = 0.05) -> Constraints:
+    """One constraint per face along the principal curvature directions.
+
+    The vertex directions of maximal curvature (libigl ``principal_curvature``, quadric fit over
+    a ``radius``-ring) are projected into each face, raised to the n-th power and averaged.
+    The weight is the curvature anisotropy ``|k1 - k2| / (|k1| + |k2|)`` (near 0 at umbilics and
+    flat spots, where the directions mean nothing) times the agreement ``|mean of the unit
+    powers|`` of the three vertices; faces below ``min_anisotropy`` get no constraint.
+    """
+    import igl
+
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    pd1, _, k1, k2, _ = igl.principal_curvature(V, F, radius)
+    bx, by, _ = tangent_basis(V, F)
+    acc = np.zeros(len(F), dtype=np.complex128)
+    for k in range(3):
+        z = to_complex(pd1[F[:, k]], bx, by)
+        mag = np.abs(z)
+        acc += np.divide(z, mag, out=np.zeros_like(z), where=mag > 1e-12) ** n
+    acc /= 3
+    aniso_v = np.abs(k1 - k2) / np.maximum(np.abs(k1) + np.abs(k2), 1e-300)
+    aniso = aniso_v[F].mean(1)
+    mag = np.abs(acc)
+    w = aniso * mag
+    keep = (w >= min_anisotropy) & (mag > 1e-9)
+    faces = np.flatnonzero(keep)
+    return Constraints(faces, acc[keep] / mag[keep], w[keep])
+
+
+def sharp_edges(V, F, angle_deg: float = 35.0, topo=None) -> np.ndarray:
+    """Indices of the edges whose |dihedral angle| exceeds ``angle_deg``."""
+    topo = topo if topo is not None else edge_topology(F, len(V))
+    ang = dihedral_angles(V, F, topo)
+    return np.flatnonzero(np.abs(ang) > np.deg2rad(angle_deg))
+
+
+def sharp_edge_constraints(V, F, angle_deg: float = 35.0, n: int = 4, topo=None,
+                           min_agreement: float = 0.5):
+    """Hard constraints aligning the crosses of both faces of every sharp edge with the edge.
+
+    A face on several sharp edges gets the normalised mean of their power values when they
+    agree (``|mean| >= min_agreement``, e.g. two edges at 90 degrees); faces where they conflict
+    (a 60-degree corner) get no hard constraint and are left to the smoothness term.
+
+    Returns
+    -------
+    faces : (h,) int64
+    values : (h,) complex128 unit power values
+    edges : (s,) int64 indices of the sharp edges (into ``topo.edges``)
+    """
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    topo = topo if topo is not None else edge_topology(F, len(V))
+    edges = sharp_edges(V, F, angle_deg, topo)
+    edges = edges[topo.interior[edges]]
+    if len(edges) == 0:
+        return np.zeros(0, np.int64), np.zeros(0, complex), edges
+    bx, by, _ = tangent_basis(V, F)
+    e = V[topo.edges[edges, 1]] - V[topo.edges[edges, 0]]
+    faces = topo.edge_faces[edges].ravel()
+    z = to_complex(np.repeat(e, 2, axis=0), bx[faces], by[faces])
+    z = (z / np.abs(z)) ** n
+    acc = np.zeros(len(F), dtype=np.complex128)
+    cnt = np.zeros(len(F))
+    np.add.at(acc, faces, z)
+    np.add.at(cnt, faces, 1)
+    hit = np.flatnonzero(cnt > 0)
+    mean = acc[hit] / cnt[hit]
+    ok = np.abs(mean) >= min_agreement
+    hit, mean = hit[ok], mean[ok]
+    return hit, mean / np.abs(mean), edges

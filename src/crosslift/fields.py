@@ -1,0 +1,379 @@
+"""n-RoSy power fields on faces: the smooth interpolation of CrossLift Sec. 3.4.
+
+A cross (4-RoSy) with representative direction ``u`` (unit complex number in the face basis,
+see :mod:`crosslift.geometry`) is stored as its power ``F = u**4``, which is the same for all
+four rotations of the cross (Knoeppel et al. 2013; Azencot et al. 2017).
+
+:class:`PowerFieldSolver` minimises ``lambda_s E_s + lambda_c E_c`` with
+
+* ``E_s = sum_e w_e |F_f conj(e_f)^n - F_g conj(e_g)^n|^2`` over interior edges not masked out
+  (``w_e`` from :func:`crosslift.geometry.dual_edge_weights`), and
+* ``E_c = sum_c w_c |F_{f_c} - F*_c|^2`` over soft constraints,
+
+optionally with hard constraints ``F_f = F*_f``. The smoothness operator is assembled once per
+solver; the factorization of the full system is reused while the constraint weights stay the
+same (RANSAC, sweeps over targets).
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+from scipy.sparse.csgraph import connected_components
+
+from .geometry import (
+    EdgeTopology, angle_defect, dual_edge_weights, edge_topology, edge_transport, face_areas,
+    tangent_basis, to_complex, to_world,
+)
+from .linsolve import HermitianSolver
+
+__all__ = [
+    "PowerFieldResult", "PowerFieldSolver", "power_field", "smoothest_field", "vertex_indices",
+    "field_directions", "directions_to_power", "rosy_angle_difference",
+]
+
+
+@dataclass
+class PowerFieldResult:
+    """Result of a power-field solve.
+
+    Attributes
+    ----------
+    field : (m,) complex128
+        Unit power field (``|field| = 1``) on the active faces; 0 on inactive faces.
+    raw : (m,) complex128
+        The minimiser before normalisation.
+    near_zero : (k,) int64
+        Active faces whose solved value vanished (``|raw|`` below ``zero_tol`` times the RMS);
+        they got the transported mean of their unit neighbours instead of NaN.
+    smoothest_components : int
+        Number of connected parts without any constraint that got the smoothest field.
+    n : int
+        Symmetry order.
+    """
+
+    field: np.ndarray
+    raw: np.ndarray
+    near_zero: np.ndarray
+    smoothest_components: int = 0
+    n: int = 4
+    active: np.ndarray | None = None
+
+
+class PowerFieldSolver:
+    """Smoothness operator of a mesh, assembled once; solve with many constraint sets.
+
+    Parameters
+    ----------
+    V : (n, 3) float64
+    F : (m, 3) int64
+    n : int
+        Symmetry (4 for crosses).
+    backend : str
+        Sparse solver, see :class:`crosslift.linsolve.HermitianSolver`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0.]])
+    >>> F = np.array([[0, 1, 2], [0, 2, 3]])
+    >>> s = PowerFieldSolver(V, F)
+    >>> r = s.solve(np.array([0]), np.array([1 + 0j]), np.array([1.0]))
+    >>> bool(np.allclose(r.field, r.field[0]))
+    True
+    """
+
+    def __init__(self, V, F, n: int = 4, backend: str = "auto", topo: EdgeTopology | None = None):
+        self.V = np.asarray(V, dtype=np.float64)
+        self.F = np.asarray(F, dtype=np.int64)
+        self.n = int(n)
+        self.backend = backend
+        self.m = len(self.F)
+        self.topo = topo if topo is not None else edge_topology(self.F, len(self.V))
+        self.bx, self.by, self.normals = tangent_basis(self.V, self.F)
+        self.areas = face_areas(self.V, self.F)
+        self.interior = np.flatnonzero(self.topo.interior)
+        self.ef, self.eg = edge_transport(self.V, self.F, self.topo, self.bx, self.by)
+        self.w = dual_edge_weights(self.V, self.F, self.topo, self.areas)
+        self.f = self.topo.edge_faces[self.interior, 0]
+        self.g = self.topo.edge_faces[self.interior, 1]
+        # E_s term per edge: w |a x_f - b x_g|^2 with a = conj(ef)^n, b = conj(eg)^n
+        self.a = np.conj(self.ef) ** self.n
+        self.b = np.conj(self.eg) ** self.n
+        self._cache_key = None
+        self._cache = None
+
+    # -------------------------------------------------------------------- operators
+
+    def smoothness_matrix(self, edge_mask: np.ndarray | None = None) -> sp.csr_matrix:
+        """Hermitian (m, m) matrix of E_s; ``edge_mask`` (interior edges, or all edges) True
+        marks edges to leave out."""
+        return self._matrix(self._edge_keep(edge_mask), 1.0)
+
+    def _edge_keep(self, edge_mask):
+        if edge_mask is None:
+            return np.ones(len(self.interior), dtype=bool)
+        edge_mask = np.asarray(edge_mask, dtype=bool)
+        if len(edge_mask) == len(self.topo.edges):
+            edge_mask = edge_mask[self.interior]
+        if len(edge_mask) != len(self.interior):
+            raise ValueError(
+                f"edge_mask must have one entry per edge ({len(self.topo.edges)}) or per interior "
+                f"edge ({len(self.interior)}), got {len(edge_mask)}"
+            )
+        return ~edge_mask
+
+    def transport(self, z_f: np.ndarray) -> np.ndarray:
+        """Per interior edge, the power value of face f carried into face g's frame."""
+        return z_f * self.a / self.b
+
+    # -------------------------------------------------------------------- solve
+
+    def solve(
+        self,
+        faces=None,
+        values=None,
+        weights=None,
+        *,
+        lambda_s: float = 1.0,
+        lambda_c: float = 1.0,
+        edge_mask=None,
+        hard_faces=None,
+        hard_values=None,
+        active=None,
+        zero_tol: float = 1e-6,
+    ) -> PowerFieldResult:
+        """Minimise ``lambda_s E_s + lambda_c E_c`` (CrossLift eq. powerfields).
+
+        Parameters
+        ----------
+        faces : (c,) int
+            Face of each soft constraint (repeats allowed).
+        values : (c,) complex
+            Target power values ``F*_c`` (e.g. ``u**4``); their magnitude is kept, so a
+            less confident target can be given as a shorter value.
+        weights : (c,) float, > 0
+        lambda_s, lambda_c : float
+        edge_mask : (l,) or (k,) bool, optional
+            Edges to leave out of E_s.
+        hard_faces, hard_values : optional
+            Faces whose value is fixed to ``hard_values`` (unit power values).
+        active : (m,) bool, optional
+            Faces to solve on; others get 0 and do not take part.
+        zero_tol : float
+            Relative magnitude below which a solved face counts as ~0.
+
+        Returns
+        -------
+        PowerFieldResult
+        """
+        m = self.m
+        faces = np.zeros(0, np.int64) if faces is None else np.asarray(faces, dtype=np.int64).ravel()
+        values = np.zeros(0, complex) if values is None else np.asarray(values, dtype=np.complex128).ravel()
+        weights = np.ones(len(faces)) if weights is None else np.asarray(weights, dtype=np.float64).ravel()
+        if not (len(faces) == len(values) == len(weights)):
+            raise ValueError(
+                f"faces, values and weights must have the same length, got {len(faces)}, "
+                f"{len(values)}, {len(weights)}"
+            )
+        if len(faces) and (faces.min() < 0 or faces.max() >= m):
+            raise ValueError("constraint face index out of range")
+        if np.any(weights < 0) or not np.all(np.isfinite(weights)) or not np.all(np.isfinite(values)):
+            raise ValueError("constraint weights must be finite and >= 0, values finite")
+        active = np.ones(m, dtype=bool) if active is None else np.asarray(active, dtype=bool)
+        keep = self._edge_keep(edge_mask) & active[self.f] & active[self.g]
+
+        D = np.bincount(faces, weights=lambda_c * weights, minlength=m)
+        rhs = np.zeros(m, dtype=np.complex128)
+        np.add.at(rhs, faces, lambda_c * weights * values)
+
+        hard = np.zeros(m, dtype=bool)
+        x = np.zeros(m, dtype=np.complex128)
+        if hard_faces is not None and len(hard_faces):
+            hf = np.asarray(hard_faces, dtype=np.int64)
+            hv = np.asarray(hard_values, dtype=np.complex128)
+            hard[hf] = True
+            x[hf] = hv
+        hard &= active
+
+        # Components of the active face graph (through kept edges): one with no soft or hard
+        # constraint gets the smoothest field instead of the trivial zero.
+        gr = sp.coo_matrix((np.ones(keep.sum()), (self.f[keep], self.g[keep])), shape=(m, m))
+        n_comp, comp = connected_components(gr, directed=False)
+        constrained = np.zeros(n_comp, dtype=bool)
+        constrained[comp[(D > 0) & active]] = True
+        constrained[comp[hard]] = True
+        free = active & ~hard & constrained[comp]
+
+        if np.any(free):
+            L = self._matrix(keep, lambda_s)
+            idx = np.flatnonzero(free)
+            A = L[idx][:, idx] + sp.diags(D[idx])
+            b = rhs[idx]
+            if np.any(hard):
+                hidx = np.flatnonzero(hard)
+                b = b - L[idx][:, hidx] @ x[hidx]
+            # A tiny area-scaled ridge keeps components with a flat (holonomy-free) connection
+            # and only hard constraints far away well posed; 1e-12 relative changes nothing else.
+            ridge = 1e-12 * max(float(np.abs(A.diagonal()).max()), 1e-300)
+            A = A + sp.diags(np.full(len(idx), ridge))
+            key = (self.backend, keep.tobytes(), free.tobytes(), D[idx].tobytes(), lambda_s)
+            if self._cache_key != key:
+                self._cache = HermitianSolver(A, self.backend)
+                self._cache_key = key
+            x[idx] = self._cache.solve(b)
+
+        n_smooth = 0
+        for c in np.flatnonzero(~constrained):
+            cf = np.flatnonzero((comp == c) & active)
+            if len(cf) == 0:
+                continue
+            n_smooth += 1
+            x[cf] = self._smoothest_on(cf, keep)
+
+        raw = x.copy()
+        field = np.zeros(m, dtype=np.complex128)
+        mag = np.abs(x)
+        scale = np.sqrt(np.mean(mag[active] ** 2)) if np.any(active) else 0.0
+        ok = active & (mag > zero_tol * scale) & (mag > 0)
+        field[ok] = x[ok] / mag[ok]
+        near_zero = np.flatnonzero(active & ~ok)
+        if len(near_zero):
+            field[near_zero] = self._fill_from_neighbours(field, near_zero, keep)
+        return PowerFieldResult(field, raw, near_zero, n_smooth, self.n, active)
+
+    def _matrix(self, keep, lambda_s):
+        f, g, w = self.f[keep], self.g[keep], lambda_s * self.w[keep]
+        a, b = self.a[keep], self.b[keep]
+        rows = np.concatenate([f, g, f, g])
+        cols = np.concatenate([f, g, g, f])
+        vals = np.concatenate([w + 0j, w + 0j, -w * np.conj(a) * b, -w * a * np.conj(b)])
+        return sp.csr_matrix((vals, (rows, cols)), shape=(self.m, self.m))
+
+    def _smoothest_on(self, cf: np.ndarray, keep) -> np.ndarray:
+        """Knoeppel et al. 2013: the smallest eigenvector of ``E_s`` w.r.t. the area mass."""
+        if len(cf) == 1:
+            return np.ones(1, dtype=np.complex128)
+        L = self._matrix(keep, 1.0)[cf][:, cf]
+        M = sp.diags(self.areas[cf] / self.areas[cf].mean())
+        Lr = sp.bmat([[L.real, -L.imag], [L.imag, L.real]], format="csc")
+        Mr = sp.block_diag([M, M], format="csc")
+        sigma = -1e-6 * max(float(abs(L.diagonal()).mean()), 1e-12)
+        k = int(min(8, 2 * len(cf) - 1))
+        try:
+            lam, vec = spla.eigsh(Lr, k=k, M=Mr, sigma=sigma, which="LM", tol=1e-10)
+        except Exception:  # noqa: BLE001 - ARPACK failure: fall back to inverse iteration
+            solver = HermitianSolver(L + sp.diags(np.full(len(cf), -sigma)), "superlu")
+            v = np.ones(len(cf), dtype=np.complex128)
+            for _ in range(100):
+                v = solver.solve(M @ v)
+                v /= np.linalg.norm(v)
+            return v / max(np.abs(v).max(), 1e-300)
+        order = np.argsort(lam)
+        lam, vec = lam[order], vec[:, order]
+        # Symmetric shapes (tori and spheres of revolution) have degenerate smallest eigenvalues,
+        # and an arbitrary vector of that eigenspace can vanish somewhere (spurious
+        # singularities). Among the smoothest fields take the one closest to unit length:
+        # alternate between normalising per face and projecting back onto the eigenspace.
+        scale = max(abs(lam[0]), 1e-9 * float(abs(L.diagonal()).mean()), 1e-300)
+        cluster = lam <= lam[0] + 1e-6 * scale + 1e-9 * abs(lam[0])
+        Z = vec[: len(cf), cluster] + 1j * vec[len(cf):, cluster]
+        w = np.sqrt(M.diagonal())[:, None]
+        U, s, _ = np.linalg.svd(w * Z, full_matrices=False)
+        U = U[:, s > 1e-8 * s[0]]
+        v = Z[:, 0]
+        if U.shape[1] > 1:
+            for _ in range(50):
+                target = v / np.maximum(np.abs(v), 1e-300)
+                v = (U @ (U.conj().T @ (w[:, 0] * target))) / w[:, 0]
+        return v / max(np.abs(v).max(), 1e-300)
+
+    def _fill_from_neighbours(self, field, faces, keep):
+        """Transported mean of the unit neighbours of each face (1 where there are none)."""
+        acc = np.zeros(self.m, dtype=np.complex128)
+        f, g = self.f[keep], self.g[keep]
+        a, b = self.a[keep], self.b[keep]
+        # value of g seen in f's frame: F_g * b / a (from a F_f = b F_g)
+        np.add.at(acc, f, field[g] * b / a)
+        np.add.at(acc, g, field[f] * a / b)
+        out = acc[faces]
+        mag = np.abs(out)
+        return np.where(mag > 1e-12, out / np.where(mag > 0, mag, 1), 1.0 + 0j)
+
+
+def power_field(V, F, faces=None, values=None, weights=None, n: int = 4, **kw) -> PowerFieldResult:
+    """One-shot :meth:`PowerFieldSolver.solve` (see there for the parameters)."""
+    return PowerFieldSolver(V, F, n=n, backend=kw.pop("backend", "auto")).solve(faces, values, weights, **kw)
+
+
+def smoothest_field(V, F, n: int = 4, **kw) -> PowerFieldResult:
+    """The smoothest unit n-RoSy power field (Knoeppel et al. 2013), per connected component."""
+    return power_field(V, F, n=n, **kw)
+
+
+# ------------------------------------------------------------------------- conversions
+
+
+def field_directions(V, F, field: np.ndarray, n: int = 4) -> np.ndarray:
+    """Representative world direction of each face's n-RoSy, (m, 3) float64 unit vectors."""
+    bx, by, _ = tangent_basis(V, F)
+    u = np.exp(1j * np.angle(field) / n)
+    return to_world(u, bx, by)
+
+
+def directions_to_power(V, F, dirs: np.ndarray, n: int = 4) -> np.ndarray:
+    """World tangent directions (m, 3) -> unit power field (m,) complex128."""
+    bx, by, _ = tangent_basis(V, F)
+    z = to_complex(np.asarray(dirs, dtype=np.float64), bx, by)
+    mag = np.abs(z)
+    z = np.divide(z, mag, out=np.ones_like(z), where=mag > 0)
+    return z**n
+
+
+def rosy_angle_difference(a: np.ndarray, b: np.ndarray, n: int = 4) -> np.ndarray:
+    """Angle between two n-RoSy given as power values, in radians, in ``[0, pi/n]``."""
+    return np.abs(np.angle(a * np.conj(b))) / n
+
+
+# ------------------------------------------------------------------------- singularities
+
+
+def vertex_indices(V, F, field: np.ndarray, n: int = 4, topo: EdgeTopology | None = None) -> np.ndarray:
+    """Index of the n-RoSy field at every vertex, (n_vertices,) float64, in turns.
+
+    For each interior edge the field jump ``delta_e = arg(F_g conj(e_g)^n / (F_f conj(e_f)^n))``
+    (principal value, in the discrete Levi-Civita connection) is summed around each vertex; the
+    holonomy of that connection is the angle defect ``K_v``, so
+    ``index_v = (sum delta_e) / (2 pi n) + K_v / (2 pi)``: a multiple of ``1/n`` at every interior
+    vertex. The indices sum to the Euler characteristic on a closed mesh (Poincare-Hopf).
+    Boundary vertices get 0.
+    """
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    if topo is None:
+        topo = edge_topology(F, len(V))
+    bx, by, _ = tangent_basis(V, F)
+    ef, eg = edge_transport(V, F, topo, bx, by)
+    ei = np.flatnonzero(topo.interior)
+    f, g = topo.edge_faces[ei, 0], topo.edge_faces[ei, 1]
+    zf = field[f] * np.conj(ef) ** n
+    zg = field[g] * np.conj(eg) ** n
+    delta = np.angle(zg * np.conj(zf))
+    a, b = topo.edges[ei, 0], topo.edges[ei, 1]
+    # Around vertex a (counter-clockwise) the edge a->b is crossed from g into f; around b from
+    # f into g (see crosslift.geometry for the orientation convention).
+    s = np.bincount(b, weights=delta, minlength=len(V)) - np.bincount(a, weights=delta, minlength=len(V))
+    K = angle_defect(V, F, topo)
+    idx = s / (2 * np.pi * n) + K / (2 * np.pi)
+    boundary = np.zeros(len(V), dtype=bool)
+    boundary[topo.edges[topo.boundary].ravel()] = True
+    idx[boundary] = 0.0
+    # snap to the exact multiple of 1/n (the value is one up to rounding)
+    snapped = np.round(idx * n) / n
+    if np.any(np.abs(snapped - idx) > 1e-3):
+        warnings.warn("vertex indices are not multiples of 1/n; is the field finite?", RuntimeWarning)
+    return snapped

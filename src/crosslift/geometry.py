@@ -1,0 +1,177 @@
+"""Per-face geometry of a triangle mesh: normals, areas, tangent bases, edges and transport.
+
+Conventions (used by every module):
+
+* Edge ``k`` of face ``f`` runs from ``F[f, k]`` to ``F[f, (k + 1) % 3]``.
+* :func:`edge_topology` stores every undirected edge once as ``(a, b)`` with ``a < b``;
+  ``edge_faces[e, 0]`` is the face that traverses it as ``a -> b`` and ``edge_faces[e, 1]`` the
+  face that traverses it as ``b -> a`` (``-1`` on the boundary side). Consistent orientation
+  (which :mod:`crosslift.mesh` guarantees) means each side holds at most one face.
+* A tangent vector of face ``f`` is the complex number ``x + i y`` in the orthonormal basis
+  ``(bx[f], by[f])``, with ``bx`` along the face's first edge and ``by = n x bx``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = [
+    "face_normals", "face_areas", "tangent_basis", "to_complex", "to_world", "EdgeTopology",
+    "edge_topology", "edge_transport", "dual_edge_weights", "dihedral_angles", "corner_angles",
+    "angle_defect",
+]
+
+
+def face_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Unit face normals, (m, 3) float64 (zero for degenerate faces)."""
+    n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    ln = np.linalg.norm(n, axis=1, keepdims=True)
+    return np.divide(n, ln, out=np.zeros_like(n), where=ln > 0)
+
+
+def face_areas(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Face areas, (m,) float64."""
+    return 0.5 * np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1)
+
+
+def tangent_basis(V: np.ndarray, F: np.ndarray):
+    """Orthonormal per-face tangent bases.
+
+    Returns
+    -------
+    bx, by, n : (m, 3) float64 each
+        ``bx`` along edge 0 of the face, ``by = n x bx``, ``n`` the unit normal.
+    """
+    n = face_normals(V, F)
+    e0 = V[F[:, 1]] - V[F[:, 0]]
+    bx = e0 / np.linalg.norm(e0, axis=1, keepdims=True)
+    by = np.cross(n, bx)
+    return bx, by, n
+
+
+def to_complex(vectors: np.ndarray, bx: np.ndarray, by: np.ndarray) -> np.ndarray:
+    """World vectors (m, 3) -> tangent complex numbers (m,) in the bases ``(bx, by)``."""
+    return np.einsum("ij,ij->i", vectors, bx) + 1j * np.einsum("ij,ij->i", vectors, by)
+
+
+def to_world(z: np.ndarray, bx: np.ndarray, by: np.ndarray) -> np.ndarray:
+    """Tangent complex numbers (m,) -> world vectors (m, 3)."""
+    return z.real[:, None] * bx + z.imag[:, None] * by
+
+
+@dataclass
+class EdgeTopology:
+    """Undirected edges and their faces.
+
+    Attributes
+    ----------
+    edges : (l, 2) int64, sorted per row
+    edge_faces : (l, 2) int64, see the module docstring (-1 where missing)
+    face_edges : (m, 3) int64, undirected edge index of edge k of each face
+    boundary, interior : (l,) bool
+    """
+
+    edges: np.ndarray
+    edge_faces: np.ndarray
+    face_edges: np.ndarray
+    boundary: np.ndarray
+    interior: np.ndarray
+
+
+def edge_topology(F: np.ndarray, n_vertices: int | None = None) -> EdgeTopology:
+    """Build the undirected edge list and the edge-face incidence of a manifold mesh."""
+    F = np.asarray(F, dtype=np.int64)
+    m = len(F)
+    if n_vertices is None:
+        n_vertices = int(F.max()) + 1
+    a = F.ravel()
+    b = np.roll(F, -1, axis=1).ravel()
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    key = lo * n_vertices + hi
+    uniq, inv = np.unique(key, return_inverse=True)
+    edges = np.stack([uniq // n_vertices, uniq % n_vertices], axis=1)
+    face_of = np.repeat(np.arange(m), 3)
+    side = (a > b).astype(np.int64)  # 0: traverses lo -> hi
+    edge_faces = np.full((len(uniq), 2), -1, dtype=np.int64)
+    edge_faces[inv, side] = face_of
+    boundary = np.any(edge_faces < 0, axis=1)
+    return EdgeTopology(edges, edge_faces, inv.reshape(m, 3), boundary, ~boundary)
+
+
+def edge_transport(V, F, topo: EdgeTopology, bx, by):
+    """Unit complex representation of every interior edge in the bases of its two faces.
+
+    Returns
+    -------
+    ef, eg : (k,) complex128
+        Edge direction ``V[b] - V[a]`` (``edges[e] = (a, b)``) in the basis of face
+        ``edge_faces[e, 0]`` and of ``edge_faces[e, 1]``, for the interior edges in order.
+        ``conj(ef)`` and ``conj(eg)`` are the edge terms of CrossLift's E_s (Sec. 3.4): a field
+        value ``z_f`` is expressed relative to the edge as ``z_f * conj(ef)``.
+    """
+    ei = np.flatnonzero(topo.interior)
+    e = V[topo.edges[ei, 1]] - V[topo.edges[ei, 0]]
+    e = e / np.linalg.norm(e, axis=1, keepdims=True)
+    f, g = topo.edge_faces[ei, 0], topo.edge_faces[ei, 1]
+    return to_complex(e, bx[f], by[f]), to_complex(e, bx[g], by[g])
+
+
+def dual_edge_weights(V, F, topo: EdgeTopology, areas=None) -> np.ndarray:
+    """Dual-edge ("harmonic") weights of the interior edges, (k,) float64.
+
+    Following Brandt et al. 2018 (face-based Dirichlet energy), ``w_e = |e| / |e*|`` with the
+    dual edge ``e*`` joining the two face barycentres, whose length is approximated by the sum of
+    the barycentre-to-edge distances ``2 A_f / (3 |e|) + 2 A_g / (3 |e|)``. Hence
+    ``w_e = 3 |e|^2 / (2 (A_f + A_g))``, scale invariant and positive on any triangulation (unlike
+    cotangent weights).
+    """
+    if areas is None:
+        areas = face_areas(V, F)
+    ei = np.flatnonzero(topo.interior)
+    l2 = np.sum((V[topo.edges[ei, 1]] - V[topo.edges[ei, 0]]) ** 2, axis=1)
+    f, g = topo.edge_faces[ei, 0], topo.edge_faces[ei, 1]
+    return 3.0 * l2 / (2.0 * (areas[f] + areas[g]))
+
+
+def dihedral_angles(V, F, topo: EdgeTopology, normals=None) -> np.ndarray:
+    """Signed dihedral angle of every edge, (l,) float64 in radians (0 on the boundary).
+
+    Positive for convex edges, negative for concave ones; 0 means flat.
+    """
+    if normals is None:
+        normals = face_normals(V, F)
+    ang = np.zeros(len(topo.edges))
+    ei = np.flatnonzero(topo.interior)
+    f, g = topo.edge_faces[ei, 0], topo.edge_faces[ei, 1]
+    nf, ng = normals[f], normals[g]
+    e = V[topo.edges[ei, 1]] - V[topo.edges[ei, 0]]
+    e = e / np.linalg.norm(e, axis=1, keepdims=True)
+    # f traverses a -> b, so for a convex edge ng is rotated from nf about -e... sign by test
+    sin = np.einsum("ij,ij->i", np.cross(nf, ng), e)
+    cos = np.clip(np.einsum("ij,ij->i", nf, ng), -1.0, 1.0)
+    ang[ei] = np.arctan2(-sin, cos)
+    return ang
+
+
+def corner_angles(V, F) -> np.ndarray:
+    """Interior angle at every corner, (m, 3) float64."""
+    out = np.empty(F.shape)
+    for k in range(3):
+        a = V[F[:, (k + 1) % 3]] - V[F[:, k]]
+        b = V[F[:, (k + 2) % 3]] - V[F[:, k]]
+        out[:, k] = np.arctan2(np.linalg.norm(np.cross(a, b), axis=1), np.einsum("ij,ij->i", a, b))
+    return out
+
+
+def angle_defect(V, F, topo: EdgeTopology | None = None) -> np.ndarray:
+    """Angle defect ``2 pi - sum of corner angles`` per vertex (discrete Gaussian curvature),
+    (n,) float64; boundary vertices get ``pi - sum`` (geodesic curvature), so that the defects
+    sum to ``2 pi chi`` (Gauss-Bonnet)."""
+    if topo is None:
+        topo = edge_topology(F, len(V))
+    s = np.bincount(F.ravel(), weights=corner_angles(V, F).ravel(), minlength=len(V))
+    on_boundary = np.zeros(len(V), dtype=bool)
+    on_boundary[topo.edges[topo.boundary].ravel()] = True
+    return np.where(on_boundary, np.pi, 2 * np.pi) - s

@@ -1,0 +1,590 @@
+"""Mesh input, validation and repair: the one validator every entry point uses.
+
+:func:`load_mesh` reads a file (OBJ, OFF, PLY, STL, GLB/glTF) into a :class:`Mesh`, then
+:func:`repair_mesh` checks it and fixes what can be fixed safely:
+
+* NaN/inf coordinates, out-of-range indices and empty meshes are refused;
+* duplicate vertices are merged (tolerance relative to the bounding-box diagonal);
+* faces with a repeated vertex, zero area, or the same vertex set as an earlier face are dropped;
+* non-manifold vertices (two fans of faces touching in one vertex) are split, which changes no
+  geometry; non-manifold edges (three or more faces on one edge) are refused;
+* inconsistent orientation is fixed by flipping faces per component; a non-orientable component
+  (a Moebius strip) is refused;
+* unreferenced vertices are dropped.
+
+When nothing needs repair, vertices and faces keep the input order, so per-face results map
+onto the user's file. Otherwise :attr:`Mesh.face_map` maps every output face to its input face
+(for polygon input: to the input polygon) and :attr:`Mesh.repairs` says what changed.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+from .errors import MeshError
+
+__all__ = ["Mesh", "MeshReport", "load_mesh", "repair_mesh", "mesh_report", "from_arrays"]
+
+SUPPORTED = (".obj", ".off", ".ply", ".stl", ".glb", ".gltf")
+
+
+@dataclass
+class Mesh:
+    """A validated, consistently oriented, edge-manifold triangle mesh.
+
+    Attributes
+    ----------
+    V : (n, 3) float64
+        Vertex positions.
+    F : (m, 3) int64
+        Triangles, counter-clockwise seen from outside.
+    uv : (m, 3, 2) float64 or None
+        Per-corner texture coordinates (corners keep their own UV, so seams survive merging).
+    texture : (h, w, 3) uint8 or None
+        Texture image, row 0 at the top (UV v=1 is the top row).
+    face_map : (m,) int64
+        Input face (or polygon) index of every face.
+    vertex_map : (n,) int64
+        Input vertex index of every vertex.
+    repairs : list of str
+        What repair changed, empty when the input was used as is.
+    source : str or None
+        File the mesh came from.
+    """
+
+    V: np.ndarray
+    F: np.ndarray
+    uv: np.ndarray | None = None
+    texture: np.ndarray | None = None
+    face_map: np.ndarray | None = None
+    vertex_map: np.ndarray | None = None
+    repairs: list[str] = field(default_factory=list)
+    source: str | None = None
+
+    def __post_init__(self):
+        self.V = np.ascontiguousarray(self.V, dtype=np.float64)
+        self.F = np.ascontiguousarray(self.F, dtype=np.int64)
+        if self.face_map is None:
+            self.face_map = np.arange(len(self.F), dtype=np.int64)
+        if self.vertex_map is None:
+            self.vertex_map = np.arange(len(self.V), dtype=np.int64)
+
+    @property
+    def n_vertices(self) -> int:
+        return len(self.V)
+
+    @property
+    def n_faces(self) -> int:
+        return len(self.F)
+
+    @property
+    def diagonal(self) -> float:
+        """Length of the bounding-box diagonal."""
+        return float(np.linalg.norm(self.V.max(0) - self.V.min(0)))
+
+    def copy(self) -> "Mesh":
+        return Mesh(
+            self.V.copy(), self.F.copy(),
+            None if self.uv is None else self.uv.copy(), self.texture,
+            self.face_map.copy(), self.vertex_map.copy(), list(self.repairs), self.source,
+        )
+
+
+# ----------------------------------------------------------------------------------- reading
+
+
+def _read_obj(path: str):
+    """Read an OBJ: positions, polygons (fan-triangulated), per-corner UVs, map_Kd texture.
+
+    Our own reader because trimesh splits vertices at UV seams, which would cut the surface
+    open and change the vertex order.
+    """
+    V, VT, tris, tri_uv, poly_of_tri = [], [], [], [], []
+    mtllib = None
+    n_poly = 0
+    with open(path, "r", encoding="utf-8", errors="replace") as fh:
+        for line in fh:
+            if not line or line[0] not in "vfm":
+                continue
+            parts = line.split()
+            if not parts:
+                continue
+            tag = parts[0]
+            if tag == "v":
+                V.append(parts[1:4])
+            elif tag == "vt":
+                VT.append(parts[1:3])
+            elif tag == "f":
+                idx = []
+                tix = []
+                for p in parts[1:]:
+                    s = p.split("/")
+                    idx.append(int(s[0]))
+                    tix.append(int(s[1]) if len(s) > 1 and s[1] else 0)
+                if len(idx) < 3:
+                    n_poly += 1
+                    continue
+                for k in range(1, len(idx) - 1):
+                    tris.append((idx[0], idx[k], idx[k + 1]))
+                    tri_uv.append((tix[0], tix[k], tix[k + 1]))
+                    poly_of_tri.append(n_poly)
+                n_poly += 1
+            elif tag == "mtllib" and len(parts) > 1:
+                mtllib = line.split(None, 1)[1].strip()
+    try:
+        Va = np.array(V, dtype=np.float64).reshape(-1, 3)
+    except ValueError as exc:
+        raise MeshError(f"{path}: malformed vertex line in OBJ ({exc}); fix or re-export the file") from exc
+    Fa = np.array(tris, dtype=np.int64).reshape(-1, 3)
+    # OBJ indices are 1-based; negative ones count from the end.
+    Fa = np.where(Fa < 0, Fa + len(Va), Fa - 1)
+    uv = None
+    Ta = np.array(tri_uv, dtype=np.int64).reshape(-1, 3)
+    if len(VT) and len(Ta) and np.all(Ta != 0):
+        VTa = np.array(VT, dtype=np.float64).reshape(-1, 2)
+        Ta = np.where(Ta < 0, Ta + len(VTa), Ta - 1)
+        if Ta.min() >= 0 and Ta.max() < len(VTa):
+            uv = VTa[Ta]
+    texture = None
+    if mtllib:
+        texture = _read_mtl_texture(os.path.join(os.path.dirname(path), mtllib))
+    return Va, Fa, uv, texture, np.array(poly_of_tri, dtype=np.int64), n_poly
+
+
+def _read_mtl_texture(mtl_path: str):
+    if not os.path.exists(mtl_path):
+        return None
+    with open(mtl_path, "r", encoding="utf-8", errors="replace") as fh:
+        for line in fh:
+            parts = line.split(None, 1)
+            if len(parts) == 2 and parts[0] == "map_Kd":
+                name = parts[1].strip().split()[-1]
+                img_path = os.path.join(os.path.dirname(mtl_path), name)
+                if os.path.exists(img_path):
+                    return read_texture(img_path)
+    return None
+
+
+def read_texture(path: str) -> np.ndarray:
+    """Read a texture image as (h, w, 3) uint8 RGB."""
+    from PIL import Image
+
+    try:
+        with Image.open(path) as im:
+            return np.asarray(im.convert("RGB"))
+    except (OSError, ValueError) as exc:
+        raise MeshError(f"cannot read texture image {path} ({exc}); give a PNG or JPEG file") from exc
+
+
+def _read_trimesh(path: str):
+    import trimesh
+
+    try:
+        loaded = trimesh.load(path, process=False, force="mesh")
+    except Exception as exc:  # trimesh raises many types for corrupt files
+        raise MeshError(f"cannot read mesh {path}: {exc}; check that the file is a valid mesh") from exc
+    V = np.asarray(getattr(loaded, "vertices", np.zeros((0, 3))), dtype=np.float64)
+    F = np.asarray(getattr(loaded, "faces", np.zeros((0, 3))), dtype=np.int64)
+    uv = texture = None
+    visual = getattr(loaded, "visual", None)
+    vuv = getattr(visual, "uv", None)
+    if vuv is not None and len(vuv) == len(V) and len(F):
+        uv = np.asarray(vuv, dtype=np.float64)[F]
+    mat = getattr(visual, "material", None)
+    img = getattr(mat, "image", None) or getattr(mat, "baseColorTexture", None)
+    if img is not None:
+        texture = np.asarray(img.convert("RGB"))
+    return V, F, uv, texture
+
+
+def load_mesh(path, texture: str | None = None, repair: bool = True,
+              merge_tolerance: float = 1e-9) -> Mesh:
+    """Read and validate a mesh file.
+
+    Parameters
+    ----------
+    path : str or path-like
+        OBJ, OFF, PLY, STL, GLB or glTF file.
+    texture : str, optional
+        Texture image to use instead of the one the file names.
+    repair : bool
+        Run :func:`repair_mesh` (always on in the CLI).
+    merge_tolerance : float
+        Duplicate-vertex distance, relative to the bounding-box diagonal.
+
+    Raises
+    ------
+    MeshError
+        Missing, unreadable, empty, NaN or unrepairable meshes.
+    """
+    path = os.fspath(path)
+    if not os.path.exists(path):
+        raise MeshError(f"mesh file not found: {path}; check the path")
+    ext = os.path.splitext(path)[1].lower()
+    if ext not in SUPPORTED:
+        raise MeshError(f"unsupported mesh format '{ext}' ({path}); use one of {', '.join(SUPPORTED)}")
+    face_map = None
+    n_input_faces = None
+    if ext == ".obj":
+        V, F, uv, tex, poly, n_poly = _read_obj(path)
+        face_map = poly
+        n_input_faces = n_poly
+        triangulated = n_poly != len(F)
+    else:
+        V, F, uv, tex = _read_trimesh(path)
+        triangulated = False
+    if texture is not None:
+        tex = read_texture(texture)
+    mesh = Mesh(V, F, uv, tex, face_map=face_map, source=path)
+    if triangulated:
+        mesh.repairs.append(f"triangulated {n_input_faces} polygons into {len(F)} triangles")
+    if repair:
+        mesh = repair_mesh(mesh, merge_tolerance=merge_tolerance)
+    return mesh
+
+
+def from_arrays(V, F, repair: bool = True, **kw) -> Mesh:
+    """Build a validated :class:`Mesh` from arrays ``V (n, 3)`` and ``F (m, 3)``."""
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    if V.ndim != 2 or V.shape[1] != 3:
+        raise MeshError(f"vertices must have shape (n, 3), got {V.shape}")
+    if F.ndim != 2 or F.shape[1] != 3:
+        raise MeshError(f"faces must have shape (m, 3), got {F.shape}")
+    mesh = Mesh(V, F, **kw)
+    return repair_mesh(mesh) if repair else mesh
+
+
+# ------------------------------------------------------------------------------------ repair
+
+
+def _directed_edges(F):
+    return np.stack([F, np.roll(F, -1, axis=1)], axis=2).reshape(-1, 2)
+
+
+def _select_faces(mesh: Mesh, keep: np.ndarray):
+    mesh.F = mesh.F[keep]
+    mesh.face_map = mesh.face_map[keep]
+    if mesh.uv is not None:
+        mesh.uv = mesh.uv[keep]
+
+
+def _merge_duplicates(mesh: Mesh, tol: float) -> int:
+    """Merge vertices closer than ``tol``; the first of each group survives, order kept."""
+    from scipy.spatial import cKDTree
+
+    if tol <= 0 or len(mesh.V) < 2:
+        return 0
+    pairs = cKDTree(mesh.V).query_pairs(tol, output_type="ndarray")
+    if len(pairs) == 0:
+        return 0
+    n = len(mesh.V)
+    g = sp.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, label = connected_components(g, directed=False)
+    # representative = smallest index of the group, so surviving vertices keep their order
+    rep = np.full(label.max() + 1, n, dtype=np.int64)
+    np.minimum.at(rep, label, np.arange(n))
+    target = rep[label]
+    mesh.F = target[mesh.F]
+    return int(np.count_nonzero(target != np.arange(n)))
+
+
+def _drop_unreferenced(mesh: Mesh) -> int:
+    used = np.zeros(len(mesh.V), dtype=bool)
+    used[mesh.F.ravel()] = True
+    n_drop = int(np.count_nonzero(~used))
+    if n_drop:
+        new_index = np.cumsum(used) - 1
+        mesh.V = mesh.V[used]
+        mesh.vertex_map = mesh.vertex_map[used]
+        mesh.F = new_index[mesh.F]
+    return n_drop
+
+
+def _split_nonmanifold_vertices(mesh: Mesh) -> int:
+    """Give every fan of faces around a vertex its own copy of the vertex.
+
+    Corners (face, local index) that share a vertex and an edge belong to the same fan; a vertex
+    with more than one fan is a non-manifold ("bow-tie") vertex. Splitting it keeps the geometry.
+    """
+    F = mesh.F
+    m = len(F)
+    corner_v = F.ravel()
+    c = np.arange(3 * m)
+    f, k = c // 3, c % 3
+    # Corner (f, k) and corner (f, k+1) are joined by the edge F[f,k]-F[f,k+1]. Two corners of
+    # the same vertex in adjacent faces are in the same fan if their faces share an edge
+    # through that vertex: link corners through half-edges keyed by (vertex, other vertex).
+    nxt = F[f, (k + 1) % 3]
+    prv = F[f, (k + 2) % 3]
+    keys_out = corner_v * len(mesh.V) + nxt  # edge (v, next) seen from corner at v
+    keys_in = corner_v * len(mesh.V) + prv  # edge (v, prev) seen from corner at v
+    allkeys = np.concatenate([keys_out, keys_in])
+    allc = np.concatenate([c, c])
+    order = np.argsort(allkeys, kind="stable")
+    sk, sc = allkeys[order], allc[order]
+    same = sk[1:] == sk[:-1]
+    a, b = sc[:-1][same], sc[1:][same]
+    g = sp.coo_matrix((np.ones(len(a)), (a, b)), shape=(3 * m, 3 * m))
+    _, fan = connected_components(g, directed=False)
+    # number of fans per vertex
+    vf = np.unique(np.stack([corner_v, fan], 1), axis=0)
+    fans_per_vertex = np.bincount(vf[:, 0], minlength=len(mesh.V))
+    bad = np.flatnonzero(fans_per_vertex > 1)
+    if len(bad) == 0:
+        return 0
+    # first fan keeps the original vertex, the others get new vertices
+    is_first = np.ones(len(vf), dtype=bool)
+    is_first[1:] = vf[1:, 0] != vf[:-1, 0]
+    new_ids = np.full(len(vf), -1, dtype=np.int64)
+    new_ids[is_first] = vf[is_first, 0]
+    extra = np.flatnonzero(~is_first)
+    new_ids[extra] = len(mesh.V) + np.arange(len(extra))
+    lookup = {(int(v), int(fn)): int(i) for (v, fn), i in zip(vf[extra], new_ids[extra])}
+    newF = corner_v.copy()
+    for cc in np.flatnonzero(np.isin(corner_v, vf[extra, 0])):
+        key = (int(corner_v[cc]), int(fan[cc]))
+        if key in lookup:
+            newF[cc] = lookup[key]
+    mesh.V = np.concatenate([mesh.V, mesh.V[vf[extra, 0]]])
+    mesh.vertex_map = np.concatenate([mesh.vertex_map, mesh.vertex_map[vf[extra, 0]]])
+    mesh.F = newF.reshape(-1, 3)
+    return len(bad)
+
+
+def face_adjacency(F: np.ndarray, n_vertices: int):
+    """Pairs of faces sharing an (undirected) edge.
+
+    Returns
+    -------
+    fa, fb : (k,) int64
+        Adjacent face pairs.
+    same_dir : (k,) bool
+        True where both faces traverse the shared edge in the same direction (inconsistent
+        orientation).
+    edge_count : (e,) int64
+        Number of faces on each undirected edge (to find non-manifold edges).
+    """
+    m = len(F)
+    de = _directed_edges(F)
+    lo, hi = de.min(1), de.max(1)
+    key = lo * n_vertices + hi
+    uniq, inv, counts = np.unique(key, return_inverse=True, return_counts=True)
+    order = np.argsort(inv, kind="stable")
+    start = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    manifold = counts == 2
+    first = order[start[manifold]]
+    second = order[start[manifold] + 1]
+    fa, fb = first // 3, second // 3
+    same_dir = de[first, 0] == de[second, 0]
+    return fa, fb, same_dir, counts, uniq
+
+
+def _orient(mesh: Mesh) -> int:
+    """Make face orientation consistent per component; returns the number of flipped faces."""
+    m = len(mesh.F)
+    fa, fb, same_dir, _, _ = face_adjacency(mesh.F, len(mesh.V))
+    if not np.any(same_dir):
+        return 0
+    # Signed graph: flip[fa] xor flip[fb] must equal same_dir. Solve on a BFS tree, level by level.
+    g = sp.coo_matrix((np.ones(len(fa)), (fa, fb)), shape=(m, m)).tocsr()
+    g = g + g.T
+    n_comp, comp = connected_components(g, directed=False)
+    flip = np.zeros(m, dtype=bool)
+    sign = sp.coo_matrix((same_dir.astype(np.int8) + 1, (fa, fb)), shape=(m, m)).tocsr()
+    sign = sign + sign.T  # 1: consistent, 2: inconsistent
+    from scipy.sparse.csgraph import breadth_first_order
+
+    for ci in range(n_comp):
+        root = int(np.flatnonzero(comp == ci)[0])
+        order, pred = breadth_first_order(g, root, directed=False, return_predecessors=True)
+        # order is a BFS order, so a node's predecessor is always decided first
+        s = np.asarray(sign[order[1:], pred[order[1:]]]).ravel() == 2
+        for node, p, inconsistent in zip(order[1:], pred[order[1:]], s):
+            flip[node] = flip[p] ^ inconsistent
+    check = (flip[fa] ^ flip[fb]) == same_dir
+    if not np.all(check):
+        raise MeshError(
+            "mesh is not orientable (e.g. a Moebius strip): its faces cannot be given one "
+            "consistent orientation; cut the mesh or remesh it"
+        )
+    mesh.F[flip] = mesh.F[flip][:, ::-1]
+    if mesh.uv is not None:
+        mesh.uv[flip] = mesh.uv[flip][:, ::-1]
+    # For closed components choose the orientation with outward normals (positive volume).
+    V = mesh.V
+    vol = np.einsum("ij,ij->i", V[mesh.F[:, 0]], np.cross(V[mesh.F[:, 1]], V[mesh.F[:, 2]]))
+    comp_vol = np.bincount(comp, weights=vol, minlength=n_comp)
+    out = comp_vol[comp] < 0
+    if np.any(out):
+        mesh.F[out] = mesh.F[out][:, ::-1]
+        if mesh.uv is not None:
+            mesh.uv[out] = mesh.uv[out][:, ::-1]
+    return int(np.count_nonzero(flip ^ out))
+
+
+def repair_mesh(mesh: Mesh, merge_tolerance: float = 1e-9, area_tolerance: float = 1e-14) -> Mesh:
+    """Validate and repair a mesh in the order listed in the module docstring.
+
+    Parameters
+    ----------
+    mesh : Mesh
+        Input (not modified).
+    merge_tolerance : float
+        Vertices closer than this times the bounding-box diagonal are merged.
+    area_tolerance : float
+        Faces with area below this times the squared diagonal are dropped.
+
+    Returns
+    -------
+    Mesh
+        The repaired mesh; ``repairs`` lists each change.
+
+    Raises
+    ------
+    MeshError
+        Empty mesh, NaN/inf, bad indices, non-manifold edges, non-orientable surface.
+    """
+    mesh = mesh.copy()
+    src = f"{mesh.source}: " if mesh.source else ""
+    if len(mesh.V) == 0 or len(mesh.F) == 0:
+        raise MeshError(f"{src}mesh is empty ({len(mesh.V)} vertices, {len(mesh.F)} faces); give a mesh with triangles")
+    if not np.all(np.isfinite(mesh.V)):
+        bad = int(np.count_nonzero(~np.all(np.isfinite(mesh.V), axis=1)))
+        raise MeshError(f"{src}{bad} vertices have NaN or infinite coordinates; fix the file before meshing")
+    if mesh.F.min() < 0 or mesh.F.max() >= len(mesh.V):
+        raise MeshError(f"{src}faces refer to vertices that do not exist (index out of range); the file is corrupt")
+    diag = mesh.diagonal
+    if diag <= 0:
+        raise MeshError(f"{src}all vertices coincide; the mesh has no extent")
+
+    n = _merge_duplicates(mesh, merge_tolerance * diag)
+    if n:
+        mesh.repairs.append(f"merged {n} duplicate vertices")
+
+    F = mesh.F
+    repeated = (F[:, 0] == F[:, 1]) | (F[:, 1] == F[:, 2]) | (F[:, 0] == F[:, 2])
+    V = mesh.V
+    area2 = np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1)
+    degenerate = repeated | (area2 <= 2 * area_tolerance * diag**2)
+    if np.any(degenerate):
+        _select_faces(mesh, ~degenerate)
+        mesh.repairs.append(f"dropped {int(degenerate.sum())} degenerate (zero-area) faces")
+
+    key = np.sort(mesh.F, axis=1)
+    _, first = np.unique(key, axis=0, return_index=True)
+    if len(first) < len(mesh.F):
+        keep = np.zeros(len(mesh.F), dtype=bool)
+        keep[first] = True
+        n_dup = len(mesh.F) - len(first)
+        _select_faces(mesh, keep)
+        mesh.repairs.append(f"dropped {n_dup} duplicate faces")
+    if len(mesh.F) == 0:
+        raise MeshError(f"{src}no valid faces remain after dropping degenerate ones; the mesh is empty")
+
+    _, _, _, counts, keys = face_adjacency(mesh.F, len(mesh.V))
+    nm = counts > 2
+    if np.any(nm):
+        k = keys[nm][0]
+        a, b = divmod(int(k), len(mesh.V))
+        raise MeshError(
+            f"{src}{int(nm.sum())} non-manifold edges (3 or more faces on one edge, e.g. between "
+            f"vertices {a} and {b} at {np.round(mesh.V[a], 4).tolist()}); clean the mesh "
+            "(e.g. separate touching parts) and try again"
+        )
+
+    n = _orient(mesh)
+    if n:
+        mesh.repairs.append(f"flipped {n} faces to make the orientation consistent")
+    n = _split_nonmanifold_vertices(mesh)
+    if n:
+        mesh.repairs.append(f"split {n} non-manifold vertices")
+    n = _drop_unreferenced(mesh)
+    if n:
+        mesh.repairs.append(f"dropped {n} unreferenced vertices")
+    return mesh
+
+
+# ------------------------------------------------------------------------------------ report
+
+
+@dataclass
+class MeshReport:
+    n_vertices: int
+    n_faces: int
+    n_edges: int
+    n_components: int
+    n_boundary_loops: int
+    genus: int
+    euler_characteristic: int
+    closed: bool
+    bbox_min: list
+    bbox_max: list
+    diagonal: float
+    has_uv: bool
+    has_texture: bool
+    repairs: list
+
+    def lines(self) -> list[str]:
+        return [
+            f"vertices        {self.n_vertices}",
+            f"faces           {self.n_faces}",
+            f"edges           {self.n_edges}",
+            f"components      {self.n_components}",
+            f"boundary loops  {self.n_boundary_loops}",
+            f"genus           {self.genus}",
+            f"euler char.     {self.euler_characteristic}",
+            f"closed          {'yes' if self.closed else 'no'}",
+            f"bbox min        {' '.join(f'{x:.6g}' for x in self.bbox_min)}",
+            f"bbox max        {' '.join(f'{x:.6g}' for x in self.bbox_max)}",
+            f"diagonal        {self.diagonal:.6g}",
+            f"uv / texture    {'yes' if self.has_uv else 'no'} / {'yes' if self.has_texture else 'no'}",
+            "repairs         " + ("; ".join(self.repairs) if self.repairs else "none"),
+        ]
+
+
+def mesh_report(mesh: Mesh) -> MeshReport:
+    """Counts, components, boundary loops and genus (summed over components)."""
+    from .geometry import edge_topology
+
+    topo = edge_topology(mesh.F, len(mesh.V))
+    m = len(mesh.F)
+    fa, fb = topo.edge_faces[topo.interior, 0], topo.edge_faces[topo.interior, 1]
+    g = sp.coo_matrix((np.ones(len(fa)), (fa, fb)), shape=(m, m))
+    n_comp, comp = connected_components(g, directed=False)
+    bedges = topo.edges[topo.boundary]
+    n_loops_per_comp = np.zeros(n_comp, dtype=np.int64)
+    if len(bedges):
+        nv = len(mesh.V)
+        bg = sp.coo_matrix((np.ones(len(bedges)), (bedges[:, 0], bedges[:, 1])), shape=(nv, nv))
+        _, vlab = connected_components(bg, directed=False)
+        loop_ids = np.unique(vlab[bedges[:, 0]])
+        # component of each loop: component of a face on one of its edges
+        bface = topo.edge_faces[topo.boundary].max(1)
+        loop_of_edge = vlab[bedges[:, 0]]
+        _, first = np.unique(loop_of_edge, return_index=True)
+        np.add.at(n_loops_per_comp, comp[bface[first]], 1)
+        n_loops = len(loop_ids)
+    else:
+        n_loops = 0
+    # Euler characteristic per component: chi = V - E + F
+    vcomp = np.zeros(len(mesh.V), dtype=np.int64)
+    vcomp[mesh.F.ravel()] = np.repeat(comp, 3)
+    Vc = np.bincount(vcomp, minlength=n_comp)
+    Fc = np.bincount(comp, minlength=n_comp)
+    ecomp = comp[topo.edge_faces.max(1)]
+    Ec = np.bincount(ecomp, minlength=n_comp)
+    chi_c = Vc - Ec + Fc
+    genus_c = (2 - n_loops_per_comp - chi_c) // 2
+    return MeshReport(
+        n_vertices=len(mesh.V), n_faces=m, n_edges=len(topo.edges), n_components=int(n_comp),
+        n_boundary_loops=int(n_loops), genus=int(genus_c.sum()),
+        euler_characteristic=int(chi_c.sum()), closed=not np.any(topo.boundary),
+        bbox_min=mesh.V.min(0).tolist(), bbox_max=mesh.V.max(0).tolist(), diagonal=mesh.diagonal,
+        has_uv=mesh.uv is not None, has_texture=mesh.texture is not None, repairs=list(mesh.repairs),
+    )
