@@ -1,0 +1,8 @@
+"""Guidance sources ("priors"): turn rendered views into guidance images.
+
+A prior is a small class with one method, :meth:`Prior.guidance`, registered by name with
+:func:`register_prior`; :func:`get_prior` builds one by name. A new model is one new module
+listed in ``_MODULES`` (imported lazily, so heavy dependencies load only when used).
+"""
+
+from .base import Guidance, Prior, ViewInputs, available_priors, get_prior, register_prior  # noqa: F401

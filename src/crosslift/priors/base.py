@@ -1,0 +1,114 @@
+"""The prior interface and registry."""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import InputError
+
+__all__ = ["ViewInputs", "Guidance", "Prior", "register_prior", "get_prior", "available_priors"]
+
+
+@dataclass
+class ViewInputs:
+    """Everything a prior may look at for one view (all images (H, W[, 3]) uint8).
+
+    Attributes
+    ----------
+    name : str
+        View name ("front", ..., "fib03").
+    camera : crosslift.cameras.Camera
+    raster : crosslift.raycast.ViewRaster
+    depth : (H, W) uint8
+        Depth-ControlNet convention: near bright, far dark, background black.
+    normal : (H, W, 3) uint8
+        Camera-space normals as RGB.
+    render : (H, W, 3) uint8
+        Untextured shaded render (light grey).
+    textured : (H, W, 3) uint8 or None
+        Textured render when the mesh has a texture.
+    """
+
+    name: str
+    camera: object
+    raster: object
+    depth: np.ndarray
+    normal: np.ndarray
+    render: np.ndarray
+    textured: np.ndarray | None = None
+
+
+@dataclass
+class Guidance:
+    """Guidance images returned by a prior.
+
+    Attributes
+    ----------
+    images : list of (H, W, 3) uint8
+    view : list of int
+        Index (into the views given to the prior) of each image; a view may have several images
+        (several samples), each enters the multi-view solve as its own constraint set.
+    record : dict
+        What produced them (prior, model ids, prompt, seeds, parameters), saved beside them.
+    """
+
+    images: list
+    view: list
+    record: dict = field(default_factory=dict)
+
+
+class Prior:
+    """Base class. Subclasses set ``name`` and implement :meth:`guidance`."""
+
+    name = "prior"
+
+    def guidance(self, views: list[ViewInputs], out_dir: str | None = None) -> Guidance:
+        raise NotImplementedError
+
+
+_REGISTRY: dict[str, type] = {}
+# name -> module that registers it (imported on first use)
+_MODULES = {
+    "images": "crosslift.priors.images",
+    "wireframe": "crosslift.priors.wireframe",
+    "texture": "crosslift.priors.texture",
+    "flux": "crosslift.priors.flux",
+    "sd": "crosslift.priors.sd",
+    "gemini": "crosslift.priors.gemini",
+    "openai": "crosslift.priors.openai_prior",
+}
+# geometry-only fields: handled by the field stage directly, no images involved
+GEOMETRIC = ("smooth", "curvature")
+
+
+def register_prior(name: str):
+    """Class decorator: register a :class:`Prior` subclass under ``name``."""
+
+    def deco(cls):
+        cls.name = name
+        _REGISTRY[name] = cls
+        return cls
+
+    return deco
+
+
+def available_priors() -> list[str]:
+    return list(GEOMETRIC) + list(_MODULES)
+
+
+def get_prior(name: str, **options) -> Prior:
+    """Build the prior ``name`` with its options; unknown names get an :class:`InputError`."""
+    if name not in _REGISTRY:
+        mod = _MODULES.get(name)
+        if mod is None:
+            raise InputError(f"unknown prior '{name}'; choose one of: {', '.join(available_priors())}")
+        try:
+            importlib.import_module(mod)
+        except ModuleNotFoundError as exc:
+            if exc.name == mod:
+                raise InputError(f"prior '{name}' is not available in this version") from exc
+            raise
+    return _REGISTRY[name](**options)
