@@ -1,0 +1,406 @@
+"""The CrossLift pipeline, one function per stage of the paper's overview figure.
+
+    render -> guidance -> directions -> back-projection -> per-view solve -> multi-view solve
+           -> parameterization -> quad extraction -> metrics
+
+Each stage takes the previous stage's result and returns a small dataclass, so any stage can be
+called on its own. :func:`compute_field` runs the field stages, :func:`run` the whole job.
+Nothing here writes files: :mod:`crosslift.outputs` does.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field, fields
+
+import numpy as np
+
+from .errors import InputError, SolveError
+from .fields import PowerFieldSolver, field_directions, vertex_indices
+from .mesh import Mesh, load_mesh
+from .progress import QUIET, Progress
+
+__all__ = ["FieldOptions", "RenderStage", "DirectionStage", "FieldResult", "Result",
+           "render_stage", "guidance_stage", "directions_stage", "backproject_stage",
+           "per_view_stage", "multi_view_stage", "geometric_field", "compute_field", "run",
+           "INTERPOLATIONS", "parse_up"]
+
+INTERPOLATIONS = ("two-stage", "single", "image")
+
+
+@dataclass
+class FieldOptions:
+    """Every parameter of the field stages, with the paper's defaults."""
+
+    views: int = 6
+    extra_views: int = 0
+    resolution: int = 1024
+    up: str = "y"
+    magnitude_threshold: float = 0.12
+    coherence_threshold: float = 0.5
+    structure_window: int = 11
+    silhouette_px: int = 2
+    lambda_s: float = 1.0
+    lambda_c: float = 1.0
+    interpolation: str = "two-stage"
+    ransac: bool = False
+    ransac_iterations: int = 20
+    ransac_subset: int | None = None
+    ransac_threshold: float = 12.0
+    ransac_min_inliers: int | None = None
+    sharp_edges: float | None = None
+    seed: int = 0
+    n: int = 4
+
+    def validate(self):
+        if self.interpolation not in INTERPOLATIONS:
+            raise InputError(f"unknown interpolation '{self.interpolation}'; use one of {', '.join(INTERPOLATIONS)}")
+        if self.resolution < 16 or self.resolution > 8192:
+            raise InputError(f"resolution {self.resolution} is out of range; use 16..8192 pixels")
+        if not 1 <= self.views <= 6:
+            raise InputError(f"--views must be 1..6 canonical views (got {self.views}); add more with --extra-views")
+        if self.extra_views < 0:
+            raise InputError("--extra-views must be >= 0")
+        parse_up(self.up)
+        return self
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "FieldOptions":
+        names = {f.name for f in fields(cls)}
+        return cls(**{k: v for k, v in d.items() if k in names})
+
+
+def parse_up(up) -> np.ndarray:
+    """'y', '-z', 'x' or three numbers -> unit up vector."""
+    if isinstance(up, str):
+        s = up.strip().lower()
+        sign = -1.0 if s.startswith("-") else 1.0
+        s = s.lstrip("+-")
+        axes = {"x": (1.0, 0, 0), "y": (0, 1.0, 0), "z": (0, 0, 1.0)}
+        if s in axes:
+            return sign * np.array(axes[s])
+        try:
+            vec = np.array([float(x) for x in s.replace(",", " ").split()])
+        except ValueError:
+            vec = np.zeros(0)
+        if vec.shape != (3,):
+            raise InputError(f"bad up axis '{up}'; use x, y, z, -x, -y, -z or three numbers")
+        up = vec * sign
+    v = np.asarray(up, dtype=np.float64)
+    if v.shape != (3,) or np.linalg.norm(v) == 0:
+        raise InputError(f"bad up axis {up}; give a non-zero 3-vector")
+    return v / np.linalg.norm(v)
+
+
+# ----------------------------------------------------------------------------- stages
+
+
+@dataclass
+class RenderStage:
+    """Cameras and what each view shows (crosslift.priors.ViewInputs per view)."""
+
+    cameras: list
+    views: list
+
+
+def make_cameras(mesh: Mesh, opts: FieldOptions) -> list:
+    from .cameras import canonical_views, fibonacci_views
+
+    up = parse_up(opts.up)
+    cams = canonical_views(mesh.V, opts.resolution, up=up)[: opts.views]
+    return cams + fibonacci_views(mesh.V, opts.extra_views, opts.resolution, up=up)
+
+
+def render_stage(mesh: Mesh, opts: FieldOptions, cameras=None) -> RenderStage:
+    """Render depth, normals, shaded and textured images of every view."""
+    from .render import render_views
+
+    cams = cameras if cameras is not None else make_cameras(mesh, opts)
+    return RenderStage(cams, render_views(mesh, cams))
+
+
+def guidance_stage(prior, render: RenderStage, out_dir=None):
+    """Ask the prior for guidance images (crosslift.priors.Guidance)."""
+    g = prior.guidance(render.views, out_dir)
+    if not g.images:
+        raise SolveError(f"prior '{prior.name}' returned no guidance images")
+    for img, v in zip(g.images, g.view):
+        view = render.views[v]
+        H, W = view.raster.face_id.shape
+        if img.shape[:2] != (H, W):
+            from .errors import ImageError
+
+            raise ImageError(f"guidance image for view '{view.name}' is {img.shape[1]}x{img.shape[0]}, "
+                             f"expected {W}x{H}; resize it or render at that resolution")
+    return g
+
+
+@dataclass
+class DirectionStage:
+    directions: list  # ImageDirections per guidance image
+    backprojected: list  # BackProjected per guidance image
+
+
+def directions_stage(guidance, render: RenderStage, opts: FieldOptions) -> list:
+    """Kept per-pixel directions of every guidance image (Sec. 3.2)."""
+    from .directions import extract_directions
+
+    out = []
+    for img, v in zip(guidance.images, guidance.view):
+        r = render.views[v].raster
+        out.append(extract_directions(
+            img, r.mask, r.depth, r.camera.fx, opts.magnitude_threshold, opts.coherence_threshold,
+            opts.structure_window, opts.silhouette_px))
+    return out
+
+
+def backproject_stage(mesh: Mesh, render: RenderStage, guidance, directions, basis=None) -> list:
+    """Tangent-space directions and weights of every kept pixel (Sec. 3.3)."""
+    from .backproject import back_project
+
+    return [back_project(mesh.V, mesh.F, render.views[v].raster, d, basis=basis)
+            for d, v in zip(directions, guidance.view)]
+
+
+def per_view_stage(solver: PowerFieldSolver, render: RenderStage, guidance, backprojected,
+                   opts: FieldOptions, directions=None) -> list:
+    """Per-view fields F^b (Sec. 3.5), or the image-space ablation's per-view fields."""
+    from .interpolation import image_space_view_field, per_view_field
+
+    out = []
+    for k, (bp, v) in enumerate(zip(backprojected, guidance.view)):
+        r = render.views[v].raster
+        if opts.interpolation == "image":
+            out.append(image_space_view_field(solver, r, directions[k], view=v))
+        else:
+            out.append(per_view_field(solver, r.visible_faces(solver.m), bp, r.camera.position, view=v,
+                                      lambda_s=opts.lambda_s, lambda_c=opts.lambda_c))
+    return out
+
+
+@dataclass
+class FieldResult:
+    """The final cross field and what led to it.
+
+    Attributes
+    ----------
+    power : (m,) complex128 unit power field
+    face_dirs : (m, 3) float64 one direction of each face's cross
+    indices : (n_vertices,) float64 singularity index per vertex (turns)
+    view_fields : list of crosslift.interpolation.ViewField (empty for geometric priors)
+    diagnostics : dict
+    """
+
+    power: np.ndarray
+    face_dirs: np.ndarray
+    indices: np.ndarray
+    view_fields: list = field(default_factory=list)
+    diagnostics: dict = field(default_factory=dict)
+    hard_faces: np.ndarray | None = None
+
+    @property
+    def singular_vertices(self) -> np.ndarray:
+        return np.flatnonzero(self.indices != 0)
+
+
+def _hard_constraints(mesh: Mesh, opts: FieldOptions, solver: PowerFieldSolver):
+    if opts.sharp_edges is None:
+        return None, None, np.zeros(0, np.int64)
+    from .constraints import sharp_edge_constraints
+
+    return sharp_edge_constraints(mesh.V, mesh.F, opts.sharp_edges, opts.n, topo=solver.topo)
+
+
+def _finish(mesh, solver, power, opts, view_fields, diagnostics, hard_faces) -> FieldResult:
+    idx = vertex_indices(mesh.V, mesh.F, power, opts.n, topo=solver.topo)
+    diagnostics["singularities"] = {"positive": int((idx > 0).sum()), "negative": int((idx < 0).sum()),
+                                    "index_sum": float(idx.sum())}
+    return FieldResult(power, field_directions(mesh.V, mesh.F, power, opts.n), idx, view_fields,
+                       diagnostics, hard_faces)
+
+
+def multi_view_stage(solver: PowerFieldSolver, view_fields: list, opts: FieldOptions,
+                     hard=(None, None)):
+    """Multi-view solve (Sec. 3.6), with view RANSAC when asked; returns (power, info)."""
+    from .interpolation import multi_view_field, ransac_views
+
+    kw = dict(lambda_s=opts.lambda_s, lambda_c=opts.lambda_c, hard_faces=hard[0], hard_values=hard[1])
+    info: dict = {}
+    if opts.ransac:
+        rr = ransac_views(solver, view_fields, opts.ransac_iterations, opts.ransac_subset,
+                          opts.ransac_threshold, opts.ransac_min_inliers, opts.seed, **kw)
+        mv = rr.field
+        info["ransac"] = {"inliers": [int(i) for i in rr.inliers], "fallback": rr.fallback,
+                          "view_error_deg": {str(k): float(v) for k, v in rr.errors_deg.items()}}
+    else:
+        mv = multi_view_field(solver, view_fields, **kw)
+    info["coverage"] = mv.coverage
+    info["near_zero_faces"] = int(len(mv.result.near_zero))
+    return mv.field, info
+
+
+def geometric_field(mesh: Mesh, prior: str, opts: FieldOptions, solver: PowerFieldSolver | None = None,
+                    progress: Progress = QUIET) -> FieldResult:
+    """Geometry-only fields: ``smooth`` (the smoothest field) or ``curvature`` (principal
+    curvature constraints weighted by anisotropy)."""
+    from .constraints import curvature_constraints
+
+    solver = solver or PowerFieldSolver(mesh.V, mesh.F, opts.n)
+    hf, hv, sharp = _hard_constraints(mesh, opts, solver)
+    diagnostics: dict = {"prior": prior, "faces": int(solver.m), "sharp_edges": int(len(sharp))}
+    with progress.stage(f"{prior} field") as st:
+        if prior == "smooth":
+            res = solver.solve(hard_faces=hf, hard_values=hv, lambda_s=opts.lambda_s)
+        elif prior == "curvature":
+            c = curvature_constraints(mesh.V, mesh.F, opts.n)
+            diagnostics["constraints"] = int(len(c))
+            res = solver.solve(c.faces, c.values, c.weights, lambda_s=opts.lambda_s, lambda_c=opts.lambda_c,
+                               hard_faces=hf, hard_values=hv)
+        else:
+            raise InputError(f"'{prior}' is not a geometric prior")
+        st["info"] = f"{solver.m} faces"
+    diagnostics["near_zero_faces"] = int(len(res.near_zero))
+    diagnostics["timings"] = dict(progress.timings)
+    return _finish(mesh, solver, res.field, opts, [], diagnostics, hf)
+
+
+def compute_field(mesh: Mesh, prior, opts: FieldOptions | None = None, out_dir=None,
+                  progress: Progress = QUIET, stages: dict | None = None) -> FieldResult:
+    """All field stages for an image prior (a :class:`crosslift.priors.Prior` or its name).
+
+    ``stages``, when given, receives the intermediate results by stage name (render, guidance,
+    directions, backprojected), for pictures and reports.
+    """
+    from .geometry import tangent_basis
+    from .priors import get_prior
+    from .priors.base import GEOMETRIC
+
+    opts = (opts or FieldOptions()).validate()
+    if isinstance(prior, str) and prior in GEOMETRIC:
+        return geometric_field(mesh, prior, opts, progress=progress)
+    prior = get_prior(prior) if isinstance(prior, str) else prior
+    stages = {} if stages is None else stages
+    solver = PowerFieldSolver(mesh.V, mesh.F, opts.n)
+    basis = (solver.bx, solver.by, solver.normals)
+    with progress.stage("render") as st:
+        render = stages.get("render") or render_stage(mesh, opts)
+        st["info"] = f"{len(render.cameras)} views at {opts.resolution} px"
+    stages["render"] = render
+    with progress.stage(f"guidance ({prior.name})") as st:
+        guidance = guidance_stage(prior, render, out_dir)
+        st["info"] = f"{len(guidance.images)} images"
+    stages["guidance"] = guidance
+    with progress.stage("directions") as st:
+        dirs = directions_stage(guidance, render, opts)
+        st["info"] = f"{sum(d.counts['kept'] for d in dirs)} pixels kept"
+    stages["directions"] = dirs
+    with progress.stage("back-projection"):
+        bps = backproject_stage(mesh, render, guidance, dirs, basis)
+    stages["backprojected"] = bps
+    hf, hv, sharp = _hard_constraints(mesh, opts, solver)
+    diagnostics: dict = {"prior": prior.name, "faces": int(solver.m), "interpolation": opts.interpolation,
+                         "sharp_edges": int(len(sharp)), "views": []}
+    total = sum(len(bp) for bp in bps)
+    if total == 0:
+        import warnings
+
+        warnings.warn("the guidance images gave no usable directions (blank or featureless images?); "
+                      "falling back to the smoothest field", RuntimeWarning)
+        progress.message("warning: no directions found in the guidance images; using the smoothest field")
+        res = solver.solve(hard_faces=hf, hard_values=hv)
+        diagnostics["fallback"] = "smooth"
+        view_fields, power = [], res.field
+    elif opts.interpolation == "single":
+        from .interpolation import single_solve_field
+
+        with progress.stage("single multi-view solve (ablation)"):
+            res = single_solve_field(solver, bps, opts.lambda_s, opts.lambda_c, hf, hv)
+        view_fields, power = [], res.field
+    else:
+        with progress.stage("per-view solves") as st:
+            view_fields = per_view_stage(solver, render, guidance, bps, opts, dirs)
+            st["info"] = f"{len(view_fields)} views"
+        with progress.stage("multi-view solve") as st:
+            power, info = multi_view_stage(solver, view_fields, opts, (hf, hv))
+            st["info"] = f"coverage {info['coverage']:.1%}"
+        diagnostics.update(info)
+    for k, (d, bp, v) in enumerate(zip(dirs, bps, guidance.view)):
+        r = render.views[v].raster
+        visible = r.visible_faces(solver.m)
+        row = {"image": k, "view": render.views[v].name, "pixels": d.counts, "constraints": int(len(bp)),
+               "visible_faces": int(visible.sum()),
+               "constrained_faces": int(len(np.unique(bp.faces)))}
+        if view_fields:
+            row["defined_faces"] = int(view_fields[k].defined.sum())
+            row["coverage"] = float(view_fields[k].defined.sum() / max(visible.sum(), 1))
+        diagnostics["views"].append(row)
+    diagnostics["timings"] = dict(progress.timings)
+    return _finish(mesh, solver, power, opts, view_fields, diagnostics, hf)
+
+
+@dataclass
+class Result:
+    """Everything :func:`run` produced."""
+
+    mesh: Mesh
+    field: FieldResult
+    stages: dict
+    quads: object | None = None
+    metrics: dict | None = None
+    timings: dict = field(default_factory=dict)
+    out_dir: str | None = None
+
+
+def run(mesh_or_path, prior="wireframe", out_dir=None, progress: Progress | None = None,
+        quad: bool = True, quad_options: dict | None = None, prior_options: dict | None = None,
+        **options) -> Result:
+    """The whole job: mesh -> cross field -> quad mesh -> metrics (-> files when ``out_dir``).
+
+    Parameters
+    ----------
+    mesh_or_path : Mesh or path
+    prior : str or Prior
+        ``smooth``, ``curvature``, ``wireframe``, ``images``, ``texture``, ``flux``, ...
+    out_dir : str, optional
+        Write every output (see :func:`crosslift.outputs.write_run`).
+    quad : bool
+        Also parameterize and extract quads.
+    quad_options : dict
+        ``scale``, ``target_quads``, ``time_limit`` for the quad stages.
+    prior_options : dict
+        Passed to the prior's constructor (e.g. ``reference=``, ``directory=``).
+    **options
+        :class:`FieldOptions` fields.
+    """
+    progress = progress or QUIET
+    mesh = mesh_or_path if isinstance(mesh_or_path, Mesh) else load_mesh(mesh_or_path)
+    opts = FieldOptions.from_dict(options).validate()
+    from .priors import get_prior
+    from .priors.base import GEOMETRIC
+
+    if isinstance(prior, str) and prior not in GEOMETRIC:
+        prior = get_prior(prior, **(prior_options or {}))
+    stages: dict = {}
+    t0 = time.perf_counter()
+    fr = compute_field(mesh, prior, opts, out_dir, progress, stages)
+    result = Result(mesh, fr, stages, out_dir=out_dir)
+    if quad:
+        result.quads, result.metrics = quad_stages(mesh, fr, progress, **(quad_options or {}))
+    result.timings = dict(progress.timings, total=time.perf_counter() - t0)
+    return result
+
+
+def quad_stages(mesh: Mesh, fr: FieldResult, progress: Progress = QUIET, **quad_options):
+    """Parameterization, extraction and metrics (issue 5 modules)."""
+    from .metrics import quad_metrics
+    from .parameterization import parameterize
+    from .quad_extraction import extract_quads
+
+    with progress.stage("parameterization"):
+        param = parameterize(mesh.V, mesh.F, fr.power, **quad_options)
+    with progress.stage("quad extraction") as st:
+        q = extract_quads(param)
+        st["info"] = f"{len(q.Q)} quads"
+    with progress.stage("metrics"):
+        met = quad_metrics(q.Vq, q.Q, reference=(mesh.V, mesh.F))
+    return q, met

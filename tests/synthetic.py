@@ -1,0 +1,72 @@
+"""Synthetic guidance for tests: dark grid lines drawn from known surface coordinates, so the
+expected cross field is known analytically."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from crosslift.cameras import canonical_views
+from crosslift.pipeline import RenderStage
+from crosslift.priors.base import Guidance, Prior, ViewInputs
+from crosslift.raycast import Raycaster
+
+
+def grid_image(mask, u, v, period, width=0.06, angle=0.0):
+    """(H, W, 3) uint8: light grey surface, white background, dark lines where the surface
+    coordinates (u, v) (rotated by ``angle``) are near multiples of ``period``."""
+    import cv2
+
+    c, s = np.cos(angle), np.sin(angle)
+    uu, vv = c * u - s * v, s * u + c * v
+    du = np.abs(((uu / period) + 0.5) % 1 - 0.5)
+    dv = np.abs(((vv / period) + 0.5) % 1 - 0.5)
+    line = np.minimum(du, dv)
+    img = np.where(mask, 200.0, 255.0)
+    img = np.where(mask & (line < width / 2), 30.0, img)
+    img = cv2.GaussianBlur(img, (3, 3), 0)
+    return np.repeat(img[..., None].clip(0, 255).astype(np.uint8), 3, axis=2)
+
+
+def render_views_simple(V, F, cams):
+    """ViewInputs from the ray caster alone (no conditioning images needed by these tests)."""
+    rc = Raycaster(V, F)
+    out = []
+    for cam in cams:
+        r = rc.render(cam)
+        blank = np.zeros(r.face_id.shape + (3,), np.uint8)
+        out.append(ViewInputs(cam.name, cam, r, np.zeros(r.face_id.shape, np.uint8), blank, blank))
+    return RenderStage(list(cams), out)
+
+
+class CoordinateGridPrior(Prior):
+    """Guidance drawn from a function ``coords(position) -> (u, v)`` of world positions;
+    ``angles`` optionally rotates the grid of some views (inconsistent views)."""
+
+    name = "coordinate-grid"
+
+    def __init__(self, coords, period, angles=None, blank=False, periods=None):
+        self.coords, self.period, self.angles, self.blank = coords, period, angles or {}, blank
+        self.periods = periods or {}
+
+    def guidance(self, views, out_dir=None):
+        imgs = []
+        for k, v in enumerate(views):
+            r = v.raster
+            if self.blank:
+                imgs.append(np.full(r.face_id.shape + (3,), 255, np.uint8))
+                continue
+            u, w = self.coords(r.position)
+            imgs.append(grid_image(r.mask, u, w, self.periods.get(v.name, self.period),
+                                   angle=self.angles.get(v.name, 0.0)))
+        return Guidance(imgs, list(range(len(views))), {"prior": self.name})
+
+
+def cylinder_coords(radius=1.0, axis=2):
+    """(arc length around the axis, height) on a cylinder around the z axis; caps get (x, y)."""
+
+    def coords(P):
+        th = np.arctan2(P[..., 1], P[..., 0])
+        cap = np.abs(P[..., 2]) > np.abs(P[..., 2]).max() - 1e-6
+        return np.where(cap, P[..., 0], th * radius), np.where(cap, P[..., 1], P[..., 2])
+
+    return coords
