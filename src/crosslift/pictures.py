@@ -1,0 +1,607 @@
+"""The pictures a person looks at: shaded views of a mesh with cross-field glyphs and
+singularities, quad meshes (optionally coloured by a per-face value such as the scaled Jacobian,
+as in the paper's SJ figure), checkerboard parameterizations and the 4-RoSy colour coding of the
+kept image directions (CrossLift Fig. "Gradient Extraction").
+
+Everything is drawn on the CPU: :class:`crosslift.raycast.Raycaster` gives per-pixel face ids,
+barycentrics and depths; the surface is shaded with a headlight Lambert model; overlays are drawn
+in image space with OpenCV's anti-aliased lines. An overlay point is drawn only where it is
+visible, i.e. where its camera depth matches the ray-cast depth near its pixel
+(:func:`visible_points`). Images are RGB ``(H, W, 3) uint8``; functions return arrays and
+:func:`save_png` writes them (atomically).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .cameras import Camera, frame_cameras
+from .raycast import Raycaster, ViewRaster
+
+__all__ = [
+    "picture_cameras", "shade", "visible_points", "draw_segments", "draw_points", "value_colors",
+    "rosy_colors", "field_picture", "view_field_picture", "quad_picture", "checkerboard_picture",
+    "direction_overlay", "colorbar", "view_grid", "save_png", "LIGHT_GREY",
+]
+
+LIGHT_GREY = (205, 205, 205)
+BACKGROUND = (255, 255, 255)
+GLYPH_COLOR = (30, 30, 30)
+EDGE_COLOR = (35, 35, 35)
+POSITIVE_COLOR = (220, 30, 30)   # singularity of index > 0 (e.g. +1/4): red
+NEGATIVE_COLOR = (30, 60, 220)   # singularity of index < 0: blue
+
+
+# ------------------------------------------------------------------------------------ cameras
+
+
+def picture_cameras(V, views=3, resolution: int = 768, up=(0.0, 1.0, 0.0), elevation_deg: float = 20.0):
+    """Oblique cameras framing the mesh, or the cameras given.
+
+    Parameters
+    ----------
+    V : (n, 3) float64
+    views : int or list of Camera
+        An int ``k`` gives ``k`` views at azimuths ``-30 + 360 j / k`` degrees around ``up``
+        (starting from the front, see :func:`crosslift.cameras.canonical_views`), looking
+        ``elevation_deg`` down; a list of cameras is returned as is.
+    resolution : int
+        Image width and height in pixels.
+    up : (3,) float
+        The mesh's up axis.
+
+    Returns
+    -------
+    list of Camera
+    """
+    if not isinstance(views, (int, np.integer)):
+        return list(views)
+    if views < 1:
+        raise ValueError(f"views must be >= 1, got {views}")
+    from .cameras import _orthonormal_frame
+
+    up_, front, right = _orthonormal_frame(up)
+    az = np.deg2rad(-30.0 + 360.0 * np.arange(views) / views)
+    el = np.deg2rad(elevation_deg)
+    dirs = (np.cos(el) * (np.cos(az)[:, None] * front + np.sin(az)[:, None] * right)
+            + np.sin(el) * up_)
+    names = [f"view {j + 1}" for j in range(views)]
+    return frame_cameras(V, dirs, names, [up_] * views, resolution)
+
+
+# ------------------------------------------------------------------------------------ shading
+
+
+def shade(raster: ViewRaster, base_color=LIGHT_GREY, face_colors=None, pixel_colors=None,
+          background=BACKGROUND, ambient: float = 0.3) -> np.ndarray:
+    """Headlight Lambert shading of a ray-cast view.
+
+    ``color = base * (ambient + (1 - ambient) |n . d|)`` with ``n`` the face normal and ``d`` the
+    viewing ray; ``|.|`` so that back faces of open meshes are lit like front faces.
+
+    Parameters
+    ----------
+    raster : ViewRaster
+    base_color : (3,) int
+        Surface colour (RGB 0..255) where neither ``face_colors`` nor ``pixel_colors`` is given.
+    face_colors : (m, 3) uint8, optional
+        Colour of every face of the ray-cast mesh.
+    pixel_colors : (H, W, 3) uint8, optional
+        Colour of every pixel (a texture lookup, a checkerboard).
+    background : (3,) int
+    ambient : float
+
+    Returns
+    -------
+    (H, W, 3) uint8
+    """
+    H, W = raster.face_id.shape
+    hit = raster.face_id >= 0
+    img = np.empty((H, W, 3), dtype=np.float64)
+    img[:] = np.asarray(background, dtype=np.float64)
+    if not hit.any():
+        return img.astype(np.uint8)
+    cam = raster.camera
+    d = raster.position[hit] - cam.position
+    d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-300)
+    lam = np.abs(np.einsum("ij,ij->i", raster.normal[hit], d))
+    if pixel_colors is not None:
+        base = np.asarray(pixel_colors, dtype=np.float64)[hit]
+    elif face_colors is not None:
+        base = np.asarray(face_colors, dtype=np.float64)[raster.face_id[hit]]
+    else:
+        base = np.broadcast_to(np.asarray(base_color, dtype=np.float64), (int(hit.sum()), 3))
+    img[hit] = base * (ambient + (1.0 - ambient) * lam)[:, None]
+    return np.clip(np.rint(img), 0, 255).astype(np.uint8)
+
+
+# --------------------------------------------------------------------------------- visibility
+
+
+def visible_points(raster: ViewRaster, points, rel_tol: float = 0.01, window: int = 1):
+    """Which world points are visible in a ray-cast view, and where they project.
+
+    A point is visible when it lies in front of the camera, inside the image, and within
+    ``rel_tol * z`` of the ray-cast depth at some surface pixel of the ``(2 window + 1)^2``
+    neighbourhood of its pixel (the neighbourhood keeps points on silhouettes and on steep
+    surfaces, whose own pixel centre sees a slightly different depth).
+
+    Parameters
+    ----------
+    raster : ViewRaster
+    points : (k, 3) float64
+    rel_tol : float
+        Depth tolerance relative to the point's depth.
+    window : int
+
+    Returns
+    -------
+    visible : (k,) bool
+    uv : (k, 2) float64
+        Pixel coordinates (u column, v row).
+    """
+    P = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    uv, z = raster.camera.project(P)
+    H, W = raster.depth.shape
+    ok = np.isfinite(uv).all(1) & (z > 0)
+    col = np.rint(np.where(ok, uv[:, 0], -1)).astype(np.int64)
+    row = np.rint(np.where(ok, uv[:, 1], -1)).astype(np.int64)
+    ok &= (col >= 0) & (col < W) & (row >= 0) & (row < H)
+    vis = np.zeros(len(P), dtype=bool)
+    tol = rel_tol * np.abs(z)
+    for di in range(-window, window + 1):
+        for dj in range(-window, window + 1):
+            r = np.clip(row + di, 0, H - 1)
+            c = np.clip(col + dj, 0, W - 1)
+            surf = raster.face_id[r, c] >= 0
+            vis |= ok & surf & (np.abs(raster.depth[r, c] - z) <= tol)
+    return vis, uv
+
+
+def draw_segments(image, raster: ViewRaster, P0, P1, color, thickness: int = 1, samples: int = 3,
+                  rel_tol: float = 0.003) -> np.ndarray:
+    """Draw world segments ``P0[i] -> P1[i]`` (k, 3) with anti-aliased lines where visible.
+
+    A segment is drawn when most of ``samples`` points along it (end points excluded) are
+    visible (:func:`visible_points`). ``image`` is modified in place and returned.
+    """
+    import cv2
+
+    P0 = np.asarray(P0, dtype=np.float64).reshape(-1, 3)
+    P1 = np.asarray(P1, dtype=np.float64).reshape(-1, 3)
+    if len(P0) == 0:
+        return image
+    t = (np.arange(samples) + 1.0) / (samples + 1)
+    S = P0[None] + t[:, None, None] * (P1 - P0)[None]
+    vis, _ = visible_points(raster, S.reshape(-1, 3), rel_tol)
+    keep = vis.reshape(samples, -1).sum(0) * 2 > samples
+    uv0, z0 = raster.camera.project(P0[keep])
+    uv1, z1 = raster.camera.project(P1[keep])
+    good = np.isfinite(uv0).all(1) & np.isfinite(uv1).all(1) & (z0 > 0) & (z1 > 0)
+    _polylines(image, uv0[good], uv1[good], color, thickness)
+    return image
+
+
+def _polylines(image, uv0, uv1, color, thickness):
+    """One OpenCV call for all segments; sub-pixel end points through ``shift``."""
+    import cv2
+
+    if len(uv0) == 0:
+        return
+    shift = 4
+    # clamp far-away end points: OpenCV's fixed-point coordinates must not overflow
+    lim = 4.0 * max(image.shape[:2])
+    pts = np.stack([uv0, uv1], axis=1).clip(-lim, lim)
+    pts = np.rint(pts * (1 << shift)).astype(np.int32).reshape(-1, 2, 1, 2)
+    cv2.polylines(image, list(pts), False, tuple(int(c) for c in color), thickness, cv2.LINE_AA, shift)
+
+
+def draw_points(image, raster: ViewRaster, points, colors, radius: int = 4, rel_tol: float = 0.01):
+    """Draw filled anti-aliased discs at the visible world ``points`` (k, 3); ``colors`` (3,) or
+    (k, 3). ``image`` is modified in place and returned."""
+    import cv2
+
+    P = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if len(P) == 0:
+        return image
+    cols = np.broadcast_to(np.asarray(colors), (len(P), 3))
+    vis, uv = visible_points(raster, P, rel_tol)
+    shift = 4
+    for (u, v), c in zip(uv[vis], cols[vis]):  # a handful of singularities: a loop is fine
+        center = (int(round(u * (1 << shift))), int(round(v * (1 << shift))))
+        cv2.circle(image, center, int(radius) << shift, tuple(int(x) for x in c), -1, cv2.LINE_AA, shift)
+        cv2.circle(image, center, int(radius) << shift, (255, 255, 255), 1, cv2.LINE_AA, shift)
+    return image
+
+
+# ------------------------------------------------------------------------------------- colours
+
+
+def value_colors(values, cmap: str = "coolwarm", vmin: float = 0.8, vmax: float = 1.0) -> np.ndarray:
+    """Colour per value: clamp to ``[vmin, vmax]``, map through a matplotlib colormap.
+
+    ``vmin`` gets the colormap's bottom colour and ``vmax`` its top colour (the paper's SJ figure:
+    per-face minimum SJ clamped to [0.8, 1] with 'coolwarm', so 1 is red and <= 0.8 blue).
+
+    Returns
+    -------
+    (k, 3) uint8
+    """
+    import matplotlib
+
+    v = np.asarray(values, dtype=np.float64)
+    t = np.clip((v - vmin) / max(vmax - vmin, 1e-300), 0.0, 1.0)
+    t = np.where(np.isfinite(t), t, 0.0)
+    rgba = matplotlib.colormaps[cmap](t)
+    return np.rint(rgba[..., :3] * 255).astype(np.uint8)
+
+
+def rosy_colors(directions, n: int = 4) -> np.ndarray:
+    """The n-RoSy colour scheme: hue = ``arg(d**n) / 2 pi``, full saturation and value.
+
+    All ``n`` rotations of a direction (``d`` and ``i d`` for n = 4) get the same colour.
+
+    Parameters
+    ----------
+    directions : (...) complex
+        Image-space directions ``du + i dv``.
+
+    Returns
+    -------
+    (..., 3) uint8
+    """
+    from matplotlib.colors import hsv_to_rgb
+
+    d = np.asarray(directions, dtype=np.complex128)
+    hue = np.mod(np.angle(d ** n) / (2 * np.pi), 1.0)
+    hsv = np.stack([hue, np.ones_like(hue), np.ones_like(hue)], axis=-1)
+    return np.rint(hsv_to_rgb(hsv) * 255).astype(np.uint8)
+
+
+# ------------------------------------------------------------------------------------ layouts
+
+
+def _put_label(img, text, org=(8, 22), scale=0.6):
+    import cv2
+
+    cv2.putText(img, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, (255, 255, 255), 3, cv2.LINE_AA)
+    cv2.putText(img, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 1, cv2.LINE_AA)
+
+
+def view_grid(images, labels=None, cols: int | None = None, pad: int = 4, background=BACKGROUND) -> np.ndarray:
+    """Tile images (each (H_i, W_i, 3) uint8) in a grid of ``cols`` columns with labels.
+
+    Tiles are as large as the largest image; each label is written in its tile's top-left corner.
+
+    Returns
+    -------
+    (rows * (H + pad) + pad, cols * (W + pad) + pad, 3) uint8
+    """
+    images = [np.asarray(im) for im in images]
+    if not images:
+        raise ValueError("view_grid needs at least one image")
+    images = [np.repeat(im[..., None], 3, axis=2) if im.ndim == 2 else im[..., :3] for im in images]
+    cols = len(images) if cols is None else max(1, min(int(cols), len(images)))
+    rows = -(-len(images) // cols)
+    H = max(im.shape[0] for im in images)
+    W = max(im.shape[1] for im in images)
+    out = np.empty((rows * (H + pad) + pad, cols * (W + pad) + pad, 3), dtype=np.uint8)
+    out[:] = np.asarray(background, dtype=np.uint8)
+    for k, im in enumerate(images):
+        r, c = divmod(k, cols)
+        y, x = pad + r * (H + pad), pad + c * (W + pad)
+        tile = out[y:y + H, x:x + W]
+        tile[:im.shape[0], :im.shape[1]] = im
+        if labels is not None and k < len(labels) and labels[k]:
+            _put_label(tile, str(labels[k]), scale=max(0.4, H / 1280))
+    return out
+
+
+def colorbar(height: int, cmap: str = "coolwarm", vmin: float = 0.8, vmax: float = 1.0,
+             label: str = "", width: int = 110) -> np.ndarray:
+    """A vertical colour bar image ((height, width, 3) uint8): top ``vmax``, bottom ``vmin``."""
+    import cv2
+
+    img = np.full((height, width, 3), 255, dtype=np.uint8)
+    top, bot = int(0.15 * height), int(0.85 * height)
+    bar = np.linspace(vmax, vmin, max(bot - top, 2))
+    img[top:top + len(bar), 10:34] = value_colors(bar, cmap, vmin, vmax)[:, None, :]
+    cv2.rectangle(img, (10, top), (33, top + len(bar) - 1), (0, 0, 0), 1)
+    scale = max(0.4, height / 1600)
+    for val, y in ((vmax, top), (0.5 * (vmin + vmax), top + len(bar) // 2), (vmin, top + len(bar) - 1)):
+        cv2.putText(img, f"{val:.2f}", (40, y + 5), cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 1, cv2.LINE_AA)
+    if label:
+        cv2.putText(img, label, (4, max(top - 12, 14)), cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 1,
+                    cv2.LINE_AA)
+    return img
+
+
+def save_png(path, image) -> None:
+    """Write an RGB (H, W, 3) or grey (H, W) uint8 image as PNG, atomically (temp file + rename)."""
+    import cv2
+
+    from .fieldio import atomic_write
+
+    im = np.asarray(image)
+    if im.dtype != np.uint8 or im.ndim not in (2, 3) or (im.ndim == 3 and im.shape[2] not in (3, 4)):
+        raise ValueError(f"save_png needs an (H, W), (H, W, 3) or (H, W, 4) uint8 image, got {im.shape} {im.dtype}")
+    if im.ndim == 3:
+        im = cv2.cvtColor(np.ascontiguousarray(im), cv2.COLOR_RGB2BGR if im.shape[2] == 3 else cv2.COLOR_RGBA2BGRA)
+    ok, buf = cv2.imencode(".png", im)
+    if not ok:  # pragma: no cover - OpenCV fails only on invalid arrays, checked above
+        raise ValueError("PNG encoding failed")
+    with atomic_write(path, "wb") as fh:
+        fh.write(buf.tobytes())
+
+
+# ------------------------------------------------------------------------------- field glyphs
+
+
+def _glyph_sites(raster: ViewRaster, centroids, candidates, glyphs: int):
+    """Choose at most one visible face per image cell for a glyph.
+
+    The cell size is ``sqrt(mask area / glyphs)`` pixels, but never smaller than the mean
+    projected face size (``sqrt(mask area / visible faces)``), so glyphs neither crowd nor
+    outnumber the faces. Returns the chosen faces (k,) and the cell size in pixels.
+    """
+    area = float(raster.mask.sum())
+    vis, uv = visible_points(raster, centroids[candidates])
+    faces = candidates[vis]
+    if len(faces) == 0 or area == 0:
+        return faces, 1.0
+    n_vis = max(len(np.unique(raster.face_id[raster.mask])), 1)
+    cell = max(np.sqrt(area / max(glyphs, 1)), np.sqrt(area / n_vis), 3.0)
+    uv = uv[vis]
+    key = np.floor(uv / cell).astype(np.int64)
+    frac = uv / cell - key - 0.5
+    dist = np.einsum("ij,ij->i", frac, frac)
+    cid = key[:, 0] * (1 << 31) + key[:, 1]
+    order = np.lexsort((dist, cid))  # per cell, the face nearest the cell centre first
+    first = np.ones(len(order), dtype=bool)
+    first[1:] = cid[order][1:] != cid[order][:-1]
+    return faces[order[first]], cell
+
+
+def _draw_field(image, raster, V, F, dirs, normals, faces, cell, n, color=GLYPH_COLOR):
+    """Draw the n directions of the crosses of ``faces`` as rays from the face centroids, each
+    ``0.42 cell`` pixels long at the centroid's depth."""
+    if len(faces) == 0:
+        return image
+    C = V[F[faces]].mean(1)
+    _, z = raster.camera.project(C)
+    h = 0.42 * cell * z / raster.camera.fx  # world length of 0.42 cell pixels at depth z
+    d1 = dirs[faces]
+    d2 = np.cross(normals[faces], d1)
+    P0, P1 = [], []
+    for k in range(n):
+        a = 2 * np.pi * k / n
+        dk = np.cos(a) * d1 + np.sin(a) * d2
+        P0.append(C)
+        P1.append(C + h[:, None] * dk)
+    P0 = np.concatenate(P0)
+    P1 = np.concatenate(P1)
+    # Glyphs are drawn whole when their centre is visible: they are short, and a test per
+    # arm would cut arms at the face's own depth slope.
+    uv0, _ = raster.camera.project(P0)
+    uv1, _ = raster.camera.project(P1)
+    good = np.isfinite(uv0).all(1) & np.isfinite(uv1).all(1)
+    _polylines(image, uv0[good], uv1[good], color, 1)
+    return image
+
+
+def _field_view(rc: Raycaster, cam: Camera, V, F, dirs, normals, defined, glyphs, n,
+                singular_vertices, singular_indices, raster=None):
+    raster = rc.render(cam) if raster is None else raster
+    img = shade(raster)
+    C = V[F].mean(1)
+    cand = np.flatnonzero(defined & raster.visible_faces(len(F)))
+    faces, cell = _glyph_sites(raster, C, cand, glyphs)
+    _draw_field(img, raster, V, F, dirs, normals, faces, cell, n)
+    if singular_vertices is not None and len(singular_vertices):
+        sv = np.asarray(singular_vertices, dtype=np.int64)
+        si = np.asarray(singular_indices, dtype=np.float64) if singular_indices is not None else np.ones(len(sv))
+        cols = np.where((si > 0)[:, None], POSITIVE_COLOR, NEGATIVE_COLOR)
+        radius = max(3, int(round(cam.width / 160)))
+        draw_points(img, raster, V[sv], cols, radius)
+    return img
+
+
+def _unit_dirs(V, F, power, n):
+    from .fields import field_directions
+    from .geometry import face_normals
+
+    power = np.asarray(power, dtype=np.complex128)
+    if power.shape != (len(F),):
+        raise ValueError(f"power must have shape ({len(F)},), got {power.shape}")
+    dirs = field_directions(V, F, power, n)
+    defined = np.isfinite(power) & (np.abs(power) > 0) & np.isfinite(dirs).all(1)
+    return dirs, face_normals(V, F), defined
+
+
+def field_picture(V, F, power, n: int = 4, singular_vertices=None, singular_indices=None, views=3,
+                  resolution: int = 768, glyphs: int = 2000, up=(0.0, 1.0, 0.0), cols: int | None = None):
+    """Shaded views of a mesh with the cross field as short glyphs and its singularities.
+
+    Parameters
+    ----------
+    V : (n, 3) float64, F : (m, 3) int64
+    power : (m,) complex128
+        Power field ``u**n`` in the bases of :func:`crosslift.geometry.tangent_basis`; faces with
+        ``power == 0`` (inactive) get no glyph.
+    n : int
+        Symmetry: every glyph shows the ``n`` directions of its face.
+    singular_vertices : (k,) int64, optional
+    singular_indices : (k,) float64, optional
+        Index of each singular vertex (turns): index > 0 is drawn as a red dot, < 0 blue.
+    views : int or list of Camera
+        See :func:`picture_cameras`.
+    resolution : int
+        Pixels of each view (square).
+    glyphs : int
+        About this many glyphs per view (fewer when the mesh has fewer visible faces); glyph
+        sites are spread evenly in the image, one per cell.
+    up : (3,) float
+        The mesh's up axis.
+    cols : int, optional
+        Views per row (all in one row by default).
+
+    Returns
+    -------
+    (H, W, 3) uint8
+    """
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    dirs, normals, defined = _unit_dirs(V, F, power, n)
+    cams = picture_cameras(V, views, resolution, up)
+    rc = Raycaster(V, F)
+    imgs = [_field_view(rc, cam, V, F, dirs, normals, defined, glyphs, n, singular_vertices, singular_indices)
+            for cam in cams]
+    return view_grid(imgs, [c.name for c in cams], cols)
+
+
+def view_field_picture(V, F, power, defined, raster: ViewRaster, n: int = 4, glyphs: int = 2000,
+                       singular_vertices=None, singular_indices=None):
+    """One view of a (per-view) field: glyphs on the faces ``defined`` (m,) bool, drawn over the
+    shaded ``raster`` of that view (the camera the guidance image was made for).
+
+    Returns
+    -------
+    (H, W, 3) uint8
+    """
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    dirs, normals, ok = _unit_dirs(V, F, power, n)
+    defined = ok if defined is None else ok & np.asarray(defined, dtype=bool)
+    return _field_view(None, raster.camera, V, F, dirs, normals, defined, glyphs, n,
+                       singular_vertices, singular_indices, raster=raster)
+
+
+# ---------------------------------------------------------------------------------- quad mesh
+
+
+def quad_picture(Vq, faces, views=3, face_values=None, cmap: str = "coolwarm", vmin: float = 0.8,
+                 vmax: float = 1.0, resolution: int = 768, up=(0.0, 1.0, 0.0), cols: int | None = None,
+                 label: str = "min corner SJ"):
+    """Shaded views of a quad (polygon) mesh with its edges drawn.
+
+    Parameters
+    ----------
+    Vq : (n, 3) float64
+    faces : (m, 4) int64 or list of index sequences
+    views : int or list of Camera
+    face_values : (m,) float64, optional
+        When given, faces are coloured by value through ``cmap`` clamped to ``[vmin, vmax]``
+        (:func:`value_colors`) and a colour bar is added on the right: the paper's SJ heat map
+        with the per-face minimum corner SJ (:func:`crosslift.metrics.face_scaled_jacobian`).
+    resolution : int
+    up : (3,) float
+    cols : int, optional
+    label : str
+        Title of the colour bar.
+
+    Returns
+    -------
+    (H, W, 3) uint8
+    """
+    from .metrics import _undirected_edges, polygon_corners, triangulate_polygons
+
+    Vq = np.asarray(Vq, dtype=np.float64)
+    c = polygon_corners(faces, len(Vq))
+    T, poly = triangulate_polygons(c)
+    face_colors = None
+    if face_values is not None:
+        fv = np.asarray(face_values, dtype=np.float64)
+        if fv.shape != (c.n_faces,):
+            raise ValueError(f"face_values must have shape ({c.n_faces},), got {fv.shape}")
+        face_colors = value_colors(fv, cmap, vmin, vmax)[poly]
+    edges, _, _ = _undirected_edges(c)
+    cams = picture_cameras(Vq, views, resolution, up)
+    rc = Raycaster(Vq, T)
+    imgs = []
+    for cam in cams:
+        raster = rc.render(cam)
+        img = shade(raster, face_colors=face_colors)
+        draw_segments(img, raster, Vq[edges[:, 0]], Vq[edges[:, 1]], EDGE_COLOR)
+        imgs.append(img)
+    grid = view_grid(imgs, [cm.name for cm in cams], cols)
+    if face_values is None:
+        return grid
+    bar = colorbar(grid.shape[0], cmap, vmin, vmax, label)
+    return np.concatenate([grid, bar], axis=1)
+
+
+# ------------------------------------------------------------------------------- checkerboard
+
+
+def checkerboard_picture(V, F, corner_uv, views=3, resolution: int = 768, up=(0.0, 1.0, 0.0),
+                         colors=((235, 235, 235), (70, 95, 160)), cols: int | None = None):
+    """Shaded views of a parameterization as a checkerboard texture.
+
+    Per pixel, ``uv = sum_k bary_k corner_uv[f, k]`` (barycentric interpolation in the hit face
+    ``f``) and the colour is ``colors[(floor(u) + floor(v)) mod 2]``: the integer cells of the
+    parameterization (the quads of an integer-grid map) alternate.
+
+    Parameters
+    ----------
+    V : (n, 3) float64, F : (m, 3) int64
+    corner_uv : (m, 3, 2) float64
+        Per-corner parameter values (seams allowed).
+
+    Returns
+    -------
+    (H, W, 3) uint8
+    """
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    UV = np.asarray(corner_uv, dtype=np.float64)
+    if UV.shape != (len(F), 3, 2):
+        raise ValueError(f"corner_uv must have shape ({len(F)}, 3, 2), got {UV.shape}")
+    pal = np.asarray(colors, dtype=np.uint8)
+    cams = picture_cameras(V, views, resolution, up)
+    rc = Raycaster(V, F)
+    imgs = []
+    for cam in cams:
+        raster = rc.render(cam)
+        hit = raster.mask
+        pix = np.zeros(raster.face_id.shape + (3,), dtype=np.uint8)
+        uv = np.einsum("kj,kjd->kd", raster.bary[hit], UV[raster.face_id[hit]])
+        parity = (np.floor(uv[:, 0]).astype(np.int64) + np.floor(uv[:, 1]).astype(np.int64)) % 2
+        pix[hit] = pal[parity]
+        imgs.append(shade(raster, pixel_colors=pix))
+    return view_grid(imgs, [c.name for c in cams], cols)
+
+
+# --------------------------------------------------------------------------- image directions
+
+
+def direction_overlay(guidance_image, mask, directions, n: int = 4, fade: float = 0.6) -> np.ndarray:
+    """Kept per-pixel image directions in the paper's n-RoSy colours over a faded guidance image.
+
+    Parameters
+    ----------
+    guidance_image : (H, W, 3) uint8
+    mask : (H, W) bool
+        Pixels whose direction was kept.
+    directions : (H, W) complex
+        Image-space directions ``du + i dv``; colour hue ``arg(d**n) / 2 pi`` (:func:`rosy_colors`).
+    fade : float
+        How far the grey background is faded towards white (0: plain grey, 1: white).
+
+    Returns
+    -------
+    (H, W, 3) uint8
+    """
+    img = np.asarray(guidance_image)
+    if img.ndim == 2:
+        img = np.repeat(img[..., None], 3, axis=2)
+    if img.ndim != 3 or img.shape[2] < 3:
+        raise ValueError(f"guidance_image must be (H, W, 3), got {img.shape}")
+    mask = np.asarray(mask, dtype=bool)
+    d = np.asarray(directions)
+    if mask.shape != img.shape[:2] or d.shape != img.shape[:2]:
+        raise ValueError(f"mask {mask.shape} and directions {d.shape} must match the image {img.shape[:2]}")
+    lum = img[..., :3].astype(np.float64) @ np.array([0.299, 0.587, 0.114])
+    grey = fade * 255.0 + (1.0 - fade) * lum
+    out = np.repeat(np.clip(np.rint(grey), 0, 255).astype(np.uint8)[..., None], 3, axis=2)
+    out[mask] = rosy_colors(d[mask], n)
+    return out
