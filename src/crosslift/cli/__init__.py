@@ -17,7 +17,8 @@ from ..errors import CrossLiftError
 COMMANDS = ["info", "render", "field", "quad", "eval", "run", "demo"]
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(commands: dict | None = None) -> argparse.ArgumentParser:
+    """The parser; ``commands`` (optional) receives ``name -> sub-parser``."""
     p = argparse.ArgumentParser(prog="crosslift", description=__doc__.splitlines()[0])
     p.add_argument("--debug", action="store_true", help="show tracebacks")
     p.add_argument("--version", action="version", version="crosslift " + _version())
@@ -32,7 +33,35 @@ def build_parser() -> argparse.ArgumentParser:
         sp = mod.add_parser(sub)
         sp.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
         sp.set_defaults(_run=mod.run)
+        if commands is not None:
+            commands[name] = sp
     return p
+
+
+def _apply_config(argv: list, commands: dict) -> None:
+    """``--config FILE`` sets the defaults of the command's options; flags still win."""
+    from ..config import load_config
+    from ..errors import InputError
+
+    path = None
+    for i, a in enumerate(argv):
+        if a == "--config" and i + 1 < len(argv):
+            path = argv[i + 1]
+        elif a.startswith("--config="):
+            path = a.split("=", 1)[1]
+    if path is None:
+        return
+    cmd = next((a for a in argv if a in commands), None)
+    if cmd is None:
+        return
+    sp = commands[cmd]
+    cfg = load_config(path)
+    known = {a.dest for a in sp._actions}
+    unknown = sorted(set(cfg) - known)
+    if unknown:
+        raise InputError(f"unknown option(s) in config file {path}: {', '.join(unknown)}; "
+                         f"see 'crosslift {cmd} --help'")
+    sp.set_defaults(**cfg)
 
 
 def _version() -> str:
@@ -42,7 +71,17 @@ def _version() -> str:
 
 
 def main(argv=None) -> int:
-    parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    commands: dict = {}
+    parser = build_parser(commands)
+    debug = "--debug" in argv
+    try:
+        _apply_config(argv, commands)
+    except CrossLiftError as exc:
+        if debug:
+            raise
+        print(f"crosslift: error: {exc}", file=sys.stderr)
+        return exc.exit_code
     args = parser.parse_args(argv)
     if not getattr(args, "_run", None):
         parser.print_help()

@@ -11,8 +11,8 @@ from ..errors import InputError
 def add_field_options(p):
     """Options shared by ``field`` and ``run``."""
     g = p.add_argument_group("guidance")
-    g.add_argument("--prior", required=True,
-                   help="smooth, curvature, wireframe, images, texture, flux, sd, gemini, openai")
+    g.add_argument("--prior", default=None,
+                   help="(required) smooth, curvature, wireframe, images, texture, flux, sd, gemini, openai")
     g.add_argument("--reference", help="reference quad/polygon mesh of the wireframe prior")
     g.add_argument("--images", help="folder of VIEW_guidance.png images for the images prior")
     g.add_argument("--texture", help="texture image of the mesh (textured renders, texture prior)")
@@ -43,6 +43,7 @@ def add_field_options(p):
     s.add_argument("--silhouette-px", type=int, default=2,
                    help="drop directions within this many pixels of contours (0: keep)")
     s.add_argument("--seed", type=int, default=0)
+    p.add_argument("--config", default=None, help="TOML/YAML/JSON file of option values (flags win)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.add_argument("--json", action="store_true", help="machine-readable progress and summary")
     return p
@@ -70,6 +71,10 @@ def field_options(args):
 def prior_options(args) -> dict:
     """Constructor options of the chosen prior from the flags."""
     name = args.prior
+    if not name:
+        from ..priors import available_priors
+
+        raise InputError(f"--prior is required; choose one of: {', '.join(available_priors())}")
     if name == "wireframe":
         if not args.reference:
             raise InputError("the wireframe prior needs --reference QUADS (a quad mesh of the same surface)")
@@ -98,11 +103,12 @@ def compute(args, progress):
     from ..priors.base import GEOMETRIC
 
     opts = field_options(args)
+    p_opts = prior_options(args)  # checks the prior's flags before any work
     with progress.stage("load mesh") as st:
         mesh = load_mesh(args.mesh, texture=args.texture)
         st["info"] = f"{mesh.n_vertices} vertices, {mesh.n_faces} faces" + (
             f"; repairs: {'; '.join(mesh.repairs)}" if mesh.repairs else "")
-    prior = args.prior if args.prior in GEOMETRIC else get_prior(args.prior, **prior_options(args))
+    prior = args.prior if args.prior in GEOMETRIC else get_prior(args.prior, **p_opts)
     stages: dict = {}
     fr = compute_field(mesh, prior, opts, os.path.join(args.out, "guidance"), progress, stages)
     return mesh, fr, stages, opts

@@ -1,0 +1,56 @@
+"""``crosslift demo [-o OUT]``: the whole job offline on two bundled examples.
+
+1. Spot (an isotropic triangulation) with wireframe guidance drawn from its artist quad layout;
+2. a barber pole (a tube with a spiral stripe texture) with the texture prior: quads that follow
+   a pattern with no geometric trace (the paper's texture-aligned application).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+
+
+def add_parser(sub):
+    p = sub.add_parser("demo", help="run the whole job on the bundled examples")
+    p.add_argument("-o", "--out", default=os.path.join("out", "demo"), help="output folder (default out/demo)")
+    p.add_argument("--resolution", type=int, default=512, help="render resolution (default 512 for speed)")
+    p.add_argument("--quiet", action="store_true")
+    return p
+
+
+def run(args) -> int:
+    from ..examples import barber_pole, spot_paths, write_textured_obj
+    from ..progress import Progress
+    from . import build_parser
+    from .run_cmd import run_job
+
+    progress = Progress(quiet=args.quiet)
+    t0 = time.perf_counter()
+    parser = build_parser()
+    spot, reference = spot_paths()
+    jobs = [("spot", ["run", spot, "-o", os.path.join(args.out, "spot"), "--prior", "wireframe",
+                      "--reference", reference, "--resolution", str(args.resolution)])]
+    pole_dir = os.path.join(args.out, "barber_pole")
+    os.makedirs(pole_dir, exist_ok=True)
+    pole = write_textured_obj(os.path.join(pole_dir, "barber_pole.obj"), *barber_pole())
+    jobs.append(("barber_pole", ["run", pole, "-o", pole_dir, "--prior", "texture", "--up", "z",
+                                 "--views", "4", "--resolution", str(args.resolution)]))
+    reports = []
+    failed = 0
+    for name, argv in jobs:
+        progress.message(f"demo: {name}")
+        a = parser.parse_args(argv)
+        a.quiet = args.quiet
+        summary = run_job(a, progress)
+        reports.append(summary["report"])
+        for ok, text in summary["status"]:
+            print(f"{name}: {text}")
+            failed += not ok
+        if "metrics" in summary:
+            m = summary["metrics"]
+            print(f"{name}: {m['faces']} quads, SJ mean {m['sj_mean']:.4f}, irregular {m['iv_pct']:.2f} %")
+    print(f"demo finished in {time.perf_counter() - t0:.1f} s")
+    for r in reports:
+        print(f"report: {r}")
+    return 4 if failed else 0
