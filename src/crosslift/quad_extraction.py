@@ -1,0 +1,315 @@
+"""Quad mesh extraction from an integer-grid map (CrossLift Sec. 4.1, in the spirit of QEx,
+Ebke, Bommes, Campen, Kobbelt 2013).
+
+Every quad of the output is a unit square ``[i, i+1] x [j, j+1]`` of the parameter domain in the
+chart of some triangle. Its centre ``(i + 1/2, j + 1/2)`` is never an integer point, so (since
+singularities lie on integer points) it lies inside exactly one triangle of a fold-free map, up
+to the copies of seam triangles. We therefore
+
+1. find all half-integer points inside the positively oriented parameter triangles (quad
+   centres);
+2. walk from each centre along the four half-diagonals to the square's corners, straight
+   through the triangles, applying the transition function ``uv_g = i^k uv_f + t`` whenever the
+   walk crosses a seam (this is where QEx traces iso-lines across the cut);
+3. identify every corner by the mesh element that holds it (a mesh vertex, a point on a mesh
+   edge, or an integer point inside a triangle), so that corners found from different charts
+   merge exactly, and place it on the input surface by barycentric interpolation;
+4. drop walks that leave the surface or do not arrive (fold-overs, degenerate triangles) and
+   duplicated squares, and check the result for manifoldness and orientation.
+
+The walk is vectorised over all corners at once (one numpy pass per triangle crossed).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .geometry import edge_topology
+
+__all__ = ["QuadMesh", "extract_quads", "check_quad_mesh"]
+
+
+@dataclass
+class QuadMesh:
+    """A quad mesh on the input surface.
+
+    Attributes
+    ----------
+    Vq : (k, 3) float64
+        Vertices (on the input triangles).
+    Q : (q, 4) int64
+        Quads, counter-clockwise seen from outside (the input orientation).
+    is_pure_quad : bool
+        True when every face is a quad and there is at least one (always quads here, but False
+        if extraction produced nothing).
+    is_manifold : bool
+        Edge- and vertex-manifold and consistently oriented.
+    diagnostics : dict
+        Counts of failed walks, dropped squares, non-manifold elements.
+    vertex_face : (k,) int64
+        Input triangle holding each vertex.
+    """
+
+    Vq: np.ndarray
+    Q: np.ndarray
+    is_pure_quad: bool
+    is_manifold: bool
+    diagnostics: dict = field(default_factory=dict)
+    vertex_face: np.ndarray | None = None
+
+
+def check_quad_mesh(Q, n_vertices: int) -> dict:
+    """Manifoldness and orientation of a quad mesh.
+
+    Parameters
+    ----------
+    Q : (q, 4) int
+    n_vertices : int
+
+    Returns
+    -------
+    dict
+        ``edge_manifold`` (every edge in 1 or 2 quads), ``oriented`` (no directed edge twice),
+        ``vertex_manifold`` (the quads around every vertex form a single fan), the counts
+        ``nonmanifold_edges``, ``misoriented_edges``, ``nonmanifold_vertices`` and
+        ``manifold`` (all three).
+    """
+    Q = np.asarray(Q, dtype=np.int64).reshape(-1, 4)
+    q = len(Q)
+    if q == 0:
+        return dict(edge_manifold=True, oriented=True, vertex_manifold=True, nonmanifold_edges=0,
+                    misoriented_edges=0, nonmanifold_vertices=0, manifold=False)
+    a = Q.ravel()
+    b = np.roll(Q, -1, axis=1).ravel()
+    n = max(int(n_vertices), int(Q.max()) + 1)
+    directed = a * n + b
+    _, dcount = np.unique(directed, return_counts=True)
+    misoriented = int(np.sum(dcount > 1))
+    und = np.minimum(a, b) * n + np.maximum(a, b)
+    uk, uinv, ucount = np.unique(und, return_inverse=True, return_counts=True)
+    nonman_e = int(np.sum(ucount > 2))
+    # vertex fans: corners of a vertex are linked when consecutive around it (the quad before
+    # and after share the edge to the same neighbour); one connected group per vertex = one fan
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    corner = np.arange(4 * q)
+    # corner c = (quad f, slot s) at vertex Q[f, s]; its outgoing edge (a -> b) and incoming edge
+    # (prev -> a) are the half-edges of slots s and s-1
+    out_he = corner
+    in_he = (np.arange(q)[:, None] * 4 + (np.arange(4)[None, :] - 1) % 4).ravel()
+    # a half-edge a->b paired with b->a: corner of a in the opposite quad has incoming edge b->a
+    order = np.argsort(directed, kind="stable")
+    sd = directed[order]
+    rev = b * n + a
+    pos = np.searchsorted(sd, rev)
+    pos = np.clip(pos, 0, len(sd) - 1)
+    has = sd[pos] == rev
+    twin = np.where(has, order[pos], -1)  # half-edge index of b->a
+    # corner at a of the half-edge a->b (slot s) and the corner at a of the twin's quad, whose
+    # incoming half-edge is the twin (b->a): that corner is the slot after the twin
+    ok = twin >= 0
+    tw = twin[ok]
+    tw_corner = (tw // 4) * 4 + (tw % 4 + 1) % 4
+    g = coo_matrix((np.ones(int(ok.sum())), (out_he[ok], tw_corner)), shape=(4 * q, 4 * q))
+    _, lab = connected_components(g, directed=False)
+    del in_he
+    fans = np.unique(np.stack([a, lab], axis=1), axis=0)
+    per_vertex = np.bincount(fans[:, 0], minlength=n)
+    nonman_v = int(np.sum(per_vertex > 1))
+    em, orr, vm = nonman_e == 0, misoriented == 0, nonman_v == 0
+    return dict(edge_manifold=em, oriented=orr, vertex_manifold=vm, nonmanifold_edges=nonman_e,
+                misoriented_edges=misoriented, nonmanifold_vertices=nonman_v, manifold=em and orr and vm)
+
+
+def _bary(q, p):
+    """Barycentric coordinates of points ``p`` (w,) in triangles ``q`` (w, 3) complex."""
+    def cross(x, y):
+        return (np.conj(x) * y).imag
+
+    D = cross(q[:, 1] - q[:, 0], q[:, 2] - q[:, 0])
+    D = np.where(np.abs(D) > 1e-300, D, 1e-300)
+    l0 = cross(q[:, 2] - q[:, 1], p - q[:, 1]) / D
+    l1 = cross(q[:, 0] - q[:, 2], p - q[:, 2]) / D
+    return np.stack([l0, l1, 1.0 - l0 - l1], axis=1)
+
+
+def _walk(param, face, start, target, max_steps=10000, eps=1e-9):
+    """Straight-line walks in the parameter domain from ``start`` (inside ``face``) to
+    ``target``, crossing seams with the transition functions.
+
+    Returns
+    -------
+    end_face : (w,) int64 (-1 where the walk failed)
+    end_uv : (w,) complex128, the target in the chart of ``end_face``
+    """
+    uvc = param.uv_complex
+    w = len(face)
+    face = face.copy()
+    p = start.astype(np.complex128).copy()
+    t = target.astype(np.complex128).copy()
+    entered = np.full(w, -1, dtype=np.int64)
+    done = np.zeros(w, dtype=bool)
+    failed = np.zeros(w, dtype=bool)
+    active = np.arange(w)
+    rot = 1j ** np.arange(4)
+    for _ in range(max_steps):
+        if len(active) == 0:
+            break
+        f = face[active]
+        q = uvc[f]
+        lt = _bary(q, t[active])
+        inside = np.all(lt >= -eps, axis=1)
+        done[active[inside]] = True
+        act = active[~inside]
+        if len(act) == 0:
+            active = act
+            break
+        lt = lt[~inside]
+        f = face[act]
+        lp = _bary(uvc[f], p[act])
+        # parameter at which the segment p -> t leaves through the edge opposite corner i
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = lp / (lp - lt)
+        s = np.where(lt < 0, np.maximum(s, 0.0), np.inf)
+        ent = entered[act]
+        # never leave through the edge we came in by (opposite corner (entered + 2) % 3)
+        has_ent = ent >= 0
+        s[has_ent, (ent[has_ent] + 2) % 3] = np.inf
+        i = np.argmin(s, axis=1)
+        smin = s[np.arange(len(act)), i]
+        bad = ~np.isfinite(smin)
+        le = (i + 1) % 3
+        g = param.neighbor[f, le]
+        fail = bad | (g < 0)
+        failed[act[fail]] = True
+        go = ~fail
+        act, f, le, g, smin = act[go], f[go], le[go], g[go], smin[go]
+        pe = p[act] + np.minimum(smin, 1.0) * (t[act] - p[act])
+        R = rot[param.edge_rotation[f, le]]
+        tr = param.edge_translation[f, le]
+        p[act] = R * pe + tr
+        t[act] = R * t[act] + tr
+        entered[act] = param.neighbor_edge[f, le]
+        face[act] = g
+        active = act
+    failed[active] = True
+    end_face = np.where(done & ~failed, face, -1)
+    return end_face, t
+
+
+def extract_quads(param, snap: float = 1e-6) -> "QuadMesh":
+    """Extract the quads of an integer-grid map.
+
+    Parameters
+    ----------
+    param : crosslift.parameterization.Parameterization
+    snap : float
+        Barycentric tolerance below which a corner counts as lying on a mesh edge / vertex.
+
+    Returns
+    -------
+    QuadMesh
+    """
+    V, F = param.V, param.F
+    m = len(F)
+    uvc = param.uv_complex
+    topo = edge_topology(F, len(V))
+    D = ((np.conj(uvc[:, 1] - uvc[:, 0])) * (uvc[:, 2] - uvc[:, 0])).imag
+    pos = np.flatnonzero(D > 0)
+    # --- 1. quad centres: half-integer points in positive triangles
+    q = uvc[pos]
+    lo_u = np.ceil(q.real.min(1) - 0.5).astype(np.int64)
+    hi_u = np.floor(q.real.max(1) - 0.5).astype(np.int64)
+    lo_v = np.ceil(q.imag.min(1) - 0.5).astype(np.int64)
+    hi_v = np.floor(q.imag.max(1) - 0.5).astype(np.int64)
+    nu = np.maximum(hi_u - lo_u + 1, 0)
+    nv = np.maximum(hi_v - lo_v + 1, 0)
+    cnt = nu * nv
+    tot = int(cnt.sum())
+    fc = np.repeat(np.arange(len(pos)), cnt)
+    off = np.arange(tot) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+    cu = lo_u[fc] + off // np.maximum(nv[fc], 1)
+    cv = lo_v[fc] + off % np.maximum(nv[fc], 1)
+    centre = (cu + 0.5) + 1j * (cv + 0.5)
+    lam = _bary(q[fc], centre)
+    inside = np.all(lam >= -1e-12, axis=1)
+    cface = pos[fc[inside]]
+    centre = centre[inside]
+    nq = len(centre)
+    # --- 2. walks to the four corners (counter-clockwise in the chart)
+    offs = np.array([-0.5 - 0.5j, 0.5 - 0.5j, 0.5 + 0.5j, -0.5 + 0.5j])
+    wf = np.repeat(cface, 4)
+    ws = np.repeat(centre, 4)
+    wt = ws + np.tile(offs, nq)
+    end_face, end_uv = _walk(param, wf, ws, wt)
+    ok = end_face >= 0
+    # --- 3. corner identities
+    ef = np.where(ok, end_face, 0)
+    lam = _bary(uvc[ef], end_uv)
+    lam = np.clip(lam, 0.0, None)
+    lam /= np.maximum(lam.sum(1, keepdims=True), 1e-300)
+    small = lam < snap
+    nsmall = small.sum(1)
+    key = np.zeros((len(ef), 4), dtype=np.int64)
+    # on a vertex
+    isv = nsmall >= 2
+    iv = np.argmax(lam, axis=1)
+    key[isv, 0] = 0
+    key[isv, 1] = F[ef[isv], iv[isv]]
+    # on an edge: the edge opposite the vanishing coordinate, position from its lower vertex
+    ise = nsmall == 1
+    io = np.argmin(lam, axis=1)
+    le = (io + 1) % 3
+    va = F[ef, le]
+    vb = F[ef, (le + 1) % 3]
+    la = lam[np.arange(len(ef)), le]
+    lb = lam[np.arange(len(ef)), (le + 1) % 3]
+    frac_hi = np.where(va > vb, la, lb) / np.maximum(la + lb, 1e-300)
+    key[ise, 0] = 1
+    key[ise, 1] = topo.face_edges[ef[ise], le[ise]]
+    key[ise, 2] = np.round(frac_hi[ise] * 2**24).astype(np.int64)
+    isf = nsmall == 0
+    key[isf, 0] = 2
+    key[isf, 1] = ef[isf]
+    key[isf, 2] = np.round(end_uv[isf].real).astype(np.int64)
+    key[isf, 3] = np.round(end_uv[isf].imag).astype(np.int64)
+    # snap the coordinates to the classified element for the position
+    lam[isv] = 0.0
+    lam[isv, iv[isv]] = 1.0
+    lam[ise, io[ise]] = 0.0
+    lam /= np.maximum(lam.sum(1, keepdims=True), 1e-300)
+    P3 = np.einsum("wk,wkd->wd", lam, V[F[ef]])
+    quad_ok = ok.reshape(nq, 4).all(1)
+    n_failed_walks = int((~ok).sum())
+    sel = np.repeat(quad_ok, 4)
+    ukeys, first, inv = np.unique(key[sel], axis=0, return_index=True, return_inverse=True)
+    inv = inv.ravel()
+    Vq = P3[sel][first]
+    vface = ef[sel][first]
+    Q = inv.reshape(-1, 4).astype(np.int64)
+    # --- 4. clean-up: degenerate and duplicate squares
+    srt = np.sort(Q, axis=1)
+    degenerate = np.any(srt[:, 1:] == srt[:, :-1], axis=1)
+    Q = Q[~degenerate]
+    if len(Q):
+        r = np.argmin(Q, axis=1)
+        Qc = np.stack([Q[np.arange(len(Q)), (r + k) % 4] for k in range(4)], axis=1)
+        Qc, idx = np.unique(Qc, axis=0, return_index=True)
+        Q = Q[np.sort(idx)]
+    # drop vertices no quad uses
+    used = np.zeros(len(Vq), dtype=bool)
+    used[Q.ravel()] = True
+    remap = np.cumsum(used) - 1
+    Vq = Vq[used]
+    vface = vface[used]
+    Q = remap[Q] if len(Q) else np.zeros((0, 4), dtype=np.int64)
+    chk = check_quad_mesh(Q, len(Vq))
+    diag = dict(
+        centres=int(nq), failed_walks=n_failed_walks, dropped_squares=int((~quad_ok).sum()),
+        degenerate_squares=int(degenerate.sum()), flipped_triangles=int(np.sum(D <= 0)), **chk,
+    )
+    return QuadMesh(Vq=Vq, Q=np.asarray(Q, dtype=np.int64), is_pure_quad=len(Q) > 0,
+                    is_manifold=bool(chk["manifold"]), diagnostics=diag, vertex_face=vface)
