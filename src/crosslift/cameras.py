@@ -24,10 +24,14 @@ import numpy as np
 
 from .errors import InputError
 
-__all__ = ["Camera", "look_at", "canonical_views", "fibonacci_views", "frame_cameras",
-           "save_cameras", "load_cameras", "CANONICAL_NAMES"]
+__all__ = ["Camera", "look_at", "canonical_views", "fibonacci_views", "frame_cameras", "parse_up",
+           "select_canonical", "save_cameras", "load_cameras", "CANONICAL_NAMES"]
 
 CANONICAL_NAMES = ("left", "right", "front", "back", "top", "bottom")
+# stored in cameras.json so the file explains itself
+CONVENTION = ("OpenCV pinhole: camera x right, y down, z forward; p_cam = R p_world + t with "
+              "world_to_camera = [[R, t], [0, 1]]; pixel (row i, column j) has its centre at u = j, v = i; "
+              "u = fx x / z + cx, v = fy y / z + cy")
 
 
 @dataclass
@@ -118,13 +122,28 @@ class Camera:
 
 
 def look_at(eye, target, up) -> np.ndarray:
-    """World-to-camera matrix of a camera at ``eye`` looking at ``target`` with image-up ``up``
-    (camera ``-y``)."""
+    """World-to-camera matrix of a camera at ``eye`` looking at ``target`` with image-up ``up``.
+
+    Parameters
+    ----------
+    eye, target, up : (3,) float
+        ``up`` is the world direction that appears upwards in the image (camera ``-y``); it is
+        orthogonalised against the viewing direction.
+
+    Returns
+    -------
+    (4, 4) float64
+        ``M_WtoC`` with rows of the rotation ``x`` (right), ``y`` (down), ``z`` (forward).
+    """
     eye, target, up = (np.asarray(a, dtype=np.float64) for a in (eye, target, up))
     z = target - eye
-    z /= np.linalg.norm(z)
-    x = np.cross(z, -up)  # camera x = right = forward x down
-    if np.linalg.norm(x) < 1e-9:
+    nz = np.linalg.norm(z)
+    if nz == 0:
+        raise ValueError("look_at: eye and target coincide")
+    z /= nz
+    # right-handed camera frame: x = y cross z with y = -up, i.e. x = z cross up
+    x = np.cross(z, up)
+    if np.linalg.norm(x) < 1e-9 * max(np.linalg.norm(up), 1e-300):
         raise ValueError("look_at: up vector is parallel to the viewing direction")
     x /= np.linalg.norm(x)
     y = np.cross(z, x)
@@ -136,9 +155,17 @@ def look_at(eye, target, up) -> np.ndarray:
 
 
 def _orthonormal_frame(up):
-    up = np.asarray(up, dtype=np.float64)
-    up = up / np.linalg.norm(up)
-    # "front" looks along -forward_axis; choose +Z as the front axis unless up is Z-like
+    """(up, front, right) unit vectors of the viewer's frame for a mesh with up axis ``up``.
+
+    The front axis is world +Z for a Y-up mesh (glTF / OpenGL "front") and world -Y for a Z-up
+    mesh (Blender's front view); in general +Z orthogonalised against ``up``, or -Y when ``up``
+    is close to the Z axis. ``right = up x front`` (+X for both of these).
+    """
+    up = np.asarray(up, dtype=np.float64).reshape(3)
+    n = np.linalg.norm(up)
+    if not np.isfinite(n) or n == 0:
+        raise InputError(f"up axis must be a non-zero vector, got {up.tolist()}")
+    up = up / n
     ref = np.array([0.0, 0.0, 1.0]) if abs(up[2]) < 0.9 else np.array([0.0, -1.0, 0.0])
     front = ref - up * (ref @ up)
     front /= np.linalg.norm(front)
@@ -146,76 +173,234 @@ def _orthonormal_frame(up):
     return up, front, right
 
 
-def frame_cameras(V, directions, names, ups, resolution: int = 1024, fov_deg: float = 40.0,
-                  margin: float = 0.1) -> list[Camera]:
-    """Cameras looking at the bounding-sphere centre of ``V`` from each unit ``direction`` (from
-    the centre towards the camera), at a distance where the bounding sphere fills the view
-    minus ``margin`` (fraction of the half-width) for any mesh scale and position."""
-    V = np.asarray(V, dtype=np.float64)
-    lo, hi = V.min(0), V.max(0)
-    center = 0.5 * (lo + hi)
+_AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
+
+
+def parse_up(spec) -> np.ndarray:
+    """Up axis from ``"x" | "y" | "z"`` with an optional sign (``"-z"``, ``"+y"``) or a 3-vector.
+
+    Raises
+    ------
+    InputError
+        Anything else.
+    """
+    if isinstance(spec, str):
+        t = spec.strip().lower()
+        sign = -1.0 if t.startswith("-") else 1.0
+        t = t.lstrip("+-")
+        if t not in _AXES:
+            raise InputError(f"bad up axis '{spec}'; use one of x, y, z, -x, -y, -z")
+        return sign * np.array(_AXES[t])
+    v = np.asarray(spec, dtype=np.float64).reshape(-1)
+    if v.shape != (3,) or not np.all(np.isfinite(v)) or not np.any(v):
+        raise InputError(f"bad up axis {spec!r}; give x, y, z (optionally signed) or a non-zero 3-vector")
+    return v
+
+
+def _bounding_sphere(V):
+    V = np.asarray(V, dtype=np.float64).reshape(-1, 3)
+    if len(V) == 0 or not np.all(np.isfinite(V)):
+        raise InputError("cannot place cameras around an empty mesh or one with NaN/inf vertices")
+    center = 0.5 * (V.min(0) + V.max(0))
     radius = float(np.linalg.norm(V - center, axis=1).max())
-    radius = max(radius, 1e-12)
+    # a single point (or a mesh of coincident points) still gets a usable, tiny frame
+    return center, max(radius, 1e-12 * max(1.0, float(np.abs(center).max())), 1e-300)
+
+
+def frame_cameras(V, directions, names, ups, resolution: int = 1024, fov_deg: float = 40.0,
+                  margin: float = 0.1, shared: bool = True) -> list[Camera]:
+    """Square cameras looking at the bounding-box centre of ``V`` from unit ``directions``.
+
+    Each camera is moved just far enough back that every vertex projects within
+    ``(1 - margin)`` of the half image size from the image centre (exact for the pinhole
+    model: for a vertex at lateral offsets ``x, y`` and height ``s`` along the viewing axis, the
+    distance ``s + max(|x|, |y|) / ((1 - margin) tan(fov / 2))`` suffices). With ``shared`` all
+    cameras of the call use the largest of those distances, so all views have one scale (the
+    guidance images then show quads of comparable pixel size) and the tightest view is filled.
+    Any mesh scale and position works.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+    directions : (k, 3) float
+        From the centre towards each camera (need not be unit).
+    names : list of k str
+    ups : (k, 3) float
+        World direction shown upwards in each image.
+    resolution : int
+        Width = height in pixels.
+    fov_deg : float
+        Full field of view.
+    margin : float in [0, 1)
+        Fraction of the half image size kept free around the mesh.
+    shared : bool
+        One camera distance for all views (default) or a tight one per view.
+
+    Returns
+    -------
+    list of Camera
+    """
+    if int(resolution) < 1:
+        raise InputError(f"resolution must be a positive number of pixels, got {resolution}")
+    if not 0 < fov_deg < 180:
+        raise InputError(f"field of view must be between 0 and 180 degrees, got {fov_deg}")
+    if not 0 <= margin < 1:
+        raise InputError(f"margin must be in [0, 1), got {margin}")
+    resolution = int(resolution)
+    V = np.asarray(V, dtype=np.float64).reshape(-1, 3)
+    center, radius = _bounding_sphere(V)
     half = np.deg2rad(fov_deg) / 2
-    dist = radius / np.sin(half) / (1.0 - margin)
+    T = (1.0 - margin) * np.tan(half)
     f = 0.5 * resolution / np.tan(half)
     c = (resolution - 1) / 2.0
-    cams = []
-    for d, name, up in zip(directions, names, ups):
+    P = V - center
+    frames, dists = [], []
+    for d, up in zip(directions, ups):
         d = np.asarray(d, dtype=np.float64)
         d = d / np.linalg.norm(d)
-        M = look_at(center + dist * d, center, up)
-        cams.append(Camera(name, resolution, resolution, f, f, c, c, M))
+        R = look_at(d, np.zeros(3), up)[:3, :3]  # orientation only
+        lat = P @ R[:2].T  # image-plane offsets of every vertex
+        s = P @ d  # height towards the camera
+        need = s + np.abs(lat).max(1) / T
+        # never closer than just outside the mesh (a vertex on the axis needs z > 0)
+        dists.append(max(float(need.max()), float(s.max()) + 1e-3 * radius))
+        frames.append((d, R))
+    if shared and dists:
+        dists = [max(dists)] * len(dists)
+    cams = []
+    for (d, R), dist, name in zip(frames, dists, names):
+        eye = center + dist * d
+        M = np.eye(4)
+        M[:3, :3] = R
+        M[:3, 3] = -R @ eye
+        cams.append(Camera(str(name), resolution, resolution, f, f, c, c, M))
     return cams
 
 
 def canonical_views(V, resolution: int = 1024, up=(0.0, 1.0, 0.0), **kw) -> list[Camera]:
-    """The paper's 6 canonical views: left, right, front, back, top, bottom.
+    """The paper's 6 canonical views (CrossLift Sec. 3.1), in the order of
+    :data:`CANONICAL_NAMES`: left, right, front, back, top, bottom.
 
-    ``up`` is the mesh's up axis (default +Y). The front camera sits on the front axis (+Z for a
-    Y-up mesh) looking back; left and right sit on -X and +X of the viewer's frame... precisely:
-    'left' shows the object's left side seen from the viewer of the front view (camera on
-    -right), 'right' the other side; 'top' looks down the up axis, 'bottom' up it.
+    With the viewer's frame of :func:`_orthonormal_frame` (for the default Y-up mesh: up +Y,
+    front +Z, right +X):
+
+    ======  =================  ==================
+    view    camera on axis     image up
+    ======  =================  ==================
+    left    -right (-X)        up
+    right   +right (+X)        up
+    front   +front (+Z)        up
+    back    -front (-Z)        up
+    top     +up (+Y)           -front (front edge at the image bottom)
+    bottom  -up (-Y)           +front
+    ======  =================  ==================
+
+    i.e. "left" is the side that appears on the left of the front view, like a third-angle
+    engineering drawing.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+        Mesh vertices (only their bounding box / sphere is used).
+    resolution : int
+    up : (3,) float or str
+        The mesh's up axis (``"y"``, ``"-z"`` or a vector); default +Y.
+    **kw
+        ``fov_deg``, ``margin``, ``shared`` of :func:`frame_cameras`.
     """
-    up, front, right = _orthonormal_frame(up)
+    up, front, right = _orthonormal_frame(parse_up(up))
     dirs = [-right, right, front, -front, up, -up]
     ups = [up, up, up, up, -front, front]
     return frame_cameras(V, dirs, list(CANONICAL_NAMES), ups, resolution, **kw)
 
 
+def select_canonical(spec) -> list[str]:
+    """Which canonical views ``--views`` asks for.
+
+    Parameters
+    ----------
+    spec : int, str
+        An integer ``k`` in 0..6: the first ``k`` views of :data:`CANONICAL_NAMES` (6 = all of
+        them, the paper's setting; 0 = none, only ``--extra-views``); or comma-separated view
+        names (``"front,back,top"``), kept in canonical order.
+
+    Raises
+    ------
+    InputError
+        A count outside 0..6 or an unknown name.
+    """
+    if isinstance(spec, (int, np.integer)) or (isinstance(spec, str) and spec.strip().lstrip("+").isdigit()):
+        k = int(spec)
+        if not 0 <= k <= len(CANONICAL_NAMES):
+            raise InputError(f"--views must be 0..6 (the first k of {', '.join(CANONICAL_NAMES)}) or a "
+                             f"comma-separated list of those names, got {spec}; use --extra-views for more")
+        return list(CANONICAL_NAMES[:k])
+    names = [t.strip().lower() for t in str(spec).split(",") if t.strip()]
+    bad = [t for t in names if t not in CANONICAL_NAMES]
+    if bad or not names:
+        raise InputError(f"unknown view name(s) {', '.join(bad) or repr(spec)}; choose from "
+                         f"{', '.join(CANONICAL_NAMES)} or give a count 0..6")
+    return [n for n in CANONICAL_NAMES if n in names]
+
+
 def fibonacci_views(V, count: int, resolution: int = 1024, up=(0.0, 1.0, 0.0), **kw) -> list[Camera]:
-    """``count`` extra views on a Fibonacci sphere around the mesh (CrossLift appendix)."""
-    if count <= 0:
+    """``count`` extra views on a Fibonacci sphere around the mesh (CrossLift appendix,
+    "Using additional views"), named ``fib00``, ``fib01``, ...
+
+    Point ``k`` of ``count`` has height ``1 - 2 (k + 0.5) / count`` along the up axis and azimuth
+    ``k`` times the golden angle, measured from ``right`` towards ``front``. Image up is the mesh's
+    up axis, except near the poles, where it is ``front``.
+    """
+    count = int(count)
+    if count < 0:
+        raise InputError(f"the number of extra views must be >= 0, got {count}")
+    if count == 0:
         return []
-    up_, front, right = _orthonormal_frame(up)
+    up_, front, right = _orthonormal_frame(parse_up(up))
     golden = np.pi * (3.0 - np.sqrt(5.0))
     k = np.arange(count)
     y = 1 - 2 * (k + 0.5) / count
     r = np.sqrt(1 - y**2)
     th = golden * k
     dirs = (r * np.cos(th))[:, None] * right + y[:, None] * up_ + (r * np.sin(th))[:, None] * front
-    ups = []
-    for d in dirs:
-        ups.append(up_ if abs(d @ up_) < 0.99 else front)
+    ups = [up_ if abs(d @ up_) < 0.99 else front for d in dirs]
     names = [f"fib{i:02d}" for i in range(count)]
     return frame_cameras(V, dirs, names, ups, resolution, **kw)
 
 
 def save_cameras(path, cameras: list[Camera]) -> None:
+    """Write ``cameras.json`` atomically: ``{"convention": ..., "cameras": [Camera.to_dict()]}``."""
     from .fieldio import atomic_write
 
     with atomic_write(path) as fh:
-        json.dump({"convention": __doc__.split("\n\n")[1].strip(), "cameras": [c.to_dict() for c in cameras]},
-                  fh, indent=1)
+        json.dump({"convention": CONVENTION,
+                   "cameras": [c.to_dict() for c in cameras]}, fh, indent=1)
 
 
 def load_cameras(path) -> list[Camera]:
+    """Read ``cameras.json`` written by :func:`save_cameras`.
+
+    Raises
+    ------
+    InputError
+        Missing file, bad JSON, missing keys, bad sizes or a non-rigid extrinsic matrix.
+    """
     path = os.fspath(path)
+    if os.path.isdir(path):
+        path = os.path.join(path, "cameras.json")
     if not os.path.exists(path):
         raise InputError(f"cameras file not found: {path}; create it with 'crosslift render'")
     try:
         with open(path) as fh:
             d = json.load(fh)
-        return [Camera.from_dict(c) for c in d["cameras"]]
+        cams = [Camera.from_dict(c) for c in d["cameras"]]
     except (ValueError, KeyError, TypeError) as exc:
         raise InputError(f"cannot read cameras file {path} ({exc}); re-create it with 'crosslift render'") from exc
+    for c in cams:
+        R = c.R
+        ok = (c.width > 0 and c.height > 0 and c.fx > 0 and c.fy > 0 and np.all(np.isfinite(c.world_to_camera))
+              and np.allclose(R @ R.T, np.eye(3), atol=1e-6) and np.linalg.det(R) > 0)
+        if not ok:
+            raise InputError(f"camera '{c.name}' in {path} is invalid (sizes, focal lengths or rotation); "
+                             "re-create the file with 'crosslift render'")
+    return cams

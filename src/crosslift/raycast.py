@@ -1,5 +1,11 @@
 """Per-pixel ray casting of a mesh through Embree (embreex): face id, barycentrics, position,
-depth and normal for every pixel of a camera. One Embree scene per mesh serves all views."""
+depth and normal for every pixel of a camera. One Embree scene per mesh serves all views.
+
+This is CrossLift's "rasterizer" (Sec. 3.1 renders depth maps, Sec. 3.3 back-projects image
+gradients through the same per-pixel face ids and barycentrics). Rays go through pixel centres
+in the convention of :mod:`crosslift.cameras` (pixel ``(i, j)`` has its centre at ``u = j,
+v = i``), so ``raster.face_id[i, j]`` is the face seen at the projection ``(u, v) = (j, i)``.
+"""
 
 from __future__ import annotations
 
@@ -19,8 +25,10 @@ class ViewRaster:
 
     Attributes
     ----------
+    camera : crosslift.cameras.Camera
     face_id : (H, W) int64, -1 for background
-    bary : (H, W, 3) float64, barycentric coordinates of the hit in its face
+    bary : (H, W, 3) float64, barycentric coordinates of the hit in its face (weights of the
+        face's vertices ``F[f, 0..2]``; 0 on background)
     position : (H, W, 3) float64, world position (0 on background)
     depth : (H, W) float64, camera-space z (0 on background)
     normal : (H, W, 3) float64, unit world face normal (0 on background)
@@ -35,6 +43,7 @@ class ViewRaster:
 
     @property
     def mask(self) -> np.ndarray:
+        """(H, W) bool: pixels that see the mesh."""
         return self.face_id >= 0
 
     def visible_faces(self, n_faces: int) -> np.ndarray:
@@ -45,7 +54,19 @@ class ViewRaster:
 
 
 class Raycaster:
-    """An Embree scene of one mesh; :meth:`render` casts one ray per pixel of a camera."""
+    """An Embree scene of one mesh; :meth:`render` casts one ray per pixel of a camera.
+
+    Parameters
+    ----------
+    V : (n, 3) float64
+    F : (m, 3) int64
+
+    Notes
+    -----
+    Embree works in float32, so the scene is built around the bounding-box centre (a mesh far
+    from the origin keeps its precision); hit positions and depths are then recomputed in
+    float64 from the barycentrics, so they lie exactly on the face plane.
+    """
 
     def __init__(self, V, F):
         from embreex import rtcore_scene
@@ -53,40 +74,70 @@ class Raycaster:
 
         self.V = np.asarray(V, dtype=np.float64)
         self.F = np.asarray(F, dtype=np.int64)
+        if self.V.ndim != 2 or self.V.shape[1] != 3 or self.F.ndim != 2 or self.F.shape[1] != 3:
+            raise ValueError(f"Raycaster needs V (n, 3) and F (m, 3), got {self.V.shape} and {self.F.shape}")
         self.normals = face_normals(self.V, self.F)
+        # corner positions per face, so a hit's position is one gather (much faster than V[F[f]])
+        self._corners = np.ascontiguousarray(self.V[self.F])
         self._scene = rtcore_scene.EmbreeScene()
-        # Embree works in float32: centre the mesh to keep precision for far-away meshes.
         self._offset = 0.5 * (self.V.min(0) + self.V.max(0))
         tris = (self.V - self._offset)[self.F].astype(np.float32)
         TriangleMesh(self._scene, tris)
 
     def intersect(self, origins: np.ndarray, directions: np.ndarray):
-        """First hits of rays: face id (k,) int64 (-1: miss), distance (k,), barycentrics (k, 3)."""
-        o = np.ascontiguousarray((np.broadcast_to(origins, directions.shape) - self._offset), dtype=np.float32)
+        """First hits of rays.
+
+        Parameters
+        ----------
+        origins : (3,) or (k, 3) float
+        directions : (k, 3) float, need not be unit
+
+        Returns
+        -------
+        face_id : (k,) int64, -1 for a miss
+        t : (k,) float64, ray parameter of the hit (distance in units of ``|direction|``)
+        bary : (k, 3) float64, barycentrics of the hit (0 for a miss)
+        """
         d = np.ascontiguousarray(directions, dtype=np.float32)
+        o = np.ascontiguousarray(np.broadcast_to(np.asarray(origins) - self._offset, d.shape), dtype=np.float32)
         res = self._scene.run(o, d, output=1)
-        fid = np.asarray(res["primID"], dtype=np.int64)
-        geom = np.asarray(res["geomID"], dtype=np.int64)
-        fid[geom < 0] = -1
-        u = np.asarray(res["u"], dtype=np.float64)
-        v = np.asarray(res["v"], dtype=np.float64)
+        fid = np.asarray(res["primID"]).astype(np.int64)
+        miss = np.asarray(res["geomID"]) < 0
+        fid[miss] = -1
+        bary = np.empty((len(d), 3))
+        bary[:, 1] = res["u"]
+        bary[:, 2] = res["v"]
+        bary[:, 0] = 1.0 - bary[:, 1] - bary[:, 2]
+        bary[miss] = 0
         t = np.asarray(res["tfar"], dtype=np.float64)
-        bary = np.stack([1 - u - v, u, v], axis=1)
         return fid, t, bary
 
     def render(self, camera: Camera) -> ViewRaster:
+        """Cast one ray through every pixel centre of ``camera``.
+
+        Returns
+        -------
+        ViewRaster
+        """
         H, W = camera.height, camera.width
-        origin, dirs = camera.rays()
-        fid, _, bary = self.intersect(origin, dirs)
-        hit = fid >= 0
+        # Camera-space directions with z = 1 (not normalised: Embree does not need it), built by
+        # broadcasting in float32; the world rotation is one small matrix product.
+        x = ((np.arange(W, dtype=np.float64) - camera.cx) / camera.fx).astype(np.float32)
+        y = ((np.arange(H, dtype=np.float64) - camera.cy) / camera.fy).astype(np.float32)
+        R = camera.R.astype(np.float32)
+        dirs = (x[None, :, None] * R[0] + y[:, None, None] * R[1] + R[2]).reshape(-1, 3)
+        fid, _, bary = self.intersect(camera.position, dirs)
+        hit = np.flatnonzero(fid >= 0)
+        fh = fid[hit]
+        bh = bary[hit]
+        tri = np.take(self._corners, fh, axis=0)  # (k, 3, 3)
+        ph = bh[:, 0:1] * tri[:, 0] + bh[:, 1:2] * tri[:, 1] + bh[:, 2:3] * tri[:, 2]
         pos = np.zeros((H * W, 3))
-        # positions from barycentrics in double precision (exact on the face plane)
-        pos[hit] = np.einsum("kj,kjd->kd", bary[hit], self.V[self.F[fid[hit]]])
+        pos[hit] = ph
         depth = np.zeros(H * W)
-        depth[hit] = camera.to_camera(pos[hit])[:, 2]
+        depth[hit] = ph @ camera.R[2] + camera.t[2]
         nrm = np.zeros((H * W, 3))
-        nrm[hit] = self.normals[fid[hit]]
-        bary[~hit] = 0
+        nrm[hit] = self.normals[fh]
         return ViewRaster(camera, fid.reshape(H, W), bary.reshape(H, W, 3), pos.reshape(H, W, 3),
                           depth.reshape(H, W), nrm.reshape(H, W, 3))
 

@@ -1,0 +1,446 @@
+"""Conditioning images of the views: depth maps, normal maps, shaded and textured renders, the
+3 x 2 grid of the paper's appendix, and PNG input/output.
+
+CrossLift Sec. 3.1 conditions a depth ControlNet on depth maps of ``B = 6`` canonical views; the
+appendix conditions Gemini / GPT image models on depth, normal and untextured renders, optionally
+all six views in one 3 x 2 grid image. Everything here is computed from one
+:class:`crosslift.raycast.ViewRaster` per view (one Embree scene for all views), with array
+expressions only.
+
+Image conventions (all ``uint8``, rows top to bottom):
+
+* **depth** ``(H, W)``: the depth-ControlNet convention, near bright, far dark, background black,
+  normalised per view: the nearest visible point is 255, the farthest ``round(255 * floor)``
+  (default 26, so the far side of the object stays distinguishable from the background),
+  linear in camera depth in between;
+* **normal** ``(H, W, 3)``: camera-space unit normals turned towards the camera, encoded like a
+  tangent-space normal map: ``R = 255 (x + 1) / 2`` (image right), ``G = 255 (y + 1) / 2`` (image
+  up), ``B = 255 (z + 1) / 2`` (towards the viewer), so a surface facing the camera is
+  (128, 128, 255); background black;
+* **render** ``(H, W, 3)``: light grey, Lambert-shaded by a light near the camera (above left)
+  plus ambient light, white background;
+* **textured** ``(H, W, 3)``: the mesh's texture looked up through its per-corner UVs with
+  bilinear filtering, unlit (so image gradients are texture gradients only), white background.
+
+Normals for the normal map and the shading are per-corner normals smoothed across edges whose
+dihedral angle is below ``crease_deg`` (default 40 degrees), so curved surfaces look smooth and
+CAD creases stay sharp.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from .cameras import CANONICAL_NAMES
+from .errors import ImageError, InputError
+
+__all__ = ["depth_image", "normal_image", "shaded_image", "textured_image", "corner_normals",
+           "pixel_normals", "render_views", "GRID_LAYOUT", "compose_grid", "split_grid",
+           "save_image", "read_image", "write_view_images", "IMAGE_KINDS"]
+
+# The appendix's 3 x 2 grid: rows (Left, Front), (Right, Back), (Top, Bottom).
+GRID_LAYOUT = (("left", "front"), ("right", "back"), ("top", "bottom"))
+# conditioning image kinds, in the order they are written (file VIEW_<kind>.png)
+IMAGE_KINDS = ("depth", "normal", "render", "textured")
+
+BACKGROUND_WHITE = 255
+
+
+# ------------------------------------------------------------------------------ normals
+
+
+def corner_normals(V, F, crease_deg: float = 40.0) -> np.ndarray:
+    """Per-corner shading normals, smoothed across edges flatter than ``crease_deg``.
+
+    The normal of corner ``(f, k)`` is the area-weighted sum of the normals of the faces around
+    vertex ``F[f, k]`` whose normal is within ``crease_deg`` of face ``f``'s normal.
+
+    Parameters
+    ----------
+    V : (n, 3) float64
+    F : (m, 3) int64
+    crease_deg : float
+        0 gives flat (face) normals, 180 fully smooth vertex normals.
+
+    Returns
+    -------
+    (m, 3, 3) float64
+        Unit normal of corner ``k`` of face ``f`` at ``[f, k]``.
+    """
+    from .geometry import face_areas, face_normals
+
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    m = len(F)
+    fn = face_normals(V, F)
+    if crease_deg <= 0 or m == 0:
+        return np.repeat(fn[:, None, :], 3, axis=1)
+    area = face_areas(V, F)
+    cv = F.ravel()  # vertex of each corner
+    cf = np.repeat(np.arange(m), 3)  # face of each corner
+    order = np.argsort(cv, kind="stable")
+    deg = np.bincount(cv, minlength=len(V))
+    start = np.concatenate([[0], np.cumsum(deg)[:-1]])
+    # all (corner, other corner at the same vertex) pairs: sum over vertices of deg^2 pairs
+    reps = deg[cv]
+    rows = np.repeat(np.arange(3 * m), reps)
+    row_start = np.repeat(np.cumsum(reps) - reps, reps)
+    offs = np.arange(len(rows)) - row_start
+    cols = order[start[cv[rows]] + offs]
+    fa, fb = cf[rows], cf[cols]
+    cos = np.einsum("ij,ij->i", fn[fa], fn[fb])
+    w = np.where(cos >= np.cos(np.deg2rad(crease_deg)) - 1e-12, area[fb], 0.0)
+    acc = np.zeros((3 * m, 3))
+    for d in range(3):
+        acc[:, d] = np.bincount(rows, weights=w * fn[fb, d], minlength=3 * m)
+    nrm = np.linalg.norm(acc, axis=1, keepdims=True)
+    bad = nrm[:, 0] < 1e-300
+    acc[~bad] /= nrm[~bad]
+    acc[bad] = fn[cf[bad]]
+    return acc.reshape(m, 3, 3)
+
+
+def pixel_normals(raster, corner_n: np.ndarray | None = None) -> np.ndarray:
+    """Unit world normals per pixel ``(H, W, 3)``, turned towards the camera (0 on background).
+
+    ``corner_n`` (m, 3, 3) from :func:`corner_normals` is interpolated with the barycentrics;
+    without it the raster's face normals are used.
+    """
+    mask = raster.mask
+    n = np.zeros(raster.normal.shape)
+    if corner_n is None:
+        n[mask] = raster.normal[mask]
+    else:
+        fid = raster.face_id[mask]
+        n[mask] = np.einsum("kj,kjd->kd", raster.bary[mask], corner_n[fid])
+    # open surfaces seen from behind: show the side facing the camera
+    view = raster.position - raster.camera.position
+    back = np.einsum("hwd,hwd->hw", n, view) > 0
+    n[back] *= -1
+    norm = np.linalg.norm(n, axis=-1, keepdims=True)
+    np.divide(n, norm, out=n, where=norm > 0)
+    return n
+
+
+# ------------------------------------------------------------------------- conditioning
+
+
+def depth_image(raster, floor: float = 0.1) -> np.ndarray:
+    """Depth map in the depth-ControlNet convention (see the module docstring).
+
+    Parameters
+    ----------
+    raster : ViewRaster
+    floor : float in [0, 1)
+        Brightness of the farthest visible point, as a fraction of 255.
+
+    Returns
+    -------
+    (H, W) uint8
+    """
+    mask = raster.mask
+    out = np.zeros(mask.shape, dtype=np.uint8)
+    if not mask.any():
+        return out
+    d = raster.depth[mask]
+    lo, hi = float(d.min()), float(d.max())
+    s = (hi - d) / (hi - lo) if hi > lo else np.ones_like(d)
+    out[mask] = np.clip(np.rint(255.0 * (floor + (1.0 - floor) * s)), 0, 255).astype(np.uint8)
+    return out
+
+
+def _camera_normals(raster, normals):
+    nc = normals @ raster.camera.R.T  # world -> camera (OpenCV axes)
+    return nc
+
+
+def normal_image(raster, normals: np.ndarray | None = None) -> np.ndarray:
+    """Camera-space normal map (see the module docstring).
+
+    Parameters
+    ----------
+    raster : ViewRaster
+    normals : (H, W, 3) float, optional
+        World normals per pixel (default :func:`pixel_normals` of the face normals).
+
+    Returns
+    -------
+    (H, W, 3) uint8
+    """
+    if normals is None:
+        normals = pixel_normals(raster)
+    nc = _camera_normals(raster, normals)
+    # OpenCV camera axes (x right, y down, z forward) -> normal-map axes (right, up, to viewer)
+    enc = np.stack([nc[..., 0], -nc[..., 1], -nc[..., 2]], axis=-1)
+    out = np.clip(np.rint(127.5 * (enc + 1.0)), 0, 255).astype(np.uint8)
+    out[~raster.mask] = 0
+    return out
+
+
+def shaded_image(raster, normals: np.ndarray | None = None, albedo: float = 0.82,
+                 ambient: float = 0.35) -> np.ndarray:
+    """Untextured render: light grey Lambert shading, white background.
+
+    The light sits near the camera, a little above and to the left (camera-space direction to
+    the light ``(-0.3, -0.45, -1)`` normalised), so every visible surface gets some light.
+
+    Returns
+    -------
+    (H, W, 3) uint8
+    """
+    if normals is None:
+        normals = pixel_normals(raster)
+    nc = _camera_normals(raster, normals)
+    light = np.array([-0.3, -0.45, -1.0])
+    light /= np.linalg.norm(light)
+    lam = np.clip(nc @ light, 0.0, 1.0)
+    val = 255.0 * albedo * (ambient + (1.0 - ambient) * lam)
+    out = np.full(raster.mask.shape + (3,), BACKGROUND_WHITE, dtype=np.uint8)
+    out[raster.mask] = np.clip(np.rint(val[raster.mask]), 0, 255).astype(np.uint8)[:, None]
+    return out
+
+
+def textured_image(raster, uv: np.ndarray, texture: np.ndarray) -> np.ndarray:
+    """Textured render: bilinear texture lookup through per-corner UVs, unlit, white background.
+
+    Parameters
+    ----------
+    raster : ViewRaster
+    uv : (m, 3, 2) float
+        Per-corner texture coordinates; ``v = 1`` is the top row of ``texture``. Coordinates
+        outside [0, 1] repeat the texture.
+    texture : (h, w, 3) uint8
+
+    Returns
+    -------
+    (H, W, 3) uint8
+    """
+    import cv2
+
+    texture = np.ascontiguousarray(texture)
+    if texture.ndim == 2:
+        texture = np.repeat(texture[..., None], 3, axis=2)
+    if texture.ndim != 3 or texture.shape[2] < 3 or texture.dtype != np.uint8:
+        raise InputError(f"texture must be an (h, w, 3) uint8 image, got {texture.shape} {texture.dtype}")
+    texture = np.ascontiguousarray(texture[..., :3])
+    h, w = texture.shape[:2]
+    mask = raster.mask
+    fid = raster.face_id[mask]
+    tuv = np.einsum("kj,kjd->kd", raster.bary[mask], np.asarray(uv, dtype=np.float64)[fid])
+    # repeat outside [0, 1] only, so u = 1 stays on the last column of an atlas
+    out_of_range = (tuv < 0) | (tuv > 1)
+    tuv = np.where(out_of_range, tuv - np.floor(tuv), tuv)
+    mx = np.zeros(mask.shape, dtype=np.float32)
+    my = np.zeros(mask.shape, dtype=np.float32)
+    # texel centres: column j at u = (j + 0.5) / w, row i at v = 1 - (i + 0.5) / h
+    mx[mask] = tuv[:, 0] * w - 0.5
+    my[mask] = (1.0 - tuv[:, 1]) * h - 0.5
+    img = cv2.remap(texture, mx, my, interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    img[~mask] = BACKGROUND_WHITE
+    return img
+
+
+def render_views(mesh, cameras, raycaster=None, crease_deg: float = 40.0,
+                 depth_floor: float = 0.1) -> list:
+    """Ray-cast every camera once and build all its conditioning images.
+
+    Parameters
+    ----------
+    mesh : crosslift.mesh.Mesh
+        Anything with ``V``, ``F`` and optional ``uv`` (m, 3, 2) and ``texture`` (h, w, 3).
+    cameras : list of Camera
+    raycaster : Raycaster, optional
+        Reuse an existing scene of ``mesh``.
+    crease_deg : float
+        Shading-normal crease angle (:func:`corner_normals`).
+    depth_floor : float
+        :func:`depth_image` ``floor``.
+
+    Returns
+    -------
+    list of crosslift.priors.base.ViewInputs
+        One per camera, with ``textured`` set when the mesh has UVs and a texture.
+    """
+    from .priors.base import ViewInputs
+    from .raycast import Raycaster
+
+    if raycaster is None:
+        raycaster = Raycaster(mesh.V, mesh.F)
+    cn = corner_normals(mesh.V, mesh.F, crease_deg)
+    uv = getattr(mesh, "uv", None)
+    tex = getattr(mesh, "texture", None)
+    views = []
+    for cam in cameras:
+        r = raycaster.render(cam)
+        n = pixel_normals(r, cn)
+        textured = textured_image(r, uv, tex) if uv is not None and tex is not None else None
+        views.append(ViewInputs(cam.name, cam, r, depth_image(r, depth_floor), normal_image(r, n),
+                                shaded_image(r, n), textured))
+    return views
+
+
+# --------------------------------------------------------------------------------- grid
+
+
+def compose_grid(images) -> np.ndarray:
+    """The appendix's 3 x 2 grid of the canonical views.
+
+    Parameters
+    ----------
+    images : dict name -> (H, W[, C]) array, or a sequence of 6 arrays in
+        :data:`crosslift.cameras.CANONICAL_NAMES` order (left, right, front, back, top, bottom)
+
+    Returns
+    -------
+    (3 H, 2 W[, C]) array
+        Rows (left, front), (right, back), (top, bottom), see :data:`GRID_LAYOUT`.
+
+    Raises
+    ------
+    InputError
+        A missing view or views of different shapes.
+    """
+    if not isinstance(images, dict):
+        images = list(images)
+        if len(images) != len(CANONICAL_NAMES):
+            raise InputError(f"a grid needs the 6 canonical views, got {len(images)} images")
+        images = dict(zip(CANONICAL_NAMES, images))
+    missing = [n for n in CANONICAL_NAMES if n not in images or images[n] is None]
+    if missing:
+        raise InputError(f"a grid needs all 6 canonical views; missing: {', '.join(missing)} "
+                         "(render with --views 6)")
+    arrs = {n: np.asarray(images[n]) for n in CANONICAL_NAMES}
+    shapes = {a.shape for a in arrs.values()}
+    if len(shapes) != 1:
+        raise InputError(f"grid views must all have the same shape, got {sorted(shapes)}")
+    return np.concatenate([np.concatenate([arrs[a], arrs[b]], axis=1) for a, b in GRID_LAYOUT], axis=0)
+
+
+def split_grid(grid, view_size) -> dict:
+    """Split a 3 x 2 grid image back into its 6 views (inverse of :func:`compose_grid`).
+
+    Parameters
+    ----------
+    grid : (h, w[, C]) array
+        A grid image; when it is not ``(3 H, 2 W)`` (a model returned another size) it is first
+        resized to that size (area filter when shrinking, bilinear when enlarging).
+    view_size : (H, W) or int
+        Size of one view.
+
+    Returns
+    -------
+    dict name -> (H, W[, C]) array, in canonical order
+    """
+    import cv2
+
+    if np.isscalar(view_size):
+        view_size = (int(view_size), int(view_size))
+    H, W = (int(s) for s in view_size)
+    grid = np.asarray(grid)
+    if grid.ndim not in (2, 3) or grid.shape[0] < 1 or grid.shape[1] < 1:
+        raise ImageError(f"a grid image must be (h, w) or (h, w, channels), got shape {grid.shape}")
+    if grid.shape[:2] != (3 * H, 2 * W):
+        shrink = grid.shape[0] * grid.shape[1] > 6 * H * W
+        interp = cv2.INTER_AREA if shrink else cv2.INTER_LINEAR
+        resized = cv2.resize(grid, (2 * W, 3 * H), interpolation=interp)
+        if grid.ndim == 3 and resized.ndim == 2:  # cv2 drops a single channel axis
+            resized = resized[..., None]
+        grid = resized
+    out = {}
+    for r, row in enumerate(GRID_LAYOUT):
+        for c, name in enumerate(row):
+            out[name] = grid[r * H:(r + 1) * H, c * W:(c + 1) * W].copy()
+    return {n: out[n] for n in CANONICAL_NAMES}
+
+
+# ----------------------------------------------------------------------------------- I/O
+
+
+def save_image(path, image: np.ndarray) -> None:
+    """Write a uint8 (H, W) or (H, W, 3) RGB image as PNG, atomically."""
+    import cv2
+
+    from .fieldio import atomic_write
+
+    img = np.asarray(image)
+    if img.dtype != np.uint8:
+        raise ValueError(f"save_image needs uint8 pixels, got {img.dtype}")
+    if img.ndim == 3:
+        img = cv2.cvtColor(np.ascontiguousarray(img[..., :3]), cv2.COLOR_RGB2BGR)
+    ok, buf = cv2.imencode(os.path.splitext(os.fspath(path))[1] or ".png", img)
+    if not ok:
+        raise InputError(f"cannot encode image {path}; use a .png or .jpg file name")
+    with atomic_write(path, "wb") as fh:
+        fh.write(buf.tobytes())
+
+
+def read_image(path, what: str = "image") -> np.ndarray:
+    """Read an image file as (H, W, 3) uint8 RGB; transparent pixels are put over white.
+
+    Raises
+    ------
+    ImageError
+        Missing or unreadable file, naming it.
+    """
+    from PIL import Image
+
+    path = os.fspath(path)
+    if not os.path.isfile(path):
+        raise ImageError(f"{what} not found: {path}; check the file name")
+    try:
+        with Image.open(path) as im:
+            im.load()
+            if im.mode in ("RGBA", "LA", "PA") or (im.mode == "P" and "transparency" in im.info):
+                rgba = np.asarray(im.convert("RGBA")).astype(np.float64)
+                a = rgba[..., 3:4] / 255.0
+                return np.rint(rgba[..., :3] * a + 255.0 * (1 - a)).astype(np.uint8)
+            if im.mode in ("I;16", "I;16B", "I;16L", "I"):
+                # 16-bit grey: scale to 8 bits instead of clipping
+                a = np.asarray(im).astype(np.float64)
+                a = np.rint(255.0 * a / max(a.max(), 1.0)).astype(np.uint8)
+                return np.repeat(a[..., None], 3, axis=2)
+            return np.asarray(im.convert("RGB")).copy()
+    except (OSError, ValueError, SyntaxError) as exc:
+        raise ImageError(f"cannot read {what} {path} ({exc}); save it as a PNG or JPEG file") from exc
+
+
+def write_view_images(views, out_dir, kinds=IMAGE_KINDS, grid: bool = True, progress=None) -> list[str]:
+    """Write ``VIEW_<kind>.png`` for every view and ``grid_<kind>.png`` when all 6 canonical
+    views are present, all atomically.
+
+    Parameters
+    ----------
+    views : list of ViewInputs
+    out_dir : str
+    kinds : sequence of str
+        Subset of :data:`IMAGE_KINDS`; ``textured`` is skipped for views without one.
+    grid : bool
+        Also write the 3 x 2 grids.
+    progress : callable(str), optional
+
+    Returns
+    -------
+    list of str
+        Paths written.
+    """
+    paths = []
+    for kind in kinds:
+        if kind not in IMAGE_KINDS:
+            raise InputError(f"unknown image kind '{kind}'; choose from {', '.join(IMAGE_KINDS)}")
+        imgs = {v.name: getattr(v, kind) for v in views}
+        if all(im is None for im in imgs.values()):
+            continue
+        for name, im in imgs.items():
+            if im is not None:
+                p = os.path.join(out_dir, f"{name}_{kind}.png")
+                save_image(p, im)
+                paths.append(p)
+        if grid and all(imgs.get(n) is not None for n in CANONICAL_NAMES):
+            p = os.path.join(out_dir, f"grid_{kind}.png")
+            save_image(p, compose_grid(imgs))
+            paths.append(p)
+        if progress:
+            progress(f"wrote {kind} images")
+    return paths
