@@ -1,0 +1,126 @@
+"""``crosslift quad MESH --field FIELD.npz -o QUADS.obj``: seamless parameterization of a cross
+field and quad extraction (CrossLift Sec. 4.1), with an SJ heat map and a checkerboard picture."""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+
+
+def add_parser(sub):
+    p = sub.add_parser("quad", help="quad mesh from a cross field (seamless map + extraction)")
+    p.add_argument("mesh", help="triangle mesh the field was computed on (OBJ, OFF, PLY, ...)")
+    p.add_argument("--field", required=True, help="field.npz written by 'crosslift field'")
+    p.add_argument("-o", "--output", required=True, help="quad mesh to write (OBJ)")
+    size = p.add_mutually_exclusive_group()
+    size.add_argument("--scale", type=float, default=None,
+                      help="quad scale s of the paper's gradient size s*sqrt(k/sqrt(A)) (default 16)")
+    size.add_argument("--quads", type=int, default=None, help="target number of quads instead")
+    p.add_argument("--time-limit", type=float, default=600.0,
+                   help="seconds before giving up with a clear message (default 600)")
+    p.add_argument("--no-pictures", action="store_true", help="do not write the PNG pictures")
+    p.add_argument("--quiet", action="store_true", help="no stage lines on stderr")
+    return p
+
+
+def _stage(quiet):
+    def emit(text):
+        if not quiet:
+            print(f"[crosslift] {text}", file=sys.stderr, flush=True)
+    return emit
+
+
+def run(args) -> int:
+    import numpy as np
+
+    from ..errors import InputError
+    from ..fieldio import load_field
+    from ..mesh import load_mesh
+    from ..parameterization import parameterize
+    from ..quad_extraction import extract_quads
+
+    emit = _stage(args.quiet)
+    if args.scale is not None and not args.scale > 0:
+        raise InputError(f"--scale must be positive, got {args.scale}")
+    if args.quads is not None and args.quads < 1:
+        raise InputError(f"--quads must be a positive number of quads, got {args.quads}")
+    if args.time_limit is not None and not args.time_limit > 0:
+        raise InputError(f"--time-limit must be positive seconds, got {args.time_limit}")
+    if not args.output.lower().endswith(".obj"):
+        raise InputError(f"the quad mesh is written as OBJ; give an output name ending in .obj, got {args.output}")
+    t0 = time.perf_counter()
+    mesh = load_mesh(args.mesh)
+    fd = load_field(args.field)
+    if len(fd.F) != len(mesh.F) or len(fd.V) != len(mesh.V):
+        raise InputError(
+            f"the field has {len(fd.F)} faces / {len(fd.V)} vertices but {args.mesh} has {len(mesh.F)} / "
+            f"{len(mesh.V)} after validation; compute the field on this mesh with 'crosslift field'"
+        )
+    # the field stores the exact (validated) mesh it lives on; use it so that faces match
+    V, F = np.asarray(fd.V, np.float64), np.asarray(fd.F, np.int64)
+    emit(f"parameterization of {len(F)} faces ...")
+    param = parameterize(V, F, fd.power, scale=args.scale, target_quads=args.quads,
+                         time_limit=args.time_limit, progress=emit)
+    emit("quad extraction ...")
+    t1 = time.perf_counter()
+    q = extract_quads(param)
+    emit(f"quad extraction: {time.perf_counter() - t1:.2f} s ({len(q.Q)} quads)")
+    elapsed = time.perf_counter() - t0
+
+    ok = q.is_pure_quad and q.is_manifold
+    holes = q.diagnostics.get("dropped_squares", 0)
+    base, _ = os.path.splitext(args.output)
+    if ok:
+        from ..metrics import write_polygon_obj
+
+        write_polygon_obj(args.output, q.Vq, q.Q)
+    else:
+        # never leave a broken mesh under the requested name as if it were fine
+        bad = base + "_broken.obj"
+        if len(q.Q):
+            from ..metrics import write_polygon_obj
+
+            write_polygon_obj(bad, q.Vq, q.Q)
+
+    sj_line = ""
+    if len(q.Q):
+        from ..metrics import face_scaled_jacobian
+
+        sj = face_scaled_jacobian(q.Vq, q.Q)
+        sj_line = f"scaled Jacobian  mean {sj.mean():.4f}  min {sj.min():.4f}"
+    pictures = []
+    if not args.no_pictures and len(q.Q):
+        try:
+            from .. import pictures as pics
+        except ImportError:
+            pics = None
+            emit("pictures skipped: the pictures module is not available")
+        if pics is not None:
+            try:
+                pics.save_png(base + "_sj.png", pics.quad_picture(q.Vq, q.Q, face_values=sj))
+                pictures.append(base + "_sj.png")
+                pics.save_png(base + "_param.png", pics.checkerboard_picture(V, F, param.uv))
+                pictures.append(base + "_param.png")
+            except Exception as exc:  # noqa: BLE001 - a picture must not lose the quad mesh
+                emit(f"pictures skipped: {type(exc).__name__}: {exc}")
+
+    d = q.diagnostics
+    print(f"mesh             {args.mesh} ({len(F)} triangles)")
+    print(f"singularities    {len(param.singular_vertices)}")
+    print(f"target edge      {param.h:.4g} (world units)")
+    print(f"quads            {len(q.Q)} ({len(q.Vq)} vertices)")
+    print(f"pure quad        {'yes' if q.is_pure_quad else 'no'}")
+    print(f"manifold         {'yes' if q.is_manifold else 'no'} ({d['nonmanifold_edges']} non-manifold edges, "
+          f"{d['nonmanifold_vertices']} non-manifold vertices, {d['misoriented_edges']} misoriented)")
+    print(f"flipped triangles {param.diagnostics.get('flipped', 0)} in the map; {holes} squares dropped")
+    if sj_line:
+        print(sj_line)
+    print(f"time             {elapsed:.2f} s")
+    if ok:
+        print(f"wrote            {args.output}" + "".join(f", {p}" for p in pictures))
+        return 0
+    print(f"FAILED           the quad mesh is {'not manifold' if q.is_pure_quad else 'empty'}; "
+          f"{'kept for inspection as ' + base + '_broken.obj' if len(q.Q) else 'nothing written'}; "
+          f"{args.output} was not written", file=sys.stderr)
+    return 4
