@@ -265,7 +265,9 @@ class PowerFieldSolver:
         sigma = -1e-6 * max(float(abs(L.diagonal()).mean()), 1e-12)
         k = int(min(8, 2 * len(cf) - 1))
         try:
-            lam, vec = spla.eigsh(Lr, k=k, M=Mr, sigma=sigma, which="LM", tol=1e-10)
+            # a fixed start vector keeps the result deterministic (ARPACK starts at random otherwise)
+            lam, vec = spla.eigsh(Lr, k=k, M=Mr, sigma=sigma, which="LM", tol=1e-10,
+                                  v0=np.ones(Lr.shape[0]))
         except Exception:  # noqa: BLE001 - ARPACK failure: fall back to inverse iteration
             solver = HermitianSolver(L + sp.diags(np.full(len(cf), -sigma)), "superlu")
             v = np.ones(len(cf), dtype=np.complex128)

@@ -148,10 +148,11 @@ def dihedral_angles(V, F, topo: EdgeTopology, normals=None) -> np.ndarray:
     nf, ng = normals[f], normals[g]
     e = V[topo.edges[ei, 1]] - V[topo.edges[ei, 0]]
     e = e / np.linalg.norm(e, axis=1, keepdims=True)
-    # f traverses a -> b, so for a convex edge ng is rotated from nf about -e... sign by test
+    # f traverses a -> b (counter-clockwise seen from outside), so at a convex edge the normal
+    # turns from nf to ng in the positive sense about e: (nf x ng) . e > 0
     sin = np.einsum("ij,ij->i", np.cross(nf, ng), e)
     cos = np.clip(np.einsum("ij,ij->i", nf, ng), -1.0, 1.0)
-    ang[ei] = np.arctan2(-sin, cos)
+    ang[ei] = np.arctan2(sin, cos)
     return ang
 
 

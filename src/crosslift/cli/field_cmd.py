@@ -75,6 +75,10 @@ def prior_options(args) -> dict:
         from ..priors import available_priors
 
         raise InputError(f"--prior is required; choose one of: {', '.join(available_priors())}")
+    from ..priors import available_priors
+
+    if name not in available_priors():
+        raise InputError(f"unknown prior '{name}'; choose one of: {', '.join(available_priors())}")
     if name == "wireframe":
         if not args.reference:
             raise InputError("the wireframe prior needs --reference QUADS (a quad mesh of the same surface)")

@@ -1,0 +1,87 @@
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import trimesh
+
+from crosslift.cli import main
+from crosslift.fieldio import load_field, read_rosy
+
+SHARED = os.path.join(os.path.dirname(__file__), "..", "..", "shared", "meshes")
+
+
+@pytest.fixture(scope="module")
+def sphere_file(tmp_path_factory):
+    p = tmp_path_factory.mktemp("m") / "sphere.obj"
+    trimesh.creation.icosphere(3).export(p)
+    return str(p)
+
+
+def test_field_smooth_writes_files_and_poincare_hopf(sphere_file, tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["field", sphere_file, "-o", str(out), "--prior", "smooth", "--quiet"]) == 0
+    for f in ("field.npz", "field.rosy", "field.rawfield", "field.png", "diagnostics.json"):
+        assert (out / f).exists(), f
+    fd = load_field(out / "field.npz")
+    assert np.allclose(np.abs(fd.power), 1)
+    assert np.allclose(np.linalg.norm(fd.face_dirs, axis=1), 1)
+    assert fd.singular_indices.sum() == pytest.approx(2.0)
+    assert len(fd.singular_vertices) == 8  # the smoothest cross field on a sphere: 8 x (+1/4)
+    assert np.allclose(read_rosy(out / "field.rosy"), fd.face_dirs, atol=1e-8)
+    diag = json.loads((out / "diagnostics.json").read_text())
+    assert diag["prior"] == "smooth" and diag["singularities"]["index_sum"] == pytest.approx(2.0)
+    assert not [p for p in os.listdir(out) if p.endswith(".tmp")]
+
+
+def test_field_curvature_with_sharp_edges_writes_sharp_file(tmp_path):
+    box = trimesh.creation.box().subdivide().subdivide()
+    p = tmp_path / "box.obj"
+    box.export(p)
+    out = tmp_path / "o"
+    assert main(["field", str(p), "-o", str(out), "--prior", "curvature", "--sharp-edges", "35", "--quiet"]) == 0
+    lines = (out / "field.sharp").read_text().split()
+    assert int(lines[0]) == len(lines) - 1 > 0
+    t, f, e = map(int, lines[1].split(","))
+    assert t == 1 and 0 <= e < 3  # a box has convex sharp edges only
+    fd = load_field(out / "field.npz")
+    # crosses of faces on sharp edges follow the box axes
+    d = np.abs(fd.face_dirs)
+    assert np.mean(np.max(d, axis=1) > 0.999) > 0.95
+
+
+@pytest.mark.parametrize("argv,msg,code", [
+    (["--prior", "nonsense"], "unknown prior 'nonsense'", 2),
+    (["--prior", "wireframe"], "needs --reference", 2),
+    (["--prior", "images"], "needs --images", 2),
+    ([], "--prior is required", 2),
+    (["--prior", "smooth", "--interpolation", "single", "--views", "9"], "--views must be 1..6", 2),
+])
+def test_field_errors_are_one_line(sphere_file, tmp_path, capsys, argv, msg, code):
+    assert main(["field", sphere_file, "-o", str(tmp_path / "o")] + argv) == code
+    err = capsys.readouterr().err
+    lines = [l for l in err.splitlines() if l.startswith("crosslift: error")]
+    assert len(lines) == 1 and msg in lines[0] and "Traceback" not in err
+
+
+def test_missing_mesh_exit_code_via_console_script(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "crosslift", "field", str(tmp_path / "none.obj"), "-o",
+                        str(tmp_path / "o"), "--prior", "smooth"], capture_output=True, text=True)
+    assert r.returncode == 2
+    assert r.stderr.strip().splitlines()[-1].startswith("crosslift: error: mesh file not found")
+    assert "Traceback" not in r.stderr
+    assert not (tmp_path / "o" / "field.npz").exists()
+
+
+def test_config_file_gives_the_same_as_flags(sphere_file, tmp_path):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('prior = "curvature"\nlambda-c = 0.5\n')
+    a, b = tmp_path / "a", tmp_path / "b"
+    assert main(["field", sphere_file, "-o", str(a), "--config", str(cfg), "--quiet"]) == 0
+    assert main(["field", sphere_file, "-o", str(b), "--prior", "curvature", "--lambda-c", "0.5", "--quiet"]) == 0
+    assert np.array_equal(load_field(a / "field.npz").power, load_field(b / "field.npz").power)
+    bad = tmp_path / "bad.toml"
+    bad.write_text("no-such-option = 1\n")
+    assert main(["field", sphere_file, "-o", str(a), "--config", str(bad)]) == 2
