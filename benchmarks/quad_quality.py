@@ -1,0 +1,380 @@
+"""Quad quality of CrossLift against QuadriFlow and Instant Meshes (issue 5 acceptance).
+
+For every shared mesh (``../shared/meshes``, teapot left out: it is the bad-input case) this runs
+
+* **CrossLift**: a curvature-aligned cross field (:func:`crosslift.constraints.curvature_constraints`
+  + :class:`crosslift.fields.PowerFieldSolver`), :func:`crosslift.parameterization.parameterize`
+  and :func:`crosslift.quad_extraction.extract_quads` (rows say "not available" while those
+  modules are missing);
+* **QuadriFlow** (Huang et al. 2018, package ``pyQuadriFlow``) and **Instant Meshes** (Jakob et
+  al. 2015, package ``pynanoinstantmeshes``) at a matched face count: CrossLift's quad count, or
+  ``--target`` (default: the count the paper's scale 16 gives, ``A / h^2``) where CrossLift has
+  no result. Instant Meshes makes its pure-quad output by subdividing a quad-dominant mesh once,
+  so it is asked for a quarter of the target;
+* **artist**: the artist quad layout where the mesh comes as quads (horse_quad, suzanne, spot's
+  spot_quadrangulated), for reference. Quad input files are split into triangles (each quad
+  into two) to get the triangle input of the methods.
+
+Every method runs in its own process (``spawn``) with ``--timeout`` seconds, so a crash, a hang
+or an exception of one peer is reported in its row and the benchmark goes on. Times are measured
+inside that process (the ``pyQuadriFlow`` time includes its Python-side conversion of the arrays
+to ctypes; the CrossLift time includes the field solve).
+
+The measures are those of :mod:`crosslift.metrics`: per-face minimum corner scaled Jacobian,
+irregular vertices (interior valence != 4, boundary valence != 3), manifoldness and the max
+distance of the quad vertices to the input surface over its bounding-box diagonal.
+
+Usage::
+
+    .venv/bin/python benchmarks/quad_quality.py                      # all meshes
+    .venv/bin/python benchmarks/quad_quality.py --meshes bunny cow fandisk --timeout 120
+    .venv/bin/python benchmarks/quad_quality.py --methods quadriflow instant-meshes --out q.csv
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import multiprocessing as mp
+import os
+import sys
+import time
+import traceback
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+DEFAULT_MESH_DIR = os.path.normpath(os.path.join(HERE, "..", "..", "shared", "meshes"))
+METHODS = ("crosslift", "quadriflow", "instant-meshes")
+SKIP = {"teapot"}
+# artist quad layouts: mesh name -> file (relative to the mesh folder)
+REFERENCE = {"horse_quad": "horse_quad.obj", "suzanne": "suzanne.obj", "spot": "spot/spot_quadrangulated.obj"}
+
+# pass criteria of the summary rows
+PASS = {
+    "pure quad manifold": lambda r: bool(r["pure_quad"] and r["manifold"]),
+    "all SJ>0": lambda r: r["sj_min"] > 0,
+    "mean SJ>=0.97": lambda r: r["sj_mean"] >= 0.97,
+    "IV<=2%": lambda r: r["iv_pct"] <= 2.0,
+    "max dist<1%": lambda r: r["dist_max"] < 0.01,
+}
+
+
+# --------------------------------------------------------------------------------- mesh list
+
+
+def find_meshes(mesh_dir: str) -> dict[str, str]:
+    """Mesh name (file stem; 'spot' for spot/spot_triangulated.obj) -> path."""
+    out = {}
+    for name in sorted(os.listdir(mesh_dir)):
+        stem, ext = os.path.splitext(name)
+        if ext.lower() in (".obj", ".off", ".ply", ".stl") and stem not in SKIP:
+            out[stem] = os.path.join(mesh_dir, name)
+    spot = os.path.join(mesh_dir, "spot", "spot_triangulated.obj")
+    if os.path.exists(spot):
+        out["spot"] = spot
+    return out
+
+
+# ------------------------------------------------------------------------------- the methods
+# Each runs in a child process and returns a dict with Vq, faces, time and notes.
+
+
+def _quiet():
+    """Silence the C-level stdout/stderr of the peers (Instant Meshes logs every stage)."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, 1)
+    os.dup2(devnull, 2)
+
+
+def run_crosslift(V, F, target, timeout, scale):
+    from crosslift.constraints import curvature_constraints
+    from crosslift.fields import PowerFieldSolver
+
+    try:
+        from crosslift.parameterization import parameterize
+        from crosslift.quad_extraction import extract_quads
+    except ImportError as exc:
+        return dict(status="not available", note=f"{exc}")
+    t0 = time.perf_counter()
+    c = curvature_constraints(V, F)
+    power = PowerFieldSolver(V, F).solve(c.faces, c.values, c.weights).field
+    t1 = time.perf_counter()
+    kw = dict(time_limit=timeout)
+    if target is not None:
+        kw["target_quads"] = int(target)
+    else:
+        kw["scale"] = scale
+    param = parameterize(V, F, power, **kw)
+    t2 = time.perf_counter()
+    res = extract_quads(param)
+    t3 = time.perf_counter()
+    Vq = getattr(res, "Vq", None)
+    if Vq is None:
+        Vq = getattr(res, "V")
+    faces = getattr(res, "Q", None)
+    if faces is None:
+        faces = getattr(res, "faces")
+    flipped = int(np.sum(getattr(param, "flipped", np.zeros(0, bool))))
+    return dict(Vq=np.asarray(Vq, np.float64), faces=faces, time=t3 - t0,
+                note=f"field {t1 - t0:.1f}s param {t2 - t1:.1f}s extract {t3 - t2:.1f}s flipped-tris {flipped}")
+
+
+def run_quadriflow(V, F, target, timeout, scale):
+    _quiet()
+    from pyQuadriFlow.pyQuadriFlow import pyquadriflow
+
+    t0 = time.perf_counter()
+    r = pyquadriflow(int(target), 0, V.tolist(), F.tolist(), False, False, False, False, False)
+    t1 = time.perf_counter()
+    return dict(Vq=np.asarray(r["vertices"], np.float64), faces=np.asarray(r["faces"], np.int64), time=t1 - t0)
+
+
+def run_instant_meshes(V, F, target, timeout, scale):
+    _quiet()
+    import pynanoinstantmeshes as pim
+
+    t0 = time.perf_counter()
+    # pure-quad output = one subdivision of a quad-dominant mesh: ask for a quarter of the faces
+    Vq, Q = pim.remesh(V.astype(np.float32), F.astype(np.uint32), -1, 4, 4,
+                       face_count=max(int(round(target / 4)), 1), deterministic=True)
+    t1 = time.perf_counter()
+    return dict(Vq=np.asarray(Vq, np.float64), faces=_drop_repeats(np.asarray(Q, np.int64)), time=t1 - t0)
+
+
+def _drop_repeats(Q):
+    """Quads stored as (k, 4) with a repeated index are triangles; return polygons then."""
+    rep = (Q == np.roll(Q, -1, axis=1)).any(1)
+    if not rep.any():
+        return Q
+    return [np.array([q[i] for i in range(4) if q[i] != q[(i + 1) % 4]]) for q in Q]
+
+
+RUNNERS = {"crosslift": run_crosslift, "quadriflow": run_quadriflow, "instant-meshes": run_instant_meshes}
+
+
+def _child(conn, method, V, F, target, timeout, scale):
+    try:
+        out = RUNNERS[method](V, F, target, timeout, scale)
+    except BaseException as exc:  # noqa: BLE001 - reported in the row, never fatal
+        out = dict(status="failed", note=f"{type(exc).__name__}: {exc}".splitlines()[0][:160],
+                   trace=traceback.format_exc())
+    conn.send(out)
+    conn.close()
+
+
+def run_method(method, V, F, target, timeout, scale):
+    """Run one method in a spawned process with a wall-clock limit; never raises."""
+    ctx = mp.get_context("spawn")
+    parent, child = ctx.Pipe(duplex=False)
+    p = ctx.Process(target=_child, args=(child, method, V, F, target, timeout, scale), daemon=True)
+    p.start()
+    child.close()
+    # the child's own time limit plus start-up (imports) and result transfer
+    limit = timeout + 30.0
+    out = None
+    if parent.poll(limit):
+        try:
+            out = parent.recv()
+        except EOFError:
+            out = None
+    p.join(5)
+    if p.is_alive():
+        p.kill()
+        p.join()
+        if out is None:
+            return dict(status="timeout", note=f"no result within {timeout:.0f} s")
+    if out is None:
+        return dict(status="crashed", note=f"process ended with exit code {p.exitcode}")
+    return out
+
+
+# ------------------------------------------------------------------------------- the table
+
+
+def measure(out, V, F):
+    """Metrics row of a method result (status 'ok'), or the failure row."""
+    from crosslift.metrics import quad_metrics
+
+    row = dict(status=out.get("status", "ok"), note=out.get("note", ""), time=out.get("time"))
+    if row["status"] != "ok":
+        return row
+    try:
+        m = quad_metrics(out["Vq"], out["faces"], V, F)
+    except Exception as exc:  # noqa: BLE001 - an empty or broken output is a result too
+        row.update(status="bad output", note=f"{type(exc).__name__}: {exc}"[:160])
+        return row
+    row.update(faces=m.faces, pure_quad=m.is_pure_quad, manifold=m.is_manifold, sj_mean=m.sj_mean,
+               sj_min=m.sj_min, sj_nonpos_pct=m.sj_nonpositive_pct, iv_pct=m.iv_pct,
+               non_quad_pct=m.non_quad_pct, dist_max=m.dist_max, dist_mean=m.dist_mean)
+    return row
+
+
+COLUMNS = [("mesh", "{}", 12), ("method", "{}", 14), ("faces", "{}", 6), ("pure quad?", "{}", 10),
+           ("manifold?", "{}", 9), ("SJ mean", "{:.4f}", 7), ("SJ min", "{:.3f}", 7),
+           ("% SJ<=0", "{:.2f}", 7), ("IV%", "{:.2f}", 6), ("non-quad%", "{:.2f}", 9),
+           ("maxdist/diag", "{:.2e}", 12), ("time (s)", "{:.2f}", 8)]
+KEYS = ["mesh", "method", "faces", "pure_quad", "manifold", "sj_mean", "sj_min", "sj_nonpos_pct",
+        "iv_pct", "non_quad_pct", "dist_max", "time"]
+
+
+def _fmt(row):
+    cells = []
+    for (title, fmt, width), key in zip(COLUMNS, KEYS):
+        v = row.get(key)
+        if v is None or (isinstance(v, float) and not np.isfinite(v)):
+            s = "-"
+        elif isinstance(v, (bool, np.bool_)):
+            s = "yes" if v else "no"
+        else:
+            s = fmt.format(v)
+        cells.append(s.rjust(width) if key not in ("mesh", "method") else s.ljust(width))
+    line = " ".join(cells)
+    if row.get("status", "ok") != "ok":
+        line += f"  [{row['status']}: {row.get('note', '')}]"
+    return line
+
+
+def header():
+    return " ".join(t.rjust(w) if k not in ("mesh", "method") else t.ljust(w) for (t, _, w), k in zip(COLUMNS, KEYS))
+
+
+def summarize(rows, methods):
+    """Per method: mean over meshes with a result, share of meshes passing each criterion (a
+    failed run does not pass), and the total-time ratio to QuadriFlow on common meshes."""
+    out = []
+    qf = {r["mesh"]: r for r in rows if r["method"] == "quadriflow" and r["status"] == "ok"}
+    for method in methods:
+        rs = [r for r in rows if r["method"] == method]
+        ok = [r for r in rs if r["status"] == "ok"]
+        s = dict(method=method, meshes=len(rs), ok=len(ok))
+        for key in ("faces", "sj_mean", "sj_min", "sj_nonpos_pct", "iv_pct", "non_quad_pct", "dist_max", "time"):
+            vals = [r[key] for r in ok if r.get(key) is not None]
+            s[key] = float(np.mean(vals)) if vals else None
+        for name, test in PASS.items():
+            s["pass " + name] = sum(bool(test(r)) for r in ok) / max(len(rs), 1)
+        common = [r for r in ok if r["mesh"] in qf and r.get("time") is not None]
+        tq = sum(qf[r["mesh"]]["time"] for r in common)
+        s["time ratio to QuadriFlow"] = (sum(r["time"] for r in common) / tq) if common and tq > 0 else None
+        s["pure_quad"] = s["manifold"] = None
+        out.append(s)
+    return out
+
+
+def print_summary(summary):
+    print()
+    print("summary: mean over meshes with a result")
+    print(header())
+    for s in summary:
+        print(_fmt(dict(s, mesh=f"mean ({s['ok']}/{s['meshes']})")))
+    print()
+    names = list(PASS)
+    print("share of meshes passing".ljust(27) + " ".join(n.rjust(max(len(n), 6)) for n in names)
+          + "  time ratio to QuadriFlow")
+    for s in summary:
+        ratio = s["time ratio to QuadriFlow"]
+        print(s["method"].ljust(27) + " ".join(f"{s['pass ' + n]:.0%}".rjust(max(len(n), 6)) for n in names)
+              + "  " + ("-" if ratio is None else f"{ratio:.2f}"))
+
+
+def write_out(path, rows, summary):
+    from crosslift.fieldio import atomic_write
+
+    clean = [{k: (v.item() if isinstance(v, np.generic) else v) for k, v in r.items() if k != "trace"} for r in rows]
+    if path.lower().endswith(".json"):
+        with atomic_write(path) as fh:
+            json.dump({"rows": clean, "summary": summary}, fh, indent=1)
+    else:
+        keys = ["mesh", "method", "status"] + KEYS[2:] + ["dist_mean", "note"]
+        with atomic_write(path, "w") as fh:
+            w = csv.DictWriter(fh, fieldnames=keys, extrasaction="ignore")
+            w.writeheader()
+            for r in clean:
+                w.writerow(r)
+
+
+# ------------------------------------------------------------------------------------- main
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--meshes", nargs="+", default=None, help="mesh names (file stems; 'spot'); default all")
+    ap.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS)
+    ap.add_argument("--timeout", type=float, default=300.0, help="seconds per mesh and method")
+    ap.add_argument("--target", type=int, default=None,
+                    help="face count for the peers where CrossLift has no result (default: A / h^2 of scale 16)")
+    ap.add_argument("--scale", type=float, default=16.0, help="CrossLift quad scale s")
+    ap.add_argument("--crosslift-target", action="store_true",
+                    help="give CrossLift the --target / default face count too, instead of its scale")
+    ap.add_argument("--no-reference", action="store_true", help="leave out the artist quad layouts")
+    ap.add_argument("--mesh-dir", default=DEFAULT_MESH_DIR)
+    ap.add_argument("--out", default=None, help="write the rows and summary to a .csv or .json file")
+    args = ap.parse_args(argv)
+
+    from crosslift.mesh import load_mesh
+    from crosslift.metrics import read_polygon_mesh
+
+    available = find_meshes(args.mesh_dir)
+    names = args.meshes or list(available)
+    unknown = [n for n in names if n not in available]
+    if unknown:
+        print(f"unknown meshes: {', '.join(unknown)}; choose from {', '.join(available)}", file=sys.stderr)
+        return 2
+    rows = []
+    print(header(), flush=True)
+    for name in names:
+        refused = None
+        try:
+            mesh = load_mesh(available[name])
+        except Exception as exc:  # noqa: BLE001
+            # CrossLift refuses meshes its validator cannot repair (suzanne has an edge on 3
+            # faces); the peers still get the file's triangles as they are.
+            refused = str(exc)
+            try:
+                mesh = load_mesh(available[name], repair=False)
+            except Exception as exc2:  # noqa: BLE001
+                rows.append(dict(mesh=name, method="-", status="bad input", note=str(exc2)[:160]))
+                print(_fmt(rows[-1]), flush=True)
+                continue
+        V, F = mesh.V, mesh.F
+        target = args.target
+        if target is None:
+            try:
+                from crosslift.parameterization import target_edge_length
+
+                h = target_edge_length(V, F, scale=args.scale)
+                area = 0.5 * np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1).sum()
+                target = max(int(round(area / h**2)), 50)
+            except ImportError:
+                target = 2000
+        matched = target
+        for method in args.methods:
+            t_arg = matched if method != "crosslift" else (target if args.crosslift_target else None)
+            if method == "crosslift" and refused is not None:
+                out = dict(status="input refused", note=refused[:160])
+            else:
+                out = run_method(method, V, F, t_arg, args.timeout, args.scale)
+            row = dict(mesh=name, method=method, target=t_arg, **measure(out, V, F))
+            if method == "crosslift" and row["status"] == "ok" and row.get("faces"):
+                matched = row["faces"]  # the peers get CrossLift's quad count
+            rows.append(row)
+            print(_fmt(row), flush=True)
+        if not args.no_reference and name in REFERENCE:
+            ref = os.path.join(args.mesh_dir, REFERENCE[name])
+            Vq, faces = read_polygon_mesh(ref)
+            row = dict(mesh=name, method="artist", **measure(dict(Vq=Vq, faces=faces), V, F))
+            rows.append(row)
+            print(_fmt(row), flush=True)
+    methods = list(args.methods) + ([] if args.no_reference else ["artist"])
+    methods = [m for m in methods if any(r["method"] == m for r in rows)]
+    summary = summarize(rows, methods)
+    print_summary(summary)
+    if args.out:
+        write_out(args.out, rows, summary)
+        print(f"\nwrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
