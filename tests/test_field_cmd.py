@@ -57,7 +57,7 @@ def test_field_curvature_with_sharp_edges_writes_sharp_file(tmp_path):
     (["--prior", "wireframe"], "needs --reference", 2),
     (["--prior", "images"], "needs --images", 2),
     ([], "--prior is required", 2),
-    (["--prior", "smooth", "--interpolation", "single", "--views", "9"], "--views must be 1..6", 2),
+    (["--prior", "wireframe", "--reference", "x.obj", "--views", "9"], "--views must be 0..6", 2),
 ])
 def test_field_errors_are_one_line(sphere_file, tmp_path, capsys, argv, msg, code):
     assert main(["field", sphere_file, "-o", str(tmp_path / "o")] + argv) == code

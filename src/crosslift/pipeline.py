@@ -15,6 +15,7 @@ from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
 
+from .cameras import parse_up, select_canonical
 from .errors import InputError, SolveError
 from .fields import PowerFieldSolver, field_directions, vertex_indices
 from .mesh import Mesh, load_mesh
@@ -32,7 +33,7 @@ INTERPOLATIONS = ("two-stage", "single", "image")
 class FieldOptions:
     """Every parameter of the field stages, with the paper's defaults."""
 
-    views: int = 6
+    views: int | str = 6  # first k canonical views, or names "front,back" (cameras.select_canonical)
     extra_views: int = 0
     resolution: int = 1024
     up: str = "y"
@@ -57,10 +58,10 @@ class FieldOptions:
             raise InputError(f"unknown interpolation '{self.interpolation}'; use one of {', '.join(INTERPOLATIONS)}")
         if self.resolution < 16 or self.resolution > 8192:
             raise InputError(f"resolution {self.resolution} is out of range; use 16..8192 pixels")
-        if not 1 <= self.views <= 6:
-            raise InputError(f"--views must be 1..6 canonical views (got {self.views}); add more with --extra-views")
         if self.extra_views < 0:
             raise InputError("--extra-views must be >= 0")
+        if not select_canonical(self.views) and self.extra_views == 0:
+            raise InputError("no views selected; use --views 1..6 (or names) and/or --extra-views K")
         parse_up(self.up)
         return self
 
@@ -68,28 +69,6 @@ class FieldOptions:
     def from_dict(cls, d: dict) -> "FieldOptions":
         names = {f.name for f in fields(cls)}
         return cls(**{k: v for k, v in d.items() if k in names})
-
-
-def parse_up(up) -> np.ndarray:
-    """'y', '-z', 'x' or three numbers -> unit up vector."""
-    if isinstance(up, str):
-        s = up.strip().lower()
-        sign = -1.0 if s.startswith("-") else 1.0
-        s = s.lstrip("+-")
-        axes = {"x": (1.0, 0, 0), "y": (0, 1.0, 0), "z": (0, 0, 1.0)}
-        if s in axes:
-            return sign * np.array(axes[s])
-        try:
-            vec = np.array([float(x) for x in s.replace(",", " ").split()])
-        except ValueError:
-            vec = np.zeros(0)
-        if vec.shape != (3,):
-            raise InputError(f"bad up axis '{up}'; use x, y, z, -x, -y, -z or three numbers")
-        up = vec * sign
-    v = np.asarray(up, dtype=np.float64)
-    if v.shape != (3,) or np.linalg.norm(v) == 0:
-        raise InputError(f"bad up axis {up}; give a non-zero 3-vector")
-    return v / np.linalg.norm(v)
 
 
 # ----------------------------------------------------------------------------- stages
@@ -107,7 +86,8 @@ def make_cameras(mesh: Mesh, opts: FieldOptions) -> list:
     from .cameras import canonical_views, fibonacci_views
 
     up = parse_up(opts.up)
-    cams = canonical_views(mesh.V, opts.resolution, up=up)[: opts.views]
+    names = select_canonical(opts.views)
+    cams = [c for c in canonical_views(mesh.V, opts.resolution, up=up) if c.name in names]
     return cams + fibonacci_views(mesh.V, opts.extra_views, opts.resolution, up=up)
 
 

@@ -26,7 +26,7 @@ def add_field_options(p):
     g.add_argument("--inconsistent-views", type=int, default=0,
                    help="wireframe prior: number of views replaced by an inconsistent image")
     v = p.add_argument_group("views")
-    v.add_argument("--views", type=int, default=6, help="canonical views to use, 1..6 (default 6)")
+    v.add_argument("--views", default="6", help="canonical views: a count 0..6 (the first k of left, right, front, back, top, bottom) or names like front,back (default 6)")
     v.add_argument("--extra-views", type=int, default=0, help="extra views on a Fibonacci sphere")
     v.add_argument("--resolution", type=int, default=1024, help="render resolution in pixels (default 1024)")
     v.add_argument("--up", default="y", help="up axis of the mesh: x, y, z, -x, ... (default y)")
