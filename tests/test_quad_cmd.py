@@ -1,0 +1,60 @@
+"""``crosslift quad``: files, report, exit codes."""
+
+import numpy as np
+
+from crosslift.cli import main
+from crosslift.fieldio import FieldData, save_field
+from crosslift.fields import field_directions, smoothest_field
+from crosslift.mesh import load_mesh
+from crosslift.metrics import read_polygon_mesh
+
+from test_parameterization import icosphere
+
+
+def write_sphere(tmp_path):
+    V, F = icosphere(3)
+    path = tmp_path / "sphere.obj"
+    with open(path, "w") as fh:
+        fh.writelines(f"v {x} {y} {z}\n" for x, y, z in V)
+        fh.writelines(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in F)
+    mesh = load_mesh(str(path))
+    r = smoothest_field(mesh.V, mesh.F)
+    fpath = tmp_path / "field.npz"
+    save_field(fpath, FieldData(mesh.V, mesh.F, field_directions(mesh.V, mesh.F, r.field), r.field,
+                                np.zeros(0, np.int64), np.zeros(0)))
+    return path, fpath, mesh
+
+
+def test_quad_command_writes_quads_and_pictures(tmp_path, capsys):
+    mesh_path, field_path, mesh = write_sphere(tmp_path)
+    out = tmp_path / "out" / "quads.obj"
+    rc = main(["quad", str(mesh_path), "--field", str(field_path), "-o", str(out), "--quads", "300",
+               "--quiet"])
+    text = capsys.readouterr().out
+    assert rc == 0, text
+    assert "pure quad        yes" in text and "manifold         yes" in text
+    V, faces = read_polygon_mesh(str(out))[:2]
+    faces = np.asarray(faces)
+    assert faces.shape[1] == 4 and 200 < len(faces) < 450
+    # vertices on the input sphere
+    assert np.all(np.abs(np.linalg.norm(V, axis=1) - 1) < 0.02)
+    assert (tmp_path / "out" / "quads_sj.png").stat().st_size > 0
+    assert (tmp_path / "out" / "quads_param.png").stat().st_size > 0
+
+
+def test_quad_command_errors(tmp_path, capsys):
+    mesh_path, field_path, mesh = write_sphere(tmp_path)
+    other = tmp_path / "other.npz"
+    r = np.ones(10, complex)
+    save_field(other, FieldData(mesh.V[:12], mesh.F[:10], np.tile([1.0, 0, 0], (10, 1)), r,
+                                np.zeros(0, np.int64), np.zeros(0)))
+    out = tmp_path / "q.obj"
+    assert main(["quad", str(mesh_path), "--field", str(other), "-o", str(out)]) == 2
+    assert "compute the field on this mesh" in capsys.readouterr().err
+    assert main(["quad", str(mesh_path), "--field", str(tmp_path / "missing.npz"), "-o", str(out)]) == 2
+    assert main(["quad", str(mesh_path), "--field", str(field_path), "-o", str(out), "--scale", "-2"]) == 2
+    rc = main(["quad", str(mesh_path), "--field", str(field_path), "-o", str(out), "--time-limit", "1e-6",
+               "--quiet"])
+    assert rc == 5
+    assert "time limit" in capsys.readouterr().err
+    assert not out.exists()
