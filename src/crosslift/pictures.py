@@ -165,8 +165,6 @@ def draw_segments(image, raster: ViewRaster, P0, P1, color, thickness: int = 1, 
     A segment is drawn when most of ``samples`` points along it (end points excluded) are
     visible (:func:`visible_points`). ``image`` is modified in place and returned.
     """
-    import cv2
-
     P0 = np.asarray(P0, dtype=np.float64).reshape(-1, 3)
     P1 = np.asarray(P1, dtype=np.float64).reshape(-1, 3)
     if len(P0) == 0:
