@@ -84,7 +84,8 @@ class Camera:
 
     def to_camera(self, points: np.ndarray) -> np.ndarray:
         """World points (k, 3) -> camera-space points (k, 3)."""
-        return np.asarray(points, dtype=np.float64) @ self.R.T + self.t
+        # einsum: numpy's (k, 3) @ (3, 3) is many times slower for large k
+        return np.einsum("kd,ed->ke", np.asarray(points, dtype=np.float64).reshape(-1, 3), self.R) + self.t
 
     def project(self, points: np.ndarray):
         """World points (k, 3) -> pixel coordinates (k, 2) and depth ``z`` (k,)."""
@@ -99,7 +100,7 @@ class Camera:
         uv = np.asarray(uv, dtype=np.float64)
         z = np.asarray(depth, dtype=np.float64)
         pc = np.stack([(uv[:, 0] - self.cx) / self.fx * z, (uv[:, 1] - self.cy) / self.fy * z, z], axis=1)
-        return (pc - self.t) @ self.R
+        return np.einsum("ke,ed->kd", pc - self.t, self.R)
 
     def rays(self):
         """Ray origins (3,) and unit world directions (H*W, 3) through every pixel centre,
@@ -107,7 +108,7 @@ class Camera:
         j, i = np.meshgrid(np.arange(self.width), np.arange(self.height))
         d = np.stack([(j.ravel() - self.cx) / self.fx, (i.ravel() - self.cy) / self.fy,
                       np.ones(j.size)], axis=1)
-        d = d @ self.R  # camera -> world (R orthonormal)
+        d = np.einsum("ke,ed->kd", d, self.R)  # camera -> world (R orthonormal)
         d /= np.linalg.norm(d, axis=1, keepdims=True)
         return self.position, d
 

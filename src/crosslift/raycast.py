@@ -125,7 +125,10 @@ class Raycaster:
         x = ((np.arange(W, dtype=np.float64) - camera.cx) / camera.fx).astype(np.float32)
         y = ((np.arange(H, dtype=np.float64) - camera.cy) / camera.fy).astype(np.float32)
         R = camera.R.astype(np.float32)
-        dirs = (x[None, :, None] * R[0] + y[:, None, None] * R[1] + R[2]).reshape(-1, 3)
+        dirs = np.empty((H, W, 3), dtype=np.float32)
+        for k in range(3):  # world component k of x R[0] + y R[1] + R[2], one outer sum each
+            np.add(y[:, None] * R[1, k] + R[2, k], x[None, :] * R[0, k], out=dirs[..., k])
+        dirs = dirs.reshape(-1, 3)
         fid, _, bary = self.intersect(camera.position, dirs)
         hit = np.flatnonzero(fid >= 0)
         fh = fid[hit]
@@ -135,7 +138,7 @@ class Raycaster:
         pos = np.zeros((H * W, 3))
         pos[hit] = ph
         depth = np.zeros(H * W)
-        depth[hit] = ph @ camera.R[2] + camera.t[2]
+        depth[hit] = np.einsum("kd,d->k", ph, camera.R[2]) + camera.t[2]
         nrm = np.zeros((H * W, 3))
         nrm[hit] = self.normals[fh]
         return ViewRaster(camera, fid.reshape(H, W), bary.reshape(H, W, 3), pos.reshape(H, W, 3),

@@ -102,26 +102,62 @@ def corner_normals(V, F, crease_deg: float = 40.0) -> np.ndarray:
     return acc.reshape(m, 3, 3)
 
 
+def _hit_normals(raster, corner_n=None):
+    """Flat indices (k,) of the pixels that see the mesh and their unit world normals (k, 3),
+    turned towards the camera."""
+    idx = np.flatnonzero(raster.face_id.ravel() >= 0)
+    if corner_n is None:
+        n = raster.normal.reshape(-1, 3)[idx]
+    else:
+        fid = raster.face_id.ravel()[idx]
+        b = raster.bary.reshape(-1, 3)[idx]
+        c = np.take(corner_n, fid, axis=0)
+        n = b[:, 0:1] * c[:, 0] + b[:, 1:2] * c[:, 1] + b[:, 2:3] * c[:, 2]
+    # open surfaces seen from behind: show the side facing the camera
+    view = raster.position.reshape(-1, 3)[idx] - raster.camera.position
+    n = np.where((np.einsum("kd,kd->k", n, view) > 0)[:, None], -n, n)
+    norm = np.sqrt(np.einsum("kd,kd->k", n, n))[:, None]
+    return idx, np.divide(n, norm, out=np.zeros_like(n), where=norm > 0)
+
+
 def pixel_normals(raster, corner_n: np.ndarray | None = None) -> np.ndarray:
     """Unit world normals per pixel ``(H, W, 3)``, turned towards the camera (0 on background).
 
     ``corner_n`` (m, 3, 3) from :func:`corner_normals` is interpolated with the barycentrics;
     without it the raster's face normals are used.
     """
-    mask = raster.mask
-    n = np.zeros(raster.normal.shape)
-    if corner_n is None:
-        n[mask] = raster.normal[mask]
+    idx, n = _hit_normals(raster, corner_n)
+    out = np.zeros((raster.face_id.size, 3))
+    out[idx] = n
+    return out.reshape(raster.face_id.shape + (3,))
+
+
+def _normals_of(raster, normals):
+    """(idx, camera-space normals (k, 3)) from optional (H, W, 3) world normals."""
+    if normals is None:
+        idx, n = _hit_normals(raster)
     else:
-        fid = raster.face_id[mask]
-        n[mask] = np.einsum("kj,kjd->kd", raster.bary[mask], corner_n[fid])
-    # open surfaces seen from behind: show the side facing the camera
-    view = raster.position - raster.camera.position
-    back = np.einsum("hwd,hwd->hw", n, view) > 0
-    n[back] *= -1
-    norm = np.linalg.norm(n, axis=-1, keepdims=True)
-    np.divide(n, norm, out=n, where=norm > 0)
-    return n
+        idx = np.flatnonzero(raster.face_id.ravel() >= 0)
+        n = np.asarray(normals, dtype=np.float64).reshape(-1, 3)[idx]
+    return idx, np.einsum("kd,ed->ke", n, raster.camera.R)  # world -> camera (OpenCV axes)
+
+
+def _normal_map(shape, idx, nc):
+    out = np.zeros((shape[0] * shape[1], 3), dtype=np.uint8)
+    # OpenCV camera axes (x right, y down, z forward) -> normal-map axes (right, up, to viewer)
+    enc = nc * np.array([1.0, -1.0, -1.0])
+    out[idx] = np.clip(np.rint(127.5 * (enc + 1.0)), 0, 255).astype(np.uint8)
+    return out.reshape(shape + (3,))
+
+
+def _shade(shape, idx, nc, albedo, ambient):
+    light = np.array([-0.3, -0.45, -1.0])
+    light /= np.linalg.norm(light)
+    lam = np.clip(np.einsum("kd,d->k", nc, light), 0.0, 1.0)
+    val = np.clip(np.rint(255.0 * albedo * (ambient + (1.0 - ambient) * lam)), 0, 255).astype(np.uint8)
+    out = np.full(shape[0] * shape[1], BACKGROUND_WHITE, dtype=np.uint8)
+    out[idx] = val
+    return np.repeat(out.reshape(shape)[..., None], 3, axis=2)
 
 
 # ------------------------------------------------------------------------- conditioning
@@ -151,11 +187,6 @@ def depth_image(raster, floor: float = 0.1) -> np.ndarray:
     return out
 
 
-def _camera_normals(raster, normals):
-    nc = normals @ raster.camera.R.T  # world -> camera (OpenCV axes)
-    return nc
-
-
 def normal_image(raster, normals: np.ndarray | None = None) -> np.ndarray:
     """Camera-space normal map (see the module docstring).
 
@@ -163,20 +194,14 @@ def normal_image(raster, normals: np.ndarray | None = None) -> np.ndarray:
     ----------
     raster : ViewRaster
     normals : (H, W, 3) float, optional
-        World normals per pixel (default :func:`pixel_normals` of the face normals).
+        World normals per pixel (default: the face normals, turned towards the camera).
 
     Returns
     -------
     (H, W, 3) uint8
     """
-    if normals is None:
-        normals = pixel_normals(raster)
-    nc = _camera_normals(raster, normals)
-    # OpenCV camera axes (x right, y down, z forward) -> normal-map axes (right, up, to viewer)
-    enc = np.stack([nc[..., 0], -nc[..., 1], -nc[..., 2]], axis=-1)
-    out = np.clip(np.rint(127.5 * (enc + 1.0)), 0, 255).astype(np.uint8)
-    out[~raster.mask] = 0
-    return out
+    idx, nc = _normals_of(raster, normals)
+    return _normal_map(raster.face_id.shape, idx, nc)
 
 
 def shaded_image(raster, normals: np.ndarray | None = None, albedo: float = 0.82,
@@ -186,20 +211,20 @@ def shaded_image(raster, normals: np.ndarray | None = None, albedo: float = 0.82
     The light sits near the camera, a little above and to the left (camera-space direction to
     the light ``(-0.3, -0.45, -1)`` normalised), so every visible surface gets some light.
 
+    Parameters
+    ----------
+    raster : ViewRaster
+    normals : (H, W, 3) float, optional
+        World normals per pixel (default: the face normals, turned towards the camera).
+    albedo, ambient : float
+        Grey level of a fully lit surface and the share of ambient light.
+
     Returns
     -------
     (H, W, 3) uint8
     """
-    if normals is None:
-        normals = pixel_normals(raster)
-    nc = _camera_normals(raster, normals)
-    light = np.array([-0.3, -0.45, -1.0])
-    light /= np.linalg.norm(light)
-    lam = np.clip(nc @ light, 0.0, 1.0)
-    val = 255.0 * albedo * (ambient + (1.0 - ambient) * lam)
-    out = np.full(raster.mask.shape + (3,), BACKGROUND_WHITE, dtype=np.uint8)
-    out[raster.mask] = np.clip(np.rint(val[raster.mask]), 0, 255).astype(np.uint8)[:, None]
-    return out
+    idx, nc = _normals_of(raster, normals)
+    return _shade(raster.face_id.shape, idx, nc, albedo, ambient)
 
 
 def textured_image(raster, uv: np.ndarray, texture: np.ndarray) -> np.ndarray:
@@ -274,10 +299,12 @@ def render_views(mesh, cameras, raycaster=None, crease_deg: float = 40.0,
     views = []
     for cam in cameras:
         r = raycaster.render(cam)
-        n = pixel_normals(r, cn)
+        idx, n = _hit_normals(r, cn)
+        nc = np.einsum("kd,ed->ke", n, cam.R)
+        shape = r.face_id.shape
         textured = textured_image(r, uv, tex) if uv is not None and tex is not None else None
-        views.append(ViewInputs(cam.name, cam, r, depth_image(r, depth_floor), normal_image(r, n),
-                                shaded_image(r, n), textured))
+        views.append(ViewInputs(cam.name, cam, r, depth_image(r, depth_floor), _normal_map(shape, idx, nc),
+                                _shade(shape, idx, nc, 0.82, 0.35), textured))
     return views
 
 
