@@ -239,7 +239,7 @@ def _view_error_deg(solver, vf: ViewField, model: np.ndarray) -> float:
 
 
 def ransac_views(solver: PowerFieldSolver, view_fields: list[ViewField], iterations: int = 20,
-                 subset_size: int | None = None, threshold_deg: float = 12.0,
+                 subset_size: int | None = None, threshold_deg: float = 15.0,
                  min_inliers: int | None = None, seed: int = 0, **solve_kw) -> RansacResult:
     """View RANSAC (CrossLift appendix): keep the views that agree.
 
