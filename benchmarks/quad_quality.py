@@ -193,8 +193,9 @@ def run_method(method, V, F, target, timeout, scale):
 # ------------------------------------------------------------------------------- the table
 
 
-def measure(out, V, F):
-    """Metrics row of a method result (status 'ok'), or the failure row."""
+def measure(out, V, F, pictures=None):
+    """Metrics row of a method result (status 'ok'), or the failure row; with ``pictures`` (a
+    PNG path) also its SJ heat map."""
     from crosslift.metrics import quad_metrics
 
     row = dict(status=out.get("status", "ok"), note=out.get("note", ""), time=out.get("time"))
@@ -207,11 +208,27 @@ def measure(out, V, F):
         return row
     row.update(faces=m.faces, pure_quad=m.is_pure_quad, manifold=m.is_manifold, sj_mean=m.sj_mean,
                sj_min=m.sj_min, sj_nonpos_pct=m.sj_nonpositive_pct, iv_pct=m.iv_pct,
-               non_quad_pct=m.non_quad_pct, dist_max=m.dist_max, dist_mean=m.dist_mean)
+               non_quad_pct=m.non_quad_pct, dist_max=m.dist_max, dist_mean=m.dist_mean,
+               nonmanifold_edges=m.nonmanifold_edges, nonmanifold_vertices=m.nonmanifold_vertices,
+               misoriented_edges=m.misoriented_edges)
+    if not m.is_manifold:
+        why = (f"{m.nonmanifold_edges} edges on >2 faces, {m.nonmanifold_vertices} vertices with >1 fan, "
+               f"{m.misoriented_edges} misoriented edges")
+        row["note"] = f"{row['note']}; {why}" if row["note"] else why
+    if pictures:
+        _picture(pictures, out["Vq"], out["faces"])
     return row
 
 
-COLUMNS = [("mesh", "{}", 12), ("method", "{}", 14), ("faces", "{}", 6), ("pure quad?", "{}", 10),
+def _picture(path, Vq, faces):
+    """The paper's SJ heat map of a result (faces coloured by min-corner SJ in [0.8, 1])."""
+    from crosslift.metrics import face_scaled_jacobian
+    from crosslift.pictures import quad_picture, save_png
+
+    save_png(path, quad_picture(Vq, faces, face_values=face_scaled_jacobian(Vq, faces), resolution=512))
+
+
+COLUMNS = [("mesh", "{}", 12), ("method", "{}", 14), ("faces", "{:.0f}", 6), ("pure quad?", "{}", 10),
            ("manifold?", "{}", 9), ("SJ mean", "{:.4f}", 7), ("SJ min", "{:.3f}", 7),
            ("% SJ<=0", "{:.2f}", 7), ("IV%", "{:.2f}", 6), ("non-quad%", "{:.2f}", 9),
            ("maxdist/diag", "{:.2e}", 12), ("time (s)", "{:.2f}", 8)]
@@ -286,7 +303,8 @@ def write_out(path, rows, summary):
         with atomic_write(path) as fh:
             json.dump({"rows": clean, "summary": summary}, fh, indent=1)
     else:
-        keys = ["mesh", "method", "status"] + KEYS[2:] + ["dist_mean", "note"]
+        keys = ["mesh", "method", "status"] + KEYS[2:] + ["dist_mean", "nonmanifold_edges",
+                                                          "nonmanifold_vertices", "misoriented_edges", "note"]
         with atomic_write(path, "w") as fh:
             w = csv.DictWriter(fh, fieldnames=keys, extrasaction="ignore")
             w.writeheader()
@@ -295,6 +313,10 @@ def write_out(path, rows, summary):
 
 
 # ------------------------------------------------------------------------------------- main
+
+
+def _png(args, mesh, method):
+    return None if not args.pictures else os.path.join(args.pictures, f"{mesh}_{method}_sj.png")
 
 
 def main(argv=None) -> int:
@@ -310,6 +332,8 @@ def main(argv=None) -> int:
     ap.add_argument("--no-reference", action="store_true", help="leave out the artist quad layouts")
     ap.add_argument("--mesh-dir", default=DEFAULT_MESH_DIR)
     ap.add_argument("--out", default=None, help="write the rows and summary to a .csv or .json file")
+    ap.add_argument("--pictures", default=None, metavar="DIR",
+                    help="also write the SJ heat map of every result to DIR/<mesh>_<method>_sj.png")
     args = ap.parse_args(argv)
 
     from crosslift.mesh import load_mesh
@@ -355,7 +379,7 @@ def main(argv=None) -> int:
                 out = dict(status="input refused", note=refused[:160])
             else:
                 out = run_method(method, V, F, t_arg, args.timeout, args.scale)
-            row = dict(mesh=name, method=method, target=t_arg, **measure(out, V, F))
+            row = dict(mesh=name, method=method, target=t_arg, **measure(out, V, F, _png(args, name, method)))
             if method == "crosslift" and row["status"] == "ok" and row.get("faces"):
                 matched = row["faces"]  # the peers get CrossLift's quad count
             rows.append(row)
@@ -363,7 +387,8 @@ def main(argv=None) -> int:
         if not args.no_reference and name in REFERENCE:
             ref = os.path.join(args.mesh_dir, REFERENCE[name])
             Vq, faces = read_polygon_mesh(ref)
-            row = dict(mesh=name, method="artist", **measure(dict(Vq=Vq, faces=faces), V, F))
+            row = dict(mesh=name, method="artist", **measure(dict(Vq=Vq, faces=faces), V, F,
+                                                             _png(args, name, "artist")))
             rows.append(row)
             print(_fmt(row), flush=True)
     methods = list(args.methods) + ([] if args.no_reference else ["artist"])
