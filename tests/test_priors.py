@@ -284,3 +284,15 @@ def test_texture_prior(cube):
     tm.texture = np.full((4, 4, 3), 90, np.uint8)
     with pytest.raises(ImageError, match="single colour"):
         get_prior("texture").guidance(render_views(tm, canonical_views(tm.V, 32)[:1]))
+
+
+def test_wireframe_reference_off_the_surface_is_refused(cube):
+    V, Q, mesh, views = cube
+    with pytest.raises(InputError, match="does not lie on the input surface"):
+        get_prior("wireframe", reference=(V * 0.6, Q)).guidance(views)
+    with pytest.raises(InputError, match="outside every view"):
+        get_prior("wireframe", reference=(V + 100.0, Q)).guidance(views)
+    # close to, not on, the input: still drawn (the tolerance is 1% of the diagonal)
+    g = get_prior("wireframe", reference=(V * 1.005, Q)).guidance(views)
+    assert sum(p["samples_visible"] for p in g.record["views"]) > 0.3 * sum(
+        p["samples_on_mesh"] for p in g.record["views"])

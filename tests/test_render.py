@@ -230,7 +230,7 @@ def test_image_io(tmp_path):
         read_image(tmp_path / "c.png")
 
 
-def test_render_cli(tmp_path):
+def test_render_cli(tmp_path, capsys):
     from crosslift.cli import main
 
     s = trimesh.creation.icosphere(subdivisions=2)
@@ -258,4 +258,13 @@ def test_render_cli(tmp_path):
     assert main(["render", str(tmp_path / "s.obj"), "-o", str(out2), "--resolution", "16", "--views", "front,top"]) == 0
     assert sorted(os.listdir(out2)) == sorted(["cameras.json"] + [f"{n}_{k}.png" for n in ("front", "top")
                                                                   for k in ("depth", "normal", "render")])
+    err = capsys.readouterr().err
+    assert "wrote cameras.json" in err and "wrote depth images" in err and "done:" in err
     assert main(["render", str(tmp_path / "s.obj"), "-o", str(out2), "--views", "9"]) == 2
+    assert "--extra-views" in capsys.readouterr().err
+    # --texture on a mesh without UVs
+    plain = tmp_path / "p.obj"
+    lines2 = [f"v {x} {y} {z}" for x, y, z in s.vertices] + [f"f {a} {b} {c}" for a, b, c in np.asarray(s.faces) + 1]
+    plain.write_text("\n".join(lines2) + "\n")
+    assert main(["render", str(plain), "-o", str(tmp_path / "v3"), "--texture", str(tmp_path / "t.png")]) == 2
+    assert "no texture coordinates" in capsys.readouterr().err

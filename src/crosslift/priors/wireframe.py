@@ -353,6 +353,8 @@ class WireframePrior(Prior):
         Drawing resolution factor for anti-aliasing.
     """
 
+    MIN_VISIBLE = 0.05
+
     def __init__(self, reference, line_width: float | None = None, contrast: float = 1.0, dropout: float = 0.0,
                  jitter: float = 0.0, blur: float = 0.0, jpeg_quality: int | None = None,
                  inconsistent_views=None, inconsistent_mode: str = "rotate", surface: float = 0.85,
@@ -421,18 +423,25 @@ class WireframePrior(Prior):
         jit = rng.normal(0.0, self.jitter, size=(len(self.V), 2)) if self.jitter > 0 else None
         info: dict = {}
         tol = self.depth_tolerance * self.diagonal
-        coverage = None
+        edge, t, uv, vis = visible_samples(r, self.V, self.E, tol)
+        # how well the reference lies on the input: visible share of the samples over the mesh
+        ij = np.rint(uv).astype(np.int64) if len(uv) else np.zeros((0, 2), np.int64)
+        inside = (ij[:, 0] >= 0) & (ij[:, 0] < W) & (ij[:, 1] >= 0) & (ij[:, 1] < H)
+        on_mesh = np.zeros(len(uv), bool)
+        on_mesh[inside] = r.mask[ij[inside, 1], ij[inside, 0]]
+        info["samples_on_mesh"] = int(on_mesh.sum())
+        info["samples_visible"] = int(vis.sum())
+        if jit is not None and len(edge):
+            uv = uv + (1 - t)[:, None] * jit[self.E[edge, 0]] + t[:, None] * jit[self.E[edge, 1]]
+        coverage = _draw_coverage(_segments(edge, uv, vis), (H, W), width, self.supersample)
         if inconsistent:
             if self.inconsistent_mode == "rotate":
-                _, cov = draw_wireframe(r, self.V, self.E, width, tol=tol, jitter_px=jit,
-                                        supersample=self.supersample)
-                coverage, info["rotation_deg"] = _rotate(cov, r.mask, rng)
+                coverage, info["rotation_deg"] = _rotate(coverage, r.mask, rng)
             else:
                 coverage = _grid_coverage((H, W), width, self.supersample, rng)
                 info["grid"] = True
             coverage = coverage * r.mask
-        img, _ = draw_wireframe(r, self.V, self.E, width, self.contrast, self.surface, tol, jit,
-                                self.supersample, coverage=coverage)
+        img, _ = draw_wireframe(r, self.V, self.E, width, self.contrast, self.surface, coverage=coverage)
         if self.blur > 0:
             img = cv2.GaussianBlur(img, (0, 0), self.blur)
         if self.jpeg_quality is not None:
@@ -450,6 +459,18 @@ class WireframePrior(Prior):
             img, info = self.draw(v, i, v.name in bad)
             images.append(img)
             per_view.append(dict(name=v.name, **info))
+        on = sum(p["samples_on_mesh"] for p in per_view)
+        seen = sum(p["samples_visible"] for p in per_view)
+        # a reference on the input surface shows about half its samples (the near side); one in
+        # other coordinates, or of another object, almost none
+        if on > 0 and seen < self.MIN_VISIBLE * on:
+            raise InputError(f"the wireframe reference {self.reference_source} does not lie on the input surface "
+                             f"(only {100.0 * seen / on:.1f}% of its edge samples over the mesh match its depth); "
+                             "give a quad mesh of the same surface in the same coordinates, or raise "
+                             "depth_tolerance")
+        if on == 0:
+            raise InputError(f"the wireframe reference {self.reference_source} is outside every view; give a quad "
+                             "mesh of the same surface in the same coordinates")
         record = dict(prior="wireframe", parameters=self.parameters(), n_reference_faces=self.n_faces,
                       n_edges=int(len(self.E_all)), n_edges_drawn=int(len(self.E)), inconsistent=bad,
                       views=per_view)
