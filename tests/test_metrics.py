@@ -175,6 +175,7 @@ def test_distance_to_itself_is_zero_and_to_shifted_copy_is_shift():
     assert np.allclose(d, 0, atol=1e-12)
     m = quad_metrics(V, Q, V, T)
     assert m.dist_max == pytest.approx(0, abs=1e-12)
+    assert quad_metrics(V, Q, reference=(V + [0, 0, 0.5], T)).dist_mean > 0
     # a plane grid shifted along its normal by s: every vertex at distance s
     Vg, Qg = grid(4, 4)
     Tg, _ = triangulate_polygons(Qg)

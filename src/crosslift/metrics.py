@@ -365,7 +365,7 @@ class QuadMetrics:
         return out
 
 
-def quad_metrics(Vq, faces, V_in=None, F_in=None) -> QuadMetrics:
+def quad_metrics(Vq, faces, V_in=None, F_in=None, reference=None) -> QuadMetrics:
     """All quality measures of a quad / polygon mesh ``(Vq, faces)``.
 
     Parameters
@@ -374,12 +374,16 @@ def quad_metrics(Vq, faces, V_in=None, F_in=None) -> QuadMetrics:
     faces : (m, k) int array or list of int sequences
     V_in, F_in : (n', 3) float64 and (m', 3) int64, optional
         The input triangle mesh, for the distance measures.
+    reference : tuple (V_in, F_in), optional
+        The same given as one pair.
 
     Raises
     ------
     InputError
         No faces, non-finite coordinates or bad indices.
     """
+    if reference is not None:
+        V_in, F_in = reference
     Vq = np.asarray(Vq, dtype=np.float64)
     if Vq.ndim != 2 or Vq.shape[1] != 3:
         raise InputError(f"quad mesh vertices must have shape (n, 3), got {Vq.shape}")
