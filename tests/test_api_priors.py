@@ -302,6 +302,10 @@ def test_api_cache_sends_no_second_request(stub, tmp_path):
         np.testing.assert_array_equal(a, b)
     openai_prior(stub).guidance(views, out_dir=tmp_path)  # another prior: generated again
     assert len(stub.requests) == 6
+    assert json.loads((tmp_path / "guidance" / "record.json").read_text())["prior"] == "openai"
+    # the guidance folder itself may be given: same files, so nothing is sent
+    openai_prior(stub).guidance(views, out_dir=tmp_path / "guidance")
+    assert len(stub.requests) == 6 and not (tmp_path / "guidance" / "guidance").exists()
 
 
 # --- openai ------------------------------------------------------------------------------------------

@@ -102,6 +102,23 @@ def tiny_sd():
     return _ready(pipe)
 
 
+def tiny_sdxl():
+    torch.manual_seed(0)
+    # cross attention over both text encoders (32 + 32); time ids (6 x 8) + pooled text (32)
+    common = dict(block_out_channels=(4, 8), layers_per_block=1, cross_attention_dim=64, norm_num_groups=1,
+                  attention_head_dim=2, use_linear_projection=True, addition_embed_type="text_time",
+                  addition_time_embed_dim=8, projection_class_embeddings_input_dim=6 * 8 + 32,
+                  down_block_types=("DownBlock2D", "CrossAttnDownBlock2D"), in_channels=4)
+    unet = diffusers.UNet2DConditionModel(sample_size=16, out_channels=4,
+                                          up_block_types=("CrossAttnUpBlock2D", "UpBlock2D"), **common)
+    controlnet = diffusers.ControlNetModel(conditioning_embedding_out_channels=(4, 8), **common)
+    pipe = diffusers.StableDiffusionXLControlNetPipeline(
+        vae=_vae(2, 4), text_encoder=_clip_text(), tokenizer=_clip_tokenizer(),
+        text_encoder_2=_clip_text(projection=True), tokenizer_2=_clip_tokenizer(), unet=unet,
+        controlnet=controlnet, scheduler=diffusers.EulerDiscreteScheduler())
+    return _ready(pipe)
+
+
 def make_views(n=3, seed=1):
     rng = np.random.default_rng(seed)
     names = ["left", "front", "right", "back", "top", "bottom"]
@@ -335,5 +352,29 @@ def test_sd_loads_from_local_folder_and_caches(tmp_path):
                       samples=2, **FAST)
     again._pipeline = _Forbidden()  # noqa: SLF001 - the cache must answer before any loading
     g2 = again.guidance(views, out_dir=tmp_path / "out")
+    for a, b in zip(g.images, g2.images):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_sdxl_from_a_local_folder(tmp_path):
+    pipe = tiny_sdxl()
+    seen = []
+    _spy(pipe.controlnet, seen, "controlnet_cond")
+    views = make_views(2)
+    prior = get_prior("sd", pipeline=pipe, batch_size=2, **FAST)
+    assert prior.xl is True  # from the pipeline's class
+    g = prior.guidance(views)
+    h, w = generation_size((H, W), 32, pipe.vae_scale_factor)
+    for i, v in enumerate(views):
+        np.testing.assert_allclose(seen[0][2 + i], _resized_depth(v.depth, h, w), atol=1e-6)
+    assert g.record["models"]["controlnet"] == "diffusers/controlnet-depth-sdxl-1.0"
+    assert g.record["parameters"]["conditioning_scale"] == 0.5
+    pipe.save_pretrained(tmp_path / "xl")
+    pipe.controlnet.save_pretrained(tmp_path / "cn")
+    loaded = get_prior("sd", model=str(tmp_path / "xl"), controlnet=str(tmp_path / "cn"), batch_size=2, **FAST)
+    assert loaded.xl is True  # from the folder's model_index.json
+    with pytest.warns(RuntimeWarning, match="CPU"):
+        g2 = loaded.guidance(views)
+    assert isinstance(loaded.pipeline(), diffusers.StableDiffusionXLControlNetPipeline)
     for a, b in zip(g.images, g2.images):
         np.testing.assert_array_equal(a, b)

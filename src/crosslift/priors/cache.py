@@ -9,11 +9,15 @@ sample ``K``), and ``OUT/guidance/record.json``, which says what produced them::
      "images": [{"file": "front_s0.png", "view": 0, "name": "front", "sample": 0}, ...],
      "result": {...}}
 
-On the next run the prior builds the same record (everything but ``images`` and ``result``, which
-describe the output) and calls :func:`cached_guidance`: when the stored record matches it and every
-listed image is readable and of the view's size, the images are loaded instead of generated again.
-The ``views`` entries carry a digest of each view's input images, so a changed mesh, camera or
-resolution regenerates. The record is written last, so a run that stopped half-way is never reused.
+``out_dir`` may also be the guidance folder itself (a path ending in ``guidance``): the files
+then go directly into it.
+
+On the next run the prior builds the same record (everything but ``images`` and ``result``,
+which describe the output) and calls :func:`cached_guidance`: when the stored record matches it
+and every listed image is readable and of the view's size, the images are loaded instead of
+generated again. The ``views`` entries carry a digest of each view's input images, so a changed
+mesh, camera or resolution regenerates. The record is written last, so a run that stopped
+half-way is never reused.
 """
 
 from __future__ import annotations
@@ -86,7 +90,12 @@ def _json_default(obj):
 
 
 def _guidance_dir(out_dir) -> str:
-    return os.path.join(os.fspath(out_dir), GUIDANCE_DIR)
+    """``out_dir/guidance``; ``out_dir`` itself when it already is a folder named ``guidance``
+    (callers pass either the run's output folder or its guidance folder)."""
+    out_dir = os.fspath(out_dir)
+    if os.path.basename(os.path.normpath(out_dir)) == GUIDANCE_DIR:
+        return out_dir
+    return os.path.join(out_dir, GUIDANCE_DIR)
 
 
 def load_cached(out_dir, record: dict, views: list[ViewInputs]) -> Guidance | None:
