@@ -70,3 +70,38 @@ def cylinder_coords(radius=1.0, axis=2):
         return np.where(cap, P[..., 0], th * radius), np.where(cap, P[..., 1], P[..., 2])
 
     return coords
+
+
+def cube_sphere_quads(n=8, radius=1.0):
+    """Quad mesh of a sphere: each cube face an n x n grid, projected radially. Returns (V, Q)."""
+    faces = []
+    verts = []
+    t = np.linspace(-1, 1, n + 1)
+    a, b = np.meshgrid(t, t, indexing="ij")
+    for axis in range(3):
+        for sign in (-1.0, 1.0):
+            P = np.zeros((n + 1, n + 1, 3))
+            P[..., axis] = sign
+            P[..., (axis + 1) % 3] = a
+            P[..., (axis + 2) % 3] = b
+            base = sum(len(v) for v in verts)
+            verts.append(P.reshape(-1, 3))
+            idx = base + np.arange((n + 1) ** 2).reshape(n + 1, n + 1)
+            q = np.stack([idx[:-1, :-1], idx[1:, :-1], idx[1:, 1:], idx[:-1, 1:]], -1).reshape(-1, 4)
+            if sign < 0:
+                q = q[:, ::-1]
+            faces.append(q)
+    V = np.concatenate(verts)
+    Q = np.concatenate(faces)
+    # merge the shared cube edges
+    key = np.round(V * 1e6).astype(np.int64)
+    _, first, inv = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    V = V[first]
+    Q = inv.ravel()[Q]
+    V = radius * V / np.linalg.norm(V, axis=1, keepdims=True)
+    # orient outward
+    c = V[Q].mean(1)
+    nrm = np.cross(V[Q[:, 1]] - V[Q[:, 0]], V[Q[:, 2]] - V[Q[:, 0]])
+    flip = np.einsum("ij,ij->i", nrm, c) < 0
+    Q[flip] = Q[flip][:, ::-1]
+    return V, Q

@@ -114,8 +114,34 @@ def compute(args, progress):
             f"; repairs: {'; '.join(mesh.repairs)}" if mesh.repairs else "")
     prior = args.prior if args.prior in GEOMETRIC else get_prior(args.prior, **p_opts)
     stages: dict = {}
+    cache = None
+    if args.prior not in GEOMETRIC:
+        cache = reuse_renders(mesh, opts, args.out, stages, progress)
     fr = compute_field(mesh, prior, opts, os.path.join(args.out, "guidance"), progress, stages)
+    if cache is not None and not cache[2]:
+        from ..render_cache import save_rasters
+
+        save_rasters(cache[0], cache[1], [v.raster for v in stages["render"].views])
     return mesh, fr, stages, opts
+
+
+def reuse_renders(mesh, opts, out, stages, progress):
+    """Put the renders of a previous run into ``stages`` when mesh and cameras are unchanged.
+
+    Returns (cache path, key, reused?)."""
+    from ..pipeline import RenderStage, make_cameras
+    from ..render import render_views
+    from ..render_cache import CachedRaycaster, load_rasters, render_key
+
+    cams = make_cameras(mesh, opts)
+    key = render_key(mesh, cams)
+    path = os.path.join(out, "views", "rasters.npz")
+    rasters = load_rasters(path, key, mesh, cams)
+    if rasters is None:
+        return path, key, False
+    stages["render"] = RenderStage(cams, render_views(mesh, cams, raycaster=CachedRaycaster(rasters)))
+    progress.message(f"reusing the renders of a previous run ({path})")
+    return path, key, True
 
 
 def write_outputs(args, mesh, fr, stages, opts, progress) -> dict:

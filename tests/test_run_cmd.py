@@ -1,0 +1,136 @@
+"""End-to-end: crosslift run with the wireframe prior on a small sphere (issue 7)."""
+
+import json
+import os
+
+import numpy as np
+import pytest
+import trimesh
+
+from crosslift.cameras import load_cameras
+from crosslift.cli import main
+from crosslift.fieldio import atomic_write, load_field
+from crosslift.metrics import read_polygon_mesh, write_polygon_obj
+
+from synthetic import cube_sphere_quads
+
+RES = "128"
+
+
+@pytest.fixture(scope="module")
+def case(tmp_path_factory):
+    d = tmp_path_factory.mktemp("run")
+    mesh = d / "sphere.obj"
+    trimesh.creation.icosphere(3).export(mesh)  # its edges do not follow the reference quads
+    V, Q = cube_sphere_quads(6)
+    ref = d / "ref.obj"
+    write_polygon_obj(str(ref), V, Q)
+    out = d / "out"
+    argv = ["run", str(mesh), "-o", str(out), "--prior", "wireframe", "--reference", str(ref),
+            "--resolution", RES, "--quads", "300"]
+    code = main(argv)
+    return dict(dir=d, mesh=str(mesh), ref=str(ref), out=out, argv=argv, code=code)
+
+
+def test_every_promised_file_exists_and_loads(case):
+    out = case["out"]
+    assert case["code"] == 0
+    cams = load_cameras(out / "cameras.json")
+    assert [c.name for c in cams] == ["left", "right", "front", "back", "top", "bottom"]
+    for c in cams:
+        for kind in ("depth", "normal", "render", "guidance", "directions", "field"):
+            assert (out / "views" / f"{c.name}_{kind}.png").exists(), (c.name, kind)
+    fd = load_field(out / "field.npz")
+    assert np.allclose(np.abs(fd.power), 1) and fd.singular_indices.sum() == pytest.approx(2.0)
+    Vq, faces = read_polygon_mesh(str(out / "quads.obj"))
+    assert len(faces) > 100 and all(len(f) == 4 for f in faces)
+    for f in ("field.rosy", "field.rawfield", "field.png", "quads.png", "quads_sj.png", "metrics.json",
+              "diagnostics.json", "config.toml", "report.html"):
+        assert (out / f).stat().st_size > 0, f
+    diag = json.loads((out / "diagnostics.json").read_text())
+    assert len(diag["views"]) == 6 and all(v["constraints"] > 0 for v in diag["views"])
+    assert "timings" in diag
+
+
+def test_report_contains_its_images(case):
+    html = (case["out"] / "report.html").read_text()
+    assert html.count("data:image/png;base64,") >= 6 * 3 + 3
+    assert "sj_mean" in html and "Timings" in html and "Parameters" in html
+
+
+def test_metrics_match_eval(case, capsys):
+    out = case["out"]
+    capsys.readouterr()
+    assert main(["eval", str(out / "quads.obj"), "--input", case["mesh"], "--json"]) == 0
+    ev = json.loads(capsys.readouterr().out)
+    met = json.loads((out / "metrics.json").read_text())
+    for k in ("faces", "quads", "iv_pct"):
+        assert ev[k] == met[k], k
+    # quads.obj stores 9 significant digits
+    assert ev["sj_mean"] == pytest.approx(met["sj_mean"], abs=1e-7)
+    assert ev["dist_max"] == pytest.approx(met["dist_max"], abs=1e-8)
+    assert met["pure_quad"] and met["manifold"] and met["sj_min"] > 0
+
+
+def test_second_run_reuses_renders_and_gives_the_same_field(case, capsys):
+    before = load_field(case["out"] / "field.npz").power
+    capsys.readouterr()
+    assert main(case["argv"]) == 0
+    err = capsys.readouterr().err
+    assert "reusing the renders" in err
+    assert np.array_equal(load_field(case["out"] / "field.npz").power, before)
+
+
+def test_config_file_gives_the_same_result_as_flags(case, tmp_path):
+    cfg = case["out"] / "config.toml"
+    out2 = tmp_path / "again"
+    assert main(["run", case["mesh"], "-o", str(out2), "--config", str(cfg), "--quiet"]) == 0
+    a = load_field(case["out"] / "field.npz").power
+    b = load_field(out2 / "field.npz").power
+    assert np.array_equal(a, b)
+    assert (out2 / "quads.obj").read_bytes() == (case["out"] / "quads.obj").read_bytes()
+
+
+def _one_error_line(capsys):
+    err = capsys.readouterr().err
+    lines = [l for l in err.splitlines() if l.startswith("crosslift: error")]
+    assert len(lines) == 1 and "Traceback" not in err
+    return lines[0]
+
+
+def test_bad_mesh_fails_cleanly(tmp_path, capsys, case):
+    bad = tmp_path / "nan.obj"
+    bad.write_text("v 0 0 0\nv 1 0 nan\nv 0 1 0\nf 1 2 3\n")
+    out = tmp_path / "o"
+    assert main(["run", str(bad), "-o", str(out), "--prior", "wireframe", "--reference", case["ref"]]) == 2
+    assert "NaN" in _one_error_line(capsys)
+    assert not (out / "field.npz").exists()
+
+
+def test_bad_images_folder(tmp_path, capsys, case):
+    d = tmp_path / "imgs"
+    d.mkdir()
+    (d / "front_guidance.png").write_bytes(b"not a png")
+    assert main(["run", case["mesh"], "-o", str(tmp_path / "o"), "--prior", "images", "--images", str(d),
+                 "--resolution", RES]) == 2
+    line = _one_error_line(capsys)
+    assert "guidance" in line
+
+
+def test_time_limit_keeps_the_field_and_says_where(tmp_path, capsys, case):
+    out = tmp_path / "o"
+    code = main(["run", case["mesh"], "-o", str(out), "--prior", "smooth", "--time-limit", "0.000001"])
+    assert code == 5
+    line = _one_error_line(capsys)
+    assert "time" in line.lower()
+    assert load_field(out / "field.npz").F.shape[1] == 3
+    assert "quad stage failed" in (out / "report.html").read_text()
+
+
+def test_interrupt_leaves_no_partial_file(tmp_path):
+    target = tmp_path / "x.txt"
+    with pytest.raises(KeyboardInterrupt):
+        with atomic_write(target) as fh:
+            fh.write("half")
+            raise KeyboardInterrupt
+    assert os.listdir(tmp_path) == []
