@@ -13,6 +13,7 @@ import io
 import json
 import sys
 import threading
+import time
 from email.parser import BytesParser
 from email.policy import default as email_policy
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
@@ -66,6 +67,7 @@ class Stub:
         self.requests: list[dict] = []
         self.script: list[tuple[int, dict]] = []
         self.answer_size = None  # (w, h) to answer with another size
+        self.delay = 0.0  # seconds before answering
         stub = self
 
         class Handler(BaseHTTPRequestHandler):
@@ -78,6 +80,8 @@ class Stub:
                 else:
                     req["json"] = json.loads(body or b"{}")
                 stub.requests.append(req)
+                if stub.delay:
+                    time.sleep(stub.delay)
                 if stub.script:
                     status, payload = stub.script.pop(0)
                 else:
@@ -139,6 +143,7 @@ def stub(server, monkeypatch):
     server.requests.clear()
     server.script.clear()
     server.answer_size = None
+    server.delay = 0.0
     for env in ("GOOGLE_API_KEY", "CROSSLIFT_GEMINI_BASE_URL", "GOOGLE_GEMINI_BASE_URL",
                 "CROSSLIFT_OPENAI_BASE_URL", "OPENAI_BASE_URL", "GOOGLE_GENAI_USE_VERTEXAI"):
         monkeypatch.delenv(env, raising=False)
@@ -157,11 +162,12 @@ def make_views(shape=(16, 16), names=CANONICAL_NAMES, seed=2):
 
 
 def gemini(stub, **kw):
-    return get_prior("gemini", base_url=stub.url, retries=2, backoff=0.01, timeout=10, **kw)
+    return get_prior("gemini", **{"base_url": stub.url, "retries": 2, "backoff": 0.01, "timeout": 10, **kw})
 
 
 def openai_prior(stub, **kw):
-    return get_prior("openai", base_url=stub.url + "/v1", retries=2, backoff=0.01, timeout=10, **kw)
+    return get_prior("openai", **{"base_url": stub.url + "/v1", "retries": 2, "backoff": 0.01, "timeout": 10,
+                                  **kw})
 
 
 def _gemini_parts(req):
@@ -247,6 +253,15 @@ def test_gemini_retries_on_5xx_and_429(stub):
     with pytest.raises(DependencyError, match=r"Gemini failed 3 times \(HTTP 500"):
         gemini(stub).guidance(make_views()[:1])
     assert len(stub.requests) == 3
+
+
+@pytest.mark.parametrize("provider", ["Gemini", "OpenAI"])
+def test_timeouts_count_as_failed_tries(stub, provider):
+    stub.delay = 1.0
+    make = gemini if provider == "Gemini" else openai_prior
+    with pytest.raises(DependencyError, match=rf"{provider} failed 2 times \(no connection: .*[Tt]imeout"):
+        make(stub, timeout=0.2, retries=1).guidance(make_views()[:1])
+    assert len(stub.requests) == 2
 
 
 def test_gemini_refusals_are_one_line(stub):

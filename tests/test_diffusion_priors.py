@@ -259,10 +259,13 @@ def test_flux_loads_from_local_folders(tmp_path):
     pipe.controlnet.save_pretrained(tmp_path / "cn")
     views = make_views(2)
     ref = get_prior("flux", pipeline=pipe, **FLUX_FAST).guidance(views)
-    prior = get_prior("flux", model=str(tmp_path / "base"), controlnet=str(tmp_path / "cn"), **FLUX_FAST)
-    with pytest.warns(RuntimeWarning, match="CPU"):
+    prior = get_prior("flux", model=str(tmp_path / "base"), controlnet=str(tmp_path / "cn"), vae_tiling=True,
+                      cpu_offload="model", **FLUX_FAST)
+    with pytest.warns(RuntimeWarning, match="CPU") as caught:
         g = prior.guidance(views)
+    assert any("cpu_offload=model needs a CUDA GPU" in str(w.message) for w in caught)
     assert type(prior.pipeline()).__name__ == "FluxControlNetPipeline"
+    assert prior.pipeline().vae.use_tiling and prior.pipeline().transformer.dtype == torch.float32
     assert prior.pipeline().controlnet.input_hint_block is not None
     for a, b in zip(ref.images, g.images):
         np.testing.assert_array_equal(a, b)

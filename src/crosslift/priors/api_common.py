@@ -287,7 +287,8 @@ class ImageAPIPrior(Prior):
                                      f"({_short(fail.message)})") from None
                 if attempt + 1 == tries:
                     what = f"HTTP {fail.status}" if fail.status else "no connection"
-                    raise DependencyError(f"{self.provider} failed {tries} times ({what}: "
+                    times = "once" if tries == 1 else f"{tries} times"
+                    raise DependencyError(f"{self.provider} failed {times} ({what}: "
                                           f"{_short(fail.message)}); try again later") from None
                 time.sleep(min(_MAX_DELAY, self.options["backoff"] * 2.0 ** attempt))
         raise AssertionError("unreachable")  # pragma: no cover

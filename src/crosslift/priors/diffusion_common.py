@@ -257,6 +257,9 @@ class DiffusionPrior(Prior):
             else:
                 pipe.enable_sequential_cpu_offload(device=device)
         else:
+            if offload != "none":
+                warnings.warn(f"cpu_offload={offload} needs a CUDA GPU; ignored on {device}",
+                              RuntimeWarning, stacklevel=3)
             pipe.to(device)
         if self.options["vae_tiling"] and getattr(pipe, "vae", None) is not None:
             pipe.vae.enable_tiling()
