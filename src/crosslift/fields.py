@@ -212,13 +212,17 @@ class PowerFieldSolver:
         if np.any(free):
             L = self._matrix(keep, lambda_s)
             idx = np.flatnonzero(free)
-            A = L[idx][:, idx] + sp.diags(D[idx])
+            everything = len(idx) == m
+            # Slicing a 100k-face CSR matrix twice costs more than the rest of the assembly,
+            # so skip it in the common case where every face is free.
+            A = L if everything else L[idx][:, idx]
+            A = A + sp.diags(D[idx])
             b = rhs[idx]
             if np.any(hard):
                 hidx = np.flatnonzero(hard)
                 b = b - L[idx][:, hidx] @ x[hidx]
-            # A tiny area-scaled ridge keeps components with a flat (holonomy-free) connection
-            # and only hard constraints far away well posed; 1e-12 relative changes nothing else.
+            # A tiny ridge keeps components with a flat (holonomy-free) connection and only
+            # hard constraints far away well posed; 1e-12 relative changes nothing else.
             ridge = 1e-12 * max(float(np.abs(A.diagonal()).max()), 1e-300)
             A = A + sp.diags(np.full(len(idx), ridge))
             key = (self.backend, keep.tobytes(), free.tobytes(), D[idx].tobytes(), lambda_s)
@@ -241,6 +245,9 @@ class PowerFieldSolver:
         scale = np.sqrt(np.mean(mag[active] ** 2)) if np.any(active) else 0.0
         ok = active & (mag > zero_tol * scale) & (mag > 0)
         field[ok] = x[ok] / mag[ok]
+        # hard constraints are met exactly, not up to the rounding of the normalisation
+        unit_hard = hard & (np.abs(mag - 1) < 1e-12)
+        field[unit_hard] = x[unit_hard]
         near_zero = np.flatnonzero(active & ~ok)
         if len(near_zero):
             field[near_zero] = self._fill_from_neighbours(field, near_zero, keep)
@@ -255,26 +262,51 @@ class PowerFieldSolver:
         return sp.csr_matrix((vals, (rows, cols)), shape=(self.m, self.m))
 
     def _smoothest_on(self, cf: np.ndarray, keep) -> np.ndarray:
-        """Knoeppel et al. 2013: the smallest eigenvector of ``E_s`` w.r.t. the area mass."""
-        if len(cf) == 1:
+        """Smoothest field on the faces ``cf`` of one component (Knoeppel et al. 2013, Sec. 5).
+
+        The eigenvector of the smallest eigenvalue of ``L x = lambda M x`` (``L`` the E_s
+        matrix, ``M`` the face areas), found by shift-invert Lanczos with the factorization of
+        :class:`~crosslift.linsolve.HermitianSolver`, scaled to ``max |x| = 1``.
+        """
+        k_faces = len(cf)
+        if k_faces == 1:
             return np.ones(1, dtype=np.complex128)
-        L = self._matrix(keep, 1.0)[cf][:, cf]
-        M = sp.diags(self.areas[cf] / self.areas[cf].mean())
-        Lr = sp.bmat([[L.real, -L.imag], [L.imag, L.real]], format="csc")
-        Mr = sp.block_diag([M, M], format="csc")
-        sigma = -1e-6 * max(float(abs(L.diagonal()).mean()), 1e-12)
-        k = int(min(8, 2 * len(cf) - 1))
-        try:
-            # a fixed start vector keeps the result deterministic (ARPACK starts at random otherwise)
-            lam, vec = spla.eigsh(Lr, k=k, M=Mr, sigma=sigma, which="LM", tol=1e-10,
-                                  v0=np.ones(Lr.shape[0]))
-        except Exception:  # noqa: BLE001 - ARPACK failure: fall back to inverse iteration
-            solver = HermitianSolver(L + sp.diags(np.full(len(cf), -sigma)), "superlu")
-            v = np.ones(len(cf), dtype=np.complex128)
-            for _ in range(100):
-                v = solver.solve(M @ v)
-                v /= np.linalg.norm(v)
-            return v / max(np.abs(v).max(), 1e-300)
+        L = self._matrix(keep, 1.0)
+        if k_faces < self.m:
+            L = L[cf][:, cf]
+        mass = self.areas[cf] / self.areas[cf].mean()
+        M = sp.diags(mass)
+        # A small negative shift makes L - sigma M positive definite even when the smallest
+        # eigenvalue is 0 (a flat or developable component).
+        sigma = -1e-6 * max(float(np.abs(L.diagonal()).mean()), 1e-12)
+        if k_faces <= 12:
+            lam, vec = _dense_eigh(L, mass)
+        else:
+            solver = HermitianSolver(L - sigma * M, self.backend)
+            # Lanczos on the real embedding [[Lr, -Li], [Li, Lr]] (symmetric, so ARPACK's
+            # symmetric driver applies: much faster than the complex Arnoldi one); every complex
+            # eigenvector z appears twice, as z and i z, which the span below merges again.
+            Lr = sp.bmat([[L.real, -L.imag], [L.imag, L.real]], format="csr")
+            Mr = sp.diags(np.concatenate([mass, mass]))
+
+            def opinv(y):
+                z = solver.solve(y[:k_faces] + 1j * y[k_faces:])
+                return np.concatenate([z.real, z.imag])
+
+            op = spla.LinearOperator((2 * k_faces, 2 * k_faces), matvec=opinv, dtype=np.float64)
+            try:
+                # a fixed start vector keeps the result deterministic (ARPACK starts at random
+                # otherwise)
+                lam, vr = spla.eigsh(Lr, k=min(8, 2 * k_faces - 2), M=Mr, sigma=sigma, which="LM",
+                                     OPinv=op, tol=1e-10, v0=np.ones(2 * k_faces))
+            except (spla.ArpackError, spla.ArpackNoConvergence):
+                # ARPACK failed: plain inverse iteration with the same factorization.
+                v = np.ones(k_faces, dtype=np.complex128)
+                for _ in range(200):
+                    v = solver.solve(mass * v)
+                    v /= np.linalg.norm(v)
+                return v / max(np.abs(v).max(), 1e-300)
+            vec = vr[:k_faces] + 1j * vr[k_faces:]
         order = np.argsort(lam)
         lam, vec = lam[order], vec[:, order]
         # Symmetric shapes (tori and spheres of revolution) have degenerate smallest eigenvalues,
@@ -283,8 +315,8 @@ class PowerFieldSolver:
         # alternate between normalising per face and projecting back onto the eigenspace.
         scale = max(abs(lam[0]), 1e-9 * float(abs(L.diagonal()).mean()), 1e-300)
         cluster = lam <= lam[0] + 1e-6 * scale + 1e-9 * abs(lam[0])
-        Z = vec[: len(cf), cluster] + 1j * vec[len(cf):, cluster]
-        w = np.sqrt(M.diagonal())[:, None]
+        Z = vec[:, cluster]
+        w = np.sqrt(mass)[:, None]
         U, s, _ = np.linalg.svd(w * Z, full_matrices=False)
         U = U[:, s > 1e-8 * s[0]]
         v = Z[:, 0]
@@ -305,6 +337,13 @@ class PowerFieldSolver:
         out = acc[faces]
         mag = np.abs(out)
         return np.where(mag > 1e-12, out / np.where(mag > 0, mag, 1), 1.0 + 0j)
+
+
+def _dense_eigh(L, mass):
+    """All eigenpairs of ``L x = lambda diag(mass) x`` for a tiny component."""
+    import scipy.linalg
+
+    return scipy.linalg.eigh(L.toarray(), np.diag(mass))
 
 
 def power_field(V, F, faces=None, values=None, weights=None, n: int = 4, **kw) -> PowerFieldResult:

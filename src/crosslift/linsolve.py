@@ -1,13 +1,34 @@
 """Sparse Hermitian positive-definite solves with a reusable factorization.
 
-Two back ends, chosen by measurement (``benchmarks/field_solve.py``):
+The power-field system of CrossLift Sec. 3.4 (``lambda_s L + diag(lambda_c w)``, complex
+Hermitian, one unknown per face) is factored once and solved for many right-hand sides.
+Back ends:
 
-* ``"cholmod"``-style Cholesky through *cholespy* (real, so a complex Hermitian system
-  ``A = Ar + i Ai`` is solved through its real embedding ``[[Ar, -Ai], [Ai, Ar]]``);
-* scipy's SuperLU on the complex matrix (always available).
+* ``"cholmod"``: supernodal CHOLMOD through *cvxopt* on the complex matrix itself (LL^H);
+* ``"cholespy"``: CHOLMOD through *cholespy*, which takes real matrices only, so a complex
+  system ``A = Ar + i Ai`` is solved through its real embedding ``[[Ar, -Ai], [Ai, Ar]]``
+  (twice the size);
+* ``"superlu"``: scipy's SuperLU on the complex matrix (minimum degree on ``A + A^T``), always
+  available; ``"superlu-colamd"`` is the same with the COLAMD column ordering.
 
-``"auto"`` takes cholespy when it imports, because it was faster on the real system (see the
-benchmark table in the README); SuperLU is the fallback.
+``"auto"`` takes the first installed back end in :data:`PREFERENCE`, which is ordered by the
+measurement below.
+
+Measurement (``python benchmarks/field_solve.py``; 2-core x86 machine, 1 thread, curvature-
+constrained 4-RoSy solve on loop-subdivided/ellipsoidal meshes; "factor" includes the symbolic
+analysis, "solve" is one right-hand side with the factorization reused, "peak MB" is the peak
+resident memory of the benchmark process (``VmHWM``) minus its resident memory before the
+factorization; SuperLU was only run up to 50k faces, because it takes minutes beyond):
+
+======== ========== ========== ======== ========
+faces    backend    factor s   solve s  peak MB
+======== ========== ========== ======== ========
+BENCHMARK_TABLE
+======== ========== ========== ======== ========
+
+CHOLMOD through cvxopt is the fastest by a factor of about 10 over cholespy (which has twice
+the unknowns through the real embedding and, in its wheel, a slower BLAS) and far faster than
+SuperLU, whose LU ignores the symmetry.
 """
 
 from __future__ import annotations
@@ -16,19 +37,51 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-__all__ = ["HermitianSolver", "available_backends"]
+from .errors import SolveError
+
+__all__ = ["HermitianSolver", "available_backends", "BACKENDS", "PREFERENCE"]
+
+#: Every back end this module knows.
+BACKENDS = ("cholmod", "cholespy", "superlu", "superlu-colamd")
+#: Order in which ``"auto"`` tries them (fastest first, by the measurement in the docstring).
+PREFERENCE = ("cholmod", "cholespy", "superlu")
+
+
+def _installed(backend: str) -> bool:
+    try:
+        if backend == "cholmod":
+            import cvxopt.cholmod  # noqa: F401
+        elif backend == "cholespy":
+            import cholespy  # noqa: F401
+    except ImportError:
+        return False
+    return backend in BACKENDS
 
 
 def available_backends() -> list[str]:
-    out = []
-    try:
-        import cholespy  # noqa: F401
+    """Installed back ends, in the order ``"auto"`` prefers them."""
+    rest = [b for b in BACKENDS if b not in PREFERENCE]
+    return [b for b in (*PREFERENCE, *rest) if _installed(b)]
 
-        out.append("cholespy")
-    except ImportError:
-        pass
-    out.append("superlu")
-    return out
+
+def resolve_backend(backend: str) -> str:
+    """Map ``"auto"`` to the preferred installed back end; check a named one is installed.
+
+    Raises
+    ------
+    ValueError
+        Unknown name, or a back end whose package is not installed.
+    """
+    if backend == "auto":
+        return available_backends()[0]
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown solver backend '{backend}'; use 'auto' or one of {list(BACKENDS)}")
+    if not _installed(backend):
+        raise ValueError(
+            f"solver backend '{backend}' is not installed (needs "
+            f"{'cvxopt' if backend == 'cholmod' else 'cholespy'}); installed: {available_backends()}"
+        )
+    return backend
 
 
 class HermitianSolver:
@@ -37,34 +90,91 @@ class HermitianSolver:
     Parameters
     ----------
     A : (k, k) sparse complex128
-        Hermitian positive-definite matrix.
-    backend : {"auto", "cholespy", "superlu"}
+        Hermitian positive-definite matrix (both triangles stored).
+    backend : {"auto", "cholmod", "cholespy", "superlu", "superlu-colamd"}
+
+    Raises
+    ------
+    SolveError
+        The matrix is not positive definite (Cholesky back ends) or singular.
+
+    Examples
+    --------
+    >>> import scipy.sparse as sp
+    >>> s = HermitianSolver(sp.csr_matrix([[2, 1j], [-1j, 2]]))
+    >>> bool(np.allclose(s.solve(np.array([1, 0])), [2 / 3, 1j / 3]))
+    True
     """
 
     def __init__(self, A, backend: str = "auto"):
-        A = sp.csr_matrix(A)
+        A = sp.csr_matrix(A, dtype=np.complex128)
+        if A.shape[0] != A.shape[1]:
+            raise ValueError(f"matrix must be square, got {A.shape}")
         self.n = A.shape[0]
-        if backend == "auto":
-            backend = available_backends()[0]
-        self.backend = backend
-        if backend == "cholespy":
-            from cholespy import CholeskySolverD, MatrixType
+        self.backend = resolve_backend(backend)
+        try:
+            getattr(self, "_factor_" + self.backend.replace("-", "_"))(A)
+        except (ArithmeticError, RuntimeError) as exc:
+            raise SolveError(
+                f"the field system could not be factored ({self.backend}: {exc}); the mesh may have "
+                "degenerate faces, try re-exporting or remeshing it"
+            ) from exc
 
-            Ar = A.real
-            Ai = A.imag
-            R = sp.bmat([[Ar, -Ai], [Ai, Ar]], format="coo")
-            self._chol = CholeskySolverD(
-                2 * self.n, R.row.astype(np.int32), R.col.astype(np.int32),
-                R.data.astype(np.float64), MatrixType.COO,
-            )
-        elif backend == "superlu":
-            self._lu = spla.splu(sp.csc_matrix(A), permc_spec="MMD_AT_PLUS_A")
-        else:
-            raise ValueError(f"unknown solver backend '{backend}'; use one of {available_backends()}")
+    # ------------------------------------------------------------------------ factorizations
+
+    def _factor_cholmod(self, A):
+        import cvxopt
+        import cvxopt.cholmod as cholmod
+
+        low = sp.tril(A).tocoo()
+        M = cvxopt.spmatrix(
+            cvxopt.matrix(low.data), cvxopt.matrix(low.row.astype(np.int64)),
+            cvxopt.matrix(low.col.astype(np.int64)), (self.n, self.n), "z",
+        )
+        # cvxopt keeps options in a module-level dict; set what we rely on for every factor.
+        cholmod.options["supernodal"] = 2
+        cholmod.options["postorder"] = True
+        self._symbolic = cholmod.symbolic(M, uplo="L")
+        cholmod.numeric(M, self._symbolic)
+
+    def _factor_cholespy(self, A):
+        from cholespy import CholeskySolverD, MatrixType
+
+        R = sp.bmat([[A.real, -A.imag], [A.imag, A.real]], format="coo")
+        self._chol = CholeskySolverD(
+            2 * self.n, R.row.astype(np.int32), R.col.astype(np.int32),
+            R.data.astype(np.float64), MatrixType.COO,
+        )
+
+    def _factor_superlu(self, A, spec="MMD_AT_PLUS_A"):
+        self._lu = spla.splu(sp.csc_matrix(A), permc_spec=spec, options=dict(SymmetricMode=True))
+
+    def _factor_superlu_colamd(self, A):
+        self._factor_superlu(A, "COLAMD")
+
+    # ------------------------------------------------------------------------ solve
 
     def solve(self, b: np.ndarray) -> np.ndarray:
-        """Solve ``A x = b`` for ``b`` of shape (k,) or (k, r), complex."""
+        """Solve ``A x = b``.
+
+        Parameters
+        ----------
+        b : (k,) or (k, r) complex
+
+        Returns
+        -------
+        x : same shape as ``b``, complex128
+        """
         b = np.asarray(b, dtype=np.complex128)
+        if b.shape[0] != self.n:
+            raise ValueError(f"right-hand side has {b.shape[0]} rows, the matrix {self.n}")
+        if self.backend == "cholmod":
+            import cvxopt
+            import cvxopt.cholmod as cholmod
+
+            x = cvxopt.matrix(np.asfortranarray(b.reshape(self.n, -1)))
+            cholmod.solve(self._symbolic, x)
+            return np.array(x).reshape(b.shape)
         if self.backend == "cholespy":
             rb = np.ascontiguousarray(np.concatenate([b.real, b.imag], axis=0))
             x = np.zeros_like(rb)
