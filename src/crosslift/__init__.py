@@ -7,3 +7,12 @@ __version__ = "0.1.0"
 
 from .errors import CrossLiftError  # noqa: F401
 from .mesh import Mesh, load_mesh  # noqa: F401
+
+
+def __getattr__(name):
+    # the pipeline (and what it imports) loads on first use, keeping `import crosslift` light
+    if name in ("run", "compute_field", "FieldOptions", "Result"):
+        from . import pipeline
+
+        return getattr(pipeline, name)
+    raise AttributeError(f"module 'crosslift' has no attribute {name!r}")

@@ -11,7 +11,8 @@ import numpy as np
 from .fieldio import FieldData, atomic_write, save_field, write_rawfield, write_rosy, write_sharp
 from .geometry import face_normals
 
-__all__ = ["write_field", "write_view_outputs", "write_json", "save_image"]
+__all__ = ["write_field", "write_view_outputs", "write_json", "save_image", "write_renders",
+           "write_field_outputs", "write_quads", "write_quad_outputs", "sharp_records"]
 
 
 def write_json(path, obj) -> None:
@@ -81,3 +82,71 @@ def write_view_outputs(out_dir, mesh, stages: dict, fr, n: int = 4) -> list[dict
             save_image(row["field"], view_field_picture(mesh.V, mesh.F, vf.field, vf.defined, view.raster, n=n))
         rows.append(row)
     return rows
+
+
+def write_renders(out_dir, render) -> None:
+    """cameras.json and the conditioning images of every view (``views/VIEW_<kind>.png``)."""
+    from .cameras import save_cameras
+    from .render import write_view_images
+
+    save_cameras(os.path.join(out_dir, "cameras.json"), render.cameras)
+    write_view_images(render.views, os.path.join(out_dir, "views"))
+
+
+def sharp_records(mesh, angle_deg: float) -> list:
+    """``(type, face, local edge)`` of every sharp edge, for QuadWild's ``.sharp``."""
+    from .constraints import sharp_edges
+    from .geometry import dihedral_angles, edge_topology
+
+    topo = edge_topology(mesh.F, len(mesh.V))
+    ang = dihedral_angles(mesh.V, mesh.F, topo)
+    e = sharp_edges(mesh.V, mesh.F, angle_deg, topo)
+    f = np.where(topo.edge_faces[e, 0] >= 0, topo.edge_faces[e, 0], topo.edge_faces[e, 1])
+    k = np.argmax(topo.face_edges[f] == e[:, None], axis=1)
+    return [(int(ang[ei] > 0), int(fi), int(ki)) for ei, fi, ki in zip(e, f, k)]
+
+
+def write_field_outputs(out_dir, mesh, fr, stages: dict, opts, progress) -> dict:
+    """Everything the field stages write: field files, per-view pictures, diagnostics.json."""
+    with progress.stage("write field"):
+        sharp = sharp_records(mesh, opts.sharp_edges) if opts.sharp_edges is not None else None
+        paths = write_field(out_dir, mesh, fr, opts.n, sharp)
+    if stages.get("guidance") is not None:
+        with progress.stage("per-view pictures"):
+            paths["views"] = write_view_outputs(os.path.join(out_dir, "views"), mesh, stages, fr, opts.n)
+    fr.diagnostics["timings"] = dict(progress.timings)
+    fr.diagnostics["repairs"] = list(mesh.repairs)
+    paths["diagnostics"] = os.path.join(out_dir, "diagnostics.json")
+    write_json(paths["diagnostics"], fr.diagnostics)
+    return paths
+
+
+def write_quads(path, q) -> tuple[str, bool]:
+    """Write the quad mesh; a mesh that is not pure quad and manifold goes to ``*_broken.obj``
+    instead, so a broken result is never taken for a good one. Returns (path written, ok)."""
+    from .metrics import write_polygon_obj
+
+    ok = bool(q.is_pure_quad and q.is_manifold)
+    target = path if ok else os.path.splitext(path)[0] + "_broken.obj"
+    write_polygon_obj(target, q.Vq, q.Q)
+    return target, ok
+
+
+def write_quad_outputs(out_dir, mesh, param, q, metrics: dict, progress) -> dict:
+    """quads.obj (or quads_broken.obj), metrics.json, quads.png, quads_sj.png, quads_param.png."""
+    from .metrics import face_scaled_jacobian
+    from .pictures import checkerboard_picture, quad_picture
+
+    paths = {}
+    paths["quads"], ok = write_quads(os.path.join(out_dir, "quads.obj"), q)
+    paths["metrics"] = os.path.join(out_dir, "metrics.json")
+    write_json(paths["metrics"], metrics)
+    with progress.stage("quad pictures"):
+        paths["quads_picture"] = os.path.join(out_dir, "quads.png")
+        save_image(paths["quads_picture"], quad_picture(q.Vq, q.Q))
+        paths["sj"] = os.path.join(out_dir, "quads_sj.png")
+        save_image(paths["sj"], quad_picture(q.Vq, q.Q, face_values=face_scaled_jacobian(q.Vq, q.Q)))
+        if getattr(param, "uv", None) is not None:
+            paths["param"] = os.path.join(out_dir, "quads_param.png")
+            save_image(paths["param"], checkerboard_picture(param.V, param.F, param.uv))
+    return paths

@@ -320,58 +320,57 @@ def compute_field(mesh: Mesh, prior, opts: FieldOptions | None = None, out_dir=N
 
 @dataclass
 class Result:
-    """Everything :func:`run` produced."""
+    """Everything :func:`run` produced.
+
+    Attributes
+    ----------
+    mesh : Mesh
+    field : FieldResult
+    stages : dict
+        Intermediate results by stage name: render, guidance, directions, backprojected.
+    parameterization, quads : the quad stages' results (None when not run or failed)
+    metrics : dict or None
+        :class:`crosslift.metrics.QuadMetrics` as a dict.
+    status : list of (bool, str)
+        What went well or not, in words.
+    paths : dict
+        Files written (when ``out_dir`` was given).
+    """
 
     mesh: Mesh
     field: FieldResult
     stages: dict
+    parameterization: object | None = None
     quads: object | None = None
     metrics: dict | None = None
+    status: list = field(default_factory=list)
     timings: dict = field(default_factory=dict)
+    paths: dict = field(default_factory=dict)
     out_dir: str | None = None
 
 
-def run(mesh_or_path, prior="wireframe", out_dir=None, progress: Progress | None = None,
-        quad: bool = True, quad_options: dict | None = None, prior_options: dict | None = None,
-        **options) -> Result:
-    """The whole job: mesh -> cross field -> quad mesh -> metrics (-> files when ``out_dir``).
+def reuse_renders(mesh: Mesh, opts: FieldOptions, out_dir, stages: dict, progress: Progress):
+    """Put a previous run's renders into ``stages`` when the mesh and cameras are unchanged.
 
-    Parameters
-    ----------
-    mesh_or_path : Mesh or path
-    prior : str or Prior
-        ``smooth``, ``curvature``, ``wireframe``, ``images``, ``texture``, ``flux``, ...
-    out_dir : str, optional
-        Write every output (see :func:`crosslift.outputs.write_run`).
-    quad : bool
-        Also parameterize and extract quads.
-    quad_options : dict
-        ``scale``, ``target_quads``, ``time_limit`` for the quad stages.
-    prior_options : dict
-        Passed to the prior's constructor (e.g. ``reference=``, ``directory=``).
-    **options
-        :class:`FieldOptions` fields.
-    """
-    progress = progress or QUIET
-    mesh = mesh_or_path if isinstance(mesh_or_path, Mesh) else load_mesh(mesh_or_path)
-    opts = FieldOptions.from_dict(options).validate()
-    from .priors import get_prior
-    from .priors.base import GEOMETRIC
+    Returns (cache path, key, reused?)."""
+    import os
 
-    if isinstance(prior, str) and prior not in GEOMETRIC:
-        prior = get_prior(prior, **(prior_options or {}))
-    stages: dict = {}
-    t0 = time.perf_counter()
-    fr = compute_field(mesh, prior, opts, out_dir, progress, stages)
-    result = Result(mesh, fr, stages, out_dir=out_dir)
-    if quad:
-        result.quads, result.metrics = quad_stages(mesh, fr, progress, **(quad_options or {}))
-    result.timings = dict(progress.timings, total=time.perf_counter() - t0)
-    return result
+    from .render import render_views
+    from .render_cache import CachedRaycaster, load_rasters, render_key
+
+    cams = make_cameras(mesh, opts)
+    key = render_key(mesh, cams)
+    path = os.path.join(out_dir, "views", "rasters.npz")
+    rasters = load_rasters(path, key, mesh, cams)
+    if rasters is None:
+        return path, key, False
+    stages["render"] = RenderStage(cams, render_views(mesh, cams, raycaster=CachedRaycaster(rasters)))
+    progress.message(f"reusing the renders of a previous run ({path})")
+    return path, key, True
 
 
 def quad_stages(mesh: Mesh, fr: FieldResult, progress: Progress = QUIET, **quad_options):
-    """Parameterization, extraction and metrics (issue 5 modules)."""
+    """Parameterization, extraction and metrics (Sec. 4.1); returns (param, quads, metrics)."""
     from .metrics import quad_metrics
     from .parameterization import parameterize
     from .quad_extraction import extract_quads
@@ -380,7 +379,113 @@ def quad_stages(mesh: Mesh, fr: FieldResult, progress: Progress = QUIET, **quad_
         param = parameterize(mesh.V, mesh.F, fr.power, **quad_options)
     with progress.stage("quad extraction") as st:
         q = extract_quads(param)
-        st["info"] = f"{len(q.Q)} quads"
+        st["info"] = f"{len(q.Q)} faces"
     with progress.stage("metrics"):
-        met = quad_metrics(q.Vq, q.Q, reference=(mesh.V, mesh.F))
-    return q, met
+        met = quad_metrics(q.Vq, q.Q, mesh.V, mesh.F)
+    return param, q, met
+
+
+def run(mesh_or_path, prior="wireframe", out_dir=None, progress: Progress | None = None,
+        quad: bool = True, quad_options: dict | None = None, prior_options: dict | None = None,
+        report: bool = True, texture: str | None = None, config: dict | None = None,
+        **options) -> Result:
+    """The whole job: mesh -> cross field -> quad mesh -> metrics, and every file when ``out_dir``.
+
+    Parameters
+    ----------
+    mesh_or_path : Mesh or path
+    prior : str or Prior
+        ``smooth``, ``curvature``, ``wireframe``, ``images``, ``texture``, ``flux``, ...
+    out_dir : str, optional
+        Write cameras and renders, guidance images, kept directions, per-view fields, field.npz
+        and the exchange formats, quads.obj, metrics.json, diagnostics.json and report.html.
+        Renders of a previous run into the same folder are reused when still valid.
+    quad : bool
+        Also parameterize and extract quads.
+    quad_options : dict
+        ``scale``, ``target_quads``, ``time_limit`` of :func:`crosslift.parameterization.parameterize`.
+    prior_options : dict
+        Passed to the prior's constructor (e.g. ``reference=``, ``directory=``).
+    report : bool
+        Write report.html (with ``out_dir``).
+    config : dict
+        The parameters to record in the report.
+    **options
+        :class:`FieldOptions` fields.
+
+    Raises
+    ------
+    CrossLiftError
+        After writing what the stages before the failing one produced (and the report).
+    """
+    import os
+
+    from .errors import CrossLiftError
+    from .priors import get_prior
+    from .priors.base import GEOMETRIC
+
+    progress = progress or QUIET
+    t0 = time.perf_counter()
+    opts = FieldOptions.from_dict(options).validate()
+    if isinstance(prior, str) and prior not in GEOMETRIC:
+        prior = get_prior(prior, **(prior_options or {}))
+    with progress.stage("load mesh") as st:
+        mesh = mesh_or_path if isinstance(mesh_or_path, Mesh) else load_mesh(mesh_or_path, texture=texture)
+        st["info"] = f"{mesh.n_vertices} vertices, {mesh.n_faces} faces" + (
+            f"; repairs: {'; '.join(mesh.repairs)}" if mesh.repairs else "")
+    stages: dict = {}
+    cache = None
+    if out_dir is not None:
+        os.makedirs(out_dir, exist_ok=True)
+        if not isinstance(prior, str):
+            cache = reuse_renders(mesh, opts, out_dir, stages, progress)
+    gdir = os.path.join(out_dir, "guidance") if out_dir is not None else None
+    fr = compute_field(mesh, prior, opts, gdir, progress, stages)
+    result = Result(mesh, fr, stages, out_dir=out_dir)
+    if out_dir is not None:
+        from .outputs import write_field_outputs, write_renders
+
+        if stages.get("render") is not None:
+            if cache is not None and not cache[2]:
+                from .render_cache import save_rasters
+
+                with progress.stage("write renders"):
+                    write_renders(out_dir, stages["render"])
+                    save_rasters(cache[0], cache[1], [v.raster for v in stages["render"].views])
+        result.paths.update(write_field_outputs(out_dir, mesh, fr, stages, opts, progress))
+    error = None
+    if quad:
+        try:
+            result.parameterization, result.quads, met = quad_stages(mesh, fr, progress, **(quad_options or {}))
+            result.metrics = met.to_dict()
+            ok = met.is_pure_quad and met.is_manifold
+            result.status.append((ok, "pure quad, manifold" if ok else
+                                  "the quad mesh is not pure quad or not manifold (see metrics); "
+                                  "written as quads_broken.obj"))
+            if out_dir is not None:
+                from .outputs import write_quad_outputs
+
+                result.paths.update(write_quad_outputs(out_dir, mesh, result.parameterization, result.quads,
+                                                       result.metrics, progress))
+        except CrossLiftError as exc:
+            error = exc
+            where = result.paths.get("field", "the returned Result")
+            result.status.append((False, f"quad stage failed: {exc}; the field is in {where}"))
+    result.timings = dict(progress.timings, total=time.perf_counter() - t0)
+    if out_dir is not None and report:
+        from .report import write_report
+
+        sections = {"views": result.paths.get("views", []), "field": result.paths.get("picture"),
+                    "quads": result.paths.get("quads_picture"), "sj": result.paths.get("sj"),
+                    "param": result.paths.get("param"),
+                    "diagnostics": {k: v for k, v in fr.diagnostics.items() if k not in ("views", "timings")},
+                    "parameters": config if config is not None else {"prior": getattr(prior, "name", prior),
+                                                                     **asdict(opts)},
+                    "metrics": result.metrics, "timings": result.timings, "status": result.status}
+        sections["files"] = {k: v for k, v in result.paths.items() if isinstance(v, str)}
+        name = os.path.basename(getattr(mesh, "source", None) or "mesh")
+        result.paths["report"] = write_report(os.path.join(out_dir, "report.html"), f"CrossLift: {name}", sections)
+    if error is not None:
+        error.result = result
+        raise error
+    return result

@@ -23,7 +23,7 @@ def run(args) -> int:
     from ..examples import barber_pole, spot_paths, write_textured_obj
     from ..progress import Progress
     from . import build_parser
-    from .run_cmd import run_job
+    from .run_cmd import run_job, summary_lines
 
     progress = Progress(quiet=args.quiet)
     t0 = time.perf_counter()
@@ -42,14 +42,12 @@ def run(args) -> int:
         progress.message(f"demo: {name}")
         a = parser.parse_args(argv)
         a.quiet = args.quiet
-        summary = run_job(a, progress)
-        reports.append(summary["report"])
-        for ok, text in summary["status"]:
-            print(f"{name}: {text}")
+        res = run_job(a, progress)
+        reports.append(res.paths["report"])
+        for ok, text in summary_lines(res):
+            if not text.startswith("report:"):
+                print(f"{name}: {text}")
             failed += not ok
-        if "metrics" in summary:
-            m = summary["metrics"]
-            print(f"{name}: {m['faces']} quads, SJ mean {m['sj_mean']:.4f}, irregular {m['iv_pct']:.2f} %")
     print(f"demo finished in {time.perf_counter() - t0:.1f} s")
     for r in reports:
         print(f"report: {r}")

@@ -99,93 +99,36 @@ def prior_options(args) -> dict:
     return {}
 
 
-def compute(args, progress):
-    """Load the mesh, build the prior and compute the field; returns (mesh, result, stages)."""
-    from ..mesh import load_mesh
-    from ..pipeline import compute_field
-    from ..priors import get_prior
-    from ..priors.base import GEOMETRIC
-
+def job_kwargs(args) -> dict:
+    """Keyword arguments of :func:`crosslift.pipeline.run` from the flags (checked up front)."""
     opts = field_options(args)
-    p_opts = prior_options(args)  # checks the prior's flags before any work
-    with progress.stage("load mesh") as st:
-        mesh = load_mesh(args.mesh, texture=args.texture)
-        st["info"] = f"{mesh.n_vertices} vertices, {mesh.n_faces} faces" + (
-            f"; repairs: {'; '.join(mesh.repairs)}" if mesh.repairs else "")
-    prior = args.prior if args.prior in GEOMETRIC else get_prior(args.prior, **p_opts)
-    stages: dict = {}
-    cache = None
-    if args.prior not in GEOMETRIC:
-        cache = reuse_renders(mesh, opts, args.out, stages, progress)
-    fr = compute_field(mesh, prior, opts, os.path.join(args.out, "guidance"), progress, stages)
-    if cache is not None and not cache[2]:
-        from ..render_cache import save_rasters
+    from dataclasses import asdict
 
-        save_rasters(cache[0], cache[1], [v.raster for v in stages["render"].views])
-    return mesh, fr, stages, opts
+    return dict(prior=args.prior, prior_options=prior_options(args), texture=args.texture, **asdict(opts))
 
 
-def reuse_renders(mesh, opts, out, stages, progress):
-    """Put the renders of a previous run into ``stages`` when mesh and cameras are unchanged.
-
-    Returns (cache path, key, reused?)."""
-    from ..pipeline import RenderStage, make_cameras
-    from ..render import render_views
-    from ..render_cache import CachedRaycaster, load_rasters, render_key
-
-    cams = make_cameras(mesh, opts)
-    key = render_key(mesh, cams)
-    path = os.path.join(out, "views", "rasters.npz")
-    rasters = load_rasters(path, key, mesh, cams)
-    if rasters is None:
-        return path, key, False
-    stages["render"] = RenderStage(cams, render_views(mesh, cams, raycaster=CachedRaycaster(rasters)))
-    progress.message(f"reusing the renders of a previous run ({path})")
-    return path, key, True
-
-
-def write_outputs(args, mesh, fr, stages, opts, progress) -> dict:
-    from ..constraints import sharp_edges
-    from ..geometry import edge_topology
-    from ..outputs import write_field, write_json, write_view_outputs
-
-    with progress.stage("write field"):
-        sharp = None
-        if opts.sharp_edges is not None:
-            topo = edge_topology(mesh.F, len(mesh.V))
-            from ..geometry import dihedral_angles
-
-            ang = dihedral_angles(mesh.V, mesh.F, topo)
-            sharp = []
-            for e in sharp_edges(mesh.V, mesh.F, opts.sharp_edges, topo):
-                f = int(topo.edge_faces[e, 0] if topo.edge_faces[e, 0] >= 0 else topo.edge_faces[e, 1])
-                k = int(list(topo.face_edges[f]).index(e))
-                sharp.append((1 if ang[e] > 0 else 0, f, k))
-        paths = write_field(args.out, mesh, fr, opts.n, sharp)
-    if stages.get("guidance") is not None:
-        with progress.stage("per-view pictures"):
-            paths["views"] = write_view_outputs(os.path.join(args.out, "views"), mesh, stages, fr, opts.n)
-    fr.diagnostics["timings"] = dict(progress.timings)
-    fr.diagnostics["repairs"] = list(mesh.repairs)
-    paths["diagnostics"] = os.path.join(args.out, "diagnostics.json")
-    write_json(paths["diagnostics"], fr.diagnostics)
-    return paths
+def used_config(args) -> dict:
+    """The options of this run, as a config file would give them."""
+    skip = {"mesh", "out", "config", "debug", "_run", "command", "quiet", "json"}
+    return {k: v for k, v in vars(args).items() if k not in skip and not k.startswith("_")}
 
 
 def run(args) -> int:
+    from ..pipeline import run as run_pipeline
     from ..progress import Progress
 
     progress = Progress(quiet=args.quiet, json_lines=args.json)
     t0 = time.perf_counter()
-    mesh, fr, stages, opts = compute(args, progress)
-    paths = write_outputs(args, mesh, fr, stages, opts, progress)
-    d = fr.diagnostics["singularities"]
+    res = run_pipeline(args.mesh, out_dir=args.out, progress=progress, quad=False, report=False,
+                       config=used_config(args), **job_kwargs(args))
+    d = res.field.diagnostics["singularities"]
+    paths = res.paths
     if args.json:
         import json
 
         print(json.dumps({"field": paths["field"], "singularities": d, "seconds": time.perf_counter() - t0}))
     else:
-        print(f"field: {paths['field']} ({mesh.n_faces} faces, {d['positive']} + / {d['negative']} - "
+        print(f"field: {paths['field']} ({res.mesh.n_faces} faces, {d['positive']} + / {d['negative']} - "
               f"singularities, index sum {d['index_sum']:g})")
         if "picture" in paths:
             print(f"picture: {paths['picture']}")
