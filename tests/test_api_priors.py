@@ -80,18 +80,22 @@ class Stub:
                 else:
                     req["json"] = json.loads(body or b"{}")
                 stub.requests.append(req)
-                if stub.delay:
-                    time.sleep(stub.delay)
+                # the answer is chosen on arrival, so a late (timed-out) one cannot take another test's
                 if stub.script:
                     status, payload = stub.script.pop(0)
                 else:
                     status, payload = 200, stub._answer(req)
+                if stub.delay:
+                    time.sleep(stub.delay)
                 data = json.dumps(payload).encode()
-                self.send_response(status)
-                self.send_header("Content-Type", "application/json")
-                self.send_header("Content-Length", str(len(data)))
-                self.end_headers()
-                self.wfile.write(data)
+                try:
+                    self.send_response(status)
+                    self.send_header("Content-Type", "application/json")
+                    self.send_header("Content-Length", str(len(data)))
+                    self.end_headers()
+                    self.wfile.write(data)
+                except (BrokenPipeError, ConnectionResetError):
+                    pass  # the client gave up (timeout test)
 
             def log_message(self, *args):
                 pass
