@@ -160,6 +160,8 @@ def test_wireframe_inconsistent_views(cube, mode):
     g = get_prior("wireframe", reference=(V, Q), inconsistent_views=["front", "top"],
                   inconsistent_mode=mode, seed=2).guidance(views)
     assert g.record["inconsistent"] == ["front", "top"]
+    if mode == "rotate":  # never near a multiple of 90 degrees (a cross could not tell)
+        assert all(25 <= abs(g.record["views"][k]["rotation_deg"]) <= 65 for k in (2, 4))
     for k, name in enumerate(CANONICAL_NAMES):
         same = np.array_equal(g.images[k], base[k])
         assert same == (name not in ("front", "top"))

@@ -31,7 +31,8 @@ drawn per view, so lines wobble but stay connected; ``line_width``, ``contrast``
 or a count): those views get an image that disagrees with the others, either the view's own
 wireframe rotated in the image plane by a random 25..65 degrees about the object's centre
 (``inconsistent_mode="rotate"``, i.e. the reference rotated about the view axis; never near a
-multiple of 90 degrees, which a cross field could not tell apart) or a random straight grid
+multiple of 90 degrees, which a cross field could not tell apart; enlarged where needed to cover
+the silhouette) or a random straight grid
 (``"grid"``), both clipped to the object's silhouette.
 """
 
@@ -240,16 +241,34 @@ def _grid_coverage(shape, width, ss, rng):
     return _draw_coverage(np.concatenate(segs), shape, width, ss)
 
 
-def _rotate(cov, mask, rng):
-    """Rotate a coverage image about the silhouette's centroid by +-25..65 degrees."""
+def _rotation(mask, rng):
+    """A random image-plane rotation about the silhouette's centroid by +-25..65 degrees.
+
+    The rotated silhouette does not cover the original one, so the rotation also enlarges by
+    the smallest of 1, 1.2, 1.4, 1.7, 2 that brings 85% of the silhouette under the rotated
+    silhouette (otherwise parts of the view would have no lines at all).
+
+    Returns
+    -------
+    M : (2, 3) float64
+        Affine map of pixel coordinates ``(u, v)``.
+    angle : float, degrees
+    scale : float
+    """
     import cv2
 
-    H, W = cov.shape
+    H, W = mask.shape
     ii, jj = np.nonzero(mask)
     centre = (float(jj.mean()), float(ii.mean())) if len(ii) else ((W - 1) / 2.0, (H - 1) / 2.0)
-    ang = rng.uniform(25.0, 65.0) * rng.choice([-1.0, 1.0])
-    M = cv2.getRotationMatrix2D(centre, ang, 1.0)
-    return cv2.warpAffine(cov, M, (W, H), flags=cv2.INTER_LINEAR, borderValue=0.0), float(ang)
+    ang = float(rng.uniform(25.0, 65.0) * rng.choice([-1.0, 1.0]))
+    m8 = mask.astype(np.uint8)
+    n = max(int(m8.sum()), 1)
+    for scale in (1.0, 1.2, 1.4, 1.7, 2.0):
+        M = cv2.getRotationMatrix2D(centre, ang, scale)
+        covered = cv2.warpAffine(m8, M, (W, H), flags=cv2.INTER_NEAREST, borderValue=0)
+        if int((covered & m8).sum()) >= 0.85 * n:
+            break
+    return M, ang, scale
 
 
 def draw_wireframe(raster, V, E, line_width: float, contrast: float = 1.0, surface: float = 0.85,
@@ -433,13 +452,17 @@ class WireframePrior(Prior):
         info["samples_visible"] = int(vis.sum())
         if jit is not None and len(edge):
             uv = uv + (1 - t)[:, None] * jit[self.E[edge, 0]] + t[:, None] * jit[self.E[edge, 1]]
-        coverage = _draw_coverage(_segments(edge, uv, vis), (H, W), width, self.supersample)
+        segs = _segments(edge, uv, vis)
+        if inconsistent and self.inconsistent_mode == "rotate":
+            # rotate the line geometry (not the drawn image), so line width stays the same
+            M, info["rotation_deg"], info["scale"] = _rotation(r.mask, rng)
+            segs = segs @ M[:, :2].T + M[:, 2]
+        if inconsistent and self.inconsistent_mode == "grid":
+            coverage = _grid_coverage((H, W), width, self.supersample, rng)
+            info["grid"] = True
+        else:
+            coverage = _draw_coverage(segs, (H, W), width, self.supersample)
         if inconsistent:
-            if self.inconsistent_mode == "rotate":
-                coverage, info["rotation_deg"] = _rotate(coverage, r.mask, rng)
-            else:
-                coverage = _grid_coverage((H, W), width, self.supersample, rng)
-                info["grid"] = True
             coverage = coverage * r.mask
         img, _ = draw_wireframe(r, self.V, self.E, width, self.contrast, self.surface, coverage=coverage)
         if self.blur > 0:
