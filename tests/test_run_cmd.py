@@ -134,3 +134,23 @@ def test_interrupt_leaves_no_partial_file(tmp_path):
             fh.write("half")
             raise KeyboardInterrupt
     assert os.listdir(tmp_path) == []
+
+
+def test_field_follows_the_reference_layout(case):
+    """The whole chain on the wireframe of a known quad layout recovers that layout."""
+    from crosslift.alignment import alignment_errors, reference_power_field, summarize_alignment
+
+    fd = load_field(case["out"] / "field.npz")
+    Vq, faces = read_polygon_mesh(case["ref"])
+    ref = reference_power_field(fd.V, fd.F, Vq, faces)
+    s = summarize_alignment(fd.V, fd.F, alignment_errors(fd.power, ref))
+    assert s.mean < 5.0 and s.p90 < 10.0, s
+
+
+def test_extra_views_are_used(case, tmp_path):
+    out = tmp_path / "x"
+    assert main(["field", case["mesh"], "-o", str(out), "--prior", "wireframe", "--reference", case["ref"],
+                 "--resolution", "96", "--views", "front,back", "--extra-views", "3", "--quiet"]) == 0
+    diag = json.loads((out / "diagnostics.json").read_text())
+    assert [v["view"] for v in diag["views"]] == ["front", "back", "fib00", "fib01", "fib02"]
+    assert all(v["constraints"] > 0 for v in diag["views"])
