@@ -45,7 +45,8 @@ from .geometry import (
     angle_defect, dihedral_angles, edge_topology, edge_transport, face_areas, tangent_basis, to_complex,
 )
 
-__all__ = ["Parameterization", "parameterize", "quad_size", "target_edge_length", "face_gradient_operator"]
+__all__ = ["Parameterization", "parameterize", "quad_size", "target_edge_length", "face_gradient_operator",
+           "cancel_close_dipoles"]
 
 
 # ------------------------------------------------------------------------------ quad size
@@ -92,6 +93,85 @@ def target_edge_length(V, F, scale: float | None = None, target_quads: int | Non
     g = quad_size(V, F, 16.0 if scale is None else float(scale))
     diag = float(np.linalg.norm(V.max(0) - V.min(0)))
     return diag / g
+
+
+# ------------------------------------------------------------------------------ field clean-up
+
+def cancel_close_dipoles(V, F, power_field, h: float, radius: float = 1.0, rounds: int = 2):
+    """Remove pairs of opposite singularities closer than ``radius * h`` from a cross field.
+
+    Singularities closer than a quad edge cannot both get their own grid vertex without strong
+    distortion. Around each such pair (+1/4, -1/4) the field is replaced, inside a disc that
+    holds both, by the smoothest power field with the values outside fixed (a Dirichlet
+    problem for E_s of :class:`crosslift.fields.PowerFieldSolver`); the disc's total index is 0,
+    so the interpolant generically has no singularity there. Elsewhere the field is unchanged.
+
+    Parameters
+    ----------
+    V : (n, 3) float64
+    F : (m, 3) int64
+    power_field : (m,) complex128
+    h : float
+        Target quad edge length.
+    radius : float
+        Pairs closer than ``radius * h`` are cancelled.
+    rounds : int
+        Repetitions (a cancellation can bring other pairs closer).
+
+    Returns
+    -------
+    power : (m,) complex128
+    n_cancelled : int
+        Number of pairs removed (the singular count drops by twice that).
+    """
+    from scipy.spatial import cKDTree
+
+    from .fields import PowerFieldSolver, vertex_indices
+
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    P = np.asarray(power_field, dtype=np.complex128).copy()
+    solver = None
+    total = 0
+    cent = V[F].mean(1)
+    tree_f = cKDTree(cent)
+    for _ in range(rounds):
+        idx = vertex_indices(V, F, P)
+        pos = np.flatnonzero(idx > 0)
+        neg = np.flatnonzero(idx < 0)
+        if len(pos) == 0 or len(neg) == 0:
+            break
+        tn = cKDTree(V[neg])
+        d, j = tn.query(V[pos], distance_upper_bound=radius * h)
+        ok = np.isfinite(d)
+        if not np.any(ok):
+            break
+        order = np.argsort(d[ok])
+        pp, nn, dd = pos[ok][order], neg[j[ok]][order], d[ok][order]
+        used = set()
+        free = np.zeros(len(F), dtype=bool)
+        n_new = 0
+        for a, b, dist in zip(pp, nn, dd):
+            if a in used or b in used:
+                continue
+            used.update((a, b))
+            mid = 0.5 * (V[a] + V[b])
+            free[tree_f.query_ball_point(mid, 0.5 * dist + 0.5 * h)] = True
+            n_new += 1
+        if solver is None:
+            solver = PowerFieldSolver(V, F)
+        hard = np.flatnonzero(~free)
+        if len(hard) == 0:
+            break
+        r = solver.solve(hard_faces=hard, hard_values=P[hard])
+        before = int(np.sum(idx != 0))
+        after_field = r.field
+        after = int(np.sum(vertex_indices(V, F, after_field) != 0))
+        if after >= before:
+            break
+        P = after_field
+        total += (before - after) // 2
+    return P, total
 
 
 # ------------------------------------------------------------------------------ result
@@ -377,6 +457,8 @@ def parameterize(
     stiffening_iterations: int = 5,
     h: float | None = None,
     progress=None,
+    cancel_dipoles: bool = True,
+    dipole_radius: float = 1.0,
 ) -> Parameterization:
     """Seamless integer-grid map of a cross field (MIQ, Bommes et al. 2009; CrossLift Sec. 4.1).
 
@@ -403,6 +485,11 @@ def parameterize(
         Explicit target edge length (overrides ``scale`` and ``target_quads``).
     progress : callable(str), optional
         Receives one line per finished stage.
+    cancel_dipoles : bool
+        Put opposite singularities that share an edge on the same integer point.
+    dipole_radius : float
+        Before integration, remove opposite singularity pairs closer than ``dipole_radius * h``
+        with :func:`cancel_close_dipoles` (0 keeps the field as it is).
 
     Returns
     -------
@@ -435,6 +522,9 @@ def parameterize(
     if h is None:
         h = target_edge_length(V, F, scale, target_quads)
     h = float(h)
+    n_dipoles = 0
+    if dipole_radius and dipole_radius > 0:
+        P4, n_dipoles = cancel_close_dipoles(V, F, P4, h, dipole_radius)
 
     topo = edge_topology(F, n)
     bx, by, _ = tangent_basis(V, F)
@@ -562,7 +652,31 @@ def parameterize(
     is_int[2 * bca + bcoord] = True
     is_int[2 * bcb + bcoord] = True
 
+    pinned = is_int[0:2 * n_copies:2] | is_int[1:2 * n_copies:2]
     elim = _Eliminator(is_int)
+    # Opposite singularities (+1/4, -1/4) joined by an edge cancel: they are put on the same
+    # integer point (a regular grid vertex; the two faces of the edge collapse, which the
+    # extraction handles). Rounded apart, such a dipole is pinned to two grid points one unit
+    # apart, much farther than the edge, and folds the faces around it.
+    n_pairs = 0
+    if cancel_dipoles and np.any(singular):
+        ea, eb = edges[:, 0], edges[:, 1]
+        cand = np.flatnonzero(topo.interior & singular[ea] & singular[eb]
+                              & (np.abs(index[ea] + index[eb]) < 1e-9))
+        if len(cand):
+            elen = np.linalg.norm(V[eb[cand]] - V[ea[cand]], axis=1)
+            taken = np.zeros(n, dtype=bool)
+            for e in cand[np.argsort(elen)]:
+                a_, b_ = edges[e]
+                if taken[a_] or taken[b_]:
+                    continue
+                taken[a_] = taken[b_] = True
+                f_ = topo.edge_faces[e, 0]
+                j_ = loc[e, 0]
+                c_a, c_b = int(cut_vertex[f_, j_]), int(cut_vertex[f_, (j_ + 1) % 3])
+                elim.add([(2 * c_a, 1.0), (2 * c_b, -1.0)])
+                elim.add([(2 * c_a + 1, 1.0), (2 * c_b + 1, -1.0)])
+                n_pairs += 1
     for i in range(len(be)):
         elim.add([(2 * bca[i] + bcoord[i], 1.0), (2 * bcb[i] + bcoord[i], -1.0)])
     # transitions across cut edges: uv(copy in f1) = i^k uv(copy in f0) + t
@@ -590,8 +704,8 @@ def parameterize(
     grad = face_gradient_operator(V, F, bx, by)
     rr = np.repeat(np.arange(m), 3)
     Gc = sp.csr_matrix((grad.ravel(), (rr, cut_vertex.ravel())), shape=(m, n_copies))
-    Pu = Pm[0:2 * n_copies:2]
-    Pv = Pm[1:2 * n_copies:2]
+    Pu = Pm[0:2 * n_copies:2].tocsr()
+    Pv = Pm[1:2 * n_copies:2].tocsr()
     weights = np.ones(m)
     wscale = 1.0 / max(area.sum(), 1e-300)
     uvc = None
@@ -599,61 +713,89 @@ def parameterize(
     diagnostics = dict(
         n_copies=int(n_copies), n_cut_edges=int(np.sum(cut & topo.interior)),
         n_unknowns=int(len(free)), n_integer=int(free_int.sum()), nonintegral_pivots=elim.nonintegral,
-        n_singular=int(singular.sum()), h=h, components=int(n_comp),
+        n_singular=int(singular.sum()), cancelled_pairs=n_pairs, field_dipoles_removed=n_dipoles, h=h, components=int(n_comp),
     )
     # integer unknowns that nothing depends on (e.g. translations of pruned cycles) stay 0
     ref = np.asarray(abs(Pu).sum(0) + abs(Pv).sum(0)).ravel() > 0
     ci = np.flatnonzero(~free_int)
     ii = np.flatnonzero(free_int & ref)
-    for it in range(max(1, stiffening_iterations + 1)):
-        Wd = sp.diags(weights * area * wscale)
-        # E = sum_f w A |Gu u + i... : with x = P z, grad u = Gc Pu z, grad v = Gc Pv z
-        Bu = Gc @ Pu
-        Bv = Gc @ Pv
-        Ku = (Bu.conj().T @ Wd @ Bu).real
-        Kv = (Bv.conj().T @ Wd @ Bv).real
-        Kz = sp.csr_matrix(Ku + Kv)
-        tu = X / h
-        tv = 1j * X / h
-        rz = (Bu.conj().T @ (Wd @ tu)).real + (Bv.conj().T @ (Wd @ tv)).real
+    Bu = Gc @ Pu
+    Bv = Gc @ Pv
+    BuH = Bu.conj().T.tocsr()
+    BvH = Bv.conj().T.tocsr()
+    tu = X / h
+    tv = 1j * X / h
+
+    def assemble(wts):
+        Wd = sp.diags(wts * area * wscale)
+        Kz = sp.csr_matrix((BuH @ Wd @ Bu).real + (BvH @ Wd @ Bv).real)
+        rz = (BuH @ (Wd @ tu)).real + (BvH @ (Wd @ tv)).real
         Kcc = Kz[ci][:, ci]
-        diag_scale = float(np.abs(Kcc.diagonal()).mean()) if len(ci) else 1.0
-        ridge = 1e-9 * diag_scale
+        ridge = 1e-9 * (float(np.abs(Kcc.diagonal()).mean()) if len(ci) else 1.0)
         try:
             solver = _SPDSolver(Kcc + sp.identity(len(ci)) * ridge)
         except Exception as exc:  # noqa: BLE001 - report a failed factorization as one line
             raise SolveError(f"the seamless-map system could not be factored ({exc})") from exc
         clock.check("factorization")
-        Kci = Kz[ci][:, ii].tocsc()
+        return Kz, rz, solver, Kz[ci][:, ii].tocsc()
+
+    def flips_of(z):
+        """Inverted faces, and faces collapsed because two of their corners are integer points
+        (singularities, boundary corners) rounded to the same place: no stiffening can open
+        those, so they are not counted as flips (the extraction handles collapsed faces)."""
+        uv_ = (Pu @ z) + 1j * (Pv @ z)
+        c_ = uv_[cut_vertex]
+        ar = (np.conj(c_[:, 1] - c_[:, 0]) * (c_[:, 2] - c_[:, 0])).imag
+        same = np.abs(np.roll(c_, -1, axis=1) - c_) < 1e-9
+        forced = (np.abs(ar) < 1e-12) & same.any(1) & np.all(
+            pinned[cut_vertex] | ~(same | np.roll(same, 1, axis=1)), axis=1)
+        return uv_, (ar <= 0) & ~forced
+
+    def stiffen(wts, fl):
+        # flipped faces and their neighbours weigh more in the next solve (MIQ's stiffening)
+        grow = fl.copy()
+        grow[np.concatenate([f0[fl[f1]], f1[fl[f0]]])] = True
+        wts = wts.copy()
+        wts[grow] *= 3.0
+        wts[fl] *= 2.0
+        # bounded, so that the system stays well conditioned
+        return np.minimum(wts, 1e4)
+
+    best = None
+    n_rounding = 3
+    inner = max(0, int(stiffening_iterations))
+    passes = 0
+    for rp in range(n_rounding):
+        Kz, rz, solver, Kci = assemble(weights)
         Kii = Kz[ii][:, ii].toarray()
         # Schur complement of the integer unknowns, in column blocks to bound memory
         S = Kii.copy()
         rhs_c = solver.solve(rz[ci])
         rI = rz[ii] - Kci.T @ rhs_c
         for s0 in range(0, len(ii), 64):
-            blk = Kci[:, s0:s0 + 64].toarray()
-            Y = solver.solve(blk)
+            Y = solver.solve(Kci[:, s0:s0 + 64].toarray())
             S[:, s0:s0 + 64] -= Kci.T @ Y
             clock.check("Schur complement")
         S = 0.5 * (S + S.T)
         zI = _greedy_round(S, rI, clock, 1e-9 * max(float(np.abs(np.diag(S)).mean()) if len(ii) else 1.0, 1e-300))
         z = np.zeros(len(free))
         z[ii] = zI
-        z[ci] = solver.solve(rz[ci] - Kci @ zI)
-        uvc = (Pu @ z) + 1j * (Pv @ z)
-        cuv = uvc[cut_vertex]
-        area_uv = ((np.conj(cuv[:, 1] - cuv[:, 0]) * (cuv[:, 2] - cuv[:, 0])).imag) * 0.5
-        flipped = area_uv <= 0
-        clock.done(f"solve + greedy rounding, pass {it + 1} ({int(flipped.sum())} flipped)")
-        if not np.any(flipped) or it == stiffening_iterations:
+        for it in range(inner + 1):
+            if it > 0:
+                weights = stiffen(weights, flipped)
+                Kz, rz, solver, Kci = assemble(weights)
+            z[ci] = solver.solve(rz[ci] - Kci @ zI)
+            uvc, flipped = flips_of(z)
+            passes += 1
+            if best is None or flipped.sum() < best[1].sum():
+                best = (uvc, flipped)
+            if not np.any(flipped):
+                break
+        clock.done(f"solve, rounding pass {rp + 1}, stiffening ({int(flipped.sum())} flipped)")
+        if not np.any(flipped):
             break
-        # stiffen: flipped faces and their neighbours weigh more in the next solve
-        grow = flipped.copy()
-        nb = np.concatenate([f0[flipped[f1]], f1[flipped[f0]]])
-        grow[nb] = True
-        weights[grow] *= 4.0
-        weights[flipped] *= 2.0
-    diagnostics["stiffening_passes"] = it + 1
+    uvc, flipped = best
+    diagnostics["stiffening_passes"] = passes
     diagnostics["flipped"] = int(flipped.sum())
 
     # --- transitions per face edge ---------------------------------------------------------

@@ -155,13 +155,44 @@ def _walk(param, face, start, target, max_steps=10000, eps=1e-9):
     failed = np.zeros(w, dtype=bool)
     active = np.arange(w)
     rot = 1j ** np.arange(4)
+    Dface = ((np.conj(uvc[:, 1] - uvc[:, 0])) * (uvc[:, 2] - uvc[:, 0])).imag
+    degenerate = np.abs(Dface) <= 1e-13
     for _ in range(max_steps):
         if len(active) == 0:
             break
+        # degenerate (zero-area) triangles are segments in the parameter domain: the walk sits on
+        # the edge it came in by and leaves through the other edge that holds the same point
+        dg = degenerate[face[active]]
+        if np.any(dg):
+            ad = active[dg]
+            f = face[ad]
+            q = uvc[f]
+            best_e = np.full(len(ad), -1, dtype=np.int64)
+            best_d = np.full(len(ad), np.inf)
+            for le_ in range(3):
+                a_ = q[:, le_]
+                b_ = q[:, (le_ + 1) % 3]
+                L2 = np.abs(b_ - a_) ** 2
+                sp_ = ((p[ad] - a_) * np.conj(b_ - a_)).real / np.where(L2 > 0, L2, 1.0)
+                dist = np.abs(p[ad] - (a_ + np.clip(sp_, 0, 1) * (b_ - a_)))
+                ok_ = (L2 > 1e-24) & (entered[ad] != le_) & (param.neighbor[f, le_] >= 0)
+                better = ok_ & (dist < best_d)
+                best_e = np.where(better, le_, best_e)
+                best_d = np.where(better, dist, best_d)
+            fail = (best_e < 0) | (best_d > 1e-6)
+            failed[ad[fail]] = True
+            ad, f, le = ad[~fail], f[~fail], best_e[~fail]
+            R = rot[param.edge_rotation[f, le]]
+            tr = param.edge_translation[f, le]
+            p[ad] = R * p[ad] + tr
+            t[ad] = R * t[ad] + tr
+            entered[ad] = param.neighbor_edge[f, le]
+            face[ad] = param.neighbor[f, le]
+            active = np.concatenate([active[~dg], ad])
         f = face[active]
         q = uvc[f]
         lt = _bary(q, t[active])
-        inside = np.all(lt >= -eps, axis=1)
+        inside = np.all(lt >= -eps, axis=1) & ~degenerate[f]
         done[active[inside]] = True
         act = active[~inside]
         if len(act) == 0:
@@ -169,6 +200,7 @@ def _walk(param, face, start, target, max_steps=10000, eps=1e-9):
             break
         lt = lt[~inside]
         f = face[act]
+        dgn = degenerate[f]
         lp = _bary(uvc[f], p[act])
         # parameter at which the segment p -> t leaves through the edge opposite corner i
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -183,9 +215,12 @@ def _walk(param, face, start, target, max_steps=10000, eps=1e-9):
         bad = ~np.isfinite(smin)
         le = (i + 1) % 3
         g = param.neighbor[f, le]
-        fail = bad | (g < 0)
+        # degenerate faces are handled at the top of the next pass
+        keep = dgn
+        fail = (bad | (g < 0)) & ~keep
         failed[act[fail]] = True
-        go = ~fail
+        go = ~fail & ~keep
+        nxt_keep = act[keep]
         act, f, le, g, smin = act[go], f[go], le[go], g[go], smin[go]
         pe = p[act] + np.minimum(smin, 1.0) * (t[act] - p[act])
         R = rot[param.edge_rotation[f, le]]
@@ -194,7 +229,7 @@ def _walk(param, face, start, target, max_steps=10000, eps=1e-9):
         t[act] = R * t[act] + tr
         entered[act] = param.neighbor_edge[f, le]
         face[act] = g
-        active = act
+        active = np.concatenate([act, nxt_keep])
     failed[active] = True
     end_face = np.where(done & ~failed, face, -1)
     return end_face, t
@@ -219,6 +254,16 @@ def extract_quads(param, snap: float = 1e-6) -> "QuadMesh":
     topo = edge_topology(F, len(V))
     D = ((np.conj(uvc[:, 1] - uvc[:, 0])) * (uvc[:, 2] - uvc[:, 0])).imag
     pos = np.flatnonzero(D > 0)
+    # mesh vertices joined by an edge of zero parameter length (e.g. two singularities rounded
+    # to the same integer point) are one grid vertex
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    elen = np.abs(np.roll(uvc, -1, axis=1) - uvc)
+    zero = elen < 1e-9
+    za, zb = F[zero], np.roll(F, -1, axis=1)[zero]
+    _, vgroup = connected_components(coo_matrix((np.ones(len(za)), (za, zb)), shape=(len(V), len(V))),
+                                     directed=False)
     # --- 1. quad centres: half-integer points in positive triangles
     q = uvc[pos]
     lo_u = np.ceil(q.real.min(1) - 0.5).astype(np.int64)
@@ -258,7 +303,7 @@ def extract_quads(param, snap: float = 1e-6) -> "QuadMesh":
     isv = nsmall >= 2
     iv = np.argmax(lam, axis=1)
     key[isv, 0] = 0
-    key[isv, 1] = F[ef[isv], iv[isv]]
+    key[isv, 1] = vgroup[F[ef[isv], iv[isv]]]
     # on an edge: the edge opposite the vanishing coordinate, position from its lower vertex
     ise = nsmall == 1
     io = np.argmin(lam, axis=1)
