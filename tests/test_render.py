@@ -15,13 +15,14 @@ from crosslift.render import (GRID_LAYOUT, compose_grid, corner_normals, depth_i
                               textured_image)
 
 
-def _box():
+def _box(scale=1.0, offset=(3.0, -1.0, 2.0)):
     m = trimesh.creation.box(extents=(2.0, 1.0, 1.5))
-    return np.asarray(m.vertices, float) + [3.0, -1.0, 2.0], np.asarray(m.faces, np.int64)
+    return np.asarray(m.vertices, float) * scale + offset, np.asarray(m.faces, np.int64)
 
 
-def test_projected_point_ray_casts_back_to_its_face():
-    V, F = _box()
+@pytest.mark.parametrize("scale,offset", [(1.0, (3.0, -1.0, 2.0)), (1e-3, (1e4, -2e4, 5e3)), (1e3, (0, 0, 0))])
+def test_projected_point_ray_casts_back_to_its_face(scale, offset):
+    V, F = _box(scale, offset)
     rc = Raycaster(V, F)
     rng = np.random.default_rng(0)
     for cam in canonical_views(V, 96):
@@ -42,6 +43,10 @@ def test_projected_point_ray_casts_back_to_its_face():
         ij = np.rint(uv[:, ::-1]).astype(int)
         np.testing.assert_array_equal(r.face_id[ij[:, 0], ij[:, 1]], front)
         np.testing.assert_allclose(r.depth[ij[:, 0], ij[:, 1]], z, rtol=0.02)
+        # hit positions lie on their face's plane in double precision, even far from the origin
+        hitpos = r.position[ij[:, 0], ij[:, 1]]
+        off_plane = np.einsum("kd,kd->k", hitpos - V[F[front, 0]], n[front])
+        assert np.abs(off_plane).max() < 1e-9 * (scale + np.abs(offset).max())
 
 
 def test_sphere_depth_matches_analytic_depth():

@@ -12,6 +12,13 @@ The one convention used everywhere (OpenCV's):
   camera-space point is CrossLift's ``J_p`` (Sec. 3.3).
 
 An image-space direction is the complex number ``du + i dv`` in these pixel axes.
+
+Views (CrossLift Sec. 3.1 and the appendix): :func:`canonical_views` gives the 6 canonical views
+left, right, front, back, top, bottom around a configurable up axis (default +Y, see its table);
+:func:`fibonacci_views` any number of extra views on a Fibonacci sphere. Both frame the mesh with a
+margin for any scale and position (:func:`frame_cameras`). :func:`save_cameras` /
+:func:`load_cameras` store them as ``cameras.json``: ``{"convention": CONVENTION, "cameras":
+[{"name", "width", "height", "fx", "fy", "cx", "cy", "world_to_camera": 4x4 rows}]}``.
 """
 
 from __future__ import annotations
