@@ -118,6 +118,7 @@ def run_crosslift(V, F, target, timeout, scale):
         faces = getattr(res, "faces")
     flipped = int(np.sum(getattr(param, "flipped", np.zeros(0, bool))))
     return dict(Vq=np.asarray(Vq, np.float64), faces=faces, time=t3 - t0,
+                claimed=(getattr(res, "is_pure_quad", None), getattr(res, "is_manifold", None)),
                 note=f"field {t1 - t0:.1f}s param {t2 - t1:.1f}s extract {t3 - t2:.1f}s flipped-tris {flipped}")
 
 
@@ -215,6 +216,10 @@ def measure(out, V, F, pictures=None):
         why = (f"{m.nonmanifold_edges} edges on >2 faces, {m.nonmanifold_vertices} vertices with >1 fan, "
                f"{m.misoriented_edges} misoriented edges")
         row["note"] = f"{row['note']}; {why}" if row["note"] else why
+    claimed = out.get("claimed")
+    if claimed is not None and (claimed[0], claimed[1]) != (m.is_pure_quad, m.is_manifold):
+        # the extractor's own flags disagree with crosslift.metrics: worth a look
+        row["note"] += f"; extractor says pure_quad={claimed[0]} manifold={claimed[1]}"
     if pictures:
         _picture(pictures, out["Vq"], out["faces"])
     return row
