@@ -154,3 +154,11 @@ def test_extra_views_are_used(case, tmp_path):
     diag = json.loads((out / "diagnostics.json").read_text())
     assert [v["view"] for v in diag["views"]] == ["front", "back", "fib00", "fib01", "fib02"]
     assert all(v["constraints"] > 0 for v in diag["views"])
+
+
+def test_demo_runs_both_examples(tmp_path, capsys):
+    assert main(["demo", "-o", str(tmp_path), "--resolution", "160", "--quiet"]) == 0
+    out = capsys.readouterr().out
+    for name in ("spot", "barber_pole"):
+        assert (tmp_path / name / "report.html").exists()
+        assert f"{name}: pure quad, manifold" in out

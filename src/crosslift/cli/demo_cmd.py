@@ -35,7 +35,7 @@ def run(args) -> int:
     os.makedirs(pole_dir, exist_ok=True)
     pole = write_textured_obj(os.path.join(pole_dir, "barber_pole.obj"), *barber_pole())
     jobs.append(("barber_pole", ["run", pole, "-o", pole_dir, "--prior", "texture", "--up", "z",
-                                 "--views", "4", "--resolution", str(args.resolution)]))
+                                 "--resolution", str(args.resolution)]))
     reports = []
     failed = 0
     for name, argv in jobs:
