@@ -28,7 +28,7 @@ import numpy as np
 
 from .geometry import edge_topology
 
-__all__ = ["QuadMesh", "extract_quads", "check_quad_mesh"]
+__all__ = ["QuadMesh", "extract_quads", "check_quad_mesh", "relax_quads"]
 
 
 @dataclass
@@ -47,9 +47,13 @@ class QuadMesh:
     is_manifold : bool
         Edge- and vertex-manifold and consistently oriented.
     diagnostics : dict
-        Counts of failed walks, dropped squares, non-manifold elements.
+        Counts of failed walks, dropped squares, non-manifold elements, hole vertices.
     vertex_face : (k,) int64
-        Input triangle holding each vertex.
+        Input triangle holding each vertex as extracted.
+    V_extracted : (k, 3) float64
+        Vertex positions before :func:`relax_quads`.
+    has_holes : bool
+        The quad mesh has boundary where the input has none (squares that could not be built).
     """
 
     Vq: np.ndarray
@@ -58,6 +62,8 @@ class QuadMesh:
     is_manifold: bool
     diagnostics: dict = field(default_factory=dict)
     vertex_face: np.ndarray | None = None
+    V_extracted: np.ndarray | None = None
+    has_holes: bool = False
 
 
 def check_quad_mesh(Q, n_vertices: int) -> dict:
@@ -122,6 +128,73 @@ def check_quad_mesh(Q, n_vertices: int) -> dict:
     em, orr, vm = nonman_e == 0, misoriented == 0, nonman_v == 0
     return dict(edge_manifold=em, oriented=orr, vertex_manifold=vm, nonmanifold_edges=nonman_e,
                 misoriented_edges=misoriented, nonmanifold_vertices=nonman_v, manifold=em and orr and vm)
+
+
+def relax_quads(Vq, Q, V, F, fixed=None, iterations: int = 10, step: float = 0.5, rings: int = 2,
+                threshold: float = 0.9):
+    """Tangential smoothing of the badly shaped part of a quad mesh, kept on the input surface.
+
+    The vertices of quads whose minimum corner scaled Jacobian is below ``threshold``, grown by
+    ``rings`` vertex rings, move ``step`` of the way to the mean of their edge neighbours, in
+    the tangent plane, and are then projected back to the closest point of the input triangles
+    (so they stay on the surface). Elsewhere the extracted grid, and so its alignment to the
+    field, is left as it is. The quads near singularities of a non-integrable field are the
+    ones this evens out.
+
+    Parameters
+    ----------
+    Vq : (k, 3) float64
+    Q : (q, 4) int64
+    V : (n, 3) float64
+    F : (m, 3) int64
+        The input surface.
+    fixed : (k,) bool, optional
+        Vertices that must not move (boundary, sharp features).
+    iterations, step, rings, threshold : see above
+
+    Returns
+    -------
+    (k, 3) float64
+    """
+    import igl
+    import scipy.sparse as sp
+
+    from .metrics import face_scaled_jacobian
+
+    Vq = np.asarray(Vq, dtype=np.float64).copy()
+    Q = np.asarray(Q, dtype=np.int64)
+    k = len(Vq)
+    if len(Q) == 0 or iterations <= 0:
+        return Vq
+    a = Q.ravel()
+    b = np.roll(Q, -1, axis=1).ravel()
+    A = sp.coo_matrix((np.ones(len(a)), (a, b)), shape=(k, k))
+    A = ((A + A.T) > 0).astype(np.float64).tocsr()
+    deg = np.asarray(A.sum(1)).ravel()
+    fixed = np.zeros(k, dtype=bool) if fixed is None else np.asarray(fixed, dtype=bool)
+    sj = face_scaled_jacobian(Vq, Q)
+    move = np.zeros(k, dtype=bool)
+    move[Q[sj < threshold].ravel()] = True
+    for _ in range(rings):
+        move |= (A @ move.astype(np.float64)) > 0
+    move &= ~fixed
+    if not np.any(move):
+        return Vq
+    Fq = np.asarray(F, dtype=np.int64)
+    for _ in range(iterations):
+        # quad normals (two-triangle sums) accumulated at the vertices
+        nq = np.cross(Vq[Q[:, 2]] - Vq[Q[:, 0]], Vq[Q[:, 3]] - Vq[Q[:, 1]])
+        nv = np.zeros_like(Vq)
+        for c in range(4):
+            np.add.at(nv, Q[:, c], nq)
+        nv /= np.maximum(np.linalg.norm(nv, axis=1, keepdims=True), 1e-300)
+        mean = (A @ Vq) / np.maximum(deg, 1)[:, None]
+        d = mean - Vq
+        d -= np.sum(d * nv, axis=1, keepdims=True) * nv
+        P = Vq[move] + step * d[move]
+        _, _, C = igl.point_mesh_squared_distance(P, np.asarray(V, dtype=np.float64), Fq)
+        Vq[move] = C
+    return Vq
 
 
 def _bary(q, p):
@@ -235,7 +308,8 @@ def _walk(param, face, start, target, max_steps=10000, eps=1e-9):
     return end_face, t
 
 
-def extract_quads(param, snap: float = 1e-6) -> "QuadMesh":
+def extract_quads(param, snap: float = 1e-6, relax_iterations: int = 10,
+                  sharp_angle: float = 35.0) -> "QuadMesh":
     """Extract the quads of an integer-grid map.
 
     Parameters
@@ -243,6 +317,11 @@ def extract_quads(param, snap: float = 1e-6) -> "QuadMesh":
     param : crosslift.parameterization.Parameterization
     snap : float
         Barycentric tolerance below which a corner counts as lying on a mesh edge / vertex.
+    relax_iterations : int
+        Iterations of :func:`relax_quads` on the badly shaped quads (0: the grid as extracted).
+        Vertices on the boundary and on sharp input edges (dihedral angle above
+        ``sharp_angle`` degrees) stay where they are.
+    sharp_angle : float
 
     Returns
     -------
@@ -350,11 +429,41 @@ def extract_quads(param, snap: float = 1e-6) -> "QuadMesh":
     remap = np.cumsum(used) - 1
     Vq = Vq[used]
     vface = vface[used]
+    vkey = ukeys[used]
     Q = remap[Q] if len(Q) else np.zeros((0, 4), dtype=np.int64)
     chk = check_quad_mesh(Q, len(Vq))
+    # where every grid vertex sits on the input: on its boundary, on a sharp edge
+    on_bnd_v = np.zeros(len(V), dtype=bool)
+    on_bnd_v[topo.edges[topo.boundary].ravel()] = True
+    from .constraints import sharp_edges
+
+    sharp = np.zeros(len(topo.edges), dtype=bool)
+    sharp[sharp_edges(V, F, sharp_angle, topo)] = True
+    on_sharp_v = np.zeros(len(V), dtype=bool)
+    on_sharp_v[topo.edges[sharp].ravel()] = True
+    is_v, is_e = vkey[:, 0] == 0, vkey[:, 0] == 1
+    vid = np.where(is_v, vkey[:, 1], 0)
+    eid = np.where(is_e, vkey[:, 1], 0)
+    # a merged grid vertex (collapsed singularities) is keyed by one vertex of its group
+    input_boundary = (is_v & on_bnd_v[vid]) | (is_e & topo.boundary[eid])
+    on_feature = (is_v & on_sharp_v[vid]) | (is_e & sharp[eid])
+    qa = Q.ravel()
+    qb = np.roll(Q, -1, axis=1).ravel()
+    nk = max(len(Vq), 1)
+    und, cnt = np.unique(np.minimum(qa, qb) * nk + np.maximum(qa, qb), return_counts=True)
+    bnd_e = und[cnt == 1]
+    quad_boundary = np.zeros(len(Vq), dtype=bool)
+    quad_boundary[bnd_e // nk] = True
+    quad_boundary[bnd_e % nk] = True
+    hole_vertices = int(np.sum(quad_boundary & ~input_boundary))
+    Vraw = Vq
+    if relax_iterations > 0 and len(Q):
+        Vq = relax_quads(Vq, Q, V, F, fixed=quad_boundary | on_feature, iterations=relax_iterations)
     diag = dict(
         centres=int(nq), failed_walks=n_failed_walks, dropped_squares=int((~quad_ok).sum()),
-        degenerate_squares=int(degenerate.sum()), flipped_triangles=int(np.sum(D <= 0)), **chk,
+        degenerate_squares=int(degenerate.sum()), flipped_triangles=int(np.sum(D <= 0)),
+        hole_vertices=hole_vertices, relax_iterations=int(relax_iterations), **chk,
     )
     return QuadMesh(Vq=Vq, Q=np.asarray(Q, dtype=np.int64), is_pure_quad=len(Q) > 0,
-                    is_manifold=bool(chk["manifold"]), diagnostics=diag, vertex_face=vface)
+                    is_manifold=bool(chk["manifold"]), diagnostics=diag, vertex_face=vface,
+                    V_extracted=Vraw, has_holes=hole_vertices > 0)

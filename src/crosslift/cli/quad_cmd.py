@@ -68,8 +68,7 @@ def run(args) -> int:
     emit(f"quad extraction: {time.perf_counter() - t1:.2f} s ({len(q.Q)} quads)")
     elapsed = time.perf_counter() - t0
 
-    ok = q.is_pure_quad and q.is_manifold
-    holes = q.diagnostics.get("dropped_squares", 0)
+    ok = q.is_pure_quad and q.is_manifold and not q.has_holes
     base, _ = os.path.splitext(args.output)
     if ok:
         from ..metrics import write_polygon_obj
@@ -113,14 +112,17 @@ def run(args) -> int:
     print(f"pure quad        {'yes' if q.is_pure_quad else 'no'}")
     print(f"manifold         {'yes' if q.is_manifold else 'no'} ({d['nonmanifold_edges']} non-manifold edges, "
           f"{d['nonmanifold_vertices']} non-manifold vertices, {d['misoriented_edges']} misoriented)")
-    print(f"flipped triangles {param.diagnostics.get('flipped', 0)} in the map; {holes} squares dropped")
+    print(f"holes            {'yes' if q.has_holes else 'no'} ({d['hole_vertices']} quad boundary vertices inside the "
+          f"input surface; {d['dropped_squares']} squares dropped, {param.diagnostics.get('flipped', 0)} flipped "
+          f"triangles in the map)")
     if sj_line:
         print(sj_line)
     print(f"time             {elapsed:.2f} s")
     if ok:
         print(f"wrote            {args.output}" + "".join(f", {p}" for p in pictures))
         return 0
-    print(f"FAILED           the quad mesh is {'not manifold' if q.is_pure_quad else 'empty'}; "
+    why = "empty" if not q.is_pure_quad else ("not manifold" if not q.is_manifold else "not closed (holes)")
+    print(f"FAILED           the quad mesh is {why}; "
           f"{'kept for inspection as ' + base + '_broken.obj' if len(q.Q) else 'nothing written'}; "
           f"{args.output} was not written", file=sys.stderr)
     return 4
