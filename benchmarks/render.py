@@ -6,9 +6,10 @@ cores. Prints a table; not a test (timings depend on the machine and its load).
     .venv/bin/python benchmarks/render.py [--resolution 1024] [--repeat 3] [--wireframe]
 
 Meshes: Spot loop-subdivided twice (93,696 faces, the ~100k case), the bumpy cube (39,936) and
-Spot as shipped (5,856). Times are the best of ``--repeat`` runs: ``build`` the Embree scene,
-``raycast`` the 6 ViewRasters, ``images`` everything ``render_views`` adds (shading normals, depth,
-normal, render, textured), ``total`` = render_views end to end with scene building. With
+Spot as shipped (5,856). Times are of the fastest of ``--repeat`` runs: ``build`` the Embree
+scene, ``raycast`` the 6 ViewRasters, ``images`` everything else ``render_views`` does (shading
+normals, depth, normal, render, textured), ``total`` = scene building + render_views (wall
+clock), ``cpu`` the process CPU time of that run (a fairer figure on a loaded machine). With
 ``--wireframe`` the wireframe prior's 6 guidance images of Spot's artist quads are timed too.
 """
 
@@ -38,6 +39,22 @@ def _subdivide(mesh, times):
     return Mesh(V, F)
 
 
+class _TimedRaycaster:
+    """A Raycaster that adds up the time spent in :meth:`render`."""
+
+    def __init__(self, V, F):
+        from crosslift.raycast import Raycaster
+
+        self._rc = Raycaster(V, F)
+        self.seconds = 0.0
+
+    def render(self, camera):
+        t = time.perf_counter()
+        r = self._rc.render(camera)
+        self.seconds += time.perf_counter() - t
+        return r
+
+
 def _best(fn, repeat):
     best, out = np.inf, None
     for _ in range(repeat):
@@ -56,7 +73,6 @@ def main(argv=None) -> int:
 
     from crosslift.cameras import canonical_views
     from crosslift.mesh import load_mesh
-    from crosslift.raycast import Raycaster
     from crosslift.render import render_views
 
     spot = load_mesh(os.path.join(MESHES, "spot", "spot_triangulated.obj"),
@@ -65,14 +81,23 @@ def main(argv=None) -> int:
              ("spot (textured)", spot)]
     res = args.resolution
     print(f"6 canonical views at {res}x{res}, best of {args.repeat}, {os.cpu_count()} CPUs")
-    print(f"{'mesh':<18}{'faces':>8}{'build s':>9}{'raycast s':>11}{'images s':>10}{'total s':>9}{'target':>8}")
+    print(f"{'mesh':<18}{'faces':>8}{'build s':>9}{'raycast s':>11}{'images s':>10}{'total s':>9}{'cpu s':>8}"
+          f"{'target':>8}")
     for name, mesh in cases:
         cams = canonical_views(mesh.V, res)
-        tb, rc = _best(lambda: Raycaster(mesh.V, mesh.F), args.repeat)
-        tr, _ = _best(lambda: [rc.render(c) for c in cams], args.repeat)
-        tt, _ = _best(lambda: render_views(mesh, cams), args.repeat)
+        best = None
+        for _ in range(args.repeat):
+            c0 = time.process_time()
+            t0 = time.perf_counter()
+            rc = _TimedRaycaster(mesh.V, mesh.F)
+            t1 = time.perf_counter()
+            render_views(mesh, cams, raycaster=rc)
+            t2 = time.perf_counter()
+            row = (t1 - t0, rc.seconds, t2 - t1 - rc.seconds, t2 - t0, time.process_time() - c0)
+            best = row if best is None or row[3] < best[3] else best
+        tb, tr, ti, tt, tc = best
         ok = "ok" if (mesh.n_faces < 80_000 or tt < 5.0 or res != 1024) else "SLOW"
-        print(f"{name:<18}{mesh.n_faces:>8}{tb:>9.2f}{tr:>11.2f}{tt - tr - tb:>10.2f}{tt:>9.2f}{ok:>8}")
+        print(f"{name:<18}{mesh.n_faces:>8}{tb:>9.2f}{tr:>11.2f}{ti:>10.2f}{tt:>9.2f}{tc:>8.2f}{ok:>8}")
     if args.wireframe:
         from crosslift.priors import get_prior
 

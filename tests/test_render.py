@@ -273,3 +273,12 @@ def test_render_cli(tmp_path, capsys):
     plain.write_text("\n".join(lines2) + "\n")
     assert main(["render", str(plain), "-o", str(tmp_path / "v3"), "--texture", str(tmp_path / "t.png")]) == 2
     assert "no texture coordinates" in capsys.readouterr().err
+
+
+def test_mesh_outside_the_image_renders_empty():
+    V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0.0]]) + [100.0, 0, 0]
+    F = np.array([[0, 1, 2]])
+    cam = Camera("c", 16, 16, 16.0, 16.0, 7.5, 7.5, look_at([0, 0, 5.0], [0, 0, 0], [0, 1, 0]))
+    r = Raycaster(V, F).render(cam)
+    assert not r.mask.any() and r.face_id.shape == (16, 16)
+    assert depth_image(r).max() == 0 and shaded_image(r).min() == 255

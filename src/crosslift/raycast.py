@@ -120,19 +120,30 @@ class Raycaster:
         ViewRaster
         """
         H, W = camera.height, camera.width
-        # Camera-space directions with z = 1 (not normalised: Embree does not need it), built by
-        # broadcasting in float32; the world rotation is one small matrix product.
-        x = ((np.arange(W, dtype=np.float64) - camera.cx) / camera.fx).astype(np.float32)
-        y = ((np.arange(H, dtype=np.float64) - camera.cy) / camera.fy).astype(np.float32)
+        i0, i1, j0, j1 = self._footprint(camera)
+        h, w = i1 - i0, j1 - j0
+        # Camera-space directions with z = 1 (not normalised: Embree does not need it) for the
+        # pixels of the mesh's projected bounding rectangle only (no ray outside it can hit),
+        # built in float32 by one outer sum per world component.
+        x = ((np.arange(j0, j1, dtype=np.float64) - camera.cx) / camera.fx).astype(np.float32)
+        y = ((np.arange(i0, i1, dtype=np.float64) - camera.cy) / camera.fy).astype(np.float32)
         R = camera.R.astype(np.float32)
-        dirs = np.empty((H, W, 3), dtype=np.float32)
-        for k in range(3):  # world component k of x R[0] + y R[1] + R[2], one outer sum each
+        dirs = np.empty((h, w, 3), dtype=np.float32)
+        for k in range(3):  # world component k of x R[0] + y R[1] + R[2]
             np.add(y[:, None] * R[1, k] + R[2, k], x[None, :] * R[0, k], out=dirs[..., k])
-        dirs = dirs.reshape(-1, 3)
-        fid, _, bary = self.intersect(camera.position, dirs)
-        hit = np.flatnonzero(fid >= 0)
-        fh = fid[hit]
-        bh = bary[hit]
+        if h * w:
+            fid_r, _, bary_r = self.intersect(camera.position, dirs.reshape(-1, 3))
+        else:  # the mesh projects outside the image
+            fid_r, bary_r = np.zeros(0, np.int64), np.zeros((0, 3))
+        # scatter the rectangle into the full image
+        sub = np.flatnonzero(fid_r >= 0)
+        hit = (sub // w + i0) * W + (sub % w + j0)
+        fh = fid_r[sub]
+        bh = bary_r[sub]
+        fid = np.full(H * W, -1, dtype=np.int64)
+        fid[hit] = fh
+        bary = np.zeros((H * W, 3))
+        bary[hit] = bh
         tri = np.take(self._corners, fh, axis=0)  # (k, 3, 3)
         ph = bh[:, 0:1] * tri[:, 0] + bh[:, 1:2] * tri[:, 1] + bh[:, 2:3] * tri[:, 2]
         pos = np.zeros((H * W, 3))
@@ -143,6 +154,21 @@ class Raycaster:
         nrm[hit] = self.normals[fh]
         return ViewRaster(camera, fid.reshape(H, W), bary.reshape(H, W, 3), pos.reshape(H, W, 3),
                           depth.reshape(H, W), nrm.reshape(H, W, 3))
+
+    def _footprint(self, camera: Camera):
+        """Pixel rectangle ``[i0, i1) x [j0, j1)`` that contains the projection of every vertex
+        (the whole image when a vertex is at or behind the camera plane)."""
+        H, W = camera.height, camera.width
+        uv, z = camera.project(self.V)
+        if len(z) == 0 or not np.all(z > 0) or not np.all(np.isfinite(uv)):
+            return 0, H, 0, W
+        lo = np.floor(uv.min(0)) - 1
+        hi = np.ceil(uv.max(0)) + 2
+        j0, i0 = (int(max(0, v)) for v in lo)
+        j1, i1 = int(min(W, max(hi[0], 0))), int(min(H, max(hi[1], 0)))
+        if i1 <= i0 or j1 <= j0:
+            return 0, 0, 0, 0
+        return i0, i1, j0, j1
 
 
 def rasterize(V, F, cameras) -> list[ViewRaster]:

@@ -34,8 +34,6 @@ def add_parser(sub):
     p.add_argument("--resolution", type=int, default=1024, help="image width = height in pixels (default 1024)")
     p.add_argument("--up", default="y", help="the mesh's up axis: x, y, z, -x, -y or -z (default y)")
     p.add_argument("--texture", metavar="PNG", help="texture image for the mesh's UVs (overrides the file's own)")
-    p.add_argument("--margin", type=float, default=0.1,
-                   help="fraction of the half image kept free around the mesh (default 0.1)")
     return p
 
 
@@ -65,8 +63,10 @@ def run(args) -> int:
                          "give a mesh with UVs")
     progress(f"loaded {args.mesh}: {mesh.n_vertices} vertices, {mesh.n_faces} faces"
              + (", textured" if mesh.uv is not None and mesh.texture is not None else ""))
-    cams = [c for c in canonical_views(mesh.V, args.resolution, up=up, margin=args.margin) if c.name in names]
-    cams += fibonacci_views(mesh.V, args.extra_views, args.resolution, up=up, margin=args.margin)
+    # the default framing, so that 'crosslift field' with the same --up and --resolution has the
+    # same cameras (the images prior checks this against cameras.json)
+    cams = [c for c in canonical_views(mesh.V, args.resolution, up=up) if c.name in names]
+    cams += fibonacci_views(mesh.V, args.extra_views, args.resolution, up=up)
     os.makedirs(args.output, exist_ok=True)
     save_cameras(os.path.join(args.output, "cameras.json"), cams)
     progress(f"wrote cameras.json ({len(cams)} views)")
