@@ -136,6 +136,8 @@ def test_corner_normals_smooth_and_crease():
     per_vertex = np.zeros_like(V)
     per_vertex[F.ravel()] = cn.reshape(-1, 3)
     np.testing.assert_allclose(cn, per_vertex[F], atol=1e-12)
+    # processing in small blocks gives the same normals
+    np.testing.assert_allclose(corner_normals(V, F, 60.0, block_pairs=97), cn, atol=1e-14)
     Vb, Fb = _box()
     cb = corner_normals(Vb, Fb, 40.0)  # 90 degree edges: stay flat
     from crosslift.geometry import face_normals

@@ -51,7 +51,7 @@ BACKGROUND_WHITE = 255
 # ------------------------------------------------------------------------------ normals
 
 
-def corner_normals(V, F, crease_deg: float = 40.0) -> np.ndarray:
+def corner_normals(V, F, crease_deg: float = 40.0, block_pairs: int = 1 << 22) -> np.ndarray:
     """Per-corner shading normals, smoothed across edges flatter than ``crease_deg``.
 
     The normal of corner ``(f, k)`` is the area-weighted sum of the normals of the faces around
@@ -63,6 +63,8 @@ def corner_normals(V, F, crease_deg: float = 40.0) -> np.ndarray:
     F : (m, 3) int64
     crease_deg : float
         0 gives flat (face) normals, 180 fully smooth vertex normals.
+    block_pairs : int
+        Corner pairs handled at once (bounds the memory on large meshes).
 
     Returns
     -------
@@ -83,18 +85,27 @@ def corner_normals(V, F, crease_deg: float = 40.0) -> np.ndarray:
     order = np.argsort(cv, kind="stable")
     deg = np.bincount(cv, minlength=len(V))
     start = np.concatenate([[0], np.cumsum(deg)[:-1]])
-    # all (corner, other corner at the same vertex) pairs: sum over vertices of deg^2 pairs
+    # all (corner, other corner at the same vertex) pairs, sum over vertices of deg^2 of them,
+    # in blocks of corners so that memory stays bounded on large meshes
     reps = deg[cv]
-    rows = np.repeat(np.arange(3 * m), reps)
-    row_start = np.repeat(np.cumsum(reps) - reps, reps)
-    offs = np.arange(len(rows)) - row_start
-    cols = order[start[cv[rows]] + offs]
-    fa, fb = cf[rows], cf[cols]
-    cos = np.einsum("ij,ij->i", fn[fa], fn[fb])
-    w = np.where(cos >= np.cos(np.deg2rad(crease_deg)) - 1e-12, area[fb], 0.0)
+    cos_min = np.cos(np.deg2rad(crease_deg)) - 1e-12
     acc = np.zeros((3 * m, 3))
-    for d in range(3):
-        acc[:, d] = np.bincount(rows, weights=w * fn[fb, d], minlength=3 * m)
+    ends = np.cumsum(reps)
+    block = max(int(block_pairs), 1)
+    c0 = 0
+    while c0 < 3 * m:
+        c1 = int(np.searchsorted(ends, (ends[c0 - 1] if c0 else 0) + block, side="right"))
+        c1 = max(c1, c0 + 1)
+        r = reps[c0:c1]
+        rows = np.repeat(np.arange(c0, c1), r)
+        offs = np.arange(len(rows)) - np.repeat(np.cumsum(r) - r, r)
+        cols = order[start[cv[rows]] + offs]
+        fa, fb = cf[rows], cf[cols]
+        cos = np.einsum("ij,ij->i", fn[fa], fn[fb])
+        w = np.where(cos >= cos_min, area[fb], 0.0)
+        for d in range(3):
+            acc[c0:c1, d] = np.bincount(rows - c0, weights=w * fn[fb, d], minlength=c1 - c0)
+        c0 = c1
     nrm = np.linalg.norm(acc, axis=1, keepdims=True)
     bad = nrm[:, 0] < 1e-300
     acc[~bad] /= nrm[~bad]
