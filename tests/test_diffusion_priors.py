@@ -272,19 +272,22 @@ def test_flux_loads_from_local_folders(tmp_path):
 
 
 def test_flux_missing_weights_say_what_to_download(tmp_path):
-    prior = get_prior("flux", model="crosslift-test/no-such-flux-model", controlnet="crosslift-test/no-such-cn",
-                      **FLUX_FAST)
-    with pytest.warns(RuntimeWarning), pytest.raises(DependencyError) as err:
-        prior.guidance(make_views(1))
+    # checked when the prior is chosen, before any rendering
+    with pytest.raises(DependencyError) as err:
+        get_prior("flux", model="crosslift-test/no-such-flux-model", **FLUX_FAST)
     msg = str(err.value)
-    assert "hf download crosslift-test/no-such-cn" in msg and "local Hugging Face cache" in msg
-    assert "controlnet=PATH" in msg and "\n" not in msg
-    prior = get_prior("flux", model=str(tmp_path / "nothing"), **FLUX_FAST)
+    assert msg.startswith("Flux base model 'crosslift-test/no-such-flux-model' is not in the local Hugging Face cache")
+    assert "hf download crosslift-test/no-such-flux-model" in msg and "--model (prior option model=PATH)" in msg and "\n" not in msg
+    tiny_flux(True).save_pretrained(tmp_path / "base")
+    with pytest.raises(DependencyError, match="hf download crosslift-test/no-such-cn.*--controlnet"):
+        get_prior("flux", model=str(tmp_path / "base"), controlnet="crosslift-test/no-such-cn", **FLUX_FAST)
+    with pytest.raises(DependencyError, match="gated"):
+        get_prior("flux", controlnet=str(tmp_path / "base"), **FLUX_FAST)  # the default FLUX.1-dev id
+    with pytest.raises(DependencyError, match="does not exist"):
+        get_prior("flux", model=str(tmp_path / "missing-dir") + "/", **FLUX_FAST)
+    # a folder that is there but holds no model: found at load time
     (tmp_path / "cn").mkdir()
-    prior = get_prior("flux", controlnet=str(tmp_path / "missing-dir") + "/", **FLUX_FAST)
-    with pytest.warns(RuntimeWarning), pytest.raises(DependencyError, match="does not exist"):
-        prior.guidance(make_views(1))
-    prior = get_prior("flux", controlnet=str(tmp_path / "cn"), **FLUX_FAST)
+    prior = get_prior("flux", model=str(tmp_path / "base"), controlnet=str(tmp_path / "cn"), **FLUX_FAST)
     with pytest.warns(RuntimeWarning), pytest.raises(DependencyError, match="save_pretrained"):
         prior.guidance(make_views(1))
 
@@ -299,7 +302,7 @@ def test_bad_options_are_input_errors():
     with pytest.raises(InputError, match="cpu_offload"):
         get_prior("sd", cpu_offload="disk")
     # options given as text (from a command line) are converted
-    p = get_prior("sd", steps="3", guidance_scale="2.5", vae_tiling="true")
+    p = get_prior("sd", pipeline=_Forbidden(), steps="3", guidance_scale="2.5", vae_tiling="true")
     assert p.options["steps"] == 3 and p.options["guidance_scale"] == 2.5 and p.options["vae_tiling"] is True
     bad = make_views(1)
     bad[0].depth = bad[0].depth.astype(np.float32)

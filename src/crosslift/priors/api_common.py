@@ -236,7 +236,7 @@ class ImageAPIPrior(Prior):
             if os.environ.get(env):
                 return os.environ[env]
         names = " or ".join(self.key_envs)
-        raise DependencyError(f"the '{self.name}' prior needs a {self.provider} API key: set {names} "
+        raise DependencyError(f"the '{self.name}' prior needs an API key for {self.provider}: set {names} "
                               "in the environment")
 
     def base_url(self) -> str | None:

@@ -96,12 +96,12 @@ def missing_model_error(what: str, source: str, option: str, exc: BaseException,
     if os.path.isdir(os.path.expanduser(source)):
         return DependencyError(f"{what} in '{source}' could not be loaded ({reason}); the folder must "
                                "hold a diffusers model saved with save_pretrained")
-    login = " (a gated model: accept its licence on the hub and run `hf auth login` first)" if gated else ""
+    login = " (gated: accept its licence on the hub and run `hf auth login` first)" if gated else ""
     return DependencyError(
-        f"{what} '{source}' is not in the local Hugging Face cache ({_hub_cache()}); CrossLift never "
-        f"downloads weights itself: download it with `hf download {source}`{login} "
-        f"(`huggingface-cli download {source}` with older huggingface_hub), or set the prior option "
-        f"{option}=PATH to a local copy"
+        f"{what} '{source}' is not in the local Hugging Face cache ({_hub_cache()}) and CrossLift never "
+        f"downloads weights: run `hf download {source}`{login} (older huggingface_hub: "
+        f"`huggingface-cli download {source}`), or point --{option} (prior option {option}=PATH) at a "
+        "local copy"
     )
 
 
@@ -172,9 +172,11 @@ class DiffusionPrior(Prior):
         self.options = opts
         self._pipeline = opts.pop("pipeline", None)
         self._check_options()
-        # fail early, before any rendering, when the extra is not installed
+        # fail early, before any rendering, when the extra or the weights are missing
         require("torch", self.extra, f"the '{self.name}' prior")
         require("diffusers", self.extra, f"the '{self.name}' prior")
+        if self._pipeline is None:
+            self.check_weights()
 
     def _extra_options(self) -> tuple[str, ...]:
         return ()
@@ -263,6 +265,32 @@ class DiffusionPrior(Prior):
             pipe.to(device)
         if self.options["vae_tiling"] and getattr(pipe, "vae", None) is not None:
             pipe.vae.enable_tiling()
+
+    def check_weights(self) -> None:
+        """Raise the missing-weights :class:`DependencyError` now if a model is not on this machine.
+
+        A cheap look (a local folder exists; a hub id's ``model_index.json`` / ``config.json`` is in
+        the local cache), so that a run fails before rendering rather than at the guidance stage.
+        """
+        from huggingface_hub import try_to_load_from_cache
+
+        for option, what, marker in (("model", f"{self.label} base model", "model_index.json"),
+                                     ("controlnet", f"{self._controlnet_label()}", "config.json")):
+            source = str(self.options[option])
+            path, local = resolve_source(source)
+            if local:
+                continue
+            try:
+                found = try_to_load_from_cache(path, marker)
+            except (ValueError, OSError) as exc:  # not a valid repo id either
+                raise DependencyError(f"{what} '{source}' is neither a local folder nor a Hugging Face "
+                                      f"model id ({exc})") from exc
+            if not isinstance(found, str):
+                raise missing_model_error(what, source, option, FileNotFoundError(marker),
+                                          gated=source in self.gated_models)
+
+    def _controlnet_label(self) -> str:
+        return f"{self.label} depth ControlNet"
 
     def _from_pretrained(self, cls, source: str, what: str, option: str, **kwargs):
         """``cls.from_pretrained(source, local_files_only=True)`` with a clear error when missing."""

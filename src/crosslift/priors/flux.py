@@ -56,8 +56,8 @@ class FluxPrior(DiffusionPrior):
 
         o = self.options
         controlnet = self._from_pretrained(FluxControlNetModel, o["controlnet"],
-                                           "Flux depth ControlNet", "controlnet", torch_dtype=dtype)
-        return self._from_pretrained(FluxControlNetPipeline, o["model"], "Flux base model", "model",
+                                           self._controlnet_label(), "controlnet", torch_dtype=dtype)
+        return self._from_pretrained(FluxControlNetPipeline, o["model"], f"{self.label} base model", "model",
                                      controlnet=controlnet, torch_dtype=dtype)
 
     def _latent_multiple(self, pipe) -> int:

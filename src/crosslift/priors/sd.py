@@ -70,6 +70,7 @@ class StableDiffusionPrior(DiffusionPrior):
         if isinstance(xl, str):
             xl = xl.strip().lower() in ("1", "true", "yes", "on")
         self.xl = bool(xl)
+        self.label = "SDXL" if self.xl else "SD 1.5"
         self.defaults = dict(_SDXL if self.xl else _SD15, negative_prompt="")
         self.default_model = self.defaults.pop("model")
         self.default_controlnet = self.defaults.pop("controlnet")
@@ -83,9 +84,9 @@ class StableDiffusionPrior(DiffusionPrior):
         import diffusers
 
         o = self.options
-        kind = "SDXL" if self.xl else "SD 1.5"
+        kind = self.label
         controlnet = self._from_pretrained(diffusers.ControlNetModel, o["controlnet"],
-                                           f"{kind} depth ControlNet", "controlnet",
+                                           self._controlnet_label(), "controlnet",
                                            torch_dtype=dtype)
         if self.xl:
             return self._from_pretrained(diffusers.StableDiffusionXLControlNetPipeline, o["model"],
