@@ -170,6 +170,12 @@ def test_wireframe_inconsistent_views(cube, mode):
     assert (im < 100).sum() > 100 and im[~views[2].raster.mask].min() >= 254
     g2 = get_prior("wireframe", reference=(V, Q), inconsistent_views=2, seed=5).guidance(views)
     assert len(g2.record["inconsistent"]) == 2
+    g3 = get_prior("wireframe", reference=(V, Q), inconsistent_views="top, front").guidance(views[2:5])
+    assert g3.record["inconsistent"] == ["front", "top"]
+    assert get_prior("wireframe", reference=(V, Q), inconsistent_views=0).guidance(views[:1]).record[
+        "inconsistent"] == []
+    with pytest.raises(InputError, match="only 6 views"):
+        get_prior("wireframe", reference=(V, Q), inconsistent_views=7).guidance(views)
     with pytest.raises(InputError, match="unknown view"):
         get_prior("wireframe", reference=(V, Q), inconsistent_views=["side"]).guidance(views)
 
