@@ -102,58 +102,71 @@ def _read_obj(path: str):
     """Read an OBJ: positions, polygons (fan-triangulated), per-corner UVs, map_Kd texture.
 
     Our own reader because trimesh splits vertices at UV seams, which would cut the surface
-    open and change the vertex order.
+    open and change the vertex order. Negative indices count back from the last vertex (or
+    texture coordinate) defined before the face, as the OBJ specification says. UVs are kept
+    only when every corner has one.
+
+    Returns
+    -------
+    V (n, 3), F (m, 3) (0-based), uv (m, 3, 2) or None, texture or None,
+    poly_of_tri (m,) input face of every triangle, n_poly (input faces), n_skipped (face lines
+    with fewer than 3 vertices), n_polygons (input faces with more than 3 vertices).
     """
     V, VT, tris, tri_uv, poly_of_tri = [], [], [], [], []
     mtllib = None
-    n_poly = 0
+    n_poly = n_skipped = n_polygons = 0
     with open(path, "r", encoding="utf-8", errors="replace") as fh:
-        for line in fh:
-            if not line or line[0] not in "vfm":
-                continue
+        for lineno, line in enumerate(fh, 1):
             parts = line.split()
             if not parts:
                 continue
             tag = parts[0]
-            if tag == "v":
-                V.append(parts[1:4])
-            elif tag == "vt":
-                VT.append(parts[1:3])
-            elif tag == "f":
-                idx = []
-                tix = []
-                for p in parts[1:]:
-                    s = p.split("/")
-                    idx.append(int(s[0]))
-                    tix.append(int(s[1]) if len(s) > 1 and s[1] else 0)
-                if len(idx) < 3:
+            try:
+                if tag == "v":
+                    V.append([float(t) for t in parts[1:4]])
+                    if len(V[-1]) != 3:
+                        raise ValueError("a vertex needs 3 coordinates")
+                elif tag == "vt":
+                    VT.append([float(t) for t in parts[1:3]] + [0.0] * (2 - len(parts[1:3])))
+                elif tag == "f":
+                    idx, tix = [], []
+                    nv, nt = len(V), len(VT)
+                    for p in parts[1:]:
+                        sp_ = p.split("/")
+                        i = int(sp_[0])
+                        idx.append(i - 1 if i > 0 else nv + i if i < 0 else -1)
+                        if len(sp_) > 1 and sp_[1]:
+                            t = int(sp_[1])
+                            tix.append(t - 1 if t > 0 else nt + t if t < 0 else -1)
+                        else:
+                            tix.append(None)
+                    if len(idx) < 3:
+                        n_skipped += 1
+                        n_poly += 1
+                        continue
+                    n_polygons += len(idx) > 3
+                    for k in range(1, len(idx) - 1):
+                        tris.append((idx[0], idx[k], idx[k + 1]))
+                        tri_uv.append((tix[0], tix[k], tix[k + 1]))
+                        poly_of_tri.append(n_poly)
                     n_poly += 1
-                    continue
-                for k in range(1, len(idx) - 1):
-                    tris.append((idx[0], idx[k], idx[k + 1]))
-                    tri_uv.append((tix[0], tix[k], tix[k + 1]))
-                    poly_of_tri.append(n_poly)
-                n_poly += 1
-            elif tag == "mtllib" and len(parts) > 1:
-                mtllib = line.split(None, 1)[1].strip()
-    try:
-        Va = np.array(V, dtype=np.float64).reshape(-1, 3)
-    except ValueError as exc:
-        raise MeshError(f"{path}: malformed vertex line in OBJ ({exc}); fix or re-export the file") from exc
+                elif tag == "mtllib" and len(parts) > 1:
+                    mtllib = line.split(None, 1)[1].strip()
+            except ValueError as exc:
+                raise MeshError(
+                    f"{path}, line {lineno}: malformed '{tag}' line ({exc}); fix or re-export the file"
+                ) from exc
+    Va = np.array(V, dtype=np.float64).reshape(-1, 3)
     Fa = np.array(tris, dtype=np.int64).reshape(-1, 3)
-    # OBJ indices are 1-based; negative ones count from the end.
-    Fa = np.where(Fa < 0, Fa + len(Va), Fa - 1)
     uv = None
-    Ta = np.array(tri_uv, dtype=np.int64).reshape(-1, 3)
-    if len(VT) and len(Ta) and np.all(Ta != 0):
-        VTa = np.array(VT, dtype=np.float64).reshape(-1, 2)
-        Ta = np.where(Ta < 0, Ta + len(VTa), Ta - 1)
-        if Ta.min() >= 0 and Ta.max() < len(VTa):
-            uv = VTa[Ta]
+    if len(VT) and len(tri_uv) and all(t is not None for c in tri_uv for t in c):
+        Ta = np.array(tri_uv, dtype=np.int64).reshape(-1, 3)
+        if Ta.min() >= 0 and Ta.max() < len(VT):
+            uv = np.array(VT, dtype=np.float64)[Ta]
     texture = None
     if mtllib:
         texture = _read_mtl_texture(os.path.join(os.path.dirname(path), mtllib))
-    return Va, Fa, uv, texture, np.array(poly_of_tri, dtype=np.int64), n_poly
+    return Va, Fa, uv, texture, np.array(poly_of_tri, dtype=np.int64), n_poly, n_skipped, n_polygons
 
 
 def _read_mtl_texture(mtl_path: str):
@@ -182,24 +195,48 @@ def read_texture(path: str) -> np.ndarray:
 
 
 def _read_trimesh(path: str):
+    """Read OFF, PLY, STL, GLB or glTF through trimesh, without its processing (which would
+    merge and reorder vertices); a scene of several meshes is concatenated."""
     import trimesh
 
     try:
         loaded = trimesh.load(path, process=False, force="mesh")
-    except Exception as exc:  # trimesh raises many types for corrupt files
-        raise MeshError(f"cannot read mesh {path}: {exc}; check that the file is a valid mesh") from exc
-    V = np.asarray(getattr(loaded, "vertices", np.zeros((0, 3))), dtype=np.float64)
-    F = np.asarray(getattr(loaded, "faces", np.zeros((0, 3))), dtype=np.int64)
+    except Exception as exc:  # noqa: BLE001 - trimesh raises many types for corrupt files
+        raise MeshError(f"cannot read mesh {path} ({type(exc).__name__}: {exc}); check that the file "
+                        "is a valid, complete mesh file") from exc
+    if isinstance(loaded, (list, tuple)):
+        loaded = trimesh.util.concatenate([g for g in loaded if hasattr(g, "faces")]) if loaded else None
+    V = np.asarray(getattr(loaded, "vertices", np.zeros((0, 3))), dtype=np.float64).reshape(-1, 3)
+    F = np.asarray(getattr(loaded, "faces", np.zeros((0, 3))), dtype=np.int64).reshape(-1, 3)
     uv = texture = None
     visual = getattr(loaded, "visual", None)
     vuv = getattr(visual, "uv", None)
-    if vuv is not None and len(vuv) == len(V) and len(F):
+    if vuv is not None and len(vuv) == len(V) and len(F) and (F.max() < len(V)):
         uv = np.asarray(vuv, dtype=np.float64)[F]
     mat = getattr(visual, "material", None)
-    img = getattr(mat, "image", None) or getattr(mat, "baseColorTexture", None)
-    if img is not None:
-        texture = np.asarray(img.convert("RGB"))
+    # glTF keeps the texture as the PBR baseColorTexture. For PLY, trimesh's SimpleMaterial
+    # invents a grey 2x2 placeholder when the file names no image, so the image named by the
+    # header's "comment TextureFile" is read instead.
+    if isinstance(mat, trimesh.visual.material.PBRMaterial) and mat.baseColorTexture is not None:
+        texture = np.asarray(mat.baseColorTexture.convert("RGB"))
+    elif path.lower().endswith(".ply"):
+        name = _ply_texture_file(path)
+        if name is not None and os.path.exists(os.path.join(os.path.dirname(path), name)):
+            texture = read_texture(os.path.join(os.path.dirname(path), name))
     return V, F, uv, texture
+
+
+def _ply_texture_file(path: str):
+    """The image a PLY header names with ``comment TextureFile NAME`` (or None)."""
+    with open(path, "rb") as fh:
+        for raw in fh:
+            line = raw.decode("latin-1").strip()
+            if line == "end_header":
+                break
+            parts = line.split(None, 2)
+            if len(parts) == 3 and parts[0] == "comment" and parts[1].lower() == "texturefile":
+                return parts[2].strip()
+    return None
 
 
 def load_mesh(path, texture: str | None = None, repair: bool = True,
@@ -228,21 +265,23 @@ def load_mesh(path, texture: str | None = None, repair: bool = True,
     ext = os.path.splitext(path)[1].lower()
     if ext not in SUPPORTED:
         raise MeshError(f"unsupported mesh format '{ext}' ({path}); use one of {', '.join(SUPPORTED)}")
-    face_map = None
-    n_input_faces = None
+    if os.path.isdir(path):
+        raise MeshError(f"{path} is a folder, not a mesh file; give the path of a mesh file")
+    if os.path.getsize(path) == 0:
+        raise MeshError(f"mesh file {path} is empty (0 bytes); give a mesh with triangles")
+    n_skipped = n_polygons = 0
     if ext == ".obj":
-        V, F, uv, tex, poly, n_poly = _read_obj(path)
-        face_map = poly
-        n_input_faces = n_poly
-        triangulated = n_poly != len(F)
+        V, F, uv, tex, face_map, n_input, n_skipped, n_polygons = _read_obj(path)
     else:
         V, F, uv, tex = _read_trimesh(path)
-        triangulated = False
+        face_map = None
     if texture is not None:
         tex = read_texture(texture)
     mesh = Mesh(V, F, uv, tex, face_map=face_map, source=path)
-    if triangulated:
-        mesh.repairs.append(f"triangulated {n_input_faces} polygons into {len(F)} triangles")
+    if n_polygons:
+        mesh.repairs.append(f"triangulated {n_polygons} polygons (fans), {len(F)} triangles in all")
+    if n_skipped:
+        mesh.repairs.append(f"skipped {n_skipped} faces with fewer than 3 vertices")
     if repair:
         mesh = repair_mesh(mesh, merge_tolerance=merge_tolerance)
     return mesh
@@ -332,29 +371,68 @@ def _split_nonmanifold_vertices(mesh: Mesh) -> int:
     a, b = sc[:-1][same], sc[1:][same]
     g = sp.coo_matrix((np.ones(len(a)), (a, b)), shape=(3 * m, 3 * m))
     _, fan = connected_components(g, directed=False)
-    # number of fans per vertex
-    vf = np.unique(np.stack([corner_v, fan], 1), axis=0)
+    # fans per vertex: the distinct (vertex, fan) pairs, sorted by vertex
+    vf, which = np.unique(np.stack([corner_v, fan], 1), axis=0, return_inverse=True)
+    which = which.ravel()
     fans_per_vertex = np.bincount(vf[:, 0], minlength=len(mesh.V))
     bad = np.flatnonzero(fans_per_vertex > 1)
     if len(bad) == 0:
         return 0
-    # first fan keeps the original vertex, the others get new vertices
+    # the first fan of a vertex keeps it, every other fan gets a new vertex at the same place
     is_first = np.ones(len(vf), dtype=bool)
     is_first[1:] = vf[1:, 0] != vf[:-1, 0]
-    new_ids = np.full(len(vf), -1, dtype=np.int64)
-    new_ids[is_first] = vf[is_first, 0]
+    new_ids = vf[:, 0].copy()
     extra = np.flatnonzero(~is_first)
     new_ids[extra] = len(mesh.V) + np.arange(len(extra))
-    lookup = {(int(v), int(fn)): int(i) for (v, fn), i in zip(vf[extra], new_ids[extra])}
-    newF = corner_v.copy()
-    for cc in np.flatnonzero(np.isin(corner_v, vf[extra, 0])):
-        key = (int(corner_v[cc]), int(fan[cc]))
-        if key in lookup:
-            newF[cc] = lookup[key]
     mesh.V = np.concatenate([mesh.V, mesh.V[vf[extra, 0]]])
     mesh.vertex_map = np.concatenate([mesh.vertex_map, mesh.vertex_map[vf[extra, 0]]])
-    mesh.F = newF.reshape(-1, 3)
+    mesh.F = new_ids[which].reshape(-1, 3)
     return len(bad)
+
+
+def _drop_duplicate_faces(mesh: Mesh) -> tuple[int, int]:
+    """Drop repeated faces; returns (duplicates dropped, fin faces dropped).
+
+    Faces with the same vertices in the same cyclic order are plain duplicates: the first one
+    is kept. Two faces with the same vertices in opposite order enclose nothing (a fin folded
+    onto itself, e.g. two quads of an artist mesh overlapping in one triangle); when that pair
+    makes an edge non-manifold both faces go, which leaves the surface around them intact,
+    otherwise (a lone double-sided triangle) the first is kept.
+    """
+    F = mesh.F
+    m = len(F)
+    # rotate every face so that its smallest vertex comes first: same orientation <=> same row
+    r = np.argmin(F, axis=1)
+    rot = F[np.arange(m)[:, None], (r[:, None] + np.arange(3)) % 3]
+    _, first = np.unique(rot, axis=0, return_index=True)
+    keep = np.zeros(m, dtype=bool)
+    keep[first] = True
+    n_dup = m - len(first)
+    # opposite pairs among the survivors share their sorted vertex triple
+    idx = np.flatnonzero(keep)
+    _, inv, cnt = np.unique(np.sort(F[idx], axis=1), axis=0, return_inverse=True, return_counts=True)
+    inv = inv.ravel()
+    paired = cnt[inv] > 1
+    n_fin = 0
+    if np.any(paired):
+        _, _, _, counts, keys = face_adjacency(F[idx], len(mesh.V))
+        de = _directed_edges(F[idx])
+        ekey = np.minimum(de[:, 0], de[:, 1]) * len(mesh.V) + np.maximum(de[:, 0], de[:, 1])
+        over = (counts[np.searchsorted(keys, ekey)] > 2).reshape(-1, 3).any(1)
+        group_over = np.zeros(len(cnt), dtype=bool)
+        group_over[inv[paired & over]] = True
+        drop_both = paired & group_over[inv]
+        # pairs kept: drop the second member only
+        _, first_of_group = np.unique(inv, return_index=True)
+        is_first = np.zeros(len(idx), dtype=bool)
+        is_first[first_of_group] = True
+        drop = drop_both | (paired & ~group_over[inv] & ~is_first)
+        keep[idx[drop]] = False
+        n_fin = int(np.count_nonzero(drop_both))
+        n_dup += int(np.count_nonzero(drop & ~drop_both))
+    if n_dup or n_fin:
+        _select_faces(mesh, keep)
+    return n_dup, n_fin
 
 
 def face_adjacency(F: np.ndarray, n_vertices: int):
@@ -385,47 +463,67 @@ def face_adjacency(F: np.ndarray, n_vertices: int):
     return fa, fb, same_dir, counts, uniq
 
 
-def _orient(mesh: Mesh) -> int:
-    """Make face orientation consistent per component; returns the number of flipped faces."""
-    m = len(mesh.F)
-    fa, fb, same_dir, _, _ = face_adjacency(mesh.F, len(mesh.V))
-    if not np.any(same_dir):
-        return 0
-    # Signed graph: flip[fa] xor flip[fb] must equal same_dir. Solve on a BFS tree, level by level.
-    g = sp.coo_matrix((np.ones(len(fa)), (fa, fb)), shape=(m, m)).tocsr()
-    g = g + g.T
-    n_comp, comp = connected_components(g, directed=False)
-    flip = np.zeros(m, dtype=bool)
-    sign = sp.coo_matrix((same_dir.astype(np.int8) + 1, (fa, fb)), shape=(m, m)).tocsr()
-    sign = sign + sign.T  # 1: consistent, 2: inconsistent
-    from scipy.sparse.csgraph import breadth_first_order
+def _orient(mesh: Mesh) -> tuple[int, int]:
+    """Make face orientation consistent per component.
 
-    for ci in range(n_comp):
-        root = int(np.flatnonzero(comp == ci)[0])
-        order, pred = breadth_first_order(g, root, directed=False, return_predecessors=True)
-        # order is a BFS order, so a node's predecessor is always decided first
-        s = np.asarray(sign[order[1:], pred[order[1:]]]).ravel() == 2
-        for node, p, inconsistent in zip(order[1:], pred[order[1:]], s):
-            flip[node] = flip[p] ^ inconsistent
-    check = (flip[fa] ^ flip[fb]) == same_dir
-    if not np.all(check):
+    Flipping is a signed-graph problem: ``flip[f] xor flip[g]`` must equal ``same_dir`` for
+    every pair of adjacent faces. Its solution is read off the connected components of the
+    double cover whose nodes are the states ``(face, flipped)``: ``(f, s)`` is joined to
+    ``(g, s xor same_dir)``. A component is non-orientable exactly when ``(f, 0)`` and
+    ``(f, 1)`` end up connected (a Moebius strip). Of the two consistent orientations of a
+    component, a closed one gets outward normals (positive volume); an open one keeps the
+    orientation of the majority of its input faces.
+
+    Returns
+    -------
+    n_flipped : int
+        Faces flipped to make the orientation consistent.
+    n_inside_out : int
+        Consistently oriented closed components that were inside out and got reversed.
+    """
+    m = len(mesh.F)
+    fa, fb, same_dir, counts, _ = face_adjacency(mesh.F, len(mesh.V))
+    g = sp.coo_matrix((np.ones(len(fa)), (fa, fb)), shape=(m, m))
+    n_comp, comp = connected_components(g, directed=False)
+    s = same_dir.astype(np.int64)
+    rows = np.concatenate([fa, fa + m])
+    cols = np.concatenate([fb + m * s, fb + m * (1 - s)])
+    cover = sp.coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(2 * m, 2 * m))
+    _, label = connected_components(cover, directed=False)
+    if np.any(label[:m] == label[m:]):
         raise MeshError(
             "mesh is not orientable (e.g. a Moebius strip): its faces cannot be given one "
             "consistent orientation; cut the mesh or remesh it"
         )
-    mesh.F[flip] = mesh.F[flip][:, ::-1]
-    if mesh.uv is not None:
-        mesh.uv[flip] = mesh.uv[flip][:, ::-1]
-    # For closed components choose the orientation with outward normals (positive volume).
-    V = mesh.V
-    vol = np.einsum("ij,ij->i", V[mesh.F[:, 0]], np.cross(V[mesh.F[:, 1]], V[mesh.F[:, 2]]))
+    root = np.full(n_comp, m, dtype=np.int64)
+    np.minimum.at(root, comp, np.arange(m))
+    # flip[f]: the state "f flipped" is connected to "root of f's component unflipped"
+    flip = label[m + np.arange(m)] == label[root[comp]]
+    # A component is closed when none of its edges is a boundary edge.
+    F, V = mesh.F, mesh.V
+    de = _directed_edges(F)
+    key = np.minimum(de[:, 0], de[:, 1]) * len(V) + np.maximum(de[:, 0], de[:, 1])
+    _, inv = np.unique(key, return_inverse=True)
+    on_boundary = counts[inv.ravel()] == 1
+    open_comp = np.zeros(n_comp, dtype=bool)
+    open_comp[comp[np.repeat(np.arange(m), 3)[on_boundary]]] = True
+    # Signed volume of the consistently oriented components, about the centroid for rounding.
+    Fo = np.where(flip[:, None], F[:, ::-1], F)
+    Vc = V - V.mean(0)
+    vol = np.einsum("ij,ij->i", Vc[Fo[:, 0]], np.cross(Vc[Fo[:, 1]], Vc[Fo[:, 2]]))
     comp_vol = np.bincount(comp, weights=vol, minlength=n_comp)
-    out = comp_vol[comp] < 0
-    if np.any(out):
-        mesh.F[out] = mesh.F[out][:, ::-1]
+    n_flip = np.bincount(comp, weights=flip.astype(np.float64), minlength=n_comp)
+    n_faces = np.bincount(comp, minlength=n_comp)
+    invert = np.where(open_comp, n_flip > n_faces - n_flip, comp_vol < 0)
+    final = flip ^ invert[comp]
+    if np.any(final):
+        mesh.F[final] = mesh.F[final][:, ::-1]
         if mesh.uv is not None:
-            mesh.uv[out] = mesh.uv[out][:, ::-1]
-    return int(np.count_nonzero(flip ^ out))
+            mesh.uv[final] = mesh.uv[final][:, ::-1]
+    was_consistent = n_flip == 0
+    inside_out = was_consistent & invert & ~open_comp
+    n_inconsistent_faces = int(np.count_nonzero(final & ~inside_out[comp]))
+    return n_inconsistent_faces, int(np.count_nonzero(inside_out))
 
 
 def repair_mesh(mesh: Mesh, merge_tolerance: float = 1e-9, area_tolerance: float = 1e-14) -> Mesh:
@@ -453,12 +551,21 @@ def repair_mesh(mesh: Mesh, merge_tolerance: float = 1e-9, area_tolerance: float
     mesh = mesh.copy()
     src = f"{mesh.source}: " if mesh.source else ""
     if len(mesh.V) == 0 or len(mesh.F) == 0:
-        raise MeshError(f"{src}mesh is empty ({len(mesh.V)} vertices, {len(mesh.F)} faces); give a mesh with triangles")
+        raise MeshError(
+            f"{src}mesh is empty: no triangles could be read ({len(mesh.V)} vertices, {len(mesh.F)} "
+            "faces); the file has no faces or is corrupt; give a mesh with triangles"
+        )
     if not np.all(np.isfinite(mesh.V)):
         bad = int(np.count_nonzero(~np.all(np.isfinite(mesh.V), axis=1)))
         raise MeshError(f"{src}{bad} vertices have NaN or infinite coordinates; fix the file before meshing")
-    if mesh.F.min() < 0 or mesh.F.max() >= len(mesh.V):
-        raise MeshError(f"{src}faces refer to vertices that do not exist (index out of range); the file is corrupt")
+    bad_f = np.flatnonzero(np.any((mesh.F < 0) | (mesh.F >= len(mesh.V)), axis=1))
+    if len(bad_f):
+        f0 = int(bad_f[0])
+        raise MeshError(
+            f"{src}{len(bad_f)} faces refer to vertices that do not exist (index out of range; e.g. "
+            f"face {f0} has 0-based vertex indices {mesh.F[f0].tolist()} but there are {len(mesh.V)} "
+            "vertices); the file is corrupt or truncated"
+        )
     diag = mesh.diagonal
     if diag <= 0:
         raise MeshError(f"{src}all vertices coincide; the mesh has no extent")
@@ -476,14 +583,13 @@ def repair_mesh(mesh: Mesh, merge_tolerance: float = 1e-9, area_tolerance: float
         _select_faces(mesh, ~degenerate)
         mesh.repairs.append(f"dropped {int(degenerate.sum())} degenerate (zero-area) faces")
 
-    key = np.sort(mesh.F, axis=1)
-    _, first = np.unique(key, axis=0, return_index=True)
-    if len(first) < len(mesh.F):
-        keep = np.zeros(len(mesh.F), dtype=bool)
-        keep[first] = True
-        n_dup = len(mesh.F) - len(first)
-        _select_faces(mesh, keep)
+    n_dup, n_fin = _drop_duplicate_faces(mesh)
+    if n_dup:
         mesh.repairs.append(f"dropped {n_dup} duplicate faces")
+    if n_fin:
+        mesh.repairs.append(
+            f"dropped {n_fin} coincident faces of opposite orientation (folded-over fins)"
+        )
     if len(mesh.F) == 0:
         raise MeshError(f"{src}no valid faces remain after dropping degenerate ones; the mesh is empty")
 
@@ -498,7 +604,9 @@ def repair_mesh(mesh: Mesh, merge_tolerance: float = 1e-9, area_tolerance: float
             "(e.g. separate touching parts) and try again"
         )
 
-    n = _orient(mesh)
+    n, inside_out = _orient(mesh)
+    if inside_out:
+        mesh.repairs.append(f"reversed {inside_out} closed inside-out components (normals now point outward)")
     if n:
         mesh.repairs.append(f"flipped {n} faces to make the orientation consistent")
     n = _split_nonmanifold_vertices(mesh)
