@@ -78,8 +78,15 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
     rows = []
+    from crosslift.errors import CrossLiftError
+
     for name, mesh_path, ref_path, up in cases(args.meshes):
-        mesh, Vq, polys = load_case(mesh_path, ref_path)
+        try:
+            mesh, Vq, polys = load_case(mesh_path, ref_path)
+        except CrossLiftError as exc:
+            rows.append([name, f"skipped: {exc}"[:100], "-", "-", "-", "-", "-"])
+            print(" | ".join(rows[-1]), file=sys.stderr, flush=True)
+            continue
         ref = reference_power_field(mesh.V, mesh.F, Vq, polys)
         opts0 = dict(resolution=args.resolution, up=up, seed=args.seed)
         render = render_stage(mesh, FieldOptions(**opts0))

@@ -228,9 +228,14 @@ class RansacResult:
     fallback: bool = False
 
 
-def _view_error_deg(solver, vf: ViewField, model: np.ndarray) -> float:
-    """Mean (w_view-weighted) 4-RoSy angle between a view's crosses and a model field."""
+def _view_error_deg(solver, vf: ViewField, model: np.ndarray, support=None) -> float:
+    """Mean 4-RoSy angle between a view's crosses and a model field, weighted by the view's
+    ``w_view`` times the model's ``support`` (per face, the best ``w_view`` among the views the
+    model was solved from): where the model's views see the surface badly the model is mostly
+    smooth interpolation, and a view must not be blamed for the subset's blind spots."""
     w = view_weights(solver, vf)
+    if support is not None:
+        w = w * support
     idx = np.flatnonzero(vf.defined & (w > 0))
     if len(idx) == 0:
         return np.inf
@@ -238,43 +243,81 @@ def _view_error_deg(solver, vf: ViewField, model: np.ndarray) -> float:
     return float(np.degrees(np.average(ang, weights=w[idx])))
 
 
+def _support(solver, view_fields, ids) -> np.ndarray:
+    sup = np.zeros(solver.m)
+    for i in ids:
+        sup = np.maximum(sup, view_weights(solver, view_fields[i]))
+    return sup
+
+
 def ransac_views(solver: PowerFieldSolver, view_fields: list[ViewField], iterations: int = 20,
-                 subset_size: int | None = None, threshold_deg: float = 15.0,
-                 min_inliers: int | None = None, seed: int = 0, **solve_kw) -> RansacResult:
+                 subset_size: int | None = None, threshold_deg: float = 20.0,
+                 min_inliers: int | None = None, seed: int = 0, select: str = "loo",
+                 **solve_kw) -> RansacResult:
     """View RANSAC (CrossLift appendix): keep the views that agree.
 
     Each iteration solves the multi-view field on a random subset of ``subset_size`` views
-    (default: half the views, at least 2), counts as inliers the views whose mean angle to that
-    model is below ``threshold_deg``, and, when there are at least ``min_inliers`` (default: half
-    the views, at least 2), re-solves on the inliers; its error is the mean of the inliers' mean
-    angles. The lowest-error inlier field wins. If no iteration finds enough inliers the field
-    of all views is returned with ``fallback=True``.
+    (default: half the views, at least 2) and counts as inliers the views whose mean angle to
+    that model is below ``threshold_deg`` (measured where the subset sees the surface, see
+    ``_view_error_deg``). When there are at least ``min_inliers`` (default: half the views, at
+    least 2), the inliers are re-solved and the set is scored:
+
+    * ``select="error"`` (the paper's rule): the mean of the inliers' errors against their own
+      field; the lowest wins;
+    * ``select="loo"`` (default): the mean leave-one-out error, each inlier against the field of
+      the other inliers.
+
+    We measured the paper's rule to favour small inlier sets (a field solved on fewer views fits
+    them better whatever their quality), dropping good views: on the horse with 30 % line dropout
+    it kept 3 of 6 views and made the alignment error 1.6x worse (``benchmarks/alignment.py``). The
+    leave-one-out score has no such bias and still rejects a view that disagrees with the rest.
+    If no iteration finds enough inliers the field of all views is returned with
+    ``fallback=True``.
     """
-    B = len(view_fields)
+    if select not in ("loo", "error"):
+        raise ValueError(f"select must be 'loo' or 'error', got {select!r}")
     usable = [i for i, vf in enumerate(view_fields) if vf.defined.any()]
     if subset_size is None:
         subset_size = max(2, len(usable) // 2)
     if min_inliers is None:
         min_inliers = max(2, (len(usable) + 1) // 2)
     rng = np.random.default_rng(seed)
+    scored: dict = {}
+
+    def score(inl):
+        key = tuple(inl)
+        if key not in scored:
+            final = multi_view_field(solver, [view_fields[i] for i in inl], **solve_kw)
+            if select == "error":
+                val = np.mean([_view_error_deg(solver, view_fields[i], final.field) for i in inl])
+            else:
+                errs = []
+                for i in inl:
+                    rest = [j for j in inl if j != i]
+                    loo = multi_view_field(solver, [view_fields[j] for j in rest], **solve_kw).field
+                    errs.append(_view_error_deg(solver, view_fields[i], loo, _support(solver, view_fields, rest)))
+                val = np.mean(errs)
+            scored[key] = (float(val), final)
+        return scored[key]
+
     best = None
-    for it in range(iterations):
+    for _ in range(iterations):
         if len(usable) < max(subset_size, min_inliers):
             break
         subset = sorted(rng.choice(usable, size=subset_size, replace=False).tolist())
         model = multi_view_field(solver, [view_fields[i] for i in subset], **solve_kw).field
-        err = {i: _view_error_deg(solver, view_fields[i], model) for i in usable}
+        sup = _support(solver, view_fields, subset)
+        err = {i: _view_error_deg(solver, view_fields[i], model, sup) for i in usable}
         inl = [i for i in usable if err[i] < threshold_deg]
         if len(inl) < min_inliers:
             continue
-        final = multi_view_field(solver, [view_fields[i] for i in inl], **solve_kw)
-        e2 = {i: _view_error_deg(solver, view_fields[i], final.field) for i in inl}
-        score = float(np.mean(list(e2.values())))
-        if best is None or score < best[0]:
-            best = (score, final, inl, {i: _view_error_deg(solver, view_fields[i], final.field) for i in usable})
+        val, final = score(inl)
+        if best is None or val < best[0]:
+            best = (val, final, inl)
     if best is None:
         warnings.warn("view RANSAC found no consistent set of views; using all views", RuntimeWarning)
         final = multi_view_field(solver, view_fields, **solve_kw)
         errs = {i: _view_error_deg(solver, view_fields[i], final.field) for i in usable}
         return RansacResult(final, usable, errs, iterations, fallback=True)
-    return RansacResult(best[1], best[2], best[3], iterations)
+    errs = {i: _view_error_deg(solver, view_fields[i], best[1].field) for i in usable}
+    return RansacResult(best[1], best[2], errs, iterations)

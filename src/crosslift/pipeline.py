@@ -47,7 +47,7 @@ class FieldOptions:
     ransac: bool = False
     ransac_iterations: int = 20
     ransac_subset: int | None = None
-    ransac_threshold: float = 15.0
+    ransac_threshold: float = 20.0
     ransac_min_inliers: int | None = None
     sharp_edges: float | None = None
     seed: int = 0

@@ -37,7 +37,7 @@ def add_field_options(p):
                    help="two-stage (the paper) or an ablation variant")
     s.add_argument("--ransac", action="store_true", help="view RANSAC (appendix)")
     s.add_argument("--ransac-iterations", type=int, default=20)
-    s.add_argument("--ransac-threshold", type=float, default=15.0, help="inlier angle in degrees")
+    s.add_argument("--ransac-threshold", type=float, default=20.0, help="inlier angle in degrees")
     s.add_argument("--lambda-s", type=float, default=1.0, help="smoothness weight")
     s.add_argument("--lambda-c", type=float, default=1.0, help="alignment weight")
     s.add_argument("--silhouette-px", type=int, default=2,
