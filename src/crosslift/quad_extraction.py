@@ -209,7 +209,7 @@ def _bary(q, p):
     return np.stack([l0, l1, 1.0 - l0 - l1], axis=1)
 
 
-def _walk(param, face, start, target, max_steps=10000, eps=1e-9):
+def _walk(param, face, start, target, max_steps=10000, eps=1e-9, carry=None):
     """Straight-line walks in the parameter domain from ``start`` (inside ``face``) to
     ``target``, crossing seams with the transition functions.
 
@@ -217,12 +217,15 @@ def _walk(param, face, start, target, max_steps=10000, eps=1e-9):
     -------
     end_face : (w,) int64 (-1 where the walk failed)
     end_uv : (w,) complex128, the target in the chart of ``end_face``
+    carried : (w,) complex128
+        ``carry`` (points given in the start charts) carried through the same transitions.
     """
     uvc = param.uv_complex
     w = len(face)
     face = face.copy()
     p = start.astype(np.complex128).copy()
     t = target.astype(np.complex128).copy()
+    cr = np.zeros(w, dtype=np.complex128) if carry is None else np.asarray(carry, np.complex128).copy()
     entered = np.full(w, -1, dtype=np.int64)
     done = np.zeros(w, dtype=bool)
     failed = np.zeros(w, dtype=bool)
@@ -259,6 +262,7 @@ def _walk(param, face, start, target, max_steps=10000, eps=1e-9):
             tr = param.edge_translation[f, le]
             p[ad] = R * p[ad] + tr
             t[ad] = R * t[ad] + tr
+            cr[ad] = R * cr[ad] + tr
             entered[ad] = param.neighbor_edge[f, le]
             face[ad] = param.neighbor[f, le]
             active = np.concatenate([active[~dg], ad])
@@ -300,16 +304,129 @@ def _walk(param, face, start, target, max_steps=10000, eps=1e-9):
         tr = param.edge_translation[f, le]
         p[act] = R * pe + tr
         t[act] = R * t[act] + tr
+        cr[act] = R * cr[act] + tr
         entered[act] = param.neighbor_edge[f, le]
         face[act] = g
         active = np.concatenate([act, nxt_keep])
     failed[active] = True
     end_face = np.where(done & ~failed, face, -1)
-    return end_face, t
+    return end_face, t, cr
+
+
+def _boundary_vertices(Q, k):
+    qa = Q.ravel()
+    qb = np.roll(Q, -1, axis=1).ravel()
+    nk = max(k, 1)
+    und, cnt = np.unique(np.minimum(qa, qb) * nk + np.maximum(qa, qb), return_counts=True)
+    bnd_e = und[cnt == 1]
+    out = np.zeros(k, dtype=bool)
+    out[bnd_e // nk] = True
+    out[bnd_e % nk] = True
+    return out
+
+
+def _fill_small_holes(Vq, Q, input_boundary):
+    """Close holes of 4 or 6 boundary edges away from the input boundary with 1 or 2 quads.
+
+    A hole appears where the map folds (two singularities rounded onto one grid point leave a
+    unit square whose centre no triangle covers); it is one missing square, or two. The new
+    quads run against the orientation of the boundary half-edges, so they fit consistently.
+    """
+    from .metrics import face_scaled_jacobian
+
+    if len(Q) == 0:
+        return Q, 0
+    a = Q.ravel()
+    b = np.roll(Q, -1, axis=1).ravel()
+    k = len(Vq)
+    und = np.minimum(a, b) * k + np.maximum(a, b)
+    uk, inv, cnt = np.unique(und, return_inverse=True, return_counts=True)
+    on_b = cnt[inv] == 1
+    ba, bb = a[on_b], b[on_b]
+    if len(ba) == 0:
+        return Q, 0
+    # the hole face runs b -> a for every boundary half-edge a -> b
+    out_deg = np.bincount(bb, minlength=k)
+    succ = np.full(k, -1, dtype=np.int64)
+    succ[bb] = ba
+    seen = np.zeros(k, dtype=bool)
+    new = []
+    for start in np.unique(bb):
+        if seen[start] or out_deg[start] != 1 or input_boundary[start]:
+            continue
+        loop = [int(start)]
+        v = succ[start]
+        ok = True
+        while v != start and len(loop) <= 7:
+            if v < 0 or out_deg[v] != 1 or input_boundary[v] or seen[v]:
+                ok = False
+                break
+            loop.append(int(v))
+            v = succ[v]
+        seen[loop] = True
+        if not ok or v != start or len(loop) not in (4, 6):
+            continue
+        if len(loop) == 4:
+            new.append([loop])
+            continue
+        options = [[[loop[(i + j) % 6] for j in range(4)], [loop[(i + 3 + j) % 6] for j in range(4)]]
+                   for i in range(3)]
+        score = [face_scaled_jacobian(Vq, np.array(o)).min() for o in options]
+        new.append(options[int(np.argmax(score))])
+    if not new:
+        return Q, 0
+    add = np.array([q for group in new for q in group], dtype=np.int64)
+    return np.concatenate([Q, add]), len(new)
+
+
+def _remove_valence_two(Q, k, input_boundary):
+    """Merge the two quads around every interior vertex of valence 2.
+
+    Such a vertex (two +1/4 singularities rounded onto one grid point, index +1/2) has two
+    corners of 180 degrees; dropping it and joining ``[v, a, b, c]`` and ``[v, c, d, a]`` into
+    ``[a, b, c, d]`` keeps the mesh pure quad and consistently oriented.
+    """
+    Q = np.asarray(Q, dtype=np.int64).copy()
+    merged = 0
+    for _ in range(3):
+        if len(Q) == 0:
+            break
+        val = np.bincount(Q.ravel(), minlength=k)
+        cand = np.flatnonzero((val == 2) & ~input_boundary)
+        if len(cand) == 0:
+            break
+        alive = np.ones(len(Q), dtype=bool)
+        where = np.flatnonzero(np.isin(Q, cand).any(1))
+        faces_of: dict[int, list[int]] = {}
+        for f in where:
+            for v in Q[f]:
+                if val[v] == 2 and not input_boundary[v]:
+                    faces_of.setdefault(int(v), []).append(int(f))
+        add = []
+        touched = set()
+        for v, fs in faces_of.items():
+            if len(fs) != 2 or fs[0] in touched or fs[1] in touched:
+                continue
+            q1 = np.roll(Q[fs[0]], -int(np.flatnonzero(Q[fs[0]] == v)[0]))
+            q2 = np.roll(Q[fs[1]], -int(np.flatnonzero(Q[fs[1]] == v)[0]))
+            a, b, c = q1[1], q1[2], q1[3]
+            if q2[1] != c or q2[3] != a:
+                continue
+            d = q2[2]
+            if len({int(a), int(b), int(c), int(d)}) < 4:
+                continue
+            touched.update(fs)
+            alive[fs] = False
+            add.append([a, b, c, d])
+        if not add:
+            break
+        merged += len(add)
+        Q = np.concatenate([Q[alive], np.array(add, dtype=np.int64)])
+    return Q, merged
 
 
 def extract_quads(param, snap: float = 1e-6, relax_iterations: int = 10,
-                  sharp_angle: float = 35.0) -> "QuadMesh":
+                  sharp_angle: float = 60.0) -> "QuadMesh":
     """Extract the quads of an integer-grid map.
 
     Parameters
@@ -332,7 +449,7 @@ def extract_quads(param, snap: float = 1e-6, relax_iterations: int = 10,
     uvc = param.uv_complex
     topo = edge_topology(F, len(V))
     D = ((np.conj(uvc[:, 1] - uvc[:, 0])) * (uvc[:, 2] - uvc[:, 0])).imag
-    pos = np.flatnonzero(D > 0)
+    pos = np.flatnonzero(np.abs(D) > 1e-13)
     # mesh vertices joined by an edge of zero parameter length (e.g. two singularities rounded
     # to the same integer point) are one grid vertex
     from scipy.sparse import coo_matrix
@@ -368,8 +485,23 @@ def extract_quads(param, snap: float = 1e-6, relax_iterations: int = 10,
     wf = np.repeat(cface, 4)
     ws = np.repeat(centre, 4)
     wt = ws + np.tile(offs, nq)
-    end_face, end_uv = _walk(param, wf, ws, wt)
+    end_face, end_uv, _ = _walk(param, wf, ws, wt)
     ok = end_face >= 0
+    # Straight walks that run into a fold-over get two more tries along the two L-shaped
+    # paths (first along u, then v, or the other way round), which often pass beside the fold.
+    for first_u in (True, False):
+        bad = np.flatnonzero(~ok)
+        if len(bad) == 0:
+            break
+        mid = np.where(first_u, wt[bad].real + 1j * ws[bad].imag, ws[bad].real + 1j * wt[bad].imag)
+        f1_, m1_, c1_ = _walk(param, wf[bad], ws[bad], mid, carry=wt[bad])
+        good1 = f1_ >= 0
+        f2_, t2_, _ = _walk(param, f1_[good1], m1_[good1], c1_[good1])
+        good2 = f2_ >= 0
+        idx = bad[good1][good2]
+        end_face[idx] = f2_[good2]
+        end_uv[idx] = t2_[good2]
+        ok[idx] = True
     # --- 3. corner identities
     ef = np.where(ok, end_face, 0)
     lam = _bary(uvc[ef], end_uv)
@@ -447,14 +579,18 @@ def extract_quads(param, snap: float = 1e-6, relax_iterations: int = 10,
     # a merged grid vertex (collapsed singularities) is keyed by one vertex of its group
     input_boundary = (is_v & on_bnd_v[vid]) | (is_e & topo.boundary[eid])
     on_feature = (is_v & on_sharp_v[vid]) | (is_e & sharp[eid])
-    qa = Q.ravel()
-    qb = np.roll(Q, -1, axis=1).ravel()
-    nk = max(len(Vq), 1)
-    und, cnt = np.unique(np.minimum(qa, qb) * nk + np.maximum(qa, qb), return_counts=True)
-    bnd_e = und[cnt == 1]
-    quad_boundary = np.zeros(len(Vq), dtype=bool)
-    quad_boundary[bnd_e // nk] = True
-    quad_boundary[bnd_e % nk] = True
+    Q, n_filled = _fill_small_holes(Vq, Q, input_boundary)
+    Q, n_merged = _remove_valence_two(Q, len(Vq), input_boundary)
+    if n_merged:
+        used = np.zeros(len(Vq), dtype=bool)
+        used[Q.ravel()] = True
+        remap = np.cumsum(used) - 1
+        Vq, vface, vkey = Vq[used], vface[used], vkey[used]
+        input_boundary, on_feature = input_boundary[used], on_feature[used]
+        Q = remap[Q]
+    if n_filled or n_merged:
+        chk = check_quad_mesh(Q, len(Vq))
+    quad_boundary = _boundary_vertices(Q, len(Vq))
     hole_vertices = int(np.sum(quad_boundary & ~input_boundary))
     Vraw = Vq
     if relax_iterations > 0 and len(Q):
@@ -462,7 +598,7 @@ def extract_quads(param, snap: float = 1e-6, relax_iterations: int = 10,
     diag = dict(
         centres=int(nq), failed_walks=n_failed_walks, dropped_squares=int((~quad_ok).sum()),
         degenerate_squares=int(degenerate.sum()), flipped_triangles=int(np.sum(D <= 0)),
-        hole_vertices=hole_vertices, relax_iterations=int(relax_iterations), **chk,
+        hole_vertices=hole_vertices, filled_holes=n_filled, merged_valence2=n_merged, relax_iterations=int(relax_iterations), **chk,
     )
     return QuadMesh(Vq=Vq, Q=np.asarray(Q, dtype=np.int64), is_pure_quad=len(Q) > 0,
                     is_manifold=bool(chk["manifold"]), diagnostics=diag, vertex_face=vface,
