@@ -228,17 +228,23 @@ class RansacResult:
     fallback: bool = False
 
 
-def _view_error_deg(solver, vf: ViewField, model: np.ndarray, support=None) -> float:
+def _view_error_deg(solver, vf: ViewField, model: np.ndarray, support=None,
+                    min_overlap: float = 0.02) -> float:
     """Mean 4-RoSy angle between a view's crosses and a model field, weighted by the view's
     ``w_view`` times the model's ``support`` (per face, the best ``w_view`` among the views the
     model was solved from): where the model's views see the surface badly the model is mostly
-    smooth interpolation, and a view must not be blamed for the subset's blind spots."""
+    smooth interpolation, and a view must not be blamed for the subset's blind spots.
+
+    Returns NaN when the overlap (weighted share of the view's faces the model supports) is
+    below ``min_overlap``: such a view can be neither confirmed nor refuted.
+    """
     w = view_weights(solver, vf)
+    total = float(w[vf.defined].sum())
     if support is not None:
         w = w * support
     idx = np.flatnonzero(vf.defined & (w > 0))
-    if len(idx) == 0:
-        return np.inf
+    if len(idx) == 0 or total == 0 or w[idx].sum() < min_overlap * total:
+        return float("nan")
     ang = rosy_angle_difference(vf.field[idx], model[idx], solver.n)
     return float(np.degrees(np.average(ang, weights=w[idx])))
 
@@ -271,8 +277,8 @@ def ransac_views(solver: PowerFieldSolver, view_fields: list[ViewField], iterati
     them better whatever their quality), dropping good views: on the horse with 30 % line dropout
     it kept 3 of 6 views and made the alignment error 1.6x worse (``benchmarks/alignment.py``). The
     leave-one-out score has no such bias and still rejects a view that disagrees with the rest.
-    If no iteration finds enough inliers the field of all views is returned with
-    ``fallback=True``.
+    A view that no other view sees enough of to judge stays in. If no iteration finds enough
+    inliers the field of all views is returned with ``fallback=True``.
     """
     if select not in ("loo", "error"):
         raise ValueError(f"select must be 'loo' or 'error', got {select!r}")
@@ -289,14 +295,14 @@ def ransac_views(solver: PowerFieldSolver, view_fields: list[ViewField], iterati
         if key not in scored:
             final = multi_view_field(solver, [view_fields[i] for i in inl], **solve_kw)
             if select == "error":
-                val = np.mean([_view_error_deg(solver, view_fields[i], final.field) for i in inl])
+                val = np.nanmean([_view_error_deg(solver, view_fields[i], final.field) for i in inl])
             else:
                 errs = []
                 for i in inl:
                     rest = [j for j in inl if j != i]
                     loo = multi_view_field(solver, [view_fields[j] for j in rest], **solve_kw).field
                     errs.append(_view_error_deg(solver, view_fields[i], loo, _support(solver, view_fields, rest)))
-                val = np.mean(errs)
+                val = np.nanmean(errs) if np.any(np.isfinite(errs)) else 0.0
             scored[key] = (float(val), final)
         return scored[key]
 
@@ -308,7 +314,8 @@ def ransac_views(solver: PowerFieldSolver, view_fields: list[ViewField], iterati
         model = multi_view_field(solver, [view_fields[i] for i in subset], **solve_kw).field
         sup = _support(solver, view_fields, subset)
         err = {i: _view_error_deg(solver, view_fields[i], model, sup) for i in usable}
-        inl = [i for i in usable if err[i] < threshold_deg]
+        # a view the subset cannot judge (no overlap: NaN) is kept; only disagreement removes one
+        inl = [i for i in usable if not err[i] >= threshold_deg]
         if len(inl) < min_inliers:
             continue
         val, final = score(inl)
