@@ -319,12 +319,20 @@ def test_api_cache_sends_no_second_request(stub, tmp_path):
     assert len(stub.requests) == 4
     for a, b in zip(g.images, again.images):
         np.testing.assert_array_equal(a, b)
+    # a missing image or a broken record is a cache miss: generated again
+    (tmp_path / "guidance" / "right_s1.png").unlink()
+    gemini(stub, samples=2).guidance(views, out_dir=tmp_path)
+    assert len(stub.requests) == 8 and (tmp_path / "guidance" / "right_s1.png").exists()
+    (tmp_path / "guidance" / "record.json").write_text("{not json")
+    gemini(stub, samples=2).guidance(views, out_dir=tmp_path)
+    assert len(stub.requests) == 12
     openai_prior(stub).guidance(views, out_dir=tmp_path)  # another prior: generated again
-    assert len(stub.requests) == 6
+    assert len(stub.requests) == 14
+    assert sorted(p.name for p in (tmp_path / "guidance").glob("*.png")) == ["left_s0.png", "right_s0.png"]
     assert json.loads((tmp_path / "guidance" / "record.json").read_text())["prior"] == "openai"
     # the guidance folder itself may be given: same files, so nothing is sent
     openai_prior(stub).guidance(views, out_dir=tmp_path / "guidance")
-    assert len(stub.requests) == 6 and not (tmp_path / "guidance" / "guidance").exists()
+    assert len(stub.requests) == 14 and not (tmp_path / "guidance" / "guidance").exists()
 
 
 # --- openai ------------------------------------------------------------------------------------------
