@@ -67,11 +67,13 @@ def sharp_edges(V, F, angle_deg: float = 35.0, topo=None) -> np.ndarray:
 
 
 def sharp_edge_constraints(V, F, angle_deg: float = 35.0, n: int = 4, topo=None,
-                           min_agreement: float = 0.5):
+                           min_agreement: float = 0.9):
     """Hard constraints aligning the crosses of both faces of every sharp edge with the edge.
 
     A face on several sharp edges gets the normalised mean of their power values when they
-    agree (``|mean| >= min_agreement``, e.g. two edges at 90 degrees); faces where they conflict
+    agree (``|mean| >= min_agreement``, e.g. two edges at 90 degrees); for two edges whose crosses
+    are ``t`` apart ``|mean| = |cos(2 t)|``, so the default 0.9 accepts up to about 13 degrees.
+    Faces where they conflict
     (a 60-degree corner) get no hard constraint and are left to the smoothness term.
 
     Returns
