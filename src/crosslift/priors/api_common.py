@@ -40,7 +40,8 @@ from ..errors import DependencyError, ImageError, InputError, require
 from .base import Guidance, Prior, ViewInputs
 from .cache import cached_guidance, view_entries
 
-__all__ = ["ImageAPIPrior", "RequestFailure", "transport_errors", "pad_to_aspect", "fit_answer", "encode_png", "decode_image"]
+__all__ = ["ImageAPIPrior", "RequestFailure", "transport_errors", "pad_to_aspect", "fit_answer",
+           "encode_png", "decode_image"]
 
 _TRANSIENT = (408, 429)
 _MAX_DELAY = 30.0
