@@ -23,8 +23,14 @@ def add_field_options(p):
     g.add_argument("--steps", type=int, default=None, help="diffusion steps")
     g.add_argument("--dropout", type=float, default=0.0, help="wireframe prior: share of reference edges dropped")
     g.add_argument("--jitter", type=float, default=0.0, help="wireframe prior: line jitter in pixels")
-    g.add_argument("--inconsistent-views", type=int, default=0,
-                   help="wireframe prior: number of views replaced by an inconsistent image")
+    g.add_argument("--inconsistent-views", default="0",
+                   help="wireframe prior: number (or comma-separated names) of views replaced by an inconsistent image")
+    g.add_argument("--inconsistent-mode", default="rotate", choices=["rotate", "grid"],
+                   help="wireframe prior: an inconsistent view is the wireframe rotated, or an unrelated grid")
+    g.add_argument("--line-width", type=float, default=None, help="wireframe prior: line width in pixels")
+    g.add_argument("--contrast", type=float, default=1.0, help="wireframe prior: line contrast in (0, 1]")
+    g.add_argument("--blur", type=float, default=0.0, help="wireframe prior: Gaussian blur in pixels")
+    g.add_argument("--jpeg-quality", type=int, default=None, help="wireframe prior: JPEG artefacts at this quality")
     v = p.add_argument_group("views")
     v.add_argument("--views", default="6", help="canonical views: a count 0..6 (the first k of left, right, front, back, top, bottom) or names like front,back (default 6)")
     v.add_argument("--extra-views", type=int, default=0, help="extra views on a Fibonacci sphere")
@@ -82,8 +88,12 @@ def prior_options(args) -> dict:
     if name == "wireframe":
         if not args.reference:
             raise InputError("the wireframe prior needs --reference QUADS (a quad mesh of the same surface)")
+        inc = args.inconsistent_views
+        inc = int(inc) if str(inc).strip().isdigit() else [t.strip() for t in str(inc).split(",") if t.strip()]
         return dict(reference=args.reference, dropout=args.dropout, jitter=args.jitter,
-                    inconsistent_views=args.inconsistent_views, seed=args.seed)
+                    inconsistent_views=inc, inconsistent_mode=args.inconsistent_mode,
+                    line_width=args.line_width, contrast=args.contrast, blur=args.blur,
+                    jpeg_quality=args.jpeg_quality, seed=args.seed)
     if name == "images":
         if not args.images:
             raise InputError("the images prior needs --images DIR (a folder of VIEW_guidance.png files)")
