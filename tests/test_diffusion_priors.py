@@ -384,3 +384,17 @@ def test_sdxl_from_a_local_folder(tmp_path):
     assert isinstance(loaded.pipeline(), diffusers.StableDiffusionXLControlNetPipeline)
     for a, b in zip(g.images, g2.images):
         np.testing.assert_array_equal(a, b)
+
+
+def test_views_of_different_sizes_are_generated_in_their_own_batches():
+    pipe = tiny_sd()
+    seen = []
+    _spy(pipe.controlnet, seen, "controlnet_cond")
+    views = make_views(3)
+    views[1].depth = np.ascontiguousarray(np.tile(views[1].depth, (2, 1))[:40, :24])  # a 40 x 24 view
+    g = get_prior("sd", pipeline=pipe, batch_size=3, **FAST).guidance(views)
+    assert [im.shape for im in g.images] == [(H, W, 3), (40, 24, 3), (H, W, 3)]
+    # one call for the two 24 x 40 views, one for the 40 x 24 view (each batch doubled by CFG)
+    (h, w), m = generation_size((H, W), 32, pipe.vae_scale_factor), pipe.vae_scale_factor
+    assert (h, w) == (20, 32) and generation_size((40, 24), 32, m) == (32, 20)
+    assert sorted(c.shape for c in seen) == [(2, 3, 32, 20), (4, 3, 20, 32)]
