@@ -707,6 +707,8 @@ def parameterize(
                               & (np.abs(index[ea] + index[eb]) < 1e-9))
         if len(cand):
             elen = np.linalg.norm(V[eb[cand]] - V[ea[cand]], axis=1)
+            # only edges shorter than a quad: collapsing a long edge would fold a large region
+            cand, elen = cand[elen < h], elen[elen < h]
             taken = np.zeros(n, dtype=bool)
             for e in cand[np.argsort(elen)]:
                 a_, b_ = edges[e]

@@ -162,6 +162,7 @@ def relax_quads(Vq, Q, V, F, fixed=None, iterations: int = 10, step: float = 0.5
     from .metrics import face_scaled_jacobian
 
     Vq = np.asarray(Vq, dtype=np.float64).copy()
+    Vq0 = Vq.copy()
     Q = np.asarray(Q, dtype=np.int64)
     k = len(Vq)
     if len(Q) == 0 or iterations <= 0:
@@ -194,6 +195,16 @@ def relax_quads(Vq, Q, V, F, fixed=None, iterations: int = 10, step: float = 0.5
         P = Vq[move] + step * d[move]
         _, _, C = igl.point_mesh_squared_distance(P, np.asarray(V, dtype=np.float64), Fq)
         Vq[move] = C
+    # never make a quad worse than it was (moves across creases, projections onto another sheet)
+    V0 = np.asarray(Vq0, dtype=np.float64)
+    for _ in range(5):
+        sj_new = face_scaled_jacobian(Vq, Q)
+        worse = sj_new < np.minimum(sj, 0.5) - 1e-9
+        if not np.any(worse):
+            break
+        back = np.zeros(k, dtype=bool)
+        back[Q[worse].ravel()] = True
+        Vq[back] = V0[back]
     return Vq
 
 
