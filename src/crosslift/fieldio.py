@@ -26,7 +26,7 @@ import numpy as np
 from .errors import InputError
 
 __all__ = ["FieldData", "save_field", "load_field", "write_rosy", "read_rosy", "write_rawfield",
-           "write_sharp", "atomic_write"]
+           "read_rawfield", "write_sharp", "atomic_write"]
 
 
 @contextlib.contextmanager
@@ -48,6 +48,8 @@ def atomic_write(path, mode: str = "w"):
 
 @dataclass
 class FieldData:
+    """Contents of ``field.npz`` (see the module docstring for shapes and meaning)."""
+
     V: np.ndarray
     F: np.ndarray
     face_dirs: np.ndarray
@@ -72,29 +74,46 @@ def save_field(path, data: FieldData) -> None:
 
 
 def load_field(path) -> FieldData:
-    """Read ``field.npz``; clear errors for missing files or keys."""
+    """Read ``field.npz``.
+
+    Raises
+    ------
+    InputError
+        Missing or unreadable file, missing keys, or arrays of inconsistent shapes.
+    """
+    import zipfile
+
     path = os.fspath(path)
     if not os.path.exists(path):
         raise InputError(f"field file not found: {path}; create it with 'crosslift field'")
     try:
-        z = np.load(path, allow_pickle=False)
-        V, F, dirs = z["V"], z["F"], z["face_dirs"]
-    except (OSError, ValueError, KeyError) as exc:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
         raise InputError(f"cannot read field file {path} ({exc}); re-create it with 'crosslift field'") from exc
-    n = int(z["n"]) if "n" in z else 4
-    if "power" in z:
-        power = z["power"]
+    missing = [k for k in ("V", "F", "face_dirs") if k not in arrays]
+    if missing:
+        raise InputError(f"field file {path} lacks {', '.join(missing)}; re-create it with 'crosslift field'")
+    V, F, dirs = arrays["V"], arrays["F"], arrays["face_dirs"]
+    if V.ndim != 2 or V.shape[1] != 3 or F.ndim != 2 or F.shape[1] != 3 or dirs.shape != F.shape:
+        raise InputError(
+            f"field file {path} is inconsistent: V {V.shape}, F {F.shape}, face_dirs {dirs.shape} "
+            "(expected (n, 3), (m, 3), (m, 3)); re-create it with 'crosslift field'"
+        )
+    n = int(arrays["n"]) if "n" in arrays else 4
+    if "power" in arrays:
+        power = arrays["power"]
     else:
         from .fields import directions_to_power
 
         power = directions_to_power(V, F, dirs, n)
-    if len(dirs) != len(F) or len(power) != len(F):
-        raise InputError(f"field file {path} is inconsistent: {len(F)} faces but {len(dirs)} directions")
+    if power.shape != (len(F),):
+        raise InputError(f"field file {path} is inconsistent: {len(F)} faces but {power.shape} power values")
     return FieldData(
         V, F, dirs, power,
-        z["singular_vertices"] if "singular_vertices" in z else np.zeros(0, np.int64),
-        z["singular_indices"] if "singular_indices" in z else np.zeros(0),
-        n, z["face_map"] if "face_map" in z else None,
+        arrays.get("singular_vertices", np.zeros(0, np.int64)),
+        arrays.get("singular_indices", np.zeros(0)),
+        n, arrays.get("face_map"),
     )
 
 
@@ -106,13 +125,38 @@ def write_rosy(path, face_dirs: np.ndarray, n: int = 4) -> None:
 
 
 def read_rosy(path) -> np.ndarray:
-    with open(path) as fh:
-        m = int(fh.readline())
-        fh.readline()
-        dirs = np.loadtxt(fh, ndmin=2)
+    """Read a QuadWild ``.rosy`` file: (m, 3) float64 directions.
+
+    Raises
+    ------
+    InputError
+        Malformed header or a number of rows that does not match it.
+    """
+    try:
+        with open(path) as fh:
+            m = int(fh.readline())
+            sym = int(fh.readline())
+            dirs = np.loadtxt(fh, ndmin=2) if m else np.zeros((0, 3))
+    except (OSError, ValueError) as exc:
+        raise InputError(f"cannot read .rosy file {path} ({exc})") from exc
     if dirs.shape != (m, 3):
-        raise InputError(f"{path}: expected {m} directions, found {dirs.shape[0]}")
+        raise InputError(f"{path}: expected {m} directions of 3 numbers, found an array of shape {dirs.shape}")
+    if sym != 4:
+        raise InputError(f"{path}: symmetry {sym} in a .rosy file; QuadWild reads 4 only")
     return dirs
+
+
+def read_rawfield(path):
+    """Read a Directional raw field: (N, (m, 3N) float64 rows)."""
+    try:
+        with open(path) as fh:
+            N, m = (int(t) for t in fh.readline().split())
+            rows = np.loadtxt(fh, ndmin=2) if m else np.zeros((0, 3 * N))
+    except (OSError, ValueError) as exc:
+        raise InputError(f"cannot read raw field {path} ({exc})") from exc
+    if rows.shape != (m, 3 * N):
+        raise InputError(f"{path}: expected {m} rows of {3 * N} numbers, found {rows.shape}")
+    return N, rows
 
 
 def write_rawfield(path, face_dirs: np.ndarray, normals: np.ndarray, n: int = 4) -> None:
