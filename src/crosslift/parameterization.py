@@ -485,6 +485,60 @@ def _greedy_round(S, r, clock, ridge):
     return out
 
 
+def _collapse_close_pairs(V, topo, loc, cut_vertex, singular, index, on_boundary, limit, elim):
+    """Constrain pairs of singular vertices closer than ``limit`` (along edges) to one point.
+
+    Pairs are matched greedily by path length; a pair is skipped when its path touches the
+    boundary or another singularity, or when the merged index would be +3/4 or more.
+    Returns the number of pairs.
+    """
+    from scipy.sparse.csgraph import dijkstra
+
+    n = len(V)
+    e = topo.edges
+    ln = np.linalg.norm(V[e[:, 1]] - V[e[:, 0]], axis=1)
+    G = sp.coo_matrix((np.r_[ln, ln], (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])), shape=(n, n)).tocsr()
+    sv = np.flatnonzero(singular)
+    dist, pred = dijkstra(G, indices=sv, limit=limit, return_predecessors=True)
+    ii, jj = np.nonzero(np.isfinite(dist[:, sv]))
+    keep = ii < jj
+    ii, jj = ii[keep], jj[keep]
+    if len(ii) == 0:
+        return 0
+    order = np.argsort(dist[ii, sv[jj]])
+    # edge id and a face holding it, for the per-face chart of each path edge
+    key = {(int(a), int(b)): k for k, (a, b) in enumerate(e)}
+    taken = np.zeros(n, dtype=bool)
+    count = 0
+    for t in order:
+        i, j = ii[t], jj[t]
+        a, b = sv[i], sv[j]
+        if taken[a] or taken[b] or index[a] + index[b] > 0.5 + 1e-9:
+            continue
+        path = [int(b)]
+        while path[-1] != a:
+            path.append(int(pred[i, path[-1]]))
+            if path[-1] < 0:
+                break
+        if path[-1] != a:
+            continue
+        inner = path[1:-1]
+        if any(on_boundary[v] or singular[v] or taken[v] for v in inner) or on_boundary[a] or on_boundary[b]:
+            continue
+        for v in path:
+            taken[v] = True
+        for u_, w_ in zip(path[:-1], path[1:]):
+            k = key[(min(u_, w_), max(u_, w_))]
+            side = 0 if topo.edge_faces[k, 0] >= 0 else 1
+            f_ = topo.edge_faces[k, side]
+            j_ = loc[k, side]
+            c1, c2 = int(cut_vertex[f_, j_]), int(cut_vertex[f_, (j_ + 1) % 3])
+            elim.add([(2 * c1, 1.0), (2 * c2, -1.0)])
+            elim.add([(2 * c1 + 1, 1.0), (2 * c2 + 1, -1.0)])
+        count += 1
+    return count
+
+
 # ------------------------------------------------------------------------------ main entry
 
 def parameterize(
@@ -530,7 +584,8 @@ def parameterize(
     progress : callable(str), optional
         Receives one line per finished stage.
     cancel_dipoles : bool
-        Put opposite singularities that share an edge on the same integer point.
+        Put singularities closer than ``h / 2`` (and the shortest path between them) on one
+        integer point.
     dipole_radius : float
         Before integration, remove opposite singularity pairs closer than ``dipole_radius * h``
         with :func:`cancel_close_dipoles` (0 keeps the field as it is).
@@ -696,31 +751,16 @@ def parameterize(
 
     pinned = is_int[0:2 * n_copies:2] | is_int[1:2 * n_copies:2]
     elim = _Eliminator(is_int)
-    # Opposite singularities (+1/4, -1/4) joined by an edge cancel: they are put on the same
-    # integer point (a regular grid vertex; the two faces of the edge collapse, which the
-    # extraction handles). Rounded apart, such a dipole is pinned to two grid points one unit
-    # apart, much farther than the edge, and folds the faces around it.
+    # Singularities closer than half a quad are put on one integer point, with the vertices of
+    # the shortest path between them (the faces along it collapse, which the extraction
+    # handles): a +1/4 / -1/4 pair cancels into a regular grid vertex, two +1/4 make a valence-2
+    # vertex that the extraction merges away, two -1/4 a valence-6 vertex. Rounded apart, they
+    # get two grid points a unit apart, far more than their distance, or the same point with
+    # folded faces in between.
     n_pairs = 0
     if cancel_dipoles and np.any(singular):
-        ea, eb = edges[:, 0], edges[:, 1]
-        cand = np.flatnonzero(topo.interior & singular[ea] & singular[eb]
-                              & (np.abs(index[ea] + index[eb]) < 1e-9))
-        if len(cand):
-            elen = np.linalg.norm(V[eb[cand]] - V[ea[cand]], axis=1)
-            # only edges shorter than a quad: collapsing a long edge would fold a large region
-            cand, elen = cand[elen < h], elen[elen < h]
-            taken = np.zeros(n, dtype=bool)
-            for e in cand[np.argsort(elen)]:
-                a_, b_ = edges[e]
-                if taken[a_] or taken[b_]:
-                    continue
-                taken[a_] = taken[b_] = True
-                f_ = topo.edge_faces[e, 0]
-                j_ = loc[e, 0]
-                c_a, c_b = int(cut_vertex[f_, j_]), int(cut_vertex[f_, (j_ + 1) % 3])
-                elim.add([(2 * c_a, 1.0), (2 * c_b, -1.0)])
-                elim.add([(2 * c_a + 1, 1.0), (2 * c_b + 1, -1.0)])
-                n_pairs += 1
+        n_pairs = _collapse_close_pairs(V, topo, loc, cut_vertex, singular, index, on_boundary,
+                                        0.5 * h, elim)
     for i in range(len(be)):
         elim.add([(2 * bca[i] + bcoord[i], 1.0), (2 * bcb[i] + bcoord[i], -1.0)])
     # transitions across cut edges: uv(copy in f1) = i^k uv(copy in f0) + t
@@ -794,9 +834,9 @@ def parameterize(
         uv_ = (Pu @ z) + 1j * (Pv @ z)
         c_ = uv_[cut_vertex]
         ar = (np.conj(c_[:, 1] - c_[:, 0]) * (c_[:, 2] - c_[:, 0])).imag
-        same = np.abs(np.roll(c_, -1, axis=1) - c_) < 1e-9
-        forced = (np.abs(ar) < 1e-12) & same.any(1) & np.all(
-            pinned[cut_vertex] | ~(same | np.roll(same, 1, axis=1)), axis=1)
+        # corners that coincide exactly do so by a constraint, never by chance
+        same = np.abs(np.roll(c_, -1, axis=1) - c_) < 1e-12
+        forced = (np.abs(ar) < 1e-12) & same.any(1)
         return uv_, (ar <= 0) & ~forced
 
     def stiffen(wts, fl):
