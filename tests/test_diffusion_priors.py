@@ -7,6 +7,7 @@ small configs. The real diffusers code path runs on the CPU.
 from __future__ import annotations
 
 import json
+import re
 import string
 import sys
 
@@ -269,6 +270,29 @@ def test_flux_loads_from_local_folders(tmp_path):
     assert prior.pipeline().controlnet.input_hint_block is not None
     for a, b in zip(ref.images, g.images):
         np.testing.assert_array_equal(a, b)
+
+
+def _fake_hub_cache(root, repo, model):
+    """Lay ``model`` out as the hub cache does (refs/main -> snapshots/REV), as `hf download` would."""
+    rev = "0" * 40
+    d = root / ("models--" + repo.replace("/", "--"))
+    (d / "refs").mkdir(parents=True)
+    (d / "refs" / "main").write_text(rev)
+    model.save_pretrained(d / "snapshots" / rev)
+
+
+def test_flux_loads_hub_ids_from_the_local_cache_only(tmp_path):
+    pipe = tiny_flux(False)
+    _fake_hub_cache(tmp_path, "crosslift-test/tiny-flux", pipe)
+    _fake_hub_cache(tmp_path, "crosslift-test/tiny-flux-cn", pipe.controlnet)
+    prior = get_prior("flux", model="crosslift-test/tiny-flux", controlnet="crosslift-test/tiny-flux-cn",
+                      cache_dir=str(tmp_path), **FLUX_FAST)
+    with pytest.warns(RuntimeWarning, match="CPU"):
+        g = prior.guidance(make_views(1))
+    assert prior.pipeline().controlnet.input_hint_block is None and g.images[0].shape == (H, W, 3)
+    with pytest.raises(DependencyError, match=re.escape(f"not in the local Hugging Face cache ({tmp_path})")):
+        get_prior("flux", model="crosslift-test/tiny-flux", controlnet="crosslift-test/other-cn",
+                  cache_dir=str(tmp_path))
 
 
 def test_flux_missing_weights_say_what_to_download(tmp_path):

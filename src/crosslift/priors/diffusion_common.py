@@ -90,7 +90,7 @@ def _hub_cache() -> str:
 
 
 def missing_model_error(what: str, source: str, option: str, exc: BaseException,
-                        gated: bool = False) -> DependencyError:
+                        gated: bool = False, cache=None) -> DependencyError:
     """The one-line :class:`DependencyError` for weights that are not on this machine."""
     reason = str(exc).strip().splitlines()[0][:160] if str(exc).strip() else type(exc).__name__
     if os.path.isdir(os.path.expanduser(source)):
@@ -98,8 +98,8 @@ def missing_model_error(what: str, source: str, option: str, exc: BaseException,
                                "hold a diffusers model saved with save_pretrained")
     login = " (gated: accept its licence on the hub and run `hf auth login` first)" if gated else ""
     return DependencyError(
-        f"{what} '{source}' is not in the local Hugging Face cache ({_hub_cache()}) and CrossLift never "
-        f"downloads weights: run `hf download {source}`{login} (older huggingface_hub: "
+        f"{what} '{source}' is not in the local Hugging Face cache ({cache or _hub_cache()}) and "
+        f"CrossLift never downloads weights: run `hf download {source}`{login} (older huggingface_hub: "
         f"`huggingface-cli download {source}`), or point --{option} (prior option {option}=PATH) at a "
         "local copy"
     )
@@ -144,6 +144,9 @@ class DiffusionPrior(Prior):
         ``sequential`` saves the most and is slow.
     vae_tiling : bool
         Decode the latents tile by tile (for large resolutions on small GPUs).
+    cache_dir : str, optional
+        Hugging Face hub cache to look in for hub ids (default: the usual one, ``HF_HUB_CACHE`` /
+        ``HF_HOME``); never written to.
     max_sequence_length : int, optional
         (``flux`` only) Text tokens of the T5 encoder.
     """
@@ -158,7 +161,7 @@ class DiffusionPrior(Prior):
 
     _OPTIONS = ("model", "controlnet", "pipeline", "prompt", "steps", "guidance_scale",
                 "conditioning_scale", "resolution", "seed", "samples", "batch_size", "device",
-                "dtype", "cpu_offload", "vae_tiling")
+                "dtype", "cpu_offload", "vae_tiling", "cache_dir")
 
     def __init__(self, **options):
         unknown = sorted(set(options) - set(self._OPTIONS) - set(self._extra_options()))
@@ -186,7 +189,7 @@ class DiffusionPrior(Prior):
 
         return dict(model=self.default_model, controlnet=self.default_controlnet, prompt=FLUX_PROMPT,
                     seed=0, samples=1, batch_size=1, device="auto",
-                    dtype="auto", cpu_offload="none", vae_tiling=False)
+                    dtype="auto", cpu_offload="none", vae_tiling=False, cache_dir=None)
 
     _INTS = ("steps", "resolution", "samples", "batch_size", "seed", "max_sequence_length")
     _FLOATS = ("guidance_scale", "conditioning_scale")
@@ -281,13 +284,14 @@ class DiffusionPrior(Prior):
             if local:
                 continue
             try:
-                found = try_to_load_from_cache(path, marker)
+                found = try_to_load_from_cache(path, marker, cache_dir=self.options["cache_dir"])
             except (ValueError, OSError) as exc:  # not a valid repo id either
                 raise DependencyError(f"{what} '{source}' is neither a local folder nor a Hugging Face "
                                       f"model id ({exc})") from exc
             if not isinstance(found, str):
                 raise missing_model_error(what, source, option, FileNotFoundError(marker),
-                                          gated=source in self.gated_models)
+                                          gated=source in self.gated_models,
+                                          cache=self.options["cache_dir"])
 
     def _controlnet_label(self) -> str:
         return f"{self.label} depth ControlNet"
@@ -298,10 +302,12 @@ class DiffusionPrior(Prior):
         if "torch_dtype" in kwargs:
             kwargs.update(_dtype_kwarg(kwargs.pop("torch_dtype")))
         try:
+            if self.options["cache_dir"]:
+                kwargs["cache_dir"] = os.path.expanduser(str(self.options["cache_dir"]))
             return cls.from_pretrained(path, local_files_only=True, **kwargs)
         except (OSError, ValueError) as exc:
-            raise missing_model_error(what, source, option, exc,
-                                      gated=source in self.gated_models) from exc
+            raise missing_model_error(what, source, option, exc, gated=source in self.gated_models,
+                                      cache=self.options["cache_dir"]) from exc
 
     def _load(self, dtype):  # pragma: no cover - abstract
         raise NotImplementedError
