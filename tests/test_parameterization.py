@@ -129,3 +129,58 @@ def test_errors():
     Vs, Fs = icosphere(3)
     with pytest.raises(TimeLimitError, match="time limit"):
         parameterize(Vs, Fs, smoothest_field(Vs, Fs).field, time_limit=1e-9)
+
+
+def annulus(n_r=12, n_t=64, r0=1.0, r1=3.0):
+    r = np.geomspace(r0, r1, n_r + 1)
+    t = np.linspace(0, 2 * np.pi, n_t, endpoint=False)
+    R, T = np.meshgrid(r, t, indexing="ij")
+    V = np.c_[(R * np.cos(T)).ravel(), (R * np.sin(T)).ravel(), np.zeros(R.size)]
+    idx = np.arange(len(V)).reshape(n_r + 1, n_t)
+    nxt = np.roll(idx, -1, axis=1)
+    a, b, c, d = idx[:-1].ravel(), idx[1:].ravel(), nxt[1:].ravel(), nxt[:-1].ravel()
+    F = np.r_[np.c_[a, b, c], np.c_[a, c, d]]
+    return V, F
+
+
+def test_conformal_scale_of_the_radial_field_is_one_over_r():
+    # the radial cross field on a flat annulus integrates conformally to log z: |grad u| = 1/r
+    from crosslift.parameterization import conformal_scale
+    from crosslift.geometry import edge_topology, edge_transport, tangent_basis
+
+    V, F = annulus()
+    c = V[F].mean(1)
+    P = directions_to_power(V, F, np.c_[c[:, 0], c[:, 1], np.zeros(len(c))])
+    topo = edge_topology(F, len(V))
+    bx, by, _ = tangent_basis(V, F)
+    ef, eg = edge_transport(V, F, topo, bx, by)
+    ei = np.flatnonzero(topo.interior)
+    u = np.exp(1j * np.angle(P) / 4)
+    w = np.conj(u[topo.edge_faces[ei, 1]]) * eg * u[topo.edge_faces[ei, 0]] * np.conj(ef)
+    rho = np.angle(w * 1j ** (-np.round(np.angle(w) / (np.pi / 2))))
+    s = conformal_scale(V, F, topo, ei, rho, clamp=100.0)
+    r = np.linalg.norm(c, axis=1)
+    prod = s * r
+    assert np.std(prod) / np.mean(prod) < 0.05
+
+
+def test_cancel_close_dipoles_removes_a_close_pair_and_keeps_the_rest():
+    from crosslift.fields import vertex_indices
+    from crosslift.parameterization import cancel_close_dipoles
+
+    V, F = grid_square(24)
+    c = V[F].mean(1)
+    z = c[:, 0] + 1j * c[:, 1]
+    z1, z2 = 0.46 + 0.51j, 0.56 + 0.49j
+    theta = (np.angle(z - z1) - np.angle(z - z2)) / 4
+    P = directions_to_power(V, F, np.c_[np.cos(theta), np.sin(theta), np.zeros(len(F))])
+    idx = vertex_indices(V, F, P)
+    assert sorted(idx[idx != 0]) == [-0.25, 0.25]
+    P2, k = cancel_close_dipoles(V, F, P, h=0.2)
+    assert k == 1
+    assert np.all(vertex_indices(V, F, P2) == 0)
+    far = np.abs(z - 0.5 - 0.5j) > 0.35
+    assert np.allclose(P2[far], P[far])
+    # a pair farther apart than the radius stays
+    P3, k3 = cancel_close_dipoles(V, F, P, h=0.02)
+    assert k3 == 0 and np.allclose(P3, P)

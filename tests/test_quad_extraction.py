@@ -98,3 +98,60 @@ def test_check_quad_mesh_finds_defects():
     bowtie = np.array([[0, 1, 2, 3], [0, 4, 5, 6]])
     r = check_quad_mesh(bowtie, 7)
     assert not r["vertex_manifold"] and r["nonmanifold_vertices"] == 1
+
+
+def plane_grid(n=4):
+    x, y = np.meshgrid(np.arange(n + 1, dtype=float), np.arange(n + 1, dtype=float))
+    Vq = np.c_[x.ravel(), y.ravel(), np.zeros(x.size)]
+    idx = np.arange((n + 1) ** 2).reshape(n + 1, n + 1)
+    Q = np.c_[idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel(), idx[1:, 1:].ravel(), idx[1:, :-1].ravel()]
+    return Vq, Q
+
+
+def test_small_holes_are_closed_consistently():
+    from crosslift.quad_extraction import _fill_small_holes
+
+    Vq, Q = plane_grid(4)
+    boundary = (Vq[:, 0] == 0) | (Vq[:, 0] == 4) | (Vq[:, 1] == 0) | (Vq[:, 1] == 4)
+    holed = np.delete(Q, [5], axis=0)           # one square missing
+    out, n = _fill_small_holes(Vq, holed, boundary)
+    assert n == 1 and len(out) == 16
+    assert check_quad_mesh(out, len(Vq))["manifold"]
+    assert np.allclose(face_scaled_jacobian(Vq, out), 1.0)  # same orientation as the rest
+    two = np.delete(Q, [5, 6], axis=0)          # a 6-edge hole -> two quads
+    out2, n2 = _fill_small_holes(Vq, two, boundary)
+    assert n2 == 1 and len(out2) == 16 and check_quad_mesh(out2, len(Vq))["manifold"]
+    assert face_scaled_jacobian(Vq, out2).min() > 0.99
+    # the outer boundary is not a hole
+    out3, n3 = _fill_small_holes(Vq, Q, boundary)
+    assert n3 == 0 and len(out3) == 16
+
+
+def test_valence_two_vertices_are_merged_away():
+    from crosslift.quad_extraction import _remove_valence_two
+
+    Vq, Q = plane_grid(2)
+    # split the centre vertex 4's ... build a valence-2 vertex: quads [v,a,b,c] and [v,c,d,a]
+    Q2 = np.array([[9, 0, 1, 2], [9, 2, 3, 0]])
+    out, n = _remove_valence_two(Q2, 10, np.zeros(10, dtype=bool))
+    assert n == 1 and out.tolist() == [[0, 1, 2, 3]]
+    # a valence-2 vertex on the boundary stays
+    out, n = _remove_valence_two(Q2, 10, np.ones(10, dtype=bool))
+    assert n == 0 and len(out) == 2
+
+
+def test_relaxation_improves_a_jittered_grid_and_stays_on_the_surface():
+    from crosslift.quad_extraction import relax_quads
+
+    Vq, Q = plane_grid(6)
+    V, F = grid_square(12, size=6.0)
+    rng = np.random.default_rng(0)
+    inner = (Vq[:, 0] > 0) & (Vq[:, 0] < 6) & (Vq[:, 1] > 0) & (Vq[:, 1] < 6)
+    J = Vq.copy()
+    J[inner, :2] += rng.uniform(-0.3, 0.3, (inner.sum(), 2))
+    before = face_scaled_jacobian(J, Q)
+    after_V = relax_quads(J, Q, V, F, fixed=~inner, iterations=20)
+    after = face_scaled_jacobian(after_V, Q)
+    assert after.mean() > before.mean() + 0.02 and after.min() >= min(before.min(), 0.5) - 1e-9
+    assert np.allclose(after_V[:, 2], 0.0)
+    assert np.allclose(after_V[~inner], J[~inner])
