@@ -1,20 +1,30 @@
 """Mesh input, validation and repair: the one validator every entry point uses.
 
-:func:`load_mesh` reads a file (OBJ, OFF, PLY, STL, GLB/glTF) into a :class:`Mesh`, then
-:func:`repair_mesh` checks it and fixes what can be fixed safely:
+:func:`load_mesh` reads a file (OBJ, OFF, PLY, STL, GLB/glTF) into a :class:`Mesh`, keeping
+per-corner UVs and the texture image where the file has them (OBJ through its ``mtllib`` /
+``map_Kd``, glTF/GLB through the base-colour texture, PLY through ``comment TextureFile``),
+then :func:`repair_mesh` checks it and fixes what can be fixed safely:
 
 * NaN/inf coordinates, out-of-range indices and empty meshes are refused;
-* duplicate vertices are merged (tolerance relative to the bounding-box diagonal);
-* faces with a repeated vertex, zero area, or the same vertex set as an earlier face are dropped;
-* non-manifold vertices (two fans of faces touching in one vertex) are split, which changes no
-  geometry; non-manifold edges (three or more faces on one edge) are refused;
-* inconsistent orientation is fixed by flipping faces per component; a non-orientable component
+* polygons are fan-triangulated (OBJ; negative indices count back as the format says);
+* duplicate vertices are merged (tolerance relative to the bounding-box diagonal, so any scale
+  works);
+* faces with a repeated vertex or zero area are dropped; of faces with the same vertices in the
+  same order the first is kept; a pair with opposite order (a fin folded onto itself) is dropped
+  when it makes an edge non-manifold;
+* non-manifold edges (three or more faces on one edge) are refused;
+* inconsistent orientation is fixed per connected component (a closed component gets outward
+  normals, an open one keeps the orientation of most of its faces); a non-orientable component
   (a Moebius strip) is refused;
+* non-manifold vertices (two fans of faces touching in one vertex) are split, which changes no
+  geometry;
 * unreferenced vertices are dropped.
 
 When nothing needs repair, vertices and faces keep the input order, so per-face results map
 onto the user's file. Otherwise :attr:`Mesh.face_map` maps every output face to its input face
-(for polygon input: to the input polygon) and :attr:`Mesh.repairs` says what changed.
+(for polygon input: to the input polygon), :attr:`Mesh.vertex_map` every output vertex to its
+input vertex, and :attr:`Mesh.repairs` says what changed. Several components, boundaries and any
+genus are valid.
 """
 
 from __future__ import annotations
