@@ -249,12 +249,9 @@ def test_auto_backend_and_unknown_backend():
         HermitianSolver(sp.eye(3), "magic")
 
 
-@pytest.mark.skipif(not {"cholmod", "cholespy"} & set(available_backends()), reason="no Cholesky back end")
-def test_cholesky_refuses_indefinite_matrix():
-    backend = [b for b in ("cholmod", "cholespy") if b in available_backends()][0]
+@pytest.mark.parametrize("backend", [b for b in ("cholmod", "cholespy") if b in available_backends()])
+def test_cholesky_refuses_indefinite_matrix(backend):
     A = sp.diags([1.0, -1.0, 2.0]).astype(complex)
-    if backend == "cholespy":
-        pytest.skip("cholespy does not report indefinite matrices")
     with pytest.raises(SolveError, match="could not be factored"):
         HermitianSolver(A, backend)
 

@@ -29,7 +29,8 @@ from .geometry import (
     EdgeTopology, angle_defect, dual_edge_weights, edge_topology, edge_transport, face_areas,
     tangent_basis, to_complex, to_world,
 )
-from .linsolve import HermitianSolver
+from .errors import SolveError
+from .linsolve import HermitianSolver, resolve_backend
 
 __all__ = [
     "PowerFieldResult", "PowerFieldSolver", "power_field", "smoothest_field", "vertex_indices",
@@ -92,6 +93,9 @@ class PowerFieldSolver:
         self.F = np.asarray(F, dtype=np.int64)
         self.n = int(n)
         self.backend = backend
+        # a Cholesky factorization fails on an indefinite matrix, which the smoothest-field
+        # iteration uses to test a shift; LU would silently factor it
+        self.backend_is_cholesky = resolve_backend(backend) in ("cholmod", "cholespy")
         self.m = len(self.F)
         self.topo = topo if topo is not None else edge_topology(self.F, len(self.V))
         self.bx, self.by, self.normals = tangent_basis(self.V, self.F)
@@ -106,6 +110,8 @@ class PowerFieldSolver:
         self.b = np.conj(self.eg) ** self.n
         self._cache_key = None
         self._cache = None
+        self._L_key = None
+        self._L = None
 
     # -------------------------------------------------------------------- operators
 
@@ -210,7 +216,11 @@ class PowerFieldSolver:
         free = active & ~hard & constrained[comp]
 
         if np.any(free):
-            L = self._matrix(keep, lambda_s)
+            # the smoothness matrix depends only on the kept edges and lambda_s: reuse it
+            lkey = (keep.tobytes(), float(lambda_s))
+            if self._L_key != lkey:
+                self._L, self._L_key = self._matrix(keep, lambda_s), lkey
+            L = self._L
             idx = np.flatnonzero(free)
             everything = len(idx) == m
             # Slicing a 100k-face CSR matrix twice costs more than the rest of the assembly,
@@ -265,8 +275,10 @@ class PowerFieldSolver:
         """Smoothest field on the faces ``cf`` of one component (Knoeppel et al. 2013, Sec. 5).
 
         The eigenvector of the smallest eigenvalue of ``L x = lambda M x`` (``L`` the E_s
-        matrix, ``M`` the face areas), found by shift-invert Lanczos with the factorization of
-        :class:`~crosslift.linsolve.HermitianSolver`, scaled to ``max |x| = 1``.
+        matrix, ``M`` the face areas), found by inverse subspace iteration with the
+        factorization of :class:`~crosslift.linsolve.HermitianSolver` (block solves; cheaper
+        and more predictable here than ARPACK's shift-invert Lanczos, whose reorthogonalisation
+        dominated), scaled to ``max |x| = 1``.
         """
         k_faces = len(cf)
         if k_faces == 1:
@@ -283,30 +295,15 @@ class PowerFieldSolver:
             lam, vec = _dense_eigh(L, mass)
         else:
             solver = HermitianSolver(L - sigma * M, self.backend)
-            # Lanczos on the real embedding [[Lr, -Li], [Li, Lr]] (symmetric, so ARPACK's
-            # symmetric driver applies: much faster than the complex Arnoldi one); every complex
-            # eigenvector z appears twice, as z and i z, which the span below merges again.
-            Lr = sp.bmat([[L.real, -L.imag], [L.imag, L.real]], format="csr")
-            Mr = sp.diags(np.concatenate([mass, mass]))
 
-            def opinv(y):
-                z = solver.solve(y[:k_faces] + 1j * y[k_faces:])
-                return np.concatenate([z.real, z.imag])
+            def refactor(shift):
+                try:
+                    return HermitianSolver(L - shift * M, self.backend)
+                except SolveError:
+                    return None
 
-            op = spla.LinearOperator((2 * k_faces, 2 * k_faces), matvec=opinv, dtype=np.float64)
-            try:
-                # a fixed start vector keeps the result deterministic (ARPACK starts at random
-                # otherwise)
-                lam, vr = spla.eigsh(Lr, k=min(8, 2 * k_faces - 2), M=Mr, sigma=sigma, which="LM",
-                                     OPinv=op, tol=1e-10, v0=np.ones(2 * k_faces))
-            except (spla.ArpackError, spla.ArpackNoConvergence):
-                # ARPACK failed: plain inverse iteration with the same factorization.
-                v = np.ones(k_faces, dtype=np.complex128)
-                for _ in range(200):
-                    v = solver.solve(mass * v)
-                    v /= np.linalg.norm(v)
-                return v / max(np.abs(v).max(), 1e-300)
-            vec = vr[:k_faces] + 1j * vr[k_faces:]
+            lam, vec = _subspace_iteration(L, mass, solver, p=min(4, k_faces - 1), tol=1e-10,
+                                           refactor=refactor if self.backend_is_cholesky else None)
         order = np.argsort(lam)
         lam, vec = lam[order], vec[:, order]
         # Symmetric shapes (tori and spheres of revolution) have degenerate smallest eigenvalues,
@@ -337,6 +334,53 @@ class PowerFieldSolver:
         out = acc[faces]
         mag = np.abs(out)
         return np.where(mag > 1e-12, out / np.where(mag > 0, mag, 1), 1.0 + 0j)
+
+
+def _subspace_iteration(L, mass, solver, p: int = 4, max_iter: int = 200, tol: float = 1e-10,
+                        refactor=None):
+    """Smallest ``p`` eigenpairs of ``L x = lambda diag(mass) x`` by inverse subspace iteration.
+
+    Each step solves ``(L - sigma M) Y = M X`` for the whole block (``solver`` holds that
+    factorization), M-orthonormalises ``Y`` and takes the Rayleigh-Ritz vectors of ``L`` in its
+    span. The start block is fixed, so the result is deterministic. Stops when the Ritz values
+    of the first half of the block change by less than ``tol`` (relative).
+
+    Convergence goes as ``(lambda_1 - sigma) / (lambda_{p+1} - sigma)`` per step, slow for a
+    shift far below ``lambda_1``. So after a few steps, ``refactor(sigma)`` (when given) is asked
+    for a solver with the shift ``0.8`` times the Ritz estimate of ``lambda_1`` (an upper bound,
+    hence usually still below ``lambda_1``); it returns None where that factorization fails
+    (the shift passed ``lambda_1``), and the old solver is kept.
+
+    Returns
+    -------
+    lam : (p,) float64, ascending
+    vec : (k, p) complex128, M-orthonormal
+    """
+    k = len(mass)
+    rng = np.random.default_rng(12345)
+    X = rng.standard_normal((k, p)) + 1j * rng.standard_normal((k, p))
+    X[:, 0] = 1.0
+    prev = None
+    q = max(1, p // 2)
+    for it in range(max_iter):
+        Y = solver.solve(mass[:, None] * X)
+        G = (Y.conj().T * mass) @ Y
+        g, U = np.linalg.eigh(G)
+        keep = g > 1e-14 * g.max()
+        Q = Y @ (U[:, keep] / np.sqrt(g[keep]))
+        H = Q.conj().T @ (L @ Q)
+        lam, W = np.linalg.eigh(0.5 * (H + H.conj().T))
+        X = Q @ W
+        if prev is not None and len(prev) == len(lam):
+            scale = max(abs(lam[q - 1]), 1e-300)
+            if np.max(np.abs(lam[:q] - prev[:q])) <= tol * scale:
+                break
+        prev = lam
+        if it == 3 and refactor is not None and lam[0] > 0:
+            better = refactor(0.8 * lam[0])
+            if better is not None:
+                solver = better
+    return lam, X
 
 
 def _dense_eigh(L, mass):

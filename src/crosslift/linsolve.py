@@ -33,6 +33,8 @@ SuperLU, whose LU ignores the symmetry.
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
@@ -112,13 +114,16 @@ class HermitianSolver:
             raise ValueError(f"matrix must be square, got {A.shape}")
         self.n = A.shape[0]
         self.backend = resolve_backend(backend)
+        t0 = time.perf_counter()
         try:
             getattr(self, "_factor_" + self.backend.replace("-", "_"))(A)
-        except (ArithmeticError, RuntimeError) as exc:
+        except (ArithmeticError, RuntimeError, ValueError) as exc:  # cholespy: ValueError
             raise SolveError(
                 f"the field system could not be factored ({self.backend}: {exc}); the mesh may have "
                 "degenerate faces, try re-exporting or remeshing it"
             ) from exc
+        #: wall time of the factorization (symbolic and numeric), seconds
+        self.factor_seconds = time.perf_counter() - t0
 
     # ------------------------------------------------------------------------ factorizations
 
