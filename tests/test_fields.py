@@ -79,13 +79,25 @@ def test_smoothest_field_on_thin_torus_has_no_singularities():
     assert np.count_nonzero(idx) == 0
 
 
-def test_smoothest_field_sphere_indices_sum_to_two():
+@pytest.mark.parametrize("n", [1, 2, 4, 6])
+def test_smoothest_field_sphere_indices_sum_to_two(n):
     tm = trimesh.creation.icosphere(3)
-    r = smoothest_field(tm.vertices, tm.faces)
-    idx = vertex_indices(tm.vertices, tm.faces, r.field)
+    r = smoothest_field(tm.vertices, tm.faces, n=n)
+    idx = vertex_indices(tm.vertices, tm.faces, r.field, n=n)
     assert idx.sum() == pytest.approx(2.0)
-    assert np.all(np.isin(idx, [0, 0.25]))  # 8 regular +1/4 singularities, no others
+    # the smoothest n-RoSy on a round sphere: 2n regular singularities of index +1/n
+    assert np.count_nonzero(idx) == 2 * n and np.allclose(idx[idx != 0], 1 / n)
     assert np.allclose(np.abs(r.field), 1)
+
+
+def test_poincare_hopf_curvature_field_on_shared_mesh():
+    from crosslift.constraints import curvature_constraints
+
+    m = load_mesh(os.path.join(SHARED, "bunny.off"))
+    c = curvature_constraints(m.V, m.F)
+    r = power_field(m.V, m.F, c.faces, c.values, c.weights)
+    idx = vertex_indices(m.V, m.F, r.field)
+    assert idx.sum() == pytest.approx(2.0) and np.allclose(idx * 4, np.round(idx * 4))
 
 
 def test_poincare_hopf_genus_four():
