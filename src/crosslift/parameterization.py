@@ -27,7 +27,8 @@ The quad size follows the CrossLift appendix "Quad Extraction Scale": a *gradien
 ``g`` is dimensionless; we read it, like libigl's MIQ on a mesh normalised to a unit bounding
 box diagonal, as the number of quad edges per bounding-box diagonal: the target edge length is
 ``h = diagonal / g``. Flat meshes (``k`` close to 0) would get no quads, so
-``k / sqrt(A)`` is floored at 1 (``g >= s``).
+``k / sqrt(A)`` is floored at 4 (``g >= 2 s``); curved shapes are far above that (a sphere has
+``4 sqrt(pi) ~ 7.1``, the shared meshes 9 to 25), so the floor only acts on near-flat input.
 """
 
 from __future__ import annotations
@@ -66,8 +67,8 @@ def quad_size(V, F, s: float = 16.0) -> float:
     -------
     float
         Dimensionless gradient size: the number of quad edges along the bounding-box diagonal
-        (see the module docstring). ``k / sqrt(A)`` is floored at 1 so that flat or tiny meshes
-        still get ``g >= s``.
+        (see the module docstring). ``k / sqrt(A)`` is floored at 4 so that flat or tiny meshes
+        still get ``g >= 2 s``.
     """
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)
@@ -79,7 +80,7 @@ def quad_size(V, F, s: float = 16.0) -> float:
     k = float(np.sum(length[topo.interior] * np.abs(theta[topo.interior])))
     A = float(face_areas(V, F).sum())
     ratio = k / np.sqrt(A) if A > 0 else 0.0
-    return float(s * np.sqrt(max(ratio, 1.0)))
+    return float(s * np.sqrt(max(ratio, 4.0)))
 
 
 def target_edge_length(V, F, scale: float | None = None, target_quads: int | None = None) -> float:
@@ -552,7 +553,7 @@ def parameterize(
     stiffening_iterations: int = 5,
     h: float | None = None,
     progress=None,
-    cancel_dipoles: bool = True,
+    collapse_singularities: bool = True,
     dipole_radius: float = 1.0,
 ) -> Parameterization:
     """Seamless integer-grid map of a cross field (MIQ, Bommes et al. 2009; CrossLift Sec. 4.1).
@@ -583,7 +584,7 @@ def parameterize(
         Explicit target edge length (overrides ``scale`` and ``target_quads``).
     progress : callable(str), optional
         Receives one line per finished stage.
-    cancel_dipoles : bool
+    collapse_singularities : bool
         Put singularities closer than ``h / 2`` (and the shortest path between them) on one
         integer point.
     dipole_radius : float
@@ -758,7 +759,7 @@ def parameterize(
     # get two grid points a unit apart, far more than their distance, or the same point with
     # folded faces in between.
     n_pairs = 0
-    if cancel_dipoles and np.any(singular):
+    if collapse_singularities and np.any(singular):
         n_pairs = _collapse_close_pairs(V, topo, loc, cut_vertex, singular, index, on_boundary,
                                         0.5 * h, elim)
     for i in range(len(be)):
