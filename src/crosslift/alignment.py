@@ -46,7 +46,7 @@ def reference_power_field(V, F, Vq, polys, n: int = 4) -> np.ndarray:
     Vq : (k, 3) float64 reference vertices
     polys : list of index sequences, or (q, 4) int array of quads
     """
-    import trimesh
+    import igl
 
     polys = [list(p) for p in polys]
     # fan-triangulate the reference to find, per triangle centroid, the nearest polygon
@@ -55,9 +55,9 @@ def reference_power_field(V, F, Vq, polys, n: int = 4) -> np.ndarray:
         for k in range(1, len(p) - 1):
             tris.append((p[0], p[k], p[k + 1]))
             owner.append(i)
-    ref = trimesh.Trimesh(np.asarray(Vq, dtype=np.float64), np.asarray(tris), process=False)
     c = V[F].mean(axis=1)
-    _, _, tri_id = trimesh.proximity.closest_point(ref, c)
+    _, tri_id, _ = igl.point_mesh_squared_distance(c, np.asarray(Vq, dtype=np.float64),
+                                                   np.asarray(tris, dtype=np.int64))
     poly = np.asarray(owner)[tri_id]
     e1, e2 = _polygon_axes(np.asarray(Vq, dtype=np.float64), polys)
     bx, by, _ = tangent_basis(V, F)
