@@ -223,6 +223,12 @@ def test_bad_constraint_arguments():
         s.solve([0], [np.nan], [1.0])
     with pytest.raises(ValueError, match="edge_mask"):
         s.solve([0], [1.0], [1.0], edge_mask=np.zeros(3, bool))
+    with pytest.raises(ValueError, match="one value per hard face"):
+        s.solve(hard_faces=[0, 1], hard_values=[1.0])
+    with pytest.raises(ValueError, match="hard constraint face index"):
+        s.solve(hard_faces=[50], hard_values=[1.0])
+    with pytest.raises(ValueError, match="active must have one entry per face"):
+        s.solve([0], [1.0], [1.0], active=np.ones(2, bool))
 
 
 def test_directions_power_round_trip():

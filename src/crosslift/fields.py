@@ -190,18 +190,29 @@ class PowerFieldSolver:
             raise ValueError("constraint face index out of range")
         if np.any(weights < 0) or not np.all(np.isfinite(weights)) or not np.all(np.isfinite(values)):
             raise ValueError("constraint weights must be finite and >= 0, values finite")
-        active = np.ones(m, dtype=bool) if active is None else np.asarray(active, dtype=bool)
+        active = np.ones(m, dtype=bool) if active is None else np.asarray(active, dtype=bool).ravel()
+        if len(active) != m:
+            raise ValueError(f"active must have one entry per face ({m}), got {len(active)}")
         keep = self._edge_keep(edge_mask) & active[self.f] & active[self.g]
 
-        D = np.bincount(faces, weights=lambda_c * weights, minlength=m)
+        D = np.bincount(faces, weights=lambda_c * weights, minlength=m).astype(np.float64)
         rhs = np.zeros(m, dtype=np.complex128)
         np.add.at(rhs, faces, lambda_c * weights * values)
 
         hard = np.zeros(m, dtype=bool)
         x = np.zeros(m, dtype=np.complex128)
         if hard_faces is not None and len(hard_faces):
-            hf = np.asarray(hard_faces, dtype=np.int64)
-            hv = np.asarray(hard_values, dtype=np.complex128)
+            hf = np.asarray(hard_faces, dtype=np.int64).ravel()
+            hv = np.asarray(hard_values, dtype=np.complex128).ravel() if hard_values is not None else None
+            if hv is None or len(hv) != len(hf):
+                raise ValueError(
+                    f"hard_values must have one value per hard face ({len(hf)}), got "
+                    f"{None if hv is None else len(hv)}"
+                )
+            if hf.min() < 0 or hf.max() >= m:
+                raise ValueError("hard constraint face index out of range")
+            if not np.all(np.isfinite(hv)) or np.any(np.abs(hv) == 0):
+                raise ValueError("hard constraint values must be finite and non-zero")
             hard[hf] = True
             x[hf] = hv
         hard &= active
