@@ -279,6 +279,8 @@ def load_mesh(path, texture: str | None = None, repair: bool = True,
         raise MeshError(f"{path} is a folder, not a mesh file; give the path of a mesh file")
     if os.path.getsize(path) == 0:
         raise MeshError(f"mesh file {path} is empty (0 bytes); give a mesh with triangles")
+    if not os.access(path, os.R_OK):
+        raise MeshError(f"mesh file {path} cannot be read (permission denied); check its permissions")
     n_skipped = n_polygons = 0
     if ext == ".obj":
         V, F, uv, tex, face_map, n_input, n_skipped, n_polygons = _read_obj(path)
