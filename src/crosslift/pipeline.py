@@ -43,6 +43,9 @@ class FieldOptions:
     silhouette_px: int = 2
     lambda_s: float = 1.0
     lambda_c: float = 1.0
+    # alignment weight of the multi-view solve when it should differ from the per-view one
+    # (benchmarks/alignment.py: 3 helps clean guidance on horse/suzanne, hurts noisy guidance)
+    lambda_c_multi: float | None = None
     interpolation: str = "two-stage"
     ransac: bool = False
     ransac_iterations: int = 20
@@ -204,7 +207,8 @@ def multi_view_stage(solver: PowerFieldSolver, view_fields: list, opts: FieldOpt
     """Multi-view solve (Sec. 3.6), with view RANSAC when asked; returns (power, info)."""
     from .interpolation import multi_view_field, ransac_views
 
-    kw = dict(lambda_s=opts.lambda_s, lambda_c=opts.lambda_c, hard_faces=hard[0], hard_values=hard[1])
+    lc = opts.lambda_c if opts.lambda_c_multi is None else opts.lambda_c_multi
+    kw = dict(lambda_s=opts.lambda_s, lambda_c=lc, hard_faces=hard[0], hard_values=hard[1])
     info: dict = {}
     if opts.ransac:
         rr = ransac_views(solver, view_fields, opts.ransac_iterations, opts.ransac_subset,
