@@ -337,11 +337,13 @@ def _boundary_vertices(Q, k):
 
 
 def _fill_small_holes(Vq, Q, input_boundary):
-    """Close holes of 4 or 6 boundary edges away from the input boundary with 1 or 2 quads.
+    """Close holes of 3 to 6 boundary edges away from the input boundary.
 
     A hole appears where the map folds (two singularities rounded onto one grid point leave a
-    unit square whose centre no triangle covers); it is one missing square, or two. The new
-    quads run against the orientation of the boundary half-edges, so they fit consistently.
+    unit square whose centre no triangle covers); it is one missing square, or two. Holes of 4
+    and 6 edges get 1 or 2 quads, which run against the orientation of the boundary half-edges
+    so that they fit consistently; holes of 3 and 5 edges first lose their shortest edge
+    (its two vertices merge). Vertices merged away are left unused.
     """
     from .metrics import face_scaled_jacobian
 
@@ -362,6 +364,7 @@ def _fill_small_holes(Vq, Q, input_boundary):
     succ[bb] = ba
     seen = np.zeros(k, dtype=bool)
     new = []
+    remap: dict[int, int] = {}
     for start in np.unique(bb):
         if seen[start] or out_deg[start] != 1 or input_boundary[start]:
             continue
@@ -375,7 +378,29 @@ def _fill_small_holes(Vq, Q, input_boundary):
             loop.append(int(v))
             v = succ[v]
         seen[loop] = True
-        if not ok or v != start or len(loop) not in (4, 6):
+        if not ok or v != start or len(loop) not in (3, 4, 5, 6):
+            continue
+        if len(loop) in (3, 5):
+            # odd holes (around a singular grid vertex) cannot be tiled by quads: collapse their
+            # shortest edge that no quad spans (3 -> closed, 5 -> a 4-edge hole)
+            best = None
+            for i in range(len(loop)):
+                x, y = loop[i], loop[(i + 1) % len(loop)]
+                if np.any(np.isin(Q[np.any(Q == x, axis=1)], y)) or x in remap or y in remap:
+                    continue
+                d = float(np.linalg.norm(Vq[x] - Vq[y]))
+                if best is None or d < best[0]:
+                    best = (d, i)
+            if best is None:
+                continue
+            i = best[1]
+            x, y = loop[i], loop[(i + 1) % len(loop)]
+            remap[y] = x
+            rest = [w for w in loop if w != y]
+            if len(rest) == 4:
+                new.append([rest])
+            else:
+                new.append([])
             continue
         if len(loop) == 4:
             new.append([loop])
@@ -384,10 +409,32 @@ def _fill_small_holes(Vq, Q, input_boundary):
                    for i in range(3)]
         score = [face_scaled_jacobian(Vq, np.array(o)).min() for o in options]
         new.append(options[int(np.argmax(score))])
+    # notches: a missing square on the boundary leaves a path s -> x -> y -> e with s, e on the
+    # input boundary and x, y inside; the square [s, x, y, e] closes it
+    for s0 in np.unique(bb[input_boundary[bb]]):
+        if out_deg[s0] != 1:
+            continue
+        x = succ[s0]
+        if x < 0 or input_boundary[x] or seen[x] or out_deg[x] != 1:
+            continue
+        y = succ[x]
+        if y < 0 or input_boundary[y] or seen[y] or out_deg[y] != 1:
+            continue
+        e0 = succ[y]
+        if e0 < 0 or not input_boundary[e0] or e0 == s0:
+            continue
+        seen[[x, y]] = True
+        new.append([[int(s0), int(x), int(y), int(e0)]])
     if not new:
         return Q, 0
-    add = np.array([q for group in new for q in group], dtype=np.int64)
-    return np.concatenate([Q, add]), len(new)
+    add = np.array([q for group in new for q in group], dtype=np.int64).reshape(-1, 4)
+    out = np.concatenate([Q, add])
+    if remap:
+        lut = np.arange(k)
+        for y, x in remap.items():
+            lut[y] = x
+        out = lut[out]
+    return out, len(new)
 
 
 def _remove_valence_two(Q, k, input_boundary):
@@ -592,7 +639,7 @@ def extract_quads(param, snap: float = 1e-6, relax_iterations: int = 10,
     on_feature = (is_v & on_sharp_v[vid]) | (is_e & sharp[eid])
     Q, n_filled = _fill_small_holes(Vq, Q, input_boundary)
     Q, n_merged = _remove_valence_two(Q, len(Vq), input_boundary)
-    if n_merged:
+    if n_merged or n_filled:
         used = np.zeros(len(Vq), dtype=bool)
         used[Q.ravel()] = True
         remap = np.cumsum(used) - 1
