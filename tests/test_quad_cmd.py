@@ -58,3 +58,26 @@ def test_quad_command_errors(tmp_path, capsys):
     assert rc == 5
     assert "time limit" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_broken_result_is_not_written_as_the_output(tmp_path, capsys, monkeypatch):
+    import crosslift.quad_extraction as qe
+
+    mesh_path, field_path, mesh = write_sphere(tmp_path)
+    real = qe.extract_quads
+
+    def broken(param, **kw):
+        q = real(param, **kw)
+        q.Q = np.concatenate([q.Q, q.Q[:1]])  # a duplicated quad: non-manifold
+        q.is_manifold = False
+        q.diagnostics["nonmanifold_edges"] = 4
+        return q
+
+    monkeypatch.setattr(qe, "extract_quads", broken)
+    out = tmp_path / "q.obj"
+    rc = main(["quad", str(mesh_path), "--field", str(field_path), "-o", str(out), "--quads", "200",
+               "--quiet", "--no-pictures"])
+    cap = capsys.readouterr()
+    assert rc == 4
+    assert "manifold         no" in cap.out and "not manifold" in cap.err
+    assert not out.exists() and (tmp_path / "q_broken.obj").exists()
