@@ -57,6 +57,8 @@ def test_field_curvature_with_sharp_edges_writes_sharp_file(tmp_path):
     (["--prior", "wireframe"], "needs --reference", 2),
     (["--prior", "images"], "needs --images", 2),
     ([], "--prior is required", 2),
+    (["--prior", "wireframe", "--reference", "r.obj", "--prior-option", "nonexist=3"], "has no option nonexist", 2),
+    (["--prior", "wireframe", "--reference", "r.obj", "--prior-option", "novalue"], "takes KEY=VALUE", 2),
     (["--prior", "wireframe", "--reference", "x.obj", "--views", "9"], "--views must be 0..6", 2),
 ])
 def test_field_errors_are_one_line(sphere_file, tmp_path, capsys, argv, msg, code):

@@ -21,6 +21,9 @@ def add_field_options(p):
     g.add_argument("--model", default=None, help="base model id or local path of a generative prior")
     g.add_argument("--controlnet", default=None, help="ControlNet id or local path of a diffusion prior")
     g.add_argument("--steps", type=int, default=None, help="diffusion steps")
+    g.add_argument("--grid", action="store_true", help="gemini prior: all 6 views in one 3x2 grid image")
+    g.add_argument("--prior-option", action="append", default=[], metavar="KEY=VALUE",
+                   help="any other option of the prior (e.g. guidance_scale=3.5, cpu_offload=model); repeatable")
     g.add_argument("--dropout", type=float, default=0.0, help="wireframe prior: share of reference edges dropped")
     g.add_argument("--jitter", type=float, default=0.0, help="wireframe prior: line jitter in pixels")
     g.add_argument("--inconsistent-views", default="0",
@@ -79,6 +82,33 @@ def field_options(args):
 
 def prior_options(args) -> dict:
     """Constructor options of the chosen prior from the flags."""
+    opts = _prior_specific(args)
+    for item in getattr(args, "prior_option", None) or []:
+        key, sep, value = str(item).partition("=")
+        if not sep or not key.strip():
+            raise InputError(f"--prior-option takes KEY=VALUE, got '{item}'")
+        opts[key.strip().replace("-", "_")] = _parse_value(value.strip())
+    return opts
+
+
+def _parse_value(text: str):
+    """'3' -> 3, '0.5' -> 0.5, 'true'/'false' -> bool, 'none' -> None, else the text."""
+    low = text.lower()
+    if low in ("true", "yes", "on"):
+        return True
+    if low in ("false", "no", "off"):
+        return False
+    if low in ("none", "null"):
+        return None
+    for conv in (int, float):
+        try:
+            return conv(text)
+        except ValueError:
+            pass
+    return text
+
+
+def _prior_specific(args) -> dict:
     name = args.prior
     if not name:
         from ..priors import available_priors
@@ -107,6 +137,8 @@ def prior_options(args) -> dict:
         if name in ("gemini", "openai"):
             opts.pop("controlnet", None)
             opts.pop("steps", None)
+        if name == "gemini" and getattr(args, "grid", False):
+            opts["grid"] = True
         opts["seed"] = args.seed
         return opts
     return {}

@@ -111,4 +111,14 @@ def get_prior(name: str, **options) -> Prior:
             if exc.name == mod:
                 raise InputError(f"prior '{name}' is not available in this version") from exc
             raise
-    return _REGISTRY[name](**options)
+    cls = _REGISTRY[name]
+    import inspect
+
+    params = inspect.signature(cls.__init__).parameters
+    if not any(p.kind is p.VAR_KEYWORD for p in params.values()):
+        accepted = [k for k in params if k != "self"]
+        unknown = sorted(set(options) - set(accepted))
+        if unknown:
+            raise InputError(f"prior '{name}' has no option {', '.join(unknown)}; "
+                             f"its options are: {', '.join(accepted)}")
+    return cls(**options)
