@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from crosslift.cameras import canonical_views
 from crosslift.pipeline import RenderStage
 from crosslift.priors.base import Guidance, Prior, ViewInputs
 from crosslift.raycast import Raycaster

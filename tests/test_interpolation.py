@@ -5,10 +5,9 @@ import pytest
 import trimesh
 
 from crosslift.cameras import canonical_views
-from crosslift.fields import PowerFieldSolver, directions_to_power, rosy_angle_difference
-from crosslift.interpolation import multi_view_field, per_view_fields, ransac_views
+from crosslift.fields import directions_to_power, rosy_angle_difference
 from crosslift.mesh import from_arrays
-from crosslift.pipeline import FieldOptions, backproject_stage, compute_field, directions_stage, per_view_stage
+from crosslift.pipeline import FieldOptions, compute_field
 
 from synthetic import CoordinateGridPrior, cylinder_coords, render_views_simple
 

@@ -255,7 +255,6 @@ def compute_field(mesh: Mesh, prior, opts: FieldOptions | None = None, out_dir=N
     ``stages``, when given, receives the intermediate results by stage name (render, guidance,
     directions, backprojected), for pictures and reports.
     """
-    from .geometry import tangent_basis
     from .priors import get_prior
     from .priors.base import GEOMETRIC
 

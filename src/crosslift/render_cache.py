@@ -49,7 +49,6 @@ def load_rasters(path, key: str, mesh, cameras) -> list | None:
         if str(z["key"]) != key:
             return None
         out = []
-        normals = None
         for k, cam in enumerate(cameras):
             fid = z[f"face_id_{k}"].astype(np.int64)
             bary = z[f"bary_{k}"].astype(np.float64)
