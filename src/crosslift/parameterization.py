@@ -47,7 +47,7 @@ from .geometry import (
 )
 
 __all__ = ["Parameterization", "parameterize", "quad_size", "target_edge_length", "face_gradient_operator",
-           "cancel_close_dipoles"]
+           "cancel_close_dipoles", "align_to_boundary"]
 
 
 # ------------------------------------------------------------------------------ quad size
@@ -97,6 +97,48 @@ def target_edge_length(V, F, scale: float | None = None, target_quads: int | Non
 
 
 # ------------------------------------------------------------------------------ field clean-up
+
+def align_to_boundary(V, F, power_field, h: float, topo=None):
+    """Make a cross field follow the boundary, as integer iso-lines along the boundary need.
+
+    Faces with a boundary edge get that edge's direction as a hard constraint (the longest one
+    where a face has two); every other face keeps its value as a soft constraint of weight
+    ``mean area / h^2`` per unit area, so the field turns from the boundary direction to its
+    own over about one quad (:class:`crosslift.fields.PowerFieldSolver`). Meshes without
+    boundary are returned unchanged.
+
+    Returns
+    -------
+    (m,) complex128
+    """
+    from .fields import PowerFieldSolver
+
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    topo = topo if topo is not None else edge_topology(F, len(V))
+    P = np.asarray(power_field, dtype=np.complex128)
+    be = np.flatnonzero(topo.boundary)
+    if len(be) == 0:
+        return P.copy()
+    bx, by, _ = tangent_basis(V, F)
+    side = np.where(topo.edge_faces[be, 0] >= 0, 0, 1)
+    bf = topo.edge_faces[be, side]
+    ev = V[topo.edges[be, 1]] - V[topo.edges[be, 0]]
+    ln = np.linalg.norm(ev, axis=1)
+    order = np.argsort(ln)  # the longest edge of a face is written last and wins
+    z = to_complex(ev[order], bx[bf[order]], by[bf[order]])
+    target = np.zeros(len(F), dtype=np.complex128)
+    target[bf[order]] = (z / np.abs(z)) ** 4
+    hard = np.unique(bf)
+    soft = np.setdiff1d(np.arange(len(F)), hard)
+    area = face_areas(V, F)
+    # per unit area 1 / h^2 against the dimensionless dual-edge smoothness weights: a
+    # smoothing length of about h
+    w = area[soft] / h**2
+    r = PowerFieldSolver(V, F, topo=topo).solve(soft, P[soft], w, hard_faces=hard,
+                                                hard_values=target[hard])
+    return r.field
+
 
 def cancel_close_dipoles(V, F, power_field, h: float, radius: float = 1.0, rounds: int = 2):
     """Remove pairs of opposite singularities closer than ``radius * h`` from a cross field.
@@ -555,6 +597,7 @@ def parameterize(
     progress=None,
     collapse_singularities: bool = True,
     dipole_radius: float = 1.0,
+    boundary_alignment: bool = True,
 ) -> Parameterization:
     """Seamless integer-grid map of a cross field (MIQ, Bommes et al. 2009; CrossLift Sec. 4.1).
 
@@ -590,6 +633,9 @@ def parameterize(
     dipole_radius : float
         Before integration, remove opposite singularity pairs closer than ``dipole_radius * h``
         with :func:`cancel_close_dipoles` (0 keeps the field as it is).
+    boundary_alignment : bool
+        Before integration, turn the field to the boundary with :func:`align_to_boundary`
+        (boundary edges become integer iso-lines, which a field across the boundary folds).
 
     Returns
     -------
@@ -621,6 +667,8 @@ def parameterize(
         h = target_edge_length(V, F, scale, target_quads)
     h = float(h)
     n_dipoles = 0
+    if boundary_alignment:
+        P4 = align_to_boundary(V, F, P4, h)
     if dipole_radius and dipole_radius > 0:
         P4, n_dipoles = cancel_close_dipoles(V, F, P4, h, dipole_radius)
 

@@ -162,7 +162,6 @@ def relax_quads(Vq, Q, V, F, fixed=None, iterations: int = 10, step: float = 0.5
     from .metrics import face_scaled_jacobian
 
     Vq = np.asarray(Vq, dtype=np.float64).copy()
-    Vq0 = Vq.copy()
     Q = np.asarray(Q, dtype=np.int64)
     k = len(Vq)
     if len(Q) == 0 or iterations <= 0:
@@ -182,6 +181,8 @@ def relax_quads(Vq, Q, V, F, fixed=None, iterations: int = 10, step: float = 0.5
     if not np.any(move):
         return Vq
     Fq = np.asarray(F, dtype=np.int64)
+    Vf = np.asarray(V, dtype=np.float64)
+    sj_prev = sj
     for _ in range(iterations):
         # quad normals (two-triangle sums) accumulated at the vertices
         nq = np.cross(Vq[Q[:, 2]] - Vq[Q[:, 0]], Vq[Q[:, 3]] - Vq[Q[:, 1]])
@@ -193,18 +194,20 @@ def relax_quads(Vq, Q, V, F, fixed=None, iterations: int = 10, step: float = 0.5
         d = mean - Vq
         d -= np.sum(d * nv, axis=1, keepdims=True) * nv
         P = Vq[move] + step * d[move]
-        _, _, C = igl.point_mesh_squared_distance(P, np.asarray(V, dtype=np.float64), Fq)
+        _, _, C = igl.point_mesh_squared_distance(P, Vf, Fq)
+        Vprev = Vq.copy()
         Vq[move] = C
-    # never make a quad worse than it was (moves across creases, projections onto another sheet)
-    V0 = np.asarray(Vq0, dtype=np.float64)
-    for _ in range(5):
-        sj_new = face_scaled_jacobian(Vq, Q)
-        worse = sj_new < np.minimum(sj, 0.5) - 1e-9
-        if not np.any(worse):
-            break
-        back = np.zeros(k, dtype=bool)
-        back[Q[worse].ravel()] = True
-        Vq[back] = V0[back]
+        # never make a quad worse than it was (moves across creases, projections onto another
+        # sheet): undo this step's move at the corners of quads that got worse
+        for _ in range(4):
+            sj_new = face_scaled_jacobian(Vq, Q)
+            worse = sj_new < np.minimum(sj_prev, 0.5) - 1e-9
+            if not np.any(worse):
+                break
+            back = np.zeros(k, dtype=bool)
+            back[Q[worse].ravel()] = True
+            Vq[back] = Vprev[back]
+        sj_prev = face_scaled_jacobian(Vq, Q)
     return Vq
 
 
@@ -418,6 +421,16 @@ def _fill_small_holes(Vq, Q, input_boundary):
         if x < 0 or input_boundary[x] or seen[x] or out_deg[x] != 1:
             continue
         y = succ[x]
+        if y >= 0 and input_boundary[y] and y != s0 and x not in remap:
+            # one vertex inside: merge it into the nearer end that shares no quad with it
+            opts = [w for w in (int(s0), int(y))
+                    if w not in remap and not np.any(np.isin(Q[np.any(Q == x, axis=1)], w))]
+            if opts:
+                w = min(opts, key=lambda o: float(np.linalg.norm(Vq[o] - Vq[x])))
+                remap[int(x)] = w
+                seen[x] = True
+                new.append([])
+            continue
         if y < 0 or input_boundary[y] or seen[y] or out_deg[y] != 1:
             continue
         e0 = succ[y]
@@ -636,6 +649,15 @@ def extract_quads(param, snap: float = 1e-6, relax_iterations: int = 10,
     eid = np.where(is_e, vkey[:, 1], 0)
     # a merged grid vertex (collapsed singularities) is keyed by one vertex of its group
     input_boundary = (is_v & on_bnd_v[vid]) | (is_e & topo.boundary[eid])
+    if np.any(topo.boundary) and len(Q):
+        # also by position: a merged or snapped grid vertex may be keyed by an interior element
+        import igl
+
+        cand = np.flatnonzero(_boundary_vertices(Q, len(Vq)) & ~input_boundary)
+        if len(cand):
+            d2, _, _ = igl.point_mesh_squared_distance(Vq[cand], V, topo.edges[topo.boundary])
+            diag = float(np.linalg.norm(V.max(0) - V.min(0)))
+            input_boundary[cand[d2 <= (1e-9 * diag) ** 2]] = True
     on_feature = (is_v & on_sharp_v[vid]) | (is_e & sharp[eid])
     Q, n_filled = _fill_small_holes(Vq, Q, input_boundary)
     Q, n_merged = _remove_valence_two(Q, len(Vq), input_boundary)
