@@ -102,10 +102,8 @@ def check_quad_mesh(Q, n_vertices: int) -> dict:
     from scipy.sparse.csgraph import connected_components
 
     corner = np.arange(4 * q)
-    # corner c = (quad f, slot s) at vertex Q[f, s]; its outgoing edge (a -> b) and incoming edge
-    # (prev -> a) are the half-edges of slots s and s-1
+    # corner c = (quad f, slot s) at vertex Q[f, s]; its outgoing half-edge (a -> b) has index c
     out_he = corner
-    in_he = (np.arange(q)[:, None] * 4 + (np.arange(4)[None, :] - 1) % 4).ravel()
     # a half-edge a->b paired with b->a: corner of a in the opposite quad has incoming edge b->a
     order = np.argsort(directed, kind="stable")
     sd = directed[order]
@@ -121,7 +119,6 @@ def check_quad_mesh(Q, n_vertices: int) -> dict:
     tw_corner = (tw // 4) * 4 + (tw % 4 + 1) % 4
     g = coo_matrix((np.ones(int(ok.sum())), (out_he[ok], tw_corner)), shape=(4 * q, 4 * q))
     _, lab = connected_components(g, directed=False)
-    del in_he
     fans = np.unique(np.stack([a, lab], axis=1), axis=0)
     per_vertex = np.bincount(fans[:, 0], minlength=n)
     nonman_v = int(np.sum(per_vertex > 1))
