@@ -25,7 +25,9 @@ Usage::
     python benchmarks/field_solve.py [--sizes 10k 50k 100k 200k] [--backends all]
                                      [--superlu-max 60000] [--smooth]
 
-SuperLU is skipped above ``--superlu-max`` faces because it takes minutes there.
+Each cell is the fastest of ``--repeat`` runs (timings on a shared machine vary by several
+times with the load, which the header line reports); a run longer than ``--timeout`` seconds is
+dropped and reported.
 """
 
 from __future__ import annotations
@@ -134,7 +136,9 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--sizes", nargs="+", default=list(MESHES), choices=list(MESHES))
     p.add_argument("--backends", nargs="+", default=["all"])
-    p.add_argument("--superlu-max", type=int, default=60000)
+    p.add_argument("--superlu-max", type=int, default=250000)
+    p.add_argument("--repeat", type=int, default=3, help="runs per cell; the fastest is shown")
+    p.add_argument("--timeout", type=float, default=300, help="seconds per run before it is dropped")
     p.add_argument("--smooth", action="store_true", help="also time the smoothest field (smooth prior)")
     p.add_argument("--cache", default=os.path.join(tempfile.gettempdir(), "crosslift_bench_field"))
     p.add_argument("--json", help="also write the rows to this file")
@@ -145,7 +149,8 @@ def main(argv=None) -> int:
         return 0
     backends = available_backends() if args.backends == ["all"] else args.backends
     os.makedirs(args.cache, exist_ok=True)
-    print(f"threads: OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}, cpus={os.cpu_count()}")
+    print(f"cpus={os.cpu_count()}, OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}, "
+          f"load average at start {os.getloadavg()[0]:.1f}, best of {args.repeat}")
     head = f"{'faces':>8} {'backend':>15} {'assembly s':>10} {'factor s':>9} {'solve s':>8} {'first s':>8} {'peak MB':>8}"
     if args.smooth:
         head += f" {'smooth s':>9}"
@@ -158,11 +163,23 @@ def main(argv=None) -> int:
             if b.startswith("superlu") and nf > args.superlu_max:
                 continue
             cmd = [sys.executable, __file__, "--child", path, b] + (["--smooth"] if args.smooth else [])
-            res = subprocess.run(cmd, capture_output=True, text=True, timeout=1800)
-            if res.returncode:
-                print(f"{nf:>8} {b:>15} failed: {res.stderr.strip().splitlines()[-1:]}")
+            runs = []
+            for _ in range(args.repeat):
+                try:
+                    res = subprocess.run(cmd, capture_output=True, text=True, timeout=args.timeout)
+                except subprocess.TimeoutExpired:
+                    print(f"{nf:>8} {b:>15} dropped: over {args.timeout:.0f} s")
+                    break
+                if res.returncode:
+                    print(f"{nf:>8} {b:>15} failed: {res.stderr.strip().splitlines()[-1:]}")
+                    break
+                runs.append(json.loads(res.stdout.strip().splitlines()[-1]))
+            if not runs:
                 continue
-            r = json.loads(res.stdout.strip().splitlines()[-1])
+            r = dict(runs[0])
+            for k in ("assembly", "factor", "solve", "first", "peak_mb", "smooth"):
+                if k in r:
+                    r[k] = min(x[k] for x in runs)
             rows.append(r)
             line = (f"{r['faces']:>8} {r['backend']:>15} {r['assembly']:>10.3f} {r['factor']:>9.3f} "
                     f"{r['solve']:>8.3f} {r['first']:>8.3f} {r['peak_mb']:>8.0f}")

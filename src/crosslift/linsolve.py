@@ -14,21 +14,45 @@ Back ends:
 ``"auto"`` takes the first installed back end in :data:`PREFERENCE`, which is ordered by the
 measurement below.
 
-Measurement (``python benchmarks/field_solve.py``; 2-core x86 machine, 1 thread, curvature-
-constrained 4-RoSy solve on loop-subdivided/ellipsoidal meshes; "factor" includes the symbolic
-analysis, "solve" is one right-hand side with the factorization reused, "peak MB" is the peak
-resident memory of the benchmark process (``VmHWM``) minus its resident memory before the
-factorization; SuperLU was only run up to 50k faces, because it takes minutes beyond):
+Measurement (``python benchmarks/field_solve.py``, 2026-12-14, this project's 2-core x86 machine
+shared with other jobs, load average about 3; best of 3 runs). The real system: a
+curvature-constrained 4-RoSy solve on shared meshes refined by Loop subdivision (spot_remeshed;
+homer x4; bunny x16; homer x16). "factor" is the symbolic + numeric factorization, "solve" a
+further solve with new targets reusing matrix and factor, "first" the whole first
+``PowerFieldSolver.solve`` (assembly, factor, solve, normalisation), "peak MB" the extra peak
+resident memory of the process during the two solves (``VmHWM`` after a reset minus ``VmRSS``
+before):
 
-======== ========== ========== ======== ========
-faces    backend    factor s   solve s  peak MB
-======== ========== ========== ======== ========
-BENCHMARK_TABLE
-======== ========== ========== ======== ========
+======== ================ ======== ======== ======== ========
+faces    backend          factor s solve s  first s  peak MB
+======== ================ ======== ======== ======== ========
+10530    cholmod          0.017    0.004    0.025    12
+10530    cholespy         0.074    0.005    0.082    21
+10530    superlu          0.031    0.004    0.040    15
+10530    superlu-colamd   0.047    0.005    0.055    20
+48000    cholmod          0.076    0.018    0.107    55
+48000    cholespy         0.408    0.018    0.438    95
+48000    superlu          0.168    0.016    0.197    69
+48000    superlu-colamd   0.293    0.024    0.328    100
+111456   cholmod          0.227    0.045    0.304    138
+111456   cholespy         1.426    0.047    1.501    255
+111456   superlu          2.029    0.052    2.140    181
+111456   superlu-colamd   13.638   0.067    13.848   279
+192000   cholmod          0.406    0.082    0.555    234
+192000   cholespy         2.678    0.081    2.826    408
+192000   superlu          1.186    0.078    1.328    307
+192000   superlu-colamd   2.187    0.116    2.372    480
+======== ================ ======== ======== ======== ========
 
-CHOLMOD through cvxopt is the fastest by a factor of about 10 over cholespy (which has twice
-the unknowns through the real embedding and, in its wheel, a slower BLAS) and far faster than
-SuperLU, whose LU ignores the symmetry.
+CHOLMOD through cvxopt is the fastest at every size (3 to 9 times cholespy, which factors the
+real embedding of twice the size; 2 to 9 times SuperLU, whose LU ignores the symmetry and whose
+time depends strongly on the ordering) and needs the least memory, so ``"auto"`` takes it; a
+100k-face first solve takes about 0.3 s. On a heavily loaded machine (load average 6 on 2
+cores) every back end was 2 to 50 times slower, SuperLU most (up to 10 s at 48k faces).
+Without cvxopt, cholespy comes next although SuperLU beat it at three of the four sizes:
+its time is predictable (SuperLU's varies sevenfold with the ordering and mesh, and under load
+it was the slowest by far), and as a Cholesky it refuses an indefinite matrix, which the
+smoothest-field iteration relies on to test its shift.
 """
 
 from __future__ import annotations
