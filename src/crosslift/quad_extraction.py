@@ -336,6 +336,18 @@ def _boundary_vertices(Q, k):
     return out
 
 
+def _drop_overlaps(Q, k):
+    """Remove the quads on non-manifold or doubly directed edges; returns (Q, count)."""
+    a = Q.ravel()
+    b = np.roll(Q, -1, axis=1).ravel()
+    d = a * k + b
+    u = np.minimum(a, b) * k + np.maximum(a, b)
+    _, di, dc = np.unique(d, return_inverse=True, return_counts=True)
+    _, ui, uc = np.unique(u, return_inverse=True, return_counts=True)
+    bad = ((dc[di] > 1) | (uc[ui] > 2)).reshape(-1, 4).any(1)
+    return Q[~bad], int(bad.sum())
+
+
 def _fill_small_holes(Vq, Q, input_boundary):
     """Close holes of 3 to 6 boundary edges away from the input boundary.
 
@@ -365,20 +377,34 @@ def _fill_small_holes(Vq, Q, input_boundary):
     seen = np.zeros(k, dtype=bool)
     new = []
     remap: dict[int, int] = {}
+    outs: dict[int, list[int]] = {}
+    for x, y in zip(bb.tolist(), ba.tolist()):
+        outs.setdefault(x, []).append(y)
+
+    def short_cycle(start):
+        # depth-first search for a hole loop of at most 6 vertices back to ``start``; branching
+        # only happens at pinch vertices (two holes touching at a vertex)
+        stack = [[start]]
+        while stack:
+            path = stack.pop()
+            for y in outs.get(path[-1], ()):
+                if y == start and len(path) >= 3:
+                    return path
+                if y in path or len(path) >= 6 or input_boundary[y] or (seen[y] and out_deg[y] == 1):
+                    continue
+                stack.append(path + [y])
+        return None
+
     for start in np.unique(bb):
         if seen[start] or out_deg[start] != 1 or input_boundary[start]:
             continue
-        loop = [int(start)]
-        v = succ[start]
-        ok = True
-        while v != start and len(loop) <= 7:
-            if v < 0 or out_deg[v] != 1 or input_boundary[v] or seen[v]:
-                ok = False
-                break
-            loop.append(int(v))
-            v = succ[v]
-        seen[loop] = True
-        if not ok or v != start or len(loop) not in (3, 4, 5, 6):
+        loop = short_cycle(int(start))
+        if loop is None:
+            seen[start] = True
+            continue
+        loop = [int(w) for w in loop]
+        seen[[w for w in loop if out_deg[w] == 1]] = True
+        if len(loop) not in (3, 4, 5, 6):
             continue
         if len(loop) in (3, 5):
             # odd holes (around a singular grid vertex) cannot be tiled by quads: collapse their
@@ -656,9 +682,14 @@ def extract_quads(param, snap: float = 1e-6, relax_iterations: int = 10,
             diag = float(np.linalg.norm(V.max(0) - V.min(0)))
             input_boundary[cand[d2 <= (1e-9 * diag) ** 2]] = True
     on_feature = (is_v & on_sharp_v[vid]) | (is_e & sharp[eid])
+    n_overlap = 0
+    if not (chk["edge_manifold"] and chk["oriented"]):
+        # overlapping squares from a fold: drop every quad on an edge used more than twice or in
+        # the same direction twice; the hole filling below closes the gap they leave
+        Q, n_overlap = _drop_overlaps(Q, len(Vq))
     Q, n_filled = _fill_small_holes(Vq, Q, input_boundary)
     Q, n_merged = _remove_valence_two(Q, len(Vq), input_boundary)
-    if n_merged or n_filled:
+    if n_merged or n_filled or n_overlap:
         used = np.zeros(len(Vq), dtype=bool)
         used[Q.ravel()] = True
         remap = np.cumsum(used) - 1
@@ -675,7 +706,7 @@ def extract_quads(param, snap: float = 1e-6, relax_iterations: int = 10,
     diag = dict(
         centres=int(nq), failed_walks=n_failed_walks, dropped_squares=int((~quad_ok).sum()),
         degenerate_squares=int(degenerate.sum()), flipped_triangles=int(np.sum(D <= 0)),
-        hole_vertices=hole_vertices, filled_holes=n_filled, merged_valence2=n_merged, relax_iterations=int(relax_iterations), **chk,
+        hole_vertices=hole_vertices, dropped_overlaps=n_overlap, filled_holes=n_filled, merged_valence2=n_merged, relax_iterations=int(relax_iterations), **chk,
     )
     return QuadMesh(Vq=Vq, Q=np.asarray(Q, dtype=np.int64), is_pure_quad=len(Q) > 0,
                     is_manifold=bool(chk["manifold"]), diagnostics=diag, vertex_face=vface,
