@@ -155,3 +155,28 @@ def test_relaxation_improves_a_jittered_grid_and_stays_on_the_surface():
     assert after.mean() > before.mean() + 0.02 and after.min() >= min(before.min(), 0.5) - 1e-9
     assert np.allclose(after_V[:, 2], 0.0)
     assert np.allclose(after_V[~inner], J[~inner])
+
+
+def test_overlapping_squares_are_dropped_and_the_gap_closed():
+    from crosslift.quad_extraction import _drop_overlaps, _fill_small_holes
+
+    Vq, Q = plane_grid(4)
+    boundary = (Vq[:, 0] == 0) | (Vq[:, 0] == 4) | (Vq[:, 1] == 0) | (Vq[:, 1] == 4)
+    doubled = np.concatenate([Q, Q[[5]]])  # square 5 twice: its edges are used twice
+    assert not check_quad_mesh(doubled, len(Vq))["oriented"]
+    kept, n = _drop_overlaps(doubled, len(Vq))
+    assert n == 2 and len(kept) == 15
+    out, _ = _fill_small_holes(Vq, kept, boundary)
+    assert len(out) == 16 and check_quad_mesh(out, len(Vq))["manifold"]
+
+
+def test_two_holes_touching_at_a_vertex_are_both_closed():
+    from crosslift.quad_extraction import _fill_small_holes
+
+    Vq, Q = plane_grid(4)
+    boundary = (Vq[:, 0] == 0) | (Vq[:, 0] == 4) | (Vq[:, 1] == 0) | (Vq[:, 1] == 4)
+    # squares (1,1) and (2,2) share only the vertex (2,2): a pinch
+    pinched = np.delete(Q, [5, 10], axis=0)
+    assert not check_quad_mesh(pinched, len(Vq))["vertex_manifold"]
+    out, n = _fill_small_holes(Vq, pinched, boundary)
+    assert n == 2 and len(out) == 16 and check_quad_mesh(out, len(Vq))["manifold"]

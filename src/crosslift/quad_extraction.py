@@ -337,14 +337,13 @@ def _boundary_vertices(Q, k):
 
 
 def _drop_overlaps(Q, k):
-    """Remove the quads on non-manifold or doubly directed edges; returns (Q, count)."""
+    """Remove the quads that use a directed edge another quad uses too (on an edge of more
+    than two quads, some direction is always doubled); their correctly paired neighbours stay.
+    Returns (Q, count)."""
     a = Q.ravel()
     b = np.roll(Q, -1, axis=1).ravel()
-    d = a * k + b
-    u = np.minimum(a, b) * k + np.maximum(a, b)
-    _, di, dc = np.unique(d, return_inverse=True, return_counts=True)
-    _, ui, uc = np.unique(u, return_inverse=True, return_counts=True)
-    bad = ((dc[di] > 1) | (uc[ui] > 2)).reshape(-1, 4).any(1)
+    _, di, dc = np.unique(a * k + b, return_inverse=True, return_counts=True)
+    bad = (dc[di] > 1).reshape(-1, 4).any(1)
     return Q[~bad], int(bad.sum())
 
 
@@ -684,8 +683,8 @@ def extract_quads(param, snap: float = 1e-6, relax_iterations: int = 10,
     on_feature = (is_v & on_sharp_v[vid]) | (is_e & sharp[eid])
     n_overlap = 0
     if not (chk["edge_manifold"] and chk["oriented"]):
-        # overlapping squares from a fold: drop every quad on an edge used more than twice or in
-        # the same direction twice; the hole filling below closes the gap they leave
+        # overlapping squares from a fold: drop the quads on doubly directed edges; the hole
+        # filling below closes the gap they leave
         Q, n_overlap = _drop_overlaps(Q, len(Vq))
     Q, n_filled = _fill_small_holes(Vq, Q, input_boundary)
     Q, n_merged = _remove_valence_two(Q, len(Vq), input_boundary)
