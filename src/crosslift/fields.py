@@ -313,7 +313,7 @@ class PowerFieldSolver:
                 except SolveError:
                     return None
 
-            lam, vec = _subspace_iteration(L, mass, solver, p=min(4, k_faces - 1), tol=1e-10,
+            lam, vec = _subspace_iteration(L, mass, solver, p=min(4, k_faces - 1), tol=1e-8,
                                            refactor=refactor if self.backend_is_cholesky else None)
         order = np.argsort(lam)
         lam, vec = lam[order], vec[:, order]
