@@ -422,3 +422,30 @@ def test_views_of_different_sizes_are_generated_in_their_own_batches():
     (h, w), m = generation_size((H, W), 32, pipe.vae_scale_factor), pipe.vae_scale_factor
     assert (h, w) == (20, 32) and generation_size((40, 24), 32, m) == (32, 20)
     assert sorted(c.shape for c in seen) == [(2, 3, 32, 20), (4, 3, 20, 32)]
+
+
+def test_field_command_with_sd_prior_reuses_generated_images(tmp_path, capsys):
+    """The whole chain from the command line with a (tiny, local) SD ControlNet, twice."""
+    import trimesh
+
+    from crosslift.cli import main
+    from crosslift.fieldio import load_field
+
+    pipe = tiny_sd()
+    pipe.save_pretrained(tmp_path / "base")
+    pipe.controlnet.save_pretrained(tmp_path / "cn")
+    mesh = tmp_path / "sphere.obj"
+    trimesh.creation.icosphere(2).export(mesh)
+    argv = ["field", str(mesh), "-o", str(tmp_path / "out"), "--prior", "sd", "--model", str(tmp_path / "base"),
+            "--controlnet", str(tmp_path / "cn"), "--resolution", "64", "--views", "2", "--steps", "1",
+            "--samples", "2", "--prior-option", "device=cpu"]
+    with pytest.warns(RuntimeWarning):
+        assert main(argv) == 0
+    first = capsys.readouterr().err
+    assert "reused from" not in first
+    assert len(list((tmp_path / "out" / "views").glob("*_guidance.png"))) == 4  # 2 views x 2 samples
+    assert len(list((tmp_path / "out" / "views").glob("*_s1_guidance.png"))) == 2
+    with pytest.warns(RuntimeWarning):
+        assert main(argv) == 0
+    assert "reused from" in capsys.readouterr().err
+    assert np.allclose(np.abs(load_field(tmp_path / "out" / "field.npz").power), 1)

@@ -271,7 +271,8 @@ def compute_field(mesh: Mesh, prior, opts: FieldOptions | None = None, out_dir=N
     stages["render"] = render
     with progress.stage(f"guidance ({prior.name})") as st:
         guidance = guidance_stage(prior, render, out_dir)
-        st["info"] = f"{len(guidance.images)} images"
+        reused = guidance.record.get("reused_from") if isinstance(guidance.record, dict) else None
+        st["info"] = f"{len(guidance.images)} images" + (f", reused from {reused}" if reused else "")
     stages["guidance"] = guidance
     with progress.stage("directions") as st:
         dirs = directions_stage(guidance, render, opts)

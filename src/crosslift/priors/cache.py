@@ -208,6 +208,8 @@ def cached_guidance(out_dir, record: dict, views: list[ViewInputs],
     """
     hit = load_cached(out_dir, record, views)
     if hit is not None:
+        # tells the pipeline to say that nothing was generated (not part of the stored record)
+        hit.record = dict(hit.record, reused_from=_guidance_dir(out_dir))
         return hit
     g = generate()
     result = g.record.get("result") if isinstance(g.record, dict) else None
