@@ -17,10 +17,19 @@ The stages follow Mixed-Integer Quadrangulation (Bommes, Zimmer, Kobbelt 2009, "
 4. **Round** the integer variables greedily, one at a time, always the one closest to an
    integer, re-solving the rest exactly after each (MIQ's greedy rounding; done on the Schur
    complement of the integer unknowns so that one factorization serves all steps), and
-   **stiffen** (raise the weight of) triangles that come out flipped, then solve again.
+   **stiffen** (raise the weight of) triangles that come out flipped, then solve again: up to
+   three rounding passes of ``stiffening_iterations`` stiffened solves each, keeping the map
+   with the fewest flipped triangles.
 
 The linear constraints are eliminated exactly (all coefficients are small integers: quarter
 turn rotations), so the seams match to rounding precision and integer unknowns stay integer.
+
+Before integrating, the field is prepared at the scale of the quads (each step can be turned
+off): it is turned to follow the boundary (:func:`align_to_boundary`), pairs of opposite
+singularities closer than a quad are removed (:func:`cancel_close_dipoles`), and the cross is
+rescaled per face towards a curl-free field (:func:`conformal_scale`, a linear stand-in for the
+curl reduction of Meekes and Vaxman 2021). Singularities closer than half a quad are put on one
+grid point, so that rounding cannot fold the triangles between them.
 
 The quad size follows the CrossLift appendix "Quad Extraction Scale": a *gradient size*
 ``g = s sqrt(k / sqrt(A))`` (``k = sum_e |e| |dihedral_e|`` over interior edges, ``A`` the area).
@@ -595,7 +604,7 @@ def parameterize(
     stiffening_iterations: int = 5,
     h: float | None = None,
     progress=None,
-    collapse_singularities: bool = True,
+    collapse_radius: float = 0.5,
     dipole_radius: float = 1.0,
     boundary_alignment: bool = True,
 ) -> Parameterization:
@@ -627,9 +636,9 @@ def parameterize(
         Explicit target edge length (overrides ``scale`` and ``target_quads``).
     progress : callable(str), optional
         Receives one line per finished stage.
-    collapse_singularities : bool
-        Put singularities closer than ``h / 2`` (and the shortest path between them) on one
-        integer point.
+    collapse_radius : float
+        Put singularities closer than ``collapse_radius * h`` along the edges (and the shortest
+        path between them) on one integer point (0: never).
     dipole_radius : float
         Before integration, remove opposite singularity pairs closer than ``dipole_radius * h``
         with :func:`cancel_close_dipoles` (0 keeps the field as it is).
@@ -800,16 +809,16 @@ def parameterize(
 
     pinned = is_int[0:2 * n_copies:2] | is_int[1:2 * n_copies:2]
     elim = _Eliminator(is_int)
-    # Singularities closer than half a quad are put on one integer point, with the vertices of
+    # Singularities closer than half a quad (by default) are put on one integer point, with the vertices of
     # the shortest path between them (the faces along it collapse, which the extraction
     # handles): a +1/4 / -1/4 pair cancels into a regular grid vertex, two +1/4 make a valence-2
     # vertex that the extraction merges away, two -1/4 a valence-6 vertex. Rounded apart, they
     # get two grid points a unit apart, far more than their distance, or the same point with
     # folded faces in between.
     n_pairs = 0
-    if collapse_singularities and np.any(singular):
+    if collapse_radius > 0 and np.any(singular):
         n_pairs = _collapse_close_pairs(V, topo, loc, cut_vertex, singular, index, on_boundary,
-                                        0.5 * h, elim)
+                                        collapse_radius * h, elim)
     for i in range(len(be)):
         elim.add([(2 * bca[i] + bcoord[i], 1.0), (2 * bcb[i] + bcoord[i], -1.0)])
     # transitions across cut edges: uv(copy in f1) = i^k uv(copy in f0) + t

@@ -15,7 +15,11 @@ to the copies of seam triangles. We therefore
    edge, or an integer point inside a triangle), so that corners found from different charts
    merge exactly, and place it on the input surface by barycentric interpolation;
 4. drop walks that leave the surface or do not arrive (fold-overs, degenerate triangles) and
-   duplicated squares, and check the result for manifoldness and orientation.
+   duplicated squares; where a fold left overlapping squares, drop them; close the small holes
+   folds leave (3 to 6 edges, one-square notches at the boundary); merge the two quads around
+   a valence-2 vertex (two +1/4 singularities on one grid point);
+5. relax the badly shaped quads tangentially on the input surface (:func:`relax_quads`), and
+   check the result for manifoldness, orientation and holes.
 
 The walk is vectorised over all corners at once (one numpy pass per triangle crossed).
 """
