@@ -445,7 +445,6 @@ def test_field_command_with_sd_prior_reuses_generated_images(tmp_path, capsys):
     assert "reused from" not in first
     assert len(list((tmp_path / "out" / "views").glob("*_guidance.png"))) == 4  # 2 views x 2 samples
     assert len(list((tmp_path / "out" / "views").glob("*_s1_guidance.png"))) == 2
-    with pytest.warns(RuntimeWarning):
-        assert main(argv) == 0
+    assert main(argv) == 0  # no CPU warning this time: the pipeline is never loaded
     assert "reused from" in capsys.readouterr().err
     assert np.allclose(np.abs(load_field(tmp_path / "out" / "field.npz").power), 1)
