@@ -376,3 +376,12 @@ def test_shared_suzanne_is_repaired():
     m = load_mesh(os.path.join(SHARED, "suzanne.obj"))
     assert consistent(m.F, len(m.V)) and any("fins" in r for r in m.repairs)
     assert mesh_report(m).n_components == 3  # head and two eyes
+
+
+@pytest.mark.parametrize("n", [10, 3_000_000])
+def test_row_keys_identify_equal_rows(n):
+    from crosslift.mesh import _row_keys
+
+    T = np.array([[1, 2, 3], [3, 2, 1], [1, 2, 3], [n - 1, 0, 5]])
+    k = _row_keys(T, n)
+    assert k[0] == k[2] and len(np.unique(k)) == 3

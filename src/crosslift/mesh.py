@@ -384,7 +384,10 @@ def _split_nonmanifold_vertices(mesh: Mesh) -> int:
     g = sp.coo_matrix((np.ones(len(a)), (a, b)), shape=(3 * m, 3 * m))
     _, fan = connected_components(g, directed=False)
     # fans per vertex: the distinct (vertex, fan) pairs, sorted by vertex
-    vf, which = np.unique(np.stack([corner_v, fan], 1), axis=0, return_inverse=True)
+    # one int64 key per (vertex, fan) pair: far faster than np.unique(axis=0) on the rows
+    n_fan = int(fan.max()) + 1
+    ukey, which = np.unique(corner_v * n_fan + fan, return_inverse=True)
+    vf = np.stack([ukey // n_fan, ukey % n_fan], 1)
     which = which.ravel()
     fans_per_vertex = np.bincount(vf[:, 0], minlength=len(mesh.V))
     bad = np.flatnonzero(fans_per_vertex > 1)
@@ -402,6 +405,15 @@ def _split_nonmanifold_vertices(mesh: Mesh) -> int:
     return len(bad)
 
 
+def _row_keys(T: np.ndarray, n: int) -> np.ndarray:
+    """One sortable key per row of an (m, 3) index array with entries < n: equal rows, equal
+    keys (an int64 where n**3 fits, else a byte string per row)."""
+    T = np.asarray(T, dtype=np.int64)
+    if n ** 3 < 2**62:
+        return (T[:, 0] * n + T[:, 1]) * n + T[:, 2]
+    return np.ascontiguousarray(T).view(np.dtype((np.void, 24))).ravel()
+
+
 def _drop_duplicate_faces(mesh: Mesh) -> tuple[int, int]:
     """Drop repeated faces; returns (duplicates dropped, fin faces dropped).
 
@@ -416,13 +428,14 @@ def _drop_duplicate_faces(mesh: Mesh) -> tuple[int, int]:
     # rotate every face so that its smallest vertex comes first: same orientation <=> same row
     r = np.argmin(F, axis=1)
     rot = F[np.arange(m)[:, None], (r[:, None] + np.arange(3)) % 3]
-    _, first = np.unique(rot, axis=0, return_index=True)
+    _, first = np.unique(_row_keys(rot, len(mesh.V)), return_index=True)
     keep = np.zeros(m, dtype=bool)
     keep[first] = True
     n_dup = m - len(first)
     # opposite pairs among the survivors share their sorted vertex triple
     idx = np.flatnonzero(keep)
-    _, inv, cnt = np.unique(np.sort(F[idx], axis=1), axis=0, return_inverse=True, return_counts=True)
+    _, inv, cnt = np.unique(_row_keys(np.sort(F[idx], axis=1), len(mesh.V)), return_inverse=True,
+                            return_counts=True)
     inv = inv.ravel()
     paired = cnt[inv] > 1
     n_fin = 0
