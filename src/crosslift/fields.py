@@ -10,9 +10,16 @@ four rotations of the cross (Knoeppel et al. 2013; Azencot et al. 2017).
   (``w_e`` from :func:`crosslift.geometry.dual_edge_weights`), and
 * ``E_c = sum_c w_c |F_{f_c} - F*_c|^2`` over soft constraints,
 
-optionally with hard constraints ``F_f = F*_f``. The smoothness operator is assembled once per
-solver; the factorization of the full system is reused while the constraint weights stay the
-same (RANSAC, sweeps over targets).
+optionally with hard constraints ``F_f = F*_f``. The minimiser solves the Hermitian system
+``(lambda_s L + diag(lambda_c sum w_c)) F = lambda_c sum w_c F*_c`` (one complex unknown per
+face), factored by :class:`crosslift.linsolve.HermitianSolver` (CHOLMOD by default, chosen by
+``benchmarks/field_solve.py``). The smoothness matrix is kept per edge mask, and the
+factorization is reused while the constraint weights stay the same (RANSAC, sweeps over
+targets). Each connected part of the face graph without any constraint gets the smoothest
+field instead of zeros: the eigenvector of the smallest eigenvalue of ``L x = lambda M x``
+(Knoeppel et al. 2013, Sec. 5; ``M`` the face areas), by inverse subspace iteration. The
+result is normalised per face (``F / |F|``, as in the paper); faces whose value vanished are
+listed in :attr:`PowerFieldResult.near_zero` and filled from their neighbours, never NaN.
 """
 
 from __future__ import annotations
