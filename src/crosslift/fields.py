@@ -90,8 +90,9 @@ class PowerFieldSolver:
     >>> V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0.]])
     >>> F = np.array([[0, 1, 2], [0, 2, 3]])
     >>> s = PowerFieldSolver(V, F)
-    >>> r = s.solve(np.array([0]), np.array([1 + 0j]), np.array([1.0]))
-    >>> bool(np.allclose(r.field, r.field[0]))
+    >>> x = directions_to_power(V, F, np.tile([1.0, 0, 0], (2, 1)))  # the x axis in each basis
+    >>> r = s.solve([0], [x[0]], [1.0])  # constrain face 0 only
+    >>> bool(np.allclose(r.field, x))  # the flat patch follows it everywhere
     True
     """
 
