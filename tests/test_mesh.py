@@ -385,3 +385,31 @@ def test_row_keys_identify_equal_rows(n):
     T = np.array([[1, 2, 3], [3, 2, 1], [1, 2, 3], [n - 1, 0, 5]])
     k = _row_keys(T, n)
     assert k[0] == k[2] and len(np.unique(k)) == 3
+
+
+@pytest.mark.parametrize("name", ["spot/spot_triangulated.obj", "cow.obj"])
+def test_fast_obj_reader_agrees_with_general_reader(name, monkeypatch):
+    import crosslift.mesh as cm
+
+    path = os.path.join(SHARED, name)
+    assert cm._read_obj_fast(open(path).read()) is not None  # the fast path is taken
+    fast = cm._read_obj(path)
+    monkeypatch.setattr(cm, "_read_obj_fast", lambda text: None)
+    slow = cm._read_obj(path)
+    for a, b in zip(fast[:3], slow[:3]):
+        assert (a is None and b is None) or np.array_equal(a, b)
+    assert np.array_equal(fast[4], slow[4]) and fast[5:] == slow[5:]
+
+
+@pytest.mark.parametrize("body", [
+    "v 0 0 0\nv 1 0 0\nv 0 1 0\nf -3 -2 -1\n",           # relative indices
+    "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nf 1/1 2 3\n",     # mixed corners: no UVs
+    "v 0 0 0 1 0 0\nv 1 0 0 1 0 0\nv 0 1 0 1 0 0\nf 1 2 3\n",  # vertex colours
+    "v 0 0 0\nv 1 0 0\nv 0 1 0\n\tf 1 2 3\n",             # indented record
+])
+def test_obj_variants_fall_back_to_the_general_reader(tmp_path, body):
+    p = tmp_path / "m.obj"
+    p.write_text(body)
+    m = load_mesh(p)
+    assert len(m.F) == 1 and np.array_equal(m.V[m.F[0]], [[0, 0, 0], [1, 0, 0], [0, 1, 0]])
+    assert m.uv is None

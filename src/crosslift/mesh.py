@@ -29,6 +29,7 @@ genus are valid.
 
 from __future__ import annotations
 
+import io
 import os
 from dataclasses import dataclass, field
 
@@ -122,10 +123,20 @@ def _read_obj(path: str):
     poly_of_tri (m,) input face of every triangle, n_poly (input faces), n_skipped (face lines
     with fewer than 3 vertices), n_polygons (input faces with more than 3 vertices).
     """
+    try:
+        with open(path, "r", encoding="utf-8", errors="replace") as fh:
+            text = fh.read()
+    except OSError as exc:
+        raise MeshError(f"cannot read mesh {path} ({exc}); check the path and permissions") from exc
+    fast = _read_obj_fast(text)
+    if fast is not None:
+        Va, Fa, uv, mtllib = fast
+        texture = _read_mtl_texture(os.path.join(os.path.dirname(path), mtllib)) if mtllib else None
+        return Va, Fa, uv, texture, np.arange(len(Fa), dtype=np.int64), len(Fa), 0, 0
     V, VT, tris, tri_uv, poly_of_tri = [], [], [], [], []
     mtllib = None
     n_poly = n_skipped = n_polygons = 0
-    with open(path, "r", encoding="utf-8", errors="replace") as fh:
+    with io.StringIO(text) as fh:
         for lineno, line in enumerate(fh, 1):
             parts = line.split()
             if not parts:
@@ -177,6 +188,59 @@ def _read_obj(path: str):
     if mtllib:
         texture = _read_mtl_texture(os.path.join(os.path.dirname(path), mtllib))
     return Va, Fa, uv, texture, np.array(poly_of_tri, dtype=np.int64), n_poly, n_skipped, n_polygons
+
+
+def _read_obj_fast(text: str):
+    """Vectorized reader for the common OBJ: triangles only, every corner written the same way
+    (``a``, ``a/t``, ``a//n`` or ``a/t/n``), positive indices. Returns None for anything else,
+    which the general reader then handles (polygons, negative indices, mixed corners, errors).
+    """
+    lines = text.splitlines()
+    vl = [l[2:] for l in lines if l.startswith("v ")]
+    fl = [l[2:] for l in lines if l.startswith("f ")]
+    if not vl or not fl:
+        return None
+    vt = [l[3:] for l in lines if l.startswith("vt ")]
+    other = [l for l in lines if not l.startswith(("v ", "f ", "vt "))]
+    if any(l.lstrip().startswith(("f", "v ", "vt", "v\t")) for l in other):
+        return None  # indented or tab-separated records: the general reader
+    mtllib = None
+    for l in other:
+        if l.startswith("mtllib "):
+            mtllib = l.split(None, 1)[1].strip()
+    corner = fl[0].split()
+    if len(corner) != 3:
+        return None
+    pattern = corner[0].count("/"), "//" in corner[0]
+    slashes = 3 * pattern[0]
+    if any(l.count("/") != slashes for l in fl) or (pattern[1] and any(l.count("//") != 3 for l in fl)):
+        return None
+    try:
+        V = np.array(" ".join(vl).split(), dtype=np.float64)
+        if len(V) != 3 * len(vl):
+            return None  # extra per-vertex values (colours): the general reader
+        V = V.reshape(-1, 3)
+        nums = np.array(" ".join(fl).replace("//", " ").replace("/", " ").split(), dtype=np.int64)
+    except ValueError:
+        return None
+    per_corner = {(0, False): 1, (1, False): 2, (2, True): 2, (2, False): 3}.get(pattern)
+    if per_corner is None or len(nums) != 3 * per_corner * len(fl):
+        return None
+    nums = nums.reshape(len(fl), 3, per_corner)
+    if nums.min() <= 0:
+        return None  # negative (relative) or zero indices: the general reader
+    F = nums[:, :, 0] - 1
+    uv = None
+    has_vt = pattern in ((1, False), (2, False))
+    if has_vt and vt:
+        T = nums[:, :, 1] - 1
+        try:
+            VT = np.array([(p.split() + ["0"])[:2] for p in vt], dtype=np.float64)
+        except ValueError:
+            return None
+        if T.max() < len(VT):
+            uv = VT[T]
+    return V, F, uv, mtllib
 
 
 def _read_mtl_texture(mtl_path: str):
