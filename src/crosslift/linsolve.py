@@ -49,6 +49,9 @@ real embedding of twice the size; 2 to 9 times SuperLU, whose LU ignores the sym
 time depends strongly on the ordering) and needs the least memory, so ``"auto"`` takes it; a
 100k-face first solve takes about 0.3 s. On a heavily loaded machine (load average 6 on 2
 cores) every back end was 2 to 50 times slower, SuperLU most (up to 10 s at 48k faces).
+With the machine quiet (load average 0.7) the cholmod rows were the same within 2 %, and the
+smoothest field (``--smooth``: no constraints, inverse subspace iteration, two factorizations)
+took 0.12 s, 2.3 s and 3.6 s at 10k, 111k and 192k faces.
 Without cvxopt, cholespy comes next although SuperLU beat it at three of the four sizes:
 its time is predictable (SuperLU's varies sevenfold with the ordering and mesh, and under load
 it was the slowest by far), and as a Cholesky it refuses an indefinite matrix, which the
