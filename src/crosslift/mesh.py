@@ -659,9 +659,9 @@ def repair_mesh(mesh: Mesh, merge_tolerance: float = 1e-9, area_tolerance: float
     if diag <= 0:
         raise MeshError(f"{src}all vertices coincide; the mesh has no extent")
 
-    n = _merge_duplicates(mesh, merge_tolerance * diag)
-    if n:
-        mesh.repairs.append(f"merged {n} duplicate vertices")
+    n_merged = _merge_duplicates(mesh, merge_tolerance * diag)
+    if n_merged:
+        mesh.repairs.append(f"merged {n_merged} duplicate vertices")
 
     F = mesh.F
     repeated = (F[:, 0] == F[:, 1]) | (F[:, 1] == F[:, 2]) | (F[:, 0] == F[:, 2])
@@ -689,7 +689,8 @@ def repair_mesh(mesh: Mesh, merge_tolerance: float = 1e-9, area_tolerance: float
         a, b = divmod(int(k), len(mesh.V))
         raise MeshError(
             f"{src}{int(nm.sum())} non-manifold edges (3 or more faces on one edge, e.g. between "
-            f"vertices {a} and {b} at {np.round(mesh.V[a], 4).tolist()}); clean the mesh "
+            f"input vertices {int(mesh.vertex_map[a])} and {int(mesh.vertex_map[b])} (0-based) at "
+            f"{np.round(mesh.V[a], 4).tolist()}); clean the mesh "
             "(e.g. separate touching parts) and try again"
         )
 
@@ -701,7 +702,8 @@ def repair_mesh(mesh: Mesh, merge_tolerance: float = 1e-9, area_tolerance: float
     n = _split_nonmanifold_vertices(mesh)
     if n:
         mesh.repairs.append(f"split {n} non-manifold vertices")
-    n = _drop_unreferenced(mesh)
+    # merged duplicates are unreferenced now; report only the others
+    n = _drop_unreferenced(mesh) - n_merged
     if n:
         mesh.repairs.append(f"dropped {n} unreferenced vertices")
     return mesh
