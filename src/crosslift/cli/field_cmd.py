@@ -167,6 +167,12 @@ def run(args) -> int:
                        config=used_config(args), **job_kwargs(args))
     d = res.field.diagnostics["singularities"]
     paths = res.paths
+    nz = res.field.diagnostics.get("near_zero_faces", 0)
+    if nz:
+        import sys
+
+        print(f"warning: {nz} faces had a vanishing solved cross (conflicting constraints); they were "
+              "filled from their neighbours (see diagnostics.json)", file=sys.stderr)
     if args.json:
         import json
 
