@@ -122,6 +122,11 @@ def test_small_holes_are_closed_consistently():
     out2, n2 = _fill_small_holes(Vq, two, boundary)
     assert n2 == 1 and len(out2) == 16 and check_quad_mesh(out2, len(Vq))["manifold"]
     assert face_scaled_jacobian(Vq, out2).min() > 0.99
+    block = np.delete(Q, [5, 6, 9, 10], axis=0)  # a 2 x 2 block: an 8-edge hole -> 3 quads
+    out4, n4 = _fill_small_holes(Vq, block, boundary)
+    assert n4 == 1 and len(out4) == 15 and check_quad_mesh(out4, len(Vq))["manifold"]
+    # three quads on eight points of a square ring: straight corners at best, never folded
+    assert face_scaled_jacobian(Vq, out4).min() > -1e-12
     # the outer boundary is not a hole
     out3, n3 = _fill_small_holes(Vq, Q, boundary)
     assert n3 == 0 and len(out3) == 16

@@ -352,13 +352,14 @@ def _drop_overlaps(Q, k):
 
 
 def _fill_small_holes(Vq, Q, input_boundary):
-    """Close holes of 3 to 6 boundary edges away from the input boundary.
+    """Close holes of 3 to 10 boundary edges away from the input boundary.
 
     A hole appears where the map folds (two singularities rounded onto one grid point leave a
-    unit square whose centre no triangle covers); it is one missing square, or two. Holes of 4
-    and 6 edges get 1 or 2 quads, which run against the orientation of the boundary half-edges
-    so that they fit consistently; holes of 3 and 5 edges first lose their shortest edge
-    (its two vertices merge). Vertices merged away are left unused.
+    unit square whose centre no triangle covers); it is one missing square, or a few. Holes
+    with an odd number of edges first lose their shortest edge (its two vertices merge); even
+    holes are tiled by clipping the best-shaped quad of four consecutive hole vertices until
+    one quad is left. The new quads run against the orientation of the boundary half-edges, so
+    they fit consistently. Vertices merged away are left unused.
     """
     from .metrics import face_scaled_jacobian
 
@@ -384,8 +385,10 @@ def _fill_small_holes(Vq, Q, input_boundary):
     for x, y in zip(bb.tolist(), ba.tolist()):
         outs.setdefault(x, []).append(y)
 
+    max_loop = 10
+
     def short_cycle(start):
-        # depth-first search for a hole loop of at most 6 vertices back to ``start``; branching
+        # depth-first search for a hole loop of at most 10 vertices back to ``start``; branching
         # only happens at pinch vertices (two holes touching at a vertex)
         stack = [[start]]
         while stack:
@@ -393,7 +396,7 @@ def _fill_small_holes(Vq, Q, input_boundary):
             for y in outs.get(path[-1], ()):
                 if y == start and len(path) >= 3:
                     return path
-                if y in path or len(path) >= 6 or input_boundary[y] or (seen[y] and out_deg[y] == 1):
+                if y in path or len(path) >= max_loop or input_boundary[y] or (seen[y] and out_deg[y] == 1):
                     continue
                 stack.append(path + [y])
         return None
@@ -407,11 +410,9 @@ def _fill_small_holes(Vq, Q, input_boundary):
             continue
         loop = [int(w) for w in loop]
         seen[[w for w in loop if out_deg[w] == 1]] = True
-        if len(loop) not in (3, 4, 5, 6):
-            continue
-        if len(loop) in (3, 5):
+        if len(loop) % 2:
             # odd holes (around a singular grid vertex) cannot be tiled by quads: collapse their
-            # shortest edge that no quad spans (3 -> closed, 5 -> a 4-edge hole)
+            # shortest edge that no quad spans (3 -> closed, 5 -> a 4-edge hole, ...)
             best = None
             for i in range(len(loop)):
                 x, y = loop[i], loop[(i + 1) % len(loop)]
@@ -425,19 +426,20 @@ def _fill_small_holes(Vq, Q, input_boundary):
             i = best[1]
             x, y = loop[i], loop[(i + 1) % len(loop)]
             remap[y] = x
-            rest = [w for w in loop if w != y]
-            if len(rest) == 4:
-                new.append([rest])
-            else:
-                new.append([])
-            continue
+            loop = [w for w in loop if w != y]
+        group = []
+        # even holes: clip the best-shaped "ear" quad (four consecutive hole vertices) until one
+        # quad is left
+        while len(loop) >= 6:
+            ears = [[loop[(i + j) % len(loop)] for j in range(4)] for i in range(len(loop))]
+            score = face_scaled_jacobian(Vq, np.array(ears))
+            i = int(np.argmax(score))
+            group.append(ears[i])
+            drop = {ears[i][1], ears[i][2]}
+            loop = [w for w in loop if w not in drop]
         if len(loop) == 4:
-            new.append([loop])
-            continue
-        options = [[[loop[(i + j) % 6] for j in range(4)], [loop[(i + 3 + j) % 6] for j in range(4)]]
-                   for i in range(3)]
-        score = [face_scaled_jacobian(Vq, np.array(o)).min() for o in options]
-        new.append(options[int(np.argmax(score))])
+            group.append(loop)
+        new.append(group)
     # notches: a missing square on the boundary leaves a path s -> x -> y -> e with s, e on the
     # input boundary and x, y inside; the square [s, x, y, e] closes it
     for s0 in np.unique(bb[input_boundary[bb]]):
