@@ -113,8 +113,8 @@ def run(args) -> int:
     print(f"manifold         {'yes' if q.is_manifold else 'no'} ({d['nonmanifold_edges']} non-manifold edges, "
           f"{d['nonmanifold_vertices']} non-manifold vertices, {d['misoriented_edges']} misoriented)")
     print(f"holes            {'yes' if q.has_holes else 'no'} ({d['hole_vertices']} quad boundary vertices inside the "
-          f"input surface; {d['dropped_squares']} squares dropped, {param.diagnostics.get('flipped', 0)} flipped "
-          f"triangles in the map)")
+          f"input surface; {d['filled_holes']} small holes closed, {d['dropped_squares']} squares dropped, "
+          f"{param.diagnostics.get('flipped', 0)} flipped triangles in the map)")
     if sj_line:
         print(sj_line)
     print(f"time             {elapsed:.2f} s")
