@@ -185,3 +185,13 @@ def test_two_holes_touching_at_a_vertex_are_both_closed():
     assert not check_quad_mesh(pinched, len(Vq))["vertex_manifold"]
     out, n = _fill_small_holes(Vq, pinched, boundary)
     assert n == 2 and len(out) == 16 and check_quad_mesh(out, len(Vq))["manifold"]
+
+
+def test_two_triangle_square_with_only_integer_unknowns():
+    # all four vertices are boundary corners: nothing continuous is left to solve
+    V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0.0]])
+    F = np.array([[0, 1, 2], [0, 2, 3]])
+    p = parameterize(V, F, np.ones(2, complex), target_quads=4)
+    q = extract_quads(p)
+    sj = assert_valid(q)
+    assert len(q.Q) == 4 and np.allclose(sj, 1.0)

@@ -474,6 +474,9 @@ class _SPDSolver:
     def __init__(self, A):
         A = sp.coo_matrix(A)
         self.n = A.shape[0]
+        if self.n == 0:  # every unknown is an integer one (e.g. a single square)
+            self._chol = self._lu = None
+            return
         try:
             from cholespy import CholeskySolverD, MatrixType
 
@@ -488,6 +491,8 @@ class _SPDSolver:
 
     def solve(self, b):
         b = np.ascontiguousarray(b, dtype=np.float64)
+        if self.n == 0:
+            return np.zeros_like(b)
         if self._chol is None:
             return self._lu.solve(b)
         x = np.zeros_like(b)
