@@ -2,7 +2,6 @@
 the cube-like sphere field, and manifold / orientation checks of every result."""
 
 import numpy as np
-import pytest
 
 from crosslift.fields import directions_to_power, smoothest_field
 from crosslift.metrics import face_scaled_jacobian, manifoldness, vertex_valences

@@ -253,7 +253,8 @@ def conformal_scale(V, F, topo, ei, rho, clamp: float = 4.0):
     a, b = topo.edges[ei, 0], topo.edges[ei, 1]
     target = w * (-rho)
     c = 1.0 / np.maximum(w, 1e-12)
-    D = sp.csr_matrix((np.r_[-np.ones(len(a)), np.ones(len(a))], (np.r_[np.arange(len(a)), np.arange(len(a))], np.r_[a, b])), shape=(len(a), n))
+    rows = np.r_[np.arange(len(a)), np.arange(len(a))]
+    D = sp.csr_matrix((np.r_[-np.ones(len(a)), np.ones(len(a))], (rows, np.r_[a, b])), shape=(len(a), n))
     L = (D.T @ sp.diags(c) @ D).tocsc()
     rhs = D.T @ (c * target)
     L = L + sp.identity(n) * (1e-8 * float(L.diagonal().mean()))
@@ -554,7 +555,8 @@ def _collapse_close_pairs(V, topo, loc, cut_vertex, singular, index, on_boundary
     n = len(V)
     e = topo.edges
     ln = np.linalg.norm(V[e[:, 1]] - V[e[:, 0]], axis=1)
-    G = sp.coo_matrix((np.r_[ln, ln], (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])), shape=(n, n)).tocsr()
+    G = sp.coo_matrix((np.r_[ln, ln], (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])),
+                      shape=(n, n)).tocsr()
     sv = np.flatnonzero(singular)
     dist, pred = dijkstra(G, indices=sv, limit=limit, return_predecessors=True)
     ii, jj = np.nonzero(np.isfinite(dist[:, sv]))
@@ -812,10 +814,9 @@ def parameterize(
     is_int[2 * bca + bcoord] = True
     is_int[2 * bcb + bcoord] = True
 
-    pinned = is_int[0:2 * n_copies:2] | is_int[1:2 * n_copies:2]
     elim = _Eliminator(is_int)
-    # Singularities closer than half a quad (by default) are put on one integer point, with the vertices of
-    # the shortest path between them (the faces along it collapse, which the extraction
+    # Singularities closer than half a quad (by default) are put on one integer point, with the
+    # vertices of the shortest path between them (the faces along it collapse, which the extraction
     # handles): a +1/4 / -1/4 pair cancels into a regular grid vertex, two +1/4 make a valence-2
     # vertex that the extraction merges away, two -1/4 a valence-6 vertex. Rounded apart, they
     # get two grid points a unit apart, far more than their distance, or the same point with
@@ -860,7 +861,8 @@ def parameterize(
     diagnostics = dict(
         n_copies=int(n_copies), n_cut_edges=int(np.sum(cut & topo.interior)),
         n_unknowns=int(len(free)), n_integer=int(free_int.sum()), nonintegral_pivots=elim.nonintegral,
-        n_singular=int(singular.sum()), cancelled_pairs=n_pairs, field_dipoles_removed=n_dipoles, h=h, components=int(n_comp),
+        n_singular=int(singular.sum()), cancelled_pairs=n_pairs, field_dipoles_removed=n_dipoles,
+        h=h, components=int(n_comp),
     )
     # integer unknowns that nothing depends on (e.g. translations of pruned cycles) stay 0
     ref = np.asarray(abs(Pu).sum(0) + abs(Pv).sum(0)).ravel() > 0
@@ -928,7 +930,8 @@ def parameterize(
             S[:, s0:s0 + 64] -= Kci.T @ Y
             clock.check("Schur complement")
         S = 0.5 * (S + S.T)
-        zI = _greedy_round(S, rI, clock, 1e-9 * max(float(np.abs(np.diag(S)).mean()) if len(ii) else 1.0, 1e-300))
+        s_scale = float(np.abs(np.diag(S)).mean()) if len(ii) else 1.0
+        zI = _greedy_round(S, rI, clock, 1e-9 * max(s_scale, 1e-300))
         z = np.zeros(len(free))
         z[ii] = zI
         for it in range(inner + 1):
@@ -971,7 +974,8 @@ def parameterize(
     diagnostics["seam_error"] = float(seam_err.max()) if len(seam_err) else 0.0
     sv = np.flatnonzero(singular)
     sing_uv = uvc[sing_copies] if len(sing_copies) else np.zeros(0, complex)
-    diagnostics["singular_offgrid"] = float(np.max(np.abs(sing_uv - np.round(sing_uv.real) - 1j * np.round(sing_uv.imag)))) if len(sing_uv) else 0.0
+    off = np.abs(sing_uv - np.round(sing_uv.real) - 1j * np.round(sing_uv.imag))
+    diagnostics["singular_offgrid"] = float(off.max()) if len(off) else 0.0
     cut_full = cut.copy()
     matching = np.zeros(len(topo.edges), dtype=np.int64)
     matching[ei] = k_int

@@ -544,7 +544,6 @@ def extract_quads(param, snap: float = 1e-6, relax_iterations: int = 10,
     QuadMesh
     """
     V, F = param.V, param.F
-    m = len(F)
     uvc = param.uv_complex
     topo = edge_topology(F, len(V))
     D = ((np.conj(uvc[:, 1] - uvc[:, 0])) * (uvc[:, 2] - uvc[:, 0])).imag
@@ -711,7 +710,8 @@ def extract_quads(param, snap: float = 1e-6, relax_iterations: int = 10,
     diag = dict(
         centres=int(nq), failed_walks=n_failed_walks, dropped_squares=int((~quad_ok).sum()),
         degenerate_squares=int(degenerate.sum()), flipped_triangles=int(np.sum(D <= 0)),
-        hole_vertices=hole_vertices, dropped_overlaps=n_overlap, filled_holes=n_filled, merged_valence2=n_merged, relax_iterations=int(relax_iterations), **chk,
+        hole_vertices=hole_vertices, dropped_overlaps=n_overlap, filled_holes=n_filled,
+        merged_valence2=n_merged, relax_iterations=int(relax_iterations), **chk,
     )
     return QuadMesh(Vq=Vq, Q=np.asarray(Q, dtype=np.int64), is_pure_quad=len(Q) > 0,
                     is_manifold=bool(chk["manifold"]), diagnostics=diag, vertex_face=vface,
