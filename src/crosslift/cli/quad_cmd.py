@@ -57,6 +57,8 @@ def run(args) -> int:
             f"the field has {len(fd.F)} faces / {len(fd.V)} vertices but {args.mesh} has {len(mesh.F)} / "
             f"{len(mesh.V)} after validation; compute the field on this mesh with 'crosslift field'"
         )
+    if int(fd.n) != 4:
+        raise InputError(f"quad meshing needs a cross field (4-RoSy); {args.field} holds a {fd.n}-RoSy field")
     # the field stores the exact (validated) mesh it lives on; use it so that faces match
     V, F = np.asarray(fd.V, np.float64), np.asarray(fd.F, np.int64)
     emit(f"parameterization of {len(F)} faces ...")
@@ -124,5 +126,6 @@ def run(args) -> int:
     why = "empty" if not q.is_pure_quad else ("not manifold" if not q.is_manifold else "not closed (holes)")
     print(f"FAILED           the quad mesh is {why}; "
           f"{'kept for inspection as ' + base + '_broken.obj' if len(q.Q) else 'nothing written'}; "
-          f"{args.output} was not written", file=sys.stderr)
+          f"{args.output} was not written"
+          + (" (the file there is from an earlier run)" if os.path.exists(args.output) else ""), file=sys.stderr)
     return 4
