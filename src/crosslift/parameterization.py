@@ -521,6 +521,7 @@ def _greedy_round(S, r, clock, ridge):
         # unknowns already within 1e-6 of an integer are fixed together (no change in the rest)
         batch = idx[err < 1e-6]
         if len(batch) == 0:
+            # closest to an integer first (measured better here than least energy increase)
             batch = idx[[int(np.argmin(err))]]
         val = np.round(z[batch])
         d = val - z[batch]
