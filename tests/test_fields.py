@@ -285,3 +285,18 @@ def test_factorization_is_reused_for_new_targets():
     # a global rotation of all targets rotates the solution
     r0 = power_field(m.V, m.F, faces, np.ones(len(faces), complex), w)
     assert np.allclose(r.raw, 1j * r0.raw)
+
+
+def test_curvature_field_on_woody_does_not_break_the_eigen_solver():
+    """woody.obj (flat, open) sends a component through the smoothest-field path, whose
+    subspace iteration loses block columns; it must still give a unit field."""
+    import os
+
+    from crosslift.constraints import curvature_constraints
+    from crosslift.mesh import load_mesh
+
+    path = os.path.join(os.path.dirname(__file__), "..", "..", "shared", "meshes", "woody.obj")
+    m = load_mesh(path)
+    c = curvature_constraints(m.V, m.F)
+    r = PowerFieldSolver(m.V, m.F).solve(c.faces, c.values, c.weights)
+    assert np.allclose(np.abs(r.field), 1)

@@ -391,8 +391,10 @@ def _subspace_iteration(L, mass, solver, p: int = 4, max_iter: int = 200, tol: f
         lam, W = np.linalg.eigh(0.5 * (H + H.conj().T))
         X = Q @ W
         if prev is not None and len(prev) == len(lam):
-            scale = max(abs(lam[q - 1]), 1e-300)
-            if np.max(np.abs(lam[:q] - prev[:q])) <= tol * scale:
+            # the block can lose columns (a tiny or exactly flat component): compare what is left
+            qq = min(q, len(lam))
+            scale = max(abs(lam[qq - 1]), 1e-300)
+            if np.max(np.abs(lam[:qq] - prev[:qq])) <= tol * scale:
                 break
         prev = lam
         if it == 3 and refactor is not None and lam[0] > 0:
