@@ -12,7 +12,7 @@ from .fieldio import FieldData, atomic_write, save_field, write_rawfield, write_
 from .geometry import face_normals
 
 __all__ = ["write_field", "write_view_outputs", "write_json", "save_image", "write_renders",
-           "write_field_outputs", "write_quads", "write_quad_outputs", "sharp_records"]
+           "write_field_outputs", "quads_ok", "write_quads", "write_quad_outputs", "sharp_records"]
 
 
 def write_json(path, obj) -> None:
@@ -121,12 +121,17 @@ def write_field_outputs(out_dir, mesh, fr, stages: dict, opts, progress) -> dict
     return paths
 
 
+def quads_ok(q) -> bool:
+    """Pure quad, manifold and without holes: a result to hand on."""
+    return bool(q.is_pure_quad and q.is_manifold and not getattr(q, "has_holes", False) and len(q.Q))
+
+
 def write_quads(path, q) -> tuple[str, bool]:
     """Write the quad mesh; a mesh that is not pure quad and manifold goes to ``*_broken.obj``
     instead, so a broken result is never taken for a good one. Returns (path written, ok)."""
     from .metrics import write_polygon_obj
 
-    ok = bool(q.is_pure_quad and q.is_manifold)
+    ok = quads_ok(q)
     target = path if ok else os.path.splitext(path)[0] + "_broken.obj"
     write_polygon_obj(target, q.Vq, q.Q)
     return target, ok

@@ -462,10 +462,13 @@ def run(mesh_or_path, prior="wireframe", out_dir=None, progress: Progress | None
         try:
             result.parameterization, result.quads, met = quad_stages(mesh, fr, progress, **(quad_options or {}))
             result.metrics = met.to_dict()
-            ok = met.is_pure_quad and met.is_manifold
+            from .outputs import quads_ok
+
+            ok = quads_ok(result.quads) and met.is_pure_quad and met.is_manifold
+            result.metrics["holes"] = bool(getattr(result.quads, "has_holes", False))
             result.status.append((ok, "pure quad, manifold" if ok else
-                                  "the quad mesh is not pure quad or not manifold (see metrics); "
-                                  "written as quads_broken.obj"))
+                                  "the quad mesh is not pure quad, not manifold or has holes (see "
+                                  "metrics); written as quads_broken.obj"))
             if out_dir is not None:
                 from .outputs import write_quad_outputs
 
