@@ -128,10 +128,13 @@ def quads_ok(q) -> bool:
 
 def write_quads(path, q) -> tuple[str, bool]:
     """Write the quad mesh; a mesh that is not pure quad and manifold goes to ``*_broken.obj``
-    instead, so a broken result is never taken for a good one. Returns (path written, ok)."""
+    instead, so a broken result is never taken for a good one. Returns (path written or None when
+    there are no faces, ok)."""
     from .metrics import write_polygon_obj
 
     ok = quads_ok(q)
+    if not len(q.Q):
+        return None, False  # nothing to write
     target = path if ok else os.path.splitext(path)[0] + "_broken.obj"
     write_polygon_obj(target, q.Vq, q.Q)
     return target, ok

@@ -70,19 +70,11 @@ def run(args) -> int:
     emit(f"quad extraction: {time.perf_counter() - t1:.2f} s ({len(q.Q)} quads)")
     elapsed = time.perf_counter() - t0
 
-    ok = q.is_pure_quad and q.is_manifold and not q.has_holes
+    from ..outputs import write_quads
+
+    # never leave a broken mesh under the requested name as if it were fine
+    _, ok = write_quads(args.output, q)
     base, _ = os.path.splitext(args.output)
-    if ok:
-        from ..metrics import write_polygon_obj
-
-        write_polygon_obj(args.output, q.Vq, q.Q)
-    else:
-        # never leave a broken mesh under the requested name as if it were fine
-        bad = base + "_broken.obj"
-        if len(q.Q):
-            from ..metrics import write_polygon_obj
-
-            write_polygon_obj(bad, q.Vq, q.Q)
 
     sj_line = ""
     if len(q.Q):
