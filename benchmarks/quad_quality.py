@@ -53,7 +53,7 @@ REFERENCE = {"horse_quad": "horse_quad.obj", "suzanne": "suzanne.obj", "spot": "
 
 # pass criteria of the summary rows
 PASS = {
-    "pure quad manifold": lambda r: bool(r["pure_quad"] and r["manifold"]),
+    "pure quad manifold": lambda r: bool(r["pure_quad"] and r["manifold"] and not r.get("holes")),
     "all SJ>0": lambda r: r["sj_min"] > 0,
     "mean SJ>=0.97": lambda r: r["sj_mean"] >= 0.97,
     "IV<=2%": lambda r: r["iv_pct"] <= 2.0,
@@ -212,6 +212,13 @@ def measure(out, V, F, pictures=None):
                non_quad_pct=m.non_quad_pct, dist_max=m.dist_max, dist_mean=m.dist_mean,
                nonmanifold_edges=m.nonmanifold_edges, nonmanifold_vertices=m.nonmanifold_vertices,
                misoriented_edges=m.misoriented_edges)
+    # a closed input must give a closed quad mesh: quad boundary vertices there are holes
+    from crosslift.geometry import edge_topology
+
+    closed_input = not edge_topology(F, len(V)).boundary.any()
+    row["holes"] = bool(closed_input and m.boundary_vertices > 0)
+    if row["holes"]:
+        row["note"] = (row["note"] + "; " if row["note"] else "") + f"holes ({m.boundary_vertices} boundary vertices)"
     if not m.is_manifold:
         why = (f"{m.nonmanifold_edges} edges on >2 faces, {m.nonmanifold_vertices} vertices with >1 fan, "
                f"{m.misoriented_edges} misoriented edges")
