@@ -9,17 +9,11 @@ from crosslift.fields import directions_to_power, field_directions, power_field,
 from crosslift.geometry import edge_topology, face_normals
 from crosslift.mesh import from_arrays
 
+import synthetic
+
 
 def open_cylinder(sections=48, rings=16, radius=1.0, height=3.0):
-    t = 2 * np.pi * np.arange(sections) / sections
-    z = np.linspace(0, height, rings + 1)
-    V = np.stack([np.tile(radius * np.cos(t), rings + 1), np.tile(radius * np.sin(t), rings + 1),
-                  np.repeat(z, sections)], 1)
-    i, j = np.meshgrid(np.arange(sections), np.arange(rings), indexing="ij")
-    i, j = i.ravel(), j.ravel()
-    a, b = j * sections + i, j * sections + (i + 1) % sections
-    c, d = b + sections, a + sections
-    return from_arrays(V, np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)]))
+    return from_arrays(*synthetic.open_cylinder(sections, rings, radius, height))
 
 
 def axis_power(V, F, axis):

@@ -32,17 +32,7 @@ def grid(nx, ny, size=(1.0, 1.0)):
     return V, np.concatenate([F1, F2])
 
 
-def open_cylinder(sections=48, rings=12, radius=1.0, height=3.0):
-    """Open cylinder around the z axis (two boundary loops)."""
-    t = 2 * np.pi * np.arange(sections) / sections
-    z = np.linspace(0, height, rings + 1)
-    V = np.stack([np.tile(radius * np.cos(t), rings + 1), np.tile(radius * np.sin(t), rings + 1),
-                  np.repeat(z, sections)], 1)
-    i, j = np.meshgrid(np.arange(sections), np.arange(rings), indexing="ij")
-    i, j = i.ravel(), j.ravel()
-    a, b = j * sections + i, j * sections + (i + 1) % sections
-    c, d = b + sections, a + sections
-    return V, np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
+from synthetic import open_cylinder  # noqa: E402  (shared test geometry)
 
 
 def world_power(V, F, direction):
