@@ -46,7 +46,7 @@ import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 DEFAULT_MESH_DIR = os.path.normpath(os.path.join(HERE, "..", "..", "shared", "meshes"))
-METHODS = ("crosslift", "quadriflow", "instant-meshes")
+METHODS = ("crosslift", "crosslift-wireframe", "quadriflow", "instant-meshes")
 SKIP = {"teapot"}
 # artist quad layouts: mesh name -> file (relative to the mesh folder)
 REFERENCE = {"horse_quad": "horse_quad.obj", "suzanne": "suzanne.obj", "spot": "spot/spot_quadrangulated.obj"}
@@ -88,7 +88,7 @@ def _quiet():
     os.dup2(devnull, 2)
 
 
-def run_crosslift(V, F, target, timeout, scale):
+def run_crosslift(V, F, target, timeout, scale, field=None):
     from crosslift.constraints import curvature_constraints
     from crosslift.fields import PowerFieldSolver
 
@@ -98,8 +98,11 @@ def run_crosslift(V, F, target, timeout, scale):
     except ImportError as exc:
         return dict(status="not available", note=f"{exc}")
     t0 = time.perf_counter()
-    c = curvature_constraints(V, F)
-    power = PowerFieldSolver(V, F).solve(c.faces, c.values, c.weights).field
+    if field is None:
+        c = curvature_constraints(V, F)
+        power = PowerFieldSolver(V, F).solve(c.faces, c.values, c.weights).field
+    else:
+        power = field()
     t1 = time.perf_counter()
     kw = dict(time_limit=timeout)
     if target is not None:
@@ -152,12 +155,35 @@ def _drop_repeats(Q):
     return [np.array([q[i] for i in range(4) if q[i] != q[(i + 1) % 4]]) for q in Q]
 
 
-RUNNERS = {"crosslift": run_crosslift, "quadriflow": run_quadriflow, "instant-meshes": run_instant_meshes}
+class _WireframeField:
+    """The wireframe-prior field of CrossLift from the mesh's artist layout (picklable)."""
+
+    def __init__(self, V, F, reference, resolution=512):
+        self.V, self.F, self.reference, self.resolution = V, F, reference, resolution
+
+    def __call__(self):
+        from crosslift.mesh import from_arrays
+        from crosslift.pipeline import FieldOptions, compute_field
+        from crosslift.priors import get_prior
+
+        mesh = from_arrays(self.V, self.F, repair=False)
+        prior = get_prior("wireframe", reference=self.reference)
+        return compute_field(mesh, prior, FieldOptions(resolution=self.resolution)).power
 
 
-def _child(conn, method, V, F, target, timeout, scale):
+def run_crosslift_wireframe(V, F, target, timeout, scale, reference=None):
+    if reference is None:
+        return dict(status="no reference", note="no artist layout for this mesh")
+    return run_crosslift(V, F, target, timeout, scale, field=_WireframeField(V, F, reference))
+
+
+RUNNERS = {"crosslift": run_crosslift, "crosslift-wireframe": run_crosslift_wireframe,
+           "quadriflow": run_quadriflow, "instant-meshes": run_instant_meshes}
+
+
+def _child(conn, method, V, F, target, timeout, scale, extra=None):
     try:
-        out = RUNNERS[method](V, F, target, timeout, scale)
+        out = RUNNERS[method](V, F, target, timeout, scale, **(extra or {}))
     except BaseException as exc:  # noqa: BLE001 - reported in the row, never fatal
         out = dict(status="failed", note=f"{type(exc).__name__}: {exc}".splitlines()[0][:160],
                    trace=traceback.format_exc())
@@ -165,11 +191,11 @@ def _child(conn, method, V, F, target, timeout, scale):
     conn.close()
 
 
-def run_method(method, V, F, target, timeout, scale):
+def run_method(method, V, F, target, timeout, scale, extra=None):
     """Run one method in a spawned process with a wall-clock limit; never raises."""
     ctx = mp.get_context("spawn")
     parent, child = ctx.Pipe(duplex=False)
-    p = ctx.Process(target=_child, args=(child, method, V, F, target, timeout, scale), daemon=True)
+    p = ctx.Process(target=_child, args=(child, method, V, F, target, timeout, scale, extra), daemon=True)
     p.start()
     child.close()
     # the child's own time limit plus start-up (imports) and result transfer
@@ -386,11 +412,17 @@ def main(argv=None) -> int:
                 target = 2000
         matched = target
         for method in args.methods:
-            t_arg = matched if method != "crosslift" else (target if args.crosslift_target else None)
-            if method == "crosslift" and refused is not None:
+            ours = method.startswith("crosslift")
+            t_arg = matched if not ours else (target if args.crosslift_target else None)
+            extra = None
+            if method == "crosslift-wireframe":
+                if name not in REFERENCE:
+                    continue  # the wireframe field needs an artist layout
+                extra = {"reference": os.path.join(args.mesh_dir, REFERENCE[name])}
+            if ours and refused is not None:
                 out = dict(status="input refused", note=refused[:160])
             else:
-                out = run_method(method, V, F, t_arg, args.timeout, args.scale)
+                out = run_method(method, V, F, t_arg, args.timeout, args.scale, extra)
             row = dict(mesh=name, method=method, target=t_arg, **measure(out, V, F, _png(args, name, method)))
             if method == "crosslift" and row["status"] == "ok" and row.get("faces"):
                 matched = row["faces"]  # the peers get CrossLift's quad count
