@@ -706,7 +706,13 @@ def extract_quads(param, snap: float = 1e-6, relax_iterations: int = 10,
     hole_vertices = int(np.sum(quad_boundary & ~input_boundary))
     Vraw = Vq
     if relax_iterations > 0 and len(Q):
-        Vq = relax_quads(Vq, Q, V, F, fixed=quad_boundary | on_feature, iterations=relax_iterations)
+        # feature vertices stay put, unless a quad they belong to is inverted: a folded quad is
+        # worse than a feature line bent by a fraction of a quad
+        from .metrics import face_scaled_jacobian
+
+        folded = np.zeros(len(Vq), dtype=bool)
+        folded[Q[face_scaled_jacobian(Vq, Q) <= 0].ravel()] = True
+        Vq = relax_quads(Vq, Q, V, F, fixed=quad_boundary | (on_feature & ~folded), iterations=relax_iterations)
     diag = dict(
         centres=int(nq), failed_walks=n_failed_walks, dropped_squares=int((~quad_ok).sum()),
         degenerate_squares=int(degenerate.sum()), flipped_triangles=int(np.sum(D <= 0)),
