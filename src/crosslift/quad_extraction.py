@@ -132,7 +132,7 @@ def check_quad_mesh(Q, n_vertices: int) -> dict:
 
 
 def relax_quads(Vq, Q, V, F, fixed=None, iterations: int = 10, step: float = 0.5, rings: int = 2,
-                threshold: float = 0.9):
+                threshold: float = 0.95):
     """Tangential smoothing of the badly shaped part of a quad mesh, kept on the input surface.
 
     The vertices of quads whose minimum corner scaled Jacobian is below ``threshold``, grown by
