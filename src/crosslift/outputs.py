@@ -15,16 +15,18 @@ __all__ = ["write_field", "write_view_outputs", "write_json", "save_image", "wri
            "write_field_outputs", "quads_ok", "write_quads", "write_quad_outputs", "sharp_records"]
 
 
-def write_json(path, obj) -> None:
-    def default(o):
-        if isinstance(o, np.generic):
-            return o.item()
-        if isinstance(o, np.ndarray):
-            return o.tolist()
-        return str(o)
+def json_default(o):
+    """``json.dump`` fallback: numpy scalars and arrays as numbers and lists, the rest as text."""
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    return str(o)
 
+
+def write_json(path, obj) -> None:
     with atomic_write(path) as fh:
-        json.dump(obj, fh, indent=2, default=default)
+        json.dump(obj, fh, indent=2, default=json_default)
 
 
 def save_image(path, image: np.ndarray) -> None:

@@ -81,12 +81,7 @@ def record_key(record: dict) -> str:
     return json.dumps(key, sort_keys=True, default=_json_default)
 
 
-def _json_default(obj):
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    return str(obj)
+from ..outputs import json_default as _json_default  # noqa: E402  (one fallback for all JSON)
 
 
 def _guidance_dir(out_dir) -> str:
