@@ -30,6 +30,7 @@ from collections.abc import Callable
 import numpy as np
 
 from ..fieldio import atomic_write
+from ..outputs import json_default as _json_default
 from .base import Guidance, ViewInputs
 
 __all__ = [
@@ -81,7 +82,6 @@ def record_key(record: dict) -> str:
     return json.dumps(key, sort_keys=True, default=_json_default)
 
 
-from ..outputs import json_default as _json_default  # noqa: E402  (one fallback for all JSON)
 
 
 def _guidance_dir(out_dir) -> str:
