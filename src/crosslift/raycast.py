@@ -16,7 +16,7 @@ import numpy as np
 from .cameras import Camera
 from .geometry import face_normals
 
-__all__ = ["ViewRaster", "Raycaster", "rasterize"]
+__all__ = ["ViewRaster", "Raycaster", "raster_from_hits", "rasterize"]
 
 
 @dataclass
@@ -144,16 +144,7 @@ class Raycaster:
         fid[hit] = fh
         bary = np.zeros((H * W, 3))
         bary[hit] = bh
-        tri = np.take(self._corners, fh, axis=0)  # (k, 3, 3)
-        ph = bh[:, 0:1] * tri[:, 0] + bh[:, 1:2] * tri[:, 1] + bh[:, 2:3] * tri[:, 2]
-        pos = np.zeros((H * W, 3))
-        pos[hit] = ph
-        depth = np.zeros(H * W)
-        depth[hit] = np.einsum("kd,d->k", ph, camera.R[2]) + camera.t[2]
-        nrm = np.zeros((H * W, 3))
-        nrm[hit] = self.normals[fh]
-        return ViewRaster(camera, fid.reshape(H, W), bary.reshape(H, W, 3), pos.reshape(H, W, 3),
-                          depth.reshape(H, W), nrm.reshape(H, W, 3))
+        return raster_from_hits(camera, fid.reshape(H, W), bary.reshape(H, W, 3), self._corners, self.normals)
 
     def _footprint(self, camera: Camera):
         """Pixel rectangle ``[i0, i1) x [j0, j1)`` that contains the projection of every vertex
@@ -169,6 +160,36 @@ class Raycaster:
         if i1 <= i0 or j1 <= j0:
             return 0, 0, 0, 0
         return i0, i1, j0, j1
+
+
+def raster_from_hits(camera: Camera, face_id: np.ndarray, bary: np.ndarray, corners: np.ndarray,
+                     normals: np.ndarray) -> ViewRaster:
+    """The full :class:`ViewRaster` of per-pixel hits.
+
+    Parameters
+    ----------
+    face_id : (H, W) int64, -1 for background
+    bary : (H, W, 3) float64
+    corners : (m, 3, 3) float64, ``V[F]``
+    normals : (m, 3) float64 unit face normals
+
+    Positions are interpolated in float64 from the barycentrics (exact on the face plane), so a
+    raster rebuilt from stored hits equals the ray-cast one.
+    """
+    H, W = face_id.shape
+    fid = face_id.reshape(-1)
+    hit = np.flatnonzero(fid >= 0)
+    fh = fid[hit]
+    bh = bary.reshape(-1, 3)[hit]
+    tri = np.take(corners, fh, axis=0)  # (k, 3, 3)
+    ph = bh[:, 0:1] * tri[:, 0] + bh[:, 1:2] * tri[:, 1] + bh[:, 2:3] * tri[:, 2]
+    pos = np.zeros((H * W, 3))
+    pos[hit] = ph
+    depth = np.zeros(H * W)
+    depth[hit] = np.einsum("kd,d->k", ph, camera.R[2]) + camera.t[2]
+    nrm = np.zeros((H * W, 3))
+    nrm[hit] = normals[fh]
+    return ViewRaster(camera, face_id, bary, pos.reshape(H, W, 3), depth.reshape(H, W), nrm.reshape(H, W, 3))
 
 
 def rasterize(V, F, cameras) -> list[ViewRaster]:

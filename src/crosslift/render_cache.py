@@ -15,7 +15,8 @@ import os
 import numpy as np
 
 from .fieldio import atomic_write
-from .raycast import ViewRaster
+from .geometry import face_normals
+from .raycast import ViewRaster, raster_from_hits
 
 __all__ = ["render_key", "save_rasters", "load_rasters", "CachedRaycaster"]
 
@@ -48,28 +49,12 @@ def load_rasters(path, key: str, mesh, cameras) -> list | None:
         z = np.load(path, allow_pickle=False)
         if str(z["key"]) != key:
             return None
-        out = []
-        for k, cam in enumerate(cameras):
-            fid = z[f"face_id_{k}"].astype(np.int64)
-            bary = z[f"bary_{k}"].astype(np.float64)
-            out.append(_raster(mesh, cam, fid, bary))
-        return out
+        corners = mesh.V[mesh.F]
+        normals = face_normals(mesh.V, mesh.F)
+        return [raster_from_hits(cam, z[f"face_id_{k}"].astype(np.int64), z[f"bary_{k}"].astype(np.float64),
+                                 corners, normals) for k, cam in enumerate(cameras)]
     except (OSError, KeyError, ValueError):
         return None  # a damaged cache is simply rebuilt
-
-
-def _raster(mesh, cam, fid, bary) -> ViewRaster:
-    from .geometry import face_normals
-
-    hit = fid >= 0
-    H, W = fid.shape
-    pos = np.zeros((H, W, 3))
-    pos[hit] = np.einsum("kj,kjd->kd", bary[hit], mesh.V[mesh.F[fid[hit]]])
-    depth = np.zeros((H, W))
-    depth[hit] = cam.to_camera(pos[hit])[:, 2]
-    nrm = np.zeros((H, W, 3))
-    nrm[hit] = face_normals(mesh.V, mesh.F)[fid[hit]]
-    return ViewRaster(cam, fid, bary, pos, depth, nrm)
 
 
 class CachedRaycaster:
