@@ -25,11 +25,10 @@ listed in :attr:`PowerFieldResult.near_zero` and filled from their neighbours, n
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 from scipy.sparse.csgraph import connected_components
 
 from .geometry import (
@@ -140,10 +139,6 @@ class PowerFieldSolver:
                 f"edge ({len(self.interior)}), got {len(edge_mask)}"
             )
         return ~edge_mask
-
-    def transport(self, z_f: np.ndarray) -> np.ndarray:
-        """Per interior edge, the power value of face f carried into face g's frame."""
-        return z_f * self.a / self.b
 
     # -------------------------------------------------------------------- solve
 

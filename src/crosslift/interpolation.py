@@ -1,7 +1,7 @@
 """The two-stage interpolation of CrossLift (Sec. 3.5 and 3.6), its ablation variants
 (Sec. "Interpolation Ablation") and view RANSAC (appendix).
 
-Stage 1, :func:`per_view_fields`: for every guidance image ``b``, a power-field solve with the
+Stage 1, :func:`per_view_field`: for every guidance image ``b``, a power-field solve with the
 constraints ``(G_tan)^4`` and weights ``w_c`` of its back-projected pixels; edges touching faces
 that view does not see are cut out of E_s, so the result ``F^b`` lives on the visible faces.
 
@@ -22,7 +22,7 @@ from scipy.sparse.csgraph import connected_components
 
 from .fields import PowerFieldResult, PowerFieldSolver, rosy_angle_difference
 
-__all__ = ["ViewField", "per_view_field", "per_view_fields", "view_weights", "multi_view_field",
+__all__ = ["ViewField", "per_view_field", "view_weights", "multi_view_field",
            "MultiViewResult", "single_solve_field", "image_space_view_field", "ransac_views",
            "RansacResult"]
 
@@ -84,13 +84,6 @@ def per_view_field(solver: PowerFieldSolver, visible: np.ndarray, bp, camera_pos
                        edge_mask=~keep, active=defined)
     return ViewField(res.field * defined, defined, np.asarray(camera_position, dtype=np.float64), view,
                      len(bp), visible)
-
-
-def per_view_fields(solver, visibles, bps, camera_positions, views=None, **kw) -> list[ViewField]:
-    """Stage 1 for every guidance image."""
-    views = range(len(bps)) if views is None else views
-    return [per_view_field(solver, vis, bp, cp, v, **kw)
-            for vis, bp, cp, v in zip(visibles, bps, camera_positions, views)]
 
 
 def view_weights(solver: PowerFieldSolver, vf: ViewField) -> np.ndarray:

@@ -309,8 +309,8 @@ def compute_field(mesh: Mesh, prior, opts: FieldOptions | None = None, out_dir=N
             st["info"] = f"coverage {info['coverage']:.1%}"
         diagnostics.update(info)
     for k, (d, bp, v) in enumerate(zip(dirs, bps, guidance.view)):
-        r = render.views[v].raster
-        visible = r.visible_faces(solver.m)
+        # the per-view stage already found each view's visible faces
+        visible = view_fields[k].visible if view_fields else render.views[v].raster.visible_faces(solver.m)
         row = {"image": k, "view": render.views[v].name, "pixels": d.counts, "constraints": int(len(bp)),
                "visible_faces": int(visible.sum()),
                "constrained_faces": int(len(np.unique(bp.faces)))}
