@@ -253,7 +253,8 @@ def compute_field(mesh: Mesh, prior, opts: FieldOptions | None = None, out_dir=N
     """All field stages for an image prior (a :class:`crosslift.priors.Prior` or its name).
 
     ``stages``, when given, receives the intermediate results by stage name (render, guidance,
-    directions, backprojected), for pictures and reports.
+    directions, backprojected), for pictures and reports; a ``render`` (or ``cameras``) already
+    there is used instead of rendering (or framing) again.
     """
     from .priors import get_prior
     from .priors.base import GEOMETRIC
@@ -266,7 +267,7 @@ def compute_field(mesh: Mesh, prior, opts: FieldOptions | None = None, out_dir=N
     solver = PowerFieldSolver(mesh.V, mesh.F, opts.n)
     basis = (solver.bx, solver.by, solver.normals)
     with progress.stage("render") as st:
-        render = stages.get("render") or render_stage(mesh, opts)
+        render = stages.get("render") or render_stage(mesh, opts, stages.get("cameras"))
         st["info"] = f"{len(render.cameras)} views at {opts.resolution} px"
     stages["render"] = render
     with progress.stage(f"guidance ({prior.name})") as st:
@@ -367,6 +368,7 @@ def reuse_renders(mesh: Mesh, opts: FieldOptions, out_dir, stages: dict, progres
     path = os.path.join(out_dir, "views", "rasters.npz")
     rasters = load_rasters(path, key, mesh, cams)
     if rasters is None:
+        stages["cameras"] = cams  # the render stage uses these instead of making them again
         return path, key, False
     stages["render"] = RenderStage(cams, render_views(mesh, cams, raycaster=CachedRaycaster(rasters)))
     progress.message(f"reusing the renders of a previous run ({path})")
