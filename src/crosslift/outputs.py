@@ -10,8 +10,9 @@ import numpy as np
 
 from .fieldio import FieldData, atomic_write, save_field, write_rawfield, write_rosy, write_sharp
 from .geometry import face_normals
+from .pictures import save_png
 
-__all__ = ["write_field", "write_view_outputs", "write_json", "save_image", "write_renders",
+__all__ = ["write_field", "write_view_outputs", "write_json", "write_renders",
            "write_field_outputs", "quads_ok", "write_quads", "write_quad_outputs", "sharp_records"]
 
 
@@ -27,14 +28,6 @@ def json_default(o):
 def write_json(path, obj) -> None:
     with atomic_write(path) as fh:
         json.dump(obj, fh, indent=2, default=json_default)
-
-
-def save_image(path, image: np.ndarray) -> None:
-    """Write a (H, W[, 3]) uint8 image as PNG atomically."""
-    from PIL import Image
-
-    with atomic_write(path, "wb") as fh:
-        Image.fromarray(np.ascontiguousarray(image)).save(fh, format="PNG")
 
 
 def write_field(out_dir, mesh, fr, n: int = 4, sharp=None, picture: bool = True) -> dict:
@@ -55,7 +48,7 @@ def write_field(out_dir, mesh, fr, n: int = 4, sharp=None, picture: bool = True)
         from .pictures import field_picture
 
         paths["picture"] = os.path.join(out_dir, "field.png")
-        save_image(paths["picture"], field_picture(mesh.V, mesh.F, fr.power, n=n, singular_vertices=sv,
+        save_png(paths["picture"], field_picture(mesh.V, mesh.F, fr.power, n=n, singular_vertices=sv,
                                                    singular_indices=fr.indices[sv]))
     return paths
 
@@ -75,13 +68,13 @@ def write_view_outputs(out_dir, mesh, stages: dict, fr, n: int = 4) -> list[dict
         tag = view.name if s == 0 else f"{view.name}_s{s}"
         row = {"view": view.name, "guidance": os.path.join(out_dir, f"{tag}_guidance.png"),
                "directions": os.path.join(out_dir, f"{tag}_directions.png")}
-        save_image(row["guidance"], img)
+        save_png(row["guidance"], img)
         d = dirs[k]
-        save_image(row["directions"], direction_overlay(img, d.mask, d.directions))
+        save_png(row["directions"], direction_overlay(img, d.mask, d.directions))
         if fr.view_fields:
             vf = fr.view_fields[k]
             row["field"] = os.path.join(out_dir, f"{tag}_field.png")
-            save_image(row["field"], view_field_picture(mesh.V, mesh.F, vf.field, vf.defined, view.raster, n=n))
+            save_png(row["field"], view_field_picture(mesh.V, mesh.F, vf.field, vf.defined, view.raster, n=n))
         rows.append(row)
     return rows
 
@@ -153,10 +146,10 @@ def write_quad_outputs(out_dir, mesh, param, q, metrics: dict, progress) -> dict
     write_json(paths["metrics"], metrics)
     with progress.stage("quad pictures"):
         paths["quads_picture"] = os.path.join(out_dir, "quads.png")
-        save_image(paths["quads_picture"], quad_picture(q.Vq, q.Q))
+        save_png(paths["quads_picture"], quad_picture(q.Vq, q.Q))
         paths["sj"] = os.path.join(out_dir, "quads_sj.png")
-        save_image(paths["sj"], quad_picture(q.Vq, q.Q, face_values=face_scaled_jacobian(q.Vq, q.Q)))
+        save_png(paths["sj"], quad_picture(q.Vq, q.Q, face_values=face_scaled_jacobian(q.Vq, q.Q)))
         if getattr(param, "uv", None) is not None:
             paths["param"] = os.path.join(out_dir, "quads_param.png")
-            save_image(paths["param"], checkerboard_picture(param.V, param.F, param.uv))
+            save_png(paths["param"], checkerboard_picture(param.V, param.F, param.uv))
     return paths

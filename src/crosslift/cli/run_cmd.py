@@ -52,10 +52,11 @@ def run_job(args, progress):
 
     kwargs = job_kwargs(args)
     qopts = quad_options(args)
+    config = used_config(args)
     os.makedirs(args.out, exist_ok=True)
-    write_toml(os.path.join(args.out, "config.toml"), used_config(args))
+    write_toml(os.path.join(args.out, "config.toml"), config)
     return run_pipeline(args.mesh, out_dir=args.out, progress=progress, quad=not args.no_quads,
-                        quad_options=qopts, config=used_config(args), **kwargs)
+                        quad_options=qopts, config=config, **kwargs)
 
 
 def summary_lines(res) -> list[tuple[bool, str]]:
