@@ -19,7 +19,7 @@ from .cameras import parse_up, select_canonical
 from .errors import InputError, SolveError
 from .fields import PowerFieldSolver, field_directions, vertex_indices
 from .mesh import Mesh, load_mesh
-from .progress import QUIET, Progress
+from .progress import Progress
 
 __all__ = ["FieldOptions", "RenderStage", "DirectionStage", "FieldResult", "Result",
            "render_stage", "guidance_stage", "directions_stage", "backproject_stage",
@@ -224,11 +224,12 @@ def multi_view_stage(solver: PowerFieldSolver, view_fields: list, opts: FieldOpt
 
 
 def geometric_field(mesh: Mesh, prior: str, opts: FieldOptions, solver: PowerFieldSolver | None = None,
-                    progress: Progress = QUIET) -> FieldResult:
+                    progress: Progress | None = None) -> FieldResult:
     """Geometry-only fields: ``smooth`` (the smoothest field) or ``curvature`` (principal
     curvature constraints weighted by anisotropy)."""
     from .constraints import curvature_constraints
 
+    progress = progress or Progress(quiet=True)
     solver = solver or PowerFieldSolver(mesh.V, mesh.F, opts.n)
     hf, hv, sharp = _hard_constraints(mesh, opts, solver)
     diagnostics: dict = {"prior": prior, "faces": int(solver.m), "sharp_edges": int(len(sharp))}
@@ -249,7 +250,7 @@ def geometric_field(mesh: Mesh, prior: str, opts: FieldOptions, solver: PowerFie
 
 
 def compute_field(mesh: Mesh, prior, opts: FieldOptions | None = None, out_dir=None,
-                  progress: Progress = QUIET, stages: dict | None = None) -> FieldResult:
+                  progress: Progress | None = None, stages: dict | None = None) -> FieldResult:
     """All field stages for an image prior (a :class:`crosslift.priors.Prior` or its name).
 
     ``stages``, when given, receives the intermediate results by stage name (render, guidance,
@@ -259,6 +260,8 @@ def compute_field(mesh: Mesh, prior, opts: FieldOptions | None = None, out_dir=N
     from .priors import get_prior
     from .priors.base import GEOMETRIC
 
+    # a fresh recorder per call: diagnostics["timings"] must hold this run's stages only
+    progress = progress or Progress(quiet=True)
     opts = (opts or FieldOptions()).validate()
     if isinstance(prior, str) and prior in GEOMETRIC:
         return geometric_field(mesh, prior, opts, progress=progress)
@@ -375,8 +378,9 @@ def reuse_renders(mesh: Mesh, opts: FieldOptions, out_dir, stages: dict, progres
     return path, key, True
 
 
-def quad_stages(mesh: Mesh, fr: FieldResult, progress: Progress = QUIET, **quad_options):
+def quad_stages(mesh: Mesh, fr: FieldResult, progress: Progress | None = None, **quad_options):
     """Parameterization, extraction and metrics (Sec. 4.1); returns (param, quads, metrics)."""
+    progress = progress or Progress(quiet=True)
     from .metrics import quad_metrics
     from .parameterization import parameterize
     from .quad_extraction import extract_quads
@@ -430,7 +434,7 @@ def run(mesh_or_path, prior="wireframe", out_dir=None, progress: Progress | None
     from .priors import get_prior
     from .priors.base import GEOMETRIC
 
-    progress = progress or QUIET
+    progress = progress or Progress(quiet=True)
     t0 = time.perf_counter()
     opts = FieldOptions.from_dict(options).validate()
     if isinstance(prior, str) and prior not in GEOMETRIC:

@@ -43,5 +43,3 @@ class Progress:
         self.timings[name] = self.timings.get(name, 0.0) + dt
         self._emit(event="done", stage=name, seconds=round(dt, 3), info=info.get("info", ""))
 
-
-QUIET = Progress(quiet=True)
