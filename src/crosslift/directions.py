@@ -78,21 +78,22 @@ def contour_mask(hit: np.ndarray, depth: np.ndarray | None, fx: float | None = N
     if silhouette_px <= 0:
         return np.zeros(hit.shape, dtype=bool)
     edge = np.zeros(hit.shape, dtype=bool)
-    # silhouette: a hit pixel next to background (and vice versa)
-    edge[:, 1:] |= hit[:, 1:] != hit[:, :-1]
-    edge[:, :-1] |= hit[:, 1:] != hit[:, :-1]
-    edge[1:, :] |= hit[1:, :] != hit[:-1, :]
-    edge[:-1, :] |= hit[1:, :] != hit[:-1, :]
-    if depth is not None and fx:
-        z = np.where(hit, depth, np.nan)
-        tol = depth_jump_px * np.nan_to_num(z) / fx
-        with np.errstate(invalid="ignore"):
-            jh = np.abs(z[:, 1:] - z[:, :-1]) > np.minimum(tol[:, 1:], tol[:, :-1])
-            jv = np.abs(z[1:, :] - z[:-1, :]) > np.minimum(tol[1:, :], tol[:-1, :])
+
+    def mark(jh, jv):
+        # a jump between horizontal (vertical) neighbours marks the pixels on both sides
         edge[:, 1:] |= jh
         edge[:, :-1] |= jh
         edge[1:, :] |= jv
         edge[:-1, :] |= jv
+
+    # silhouette: a hit pixel next to background (and vice versa)
+    mark(hit[:, 1:] != hit[:, :-1], hit[1:, :] != hit[:-1, :])
+    if depth is not None and fx:
+        z = np.where(hit, depth, np.nan)
+        tol = depth_jump_px * np.nan_to_num(z) / fx
+        with np.errstate(invalid="ignore"):
+            mark(np.abs(z[:, 1:] - z[:, :-1]) > np.minimum(tol[:, 1:], tol[:, :-1]),
+                 np.abs(z[1:, :] - z[:-1, :]) > np.minimum(tol[1:, :], tol[:-1, :]))
     k = 2 * int(silhouette_px) - 1
     if k > 1:
         edge = cv2.dilate(edge.astype(np.uint8), np.ones((k, k), np.uint8)) > 0
