@@ -194,3 +194,31 @@ def test_two_triangle_square_with_only_integer_unknowns():
     q = extract_quads(p)
     sj = assert_valid(q)
     assert len(q.Q) == 4 and np.allclose(sj, 1.0)
+
+
+def test_untangling_opens_a_folded_quad_and_never_lowers_a_quads_minimum():
+    from crosslift.quad_extraction import untangle_quads
+
+    Vq, Q = plane_grid(6)
+    V, F = grid_square(12, size=6.0)
+    J = Vq.copy()
+    # push an interior vertex across its neighbour: the quads around it fold over
+    v = int(np.argmin(np.linalg.norm(Vq - [3.0, 3.0, 0.0], axis=1)))
+    J[v, :2] += [1.4, 0.9]
+    before = face_scaled_jacobian(J, Q)
+    assert before.min() <= 0
+    border = (Vq[:, 0] == 0) | (Vq[:, 0] == 6) | (Vq[:, 1] == 0) | (Vq[:, 1] == 6)
+    out = untangle_quads(J, Q, V, F, fixed=border)
+    after = face_scaled_jacobian(out, Q)
+    assert after.min() > 0.5
+    # every quad below the threshold got better or stayed; the good ones stay good
+    assert np.all(after >= np.minimum(before, 0.5) - 1e-9)
+    assert np.allclose(out[border], J[border]) and np.allclose(out[:, 2], 0.0)
+
+
+def test_untangling_leaves_a_good_grid_alone():
+    from crosslift.quad_extraction import untangle_quads
+
+    Vq, Q = plane_grid(4)
+    V, F = grid_square(8, size=4.0)
+    assert np.array_equal(untangle_quads(Vq, Q, V, F), Vq)

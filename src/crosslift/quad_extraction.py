@@ -209,6 +209,100 @@ def relax_quads(Vq, Q, V, F, fixed=None, iterations: int = 10, step: float = 0.5
             back[Q[worse].ravel()] = True
             Vq[back] = Vprev[back]
         sj_prev = face_scaled_jacobian(Vq, Q)
+    return untangle_quads(Vq, Q, V, F, fixed=fixed)
+
+
+def untangle_quads(Vq, Q, V, F, fixed=None, threshold: float = 0.5, rounds: int = 12, seed: int = 0):
+    """Move the vertices of the worst quads to where the worst of their quads is best.
+
+    Laplacian smoothing cannot open every badly shaped quad (a quad between two adjacent
+    valence-3 vertices, a quad folded over a crease): its vertices are pulled back by their other
+    neighbours. Here every vertex of a quad with minimum corner SJ below ``threshold`` (and not
+    ``fixed``) tries a few positions (its place, the mean of its edge neighbours, the mean of the
+    points that make each of its quads a parallelogram, and the midpoints of those), projected
+    onto the input surface, and keeps the one with the largest minimum SJ over its own quads, if
+    that beats the present one. Each round moves an independent set of vertices (no two in one
+    quad: the one with the worst quads wins, ties broken by a seeded random priority), so every
+    accepted move raises the minimum of the quads it touches and leaves all others as they are.
+
+    Returns
+    -------
+    (k, 3) float64
+    """
+    import igl
+    import scipy.sparse as sp
+
+    from .metrics import face_scaled_jacobian
+
+    Vq = np.asarray(Vq, dtype=np.float64).copy()
+    Q = np.asarray(Q, dtype=np.int64)
+    k, nq = len(Vq), len(Q)
+    if nq == 0:
+        return Vq
+    fixed = np.zeros(k, dtype=bool) if fixed is None else np.asarray(fixed, dtype=bool)
+    rng = np.random.default_rng(seed)
+    tie = rng.random(k) * 1e-6
+    Mq = sp.csr_matrix((np.ones(4 * nq), (Q.ravel(), np.repeat(np.arange(nq), 4))), shape=(k, nq))
+    a, b = Q.ravel(), np.roll(Q, -1, axis=1).ravel()
+    A = sp.coo_matrix((np.ones(len(a)), (a, b)), shape=(k, k))
+    A = ((A + A.T) > 0).astype(np.float64).tocsr()
+    deg = np.maximum(np.asarray(A.sum(1)).ravel(), 1)
+    # sum of the parallelogram points (prev + next - opposite) of a vertex's corners
+    para = np.zeros((k, 3))
+    Vf, Ff = np.asarray(V, dtype=np.float64), np.asarray(F, dtype=np.int64)
+    for _ in range(rounds):
+        sj = face_scaled_jacobian(Vq, Q)
+        bad = sj < threshold
+        if not np.any(bad):
+            break
+        cand = np.zeros(k, dtype=bool)
+        cand[Q[bad].ravel()] = True
+        cand &= ~fixed
+        if not np.any(cand):
+            break
+        # the worst quad at every vertex, and the independent set of this round
+        worst = np.full(k, np.inf)
+        np.minimum.at(worst, Q.ravel(), np.repeat(sj, 4))
+        prio = np.where(cand, (1.0 - worst) + tie, -np.inf)
+        qmax = prio[Q].max(1)
+        vmax = np.full(k, -np.inf)
+        np.maximum.at(vmax, Q.ravel(), np.repeat(qmax, 4))
+        S = np.flatnonzero(cand & (prio >= vmax))
+        if len(S) == 0:
+            break
+        lap = (A @ Vq) / deg[:, None]
+        para[:] = 0.0
+        for c in range(4):
+            np.add.at(para, Q[:, c], Vq[Q[:, (c + 3) % 4]] + Vq[Q[:, (c + 1) % 4]] - Vq[Q[:, (c + 2) % 4]])
+        cnt = np.maximum(np.bincount(Q.ravel(), minlength=k), 1)
+        pm = para / cnt[:, None]
+        cur = Vq[S]
+        options = [lap[S], pm[S], 0.5 * (cur + lap[S]), 0.5 * (cur + pm[S]), 0.5 * (lap[S] + pm[S])]
+        P = np.concatenate(options)
+        _, _, C = igl.point_mesh_squared_distance(P, Vf, Ff)
+        C = C.reshape(len(options), len(S), 3)
+        quads = np.flatnonzero(np.asarray(Mq[S].sum(0)).ravel() > 0)
+        owner = np.full(k, -1, dtype=np.int64)
+        owner[S] = np.arange(len(S))
+        # every such quad has exactly one vertex of S (independent set)
+        qo = owner[Q[quads]].max(1)
+        best_val = np.full(len(S), np.inf)
+        np.minimum.at(best_val, qo, sj[quads])
+        best_pos = cur.copy()
+        for o in range(len(options)):
+            Vt = Vq.copy()
+            Vt[S] = C[o]
+            sq = face_scaled_jacobian(Vt, Q[quads])
+            val = np.full(len(S), np.inf)
+            np.minimum.at(val, qo, sq)
+            better = val > best_val + 1e-9
+            best_val[better] = val[better]
+            best_pos[better] = C[o][better]
+        moved = np.any(best_pos != cur, axis=1)
+        # a vertex no option improves is left out of the next rounds
+        fixed = fixed.copy()
+        fixed[S[~moved]] = True
+        Vq[S] = best_pos
     return Vq
 
 
@@ -693,6 +787,20 @@ def extract_quads(param, snap: float = 1e-6, relax_iterations: int = 10,
         Q, n_overlap = _drop_overlaps(Q, len(Vq))
     Q, n_filled = _fill_small_holes(Vq, Q, input_boundary)
     Q, n_merged = _remove_valence_two(Q, len(Vq), input_boundary)
+    for _ in range(3):
+        # the hole filling and merging can meet another fold and double an edge: drop the quads
+        # on doubled edges and fill again, until the mesh is manifold (or nothing changes)
+        if not (n_filled or n_merged):
+            break
+        chk = check_quad_mesh(Q, len(Vq))
+        if chk["manifold"]:
+            break
+        Q, dropped = _drop_overlaps(Q, len(Vq))
+        Q, filled = _fill_small_holes(Vq, Q, input_boundary)
+        Q, merged = _remove_valence_two(Q, len(Vq), input_boundary)
+        n_overlap, n_filled, n_merged = n_overlap + dropped, n_filled + filled, n_merged + merged
+        if not (dropped or filled or merged):
+            break
     if n_merged or n_filled or n_overlap:
         used = np.zeros(len(Vq), dtype=bool)
         used[Q.ravel()] = True
