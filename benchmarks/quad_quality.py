@@ -2,8 +2,9 @@
 
 For every shared mesh (``../shared/meshes``, teapot left out: it is the bad-input case) this runs
 
-* **CrossLift**: a curvature-aligned cross field (:func:`crosslift.constraints.curvature_constraints`
-  + :class:`crosslift.fields.PowerFieldSolver`), :func:`crosslift.parameterization.parameterize`
+* **CrossLift**: the ``curvature`` prior's cross field (:func:`crosslift.pipeline.geometric_field`
+  with the default :class:`crosslift.pipeline.FieldOptions`: principal curvature directions
+  smoothed over two quad edge lengths), :func:`crosslift.parameterization.parameterize`
   and :func:`crosslift.quad_extraction.extract_quads` (rows say "not available" while those
   modules are missing);
 * **QuadriFlow** (Huang et al. 2018, package ``pyQuadriFlow``) and **Instant Meshes** (Jakob et
@@ -89,8 +90,8 @@ def _quiet():
 
 
 def run_crosslift(V, F, target, timeout, scale, field=None):
-    from crosslift.constraints import curvature_constraints
-    from crosslift.fields import PowerFieldSolver
+    from crosslift.mesh import Mesh
+    from crosslift.pipeline import FieldOptions, geometric_field
 
     try:
         from crosslift.parameterization import parameterize
@@ -99,8 +100,8 @@ def run_crosslift(V, F, target, timeout, scale, field=None):
         return dict(status="not available", note=f"{exc}")
     t0 = time.perf_counter()
     if field is None:
-        c = curvature_constraints(V, F)
-        power = PowerFieldSolver(V, F).solve(c.faces, c.values, c.weights).field
+        # the field `crosslift field --prior curvature` computes, with its default options
+        power = geometric_field(Mesh(V=V, F=F), "curvature", FieldOptions()).power
     else:
         power = field()
     t1 = time.perf_counter()

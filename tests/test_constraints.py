@@ -7,6 +7,7 @@ import trimesh
 from crosslift.constraints import Constraints, curvature_constraints, sharp_edge_constraints, sharp_edges
 from crosslift.fields import directions_to_power, field_directions, power_field, rosy_angle_difference
 from crosslift.geometry import edge_topology, face_normals
+from crosslift.errors import InputError
 from crosslift.mesh import from_arrays
 
 import synthetic
@@ -115,3 +116,36 @@ def test_conflicting_sharp_edges_give_no_hard_constraint(angle):
     m = from_arrays(V, F)
     faces, values, edges = sharp_edge_constraints(m.V, m.F, 20.0)
     assert len(edges) == 2 and 0 not in faces and {1, 2} <= set(faces)
+
+
+def test_smoothing_length_scales_the_weights_and_never_above_one_face():
+    m = open_cylinder()
+    c0 = curvature_constraints(m.V, m.F)
+    from crosslift.geometry import face_areas
+
+    A = face_areas(m.V, m.F)[c0.faces]
+    L = 2.0 * float(np.sqrt(A.mean()))
+    c1 = curvature_constraints(m.V, m.F, length=L)
+    assert np.array_equal(c0.faces, c1.faces) and np.allclose(c0.values, c1.values)
+    assert np.allclose(c1.weights, c0.weights * A / L**2)
+    # a length below the face size leaves the weights as they are
+    assert np.allclose(curvature_constraints(m.V, m.F, length=1e-6).weights, c0.weights)
+    with pytest.raises(InputError, match="smoothing length"):
+        curvature_constraints(m.V, m.F, length=-1.0)
+
+
+def test_smoothing_over_a_length_filters_bumps_below_it():
+    # a cylinder with radial noise at the vertex scale: the field smoothed over a few faces
+    # follows the axis more closely than the per-face one
+    from crosslift.fields import PowerFieldSolver
+
+    V, F = synthetic.open_cylinder(96, 48, 1.0, 3.0)
+    r = 1 + 0.01 * np.random.default_rng(0).standard_normal(len(V))
+    m = from_arrays(np.c_[V[:, :2] * r[:, None], V[:, 2]], F)
+    axis = axis_power(m.V, m.F, [0, 0, 1.0])
+    errs = []
+    for L in (None, 0.4):
+        c = curvature_constraints(m.V, m.F, length=L)
+        field = PowerFieldSolver(m.V, m.F).solve(c.faces, c.values, c.weights).field
+        errs.append(np.rad2deg(rosy_angle_difference(field, axis)).mean())
+    assert errs[1] < 0.75 * errs[0]

@@ -7,7 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .geometry import dihedral_angles, edge_topology, tangent_basis, to_complex
+from .errors import InputError
+from .geometry import dihedral_angles, edge_topology, face_areas, tangent_basis, to_complex
 
 __all__ = ["Constraints", "curvature_constraints", "sharp_edges", "sharp_edge_constraints"]
 
@@ -29,7 +30,8 @@ class Constraints:
         return len(self.faces)
 
 
-def curvature_constraints(V, F, n: int = 4, radius: int = 5, min_anisotropy: float = 0.05) -> Constraints:
+def curvature_constraints(V, F, n: int = 4, radius: int = 5, min_anisotropy: float = 0.05,
+                          length: float | None = None) -> Constraints:
     """One constraint per face along the principal curvature directions.
 
     The vertex directions of maximal curvature (libigl ``principal_curvature``, quadric fit over
@@ -37,6 +39,15 @@ def curvature_constraints(V, F, n: int = 4, radius: int = 5, min_anisotropy: flo
     The weight is the curvature anisotropy ``|k1 - k2| / (|k1| + |k2|)`` (near 0 at umbilics and
     flat spots, where the directions mean nothing) times the agreement ``|mean of the unit
     powers|`` of the three vertices; faces below ``min_anisotropy`` get no constraint.
+
+    ``length`` (world units) sets the scale the field follows the curvature at. With weights of
+    one per face, the smoothness term (dimensionless, per dual edge) and the alignment balance at
+    the size of a face, so a fine mesh gets a field that turns with every bump smaller than a
+    quad, and a singularity pair for many of them. Multiplying the weights by
+    ``min(1, A_f / length^2)`` makes the solve a screened smoothing over ``length`` instead
+    (``-Laplace u + u / length^2 = c / length^2`` in the limit), never below one face.
+    :func:`crosslift.pipeline.geometric_field` uses twice the default quad edge length
+    (``FieldOptions.curvature_smoothing``); measured in ``benchmarks/quad_quality.py``.
     """
     import igl
 
@@ -56,7 +67,12 @@ def curvature_constraints(V, F, n: int = 4, radius: int = 5, min_anisotropy: flo
     w = aniso * mag
     keep = (w >= min_anisotropy) & (mag > 1e-9)
     faces = np.flatnonzero(keep)
-    return Constraints(faces, acc[keep] / mag[keep], w[keep])
+    w = w[keep]
+    if length is not None:
+        if not (np.isfinite(length) and length > 0):
+            raise InputError(f"the curvature smoothing length must be a positive number, got {length}")
+        w = w * np.minimum(1.0, face_areas(V, F)[faces] / float(length) ** 2)
+    return Constraints(faces, acc[keep] / mag[keep], w)
 
 
 def sharp_edges(V, F, angle_deg: float = 35.0, topo=None) -> np.ndarray:

@@ -53,6 +53,10 @@ class FieldOptions:
     ransac_threshold: float = 20.0
     ransac_min_inliers: int | None = None
     sharp_edges: float | None = None
+    # curvature prior: follow the curvature at this many default quad edge lengths (0: at the
+    # size of a face). 2 removed 10-30 % of the singularities on organic meshes and raised the
+    # mean SJ of the quads (benchmarks/quad_quality.py; 1 left cow above 2 % IV, 3 cost min SJ)
+    curvature_smoothing: float = 2.0
     seed: int = 0
     n: int = 4
 
@@ -63,6 +67,8 @@ class FieldOptions:
             raise InputError(f"resolution {self.resolution} is out of range; use 16..8192 pixels")
         if self.extra_views < 0:
             raise InputError("--extra-views must be >= 0")
+        if not (self.curvature_smoothing >= 0):
+            raise InputError(f"--curvature-smoothing must be >= 0, got {self.curvature_smoothing}")
         if not select_canonical(self.views) and self.extra_views == 0:
             raise InputError("no views selected; use --views 1..6 (or names) and/or --extra-views K")
         parse_up(self.up)
@@ -237,7 +243,12 @@ def geometric_field(mesh: Mesh, prior: str, opts: FieldOptions, solver: PowerFie
         if prior == "smooth":
             res = solver.solve(hard_faces=hf, hard_values=hv, lambda_s=opts.lambda_s)
         elif prior == "curvature":
-            c = curvature_constraints(mesh.V, mesh.F, opts.n)
+            length = None
+            if opts.curvature_smoothing > 0:
+                from .parameterization import target_edge_length
+
+                length = opts.curvature_smoothing * target_edge_length(mesh.V, mesh.F)
+            c = curvature_constraints(mesh.V, mesh.F, opts.n, length=length)
             diagnostics["constraints"] = int(len(c))
             res = solver.solve(c.faces, c.values, c.weights, lambda_s=opts.lambda_s, lambda_c=opts.lambda_c,
                                hard_faces=hf, hard_values=hv)

@@ -50,6 +50,9 @@ def add_field_options(p):
     s.add_argument("--lambda-c", type=float, default=1.0, help="alignment weight")
     s.add_argument("--lambda-c-multi", type=float, default=None,
                    help="alignment weight of the multi-view solve (default: --lambda-c)")
+    s.add_argument("--curvature-smoothing", type=float, default=2.0, metavar="QUADS",
+                   help="curvature prior: smooth the field over this many default quad edge lengths "
+                        "(0: follow the curvature at the size of a face; default 2)")
     s.add_argument("--silhouette-px", type=int, default=2,
                    help="drop directions within this many pixels of contours (0: keep)")
     s.add_argument("--seed", type=int, default=0)
@@ -73,7 +76,7 @@ def field_options(args):
     return FieldOptions(
         views=args.views, extra_views=args.extra_views, resolution=args.resolution, up=args.up,
         silhouette_px=args.silhouette_px, lambda_s=args.lambda_s, lambda_c=args.lambda_c,
-        lambda_c_multi=args.lambda_c_multi,
+        lambda_c_multi=args.lambda_c_multi, curvature_smoothing=args.curvature_smoothing,
         interpolation=args.interpolation, ransac=args.ransac, ransac_iterations=args.ransac_iterations,
         ransac_threshold=args.ransac_threshold, sharp_edges=args.sharp_edges, seed=args.seed,
     ).validate()
