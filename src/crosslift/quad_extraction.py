@@ -17,9 +17,11 @@ to the copies of seam triangles. We therefore
 4. drop walks that leave the surface or do not arrive (fold-overs, degenerate triangles) and
    duplicated squares; where a fold left overlapping squares, drop them; close the small holes
    folds leave (3 to 6 edges, one-square notches at the boundary); merge the two quads around
-   a valence-2 vertex (two +1/4 singularities on one grid point);
-5. relax the badly shaped quads tangentially on the input surface (:func:`relax_quads`), and
-   check the result for manifoldness, orientation and holes.
+   a valence-2 vertex (two +1/4 singularities on one grid point); where that clean-up meets
+   another fold and doubles an edge, drop the quads on it and close again;
+5. relax the badly shaped quads tangentially on the input surface (:func:`relax_quads`), then
+   move the vertices of the quads still below SJ 0.5 to where their worst quad is best
+   (:func:`untangle_quads`), and check the result for manifoldness, orientation and holes.
 
 The walk is vectorised over all corners at once (one numpy pass per triangle crossed).
 """
@@ -32,7 +34,7 @@ import numpy as np
 
 from .geometry import edge_topology
 
-__all__ = ["QuadMesh", "extract_quads", "check_quad_mesh", "relax_quads"]
+__all__ = ["QuadMesh", "extract_quads", "check_quad_mesh", "relax_quads", "untangle_quads"]
 
 
 @dataclass
