@@ -74,6 +74,8 @@ def main(argv=None):
     ap.add_argument("--resolution", type=int, default=1024)
     ap.add_argument("--meshes", nargs="*", default=["spot", "horse", "suzanne"])
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--baselines-only", action="store_true",
+                    help="only the geometry-only rows (curvature, smooth): no rendering")
     args = ap.parse_args(argv)
     rows = []
     from crosslift.errors import CrossLiftError
@@ -87,10 +89,11 @@ def main(argv=None):
             continue
         ref = reference_power_field(mesh.V, mesh.F, Vq, polys)
         opts0 = dict(resolution=args.resolution, up=up, seed=args.seed)
-        render = render_stage(mesh, FieldOptions(**opts0))
+        variants = [] if args.baselines_only else VARIANTS
+        render = render_stage(mesh, FieldOptions(**opts0)) if variants else None
         with tempfile.TemporaryDirectory() as tmp:
             ref_file = ref_path
-            for label, popts, fopts in VARIANTS:
+            for label, popts, fopts in variants:
                 prior = get_prior("wireframe", reference=ref_file, seed=args.seed, **popts)
                 t0 = time.perf_counter()
                 with warnings.catch_warnings():

@@ -30,6 +30,8 @@ Usage::
     .venv/bin/python benchmarks/quad_quality.py                      # all meshes
     .venv/bin/python benchmarks/quad_quality.py --meshes bunny cow fandisk --timeout 120
     .venv/bin/python benchmarks/quad_quality.py --methods quadriflow instant-meshes --out q.csv
+    .venv/bin/python benchmarks/quad_quality.py --methods crosslift --no-curl-reduction   # ablations
+    .venv/bin/python benchmarks/quad_quality.py --methods crosslift --no-relax
 """
 
 from __future__ import annotations
@@ -89,7 +91,7 @@ def _quiet():
     os.dup2(devnull, 2)
 
 
-def run_crosslift(V, F, target, timeout, scale, field=None):
+def run_crosslift(V, F, target, timeout, scale, field=None, curl_reduction=True, relax=True):
     from crosslift.mesh import Mesh
     from crosslift.pipeline import FieldOptions, geometric_field
 
@@ -105,14 +107,14 @@ def run_crosslift(V, F, target, timeout, scale, field=None):
     else:
         power = field()
     t1 = time.perf_counter()
-    kw = dict(time_limit=timeout)
+    kw = dict(time_limit=timeout, curl_reduction=curl_reduction)
     if target is not None:
         kw["target_quads"] = int(target)
     else:
         kw["scale"] = scale
     param = parameterize(V, F, power, **kw)
     t2 = time.perf_counter()
-    res = extract_quads(param)
+    res = extract_quads(param) if relax else extract_quads(param, relax_iterations=0)
     t3 = time.perf_counter()
     Vq = getattr(res, "Vq", None)
     if Vq is None:
@@ -172,10 +174,10 @@ class _WireframeField:
         return compute_field(mesh, prior, FieldOptions(resolution=self.resolution)).power
 
 
-def run_crosslift_wireframe(V, F, target, timeout, scale, reference=None):
+def run_crosslift_wireframe(V, F, target, timeout, scale, reference=None, **kw):
     if reference is None:
         return dict(status="no reference", note="no artist layout for this mesh")
-    return run_crosslift(V, F, target, timeout, scale, field=_WireframeField(V, F, reference))
+    return run_crosslift(V, F, target, timeout, scale, field=_WireframeField(V, F, reference), **kw)
 
 
 RUNNERS = {"crosslift": run_crosslift, "crosslift-wireframe": run_crosslift_wireframe,
@@ -369,6 +371,10 @@ def main(argv=None) -> int:
     ap.add_argument("--crosslift-target", action="store_true",
                     help="give CrossLift the --target / default face count too, instead of its scale")
     ap.add_argument("--no-reference", action="store_true", help="leave out the artist quad layouts")
+    ap.add_argument("--no-curl-reduction", action="store_true",
+                    help="CrossLift integrates the unit cross (ablation of the curl reduction)")
+    ap.add_argument("--no-relax", action="store_true",
+                    help="CrossLift quads as extracted, without relaxation and untangling (ablation)")
     ap.add_argument("--mesh-dir", default=DEFAULT_MESH_DIR)
     ap.add_argument("--out", default=None, help="write the rows and summary to a .csv or .json file")
     ap.add_argument("--pictures", default=None, metavar="DIR",
@@ -415,11 +421,11 @@ def main(argv=None) -> int:
         for method in args.methods:
             ours = method.startswith("crosslift")
             t_arg = matched if not ours else (target if args.crosslift_target else None)
-            extra = None
+            extra = dict(curl_reduction=not args.no_curl_reduction, relax=not args.no_relax) if ours else None
             if method == "crosslift-wireframe":
                 if name not in REFERENCE:
                     continue  # the wireframe field needs an artist layout
-                extra = {"reference": os.path.join(args.mesh_dir, REFERENCE[name])}
+                extra["reference"] = os.path.join(args.mesh_dir, REFERENCE[name])
             if ours and refused is not None:
                 out = dict(status="input refused", note=refused[:160])
             else:

@@ -81,3 +81,26 @@ def test_broken_result_is_not_written_as_the_output(tmp_path, capsys, monkeypatc
     assert rc == 4
     assert "manifold         no" in cap.out and "not manifold" in cap.err
     assert not out.exists() and (tmp_path / "q_broken.obj").exists()
+
+
+def test_no_curl_reduction_reaches_the_parameterization(tmp_path, capsys, monkeypatch):
+    import crosslift.parameterization as pm
+
+    mesh_path, field_path, mesh = write_sphere(tmp_path)
+    seen = []
+    real = pm.parameterize
+
+    def spy(*a, **kw):
+        seen.append(kw.get("curl_reduction", True))
+        return real(*a, **kw)
+
+    monkeypatch.setattr(pm, "parameterize", spy)
+    for flag, expect in (([], True), (["--no-curl-reduction"], False)):
+        out = tmp_path / f"q{len(seen)}.obj"
+        rc = main(["quad", str(mesh_path), "--field", str(field_path), "-o", str(out), "--quads", "200",
+                   "--quiet", "--no-pictures", *flag])
+        assert rc == 0, capsys.readouterr()
+        assert seen[-1] is expect
+    # without the rescaling every face keeps the unit cross
+    p = real(mesh.V, mesh.F, np.load(field_path)["power"], target_quads=200, curl_reduction=False)
+    assert p.diagnostics["scale_range"] == (1.0, 1.0)

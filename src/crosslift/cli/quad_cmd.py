@@ -13,12 +13,9 @@ def add_parser(sub):
     p.add_argument("mesh", help="triangle mesh the field was computed on (OBJ, OFF, PLY, ...)")
     p.add_argument("--field", required=True, help="field.npz written by 'crosslift field'")
     p.add_argument("-o", "--output", required=True, help="quad mesh to write (OBJ)")
-    size = p.add_mutually_exclusive_group()
-    size.add_argument("--scale", type=float, default=None,
-                      help="quad scale s of the paper's gradient size s*sqrt(k/sqrt(A)) (default 16)")
-    size.add_argument("--quads", type=int, default=None, help="target number of quads instead")
-    p.add_argument("--time-limit", type=float, default=600.0,
-                   help="seconds before giving up with a clear message (default 600)")
+    from .run_cmd import add_quad_options
+
+    add_quad_options(p, stop_option=False)
     p.add_argument("--no-pictures", action="store_true", help="do not write the PNG pictures")
     p.add_argument("--quiet", action="store_true", help="no stage lines on stderr")
     return p
@@ -40,13 +37,10 @@ def run(args) -> int:
     from ..parameterization import parameterize
     from ..quad_extraction import extract_quads
 
+    from .run_cmd import quad_options
+
     emit = _stage(args.quiet)
-    if args.scale is not None and not args.scale > 0:
-        raise InputError(f"--scale must be positive, got {args.scale}")
-    if args.quads is not None and args.quads < 1:
-        raise InputError(f"--quads must be a positive number of quads, got {args.quads}")
-    if args.time_limit is not None and not args.time_limit > 0:
-        raise InputError(f"--time-limit must be positive seconds, got {args.time_limit}")
+    kw = quad_options(args)
     if not args.output.lower().endswith(".obj"):
         raise InputError(f"the quad mesh is written as OBJ; give an output name ending in .obj, got {args.output}")
     t0 = time.perf_counter()
@@ -62,8 +56,7 @@ def run(args) -> int:
     # the field stores the exact (validated) mesh it lives on; use it so that faces match
     V, F = np.asarray(fd.V, np.float64), np.asarray(fd.F, np.int64)
     emit(f"parameterization of {len(F)} faces ...")
-    param = parameterize(V, F, fd.power, scale=args.scale, target_quads=args.quads,
-                         time_limit=args.time_limit, progress=emit)
+    param = parameterize(V, F, fd.power, progress=emit, **kw)
     emit("quad extraction ...")
     t1 = time.perf_counter()
     q = extract_quads(param)

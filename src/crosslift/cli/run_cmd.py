@@ -9,13 +9,19 @@ import sys
 from .field_cmd import add_field_options, job_kwargs, used_config
 
 
-def add_quad_options(p):
+def add_quad_options(p, stop_option: bool = True):
+    """The options of ``crosslift quad``, shared by ``crosslift run`` (which also has ``--no-quads``)."""
     q = p.add_argument_group("quads")
     size = q.add_mutually_exclusive_group()
-    size.add_argument("--scale", type=float, default=None, help="quad scale s of the paper's gradient size (default 16)")
-    size.add_argument("--quads", type=int, default=None, help="target number of quads")
-    q.add_argument("--time-limit", type=float, default=600.0, help="seconds for parameterization + extraction")
-    q.add_argument("--no-quads", action="store_true", help="stop after the field")
+    size.add_argument("--scale", type=float, default=None,
+                      help="quad scale s of the paper's gradient size s*sqrt(k/sqrt(A)) (default 16)")
+    size.add_argument("--quads", type=int, default=None, help="target number of quads instead")
+    q.add_argument("--time-limit", type=float, default=600.0,
+                   help="seconds for parameterization + extraction before giving up with a clear message (default 600)")
+    q.add_argument("--no-curl-reduction", action="store_true",
+                   help="integrate the unit cross as it is (default: rescale it per face towards curl free)")
+    if stop_option:
+        q.add_argument("--no-quads", action="store_true", help="stop after the field")
     return p
 
 
@@ -32,6 +38,8 @@ def quad_options(args) -> dict:
     from ..errors import InputError
 
     kw = {"time_limit": args.time_limit}
+    if getattr(args, "no_curl_reduction", False):
+        kw["curl_reduction"] = False
     if args.time_limit is not None and not args.time_limit > 0:
         raise InputError(f"--time-limit must be positive seconds, got {args.time_limit}")
     if args.scale is not None:
