@@ -124,7 +124,8 @@ def run_crosslift(V, F, target, timeout, scale, field=None, curl_reduction=True,
         faces = getattr(res, "faces")
     flipped = int(np.sum(getattr(param, "flipped", np.zeros(0, bool))))
     return dict(Vq=np.asarray(Vq, np.float64), faces=faces, time=t3 - t0,
-                claimed=(getattr(res, "is_pure_quad", None), getattr(res, "is_manifold", None)),
+                claimed=(getattr(res, "is_pure_quad", None), getattr(res, "is_manifold", None),
+                         bool(getattr(res, "has_holes", False))),
                 note=f"field {t1 - t0:.1f}s param {t2 - t1:.1f}s extract {t3 - t2:.1f}s flipped-tris {flipped}")
 
 
@@ -241,13 +242,15 @@ def measure(out, V, F, pictures=None):
                non_quad_pct=m.non_quad_pct, dist_max=m.dist_max, dist_mean=m.dist_mean,
                nonmanifold_edges=m.nonmanifold_edges, nonmanifold_vertices=m.nonmanifold_vertices,
                misoriented_edges=m.misoriented_edges)
-    # a closed input must give a closed quad mesh: quad boundary vertices there are holes
+    # a closed input must give a closed quad mesh: quad boundary vertices there are holes (on
+    # open inputs CrossLift's own check below says whether its boundary is the input's)
     from crosslift.geometry import edge_topology
 
     closed_input = not edge_topology(F, len(V)).boundary.any()
-    row["holes"] = bool(closed_input and m.boundary_vertices > 0)
+    n_hole = m.boundary_vertices if closed_input else 0
+    row["holes"] = n_hole > 0
     if row["holes"]:
-        row["note"] = (row["note"] + "; " if row["note"] else "") + f"holes ({m.boundary_vertices} boundary vertices)"
+        row["note"] = (row["note"] + "; " if row["note"] else "") + f"holes ({n_hole} boundary vertices)"
     if not m.is_manifold:
         why = (f"{m.nonmanifold_edges} edges on >2 faces, {m.nonmanifold_vertices} vertices with >1 fan, "
                f"{m.misoriented_edges} misoriented edges")
@@ -256,6 +259,10 @@ def measure(out, V, F, pictures=None):
     if claimed is not None and (claimed[0], claimed[1]) != (m.is_pure_quad, m.is_manifold):
         # the extractor's own flags disagree with crosslift.metrics: worth a look
         row["note"] += f"; extractor says pure_quad={claimed[0]} manifold={claimed[1]}"
+    if claimed is not None and len(claimed) > 2 and claimed[2]:
+        # CrossLift's own hole check (what makes `crosslift quad` write *_broken.obj)
+        row["holes"] = True
+        row["note"] += "; extractor reports holes"
     if pictures:
         _picture(pictures, out["Vq"], out["faces"])
     return row

@@ -222,3 +222,39 @@ def test_untangling_leaves_a_good_grid_alone():
     Vq, Q = plane_grid(4)
     V, F = grid_square(8, size=4.0)
     assert np.array_equal(untangle_quads(Vq, Q, V, F), Vq)
+
+
+def test_a_vertex_just_inside_the_boundary_is_handed_back_to_go_onto_it():
+    from crosslift.quad_extraction import _fill_small_holes
+
+    Vq, Q = plane_grid(4)
+    x = int(np.flatnonzero((Vq[:, 0] == 2) & (Vq[:, 1] == 4))[0])
+    Vq[x, 1] = 3.6  # a fold beside the boundary pulled the grid vertex inside
+    boundary = (Vq[:, 0] == 0) | (Vq[:, 0] == 4) | (Vq[:, 1] == 0) | (Vq[:, 1] == 4)
+    assert not boundary[x]
+    snap = []
+    out, n = _fill_small_holes(Vq, Q, boundary, snap)
+    # it shares a quad with both boundary neighbours: no merge, no new quad, moved by the caller
+    assert snap == [x] and n == 1 and np.array_equal(out, Q)
+
+
+def test_open_wavy_patch_gives_quads_without_holes():
+    # a height field over the unit square: open, four boundary corners, a fold beside the border
+    x, y = np.meshgrid(np.linspace(0, 1, 30), np.linspace(0, 1, 30))
+    V = np.c_[x.ravel(), y.ravel(), 0.1 * np.sin(6 * x.ravel()) * np.cos(4 * y.ravel())]
+    idx = np.arange(900).reshape(30, 30)
+    a, b, c, d = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel(), idx[1:, 1:].ravel(), idx[1:, :-1].ravel()
+    F = np.r_[np.c_[a, b, c], np.c_[a, c, d]]
+    from crosslift.mesh import from_arrays
+    from crosslift.pipeline import FieldOptions, geometric_field
+
+    m = from_arrays(V, F)
+    power = geometric_field(m, "curvature", FieldOptions()).power
+    q = extract_quads(parameterize(m.V, m.F, power))
+    sj = assert_valid(q)
+    assert not q.has_holes and sj.min() > 0
+    # every quad-boundary vertex lies on the input boundary
+    val, bnd, used = vertex_valences(q.Q, len(q.Vq))
+    P = q.Vq[bnd]
+    on_edge = (np.abs(P[:, 0]) < 1e-9) | (np.abs(P[:, 0] - 1) < 1e-9) | (np.abs(P[:, 1]) < 1e-9) | (np.abs(P[:, 1] - 1) < 1e-9)
+    assert on_edge.all()

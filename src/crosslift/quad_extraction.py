@@ -447,7 +447,7 @@ def _drop_overlaps(Q, k):
     return Q[~bad], int(bad.sum())
 
 
-def _fill_small_holes(Vq, Q, input_boundary):
+def _fill_small_holes(Vq, Q, input_boundary, to_boundary=None):
     """Close holes of 3 to 10 boundary edges away from the input boundary.
 
     A hole appears where the map folds (two singularities rounded onto one grid point leave a
@@ -455,7 +455,10 @@ def _fill_small_holes(Vq, Q, input_boundary):
     with an odd number of edges first lose their shortest edge (its two vertices merge); even
     holes are tiled by clipping the best-shaped quad of four consecutive hole vertices until
     one quad is left. The new quads run against the orientation of the boundary half-edges, so
-    they fit consistently. Vertices merged away are left unused.
+    they fit consistently. Vertices merged away are left unused. A vertex just inside the input
+    boundary between two boundary vertices it shares quads with (a fold beside the boundary)
+    cannot merge into either; it is appended to ``to_boundary`` (a list) for the caller to move
+    onto the boundary.
     """
     from .metrics import face_scaled_jacobian
 
@@ -497,12 +500,13 @@ def _fill_small_holes(Vq, Q, input_boundary):
                 stack.append(path + [y])
         return None
 
+    tried = np.zeros(k, dtype=bool)  # searched, no short hole loop (may still be a notch)
     for start in np.unique(bb):
-        if seen[start] or out_deg[start] != 1 or input_boundary[start]:
+        if seen[start] or tried[start] or out_deg[start] != 1 or input_boundary[start]:
             continue
         loop = short_cycle(int(start))
         if loop is None:
-            seen[start] = True
+            tried[start] = True
             continue
         loop = [int(w) for w in loop]
         seen[[w for w in loop if out_deg[w] == 1]] = True
@@ -552,6 +556,10 @@ def _fill_small_holes(Vq, Q, input_boundary):
             if opts:
                 w = min(opts, key=lambda o: float(np.linalg.norm(Vq[o] - Vq[x])))
                 remap[int(x)] = w
+                seen[x] = True
+                new.append([])
+            elif to_boundary is not None:
+                to_boundary.append(int(x))
                 seen[x] = True
                 new.append([])
             continue
@@ -787,7 +795,23 @@ def extract_quads(param, snap: float = 1e-6, relax_iterations: int = 10,
         # overlapping squares from a fold: drop the quads on doubly directed edges; the hole
         # filling below closes the gap they leave
         Q, n_overlap = _drop_overlaps(Q, len(Vq))
-    Q, n_filled = _fill_small_holes(Vq, Q, input_boundary)
+    bedges = topo.edges[topo.boundary]
+
+    def fill(Q_):
+        # holes, and the vertices beside the boundary that belong on it
+        snap_ = []
+        Q_, n_ = _fill_small_holes(Vq, Q_, input_boundary, snap_ if len(bedges) else None)
+        if snap_:
+            import igl
+
+            snap_ = np.asarray(snap_, dtype=np.int64)
+            d2_, _, C_ = igl.point_mesh_squared_distance(Vq[snap_], V, bedges)
+            near = d2_ <= param.h**2
+            Vq[snap_[near]] = C_[near]
+            input_boundary[snap_[near]] = True
+        return Q_, n_
+
+    Q, n_filled = fill(Q)
     Q, n_merged = _remove_valence_two(Q, len(Vq), input_boundary)
     for _ in range(3):
         # the hole filling and merging can meet another fold and double an edge: drop the quads
@@ -798,7 +822,7 @@ def extract_quads(param, snap: float = 1e-6, relax_iterations: int = 10,
         if chk["manifold"]:
             break
         Q, dropped = _drop_overlaps(Q, len(Vq))
-        Q, filled = _fill_small_holes(Vq, Q, input_boundary)
+        Q, filled = fill(Q)
         Q, merged = _remove_valence_two(Q, len(Vq), input_boundary)
         n_overlap, n_filled, n_merged = n_overlap + dropped, n_filled + filled, n_merged + merged
         if not (dropped or filled or merged):
