@@ -60,6 +60,7 @@ def test_field_curvature_with_sharp_edges_writes_sharp_file(tmp_path):
     (["--prior", "wireframe", "--reference", "r.obj", "--prior-option", "nonexist=3"], "has no option nonexist", 2),
     (["--prior", "wireframe", "--reference", "r.obj", "--prior-option", "novalue"], "takes KEY=VALUE", 2),
     (["--prior", "wireframe", "--reference", "x.obj", "--views", "9"], "--views must be 0..6", 2),
+    (["--prior", "curvature", "--curvature-smoothing", "-1"], "--curvature-smoothing must be >= 0", 2),
 ])
 def test_field_errors_are_one_line(sphere_file, tmp_path, capsys, argv, msg, code):
     assert main(["field", sphere_file, "-o", str(tmp_path / "o")] + argv) == code
@@ -87,3 +88,26 @@ def test_config_file_gives_the_same_as_flags(sphere_file, tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text("no-such-option = 1\n")
     assert main(["field", sphere_file, "-o", str(a), "--config", str(bad)]) == 2
+
+
+def test_curvature_smoothing_zero_is_the_per_face_field(tmp_path):
+    import trimesh
+
+    from crosslift.constraints import curvature_constraints
+    from crosslift.fields import PowerFieldSolver, rosy_angle_difference
+
+    # an ellipsoid: anisotropic curvature everywhere but at its four umbilics
+    sph = trimesh.creation.icosphere(3)
+    sph.vertices = sph.vertices * [2.0, 1.0, 0.6]
+    mesh_file = str(tmp_path / "ellipsoid.obj")
+    sph.export(mesh_file)
+    a, b = tmp_path / "a", tmp_path / "b"
+    assert main(["field", mesh_file, "-o", str(a), "--prior", "curvature", "--curvature-smoothing", "0",
+                 "--quiet"]) == 0
+    assert main(["field", mesh_file, "-o", str(b), "--prior", "curvature", "--quiet"]) == 0
+    fa, fb = load_field(a / "field.npz"), load_field(b / "field.npz")
+    c = curvature_constraints(fa.V, fa.F)
+    ref = PowerFieldSolver(fa.V, fa.F).solve(c.faces, c.values, c.weights).field
+    assert np.rad2deg(rosy_angle_difference(fa.power, ref)).max() < 1e-6
+    # the default smooths: a different field
+    assert np.rad2deg(rosy_angle_difference(fa.power, fb.power)).max() > 1e-3
