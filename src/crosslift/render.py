@@ -397,21 +397,11 @@ def split_grid(grid, view_size) -> dict:
 
 
 def save_image(path, image: np.ndarray) -> None:
-    """Write a uint8 (H, W) or (H, W, 3) RGB image as PNG, atomically."""
-    import cv2
+    """Write a uint8 (H, W), (H, W, 3) RGB or (H, W, 4) RGBA image as PNG, atomically (one writer
+    for the package: :func:`crosslift.pictures.save_png`)."""
+    from .pictures import save_png
 
-    from .fieldio import atomic_write
-
-    img = np.asarray(image)
-    if img.dtype != np.uint8:
-        raise ValueError(f"save_image needs uint8 pixels, got {img.dtype}")
-    if img.ndim == 3:
-        img = cv2.cvtColor(np.ascontiguousarray(img[..., :3]), cv2.COLOR_RGB2BGR)
-    ok, buf = cv2.imencode(os.path.splitext(os.fspath(path))[1] or ".png", img)
-    if not ok:
-        raise InputError(f"cannot encode image {path}; use a .png or .jpg file name")
-    with atomic_write(path, "wb") as fh:
-        fh.write(buf.tobytes())
+    save_png(path, image)
 
 
 def read_image(path, what: str = "image") -> np.ndarray:

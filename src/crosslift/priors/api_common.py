@@ -37,8 +37,8 @@ import warnings
 import numpy as np
 
 from ..errors import DependencyError, ImageError, InputError, require
-from .base import Guidance, Prior, ViewInputs
-from .cache import cached_guidance, view_entries
+from .base import Guidance, ViewInputs
+from .cache import GeneratedPrior, view_entries
 
 __all__ = ["ImageAPIPrior", "RequestFailure", "transport_errors", "pad_to_aspect", "fit_answer",
            "encode_png", "decode_image"]
@@ -158,7 +158,7 @@ def fit_answer(answer: np.ndarray, shape: tuple[int, int], provider: str) -> np.
     return np.asarray(Image.fromarray(answer).resize((W, H), method))
 
 
-class ImageAPIPrior(Prior):
+class ImageAPIPrior(GeneratedPrior):
     """Base of the image-API priors; see the module docstring.
 
     Parameters
@@ -321,29 +321,12 @@ class ImageAPIPrior(Prior):
                 "seeds": [[self.seed_for(i, k) for k in range(samples)] for i in range(len(views))],
                 "parameters": params, "views": view_entries(views)}
 
-    def guidance(self, views: list[ViewInputs], out_dir=None) -> Guidance:
-        """Ask the provider for ``samples`` images per view; reuse them when cached.
-
-        Parameters
-        ----------
-        views : list of ViewInputs
-            Their ``render``, ``depth`` and ``normal`` images are sent.
-        out_dir : path, optional
-            Images and record go to ``out_dir/guidance``; a matching record there is reused.
-
-        Returns
-        -------
-        Guidance
-            ``images[j]`` (H, W, 3) uint8 at the size of view ``view[j]``.
-        """
-        if not views:
-            raise InputError(f"prior '{self.name}' got no views to generate images for")
-        for v in views:
-            shapes = {np.shape(v.depth)[:2], np.shape(v.normal)[:2], np.shape(v.render)[:2]}
-            if len(shapes) != 1 or min(next(iter(shapes))) < 1:
-                raise InputError(f"view '{v.name}': render, depth and normal images must have one size, "
-                                 f"got {sorted(shapes)}")
-        return cached_guidance(out_dir, self.record(views), views, lambda: self._generate(views))
+    def check_view(self, v: ViewInputs) -> None:
+        """Its ``render``, ``depth`` and ``normal`` images are sent: they must have one size."""
+        shapes = {np.shape(v.depth)[:2], np.shape(v.normal)[:2], np.shape(v.render)[:2]}
+        if len(shapes) != 1 or min(next(iter(shapes))) < 1:
+            raise InputError(f"view '{v.name}': render, depth and normal images must have one size, "
+                             f"got {sorted(shapes)}")
 
     def _generate(self, views: list[ViewInputs]) -> Guidance:
         images, index = [], []

@@ -31,7 +31,8 @@ import numpy as np
 
 from ..fieldio import atomic_write
 from ..outputs import json_default as _json_default
-from .base import Guidance, ViewInputs
+from ..errors import InputError
+from .base import Guidance, Prior, ViewInputs
 
 __all__ = [
     "RECORD_NAME",
@@ -41,6 +42,7 @@ __all__ = [
     "load_cached",
     "save_guidance",
     "cached_guidance",
+    "GeneratedPrior",
 ]
 
 GUIDANCE_DIR = "guidance"
@@ -214,3 +216,39 @@ def cached_guidance(out_dir, record: dict, views: list[ViewInputs],
     if out_dir is not None:
         save_guidance(out_dir, g, views)
     return g
+
+
+class GeneratedPrior(Prior):
+    """A prior whose images a model makes (diffusion pipelines, image APIs): the views are
+    checked, the request is described by :meth:`record`, and :func:`cached_guidance` reuses the
+    images of a matching earlier record or calls :meth:`_generate`."""
+
+    def guidance(self, views: list[ViewInputs], out_dir=None) -> Guidance:
+        """``samples`` generated images per view; reused when cached.
+
+        Parameters
+        ----------
+        views : list of ViewInputs
+            What a view hands to the model: see the subclass.
+        out_dir : path, optional
+            Images and record go to ``out_dir/guidance``; a matching record there is reused.
+
+        Returns
+        -------
+        Guidance
+            ``images[j]`` (H, W, 3) uint8 at the size of view ``view[j]``.
+        """
+        if not views:
+            raise InputError(f"prior '{self.name}' got no views to generate images for")
+        for v in views:
+            self.check_view(v)
+        return cached_guidance(out_dir, self.record(views), views, lambda: self._generate(views))
+
+    def check_view(self, view: ViewInputs) -> None:
+        """Raise :class:`~crosslift.errors.InputError` for a view the model cannot take."""
+
+    def record(self, views: list[ViewInputs]) -> dict:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _generate(self, views: list[ViewInputs]) -> Guidance:  # pragma: no cover - abstract
+        raise NotImplementedError

@@ -20,8 +20,8 @@ import warnings
 import numpy as np
 
 from ..errors import DependencyError, InputError, require
-from .base import Guidance, Prior, ViewInputs
-from .cache import cached_guidance, view_entries
+from .base import Guidance, ViewInputs
+from .cache import GeneratedPrior, view_entries
 
 __all__ = ["DiffusionPrior", "generation_size", "seed_for", "resolve_source"]
 
@@ -105,7 +105,7 @@ def missing_model_error(what: str, source: str, option: str, exc: BaseException,
     )
 
 
-class DiffusionPrior(Prior):
+class DiffusionPrior(GeneratedPrior):
     """Base of the depth-ControlNet priors; see the module docstring.
 
     Parameters
@@ -332,30 +332,12 @@ class DiffusionPrior(Prior):
         return {"prior": self.name, "models": models, "prompt": o["prompt"],
                 "seeds": seeds, "parameters": params, "views": view_entries(views)}
 
-    def guidance(self, views: list[ViewInputs], out_dir=None) -> Guidance:
-        """Generate ``samples`` images per view from its depth map; reuse them when cached.
-
-        Parameters
-        ----------
-        views : list of ViewInputs
-            Their ``depth`` (H, W) uint8 (near bright) conditions the ControlNet.
-        out_dir : path, optional
-            Images and record go to ``out_dir/guidance``; a matching record there is reused.
-
-        Returns
-        -------
-        Guidance
-            ``images[j]`` (H, W, 3) uint8 at the size of view ``view[j]``.
-        """
-        if not views:
-            raise InputError(f"prior '{self.name}' got no views to generate images for")
-        for v in views:
-            d = np.asarray(v.depth)
-            if d.ndim != 2 or d.dtype != np.uint8 or min(d.shape) < 1:
-                raise InputError(f"view '{v.name}': the depth map must be an (H, W) uint8 image, "
-                                 f"got shape {d.shape} dtype {d.dtype}")
-        record = self.record(views)
-        return cached_guidance(out_dir, record, views, lambda: self._generate(views))
+    def check_view(self, v: ViewInputs) -> None:
+        """Its ``depth`` (H, W) uint8 (near bright) conditions the ControlNet."""
+        d = np.asarray(v.depth)
+        if d.ndim != 2 or d.dtype != np.uint8 or min(d.shape) < 1:
+            raise InputError(f"view '{v.name}': the depth map must be an (H, W) uint8 image, "
+                             f"got shape {d.shape} dtype {d.dtype}")
 
     def _generate(self, views: list[ViewInputs]) -> Guidance:
         import torch
