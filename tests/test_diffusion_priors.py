@@ -448,3 +448,20 @@ def test_field_command_with_sd_prior_reuses_generated_images(tmp_path, capsys):
     assert main(argv) == 0  # no CPU warning this time: the pipeline is never loaded
     assert "reused from" in capsys.readouterr().err
     assert np.allclose(np.abs(load_field(tmp_path / "out" / "field.npz").power), 1)
+
+
+def test_generated_priors_refuse_empty_and_misshapen_views():
+    from dataclasses import replace
+
+    from crosslift.errors import InputError
+
+    sd = get_prior("sd", pipeline=tiny_sd(), **FAST)
+    api = get_prior("openai", api_key="k")
+    for prior in (sd, api):
+        with pytest.raises(InputError, match="got no views"):
+            prior.guidance([])
+    v = make_views(1)[0]
+    with pytest.raises(InputError, match="depth map must be an"):
+        sd.guidance([replace(v, depth=np.zeros((H, W, 3), np.uint8))])
+    with pytest.raises(InputError, match="must have one size"):
+        api.guidance([replace(v, normal=np.zeros((H + 2, W, 3), np.uint8))])
