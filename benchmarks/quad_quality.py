@@ -32,6 +32,8 @@ Usage::
     .venv/bin/python benchmarks/quad_quality.py --methods quadriflow instant-meshes --out q.csv
     .venv/bin/python benchmarks/quad_quality.py --methods crosslift --no-curl-reduction   # ablations
     .venv/bin/python benchmarks/quad_quality.py --methods crosslift --no-relax
+    .venv/bin/python benchmarks/quad_quality.py --meshes cheburashka --subdivide-to 50000 \
+        --methods crosslift quadriflow --no-reference                          # the 50k speed case
 """
 
 from __future__ import annotations
@@ -380,6 +382,8 @@ def main(argv=None) -> int:
     ap.add_argument("--no-reference", action="store_true", help="leave out the artist quad layouts")
     ap.add_argument("--no-curl-reduction", action="store_true",
                     help="CrossLift integrates the unit cross (ablation of the curl reduction)")
+    ap.add_argument("--subdivide-to", type=int, default=None, metavar="FACES",
+                    help="split every triangle in four until the mesh has at least FACES faces (speed runs)")
     ap.add_argument("--no-relax", action="store_true",
                     help="CrossLift quads as extracted, without relaxation and untangling (ablation)")
     ap.add_argument("--mesh-dir", default=DEFAULT_MESH_DIR)
@@ -414,6 +418,12 @@ def main(argv=None) -> int:
                 print(_fmt(rows[-1]), flush=True)
                 continue
         V, F = mesh.V, mesh.F
+        if args.subdivide_to:
+            import trimesh
+
+            while len(F) < args.subdivide_to:
+                V, F = trimesh.remesh.subdivide(V, F)
+            V, F = np.asarray(V, np.float64), np.asarray(F, np.int64)
         target = args.target
         if target is None:
             try:

@@ -250,6 +250,25 @@ def test_backends_solve_a_hermitian_system(backend):
         assert x.shape == rhs.shape and np.allclose(A @ x, rhs)
 
 
+@pytest.mark.parametrize("backend", available_backends())
+def test_backends_solve_a_real_symmetric_system_in_real_arithmetic(backend):
+    rng = np.random.default_rng(7)
+    n = 60
+    B = sp.random(n, n, density=0.05, random_state=8)
+    A = (B @ B.T + sp.eye(n)).tocsr()
+    s = HermitianSolver(A, backend)
+    assert s.real
+    b = rng.normal(size=(n, 3))
+    for rhs in (b, b[:, 0]):
+        x = s.solve(rhs)
+        assert x.dtype == np.float64 and x.shape == rhs.shape and np.allclose(A @ x, rhs)
+    # a complex right-hand side is solved part by part
+    z = s.solve(b[:, 0] + 1j * b[:, 1])
+    assert np.allclose(A @ z, b[:, 0] + 1j * b[:, 1])
+    # an empty system (every unknown fixed) solves to nothing
+    assert HermitianSolver(sp.csr_matrix((0, 0)), backend).solve(np.zeros((0, 2))).shape == (0, 2)
+
+
 def test_auto_backend_and_unknown_backend():
     assert HermitianSolver(sp.eye(3), "auto").backend == available_backends()[0]
     assert set(available_backends()) <= set(BACKENDS)

@@ -114,12 +114,15 @@ def resolve_backend(backend: str) -> str:
 
 
 class HermitianSolver:
-    """Factor a sparse complex Hermitian positive-definite matrix once, solve many times.
+    """Factor a sparse complex Hermitian (or real symmetric) positive-definite matrix once, solve
+    many times.
 
     Parameters
     ----------
-    A : (k, k) sparse complex128
-        Hermitian positive-definite matrix (both triangles stored).
+    A : (k, k) sparse complex128 or float64
+        Hermitian positive-definite matrix (both triangles stored). A real matrix is factored as
+        a real one (the seamless-map systems of :mod:`crosslift.parameterization`); its solves
+        return real arrays for real right-hand sides.
     backend : {"auto", "cholmod", "cholespy", "superlu", "superlu-colamd"}
 
     Raises
@@ -136,12 +139,18 @@ class HermitianSolver:
     """
 
     def __init__(self, A, backend: str = "auto"):
-        A = sp.csr_matrix(A, dtype=np.complex128)
+        A = sp.csr_matrix(A)
+        #: True for a real symmetric matrix (factored in real arithmetic)
+        self.real = not np.iscomplexobj(A.data)
+        A = A.astype(np.float64 if self.real else np.complex128)
         if A.shape[0] != A.shape[1]:
             raise ValueError(f"matrix must be square, got {A.shape}")
         self.n = A.shape[0]
         self.backend = resolve_backend(backend)
         t0 = time.perf_counter()
+        self.factor_seconds = 0.0
+        if self.n == 0:  # nothing to factor (e.g. every unknown is fixed)
+            return
         try:
             getattr(self, "_factor_" + self.backend.replace("-", "_"))(A)
         except (ArithmeticError, RuntimeError, ValueError) as exc:  # cholespy: ValueError
@@ -161,7 +170,7 @@ class HermitianSolver:
         low = sp.tril(A).tocoo()
         M = cvxopt.spmatrix(
             cvxopt.matrix(low.data), cvxopt.matrix(low.row.astype(np.int64)),
-            cvxopt.matrix(low.col.astype(np.int64)), (self.n, self.n), "z",
+            cvxopt.matrix(low.col.astype(np.int64)), (self.n, self.n), "d" if self.real else "z",
         )
         # cvxopt keeps options in a module-level dict; set what we rely on for every factor.
         cholmod.options["supernodal"] = 2
@@ -172,9 +181,9 @@ class HermitianSolver:
     def _factor_cholespy(self, A):
         from cholespy import CholeskySolverD, MatrixType
 
-        R = sp.bmat([[A.real, -A.imag], [A.imag, A.real]], format="coo")
+        R = A.tocoo() if self.real else sp.bmat([[A.real, -A.imag], [A.imag, A.real]], format="coo")
         self._chol = CholeskySolverD(
-            2 * self.n, R.row.astype(np.int32), R.col.astype(np.int32),
+            R.shape[0], R.row.astype(np.int32), R.col.astype(np.int32),
             R.data.astype(np.float64), MatrixType.COO,
         )
 
@@ -191,15 +200,27 @@ class HermitianSolver:
 
         Parameters
         ----------
-        b : (k,) or (k, r) complex
+        b : (k,) or (k, r) complex (or real, for a real matrix)
 
         Returns
         -------
-        x : same shape as ``b``, complex128
+        x : same shape as ``b``; complex128, or float64 for a real matrix and a real ``b``
         """
-        b = np.asarray(b, dtype=np.complex128)
+        if self.real:
+            if np.iscomplexobj(b):
+                return self.solve(np.real(b)) + 1j * self.solve(np.imag(b))
+            b = np.asarray(b, dtype=np.float64)
+        else:
+            b = np.asarray(b, dtype=np.complex128)
         if b.shape[0] != self.n:
             raise ValueError(f"right-hand side has {b.shape[0]} rows, the matrix {self.n}")
+        if self.n == 0:
+            return np.zeros_like(b)
+        if self.real and self.backend == "cholespy":
+            b = np.ascontiguousarray(b)
+            x = np.zeros_like(b)
+            self._chol.solve(b, x)
+            return x
         if self.backend == "cholmod":
             import cvxopt
             import cvxopt.cholmod as cholmod

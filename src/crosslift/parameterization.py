@@ -51,6 +51,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import breadth_first_order, connected_components
 
 from .errors import InputError, SolveError, TimeLimitError
+from .linsolve import HermitianSolver
 from .geometry import (
     angle_defect, dihedral_angles, edge_topology, edge_transport, face_areas, tangent_basis, to_complex,
 )
@@ -469,38 +470,6 @@ class _Eliminator:
         return P, free
 
 
-class _SPDSolver:
-    """Cholesky of a sparse SPD matrix (cholespy when available, else SuperLU)."""
-
-    def __init__(self, A):
-        A = sp.coo_matrix(A)
-        self.n = A.shape[0]
-        if self.n == 0:  # every unknown is an integer one (e.g. a single square)
-            self._chol = self._lu = None
-            return
-        try:
-            from cholespy import CholeskySolverD, MatrixType
-
-            self._chol = CholeskySolverD(self.n, A.row.astype(np.int32), A.col.astype(np.int32),
-                                         A.data.astype(np.float64), MatrixType.COO)
-            self._lu = None
-        except ImportError:  # pragma: no cover - cholespy is a core dependency in practice
-            import scipy.sparse.linalg as spla
-
-            self._chol = None
-            self._lu = spla.splu(sp.csc_matrix(A))
-
-    def solve(self, b):
-        b = np.ascontiguousarray(b, dtype=np.float64)
-        if self.n == 0:
-            return np.zeros_like(b)
-        if self._chol is None:
-            return self._lu.solve(b)
-        x = np.zeros_like(b)
-        self._chol.solve(b, x)
-        return x
-
-
 def _greedy_round(S, r, clock, ridge):
     """Greedy rounding (MIQ): minimise ``1/2 z' S z - r' z`` over integer ``z``, fixing one
     unknown at a time (the one whose relaxed value is closest to an integer) and updating the
@@ -887,7 +856,7 @@ def parameterize(
         Kcc = Kz[ci][:, ci]
         ridge = 1e-9 * (float(np.abs(Kcc.diagonal()).mean()) if len(ci) else 1.0)
         try:
-            solver = _SPDSolver(Kcc + sp.identity(len(ci)) * ridge)
+            solver = HermitianSolver(sp.csr_matrix(Kcc + sp.identity(len(ci)) * ridge))
         except Exception as exc:  # noqa: BLE001 - report a failed factorization as one line
             raise SolveError(f"the seamless-map system could not be factored ({exc})") from exc
         clock.check("factorization")
