@@ -258,3 +258,38 @@ def test_open_wavy_patch_gives_quads_without_holes():
     P = q.Vq[bnd]
     on_edge = (np.abs(P[:, 0]) < 1e-9) | (np.abs(P[:, 0] - 1) < 1e-9) | (np.abs(P[:, 1]) < 1e-9) | (np.abs(P[:, 1] - 1) < 1e-9)
     assert on_edge.all()
+
+
+def test_a_fourteen_edge_hole_is_closed():
+    from crosslift.quad_extraction import _fill_small_holes
+
+    Vq, Q = plane_grid(7)
+    boundary = (Vq[:, 0] == 0) | (Vq[:, 0] == 7) | (Vq[:, 1] == 0) | (Vq[:, 1] == 7)
+    cx, cy = Vq[Q].mean(1)[:, 0], Vq[Q].mean(1)[:, 1]
+    block = (cx > 1) & (cx < 5) & (cy > 2) & (cy < 5)  # 4 x 3 squares: a 14-edge hole
+    assert block.sum() == 12
+    out, n = _fill_small_holes(Vq, Q[~block], boundary)
+    assert n == 1 and check_quad_mesh(out, len(Vq))["manifold"]
+    val, bnd, used = vertex_valences(out, len(Vq))
+    assert not np.any(bnd & ~boundary)  # closed: only the outer border is boundary
+    assert face_scaled_jacobian(Vq, out).min() > -1e-12
+
+
+def test_pinched_vertices_are_split_into_one_per_fan():
+    from crosslift.quad_extraction import _split_pinched_vertices
+
+    # two 2 x 2 patches touching at one corner: vertex 4 of the first is vertex 0 of the second
+    Vq, Q = plane_grid(2)
+    V2 = Vq + [2.0, 2.0, 0.0]
+    shared = 8  # (2, 2) of the first patch = (0, 0) of the second
+    Q2 = np.where(Q == 0, shared, Q + 9)
+    Qall = np.concatenate([Q, Q2])
+    k = 18
+    assert not check_quad_mesh(Qall, k)["vertex_manifold"]
+    out, parent = _split_pinched_vertices(Qall, k)
+    assert check_quad_mesh(out, len(parent))["manifold"]
+    assert len(parent) == k + 1 and parent[k] == shared
+    # the first fan keeps the vertex, the second uses the copy; nothing else changes
+    assert np.array_equal(out[:4], Q) and np.sum(out == k) == 1 and np.sum(out == shared) == 1
+    Vall = np.concatenate([Vq, V2])[parent]
+    assert face_scaled_jacobian(Vall, out).min() > 0.99

@@ -16,7 +16,7 @@ to the copies of seam triangles. We therefore
    merge exactly, and place it on the input surface by barycentric interpolation;
 4. drop walks that leave the surface or do not arrive (fold-overs, degenerate triangles) and
    duplicated squares; where a fold left overlapping squares, drop them; close the small holes
-   folds leave (3 to 6 edges, one-square notches at the boundary); merge the two quads around
+   folds leave (3 to 16 edges, one-square notches at the boundary); merge the two quads around
    a valence-2 vertex (two +1/4 singularities on one grid point); where that clean-up meets
    another fold and doubles an edge, drop the quads on it and close again;
 5. relax the badly shaped quads tangentially on the input surface (:func:`relax_quads`), then
@@ -102,11 +102,26 @@ def check_quad_mesh(Q, n_vertices: int) -> dict:
     und = np.minimum(a, b) * n + np.maximum(a, b)
     uk, uinv, ucount = np.unique(und, return_inverse=True, return_counts=True)
     nonman_e = int(np.sum(ucount > 2))
-    # vertex fans: corners of a vertex are linked when consecutive around it (the quad before
-    # and after share the edge to the same neighbour); one connected group per vertex = one fan
+    lab = _corner_fans(Q, n)
+    fans = np.unique(np.stack([a, lab], axis=1), axis=0)
+    per_vertex = np.bincount(fans[:, 0], minlength=n)
+    nonman_v = int(np.sum(per_vertex > 1))
+    em, orr, vm = nonman_e == 0, misoriented == 0, nonman_v == 0
+    return dict(edge_manifold=em, oriented=orr, vertex_manifold=vm, nonmanifold_edges=nonman_e,
+                misoriented_edges=misoriented, nonmanifold_vertices=nonman_v, manifold=em and orr and vm)
+
+
+def _corner_fans(Q, n):
+    """Fan label of every corner ``4 f + s`` (quad ``f``, slot ``s``): corners of a vertex are
+    linked when consecutive around it (the quads before and after share the edge to the same
+    neighbour); one connected group of a vertex's corners is one fan."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
+    q = len(Q)
+    a = Q.ravel()
+    b = np.roll(Q, -1, axis=1).ravel()
+    directed = a * n + b
     corner = np.arange(4 * q)
     # corner c = (quad f, slot s) at vertex Q[f, s]; its outgoing half-edge (a -> b) has index c
     out_he = corner
@@ -125,12 +140,34 @@ def check_quad_mesh(Q, n_vertices: int) -> dict:
     tw_corner = (tw // 4) * 4 + (tw % 4 + 1) % 4
     g = coo_matrix((np.ones(int(ok.sum())), (out_he[ok], tw_corner)), shape=(4 * q, 4 * q))
     _, lab = connected_components(g, directed=False)
-    fans = np.unique(np.stack([a, lab], axis=1), axis=0)
-    per_vertex = np.bincount(fans[:, 0], minlength=n)
-    nonman_v = int(np.sum(per_vertex > 1))
-    em, orr, vm = nonman_e == 0, misoriented == 0, nonman_v == 0
-    return dict(edge_manifold=em, oriented=orr, vertex_manifold=vm, nonmanifold_edges=nonman_e,
-                misoriented_edges=misoriented, nonmanifold_vertices=nonman_v, manifold=em and orr and vm)
+    return lab
+
+
+def _split_pinched_vertices(Q, k):
+    """Give every fan but the first of a vertex with several fans (two cones of quads touching
+    at one grid vertex, which a merge across a fold can leave) its own copy of the vertex.
+
+    Returns (Q, parent): the new quads and, for each vertex of the result, the vertex it copies
+    (``parent[:k]`` is ``arange(k)``)."""
+    Q = np.asarray(Q, dtype=np.int64)
+    if len(Q) == 0:
+        return Q, np.arange(k)
+    lab = _corner_fans(Q, k)
+    a = Q.ravel()
+    pairs, first = np.unique(np.stack([a, lab], axis=1), axis=0, return_index=True)
+    # the fan of a vertex met first keeps the vertex; the others get copies k, k + 1, ...
+    order = np.lexsort((first, pairs[:, 0]))
+    pairs = pairs[order]
+    lead = np.r_[True, pairs[1:, 0] != pairs[:-1, 0]]
+    extra = np.flatnonzero(~lead)
+    if len(extra) == 0:
+        return Q, np.arange(k)
+    new_id = {(int(pairs[i, 0]), int(pairs[i, 1])): k + j for j, i in enumerate(extra)}
+    flat = a.copy()
+    for c in np.flatnonzero(np.isin(a, pairs[extra, 0])):
+        flat[c] = new_id.get((int(a[c]), int(lab[c])), flat[c])
+    parent = np.r_[np.arange(k), pairs[extra, 0]]
+    return flat.reshape(-1, 4), parent
 
 
 def relax_quads(Vq, Q, V, F, fixed=None, iterations: int = 10, step: float = 0.5, rings: int = 2,
@@ -214,7 +251,7 @@ def relax_quads(Vq, Q, V, F, fixed=None, iterations: int = 10, step: float = 0.5
     return untangle_quads(Vq, Q, V, F, fixed=fixed)
 
 
-def untangle_quads(Vq, Q, V, F, fixed=None, threshold: float = 0.5, rounds: int = 12, seed: int = 0):
+def untangle_quads(Vq, Q, V, F, fixed=None, threshold: float = 0.5, rounds: int = 40, seed: int = 0):
     """Move the vertices of the worst quads to where the worst of their quads is best.
 
     Laplacian smoothing cannot open every badly shaped quad (a quad between two adjacent
@@ -448,7 +485,7 @@ def _drop_overlaps(Q, k):
 
 
 def _fill_small_holes(Vq, Q, input_boundary, to_boundary=None):
-    """Close holes of 3 to 10 boundary edges away from the input boundary.
+    """Close holes of 3 to 16 boundary edges away from the input boundary.
 
     A hole appears where the map folds (two singularities rounded onto one grid point leave a
     unit square whose centre no triangle covers); it is one missing square, or a few. Holes
@@ -484,10 +521,11 @@ def _fill_small_holes(Vq, Q, input_boundary, to_boundary=None):
     for x, y in zip(bb.tolist(), ba.tolist()):
         outs.setdefault(x, []).append(y)
 
-    max_loop = 10
+    # a fold on a coarse map can leave a hole of a dozen edges (fertility at 1000 quads: 14)
+    max_loop = 16
 
     def short_cycle(start):
-        # depth-first search for a hole loop of at most 10 vertices back to ``start``; branching
+        # depth-first search for a hole loop of at most max_loop vertices back to ``start``; branching
         # only happens at pinch vertices (two holes touching at a vertex)
         stack = [[start]]
         while stack:
@@ -580,6 +618,38 @@ def _fill_small_holes(Vq, Q, input_boundary, to_boundary=None):
             lut[y] = x
         out = lut[out]
     return out, len(new)
+
+
+def _snap_boundary_detours(Vq, Q, V, bedges, input_boundary, reach):
+    """Put onto the input boundary the quad-boundary vertices that lie on a boundary loop of the
+    quads that also runs along the input boundary, and within ``reach`` of it: the loop is the
+    input boundary with a detour inside (a fold beside the boundary dropped a few squares), not
+    a hole of its own. Moves ``Vq`` and marks ``input_boundary`` in place; returns the count."""
+    import igl
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    k = len(Vq)
+    a = Q.ravel()
+    b = np.roll(Q, -1, axis=1).ravel()
+    und = np.minimum(a, b) * k + np.maximum(a, b)
+    _, inv, cnt = np.unique(und, return_inverse=True, return_counts=True)
+    on_b = cnt[inv] == 1
+    ba, bb = a[on_b], b[on_b]
+    # boundary loops of the quads as connected groups of their boundary edges
+    _, loop = connected_components(coo_matrix((np.ones(len(ba)), (ba, bb)), shape=(k, k)), directed=False)
+    in_bnd = np.zeros(k, dtype=bool)
+    in_bnd[ba] = True
+    touches = np.zeros(loop.max() + 1, dtype=bool)
+    touches[loop[in_bnd & input_boundary]] = True
+    cand = np.flatnonzero(in_bnd & ~input_boundary & touches[loop])
+    if len(cand) == 0:
+        return 0
+    d2, _, C = igl.point_mesh_squared_distance(Vq[cand], V, bedges)
+    near = d2 <= reach**2
+    Vq[cand[near]] = C[near]
+    input_boundary[cand[near]] = True
+    return int(near.sum())
 
 
 def _remove_valence_two(Q, k, input_boundary):
@@ -806,7 +876,9 @@ def extract_quads(param, snap: float = 1e-6, relax_iterations: int = 10,
 
             snap_ = np.asarray(snap_, dtype=np.int64)
             d2_, _, C_ = igl.point_mesh_squared_distance(Vq[snap_], V, bedges)
-            near = d2_ <= param.h**2
+            # up to two quad lengths inside (lilium's smooth field left one at 1.26 h); farther
+            # than that it is not a notch of the boundary
+            near = d2_ <= (2.0 * param.h) ** 2
             Vq[snap_[near]] = C_[near]
             input_boundary[snap_[near]] = True
         return Q_, n_
@@ -827,16 +899,26 @@ def extract_quads(param, snap: float = 1e-6, relax_iterations: int = 10,
         n_overlap, n_filled, n_merged = n_overlap + dropped, n_filled + filled, n_merged + merged
         if not (dropped or filled or merged):
             break
-    if n_merged or n_filled or n_overlap:
+    chk = check_quad_mesh(Q, len(Vq))
+    n_split = 0
+    if chk["edge_manifold"] and chk["oriented"] and not chk["vertex_manifold"]:
+        Q, parent = _split_pinched_vertices(Q, len(Vq))
+        n_split = len(parent) - len(Vq)
+        Vq, vface, vkey = Vq[parent], vface[parent], vkey[parent]
+        input_boundary, on_feature = input_boundary[parent], on_feature[parent]
+    if n_merged or n_filled or n_overlap or n_split:
         used = np.zeros(len(Vq), dtype=bool)
         used[Q.ravel()] = True
         remap = np.cumsum(used) - 1
         Vq, vface, vkey = Vq[used], vface[used], vkey[used]
         input_boundary, on_feature = input_boundary[used], on_feature[used]
         Q = remap[Q]
-    if n_filled or n_merged:
+    if n_filled or n_merged or n_split:
         chk = check_quad_mesh(Q, len(Vq))
     quad_boundary = _boundary_vertices(Q, len(Vq))
+    n_snapped = 0
+    if len(bedges) and np.any(quad_boundary & ~input_boundary):
+        n_snapped = _snap_boundary_detours(Vq, Q, V, bedges, input_boundary, 2.0 * param.h)
     hole_vertices = int(np.sum(quad_boundary & ~input_boundary))
     Vraw = Vq
     if relax_iterations > 0 and len(Q):
@@ -851,7 +933,7 @@ def extract_quads(param, snap: float = 1e-6, relax_iterations: int = 10,
         centres=int(nq), failed_walks=n_failed_walks, dropped_squares=int((~quad_ok).sum()),
         degenerate_squares=int(degenerate.sum()), flipped_triangles=int(np.sum(D <= 0)),
         hole_vertices=hole_vertices, dropped_overlaps=n_overlap, filled_holes=n_filled,
-        merged_valence2=n_merged, relax_iterations=int(relax_iterations), **chk,
+        merged_valence2=n_merged, split_vertices=n_split, snapped_to_boundary=n_snapped, relax_iterations=int(relax_iterations), **chk,
     )
     return QuadMesh(Vq=Vq, Q=np.asarray(Q, dtype=np.int64), is_pure_quad=len(Q) > 0,
                     is_manifold=bool(chk["manifold"]), diagnostics=diag, vertex_face=vface,
