@@ -32,6 +32,8 @@ Usage::
     .venv/bin/python benchmarks/quad_quality.py --methods quadriflow instant-meshes --out q.csv
     .venv/bin/python benchmarks/quad_quality.py --methods crosslift --no-curl-reduction   # ablations
     .venv/bin/python benchmarks/quad_quality.py --methods crosslift --no-relax
+    .venv/bin/python benchmarks/quad_quality.py --methods crosslift --no-reference --prior smooth \
+        --target 1000 --crosslift-target                                       # coarse stress case
     .venv/bin/python benchmarks/quad_quality.py --meshes cheburashka --subdivide-to 50000 \
         --methods crosslift quadriflow --no-reference                          # the 50k speed case
 """
@@ -93,7 +95,7 @@ def _quiet():
     os.dup2(devnull, 2)
 
 
-def run_crosslift(V, F, target, timeout, scale, field=None, curl_reduction=True, relax=True):
+def run_crosslift(V, F, target, timeout, scale, field=None, curl_reduction=True, relax=True, prior="curvature"):
     from crosslift.mesh import Mesh
     from crosslift.pipeline import FieldOptions, geometric_field
 
@@ -104,8 +106,8 @@ def run_crosslift(V, F, target, timeout, scale, field=None, curl_reduction=True,
         return dict(status="not available", note=f"{exc}")
     t0 = time.perf_counter()
     if field is None:
-        # the field `crosslift field --prior curvature` computes, with its default options
-        power = geometric_field(Mesh(V=V, F=F), "curvature", FieldOptions()).power
+        # the field `crosslift field --prior curvature` (or smooth) computes, with its default options
+        power = geometric_field(Mesh(V=V, F=F), prior, FieldOptions()).power
     else:
         power = field()
     t1 = time.perf_counter()
@@ -177,7 +179,7 @@ class _WireframeField:
         return compute_field(mesh, prior, FieldOptions(resolution=self.resolution)).power
 
 
-def run_crosslift_wireframe(V, F, target, timeout, scale, reference=None, **kw):
+def run_crosslift_wireframe(V, F, target, timeout, scale, reference=None, prior=None, **kw):
     if reference is None:
         return dict(status="no reference", note="no artist layout for this mesh")
     return run_crosslift(V, F, target, timeout, scale, field=_WireframeField(V, F, reference), **kw)
@@ -380,6 +382,8 @@ def main(argv=None) -> int:
     ap.add_argument("--crosslift-target", action="store_true",
                     help="give CrossLift the --target / default face count too, instead of its scale")
     ap.add_argument("--no-reference", action="store_true", help="leave out the artist quad layouts")
+    ap.add_argument("--prior", default="curvature", choices=["curvature", "smooth"],
+                    help="geometric field of the 'crosslift' rows (default curvature)")
     ap.add_argument("--no-curl-reduction", action="store_true",
                     help="CrossLift integrates the unit cross (ablation of the curl reduction)")
     ap.add_argument("--subdivide-to", type=int, default=None, metavar="FACES",
@@ -438,7 +442,8 @@ def main(argv=None) -> int:
         for method in args.methods:
             ours = method.startswith("crosslift")
             t_arg = matched if not ours else (target if args.crosslift_target else None)
-            extra = dict(curl_reduction=not args.no_curl_reduction, relax=not args.no_relax) if ours else None
+            extra = dict(curl_reduction=not args.no_curl_reduction, relax=not args.no_relax,
+                         prior=args.prior) if ours else None
             if method == "crosslift-wireframe":
                 if name not in REFERENCE:
                     continue  # the wireframe field needs an artist layout

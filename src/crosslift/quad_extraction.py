@@ -18,7 +18,9 @@ to the copies of seam triangles. We therefore
    duplicated squares; where a fold left overlapping squares, drop them; close the small holes
    folds leave (3 to 16 edges, one-square notches at the boundary); merge the two quads around
    a valence-2 vertex (two +1/4 singularities on one grid point); where that clean-up meets
-   another fold and doubles an edge, drop the quads on it and close again;
+   another fold and doubles an edge, drop the quads on it and close again; give each fan of a
+   pinched vertex its own copy; put grid vertices of a boundary detour (a fold beside the
+   boundary, within two quads of it) onto the boundary;
 5. relax the badly shaped quads tangentially on the input surface (:func:`relax_quads`), then
    move the vertices of the quads still below SJ 0.5 to where their worst quad is best
    (:func:`untangle_quads`), and check the result for manifoldness, orientation and holes.
