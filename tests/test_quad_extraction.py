@@ -2,6 +2,7 @@
 the cube-like sphere field, and manifold / orientation checks of every result."""
 
 import numpy as np
+import pytest
 
 from crosslift.fields import directions_to_power, smoothest_field
 from crosslift.metrics import face_scaled_jacobian, manifoldness, vertex_valences
@@ -293,3 +294,29 @@ def test_pinched_vertices_are_split_into_one_per_fan():
     assert np.array_equal(out[:4], Q) and np.sum(out == k) == 1 and np.sum(out == shared) == 1
     Vall = np.concatenate([Vq, V2])[parent]
     assert face_scaled_jacobian(Vall, out).min() > 0.99
+
+
+def test_sum_polish_raises_the_mean_and_slides_boundary_vertices_along_the_boundary():
+    from crosslift.geometry import edge_topology
+    from crosslift.quad_extraction import untangle_quads
+
+    Vq, Q = plane_grid(6)
+    V, F = grid_square(12, size=6.0)
+    rng = np.random.default_rng(3)
+    J = Vq.copy()
+    inner = (Vq[:, 0] > 0) & (Vq[:, 0] < 6) & (Vq[:, 1] > 0) & (Vq[:, 1] < 6)
+    J[inner, :2] += rng.uniform(-0.15, 0.15, (inner.sum(), 2))
+    bottom = (Vq[:, 1] == 0) & (Vq[:, 0] > 0) & (Vq[:, 0] < 6)
+    J[bottom, 0] += rng.uniform(-0.3, 0.3, bottom.sum())  # uneven spacing along the border
+    before = face_scaled_jacobian(J, Q)
+    out = untangle_quads(J, Q, V, F, fixed=~inner, threshold=0.999, objective="sum")
+    topo = edge_topology(F, len(V))
+    out = untangle_quads(out, Q, V, topo.edges[topo.boundary], fixed=~bottom, threshold=0.999, objective="sum")
+    after = face_scaled_jacobian(out, Q)
+    assert after.mean() > before.mean() + 0.005
+    assert after.min() >= min(before.min(), 0.5) - 1e-9
+    # the border vertices stayed on the border line, the corners where they were
+    assert np.allclose(out[bottom, 1], 0.0) and np.allclose(out[:, 2], 0.0)
+    assert np.allclose(out[~(inner | bottom)], J[~(inner | bottom)])
+    with pytest.raises(ValueError, match="objective"):
+        untangle_quads(J, Q, V, F, objective="mean")

@@ -172,8 +172,29 @@ def _split_pinched_vertices(Q, k):
     return flat.reshape(-1, 4), parent
 
 
+class _Closest:
+    """Closest points on triangles (or segments) ``(V, F)``, with one libigl AABB tree built
+    once for the many queries of the relaxation and untangling rounds."""
+
+    def __init__(self, V, F):
+        import igl
+
+        self.V = np.asarray(V, dtype=np.float64)
+        self.F = np.asarray(F, dtype=np.int64)
+        self.tree = igl.AABB()
+        self.tree.init(self.V, self.F)
+
+    def __call__(self, P):
+        _, _, C = self.tree.squared_distance(self.V, self.F, np.asarray(P, dtype=np.float64).reshape(-1, 3))
+        return C
+
+
+def _closest_of(V, F, closest):
+    return closest if closest is not None else _Closest(V, F)
+
+
 def relax_quads(Vq, Q, V, F, fixed=None, iterations: int = 10, step: float = 0.5, rings: int = 2,
-                threshold: float = 0.95):
+                threshold: float = 0.95, closest=None):
     """Tangential smoothing of the badly shaped part of a quad mesh, kept on the input surface.
 
     The vertices of quads whose minimum corner scaled Jacobian is below ``threshold``, grown by
@@ -193,12 +214,13 @@ def relax_quads(Vq, Q, V, F, fixed=None, iterations: int = 10, step: float = 0.5
     fixed : (k,) bool, optional
         Vertices that must not move (boundary, sharp features).
     iterations, step, rings, threshold : see above
+    closest : callable, optional
+        Closest points on ``(V, F)`` (built here when not given).
 
     Returns
     -------
     (k, 3) float64
     """
-    import igl
     import scipy.sparse as sp
 
     from .metrics import face_scaled_jacobian
@@ -222,8 +244,7 @@ def relax_quads(Vq, Q, V, F, fixed=None, iterations: int = 10, step: float = 0.5
     move &= ~fixed
     if not np.any(move):
         return Vq
-    Fq = np.asarray(F, dtype=np.int64)
-    Vf = np.asarray(V, dtype=np.float64)
+    closest = _closest_of(V, F, closest)
     sj_prev = sj
     for _ in range(iterations):
         # quad normals (two-triangle sums) accumulated at the vertices
@@ -236,7 +257,7 @@ def relax_quads(Vq, Q, V, F, fixed=None, iterations: int = 10, step: float = 0.5
         d = mean - Vq
         d -= np.sum(d * nv, axis=1, keepdims=True) * nv
         P = Vq[move] + step * d[move]
-        _, _, C = igl.point_mesh_squared_distance(P, Vf, Fq)
+        C = closest(P)
         Vprev = Vq.copy()
         Vq[move] = C
         # never make a quad worse than it was (moves across creases, projections onto another
@@ -250,10 +271,11 @@ def relax_quads(Vq, Q, V, F, fixed=None, iterations: int = 10, step: float = 0.5
             back[Q[worse].ravel()] = True
             Vq[back] = Vprev[back]
         sj_prev = face_scaled_jacobian(Vq, Q)
-    return untangle_quads(Vq, Q, V, F, fixed=fixed)
+    return untangle_quads(Vq, Q, V, F, fixed=fixed, closest=closest)
 
 
-def untangle_quads(Vq, Q, V, F, fixed=None, threshold: float = 0.5, rounds: int = 40, seed: int = 0):
+def untangle_quads(Vq, Q, V, F, fixed=None, threshold: float = 0.5, rounds: int = 40, seed: int = 0,
+                   objective: str = "min", gain: float = 1e-3, closest=None):
     """Move the vertices of the worst quads to where the worst of their quads is best.
 
     Laplacian smoothing cannot open every badly shaped quad (a quad between two adjacent
@@ -266,15 +288,21 @@ def untangle_quads(Vq, Q, V, F, fixed=None, threshold: float = 0.5, rounds: int 
     quad: the one with the worst quads wins, ties broken by a seeded random priority), so every
     accepted move raises the minimum of the quads it touches and leaves all others as they are.
 
+    With ``objective="sum"`` a move is taken when it raises the sum of the SJ of the vertex's
+    quads instead, as long as their minimum stays above ``min(its old value, 0.5)``: a polish
+    of the mean once nothing is tangled (a move must gain at least ``gain``). ``F`` may also be (b, 2) edges (the input boundary):
+    the positions are then projected onto those, so boundary vertices slide along it.
+
     Returns
     -------
     (k, 3) float64
     """
-    import igl
     import scipy.sparse as sp
 
     from .metrics import face_scaled_jacobian
 
+    if objective not in ("min", "sum"):
+        raise ValueError(f"objective must be 'min' or 'sum', got {objective!r}")
     Vq = np.asarray(Vq, dtype=np.float64).copy()
     Q = np.asarray(Q, dtype=np.int64)
     k, nq = len(Vq), len(Q)
@@ -290,7 +318,7 @@ def untangle_quads(Vq, Q, V, F, fixed=None, threshold: float = 0.5, rounds: int 
     deg = np.maximum(np.asarray(A.sum(1)).ravel(), 1)
     # sum of the parallelogram points (prev + next - opposite) of a vertex's corners
     para = np.zeros((k, 3))
-    Vf, Ff = np.asarray(V, dtype=np.float64), np.asarray(F, dtype=np.int64)
+    closest = _closest_of(V, F, closest)
     for _ in range(rounds):
         sj = face_scaled_jacobian(Vq, Q)
         bad = sj < threshold
@@ -319,24 +347,31 @@ def untangle_quads(Vq, Q, V, F, fixed=None, threshold: float = 0.5, rounds: int 
         pm = para / cnt[:, None]
         cur = Vq[S]
         options = [lap[S], pm[S], 0.5 * (cur + lap[S]), 0.5 * (cur + pm[S]), 0.5 * (lap[S] + pm[S])]
-        P = np.concatenate(options)
-        _, _, C = igl.point_mesh_squared_distance(P, Vf, Ff)
+        C = closest(np.concatenate(options))
         C = C.reshape(len(options), len(S), 3)
         quads = np.flatnonzero(np.asarray(Mq[S].sum(0)).ravel() > 0)
         owner = np.full(k, -1, dtype=np.int64)
         owner[S] = np.arange(len(S))
         # every such quad has exactly one vertex of S (independent set)
         qo = owner[Q[quads]].max(1)
-        best_val = np.full(len(S), np.inf)
-        np.minimum.at(best_val, qo, sj[quads])
+        def score(values):
+            # per vertex of S: the minimum of its quads' SJ, and their sum
+            mn = np.full(len(S), np.inf)
+            np.minimum.at(mn, qo, values)
+            return mn, np.bincount(qo, weights=values, minlength=len(S))
+
+        min0, sum0 = score(sj[quads])
+        best_val = min0 if objective == "min" else sum0
+        floor = np.minimum(min0, 0.5) - 1e-12
         best_pos = cur.copy()
         for o in range(len(options)):
             Vt = Vq.copy()
             Vt[S] = C[o]
-            sq = face_scaled_jacobian(Vt, Q[quads])
-            val = np.full(len(S), np.inf)
-            np.minimum.at(val, qo, sq)
-            better = val > best_val + 1e-9
+            mn, sm = score(face_scaled_jacobian(Vt, Q[quads]))
+            if objective == "min":
+                val, better = mn, mn > best_val + 1e-9
+            else:
+                val, better = sm, (sm > best_val + gain) & (mn >= floor)
             best_val[better] = val[better]
             best_pos[better] = C[o][better]
         moved = np.any(best_pos != cur, axis=1)
@@ -700,8 +735,26 @@ def _remove_valence_two(Q, k, input_boundary):
     return Q, merged
 
 
+def _boundary_corners(V, bedges, angle_deg: float) -> np.ndarray:
+    """Input vertices where the boundary turns by more than ``angle_deg`` degrees (and vertices
+    on more than two boundary edges), (n,) bool."""
+    n = len(V)
+    ends = np.concatenate([bedges, bedges[:, ::-1]])  # (vertex, neighbour) both ways
+    ends = ends[np.argsort(ends[:, 0], kind="stable")]
+    count = np.bincount(ends[:, 0], minlength=n)
+    out = count > 2
+    start = np.cumsum(count) - count
+    two = np.flatnonzero(count == 2)
+    p, q = ends[start[two], 1], ends[start[two] + 1, 1]
+    d0, d1 = V[two] - V[p], V[q] - V[two]
+    c = np.einsum("ij,ij->i", d0, d1) / np.maximum(np.linalg.norm(d0, axis=1) * np.linalg.norm(d1, axis=1), 1e-300)
+    out[two] = c < np.cos(np.deg2rad(angle_deg))
+    return out
+
+
 def extract_quads(param, snap: float = 1e-6, relax_iterations: int = 10,
-                  sharp_angle: float = 60.0) -> "QuadMesh":
+                  sharp_angle: float = 60.0, polish: float = 0.98, boundary_corner: float = 30.0,
+                  polish_rounds: int = 20) -> "QuadMesh":
     """Extract the quads of an integer-grid map.
 
     Parameters
@@ -714,6 +767,15 @@ def extract_quads(param, snap: float = 1e-6, relax_iterations: int = 10,
         Vertices on the boundary and on sharp input edges (dihedral angle above
         ``sharp_angle`` degrees) stay where they are.
     sharp_angle : float
+    polish : float
+        After the relaxation, vertices of quads below this SJ move (interior ones on the
+        surface, boundary ones along the boundary) where that raises the SJ sum of their quads
+        without lowering their minimum below 0.5 (:func:`untangle_quads` with
+        ``objective="sum"``; 0: off). Boundary vertices at corners (a turn of more than
+        ``boundary_corner`` degrees) stay.
+    boundary_corner : float
+    polish_rounds : int
+        Rounds of each of the three polish passes.
 
     Returns
     -------
@@ -930,7 +992,23 @@ def extract_quads(param, snap: float = 1e-6, relax_iterations: int = 10,
 
         folded = np.zeros(len(Vq), dtype=bool)
         folded[Q[face_scaled_jacobian(Vq, Q) <= 0].ravel()] = True
-        Vq = relax_quads(Vq, Q, V, F, fixed=quad_boundary | (on_feature & ~folded), iterations=relax_iterations)
+        fixed = quad_boundary | (on_feature & ~folded)
+        on_surface = _Closest(V, F)
+        Vq = relax_quads(Vq, Q, V, F, fixed=fixed, iterations=relax_iterations, closest=on_surface)
+        if polish > 0:
+            # raise the SJ of the quads below ``polish``: interior vertices on the surface, the
+            # boundary ones along the input boundary (its corners and sharp features stay)
+            slide = quad_boundary & input_boundary & ~on_feature
+            if len(bedges):
+                corner = _boundary_corners(V, bedges, boundary_corner)
+                slide &= ~((vkey[:, 0] == 0) & corner[np.where(vkey[:, 0] == 0, vkey[:, 1], 0)])
+            on_boundary = _Closest(V, bedges) if np.any(slide) else None
+            for _ in range(3):
+                if on_boundary is not None:
+                    Vq = untangle_quads(Vq, Q, V, bedges, fixed=~slide, threshold=polish, rounds=polish_rounds,
+                                        objective="sum", gain=1e-4, closest=on_boundary)
+                Vq = untangle_quads(Vq, Q, V, F, fixed=fixed, threshold=polish, rounds=polish_rounds,
+                                    objective="sum", gain=1e-4, closest=on_surface)
     diag = dict(
         centres=int(nq), failed_walks=n_failed_walks, dropped_squares=int((~quad_ok).sum()),
         degenerate_squares=int(degenerate.sum()), flipped_triangles=int(np.sum(D <= 0)),
