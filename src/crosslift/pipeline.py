@@ -54,8 +54,9 @@ class FieldOptions:
     ransac_min_inliers: int | None = None
     sharp_edges: float | None = None
     # curvature prior: follow the curvature at this many default quad edge lengths (0: at the
-    # size of a face). 2 removed 10-30 % of the singularities on organic meshes and raised the
-    # mean SJ of the quads (benchmarks/quad_quality.py; 1 left cow above 2 % IV, 3 cost min SJ)
+    # size of a face). 2 cut the singularities of the 16 benchmark meshes from 1245 to 1020 and
+    # raised the mean SJ of the quads (benchmarks/quad_quality.py; 1 left cow above 2 % IV, 3
+    # dropped suzanne's mean SJ below 0.97)
     curvature_smoothing: float = 2.0
     seed: int = 0
     n: int = 4

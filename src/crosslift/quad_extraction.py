@@ -184,9 +184,13 @@ class _Closest:
         self.tree = igl.AABB()
         self.tree.init(self.V, self.F)
 
+    def squared_distance(self, P):
+        """Squared distances (p,) and closest points (p, 3) of the points ``P``."""
+        d2, _, C = self.tree.squared_distance(self.V, self.F, np.asarray(P, dtype=np.float64).reshape(-1, 3))
+        return d2, C
+
     def __call__(self, P):
-        _, _, C = self.tree.squared_distance(self.V, self.F, np.asarray(P, dtype=np.float64).reshape(-1, 3))
-        return C
+        return self.squared_distance(P)[1]
 
 
 def _closest_of(V, F, closest):
@@ -290,8 +294,9 @@ def untangle_quads(Vq, Q, V, F, fixed=None, threshold: float = 0.5, rounds: int 
 
     With ``objective="sum"`` a move is taken when it raises the sum of the SJ of the vertex's
     quads instead, as long as their minimum stays above ``min(its old value, 0.5)``: a polish
-    of the mean once nothing is tangled (a move must gain at least ``gain``). ``F`` may also be (b, 2) edges (the input boundary):
-    the positions are then projected onto those, so boundary vertices slide along it.
+    of the mean once nothing is tangled (a move must gain at least ``gain``). ``F`` may also be
+    (b, 2) edges (the input boundary): the positions are then projected onto those, so boundary
+    vertices slide along it.
 
     Returns
     -------
@@ -354,6 +359,7 @@ def untangle_quads(Vq, Q, V, F, fixed=None, threshold: float = 0.5, rounds: int 
         owner[S] = np.arange(len(S))
         # every such quad has exactly one vertex of S (independent set)
         qo = owner[Q[quads]].max(1)
+
         def score(values):
             # per vertex of S: the minimum of its quads' SJ, and their sum
             mn = np.full(len(S), np.inf)
@@ -498,15 +504,21 @@ def _walk(param, face, start, target, max_steps=10000, eps=1e-9, carry=None):
     return end_face, t, cr
 
 
-def _boundary_vertices(Q, k):
-    qa = Q.ravel()
-    qb = np.roll(Q, -1, axis=1).ravel()
+def _boundary_half_edges(Q, k):
+    """The half-edges ``a -> b`` of the quads whose edge no other quad has: (ba, bb) arrays."""
+    a = np.asarray(Q, dtype=np.int64).ravel()
+    b = np.roll(np.asarray(Q, dtype=np.int64), -1, axis=1).ravel()
     nk = max(k, 1)
-    und, cnt = np.unique(np.minimum(qa, qb) * nk + np.maximum(qa, qb), return_counts=True)
-    bnd_e = und[cnt == 1]
+    _, inv, cnt = np.unique(np.minimum(a, b) * nk + np.maximum(a, b), return_inverse=True, return_counts=True)
+    on_b = cnt[inv.ravel()] == 1
+    return a[on_b], b[on_b]
+
+
+def _boundary_vertices(Q, k):
+    ba, bb = _boundary_half_edges(Q, k)
     out = np.zeros(k, dtype=bool)
-    out[bnd_e // nk] = True
-    out[bnd_e % nk] = True
+    out[ba] = True
+    out[bb] = True
     return out
 
 
@@ -538,13 +550,8 @@ def _fill_small_holes(Vq, Q, input_boundary, to_boundary=None):
 
     if len(Q) == 0:
         return Q, 0
-    a = Q.ravel()
-    b = np.roll(Q, -1, axis=1).ravel()
     k = len(Vq)
-    und = np.minimum(a, b) * k + np.maximum(a, b)
-    uk, inv, cnt = np.unique(und, return_inverse=True, return_counts=True)
-    on_b = cnt[inv] == 1
-    ba, bb = a[on_b], b[on_b]
+    ba, bb = _boundary_half_edges(Q, k)
     if len(ba) == 0:
         return Q, 0
     # the hole face runs b -> a for every boundary half-edge a -> b
@@ -657,36 +664,35 @@ def _fill_small_holes(Vq, Q, input_boundary, to_boundary=None):
     return out, len(new)
 
 
-def _snap_boundary_detours(Vq, Q, V, bedges, input_boundary, reach):
-    """Put onto the input boundary the quad-boundary vertices that lie on a boundary loop of the
-    quads that also runs along the input boundary, and within ``reach`` of it: the loop is the
-    input boundary with a detour inside (a fold beside the boundary dropped a few squares), not
-    a hole of its own. Moves ``Vq`` and marks ``input_boundary`` in place; returns the count."""
-    import igl
+def _move_onto_boundary(Vq, idx, on_boundary, input_boundary, reach):
+    """Move the grid vertices ``idx`` that lie within ``reach`` of the input boundary onto it
+    (``on_boundary``: a :class:`_Closest` of the boundary edges) and mark them as boundary
+    vertices, in place. Returns how many moved."""
+    idx = np.asarray(idx, dtype=np.int64)
+    if len(idx) == 0:
+        return 0
+    d2, C = on_boundary.squared_distance(Vq[idx])
+    near = d2 <= reach**2
+    Vq[idx[near]] = C[near]
+    input_boundary[idx[near]] = True
+    return int(near.sum())
+
+
+def _boundary_detours(Q, k, input_boundary):
+    """Quad-boundary vertices off the input boundary on a boundary loop of the quads that also
+    runs along the input boundary: the loop is the input boundary with a detour inside (a fold
+    beside the boundary dropped a few squares), not a hole of its own."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
-    k = len(Vq)
-    a = Q.ravel()
-    b = np.roll(Q, -1, axis=1).ravel()
-    und = np.minimum(a, b) * k + np.maximum(a, b)
-    _, inv, cnt = np.unique(und, return_inverse=True, return_counts=True)
-    on_b = cnt[inv] == 1
-    ba, bb = a[on_b], b[on_b]
+    ba, bb = _boundary_half_edges(Q, k)
     # boundary loops of the quads as connected groups of their boundary edges
     _, loop = connected_components(coo_matrix((np.ones(len(ba)), (ba, bb)), shape=(k, k)), directed=False)
     in_bnd = np.zeros(k, dtype=bool)
     in_bnd[ba] = True
     touches = np.zeros(loop.max() + 1, dtype=bool)
     touches[loop[in_bnd & input_boundary]] = True
-    cand = np.flatnonzero(in_bnd & ~input_boundary & touches[loop])
-    if len(cand) == 0:
-        return 0
-    d2, _, C = igl.point_mesh_squared_distance(Vq[cand], V, bedges)
-    near = d2 <= reach**2
-    Vq[cand[near]] = C[near]
-    input_boundary[cand[near]] = True
-    return int(near.sum())
+    return np.flatnonzero(in_bnd & ~input_boundary & touches[loop])
 
 
 def _remove_valence_two(Q, k, input_boundary):
@@ -914,13 +920,14 @@ def extract_quads(param, snap: float = 1e-6, relax_iterations: int = 10,
     eid = np.where(is_e, vkey[:, 1], 0)
     # a merged grid vertex (collapsed singularities) is keyed by one vertex of its group
     input_boundary = (is_v & on_bnd_v[vid]) | (is_e & topo.boundary[eid])
-    if np.any(topo.boundary) and len(Q):
+    bedges = topo.edges[topo.boundary]
+    # closest points on the input boundary (one tree for every query below)
+    on_boundary = _Closest(V, bedges) if len(bedges) else None
+    if on_boundary is not None and len(Q):
         # also by position: a merged or snapped grid vertex may be keyed by an interior element
-        import igl
-
         cand = np.flatnonzero(_boundary_vertices(Q, len(Vq)) & ~input_boundary)
         if len(cand):
-            d2, _, _ = igl.point_mesh_squared_distance(Vq[cand], V, topo.edges[topo.boundary])
+            d2, _ = on_boundary.squared_distance(Vq[cand])
             diag = float(np.linalg.norm(V.max(0) - V.min(0)))
             input_boundary[cand[d2 <= (1e-9 * diag) ** 2]] = True
     on_feature = (is_v & on_sharp_v[vid]) | (is_e & sharp[eid])
@@ -929,22 +936,16 @@ def extract_quads(param, snap: float = 1e-6, relax_iterations: int = 10,
         # overlapping squares from a fold: drop the quads on doubly directed edges; the hole
         # filling below closes the gap they leave
         Q, n_overlap = _drop_overlaps(Q, len(Vq))
-    bedges = topo.edges[topo.boundary]
+    # grid vertices up to two quad lengths inside the boundary that belong on it (lilium's smooth
+    # field left one at 1.26 h); farther than that it is not a notch of the boundary
+    reach = 2.0 * param.h
 
     def fill(Q_):
         # holes, and the vertices beside the boundary that belong on it
         snap_ = []
-        Q_, n_ = _fill_small_holes(Vq, Q_, input_boundary, snap_ if len(bedges) else None)
+        Q_, n_ = _fill_small_holes(Vq, Q_, input_boundary, snap_ if on_boundary is not None else None)
         if snap_:
-            import igl
-
-            snap_ = np.asarray(snap_, dtype=np.int64)
-            d2_, _, C_ = igl.point_mesh_squared_distance(Vq[snap_], V, bedges)
-            # up to two quad lengths inside (lilium's smooth field left one at 1.26 h); farther
-            # than that it is not a notch of the boundary
-            near = d2_ <= (2.0 * param.h) ** 2
-            Vq[snap_[near]] = C_[near]
-            input_boundary[snap_[near]] = True
+            _move_onto_boundary(Vq, snap_, on_boundary, input_boundary, reach)
         return Q_, n_
 
     Q, n_filled = fill(Q)
@@ -981,8 +982,9 @@ def extract_quads(param, snap: float = 1e-6, relax_iterations: int = 10,
         chk = check_quad_mesh(Q, len(Vq))
     quad_boundary = _boundary_vertices(Q, len(Vq))
     n_snapped = 0
-    if len(bedges) and np.any(quad_boundary & ~input_boundary):
-        n_snapped = _snap_boundary_detours(Vq, Q, V, bedges, input_boundary, 2.0 * param.h)
+    if on_boundary is not None and np.any(quad_boundary & ~input_boundary):
+        n_snapped = _move_onto_boundary(Vq, _boundary_detours(Q, len(Vq), input_boundary), on_boundary,
+                                        input_boundary, reach)
     hole_vertices = int(np.sum(quad_boundary & ~input_boundary))
     Vraw = Vq
     if relax_iterations > 0 and len(Q):
@@ -999,12 +1001,11 @@ def extract_quads(param, snap: float = 1e-6, relax_iterations: int = 10,
             # raise the SJ of the quads below ``polish``: interior vertices on the surface, the
             # boundary ones along the input boundary (its corners and sharp features stay)
             slide = quad_boundary & input_boundary & ~on_feature
-            if len(bedges):
+            if on_boundary is not None:
                 corner = _boundary_corners(V, bedges, boundary_corner)
                 slide &= ~((vkey[:, 0] == 0) & corner[np.where(vkey[:, 0] == 0, vkey[:, 1], 0)])
-            on_boundary = _Closest(V, bedges) if np.any(slide) else None
             for _ in range(3):
-                if on_boundary is not None:
+                if on_boundary is not None and np.any(slide):
                     Vq = untangle_quads(Vq, Q, V, bedges, fixed=~slide, threshold=polish, rounds=polish_rounds,
                                         objective="sum", gain=1e-4, closest=on_boundary)
                 Vq = untangle_quads(Vq, Q, V, F, fixed=fixed, threshold=polish, rounds=polish_rounds,
@@ -1013,7 +1014,8 @@ def extract_quads(param, snap: float = 1e-6, relax_iterations: int = 10,
         centres=int(nq), failed_walks=n_failed_walks, dropped_squares=int((~quad_ok).sum()),
         degenerate_squares=int(degenerate.sum()), flipped_triangles=int(np.sum(D <= 0)),
         hole_vertices=hole_vertices, dropped_overlaps=n_overlap, filled_holes=n_filled,
-        merged_valence2=n_merged, split_vertices=n_split, snapped_to_boundary=n_snapped, relax_iterations=int(relax_iterations), **chk,
+        merged_valence2=n_merged, split_vertices=n_split, snapped_to_boundary=n_snapped,
+        relax_iterations=int(relax_iterations), **chk,
     )
     return QuadMesh(Vq=Vq, Q=np.asarray(Q, dtype=np.int64), is_pure_quad=len(Q) > 0,
                     is_manifold=bool(chk["manifold"]), diagnostics=diag, vertex_face=vface,
