@@ -80,8 +80,8 @@ def prepare(label: str, cache_dir: str) -> str:
         return out
     import trimesh
 
-    from crosslift.constraints import curvature_constraints
-    from crosslift.mesh import from_arrays, load_mesh
+    from crosslift.field.constraints import curvature_constraints
+    from crosslift.mesh.load import from_arrays, load_mesh
 
     name, steps = MESHES[label]
     m = load_mesh(os.path.join(SHARED, name))
@@ -99,7 +99,7 @@ def prepare(label: str, cache_dir: str) -> str:
 
 def child(path: str, backend: str, smooth: bool) -> dict:
     """Run in a fresh process: time and measure one back end on one prepared mesh."""
-    from crosslift.fields import PowerFieldSolver
+    from crosslift.field.power_field import PowerFieldSolver
 
     z = np.load(path)
     V, F = z["V"], z["F"]
@@ -131,7 +131,7 @@ def child(path: str, backend: str, smooth: bool) -> dict:
 
 
 def main(argv=None) -> int:
-    from crosslift.linsolve import available_backends
+    from crosslift.core.linsolve import available_backends
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--sizes", nargs="+", default=list(MESHES), choices=list(MESHES))

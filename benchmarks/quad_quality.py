@@ -96,12 +96,12 @@ def _quiet():
 
 
 def run_crosslift(V, F, target, timeout, scale, field=None, curl_reduction=True, relax=True, prior="curvature"):
-    from crosslift.mesh import Mesh
+    from crosslift.mesh.types import Mesh
     from crosslift.pipeline import FieldOptions, geometric_field
 
     try:
-        from crosslift.parameterization import parameterize
-        from crosslift.quad_extraction import extract_quads
+        from crosslift.quad.seamless import parameterize
+        from crosslift.quad.extract import extract_quads
     except ImportError as exc:
         return dict(status="not available", note=f"{exc}")
     t0 = time.perf_counter()
@@ -170,7 +170,7 @@ class _WireframeField:
         self.V, self.F, self.reference, self.resolution = V, F, reference, resolution
 
     def __call__(self):
-        from crosslift.mesh import from_arrays
+        from crosslift.mesh.load import from_arrays
         from crosslift.pipeline import FieldOptions, compute_field
         from crosslift.priors import get_prior
 
@@ -231,7 +231,7 @@ def run_method(method, V, F, target, timeout, scale, extra=None):
 def measure(out, V, F, pictures=None):
     """Metrics row of a method result (status 'ok'), or the failure row; with ``pictures`` (a
     PNG path) also its SJ heat map."""
-    from crosslift.metrics import quad_metrics
+    from crosslift.evaluate.quality import quad_metrics
 
     row = dict(status=out.get("status", "ok"), note=out.get("note", ""), time=out.get("time"))
     if row["status"] != "ok":
@@ -248,7 +248,7 @@ def measure(out, V, F, pictures=None):
                misoriented_edges=m.misoriented_edges)
     # a closed input must give a closed quad mesh: quad boundary vertices there are holes (on
     # open inputs CrossLift's own check below says whether its boundary is the input's)
-    from crosslift.geometry import edge_topology
+    from crosslift.core.topology import edge_topology
 
     closed_input = not edge_topology(F, len(V)).boundary.any()
     n_hole = m.boundary_vertices if closed_input else 0
@@ -274,8 +274,9 @@ def measure(out, V, F, pictures=None):
 
 def _picture(path, Vq, faces):
     """The paper's SJ heat map of a result (faces coloured by min-corner SJ in [0.8, 1])."""
-    from crosslift.metrics import face_scaled_jacobian
-    from crosslift.pictures import quad_picture, save_png
+    from crosslift.evaluate.quality import face_scaled_jacobian
+    from crosslift.viz.pictures import quad_picture
+    from crosslift.io.images import save_png
 
     save_png(path, quad_picture(Vq, faces, face_values=face_scaled_jacobian(Vq, faces), resolution=512))
 
@@ -348,7 +349,7 @@ def print_summary(summary):
 
 
 def write_out(path, rows, summary):
-    from crosslift.fieldio import atomic_write
+    from crosslift.io.atomic import atomic_write
 
     clean = [{k: (v.item() if isinstance(v, np.generic) else v) for k, v in r.items() if k != "trace"} for r in rows]
     if path.lower().endswith(".json"):
@@ -396,8 +397,8 @@ def main(argv=None) -> int:
                     help="also write the SJ heat map of every result to DIR/<mesh>_<method>_sj.png")
     args = ap.parse_args(argv)
 
-    from crosslift.mesh import load_mesh
-    from crosslift.metrics import read_polygon_mesh
+    from crosslift.mesh.load import load_mesh
+    from crosslift.io.polymesh import read_polygon_mesh
 
     available = find_meshes(args.mesh_dir)
     names = args.meshes or list(available)
@@ -431,7 +432,7 @@ def main(argv=None) -> int:
         target = args.target
         if target is None:
             try:
-                from crosslift.parameterization import target_edge_length
+                from crosslift.quad.size import target_edge_length
 
                 h = target_edge_length(V, F, scale=args.scale)
                 area = 0.5 * np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1).sum()

@@ -31,7 +31,7 @@ if not os.path.isdir(MESHES):
 def _subdivide(mesh, times):
     import trimesh
 
-    from crosslift.mesh import Mesh
+    from crosslift.mesh.types import Mesh
 
     V, F = mesh.V, mesh.F
     for _ in range(times):
@@ -43,7 +43,7 @@ class _TimedRaycaster:
     """A Raycaster that adds up the time spent in :meth:`render`."""
 
     def __init__(self, V, F):
-        from crosslift.raycast import Raycaster
+        from crosslift.views.raycast import Raycaster
 
         self._rc = Raycaster(V, F)
         self.seconds = 0.0
@@ -71,9 +71,9 @@ def main(argv=None) -> int:
     ap.add_argument("--wireframe", action="store_true")
     args = ap.parse_args(argv)
 
-    from crosslift.cameras import canonical_views
-    from crosslift.mesh import load_mesh
-    from crosslift.render import render_views
+    from crosslift.views.cameras import canonical_views
+    from crosslift.mesh.load import load_mesh
+    from crosslift.views.render import render_views
 
     spot = load_mesh(os.path.join(MESHES, "spot", "spot_triangulated.obj"),
                      texture=os.path.join(MESHES, "spot", "spot_texture.png"))

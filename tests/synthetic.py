@@ -6,8 +6,9 @@ from __future__ import annotations
 import numpy as np
 
 from crosslift.pipeline import RenderStage
-from crosslift.priors.base import Guidance, Prior, ViewInputs
-from crosslift.raycast import Raycaster
+from crosslift.priors.base import Guidance, Prior
+from crosslift.views.render import ViewInputs
+from crosslift.views.raycast import Raycaster
 
 
 def grid_image(mask, u, v, period, width=0.06, angle=0.0):

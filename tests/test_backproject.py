@@ -1,12 +1,12 @@
 import numpy as np
 import trimesh
 
-from crosslift.backproject import back_project, gaussian_weights, project_tangent
-from crosslift.cameras import canonical_views, look_at, Camera
-from crosslift.directions import ImageDirections
-from crosslift.geometry import tangent_basis
-from crosslift.mesh import from_arrays
-from crosslift.raycast import Raycaster
+from crosslift.field.backproject import back_project, gaussian_weights, project_tangent
+from crosslift.views.cameras import canonical_views, look_at, Camera
+from crosslift.field.directions import ImageDirections
+from crosslift.core.geometry import tangent_basis
+from crosslift.mesh.load import from_arrays
+from crosslift.views.raycast import Raycaster
 
 
 def _sphere():

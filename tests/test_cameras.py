@@ -5,8 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from crosslift.cameras import (CANONICAL_NAMES, Camera, canonical_views, fibonacci_views, load_cameras,
-                               look_at, parse_up, save_cameras, select_canonical)
+from crosslift.views.cameras import (CANONICAL_NAMES, Camera, canonical_views, fibonacci_views, load_cameras, look_at, parse_up, save_cameras, select_canonical)
 from crosslift.errors import InputError
 
 

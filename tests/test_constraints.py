@@ -4,11 +4,12 @@ import numpy as np
 import pytest
 import trimesh
 
-from crosslift.constraints import Constraints, curvature_constraints, sharp_edge_constraints, sharp_edges
-from crosslift.fields import directions_to_power, field_directions, power_field, rosy_angle_difference
-from crosslift.geometry import edge_topology, face_normals
+from crosslift.field.constraints import (Constraints, curvature_constraints, sharp_edge_constraints, sharp_edges)
+from crosslift.field.power_field import (directions_to_power, field_directions, power_field, rosy_angle_difference)
+from crosslift.core.topology import edge_topology
+from crosslift.core.geometry import face_normals
 from crosslift.errors import InputError
-from crosslift.mesh import from_arrays
+from crosslift.mesh.load import from_arrays
 
 import synthetic
 
@@ -121,7 +122,7 @@ def test_conflicting_sharp_edges_give_no_hard_constraint(angle):
 def test_smoothing_length_scales_the_weights_and_never_above_one_face():
     m = open_cylinder()
     c0 = curvature_constraints(m.V, m.F)
-    from crosslift.geometry import face_areas
+    from crosslift.core.geometry import face_areas
 
     A = face_areas(m.V, m.F)[c0.faces]
     L = 2.0 * float(np.sqrt(A.mean()))
@@ -137,7 +138,7 @@ def test_smoothing_length_scales_the_weights_and_never_above_one_face():
 def test_smoothing_over_a_length_filters_bumps_below_it():
     # a cylinder with radial noise at the vertex scale: the field smoothed over a few faces
     # follows the axis more closely than the per-face one
-    from crosslift.fields import PowerFieldSolver
+    from crosslift.field.power_field import PowerFieldSolver
 
     V, F = synthetic.open_cylinder(96, 48, 1.0, 3.0)
     r = 1 + 0.01 * np.random.default_rng(0).standard_normal(len(V))

@@ -20,7 +20,7 @@ transformers = pytest.importorskip("transformers")
 
 from crosslift.errors import DependencyError, InputError  # noqa: E402
 from crosslift.priors import get_prior  # noqa: E402
-from crosslift.priors.base import ViewInputs  # noqa: E402
+from crosslift.views.render import ViewInputs  # noqa: E402
 from crosslift.priors.diffusion_common import generation_size, seed_for  # noqa: E402
 from crosslift.priors.prompts import FLUX_PROMPT  # noqa: E402
 
@@ -429,7 +429,7 @@ def test_field_command_with_sd_prior_reuses_generated_images(tmp_path, capsys):
     import trimesh
 
     from crosslift.cli import main
-    from crosslift.fieldio import load_field
+    from crosslift.io.fieldfiles import load_field
 
     pipe = tiny_sd()
     pipe.save_pretrained(tmp_path / "base")

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from crosslift.directions import contour_mask, extract_directions
+from crosslift.field.directions import contour_mask, extract_directions
 
 
 def _line_image(H=64, W=64, vertical=True, col=32):

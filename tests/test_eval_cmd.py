@@ -7,7 +7,9 @@ import numpy as np
 import pytest
 
 from crosslift.cli import main
-from crosslift.metrics import quad_metrics, triangulate_polygons, write_polygon_obj
+from crosslift.evaluate.quality import quad_metrics
+from crosslift.core.topology import triangulate_polygons
+from crosslift.io.polymesh import write_polygon_obj
 
 
 def _grid(n):

@@ -8,7 +8,7 @@ import pytest
 import trimesh
 
 from crosslift.cli import main
-from crosslift.fieldio import load_field, read_rosy
+from crosslift.io.fieldfiles import load_field, read_rosy
 
 SHARED = os.path.join(os.path.dirname(__file__), "..", "..", "shared", "meshes")
 
@@ -93,8 +93,8 @@ def test_config_file_gives_the_same_as_flags(sphere_file, tmp_path):
 def test_curvature_smoothing_zero_is_the_per_face_field(tmp_path):
     import trimesh
 
-    from crosslift.constraints import curvature_constraints
-    from crosslift.fields import PowerFieldSolver, rosy_angle_difference
+    from crosslift.field.constraints import curvature_constraints
+    from crosslift.field.power_field import PowerFieldSolver, rosy_angle_difference
 
     # an ellipsoid: anisotropic curvature everywhere but at its four umbilics
     sph = trimesh.creation.icosphere(3)

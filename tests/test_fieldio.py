@@ -7,12 +7,11 @@ import pytest
 import trimesh
 
 from crosslift.errors import InputError
-from crosslift.fieldio import (
-    FieldData, atomic_write, load_field, read_rawfield, read_rosy, save_field, write_rawfield,
-    write_rosy, write_sharp,
-)
-from crosslift.fields import field_directions, smoothest_field, vertex_indices
-from crosslift.geometry import face_normals
+from crosslift.io.fieldfiles import (FieldData, load_field, read_rawfield, read_rosy, save_field, write_rawfield, write_rosy, write_sharp)
+from crosslift.io.atomic import atomic_write
+from crosslift.field.power_field import field_directions, smoothest_field
+from crosslift.field.singularities import vertex_indices
+from crosslift.core.geometry import face_normals
 
 
 @pytest.fixture(scope="module")

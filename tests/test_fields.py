@@ -8,13 +8,12 @@ import scipy.sparse as sp
 import trimesh
 
 from crosslift.errors import SolveError
-from crosslift.fields import (
-    PowerFieldSolver, directions_to_power, field_directions, power_field, rosy_angle_difference,
-    smoothest_field, vertex_indices,
-)
-from crosslift.geometry import edge_topology, face_normals, tangent_basis
-from crosslift.linsolve import BACKENDS, HermitianSolver, available_backends
-from crosslift.mesh import from_arrays, load_mesh
+from crosslift.field.power_field import (PowerFieldSolver, directions_to_power, field_directions, power_field, rosy_angle_difference, smoothest_field)
+from crosslift.field.singularities import vertex_indices
+from crosslift.core.topology import edge_topology
+from crosslift.core.geometry import face_normals, tangent_basis
+from crosslift.core.linsolve import BACKENDS, HermitianSolver, available_backends
+from crosslift.mesh.load import from_arrays, load_mesh
 
 SHARED = os.path.join(os.path.dirname(__file__), "..", "..", "shared", "meshes")
 
@@ -81,7 +80,7 @@ def test_smoothest_field_sphere_indices_sum_to_two(n):
 
 
 def test_poincare_hopf_curvature_field_on_shared_mesh():
-    from crosslift.constraints import curvature_constraints
+    from crosslift.field.constraints import curvature_constraints
 
     m = load_mesh(os.path.join(SHARED, "bunny.off"))
     c = curvature_constraints(m.V, m.F)
@@ -301,8 +300,8 @@ def test_curvature_field_on_woody_does_not_break_the_eigen_solver():
     subspace iteration loses block columns; it must still give a unit field."""
     import os
 
-    from crosslift.constraints import curvature_constraints
-    from crosslift.mesh import load_mesh
+    from crosslift.field.constraints import curvature_constraints
+    from crosslift.mesh.load import load_mesh
 
     path = os.path.join(os.path.dirname(__file__), "..", "..", "shared", "meshes", "woody.obj")
     m = load_mesh(path)

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 import trimesh
 
-from crosslift.cameras import canonical_views
-from crosslift.fields import directions_to_power, rosy_angle_difference
-from crosslift.mesh import from_arrays
+from crosslift.views.cameras import canonical_views
+from crosslift.field.power_field import directions_to_power, rosy_angle_difference
+from crosslift.mesh.load import from_arrays
 from crosslift.pipeline import FieldOptions, compute_field
 
 from synthetic import CoordinateGridPrior, cylinder_coords, render_views_simple
@@ -85,7 +85,7 @@ def test_each_view_counts_equally_in_two_stage_but_density_dominates_single_solv
     """Paper Fig. "Interpolation Ablation": two views at the same angle to a plane disagree by
     +-20 degrees; one draws a 3x denser grid. Two-stage: the views count equally (result near the
     middle); one solve over all pixels: the dense view dominates."""
-    from crosslift.cameras import Camera, look_at
+    from crosslift.views.cameras import Camera, look_at
 
     mesh = _plane()
     cams = [Camera(name, 128, 128, 110, 110, 63.5, 63.5, look_at(eye, [0, 0, 0], [0, 1, 0]))
@@ -122,7 +122,7 @@ def test_sharp_edges_are_hard_constraints():
         warnings.simplefilter("ignore")
         fr, _ = _field(mesh, prior, res=64, sharp_edges=35.0)
     assert fr.hard_faces is not None and len(fr.hard_faces) > 0
-    from crosslift.constraints import sharp_edge_constraints
+    from crosslift.field.constraints import sharp_edge_constraints
 
     hf, hv, _ = sharp_edge_constraints(mesh.V, mesh.F, 35.0)
     assert np.allclose(fr.power[hf], hv)

@@ -8,8 +8,10 @@ import trimesh
 from PIL import Image
 
 from crosslift.errors import MeshError
-from crosslift.geometry import face_areas
-from crosslift.mesh import face_adjacency, from_arrays, load_mesh, mesh_report
+from crosslift.core.geometry import face_areas
+from crosslift.mesh.repair import face_adjacency
+from crosslift.mesh.load import from_arrays, load_mesh
+from crosslift.mesh.report import mesh_report
 
 SHARED = os.path.join(os.path.dirname(__file__), "..", "..", "shared", "meshes")
 
@@ -380,7 +382,7 @@ def test_shared_suzanne_is_repaired():
 
 @pytest.mark.parametrize("n", [10, 3_000_000])
 def test_row_keys_identify_equal_rows(n):
-    from crosslift.mesh import _row_keys
+    from crosslift.mesh.repair import _row_keys
 
     T = np.array([[1, 2, 3], [3, 2, 1], [1, 2, 3], [n - 1, 0, 5]])
     k = _row_keys(T, n)
@@ -389,7 +391,7 @@ def test_row_keys_identify_equal_rows(n):
 
 @pytest.mark.parametrize("name", ["spot/spot_triangulated.obj", "cow.obj"])
 def test_fast_obj_reader_agrees_with_general_reader(name, monkeypatch):
-    import crosslift.mesh as cm
+    import crosslift.mesh.load as cm
 
     path = os.path.join(SHARED, name)
     assert cm._read_obj_fast(open(path).read()) is not None  # the fast path is taken

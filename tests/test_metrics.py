@@ -7,11 +7,10 @@ import numpy as np
 import pytest
 
 from crosslift.errors import InputError
-from crosslift.metrics import (
-    corner_scaled_jacobians, face_scaled_jacobian, irregular_vertices, manifoldness, newell_normals,
-    polygon_corners, quad_metrics, read_polygon_mesh, read_polygon_obj, surface_distance,
-    triangulate_polygons, vertex_valences, write_polygon_obj,
-)
+from crosslift.evaluate.quality import (corner_scaled_jacobians, face_scaled_jacobian, irregular_vertices, manifoldness, quad_metrics, surface_distance)
+from crosslift.core.geometry import newell_normals
+from crosslift.core.topology import polygon_corners, triangulate_polygons, vertex_valences
+from crosslift.io.polymesh import read_polygon_mesh, read_polygon_obj, write_polygon_obj
 
 
 def grid(nx, ny, h=1.0):

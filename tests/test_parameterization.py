@@ -5,8 +5,9 @@ import numpy as np
 import pytest
 
 from crosslift.errors import InputError, TimeLimitError
-from crosslift.fields import directions_to_power, smoothest_field
-from crosslift.parameterization import parameterize, quad_size, target_edge_length
+from crosslift.field.power_field import directions_to_power, smoothest_field
+from crosslift.quad.seamless import parameterize
+from crosslift.quad.size import quad_size, target_edge_length
 
 
 def grid_square(n=12, size=1.0):
@@ -145,8 +146,9 @@ def annulus(n_r=12, n_t=64, r0=1.0, r1=3.0):
 
 def test_conformal_scale_of_the_radial_field_is_one_over_r():
     # the radial cross field on a flat annulus integrates conformally to log z: |grad u| = 1/r
-    from crosslift.parameterization import conformal_scale
-    from crosslift.geometry import edge_topology, edge_transport, tangent_basis
+    from crosslift.quad.curl import conformal_scale
+    from crosslift.core.topology import edge_topology
+    from crosslift.core.geometry import edge_transport, tangent_basis
 
     V, F = annulus()
     c = V[F].mean(1)
@@ -165,8 +167,8 @@ def test_conformal_scale_of_the_radial_field_is_one_over_r():
 
 
 def test_cancel_close_dipoles_removes_a_close_pair_and_keeps_the_rest():
-    from crosslift.fields import vertex_indices
-    from crosslift.parameterization import cancel_close_dipoles
+    from crosslift.field.singularities import vertex_indices
+    from crosslift.quad.prepare import cancel_close_dipoles
 
     V, F = grid_square(24)
     c = V[F].mean(1)
@@ -187,9 +189,9 @@ def test_cancel_close_dipoles_removes_a_close_pair_and_keeps_the_rest():
 
 
 def test_align_to_boundary_turns_the_field_to_the_edges_and_keeps_the_interior():
-    from crosslift.fields import rosy_angle_difference
-    from crosslift.geometry import edge_topology
-    from crosslift.parameterization import align_to_boundary
+    from crosslift.field.power_field import rosy_angle_difference
+    from crosslift.core.topology import edge_topology
+    from crosslift.quad.prepare import align_to_boundary
 
     V, F = grid_square(20)
     a = np.deg2rad(30)

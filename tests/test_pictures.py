@@ -6,9 +6,10 @@ import os
 import numpy as np
 import pytest
 
-from crosslift import pictures as P
-from crosslift.cameras import Camera
-from crosslift.raycast import Raycaster
+from crosslift.io.images import save_png
+from crosslift.viz import pictures as P
+from crosslift.views.cameras import Camera
+from crosslift.views.raycast import Raycaster
 
 
 def plane(n=8, size=2.0, z=0.0):
@@ -53,7 +54,7 @@ def test_shade_shape_dtype_and_headlight(plane_view):
 
 def test_field_picture_of_plane_has_glyph_pixels(plane_view):
     V, F, cam, raster = plane_view
-    from crosslift.fields import directions_to_power
+    from crosslift.field.power_field import directions_to_power
 
     power = directions_to_power(V, F, np.tile([1.0, 0, 0], (len(F), 1)))
     img = P.field_picture(V, F, power, views=[cam], glyphs=200)
@@ -80,7 +81,7 @@ def test_field_picture_of_plane_has_glyph_pixels(plane_view):
 
 
 def test_view_field_picture_skips_undefined_faces(plane_view):
-    from crosslift.fields import directions_to_power
+    from crosslift.field.power_field import directions_to_power
 
     V, F, cam, raster = plane_view
     power = directions_to_power(V, F, np.tile([1.0, 0, 0], (len(F), 1)))
@@ -115,7 +116,7 @@ def test_hidden_point_is_not_drawn():
 
 
 def test_singularity_colours_and_occlusion():
-    from crosslift.fields import directions_to_power
+    from crosslift.field.power_field import directions_to_power
 
     Vf, Ff = plane(4, 2.0, z=0.0)
     cam = front_camera([1.0, 1.0, 0.0])
@@ -223,16 +224,16 @@ def test_save_png_is_atomic_and_round_trips(tmp_path):
     rng = np.random.default_rng(3)
     img = rng.integers(0, 256, (17, 23, 3), dtype=np.uint8)
     path = tmp_path / "out" / "pic.png"
-    P.save_png(path, img)
+    save_png(path, img)
     with Image.open(path) as im:
         back = np.asarray(im.convert("RGB"))
     assert np.array_equal(back, img)
     grey = rng.integers(0, 256, (5, 6), dtype=np.uint8)
-    P.save_png(tmp_path / "grey.png", grey)
+    save_png(tmp_path / "grey.png", grey)
     with Image.open(tmp_path / "grey.png") as im:
         assert np.array_equal(np.asarray(im), grey)
     with pytest.raises(ValueError, match="uint8"):
-        P.save_png(tmp_path / "bad.png", img.astype(np.float32))
+        save_png(tmp_path / "bad.png", img.astype(np.float32))
     names = os.listdir(tmp_path) + os.listdir(tmp_path / "out")
     assert not [n for n in names if n.endswith(".tmp")]
     assert "bad.png" not in names

@@ -3,10 +3,10 @@
 import numpy as np
 
 from crosslift.cli import main
-from crosslift.fieldio import FieldData, save_field
-from crosslift.fields import field_directions, smoothest_field
-from crosslift.mesh import load_mesh
-from crosslift.metrics import read_polygon_mesh
+from crosslift.io.fieldfiles import FieldData, save_field
+from crosslift.field.power_field import field_directions, smoothest_field
+from crosslift.mesh.load import load_mesh
+from crosslift.io.polymesh import read_polygon_mesh
 
 from test_parameterization import icosphere
 
@@ -61,7 +61,7 @@ def test_quad_command_errors(tmp_path, capsys):
 
 
 def test_broken_result_is_not_written_as_the_output(tmp_path, capsys, monkeypatch):
-    import crosslift.quad_extraction as qe
+    import crosslift.quad.extract as qe
 
     mesh_path, field_path, mesh = write_sphere(tmp_path)
     real = qe.extract_quads
@@ -84,7 +84,7 @@ def test_broken_result_is_not_written_as_the_output(tmp_path, capsys, monkeypatc
 
 
 def test_no_curl_reduction_reaches_the_parameterization(tmp_path, capsys, monkeypatch):
-    import crosslift.parameterization as pm
+    import crosslift.quad.seamless as pm
 
     mesh_path, field_path, mesh = write_sphere(tmp_path)
     seen = []

@@ -4,10 +4,12 @@ the cube-like sphere field, and manifold / orientation checks of every result.""
 import numpy as np
 import pytest
 
-from crosslift.fields import directions_to_power, smoothest_field
-from crosslift.metrics import face_scaled_jacobian, manifoldness, vertex_valences
-from crosslift.parameterization import parameterize
-from crosslift.quad_extraction import check_quad_mesh, extract_quads
+from crosslift.field.power_field import directions_to_power, smoothest_field
+from crosslift.evaluate.quality import face_scaled_jacobian, manifoldness
+from crosslift.core.topology import vertex_valences
+from crosslift.quad.seamless import parameterize
+from crosslift.quad.quadmesh import check_quad_mesh
+from crosslift.quad.extract import extract_quads
 
 from test_parameterization import cylinder, grid_square, icosphere, torus
 
@@ -109,44 +111,44 @@ def plane_grid(n=4):
 
 
 def test_small_holes_are_closed_consistently():
-    from crosslift.quad_extraction import _fill_small_holes
+    from crosslift.quad.repair import fill_small_holes
 
     Vq, Q = plane_grid(4)
     boundary = (Vq[:, 0] == 0) | (Vq[:, 0] == 4) | (Vq[:, 1] == 0) | (Vq[:, 1] == 4)
     holed = np.delete(Q, [5], axis=0)           # one square missing
-    out, n = _fill_small_holes(Vq, holed, boundary)
+    out, n = fill_small_holes(Vq, holed, boundary)
     assert n == 1 and len(out) == 16
     assert check_quad_mesh(out, len(Vq))["manifold"]
     assert np.allclose(face_scaled_jacobian(Vq, out), 1.0)  # same orientation as the rest
     two = np.delete(Q, [5, 6], axis=0)          # a 6-edge hole -> two quads
-    out2, n2 = _fill_small_holes(Vq, two, boundary)
+    out2, n2 = fill_small_holes(Vq, two, boundary)
     assert n2 == 1 and len(out2) == 16 and check_quad_mesh(out2, len(Vq))["manifold"]
     assert face_scaled_jacobian(Vq, out2).min() > 0.99
     block = np.delete(Q, [5, 6, 9, 10], axis=0)  # a 2 x 2 block: an 8-edge hole -> 3 quads
-    out4, n4 = _fill_small_holes(Vq, block, boundary)
+    out4, n4 = fill_small_holes(Vq, block, boundary)
     assert n4 == 1 and len(out4) == 15 and check_quad_mesh(out4, len(Vq))["manifold"]
     # three quads on eight points of a square ring: straight corners at best, never folded
     assert face_scaled_jacobian(Vq, out4).min() > -1e-12
     # the outer boundary is not a hole
-    out3, n3 = _fill_small_holes(Vq, Q, boundary)
+    out3, n3 = fill_small_holes(Vq, Q, boundary)
     assert n3 == 0 and len(out3) == 16
 
 
 def test_valence_two_vertices_are_merged_away():
-    from crosslift.quad_extraction import _remove_valence_two
+    from crosslift.quad.repair import remove_valence_two
 
     Vq, Q = plane_grid(2)
     # split the centre vertex 4's ... build a valence-2 vertex: quads [v,a,b,c] and [v,c,d,a]
     Q2 = np.array([[9, 0, 1, 2], [9, 2, 3, 0]])
-    out, n = _remove_valence_two(Q2, 10, np.zeros(10, dtype=bool))
+    out, n = remove_valence_two(Q2, 10, np.zeros(10, dtype=bool))
     assert n == 1 and out.tolist() == [[0, 1, 2, 3]]
     # a valence-2 vertex on the boundary stays
-    out, n = _remove_valence_two(Q2, 10, np.ones(10, dtype=bool))
+    out, n = remove_valence_two(Q2, 10, np.ones(10, dtype=bool))
     assert n == 0 and len(out) == 2
 
 
 def test_relaxation_improves_a_jittered_grid_and_stays_on_the_surface():
-    from crosslift.quad_extraction import relax_quads
+    from crosslift.quad.relax import relax_quads
 
     Vq, Q = plane_grid(6)
     V, F = grid_square(12, size=6.0)
@@ -163,27 +165,27 @@ def test_relaxation_improves_a_jittered_grid_and_stays_on_the_surface():
 
 
 def test_overlapping_squares_are_dropped_and_the_gap_closed():
-    from crosslift.quad_extraction import _drop_overlaps, _fill_small_holes
+    from crosslift.quad.repair import drop_overlaps, fill_small_holes
 
     Vq, Q = plane_grid(4)
     boundary = (Vq[:, 0] == 0) | (Vq[:, 0] == 4) | (Vq[:, 1] == 0) | (Vq[:, 1] == 4)
     doubled = np.concatenate([Q, Q[[5]]])  # square 5 twice: its edges are used twice
     assert not check_quad_mesh(doubled, len(Vq))["oriented"]
-    kept, n = _drop_overlaps(doubled, len(Vq))
+    kept, n = drop_overlaps(doubled, len(Vq))
     assert n == 2 and len(kept) == 15
-    out, _ = _fill_small_holes(Vq, kept, boundary)
+    out, _ = fill_small_holes(Vq, kept, boundary)
     assert len(out) == 16 and check_quad_mesh(out, len(Vq))["manifold"]
 
 
 def test_two_holes_touching_at_a_vertex_are_both_closed():
-    from crosslift.quad_extraction import _fill_small_holes
+    from crosslift.quad.repair import fill_small_holes
 
     Vq, Q = plane_grid(4)
     boundary = (Vq[:, 0] == 0) | (Vq[:, 0] == 4) | (Vq[:, 1] == 0) | (Vq[:, 1] == 4)
     # squares (1,1) and (2,2) share only the vertex (2,2): a pinch
     pinched = np.delete(Q, [5, 10], axis=0)
     assert not check_quad_mesh(pinched, len(Vq))["vertex_manifold"]
-    out, n = _fill_small_holes(Vq, pinched, boundary)
+    out, n = fill_small_holes(Vq, pinched, boundary)
     assert n == 2 and len(out) == 16 and check_quad_mesh(out, len(Vq))["manifold"]
 
 
@@ -198,7 +200,7 @@ def test_two_triangle_square_with_only_integer_unknowns():
 
 
 def test_untangling_opens_a_folded_quad_and_never_lowers_a_quads_minimum():
-    from crosslift.quad_extraction import untangle_quads
+    from crosslift.quad.relax import untangle_quads
 
     Vq, Q = plane_grid(6)
     V, F = grid_square(12, size=6.0)
@@ -218,7 +220,7 @@ def test_untangling_opens_a_folded_quad_and_never_lowers_a_quads_minimum():
 
 
 def test_untangling_leaves_a_good_grid_alone():
-    from crosslift.quad_extraction import untangle_quads
+    from crosslift.quad.relax import untangle_quads
 
     Vq, Q = plane_grid(4)
     V, F = grid_square(8, size=4.0)
@@ -226,7 +228,7 @@ def test_untangling_leaves_a_good_grid_alone():
 
 
 def test_a_vertex_just_inside_the_boundary_is_handed_back_to_go_onto_it():
-    from crosslift.quad_extraction import _fill_small_holes
+    from crosslift.quad.repair import fill_small_holes
 
     Vq, Q = plane_grid(4)
     x = int(np.flatnonzero((Vq[:, 0] == 2) & (Vq[:, 1] == 4))[0])
@@ -234,7 +236,7 @@ def test_a_vertex_just_inside_the_boundary_is_handed_back_to_go_onto_it():
     boundary = (Vq[:, 0] == 0) | (Vq[:, 0] == 4) | (Vq[:, 1] == 0) | (Vq[:, 1] == 4)
     assert not boundary[x]
     snap = []
-    out, n = _fill_small_holes(Vq, Q, boundary, snap)
+    out, n = fill_small_holes(Vq, Q, boundary, snap)
     # it shares a quad with both boundary neighbours: no merge, no new quad, moved by the caller
     assert snap == [x] and n == 1 and np.array_equal(out, Q)
 
@@ -246,7 +248,7 @@ def test_open_wavy_patch_gives_quads_without_holes():
     idx = np.arange(900).reshape(30, 30)
     a, b, c, d = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel(), idx[1:, 1:].ravel(), idx[1:, :-1].ravel()
     F = np.r_[np.c_[a, b, c], np.c_[a, c, d]]
-    from crosslift.mesh import from_arrays
+    from crosslift.mesh.load import from_arrays
     from crosslift.pipeline import FieldOptions, geometric_field
 
     m = from_arrays(V, F)
@@ -262,14 +264,14 @@ def test_open_wavy_patch_gives_quads_without_holes():
 
 
 def test_a_fourteen_edge_hole_is_closed():
-    from crosslift.quad_extraction import _fill_small_holes
+    from crosslift.quad.repair import fill_small_holes
 
     Vq, Q = plane_grid(7)
     boundary = (Vq[:, 0] == 0) | (Vq[:, 0] == 7) | (Vq[:, 1] == 0) | (Vq[:, 1] == 7)
     cx, cy = Vq[Q].mean(1)[:, 0], Vq[Q].mean(1)[:, 1]
     block = (cx > 1) & (cx < 5) & (cy > 2) & (cy < 5)  # 4 x 3 squares: a 14-edge hole
     assert block.sum() == 12
-    out, n = _fill_small_holes(Vq, Q[~block], boundary)
+    out, n = fill_small_holes(Vq, Q[~block], boundary)
     assert n == 1 and check_quad_mesh(out, len(Vq))["manifold"]
     val, bnd, used = vertex_valences(out, len(Vq))
     assert not np.any(bnd & ~boundary)  # closed: only the outer border is boundary
@@ -277,7 +279,7 @@ def test_a_fourteen_edge_hole_is_closed():
 
 
 def test_pinched_vertices_are_split_into_one_per_fan():
-    from crosslift.quad_extraction import _split_pinched_vertices
+    from crosslift.quad.repair import split_pinched_vertices
 
     # two 2 x 2 patches touching at one corner: vertex 4 of the first is vertex 0 of the second
     Vq, Q = plane_grid(2)
@@ -287,7 +289,7 @@ def test_pinched_vertices_are_split_into_one_per_fan():
     Qall = np.concatenate([Q, Q2])
     k = 18
     assert not check_quad_mesh(Qall, k)["vertex_manifold"]
-    out, parent = _split_pinched_vertices(Qall, k)
+    out, parent = split_pinched_vertices(Qall, k)
     assert check_quad_mesh(out, len(parent))["manifold"]
     assert len(parent) == k + 1 and parent[k] == shared
     # the first fan keeps the vertex, the second uses the copy; nothing else changes
@@ -297,8 +299,8 @@ def test_pinched_vertices_are_split_into_one_per_fan():
 
 
 def test_sum_polish_raises_the_mean_and_slides_boundary_vertices_along_the_boundary():
-    from crosslift.geometry import edge_topology
-    from crosslift.quad_extraction import untangle_quads
+    from crosslift.core.topology import edge_topology
+    from crosslift.quad.relax import untangle_quads
 
     Vq, Q = plane_grid(6)
     V, F = grid_square(12, size=6.0)

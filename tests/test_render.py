@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 import trimesh
 
-from crosslift.cameras import CANONICAL_NAMES, Camera, canonical_views, look_at
+from crosslift.views.cameras import CANONICAL_NAMES, Camera, canonical_views, look_at
 from crosslift.errors import ImageError, InputError
-from crosslift.raycast import Raycaster
-from crosslift.render import (GRID_LAYOUT, compose_grid, corner_normals, depth_image, normal_image,
-                              read_image, render_views, save_image, shaded_image, split_grid,
-                              textured_image)
+from crosslift.views.raycast import Raycaster
+from crosslift.views.grid import GRID_LAYOUT, compose_grid, split_grid
+from crosslift.views.render import (corner_normals, depth_image, normal_image, render_views, shaded_image, textured_image)
+from crosslift.io.images import read_image, save_image
 
 
 def _box(scale=1.0, offset=(3.0, -1.0, 2.0)):
@@ -140,7 +140,7 @@ def test_corner_normals_smooth_and_crease():
     np.testing.assert_allclose(corner_normals(V, F, 60.0, block_pairs=97), cn, atol=1e-14)
     Vb, Fb = _box()
     cb = corner_normals(Vb, Fb, 40.0)  # 90 degree edges: stay flat
-    from crosslift.geometry import face_normals
+    from crosslift.core.geometry import face_normals
     np.testing.assert_allclose(cb, np.repeat(face_normals(Vb, Fb)[:, None], 3, 1), atol=1e-12)
 
 
@@ -170,7 +170,7 @@ def test_textured_render_bilinear_uv_lookup():
 
 def test_render_views_builds_every_image():
     V, F = _box()
-    from crosslift.mesh import from_arrays
+    from crosslift.mesh.load import from_arrays
 
     mesh = from_arrays(V, F)
     cams = canonical_views(V, 48)

@@ -7,10 +7,11 @@ import numpy as np
 import pytest
 import trimesh
 
-from crosslift.cameras import load_cameras
+from crosslift.views.cameras import load_cameras
 from crosslift.cli import main
-from crosslift.fieldio import atomic_write, load_field
-from crosslift.metrics import read_polygon_mesh, write_polygon_obj
+from crosslift.io.atomic import atomic_write
+from crosslift.io.fieldfiles import load_field
+from crosslift.io.polymesh import read_polygon_mesh, write_polygon_obj
 
 from synthetic import cube_sphere_quads
 
@@ -138,7 +139,7 @@ def test_interrupt_leaves_no_partial_file(tmp_path):
 
 def test_field_follows_the_reference_layout(case):
     """The whole chain on the wireframe of a known quad layout recovers that layout."""
-    from crosslift.alignment import alignment_errors, reference_power_field, summarize_alignment
+    from crosslift.evaluate.alignment import alignment_errors, reference_power_field, summarize_alignment
 
     fd = load_field(case["out"] / "field.npz")
     Vq, faces = read_polygon_mesh(case["ref"])

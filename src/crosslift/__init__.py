@@ -5,14 +5,16 @@ Implements "Look Both Ways Before You Cross: Lifting Cross Fields From 2D Visual
 
 __version__ = "0.1.0"
 
-from .errors import CrossLiftError  # noqa: F401
-from .mesh import Mesh, load_mesh  # noqa: F401
+from crosslift.errors import CrossLiftError
+from crosslift.mesh import Mesh, load_mesh
+
+__all__ = ["CrossLiftError", "Mesh", "load_mesh", "run", "compute_field", "FieldOptions", "Result"]
 
 
 def __getattr__(name):
     # the pipeline (and what it imports) loads on first use, keeping `import crosslift` light
     if name in ("run", "compute_field", "FieldOptions", "Result"):
-        from . import pipeline
+        from crosslift import pipeline
 
         return getattr(pipeline, name)
     raise AttributeError(f"module 'crosslift' has no attribute {name!r}")

@@ -8,8 +8,8 @@ from __future__ import annotations
 import json
 import os
 
-from .errors import DependencyError, InputError
-from .fieldio import atomic_write
+from crosslift.errors import DependencyError, InputError
+from crosslift.io.atomic import atomic_write
 
 __all__ = ["load_config", "write_toml"]
 

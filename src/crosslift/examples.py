@@ -7,7 +7,7 @@ import os
 
 import numpy as np
 
-from .fieldio import atomic_write
+from crosslift.io.atomic import atomic_write
 
 __all__ = ["data_path", "spot_paths", "barber_pole", "write_textured_obj"]
 

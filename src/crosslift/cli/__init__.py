@@ -12,7 +12,7 @@ import argparse
 import importlib
 import sys
 
-from ..errors import CrossLiftError
+from crosslift.errors import CrossLiftError
 
 COMMANDS = ["info", "render", "field", "quad", "eval", "run", "demo"]
 
@@ -40,8 +40,8 @@ def build_parser(commands: dict | None = None) -> argparse.ArgumentParser:
 
 def _apply_config(argv: list, commands: dict) -> None:
     """``--config FILE`` sets the defaults of the command's options; flags still win."""
-    from ..config import load_config
-    from ..errors import InputError
+    from crosslift.config import load_config
+    from crosslift.errors import InputError
 
     path = None
     for i, a in enumerate(argv):
@@ -65,7 +65,7 @@ def _apply_config(argv: list, commands: dict) -> None:
 
 
 def _version() -> str:
-    from .. import __version__
+    from crosslift import __version__
 
     return __version__
 

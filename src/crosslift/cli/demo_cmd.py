@@ -20,10 +20,10 @@ def add_parser(sub):
 
 
 def run(args) -> int:
-    from ..examples import barber_pole, spot_paths, write_textured_obj
-    from ..progress import Progress
-    from . import build_parser
-    from .run_cmd import run_job, summary_lines
+    from crosslift.cli import build_parser
+    from crosslift.cli.run_cmd import run_job, summary_lines
+    from crosslift.examples import barber_pole, spot_paths, write_textured_obj
+    from crosslift.progress import Progress
 
     progress = Progress(quiet=args.quiet)
     t0 = time.perf_counter()

@@ -23,8 +23,9 @@ def add_parser(sub):
 
 
 def run(args) -> int:
-    from ..mesh import load_mesh
-    from ..metrics import quad_metrics, read_polygon_mesh
+    from crosslift.evaluate.quality import quad_metrics
+    from crosslift.io.polymesh import read_polygon_mesh
+    from crosslift.mesh.load import load_mesh
 
     Vq, faces = read_polygon_mesh(args.quads)
     V_in = F_in = None

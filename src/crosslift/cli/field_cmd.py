@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import time
 
-from ..errors import InputError
+from crosslift.errors import InputError
 
 
 def add_field_options(p):
@@ -71,7 +71,7 @@ def add_parser(sub):
 
 
 def field_options(args):
-    from ..pipeline import FieldOptions
+    from crosslift.pipeline import FieldOptions
 
     return FieldOptions(
         views=args.views, extra_views=args.extra_views, resolution=args.resolution, up=args.up,
@@ -113,10 +113,10 @@ def _parse_value(text: str):
 def _prior_specific(args) -> dict:
     name = args.prior
     if not name:
-        from ..priors import available_priors
+        from crosslift.priors import available_priors
 
         raise InputError(f"--prior is required; choose one of: {', '.join(available_priors())}")
-    from ..priors import available_priors
+    from crosslift.priors import available_priors
 
     if name not in available_priors():
         raise InputError(f"unknown prior '{name}'; choose one of: {', '.join(available_priors())}")
@@ -161,8 +161,8 @@ def used_config(args) -> dict:
 
 
 def run(args) -> int:
-    from ..pipeline import run as run_pipeline
-    from ..progress import Progress
+    from crosslift.pipeline import run as run_pipeline
+    from crosslift.progress import Progress
 
     progress = Progress(quiet=args.quiet, json_lines=args.json)
     t0 = time.perf_counter()

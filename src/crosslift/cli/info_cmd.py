@@ -13,7 +13,8 @@ def add_parser(sub):
 
 
 def run(args) -> int:
-    from ..mesh import load_mesh, mesh_report
+    from crosslift.mesh.load import load_mesh
+    from crosslift.mesh.report import mesh_report
 
     rep = mesh_report(load_mesh(args.mesh))
     if args.json:

@@ -13,7 +13,7 @@ def add_parser(sub):
     p.add_argument("mesh", help="triangle mesh the field was computed on (OBJ, OFF, PLY, ...)")
     p.add_argument("--field", required=True, help="field.npz written by 'crosslift field'")
     p.add_argument("-o", "--output", required=True, help="quad mesh to write (OBJ)")
-    from .run_cmd import add_quad_options
+    from crosslift.cli.run_cmd import add_quad_options
 
     add_quad_options(p, stop_option=False)
     p.add_argument("--no-pictures", action="store_true", help="do not write the PNG pictures")
@@ -31,13 +31,12 @@ def _stage(quiet):
 def run(args) -> int:
     import numpy as np
 
-    from ..errors import InputError
-    from ..fieldio import load_field
-    from ..mesh import load_mesh
-    from ..parameterization import parameterize
-    from ..quad_extraction import extract_quads
-
-    from .run_cmd import quad_options
+    from crosslift.cli.run_cmd import quad_options
+    from crosslift.errors import InputError
+    from crosslift.io.fieldfiles import load_field
+    from crosslift.mesh.load import load_mesh
+    from crosslift.quad.extract import extract_quads
+    from crosslift.quad.seamless import parameterize
 
     emit = _stage(args.quiet)
     kw = quad_options(args)
@@ -63,7 +62,7 @@ def run(args) -> int:
     emit(f"quad extraction: {time.perf_counter() - t1:.2f} s ({len(q.Q)} quads)")
     elapsed = time.perf_counter() - t0
 
-    from ..outputs import write_quads
+    from crosslift.outputs import write_quads
 
     # never leave a broken mesh under the requested name as if it were fine
     _, ok = write_quads(args.output, q)
@@ -71,22 +70,23 @@ def run(args) -> int:
 
     sj_line = ""
     if len(q.Q):
-        from ..metrics import face_scaled_jacobian
+        from crosslift.evaluate.quality import face_scaled_jacobian
 
         sj = face_scaled_jacobian(q.Vq, q.Q)
         sj_line = f"scaled Jacobian  mean {sj.mean():.4f}  min {sj.min():.4f}"
     pictures = []
     if not args.no_pictures and len(q.Q):
         try:
-            from .. import pictures as pics
+            from crosslift.io.images import save_png
+            from crosslift.viz import pictures as pics
         except ImportError:
             pics = None
             emit("pictures skipped: the pictures module is not available")
         if pics is not None:
             try:
-                pics.save_png(base + "_sj.png", pics.quad_picture(q.Vq, q.Q, face_values=sj))
+                save_png(base + "_sj.png", pics.quad_picture(q.Vq, q.Q, face_values=sj))
                 pictures.append(base + "_sj.png")
-                pics.save_png(base + "_param.png", pics.checkerboard_picture(V, F, param.uv))
+                save_png(base + "_param.png", pics.checkerboard_picture(V, F, param.uv))
                 pictures.append(base + "_param.png")
             except Exception as exc:  # noqa: BLE001 - a picture must not lose the quad mesh
                 emit(f"pictures skipped: {type(exc).__name__}: {exc}")

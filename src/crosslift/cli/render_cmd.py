@@ -38,11 +38,17 @@ def add_parser(sub):
 
 
 def run(args) -> int:
-    from ..cameras import canonical_views, fibonacci_views, parse_up, save_cameras, select_canonical
-    from ..errors import InputError
-    from ..mesh import load_mesh
-    from ..raycast import Raycaster
-    from ..render import render_views, write_view_images
+    from crosslift.errors import InputError
+    from crosslift.mesh.load import load_mesh
+    from crosslift.views.cameras import (
+        canonical_views,
+        fibonacci_views,
+        parse_up,
+        save_cameras,
+        select_canonical,
+    )
+    from crosslift.views.raycast import Raycaster
+    from crosslift.views.render import render_views, write_view_images
 
     t0 = time.perf_counter()
 

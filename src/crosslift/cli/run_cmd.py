@@ -6,7 +6,7 @@ from __future__ import annotations
 import os
 import sys
 
-from .field_cmd import add_field_options, job_kwargs, used_config
+from crosslift.cli.field_cmd import add_field_options, job_kwargs, used_config
 
 
 def add_quad_options(p, stop_option: bool = True):
@@ -35,7 +35,7 @@ def add_parser(sub):
 
 
 def quad_options(args) -> dict:
-    from ..errors import InputError
+    from crosslift.errors import InputError
 
     kw = {"time_limit": args.time_limit}
     if getattr(args, "no_curl_reduction", False):
@@ -55,8 +55,8 @@ def quad_options(args) -> dict:
 
 def run_job(args, progress):
     """Run everything into ``args.out``; returns the :class:`crosslift.pipeline.Result`."""
-    from ..config import write_toml
-    from ..pipeline import run as run_pipeline
+    from crosslift.config import write_toml
+    from crosslift.pipeline import run as run_pipeline
 
     kwargs = job_kwargs(args)
     qopts = quad_options(args)
@@ -79,7 +79,7 @@ def summary_lines(res) -> list[tuple[bool, str]]:
 
 
 def run(args) -> int:
-    from ..progress import Progress
+    from crosslift.progress import Progress
 
     progress = Progress(quiet=args.quiet, json_lines=args.json)
     res = run_job(args, progress)

@@ -5,4 +5,13 @@ A prior is a small class with one method, :meth:`Prior.guidance`, registered by 
 listed in ``_MODULES`` (imported lazily, so heavy dependencies load only when used).
 """
 
-from .base import Guidance, Prior, ViewInputs, available_priors, get_prior, register_prior  # noqa: F401
+from crosslift.priors.base import (
+    Guidance,
+    Prior,
+    available_priors,
+    get_prior,
+    register_prior,
+)
+from crosslift.views.render import ViewInputs
+
+__all__ = ["Guidance", "Prior", "ViewInputs", "available_priors", "get_prior", "register_prior"]

@@ -36,9 +36,10 @@ import warnings
 
 import numpy as np
 
-from ..errors import DependencyError, ImageError, InputError, require
-from .base import Guidance, ViewInputs
-from .cache import GeneratedPrior, view_entries
+from crosslift.errors import DependencyError, ImageError, InputError, require
+from crosslift.priors.base import Guidance
+from crosslift.priors.cache import GeneratedPrior, view_entries
+from crosslift.views.render import ViewInputs
 
 __all__ = ["ImageAPIPrior", "RequestFailure", "transport_errors", "pad_to_aspect", "fit_answer",
            "encode_png", "decode_image"]
@@ -197,7 +198,7 @@ class ImageAPIPrior(GeneratedPrior):
                 "seed")
 
     def __init__(self, **options):
-        from .prompts import API_PROMPT
+        from crosslift.priors.prompts import API_PROMPT
 
         allowed = self._OPTIONS + self._extra_options()
         unknown = sorted(set(options) - set(allowed))

@@ -5,40 +5,8 @@ from __future__ import annotations
 import importlib
 from dataclasses import dataclass, field
 
-import numpy as np
-
-from ..errors import InputError
-
-__all__ = ["ViewInputs", "Guidance", "Prior", "register_prior", "get_prior", "available_priors"]
-
-
-@dataclass
-class ViewInputs:
-    """Everything a prior may look at for one view (all images (H, W[, 3]) uint8).
-
-    Attributes
-    ----------
-    name : str
-        View name ("front", ..., "fib03").
-    camera : crosslift.cameras.Camera
-    raster : crosslift.raycast.ViewRaster
-    depth : (H, W) uint8
-        Depth-ControlNet convention: near bright, far dark, background black.
-    normal : (H, W, 3) uint8
-        Camera-space normals as RGB.
-    render : (H, W, 3) uint8
-        Untextured shaded render (light grey).
-    textured : (H, W, 3) uint8 or None
-        Textured render when the mesh has a texture.
-    """
-
-    name: str
-    camera: object
-    raster: object
-    depth: np.ndarray
-    normal: np.ndarray
-    render: np.ndarray
-    textured: np.ndarray | None = None
+from crosslift.errors import InputError
+from crosslift.views.render import ViewInputs
 
 
 @dataclass
@@ -70,6 +38,8 @@ class Prior:
 
 
 _REGISTRY: dict[str, type] = {}
+
+
 # name -> module that registers it (imported on first use)
 _MODULES = {
     "images": "crosslift.priors.images",
@@ -80,6 +50,8 @@ _MODULES = {
     "gemini": "crosslift.priors.gemini",
     "openai": "crosslift.priors.openai_prior",
 }
+
+
 # geometry-only fields: handled by the field stage directly, no images involved
 GEOMETRIC = ("smooth", "curvature")
 

@@ -29,10 +29,11 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ..fieldio import atomic_write
-from ..outputs import json_default as _json_default
-from ..errors import InputError
-from .base import Guidance, Prior, ViewInputs
+from crosslift.errors import InputError
+from crosslift.io.atomic import atomic_write
+from crosslift.outputs import json_default as _json_default
+from crosslift.priors.base import Guidance, Prior
+from crosslift.views.render import ViewInputs
 
 __all__ = [
     "RECORD_NAME",

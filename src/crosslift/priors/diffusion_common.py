@@ -19,9 +19,10 @@ import warnings
 
 import numpy as np
 
-from ..errors import DependencyError, InputError, require
-from .base import Guidance, ViewInputs
-from .cache import GeneratedPrior, view_entries
+from crosslift.errors import DependencyError, InputError, require
+from crosslift.priors.base import Guidance
+from crosslift.priors.cache import GeneratedPrior, view_entries
+from crosslift.views.render import ViewInputs
 
 __all__ = ["DiffusionPrior", "generation_size", "seed_for", "resolve_source"]
 
@@ -185,7 +186,7 @@ class DiffusionPrior(GeneratedPrior):
         return ()
 
     def _base_defaults(self) -> dict:
-        from .prompts import FLUX_PROMPT
+        from crosslift.priors.prompts import FLUX_PROMPT
 
         return dict(model=self.default_model, controlnet=self.default_controlnet, prompt=FLUX_PROMPT,
                     seed=0, samples=1, batch_size=1, device="auto",

@@ -27,8 +27,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import register_prior
-from .diffusion_common import DiffusionPrior
+from crosslift.priors.base import register_prior
+from crosslift.priors.diffusion_common import DiffusionPrior
 
 __all__ = ["FluxPrior", "DEFAULT_MODEL", "DEFAULT_CONTROLNET"]
 

@@ -23,8 +23,9 @@ import re
 
 import numpy as np
 
-from ..errors import ImageError, InputError
-from .base import Guidance, Prior, ViewInputs, register_prior
+from crosslift.errors import ImageError, InputError
+from crosslift.priors.base import Guidance, Prior, register_prior
+from crosslift.views.render import ViewInputs
 
 __all__ = ["ImagesPrior", "EXTENSIONS"]
 
@@ -68,7 +69,7 @@ def _check_image(img: np.ndarray, path: str, shape) -> np.ndarray:
 
 
 def _check_cameras(directory: str, views: list[ViewInputs]) -> None:
-    from ..cameras import load_cameras
+    from crosslift.views.cameras import load_cameras
 
     path = os.path.join(directory, "cameras.json")
     if not os.path.isfile(path):
@@ -123,8 +124,9 @@ class ImagesPrior(Prior):
             Missing folder, missing views, unreadable, blank or wrongly sized images, or a
             folder made for other cameras; the message names the file and the fix.
         """
-        from ..cameras import CANONICAL_NAMES
-        from ..render import read_image, split_grid
+        from crosslift.io.images import read_image
+        from crosslift.views.cameras import CANONICAL_NAMES
+        from crosslift.views.grid import split_grid
 
         d = self.directory
         if not os.path.isdir(d):

@@ -18,9 +18,9 @@ from __future__ import annotations
 import base64
 import binascii
 
-from ..errors import ImageError, InputError
-from .api_common import ImageAPIPrior, RequestFailure
-from .base import register_prior
+from crosslift.errors import ImageError, InputError
+from crosslift.priors.api_common import ImageAPIPrior, RequestFailure
+from crosslift.priors.base import register_prior
 
 __all__ = ["OpenAIPrior", "DEFAULT_MODEL"]
 

@@ -23,8 +23,8 @@ import os
 
 import numpy as np
 
-from .base import register_prior
-from .diffusion_common import DiffusionPrior
+from crosslift.priors.base import register_prior
+from crosslift.priors.diffusion_common import DiffusionPrior
 
 __all__ = ["StableDiffusionPrior", "SD15_MODEL", "SD15_CONTROLNET", "SDXL_MODEL", "SDXL_CONTROLNET"]
 

@@ -8,8 +8,9 @@ colour changes only (no shading gradients).
 
 from __future__ import annotations
 
-from ..errors import ImageError
-from .base import Guidance, Prior, ViewInputs, register_prior
+from crosslift.errors import ImageError
+from crosslift.priors.base import Guidance, Prior, register_prior
+from crosslift.views.render import ViewInputs
 
 __all__ = ["TexturePrior"]
 

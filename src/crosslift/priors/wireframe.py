@@ -42,8 +42,9 @@ import os
 
 import numpy as np
 
-from ..errors import InputError
-from .base import Guidance, Prior, ViewInputs, register_prior
+from crosslift.errors import InputError
+from crosslift.priors.base import Guidance, Prior, register_prior
+from crosslift.views.render import ViewInputs
 
 __all__ = ["WireframePrior", "polygon_edges", "draw_wireframe", "visible_samples", "load_reference"]
 
@@ -68,7 +69,7 @@ def load_reference(reference):
         Missing/unreadable files or malformed arrays.
     """
     if isinstance(reference, (str, os.PathLike)):
-        from ..metrics import read_polygon_mesh
+        from crosslift.io.polymesh import read_polygon_mesh
 
         V, faces = read_polygon_mesh(reference)
     elif isinstance(reference, tuple) and len(reference) == 2:
@@ -499,7 +500,7 @@ class WireframePrior(Prior):
                       views=per_view)
         g = Guidance(images=images, view=list(range(len(views))), record=record)
         if out_dir is not None:
-            from .cache import save_guidance
+            from crosslift.priors.cache import save_guidance
 
             save_guidance(out_dir, g, views)
         return g

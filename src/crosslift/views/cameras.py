@@ -29,12 +29,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import InputError
-
-__all__ = ["Camera", "look_at", "canonical_views", "fibonacci_views", "frame_cameras", "parse_up",
-           "select_canonical", "save_cameras", "load_cameras", "CANONICAL_NAMES"]
+from crosslift.errors import InputError
 
 CANONICAL_NAMES = ("left", "right", "front", "back", "top", "bottom")
+
+
 # stored in cameras.json so the file explains itself
 CONVENTION = ("OpenCV pinhole: camera x right, y down, z forward; p_cam = R p_world + t with "
               "world_to_camera = [[R, t], [0, 1]]; pixel (row i, column j) has its centre at u = j, v = i; "
@@ -378,7 +377,7 @@ def fibonacci_views(V, count: int, resolution: int = 1024, up=(0.0, 1.0, 0.0), *
 
 def save_cameras(path, cameras: list[Camera]) -> None:
     """Write ``cameras.json`` atomically: ``{"convention": ..., "cameras": [Camera.to_dict()]}``."""
-    from .fieldio import atomic_write
+    from crosslift.io.atomic import atomic_write
 
     with atomic_write(path) as fh:
         json.dump({"convention": CONVENTION,

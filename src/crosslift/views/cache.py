@@ -14,11 +14,9 @@ import os
 
 import numpy as np
 
-from .fieldio import atomic_write
-from .geometry import face_normals
-from .raycast import ViewRaster, raster_from_hits
-
-__all__ = ["render_key", "save_rasters", "load_rasters", "CachedRaycaster"]
+from crosslift.core.geometry import face_normals
+from crosslift.io.atomic import atomic_write
+from crosslift.views.raycast import ViewRaster, raster_from_hits
 
 
 def render_key(mesh, cameras) -> str:

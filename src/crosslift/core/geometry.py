@@ -13,15 +13,9 @@ Conventions (used by every module):
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
-__all__ = [
-    "face_normals", "face_areas", "tangent_basis", "to_complex", "to_world", "EdgeTopology",
-    "edge_topology", "edge_transport", "dual_edge_weights", "dihedral_angles", "corner_angles",
-    "angle_defect",
-]
+from crosslift.core.topology import EdgeTopology, as_corners, edge_topology
 
 
 def face_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
@@ -59,45 +53,6 @@ def to_complex(vectors: np.ndarray, bx: np.ndarray, by: np.ndarray) -> np.ndarra
 def to_world(z: np.ndarray, bx: np.ndarray, by: np.ndarray) -> np.ndarray:
     """Tangent complex numbers (m,) -> world vectors (m, 3)."""
     return z.real[:, None] * bx + z.imag[:, None] * by
-
-
-@dataclass
-class EdgeTopology:
-    """Undirected edges and their faces.
-
-    Attributes
-    ----------
-    edges : (l, 2) int64, sorted per row
-    edge_faces : (l, 2) int64, see the module docstring (-1 where missing)
-    face_edges : (m, 3) int64, undirected edge index of edge k of each face
-    boundary, interior : (l,) bool
-    """
-
-    edges: np.ndarray
-    edge_faces: np.ndarray
-    face_edges: np.ndarray
-    boundary: np.ndarray
-    interior: np.ndarray
-
-
-def edge_topology(F: np.ndarray, n_vertices: int | None = None) -> EdgeTopology:
-    """Build the undirected edge list and the edge-face incidence of a manifold mesh."""
-    F = np.asarray(F, dtype=np.int64)
-    m = len(F)
-    if n_vertices is None:
-        n_vertices = int(F.max()) + 1
-    a = F.ravel()
-    b = np.roll(F, -1, axis=1).ravel()
-    lo, hi = np.minimum(a, b), np.maximum(a, b)
-    key = lo * n_vertices + hi
-    uniq, inv = np.unique(key, return_inverse=True)
-    edges = np.stack([uniq // n_vertices, uniq % n_vertices], axis=1)
-    face_of = np.repeat(np.arange(m), 3)
-    side = (a > b).astype(np.int64)  # 0: traverses lo -> hi
-    edge_faces = np.full((len(uniq), 2), -1, dtype=np.int64)
-    edge_faces[inv, side] = face_of
-    boundary = np.any(edge_faces < 0, axis=1)
-    return EdgeTopology(edges, edge_faces, inv.reshape(m, 3), boundary, ~boundary)
 
 
 def edge_transport(V, F, topo: EdgeTopology, bx, by):
@@ -176,3 +131,22 @@ def angle_defect(V, F, topo: EdgeTopology | None = None) -> np.ndarray:
     on_boundary = np.zeros(len(V), dtype=bool)
     on_boundary[topo.edges[topo.boundary].ravel()] = True
     return np.where(on_boundary, np.pi, 2 * np.pi) - s
+
+
+def newell_normals(V, faces) -> np.ndarray:
+    """Unit Newell normals ``sum_i v_i x v_(i+1)`` of polygons, (m, 3) float64; 0 where the
+    vector area vanishes. For a planar polygon this is its normal; for a non-planar quad the
+    normal of its best-fit plane in the sense of the vector area (Newell 1972)."""
+    V = np.asarray(V, dtype=np.float64)
+    c = as_corners(faces, len(V))
+    P = V[c.vertex]
+    # Subtract each face's first vertex: the same normal, less cancellation far from the origin.
+    P = P - V[c.vertex[c.start[c.face]]]
+    cr = np.cross(P, P[c.next])
+    N = np.zeros((c.n_faces, 3))
+    np.add.at(N, c.face, cr)
+    L = np.linalg.norm(N, axis=1, keepdims=True)
+    # Vanishing vector area, relative to the face's squared size (both are length^2).
+    size2 = np.bincount(c.face, np.einsum("ij,ij->i", P, P), c.n_faces)
+    ok = (L[:, 0] > 1e-12 * size2) & (L[:, 0] > 0)
+    return np.divide(N, L, out=np.zeros_like(N), where=ok[:, None])

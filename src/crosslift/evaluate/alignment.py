@@ -13,9 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .geometry import face_areas, tangent_basis, to_complex
-
-__all__ = ["reference_power_field", "alignment_errors", "AlignmentSummary", "summarize_alignment"]
+from crosslift.core.geometry import face_areas, tangent_basis, to_complex
 
 
 def _polygon_axes(Vq, polys):

@@ -10,9 +10,7 @@ import html
 import json
 import os
 
-from .fieldio import atomic_write
-
-__all__ = ["write_report"]
+from crosslift.io.atomic import atomic_write
 
 _CSS = """
 body{font-family:system-ui,sans-serif;margin:24px;color:#222;max-width:1400px}

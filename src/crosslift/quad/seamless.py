@@ -50,226 +50,20 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import breadth_first_order, connected_components
 
-from .errors import InputError, SolveError, TimeLimitError
-from .linsolve import HermitianSolver
-from .geometry import (
-    angle_defect, dihedral_angles, edge_topology, edge_transport, face_areas, tangent_basis, to_complex,
+from crosslift.core.geometry import (
+    angle_defect,
+    edge_transport,
+    face_areas,
+    tangent_basis,
+    to_complex,
 )
+from crosslift.core.linsolve import HermitianSolver
+from crosslift.core.topology import edge_topology
+from crosslift.errors import InputError, SolveError, TimeLimitError
+from crosslift.quad.curl import conformal_scale
+from crosslift.quad.prepare import align_to_boundary, cancel_close_dipoles
+from crosslift.quad.size import target_edge_length
 
-__all__ = ["Parameterization", "parameterize", "quad_size", "target_edge_length", "face_gradient_operator",
-           "cancel_close_dipoles", "align_to_boundary"]
-
-
-# ------------------------------------------------------------------------------ quad size
-
-def quad_size(V, F, s: float = 16.0) -> float:
-    """The paper's gradient size ``g = s sqrt(k / sqrt(A))`` (CrossLift appendix, "Quad
-    Extraction Scale").
-
-    Parameters
-    ----------
-    V : (n, 3) float64
-    F : (m, 3) int64
-    s : float
-        User scale (16 in the paper).
-
-    Returns
-    -------
-    float
-        Dimensionless gradient size: the number of quad edges along the bounding-box diagonal
-        (see the module docstring). ``k / sqrt(A)`` is floored at 4 so that flat or tiny meshes
-        still get ``g >= 2 s``.
-    """
-    V = np.asarray(V, dtype=np.float64)
-    F = np.asarray(F, dtype=np.int64)
-    if s <= 0 or not np.isfinite(s):
-        raise InputError(f"the quad scale must be a positive number, got {s}")
-    topo = edge_topology(F, len(V))
-    theta = dihedral_angles(V, F, topo)
-    length = np.linalg.norm(V[topo.edges[:, 1]] - V[topo.edges[:, 0]], axis=1)
-    k = float(np.sum(length[topo.interior] * np.abs(theta[topo.interior])))
-    A = float(face_areas(V, F).sum())
-    ratio = k / np.sqrt(A) if A > 0 else 0.0
-    return float(s * np.sqrt(max(ratio, 4.0)))
-
-
-def target_edge_length(V, F, scale: float | None = None, target_quads: int | None = None) -> float:
-    """Target quad edge length ``h``: ``sqrt(A / N)`` for a quad count ``N``, otherwise
-    ``diagonal / quad_size(V, F, scale)`` (scale 16 when not given)."""
-    V = np.asarray(V, dtype=np.float64)
-    if target_quads is not None:
-        if int(target_quads) < 1:
-            raise InputError(f"--quads must be a positive number of quads, got {target_quads}")
-        return float(np.sqrt(face_areas(V, F).sum() / int(target_quads)))
-    g = quad_size(V, F, 16.0 if scale is None else float(scale))
-    diag = float(np.linalg.norm(V.max(0) - V.min(0)))
-    return diag / g
-
-
-# ------------------------------------------------------------------------------ field clean-up
-
-def align_to_boundary(V, F, power_field, h: float, topo=None):
-    """Make a cross field follow the boundary, as integer iso-lines along the boundary need.
-
-    Faces with a boundary edge get that edge's direction as a hard constraint (the longest one
-    where a face has two); every other face keeps its value as a soft constraint of weight
-    ``mean area / h^2`` per unit area, so the field turns from the boundary direction to its
-    own over about one quad (:class:`crosslift.fields.PowerFieldSolver`). Meshes without
-    boundary are returned unchanged.
-
-    Returns
-    -------
-    (m,) complex128
-    """
-    from .fields import PowerFieldSolver
-
-    V = np.asarray(V, dtype=np.float64)
-    F = np.asarray(F, dtype=np.int64)
-    topo = topo if topo is not None else edge_topology(F, len(V))
-    P = np.asarray(power_field, dtype=np.complex128)
-    be = np.flatnonzero(topo.boundary)
-    if len(be) == 0:
-        return P.copy()
-    bx, by, _ = tangent_basis(V, F)
-    side = np.where(topo.edge_faces[be, 0] >= 0, 0, 1)
-    bf = topo.edge_faces[be, side]
-    ev = V[topo.edges[be, 1]] - V[topo.edges[be, 0]]
-    ln = np.linalg.norm(ev, axis=1)
-    order = np.argsort(ln)  # the longest edge of a face is written last and wins
-    z = to_complex(ev[order], bx[bf[order]], by[bf[order]])
-    target = np.zeros(len(F), dtype=np.complex128)
-    target[bf[order]] = (z / np.abs(z)) ** 4
-    hard = np.unique(bf)
-    soft = np.setdiff1d(np.arange(len(F)), hard)
-    area = face_areas(V, F)
-    # per unit area 1 / h^2 against the dimensionless dual-edge smoothness weights: a
-    # smoothing length of about h
-    w = area[soft] / h**2
-    r = PowerFieldSolver(V, F, topo=topo).solve(soft, P[soft], w, hard_faces=hard,
-                                                hard_values=target[hard])
-    return r.field
-
-
-def cancel_close_dipoles(V, F, power_field, h: float, radius: float = 1.0, rounds: int = 2):
-    """Remove pairs of opposite singularities closer than ``radius * h`` from a cross field.
-
-    Singularities closer than a quad edge cannot both get their own grid vertex without strong
-    distortion. Around each such pair (+1/4, -1/4) the field is replaced, inside a disc that
-    holds both, by the smoothest power field with the values outside fixed (a Dirichlet
-    problem for E_s of :class:`crosslift.fields.PowerFieldSolver`); the disc's total index is 0,
-    so the interpolant generically has no singularity there. Elsewhere the field is unchanged.
-
-    Parameters
-    ----------
-    V : (n, 3) float64
-    F : (m, 3) int64
-    power_field : (m,) complex128
-    h : float
-        Target quad edge length.
-    radius : float
-        Pairs closer than ``radius * h`` are cancelled.
-    rounds : int
-        Repetitions (a cancellation can bring other pairs closer).
-
-    Returns
-    -------
-    power : (m,) complex128
-    n_cancelled : int
-        Number of pairs removed (the singular count drops by twice that).
-    """
-    from scipy.spatial import cKDTree
-
-    from .fields import PowerFieldSolver, vertex_indices
-
-    V = np.asarray(V, dtype=np.float64)
-    F = np.asarray(F, dtype=np.int64)
-    P = np.asarray(power_field, dtype=np.complex128).copy()
-    solver = None
-    total = 0
-    cent = V[F].mean(1)
-    tree_f = cKDTree(cent)
-    for _ in range(rounds):
-        idx = vertex_indices(V, F, P)
-        pos = np.flatnonzero(idx > 0)
-        neg = np.flatnonzero(idx < 0)
-        if len(pos) == 0 or len(neg) == 0:
-            break
-        tn = cKDTree(V[neg])
-        d, j = tn.query(V[pos], distance_upper_bound=radius * h)
-        ok = np.isfinite(d)
-        if not np.any(ok):
-            break
-        order = np.argsort(d[ok])
-        pp, nn, dd = pos[ok][order], neg[j[ok]][order], d[ok][order]
-        used = set()
-        free = np.zeros(len(F), dtype=bool)
-        n_new = 0
-        for a, b, dist in zip(pp, nn, dd):
-            if a in used or b in used:
-                continue
-            used.update((a, b))
-            mid = 0.5 * (V[a] + V[b])
-            free[tree_f.query_ball_point(mid, 0.5 * dist + 0.5 * h)] = True
-            n_new += 1
-        if solver is None:
-            solver = PowerFieldSolver(V, F)
-        hard = np.flatnonzero(~free)
-        if len(hard) == 0:
-            break
-        r = solver.solve(hard_faces=hard, hard_values=P[hard])
-        before = int(np.sum(idx != 0))
-        after_field = r.field
-        after = int(np.sum(vertex_indices(V, F, after_field) != 0))
-        if after >= before:
-            break
-        P = after_field
-        total += (before - after) // 2
-    return P, total
-
-
-def conformal_scale(V, F, topo, ei, rho, clamp: float = 4.0):
-    """Per-face isotropic scale ``exp(sigma)`` that makes the scaled cross field as close to
-    curl free as a scale can (a linear stand-in for curl reduction, Meekes and Vaxman 2021).
-
-    A map ``u + i v`` with ``grad u = e^sigma X`` is conformal, so ``log`` of its derivative,
-    ``sigma - i theta``, is holomorphic: ``grad sigma = J grad theta`` (Cauchy-Riemann), with
-    ``theta`` the frame angle relative to parallel transport. Discretely the frame turns by
-    ``-rho_e`` across the dual of edge ``e`` (from ``edge_faces[e, 0]`` to ``[e, 1]``), which
-    asks ``sigma_b - sigma_a = w_e (-rho_e)`` along the primal edge ``a -> b``
-    (``w_e = |e| / |e*|``); ``sigma`` solves that in least squares (weights ``1 / w_e``), is
-    clamped to ``[1/clamp, clamp]`` in scale (near singularities the exact ``sigma`` has a
-    logarithmic pole) and normalised to an area-weighted mean square of 1, so that the number
-    of quads stays that of the unscaled field.
-
-    Returns
-    -------
-    (m,) float64
-    """
-    import scipy.sparse.linalg as spla
-
-    from .geometry import dual_edge_weights
-
-    n = len(V)
-    w = dual_edge_weights(V, F, topo)
-    a, b = topo.edges[ei, 0], topo.edges[ei, 1]
-    target = w * (-rho)
-    c = 1.0 / np.maximum(w, 1e-12)
-    rows = np.r_[np.arange(len(a)), np.arange(len(a))]
-    D = sp.csr_matrix((np.r_[-np.ones(len(a)), np.ones(len(a))], (rows, np.r_[a, b])), shape=(len(a), n))
-    L = (D.T @ sp.diags(c) @ D).tocsc()
-    rhs = D.T @ (c * target)
-    L = L + sp.identity(n) * (1e-8 * float(L.diagonal().mean()))
-    sigma = spla.spsolve(L, rhs)
-    sf = sigma[F].mean(1)
-    area = face_areas(V, F)
-    sf -= np.sum(area * sf) / area.sum()
-    sf = np.clip(sf, -np.log(clamp), np.log(clamp))
-    scale = np.exp(sf)
-    # the quad count goes with the integral of scale^2: keep it as without the scaling
-    return scale / np.sqrt(np.sum(area * scale**2) / area.sum())
-
-
-# ------------------------------------------------------------------------------ result
 
 @dataclass
 class Parameterization:
@@ -355,8 +149,6 @@ class _Clock:
             self.progress(f"{stage}: {self.timings[stage]:.2f} s")
         self.check(stage)
 
-
-# ------------------------------------------------------------------------------ helpers
 
 def face_gradient_operator(V, F, bx, by):
     """Complex per-face gradient of piecewise-linear functions.
@@ -567,8 +359,6 @@ def _collapse_close_pairs(V, topo, loc, cut_vertex, singular, index, on_boundary
         count += 1
     return count
 
-
-# ------------------------------------------------------------------------------ main entry
 
 def parameterize(
     V,

@@ -66,12 +66,12 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from .errors import SolveError
-
-__all__ = ["HermitianSolver", "available_backends", "BACKENDS", "PREFERENCE"]
+from crosslift.errors import SolveError
 
 #: Every back end this module knows.
 BACKENDS = ("cholmod", "cholespy", "superlu", "superlu-colamd")
+
+
 #: Order in which ``"auto"`` tries them (fastest first, by the measurement in the docstring).
 PREFERENCE = ("cholmod", "cholespy", "superlu")
 

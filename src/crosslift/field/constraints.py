@@ -7,10 +7,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import InputError
-from .geometry import dihedral_angles, edge_topology, face_areas, tangent_basis, to_complex
-
-__all__ = ["Constraints", "curvature_constraints", "sharp_edges", "sharp_edge_constraints"]
+from crosslift.core.geometry import (
+    dihedral_angles,
+    face_areas,
+    tangent_basis,
+    to_complex,
+)
+from crosslift.core.topology import edge_topology
+from crosslift.errors import InputError
 
 
 @dataclass

@@ -18,9 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .geometry import tangent_basis
-
-__all__ = ["BackProjected", "back_project", "project_tangent", "gaussian_weights"]
+from crosslift.core.geometry import tangent_basis
 
 
 @dataclass

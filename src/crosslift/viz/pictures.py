@@ -15,24 +15,25 @@ from __future__ import annotations
 
 import numpy as np
 
-from .cameras import Camera, frame_cameras
-from .raycast import Raycaster, ViewRaster
-
-__all__ = [
-    "picture_cameras", "shade", "visible_points", "draw_segments", "draw_points", "value_colors",
-    "rosy_colors", "field_picture", "view_field_picture", "quad_picture", "checkerboard_picture",
-    "direction_overlay", "colorbar", "view_grid", "save_png", "LIGHT_GREY",
-]
+from crosslift.views.cameras import Camera, frame_cameras
+from crosslift.views.raycast import Raycaster, ViewRaster
 
 LIGHT_GREY = (205, 205, 205)
+
+
 BACKGROUND = (255, 255, 255)
+
+
 GLYPH_COLOR = (30, 30, 30)
+
+
 EDGE_COLOR = (35, 35, 35)
+
+
 POSITIVE_COLOR = (220, 30, 30)   # singularity of index > 0 (e.g. +1/4): red
+
+
 NEGATIVE_COLOR = (30, 60, 220)   # singularity of index < 0: blue
-
-
-# ------------------------------------------------------------------------------------ cameras
 
 
 def picture_cameras(V, views=3, resolution: int = 768, up=(0.0, 1.0, 0.0), elevation_deg: float = 20.0):
@@ -58,7 +59,7 @@ def picture_cameras(V, views=3, resolution: int = 768, up=(0.0, 1.0, 0.0), eleva
         return list(views)
     if views < 1:
         raise ValueError(f"views must be >= 1, got {views}")
-    from .cameras import _orthonormal_frame
+    from crosslift.views.cameras import _orthonormal_frame
 
     up_, front, right = _orthonormal_frame(up)
     az = np.deg2rad(-30.0 + 360.0 * np.arange(views) / views)
@@ -67,9 +68,6 @@ def picture_cameras(V, views=3, resolution: int = 768, up=(0.0, 1.0, 0.0), eleva
             + np.sin(el) * up_)
     names = [f"view {j + 1}" for j in range(views)]
     return frame_cameras(V, dirs, names, [up_] * views, resolution)
-
-
-# ------------------------------------------------------------------------------------ shading
 
 
 def shade(raster: ViewRaster, base_color=LIGHT_GREY, face_colors=None, pixel_colors=None,
@@ -113,9 +111,6 @@ def shade(raster: ViewRaster, base_color=LIGHT_GREY, face_colors=None, pixel_col
         base = np.broadcast_to(np.asarray(base_color, dtype=np.float64), (int(hit.sum()), 3))
     img[hit] = base * (ambient + (1.0 - ambient) * lam)[:, None]
     return np.clip(np.rint(img), 0, 255).astype(np.uint8)
-
-
-# --------------------------------------------------------------------------------- visibility
 
 
 def visible_points(raster: ViewRaster, points, rel_tol: float = 0.01, window: int = 1):
@@ -212,9 +207,6 @@ def draw_points(image, raster: ViewRaster, points, colors, radius: int = 4, rel_
     return image
 
 
-# ------------------------------------------------------------------------------------- colours
-
-
 def value_colors(values, cmap: str = "coolwarm", vmin: float = 0.8, vmax: float = 1.0) -> np.ndarray:
     """Colour per value: clamp to ``[vmin, vmax]``, map through a matplotlib colormap.
 
@@ -254,9 +246,6 @@ def rosy_colors(directions, n: int = 4) -> np.ndarray:
     hue = np.mod(np.angle(d ** n) / (2 * np.pi), 1.0)
     hsv = np.stack([hue, np.ones_like(hue), np.ones_like(hue)], axis=-1)
     return np.rint(hsv_to_rgb(hsv) * 255).astype(np.uint8)
-
-
-# ------------------------------------------------------------------------------------ layouts
 
 
 def _put_label(img, text, org=(8, 22), scale=0.6):
@@ -312,27 +301,6 @@ def colorbar(height: int, cmap: str = "coolwarm", vmin: float = 0.8, vmax: float
         cv2.putText(img, label, (4, max(top - 12, 14)), cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 1,
                     cv2.LINE_AA)
     return img
-
-
-def save_png(path, image) -> None:
-    """Write an RGB (H, W, 3) or grey (H, W) uint8 image as PNG, atomically (temp file + rename)."""
-    import cv2
-
-    from .fieldio import atomic_write
-
-    im = np.asarray(image)
-    if im.dtype != np.uint8 or im.ndim not in (2, 3) or (im.ndim == 3 and im.shape[2] not in (3, 4)):
-        raise ValueError(f"save_png needs an (H, W), (H, W, 3) or (H, W, 4) uint8 image, got {im.shape} {im.dtype}")
-    if im.ndim == 3:
-        im = cv2.cvtColor(np.ascontiguousarray(im), cv2.COLOR_RGB2BGR if im.shape[2] == 3 else cv2.COLOR_RGBA2BGRA)
-    ok, buf = cv2.imencode(".png", im)
-    if not ok:  # pragma: no cover - OpenCV fails only on invalid arrays, checked above
-        raise ValueError("PNG encoding failed")
-    with atomic_write(path, "wb") as fh:
-        fh.write(buf.tobytes())
-
-
-# ------------------------------------------------------------------------------- field glyphs
 
 
 def _glyph_sites(raster: ViewRaster, centroids, candidates, glyphs: int):
@@ -405,8 +373,8 @@ def _field_view(rc: Raycaster, cam: Camera, V, F, dirs, normals, defined, glyphs
 
 
 def _unit_dirs(V, F, power, n):
-    from .fields import field_directions
-    from .geometry import face_normals
+    from crosslift.core.geometry import face_normals
+    from crosslift.field.power_field import field_directions
 
     power = np.asarray(power, dtype=np.complex128)
     if power.shape != (len(F),):
@@ -474,9 +442,6 @@ def view_field_picture(V, F, power, defined, raster: ViewRaster, n: int = 4, gly
                        singular_vertices, singular_indices, raster=raster)
 
 
-# ---------------------------------------------------------------------------------- quad mesh
-
-
 def quad_picture(Vq, faces, views=3, face_values=None, cmap: str = "coolwarm", vmin: float = 0.8,
                  vmax: float = 1.0, resolution: int = 768, up=(0.0, 1.0, 0.0), cols: int | None = None,
                  label: str = "min corner SJ"):
@@ -501,7 +466,11 @@ def quad_picture(Vq, faces, views=3, face_values=None, cmap: str = "coolwarm", v
     -------
     (H, W, 3) uint8
     """
-    from .metrics import _undirected_edges, polygon_corners, triangulate_polygons
+    from crosslift.core.topology import (
+        polygon_corners,
+        triangulate_polygons,
+        undirected_edges,
+    )
 
     Vq = np.asarray(Vq, dtype=np.float64)
     c = polygon_corners(faces, len(Vq))
@@ -512,7 +481,7 @@ def quad_picture(Vq, faces, views=3, face_values=None, cmap: str = "coolwarm", v
         if fv.shape != (c.n_faces,):
             raise ValueError(f"face_values must have shape ({c.n_faces},), got {fv.shape}")
         face_colors = value_colors(fv, cmap, vmin, vmax)[poly]
-    edges, _, _ = _undirected_edges(c)
+    edges, _, _ = undirected_edges(c)
     cams = picture_cameras(Vq, views, resolution, up)
     rc = Raycaster(Vq, T)
     imgs = []
@@ -526,9 +495,6 @@ def quad_picture(Vq, faces, views=3, face_values=None, cmap: str = "coolwarm", v
         return grid
     bar = colorbar(grid.shape[0], cmap, vmin, vmax, label)
     return np.concatenate([grid, bar], axis=1)
-
-
-# ------------------------------------------------------------------------------- checkerboard
 
 
 def checkerboard_picture(V, F, corner_uv, views=3, resolution: int = 768, up=(0.0, 1.0, 0.0),
@@ -567,9 +533,6 @@ def checkerboard_picture(V, F, corner_uv, views=3, resolution: int = 768, up=(0.
         pix[hit] = pal[parity]
         imgs.append(shade(raster, pixel_colors=pix))
     return view_grid(imgs, [c.name for c in cams], cols)
-
-
-# --------------------------------------------------------------------------- image directions
 
 
 def direction_overlay(guidance_image, mask, directions, n: int = 4, fade: float = 0.6) -> np.ndarray:

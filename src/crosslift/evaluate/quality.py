@@ -27,116 +27,15 @@ of index sequences of any lengths (>= 3). Everything is vectorized over corners 
 
 from __future__ import annotations
 
-import os
 from dataclasses import asdict, dataclass
 
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-from .errors import InputError
-
-__all__ = [
-    "PolygonCorners", "polygon_corners", "newell_normals", "corner_scaled_jacobians",
-    "face_scaled_jacobian", "vertex_valences", "irregular_vertices", "manifoldness",
-    "surface_distance", "QuadMetrics", "quad_metrics", "read_polygon_mesh", "read_polygon_obj",
-    "write_polygon_obj", "triangulate_polygons",
-]
-
-
-# ------------------------------------------------------------------------------- corner layout
-
-
-@dataclass
-class PolygonCorners:
-    """Flat layout of the corners of a polygon mesh.
-
-    Attributes
-    ----------
-    vertex : (k,) int64
-        Vertex of every corner, faces one after the other, in face order.
-    face : (k,) int64
-        Face of every corner.
-    next, prev : (k,) int64
-        Index (into the corner arrays) of the next / previous corner of the same face.
-    sizes : (m,) int64
-        Number of corners of every face.
-    start : (m,) int64
-        Index of the first corner of every face.
-    """
-
-    vertex: np.ndarray
-    face: np.ndarray
-    next: np.ndarray
-    prev: np.ndarray
-    sizes: np.ndarray
-    start: np.ndarray
-
-    @property
-    def n_faces(self) -> int:
-        return len(self.sizes)
-
-
-def polygon_corners(faces, n_vertices: int | None = None) -> PolygonCorners:
-    """Flatten polygon faces into a :class:`PolygonCorners` layout.
-
-    Parameters
-    ----------
-    faces : (m, k) int array or list of int sequences
-    n_vertices : int, optional
-        When given, indices must lie in ``[0, n_vertices)``.
-
-    Raises
-    ------
-    ValueError
-        A face with fewer than 3 corners, or an index out of range.
-    """
-    if isinstance(faces, np.ndarray) and faces.ndim == 2:
-        F = np.asarray(faces, dtype=np.int64)
-        m, k = F.shape
-        sizes = np.full(m, k, dtype=np.int64)
-        flat = F.ravel()
-    else:
-        polys = [np.asarray(f, dtype=np.int64).ravel() for f in faces]
-        sizes = np.array([len(p) for p in polys], dtype=np.int64)
-        flat = np.concatenate(polys) if polys else np.zeros(0, np.int64)
-    if len(sizes) and sizes.min() < 3:
-        raise ValueError(f"a face has {int(sizes.min())} corners; every face needs at least 3")
-    if n_vertices is not None and len(flat) and (flat.min() < 0 or flat.max() >= n_vertices):
-        raise ValueError(f"face indices must lie in [0, {n_vertices}), found {flat.min()}..{flat.max()}")
-    start = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64) if len(sizes) else sizes
-    face = np.repeat(np.arange(len(sizes), dtype=np.int64), sizes)
-    local = np.arange(len(flat), dtype=np.int64) - start[face]
-    size_c = sizes[face]
-    nxt = start[face] + (local + 1) % size_c
-    prv = start[face] + (local - 1) % size_c
-    return PolygonCorners(flat, face, nxt, prv, sizes, start)
-
-
-def _corners(faces, n_vertices=None) -> PolygonCorners:
-    return faces if isinstance(faces, PolygonCorners) else polygon_corners(faces, n_vertices)
-
-
-# ---------------------------------------------------------------------------- scaled Jacobian
-
-
-def newell_normals(V, faces) -> np.ndarray:
-    """Unit Newell normals ``sum_i v_i x v_(i+1)`` of polygons, (m, 3) float64; 0 where the
-    vector area vanishes. For a planar polygon this is its normal; for a non-planar quad the
-    normal of its best-fit plane in the sense of the vector area (Newell 1972)."""
-    V = np.asarray(V, dtype=np.float64)
-    c = _corners(faces, len(V))
-    P = V[c.vertex]
-    # Subtract each face's first vertex: the same normal, less cancellation far from the origin.
-    P = P - V[c.vertex[c.start[c.face]]]
-    cr = np.cross(P, P[c.next])
-    N = np.zeros((c.n_faces, 3))
-    np.add.at(N, c.face, cr)
-    L = np.linalg.norm(N, axis=1, keepdims=True)
-    # Vanishing vector area, relative to the face's squared size (both are length^2).
-    size2 = np.bincount(c.face, np.einsum("ij,ij->i", P, P), c.n_faces)
-    ok = (L[:, 0] > 1e-12 * size2) & (L[:, 0] > 0)
-    return np.divide(N, L, out=np.zeros_like(N), where=ok[:, None])
+from crosslift.core.geometry import newell_normals
+from crosslift.core.topology import as_corners, undirected_edges, vertex_valences
+from crosslift.errors import InputError
 
 
 def corner_scaled_jacobians(V, faces) -> np.ndarray:
@@ -147,7 +46,7 @@ def corner_scaled_jacobians(V, faces) -> np.ndarray:
     corners of a face with zero vector area, score 0.
     """
     V = np.asarray(V, dtype=np.float64)
-    c = _corners(faces, len(V))
+    c = as_corners(faces, len(V))
     n = newell_normals(V, c)
     P = V[c.vertex]
     a = P[c.next] - P
@@ -160,45 +59,11 @@ def corner_scaled_jacobians(V, faces) -> np.ndarray:
 def face_scaled_jacobian(V, faces) -> np.ndarray:
     """Minimum corner scaled Jacobian of every face, (m,) float64 (the paper's per-face SJ)."""
     V = np.asarray(V, dtype=np.float64)
-    c = _corners(faces, len(V))
+    c = as_corners(faces, len(V))
     sj = corner_scaled_jacobians(V, c)
     out = np.full(c.n_faces, np.inf)
     np.minimum.at(out, c.face, sj)
     return out
-
-
-# ------------------------------------------------------------------------------- connectivity
-
-
-def _undirected_edges(c: PolygonCorners):
-    """Unique undirected edges (l, 2), the edge of every corner's outgoing side (k,), and the
-    number of faces on every edge (l,)."""
-    a = c.vertex
-    b = c.vertex[c.next]
-    key = np.stack([np.minimum(a, b), np.maximum(a, b)], axis=1)
-    edges, inv, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
-    return edges, inv.ravel(), counts
-
-
-def vertex_valences(faces, n_vertices: int):
-    """Valence (number of distinct incident edges) and boundary flag of every vertex.
-
-    Returns
-    -------
-    valence : (n,) int64
-    boundary : (n,) bool
-        True for vertices on an edge used by exactly one face.
-    used : (n,) bool
-        True for vertices used by some face.
-    """
-    c = _corners(faces, n_vertices)
-    edges, _, counts = _undirected_edges(c)
-    valence = np.bincount(edges.ravel(), minlength=n_vertices).astype(np.int64)
-    boundary = np.zeros(n_vertices, dtype=bool)
-    boundary[edges[counts == 1].ravel()] = True
-    used = np.zeros(n_vertices, dtype=bool)
-    used[c.vertex] = True
-    return valence, boundary, used
 
 
 def irregular_vertices(faces, n_vertices: int) -> np.ndarray:
@@ -224,8 +89,8 @@ def manifoldness(faces, n_vertices: int) -> dict:
     dict with bool ``edge_manifold``, ``vertex_manifold``, ``oriented`` and int counts
     ``nonmanifold_edges``, ``nonmanifold_vertices``, ``misoriented_edges``.
     """
-    c = _corners(faces, n_vertices)
-    edges, e_out, counts = _undirected_edges(c)
+    c = as_corners(faces, n_vertices)
+    edges, e_out, counts = undirected_edges(c)
     nonmanifold_edges = int(np.sum(counts > 2))
     # Directed edges used twice: faces on both sides agree in direction.
     d = np.stack([c.vertex, c.vertex[c.next]], axis=1)
@@ -255,9 +120,6 @@ def manifoldness(faces, n_vertices: int) -> dict:
     return dict(edge_manifold=nonmanifold_edges == 0, vertex_manifold=nonmanifold_vertices == 0,
                 oriented=misoriented == 0, nonmanifold_edges=nonmanifold_edges,
                 nonmanifold_vertices=nonmanifold_vertices, misoriented_edges=misoriented)
-
-
-# ----------------------------------------------------------------------------------- distance
 
 
 def surface_distance(P, V, F) -> tuple[np.ndarray, float]:
@@ -293,9 +155,6 @@ def surface_distance(P, V, F) -> tuple[np.ndarray, float]:
         return np.zeros(0), diag
     sq, _, _ = igl.point_mesh_squared_distance(P, V, F)
     return np.sqrt(np.maximum(sq, 0.0)), diag
-
-
-# ----------------------------------------------------------------------------------- summary
 
 
 @dataclass
@@ -390,7 +249,7 @@ def quad_metrics(Vq, faces, V_in=None, F_in=None, reference=None) -> QuadMetrics
     if not np.all(np.isfinite(Vq)):
         raise InputError("quad mesh has NaN or infinite vertex coordinates; fix the file")
     try:
-        c = _corners(faces, len(Vq))
+        c = as_corners(faces, len(Vq))
     except ValueError as exc:
         raise InputError(f"bad quad mesh faces: {exc}") from exc
     m = c.n_faces
@@ -419,151 +278,3 @@ def quad_metrics(Vq, faces, V_in=None, F_in=None, reference=None) -> QuadMetrics
         nonmanifold_edges=man["nonmanifold_edges"], nonmanifold_vertices=man["nonmanifold_vertices"],
         misoriented_edges=man["misoriented_edges"], dist_mean=dmean, dist_max=dmax,
     )
-
-
-# ----------------------------------------------------------------------------------- file I/O
-
-
-def _uniform(polys: list) -> np.ndarray | list:
-    """An (m, k) array when all polygons have k corners, else the list of (k_i,) arrays."""
-    if polys and all(len(p) == len(polys[0]) for p in polys):
-        return np.array(polys, dtype=np.int64).reshape(len(polys), len(polys[0]))
-    return [np.asarray(p, dtype=np.int64) for p in polys]
-
-
-def read_polygon_obj(path):
-    """Read an OBJ keeping its polygons (no triangulation).
-
-    Returns
-    -------
-    V : (n, 3) float64
-    faces : (m, k) int64 array when all faces have k corners, else a list of (k_i,) int64 arrays
-
-    Raises
-    ------
-    InputError
-        Missing file, malformed vertex or face lines, indices out of range.
-    """
-    path = os.fspath(path)
-    if not os.path.exists(path):
-        raise InputError(f"mesh file not found: {path}; check the path")
-    V, polys = [], []
-    try:
-        with open(path, "r", encoding="utf-8", errors="replace") as fh:
-            for lineno, line in enumerate(fh, 1):
-                if len(line) < 2 or line[0] not in "vf" or line[1] not in " \t":
-                    continue
-                parts = line.split()
-                if parts[0] == "v":
-                    if len(parts) < 4:
-                        raise ValueError(f"line {lineno}: vertex with fewer than 3 coordinates")
-                    V.append((float(parts[1]), float(parts[2]), float(parts[3])))
-                else:
-                    idx = [int(p.split("/", 1)[0]) for p in parts[1:]]
-                    if len(idx) < 3:
-                        raise ValueError(f"line {lineno}: face with fewer than 3 vertices")
-                    nv = len(V)
-                    # 1-based; negative indices count back from the vertices read so far
-                    polys.append([i - 1 if i > 0 else nv + i for i in idx])
-    except (ValueError, UnicodeError) as exc:
-        raise InputError(f"cannot read OBJ {path}: {exc}; fix or re-export the file") from exc
-    Va = np.array(V, dtype=np.float64).reshape(-1, 3)
-    flat = [i for p in polys for i in p]
-    if flat and (min(flat) < 0 or max(flat) >= len(Va)):
-        raise InputError(f"cannot read OBJ {path}: a face index is out of range (file has {len(Va)} "
-                         "vertices); fix or re-export the file")
-    return Va, _uniform(polys)
-
-
-def _read_polygon_off(path):
-    try:
-        with open(path, "r", encoding="utf-8", errors="replace") as fh:
-            tokens = [ln.split("#", 1)[0].split() for ln in fh]
-        tokens = [t for t in tokens if t]
-        head = tokens[0]
-        if not head[0].upper().endswith("OFF"):
-            raise ValueError("missing OFF header")
-        counts = head[1:] if len(head) > 1 else tokens[1]
-        rest = tokens[1:] if len(head) > 1 else tokens[2:]
-        nv, nf = int(counts[0]), int(counts[1])
-        V = np.array([[float(x) for x in t[:3]] for t in rest[:nv]], dtype=np.float64).reshape(-1, 3)
-        polys = []
-        for t in rest[nv:nv + nf]:
-            k = int(t[0])
-            polys.append([int(x) for x in t[1:1 + k]])
-        if len(V) != nv or len(polys) != nf or any(len(p) < 3 for p in polys):
-            raise ValueError("truncated file")
-    except (ValueError, IndexError) as exc:
-        raise InputError(f"cannot read OFF {path}: {exc}; fix or re-export the file") from exc
-    flat = [i for p in polys for i in p]
-    if flat and (min(flat) < 0 or max(flat) >= len(V)):
-        raise InputError(f"cannot read OFF {path}: a face index is out of range; fix or re-export the file")
-    return V, _uniform(polys)
-
-
-def read_polygon_mesh(path):
-    """Read a polygon mesh: OBJ and OFF keep their polygons; other formats (PLY, STL, glTF) are
-    read through trimesh, which triangulates.
-
-    Returns ``(V (n, 3) float64, faces)`` as :func:`read_polygon_obj`.
-
-    Raises
-    ------
-    InputError
-        Missing, empty or unreadable files.
-    """
-    path = os.fspath(path)
-    if not os.path.exists(path):
-        raise InputError(f"mesh file not found: {path}; check the path")
-    ext = os.path.splitext(path)[1].lower()
-    if ext == ".obj":
-        V, faces = read_polygon_obj(path)
-    elif ext == ".off":
-        V, faces = _read_polygon_off(path)
-    elif ext in (".ply", ".stl", ".glb", ".gltf"):
-        import trimesh
-
-        try:
-            tm = trimesh.load(path, process=False, force="mesh")
-            V = np.asarray(tm.vertices, dtype=np.float64)
-            faces = np.asarray(tm.faces, dtype=np.int64)
-        except Exception as exc:  # trimesh raises many types for corrupt files
-            raise InputError(f"cannot read mesh {path}: {exc}; check that the file is a valid mesh") from exc
-    else:
-        raise InputError(f"unsupported mesh format '{ext}' ({path}); use .obj, .off, .ply, .stl, .glb or .gltf")
-    if len(faces) == 0:
-        raise InputError(f"{path} has no faces; give a polygon mesh")
-    if not np.all(np.isfinite(V)):
-        raise InputError(f"{path} has NaN or infinite vertex coordinates; fix the file")
-    return V, faces
-
-
-def write_polygon_obj(path, V, faces) -> None:
-    """Write a polygon OBJ (``v`` and ``f`` lines, 1-based) atomically."""
-    from .fieldio import atomic_write
-
-    V = np.asarray(V, dtype=np.float64)
-    c = polygon_corners(faces, len(V))
-    with atomic_write(path) as fh:
-        fh.write(f"# {len(V)} vertices, {c.n_faces} faces\n")
-        np.savetxt(fh, V, fmt="v %.9g %.9g %.9g")
-        if isinstance(faces, np.ndarray) and faces.ndim == 2:
-            k = faces.shape[1]
-            np.savetxt(fh, np.asarray(faces, dtype=np.int64) + 1, fmt="f" + " %d" * k)
-        else:
-            one = (c.vertex + 1).astype(str)
-            fh.writelines("f " + " ".join(one[s:s + n]) + "\n" for s, n in zip(c.start, c.sizes))
-
-
-def triangulate_polygons(faces) -> tuple[np.ndarray, np.ndarray]:
-    """Fan-triangulate polygons: triangles (t, 3) int64 and the polygon of every triangle (t,).
-
-    A quad ``(a, b, c, d)`` becomes ``(a, b, c), (a, c, d)``.
-    """
-    c = _corners(faces)
-    # corner j >= 1 and j <= size-2 of each face starts a fan triangle (v0, v_j, v_{j+1})
-    local = np.arange(len(c.vertex)) - c.start[c.face]
-    sel = (local >= 1) & (local <= c.sizes[c.face] - 2)
-    j = np.flatnonzero(sel)
-    T = np.stack([c.vertex[c.start[c.face[j]]], c.vertex[j], c.vertex[c.next[j]]], axis=1)
-    return T.astype(np.int64), c.face[j]

@@ -24,8 +24,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["ImageDirections", "extract_directions", "contour_mask", "to_gray"]
-
 
 @dataclass
 class ImageDirections:
@@ -145,7 +143,7 @@ def extract_directions(
         hit = np.ones((H, W), dtype=bool)
     hit = np.asarray(hit, dtype=bool)
     if hit.shape != (H, W):
-        from .errors import ImageError
+        from crosslift.errors import ImageError
 
         raise ImageError(f"guidance image is {W}x{H} but the view is {hit.shape[1]}x{hit.shape[0]}; "
                          "give images at the render resolution")

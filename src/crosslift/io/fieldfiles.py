@@ -16,34 +16,13 @@ All writers go through :func:`atomic_write`, so a failure leaves no half-written
 
 from __future__ import annotations
 
-import contextlib
 import os
-import tempfile
 from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import InputError
-
-__all__ = ["FieldData", "save_field", "load_field", "write_rosy", "read_rosy", "write_rawfield",
-           "read_rawfield", "write_sharp", "atomic_write"]
-
-
-@contextlib.contextmanager
-def atomic_write(path, mode: str = "w"):
-    """Open a temporary file beside ``path``; rename it over ``path`` only on success."""
-    path = os.fspath(path)
-    d = os.path.dirname(os.path.abspath(path))
-    os.makedirs(d, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=d, prefix="." + os.path.basename(path) + ".", suffix=".tmp")
-    try:
-        with os.fdopen(fd, mode) as fh:
-            yield fh
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
+from crosslift.errors import InputError
+from crosslift.io.atomic import atomic_write
 
 
 @dataclass
@@ -104,7 +83,7 @@ def load_field(path) -> FieldData:
     if "power" in arrays:
         power = arrays["power"]
     else:
-        from .fields import directions_to_power
+        from crosslift.field.power_field import directions_to_power
 
         power = directions_to_power(V, F, dirs, n)
     if power.shape != (len(F),):

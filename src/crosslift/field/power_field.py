@@ -24,24 +24,23 @@ listed in :attr:`PowerFieldResult.near_zero` and filled from their neighbours, n
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-from .geometry import (
-    EdgeTopology, angle_defect, dual_edge_weights, edge_topology, edge_transport, face_areas,
-    tangent_basis, to_complex, to_world,
+from crosslift.core.geometry import (
+    dual_edge_weights,
+    edge_transport,
+    face_areas,
+    tangent_basis,
+    to_complex,
+    to_world,
 )
-from .errors import SolveError
-from .linsolve import HermitianSolver, resolve_backend
-
-__all__ = [
-    "PowerFieldResult", "PowerFieldSolver", "power_field", "smoothest_field", "vertex_indices",
-    "field_directions", "directions_to_power", "rosy_angle_difference",
-]
+from crosslift.core.linsolve import HermitianSolver, resolve_backend
+from crosslift.core.topology import EdgeTopology, edge_topology
+from crosslift.errors import SolveError
 
 
 @dataclass
@@ -416,9 +415,6 @@ def smoothest_field(V, F, n: int = 4, **kw) -> PowerFieldResult:
     return power_field(V, F, n=n, **kw)
 
 
-# ------------------------------------------------------------------------- conversions
-
-
 def field_directions(V, F, field: np.ndarray, n: int = 4) -> np.ndarray:
     """Representative world direction of each face's n-RoSy, (m, 3) float64 unit vectors."""
     bx, by, _ = tangent_basis(V, F)
@@ -438,43 +434,3 @@ def directions_to_power(V, F, dirs: np.ndarray, n: int = 4) -> np.ndarray:
 def rosy_angle_difference(a: np.ndarray, b: np.ndarray, n: int = 4) -> np.ndarray:
     """Angle between two n-RoSy given as power values, in radians, in ``[0, pi/n]``."""
     return np.abs(np.angle(a * np.conj(b))) / n
-
-
-# ------------------------------------------------------------------------- singularities
-
-
-def vertex_indices(V, F, field: np.ndarray, n: int = 4, topo: EdgeTopology | None = None) -> np.ndarray:
-    """Index of the n-RoSy field at every vertex, (n_vertices,) float64, in turns.
-
-    For each interior edge the field jump ``delta_e = arg(F_g conj(e_g)^n / (F_f conj(e_f)^n))``
-    (principal value, in the discrete Levi-Civita connection) is summed around each vertex; the
-    holonomy of that connection is the angle defect ``K_v``, so
-    ``index_v = (sum delta_e) / (2 pi n) + K_v / (2 pi)``: a multiple of ``1/n`` at every interior
-    vertex. The indices sum to the Euler characteristic on a closed mesh (Poincare-Hopf).
-    Boundary vertices get 0.
-    """
-    V = np.asarray(V, dtype=np.float64)
-    F = np.asarray(F, dtype=np.int64)
-    if topo is None:
-        topo = edge_topology(F, len(V))
-    bx, by, _ = tangent_basis(V, F)
-    ef, eg = edge_transport(V, F, topo, bx, by)
-    ei = np.flatnonzero(topo.interior)
-    f, g = topo.edge_faces[ei, 0], topo.edge_faces[ei, 1]
-    zf = field[f] * np.conj(ef) ** n
-    zg = field[g] * np.conj(eg) ** n
-    delta = np.angle(zg * np.conj(zf))
-    a, b = topo.edges[ei, 0], topo.edges[ei, 1]
-    # Around vertex a (counter-clockwise) the edge a->b is crossed from g into f; around b from
-    # f into g (see crosslift.geometry for the orientation convention).
-    s = np.bincount(b, weights=delta, minlength=len(V)) - np.bincount(a, weights=delta, minlength=len(V))
-    K = angle_defect(V, F, topo)
-    idx = s / (2 * np.pi * n) + K / (2 * np.pi)
-    boundary = np.zeros(len(V), dtype=bool)
-    boundary[topo.edges[topo.boundary].ravel()] = True
-    idx[boundary] = 0.0
-    # snap to the exact multiple of 1/n (the value is one up to rounding)
-    snapped = np.round(idx * n) / n
-    if np.any(np.abs(snapped - idx) > 1e-3):
-        warnings.warn("vertex indices are not multiples of 1/n; is the field finite?", RuntimeWarning)
-    return snapped

@@ -30,25 +30,20 @@ CAD creases stay sharp.
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 
 import numpy as np
 
-from .cameras import CANONICAL_NAMES
-from .errors import ImageError, InputError
+from crosslift.errors import InputError
+from crosslift.io.images import save_image
+from crosslift.views.cameras import CANONICAL_NAMES
+from crosslift.views.grid import compose_grid
 
-__all__ = ["depth_image", "normal_image", "shaded_image", "textured_image", "corner_normals",
-           "pixel_normals", "render_views", "GRID_LAYOUT", "compose_grid", "split_grid",
-           "save_image", "read_image", "write_view_images", "IMAGE_KINDS"]
-
-# The appendix's 3 x 2 grid: rows (Left, Front), (Right, Back), (Top, Bottom).
-GRID_LAYOUT = (("left", "front"), ("right", "back"), ("top", "bottom"))
 # conditioning image kinds, in the order they are written (file VIEW_<kind>.png)
 IMAGE_KINDS = ("depth", "normal", "render", "textured")
 
+
 BACKGROUND_WHITE = 255
-
-
-# ------------------------------------------------------------------------------ normals
 
 
 def corner_normals(V, F, crease_deg: float = 40.0, block_pairs: int = 1 << 22) -> np.ndarray:
@@ -71,7 +66,7 @@ def corner_normals(V, F, crease_deg: float = 40.0, block_pairs: int = 1 << 22) -
     (m, 3, 3) float64
         Unit normal of corner ``k`` of face ``f`` at ``[f, k]``.
     """
-    from .geometry import face_areas, face_normals
+    from crosslift.core.geometry import face_areas, face_normals
 
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)
@@ -169,9 +164,6 @@ def _shade(shape, idx, nc, albedo, ambient):
     out = np.full(shape[0] * shape[1], BACKGROUND_WHITE, dtype=np.uint8)
     out[idx] = val
     return np.repeat(out.reshape(shape)[..., None], 3, axis=2)
-
-
-# ------------------------------------------------------------------------- conditioning
 
 
 def depth_image(raster, floor: float = 0.1) -> np.ndarray:
@@ -299,8 +291,8 @@ def render_views(mesh, cameras, raycaster=None, crease_deg: float = 40.0,
     list of crosslift.priors.base.ViewInputs
         One per camera, with ``textured`` set when the mesh has UVs and a texture.
     """
-    from .priors.base import ViewInputs
-    from .raycast import Raycaster
+    from crosslift.views.raycast import Raycaster
+    from crosslift.views.render import ViewInputs
 
     if raycaster is None:
         raycaster = Raycaster(mesh.V, mesh.F)
@@ -317,121 +309,6 @@ def render_views(mesh, cameras, raycaster=None, crease_deg: float = 40.0,
         views.append(ViewInputs(cam.name, cam, r, depth_image(r, depth_floor), _normal_map(shape, idx, nc),
                                 _shade(shape, idx, nc, 0.82, 0.35), textured))
     return views
-
-
-# --------------------------------------------------------------------------------- grid
-
-
-def compose_grid(images) -> np.ndarray:
-    """The appendix's 3 x 2 grid of the canonical views.
-
-    Parameters
-    ----------
-    images : dict name -> (H, W[, C]) array, or a sequence of 6 arrays in
-        :data:`crosslift.cameras.CANONICAL_NAMES` order (left, right, front, back, top, bottom)
-
-    Returns
-    -------
-    (3 H, 2 W[, C]) array
-        Rows (left, front), (right, back), (top, bottom), see :data:`GRID_LAYOUT`.
-
-    Raises
-    ------
-    InputError
-        A missing view or views of different shapes.
-    """
-    if not isinstance(images, dict):
-        images = list(images)
-        if len(images) != len(CANONICAL_NAMES):
-            raise InputError(f"a grid needs the 6 canonical views, got {len(images)} images")
-        images = dict(zip(CANONICAL_NAMES, images))
-    missing = [n for n in CANONICAL_NAMES if n not in images or images[n] is None]
-    if missing:
-        raise InputError(f"a grid needs all 6 canonical views; missing: {', '.join(missing)} "
-                         "(render with --views 6)")
-    arrs = {n: np.asarray(images[n]) for n in CANONICAL_NAMES}
-    shapes = {a.shape for a in arrs.values()}
-    if len(shapes) != 1:
-        raise InputError(f"grid views must all have the same shape, got {sorted(shapes)}")
-    return np.concatenate([np.concatenate([arrs[a], arrs[b]], axis=1) for a, b in GRID_LAYOUT], axis=0)
-
-
-def split_grid(grid, view_size) -> dict:
-    """Split a 3 x 2 grid image back into its 6 views (inverse of :func:`compose_grid`).
-
-    Parameters
-    ----------
-    grid : (h, w[, C]) array
-        A grid image; when it is not ``(3 H, 2 W)`` (a model returned another size) it is first
-        resized to that size (area filter when shrinking, bilinear when enlarging).
-    view_size : (H, W) or int
-        Size of one view.
-
-    Returns
-    -------
-    dict name -> (H, W[, C]) array, in canonical order
-    """
-    import cv2
-
-    if np.isscalar(view_size):
-        view_size = (int(view_size), int(view_size))
-    H, W = (int(s) for s in view_size)
-    grid = np.asarray(grid)
-    if grid.ndim not in (2, 3) or grid.shape[0] < 1 or grid.shape[1] < 1:
-        raise ImageError(f"a grid image must be (h, w) or (h, w, channels), got shape {grid.shape}")
-    if grid.shape[:2] != (3 * H, 2 * W):
-        shrink = grid.shape[0] * grid.shape[1] > 6 * H * W
-        interp = cv2.INTER_AREA if shrink else cv2.INTER_LINEAR
-        resized = cv2.resize(grid, (2 * W, 3 * H), interpolation=interp)
-        if grid.ndim == 3 and resized.ndim == 2:  # cv2 drops a single channel axis
-            resized = resized[..., None]
-        grid = resized
-    out = {}
-    for r, row in enumerate(GRID_LAYOUT):
-        for c, name in enumerate(row):
-            out[name] = grid[r * H:(r + 1) * H, c * W:(c + 1) * W].copy()
-    return {n: out[n] for n in CANONICAL_NAMES}
-
-
-# ----------------------------------------------------------------------------------- I/O
-
-
-def save_image(path, image: np.ndarray) -> None:
-    """Write a uint8 (H, W), (H, W, 3) RGB or (H, W, 4) RGBA image as PNG, atomically (one writer
-    for the package: :func:`crosslift.pictures.save_png`)."""
-    from .pictures import save_png
-
-    save_png(path, image)
-
-
-def read_image(path, what: str = "image") -> np.ndarray:
-    """Read an image file as (H, W, 3) uint8 RGB; transparent pixels are put over white.
-
-    Raises
-    ------
-    ImageError
-        Missing or unreadable file, naming it.
-    """
-    from PIL import Image
-
-    path = os.fspath(path)
-    if not os.path.isfile(path):
-        raise ImageError(f"{what} not found: {path}; check the file name")
-    try:
-        with Image.open(path) as im:
-            im.load()
-            if im.mode in ("RGBA", "LA", "PA") or (im.mode == "P" and "transparency" in im.info):
-                rgba = np.asarray(im.convert("RGBA")).astype(np.float64)
-                a = rgba[..., 3:4] / 255.0
-                return np.rint(rgba[..., :3] * a + 255.0 * (1 - a)).astype(np.uint8)
-            if im.mode in ("I;16", "I;16B", "I;16L", "I"):
-                # 16-bit grey: scale to 8 bits instead of clipping
-                a = np.asarray(im).astype(np.float64)
-                a = np.rint(255.0 * a / max(a.max(), 1.0)).astype(np.uint8)
-                return np.repeat(a[..., None], 3, axis=2)
-            return np.asarray(im.convert("RGB")).copy()
-    except (OSError, ValueError, SyntaxError) as exc:
-        raise ImageError(f"cannot read {what} {path} ({exc}); save it as a PNG or JPEG file") from exc
 
 
 def write_view_images(views, out_dir, kinds=IMAGE_KINDS, grid: bool = True, progress=None) -> list[str]:
@@ -472,3 +349,32 @@ def write_view_images(views, out_dir, kinds=IMAGE_KINDS, grid: bool = True, prog
         if progress:
             progress(f"wrote {kind} images")
     return paths
+
+
+@dataclass
+class ViewInputs:
+    """Everything a prior may look at for one view (all images (H, W[, 3]) uint8).
+
+    Attributes
+    ----------
+    name : str
+        View name ("front", ..., "fib03").
+    camera : crosslift.cameras.Camera
+    raster : crosslift.raycast.ViewRaster
+    depth : (H, W) uint8
+        Depth-ControlNet convention: near bright, far dark, background black.
+    normal : (H, W, 3) uint8
+        Camera-space normals as RGB.
+    render : (H, W, 3) uint8
+        Untextured shaded render (light grey).
+    textured : (H, W, 3) uint8 or None
+        Textured render when the mesh has a texture.
+    """
+
+    name: str
+    camera: object
+    raster: object
+    depth: np.ndarray
+    normal: np.ndarray
+    render: np.ndarray
+    textured: np.ndarray | None = None

@@ -13,10 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .cameras import Camera
-from .geometry import face_normals
-
-__all__ = ["ViewRaster", "Raycaster", "raster_from_hits", "rasterize"]
+from crosslift.core.geometry import face_normals
+from crosslift.views.cameras import Camera
 
 
 @dataclass

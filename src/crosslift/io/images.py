@@ -1,0 +1,65 @@
+"""io.images."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from crosslift.errors import ImageError
+
+
+def save_image(path, image: np.ndarray) -> None:
+    """Write a uint8 (H, W), (H, W, 3) RGB or (H, W, 4) RGBA image as PNG, atomically (one writer
+    for the package: :func:`crosslift.pictures.save_png`)."""
+    from crosslift.io.images import save_png
+
+    save_png(path, image)
+
+
+def read_image(path, what: str = "image") -> np.ndarray:
+    """Read an image file as (H, W, 3) uint8 RGB; transparent pixels are put over white.
+
+    Raises
+    ------
+    ImageError
+        Missing or unreadable file, naming it.
+    """
+    from PIL import Image
+
+    path = os.fspath(path)
+    if not os.path.isfile(path):
+        raise ImageError(f"{what} not found: {path}; check the file name")
+    try:
+        with Image.open(path) as im:
+            im.load()
+            if im.mode in ("RGBA", "LA", "PA") or (im.mode == "P" and "transparency" in im.info):
+                rgba = np.asarray(im.convert("RGBA")).astype(np.float64)
+                a = rgba[..., 3:4] / 255.0
+                return np.rint(rgba[..., :3] * a + 255.0 * (1 - a)).astype(np.uint8)
+            if im.mode in ("I;16", "I;16B", "I;16L", "I"):
+                # 16-bit grey: scale to 8 bits instead of clipping
+                a = np.asarray(im).astype(np.float64)
+                a = np.rint(255.0 * a / max(a.max(), 1.0)).astype(np.uint8)
+                return np.repeat(a[..., None], 3, axis=2)
+            return np.asarray(im.convert("RGB")).copy()
+    except (OSError, ValueError, SyntaxError) as exc:
+        raise ImageError(f"cannot read {what} {path} ({exc}); save it as a PNG or JPEG file") from exc
+
+
+def save_png(path, image) -> None:
+    """Write an RGB (H, W, 3) or grey (H, W) uint8 image as PNG, atomically (temp file + rename)."""
+    import cv2
+
+    from crosslift.io.atomic import atomic_write
+
+    im = np.asarray(image)
+    if im.dtype != np.uint8 or im.ndim not in (2, 3) or (im.ndim == 3 and im.shape[2] not in (3, 4)):
+        raise ValueError(f"save_png needs an (H, W), (H, W, 3) or (H, W, 4) uint8 image, got {im.shape} {im.dtype}")
+    if im.ndim == 3:
+        im = cv2.cvtColor(np.ascontiguousarray(im), cv2.COLOR_RGB2BGR if im.shape[2] == 3 else cv2.COLOR_RGBA2BGRA)
+    ok, buf = cv2.imencode(".png", im)
+    if not ok:  # pragma: no cover - OpenCV fails only on invalid arrays, checked above
+        raise ValueError("PNG encoding failed")
+    with atomic_write(path, "wb") as fh:
+        fh.write(buf.tobytes())

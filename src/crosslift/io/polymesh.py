@@ -1,0 +1,141 @@
+"""io.polymesh."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from crosslift.core.topology import polygon_corners
+from crosslift.errors import InputError
+
+
+def _uniform(polys: list) -> np.ndarray | list:
+    """An (m, k) array when all polygons have k corners, else the list of (k_i,) arrays."""
+    if polys and all(len(p) == len(polys[0]) for p in polys):
+        return np.array(polys, dtype=np.int64).reshape(len(polys), len(polys[0]))
+    return [np.asarray(p, dtype=np.int64) for p in polys]
+
+
+def read_polygon_obj(path):
+    """Read an OBJ keeping its polygons (no triangulation).
+
+    Returns
+    -------
+    V : (n, 3) float64
+    faces : (m, k) int64 array when all faces have k corners, else a list of (k_i,) int64 arrays
+
+    Raises
+    ------
+    InputError
+        Missing file, malformed vertex or face lines, indices out of range.
+    """
+    path = os.fspath(path)
+    if not os.path.exists(path):
+        raise InputError(f"mesh file not found: {path}; check the path")
+    V, polys = [], []
+    try:
+        with open(path, "r", encoding="utf-8", errors="replace") as fh:
+            for lineno, line in enumerate(fh, 1):
+                if len(line) < 2 or line[0] not in "vf" or line[1] not in " \t":
+                    continue
+                parts = line.split()
+                if parts[0] == "v":
+                    if len(parts) < 4:
+                        raise ValueError(f"line {lineno}: vertex with fewer than 3 coordinates")
+                    V.append((float(parts[1]), float(parts[2]), float(parts[3])))
+                else:
+                    idx = [int(p.split("/", 1)[0]) for p in parts[1:]]
+                    if len(idx) < 3:
+                        raise ValueError(f"line {lineno}: face with fewer than 3 vertices")
+                    nv = len(V)
+                    # 1-based; negative indices count back from the vertices read so far
+                    polys.append([i - 1 if i > 0 else nv + i for i in idx])
+    except (ValueError, UnicodeError) as exc:
+        raise InputError(f"cannot read OBJ {path}: {exc}; fix or re-export the file") from exc
+    Va = np.array(V, dtype=np.float64).reshape(-1, 3)
+    flat = [i for p in polys for i in p]
+    if flat and (min(flat) < 0 or max(flat) >= len(Va)):
+        raise InputError(f"cannot read OBJ {path}: a face index is out of range (file has {len(Va)} "
+                         "vertices); fix or re-export the file")
+    return Va, _uniform(polys)
+
+
+def _read_polygon_off(path):
+    try:
+        with open(path, "r", encoding="utf-8", errors="replace") as fh:
+            tokens = [ln.split("#", 1)[0].split() for ln in fh]
+        tokens = [t for t in tokens if t]
+        head = tokens[0]
+        if not head[0].upper().endswith("OFF"):
+            raise ValueError("missing OFF header")
+        counts = head[1:] if len(head) > 1 else tokens[1]
+        rest = tokens[1:] if len(head) > 1 else tokens[2:]
+        nv, nf = int(counts[0]), int(counts[1])
+        V = np.array([[float(x) for x in t[:3]] for t in rest[:nv]], dtype=np.float64).reshape(-1, 3)
+        polys = []
+        for t in rest[nv:nv + nf]:
+            k = int(t[0])
+            polys.append([int(x) for x in t[1:1 + k]])
+        if len(V) != nv or len(polys) != nf or any(len(p) < 3 for p in polys):
+            raise ValueError("truncated file")
+    except (ValueError, IndexError) as exc:
+        raise InputError(f"cannot read OFF {path}: {exc}; fix or re-export the file") from exc
+    flat = [i for p in polys for i in p]
+    if flat and (min(flat) < 0 or max(flat) >= len(V)):
+        raise InputError(f"cannot read OFF {path}: a face index is out of range; fix or re-export the file")
+    return V, _uniform(polys)
+
+
+def read_polygon_mesh(path):
+    """Read a polygon mesh: OBJ and OFF keep their polygons; other formats (PLY, STL, glTF) are
+    read through trimesh, which triangulates.
+
+    Returns ``(V (n, 3) float64, faces)`` as :func:`read_polygon_obj`.
+
+    Raises
+    ------
+    InputError
+        Missing, empty or unreadable files.
+    """
+    path = os.fspath(path)
+    if not os.path.exists(path):
+        raise InputError(f"mesh file not found: {path}; check the path")
+    ext = os.path.splitext(path)[1].lower()
+    if ext == ".obj":
+        V, faces = read_polygon_obj(path)
+    elif ext == ".off":
+        V, faces = _read_polygon_off(path)
+    elif ext in (".ply", ".stl", ".glb", ".gltf"):
+        import trimesh
+
+        try:
+            tm = trimesh.load(path, process=False, force="mesh")
+            V = np.asarray(tm.vertices, dtype=np.float64)
+            faces = np.asarray(tm.faces, dtype=np.int64)
+        except Exception as exc:  # trimesh raises many types for corrupt files
+            raise InputError(f"cannot read mesh {path}: {exc}; check that the file is a valid mesh") from exc
+    else:
+        raise InputError(f"unsupported mesh format '{ext}' ({path}); use .obj, .off, .ply, .stl, .glb or .gltf")
+    if len(faces) == 0:
+        raise InputError(f"{path} has no faces; give a polygon mesh")
+    if not np.all(np.isfinite(V)):
+        raise InputError(f"{path} has NaN or infinite vertex coordinates; fix the file")
+    return V, faces
+
+
+def write_polygon_obj(path, V, faces) -> None:
+    """Write a polygon OBJ (``v`` and ``f`` lines, 1-based) atomically."""
+    from crosslift.io.atomic import atomic_write
+
+    V = np.asarray(V, dtype=np.float64)
+    c = polygon_corners(faces, len(V))
+    with atomic_write(path) as fh:
+        fh.write(f"# {len(V)} vertices, {c.n_faces} faces\n")
+        np.savetxt(fh, V, fmt="v %.9g %.9g %.9g")
+        if isinstance(faces, np.ndarray) and faces.ndim == 2:
+            k = faces.shape[1]
+            np.savetxt(fh, np.asarray(faces, dtype=np.int64) + 1, fmt="f" + " %d" * k)
+        else:
+            one = (c.vertex + 1).astype(str)
+            fh.writelines("f " + " ".join(one[s:s + n]) + "\n" for s, n in zip(c.start, c.sizes))

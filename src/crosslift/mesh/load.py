@@ -1,0 +1,307 @@
+"""Mesh input, validation and repair: the one validator every entry point uses.
+
+:func:`load_mesh` reads a file (OBJ, OFF, PLY, STL, GLB/glTF) into a :class:`Mesh`, keeping
+per-corner UVs and the texture image where the file has them (OBJ through its ``mtllib`` /
+``map_Kd``, glTF/GLB through the base-colour texture, PLY through ``comment TextureFile``),
+then :func:`repair_mesh` checks it and fixes what can be fixed safely:
+
+* NaN/inf coordinates, out-of-range indices and empty meshes are refused;
+* polygons are fan-triangulated (OBJ; negative indices count back as the format says);
+* duplicate vertices are merged (tolerance relative to the bounding-box diagonal, so any scale
+  works);
+* faces with a repeated vertex or zero area are dropped; of faces with the same vertices in the
+  same order the first is kept; a pair with opposite order (a fin folded onto itself) is dropped
+  when it makes an edge non-manifold;
+* non-manifold edges (three or more faces on one edge) are refused;
+* inconsistent orientation is fixed per connected component (a closed component gets outward
+  normals, an open one keeps the orientation of most of its faces); a non-orientable component
+  (a Moebius strip) is refused;
+* non-manifold vertices (two fans of faces touching in one vertex) are split, which changes no
+  geometry;
+* unreferenced vertices are dropped.
+
+When nothing needs repair, vertices and faces keep the input order, so per-face results map
+onto the user's file. Otherwise :attr:`Mesh.face_map` maps every output face to its input face
+(for polygon input: to the input polygon), :attr:`Mesh.vertex_map` every output vertex to its
+input vertex, and :attr:`Mesh.repairs` says what changed. Several components, boundaries and any
+genus are valid.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+
+import numpy as np
+
+from crosslift.errors import MeshError
+from crosslift.mesh.repair import repair_mesh
+from crosslift.mesh.types import Mesh
+
+SUPPORTED = (".obj", ".off", ".ply", ".stl", ".glb", ".gltf")
+
+
+def _read_obj(path: str):
+    """Read an OBJ: positions, polygons (fan-triangulated), per-corner UVs, map_Kd texture.
+
+    Our own reader because trimesh splits vertices at UV seams, which would cut the surface
+    open and change the vertex order. Negative indices count back from the last vertex (or
+    texture coordinate) defined before the face, as the OBJ specification says. UVs are kept
+    only when every corner has one.
+
+    Returns
+    -------
+    V (n, 3), F (m, 3) (0-based), uv (m, 3, 2) or None, texture or None,
+    poly_of_tri (m,) input face of every triangle, n_poly (input faces), n_skipped (face lines
+    with fewer than 3 vertices), n_polygons (input faces with more than 3 vertices).
+    """
+    try:
+        with open(path, "r", encoding="utf-8", errors="replace") as fh:
+            text = fh.read()
+    except OSError as exc:
+        raise MeshError(f"cannot read mesh {path} ({exc}); check the path and permissions") from exc
+    fast = _read_obj_fast(text)
+    if fast is not None:
+        Va, Fa, uv, mtllib = fast
+        texture = _read_mtl_texture(os.path.join(os.path.dirname(path), mtllib)) if mtllib else None
+        return Va, Fa, uv, texture, np.arange(len(Fa), dtype=np.int64), len(Fa), 0, 0
+    V, VT, tris, tri_uv, poly_of_tri = [], [], [], [], []
+    mtllib = None
+    n_poly = n_skipped = n_polygons = 0
+    with io.StringIO(text) as fh:
+        for lineno, line in enumerate(fh, 1):
+            parts = line.split()
+            if not parts:
+                continue
+            tag = parts[0]
+            try:
+                if tag == "v":
+                    V.append([float(t) for t in parts[1:4]])
+                    if len(V[-1]) != 3:
+                        raise ValueError("a vertex needs 3 coordinates")
+                elif tag == "vt":
+                    VT.append([float(t) for t in parts[1:3]] + [0.0] * (2 - len(parts[1:3])))
+                elif tag == "f":
+                    idx, tix = [], []
+                    nv, nt = len(V), len(VT)
+                    for p in parts[1:]:
+                        sp_ = p.split("/")
+                        i = int(sp_[0])
+                        idx.append(i - 1 if i > 0 else nv + i if i < 0 else -1)
+                        if len(sp_) > 1 and sp_[1]:
+                            t = int(sp_[1])
+                            tix.append(t - 1 if t > 0 else nt + t if t < 0 else -1)
+                        else:
+                            tix.append(None)
+                    if len(idx) < 3:
+                        n_skipped += 1
+                        n_poly += 1
+                        continue
+                    n_polygons += len(idx) > 3
+                    for k in range(1, len(idx) - 1):
+                        tris.append((idx[0], idx[k], idx[k + 1]))
+                        tri_uv.append((tix[0], tix[k], tix[k + 1]))
+                        poly_of_tri.append(n_poly)
+                    n_poly += 1
+                elif tag == "mtllib" and len(parts) > 1:
+                    mtllib = line.split(None, 1)[1].strip()
+            except ValueError as exc:
+                raise MeshError(
+                    f"{path}, line {lineno}: malformed '{tag}' line ({exc}); fix or re-export the file"
+                ) from exc
+    Va = np.array(V, dtype=np.float64).reshape(-1, 3)
+    Fa = np.array(tris, dtype=np.int64).reshape(-1, 3)
+    uv = None
+    if len(VT) and len(tri_uv) and all(t is not None for c in tri_uv for t in c):
+        Ta = np.array(tri_uv, dtype=np.int64).reshape(-1, 3)
+        if Ta.min() >= 0 and Ta.max() < len(VT):
+            uv = np.array(VT, dtype=np.float64)[Ta]
+    texture = None
+    if mtllib:
+        texture = _read_mtl_texture(os.path.join(os.path.dirname(path), mtllib))
+    return Va, Fa, uv, texture, np.array(poly_of_tri, dtype=np.int64), n_poly, n_skipped, n_polygons
+
+
+def _read_obj_fast(text: str):
+    """Vectorized reader for the common OBJ: triangles only, every corner written the same way
+    (``a``, ``a/t``, ``a//n`` or ``a/t/n``), positive indices. Returns None for anything else,
+    which the general reader then handles (polygons, negative indices, mixed corners, errors).
+    """
+    lines = text.splitlines()
+    vl = [l[2:] for l in lines if l.startswith("v ")]
+    fl = [l[2:] for l in lines if l.startswith("f ")]
+    if not vl or not fl:
+        return None
+    vt = [l[3:] for l in lines if l.startswith("vt ")]
+    other = [l for l in lines if not l.startswith(("v ", "f ", "vt "))]
+    if any(l.lstrip().startswith(("f", "v ", "vt", "v\t")) for l in other):
+        return None  # indented or tab-separated records: the general reader
+    mtllib = None
+    for l in other:
+        if l.startswith("mtllib "):
+            mtllib = l.split(None, 1)[1].strip()
+    corner = fl[0].split()
+    if len(corner) != 3:
+        return None
+    pattern = corner[0].count("/"), "//" in corner[0]
+    slashes = 3 * pattern[0]
+    if any(l.count("/") != slashes for l in fl) or (pattern[1] and any(l.count("//") != 3 for l in fl)):
+        return None
+    try:
+        V = np.array(" ".join(vl).split(), dtype=np.float64)
+        if len(V) != 3 * len(vl):
+            return None  # extra per-vertex values (colours): the general reader
+        V = V.reshape(-1, 3)
+        nums = np.array(" ".join(fl).replace("//", " ").replace("/", " ").split(), dtype=np.int64)
+    except ValueError:
+        return None
+    per_corner = {(0, False): 1, (1, False): 2, (2, True): 2, (2, False): 3}.get(pattern)
+    if per_corner is None or len(nums) != 3 * per_corner * len(fl):
+        return None
+    nums = nums.reshape(len(fl), 3, per_corner)
+    if nums.min() <= 0:
+        return None  # negative (relative) or zero indices: the general reader
+    F = nums[:, :, 0] - 1
+    uv = None
+    has_vt = pattern in ((1, False), (2, False))
+    if has_vt and vt:
+        T = nums[:, :, 1] - 1
+        try:
+            VT = np.array([(p.split() + ["0"])[:2] for p in vt], dtype=np.float64)
+        except ValueError:
+            return None
+        if T.max() < len(VT):
+            uv = VT[T]
+    return V, F, uv, mtllib
+
+
+def _read_mtl_texture(mtl_path: str):
+    if not os.path.exists(mtl_path):
+        return None
+    with open(mtl_path, "r", encoding="utf-8", errors="replace") as fh:
+        for line in fh:
+            parts = line.split(None, 1)
+            if len(parts) == 2 and parts[0] == "map_Kd":
+                name = parts[1].strip().split()[-1]
+                img_path = os.path.join(os.path.dirname(mtl_path), name)
+                if os.path.exists(img_path):
+                    return read_texture(img_path)
+    return None
+
+
+def read_texture(path: str) -> np.ndarray:
+    """Read a texture image as (h, w, 3) uint8 RGB."""
+    from PIL import Image
+
+    try:
+        with Image.open(path) as im:
+            return np.asarray(im.convert("RGB"))
+    except (OSError, ValueError) as exc:
+        raise MeshError(f"cannot read texture image {path} ({exc}); give a PNG or JPEG file") from exc
+
+
+def _read_trimesh(path: str):
+    """Read OFF, PLY, STL, GLB or glTF through trimesh, without its processing (which would
+    merge and reorder vertices); a scene of several meshes is concatenated."""
+    import trimesh
+
+    try:
+        loaded = trimesh.load(path, process=False, force="mesh")
+    except Exception as exc:  # noqa: BLE001 - trimesh raises many types for corrupt files
+        raise MeshError(f"cannot read mesh {path} ({type(exc).__name__}: {exc}); check that the file "
+                        "is a valid, complete mesh file") from exc
+    if isinstance(loaded, (list, tuple)):
+        loaded = trimesh.util.concatenate([g for g in loaded if hasattr(g, "faces")]) if loaded else None
+    V = np.asarray(getattr(loaded, "vertices", np.zeros((0, 3))), dtype=np.float64).reshape(-1, 3)
+    F = np.asarray(getattr(loaded, "faces", np.zeros((0, 3))), dtype=np.int64).reshape(-1, 3)
+    uv = texture = None
+    visual = getattr(loaded, "visual", None)
+    vuv = getattr(visual, "uv", None)
+    if vuv is not None and len(vuv) == len(V) and len(F) and (F.max() < len(V)):
+        uv = np.asarray(vuv, dtype=np.float64)[F]
+    mat = getattr(visual, "material", None)
+    # glTF keeps the texture as the PBR baseColorTexture. For PLY, trimesh's SimpleMaterial
+    # invents a grey 2x2 placeholder when the file names no image, so the image named by the
+    # header's "comment TextureFile" is read instead.
+    if isinstance(mat, trimesh.visual.material.PBRMaterial) and mat.baseColorTexture is not None:
+        texture = np.asarray(mat.baseColorTexture.convert("RGB"))
+    elif path.lower().endswith(".ply"):
+        name = _ply_texture_file(path)
+        if name is not None and os.path.exists(os.path.join(os.path.dirname(path), name)):
+            texture = read_texture(os.path.join(os.path.dirname(path), name))
+    return V, F, uv, texture
+
+
+def _ply_texture_file(path: str):
+    """The image a PLY header names with ``comment TextureFile NAME`` (or None)."""
+    with open(path, "rb") as fh:
+        for raw in fh:
+            line = raw.decode("latin-1").strip()
+            if line == "end_header":
+                break
+            parts = line.split(None, 2)
+            if len(parts) == 3 and parts[0] == "comment" and parts[1].lower() == "texturefile":
+                return parts[2].strip()
+    return None
+
+
+def load_mesh(path, texture: str | None = None, repair: bool = True,
+              merge_tolerance: float = 1e-9) -> Mesh:
+    """Read and validate a mesh file.
+
+    Parameters
+    ----------
+    path : str or path-like
+        OBJ, OFF, PLY, STL, GLB or glTF file.
+    texture : str, optional
+        Texture image to use instead of the one the file names.
+    repair : bool
+        Run :func:`repair_mesh` (always on in the CLI).
+    merge_tolerance : float
+        Duplicate-vertex distance, relative to the bounding-box diagonal.
+
+    Raises
+    ------
+    MeshError
+        Missing, unreadable, empty, NaN or unrepairable meshes.
+    """
+    path = os.fspath(path)
+    if not os.path.exists(path):
+        raise MeshError(f"mesh file not found: {path}; check the path")
+    ext = os.path.splitext(path)[1].lower()
+    if ext not in SUPPORTED:
+        raise MeshError(f"unsupported mesh format '{ext}' ({path}); use one of {', '.join(SUPPORTED)}")
+    if os.path.isdir(path):
+        raise MeshError(f"{path} is a folder, not a mesh file; give the path of a mesh file")
+    if os.path.getsize(path) == 0:
+        raise MeshError(f"mesh file {path} is empty (0 bytes); give a mesh with triangles")
+    if not os.access(path, os.R_OK):
+        raise MeshError(f"mesh file {path} cannot be read (permission denied); check its permissions")
+    n_skipped = n_polygons = 0
+    if ext == ".obj":
+        V, F, uv, tex, face_map, n_input, n_skipped, n_polygons = _read_obj(path)
+    else:
+        V, F, uv, tex = _read_trimesh(path)
+        face_map = None
+    if texture is not None:
+        tex = read_texture(texture)
+    mesh = Mesh(V, F, uv, tex, face_map=face_map, source=path)
+    if n_polygons:
+        mesh.repairs.append(f"triangulated {n_polygons} polygons (fans), {len(F)} triangles in all")
+    if n_skipped:
+        mesh.repairs.append(f"skipped {n_skipped} faces with fewer than 3 vertices")
+    if repair:
+        mesh = repair_mesh(mesh, merge_tolerance=merge_tolerance)
+    return mesh
+
+
+def from_arrays(V, F, repair: bool = True, **kw) -> Mesh:
+    """Build a validated :class:`Mesh` from arrays ``V (n, 3)`` and ``F (m, 3)``."""
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    if V.ndim != 2 or V.shape[1] != 3:
+        raise MeshError(f"vertices must have shape (n, 3), got {V.shape}")
+    if F.ndim != 2 or F.shape[1] != 3:
+        raise MeshError(f"faces must have shape (m, 3), got {F.shape}")
+    mesh = Mesh(V, F, **kw)
+    return repair_mesh(mesh) if repair else mesh

@@ -1,0 +1,341 @@
+"""mesh.repair."""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+from crosslift.errors import MeshError
+from crosslift.mesh.types import Mesh
+
+
+def _directed_edges(F):
+    return np.stack([F, np.roll(F, -1, axis=1)], axis=2).reshape(-1, 2)
+
+
+def _select_faces(mesh: Mesh, keep: np.ndarray):
+    mesh.F = mesh.F[keep]
+    mesh.face_map = mesh.face_map[keep]
+    if mesh.uv is not None:
+        mesh.uv = mesh.uv[keep]
+
+
+def _merge_duplicates(mesh: Mesh, tol: float) -> int:
+    """Merge vertices closer than ``tol``; the first of each group survives, order kept."""
+    from scipy.spatial import cKDTree
+
+    if tol <= 0 or len(mesh.V) < 2:
+        return 0
+    pairs = cKDTree(mesh.V).query_pairs(tol, output_type="ndarray")
+    if len(pairs) == 0:
+        return 0
+    n = len(mesh.V)
+    g = sp.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, label = connected_components(g, directed=False)
+    # representative = smallest index of the group, so surviving vertices keep their order
+    rep = np.full(label.max() + 1, n, dtype=np.int64)
+    np.minimum.at(rep, label, np.arange(n))
+    target = rep[label]
+    mesh.F = target[mesh.F]
+    return int(np.count_nonzero(target != np.arange(n)))
+
+
+def _drop_unreferenced(mesh: Mesh) -> int:
+    used = np.zeros(len(mesh.V), dtype=bool)
+    used[mesh.F.ravel()] = True
+    n_drop = int(np.count_nonzero(~used))
+    if n_drop:
+        new_index = np.cumsum(used) - 1
+        mesh.V = mesh.V[used]
+        mesh.vertex_map = mesh.vertex_map[used]
+        mesh.F = new_index[mesh.F]
+    return n_drop
+
+
+def _split_nonmanifold_vertices(mesh: Mesh) -> int:
+    """Give every fan of faces around a vertex its own copy of the vertex.
+
+    Corners (face, local index) that share a vertex and an edge belong to the same fan; a vertex
+    with more than one fan is a non-manifold ("bow-tie") vertex. Splitting it keeps the geometry.
+    """
+    F = mesh.F
+    m = len(F)
+    corner_v = F.ravel()
+    c = np.arange(3 * m)
+    f, k = c // 3, c % 3
+    # Corner (f, k) and corner (f, k+1) are joined by the edge F[f,k]-F[f,k+1]. Two corners of
+    # the same vertex in adjacent faces are in the same fan if their faces share an edge
+    # through that vertex: link corners through half-edges keyed by (vertex, other vertex).
+    nxt = F[f, (k + 1) % 3]
+    prv = F[f, (k + 2) % 3]
+    keys_out = corner_v * len(mesh.V) + nxt  # edge (v, next) seen from corner at v
+    keys_in = corner_v * len(mesh.V) + prv  # edge (v, prev) seen from corner at v
+    allkeys = np.concatenate([keys_out, keys_in])
+    allc = np.concatenate([c, c])
+    order = np.argsort(allkeys, kind="stable")
+    sk, sc = allkeys[order], allc[order]
+    same = sk[1:] == sk[:-1]
+    a, b = sc[:-1][same], sc[1:][same]
+    g = sp.coo_matrix((np.ones(len(a)), (a, b)), shape=(3 * m, 3 * m))
+    _, fan = connected_components(g, directed=False)
+    # fans per vertex: the distinct (vertex, fan) pairs, sorted by vertex
+    # one int64 key per (vertex, fan) pair: far faster than np.unique(axis=0) on the rows
+    n_fan = int(fan.max()) + 1
+    ukey, which = np.unique(corner_v * n_fan + fan, return_inverse=True)
+    vf = np.stack([ukey // n_fan, ukey % n_fan], 1)
+    which = which.ravel()
+    fans_per_vertex = np.bincount(vf[:, 0], minlength=len(mesh.V))
+    bad = np.flatnonzero(fans_per_vertex > 1)
+    if len(bad) == 0:
+        return 0
+    # the first fan of a vertex keeps it, every other fan gets a new vertex at the same place
+    is_first = np.ones(len(vf), dtype=bool)
+    is_first[1:] = vf[1:, 0] != vf[:-1, 0]
+    new_ids = vf[:, 0].copy()
+    extra = np.flatnonzero(~is_first)
+    new_ids[extra] = len(mesh.V) + np.arange(len(extra))
+    mesh.V = np.concatenate([mesh.V, mesh.V[vf[extra, 0]]])
+    mesh.vertex_map = np.concatenate([mesh.vertex_map, mesh.vertex_map[vf[extra, 0]]])
+    mesh.F = new_ids[which].reshape(-1, 3)
+    return len(bad)
+
+
+def _row_keys(T: np.ndarray, n: int) -> np.ndarray:
+    """One sortable key per row of an (m, 3) index array with entries < n: equal rows, equal
+    keys (an int64 where n**3 fits, else a byte string per row)."""
+    T = np.asarray(T, dtype=np.int64)
+    if n ** 3 < 2**62:
+        return (T[:, 0] * n + T[:, 1]) * n + T[:, 2]
+    return np.ascontiguousarray(T).view(np.dtype((np.void, 24))).ravel()
+
+
+def _drop_duplicate_faces(mesh: Mesh) -> tuple[int, int]:
+    """Drop repeated faces; returns (duplicates dropped, fin faces dropped).
+
+    Faces with the same vertices in the same cyclic order are plain duplicates: the first one
+    is kept. Two faces with the same vertices in opposite order enclose nothing (a fin folded
+    onto itself, e.g. two quads of an artist mesh overlapping in one triangle); when that pair
+    makes an edge non-manifold both faces go, which leaves the surface around them intact,
+    otherwise (a lone double-sided triangle) the first is kept.
+    """
+    F = mesh.F
+    m = len(F)
+    # rotate every face so that its smallest vertex comes first: same orientation <=> same row
+    r = np.argmin(F, axis=1)
+    rot = F[np.arange(m)[:, None], (r[:, None] + np.arange(3)) % 3]
+    _, first = np.unique(_row_keys(rot, len(mesh.V)), return_index=True)
+    keep = np.zeros(m, dtype=bool)
+    keep[first] = True
+    n_dup = m - len(first)
+    # opposite pairs among the survivors share their sorted vertex triple
+    idx = np.flatnonzero(keep)
+    _, inv, cnt = np.unique(_row_keys(np.sort(F[idx], axis=1), len(mesh.V)), return_inverse=True,
+                            return_counts=True)
+    inv = inv.ravel()
+    paired = cnt[inv] > 1
+    n_fin = 0
+    if np.any(paired):
+        _, _, _, counts, keys = face_adjacency(F[idx], len(mesh.V))
+        de = _directed_edges(F[idx])
+        ekey = np.minimum(de[:, 0], de[:, 1]) * len(mesh.V) + np.maximum(de[:, 0], de[:, 1])
+        over = (counts[np.searchsorted(keys, ekey)] > 2).reshape(-1, 3).any(1)
+        group_over = np.zeros(len(cnt), dtype=bool)
+        group_over[inv[paired & over]] = True
+        drop_both = paired & group_over[inv]
+        # pairs kept: drop the second member only
+        _, first_of_group = np.unique(inv, return_index=True)
+        is_first = np.zeros(len(idx), dtype=bool)
+        is_first[first_of_group] = True
+        drop = drop_both | (paired & ~group_over[inv] & ~is_first)
+        keep[idx[drop]] = False
+        n_fin = int(np.count_nonzero(drop_both))
+        n_dup += int(np.count_nonzero(drop & ~drop_both))
+    if n_dup or n_fin:
+        _select_faces(mesh, keep)
+    return n_dup, n_fin
+
+
+def face_adjacency(F: np.ndarray, n_vertices: int):
+    """Pairs of faces sharing an (undirected) edge.
+
+    Returns
+    -------
+    fa, fb : (k,) int64
+        Adjacent face pairs.
+    same_dir : (k,) bool
+        True where both faces traverse the shared edge in the same direction (inconsistent
+        orientation).
+    edge_count : (e,) int64
+        Number of faces on each undirected edge (to find non-manifold edges).
+    """
+    m = len(F)
+    de = _directed_edges(F)
+    lo, hi = de.min(1), de.max(1)
+    key = lo * n_vertices + hi
+    uniq, inv, counts = np.unique(key, return_inverse=True, return_counts=True)
+    order = np.argsort(inv, kind="stable")
+    start = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    manifold = counts == 2
+    first = order[start[manifold]]
+    second = order[start[manifold] + 1]
+    fa, fb = first // 3, second // 3
+    same_dir = de[first, 0] == de[second, 0]
+    return fa, fb, same_dir, counts, uniq
+
+
+def _orient(mesh: Mesh) -> tuple[int, int]:
+    """Make face orientation consistent per component.
+
+    Flipping is a signed-graph problem: ``flip[f] xor flip[g]`` must equal ``same_dir`` for
+    every pair of adjacent faces. Its solution is read off the connected components of the
+    double cover whose nodes are the states ``(face, flipped)``: ``(f, s)`` is joined to
+    ``(g, s xor same_dir)``. A component is non-orientable exactly when ``(f, 0)`` and
+    ``(f, 1)`` end up connected (a Moebius strip). Of the two consistent orientations of a
+    component, a closed one gets outward normals (positive volume); an open one keeps the
+    orientation of the majority of its input faces.
+
+    Returns
+    -------
+    n_flipped : int
+        Faces flipped to make the orientation consistent.
+    n_inside_out : int
+        Consistently oriented closed components that were inside out and got reversed.
+    """
+    m = len(mesh.F)
+    fa, fb, same_dir, counts, _ = face_adjacency(mesh.F, len(mesh.V))
+    g = sp.coo_matrix((np.ones(len(fa)), (fa, fb)), shape=(m, m))
+    n_comp, comp = connected_components(g, directed=False)
+    s = same_dir.astype(np.int64)
+    rows = np.concatenate([fa, fa + m])
+    cols = np.concatenate([fb + m * s, fb + m * (1 - s)])
+    cover = sp.coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(2 * m, 2 * m))
+    _, label = connected_components(cover, directed=False)
+    if np.any(label[:m] == label[m:]):
+        raise MeshError(
+            "mesh is not orientable (e.g. a Moebius strip): its faces cannot be given one "
+            "consistent orientation; cut the mesh or remesh it"
+        )
+    root = np.full(n_comp, m, dtype=np.int64)
+    np.minimum.at(root, comp, np.arange(m))
+    # flip[f]: the state "f flipped" is connected to "root of f's component unflipped"
+    flip = label[m + np.arange(m)] == label[root[comp]]
+    # A component is closed when none of its edges is a boundary edge.
+    F, V = mesh.F, mesh.V
+    de = _directed_edges(F)
+    key = np.minimum(de[:, 0], de[:, 1]) * len(V) + np.maximum(de[:, 0], de[:, 1])
+    _, inv = np.unique(key, return_inverse=True)
+    on_boundary = counts[inv.ravel()] == 1
+    open_comp = np.zeros(n_comp, dtype=bool)
+    open_comp[comp[np.repeat(np.arange(m), 3)[on_boundary]]] = True
+    # Signed volume of the consistently oriented components, about the centroid for rounding.
+    Fo = np.where(flip[:, None], F[:, ::-1], F)
+    Vc = V - V.mean(0)
+    vol = np.einsum("ij,ij->i", Vc[Fo[:, 0]], np.cross(Vc[Fo[:, 1]], Vc[Fo[:, 2]]))
+    comp_vol = np.bincount(comp, weights=vol, minlength=n_comp)
+    n_flip = np.bincount(comp, weights=flip.astype(np.float64), minlength=n_comp)
+    n_faces = np.bincount(comp, minlength=n_comp)
+    invert = np.where(open_comp, n_flip > n_faces - n_flip, comp_vol < 0)
+    final = flip ^ invert[comp]
+    if np.any(final):
+        mesh.F[final] = mesh.F[final][:, ::-1]
+        if mesh.uv is not None:
+            mesh.uv[final] = mesh.uv[final][:, ::-1]
+    was_consistent = n_flip == 0
+    inside_out = was_consistent & invert & ~open_comp
+    n_inconsistent_faces = int(np.count_nonzero(final & ~inside_out[comp]))
+    return n_inconsistent_faces, int(np.count_nonzero(inside_out))
+
+
+def repair_mesh(mesh: Mesh, merge_tolerance: float = 1e-9, area_tolerance: float = 1e-14) -> Mesh:
+    """Validate and repair a mesh in the order listed in the module docstring.
+
+    Parameters
+    ----------
+    mesh : Mesh
+        Input (not modified).
+    merge_tolerance : float
+        Vertices closer than this times the bounding-box diagonal are merged.
+    area_tolerance : float
+        Faces with area below this times the squared diagonal are dropped.
+
+    Returns
+    -------
+    Mesh
+        The repaired mesh; ``repairs`` lists each change.
+
+    Raises
+    ------
+    MeshError
+        Empty mesh, NaN/inf, bad indices, non-manifold edges, non-orientable surface.
+    """
+    mesh = mesh.copy()
+    src = f"{mesh.source}: " if mesh.source else ""
+    if len(mesh.V) == 0 or len(mesh.F) == 0:
+        raise MeshError(
+            f"{src}mesh is empty: no triangles could be read ({len(mesh.V)} vertices, {len(mesh.F)} "
+            "faces); the file has no faces or is corrupt; give a mesh with triangles"
+        )
+    if not np.all(np.isfinite(mesh.V)):
+        bad = int(np.count_nonzero(~np.all(np.isfinite(mesh.V), axis=1)))
+        raise MeshError(f"{src}{bad} vertices have NaN or infinite coordinates; fix the file before meshing")
+    bad_f = np.flatnonzero(np.any((mesh.F < 0) | (mesh.F >= len(mesh.V)), axis=1))
+    if len(bad_f):
+        f0 = int(bad_f[0])
+        raise MeshError(
+            f"{src}{len(bad_f)} faces refer to vertices that do not exist (index out of range; e.g. "
+            f"face {f0} has 0-based vertex indices {mesh.F[f0].tolist()} but there are {len(mesh.V)} "
+            "vertices); the file is corrupt or truncated"
+        )
+    diag = mesh.diagonal
+    if diag <= 0:
+        raise MeshError(f"{src}all vertices coincide; the mesh has no extent")
+
+    n_merged = _merge_duplicates(mesh, merge_tolerance * diag)
+    if n_merged:
+        mesh.repairs.append(f"merged {n_merged} duplicate vertices")
+
+    F = mesh.F
+    repeated = (F[:, 0] == F[:, 1]) | (F[:, 1] == F[:, 2]) | (F[:, 0] == F[:, 2])
+    V = mesh.V
+    area2 = np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1)
+    degenerate = repeated | (area2 <= 2 * area_tolerance * diag**2)
+    if np.any(degenerate):
+        _select_faces(mesh, ~degenerate)
+        mesh.repairs.append(f"dropped {int(degenerate.sum())} degenerate (zero-area) faces")
+
+    n_dup, n_fin = _drop_duplicate_faces(mesh)
+    if n_dup:
+        mesh.repairs.append(f"dropped {n_dup} duplicate faces")
+    if n_fin:
+        mesh.repairs.append(
+            f"dropped {n_fin} coincident faces of opposite orientation (folded-over fins)"
+        )
+    if len(mesh.F) == 0:
+        raise MeshError(f"{src}no valid faces remain after dropping degenerate ones; the mesh is empty")
+
+    _, _, _, counts, keys = face_adjacency(mesh.F, len(mesh.V))
+    nm = counts > 2
+    if np.any(nm):
+        k = keys[nm][0]
+        a, b = divmod(int(k), len(mesh.V))
+        raise MeshError(
+            f"{src}{int(nm.sum())} non-manifold edges (3 or more faces on one edge, e.g. between "
+            f"input vertices {int(mesh.vertex_map[a])} and {int(mesh.vertex_map[b])} (0-based) at "
+            f"{np.round(mesh.V[a], 4).tolist()}); clean the mesh "
+            "(e.g. separate touching parts) and try again"
+        )
+
+    n, inside_out = _orient(mesh)
+    if inside_out:
+        mesh.repairs.append(f"reversed {inside_out} closed inside-out components (normals now point outward)")
+    if n:
+        mesh.repairs.append(f"flipped {n} faces to make the orientation consistent")
+    n = _split_nonmanifold_vertices(mesh)
+    if n:
+        mesh.repairs.append(f"split {n} non-manifold vertices")
+    # merged duplicates are unreferenced now; report only the others
+    n = _drop_unreferenced(mesh) - n_merged
+    if n:
+        mesh.repairs.append(f"dropped {n} unreferenced vertices")
+    return mesh

@@ -1,0 +1,128 @@
+"""quad.prepare."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from crosslift.core.geometry import face_areas, tangent_basis, to_complex
+from crosslift.core.topology import edge_topology
+
+
+def align_to_boundary(V, F, power_field, h: float, topo=None):
+    """Make a cross field follow the boundary, as integer iso-lines along the boundary need.
+
+    Faces with a boundary edge get that edge's direction as a hard constraint (the longest one
+    where a face has two); every other face keeps its value as a soft constraint of weight
+    ``mean area / h^2`` per unit area, so the field turns from the boundary direction to its
+    own over about one quad (:class:`crosslift.fields.PowerFieldSolver`). Meshes without
+    boundary are returned unchanged.
+
+    Returns
+    -------
+    (m,) complex128
+    """
+    from crosslift.field.power_field import PowerFieldSolver
+
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    topo = topo if topo is not None else edge_topology(F, len(V))
+    P = np.asarray(power_field, dtype=np.complex128)
+    be = np.flatnonzero(topo.boundary)
+    if len(be) == 0:
+        return P.copy()
+    bx, by, _ = tangent_basis(V, F)
+    side = np.where(topo.edge_faces[be, 0] >= 0, 0, 1)
+    bf = topo.edge_faces[be, side]
+    ev = V[topo.edges[be, 1]] - V[topo.edges[be, 0]]
+    ln = np.linalg.norm(ev, axis=1)
+    order = np.argsort(ln)  # the longest edge of a face is written last and wins
+    z = to_complex(ev[order], bx[bf[order]], by[bf[order]])
+    target = np.zeros(len(F), dtype=np.complex128)
+    target[bf[order]] = (z / np.abs(z)) ** 4
+    hard = np.unique(bf)
+    soft = np.setdiff1d(np.arange(len(F)), hard)
+    area = face_areas(V, F)
+    # per unit area 1 / h^2 against the dimensionless dual-edge smoothness weights: a
+    # smoothing length of about h
+    w = area[soft] / h**2
+    r = PowerFieldSolver(V, F, topo=topo).solve(soft, P[soft], w, hard_faces=hard,
+                                                hard_values=target[hard])
+    return r.field
+
+
+def cancel_close_dipoles(V, F, power_field, h: float, radius: float = 1.0, rounds: int = 2):
+    """Remove pairs of opposite singularities closer than ``radius * h`` from a cross field.
+
+    Singularities closer than a quad edge cannot both get their own grid vertex without strong
+    distortion. Around each such pair (+1/4, -1/4) the field is replaced, inside a disc that
+    holds both, by the smoothest power field with the values outside fixed (a Dirichlet
+    problem for E_s of :class:`crosslift.fields.PowerFieldSolver`); the disc's total index is 0,
+    so the interpolant generically has no singularity there. Elsewhere the field is unchanged.
+
+    Parameters
+    ----------
+    V : (n, 3) float64
+    F : (m, 3) int64
+    power_field : (m,) complex128
+    h : float
+        Target quad edge length.
+    radius : float
+        Pairs closer than ``radius * h`` are cancelled.
+    rounds : int
+        Repetitions (a cancellation can bring other pairs closer).
+
+    Returns
+    -------
+    power : (m,) complex128
+    n_cancelled : int
+        Number of pairs removed (the singular count drops by twice that).
+    """
+    from scipy.spatial import cKDTree
+
+    from crosslift.field.power_field import PowerFieldSolver
+    from crosslift.field.singularities import vertex_indices
+
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    P = np.asarray(power_field, dtype=np.complex128).copy()
+    solver = None
+    total = 0
+    cent = V[F].mean(1)
+    tree_f = cKDTree(cent)
+    for _ in range(rounds):
+        idx = vertex_indices(V, F, P)
+        pos = np.flatnonzero(idx > 0)
+        neg = np.flatnonzero(idx < 0)
+        if len(pos) == 0 or len(neg) == 0:
+            break
+        tn = cKDTree(V[neg])
+        d, j = tn.query(V[pos], distance_upper_bound=radius * h)
+        ok = np.isfinite(d)
+        if not np.any(ok):
+            break
+        order = np.argsort(d[ok])
+        pp, nn, dd = pos[ok][order], neg[j[ok]][order], d[ok][order]
+        used = set()
+        free = np.zeros(len(F), dtype=bool)
+        n_new = 0
+        for a, b, dist in zip(pp, nn, dd):
+            if a in used or b in used:
+                continue
+            used.update((a, b))
+            mid = 0.5 * (V[a] + V[b])
+            free[tree_f.query_ball_point(mid, 0.5 * dist + 0.5 * h)] = True
+            n_new += 1
+        if solver is None:
+            solver = PowerFieldSolver(V, F)
+        hard = np.flatnonzero(~free)
+        if len(hard) == 0:
+            break
+        r = solver.solve(hard_faces=hard, hard_values=P[hard])
+        before = int(np.sum(idx != 0))
+        after_field = r.field
+        after = int(np.sum(vertex_indices(V, F, after_field) != 0))
+        if after >= before:
+            break
+        P = after_field
+        total += (before - after) // 2
+    return P, total

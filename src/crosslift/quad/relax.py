@@ -1,0 +1,221 @@
+"""quad.relax."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class ClosestPoints:
+    """Closest points on triangles (or segments) ``(V, F)``, with one libigl AABB tree built
+    once for the many queries of the relaxation and untangling rounds."""
+
+    def __init__(self, V, F):
+        import igl
+
+        self.V = np.asarray(V, dtype=np.float64)
+        self.F = np.asarray(F, dtype=np.int64)
+        self.tree = igl.AABB()
+        self.tree.init(self.V, self.F)
+
+    def squared_distance(self, P):
+        """Squared distances (p,) and closest points (p, 3) of the points ``P``."""
+        d2, _, C = self.tree.squared_distance(self.V, self.F, np.asarray(P, dtype=np.float64).reshape(-1, 3))
+        return d2, C
+
+    def __call__(self, P):
+        return self.squared_distance(P)[1]
+
+
+def closest_of(V, F, closest):
+    return closest if closest is not None else ClosestPoints(V, F)
+
+
+def relax_quads(Vq, Q, V, F, fixed=None, iterations: int = 10, step: float = 0.5, rings: int = 2,
+                threshold: float = 0.95, closest=None):
+    """Tangential smoothing of the badly shaped part of a quad mesh, kept on the input surface.
+
+    The vertices of quads whose minimum corner scaled Jacobian is below ``threshold``, grown by
+    ``rings`` vertex rings, move ``step`` of the way to the mean of their edge neighbours, in
+    the tangent plane, and are then projected back to the closest point of the input triangles
+    (so they stay on the surface). Elsewhere the extracted grid, and so its alignment to the
+    field, is left as it is. The quads near singularities of a non-integrable field are the
+    ones this evens out.
+
+    Parameters
+    ----------
+    Vq : (k, 3) float64
+    Q : (q, 4) int64
+    V : (n, 3) float64
+    F : (m, 3) int64
+        The input surface.
+    fixed : (k,) bool, optional
+        Vertices that must not move (boundary, sharp features).
+    iterations, step, rings, threshold : see above
+    closest : callable, optional
+        Closest points on ``(V, F)`` (built here when not given).
+
+    Returns
+    -------
+    (k, 3) float64
+    """
+    import scipy.sparse as sp
+
+    from crosslift.evaluate.quality import face_scaled_jacobian
+
+    Vq = np.asarray(Vq, dtype=np.float64).copy()
+    Q = np.asarray(Q, dtype=np.int64)
+    k = len(Vq)
+    if len(Q) == 0 or iterations <= 0:
+        return Vq
+    a = Q.ravel()
+    b = np.roll(Q, -1, axis=1).ravel()
+    A = sp.coo_matrix((np.ones(len(a)), (a, b)), shape=(k, k))
+    A = ((A + A.T) > 0).astype(np.float64).tocsr()
+    deg = np.asarray(A.sum(1)).ravel()
+    fixed = np.zeros(k, dtype=bool) if fixed is None else np.asarray(fixed, dtype=bool)
+    sj = face_scaled_jacobian(Vq, Q)
+    move = np.zeros(k, dtype=bool)
+    move[Q[sj < threshold].ravel()] = True
+    for _ in range(rings):
+        move |= (A @ move.astype(np.float64)) > 0
+    move &= ~fixed
+    if not np.any(move):
+        return Vq
+    closest = closest_of(V, F, closest)
+    sj_prev = sj
+    for _ in range(iterations):
+        # quad normals (two-triangle sums) accumulated at the vertices
+        nq = np.cross(Vq[Q[:, 2]] - Vq[Q[:, 0]], Vq[Q[:, 3]] - Vq[Q[:, 1]])
+        nv = np.zeros_like(Vq)
+        for c in range(4):
+            np.add.at(nv, Q[:, c], nq)
+        nv /= np.maximum(np.linalg.norm(nv, axis=1, keepdims=True), 1e-300)
+        mean = (A @ Vq) / np.maximum(deg, 1)[:, None]
+        d = mean - Vq
+        d -= np.sum(d * nv, axis=1, keepdims=True) * nv
+        P = Vq[move] + step * d[move]
+        C = closest(P)
+        Vprev = Vq.copy()
+        Vq[move] = C
+        # never make a quad worse than it was (moves across creases, projections onto another
+        # sheet): undo this step's move at the corners of quads that got worse
+        for _ in range(4):
+            sj_new = face_scaled_jacobian(Vq, Q)
+            worse = sj_new < np.minimum(sj_prev, 0.5) - 1e-9
+            if not np.any(worse):
+                break
+            back = np.zeros(k, dtype=bool)
+            back[Q[worse].ravel()] = True
+            Vq[back] = Vprev[back]
+        sj_prev = face_scaled_jacobian(Vq, Q)
+    return untangle_quads(Vq, Q, V, F, fixed=fixed, closest=closest)
+
+
+def untangle_quads(Vq, Q, V, F, fixed=None, threshold: float = 0.5, rounds: int = 40, seed: int = 0,
+                   objective: str = "min", gain: float = 1e-3, closest=None):
+    """Move the vertices of the worst quads to where the worst of their quads is best.
+
+    Laplacian smoothing cannot open every badly shaped quad (a quad between two adjacent
+    valence-3 vertices, a quad folded over a crease): its vertices are pulled back by their other
+    neighbours. Here every vertex of a quad with minimum corner SJ below ``threshold`` (and not
+    ``fixed``) tries a few positions (its place, the mean of its edge neighbours, the mean of the
+    points that make each of its quads a parallelogram, and the midpoints of those), projected
+    onto the input surface, and keeps the one with the largest minimum SJ over its own quads, if
+    that beats the present one. Each round moves an independent set of vertices (no two in one
+    quad: the one with the worst quads wins, ties broken by a seeded random priority), so every
+    accepted move raises the minimum of the quads it touches and leaves all others as they are.
+
+    With ``objective="sum"`` a move is taken when it raises the sum of the SJ of the vertex's
+    quads instead, as long as their minimum stays above ``min(its old value, 0.5)``: a polish
+    of the mean once nothing is tangled (a move must gain at least ``gain``). ``F`` may also be
+    (b, 2) edges (the input boundary): the positions are then projected onto those, so boundary
+    vertices slide along it.
+
+    Returns
+    -------
+    (k, 3) float64
+    """
+    import scipy.sparse as sp
+
+    from crosslift.evaluate.quality import face_scaled_jacobian
+
+    if objective not in ("min", "sum"):
+        raise ValueError(f"objective must be 'min' or 'sum', got {objective!r}")
+    Vq = np.asarray(Vq, dtype=np.float64).copy()
+    Q = np.asarray(Q, dtype=np.int64)
+    k, nq = len(Vq), len(Q)
+    if nq == 0:
+        return Vq
+    fixed = np.zeros(k, dtype=bool) if fixed is None else np.asarray(fixed, dtype=bool)
+    rng = np.random.default_rng(seed)
+    tie = rng.random(k) * 1e-6
+    Mq = sp.csr_matrix((np.ones(4 * nq), (Q.ravel(), np.repeat(np.arange(nq), 4))), shape=(k, nq))
+    a, b = Q.ravel(), np.roll(Q, -1, axis=1).ravel()
+    A = sp.coo_matrix((np.ones(len(a)), (a, b)), shape=(k, k))
+    A = ((A + A.T) > 0).astype(np.float64).tocsr()
+    deg = np.maximum(np.asarray(A.sum(1)).ravel(), 1)
+    # sum of the parallelogram points (prev + next - opposite) of a vertex's corners
+    para = np.zeros((k, 3))
+    closest = closest_of(V, F, closest)
+    for _ in range(rounds):
+        sj = face_scaled_jacobian(Vq, Q)
+        bad = sj < threshold
+        if not np.any(bad):
+            break
+        cand = np.zeros(k, dtype=bool)
+        cand[Q[bad].ravel()] = True
+        cand &= ~fixed
+        if not np.any(cand):
+            break
+        # the worst quad at every vertex, and the independent set of this round
+        worst = np.full(k, np.inf)
+        np.minimum.at(worst, Q.ravel(), np.repeat(sj, 4))
+        prio = np.where(cand, (1.0 - worst) + tie, -np.inf)
+        qmax = prio[Q].max(1)
+        vmax = np.full(k, -np.inf)
+        np.maximum.at(vmax, Q.ravel(), np.repeat(qmax, 4))
+        S = np.flatnonzero(cand & (prio >= vmax))
+        if len(S) == 0:
+            break
+        lap = (A @ Vq) / deg[:, None]
+        para[:] = 0.0
+        for c in range(4):
+            np.add.at(para, Q[:, c], Vq[Q[:, (c + 3) % 4]] + Vq[Q[:, (c + 1) % 4]] - Vq[Q[:, (c + 2) % 4]])
+        cnt = np.maximum(np.bincount(Q.ravel(), minlength=k), 1)
+        pm = para / cnt[:, None]
+        cur = Vq[S]
+        options = [lap[S], pm[S], 0.5 * (cur + lap[S]), 0.5 * (cur + pm[S]), 0.5 * (lap[S] + pm[S])]
+        C = closest(np.concatenate(options))
+        C = C.reshape(len(options), len(S), 3)
+        quads = np.flatnonzero(np.asarray(Mq[S].sum(0)).ravel() > 0)
+        owner = np.full(k, -1, dtype=np.int64)
+        owner[S] = np.arange(len(S))
+        # every such quad has exactly one vertex of S (independent set)
+        qo = owner[Q[quads]].max(1)
+
+        def score(values):
+            # per vertex of S: the minimum of its quads' SJ, and their sum
+            mn = np.full(len(S), np.inf)
+            np.minimum.at(mn, qo, values)
+            return mn, np.bincount(qo, weights=values, minlength=len(S))
+
+        min0, sum0 = score(sj[quads])
+        best_val = min0 if objective == "min" else sum0
+        floor = np.minimum(min0, 0.5) - 1e-12
+        best_pos = cur.copy()
+        for o in range(len(options)):
+            Vt = Vq.copy()
+            Vt[S] = C[o]
+            mn, sm = score(face_scaled_jacobian(Vt, Q[quads]))
+            if objective == "min":
+                val, better = mn, mn > best_val + 1e-9
+            else:
+                val, better = sm, (sm > best_val + gain) & (mn >= floor)
+            best_val[better] = val[better]
+            best_pos[better] = C[o][better]
+        moved = np.any(best_pos != cur, axis=1)
+        # a vertex no option improves is left out of the next rounds
+        fixed = fixed.copy()
+        fixed[S[~moved]] = True
+        Vq[S] = best_pos
+    return Vq

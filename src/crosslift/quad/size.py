@@ -1,0 +1,53 @@
+"""quad.size."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from crosslift.core.geometry import dihedral_angles, face_areas
+from crosslift.core.topology import edge_topology
+from crosslift.errors import InputError
+
+
+def quad_size(V, F, s: float = 16.0) -> float:
+    """The paper's gradient size ``g = s sqrt(k / sqrt(A))`` (CrossLift appendix, "Quad
+    Extraction Scale").
+
+    Parameters
+    ----------
+    V : (n, 3) float64
+    F : (m, 3) int64
+    s : float
+        User scale (16 in the paper).
+
+    Returns
+    -------
+    float
+        Dimensionless gradient size: the number of quad edges along the bounding-box diagonal
+        (see the module docstring). ``k / sqrt(A)`` is floored at 4 so that flat or tiny meshes
+        still get ``g >= 2 s``.
+    """
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    if s <= 0 or not np.isfinite(s):
+        raise InputError(f"the quad scale must be a positive number, got {s}")
+    topo = edge_topology(F, len(V))
+    theta = dihedral_angles(V, F, topo)
+    length = np.linalg.norm(V[topo.edges[:, 1]] - V[topo.edges[:, 0]], axis=1)
+    k = float(np.sum(length[topo.interior] * np.abs(theta[topo.interior])))
+    A = float(face_areas(V, F).sum())
+    ratio = k / np.sqrt(A) if A > 0 else 0.0
+    return float(s * np.sqrt(max(ratio, 4.0)))
+
+
+def target_edge_length(V, F, scale: float | None = None, target_quads: int | None = None) -> float:
+    """Target quad edge length ``h``: ``sqrt(A / N)`` for a quad count ``N``, otherwise
+    ``diagonal / quad_size(V, F, scale)`` (scale 16 when not given)."""
+    V = np.asarray(V, dtype=np.float64)
+    if target_quads is not None:
+        if int(target_quads) < 1:
+            raise InputError(f"--quads must be a positive number of quads, got {target_quads}")
+        return float(np.sqrt(face_areas(V, F).sum() / int(target_quads)))
+    g = quad_size(V, F, 16.0 if scale is None else float(scale))
+    diag = float(np.linalg.norm(V.max(0) - V.min(0)))
+    return diag / g
