@@ -4,20 +4,36 @@ PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+# the required dependencies only (no extra): the core tests also run there
+CORE_VENV := .venv-core
+CORE_STAMP := $(CORE_VENV)/.installed
 export PIP_DISABLE_PIP_VERSION_CHECK = 1
 
-.PHONY: demo test bench clean
+.PHONY: demo test test-core lint-imports bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
-	$(BIN)/python -m pip install -q -e '.[test,diffusion,gemini,openai]'
+	$(BIN)/python -m pip install -q -e '.[test,fast,diffusion,gemini,openai]'
 	touch $(STAMP)
+
+$(CORE_STAMP): pyproject.toml
+	test -x $(CORE_VENV)/bin/python || $(PY) -m venv $(CORE_VENV)
+	$(CORE_VENV)/bin/python -m pip install -q -e . pytest
+	touch $(CORE_STAMP)
 
 demo: $(STAMP)
 	$(BIN)/crosslift demo -o out/demo
 
-test: $(STAMP)
+test: $(STAMP) lint-imports
 	$(BIN)/python -m pytest
+
+# the layer contract of the package (pyproject.toml [tool.importlinter])
+lint-imports: $(STAMP)
+	$(BIN)/lint-imports
+
+# the numerical core's tests with the required dependencies alone (no GPL solver, no matplotlib)
+test-core: $(CORE_STAMP)
+	$(CORE_VENV)/bin/python -m pytest tests/core tests/io tests/mesh tests/views tests/field tests/quad tests/evaluate
 
 bench: $(STAMP)
 	$(BIN)/python -m pip install -q -e '.[bench]'

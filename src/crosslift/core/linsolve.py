@@ -1,61 +1,19 @@
 """Sparse Hermitian positive-definite solves with a reusable factorization.
 
 The power-field system of CrossLift Sec. 3.4 (``lambda_s L + diag(lambda_c w)``, complex
-Hermitian, one unknown per face) is factored once and solved for many right-hand sides.
-Back ends:
+Hermitian, one unknown per face) and the real seamless-map systems are factored once and solved
+for many right-hand sides. Back ends:
 
-* ``"cholmod"``: supernodal CHOLMOD through *cvxopt* on the complex matrix itself (LL^H);
-* ``"cholespy"``: CHOLMOD through *cholespy*, which takes real matrices only, so a complex
-  system ``A = Ar + i Ai`` is solved through its real embedding ``[[Ar, -Ai], [Ai, Ar]]``
-  (twice the size);
-* ``"superlu"``: scipy's SuperLU on the complex matrix (minimum degree on ``A + A^T``), always
-  available; ``"superlu-colamd"`` is the same with the COLAMD column ordering.
+* ``"superlu"``: scipy's SuperLU (BSD) on the matrix itself, minimum degree on ``A + A^T``,
+  symmetric mode without pivoting, so ``U``'s diagonal is ``D`` of ``A = L D L^H`` and tells
+  whether ``A`` is positive definite. Always installed: the default install is permissive.
+* ``"cholmod"``: supernodal CHOLMOD through *cvxopt* (``pip install 'crosslift[fast]'``), the
+  fastest (see benchmarks/README.md) but GPL-3.0 licensed, so an opt-in extra;
+* ``"cholespy"``: CHOLMOD through *cholespy* on the real embedding ``[[Ar, -Ai], [Ai, Ar]]``;
+  its wheel compiles CHOLMOD's GPL Supernodal module in, so it is opt-in too;
+* ``"superlu-colamd"``: SuperLU with the COLAMD column ordering.
 
-``"auto"`` takes the first installed back end in :data:`PREFERENCE`, which is ordered by the
-measurement below.
-
-Measurement (``python benchmarks/field_solve.py``, 2026-12-14, this project's 2-core x86 machine
-shared with other jobs, load average about 3; best of 3 runs). The real system: a
-curvature-constrained 4-RoSy solve on shared meshes refined by Loop subdivision (spot_remeshed;
-homer x4; bunny x16; homer x16). "factor" is the symbolic + numeric factorization, "solve" a
-further solve with new targets reusing matrix and factor, "first" the whole first
-``PowerFieldSolver.solve`` (assembly, factor, solve, normalisation), "peak MB" the extra peak
-resident memory of the process during the two solves (``VmHWM`` after a reset minus ``VmRSS``
-before):
-
-======== ================ ======== ======== ======== ========
-faces    backend          factor s solve s  first s  peak MB
-======== ================ ======== ======== ======== ========
-10530    cholmod          0.017    0.004    0.025    12
-10530    cholespy         0.074    0.005    0.082    21
-10530    superlu          0.031    0.004    0.040    15
-10530    superlu-colamd   0.047    0.005    0.055    20
-48000    cholmod          0.076    0.018    0.107    55
-48000    cholespy         0.408    0.018    0.438    95
-48000    superlu          0.168    0.016    0.197    69
-48000    superlu-colamd   0.293    0.024    0.328    100
-111456   cholmod          0.227    0.045    0.304    138
-111456   cholespy         1.426    0.047    1.501    255
-111456   superlu          2.029    0.052    2.140    181
-111456   superlu-colamd   13.638   0.067    13.848   279
-192000   cholmod          0.406    0.082    0.555    234
-192000   cholespy         2.678    0.081    2.826    408
-192000   superlu          1.186    0.078    1.328    307
-192000   superlu-colamd   2.187    0.116    2.372    480
-======== ================ ======== ======== ======== ========
-
-CHOLMOD through cvxopt is the fastest at every size (3 to 9 times cholespy, which factors the
-real embedding of twice the size; 2 to 9 times SuperLU, whose LU ignores the symmetry and whose
-time depends strongly on the ordering) and needs the least memory, so ``"auto"`` takes it; a
-100k-face first solve takes about 0.3 s. On a heavily loaded machine (load average 6 on 2
-cores) every back end was 2 to 50 times slower, SuperLU most (up to 10 s at 48k faces).
-With the machine quiet (load average 0.7) the cholmod rows were the same within 2 %, and the
-smoothest field (``--smooth``: no constraints, inverse subspace iteration, two factorizations)
-took 0.12 s, 2.3 s and 3.6 s at 10k, 111k and 192k faces.
-Without cvxopt, cholespy comes next although SuperLU beat it at three of the four sizes:
-its time is predictable (SuperLU's varies sevenfold with the ordering and mesh, and under load
-it was the slowest by far), and as a Cholesky it refuses an indefinite matrix, which the
-smoothest-field iteration relies on to test its shift.
+``"auto"`` takes the first installed back end in :data:`PREFERENCE`, fastest first.
 """
 
 from __future__ import annotations
@@ -188,7 +146,15 @@ class HermitianSolver:
         )
 
     def _factor_superlu(self, A, spec="MMD_AT_PLUS_A"):
-        self._lu = spla.splu(sp.csc_matrix(A), permc_spec=spec, options=dict(SymmetricMode=True))
+        # No pivoting (threshold 0) and a symmetric permutation: then P A P^T = L U with
+        # U = D L^H, and A is positive definite exactly when D > 0. The Cholesky back ends refuse
+        # an indefinite matrix by themselves; the smoothest-field iteration relies on that to
+        # test its shift, so SuperLU must refuse it too.
+        self._lu = spla.splu(sp.csc_matrix(A), permc_spec=spec, diag_pivot_thresh=0.0,
+                             options=dict(SymmetricMode=True))
+        d = self._lu.U.diagonal()
+        if not np.array_equal(self._lu.perm_r, self._lu.perm_c) or not np.all(d.real > 0):
+            raise ArithmeticError(f"the matrix is not positive definite (smallest pivot {d.real.min():.3g})")
 
     def _factor_superlu_colamd(self, A):
         self._factor_superlu(A, "COLAMD")

@@ -101,7 +101,7 @@ class PowerFieldSolver:
         self.backend = backend
         # a Cholesky factorization fails on an indefinite matrix, which the smoothest-field
         # iteration uses to test a shift; LU would silently factor it
-        self.backend_is_cholesky = resolve_backend(backend) in ("cholmod", "cholespy")
+        resolve_backend(backend)  # an unknown or missing back end fails here, not at the first solve
         self.m = len(self.F)
         self.topo = topo if topo is not None else edge_topology(self.F, len(self.V))
         self.bx, self.by, self.normals = tangent_basis(self.V, self.F)
@@ -316,7 +316,7 @@ class PowerFieldSolver:
                     return None
 
             lam, vec = _subspace_iteration(L, mass, solver, p=min(4, k_faces - 1), tol=1e-8,
-                                           refactor=refactor if self.backend_is_cholesky else None)
+                                           refactor=refactor)
         order = np.argsort(lam)
         lam, vec = lam[order], vec[:, order]
         # Symmetric shapes (tori and spheres of revolution) have degenerate smallest eigenvalues,

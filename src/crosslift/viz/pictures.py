@@ -17,6 +17,7 @@ import numpy as np
 
 from crosslift.views.cameras import Camera, frame_cameras
 from crosslift.views.raycast import Raycaster, ViewRaster
+from crosslift.viz.colors import colormap, hsv_to_rgb
 
 LIGHT_GREY = (205, 205, 205)
 
@@ -208,7 +209,7 @@ def draw_points(image, raster: ViewRaster, points, colors, radius: int = 4, rel_
 
 
 def value_colors(values, cmap: str = "coolwarm", vmin: float = 0.8, vmax: float = 1.0) -> np.ndarray:
-    """Colour per value: clamp to ``[vmin, vmax]``, map through a matplotlib colormap.
+    """Colour per value: clamp to ``[vmin, vmax]``, map through a colour map (:func:`colors.colormap`).
 
     ``vmin`` gets the colormap's bottom colour and ``vmax`` its top colour (the paper's SJ figure:
     per-face minimum SJ clamped to [0.8, 1] with 'coolwarm', so 1 is red and <= 0.8 blue).
@@ -217,13 +218,10 @@ def value_colors(values, cmap: str = "coolwarm", vmin: float = 0.8, vmax: float 
     -------
     (k, 3) uint8
     """
-    import matplotlib
-
     v = np.asarray(values, dtype=np.float64)
     t = np.clip((v - vmin) / max(vmax - vmin, 1e-300), 0.0, 1.0)
     t = np.where(np.isfinite(t), t, 0.0)
-    rgba = matplotlib.colormaps[cmap](t)
-    return np.rint(rgba[..., :3] * 255).astype(np.uint8)
+    return np.rint(colormap(t, cmap) * 255).astype(np.uint8)
 
 
 def rosy_colors(directions, n: int = 4) -> np.ndarray:
@@ -240,8 +238,6 @@ def rosy_colors(directions, n: int = 4) -> np.ndarray:
     -------
     (..., 3) uint8
     """
-    from matplotlib.colors import hsv_to_rgb
-
     d = np.asarray(directions, dtype=np.complex128)
     hue = np.mod(np.angle(d ** n) / (2 * np.pi), 1.0)
     hsv = np.stack([hue, np.ones_like(hue), np.ones_like(hue)], axis=-1)

@@ -11,7 +11,7 @@ import trimesh
 
 from crosslift.cli import main
 
-SHARED = os.path.join(os.path.dirname(__file__), "..", "..", "shared", "meshes")
+from synthetic import SHARED  # noqa: E402
 
 
 def _obj(path, V, F):

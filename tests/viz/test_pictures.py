@@ -159,11 +159,8 @@ def test_direction_overlay_colours_kept_pixels_over_grey():
 
 
 def test_sj_colours_map_range_ends_to_colormap_ends():
-    import matplotlib
-
-    cm = matplotlib.colormaps["coolwarm"]
-    top = np.rint(np.array(cm(1.0)[:3]) * 255).astype(int)
-    bottom = np.rint(np.array(cm(0.0)[:3]) * 255).astype(int)
+    # Moreland's coolwarm ends (matplotlib's table): (59, 76, 192) and (180, 4, 38)
+    top, bottom = np.array([180, 4, 38]), np.array([59, 76, 192])
     c = P.value_colors([1.0, 0.8, 1.3, 0.1, -1.0, 0.9]).astype(int)
     assert c[0].tolist() == top.tolist() and c[2].tolist() == top.tolist()
     assert c[1].tolist() == bottom.tolist() and c[3].tolist() == bottom.tolist() and c[4].tolist() == bottom.tolist()
@@ -237,3 +234,17 @@ def test_save_png_is_atomic_and_round_trips(tmp_path):
     names = os.listdir(tmp_path) + os.listdir(tmp_path / "out")
     assert not [n for n in names if n.endswith(".tmp")]
     assert "bad.png" not in names
+
+
+def test_hsv_wheel_and_coolwarm_without_matplotlib():
+    from crosslift.viz.colors import colormap, hsv_to_rgb
+
+    # primaries and secondaries of the hexcone at hue k/6
+    hsv = np.stack([np.arange(6) / 6, np.ones(6), np.ones(6)], axis=1)
+    expect = [[1, 0, 0], [1, 1, 0], [0, 1, 0], [0, 1, 1], [0, 0, 1], [1, 0, 1]]
+    assert np.allclose(hsv_to_rgb(hsv), expect)
+    assert np.allclose(hsv_to_rgb([[0.3, 0.0, 0.5]]), [[0.5, 0.5, 0.5]])  # no saturation: grey
+    c = colormap(np.linspace(0, 1, 101))
+    assert np.all(np.diff(c[:, 0] - c[:, 2]) > 0)  # from cool to warm: red minus blue rises
+    assert np.ptp(c[50]) < 0.01  # a neutral grey in the middle
+    assert np.all((c >= 0) & (c <= 1))

@@ -13,7 +13,7 @@ from crosslift.mesh.repair import face_adjacency
 from crosslift.mesh.load import from_arrays, load_mesh
 from crosslift.mesh.report import mesh_report
 
-SHARED = os.path.join(os.path.dirname(__file__), "..", "..", "shared", "meshes")
+from synthetic import SHARED  # noqa: E402
 
 
 def canonical(tris, decimals=9):

@@ -15,7 +15,7 @@ from crosslift.core.geometry import face_normals, tangent_basis
 from crosslift.core.linsolve import BACKENDS, HermitianSolver, available_backends
 from crosslift.mesh.load import from_arrays, load_mesh
 
-SHARED = os.path.join(os.path.dirname(__file__), "..", "..", "shared", "meshes")
+from synthetic import SHARED  # noqa: E402
 
 
 def grid(nx, ny, size=(1.0, 1.0)):
@@ -275,11 +275,28 @@ def test_auto_backend_and_unknown_backend():
         HermitianSolver(sp.eye(3), "magic")
 
 
-@pytest.mark.parametrize("backend", [b for b in ("cholmod", "cholespy") if b in available_backends()])
-def test_cholesky_refuses_indefinite_matrix(backend):
-    A = sp.diags([1.0, -1.0, 2.0]).astype(complex)
+@pytest.mark.parametrize("backend", available_backends())
+@pytest.mark.parametrize("dtype", [complex, float])
+def test_every_backend_refuses_an_indefinite_matrix(backend, dtype):
+    # the smoothest-field iteration tests its shift by this refusal
+    A = sp.diags([1.0, -1.0, 2.0]).astype(dtype)
     with pytest.raises(SolveError, match="could not be factored"):
         HermitianSolver(A, backend)
+    B = sp.random(40, 40, density=0.1, random_state=3)
+    B = B + B.T + sp.diags(np.r_[np.full(39, 10.0), -30.0])  # one negative pivot direction
+    with pytest.raises(SolveError):
+        HermitianSolver(B.astype(dtype), backend)
+
+
+@pytest.mark.parametrize("backend", available_backends())
+def test_smoothest_field_is_the_same_with_every_backend(backend):
+    m = load_mesh(os.path.join(SHARED, "woody.obj"))
+    ref = smoothest_field(m.V, m.F, backend="superlu").field
+    got = smoothest_field(m.V, m.F, backend=backend).field
+    # the smoothest field is defined up to one global rotation (the energy is phase invariant)
+    phase = np.vdot(got, ref)
+    got = got * phase / abs(phase)
+    assert np.max(rosy_angle_difference(ref, got)) < 1e-3
 
 
 def test_factorization_is_reused_for_new_targets():
@@ -303,7 +320,7 @@ def test_curvature_field_on_woody_does_not_break_the_eigen_solver():
     from crosslift.field.constraints import curvature_constraints
     from crosslift.mesh.load import load_mesh
 
-    path = os.path.join(os.path.dirname(__file__), "..", "..", "shared", "meshes", "woody.obj")
+    path = os.path.join(SHARED, "woody.obj")
     m = load_mesh(path)
     c = curvature_constraints(m.V, m.F)
     r = PowerFieldSolver(m.V, m.F).solve(c.faces, c.values, c.weights)

@@ -4,6 +4,8 @@
 import os
 
 import numpy as np
+
+from synthetic import SHARED
 import pytest
 
 from crosslift.errors import InputError
@@ -222,7 +224,7 @@ def test_obj_reader_handles_slashes_and_negative_indices(tmp_path):
 
 
 def test_shared_quad_meshes_read_as_quads():
-    base = os.path.join(os.path.dirname(__file__), "..", "..", "shared", "meshes")
+    base = SHARED
     path = os.path.join(base, "horse_quad.obj")
     if not os.path.exists(path):
         pytest.skip("shared meshes not available")

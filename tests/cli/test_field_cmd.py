@@ -10,7 +10,7 @@ import trimesh
 from crosslift.cli import main
 from crosslift.io.fieldfiles import load_field, read_rosy
 
-SHARED = os.path.join(os.path.dirname(__file__), "..", "..", "shared", "meshes")
+from synthetic import SHARED  # noqa: E402
 
 
 @pytest.fixture(scope="module")
