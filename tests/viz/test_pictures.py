@@ -245,6 +245,7 @@ def test_hsv_wheel_and_coolwarm_without_matplotlib():
     assert np.allclose(hsv_to_rgb(hsv), expect)
     assert np.allclose(hsv_to_rgb([[0.3, 0.0, 0.5]]), [[0.5, 0.5, 0.5]])  # no saturation: grey
     c = colormap(np.linspace(0, 1, 101))
-    assert np.all(np.diff(c[:, 0] - c[:, 2]) > 0)  # from cool to warm: red minus blue rises
+    warm = c[:, 0] - c[:, 2]  # diverging: cool (blue) below the middle, warm (red) above
+    assert np.all(warm[:49] < 0) and np.all(warm[52:] > 0)
     assert np.ptp(c[50]) < 0.01  # a neutral grey in the middle
     assert np.all((c >= 0) & (c <= 1))
