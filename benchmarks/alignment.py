@@ -28,10 +28,14 @@ import warnings
 HERE = os.path.dirname(os.path.abspath(__file__))
 SHARED = os.path.join(HERE, "..", "..", "shared", "meshes")
 
-from crosslift.evaluate.alignment import alignment_errors, reference_power_field, summarize_alignment  # noqa: E402
-from crosslift.mesh.load import from_arrays, load_mesh  # noqa: E402
-from crosslift.io.polymesh import read_polygon_mesh
 from crosslift.core.topology import triangulate_polygons  # noqa: E402
+from crosslift.evaluate.alignment import (  # noqa: E402
+    alignment_errors,
+    reference_power_field,
+    summarize_alignment,
+)
+from crosslift.io.polymesh import read_polygon_mesh
+from crosslift.mesh.load import from_arrays, load_mesh  # noqa: E402
 from crosslift.pipeline import FieldOptions, compute_field, render_stage  # noqa: E402
 from crosslift.priors import get_prior  # noqa: E402
 

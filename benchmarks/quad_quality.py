@@ -100,8 +100,8 @@ def run_crosslift(V, F, target, timeout, scale, field=None, curl_reduction=True,
     from crosslift.pipeline import FieldOptions, geometric_field
 
     try:
-        from crosslift.quad.seamless import parameterize
         from crosslift.quad.extract import extract_quads
+        from crosslift.quad.seamless import parameterize
     except ImportError as exc:
         return dict(status="not available", note=f"{exc}")
     t0 = time.perf_counter()
@@ -275,8 +275,8 @@ def measure(out, V, F, pictures=None):
 def _picture(path, Vq, faces):
     """The paper's SJ heat map of a result (faces coloured by min-corner SJ in [0.8, 1])."""
     from crosslift.evaluate.quality import face_scaled_jacobian
-    from crosslift.viz.pictures import quad_picture
     from crosslift.io.images import save_png
+    from crosslift.viz.pictures import quad_picture
 
     save_png(path, quad_picture(Vq, faces, face_values=face_scaled_jacobian(Vq, faces), resolution=512))
 
@@ -397,8 +397,8 @@ def main(argv=None) -> int:
                     help="also write the SJ heat map of every result to DIR/<mesh>_<method>_sj.png")
     args = ap.parse_args(argv)
 
-    from crosslift.mesh.load import load_mesh
     from crosslift.io.polymesh import read_polygon_mesh
+    from crosslift.mesh.load import load_mesh
 
     available = find_meshes(args.mesh_dir)
     names = args.meshes or list(available)

@@ -71,8 +71,8 @@ def main(argv=None) -> int:
     ap.add_argument("--wireframe", action="store_true")
     args = ap.parse_args(argv)
 
-    from crosslift.views.cameras import canonical_views
     from crosslift.mesh.load import load_mesh
+    from crosslift.views.cameras import canonical_views
     from crosslift.views.render import render_views
 
     spot = load_mesh(os.path.join(MESHES, "spot", "spot_triangulated.obj"),

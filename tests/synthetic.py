@@ -9,8 +9,8 @@ import numpy as np
 
 from crosslift.pipeline import RenderStage
 from crosslift.priors.base import Guidance, Prior
-from crosslift.views.render import ViewInputs
 from crosslift.views.raycast import Raycaster
+from crosslift.views.render import ViewInputs
 
 #: the project's shared test meshes (../shared/meshes beside the checkout)
 SHARED = os.path.normpath(os.path.join(os.path.dirname(__file__), "..", "..", "shared", "meshes"))

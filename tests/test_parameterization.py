@@ -4,8 +4,9 @@ the paper's appendix, and errors."""
 import numpy as np
 import pytest
 
+from crosslift.core.geometry import directions_to_power
 from crosslift.errors import InputError, TimeLimitError
-from crosslift.field.power_field import directions_to_power, smoothest_field
+from crosslift.field.power_field import smoothest_field
 from crosslift.quad.seamless import parameterize
 from crosslift.quad.size import quad_size, target_edge_length
 
@@ -146,9 +147,9 @@ def annulus(n_r=12, n_t=64, r0=1.0, r1=3.0):
 
 def test_conformal_scale_of_the_radial_field_is_one_over_r():
     # the radial cross field on a flat annulus integrates conformally to log z: |grad u| = 1/r
-    from crosslift.quad.curl import conformal_scale
-    from crosslift.core.topology import edge_topology
     from crosslift.core.geometry import edge_transport, tangent_basis
+    from crosslift.core.topology import edge_topology
+    from crosslift.quad.curl import conformal_scale
 
     V, F = annulus()
     c = V[F].mean(1)
@@ -189,8 +190,8 @@ def test_cancel_close_dipoles_removes_a_close_pair_and_keeps_the_rest():
 
 
 def test_align_to_boundary_turns_the_field_to_the_edges_and_keeps_the_interior():
-    from crosslift.field.power_field import rosy_angle_difference
     from crosslift.core.topology import edge_topology
+    from crosslift.field.power_field import rosy_angle_difference
     from crosslift.quad.prepare import align_to_boundary
 
     V, F = grid_square(20)

@@ -3,15 +3,15 @@ the cube-like sphere field, and manifold / orientation checks of every result.""
 
 import numpy as np
 import pytest
-
-from crosslift.field.power_field import directions_to_power, smoothest_field
-from crosslift.evaluate.quality import face_scaled_jacobian, manifoldness
-from crosslift.core.topology import vertex_valences
-from crosslift.quad.seamless import parameterize
-from crosslift.quad.quadmesh import check_quad_mesh
-from crosslift.quad.extract import extract_quads
-
 from test_parameterization import cylinder, grid_square, icosphere, torus
+
+from crosslift.core.geometry import directions_to_power
+from crosslift.core.topology import vertex_valences
+from crosslift.evaluate.quality import face_scaled_jacobian, manifoldness
+from crosslift.field.power_field import smoothest_field
+from crosslift.quad.extract import extract_quads
+from crosslift.quad.quadmesh import check_quad_mesh
+from crosslift.quad.seamless import parameterize
 
 
 def assert_valid(q):

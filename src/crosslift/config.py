@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import os
+import tomllib
 
 from crosslift.errors import DependencyError, InputError
 from crosslift.io.atomic import atomic_write
@@ -22,8 +23,6 @@ def load_config(path) -> dict:
     ext = os.path.splitext(path)[1].lower()
     try:
         if ext == ".toml":
-            import tomllib
-
             with open(path, "rb") as fh:
                 data = tomllib.load(fh)
         elif ext in (".yaml", ".yml"):

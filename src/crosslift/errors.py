@@ -8,6 +8,8 @@ prints that line and exits with the error's ``exit_code``; it never shows a trac
 
 from __future__ import annotations
 
+import importlib
+
 
 class CrossLiftError(Exception):
     """Base class of all errors that the command line reports as one line."""
@@ -59,7 +61,6 @@ def require(module: str, extra: str, what: str | None = None):
     what : str, optional
         What needs it, for the message.
     """
-    import importlib
 
     try:
         return importlib.import_module(module)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import os
 
 import numpy as np
+from scipy.spatial import Delaunay
 
 from crosslift.io.atomic import atomic_write
 
@@ -71,7 +72,6 @@ def barber_pole(sections: int = 64, rings: int = 40, radius: float = 1.0, height
 
 
 def _add_cap(V, ring_ids, th, radius, z, flip):
-    from scipy.spatial import Delaunay
 
     sections = len(ring_ids)
     n_rings = max(2, int(round(sections / (2 * np.pi))))

@@ -3,13 +3,14 @@
 
 from __future__ import annotations
 
-import json
 import os
 
 import numpy as np
 
-from crosslift.core.geometry import face_normals
-from crosslift.io.atomic import atomic_write
+from crosslift.core.geometry import dihedral_angles, face_normals
+from crosslift.core.topology import edge_topology
+from crosslift.evaluate.quality import face_scaled_jacobian
+from crosslift.field.constraints import sharp_edges
 from crosslift.io.fieldfiles import (
     FieldData,
     save_field,
@@ -18,23 +19,20 @@ from crosslift.io.fieldfiles import (
     write_sharp,
 )
 from crosslift.io.images import save_png
+from crosslift.io.jsonio import write_json
+from crosslift.io.polymesh import write_polygon_obj
+from crosslift.views.cameras import save_cameras
+from crosslift.views.render import write_view_images
+from crosslift.viz.pictures import (
+    checkerboard_picture,
+    direction_overlay,
+    field_picture,
+    quad_picture,
+    view_field_picture,
+)
 
 __all__ = ["write_field", "write_view_outputs", "write_json", "write_renders",
            "write_field_outputs", "quads_ok", "write_quads", "write_quad_outputs", "sharp_records"]
-
-
-def json_default(o):
-    """``json.dump`` fallback: numpy scalars and arrays as numbers and lists, the rest as text."""
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    return str(o)
-
-
-def write_json(path, obj) -> None:
-    with atomic_write(path) as fh:
-        json.dump(obj, fh, indent=2, default=json_default)
 
 
 def write_field(out_dir, mesh, fr, n: int = 4, sharp=None, picture: bool = True) -> dict:
@@ -52,7 +50,6 @@ def write_field(out_dir, mesh, fr, n: int = 4, sharp=None, picture: bool = True)
         paths["sharp"] = os.path.join(out_dir, "field.sharp")
         write_sharp(paths["sharp"], sharp)
     if picture:
-        from crosslift.viz.pictures import field_picture
 
         paths["picture"] = os.path.join(out_dir, "field.png")
         save_png(paths["picture"], field_picture(mesh.V, mesh.F, fr.power, n=n, singular_vertices=sv,
@@ -62,7 +59,6 @@ def write_field(out_dir, mesh, fr, n: int = 4, sharp=None, picture: bool = True)
 
 def write_view_outputs(out_dir, mesh, stages: dict, fr, n: int = 4) -> list[dict]:
     """Per guidance image: the guidance image, the kept directions and the per-view field."""
-    from crosslift.viz.pictures import direction_overlay, view_field_picture
 
     os.makedirs(out_dir, exist_ok=True)
     render, guidance, dirs = stages["render"], stages["guidance"], stages["directions"]
@@ -88,8 +84,6 @@ def write_view_outputs(out_dir, mesh, stages: dict, fr, n: int = 4) -> list[dict
 
 def write_renders(out_dir, render) -> None:
     """cameras.json and the conditioning images of every view (``views/VIEW_<kind>.png``)."""
-    from crosslift.views.cameras import save_cameras
-    from crosslift.views.render import write_view_images
 
     save_cameras(os.path.join(out_dir, "cameras.json"), render.cameras)
     write_view_images(render.views, os.path.join(out_dir, "views"))
@@ -97,9 +91,6 @@ def write_renders(out_dir, render) -> None:
 
 def sharp_records(mesh, angle_deg: float) -> list:
     """``(type, face, local edge)`` of every sharp edge, for QuadWild's ``.sharp``."""
-    from crosslift.core.geometry import dihedral_angles
-    from crosslift.core.topology import edge_topology
-    from crosslift.field.constraints import sharp_edges
 
     topo = edge_topology(mesh.F, len(mesh.V))
     ang = dihedral_angles(mesh.V, mesh.F, topo)
@@ -133,7 +124,6 @@ def write_quads(path, q) -> tuple[str, bool]:
     """Write the quad mesh; a mesh that is not pure quad and manifold goes to ``*_broken.obj``
     instead, so a broken result is never taken for a good one. Returns (path written or None when
     there are no faces, ok)."""
-    from crosslift.io.polymesh import write_polygon_obj
 
     ok = quads_ok(q)
     if not len(q.Q):
@@ -145,8 +135,6 @@ def write_quads(path, q) -> tuple[str, bool]:
 
 def write_quad_outputs(out_dir, mesh, param, q, metrics: dict, progress) -> dict:
     """quads.obj (or quads_broken.obj), metrics.json, quads.png, quads_sj.png, quads_param.png."""
-    from crosslift.evaluate.quality import face_scaled_jacobian
-    from crosslift.viz.pictures import checkerboard_picture, quad_picture
 
     paths = {}
     paths["quads"], ok = write_quads(os.path.join(out_dir, "quads.obj"), q)

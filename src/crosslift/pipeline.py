@@ -10,18 +10,52 @@ Nothing here writes files: :mod:`crosslift.outputs` does.
 
 from __future__ import annotations
 
+import os
 import time
+import warnings
 from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
 
-from crosslift.errors import InputError, SolveError
-from crosslift.field.power_field import PowerFieldSolver, field_directions
+from crosslift.core.geometry import field_directions
+from crosslift.errors import CrossLiftError, ImageError, InputError, SolveError
+from crosslift.evaluate.quality import quad_metrics
+from crosslift.field.backproject import back_project
+from crosslift.field.constraints import curvature_constraints, sharp_edge_constraints
+from crosslift.field.directions import extract_directions
+from crosslift.field.multi_view import multi_view_field, single_solve_field
+from crosslift.field.per_view import image_space_view_field, per_view_field
+from crosslift.field.power_field import PowerFieldSolver
+from crosslift.field.ransac import ransac_views
 from crosslift.field.singularities import vertex_indices
 from crosslift.mesh.load import load_mesh
 from crosslift.mesh.types import Mesh
+from crosslift.outputs import (
+    quads_ok,
+    write_field_outputs,
+    write_quad_outputs,
+    write_renders,
+)
+from crosslift.priors import get_prior
+from crosslift.priors.base import GEOMETRIC
 from crosslift.progress import Progress
-from crosslift.views.cameras import parse_up, select_canonical
+from crosslift.quad.extract import extract_quads
+from crosslift.quad.seamless import parameterize
+from crosslift.quad.size import target_edge_length
+from crosslift.views.cache import (
+    CachedRaycaster,
+    load_rasters,
+    render_key,
+    save_rasters,
+)
+from crosslift.views.cameras import (
+    canonical_views,
+    fibonacci_views,
+    parse_up,
+    select_canonical,
+)
+from crosslift.views.render import render_views
+from crosslift.viz.report import write_report
 
 __all__ = ["FieldOptions", "RenderStage", "DirectionStage", "FieldResult", "Result",
            "render_stage", "guidance_stage", "directions_stage", "backproject_stage",
@@ -95,7 +129,6 @@ class RenderStage:
 
 
 def make_cameras(mesh: Mesh, opts: FieldOptions) -> list:
-    from crosslift.views.cameras import canonical_views, fibonacci_views
 
     up = parse_up(opts.up)
     names = select_canonical(opts.views)
@@ -105,7 +138,6 @@ def make_cameras(mesh: Mesh, opts: FieldOptions) -> list:
 
 def render_stage(mesh: Mesh, opts: FieldOptions, cameras=None) -> RenderStage:
     """Render depth, normals, shaded and textured images of every view."""
-    from crosslift.views.render import render_views
 
     cams = cameras if cameras is not None else make_cameras(mesh, opts)
     return RenderStage(cams, render_views(mesh, cams))
@@ -120,7 +152,6 @@ def guidance_stage(prior, render: RenderStage, out_dir=None):
         view = render.views[v]
         H, W = view.raster.face_id.shape
         if img.shape[:2] != (H, W):
-            from crosslift.errors import ImageError
 
             raise ImageError(f"guidance image for view '{view.name}' is {img.shape[1]}x{img.shape[0]}, "
                              f"expected {W}x{H}; resize it or render at that resolution")
@@ -135,7 +166,6 @@ class DirectionStage:
 
 def directions_stage(guidance, render: RenderStage, opts: FieldOptions) -> list:
     """Kept per-pixel directions of every guidance image (Sec. 3.2)."""
-    from crosslift.field.directions import extract_directions
 
     out = []
     for img, v in zip(guidance.images, guidance.view):
@@ -148,7 +178,6 @@ def directions_stage(guidance, render: RenderStage, opts: FieldOptions) -> list:
 
 def backproject_stage(mesh: Mesh, render: RenderStage, guidance, directions, basis=None) -> list:
     """Tangent-space directions and weights of every kept pixel (Sec. 3.3)."""
-    from crosslift.field.backproject import back_project
 
     return [back_project(mesh.V, mesh.F, render.views[v].raster, d, basis=basis)
             for d, v in zip(directions, guidance.view)]
@@ -157,7 +186,6 @@ def backproject_stage(mesh: Mesh, render: RenderStage, guidance, directions, bas
 def per_view_stage(solver: PowerFieldSolver, render: RenderStage, guidance, backprojected,
                    opts: FieldOptions, directions=None) -> list:
     """Per-view fields F^b (Sec. 3.5), or the image-space ablation's per-view fields."""
-    from crosslift.field.per_view import image_space_view_field, per_view_field
 
     out = []
     for k, (bp, v) in enumerate(zip(backprojected, guidance.view)):
@@ -198,7 +226,6 @@ class FieldResult:
 def _hard_constraints(mesh: Mesh, opts: FieldOptions, solver: PowerFieldSolver):
     if opts.sharp_edges is None:
         return None, None, np.zeros(0, np.int64)
-    from crosslift.field.constraints import sharp_edge_constraints
 
     return sharp_edge_constraints(mesh.V, mesh.F, opts.sharp_edges, opts.n, topo=solver.topo)
 
@@ -214,8 +241,6 @@ def _finish(mesh, solver, power, opts, view_fields, diagnostics, hard_faces) -> 
 def multi_view_stage(solver: PowerFieldSolver, view_fields: list, opts: FieldOptions,
                      hard=(None, None)):
     """Multi-view solve (Sec. 3.6), with view RANSAC when asked; returns (power, info)."""
-    from crosslift.field.multi_view import multi_view_field
-    from crosslift.field.ransac import ransac_views
 
     lc = opts.lambda_c if opts.lambda_c_multi is None else opts.lambda_c_multi
     kw = dict(lambda_s=opts.lambda_s, lambda_c=lc, hard_faces=hard[0], hard_values=hard[1])
@@ -237,7 +262,6 @@ def geometric_field(mesh: Mesh, prior: str, opts: FieldOptions, solver: PowerFie
                     progress: Progress | None = None) -> FieldResult:
     """Geometry-only fields: ``smooth`` (the smoothest field) or ``curvature`` (principal
     curvature constraints weighted by anisotropy)."""
-    from crosslift.field.constraints import curvature_constraints
 
     progress = progress or Progress(quiet=True)
     solver = solver or PowerFieldSolver(mesh.V, mesh.F, opts.n)
@@ -249,7 +273,6 @@ def geometric_field(mesh: Mesh, prior: str, opts: FieldOptions, solver: PowerFie
         elif prior == "curvature":
             length = None
             if opts.curvature_smoothing > 0:
-                from crosslift.quad.size import target_edge_length
 
                 length = opts.curvature_smoothing * target_edge_length(mesh.V, mesh.F)
             c = curvature_constraints(mesh.V, mesh.F, opts.n, length=length)
@@ -272,8 +295,6 @@ def compute_field(mesh: Mesh, prior, opts: FieldOptions | None = None, out_dir=N
     directions, backprojected), for pictures and reports; a ``render`` (or ``cameras``) already
     there is used instead of rendering (or framing) again.
     """
-    from crosslift.priors import get_prior
-    from crosslift.priors.base import GEOMETRIC
 
     # a fresh recorder per call: diagnostics["timings"] must hold this run's stages only
     progress = progress or Progress(quiet=True)
@@ -305,7 +326,6 @@ def compute_field(mesh: Mesh, prior, opts: FieldOptions | None = None, out_dir=N
                          "sharp_edges": int(len(sharp)), "views": []}
     total = sum(len(bp) for bp in bps)
     if total == 0:
-        import warnings
 
         warnings.warn("the guidance images gave no usable directions (blank or featureless images?); "
                       "falling back to the smoothest field", RuntimeWarning)
@@ -314,7 +334,6 @@ def compute_field(mesh: Mesh, prior, opts: FieldOptions | None = None, out_dir=N
         diagnostics["fallback"] = "smooth"
         view_fields, power = [], res.field
     elif opts.interpolation == "single":
-        from crosslift.field.multi_view import single_solve_field
 
         with progress.stage("single multi-view solve (ablation)"):
             res = single_solve_field(solver, bps, opts.lambda_s, opts.lambda_c, hf, hv)
@@ -376,10 +395,7 @@ def reuse_renders(mesh: Mesh, opts: FieldOptions, out_dir, stages: dict, progres
     """Put a previous run's renders into ``stages`` when the mesh and cameras are unchanged.
 
     Returns (cache path, key, reused?)."""
-    import os
 
-    from crosslift.views.cache import CachedRaycaster, load_rasters, render_key
-    from crosslift.views.render import render_views
 
     cams = make_cameras(mesh, opts)
     key = render_key(mesh, cams)
@@ -396,9 +412,6 @@ def reuse_renders(mesh: Mesh, opts: FieldOptions, out_dir, stages: dict, progres
 def quad_stages(mesh: Mesh, fr: FieldResult, progress: Progress | None = None, **quad_options):
     """Parameterization, extraction and metrics (Sec. 4.1); returns (param, quads, metrics)."""
     progress = progress or Progress(quiet=True)
-    from crosslift.evaluate.quality import quad_metrics
-    from crosslift.quad.extract import extract_quads
-    from crosslift.quad.seamless import parameterize
 
     with progress.stage("parameterization"):
         param = parameterize(mesh.V, mesh.F, fr.power, **quad_options)
@@ -443,11 +456,7 @@ def run(mesh_or_path, prior="wireframe", out_dir=None, progress: Progress | None
     CrossLiftError
         After writing what the stages before the failing one produced (and the report).
     """
-    import os
 
-    from crosslift.errors import CrossLiftError
-    from crosslift.priors import get_prior
-    from crosslift.priors.base import GEOMETRIC
 
     progress = progress or Progress(quiet=True)
     t0 = time.perf_counter()
@@ -468,11 +477,9 @@ def run(mesh_or_path, prior="wireframe", out_dir=None, progress: Progress | None
     fr = compute_field(mesh, prior, opts, gdir, progress, stages)
     result = Result(mesh, fr, stages, out_dir=out_dir)
     if out_dir is not None:
-        from crosslift.outputs import write_field_outputs, write_renders
 
         if stages.get("render") is not None:
             if cache is not None and not cache[2]:
-                from crosslift.views.cache import save_rasters
 
                 with progress.stage("write renders"):
                     write_renders(out_dir, stages["render"])
@@ -483,7 +490,6 @@ def run(mesh_or_path, prior="wireframe", out_dir=None, progress: Progress | None
         try:
             result.parameterization, result.quads, met = quad_stages(mesh, fr, progress, **(quad_options or {}))
             result.metrics = met.to_dict()
-            from crosslift.outputs import quads_ok
 
             ok = quads_ok(result.quads) and met.is_pure_quad and met.is_manifold
             result.metrics["holes"] = bool(getattr(result.quads, "has_holes", False))
@@ -491,7 +497,6 @@ def run(mesh_or_path, prior="wireframe", out_dir=None, progress: Progress | None
                                   "the quad mesh is not pure quad, not manifold or has holes (see "
                                   "metrics); written as quads_broken.obj"))
             if out_dir is not None:
-                from crosslift.outputs import write_quad_outputs
 
                 result.paths.update(write_quad_outputs(out_dir, mesh, result.parameterization, result.quads,
                                                        result.metrics, progress))
@@ -501,7 +506,6 @@ def run(mesh_or_path, prior="wireframe", out_dir=None, progress: Progress | None
             result.status.append((False, f"quad stage failed: {exc}; the field is in {where}"))
     result.timings = dict(progress.timings, total=time.perf_counter() - t0)
     if out_dir is not None and report:
-        from crosslift.viz.report import write_report
 
         sections = {"views": result.paths.get("views", []), "field": result.paths.get("picture"),
                     "quads": result.paths.get("quads_picture"), "sj": result.paths.get("sj"),

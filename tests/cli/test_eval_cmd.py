@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from crosslift.cli import main
-from crosslift.evaluate.quality import quad_metrics
 from crosslift.core.topology import triangulate_polygons
+from crosslift.evaluate.quality import quad_metrics
 from crosslift.io.polymesh import write_polygon_obj
 
 

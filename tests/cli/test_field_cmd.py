@@ -10,8 +10,6 @@ import trimesh
 from crosslift.cli import main
 from crosslift.io.fieldfiles import load_field, read_rosy
 
-from synthetic import SHARED  # noqa: E402
-
 
 @pytest.fixture(scope="module")
 def sphere_file(tmp_path_factory):

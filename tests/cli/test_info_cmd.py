@@ -8,10 +8,9 @@ import sys
 import numpy as np
 import pytest
 import trimesh
+from synthetic import SHARED  # noqa: E402
 
 from crosslift.cli import main
-
-from synthetic import SHARED  # noqa: E402
 
 
 def _obj(path, V, F):

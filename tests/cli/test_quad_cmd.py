@@ -1,14 +1,14 @@
 """``crosslift quad``: files, report, exit codes."""
 
 import numpy as np
+from test_parameterization import icosphere
 
 from crosslift.cli import main
+from crosslift.core.geometry import field_directions
+from crosslift.field.power_field import smoothest_field
 from crosslift.io.fieldfiles import FieldData, save_field
-from crosslift.field.power_field import field_directions, smoothest_field
-from crosslift.mesh.load import load_mesh
 from crosslift.io.polymesh import read_polygon_mesh
-
-from test_parameterization import icosphere
+from crosslift.mesh.load import load_mesh
 
 
 def write_sphere(tmp_path):

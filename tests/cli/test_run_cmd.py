@@ -6,14 +6,13 @@ import os
 import numpy as np
 import pytest
 import trimesh
+from synthetic import cube_sphere_quads
 
-from crosslift.views.cameras import load_cameras
 from crosslift.cli import main
 from crosslift.io.atomic import atomic_write
 from crosslift.io.fieldfiles import load_field
 from crosslift.io.polymesh import read_polygon_mesh, write_polygon_obj
-
-from synthetic import cube_sphere_quads
+from crosslift.views.cameras import load_cameras
 
 RES = "128"
 
@@ -139,7 +138,11 @@ def test_interrupt_leaves_no_partial_file(tmp_path):
 
 def test_field_follows_the_reference_layout(case):
     """The whole chain on the wireframe of a known quad layout recovers that layout."""
-    from crosslift.evaluate.alignment import alignment_errors, reference_power_field, summarize_alignment
+    from crosslift.evaluate.alignment import (
+        alignment_errors,
+        reference_power_field,
+        summarize_alignment,
+    )
 
     fd = load_field(case["out"] / "field.npz")
     Vq, faces = read_polygon_mesh(case["ref"])

@@ -4,7 +4,18 @@ import numpy as np
 import pytest
 import trimesh
 
-from crosslift.core.geometry import (angle_defect, corner_angles, dihedral_angles, dual_edge_weights, edge_transport, face_areas, face_normals, tangent_basis, to_complex, to_world)
+from crosslift.core.geometry import (
+    angle_defect,
+    corner_angles,
+    dihedral_angles,
+    dual_edge_weights,
+    edge_transport,
+    face_areas,
+    face_normals,
+    tangent_basis,
+    to_complex,
+    to_world,
+)
 from crosslift.core.topology import edge_topology
 from crosslift.mesh.load import from_arrays
 

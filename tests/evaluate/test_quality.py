@@ -4,14 +4,24 @@
 import os
 
 import numpy as np
-
-from synthetic import SHARED
 import pytest
+from synthetic import SHARED
 
-from crosslift.errors import InputError
-from crosslift.evaluate.quality import (corner_scaled_jacobians, face_scaled_jacobian, irregular_vertices, manifoldness, quad_metrics, surface_distance)
 from crosslift.core.geometry import newell_normals
-from crosslift.core.topology import polygon_corners, triangulate_polygons, vertex_valences
+from crosslift.core.topology import (
+    polygon_corners,
+    triangulate_polygons,
+    vertex_valences,
+)
+from crosslift.errors import InputError
+from crosslift.evaluate.quality import (
+    corner_scaled_jacobians,
+    face_scaled_jacobian,
+    irregular_vertices,
+    manifoldness,
+    quad_metrics,
+    surface_distance,
+)
 from crosslift.io.polymesh import read_polygon_mesh, read_polygon_obj, write_polygon_obj
 
 

@@ -1,11 +1,11 @@
 import numpy as np
 import trimesh
 
-from crosslift.field.backproject import back_project, gaussian_weights, project_tangent
-from crosslift.views.cameras import canonical_views, look_at, Camera
-from crosslift.field.directions import ImageDirections
 from crosslift.core.geometry import tangent_basis
+from crosslift.field.backproject import back_project, gaussian_weights, project_tangent
+from crosslift.field.directions import ImageDirections
 from crosslift.mesh.load import from_arrays
+from crosslift.views.cameras import Camera, canonical_views, look_at
 from crosslift.views.raycast import Raycaster
 
 

@@ -2,16 +2,20 @@
 
 import numpy as np
 import pytest
+import synthetic
 import trimesh
 
-from crosslift.field.constraints import (Constraints, curvature_constraints, sharp_edge_constraints, sharp_edges)
-from crosslift.field.power_field import (directions_to_power, field_directions, power_field, rosy_angle_difference)
+from crosslift.core.geometry import directions_to_power, face_normals, field_directions
 from crosslift.core.topology import edge_topology
-from crosslift.core.geometry import face_normals
 from crosslift.errors import InputError
+from crosslift.field.constraints import (
+    Constraints,
+    curvature_constraints,
+    sharp_edge_constraints,
+    sharp_edges,
+)
+from crosslift.field.power_field import power_field, rosy_angle_difference
 from crosslift.mesh.load import from_arrays
-
-import synthetic
 
 
 def open_cylinder(sections=48, rings=16, radius=1.0, height=3.0):

@@ -3,13 +3,13 @@ import warnings
 import numpy as np
 import pytest
 import trimesh
+from synthetic import CoordinateGridPrior, cylinder_coords, render_views_simple
 
-from crosslift.views.cameras import canonical_views
-from crosslift.field.power_field import directions_to_power, rosy_angle_difference
+from crosslift.core.geometry import directions_to_power
+from crosslift.field.power_field import rosy_angle_difference
 from crosslift.mesh.load import from_arrays
 from crosslift.pipeline import FieldOptions, compute_field
-
-from synthetic import CoordinateGridPrior, cylinder_coords, render_views_simple
+from crosslift.views.cameras import canonical_views
 
 
 @pytest.fixture(scope="module")

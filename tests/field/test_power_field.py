@@ -6,16 +6,25 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 import trimesh
-
-from crosslift.errors import SolveError
-from crosslift.field.power_field import (PowerFieldSolver, directions_to_power, field_directions, power_field, rosy_angle_difference, smoothest_field)
-from crosslift.field.singularities import vertex_indices
-from crosslift.core.topology import edge_topology
-from crosslift.core.geometry import face_normals, tangent_basis
-from crosslift.core.linsolve import BACKENDS, HermitianSolver, available_backends
-from crosslift.mesh.load import from_arrays, load_mesh
-
 from synthetic import SHARED  # noqa: E402
+
+from crosslift.core.geometry import (
+    directions_to_power,
+    face_normals,
+    field_directions,
+    tangent_basis,
+)
+from crosslift.core.linsolve import BACKENDS, HermitianSolver, available_backends
+from crosslift.core.topology import edge_topology
+from crosslift.errors import SolveError
+from crosslift.field.power_field import (
+    PowerFieldSolver,
+    power_field,
+    rosy_angle_difference,
+    smoothest_field,
+)
+from crosslift.field.singularities import vertex_indices
+from crosslift.mesh.load import from_arrays, load_mesh
 
 
 def grid(nx, ny, size=(1.0, 1.0)):

@@ -6,12 +6,21 @@ import numpy as np
 import pytest
 import trimesh
 
+from crosslift.core.geometry import face_normals, field_directions
 from crosslift.errors import InputError
-from crosslift.io.fieldfiles import (FieldData, load_field, read_rawfield, read_rosy, save_field, write_rawfield, write_rosy, write_sharp)
-from crosslift.io.atomic import atomic_write
-from crosslift.field.power_field import field_directions, smoothest_field
+from crosslift.field.power_field import smoothest_field
 from crosslift.field.singularities import vertex_indices
-from crosslift.core.geometry import face_normals
+from crosslift.io.atomic import atomic_write
+from crosslift.io.fieldfiles import (
+    FieldData,
+    load_field,
+    read_rawfield,
+    read_rosy,
+    save_field,
+    write_rawfield,
+    write_rosy,
+    write_sharp,
+)
 
 
 @pytest.fixture(scope="module")

@@ -6,14 +6,13 @@ import numpy as np
 import pytest
 import trimesh
 from PIL import Image
-
-from crosslift.errors import MeshError
-from crosslift.core.geometry import face_areas
-from crosslift.mesh.repair import face_adjacency
-from crosslift.mesh.load import from_arrays, load_mesh
-from crosslift.mesh.report import mesh_report
-
 from synthetic import SHARED  # noqa: E402
+
+from crosslift.core.geometry import face_areas
+from crosslift.errors import MeshError
+from crosslift.mesh.load import from_arrays, load_mesh
+from crosslift.mesh.repair import face_adjacency
+from crosslift.mesh.report import mesh_report
 
 
 def canonical(tris, decimals=9):

@@ -25,13 +25,13 @@ from PIL import Image
 pytest.importorskip("google.genai")
 pytest.importorskip("openai")
 
-from crosslift.views.cameras import CANONICAL_NAMES  # noqa: E402
 from crosslift.errors import DependencyError, ImageError, InputError  # noqa: E402
 from crosslift.priors import get_prior  # noqa: E402
 from crosslift.priors.api_common import fit_answer, pad_to_aspect  # noqa: E402
-from crosslift.views.render import ViewInputs  # noqa: E402
 from crosslift.priors.prompts import API_PROMPT, GRID_PROMPT  # noqa: E402
+from crosslift.views.cameras import CANONICAL_NAMES  # noqa: E402
 from crosslift.views.grid import compose_grid  # noqa: E402
+from crosslift.views.render import ViewInputs  # noqa: E402
 
 
 def _png(img):

@@ -20,9 +20,9 @@ transformers = pytest.importorskip("transformers")
 
 from crosslift.errors import DependencyError, InputError  # noqa: E402
 from crosslift.priors import get_prior  # noqa: E402
-from crosslift.views.render import ViewInputs  # noqa: E402
 from crosslift.priors.diffusion_common import generation_size, seed_for  # noqa: E402
 from crosslift.priors.prompts import FLUX_PROMPT  # noqa: E402
+from crosslift.views.render import ViewInputs  # noqa: E402
 
 H, W = 24, 40  # view size; generated at 32 px on the long side
 

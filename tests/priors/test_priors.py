@@ -3,14 +3,14 @@
 import numpy as np
 import pytest
 
-from crosslift.views.cameras import CANONICAL_NAMES, canonical_views, save_cameras
 from crosslift.errors import ImageError, InputError
+from crosslift.io.images import save_image
 from crosslift.mesh.load import from_arrays
 from crosslift.priors import get_prior
 from crosslift.priors.wireframe import polygon_edges
+from crosslift.views.cameras import CANONICAL_NAMES, canonical_views, save_cameras
 from crosslift.views.grid import compose_grid
 from crosslift.views.render import render_views
-from crosslift.io.images import save_image
 
 RES = 128
 

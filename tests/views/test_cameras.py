@@ -5,8 +5,18 @@ import json
 import numpy as np
 import pytest
 
-from crosslift.views.cameras import (CANONICAL_NAMES, Camera, canonical_views, fibonacci_views, load_cameras, look_at, parse_up, save_cameras, select_canonical)
 from crosslift.errors import InputError
+from crosslift.views.cameras import (
+    CANONICAL_NAMES,
+    Camera,
+    canonical_views,
+    fibonacci_views,
+    load_cameras,
+    look_at,
+    parse_up,
+    save_cameras,
+    select_canonical,
+)
 
 
 def _random_points(seed, scale, offset, n=200):

@@ -7,12 +7,19 @@ import numpy as np
 import pytest
 import trimesh
 
-from crosslift.views.cameras import CANONICAL_NAMES, Camera, canonical_views, look_at
 from crosslift.errors import ImageError, InputError
-from crosslift.views.raycast import Raycaster
-from crosslift.views.grid import GRID_LAYOUT, compose_grid, split_grid
-from crosslift.views.render import (corner_normals, depth_image, normal_image, render_views, shaded_image, textured_image)
 from crosslift.io.images import read_image, save_image
+from crosslift.views.cameras import CANONICAL_NAMES, Camera, canonical_views, look_at
+from crosslift.views.grid import GRID_LAYOUT, compose_grid, split_grid
+from crosslift.views.raycast import Raycaster
+from crosslift.views.render import (
+    corner_normals,
+    depth_image,
+    normal_image,
+    render_views,
+    shaded_image,
+    textured_image,
+)
 
 
 def _box(scale=1.0, offset=(3.0, -1.0, 2.0)):

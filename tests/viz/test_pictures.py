@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from crosslift.io.images import save_png
-from crosslift.viz import pictures as P
 from crosslift.views.cameras import Camera
 from crosslift.views.raycast import Raycaster
+from crosslift.viz import pictures as P
 
 
 def plane(n=8, size=2.0, z=0.0):
@@ -54,7 +54,7 @@ def test_shade_shape_dtype_and_headlight(plane_view):
 
 def test_field_picture_of_plane_has_glyph_pixels(plane_view):
     V, F, cam, raster = plane_view
-    from crosslift.field.power_field import directions_to_power
+    from crosslift.core.geometry import directions_to_power
 
     power = directions_to_power(V, F, np.tile([1.0, 0, 0], (len(F), 1)))
     img = P.field_picture(V, F, power, views=[cam], glyphs=200)
@@ -81,7 +81,7 @@ def test_field_picture_of_plane_has_glyph_pixels(plane_view):
 
 
 def test_view_field_picture_skips_undefined_faces(plane_view):
-    from crosslift.field.power_field import directions_to_power
+    from crosslift.core.geometry import directions_to_power
 
     V, F, cam, raster = plane_view
     power = directions_to_power(V, F, np.tile([1.0, 0, 0], (len(F), 1)))
@@ -116,7 +116,7 @@ def test_hidden_point_is_not_drawn():
 
 
 def test_singularity_colours_and_occlusion():
-    from crosslift.field.power_field import directions_to_power
+    from crosslift.core.geometry import directions_to_power
 
     Vf, Ff = plane(4, 2.0, z=0.0)
     cam = front_camera([1.0, 1.0, 0.0])

@@ -150,3 +150,19 @@ def newell_normals(V, faces) -> np.ndarray:
     size2 = np.bincount(c.face, np.einsum("ij,ij->i", P, P), c.n_faces)
     ok = (L[:, 0] > 1e-12 * size2) & (L[:, 0] > 0)
     return np.divide(N, L, out=np.zeros_like(N), where=ok[:, None])
+
+
+def field_directions(V, F, field: np.ndarray, n: int = 4) -> np.ndarray:
+    """Representative world direction of each face's n-RoSy, (m, 3) float64 unit vectors."""
+    bx, by, _ = tangent_basis(V, F)
+    u = np.exp(1j * np.angle(field) / n)
+    return to_world(u, bx, by)
+
+
+def directions_to_power(V, F, dirs: np.ndarray, n: int = 4) -> np.ndarray:
+    """World tangent directions (m, 3) -> unit power field (m,) complex128."""
+    bx, by, _ = tangent_basis(V, F)
+    z = to_complex(np.asarray(dirs, dtype=np.float64), bx, by)
+    mag = np.abs(z)
+    z = np.divide(z, mag, out=np.ones_like(z), where=mag > 0)
+    return z**n

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import igl
 import numpy as np
 
 from crosslift.core.geometry import face_areas, tangent_basis, to_complex
@@ -44,7 +45,6 @@ def reference_power_field(V, F, Vq, polys, n: int = 4) -> np.ndarray:
     Vq : (k, 3) float64 reference vertices
     polys : list of index sequences, or (q, 4) int array of quads
     """
-    import igl
 
     polys = [list(p) for p in polys]
     # fan-triangulate the reference to find, per triangle centroid, the nearest polygon

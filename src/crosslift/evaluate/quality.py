@@ -29,6 +29,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
+import igl
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
@@ -140,7 +141,6 @@ def surface_distance(P, V, F) -> tuple[np.ndarray, float]:
     diag : float
         Bounding-box diagonal of ``V[F]``.
     """
-    import igl
 
     P = np.ascontiguousarray(P, dtype=np.float64)
     V = np.ascontiguousarray(V, dtype=np.float64)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import igl
 import numpy as np
 
 from crosslift.core.geometry import (
@@ -53,7 +54,6 @@ def curvature_constraints(V, F, n: int = 4, radius: int = 5, min_anisotropy: flo
     :func:`crosslift.pipeline.geometric_field` uses twice the default quad edge length
     (``FieldOptions.curvature_smoothing``); measured in ``benchmarks/quad_quality.py``.
     """
-    import igl
 
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)

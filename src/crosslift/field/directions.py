@@ -22,7 +22,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import cv2
 import numpy as np
+
+from crosslift.errors import ImageError
 
 
 @dataclass
@@ -71,7 +74,6 @@ def contour_mask(hit: np.ndarray, depth: np.ndarray | None, fx: float | None = N
     surface tilted by ``arctan(30)`` (about 88 degrees) away from the camera changes depth that
     fast, a genuine occlusion contour faster.
     """
-    import cv2
 
     if silhouette_px <= 0:
         return np.zeros(hit.shape, dtype=bool)
@@ -135,7 +137,6 @@ def extract_directions(
     -------
     ImageDirections
     """
-    import cv2
 
     gray = to_gray(image)
     H, W = gray.shape
@@ -143,7 +144,6 @@ def extract_directions(
         hit = np.ones((H, W), dtype=bool)
     hit = np.asarray(hit, dtype=bool)
     if hit.shape != (H, W):
-        from crosslift.errors import ImageError
 
         raise ImageError(f"guidance image is {W}x{H} but the view is {hit.shape[1]}x{hit.shape[0]}; "
                          "give images at the render resolution")

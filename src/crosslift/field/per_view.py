@@ -4,10 +4,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
+from crosslift.field.backproject import back_project
+from crosslift.field.directions import ImageDirections
 from crosslift.field.power_field import PowerFieldSolver
 
 
@@ -79,10 +82,7 @@ def image_space_view_field(solver: PowerFieldSolver, raster, directions, view: i
     This treats image-space directions as 4-RoSy, which perspective does not preserve (the
     reason the paper interpolates on the surface); it exists to be measured against that.
     """
-    import cv2
 
-    from crosslift.field.backproject import back_project
-    from crosslift.field.directions import ImageDirections
 
     n = solver.n
     mask = directions.mask.astype(np.float64)

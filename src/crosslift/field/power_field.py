@@ -27,6 +27,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.linalg
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
@@ -35,8 +36,6 @@ from crosslift.core.geometry import (
     edge_transport,
     face_areas,
     tangent_basis,
-    to_complex,
-    to_world,
 )
 from crosslift.core.linsolve import HermitianSolver, resolve_backend
 from crosslift.core.topology import EdgeTopology, edge_topology
@@ -400,7 +399,6 @@ def _subspace_iteration(L, mass, solver, p: int = 4, max_iter: int = 200, tol: f
 
 def _dense_eigh(L, mass):
     """All eigenpairs of ``L x = lambda diag(mass) x`` for a tiny component."""
-    import scipy.linalg
 
     return scipy.linalg.eigh(L.toarray(), np.diag(mass))
 
@@ -413,22 +411,6 @@ def power_field(V, F, faces=None, values=None, weights=None, n: int = 4, **kw) -
 def smoothest_field(V, F, n: int = 4, **kw) -> PowerFieldResult:
     """The smoothest unit n-RoSy power field (Knoeppel et al. 2013), per connected component."""
     return power_field(V, F, n=n, **kw)
-
-
-def field_directions(V, F, field: np.ndarray, n: int = 4) -> np.ndarray:
-    """Representative world direction of each face's n-RoSy, (m, 3) float64 unit vectors."""
-    bx, by, _ = tangent_basis(V, F)
-    u = np.exp(1j * np.angle(field) / n)
-    return to_world(u, bx, by)
-
-
-def directions_to_power(V, F, dirs: np.ndarray, n: int = 4) -> np.ndarray:
-    """World tangent directions (m, 3) -> unit power field (m,) complex128."""
-    bx, by, _ = tangent_basis(V, F)
-    z = to_complex(np.asarray(dirs, dtype=np.float64), bx, by)
-    mag = np.abs(z)
-    z = np.divide(z, mag, out=np.ones_like(z), where=mag > 0)
-    return z**n
 
 
 def rosy_angle_difference(a: np.ndarray, b: np.ndarray, n: int = 4) -> np.ndarray:

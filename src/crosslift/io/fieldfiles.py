@@ -17,10 +17,12 @@ All writers go through :func:`atomic_write`, so a failure leaves no half-written
 from __future__ import annotations
 
 import os
+import zipfile
 from dataclasses import dataclass
 
 import numpy as np
 
+from crosslift.core.geometry import directions_to_power
 from crosslift.errors import InputError
 from crosslift.io.atomic import atomic_write
 
@@ -60,7 +62,6 @@ def load_field(path) -> FieldData:
     InputError
         Missing or unreadable file, missing keys, or arrays of inconsistent shapes.
     """
-    import zipfile
 
     path = os.fspath(path)
     if not os.path.exists(path):
@@ -83,7 +84,6 @@ def load_field(path) -> FieldData:
     if "power" in arrays:
         power = arrays["power"]
     else:
-        from crosslift.field.power_field import directions_to_power
 
         power = directions_to_power(V, F, dirs, n)
     if power.shape != (len(F),):

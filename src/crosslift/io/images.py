@@ -4,15 +4,16 @@ from __future__ import annotations
 
 import os
 
+import cv2
 import numpy as np
 
 from crosslift.errors import ImageError
+from crosslift.io.atomic import atomic_write
 
 
 def save_image(path, image: np.ndarray) -> None:
     """Write a uint8 (H, W), (H, W, 3) RGB or (H, W, 4) RGBA image as PNG, atomically (one writer
     for the package: :func:`crosslift.pictures.save_png`)."""
-    from crosslift.io.images import save_png
 
     save_png(path, image)
 
@@ -49,9 +50,7 @@ def read_image(path, what: str = "image") -> np.ndarray:
 
 def save_png(path, image) -> None:
     """Write an RGB (H, W, 3) or grey (H, W) uint8 image as PNG, atomically (temp file + rename)."""
-    import cv2
 
-    from crosslift.io.atomic import atomic_write
 
     im = np.asarray(image)
     if im.dtype != np.uint8 or im.ndim not in (2, 3) or (im.ndim == 3 and im.shape[2] not in (3, 4)):

@@ -5,9 +5,11 @@ from __future__ import annotations
 import os
 
 import numpy as np
+import trimesh
 
 from crosslift.core.topology import polygon_corners
 from crosslift.errors import InputError
+from crosslift.io.atomic import atomic_write
 
 
 def _uniform(polys: list) -> np.ndarray | list:
@@ -107,7 +109,6 @@ def read_polygon_mesh(path):
     elif ext == ".off":
         V, faces = _read_polygon_off(path)
     elif ext in (".ply", ".stl", ".glb", ".gltf"):
-        import trimesh
 
         try:
             tm = trimesh.load(path, process=False, force="mesh")
@@ -126,7 +127,6 @@ def read_polygon_mesh(path):
 
 def write_polygon_obj(path, V, faces) -> None:
     """Write a polygon OBJ (``v`` and ``f`` lines, 1-based) atomically."""
-    from crosslift.io.atomic import atomic_write
 
     V = np.asarray(V, dtype=np.float64)
     c = polygon_corners(faces, len(V))

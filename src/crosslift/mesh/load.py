@@ -33,6 +33,7 @@ import io
 import os
 
 import numpy as np
+import trimesh
 
 from crosslift.errors import MeshError
 from crosslift.mesh.repair import repair_mesh
@@ -203,7 +204,6 @@ def read_texture(path: str) -> np.ndarray:
 def _read_trimesh(path: str):
     """Read OFF, PLY, STL, GLB or glTF through trimesh, without its processing (which would
     merge and reorder vertices); a scene of several meshes is concatenated."""
-    import trimesh
 
     try:
         loaded = trimesh.load(path, process=False, force="mesh")

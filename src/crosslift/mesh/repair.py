@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
 
 from crosslift.errors import MeshError
 from crosslift.mesh.types import Mesh
@@ -23,7 +24,6 @@ def _select_faces(mesh: Mesh, keep: np.ndarray):
 
 def _merge_duplicates(mesh: Mesh, tol: float) -> int:
     """Merge vertices closer than ``tol``; the first of each group survives, order kept."""
-    from scipy.spatial import cKDTree
 
     if tol <= 0 or len(mesh.V) < 2:
         return 0

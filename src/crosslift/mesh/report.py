@@ -8,6 +8,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
+from crosslift.core.topology import edge_topology
 from crosslift.mesh.types import Mesh
 
 
@@ -48,7 +49,6 @@ class MeshReport:
 
 def mesh_report(mesh: Mesh) -> MeshReport:
     """Counts, components, boundary loops and genus (summed over components)."""
-    from crosslift.core.topology import edge_topology
 
     topo = edge_topology(mesh.F, len(mesh.V))
     m = len(mesh.F)

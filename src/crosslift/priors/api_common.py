@@ -28,6 +28,7 @@ wireframe quad mesh. :class:`ImageAPIPrior` holds what the providers share:
 
 from __future__ import annotations
 
+import importlib
 import io
 import math
 import os
@@ -39,6 +40,7 @@ import numpy as np
 from crosslift.errors import DependencyError, ImageError, InputError, require
 from crosslift.priors.base import Guidance
 from crosslift.priors.cache import GeneratedPrior, view_entries
+from crosslift.priors.prompts import API_PROMPT
 from crosslift.views.render import ViewInputs
 
 __all__ = ["ImageAPIPrior", "RequestFailure", "transport_errors", "pad_to_aspect", "fit_answer",
@@ -67,7 +69,6 @@ class RequestFailure(Exception):
 
 def transport_errors() -> tuple[type, ...]:
     """Exception classes of a failed connection or timeout in the HTTP libraries the clients use."""
-    import importlib
 
     found: list[type] = [ConnectionError, TimeoutError]
     for mod in ("httpx", "httpx2"):
@@ -198,7 +199,6 @@ class ImageAPIPrior(GeneratedPrior):
                 "seed")
 
     def __init__(self, **options):
-        from crosslift.priors.prompts import API_PROMPT
 
         allowed = self._OPTIONS + self._extra_options()
         unknown = sorted(set(options) - set(allowed))

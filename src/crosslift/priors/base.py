@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib
+import inspect
 from dataclasses import dataclass, field
 
 from crosslift.errors import InputError
@@ -84,7 +85,6 @@ def get_prior(name: str, **options) -> Prior:
                 raise InputError(f"prior '{name}' is not available in this version") from exc
             raise
     cls = _REGISTRY[name]
-    import inspect
 
     params = inspect.signature(cls.__init__).parameters
     if not any(p.kind is p.VAR_KEYWORD for p in params.values()):

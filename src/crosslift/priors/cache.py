@@ -31,7 +31,7 @@ import numpy as np
 
 from crosslift.errors import InputError
 from crosslift.io.atomic import atomic_write
-from crosslift.outputs import json_default as _json_default
+from crosslift.io.jsonio import json_default as _json_default
 from crosslift.priors.base import Guidance, Prior
 from crosslift.views.render import ViewInputs
 

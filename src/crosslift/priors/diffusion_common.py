@@ -22,6 +22,7 @@ import numpy as np
 from crosslift.errors import DependencyError, InputError, require
 from crosslift.priors.base import Guidance
 from crosslift.priors.cache import GeneratedPrior, view_entries
+from crosslift.priors.prompts import FLUX_PROMPT
 from crosslift.views.render import ViewInputs
 
 __all__ = ["DiffusionPrior", "generation_size", "seed_for", "resolve_source"]
@@ -186,7 +187,6 @@ class DiffusionPrior(GeneratedPrior):
         return ()
 
     def _base_defaults(self) -> dict:
-        from crosslift.priors.prompts import FLUX_PROMPT
 
         return dict(model=self.default_model, controlnet=self.default_controlnet, prompt=FLUX_PROMPT,
                     seed=0, samples=1, batch_size=1, device="auto",

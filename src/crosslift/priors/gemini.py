@@ -24,6 +24,9 @@ import numpy as np
 from crosslift.errors import ImageError, InputError
 from crosslift.priors.api_common import ImageAPIPrior, RequestFailure, transport_errors
 from crosslift.priors.base import Guidance, register_prior
+from crosslift.priors.prompts import GRID_PROMPT
+from crosslift.views.cameras import CANONICAL_NAMES
+from crosslift.views.grid import compose_grid, split_grid
 from crosslift.views.render import ViewInputs
 
 __all__ = ["GeminiPrior", "DEFAULT_MODEL"]
@@ -53,7 +56,6 @@ class GeminiPrior(ImageAPIPrior):
             grid = grid.strip().lower() in ("1", "true", "yes", "on")
         options["grid"] = bool(grid)
         if options["grid"] and options.get("prompt") is None:
-            from crosslift.priors.prompts import GRID_PROMPT
 
             options["prompt"] = GRID_PROMPT
         super().__init__(**options)
@@ -110,8 +112,6 @@ class GeminiPrior(ImageAPIPrior):
     def _generate(self, views: list[ViewInputs]) -> Guidance:
         if not self.options["grid"]:
             return super()._generate(views)
-        from crosslift.views.cameras import CANONICAL_NAMES
-        from crosslift.views.grid import compose_grid, split_grid
 
         names = [str(v.name) for v in views]
         if sorted(names) != sorted(CANONICAL_NAMES):

@@ -24,7 +24,10 @@ import re
 import numpy as np
 
 from crosslift.errors import ImageError, InputError
+from crosslift.io.images import read_image
 from crosslift.priors.base import Guidance, Prior, register_prior
+from crosslift.views.cameras import CANONICAL_NAMES, load_cameras
+from crosslift.views.grid import split_grid
 from crosslift.views.render import ViewInputs
 
 __all__ = ["ImagesPrior", "EXTENSIONS"]
@@ -69,7 +72,6 @@ def _check_image(img: np.ndarray, path: str, shape) -> np.ndarray:
 
 
 def _check_cameras(directory: str, views: list[ViewInputs]) -> None:
-    from crosslift.views.cameras import load_cameras
 
     path = os.path.join(directory, "cameras.json")
     if not os.path.isfile(path):
@@ -124,9 +126,6 @@ class ImagesPrior(Prior):
             Missing folder, missing views, unreadable, blank or wrongly sized images, or a
             folder made for other cameras; the message names the file and the fix.
         """
-        from crosslift.io.images import read_image
-        from crosslift.views.cameras import CANONICAL_NAMES
-        from crosslift.views.grid import split_grid
 
         d = self.directory
         if not os.path.isdir(d):

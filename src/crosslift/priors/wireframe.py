@@ -40,10 +40,13 @@ from __future__ import annotations
 
 import os
 
+import cv2
 import numpy as np
 
 from crosslift.errors import InputError
+from crosslift.io.polymesh import read_polygon_mesh
 from crosslift.priors.base import Guidance, Prior, register_prior
+from crosslift.priors.cache import save_guidance
 from crosslift.views.render import ViewInputs
 
 __all__ = ["WireframePrior", "polygon_edges", "draw_wireframe", "visible_samples", "load_reference"]
@@ -69,7 +72,6 @@ def load_reference(reference):
         Missing/unreadable files or malformed arrays.
     """
     if isinstance(reference, (str, os.PathLike)):
-        from crosslift.io.polymesh import read_polygon_mesh
 
         V, faces = read_polygon_mesh(reference)
     elif isinstance(reference, tuple) and len(reference) == 2:
@@ -158,7 +160,6 @@ def visible_samples(raster, V, E, tol: float, sample_px: float = 0.5, neighbourh
         Projected pixel coordinates.
     visible : (s,) bool
     """
-    import cv2
 
     cam = raster.camera
     H, W = raster.depth.shape
@@ -206,7 +207,6 @@ def _segments(edge, uv, visible):
 
 def _draw_coverage(segs, shape, width: float, ss: int) -> np.ndarray:
     """Line coverage in [0, 1] (H, W) float32 of segments drawn at ``ss`` x resolution."""
-    import cv2
 
     H, W = shape
     hi = np.zeros((H * ss, W * ss), np.uint8)
@@ -256,7 +256,6 @@ def _rotation(mask, rng):
     angle : float, degrees
     scale : float
     """
-    import cv2
 
     H, W = mask.shape
     ii, jj = np.nonzero(mask)
@@ -434,7 +433,6 @@ class WireframePrior(Prior):
         info : dict
             What was done to this view (rotation angle of an inconsistent view, ...).
         """
-        import cv2
 
         r = view.raster
         H, W = r.depth.shape
@@ -500,7 +498,6 @@ class WireframePrior(Prior):
                       views=per_view)
         g = Guidance(images=images, view=list(range(len(views))), record=record)
         if out_dir is not None:
-            from crosslift.priors.cache import save_guidance
 
             save_guidance(out_dir, g, views)
         return g

@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from crosslift.errors import InputError
+from crosslift.io.atomic import atomic_write
 
 CANONICAL_NAMES = ("left", "right", "front", "back", "top", "bottom")
 
@@ -377,7 +378,6 @@ def fibonacci_views(V, count: int, resolution: int = 1024, up=(0.0, 1.0, 0.0), *
 
 def save_cameras(path, cameras: list[Camera]) -> None:
     """Write ``cameras.json`` atomically: ``{"convention": ..., "cameras": [Camera.to_dict()]}``."""
-    from crosslift.io.atomic import atomic_write
 
     with atomic_write(path) as fh:
         json.dump({"convention": CONVENTION,

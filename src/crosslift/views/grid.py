@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 from crosslift.errors import ImageError, InputError
@@ -60,7 +61,6 @@ def split_grid(grid, view_size) -> dict:
     -------
     dict name -> (H, W[, C]) array, in canonical order
     """
-    import cv2
 
     if np.isscalar(view_size):
         view_size = (int(view_size), int(view_size))

@@ -12,6 +12,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from embreex import rtcore_scene
+from embreex.mesh_construction import TriangleMesh
 
 from crosslift.core.geometry import face_normals
 from crosslift.views.cameras import Camera
@@ -67,8 +69,6 @@ class Raycaster:
     """
 
     def __init__(self, V, F):
-        from embreex import rtcore_scene
-        from embreex.mesh_construction import TriangleMesh
 
         self.V = np.asarray(V, dtype=np.float64)
         self.F = np.asarray(F, dtype=np.int64)

@@ -32,12 +32,15 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
+from crosslift.core.geometry import face_areas, face_normals
 from crosslift.errors import InputError
 from crosslift.io.images import save_image
 from crosslift.views.cameras import CANONICAL_NAMES
 from crosslift.views.grid import compose_grid
+from crosslift.views.raycast import Raycaster
 
 # conditioning image kinds, in the order they are written (file VIEW_<kind>.png)
 IMAGE_KINDS = ("depth", "normal", "render", "textured")
@@ -66,7 +69,6 @@ def corner_normals(V, F, crease_deg: float = 40.0, block_pairs: int = 1 << 22) -
     (m, 3, 3) float64
         Unit normal of corner ``k`` of face ``f`` at ``[f, k]``.
     """
-    from crosslift.core.geometry import face_areas, face_normals
 
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)
@@ -245,7 +247,6 @@ def textured_image(raster, uv: np.ndarray, texture: np.ndarray) -> np.ndarray:
     -------
     (H, W, 3) uint8
     """
-    import cv2
 
     texture = np.ascontiguousarray(texture)
     if texture.ndim == 2:
@@ -291,8 +292,6 @@ def render_views(mesh, cameras, raycaster=None, crease_deg: float = 40.0,
     list of crosslift.priors.base.ViewInputs
         One per camera, with ``textured`` set when the mesh has UVs and a texture.
     """
-    from crosslift.views.raycast import Raycaster
-    from crosslift.views.render import ViewInputs
 
     if raycaster is None:
         raycaster = Raycaster(mesh.V, mesh.F)

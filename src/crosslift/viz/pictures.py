@@ -13,9 +13,16 @@ visible, i.e. where its camera depth matches the ray-cast depth near its pixel
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
-from crosslift.views.cameras import Camera, frame_cameras
+from crosslift.core.geometry import face_normals, field_directions
+from crosslift.core.topology import (
+    polygon_corners,
+    triangulate_polygons,
+    undirected_edges,
+)
+from crosslift.views.cameras import Camera, _orthonormal_frame, frame_cameras
 from crosslift.views.raycast import Raycaster, ViewRaster
 from crosslift.viz.colors import colormap, hsv_to_rgb
 
@@ -60,7 +67,6 @@ def picture_cameras(V, views=3, resolution: int = 768, up=(0.0, 1.0, 0.0), eleva
         return list(views)
     if views < 1:
         raise ValueError(f"views must be >= 1, got {views}")
-    from crosslift.views.cameras import _orthonormal_frame
 
     up_, front, right = _orthonormal_frame(up)
     az = np.deg2rad(-30.0 + 360.0 * np.arange(views) / views)
@@ -178,7 +184,6 @@ def draw_segments(image, raster: ViewRaster, P0, P1, color, thickness: int = 1, 
 
 def _polylines(image, uv0, uv1, color, thickness):
     """One OpenCV call for all segments; sub-pixel end points through ``shift``."""
-    import cv2
 
     if len(uv0) == 0:
         return
@@ -193,7 +198,6 @@ def _polylines(image, uv0, uv1, color, thickness):
 def draw_points(image, raster: ViewRaster, points, colors, radius: int = 4, rel_tol: float = 0.01):
     """Draw filled anti-aliased discs at the visible world ``points`` (k, 3); ``colors`` (3,) or
     (k, 3). ``image`` is modified in place and returned."""
-    import cv2
 
     P = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     if len(P) == 0:
@@ -245,7 +249,6 @@ def rosy_colors(directions, n: int = 4) -> np.ndarray:
 
 
 def _put_label(img, text, org=(8, 22), scale=0.6):
-    import cv2
 
     cv2.putText(img, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, (255, 255, 255), 3, cv2.LINE_AA)
     cv2.putText(img, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 1, cv2.LINE_AA)
@@ -283,7 +286,6 @@ def view_grid(images, labels=None, cols: int | None = None, pad: int = 4, backgr
 def colorbar(height: int, cmap: str = "coolwarm", vmin: float = 0.8, vmax: float = 1.0,
              label: str = "", width: int = 110) -> np.ndarray:
     """A vertical colour bar image ((height, width, 3) uint8): top ``vmax``, bottom ``vmin``."""
-    import cv2
 
     img = np.full((height, width, 3), 255, dtype=np.uint8)
     top, bot = int(0.15 * height), int(0.85 * height)
@@ -369,8 +371,6 @@ def _field_view(rc: Raycaster, cam: Camera, V, F, dirs, normals, defined, glyphs
 
 
 def _unit_dirs(V, F, power, n):
-    from crosslift.core.geometry import face_normals
-    from crosslift.field.power_field import field_directions
 
     power = np.asarray(power, dtype=np.complex128)
     if power.shape != (len(F),):
@@ -462,11 +462,6 @@ def quad_picture(Vq, faces, views=3, face_values=None, cmap: str = "coolwarm", v
     -------
     (H, W, 3) uint8
     """
-    from crosslift.core.topology import (
-        polygon_corners,
-        triangulate_polygons,
-        undirected_edges,
-    )
 
     Vq = np.asarray(Vq, dtype=np.float64)
     c = polygon_corners(faces, len(Vq))
