@@ -8,6 +8,8 @@ import json
 import sys
 import time
 
+from crosslift.errors import TimeLimitError
+
 
 class Progress:
     def __init__(self, quiet: bool = False, json_lines: bool = False, stream=None):
@@ -43,3 +45,37 @@ class Progress:
         self.timings[name] = self.timings.get(name, 0.0) + dt
         self._emit(event="done", stage=name, seconds=round(dt, 3), info=info.get("info", ""))
 
+
+
+class Deadline:
+    """A time limit and per-step timings for one long computation (the quad stage's steps).
+
+    ``lap(step)`` records the seconds since the previous lap under ``step``, reports them (to a
+    callable taking one line, or to a :class:`Progress` as a message) and checks the limit;
+    ``check(step)`` only checks. Past ``limit`` seconds a :class:`crosslift.errors.TimeLimitError`
+    names the task, the step and ``hint`` (what the user can do).
+    """
+
+    def __init__(self, limit: float | None, report=None, task: str = "the computation", hint: str = ""):
+        self.t0 = time.perf_counter()
+        self.last = self.t0
+        self.limit = limit
+        self.task = task
+        self.hint = hint
+        self.timings: dict[str, float] = {}
+        self.report = report.message if isinstance(report, Progress) else report
+
+    def check(self, step: str):
+        if self.limit is not None and time.perf_counter() - self.t0 > self.limit:
+            raise TimeLimitError(
+                f"{self.task} passed its time limit of {self.limit:g} s during '{step}'"
+                + (f"; {self.hint}" if self.hint else "")
+            )
+
+    def lap(self, step: str):
+        now = time.perf_counter()
+        self.timings[step] = now - self.last
+        self.last = now
+        if self.report is not None:
+            self.report(f"{step}: {self.timings[step]:.2f} s")
+        self.check(step)

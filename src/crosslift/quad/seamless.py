@@ -1,6 +1,8 @@
 """Seamless integer-grid parameterization of a per-face cross field (CrossLift Sec. 4.1).
 
-The stages follow Mixed-Integer Quadrangulation (Bommes, Zimmer, Kobbelt 2009, "MIQ"):
+This module holds the seamless system (unknowns, seam constraints, energy) and
+:func:`parameterize`, which names the steps; the steps live in :mod:`crosslift.quad.comb`,
+:mod:`crosslift.quad.cut` and :mod:`crosslift.quad.rounding`. The stages follow Mixed-Integer Quadrangulation (Bommes, Zimmer, Kobbelt 2009, "MIQ"):
 
 1. **Comb** the cross field along a spanning tree of the dual graph, so that the matching (the
    number of quarter turns between neighbouring frames) is 0 across every tree edge, and read
@@ -42,26 +44,22 @@ box diagonal, as the number of quad edges per bounding-box diagonal: the target 
 
 from __future__ import annotations
 
-import time
-from collections import defaultdict
 from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse.csgraph import breadth_first_order, connected_components
+from scipy.sparse.csgraph import dijkstra
 
-from crosslift.core.geometry import (
-    angle_defect,
-    edge_transport,
-    face_areas,
-    tangent_basis,
-    to_complex,
-)
+from crosslift.core.geometry import edge_transport, face_areas, tangent_basis, to_complex
 from crosslift.core.linsolve import HermitianSolver
 from crosslift.core.topology import edge_topology
-from crosslift.errors import InputError, SolveError, TimeLimitError
+from crosslift.errors import InputError, SolveError
+from crosslift.progress import Deadline
+from crosslift.quad.comb import comb_field, find_singularities
 from crosslift.quad.curl import conformal_scale
+from crosslift.quad.cut import cut_graph, cut_open, local_edge_index
 from crosslift.quad.prepare import align_to_boundary, cancel_close_dipoles
+from crosslift.quad.rounding import Eliminator, round_and_stiffen
 from crosslift.quad.size import target_edge_length
 
 
@@ -126,29 +124,6 @@ class Parameterization:
         return self.uv[..., 0] + 1j * self.uv[..., 1]
 
 
-class _Clock:
-    def __init__(self, limit, progress):
-        self.t0 = time.perf_counter()
-        self.last = self.t0
-        self.limit = limit
-        self.timings = {}
-        self.progress = progress
-
-    def check(self, stage: str):
-        if self.limit is not None and time.perf_counter() - self.t0 > self.limit:
-            raise TimeLimitError(
-                f"quad meshing passed its time limit of {self.limit:g} s during '{stage}'; the field "
-                f"is kept; raise --time-limit or use a coarser --scale"
-            )
-
-    def done(self, stage: str):
-        now = time.perf_counter()
-        self.timings[stage] = now - self.last
-        self.last = now
-        if self.progress is not None:
-            self.progress(f"{stage}: {self.timings[stage]:.2f} s")
-        self.check(stage)
-
 
 def face_gradient_operator(V, F, bx, by):
     """Complex per-face gradient of piecewise-linear functions.
@@ -169,151 +144,14 @@ def face_gradient_operator(V, F, bx, by):
     return 1j * (np.roll(p, -2, axis=1) - np.roll(p, -1, axis=1)) / area2[:, None]
 
 
-def _local_edge_index(F, topo):
-    """``loc[e, side]``: local index of edge e in face ``edge_faces[e, side]`` (-1 if none)."""
-    m = len(F)
-    loc = np.full((len(topo.edges), 2), -1, dtype=np.int64)
-    a = F
-    b = np.roll(F, -1, axis=1)
-    side = (a > b).astype(np.int64)
-    loc[topo.face_edges.ravel(), side.ravel()] = np.tile(np.arange(3), m)
-    return loc
-
-
-def _path_sums(parent, delta):
-    """Sum of ``delta`` over every node and its ancestors up to its root (``parent[root] ==
-    root``, ``delta[root] == 0``), by pointer doubling: log(depth) numpy passes."""
-    acc = np.asarray(delta, dtype=np.int64).copy()
-    anc = np.asarray(parent, dtype=np.int64).copy()
-    while np.any(anc[anc] != anc):
-        acc = acc + acc[anc]
-        anc = anc[anc]
-    return acc
-
-
-class _Eliminator:
-    """Exact elimination of homogeneous linear equality constraints with small integer
-    coefficients, keeping integer unknowns integer.
-
-    Every constraint ``sum_i c_i x_i = 0`` is reduced by the earlier ones and solved for one
-    unknown (the pivot): a continuous one when there is any, otherwise an integer one with
-    coefficient +-1, so that an eliminated integer unknown is an integer combination of free
-    integer unknowns.
-    """
-
-    def __init__(self, is_int):
-        self.is_int = is_int
-        self.expr: dict[int, dict[int, float]] = {}
-        self.users: dict[int, set] = defaultdict(set)
-        self.nonintegral = 0
-
-    def add(self, terms):
-        acc: dict[int, float] = {}
-        for v, c in terms:
-            e = self.expr.get(v)
-            if e is None:
-                acc[v] = acc.get(v, 0.0) + c
-            else:
-                for v2, c2 in e.items():
-                    acc[v2] = acc.get(v2, 0.0) + c * c2
-        acc = {v: c for v, c in acc.items() if abs(c) > 1e-9}
-        if not acc:
-            return
-        cont = [v for v in acc if not self.is_int[v]]
-        if cont:
-            cand = cont
-        else:
-            cand = [v for v in acc if abs(abs(acc[v]) - 1.0) < 1e-9]
-            if not cand:
-                cand = list(acc)
-                self.nonintegral += 1
-        # prefer unit coefficients, then unknowns referenced by few expressions (less fill)
-        p = min(cand, key=lambda v: (abs(abs(acc[v]) - 1.0) > 1e-9, len(self.users.get(v, ()))))
-        cp = acc.pop(p)
-        e = {v: -c / cp for v, c in acc.items()}
-        for q in self.users.pop(p, ()):
-            eq = self.expr[q]
-            cq = eq.pop(p)
-            for v, c in e.items():
-                nv = eq.get(v, 0.0) + cq * c
-                if abs(nv) < 1e-9:
-                    if v in eq:
-                        del eq[v]
-                        self.users[v].discard(q)
-                else:
-                    eq[v] = nv
-                    self.users[v].add(q)
-        self.expr[p] = e
-        for v in e:
-            self.users[v].add(p)
-
-    def matrix(self, n):
-        """``x = P z``: (n, k) sparse P over the k free unknowns; returns (P, free)."""
-        free = np.array([v for v in range(n) if v not in self.expr], dtype=np.int64)
-        col = np.full(n, -1, dtype=np.int64)
-        col[free] = np.arange(len(free))
-        rows, cols, vals = list(free), list(range(len(free))), [1.0] * len(free)
-        for v, e in self.expr.items():
-            for w, c in e.items():
-                rows.append(v)
-                cols.append(col[w])
-                vals.append(c)
-        P = sp.csr_matrix((vals, (rows, cols)), shape=(n, len(free)))
-        return P, free
-
-
-def _greedy_round(S, r, clock, ridge):
-    """Greedy rounding (MIQ): minimise ``1/2 z' S z - r' z`` over integer ``z``, fixing one
-    unknown at a time (the one whose relaxed value is closest to an integer) and updating the
-    relaxed optimum of the rest exactly (conditional mean / covariance updates)."""
-    n = len(r)
-    if n == 0:
-        return np.zeros(0)
-    S = S + ridge * np.eye(n)
-    Sig = np.linalg.inv(S)
-    Sig = 0.5 * (Sig + Sig.T)
-    z = Sig @ r
-    free = np.ones(n, dtype=bool)
-    out = np.zeros(n)
-    while np.any(free):
-        idx = np.flatnonzero(free)
-        zi = z[idx]
-        err = np.abs(zi - np.round(zi))
-        # unknowns already within 1e-6 of an integer are fixed together (no change in the rest)
-        batch = idx[err < 1e-6]
-        if len(batch) == 0:
-            # closest to an integer first (measured better here than least energy increase)
-            batch = idx[[int(np.argmin(err))]]
-        val = np.round(z[batch])
-        d = val - z[batch]
-        SJ = Sig[:, batch]
-        SJJ = Sig[np.ix_(batch, batch)]
-        try:
-            coef = np.linalg.solve(SJJ, d)
-        except np.linalg.LinAlgError:
-            coef = np.linalg.lstsq(SJJ, d, rcond=None)[0]
-        z = z + SJ @ coef
-        if len(batch) < len(idx):
-            try:
-                Sig = Sig - SJ @ np.linalg.solve(SJJ, SJ.T)
-            except np.linalg.LinAlgError:
-                Sig = Sig - SJ @ np.linalg.lstsq(SJJ, SJ.T, rcond=None)[0]
-        z[batch] = val
-        out[batch] = val
-        free[batch] = False
-        clock.check("greedy rounding")
-    return out
-
-
-def _collapse_close_pairs(V, topo, loc, cut_vertex, singular, index, on_boundary, limit, elim):
-    """Constrain pairs of singular vertices closer than ``limit`` (along edges) to one point.
+def collapse_close_pairs(V, topo, loc, cut_vertex, singular, index, on_boundary, limit, elim):
+    """Constrain pairs of singular vertices closer than ``limit`` (along edges) to one point
+    (the vertices of the shortest path between them too): equalities added to ``elim``.
 
     Pairs are matched greedily by path length; a pair is skipped when its path touches the
     boundary or another singularity, or when the merged index would be +3/4 or more.
     Returns the number of pairs.
     """
-    from scipy.sparse.csgraph import dijkstra
-
     n = len(V)
     e = topo.edges
     ln = np.linalg.norm(V[e[:, 1]] - V[e[:, 0]], axis=1)
@@ -358,6 +196,233 @@ def _collapse_close_pairs(V, topo, loc, cut_vertex, singular, index, on_boundary
             elim.add([(2 * c1 + 1, 1.0), (2 * c2 + 1, -1.0)])
         count += 1
     return count
+
+
+
+def integer_unknowns(V, F, topo, loc, bx, by, X, cm, singular):
+    """Which unknowns of the seamless map are integers (MIQ, Bommes et al. 2009, Sec. 4).
+
+    The unknowns are ``(u, v)`` of every cut-mesh vertex (``2 c``, ``2 c + 1``) followed by the
+    translation ``t`` of every cut interior edge. Integer: both coordinates of singular vertices,
+    every translation, and on a boundary edge the coordinate it runs across (so that the boundary
+    is an integer iso-line). Returns ``(is_int, boundary)`` with ``boundary = (bca, bcb, bcoord)``:
+    the cut-mesh vertices of every boundary edge and the coordinate (0: u, 1: v) held constant.
+    """
+    n_copies = cm.n_copies
+    n_t = int(cm.cut_interior.sum())
+    is_int = np.zeros(2 * n_copies + 2 * n_t, dtype=bool)
+    sing_copies = np.flatnonzero(singular[cm.copy_vertex])
+    is_int[2 * sing_copies] = True
+    is_int[2 * sing_copies + 1] = True
+    is_int[2 * n_copies:] = True
+    be = np.flatnonzero(topo.boundary)
+    bf = np.where(topo.edge_faces[be, 0] >= 0, topo.edge_faces[be, 0], topo.edge_faces[be, 1])
+    bside = np.where(topo.edge_faces[be, 0] >= 0, 0, 1)
+    bj = loc[be, bside]
+    evec = to_complex(V[F[bf, (bj + 1) % 3]] - V[F[bf, bj]], bx[bf], by[bf])
+    wpar = np.conj(X[bf]) * evec
+    bcoord = np.where(np.abs(wpar.real) >= np.abs(wpar.imag), 1, 0)  # along u -> v constant
+    bca = cm.cut_vertex[bf, bj]
+    bcb = cm.cut_vertex[bf, (bj + 1) % 3]
+    is_int[2 * bca + bcoord] = True
+    is_int[2 * bcb + bcoord] = True
+    return is_int, (bca, bcb, bcoord)
+
+
+# quarter-turn rotations i^k as integer 2 x 2 matrices
+_ROTATION = {0: ((1, 0), (0, 1)), 1: ((0, -1), (1, 0)), 2: ((-1, 0), (0, -1)), 3: ((0, 1), (-1, 0))}
+
+
+def seam_constraints(elim, cm, matching, boundary, deadline):
+    """Add the boundary and transition constraints to the :class:`Eliminator` ``elim``.
+
+    Boundary edges: the coordinate they run across is equal at both ends. Cut interior edges:
+    the transition function ``uv_g = i^k uv_f + t`` (MIQ, Bommes et al. 2009, eq. 3) between the
+    copies of both endpoints, ``k`` the matching and ``t`` the edge's integer translation.
+    """
+    bca, bcb, bcoord = boundary
+    for i in range(len(bca)):
+        elim.add([(2 * bca[i] + bcoord[i], 1.0), (2 * bcb[i] + bcoord[i], -1.0)])
+    ca_f0, cb_f0, ca_f1, cb_f1 = cm.corners
+    corner_copy = cm.cut_vertex.ravel()
+    ce = np.flatnonzero(cm.cut_interior)
+    kc = matching[ce]
+    for q in range(len(ce)):
+        e = ce[q]
+        R = _ROTATION[int(kc[q])]
+        tvar = 2 * cm.n_copies + 2 * q
+        for cg, cf in ((ca_f1[e], ca_f0[e]), (cb_f1[e], cb_f0[e])):
+            cg_, cf_ = int(corner_copy[cg]), int(corner_copy[cf])
+            for r_ in range(2):
+                terms = [(2 * cg_ + r_, 1.0), (tvar + r_, -1.0)]
+                for c_ in range(2):
+                    if R[r_][c_]:
+                        terms.append((2 * cf_ + c_, -float(R[r_][c_])))
+                elim.add(terms)
+        if q % 256 == 0:
+            deadline.check("seam constraints")
+
+
+class SeamlessSystem:
+    """The least-squares seamless map over the free unknowns ``z`` (CrossLift Sec. 4.1; MIQ,
+    Bommes et al. 2009, eq. 2): minimise ``sum_f w_f A_f (|grad u - t_u|^2 + |grad v - t_v|^2)``
+    with ``x = P z`` (the seam constraints eliminated), ``t_u = s_f X_f / h``, ``t_v = i t_u``.
+
+    Parameters
+    ----------
+    P : (N, k) sparse, free : (k,) int64, is_int : (N,) bool
+        From :meth:`Eliminator.matrix` and :func:`integer_unknowns`.
+    grad : (m, 3) complex128
+        :func:`face_gradient_operator`.
+    cut_vertex : (m, 3) int64
+    area : (m,) float64
+    target_u, target_v : (m,) complex128
+        ``s_f X_f / h`` and ``i s_f X_f / h``: the wanted gradients of ``u`` and ``v``.
+    """
+
+    def __init__(self, P, free, is_int, grad, cut_vertex, n_copies, area, target_u, target_v):
+        m = len(cut_vertex)
+        self.n_faces, self.n_free = m, len(free)
+        self.cut_vertex = cut_vertex
+        free_int = is_int[free]
+        rr = np.repeat(np.arange(m), 3)
+        Gc = sp.csr_matrix((grad.ravel(), (rr, cut_vertex.ravel())), shape=(m, n_copies))
+        self.Pu = P[0:2 * n_copies:2].tocsr()
+        self.Pv = P[1:2 * n_copies:2].tocsr()
+        # integer unknowns that nothing depends on (e.g. translations of pruned cycles) stay 0
+        ref = np.asarray(abs(self.Pu).sum(0) + abs(self.Pv).sum(0)).ravel() > 0
+        self.ci = np.flatnonzero(~free_int)
+        self.ii = np.flatnonzero(free_int & ref)
+        self.n_integer = int(free_int.sum())
+        self.Bu, self.Bv = Gc @ self.Pu, Gc @ self.Pv
+        self.BuH, self.BvH = self.Bu.conj().T.tocsr(), self.Bv.conj().T.tocsr()
+        self.area = area
+        self.wscale = 1.0 / max(area.sum(), 1e-300)
+        self.tu, self.tv = target_u, target_v
+
+    def assemble(self, weights, deadline):
+        """Normal equations ``(K, r)`` for face weights ``w``, and the factorization of their
+        continuous block. Returns ``(K, r, solver, K_CI)``."""
+        Wd = sp.diags(weights * self.area * self.wscale)
+        Kz = sp.csr_matrix((self.BuH @ Wd @ self.Bu).real + (self.BvH @ Wd @ self.Bv).real)
+        rz = (self.BuH @ (Wd @ self.tu)).real + (self.BvH @ (Wd @ self.tv)).real
+        ci = self.ci
+        Kcc = Kz[ci][:, ci]
+        ridge = 1e-9 * (float(np.abs(Kcc.diagonal()).mean()) if len(ci) else 1.0)
+        try:
+            solver = HermitianSolver(sp.csr_matrix(Kcc + sp.identity(len(ci)) * ridge))
+        except Exception as exc:  # noqa: BLE001 - report a failed factorization as one line
+            raise SolveError(f"the seamless-map system could not be factored ({exc})") from exc
+        deadline.check("factorization")
+        return Kz, rz, solver, Kz[ci][:, self.ii].tocsc()
+
+    def solve_continuous(self, factored, zI):
+        """The continuous unknowns minimising the energy with the integer ones fixed at ``zI``."""
+        _, rz, solver, Kci = factored
+        return solver.solve(rz[self.ci] - Kci @ zI)
+
+    def flips(self, z):
+        """``(uv, flipped)``: per cut-mesh vertex ``u + i v`` and the inverted faces. Faces
+        collapsed because two of their corners are integer points (singularities, boundary
+        corners) rounded to the same place are not counted: no stiffening can open those (the
+        extraction handles collapsed faces)."""
+        uv_ = (self.Pu @ z) + 1j * (self.Pv @ z)
+        c_ = uv_[self.cut_vertex]
+        ar = (np.conj(c_[:, 1] - c_[:, 0]) * (c_[:, 2] - c_[:, 0])).imag
+        # corners that coincide exactly do so by a constraint, never by chance
+        same = np.abs(np.roll(c_, -1, axis=1) - c_) < 1e-12
+        forced = (np.abs(ar) < 1e-12) & same.any(1)
+        return uv_, (ar <= 0) & ~forced
+
+
+def edge_transitions(topo, loc, cm, matching, cuv):
+    """Transition function ``uv_g = i^k uv_f + t`` across every face edge (MIQ, Bommes et al.
+    2009, eq. 3), with ``t`` read off the solved corners ``cuv`` (m, 3) and rounded (integer on
+    cut edges, 0 elsewhere).
+
+    Returns ``(neighbor, neighbor_edge, rotation, translation, seam_error)``: the first four
+    (m, 3) as in :class:`Parameterization`, and the largest seam mismatch of the solved map.
+    """
+    m = len(cuv)
+    ei = np.flatnonzero(topo.interior)
+    f0, f1 = topo.edge_faces[ei, 0], topo.edge_faces[ei, 1]
+    j0, j1 = loc[ei, 0], loc[ei, 1]
+    neighbor = np.full((m, 3), -1, dtype=np.int64)
+    neighbor_edge = np.full((m, 3), -1, dtype=np.int64)
+    erot = np.zeros((m, 3), dtype=np.int64)
+    etr = np.zeros((m, 3), dtype=np.complex128)
+    neighbor[f0, j0] = f1
+    neighbor[f1, j1] = f0
+    neighbor_edge[f0, j0] = j1
+    neighbor_edge[f1, j1] = j0
+    erot[f0, j0] = matching
+    erot[f1, j1] = np.mod(-matching, 4)
+    # t from the solved coordinates of the shared endpoint a: uv_f1(a) = i^k uv_f0(a) + t
+    t01 = cuv[f1, (j1 + 1) % 3] - (1j ** matching) * cuv[f0, j0]
+    t01 = np.where(cm.cut_interior, np.round(t01.real) + 1j * np.round(t01.imag), 0)
+    etr[f0, j0] = t01
+    etr[f1, j1] = -(1j ** (-matching)) * t01
+    err = np.abs(cuv[f1, (j1 + 1) % 3] - ((1j ** matching) * cuv[f0, j0] + t01))
+    err = np.maximum(err, np.abs(cuv[f1, j1] - ((1j ** matching) * cuv[f0, (j0 + 1) % 3] + t01)))
+    return neighbor, neighbor_edge, erot, etr, float(err.max()) if len(err) else 0.0
+
+
+def checked_input(V, F, power_field):
+    """``(V, F, P4)`` as float64 / int64 / complex128 arrays, or an :class:`InputError`."""
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    P4 = np.asarray(power_field, dtype=np.complex128).ravel()
+    if V.ndim != 2 or V.shape[1] != 3 or F.ndim != 2 or F.shape[1] != 3:
+        raise InputError(f"need V (n, 3) and F (m, 3), got {V.shape} and {F.shape}")
+    if len(P4) != len(F):
+        raise InputError(
+            f"the field has {len(P4)} faces but the mesh has {len(F)}; compute the field on this mesh"
+        )
+    if not np.all(np.isfinite(P4)):
+        raise InputError("the cross field has NaN or infinite values; recompute the field")
+    return V, F, P4
+
+
+def prepare_field(V, F, P4, h, boundary_alignment, dipole_radius):
+    """The field at the scale of the quads: turned to the boundary, close dipoles removed
+    (:mod:`crosslift.quad.prepare`). Returns ``(P4, n_dipoles)``."""
+    n_dipoles = 0
+    if boundary_alignment:
+        P4 = align_to_boundary(V, F, P4, h)
+    if dipole_radius and dipole_radius > 0:
+        P4, n_dipoles = cancel_close_dipoles(V, F, P4, h, dipole_radius)
+    return P4, n_dipoles
+
+
+def build_seamless_system(V, F, topo, loc, comb, cm, sing, h, collapse_radius, curl_reduction, deadline):
+    """Unknowns, constraints and energy of the seamless map (MIQ, Bommes et al. 2009, Sec. 4).
+
+    Returns ``(system, info)``, ``info`` the counts for the diagnostics.
+    """
+    bx, by, _ = tangent_basis(V, F)
+    is_int, boundary = integer_unknowns(V, F, topo, loc, bx, by, comb.frame, cm, sing.singular)
+    elim = Eliminator(is_int)
+    # Singularities closer than half a quad (by default) are put on one integer point, with the
+    # vertices of the shortest path between them (the faces along it collapse, which the extraction
+    # handles): a +1/4 / -1/4 pair cancels into a regular grid vertex, two +1/4 make a valence-2
+    # vertex that the extraction merges away, two -1/4 a valence-6 vertex. Rounded apart, they
+    # get two grid points a unit apart, far more than their distance, or the same point with
+    # folded faces in between.
+    n_pairs = 0
+    if collapse_radius > 0 and np.any(sing.singular):
+        n_pairs = collapse_close_pairs(V, topo, loc, cm.cut_vertex, sing.singular, sing.index, sing.on_boundary,
+                                       collapse_radius * h, elim)
+    seam_constraints(elim, cm, comb.matching, boundary, deadline)
+    P, free = elim.matrix(len(is_int))
+    deadline.lap(f"seam constraints ({len(free)} unknowns, {int(is_int[free].sum())} integer)")
+    face_scale = np.ones(len(F))
+    if curl_reduction:
+        face_scale = conformal_scale(V, F, topo, np.flatnonzero(topo.interior), comb.rho)
+    system = SeamlessSystem(P, free, is_int, face_gradient_operator(V, F, bx, by), cm.cut_vertex, cm.n_copies,
+                            face_areas(V, F), face_scale * comb.frame / h, 1j * face_scale * comb.frame / h)
+    info = dict(n_unknowns=int(len(free)), n_integer=system.n_integer, nonintegral_pivots=elim.nonintegral,
+                cancelled_pairs=n_pairs, scale_range=(float(face_scale.min()), float(face_scale.max())))
+    return system, info
 
 
 def parameterize(
@@ -426,322 +491,48 @@ def parameterize(
     SolveError
         The linear solve failed.
     """
-    clock = _Clock(time_limit, progress)
-    V = np.asarray(V, dtype=np.float64)
-    F = np.asarray(F, dtype=np.int64)
-    P4 = np.asarray(power_field, dtype=np.complex128).ravel()
-    if V.ndim != 2 or V.shape[1] != 3 or F.ndim != 2 or F.shape[1] != 3:
-        raise InputError(f"need V (n, 3) and F (m, 3), got {V.shape} and {F.shape}")
-    if len(P4) != len(F):
-        raise InputError(
-            f"the field has {len(P4)} faces but the mesh has {len(F)}; compute the field on this mesh"
-        )
-    if not np.all(np.isfinite(P4)):
-        raise InputError("the cross field has NaN or infinite values; recompute the field")
-    n, m = len(V), len(F)
-    if h is None:
-        h = target_edge_length(V, F, scale, target_quads)
-    h = float(h)
-    n_dipoles = 0
-    if boundary_alignment:
-        P4 = align_to_boundary(V, F, P4, h)
-    if dipole_radius and dipole_radius > 0:
-        P4, n_dipoles = cancel_close_dipoles(V, F, P4, h, dipole_radius)
-
-    topo = edge_topology(F, n)
-    bx, by, _ = tangent_basis(V, F)
-    area = face_areas(V, F)
+    deadline = Deadline(time_limit, progress, task="quad meshing",
+                        hint="the field is kept; raise --time-limit or use a coarser --scale")
+    V, F, P4 = checked_input(V, F, power_field)
+    h = float(target_edge_length(V, F, scale, target_quads) if h is None else h)
+    P4, n_dipoles = prepare_field(V, F, P4, h, boundary_alignment, dipole_radius)
+    topo = edge_topology(F, len(V))
+    loc = local_edge_index(F, topo)
     ei = np.flatnonzero(topo.interior)
     f0, f1 = topo.edge_faces[ei, 0], topo.edge_faces[ei, 1]
+    bx, by, _ = tangent_basis(V, F)
     ef, eg = edge_transport(V, F, topo, bx, by)
-    loc = _local_edge_index(F, topo)
 
-    # --- 1. comb -------------------------------------------------------------------------
-    u0 = np.where(np.abs(P4) > 0, np.exp(1j * np.angle(P4) / 4), 1.0 + 0j)
-    w0 = np.conj(u0[f1]) * eg * u0[f0] * np.conj(ef)
-    k0 = np.mod(np.round(np.angle(w0) / (np.pi / 2)).astype(np.int64), 4)
+    comb = comb_field(P4, f0, f1, ef, eg)
+    sing = find_singularities(V, F, topo, ei, comb.rho)
+    deadline.lap("comb field, matchings, singularities")
 
-    adj = sp.coo_matrix((np.ones(len(ei)), (f0, f1)), shape=(m, m))
-    adj = (adj + adj.T).tocsr()
-    n_comp, comp = connected_components(adj, directed=False)
-    parent = np.arange(m)
-    in_tree = np.zeros(m, dtype=bool)
-    for c in range(n_comp):
-        root = int(np.flatnonzero(comp == c)[0])
-        order, pred = breadth_first_order(adj, root, directed=False, return_predecessors=True)
-        child = order[1:]
-        parent[child] = pred[child]
-        in_tree[order] = True
-    # the tree edge of every non-root face: the edge (f0, f1) with {f0, f1} = {child, parent}
-    is_tree = np.zeros(len(ei), dtype=bool)
-    cand = np.flatnonzero((parent[f1] == f0) & (f1 != f0))
-    cand = cand[np.unique(f1[cand], return_index=True)[1]]
-    is_tree[cand] = True
-    cand2 = np.flatnonzero((parent[f0] == f1) & (f1 != f0))
-    cand2 = cand2[np.unique(f0[cand2], return_index=True)[1]]
-    # a child may appear in both lists only if there are two edges between the same faces
-    taken = np.zeros(m, dtype=bool)
-    taken[f1[cand]] = True
-    cand2 = cand2[~taken[f0[cand2]]]
-    is_tree[cand2] = True
-    # k(f0 -> f1) = k0 + r_f0 - r_f1 must vanish on tree edges
-    delta = np.zeros(m, dtype=np.int64)
-    delta[f1[cand]] = k0[cand]       # child f1: r_f1 = r_f0 + k0
-    delta[f0[cand2]] = -k0[cand2]    # child f0: r_f0 = r_f1 - k0
-    rot = np.mod(_path_sums(parent, delta), 4)
-    X = u0 * (1j ** rot)
-    w = np.conj(X[f1]) * eg * X[f0] * np.conj(ef)
-    kq = np.round(np.angle(w) / (np.pi / 2)).astype(np.int64)
-    rho = np.angle(w * (1j ** (-kq)))
-    k_int = np.mod(kq, 4)
-    if np.any(k_int[is_tree] != 0):  # pragma: no cover - a bug guard
-        raise SolveError("internal error: combing left a non-zero matching on the spanning tree")
+    cut = cut_graph(topo, comb.is_tree, comb.matching, sing.singular | sing.on_boundary)
+    cm = cut_open(F, topo, loc, cut)
+    n_cut = int(np.sum(cut & topo.interior))
+    deadline.lap(f"cut to disk ({n_cut} cut edges)")
 
-    # singular vertices: index = (sum of field jumps + angle defect) / 2 pi, with the jump of the
-    # power field delta_e = -4 rho_e as in crosslift.fields.vertex_indices
-    a_e, b_e = topo.edges[ei, 0], topo.edges[ei, 1]
-    dlt = -4.0 * rho
-    s_ = np.bincount(b_e, weights=dlt, minlength=n) - np.bincount(a_e, weights=dlt, minlength=n)
-    K = angle_defect(V, F, topo)
-    index = np.round(4.0 * (s_ / (8 * np.pi) + K / (2 * np.pi))) / 4.0
-    on_boundary = np.zeros(n, dtype=bool)
-    on_boundary[topo.edges[topo.boundary].ravel()] = True
-    index[on_boundary] = 0.0
-    used = np.zeros(n, dtype=bool)
-    used[F.ravel()] = True
-    singular = used & (np.abs(index) > 1e-9)
-    clock.done("comb field, matchings, singularities")
+    system, info = build_seamless_system(V, F, topo, loc, comb, cm, sing, h, collapse_radius,
+                                         curl_reduction, deadline)
+    uvc, flipped, passes = round_and_stiffen(system, f0, f1, stiffening_iterations, deadline)
 
-    # --- 2. cut graph --------------------------------------------------------------------
-    cut = topo.boundary.copy()
-    cut[ei[~is_tree]] = True
-    edges = topo.edges
-    deg = np.bincount(edges[cut].ravel(), minlength=n)
-    keep_end = singular | on_boundary
-    while True:
-        ce = np.flatnonzero(cut & topo.interior)
-        d0, d1 = deg[edges[ce, 0]], deg[edges[ce, 1]]
-        dangling = ((d0 == 1) & ~keep_end[edges[ce, 0]]) | ((d1 == 1) & ~keep_end[edges[ce, 1]])
-        if not np.any(dangling):
-            break
-        rem = ce[dangling]
-        cut[rem] = False
-        deg = np.bincount(edges[cut].ravel(), minlength=n)
-    # non-cut interior edges must have matching 0 (true by construction: a pruned vertex is regular)
-    cut_int = cut[ei]
-    bad = ~cut_int & (k_int != 0)
-    if np.any(bad):
-        cut[ei[bad]] = True
-        cut_int = cut[ei]
-
-    # cut-mesh vertices: corners joined across non-cut interior edges
-    j0, j1 = loc[ei, 0], loc[ei, 1]
-    nc = ~cut_int
-    # face f0 runs a -> b on its local edge j0; f1 runs b -> a on j1
-    ca_f0 = 3 * f0 + j0
-    cb_f0 = 3 * f0 + (j0 + 1) % 3
-    cb_f1 = 3 * f1 + j1
-    ca_f1 = 3 * f1 + (j1 + 1) % 3
-    rows = np.concatenate([ca_f0[nc], cb_f0[nc]])
-    cols = np.concatenate([ca_f1[nc], cb_f1[nc]])
-    g = sp.coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(3 * m, 3 * m))
-    n_copies, corner_copy = connected_components(g, directed=False)
-    corner_copy = corner_copy.astype(np.int64)
-    copy_vertex = np.zeros(n_copies, dtype=np.int64)
-    copy_vertex[corner_copy] = F.ravel()
-    cut_vertex = corner_copy.reshape(m, 3)
-    clock.done(f"cut to disk ({int(np.sum(cut & topo.interior))} cut edges)")
-
-    # --- 3. constraints and elimination ----------------------------------------------------
-    ce = np.flatnonzero(cut_int)
-    n_t = len(ce)
-    n_full = 2 * n_copies + 2 * n_t
-    is_int = np.zeros(n_full, dtype=bool)
-    sing_copies = np.flatnonzero(singular[copy_vertex])
-    is_int[2 * sing_copies] = True
-    is_int[2 * sing_copies + 1] = True
-    is_int[2 * n_copies:] = True
-    # boundary edges: the coordinate they run across is constant and integer
-    be = np.flatnonzero(topo.boundary)
-    bf = np.where(topo.edge_faces[be, 0] >= 0, topo.edge_faces[be, 0], topo.edge_faces[be, 1])
-    bside = np.where(topo.edge_faces[be, 0] >= 0, 0, 1)
-    bj = loc[be, bside]
-    evec = to_complex(V[F[bf, (bj + 1) % 3]] - V[F[bf, bj]], bx[bf], by[bf])
-    wpar = np.conj(X[bf]) * evec
-    bcoord = np.where(np.abs(wpar.real) >= np.abs(wpar.imag), 1, 0)  # along u -> v constant
-    bca = cut_vertex[bf, bj]
-    bcb = cut_vertex[bf, (bj + 1) % 3]
-    is_int[2 * bca + bcoord] = True
-    is_int[2 * bcb + bcoord] = True
-
-    elim = _Eliminator(is_int)
-    # Singularities closer than half a quad (by default) are put on one integer point, with the
-    # vertices of the shortest path between them (the faces along it collapse, which the extraction
-    # handles): a +1/4 / -1/4 pair cancels into a regular grid vertex, two +1/4 make a valence-2
-    # vertex that the extraction merges away, two -1/4 a valence-6 vertex. Rounded apart, they
-    # get two grid points a unit apart, far more than their distance, or the same point with
-    # folded faces in between.
-    n_pairs = 0
-    if collapse_radius > 0 and np.any(singular):
-        n_pairs = _collapse_close_pairs(V, topo, loc, cut_vertex, singular, index, on_boundary,
-                                        collapse_radius * h, elim)
-    for i in range(len(be)):
-        elim.add([(2 * bca[i] + bcoord[i], 1.0), (2 * bcb[i] + bcoord[i], -1.0)])
-    # transitions across cut edges: uv(copy in f1) = i^k uv(copy in f0) + t
-    rotm = {0: ((1, 0), (0, 1)), 1: ((0, -1), (1, 0)), 2: ((-1, 0), (0, -1)), 3: ((0, 1), (-1, 0))}
-    kc = k_int[ce]
-    for q in range(n_t):
-        e = ce[q]
-        R = rotm[int(kc[q])]
-        tvar = 2 * n_copies + 2 * q
-        for cg, cf in ((ca_f1[e], ca_f0[e]), (cb_f1[e], cb_f0[e])):
-            cg_, cf_ = int(corner_copy[cg]), int(corner_copy[cf])
-            for r_ in range(2):
-                terms = [(2 * cg_ + r_, 1.0), (tvar + r_, -1.0)]
-                for c_ in range(2):
-                    if R[r_][c_]:
-                        terms.append((2 * cf_ + c_, -float(R[r_][c_])))
-                elim.add(terms)
-        if q % 256 == 0:
-            clock.check("seam constraints")
-    Pm, free = elim.matrix(n_full)
-    free_int = is_int[free]
-    clock.done(f"seam constraints ({len(free)} unknowns, {int(free_int.sum())} integer)")
-
-    # --- 4. energy, rounding, stiffening ---------------------------------------------------
-    grad = face_gradient_operator(V, F, bx, by)
-    rr = np.repeat(np.arange(m), 3)
-    Gc = sp.csr_matrix((grad.ravel(), (rr, cut_vertex.ravel())), shape=(m, n_copies))
-    Pu = Pm[0:2 * n_copies:2].tocsr()
-    Pv = Pm[1:2 * n_copies:2].tocsr()
-    weights = np.ones(m)
-    wscale = 1.0 / max(area.sum(), 1e-300)
-    uvc = None
-    flipped = np.zeros(m, dtype=bool)
-    diagnostics = dict(
-        n_copies=int(n_copies), n_cut_edges=int(np.sum(cut & topo.interior)),
-        n_unknowns=int(len(free)), n_integer=int(free_int.sum()), nonintegral_pivots=elim.nonintegral,
-        n_singular=int(singular.sum()), cancelled_pairs=n_pairs, field_dipoles_removed=n_dipoles,
-        h=h, components=int(n_comp),
-    )
-    # integer unknowns that nothing depends on (e.g. translations of pruned cycles) stay 0
-    ref = np.asarray(abs(Pu).sum(0) + abs(Pv).sum(0)).ravel() > 0
-    ci = np.flatnonzero(~free_int)
-    ii = np.flatnonzero(free_int & ref)
-    Bu = Gc @ Pu
-    Bv = Gc @ Pv
-    BuH = Bu.conj().T.tocsr()
-    BvH = Bv.conj().T.tocsr()
-    face_scale = np.ones(m)
-    if curl_reduction:
-        face_scale = conformal_scale(V, F, topo, ei, rho)
-    diagnostics["scale_range"] = (float(face_scale.min()), float(face_scale.max()))
-    tu = face_scale * X / h
-    tv = 1j * face_scale * X / h
-
-    def assemble(wts):
-        Wd = sp.diags(wts * area * wscale)
-        Kz = sp.csr_matrix((BuH @ Wd @ Bu).real + (BvH @ Wd @ Bv).real)
-        rz = (BuH @ (Wd @ tu)).real + (BvH @ (Wd @ tv)).real
-        Kcc = Kz[ci][:, ci]
-        ridge = 1e-9 * (float(np.abs(Kcc.diagonal()).mean()) if len(ci) else 1.0)
-        try:
-            solver = HermitianSolver(sp.csr_matrix(Kcc + sp.identity(len(ci)) * ridge))
-        except Exception as exc:  # noqa: BLE001 - report a failed factorization as one line
-            raise SolveError(f"the seamless-map system could not be factored ({exc})") from exc
-        clock.check("factorization")
-        return Kz, rz, solver, Kz[ci][:, ii].tocsc()
-
-    def flips_of(z):
-        """Inverted faces, and faces collapsed because two of their corners are integer points
-        (singularities, boundary corners) rounded to the same place: no stiffening can open
-        those, so they are not counted as flips (the extraction handles collapsed faces)."""
-        uv_ = (Pu @ z) + 1j * (Pv @ z)
-        c_ = uv_[cut_vertex]
-        ar = (np.conj(c_[:, 1] - c_[:, 0]) * (c_[:, 2] - c_[:, 0])).imag
-        # corners that coincide exactly do so by a constraint, never by chance
-        same = np.abs(np.roll(c_, -1, axis=1) - c_) < 1e-12
-        forced = (np.abs(ar) < 1e-12) & same.any(1)
-        return uv_, (ar <= 0) & ~forced
-
-    def stiffen(wts, fl):
-        # flipped faces and their neighbours weigh more in the next solve (MIQ's stiffening)
-        grow = fl.copy()
-        grow[np.concatenate([f0[fl[f1]], f1[fl[f0]]])] = True
-        wts = wts.copy()
-        wts[grow] *= 3.0
-        wts[fl] *= 2.0
-        # bounded, so that the system stays well conditioned
-        return np.minimum(wts, 1e4)
-
-    best = None
-    n_rounding = 3
-    inner = max(0, int(stiffening_iterations))
-    passes = 0
-    for rp in range(n_rounding):
-        Kz, rz, solver, Kci = assemble(weights)
-        Kii = Kz[ii][:, ii].toarray()
-        # Schur complement of the integer unknowns, in column blocks to bound memory
-        S = Kii.copy()
-        rhs_c = solver.solve(rz[ci])
-        rI = rz[ii] - Kci.T @ rhs_c
-        for s0 in range(0, len(ii), 64):
-            Y = solver.solve(Kci[:, s0:s0 + 64].toarray())
-            S[:, s0:s0 + 64] -= Kci.T @ Y
-            clock.check("Schur complement")
-        S = 0.5 * (S + S.T)
-        s_scale = float(np.abs(np.diag(S)).mean()) if len(ii) else 1.0
-        zI = _greedy_round(S, rI, clock, 1e-9 * max(s_scale, 1e-300))
-        z = np.zeros(len(free))
-        z[ii] = zI
-        for it in range(inner + 1):
-            if it > 0:
-                weights = stiffen(weights, flipped)
-                Kz, rz, solver, Kci = assemble(weights)
-            z[ci] = solver.solve(rz[ci] - Kci @ zI)
-            uvc, flipped = flips_of(z)
-            passes += 1
-            if best is None or flipped.sum() < best[1].sum():
-                best = (uvc, flipped)
-            if not np.any(flipped):
-                break
-        clock.done(f"solve, rounding pass {rp + 1}, stiffening ({int(flipped.sum())} flipped)")
-        if not np.any(flipped):
-            break
-    uvc, flipped = best
-    diagnostics["stiffening_passes"] = passes
-    diagnostics["flipped"] = int(flipped.sum())
-
-    # --- transitions per face edge ---------------------------------------------------------
-    cuv = uvc[cut_vertex]
-    neighbor = np.full((m, 3), -1, dtype=np.int64)
-    neighbor_edge = np.full((m, 3), -1, dtype=np.int64)
-    erot = np.zeros((m, 3), dtype=np.int64)
-    etr = np.zeros((m, 3), dtype=np.complex128)
-    neighbor[f0, j0] = f1
-    neighbor[f1, j1] = f0
-    neighbor_edge[f0, j0] = j1
-    neighbor_edge[f1, j1] = j0
-    erot[f0, j0] = k_int
-    erot[f1, j1] = np.mod(-k_int, 4)
-    # t from the solved coordinates of the shared endpoint a: uv_f1(a) = i^k uv_f0(a) + t
-    t01 = cuv[f1, (j1 + 1) % 3] - (1j ** k_int) * cuv[f0, j0]
-    t01 = np.where(cut_int, np.round(t01.real) + 1j * np.round(t01.imag), 0)
-    etr[f0, j0] = t01
-    etr[f1, j1] = -(1j ** (-k_int)) * t01
-    seam_err = np.abs(cuv[f1, (j1 + 1) % 3] - ((1j ** k_int) * cuv[f0, j0] + t01))
-    seam_err = np.maximum(seam_err, np.abs(cuv[f1, j1] - ((1j ** k_int) * cuv[f0, (j0 + 1) % 3] + t01)))
-    diagnostics["seam_error"] = float(seam_err.max()) if len(seam_err) else 0.0
-    sv = np.flatnonzero(singular)
-    sing_uv = uvc[sing_copies] if len(sing_copies) else np.zeros(0, complex)
+    cuv = uvc[cm.cut_vertex]
+    neighbor, neighbor_edge, erot, etr, seam_error = edge_transitions(topo, loc, cm, comb.matching, cuv)
+    sing_uv = uvc[np.flatnonzero(sing.singular[cm.copy_vertex])]
     off = np.abs(sing_uv - np.round(sing_uv.real) - 1j * np.round(sing_uv.imag))
-    diagnostics["singular_offgrid"] = float(off.max()) if len(off) else 0.0
-    cut_full = cut.copy()
+    diagnostics = dict(
+        n_copies=cm.n_copies, n_cut_edges=n_cut, n_unknowns=info["n_unknowns"], n_integer=info["n_integer"],
+        nonintegral_pivots=info["nonintegral_pivots"], n_singular=int(sing.singular.sum()),
+        cancelled_pairs=info["cancelled_pairs"], field_dipoles_removed=n_dipoles, h=h,
+        components=comb.n_components, scale_range=info["scale_range"], stiffening_passes=passes,
+        flipped=int(flipped.sum()), seam_error=seam_error, singular_offgrid=float(off.max()) if len(off) else 0.0,
+    )
     matching = np.zeros(len(topo.edges), dtype=np.int64)
-    matching[ei] = k_int
+    matching[ei] = comb.matching
+    sv = sing.vertices
     return Parameterization(
-        V=V, F=F, uv=np.stack([cuv.real, cuv.imag], axis=-1), cut_vertex=cut_vertex, frame=X,
-        matching=matching, cut_edges=cut_full, singular_vertices=sv, singular_indices=index[sv],
+        V=V, F=F, uv=np.stack([cuv.real, cuv.imag], axis=-1), cut_vertex=cm.cut_vertex, frame=comb.frame,
+        matching=matching, cut_edges=cut.copy(), singular_vertices=sv, singular_indices=sing.index[sv],
         edge_rotation=erot, edge_translation=etr, neighbor=neighbor, neighbor_edge=neighbor_edge,
-        h=h, flipped=flipped, timings=clock.timings, diagnostics=diagnostics,
+        h=h, flipped=flipped, timings=deadline.timings, diagnostics=diagnostics,
     )
