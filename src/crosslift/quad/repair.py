@@ -1,17 +1,19 @@
-"""quad.repair."""
+"""Topology repair of an extracted quad mesh: holes and notches a fold leaves, overlapping and
+valence-2 quads, pinched vertices, and grid vertices that belong on the input boundary."""
 
 from __future__ import annotations
 
 import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+from crosslift.evaluate.quality import face_scaled_jacobian
 
 
 def corner_fans(Q, n):
     """Fan label of every corner ``4 f + s`` (quad ``f``, slot ``s``): corners of a vertex are
     linked when consecutive around it (the quads before and after share the edge to the same
     neighbour); one connected group of a vertex's corners is one fan."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
     q = len(Q)
     a = Q.ravel()
     b = np.roll(Q, -1, axis=1).ravel()
@@ -93,132 +95,168 @@ def drop_overlaps(Q, k):
     return Q[~bad], int(bad.sum())
 
 
-def fill_small_holes(Vq, Q, input_boundary, to_boundary=None):
-    """Close holes of 3 to 16 boundary edges away from the input boundary.
+class HoleBoundary:
+    """The boundary loops of a quad mesh walked as hole faces: for every boundary half-edge
+    ``a -> b`` the hole runs ``b -> a``. Keeps which vertices are done (``seen``) and the
+    merges decided so far (``remap``: vertex -> vertex it merges into)."""
 
-    A hole appears where the map folds (two singularities rounded onto one grid point leave a
-    unit square whose centre no triangle covers); it is one missing square, or a few. Holes
-    with an odd number of edges first lose their shortest edge (its two vertices merge); even
-    holes are tiled by clipping the best-shaped quad of four consecutive hole vertices until
-    one quad is left. The new quads run against the orientation of the boundary half-edges, so
-    they fit consistently. Vertices merged away are left unused. A vertex just inside the input
-    boundary between two boundary vertices it shares quads with (a fold beside the boundary)
-    cannot merge into either; it is appended to ``to_boundary`` (a list) for the caller to move
-    onto the boundary.
-    """
-    from crosslift.evaluate.quality import face_scaled_jacobian
+    def __init__(self, Q, k, input_boundary):
+        ba, bb = boundary_half_edges(Q, k)
+        self.ba, self.bb = ba, bb
+        self.input_boundary = input_boundary
+        self.out_deg = np.bincount(bb, minlength=k)
+        self.succ = np.full(k, -1, dtype=np.int64)
+        self.succ[bb] = ba
+        self.seen = np.zeros(k, dtype=bool)
+        self.remap: dict[int, int] = {}
+        self.outs: dict[int, list[int]] = {}
+        for x, y in zip(bb.tolist(), ba.tolist()):
+            self.outs.setdefault(x, []).append(y)
 
-    if len(Q) == 0:
-        return Q, 0
-    k = len(Vq)
-    ba, bb = boundary_half_edges(Q, k)
-    if len(ba) == 0:
-        return Q, 0
-    # the hole face runs b -> a for every boundary half-edge a -> b
-    out_deg = np.bincount(bb, minlength=k)
-    succ = np.full(k, -1, dtype=np.int64)
-    succ[bb] = ba
-    seen = np.zeros(k, dtype=bool)
-    new = []
-    remap: dict[int, int] = {}
-    outs: dict[int, list[int]] = {}
-    for x, y in zip(bb.tolist(), ba.tolist()):
-        outs.setdefault(x, []).append(y)
-
-    # a fold on a coarse map can leave a hole of a dozen edges (fertility at 1000 quads: 14)
-    max_loop = 16
-
-    def short_cycle(start):
-        # depth-first search for a hole loop of at most max_loop vertices back to ``start``; branching
-        # only happens at pinch vertices (two holes touching at a vertex)
+    def short_loop(self, start, max_loop):
+        """Depth-first search for a hole loop of at most ``max_loop`` vertices back to ``start``
+        that stays off the input boundary; branching only happens at pinch vertices (two holes
+        touching at a vertex). Returns the loop or None."""
         stack = [[start]]
         while stack:
             path = stack.pop()
-            for y in outs.get(path[-1], ()):
+            for y in self.outs.get(path[-1], ()):
                 if y == start and len(path) >= 3:
                     return path
-                if y in path or len(path) >= max_loop or input_boundary[y] or (seen[y] and out_deg[y] == 1):
+                if (y in path or len(path) >= max_loop or self.input_boundary[y]
+                        or (self.seen[y] and self.out_deg[y] == 1)):
                     continue
                 stack.append(path + [y])
         return None
 
-    tried = np.zeros(k, dtype=bool)  # searched, no short hole loop (may still be a notch)
-    for start in np.unique(bb):
-        if seen[start] or tried[start] or out_deg[start] != 1 or input_boundary[start]:
+
+def shares_quad(Q, x, y):
+    """Whether grid vertices ``x`` and ``y`` are corners of one quad."""
+    return bool(np.any(np.isin(Q[np.any(Q == x, axis=1)], y)))
+
+
+def collapse_shortest_edge(Vq, Q, loop, remap):
+    """Odd holes (around a singular grid vertex) cannot be tiled by quads: merge the ends of
+    their shortest edge that no quad spans (3 -> closed, 5 -> a 4-edge hole, ...), recorded in
+    ``remap``. Returns the shorter loop, or None when no edge may collapse."""
+    best = None
+    for i in range(len(loop)):
+        x, y = loop[i], loop[(i + 1) % len(loop)]
+        if shares_quad(Q, x, y) or x in remap or y in remap:
             continue
-        loop = short_cycle(int(start))
+        d = float(np.linalg.norm(Vq[x] - Vq[y]))
+        if best is None or d < best[0]:
+            best = (d, i)
+    if best is None:
+        return None
+    i = best[1]
+    x, y = loop[i], loop[(i + 1) % len(loop)]
+    remap[y] = x
+    return [w for w in loop if w != y]
+
+
+def tile_even_hole(Vq, loop):
+    """Quads closing an even hole: clip the best-shaped "ear" quad (four consecutive hole
+    vertices, by scaled Jacobian) until one quad is left."""
+    group = []
+    while len(loop) >= 6:
+        ears = [[loop[(i + j) % len(loop)] for j in range(4)] for i in range(len(loop))]
+        score = face_scaled_jacobian(Vq, np.array(ears))
+        i = int(np.argmax(score))
+        group.append(ears[i])
+        drop = {ears[i][1], ears[i][2]}
+        loop = [w for w in loop if w not in drop]
+    if len(loop) == 4:
+        group.append(loop)
+    return group
+
+
+def close_inner_holes(Vq, Q, hb, max_loop):
+    """Quads (one group per hole) closing the hole loops of 3 to ``max_loop`` edges away from
+    the input boundary."""
+    new = []
+    tried = np.zeros(len(Vq), dtype=bool)  # searched, no short hole loop (may still be a notch)
+    for start in np.unique(hb.bb):
+        if hb.seen[start] or tried[start] or hb.out_deg[start] != 1 or hb.input_boundary[start]:
+            continue
+        loop = hb.short_loop(int(start), max_loop)
         if loop is None:
             tried[start] = True
             continue
         loop = [int(w) for w in loop]
-        seen[[w for w in loop if out_deg[w] == 1]] = True
+        hb.seen[[w for w in loop if hb.out_deg[w] == 1]] = True
         if len(loop) % 2:
-            # odd holes (around a singular grid vertex) cannot be tiled by quads: collapse their
-            # shortest edge that no quad spans (3 -> closed, 5 -> a 4-edge hole, ...)
-            best = None
-            for i in range(len(loop)):
-                x, y = loop[i], loop[(i + 1) % len(loop)]
-                if np.any(np.isin(Q[np.any(Q == x, axis=1)], y)) or x in remap or y in remap:
-                    continue
-                d = float(np.linalg.norm(Vq[x] - Vq[y]))
-                if best is None or d < best[0]:
-                    best = (d, i)
-            if best is None:
+            loop = collapse_shortest_edge(Vq, Q, loop, hb.remap)
+            if loop is None:
                 continue
-            i = best[1]
-            x, y = loop[i], loop[(i + 1) % len(loop)]
-            remap[y] = x
-            loop = [w for w in loop if w != y]
-        group = []
-        # even holes: clip the best-shaped "ear" quad (four consecutive hole vertices) until one
-        # quad is left
-        while len(loop) >= 6:
-            ears = [[loop[(i + j) % len(loop)] for j in range(4)] for i in range(len(loop))]
-            score = face_scaled_jacobian(Vq, np.array(ears))
-            i = int(np.argmax(score))
-            group.append(ears[i])
-            drop = {ears[i][1], ears[i][2]}
-            loop = [w for w in loop if w not in drop]
-        if len(loop) == 4:
-            group.append(loop)
-        new.append(group)
-    # notches: a missing square on the boundary leaves a path s -> x -> y -> e with s, e on the
-    # input boundary and x, y inside; the square [s, x, y, e] closes it
-    for s0 in np.unique(bb[input_boundary[bb]]):
-        if out_deg[s0] != 1:
-            continue
-        x = succ[s0]
-        if x < 0 or input_boundary[x] or seen[x] or out_deg[x] != 1:
-            continue
-        y = succ[x]
-        if y >= 0 and input_boundary[y] and y != s0 and x not in remap:
-            # one vertex inside: merge it into the nearer end that shares no quad with it
-            opts = [w for w in (int(s0), int(y))
-                    if w not in remap and not np.any(np.isin(Q[np.any(Q == x, axis=1)], w))]
-            if opts:
-                w = min(opts, key=lambda o: float(np.linalg.norm(Vq[o] - Vq[x])))
-                remap[int(x)] = w
-                seen[x] = True
-                new.append([])
-            elif to_boundary is not None:
-                to_boundary.append(int(x))
-                seen[x] = True
-                new.append([])
-            continue
-        if y < 0 or input_boundary[y] or seen[y] or out_deg[y] != 1:
-            continue
-        e0 = succ[y]
-        if e0 < 0 or not input_boundary[e0] or e0 == s0:
-            continue
-        seen[[x, y]] = True
-        new.append([[int(s0), int(x), int(y), int(e0)]])
+        new.append(tile_even_hole(Vq, loop))
+    return new
+
+
+def close_notch(Vq, Q, hb, s0, to_boundary):
+    """The quads (a group, possibly empty) closing a notch that starts at input-boundary vertex
+    ``s0``, or None where there is none: a missing square on the boundary leaves a path
+    ``s -> x -> y -> e`` with ``s, e`` on the input boundary and ``x, y`` inside; the square
+    ``[s, x, y, e]`` closes it. With one vertex ``x`` inside, it merges into the nearer end
+    that shares no quad with it, or, if none may, is appended to ``to_boundary``."""
+    ib, succ, out_deg, seen, remap = hb.input_boundary, hb.succ, hb.out_deg, hb.seen, hb.remap
+    x = succ[s0]
+    if x < 0 or ib[x] or seen[x] or out_deg[x] != 1:
+        return None
+    y = succ[x]
+    if y >= 0 and ib[y] and y != s0 and x not in remap:
+        opts = [w for w in (int(s0), int(y)) if w not in remap and not shares_quad(Q, x, w)]
+        if opts:
+            remap[int(x)] = min(opts, key=lambda o: float(np.linalg.norm(Vq[o] - Vq[x])))
+        elif to_boundary is not None:
+            to_boundary.append(int(x))
+        else:
+            return None
+        seen[x] = True
+        return []
+    if y < 0 or ib[y] or seen[y] or out_deg[y] != 1:
+        return None
+    e0 = succ[y]
+    if e0 < 0 or not ib[e0] or e0 == s0:
+        return None
+    seen[[x, y]] = True
+    return [[int(s0), int(x), int(y), int(e0)]]
+
+
+def fill_small_holes(Vq, Q, input_boundary, to_boundary=None):
+    """Close holes of 3 to 16 boundary edges away from the input boundary, and one-square
+    notches at it (QEx, Ebke et al. 2013, Sec. 5 repairs the faces a fold leaves open; these
+    are the same holes closed on the quad mesh).
+
+    A hole appears where the map folds (two singularities rounded onto one grid point leave a
+    unit square whose centre no triangle covers); it is one missing square, or a few. Holes
+    with an odd number of edges first lose their shortest edge (:func:`collapse_shortest_edge`);
+    even holes are tiled by :func:`tile_even_hole`. The new quads run against the orientation
+    of the boundary half-edges, so they fit consistently. Vertices merged away are left unused.
+    A vertex just inside the input boundary between two boundary vertices it shares quads with
+    (a fold beside the boundary) cannot merge into either; it is appended to ``to_boundary`` (a
+    list) for the caller to move onto the boundary. Returns ``(Q, number of holes closed)``.
+    """
+    if len(Q) == 0:
+        return Q, 0
+    k = len(Vq)
+    hb = HoleBoundary(Q, k, input_boundary)
+    if len(hb.ba) == 0:
+        return Q, 0
+    # a fold on a coarse map can leave a hole of a dozen edges (fertility at 1000 quads: 14)
+    new = close_inner_holes(Vq, Q, hb, max_loop=16)
+    for s0 in np.unique(hb.bb[input_boundary[hb.bb]]):
+        if hb.out_deg[s0] == 1:
+            group = close_notch(Vq, Q, hb, s0, to_boundary)
+            if group is not None:
+                new.append(group)
     if not new:
         return Q, 0
     add = np.array([q for group in new for q in group], dtype=np.int64).reshape(-1, 4)
     out = np.concatenate([Q, add])
-    if remap:
+    if hb.remap:
         lut = np.arange(k)
-        for y, x in remap.items():
+        for y, x in hb.remap.items():
             lut[y] = x
         out = lut[out]
     return out, len(new)
@@ -242,9 +280,6 @@ def boundary_detours(Q, k, input_boundary):
     """Quad-boundary vertices off the input boundary on a boundary loop of the quads that also
     runs along the input boundary: the loop is the input boundary with a detour inside (a fold
     beside the boundary dropped a few squares), not a hole of its own."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
     ba, bb = boundary_half_edges(Q, k)
     # boundary loops of the quads as connected groups of their boundary edges
     _, loop = connected_components(coo_matrix((np.ones(len(ba)), (ba, bb)), shape=(k, k)), directed=False)
