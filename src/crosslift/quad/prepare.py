@@ -1,11 +1,15 @@
-"""quad.prepare."""
+"""Preparing a cross field at the scale of the quads before integration: turned to follow the
+boundary, and pairs of opposite singularities closer than a quad removed."""
 
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from crosslift.core.geometry import face_areas, tangent_basis, to_complex
 from crosslift.core.topology import edge_topology
+from crosslift.field.power_field import PowerFieldSolver
+from crosslift.field.singularities import vertex_indices
 
 
 def align_to_boundary(V, F, power_field, h: float, topo=None):
@@ -21,8 +25,6 @@ def align_to_boundary(V, F, power_field, h: float, topo=None):
     -------
     (m,) complex128
     """
-    from crosslift.field.power_field import PowerFieldSolver
-
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)
     topo = topo if topo is not None else edge_topology(F, len(V))
@@ -77,52 +79,53 @@ def cancel_close_dipoles(V, F, power_field, h: float, radius: float = 1.0, round
     n_cancelled : int
         Number of pairs removed (the singular count drops by twice that).
     """
-    from scipy.spatial import cKDTree
-
-    from crosslift.field.power_field import PowerFieldSolver
-    from crosslift.field.singularities import vertex_indices
-
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)
     P = np.asarray(power_field, dtype=np.complex128).copy()
     solver = None
     total = 0
-    cent = V[F].mean(1)
-    tree_f = cKDTree(cent)
+    tree_f = cKDTree(V[F].mean(1))
     for _ in range(rounds):
         idx = vertex_indices(V, F, P)
-        pos = np.flatnonzero(idx > 0)
-        neg = np.flatnonzero(idx < 0)
-        if len(pos) == 0 or len(neg) == 0:
+        free = dipole_discs(V, idx, tree_f, len(F), radius, h)
+        if free is None:
             break
-        tn = cKDTree(V[neg])
-        d, j = tn.query(V[pos], distance_upper_bound=radius * h)
-        ok = np.isfinite(d)
-        if not np.any(ok):
-            break
-        order = np.argsort(d[ok])
-        pp, nn, dd = pos[ok][order], neg[j[ok]][order], d[ok][order]
-        used = set()
-        free = np.zeros(len(F), dtype=bool)
-        n_new = 0
-        for a, b, dist in zip(pp, nn, dd):
-            if a in used or b in used:
-                continue
-            used.update((a, b))
-            mid = 0.5 * (V[a] + V[b])
-            free[tree_f.query_ball_point(mid, 0.5 * dist + 0.5 * h)] = True
-            n_new += 1
         if solver is None:
             solver = PowerFieldSolver(V, F)
         hard = np.flatnonzero(~free)
         if len(hard) == 0:
             break
-        r = solver.solve(hard_faces=hard, hard_values=P[hard])
+        after_field = solver.solve(hard_faces=hard, hard_values=P[hard]).field
         before = int(np.sum(idx != 0))
-        after_field = r.field
         after = int(np.sum(vertex_indices(V, F, after_field) != 0))
         if after >= before:
             break
         P = after_field
         total += (before - after) // 2
     return P, total
+
+
+def dipole_discs(V, idx, tree_f, m, radius, h):
+    """(m,) bool faces to re-solve: a disc around every pair of opposite singularities
+    (+1/4 and its nearest -1/4) closer than ``radius * h``, the closest pairs first, each
+    singularity in one pair at most; None when there is no such pair. ``tree_f``: a k-d tree of
+    the face centroids."""
+    pos = np.flatnonzero(idx > 0)
+    neg = np.flatnonzero(idx < 0)
+    if len(pos) == 0 or len(neg) == 0:
+        return None
+    d, j = cKDTree(V[neg]).query(V[pos], distance_upper_bound=radius * h)
+    ok = np.isfinite(d)
+    if not np.any(ok):
+        return None
+    order = np.argsort(d[ok])
+    pp, nn, dd = pos[ok][order], neg[j[ok]][order], d[ok][order]
+    used = set()
+    free = np.zeros(m, dtype=bool)
+    for a, b, dist in zip(pp, nn, dd):
+        if a in used or b in used:
+            continue
+        used.update((a, b))
+        mid = 0.5 * (V[a] + V[b])
+        free[tree_f.query_ball_point(mid, 0.5 * dist + 0.5 * h)] = True
+    return free

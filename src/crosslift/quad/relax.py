@@ -1,8 +1,12 @@
-"""quad.relax."""
+"""Moving the grid vertices of an extracted quad mesh on the input surface: tangential
+relaxation of the badly shaped quads and a local search that untangles (or polishes) them."""
 
 from __future__ import annotations
 
 import numpy as np
+import scipy.sparse as sp
+
+from crosslift.evaluate.quality import face_scaled_jacobian
 
 
 class ClosestPoints:
@@ -27,7 +31,41 @@ class ClosestPoints:
 
 
 def closest_of(V, F, closest):
+    """``closest`` when given, else a new :class:`ClosestPoints` of ``(V, F)``."""
     return closest if closest is not None else ClosestPoints(V, F)
+
+
+def edge_adjacency(Q, k):
+    """(k, k) float64 CSR: 1 between grid vertices joined by a quad edge."""
+    a = Q.ravel()
+    b = np.roll(Q, -1, axis=1).ravel()
+    A = sp.coo_matrix((np.ones(len(a)), (a, b)), shape=(k, k))
+    return ((A + A.T) > 0).astype(np.float64).tocsr()
+
+
+def quad_vertex_normals(Vq, Q):
+    """(k, 3) unit vertex normals: quad normals (diagonal cross products) summed per vertex."""
+    nq = np.cross(Vq[Q[:, 2]] - Vq[Q[:, 0]], Vq[Q[:, 3]] - Vq[Q[:, 1]])
+    nv = np.zeros_like(Vq)
+    for c in range(4):
+        np.add.at(nv, Q[:, c], nq)
+    nv /= np.maximum(np.linalg.norm(nv, axis=1, keepdims=True), 1e-300)
+    return nv
+
+
+def undo_worse(Vq, Vprev, Q, sj_prev):
+    """Never make a quad worse than it was (moves across creases, projections onto another
+    sheet): undo the last move at the corners of quads whose SJ fell below
+    ``min(previous, 0.5)``, a few times over, in place."""
+    k = len(Vq)
+    for _ in range(4):
+        sj_new = face_scaled_jacobian(Vq, Q)
+        worse = sj_new < np.minimum(sj_prev, 0.5) - 1e-9
+        if not np.any(worse):
+            break
+        back = np.zeros(k, dtype=bool)
+        back[Q[worse].ravel()] = True
+        Vq[back] = Vprev[back]
 
 
 def relax_quads(Vq, Q, V, F, fixed=None, iterations: int = 10, step: float = 0.5, rings: int = 2,
@@ -36,10 +74,10 @@ def relax_quads(Vq, Q, V, F, fixed=None, iterations: int = 10, step: float = 0.5
 
     The vertices of quads whose minimum corner scaled Jacobian is below ``threshold``, grown by
     ``rings`` vertex rings, move ``step`` of the way to the mean of their edge neighbours, in
-    the tangent plane, and are then projected back to the closest point of the input triangles
-    (so they stay on the surface). Elsewhere the extracted grid, and so its alignment to the
-    field, is left as it is. The quads near singularities of a non-integrable field are the
-    ones this evens out.
+    the tangent plane (tangential Laplacian smoothing), and are then projected back to the
+    closest point of the input triangles (so they stay on the surface). Elsewhere the extracted
+    grid, and so its alignment to the field, is left as it is. The quads near singularities of
+    a non-integrable field are the ones this evens out. Ends with :func:`untangle_quads`.
 
     Parameters
     ----------
@@ -58,19 +96,12 @@ def relax_quads(Vq, Q, V, F, fixed=None, iterations: int = 10, step: float = 0.5
     -------
     (k, 3) float64
     """
-    import scipy.sparse as sp
-
-    from crosslift.evaluate.quality import face_scaled_jacobian
-
     Vq = np.asarray(Vq, dtype=np.float64).copy()
     Q = np.asarray(Q, dtype=np.int64)
     k = len(Vq)
     if len(Q) == 0 or iterations <= 0:
         return Vq
-    a = Q.ravel()
-    b = np.roll(Q, -1, axis=1).ravel()
-    A = sp.coo_matrix((np.ones(len(a)), (a, b)), shape=(k, k))
-    A = ((A + A.T) > 0).astype(np.float64).tocsr()
+    A = edge_adjacency(Q, k)
     deg = np.asarray(A.sum(1)).ravel()
     fixed = np.zeros(k, dtype=bool) if fixed is None else np.asarray(fixed, dtype=bool)
     sj = face_scaled_jacobian(Vq, Q)
@@ -84,31 +115,79 @@ def relax_quads(Vq, Q, V, F, fixed=None, iterations: int = 10, step: float = 0.5
     closest = closest_of(V, F, closest)
     sj_prev = sj
     for _ in range(iterations):
-        # quad normals (two-triangle sums) accumulated at the vertices
-        nq = np.cross(Vq[Q[:, 2]] - Vq[Q[:, 0]], Vq[Q[:, 3]] - Vq[Q[:, 1]])
-        nv = np.zeros_like(Vq)
-        for c in range(4):
-            np.add.at(nv, Q[:, c], nq)
-        nv /= np.maximum(np.linalg.norm(nv, axis=1, keepdims=True), 1e-300)
+        nv = quad_vertex_normals(Vq, Q)
         mean = (A @ Vq) / np.maximum(deg, 1)[:, None]
         d = mean - Vq
         d -= np.sum(d * nv, axis=1, keepdims=True) * nv
-        P = Vq[move] + step * d[move]
-        C = closest(P)
+        C = closest(Vq[move] + step * d[move])
         Vprev = Vq.copy()
         Vq[move] = C
-        # never make a quad worse than it was (moves across creases, projections onto another
-        # sheet): undo this step's move at the corners of quads that got worse
-        for _ in range(4):
-            sj_new = face_scaled_jacobian(Vq, Q)
-            worse = sj_new < np.minimum(sj_prev, 0.5) - 1e-9
-            if not np.any(worse):
-                break
-            back = np.zeros(k, dtype=bool)
-            back[Q[worse].ravel()] = True
-            Vq[back] = Vprev[back]
+        undo_worse(Vq, Vprev, Q, sj_prev)
         sj_prev = face_scaled_jacobian(Vq, Q)
     return untangle_quads(Vq, Q, V, F, fixed=fixed, closest=closest)
+
+
+def independent_movers(sj, Q, cand, tie):
+    """The vertices of one untangling round: candidates no two in one quad, the one with the
+    worst quad winning (ties by the random ``tie``)."""
+    k = len(cand)
+    worst = np.full(k, np.inf)
+    np.minimum.at(worst, Q.ravel(), np.repeat(sj, 4))
+    prio = np.where(cand, (1.0 - worst) + tie, -np.inf)
+    qmax = prio[Q].max(1)
+    vmax = np.full(k, -np.inf)
+    np.maximum.at(vmax, Q.ravel(), np.repeat(qmax, 4))
+    return np.flatnonzero(cand & (prio >= vmax))
+
+
+def trial_positions(Vq, Q, A, deg, S, closest):
+    """(5, s, 3) trial positions of the vertices ``S`` on the surface: the mean of their edge
+    neighbours, the mean of the points that make each of their quads a parallelogram, and the
+    midpoints of those with each other and with the present place."""
+    k = len(Vq)
+    lap = (A @ Vq) / deg[:, None]
+    # sum of the parallelogram points (prev + next - opposite) of a vertex's corners
+    para = np.zeros((k, 3))
+    for c in range(4):
+        np.add.at(para, Q[:, c], Vq[Q[:, (c + 3) % 4]] + Vq[Q[:, (c + 1) % 4]] - Vq[Q[:, (c + 2) % 4]])
+    cnt = np.maximum(np.bincount(Q.ravel(), minlength=k), 1)
+    pm = para / cnt[:, None]
+    cur = Vq[S]
+    options = [lap[S], pm[S], 0.5 * (cur + lap[S]), 0.5 * (cur + pm[S]), 0.5 * (lap[S] + pm[S])]
+    return closest(np.concatenate(options)).reshape(len(options), len(S), 3)
+
+
+def best_positions(Vq, Q, Mq, S, sj, C, objective, gain):
+    """Per vertex of ``S`` the trial position of ``C`` that is best for its own quads (largest
+    minimum SJ, or largest SJ sum with the minimum above ``min(old, 0.5)``), or its place."""
+    k = len(Vq)
+    quads = np.flatnonzero(np.asarray(Mq[S].sum(0)).ravel() > 0)
+    owner = np.full(k, -1, dtype=np.int64)
+    owner[S] = np.arange(len(S))
+    # every such quad has exactly one vertex of S (independent set)
+    qo = owner[Q[quads]].max(1)
+
+    def score(values):
+        # per vertex of S: the minimum of its quads' SJ, and their sum
+        mn = np.full(len(S), np.inf)
+        np.minimum.at(mn, qo, values)
+        return mn, np.bincount(qo, weights=values, minlength=len(S))
+
+    min0, sum0 = score(sj[quads])
+    best_val = min0 if objective == "min" else sum0
+    floor = np.minimum(min0, 0.5) - 1e-12
+    best_pos = Vq[S].copy()
+    for o in range(len(C)):
+        Vt = Vq.copy()
+        Vt[S] = C[o]
+        mn, sm = score(face_scaled_jacobian(Vt, Q[quads]))
+        if objective == "min":
+            val, better = mn, mn > best_val + 1e-9
+        else:
+            val, better = sm, (sm > best_val + gain) & (mn >= floor)
+        best_val[better] = val[better]
+        best_pos[better] = C[o][better]
+    return best_pos
 
 
 def untangle_quads(Vq, Q, V, F, fixed=None, threshold: float = 0.5, rounds: int = 40, seed: int = 0,
@@ -118,11 +197,9 @@ def untangle_quads(Vq, Q, V, F, fixed=None, threshold: float = 0.5, rounds: int 
     Laplacian smoothing cannot open every badly shaped quad (a quad between two adjacent
     valence-3 vertices, a quad folded over a crease): its vertices are pulled back by their other
     neighbours. Here every vertex of a quad with minimum corner SJ below ``threshold`` (and not
-    ``fixed``) tries a few positions (its place, the mean of its edge neighbours, the mean of the
-    points that make each of its quads a parallelogram, and the midpoints of those), projected
-    onto the input surface, and keeps the one with the largest minimum SJ over its own quads, if
-    that beats the present one. Each round moves an independent set of vertices (no two in one
-    quad: the one with the worst quads wins, ties broken by a seeded random priority), so every
+    ``fixed``) tries a few positions (:func:`trial_positions`), projected onto the input surface,
+    and keeps the one with the largest minimum SJ over its own quads, if that beats the present
+    one. Each round moves an independent set of vertices (:func:`independent_movers`), so every
     accepted move raises the minimum of the quads it touches and leaves all others as they are.
 
     With ``objective="sum"`` a move is taken when it raises the sum of the SJ of the vertex's
@@ -135,10 +212,6 @@ def untangle_quads(Vq, Q, V, F, fixed=None, threshold: float = 0.5, rounds: int 
     -------
     (k, 3) float64
     """
-    import scipy.sparse as sp
-
-    from crosslift.evaluate.quality import face_scaled_jacobian
-
     if objective not in ("min", "sum"):
         raise ValueError(f"objective must be 'min' or 'sum', got {objective!r}")
     Vq = np.asarray(Vq, dtype=np.float64).copy()
@@ -147,15 +220,10 @@ def untangle_quads(Vq, Q, V, F, fixed=None, threshold: float = 0.5, rounds: int 
     if nq == 0:
         return Vq
     fixed = np.zeros(k, dtype=bool) if fixed is None else np.asarray(fixed, dtype=bool)
-    rng = np.random.default_rng(seed)
-    tie = rng.random(k) * 1e-6
+    tie = np.random.default_rng(seed).random(k) * 1e-6
     Mq = sp.csr_matrix((np.ones(4 * nq), (Q.ravel(), np.repeat(np.arange(nq), 4))), shape=(k, nq))
-    a, b = Q.ravel(), np.roll(Q, -1, axis=1).ravel()
-    A = sp.coo_matrix((np.ones(len(a)), (a, b)), shape=(k, k))
-    A = ((A + A.T) > 0).astype(np.float64).tocsr()
+    A = edge_adjacency(Q, k)
     deg = np.maximum(np.asarray(A.sum(1)).ravel(), 1)
-    # sum of the parallelogram points (prev + next - opposite) of a vertex's corners
-    para = np.zeros((k, 3))
     closest = closest_of(V, F, closest)
     for _ in range(rounds):
         sj = face_scaled_jacobian(Vq, Q)
@@ -167,53 +235,12 @@ def untangle_quads(Vq, Q, V, F, fixed=None, threshold: float = 0.5, rounds: int 
         cand &= ~fixed
         if not np.any(cand):
             break
-        # the worst quad at every vertex, and the independent set of this round
-        worst = np.full(k, np.inf)
-        np.minimum.at(worst, Q.ravel(), np.repeat(sj, 4))
-        prio = np.where(cand, (1.0 - worst) + tie, -np.inf)
-        qmax = prio[Q].max(1)
-        vmax = np.full(k, -np.inf)
-        np.maximum.at(vmax, Q.ravel(), np.repeat(qmax, 4))
-        S = np.flatnonzero(cand & (prio >= vmax))
+        S = independent_movers(sj, Q, cand, tie)
         if len(S) == 0:
             break
-        lap = (A @ Vq) / deg[:, None]
-        para[:] = 0.0
-        for c in range(4):
-            np.add.at(para, Q[:, c], Vq[Q[:, (c + 3) % 4]] + Vq[Q[:, (c + 1) % 4]] - Vq[Q[:, (c + 2) % 4]])
-        cnt = np.maximum(np.bincount(Q.ravel(), minlength=k), 1)
-        pm = para / cnt[:, None]
-        cur = Vq[S]
-        options = [lap[S], pm[S], 0.5 * (cur + lap[S]), 0.5 * (cur + pm[S]), 0.5 * (lap[S] + pm[S])]
-        C = closest(np.concatenate(options))
-        C = C.reshape(len(options), len(S), 3)
-        quads = np.flatnonzero(np.asarray(Mq[S].sum(0)).ravel() > 0)
-        owner = np.full(k, -1, dtype=np.int64)
-        owner[S] = np.arange(len(S))
-        # every such quad has exactly one vertex of S (independent set)
-        qo = owner[Q[quads]].max(1)
-
-        def score(values):
-            # per vertex of S: the minimum of its quads' SJ, and their sum
-            mn = np.full(len(S), np.inf)
-            np.minimum.at(mn, qo, values)
-            return mn, np.bincount(qo, weights=values, minlength=len(S))
-
-        min0, sum0 = score(sj[quads])
-        best_val = min0 if objective == "min" else sum0
-        floor = np.minimum(min0, 0.5) - 1e-12
-        best_pos = cur.copy()
-        for o in range(len(options)):
-            Vt = Vq.copy()
-            Vt[S] = C[o]
-            mn, sm = score(face_scaled_jacobian(Vt, Q[quads]))
-            if objective == "min":
-                val, better = mn, mn > best_val + 1e-9
-            else:
-                val, better = sm, (sm > best_val + gain) & (mn >= floor)
-            best_val[better] = val[better]
-            best_pos[better] = C[o][better]
-        moved = np.any(best_pos != cur, axis=1)
+        C = trial_positions(Vq, Q, A, deg, S, closest)
+        best_pos = best_positions(Vq, Q, Mq, S, sj, C, objective, gain)
+        moved = np.any(best_pos != Vq[S], axis=1)
         # a vertex no option improves is left out of the next rounds
         fixed = fixed.copy()
         fixed[S[~moved]] = True

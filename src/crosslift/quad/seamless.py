@@ -425,22 +425,17 @@ def build_seamless_system(V, F, topo, loc, comb, cm, sing, h, collapse_radius, c
     return system, info
 
 
-def parameterize(
-    V,
-    F,
-    power_field,
-    scale: float | None = None,
-    target_quads: int | None = None,
-    time_limit: float | None = 600.0,
-    curl_reduction: bool = True,
-    stiffening_iterations: int = 5,
-    h: float | None = None,
-    progress=None,
-    collapse_radius: float = 0.5,
-    dipole_radius: float = 1.0,
-    boundary_alignment: bool = True,
-) -> Parameterization:
+def parameterize(V, F, power_field, scale: float | None = None, target_quads: int | None = None,
+                 time_limit: float | None = 600.0, curl_reduction: bool = True, stiffening_iterations: int = 5,
+                 h: float | None = None, progress=None, collapse_radius: float = 0.5, dipole_radius: float = 1.0,
+                 boundary_alignment: bool = True) -> Parameterization:
     """Seamless integer-grid map of a cross field (MIQ, Bommes et al. 2009; CrossLift Sec. 4.1).
+
+    Any genus, several components and boundaries. The steps: the field prepared at the scale of
+    the quads, combed (:func:`comb_field`), its singularities (:func:`find_singularities`), the
+    cut graph (:func:`cut_graph`, :func:`cut_open`), the seamless system
+    (:func:`build_seamless_system`), greedy rounding with stiffening
+    (:func:`round_and_stiffen`) and the transition functions (:func:`edge_transitions`).
 
     Parameters
     ----------
@@ -509,30 +504,37 @@ def parameterize(
 
     cut = cut_graph(topo, comb.is_tree, comb.matching, sing.singular | sing.on_boundary)
     cm = cut_open(F, topo, loc, cut)
-    n_cut = int(np.sum(cut & topo.interior))
-    deadline.lap(f"cut to disk ({n_cut} cut edges)")
+    deadline.lap(f"cut to disk ({int(np.sum(cut & topo.interior))} cut edges)")
 
     system, info = build_seamless_system(V, F, topo, loc, comb, cm, sing, h, collapse_radius,
                                          curl_reduction, deadline)
     uvc, flipped, passes = round_and_stiffen(system, f0, f1, stiffening_iterations, deadline)
+    info.update(field_dipoles_removed=n_dipoles, h=h, stiffening_passes=passes)
+    return seamless_map(V, F, topo, loc, comb, sing, cm, uvc, flipped, info, deadline.timings)
 
+
+def seamless_map(V, F, topo, loc, comb, sing, cm, uvc, flipped, info, timings):
+    """The :class:`Parameterization` of the solved map ``uvc`` (per cut-mesh vertex): corner
+    coordinates, transition functions (:func:`edge_transitions`) and diagnostics (``info``
+    completed by the counts of the cut and the checks of the result)."""
     cuv = uvc[cm.cut_vertex]
     neighbor, neighbor_edge, erot, etr, seam_error = edge_transitions(topo, loc, cm, comb.matching, cuv)
     sing_uv = uvc[np.flatnonzero(sing.singular[cm.copy_vertex])]
     off = np.abs(sing_uv - np.round(sing_uv.real) - 1j * np.round(sing_uv.imag))
     diagnostics = dict(
-        n_copies=cm.n_copies, n_cut_edges=n_cut, n_unknowns=info["n_unknowns"], n_integer=info["n_integer"],
-        nonintegral_pivots=info["nonintegral_pivots"], n_singular=int(sing.singular.sum()),
-        cancelled_pairs=info["cancelled_pairs"], field_dipoles_removed=n_dipoles, h=h,
-        components=comb.n_components, scale_range=info["scale_range"], stiffening_passes=passes,
+        n_copies=cm.n_copies, n_cut_edges=int(np.sum(cm.cut & topo.interior)), n_unknowns=info["n_unknowns"],
+        n_integer=info["n_integer"], nonintegral_pivots=info["nonintegral_pivots"],
+        n_singular=int(sing.singular.sum()), cancelled_pairs=info["cancelled_pairs"],
+        field_dipoles_removed=info["field_dipoles_removed"], h=info["h"], components=comb.n_components,
+        scale_range=info["scale_range"], stiffening_passes=info["stiffening_passes"],
         flipped=int(flipped.sum()), seam_error=seam_error, singular_offgrid=float(off.max()) if len(off) else 0.0,
     )
     matching = np.zeros(len(topo.edges), dtype=np.int64)
-    matching[ei] = comb.matching
+    matching[np.flatnonzero(topo.interior)] = comb.matching
     sv = sing.vertices
     return Parameterization(
         V=V, F=F, uv=np.stack([cuv.real, cuv.imag], axis=-1), cut_vertex=cm.cut_vertex, frame=comb.frame,
-        matching=matching, cut_edges=cut.copy(), singular_vertices=sv, singular_indices=sing.index[sv],
+        matching=matching, cut_edges=cm.cut.copy(), singular_vertices=sv, singular_indices=sing.index[sv],
         edge_rotation=erot, edge_translation=etr, neighbor=neighbor, neighbor_edge=neighbor_edge,
-        h=h, flipped=flipped, timings=deadline.timings, diagnostics=diagnostics,
+        h=info["h"], flipped=flipped, timings=timings, diagnostics=diagnostics,
     )
