@@ -1,11 +1,14 @@
 """Test surfaces with known answers (plane, cylinder, torus, sphere, annulus, a quad grid) and
 checks shared by the quad-stage tests."""
 
+import os
+
 import numpy as np
 
 from crosslift.core.topology import vertex_valences
 from crosslift.evaluate.quality import face_scaled_jacobian, manifoldness
-from crosslift.field.power_field import directions_to_power
+from crosslift.field.power_field import directions_to_power, smoothest_field
+from crosslift.mesh.load import load_mesh
 
 
 def grid_square(n=12, size=1.0):
@@ -88,3 +91,48 @@ def assert_valid(q):
 def interior_valences(q):
     val, boundary, used = vertex_valences(q.Q, len(q.Vq))
     return val[used & ~boundary], val[used & boundary]
+
+
+SHARED = os.path.join(os.path.dirname(__file__), "..", "..", "..", "shared", "meshes")
+
+
+def shared_mesh(name):
+    """A validated mesh of the shared set (``3holes.off``: genus 3, 7200 faces)."""
+    return load_mesh(os.path.join(SHARED, name))
+
+
+def concatenate(*meshes):
+    """Disjoint union of ``(V, F)`` pairs, each shifted along x so that they do not touch."""
+    Vs, Fs, n, x = [], [], 0, 0.0
+    for V, F in meshes:
+        V = np.asarray(V, float) + [x - V[:, 0].min(), 0.0, 0.0]
+        Vs.append(V)
+        Fs.append(np.asarray(F, np.int64) + n)
+        n += len(V)
+        x = V[:, 0].max() + 1.0
+    return np.concatenate(Vs), np.concatenate(Fs)
+
+
+def euler_characteristic(F):
+    """V - E + F of a triangle or quad mesh given by its faces (vertices: those used)."""
+    F = np.asarray(F, np.int64)
+    e = np.stack([F, np.roll(F, -1, axis=1)], axis=-1).reshape(-1, 2)
+    E = len(np.unique(np.sort(e, axis=1), axis=0))
+    return len(np.unique(F)) - E + len(F)
+
+
+def smooth_field(V, F):
+    """The smoothest cross field of every connected component (a smoothest field of the union
+    may vanish on all but one component)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    n = len(V)
+    g = coo_matrix((np.ones(3 * len(F)), (np.repeat(F[:, 0], 3), F.ravel())), shape=(n, n))
+    _, comp = connected_components(g, directed=False)
+    P4 = np.zeros(len(F), complex)
+    for c in np.unique(comp[F[:, 0]]):
+        faces = np.flatnonzero(comp[F[:, 0]] == c)
+        verts, Fc = np.unique(F[faces], return_inverse=True)
+        P4[faces] = smoothest_field(V[verts], Fc.reshape(-1, 3)).field
+    return P4

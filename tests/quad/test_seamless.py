@@ -2,12 +2,31 @@
 
 import numpy as np
 import pytest
+import scipy.sparse
+
+from crosslift.core.geometry import edge_transport, tangent_basis
+from crosslift.core.topology import edge_topology
 
 from crosslift.errors import InputError, TimeLimitError
 from crosslift.field.power_field import directions_to_power, smoothest_field
-from crosslift.quad.seamless import parameterize
+from crosslift.progress import Deadline
+from crosslift.quad.comb import comb_field, find_singularities
+from crosslift.quad.cut import cut_graph, cut_open, local_edge_index
+from crosslift.quad.extract import extract_quads
+from crosslift.quad.rounding import greedy_round, schur_complement
+from crosslift.quad.seamless import SeamlessSystem, build_seamless_system, integer_unknowns, parameterize
 from crosslift.quad.size import quad_size
-from quad.helpers import constant_field, cylinder, grid_square, icosphere, torus
+from quad.helpers import (
+    concatenate,
+    constant_field,
+    cylinder,
+    euler_characteristic,
+    grid_square,
+    icosphere,
+    shared_mesh,
+    smooth_field,
+    torus,
+)
 
 
 def test_square_grid_map_is_affine_and_integer_on_the_boundary():
@@ -70,3 +89,138 @@ def test_errors():
     Vs, Fs = icosphere(3)
     with pytest.raises(TimeLimitError, match="time limit"):
         parameterize(Vs, Fs, smoothest_field(Vs, Fs).field, time_limit=1e-9)
+
+
+def check_transitions(p):
+    """Across every interior edge of every face ``f`` (into ``g``) both shared corners satisfy
+    ``uv_g = i^k uv_f + t``; ``k`` is the edge's matching, ``t`` an integer (0 off the cut)."""
+    uv = p.uv_complex
+    f, j = np.nonzero(p.neighbor >= 0)
+    g, jg = p.neighbor[f, j], p.neighbor_edge[f, j]
+    k, t = p.edge_rotation[f, j], p.edge_translation[f, j]
+    # corner j of f (vertex a) is corner jg + 1 of g; corner j + 1 of f is corner jg of g
+    assert np.array_equal(p.F[f, j], p.F[g, (jg + 1) % 3])
+    assert np.allclose(uv[g, (jg + 1) % 3], (1j ** k) * uv[f, j] + t, atol=1e-8)
+    assert np.allclose(uv[g, jg], (1j ** k) * uv[f, (j + 1) % 3] + t, atol=1e-8)
+    assert np.array_equal(t, np.round(t.real) + 1j * np.round(t.imag))
+    # the rotation is the matching of the edge, inverted from the other side
+    assert np.array_equal(np.mod(k + p.edge_rotation[g, jg], 4), np.zeros(len(k)))
+    # where both endpoints have one copy on either side the map is continuous
+    same_copy = (p.cut_vertex[f, j] == p.cut_vertex[g, (jg + 1) % 3]) & (p.cut_vertex[f, (j + 1) % 3] == p.cut_vertex[g, jg])
+    assert np.all((k[same_copy] == 0) & (t[same_copy] == 0))
+    return f, j
+
+
+def test_transition_functions_hold_on_every_edge_of_the_sphere():
+    V, F = icosphere(3)
+    p = parameterize(V, F, smoothest_field(V, F).field)
+    f, j = check_transitions(p)
+    assert np.any(p.edge_rotation[f, j] != 0) and np.any(p.edge_translation[f, j] != 0)
+
+
+def test_genus_three_surface():
+    # the docstring promises any genus: 3holes (genus 3) at about 1000 quads
+    m = shared_mesh("3holes.off")
+    p = parameterize(m.V, m.F, smoothest_field(m.V, m.F).field, target_quads=1000)
+    assert p.singular_indices.sum() == pytest.approx(-4.0)  # chi = 2 - 2 g
+    assert p.diagnostics["components"] == 1
+    assert p.diagnostics["seam_error"] < 1e-8 and p.diagnostics["singular_offgrid"] == 0
+    assert not p.flipped.any()
+    check_transitions(p)
+    q = extract_quads(p)
+    assert q.is_manifold and not q.has_holes
+    assert euler_characteristic(q.Q) == -4
+
+
+def test_several_components_are_parameterized_each_on_its_own():
+    V, F = concatenate(icosphere(3), torus())
+    p = parameterize(V, F, smooth_field(V, F), h=0.3)
+    assert p.diagnostics["components"] == 2
+    on_sphere = p.singular_vertices < len(icosphere(3)[0])
+    assert p.singular_indices[on_sphere].sum() == pytest.approx(2.0)
+    assert p.singular_indices[~on_sphere].sum() == pytest.approx(0.0)
+    assert not p.flipped.any()
+    check_transitions(p)
+    # no transition joins the two components
+    f, j = np.nonzero(p.neighbor >= 0)
+    assert np.array_equal(f < 1280, p.neighbor[f, j] < 1280)  # icosphere(3) has 1280 faces
+    q = extract_quads(p)
+    assert q.is_manifold and euler_characteristic(q.Q) == 2 + 0
+
+
+def test_integer_unknowns_on_the_square_boundary_are_the_coordinates_across_it():
+    V, F = grid_square(4)
+    P4 = constant_field(V, F, [1, 0, 0])
+    topo = edge_topology(F, len(V))
+    loc = local_edge_index(F, topo)
+    bx, by, _ = tangent_basis(V, F)
+    cm = cut_open(F, topo, loc, topo.boundary.copy())
+    is_int, (bca, bcb, bcoord) = integer_unknowns(V, F, topo, loc, bx, by, P4 ** 0.25, cm, np.zeros(len(V), bool))
+    assert len(bca) == 16 and cm.n_copies == len(V)  # no interior cut on a disk
+    x = V[cm.copy_vertex[bca]]
+    y = V[cm.copy_vertex[bcb]]
+    # edges along x (y constant) hold v: coordinate 1; edges along y hold u
+    assert np.array_equal(bcoord == 1, np.isclose(x[:, 1], y[:, 1]))
+    assert is_int.sum() == len(np.unique(np.r_[2 * bca + bcoord, 2 * bcb + bcoord]))
+
+
+def seamless_system_of(V, F, P4, h):
+    """The steps of :func:`parameterize` up to the seamless system, one by one."""
+    topo = edge_topology(F, len(V))
+    loc = local_edge_index(F, topo)
+    ei = np.flatnonzero(topo.interior)
+    f0, f1 = topo.edge_faces[ei, 0], topo.edge_faces[ei, 1]
+    bx, by, _ = tangent_basis(V, F)
+    ef, eg = edge_transport(V, F, topo, bx, by)
+    comb = comb_field(P4, f0, f1, ef, eg)
+    sing = find_singularities(V, F, topo, ei, comb.rho)
+    cm = cut_open(F, topo, loc, cut_graph(topo, comb.is_tree, comb.matching, sing.singular | sing.on_boundary))
+    system, info = build_seamless_system(V, F, topo, loc, comb, cm, sing, h, 0.5, True, Deadline(None))
+    return system, info, cm
+
+
+def test_seamless_system_solve_is_the_least_squares_optimum_and_flips_detect_a_mirror():
+    V, F = icosphere(2)
+    system, info, cm = seamless_system_of(V, F, smoothest_field(V, F).field, 0.3)
+    assert system.n_integer == info["n_integer"] > 0 and system.n_free == info["n_unknowns"]
+    factored = system.assemble(np.ones(len(F)), Deadline(None))
+    Kz, rz, _, _ = factored
+    S, rI = schur_complement(system, factored, Deadline(None))
+    zI = greedy_round(S, rI, Deadline(None), 1e-9)
+    z = np.zeros(system.n_free)
+    z[system.ii] = zI
+    z[system.ci] = system.solve_continuous(factored, zI)
+    # the energy gradient vanishes in the continuous unknowns (up to the tiny ridge)
+    grad = Kz @ z - rz
+    assert np.abs(grad[system.ci]).max() < 1e-6 * np.abs(rz).max()
+    uv, flipped = system.flips(z)
+    assert len(uv) == cm.n_copies and not flipped.any()
+    # the mirror image u - i v of a fold-free map has every triangle inverted: read through a
+    # system whose free unknowns are the coordinates themselves
+    c = cm.n_copies
+    plain = SeamlessSystem.__new__(SeamlessSystem)
+    plain.cut_vertex = system.cut_vertex
+    eye, zero = scipy.sparse.identity(c), scipy.sparse.csr_matrix((c, c))
+    plain.Pu = scipy.sparse.hstack([eye, zero]).tocsr()
+    plain.Pv = scipy.sparse.hstack([zero, eye]).tocsr()
+    assert not plain.flips(np.r_[uv.real, uv.imag])[1].any()
+    assert plain.flips(np.r_[uv.real, -uv.imag])[1].all()
+    # a face squeezed to a segment because two corners share one point is collapsed, not flipped
+    f = 0
+    a, b, _ = system.cut_vertex[f]
+    squeezed = uv.copy()
+    squeezed[b] = squeezed[a]
+    flips = plain.flips(np.r_[squeezed.real, squeezed.imag])[1]
+    assert not flips[f]
+
+
+def test_the_time_limit_names_the_step_and_what_to_do():
+    V, F = icosphere(2)
+    with pytest.raises(TimeLimitError, match=r"quad meshing passed its time limit of 1e-09 s during "
+                                             r"'comb field, matchings, singularities'; the field is kept"):
+        parameterize(V, F, smoothest_field(V, F).field, time_limit=1e-9)
+    lines = []
+    p = parameterize(V, F, smoothest_field(V, F).field, progress=lines.append)
+    assert [ln.split(":")[0] for ln in lines[:2]] == ["comb field, matchings, singularities", "cut to disk (" +
+                                                       str(p.diagnostics["n_cut_edges"]) + " cut edges)"]
+    assert set(p.timings) == {ln.rsplit(":", 1)[0] for ln in lines}
