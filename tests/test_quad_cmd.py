@@ -8,7 +8,7 @@ from crosslift.field.power_field import field_directions, smoothest_field
 from crosslift.mesh.load import load_mesh
 from crosslift.io.polymesh import read_polygon_mesh
 
-from test_parameterization import icosphere
+from quad.helpers import icosphere
 
 
 def write_sphere(tmp_path):

@@ -1,5 +1,9 @@
-"""Stage lines on stderr: ``[crosslift] render 6 views ... 1.2 s``; silent with ``quiet``, one JSON
-object per line with ``json_lines``. Timings are kept for diagnostics.json and the report."""
+"""The package's one timer and progress recorder.
+
+:class:`Progress` prints stage lines on stderr (``[crosslift] render 6 views ... 1.2 s``; silent
+with ``quiet``, one JSON object per line with ``json_lines``) and keeps the timings for
+diagnostics.json and the report. :class:`Deadline` times the steps inside one long stage (the
+quad stage) against a time limit, reporting to a :class:`Progress` or any callable."""
 
 from __future__ import annotations
 

@@ -4,6 +4,8 @@ checks shared by the quad-stage tests."""
 import os
 
 import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 
 from crosslift.core.topology import vertex_valences
 from crosslift.evaluate.quality import face_scaled_jacobian, manifoldness
@@ -124,9 +126,6 @@ def euler_characteristic(F):
 def smooth_field(V, F):
     """The smoothest cross field of every connected component (a smoothest field of the union
     may vanish on all but one component)."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
     n = len(V)
     g = coo_matrix((np.ones(3 * len(F)), (np.repeat(F[:, 0], 3), F.ravel())), shape=(n, n))
     _, comp = connected_components(g, directed=False)

@@ -3,9 +3,17 @@ the sphere's cube field, an open wavy patch."""
 
 import numpy as np
 
-from crosslift.core.topology import vertex_valences
+from crosslift.core.topology import edge_topology, vertex_valences
 from crosslift.field.power_field import directions_to_power, smoothest_field
-from crosslift.quad.extract import extract_quads
+from crosslift.quad.extract import (
+    barycentric,
+    compact,
+    corner_keys,
+    drop_degenerate_squares,
+    extract_quads,
+    quad_centres,
+    walk,
+)
 from crosslift.quad.seamless import parameterize
 from quad.helpers import assert_valid, cylinder, grid_square, icosphere, interior_valences, torus
 
@@ -99,3 +107,85 @@ def test_open_wavy_patch_gives_quads_without_holes():
     P = q.Vq[bnd]
     on_edge = (np.abs(P[:, 0]) < 1e-9) | (np.abs(P[:, 0] - 1) < 1e-9) | (np.abs(P[:, 1]) < 1e-9) | (np.abs(P[:, 1] - 1) < 1e-9)
     assert on_edge.all()
+
+
+def flat_param(n=6, h=1.0 / 3):
+    V, F = grid_square(n)
+    return parameterize(V, F, directions_to_power(V, F, np.tile([1.0, 0, 0], (len(F), 1))), h=h)
+
+
+def test_quad_centres_are_the_half_integer_points_of_the_positive_triangles():
+    p = flat_param()
+    uvc = p.uv_complex
+    face, centre = quad_centres(uvc, np.arange(len(p.F)))
+    # a 3 x 3 grid of unit squares: nine centres, each found in one or two triangles (its
+    # centre may lie on the diagonal both triangles share)
+    u0 = np.round(uvc.real.min()), np.round(uvc.imag.min())
+    cells = set(zip(np.floor(centre.real - u0[0]).astype(int), np.floor(centre.imag - u0[1]).astype(int)))
+    assert cells == {(i, j) for i in range(3) for j in range(3)}
+    assert np.allclose(centre - np.floor(centre.real) - 1j * np.floor(centre.imag), 0.5 + 0.5j)
+    lam = barycentric(uvc[face], centre)
+    assert np.all(lam >= -1e-12)
+
+
+def test_corner_keys_name_one_element_from_every_chart_and_round_trip_to_the_surface():
+    V, F = cylinder(n_around=12, n_height=3)
+    p = parameterize(V, F, directions_to_power(V, F, np.tile([0, 0, 1.0], (len(F), 1))), h=2 * np.pi / 12)
+    uvc = p.uv_complex
+    topo = edge_topology(F, len(V))
+    vgroup = np.arange(len(V))
+    m = len(F)
+    # every corner of every face (a mesh vertex), seen from each face that holds it
+    f = np.repeat(np.arange(m), 3)
+    j = np.tile(np.arange(3), m)
+    ok = np.ones(len(f), bool)
+    key, lam, ef = corner_keys(uvc, F, topo.face_edges, vgroup, f, uvc[f, j], ok, 1e-6)
+    assert np.all(key[:, 0] == 0) and np.array_equal(key[:, 1], F[f, j])
+    assert np.allclose(np.einsum("wk,wkd->wd", lam, V[F[ef]]), V[F[f, j]])
+    # the midpoint of every interior edge, from both faces (across the seam too)
+    ei = np.flatnonzero(topo.interior)
+    keys, points = [], []
+    for side in (0, 1):
+        fs = topo.edge_faces[ei, side]
+        loc = np.argmax(topo.face_edges[fs] == ei[:, None], axis=1)
+        mid = 0.5 * (uvc[fs, loc] + uvc[fs, (loc + 1) % 3])
+        k_, lam_, ef_ = corner_keys(uvc, F, topo.face_edges, vgroup, fs, mid, np.ones(len(fs), bool), 1e-6)
+        keys.append(k_)
+        points.append(np.einsum("wk,wkd->wd", lam_, V[F[ef_]]))
+    assert np.array_equal(keys[0], keys[1])
+    assert np.all(keys[0][:, 0] == 1) and np.array_equal(keys[0][:, 1], ei) and np.all(keys[0][:, 2] == 2**23)
+    assert np.allclose(points[0], points[1])
+    assert np.allclose(points[0], V[topo.edges[ei]].mean(1))
+
+
+def test_walks_cross_the_seam_with_the_transition_function():
+    V, F = cylinder(n_around=24, n_height=4)
+    h = 2 * np.pi / 12
+    p = parameterize(V, F, directions_to_power(V, F, np.tile([0, 0, 1.0], (len(F), 1))), h=h)
+    uvc = p.uv_complex
+    # start at the centroid of every face and walk 14 units around the axis: more than once
+    # around (12 units), so every walk crosses the seam
+    start = uvc.mean(1)
+    across = 1j if np.ptp(uvc.imag) > np.ptp(uvc.real) else 1.0
+    end_face, end_uv, carried = walk(p, np.arange(len(F)), start, start + 14 * across, carry=start)
+    assert np.all(end_face >= 0)
+    assert np.all(barycentric(uvc[end_face], end_uv).min(1) >= -1e-9)
+    # the point reached is 14 / 12 of the way around: on the surface, the start turned by 60 degrees
+    P0 = np.einsum("fk,fkd->fd", barycentric(uvc, start), V[F])
+    P1 = np.einsum("wk,wkd->wd", barycentric(uvc[end_face], end_uv), V[F[end_face]])
+    ang = np.angle((P1[:, 0] + 1j * P1[:, 1]) / (P0[:, 0] + 1j * P0[:, 1]))
+    assert np.allclose(np.abs(ang), np.pi / 3, atol=0.02)
+    assert np.allclose(P1[:, 2], P0[:, 2])
+    # the carried start went through the same transitions: it is 14 units behind the end
+    assert np.allclose(np.abs(end_uv - carried), 14)
+
+
+def test_degenerate_and_duplicate_squares_are_dropped_and_unused_vertices_compacted():
+    Q = np.array([[0, 1, 2, 3], [2, 3, 0, 1], [4, 5, 5, 6], [1, 7, 8, 2]])
+    Q2, n_degenerate = drop_degenerate_squares(Q)
+    assert n_degenerate == 1
+    assert Q2.tolist() == [[0, 1, 2, 3], [1, 7, 8, 2]]
+    pos = np.arange(9.0)[:, None] * [1.0, 0, 0]
+    Q3, pos3 = compact(Q2, 9, pos)
+    assert Q3.max() == len(pos3) - 1 == 5
+    assert np.array_equal(pos3[Q3], pos[Q2])
