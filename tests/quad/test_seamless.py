@@ -106,7 +106,8 @@ def check_transitions(p):
     # the rotation is the matching of the edge, inverted from the other side
     assert np.array_equal(np.mod(k + p.edge_rotation[g, jg], 4), np.zeros(len(k)))
     # where both endpoints have one copy on either side the map is continuous
-    same_copy = (p.cut_vertex[f, j] == p.cut_vertex[g, (jg + 1) % 3]) & (p.cut_vertex[f, (j + 1) % 3] == p.cut_vertex[g, jg])
+    cv = p.cut_vertex
+    same_copy = (cv[f, j] == cv[g, (jg + 1) % 3]) & (cv[f, (j + 1) % 3] == cv[g, jg])
     assert np.all((k[same_copy] == 0) & (t[same_copy] == 0))
     return f, j
 

@@ -1,7 +1,7 @@
 """Combing a cross field, its matchings and its singular vertices (MIQ step 1).
 
-Bommes, Zimmer, Kobbelt 2009, "Mixed-Integer Quadrangulation", Sec. 3 (cross fields, period
-jumps) and Sec. 4 (the period jumps are zeroed along a spanning tree of the dual graph). The
+Bommes, Zimmer, Kobbelt 2009, "Mixed-Integer Quadrangulation": cross fields with period
+jumps, which are zeroed along a spanning tree of the dual graph. The
 *matching* of an interior edge is the number of quarter turns ``k`` that take the frame of one
 face onto the frame of the other after parallel transport across the edge.
 """
@@ -57,7 +57,7 @@ def path_sums(parent, delta):
 
 def quarter_turns(X, f0, f1, ef, eg):
     """Transported angle difference of ``X`` across the edges ``(f0, f1)`` as quarter turns ``k``
-    (unreduced) and rest ``rho``: ``conj(X_f1) e_g X_f0 conj(e_f) = i^k exp(i rho)`` (MIQ eq. 1)."""
+    (unreduced) and rest ``rho``: ``conj(X_f1) e_g X_f0 conj(e_f) = i^k exp(i rho)`` (MIQ's period jump)."""
     w = np.conj(X[f1]) * eg * X[f0] * np.conj(ef)
     kq = np.round(np.angle(w) / (np.pi / 2)).astype(np.int64)
     return kq, np.angle(w * (1j ** (-kq)))
@@ -95,7 +95,7 @@ def dual_spanning_forest(f0, f1, m):
 
 def comb_field(P4, f0, f1, ef, eg):
     """Comb the cross field ``P4 = u**4`` (m,) so that the matching is 0 across the dual
-    spanning tree (MIQ, Bommes et al. 2009, Sec. 4: period jumps fixed to 0 on a tree).
+    spanning tree (MIQ, Bommes et al. 2009: period jumps fixed to 0 on a tree).
 
     ``f0, f1`` are the faces of the interior edges and ``ef, eg`` the unit edge directions in
     their bases (:func:`crosslift.core.geometry.edge_transport`). Returns a :class:`CombedField`.
@@ -145,8 +145,8 @@ class Singularities:
 def find_singularities(V, F, topo, ei, rho):
     """Singular vertices of a combed field from the rests ``rho`` of its interior edges ``ei``.
 
-    Discrete Poincaré–Hopf (Ray, Vallet, Li, Lévy 2008, "N-symmetry direction field design",
-    Sec. 3): index = (sum of the field jumps around the vertex + angle defect) / 2 pi, with the
+    Discrete Poincaré–Hopf (Ray, Vallet, Li, Lévy 2008, "N-symmetry direction field design"):
+    index = (sum of the field jumps around the vertex + angle defect) / 2 pi, with the
     jump of the power field ``delta_e = -4 rho_e`` as in
     :func:`crosslift.field.singularities.vertex_indices`. Boundary vertices get index 0 (the
     field is aligned to the boundary there). Returns :class:`Singularities`.

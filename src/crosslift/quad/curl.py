@@ -1,11 +1,13 @@
-"""quad.curl."""
+"""Rescaling a cross field per face towards a curl-free field before integration (a linear
+stand-in for the curl reduction of Meekes and Vaxman 2021)."""
 
 from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 
-from crosslift.core.geometry import face_areas
+from crosslift.core.geometry import dual_edge_weights, face_areas
 
 
 def conformal_scale(V, F, topo, ei, rho, clamp: float = 4.0):
@@ -26,10 +28,6 @@ def conformal_scale(V, F, topo, ei, rho, clamp: float = 4.0):
     -------
     (m,) float64
     """
-    import scipy.sparse.linalg as spla
-
-    from crosslift.core.geometry import dual_edge_weights
-
     n = len(V)
     w = dual_edge_weights(V, F, topo)
     a, b = topo.edges[ei, 0], topo.edges[ei, 1]

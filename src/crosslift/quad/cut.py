@@ -1,6 +1,6 @@
 """The cut graph: cutting a mesh to one topological disk per component (MIQ step 2).
 
-Bommes, Zimmer, Kobbelt 2009, "Mixed-Integer Quadrangulation", Sec. 4: the edges that the dual
+Bommes, Zimmer, Kobbelt 2009, "Mixed-Integer Quadrangulation", cut graph: the edges that the dual
 spanning tree does not cross form a cut graph that leaves a disk; its dangling branches are
 pruned unless they end at a singularity (which must lie on the cut, so that the map may turn
 around it). Boundary edges always stay cut. This works for any genus, several components and
@@ -60,7 +60,7 @@ def local_edge_index(F, topo):
 def cut_graph(topo, is_tree, matching, keep_end):
     """(l,) bool cut edges: the interior edges the dual tree does not cross plus the boundary,
     with dangling branches pruned unless their end is in ``keep_end`` (n,) bool (singular and
-    boundary vertices); MIQ, Bommes et al. 2009, Sec. 4.
+    boundary vertices); MIQ, Bommes et al. 2009 (cut graph).
 
     ``is_tree`` and ``matching`` are over the interior edges. An edge with a non-zero matching
     always stays cut (true by construction: a pruned branch ends at a regular vertex).

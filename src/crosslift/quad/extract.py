@@ -159,7 +159,7 @@ class _Walks:
 def walk(param, face, start, target, max_steps=10000, eps=1e-9, carry=None):
     """Straight-line walks in the parameter domain from ``start`` (inside ``face``) to
     ``target``, crossing seams with the transition functions (the iso-line tracing of QEx,
-    Ebke et al. 2013, Sec. 4), vectorised over all walks: one numpy pass per triangle crossed.
+    Ebke et al. 2013), vectorised over all walks: one numpy pass per triangle crossed.
 
     Returns
     -------
@@ -186,7 +186,8 @@ def walk(param, face, start, target, max_steps=10000, eps=1e-9, carry=None):
 
 def zero_length_groups(F, uvc, n):
     """(n,) int64 group of every mesh vertex: vertices joined by an edge of zero parameter
-    length (e.g. two singularities rounded to the same integer point) are one grid vertex."""
+    length (e.g. two singularities rounded to the same integer point) are one grid vertex
+    (QEx, Ebke et al. 2013, treats such degenerate triangles too)."""
     elen = np.abs(np.roll(uvc, -1, axis=1) - uvc)
     zero = elen < 1e-9
     za, zb = F[zero], np.roll(F, -1, axis=1)[zero]
@@ -196,7 +197,7 @@ def zero_length_groups(F, uvc, n):
 
 def quad_centres(uvc, pos):
     """Quad centres: the half-integer points ``(i + 1/2, j + 1/2)`` inside the positively
-    oriented triangles ``pos`` (QEx, Ebke et al. 2013, Sec. 4: every unit square of the grid
+    oriented triangles ``pos`` (QEx, Ebke et al. 2013: every unit square of the grid
     has its centre in exactly one triangle of a fold-free map). Returns ``(face, centre)``."""
     q = uvc[pos]
     lo_u = np.ceil(q.real.min(1) - 0.5).astype(np.int64)
@@ -222,7 +223,7 @@ CORNER_OFFSETS = np.array([-0.5 - 0.5j, 0.5 - 0.5j, 0.5 + 0.5j, -0.5 + 0.5j])
 
 def walk_to_corners(param, cface, centre):
     """Corner walk: from every centre along the four half-diagonals to the square's corners
-    (counter-clockwise in the chart; QEx, Ebke et al. 2013, Sec. 4). Straight walks that run
+    (counter-clockwise in the chart; QEx, Ebke et al. 2013). Straight walks that run
     into a fold-over get two more tries along the two L-shaped paths (first along u, then v,
     or the other way round), which often pass beside the fold.
 
@@ -252,7 +253,7 @@ def walk_to_corners(param, cface, centre):
 
 def corner_keys(uvc, F, face_edges, vgroup, end_face, end_uv, ok, snap):
     """Identify every corner by the mesh element that holds it, so that corners found from
-    different charts merge exactly (QEx, Ebke et al. 2013, Sec. 4: grid vertices on mesh
+    different charts merge exactly (QEx, Ebke et al. 2013: grid vertices on mesh
     vertices, edges and faces).
 
     Keys (w, 4) int64: ``(0, grid vertex group)`` on a vertex, ``(1, edge, position along it
@@ -298,7 +299,8 @@ def corner_keys(uvc, F, face_edges, vgroup, end_face, end_uv, ok, snap):
 
 def merge_corners(key, P3, ef, ok):
     """Quads of the corners whose four walks arrived, with corners of equal key merged into one
-    grid vertex. Returns ``(Vq, vface, vkey, Q, quad_ok)``."""
+    grid vertex (the vertex identification of QEx, Ebke et al. 2013). Returns
+    ``(Vq, vface, vkey, Q, quad_ok)``."""
     quad_ok = ok.reshape(-1, 4).all(1)
     sel = np.repeat(quad_ok, 4)
     ukeys, first, inv = np.unique(key[sel], axis=0, return_index=True, return_inverse=True)
@@ -380,9 +382,10 @@ def grid_roles(V, F, topo, Vq, Q, vkey, sharp_angle):
 
 
 def close_folds(Vq, Q, roles, reach, counts):
-    """Topology repair of the folds: drop overlapping squares, close the small holes, merge the
-    quads around valence-2 vertices, and repeat where that meets another fold and doubles an
-    edge (until the mesh is manifold or nothing changes). ``Vq`` and ``roles.input_boundary``
+    """Topology repair of the folds (CrossLift's own clean-up; QEx, Ebke et al. 2013, handles
+    the same fold-overs in the parameter domain): drop overlapping squares, close the small
+    holes, merge the quads around valence-2 vertices, and repeat where that meets another fold
+    and doubles an edge (until the mesh is manifold or nothing changes). ``Vq`` and ``roles.input_boundary``
     change in place (vertices snapped onto the boundary); ``counts`` collects the numbers."""
     k = len(Vq)
 
@@ -417,7 +420,8 @@ def close_folds(Vq, Q, roles, reach, counts):
 
 def split_pinches(Vq, Q, vface, vkey, roles, counts):
     """Give each fan of a pinched grid vertex its own copy (on an otherwise edge-manifold,
-    oriented mesh). Returns ``(Vq, Q, vface, vkey, roles)``."""
+    oriented mesh), so that the result is vertex-manifold (CrossLift's own clean-up); ``roles``
+    follow the copies. Returns ``(Vq, Q, vface, vkey)``."""
     chk = check_quad_mesh(Q, len(Vq))
     n_split = 0
     if chk["edge_manifold"] and chk["oriented"] and not chk["vertex_manifold"]:
@@ -449,7 +453,8 @@ def repair_topology(Vq, Q, vface, vkey, roles, reach):
 
 
 def improve_quads(Vq, Q, V, F, vkey, roles, relax_iterations, polish, boundary_corner, polish_rounds):
-    """Improvement steps: tangential relaxation of the badly shaped quads (:func:`relax_quads`),
+    """Improvement steps (CrossLift Sec. 4.1 after extraction; not part of QEx): tangential
+    relaxation of the badly shaped quads (:func:`relax_quads`),
     then the polish of the quads below SJ ``polish`` (:func:`untangle_quads` with
     ``objective="sum"``): interior vertices on the surface, boundary ones along the input
     boundary (its corners and sharp features stay). Returns the new ``Vq``."""

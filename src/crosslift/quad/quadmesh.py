@@ -1,4 +1,4 @@
-"""quad.quadmesh."""
+"""The quad mesh the extraction returns, and its manifold and orientation check."""
 
 from __future__ import annotations
 

@@ -3,6 +3,7 @@ relaxation of the badly shaped quads and a local search that untangles (or polis
 
 from __future__ import annotations
 
+import igl
 import numpy as np
 import scipy.sparse as sp
 
@@ -14,8 +15,6 @@ class ClosestPoints:
     once for the many queries of the relaxation and untangling rounds."""
 
     def __init__(self, V, F):
-        import igl
-
         self.V = np.asarray(V, dtype=np.float64)
         self.F = np.asarray(F, dtype=np.int64)
         self.tree = igl.AABB()

@@ -225,8 +225,8 @@ def close_notch(Vq, Q, hb, s0, to_boundary):
 
 def fill_small_holes(Vq, Q, input_boundary, to_boundary=None):
     """Close holes of 3 to 16 boundary edges away from the input boundary, and one-square
-    notches at it (QEx, Ebke et al. 2013, Sec. 5 repairs the faces a fold leaves open; these
-    are the same holes closed on the quad mesh).
+    notches at it (CrossLift's own clean-up: the holes a fold leaves, which QEx, Ebke et al.
+    2013, avoids in the parameter domain, closed on the quad mesh).
 
     A hole appears where the map folds (two singularities rounded onto one grid point leave a
     unit square whose centre no triangle covers); it is one missing square, or a few. Holes

@@ -1,11 +1,10 @@
 """Integer unknowns of the seamless map: exact elimination of the seam constraints, greedy
 rounding and stiffening (MIQ step 4).
 
-Bommes, Zimmer, Kobbelt 2009, "Mixed-Integer Quadrangulation": Sec. 4 (the transition and
-singularity constraints, eliminated so that integer unknowns stay integer), Sec. 5 (greedy
-rounding: fix one integer unknown at a time, the one closest to an integer, and re-solve the
-rest exactly) and Sec. 6 (stiffening: raise the weight of triangles that come out flipped and
-solve again).
+Bommes, Zimmer, Kobbelt 2009, "Mixed-Integer Quadrangulation": the transition and singularity
+constraints (eliminated here so that integer unknowns stay integer), greedy rounding (fix one
+integer unknown at a time, the one closest to an integer, and re-solve the rest exactly) and
+stiffening (raise the weight of triangles that come out flipped and solve again).
 """
 
 from __future__ import annotations
@@ -18,7 +17,7 @@ import scipy.sparse as sp
 
 class Eliminator:
     """Exact elimination of homogeneous linear equality constraints with small integer
-    coefficients, keeping integer unknowns integer (MIQ, Bommes et al. 2009, Sec. 4).
+    coefficients, keeping integer unknowns integer (MIQ, Bommes et al. 2009, seam constraints).
 
     Every constraint ``sum_i c_i x_i = 0`` is reduced by the earlier ones and solved for one
     unknown (the pivot): a continuous one when there is any, otherwise an integer one with
@@ -98,7 +97,7 @@ class Eliminator:
 
 
 def greedy_round(S, r, deadline, ridge):
-    """Greedy rounding (MIQ, Bommes et al. 2009, Sec. 5): minimise ``1/2 z' S z - r' z`` over
+    """Greedy rounding (MIQ, Bommes et al. 2009): minimise ``1/2 z' S z - r' z`` over
     integer ``z``, fixing one unknown at a time (the one whose relaxed value is closest to an
     integer) and updating the relaxed optimum of the rest exactly (conditional mean / covariance
     updates of the Gaussian with precision ``S``)."""
@@ -144,7 +143,7 @@ def greedy_round(S, r, deadline, ridge):
 def schur_complement(system, factored, deadline):
     """Energy of the integer unknowns with the continuous ones solved out exactly: ``(S, r)``
     with ``S = K_II - K_CI' K_CC^-1 K_CI`` and ``r = r_I - K_CI' K_CC^-1 r_C``, so that one
-    factorization of ``K_CC`` serves every greedy-rounding step (MIQ, Bommes et al. 2009, Sec. 5)."""
+    factorization of ``K_CC`` serves every greedy-rounding step (MIQ, Bommes et al. 2009, greedy rounding)."""
     Kz, rz, solver, Kci = factored
     ii, ci = system.ii, system.ci
     S = Kz[ii][:, ii].toarray().copy()
@@ -159,7 +158,7 @@ def schur_complement(system, factored, deadline):
 
 
 def stiffen(weights, flipped, f0, f1):
-    """Stiffening (MIQ, Bommes et al. 2009, Sec. 6): flipped faces and their neighbours across
+    """Stiffening (MIQ, Bommes et al. 2009): flipped faces and their neighbours across
     the interior edges ``(f0, f1)`` weigh more in the next solve."""
     grow = flipped.copy()
     grow[np.concatenate([f0[flipped[f1]], f1[flipped[f0]]])] = True

@@ -2,7 +2,8 @@
 
 This module holds the seamless system (unknowns, seam constraints, energy) and
 :func:`parameterize`, which names the steps; the steps live in :mod:`crosslift.quad.comb`,
-:mod:`crosslift.quad.cut` and :mod:`crosslift.quad.rounding`. The stages follow Mixed-Integer Quadrangulation (Bommes, Zimmer, Kobbelt 2009, "MIQ"):
+:mod:`crosslift.quad.cut` and :mod:`crosslift.quad.rounding`. The stages follow Mixed-Integer
+Quadrangulation (Bommes, Zimmer, Kobbelt 2009, "MIQ"):
 
 1. **Comb** the cross field along a spanning tree of the dual graph, so that the matching (the
    number of quarter turns between neighbouring frames) is 0 across every tree edge, and read
@@ -200,7 +201,7 @@ def collapse_close_pairs(V, topo, loc, cut_vertex, singular, index, on_boundary,
 
 
 def integer_unknowns(V, F, topo, loc, bx, by, X, cm, singular):
-    """Which unknowns of the seamless map are integers (MIQ, Bommes et al. 2009, Sec. 4).
+    """Which unknowns of the seamless map are integers (MIQ, Bommes et al. 2009, seam constraints).
 
     The unknowns are ``(u, v)`` of every cut-mesh vertex (``2 c``, ``2 c + 1``) followed by the
     translation ``t`` of every cut interior edge. Integer: both coordinates of singular vertices,
@@ -237,7 +238,7 @@ def seam_constraints(elim, cm, matching, boundary, deadline):
     """Add the boundary and transition constraints to the :class:`Eliminator` ``elim``.
 
     Boundary edges: the coordinate they run across is equal at both ends. Cut interior edges:
-    the transition function ``uv_g = i^k uv_f + t`` (MIQ, Bommes et al. 2009, eq. 3) between the
+    the transition function ``uv_g = i^k uv_f + t`` (MIQ, Bommes et al. 2009) between the
     copies of both endpoints, ``k`` the matching and ``t`` the edge's integer translation.
     """
     bca, bcb, bcoord = boundary
@@ -265,7 +266,7 @@ def seam_constraints(elim, cm, matching, boundary, deadline):
 
 class SeamlessSystem:
     """The least-squares seamless map over the free unknowns ``z`` (CrossLift Sec. 4.1; MIQ,
-    Bommes et al. 2009, eq. 2): minimise ``sum_f w_f A_f (|grad u - t_u|^2 + |grad v - t_v|^2)``
+    Bommes et al. 2009, the seamless energy): minimise ``sum_f w_f A_f (|grad u - t_u|^2 + |grad v - t_v|^2)``
     with ``x = P z`` (the seam constraints eliminated), ``t_u = s_f X_f / h``, ``t_v = i t_u``.
 
     Parameters
@@ -337,7 +338,7 @@ class SeamlessSystem:
 
 def edge_transitions(topo, loc, cm, matching, cuv):
     """Transition function ``uv_g = i^k uv_f + t`` across every face edge (MIQ, Bommes et al.
-    2009, eq. 3), with ``t`` read off the solved corners ``cuv`` (m, 3) and rounded (integer on
+    2009), with ``t`` read off the solved corners ``cuv`` (m, 3) and rounded (integer on
     cut edges, 0 elsewhere).
 
     Returns ``(neighbor, neighbor_edge, rotation, translation, seam_error)``: the first four
@@ -395,7 +396,7 @@ def prepare_field(V, F, P4, h, boundary_alignment, dipole_radius):
 
 
 def build_seamless_system(V, F, topo, loc, comb, cm, sing, h, collapse_radius, curl_reduction, deadline):
-    """Unknowns, constraints and energy of the seamless map (MIQ, Bommes et al. 2009, Sec. 4).
+    """Unknowns, constraints and energy of the seamless map (MIQ, Bommes et al. 2009, seam constraints).
 
     Returns ``(system, info)``, ``info`` the counts for the diagnostics.
     """

@@ -1,4 +1,5 @@
-"""quad.size."""
+"""The quad size of the CrossLift appendix "Quad Extraction Scale": the gradient size and the target
+edge length it gives."""
 
 from __future__ import annotations
 
