@@ -14,7 +14,13 @@ from crosslift.quad.comb import comb_field, find_singularities
 from crosslift.quad.cut import cut_graph, cut_open, local_edge_index
 from crosslift.quad.extract import extract_quads
 from crosslift.quad.rounding import greedy_round, schur_complement
-from crosslift.quad.seamless import SeamlessSystem, build_seamless_system, integer_unknowns, parameterize
+from crosslift.quad.seamless import (
+    SeamlessSystem,
+    build_seamless_system,
+    collapse_close_pairs,
+    integer_unknowns,
+    parameterize,
+)
 from crosslift.quad.size import quad_size
 from quad.helpers import (
     concatenate,
@@ -225,3 +231,37 @@ def test_the_time_limit_names_the_step_and_what_to_do():
     assert [ln.split(":")[0] for ln in lines[:2]] == ["comb field, matchings, singularities", "cut to disk (" +
                                                        str(p.diagnostics["n_cut_edges"]) + " cut edges)"]
     assert set(p.timings) == {ln.rsplit(":", 1)[0] for ln in lines}
+
+
+class Recorder:
+    def __init__(self):
+        self.constraints = []
+
+    def add(self, terms):
+        self.constraints.append(sorted(terms))
+
+
+def test_close_singularities_are_pinned_to_one_point_along_their_shortest_path():
+    V, F = grid_square(8)  # spacing 1/8; vertex (i, j) is 9 j + i
+    topo = edge_topology(F, len(V))
+    loc = local_edge_index(F, topo)
+    cut_vertex = F.copy()  # a disk: one copy per vertex
+    on_boundary = np.zeros(len(V), bool)
+    on_boundary[topo.edges[topo.boundary].ravel()] = True
+    index = np.zeros(len(V))
+    index[[9 * 4 + 2, 9 * 4 + 4]] = [0.25, -0.25]  # two apart along a row
+    index[[9 * 1 + 6, 9 * 2 + 6]] = [0.25, 0.5]     # would merge into +3/4: kept apart
+    singular = index != 0
+    rec = Recorder()
+    n = collapse_close_pairs(V, topo, loc, cut_vertex, singular, index, on_boundary, 0.3, rec)
+    assert n == 1
+    # u and v of (2, 4) = (3, 4) = (4, 4): two path edges, two coordinates each
+    pairs = {tuple(sorted((a // 2, b // 2))) for (a, _), (b, _) in rec.constraints}
+    assert pairs == {(38, 39), (39, 40)} and len(rec.constraints) == 4
+    assert all(sorted(c for _, c in t) == [-1.0, 1.0] for t in rec.constraints)
+    # a path through the boundary is not taken
+    index[:] = 0
+    index[[1, 3]] = [0.25, -0.25]
+    rec = Recorder()
+    assert collapse_close_pairs(V, topo, loc, cut_vertex, index != 0, index, on_boundary, 0.3, rec) == 0
+    assert rec.constraints == []
