@@ -1,7 +1,7 @@
 """``crosslift quad``: files, report, exit codes."""
 
 import numpy as np
-from test_parameterization import icosphere
+from quad.helpers import icosphere
 
 from crosslift.cli import main
 from crosslift.core.geometry import field_directions
