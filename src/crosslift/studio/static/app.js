@@ -1,0 +1,540 @@
+// CrossLift studio page: draw strokes over the views, solve, look at the result.
+//
+// The strokes document (OUT/strokes.json, see crosslift/studio/strokes.py) is the truth: every
+// change is sent to the server, which rasterizes it into OUT/views/VIEW_guidance.png. The canvases
+// here only preview it: the same ops, drawn with the canvas' own lines.
+
+import * as THREE from "three";
+import { OrbitControls } from "/static/vendor/OrbitControls.js";
+
+const TOKEN = new URLSearchParams(location.search).get("token") || "";
+const $ = (id) => document.getElementById(id);
+
+const app = {
+  state: null,        // /api/state
+  doc: null,          // the strokes document
+  history: [],        // undo entries: arrays of view names whose last op they added
+  redo: [],           // [[view, op], ...] entries undone
+  tool: "pen",
+  width: 3,
+  show: "render",
+  views: {},          // name -> {canvas, ctx, bg, info}
+  baseImages: {},     // "prior/view" -> HTMLImageElement
+  saveTimer: null,
+  saving: Promise.resolve(),
+};
+
+// ------------------------------------------------------------------ server
+
+async function api(method, path, body) {
+  const res = await fetch(path, {
+    method,
+    headers: { "X-Studio-Token": TOKEN, "Content-Type": "application/json" },
+    body: body === undefined ? undefined : JSON.stringify(body),
+  });
+  const data = await res.json().catch(() => ({}));
+  if (!res.ok) throw new Error(data.error || `${method} ${path}: ${res.status}`);
+  return data;
+}
+
+function setStatus(text, error = false) {
+  $("status-text").textContent = text;
+  $("status").classList.toggle("error", error);
+}
+
+function log(line) {
+  const pre = $("log");
+  pre.textContent += line + "\n";
+  pre.scrollTop = pre.scrollHeight;
+}
+
+function scheduleSave() {
+  clearTimeout(app.saveTimer);
+  app.saveTimer = setTimeout(flushSave, 150);
+}
+
+function flushSave() {
+  clearTimeout(app.saveTimer);
+  app.saveTimer = null;
+  const doc = JSON.parse(JSON.stringify(app.doc));
+  app.saving = app.saving.then(() => api("PUT", "/api/strokes", doc)).then(
+    () => setStatus("saved"),
+    (e) => setStatus(e.message, true));
+  return app.saving;
+}
+
+// ------------------------------------------------------------------ views
+
+function buildViews() {
+  const root = $("views");
+  root.textContent = "";
+  app.views = {};
+  for (const info of app.state.views) {
+    const card = document.createElement("div");
+    card.className = "view";
+    card.dataset.view = info.name;
+    const head = document.createElement("div");
+    head.className = "view-head";
+    const title = document.createElement("strong");
+    title.textContent = info.name;
+    const clear = document.createElement("button");
+    clear.textContent = "Clear";
+    clear.title = "clear this view (undoable)";
+    clear.addEventListener("click", () => addOps([[info.name, { mode: "base", prior: null }]]));
+    head.append(title, clear);
+    const stage = document.createElement("div");
+    stage.className = "stage";
+    const bg = document.createElement("img");
+    bg.alt = `${info.name} view`;
+    bg.draggable = false;
+    const canvas = document.createElement("canvas");
+    canvas.width = info.width;
+    canvas.height = info.height;
+    canvas.dataset.view = info.name;
+    stage.append(bg, canvas);
+    card.append(head, stage);
+    root.append(card);
+    app.views[info.name] = { canvas, ctx: canvas.getContext("2d"), bg, info };
+    attachPen(canvas, info.name);
+  }
+  updateBackgrounds();
+}
+
+function updateBackgrounds() {
+  for (const info of app.state.views) {
+    const v = app.views[info.name];
+    if (!v) continue;
+    v.info = info;
+    const imgs = info.images;
+    const url = imgs[app.show] || imgs.render;
+    if (v.bg.getAttribute("src") !== url) v.bg.src = url;
+    v.canvas.classList.toggle("hidden", !$("show-ink").checked || app.show === "guidance");
+  }
+}
+
+// pixel coordinates of the view (u column, v row, pixel centres at integers) of a pointer event
+function toPixel(canvas, ev) {
+  const r = canvas.getBoundingClientRect();
+  return [((ev.clientX - r.left) / r.width) * canvas.width - 0.5,
+          ((ev.clientY - r.top) / r.height) * canvas.height - 0.5];
+}
+
+function attachPen(canvas, view) {
+  let op = null;
+  canvas.addEventListener("pointerdown", (ev) => {
+    if (ev.button !== 0) return;
+    canvas.setPointerCapture(ev.pointerId);
+    op = { mode: app.tool, width: app.width, points: [toPixel(canvas, ev).map(round2)] };
+    app.doc.views[view].push(op);  // drawn live; becomes an undo entry on pointerup
+    redraw(view);
+  });
+  canvas.addEventListener("pointermove", (ev) => {
+    if (!op) return;
+    const p = toPixel(canvas, ev).map(round2);
+    const q = op.points[op.points.length - 1];
+    if (Math.hypot(p[0] - q[0], p[1] - q[1]) < 0.75) return;  // no sub-pixel clutter
+    op.points.push(p);
+    redraw(view);
+  });
+  const end = () => {
+    if (!op) return;
+    op = null;
+    app.history.push([view]);
+    app.redo = [];
+    scheduleSave();
+    updateButtons();
+  };
+  canvas.addEventListener("pointerup", end);
+  canvas.addEventListener("pointercancel", end);
+}
+
+const round2 = (x) => Math.round(x * 100) / 100;
+
+function baseImage(prior, view) {
+  const key = `${prior}/${view}`;
+  if (!app.baseImages[key]) {
+    const url = (app.state.bases[prior] || {})[view];
+    if (!url) return null;
+    const img = new Image();
+    img.onload = () => redraw(view);
+    img.src = url;
+    app.baseImages[key] = img;
+  }
+  const img = app.baseImages[key];
+  return img.complete && img.naturalWidth ? img : null;
+}
+
+function redraw(view) {
+  const { canvas, ctx } = app.views[view];
+  ctx.globalCompositeOperation = "source-over";
+  ctx.clearRect(0, 0, canvas.width, canvas.height);
+  for (const op of app.doc.views[view]) {
+    if (op.mode === "base") {
+      ctx.globalCompositeOperation = "source-over";
+      ctx.clearRect(0, 0, canvas.width, canvas.height);
+      const img = op.prior && baseImage(op.prior, view);
+      if (img) ctx.drawImage(img, 0, 0, canvas.width, canvas.height);
+      continue;
+    }
+    // the eraser restores the blank guidance, i.e. lets the render show through
+    ctx.globalCompositeOperation = op.mode === "erase" ? "destination-out" : "source-over";
+    ctx.strokeStyle = ctx.fillStyle = "#141414";
+    ctx.lineWidth = op.width;
+    ctx.lineCap = ctx.lineJoin = "round";
+    const pts = op.points;
+    ctx.beginPath();
+    if (pts.length === 1) {
+      ctx.arc(pts[0][0] + 0.5, pts[0][1] + 0.5, op.width / 2, 0, 2 * Math.PI);
+      ctx.fill();
+      continue;
+    }
+    ctx.moveTo(pts[0][0] + 0.5, pts[0][1] + 0.5);
+    for (const p of pts.slice(1)) ctx.lineTo(p[0] + 0.5, p[1] + 0.5);
+    ctx.stroke();
+  }
+  ctx.globalCompositeOperation = "source-over";
+}
+
+function redrawAll() { for (const v of Object.keys(app.views)) redraw(v); }
+
+// ------------------------------------------------------------------ edits, undo, redo
+
+function addOps(pairs) {
+  for (const [view, op] of pairs) app.doc.views[view].push(op);
+  app.history.push(pairs.map(([v]) => v));
+  app.redo = [];
+  for (const [view] of pairs) redraw(view);
+  scheduleSave();
+  updateButtons();
+}
+
+function undo() {
+  const entry = app.history.pop();
+  if (!entry) return;
+  app.redo.push(entry.map((v) => [v, app.doc.views[v].pop()]));
+  entry.forEach(redraw);
+  scheduleSave();
+  updateButtons();
+}
+
+function redoOne() {
+  const pairs = app.redo.pop();
+  if (!pairs) return;
+  for (const [v, op] of pairs) app.doc.views[v].push(op);
+  app.history.push(pairs.map(([v]) => v));
+  pairs.forEach(([v]) => redraw(v));
+  scheduleSave();
+  updateButtons();
+}
+
+// undo entries of a document loaded from the server: one per op, except that the base ops a
+// prior load just added to many views are one entry
+function rebuildHistory(groupViews) {
+  app.history = [];
+  app.redo = [];
+  const group = new Set(groupViews || []);
+  for (const [view, ops] of Object.entries(app.doc.views)) {
+    ops.forEach((op, k) => {
+      if (!(group.has(view) && k === ops.length - 1)) app.history.push([view]);
+    });
+  }
+  if (group.size) app.history.push([...group]);
+}
+
+function updateButtons() {
+  $("undo").disabled = app.history.length === 0;
+  $("redo").disabled = app.redo.length === 0;
+  const running = !!(app.state && app.state.job);
+  $("solve").disabled = running;
+  $("load-prior").disabled = running;
+  $("cancel").disabled = !running;
+}
+
+// ------------------------------------------------------------------ state, events, solve
+
+async function refresh() {
+  app.state = await api("GET", "/api/state");
+  $("mesh-name").textContent = `— ${app.state.mesh}`;
+  $("command").textContent = app.state.command;
+  const sel = $("prior");
+  if (!sel.options.length) {
+    for (const p of app.state.priors) {
+      const o = document.createElement("option");
+      o.value = p.name;
+      o.textContent = p.ready ? p.name : `${p.name} (unavailable)`;
+      o.disabled = !p.ready;
+      o.title = p.reason || "";
+      sel.append(o);
+    }
+  }
+  renderMetrics();
+  renderDownloads();
+  updateBackgrounds();
+  updateButtons();
+}
+
+async function reloadStrokes(groupViews) {
+  await refresh();
+  app.doc = app.state.strokes;
+  app.baseImages = {};
+  rebuildHistory(groupViews);
+  redrawAll();
+  updateButtons();
+}
+
+function listen() {
+  const es = new EventSource(`/api/events?since=${app.state.last_event}`);
+  es.onmessage = async (msg) => {
+    const ev = JSON.parse(msg.data);
+    if (ev.event === "start") {
+      setStatus(`${ev.kind}: ${ev.stage} …`);
+      log(`${ev.stage} …`);
+      $("progress").removeAttribute("value");
+    } else if (ev.event === "done") {
+      log(`${ev.stage}: ${ev.seconds.toFixed(2)} s${ev.info ? ` (${ev.info})` : ""}`);
+    } else if (ev.event === "message") {
+      log(ev.message);
+    } else if (ev.event === "job") {
+      if (ev.state === "running") {
+        log(`— ${ev.kind} started (worker ${ev.pid})`);
+        setStatus(`${ev.kind} running …`);
+      } else {
+        $("progress").value = ev.state === "done" ? 1 : 0;
+        const msg = ev.state === "done" ? `${ev.kind} done in ${ev.seconds.toFixed(1)} s`
+          : `${ev.kind} ${ev.state}: ${ev.message || ""}`;
+        log(`— ${msg}`);
+        setStatus(msg + (ev.error ? ` — ${ev.error}` : ""), ev.state === "failed" || !!ev.error);
+        await refresh();
+        if (ev.kind === "solve" && ev.state !== "cancelled") await loadScene();
+      }
+      updateButtons();
+    } else if (ev.event === "strokes") {
+      await reloadStrokes(ev.views);
+    }
+  };
+}
+
+async function solve() {
+  await flushSave();
+  try {
+    await api("POST", "/api/solve", {});
+    app.state.job = { kind: "solve" };
+    updateButtons();
+  } catch (e) { setStatus(e.message, true); }
+}
+
+async function cancel() {
+  try { await api("POST", "/api/cancel", {}); } catch (e) { setStatus(e.message, true); }
+}
+
+async function loadPrior() {
+  await flushSave();
+  try {
+    await api("POST", "/api/prior", { name: $("prior").value });
+    app.state.job = { kind: "prior" };
+    updateButtons();
+  } catch (e) { setStatus(e.message, true); }
+}
+
+// ------------------------------------------------------------------ metrics and downloads
+
+const METRICS = [["faces", "quads"], ["sj_mean", "mean SJ"], ["sj_min", "min SJ"], ["iv_pct", "irregular vertices %"],
+  ["pure_quad", "pure quad"], ["manifold", "manifold"], ["holes", "holes"]];
+
+function renderMetrics() {
+  const t = $("metrics");
+  t.textContent = "";
+  const m = app.state.metrics;
+  if (!m) return;
+  for (const [key, label] of METRICS) {
+    if (!(key in m)) continue;
+    const tr = t.insertRow();
+    tr.insertCell().textContent = label;
+    const v = m[key];
+    tr.insertCell().textContent = typeof v === "number" && !Number.isInteger(v) ? v.toFixed(4) : String(v);
+  }
+}
+
+function renderDownloads() {
+  const d = $("downloads");
+  d.textContent = "";
+  for (const [name, url] of Object.entries(app.state.files)) {
+    const a = document.createElement("a");
+    a.href = name === "report.html" ? url : url + "&download=1";
+    if (name === "report.html") a.target = "_blank";
+    a.textContent = name;
+    d.append(a);
+  }
+}
+
+// ------------------------------------------------------------------ 3D viewer
+
+const viewer = {};
+
+function initViewer() {
+  const canvas = $("viewer");
+  viewer.renderer = new THREE.WebGLRenderer({ canvas, antialias: true, preserveDrawingBuffer: true });
+  viewer.renderer.setPixelRatio(window.devicePixelRatio || 1);
+  viewer.scene = new THREE.Scene();
+  viewer.scene.background = new THREE.Color(0xfafafa);
+  viewer.camera = new THREE.PerspectiveCamera(35, 4 / 3, 0.01, 1000);
+  viewer.controls = new OrbitControls(viewer.camera, canvas);
+  viewer.controls.addEventListener("change", renderViewer);
+  viewer.scene.add(new THREE.HemisphereLight(0xffffff, 0x666666, 2.2));
+  const sun = new THREE.DirectionalLight(0xffffff, 1.5);
+  viewer.camera.add(sun);
+  sun.position.set(1, 2, 3);
+  viewer.scene.add(viewer.camera);
+  viewer.layers = {};
+  for (const id of ["quads", "wire", "sj", "field", "sing"]) {
+    $(`layer-${id}`).addEventListener("change", applyLayers);
+  }
+  new ResizeObserver(resizeViewer).observe($("viewer-wrap"));
+  resizeViewer();
+}
+
+function resizeViewer() {
+  const w = $("viewer-wrap").clientWidth, h = $("viewer-wrap").clientHeight;
+  if (!w || !h) return;
+  viewer.renderer.setSize(w, h, false);
+  viewer.camera.aspect = w / h;
+  viewer.camera.updateProjectionMatrix();
+  renderViewer();
+}
+
+function renderViewer() { viewer.renderer.render(viewer.scene, viewer.camera); }
+
+// SJ in [0.8, 1] from red through white to blue, like the report's quads_sj.png (coolwarm)
+function sjColor(s) {
+  const t = Math.min(1, Math.max(0, (s - 0.8) / 0.2));
+  const lo = [0.71, 0.02, 0.15], mid = [0.87, 0.87, 0.87], hi = [0.23, 0.3, 0.75];
+  const [a, b, u] = t < 0.5 ? [lo, mid, t * 2] : [mid, hi, (t - 0.5) * 2];
+  return a.map((x, i) => x + (b[i] - x) * u);
+}
+
+function polygonMesh(V, faces, colorOf) {
+  const pos = [], col = [];
+  faces.forEach((f, k) => {
+    const c = colorOf(k);
+    for (let i = 1; i + 1 < f.length; i++) {
+      for (const j of [f[0], f[i], f[i + 1]]) { pos.push(...V[j]); col.push(...c); }
+    }
+  });
+  const g = new THREE.BufferGeometry();
+  g.setAttribute("position", new THREE.Float32BufferAttribute(pos, 3));
+  g.setAttribute("color", new THREE.Float32BufferAttribute(col, 3));
+  g.computeVertexNormals();
+  return g;
+}
+
+function edgeLines(V, faces) {
+  const pos = [];
+  for (const f of faces) {
+    for (let i = 0; i < f.length; i++) pos.push(...V[f[i]], ...V[f[(i + 1) % f.length]]);
+  }
+  const g = new THREE.BufferGeometry();
+  g.setAttribute("position", new THREE.Float32BufferAttribute(pos, 3));
+  return g;
+}
+
+async function loadScene() {
+  const data = await api("GET", "/api/scene");
+  for (const obj of Object.values(viewer.layers)) viewer.scene.remove(obj);
+  viewer.layers = {};
+  const material = (opts) => new THREE.MeshStandardMaterial({ vertexColors: true, side: THREE.DoubleSide,
+    flatShading: true, roughness: 0.8, polygonOffset: true, polygonOffsetFactor: 1, polygonOffsetUnits: 1, ...opts });
+  if (data.quads) {
+    const { V, faces, sj } = data.quads;
+    viewer.layers.quadsSJ = new THREE.Mesh(polygonMesh(V, faces, (k) => sjColor(sj[k])), material());
+    viewer.layers.quadsGrey = new THREE.Mesh(polygonMesh(V, faces, () => [0.8, 0.8, 0.8]), material());
+    viewer.layers.wire = new THREE.LineSegments(edgeLines(V, faces), new THREE.LineBasicMaterial({ color: 0x18181b }));
+  }
+  if (data.mesh) {
+    const { V, F } = data.mesh;
+    viewer.layers.surface = new THREE.Mesh(polygonMesh(V, F, () => [0.85, 0.85, 0.85]), material());
+    const g = new THREE.BufferGeometry();
+    g.setAttribute("position", new THREE.Float32BufferAttribute(data.field.segments.flat(), 3));
+    viewer.layers.field = new THREE.LineSegments(g, new THREE.LineBasicMaterial({ color: 0x1d4ed8 }));
+    const sp = [], sc = [];
+    for (const s of data.field.singularities) {
+      sp.push(...s.p);
+      sc.push(...(s.index > 0 ? [0.85, 0.1, 0.1] : [0.1, 0.3, 0.9]));
+    }
+    const sg = new THREE.BufferGeometry();
+    sg.setAttribute("position", new THREE.Float32BufferAttribute(sp, 3));
+    sg.setAttribute("color", new THREE.Float32BufferAttribute(sc, 3));
+    viewer.layers.sing = new THREE.Points(sg, new THREE.PointsMaterial({ size: 9, sizeAttenuation: false,
+      vertexColors: true, depthTest: false }));
+  }
+  for (const obj of Object.values(viewer.layers)) viewer.scene.add(obj);
+  const any = viewer.layers.quadsSJ || viewer.layers.surface;
+  $("viewer-empty").style.display = any ? "none" : "";
+  if (any) frame(any);
+  applyLayers();
+}
+
+function frame(obj) {
+  const sphere = new THREE.Box3().setFromObject(obj).getBoundingSphere(new THREE.Sphere());
+  const d = sphere.radius / Math.sin(THREE.MathUtils.degToRad(viewer.camera.fov / 2));
+  viewer.camera.position.copy(sphere.center).add(new THREE.Vector3(0.6, 0.45, 1).normalize().multiplyScalar(d));
+  viewer.camera.near = d / 100;
+  viewer.camera.far = d * 10;
+  viewer.camera.updateProjectionMatrix();
+  viewer.controls.target.copy(sphere.center);
+  viewer.controls.update();
+}
+
+function applyLayers() {
+  const L = viewer.layers, on = (id) => $(`layer-${id}`).checked;
+  const quads = on("quads") && !!L.quadsSJ;
+  if (L.quadsSJ) { L.quadsSJ.visible = quads && on("sj"); L.quadsGrey.visible = quads && !on("sj"); }
+  if (L.wire) L.wire.visible = quads && on("wire");
+  if (L.surface) L.surface.visible = !quads;
+  if (L.field) L.field.visible = on("field");
+  if (L.sing) L.sing.visible = on("sing");
+  renderViewer();
+}
+
+// ------------------------------------------------------------------ start
+
+function bindToolbar() {
+  const setTool = (t) => {
+    app.tool = t;
+    $("tool-pen").classList.toggle("active", t === "pen");
+    $("tool-erase").classList.toggle("active", t === "erase");
+  };
+  $("tool-pen").addEventListener("click", () => setTool("pen"));
+  $("tool-erase").addEventListener("click", () => setTool("erase"));
+  $("width").addEventListener("input", (e) => { app.width = Number(e.target.value); $("width-out").textContent = e.target.value; });
+  $("undo").addEventListener("click", undo);
+  $("redo").addEventListener("click", redoOne);
+  $("solve").addEventListener("click", solve);
+  $("cancel").addEventListener("click", cancel);
+  $("load-prior").addEventListener("click", loadPrior);
+  $("show").addEventListener("change", (e) => { app.show = e.target.value; updateBackgrounds(); });
+  $("show-ink").addEventListener("change", updateBackgrounds);
+  document.addEventListener("keydown", (e) => {
+    if (e.target.tagName === "INPUT" || e.target.tagName === "SELECT") return;
+    if ((e.ctrlKey || e.metaKey) && e.key === "z") { e.preventDefault(); e.shiftKey ? redoOne() : undo(); }
+    else if ((e.ctrlKey || e.metaKey) && e.key === "y") { e.preventDefault(); redoOne(); }
+    else if (e.key === "p") setTool("pen");
+    else if (e.key === "e") setTool("erase");
+  });
+}
+
+async function start() {
+  bindToolbar();
+  initViewer();
+  await refresh();
+  app.doc = app.state.strokes;
+  buildViews();
+  rebuildHistory();
+  redrawAll();
+  updateButtons();
+  listen();
+  if (app.state.has_field) await loadScene();
+  setStatus(app.state.job ? `${app.state.job.kind} running …` : "ready: draw the edge flow, then Solve");
+  document.body.dataset.ready = "1";  // for tests and scripts
+}
+
+start().catch((e) => setStatus(e.message, true));
