@@ -154,7 +154,8 @@ class Handler(BaseHTTPRequestHandler):
             return
         path = urllib.parse.unquote(url.path)
         try:
-            handler = getattr(self, f"_{method}_{path.strip('/').split('/')[0] or 'index'}", None)
+            head = path.strip("/").split("/")[0].replace(".", "_") or "index"
+            handler = getattr(self, f"_{method}_{head}", None)
             if handler is None:
                 self._error(404, "not found")
                 return
@@ -186,6 +187,9 @@ class Handler(BaseHTTPRequestHandler):
             body = fh.read()
         cookie = (f"{self.server.cookie_name}={self.server.token}; Path=/; HttpOnly; SameSite=Strict")
         self._send(200, body, "text/html; charset=utf-8", {"Set-Cookie": cookie})
+
+    def _get_favicon_ico(self, path, query):
+        self._send(204)
 
     def _get_static(self, path, query):
         p = contained_file(STATIC, path[len("/static/"):])

@@ -49,6 +49,7 @@ function log(line) {
 }
 
 function scheduleSave() {
+  document.body.dataset.dirty = "1";  // "0" once the server has the document (tests wait on it)
   clearTimeout(app.saveTimer);
   app.saveTimer = setTimeout(flushSave, 150);
 }
@@ -58,7 +59,10 @@ function flushSave() {
   app.saveTimer = null;
   const doc = JSON.parse(JSON.stringify(app.doc));
   app.saving = app.saving.then(() => api("PUT", "/api/strokes", doc)).then(
-    () => setStatus("saved"),
+    () => {
+      if (!app.saveTimer) document.body.dataset.dirty = "0";
+      setStatus("saved");
+    },
     (e) => setStatus(e.message, true));
   return app.saving;
 }
@@ -134,7 +138,7 @@ function attachPen(canvas, view) {
     const q = op.points[op.points.length - 1];
     if (Math.hypot(p[0] - q[0], p[1] - q[1]) < 0.75) return;  // no sub-pixel clutter
     op.points.push(p);
-    redraw(view);
+    drawOp(app.views[view].ctx, { ...op, points: [q, p] });  // only the new piece: long strokes stay fast
   });
   const end = () => {
     if (!op) return;
@@ -176,18 +180,22 @@ function redraw(view) {
       if (img) ctx.drawImage(img, 0, 0, canvas.width, canvas.height);
       continue;
     }
-    // the eraser restores the blank guidance, i.e. lets the render show through
-    ctx.globalCompositeOperation = op.mode === "erase" ? "destination-out" : "source-over";
-    ctx.strokeStyle = ctx.fillStyle = "#141414";
-    ctx.lineWidth = op.width;
-    ctx.lineCap = ctx.lineJoin = "round";
-    const pts = op.points;
-    ctx.beginPath();
-    if (pts.length === 1) {
-      ctx.arc(pts[0][0] + 0.5, pts[0][1] + 0.5, op.width / 2, 0, 2 * Math.PI);
-      ctx.fill();
-      continue;
-    }
+    drawOp(ctx, op);
+  }
+}
+
+// a pen or eraser op; the eraser restores the blank guidance, i.e. lets the render show through
+function drawOp(ctx, op) {
+  ctx.globalCompositeOperation = op.mode === "erase" ? "destination-out" : "source-over";
+  ctx.strokeStyle = ctx.fillStyle = "#141414";
+  ctx.lineWidth = op.width;
+  ctx.lineCap = ctx.lineJoin = "round";
+  const pts = op.points;
+  ctx.beginPath();
+  if (pts.length === 1) {
+    ctx.arc(pts[0][0] + 0.5, pts[0][1] + 0.5, op.width / 2, 0, 2 * Math.PI);
+    ctx.fill();
+  } else {
     ctx.moveTo(pts[0][0] + 0.5, pts[0][1] + 0.5);
     for (const p of pts.slice(1)) ctx.lineTo(p[0] + 0.5, p[1] + 0.5);
     ctx.stroke();
@@ -308,6 +316,8 @@ function listen() {
         if (ev.kind === "solve" && ev.state !== "cancelled") await loadScene();
       }
       updateButtons();
+    } else if (ev.event === "guidance") {
+      if (app.show === "guidance") await refresh();
     } else if (ev.event === "strokes") {
       await reloadStrokes(ev.views);
     }

@@ -1,0 +1,216 @@
+"""The studio in a real browser (headless chromium through Playwright): draw helices with the
+mouse on a cylinder's side views, solve, check the field against the analytic helix, the 3D
+viewer, reload, undo / redo / eraser / clear, cancel, and the token.
+
+Run them alone with ``pytest -m browser`` (or ``-k "studio or browser"``)."""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import subprocess
+import sys
+import time
+import urllib.request
+
+import numpy as np
+import pytest
+
+from studio_helpers import cylinder_obj, field_helix_error_deg, helix_strokes, start_studio, stop_studio
+
+pytestmark = pytest.mark.browser
+
+RES = 256
+
+
+@pytest.fixture(scope="module")
+def studio(tmp_path_factory):
+    d = tmp_path_factory.mktemp("studio_browser")
+    mesh = cylinder_obj(d / "cylinder.obj")
+    out = d / "out"
+    proc, base, token, _ = start_studio(mesh, out, "--resolution", RES, "--quads", 150)
+    yield {"proc": proc, "base": base, "token": token, "out": out, "mesh": mesh, "dir": d}
+    stop_studio(proc)
+
+
+@pytest.fixture(scope="module")
+def page(chromium, studio):
+    ctx = chromium.new_context(viewport={"width": 1400, "height": 1000})
+    pg = ctx.new_page()
+    errors = []
+    pg.on("pageerror", lambda e: errors.append(str(e)))
+    pg.goto(f"{studio['base']}/?token={studio['token']}")
+    pg.wait_for_selector("body[data-ready='1']", timeout=30000)
+    pg.errors = errors
+    yield pg
+    ctx.close()
+
+
+def state(studio) -> dict:
+    with urllib.request.urlopen(f"{studio['base']}/api/state?token={studio['token']}") as r:
+        return json.load(r)
+
+
+def wait_job(studio, kind: str, timeout: float = 90.0) -> dict:
+    """The finished job's record once no job runs and the last one was ``kind``."""
+    t0 = time.time()
+    while time.time() - t0 < timeout:
+        s = state(studio)
+        if s["job"] is None and s["last_job"] and s["last_job"]["kind"] == kind:
+            return s["last_job"]
+        time.sleep(0.3)
+    raise AssertionError(f"the {kind} job did not finish in {timeout} s")
+
+
+def wait_saved(page):
+    """Until the page's pending save reached the server."""
+    page.wait_for_function("document.body.dataset.dirty === '0'", timeout=10000)
+
+
+def draw(page, view: str, strokes, width: int | None = None):
+    """Mouse strokes on ``view``'s canvas; ``strokes`` are lists of (u, v) view pixels."""
+    if width is not None:
+        page.eval_on_selector("#width", "(e, w) => { e.value = w; e.dispatchEvent(new Event('input')); }", str(width))
+    box = page.locator(f"canvas[data-view='{view}']").bounding_box()
+    sx, sy = box["width"] / RES, box["height"] / RES
+    for st in strokes:
+        pts = [(box["x"] + (u + 0.5) * sx, box["y"] + (v + 0.5) * sy) for u, v in st]
+        page.mouse.move(*pts[0])
+        page.mouse.down()
+        for p in pts[1:]:
+            page.mouse.move(*p)
+        page.mouse.up()
+
+
+def guidance(studio, view: str) -> np.ndarray:
+    from crosslift.io.images import read_image
+
+    return read_image(os.path.join(studio["out"], "views", f"{view}_guidance.png"))[..., 0]
+
+
+def test_browser_studio_helix_strokes_solve_field(page, studio):
+    from crosslift.views.cameras import load_cameras
+
+    cams = {c.name: c for c in load_cameras(os.path.join(studio["out"], "views", "cameras.json"))}
+    count = 0
+    for view in ("left", "right", "front", "back"):
+        strokes = helix_strokes(cams[view], spacing=0.4, step_px=6.0)
+        draw(page, view, strokes)
+        count += len(strokes)
+    wait_saved(page)
+    with open(os.path.join(studio["out"], "strokes.json")) as fh:
+        doc = json.load(fh)
+    assert sum(len(ops) for ops in doc["views"].values()) == count
+    assert all(op["mode"] == "pen" for op in doc["views"]["front"])
+    assert (guidance(studio, "front") < 100).sum() > 500  # dark lines rasterized for the images prior
+
+    page.click("#solve")
+    job = wait_job(studio, "solve")
+    assert job["state"] == "done", job
+    field = os.path.join(studio["out"], "field.npz")
+    err = field_helix_error_deg(field)
+    assert err <= 5.0, f"mean angle to the helix {err:.2f} deg"
+
+    # the shell reproduces the studio's field from OUT/views
+    shell = studio["dir"] / "shell"
+    r = subprocess.run([sys.executable, "-m", "crosslift", "field", str(studio["mesh"]), "-o", str(shell), "--prior",
+                        "images", "--images", os.path.join(studio["out"], "views"), "--resolution", str(RES),
+                        "--quiet"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    a, b = np.load(field), np.load(shell / "field.npz")
+    assert np.abs(a["power"] - b["power"]).max() < 1e-9
+
+    # the 3D viewer shows the quads: its canvas is not one colour
+    page.wait_for_function("document.getElementById('viewer-empty').style.display === 'none'", timeout=20000)
+    page.wait_for_timeout(300)
+    from PIL import Image
+
+    shot = np.asarray(Image.open(io.BytesIO(page.locator("#viewer").screenshot())).convert("RGB")).astype(int)
+    background = (np.abs(shot - shot[2, 2]).sum(axis=2) < 6).mean()
+    assert shot.std() > 10 and background < 0.9, (shot.std(), background)
+    assert len(np.unique(shot.reshape(-1, 3), axis=0)) > 50
+
+    # feedback on the views: the kept directions and the field of the run
+    page.select_option("#show", "directions")
+    src = page.get_attribute("div.view[data-view='front'] img", "src")
+    assert "front_directions.png" in src
+    page.wait_for_function("document.querySelector(\"div.view[data-view='front'] img\").naturalWidth > 0")
+    page.select_option("#show", "field")
+    assert "front_field.png" in page.get_attribute("div.view[data-view='front'] img", "src")
+    page.screenshot(path=os.path.join(studio["out"], "studio_page.png"))
+    page.select_option("#show", "render")
+    metrics = page.inner_text("#metrics")
+    assert "mean SJ" in metrics
+    assert page.locator("#downloads a", has_text="quads.obj").count() == 1
+    assert not page.errors
+
+
+def test_browser_studio_reload_keeps_strokes(page, studio):
+    with open(os.path.join(studio["out"], "strokes.json")) as fh:
+        saved = json.load(fh)
+    page.reload()
+    page.wait_for_selector("body[data-ready='1']", timeout=30000)
+    # the reloaded page draws the stored strokes: ink on the front canvas
+    inked = page.evaluate("""() => {
+        const c = document.querySelector("canvas[data-view='front']");
+        const a = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+        let n = 0; for (let i = 3; i < a.length; i += 4) if (a[i] > 128) n++;
+        return n; }""")
+    assert inked > 500
+    assert page.evaluate("() => document.getElementById('undo').disabled") is False
+    with open(os.path.join(studio["out"], "strokes.json")) as fh:
+        assert json.load(fh) == saved
+
+
+def test_browser_studio_undo_redo_eraser_clear(page, studio):
+    plain = guidance(studio, "top").copy()
+    assert plain.min() >= 200  # nothing drawn on the top view yet
+    line = [[(60.0 + 4 * k, 128.0) for k in range(35)]]
+    draw(page, "top", line, width=5)
+    wait_saved(page)
+    g = guidance(studio, "top")
+    assert g[128, 100] == 20 and g[128 + 6, 100] == 200  # the pen's ink, and not beyond its width
+    page.click("#tool-erase")
+    draw(page, "top", [[(90.0, 128.0), (110.0, 128.0)]], width=9)
+    page.click("#tool-pen")
+    wait_saved(page)
+    g = guidance(studio, "top")
+    assert g[128, 100] == 200 and g[128, 70] == 20  # erased in the middle only
+    page.click("#undo")
+    wait_saved(page)
+    assert guidance(studio, "top")[128, 100] == 20
+    page.click("#redo")
+    wait_saved(page)
+    assert guidance(studio, "top")[128, 100] == 200
+    page.click("div.view[data-view='top'] button")  # Clear
+    wait_saved(page)
+    assert np.array_equal(guidance(studio, "top"), plain)
+    page.click("#undo")
+    wait_saved(page)
+    assert guidance(studio, "top")[128, 70] == 20
+
+
+def test_browser_studio_token_and_traversal(chromium, studio):
+    ctx = chromium.new_context()  # no cookie, no token
+    try:
+        r = ctx.request.get(f"{studio['base']}/api/state")
+        assert r.status == 403
+        r = ctx.request.get(f"{studio['base']}/files/%2e%2e/%2e%2e/etc/passwd?token={studio['token']}")
+        assert r.status == 404
+        r = ctx.request.get(f"{studio['base']}/files/views/front_render.png?token={studio['token']}")
+        assert r.status == 200 and r.body()[:8] == b"\x89PNG\r\n\x1a\n"
+    finally:
+        ctx.close()
+
+
+def test_browser_studio_cancel_stops_worker(page, studio):
+    page.click("#solve")
+    page.wait_for_function("!document.getElementById('cancel').disabled", timeout=10000)
+    page.click("#cancel")
+    job = wait_job(studio, "solve", timeout=30)
+    assert job["state"] == "cancelled"
+    assert not os.path.exists(f"/proc/{job['pid']}"), "the worker process is still there"
+    page.wait_for_function("document.getElementById('status-text').textContent.includes('cancelled')",
+                           timeout=10000)
+    assert page.evaluate("() => document.getElementById('solve').disabled") is False
