@@ -91,11 +91,12 @@ def start_studio(mesh, out, *extra, timeout=60.0):
     (process, base URL, token, the first stdout line)."""
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     # stderr to a file: a pipe nobody reads could fill and stall the studio
-    err = open(str(out).rstrip("/") + ".stderr.log", "w")
-    proc = subprocess.Popen([sys.executable, "-m", "crosslift", "studio", str(mesh), "-o", str(out), "--no-browser",
-                             *map(str, extra)], stdout=subprocess.PIPE, stderr=err, text=True, env=env)
-    proc.stderr_path = err.name
-    err.close()
+    log = str(out).rstrip("/") + ".stderr.log"
+    with open(log, "w") as err:
+        proc = subprocess.Popen([sys.executable, "-m", "crosslift", "studio", str(mesh), "-o", str(out),
+                                 "--no-browser", *map(str, extra)], stdout=subprocess.PIPE, stderr=err, text=True,
+                                env=env)
+    proc.stderr_path = log
     t0 = time.time()
     line = proc.stdout.readline().rstrip("\n")
     if not line:

@@ -16,8 +16,13 @@ import urllib.request
 
 import numpy as np
 import pytest
-
-from studio_helpers import cylinder_obj, field_helix_error_deg, helix_strokes, start_studio, stop_studio
+from studio_helpers import (
+    cylinder_obj,
+    field_helix_error_deg,
+    helix_strokes,
+    start_studio,
+    stop_studio,
+)
 
 pytestmark = pytest.mark.browser
 
@@ -116,7 +121,7 @@ def test_browser_studio_helix_strokes_solve_field(page, studio):
     shell = studio["dir"] / "shell"
     r = subprocess.run([sys.executable, "-m", "crosslift", "field", str(studio["mesh"]), "-o", str(shell), "--prior",
                         "images", "--images", os.path.join(studio["out"], "views"), "--resolution", str(RES),
-                        "--quiet"], capture_output=True, text=True, timeout=120)
+                        "--quiet"], check=False, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     a, b = np.load(field), np.load(shell / "field.npz")
     assert np.abs(a["power"] - b["power"]).max() < 1e-9
@@ -202,6 +207,32 @@ def test_browser_studio_token_and_traversal(chromium, studio):
         assert r.status == 200 and r.body()[:8] == b"\x89PNG\r\n\x1a\n"
     finally:
         ctx.close()
+
+
+def test_browser_studio_start_from_prior(page, studio):
+    """'start from curvature': every view gets the curvature hatching as its base, drawn on the
+    canvas; one undo takes it back from all views."""
+    before = {v: len(ops) for v, ops in state(studio)["strokes"]["views"].items()}
+    page.select_option("#prior", "curvature")
+    page.click("#load-prior")
+    job = wait_job(studio, "prior")
+    assert job["state"] == "done", job
+    page.wait_for_function("document.getElementById('undo').disabled === false")
+    doc = state(studio)["strokes"]["views"]
+    assert all(doc[v][-1] == {"mode": "base", "prior": "curvature"} and len(doc[v]) == before[v] + 1 for v in doc)
+    base = os.path.join(studio["out"], "studio", "priors", "curvature", "top.png")
+    from crosslift.io.images import read_image
+
+    page.wait_for_function("""() => {
+        const c = document.querySelector("canvas[data-view='top']");
+        const a = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+        let n = 0; for (let i = 0; i < a.length; i += 4) if (a[i + 3] > 0 && a[i] < 100) n++;
+        return n > 300; }""", timeout=10000)  # the hatching's dark lines, previewed on the canvas
+    assert np.array_equal(guidance(studio, "top"), read_image(base)[..., 0])
+    page.click("#undo")
+    wait_saved(page)
+    doc = state(studio)["strokes"]["views"]
+    assert {v: len(ops) for v, ops in doc.items()} == before
 
 
 def test_browser_studio_cancel_stops_worker(page, studio):

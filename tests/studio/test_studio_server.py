@@ -16,9 +16,9 @@ import urllib.request
 
 import numpy as np
 import pytest
+from studio_helpers import URL_LINE, cylinder_obj, start_studio, stop_studio
 
 from crosslift.studio.server import MAX_BODY
-from studio_helpers import URL_LINE, cylinder_obj, start_studio, stop_studio
 
 
 @pytest.fixture(scope="module")
@@ -175,6 +175,10 @@ def test_studio_ctrl_c_stops_it_cleanly(tmp_path):
     # a solve in flight must not hold the shutdown up
     req = urllib.request.Request(f"{base}/api/solve?token={token}", data=b"{}", method="POST")
     pid = json.load(urllib.request.urlopen(req))["pid"]
+    u = urllib.parse.urlsplit(base)
+    events = http.client.HTTPConnection(u.hostname, u.port, timeout=30)  # an open event stream too
+    events.request("GET", f"/api/events?token={token}")
+    assert events.getresponse().status == 200
     t0 = time.time()
     proc.send_signal(signal.SIGINT)
     assert proc.wait(10) == 0
@@ -184,15 +188,16 @@ def test_studio_ctrl_c_stops_it_cleanly(tmp_path):
         assert "studio stopped" in fh.read()
     with pytest.raises(OSError):
         urllib.request.urlopen(f"{base}/api/state?token={token}", timeout=2)
+    events.close()
     stop_studio(proc)
 
 
 def test_studio_bad_input_is_one_line(tmp_path):
     r = subprocess.run([sys.executable, "-m", "crosslift", "studio", str(tmp_path / "nope.obj"), "--no-browser"],
-                       capture_output=True, text=True, timeout=60)
+                       check=False, capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and r.stdout == ""
     assert r.stderr.startswith("crosslift: error: ") and len(r.stderr.strip().splitlines()) == 1
     mesh = cylinder_obj(tmp_path / "c.obj", sections=16, rings=4)
     r = subprocess.run([sys.executable, "-m", "crosslift", "studio", mesh, "-o", str(tmp_path / "o"), "--no-browser",
-                        "--prior", "wireframe", "--resolution", "32"], capture_output=True, text=True, timeout=60)
+                        "--prior", "wireframe", "--resolution", "32"], check=False, capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "needs --reference" in r.stderr and r.stdout == ""

@@ -6,6 +6,7 @@ import os
 
 import numpy as np
 import pytest
+from studio_helpers import cylinder_obj
 
 from crosslift.errors import InputError
 from crosslift.studio.strokes import (
@@ -17,7 +18,6 @@ from crosslift.studio.strokes import (
     rasterize_view,
     validate_document,
 )
-from studio_helpers import cylinder_obj
 
 VIEWS = ["left", "right", "front", "back", "top", "bottom"]
 

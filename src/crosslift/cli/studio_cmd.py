@@ -19,7 +19,13 @@ import signal
 import sys
 import threading
 
-from crosslift.cli.field_cmd import add_field_options, field_options, job_kwargs, prior_options, used_config
+from crosslift.cli.field_cmd import (
+    add_field_options,
+    field_options,
+    job_kwargs,
+    prior_options,
+    used_config,
+)
 from crosslift.cli.run_cmd import add_quad_options, quad_options
 from crosslift.errors import InputError
 

@@ -13,7 +13,7 @@ import numpy as np
 
 from crosslift.studio.strokes import INK, plain_image, polyline_coverage
 
-__all__ = ["image_directions", "hatching_lines", "hatching_image"]
+__all__ = ["hatching_image", "hatching_lines", "image_directions"]
 
 
 def image_directions(raster, face_dirs: np.ndarray, normals: np.ndarray) -> np.ndarray:
@@ -49,7 +49,7 @@ def _trace(dirs, mask, start, branch, length: float, step: float = 1.0):
         prev = None
         pts = []
         for _ in range(int(length / step)):
-            j, i = int(round(p[0])), int(round(p[1]))
+            j, i = round(p[0]), round(p[1])
             if not (0 <= i < H and 0 <= j < W) or not mask[i, j]:
                 break
             cand = dirs[i, j]  # the two branches; with their negatives the four cross directions

@@ -32,8 +32,9 @@ import urllib.parse
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 from crosslift.errors import CrossLiftError
+from crosslift.studio.session import JobBusy, scene
 
-__all__ = ["StudioServer", "make_server", "MAX_BODY", "MAX_URL", "STATIC"]
+__all__ = ["MAX_BODY", "MAX_URL", "STATIC", "StudioServer", "make_server"]
 
 MAX_BODY = 16 * 1024 * 1024  # a strokes document of MAX_POINTS points is about 6 MB
 MAX_URL = 4096
@@ -210,8 +211,6 @@ class Handler(BaseHTTPRequestHandler):
         if path == "/api/state":
             self._json(s.state())
         elif path == "/api/scene":
-            from crosslift.studio.session import scene
-
             self._json(scene(s.out))
         elif path == "/api/events":
             self._events(query)
@@ -257,8 +256,6 @@ class Handler(BaseHTTPRequestHandler):
         self._json({"saved": True, "rasterized": changed})
 
     def _post_api(self, path, query):
-        from crosslift.studio.session import JobBusy
-
         s = self.server.session
         body = self._body()
         if body is None:

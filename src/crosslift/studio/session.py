@@ -17,12 +17,22 @@ import time
 
 import numpy as np
 
+from crosslift.core.geometry import face_normals
 from crosslift.errors import InputError
+from crosslift.evaluate.quality import face_scaled_jacobian
 from crosslift.io.atomic import atomic_write
+from crosslift.io.fieldfiles import load_field
 from crosslift.io.images import read_image, save_png
-from crosslift.studio.strokes import empty_document, prior_image_path, rasterize_view, validate_document
+from crosslift.io.polymesh import read_polygon_obj
+from crosslift.studio.strokes import (
+    empty_document,
+    prior_image_path,
+    rasterize_view,
+    validate_document,
+)
+from crosslift.studio.worker import main as worker_main
 
-__all__ = ["Session", "JobBusy", "MAX_EVENTS"]
+__all__ = ["MAX_EVENTS", "JobBusy", "Session", "scene"]
 
 MAX_EVENTS = 2000  # events kept for pages that (re)connect
 
@@ -149,15 +159,13 @@ class Session:
 
     def start_job(self, kind: str, spec: dict, apply_prior: bool = False) -> int:
         """Start a worker process; raises :class:`JobBusy` while one runs. Returns its pid."""
-        from crosslift.studio.worker import main
-
         with self.lock:
             if self.closed:
                 raise JobBusy("the studio is shutting down")
             if self.job is not None:
                 raise JobBusy(f"a {self.job['kind']} job is running; wait for it or cancel it")
             q = self._mp.Queue()
-            proc = self._mp.Process(target=main, args=(kind, spec, q), daemon=True, name=f"crosslift-studio-{kind}")
+            proc = self._mp.Process(target=worker_main, args=(kind, spec, q), daemon=True, name=f"crosslift-studio-{kind}")
             proc.start()
             self.job = {"kind": kind, "proc": proc, "queue": q, "started": time.time(), "stage": "starting",
                         "cancelled": False, "apply_prior": apply_prior, "prior": spec.get("prior")}
@@ -293,11 +301,6 @@ def scene(out_dir, max_glyphs: int = 20000) -> dict:
     """What the 3D viewer draws, from the files of the last solve: the quads (vertices, faces,
     per-face SJ), the cross field as short crossing segments at face centroids and the
     singular vertices with their indices. Plain lists, for JSON."""
-    from crosslift.core.geometry import face_normals
-    from crosslift.evaluate.quality import face_scaled_jacobian
-    from crosslift.io.fieldfiles import load_field
-    from crosslift.io.polymesh import read_polygon_obj
-
     out: dict = {}
     fp = os.path.join(out_dir, "field.npz")
     if os.path.exists(fp):

@@ -26,8 +26,19 @@ import numpy as np
 
 from crosslift.errors import InputError
 
-__all__ = ["INK", "SURFACE", "BACKGROUND", "MAX_POINTS", "MAX_OPS", "validate_document", "plain_image",
-           "polyline_coverage", "rasterize_view", "empty_document", "prior_image_path"]
+__all__ = [
+    "BACKGROUND",
+    "INK",
+    "MAX_OPS",
+    "MAX_POINTS",
+    "SURFACE",
+    "empty_document",
+    "plain_image",
+    "polyline_coverage",
+    "prior_image_path",
+    "rasterize_view",
+    "validate_document",
+]
 
 INK = 20.0  # line grey level
 SURFACE = 200.0  # blank surface grey level (as the wireframe prior draws the object)

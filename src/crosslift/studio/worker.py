@@ -14,9 +14,28 @@ import os
 import sys
 import traceback
 
+from crosslift.config import write_toml
+from crosslift.core.geometry import face_normals
+from crosslift.errors import CrossLiftError
+from crosslift.io.images import save_png
+from crosslift.mesh.load import load_mesh
+from crosslift.outputs import write_renders
+from crosslift.pipeline import (
+    FieldOptions,
+    geometric_field,
+    render_stage,
+    reuse_renders,
+)
+from crosslift.pipeline import run as run_pipeline
+from crosslift.priors import get_prior
+from crosslift.priors.base import GEOMETRIC
 from crosslift.progress import Progress
+from crosslift.studio.hatching import hatching_image
+from crosslift.studio.strokes import prior_image_path
+from crosslift.views.cache import save_rasters
+from crosslift.views.cameras import save_cameras
 
-__all__ = ["QueueProgress", "prepare_views", "solve_job", "prior_job", "main", "STALE_RESULTS"]
+__all__ = ["STALE_RESULTS", "QueueProgress", "main", "prepare_views", "prior_job", "solve_job"]
 
 # files of a previous solve that must not be shown next to a new one
 STALE_RESULTS = ("field.npz", "quads.obj", "quads_broken.obj", "metrics.json")
@@ -38,11 +57,6 @@ def prepare_views(mesh, opts, out_dir, progress):
     written like ``crosslift run`` does (``OUT/cameras.json``, ``OUT/views/VIEW_*.png``, the
     raster cache) plus ``OUT/views/cameras.json``, so that ``OUT/views`` is a folder laid out
     like ``crosslift render``'s output. Returns the :class:`crosslift.pipeline.RenderStage`."""
-    from crosslift.outputs import write_renders
-    from crosslift.pipeline import render_stage, reuse_renders
-    from crosslift.views.cache import save_rasters
-    from crosslift.views.cameras import save_cameras
-
     stages: dict = {}
     path, key, reused = reuse_renders(mesh, opts, out_dir, stages, progress)
     if reused:
@@ -61,10 +75,6 @@ def prepare_views(mesh, opts, out_dir, progress):
 
 def solve_job(spec: dict, progress) -> dict:
     """Field and quads from ``OUT/views`` (the images prior); returns the result summary."""
-    from crosslift.config import write_toml
-    from crosslift.errors import CrossLiftError
-    from crosslift.pipeline import run as run_pipeline
-
     out = spec["out"]
     for name in STALE_RESULTS:
         p = os.path.join(out, name)
@@ -91,13 +101,6 @@ def solve_job(spec: dict, progress) -> dict:
 def prior_job(spec: dict, progress) -> dict:
     """The guidance images of one prior for every view, written to
     ``OUT/studio/priors/NAME/VIEW.png``; geometric priors are drawn as hatching."""
-    from crosslift.io.images import save_png
-    from crosslift.mesh.load import load_mesh
-    from crosslift.pipeline import FieldOptions, geometric_field
-    from crosslift.priors import get_prior
-    from crosslift.priors.base import GEOMETRIC
-    from crosslift.studio.strokes import prior_image_path
-
     out, name = spec["out"], spec["prior"]
     opts = FieldOptions.from_dict(spec["field"]).validate()
     with progress.stage("load mesh"):
@@ -105,9 +108,6 @@ def prior_job(spec: dict, progress) -> dict:
     render = prepare_views(mesh, opts, out, progress)
     written = []
     if name in GEOMETRIC:
-        from crosslift.core.geometry import face_normals
-        from crosslift.studio.hatching import hatching_image
-
         fr = geometric_field(mesh, name, opts, progress=progress)
         normals = face_normals(mesh.V, mesh.F)
         with progress.stage("hatching") as st:
@@ -133,8 +133,6 @@ def prior_job(spec: dict, progress) -> dict:
 
 def main(kind: str, spec: dict, queue) -> None:
     """Worker process entry point (see the module docstring)."""
-    from crosslift.errors import CrossLiftError
-
     progress = QueueProgress(queue)
     try:
         result = (solve_job if kind == "solve" else prior_job)(spec, progress)
