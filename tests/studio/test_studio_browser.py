@@ -41,7 +41,7 @@ def studio(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def page(chromium, studio):
-    ctx = chromium.new_context(viewport={"width": 1400, "height": 1000})
+    ctx = chromium.new_context(viewport={"width": 1280, "height": 900})
     pg = ctx.new_page()
     errors = []
     pg.on("pageerror", lambda e: errors.append(str(e)))
@@ -100,7 +100,7 @@ def test_browser_studio_helix_strokes_solve_field(page, studio):
     cams = {c.name: c for c in load_cameras(os.path.join(studio["out"], "views", "cameras.json"))}
     count = 0
     for view in ("left", "right", "front", "back"):
-        strokes = helix_strokes(cams[view], spacing=0.4, step_px=6.0)
+        strokes = helix_strokes(cams[view], spacing=0.5, step_px=12.0)
         draw(page, view, strokes)
         count += len(strokes)
     wait_saved(page)
