@@ -135,6 +135,16 @@ def test_browser_studio_helix_strokes_solve_field(page, studio):
     background = (np.abs(shot - shot[2, 2]).sum(axis=2) < 6).mean()
     assert shot.std() > 10 and background < 0.9, (shot.std(), background)
     assert len(np.unique(shot.reshape(-1, 3), axis=0)) > 50
+    # orbit: dragging turns the view
+    box = page.locator("#viewer").bounding_box()
+    cx, cy = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+    page.mouse.move(cx, cy)
+    page.mouse.down()
+    page.mouse.move(cx + 120, cy + 30, steps=5)
+    page.mouse.up()
+    page.wait_for_timeout(200)
+    turned = np.asarray(Image.open(io.BytesIO(page.locator("#viewer").screenshot())).convert("RGB")).astype(int)
+    assert np.abs(turned - shot).sum(axis=2).astype(bool).mean() > 0.02
 
     # feedback on the views: the kept directions and the field of the run
     page.select_option("#show", "directions")

@@ -124,13 +124,13 @@ class Session:
         with self.lock:
             new = validate_document(doc, self.view_names, [p["name"] for p in self.priors])
             changed = [v for v in self.view_names if new["views"][v] != self.strokes["views"].get(v)]
-            for v in changed:  # check every base image before anything is written
-                rasterize_view(new["views"][v], self.masks[v], self._base_image(v))
+            # every image first: a document with a missing base image changes nothing
+            images = {v: rasterize_view(new["views"][v], self.masks[v], self._base_image(v)) for v in changed}
             self.strokes = new
             with atomic_write(self.strokes_path) as fh:
                 json.dump(new, fh)
-            for v in changed:
-                self.rasterize(v)
+            for v, img in images.items():
+                save_png(self.guidance_path(v), img)
             return changed
 
     def file_url(self, rel: str) -> str | None:
