@@ -13,7 +13,7 @@ export PIP_DISABLE_PIP_VERSION_CHECK = 1
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
-	$(BIN)/python -m pip install -q -e '.[test,fast,diffusion,gemini,openai]'
+	$(BIN)/python -m pip install -q -e '.[test,fast,studio,diffusion,gemini,openai]'
 	touch $(STAMP)
 
 $(CORE_STAMP): pyproject.toml
