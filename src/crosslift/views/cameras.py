@@ -162,7 +162,7 @@ def look_at(eye, target, up) -> np.ndarray:
     return M
 
 
-def _orthonormal_frame(up):
+def orthonormal_frame(up):
     """(up, front, right) unit vectors of the viewer's frame for a mesh with up axis ``up``.
 
     The front axis is world +Z for a Y-up mesh (glTF / OpenGL "front") and world -Y for a Z-up
@@ -289,7 +289,7 @@ def canonical_views(V, resolution: int = 1024, up=(0.0, 1.0, 0.0), **kw) -> list
     """The paper's 6 canonical views (CrossLift Sec. 3.1), in the order of
     :data:`CANONICAL_NAMES`: left, right, front, back, top, bottom.
 
-    With the viewer's frame of :func:`_orthonormal_frame` (for the default Y-up mesh: up +Y,
+    With the viewer's frame of :func:`orthonormal_frame` (for the default Y-up mesh: up +Y,
     front +Z, right +X):
 
     ======  =================  ==================
@@ -316,7 +316,7 @@ def canonical_views(V, resolution: int = 1024, up=(0.0, 1.0, 0.0), **kw) -> list
     **kw
         ``fov_deg``, ``margin``, ``shared`` of :func:`frame_cameras`.
     """
-    up, front, right = _orthonormal_frame(parse_up(up))
+    up, front, right = orthonormal_frame(parse_up(up))
     dirs = [-right, right, front, -front, up, -up]
     ups = [up, up, up, up, -front, front]
     return frame_cameras(V, dirs, list(CANONICAL_NAMES), ups, resolution, **kw)
@@ -364,7 +364,7 @@ def fibonacci_views(V, count: int, resolution: int = 1024, up=(0.0, 1.0, 0.0), *
         raise InputError(f"the number of extra views must be >= 0, got {count}")
     if count == 0:
         return []
-    up_, front, right = _orthonormal_frame(parse_up(up))
+    up_, front, right = orthonormal_frame(parse_up(up))
     golden = np.pi * (3.0 - np.sqrt(5.0))
     k = np.arange(count)
     y = 1 - 2 * (k + 0.5) / count

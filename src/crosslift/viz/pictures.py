@@ -22,7 +22,7 @@ from crosslift.core.topology import (
     triangulate_polygons,
     undirected_edges,
 )
-from crosslift.views.cameras import Camera, _orthonormal_frame, frame_cameras
+from crosslift.views.cameras import Camera, orthonormal_frame, frame_cameras
 from crosslift.views.raycast import Raycaster, ViewRaster
 from crosslift.viz.colors import colormap, hsv_to_rgb
 
@@ -68,7 +68,7 @@ def picture_cameras(V, views=3, resolution: int = 768, up=(0.0, 1.0, 0.0), eleva
     if views < 1:
         raise ValueError(f"views must be >= 1, got {views}")
 
-    up_, front, right = _orthonormal_frame(up)
+    up_, front, right = orthonormal_frame(up)
     az = np.deg2rad(-30.0 + 360.0 * np.arange(views) / views)
     el = np.deg2rad(elevation_deg)
     dirs = (np.cos(el) * (np.cos(az)[:, None] * front + np.sin(az)[:, None] * right)
