@@ -9,6 +9,7 @@ import numpy as np
 from scipy.spatial import Delaunay
 
 from crosslift.io.atomic import atomic_write
+from crosslift.io.images import save_png
 
 __all__ = ["data_path", "spot_paths", "barber_pole", "write_textured_obj"]
 
@@ -97,12 +98,9 @@ def _add_cap(V, ring_ids, th, radius, z, flip):
 
 def write_textured_obj(path: str, V, F, UV, texture) -> str:
     """Write an OBJ with per-corner ``vt`` coordinates (UV (m, 3, 2)), an MTL and the texture PNG."""
-    from PIL import Image
-
     stem = os.path.splitext(os.path.basename(path))[0]
     d = os.path.dirname(os.path.abspath(path))
-    with atomic_write(os.path.join(d, stem + "_texture.png"), "wb") as fh:
-        Image.fromarray(texture).save(fh, format="PNG")
+    save_png(os.path.join(d, stem + "_texture.png"), np.asarray(texture, dtype=np.uint8))
     with atomic_write(os.path.join(d, stem + ".mtl")) as fh:
         fh.write(f"newmtl material0\nKd 1 1 1\nmap_Kd {stem}_texture.png\n")
     with atomic_write(path) as fh:

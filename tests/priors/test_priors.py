@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from crosslift.errors import ImageError, InputError
-from crosslift.io.images import save_image
+from crosslift.io.images import save_png
 from crosslift.mesh.load import from_arrays
 from crosslift.priors import get_prior
 from crosslift.priors.wireframe import polygon_edges
@@ -212,7 +212,7 @@ def _folder(tmp_path, views, names=None):
         if names is None or v.name in names:
             img = v.render.copy()
             img[::8] = 0  # hand-drawn lines over the render
-            save_image(d / f"{v.name}_guidance.png", img)
+            save_png(d / f"{v.name}_guidance.png", img)
     return d
 
 
@@ -221,7 +221,7 @@ def test_images_prior_reads_a_render_folder(tmp_path, cube):
     d = _folder(tmp_path, views)
     extra = views[2].render.copy()
     extra[:, ::5] = 0
-    save_image(d / "front_guidance_1.png", extra)
+    save_png(d / "front_guidance_1.png", extra)
     g = get_prior("images", directory=str(d)).guidance(views)
     assert g.view == [0, 1, 2, 2, 3, 4, 5]
     np.testing.assert_array_equal(g.images[3], extra)
@@ -237,7 +237,7 @@ def test_images_prior_accepts_a_grid(tmp_path, cube):
     imgs = [v.render.copy() for v in views]
     for im in imgs:
         im[::6] = 0
-    save_image(d / "grid_guidance.png", compose_grid(imgs))
+    save_png(d / "grid_guidance.png", compose_grid(imgs))
     g = get_prior("images", directory=str(d)).guidance(views)
     assert g.view == list(range(6))
     for a, b in zip(g.images, imgs):
@@ -253,11 +253,11 @@ def test_images_prior_errors(tmp_path, cube):
         get_prior("images", directory=str(d)).guidance(views)
     g = get_prior("images", directory=str(d), allow_missing=True).guidance(views)
     assert g.view == [0, 1, 2, 3] and g.record["missing"] == ["top", "bottom"]
-    save_image(d / "top_guidance.png", np.zeros((RES // 2, RES // 2, 3), np.uint8))
-    save_image(d / "bottom_guidance.png", views[5].render)
+    save_png(d / "top_guidance.png", np.zeros((RES // 2, RES // 2, 3), np.uint8))
+    save_png(d / "bottom_guidance.png", views[5].render)
     with pytest.raises(ImageError, match=r"top_guidance.png is 64x64 pixels .* resize it to 128x128"):
         get_prior("images", directory=str(d)).guidance(views)
-    save_image(d / "top_guidance.png", np.full((RES, RES, 3), 255, np.uint8))
+    save_png(d / "top_guidance.png", np.full((RES, RES, 3), 255, np.uint8))
     with pytest.raises(ImageError, match="top_guidance.png is blank"):
         get_prior("images", directory=str(d)).guidance(views)
     (d / "top_guidance.png").write_bytes(b"\x89PNG broken")

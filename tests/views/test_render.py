@@ -8,7 +8,7 @@ import pytest
 import trimesh
 
 from crosslift.errors import ImageError, InputError
-from crosslift.io.images import read_image, save_image
+from crosslift.io.images import read_image, save_png
 from crosslift.views.cameras import CANONICAL_NAMES, Camera, canonical_views, look_at
 from crosslift.views.grid import GRID_LAYOUT, compose_grid, split_grid
 from crosslift.views.raycast import Raycaster
@@ -234,7 +234,7 @@ def test_compose_grid_errors():
 
 def test_image_io(tmp_path):
     img = np.random.default_rng(1).integers(0, 256, (9, 7, 3), dtype=np.uint8)
-    save_image(tmp_path / "a.png", img)
+    save_png(tmp_path / "a.png", img)
     np.testing.assert_array_equal(read_image(tmp_path / "a.png"), img)
     assert [p for p in os.listdir(tmp_path) if p.endswith(".tmp")] == []
     with pytest.raises(ImageError, match="not found"):
@@ -254,7 +254,7 @@ def test_render_cli(tmp_path, capsys):
     (tmp_path / "s.obj").write_text("\n".join(lines) + "\n")
     tex = np.zeros((8, 8, 3), np.uint8)
     tex[:, :4] = 200
-    save_image(tmp_path / "t.png", tex)
+    save_png(tmp_path / "t.png", tex)
     out = tmp_path / "views"
     rc = main(["render", str(tmp_path / "s.obj"), "-o", str(out), "--resolution", "32", "--extra-views", "2",
                "--texture", str(tmp_path / "t.png"), "--up", "z"])

@@ -1,4 +1,4 @@
-"""io.images."""
+"""Images: the one PNG writer and the one image reader of the package."""
 
 from __future__ import annotations
 
@@ -6,35 +6,35 @@ import os
 
 import cv2
 import numpy as np
+from PIL import Image
 
 from crosslift.errors import ImageError
 from crosslift.io.atomic import atomic_write
 
 
-def save_image(path, image: np.ndarray) -> None:
-    """Write a uint8 (H, W), (H, W, 3) RGB or (H, W, 4) RGBA image as PNG, atomically (one writer
-    for the package: :func:`crosslift.pictures.save_png`)."""
+def read_image(path, what: str = "image", over_white: bool = True) -> np.ndarray:
+    """Read an image file as (H, W, 3) uint8 RGB.
 
-    save_png(path, image)
-
-
-def read_image(path, what: str = "image") -> np.ndarray:
-    """Read an image file as (H, W, 3) uint8 RGB; transparent pixels are put over white.
+    Parameters
+    ----------
+    what : str
+        What the image is, for the messages ("guidance image", "texture image").
+    over_white : bool
+        Put transparent pixels over white (guidance drawn on a transparent layer); False keeps
+        the colour channels as they are (textures, whose alpha is not a background).
 
     Raises
     ------
     ImageError
         Missing or unreadable file, naming it.
     """
-    from PIL import Image
-
     path = os.fspath(path)
     if not os.path.isfile(path):
         raise ImageError(f"{what} not found: {path}; check the file name")
     try:
         with Image.open(path) as im:
             im.load()
-            if im.mode in ("RGBA", "LA", "PA") or (im.mode == "P" and "transparency" in im.info):
+            if over_white and (im.mode in ("RGBA", "LA", "PA") or (im.mode == "P" and "transparency" in im.info)):
                 rgba = np.asarray(im.convert("RGBA")).astype(np.float64)
                 a = rgba[..., 3:4] / 255.0
                 return np.rint(rgba[..., :3] * a + 255.0 * (1 - a)).astype(np.uint8)
@@ -49,9 +49,8 @@ def read_image(path, what: str = "image") -> np.ndarray:
 
 
 def save_png(path, image) -> None:
-    """Write an RGB (H, W, 3) or grey (H, W) uint8 image as PNG, atomically (temp file + rename)."""
-
-
+    """Write an RGB (H, W, 3), RGBA (H, W, 4) or grey (H, W) uint8 image as PNG, atomically
+    (temporary file + rename)."""
     im = np.asarray(image)
     if im.dtype != np.uint8 or im.ndim not in (2, 3) or (im.ndim == 3 and im.shape[2] not in (3, 4)):
         raise ValueError(f"save_png needs an (H, W), (H, W, 3) or (H, W, 4) uint8 image, got {im.shape} {im.dtype}")

@@ -35,7 +35,8 @@ import os
 import numpy as np
 import trimesh
 
-from crosslift.errors import MeshError
+from crosslift.errors import ImageError, MeshError
+from crosslift.io.images import read_image
 from crosslift.mesh.repair import repair_mesh
 from crosslift.mesh.types import Mesh
 
@@ -192,13 +193,10 @@ def _read_mtl_texture(mtl_path: str):
 
 def read_texture(path: str) -> np.ndarray:
     """Read a texture image as (h, w, 3) uint8 RGB."""
-    from PIL import Image
-
     try:
-        with Image.open(path) as im:
-            return np.asarray(im.convert("RGB"))
-    except (OSError, ValueError) as exc:
-        raise MeshError(f"cannot read texture image {path} ({exc}); give a PNG or JPEG file") from exc
+        return read_image(path, "texture image", over_white=False)
+    except ImageError as exc:
+        raise MeshError(str(exc)) from exc
 
 
 def _read_trimesh(path: str):

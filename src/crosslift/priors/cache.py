@@ -31,6 +31,7 @@ import numpy as np
 
 from crosslift.errors import InputError
 from crosslift.io.atomic import atomic_write
+from crosslift.io.images import read_image, save_png
 from crosslift.io.jsonio import json_default
 from crosslift.priors.base import Guidance, Prior
 from crosslift.views.render import ViewInputs
@@ -122,14 +123,11 @@ def load_cached(out_dir, record: dict, views: list[ViewInputs]) -> Guidance | No
         return None
     if not isinstance(stored, dict) or record_key(stored) != record_key(record):
         return None
-    from PIL import Image
-
     images, view = [], []
     try:
         for entry in stored.get("images", []):
             i = int(entry["view"])
-            with Image.open(os.path.join(gdir, entry["file"])) as im:
-                img = np.asarray(im.convert("RGB"))
+            img = read_image(os.path.join(gdir, entry["file"]), "cached guidance image", over_white=False)
             if i >= len(views) or img.shape[:2] != np.shape(views[i].depth)[:2]:
                 return None
             images.append(img)
@@ -152,8 +150,6 @@ def save_guidance(out_dir, guidance: Guidance, views: list[ViewInputs]) -> Guida
     Guidance
         ``guidance`` itself.
     """
-    from PIL import Image
-
     gdir = _guidance_dir(out_dir)
     os.makedirs(gdir, exist_ok=True)
     old_files = set()
@@ -169,8 +165,7 @@ def save_guidance(out_dir, guidance: Guidance, views: list[ViewInputs]) -> Guida
         counts[i] = k + 1
         name = str(views[i].name)
         fname = f"{name}_s{k}.png"
-        with atomic_write(os.path.join(gdir, fname), "wb") as fh:
-            Image.fromarray(np.asarray(img, dtype=np.uint8)).save(fh, format="PNG")
+        save_png(os.path.join(gdir, fname), np.asarray(img, dtype=np.uint8))
         entries.append({"file": fname, "view": int(i), "name": name, "sample": k})
     guidance.record["images"] = entries
     with atomic_write(os.path.join(gdir, RECORD_NAME), "w") as fh:

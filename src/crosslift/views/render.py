@@ -37,7 +37,7 @@ import numpy as np
 
 from crosslift.core.geometry import face_areas, face_normals
 from crosslift.errors import InputError
-from crosslift.io.images import save_image
+from crosslift.io.images import save_png
 from crosslift.views.cameras import CANONICAL_NAMES
 from crosslift.views.grid import compose_grid
 from crosslift.views.raycast import Raycaster
@@ -339,11 +339,11 @@ def write_view_images(views, out_dir, kinds=IMAGE_KINDS, grid: bool = True, prog
         for name, im in imgs.items():
             if im is not None:
                 p = os.path.join(out_dir, f"{name}_{kind}.png")
-                save_image(p, im)
+                save_png(p, im)
                 paths.append(p)
         if grid and all(imgs.get(n) is not None for n in CANONICAL_NAMES):
             p = os.path.join(out_dir, f"grid_{kind}.png")
-            save_image(p, compose_grid(imgs))
+            save_png(p, compose_grid(imgs))
             paths.append(p)
         if progress:
             progress(f"wrote {kind} images")

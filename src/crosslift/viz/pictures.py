@@ -22,7 +22,7 @@ from crosslift.core.topology import (
     triangulate_polygons,
     undirected_edges,
 )
-from crosslift.views.cameras import Camera, orthonormal_frame, frame_cameras
+from crosslift.views.cameras import Camera, frame_cameras, orthonormal_frame
 from crosslift.views.raycast import Raycaster, ViewRaster
 from crosslift.viz.colors import colormap, hsv_to_rgb
 
