@@ -55,6 +55,9 @@ class FieldOptions:
     ransac_threshold: float = 20.0
     ransac_min_inliers: int | None = None
     sharp_edges: float | None = None
+    # (k, 2) vertex index pairs of edges to align with besides the sharp ones (edges an artist
+    # marked as features); pairs that are not edges of the mesh are ignored
+    feature_edges: object = None
     # curvature prior: follow the curvature at this many default quad edge lengths (0: at the
     # size of a face). 2 cut the singularities of the 16 benchmark meshes from 1245 to 1020 and
     # raised the mean SJ of the quads (benchmarks/quad_quality.py; 1 left cow above 2 % IV, 3
@@ -74,6 +77,8 @@ class FieldOptions:
             raise InputError(f"--curvature-smoothing must be >= 0, got {self.curvature_smoothing}")
         if not select_canonical(self.views) and self.extra_views == 0:
             raise InputError("no views selected; use --views 1..6 (or names) and/or --extra-views K")
+        if self.feature_edges is not None and np.asarray(self.feature_edges).reshape(-1).size % 2:
+            raise InputError("feature edges must be (k, 2) vertex index pairs")
         parse_up(self.up)
         return self
 
@@ -195,12 +200,27 @@ class FieldResult:
         return np.flatnonzero(self.indices != 0)
 
 
-def _hard_constraints(mesh: Mesh, opts: FieldOptions, solver: PowerFieldSolver):
-    if opts.sharp_edges is None:
-        return None, None, np.zeros(0, np.int64)
-    from crosslift.field.constraints import sharp_edge_constraints
+def edge_indices(topo, pairs) -> np.ndarray:
+    """Indices into ``topo.edges`` of the vertex pairs ``pairs`` (k, 2); non-edges are dropped."""
+    pairs = np.sort(np.asarray(pairs, dtype=np.int64).reshape(-1, 2), axis=1)
+    n = int(topo.edges.max()) + 1 if len(topo.edges) else 1
+    keys = topo.edges[:, 0] * n + topo.edges[:, 1]
+    order = np.argsort(keys)
+    want = pairs[:, 0] * n + pairs[:, 1]
+    pos = np.clip(np.searchsorted(keys[order], want), 0, max(len(keys) - 1, 0))
+    hit = (pairs.max(1) < n) & (keys[order][pos] == want) if len(keys) else np.zeros(len(want), bool)
+    return order[pos[hit]]
 
-    return sharp_edge_constraints(mesh.V, mesh.F, opts.sharp_edges, opts.n, topo=solver.topo)
+
+def _hard_constraints(mesh: Mesh, opts: FieldOptions, solver: PowerFieldSolver):
+    if opts.sharp_edges is None and opts.feature_edges is None:
+        return None, None, np.zeros(0, np.int64)
+    from crosslift.field.constraints import edge_constraints, sharp_edges
+
+    edges = [] if opts.sharp_edges is None else [sharp_edges(mesh.V, mesh.F, opts.sharp_edges, solver.topo)]
+    if opts.feature_edges is not None:
+        edges.append(edge_indices(solver.topo, opts.feature_edges))
+    return edge_constraints(mesh.V, mesh.F, np.concatenate(edges), opts.n, topo=solver.topo)
 
 
 def _finish(mesh, solver, power, opts, view_fields, diagnostics, hard_faces) -> FieldResult:

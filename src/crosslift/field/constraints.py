@@ -105,7 +105,17 @@ def sharp_edge_constraints(V, F, angle_deg: float = 35.0, n: int = 4, topo=None,
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)
     topo = topo if topo is not None else edge_topology(F, len(V))
-    edges = sharp_edges(V, F, angle_deg, topo)
+    return edge_constraints(V, F, sharp_edges(V, F, angle_deg, topo), n, topo, min_agreement)
+
+
+def edge_constraints(V, F, edges, n: int = 4, topo=None, min_agreement: float = 0.9):
+    """Hard constraints aligning the crosses of both faces of the given ``edges`` (indices into
+    ``topo.edges``, e.g. edges an artist marked) with them; as :func:`sharp_edge_constraints`,
+    whose returns these are. Boundary edges are left out (the boundary aligns the map anyway)."""
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    topo = topo if topo is not None else edge_topology(F, len(V))
+    edges = np.unique(np.asarray(edges, dtype=np.int64))
     edges = edges[topo.interior[edges]]
     if len(edges) == 0:
         return np.zeros(0, np.int64), np.zeros(0, complex), edges

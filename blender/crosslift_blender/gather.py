@@ -1,0 +1,133 @@
+"""What the worker needs from Blender, as numpy arrays: the evaluated mesh in world space, the
+material of each triangle, marked edges, UVs and texture, and the strokes drawn in the scene."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class GatherError(Exception):
+    """Input the add-on cannot remesh; the message is one line for the user."""
+
+
+def _foreach(coll, attr, n, dtype, width=1):
+    a = np.empty(n * width, dtype=dtype)
+    coll.foreach_get(attr, a)
+    return a.reshape(n, width) if width > 1 else a
+
+
+def mesh_arrays(obj, depsgraph, use_marked_edges: bool = True, want_texture: bool = False) -> dict:
+    """World-space triangles of ``obj`` with its modifiers applied (the original is not changed).
+
+    Returns a dict with ``V`` (n, 3), ``F`` (m, 3), ``material`` (m,), ``features`` (k, 2) (edges
+    marked sharp or as seams) and, with ``want_texture``, ``uv`` (m, 3, 2) and ``texture``."""
+    ev = obj.evaluated_get(depsgraph)
+    me = ev.to_mesh()
+    try:
+        me.calc_loop_triangles()
+        nv, nt = len(me.vertices), len(me.loop_triangles)
+        if nt == 0:
+            raise GatherError(f"'{obj.name}' has no faces; CrossLift remeshes surfaces (add faces or pick "
+                              "another object)")
+        co = _foreach(me.vertices, "co", nv, np.float64, 3)
+        M = np.array(obj.matrix_world, dtype=np.float64)
+        V = co @ M[:3, :3].T + M[:3, 3]
+        F = _foreach(me.loop_triangles, "vertices", nt, np.int64, 3)
+        out = {"V": V, "F": F, "material": _foreach(me.loop_triangles, "material_index", nt, np.int64)}
+        if use_marked_edges and len(me.edges):
+            ne = len(me.edges)
+            ev_ = _foreach(me.edges, "vertices", ne, np.int64, 2)
+            mark = _foreach(me.edges, "use_seam", ne, bool)
+            sharp = me.attributes.get("sharp_edge")
+            if sharp is not None and sharp.domain == "EDGE":
+                s = np.empty(ne, bool)
+                sharp.data.foreach_get("value", s)
+                mark |= s
+            out["features"] = ev_[mark]
+        if want_texture:
+            tex = image_texture(obj)
+            uvl = me.uv_layers.active
+            if tex is not None and uvl is not None:
+                loops = _foreach(me.loop_triangles, "loops", nt, np.int64, 3)
+                uv = _foreach(uvl.data, "uv", len(me.loops), np.float64, 2)
+                out["uv"] = uv[loops]
+                out["texture"] = tex
+        return out
+    finally:
+        ev.to_mesh_clear()
+
+
+def image_texture(obj):
+    """The first image of an Image Texture node in the object's materials (preferring one that
+    feeds a Base Color) as (h, w, 3) uint8, row 0 at the top; None when there is none."""
+    found = []
+    for slot in obj.material_slots:
+        mat = slot.material
+        if mat is None or not mat.use_nodes or mat.node_tree is None:
+            continue
+        for node in mat.node_tree.nodes:
+            if node.type == "TEX_IMAGE" and node.image is not None:
+                linked = any(l.to_socket.name == "Base Color" for o in node.outputs for l in o.links)
+                found.append((not linked, node.image))
+    if not found:
+        return None
+    img = sorted(found, key=lambda t: t[0])[0][1]
+    w, h = img.size
+    if w == 0 or h == 0:
+        return None
+    px = np.empty(w * h * img.channels, np.float32)
+    img.pixels.foreach_get(px)
+    px = px.reshape(h, w, img.channels)[::-1, :, :3]  # Blender stores the bottom row first
+    if px.shape[2] == 1:
+        px = np.repeat(px, 3, axis=2)
+    return np.clip(px * 255.0 + 0.5, 0, 255).astype(np.uint8)
+
+
+def _legacy_strokes(gp, M=None) -> list:
+    """Strokes of a legacy grease pencil datablock (annotations in 4.x; GP objects in 4.2)."""
+    out = []
+    for layer in gp.layers:
+        if getattr(layer, "annotation_hide", False) or getattr(layer, "hide", False):
+            continue
+        frame = layer.active_frame
+        if frame is None:
+            continue
+        for st in frame.strokes:
+            # screen-space annotations (2D) have no place on the object
+            if getattr(st, "display_mode", "3DSPACE") != "3DSPACE" or len(st.points) < 2:
+                continue
+            P = _foreach(st.points, "co", len(st.points), np.float64, 3)
+            out.append(P if M is None else P @ M[:3, :3].T + M[:3, 3])
+    return out
+
+
+def strokes(context) -> list:
+    """World-space polylines (k, 3) of the scene's annotations and visible Grease Pencil objects
+    (their current frame)."""
+    out = []
+    scene = context.scene
+    for attr in ("grease_pencil", "annotation"):  # 4.x, 5.x
+        data = getattr(scene, attr, None)
+        if data is not None and hasattr(data, "layers"):
+            out += _legacy_strokes(data)
+            break
+    for ob in scene.objects:
+        if ob.type not in ("GREASEPENCIL", "GPENCIL") or not ob.visible_get():
+            continue
+        M = np.array(ob.matrix_world, dtype=np.float64)
+        if ob.type == "GPENCIL":
+            out += _legacy_strokes(ob.data, M)
+            continue
+        for layer in ob.data.layers:
+            if layer.hide:
+                continue
+            frame = layer.current_frame()
+            if frame is None or frame.drawing is None:
+                continue
+            for st in frame.drawing.strokes:
+                pts = st.points
+                if len(pts) < 2:
+                    continue
+                P = np.array([p.position for p in pts], dtype=np.float64)
+                out.append(P @ M[:3, :3].T + M[:3, 3])
+    return out
