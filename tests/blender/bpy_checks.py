@@ -1,0 +1,271 @@
+"""Checks of the Blender extension inside headless Blender (the ``bpy`` wheel).
+
+Run by tests/blender/test_blender_extension.py with the bpy virtual environment's Python:
+``python bpy_checks.py ZIP OUT.json``. Installs the extension zip into a temporary user
+resource folder (``BLENDER_USER_RESOURCES`` must point there), runs the operator on scenes built
+here and writes the measurements to OUT.json; the pytest side asserts on them. Each check records
+its own result, so one failure does not hide the others.
+"""
+
+import json
+import math
+import os
+import sys
+import time
+import traceback
+import types
+
+import bpy
+import numpy as np
+from mathutils import Matrix, Vector
+from mathutils.bvhtree import BVHTree
+
+ZIP, OUT = sys.argv[1], sys.argv[2]
+results = {}
+
+
+def check(name):
+    def deco(fn):
+        t0 = time.time()
+        try:
+            results[name] = fn() or {}
+        except Exception as exc:  # noqa: BLE001 - recorded for the pytest side
+            results[name] = {"exception": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc()}
+        results[name]["seconds"] = round(time.time() - t0, 2)
+        return fn
+    return deco
+
+
+def clear_scene():
+    for ob in list(bpy.data.objects):
+        bpy.data.objects.remove(ob, do_unlink=True)
+    for gp in list(bpy.data.grease_pencils_v3):
+        bpy.data.grease_pencils_v3.remove(gp)
+
+
+def world_mesh(ob):
+    dg = bpy.context.evaluated_depsgraph_get()
+    ev = ob.evaluated_get(dg)
+    me = ev.to_mesh()
+    M = np.array(ob.matrix_world)
+    co = np.array([v.co for v in me.vertices])
+    V = co @ M[:3, :3].T + M[:3, 3]
+    polys = [list(p.vertices) for p in me.polygons]
+    ev.to_mesh_clear()
+    return V, polys
+
+
+def run_op(**kw):
+    """The operator; returns None on success or the error text Blender raised."""
+    try:
+        res = bpy.ops.object.crosslift_remesh(**kw)
+    except RuntimeError as exc:
+        return str(exc)
+    return None if res == {"FINISHED"} else f"returned {res}"
+
+
+@check("install")
+def _install():
+    t0 = time.time()
+    bpy.ops.extensions.package_install_files(filepath=ZIP, repo="user_default", enable_on_install=True)
+    enabled = "bl_ext.user_default.crosslift" in bpy.context.preferences.addons
+    out = {"enabled": enabled, "install_s": round(time.time() - t0, 1),
+           "has_operator": hasattr(bpy.types, "OBJECT_OT_crosslift_remesh"),
+           "panel": hasattr(bpy.types, "VIEW3D_PT_crosslift")}
+    if enabled:
+        prefs = bpy.context.preferences.addons["bl_ext.user_default.crosslift"].preferences
+        out["key_subtypes"] = [prefs.bl_rna.properties[k].subtype for k in ("gemini_api_key", "openai_api_key")]
+        settings = bpy.types.Scene.bl_rna.properties["crosslift"].fixed_type
+        # nothing key-like may live on the scene (it would be saved into the .blend)
+        out["scene_key_props"] = [p.identifier for p in settings.properties if "key" in p.identifier]
+    return out
+
+
+def suzanne():
+    clear_scene()
+    bpy.ops.mesh.primitive_monkey_add()
+    ob = bpy.context.active_object
+    mod = ob.modifiers.new("sub", "SUBSURF")
+    mod.levels = 1
+    bpy.ops.object.modifier_apply(modifier=mod.name)
+    mod = ob.modifiers.new("tri", "TRIANGULATE")
+    bpy.ops.object.modifier_apply(modifier=mod.name)
+    for name in ("Skin", "Eyes"):
+        ob.data.materials.append(bpy.data.materials.new(name))
+    idx = np.array([1 if p.center.x > 0 else 0 for p in ob.data.polygons], np.int32)
+    ob.data.polygons.foreach_set("material_index", idx)
+    ob.scale = (1.5, 1.0, 0.8)
+    ob.rotation_euler = (math.radians(30), math.radians(-20), math.radians(50))
+    ob.location = (3.0, -2.0, 1.5)
+    bpy.context.view_layer.update()
+    return ob
+
+
+@check("suzanne")
+def _suzanne():
+    ob = suzanne()
+    before = np.array([v.co for v in ob.data.vertices])
+    M0 = np.array(ob.matrix_world)
+    t0 = time.time()
+    err = run_op(prior="CURVATURE", quads=1500, sharp_angle=35.0, resolution=256)
+    out = {"error": err, "op_s": round(time.time() - t0, 1)}
+    q = bpy.data.objects.get("Suzanne_quads")
+    out["exists"] = q is not None
+    if q is None:
+        return out
+    Vq, Pq = world_mesh(q)
+    Vs, Ps = world_mesh(ob)
+    diag = float(np.linalg.norm(Vs.max(0) - Vs.min(0)))
+    tris = BVHTree.FromPolygons([tuple(v) for v in Vs], Ps)
+    d_q = [(tris.find_nearest(Vector(p))[3]) for p in Vq]
+    quads = BVHTree.FromPolygons([tuple(v) for v in Vq], Pq)
+    d_s = [(quads.find_nearest(Vector(p))[3]) for p in Vs]
+    out.update(
+        sides=sorted({len(p) for p in Pq}), faces=len(Pq),
+        bbox_err=float(np.abs(np.concatenate([Vq.min(0) - Vs.min(0), Vq.max(0) - Vs.max(0)])).max() / diag),
+        max_dist_to_input=float(max(d_q) / diag), max_dist_from_input=float(max(d_s) / diag),
+        materials=[m.name for m in q.data.materials],
+        material_indices=sorted({p.material_index for p in q.data.polygons}),
+        same_matrix=bool(np.allclose(np.array(q.matrix_world), M0)),
+        original_untouched=bool(np.array_equal(before, np.array([v.co for v in ob.data.vertices]))
+                                and np.allclose(np.array(ob.matrix_world), M0)),
+        undo_flag="UNDO" in bpy.types.OBJECT_OT_crosslift_remesh.bl_options,
+        in_collections=[c.name for c in q.users_collection] == [c.name for c in ob.users_collection])
+    return out
+
+
+def sphere_with_strokes(angle_deg):
+    """A UV sphere of radius 1 at the origin and Grease Pencil strokes on its front (-Y) half:
+    parallel lines at ``angle_deg`` from the X axis in the X-Z plane, placed on the surface by ray
+    casts along +Y (as drawing with 'Surface' placement does)."""
+    clear_scene()
+    bpy.ops.mesh.primitive_uv_sphere_add(segments=48, ring_count=24, radius=1.0)
+    ob = bpy.context.active_object
+    bpy.context.view_layer.update()
+    dg = bpy.context.evaluated_depsgraph_get()
+    a = math.radians(angle_deg)
+    d = np.array([math.cos(a), 0.0, math.sin(a)])
+    n = np.array([-math.sin(a), 0.0, math.cos(a)])
+    gp = bpy.data.grease_pencils_v3.new("Strokes")
+    layer = gp.layers.new("Lines")
+    drawing = layer.frames.new(bpy.context.scene.frame_current).drawing
+    lines = []
+    for off in np.linspace(-0.6, 0.6, 7):
+        pts = []
+        for t in np.linspace(-0.75, 0.75, 40):
+            p = off * n + t * d
+            hit, loc, *_ = bpy.context.scene.ray_cast(dg, Vector((p[0], -3.0, p[2])), Vector((0, 1, 0)))
+            if hit:
+                pts.append(tuple(loc))
+        lines.append(pts)
+    drawing.add_strokes([len(p) for p in lines])
+    for st, pts in zip(drawing.strokes, lines):
+        for pt, co in zip(st.points, pts):
+            pt.position = co
+    gpo = bpy.data.objects.new("Strokes", gp)
+    bpy.context.scene.collection.objects.link(gpo)
+    for o in bpy.context.selected_objects:
+        o.select_set(False)
+    ob.select_set(True)
+    bpy.context.view_layer.objects.active = ob
+    return ob
+
+
+def front_edge_deviation(q, angle_deg):
+    """Mean 4-RoSy angle (degrees) between the quad edges on the sphere's front cap
+    (y < -0.8) and the direction ``angle_deg`` in the X-Z plane (the cap's tangent plane)."""
+    V, P = world_mesh(q)
+    dev = []
+    for poly in P:
+        c = V[poly].mean(0)
+        if c[1] > -0.8:
+            continue
+        for i in range(len(poly)):
+            e = V[poly[(i + 1) % len(poly)]] - V[poly[i]]
+            t = math.degrees(math.atan2(e[2], e[0]))
+            r = (t - angle_deg) % 90.0
+            dev.append(min(r, 90.0 - r))
+    return float(np.mean(dev)) if dev else None, len(dev)
+
+
+@check("strokes")
+def _strokes():
+    out = {}
+    for ang in (0.0, 30.0):
+        ob = sphere_with_strokes(ang)
+        err = run_op(prior="SMOOTH", quads=800, sharp_angle=0.0, resolution=256, use_strokes=True)
+        q = bpy.data.objects.get("Sphere_quads")
+        if err or q is None:
+            out[f"error_{ang:g}"] = err or "no Sphere_quads"
+            continue
+        mine, n = front_edge_deviation(q, ang)
+        other, _ = front_edge_deviation(q, 30.0 - ang)
+        out[f"dev_{ang:g}"] = mine
+        out[f"dev_other_{ang:g}"] = other
+        out[f"edges_{ang:g}"] = n
+        out[f"sides_{ang:g}"] = sorted({len(p.vertices) for p in q.data.polygons})
+        bpy.data.objects.remove(ob, do_unlink=True)
+    return out
+
+
+@check("errors")
+def _errors():
+    clear_scene()
+    out = {"no_selection": run_op(prior="CURVATURE", quads=500)}
+    me = bpy.data.meshes.new("Wire")
+    me.from_pydata([(0, 0, 0), (1, 0, 0), (1, 1, 0)], [(0, 1), (1, 2)], [])
+    ob = bpy.data.objects.new("Wire", me)
+    bpy.context.scene.collection.objects.link(ob)
+    bpy.context.view_layer.objects.active = ob
+    ob.select_set(True)
+    out["no_faces"] = run_op(prior="CURVATURE", quads=500)
+    out["flux_unconfigured"] = run_op(prior="FLUX", quads=500)
+    out["objects_after"] = sorted(o.name for o in bpy.data.objects)
+    return out
+
+
+@check("cancel")
+def _cancel():
+    import importlib
+
+    ob = suzanne()
+    pkg = "bl_ext.user_default.crosslift"
+    gather = importlib.import_module(pkg + ".gather")
+    job_mod = importlib.import_module(pkg + ".job")
+    op_mod = importlib.import_module(pkg + ".remesh_op")
+    arrays = gather.mesh_arrays(ob, bpy.context.evaluated_depsgraph_get())
+    job = job_mod.RemeshJob(arrays, dict(prior="curvature", quads=40000, sharp_angle=35.0, resolution=256))
+    t0 = time.time()
+    while job.stage == "starting" and time.time() - t0 < 60 and not job.poll():
+        time.sleep(0.05)
+    started = job.stage
+    # Esc through the operator's modal handler (no event loop in background mode: call it directly)
+    reports = []
+    fake = types.SimpleNamespace(_job=job, _timer=None, report=lambda kind, msg: reports.append(msg))
+    cls = op_mod.OBJECT_OT_crosslift_remesh
+    fake._stop_ui = lambda ctx: None
+    fake.cancel_job = lambda ctx: cls.cancel_job(fake, ctx)
+    t1 = time.time()
+    ret = cls.modal(fake, bpy.context, types.SimpleNamespace(type="ESC", value="PRESS"))
+    return {"started_stage": started, "returned": sorted(ret), "reports": reports,
+            "exit_code": job.proc.returncode, "stop_s": round(time.time() - t1, 2),
+            "dir_removed": not os.path.exists(job.dir),
+            "no_new_object": bpy.data.objects.get("Suzanne_quads") is None}
+
+
+@check("keys")
+def _keys():
+    """A key entered in the preferences must not end up in a saved .blend."""
+    prefs = bpy.context.preferences.addons["bl_ext.user_default.crosslift"].preferences
+    secret = "sk-crosslift-test-7f3a9b"
+    prefs.openai_api_key = secret
+    path = os.path.join(os.path.dirname(OUT), "keys.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=path, compress=False)
+    with open(path, "rb") as fh:
+        data = fh.read()
+    prefs.openai_api_key = ""
+    return {"saved_bytes": len(data), "key_in_blend": secret.encode() in data}
+
+
+with open(OUT, "w") as fh:
+    json.dump(results, fh, indent=1, default=str)
