@@ -6,7 +6,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 export PIP_DISABLE_PIP_VERSION_CHECK = 1
 
-.PHONY: demo test bench clean
+.PHONY: demo test bench clean blender
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -22,6 +22,10 @@ test: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python -m pip install -q -e '.[bench]'
 	$(BIN)/python benchmarks/field_solve.py
+
+# the Blender extension (dist/crosslift-VERSION.zip); blender/build.py says what it bundles
+blender: $(STAMP)
+	$(BIN)/python blender/build.py --out dist
 
 clean:
 	rm -rf out .pytest_cache
