@@ -107,7 +107,10 @@ def run_job(job_dir: str) -> dict:
     from crosslift.errors import InputError, SolveError
     from crosslift.io.atomic import atomic_write
     from crosslift.mesh.load import from_arrays
-    from crosslift.pipeline import FieldOptions, compute_field, quad_stages
+    from crosslift.evaluate.quality import quad_metrics
+    from crosslift.pipeline import FieldOptions, compute_field
+    from crosslift.quad.extract import extract_quads
+    from crosslift.quad.seamless import parameterize
 
     job, data = load_input(job_dir)
     strokes = []
@@ -145,10 +148,18 @@ def run_job(job_dir: str) -> dict:
         prior = StrokesPrior(pieces, base=None if isinstance(base, str) else base)
     fr = compute_field(mesh, prior, opts, progress=progress)
     qopts = dict(target_quads=int(job["quads"]), time_limit=float(job.get("time_limit", 600)))
-    _, q, met = quad_stages(mesh, fr, progress, **qopts)
+    # quad_stages' steps, with a check before the metrics: an empty extraction (e.g. a field with
+    # index +1 singularities, as a texture of meridians on a UV sphere gives) must read as such
+    with progress.stage("parameterization"):
+        param = parameterize(mesh.V, mesh.F, fr.power, **qopts)
+    with progress.stage("quad extraction"):
+        q = extract_quads(param)
     Q = np.asarray(q.Q)
     if Q.ndim != 2 or Q.shape[1] != 4 or len(Q) == 0:
-        raise SolveError("the quad extraction gave no pure quad mesh; try another quad count or prior")
+        raise SolveError("the quad extraction gave no quads from this field (its map folds over); try another "
+                         "quad count or prior")
+    with progress.stage("metrics"):
+        met = quad_metrics(q.Vq, Q, mesh.V, mesh.F)
     # each quad takes the material of the input triangle under its centre
     import igl
 

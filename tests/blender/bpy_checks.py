@@ -171,14 +171,14 @@ def sphere_with_strokes(angle_deg):
     return ob
 
 
-def front_edge_deviation(q, angle_deg):
-    """Mean 4-RoSy angle (degrees) between the quad edges on the sphere's front cap
-    (y < -0.8) and the direction ``angle_deg`` in the X-Z plane (the cap's tangent plane)."""
+def front_edge_deviation(q, angle_deg, cap=-0.8):
+    """Mean 4-RoSy angle (degrees) between the quad edges on the front (centre y < ``cap``) and
+    the direction ``angle_deg`` in the X-Z plane (the front's tangent plane)."""
     V, P = world_mesh(q)
     dev = []
     for poly in P:
         c = V[poly].mean(0)
-        if c[1] > -0.8:
+        if c[1] > cap:
             continue
         for i in range(len(poly)):
             e = V[poly[(i + 1) % len(poly)]] - V[poly[i]]
@@ -206,6 +206,40 @@ def _strokes():
         out[f"sides_{ang:g}"] = sorted({len(p.vertices) for p in q.data.polygons})
         bpy.data.objects.remove(ob, do_unlink=True)
     return out
+
+
+@check("texture")
+def _texture():
+    """TEXTURE prior: a cube (subdivided, with Blender's default cube UVs: one square per side)
+    whose image texture has diagonal stripes gives quads at 45 degrees to the cube's edges."""
+    clear_scene()
+    bpy.ops.mesh.primitive_cube_add(size=2.0)
+    ob = bpy.context.active_object
+    mod = ob.modifiers.new("sub", "SUBSURF")
+    mod.subdivision_type = "SIMPLE"
+    mod.levels = 3
+    img = bpy.data.images.new("stripes", 256, 256)
+    jj, ii = np.meshgrid(np.arange(256), np.arange(256))
+    px = np.where(((jj + ii) // 6) % 2, 0.1, 0.9)
+    rgba = np.stack([px, px, px, np.ones_like(px)], axis=2).astype(np.float32)
+    img.pixels.foreach_set(rgba.ravel())
+    mat = bpy.data.materials.new("Striped")
+    mat.use_nodes = True
+    tex = mat.node_tree.nodes.new("ShaderNodeTexImage")
+    tex.image = img
+    bsdf = mat.node_tree.nodes["Principled BSDF"]
+    mat.node_tree.links.new(tex.outputs["Color"], bsdf.inputs["Base Color"])
+    ob.data.materials.append(mat)
+    err = run_op(prior="TEXTURE", quads=800, sharp_angle=0.0, use_marked_edges=False, resolution=256,
+                 use_strokes=False)
+    q = bpy.data.objects.get("Cube_quads")
+    if err or q is None:
+        return {"error": err or "no Cube_quads"}
+    dev, n = front_edge_deviation(q, 45.0, cap=-0.99)
+    other, _ = front_edge_deviation(q, 0.0, cap=-0.99)
+    return {"error": None, "dev": dev, "dev_other": other, "edges": n,
+            "sides": sorted({len(p.vertices) for p in q.data.polygons}),
+            "materials": [m.name for m in q.data.materials]}
 
 
 @check("errors")

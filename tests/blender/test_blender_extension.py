@@ -125,6 +125,13 @@ def test_strokes_turn_the_field(checks):
         assert r[f"dev_other_{ang}"] > 20.0, r
 
 
+def test_texture_prior_follows_the_image_texture(checks):
+    r = ok(checks, "texture")
+    assert r["error"] is None, r["error"]
+    assert r["sides"] == [4] and r["edges"] > 40 and r["materials"] == ["Striped"]
+    assert r["dev"] < 8.0 and r["dev_other"] > 20.0, r
+
+
 def test_errors_are_one_line_reports(checks):
     r = ok(checks, "errors")
     for key, words in (("no_selection", "select a mesh object"), ("no_faces", "has no faces"),
