@@ -287,6 +287,28 @@ def _cancel():
             "no_new_object": bpy.data.objects.get("Suzanne_quads") is None}
 
 
+@check("marked_edges")
+def _marked_edges():
+    """Edges marked sharp or as seams reach the worker as feature edges (vertex pairs)."""
+    import importlib
+
+    gather = importlib.import_module("bl_ext.user_default.crosslift.gather")
+    ob = suzanne()
+    me = ob.data
+    sharp = me.attributes.get("sharp_edge") or me.attributes.new("sharp_edge", "BOOLEAN", "EDGE")
+    flags = np.zeros(len(me.edges), bool)
+    flags[[0, 1, 2]] = True
+    sharp.data.foreach_set("value", flags)
+    for i in (10, 11):
+        me.edges[i].use_seam = True
+    want = sorted(tuple(sorted(me.edges[i].vertices)) for i in (0, 1, 2, 10, 11))
+    arrays = gather.mesh_arrays(ob, bpy.context.evaluated_depsgraph_get(), use_marked_edges=True)
+    got = sorted(tuple(sorted(map(int, e))) for e in arrays["features"])
+    off = gather.mesh_arrays(ob, bpy.context.evaluated_depsgraph_get(), use_marked_edges=False)
+    err = run_op(prior="SMOOTH", quads=800, sharp_angle=0.0, resolution=256, use_strokes=False)
+    return {"same": got == want, "count": len(got), "off": "features" in off, "error": err}
+
+
 @check("keys")
 def _keys():
     """A key entered in the preferences must not end up in a saved .blend."""

@@ -132,6 +132,11 @@ def test_texture_prior_follows_the_image_texture(checks):
     assert r["dev"] < 8.0 and r["dev_other"] > 20.0, r
 
 
+def test_marked_edges_become_feature_edges(checks):
+    r = ok(checks, "marked_edges")
+    assert r["same"] and r["count"] == 5 and not r["off"] and r["error"] is None
+
+
 def test_errors_are_one_line_reports(checks):
     r = ok(checks, "errors")
     for key, words in (("no_selection", "select a mesh object"), ("no_faces", "has no faces"),
