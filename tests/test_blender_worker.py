@@ -191,3 +191,29 @@ def test_api_keys_travel_only_in_the_environment(tmp_path):
             assert json.load(fh)["prior"] == "openai"
     finally:
         job.cancel()
+
+
+def load_worker_module():
+    path = os.path.join(ROOT, "blender", "crosslift_blender", "worker.py")
+    spec = importlib.util.spec_from_file_location("crosslift_blender_worker", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_curvature_with_strokes_follows_both():
+    """On a prolate spheroid (curvature directions along X and Z on its front and back), strokes at
+    30 degrees on the front turn the field there, and the back keeps the curvature's directions."""
+    from crosslift.field.power_field import field_directions
+    from crosslift.progress import Progress
+
+    worker = load_worker_module()
+    V, F = icosphere(4)
+    mesh = from_arrays(V * [1.6, 1.0, 1.0], F)
+    pieces = snap_strokes(mesh.V, mesh.F, front_lines(30.0), 0.1)
+    opts = FieldOptions(resolution=256, up="z")
+    power = worker.curvature_with_strokes(mesh, opts, StrokesPrior(pieces), Progress(quiet=True))
+    dirs = field_directions(mesh.V, mesh.F, power, 4)
+    assert cap_deviation(mesh.V, mesh.F, dirs, 30.0) < 8.0
+    Vb = mesh.V * [1, -1, 1]  # the back cap, as the front cap of the mirrored mesh
+    assert cap_deviation(Vb, mesh.F, dirs * [1, -1, 1], 0.0) < 8.0

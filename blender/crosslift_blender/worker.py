@@ -33,6 +33,9 @@ GEOMETRIC_STAGES = ("load mesh", "field", "parameterization", "quad extraction",
 IMAGE_STAGES = ("load mesh", "render", "guidance", "directions", "back-projection", "per-view solves",
                 "multi-view solve", "parameterization", "quad extraction", "metrics")
 
+CURVATURE_STROKE_STAGES = ("load mesh", "render", "guidance", "directions", "back-projection", "field",
+                           "parameterization", "quad extraction", "metrics")
+
 
 def emit(**obj):
     sys.stdout.write(json.dumps(obj) + "\n")
@@ -90,6 +93,46 @@ def _base_prior(job: dict, data: dict):
     return get_prior(name)
 
 
+def curvature_with_strokes(mesh, opts, prior, progress):
+    """CURVATURE with strokes: one power-field solve with the curvature constraints and the
+    strokes' back-projected pixels as soft constraints (as the single-solve variant of
+    ``crosslift.field.multi_view`` does for image pixels), so the field follows the strokes near
+    them and the curvature elsewhere; the pure stroke guidance would be smooth away from them.
+    Returns the (m,) complex unit power field."""
+    import numpy as np
+
+    from crosslift.field.constraints import curvature_constraints, edge_constraints, sharp_edges
+    from crosslift.field.power_field import PowerFieldSolver
+    from crosslift.pipeline import (backproject_stage, directions_stage, edge_indices, guidance_stage,
+                                    render_stage)
+    from crosslift.quad.size import target_edge_length
+
+    solver = PowerFieldSolver(mesh.V, mesh.F, opts.n)
+    with progress.stage("render"):
+        render = render_stage(mesh, opts)
+    with progress.stage("guidance (strokes)"):
+        guidance = guidance_stage(prior, render)
+    with progress.stage("directions"):
+        dirs = directions_stage(guidance, render, opts)
+    with progress.stage("back-projection"):
+        bps = backproject_stage(mesh, render, guidance, dirs, (solver.bx, solver.by, solver.normals))
+    with progress.stage("curvature and strokes field"):
+        length = opts.curvature_smoothing * target_edge_length(mesh.V, mesh.F) if opts.curvature_smoothing > 0 else None
+        c = curvature_constraints(mesh.V, mesh.F, opts.n, length=length)
+        faces = np.concatenate([c.faces] + [bp.faces for bp in bps])
+        values = np.concatenate([c.values] + [bp.tangent ** opts.n for bp in bps])
+        weights = np.concatenate([c.weights] + [bp.weights for bp in bps])
+        edges = [np.zeros(0, np.int64)]
+        if opts.sharp_edges is not None:
+            edges.append(sharp_edges(mesh.V, mesh.F, opts.sharp_edges, solver.topo))
+        if opts.feature_edges is not None:
+            edges.append(edge_indices(solver.topo, opts.feature_edges))
+        hf, hv, _ = edge_constraints(mesh.V, mesh.F, np.concatenate(edges), opts.n, solver.topo)
+        res = solver.solve(faces, values, weights, lambda_s=opts.lambda_s, lambda_c=opts.lambda_c,
+                           hard_faces=hf if len(hf) else None, hard_values=hv if len(hf) else None)
+    return res.field
+
+
 def load_input(job_dir: str):
     import numpy as np
 
@@ -118,7 +161,12 @@ def run_job(job_dir: str) -> dict:
         strokes = np.split(data["stroke_points"], np.cumsum(data["stroke_sizes"])[:-1])
     base = _base_prior(job, data)
     use_strokes = bool(strokes)
-    progress = make_progress(IMAGE_STAGES if (use_strokes or not isinstance(base, str)) else GEOMETRIC_STAGES)
+    stages = GEOMETRIC_STAGES
+    if use_strokes and base == "curvature":
+        stages = CURVATURE_STROKE_STAGES
+    elif use_strokes or not isinstance(base, str):
+        stages = IMAGE_STAGES
+    progress = make_progress(stages)
     V, F = data["V"], data["F"]
     if len(F) == 0:
         raise InputError("the mesh has no faces; CrossLift remeshes surfaces")
@@ -146,12 +194,18 @@ def run_job(job_dir: str) -> dict:
             raise InputError("no stroke lies near the object's surface; draw the strokes on it (annotation "
                              "placement 'Surface') or turn off 'Use strokes'")
         prior = StrokesPrior(pieces, base=None if isinstance(base, str) else base)
-    fr = compute_field(mesh, prior, opts, progress=progress)
+    if use_strokes and base == "curvature":
+        power = curvature_with_strokes(mesh, opts, prior, progress)
+    else:
+        power = compute_field(mesh, prior, opts, progress=progress).power
+    from crosslift.field.singularities import vertex_indices
+
+    idx = vertex_indices(mesh.V, mesh.F, power, opts.n)
     qopts = dict(target_quads=int(job["quads"]), time_limit=float(job.get("time_limit", 600)))
     # quad_stages' steps, with a check before the metrics: an empty extraction (e.g. a field with
     # index +1 singularities, as a texture of meridians on a UV sphere gives) must read as such
     with progress.stage("parameterization"):
-        param = parameterize(mesh.V, mesh.F, fr.power, **qopts)
+        param = parameterize(mesh.V, mesh.F, power, **qopts)
     with progress.stage("quad extraction"):
         q = extract_quads(param)
     Q = np.asarray(q.Q)
@@ -170,7 +224,7 @@ def run_job(job_dir: str) -> dict:
     with atomic_write(os.path.join(job_dir, "result.npz"), "wb") as fh:
         np.savez(fh, Vq=np.asarray(q.Vq, np.float64), Q=Q.astype(np.int64), material=material)
     summary = dict(quads=int(len(Q)), sj_mean=float(met.sj_mean), iv_pct=float(met.iv_pct),
-                   pure_quad=bool(met.is_pure_quad), singularities=fr.diagnostics.get("singularities"),
+                   pure_quad=bool(met.is_pure_quad), singularities=int((idx != 0).sum()),
                    strokes=len(strokes), feature_edges=0 if features is None else int(len(features)))
     return summary
 
