@@ -156,6 +156,8 @@ def build(out: str, platforms: list[str], cache: str, blender_ext: str | None = 
             if len(platforms) == 1:
                 raise
             print(f"[build] warning: {exc}; leaving {p} out", file=sys.stderr)
+    # pure-Python wheels come once per platform: keep one of each file name
+    wheels = list({os.path.basename(w): w for w in wheels}.values())
     stage = os.path.join(ROOT, "build", "blender", "crosslift")
     assemble(stage, kept, wheels)
     os.makedirs(out, exist_ok=True)
