@@ -78,6 +78,17 @@ def _install():
         settings = bpy.types.Scene.bl_rna.properties["crosslift"].fixed_type
         # nothing key-like may live on the scene (it would be saved into the .blend)
         out["scene_key_props"] = [p.identifier for p in settings.properties if "key" in p.identifier]
+        # the bundled wheels import in the worker's interpreter, next to Blender's numpy
+        import importlib
+        import subprocess
+
+        job = importlib.import_module("bl_ext.user_default.crosslift.job")
+        code = ("import numpy, scipy, cv2, igl, embreex, cvxopt, cholespy, trimesh, PIL, openai, google.genai, "
+                "crosslift, os; print(numpy.__version__, os.path.dirname(crosslift.__file__))")
+        r = subprocess.run([job.python_executable(), "-c", code], env=job.worker_environment(), capture_output=True,
+                           text=True, cwd=job.HERE)
+        out["imports"] = (r.stdout.strip() or r.stderr.strip()[-500:])
+        out["ext_dir"] = job.HERE
     return out
 
 

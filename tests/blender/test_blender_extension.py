@@ -92,6 +92,10 @@ def test_install_enables_operator_and_panel(checks):
     assert r["enabled"] and r["has_operator"] and r["panel"]
     assert r["key_subtypes"] == ["PASSWORD", "PASSWORD"]
     assert r["scene_key_props"] == []
+    # numpy is Blender's (1.x), crosslift the copy inside the extension
+    numpy_version, pkg = r["imports"].split()
+    assert numpy_version.startswith("1."), r["imports"]
+    assert pkg == os.path.join(r["ext_dir"], "crosslift")
 
 
 def test_keys_stay_out_of_the_blend(checks):
