@@ -159,3 +159,15 @@ def triangulate_polygons(faces) -> tuple[np.ndarray, np.ndarray]:
     j = np.flatnonzero(sel)
     T = np.stack([c.vertex[c.start[c.face[j]]], c.vertex[j], c.vertex[c.next[j]]], axis=1)
     return T.astype(np.int64), c.face[j]
+
+
+def edge_indices(topo, pairs) -> np.ndarray:
+    """Indices into ``topo.edges`` of the vertex pairs ``pairs`` (k, 2); non-edges are dropped."""
+    pairs = np.sort(np.asarray(pairs, dtype=np.int64).reshape(-1, 2), axis=1)
+    n = int(topo.edges.max()) + 1 if len(topo.edges) else 1
+    keys = topo.edges[:, 0] * n + topo.edges[:, 1]
+    order = np.argsort(keys)
+    want = pairs[:, 0] * n + pairs[:, 1]
+    pos = np.clip(np.searchsorted(keys[order], want), 0, max(len(keys) - 1, 0))
+    hit = (pairs.max(1) < n) & (keys[order][pos] == want) if len(keys) else np.zeros(len(want), bool)
+    return order[pos[hit]]
