@@ -133,19 +133,30 @@ def write_quads(path, q) -> tuple[str, bool]:
     return target, ok
 
 
-def write_quad_outputs(out_dir, mesh, param, q, metrics: dict, progress) -> dict:
-    """quads.obj (or quads_broken.obj), metrics.json, quads.png, quads_sj.png, quads_param.png."""
+def write_quad_outputs(out_dir, mesh, param, q, metrics: dict | None, progress, quads_path=None,
+                       pictures: bool = True) -> dict:
+    """The quad stage's files: ``quads.obj`` (or ``quads_broken.obj``), ``metrics.json`` (when
+    ``metrics`` is given) and the pictures ``quads.png``, ``quads_sj.png``, ``quads_param.png``.
 
+    ``quads_path`` names the quad mesh instead of ``out_dir/quads.obj``; the pictures take its
+    stem (``q.obj`` -> ``q.png``, ``q_sj.png``, ``q_param.png``). The path is None in the result
+    when there were no quads to write.
+    """
+    path = quads_path or os.path.join(out_dir, "quads.obj")
+    base = os.path.splitext(path)[0]
     paths = {}
-    paths["quads"], ok = write_quads(os.path.join(out_dir, "quads.obj"), q)
-    paths["metrics"] = os.path.join(out_dir, "metrics.json")
-    write_json(paths["metrics"], metrics)
+    paths["quads"], ok = write_quads(path, q)
+    if metrics is not None:
+        paths["metrics"] = os.path.join(out_dir, "metrics.json")
+        write_json(paths["metrics"], metrics)
+    if not pictures or not len(q.Q):
+        return paths
     with progress.stage("quad pictures"):
-        paths["quads_picture"] = os.path.join(out_dir, "quads.png")
+        paths["quads_picture"] = base + ".png"
         save_png(paths["quads_picture"], quad_picture(q.Vq, q.Q))
-        paths["sj"] = os.path.join(out_dir, "quads_sj.png")
+        paths["sj"] = base + "_sj.png"
         save_png(paths["sj"], quad_picture(q.Vq, q.Q, face_values=face_scaled_jacobian(q.Vq, q.Q)))
         if getattr(param, "uv", None) is not None:
-            paths["param"] = os.path.join(out_dir, "quads_param.png")
+            paths["param"] = base + "_param.png"
             save_png(paths["param"], checkerboard_picture(param.V, param.F, param.uv))
     return paths

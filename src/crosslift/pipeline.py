@@ -424,11 +424,15 @@ def reuse_renders(mesh: Mesh, opts: FieldOptions, out_dir, stages: dict, progres
 
 
 def quad_stages(mesh: Mesh, fr: FieldResult, progress: Progress | None = None, **quad_options):
-    """Parameterization, extraction and metrics (Sec. 4.1); returns (param, quads, metrics)."""
+    """Parameterization, extraction and metrics (Sec. 4.1); returns (param, quads, metrics).
+
+    ``fr`` is anything with the ``power`` field of ``mesh``'s faces (a :class:`FieldResult`, or
+    the :class:`crosslift.io.fieldfiles.FieldData` of a field file).
+    """
     progress = progress or Progress(quiet=True)
 
     with progress.stage("parameterization"):
-        param = parameterize(mesh.V, mesh.F, fr.power, **quad_options)
+        param = parameterize(mesh.V, mesh.F, fr.power, progress=progress, **quad_options)
     with progress.stage("quad extraction") as st:
         q = extract_quads(param)
         st["info"] = f"{len(q.Q)} faces"
