@@ -37,8 +37,10 @@ def write_json(path, obj) -> None:
         json.dump(obj, fh, indent=2, default=json_default)
 
 
-def write_field(out_dir, mesh, fr, n: int = 4, sharp=None, picture: bool = True) -> dict:
-    """field.npz, field.rosy (QuadWild), field.rawfield (Directional), field.sharp, field.png."""
+def write_field(out_dir, mesh, fr, n: int = 4, sharp=None, picture: bool = True,
+                picture_resolution: int = 768) -> dict:
+    """field.npz, field.rosy (QuadWild), field.rawfield (Directional), field.sharp, field.png
+    (``picture_resolution`` pixels per view)."""
     os.makedirs(out_dir, exist_ok=True)
     sv = fr.singular_vertices
     data = FieldData(mesh.V, mesh.F, fr.face_dirs, fr.power, sv, fr.indices[sv], n, mesh.face_map)
@@ -56,7 +58,8 @@ def write_field(out_dir, mesh, fr, n: int = 4, sharp=None, picture: bool = True)
 
         paths["picture"] = os.path.join(out_dir, "field.png")
         save_png(paths["picture"], field_picture(mesh.V, mesh.F, fr.power, n=n, singular_vertices=sv,
-                                                   singular_indices=fr.indices[sv]))
+                                                   singular_indices=fr.indices[sv],
+                                                   resolution=picture_resolution))
     return paths
 
 
@@ -109,11 +112,11 @@ def sharp_records(mesh, angle_deg: float) -> list:
     return [(int(ang[ei] > 0), int(fi), int(ki)) for ei, fi, ki in zip(e, f, k)]
 
 
-def write_field_outputs(out_dir, mesh, fr, stages: dict, opts, progress) -> dict:
+def write_field_outputs(out_dir, mesh, fr, stages: dict, opts, progress, picture_resolution: int = 768) -> dict:
     """Everything the field stages write: field files, per-view pictures, diagnostics.json."""
     with progress.stage("write field"):
         sharp = sharp_records(mesh, opts.sharp_edges) if opts.sharp_edges is not None else None
-        paths = write_field(out_dir, mesh, fr, opts.n, sharp)
+        paths = write_field(out_dir, mesh, fr, opts.n, sharp, picture_resolution=picture_resolution)
     if stages.get("guidance") is not None:
         with progress.stage("per-view pictures"):
             paths["views"] = write_view_outputs(os.path.join(out_dir, "views"), mesh, stages, fr, opts.n)
@@ -143,8 +146,9 @@ def write_quads(path, q) -> tuple[str, bool]:
     return target, ok
 
 
-def write_quad_outputs(out_dir, mesh, param, q, metrics: dict, progress) -> dict:
-    """quads.obj (or quads_broken.obj), metrics.json, quads.png, quads_sj.png, quads_param.png."""
+def write_quad_outputs(out_dir, mesh, param, q, metrics: dict, progress, picture_resolution: int = 768) -> dict:
+    """quads.obj (or quads_broken.obj), metrics.json, quads.png, quads_sj.png, quads_param.png
+    (``picture_resolution`` pixels per view)."""
     from crosslift.evaluate.quality import face_scaled_jacobian
     from crosslift.viz.pictures import checkerboard_picture, quad_picture
 
@@ -154,10 +158,12 @@ def write_quad_outputs(out_dir, mesh, param, q, metrics: dict, progress) -> dict
     write_json(paths["metrics"], metrics)
     with progress.stage("quad pictures"):
         paths["quads_picture"] = os.path.join(out_dir, "quads.png")
-        save_png(paths["quads_picture"], quad_picture(q.Vq, q.Q))
+        save_png(paths["quads_picture"], quad_picture(q.Vq, q.Q, resolution=picture_resolution))
         paths["sj"] = os.path.join(out_dir, "quads_sj.png")
-        save_png(paths["sj"], quad_picture(q.Vq, q.Q, face_values=face_scaled_jacobian(q.Vq, q.Q)))
+        save_png(paths["sj"], quad_picture(q.Vq, q.Q, face_values=face_scaled_jacobian(q.Vq, q.Q),
+                                                 resolution=picture_resolution))
         if getattr(param, "uv", None) is not None:
             paths["param"] = os.path.join(out_dir, "quads_param.png")
-            save_png(paths["param"], checkerboard_picture(param.V, param.F, param.uv))
+            save_png(paths["param"], checkerboard_picture(param.V, param.F, param.uv,
+                                                                    resolution=picture_resolution))
     return paths

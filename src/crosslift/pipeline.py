@@ -413,7 +413,7 @@ def quad_stages(mesh: Mesh, fr: FieldResult, progress: Progress | None = None, *
 def run(mesh_or_path, prior="wireframe", out_dir=None, progress: Progress | None = None,
         quad: bool = True, quad_options: dict | None = None, prior_options: dict | None = None,
         report: bool = True, texture: str | None = None, config: dict | None = None,
-        **options) -> Result:
+        picture_resolution: int = 768, **options) -> Result:
     """The whole job: mesh -> cross field -> quad mesh -> metrics, and every file when ``out_dir``.
 
     Parameters
@@ -435,6 +435,9 @@ def run(mesh_or_path, prior="wireframe", out_dir=None, progress: Progress | None
         Write report.html (with ``out_dir``).
     config : dict
         The parameters to record in the report.
+    picture_resolution : int
+        Pixels per view of field.png and the quad pictures (their renders dominate the time of
+        a small mesh: 768 px, the default, costs about 5 s).
     **options
         :class:`FieldOptions` fields.
 
@@ -477,7 +480,8 @@ def run(mesh_or_path, prior="wireframe", out_dir=None, progress: Progress | None
                 with progress.stage("write renders"):
                     write_renders(out_dir, stages["render"])
                     save_rasters(cache[0], cache[1], [v.raster for v in stages["render"].views])
-        result.paths.update(write_field_outputs(out_dir, mesh, fr, stages, opts, progress))
+        result.paths.update(write_field_outputs(out_dir, mesh, fr, stages, opts, progress,
+                                                     picture_resolution))
     error = None
     if quad:
         try:
@@ -494,7 +498,7 @@ def run(mesh_or_path, prior="wireframe", out_dir=None, progress: Progress | None
                 from crosslift.outputs import write_quad_outputs
 
                 result.paths.update(write_quad_outputs(out_dir, mesh, result.parameterization, result.quads,
-                                                       result.metrics, progress))
+                                                       result.metrics, progress, picture_resolution))
         except CrossLiftError as exc:
             error = exc
             where = result.paths.get("field", "the returned Result")

@@ -56,6 +56,8 @@ def add_field_options(p):
     s.add_argument("--silhouette-px", type=int, default=2,
                    help="drop directions within this many pixels of contours (0: keep)")
     s.add_argument("--seed", type=int, default=0)
+    p.add_argument("--picture-resolution", type=int, default=768, metavar="PX",
+                   help="pixels per view of field.png and the quad pictures (default 768; lower is faster)")
     p.add_argument("--config", default=None, help="TOML/YAML/JSON file of option values (flags win)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.add_argument("--json", action="store_true", help="machine-readable progress and summary")
@@ -151,7 +153,11 @@ def job_kwargs(args) -> dict:
     opts = field_options(args)
     from dataclasses import asdict
 
-    return dict(prior=args.prior, prior_options=prior_options(args), texture=args.texture, **asdict(opts))
+    pres = getattr(args, "picture_resolution", 768)
+    if not 16 <= pres <= 8192:
+        raise InputError(f"--picture-resolution {pres} is out of range; use 16..8192 pixels")
+    return dict(prior=args.prior, prior_options=prior_options(args), texture=args.texture,
+                picture_resolution=pres, **asdict(opts))
 
 
 def used_config(args) -> dict:

@@ -53,12 +53,18 @@ def quad_options(args) -> dict:
     return kw
 
 
-def run_job(args, progress):
-    """Run everything into ``args.out``; returns the :class:`crosslift.pipeline.Result`."""
+def run_job(args, progress, prior=None):
+    """Run everything into ``args.out``; returns the :class:`crosslift.pipeline.Result`.
+
+    ``prior`` (a :class:`crosslift.priors.base.Prior`) replaces the one the flags name, e.g. a
+    stand-in that asks a model loaded elsewhere (``crosslift batch --ray``); the flags are still
+    checked."""
     from crosslift.config import write_toml
     from crosslift.pipeline import run as run_pipeline
 
     kwargs = job_kwargs(args)
+    if prior is not None:
+        kwargs["prior"] = prior
     qopts = quad_options(args)
     config = used_config(args)
     os.makedirs(args.out, exist_ok=True)
