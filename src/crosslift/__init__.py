@@ -5,10 +5,12 @@ Implements "Look Both Ways Before You Cross: Lifting Cross Fields From 2D Visual
 
 __version__ = "0.1.0"
 
+import sys
+
 from crosslift.errors import CrossLiftError
 from crosslift.mesh import Mesh, load_mesh
 
-__all__ = ["CrossLiftError", "Mesh", "load_mesh", "run", "compute_field", "FieldOptions", "Result"]
+__all__ = ["CrossLiftError", "Mesh", "load_mesh", "run", "batch", "compute_field", "FieldOptions", "Result"]
 
 
 def __getattr__(name):
@@ -17,4 +19,9 @@ def __getattr__(name):
         from crosslift import pipeline
 
         return getattr(pipeline, name)
+    if name == "batch":
+        # the package crosslift.batch, which is callable: crosslift.batch(inputs, out_dir, ...)
+        import crosslift.batch
+
+        return sys.modules["crosslift.batch"]
     raise AttributeError(f"module 'crosslift' has no attribute {name!r}")

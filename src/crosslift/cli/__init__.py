@@ -14,7 +14,7 @@ import sys
 
 from crosslift.errors import CrossLiftError
 
-COMMANDS = ["info", "render", "field", "quad", "eval", "run", "demo"]
+COMMANDS = ["info", "render", "field", "quad", "eval", "run", "batch", "demo"]
 
 
 def build_parser(commands: dict | None = None) -> argparse.ArgumentParser:

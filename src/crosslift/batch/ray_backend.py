@@ -1,0 +1,207 @@
+"""The Ray backend (``crosslift batch --ray ADDRESS|local``; ``pip install 'crosslift[ray]'``).
+
+Every mesh is a Ray task (one CPU, a memory request, ``max_retries`` for lost workers and
+nodes) that runs :func:`crosslift.batch.worker.run_one`, the same code as a local worker.
+Generative priors (``flux``, ``sd``) run as Ray actors with ``num_gpus=1`` that load the model
+once and serve the guidance images of every mesh, so on a cluster with GPU and CPU nodes the
+images are generated on the GPUs and the solves run on the CPUs. The input meshes and OUT must
+be on a file system every node sees under the same path (the tasks write ``OUT/<name>/``; the
+driver writes ``results.jsonl``).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+
+from crosslift.batch.local import died_row, timeout_row
+from crosslift.batch.worker import run_one
+from crosslift.errors import InputError, require
+from crosslift.priors.base import Prior
+
+__all__ = ["run_ray", "GPU_PRIORS", "PriorServer", "ActorPrior"]
+
+GPU_PRIORS = ("flux", "sd")
+
+
+class PriorServer:
+    """A prior held by a Ray actor: built (the model loaded) once, then asked for the guidance
+    of one mesh after another."""
+
+    def __init__(self, name: str, options: dict):
+        from crosslift.priors import get_prior
+
+        self.prior = get_prior(name, **options)
+
+    def guidance(self, views, out_dir=None):
+        return self.prior.guidance(views, out_dir), os.getpid()
+
+
+class ActorPrior(Prior):
+    """Stand-in for a prior inside a task: forwards :meth:`guidance` to a :class:`PriorServer`."""
+
+    def __init__(self, name: str, actor):
+        self.name = name
+        self.actor = actor
+        self.served_by = None
+
+    def guidance(self, views, out_dir=None):
+        import ray
+
+        g, self.served_by = ray.get(self.actor.guidance.remote(views, out_dir))
+        return g
+
+
+_ATTEMPTS = ".ray-attempts"
+
+
+def _task(job, actor):
+    # Ray does not tell a task which attempt it is: a counter file in the mesh's folder does
+    # (the driver removes it before submitting)
+    os.makedirs(job.args.out, exist_ok=True)
+    path = os.path.join(job.args.out, _ATTEMPTS)
+    try:
+        with open(path) as fh:
+            attempt = int(fh.read().strip() or 0) + 1
+    except (OSError, ValueError):
+        attempt = 1
+    with open(path, "w") as fh:
+        fh.write(str(attempt))
+    prior = ActorPrior(job.args.prior, actor) if actor is not None else None
+    row = run_one(job, prior=prior, attempt=attempt)
+    try:
+        os.unlink(path)
+    except OSError:
+        pass
+    return row
+
+
+def _prior_key(job) -> str:
+    from crosslift.cli.field_cmd import prior_options
+
+    return json.dumps([job.args.prior, prior_options(job.args)], sort_keys=True, default=str)
+
+
+def _uses_actor(job, mode: str) -> bool:
+    from crosslift.priors.base import GEOMETRIC
+
+    prior = getattr(job.args, "prior", None)
+    if not prior or prior in GEOMETRIC:
+        return False
+    return mode == "on" or (mode == "auto" and prior in GPU_PRIORS)
+
+
+def _make_actors(ray, jobs, mode: str, say) -> dict:
+    """``prior key -> [actor handles]`` for the meshes whose prior runs in actors."""
+    from crosslift.cli.field_cmd import prior_options
+
+    if mode == "off":
+        return {}
+    gpus = int(ray.cluster_resources().get("GPU", 0))
+    keys: dict = {}
+    for job in jobs:
+        if _uses_actor(job, mode):
+            try:
+                keys.setdefault(_prior_key(job), job)
+            except InputError:
+                continue  # the task reports the bad prior options of this mesh
+    if not keys:
+        return {}
+    if gpus < len(keys):
+        if mode == "auto" and gpus == 0:
+            say("the cluster has no GPU: the generative prior runs inside each task")
+            return {}
+        raise InputError(f"{len(keys)} different prior settings need one GPU each for their model, the cluster "
+                         f"has {gpus}; run them as separate batches (or --prior-actors off)")
+    per = max(1, gpus // len(keys))
+    server = ray.remote(num_gpus=1)(PriorServer)
+    actors = {}
+    for key, job in keys.items():
+        actors[key] = [server.remote(job.args.prior, prior_options(job.args)) for _ in range(per)]
+        say(f"prior '{job.args.prior}': {per} actor(s) with one GPU each")
+    return actors
+
+
+def run_ray(jobs, on_row, stop, address: str = "local", n_jobs: int | None = None, retries: int = 1,
+            task_memory_gb: float = 2.0, prior_actors: str = "auto", log=None) -> None:
+    """Run ``jobs`` as Ray tasks on the cluster at ``address`` (``local``: start one here).
+
+    At most ``n_jobs`` tasks are in flight (default: the cluster's CPUs), so a task starts soon
+    after it is submitted and its time limit can be counted from then.
+    """
+    ray = require("ray", "ray", "crosslift batch --ray")
+    say = log or (lambda text: None)
+    import logging
+
+    started = not ray.is_initialized()
+    if started:
+        kw = dict(logging_level=logging.WARNING, include_dashboard=False, log_to_driver=False)
+        try:
+            if address == "local":
+                ray.init(**kw)
+            else:
+                ray.init(address=address, **kw)
+        except (ConnectionError, RuntimeError, ValueError) as exc:
+            raise InputError(f"cannot connect to the Ray cluster at {address} ({str(exc).splitlines()[0]}); "
+                             "check the address (ray status) or use --ray local") from exc
+    try:
+        _run(ray, jobs, on_row, stop, n_jobs, retries, task_memory_gb, prior_actors, say)
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def _run(ray, jobs, on_row, stop, n_jobs, retries, task_memory_gb, prior_actors, say) -> None:
+    from ray.exceptions import GetTimeoutError, RayError, TaskCancelledError
+
+    cpus = int(ray.cluster_resources().get("CPU", 1))
+    limit = n_jobs or max(1, cpus)
+    actors = _make_actors(ray, jobs, prior_actors, say)
+    task = ray.remote(_task).options(num_cpus=1, memory=int(task_memory_gb * 2**30), max_retries=retries,
+                                     retry_exceptions=False)
+    queue = list(reversed(jobs))
+    inflight: dict = {}  # ObjectRef -> (job, submitted at)
+    turn: dict = {}
+    try:
+        while queue or inflight:
+            if stop.abort:
+                break
+            while queue and len(inflight) < limit and not stop.requested:
+                job = queue.pop()
+                actor = None
+                if _uses_actor(job, prior_actors):
+                    try:
+                        pool = actors.get(_prior_key(job))
+                    except InputError:
+                        pool = None
+                    if pool:
+                        k = turn.get(id(pool), 0)
+                        turn[id(pool)] = k + 1
+                        actor = pool[k % len(pool)]
+                try:
+                    os.unlink(os.path.join(job.args.out, _ATTEMPTS))
+                except OSError:
+                    pass
+                inflight[task.remote(job, actor)] = (job, time.monotonic())
+            if not inflight:
+                break
+            done, _ = ray.wait(list(inflight), num_returns=1, timeout=0.25)
+            for ref in done:
+                job, t0 = inflight.pop(ref)
+                try:
+                    on_row(ray.get(ref, timeout=60))
+                except (TaskCancelledError, GetTimeoutError):
+                    continue
+                except RayError as exc:
+                    first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+                    on_row(died_row(job, retries + 1, f"{type(exc).__name__}: {first}", time.monotonic() - t0))
+            now = time.monotonic()
+            for ref, (job, t0) in list(inflight.items()):
+                if job.time_limit and now - t0 > job.time_limit:
+                    ray.cancel(ref, force=True)
+                    inflight.pop(ref)
+                    on_row(timeout_row(job, 1, now - t0))
+    finally:
+        for ref in inflight:
+            ray.cancel(ref, force=True)

@@ -1,0 +1,115 @@
+"""One mesh of a batch, in whatever process runs it (a local worker process or a Ray task):
+the same :func:`crosslift.cli.run_cmd.run_job` as ``crosslift run``, turned into a result row.
+Stage lines and any internal traceback go to ``OUT/<name>/batch.log``."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import time
+import traceback
+from datetime import datetime, timezone
+
+from crosslift.batch.inputs import content_hash
+from crosslift.batch.results import new_row, one_line
+from crosslift.cli.run_cmd import run_job
+from crosslift.errors import CrossLiftError, TimeLimitError
+from crosslift.progress import Progress
+
+__all__ = ["run_one", "reset_peak_rss", "peak_rss_mb", "TEST_KILL_ENV"]
+
+# Test hook: a comma-separated list of mesh names whose worker kills itself (SIGKILL, as the
+# kernel's out-of-memory killer would) on its first attempt, so the tests can check that a lost
+# worker is retried. The first attempt leaves a marker file in the mesh's folder.
+TEST_KILL_ENV = "CROSSLIFT_BATCH_TEST_KILL"
+_KILL_MARKER = ".test-killed-once"
+
+
+def reset_peak_rss() -> None:
+    """Start a new peak-RSS measurement in this process (Linux: ``clear_refs`` 5), so a worker
+    process that runs several meshes (Ray reuses them) reports each mesh's own peak."""
+    try:
+        with open("/proc/self/clear_refs", "w") as fh:
+            fh.write("5")
+    except OSError:
+        pass
+
+
+def peak_rss_mb() -> float | None:
+    """Peak resident memory of this process since :func:`reset_peak_rss`, in MiB."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return round(int(line.split()[1]) / 1024.0, 1)
+    except OSError:
+        pass
+    try:
+        import resource
+        import sys
+
+        r = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+        return round(r / (1024.0 * 1024.0) if sys.platform == "darwin" else r / 1024.0, 1)
+    except (ImportError, OSError):  # pragma: no cover - not on Linux or macOS
+        return None
+
+
+def _test_fault(job) -> None:
+    names = [t.strip() for t in os.environ.get(TEST_KILL_ENV, "").split(",") if t.strip()]
+    if job.name not in names:
+        return
+    marker = os.path.join(job.args.out, _KILL_MARKER)
+    if os.path.exists(marker):
+        os.unlink(marker)
+        return
+    os.makedirs(job.args.out, exist_ok=True)
+    with open(marker, "w") as fh:
+        fh.write(str(os.getpid()))
+    os.kill(os.getpid(), signal.SIGKILL)
+
+
+def run_one(job, prior=None, attempt: int = 1) -> dict:
+    """Run ``job`` (a :class:`crosslift.batch.inputs.Job`) and return its result row.
+
+    Never raises for a failure of the mesh: a :class:`CrossLiftError` becomes status ``failed``
+    (``timeout`` for a time limit) with its one-line message; any other exception ``failed``
+    with ``internal error: ...`` (the traceback in ``OUT/<name>/batch.log``).
+    """
+    reset_peak_rss()
+    t0 = time.perf_counter()
+    row = new_row(job)
+    row.update(attempts=attempt, host=socket.gethostname(), pid=os.getpid())
+    os.makedirs(job.args.out, exist_ok=True)
+    log_path = os.path.join(job.args.out, "batch.log")
+    with open(log_path, "w", encoding="utf-8") as log:
+        log.write(f"crosslift batch: {job.input} (attempt {attempt}, pid {os.getpid()})\n")
+        log.flush()
+        try:
+            _test_fault(job)
+            row["content_hash"] = job.content_hash or content_hash(job.input)
+            res = run_job(job.args, Progress(stream=log), prior=prior)
+            m = res.metrics or {}
+            row.update(quads=m.get("quads"), sj_mean=m.get("sj_mean"), iv_pct=m.get("iv_pct"))
+            bad = [text for ok, text in res.status if not ok]
+            row["status"] = "failed" if bad else "ok"
+            row["error"] = one_line("; ".join(bad)) if bad else None
+            served = getattr(prior, "served_by", None)
+            if served:
+                row["prior_pid"] = served
+        except TimeLimitError as exc:
+            row.update(status="timeout", error=one_line(exc))
+        except CrossLiftError as exc:
+            row.update(status="failed", error=one_line(exc))
+        except MemoryError:
+            row.update(status="failed", error="out of memory; give each mesh more memory (--task-memory with "
+                                              "--ray) or ask for fewer quads")
+        except Exception as exc:  # noqa: BLE001 - one mesh's bug must not stop the batch
+            traceback.print_exc(file=log)
+            row.update(status="failed", error=one_line(f"internal error: {type(exc).__name__}: {exc} "
+                                                       f"(traceback in {log_path})"))
+        row["seconds"] = round(time.perf_counter() - t0, 3)
+        row["peak_rss_mb"] = peak_rss_mb()
+        row["finished"] = datetime.now(timezone.utc).isoformat(timespec="seconds")
+        log.write(f"status: {row['status']}" + (f": {row['error']}" if row["error"] else "") + "\n")
+    return row
