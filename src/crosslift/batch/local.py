@@ -82,13 +82,13 @@ def _die_with_parent() -> None:
             pass
 
 
-def _child_main(job, conn, attempt: int) -> None:
+def _child_main(job, conn, attempt: int, test_kill: str) -> None:
     # Ctrl-C in the terminal reaches the whole process group: the batch decides what stops
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _die_with_parent()
     from crosslift.batch.worker import run_one
 
-    row = run_one(job, attempt=attempt)
+    row = run_one(job, attempt=attempt, test_kill=test_kill)
     conn.send(row)
     conn.close()
 
@@ -112,7 +112,10 @@ def run_local(jobs, on_row, stop: Stop, n_jobs: int, retries: int = 1, log=None)
 
     Returns when every job has a row, or after ``stop`` (unfinished jobs get no row).
     """
+    from crosslift.batch.worker import test_kill_names
+
     ctx = _context()
+    kill = test_kill_names()
     queue = collections.deque((job, 1) for job in jobs)
     running: dict = {}  # result pipe -> _Slot
     say = log or (lambda text: None)
@@ -123,7 +126,7 @@ def run_local(jobs, on_row, stop: Stop, n_jobs: int, retries: int = 1, log=None)
             while queue and len(running) < n_jobs and not stop.requested:
                 job, attempt = queue.popleft()
                 r, w = ctx.Pipe(duplex=False)
-                proc = ctx.Process(target=_child_main, args=(job, w, attempt), daemon=True,
+                proc = ctx.Process(target=_child_main, args=(job, w, attempt, kill), daemon=True,
                                    name=f"crosslift-batch-{job.name}")
                 proc.start()
                 w.close()  # the child holds the only write end: its death reads as end of file

@@ -16,7 +16,7 @@ import os
 import time
 
 from crosslift.batch.local import died_row, timeout_row
-from crosslift.batch.worker import run_one
+from crosslift.batch.worker import run_one, test_kill_names
 from crosslift.errors import InputError, require
 from crosslift.priors.base import Prior
 
@@ -48,15 +48,23 @@ class ActorPrior(Prior):
 
     def guidance(self, views, out_dir=None):
         import ray
+        from ray.exceptions import RayTaskError
 
-        g, self.served_by = ray.get(self.actor.guidance.remote(views, out_dir))
+        try:
+            g, self.served_by = ray.get(self.actor.guidance.remote(views, out_dir))
+        except RayTaskError as exc:
+            # the prior's own error (e.g. a CrossLiftError with its one-line message), not Ray's wrapper
+            cause = getattr(exc, "cause", None)
+            if isinstance(cause, Exception):
+                raise cause from None
+            raise
         return g
 
 
 _ATTEMPTS = ".ray-attempts"
 
 
-def _task(job, actor):
+def _task(job, actor, test_kill: str = ""):
     # Ray does not tell a task which attempt it is: a counter file in the mesh's folder does
     # (the driver removes it before submitting)
     os.makedirs(job.args.out, exist_ok=True)
@@ -69,7 +77,7 @@ def _task(job, actor):
     with open(path, "w") as fh:
         fh.write(str(attempt))
     prior = ActorPrior(job.args.prior, actor) if actor is not None else None
-    row = run_one(job, prior=prior, attempt=attempt)
+    row = run_one(job, prior=prior, attempt=attempt, test_kill=test_kill)
     try:
         os.unlink(path)
     except OSError:
@@ -115,7 +123,8 @@ def _make_actors(ray, jobs, mode: str, say) -> dict:
         raise InputError(f"{len(keys)} different prior settings need one GPU each for their model, the cluster "
                          f"has {gpus}; run them as separate batches (or --prior-actors off)")
     per = max(1, gpus // len(keys))
-    server = ray.remote(num_gpus=1)(PriorServer)
+    # a lost actor (a GPU out of memory, a lost node) is started again, its calls retried
+    server = ray.remote(num_gpus=1, max_restarts=2, max_task_retries=2)(PriorServer)
     actors = {}
     for key, job in keys.items():
         actors[key] = [server.remote(job.args.prior, prior_options(job.args)) for _ in range(per)]
@@ -160,6 +169,7 @@ def _run(ray, jobs, on_row, stop, n_jobs, retries, task_memory_gb, prior_actors,
     actors = _make_actors(ray, jobs, prior_actors, say)
     task = ray.remote(_task).options(num_cpus=1, memory=int(task_memory_gb * 2**30), max_retries=retries,
                                      retry_exceptions=False)
+    kill = test_kill_names()
     queue = list(reversed(jobs))
     inflight: dict = {}  # ObjectRef -> (job, submitted at)
     turn: dict = {}
@@ -183,7 +193,7 @@ def _run(ray, jobs, on_row, stop, n_jobs, retries, task_memory_gb, prior_actors,
                     os.unlink(os.path.join(job.args.out, _ATTEMPTS))
                 except OSError:
                     pass
-                inflight[task.remote(job, actor)] = (job, time.monotonic())
+                inflight[task.remote(job, actor, kill)] = (job, time.monotonic())
             if not inflight:
                 break
             done, _ = ray.wait(list(inflight), num_returns=1, timeout=0.25)

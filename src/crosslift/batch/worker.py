@@ -17,11 +17,13 @@ from crosslift.cli.run_cmd import run_job
 from crosslift.errors import CrossLiftError, TimeLimitError
 from crosslift.progress import Progress
 
-__all__ = ["run_one", "reset_peak_rss", "peak_rss_mb", "TEST_KILL_ENV"]
+__all__ = ["run_one", "reset_peak_rss", "peak_rss_mb", "TEST_KILL_ENV", "test_kill_names"]
 
 # Test hook: a comma-separated list of mesh names whose worker kills itself (SIGKILL, as the
 # kernel's out-of-memory killer would) on its first attempt, so the tests can check that a lost
-# worker is retried. The first attempt leaves a marker file in the mesh's folder.
+# worker is retried. The first attempt leaves a marker file in the mesh's folder. The backends
+# read it in the batch's own process and hand it to the workers (a Ray cluster's workers do not
+# see the driver's environment).
 TEST_KILL_ENV = "CROSSLIFT_BATCH_TEST_KILL"
 _KILL_MARKER = ".test-killed-once"
 
@@ -55,8 +57,12 @@ def peak_rss_mb() -> float | None:
         return None
 
 
-def _test_fault(job) -> None:
-    names = [t.strip() for t in os.environ.get(TEST_KILL_ENV, "").split(",") if t.strip()]
+def test_kill_names() -> str:
+    return os.environ.get(TEST_KILL_ENV, "")
+
+
+def _test_fault(job, names: str) -> None:
+    names = [t.strip() for t in names.split(",") if t.strip()]
     if job.name not in names:
         return
     marker = os.path.join(job.args.out, _KILL_MARKER)
@@ -69,7 +75,7 @@ def _test_fault(job) -> None:
     os.kill(os.getpid(), signal.SIGKILL)
 
 
-def run_one(job, prior=None, attempt: int = 1) -> dict:
+def run_one(job, prior=None, attempt: int = 1, test_kill: str = "") -> dict:
     """Run ``job`` (a :class:`crosslift.batch.inputs.Job`) and return its result row.
 
     Never raises for a failure of the mesh: a :class:`CrossLiftError` becomes status ``failed``
@@ -86,7 +92,7 @@ def run_one(job, prior=None, attempt: int = 1) -> dict:
         log.write(f"crosslift batch: {job.input} (attempt {attempt}, pid {os.getpid()})\n")
         log.flush()
         try:
-            _test_fault(job)
+            _test_fault(job, test_kill)
             row["content_hash"] = job.content_hash or content_hash(job.input)
             res = run_job(job.args, Progress(stream=log), prior=prior)
             m = res.metrics or {}
