@@ -10,7 +10,7 @@ export PIP_DISABLE_PIP_VERSION_CHECK = 1
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
-	$(BIN)/python -m pip install -q -e '.[test,diffusion,gemini,openai]'
+	$(BIN)/python -m pip install -q -e '.[test,diffusion,gemini,openai,ray]'
 	touch $(STAMP)
 
 demo: $(STAMP)
