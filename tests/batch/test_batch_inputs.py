@@ -179,3 +179,13 @@ def test_summary_escapes_and_histograms(tmp_path):
     assert "3 meshes: 2 ok, 1 failed" in table and "mean SJ 0.9600" in table
     assert json.loads(json.dumps(rows))  # rows stay JSON
     assert os.path.getsize(path) > 500
+
+
+def test_config_file_sets_the_run_options_of_a_batch(tree, capsys):
+    cfg = tree / "c.toml"
+    cfg.write_text('prior = "wireframe"\nquads = 100\n')
+    assert main(["batch", str(tree / "a.obj"), "-o", str(tree / "o"), "--config", str(cfg)]) == 2
+    assert "the wireframe prior needs --reference" in capsys.readouterr().err  # the config's prior
+    cfg.write_text('prior = "smooth"\ncolour = "red"\n')
+    assert main(["batch", str(tree / "a.obj"), "-o", str(tree / "o"), "--config", str(cfg)]) == 2
+    assert "unknown option(s) in config file" in capsys.readouterr().err

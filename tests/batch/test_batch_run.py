@@ -104,6 +104,7 @@ def test_summary_table_and_html(local):
     assert html_text.count("<svg") == 3  # SJ, IV, time
     assert "mean scaled Jacobian (n = 10)" in html_text and "time per mesh (n = 12)" in html_text
     assert "Failures (2)" in html_text
+    assert '<a href="ico2-2/report.html">ico2-2</a>' in html_text  # every mesh's own report
     # the corrupt file's error quotes 'v' : escaped in the page
     assert "malformed &#x27;v&#x27; line" in html_text and "malformed 'v' line" not in html_text
 
@@ -275,3 +276,31 @@ def test_ray_prior_actor_serves_every_mesh_and_passes_on_the_priors_errors(meshe
     assert os.path.exists(os.path.join(out, "a", "views", "front_guidance.png"))
     # the prior's own one-line message, not Ray's wrapper
     assert rows[2]["error"].startswith("the wireframe reference") and "does not lie on the input surface" in rows[2]["error"]
+
+
+def test_second_sigint_stops_the_running_meshes_at_once(tmp_path):
+    import trimesh
+
+    for n in ("big1", "big2"):
+        trimesh.creation.icosphere(5).export(tmp_path / f"{n}.obj")  # 20k faces, 4000 quads: many seconds
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "crosslift", "batch", str(tmp_path / "big1.obj"), str(tmp_path / "big2.obj"),
+           "-o", str(out), "--jobs", "2"] + OPTS
+    cmd[cmd.index("120")] = "4000"
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    logs = [out / "big1" / "batch.log", out / "big2" / "batch.log"]
+    t0 = time.monotonic()
+    while not all(p.exists() and p.stat().st_size for p in logs):
+        assert proc.poll() is None and time.monotonic() - t0 < 60
+        time.sleep(0.05)
+    pids = [int(p.read_text().split("pid ")[1].split(")")[0]) for p in logs]
+    proc.send_signal(signal.SIGINT)
+    time.sleep(0.3)
+    proc.send_signal(signal.SIGINT)
+    t1 = time.monotonic()
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and time.monotonic() - t1 < 10, stderr
+    assert "interrupted again" in stderr
+    assert rows_of(out) == []  # neither mesh finished
+    for pid in pids:  # the workers are gone
+        assert not os.path.exists(f"/proc/{pid}") or "zombie" in open(f"/proc/{pid}/status").read().lower()

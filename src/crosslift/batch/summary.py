@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import html
 import math
+import os
 
 import numpy as np
 
@@ -100,7 +101,10 @@ def histogram_svg(values, title: str, unit: str = "", bins: int = 20, width: int
     return "".join(parts)
 
 
-def _table(rows, cols) -> str:
+def _table(rows, cols, base: str | None = None) -> str:
+    """An HTML table of ``rows``; with ``base`` (OUT) a mesh's name links to its report.html."""
+    from urllib.parse import quote
+
     head = "".join(f"<th>{html.escape(c)}</th>" for c, _ in cols)
     body = []
     for r in rows:
@@ -109,7 +113,11 @@ def _table(rows, cols) -> str:
             v = r.get(key)
             if isinstance(v, float):
                 v = f"{v:.4f}" if key == "sj_mean" else f"{v:.2f}"
-            cells.append(f"<td>{html.escape('' if v is None else str(v))}</td>")
+            text = html.escape("" if v is None else str(v))
+            out = r.get("out")
+            if key == "name" and base and out and os.path.exists(os.path.join(base, str(out), "report.html")):
+                text = f'<a href="{html.escape(quote(str(out)))}/report.html">{text}</a>'
+            cells.append(f"<td>{text}</td>")
         body.append(f'<tr class="{html.escape(str(r.get("status")))}">' + "".join(cells) + "</tr>")
     return f"<table><thead><tr>{head}</tr></thead><tbody>{''.join(body)}</tbody></table>"
 
@@ -117,6 +125,7 @@ def _table(rows, cols) -> str:
 def write_summary_html(path, rows, title: str = "CrossLift batch", notes=()) -> str:
     """Write ``summary.html`` (one self-contained page) and return its path."""
     fails = [r for r in rows if r.get("status") in ("failed", "timeout")]
+    base = os.path.dirname(os.path.abspath(os.fspath(path)))
     hist = "".join([histogram_svg(_values(rows, "sj_mean"), "mean scaled Jacobian"),
                     histogram_svg(_values(rows, "iv_pct"), "irregular vertices", " %"),
                     histogram_svg(_values(rows, "seconds", STATUSES), "time per mesh", " s")])
@@ -134,10 +143,11 @@ def write_summary_html(path, rows, title: str = "CrossLift batch", notes=()) -> 
     parts += ["<h2>Histograms</h2>", f"<div>{hist}</div>"]
     parts.append(f"<h2>Failures ({len(fails)})</h2>")
     if fails:
-        parts.append(_table(fails, [("name", "name"), ("status", "status"), ("input", "input"), ("error", "error")]))
+        parts.append(_table(fails, [("name", "name"), ("status", "status"), ("input", "input"), ("error", "error")],
+                            base))
     else:
         parts.append("<p>none</p>")
-    parts += [f"<h2>All meshes ({len(rows)})</h2>", _table(rows, cols_all), "</body></html>"]
+    parts += [f"<h2>All meshes ({len(rows)})</h2>", _table(rows, cols_all, base), "</body></html>"]
     with atomic_write(path) as fh:
         fh.write("\n".join(parts))
     return str(path)
