@@ -223,14 +223,14 @@ def ray_cluster():
 
 
 def _stop_group(pgid: int) -> None:
-    """SIGTERM the process group, SIGKILL what is left after 3 s."""
+    """SIGTERM the process group, SIGKILL what is left after 2 s."""
     for sig in (signal.SIGTERM, signal.SIGKILL):
         try:
             os.killpg(pgid, sig)
         except ProcessLookupError:
             return
         t0 = time.monotonic()
-        while time.monotonic() - t0 < 3:
+        while time.monotonic() - t0 < 2:
             try:
                 os.killpg(pgid, 0)
             except ProcessLookupError:
@@ -259,9 +259,13 @@ def test_ray_cluster_gives_the_same_rows_and_retries_a_killed_worker(local, mesh
 
 def test_ray_prior_actor_serves_every_mesh_and_passes_on_the_priors_errors(meshes, ray_cluster, tmp_path):
     ico, ell = str(meshes / "in" / "ico2.obj"), str(meshes / "in" / "ellipsoid.obj")
+    import trimesh
+
+    trimesh.creation.icosphere(5).export(tmp_path / "big.obj")
     manifest = tmp_path / "m.csv"
-    # the same prior settings for all three (one actor); the ellipsoid's reference is the wrong surface
-    manifest.write_text(f"path,name,quads\n{ico},a,\n{ico},b,100\n{ell},c,\n")
+    # the same prior settings for all (one actor); the ellipsoid's reference is the wrong surface;
+    # the big sphere has one second
+    manifest.write_text(f"path,name,quads,time-limit\n{ico},a,,\n{ico},b,100,\n{ell},c,,\nbig.obj,d,4000,1\n")
     out = str(tmp_path / "out")
     cmd = [sys.executable, "-m", "crosslift", "batch", str(manifest), "-o", out, "--ray", ray_cluster["address"],
            "--task-memory", "0.5", "--prior-actors", "on", "--json"] + OPTS + ["--reference", ico]
@@ -269,10 +273,11 @@ def test_ray_prior_actor_serves_every_mesh_and_passes_on_the_priors_errors(meshe
     res = subprocess.run(cmd, env=ray_cluster["env"], capture_output=True, text=True, timeout=300)
     assert res.returncode == 4, res.stderr[-3000:]
     rows = json.loads(res.stdout)["rows"]
-    assert [(r["name"], r["status"]) for r in rows] == [("a", "ok"), ("b", "ok"), ("c", "failed")]
+    assert [(r["name"], r["status"]) for r in rows] == [("a", "ok"), ("b", "ok"), ("c", "failed"), ("d", "timeout")]
+    assert "over the time limit of 1 s" in rows[3]["error"] and rows[3]["seconds"] < 10
     assert rows[0]["quads"] != rows[1]["quads"]  # b's own --quads
     # the guidance of both came from the one actor process, not from the tasks' processes
-    assert rows[0]["prior_pid"] == rows[1]["prior_pid"] and rows[0]["prior_pid"] not in {r["pid"] for r in rows}
+    assert rows[0]["prior_pid"] == rows[1]["prior_pid"] and rows[0]["prior_pid"] not in {r["pid"] for r in rows[:3]}
     assert os.path.exists(os.path.join(out, "a", "views", "front_guidance.png"))
     # the prior's own one-line message, not Ray's wrapper
     assert rows[2]["error"].startswith("the wireframe reference") and "does not lie on the input surface" in rows[2]["error"]

@@ -20,7 +20,7 @@ import hashlib
 import json
 import os
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from crosslift.errors import InputError
 from crosslift.mesh.load import SUPPORTED
@@ -66,7 +66,6 @@ class Job:
     source: str
     options_hash: str
     content_hash: str | None = None
-    index: int = field(default=0)
 
     @property
     def time_limit(self) -> float | None:
@@ -291,7 +290,7 @@ def collect_jobs(inputs, out_dir: str, base_args: argparse.Namespace, actions: d
         built.append((path, name or _safe_name(os.path.splitext(os.path.basename(path))[0]), args, source, oh))
     names = unique_names([_safe_name(b[1]) for b in built])
     jobs = []
-    for i, ((path, _, args, source, oh), name) in enumerate(zip(built, names)):
+    for (path, _, args, source, oh), name in zip(built, names):
         args.out = os.path.join(out_dir, name)
-        jobs.append(Job(name=name, input=path, args=args, source=str(source), options_hash=oh, index=i))
+        jobs.append(Job(name=name, input=path, args=args, source=str(source), options_hash=oh))
     return jobs

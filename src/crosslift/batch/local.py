@@ -15,25 +15,36 @@ import multiprocessing.connection
 import signal
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from crosslift.batch.results import new_row
 
 __all__ = ["Stop", "run_local", "describe_exit", "died_row", "timeout_row"]
 
-# imported once by the fork server, so that every mesh process starts with them loaded
-_PRELOAD = ["crosslift.batch.worker", "crosslift.pipeline", "crosslift.outputs", "crosslift.viz.pictures",
-            "crosslift.viz.report", "crosslift.quad.seamless", "crosslift.quad.extract",
-            "crosslift.evaluate.quality", "crosslift.field.multi_view", "crosslift.views.raycast"]
+# imported once by the fork server, so that every mesh process starts with them loaded: what a
+# run imports on its way (measured: 1.6 s of a 2.9 s run of a 120-quad mesh in a fresh process)
+_PRELOAD = ["crosslift.batch.worker", "crosslift.pipeline", "crosslift.outputs", "crosslift.config",
+            "crosslift.priors", "crosslift.viz.pictures", "crosslift.viz.report", "crosslift.quad.seamless",
+            "crosslift.quad.extract", "crosslift.evaluate.quality", "crosslift.field.multi_view",
+            "crosslift.views.raycast", "crosslift.mesh.load", "scipy.spatial", "scipy.special", "matplotlib.cm",
+            "matplotlib.colors", "PIL.PngImagePlugin", "cv2", "igl", "embreex.rtcore_scene", "cholespy",
+            "cvxopt.cholmod", "trimesh"]
 
 
 @dataclass
 class Stop:
     """Set by the first Ctrl-C (``requested``: start no new mesh, let the running ones finish)
-    and the second (``abort``: stop the running ones at once)."""
+    and the second (``abort``: stop the running ones at once). The signal handler only sets
+    flags and queues its message: the backend's loop prints it (:meth:`drain`), since printing
+    from a handler can interrupt a print in progress."""
 
     requested: bool = False
     abort: bool = False
+    messages: list = field(default_factory=list)
+
+    def drain(self, say) -> None:
+        while self.messages:
+            say(self.messages.pop(0))
 
 
 @dataclass
@@ -121,6 +132,7 @@ def run_local(jobs, on_row, stop: Stop, n_jobs: int, retries: int = 1, log=None)
     say = log or (lambda text: None)
     try:
         while queue or running:
+            stop.drain(say)
             if stop.abort:
                 break
             while queue and len(running) < n_jobs and not stop.requested:

@@ -64,6 +64,15 @@ class ActorPrior(Prior):
 _ATTEMPTS = ".ray-attempts"
 
 
+def _started(job) -> float | None:
+    """When the task of ``job`` started its current attempt (the attempt file's time), or None
+    while it waits for a CPU or memory: a time limit counts from the start, not the submission."""
+    try:
+        return os.stat(os.path.join(job.args.out, _ATTEMPTS)).st_mtime
+    except OSError:
+        return None
+
+
 def _task(job, actor, test_kill: str = ""):
     # Ray does not tell a task which attempt it is: a counter file in the mesh's folder does
     # (the driver removes it before submitting)
@@ -136,8 +145,8 @@ def run_ray(jobs, on_row, stop, address: str = "local", n_jobs: int | None = Non
             task_memory_gb: float = 2.0, prior_actors: str = "auto", log=None) -> None:
     """Run ``jobs`` as Ray tasks on the cluster at ``address`` (``local``: start one here).
 
-    At most ``n_jobs`` tasks are in flight (default: the cluster's CPUs), so a task starts soon
-    after it is submitted and its time limit can be counted from then.
+    At most ``n_jobs`` tasks are in flight (default: the cluster's CPUs), so that an interrupt
+    leaves few meshes running and the rows come in input order, roughly.
     """
     ray = require("ray", "ray", "crosslift batch --ray")
     say = log or (lambda text: None)
@@ -175,6 +184,7 @@ def _run(ray, jobs, on_row, stop, n_jobs, retries, task_memory_gb, prior_actors,
     turn: dict = {}
     try:
         while queue or inflight:
+            stop.drain(say)
             if stop.abort:
                 break
             while queue and len(inflight) < limit and not stop.requested:
@@ -206,12 +216,12 @@ def _run(ray, jobs, on_row, stop, n_jobs, retries, task_memory_gb, prior_actors,
                 except RayError as exc:
                     first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
                     on_row(died_row(job, retries + 1, f"{type(exc).__name__}: {first}", time.monotonic() - t0))
-            now = time.monotonic()
-            for ref, (job, t0) in list(inflight.items()):
-                if job.time_limit and now - t0 > job.time_limit:
+            for ref, (job, _) in list(inflight.items()):
+                started = _started(job) if job.time_limit else None
+                if started is not None and time.time() - started > job.time_limit:
                     ray.cancel(ref, force=True)
                     inflight.pop(ref)
-                    on_row(timeout_row(job, 1, now - t0))
+                    on_row(timeout_row(job, 1, time.time() - started))
     finally:
         for ref in inflight:
             ray.cancel(ref, force=True)

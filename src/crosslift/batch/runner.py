@@ -51,11 +51,18 @@ def resumable(row: dict | None, job, out_dir: str) -> bool:
     return h == row.get("content_hash")
 
 
+def _cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0)) or 1
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
 class _Interrupts:
     """SIGINT handling for the length of a batch (main thread only)."""
 
-    def __init__(self, stop: Stop, say):
-        self.stop, self.say, self.old = stop, say, None
+    def __init__(self, stop: Stop):
+        self.stop, self.old = stop, None
 
     def __enter__(self):
         if threading.current_thread() is threading.main_thread():
@@ -65,11 +72,11 @@ class _Interrupts:
     def _handle(self, signum, frame):
         if not self.stop.requested:
             self.stop.requested = True
-            self.say("interrupted: no new meshes start; the running ones finish and are recorded "
-                     "(Ctrl-C again stops them at once)")
+            self.stop.messages.append("interrupted: no new meshes start; the running ones finish and are "
+                                      "recorded (Ctrl-C again stops them at once)")
         else:
             self.stop.abort = True
-            self.say("interrupted again: stopping the running meshes now")
+            self.stop.messages.append("interrupted again: stopping the running meshes now")
 
     def __exit__(self, *exc):
         if self.old is not None:
@@ -124,15 +131,15 @@ def run_batch(jobs, out_dir, n_jobs: int | None = None, ray: str | None = None, 
         bar.update(row)
 
     try:
-        with _Interrupts(stop, bar.message):
+        with _Interrupts(stop):
             if ray:
                 from crosslift.batch.ray_backend import run_ray
 
                 run_ray(todo, on_row, stop, address=ray, n_jobs=n_jobs, retries=retries,
                         task_memory_gb=task_memory_gb, prior_actors=prior_actors, log=bar.message)
             else:
-                run_local(todo, on_row, stop, n_jobs=n_jobs or os.cpu_count() or 1, retries=retries,
-                          log=bar.message)
+                run_local(todo, on_row, stop, n_jobs=n_jobs or _cores(), retries=retries, log=bar.message)
+            stop.drain(bar.message)
     finally:
         bar.close()
         results.close()

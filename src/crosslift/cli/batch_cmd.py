@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
 
 from crosslift.cli.field_cmd import add_field_options
@@ -65,7 +66,7 @@ def check_jobs(jobs) -> None:
             job_kwargs(job.args)
             quad_options(job.args)
         except InputError as exc:
-            where = job.source if ":" in job.source and not job.source.endswith(job.input) else job.name
+            where = job.source if re.search(r":\d+$", job.source) else job.name  # manifest:line
             raise InputError(f"{where}: {exc}") from None
 
 
