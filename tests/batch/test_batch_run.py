@@ -309,3 +309,27 @@ def test_second_sigint_stops_the_running_meshes_at_once(tmp_path):
     assert rows_of(out) == []  # neither mesh finished
     for pid in pids:  # the workers are gone
         assert not os.path.exists(f"/proc/{pid}") or "zombie" in open(f"/proc/{pid}/status").read().lower()
+
+
+def test_python_api_returns_the_rows_and_resumes(meshes, tmp_path):
+    import crosslift
+
+    ico1, box = str(meshes / "in" / "ico1.obj"), str(meshes / "in" / "box.off")
+    opts = dict(prior="curvature", quads=60, resolution=64, picture_resolution=96)
+    rows = crosslift.batch([ico1, box], tmp_path / "out", jobs=2, **opts)
+    assert [(r["name"], r["status"]) for r in rows] == [("ico1", "ok"), ("box", "ok")]
+    assert all(40 <= r["quads"] <= 90 for r in rows)
+    again = crosslift.batch([ico1, box], tmp_path / "out", jobs=2, resume=True, **opts)
+    assert [r["status"] for r in again] == ["skipped", "skipped"]
+    assert [r["quads"] for r in again] == [r["quads"] for r in rows]
+    # other options: both run again
+    third = crosslift.batch([ico1, box], tmp_path / "out", jobs=2, resume=True, **dict(opts, quads=80))
+    assert [r["status"] for r in third] == ["ok", "ok"]
+
+
+def test_missing_ray_is_one_clear_line(meshes, tmp_path, monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray raises ImportError
+    code = main(["batch", str(meshes / "in" / "ico1.obj"), "-o", str(tmp_path / "o"), "--ray", "local"] + OPTS)
+    err = capsys.readouterr().err
+    assert code == 3 and "pip install 'crosslift[ray]'" in err and err.count("\n") == 1
+    assert not (tmp_path / "o").exists()

@@ -122,9 +122,10 @@ def _bool(value, where: str, key: str) -> bool:
 
 def _convert(action: argparse.Action, value, where: str, key: str):
     """A manifest value as the flag's parser would give it."""
-    if isinstance(action, (argparse._StoreTrueAction, argparse._StoreFalseAction)):
-        return _bool(value, where, key)
-    if isinstance(action, argparse._AppendAction):
+    if action.nargs == 0:  # a flag (store_true / store_false)
+        on = _bool(value, where, key)
+        return on if action.const is not False else not on
+    if isinstance(action.default, list):  # a repeatable option (--prior-option)
         items = value if isinstance(value, list) else [t for t in str(value).split(";") if t.strip()]
         return [str(t).strip() for t in items]
     conv = action.type or str

@@ -87,6 +87,10 @@ def execute(args, stream=None):
     from crosslift.batch.runner import run_batch
 
     check_batch_options(args)
+    if args.ray:
+        from crosslift.errors import require
+
+        require("ray", "ray", "crosslift batch --ray")  # before anything is written
     jobs = collect_jobs(args.inputs, args.out, base_run_args(args))
     check_jobs(jobs)
     return run_batch(jobs, args.out, n_jobs=args.jobs, ray=args.ray, resume=args.resume, retries=args.retries,
