@@ -14,7 +14,7 @@ import sys
 
 from crosslift.errors import CrossLiftError
 
-COMMANDS = ["info", "render", "field", "quad", "eval", "run", "batch", "demo"]
+COMMANDS = ["info", "render", "field", "quad", "eval", "run", "batch", "demo", "studio"]
 
 
 def build_parser(commands: dict | None = None) -> argparse.ArgumentParser:
