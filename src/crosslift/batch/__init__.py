@@ -8,6 +8,7 @@ mesh through :mod:`crosslift.batch.worker` (the ``crosslift run`` job) -> rows i
 
 from __future__ import annotations
 
+import os
 import sys
 import types
 
@@ -50,8 +51,7 @@ def batch(inputs, out_dir, jobs: int | None = None, ray: str | None = None, resu
     --------
     >>> rows = crosslift.batch(["meshes/"], "out", jobs=4, prior="curvature", quads=2000)  # doctest: +SKIP
     """
-    import os
-
+    # the CLI's parser gives every option its default, as on the command line
     from crosslift.cli import build_parser
     from crosslift.cli.batch_cmd import execute
     from crosslift.errors import InputError

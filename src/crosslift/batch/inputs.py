@@ -22,6 +22,8 @@ import os
 import re
 from dataclasses import dataclass
 
+from crosslift.cli.field_cmd import add_field_options, used_config
+from crosslift.cli.run_cmd import add_quad_options
 from crosslift.errors import InputError
 from crosslift.mesh.load import SUPPORTED
 
@@ -75,9 +77,6 @@ class Job:
 def run_option_actions() -> dict:
     """``dest -> argparse.Action`` of every ``crosslift run`` option (the parser the run command
     itself builds, so the two cannot drift apart)."""
-    from crosslift.cli.field_cmd import add_field_options
-    from crosslift.cli.run_cmd import add_quad_options
-
     p = argparse.ArgumentParser(add_help=False)
     add_field_options(p)
     add_quad_options(p)
@@ -99,8 +98,6 @@ def content_hash(path: str) -> str:
 def options_hash(args: argparse.Namespace) -> str:
     """Hash of the run options that shape a result (the mesh path, the output folder, logging and
     the time limit left out)."""
-    from crosslift.cli.field_cmd import used_config
-
     cfg = {k: v for k, v in used_config(args).items() if k not in UNHASHED}
     text = json.dumps(cfg, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:16]

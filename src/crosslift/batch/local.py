@@ -10,6 +10,7 @@ A mesh that runs past its ``time_limit`` is stopped and recorded as ``timeout``.
 from __future__ import annotations
 
 import collections
+import ctypes
 import multiprocessing as mp
 import multiprocessing.connection
 import signal
@@ -18,6 +19,7 @@ import time
 from dataclasses import dataclass, field
 
 from crosslift.batch.results import new_row
+from crosslift.batch.worker import run_one, test_kill_names
 
 __all__ = ["Stop", "run_local", "describe_exit", "died_row", "timeout_row"]
 
@@ -86,8 +88,6 @@ def _die_with_parent() -> None:
     # a batch killed hard must not leave its workers running (Linux: PR_SET_PDEATHSIG)
     if sys.platform.startswith("linux"):
         try:
-            import ctypes
-
             ctypes.CDLL(None).prctl(1, signal.SIGKILL)
         except (OSError, AttributeError):
             pass
@@ -97,8 +97,6 @@ def _child_main(job, conn, attempt: int, test_kill: str) -> None:
     # Ctrl-C in the terminal reaches the whole process group: the batch decides what stops
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _die_with_parent()
-    from crosslift.batch.worker import run_one
-
     row = run_one(job, attempt=attempt, test_kill=test_kill)
     conn.send(row)
     conn.close()
@@ -123,8 +121,6 @@ def run_local(jobs, on_row, stop: Stop, n_jobs: int, retries: int = 1, log=None)
 
     Returns when every job has a row, or after ``stop`` (unfinished jobs get no row).
     """
-    from crosslift.batch.worker import test_kill_names
-
     ctx = _context()
     kill = test_kill_names()
     queue = collections.deque((job, 1) for job in jobs)

@@ -12,13 +12,15 @@ driver writes ``results.jsonl``).
 from __future__ import annotations
 
 import json
+import logging
 import os
 import time
 
 from crosslift.batch.local import died_row, timeout_row
 from crosslift.batch.worker import run_one, test_kill_names
+from crosslift.cli.field_cmd import prior_options
 from crosslift.errors import InputError, require
-from crosslift.priors.base import Prior
+from crosslift.priors.base import GEOMETRIC, Prior, get_prior
 
 __all__ = ["run_ray", "GPU_PRIORS", "PriorServer", "ActorPrior"]
 
@@ -30,8 +32,6 @@ class PriorServer:
     of one mesh after another."""
 
     def __init__(self, name: str, options: dict):
-        from crosslift.priors import get_prior
-
         self.prior = get_prior(name, **options)
 
     def guidance(self, views, out_dir=None):
@@ -95,14 +95,10 @@ def _task(job, actor, test_kill: str = ""):
 
 
 def _prior_key(job) -> str:
-    from crosslift.cli.field_cmd import prior_options
-
     return json.dumps([job.args.prior, prior_options(job.args)], sort_keys=True, default=str)
 
 
 def _uses_actor(job, mode: str) -> bool:
-    from crosslift.priors.base import GEOMETRIC
-
     prior = getattr(job.args, "prior", None)
     if not prior or prior in GEOMETRIC:
         return False
@@ -111,8 +107,6 @@ def _uses_actor(job, mode: str) -> bool:
 
 def _make_actors(ray, jobs, mode: str, say) -> dict:
     """``prior key -> [actor handles]`` for the meshes whose prior runs in actors."""
-    from crosslift.cli.field_cmd import prior_options
-
     if mode == "off":
         return {}
     gpus = int(ray.cluster_resources().get("GPU", 0))
@@ -150,8 +144,6 @@ def run_ray(jobs, on_row, stop, address: str = "local", n_jobs: int | None = Non
     """
     ray = require("ray", "ray", "crosslift batch --ray")
     say = log or (lambda text: None)
-    import logging
-
     started = not ray.is_initialized()
     if started:
         kw = dict(logging_level=logging.WARNING, include_dashboard=False, log_to_driver=False)

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from crosslift.batch.bar import BatchBar
 from crosslift.batch.inputs import content_hash
 from crosslift.batch.local import Stop, run_local
+from crosslift.batch.ray_backend import run_ray
 from crosslift.batch.results import ResultsFile
 from crosslift.batch.summary import summary_lines, write_summary_html
 from crosslift.errors import CrossLiftError
@@ -133,8 +134,6 @@ def run_batch(jobs, out_dir, n_jobs: int | None = None, ray: str | None = None, 
     try:
         with _Interrupts(stop):
             if ray:
-                from crosslift.batch.ray_backend import run_ray
-
                 run_ray(todo, on_row, stop, address=ray, n_jobs=n_jobs, retries=retries,
                         task_memory_gb=task_memory_gb, prior_actors=prior_actors, log=bar.message)
             else:

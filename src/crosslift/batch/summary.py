@@ -7,6 +7,7 @@ from __future__ import annotations
 import html
 import math
 import os
+from urllib.parse import quote
 
 import numpy as np
 
@@ -103,8 +104,6 @@ def histogram_svg(values, title: str, unit: str = "", bins: int = 20, width: int
 
 def _table(rows, cols, base: str | None = None) -> str:
     """An HTML table of ``rows``; with ``base`` (OUT) a mesh's name links to its report.html."""
-    from urllib.parse import quote
-
     head = "".join(f"<th>{html.escape(c)}</th>" for c, _ in cols)
     body = []
     for r in rows:
