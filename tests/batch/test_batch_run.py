@@ -274,7 +274,7 @@ def test_ray_prior_actor_serves_every_mesh_and_passes_on_the_priors_errors(meshe
     assert res.returncode == 4, res.stderr[-3000:]
     rows = json.loads(res.stdout)["rows"]
     assert [(r["name"], r["status"]) for r in rows] == [("a", "ok"), ("b", "ok"), ("c", "failed"), ("d", "timeout")]
-    assert "over the time limit of 1 s" in rows[3]["error"] and rows[3]["seconds"] < 10
+    assert "time limit of 1 s" in rows[3]["error"] and rows[3]["seconds"] < 10  # ours, or the quad stage's
     assert rows[0]["quads"] != rows[1]["quads"]  # b's own --quads
     # the guidance of both came from the one actor process, not from the tasks' processes
     assert rows[0]["prior_pid"] == rows[1]["prior_pid"] and rows[0]["prior_pid"] not in {r["pid"] for r in rows[:3]}
