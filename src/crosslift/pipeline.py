@@ -449,8 +449,9 @@ def run(mesh_or_path, prior="wireframe", out_dir=None, progress: Progress | None
     config : dict
         The parameters to record in the report.
     picture_resolution : int
-        Pixels per view of field.png and the quad pictures (their renders dominate the time of
-        a small mesh: 768 px, the default, costs about 5 s).
+        Pixels per view of field.png and the quad pictures. Their renders dominate the time of
+        a small mesh: a 150-quad icosphere's run takes about 6.3 s at 768 px (the default) and
+        0.6 s at 160 px.
     **options
         :class:`FieldOptions` fields.
 

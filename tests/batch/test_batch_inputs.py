@@ -189,3 +189,14 @@ def test_config_file_sets_the_run_options_of_a_batch(tree, capsys):
     cfg.write_text('prior = "smooth"\ncolour = "red"\n')
     assert main(["batch", str(tree / "a.obj"), "-o", str(tree / "o"), "--config", str(cfg)]) == 2
     assert "unknown option(s) in config file" in capsys.readouterr().err
+
+
+def test_remove_partial_files_only_takes_atomic_write_leftovers(tmp_path):
+    from crosslift.batch.worker import remove_partial_files
+
+    (tmp_path / "views").mkdir()
+    for name in (".quads.obj.k2j3.tmp", "views/.front_field.png.x.tmp", "quads.obj", ".ray-attempts", "a.tmp"):
+        (tmp_path / name).write_text("x")
+    assert remove_partial_files(tmp_path) == 2
+    left = sorted(str(p.relative_to(tmp_path)) for p in tmp_path.rglob("*") if p.is_file())
+    assert left == [".ray-attempts", "a.tmp", "quads.obj"]

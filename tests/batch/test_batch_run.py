@@ -176,6 +176,7 @@ def test_mesh_over_its_time_limit_becomes_timeout(meshes, tmp_path):
     rows = by_name(rows_of(out))
     assert rows["big"]["status"] == "timeout" and "time limit" in rows["big"]["error"]
     assert rows["big"]["seconds"] < 5
+    assert not [f for f in os.listdir(os.path.join(out, "big")) if f.endswith(".tmp")]  # no half-written file
     assert rows["ico1"]["status"] == "ok" and rows["ico1"]["quads"] < 90  # its own quads: 60, not 120
     assert time.monotonic() - t0 < 60
 

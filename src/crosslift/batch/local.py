@@ -19,7 +19,7 @@ import time
 from dataclasses import dataclass, field
 
 from crosslift.batch.results import new_row
-from crosslift.batch.worker import run_one, test_kill_names
+from crosslift.batch.worker import remove_partial_files, run_one, test_kill_names
 
 __all__ = ["Stop", "run_local", "describe_exit", "died_row", "timeout_row"]
 
@@ -110,10 +110,12 @@ def _context():
     return mp.get_context("spawn")
 
 
-def _kill(proc) -> None:
-    if proc.is_alive():
-        proc.kill()
-    proc.join(10)
+def _kill(slot) -> None:
+    """Stop a mesh's process and remove what it was writing."""
+    if slot.proc.is_alive():
+        slot.proc.kill()
+    slot.proc.join(10)
+    remove_partial_files(slot.job.args.out)
 
 
 def run_local(jobs, on_row, stop: Stop, n_jobs: int, retries: int = 1, log=None) -> None:
@@ -152,8 +154,8 @@ def run_local(jobs, on_row, stop: Stop, n_jobs: int, retries: int = 1, log=None)
                     row = None
                 conn.close()
                 slot.proc.join(10)
-                if slot.proc.is_alive():
-                    _kill(slot.proc)
+                if row is None or slot.proc.is_alive():
+                    _kill(slot)  # a process that died mid-write may have left temporary files
                 if row is not None:
                     on_row(row)
                     continue
@@ -169,10 +171,10 @@ def run_local(jobs, on_row, stop: Stop, n_jobs: int, retries: int = 1, log=None)
                 lim = slot.job.time_limit
                 if lim and now - slot.start > lim:
                     running.pop(conn)
-                    _kill(slot.proc)
+                    _kill(slot)
                     conn.close()
                     on_row(timeout_row(slot.job, slot.attempt, now - slot.start))
     finally:
         for conn, slot in running.items():
-            _kill(slot.proc)
+            _kill(slot)
             conn.close()

@@ -17,7 +17,7 @@ import os
 import time
 
 from crosslift.batch.local import died_row, timeout_row
-from crosslift.batch.worker import run_one, test_kill_names
+from crosslift.batch.worker import remove_partial_files, run_one, test_kill_names
 from crosslift.cli.field_cmd import prior_options
 from crosslift.errors import InputError, require
 from crosslift.priors.base import GEOMETRIC, Prior, get_prior
@@ -213,7 +213,9 @@ def _run(ray, jobs, on_row, stop, n_jobs, retries, task_memory_gb, prior_actors,
                 if started is not None and time.time() - started > job.time_limit:
                     ray.cancel(ref, force=True)
                     inflight.pop(ref)
+                    remove_partial_files(job.args.out)
                     on_row(timeout_row(job, 1, time.time() - started))
     finally:
-        for ref in inflight:
+        for ref, (job, _) in inflight.items():
             ray.cancel(ref, force=True)
+            remove_partial_files(job.args.out)

@@ -17,7 +17,7 @@ from crosslift.cli.run_cmd import run_job
 from crosslift.errors import CrossLiftError, TimeLimitError
 from crosslift.progress import Progress
 
-__all__ = ["run_one", "reset_peak_rss", "peak_rss_mb", "TEST_KILL_ENV", "test_kill_names"]
+__all__ = ["run_one", "reset_peak_rss", "peak_rss_mb", "remove_partial_files", "TEST_KILL_ENV", "test_kill_names"]
 
 # Test hook: a comma-separated list of mesh names whose worker kills itself (SIGKILL, as the
 # kernel's out-of-memory killer would) on its first attempt, so the tests can check that a lost
@@ -26,6 +26,22 @@ __all__ = ["run_one", "reset_peak_rss", "peak_rss_mb", "TEST_KILL_ENV", "test_ki
 # see the driver's environment).
 TEST_KILL_ENV = "CROSSLIFT_BATCH_TEST_KILL"
 _KILL_MARKER = ".test-killed-once"
+
+
+def remove_partial_files(folder) -> int:
+    """Delete the temporary files that :func:`crosslift.io.atomic.atomic_write` leaves when its
+    process is killed mid-write (``.NAME.*.tmp``), so a stopped mesh leaves no half-written file.
+    Returns how many were removed."""
+    n = 0
+    for root, _, files in os.walk(folder):
+        for f in files:
+            if f.startswith(".") and f.endswith(".tmp"):
+                try:
+                    os.unlink(os.path.join(root, f))
+                    n += 1
+                except OSError:
+                    pass
+    return n
 
 
 def reset_peak_rss() -> None:
