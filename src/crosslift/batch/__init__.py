@@ -12,6 +12,9 @@ import os
 import sys
 import types
 
+from crosslift.config import load_config
+from crosslift.errors import InputError
+
 __all__ = ["batch"]
 
 
@@ -51,10 +54,10 @@ def batch(inputs, out_dir, jobs: int | None = None, ray: str | None = None, resu
     --------
     >>> rows = crosslift.batch(["meshes/"], "out", jobs=4, prior="curvature", quads=2000)  # doctest: +SKIP
     """
-    # the CLI's parser gives every option its default, as on the command line
+    # the CLI's parser gives every option its default, as on the command line (imported here:
+    # the CLI's batch command imports this package)
     from crosslift.cli import build_parser
     from crosslift.cli.batch_cmd import execute
-    from crosslift.errors import InputError
 
     if isinstance(inputs, (str, os.PathLike)):
         inputs = [inputs]
@@ -65,8 +68,6 @@ def batch(inputs, out_dir, jobs: int | None = None, ray: str | None = None, resu
     known = {a.dest for a in sp._actions} - {"inputs", "out", "help"}
     settings = {}
     if config is not None:
-        from crosslift.config import load_config
-
         settings.update(load_config(config))
     settings.update({k.replace("-", "_"): v for k, v in run_options.items()})
     unknown = sorted(set(settings) - known)

@@ -148,10 +148,7 @@ def run_ray(jobs, on_row, stop, address: str = "local", n_jobs: int | None = Non
     if started:
         kw = dict(logging_level=logging.WARNING, include_dashboard=False, log_to_driver=False)
         try:
-            if address == "local":
-                ray.init(**kw)
-            else:
-                ray.init(address=address, **kw)
+            ray.init(address=address, **kw)  # "local" starts a new one-machine cluster
         except (ConnectionError, RuntimeError, ValueError) as exc:
             raise InputError(f"cannot connect to the Ray cluster at {address} ({str(exc).splitlines()[0]}); "
                              "check the address (ray status) or use --ray local") from exc
