@@ -9,7 +9,7 @@ CORE_VENV := .venv-core
 CORE_STAMP := $(CORE_VENV)/.installed
 export PIP_DISABLE_PIP_VERSION_CHECK = 1
 
-.PHONY: demo test test-core lint-imports bench clean
+.PHONY: demo test test-core lint-imports bench clean blender
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -38,6 +38,10 @@ test-core: $(CORE_STAMP)
 bench: $(STAMP)
 	$(BIN)/python -m pip install -q -e '.[bench]'
 	$(BIN)/python benchmarks/field_solve.py
+
+# the Blender extension (dist/crosslift-VERSION.zip); blender/build.py says what it bundles
+blender: $(STAMP)
+	$(BIN)/python blender/build.py --out dist
 
 clean:
 	rm -rf out .pytest_cache

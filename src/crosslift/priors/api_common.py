@@ -36,6 +36,7 @@ import time
 import warnings
 
 import numpy as np
+from PIL import Image, UnidentifiedImageError
 
 from crosslift.errors import DependencyError, ImageError, InputError, require
 from crosslift.priors.base import Guidance
@@ -81,7 +82,6 @@ def transport_errors() -> tuple[type, ...]:
 
 def encode_png(image: np.ndarray) -> bytes:
     """PNG bytes of an (H, W) or (H, W, 3) uint8 image."""
-    from PIL import Image
 
     buf = io.BytesIO()
     Image.fromarray(np.ascontiguousarray(image, dtype=np.uint8)).save(buf, format="PNG")
@@ -90,7 +90,6 @@ def encode_png(image: np.ndarray) -> bytes:
 
 def decode_image(data: bytes, provider: str) -> np.ndarray:
     """(h, w, 3) uint8 RGB from encoded image bytes; an :class:`ImageError` if unreadable."""
-    from PIL import Image, UnidentifiedImageError
 
     try:
         with Image.open(io.BytesIO(data)) as im:
@@ -142,7 +141,6 @@ def fit_answer(answer: np.ndarray, shape: tuple[int, int], provider: str) -> np.
     ImageError
         The answer's aspect ratio differs from the view's by more than 5 %.
     """
-    from PIL import Image
 
     H, W = int(shape[0]), int(shape[1])
     ah, aw = answer.shape[:2]

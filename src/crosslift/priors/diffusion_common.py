@@ -18,6 +18,7 @@ import os
 import warnings
 
 import numpy as np
+from PIL import Image
 
 from crosslift.errors import DependencyError, InputError, require
 from crosslift.priors.base import Guidance
@@ -342,7 +343,6 @@ class DiffusionPrior(GeneratedPrior):
 
     def _generate(self, views: list[ViewInputs]) -> Guidance:
         import torch
-        from PIL import Image
 
         o = self.options
         pipe = self.pipeline()
@@ -399,7 +399,6 @@ def _as_number(key, value, kind, minimum=None):
 
 def _to_view(img, shape) -> np.ndarray:
     """(h, w, 3) float in [0, 1] -> (H, W, 3) uint8 at the view's size."""
-    from PIL import Image
 
     a = np.asarray(img, dtype=np.float32)
     if a.ndim == 3 and a.shape[0] in (1, 3) and a.shape[2] not in (1, 3):
