@@ -35,8 +35,10 @@ __all__ = ["write_field", "write_view_outputs", "write_json", "write_renders",
            "write_field_outputs", "quads_ok", "write_quads", "write_quad_outputs", "sharp_records"]
 
 
-def write_field(out_dir, mesh, fr, n: int = 4, sharp=None, picture: bool = True) -> dict:
-    """field.npz, field.rosy (QuadWild), field.rawfield (Directional), field.sharp, field.png."""
+def write_field(out_dir, mesh, fr, n: int = 4, sharp=None, picture: bool = True,
+                picture_resolution: int = 768) -> dict:
+    """field.npz, field.rosy (QuadWild), field.rawfield (Directional), field.sharp, field.png
+    (``picture_resolution`` pixels per view)."""
     os.makedirs(out_dir, exist_ok=True)
     sv = fr.singular_vertices
     data = FieldData(mesh.V, mesh.F, fr.face_dirs, fr.power, sv, fr.indices[sv], n, mesh.face_map)
@@ -53,7 +55,8 @@ def write_field(out_dir, mesh, fr, n: int = 4, sharp=None, picture: bool = True)
 
         paths["picture"] = os.path.join(out_dir, "field.png")
         save_png(paths["picture"], field_picture(mesh.V, mesh.F, fr.power, n=n, singular_vertices=sv,
-                                                   singular_indices=fr.indices[sv]))
+                                                   singular_indices=fr.indices[sv],
+                                                   resolution=picture_resolution))
     return paths
 
 
@@ -100,11 +103,11 @@ def sharp_records(mesh, angle_deg: float) -> list:
     return [(int(ang[ei] > 0), int(fi), int(ki)) for ei, fi, ki in zip(e, f, k)]
 
 
-def write_field_outputs(out_dir, mesh, fr, stages: dict, opts, progress) -> dict:
+def write_field_outputs(out_dir, mesh, fr, stages: dict, opts, progress, picture_resolution: int = 768) -> dict:
     """Everything the field stages write: field files, per-view pictures, diagnostics.json."""
     with progress.stage("write field"):
         sharp = sharp_records(mesh, opts.sharp_edges) if opts.sharp_edges is not None else None
-        paths = write_field(out_dir, mesh, fr, opts.n, sharp)
+        paths = write_field(out_dir, mesh, fr, opts.n, sharp, picture_resolution=picture_resolution)
     if stages.get("guidance") is not None:
         with progress.stage("per-view pictures"):
             paths["views"] = write_view_outputs(os.path.join(out_dir, "views"), mesh, stages, fr, opts.n)
@@ -134,9 +137,10 @@ def write_quads(path, q) -> tuple[str, bool]:
 
 
 def write_quad_outputs(out_dir, mesh, param, q, metrics: dict | None, progress, quads_path=None,
-                       pictures: bool = True) -> dict:
+                       pictures: bool = True, picture_resolution: int = 768) -> dict:
     """The quad stage's files: ``quads.obj`` (or ``quads_broken.obj``), ``metrics.json`` (when
-    ``metrics`` is given) and the pictures ``quads.png``, ``quads_sj.png``, ``quads_param.png``.
+    ``metrics`` is given) and the pictures ``quads.png``, ``quads_sj.png``, ``quads_param.png``
+    (``picture_resolution`` pixels per view).
 
     ``quads_path`` names the quad mesh instead of ``out_dir/quads.obj``; the pictures take its
     stem (``q.obj`` -> ``q.png``, ``q_sj.png``, ``q_param.png``). The path is None in the result
@@ -153,10 +157,11 @@ def write_quad_outputs(out_dir, mesh, param, q, metrics: dict | None, progress, 
         return paths
     with progress.stage("quad pictures"):
         paths["quads_picture"] = base + ".png"
-        save_png(paths["quads_picture"], quad_picture(q.Vq, q.Q))
+        save_png(paths["quads_picture"], quad_picture(q.Vq, q.Q, resolution=picture_resolution))
         paths["sj"] = base + "_sj.png"
-        save_png(paths["sj"], quad_picture(q.Vq, q.Q, face_values=face_scaled_jacobian(q.Vq, q.Q)))
+        save_png(paths["sj"], quad_picture(q.Vq, q.Q, face_values=face_scaled_jacobian(q.Vq, q.Q),
+                                           resolution=picture_resolution))
         if getattr(param, "uv", None) is not None:
             paths["param"] = base + "_param.png"
-            save_png(paths["param"], checkerboard_picture(param.V, param.F, param.uv))
+            save_png(paths["param"], checkerboard_picture(param.V, param.F, param.uv, resolution=picture_resolution))
     return paths

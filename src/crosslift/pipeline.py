@@ -444,7 +444,7 @@ def quad_stages(mesh: Mesh, fr: FieldResult, progress: Progress | None = None, *
 def run(mesh_or_path, prior="wireframe", out_dir=None, progress: Progress | None = None,
         quad: bool = True, quad_options: dict | None = None, prior_options: dict | None = None,
         report: bool = True, texture: str | None = None, config: dict | None = None,
-        **options) -> Result:
+        picture_resolution: int = 768, **options) -> Result:
     """The whole job: mesh -> cross field -> quad mesh -> metrics, and every file when ``out_dir``.
 
     Parameters
@@ -466,6 +466,10 @@ def run(mesh_or_path, prior="wireframe", out_dir=None, progress: Progress | None
         Write report.html (with ``out_dir``).
     config : dict
         The parameters to record in the report.
+    picture_resolution : int
+        Pixels per view of field.png and the quad pictures. Their renders dominate the time of
+        a small mesh: a 150-quad icosphere's run takes about 6.3 s at 768 px (the default) and
+        0.6 s at 160 px.
     **options
         :class:`FieldOptions` fields.
 
@@ -502,7 +506,8 @@ def run(mesh_or_path, prior="wireframe", out_dir=None, progress: Progress | None
                 with progress.stage("write renders"):
                     write_renders(out_dir, stages["render"])
                     save_rasters(cache[0], cache[1], [v.raster for v in stages["render"].views])
-        result.paths.update(write_field_outputs(out_dir, mesh, fr, stages, opts, progress))
+        result.paths.update(write_field_outputs(out_dir, mesh, fr, stages, opts, progress,
+                                                     picture_resolution))
     error = None
     if quad:
         try:
@@ -517,7 +522,8 @@ def run(mesh_or_path, prior="wireframe", out_dir=None, progress: Progress | None
             if out_dir is not None:
 
                 result.paths.update(write_quad_outputs(out_dir, mesh, result.parameterization, result.quads,
-                                                       result.metrics, progress))
+                                                       result.metrics, progress,
+                                                       picture_resolution=picture_resolution))
         except CrossLiftError as exc:
             error = exc
             where = result.paths.get("field", "the returned Result")
