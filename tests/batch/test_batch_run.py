@@ -110,10 +110,12 @@ def test_summary_table_and_html(local):
 
 def test_sigint_keeps_finished_rows_and_resume_completes_without_recomputing(meshes):
     out = str(meshes / "out_sigint")
-    # six meshes: the two broken ones and four good ones, in a manifest
-    names = ["corrupt", "annulus", "nan_vertex", "box", "capsule", "ico1"]
-    manifest = meshes / "six.jsonl"
-    files = {n: p for n, p in make_meshes_index(meshes / "in").items() if n in names}
+    # ten meshes (the two broken ones among them) in a manifest: enough that a SIGINT sent when
+    # three rows are there leaves some never started, however the rows arrive
+    files = make_meshes_index(meshes / "in")
+    names = list(BROKEN) + sorted(n for n in files if n not in BROKEN)
+    assert len(names) >= 8
+    manifest = meshes / "some.jsonl"
     manifest.write_text("".join(json.dumps({"path": files[n]}) + "\n" for n in names))
     cmd = [sys.executable, "-m", "crosslift", "batch", str(manifest), "-o", out, "--jobs", "2"] + OPTS
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -127,13 +129,13 @@ def test_sigint_keeps_finished_rows_and_resume_completes_without_recomputing(mes
     assert proc.returncode == 130, stderr
     assert "interrupted" in stderr and "--resume" in stdout + stderr
     first = rows_of(out)
-    assert 3 <= len(first) < 6  # the running meshes finished; nothing new started
+    assert 3 <= len(first) < len(names)  # the running meshes finished; nothing new started
     done_ok = [r["name"] for r in first if r["status"] == "ok"]
     before = {n: mtimes(os.path.join(out, n)) for n in done_ok}
 
     assert main(["batch", str(manifest), "-o", out, "--jobs", "2", "--resume", "--quiet"] + OPTS) == 4
     rows = by_name(rows_of(out))
-    assert sorted(rows) == sorted(names) and len(rows_of(out)) == 6
+    assert sorted(rows) == sorted(names) and len(rows_of(out)) == len(names)
     for n in done_ok:
         assert rows[n]["status"] == "skipped" and rows[n]["quads"] > 0
         assert mtimes(os.path.join(out, n)) == before[n], n  # outputs untouched

@@ -21,7 +21,7 @@ from crosslift.pipeline import (
 )
 from crosslift.priors.strokes import StrokesPrior, resample_polyline, snap_strokes
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
 def load_job_module():
