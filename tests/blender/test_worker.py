@@ -209,7 +209,7 @@ def load_worker_module():
 def test_curvature_with_strokes_follows_both():
     """On a prolate spheroid (curvature directions along X and Z on its front and back), strokes at
     30 degrees on the front turn the field there, and the back keeps the curvature's directions."""
-    from crosslift.field.power_field import field_directions
+    from crosslift.core.geometry import field_directions
     from crosslift.progress import Progress
 
     worker = load_worker_module()
