@@ -318,7 +318,20 @@ def compute_field(mesh: Mesh, prior, opts: FieldOptions | None = None, out_dir=N
     prior = get_prior(prior) if isinstance(prior, str) else prior
     stages = {} if stages is None else stages
     solver = PowerFieldSolver(mesh.V, mesh.F, opts.n)
-    basis = (solver.bx, solver.by, solver.normals)
+    render, guidance, dirs, bps = image_stages(mesh, prior, opts, out_dir, progress, stages,
+                                               (solver.bx, solver.by, solver.normals))
+    hf, hv, sharp = _hard_constraints(mesh, opts, solver)
+    diagnostics: dict = {"prior": prior.name, "faces": int(solver.m), "interpolation": opts.interpolation,
+                         "sharp_edges": int(len(sharp))}
+    view_fields, power = solve_stages(solver, render, guidance, dirs, bps, opts, (hf, hv), progress, diagnostics)
+    diagnostics["views"] = _view_rows(solver, render, guidance, dirs, bps, view_fields)
+    diagnostics["timings"] = dict(progress.timings)
+    return _finish(mesh, solver, power, opts, view_fields, diagnostics, hf)
+
+
+def image_stages(mesh: Mesh, prior, opts: FieldOptions, out_dir, progress: Progress, stages: dict, basis):
+    """Render, guidance, directions and back-projection (Secs. 3.1 to 3.3), each recorded in
+    ``stages``; returns (render, guidance, directions, backprojected)."""
     with progress.stage("render") as st:
         render = stages.get("render") or render_stage(mesh, opts, stages.get("cameras"))
         st["info"] = f"{len(render.cameras)} views at {opts.resolution} px"
@@ -335,31 +348,37 @@ def compute_field(mesh: Mesh, prior, opts: FieldOptions | None = None, out_dir=N
     with progress.stage("back-projection"):
         bps = backproject_stage(mesh, render, guidance, dirs, basis)
     stages["backprojected"] = bps
-    hf, hv, sharp = _hard_constraints(mesh, opts, solver)
-    diagnostics: dict = {"prior": prior.name, "faces": int(solver.m), "interpolation": opts.interpolation,
-                         "sharp_edges": int(len(sharp)), "views": []}
-    total = sum(len(bp) for bp in bps)
-    if total == 0:
+    return render, guidance, dirs, bps
 
+
+def solve_stages(solver: PowerFieldSolver, render: RenderStage, guidance, dirs, bps, opts: FieldOptions,
+                 hard, progress: Progress, diagnostics: dict):
+    """The two-stage interpolation (Secs. 3.5 and 3.6), or the ablation ``opts.interpolation``
+    names; guidance without any direction falls back to the smoothest field. Returns
+    (per-view fields, power field)."""
+    hf, hv = hard
+    if sum(len(bp) for bp in bps) == 0:
         warnings.warn("the guidance images gave no usable directions (blank or featureless images?); "
                       "falling back to the smoothest field", RuntimeWarning)
         progress.message("warning: no directions found in the guidance images; using the smoothest field")
-        res = solver.solve(hard_faces=hf, hard_values=hv)
         diagnostics["fallback"] = "smooth"
-        view_fields, power = [], res.field
-    elif opts.interpolation == "single":
-
+        return [], solver.solve(hard_faces=hf, hard_values=hv).field
+    if opts.interpolation == "single":
         with progress.stage("single multi-view solve (ablation)"):
-            res = single_solve_field(solver, bps, opts.lambda_s, opts.lambda_c, hf, hv)
-        view_fields, power = [], res.field
-    else:
-        with progress.stage("per-view solves") as st:
-            view_fields = per_view_stage(solver, render, guidance, bps, opts, dirs)
-            st["info"] = f"{len(view_fields)} views"
-        with progress.stage("multi-view solve") as st:
-            power, info = multi_view_stage(solver, view_fields, opts, (hf, hv))
-            st["info"] = f"coverage {info['coverage']:.1%}"
-        diagnostics.update(info)
+            return [], single_solve_field(solver, bps, opts.lambda_s, opts.lambda_c, hf, hv).field
+    with progress.stage("per-view solves") as st:
+        view_fields = per_view_stage(solver, render, guidance, bps, opts, dirs)
+        st["info"] = f"{len(view_fields)} views"
+    with progress.stage("multi-view solve") as st:
+        power, info = multi_view_stage(solver, view_fields, opts, hard)
+        st["info"] = f"coverage {info['coverage']:.1%}"
+    diagnostics.update(info)
+    return view_fields, power
+
+
+def _view_rows(solver, render, guidance, dirs, bps, view_fields) -> list:
+    """One diagnostics row per guidance image: pixels kept, constraints, faces seen and defined."""
+    rows = []
     for k, (d, bp, v) in enumerate(zip(dirs, bps, guidance.view)):
         # the per-view stage already found each view's visible faces
         visible = view_fields[k].visible if view_fields else render.views[v].raster.visible_faces(solver.m)
@@ -369,9 +388,8 @@ def compute_field(mesh: Mesh, prior, opts: FieldOptions | None = None, out_dir=N
         if view_fields:
             row["defined_faces"] = int(view_fields[k].defined.sum())
             row["coverage"] = float(view_fields[k].defined.sum() / max(visible.sum(), 1))
-        diagnostics["views"].append(row)
-    diagnostics["timings"] = dict(progress.timings)
-    return _finish(mesh, solver, power, opts, view_fields, diagnostics, hf)
+        rows.append(row)
+    return rows
 
 
 @dataclass
@@ -485,10 +503,7 @@ def run(mesh_or_path, prior="wireframe", out_dir=None, progress: Progress | None
     opts = FieldOptions.from_dict(options).validate()
     if isinstance(prior, str) and prior not in GEOMETRIC:
         prior = get_prior(prior, **(prior_options or {}))
-    with progress.stage("load mesh") as st:
-        mesh = mesh_or_path if isinstance(mesh_or_path, Mesh) else load_mesh(mesh_or_path, texture=texture)
-        st["info"] = f"{mesh.n_vertices} vertices, {mesh.n_faces} faces" + (
-            f"; repairs: {'; '.join(mesh.repairs)}" if mesh.repairs else "")
+    mesh = load_stage(mesh_or_path, texture, progress)
     stages: dict = {}
     cache = None
     if out_dir is not None:
@@ -499,49 +514,66 @@ def run(mesh_or_path, prior="wireframe", out_dir=None, progress: Progress | None
     fr = compute_field(mesh, prior, opts, gdir, progress, stages)
     result = Result(mesh, fr, stages, out_dir=out_dir)
     if out_dir is not None:
-
-        if stages.get("render") is not None:
-            if cache is not None and not cache[2]:
-
-                with progress.stage("write renders"):
-                    write_renders(out_dir, stages["render"])
-                    save_rasters(cache[0], cache[1], [v.raster for v in stages["render"].views])
-        result.paths.update(write_field_outputs(out_dir, mesh, fr, stages, opts, progress,
-                                                     picture_resolution))
+        _write_field_stage(result, opts, cache, progress, picture_resolution)
     error = None
     if quad:
         try:
-            result.parameterization, result.quads, met = quad_stages(mesh, fr, progress, **(quad_options or {}))
-            result.metrics = met.to_dict()
-
-            ok = quads_ok(result.quads) and met.is_pure_quad and met.is_manifold
-            result.metrics["holes"] = bool(getattr(result.quads, "has_holes", False))
-            result.status.append((ok, "pure quad, manifold" if ok else
-                                  "the quad mesh is not pure quad, not manifold or has holes (see "
-                                  "metrics); written as quads_broken.obj"))
-            if out_dir is not None:
-
-                result.paths.update(write_quad_outputs(out_dir, mesh, result.parameterization, result.quads,
-                                                       result.metrics, progress,
-                                                       picture_resolution=picture_resolution))
+            _quad_stage(result, quad_options or {}, progress, picture_resolution)
         except CrossLiftError as exc:
             error = exc
             where = result.paths.get("field", "the returned Result")
             result.status.append((False, f"quad stage failed: {exc}; the field is in {where}"))
     result.timings = dict(progress.timings, total=time.perf_counter() - t0)
     if out_dir is not None and report:
-
-        sections = {"views": result.paths.get("views", []), "field": result.paths.get("picture"),
-                    "quads": result.paths.get("quads_picture"), "sj": result.paths.get("sj"),
-                    "param": result.paths.get("param"),
-                    "diagnostics": {k: v for k, v in fr.diagnostics.items() if k not in ("views", "timings")},
-                    "parameters": config if config is not None else {"prior": getattr(prior, "name", prior),
-                                                                     **asdict(opts)},
-                    "metrics": result.metrics, "timings": result.timings, "status": result.status}
-        sections["files"] = {k: v for k, v in result.paths.items() if isinstance(v, str)}
-        name = os.path.basename(getattr(mesh, "source", None) or "mesh")
-        result.paths["report"] = write_report(os.path.join(out_dir, "report.html"), f"CrossLift: {name}", sections)
+        parameters = config if config is not None else {"prior": getattr(prior, "name", prior), **asdict(opts)}
+        result.paths["report"] = _write_report(result, parameters)
     if error is not None:
         error.result = result
         raise error
     return result
+
+
+def load_stage(mesh_or_path, texture, progress: Progress) -> Mesh:
+    """Read and validate the input mesh (a :class:`Mesh` is taken as it is)."""
+    with progress.stage("load mesh") as st:
+        mesh = mesh_or_path if isinstance(mesh_or_path, Mesh) else load_mesh(mesh_or_path, texture=texture)
+        st["info"] = f"{mesh.n_vertices} vertices, {mesh.n_faces} faces" + (
+            f"; repairs: {'; '.join(mesh.repairs)}" if mesh.repairs else "")
+    return mesh
+
+
+def _write_field_stage(result: Result, opts: FieldOptions, cache, progress: Progress, picture_resolution: int):
+    """Renders (unless reused), the field files and their pictures."""
+    stages, out_dir = result.stages, result.out_dir
+    if stages.get("render") is not None and cache is not None and not cache[2]:
+        with progress.stage("write renders"):
+            write_renders(out_dir, stages["render"])
+            save_rasters(cache[0], cache[1], [v.raster for v in stages["render"].views])
+    result.paths.update(write_field_outputs(out_dir, result.mesh, result.field, stages, opts, progress,
+                                            picture_resolution))
+
+
+def _quad_stage(result: Result, quad_options: dict, progress: Progress, picture_resolution: int):
+    """The quad stages into ``result`` (and their files when it has an output folder)."""
+    result.parameterization, result.quads, met = quad_stages(result.mesh, result.field, progress, **quad_options)
+    result.metrics = met.to_dict()
+    ok = quads_ok(result.quads) and met.is_pure_quad and met.is_manifold
+    result.metrics["holes"] = bool(getattr(result.quads, "has_holes", False))
+    result.status.append((ok, "pure quad, manifold" if ok else
+                          "the quad mesh is not pure quad, not manifold or has holes (see "
+                          "metrics); written as quads_broken.obj"))
+    if result.out_dir is not None:
+        result.paths.update(write_quad_outputs(result.out_dir, result.mesh, result.parameterization, result.quads,
+                                               result.metrics, progress, picture_resolution=picture_resolution))
+
+
+def _write_report(result: Result, parameters: dict) -> str:
+    """report.html: every picture, the diagnostics, parameters, metrics, timings and status."""
+    p = result.paths
+    sections = {"views": p.get("views", []), "field": p.get("picture"), "quads": p.get("quads_picture"),
+                "sj": p.get("sj"), "param": p.get("param"),
+                "diagnostics": {k: v for k, v in result.field.diagnostics.items() if k not in ("views", "timings")},
+                "parameters": parameters, "metrics": result.metrics, "timings": result.timings,
+                "status": result.status, "files": {k: v for k, v in p.items() if isinstance(v, str)}}
+    name = os.path.basename(getattr(result.mesh, "source", None) or "mesh")
+    return write_report(os.path.join(result.out_dir, "report.html"), f"CrossLift: {name}", sections)

@@ -178,6 +178,32 @@ class PowerFieldSolver:
         -------
         PowerFieldResult
         """
+        active = self._active(active)
+        keep = self._edge_keep(edge_mask) & active[self.f] & active[self.g]
+        D, rhs = self._soft_terms(faces, values, weights, lambda_c)
+        hard, x = self._hard_values(hard_faces, hard_values)
+        hard &= active
+        comp, constrained, free = self._free_faces(keep, D, hard, active)
+        if np.any(free):
+            x[free] = self._solve_free(keep, lambda_s, free, D, rhs, hard, x)
+        n_smooth = 0
+        for c in np.flatnonzero(~constrained):
+            cf = np.flatnonzero((comp == c) & active)
+            if len(cf):
+                n_smooth += 1
+                x[cf] = self._smoothest_on(cf, keep)
+        field, near_zero = self._normalise(x, hard, active, keep, zero_tol)
+        return PowerFieldResult(field, x.copy(), near_zero, n_smooth, self.n, active)
+
+    def _active(self, active) -> np.ndarray:
+        active = np.ones(self.m, dtype=bool) if active is None else np.asarray(active, dtype=bool).ravel()
+        if len(active) != self.m:
+            raise ValueError(f"active must have one entry per face ({self.m}), got {len(active)}")
+        return active
+
+    def _soft_terms(self, faces, values, weights, lambda_c):
+        """The alignment term E_c (CrossLift eq. E_c) as the diagonal ``D`` and the right-hand
+        side ``rhs`` of the normal equations; constraints on one face add up."""
         m = self.m
         faces = np.zeros(0, np.int64) if faces is None else np.asarray(faces, dtype=np.int64).ravel()
         values = np.zeros(0, complex) if values is None else np.asarray(values, dtype=np.complex128).ravel()
@@ -191,78 +217,76 @@ class PowerFieldSolver:
             raise ValueError("constraint face index out of range")
         if np.any(weights < 0) or not np.all(np.isfinite(weights)) or not np.all(np.isfinite(values)):
             raise ValueError("constraint weights must be finite and >= 0, values finite")
-        active = np.ones(m, dtype=bool) if active is None else np.asarray(active, dtype=bool).ravel()
-        if len(active) != m:
-            raise ValueError(f"active must have one entry per face ({m}), got {len(active)}")
-        keep = self._edge_keep(edge_mask) & active[self.f] & active[self.g]
-
         D = np.bincount(faces, weights=lambda_c * weights, minlength=m).astype(np.float64)
         rhs = np.zeros(m, dtype=np.complex128)
         np.add.at(rhs, faces, lambda_c * weights * values)
+        return D, rhs
 
+    def _hard_values(self, hard_faces, hard_values):
+        """(m,) bool mask of the fixed faces and (m,) complex with their values (0 elsewhere)."""
+        m = self.m
         hard = np.zeros(m, dtype=bool)
         x = np.zeros(m, dtype=np.complex128)
-        if hard_faces is not None and len(hard_faces):
-            hf = np.asarray(hard_faces, dtype=np.int64).ravel()
-            hv = np.asarray(hard_values, dtype=np.complex128).ravel() if hard_values is not None else None
-            if hv is None or len(hv) != len(hf):
-                raise ValueError(
-                    f"hard_values must have one value per hard face ({len(hf)}), got "
-                    f"{None if hv is None else len(hv)}"
-                )
-            if hf.min() < 0 or hf.max() >= m:
-                raise ValueError("hard constraint face index out of range")
-            if not np.all(np.isfinite(hv)) or np.any(np.abs(hv) == 0):
-                raise ValueError("hard constraint values must be finite and non-zero")
-            hard[hf] = True
-            x[hf] = hv
-        hard &= active
+        if hard_faces is None or not len(hard_faces):
+            return hard, x
+        hf = np.asarray(hard_faces, dtype=np.int64).ravel()
+        hv = np.asarray(hard_values, dtype=np.complex128).ravel() if hard_values is not None else None
+        if hv is None or len(hv) != len(hf):
+            raise ValueError(
+                f"hard_values must have one value per hard face ({len(hf)}), got "
+                f"{None if hv is None else len(hv)}"
+            )
+        if hf.min() < 0 or hf.max() >= m:
+            raise ValueError("hard constraint face index out of range")
+        if not np.all(np.isfinite(hv)) or np.any(np.abs(hv) == 0):
+            raise ValueError("hard constraint values must be finite and non-zero")
+        hard[hf] = True
+        x[hf] = hv
+        return hard, x
 
-        # Components of the active face graph (through kept edges): one with no soft or hard
-        # constraint gets the smoothest field instead of the trivial zero.
+    def _free_faces(self, keep, D, hard, active):
+        """Components of the active face graph (through kept edges) and the faces to solve for:
+        a component with no soft or hard constraint gets the smoothest field instead of the
+        trivial zero. Returns (component per face, constrained per component, free faces)."""
+        m = self.m
         gr = sp.coo_matrix((np.ones(keep.sum()), (self.f[keep], self.g[keep])), shape=(m, m))
         n_comp, comp = connected_components(gr, directed=False)
         constrained = np.zeros(n_comp, dtype=bool)
         constrained[comp[(D > 0) & active]] = True
         constrained[comp[hard]] = True
-        free = active & ~hard & constrained[comp]
+        return comp, constrained, active & ~hard & constrained[comp]
 
-        if np.any(free):
-            # the smoothness matrix depends only on the kept edges and lambda_s: reuse it
-            lkey = (keep.tobytes(), float(lambda_s))
-            if self._L_key != lkey:
-                self._L, self._L_key = self._matrix(keep, lambda_s), lkey
-            L = self._L
-            idx = np.flatnonzero(free)
-            everything = len(idx) == m
-            # Slicing a 100k-face CSR matrix twice costs more than the rest of the assembly,
-            # so skip it in the common case where every face is free.
-            A = L if everything else L[idx][:, idx]
-            A = A + sp.diags(D[idx])
-            b = rhs[idx]
-            if np.any(hard):
-                hidx = np.flatnonzero(hard)
-                b = b - L[idx][:, hidx] @ x[hidx]
-            # A tiny ridge keeps components with a flat (holonomy-free) connection and only
-            # hard constraints far away well posed; 1e-12 relative changes nothing else.
-            ridge = 1e-12 * max(float(np.abs(A.diagonal()).max()), 1e-300)
-            A = A + sp.diags(np.full(len(idx), ridge))
-            key = (self.backend, keep.tobytes(), free.tobytes(), D[idx].tobytes(), lambda_s)
-            if self._cache_key != key:
-                self._cache = HermitianSolver(A, self.backend)
-                self._cache_key = key
-            x[idx] = self._cache.solve(b)
+    def _solve_free(self, keep, lambda_s, free, D, rhs, hard, x) -> np.ndarray:
+        """The free faces' values: ``(lambda_s L + D) x = rhs - L_fh x_h`` (CrossLift eq.
+        powerfields with the hard faces eliminated), factored once per system and reused."""
+        # the smoothness matrix depends only on the kept edges and lambda_s: reuse it
+        lkey = (keep.tobytes(), float(lambda_s))
+        if self._L_key != lkey:
+            self._L, self._L_key = self._matrix(keep, lambda_s), lkey
+        L = self._L
+        idx = np.flatnonzero(free)
+        # Slicing a 100k-face CSR matrix twice costs more than the rest of the assembly,
+        # so skip it in the common case where every face is free.
+        A = L if len(idx) == self.m else L[idx][:, idx]
+        A = A + sp.diags(D[idx])
+        b = rhs[idx]
+        if np.any(hard):
+            hidx = np.flatnonzero(hard)
+            b = b - L[idx][:, hidx] @ x[hidx]
+        # A tiny ridge keeps components with a flat (holonomy-free) connection and only
+        # hard constraints far away well posed; 1e-12 relative changes nothing else.
+        ridge = 1e-12 * max(float(np.abs(A.diagonal()).max()), 1e-300)
+        A = A + sp.diags(np.full(len(idx), ridge))
+        key = (self.backend, keep.tobytes(), free.tobytes(), D[idx].tobytes(), lambda_s)
+        if self._cache_key != key:
+            self._cache = HermitianSolver(A, self.backend)
+            self._cache_key = key
+        return self._cache.solve(b)
 
-        n_smooth = 0
-        for c in np.flatnonzero(~constrained):
-            cf = np.flatnonzero((comp == c) & active)
-            if len(cf) == 0:
-                continue
-            n_smooth += 1
-            x[cf] = self._smoothest_on(cf, keep)
-
-        raw = x.copy()
-        field = np.zeros(m, dtype=np.complex128)
+    def _normalise(self, x, hard, active, keep, zero_tol):
+        """Unit power values (Knöppel et al. 2013: normalise the solution per face); faces whose
+        value is ~0 (relative to the RMS) take the transported mean of their neighbours."""
+        field = np.zeros(self.m, dtype=np.complex128)
         mag = np.abs(x)
         scale = np.sqrt(np.mean(mag[active] ** 2)) if np.any(active) else 0.0
         ok = active & (mag > zero_tol * scale) & (mag > 0)
@@ -273,7 +297,7 @@ class PowerFieldSolver:
         near_zero = np.flatnonzero(active & ~ok)
         if len(near_zero):
             field[near_zero] = self._fill_from_neighbours(field, near_zero, keep)
-        return PowerFieldResult(field, raw, near_zero, n_smooth, self.n, active)
+        return field, near_zero
 
     def _matrix(self, keep, lambda_s):
         f, g, w = self.f[keep], self.g[keep], lambda_s * self.w[keep]
