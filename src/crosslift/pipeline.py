@@ -85,7 +85,7 @@ class FieldOptions:
     lambda_s: float = 1.0
     lambda_c: float = 1.0
     # alignment weight of the multi-view solve when it should differ from the per-view one
-    # (benchmarks/alignment.py: 3 helps clean guidance on horse/suzanne, hurts noisy guidance)
+    # (clean and noisy guidance want different values: benchmarks/README.md, "Field options")
     lambda_c_multi: float | None = None
     interpolation: str = "two-stage"
     ransac: bool = False
@@ -98,9 +98,8 @@ class FieldOptions:
     # marked as features); pairs that are not edges of the mesh are ignored
     feature_edges: object = None
     # curvature prior: follow the curvature at this many default quad edge lengths (0: at the
-    # size of a face). 2 cut the singularities of the 16 benchmark meshes from 1245 to 1020 and
-    # raised the mean SJ of the quads (benchmarks/quad_quality.py; 1 left cow above 2 % IV, 3
-    # dropped suzanne's mean SJ below 0.97)
+    # size of a face): principal directions of a fine mesh turn with every bump, and each turn
+    # costs singularities (the choice of 2 is measured in benchmarks/README.md, "Field options")
     curvature_smoothing: float = 2.0
     seed: int = 0
     n: int = 4
