@@ -5,6 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
 
 
 @dataclass
@@ -171,3 +173,25 @@ def edge_indices(topo, pairs) -> np.ndarray:
     pos = np.clip(np.searchsorted(keys[order], want), 0, max(len(keys) - 1, 0))
     hit = (pairs.max(1) < n) & (keys[order][pos] == want) if len(keys) else np.zeros(len(want), bool)
     return order[pos[hit]]
+
+
+def corner_fans(faces, n_vertices: int) -> np.ndarray:
+    """Fan label of every corner, (k,) int64 in :class:`PolygonCorners` order.
+
+    Two corners of one vertex are in one fan when their faces share an edge through that vertex
+    (on either side of the corner); a vertex whose corners carry more than one label is a
+    non-manifold ("bow-tie") vertex. The one fan test of the package: mesh repair splits such
+    vertices, quad repair splits pinched ones, and the quality measures count them.
+    """
+    c = as_corners(faces, n_vertices)
+    v = c.vertex
+    k = len(v)
+    n = max(int(n_vertices), 1)
+    # corner at v touches the edges (v, next) and (v, prev): one key per (vertex, edge) side
+    keys = np.concatenate([v * n + v[c.next], v * n + v[c.prev]])
+    corner = np.concatenate([np.arange(k), np.arange(k)])
+    order = np.argsort(keys, kind="stable")
+    sk, sc = keys[order], corner[order]
+    same = sk[1:] == sk[:-1]
+    g = sp.coo_matrix((np.ones(int(same.sum())), (sc[:-1][same], sc[1:][same])), shape=(k, k))
+    return connected_components(g, directed=False)[1]

@@ -31,11 +31,14 @@ from dataclasses import asdict, dataclass
 
 import igl
 import numpy as np
-import scipy.sparse as sp
-from scipy.sparse.csgraph import connected_components
 
 from crosslift.core.geometry import newell_normals
-from crosslift.core.topology import as_corners, undirected_edges, vertex_valences
+from crosslift.core.topology import (
+    as_corners,
+    corner_fans,
+    undirected_edges,
+    vertex_valences,
+)
 from crosslift.errors import InputError
 
 
@@ -97,26 +100,14 @@ def manifoldness(faces, n_vertices: int) -> dict:
     d = np.stack([c.vertex, c.vertex[c.next]], axis=1)
     _, dcount = np.unique(d, axis=0, return_counts=True)
     misoriented = int(np.sum(dcount > 1))
-    # Fans: corner i touches edge e_out[i] (its outgoing side) and e_out[prev[i]] (its incoming
-    # side); both contain the corner's vertex. A graph with one node per corner and one per
-    # (vertex, edge) pair joins the corners of a vertex that share an edge; the number of
-    # components among a vertex's corners is its number of fans.
-    k = len(c.vertex)
-    if k == 0:
+    if len(c.vertex) == 0:
         return dict(edge_manifold=True, vertex_manifold=True, oriented=True, nonmanifold_edges=0,
                     nonmanifold_vertices=0, misoriented_edges=0)
-    pair_v = np.concatenate([c.vertex, c.vertex])
-    pair_e = np.concatenate([e_out, e_out[c.prev]])
-    pair_key = pair_v * (len(edges) + 1) + pair_e
-    uniq, pair_id = np.unique(pair_key, return_inverse=True)
-    corner_idx = np.concatenate([np.arange(k), np.arange(k)])
-    n_nodes = k + len(uniq)
-    G = sp.coo_matrix((np.ones(2 * k), (corner_idx, k + pair_id.ravel())), shape=(n_nodes, n_nodes))
-    _, label = connected_components(G, directed=False)
-    comp_of_corner = label[:k]
-    # distinct (vertex, component) pairs per vertex
-    vc = np.unique(np.stack([c.vertex, comp_of_corner], axis=1), axis=0)
-    fans = np.bincount(vc[:, 0], minlength=n_vertices)
+    # distinct fans per vertex
+    fan = corner_fans(c, n_vertices)
+    n_fan = int(fan.max()) + 1
+    pairs = np.unique(c.vertex * n_fan + fan)
+    fans = np.bincount(pairs // n_fan, minlength=n_vertices)
     nonmanifold_vertices = int(np.sum(fans > 1))
     return dict(edge_manifold=nonmanifold_edges == 0, vertex_manifold=nonmanifold_vertices == 0,
                 oriented=misoriented == 0, nonmanifold_edges=nonmanifold_edges,

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from crosslift.quad.repair import corner_fans
+from crosslift.core.topology import corner_fans
 
 
 @dataclass

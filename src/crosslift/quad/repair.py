@@ -7,36 +7,8 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
+from crosslift.core.topology import corner_fans
 from crosslift.evaluate.quality import face_scaled_jacobian
-
-
-def corner_fans(Q, n):
-    """Fan label of every corner ``4 f + s`` (quad ``f``, slot ``s``): corners of a vertex are
-    linked when consecutive around it (the quads before and after share the edge to the same
-    neighbour); one connected group of a vertex's corners is one fan."""
-    q = len(Q)
-    a = Q.ravel()
-    b = np.roll(Q, -1, axis=1).ravel()
-    directed = a * n + b
-    corner = np.arange(4 * q)
-    # corner c = (quad f, slot s) at vertex Q[f, s]; its outgoing half-edge (a -> b) has index c
-    out_he = corner
-    # a half-edge a->b paired with b->a: corner of a in the opposite quad has incoming edge b->a
-    order = np.argsort(directed, kind="stable")
-    sd = directed[order]
-    rev = b * n + a
-    pos = np.searchsorted(sd, rev)
-    pos = np.clip(pos, 0, len(sd) - 1)
-    has = sd[pos] == rev
-    twin = np.where(has, order[pos], -1)  # half-edge index of b->a
-    # corner at a of the half-edge a->b (slot s) and the corner at a of the twin's quad, whose
-    # incoming half-edge is the twin (b->a): that corner is the slot after the twin
-    ok = twin >= 0
-    tw = twin[ok]
-    tw_corner = (tw // 4) * 4 + (tw % 4 + 1) % 4
-    g = coo_matrix((np.ones(int(ok.sum())), (out_he[ok], tw_corner)), shape=(4 * q, 4 * q))
-    _, lab = connected_components(g, directed=False)
-    return lab
 
 
 def split_pinched_vertices(Q, k):
