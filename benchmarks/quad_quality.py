@@ -2,9 +2,10 @@
 
 For every shared mesh (``../shared/meshes``, teapot left out: it is the bad-input case) this runs
 
-* **CrossLift**: the ``curvature`` prior's cross field (:func:`crosslift.pipeline.geometric_field`
-  with the default :class:`crosslift.pipeline.FieldOptions`: principal curvature directions
-  smoothed over two quad edge lengths), :func:`crosslift.parameterization.parameterize`
+* **CrossLift**: the ``geometry`` prior's cross field (``--prior``; :func:`crosslift.pipeline.geometric_field`
+  with the default :class:`crosslift.pipeline.FieldOptions`: principal curvature directions where
+  the curvature is anisotropic at the quad scale, the smoothest field elsewhere; ``curvature`` is
+  the paper's baseline), :func:`crosslift.parameterization.parameterize`
   and :func:`crosslift.quad_extraction.extract_quads` (rows say "not available" while those
   modules are missing);
 * **QuadriFlow** (Huang et al. 2018, package ``pyQuadriFlow``) and **Instant Meshes** (Jakob et
@@ -95,7 +96,7 @@ def _quiet():
     os.dup2(devnull, 2)
 
 
-def run_crosslift(V, F, target, timeout, scale, field=None, curl_reduction=True, relax=True, prior="curvature"):
+def run_crosslift(V, F, target, timeout, scale, field=None, curl_reduction=True, relax=True, prior="geometry"):
     from crosslift.mesh.types import Mesh
     from crosslift.pipeline import FieldOptions, geometric_field
 
@@ -106,10 +107,17 @@ def run_crosslift(V, F, target, timeout, scale, field=None, curl_reduction=True,
         return dict(status="not available", note=f"{exc}")
     t0 = time.perf_counter()
     if field is None:
-        # the field `crosslift field --prior curvature` (or smooth) computes, with its default options
-        power = geometric_field(Mesh(V=V, F=F), prior, FieldOptions()).power
+        # the field `crosslift field --prior geometry` (or curvature, smooth) computes, with its
+        # default options
+        fr = geometric_field(Mesh(V=V, F=F), prior, FieldOptions())
+        power = fr.power
+        s = fr.diagnostics["singularities"]
+        # singularities of the solved field, after the field-stage dipole cancellation
+        sing = [fr.diagnostics.get("dipoles", {}).get("singularities_before", s["positive"] + s["negative"]),
+                s["positive"] + s["negative"]]
     else:
         power = field()
+        sing = []
     t1 = time.perf_counter()
     kw = dict(time_limit=timeout, curl_reduction=curl_reduction)
     if target is not None:
@@ -127,10 +135,15 @@ def run_crosslift(V, F, target, timeout, scale, field=None, curl_reduction=True,
     if faces is None:
         faces = getattr(res, "faces")
     flipped = int(np.sum(getattr(param, "flipped", np.zeros(0, bool))))
+    d = param.diagnostics
+    # after the quad stage's own cancellation, and with the collapsed close pairs merged
+    sing += [d["n_singular"], d["n_singular"] - 2 * d["cancelled_pairs"]]
     return dict(Vq=np.asarray(Vq, np.float64), faces=faces, time=t3 - t0,
                 claimed=(getattr(res, "is_pure_quad", None), getattr(res, "is_manifold", None),
                          bool(getattr(res, "has_holes", False))),
-                note=f"field {t1 - t0:.1f}s param {t2 - t1:.1f}s extract {t3 - t2:.1f}s flipped-tris {flipped}")
+                singularities=sing,
+                note=f"field {t1 - t0:.1f}s param {t2 - t1:.1f}s extract {t3 - t2:.1f}s flipped-tris {flipped} "
+                     f"singularities {'->'.join(str(x) for x in sing)}")
 
 
 def run_quadriflow(V, F, target, timeout, scale):
@@ -234,6 +247,8 @@ def measure(out, V, F, pictures=None):
     from crosslift.evaluate.quality import quad_metrics
 
     row = dict(status=out.get("status", "ok"), note=out.get("note", ""), time=out.get("time"))
+    if out.get("singularities"):
+        row["singularities"] = "->".join(str(x) for x in out["singularities"])
     if row["status"] != "ok":
         return row
     try:
@@ -303,6 +318,9 @@ def _fmt(row):
     line = " ".join(cells)
     if row.get("status", "ok") != "ok":
         line += f"  [{row['status']}: {row.get('note', '')}]"
+    elif row.get("singularities"):
+        # field solve -> field-stage cancellation -> quad-stage cancellation -> close pairs merged
+        line += f"  singularities {row['singularities']}"
     return line
 
 
@@ -356,7 +374,7 @@ def write_out(path, rows, summary):
         with atomic_write(path) as fh:
             json.dump({"rows": clean, "summary": summary}, fh, indent=1)
     else:
-        keys = ["mesh", "method", "status"] + KEYS[2:] + ["dist_mean", "nonmanifold_edges",
+        keys = ["mesh", "method", "status"] + KEYS[2:] + ["singularities", "dist_mean", "nonmanifold_edges",
                                                           "nonmanifold_vertices", "misoriented_edges", "note"]
         with atomic_write(path, "w") as fh:
             w = csv.DictWriter(fh, fieldnames=keys, extrasaction="ignore")
@@ -383,8 +401,9 @@ def main(argv=None) -> int:
     ap.add_argument("--crosslift-target", action="store_true",
                     help="give CrossLift the --target / default face count too, instead of its scale")
     ap.add_argument("--no-reference", action="store_true", help="leave out the artist quad layouts")
-    ap.add_argument("--prior", default="curvature", choices=["curvature", "smooth"],
-                    help="geometric field of the 'crosslift' rows (default curvature)")
+    ap.add_argument("--prior", default="geometry", choices=["geometry", "curvature", "smooth"],
+                    help="geometric field of the 'crosslift' rows (default geometry, the default of "
+                         "`crosslift run`; curvature: the paper's baseline)")
     ap.add_argument("--no-curl-reduction", action="store_true",
                     help="CrossLift integrates the unit cross (ablation of the curl reduction)")
     ap.add_argument("--subdivide-to", type=int, default=None, metavar="FACES",

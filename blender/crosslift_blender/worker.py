@@ -79,7 +79,7 @@ def _base_prior(job: dict, data: dict):
     from crosslift.priors import get_prior
 
     name = job["prior"]
-    if name in ("smooth", "curvature"):
+    if name in ("geometry", "smooth", "curvature"):
         return name
     if name == "images":
         if not job.get("images_dir"):

@@ -25,6 +25,7 @@ from crosslift.field.backproject import back_project
 from crosslift.field.constraints import (
     curvature_constraints,
     edge_constraints,
+    geometry_constraints,
     sharp_edges,
 )
 from crosslift.field.directions import extract_directions
@@ -45,6 +46,7 @@ from crosslift.priors import get_prior
 from crosslift.priors.base import GEOMETRIC
 from crosslift.progress import Progress
 from crosslift.quad.extract import extract_quads
+from crosslift.quad.prepare import cancel_close_dipoles
 from crosslift.quad.seamless import parameterize
 from crosslift.quad.size import target_edge_length
 from crosslift.views.cache import (
@@ -101,6 +103,13 @@ class FieldOptions:
     # size of a face): principal directions of a fine mesh turn with every bump, and each turn
     # costs singularities (the choice of 2 is measured in benchmarks/README.md, "Field options")
     curvature_smoothing: float = 2.0
+    # geometry prior: anisotropy (at the quad scale) below `geometry_low` gets no alignment,
+    # above `geometry_high` full alignment (smoothstep between); close +-1/4 pairs within
+    # `geometry_dipole_radius` quad lengths are cancelled where the alignment weight is low
+    geometry_low: float = 0.25
+    geometry_high: float = 0.5
+    geometry_dipole_radius: float = 2.0
+    geometry_scale: float = 1.0  # the curvature is averaged over this many default quad edge lengths
     seed: int = 0
     n: int = 4
 
@@ -113,6 +122,13 @@ class FieldOptions:
             raise InputError("--extra-views must be >= 0")
         if not (self.curvature_smoothing >= 0):
             raise InputError(f"--curvature-smoothing must be >= 0, got {self.curvature_smoothing}")
+        if not (0 <= self.geometry_low < self.geometry_high):
+            raise InputError(f"the geometry prior needs 0 <= low < high anisotropy thresholds, got "
+                             f"{self.geometry_low} and {self.geometry_high}")
+        if not (self.geometry_scale > 0):
+            raise InputError(f"the geometry prior's averaging scale must be > 0 quads, got {self.geometry_scale}")
+        if not (self.geometry_dipole_radius >= 0):
+            raise InputError(f"the geometry prior's dipole radius must be >= 0, got {self.geometry_dipole_radius}")
         if not select_canonical(self.views) and self.extra_views == 0:
             raise InputError("no views selected; use --views 1..6 (or names) and/or --extra-views K")
         if self.feature_edges is not None and np.asarray(self.feature_edges).reshape(-1).size % 2:
@@ -273,8 +289,10 @@ def multi_view_stage(solver: PowerFieldSolver, view_fields: list, opts: FieldOpt
 
 def geometric_field(mesh: Mesh, prior: str, opts: FieldOptions, solver: PowerFieldSolver | None = None,
                     progress: Progress | None = None) -> FieldResult:
-    """Geometry-only fields: ``smooth`` (the smoothest field) or ``curvature`` (principal
-    curvature constraints weighted by anisotropy)."""
+    """Geometry-only fields: ``smooth`` (the smoothest field), ``curvature`` (principal
+    curvature constraints weighted by anisotropy, the paper's baseline) or ``geometry`` (the
+    principal directions where the curvature is anisotropic at the quad scale, the smoothest
+    field elsewhere, close singularity pairs it does not need cancelled)."""
 
     progress = progress or Progress(quiet=True)
     solver = solver or PowerFieldSolver(mesh.V, mesh.F, opts.n)
@@ -292,6 +310,26 @@ def geometric_field(mesh: Mesh, prior: str, opts: FieldOptions, solver: PowerFie
             diagnostics["constraints"] = int(len(c))
             res = solver.solve(c.faces, c.values, c.weights, lambda_s=opts.lambda_s, lambda_c=opts.lambda_c,
                                hard_faces=hf, hard_values=hv)
+        elif prior == "geometry":
+            h = target_edge_length(mesh.V, mesh.F)
+            align = opts.curvature_smoothing * h if opts.curvature_smoothing > 0 else None
+            g = geometry_constraints(mesh.V, mesh.F, opts.geometry_scale * h, opts.n, low=opts.geometry_low,
+                                     high=opts.geometry_high, align_length=align, solver=solver)
+            c = g.constraints
+            diagnostics["constraints"] = int(len(c))
+            diagnostics["aligned_area"] = float(np.average(g.weight, weights=solver.areas))
+            res = solver.solve(c.faces, c.values, c.weights, lambda_s=opts.lambda_s, lambda_c=opts.lambda_c,
+                               hard_faces=hf, hard_values=hv)
+            if opts.geometry_dipole_radius > 0:
+                before = vertex_indices(mesh.V, mesh.F, res.field, opts.n, topo=solver.topo)
+                protect = g.weight.copy()
+                if hf is not None and len(hf):
+                    protect[hf] = 1.0  # never re-solve across sharp edges
+                power, n_pairs = cancel_close_dipoles(mesh.V, mesh.F, res.field, h, opts.geometry_dipole_radius,
+                                                      rounds=3, protect=protect)
+                diagnostics["dipoles"] = {"singularities_before": int(np.sum(before != 0)),
+                                          "cancelled_pairs": int(n_pairs)}
+                res = type(res)(power, res.raw, res.near_zero, res.smoothest_components, res.n, res.active)
         else:
             raise InputError(f"'{prior}' is not a geometric prior")
         st["info"] = f"{solver.m} faces"
@@ -458,7 +496,7 @@ def quad_stages(mesh: Mesh, fr: FieldResult, progress: Progress | None = None, *
     return param, q, met
 
 
-def run(mesh_or_path, prior="wireframe", out_dir=None, progress: Progress | None = None,
+def run(mesh_or_path, prior="geometry", out_dir=None, progress: Progress | None = None,
         quad: bool = True, quad_options: dict | None = None, prior_options: dict | None = None,
         report: bool = True, texture: str | None = None, config: dict | None = None,
         picture_resolution: int = 768, **options) -> Result:
@@ -468,7 +506,8 @@ def run(mesh_or_path, prior="wireframe", out_dir=None, progress: Progress | None
     ----------
     mesh_or_path : Mesh or path
     prior : str or Prior
-        ``smooth``, ``curvature``, ``wireframe``, ``images``, ``texture``, ``flux``, ...
+        ``geometry`` (the default: needs nothing but the mesh), ``smooth``, ``curvature``,
+        ``wireframe``, ``images``, ``texture``, ``flux``, ...
     out_dir : str, optional
         Write cameras and renders, guidance images, kept directions, per-view fields, field.npz
         and the exchange formats, quads.obj, metrics.json, diagnostics.json and report.html.

@@ -27,6 +27,13 @@ def test_cancel_close_dipoles_removes_a_close_pair_and_keeps_the_rest():
     # a pair farther apart than the radius stays
     P3, k3 = cancel_close_dipoles(V, F, P, h=0.02)
     assert k3 == 0 and np.allclose(P3, P)
+    # a pair where the field follows something (alignment weight 1 around it) is needed: kept
+    protect = (np.abs(z - 0.5 - 0.5j) < 0.3).astype(float)
+    P4, k4 = cancel_close_dipoles(V, F, P, h=0.2, protect=protect)
+    assert k4 == 0 and np.allclose(P4, P)
+    # ... and cancelled where the weight is low
+    P5, k5 = cancel_close_dipoles(V, F, P, h=0.2, protect=0.2 * protect)
+    assert k5 == 1 and np.all(vertex_indices(V, F, P5) == 0)
 
 
 def test_align_to_boundary_turns_the_field_to_the_edges_and_keeps_the_interior():

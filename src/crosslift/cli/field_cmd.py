@@ -7,11 +7,12 @@ import time
 from crosslift.errors import InputError
 
 
-def add_field_options(p):
-    """Options shared by ``field`` and ``run``."""
+def add_field_options(p, default_prior: str | None = None):
+    """Options shared by ``field`` and ``run`` (``run`` has a default prior, ``field`` none)."""
     g = p.add_argument_group("guidance")
-    g.add_argument("--prior", default=None,
-                   help="(required) smooth, curvature, wireframe, images, texture, flux, sd, gemini, openai")
+    names = "geometry, smooth, curvature, wireframe, images, texture, flux, sd, gemini, openai"
+    g.add_argument("--prior", default=default_prior,
+                   help=f"{names} (default {default_prior})" if default_prior else f"(required) {names}")
     g.add_argument("--reference", help="reference quad/polygon mesh of the wireframe prior")
     g.add_argument("--images", help="folder of VIEW_guidance.png images for the images prior")
     g.add_argument("--texture", help="texture image of the mesh (textured renders, texture prior)")
@@ -53,6 +54,15 @@ def add_field_options(p):
     s.add_argument("--curvature-smoothing", type=float, default=2.0, metavar="QUADS",
                    help="curvature prior: smooth the field over this many default quad edge lengths "
                         "(0: follow the curvature at the size of a face; default 2)")
+    s.add_argument("--geometry-low", type=float, default=0.25, metavar="A",
+                   help="geometry prior: curvature anisotropy at the quad scale below which the field "
+                        "follows the smoothest field (default 0.25)")
+    s.add_argument("--geometry-high", type=float, default=0.5, metavar="A",
+                   help="geometry prior: anisotropy above which it follows the principal directions "
+                        "fully (default 0.5; lower both to follow the curvature on more of the surface)")
+    s.add_argument("--geometry-scale", type=float, default=1.0, metavar="QUADS",
+                   help="geometry prior: average the curvature over this many default quad edge lengths "
+                        "(default 1)")
     s.add_argument("--silhouette-px", type=int, default=2,
                    help="drop directions within this many pixels of contours (0: keep)")
     s.add_argument("--seed", type=int, default=0)
@@ -79,6 +89,10 @@ def field_options(args):
         views=args.views, extra_views=args.extra_views, resolution=args.resolution, up=args.up,
         silhouette_px=args.silhouette_px, lambda_s=args.lambda_s, lambda_c=args.lambda_c,
         lambda_c_multi=args.lambda_c_multi, curvature_smoothing=args.curvature_smoothing,
+        # a namespace built elsewhere (studio, batch) may lack the geometry prior's flags
+        geometry_low=getattr(args, "geometry_low", FieldOptions.geometry_low),
+        geometry_high=getattr(args, "geometry_high", FieldOptions.geometry_high),
+        geometry_scale=getattr(args, "geometry_scale", FieldOptions.geometry_scale),
         interpolation=args.interpolation, ransac=args.ransac, ransac_iterations=args.ransac_iterations,
         ransac_threshold=args.ransac_threshold, sharp_edges=args.sharp_edges, seed=args.seed,
     ).validate()

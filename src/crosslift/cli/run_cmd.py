@@ -1,5 +1,8 @@
-"""``crosslift run MESH -o OUT --prior NAME``: mesh -> cross field -> quad mesh, with every file the
-stages write, ``metrics.json``, ``config.toml`` and ``report.html``."""
+"""``crosslift run MESH [-o OUT] [--prior NAME]``: mesh -> cross field -> quad mesh, with every file
+the stages write, ``metrics.json``, ``config.toml`` and ``report.html``.
+
+With no other argument it needs nothing but the mesh: the ``geometry`` prior (no images, no
+GPU, no key) and the folder ``MESH_STEM_crosslift/`` beside the input."""
 
 from __future__ import annotations
 
@@ -7,6 +10,16 @@ import os
 import sys
 
 from crosslift.cli.field_cmd import add_field_options, job_kwargs, used_config
+
+
+# what a first run with nothing but a mesh uses: geometry only, nothing to install or draw
+DEFAULT_PRIOR = "geometry"
+
+
+def default_out(mesh: str) -> str:
+    """``MESH_STEM_crosslift`` in the folder of the mesh (``bunny.off`` -> ``bunny_crosslift``)."""
+    folder, name = os.path.split(os.path.abspath(mesh))
+    return os.path.join(folder, os.path.splitext(name)[0] + "_crosslift")
 
 
 def add_quad_options(p, stop_option: bool = True):
@@ -28,8 +41,9 @@ def add_quad_options(p, stop_option: bool = True):
 def add_parser(sub):
     p = sub.add_parser("run", help="the whole job: field, quads, metrics, pictures and report.html")
     p.add_argument("mesh", help="input triangle mesh")
-    p.add_argument("-o", "--out", required=True, help="output folder")
-    add_field_options(p)
+    p.add_argument("-o", "--out", default=None,
+                   help="output folder (default: MESH_STEM_crosslift beside the input mesh)")
+    add_field_options(p, default_prior=DEFAULT_PRIOR)
     add_quad_options(p)
     return p
 
@@ -62,6 +76,13 @@ def run_job(args, progress, prior=None):
     from crosslift.config import write_toml
     from crosslift.pipeline import run as run_pipeline
 
+    if not args.out:
+        from crosslift.errors import MeshError
+
+        if not os.path.exists(args.mesh):
+            # before making a folder beside a mesh that is not there
+            raise MeshError(f"mesh file not found: {args.mesh}; check the path")
+        args.out = default_out(args.mesh)
     kwargs = job_kwargs(args)
     if prior is not None:
         kwargs["prior"] = prior

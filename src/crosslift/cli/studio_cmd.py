@@ -28,9 +28,10 @@ from crosslift.cli.field_cmd import (
 )
 from crosslift.cli.run_cmd import add_quad_options, quad_options
 from crosslift.errors import InputError
+from crosslift.priors.base import GEOMETRIC
 
 # the geometric priors are offered as hatching, the image priors as their images
-PRIORS = ("curvature", "smooth", "wireframe", "texture", "images", "flux", "sd", "gemini", "openai")
+PRIORS = ("geometry", "curvature", "smooth", "wireframe", "texture", "images", "flux", "sd", "gemini", "openai")
 PACKAGES = {"flux": ("diffusers", "diffusion"), "sd": ("diffusers", "diffusion"),
             "gemini": ("google.genai", "gemini"), "openai": ("openai", "openai")}
 VIEW_FLAGS = ("views", "extra_views", "resolution", "up", "silhouette_px", "interpolation", "ransac",
@@ -64,7 +65,7 @@ def offered_priors(args, mesh) -> tuple[list, dict]:
         ns = argparse.Namespace(**{**vars(args), "prior": name, "prior_option": []})
         reason = ""
         try:
-            options[name] = prior_options(ns) if name not in ("curvature", "smooth") else {}
+            options[name] = prior_options(ns) if name not in GEOMETRIC else {}
         except InputError as exc:
             reason = str(exc)
         if not reason and name == "texture" and (mesh.uv is None or mesh.texture is None):

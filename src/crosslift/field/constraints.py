@@ -7,15 +7,19 @@ from dataclasses import dataclass
 
 import igl
 import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.linalg import spsolve
 
 from crosslift.core.geometry import (
     dihedral_angles,
+    dual_edge_weights,
     face_areas,
     tangent_basis,
     to_complex,
 )
 from crosslift.core.topology import edge_topology
 from crosslift.errors import InputError
+from crosslift.field.power_field import PowerFieldSolver
 
 
 @dataclass
@@ -133,3 +137,103 @@ def edge_constraints(V, F, edges, n: int = 4, topo=None, min_agreement: float = 
     ok = np.abs(mean) >= min_agreement
     hit, mean = hit[ok], mean[ok]
     return hit, mean / np.abs(mean), edges
+
+
+@dataclass
+class GeometryAlignment:
+    """What :func:`geometry_constraints` found: the constraints and, per face, the curvature
+    averaged at the quad scale.
+
+    Attributes
+    ----------
+    constraints : Constraints
+    anisotropy : (m,) float64
+        ``|mean of (k1 - k2) u^4| / mean of (|k1| + |k2|)`` over about ``length``: 1 where the
+        principal directions are coherent and the surface curves in one direction (cylinders,
+        tubes, CAD fillets), near 0 at umbilics, flat spots and where the directions are noise.
+    weight : (m,) float64
+        The soft threshold of ``anisotropy`` in [0, 1] (0 below ``low``, 1 above ``high``).
+    direction : (m,) complex128
+        Unit power of the averaged principal direction (0 where it vanished).
+    """
+
+    constraints: Constraints
+    anisotropy: np.ndarray
+    weight: np.ndarray
+    direction: np.ndarray
+
+
+def _screened_scalar(V, F, topo, values, length):
+    """Scalar screened smoothing ``(L + A / length^2) x = A / length^2 values`` per face with the
+    dimensionless dual-edge weights of the power-field solver (the scalar twin of its solve)."""
+    area = face_areas(V, F)
+    ei = np.flatnonzero(topo.interior)
+    f, g = topo.edge_faces[ei, 0], topo.edge_faces[ei, 1]
+    w = dual_edge_weights(V, F, topo, area)
+    m = len(F)
+    L = sp.coo_matrix((np.r_[w, w, -w, -w], (np.r_[f, g, f, g], np.r_[f, g, g, f])), shape=(m, m)).tocsc()
+    s = area / length**2
+    return spsolve((L + sp.diags(s)).tocsc(), s * values)
+
+
+def smoothstep(x, low, high):
+    t = np.clip((np.asarray(x, dtype=np.float64) - low) / max(high - low, 1e-12), 0.0, 1.0)
+    return t * t * (3 - 2 * t)
+
+
+def geometry_constraints(V, F, length: float, n: int = 4, radius: int = 5, low: float = 0.25,
+                         high: float = 0.5, align_length: float | None = None, solver=None,
+                         topo=None) -> GeometryAlignment:
+    """Principal-direction constraints only where the curvature is anisotropic at the quad scale.
+
+    Per face the traceless part of the shape operator as a 4-RoSy value ``(k1 - k2) u^4``
+    (``u`` the direction of maximal curvature, libigl's quadric fit over a ``radius``-ring) and
+    its size ``|k1| + |k2|`` are both averaged over about ``length`` (a screened smoothing, the
+    4-RoSy one through the solver's connection). Their ratio is the anisotropy *at that scale*:
+    where the principal directions are noise (nearly umbilic scans, flat parts), the 4-RoSy values
+    cancel in the average and the ratio drops, where the surface bends in one direction over a
+    whole quad it stays near 1. Faces get the averaged direction as a soft constraint with
+    weight ``smoothstep(anisotropy; low, high) * min(1, A_f / align_length^2)`` (the screening of
+    :func:`curvature_constraints`); faces below ``low`` get none, so there the smoothness term
+    alone decides: the smoothest field, bent only by the aligned parts around.
+
+    ``solver``: a :class:`crosslift.field.power_field.PowerFieldSolver` of the mesh to reuse.
+    """
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    if not (np.isfinite(length) and length > 0):
+        raise InputError(f"the geometry prior's averaging length must be a positive number, got {length}")
+    solver = solver if solver is not None else PowerFieldSolver(V, F, n, topo=topo)
+    pd1, _, k1, k2, _ = igl.principal_curvature(V, F, radius)
+    acc = np.zeros(len(F), dtype=np.complex128)
+    for k in range(3):
+        z = to_complex(pd1[F[:, k]], solver.bx, solver.by)
+        mag = np.abs(z)
+        d = np.abs(k1 - k2)[F[:, k]]
+        acc += d * np.divide(z, mag, out=np.zeros_like(z), where=mag > 1e-12) ** n
+    acc /= 3
+    size = (np.abs(k1) + np.abs(k2))[F].mean(1)
+    area = solver.areas
+    s = area / float(length) ** 2
+    faces = np.arange(len(F))
+    # scale-free: the solve is linear, so divide by a typical curvature first for conditioning
+    ref = max(float(np.average(size, weights=area)), 1e-300)
+    avg = solver.solve(faces, acc / ref, s).raw * ref
+    avg_size = _screened_scalar(V, F, solver.topo, size, float(length))
+    aniso = np.clip(np.abs(avg) / np.maximum(avg_size, 1e-300), 0.0, 1.0)
+    weight = smoothstep(aniso, low, high)
+    mag = np.abs(avg)
+    direction = np.divide(avg, mag, out=np.zeros_like(avg), where=mag > 1e-300)
+    # where the field aligns it follows the per-face directions of the paper's curvature
+    # baseline (the average only decides where): on anisotropic shapes the two priors agree
+    base = curvature_constraints(V, F, n, radius, min_anisotropy=0.0)
+    local = np.zeros(len(F))
+    local_dir = np.zeros(len(F), dtype=np.complex128)
+    local[base.faces] = base.weights
+    local_dir[base.faces] = base.values
+    keep = (weight > 0) & (local > 0)
+    fk = np.flatnonzero(keep)
+    w = weight[fk] * local[fk]
+    if align_length is not None:
+        w = w * np.minimum(1.0, area[fk] / float(align_length) ** 2)
+    return GeometryAlignment(Constraints(fk, local_dir[fk], w), aniso, weight, direction)

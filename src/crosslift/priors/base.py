@@ -54,7 +54,7 @@ _MODULES = {
 
 
 # geometry-only fields: handled by the field stage directly, no images involved
-GEOMETRIC = ("smooth", "curvature")
+GEOMETRIC = ("geometry", "smooth", "curvature")
 
 
 def register_prior(name: str):

@@ -52,7 +52,8 @@ def align_to_boundary(V, F, power_field, h: float, topo=None):
     return r.field
 
 
-def cancel_close_dipoles(V, F, power_field, h: float, radius: float = 1.0, rounds: int = 2):
+def cancel_close_dipoles(V, F, power_field, h: float, radius: float = 1.0, rounds: int = 2,
+                         protect=None, max_protect: float = 0.5):
     """Remove pairs of opposite singularities closer than ``radius * h`` from a cross field.
 
     Singularities closer than a quad edge cannot both get their own grid vertex without strong
@@ -72,6 +73,11 @@ def cancel_close_dipoles(V, F, power_field, h: float, radius: float = 1.0, round
         Pairs closer than ``radius * h`` are cancelled.
     rounds : int
         Repetitions (a cancellation can bring other pairs closer).
+    protect : (m,) float, optional
+        Per-face weight of what the field must follow (e.g. the alignment weight of the geometry
+        prior); a pair whose disc has a mean weight above ``max_protect`` is kept: the field
+        needs it there (a cylinder's cap, a fillet's end), and re-solving it would leave the
+        features it follows.
 
     Returns
     -------
@@ -87,7 +93,7 @@ def cancel_close_dipoles(V, F, power_field, h: float, radius: float = 1.0, round
     tree_f = cKDTree(V[F].mean(1))
     for _ in range(rounds):
         idx = vertex_indices(V, F, P)
-        free = dipole_discs(V, idx, tree_f, len(F), radius, h)
+        free = dipole_discs(V, idx, tree_f, len(F), radius, h, protect, max_protect)
         if free is None:
             break
         if solver is None:
@@ -105,11 +111,12 @@ def cancel_close_dipoles(V, F, power_field, h: float, radius: float = 1.0, round
     return P, total
 
 
-def dipole_discs(V, idx, tree_f, m, radius, h):
+def dipole_discs(V, idx, tree_f, m, radius, h, protect=None, max_protect=0.5):
     """(m,) bool faces to re-solve: a disc around every pair of opposite singularities
     (+1/4 and its nearest -1/4) closer than ``radius * h``, the closest pairs first, each
     singularity in one pair at most; None when there is no such pair. ``tree_f``: a k-d tree of
-    the face centroids."""
+    the face centroids. With ``protect`` (per-face weights), pairs whose disc has a mean weight
+    above ``max_protect`` are left alone."""
     pos = np.flatnonzero(idx > 0)
     neg = np.flatnonzero(idx < 0)
     if len(pos) == 0 or len(neg) == 0:
@@ -125,7 +132,12 @@ def dipole_discs(V, idx, tree_f, m, radius, h):
     for a, b, dist in zip(pp, nn, dd):
         if a in used or b in used:
             continue
-        used.update((a, b))
         mid = 0.5 * (V[a] + V[b])
-        free[tree_f.query_ball_point(mid, 0.5 * dist + 0.5 * h)] = True
+        disc = tree_f.query_ball_point(mid, 0.5 * dist + 0.5 * h)
+        if protect is not None and len(disc) and float(np.mean(protect[disc])) > max_protect:
+            continue
+        used.update((a, b))
+        free[disc] = True
+    if not free.any():
+        return None
     return free

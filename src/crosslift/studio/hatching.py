@@ -1,6 +1,6 @@
 """Hatching: a cross field drawn into a view as short streamlines, a guidance image to edit.
 
-The studio offers the geometric priors (``curvature``, ``smooth``) as a starting point for the
+The studio offers the geometric priors (``geometry``, ``curvature``, ``smooth``) as a starting point for the
 drawing like the image priors: their field is drawn over each view as a "plus" per grid cell,
 two streamlines through the cell's centre that follow the field's two directions on screen. The
 lines are rasterized with :func:`crosslift.studio.strokes.polyline_coverage`, so the image reads
