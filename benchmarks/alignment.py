@@ -11,9 +11,17 @@ percentile and share of the surface above 15 degrees, for
 * the contour filter off (``silhouette_px=0``);
 * the geometry-only baselines: curvature and smooth.
 
+With ``--coverage`` (issue 17) it prints instead, per mesh (spot, horse, suzanne, bob, blub), the
+ideal guidance with the 6 canonical views, with planned views (``extra_views="auto"``), with
+planned views and the line-density refinement, and degraded guidance (30 % dropout, 2 px jitter,
+one inconsistent view, view RANSAC) with planned views: the error, the coverage (share of the
+area whose best view weight is >= 0.25, and the share with no guidance) and the mean error on
+the covered and on the rest of the area.
+
 Usage::
 
     .venv/bin/python benchmarks/alignment.py [--resolution 1024] [--meshes spot horse suzanne]
+    .venv/bin/python benchmarks/alignment.py --coverage [--meshes spot horse suzanne bob blub]
 """
 
 from __future__ import annotations
@@ -48,6 +56,10 @@ def cases(names):
     for name, file in (("horse", "horse_quad.obj"), ("suzanne", "suzanne.obj")):
         if name in names:
             out.append((name, None, os.path.join(SHARED, file), "y"))
+    for name in ("bob", "blub"):  # artist layouts with independent triangulations
+        if name in names:
+            out.append((name, os.path.join(SHARED, "artist", f"{name}_remeshed.obj"),
+                        os.path.join(SHARED, "artist", f"{name}_quads.obj"), "y"))
     return out
 
 
@@ -74,14 +86,64 @@ VARIANTS = [
 ]
 
 
+COVERAGE_VARIANTS = [
+    ("ideal, 6 views", dict(), dict()),
+    ("ideal, planned views", dict(), dict(extra_views="auto")),
+    ("ideal, planned views + line refinement", dict(), dict(extra_views="auto", refine_lines=True)),
+    ("degraded + RANSAC, planned views", dict(dropout=0.3, jitter=2.0, inconsistent_views=1),
+     dict(extra_views="auto", ransac=True)),
+]
+
+
+def coverage_rows(name, mesh, ref, ref_path, opts0, seed, variants=COVERAGE_VARIANTS):
+    """Rows of the --coverage table for one mesh."""
+    import numpy as np
+
+    from crosslift.core.geometry import face_areas
+
+    a = face_areas(mesh.V, mesh.F)
+    rows = []
+    renders = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for label, popts, fopts in variants:
+            prior = get_prior("wireframe", reference=ref_path, seed=seed, **popts)
+            opts = FieldOptions(**opts0, **fopts)
+            key = opts.extra_views
+            t0 = time.perf_counter()
+            stages = {}
+            if key in renders:
+                stages = {"render": renders[key][0], "view_plan": dict(renders[key][1])}
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                fr = compute_field(mesh, prior, opts, tmp, stages=stages)
+            if key not in renders and not opts.refine_lines:
+                renders[key] = (stages["render"], stages.get("view_plan", {}))
+            dt = time.perf_counter() - t0
+            err = alignment_errors(fr.power, ref)
+            s = summarize_alignment(mesh.V, mesh.F, err)
+            cov = fr.diagnostics["coverage_report"]
+            good = fr.view_weight >= cov["weak_threshold"]
+            split = [f"{np.average(err[m], weights=a[m]):.2f}" if m.any() else "-" for m in (good, ~good)]
+            views = len(stages["render"].cameras)
+            rows.append([name, label, *s.row(), f"{100 * cov['covered']:.1f}%", f"{100 * cov['no_guidance']:.1f}%",
+                         *split, str(views), f"{dt:.1f}"])
+            print(" | ".join(rows[-1]), file=sys.stderr, flush=True)
+    return rows
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--resolution", type=int, default=1024)
-    ap.add_argument("--meshes", nargs="*", default=["spot", "horse", "suzanne"])
+    ap.add_argument("--meshes", nargs="*", default=None,
+                    help="default: spot horse suzanne (with --coverage also bob blub)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--coverage", action="store_true",
+                    help="the coverage table of issue 17 (planned views, line refinement, covered/uncovered error)")
     ap.add_argument("--baselines-only", action="store_true",
                     help="only the geometry-only rows (curvature, smooth): no rendering")
     args = ap.parse_args(argv)
+    if args.meshes is None:
+        args.meshes = ["spot", "horse", "suzanne"] + (["bob", "blub"] if args.coverage else [])
     rows = []
     from crosslift.errors import CrossLiftError
 
@@ -94,6 +156,9 @@ def main(argv=None):
             continue
         ref = reference_power_field(mesh.V, mesh.F, Vq, polys)
         opts0 = dict(resolution=args.resolution, up=up, seed=args.seed)
+        if args.coverage:
+            rows += coverage_rows(name, mesh, ref, ref_path, opts0, args.seed)
+            continue
         variants = [] if args.baselines_only else VARIANTS
         render = render_stage(mesh, FieldOptions(**opts0)) if variants else None
         with tempfile.TemporaryDirectory() as tmp:
@@ -116,6 +181,9 @@ def main(argv=None):
                 rows.append([name, prior, *s.row(), f"{dt:.1f}"])
                 print(" | ".join(rows[-1]), file=sys.stderr, flush=True)
     head = ["mesh", "variant", "mean deg", "median", "p90", ">15 deg", "time s"]
+    if args.coverage:
+        head = ["mesh", "variant", "mean deg", "median", "p90", ">15 deg", "covered (w>=0.25)", "no guidance",
+                "mean covered", "mean rest", "views", "time s"]
     widths = [max(len(str(r[i])) for r in rows + [head]) for i in range(len(head))]
     line = lambda r: "  ".join(str(c).ljust(w) for c, w in zip(r, widths))  # noqa: E731
     print(line(head))

@@ -21,10 +21,11 @@ from crosslift.io.fieldfiles import (
 from crosslift.io.images import save_png
 from crosslift.io.jsonio import write_json
 from crosslift.io.polymesh import write_polygon_obj
-from crosslift.views.cameras import save_cameras
+from crosslift.views.cameras import parse_up, save_cameras
 from crosslift.views.render import write_view_images
 from crosslift.viz.pictures import (
     checkerboard_picture,
+    coverage_picture,
     direction_overlay,
     field_picture,
     quad_picture,
@@ -111,6 +112,12 @@ def write_field_outputs(out_dir, mesh, fr, stages: dict, opts, progress, picture
     if stages.get("guidance") is not None:
         with progress.stage("per-view pictures"):
             paths["views"] = write_view_outputs(os.path.join(out_dir, "views"), mesh, stages, fr, opts.n)
+    if fr.view_weight is not None:
+        with progress.stage("coverage picture"):
+            paths["coverage"] = os.path.join(out_dir, "coverage.png")
+            save_png(paths["coverage"], coverage_picture(mesh.V, mesh.F, fr.view_weight,
+                                                         opts.coverage_threshold, resolution=min(640, picture_resolution),
+                                                         up=parse_up(opts.up)))
     fr.diagnostics["timings"] = dict(progress.timings)
     fr.diagnostics["repairs"] = list(mesh.repairs)
     paths["diagnostics"] = os.path.join(out_dir, "diagnostics.json")

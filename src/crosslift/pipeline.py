@@ -29,7 +29,12 @@ from crosslift.field.constraints import (
     sharp_edges,
 )
 from crosslift.field.directions import extract_directions
-from crosslift.field.multi_view import multi_view_field, single_solve_field
+from crosslift.field.line_spacing import line_spacing, resolved_spacing
+from crosslift.field.multi_view import (
+    best_view_weight,
+    multi_view_field,
+    single_solve_field,
+)
 from crosslift.field.per_view import image_space_view_field, per_view_field
 from crosslift.field.power_field import PowerFieldSolver
 from crosslift.field.ransac import ransac_views
@@ -59,8 +64,11 @@ from crosslift.views.cameras import (
     canonical_views,
     fibonacci_views,
     parse_up,
+    scaled_camera,
     select_canonical,
 )
+from crosslift.views.planning import coverage_summary, plan_views
+from crosslift.views.raycast import Raycaster
 from crosslift.views.render import render_views
 from crosslift.viz.report import write_report
 
@@ -70,6 +78,27 @@ __all__ = ["FieldOptions", "RenderStage", "DirectionStage", "FieldResult", "Resu
            "INTERPOLATIONS", "parse_up"]
 
 INTERPOLATIONS = ("two-stage", "single", "image")
+AUTO = "auto"
+
+
+def parse_extra_views(spec) -> int | str:
+    """``--extra-views``: a count >= 0 or ``"auto"`` (view planning).
+
+    Raises
+    ------
+    InputError
+        Anything else.
+    """
+    if isinstance(spec, str):
+        t = spec.strip().lower()
+        if t == AUTO:
+            return AUTO
+        if not t.lstrip("+").isdigit():
+            raise InputError(f"--extra-views takes a count >= 0 or 'auto', got '{spec}'")
+        spec = int(t)
+    if isinstance(spec, bool) or not isinstance(spec, (int, np.integer)) or spec < 0:
+        raise InputError(f"--extra-views takes a count >= 0 or 'auto', got {spec!r}")
+    return int(spec)
 
 
 @dataclass
@@ -77,7 +106,22 @@ class FieldOptions:
     """Every parameter of the field stages, with the paper's defaults."""
 
     views: int | str = 6  # first k canonical views, or names "front,back" (cameras.select_canonical)
-    extra_views: int = 0
+    # K extra Fibonacci views, or "auto": planned where the views so far see the surface poorly
+    # (views.planning) until the weakly seen area is at most ``weak_area`` or ``view_budget``
+    # views were added
+    extra_views: int | str = 0
+    # a face whose best w_view = (l . N)^2 is below this is weakly guided (0.25: seen at more
+    # than 60 degrees from its normal); used by the planner and the coverage report
+    coverage_threshold: float = 0.25
+    weak_area: float = 0.01
+    view_budget: int = 12
+    # re-render views whose guidance lines are closer than the direction filters resolve
+    # (field.line_spacing: window - 1 px) at up to ``max_line_scale`` times the resolution,
+    # all views together holding at most ``max_pixels`` pixels (the renders take about 90 bytes
+    # a pixel)
+    refine_lines: bool = False
+    max_line_scale: float = 4.0
+    max_pixels: int = 16_000_000
     resolution: int = 1024
     up: str = "y"
     magnitude_threshold: float = 0.12
@@ -118,8 +162,17 @@ class FieldOptions:
             raise InputError(f"unknown interpolation '{self.interpolation}'; use one of {', '.join(INTERPOLATIONS)}")
         if self.resolution < 16 or self.resolution > 8192:
             raise InputError(f"resolution {self.resolution} is out of range; use 16..8192 pixels")
-        if self.extra_views < 0:
-            raise InputError("--extra-views must be >= 0")
+        self.extra_views = parse_extra_views(self.extra_views)
+        if not 0 < self.coverage_threshold <= 1:
+            raise InputError(f"--coverage-threshold must be in (0, 1], got {self.coverage_threshold}")
+        if not 0 <= self.weak_area < 1:
+            raise InputError(f"--weak-area must be a share of the area in [0, 1), got {self.weak_area}")
+        if not self.max_line_scale >= 1:
+            raise InputError(f"--max-line-scale must be >= 1, got {self.max_line_scale}")
+        if int(self.max_pixels) < 1:
+            raise InputError(f"--max-pixels must be positive, got {self.max_pixels}")
+        if int(self.view_budget) < 0:
+            raise InputError(f"--view-budget must be >= 0, got {self.view_budget}")
         if not (self.curvature_smoothing >= 0):
             raise InputError(f"--curvature-smoothing must be >= 0, got {self.curvature_smoothing}")
         if not (0 <= self.geometry_low < self.geometry_high):
@@ -129,7 +182,7 @@ class FieldOptions:
             raise InputError(f"the geometry prior's averaging scale must be > 0 quads, got {self.geometry_scale}")
         if not (self.geometry_dipole_radius >= 0):
             raise InputError(f"the geometry prior's dipole radius must be >= 0, got {self.geometry_dipole_radius}")
-        if not select_canonical(self.views) and self.extra_views == 0:
+        if not select_canonical(self.views) and self.extra_views in (0, AUTO):
             raise InputError("no views selected; use --views 1..6 (or names) and/or --extra-views K")
         if self.feature_edges is not None and np.asarray(self.feature_edges).reshape(-1).size % 2:
             raise InputError("feature edges must be (k, 2) vertex index pairs")
@@ -153,18 +206,31 @@ class RenderStage:
     views: list
 
 
-def make_cameras(mesh: Mesh, opts: FieldOptions) -> list:
+def make_cameras(mesh: Mesh, opts: FieldOptions, info: dict | None = None) -> list:
+    """The canonical views asked for, then the extra ones: ``extra_views`` Fibonacci views, or
+    with ``"auto"`` the views :func:`crosslift.views.planning.plan_views` adds (``info``, when
+    given, receives what the planner did)."""
 
     up = parse_up(opts.up)
     names = select_canonical(opts.views)
     cams = [c for c in canonical_views(mesh.V, opts.resolution, up=up) if c.name in names]
-    return cams + fibonacci_views(mesh.V, opts.extra_views, opts.resolution, up=up)
+    if opts.extra_views != AUTO:
+        return cams + fibonacci_views(mesh.V, opts.extra_views, opts.resolution, up=up)
+    plan = plan_views(mesh.V, mesh.F, cams, weak=opts.coverage_threshold, max_weak_area=opts.weak_area,
+                      budget=int(opts.view_budget), resolution=opts.resolution, up=up)
+    if info is not None:
+        before = coverage_summary(mesh.V, mesh.F, plan.weights_before, opts.coverage_threshold)
+        after = coverage_summary(mesh.V, mesh.F, plan.weights_after, opts.coverage_threshold)
+        info.update(added=len(plan.cameras), stopped=plan.reason, budget=int(opts.view_budget),
+                    weak_area_before=before["no_guidance"] + before["weak_guidance"],
+                    weak_area_after=after["no_guidance"] + after["weak_guidance"], views=plan.history)
+    return cams + plan.cameras
 
 
-def render_stage(mesh: Mesh, opts: FieldOptions, cameras=None) -> RenderStage:
+def render_stage(mesh: Mesh, opts: FieldOptions, cameras=None, info: dict | None = None) -> RenderStage:
     """Render depth, normals, shaded and textured images of every view."""
 
-    cams = cameras if cameras is not None else make_cameras(mesh, opts)
+    cams = cameras if cameras is not None else make_cameras(mesh, opts, info)
     return RenderStage(cams, render_views(mesh, cams))
 
 
@@ -181,6 +247,95 @@ def guidance_stage(prior, render: RenderStage, out_dir=None):
             raise ImageError(f"guidance image for view '{view.name}' is {img.shape[1]}x{img.shape[0]}, "
                              f"expected {W}x{H}; resize it or render at that resolution")
     return g
+
+
+def line_spacing_stage(guidance, render: RenderStage, opts: FieldOptions) -> dict:
+    """Line spacing of every guidance image (:func:`crosslift.field.line_spacing.line_spacing`).
+
+    Returns
+    -------
+    dict
+        ``resolved_px`` (the spacing the filters need), ``views``: per image its view, the 10 %
+        quantile of its tile spacings (``spacing_px``, None without lines) and the share of
+        tiles with denser lines; ``dense``: names of the views with too dense lines.
+    """
+    need = resolved_spacing(opts.structure_window)
+    rows, dense = [], []
+    for img, v in zip(guidance.images, guidance.view):
+        view = render.views[v]
+        ls = line_spacing(img, view.raster.mask)
+        q = ls.densest(0.1)
+        rows.append({"view": view.name, "spacing_px": q, "dense_share": ls.dense_share(need),
+                     "resolution": int(view.raster.camera.width)})
+        if q is not None and q < need and view.name not in dense:
+            dense.append(view.name)
+    found = [r["spacing_px"] for r in rows if r["spacing_px"] is not None]
+    summary = (f"densest lines {min(found):.1f} px" if found else "no line repeats found") + (
+        f", {len(dense)} view(s) under {need:g} px" if dense else "")
+    return {"resolved_px": need, "views": rows, "dense": dense, "summary": summary}
+
+
+def line_scales(sizes, spacings, need: float, max_scale: float, max_pixels: int):
+    """Resolution factor per view so that its densest lines reach ``need`` pixels, within the
+    pixel cap.
+
+    Parameters
+    ----------
+    sizes : list of (W, H)
+    spacings : list of float or None
+        Densest line spacing of each view (None: no lines, or resolved).
+    need, max_scale, max_pixels
+        Target spacing, largest factor, pixel cap of all views together.
+
+    Returns
+    -------
+    scales : list of float (>= 1)
+    capped : bool
+        Whether the cap lowered any factor: then every raised view gets the same fraction of
+        its wish (the largest that fits), never below 1.
+    """
+    want = [min(max_scale, need / s) if s is not None and 0 < s < need else 1.0 for s in spacings]
+    px = lambda f: sum(w * h * max(1.0, 1.0 + (x - 1.0) * f) ** 2 for (w, h), x in zip(sizes, want))  # noqa: E731
+    if px(1.0) <= max_pixels:
+        return want, False
+    lo, hi = 0.0, 1.0
+    for _ in range(40):  # bisection on the share of the wished increase
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if px(mid) <= max_pixels else (lo, mid)
+    return [1.0 + (x - 1.0) * lo for x in want], True
+
+
+def refine_stage(mesh: Mesh, prior, render: RenderStage, guidance, spacing: dict, opts: FieldOptions,
+                 out_dir, progress: Progress):
+    """Re-render the views whose lines are too dense at a higher resolution and ask the prior
+    again (all views, so that its per-view seeds and choices stay the same).
+
+    Returns (render, guidance, record of what was done)."""
+    by_view: dict = {}
+    for row in spacing["views"]:
+        if row["spacing_px"] is not None:
+            by_view[row["view"]] = min(by_view.get(row["view"], np.inf), row["spacing_px"])
+    cams = render.cameras
+    scales, capped = line_scales([(c.width, c.height) for c in cams], [by_view.get(c.name) for c in cams],
+                                 spacing["resolved_px"], opts.max_line_scale, int(opts.max_pixels))
+    total = int(sum(c.width * c.height * s * s for c, s in zip(cams, scales)))
+    record = {"scales": {c.name: round(s, 3) for c, s in zip(cams, scales) if s > 1.0},
+              "pixels": total, "max_pixels": int(opts.max_pixels), "cap_hit": capped}
+    if capped:
+        progress.message(f"line refinement: the pixel cap ({int(opts.max_pixels):,} pixels, --max-pixels) "
+                         "is hit; the dense views get less resolution than their lines need")
+    if not record["scales"]:
+        return render, guidance, record
+    rc = Raycaster(mesh.V, mesh.F)
+    with progress.stage("refine dense views") as st:
+        new_cams = [scaled_camera(c, s) if s > 1.0 else c for c, s in zip(cams, scales)]
+        redo = [k for k, s in enumerate(scales) if s > 1.0]
+        fresh = dict(zip(redo, render_views(mesh, [new_cams[k] for k in redo], raycaster=rc)))
+        views = [fresh.get(k, v) for k, v in enumerate(render.views)]
+        render = RenderStage(new_cams, views)
+        guidance = guidance_stage(prior, render, out_dir)
+        st["info"] = ", ".join(f"{k} x{v:.2f}" for k, v in record["scales"].items())
+    return render, guidance, record
 
 
 @dataclass
@@ -234,6 +389,9 @@ class FieldResult:
     indices : (n_vertices,) float64 singularity index per vertex (turns)
     view_fields : list of crosslift.interpolation.ViewField (empty for geometric priors)
     diagnostics : dict
+    view_weight : (m,) float64 or None
+        Best ``w_view`` per face over the views that guide it (0: no guidance); None for the
+        geometric priors.
     """
 
     power: np.ndarray
@@ -242,6 +400,7 @@ class FieldResult:
     view_fields: list = field(default_factory=list)
     diagnostics: dict = field(default_factory=dict)
     hard_faces: np.ndarray | None = None
+    view_weight: np.ndarray | None = None
 
     @property
     def singular_vertices(self) -> np.ndarray:
@@ -359,24 +518,47 @@ def compute_field(mesh: Mesh, prior, opts: FieldOptions | None = None, out_dir=N
                                                (solver.bx, solver.by, solver.normals))
     hf, hv, sharp = _hard_constraints(mesh, opts, solver)
     diagnostics: dict = {"prior": prior.name, "faces": int(solver.m), "interpolation": opts.interpolation,
-                         "sharp_edges": int(len(sharp))}
+                         "sharp_edges": int(len(sharp)), "line_spacing": stages.get("line_spacing", {})}
     view_fields, power = solve_stages(solver, render, guidance, dirs, bps, opts, (hf, hv), progress, diagnostics)
     diagnostics["views"] = _view_rows(solver, render, guidance, dirs, bps, view_fields)
+    weight = guided_view_weight(solver, render, guidance, bps, view_fields)
+    diagnostics["coverage_report"] = coverage_summary(mesh.V, mesh.F, weight, opts.coverage_threshold)
+    if stages.get("view_plan"):
+        diagnostics["view_plan"] = stages["view_plan"]
+    progress.message(coverage_line(diagnostics["coverage_report"]))
     diagnostics["timings"] = dict(progress.timings)
-    return _finish(mesh, solver, power, opts, view_fields, diagnostics, hf)
+    fr = _finish(mesh, solver, power, opts, view_fields, diagnostics, hf)
+    fr.view_weight = weight
+    return fr
 
 
 def image_stages(mesh: Mesh, prior, opts: FieldOptions, out_dir, progress: Progress, stages: dict, basis):
-    """Render, guidance, directions and back-projection (Secs. 3.1 to 3.3), each recorded in
+    """Render (with the planned views), guidance, line spacing (and the re-rendering of views
+    with too dense lines), directions and back-projection (Secs. 3.1 to 3.3), each recorded in
     ``stages``; returns (render, guidance, directions, backprojected)."""
+    plan_info = stages.setdefault("view_plan", {})
     with progress.stage("render") as st:
-        render = stages.get("render") or render_stage(mesh, opts, stages.get("cameras"))
+        render = stages.get("render") or render_stage(mesh, opts, stages.get("cameras"), plan_info)
         st["info"] = f"{len(render.cameras)} views at {opts.resolution} px"
     stages["render"] = render
+    if plan_info:
+        progress.message(f"view planning: {plan_info['added']} views added ({plan_info['stopped']}); weakly "
+                         f"seen area {plan_info['weak_area_before']:.1%} -> {plan_info['weak_area_after']:.1%}")
     with progress.stage(f"guidance ({prior.name})") as st:
         guidance = guidance_stage(prior, render, out_dir)
         reused = guidance.record.get("reused_from") if isinstance(guidance.record, dict) else None
         st["info"] = f"{len(guidance.images)} images" + (f", reused from {reused}" if reused else "")
+    with progress.stage("line spacing") as st:
+        spacing = line_spacing_stage(guidance, render, opts)
+        st["info"] = spacing["summary"]
+    if spacing["dense"] and opts.refine_lines and getattr(prior, "redraws", True):
+        render, guidance, refined = refine_stage(mesh, prior, render, guidance, spacing, opts, out_dir, progress)
+        spacing["refined"] = refined
+        stages["render"] = render
+    elif spacing["dense"]:
+        progress.message(f"lines closer than {spacing['resolved_px']:g} px in view(s) "
+                         f"{', '.join(spacing['dense'])}: the filters miss them; use --refine-lines "
+                         "(or a higher --resolution, or guidance with fewer lines)")
     stages["guidance"] = guidance
     with progress.stage("directions") as st:
         dirs = directions_stage(guidance, render, opts)
@@ -385,6 +567,7 @@ def image_stages(mesh: Mesh, prior, opts: FieldOptions, out_dir, progress: Progr
     with progress.stage("back-projection"):
         bps = backproject_stage(mesh, render, guidance, dirs, basis)
     stages["backprojected"] = bps
+    stages["line_spacing"] = {k: v for k, v in spacing.items() if k != "summary"}
     return render, guidance, dirs, bps
 
 
@@ -429,6 +612,29 @@ def _view_rows(solver, render, guidance, dirs, bps, view_fields) -> list:
     return rows
 
 
+def guided_view_weight(solver: PowerFieldSolver, render: RenderStage, guidance, bps, view_fields) -> np.ndarray:
+    """(m,) best ``w_view`` per face over the views whose guidance reaches it: the per-view
+    fields' defined faces (two-stage), else the faces holding a back-projected constraint."""
+    if view_fields:
+        return best_view_weight(solver, view_fields)
+    best = np.zeros(solver.m)
+    c = solver.V[solver.F].mean(axis=1)
+    for bp, v in zip(bps, guidance.view):
+        f = np.unique(bp.faces)
+        if len(f) == 0:
+            continue
+        l = render.views[v].raster.camera.position - c[f]
+        l /= np.linalg.norm(l, axis=1, keepdims=True)
+        best[f] = np.maximum(best[f], np.einsum("ij,ij->i", l, solver.normals[f]) ** 2)
+    return best
+
+
+def coverage_line(report: dict) -> str:
+    """One line for people: where the guidance does not reach."""
+    return (f"coverage: {report['no_guidance']:.1%} of the area without guidance, {report['weak_guidance']:.1%} "
+            f"weakly guided (best w_view < {report['weak_threshold']:g})")
+
+
 @dataclass
 class Result:
     """Everything :func:`run` produced.
@@ -466,7 +672,7 @@ def reuse_renders(mesh: Mesh, opts: FieldOptions, out_dir, stages: dict, progres
     Returns (cache path, key, reused?)."""
 
 
-    cams = make_cameras(mesh, opts)
+    cams = make_cameras(mesh, opts, stages.setdefault("view_plan", {}))
     key = render_key(mesh, cams)
     path = os.path.join(out_dir, "views", "rasters.npz")
     rasters = load_rasters(path, key, mesh, cams)
@@ -586,7 +792,9 @@ def _write_field_stage(result: Result, opts: FieldOptions, cache, progress: Prog
     if stages.get("render") is not None and cache is not None and not cache[2]:
         with progress.stage("write renders"):
             write_renders(out_dir, stages["render"])
-            save_rasters(cache[0], cache[1], [v.raster for v in stages["render"].views])
+            # the key of the cameras rendered (the line refinement may have changed some)
+            save_rasters(cache[0], render_key(result.mesh, stages["render"].cameras),
+                         [v.raster for v in stages["render"].views])
     result.paths.update(write_field_outputs(out_dir, result.mesh, result.field, stages, opts, progress,
                                             picture_resolution))
 
@@ -609,7 +817,7 @@ def _write_report(result: Result, parameters: dict) -> str:
     """report.html: every picture, the diagnostics, parameters, metrics, timings and status."""
     p = result.paths
     sections = {"views": p.get("views", []), "field": p.get("picture"), "quads": p.get("quads_picture"),
-                "sj": p.get("sj"), "param": p.get("param"),
+                "sj": p.get("sj"), "param": p.get("param"), "coverage": p.get("coverage"),
                 "diagnostics": {k: v for k, v in result.field.diagnostics.items() if k not in ("views", "timings")},
                 "parameters": parameters, "metrics": result.metrics, "timings": result.timings,
                 "status": result.status, "files": {k: v for k, v in p.items() if isinstance(v, str)}}

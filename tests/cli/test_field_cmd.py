@@ -109,3 +109,29 @@ def test_curvature_smoothing_zero_is_the_per_face_field(tmp_path):
     assert np.rad2deg(rosy_angle_difference(fa.power, ref)).max() < 1e-6
     # the default smooths: a different field
     assert np.rad2deg(rosy_angle_difference(fa.power, fb.power)).max() > 1e-3
+
+
+def test_field_extra_views_auto_writes_the_coverage(tmp_path, capsys):
+    data = os.path.join(os.path.dirname(__file__), "..", "..", "src", "crosslift", "data")
+    out = tmp_path / "auto"
+    assert main(["field", os.path.join(data, "spot_remeshed.obj"), "-o", str(out), "--prior", "wireframe",
+                 "--reference", os.path.join(data, "spot_quadrangulated.obj"), "--resolution", "128",
+                 "--extra-views", "auto", "--view-budget", "2"]) == 0
+    printed = capsys.readouterr().out
+    assert "coverage: " in printed and "without guidance" in printed and "view planning: 2 views added" in printed
+    assert (out / "coverage.png").exists()
+    diag = json.loads((out / "diagnostics.json").read_text())
+    cov = diag["coverage_report"]
+    assert cov["no_guidance"] + cov["weak_guidance"] + cov["covered"] == pytest.approx(1.0)
+    assert cov["weak_threshold"] == 0.25
+    plan = diag["view_plan"]
+    assert plan["added"] == 2 and plan["stopped"] == "budget"
+    assert plan["weak_area_after"] < plan["weak_area_before"]
+    cams = json.loads((out / "cameras.json").read_text())["cameras"]
+    assert [c["name"] for c in cams][6:] == ["auto00", "auto01"]
+
+
+@pytest.mark.parametrize("value", ["-1", "many", "2.5"])
+def test_field_extra_views_rejects_bad_values(sphere_file, tmp_path, capsys, value):
+    assert main(["field", sphere_file, "-o", str(tmp_path / "x"), "--prior", "smooth", "--extra-views", value]) == 2
+    assert "--extra-views takes a count >= 0 or 'auto'" in capsys.readouterr().err

@@ -45,7 +45,7 @@ def test_every_promised_file_exists_and_loads(case):
     Vq, faces = read_polygon_mesh(str(out / "quads.obj"))
     assert len(faces) > 100 and all(len(f) == 4 for f in faces)
     for f in ("field.rosy", "field.rawfield", "field.png", "quads.png", "quads_sj.png", "metrics.json",
-              "diagnostics.json", "config.toml", "report.html"):
+              "diagnostics.json", "config.toml", "report.html", "coverage.png"):
         assert (out / f).stat().st_size > 0, f
     diag = json.loads((out / "diagnostics.json").read_text())
     assert len(diag["views"]) == 6 and all(v["constraints"] > 0 for v in diag["views"])
@@ -56,6 +56,12 @@ def test_report_contains_its_images(case):
     html = (case["out"] / "report.html").read_text()
     assert html.count("data:image/png;base64,") >= 6 * 3 + 3
     assert "sj_mean" in html and "Timings" in html and "Parameters" in html
+    # the coverage report: the picture and the shares in words
+    assert "Coverage: best view weight" in html and "gets no guidance" in html
+    diag = json.loads((case["out"] / "diagnostics.json").read_text())
+    cov = diag["coverage_report"]
+    # a sphere: the 6 views reach every face, a few (towards the cube corners) only at w < 0.25
+    assert cov["no_guidance"] == 0 and 0.8 < cov["covered"] < 1
 
 
 def test_metrics_match_eval(case, capsys):

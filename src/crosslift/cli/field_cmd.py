@@ -36,8 +36,23 @@ def add_field_options(p, default_prior: str | None = None):
     g.add_argument("--jpeg-quality", type=int, default=None, help="wireframe prior: JPEG artefacts at this quality")
     v = p.add_argument_group("views")
     v.add_argument("--views", default="6", help="canonical views: a count 0..6 (the first k of left, right, front, back, top, bottom) or names like front,back (default 6)")
-    v.add_argument("--extra-views", type=int, default=0, help="extra views on a Fibonacci sphere")
+    v.add_argument("--extra-views", default="0", metavar="K|auto",
+                   help="extra views: K on a Fibonacci sphere, or 'auto': planned where the views so far see "
+                        "the surface poorly, until at most --weak-area of it is weakly seen or --view-budget "
+                        "views were added")
+    v.add_argument("--coverage-threshold", type=float, default=0.25, metavar="W",
+                   help="a face whose best view weight (l . N)^2 is below W is weakly guided (default 0.25)")
+    v.add_argument("--weak-area", type=float, default=0.01, metavar="SHARE",
+                   help="--extra-views auto stops when at most this share of the area is weakly seen (default 0.01)")
+    v.add_argument("--view-budget", type=int, default=12, help="--extra-views auto adds at most this many views (default 12)")
     v.add_argument("--resolution", type=int, default=1024, help="render resolution in pixels (default 1024)")
+    v.add_argument("--refine-lines", action="store_true",
+                   help="re-render views whose guidance lines are closer than the filters resolve (10 px) "
+                        "at a higher resolution and ask the prior again")
+    v.add_argument("--max-line-scale", type=float, default=4.0,
+                   help="--refine-lines: at most this factor on a view's resolution (default 4)")
+    v.add_argument("--max-pixels", type=int, default=16_000_000,
+                   help="--refine-lines: pixels of all views together at most (default 16000000, about 1.4 GB of renders)")
     v.add_argument("--up", default="y", help="up axis of the mesh: x, y, z, -x, ... (default y)")
     s = p.add_argument_group("field")
     s.add_argument("--sharp-edges", type=float, default=None, metavar="DEG",
@@ -87,6 +102,8 @@ def field_options(args):
 
     return FieldOptions(
         views=args.views, extra_views=args.extra_views, resolution=args.resolution, up=args.up,
+        coverage_threshold=args.coverage_threshold, weak_area=args.weak_area, view_budget=args.view_budget,
+        refine_lines=args.refine_lines, max_line_scale=args.max_line_scale, max_pixels=args.max_pixels,
         silhouette_px=args.silhouette_px, lambda_s=args.lambda_s, lambda_c=args.lambda_c,
         lambda_c_multi=args.lambda_c_multi, curvature_smoothing=args.curvature_smoothing,
         # a namespace built elsewhere (studio, batch) may lack the geometry prior's flags
@@ -180,6 +197,27 @@ def used_config(args) -> dict:
     return {k: v for k, v in vars(args).items() if k not in skip and not k.startswith("_")}
 
 
+def coverage_lines(res) -> list[str]:
+    """The coverage report of the CLI summary (field and run)."""
+    from crosslift.pipeline import coverage_line
+
+    d = res.field.diagnostics
+    out = []
+    if d.get("coverage_report"):
+        line = coverage_line(d["coverage_report"])
+        if "coverage" in res.paths:
+            line += f"; picture: {res.paths['coverage']}"
+        out.append(line)
+    refined = (d.get("line_spacing") or {}).get("refined")
+    if refined:
+        out.append("line refinement: " + (", ".join(f"{k} x{v:.2f}" for k, v in refined["scales"].items()) or "none")
+                   + (" (pixel cap hit: --max-pixels)" if refined["cap_hit"] else ""))
+    plan = d.get("view_plan")
+    if plan:
+        out.append(f"view planning: {plan['added']} views added (stopped: {plan['stopped']})")
+    return out
+
+
 def run(args) -> int:
     from crosslift.pipeline import run as run_pipeline
     from crosslift.progress import Progress
@@ -199,10 +237,13 @@ def run(args) -> int:
     if args.json:
         import json
 
-        print(json.dumps({"field": paths["field"], "singularities": d, "seconds": time.perf_counter() - t0}))
+        print(json.dumps({"field": paths["field"], "singularities": d, "seconds": time.perf_counter() - t0,
+                          "coverage": res.field.diagnostics.get("coverage_report")}))
     else:
         print(f"field: {paths['field']} ({res.mesh.n_faces} faces, {d['positive']} + / {d['negative']} - "
               f"singularities, index sum {d['index_sum']:g})")
         if "picture" in paths:
             print(f"picture: {paths['picture']}")
+        for line in coverage_lines(res):
+            print(line)
     return 0

@@ -29,8 +29,10 @@ def add_parser(sub):
                    help="canonical views: a count k in 0..6 takes the first k of left, right, front, back, "
                         "top, bottom (6 = all, the paper's setting; 0 = only --extra-views), or a "
                         "comma-separated list of those names (default 6)")
-    p.add_argument("--extra-views", type=int, default=0, metavar="K",
-                   help="K additional views on a Fibonacci sphere, named fib00.. (default 0)")
+    p.add_argument("--extra-views", default="0", metavar="K|auto",
+                   help="extra views: K on a Fibonacci sphere, or 'auto': planned where the canonical views see "
+                        "the surface poorly (as 'crosslift field --extra-views auto' with the default "
+                        "--coverage-threshold, --weak-area and --view-budget)")
     p.add_argument("--resolution", type=int, default=1024, help="image width = height in pixels (default 1024)")
     p.add_argument("--up", default="y", help="the mesh's up axis: x, y, z, -x, -y or -z (default y)")
     p.add_argument("--texture", metavar="PNG", help="texture image for the mesh's UVs (overrides the file's own)")
@@ -40,13 +42,8 @@ def add_parser(sub):
 def run(args) -> int:
     from crosslift.errors import InputError
     from crosslift.mesh.load import load_mesh
-    from crosslift.views.cameras import (
-        canonical_views,
-        fibonacci_views,
-        parse_up,
-        save_cameras,
-        select_canonical,
-    )
+    from crosslift.pipeline import FieldOptions, make_cameras, parse_extra_views
+    from crosslift.views.cameras import parse_up, save_cameras, select_canonical
     from crosslift.views.raycast import Raycaster
     from crosslift.views.render import render_views, write_view_images
 
@@ -57,9 +54,8 @@ def run(args) -> int:
 
     names = select_canonical(args.views)
     up = parse_up(args.up)
-    if args.extra_views < 0:
-        raise InputError(f"--extra-views must be >= 0, got {args.extra_views}")
-    if not names and args.extra_views == 0:
+    extra = parse_extra_views(args.extra_views)
+    if not names and extra in (0, "auto"):
         raise InputError("no views requested; use --views 1..6 and/or --extra-views K")
     if not 8 <= args.resolution <= 8192:
         raise InputError(f"--resolution must be between 8 and 8192 pixels, got {args.resolution}")
@@ -71,8 +67,8 @@ def run(args) -> int:
              + (", textured" if mesh.uv is not None and mesh.texture is not None else ""))
     # the default framing, so that 'crosslift field' with the same --up and --resolution has the
     # same cameras (the images prior checks this against cameras.json)
-    cams = [c for c in canonical_views(mesh.V, args.resolution, up=up) if c.name in names]
-    cams += fibonacci_views(mesh.V, args.extra_views, args.resolution, up=up)
+    cams = make_cameras(mesh, FieldOptions(views=args.views, extra_views=extra, resolution=args.resolution,
+                                           up=args.up))
     os.makedirs(args.output, exist_ok=True)
     save_cameras(os.path.join(args.output, "cameras.json"), cams)
     progress(f"wrote cameras.json ({len(cams)} views)")

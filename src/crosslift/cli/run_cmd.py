@@ -9,7 +9,7 @@ from __future__ import annotations
 import os
 import sys
 
-from crosslift.cli.field_cmd import add_field_options, job_kwargs, used_config
+from crosslift.cli.field_cmd import add_field_options, coverage_lines, job_kwargs, used_config
 
 
 # what a first run with nothing but a mesh uses: geometry only, nothing to install or draw
@@ -100,6 +100,7 @@ def summary_lines(res) -> list[tuple[bool, str]]:
         m = res.metrics
         lines.append((True, f"quads: {res.paths.get('quads')} ({m['faces']} faces, SJ mean {m['sj_mean']:.4f}, "
                             f"irregular {m['iv_pct']:.2f} %)"))
+    lines += [(True, line) for line in coverage_lines(res)]
     if "report" in res.paths:
         lines.append((True, f"report: {res.paths['report']}"))
     return lines

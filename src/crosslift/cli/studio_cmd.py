@@ -34,7 +34,7 @@ from crosslift.priors.base import GEOMETRIC
 PRIORS = ("geometry", "curvature", "smooth", "wireframe", "texture", "images", "flux", "sd", "gemini", "openai")
 PACKAGES = {"flux": ("diffusers", "diffusion"), "sd": ("diffusers", "diffusion"),
             "gemini": ("google.genai", "gemini"), "openai": ("openai", "openai")}
-VIEW_FLAGS = ("views", "extra_views", "resolution", "up", "silhouette_px", "interpolation", "ransac",
+VIEW_FLAGS = ("views", "extra_views", "coverage_threshold", "weak_area", "view_budget", "resolution", "up", "silhouette_px", "interpolation", "ransac",
               "ransac_iterations", "ransac_threshold", "lambda_s", "lambda_c", "lambda_c_multi", "sharp_edges",
               "seed")
 

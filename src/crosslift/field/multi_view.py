@@ -35,6 +35,15 @@ def view_weights(solver: PowerFieldSolver, vf: ViewField) -> np.ndarray:
     return np.where(vf.defined, w, 0.0)
 
 
+def best_view_weight(solver: PowerFieldSolver, view_fields: list[ViewField]) -> np.ndarray:
+    """(m,) float64: every face's largest ``w_view`` over the per-view fields defined on it, 0 on
+    the faces no view guides (the multi-view solve fills those by smoothness alone)."""
+    best = np.zeros(solver.m)
+    for vf in view_fields:
+        np.maximum(best, view_weights(solver, vf), out=best)
+    return best
+
+
 @dataclass
 class MultiViewResult:
     """Final field of the multi-view solve.

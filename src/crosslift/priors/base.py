@@ -33,6 +33,9 @@ class Prior:
     """Base class. Subclasses set ``name`` and implement :meth:`guidance`."""
 
     name = "prior"
+    # whether the prior can draw a view again at another resolution (the line-density refinement
+    # of crosslift.pipeline re-renders views whose lines are too dense); not for fixed images
+    redraws = True
 
     def guidance(self, views: list[ViewInputs], out_dir: str | None = None) -> Guidance:
         raise NotImplementedError

@@ -110,6 +110,8 @@ class ImagesPrior(Prior):
         Compare the folder's ``cameras.json`` with the current cameras.
     """
 
+    redraws = False  # the images are what they are
+
     def __init__(self, directory, allow_missing: bool = False, check_cameras: bool = True):
         if directory is None:
             raise ImageError("the images prior needs a folder of VIEW_guidance.png files (--images DIR)")

@@ -53,6 +53,9 @@ class Camera:
     fx, fy, cx, cy : float
         Intrinsics in pixels.
     world_to_camera : (4, 4) float64
+    near : float
+        Near plane: camera-space depth below which nothing is seen (0: none). Close-ups that
+        look into a cavity past a wall need one (views.planning).
     """
 
     name: str
@@ -63,9 +66,11 @@ class Camera:
     cx: float
     cy: float
     world_to_camera: np.ndarray = field(default_factory=lambda: np.eye(4))
+    near: float = 0.0
 
     def __post_init__(self):
         self.world_to_camera = np.asarray(self.world_to_camera, dtype=np.float64).reshape(4, 4)
+        self.near = float(self.near)
 
     @property
     def K(self) -> np.ndarray:
@@ -120,13 +125,29 @@ class Camera:
         return self.position, d
 
     def to_dict(self) -> dict:
-        return dict(name=self.name, width=self.width, height=self.height, fx=self.fx, fy=self.fy,
-                    cx=self.cx, cy=self.cy, world_to_camera=self.world_to_camera.tolist())
+        d = dict(name=self.name, width=self.width, height=self.height, fx=self.fx, fy=self.fy,
+                 cx=self.cx, cy=self.cy, world_to_camera=self.world_to_camera.tolist())
+        if self.near > 0:  # only then: files (and cache keys) of cameras without one stay as they were
+            d["near"] = self.near
+        return d
 
     @staticmethod
     def from_dict(d: dict) -> "Camera":
         return Camera(d["name"], int(d["width"]), int(d["height"]), float(d["fx"]), float(d["fy"]),
-                      float(d["cx"]), float(d["cy"]), np.array(d["world_to_camera"], dtype=np.float64))
+                      float(d["cx"]), float(d["cy"]), np.array(d["world_to_camera"], dtype=np.float64),
+                      float(d.get("near", 0.0)))
+
+
+def scaled_camera(camera: Camera, factor: float) -> Camera:
+    """The same view with ``factor`` times the pixels along each side (same pose and field of
+    view): width and height ``round(factor * size)``, focal lengths scaled with the width and
+    height, principal point moved so that pixel centres keep this module's convention."""
+    if not factor > 0:
+        raise InputError(f"camera scale factor must be > 0, got {factor}")
+    W, H = max(1, int(round(camera.width * factor))), max(1, int(round(camera.height * factor)))
+    kx, ky = W / camera.width, H / camera.height
+    return Camera(camera.name, W, H, camera.fx * kx, camera.fy * ky, (camera.cx + 0.5) * kx - 0.5,
+                  (camera.cy + 0.5) * ky - 0.5, camera.world_to_camera.copy(), camera.near)
 
 
 def look_at(eye, target, up) -> np.ndarray:
@@ -406,6 +427,7 @@ def load_cameras(path) -> list[Camera]:
     for c in cams:
         R = c.R
         ok = (c.width > 0 and c.height > 0 and c.fx > 0 and c.fy > 0 and np.all(np.isfinite(c.world_to_camera))
+              and np.isfinite(c.near) and c.near >= 0
               and np.allclose(R @ R.T, np.eye(3), atol=1e-6) and np.linalg.det(R) > 0)
         if not ok:
             raise InputError(f"camera '{c.name}' in {path} is invalid (sizes, focal lengths or rotation); "

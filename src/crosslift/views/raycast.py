@@ -130,7 +130,11 @@ class Raycaster:
         for k in range(3):  # world component k of x R[0] + y R[1] + R[2]
             np.add(y[:, None] * R[1, k] + R[2, k], x[None, :] * R[0, k], out=dirs[..., k])
         if h * w:
-            fid_r, _, bary_r = self.intersect(camera.position, dirs.reshape(-1, 3))
+            origins = camera.position
+            if camera.near > 0:
+                # directions have camera-space z = 1, so depth ``near`` is ``near`` along each ray
+                origins = camera.position + camera.near * dirs.reshape(-1, 3).astype(np.float64)
+            fid_r, _, bary_r = self.intersect(origins, dirs.reshape(-1, 3))
         else:  # the mesh projects outside the image
             fid_r, bary_r = np.zeros(0, np.int64), np.zeros((0, 3))
         # scatter the rectangle into the full image

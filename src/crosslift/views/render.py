@@ -312,7 +312,7 @@ def render_views(mesh, cameras, raycaster=None, crease_deg: float = 40.0,
 
 def write_view_images(views, out_dir, kinds=IMAGE_KINDS, grid: bool = True, progress=None) -> list[str]:
     """Write ``VIEW_<kind>.png`` for every view and ``grid_<kind>.png`` when all 6 canonical
-    views are present, all atomically.
+    views are present (and of one size), all atomically.
 
     Parameters
     ----------
@@ -341,7 +341,9 @@ def write_view_images(views, out_dir, kinds=IMAGE_KINDS, grid: bool = True, prog
                 p = os.path.join(out_dir, f"{name}_{kind}.png")
                 save_png(p, im)
                 paths.append(p)
-        if grid and all(imgs.get(n) is not None for n in CANONICAL_NAMES):
+        # the grid needs one size (views refined for dense lines have more pixels: no grid then)
+        if (grid and all(imgs.get(n) is not None for n in CANONICAL_NAMES)
+                and len({imgs[n].shape for n in CANONICAL_NAMES}) == 1):
             p = os.path.join(out_dir, f"grid_{kind}.png")
             save_png(p, compose_grid(imgs))
             paths.append(p)

@@ -557,3 +557,40 @@ def direction_overlay(guidance_image, mask, directions, n: int = 4, fade: float 
     out = np.repeat(np.clip(np.rint(grey), 0, 255).astype(np.uint8)[..., None], 3, axis=2)
     out[mask] = rosy_colors(d[mask], n)
     return out
+
+
+NO_GUIDANCE_COLOR = (230, 0, 230)  # faces no view guides: magenta, apart from the colour map
+
+
+def coverage_picture(V, F, weights, weak: float = 0.25, views=4, resolution: int = 640, up=(0.0, 1.0, 0.0),
+                     cols: int | None = 2):
+    """Where the guidance reaches: faces coloured by their best view weight ``w_view``.
+
+    Parameters
+    ----------
+    V : (n, 3) float64, F : (m, 3) int64
+    weights : (m,) float64
+        Best ``w_view = (l . N)^2`` per face over the views that guide it (0: none).
+    weak : float
+        Shown on the colour bar's label (faces below it are weakly guided).
+    views, resolution, up, cols
+        As in :func:`field_picture`; views look from above and (with ``views=4``) all around.
+
+    Returns
+    -------
+    (H, W, 3) uint8
+        coolwarm from blue (w = 0) to red (w = 1); faces with no guidance at all in magenta.
+    """
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    w = np.asarray(weights, dtype=np.float64)
+    if w.shape != (len(F),):
+        raise ValueError(f"weights must have shape ({len(F)},), got {w.shape}")
+    colors = value_colors(w, "coolwarm", 0.0, 1.0)
+    colors[w <= 0] = NO_GUIDANCE_COLOR
+    cams = picture_cameras(V, views, resolution, up)
+    rc = Raycaster(V, F)
+    imgs = [shade(rc.render(cam), face_colors=colors) for cam in cams]
+    grid = view_grid(imgs, [c.name for c in cams], cols)
+    bar = colorbar(grid.shape[0], "coolwarm", 0.0, 1.0, "best w_view")
+    return np.concatenate([grid, bar], axis=1)

@@ -45,6 +45,12 @@ def _fmt(v) -> str:
     return str(v)
 
 
+def coverage_sentence(cov: dict) -> str:
+    return (f"Guidance reaches {cov['covered']:.1%} of the area with w_view >= {cov['weak_threshold']:g}; "
+            f"{cov['no_guidance']:.1%} gets no guidance and {cov['weak_guidance']:.1%} only weak guidance "
+            "(draw there, or add views: --extra-views auto).")
+
+
 def write_report(path, title: str, sections: dict) -> str:
     """Write the report.
 
@@ -55,7 +61,7 @@ def write_report(path, title: str, sections: dict) -> str:
     sections : dict
         ``views``: list of dicts with ``view``, ``guidance``, ``directions``, ``field`` paths;
         ``field``: field picture path; ``quads``: quad picture path; ``sj``: SJ heat map path;
-        ``param``: checkerboard path; ``metrics``: dict; ``timings``: dict; ``parameters``: dict;
+        ``param``: checkerboard path; ``coverage``: coverage picture path; ``metrics``: dict; ``timings``: dict; ``parameters``: dict;
         ``status``: list of (ok: bool, text) lines; ``files``: dict of output paths.
     """
     out = [f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
@@ -70,10 +76,14 @@ def write_report(path, title: str, sections: dict) -> str:
             out.append(f"<h2>{heading}</h2><div class='row'>{cells}</div>")
     for key, heading in (("field", "Final cross field"), ("quads", "Quad mesh"),
                          ("sj", "Scaled Jacobian (coolwarm, clamped to [0.8, 1])"),
-                         ("param", "Parameterization (checkerboard)")):
+                         ("param", "Parameterization (checkerboard)"),
+                         ("coverage", "Coverage: best view weight w_view per face (magenta: no guidance)")):
         cell = _img(sections.get(key), cls="cell wide")
         if cell:
             out.append(f"<h2>{heading}</h2>{cell}")
+    cov = (sections.get("diagnostics") or {}).get("coverage_report")
+    if cov:
+        out.append(f"<p>{html.escape(coverage_sentence(cov))}</p>")
     for key, heading in (("metrics", "Quad metrics"), ("diagnostics", "Field diagnostics"),
                          ("timings", "Timings (s)"), ("parameters", "Parameters"), ("files", "Files")):
         if sections.get(key):

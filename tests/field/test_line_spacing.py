@@ -1,0 +1,123 @@
+"""field.line_spacing: the spacing of parallel lines, from the image alone."""
+
+import cv2
+import numpy as np
+import pytest
+
+from crosslift.field.directions import extract_directions
+from crosslift.field.line_spacing import line_spacing, resolved_spacing
+from crosslift.pipeline import line_scales
+from crosslift.views.cameras import Camera, canonical_views, scaled_camera
+
+
+def lines_image(period, width=2.0, angle=0.5, grid=False, N=256, ss=4):
+    """Dark anti-aliased lines (stripes, or a grid) of a known spacing on light grey."""
+    y, x = np.mgrid[0:N * ss, 0:N * ss] / ss
+    u = np.cos(angle) * x + np.sin(angle) * y
+    v = -np.sin(angle) * x + np.cos(angle) * y
+    d = np.abs((u / period + 0.5) % 1 - 0.5) * period
+    if grid:
+        d = np.minimum(d, np.abs((v / period + 0.5) % 1 - 0.5) * period)
+    a = cv2.resize((d < width / 2).astype(np.float32), (N, N), interpolation=cv2.INTER_AREA)
+    return np.repeat((255 * 0.85 * (1 - a)).astype(np.uint8)[..., None], 3, axis=2)
+
+
+@pytest.mark.parametrize("period", [3.0, 5.0, 7.5, 12.0, 20.0])
+@pytest.mark.parametrize("grid", [False, True])
+def test_recovers_the_period_of_synthetic_stripes_and_grids(period, grid):
+    ls = line_spacing(lines_image(period, grid=grid))
+    assert len(ls.spacing) > 0.8 * ls.tiles
+    assert np.median(ls.spacing) == pytest.approx(period, rel=0.05)
+    assert ls.densest(0.1) == pytest.approx(period, rel=0.06)
+
+
+def test_no_lines_no_spacing():
+    flat = np.full((128, 128, 3), 200, np.uint8)
+    assert line_spacing(flat).densest() is None
+    one = flat.copy()
+    cv2.line(one, (0, 64), (127, 70), (20, 20, 20), 2)  # a single line repeats nowhere
+    assert line_spacing(one).densest() is None
+    # lines further apart than half a tile are resolved anyway: not reported
+    assert line_spacing(lines_image(45.0)).densest() is None
+
+
+def test_mask_limits_the_tiles():
+    img = lines_image(6.0)
+    mask = np.zeros(img.shape[:2], bool)
+    mask[:128, :128] = True
+    ls = line_spacing(img, mask)
+    assert ls.tiles == 4 and np.all(ls.centers < 128)
+    with pytest.raises(ValueError, match="mask"):
+        line_spacing(img, mask[:10])
+
+
+def test_resolved_spacing_is_where_the_filters_start_keeping_pixels():
+    # the measured threshold: below it the 11 x 11 structure tensor sees two lines at once
+    need = resolved_spacing(11)
+    kept = {p: extract_directions(lines_image(p, width=2.5, grid=True)).mask.mean() for p in (7.0, need, 14.0)}
+    assert kept[7.0] < 0.02 and kept[need] > 0.2 and kept[14.0] > 0.2
+
+
+def test_line_scales_meet_the_need_within_the_cap():
+    sizes = [(100, 100)] * 3
+    scales, capped = line_scales(sizes, [5.0, None, 20.0], 10.0, 4.0, 10 ** 9)
+    assert scales == [2.0, 1.0, 1.0] and not capped
+    scales, _ = line_scales(sizes, [1.0, None, None], 10.0, 4.0, 10 ** 9)
+    assert scales[0] == 4.0  # at most max_scale
+    scales, capped = line_scales(sizes, [5.0, 5.0, None], 10.0, 4.0, 50_000)
+    total = sum(w * h * s * s for (w, h), s in zip(sizes, scales))
+    assert capped and total <= 50_000 and total > 49_000 and scales[0] == scales[1] > 1
+
+
+def test_scaled_camera_keeps_the_projection():
+    cam = canonical_views(np.array([[0, 0, 0], [1, 1, 1.0]]), 64)[2]
+    big = scaled_camera(cam, 2.5)
+    assert (big.width, big.height) == (160, 160)
+    p = np.array([[0.3, 0.6, 0.9], [0.5, 0.5, 0.5]])
+    uv, _ = cam.project(p)
+    uv2, _ = big.project(p)
+    # pixel centres: u maps to (u + 0.5) k - 0.5
+    np.testing.assert_allclose(uv2, (uv + 0.5) * 2.5 - 0.5, atol=1e-9)
+    assert isinstance(big, Camera) and big.name == cam.name
+
+
+def test_refine_lines_rerenders_only_the_dense_view_and_keeps_the_order():
+    import trimesh
+    from synthetic import grid_image
+
+    from crosslift.priors.base import Guidance, Prior
+
+    class Grid(Prior):
+        """Lines of constant world width 0.03 (~2.5 px at 192 px) along x and y, period 0.1 in
+        the front view (~8 px: too dense) and 0.5 elsewhere; redrawn at any resolution."""
+
+        name = "grid"
+
+        def guidance(self, views, out_dir=None):
+            imgs = []
+            for v in views:
+                per = 0.1 if v.name == "front" else 0.5
+                p = v.raster.position
+                imgs.append(grid_image(v.raster.mask, p[..., 0], p[..., 1], per, width=0.03 / per))
+            return Guidance(imgs, list(range(len(views))), {"prior": self.name})
+
+    from crosslift.mesh.load import from_arrays
+    from crosslift.pipeline import FieldOptions, compute_field
+
+    s = trimesh.creation.icosphere(3)
+    mesh = from_arrays(np.asarray(s.vertices), np.asarray(s.faces))
+    prior = Grid()
+    stages = {}
+    fr = compute_field(mesh, prior, FieldOptions(resolution=192, refine_lines=True), stages=stages)
+    refined = fr.diagnostics["line_spacing"]["refined"]
+    assert list(refined["scales"]) == ["front"] and refined["scales"]["front"] > 1.05
+    front = [r for r in fr.diagnostics["line_spacing"]["views"] if r["view"] == "front"][0]
+    assert 6 < front["spacing_px"] < 10
+    r = stages["render"]
+    assert [v.name for v in r.views] == [c.name for c in r.cameras] == ["left", "right", "front", "back", "top", "bottom"]
+    sizes = {v.name: v.raster.face_id.shape[0] for v in r.views}
+    assert sizes["front"] > 192 and all(sizes[n] == 192 for n in sizes if n != "front")
+    assert [row["view"] for row in fr.diagnostics["views"]] == [c.name for c in r.cameras]
+    # off (the default): the dense view is named, nothing re-rendered
+    fr0 = compute_field(mesh, prior, FieldOptions(resolution=192))
+    assert fr0.diagnostics["line_spacing"]["dense"] == ["front"] and "refined" not in fr0.diagnostics["line_spacing"]
