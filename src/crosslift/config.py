@@ -9,8 +9,9 @@ import json
 import os
 import tomllib
 
-from crosslift.errors import DependencyError, InputError
+from crosslift.errors import CrossLiftError, DependencyError, InputError
 from crosslift.io.atomic import atomic_write
+from crosslift.redact import NOT_SAVED, is_secret
 
 __all__ = ["load_config", "write_toml"]
 
@@ -38,8 +39,11 @@ def load_config(path) -> dict:
                 data = json.load(fh)
         else:
             raise InputError(f"unknown config format '{ext}' ({path}); use .toml, .yaml or .json")
-    except (ValueError, OSError) as exc:  # tomllib.TOMLDecodeError, JSONDecodeError are ValueErrors
-        raise InputError(f"cannot parse config file {path}: {exc}") from exc
+    except CrossLiftError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - TOMLDecodeError, JSONDecodeError, yaml.YAMLError, OSError
+        first = " ".join(str(exc).split())  # YAML errors span several lines: one line
+        raise InputError(f"cannot parse config file {path}: {first}; fix the syntax there") from exc
     if not isinstance(data, dict):
         raise InputError(f"config file {path} must hold a table of option = value pairs")
     if isinstance(data.get("crosslift"), dict):
@@ -57,9 +61,39 @@ def _toml_value(v) -> str:
     return json.dumps(str(v))  # a JSON string is a valid TOML basic string
 
 
+def secret_lines(options: dict) -> tuple[dict, list[str]]:
+    """``options`` without its secrets, and one comment line per secret saying where it came from.
+
+    A secret is an option named like a credential (:func:`crosslift.redact.is_secret`), at the
+    top level or as a ``KEY=VALUE`` item of ``prior_option``. The comments keep the file usable
+    with ``--config``: the key is then taken from the environment (or given again)."""
+    kept, notes = {}, []
+    for k, v in options.items():
+        if is_secret(k):
+            if v is not None:
+                notes.append(f'# {k.replace("-", "_")} = "{NOT_SAVED}"')
+            continue
+        if isinstance(v, (list, tuple)):
+            items = []
+            for item in v:
+                name, sep, _ = str(item).partition("=")
+                if sep and is_secret(name):
+                    notes.append(f'# {name.strip().replace("-", "_")} = "{NOT_SAVED}"')
+                else:
+                    items.append(item)
+            v = items
+        kept[k] = v
+    return kept, notes
+
+
 def write_toml(path, options: dict) -> None:
-    """Write flat ``options`` as TOML (None values are left out: they mean 'default')."""
+    """Write flat ``options`` as TOML (None values are left out: they mean 'default'). Secrets
+    are never written: a comment says where each came from instead (:func:`secret_lines`)."""
+    options, notes = secret_lines(options)
     lines = ["# crosslift configuration used for this run; repeat it with --config"]
+    if notes:
+        lines.append("# secrets are not saved; give them again or through the environment:")
+        lines.extend(notes)
     for k in sorted(options):
         v = options[k]
         if v is None:

@@ -49,6 +49,10 @@ class TimeLimitError(CrossLiftError, TimeoutError):
     exit_code = 5
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, turned into an exception so that cleanup runs as for Ctrl-C (exit 143)."""
+
+
 def require(module: str, extra: str, what: str | None = None):
     """Import an optional dependency or raise a :class:`DependencyError` naming the extra.
 

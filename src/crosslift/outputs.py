@@ -157,7 +157,8 @@ def write_quad_outputs(out_dir, mesh, param, q, metrics: dict | None, progress, 
     base = os.path.splitext(path)[0]
     paths = {}
     paths["quads"], ok = write_quads(path, q)
-    if metrics is not None:
+    # metrics.json describes the quad mesh written beside it, never one that is not there
+    if metrics is not None and paths["quads"] is not None:
         paths["metrics"] = os.path.join(out_dir, "metrics.json")
         write_json(paths["metrics"], metrics)
     if not pictures or not len(q.Q):

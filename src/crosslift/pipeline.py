@@ -39,6 +39,7 @@ from crosslift.field.per_view import image_space_view_field, per_view_field
 from crosslift.field.power_field import PowerFieldSolver
 from crosslift.field.ransac import ransac_views
 from crosslift.field.singularities import vertex_indices
+from crosslift.limits import check_quad_count, check_range
 from crosslift.mesh.load import load_mesh
 from crosslift.mesh.types import Mesh
 from crosslift.outputs import (
@@ -49,11 +50,12 @@ from crosslift.outputs import (
 )
 from crosslift.priors import get_prior
 from crosslift.priors.base import GEOMETRIC
-from crosslift.progress import Progress
+from crosslift.progress import Deadline, Progress
 from crosslift.quad.extract import extract_quads
 from crosslift.quad.prepare import cancel_close_dipoles
+from crosslift.quad.quadmesh import append_quads, uncovered_components
 from crosslift.quad.seamless import parameterize
-from crosslift.quad.size import target_edge_length
+from crosslift.quad.size import estimated_quads, target_edge_length
 from crosslift.views.cache import (
     CachedRaycaster,
     load_rasters,
@@ -98,7 +100,8 @@ def parse_extra_views(spec) -> int | str:
         spec = int(t)
     if isinstance(spec, bool) or not isinstance(spec, (int, np.integer)) or spec < 0:
         raise InputError(f"--extra-views takes a count >= 0 or 'auto', got {spec!r}")
-    return int(spec)
+    # the view cap of crosslift.limits (the memory of a render is checked when it starts)
+    return check_range("extra_views", int(spec))
 
 
 @dataclass
@@ -160,9 +163,11 @@ class FieldOptions:
     def validate(self):
         if self.interpolation not in INTERPOLATIONS:
             raise InputError(f"unknown interpolation '{self.interpolation}'; use one of {', '.join(INTERPOLATIONS)}")
-        if self.resolution < 16 or self.resolution > 8192:
-            raise InputError(f"resolution {self.resolution} is out of range; use 16..8192 pixels")
         self.extra_views = parse_extra_views(self.extra_views)
+        # the ranges of crosslift.limits, the same table the command line checks its flags against
+        for name in ("resolution", "silhouette_px", "lambda_s", "lambda_c", "lambda_c_multi",
+                     "sharp_edges", "curvature_smoothing", "ransac_iterations", "ransac_threshold", "seed"):
+            check_range(name, getattr(self, name))
         if not 0 < self.coverage_threshold <= 1:
             raise InputError(f"--coverage-threshold must be in (0, 1], got {self.coverage_threshold}")
         if not 0 <= self.weak_area < 1:
@@ -173,8 +178,6 @@ class FieldOptions:
             raise InputError(f"--max-pixels must be positive, got {self.max_pixels}")
         if int(self.view_budget) < 0:
             raise InputError(f"--view-budget must be >= 0, got {self.view_budget}")
-        if not (self.curvature_smoothing >= 0):
-            raise InputError(f"--curvature-smoothing must be >= 0, got {self.curvature_smoothing}")
         if not (0 <= self.geometry_low < self.geometry_high):
             raise InputError(f"the geometry prior needs 0 <= low < high anisotropy thresholds, got "
                              f"{self.geometry_low} and {self.geometry_high}")
@@ -684,19 +687,78 @@ def reuse_renders(mesh: Mesh, opts: FieldOptions, out_dir, stages: dict, progres
     return path, key, True
 
 
+def check_quad_size(mesh: Mesh, scale: float | None = None, target_quads: int | None = None, **_):
+    """Refuse, before any stage runs, a quad size that gives no quad or more than the machine holds
+    (:func:`crosslift.limits.check_quad_count` on :func:`crosslift.quad.size.estimated_quads`)."""
+    how = f"--quads {target_quads}" if target_quads is not None else f"--scale {16.0 if scale is None else scale:g}"
+    check_quad_count(estimated_quads(mesh.V, mesh.F, scale, target_quads), how)
+
+
+def small_components_stage(mesh: Mesh, fr, q, h: float, keep: bool, deadline, progress: Progress,
+                           quad_options: dict):
+    """Components smaller than a quad get no quads from the extraction: say so (count and size),
+    or with ``keep`` mesh each on its own with quads of an eighth of its diagonal."""
+    small = uncovered_components(mesh.F, len(mesh.V), q)
+    if not small:
+        return q
+    sizes = []
+    for faces in small:
+        P = mesh.V[np.unique(mesh.F[faces])]
+        sizes.append(float(np.linalg.norm(P.max(0) - P.min(0))))
+    nf = [len(f) for f in small]
+    what = (f"{len(small)} small component(s) ({min(nf)}-{max(nf)} faces, up to {max(sizes):.3g} across; "
+            f"the quad edge is {h:.3g})")
+    q.diagnostics["small_components"] = {"count": len(small), "faces": nf, "sizes": sizes, "kept": keep}
+    if not keep:
+        progress.message(f"warning: {what} got no quads and are left out; --keep-small-components "
+                         "meshes them with smaller quads")
+        return q
+    opts = {k: v for k, v in quad_options.items() if k not in ("scale", "target_quads", "h")}
+    parts = []
+    for faces, size in zip(small, sizes):
+        used, Fc = np.unique(mesh.F[faces], return_inverse=True)
+        try:
+            pc = parameterize(mesh.V[used], Fc.reshape(-1, 3), np.asarray(fr.power)[faces], h=size / 8,
+                              deadline=deadline, **opts)
+            qc = extract_quads(pc, deadline=deadline)
+        except (InputError, SolveError):
+            continue
+        if len(qc.Q):
+            qc.vertex_face = faces[np.asarray(qc.vertex_face, dtype=np.int64)]
+            parts.append(qc)
+    progress.message(f"{what}: {len(parts)} meshed with smaller quads (--keep-small-components)")
+    return append_quads(q, parts)
+
+
 def quad_stages(mesh: Mesh, fr: FieldResult, progress: Progress | None = None, **quad_options):
     """Parameterization, extraction and metrics (Sec. 4.1); returns (param, quads, metrics).
 
     ``fr`` is anything with the ``power`` field of ``mesh``'s faces (a :class:`FieldResult`, or
-    the :class:`crosslift.io.fieldfiles.FieldData` of a field file).
+    the :class:`crosslift.io.fieldfiles.FieldData` of a field file). One
+    :class:`crosslift.progress.Deadline` of ``time_limit`` seconds covers the
+    parameterization and the extraction (with its repair and relaxation loops).
+
+    Raises
+    ------
+    TimeLimitError
+        Past ``time_limit``.
+    SolveError
+        The extraction gave no quads (no usable result, exit 4).
     """
     progress = progress or Progress(quiet=True)
-
+    quad_options = dict(quad_options)
+    deadline = Deadline(quad_options.pop("time_limit", 600.0), progress, task="quad meshing",
+                        hint="the field is kept; raise --time-limit or use a coarser --scale")
+    keep_small = bool(quad_options.pop("keep_small_components", False))
     with progress.stage("parameterization"):
-        param = parameterize(mesh.V, mesh.F, fr.power, progress=progress, **quad_options)
+        param = parameterize(mesh.V, mesh.F, fr.power, deadline=deadline, **quad_options)
     with progress.stage("quad extraction") as st:
-        q = extract_quads(param)
+        q = extract_quads(param, deadline=deadline)
+        q = small_components_stage(mesh, fr, q, param.h, keep_small, deadline, progress, quad_options)
         st["info"] = f"{len(q.Q)} faces"
+    if not len(q.Q):
+        raise SolveError("the quad extraction gave no quads (the mesh is too small or too coarse for the "
+                         "quad size); no usable result: try a finer --scale or a larger --quads")
     with progress.stage("metrics"):
         met = quad_metrics(q.Vq, q.Q, mesh.V, mesh.F)
     return param, q, met
@@ -748,6 +810,8 @@ def run(mesh_or_path, prior="geometry", out_dir=None, progress: Progress | None 
     if isinstance(prior, str) and prior not in GEOMETRIC:
         prior = get_prior(prior, **(prior_options or {}))
     mesh = load_stage(mesh_or_path, texture, progress)
+    if quad:
+        check_quad_size(mesh, **(quad_options or {}))
     stages: dict = {}
     cache = None
     if out_dir is not None:
@@ -787,14 +851,17 @@ def load_stage(mesh_or_path, texture, progress: Progress) -> Mesh:
 
 
 def _write_field_stage(result: Result, opts: FieldOptions, cache, progress: Progress, picture_resolution: int):
-    """Renders (unless reused), the field files and their pictures."""
+    """Renders, the field files and their pictures."""
     stages, out_dir = result.stages, result.out_dir
-    if stages.get("render") is not None and cache is not None and not cache[2]:
+    if stages.get("render") is not None:
+        # the renders are written on every run (an earlier run's pictures were removed with its
+        # other outputs, io.outdir); only the ray cast itself is reused
         with progress.stage("write renders"):
             write_renders(out_dir, stages["render"])
-            # the key of the cameras rendered (the line refinement may have changed some)
-            save_rasters(cache[0], render_key(result.mesh, stages["render"].cameras),
-                         [v.raster for v in stages["render"].views])
+            if cache is not None and not cache[2]:
+                # the key of the cameras rendered (the line refinement may have changed some)
+                save_rasters(cache[0], render_key(result.mesh, stages["render"].cameras),
+                             [v.raster for v in stages["render"].views])
     result.paths.update(write_field_outputs(out_dir, result.mesh, result.field, stages, opts, progress,
                                             picture_resolution))
 
@@ -819,7 +886,9 @@ def _write_report(result: Result, parameters: dict) -> str:
     sections = {"views": p.get("views", []), "field": p.get("picture"), "quads": p.get("quads_picture"),
                 "sj": p.get("sj"), "param": p.get("param"), "coverage": p.get("coverage"),
                 "diagnostics": {k: v for k, v in result.field.diagnostics.items() if k not in ("views", "timings")},
-                "parameters": parameters, "metrics": result.metrics, "timings": result.timings,
-                "status": result.status, "files": {k: v for k, v in p.items() if isinstance(v, str)}}
+                # metrics and files only of what is there (never an earlier run's or a missing mesh)
+                "parameters": parameters, "metrics": result.metrics if p.get("quads") else None,
+                "timings": result.timings, "status": result.status,
+                "files": {k: v for k, v in p.items() if isinstance(v, str) and os.path.exists(v)}}
     name = os.path.basename(getattr(result.mesh, "source", None) or "mesh")
     return write_report(os.path.join(result.out_dir, "report.html"), f"CrossLift: {name}", sections)

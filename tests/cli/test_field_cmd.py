@@ -58,7 +58,7 @@ def test_field_curvature_with_sharp_edges_writes_sharp_file(tmp_path):
     (["--prior", "wireframe", "--reference", "r.obj", "--prior-option", "nonexist=3"], "has no option nonexist", 2),
     (["--prior", "wireframe", "--reference", "r.obj", "--prior-option", "novalue"], "takes KEY=VALUE", 2),
     (["--prior", "wireframe", "--reference", "x.obj", "--views", "9"], "--views must be 0..6", 2),
-    (["--prior", "curvature", "--curvature-smoothing", "-1"], "--curvature-smoothing must be >= 0", 2),
+    (["--prior", "curvature", "--curvature-smoothing", "-1"], "--curvature-smoothing must be a finite number >= 0", 2),
 ])
 def test_field_errors_are_one_line(sphere_file, tmp_path, capsys, argv, msg, code):
     assert main(["field", sphere_file, "-o", str(tmp_path / "o")] + argv) == code

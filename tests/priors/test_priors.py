@@ -258,8 +258,11 @@ def test_images_prior_errors(tmp_path, cube):
     with pytest.raises(ImageError, match=r"top_guidance.png is 64x64 pixels .* resize it to 128x128"):
         get_prior("images", directory=str(d)).guidance(views)
     save_png(d / "top_guidance.png", np.full((RES, RES, 3), 255, np.uint8))
-    with pytest.raises(ImageError, match="top_guidance.png is blank"):
-        get_prior("images", directory=str(d)).guidance(views)
+    # one blank view: no constraints from it and a warning naming it; the others are used
+    with pytest.warns(UserWarning, match="top_guidance.png is blank.*no constraints"):
+        g = get_prior("images", directory=str(d)).guidance(views)
+    assert 4 not in g.view and g.view == [0, 1, 2, 3, 5]
+    assert g.record["blank"][0].endswith("top_guidance.png")
     (d / "top_guidance.png").write_bytes(b"\x89PNG broken")
     with pytest.raises(ImageError, match="cannot read guidance image .*top_guidance.png"):
         get_prior("images", directory=str(d)).guidance(views)

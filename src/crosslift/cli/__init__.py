@@ -9,10 +9,16 @@ other exception is reported as an internal error (``--debug`` shows the tracebac
 from __future__ import annotations
 
 import argparse
+import contextlib
+import errno
 import importlib
+import signal
 import sys
+import threading
+import warnings
 
-from crosslift.errors import CrossLiftError
+from crosslift.cli.options import check_options
+from crosslift.errors import CrossLiftError, InputError, Terminated
 
 COMMANDS = ["info", "render", "field", "quad", "eval", "run", "batch", "demo", "studio"]
 
@@ -41,7 +47,6 @@ def build_parser(commands: dict | None = None) -> argparse.ArgumentParser:
 def _apply_config(argv: list, commands: dict) -> None:
     """``--config FILE`` sets the defaults of the command's options; flags still win."""
     from crosslift.config import load_config
-    from crosslift.errors import InputError
 
     path = None
     for i, a in enumerate(argv):
@@ -61,13 +66,64 @@ def _apply_config(argv: list, commands: dict) -> None:
     if unknown:
         raise InputError(f"unknown option(s) in config file {path}: {', '.join(unknown)}; "
                          f"see 'crosslift {cmd} --help'")
-    sp.set_defaults(**cfg)
+    # the same checks as the flags get (cli.options), so 'scale = true' is refused like '--scale x'
+    sp.set_defaults(**check_options(sp, cfg, source=path))
 
 
 def _version() -> str:
     from crosslift import __version__
 
     return __version__
+
+
+# what to do about an OS error, by errno (the cause comes from the error itself)
+_OS_FIXES = {
+    errno.ENOTDIR: "a part of the path is a file, not a folder; choose another path",
+    errno.EISDIR: "the path is a folder; give a file name",
+    errno.EACCES: "no permission there; choose a folder you can write to or fix the permissions",
+    errno.EPERM: "no permission there; choose a folder you can write to or fix the permissions",
+    errno.EROFS: "the file system is read-only; choose another folder",
+    errno.ENOSPC: "the disk is full; free some space or choose another folder",
+    errno.EDQUOT: "the disk quota is used up; free some space or choose another folder",
+    errno.ENAMETOOLONG: "the file name is too long; choose a shorter path",
+    errno.ENOENT: "the file or folder does not exist; check the path",
+    errno.EEXIST: "a file is in the way; remove it or choose another path",
+}
+
+
+def os_error_message(exc: OSError) -> str:
+    """One line for an OS error: what failed on which path, and the fix."""
+    where = f": {exc.filename}" if exc.filename else ""
+    cause = exc.strerror or type(exc).__name__
+    fix = _OS_FIXES.get(exc.errno, "check the path, its permissions and the free disk space")
+    return f"{cause}{where}; {fix}"
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt():
+    """SIGTERM raises :class:`crosslift.errors.Terminated` (a KeyboardInterrupt), so the temporary
+    files of atomic writes are removed on the way out as for Ctrl-C."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame):
+        raise Terminated()
+
+    old = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None):
+    print(f"[crosslift] warning: {message}", file=sys.stderr, flush=True)
+
+
+def _fail(exc_line: str, code: int) -> int:
+    print(f"crosslift: error: {exc_line}", file=sys.stderr)
+    return code
 
 
 def main(argv=None) -> int:
@@ -80,23 +136,46 @@ def main(argv=None) -> int:
     except CrossLiftError as exc:
         if debug:
             raise
-        print(f"crosslift: error: {exc}", file=sys.stderr)
-        return exc.exit_code
+        return _fail(str(exc), exc.exit_code)
     args = parser.parse_args(argv)
     if not getattr(args, "_run", None):
         parser.print_help()
         return 2
     debug = getattr(args, "debug", False)
     try:
-        return int(args._run(args) or 0)
+        # every flag against the range table, before any stage runs (config values were checked
+        # by _apply_config; checking them again is harmless)
+        check_options(commands[args.command], vars(args))
+    except CrossLiftError as exc:
+        return _fail(str(exc), exc.exit_code)
+    try:
+        with _sigterm_as_interrupt(), warnings.catch_warnings():
+            # numpy's floating-point RuntimeWarnings (and the library's own, which the stages
+            # also report as '[crosslift] warning' lines) would print a source path and line,
+            # as would the dependencies' deprecation notes; what the library tells the user
+            # (UserWarning: a blank view, a missing texture) is shown as one line
+            warnings.simplefilter("ignore")
+            warnings.simplefilter("default", UserWarning)
+            warnings.showwarning = _show_warning
+            return int(args._run(args) or 0)
     except CrossLiftError as exc:
         if debug:
             raise
-        print(f"crosslift: error: {exc}", file=sys.stderr)
-        return exc.exit_code
+        return _fail(str(exc), exc.exit_code)
+    except Terminated:
+        print("crosslift: terminated (SIGTERM); no partial output files were left", file=sys.stderr)
+        return 143
     except KeyboardInterrupt:
         print("crosslift: interrupted; no partial output files were left", file=sys.stderr)
         return 130
+    except MemoryError:
+        if debug:
+            raise
+        return _fail("out of memory; use a smaller --resolution, fewer views or a coarser --scale / --quads", 2)
+    except OSError as exc:
+        if debug:
+            raise
+        return _fail(os_error_message(exc), 2)
     except Exception as exc:  # noqa: BLE001 - the one place that turns bugs into one line
         if debug:
             raise

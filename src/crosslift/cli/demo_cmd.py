@@ -32,8 +32,11 @@ def run(args) -> int:
     jobs = [("spot", ["run", spot, "-o", os.path.join(args.out, "spot"), "--prior", "wireframe",
                       "--reference", reference, "--resolution", str(args.resolution)])]
     pole_dir = os.path.join(args.out, "barber_pole")
-    os.makedirs(pole_dir, exist_ok=True)
-    pole = write_textured_obj(os.path.join(pole_dir, "barber_pole.obj"), *barber_pole())
+    # the input (mesh, material, texture) in a folder of its own: the run owns pole_dir
+    # (io.outdir) and would not take files it did not write
+    in_dir = os.path.join(args.out, "inputs")
+    os.makedirs(in_dir, exist_ok=True)
+    pole = write_textured_obj(os.path.join(in_dir, "barber_pole.obj"), *barber_pole())
     jobs.append(("barber_pole", ["run", pole, "-o", pole_dir, "--prior", "texture", "--up", "z",
                                  "--resolution", str(args.resolution)]))
     reports = []

@@ -84,6 +84,9 @@ def add_field_options(p, default_prior: str | None = None):
     p.add_argument("--picture-resolution", type=int, default=768, metavar="PX",
                    help="pixels per view of field.png and the quad pictures (default 768; lower is faster)")
     p.add_argument("--config", default=None, help="TOML/YAML/JSON file of option values (flags win)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace files in the output folder that no crosslift run wrote (default: refuse "
+                        "such a folder; an earlier run's outputs are always replaced)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.add_argument("--json", action="store_true", help="machine-readable progress and summary")
     return p
@@ -193,7 +196,7 @@ def job_kwargs(args) -> dict:
 
 def used_config(args) -> dict:
     """The options of this run, as a config file would give them."""
-    skip = {"mesh", "out", "config", "debug", "_run", "command", "quiet", "json"}
+    skip = {"mesh", "out", "config", "debug", "_run", "command", "quiet", "json", "overwrite"}
     return {k: v for k, v in vars(args).items() if k not in skip and not k.startswith("_")}
 
 
@@ -218,14 +221,29 @@ def coverage_lines(res) -> list[str]:
     return out
 
 
+def input_paths(args) -> list:
+    """The files a run reads (never removed from its output folder)."""
+    return [getattr(args, k, None) for k in ("mesh", "reference", "images", "texture", "config")]
+
+
+def output_folder(args, command: str):
+    """The :class:`crosslift.io.outdir.OutputFolder` of ``args.out``: lock, manifest, no stale files."""
+    from crosslift.io.outdir import OutputFolder
+
+    return OutputFolder(args.out, overwrite=getattr(args, "overwrite", False), keep=input_paths(args),
+                        command=command)
+
+
 def run(args) -> int:
     from crosslift.pipeline import run as run_pipeline
     from crosslift.progress import Progress
 
     progress = Progress(quiet=args.quiet, json_lines=args.json)
     t0 = time.perf_counter()
-    res = run_pipeline(args.mesh, out_dir=args.out, progress=progress, quad=False, report=False,
-                       config=used_config(args), **job_kwargs(args))
+    kwargs = job_kwargs(args)
+    with output_folder(args, "field"):
+        res = run_pipeline(args.mesh, out_dir=args.out, progress=progress, quad=False, report=False,
+                           config=used_config(args), **kwargs)
     d = res.field.diagnostics["singularities"]
     paths = res.paths
     nz = res.field.diagnostics.get("near_zero_faces", 0)

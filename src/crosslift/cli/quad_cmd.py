@@ -15,10 +15,11 @@ import numpy as np
 
 from crosslift.cli.run_cmd import add_quad_options, quad_options
 from crosslift.errors import InputError
-from crosslift.io.fieldfiles import load_field
+from crosslift.io.fieldfiles import check_field_matches_mesh, load_field
+from crosslift.io.paths import refuse_output_over_input
 from crosslift.mesh import from_arrays, load_mesh
 from crosslift.outputs import write_quad_outputs
-from crosslift.pipeline import quad_stages
+from crosslift.pipeline import check_quad_size, quad_stages
 from crosslift.progress import Progress
 
 
@@ -37,11 +38,7 @@ def field_mesh(args):
     """The validated mesh the field lives on (stored in the field file) and the field."""
     mesh = load_mesh(args.mesh)
     fd = load_field(args.field)
-    if len(fd.F) != len(mesh.F) or len(fd.V) != len(mesh.V):
-        raise InputError(
-            f"the field has {len(fd.F)} faces / {len(fd.V)} vertices but {args.mesh} has {len(mesh.F)} / "
-            f"{len(mesh.V)} after validation; compute the field on this mesh with 'crosslift field'"
-        )
+    check_field_matches_mesh(fd, mesh, args.field, args.mesh)
     if int(fd.n) != 4:
         raise InputError(f"quad meshing needs a cross field (4-RoSy); {args.field} holds a {fd.n}-RoSy field")
     # the field stores the exact (validated) mesh it lives on; use it so that faces match
@@ -70,9 +67,11 @@ def run(args) -> int:
     kw = quad_options(args)
     if not args.output.lower().endswith(".obj"):
         raise InputError(f"the quad mesh is written as OBJ; give an output name ending in .obj, got {args.output}")
+    refuse_output_over_input(args.output, [args.mesh, args.field])
     progress = Progress(quiet=args.quiet)
     t0 = time.perf_counter()
     mesh, fd = field_mesh(args)
+    check_quad_size(mesh, **kw)
     param, q, met = quad_stages(mesh, fd, progress, **kw)
     elapsed = time.perf_counter() - t0
     out_dir = os.path.dirname(os.path.abspath(args.output))

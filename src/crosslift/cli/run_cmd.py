@@ -9,8 +9,13 @@ from __future__ import annotations
 import os
 import sys
 
-from crosslift.cli.field_cmd import add_field_options, coverage_lines, job_kwargs, used_config
-
+from crosslift.cli.field_cmd import (
+    add_field_options,
+    coverage_lines,
+    job_kwargs,
+    output_folder,
+    used_config,
+)
 
 # what a first run with nothing but a mesh uses: geometry only, nothing to install or draw
 DEFAULT_PRIOR = "geometry"
@@ -31,6 +36,9 @@ def add_quad_options(p, stop_option: bool = True):
     size.add_argument("--quads", type=int, default=None, help="target number of quads instead")
     q.add_argument("--time-limit", type=float, default=600.0,
                    help="seconds for parameterization + extraction before giving up with a clear message (default 600)")
+    q.add_argument("--keep-small-components", action="store_true",
+                   help="mesh components smaller than a quad with smaller quads (default: leave them out, "
+                        "with a warning giving their count and size)")
     q.add_argument("--no-curl-reduction", action="store_true",
                    help="integrate the unit cross as it is (default: rescale it per face towards curl free)")
     if stop_option:
@@ -54,6 +62,8 @@ def quad_options(args) -> dict:
     kw = {"time_limit": args.time_limit}
     if getattr(args, "no_curl_reduction", False):
         kw["curl_reduction"] = False
+    if getattr(args, "keep_small_components", False):
+        kw["keep_small_components"] = True
     if args.time_limit is not None and not args.time_limit > 0:
         raise InputError(f"--time-limit must be positive seconds, got {args.time_limit}")
     if args.scale is not None:
@@ -88,10 +98,10 @@ def run_job(args, progress, prior=None):
         kwargs["prior"] = prior
     qopts = quad_options(args)
     config = used_config(args)
-    os.makedirs(args.out, exist_ok=True)
-    write_toml(os.path.join(args.out, "config.toml"), config)
-    return run_pipeline(args.mesh, out_dir=args.out, progress=progress, quad=not args.no_quads,
-                        quad_options=qopts, config=config, **kwargs)
+    with output_folder(args, "run"):
+        write_toml(os.path.join(args.out, "config.toml"), config)
+        return run_pipeline(args.mesh, out_dir=args.out, progress=progress, quad=not args.no_quads,
+                            quad_options=qopts, config=config, **kwargs)
 
 
 def summary_lines(res) -> list[tuple[bool, str]]:

@@ -40,6 +40,7 @@ from crosslift.core.geometry import (
 from crosslift.core.linsolve import HermitianSolver, resolve_backend
 from crosslift.core.topology import EdgeTopology, edge_topology
 from crosslift.errors import SolveError
+from crosslift.limits import require_memory, solve_bytes
 
 
 @dataclass
@@ -96,6 +97,9 @@ class PowerFieldSolver:
     def __init__(self, V, F, n: int = 4, backend: str = "auto", topo: EdgeTopology | None = None):
         self.V = np.asarray(V, dtype=np.float64)
         self.F = np.asarray(F, dtype=np.int64)
+        # refuse before factorizing what the machine cannot hold
+        require_memory(solve_bytes(len(self.F)), f"the field solve on {len(self.F):,} faces",
+                       "simplify the mesh (fewer faces) or use a machine with more memory")
         self.n = int(n)
         self.backend = backend
         # a Cholesky factorization fails on an indefinite matrix, which the smoothest-field

@@ -155,3 +155,29 @@ def write_sharp(path, sharp: list[tuple[int, int, int]]) -> None:
         fh.write(f"{len(sharp)}\n")
         for t, f, e in sharp:
             fh.write(f"{t},{f},{e}\n")
+
+
+def check_field_matches_mesh(fd: FieldData, mesh, field_path="the field", mesh_path="the mesh",
+                             rtol: float = 1e-6) -> None:
+    """Refuse a field made for another mesh: same faces, and every vertex within ``rtol`` times
+    the bounding-box diagonal of the mesh's (a mesh of the same connectivity but another shape
+    would otherwise get quads on the field's geometry).
+
+    Raises
+    ------
+    InputError
+        Other counts, other faces or moved vertices, in one line naming both files.
+    """
+    V = np.asarray(mesh.V, dtype=np.float64)
+    F = np.asarray(mesh.F, dtype=np.int64)
+    fix = f"compute the field on this mesh with 'crosslift field {mesh_path}'"
+    if len(fd.F) != len(F) or len(fd.V) != len(V):
+        raise InputError(f"{field_path} was made for a mesh of {len(fd.F)} faces / {len(fd.V)} vertices but "
+                         f"{mesh_path} has {len(F)} / {len(V)} after validation; {fix}")
+    if not np.array_equal(np.asarray(fd.F, dtype=np.int64), F):
+        raise InputError(f"{field_path} was made for a mesh with other faces than {mesh_path}; {fix}")
+    diag = float(np.linalg.norm(V.max(0) - V.min(0))) if len(V) else 0.0
+    dev = float(np.max(np.abs(np.asarray(fd.V, dtype=np.float64) - V))) if len(V) else 0.0
+    if not dev <= rtol * max(diag, np.finfo(float).tiny):
+        raise InputError(f"{field_path} was made for another mesh: its vertices are up to {dev:.3g} away from "
+                         f"those of {mesh_path} (diagonal {diag:.3g}); {fix}")

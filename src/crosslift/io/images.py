@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import warnings
 
 import cv2
 import numpy as np
@@ -10,6 +11,11 @@ from PIL import Image
 
 from crosslift.errors import ImageError
 from crosslift.io.atomic import atomic_write
+
+# the largest render is 8192^2 (crosslift.limits.MAX_RESOLUTION); a texture or guidance image up
+# to 16384^2 is read, anything larger (a decompression bomb) is refused before decoding
+MAX_SIDE = 16384
+MAX_PIXELS = MAX_SIDE * MAX_SIDE
 
 
 def read_image(path, what: str = "image", over_white: bool = True) -> np.ndarray:
@@ -32,7 +38,15 @@ def read_image(path, what: str = "image", over_white: bool = True) -> np.ndarray
     if not os.path.isfile(path):
         raise ImageError(f"{what} not found: {path}; check the file name")
     try:
-        with Image.open(path) as im:
+        with warnings.catch_warnings():
+            # PIL only warns between MAX_IMAGE_PIXELS and twice that; every oversized image is refused
+            warnings.simplefilter("error", Image.DecompressionBombWarning)
+            im = Image.open(path)
+        with im:
+            w, h = im.size
+            if w * h > MAX_PIXELS:
+                raise ImageError(f"{what} {path} is {w}x{h} pixels, more than the {MAX_PIXELS:,} accepted; "
+                                 f"resize it to at most {MAX_SIDE}x{MAX_SIDE}")
             im.load()
             if over_white and (im.mode in ("RGBA", "LA", "PA") or (im.mode == "P" and "transparency" in im.info)):
                 rgba = np.asarray(im.convert("RGBA")).astype(np.float64)
@@ -44,7 +58,10 @@ def read_image(path, what: str = "image", over_white: bool = True) -> np.ndarray
                 a = np.rint(255.0 * a / max(a.max(), 1.0)).astype(np.uint8)
                 return np.repeat(a[..., None], 3, axis=2)
             return np.asarray(im.convert("RGB")).copy()
-    except (OSError, ValueError, SyntaxError) as exc:
+    except (Image.DecompressionBombError, Image.DecompressionBombWarning) as exc:
+        raise ImageError(f"{what} {path} is too large to decode safely ({exc}); resize it to at most "
+                         f"{MAX_SIDE}x{MAX_SIDE}") from exc
+    except (OSError, ValueError, SyntaxError, EOFError) as exc:
         raise ImageError(f"cannot read {what} {path} ({exc}); save it as a PNG or JPEG file") from exc
 
 

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import io
 import os
+import warnings
 
 import numpy as np
 import trimesh
@@ -58,7 +59,9 @@ def _read_obj(path: str):
     with fewer than 3 vertices), n_polygons (input faces with more than 3 vertices).
     """
     try:
-        with open(path, "r", encoding="utf-8", errors="replace") as fh:
+        # utf-8-sig: a byte-order mark (Windows editors write one) would glue itself to the first
+        # record and drop the first vertex, shifting every face onto the wrong vertices
+        with open(path, "r", encoding="utf-8-sig", errors="replace") as fh:
             text = fh.read()
     except OSError as exc:
         raise MeshError(f"cannot read mesh {path} ({exc}); check the path and permissions") from exc
@@ -66,10 +69,14 @@ def _read_obj(path: str):
     if fast is not None:
         Va, Fa, uv, mtllib = fast
         texture = _read_mtl_texture(os.path.join(os.path.dirname(path), mtllib)) if mtllib else None
+        if len(Fa) and int(Fa.max()) >= len(Va):
+            raise MeshError(f"{path}: faces use vertex {int(Fa.max()) + 1} (index out of range) but the file "
+                            f"defines only {len(Va)} vertices; the file is corrupt or truncated, re-export it")
         return Va, Fa, uv, texture, np.arange(len(Fa), dtype=np.int64), len(Fa), 0, 0
     V, VT, tris, tri_uv, poly_of_tri = [], [], [], [], []
     mtllib = None
     n_poly = n_skipped = n_polygons = 0
+    max_index = 0
     with io.StringIO(text) as fh:
         for lineno, line in enumerate(fh, 1):
             parts = line.split()
@@ -89,6 +96,7 @@ def _read_obj(path: str):
                     for p in parts[1:]:
                         sp_ = p.split("/")
                         i = int(sp_[0])
+                        max_index = max(max_index, abs(i))
                         idx.append(i - 1 if i > 0 else nv + i if i < 0 else -1)
                         if len(sp_) > 1 and sp_[1]:
                             t = int(sp_[1])
@@ -107,10 +115,18 @@ def _read_obj(path: str):
                     n_poly += 1
                 elif tag == "mtllib" and len(parts) > 1:
                     mtllib = line.split(None, 1)[1].strip()
+                elif not tag.startswith("#") and (not tag.isascii() or not tag.isprintable()):
+                    # a garbled record (stray bytes before 'v' or 'f') would silently lose a
+                    # vertex and shift every face after it
+                    raise ValueError(f"unknown record {tag[:20]!r}")
             except ValueError as exc:
                 raise MeshError(
                     f"{path}, line {lineno}: malformed '{tag}' line ({exc}); fix or re-export the file"
                 ) from exc
+    if max_index > len(V):
+        # also keeps an index like 1e23 (written out) from overflowing the int64 array below
+        raise MeshError(f"{path}: faces use vertex {max_index} (index out of range) but the file defines only "
+                        f"{len(V)} vertices; the file is corrupt or truncated, re-export it")
     Va = np.array(V, dtype=np.float64).reshape(-1, 3)
     Fa = np.array(tris, dtype=np.int64).reshape(-1, 3)
     uv = None
@@ -155,7 +171,7 @@ def _read_obj_fast(text: str):
             return None  # extra per-vertex values (colours): the general reader
         V = V.reshape(-1, 3)
         nums = np.array(" ".join(fl).replace("//", " ").replace("/", " ").split(), dtype=np.int64)
-    except ValueError:
+    except (ValueError, OverflowError):
         return None
     per_corner = {(0, False): 1, (1, False): 2, (2, True): 2, (2, False): 3}.get(pattern)
     if per_corner is None or len(nums) != 3 * per_corner * len(fl):
@@ -178,16 +194,27 @@ def _read_obj_fast(text: str):
 
 
 def _read_mtl_texture(mtl_path: str):
+    """The ``map_Kd`` image of a material file, or None with a warning when the material file or
+    its image is missing or unreadable: geometry-only runs do not need it (the texture prior
+    says so itself when the mesh has no texture)."""
     if not os.path.exists(mtl_path):
+        warnings.warn(f"material file {mtl_path} not found; the mesh is read without its texture", UserWarning)
         return None
-    with open(mtl_path, "r", encoding="utf-8", errors="replace") as fh:
+    with open(mtl_path, "r", encoding="utf-8-sig", errors="replace") as fh:
         for line in fh:
             parts = line.split(None, 1)
             if len(parts) == 2 and parts[0] == "map_Kd":
                 name = parts[1].strip().split()[-1]
                 img_path = os.path.join(os.path.dirname(mtl_path), name)
-                if os.path.exists(img_path):
+                if not os.path.exists(img_path):
+                    warnings.warn(f"texture {img_path} (map_Kd of {mtl_path}) not found; the mesh is read "
+                                  "without its texture", UserWarning)
+                    return None
+                try:
                     return read_texture(img_path)
+                except MeshError as exc:
+                    warnings.warn(f"{exc}; the mesh is read without its texture", UserWarning)
+                    return None
     return None
 
 
@@ -228,6 +255,36 @@ def _read_trimesh(path: str):
         if name is not None and os.path.exists(os.path.join(os.path.dirname(path), name)):
             texture = read_texture(os.path.join(os.path.dirname(path), name))
     return V, F, uv, texture
+
+
+def ply_elements(path: str) -> list[tuple[str, int]]:
+    """``(name, count)`` of every ``element`` line of a PLY header (empty when there is none)."""
+    out = []
+    with open(path, "rb") as fh:
+        for k, raw in enumerate(fh):
+            line = raw.decode("latin-1").strip()
+            if line == "end_header" or k > 10000:
+                break
+            parts = line.split()
+            if len(parts) == 3 and parts[0] == "element":
+                try:
+                    out.append((parts[1], int(parts[2])))
+                except ValueError:
+                    out.append((parts[1], -1))
+    return out
+
+
+def check_ply_elements(path: str) -> None:
+    """Refuse a PLY whose surface is not in a ``face`` element (triangle strips, edges only) with
+    the element named, instead of reading it as an empty or corrupt mesh."""
+    elements = dict(ply_elements(path))
+    if elements.get("face", 0) > 0:
+        return
+    other = [n for n in elements if n not in ("vertex", "face")]
+    if other:
+        raise MeshError(f"{path} stores its surface as PLY element(s) {', '.join(repr(n) for n in other)} "
+                        "(e.g. triangle strips), which is not supported; convert it to a 'face' element "
+                        "(e.g. export from MeshLab or Blender as PLY with faces)")
 
 
 def _ply_texture_file(path: str):
@@ -279,6 +336,8 @@ def load_mesh(path, texture: str | None = None, repair: bool = True,
     if ext == ".obj":
         V, F, uv, tex, face_map, n_input, n_skipped, n_polygons = _read_obj(path)
     else:
+        if ext == ".ply":
+            check_ply_elements(path)
         V, F, uv, tex = _read_trimesh(path)
         face_map = None
     if texture is not None:

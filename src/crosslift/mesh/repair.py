@@ -247,6 +247,39 @@ def _orient(mesh: Mesh) -> tuple[int, int]:
     return n_inconsistent_faces, int(np.count_nonzero(inside_out))
 
 
+# coordinates the renders and solvers handle (float32 ray casting, squared lengths in float64)
+MAX_COORDINATE = 1e15
+MIN_EXTENT = 1e-20
+# a vertex this many times farther from the centre than the rest of the mesh is a typo, not
+# geometry: it would set the merge tolerance (relative to the diagonal) and merge everything else
+FAR_OUT = 1e6
+
+
+def check_extent(V, src: str = "") -> None:
+    """Refuse coordinates the stages cannot use, naming the vertex: one vertex far out of the
+    rest, coordinates beyond ``MAX_COORDINATE`` or a mesh smaller than ``MIN_EXTENT``.
+
+    ``V`` (n, 3) holds the vertices the faces use (so unused far-out vertices are just dropped)."""
+    V = np.asarray(V, dtype=np.float64)
+    if len(V) < 2:
+        return
+    centre = np.median(V, axis=0)
+    dist = np.linalg.norm(V - centre, axis=1)
+    typical = float(np.percentile(dist, 90))
+    far = int(np.argmax(dist))
+    if dist[far] > FAR_OUT * max(typical, MIN_EXTENT) and typical > 0:
+        raise MeshError(f"{src}vertex {far + 1} of the used vertices is at {V[far].tolist()}, "
+                        f"{dist[far] / typical:.2g} times farther out than the rest of the mesh; fix or remove it")
+    big = float(np.abs(V).max())
+    if big > MAX_COORDINATE:
+        raise MeshError(f"{src}coordinates up to {big:.3g} are too large to render and solve accurately; "
+                        f"scale the mesh so that its coordinates stay below {MAX_COORDINATE:g}")
+    ext = float(np.linalg.norm(V.max(0) - V.min(0)))
+    if 0 < ext < MIN_EXTENT:
+        raise MeshError(f"{src}the mesh is only {ext:.3g} across, too small to render and solve accurately; "
+                        f"scale it up (any unit between {MIN_EXTENT:g} and {MAX_COORDINATE:g} works)")
+
+
 def repair_mesh(mesh: Mesh, merge_tolerance: float = 1e-9, area_tolerance: float = 1e-14) -> Mesh:
     """Validate and repair a mesh in the order listed in the module docstring.
 
@@ -287,6 +320,7 @@ def repair_mesh(mesh: Mesh, merge_tolerance: float = 1e-9, area_tolerance: float
             f"face {f0} has 0-based vertex indices {mesh.F[f0].tolist()} but there are {len(mesh.V)} "
             "vertices); the file is corrupt or truncated"
         )
+    check_extent(mesh.V[np.unique(mesh.F)], src)
     diag = mesh.diagonal
     if diag <= 0:
         raise MeshError(f"{src}all vertices coincide; the mesh has no extent")

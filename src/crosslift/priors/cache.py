@@ -34,6 +34,7 @@ from crosslift.io.atomic import atomic_write
 from crosslift.io.images import read_image, save_png
 from crosslift.io.jsonio import json_default
 from crosslift.priors.base import Guidance, Prior
+from crosslift.redact import redact_options
 from crosslift.views.render import ViewInputs
 
 __all__ = [
@@ -82,7 +83,7 @@ def view_entries(views: list[ViewInputs]) -> list[dict]:
 
 def record_key(record: dict) -> str:
     """Canonical JSON of the part of ``record`` the cache check compares (tuples become lists)."""
-    key = {k: v for k, v in record.items() if k not in _OUTPUT_KEYS}
+    key = {k: v for k, v in redact_options(record).items() if k not in _OUTPUT_KEYS}
     return json.dumps(key, sort_keys=True, default=json_default)
 
 
@@ -169,7 +170,7 @@ def save_guidance(out_dir, guidance: Guidance, views: list[ViewInputs]) -> Guida
         entries.append({"file": fname, "view": int(i), "name": name, "sample": k})
     guidance.record["images"] = entries
     with atomic_write(os.path.join(gdir, RECORD_NAME), "w") as fh:
-        json.dump(guidance.record, fh, indent=2, sort_keys=True, default=json_default)
+        json.dump(redact_options(guidance.record), fh, indent=2, sort_keys=True, default=json_default)
     for f in old_files - {e["file"] for e in entries}:
         # only plain names we wrote ourselves: never follow a path out of the folder
         if os.path.basename(f) == f:

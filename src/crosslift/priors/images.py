@@ -20,6 +20,7 @@ from __future__ import annotations
 import glob
 import os
 import re
+import warnings
 
 import numpy as np
 
@@ -60,14 +61,18 @@ def _samples(directory: str, name: str) -> list[str]:
     return out
 
 
+def is_blank(img: np.ndarray) -> bool:
+    """A single colour (within 8 grey levels): a view the user left undrawn."""
+    return int(img.max()) - int(img.min()) < 8
+
+
 def _check_image(img: np.ndarray, path: str, shape) -> np.ndarray:
+    """The image when it has the view's size (an ImageError otherwise); blank images pass, the
+    caller leaves them out."""
     H, W = shape
     if img.shape[:2] != (H, W):
         raise ImageError(f"{path} is {img.shape[1]}x{img.shape[0]} pixels but the view is rendered at {W}x{H}; "
                          f"resize it to {W}x{H} or render the views with --resolution {img.shape[1]}")
-    if int(img.max()) - int(img.min()) < 8:
-        raise ImageError(f"{path} is blank (a single colour); draw the quad lines as dark strokes over the "
-                         "view's render")
     return img
 
 
@@ -137,14 +142,18 @@ class ImagesPrior(Prior):
             _check_cameras(d, views)
         grid_path = _find(d, "grid_guidance")
         grid = None
-        images, index, files, missing = [], [], [], []
+        images, index, files, missing, blank = [], [], [], [], []
         for i, v in enumerate(views):
             shape = v.depth.shape[:2]
             paths = _samples(d, v.name)
             if not paths and grid_path and v.name in CANONICAL_NAMES:
                 if grid is None:
                     grid = split_grid(read_image(grid_path, "grid guidance image"), shape)
-                images.append(_check_image(grid[v.name], f"{grid_path} ({v.name} view)", shape))
+                img = _check_image(grid[v.name], f"{grid_path} ({v.name} view)", shape)
+                if is_blank(img):
+                    blank.append(f"{grid_path} ({v.name} view)")
+                    continue
+                images.append(img)
                 index.append(i)
                 files.append(f"{os.path.basename(grid_path)}:{v.name}")
                 continue
@@ -152,13 +161,24 @@ class ImagesPrior(Prior):
                 missing.append(v.name)
                 continue
             for p in paths:
-                images.append(_check_image(read_image(p, "guidance image"), p, shape))
+                img = _check_image(read_image(p, "guidance image"), p, shape)
+                if is_blank(img):
+                    blank.append(p)
+                    continue
+                images.append(img)
                 index.append(i)
                 files.append(os.path.basename(p))
+        # a view left undrawn gives no constraints (users and the studio often leave some);
+        # only guidance with nothing drawn at all is an error
+        if blank and not images and not missing:
+            raise ImageError(f"every guidance image is blank (a single colour), e.g. {blank[0]}; draw the quad "
+                             "lines as dark strokes over the view's render")
+        for p in blank:
+            warnings.warn(f"{p} is blank (a single colour); that view gives no constraints", UserWarning)
         if missing and (not self.allow_missing or not images):
             want = ", ".join(f"{n}_guidance.png" for n in missing)
             raise ImageError(f"no guidance image for view(s) {', '.join(missing)} in {d}: add {want} "
                              f"(same size as {missing[0]}_render.png from 'crosslift render')"
                              + ("" if self.allow_missing else ", or leave those views out with --views"))
-        record = dict(prior="images", directory=os.path.abspath(d), files=files, missing=missing)
+        record = dict(prior="images", directory=os.path.abspath(d), files=files, missing=missing, blank=blank)
         return Guidance(images=images, view=index, record=record)

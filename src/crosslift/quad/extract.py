@@ -156,7 +156,7 @@ class _Walks:
         return np.concatenate([act, nxt_keep])
 
 
-def walk(param, face, start, target, max_steps=10000, eps=1e-9, carry=None):
+def walk(param, face, start, target, max_steps=10000, eps=1e-9, carry=None, deadline=None):
     """Straight-line walks in the parameter domain from ``start`` (inside ``face``) to
     ``target``, crossing seams with the transition functions (the iso-line tracing of QEx,
     Ebke et al. 2013), vectorised over all walks: one numpy pass per triangle crossed.
@@ -170,9 +170,11 @@ def walk(param, face, start, target, max_steps=10000, eps=1e-9, carry=None):
     """
     st = _Walks(param, face, start, target, carry)
     active = np.arange(len(face))
-    for _ in range(max_steps):
+    for k in range(max_steps):
         if len(active) == 0:
             break
+        if deadline is not None and k % 32 == 0:
+            deadline.check("corner walks")
         dg = st.degenerate[st.face[active]]
         if np.any(dg):
             active = np.concatenate([active[~dg], st.leave_degenerate(active[dg])])
@@ -221,7 +223,7 @@ def quad_centres(uvc, pos):
 CORNER_OFFSETS = np.array([-0.5 - 0.5j, 0.5 - 0.5j, 0.5 + 0.5j, -0.5 + 0.5j])
 
 
-def walk_to_corners(param, cface, centre):
+def walk_to_corners(param, cface, centre, deadline=None):
     """Corner walk: from every centre along the four half-diagonals to the square's corners
     (counter-clockwise in the chart; QEx, Ebke et al. 2013). Straight walks that run
     into a fold-over get two more tries along the two L-shaped paths (first along u, then v,
@@ -233,16 +235,16 @@ def walk_to_corners(param, cface, centre):
     wf = np.repeat(cface, 4)
     ws = np.repeat(centre, 4)
     wt = ws + np.tile(CORNER_OFFSETS, nq)
-    end_face, end_uv, _ = walk(param, wf, ws, wt)
+    end_face, end_uv, _ = walk(param, wf, ws, wt, deadline=deadline)
     ok = end_face >= 0
     for first_u in (True, False):
         bad = np.flatnonzero(~ok)
         if len(bad) == 0:
             break
         mid = np.where(first_u, wt[bad].real + 1j * ws[bad].imag, ws[bad].real + 1j * wt[bad].imag)
-        f1_, m1_, c1_ = walk(param, wf[bad], ws[bad], mid, carry=wt[bad])
+        f1_, m1_, c1_ = walk(param, wf[bad], ws[bad], mid, carry=wt[bad], deadline=deadline)
         good1 = f1_ >= 0
-        f2_, t2_, _ = walk(param, f1_[good1], m1_[good1], c1_[good1])
+        f2_, t2_, _ = walk(param, f1_[good1], m1_[good1], c1_[good1], deadline=deadline)
         good2 = f2_ >= 0
         idx = bad[good1][good2]
         end_face[idx] = f2_[good2]
@@ -452,7 +454,8 @@ def repair_topology(Vq, Q, vface, vkey, roles, reach):
     return Vq, Q, vface, vkey, counts
 
 
-def improve_quads(Vq, Q, V, F, vkey, roles, relax_iterations, polish, boundary_corner, polish_rounds):
+def improve_quads(Vq, Q, V, F, vkey, roles, relax_iterations, polish, boundary_corner, polish_rounds,
+                  deadline=None):
     """Improvement steps (CrossLift Sec. 4.1 after extraction; not part of QEx): tangential
     relaxation of the badly shaped quads (:func:`relax_quads`),
     then the polish of the quads below SJ ``polish`` (:func:`untangle_quads` with
@@ -465,7 +468,8 @@ def improve_quads(Vq, Q, V, F, vkey, roles, relax_iterations, polish, boundary_c
     folded[Q[face_scaled_jacobian(Vq, Q) <= 0].ravel()] = True
     fixed = quad_boundary | (roles.on_feature & ~folded)
     on_surface = ClosestPoints(V, F)
-    Vq = relax_quads(Vq, Q, V, F, fixed=fixed, iterations=relax_iterations, closest=on_surface)
+    Vq = relax_quads(Vq, Q, V, F, fixed=fixed, iterations=relax_iterations, closest=on_surface,
+                     deadline=deadline)
     if polish <= 0:
         return Vq
     slide = quad_boundary & roles.input_boundary & ~roles.on_feature
@@ -475,15 +479,15 @@ def improve_quads(Vq, Q, V, F, vkey, roles, relax_iterations, polish, boundary_c
     for _ in range(3):
         if roles.on_boundary is not None and np.any(slide):
             Vq = untangle_quads(Vq, Q, V, roles.bedges, fixed=~slide, threshold=polish, rounds=polish_rounds,
-                                objective="sum", gain=1e-4, closest=roles.on_boundary)
+                                objective="sum", gain=1e-4, closest=roles.on_boundary, deadline=deadline)
         Vq = untangle_quads(Vq, Q, V, F, fixed=fixed, threshold=polish, rounds=polish_rounds,
-                            objective="sum", gain=1e-4, closest=on_surface)
+                            objective="sum", gain=1e-4, closest=on_surface, deadline=deadline)
     return Vq
 
 
 def extract_quads(param, snap: float = 1e-6, relax_iterations: int = 10,
                   sharp_angle: float = 60.0, polish: float = 0.98, boundary_corner: float = 30.0,
-                  polish_rounds: int = 20) -> "QuadMesh":
+                  polish_rounds: int = 20, deadline=None) -> "QuadMesh":
     """Extract the quads of an integer-grid map.
 
     Parameters
@@ -505,18 +509,27 @@ def extract_quads(param, snap: float = 1e-6, relax_iterations: int = 10,
     boundary_corner : float
     polish_rounds : int
         Rounds of each of the three polish passes.
+    deadline : crosslift.progress.Deadline, optional
+        The quad stage's time limit, checked between the steps and inside the walk, repair and
+        relaxation loops (a :class:`crosslift.errors.TimeLimitError` past it).
 
     Returns
     -------
     QuadMesh
     """
+    def check(step):
+        if deadline is not None:
+            deadline.check(step)
+
     V, F = param.V, param.F
     uvc = param.uv_complex
     topo = edge_topology(F, len(V))
     D = ((np.conj(uvc[:, 1] - uvc[:, 0])) * (uvc[:, 2] - uvc[:, 0])).imag
     vgroup = zero_length_groups(F, uvc, len(V))
     cface, centre = quad_centres(uvc, np.flatnonzero(np.abs(D) > 1e-13))
-    end_face, end_uv, ok = walk_to_corners(param, cface, centre)
+    check("quad centres")
+    end_face, end_uv, ok = walk_to_corners(param, cface, centre, deadline)
+    check("corner walks")
     key, lam, ef = corner_keys(uvc, F, topo.face_edges, vgroup, end_face, end_uv, ok, snap)
     P3 = np.einsum("wk,wkd->wd", lam, V[F[ef]])
     Vq, vface, vkey, Q, quad_ok = merge_corners(key, P3, ef, ok)
@@ -525,12 +538,16 @@ def extract_quads(param, snap: float = 1e-6, relax_iterations: int = 10,
     roles = grid_roles(V, F, topo, Vq, Q, vkey, sharp_angle)
     # grid vertices up to two quad lengths inside the boundary that belong on it (lilium's smooth
     # field left one at 1.26 h); farther than that it is not a notch of the boundary
+    check("corner keys and merge")
     Vq, Q, vface, vkey, counts = repair_topology(Vq, Q, vface, vkey, roles, reach=2.0 * param.h)
+    check("topology repair")
     chk = check_quad_mesh(Q, len(Vq))
     hole_vertices = int(np.sum(boundary_vertices(Q, len(Vq)) & ~roles.input_boundary))
     Vraw = Vq
     if relax_iterations > 0 and len(Q):
-        Vq = improve_quads(Vq, Q, V, F, vkey, roles, relax_iterations, polish, boundary_corner, polish_rounds)
+        Vq = improve_quads(Vq, Q, V, F, vkey, roles, relax_iterations, polish, boundary_corner, polish_rounds,
+                           deadline)
+    check("relaxation")
     diag = dict(
         centres=int(len(centre)), failed_walks=int((~ok).sum()), dropped_squares=int((~quad_ok).sum()),
         degenerate_squares=n_degenerate, flipped_triangles=int(np.sum(D <= 0)), hole_vertices=hole_vertices,

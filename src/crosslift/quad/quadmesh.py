@@ -5,6 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
 
 from crosslift.core.topology import corner_fans
 
@@ -81,3 +83,43 @@ def check_quad_mesh(Q, n_vertices: int) -> dict:
     em, orr, vm = nonman_e == 0, misoriented == 0, nonman_v == 0
     return dict(edge_manifold=em, oriented=orr, vertex_manifold=vm, nonmanifold_edges=nonman_e,
                 misoriented_edges=misoriented, nonmanifold_vertices=nonman_v, manifold=em and orr and vm)
+
+
+def face_components(F, n_vertices: int) -> np.ndarray:
+    """(m,) int64 connected component (through shared vertices) of every face of ``F``."""
+    F = np.asarray(F, dtype=np.int64)
+    m = len(F)
+    rows = np.repeat(np.arange(m), 3)
+    g = sp.coo_matrix((np.ones(3 * m), (rows, F.ravel())), shape=(m, n_vertices)).tocsr()
+    _, label = connected_components(g @ g.T, directed=False)
+    return label.astype(np.int64)
+
+
+def uncovered_components(F, n_vertices: int, q: QuadMesh) -> list[np.ndarray]:
+    """The faces of every input component that no quad vertex lies on (components smaller than
+    a quad, which the extraction leaves out), as one (k,) int64 array of face indices each."""
+    label = face_components(F, n_vertices)
+    vf = np.asarray(q.vertex_face, dtype=np.int64)
+    covered = np.zeros(label.max() + 1 if len(label) else 0, dtype=bool)
+    covered[label[vf[vf >= 0]]] = True
+    return [np.flatnonzero(label == c) for c in np.flatnonzero(~covered)]
+
+
+def append_quads(q: QuadMesh, parts: list) -> QuadMesh:
+    """``q`` with the quads of ``parts`` (QuadMesh objects whose ``vertex_face`` already indexes
+    the input faces) added as further components."""
+    Vq, Q, vf, Vx = [q.Vq], [q.Q], [q.vertex_face], [q.V_extracted]
+    n = len(q.Vq)
+    manifold, holes = q.is_manifold, q.has_holes
+    for p in parts:
+        Vq.append(p.Vq)
+        Q.append(p.Q + n)
+        vf.append(p.vertex_face)
+        Vx.append(p.V_extracted)
+        n += len(p.Vq)
+        manifold &= p.is_manifold
+        holes |= p.has_holes
+    diag = dict(q.diagnostics)
+    return QuadMesh(Vq=np.vstack(Vq), Q=np.vstack(Q).astype(np.int64), is_pure_quad=q.is_pure_quad or bool(parts),
+                    is_manifold=bool(manifold), diagnostics=diag, vertex_face=np.concatenate(vf),
+                    V_extracted=np.vstack(Vx), has_holes=bool(holes))

@@ -68,7 +68,7 @@ def undo_worse(Vq, Vprev, Q, sj_prev):
 
 
 def relax_quads(Vq, Q, V, F, fixed=None, iterations: int = 10, step: float = 0.5, rings: int = 2,
-                threshold: float = 0.95, closest=None):
+                threshold: float = 0.95, closest=None, deadline=None):
     """Tangential smoothing of the badly shaped part of a quad mesh, kept on the input surface.
 
     The vertices of quads whose minimum corner scaled Jacobian is below ``threshold``, grown by
@@ -114,6 +114,8 @@ def relax_quads(Vq, Q, V, F, fixed=None, iterations: int = 10, step: float = 0.5
     closest = closest_of(V, F, closest)
     sj_prev = sj
     for _ in range(iterations):
+        if deadline is not None:
+            deadline.check("relaxation")
         nv = quad_vertex_normals(Vq, Q)
         mean = (A @ Vq) / np.maximum(deg, 1)[:, None]
         d = mean - Vq
@@ -123,7 +125,7 @@ def relax_quads(Vq, Q, V, F, fixed=None, iterations: int = 10, step: float = 0.5
         Vq[move] = C
         undo_worse(Vq, Vprev, Q, sj_prev)
         sj_prev = face_scaled_jacobian(Vq, Q)
-    return untangle_quads(Vq, Q, V, F, fixed=fixed, closest=closest)
+    return untangle_quads(Vq, Q, V, F, fixed=fixed, closest=closest, deadline=deadline)
 
 
 def independent_movers(sj, Q, cand, tie):
@@ -190,7 +192,7 @@ def best_positions(Vq, Q, Mq, S, sj, C, objective, gain):
 
 
 def untangle_quads(Vq, Q, V, F, fixed=None, threshold: float = 0.5, rounds: int = 40, seed: int = 0,
-                   objective: str = "min", gain: float = 1e-3, closest=None):
+                   objective: str = "min", gain: float = 1e-3, closest=None, deadline=None):
     """Move the vertices of the worst quads to where the worst of their quads is best.
 
     Laplacian smoothing cannot open every badly shaped quad (a quad between two adjacent
@@ -225,6 +227,8 @@ def untangle_quads(Vq, Q, V, F, fixed=None, threshold: float = 0.5, rounds: int 
     deg = np.maximum(np.asarray(A.sum(1)).ravel(), 1)
     closest = closest_of(V, F, closest)
     for _ in range(rounds):
+        if deadline is not None:
+            deadline.check("untangling")
         sj = face_scaled_jacobian(Vq, Q)
         bad = sj < threshold
         if not np.any(bad):

@@ -434,7 +434,7 @@ def build_seamless_system(V, F, topo, loc, comb, cm, sing, h, collapse_radius, c
 def parameterize(V, F, power_field, scale: float | None = None, target_quads: int | None = None,
                  time_limit: float | None = 600.0, curl_reduction: bool = True, stiffening_iterations: int = 5,
                  h: float | None = None, progress=None, collapse_radius: float = 0.5, dipole_radius: float = 1.0,
-                 boundary_alignment: bool = True) -> Parameterization:
+                 boundary_alignment: bool = True, deadline: Deadline | None = None) -> Parameterization:
     """Seamless integer-grid map of a cross field (MIQ, Bommes et al. 2009; CrossLift Sec. 4.1).
 
     Any genus, several components and boundaries. The steps: the field prepared at the scale of
@@ -478,6 +478,9 @@ def parameterize(V, F, power_field, scale: float | None = None, target_quads: in
     boundary_alignment : bool
         Before integration, turn the field to the boundary with :func:`align_to_boundary`
         (boundary edges become integer iso-lines, which a field across the boundary folds).
+    deadline : crosslift.progress.Deadline, optional
+        A running time limit shared with the stages after this one (the extraction); replaces
+        ``time_limit`` and ``progress``.
 
     Returns
     -------
@@ -492,8 +495,9 @@ def parameterize(V, F, power_field, scale: float | None = None, target_quads: in
     SolveError
         The linear solve failed.
     """
-    deadline = Deadline(time_limit, progress, task="quad meshing",
-                        hint="the field is kept; raise --time-limit or use a coarser --scale")
+    if deadline is None:
+        deadline = Deadline(time_limit, progress, task="quad meshing",
+                            hint="the field is kept; raise --time-limit or use a coarser --scale")
     V, F, P4 = checked_input(V, F, power_field)
     h = float(target_edge_length(V, F, scale, target_quads) if h is None else h)
     P4, n_dipoles = prepare_field(V, F, P4, h, boundary_alignment, dipole_radius)

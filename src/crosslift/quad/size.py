@@ -52,3 +52,17 @@ def target_edge_length(V, F, scale: float | None = None, target_quads: int | Non
     g = quad_size(V, F, 16.0 if scale is None else float(scale))
     diag = float(np.linalg.norm(V.max(0) - V.min(0)))
     return diag / g
+
+
+def estimated_quads(V, F, scale: float | None = None, target_quads: int | None = None) -> float:
+    """About how many quads a quad size gives: ``A / h**2`` for the target edge length ``h`` of
+    :func:`target_edge_length` (``target_quads`` itself when given). Cheap (one pass over the
+    edges), so a size that cannot fit is refused before the field and the map are computed."""
+    if target_quads is not None:
+        return float(target_quads)
+    V = np.asarray(V, dtype=np.float64)
+    A = float(face_areas(V, F).sum())
+    if not A > 0:
+        return 0.0
+    h = target_edge_length(V, F, scale)
+    return A / h**2 if h > 0 else float("inf")

@@ -38,6 +38,7 @@ import numpy as np
 from crosslift.core.geometry import face_areas, face_normals
 from crosslift.errors import InputError
 from crosslift.io.images import save_png
+from crosslift.limits import render_bytes, require_memory
 from crosslift.views.cameras import CANONICAL_NAMES
 from crosslift.views.grid import compose_grid
 from crosslift.views.raycast import Raycaster
@@ -293,6 +294,12 @@ def render_views(mesh, cameras, raycaster=None, crease_deg: float = 40.0,
         One per camera, with ``textured`` set when the mesh has UVs and a texture.
     """
 
+    cameras = list(cameras)
+    if cameras:
+        # refuse before the first ray is cast what the machine cannot hold
+        res = max(max(c.width, c.height) for c in cameras)
+        require_memory(render_bytes(len(cameras), res), f"rendering {len(cameras)} views at {res} px",
+                       "use a lower --resolution or fewer views")
     if raycaster is None:
         raycaster = Raycaster(mesh.V, mesh.F)
     cn = corner_normals(mesh.V, mesh.F, crease_deg)

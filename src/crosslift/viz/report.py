@@ -11,6 +11,7 @@ import json
 import os
 
 from crosslift.io.atomic import atomic_write
+from crosslift.redact import redact_options
 
 _CSS = """
 body{font-family:system-ui,sans-serif;margin:24px;color:#222;max-width:1400px}
@@ -87,7 +88,8 @@ def write_report(path, title: str, sections: dict) -> str:
     for key, heading in (("metrics", "Quad metrics"), ("diagnostics", "Field diagnostics"),
                          ("timings", "Timings (s)"), ("parameters", "Parameters"), ("files", "Files")):
         if sections.get(key):
-            out.append(f"<h2>{heading}</h2>{_table(sections[key])}")
+            # a key given on the command line must not land in the report
+            out.append(f"<h2>{heading}</h2>{_table(redact_options(sections[key]))}")
     out.append("</body></html>")
     with atomic_write(path) as fh:
         fh.write("\n".join(out))

@@ -1,0 +1,173 @@
+"""The accepted range of every numeric option, and the resource checks made before a stage starts.
+
+:data:`RANGES` is the one table of option ranges: the command line checks flags and config-file
+values against it (:mod:`crosslift.cli.options`), and the library checks the same names
+(:class:`crosslift.pipeline.FieldOptions`, the quad size), so a value is refused the same way
+wherever it comes from, before any stage runs. :func:`require_memory` refuses a render or a solve
+whose estimated memory the machine cannot hold, before allocating it.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+
+from crosslift.errors import InputError
+
+__all__ = ["Range", "RANGES", "MAX_VIEWS", "MAX_QUADS", "MIN_RESOLUTION", "MAX_RESOLUTION",
+           "check_range", "available_memory", "require_memory", "render_bytes", "quad_bytes", "solve_bytes",
+           "check_quad_count"]
+
+MIN_RESOLUTION = 16  # one rule for render, field and run: below 16 px no structure tensor fits
+MAX_RESOLUTION = 8192
+# 6 canonical views plus extra views: more views than this add no coverage (the Fibonacci
+# sphere at 64 views already samples every direction within 15 degrees) but cost files and memory
+MAX_VIEWS = 256
+MAX_QUADS = 5_000_000  # about 4 GB for the map and the extraction (quad_bytes)
+
+
+@dataclass(frozen=True)
+class Range:
+    """``lo <= value <= hi`` (``<`` where open), finite, an integer when ``integer``."""
+
+    lo: float | None = None
+    hi: float | None = None
+    lo_open: bool = False
+    hi_open: bool = False
+    integer: bool = False
+
+    def describe(self) -> str:
+        kind = "an integer" if self.integer else "a finite number"
+        parts = []
+        if self.lo is not None:
+            parts.append(f"{'>' if self.lo_open else '>='} {self.lo:g}")
+        if self.hi is not None:
+            parts.append(f"{'<' if self.hi_open else '<='} {self.hi:g}")
+        return kind + (" " + " and ".join(parts) if parts else "")
+
+    def contains(self, value) -> bool:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return False
+        if self.integer and not float(value).is_integer():
+            return False
+        if not math.isfinite(value):
+            return False
+        if self.lo is not None and (value <= self.lo if self.lo_open else value < self.lo):
+            return False
+        if self.hi is not None and (value >= self.hi if self.hi_open else value > self.hi):
+            return False
+        return True
+
+
+RANGES: dict[str, Range] = {
+    # views
+    "resolution": Range(MIN_RESOLUTION, MAX_RESOLUTION, integer=True),
+    "extra_views": Range(0, MAX_VIEWS - 6, integer=True),
+    "silhouette_px": Range(0, 1000, integer=True),
+    # field
+    "lambda_s": Range(0, 1e12, lo_open=True),
+    "lambda_c": Range(0, 1e12, lo_open=True),
+    "lambda_c_multi": Range(0, 1e12, lo_open=True),
+    "sharp_edges": Range(0, 180),
+    "curvature_smoothing": Range(0, 1e6),
+    "ransac_iterations": Range(1, 100_000, integer=True),
+    # geometry prior (its relations, low < high, are checked by FieldOptions.validate)
+    "geometry_low": Range(0, 1e6),
+    "geometry_high": Range(0, 1e6),
+    "geometry_scale": Range(0, 1e6, lo_open=True),
+    "geometry_dipole_radius": Range(0, 1e6),
+    "ransac_threshold": Range(0, 90, lo_open=True),
+    "seed": Range(0, 2**32 - 1, integer=True),
+    # priors
+    "samples": Range(1, 64, integer=True),
+    "steps": Range(1, 1000, integer=True),
+    "dropout": Range(0, 1),
+    "jitter": Range(0, 1000),
+    "line_width": Range(0, 1000, lo_open=True),
+    "contrast": Range(0, 1, lo_open=True),
+    "blur": Range(0, 1000),
+    "jpeg_quality": Range(1, 100, integer=True),
+    # quads
+    "scale": Range(0, 1e6, lo_open=True),
+    "quads": Range(4, MAX_QUADS, integer=True),
+    "time_limit": Range(0, 1e7, lo_open=True),
+}
+
+
+def check_range(name: str, value, label: str | None = None):
+    """Raise an :class:`InputError` when ``value`` is outside ``RANGES[name]`` (None passes).
+
+    ``label`` names the option in the message (default ``--name-with-dashes``)."""
+    rng = RANGES.get(name)
+    if rng is None or value is None:
+        return value
+    if not rng.contains(value):
+        label = label or "--" + name.replace("_", "-")
+        raise InputError(f"{label} must be {rng.describe()}, got {value!r}")
+    return value
+
+
+def available_memory() -> int:
+    """Bytes the machine can still give this process (MemAvailable, else physical memory)."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    except (ValueError, OSError, AttributeError):  # pragma: no cover - non-POSIX
+        return 1 << 62
+
+
+def _gib(n: float) -> str:
+    return f"{n / 2**30:.1f} GiB"
+
+
+def require_memory(nbytes: float, what: str, fix: str) -> None:
+    """Refuse (InputError) a step whose estimated memory ``nbytes`` is above what is available."""
+    have = available_memory()
+    if nbytes > 0.9 * have:
+        raise InputError(f"{what} would need about {_gib(nbytes)} of memory but {_gib(have)} is available; {fix}")
+
+
+# bytes per pixel: the ray cast of one view peaks at about 265 (measured on 1024^2 and 2048^2
+# views of an icosphere); each finished view keeps its raster and images, about 100
+_RENDER_PEAK, _RENDER_KEPT = 280, 110
+
+
+def render_bytes(n_views: int, resolution: int) -> float:
+    """Estimated peak memory of rendering ``n_views`` views of ``resolution``^2 pixels."""
+    px = float(resolution) ** 2
+    return px * (_RENDER_PEAK + _RENDER_KEPT * max(int(n_views) - 1, 0))
+
+
+# the power-field solver (operator, factorization, solve) peaks at about 4.7 kB per face on a
+# 20k-face sphere and 5.3 kB on an 82k-face one (fill-in grows slowly); 6 kB leaves room
+_SOLVE_PER_FACE = 6000
+
+
+def solve_bytes(n_faces: int) -> float:
+    """Estimated peak memory of the field solve on ``n_faces`` faces."""
+    return float(_SOLVE_PER_FACE) * int(n_faces)
+
+
+def quad_bytes(n_quads: float) -> float:
+    """Estimated memory of parameterizing and extracting about ``n_quads`` quads (the map is
+    refined to the quads; about 800 bytes per quad across the walks and the repair)."""
+    return 800.0 * float(n_quads)
+
+
+def check_quad_count(n_quads: float, how: str) -> None:
+    """Refuse a quad size that gives fewer than 1 or more than :data:`MAX_QUADS` quads, or more
+    than the memory holds; ``how`` says which option chose it."""
+    if not math.isfinite(n_quads) or n_quads > MAX_QUADS:
+        raise InputError(f"{how} asks for about {n_quads:.3g} quads, more than the {MAX_QUADS:,} allowed; "
+                         "use a smaller --scale or --quads")
+    if n_quads < 1:
+        raise InputError(f"{how} gives fewer than one quad (about {n_quads:.3g}) on this mesh; "
+                         "use a larger --scale or --quads")
+    require_memory(quad_bytes(n_quads), f"{how} (about {n_quads:,.0f} quads)", "use a smaller --scale or --quads")

@@ -1,0 +1,179 @@
+"""Fuzz test (issue 18): a few hundred malformed OBJ, PLY, OFF and STL files and images from a
+fixed seed, through the real command line in-process. Every case ends with exit 0 and a valid
+result or exactly one ``crosslift: error:`` line with a user error code, never a traceback or an
+internal error, and leaves no temporary file."""
+
+import io
+import os
+import random
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from crosslift.cli import main
+
+SEED = 18
+N_MESH = 260
+N_IMAGE = 60
+
+# an octahedron: a closed valid mesh before mutation
+TRI = [(1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1)]
+FACES = [(0, 2, 4), (2, 1, 4), (1, 3, 4), (3, 0, 4), (2, 0, 5), (1, 2, 5), (3, 1, 5), (0, 3, 5)]
+
+NASTY_NUMBERS = ["nan", "inf", "-inf", "1e308", "1e30", "-0", "1e-320", "0x1", "", "1,5", "1e23",
+                 "99999999999999999999999", "-1", "0", "4294967296", "3.", ".", "+", "--1", "\u00e9"]
+
+
+def obj_text(rng):
+    lines = [f"v {x} {y} {z}" for x, y, z in TRI] + [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in FACES]
+    return lines
+
+
+def off_text(rng):
+    return ["OFF", f"{len(TRI)} {len(FACES)} 0"] + [f"{x} {y} {z}" for x, y, z in TRI] + [
+        f"3 {a} {b} {c}" for a, b, c in FACES]
+
+
+def ply_text(rng):
+    return ["ply", "format ascii 1.0", f"element vertex {len(TRI)}", "property float x", "property float y",
+            "property float z", f"element face {len(FACES)}", "property list uchar int vertex_indices",
+            "end_header"] + [f"{x} {y} {z}" for x, y, z in TRI] + [f"3 {a} {b} {c}" for a, b, c in FACES]
+
+
+def stl_text(rng):
+    V = np.array(TRI, float)
+    out = ["solid fuzz"]
+    for f in FACES:
+        out += ["facet normal 0 0 0", "outer loop"] + [f"vertex {V[i][0]} {V[i][1]} {V[i][2]}" for i in f] + [
+            "endloop", "endfacet"]
+    return out + ["endsolid fuzz"]
+
+
+def mutate_lines(rng, lines):
+    lines = list(lines)
+    for _ in range(rng.randint(1, 4)):
+        op = rng.randrange(9)
+        k = rng.randrange(len(lines)) if lines else 0
+        if not lines:
+            lines.append("")
+        elif op == 0:
+            del lines[k]
+        elif op == 1:  # a number replaced by a nasty one
+            parts = lines[k].split()
+            if parts:
+                parts[rng.randrange(len(parts))] = rng.choice(NASTY_NUMBERS)
+            lines[k] = " ".join(parts)
+        elif op == 2:
+            lines.insert(k, lines[k])
+        elif op == 3:
+            lines = lines[:k]
+        elif op == 4:
+            lines[k] = lines[k][: rng.randrange(len(lines[k]) + 1)]
+        elif op == 5:
+            lines.insert(k, "".join(chr(rng.randrange(1, 0x2FF)) for _ in range(rng.randrange(1, 12))))
+        elif op == 6:
+            lines[k] = lines[k] + " " + rng.choice(NASTY_NUMBERS)
+        elif op == 7:
+            lines[k] = lines[k].replace(" ", "\t")
+        else:
+            rng.shuffle(lines)
+    return lines
+
+
+def mesh_case(rng, i):
+    kind = rng.choice(["obj", "obj", "off", "ply", "stl"])
+    base = {"obj": obj_text, "off": off_text, "ply": ply_text, "stl": stl_text}[kind](rng)
+    data = ("\n".join(mutate_lines(rng, base)) + "\n").encode("utf-8", "surrogatepass")
+    r = rng.random()
+    if r < 0.1:
+        data = b"\xef\xbb\xbf" + data
+    elif r < 0.2:
+        data = data[: rng.randrange(len(data) + 1)]
+    elif r < 0.27:
+        data = bytes(rng.randrange(256) for _ in range(rng.randrange(1, 400)))
+    return f"m{i:03d}.{kind}", data
+
+
+def image_case(rng, i):
+    w, h = rng.choice([(1, 1), (0, 0), (16, 16), (3, 70), (64, 64)])
+    buf = io.BytesIO()
+    if w:
+        arr = np.frombuffer(bytes(rng.randrange(256) for _ in range(w * h * 3)), np.uint8).reshape(h, w, 3)
+        Image.fromarray(arr).save(buf, format=rng.choice(["PNG", "JPEG", "BMP"]))
+    data = buf.getvalue()
+    r = rng.random()
+    if r < 0.4 and data:
+        data = data[: rng.randrange(len(data))]
+    elif r < 0.6 and data:
+        b = bytearray(data)
+        for _ in range(rng.randrange(1, 20)):
+            b[rng.randrange(len(b))] = rng.randrange(256)
+        data = bytes(b)
+    elif r < 0.7:
+        data = b"\x89PNG\r\n\x1a\n" + bytes(rng.randrange(256) for _ in range(rng.randrange(40)))
+    return f"t{i:03d}.png", data
+
+
+def textured_obj(folder):
+    p = folder / "tex.obj"
+    lines = [f"v {x} {y} {z}" for x, y, z in TRI] + ["vt 0 0", "vt 1 0", "vt 0 1"]
+    lines += [f"f {a + 1}/1 {b + 1}/2 {c + 1}/3" for a, b, c in FACES]
+    p.write_text("\n".join(lines) + "\n")
+    return p
+
+
+def check(rc, captured, folder):
+    text = captured.out + captured.err
+    assert "Traceback" not in text and "internal error" not in text, text
+    errors = [ln for ln in captured.err.splitlines() if ln.startswith("crosslift: error:")]
+    if rc == 0:
+        assert not errors, text
+    else:
+        assert rc in (2, 3, 4, 5) and len(errors) == 1, (rc, text)
+    left = [n for n in os.listdir(folder) if n.endswith(".tmp")]
+    assert not left, left
+
+
+def test_fuzzed_meshes_and_images_end_in_a_result_or_one_error_line(tmp_path, capsys):
+    rng = random.Random(SEED)
+    outcomes = {"ok": 0, "error": 0}
+    mesh_dir = tmp_path / "meshes"
+    mesh_dir.mkdir()
+    for i in range(N_MESH):
+        name, data = mesh_case(rng, i)
+        path = mesh_dir / name
+        path.write_bytes(data)
+        rc = main(["info", str(path)])
+        check(rc, capsys.readouterr(), mesh_dir)
+        outcomes["ok" if rc == 0 else "error"] += 1
+    tex_mesh = textured_obj(tmp_path)
+    img_dir = tmp_path / "images"
+    img_dir.mkdir()
+    for i in range(N_IMAGE):
+        name, data = image_case(rng, i)
+        path = img_dir / name
+        path.write_bytes(data)
+        out = tmp_path / f"views{i:03d}"
+        rc = main(["render", str(tex_mesh), "-o", str(out), "--views", "front", "--resolution", "16",
+                   "--texture", str(path)])
+        check(rc, capsys.readouterr(), img_dir)
+        if out.exists():
+            assert not [n for n in os.listdir(out) if n.endswith(".tmp")]
+        outcomes["ok" if rc == 0 else "error"] += 1
+    # the generator makes both kinds of case (a fuzzer that only produced errors would test little)
+    assert outcomes["ok"] > 20 and outcomes["error"] > 100, outcomes
+
+
+@pytest.mark.parametrize("argv_tail", [["--resolution", "x"], ["--views", "nine"], ["--up", "w"],
+                                       ["--extra-views", "-1"]])
+def test_fuzzed_options_are_one_line(tmp_path, capsys, argv_tail):
+    mesh = tmp_path / "m.obj"
+    mesh.write_text("\n".join(obj_text(None)) + "\n")
+    try:
+        rc = main(["render", str(mesh), "-o", str(tmp_path / "v"), *argv_tail])
+    except SystemExit as exc:  # argparse refuses an unconvertible flag itself (exit 2, usage line)
+        rc = exc.code
+    captured = capsys.readouterr()
+    assert rc == 2 and "Traceback" not in captured.err
+    assert captured.err.strip().splitlines()[-1].startswith(("crosslift: error:", "crosslift render: error:"))
