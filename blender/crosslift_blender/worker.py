@@ -104,8 +104,7 @@ def curvature_with_strokes(mesh, opts, prior, progress):
     from crosslift.field.constraints import curvature_constraints, edge_constraints, sharp_edges
     from crosslift.field.power_field import PowerFieldSolver
     from crosslift.core.topology import edge_indices
-    from crosslift.pipeline import (backproject_stage, directions_stage, guidance_stage,
-                                    render_stage)
+    from crosslift.pipeline import backproject_stage, directions_stage, guidance_stage, render_stage
     from crosslift.quad.size import target_edge_length
 
     solver = PowerFieldSolver(mesh.V, mesh.F, opts.n)

@@ -39,6 +39,7 @@ from crosslift.field.per_view import image_space_view_field, per_view_field
 from crosslift.field.power_field import PowerFieldSolver
 from crosslift.field.ransac import ransac_views
 from crosslift.field.singularities import vertex_indices
+from crosslift.io.jsonio import write_json
 from crosslift.limits import check_quad_count, check_range
 from crosslift.mesh.load import load_mesh
 from crosslift.mesh.types import Mesh
@@ -52,10 +53,20 @@ from crosslift.priors import get_prior
 from crosslift.priors.base import GEOMETRIC
 from crosslift.progress import Deadline, Progress
 from crosslift.quad.extract import extract_quads
+from crosslift.quad.memory import check_memory, refuse_line
 from crosslift.quad.prepare import cancel_close_dipoles
 from crosslift.quad.quadmesh import append_quads, uncovered_components
+from crosslift.quad.relax import ClosestPoints
 from crosslift.quad.seamless import parameterize
 from crosslift.quad.size import estimated_quads, target_edge_length
+from crosslift.quad.working_mesh import (
+    TRIANGLES_PER_QUAD,
+    project_to_surface,
+    quad_count,
+    simplify_mesh,
+    transfer_field,
+    working_face_count,
+)
 from crosslift.views.cache import (
     CachedRaycaster,
     load_rasters,
@@ -468,8 +479,12 @@ def geometric_field(mesh: Mesh, prior: str, opts: FieldOptions, solver: PowerFie
             if opts.curvature_smoothing > 0:
 
                 length = opts.curvature_smoothing * target_edge_length(mesh.V, mesh.F)
+            if mesh.n_faces > 200_000:  # both steps take many seconds at this size
+                progress.message(f"principal curvatures of {mesh.n_vertices} vertices ...")
             c = curvature_constraints(mesh.V, mesh.F, opts.n, length=length)
             diagnostics["constraints"] = int(len(c))
+            if mesh.n_faces > 200_000:
+                progress.message(f"field solve over {mesh.n_faces} faces ({len(c)} constraints) ...")
             res = solver.solve(c.faces, c.values, c.weights, lambda_s=opts.lambda_s, lambda_c=opts.lambda_c,
                                hard_faces=hf, hard_values=hv)
         elif prior == "geometry":
@@ -730,6 +745,103 @@ def small_components_stage(mesh: Mesh, fr, q, h: float, keep: bool, deadline, pr
     return append_quads(q, parts)
 
 
+WORKING_MESH = ("auto", "on", "off")
+# the working mesh is made when the input has more than this many times its triangles and more
+# than AUTO_WORKING_MIN faces: below that, simplifying saves little (the full path takes seconds)
+# and the input is used as it is, bit-identical (the 16 benchmark meshes have 1k to 40k faces)
+AUTO_WORKING_RATIO = 2.0
+AUTO_WORKING_MIN = 100_000
+
+
+def mesh_quads(V, F, power, progress: Progress | None = None, working_mesh: str = "auto",
+               triangles_per_quad: float | None = None, deadline: Deadline | None = None, **quad_options):
+    """Parameterization and extraction of a cross field, on a working mesh where that pays.
+
+    Parameters
+    ----------
+    V : (n, 3) float64
+    F : (m, 3) int64
+    power : (m,) complex128
+    working_mesh : ``auto`` (when the input has more than ``AUTO_WORKING_RATIO`` times the
+        triangles the working mesh would have, and more than ``AUTO_WORKING_MIN``), ``on``
+        (whenever it has fewer than the input) or ``off`` (see :mod:`crosslift.quad.working_mesh`).
+    triangles_per_quad : float, triangles of the working mesh per target quad
+    **quad_options : :func:`crosslift.quad.seamless.parameterize` options
+
+    Returns
+    -------
+    (Parameterization, QuadMesh); the parameterization lives on the working mesh when one was
+    used (``param.diagnostics["working_mesh"]`` says which), the quads on the input surface.
+    """
+    progress = progress or Progress(quiet=True)
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    h, target, tpq = _working_target(V, F, working_mesh, triangles_per_quad, quad_options)
+    wm = None
+    if _use_working_mesh(len(F), target, working_mesh, progress):
+        with progress.stage("working mesh") as st:
+            closest = ClosestPoints(V, F)
+            try:
+                wm = simplify_mesh(V, F, target, closest=closest, progress=progress.message)
+                power = transfer_field(V, F, power, wm.V, wm.F, closest_input=closest)
+                st["info"] = f"{len(wm.F)} triangles ({wm.method}, {tpq:g} per quad)"
+            except CrossLiftError as exc:
+                progress.message(f"no working mesh ({exc}); parameterizing the input")
+                wm = None
+    if wm is None:
+        return _param_and_extract(V, F, power, progress, deadline, quad_options)
+    opts = {k: v for k, v in quad_options.items() if k not in ("scale", "target_quads", "h")}
+    param, q = _param_and_extract(wm.V, wm.F, power, progress, deadline, dict(opts, h=h))
+    param.diagnostics["working_mesh"] = {"faces": int(len(wm.F)), "vertices": int(len(wm.V)),
+                                         "method": wm.method, "triangles_per_quad": tpq,
+                                         "input_faces": int(len(F)), "rejected": list(wm.tried)}
+    # onto the input surface: the quads describe the input, not its simplification
+    q.Vq, q.vertex_face = project_to_surface(q.Vq, closest)
+    q.diagnostics["working_mesh_faces"] = int(len(wm.F))
+    return param, q
+
+
+def _working_target(V, F, working_mesh, triangles_per_quad, quad_options):
+    """(quad edge length, triangles of the working mesh, triangles per quad), checked."""
+    if working_mesh not in WORKING_MESH:
+        raise InputError(f"unknown working mesh mode '{working_mesh}'; use one of {', '.join(WORKING_MESH)}")
+    tpq = TRIANGLES_PER_QUAD if triangles_per_quad is None else float(triangles_per_quad)
+    if not tpq > 0:
+        raise InputError(f"--triangles-per-quad must be positive, got {triangles_per_quad}")
+    h = quad_options.get("h")
+    if h is None:
+        h = target_edge_length(V, F, quad_options.get("scale"), quad_options.get("target_quads"))
+    return h, working_face_count(quad_count(V, F, h), tpq), tpq
+
+
+def _use_working_mesh(n_faces: int, target: int, working_mesh: str, progress: Progress) -> bool:
+    """Whether to parameterize a working mesh of ``target`` triangles: asked for, worth it, or the
+    only way the seamless solve fits in memory (else refused in one line)."""
+    use = (working_mesh == "on" and n_faces > target) or (
+        working_mesh == "auto" and n_faces > max(AUTO_WORKING_RATIO * target, AUTO_WORKING_MIN))
+    fits, need, have = check_memory(n_faces)
+    if not fits and not use:
+        if working_mesh == "off" or n_faces <= target:
+            raise SolveError(refuse_line(n_faces, need, have, working_mesh))
+        use = True
+        progress.message(f"the seamless solve of {n_faces} triangles needs about {need / 2**30:.1f} GB, "
+                         f"{have / 2**30:.1f} GB are available: using a working mesh")
+    if use:
+        fits, need, have = check_memory(target)
+        if not fits:
+            raise SolveError(refuse_line(target, need, have, "on"))
+    return use
+
+
+def _param_and_extract(V, F, power, progress: Progress, deadline, quad_options: dict):
+    with progress.stage("parameterization"):
+        param = parameterize(V, F, power, deadline=deadline, **quad_options)
+    with progress.stage("quad extraction") as st:
+        q = extract_quads(param, deadline=deadline)
+        st["info"] = f"{len(q.Q)} faces"
+    return param, q
+
+
 def quad_stages(mesh: Mesh, fr: FieldResult, progress: Progress | None = None, **quad_options):
     """Parameterization, extraction and metrics (Sec. 4.1); returns (param, quads, metrics).
 
@@ -750,12 +862,9 @@ def quad_stages(mesh: Mesh, fr: FieldResult, progress: Progress | None = None, *
     deadline = Deadline(quad_options.pop("time_limit", 600.0), progress, task="quad meshing",
                         hint="the field is kept; raise --time-limit or use a coarser --scale")
     keep_small = bool(quad_options.pop("keep_small_components", False))
-    with progress.stage("parameterization"):
-        param = parameterize(mesh.V, mesh.F, fr.power, deadline=deadline, **quad_options)
-    with progress.stage("quad extraction") as st:
-        q = extract_quads(param, deadline=deadline)
-        q = small_components_stage(mesh, fr, q, param.h, keep_small, deadline, progress, quad_options)
-        st["info"] = f"{len(q.Q)} faces"
+    param, q = mesh_quads(mesh.V, mesh.F, fr.power, progress, deadline=deadline, **quad_options)
+    quad_options = {k: v for k, v in quad_options.items() if k not in ("working_mesh", "triangles_per_quad")}
+    q = small_components_stage(mesh, fr, q, param.h, keep_small, deadline, progress, quad_options)
     if not len(q.Q):
         raise SolveError("the quad extraction gave no quads (the mesh is too small or too coarse for the "
                          "quad size); no usable result: try a finer --scale or a larger --quads")
@@ -832,6 +941,13 @@ def run(mesh_or_path, prior="geometry", out_dir=None, progress: Progress | None 
             where = result.paths.get("field", "the returned Result")
             result.status.append((False, f"quad stage failed: {exc}; the field is in {where}"))
     result.timings = dict(progress.timings, total=time.perf_counter() - t0)
+    if out_dir is not None and "diagnostics" in result.paths:
+        # every stage's time, the quad stages included (diagnostics.json was written after the field)
+
+        fr.diagnostics["timings"] = dict(result.timings)
+        if result.parameterization is not None and "working_mesh" in result.parameterization.diagnostics:
+            fr.diagnostics["working_mesh"] = result.parameterization.diagnostics["working_mesh"]
+        write_json(result.paths["diagnostics"], fr.diagnostics)
     if out_dir is not None and report:
         parameters = config if config is not None else {"prior": getattr(prior, "name", prior), **asdict(opts)}
         result.paths["report"] = _write_report(result, parameters)

@@ -393,13 +393,15 @@ def test_no_raw_runtime_warning(tmp_path, sphere, capsys, monkeypatch):
     assert "RuntimeWarning" not in capsys.readouterr().err
 
 
-def test_triangle_strip_ply_names_the_element(tmp_path, capsys):
+def test_triangle_strip_ply_is_read_as_its_triangles(tmp_path, capsys):
+    # a strip of 4 vertices is 2 triangles (the io.ply reader; its own tests cover restarts)
     p = tmp_path / "strip.ply"
     p.write_text("ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\n"
                  "element tristrips 1\nproperty list int int vertex_indices\nend_header\n"
                  "0 0 0\n1 0 0\n0 1 0\n1 1 0\n4 0 1 2 3\n")
-    assert main(["info", str(p)]) == 2
-    assert "'tristrips'" in error_line(capsys)
+    assert main(["info", str(p), "--json"]) == 0
+    out = capsys.readouterr().out
+    assert '"n_faces": 2' in out
 
 
 def test_small_components_are_reported_and_kept_when_asked():

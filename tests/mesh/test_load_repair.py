@@ -393,9 +393,9 @@ def test_fast_obj_reader_agrees_with_general_reader(name, monkeypatch):
     import crosslift.mesh.load as cm
 
     path = os.path.join(SHARED, name)
-    assert cm._read_obj_fast(open(path).read()) is not None  # the fast path is taken
+    assert cm.read_obj_arrays(open(path, "rb").read()) is not None  # the fast path is taken
     fast = cm._read_obj(path)
-    monkeypatch.setattr(cm, "_read_obj_fast", lambda text: None)
+    monkeypatch.setattr(cm, "read_obj_arrays", lambda data: None)
     slow = cm._read_obj(path)
     for a, b in zip(fast[:3], slow[:3]):
         assert (a is None and b is None) or np.array_equal(a, b)

@@ -41,6 +41,11 @@ def add_quad_options(p, stop_option: bool = True):
                         "with a warning giving their count and size)")
     q.add_argument("--no-curl-reduction", action="store_true",
                    help="integrate the unit cross as it is (default: rescale it per face towards curl free)")
+    q.add_argument("--working-mesh", choices=("auto", "on", "off"), default="auto",
+                   help="parameterize and extract on a simplified copy whose size follows the quads (auto: when "
+                        "the input has more than twice its triangles and more than 100k; default auto)")
+    q.add_argument("--triangles-per-quad", type=float, default=None,
+                   help="triangles of the working mesh per target quad (default 4)")
     if stop_option:
         q.add_argument("--no-quads", action="store_true", help="stop after the field")
     return p
@@ -60,6 +65,12 @@ def quad_options(args) -> dict:
     from crosslift.errors import InputError
 
     kw = {"time_limit": args.time_limit}
+    if getattr(args, "working_mesh", "auto") != "auto":
+        kw["working_mesh"] = args.working_mesh
+    if getattr(args, "triangles_per_quad", None) is not None:
+        if not args.triangles_per_quad > 0:
+            raise InputError(f"--triangles-per-quad must be positive, got {args.triangles_per_quad}")
+        kw["triangles_per_quad"] = args.triangles_per_quad
     if getattr(args, "no_curl_reduction", False):
         kw["curl_reduction"] = False
     if getattr(args, "keep_small_components", False):

@@ -96,8 +96,13 @@ class HermitianSolver:
     True
     """
 
-    def __init__(self, A, backend: str = "auto"):
+    def __init__(self, A, backend: str = "auto", reuse: "HermitianSolver | None" = None):
         A = sp.csr_matrix(A)
+        #: the symbolic analysis of ``reuse`` when ``A`` has its sparsity pattern (CHOLMOD): the
+        #: ordering and supernodes depend on the pattern only, so the factor is the same as a
+        #: fresh one, without the analysis (a third of a factorization's time on the seamless
+        #: systems). ``reuse`` hands its factor over and can no longer solve.
+        self._reuse = reuse
         #: True for a real symmetric matrix (factored in real arithmetic)
         self.real = not np.iscomplexobj(A.data)
         A = A.astype(np.float64 if self.real else np.complex128)
@@ -105,6 +110,7 @@ class HermitianSolver:
             raise ValueError(f"matrix must be square, got {A.shape}")
         self.n = A.shape[0]
         self.backend = resolve_backend(backend)
+        self.reused_symbolic = False
         t0 = time.perf_counter()
         self.factor_seconds = 0.0
         if self.n == 0:  # nothing to factor (e.g. every unknown is fixed)
@@ -133,7 +139,16 @@ class HermitianSolver:
         # cvxopt keeps options in a module-level dict; set what we rely on for every factor.
         cholmod.options["supernodal"] = 2
         cholmod.options["postorder"] = True
-        self._symbolic = cholmod.symbolic(M, uplo="L")
+        self._pattern = (low.shape, low.row.copy(), low.col.copy())
+        prev = self._reuse
+        self._reuse = None
+        if (prev is not None and getattr(prev, "_symbolic", None) is not None and prev.real == self.real
+                and prev._pattern[0] == low.shape and np.array_equal(prev._pattern[1], low.row)
+                and np.array_equal(prev._pattern[2], low.col)):
+            self._symbolic, prev._symbolic = prev._symbolic, None
+            self.reused_symbolic = True
+        else:
+            self._symbolic = cholmod.symbolic(M, uplo="L")
         cholmod.numeric(M, self._symbolic)
 
     def _factor_cholespy(self, A):
@@ -160,6 +175,42 @@ class HermitianSolver:
         self._factor_superlu(A, "COLAMD")
 
     # ------------------------------------------------------------------------ solve
+
+    def inverse_form(self, B) -> np.ndarray:
+        """``B' A^-1 B`` for a sparse real ``B`` (k, r), as a dense (r, r) array.
+
+        With CHOLMOD (``A = P' L D L' P``) this is ``Z' D^-1 Z`` with ``Z = L^-1 P B`` from
+        sparse triangular solves: a column of ``B`` with a few entries only fills the
+        elimination-tree paths above them, so this costs less than ``r`` full solves (the Schur
+        complement of the seamless map's integer unknowns; with the symbolic reuse, the
+        parameterization of a 53k-face mesh went from 8.9 to 6.4 s of CPU, the map unchanged).
+        Other back ends solve with ``B`` densely, 64 columns at a time.
+        """
+        B = sp.csc_matrix(B)
+        r = B.shape[1]
+        if self.n == 0 or r == 0:
+            return np.zeros((r, r))
+        if self.backend == "cholmod" and self.real and not np.iscomplexobj(B.data):
+            import cvxopt
+            import cvxopt.cholmod as cholmod
+
+            if self._symbolic is None:
+                raise RuntimeError("this factorization was handed over to another HermitianSolver (reuse=)")
+            c = B.tocoo()
+            M = cvxopt.spmatrix(cvxopt.matrix(c.data.astype(np.float64)), cvxopt.matrix(c.row.astype(np.int64)),
+                                cvxopt.matrix(c.col.astype(np.int64)), B.shape, "d")
+            Z = cholmod.spsolve(self._symbolic, cholmod.spsolve(self._symbolic, M, sys=7), sys=4)
+            W = cholmod.spsolve(self._symbolic, Z, sys=6)
+
+            def to_scipy(X):
+                return sp.csc_matrix((np.array(X.V).ravel(), (np.array(X.I).ravel(), np.array(X.J).ravel())),
+                                     shape=X.size)
+
+            return np.asarray((to_scipy(Z).T @ to_scipy(W)).toarray())
+        out = np.zeros((r, r), dtype=np.complex128 if not self.real else np.float64)
+        for s0 in range(0, r, 64):
+            out[:, s0:s0 + 64] = B.T @ self.solve(B[:, s0:s0 + 64].toarray())
+        return out
 
     def solve(self, b: np.ndarray) -> np.ndarray:
         """Solve ``A x = b``.
@@ -191,6 +242,8 @@ class HermitianSolver:
             import cvxopt
             import cvxopt.cholmod as cholmod
 
+            if self._symbolic is None:
+                raise RuntimeError("this factorization was handed over to another HermitianSolver (reuse=)")
             x = cvxopt.matrix(np.asfortranarray(b.reshape(self.n, -1)))
             cholmod.solve(self._symbolic, x)
             return np.array(x).reshape(b.shape)

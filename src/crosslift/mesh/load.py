@@ -38,6 +38,8 @@ import trimesh
 
 from crosslift.errors import ImageError, MeshError
 from crosslift.io.images import read_image
+from crosslift.io.obj import read_obj_arrays
+from crosslift.io.ply import PlyError, read_ply
 from crosslift.mesh.repair import repair_mesh
 from crosslift.mesh.types import Mesh
 
@@ -59,20 +61,23 @@ def _read_obj(path: str):
     with fewer than 3 vertices), n_polygons (input faces with more than 3 vertices).
     """
     try:
-        # utf-8-sig: a byte-order mark (Windows editors write one) would glue itself to the first
-        # record and drop the first vertex, shifting every face onto the wrong vertices
-        with open(path, "r", encoding="utf-8-sig", errors="replace") as fh:
-            text = fh.read()
+        with open(path, "rb") as fh:
+            data = fh.read()
+        # a byte-order mark (Windows editors write one) would glue itself to the first record,
+        # drop the first vertex and shift every face onto the wrong vertices
+        if data.startswith(b"\xef\xbb\xbf"):
+            data = data[3:]
     except OSError as exc:
         raise MeshError(f"cannot read mesh {path} ({exc}); check the path and permissions") from exc
-    fast = _read_obj_fast(text)
+    fast = read_obj_arrays(data)
     if fast is not None:
-        Va, Fa, uv, mtllib = fast
-        texture = _read_mtl_texture(os.path.join(os.path.dirname(path), mtllib)) if mtllib else None
-        if len(Fa) and int(Fa.max()) >= len(Va):
-            raise MeshError(f"{path}: faces use vertex {int(Fa.max()) + 1} (index out of range) but the file "
-                            f"defines only {len(Va)} vertices; the file is corrupt or truncated, re-export it")
-        return Va, Fa, uv, texture, np.arange(len(Fa), dtype=np.int64), len(Fa), 0, 0
+        texture = _read_mtl_texture(os.path.join(os.path.dirname(path), fast.mtllib)) if fast.mtllib else None
+        if len(fast.F) and int(fast.F.max()) >= len(fast.V):
+            raise MeshError(f"{path}: faces use vertex {int(fast.F.max()) + 1} (index out of range) but the file "
+                            f"defines only {len(fast.V)} vertices; the file is corrupt or truncated, re-export it")
+        return (fast.V, fast.F, fast.uv, texture, fast.poly_of_tri, fast.n_poly, fast.n_skipped,
+                fast.n_polygons)
+    text = data.decode("utf-8", errors="replace")
     V, VT, tris, tri_uv, poly_of_tri = [], [], [], [], []
     mtllib = None
     n_poly = n_skipped = n_polygons = 0
@@ -91,18 +96,8 @@ def _read_obj(path: str):
                 elif tag == "vt":
                     VT.append([float(t) for t in parts[1:3]] + [0.0] * (2 - len(parts[1:3])))
                 elif tag == "f":
-                    idx, tix = [], []
-                    nv, nt = len(V), len(VT)
-                    for p in parts[1:]:
-                        sp_ = p.split("/")
-                        i = int(sp_[0])
-                        max_index = max(max_index, abs(i))
-                        idx.append(i - 1 if i > 0 else nv + i if i < 0 else -1)
-                        if len(sp_) > 1 and sp_[1]:
-                            t = int(sp_[1])
-                            tix.append(t - 1 if t > 0 else nt + t if t < 0 else -1)
-                        else:
-                            tix.append(None)
+                    idx, tix, top = _face_record(parts[1:], len(V), len(VT))
+                    max_index = max(max_index, top)
                     if len(idx) < 3:
                         n_skipped += 1
                         n_poly += 1
@@ -140,57 +135,22 @@ def _read_obj(path: str):
     return Va, Fa, uv, texture, np.array(poly_of_tri, dtype=np.int64), n_poly, n_skipped, n_polygons
 
 
-def _read_obj_fast(text: str):
-    """Vectorized reader for the common OBJ: triangles only, every corner written the same way
-    (``a``, ``a/t``, ``a//n`` or ``a/t/n``), positive indices. Returns None for anything else,
-    which the general reader then handles (polygons, negative indices, mixed corners, errors).
-    """
-    lines = text.splitlines()
-    vl = [l[2:] for l in lines if l.startswith("v ")]
-    fl = [l[2:] for l in lines if l.startswith("f ")]
-    if not vl or not fl:
-        return None
-    vt = [l[3:] for l in lines if l.startswith("vt ")]
-    other = [l for l in lines if not l.startswith(("v ", "f ", "vt "))]
-    if any(l.lstrip().startswith(("f", "v ", "vt", "v\t")) for l in other):
-        return None  # indented or tab-separated records: the general reader
-    mtllib = None
-    for l in other:
-        if l.startswith("mtllib "):
-            mtllib = l.split(None, 1)[1].strip()
-    corner = fl[0].split()
-    if len(corner) != 3:
-        return None
-    pattern = corner[0].count("/"), "//" in corner[0]
-    slashes = 3 * pattern[0]
-    if any(l.count("/") != slashes for l in fl) or (pattern[1] and any(l.count("//") != 3 for l in fl)):
-        return None
-    try:
-        V = np.array(" ".join(vl).split(), dtype=np.float64)
-        if len(V) != 3 * len(vl):
-            return None  # extra per-vertex values (colours): the general reader
-        V = V.reshape(-1, 3)
-        nums = np.array(" ".join(fl).replace("//", " ").replace("/", " ").split(), dtype=np.int64)
-    except (ValueError, OverflowError):
-        return None
-    per_corner = {(0, False): 1, (1, False): 2, (2, True): 2, (2, False): 3}.get(pattern)
-    if per_corner is None or len(nums) != 3 * per_corner * len(fl):
-        return None
-    nums = nums.reshape(len(fl), 3, per_corner)
-    if nums.min() <= 0:
-        return None  # negative (relative) or zero indices: the general reader
-    F = nums[:, :, 0] - 1
-    uv = None
-    has_vt = pattern in ((1, False), (2, False))
-    if has_vt and vt:
-        T = nums[:, :, 1] - 1
-        try:
-            VT = np.array([(p.split() + ["0"])[:2] for p in vt], dtype=np.float64)
-        except ValueError:
-            return None
-        if T.max() < len(VT):
-            uv = VT[T]
-    return V, F, uv, mtllib
+def _face_record(corners, nv: int, nt: int):
+    """0-based vertex and texture indices of one ``f`` record (negative indices count back from
+    the ``nv`` vertices and ``nt`` texture coordinates read so far, as the OBJ specification says;
+    None where a corner has no texture index), and the largest vertex index written."""
+    idx, tix, top = [], [], 0
+    for p in corners:
+        sp_ = p.split("/")
+        i = int(sp_[0])
+        top = max(top, abs(i))
+        idx.append(i - 1 if i > 0 else nv + i if i < 0 else -1)
+        if len(sp_) > 1 and sp_[1]:
+            t = int(sp_[1])
+            tix.append(t - 1 if t > 0 else nt + t if t < 0 else -1)
+        else:
+            tix.append(None)
+    return idx, tix, top
 
 
 def _read_mtl_texture(mtl_path: str):
@@ -227,7 +187,7 @@ def read_texture(path: str) -> np.ndarray:
 
 
 def _read_trimesh(path: str):
-    """Read OFF, PLY, STL, GLB or glTF through trimesh, without its processing (which would
+    """Read OFF, STL, GLB or glTF through trimesh, without its processing (which would
     merge and reorder vertices); a scene of several meshes is concatenated."""
 
     try:
@@ -245,59 +205,25 @@ def _read_trimesh(path: str):
     if vuv is not None and len(vuv) == len(V) and len(F) and (F.max() < len(V)):
         uv = np.asarray(vuv, dtype=np.float64)[F]
     mat = getattr(visual, "material", None)
-    # glTF keeps the texture as the PBR baseColorTexture. For PLY, trimesh's SimpleMaterial
-    # invents a grey 2x2 placeholder when the file names no image, so the image named by the
-    # header's "comment TextureFile" is read instead.
+    # glTF keeps the texture as the PBR baseColorTexture
     if isinstance(mat, trimesh.visual.material.PBRMaterial) and mat.baseColorTexture is not None:
         texture = np.asarray(mat.baseColorTexture.convert("RGB"))
-    elif path.lower().endswith(".ply"):
-        name = _ply_texture_file(path)
-        if name is not None and os.path.exists(os.path.join(os.path.dirname(path), name)):
-            texture = read_texture(os.path.join(os.path.dirname(path), name))
     return V, F, uv, texture
 
 
-def ply_elements(path: str) -> list[tuple[str, int]]:
-    """``(name, count)`` of every ``element`` line of a PLY header (empty when there is none)."""
-    out = []
-    with open(path, "rb") as fh:
-        for k, raw in enumerate(fh):
-            line = raw.decode("latin-1").strip()
-            if line == "end_header" or k > 10000:
-                break
-            parts = line.split()
-            if len(parts) == 3 and parts[0] == "element":
-                try:
-                    out.append((parts[1], int(parts[2])))
-                except ValueError:
-                    out.append((parts[1], -1))
-    return out
-
-
-def check_ply_elements(path: str) -> None:
-    """Refuse a PLY whose surface is not in a ``face`` element (triangle strips, edges only) with
-    the element named, instead of reading it as an empty or corrupt mesh."""
-    elements = dict(ply_elements(path))
-    if elements.get("face", 0) > 0:
-        return
-    other = [n for n in elements if n not in ("vertex", "face")]
-    if other:
-        raise MeshError(f"{path} stores its surface as PLY element(s) {', '.join(repr(n) for n in other)} "
-                        "(e.g. triangle strips), which is not supported; convert it to a 'face' element "
-                        "(e.g. export from MeshLab or Blender as PLY with faces)")
-
-
-def _ply_texture_file(path: str):
-    """The image a PLY header names with ``comment TextureFile NAME`` (or None)."""
-    with open(path, "rb") as fh:
-        for raw in fh:
-            line = raw.decode("latin-1").strip()
-            if line == "end_header":
-                break
-            parts = line.split(None, 2)
-            if len(parts) == 3 and parts[0] == "comment" and parts[1].lower() == "texturefile":
-                return parts[2].strip()
-    return None
+def _read_ply(path: str):
+    """Read a PLY with the vectorized reader of :mod:`crosslift.io.ply` (ASCII, binary of either
+    byte order, polygons, triangle strips); polygons are fanned and mapped back to their face."""
+    try:
+        d = read_ply(path)
+    except PlyError as exc:
+        raise MeshError(f"cannot read mesh {path}: {exc}; re-export the file") from exc
+    except OSError as exc:
+        raise MeshError(f"cannot read mesh {path} ({exc}); check the path and permissions") from exc
+    texture = None
+    if d.texture_file is not None and os.path.exists(os.path.join(os.path.dirname(path), d.texture_file)):
+        texture = read_texture(os.path.join(os.path.dirname(path), d.texture_file))
+    return d.V, d.F, d.uv, texture, d.face_of_tri, d.n_skipped, d.n_polygons
 
 
 def load_mesh(path, texture: str | None = None, repair: bool = True,
@@ -335,9 +261,9 @@ def load_mesh(path, texture: str | None = None, repair: bool = True,
     n_skipped = n_polygons = 0
     if ext == ".obj":
         V, F, uv, tex, face_map, n_input, n_skipped, n_polygons = _read_obj(path)
+    elif ext == ".ply":
+        V, F, uv, tex, face_map, n_skipped, n_polygons = _read_ply(path)
     else:
-        if ext == ".ply":
-            check_ply_elements(path)
         V, F, uv, tex = _read_trimesh(path)
         face_map = None
     if texture is not None:

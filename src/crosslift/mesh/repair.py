@@ -156,7 +156,7 @@ def _drop_duplicate_faces(mesh: Mesh) -> tuple[int, int]:
     return n_dup, n_fin
 
 
-def face_adjacency(F: np.ndarray, n_vertices: int):
+def face_adjacency(F: np.ndarray, n_vertices: int, return_inverse: bool = False):
     """Pairs of faces sharing an (undirected) edge.
 
     Returns
@@ -168,23 +168,35 @@ def face_adjacency(F: np.ndarray, n_vertices: int):
         orientation).
     edge_count : (e,) int64
         Number of faces on each undirected edge (to find non-manifold edges).
+    keys : (e,) int64 edge keys ``lo * n_vertices + hi``, sorted
+    inverse : (3 m,) int64, only with ``return_inverse``: the edge of every face side
     """
-    m = len(F)
     de = _directed_edges(F)
     lo, hi = de.min(1), de.max(1)
     key = lo * n_vertices + hi
-    uniq, inv, counts = np.unique(key, return_inverse=True, return_counts=True)
-    order = np.argsort(inv, kind="stable")
-    start = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    # one stable sort gives what np.unique(return_inverse, return_counts) and a stable argsort
+    # of the inverse gave (two sorts of 3m keys: most of the repair time of large meshes)
+    order = np.argsort(key, kind="stable")
+    sk = key[order]
+    flag = np.empty(len(sk), dtype=bool)
+    flag[:1] = True
+    flag[1:] = sk[1:] != sk[:-1]
+    start = np.flatnonzero(flag)
+    uniq = sk[start]
+    counts = np.diff(np.append(start, len(sk)))
     manifold = counts == 2
     first = order[start[manifold]]
     second = order[start[manifold] + 1]
     fa, fb = first // 3, second // 3
     same_dir = de[first, 0] == de[second, 0]
+    if return_inverse:
+        inv = np.empty(len(key), dtype=np.int64)
+        inv[order] = np.cumsum(flag) - 1
+        return fa, fb, same_dir, counts, uniq, inv
     return fa, fb, same_dir, counts, uniq
 
 
-def _orient(mesh: Mesh) -> tuple[int, int]:
+def _orient(mesh: Mesh, adjacency=None) -> tuple[int, int]:
     """Make face orientation consistent per component.
 
     Flipping is a signed-graph problem: ``flip[f] xor flip[g]`` must equal ``same_dir`` for
@@ -203,7 +215,10 @@ def _orient(mesh: Mesh) -> tuple[int, int]:
         Consistently oriented closed components that were inside out and got reversed.
     """
     m = len(mesh.F)
-    fa, fb, same_dir, counts, _ = face_adjacency(mesh.F, len(mesh.V))
+    # ``adjacency``: face_adjacency(mesh.F, n, return_inverse=True), when the caller has it
+    if adjacency is None:
+        adjacency = face_adjacency(mesh.F, len(mesh.V), return_inverse=True)
+    fa, fb, same_dir, counts, _, inv = adjacency
     g = sp.coo_matrix((np.ones(len(fa)), (fa, fb)), shape=(m, m))
     n_comp, comp = connected_components(g, directed=False)
     s = same_dir.astype(np.int64)
@@ -222,10 +237,7 @@ def _orient(mesh: Mesh) -> tuple[int, int]:
     flip = label[m + np.arange(m)] == label[root[comp]]
     # A component is closed when none of its edges is a boundary edge.
     F, V = mesh.F, mesh.V
-    de = _directed_edges(F)
-    key = np.minimum(de[:, 0], de[:, 1]) * len(V) + np.maximum(de[:, 0], de[:, 1])
-    _, inv = np.unique(key, return_inverse=True)
-    on_boundary = counts[inv.ravel()] == 1
+    on_boundary = counts[inv] == 1
     open_comp = np.zeros(n_comp, dtype=bool)
     open_comp[comp[np.repeat(np.arange(m), 3)[on_boundary]]] = True
     # Signed volume of the consistently oriented components, about the centroid for rounding.
@@ -348,7 +360,8 @@ def repair_mesh(mesh: Mesh, merge_tolerance: float = 1e-9, area_tolerance: float
     if len(mesh.F) == 0:
         raise MeshError(f"{src}no valid faces remain after dropping degenerate ones; the mesh is empty")
 
-    _, _, _, counts, keys = face_adjacency(mesh.F, len(mesh.V))
+    adjacency = face_adjacency(mesh.F, len(mesh.V), return_inverse=True)
+    counts, keys = adjacency[3], adjacency[4]
     nm = counts > 2
     if np.any(nm):
         k = keys[nm][0]
@@ -360,7 +373,7 @@ def repair_mesh(mesh: Mesh, merge_tolerance: float = 1e-9, area_tolerance: float
             "(e.g. separate touching parts) and try again"
         )
 
-    n, inside_out = _orient(mesh)
+    n, inside_out = _orient(mesh, adjacency)
     if inside_out:
         mesh.repairs.append(f"reversed {inside_out} closed inside-out components (normals now point outward)")
     if n:

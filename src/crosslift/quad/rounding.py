@@ -149,11 +149,9 @@ def schur_complement(system, factored, deadline):
     S = Kz[ii][:, ii].toarray().copy()
     rhs_c = solver.solve(rz[ci])
     rI = rz[ii] - Kci.T @ rhs_c
-    # in column blocks to bound memory
-    for s0 in range(0, len(ii), 64):
-        Y = solver.solve(Kci[:, s0:s0 + 64].toarray())
-        S[:, s0:s0 + 64] -= Kci.T @ Y
-        deadline.check("Schur complement")
+    deadline.check("Schur complement")
+    S -= solver.inverse_form(Kci)
+    deadline.check("Schur complement")
     return 0.5 * (S + S.T), rI
 
 
@@ -181,8 +179,9 @@ def round_and_stiffen(system, f0, f1, stiffening_iterations, deadline, rounding_
     flipped = np.zeros(system.n_faces, dtype=bool)
     best = None
     passes = 0
+    factored = None
     for rp in range(rounding_passes):
-        factored = system.assemble(weights, deadline)
+        factored = system.assemble(weights, deadline, factored)
         S, rI = schur_complement(system, factored, deadline)
         s_scale = float(np.abs(np.diag(S)).mean()) if len(system.ii) else 1.0
         zI = greedy_round(S, rI, deadline, 1e-9 * max(s_scale, 1e-300))
@@ -191,7 +190,7 @@ def round_and_stiffen(system, f0, f1, stiffening_iterations, deadline, rounding_
         for it in range(max(0, int(stiffening_iterations)) + 1):
             if it > 0:
                 weights = stiffen(weights, flipped, f0, f1)
-                factored = system.assemble(weights, deadline)
+                factored = system.assemble(weights, deadline, factored)
             z[system.ci] = system.solve_continuous(factored, zI)
             uvc, flipped = system.flips(z)
             passes += 1

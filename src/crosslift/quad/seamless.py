@@ -306,9 +306,11 @@ class SeamlessSystem:
         self.wscale = 1.0 / max(area.sum(), 1e-300)
         self.tu, self.tv = target_u, target_v
 
-    def assemble(self, weights, deadline):
+    def assemble(self, weights, deadline, previous=None):
         """Normal equations ``(K, r)`` for face weights ``w``, and the factorization of their
-        continuous block. Returns ``(K, r, solver, K_CI)``."""
+        continuous block. Returns ``(K, r, solver, K_CI)``. ``previous``, an earlier result
+        that is no longer needed, lends its symbolic factorization (same pattern: the same
+        factor, without the analysis)."""
         Wd = sp.diags(weights * self.area * self.wscale)
         Kz = sp.csr_matrix((self.BuH @ Wd @ self.Bu).real + (self.BvH @ Wd @ self.Bv).real)
         rz = (self.BuH @ (Wd @ self.tu)).real + (self.BvH @ (Wd @ self.tv)).real
@@ -316,7 +318,8 @@ class SeamlessSystem:
         Kcc = Kz[ci][:, ci]
         ridge = 1e-9 * (float(np.abs(Kcc.diagonal()).mean()) if len(ci) else 1.0)
         try:
-            solver = HermitianSolver(sp.csr_matrix(Kcc + sp.identity(len(ci)) * ridge))
+            solver = HermitianSolver(sp.csr_matrix(Kcc + sp.identity(len(ci)) * ridge),
+                                     reuse=previous[2] if previous is not None else None)
         except Exception as exc:  # noqa: BLE001 - report a failed factorization as one line
             raise SolveError(f"the seamless-map system could not be factored ({exc})") from exc
         deadline.check("factorization")

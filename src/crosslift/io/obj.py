@@ -1,0 +1,171 @@
+"""Vectorized OBJ parsing for large files (millions of faces in a few seconds).
+
+The bytes are split into lines with numpy; the ``v``, ``vt`` and ``f`` lines are gathered per
+run of consecutive lines of the same kind, their tags blanked, and their numbers parsed by
+``np.fromstring`` in one C pass each. Face corners in any one of the forms ``a``, ``a/t``,
+``a//n``, ``a/t/n`` (the same form in the whole file), negative indices (counted back from
+the last vertex defined before the face, as the OBJ specification says) and polygons of any
+size are handled. Anything else (indented records, mixed corner forms, malformed numbers)
+returns None, and the caller's line-by-line reader reports it with a line number.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from crosslift.io.ply import polygons_to_triangles
+
+__all__ = ["ObjArrays", "read_obj_arrays"]
+
+_WS = np.zeros(256, dtype=bool)
+_WS[[9, 10, 11, 12, 13, 32]] = True
+
+
+class ObjArrays:
+    """Result of :func:`read_obj_arrays`.
+
+    Attributes
+    ----------
+    V : (n, 3) float64
+    F : (m, 3) int64, 0-based, polygons fanned
+    uv : (m, 3, 2) float64 or None (only when every corner has a texture coordinate)
+    poly_of_tri : (m,) int64 face line of every triangle
+    n_poly, n_skipped, n_polygons : int
+        Face lines; those with fewer than 3 corners; those with more than 3.
+    mtllib : str or None
+    """
+
+    def __init__(self, V, F, uv, poly_of_tri, n_poly, n_skipped, n_polygons, mtllib):
+        self.V, self.F, self.uv, self.poly_of_tri = V, F, uv, poly_of_tri
+        self.n_poly, self.n_skipped, self.n_polygons, self.mtllib = n_poly, n_skipped, n_polygons, mtllib
+
+
+def _records(data: bytes, starts, ends, lines, tag_len):
+    """The lines ``lines`` (sorted) joined, tags blanked; returns (uint8 buffer, line starts in it)."""
+    if len(lines) == 0:
+        return np.zeros(0, np.uint8), np.zeros(0, np.int64)
+    brk = np.flatnonzero(np.diff(lines) != 1)
+    first = lines[np.r_[0, brk + 1]]
+    last = lines[np.r_[brk, len(lines) - 1]]
+    joined = b"\n".join([data[s:e] for s, e in zip(starts[first].tolist(), ends[last].tolist())])
+    buf = np.frombuffer(joined, np.uint8).copy()
+    nl = np.flatnonzero(buf == 10)
+    ls = np.r_[0, nl + 1]
+    for k in range(tag_len):
+        buf[ls + k] = 32
+    return buf, ls
+
+
+def _tokens_per_line(buf, ls):
+    """Number of whitespace-separated tokens on every line (line starts ``ls``) of ``buf``."""
+    ws = _WS[buf]
+    start = ~ws
+    start[1:] &= ws[:-1]
+    return np.add.reduceat(start, ls, dtype=np.int64) if len(ls) else np.zeros(0, np.int64)
+
+
+def _leading(flat, counts, k):
+    """The first ``k`` values of every line (lines with ``counts`` values each, all >= k)."""
+    if np.all(counts == k):
+        return flat.reshape(-1, k)
+    st = np.cumsum(counts) - counts
+    return flat[st[:, None] + np.arange(k)]
+
+
+def _texcoords(data, starts, ends, tl):
+    """(t, 2) float64 texture coordinates of the ``vt`` lines (a missing v is 0), or None."""
+    buf, ls = _records(data, starts, ends, tl, 2)
+    cnt = _tokens_per_line(buf, ls)
+    if np.any(cnt < 1):
+        return None
+    vals = np.fromstring(buf.tobytes(), dtype=np.float64, sep=" ")
+    st = np.cumsum(cnt) - cnt
+    return np.stack([vals[st], np.where(cnt >= 2, vals[np.minimum(st + 1, len(vals) - 1)], 0.0)], axis=1)
+
+
+def _face_numbers(data, starts, ends, fl):
+    """The numbers of the ``f`` lines, one corner form for the whole file: (numbers (k * per,),
+    corners per line, slashes per corner, 1 where the form is ``a//n``), or None."""
+    buf, ls = _records(data, starts, ends, fl, 1)
+    corners = _tokens_per_line(buf, ls)
+    slash = np.flatnonzero(buf == ord("/"))
+    nslash = np.bincount(np.searchsorted(ls, slash, side="right") - 1, minlength=len(ls))
+    per = int(nslash[0] // max(corners[0], 1)) if len(ls) else 0
+    if per > 2 or np.any(nslash != per * corners):
+        return None
+    double = 0
+    if per == 2:
+        dd = slash[1:][buf[slash[1:] - 1] == ord("/")]
+        ndouble = np.bincount(np.searchsorted(ls, dd, side="right") - 1, minlength=len(ls))
+        if np.all(ndouble == corners):
+            double = 1
+        elif np.any(ndouble):
+            return None
+    buf[slash] = 32
+    return np.fromstring(buf.tobytes(), dtype=np.int64, sep=" "), corners, per, double
+
+
+def read_obj_arrays(data: bytes) -> ObjArrays | None:
+    """Parse OBJ bytes; None where the line-by-line reader must take over (see the module)."""
+    a = np.frombuffer(data, np.uint8)
+    if len(a) == 0:
+        return None
+    nl = np.flatnonzero(a == 10)
+    starts = np.r_[0, nl + 1]
+    ends = np.r_[nl, len(a)]
+    pad = np.r_[a, np.zeros(3, np.uint8)]
+    c0, c1, c2 = pad[starts], pad[starts + 1], pad[starts + 2]
+    if np.any((c0 == 32) | (c0 == 9)):
+        return None  # indented records (or blank lines with spaces): the general reader
+    ws1, ws2 = _WS[c1], _WS[c2]
+    is_v = (c0 == ord("v")) & ws1
+    is_vt = (c0 == ord("v")) & (c1 == ord("t")) & ws2
+    is_f = (c0 == ord("f")) & ws1
+    vl, tl, fl = np.flatnonzero(is_v), np.flatnonzero(is_vt), np.flatnonzero(is_f)
+    if len(vl) == 0 or len(fl) == 0:
+        return None
+    mtllib = None
+    for i in np.flatnonzero(c0 == ord("m")).tolist():
+        line = data[starts[i]:ends[i]].decode("utf-8", "replace")
+        if line.startswith("mtllib ") and line.split(None, 1)[1:]:
+            mtllib = line.split(None, 1)[1].strip()
+    try:
+        # vertices: 3 coordinates (extra values, e.g. colours, are ignored)
+        buf, ls = _records(data, starts, ends, vl, 1)
+        cnt = _tokens_per_line(buf, ls)
+        if np.any(cnt < 3):
+            return None
+        V = _leading(np.fromstring(buf.tobytes(), dtype=np.float64, sep=" "), cnt, 3)
+        VT = _texcoords(data, starts, ends, tl) if len(tl) else None
+        faces = _face_numbers(data, starts, ends, fl)
+    except ValueError:
+        return None  # a malformed number: the general reader names the line
+    if faces is None or (len(tl) and VT is None):
+        return None
+    nums, corners, per, double = faces
+    per_corner = {0: 1, 1: 2, 2: 3}[per] - double
+    if len(nums) != per_corner * int(corners.sum()):
+        return None
+    nums = nums.reshape(-1, per_corner)
+    if np.any(nums == 0):
+        return None  # index 0 does not exist in OBJ: the general reader reports it
+    line_of_corner = np.repeat(np.arange(len(fl)), corners)
+    vi = nums[:, 0]
+    if np.any(vi < 0):
+        nv_before = np.searchsorted(vl, fl)[line_of_corner]
+        vi = np.where(vi > 0, vi - 1, nv_before + vi)
+    else:
+        vi = vi - 1
+    F, poly, n_polygons, n_skipped = polygons_to_triangles(vi, corners)
+    uv = None
+    if per >= 1 and not double and VT is not None:
+        ti = nums[:, 1]
+        if np.any(ti < 0):
+            nt_before = np.searchsorted(tl, fl)[line_of_corner]
+            ti = np.where(ti > 0, ti - 1, nt_before + ti)
+        else:
+            ti = ti - 1
+        T = polygons_to_triangles(ti, corners)[0]
+        if len(T) and T.min() >= 0 and T.max() < len(VT):
+            uv = VT[T]
+    return ObjArrays(np.ascontiguousarray(V), F, uv, poly, len(fl), n_skipped, n_polygons, mtllib)

@@ -1,0 +1,56 @@
+"""Memory guard of the seamless solve: estimate its peak before it starts.
+
+The peak of :func:`crosslift.quad.seamless.parameterize` grows linearly with the triangles
+(the sparse factorization of about one unknown per vertex copy, its fill, the sparse energy
+matrices and the per-face arrays; the dense Schur complement over the integer unknowns is a few
+hundred squared). Measured peak RSS minus the RSS before the call (``benchmarks/scale.py
+--memory``; cheburashka, cow and bunny, 13k to 53k faces, Loop-subdivided): 4.3 to 5.2 kB per
+face (the issue's 269k-face scan: 1.7 GB peak for the whole run, about 6 kB per face). The
+estimate uses 8 kB per face, so that it errs on the side of refusing early over being killed
+by the kernel.
+"""
+
+from __future__ import annotations
+
+__all__ = ["BYTES_PER_FACE", "solve_memory", "available_memory", "check_memory", "refuse_line"]
+
+BYTES_PER_FACE = 8192
+# what the process keeps besides the solve (input mesh, field, extraction to come)
+HEADROOM = 0.8
+
+
+def solve_memory(n_faces: int) -> int:
+    """Estimated peak bytes of the seamless solve of ``n_faces`` triangles."""
+    return int(BYTES_PER_FACE * n_faces)
+
+
+def available_memory() -> int | None:
+    """``MemAvailable`` of /proc/meminfo in bytes (None where there is no /proc)."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        return None
+    return None
+
+
+def check_memory(n_faces: int, available: int | None = None):
+    """(fits, needed bytes, available bytes) for a solve of ``n_faces`` triangles; fits is
+    True when the available memory is unknown."""
+    need = solve_memory(n_faces)
+    have = available_memory() if available is None else available
+    if have is None:
+        return True, need, 0
+    return need <= HEADROOM * have, need, have
+
+
+def refuse_line(n_faces: int, need: int, have: int, working_mesh: str) -> str:
+    """One line: how much the solve needs, what is available, the size that fits."""
+    fit = int(HEADROOM * have / BYTES_PER_FACE)
+    fix = (f"decimate the mesh to about {fit} triangles or use --working-mesh auto"
+           if working_mesh == "off" else
+           f"ask for fewer quads (--quads or a smaller --scale) so that the working mesh has at most {fit} triangles")
+    return (f"the seamless solve of {n_faces} triangles needs about {need / 2**30:.1f} GB but only "
+            f"{have / 2**30:.1f} GB of memory are available; {fix}")
