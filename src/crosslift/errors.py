@@ -74,3 +74,8 @@ def require(module: str, extra: str, what: str | None = None):
             f"the Python package '{module}' is needed{need} but is not installed; "
             f"install it with: pip install 'crosslift[{extra}]'"
         ) from exc
+
+
+class CrossLiftWarning(UserWarning, RuntimeWarning):
+    """Something the user should know that does not stop the run (a prior on the CPU, a resized
+    answer); the CLI prints it as one ``[crosslift] warning`` line."""

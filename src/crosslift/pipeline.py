@@ -19,7 +19,13 @@ import numpy as np
 
 from crosslift.core.geometry import field_directions
 from crosslift.core.topology import edge_indices
-from crosslift.errors import CrossLiftError, ImageError, InputError, SolveError
+from crosslift.errors import (
+    CrossLiftError,
+    CrossLiftWarning,
+    ImageError,
+    InputError,
+    SolveError,
+)
 from crosslift.evaluate.quality import quad_metrics
 from crosslift.field.backproject import back_project
 from crosslift.field.constraints import (
@@ -597,7 +603,7 @@ def solve_stages(solver: PowerFieldSolver, render: RenderStage, guidance, dirs, 
     hf, hv = hard
     if sum(len(bp) for bp in bps) == 0:
         warnings.warn("the guidance images gave no usable directions (blank or featureless images?); "
-                      "falling back to the smoothest field", RuntimeWarning)
+                      "falling back to the smoothest field", CrossLiftWarning)
         progress.message("warning: no directions found in the guidance images; using the smoothest field")
         diagnostics["fallback"] = "smooth"
         return [], solver.solve(hard_faces=hf, hard_values=hv).field

@@ -439,14 +439,16 @@ def test_field_command_with_sd_prior_reuses_generated_images(tmp_path, capsys):
     argv = ["field", str(mesh), "-o", str(tmp_path / "out"), "--prior", "sd", "--model", str(tmp_path / "base"),
             "--controlnet", str(tmp_path / "cn"), "--resolution", "64", "--views", "2", "--steps", "1",
             "--samples", "2", "--prior-option", "device=cpu"]
-    with pytest.warns(RuntimeWarning):
-        assert main(argv) == 0
+    assert main(argv) == 0
     first = capsys.readouterr().err
+    # the CLI turns library warnings into one [crosslift] line
+    assert "warning: the 'sd' prior runs on the CPU" in first
     assert "reused from" not in first
     assert len(list((tmp_path / "out" / "views").glob("*_guidance.png"))) == 4  # 2 views x 2 samples
     assert len(list((tmp_path / "out" / "views").glob("*_s1_guidance.png"))) == 2
-    assert main(argv) == 0  # no CPU warning this time: the pipeline is never loaded
-    assert "reused from" in capsys.readouterr().err
+    assert main(argv) == 0
+    second = capsys.readouterr().err
+    assert "reused from" in second and "runs on the CPU" not in second  # the pipeline is never loaded
     assert np.allclose(np.abs(load_field(tmp_path / "out" / "field.npz").power), 1)
 
 

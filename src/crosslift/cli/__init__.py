@@ -150,10 +150,10 @@ def main(argv=None) -> int:
         return _fail(str(exc), exc.exit_code)
     try:
         with _sigterm_as_interrupt(), warnings.catch_warnings():
-            # numpy's floating-point RuntimeWarnings (and the library's own, which the stages
-            # also report as '[crosslift] warning' lines) would print a source path and line,
-            # as would the dependencies' deprecation notes; what the library tells the user
-            # (UserWarning: a blank view, a missing texture) is shown as one line
+            # numpy's floating-point RuntimeWarnings would print a source path and line, as would
+            # the dependencies' deprecation notes; what the library tells the user (UserWarning
+            # and errors.CrossLiftWarning: a blank view, a missing texture, a prior on the CPU)
+            # is shown as one line
             warnings.simplefilter("ignore")
             warnings.simplefilter("default", UserWarning)
             warnings.showwarning = _show_warning

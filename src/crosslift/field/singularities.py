@@ -8,6 +8,7 @@ import numpy as np
 
 from crosslift.core.geometry import angle_defect, edge_transport, tangent_basis
 from crosslift.core.topology import EdgeTopology, edge_topology
+from crosslift.errors import CrossLiftWarning
 
 
 def vertex_indices(V, F, field: np.ndarray, n: int = 4, topo: EdgeTopology | None = None) -> np.ndarray:
@@ -43,5 +44,5 @@ def vertex_indices(V, F, field: np.ndarray, n: int = 4, topo: EdgeTopology | Non
     # snap to the exact multiple of 1/n (the value is one up to rounding)
     snapped = np.round(idx * n) / n
     if np.any(np.abs(snapped - idx) > 1e-3):
-        warnings.warn("vertex indices are not multiples of 1/n; is the field finite?", RuntimeWarning)
+        warnings.warn("vertex indices are not multiples of 1/n; is the field finite?", CrossLiftWarning)
     return snapped

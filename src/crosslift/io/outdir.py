@@ -35,7 +35,7 @@ LOCK = ".crosslift.lock"
 CACHES = ("views/rasters.npz", "guidance/")
 # written next to a run by whoever started it (crosslift batch's per-mesh log): neither removed
 # nor a reason to refuse the folder
-ALONGSIDE = ("batch.log",)
+ALONGSIDE = ("batch.log", ".ray-attempts")  # the Ray tasks' attempt count (batch.ray_backend)
 
 
 def _is_cache(rel: str) -> bool:

@@ -38,7 +38,13 @@ import warnings
 import numpy as np
 from PIL import Image, UnidentifiedImageError
 
-from crosslift.errors import DependencyError, ImageError, InputError, require
+from crosslift.errors import (
+    CrossLiftWarning,
+    DependencyError,
+    ImageError,
+    InputError,
+    require,
+)
 from crosslift.priors.base import Guidance
 from crosslift.priors.cache import GeneratedPrior, view_entries
 from crosslift.priors.prompts import API_PROMPT
@@ -150,7 +156,7 @@ def fit_answer(answer: np.ndarray, shape: tuple[int, int], provider: str) -> np.
                          "aspect ratio, so it cannot be aligned with the view")
     if err > ASPECT_EXACT:
         warnings.warn(f"{provider} answered with a {aw}x{ah} image for a {W}x{H} request; resized "
-                      f"(aspect ratio off by {100 * err:.1f} %)", RuntimeWarning, stacklevel=3)
+                      f"(aspect ratio off by {100 * err:.1f} %)", CrossLiftWarning, stacklevel=3)
     if (ah, aw) == (H, W):
         return answer
     # area-averaging when shrinking keeps thin grid lines; bicubic when enlarging

@@ -20,7 +20,7 @@ import warnings
 import numpy as np
 from PIL import Image
 
-from crosslift.errors import DependencyError, InputError, require
+from crosslift.errors import CrossLiftWarning, DependencyError, InputError, require
 from crosslift.priors.base import Guidance
 from crosslift.priors.cache import GeneratedPrior, view_entries
 from crosslift.priors.prompts import FLUX_PROMPT
@@ -247,7 +247,7 @@ class DiffusionPrior(GeneratedPrior):
         dtype = self._dtype(device)
         if not device.startswith("cuda"):
             warnings.warn(f"the '{self.name}' prior runs on the CPU in {str(dtype).split('.')[-1]}: "
-                          "expect minutes per image; a CUDA GPU is much faster", RuntimeWarning,
+                          "expect minutes per image; a CUDA GPU is much faster", CrossLiftWarning,
                           stacklevel=2)
         pipe = self._load(dtype)
         self._place(pipe, device)
@@ -266,7 +266,7 @@ class DiffusionPrior(GeneratedPrior):
         else:
             if offload != "none":
                 warnings.warn(f"cpu_offload={offload} needs a CUDA GPU; ignored on {device}",
-                              RuntimeWarning, stacklevel=3)
+                              CrossLiftWarning, stacklevel=3)
             pipe.to(device)
         if self.options["vae_tiling"] and getattr(pipe, "vae", None) is not None:
             pipe.vae.enable_tiling()
