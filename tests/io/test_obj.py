@@ -5,17 +5,18 @@ import numpy as np
 import pytest
 
 from crosslift.io.obj import read_obj_arrays
+from crosslift.io import obj as obj_module
 from crosslift.mesh import load as load_module
 
 
 def general(path):
     """The line-by-line reader alone."""
-    orig = load_module.read_obj_arrays
-    load_module.read_obj_arrays = lambda data: None
+    orig = obj_module.read_obj_arrays
+    obj_module.read_obj_arrays = lambda data: None
     try:
         return load_module._read_obj(str(path))
     finally:
-        load_module.read_obj_arrays = orig
+        obj_module.read_obj_arrays = orig
 
 
 def cube_obj(form, negative=False, colours=False, crlf=False, vt3=False):

@@ -390,12 +390,13 @@ def test_row_keys_identify_equal_rows(n):
 
 @pytest.mark.parametrize("name", ["spot/spot_triangulated.obj", "cow.obj"])
 def test_fast_obj_reader_agrees_with_general_reader(name, monkeypatch):
+    import crosslift.io.obj as obj
     import crosslift.mesh.load as cm
 
     path = os.path.join(SHARED, name)
-    assert cm.read_obj_arrays(open(path, "rb").read()) is not None  # the fast path is taken
+    assert obj.read_obj_arrays(open(path, "rb").read()) is not None  # the fast path is taken
     fast = cm._read_obj(path)
-    monkeypatch.setattr(cm, "read_obj_arrays", lambda data: None)
+    monkeypatch.setattr(obj, "read_obj_arrays", lambda data: None)
     slow = cm._read_obj(path)
     for a, b in zip(fast[:3], slow[:3]):
         assert (a is None and b is None) or np.array_equal(a, b)

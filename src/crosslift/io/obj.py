@@ -11,11 +11,14 @@ returns None, and the caller's line-by-line reader reports it with a line number
 
 from __future__ import annotations
 
+import io
+
 import numpy as np
 
+from crosslift.errors import MeshError
 from crosslift.io.ply import polygons_to_triangles
 
-__all__ = ["ObjArrays", "read_obj_arrays"]
+__all__ = ["ObjArrays", "read_obj", "read_obj_arrays", "polygons_of_fans"]
 
 _WS = np.zeros(256, dtype=bool)
 _WS[[9, 10, 11, 12, 13, 32]] = True
@@ -169,3 +172,126 @@ def read_obj_arrays(data: bytes) -> ObjArrays | None:
         if len(T) and T.min() >= 0 and T.max() < len(VT):
             uv = VT[T]
     return ObjArrays(np.ascontiguousarray(V), F, uv, poly, len(fl), n_skipped, n_polygons, mtllib)
+
+
+def read_obj(path) -> ObjArrays:
+    """Read an OBJ file: the one OBJ reader of the package (meshes to remesh and quad meshes).
+
+    The vectorized parser takes the common files; anything else goes to the line-by-line
+    parser, which names a bad line.
+
+    Raises
+    ------
+    MeshError
+        Unreadable file, malformed records, faces using vertices the file does not define.
+    """
+    try:
+        with open(path, "rb") as fh:
+            data = fh.read()
+    except OSError as exc:
+        raise MeshError(f"cannot read mesh {path} ({exc}); check the path and permissions") from exc
+    # a byte-order mark (Windows editors write one) would glue itself to the first record,
+    # drop the first vertex and shift every face onto the wrong vertices
+    if data.startswith(b"\xef\xbb\xbf"):
+        data = data[3:]
+    fast = read_obj_arrays(data)
+    if fast is None:
+        return parse_obj_lines(data.decode("utf-8", errors="replace"), path)
+    if len(fast.F) and int(fast.F.max()) >= len(fast.V):
+        raise MeshError(f"{path}: faces use vertex {int(fast.F.max()) + 1} (index out of range) but the file "
+                        f"defines only {len(fast.V)} vertices; the file is corrupt or truncated, re-export it")
+    return fast
+
+
+def parse_obj_lines(text: str, path) -> ObjArrays:
+    """The line-by-line OBJ parser (any record layout), with the line number of a bad record."""
+    V, VT, tris, tri_uv, poly_of_tri = [], [], [], [], []
+    mtllib = None
+    n_poly = n_skipped = n_polygons = 0
+    max_index = 0
+    with io.StringIO(text) as fh:
+        for lineno, line in enumerate(fh, 1):
+            parts = line.split()
+            if not parts:
+                continue
+            tag = parts[0]
+            try:
+                if tag == "v":
+                    V.append([float(t) for t in parts[1:4]])
+                    if len(V[-1]) != 3:
+                        raise ValueError("a vertex needs 3 coordinates")
+                elif tag == "vt":
+                    VT.append([float(t) for t in parts[1:3]] + [0.0] * (2 - len(parts[1:3])))
+                elif tag == "f":
+                    idx, tix, top = _face_record(parts[1:], len(V), len(VT))
+                    max_index = max(max_index, top)
+                    if len(idx) < 3:
+                        n_skipped += 1
+                        n_poly += 1
+                        continue
+                    n_polygons += len(idx) > 3
+                    for k in range(1, len(idx) - 1):
+                        tris.append((idx[0], idx[k], idx[k + 1]))
+                        tri_uv.append((tix[0], tix[k], tix[k + 1]))
+                        poly_of_tri.append(n_poly)
+                    n_poly += 1
+                elif tag == "mtllib" and len(parts) > 1:
+                    mtllib = line.split(None, 1)[1].strip()
+                elif not tag.startswith("#") and (not tag.isascii() or not tag.isprintable()):
+                    # a garbled record (stray bytes before 'v' or 'f') would silently lose a
+                    # vertex and shift every face after it
+                    raise ValueError(f"unknown record {tag[:20]!r}")
+            except ValueError as exc:
+                raise MeshError(
+                    f"{path}, line {lineno}: malformed '{tag}' line ({exc}); fix or re-export the file"
+                ) from exc
+    if max_index > len(V):
+        # also keeps an index like 1e23 (written out) from overflowing the int64 array below
+        raise MeshError(f"{path}: faces use vertex {max_index} (index out of range) but the file defines only "
+                        f"{len(V)} vertices; the file is corrupt or truncated, re-export it")
+    Va = np.array(V, dtype=np.float64).reshape(-1, 3)
+    Fa = np.array(tris, dtype=np.int64).reshape(-1, 3)
+    uv = None
+    if len(VT) and len(tri_uv) and all(t is not None for c in tri_uv for t in c):
+        Ta = np.array(tri_uv, dtype=np.int64).reshape(-1, 3)
+        if Ta.min() >= 0 and Ta.max() < len(VT):
+            uv = np.array(VT, dtype=np.float64)[Ta]
+    return ObjArrays(Va, Fa, uv, np.array(poly_of_tri, dtype=np.int64), n_poly, n_skipped, n_polygons, mtllib)
+
+
+def _face_record(corners, nv: int, nt: int):
+    """0-based vertex and texture indices of one ``f`` record (negative indices count back from
+    the ``nv`` vertices and ``nt`` texture coordinates read so far, as the OBJ specification says;
+    None where a corner has no texture index), and the largest vertex index written."""
+    idx, tix, top = [], [], 0
+    for p in corners:
+        sp_ = p.split("/")
+        i = int(sp_[0])
+        top = max(top, abs(i))
+        idx.append(i - 1 if i > 0 else nv + i if i < 0 else -1)
+        if len(sp_) > 1 and sp_[1]:
+            t = int(sp_[1])
+            tix.append(t - 1 if t > 0 else nt + t if t < 0 else -1)
+        else:
+            tix.append(None)
+    return idx, tix, top
+
+
+
+
+def polygons_of_fans(F, poly_of_tri) -> list:
+    """The polygons whose fans are the triangles ``F`` (m, 3) (consecutive per polygon, as
+    :func:`polygons_to_triangles` makes them): the first triangle's corners, then the last
+    corner of each further one. Returns a list of (k_i,) int64 arrays."""
+    F = np.asarray(F, dtype=np.int64)
+    poly = np.asarray(poly_of_tri, dtype=np.int64)
+    if len(F) == 0:
+        return []
+    first = np.r_[True, poly[1:] != poly[:-1]]
+    # a first triangle gives its 3 corners, the others their last one
+    keep = np.zeros(F.shape, dtype=bool)
+    keep[:, 2] = True
+    keep[first, :2] = True
+    flat = F[keep]
+    sizes = np.bincount(np.cumsum(first) - 1) + 2
+    return np.split(flat, np.cumsum(sizes)[:-1])

@@ -8,8 +8,9 @@ import numpy as np
 import trimesh
 
 from crosslift.core.topology import polygon_corners
-from crosslift.errors import InputError
+from crosslift.errors import InputError, MeshError
 from crosslift.io.atomic import atomic_write
+from crosslift.io.obj import polygons_of_fans, read_obj
 
 
 def _uniform(polys: list) -> np.ndarray | list:
@@ -35,31 +36,17 @@ def read_polygon_obj(path):
     path = os.fspath(path)
     if not os.path.exists(path):
         raise InputError(f"mesh file not found: {path}; check the path")
-    V, polys = [], []
     try:
-        with open(path, "r", encoding="utf-8", errors="replace") as fh:
-            for lineno, line in enumerate(fh, 1):
-                if len(line) < 2 or line[0] not in "vf" or line[1] not in " \t":
-                    continue
-                parts = line.split()
-                if parts[0] == "v":
-                    if len(parts) < 4:
-                        raise ValueError(f"line {lineno}: vertex with fewer than 3 coordinates")
-                    V.append((float(parts[1]), float(parts[2]), float(parts[3])))
-                else:
-                    idx = [int(p.split("/", 1)[0]) for p in parts[1:]]
-                    if len(idx) < 3:
-                        raise ValueError(f"line {lineno}: face with fewer than 3 vertices")
-                    nv = len(V)
-                    # 1-based; negative indices count back from the vertices read so far
-                    polys.append([i - 1 if i > 0 else nv + i for i in idx])
-    except (ValueError, UnicodeError) as exc:
-        raise InputError(f"cannot read OBJ {path}: {exc}; fix or re-export the file") from exc
-    Va = np.array(V, dtype=np.float64).reshape(-1, 3)
-    flat = [i for p in polys for i in p]
-    if flat and (min(flat) < 0 or max(flat) >= len(Va)):
-        raise InputError(f"cannot read OBJ {path}: a face index is out of range (file has {len(Va)} "
+        d = read_obj(path)
+    except MeshError as exc:
+        raise InputError(f"cannot read OBJ {path}: {exc}") from exc
+    if d.n_skipped:
+        raise InputError(f"cannot read OBJ {path}: {d.n_skipped} face(s) with fewer than 3 vertices; fix or "
+                         "re-export the file")
+    if len(d.F) and int(d.F.min()) < 0:
+        raise InputError(f"cannot read OBJ {path}: a face index is out of range (file has {len(d.V)} "
                          "vertices); fix or re-export the file")
+    Va, polys = d.V, [p.tolist() for p in polygons_of_fans(d.F, d.poly_of_tri)]
     return Va, _uniform(polys)
 
 

@@ -29,7 +29,6 @@ genus are valid.
 
 from __future__ import annotations
 
-import io
 import os
 import warnings
 
@@ -38,7 +37,7 @@ import trimesh
 
 from crosslift.errors import ImageError, MeshError
 from crosslift.io.images import read_image
-from crosslift.io.obj import read_obj_arrays
+from crosslift.io.obj import read_obj
 from crosslift.io.ply import PlyError, read_ply
 from crosslift.mesh.repair import repair_mesh
 from crosslift.mesh.types import Mesh
@@ -60,97 +59,9 @@ def _read_obj(path: str):
     poly_of_tri (m,) input face of every triangle, n_poly (input faces), n_skipped (face lines
     with fewer than 3 vertices), n_polygons (input faces with more than 3 vertices).
     """
-    try:
-        with open(path, "rb") as fh:
-            data = fh.read()
-        # a byte-order mark (Windows editors write one) would glue itself to the first record,
-        # drop the first vertex and shift every face onto the wrong vertices
-        if data.startswith(b"\xef\xbb\xbf"):
-            data = data[3:]
-    except OSError as exc:
-        raise MeshError(f"cannot read mesh {path} ({exc}); check the path and permissions") from exc
-    fast = read_obj_arrays(data)
-    if fast is not None:
-        texture = _read_mtl_texture(os.path.join(os.path.dirname(path), fast.mtllib)) if fast.mtllib else None
-        if len(fast.F) and int(fast.F.max()) >= len(fast.V):
-            raise MeshError(f"{path}: faces use vertex {int(fast.F.max()) + 1} (index out of range) but the file "
-                            f"defines only {len(fast.V)} vertices; the file is corrupt or truncated, re-export it")
-        return (fast.V, fast.F, fast.uv, texture, fast.poly_of_tri, fast.n_poly, fast.n_skipped,
-                fast.n_polygons)
-    text = data.decode("utf-8", errors="replace")
-    V, VT, tris, tri_uv, poly_of_tri = [], [], [], [], []
-    mtllib = None
-    n_poly = n_skipped = n_polygons = 0
-    max_index = 0
-    with io.StringIO(text) as fh:
-        for lineno, line in enumerate(fh, 1):
-            parts = line.split()
-            if not parts:
-                continue
-            tag = parts[0]
-            try:
-                if tag == "v":
-                    V.append([float(t) for t in parts[1:4]])
-                    if len(V[-1]) != 3:
-                        raise ValueError("a vertex needs 3 coordinates")
-                elif tag == "vt":
-                    VT.append([float(t) for t in parts[1:3]] + [0.0] * (2 - len(parts[1:3])))
-                elif tag == "f":
-                    idx, tix, top = _face_record(parts[1:], len(V), len(VT))
-                    max_index = max(max_index, top)
-                    if len(idx) < 3:
-                        n_skipped += 1
-                        n_poly += 1
-                        continue
-                    n_polygons += len(idx) > 3
-                    for k in range(1, len(idx) - 1):
-                        tris.append((idx[0], idx[k], idx[k + 1]))
-                        tri_uv.append((tix[0], tix[k], tix[k + 1]))
-                        poly_of_tri.append(n_poly)
-                    n_poly += 1
-                elif tag == "mtllib" and len(parts) > 1:
-                    mtllib = line.split(None, 1)[1].strip()
-                elif not tag.startswith("#") and (not tag.isascii() or not tag.isprintable()):
-                    # a garbled record (stray bytes before 'v' or 'f') would silently lose a
-                    # vertex and shift every face after it
-                    raise ValueError(f"unknown record {tag[:20]!r}")
-            except ValueError as exc:
-                raise MeshError(
-                    f"{path}, line {lineno}: malformed '{tag}' line ({exc}); fix or re-export the file"
-                ) from exc
-    if max_index > len(V):
-        # also keeps an index like 1e23 (written out) from overflowing the int64 array below
-        raise MeshError(f"{path}: faces use vertex {max_index} (index out of range) but the file defines only "
-                        f"{len(V)} vertices; the file is corrupt or truncated, re-export it")
-    Va = np.array(V, dtype=np.float64).reshape(-1, 3)
-    Fa = np.array(tris, dtype=np.int64).reshape(-1, 3)
-    uv = None
-    if len(VT) and len(tri_uv) and all(t is not None for c in tri_uv for t in c):
-        Ta = np.array(tri_uv, dtype=np.int64).reshape(-1, 3)
-        if Ta.min() >= 0 and Ta.max() < len(VT):
-            uv = np.array(VT, dtype=np.float64)[Ta]
-    texture = None
-    if mtllib:
-        texture = _read_mtl_texture(os.path.join(os.path.dirname(path), mtllib))
-    return Va, Fa, uv, texture, np.array(poly_of_tri, dtype=np.int64), n_poly, n_skipped, n_polygons
-
-
-def _face_record(corners, nv: int, nt: int):
-    """0-based vertex and texture indices of one ``f`` record (negative indices count back from
-    the ``nv`` vertices and ``nt`` texture coordinates read so far, as the OBJ specification says;
-    None where a corner has no texture index), and the largest vertex index written."""
-    idx, tix, top = [], [], 0
-    for p in corners:
-        sp_ = p.split("/")
-        i = int(sp_[0])
-        top = max(top, abs(i))
-        idx.append(i - 1 if i > 0 else nv + i if i < 0 else -1)
-        if len(sp_) > 1 and sp_[1]:
-            t = int(sp_[1])
-            tix.append(t - 1 if t > 0 else nt + t if t < 0 else -1)
-        else:
-            tix.append(None)
-    return idx, tix, top
+    d = read_obj(path)
+    texture = _read_mtl_texture(os.path.join(os.path.dirname(path), d.mtllib)) if d.mtllib else None
+    return d.V, d.F, d.uv, texture, d.poly_of_tri, d.n_poly, d.n_skipped, d.n_polygons
 
 
 def _read_mtl_texture(mtl_path: str):
