@@ -108,6 +108,15 @@ def _face_numbers(data, starts, ends, fl):
     return np.fromstring(buf.tobytes(), dtype=np.int64, sep=" "), corners, per, double
 
 
+def _zero_based(idx, defined, fl, line_of_corner):
+    """0-based indices of OBJ corner indices ``idx`` (1-based, or negative: counted back from the
+    records of ``defined``, the line numbers of the ``v`` or ``vt`` records, before the face)."""
+    if not np.any(idx < 0):
+        return idx - 1
+    before = np.searchsorted(defined, fl)[line_of_corner]
+    return np.where(idx > 0, idx - 1, before + idx)
+
+
 def read_obj_arrays(data: bytes) -> ObjArrays | None:
     """Parse OBJ bytes; None where the line-by-line reader must take over (see the module)."""
     a = np.frombuffer(data, np.uint8)
@@ -153,21 +162,11 @@ def read_obj_arrays(data: bytes) -> ObjArrays | None:
     if np.any(nums == 0):
         return None  # index 0 does not exist in OBJ: the general reader reports it
     line_of_corner = np.repeat(np.arange(len(fl)), corners)
-    vi = nums[:, 0]
-    if np.any(vi < 0):
-        nv_before = np.searchsorted(vl, fl)[line_of_corner]
-        vi = np.where(vi > 0, vi - 1, nv_before + vi)
-    else:
-        vi = vi - 1
+    vi = _zero_based(nums[:, 0], vl, fl, line_of_corner)
     F, poly, n_polygons, n_skipped = polygons_to_triangles(vi, corners)
     uv = None
     if per >= 1 and not double and VT is not None:
-        ti = nums[:, 1]
-        if np.any(ti < 0):
-            nt_before = np.searchsorted(tl, fl)[line_of_corner]
-            ti = np.where(ti > 0, ti - 1, nt_before + ti)
-        else:
-            ti = ti - 1
+        ti = _zero_based(nums[:, 1], tl, fl, line_of_corner)
         T = polygons_to_triangles(ti, corners)[0]
         if len(T) and T.min() >= 0 and T.max() < len(VT):
             uv = VT[T]
