@@ -17,12 +17,9 @@ import numpy as np
 
 from crosslift.errors import MeshError
 from crosslift.io.ply import polygons_to_triangles
+from crosslift.io.text import WHITESPACE, leading_values, tokens_per_line
 
 __all__ = ["ObjArrays", "read_obj", "read_obj_arrays", "polygons_of_fans"]
-
-_WS = np.zeros(256, dtype=bool)
-_WS[[9, 10, 11, 12, 13, 32]] = True
-
 
 class ObjArrays:
     """Result of :func:`read_obj_arrays`.
@@ -59,26 +56,10 @@ def _records(data: bytes, starts, ends, lines, tag_len):
     return buf, ls
 
 
-def _tokens_per_line(buf, ls):
-    """Number of whitespace-separated tokens on every line (line starts ``ls``) of ``buf``."""
-    ws = _WS[buf]
-    start = ~ws
-    start[1:] &= ws[:-1]
-    return np.add.reduceat(start, ls, dtype=np.int64) if len(ls) else np.zeros(0, np.int64)
-
-
-def _leading(flat, counts, k):
-    """The first ``k`` values of every line (lines with ``counts`` values each, all >= k)."""
-    if np.all(counts == k):
-        return flat.reshape(-1, k)
-    st = np.cumsum(counts) - counts
-    return flat[st[:, None] + np.arange(k)]
-
-
 def _texcoords(data, starts, ends, tl):
     """(t, 2) float64 texture coordinates of the ``vt`` lines (a missing v is 0), or None."""
     buf, ls = _records(data, starts, ends, tl, 2)
-    cnt = _tokens_per_line(buf, ls)
+    cnt = tokens_per_line(buf, ls)
     if np.any(cnt < 1):
         return None
     vals = np.fromstring(buf.tobytes(), dtype=np.float64, sep=" ")
@@ -90,7 +71,7 @@ def _face_numbers(data, starts, ends, fl):
     """The numbers of the ``f`` lines, one corner form for the whole file: (numbers (k * per,),
     corners per line, slashes per corner, 1 where the form is ``a//n``), or None."""
     buf, ls = _records(data, starts, ends, fl, 1)
-    corners = _tokens_per_line(buf, ls)
+    corners = tokens_per_line(buf, ls)
     slash = np.flatnonzero(buf == ord("/"))
     nslash = np.bincount(np.searchsorted(ls, slash, side="right") - 1, minlength=len(ls))
     per = int(nslash[0] // max(corners[0], 1)) if len(ls) else 0
@@ -129,7 +110,7 @@ def read_obj_arrays(data: bytes) -> ObjArrays | None:
     c0, c1, c2 = pad[starts], pad[starts + 1], pad[starts + 2]
     if np.any((c0 == 32) | (c0 == 9)):
         return None  # indented records (or blank lines with spaces): the general reader
-    ws1, ws2 = _WS[c1], _WS[c2]
+    ws1, ws2 = WHITESPACE[c1], WHITESPACE[c2]
     is_v = (c0 == ord("v")) & ws1
     is_vt = (c0 == ord("v")) & (c1 == ord("t")) & ws2
     is_f = (c0 == ord("f")) & ws1
@@ -144,10 +125,10 @@ def read_obj_arrays(data: bytes) -> ObjArrays | None:
     try:
         # vertices: 3 coordinates (extra values, e.g. colours, are ignored)
         buf, ls = _records(data, starts, ends, vl, 1)
-        cnt = _tokens_per_line(buf, ls)
+        cnt = tokens_per_line(buf, ls)
         if np.any(cnt < 3):
             return None
-        V = _leading(np.fromstring(buf.tobytes(), dtype=np.float64, sep=" "), cnt, 3)
+        V = leading_values(np.fromstring(buf.tobytes(), dtype=np.float64, sep=" "), cnt, 3)
         VT = _texcoords(data, starts, ends, tl) if len(tl) else None
         faces = _face_numbers(data, starts, ends, fl)
     except ValueError:

@@ -11,6 +11,7 @@ from crosslift.core.topology import polygon_corners
 from crosslift.errors import InputError, MeshError
 from crosslift.io.atomic import atomic_write
 from crosslift.io.obj import polygons_of_fans, read_obj
+from crosslift.io.off import read_off
 
 
 def _uniform(polys: list) -> np.ndarray | list:
@@ -50,30 +51,19 @@ def read_polygon_obj(path):
     return Va, _uniform(polys)
 
 
-def _read_polygon_off(path):
+def read_polygon_off(path):
+    """Read an OFF keeping its polygons (:func:`crosslift.io.off.read_off`, the reader of
+    input meshes too); returns ``(V, faces)`` as :func:`read_polygon_obj`."""
     try:
-        with open(path, "r", encoding="utf-8", errors="replace") as fh:
-            tokens = [ln.split("#", 1)[0].split() for ln in fh]
-        tokens = [t for t in tokens if t]
-        head = tokens[0]
-        if not head[0].upper().endswith("OFF"):
-            raise ValueError("missing OFF header")
-        counts = head[1:] if len(head) > 1 else tokens[1]
-        rest = tokens[1:] if len(head) > 1 else tokens[2:]
-        nv, nf = int(counts[0]), int(counts[1])
-        V = np.array([[float(x) for x in t[:3]] for t in rest[:nv]], dtype=np.float64).reshape(-1, 3)
-        polys = []
-        for t in rest[nv:nv + nf]:
-            k = int(t[0])
-            polys.append([int(x) for x in t[1:1 + k]])
-        if len(V) != nv or len(polys) != nf or any(len(p) < 3 for p in polys):
-            raise ValueError("truncated file")
-    except (ValueError, IndexError) as exc:
-        raise InputError(f"cannot read OFF {path}: {exc}; fix or re-export the file") from exc
-    flat = [i for p in polys for i in p]
-    if flat and (min(flat) < 0 or max(flat) >= len(V)):
-        raise InputError(f"cannot read OFF {path}: a face index is out of range; fix or re-export the file")
-    return V, _uniform(polys)
+        d = read_off(path)
+    except MeshError as exc:
+        raise InputError(str(exc)) from exc
+    if np.any(d.sizes < 3):
+        raise InputError(f"cannot read OFF {path}: {int((d.sizes < 3).sum())} face(s) with fewer than 3 "
+                         "vertices; fix or re-export the file")
+    if len(d.sizes) and np.all(d.sizes == d.sizes[0]):
+        return d.V, d.corners.reshape(len(d.sizes), int(d.sizes[0]))
+    return d.V, np.split(d.corners, np.cumsum(d.sizes)[:-1])
 
 
 def read_polygon_mesh(path):
@@ -94,7 +84,7 @@ def read_polygon_mesh(path):
     if ext == ".obj":
         V, faces = read_polygon_obj(path)
     elif ext == ".off":
-        V, faces = _read_polygon_off(path)
+        V, faces = read_polygon_off(path)
     elif ext in (".ply", ".stl", ".glb", ".gltf"):
 
         try:

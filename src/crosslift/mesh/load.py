@@ -38,7 +38,8 @@ import trimesh
 from crosslift.errors import ImageError, MeshError
 from crosslift.io.images import read_image
 from crosslift.io.obj import read_obj
-from crosslift.io.ply import PlyError, read_ply
+from crosslift.io.off import read_off
+from crosslift.io.ply import PlyError, polygons_to_triangles, read_ply
 from crosslift.mesh.repair import repair_mesh
 from crosslift.mesh.types import Mesh
 
@@ -97,8 +98,16 @@ def read_texture(path: str) -> np.ndarray:
         raise MeshError(str(exc)) from exc
 
 
+def _read_off(path: str):
+    """Read an OFF with :func:`crosslift.io.off.read_off` (the reader of polygon OFF files too);
+    polygons are fanned and mapped back to their face."""
+    d = read_off(path)
+    F, poly, n_polygons, n_skipped = polygons_to_triangles(d.corners, d.sizes)
+    return d.V, F, poly, n_skipped, n_polygons
+
+
 def _read_trimesh(path: str):
-    """Read OFF, STL, GLB or glTF through trimesh, without its processing (which would
+    """Read STL, GLB or glTF through trimesh, without its processing (which would
     merge and reorder vertices); a scene of several meshes is concatenated."""
 
     try:
@@ -174,6 +183,9 @@ def load_mesh(path, texture: str | None = None, repair: bool = True,
         V, F, uv, tex, face_map, n_input, n_skipped, n_polygons = _read_obj(path)
     elif ext == ".ply":
         V, F, uv, tex, face_map, n_skipped, n_polygons = _read_ply(path)
+    elif ext == ".off":
+        V, F, face_map, n_skipped, n_polygons = _read_off(path)
+        uv = tex = None
     else:
         V, F, uv, tex = _read_trimesh(path)
         face_map = None

@@ -1,0 +1,132 @@
+"""The one OFF reader of the package (meshes to remesh and quad meshes), vectorized.
+
+An ASCII OFF file is a header (``OFF``, or ``COFF``/``NOFF``/``CNOFF``/``STOFF``... whose extra
+vertex values are ignored), the counts ``nv nf ne`` (on the header line or the next), ``nv``
+vertex lines and ``nf`` face lines ``k i_1 ... i_k [colour]``; ``#`` starts a comment. The bytes
+are tokenized with numpy (:mod:`crosslift.io.text`) and the numbers parsed in one C pass per
+block, so a million faces read in about a second; a bad file names what is wrong.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from crosslift.errors import MeshError
+from crosslift.io.text import blank_comments, leading_values, parse_numbers, tokens_per_line
+
+__all__ = ["OffArrays", "read_off", "parse_off"]
+
+
+class OffArrays:
+    """Result of :func:`read_off`.
+
+    Attributes
+    ----------
+    V : (n, 3) float64
+    corners : (k,) int64, the corners of all faces one after another (0-based)
+    sizes : (m,) int64, corners of every face (faces with fewer than 3 are kept; the caller
+        skips or refuses them)
+    """
+
+    def __init__(self, V, corners, sizes):
+        self.V, self.corners, self.sizes = V, corners, sizes
+
+
+def read_off(path) -> OffArrays:
+    """Read an ASCII OFF file.
+
+    Raises
+    ------
+    MeshError
+        Unreadable file, binary or 4D OFF, missing header or counts, truncated blocks,
+        malformed numbers, face indices out of range.
+    """
+    try:
+        with open(path, "rb") as fh:
+            data = fh.read()
+    except OSError as exc:
+        raise MeshError(f"cannot read mesh {path} ({exc}); check the path and permissions") from exc
+    if data.startswith(b"\xef\xbb\xbf"):
+        data = data[3:]
+    try:
+        return parse_off(data)
+    except MeshError as exc:
+        raise MeshError(f"cannot read OFF {path}: {exc}; fix or re-export the file") from exc
+
+
+def _lines(data: bytes):
+    """(buffer with comments blanked, starts of the non-empty lines, their token counts)."""
+    buf = blank_comments(np.frombuffer(data, np.uint8))
+    ls = np.r_[0, np.flatnonzero(buf == 10) + 1]
+    ls = ls[ls < len(buf)] if len(buf) else ls[:0]
+    cnt = tokens_per_line(buf, ls)
+    keep = cnt > 0
+    return buf, ls[keep], cnt[keep]
+
+
+def _header(buf, ls, cnt):
+    """(vertex count, face count, index of the first vertex line among the non-empty lines)."""
+    if len(ls) == 0:
+        raise MeshError("the file is empty")
+    head = bytes(buf[ls[0]:ls[1] if len(ls) > 1 else len(buf)]).split()
+    tag = head[0].decode("ascii", "replace")
+    if not tag.upper().endswith("OFF") or set(tag[:-3].upper()) - set("STCN4"):
+        raise MeshError(f"missing OFF header (the first word is '{tag[:20]}')")
+    # [ST][C][N][4][n]OFF (Geomview): 4 is a 4D file, a final lowercase n gives the dimension
+    if "4" in tag[:-3] or tag[:-3].endswith("n"):
+        raise MeshError(f"'{tag}' (not 3D) is not supported; export a 3D OFF")
+    if b"BINARY" in [h.upper() for h in head[1:2]]:
+        raise MeshError("binary OFF is not supported; export ASCII OFF, OBJ or PLY")
+    counts, first = head[1:], 1
+    if not counts:
+        if len(ls) < 2:
+            raise MeshError("the counts line (vertices faces edges) is missing")
+        counts, first = bytes(buf[ls[1]:ls[2] if len(ls) > 2 else len(buf)]).split(), 2
+    try:
+        nv, nf = int(counts[0]), int(counts[1])
+    except (ValueError, IndexError) as exc:
+        raise MeshError("the counts line must give the numbers of vertices and faces") from exc
+    if nv < 0 or nf < 0:
+        raise MeshError(f"negative counts ({nv} vertices, {nf} faces)")
+    return nv, nf, first
+
+
+def _block(buf, ls, lines):
+    """The bytes of the (consecutive non-empty) lines ``lines``."""
+    end = ls[lines.stop] if lines.stop < len(ls) else len(buf)
+    return buf[ls[lines.start]:end] if lines.stop > lines.start else buf[:0]
+
+
+def parse_off(data: bytes) -> OffArrays:
+    """Parse the bytes of an ASCII OFF file (see the module)."""
+    buf, ls, cnt = _lines(data)
+    nv, nf, first = _header(buf, ls, cnt)
+    if len(ls) < first + nv + nf:
+        raise MeshError(f"truncated file: {nv} vertices and {nf} faces announced, "
+                        f"{max(len(ls) - first, 0)} lines given")
+    vlines, flines = slice(first, first + nv), slice(first + nv, first + nv + nf)
+    vc, fc = cnt[vlines], cnt[flines]
+    if np.any(vc < 3):
+        raise MeshError(f"vertex {int(np.argmax(vc < 3))} has fewer than 3 coordinates")
+    vals = parse_numbers(_block(buf, ls, vlines), int(vc.sum()))
+    if vals is None:
+        raise MeshError("a vertex coordinate is not a number")
+    V = np.ascontiguousarray(leading_values(vals, vc, 3), dtype=np.float64)
+    # face lines may end in a colour (floats): parse as floats, then check the indices are whole
+    fv = parse_numbers(_block(buf, ls, flines), int(fc.sum()))
+    if fv is None:
+        raise MeshError("a face record holds something that is not a number")
+    start = np.cumsum(fc) - fc
+    k = fv[start] if nf else np.zeros(0)
+    if np.any(k != np.round(k)) or np.any(k < 0) or np.any(k + 1 > fc):
+        bad = int(np.argmax((k != np.round(k)) | (k < 0) | (k + 1 > fc)))
+        raise MeshError(f"face {bad} announces {fv[start[bad]]:g} corners but its line holds {fc[bad] - 1} numbers")
+    sizes = k.astype(np.int64)
+    pos = np.repeat(start + 1 - (np.cumsum(sizes) - sizes), sizes) + np.arange(int(sizes.sum()))
+    idx = fv[pos]
+    if np.any(idx != np.round(idx)):
+        raise MeshError("a face index is not a whole number")
+    corners = idx.astype(np.int64)
+    if len(corners) and (corners.min() < 0 or corners.max() >= nv):
+        raise MeshError(f"a face index is out of range (the file has {nv} vertices)")
+    return OffArrays(V, corners, sizes)

@@ -1,0 +1,58 @@
+"""Vectorized tokenizing of text mesh formats (OBJ, OFF): whitespace, tokens per line, and the
+leading values of every line, on a uint8 buffer of the file's bytes."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+
+__all__ = ["WHITESPACE", "tokens_per_line", "leading_values", "parse_numbers", "blank_comments"]
+
+# bytes that separate tokens: tab, newline, vertical tab, form feed, carriage return, space
+WHITESPACE = np.zeros(256, dtype=bool)
+WHITESPACE[[9, 10, 11, 12, 13, 32]] = True
+
+
+def tokens_per_line(buf, ls):
+    """Number of whitespace-separated tokens on every line (line starts ``ls``) of ``buf``."""
+    ws = WHITESPACE[buf]
+    start = ~ws
+    start[1:] &= ws[:-1]
+    return np.add.reduceat(start, ls, dtype=np.int64) if len(ls) else np.zeros(0, np.int64)
+
+
+def leading_values(flat, counts, k):
+    """The first ``k`` values of every line (lines with ``counts`` values each, all >= k)."""
+    if np.all(counts == k):
+        return flat.reshape(-1, k)
+    st = np.cumsum(counts) - counts
+    return flat[st[:, None] + np.arange(k)]
+
+
+def parse_numbers(buf, n_tokens: int, dtype=np.float64):
+    """All whitespace-separated numbers of ``buf`` in one C pass; None when fewer than
+    ``n_tokens`` parse (a malformed number stops ``np.fromstring``)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        try:
+            vals = np.fromstring(np.asarray(buf, np.uint8).tobytes(), dtype=dtype, sep=" ")
+        except ValueError:  # numpy 2 raises where numpy 1 warned and stopped
+            return None
+    return vals if len(vals) == n_tokens else None
+
+
+def blank_comments(buf, comment: int = ord("#")):
+    """``buf`` (uint8, a copy) with every byte from a comment character to the end of its line
+    turned into a space; the newlines stay."""
+    buf = np.array(buf, dtype=np.uint8, copy=True)
+    is_c = buf == comment
+    if not is_c.any():
+        return buf
+    nl = buf == 10
+    line = np.cumsum(nl) - nl  # line number of every byte
+    c = np.cumsum(is_c)
+    first = np.r_[0, np.flatnonzero(nl[:-1]) + 1]  # starts of the lines that hold a byte
+    before = (c - is_c)[first]  # comment characters before each line starts
+    buf[(c - before[line] > 0) & ~nl] = 32
+    return buf

@@ -1,0 +1,73 @@
+"""io.off: the one OFF reader (input meshes and polygon meshes)."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+import trimesh
+
+from crosslift.errors import InputError, MeshError
+from crosslift.io.off import parse_off, read_off
+from crosslift.io.polymesh import read_polygon_mesh
+from crosslift.mesh.load import load_mesh
+
+SHARED = os.path.join(os.path.dirname(__file__), "..", "..", "..", "shared", "meshes")
+
+
+@pytest.mark.parametrize("name", ["bunny", "3holes"])
+def test_shared_off_reads_like_trimesh(name):
+    path = os.path.join(SHARED, f"{name}.off")
+    d = read_off(path)
+    tm = trimesh.load(path, process=False)
+    assert np.allclose(d.V, tm.vertices) and np.array_equal(d.corners.reshape(-1, 3), tm.faces)
+    assert np.all(d.sizes == 3)
+
+
+def test_comments_colours_counts_on_the_header_and_polygons():
+    text = (b"COFF 5 3 0 # header with counts\n# a comment line\n\n"
+            b"0 0 0 1 0 0 1\n1 0 0 1 0 0 1\n1 1 0 1 0 0 1 # a trailing comment\n0 1 0 1 0 0 1\n"
+            b"0.5 0.5 1 0 1 0 1\n4 0 1 2 3 255 0 0\n3 0 1 4\n3 1 2 4 0.5 0.5 0.5\n")
+    d = parse_off(text)
+    assert d.V.shape == (5, 3) and np.allclose(d.V[4], [0.5, 0.5, 1])
+    assert d.sizes.tolist() == [4, 3, 3]
+    assert d.corners.tolist() == [0, 1, 2, 3, 0, 1, 4, 1, 2, 4]
+
+
+def test_polygon_and_triangle_readers_agree(tmp_path):
+    p = tmp_path / "quads.off"
+    p.write_bytes(b"OFF\n6 2 0\n0 0 0\n1 0 0\n2 0 0\n0 1 0\n1 1 0\n2 1 0\n4 0 1 4 3\n4 1 2 5 4\n")
+    V, Q = read_polygon_mesh(p)
+    assert Q.tolist() == [[0, 1, 4, 3], [1, 2, 5, 4]]
+    m = load_mesh(p)
+    # two quads fanned into four triangles, each mapped back to its quad
+    assert m.n_faces == 4 and np.isclose(trimesh.Trimesh(m.V, m.F).area, 2.0)
+    assert sorted(np.asarray(m.face_map).tolist()) == [0, 0, 1, 1]
+
+
+@pytest.mark.parametrize("data, message", [
+    (b"", "empty"),
+    (b"OF\n1 0 0\n", "missing OFF header"),
+    (b"OFF\n", "counts line"),
+    (b"OFF\n3 1 0\n0 0 0\n", "truncated file"),
+    (b"OFF 3 1 0\n0 0 0\n1 0 x\n0 1 0\n3 0 1 2\n", "not a number"),
+    (b"OFF 3 1 0\n0 0 0\n1 0\n0 1 0\n3 0 1 2\n", "fewer than 3 coordinates"),
+    (b"OFF 3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 5\n", "out of range"),
+    (b"OFF 3 1 0\n0 0 0\n1 0 0\n0 1 0\n4 0 1 2\n", "announces 4 corners"),
+    (b"OFF 3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1.5 2\n", "whole number"),
+    (b"4OFF\n3 1 0\n", "not 3D"),
+    (b"OFF BINARY\n", "binary OFF"),
+])
+def test_bad_files_name_the_problem(data, message):
+    with pytest.raises(MeshError, match=message):
+        parse_off(data)
+
+
+def test_polygon_reader_refuses_short_faces(tmp_path):
+    p = tmp_path / "short.off"
+    p.write_bytes(b"OFF\n3 2 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n2 0 1\n")
+    with pytest.raises(InputError, match="fewer than 3 vertices"):
+        read_polygon_mesh(p)
+    # the mesh reader skips it and says so
+    assert any("skipped 1 faces" in r for r in load_mesh(p).repairs)
