@@ -71,3 +71,12 @@ def test_polygon_reader_refuses_short_faces(tmp_path):
         read_polygon_mesh(p)
     # the mesh reader skips it and says so
     assert any("skipped 1 faces" in r for r in load_mesh(p).repairs)
+
+
+def test_polygon_ply_keeps_its_quads(tmp_path):
+    p = tmp_path / "quads.ply"
+    p.write_text("ply\nformat ascii 1.0\nelement vertex 6\nproperty float x\nproperty float y\nproperty float z\n"
+                 "element face 2\nproperty list uchar int vertex_indices\nend_header\n"
+                 "0 0 0\n1 0 0\n2 0 0\n0 1 0\n1 1 0\n2 1 0\n4 0 1 4 3\n4 1 2 5 4\n")
+    V, Q = read_polygon_mesh(p)
+    assert V.shape == (6, 3) and Q.tolist() == [[0, 1, 4, 3], [1, 2, 5, 4]]

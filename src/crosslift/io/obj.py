@@ -17,7 +17,7 @@ import numpy as np
 
 from crosslift.errors import MeshError
 from crosslift.io.ply import polygons_to_triangles
-from crosslift.io.text import WHITESPACE, leading_values, tokens_per_line
+from crosslift.io.text import read_text_mesh_bytes, WHITESPACE, leading_values, tokens_per_line
 
 __all__ = ["ObjArrays", "read_obj", "read_obj_arrays", "polygons_of_fans"]
 
@@ -165,15 +165,7 @@ def read_obj(path) -> ObjArrays:
     MeshError
         Unreadable file, malformed records, faces using vertices the file does not define.
     """
-    try:
-        with open(path, "rb") as fh:
-            data = fh.read()
-    except OSError as exc:
-        raise MeshError(f"cannot read mesh {path} ({exc}); check the path and permissions") from exc
-    # a byte-order mark (Windows editors write one) would glue itself to the first record,
-    # drop the first vertex and shift every face onto the wrong vertices
-    if data.startswith(b"\xef\xbb\xbf"):
-        data = data[3:]
+    data = read_text_mesh_bytes(path)
     fast = read_obj_arrays(data)
     if fast is None:
         return parse_obj_lines(data.decode("utf-8", errors="replace"), path)

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from crosslift.errors import MeshError
-from crosslift.io.text import blank_comments, leading_values, parse_numbers, tokens_per_line
+from crosslift.io.text import read_text_mesh_bytes, blank_comments, leading_values, parse_numbers, tokens_per_line
 
 __all__ = ["OffArrays", "read_off", "parse_off"]
 
@@ -41,13 +41,7 @@ def read_off(path) -> OffArrays:
         Unreadable file, binary or 4D OFF, missing header or counts, truncated blocks,
         malformed numbers, face indices out of range.
     """
-    try:
-        with open(path, "rb") as fh:
-            data = fh.read()
-    except OSError as exc:
-        raise MeshError(f"cannot read mesh {path} ({exc}); check the path and permissions") from exc
-    if data.startswith(b"\xef\xbb\xbf"):
-        data = data[3:]
+    data = read_text_mesh_bytes(path)
     try:
         return parse_off(data)
     except MeshError as exc:

@@ -12,6 +12,7 @@ from crosslift.errors import InputError, MeshError
 from crosslift.io.atomic import atomic_write
 from crosslift.io.obj import polygons_of_fans, read_obj
 from crosslift.io.off import read_off
+from crosslift.io.ply import PlyError, read_ply
 
 
 def _uniform(polys: list) -> np.ndarray | list:
@@ -66,9 +67,25 @@ def read_polygon_off(path):
     return d.V, np.split(d.corners, np.cumsum(d.sizes)[:-1])
 
 
+def read_polygon_ply(path):
+    """Read a PLY keeping its polygons (:func:`crosslift.io.ply.read_ply`, the reader of input
+    meshes too; triangle strips come back as triangles); returns ``(V, faces)`` as
+    :func:`read_polygon_obj`."""
+    try:
+        d = read_ply(path)
+    except (PlyError, OSError) as exc:
+        raise InputError(f"cannot read PLY {path}: {exc}; fix or re-export the file") from exc
+    if d.n_skipped:
+        raise InputError(f"cannot read PLY {path}: {d.n_skipped} face(s) with fewer than 3 vertices; fix or "
+                         "re-export the file")
+    if not d.n_polygons:
+        return d.V, np.asarray(d.F, dtype=np.int64)
+    return d.V, _uniform(polygons_of_fans(d.F, d.face_of_tri))
+
+
 def read_polygon_mesh(path):
-    """Read a polygon mesh: OBJ and OFF keep their polygons; other formats (PLY, STL, glTF) are
-    read through trimesh, which triangulates.
+    """Read a polygon mesh: OBJ, OFF and PLY keep their polygons (the package's own readers);
+    STL and glTF are read through trimesh (triangles).
 
     Returns ``(V (n, 3) float64, faces)`` as :func:`read_polygon_obj`.
 
@@ -85,8 +102,9 @@ def read_polygon_mesh(path):
         V, faces = read_polygon_obj(path)
     elif ext == ".off":
         V, faces = read_polygon_off(path)
-    elif ext in (".ply", ".stl", ".glb", ".gltf"):
-
+    elif ext == ".ply":
+        V, faces = read_polygon_ply(path)
+    elif ext in (".stl", ".glb", ".gltf"):
         try:
             tm = trimesh.load(path, process=False, force="mesh")
             V = np.asarray(tm.vertices, dtype=np.float64)

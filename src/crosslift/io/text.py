@@ -7,7 +7,9 @@ import warnings
 
 import numpy as np
 
-__all__ = ["WHITESPACE", "tokens_per_line", "leading_values", "parse_numbers", "blank_comments"]
+from crosslift.errors import MeshError
+
+__all__ = ["read_text_mesh_bytes", "WHITESPACE", "tokens_per_line", "leading_values", "parse_numbers", "blank_comments"]
 
 # bytes that separate tokens: tab, newline, vertical tab, form feed, carriage return, space
 WHITESPACE = np.zeros(256, dtype=bool)
@@ -56,3 +58,22 @@ def blank_comments(buf, comment: int = ord("#")):
     before = (c - is_c)[first]  # comment characters before each line starts
     buf[(c - before[line] > 0) & ~nl] = 32
     return buf
+
+
+def read_text_mesh_bytes(path) -> bytes:
+    """The bytes of a text mesh file without a UTF-8 byte-order mark.
+
+    Windows editors write the mark; it would glue itself to the first record, drop the first
+    vertex and shift every face onto the wrong vertices.
+
+    Raises
+    ------
+    MeshError
+        The file cannot be read.
+    """
+    try:
+        with open(path, "rb") as fh:
+            data = fh.read()
+    except OSError as exc:
+        raise MeshError(f"cannot read mesh {path} ({exc}); check the path and permissions") from exc
+    return data[3:] if data.startswith(b"\xef\xbb\xbf") else data
