@@ -25,6 +25,8 @@ import numpy as np
 from crosslift.core.geometry import directions_to_power
 from crosslift.errors import InputError
 from crosslift.io.atomic import atomic_write
+from crosslift.io.npz import save_npz
+from crosslift.io.text import write_rows
 
 
 @dataclass
@@ -51,7 +53,7 @@ def save_field(path, data: FieldData) -> None:
         face_map=np.arange(len(data.F)) if data.face_map is None else np.asarray(data.face_map, np.int64),
     )
     with atomic_write(path, "wb") as fh:
-        np.savez_compressed(fh, **arrays)
+        save_npz(fh, **arrays)
 
 
 def load_field(path) -> FieldData:
@@ -100,7 +102,7 @@ def write_rosy(path, face_dirs: np.ndarray, n: int = 4) -> None:
     """QuadWild ``.rosy``: face count, symmetry, then one world direction per face."""
     with atomic_write(path) as fh:
         fh.write(f"{len(face_dirs)}\n{n}\n")
-        np.savetxt(fh, face_dirs, fmt="%.9g")
+        write_rows(fh, face_dirs)
 
 
 def read_rosy(path) -> np.ndarray:
@@ -146,7 +148,7 @@ def write_rawfield(path, face_dirs: np.ndarray, normals: np.ndarray, n: int = 4)
     rows = np.concatenate(vecs, axis=1)
     with atomic_write(path) as fh:
         fh.write(f"{n} {len(face_dirs)}\n")
-        np.savetxt(fh, rows, fmt="%.9g")
+        write_rows(fh, rows)
 
 
 def write_sharp(path, sharp: list[tuple[int, int, int]]) -> None:

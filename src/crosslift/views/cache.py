@@ -16,6 +16,7 @@ import numpy as np
 
 from crosslift.core.geometry import face_normals
 from crosslift.io.atomic import atomic_write
+from crosslift.io.npz import save_npz
 from crosslift.views.raycast import ViewRaster, raster_from_hits
 
 
@@ -36,7 +37,7 @@ def save_rasters(path, key: str, rasters: list) -> None:
         arrays[f"face_id_{k}"] = r.face_id.astype(np.int32)
         arrays[f"bary_{k}"] = r.bary  # float64: the reused views must equal the fresh ones exactly
     with atomic_write(path, "wb") as fh:
-        np.savez_compressed(fh, **arrays)
+        save_npz(fh, **arrays)
 
 
 def load_rasters(path, key: str, mesh, cameras) -> list | None:
