@@ -29,9 +29,11 @@ from crosslift.errors import (
 from crosslift.evaluate.quality import quad_metrics
 from crosslift.field.backproject import back_project
 from crosslift.field.constraints import (
+    CURVATURE_PROXY_FACES,
     curvature_constraints,
     edge_constraints,
     geometry_constraints,
+    principal_curvatures,
     sharp_edges,
 )
 from crosslift.field.directions import extract_directions
@@ -174,6 +176,9 @@ class FieldOptions:
     geometry_high: float = 0.5
     geometry_dipole_radius: float = 2.0
     geometry_scale: float = 1.0  # the curvature is averaged over this many default quad edge lengths
+    # curvature and geometry priors: meshes above this many faces get their principal curvatures
+    # fitted on a copy decimated to it (field.constraints.CURVATURE_PROXY_FACES; 0: never)
+    curvature_proxy_faces: int = CURVATURE_PROXY_FACES
     seed: int = 0
     n: int = 4
 
@@ -183,7 +188,7 @@ class FieldOptions:
         self.extra_views = parse_extra_views(self.extra_views)
         # the ranges of crosslift.limits, the same table the command line checks its flags against
         for name in ("resolution", "silhouette_px", "lambda_s", "lambda_c", "lambda_c_multi",
-                     "sharp_edges", "curvature_smoothing", "ransac_iterations", "ransac_threshold", "seed"):
+                     "sharp_edges", "curvature_smoothing", "curvature_proxy_faces", "ransac_iterations", "ransac_threshold", "seed"):
             check_range(name, getattr(self, name))
         if not 0 < self.coverage_threshold <= 1:
             raise InputError(f"--coverage-threshold must be in (0, 1], got {self.coverage_threshold}")
@@ -466,6 +471,18 @@ def multi_view_stage(solver: PowerFieldSolver, view_fields: list, opts: FieldOpt
     return mv.field, info
 
 
+def _curvatures(mesh: Mesh, opts: FieldOptions, progress: Progress, diagnostics: dict):
+    """The principal curvatures of the curvature and geometry priors (on a decimated copy for
+    large meshes, recorded in ``diagnostics["curvature_fit_faces"]``)."""
+    proxy = opts.curvature_proxy_faces and mesh.n_faces > opts.curvature_proxy_faces
+    if mesh.n_faces > 200_000:  # many seconds at this size
+        progress.message(f"principal curvatures of {mesh.n_vertices} vertices"
+                         + (f" (fitted on a copy of {opts.curvature_proxy_faces} faces)" if proxy else "") + " ...")
+    cv = principal_curvatures(mesh.V, mesh.F, max_faces=opts.curvature_proxy_faces)
+    diagnostics["curvature_fit_faces"] = int(cv.proxy_faces)
+    return cv
+
+
 def geometric_field(mesh: Mesh, prior: str, opts: FieldOptions, solver: PowerFieldSolver | None = None,
                     progress: Progress | None = None) -> FieldResult:
     """Geometry-only fields: ``smooth`` (the smoothest field), ``curvature`` (principal
@@ -485,9 +502,8 @@ def geometric_field(mesh: Mesh, prior: str, opts: FieldOptions, solver: PowerFie
             if opts.curvature_smoothing > 0:
 
                 length = opts.curvature_smoothing * target_edge_length(mesh.V, mesh.F)
-            if mesh.n_faces > 200_000:  # both steps take many seconds at this size
-                progress.message(f"principal curvatures of {mesh.n_vertices} vertices ...")
-            c = curvature_constraints(mesh.V, mesh.F, opts.n, length=length)
+            cv = _curvatures(mesh, opts, progress, diagnostics)
+            c = curvature_constraints(mesh.V, mesh.F, opts.n, length=length, curvatures=cv)
             diagnostics["constraints"] = int(len(c))
             if mesh.n_faces > 200_000:
                 progress.message(f"field solve over {mesh.n_faces} faces ({len(c)} constraints) ...")
@@ -497,7 +513,8 @@ def geometric_field(mesh: Mesh, prior: str, opts: FieldOptions, solver: PowerFie
             h = target_edge_length(mesh.V, mesh.F)
             align = opts.curvature_smoothing * h if opts.curvature_smoothing > 0 else None
             g = geometry_constraints(mesh.V, mesh.F, opts.geometry_scale * h, opts.n, low=opts.geometry_low,
-                                     high=opts.geometry_high, align_length=align, solver=solver)
+                                     high=opts.geometry_high, align_length=align, solver=solver,
+                                     curvatures=_curvatures(mesh, opts, progress, diagnostics))
             c = g.constraints
             diagnostics["constraints"] = int(len(c))
             diagnostics["aligned_area"] = float(np.average(g.weight, weights=solver.areas))

@@ -154,3 +154,30 @@ def test_smoothing_over_a_length_filters_bumps_below_it():
         field = PowerFieldSolver(m.V, m.F).solve(c.faces, c.values, c.weights).field
         errs.append(np.rad2deg(rosy_angle_difference(field, axis)).mean())
     assert errs[1] < 0.75 * errs[0]
+
+
+def test_principal_curvatures_on_a_proxy_match_the_cylinder():
+    """Above ``max_faces`` the fit runs on a decimated copy; on a cylinder of radius 1 both give
+    k = (1, 0) with the maximal direction around the axis, and the constraints agree."""
+    from crosslift.field.constraints import principal_curvatures
+
+    m = open_cylinder(96, 48)
+    full = principal_curvatures(m.V, m.F, max_faces=None)
+    proxy = principal_curvatures(m.V, m.F, max_faces=len(m.F) // 4)
+    assert full.proxy_faces == len(m.F) and proxy.proxy_faces <= len(m.F) // 4 + 10
+    inner = (m.V[:, 2] > 0.6) & (m.V[:, 2] < 2.4)
+    for cv in (full, proxy):
+        kmax = np.maximum(np.abs(cv.k1), np.abs(cv.k2))[inner]
+        kmin = np.minimum(np.abs(cv.k1), np.abs(cv.k2))[inner]
+        assert np.median(np.abs(kmax - 1.0)) < 0.1 and np.median(kmin) < 0.05
+        # the maximal direction is horizontal (around the axis)
+        assert np.median(np.abs(cv.pd1[inner, 2])) < 0.1
+    a = curvature_constraints(m.V, m.F, curvatures=full)
+    b = curvature_constraints(m.V, m.F, curvatures=proxy)
+    both = np.intersect1d(a.faces, b.faces)
+    z = m.V[m.F[both]].mean(1)[:, 2]
+    mid = both[(z > 0.6) & (z < 2.4)]
+    va = dict(zip(a.faces, a.values))
+    vb = dict(zip(b.faces, b.values))
+    err = np.rad2deg(rosy_angle_difference(np.array([va[f] for f in mid]), np.array([vb[f] for f in mid])))
+    assert len(mid) > 0.5 * len(m.F) and np.percentile(err, 95) < 3.0

@@ -78,6 +78,9 @@ def add_field_options(p, default_prior: str | None = None):
     s.add_argument("--geometry-scale", type=float, default=1.0, metavar="QUADS",
                    help="geometry prior: average the curvature over this many default quad edge lengths "
                         "(default 1)")
+    s.add_argument("--curvature-proxy-faces", type=int, default=250_000, metavar="N",
+                   help="fit the principal curvatures of larger meshes on a copy decimated to N faces "
+                        "(default 250000; 0: always on the mesh itself)")
     s.add_argument("--silhouette-px", type=int, default=2,
                    help="drop directions within this many pixels of contours (0: keep)")
     s.add_argument("--seed", type=int, default=0)
@@ -113,6 +116,7 @@ def field_options(args):
         geometry_low=getattr(args, "geometry_low", FieldOptions.geometry_low),
         geometry_high=getattr(args, "geometry_high", FieldOptions.geometry_high),
         geometry_scale=getattr(args, "geometry_scale", FieldOptions.geometry_scale),
+        curvature_proxy_faces=getattr(args, "curvature_proxy_faces", FieldOptions.curvature_proxy_faces),
         interpolation=args.interpolation, ransac=args.ransac, ransac_iterations=args.ransac_iterations,
         ransac_threshold=args.ransac_threshold, sharp_edges=args.sharp_edges, seed=args.seed,
     ).validate()

@@ -9,6 +9,7 @@ import igl
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import spsolve
+from scipy.spatial import cKDTree
 
 from crosslift.core.geometry import (
     dihedral_angles,
@@ -20,6 +21,7 @@ from crosslift.core.geometry import (
 from crosslift.core.topology import edge_topology
 from crosslift.errors import InputError
 from crosslift.field.power_field import PowerFieldSolver
+from crosslift.mesh.simplify import decimate
 
 
 @dataclass
@@ -39,8 +41,46 @@ class Constraints:
         return len(self.faces)
 
 
+# principal curvatures of inputs above this many faces are fitted on a decimated copy of this
+# size: the fields that use them follow the curvature at the quad scale (twice the default quad
+# edge, FieldOptions.curvature_smoothing), which a few hundred thousand faces resolve many times
+# over, while the fit costs a minute per million vertices (benchmarks/README.md, "Scale")
+CURVATURE_PROXY_FACES = 250_000
+
+
+@dataclass
+class Curvatures:
+    """Per-vertex principal curvatures: ``pd1`` (n, 3) direction of maximal curvature, ``k1``,
+    ``k2`` (n,) the curvatures, ``proxy_faces`` the faces they were fitted on (the mesh's own
+    count when not on a proxy)."""
+
+    pd1: np.ndarray
+    k1: np.ndarray
+    k2: np.ndarray
+    proxy_faces: int
+
+
+def principal_curvatures(V, F, radius: int = 5, max_faces: int | None = CURVATURE_PROXY_FACES) -> Curvatures:
+    """libigl's quadric fit over a ``radius``-ring (``principal_curvature``), on a decimated copy of
+    ``max_faces`` faces when the mesh has more (None or 0: never).
+
+    On the copy, every input vertex takes the curvature of the nearest copy vertex; the direction
+    is projected into the input's face planes where it is used (:func:`curvature_constraints`),
+    and its sign does not matter to a power ``u^n`` of even ``n``.
+    """
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    if not max_faces or len(F) <= max_faces:
+        pd1, _, k1, k2, _ = igl.principal_curvature(V, F, radius)
+        return Curvatures(pd1, k1, k2, len(F))
+    Vp, Fp = decimate(V, F, int(max_faces), compact=True)
+    pd1, _, k1, k2, _ = igl.principal_curvature(Vp, Fp, radius)
+    near = cKDTree(Vp).query(V)[1]
+    return Curvatures(pd1[near], k1[near], k2[near], len(Fp))
+
+
 def curvature_constraints(V, F, n: int = 4, radius: int = 5, min_anisotropy: float = 0.05,
-                          length: float | None = None) -> Constraints:
+                          length: float | None = None, curvatures: Curvatures | None = None) -> Constraints:
     """One constraint per face along the principal curvature directions.
 
     The vertex directions of maximal curvature (libigl ``principal_curvature``, quadric fit over
@@ -57,11 +97,14 @@ def curvature_constraints(V, F, n: int = 4, radius: int = 5, min_anisotropy: flo
     (``-Laplace u + u / length^2 = c / length^2`` in the limit), never below one face.
     :func:`crosslift.pipeline.geometric_field` uses twice the default quad edge length
     (``FieldOptions.curvature_smoothing``); measured in ``benchmarks/quad_quality.py``.
+
+    ``curvatures``: the mesh's :func:`principal_curvatures`, when already computed.
     """
 
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)
-    pd1, _, k1, k2, _ = igl.principal_curvature(V, F, radius)
+    cv = curvatures if curvatures is not None else principal_curvatures(V, F, radius)
+    pd1, k1, k2 = cv.pd1, cv.k1, cv.k2
     bx, by, _ = tangent_basis(V, F)
     acc = np.zeros(len(F), dtype=np.complex128)
     for k in range(3):
@@ -183,7 +226,7 @@ def smoothstep(x, low, high):
 
 def geometry_constraints(V, F, length: float, n: int = 4, radius: int = 5, low: float = 0.25,
                          high: float = 0.5, align_length: float | None = None, solver=None,
-                         topo=None) -> GeometryAlignment:
+                         topo=None, curvatures: Curvatures | None = None) -> GeometryAlignment:
     """Principal-direction constraints only where the curvature is anisotropic at the quad scale.
 
     Per face the traceless part of the shape operator as a 4-RoSy value ``(k1 - k2) u^4``
@@ -197,14 +240,17 @@ def geometry_constraints(V, F, length: float, n: int = 4, radius: int = 5, low: 
     :func:`curvature_constraints`); faces below ``low`` get none, so there the smoothness term
     alone decides: the smoothest field, bent only by the aligned parts around.
 
-    ``solver``: a :class:`crosslift.field.power_field.PowerFieldSolver` of the mesh to reuse.
+    ``solver``: a :class:`crosslift.field.power_field.PowerFieldSolver` of the mesh to reuse;
+    ``curvatures``: its :func:`principal_curvatures`, when already computed (fitted once for
+    both uses here).
     """
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)
     if not (np.isfinite(length) and length > 0):
         raise InputError(f"the geometry prior's averaging length must be a positive number, got {length}")
     solver = solver if solver is not None else PowerFieldSolver(V, F, n, topo=topo)
-    pd1, _, k1, k2, _ = igl.principal_curvature(V, F, radius)
+    cv = curvatures if curvatures is not None else principal_curvatures(V, F, radius)
+    pd1, k1, k2 = cv.pd1, cv.k1, cv.k2
     acc = np.zeros(len(F), dtype=np.complex128)
     for k in range(3):
         z = to_complex(pd1[F[:, k]], solver.bx, solver.by)
@@ -226,7 +272,7 @@ def geometry_constraints(V, F, length: float, n: int = 4, radius: int = 5, low: 
     direction = np.divide(avg, mag, out=np.zeros_like(avg), where=mag > 1e-300)
     # where the field aligns it follows the per-face directions of the paper's curvature
     # baseline (the average only decides where): on anisotropic shapes the two priors agree
-    base = curvature_constraints(V, F, n, radius, min_anisotropy=0.0)
+    base = curvature_constraints(V, F, n, radius, min_anisotropy=0.0, curvatures=cv)
     local = np.zeros(len(F))
     local_dir = np.zeros(len(F), dtype=np.complex128)
     local[base.faces] = base.weights

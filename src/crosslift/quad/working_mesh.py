@@ -46,6 +46,7 @@ from crosslift.core.topology import edge_topology
 from crosslift.errors import DependencyError, MeshError
 from crosslift.field.constraints import sharp_edges
 from crosslift.mesh.repair import repair_mesh
+from crosslift.mesh.simplify import decimate
 from crosslift.mesh.types import Mesh
 from crosslift.quad.relax import ClosestPoints
 
@@ -131,18 +132,10 @@ def _simplify_with(method, V, F, target):
     if method == "fast-then-qslim":
         # the bulk of the collapses by the fast one, the last ones (which shape the triangles) by qslim
         if len(F) > 4 * target:
-            V, F = _simplify_with("fast-simplification", V, F, 4 * target)
-            used = np.zeros(len(V), dtype=bool)
-            used[F.ravel()] = True
-            V, F = V[used], (np.cumsum(used) - 1)[F]
+            V, F = decimate(V, F, 4 * target, compact=True)
         return _simplify_with("qslim", V, F, target)
     if method == "fast-simplification":
-        try:
-            import fast_simplification
-        except ImportError:
-            raise DependencyError("fast-simplification is not installed; pip install fast-simplification") from None
-        Vw, Fw = fast_simplification.simplify(V, F.astype(np.int32), target_count=int(target), agg=7.0,
-                                              preserve_border=True)
+        Vw, Fw = decimate(V, F, target)
     else:
 
         fn = igl.qslim if method == "qslim" else igl.decimate
