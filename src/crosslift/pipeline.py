@@ -88,7 +88,7 @@ from crosslift.views.cameras import (
     scaled_camera,
     select_canonical,
 )
-from crosslift.views.planning import coverage_summary, plan_views
+from crosslift.views.planning import coverage_summary, enclosed_faces, plan_views
 from crosslift.views.raycast import Raycaster
 from crosslift.views.render import render_views
 from crosslift.viz.report import write_report
@@ -141,7 +141,8 @@ class FieldOptions:
     # (field.line_spacing: window - 1 px) at up to ``max_line_scale`` times the resolution,
     # all views together holding at most ``max_pixels`` pixels (the renders take about 90 bytes
     # a pixel)
-    refine_lines: bool = False
+    # (True, False, or "auto": for priors whose redraw is a render, Prior.cheap_redraw)
+    refine_lines: bool | str = AUTO
     max_line_scale: float = 4.0
     max_pixels: int = 16_000_000
     resolution: int = 1024
@@ -186,6 +187,8 @@ class FieldOptions:
         if self.interpolation not in INTERPOLATIONS:
             raise InputError(f"unknown interpolation '{self.interpolation}'; use one of {', '.join(INTERPOLATIONS)}")
         self.extra_views = parse_extra_views(self.extra_views)
+        if self.refine_lines not in (True, False, AUTO):
+            raise InputError(f"refine_lines is true, false or 'auto', got {self.refine_lines!r}")
         # the ranges of crosslift.limits, the same table the command line checks its flags against
         for name in ("resolution", "silhouette_px", "lambda_s", "lambda_c", "lambda_c_multi",
                      "sharp_edges", "curvature_smoothing", "curvature_proxy_faces", "ransac_iterations", "ransac_threshold", "seed"):
@@ -244,11 +247,13 @@ def make_cameras(mesh: Mesh, opts: FieldOptions, info: dict | None = None) -> li
     plan = plan_views(mesh.V, mesh.F, cams, weak=opts.coverage_threshold, max_weak_area=opts.weak_area,
                       budget=int(opts.view_budget), resolution=opts.resolution, up=up)
     if info is not None:
-        before = coverage_summary(mesh.V, mesh.F, plan.weights_before, opts.coverage_threshold)
-        after = coverage_summary(mesh.V, mesh.F, plan.weights_after, opts.coverage_threshold)
+        before = coverage_summary(mesh.V, mesh.F, plan.weights_before, opts.coverage_threshold, plan.enclosed)
+        after = coverage_summary(mesh.V, mesh.F, plan.weights_after, opts.coverage_threshold, plan.enclosed)
+        # the weakly seen share of the area an outside camera can see (what the planner works on)
         info.update(added=len(plan.cameras), stopped=plan.reason, budget=int(opts.view_budget),
-                    weak_area_before=before["no_guidance"] + before["weak_guidance"],
-                    weak_area_after=after["no_guidance"] + after["weak_guidance"], views=plan.history)
+                    weak_area_before=1.0 - before["covered_visible"],
+                    weak_area_after=1.0 - after["covered_visible"], enclosed_area=after["enclosed"],
+                    views=plan.history)
     return cams + plan.cameras
 
 
@@ -563,7 +568,8 @@ def compute_field(mesh: Mesh, prior, opts: FieldOptions | None = None, out_dir=N
     view_fields, power = solve_stages(solver, render, guidance, dirs, bps, opts, (hf, hv), progress, diagnostics)
     diagnostics["views"] = _view_rows(solver, render, guidance, dirs, bps, view_fields)
     weight = guided_view_weight(solver, render, guidance, bps, view_fields)
-    diagnostics["coverage_report"] = coverage_summary(mesh.V, mesh.F, weight, opts.coverage_threshold)
+    diagnostics["coverage_report"] = coverage_summary(mesh.V, mesh.F, weight, opts.coverage_threshold,
+                                                      enclosed_faces(mesh.V, mesh.F))
     if stages.get("view_plan"):
         diagnostics["view_plan"] = stages["view_plan"]
     progress.message(coverage_line(diagnostics["coverage_report"]))
@@ -592,7 +598,8 @@ def image_stages(mesh: Mesh, prior, opts: FieldOptions, out_dir, progress: Progr
     with progress.stage("line spacing") as st:
         spacing = line_spacing_stage(guidance, render, opts)
         st["info"] = spacing["summary"]
-    if spacing["dense"] and opts.refine_lines and getattr(prior, "redraws", True):
+    refine = opts.refine_lines if opts.refine_lines != AUTO else getattr(prior, "cheap_redraw", False)
+    if spacing["dense"] and refine and getattr(prior, "redraws", True):
         render, guidance, refined = refine_stage(mesh, prior, render, guidance, spacing, opts, out_dir, progress)
         spacing["refined"] = refined
         stages["render"] = render
@@ -672,8 +679,12 @@ def guided_view_weight(solver: PowerFieldSolver, render: RenderStage, guidance, 
 
 def coverage_line(report: dict) -> str:
     """One line for people: where the guidance does not reach."""
-    return (f"coverage: {report['no_guidance']:.1%} of the area without guidance, {report['weak_guidance']:.1%} "
+    line = (f"coverage: {report['no_guidance']:.1%} of the area without guidance, {report['weak_guidance']:.1%} "
             f"weakly guided (best w_view < {report['weak_threshold']:g})")
+    if report.get("enclosed"):
+        line += (f"; {report['enclosed']:.1%} is enclosed (inside other parts, no camera sees it), "
+                 f"{report['covered_visible']:.1%} of the rest is covered")
+    return line
 
 
 @dataclass

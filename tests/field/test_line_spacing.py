@@ -4,6 +4,7 @@ import cv2
 import numpy as np
 import pytest
 
+from crosslift.errors import InputError
 from crosslift.field.directions import extract_directions
 from crosslift.field.line_spacing import line_spacing, resolved_spacing
 from crosslift.pipeline import line_scales
@@ -118,6 +119,14 @@ def test_refine_lines_rerenders_only_the_dense_view_and_keeps_the_order():
     sizes = {v.name: v.raster.face_id.shape[0] for v in r.views}
     assert sizes["front"] > 192 and all(sizes[n] == 192 for n in sizes if n != "front")
     assert [row["view"] for row in fr.diagnostics["views"]] == [c.name for c in r.cameras]
-    # off (the default): the dense view is named, nothing re-rendered
-    fr0 = compute_field(mesh, prior, FieldOptions(resolution=192))
-    assert fr0.diagnostics["line_spacing"]["dense"] == ["front"] and "refined" not in fr0.diagnostics["line_spacing"]
+    # by default ("auto") only a prior whose redraw is a render refines: this one does not say so
+    for opts in (FieldOptions(resolution=192), FieldOptions(resolution=192, refine_lines=False)):
+        fr0 = compute_field(mesh, prior, opts)
+        assert fr0.diagnostics["line_spacing"]["dense"] == ["front"] and "refined" not in fr0.diagnostics["line_spacing"]
+    prior.cheap_redraw = True
+    fr1 = compute_field(mesh, prior, FieldOptions(resolution=192))
+    assert list(fr1.diagnostics["line_spacing"]["refined"]["scales"]) == ["front"]
+    fr2 = compute_field(mesh, prior, FieldOptions(resolution=192, refine_lines=False))
+    assert "refined" not in fr2.diagnostics["line_spacing"]
+    with pytest.raises(InputError, match="refine_lines"):
+        FieldOptions(refine_lines="sometimes").validate()

@@ -165,3 +165,41 @@ def test_closeup_uses_a_near_plane_across_a_cavity():
     # the near plane also clips the ray-cast image: the wall is what the centre pixel shows
     r = rc.render(cam)
     assert r.face_id[64, 64] in set(left.tolist())
+
+
+def _sphere_in_sphere():
+    import trimesh
+
+    outer, inner = trimesh.creation.icosphere(3), trimesh.creation.icosphere(2)
+    V = np.vstack([outer.vertices, 0.3 * inner.vertices])
+    F = np.vstack([outer.faces, inner.faces + len(outer.vertices)])
+    return V, F, len(outer.faces)
+
+
+def test_enclosed_faces_are_those_inside_the_outer_surface():
+    from crosslift.core.geometry import face_areas
+    from crosslift.views.planning import enclosed_faces
+
+    V, F, n_outer = _sphere_in_sphere()
+    enc = enclosed_faces(V, F)
+    assert not enc[:n_outer].any() and enc[n_outer:].all()
+    a = face_areas(V, F)
+    rep = coverage_summary(V, F, np.ones(len(F)), enclosed=enc)
+    assert np.isclose(rep["enclosed"], a[n_outer:].sum() / a.sum())
+    assert np.isclose(rep["covered_visible"], 1.0)
+    # an open surface (a hemisphere bowl) has nothing enclosed, inside or out
+    import trimesh
+
+    s = trimesh.creation.icosphere(3)
+    keep = s.vertices[s.faces].mean(1)[:, 2] < 0.2
+    assert not enclosed_faces(s.vertices, s.faces[keep]).any()
+
+
+def test_planner_spends_no_views_on_enclosed_faces():
+    V, F, n_outer = _sphere_in_sphere()
+    plan = plan_views(V, F, canonical_views(V, 64), budget=12, resolution=64)
+    # the hidden sphere (8 % of the area) is never seen; counted, it would keep the weak share
+    # above 1 % whatever the views, and the planner would spend its whole budget
+    assert plan.enclosed[n_outer:].all() and not plan.weights_after[n_outer:].any()
+    assert plan.reason == "covered" and len(plan.cameras) < 12
+    assert plan.history[-1]["weak_area"] <= 0.01

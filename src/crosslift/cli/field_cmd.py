@@ -48,7 +48,10 @@ def add_field_options(p, default_prior: str | None = None):
     v.add_argument("--resolution", type=int, default=1024, help="render resolution in pixels (default 1024)")
     v.add_argument("--refine-lines", action="store_true",
                    help="re-render views whose guidance lines are closer than the filters resolve (10 px) "
-                        "at a higher resolution and ask the prior again")
+                        "at a higher resolution and ask the prior again (default: only for priors drawn "
+                        "from the mesh, wireframe and texture, whose redraw is a render)")
+    v.add_argument("--no-refine-lines", action="store_true",
+                   help="never re-render views for dense lines")
     v.add_argument("--max-line-scale", type=float, default=4.0,
                    help="--refine-lines: at most this factor on a view's resolution (default 4)")
     v.add_argument("--max-pixels", type=int, default=16_000_000,
@@ -109,7 +112,7 @@ def field_options(args):
     return FieldOptions(
         views=args.views, extra_views=args.extra_views, resolution=args.resolution, up=args.up,
         coverage_threshold=args.coverage_threshold, weak_area=args.weak_area, view_budget=args.view_budget,
-        refine_lines=args.refine_lines, max_line_scale=args.max_line_scale, max_pixels=args.max_pixels,
+        refine_lines=True if args.refine_lines else (False if getattr(args, "no_refine_lines", False) else "auto"), max_line_scale=args.max_line_scale, max_pixels=args.max_pixels,
         silhouette_px=args.silhouette_px, lambda_s=args.lambda_s, lambda_c=args.lambda_c,
         lambda_c_multi=args.lambda_c_multi, curvature_smoothing=args.curvature_smoothing,
         # a namespace built elsewhere (studio, batch) may lack the geometry prior's flags

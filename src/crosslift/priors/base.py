@@ -36,6 +36,9 @@ class Prior:
     # whether the prior can draw a view again at another resolution (the line-density refinement
     # of crosslift.pipeline re-renders views whose lines are too dense); not for fixed images
     redraws = True
+    # whether a redraw costs no more than a render (wireframe, texture): then the refinement is on
+    # by default (FieldOptions.refine_lines "auto"); a generative model or an API would run again
+    cheap_redraw = False
 
     def guidance(self, views: list[ViewInputs], out_dir: str | None = None) -> Guidance:
         raise NotImplementedError

@@ -19,6 +19,8 @@ __all__ = ["TexturePrior"]
 class TexturePrior(Prior):
     """Guidance = the textured render of each view (needs a mesh with UVs and a texture)."""
 
+    cheap_redraw = True  # drawn from the mesh: a redraw is a render
+
     def guidance(self, views: list[ViewInputs], out_dir: str | None = None) -> Guidance:
         """Return the views' textured renders.
 

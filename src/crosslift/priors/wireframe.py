@@ -372,6 +372,8 @@ class WireframePrior(Prior):
         Drawing resolution factor for anti-aliasing.
     """
 
+    cheap_redraw = True  # drawn from the mesh: a redraw is a render
+
     MIN_VISIBLE = 0.05
 
     def __init__(self, reference, line_width: float | None = None, contrast: float = 1.0, dropout: float = 0.0,

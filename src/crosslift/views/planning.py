@@ -27,7 +27,7 @@ from crosslift.views.cameras import Camera, fibonacci_views, look_at, parse_up
 from crosslift.views.raycast import Raycaster
 
 __all__ = ["face_view_weights", "best_view_weights", "coverage_summary", "plan_views", "ViewPlan",
-           "closeup_camera"]
+           "closeup_camera", "enclosed_faces"]
 
 
 def _check(V, F):
@@ -97,7 +97,36 @@ def best_view_weights(V, F, cameras, raycaster: Raycaster | None = None) -> np.n
     return best
 
 
-def coverage_summary(V, F, weights, weak: float = 0.25) -> dict:
+def enclosed_faces(V, F, raycaster: Raycaster | None = None, directions: int = 64) -> np.ndarray:
+    """(m,) bool: faces from which no ray escapes the mesh, such as the hidden half of an eye set
+    into a head, or the parts of intersecting components inside each other.
+
+    From every face centroid (lifted off the face by 1e-5 of the diagonal) rays go out along
+    ``directions`` Fibonacci directions of its front hemisphere; a face whose rays all hit the
+    mesh again is enclosed. No camera outside the object sees such a face, so view planning does
+    not spend views on it and the coverage report counts it apart. Faces are dropped from the
+    cast as soon as one ray escapes, so the cost is a few rays per face on an open surface.
+    """
+    V, F = _check(V, F)
+    rc = raycaster or Raycaster(V, F)
+    c = V[F].mean(axis=1)
+    n = rc.normals
+    lift = 1e-5 * float(np.linalg.norm(V.max(0) - V.min(0)))
+    i = np.arange(directions) + 0.5
+    polar = np.arccos(1.0 - 2.0 * i / directions)
+    azim = np.pi * (1.0 + 5.0**0.5) * i
+    D = np.stack([np.cos(azim) * np.sin(polar), np.sin(azim) * np.sin(polar), np.cos(polar)], axis=1)
+    open_ = np.zeros(len(F), dtype=bool)
+    for d in D:
+        f = np.flatnonzero(~open_ & (n @ d > 0.05))
+        if len(f) == 0:
+            continue
+        fid, _, _ = rc.intersect(c[f] + lift * n[f], np.broadcast_to(d, (len(f), 3)))
+        open_[f[fid < 0]] = True
+    return ~open_
+
+
+def coverage_summary(V, F, weights, weak: float = 0.25, enclosed=None) -> dict:
     """Shares of the surface area by best view weight.
 
     Parameters
@@ -111,7 +140,9 @@ def coverage_summary(V, F, weights, weak: float = 0.25) -> dict:
     -------
     dict
         ``no_guidance`` (share of area with weight 0), ``weak_guidance`` (0 < w < weak),
-        ``covered`` (w >= weak), ``mean_weight`` (area-weighted), ``weak_threshold``.
+        ``covered`` (w >= weak), ``mean_weight`` (area-weighted), ``weak_threshold``; with
+        ``enclosed`` ((m,) bool, :func:`enclosed_faces`) also ``enclosed`` (the share of the
+        area no outside camera sees) and ``covered_visible`` (the covered share of the rest).
     """
     V, F = _check(V, F)
     w = np.asarray(weights, dtype=np.float64)
@@ -121,9 +152,15 @@ def coverage_summary(V, F, weights, weak: float = 0.25) -> dict:
     A = max(float(a.sum()), 1e-300)
     none = w <= 0
     weak_ = (~none) & (w < weak)
-    return {"no_guidance": float(a[none].sum() / A), "weak_guidance": float(a[weak_].sum() / A),
-            "covered": float(a[w >= weak].sum() / A), "mean_weight": float((a * w).sum() / A),
-            "weak_threshold": float(weak)}
+    out = {"no_guidance": float(a[none].sum() / A), "weak_guidance": float(a[weak_].sum() / A),
+           "covered": float(a[w >= weak].sum() / A), "mean_weight": float((a * w).sum() / A),
+           "weak_threshold": float(weak)}
+    if enclosed is not None:
+        enc = np.asarray(enclosed, dtype=bool)
+        vis = max(float(a[~enc].sum()), 1e-300)
+        out["enclosed"] = float(a[enc].sum() / A)
+        out["covered_visible"] = float(a[(w >= weak) & ~enc].sum() / vis)
+    return out
 
 
 @dataclass
@@ -140,7 +177,10 @@ class ViewPlan:
         Why the planning stopped: ``"covered"`` (weak area at or below the threshold),
         ``"budget"`` (view budget reached) or ``"no gain"`` (no candidate helps any more).
     history : list of dict
-        Per added view: its name, kind (fibonacci / closeup) and the weak area share after it.
+        Per added view: its name, kind (fibonacci / closeup) and the weak area share after it
+        (of the area outside ``enclosed``).
+    enclosed : (m,) bool
+        The faces no outside camera sees (:func:`enclosed_faces`), left out of the planning.
     """
 
     cameras: list
@@ -148,6 +188,7 @@ class ViewPlan:
     weights_after: np.ndarray
     reason: str
     history: list = field(default_factory=list)
+    enclosed: np.ndarray | None = None  # (m,) bool, enclosed_faces
 
 
 def _face_adjacency(F, m):
@@ -216,7 +257,7 @@ def closeup_camera(V, F, faces, name: str, resolution: int, up, raycaster: Rayca
 def _worst_region(V, F, best, weak, area, adjacency, max_faces: int = 4000):
     """Faces of the largest (by area) connected group of weakly seen faces, cut to about
     ``max_faces`` around the face with the largest deficit when bigger."""
-    bad = best < weak
+    bad = (best < weak) & (area > 0)  # enclosed faces carry no area here (plan_views)
     idx = np.flatnonzero(bad)
     if len(idx) == 0:
         return None
@@ -277,7 +318,9 @@ def plan_views(V, F, cameras, weak: float = 0.25, max_weak_area: float = 0.01, b
     if budget < 0:
         raise ValueError(f"budget must be >= 0, got {budget}")
     rc = raycaster or Raycaster(V, F)
-    area = face_areas(V, F)
+    enclosed = enclosed_faces(V, F, rc)
+    # faces no outside camera sees neither count as weakly seen nor attract views
+    area = np.where(enclosed, 0.0, face_areas(V, F))
     A = max(float(area.sum()), 1e-300)
     best0 = best_view_weights(V, F, cameras, rc)
     best = best0.copy()
@@ -317,5 +360,5 @@ def plan_views(V, F, cameras, weak: float = 0.25, max_weak_area: float = 0.01, b
             del cands[k], cw[k]
         history.append({"name": name, "kind": kind, "near": float(cam.near),
                         "weak_area": float(area[best < weak].sum() / A)})
-    return ViewPlan(chosen, best0, best, reason, history)
+    return ViewPlan(chosen, best0, best, reason, history, enclosed)
 
