@@ -123,7 +123,7 @@ def curvature_with_strokes(mesh, opts, prior, progress):
         values = np.concatenate([c.values] + [bp.tangent ** opts.n for bp in bps])
         weights = np.concatenate([c.weights] + [bp.weights for bp in bps])
         edges = [np.zeros(0, np.int64)]
-        if opts.sharp_edges is not None:
+        if opts.sharp_edges:  # 0: off, as the panel's Sharp Angle 0 means
             edges.append(sharp_edges(mesh.V, mesh.F, opts.sharp_edges, solver.topo))
         if opts.feature_edges is not None:
             edges.append(edge_indices(solver.topo, opts.feature_edges))
@@ -183,7 +183,8 @@ def run_job(job_dir: str) -> dict:
         f = inv[np.asarray(data["features"], np.int64)]
         features = f[(f >= 0).all(1)]
     opts = FieldOptions(resolution=int(job.get("resolution", 512)), up="z",
-                        sharp_edges=job.get("sharp_angle") or None, feature_edges=features,
+                        # the panel's Sharp Angle 0 is "off", as --sharp-edges 0
+                        sharp_edges=float(job.get("sharp_angle") or 0.0), feature_edges=features,
                         seed=int(job.get("seed", 0)))
     prior = base
     if use_strokes:
@@ -194,10 +195,12 @@ def run_job(job_dir: str) -> dict:
             raise InputError("no stroke lies near the object's surface; draw the strokes on it (annotation "
                              "placement 'Surface') or turn off 'Use strokes'")
         prior = StrokesPrior(pieces, base=None if isinstance(base, str) else base)
+    held = None  # the edges the field follows, held as quad edges by the map
     if use_strokes and base == "curvature":
         power = curvature_with_strokes(mesh, opts, prior, progress)
     else:
-        power = compute_field(mesh, prior, opts, progress=progress).power
+        fr = compute_field(mesh, prior, opts, progress=progress)
+        power, held = fr.power, fr.feature_edges
     from crosslift.field.singularities import vertex_indices
 
     idx = vertex_indices(mesh.V, mesh.F, power, opts.n)
@@ -205,7 +208,7 @@ def run_job(job_dir: str) -> dict:
     # quad_stages' steps, with a check before the metrics: an empty extraction (e.g. a field with
     # index +1 singularities, as a texture of meridians on a UV sphere gives) must read as such
     with progress.stage("parameterization"):
-        param = parameterize(mesh.V, mesh.F, power, **qopts)
+        param = parameterize(mesh.V, mesh.F, power, feature_edges=held, **qopts)
     with progress.stage("quad extraction"):
         q = extract_quads(param)
     Q = np.asarray(q.Q)

@@ -8,7 +8,7 @@ import os
 import numpy as np
 
 from crosslift.core.geometry import dihedral_angles, face_normals
-from crosslift.core.topology import edge_topology
+from crosslift.core.topology import edge_indices, edge_topology
 from crosslift.evaluate.quality import face_scaled_jacobian
 from crosslift.field.constraints import sharp_edges
 from crosslift.io.fieldfiles import (
@@ -42,7 +42,8 @@ def write_field(out_dir, mesh, fr, n: int = 4, sharp=None, picture: bool = True,
     (``picture_resolution`` pixels per view)."""
     os.makedirs(out_dir, exist_ok=True)
     sv = fr.singular_vertices
-    data = FieldData(mesh.V, mesh.F, fr.face_dirs, fr.power, sv, fr.indices[sv], n, mesh.face_map)
+    data = FieldData(mesh.V, mesh.F, fr.face_dirs, fr.power, sv, fr.indices[sv], n, mesh.face_map,
+                     getattr(fr, "feature_edges", None))
     paths = {"field": os.path.join(out_dir, "field.npz")}
     save_field(paths["field"], data)
     paths["rosy"] = os.path.join(out_dir, "field.rosy")
@@ -93,12 +94,13 @@ def write_renders(out_dir, render) -> None:
     write_view_images(render.views, os.path.join(out_dir, "views"))
 
 
-def sharp_records(mesh, angle_deg: float) -> list:
-    """``(type, face, local edge)`` of every sharp edge, for QuadWild's ``.sharp``."""
+def sharp_records(mesh, angle_deg: float | None = None, pairs=None) -> list:
+    """``(type, face, local edge)`` of every sharp edge (above ``angle_deg``, or the vertex
+    ``pairs`` (k, 2) the field was constrained to), for QuadWild's ``.sharp``."""
 
     topo = edge_topology(mesh.F, len(mesh.V))
     ang = dihedral_angles(mesh.V, mesh.F, topo)
-    e = sharp_edges(mesh.V, mesh.F, angle_deg, topo)
+    e = sharp_edges(mesh.V, mesh.F, angle_deg, topo) if pairs is None else edge_indices(topo, pairs)
     f = np.where(topo.edge_faces[e, 0] >= 0, topo.edge_faces[e, 0], topo.edge_faces[e, 1])
     k = np.argmax(topo.face_edges[f] == e[:, None], axis=1)
     return [(int(ang[ei] > 0), int(fi), int(ki)) for ei, fi, ki in zip(e, f, k)]
@@ -107,7 +109,10 @@ def sharp_records(mesh, angle_deg: float) -> list:
 def write_field_outputs(out_dir, mesh, fr, stages: dict, opts, progress, picture_resolution: int = 768) -> dict:
     """Everything the field stages write: field files, per-view pictures, diagnostics.json."""
     with progress.stage("write field"):
-        sharp = sharp_records(mesh, opts.sharp_edges) if opts.sharp_edges is not None else None
+        # the edges the field was constrained to: the sharp edges chosen (by default the feature
+        # chains) and the artist's
+        pairs = getattr(fr, "feature_edges", None)
+        sharp = sharp_records(mesh, pairs=pairs) if pairs is not None and len(pairs) else None
         paths = write_field(out_dir, mesh, fr, opts.n, sharp, picture_resolution=picture_resolution)
     if stages.get("guidance") is not None:
         with progress.stage("per-view pictures"):

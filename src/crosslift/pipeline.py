@@ -34,7 +34,6 @@ from crosslift.field.constraints import (
     edge_constraints,
     geometry_constraints,
     principal_curvatures,
-    sharp_edges,
 )
 from crosslift.field.directions import extract_directions
 from crosslift.field.line_spacing import line_spacing, resolved_spacing
@@ -44,6 +43,7 @@ from crosslift.field.multi_view import (
     single_solve_field,
 )
 from crosslift.field.per_view import image_space_view_field, per_view_field
+from crosslift.field.sharp_chains import choose_sharp_edges
 from crosslift.field.power_field import PowerFieldSolver
 from crosslift.field.ransac import ransac_views
 from crosslift.field.singularities import vertex_indices
@@ -162,6 +162,8 @@ class FieldOptions:
     ransac_subset: int | None = None
     ransac_threshold: float = 20.0
     ransac_min_inliers: int | None = None
+    # None (the default): the chains of sharp edges that are real features
+    # (crosslift.field.sharp_chains); 0: none; DEG: every edge sharper than DEG (the paper's rule)
     sharp_edges: float | None = None
     # (k, 2) vertex index pairs of edges to align with besides the sharp ones (edges an artist
     # marked as features); pairs that are not edges of the mesh are ignored
@@ -422,6 +424,9 @@ class FieldResult:
     view_weight : (m,) float64 or None
         Best ``w_view`` per face over the views that guide it (0: no guidance); None for the
         geometric priors.
+    feature_edges : (k, 2) int64 or None
+        Vertex pairs of the edges the field was hard-constrained to (sharp and artist-marked);
+        the quad stage makes them quad edges.
     """
 
     power: np.ndarray
@@ -431,6 +436,7 @@ class FieldResult:
     diagnostics: dict = field(default_factory=dict)
     hard_faces: np.ndarray | None = None
     view_weight: np.ndarray | None = None
+    feature_edges: np.ndarray | None = None
 
     @property
     def singular_vertices(self) -> np.ndarray:
@@ -439,21 +445,34 @@ class FieldResult:
 
 
 
-def _hard_constraints(mesh: Mesh, opts: FieldOptions, solver: PowerFieldSolver):
-    if opts.sharp_edges is None and opts.feature_edges is None:
-        return None, None, np.zeros(0, np.int64)
-    edges = [] if opts.sharp_edges is None else [sharp_edges(mesh.V, mesh.F, opts.sharp_edges, solver.topo)]
+def _hard_constraints(mesh: Mesh, opts: FieldOptions, solver: PowerFieldSolver, diagnostics: dict,
+                      progress: Progress):
+    """Hard constraints along the sharp edges (:func:`choose_sharp_edges`) and the artist's
+    feature edges: ``(faces, values, edges)``, and the choice in ``diagnostics["sharp_features"]``
+    (said on ``progress`` when the default found chains)."""
+    # the chain lengths are measured against the default quad size: decided from the mesh alone
+    h = target_edge_length(mesh.V, mesh.F) if opts.sharp_edges is None else None
+    choice = choose_sharp_edges(mesh.V, mesh.F, opts.sharp_edges, h, solver.topo)
+    diagnostics["sharp_features"] = choice.summary()
+    if choice.mode == "auto" and len(choice.edges):
+        progress.message(choice.line())
+    edges = [choice.edges]
     if opts.feature_edges is not None:
         edges.append(edge_indices(solver.topo, opts.feature_edges))
-    return edge_constraints(mesh.V, mesh.F, np.concatenate(edges), opts.n, topo=solver.topo)
+    edges = np.concatenate(edges)
+    if len(edges) == 0:
+        return None, None, edges
+    hf, hv, used = edge_constraints(mesh.V, mesh.F, edges, opts.n, topo=solver.topo)
+    diagnostics["sharp_edges"] = int(len(used))
+    return hf, hv, used
 
 
-def _finish(mesh, solver, power, opts, view_fields, diagnostics, hard_faces) -> FieldResult:
+def _finish(mesh, solver, power, opts, view_fields, diagnostics, hard_faces, hard_edges) -> FieldResult:
     idx = vertex_indices(mesh.V, mesh.F, power, opts.n, topo=solver.topo)
     diagnostics["singularities"] = {"positive": int((idx > 0).sum()), "negative": int((idx < 0).sum()),
                                     "index_sum": float(idx.sum())}
     return FieldResult(power, field_directions(mesh.V, mesh.F, power, opts.n), idx, view_fields,
-                       diagnostics, hard_faces)
+                       diagnostics, hard_faces, feature_edges=solver.topo.edges[hard_edges])
 
 
 def multi_view_stage(solver: PowerFieldSolver, view_fields: list, opts: FieldOptions,
@@ -497,8 +516,8 @@ def geometric_field(mesh: Mesh, prior: str, opts: FieldOptions, solver: PowerFie
 
     progress = progress or Progress(quiet=True)
     solver = solver or PowerFieldSolver(mesh.V, mesh.F, opts.n)
-    hf, hv, sharp = _hard_constraints(mesh, opts, solver)
-    diagnostics: dict = {"prior": prior, "faces": int(solver.m), "sharp_edges": int(len(sharp))}
+    diagnostics: dict = {"prior": prior, "faces": int(solver.m), "sharp_edges": 0}
+    hf, hv, sharp = _hard_constraints(mesh, opts, solver, diagnostics, progress)
     with progress.stage(f"{prior} field") as st:
         if prior == "smooth":
             res = solver.solve(hard_faces=hf, hard_values=hv, lambda_s=opts.lambda_s)
@@ -530,8 +549,9 @@ def geometric_field(mesh: Mesh, prior: str, opts: FieldOptions, solver: PowerFie
                 protect = g.weight.copy()
                 if hf is not None and len(hf):
                     protect[hf] = 1.0  # never re-solve across sharp edges
+                # the faces on sharp edges keep their hard values (the re-solve has none)
                 power, n_pairs = cancel_close_dipoles(mesh.V, mesh.F, res.field, h, opts.geometry_dipole_radius,
-                                                      rounds=3, protect=protect)
+                                                      rounds=3, protect=protect, fixed=hf)
                 diagnostics["dipoles"] = {"singularities_before": int(np.sum(before != 0)),
                                           "cancelled_pairs": int(n_pairs)}
                 res = type(res)(power, res.raw, res.near_zero, res.smoothest_components, res.n, res.active)
@@ -540,7 +560,7 @@ def geometric_field(mesh: Mesh, prior: str, opts: FieldOptions, solver: PowerFie
         st["info"] = f"{solver.m} faces"
     diagnostics["near_zero_faces"] = int(len(res.near_zero))
     diagnostics["timings"] = dict(progress.timings)
-    return _finish(mesh, solver, res.field, opts, [], diagnostics, hf)
+    return _finish(mesh, solver, res.field, opts, [], diagnostics, hf, sharp)
 
 
 def compute_field(mesh: Mesh, prior, opts: FieldOptions | None = None, out_dir=None,
@@ -562,9 +582,9 @@ def compute_field(mesh: Mesh, prior, opts: FieldOptions | None = None, out_dir=N
     solver = PowerFieldSolver(mesh.V, mesh.F, opts.n)
     render, guidance, dirs, bps = image_stages(mesh, prior, opts, out_dir, progress, stages,
                                                (solver.bx, solver.by, solver.normals))
-    hf, hv, sharp = _hard_constraints(mesh, opts, solver)
     diagnostics: dict = {"prior": prior.name, "faces": int(solver.m), "interpolation": opts.interpolation,
-                         "sharp_edges": int(len(sharp)), "line_spacing": stages.get("line_spacing", {})}
+                         "sharp_edges": 0, "line_spacing": stages.get("line_spacing", {})}
+    hf, hv, sharp = _hard_constraints(mesh, opts, solver, diagnostics, progress)
     view_fields, power = solve_stages(solver, render, guidance, dirs, bps, opts, (hf, hv), progress, diagnostics)
     diagnostics["views"] = _view_rows(solver, render, guidance, dirs, bps, view_fields)
     weight = guided_view_weight(solver, render, guidance, bps, view_fields)
@@ -574,7 +594,7 @@ def compute_field(mesh: Mesh, prior, opts: FieldOptions | None = None, out_dir=N
         diagnostics["view_plan"] = stages["view_plan"]
     progress.message(coverage_line(diagnostics["coverage_report"]))
     diagnostics["timings"] = dict(progress.timings)
-    fr = _finish(mesh, solver, power, opts, view_fields, diagnostics, hf)
+    fr = _finish(mesh, solver, power, opts, view_fields, diagnostics, hf, sharp)
     fr.view_weight = weight
     return fr
 
@@ -824,7 +844,10 @@ def mesh_quads(V, F, power, progress: Progress | None = None, working_mesh: str 
                 wm = None
     if wm is None:
         return _param_and_extract(V, F, power, progress, deadline, quad_options)
-    opts = {k: v for k, v in quad_options.items() if k not in ("scale", "target_quads", "h")}
+    opts = {k: v for k, v in quad_options.items() if k not in ("scale", "target_quads", "h", "feature_edges")}
+    if quad_options.get("feature_edges") is not None:
+        # vertex pairs of the input: the simplified mesh has other vertices
+        progress.message("the sharp edges are not held as quad edges on the working mesh (--working-mesh off does)")
     param, q = _param_and_extract(wm.V, wm.F, power, progress, deadline, dict(opts, h=h))
     param.diagnostics["working_mesh"] = {"faces": int(len(wm.F)), "vertices": int(len(wm.V)),
                                          "method": wm.method, "triangles_per_quad": tpq,
@@ -896,8 +919,13 @@ def quad_stages(mesh: Mesh, fr: FieldResult, progress: Progress | None = None, *
     deadline = Deadline(quad_options.pop("time_limit", 600.0), progress, task="quad meshing",
                         hint="the field is kept; raise --time-limit or use a coarser --scale")
     keep_small = bool(quad_options.pop("keep_small_components", False))
+    # the edges the field was constrained to (a field file records them) become quad edges
+    features = getattr(fr, "feature_edges", None)
+    if features is not None and len(features) and "feature_edges" not in quad_options:
+        quad_options["feature_edges"] = features
     param, q = mesh_quads(mesh.V, mesh.F, fr.power, progress, deadline=deadline, **quad_options)
-    quad_options = {k: v for k, v in quad_options.items() if k not in ("working_mesh", "triangles_per_quad")}
+    quad_options = {k: v for k, v in quad_options.items()
+                    if k not in ("working_mesh", "triangles_per_quad", "feature_edges")}
     q = small_components_stage(mesh, fr, q, param.h, keep_small, deadline, progress, quad_options)
     if not len(q.Q):
         raise SolveError("the quad extraction gave no quads (the mesh is too small or too coarse for the "

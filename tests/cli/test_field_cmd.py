@@ -50,6 +50,63 @@ def test_field_curvature_with_sharp_edges_writes_sharp_file(tmp_path):
     assert np.mean(np.max(d, axis=1) > 0.999) > 0.95
 
 
+@pytest.fixture(scope="module")
+def box_file(tmp_path_factory):
+    box = trimesh.creation.box(extents=(2.0, 1.0, 1.5))
+    for _ in range(4):  # 16 mesh edges along every rim
+        box = box.subdivide()
+    p = tmp_path_factory.mktemp("box") / "box.obj"
+    box.export(p)
+    return str(p)
+
+
+def test_field_constrains_box_rims_by_default_and_says_so(box_file, tmp_path, capsys):
+    out = tmp_path / "o"
+    assert main(["field", box_file, "-o", str(out), "--prior", "smooth"]) == 0
+    line = "12 sharp chains (192 edges) constrained by default; --sharp-edges 0 turns it off"
+    assert line in capsys.readouterr().err
+    diag = json.loads((out / "diagnostics.json").read_text())
+    assert diag["sharp_features"]["mode"] == "auto" and diag["sharp_features"]["chains"] == 12
+    assert diag["sharp_features"]["line"] == line and diag["sharp_edges"] == 192
+    fd = load_field(out / "field.npz")
+    assert fd.feature_edges.shape == (192, 2)
+    # the edges recorded are the box's rims: both ends on two faces of the box
+    P = fd.V[fd.feature_edges.ravel()]
+    half = np.array([1.0, 0.5, 0.75])
+    assert np.all(np.sum(np.isclose(np.abs(P), half, atol=1e-9), axis=1) >= 2)
+    assert int((out / "field.sharp").read_text().split()[0]) == 192
+    assert line in (out / "diagnostics.json").read_text()
+
+
+def test_sharp_edges_zero_turns_the_default_off(box_file, tmp_path, capsys):
+    out = tmp_path / "o"
+    assert main(["field", box_file, "-o", str(out), "--prior", "smooth", "--sharp-edges", "0"]) == 0
+    assert "constrained by default" not in capsys.readouterr().err
+    diag = json.loads((out / "diagnostics.json").read_text())
+    assert diag["sharp_features"] == {"mode": "off", "angle": 0.0, "edges": 0} and diag["sharp_edges"] == 0
+    assert len(load_field(out / "field.npz").feature_edges) == 0
+    assert not (out / "field.sharp").exists()
+
+
+def test_noisy_sphere_gets_no_default_sharp_edges(tmp_path, capsys):
+    s = trimesh.creation.icosphere(3)
+    rng = np.random.default_rng(0)
+    s.vertices = s.vertices + s.vertex_normals * rng.normal(0, 0.02, (len(s.vertices), 1))
+    p = tmp_path / "noisy.obj"
+    s.export(p)
+    out = tmp_path / "o"
+    assert main(["field", str(p), "-o", str(out), "--prior", "smooth"]) == 0
+    assert "constrained by default" not in capsys.readouterr().err
+    diag = json.loads((out / "diagnostics.json").read_text())
+    assert diag["sharp_features"]["sharp_edges_found"] > 50 and diag["sharp_features"]["edges"] == 0
+    assert len(load_field(out / "field.npz").feature_edges) == 0
+    # the paper's rule, asked for, still pins every edge above the angle
+    out2 = tmp_path / "o2"
+    assert main(["field", str(p), "-o", str(out2), "--prior", "smooth", "--sharp-edges", "35", "--quiet"]) == 0
+    diag = json.loads((out2 / "diagnostics.json").read_text())
+    assert diag["sharp_features"]["mode"] == "angle" and diag["sharp_edges"] > 50
+
+
 @pytest.mark.parametrize("argv,msg,code", [
     (["--prior", "nonsense"], "unknown prior 'nonsense'", 2),
     (["--prior", "wireframe"], "needs --reference", 2),

@@ -166,9 +166,50 @@ def test_extra_views_are_used(case, tmp_path):
     assert all(v["constraints"] > 0 for v in diag["views"])
 
 
+def rim_crossings(Vq, Q):
+    """Quads of a barber pole (radius 1, caps at z = +-2) with a corner on a cap off the rim and
+    one on the side: 0 when the rims are quad edges, a sawtooth otherwise."""
+    Vq, Q = np.asarray(Vq), np.asarray(Q)
+    z, r = np.abs(Vq[:, 2]), np.hypot(Vq[:, 0], Vq[:, 1])
+    cap = (np.abs(z - 2) < 1e-6) & (r < 0.998)  # 0.998: below the chords of the rim polygon
+    side = np.abs(z - 2) > 1e-6
+    return int(np.sum(cap[Q].any(1) & side[Q].any(1)))
+
+
+def rim_length_on_quad_edges(Vq, Q):
+    Vq, Q = np.asarray(Vq), np.asarray(Q)
+    rim = (np.abs(np.abs(Vq[:, 2]) - 2) < 1e-6) & (np.hypot(Vq[:, 0], Vq[:, 1]) > 0.998)
+    e = np.unique(np.sort(np.stack([Q, np.roll(Q, -1, 1)], -1).reshape(-1, 2), 1), axis=0)
+    e = e[rim[e].all(1)]
+    return float(np.linalg.norm(Vq[e[:, 0]] - Vq[e[:, 1]], axis=1).sum())
+
+
+def test_barber_pole_rims_are_quad_edges_by_default(tmp_path, capsys):
+    from crosslift.examples import barber_pole, write_textured_obj
+
+    pole = write_textured_obj(str(tmp_path / "pole.obj"), *barber_pole())
+    out = tmp_path / "out"
+    assert main(["run", pole, "-o", str(out), "--prior", "geometry", "--picture-resolution", "64"]) == 0
+    assert "2 sharp chains (128 edges) constrained by default" in capsys.readouterr().err
+    Vq, faces = read_polygon_mesh(str(out / "quads.obj"))
+    Q = np.asarray(faces)
+    assert rim_crossings(Vq, Q) == 0
+    # both rims (64-gons of radius 1) run along quad edges all the way round
+    assert rim_length_on_quad_edges(Vq, Q) == pytest.approx(2 * 2 * np.pi, rel=0.01)
+    # --sharp-edges 0: the old sawtooth
+    off = tmp_path / "off"
+    assert main(["run", pole, "-o", str(off), "--prior", "geometry", "--picture-resolution", "64",
+                 "--sharp-edges", "0", "--quiet"]) == 0
+    Vq, faces = read_polygon_mesh(str(off / "quads.obj"))
+    assert rim_crossings(Vq, np.asarray(faces)) > 20
+
+
 def test_demo_runs_both_examples(tmp_path, capsys):
     assert main(["demo", "-o", str(tmp_path), "--resolution", "160", "--quiet"]) == 0
     out = capsys.readouterr().out
     for name in ("spot", "barber_pole"):
         assert (tmp_path / name / "report.html").exists()
         assert f"{name}: pure quad, manifold" in out
+    # the barber pole keeps its cap rims sharp (the texture prior, sharp features by default)
+    Vq, faces = read_polygon_mesh(str(tmp_path / "barber_pole" / "quads.obj"))
+    assert rim_crossings(Vq, np.asarray(faces)) == 0

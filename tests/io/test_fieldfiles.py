@@ -95,6 +95,22 @@ def test_atomic_write_keeps_old_file_on_failure(tmp_path):
     assert (tmp_path / "sub" / "new.bin").read_bytes() == b"x"
 
 
+def test_feature_edges_round_trip_and_are_absent_in_older_files(field, tmp_path):
+    from dataclasses import replace
+
+    pairs = np.asarray(field.F[:5, :2], np.int64)
+    p = tmp_path / "field.npz"
+    save_field(p, replace(field, feature_edges=pairs))
+    back = load_field(p)
+    assert np.array_equal(back.feature_edges, pairs) and back.feature_edges.dtype == np.int64
+    save_field(p, field)  # a field without them (as files before sharp features by default)
+    assert load_field(p).feature_edges is None
+    bad = tmp_path / "bad_features.npz"
+    np.savez(bad, V=field.V, F=field.F, face_dirs=field.face_dirs, feature_edges=np.array([[0, len(field.V)]]))
+    with pytest.raises(InputError, match="feature_edges"):
+        load_field(bad)
+
+
 def test_load_field_errors(field, tmp_path):
     with pytest.raises(InputError, match="field file not found"):
         load_field(tmp_path / "nope.npz")

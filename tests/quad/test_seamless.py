@@ -5,7 +5,7 @@ import pytest
 import scipy.sparse
 
 from crosslift.core.geometry import directions_to_power, edge_transport, tangent_basis
-from crosslift.core.topology import edge_topology
+from crosslift.core.topology import edge_indices, edge_topology
 from crosslift.errors import InputError, TimeLimitError
 from crosslift.field.power_field import smoothest_field
 from crosslift.progress import Deadline
@@ -264,3 +264,47 @@ def test_close_singularities_are_pinned_to_one_point_along_their_shortest_path()
     rec = Recorder()
     assert collapse_close_pairs(V, topo, loc, cut_vertex, index != 0, index, on_boundary, 0.3, rec) == 0
     assert rec.constraints == []
+
+
+def _capped_cylinder_with_rims():
+    """The barber pole's capped cylinder, a field aligned with its two rims (hard constraints)
+    and the rims as vertex pairs."""
+    from crosslift.examples import barber_pole
+    from crosslift.field.constraints import sharp_edge_constraints
+    from crosslift.field.power_field import PowerFieldSolver
+
+    V, F, _, _ = barber_pole(sections=48, rings=24)
+    hf, hv, edges = sharp_edge_constraints(V, F, 35.0)
+    power = PowerFieldSolver(V, F).solve(hard_faces=hf, hard_values=hv).field
+    return V, F, power, edge_topology(F, len(V)).edges[edges]
+
+
+def _rim_coordinates(p, pairs):
+    """Per rim edge, the |difference| of both coordinates between its ends (face side 0) and
+    how far the smaller one's value is from an integer."""
+    topo = edge_topology(p.F, len(p.V))
+    loc = local_edge_index(p.F, topo)
+    e = np.flatnonzero(np.isin(topo.edges[:, 0] * len(p.V) + topo.edges[:, 1],
+                               pairs[:, 0] * len(p.V) + pairs[:, 1]))
+    f, j = topo.edge_faces[e, 0], loc[e, 0]
+    a, b = p.uv[f, j], p.uv[f, (j + 1) % 3]
+    d = np.abs(a - b)
+    k = np.argmin(d, axis=1)
+    held = a[np.arange(len(e)), k]
+    return d[np.arange(len(e)), k], np.abs(held - np.round(held))
+
+
+def test_feature_edges_become_integer_iso_lines():
+    V, F, power, rims = _capped_cylinder_with_rims()
+    assert len(rims) == 2 * 48
+    p = parameterize(V, F, power, h=0.25, feature_edges=rims)
+    assert np.array_equal(np.sort(p.feature_edges), np.sort(edge_indices(edge_topology(F, len(V)), rims)))
+    change, off = _rim_coordinates(p, rims)
+    # along every rim edge one coordinate stays put, on an integer: the rim is a grid line
+    assert change.max() < 1e-6 and off.max() < 1e-6
+    q = extract_quads(p)
+    assert q.is_manifold and len(q.Q) > 100
+    # without them the same field's map crosses the rims (a sawtooth of quads)
+    p0 = parameterize(V, F, power, h=0.25)
+    change0, off0 = _rim_coordinates(p0, rims)
+    assert off0.max() > 0.1

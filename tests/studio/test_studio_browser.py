@@ -34,7 +34,9 @@ def studio(tmp_path_factory):
     d = tmp_path_factory.mktemp("studio_browser")
     mesh = cylinder_obj(d / "cylinder.obj")
     out = d / "out"
-    proc, base, token, _ = start_studio(mesh, out, "--resolution", RES, "--quads", 150)
+    # the strokes alone: the cap rims, sharp features by default, would hold the faces beside
+    # them along the rim, off the helix the test measures
+    proc, base, token, _ = start_studio(mesh, out, "--resolution", RES, "--quads", 150, "--sharp-edges", 0)
     yield {"proc": proc, "base": base, "token": token, "out": out, "mesh": mesh, "dir": d}
     stop_studio(proc)
 
@@ -121,7 +123,7 @@ def test_browser_studio_helix_strokes_solve_field(page, studio):
     shell = studio["dir"] / "shell"
     r = subprocess.run([sys.executable, "-m", "crosslift", "field", str(studio["mesh"]), "-o", str(shell), "--prior",
                         "images", "--images", os.path.join(studio["out"], "views"), "--resolution", str(RES),
-                        "--quiet"], check=False, capture_output=True, text=True, timeout=120)
+                        "--sharp-edges", "0", "--quiet"], check=False, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     a, b = np.load(field), np.load(shell / "field.npz")
     assert np.abs(a["power"] - b["power"]).max() < 1e-9

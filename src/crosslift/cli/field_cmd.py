@@ -59,7 +59,9 @@ def add_field_options(p, default_prior: str | None = None):
     v.add_argument("--up", default="y", help="up axis of the mesh: x, y, z, -x, ... (default y)")
     s = p.add_argument_group("field")
     s.add_argument("--sharp-edges", type=float, default=None, metavar="DEG",
-                   help="hard-constrain edges with dihedral angle above DEG (paper: 35)")
+                   help="hard-constrain every edge with dihedral angle above DEG (the paper: 35) and make it a "
+                        "quad edge; 0: none (default: the edges above 35 degrees in long, steady chains, "
+                        "the rims and creases of CAD-like shapes; noise on scans is left alone)")
     s.add_argument("--interpolation", default="two-stage", choices=["two-stage", "single", "image"],
                    help="two-stage (the paper) or an ablation variant")
     s.add_argument("--ransac", action="store_true", help="view RANSAC (appendix)")

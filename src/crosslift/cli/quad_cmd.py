@@ -51,6 +51,9 @@ def print_summary(args, mesh, param, q, met, elapsed):
     print(f"mesh             {args.mesh} ({len(mesh.F)} triangles)")
     print(f"singularities    {len(param.singular_vertices)}")
     print(f"target edge      {param.h:.4g} (world units)")
+    held = len(getattr(param, "feature_edges", ()))
+    if held:
+        print(f"sharp edges      {held} held as quad edges (recorded in the field file)")
     print(f"quads            {len(q.Q)} ({len(q.Vq)} vertices)")
     print(f"pure quad        {'yes' if q.is_pure_quad else 'no'}")
     print(f"manifold         {'yes' if q.is_manifold else 'no'} ({d['nonmanifold_edges']} non-manifold edges, "

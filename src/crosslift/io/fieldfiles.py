@@ -9,7 +9,10 @@ Directional (``.rawfield``). See ``../shared/FORMATS.md``.
 * ``singular_vertices`` (k,) int64 and ``singular_indices`` (k,) float64 (in turns, e.g. 0.25);
 * ``power`` (m,) complex128: the power field ``u**n`` in the bases of
   :func:`crosslift.geometry.tangent_basis` (exact round trip), and ``n`` the symmetry;
-* ``face_map`` (m,) int64: the input face of every face.
+* ``face_map`` (m,) int64: the input face of every face;
+* ``feature_edges`` (k, 2) int64: the vertex pairs of the edges the field was hard-constrained to
+  (the sharp edges chosen and the artist's feature edges), which ``crosslift quad`` makes quad
+  edges (absent in files of earlier versions: no feature edges).
 
 All writers go through :func:`atomic_write`, so a failure leaves no half-written file.
 """
@@ -41,6 +44,7 @@ class FieldData:
     singular_indices: np.ndarray
     n: int = 4
     face_map: np.ndarray | None = None
+    feature_edges: np.ndarray | None = None
 
 
 def save_field(path, data: FieldData) -> None:
@@ -52,6 +56,8 @@ def save_field(path, data: FieldData) -> None:
         singular_indices=np.asarray(data.singular_indices, np.float64), n=np.int64(data.n),
         face_map=np.arange(len(data.F)) if data.face_map is None else np.asarray(data.face_map, np.int64),
     )
+    if data.feature_edges is not None:
+        arrays["feature_edges"] = np.asarray(data.feature_edges, np.int64).reshape(-1, 2)
     with atomic_write(path, "wb") as fh:
         save_npz(fh, **arrays)
 
@@ -90,11 +96,16 @@ def load_field(path) -> FieldData:
         power = directions_to_power(V, F, dirs, n)
     if power.shape != (len(F),):
         raise InputError(f"field file {path} is inconsistent: {len(F)} faces but {power.shape} power values")
+    features = arrays.get("feature_edges")
+    if features is not None and (features.ndim != 2 or features.shape[1] != 2 or np.any(features < 0)
+                                 or np.any(features >= len(V))):
+        raise InputError(f"field file {path} is inconsistent: feature_edges {features.shape} must be (k, 2) "
+                         f"vertex indices below {len(V)}; re-create it with 'crosslift field'")
     return FieldData(
         V, F, dirs, power,
         arrays.get("singular_vertices", np.zeros(0, np.int64)),
         arrays.get("singular_indices", np.zeros(0)),
-        n, arrays.get("face_map"),
+        n, arrays.get("face_map"), features,
     )
 
 

@@ -355,13 +355,16 @@ class GridRoles:
     on_boundary: ClosestPoints | None
 
 
-def grid_roles(V, F, topo, Vq, Q, vkey, sharp_angle):
+def grid_roles(V, F, topo, Vq, Q, vkey, sharp_angle, feature_edges=None):
     """Classify the grid vertices: on the input boundary, on a sharp edge (dihedral angle above
-    ``sharp_angle`` degrees). Returns :class:`GridRoles`."""
+    ``sharp_angle`` degrees, or one of ``feature_edges``, edge indices the map held on iso-lines).
+    Returns :class:`GridRoles`."""
     on_bnd_v = np.zeros(len(V), dtype=bool)
     on_bnd_v[topo.edges[topo.boundary].ravel()] = True
     sharp = np.zeros(len(topo.edges), dtype=bool)
     sharp[sharp_edges(V, F, sharp_angle, topo)] = True
+    if feature_edges is not None:
+        sharp[np.asarray(feature_edges, dtype=np.int64)] = True
     on_sharp_v = np.zeros(len(V), dtype=bool)
     on_sharp_v[topo.edges[sharp].ravel()] = True
     is_v, is_e = vkey[:, 0] == 0, vkey[:, 0] == 1
@@ -535,7 +538,7 @@ def extract_quads(param, snap: float = 1e-6, relax_iterations: int = 10,
     Vq, vface, vkey, Q, quad_ok = merge_corners(key, P3, ef, ok)
     Q, n_degenerate = drop_degenerate_squares(Q)
     Q, Vq, vface, vkey = compact(Q, len(Vq), Vq, vface, vkey)
-    roles = grid_roles(V, F, topo, Vq, Q, vkey, sharp_angle)
+    roles = grid_roles(V, F, topo, Vq, Q, vkey, sharp_angle, getattr(param, "feature_edges", None))
     # grid vertices up to two quad lengths inside the boundary that belong on it (lilium's smooth
     # field left one at 1.26 h); farther than that it is not a notch of the boundary
     check("corner keys and merge")

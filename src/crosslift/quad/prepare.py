@@ -53,7 +53,7 @@ def align_to_boundary(V, F, power_field, h: float, topo=None):
 
 
 def cancel_close_dipoles(V, F, power_field, h: float, radius: float = 1.0, rounds: int = 2,
-                         protect=None, max_protect: float = 0.5):
+                         protect=None, max_protect: float = 0.5, fixed=None):
     """Remove pairs of opposite singularities closer than ``radius * h`` from a cross field.
 
     Singularities closer than a quad edge cannot both get their own grid vertex without strong
@@ -78,6 +78,9 @@ def cancel_close_dipoles(V, F, power_field, h: float, radius: float = 1.0, round
         prior); a pair whose disc has a mean weight above ``max_protect`` is kept: the field
         needs it there (a cylinder's cap, a fillet's end), and re-solving it would leave the
         features it follows.
+    fixed : (f,) int64, optional
+        Faces whose value never changes (on feature edges: a re-solve would turn them off the
+        edge that must become a quad edge).
 
     Returns
     -------
@@ -96,6 +99,8 @@ def cancel_close_dipoles(V, F, power_field, h: float, radius: float = 1.0, round
         free = dipole_discs(V, idx, tree_f, len(F), radius, h, protect, max_protect)
         if free is None:
             break
+        if fixed is not None:
+            free[np.asarray(fixed, dtype=np.int64)] = False
         if solver is None:
             solver = PowerFieldSolver(V, F)
         hard = np.flatnonzero(~free)

@@ -15,8 +15,8 @@ Quadrangulation (Bommes, Zimmer, Kobbelt 2009, "MIQ"):
    should match the scaled frame, ``grad u = X_f / h``, ``grad v = i X_f / h`` (least squares,
    area weighted). Across a cut edge the two copies are related by the transition function
    ``uv_g = i^k uv_f + t`` (``k`` the matching, ``t`` an integer translation); singular vertices
-   lie on integer points; boundary edges lie on integer iso-lines of the coordinate they run
-   across.
+   lie on integer points; boundary edges and feature edges (sharp rims the field was aligned
+   with) lie on integer iso-lines of the coordinate they run across, so they become quad edges.
 4. **Round** the integer variables greedily, one at a time, always the one closest to an
    integer, re-solving the rest exactly after each (MIQ's greedy rounding; done on the Schur
    complement of the integer unknowns so that one factorization serves all steps), and
@@ -58,7 +58,7 @@ from crosslift.core.geometry import (
     to_complex,
 )
 from crosslift.core.linsolve import HermitianSolver
-from crosslift.core.topology import edge_topology
+from crosslift.core.topology import edge_indices, edge_topology
 from crosslift.errors import InputError, SolveError
 from crosslift.progress import Deadline
 from crosslift.quad.comb import comb_field, find_singularities
@@ -101,6 +101,8 @@ class Parameterization:
         Target edge length in world units.
     flipped : (m,) bool
         Faces with non-positive parameter area.
+    feature_edges : (k,) int64
+        Interior edges (indices into :func:`edge_topology`'s edges) held on integer iso-lines.
     timings : dict
         Seconds per stage.
     diagnostics : dict
@@ -121,6 +123,7 @@ class Parameterization:
     neighbor_edge: np.ndarray
     h: float
     flipped: np.ndarray
+    feature_edges: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     timings: dict = field(default_factory=dict)
     diagnostics: dict = field(default_factory=dict)
 
@@ -205,14 +208,17 @@ def collapse_close_pairs(V, topo, loc, cut_vertex, singular, index, on_boundary,
 
 
 
-def integer_unknowns(V, F, topo, loc, bx, by, X, cm, singular):
+def integer_unknowns(V, F, topo, loc, bx, by, X, cm, singular, features=None):
     """Which unknowns of the seamless map are integers (MIQ, Bommes et al. 2009, seam constraints).
 
     The unknowns are ``(u, v)`` of every cut-mesh vertex (``2 c``, ``2 c + 1``) followed by the
     translation ``t`` of every cut interior edge. Integer: both coordinates of singular vertices,
     every translation, and on a boundary edge the coordinate it runs across (so that the boundary
-    is an integer iso-line). Returns ``(is_int, boundary)`` with ``boundary = (bca, bcb, bcoord)``:
-    the cut-mesh vertices of every boundary edge and the coordinate (0: u, 1: v) held constant.
+    is an integer iso-line). Interior ``features`` (edge indices) are held the same way, on the
+    side of ``edge_faces[e, 0]``: across a cut the transition (a quarter turn and an integer
+    translation) puts the other side on an integer iso-line too. Returns ``(is_int, boundary)``
+    with ``boundary = (bca, bcb, bcoord)``: the cut-mesh vertices of every held edge and the
+    coordinate (0: u, 1: v) held constant.
     """
     n_copies = cm.n_copies
     n_t = int(cm.cut_interior.sum())
@@ -222,6 +228,8 @@ def integer_unknowns(V, F, topo, loc, bx, by, X, cm, singular):
     is_int[2 * sing_copies + 1] = True
     is_int[2 * n_copies:] = True
     be = np.flatnonzero(topo.boundary)
+    if features is not None and len(features):
+        be = np.union1d(be, np.asarray(features, dtype=np.int64)[topo.interior[features]])
     bf = np.where(topo.edge_faces[be, 0] >= 0, topo.edge_faces[be, 0], topo.edge_faces[be, 1])
     bside = np.where(topo.edge_faces[be, 0] >= 0, 0, 1)
     bj = loc[be, bside]
@@ -392,24 +400,26 @@ def checked_input(V, F, power_field):
     return V, F, P4
 
 
-def prepare_field(V, F, P4, h, boundary_alignment, dipole_radius):
+def prepare_field(V, F, P4, h, boundary_alignment, dipole_radius, fixed=None):
     """The field at the scale of the quads: turned to the boundary, close dipoles removed
-    (:mod:`crosslift.quad.prepare`). Returns ``(P4, n_dipoles)``."""
+    (:mod:`crosslift.quad.prepare`), the faces ``fixed`` (on feature edges) left as they are.
+    Returns ``(P4, n_dipoles)``."""
     n_dipoles = 0
     if boundary_alignment:
         P4 = align_to_boundary(V, F, P4, h)
     if dipole_radius and dipole_radius > 0:
-        P4, n_dipoles = cancel_close_dipoles(V, F, P4, h, dipole_radius)
+        P4, n_dipoles = cancel_close_dipoles(V, F, P4, h, dipole_radius, fixed=fixed)
     return P4, n_dipoles
 
 
-def build_seamless_system(V, F, topo, loc, comb, cm, sing, h, collapse_radius, curl_reduction, deadline):
+def build_seamless_system(V, F, topo, loc, comb, cm, sing, h, collapse_radius, curl_reduction, deadline,
+                          features=None):
     """Unknowns, constraints and energy of the seamless map (MIQ, Bommes et al. 2009, seam constraints).
 
     Returns ``(system, info)``, ``info`` the counts for the diagnostics.
     """
     bx, by, _ = tangent_basis(V, F)
-    is_int, boundary = integer_unknowns(V, F, topo, loc, bx, by, comb.frame, cm, sing.singular)
+    is_int, boundary = integer_unknowns(V, F, topo, loc, bx, by, comb.frame, cm, sing.singular, features)
     elim = Eliminator(is_int)
     # Singularities closer than half a quad (by default) are put on one integer point, with the
     # vertices of the shortest path between them (the faces along it collapse, which the extraction
@@ -437,7 +447,8 @@ def build_seamless_system(V, F, topo, loc, comb, cm, sing, h, collapse_radius, c
 def parameterize(V, F, power_field, scale: float | None = None, target_quads: int | None = None,
                  time_limit: float | None = 600.0, curl_reduction: bool = True, stiffening_iterations: int = 5,
                  h: float | None = None, progress=None, collapse_radius: float = 0.5, dipole_radius: float = 1.0,
-                 boundary_alignment: bool = True, deadline: Deadline | None = None) -> Parameterization:
+                 boundary_alignment: bool = True, deadline: Deadline | None = None,
+                 feature_edges=None) -> Parameterization:
     """Seamless integer-grid map of a cross field (MIQ, Bommes et al. 2009; CrossLift Sec. 4.1).
 
     Any genus, several components and boundaries. The steps: the field prepared at the scale of
@@ -484,6 +495,10 @@ def parameterize(V, F, power_field, scale: float | None = None, target_quads: in
     deadline : crosslift.progress.Deadline, optional
         A running time limit shared with the stages after this one (the extraction); replaces
         ``time_limit`` and ``progress``.
+    feature_edges : (k, 2) int64, optional
+        Vertex pairs of edges that must become quad edges (the sharp rims the field was aligned
+        with, ``FieldResult.feature_edges``): held on integer iso-lines like the boundary, and
+        their faces kept out of the dipole removal. Pairs that are not interior edges are ignored.
 
     Returns
     -------
@@ -503,8 +518,13 @@ def parameterize(V, F, power_field, scale: float | None = None, target_quads: in
                             hint="the field is kept; raise --time-limit or use a coarser --scale")
     V, F, P4 = checked_input(V, F, power_field)
     h = float(target_edge_length(V, F, scale, target_quads) if h is None else h)
-    P4, n_dipoles = prepare_field(V, F, P4, h, boundary_alignment, dipole_radius)
     topo = edge_topology(F, len(V))
+    features = np.zeros(0, np.int64)
+    if feature_edges is not None and np.size(feature_edges):
+        features = edge_indices(topo, feature_edges)
+        features = np.unique(features[topo.interior[features]])
+    P4, n_dipoles = prepare_field(V, F, P4, h, boundary_alignment, dipole_radius,
+                                  fixed=np.unique(topo.edge_faces[features]) if len(features) else None)
     loc = local_edge_index(F, topo)
     ei = np.flatnonzero(topo.interior)
     f0, f1 = topo.edge_faces[ei, 0], topo.edge_faces[ei, 1]
@@ -520,10 +540,13 @@ def parameterize(V, F, power_field, scale: float | None = None, target_quads: in
     deadline.lap(f"cut to disk ({int(np.sum(cut & topo.interior))} cut edges)")
 
     system, info = build_seamless_system(V, F, topo, loc, comb, cm, sing, h, collapse_radius,
-                                         curl_reduction, deadline)
+                                         curl_reduction, deadline, features)
     uvc, flipped, passes = round_and_stiffen(system, f0, f1, stiffening_iterations, deadline)
     info.update(field_dipoles_removed=n_dipoles, h=h, stiffening_passes=passes)
-    return seamless_map(V, F, topo, loc, comb, sing, cm, uvc, flipped, info, deadline.timings)
+    param = seamless_map(V, F, topo, loc, comb, sing, cm, uvc, flipped, info, deadline.timings)
+    param.feature_edges = features
+    param.diagnostics["feature_edges"] = int(len(features))
+    return param
 
 
 def seamless_map(V, F, topo, loc, comb, sing, cm, uvc, flipped, info, timings):

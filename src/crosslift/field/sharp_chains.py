@@ -1,0 +1,274 @@
+"""Sharp feature chains: which sharp edges of a mesh are real features (CAD rims, creases) and
+which are noise, decided from the mesh alone.
+
+The paper constrains every edge sharper than 35 degrees (appendix, "Sharp Edge Constraints"),
+which is right for CAD models and wrong for scans, where single noisy edges pass the threshold
+here and there. A feature is a *line*: the sharp edges are joined into chains (at vertices where
+exactly two sharp edges meet and the line turns smoothly), and a chain counts as a feature when
+it is long compared with the quad size, bends the same way along its length (all convex or all
+concave) and keeps its angle (noise flickers around the threshold). Only those chains are
+constrained by default (:func:`choose_sharp_edges`); ``--sharp-edges DEG`` keeps the paper's rule
+of every edge above DEG, ``--sharp-edges 0`` constrains none.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+from crosslift.core.geometry import dihedral_angles
+from crosslift.core.topology import edge_topology
+from crosslift.field.constraints import sharp_edges as edges_above
+
+# defaults of the automatic choice, measured on the shared meshes (benchmarks/README.md, "Sharp
+# features"): the rims of fandisk, the teapot and the barber pole are chains of 10 to 64 edges whose
+# angle changes by at most 0.2 % of itself from one edge to the next; the longest chains of the
+# organic meshes (bunny, cow, homer, fertility, camelhead, spot, suzanne) have at most 16 edges and
+# change by 4 % (camelhead) to 28 % (fertility)
+SHARP_ANGLE = 35.0  # degrees, the paper's threshold
+# a chain shorter than this many quad edges is at most a notch in a few quads: constraining it
+# buys no visible rim and pins the field for nothing; CAD rims span many quads
+MIN_CHAIN_QUADS = 4.0
+# and at least this many mesh edges: fewer say nothing about how steady the angle is (on the
+# coarse organic meshes a mesh edge is up to two quad edges long)
+MIN_CHAIN_EDGES = 10
+# the line may turn at most this much from one edge to the next inside a chain (a zigzag of
+# noisy edges breaks into single edges, a polygonal rim of 16 segments turns by 22.5)
+MAX_TURN = 40.0
+# share of a chain's length bending the same way (convex or concave); noise is a mix
+MIN_SIGN_AGREEMENT = 0.9
+# median change of the angle from one edge to the next over the chain's median angle: a
+# crease keeps its angle or changes it slowly, noise flickers
+MAX_ROUGHNESS = 0.02
+
+
+@dataclass
+class SharpChains:
+    """Chains of sharp edges.
+
+    Attributes
+    ----------
+    edges : (s,) int64
+        The sharp edges (indices into ``topo.edges``), grouped by chain.
+    chain : (s,) int64
+        Chain of each of them (0 .. c-1).
+    length : (c,) float64
+        World length of every chain.
+    median_angle : (c,) float64
+        Median |dihedral angle| of every chain in degrees.
+    sign_agreement : (c,) float64
+        Share of the length on the majority side (convex or concave).
+    closed : (c,) bool
+        The chain is a loop.
+    roughness : (c,) float64
+        Median change of the |dihedral angle| from one edge to the next, over the median angle
+        (0 for a chain of one edge).
+    """
+
+    edges: np.ndarray
+    chain: np.ndarray
+    length: np.ndarray
+    median_angle: np.ndarray
+    sign_agreement: np.ndarray
+    closed: np.ndarray
+    roughness: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.length)
+
+    def chain_edges(self, k: int) -> np.ndarray:
+        return self.edges[self.chain == k]
+
+
+def sharp_chains(V, F, angle_deg: float = SHARP_ANGLE, max_turn: float = MAX_TURN, topo=None) -> SharpChains:
+    """Join the edges sharper than ``angle_deg`` into chains.
+
+    Two sharp edges belong to one chain when they share a vertex that no other sharp edge
+    touches and the line turns there by at most ``max_turn`` degrees; vertices where three or
+    more sharp edges meet (box corners) end the chains that meet there.
+
+    Parameters
+    ----------
+    V : (n, 3) float64
+    F : (m, 3) int64
+    angle_deg : float
+    max_turn : float
+    topo : EdgeTopology, optional
+
+    Returns
+    -------
+    SharpChains
+    """
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    topo = topo if topo is not None else edge_topology(F, len(V))
+    ang = dihedral_angles(V, F, topo)
+    sharp = np.flatnonzero(topo.interior & (np.abs(ang) > np.deg2rad(angle_deg)))
+    s = len(sharp)
+    if s == 0:
+        z = np.zeros(0)
+        return SharpChains(sharp, np.zeros(0, np.int64), z, z, z, np.zeros(0, bool), z)
+    ends = topo.edges[sharp]  # (s, 2)
+    deg = np.bincount(ends.ravel(), minlength=len(V))
+    # each vertex of sharp-degree 2 joins its two edges: the pairs (edge slot, edge slot)
+    slot_v = ends.ravel()
+    slot_e = np.repeat(np.arange(s), 2)
+    order = np.argsort(slot_v, kind="stable")
+    sv, se = slot_v[order], slot_e[order]
+    first = np.r_[True, sv[1:] != sv[:-1]]
+    start = np.flatnonzero(first)
+    two = start[deg[sv[start]] == 2]
+    a, b, v = se[two], se[two + 1], sv[two]
+    # turn at v: angle between the incoming and the outgoing direction
+    da = V[v] - V[np.where(ends[a, 0] == v, ends[a, 1], ends[a, 0])]
+    db = V[np.where(ends[b, 0] == v, ends[b, 1], ends[b, 0])] - V[v]
+    cos = np.einsum("ij,ij->i", da, db) / np.maximum(
+        np.linalg.norm(da, axis=1) * np.linalg.norm(db, axis=1), 1e-300)
+    join = cos >= np.cos(np.deg2rad(max_turn))
+    a, b = a[join], b[join]
+    g = sp.coo_matrix((np.ones(len(a)), (a, b)), shape=(s, s))
+    n_chains, label = connected_components(g, directed=False)
+    label = label.astype(np.int64)
+    # roughness: how much the angle changes from one edge to the next, per chain
+    step = np.abs(np.abs(ang[sharp[a]]) - np.abs(ang[sharp[b]]))
+    chains = _chain_stats(V, topo, sharp, label, n_chains, ang)
+    chains.roughness = _median_by(label[a], np.rad2deg(step), n_chains) / np.maximum(chains.median_angle, 1e-300)
+    return chains
+
+
+def _median_by(label, x, n):
+    """(n,) median of ``x`` per label (0 where a label has none)."""
+    out = np.zeros(n)
+    order = np.argsort(label, kind="stable")
+    label, x = label[order], x[order]
+    bounds = np.searchsorted(label, np.arange(n + 1))
+    for k in np.flatnonzero(np.diff(bounds) > 0):
+        out[k] = np.median(x[bounds[k]:bounds[k + 1]])
+    return out
+
+
+def _chain_stats(V, topo, sharp, label, n_chains, ang) -> SharpChains:
+    """Length, median angle, sign agreement and closedness per chain (edges grouped by chain)."""
+    order = np.argsort(label, kind="stable")
+    sharp, label = sharp[order], label[order]
+    e = topo.edges[sharp]
+    ln = np.linalg.norm(V[e[:, 1]] - V[e[:, 0]], axis=1)
+    length = np.bincount(label, weights=ln, minlength=n_chains)
+    deg_ang = np.rad2deg(np.abs(ang[sharp]))
+    convex = np.bincount(label, weights=ln * (ang[sharp] > 0), minlength=n_chains)
+    agree = np.maximum(convex, length - convex) / np.maximum(length, 1e-300)
+    bounds = np.searchsorted(label, np.arange(n_chains + 1))
+    med = np.zeros(n_chains)
+    closed = np.zeros(n_chains, dtype=bool)
+    for k in range(n_chains):
+        med[k] = np.median(deg_ang[bounds[k]:bounds[k + 1]])
+        ek = e[bounds[k]:bounds[k + 1]]
+        # a loop: every vertex of the chain is used twice within it
+        closed[k] = len(ek) > 2 and np.all(np.bincount(ek.ravel())[np.unique(ek)] == 2)
+    return SharpChains(sharp, label, length, med, agree, closed, np.zeros(n_chains))
+
+
+def chain_ends(chains: SharpChains, topo) -> list:
+    """The end vertices of every chain (none for a loop): vertices used by one of its edges."""
+    out = []
+    for k in range(len(chains)):
+        ek = topo.edges[chains.chain_edges(k)].ravel()
+        v, c = np.unique(ek, return_counts=True)
+        out.append(v[c == 1])
+    return out
+
+
+def feature_chains(chains: SharpChains, h: float, topo, min_quads: float = MIN_CHAIN_QUADS,
+                   min_edges: int = MIN_CHAIN_EDGES, min_sign_agreement: float = MIN_SIGN_AGREEMENT,
+                   max_roughness: float = MAX_ROUGHNESS) -> np.ndarray:
+    """(c,) bool: the chains that are features at the quad edge length ``h``.
+
+    A chain is a feature when it is at least ``min_quads * h`` long and ``min_edges`` edges,
+    bends one way along ``min_sign_agreement`` of its length and its :attr:`SharpChains.roughness`
+    is at most ``max_roughness``. A shorter chain that is as steady and joins features at all
+    its ends (the short rim between two corners of a CAD part) is one too, so that the network of
+    rims is constrained without gaps.
+    """
+    steady = (chains.sign_agreement >= min_sign_agreement) & (chains.roughness <= max_roughness)
+    counts = np.bincount(chains.chain, minlength=len(chains))
+    kept = steady & (chains.length >= min_quads * float(h)) & (counts >= min_edges)
+    ends = chain_ends(chains, topo)
+    for _ in range(3):  # a bridge may join another bridge
+        touched = np.zeros(int(topo.edges.max()) + 1 if len(topo.edges) else 0, dtype=bool)
+        touched[topo.edges[chains.edges[kept[chains.chain]]].ravel()] = True
+        bridge = steady & ~kept & np.array([len(e) > 0 and bool(touched[e].all()) for e in ends], dtype=bool)
+        if not bridge.any():
+            break
+        kept |= bridge
+    return kept
+
+
+@dataclass
+class SharpChoice:
+    """The sharp edges a field is constrained to, and why.
+
+    Attributes
+    ----------
+    edges : (k,) int64
+        The chosen edges (indices into ``topo.edges``).
+    mode : str
+        ``auto`` (the feature chains, the default), ``angle`` (every edge above ``angle``,
+        ``--sharp-edges DEG``) or ``off`` (``--sharp-edges 0``).
+    angle : float
+    chains : SharpChains or None
+        Every chain found (``auto`` only).
+    kept : (c,) bool or None
+        The chains kept (``auto`` only).
+    h : float or None
+        The quad edge length the chain lengths were measured against (``auto`` only).
+    """
+
+    edges: np.ndarray
+    mode: str
+    angle: float
+    chains: SharpChains | None = None
+    kept: np.ndarray | None = None
+    h: float | None = None
+
+    def summary(self) -> dict:
+        """For the diagnostics: what was chosen, with the thresholds of the automatic choice."""
+        out = {"mode": self.mode, "angle": float(self.angle), "edges": int(len(self.edges))}
+        if self.mode == "auto":
+            kept = self.kept
+            out.update(chains=int(kept.sum()), sharp_edges_found=int(len(self.chains.edges)),
+                       chains_found=int(len(self.chains)), h=float(self.h), min_chain_quads=MIN_CHAIN_QUADS,
+                       min_chain_edges=MIN_CHAIN_EDGES, max_roughness=MAX_ROUGHNESS,
+                       chain_lengths_h=[round(float(x) / self.h, 2) for x in self.chains.length[kept]],
+                       line=self.line())
+        return out
+
+    def line(self) -> str:
+        """One line for the progress output and the report."""
+        if self.mode == "off":
+            return "sharp edges off (--sharp-edges 0)"
+        if self.mode == "angle":
+            return f"{len(self.edges)} sharp edges above {self.angle:g} degrees constrained (--sharp-edges)"
+        n, m = int(self.kept.sum()), int(len(self.edges))
+        if n == 0:
+            return (f"no sharp feature chains ({len(self.chains.edges)} edges above {self.angle:g} degrees, none "
+                    "in a long steady chain); --sharp-edges DEG constrains every edge above DEG")
+        return f"{n} sharp chains ({m} edges) constrained by default; --sharp-edges 0 turns it off"
+
+
+def choose_sharp_edges(V, F, sharp_edges: float | None, h: float, topo=None) -> SharpChoice:
+    """The sharp edges to constrain for the ``--sharp-edges`` setting: ``None`` (the default)
+    the edges of the :func:`feature_chains` at the quad edge length ``h``, ``0`` none, ``DEG``
+    every interior edge whose |dihedral angle| exceeds DEG (the paper's rule)."""
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    topo = topo if topo is not None else edge_topology(F, len(V))
+    if sharp_edges is not None and float(sharp_edges) == 0:
+        return SharpChoice(np.zeros(0, np.int64), "off", 0.0)
+    if sharp_edges is not None:
+        return SharpChoice(edges_above(V, F, float(sharp_edges), topo), "angle", float(sharp_edges))
+    chains = sharp_chains(V, F, SHARP_ANGLE, topo=topo)
+    kept = feature_chains(chains, h, topo)
+    return SharpChoice(chains.edges[kept[chains.chain]], "auto", SHARP_ANGLE, chains, kept, float(h))

@@ -1,0 +1,135 @@
+"""Sharp feature chains: CAD rims are found and kept, noise on organic shapes is not."""
+
+import os
+
+import numpy as np
+import trimesh
+
+from crosslift.core.topology import edge_topology
+from crosslift.examples import barber_pole
+from crosslift.field.constraints import sharp_edges
+from crosslift.field.sharp_chains import (
+    MAX_ROUGHNESS,
+    MIN_CHAIN_QUADS,
+    choose_sharp_edges,
+    feature_chains,
+    sharp_chains,
+)
+from crosslift.mesh import from_arrays, load_mesh
+from crosslift.quad.size import target_edge_length
+from synthetic import SHARED  # noqa: E402
+
+
+def _box(extents=(2.0, 1.0, 1.5), subdiv=4):
+    b = trimesh.creation.box(extents=extents)
+    for _ in range(subdiv):
+        b = b.subdivide()
+    return from_arrays(b.vertices, b.faces)
+
+
+def _noisy_sphere(sigma=0.02, subdivisions=3, seed=0):
+    s = trimesh.creation.icosphere(subdivisions=subdivisions)
+    rng = np.random.default_rng(seed)
+    return from_arrays(s.vertices + s.vertex_normals * rng.normal(0, sigma, (len(s.vertices), 1)), s.faces)
+
+
+def _default(m):
+    return choose_sharp_edges(m.V, m.F, None, target_edge_length(m.V, m.F))
+
+
+def _folded_strip(slopes):
+    """A strip folded along the x axis: z = slope_i |y| in column i, one crease edge per column."""
+    nx, ys = len(slopes), np.array([-2.0, -1.0, 0.0, 1.0, 2.0])
+    X, Y = np.meshgrid(np.arange(nx, dtype=float), ys, indexing="ij")
+    Z = np.asarray(slopes, dtype=float)[:, None] * np.abs(Y)
+    V = np.stack([X, Y, Z], -1).reshape(-1, 3)
+    idx = np.arange(V.shape[0]).reshape(nx, len(ys))
+    a, b, c, d = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
+    return from_arrays(V, np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)]))
+
+
+def test_box_rims_are_twelve_chains_all_kept_by_default():
+    m = _box()
+    choice = _default(m)
+    # 12 cube edges, each split in 16 by four subdivisions, joined at the 8 corners' ends
+    assert len(choice.chains) == 12 and np.all(np.bincount(choice.chains.chain) == 16)
+    assert choice.mode == "auto" and choice.kept.all()
+    topo = edge_topology(m.F, len(m.V))
+    assert set(choice.edges) == set(sharp_edges(m.V, m.F, 35.0, topo))
+    assert np.allclose(choice.chains.median_angle, 90.0)
+    assert choice.line() == "12 sharp chains (192 edges) constrained by default; --sharp-edges 0 turns it off"
+
+
+def test_capped_cylinder_rims_are_two_closed_chains():
+    V, F, _, _ = barber_pole()
+    m = from_arrays(V, F)
+    choice = _default(m)
+    assert len(choice.chains) == 2 and choice.chains.closed.all() and choice.kept.all()
+    # both rims: z = +-2, radius 1
+    P = m.V[edge_topology(m.F, len(m.V)).edges[choice.edges].ravel()]
+    assert np.allclose(np.abs(P[:, 2]), 2.0) and np.allclose(np.hypot(P[:, 0], P[:, 1]), 1.0)
+
+
+def test_noisy_sphere_gets_no_default_constraints():
+    m = _noisy_sphere()
+    choice = _default(m)
+    # the noise makes many edges sharper than 35 degrees (the paper's rule would pin them all) ...
+    assert len(sharp_edges(m.V, m.F, 35.0)) > 50
+    assert len(choice.chains.edges) > 50
+    # ... but none lies in a long steady chain
+    assert len(choice.edges) == 0 and not choice.kept.any()
+    assert choice.line().startswith("no sharp feature chains")
+
+
+def test_steady_crease_is_kept_and_a_flickering_one_is_not():
+    steady = _folded_strip(np.full(24, 1.5))
+    c = sharp_chains(steady.V, steady.F)
+    assert len(c) == 1 and np.bincount(c.chain)[0] == 23 and c.roughness[0] < 1e-9
+    assert feature_chains(c, 1.0, edge_topology(steady.F, len(steady.V))).all()
+    # the fold flickers between two angles from one column to the next
+    noisy = _folded_strip(np.tile([1.2, 1.5, 1.9], 8))
+    c = sharp_chains(noisy.V, noisy.F)
+    k = int(np.argmax(np.bincount(c.chain)))
+    # the crease is as long a chain (the jumps add single sharp edges beside it), but rough
+    assert np.bincount(c.chain)[k] == 23 and c.roughness[k] > MAX_ROUGHNESS
+    assert not feature_chains(c, 1.0, edge_topology(noisy.F, len(noisy.V))).any()
+
+
+def test_chains_short_against_the_quad_size_are_dropped():
+    m = _box()
+    topo = edge_topology(m.F, len(m.V))
+    c = sharp_chains(m.V, m.F, topo=topo)
+    longest = float(c.length.max())
+    assert feature_chains(c, longest / MIN_CHAIN_QUADS * 0.99, topo).any()
+    assert not feature_chains(c, longest / MIN_CHAIN_QUADS * 1.01, topo).any()
+
+
+def test_short_steady_chain_between_features_is_kept():
+    # a slab: the four short rims (0.1 long) are under 4 quads at h = 0.1 but join kept rims at both ends
+    m = _box(extents=(2.0, 1.0, 0.1))
+    topo = edge_topology(m.F, len(m.V))
+    c = sharp_chains(m.V, m.F, topo=topo)
+    short = c.length < MIN_CHAIN_QUADS * 0.1
+    assert short.sum() == 4
+    assert feature_chains(c, 0.1, topo).all()
+
+
+def test_sharp_edges_zero_is_off_and_an_angle_is_the_papers_rule():
+    m = _noisy_sphere()
+    topo = edge_topology(m.F, len(m.V))
+    off = choose_sharp_edges(m.V, m.F, 0.0, 1.0, topo)
+    assert off.mode == "off" and len(off.edges) == 0
+    on = choose_sharp_edges(m.V, m.F, 35.0, None, topo)
+    assert on.mode == "angle" and np.array_equal(on.edges, sharp_edges(m.V, m.F, 35.0, topo))
+    assert on.summary() == {"mode": "angle", "angle": 35.0, "edges": len(on.edges)}
+
+
+def test_fandisk_rims_are_constrained_and_organic_meshes_get_none():
+    fandisk = load_mesh(os.path.join(SHARED, "fandisk.obj"))
+    choice = _default(fandisk)
+    # nearly all of its 716 edges above 35 degrees lie on the rims
+    assert choice.kept.sum() >= 30 and len(choice.edges) >= 0.95 * len(choice.chains.edges)
+    for name in ("bunny.off", "cow.obj", "suzanne.obj"):
+        m = load_mesh(os.path.join(SHARED, name))
+        c = _default(m)
+        assert len(c.chains.edges) > 100 and len(c.edges) == 0, name
