@@ -87,9 +87,10 @@ VARIANTS = [
 
 
 COVERAGE_VARIANTS = [
-    ("ideal, 6 views", dict(), dict()),
-    ("ideal, planned views", dict(), dict(extra_views="auto")),
-    ("ideal, planned views + line refinement", dict(), dict(extra_views="auto", refine_lines=True)),
+    ("ideal, 6 views, no refinement", dict(), dict(refine_lines=False)),
+    ("ideal, planned views, no refinement", dict(), dict(extra_views="auto", refine_lines=False)),
+    # the default for the wireframe prior: line refinement on (refine_lines "auto")
+    ("ideal, planned views (default: line refinement)", dict(), dict(extra_views="auto")),
     ("degraded + RANSAC, planned views", dict(dropout=0.3, jitter=2.0, inconsistent_views=1),
      dict(extra_views="auto", ransac=True)),
 ]
@@ -116,7 +117,7 @@ def coverage_rows(name, mesh, ref, ref_path, opts0, seed, variants=COVERAGE_VARI
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 fr = compute_field(mesh, prior, opts, tmp, stages=stages)
-            if key not in renders and not opts.refine_lines:
+            if key not in renders and opts.refine_lines is False:
                 renders[key] = (stages["render"], stages.get("view_plan", {}))
             dt = time.perf_counter() - t0
             err = alignment_errors(fr.power, ref)
@@ -126,6 +127,7 @@ def coverage_rows(name, mesh, ref, ref_path, opts0, seed, variants=COVERAGE_VARI
             split = [f"{np.average(err[m], weights=a[m]):.2f}" if m.any() else "-" for m in (good, ~good)]
             views = len(stages["render"].cameras)
             rows.append([name, label, *s.row(), f"{100 * cov['covered']:.1f}%", f"{100 * cov['no_guidance']:.1f}%",
+                         f"{100 * cov.get('enclosed', 0.0):.1f}%", f"{100 * cov.get('covered_visible', cov['covered']):.1f}%",
                          *split, str(views), f"{dt:.1f}"])
             print(" | ".join(rows[-1]), file=sys.stderr, flush=True)
     return rows
@@ -183,6 +185,7 @@ def main(argv=None):
     head = ["mesh", "variant", "mean deg", "median", "p90", ">15 deg", "time s"]
     if args.coverage:
         head = ["mesh", "variant", "mean deg", "median", "p90", ">15 deg", "covered (w>=0.25)", "no guidance",
+                "enclosed", "covered of the visible",
                 "mean covered", "mean rest", "views", "time s"]
     widths = [max(len(str(r[i])) for r in rows + [head]) for i in range(len(head))]
     line = lambda r: "  ".join(str(c).ljust(w) for c, w in zip(r, widths))  # noqa: E731
