@@ -35,6 +35,8 @@ Usage::
     .venv/bin/python benchmarks/quad_quality.py --methods crosslift --no-relax
     .venv/bin/python benchmarks/quad_quality.py --methods crosslift --no-reference --prior smooth \
         --target 1000 --crosslift-target                                       # coarse stress case
+    .venv/bin/python benchmarks/quad_quality.py --methods crosslift --meshes cow spot bunny --quads 1000 1500 \
+        --no-reference                                  # the count asked for: 'count err%' column
     .venv/bin/python benchmarks/quad_quality.py --meshes cheburashka --subdivide-to 50000 \
         --methods crosslift quadriflow --no-reference                          # the 50k speed case
 """
@@ -96,7 +98,8 @@ def _quiet():
     os.dup2(devnull, 2)
 
 
-def run_crosslift(V, F, target, timeout, scale, field=None, curl_reduction=True, relax=True, prior="geometry"):
+def run_crosslift(V, F, target, timeout, scale, field=None, curl_reduction=True, relax=True, prior="geometry",
+                  adaptive=0.0, count_reruns=None):
     from crosslift.mesh.types import Mesh
     from crosslift.pipeline import FieldOptions, geometric_field
 
@@ -119,15 +122,24 @@ def run_crosslift(V, F, target, timeout, scale, field=None, curl_reduction=True,
         power = field()
         sing = []
     t1 = time.perf_counter()
+    from crosslift.quad.count import COUNT_RERUNS, quads_for_count
+    from crosslift.quad.density import quad_density
+    from crosslift.quad.size import target_edge_length
+
     kw = dict(time_limit=timeout, curl_reduction=curl_reduction)
+    if adaptive:
+        kw["density"] = quad_density(V, F, target_edge_length(V, F, scale, target), adaptive)
+    ex = {} if relax else dict(relax_iterations=0)
     if target is not None:
-        kw["target_quads"] = int(target)
+        # the count asked for, calibrated as `crosslift run --quads` does (the times include the reruns)
+        param, res, _ = quads_for_count(V, F, power, int(target), reruns=COUNT_RERUNS if count_reruns is None
+                                        else count_reruns, extract_options=ex, **kw)
+        t2 = t3 = time.perf_counter()
     else:
-        kw["scale"] = scale
-    param = parameterize(V, F, power, **kw)
-    t2 = time.perf_counter()
-    res = extract_quads(param) if relax else extract_quads(param, relax_iterations=0)
-    t3 = time.perf_counter()
+        param = parameterize(V, F, power, scale=scale, **kw)
+        t2 = time.perf_counter()
+        res = extract_quads(param, **ex)
+        t3 = time.perf_counter()
     Vq = getattr(res, "Vq", None)
     if Vq is None:
         Vq = getattr(res, "V")
@@ -143,6 +155,7 @@ def run_crosslift(V, F, target, timeout, scale, field=None, curl_reduction=True,
                          bool(getattr(res, "has_holes", False))),
                 singularities=sing,
                 note=f"field {t1 - t0:.1f}s param {t2 - t1:.1f}s extract {t3 - t2:.1f}s flipped-tris {flipped} "
+                     + (f"maps {len(d['count']['tries'])} " if "count" in d else "") +
                      f"singularities {'->'.join(str(x) for x in sing)}")
 
 
@@ -299,9 +312,10 @@ def _picture(path, Vq, faces):
 COLUMNS = [("mesh", "{}", 12), ("method", "{}", 14), ("faces", "{:.0f}", 6), ("pure quad?", "{}", 10),
            ("manifold?", "{}", 9), ("SJ mean", "{:.4f}", 7), ("SJ min", "{:.3f}", 7),
            ("% SJ<=0", "{:.2f}", 7), ("IV%", "{:.2f}", 6), ("non-quad%", "{:.2f}", 9),
-           ("maxdist/diag", "{:.2e}", 12), ("time (s)", "{:.2f}", 8)]
+           ("maxdist/diag", "{:.2e}", 12), ("time (s)", "{:.2f}", 8), ("asked", "{:.0f}", 6),
+           ("count err%", "{:+.1f}", 10)]
 KEYS = ["mesh", "method", "faces", "pure_quad", "manifold", "sj_mean", "sj_min", "sj_nonpos_pct",
-        "iv_pct", "non_quad_pct", "dist_max", "time"]
+        "iv_pct", "non_quad_pct", "dist_max", "time", "target", "count_err_pct"]
 
 
 def _fmt(row):
@@ -340,6 +354,11 @@ def summarize(rows, methods):
         for key in ("faces", "sj_mean", "sj_min", "sj_nonpos_pct", "iv_pct", "non_quad_pct", "dist_max", "time"):
             vals = [r[key] for r in ok if r.get(key) is not None]
             s[key] = float(np.mean(vals)) if vals else None
+        errs = [r["count_err_pct"] for r in ok if r.get("count_err_pct") is not None]
+        # the worst count error over the meshes, with its sign (the issue asks for 5 % on every mesh)
+        s["count_err_pct"] = float(max(errs, key=abs)) if errs else None
+        s["pass count within 5%"] = (sum(abs(r["count_err_pct"]) <= 5.0 for r in ok if r.get("count_err_pct")
+                                         is not None) / len(errs)) if errs else None
         for name, test in PASS.items():
             s["pass " + name] = sum(bool(test(r)) for r in ok) / max(len(rs), 1)
         common = [r for r in ok if r["mesh"] in qf and r.get("time") is not None]
@@ -359,11 +378,13 @@ def print_summary(summary):
     print()
     names = list(PASS)
     print("share of meshes passing".ljust(27) + " ".join(n.rjust(max(len(n), 6)) for n in names)
-          + "  time ratio to QuadriFlow")
+          + "  time ratio to QuadriFlow  count within 5% (worst |err|)")
     for s in summary:
         ratio = s["time ratio to QuadriFlow"]
+        within = s.get("pass count within 5%")
+        count = "-" if within is None else f"{within:.0%} ({abs(s['count_err_pct']):.1f} %)"
         print(s["method"].ljust(27) + " ".join(f"{s['pass ' + n]:.0%}".rjust(max(len(n), 6)) for n in names)
-              + "  " + ("-" if ratio is None else f"{ratio:.2f}"))
+              + "  " + ("-" if ratio is None else f"{ratio:.2f}").ljust(24) + count)
 
 
 def write_out(path, rows, summary):
@@ -390,6 +411,34 @@ def _png(args, mesh, method):
     return None if not args.pictures else os.path.join(args.pictures, f"{mesh}_{method}_sj.png")
 
 
+def run_mesh(args, name, V, F, target, refused, crosslift_target):
+    """The rows of every method on one mesh; CrossLift gets ``target`` when ``crosslift_target``
+    (else its scale), the peers CrossLift's count (``target`` where CrossLift has no result)."""
+    rows = []
+    matched = target
+    for method in args.methods:
+        ours = method.startswith("crosslift")
+        t_arg = matched if not ours else (target if crosslift_target else None)
+        extra = dict(curl_reduction=not args.no_curl_reduction, relax=not args.no_relax,
+                     prior=args.prior, adaptive=args.adaptive, count_reruns=args.count_reruns) if ours else None
+        if method == "crosslift-wireframe":
+            if name not in REFERENCE:
+                continue  # the wireframe field needs an artist layout
+            extra["reference"] = os.path.join(args.mesh_dir, REFERENCE[name])
+        if ours and refused is not None:
+            out = dict(status="input refused", note=refused[:160])
+        else:
+            out = run_method(method, V, F, t_arg, args.timeout, args.scale, extra)
+        row = dict(mesh=name, method=method, target=t_arg, **measure(out, V, F, _png(args, name, method)))
+        if t_arg and row.get("faces"):
+            row["count_err_pct"] = 100.0 * (row["faces"] - t_arg) / t_arg
+        if method == "crosslift" and row["status"] == "ok" and row.get("faces"):
+            matched = row["faces"]  # the peers get CrossLift's quad count
+        rows.append(row)
+        print(_fmt(row), flush=True)
+    return rows
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--meshes", nargs="+", default=None, help="mesh names (file stems; 'spot'); default all")
@@ -401,6 +450,11 @@ def main(argv=None) -> int:
     ap.add_argument("--crosslift-target", action="store_true",
                     help="give CrossLift the --target / default face count too, instead of its scale")
     ap.add_argument("--no-reference", action="store_true", help="leave out the artist quad layouts")
+    ap.add_argument("--quads", type=int, nargs="+", default=None, metavar="N",
+                    help="ask CrossLift for N quads (several: one row per count), as `crosslift run --quads N`; "
+                         "the 'count err%%' column gives the error of the count got (the peers get CrossLift's count)")
+    ap.add_argument("--adaptive", type=float, default=0.0, help="CrossLift's adaptive size (0 to 1, default 0)")
+    ap.add_argument("--count-reruns", type=int, default=None, help="CrossLift's count calibration reruns (default 2)")
     ap.add_argument("--prior", default="geometry", choices=["geometry", "curvature", "smooth"],
                     help="geometric field of the 'crosslift' rows (default geometry, the default of "
                          "`crosslift run`; curvature: the paper's baseline)")
@@ -458,25 +512,9 @@ def main(argv=None) -> int:
                 target = max(int(round(area / h**2)), 50)
             except ImportError:
                 target = 2000
-        matched = target
-        for method in args.methods:
-            ours = method.startswith("crosslift")
-            t_arg = matched if not ours else (target if args.crosslift_target else None)
-            extra = dict(curl_reduction=not args.no_curl_reduction, relax=not args.no_relax,
-                         prior=args.prior) if ours else None
-            if method == "crosslift-wireframe":
-                if name not in REFERENCE:
-                    continue  # the wireframe field needs an artist layout
-                extra["reference"] = os.path.join(args.mesh_dir, REFERENCE[name])
-            if ours and refused is not None:
-                out = dict(status="input refused", note=refused[:160])
-            else:
-                out = run_method(method, V, F, t_arg, args.timeout, args.scale, extra)
-            row = dict(mesh=name, method=method, target=t_arg, **measure(out, V, F, _png(args, name, method)))
-            if method == "crosslift" and row["status"] == "ok" and row.get("faces"):
-                matched = row["faces"]  # the peers get CrossLift's quad count
-            rows.append(row)
-            print(_fmt(row), flush=True)
+        for asked in (args.quads or [None]):
+            rows += run_mesh(args, name, V, F, target if asked is None else asked, refused,
+                             crosslift_target=args.crosslift_target or asked is not None)
         if not args.no_reference and name in REFERENCE:
             ref = os.path.join(args.mesh_dir, REFERENCE[name])
             Vq, faces = read_polygon_mesh(ref)

@@ -93,6 +93,8 @@ RANGES: dict[str, Range] = {
     "scale": Range(0, 1e6, lo_open=True),
     "quads": Range(4, MAX_QUADS, integer=True),
     "time_limit": Range(0, 1e7, lo_open=True),
+    "adaptive": Range(0, 1),
+    "count_reruns": Range(0, 10, integer=True),
 }
 
 

@@ -60,6 +60,8 @@ from crosslift.outputs import (
 from crosslift.priors import get_prior
 from crosslift.priors.base import GEOMETRIC
 from crosslift.progress import Deadline, Progress
+from crosslift.quad.count import COUNT_RERUNS, quads_for_count
+from crosslift.quad.density import face_density_from_vertices, painted_vertex_density, quad_density
 from crosslift.quad.extract import extract_quads
 from crosslift.quad.memory import check_memory, refuse_line
 from crosslift.quad.prepare import cancel_close_dipoles
@@ -756,11 +758,15 @@ def reuse_renders(mesh: Mesh, opts: FieldOptions, out_dir, stages: dict, progres
     return path, key, True
 
 
-def check_quad_size(mesh: Mesh, scale: float | None = None, target_quads: int | None = None, **_):
+def check_quad_size(mesh: Mesh, scale: float | None = None, target_quads: int | None = None,
+                    density=None, adaptive: float = 0.0, **_):
     """Refuse, before any stage runs, a quad size that gives no quad or more than the machine holds
-    (:func:`crosslift.limits.check_quad_count` on :func:`crosslift.quad.size.estimated_quads`)."""
+    (:func:`crosslift.limits.check_quad_count` on :func:`crosslift.quad.size.estimated_quads`), and
+    a painted density or adaptive size that cannot be used."""
     how = f"--quads {target_quads}" if target_quads is not None else f"--scale {16.0 if scale is None else scale:g}"
     check_quad_count(estimated_quads(mesh.V, mesh.F, scale, target_quads), how)
+    check_range("adaptive", adaptive)
+    painted_vertex_density(mesh, density)
 
 
 def small_components_stage(mesh: Mesh, fr, q, h: float, keep: bool, deadline, progress: Progress,
@@ -808,7 +814,8 @@ AUTO_WORKING_MIN = 100_000
 
 
 def mesh_quads(V, F, power, progress: Progress | None = None, working_mesh: str = "auto",
-               triangles_per_quad: float | None = None, deadline: Deadline | None = None, **quad_options):
+               triangles_per_quad: float | None = None, deadline: Deadline | None = None,
+               vertex_density=None, adaptive: float = 0.0, count_reruns: int = COUNT_RERUNS, **quad_options):
     """Parameterization and extraction of a cross field, on a working mesh where that pays.
 
     Parameters
@@ -820,6 +827,11 @@ def mesh_quads(V, F, power, progress: Progress | None = None, working_mesh: str 
         triangles the working mesh would have, and more than ``AUTO_WORKING_MIN``), ``on``
         (whenever it has fewer than the input) or ``off`` (see :mod:`crosslift.quad.working_mesh`).
     triangles_per_quad : float, triangles of the working mesh per target quad
+    vertex_density : (n,) float64, optional, painted quads per area at the vertices
+        (:func:`crosslift.quad.density.painted_vertex_density`)
+    adaptive : float in [0, 1], smaller quads where the curvature is high
+        (:func:`crosslift.quad.density.curvature_density`)
+    count_reruns : int, with ``target_quads``: the most reruns of :func:`crosslift.quad.count.quads_for_count`
     **quad_options : :func:`crosslift.quad.seamless.parameterize` options
 
     Returns
@@ -831,6 +843,12 @@ def mesh_quads(V, F, power, progress: Progress | None = None, working_mesh: str 
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)
     h, target, tpq = _working_target(V, F, working_mesh, triangles_per_quad, quad_options)
+    density = quad_density(V, F, h, adaptive, None if vertex_density is None else
+                           face_density_from_vertices(V, F, vertex_density, h))
+    if density is not None and vertex_density is not None:
+        # a painted density asks for large changes: the frame turns with it (quad.seamless.parameterize)
+        quad_options = dict(quad_options, adapt_field=True)
+    count = (quad_options.get("target_quads"), count_reruns)
     wm = None
     if _use_working_mesh(len(F), target, working_mesh, progress):
         with progress.stage("working mesh") as st:
@@ -843,12 +861,16 @@ def mesh_quads(V, F, power, progress: Progress | None = None, working_mesh: str 
                 progress.message(f"no working mesh ({exc}); parameterizing the input")
                 wm = None
     if wm is None:
-        return _param_and_extract(V, F, power, progress, deadline, quad_options)
+        return _param_and_extract(V, F, power, progress, deadline, dict(quad_options, density=density), count)
     opts = {k: v for k, v in quad_options.items() if k not in ("scale", "target_quads", "h", "feature_edges")}
     if quad_options.get("feature_edges") is not None:
         # vertex pairs of the input: the simplified mesh has other vertices
         progress.message("the sharp edges are not held as quad edges on the working mesh (--working-mesh off does)")
-    param, q = _param_and_extract(wm.V, wm.F, power, progress, deadline, dict(opts, h=h))
+    if density is not None:
+        # the density of the input face under each working face's centroid
+        _, wf, _ = closest.tree.squared_distance(closest.V, closest.F, wm.V[wm.F].mean(axis=1))
+        density = density[np.asarray(wf, dtype=np.int64).ravel()]
+    param, q = _param_and_extract(wm.V, wm.F, power, progress, deadline, dict(opts, h=h, density=density), count)
     param.diagnostics["working_mesh"] = {"faces": int(len(wm.F)), "vertices": int(len(wm.V)),
                                          "method": wm.method, "triangles_per_quad": tpq,
                                          "input_faces": int(len(F)), "rejected": list(wm.tried)}
@@ -890,13 +912,34 @@ def _use_working_mesh(n_faces: int, target: int, working_mesh: str, progress: Pr
     return use
 
 
-def _param_and_extract(V, F, power, progress: Progress, deadline, quad_options: dict):
+def _param_and_extract(V, F, power, progress: Progress, deadline, quad_options: dict, count=(None, 0)):
+    """The map and its quads; with ``count = (asked, reruns)`` and a count asked for, calibrated to
+    it (:func:`crosslift.quad.count.quads_for_count`)."""
+    asked, reruns = count
+    if asked is not None:
+        opts = {k: v for k, v in quad_options.items() if k not in ("scale", "target_quads", "h")}
+        with progress.stage("parameterization and extraction") as st:
+            param, q, rec = quads_for_count(V, F, power, int(asked), h=quad_options.get("h"), deadline=deadline,
+                                            reruns=reruns, **opts)
+            st["info"] = (f"{rec['got']} faces for {rec['asked']} asked ({100 * rec['error']:+.1f} %, "
+                          f"{len(rec['tries'])} {'try' if len(rec['tries']) == 1 else 'tries'})")
+        return param, q
     with progress.stage("parameterization"):
         param = parameterize(V, F, power, deadline=deadline, **quad_options)
     with progress.stage("quad extraction") as st:
         q = extract_quads(param, deadline=deadline)
         st["info"] = f"{len(q.Q)} faces"
     return param, q
+
+
+def record_count(param, q, asked):
+    """``param.diagnostics["count"]``: the quads asked for and got in the end (small components
+    included), the relative error and the tries of the calibration; the density used."""
+    rec = dict(param.diagnostics.get("count") or {})
+    rec.update(asked=None if asked is None else int(asked), got=int(len(q.Q)))
+    rec["error"] = None if asked is None else (len(q.Q) - int(asked)) / int(asked)
+    param.diagnostics["count"] = rec
+    q.diagnostics["count"] = rec
 
 
 def quad_stages(mesh: Mesh, fr: FieldResult, progress: Progress | None = None, **quad_options):
@@ -923,10 +966,13 @@ def quad_stages(mesh: Mesh, fr: FieldResult, progress: Progress | None = None, *
     features = getattr(fr, "feature_edges", None)
     if features is not None and len(features) and "feature_edges" not in quad_options:
         quad_options["feature_edges"] = features
-    param, q = mesh_quads(mesh.V, mesh.F, fr.power, progress, deadline=deadline, **quad_options)
+    vertex_density = painted_vertex_density(mesh, quad_options.pop("density", None))
+    param, q = mesh_quads(mesh.V, mesh.F, fr.power, progress, deadline=deadline, vertex_density=vertex_density,
+                          **quad_options)
     quad_options = {k: v for k, v in quad_options.items()
-                    if k not in ("working_mesh", "triangles_per_quad", "feature_edges")}
+                    if k not in ("working_mesh", "triangles_per_quad", "adaptive", "count_reruns", "feature_edges")}
     q = small_components_stage(mesh, fr, q, param.h, keep_small, deadline, progress, quad_options)
+    record_count(param, q, quad_options.get("target_quads"))
     if not len(q.Q):
         raise SolveError("the quad extraction gave no quads (the mesh is too small or too coarse for the "
                          "quad size); no usable result: try a finer --scale or a larger --quads")
@@ -954,7 +1000,11 @@ def run(mesh_or_path, prior="geometry", out_dir=None, progress: Progress | None 
     quad : bool
         Also parameterize and extract quads.
     quad_options : dict
-        ``scale``, ``target_quads``, ``time_limit`` of :func:`crosslift.parameterization.parameterize`.
+        ``scale``, ``target_quads``, ``time_limit`` of :func:`crosslift.parameterization.parameterize`;
+        ``adaptive`` (0 to 1, smaller quads where the curvature is high), ``density`` (a painted
+        density: a file, ``"vertex-colors"`` or a per-vertex array,
+        :func:`crosslift.quad.density.painted_vertex_density`) and ``count_reruns`` (the
+        calibration of ``target_quads``, :func:`crosslift.quad.count.quads_for_count`).
     prior_options : dict
         Passed to the prior's constructor (e.g. ``reference=``, ``directory=``).
     report : bool
@@ -1009,6 +1059,9 @@ def run(mesh_or_path, prior="geometry", out_dir=None, progress: Progress | None 
         fr.diagnostics["timings"] = dict(result.timings)
         if result.parameterization is not None and "working_mesh" in result.parameterization.diagnostics:
             fr.diagnostics["working_mesh"] = result.parameterization.diagnostics["working_mesh"]
+        if result.parameterization is not None:
+            fr.diagnostics["quad_count"] = result.parameterization.diagnostics.get("count")
+            fr.diagnostics["quad_density"] = density_record(quad_options or {}, result.parameterization)
         write_json(result.paths["diagnostics"], fr.diagnostics)
     if out_dir is not None and report:
         parameters = config if config is not None else {"prior": getattr(prior, "name", prior), **asdict(opts)}
@@ -1017,6 +1070,17 @@ def run(mesh_or_path, prior="geometry", out_dir=None, progress: Progress | None 
         error.result = result
         raise error
     return result
+
+
+def density_record(quad_options: dict, param) -> dict:
+    """What the quad density followed, for diagnostics.json: the adaptive size, the painting
+    (a file name, ``vertex-colors``, an array or none) and the density range on the faces."""
+    spec = quad_options.get("density")
+    painted = None if spec is None else (spec if isinstance(spec, str) else
+                                         os.fspath(spec) if isinstance(spec, os.PathLike) else "array")
+    rng = param.diagnostics.get("density_range")
+    return {"adaptive": float(quad_options.get("adaptive", 0.0) or 0.0), "painted": painted,
+            "range": None if rng is None else [float(rng[0]), float(rng[1])]}
 
 
 def load_stage(mesh_or_path, texture, progress: Progress) -> Mesh:

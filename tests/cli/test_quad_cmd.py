@@ -74,6 +74,8 @@ def test_broken_result_is_not_written_as_the_output(tmp_path, capsys, monkeypatc
         return q
 
     monkeypatch.setattr(qe, "extract_quads", broken)
+    # --quads maps and extracts through the count calibration
+    monkeypatch.setattr("crosslift.quad.count.extract_quads", broken)
     out = tmp_path / "q.obj"
     rc = main(["quad", str(mesh_path), "--field", str(field_path), "-o", str(out), "--quads", "200",
                "--quiet", "--no-pictures"])
@@ -95,6 +97,7 @@ def test_no_curl_reduction_reaches_the_parameterization(tmp_path, capsys, monkey
         return real(*a, **kw)
 
     monkeypatch.setattr(pm, "parameterize", spy)
+    monkeypatch.setattr("crosslift.quad.count.parameterize", spy)  # --quads: the count calibration
     for flag, expect in (([], True), (["--no-curl-reduction"], False)):
         out = tmp_path / f"q{len(seen)}.obj"
         rc = main(["quad", str(mesh_path), "--field", str(field_path), "-o", str(out), "--quads", "200",
@@ -104,3 +107,39 @@ def test_no_curl_reduction_reaches_the_parameterization(tmp_path, capsys, monkey
     # without the rescaling every face keeps the unit cross
     p = real(mesh.V, mesh.F, np.load(field_path)["power"], target_quads=200, curl_reduction=False)
     assert p.diagnostics["scale_range"] == (1.0, 1.0)
+
+
+def test_quad_command_density_options(tmp_path, capsys):
+    mesh_path, field_path, mesh = write_sphere(tmp_path)
+    dens = tmp_path / "d.npy"
+    np.save(dens, np.where(mesh.V[:, 2] > 0, 4.0, 1.0))
+    out = tmp_path / "q.obj"
+    rc = main(["quad", str(mesh_path), "--field", str(field_path), "-o", str(out), "--quads", "200",
+               "--density", str(dens), "--adaptive", "0.5", "--quiet", "--no-pictures"])
+    text = capsys.readouterr().out
+    assert rc == 0, text
+    line = next(x for x in text.splitlines() if x.startswith("quads asked"))
+    got = int(next(x for x in text.splitlines() if x.startswith("quads ")).split()[1])
+    assert "200" in line and abs(got - 200) <= 10
+    Vq, faces = read_polygon_mesh(str(out))[:2]
+    P = np.asarray(Vq)[np.asarray(faces)]
+    area = 0.5 * np.linalg.norm(np.cross(P[:, 2] - P[:, 0], P[:, 3] - P[:, 1]), axis=1)
+    c = P.mean(1)
+    assert area[c[:, 2] < -0.2].mean() > 2.5 * area[c[:, 2] > 0.2].mean()
+
+
+def test_quad_command_density_errors(tmp_path, capsys):
+    mesh_path, field_path, mesh = write_sphere(tmp_path)
+    out = tmp_path / "q.obj"
+    base = ["quad", str(mesh_path), "--field", str(field_path), "-o", str(out), "--quiet"]
+    assert main(base + ["--adaptive", "1.5"]) == 2
+    assert "--adaptive must be" in capsys.readouterr().err
+    assert main(base + ["--density", str(tmp_path / "none.npy")]) == 2
+    assert "density file not found" in capsys.readouterr().err
+    assert main(base + ["--density", "vertex-colors"]) == 2
+    assert "no vertex colours" in capsys.readouterr().err
+    np.save(tmp_path / "short.npy", np.ones(5))
+    assert main(base + ["--density", str(tmp_path / "short.npy")]) == 2
+    assert "one value per vertex" in capsys.readouterr().err
+    assert main(base + ["--count-reruns", "-1"]) == 2
+    assert not out.exists()

@@ -213,3 +213,26 @@ def test_demo_runs_both_examples(tmp_path, capsys):
     # the barber pole keeps its cap rims sharp (the texture prior, sharp features by default)
     Vq, faces = read_polygon_mesh(str(tmp_path / "barber_pole" / "quads.obj"))
     assert rim_crossings(Vq, np.asarray(faces)) == 0
+
+
+def test_run_density_options_reach_diagnostics_and_config(tmp_path, capsys):
+    mesh = tmp_path / "sphere.obj"
+    trimesh.creation.icosphere(3).export(mesh)
+    out = tmp_path / "dens"
+    rc = main(["run", str(mesh), "-o", str(out), "--quads", "200", "--adaptive", "1", "--density", "vertex-colors",
+               "--picture-resolution", "64", "--quiet"])
+    assert rc == 2 and "no vertex colours" in capsys.readouterr().err  # refused before any stage
+    rc = main(["run", str(mesh), "-o", str(out), "--quads", "200", "--adaptive", "1",
+               "--picture-resolution", "64", "--quiet", "--overwrite"])
+    text = capsys.readouterr().out
+    assert rc == 0, text
+    assert "200 asked" in text
+    diag = json.loads((out / "diagnostics.json").read_text())
+    assert diag["quad_count"]["asked"] == 200 and abs(diag["quad_count"]["error"]) <= 0.05
+    assert diag["quad_density"]["adaptive"] == 1.0 and diag["quad_density"]["painted"] is None
+    assert "adaptive = 1.0" in (out / "config.toml").read_text()
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text("adaptive = 1.5\n")
+    assert main(["run", str(mesh), "-o", str(tmp_path / "bad"), "--config", str(cfg), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "'adaptive' in config file" in err and "<= 1" in err

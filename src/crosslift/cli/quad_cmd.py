@@ -43,7 +43,8 @@ def field_mesh(args):
         raise InputError(f"quad meshing needs a cross field (4-RoSy); {args.field} holds a {fd.n}-RoSy field")
     # the field stores the exact (validated) mesh it lives on; use it so that faces match
     V, F = np.asarray(fd.V, np.float64), np.asarray(fd.F, np.int64)
-    return from_arrays(V, F, repair=False), fd
+    # the input's vertex numbers and file: a painted --density is given per input vertex
+    return from_arrays(V, F, repair=False, vertex_map=mesh.vertex_map, source=mesh.source), fd
 
 
 def print_summary(args, mesh, param, q, met, elapsed):
@@ -55,6 +56,10 @@ def print_summary(args, mesh, param, q, met, elapsed):
     if held:
         print(f"sharp edges      {held} held as quad edges (recorded in the field file)")
     print(f"quads            {len(q.Q)} ({len(q.Vq)} vertices)")
+    count = d.get("count") or {}
+    if count.get("asked"):
+        print(f"quads asked      {count['asked']} (got {100 * count['error']:+.1f} %, {len(count.get('tries', []))} "
+              f"map(s))")
     print(f"pure quad        {'yes' if q.is_pure_quad else 'no'}")
     print(f"manifold         {'yes' if q.is_manifold else 'no'} ({d['nonmanifold_edges']} non-manifold edges, "
           f"{d['nonmanifold_vertices']} non-manifold vertices, {d['misoriented_edges']} misoriented)")

@@ -46,6 +46,16 @@ def add_quad_options(p, stop_option: bool = True):
                         "the input has more than twice its triangles and more than 100k; default auto)")
     q.add_argument("--triangles-per-quad", type=float, default=None,
                    help="triangles of the working mesh per target quad (default 4)")
+    q.add_argument("--adaptive", type=float, default=0.0, metavar="A",
+                   help="0 to 1: smaller quads where the curvature is high (edge length down to 1/(1+3A) of "
+                        "the flattest place's); the count still follows --quads (default 0: uniform)")
+    q.add_argument("--density", default=None, metavar="FILE|vertex-colors",
+                   help="painted quad density: a .npy or text file with one positive value per input vertex "
+                        "(quads per area, relative), or 'vertex-colors': the mesh file's vertex colours, "
+                        "4^(red-blue) (red 4x the quads, blue a quarter, white/grey/black 1x)")
+    q.add_argument("--count-reruns", type=int, default=None, metavar="N",
+                   help="with --quads: map again with a rescaled quad size, up to N times, while the count is "
+                        "off by more than 2.5%% (default 2; 0: one try)")
     if stop_option:
         q.add_argument("--no-quads", action="store_true", help="stop after the field")
     return p
@@ -63,6 +73,7 @@ def add_parser(sub):
 
 def quad_options(args) -> dict:
     from crosslift.errors import InputError
+    from crosslift.limits import check_range
 
     kw = {"time_limit": args.time_limit}
     if getattr(args, "working_mesh", "auto") != "auto":
@@ -75,6 +86,12 @@ def quad_options(args) -> dict:
         kw["curl_reduction"] = False
     if getattr(args, "keep_small_components", False):
         kw["keep_small_components"] = True
+    if getattr(args, "adaptive", 0.0):
+        kw["adaptive"] = check_range("adaptive", args.adaptive)
+    if getattr(args, "density", None) is not None:
+        kw["density"] = args.density
+    if getattr(args, "count_reruns", None) is not None:
+        kw["count_reruns"] = check_range("count_reruns", args.count_reruns)
     if args.time_limit is not None and not args.time_limit > 0:
         raise InputError(f"--time-limit must be positive seconds, got {args.time_limit}")
     if args.scale is not None:
@@ -119,7 +136,9 @@ def summary_lines(res) -> list[tuple[bool, str]]:
     lines = list(res.status)
     if res.metrics:
         m = res.metrics
-        lines.append((True, f"quads: {res.paths.get('quads')} ({m['faces']} faces, SJ mean {m['sj_mean']:.4f}, "
+        count = (res.parameterization.diagnostics.get("count") or {}) if res.parameterization is not None else {}
+        asked = (f", {count['asked']} asked: {100 * count['error']:+.1f} %" if count.get("asked") else "")
+        lines.append((True, f"quads: {res.paths.get('quads')} ({m['faces']} faces{asked}, SJ mean {m['sj_mean']:.4f}, "
                             f"irregular {m['iv_pct']:.2f} %)"))
     lines += [(True, line) for line in coverage_lines(res)]
     if "report" in res.paths:

@@ -29,6 +29,10 @@ class Mesh:
         What repair changed, empty when the input was used as is.
     source : str or None
         File the mesh came from.
+    vertex_colors : (n, 3) float64 or None
+        RGB in 0..1 per vertex where known (``--density vertex-colors`` paints the quad density
+        with them, :func:`crosslift.quad.density.colors_to_density`); the loader leaves it None
+        and the density reads the colours from ``source`` when asked.
     """
 
     V: np.ndarray
@@ -39,6 +43,7 @@ class Mesh:
     vertex_map: np.ndarray | None = None
     repairs: list[str] = field(default_factory=list)
     source: str | None = None
+    vertex_colors: np.ndarray | None = None
 
     def __post_init__(self):
         self.V = np.ascontiguousarray(self.V, dtype=np.float64)
@@ -66,4 +71,5 @@ class Mesh:
             self.V.copy(), self.F.copy(),
             None if self.uv is None else self.uv.copy(), self.texture,
             self.face_map.copy(), self.vertex_map.copy(), list(self.repairs), self.source,
+            None if self.vertex_colors is None else self.vertex_colors.copy(),
         )

@@ -64,6 +64,12 @@ from crosslift.progress import Deadline
 from crosslift.quad.comb import comb_field, find_singularities
 from crosslift.quad.curl import conformal_scale
 from crosslift.quad.cut import cut_graph, cut_open, local_edge_index
+from crosslift.quad.density import (
+    DENSITY_DETREND,
+    density_adapted_field,
+    normalized_density,
+    smooth_face_scalar,
+)
 from crosslift.quad.prepare import align_to_boundary, cancel_close_dipoles
 from crosslift.quad.rounding import Eliminator, round_and_stiffen
 from crosslift.quad.size import target_edge_length
@@ -413,8 +419,11 @@ def prepare_field(V, F, P4, h, boundary_alignment, dipole_radius, fixed=None):
 
 
 def build_seamless_system(V, F, topo, loc, comb, cm, sing, h, collapse_radius, curl_reduction, deadline,
-                          features=None):
+                          features=None, density=None, curl_rho=None):
     """Unknowns, constraints and energy of the seamless map (MIQ, Bommes et al. 2009, seam constraints).
+
+    ``density`` (m,), normalised to an area-weighted mean of 1, makes the target gradient of face
+    ``f`` the frame scaled by ``sqrt(density_f) / h`` (local edge ``h / sqrt(density_f)``).
 
     Returns ``(system, info)``, ``info`` the counts for the diagnostics.
     """
@@ -436,11 +445,25 @@ def build_seamless_system(V, F, topo, loc, comb, cm, sing, h, collapse_radius, c
     deadline.lap(f"seam constraints ({len(free)} unknowns, {int(is_int[free].sum())} integer)")
     face_scale = np.ones(len(F))
     if curl_reduction:
-        face_scale = conformal_scale(V, F, topo, np.flatnonzero(topo.interior), comb.rho)
+        rho = comb.rho if curl_rho is None else curl_rho
+        face_scale = conformal_scale(V, F, topo, np.flatnonzero(topo.interior), rho)
+    if density is not None:
+        # the sizes multiply; renormalised so that the count A / h^2 stays the one asked for
+        area = face_areas(V, F)
+        if curl_reduction:
+            # the curl reduction's scale varies by up to 4x over whole regions (spot: its upper
+            # half gets quads 4x the area of the lower one); with a density asked for, only its
+            # variation within about two quads is kept (near the singularities, where it makes
+            # the map integrable), so that the sizes are those of the density
+            trend = smooth_face_scalar(V, F, np.log(face_scale), DENSITY_DETREND * h, topo)
+            face_scale = face_scale / np.exp(trend)
+        face_scale = face_scale * np.sqrt(density)
+        face_scale = face_scale / np.sqrt(np.sum(area * face_scale**2) / area.sum())
     system = SeamlessSystem(P, free, is_int, face_gradient_operator(V, F, bx, by), cm.cut_vertex, cm.n_copies,
                             face_areas(V, F), face_scale * comb.frame / h, 1j * face_scale * comb.frame / h)
     info = dict(n_unknowns=int(len(free)), n_integer=system.n_integer, nonintegral_pivots=elim.nonintegral,
-                cancelled_pairs=n_pairs, scale_range=(float(face_scale.min()), float(face_scale.max())))
+                cancelled_pairs=n_pairs, scale_range=(float(face_scale.min()), float(face_scale.max())),
+                density_range=None if density is None else (float(density.min()), float(density.max())))
     return system, info
 
 
@@ -448,7 +471,7 @@ def parameterize(V, F, power_field, scale: float | None = None, target_quads: in
                  time_limit: float | None = 600.0, curl_reduction: bool = True, stiffening_iterations: int = 5,
                  h: float | None = None, progress=None, collapse_radius: float = 0.5, dipole_radius: float = 1.0,
                  boundary_alignment: bool = True, deadline: Deadline | None = None,
-                 feature_edges=None) -> Parameterization:
+                 feature_edges=None, density=None, adapt_field: bool = False) -> Parameterization:
     """Seamless integer-grid map of a cross field (MIQ, Bommes et al. 2009; CrossLift Sec. 4.1).
 
     Any genus, several components and boundaries. The steps: the field prepared at the scale of
@@ -499,6 +522,19 @@ def parameterize(V, F, power_field, scale: float | None = None, target_quads: in
         Vertex pairs of edges that must become quad edges (the sharp rims the field was aligned
         with, ``FieldResult.feature_edges``): held on integer iso-lines like the boundary, and
         their faces kept out of the dipole removal. Pairs that are not interior edges are ignored.
+    density : (m,) float64, optional
+        Relative quads per unit area per face (:func:`crosslift.quad.density.quad_density`;
+        normalised here to an area-weighted mean of 1): face ``f`` gets quads of edge about
+        ``h / sqrt(density_f)``, and the total stays about ``A / h**2``.
+    adapt_field : bool
+        With ``density``: also turn the frame to the metric scaled by the density
+        (:func:`crosslift.quad.density.density_adapted_field`; the curl reduction stays that of
+        the field as given). Painted 4x on one half, the quads per area of that half over the
+        other's at 1000 quads: sphere 3.0 (1.4 without), spot 2.9 (2.5), bunny 2.4 (2.2),
+        fandisk 2.1 (2.0), cow 2.5 (2.7), with the frame 5 to 12 degrees off the field on average
+        (the guidance) and an eigenvalue solve more (about 1 s at 7k faces). ``crosslift run``
+        uses it for painted densities, not for ``--adaptive`` alone (whose correlation of quad
+        area and curvature it did not raise).
 
     Returns
     -------
@@ -517,6 +553,8 @@ def parameterize(V, F, power_field, scale: float | None = None, target_quads: in
         deadline = Deadline(time_limit, progress, task="quad meshing",
                             hint="the field is kept; raise --time-limit or use a coarser --scale")
     V, F, P4 = checked_input(V, F, power_field)
+    if density is not None:
+        density = normalized_density(V, F, density)
     h = float(target_edge_length(V, F, scale, target_quads) if h is None else h)
     topo = edge_topology(F, len(V))
     features = np.zeros(0, np.int64)
@@ -530,6 +568,13 @@ def parameterize(V, F, power_field, scale: float | None = None, target_quads: in
     f0, f1 = topo.edge_faces[ei, 0], topo.edge_faces[ei, 1]
     bx, by, _ = tangent_basis(V, F)
     ef, eg = edge_transport(V, F, topo, bx, by)
+    curl_rho = None
+    if density is not None and adapt_field:
+        # the curl reduction of the field as given, the frame turned to the scaled metric
+        # (crosslift.quad.density.density_adapted_field): the frame then helps the scaled targets
+        # be integrable while the sizes stay those asked for (measured in benchmarks/README.md)
+        curl_rho = comb_field(P4, f0, f1, ef, eg).rho
+        P4 = density_adapted_field(V, F, P4, density, h, topo=topo)
 
     comb = comb_field(P4, f0, f1, ef, eg)
     sing = find_singularities(V, F, topo, ei, comb.rho)
@@ -540,7 +585,7 @@ def parameterize(V, F, power_field, scale: float | None = None, target_quads: in
     deadline.lap(f"cut to disk ({int(np.sum(cut & topo.interior))} cut edges)")
 
     system, info = build_seamless_system(V, F, topo, loc, comb, cm, sing, h, collapse_radius,
-                                         curl_reduction, deadline, features)
+                                         curl_reduction, deadline, features, density, curl_rho)
     uvc, flipped, passes = round_and_stiffen(system, f0, f1, stiffening_iterations, deadline)
     info.update(field_dipoles_removed=n_dipoles, h=h, stiffening_passes=passes)
     param = seamless_map(V, F, topo, loc, comb, sing, cm, uvc, flipped, info, deadline.timings)
@@ -562,7 +607,8 @@ def seamless_map(V, F, topo, loc, comb, sing, cm, uvc, flipped, info, timings):
         n_integer=info["n_integer"], nonintegral_pivots=info["nonintegral_pivots"],
         n_singular=int(sing.singular.sum()), cancelled_pairs=info["cancelled_pairs"],
         field_dipoles_removed=info["field_dipoles_removed"], h=info["h"], components=comb.n_components,
-        scale_range=info["scale_range"], stiffening_passes=info["stiffening_passes"],
+        scale_range=info["scale_range"], density_range=info.get("density_range"),
+        stiffening_passes=info["stiffening_passes"],
         flipped=int(flipped.sum()), seam_error=seam_error, singular_offgrid=float(off.max()) if len(off) else 0.0,
     )
     matching = np.zeros(len(topo.edges), dtype=np.int64)

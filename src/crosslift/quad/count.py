@@ -1,0 +1,122 @@
+"""The quad count asked for (issue 15, "The count asked for"): ``--quads N`` within a few percent.
+
+``h = sqrt(A / N)`` predicts ``N`` quads, but the extraction gives fewer: the grid loses part of
+a quad along every boundary, around every singularity and where close singularities are put on
+one grid point, and the curl reduction moves area between faces. On the shared meshes the first
+map lands 0 to 9 % short at 1000 to 1500 quads (coarse maps lose relatively more).
+:func:`quads_for_count` calibrates: when the first extraction is off by more than ``tolerance``,
+it scales the edge length by ``sqrt(got / asked)`` (the count goes with ``1 / h**2``; later the
+secant through the last two tries, :func:`next_edge_length`), maps and extracts again, at most
+``reruns`` times and only while the time limit leaves room for another try, and keeps the best
+try (:func:`try_rank`).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from crosslift.evaluate.quality import face_scaled_jacobian
+from crosslift.progress import Deadline
+from crosslift.quad.extract import extract_quads
+from crosslift.quad.seamless import parameterize
+from crosslift.quad.size import target_edge_length
+
+__all__ = ["COUNT_TOLERANCE", "COUNT_RERUNS", "COUNT_ACCEPT", "count_error", "next_edge_length", "try_rank",
+           "quads_for_count"]
+
+# a rerun is made when the count is off by more than this (2.5 %: the issue asks for 5 %, and a
+# rescaled map lands within about 2 % of its own prediction, so a try that triggers no rerun
+# and a rescaled one are both inside 5 %)
+COUNT_TOLERANCE = 0.025
+COUNT_RERUNS = 2
+# the error the issue accepts: a try within it and without inverted quads beats a closer count
+COUNT_ACCEPT = 0.05
+
+
+def count_error(got: int, asked: int) -> float:
+    """Relative error of a quad count, ``(got - asked) / asked``."""
+    return (float(got) - float(asked)) / float(asked)
+
+
+def next_edge_length(tries, target_quads: int) -> float:
+    """The edge length of the next try from the ``[h, quads]`` pairs so far: ``h sqrt(got /
+    asked)`` after one (the count goes with ``1 / h**2``), then the secant of ``log quads`` over
+    ``log h`` through the last two, its slope kept within [-4, -1] (the rounding makes the count
+    a step function of ``h``, so two close tries can give any slope)."""
+    h, got = tries[-1]
+    slope = -2.0
+    if len(tries) > 1:
+        (h0, g0), (h1, g1) = tries[-2], tries[-1]
+        if h0 != h1 and g0 > 0 and g1 > 0:
+            slope = float(np.clip(np.log(g1 / g0) / np.log(h1 / h0), -4.0, -1.0))
+    return float(h * (target_quads / got) ** (1.0 / slope))
+
+
+def try_rank(q, target_quads: int, accept: float = COUNT_ACCEPT) -> tuple:
+    """Sort key of a try (smaller is better): within ``accept`` of the count first, then without
+    inverted quads (the maps of two edge lengths differ in their rounding, and one may fold a
+    quad the other does not), then the closest count."""
+    err = abs(count_error(len(q.Q), target_quads))
+    inverted = bool(len(q.Q)) and float(np.min(face_scaled_jacobian(q.Vq, q.Q))) <= 0
+    return (err > accept, inverted, err)
+
+
+def quads_for_count(V, F, power, target_quads: int, h: float | None = None, deadline: Deadline | None = None,
+                    tolerance: float = COUNT_TOLERANCE, reruns: int = COUNT_RERUNS, extract_options: dict | None = None,
+                    **param_options):
+    """Map and extract ``target_quads`` quads, rescaling the edge length until the count is
+    within ``tolerance`` (see the module docstring).
+
+    Parameters
+    ----------
+    V : (n, 3) float64
+    F : (m, 3) int64
+    power : (m,) complex128
+    target_quads : int
+        The count asked for.
+    h : float, optional
+        First edge length (default ``sqrt(A / target_quads)``, :func:`target_edge_length`).
+    deadline : Deadline, optional
+        Shared time limit; a rerun starts only when the time left holds one more try of the
+        length of the longest so far.
+    tolerance, reruns : the rerun trigger and the most reruns (0: one try, no calibration)
+    extract_options : dict, keyword arguments of :func:`crosslift.quad.extract.extract_quads`
+    **param_options : keyword arguments of :func:`crosslift.quad.seamless.parameterize`
+
+    Returns
+    -------
+    (Parameterization, QuadMesh, record)
+        The best try (:func:`try_rank`: within 5 % and without inverted quads, then the closest);
+        ``record`` (also in ``param.diagnostics["count"]``)
+        holds ``asked``, ``got``, ``error`` and the ``tries`` as ``[h, quads]`` pairs.
+    """
+    deadline = deadline or Deadline(param_options.pop("time_limit", None))
+    param_options.pop("target_quads", None)
+    param_options.pop("scale", None)
+    h = float(target_edge_length(V, F, target_quads=target_quads) if h is None else h)
+    tries, best, longest = [], None, 0.0
+    for attempt in range(int(reruns) + 1):
+        t0 = time.perf_counter()
+        param = parameterize(V, F, power, h=h, deadline=deadline, **param_options)
+        q = extract_quads(param, deadline=deadline, **(extract_options or {}))
+        longest = max(longest, time.perf_counter() - t0)
+        got = len(q.Q)
+        tries.append([h, got])
+        key = try_rank(q, target_quads)
+        if best is None or key < best[2]:
+            best = (param, q, key)
+        # a count within the tolerance ends it, unless that map folded a quad
+        if got == 0 or (key[2] <= tolerance and not key[1]) or attempt == reruns:
+            break
+        if deadline.limit is not None and deadline.limit - (time.perf_counter() - deadline.t0) < 1.5 * longest:
+            break  # no room for another try: the best so far
+        h = next_edge_length(tries, target_quads)
+    param, q, _ = best
+    got = len(q.Q)
+    record = {"asked": int(target_quads), "got": int(got), "error": count_error(got, target_quads),
+              "tries": tries, "tolerance": tolerance}
+    param.diagnostics["count"] = record
+    q.diagnostics["count"] = record
+    return param, q, record

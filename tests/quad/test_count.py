@@ -1,0 +1,55 @@
+"""The quad count asked for (issue 15): calibration of the edge length."""
+
+import numpy as np
+import pytest
+from quad.helpers import icosphere, torus
+
+from crosslift.field.power_field import smoothest_field
+from crosslift.quad.count import count_error, next_edge_length, quads_for_count
+
+
+def test_next_edge_length_scales_with_the_square_root_then_the_secant():
+    assert next_edge_length([[1.0, 900]], 1000) == pytest.approx(np.sqrt(0.9))
+    # a count that goes exactly with h^-3: the secant lands on it
+    c = 1000.0
+
+    def count(h):
+        return c * h ** -3.0
+
+    tries = [[1.0, count(1.0)], [0.9, count(0.9)]]
+    h = next_edge_length(tries, 2000)
+    assert count(h) == pytest.approx(2000)
+    # the slope is kept within [-4, -1]: a flat step of the count does not send h anywhere
+    h = next_edge_length([[1.0, 950], [0.99, 950]], 1000)
+    assert 0.9 < h < 0.99
+
+
+@pytest.mark.parametrize("shape", ["sphere", "torus"])
+def test_the_count_lands_within_five_percent(shape):
+    V, F = icosphere(3) if shape == "sphere" else torus()
+    power = smoothest_field(V, F).field
+    for asked in (150, 400):
+        param, q, rec = quads_for_count(V, F, power, asked)
+        assert abs(count_error(len(q.Q), asked)) <= 0.05, rec
+        assert rec["got"] == len(q.Q) and param.diagnostics["count"] is rec
+        assert len(rec["tries"]) <= 3
+
+
+def test_no_rerun_when_asked_for_none():
+    V, F = icosphere(3)
+    power = smoothest_field(V, F).field
+    _, q, rec = quads_for_count(V, F, power, 150, reruns=0)
+    assert len(rec["tries"]) == 1 and rec["got"] == len(q.Q)
+
+
+def test_a_try_within_five_percent_without_folds_beats_a_closer_one():
+    from types import SimpleNamespace
+
+    from crosslift.quad.count import try_rank
+
+    Vq = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [2, 0, 0], [2, 1, 0]], float)
+    good = SimpleNamespace(Vq=Vq, Q=np.array([[0, 1, 2, 3], [1, 4, 5, 2]] * 48))  # 96 quads, 4 % short
+    folded = SimpleNamespace(Vq=Vq, Q=np.array([[0, 1, 2, 3], [1, 5, 4, 2]] * 50))  # 100 quads, one inverted
+    far = SimpleNamespace(Vq=Vq, Q=np.array([[0, 1, 2, 3]] * 90))  # 10 % short
+    ranks = sorted([(try_rank(q, 100), name) for q, name in ((good, "good"), (folded, "folded"), (far, "far"))])
+    assert [name for _, name in ranks] == ["good", "folded", "far"]
