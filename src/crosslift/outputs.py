@@ -18,9 +18,11 @@ from crosslift.io.fieldfiles import (
     write_rosy,
     write_sharp,
 )
+from crosslift.io.atomic import atomic_write
 from crosslift.io.images import save_png
 from crosslift.io.jsonio import write_json
-from crosslift.io.polymesh import write_polygon_obj
+from crosslift.io.obj import copy_material_library
+from crosslift.io.polymesh import write_polygon_mesh
 from crosslift.views.cameras import parse_up, save_cameras
 from crosslift.views.render import write_view_images
 from crosslift.viz.pictures import (
@@ -29,11 +31,12 @@ from crosslift.viz.pictures import (
     direction_overlay,
     field_picture,
     quad_picture,
+    textured_quad_picture,
     view_field_picture,
 )
 
 __all__ = ["write_field", "write_view_outputs", "write_json", "write_renders",
-           "write_field_outputs", "quads_ok", "write_quads", "write_quad_outputs", "sharp_records"]
+           "write_field_outputs", "quads_ok", "write_quads", "quad_attribute_kwargs", "write_quad_outputs", "sharp_records"]
 
 
 def write_field(out_dir, mesh, fr, n: int = 4, sharp=None, picture: bool = True,
@@ -135,22 +138,61 @@ def quads_ok(q) -> bool:
     return bool(q.is_pure_quad and q.is_manifold and not getattr(q, "has_holes", False) and len(q.Q))
 
 
+def quad_attribute_kwargs(target, attributes) -> dict:
+    """The :func:`crosslift.io.polymesh.write_polygon_mesh` attributes of the quads written to
+    ``target``, and for an OBJ its material library beside it (``STEM.mtl``): the input's,
+    copied with its images (:func:`crosslift.io.obj.copy_material_library`), or for a textured
+    input without one a material ``texture`` whose ``map_Kd`` is ``STEM_texture.png``."""
+    a = attributes
+    if a is None:
+        return {}
+    kw = dict(corner_uv=a.corner_uv, vertex_colors=a.vertex_colors, face_material=a.quad_material,
+              materials=a.materials, face_group=a.quad_group, groups=a.groups)
+    base = os.path.splitext(target)[0]
+    stem = os.path.basename(base)
+    if target.lower().endswith((".glb", ".gltf")):
+        kw["texture"] = a.texture  # embedded in the file
+    if target.lower().endswith(".ply") and a.texture is not None and a.corner_uv is not None:
+        # PLY names its texture in a comment (MeshLab's TextureFile)
+        save_png(base + "_texture.png", a.texture)
+        kw["texture_file"] = stem + "_texture.png"
+    if not target.lower().endswith(".obj"):
+        return kw
+    if a.material_file is not None and os.path.isfile(a.material_file):
+        copy_material_library(a.material_file, base + ".mtl")
+        kw["mtllib"] = stem + ".mtl"
+    elif a.texture is not None and a.corner_uv is not None:
+        save_png(base + "_texture.png", a.texture)
+        with atomic_write(base + ".mtl") as fh:
+            fh.write(f"# CrossLift: the input's texture\nnewmtl texture\nKd 1 1 1\nmap_Kd {stem}_texture.png\n")
+        kw.update(mtllib=stem + ".mtl", materials=["texture"], face_material=np.zeros(len(a.corner_uv), np.int64))
+    return kw
+
+
 def write_quads(path, q) -> tuple[str, bool]:
-    """Write the quad mesh; a mesh that is not pure quad and manifold goes to ``*_broken.obj``
-    instead, so a broken result is never taken for a good one. Returns (path written or None when
-    there are no faces, ok)."""
+    """Write the quad mesh in the format of ``path``'s extension (OBJ, PLY, OFF, glTF/GLB:
+    :func:`crosslift.io.polymesh.write_polygon_mesh`) with the input's attributes
+    (``q.attributes``); a mesh that is not pure quad and manifold goes to ``*_broken.EXT``
+    instead, so a broken result is never taken for a good one. A note on what the format cannot
+    hold (glTF: triangles) goes to ``q.diagnostics["format_note"]``. Returns (path written or
+    None when there are no faces, ok)."""
 
     ok = quads_ok(q)
     if not len(q.Q):
         return None, False  # nothing to write
-    target = path if ok else os.path.splitext(path)[0] + "_broken.obj"
-    write_polygon_obj(target, q.Vq, q.Q)
+    stem, ext = os.path.splitext(path)
+    target = path if ok else stem + "_broken" + ext
+    note = write_polygon_mesh(target, q.Vq, q.Q, **quad_attribute_kwargs(target, getattr(q, "attributes", None)))
+    if note:
+        q.diagnostics["format_note"] = note
     return target, ok
 
 
 def write_quad_outputs(out_dir, mesh, param, q, metrics: dict | None, progress, quads_path=None,
                        pictures: bool = True, picture_resolution: int = 768) -> dict:
-    """The quad stage's files: ``quads.obj`` (or ``quads_broken.obj``), ``metrics.json`` (when
+    """The quad stage's files: ``quads.obj`` (or ``quads_broken.obj``; another format by the
+    extension of ``quads_path``, with its material library or texture beside it: :func:`write_quads`),
+    ``quads_textured.png`` (a textured input's texture on the quads), ``metrics.json`` (when
     ``metrics`` is given) and the pictures ``quads.png``, ``quads_sj.png``, ``quads_param.png``
     (``picture_resolution`` pixels per view).
 
@@ -174,6 +216,12 @@ def write_quad_outputs(out_dir, mesh, param, q, metrics: dict | None, progress, 
         paths["sj"] = base + "_sj.png"
         save_png(paths["sj"], quad_picture(q.Vq, q.Q, face_values=face_scaled_jacobian(q.Vq, q.Q),
                                            resolution=picture_resolution))
+        a = getattr(q, "attributes", None)
+        if a is not None and a.corner_uv is not None and a.texture is not None:
+            # the input's texture on the quads, through the UVs they carried over
+            paths["textured"] = base + "_textured.png"
+            save_png(paths["textured"], textured_quad_picture(q.Vq, q.Q, a.corner_uv, a.texture,
+                                                              resolution=picture_resolution))
         if getattr(param, "uv", None) is not None:
             paths["param"] = base + "_param.png"
             save_png(paths["param"], checkerboard_picture(param.V, param.F, param.uv, resolution=picture_resolution))

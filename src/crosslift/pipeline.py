@@ -16,9 +16,10 @@ import warnings
 from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from crosslift.core.geometry import field_directions
-from crosslift.core.topology import edge_indices
+from crosslift.core.topology import edge_indices, edge_topology
 from crosslift.errors import (
     CrossLiftError,
     CrossLiftWarning,
@@ -48,7 +49,9 @@ from crosslift.field.power_field import PowerFieldSolver
 from crosslift.field.ransac import ransac_views
 from crosslift.field.singularities import vertex_indices
 from crosslift.io.jsonio import write_json
+from crosslift.io.polymesh import check_output_format
 from crosslift.limits import check_quad_count, check_range
+from crosslift.mesh.features import feature_line_edges, parse_feature_lines
 from crosslift.mesh.load import load_mesh
 from crosslift.mesh.types import Mesh
 from crosslift.outputs import (
@@ -62,11 +65,13 @@ from crosslift.priors.base import GEOMETRIC
 from crosslift.progress import Deadline, Progress
 from crosslift.quad.count import COUNT_RERUNS, quads_for_count
 from crosslift.quad.density import face_density_from_vertices, painted_vertex_density, quad_density
+from crosslift.quad.attributes import quad_attributes
 from crosslift.quad.extract import extract_quads
 from crosslift.quad.memory import check_memory, refuse_line
 from crosslift.quad.prepare import cancel_close_dipoles
 from crosslift.quad.quadmesh import append_quads, uncovered_components
 from crosslift.quad.relax import ClosestPoints
+from crosslift.quad.repair import boundary_vertices
 from crosslift.quad.seamless import parameterize
 from crosslift.quad.size import estimated_quads, target_edge_length
 from crosslift.quad.working_mesh import (
@@ -170,6 +175,9 @@ class FieldOptions:
     # (k, 2) vertex index pairs of edges to align with besides the sharp ones (edges an artist
     # marked as features); pairs that are not edges of the mesh are ignored
     feature_edges: object = None
+    # feature lines of the mesh's attributes made hard constraints like sharp edges:
+    # "materials", "seams", "boundaries", comma-separated (crosslift.mesh.features)
+    feature_lines: str | None = None
     # curvature prior: follow the curvature at this many default quad edge lengths (0: at the
     # size of a face): principal directions of a fine mesh turn with every bump, and each turn
     # costs singularities (the choice of 2 is measured in benchmarks/README.md, "Field options")
@@ -216,6 +224,7 @@ class FieldOptions:
             raise InputError(f"the geometry prior's dipole radius must be >= 0, got {self.geometry_dipole_radius}")
         if not select_canonical(self.views) and self.extra_views in (0, AUTO):
             raise InputError("no views selected; use --views 1..6 (or names) and/or --extra-views K")
+        parse_feature_lines(self.feature_lines)
         if self.feature_edges is not None and np.asarray(self.feature_edges).reshape(-1).size % 2:
             raise InputError("feature edges must be (k, 2) vertex index pairs")
         parse_up(self.up)
@@ -449,8 +458,9 @@ class FieldResult:
 
 def _hard_constraints(mesh: Mesh, opts: FieldOptions, solver: PowerFieldSolver, diagnostics: dict,
                       progress: Progress):
-    """Hard constraints along the sharp edges (:func:`choose_sharp_edges`) and the artist's
-    feature edges: ``(faces, values, edges)``, and the choice in ``diagnostics["sharp_features"]``
+    """Hard constraints along the sharp edges (:func:`choose_sharp_edges`), the artist's
+    feature edges and the feature lines of the attributes (``feature_lines``,
+    :func:`crosslift.mesh.features.feature_line_edges`): ``(faces, values, edges)``, and the choice in ``diagnostics["sharp_features"]``
     (said on ``progress`` when the default found chains)."""
     # the chain lengths are measured against the default quad size: decided from the mesh alone
     h = target_edge_length(mesh.V, mesh.F) if opts.sharp_edges is None else None
@@ -461,6 +471,9 @@ def _hard_constraints(mesh: Mesh, opts: FieldOptions, solver: PowerFieldSolver, 
     edges = [choice.edges]
     if opts.feature_edges is not None:
         edges.append(edge_indices(solver.topo, opts.feature_edges))
+    if opts.feature_lines:
+        # material borders, UV seams: hard constraints like sharp edges, and quad edges
+        edges.append(feature_line_edges(mesh, opts.feature_lines, solver.topo))
     edges = np.concatenate(edges)
     if len(edges) == 0:
         return None, None, edges
@@ -942,6 +955,53 @@ def record_count(param, q, asked):
     q.diagnostics["count"] = rec
 
 
+def trouble_points(mesh: Mesh, q) -> np.ndarray:
+    """(p, 3) quad vertices where ``q`` is not usable: on a quad boundary inside the input
+    surface (holes) or on an edge of more than two quads."""
+    k = len(q.Vq)
+    bnd = boundary_vertices(q.Q, k)
+    topo = edge_topology(mesh.F, len(mesh.V))
+    if np.any(bnd) and np.any(topo.boundary):
+        d2, _ = ClosestPoints(mesh.V, topo.edges[topo.boundary]).squared_distance(q.Vq[bnd])
+        bnd[np.flatnonzero(bnd)[d2 <= (1e-9 * mesh.diagonal) ** 2]] = False
+    e = np.sort(np.stack([q.Q, np.roll(q.Q, -1, axis=1)], -1).reshape(-1, 2), axis=1)
+    uniq, count = np.unique(e, axis=0, return_counts=True)
+    bad = np.zeros(k, dtype=bool)
+    bad[uniq[count > 2].ravel()] = True
+    return q.Vq[bnd | bad]
+
+
+def feature_line_quads(mesh: Mesh, fr, progress: Progress, deadline: Deadline, quad_options: dict):
+    """:func:`mesh_quads` holding the ``feature_edges`` of ``quad_options`` on quad edges.
+
+    Feature lines closer than a quad collapse the map between them (holes, a non-manifold
+    result). Then the feature edges within two quads of the trouble are let go and the map made
+    again; if that is still not usable, none is held (the field still follows them). A warning
+    says so: the flag never costs the result. Returns ``(param, quads)``.
+    """
+    param, q = mesh_quads(mesh.V, mesh.F, fr.power, progress, deadline=deadline, **quad_options)
+    fe = quad_options.get("feature_edges")
+    if fe is None or not len(fe) or quads_ok(q):
+        return param, q
+    fe = np.asarray(fe, dtype=np.int64).reshape(-1, 2)
+    pts = trouble_points(mesh, q)
+    keep = np.zeros(len(fe), dtype=bool)
+    if len(pts):
+        mid = 0.5 * (mesh.V[fe[:, 0]] + mesh.V[fe[:, 1]])
+        keep = cKDTree(pts).query(mid)[0] > 2.0 * param.h
+    for held in ([fe[keep]] if keep.any() else []) + [fe[:0]]:
+        opts = dict(quad_options, feature_edges=held)
+        p2, q2 = mesh_quads(mesh.V, mesh.F, fr.power, progress, deadline=deadline, **opts)
+        if quads_ok(q2):
+            progress.message(f"warning: holding all {len(fe)} feature-line edges on quad edges gave "
+                             f"{'holes' if q.has_holes else 'a non-manifold mesh'} (feature lines closer than a "
+                             f"quad?); {len(held)} are held, the others only guide the field; a finer --scale "
+                             "or more --quads may keep them")
+            p2.diagnostics["feature_edges_dropped"] = int(len(fe) - len(held))
+            return p2, q2
+    return param, q  # none is usable: the one asked for, written as broken
+
+
 def quad_stages(mesh: Mesh, fr: FieldResult, progress: Progress | None = None, **quad_options):
     """Parameterization, extraction and metrics (Sec. 4.1); returns (param, quads, metrics).
 
@@ -966,11 +1026,19 @@ def quad_stages(mesh: Mesh, fr: FieldResult, progress: Progress | None = None, *
     features = getattr(fr, "feature_edges", None)
     if features is not None and len(features) and "feature_edges" not in quad_options:
         quad_options["feature_edges"] = features
-    vertex_density = painted_vertex_density(mesh, quad_options.pop("density", None))
-    param, q = mesh_quads(mesh.V, mesh.F, fr.power, progress, deadline=deadline, vertex_density=vertex_density,
-                          **quad_options)
+    quad_options["vertex_density"] = painted_vertex_density(mesh, quad_options.pop("density", None))
+    lines = quad_options.pop("feature_lines", None)
+    if lines:
+        # feature lines asked of the quads alone (a field made without them): quad edges too
+        topo = edge_topology(mesh.F, len(mesh.V))
+        pairs = topo.edges[feature_line_edges(mesh, lines, topo)]
+        if quad_options.get("feature_edges") is not None:
+            pairs = np.vstack([np.asarray(quad_options["feature_edges"], np.int64).reshape(-1, 2), pairs])
+        quad_options["feature_edges"] = pairs
+    param, q = feature_line_quads(mesh, fr, progress, deadline, quad_options)
     quad_options = {k: v for k, v in quad_options.items()
-                    if k not in ("working_mesh", "triangles_per_quad", "adaptive", "count_reruns", "feature_edges")}
+                    if k not in ("working_mesh", "triangles_per_quad", "adaptive", "count_reruns", "feature_edges",
+                                 "vertex_density")}
     q = small_components_stage(mesh, fr, q, param.h, keep_small, deadline, progress, quad_options)
     record_count(param, q, quad_options.get("target_quads"))
     if not len(q.Q):
@@ -978,13 +1046,14 @@ def quad_stages(mesh: Mesh, fr: FieldResult, progress: Progress | None = None, *
                          "quad size); no usable result: try a finer --scale or a larger --quads")
     with progress.stage("metrics"):
         met = quad_metrics(q.Vq, q.Q, mesh.V, mesh.F)
+    q.attributes = quad_attributes(mesh, q.Vq, q.Q)
     return param, q, met
 
 
 def run(mesh_or_path, prior="geometry", out_dir=None, progress: Progress | None = None,
         quad: bool = True, quad_options: dict | None = None, prior_options: dict | None = None,
         report: bool = True, texture: str | None = None, config: dict | None = None,
-        picture_resolution: int = 768, **options) -> Result:
+        picture_resolution: int = 768, quad_format: str = "obj", **options) -> Result:
     """The whole job: mesh -> cross field -> quad mesh -> metrics, and every file when ``out_dir``.
 
     Parameters
@@ -1015,6 +1084,9 @@ def run(mesh_or_path, prior="geometry", out_dir=None, progress: Progress | None 
         Pixels per view of field.png and the quad pictures. Their renders dominate the time of
         a small mesh: a 150-quad icosphere's run takes about 6.3 s at 768 px (the default) and
         0.6 s at 160 px.
+    quad_format : str
+        Format of the quad mesh in ``out_dir``: ``obj`` (``quads.obj``, the default), ``ply``,
+        ``off``, or ``glb`` / ``gltf`` (triangles, with a note in the status: glTF has no quads).
     **options
         :class:`FieldOptions` fields.
 
@@ -1027,6 +1099,8 @@ def run(mesh_or_path, prior="geometry", out_dir=None, progress: Progress | None 
 
     progress = progress or Progress(quiet=True)
     t0 = time.perf_counter()
+    quads_name = "quads." + str(quad_format).lower().lstrip(".")
+    check_output_format(quads_name, "the quad mesh (quad_format)")
     opts = FieldOptions.from_dict(options).validate()
     if isinstance(prior, str) and prior not in GEOMETRIC:
         prior = get_prior(prior, **(prior_options or {}))
@@ -1047,7 +1121,7 @@ def run(mesh_or_path, prior="geometry", out_dir=None, progress: Progress | None 
     error = None
     if quad:
         try:
-            _quad_stage(result, quad_options or {}, progress, picture_resolution)
+            _quad_stage(result, quad_options or {}, progress, picture_resolution, quads_name)
         except CrossLiftError as exc:
             error = exc
             where = result.paths.get("field", "the returned Result")
@@ -1108,18 +1182,24 @@ def _write_field_stage(result: Result, opts: FieldOptions, cache, progress: Prog
                                             picture_resolution))
 
 
-def _quad_stage(result: Result, quad_options: dict, progress: Progress, picture_resolution: int):
-    """The quad stages into ``result`` (and their files when it has an output folder)."""
+def _quad_stage(result: Result, quad_options: dict, progress: Progress, picture_resolution: int,
+                quads_name: str = "quads.obj"):
+    """The quad stages into ``result`` (and their files, the quad mesh as ``quads_name``, when it
+    has an output folder)."""
     result.parameterization, result.quads, met = quad_stages(result.mesh, result.field, progress, **quad_options)
     result.metrics = met.to_dict()
     ok = quads_ok(result.quads) and met.is_pure_quad and met.is_manifold
     result.metrics["holes"] = bool(getattr(result.quads, "has_holes", False))
+    stem, ext = os.path.splitext(quads_name)
     result.status.append((ok, "pure quad, manifold" if ok else
                           "the quad mesh is not pure quad, not manifold or has holes (see "
-                          "metrics); written as quads_broken.obj"))
+                          f"metrics); written as {stem}_broken{ext}"))
     if result.out_dir is not None:
         result.paths.update(write_quad_outputs(result.out_dir, result.mesh, result.parameterization, result.quads,
-                                               result.metrics, progress, picture_resolution=picture_resolution))
+                                               result.metrics, progress, picture_resolution=picture_resolution,
+                                               quads_path=os.path.join(result.out_dir, quads_name)))
+        if result.quads.diagnostics.get("format_note"):
+            result.status.append((True, result.quads.diagnostics["format_note"]))
 
 
 def _write_report(result: Result, parameters: dict) -> str:
@@ -1127,6 +1207,7 @@ def _write_report(result: Result, parameters: dict) -> str:
     p = result.paths
     sections = {"views": p.get("views", []), "field": p.get("picture"), "quads": p.get("quads_picture"),
                 "sj": p.get("sj"), "param": p.get("param"), "coverage": p.get("coverage"),
+                "textured": p.get("textured"),
                 "diagnostics": {k: v for k, v in result.field.diagnostics.items() if k not in ("views", "timings")},
                 # metrics and files only of what is there (never an earlier run's or a missing mesh)
                 "parameters": parameters, "metrics": result.metrics if p.get("quads") else None,

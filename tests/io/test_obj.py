@@ -46,11 +46,18 @@ def test_fast_reader_matches_line_reader(tmp_path, form, negative):
     p.write_text(cube_obj(form, negative=negative, colours=negative, crlf=negative, vt3=not negative))
     assert read_obj_arrays(p.read_bytes()) is not None  # the fast path took it
     fast, ref = load_module._read_obj(str(p)), general(p)
-    for a, b in zip(fast, ref):
+    for a, b in zip(fast[:-1], ref[:-1]):
         if isinstance(b, np.ndarray) or b is None:
             assert (a is None and b is None) or np.array_equal(a, b)
         else:
             assert a == b
+    # the attributes (colours, materials, groups, material file) agree too
+    assert fast[-1].keys() == ref[-1].keys()
+    for key, b in ref[-1].items():
+        a = fast[-1][key]
+        assert (a is None and b is None) or (np.array_equal(a, b) if isinstance(b, np.ndarray) else a == b), key
+    assert (fast[-1]["vertex_colors"] is not None) == negative
+    assert fast[-1]["groups"] == ["faces"] and np.all(fast[-1]["face_group"] == 0)
     V, F, uv = fast[:3]
     assert F.shape == (12, 3) and fast[5] == 7 and fast[7] == 5  # 7 face lines, 5 quads
     assert (uv is not None) == (form in ("v/t", "v/t/n"))
@@ -77,3 +84,37 @@ def test_malformed_number_gets_a_line_number(tmp_path):
     p.write_text(cube_obj("v").replace("v 1 1 0", "v 1 one 0"))
     with pytest.raises(MeshError, match=r"line \d+: malformed 'v' line"):
         load_module.load_mesh(p)
+
+
+def test_material_library_copied_with_its_images(tmp_path):
+    from crosslift.io.obj import copy_material_library
+
+    src = tmp_path / "in"
+    src.mkdir()
+    (src / "tex").mkdir()
+    (src / "tex" / "albedo.png").write_bytes(b"PNG-BYTES")
+    (src / "m.mtl").write_text("newmtl a\nKd 1 0 0\nmap_Kd -s 1 1 1 tex/albedo.png\nmap_Bump missing.png\n")
+    out = tmp_path / "out" / "q.mtl"
+    written = copy_material_library(src / "m.mtl", out)
+    assert (tmp_path / "out" / "albedo.png").read_bytes() == b"PNG-BYTES"
+    text = out.read_text()
+    # the image statement names the copy (options kept); a missing image keeps its statement
+    assert "map_Kd -s 1 1 1 albedo.png\n" in text and "map_Bump missing.png\n" in text and "Kd 1 0 0" in text
+    assert sorted(written) == sorted([str(out), str(tmp_path / "out" / "albedo.png")])
+
+
+def test_material_library_never_overwrites_another_image(tmp_path):
+    from crosslift.io.obj import copy_material_library
+
+    (tmp_path / "in").mkdir()
+    (tmp_path / "out").mkdir()
+    (tmp_path / "in" / "a.png").write_bytes(b"INPUT")
+    (tmp_path / "out" / "a.png").write_bytes(b"SOMETHING ELSE")
+    (tmp_path / "in" / "m.mtl").write_text("newmtl a\nmap_Kd a.png\n")
+    written = copy_material_library(tmp_path / "in" / "m.mtl", tmp_path / "out" / "q.mtl")
+    assert (tmp_path / "out" / "a.png").read_bytes() == b"SOMETHING ELSE" and written == [str(tmp_path / "out" / "q.mtl")]
+    assert "map_Kd ../in/a.png\n" in (tmp_path / "out" / "q.mtl").read_text()
+    # the same image already there is used as it is
+    (tmp_path / "out" / "a.png").write_bytes(b"INPUT")
+    copy_material_library(tmp_path / "in" / "m.mtl", tmp_path / "out" / "q.mtl")
+    assert "map_Kd a.png\n" in (tmp_path / "out" / "q.mtl").read_text()

@@ -42,7 +42,8 @@ def resumable(row: dict | None, job, out_dir: str) -> bool:
     options, the same file content, and its quad mesh still there."""
     if not row or row.get("status") not in ("ok", "skipped") or row.get("options_hash") != job.options_hash:
         return False
-    if not os.path.exists(os.path.join(out_dir, job.name, "quads.obj")) and not job.args.no_quads:
+    quads = "quads." + getattr(job.args, "quad_format", "obj")
+    if not os.path.exists(os.path.join(out_dir, job.name, quads)) and not job.args.no_quads:
         return False
     try:
         h = content_hash(job.input)

@@ -62,6 +62,9 @@ def add_field_options(p, default_prior: str | None = None):
                    help="hard-constrain every edge with dihedral angle above DEG (the paper: 35) and make it a "
                         "quad edge; 0: none (default: the edges above 35 degrees in long, steady chains, "
                         "the rims and creases of CAD-like shapes; noise on scans is left alone)")
+    s.add_argument("--feature-lines", default=None, metavar="KINDS",
+                   help="also make these attribute borders hard constraints and quad edges, comma-separated: "
+                        "materials (material borders), seams (UV seams), boundaries")
     s.add_argument("--interpolation", default="two-stage", choices=["two-stage", "single", "image"],
                    help="two-stage (the paper) or an ablation variant")
     s.add_argument("--ransac", action="store_true", help="view RANSAC (appendix)")
@@ -124,6 +127,7 @@ def field_options(args):
         curvature_proxy_faces=getattr(args, "curvature_proxy_faces", FieldOptions.curvature_proxy_faces),
         interpolation=args.interpolation, ransac=args.ransac, ransac_iterations=args.ransac_iterations,
         ransac_threshold=args.ransac_threshold, sharp_edges=args.sharp_edges, seed=args.seed,
+        feature_lines=getattr(args, "feature_lines", None),
     ).validate()
 
 

@@ -17,6 +17,8 @@ from crosslift.cli.run_cmd import add_quad_options, quad_options
 from crosslift.errors import InputError
 from crosslift.io.fieldfiles import check_field_matches_mesh, load_field
 from crosslift.io.paths import refuse_output_over_input
+from crosslift.io.polymesh import check_output_format
+from crosslift.mesh.features import parse_feature_lines
 from crosslift.mesh import from_arrays, load_mesh
 from crosslift.outputs import write_quad_outputs
 from crosslift.pipeline import check_quad_size, quad_stages
@@ -27,8 +29,13 @@ def add_parser(sub):
     p = sub.add_parser("quad", help="quad mesh from a cross field (seamless map + extraction)")
     p.add_argument("mesh", help="triangle mesh the field was computed on (OBJ, OFF, PLY, ...)")
     p.add_argument("--field", required=True, help="field.npz written by 'crosslift field'")
-    p.add_argument("-o", "--output", required=True, help="quad mesh to write (OBJ)")
+    p.add_argument("-o", "--output", required=True,
+                   help="quad mesh to write, format by extension: .obj (with UVs, materials, colours of the "
+                        "input), .ply, .off, or .glb/.gltf (triangles: glTF has no quads)")
     add_quad_options(p, stop_option=False)
+    p.add_argument("--feature-lines", default=None, metavar="KINDS",
+                   help="put these attribute borders on quad edges, comma-separated: materials, seams, boundaries "
+                        "(give the field the same flag so that it follows them)")
     p.add_argument("--no-pictures", action="store_true", help="do not write the PNG pictures")
     p.add_argument("--quiet", action="store_true", help="no stage lines on stderr")
     return p
@@ -41,10 +48,15 @@ def field_mesh(args):
     check_field_matches_mesh(fd, mesh, args.field, args.mesh)
     if int(fd.n) != 4:
         raise InputError(f"quad meshing needs a cross field (4-RoSy); {args.field} holds a {fd.n}-RoSy field")
-    # the field stores the exact (validated) mesh it lives on; use it so that faces match
+    # the field stores the exact (validated) mesh it lives on; use it so that faces match, with
+    # the attributes (UVs, colours, materials) of the mesh file, whose faces are the same
     V, F = np.asarray(fd.V, np.float64), np.asarray(fd.F, np.int64)
-    # the input's vertex numbers and file: a painted --density is given per input vertex
-    return from_arrays(V, F, repair=False, vertex_map=mesh.vertex_map, source=mesh.source), fd
+    on = from_arrays(V, F, repair=False, uv=mesh.uv, texture=mesh.texture, vertex_colors=mesh.vertex_colors,
+                     face_material=mesh.face_material, materials=mesh.materials, face_group=mesh.face_group,
+                     groups=mesh.groups, material_file=mesh.material_file, source=mesh.source,
+                     # the input's vertex numbers: a painted --density is given per input vertex
+                     vertex_map=mesh.vertex_map)
+    return on, fd
 
 
 def print_summary(args, mesh, param, q, met, elapsed):
@@ -73,8 +85,9 @@ def print_summary(args, mesh, param, q, met, elapsed):
 
 def run(args) -> int:
     kw = quad_options(args)
-    if not args.output.lower().endswith(".obj"):
-        raise InputError(f"the quad mesh is written as OBJ; give an output name ending in .obj, got {args.output}")
+    check_output_format(args.output)
+    if parse_feature_lines(getattr(args, "feature_lines", None)):
+        kw["feature_lines"] = args.feature_lines
     refuse_output_over_input(args.output, [args.mesh, args.field])
     progress = Progress(quiet=args.quiet)
     t0 = time.perf_counter()
@@ -86,14 +99,15 @@ def run(args) -> int:
     paths = write_quad_outputs(out_dir, mesh, param, q, None, progress, quads_path=args.output,
                                pictures=not args.no_pictures)
     print_summary(args, mesh, param, q, met, elapsed)
+    if q.diagnostics.get("format_note"):
+        print(f"note             {q.diagnostics['format_note']}")
     if paths["quads"] == args.output:
         pictures = [paths[k] for k in ("sj", "param") if k in paths]
         print(f"wrote            {args.output}" + "".join(f", {p}" for p in pictures))
         return 0
-    base = os.path.splitext(args.output)[0]
     why = "empty" if not q.is_pure_quad else ("not manifold" if not q.is_manifold else "not closed (holes)")
     print(f"FAILED           the quad mesh is {why}; "
-          f"{'kept for inspection as ' + base + '_broken.obj' if len(q.Q) else 'nothing written'}; "
+          f"{'kept for inspection as ' + paths['quads'] if len(q.Q) and paths['quads'] else 'nothing written'}; "
           f"{args.output} was not written"
           + (" (the file there is from an earlier run)" if os.path.exists(args.output) else ""), file=sys.stderr)
     return 4

@@ -58,6 +58,9 @@ def add_quad_options(p, stop_option: bool = True):
                         "off by more than 2.5%% (default 2; 0: one try)")
     if stop_option:
         q.add_argument("--no-quads", action="store_true", help="stop after the field")
+        q.add_argument("--quad-format", default="obj", choices=("obj", "ply", "off", "glb", "gltf"),
+                       help="file format of OUT/quads.EXT (default obj; glb/gltf hold triangles only: each quad "
+                            "is split, with a note)")
     return p
 
 
@@ -129,7 +132,8 @@ def run_job(args, progress, prior=None):
     with output_folder(args, "run"):
         write_toml(os.path.join(args.out, "config.toml"), config)
         return run_pipeline(args.mesh, out_dir=args.out, progress=progress, quad=not args.no_quads,
-                            quad_options=qopts, config=config, **kwargs)
+                            quad_options=qopts, config=config, quad_format=getattr(args, "quad_format", "obj"),
+                            **kwargs)
 
 
 def summary_lines(res) -> list[tuple[bool, str]]:

@@ -12,14 +12,19 @@ returns None, and the caller's line-by-line reader reports it with a line number
 from __future__ import annotations
 
 import io
+import os
+import shutil
 
 import numpy as np
 
+from crosslift.core.topology import polygon_corners
 from crosslift.errors import MeshError
+from crosslift.io.atomic import atomic_write
 from crosslift.io.ply import polygons_to_triangles
 from crosslift.io.text import read_text_mesh_bytes, WHITESPACE, leading_values, tokens_per_line
 
-__all__ = ["ObjArrays", "read_obj", "read_obj_arrays", "polygons_of_fans"]
+__all__ = ["ObjArrays", "read_obj", "read_obj_arrays", "polygons_of_fans", "write_obj",
+           "copy_material_library"]
 
 class ObjArrays:
     """Result of :func:`read_obj_arrays`.
@@ -33,11 +38,21 @@ class ObjArrays:
     n_poly, n_skipped, n_polygons : int
         Face lines; those with fewer than 3 corners; those with more than 3.
     mtllib : str or None
+    vertex_colors : (n, 3) float64 or None
+        ``v x y z r g b`` colours (only when every vertex has one).
+    poly_material, poly_group : (n_poly,) int64 or None
+        Index into ``materials`` (``usemtl``) / ``groups`` (``g``, else ``o``) of every face line,
+        -1 before the first such record; None when the file has none.
+    materials, groups : list of str
     """
 
-    def __init__(self, V, F, uv, poly_of_tri, n_poly, n_skipped, n_polygons, mtllib):
+    def __init__(self, V, F, uv, poly_of_tri, n_poly, n_skipped, n_polygons, mtllib, vertex_colors=None,
+                 poly_material=None, materials=(), poly_group=None, groups=()):
         self.V, self.F, self.uv, self.poly_of_tri = V, F, uv, poly_of_tri
         self.n_poly, self.n_skipped, self.n_polygons, self.mtllib = n_poly, n_skipped, n_polygons, mtllib
+        self.vertex_colors = vertex_colors
+        self.poly_material, self.materials = poly_material, list(materials)
+        self.poly_group, self.groups = poly_group, list(groups)
 
 
 def _records(data: bytes, starts, ends, lines, tag_len):
@@ -98,6 +113,20 @@ def _zero_based(idx, defined, fl, line_of_corner):
     return np.where(idx > 0, idx - 1, before + idx)
 
 
+def _record_labels(data, starts, ends, rec, fl):
+    """For records ``rec`` (line numbers of ``usemtl`` or ``g`` lines, sorted): the index (into
+    the returned names) of the record in force at every face line ``fl``, -1 before the first;
+    ``(None, [])`` when there are none."""
+    if len(rec) == 0:
+        return None, []
+    names = [(data[starts[i]:ends[i]].decode("utf-8", "replace").split(None, 1)[1:] or [""])[0].strip()
+             for i in rec.tolist()]
+    uniq = list(dict.fromkeys(names))
+    ids = np.array([uniq.index(n) for n in names], dtype=np.int64)
+    k = np.searchsorted(rec, fl) - 1
+    return np.where(k >= 0, ids[np.maximum(k, 0)], -1), uniq
+
+
 def read_obj_arrays(data: bytes) -> ObjArrays | None:
     """Parse OBJ bytes; None where the line-by-line reader must take over (see the module)."""
     a = np.frombuffer(data, np.uint8)
@@ -117,6 +146,12 @@ def read_obj_arrays(data: bytes) -> ObjArrays | None:
     vl, tl, fl = np.flatnonzero(is_v), np.flatnonzero(is_vt), np.flatnonzero(is_f)
     if len(vl) == 0 or len(fl) == 0:
         return None
+    is_use = (c0 == ord("u")) & (c1 == ord("s")) & (c2 == ord("e"))
+    use = np.array([i for i in np.flatnonzero(is_use).tolist() if data[starts[i]:starts[i] + 7] == b"usemtl "],
+                   dtype=np.int64)
+    grp = np.flatnonzero((c0 == ord("g")) & ws1)
+    if len(grp) == 0:
+        grp = np.flatnonzero((c0 == ord("o")) & ws1)
     mtllib = None
     for i in np.flatnonzero(c0 == ord("m")).tolist():
         line = data[starts[i]:ends[i]].decode("utf-8", "replace")
@@ -128,7 +163,10 @@ def read_obj_arrays(data: bytes) -> ObjArrays | None:
         cnt = tokens_per_line(buf, ls)
         if np.any(cnt < 3):
             return None
-        V = leading_values(np.fromstring(buf.tobytes(), dtype=np.float64, sep=" "), cnt, 3)
+        vals = np.fromstring(buf.tobytes(), dtype=np.float64, sep=" ")
+        V = leading_values(vals, cnt, 3)
+        # ``v x y z r g b``: per-vertex colours (kept only when every vertex has them)
+        colors = vals.reshape(-1, 6)[:, 3:] if np.all(cnt == 6) else None
         VT = _texcoords(data, starts, ends, tl) if len(tl) else None
         faces = _face_numbers(data, starts, ends, fl)
     except ValueError:
@@ -151,7 +189,10 @@ def read_obj_arrays(data: bytes) -> ObjArrays | None:
         T = polygons_to_triangles(ti, corners)[0]
         if len(T) and T.min() >= 0 and T.max() < len(VT):
             uv = VT[T]
-    return ObjArrays(np.ascontiguousarray(V), F, uv, poly, len(fl), n_skipped, n_polygons, mtllib)
+    mat, materials = _record_labels(data, starts, ends, use, fl)
+    group, groups = _record_labels(data, starts, ends, grp, fl)
+    return ObjArrays(np.ascontiguousarray(V), F, uv, poly, len(fl), n_skipped, n_polygons, mtllib,
+                     None if colors is None else np.ascontiguousarray(colors), mat, materials, group, groups)
 
 
 def read_obj(path) -> ObjArrays:
@@ -178,6 +219,8 @@ def read_obj(path) -> ObjArrays:
 def parse_obj_lines(text: str, path) -> ObjArrays:
     """The line-by-line OBJ parser (any record layout), with the line number of a bad record."""
     V, VT, tris, tri_uv, poly_of_tri = [], [], [], [], []
+    colors, labels, names = [], {"usemtl": [], "g": [], "o": []}, {"usemtl": {}, "g": {}, "o": {}}
+    current = {"usemtl": -1, "g": -1, "o": -1}
     mtllib = None
     n_poly = n_skipped = n_polygons = 0
     max_index = 0
@@ -192,10 +235,13 @@ def parse_obj_lines(text: str, path) -> ObjArrays:
                     V.append([float(t) for t in parts[1:4]])
                     if len(V[-1]) != 3:
                         raise ValueError("a vertex needs 3 coordinates")
+                    colors.append([float(t) for t in parts[4:7]] if len(parts) == 7 else None)
                 elif tag == "vt":
                     VT.append([float(t) for t in parts[1:3]] + [0.0] * (2 - len(parts[1:3])))
                 elif tag == "f":
                     idx, tix, top = _face_record(parts[1:], len(V), len(VT))
+                    for key in labels:
+                        labels[key].append(current[key])
                     max_index = max(max_index, top)
                     if len(idx) < 3:
                         n_skipped += 1
@@ -209,6 +255,9 @@ def parse_obj_lines(text: str, path) -> ObjArrays:
                     n_poly += 1
                 elif tag == "mtllib" and len(parts) > 1:
                     mtllib = line.split(None, 1)[1].strip()
+                elif tag in current:
+                    name = line.split(None, 1)[1].strip() if len(parts) > 1 else ""
+                    current[tag] = names[tag].setdefault(name, len(names[tag]))
                 elif not tag.startswith("#") and (not tag.isascii() or not tag.isprintable()):
                     # a garbled record (stray bytes before 'v' or 'f') would silently lose a
                     # vertex and shift every face after it
@@ -228,7 +277,14 @@ def parse_obj_lines(text: str, path) -> ObjArrays:
         Ta = np.array(tri_uv, dtype=np.int64).reshape(-1, 3)
         if Ta.min() >= 0 and Ta.max() < len(VT):
             uv = np.array(VT, dtype=np.float64)[Ta]
-    return ObjArrays(Va, Fa, uv, np.array(poly_of_tri, dtype=np.int64), n_poly, n_skipped, n_polygons, mtllib)
+    vc = np.array(colors, dtype=np.float64) if colors and all(c is not None for c in colors) else None
+    gkey = "g" if names["g"] else "o"
+
+    def label(key):
+        return (np.array(labels[key], dtype=np.int64), list(names[key])) if names[key] else (None, [])
+
+    return ObjArrays(Va, Fa, uv, np.array(poly_of_tri, dtype=np.int64), n_poly, n_skipped, n_polygons, mtllib,
+                     vc, *label("usemtl"), *label(gkey))
 
 
 def _face_record(corners, nv: int, nt: int):
@@ -267,3 +323,120 @@ def polygons_of_fans(F, poly_of_tri) -> list:
     flat = F[keep]
     sizes = np.bincount(np.cumsum(first) - 1) + 2
     return np.split(flat, np.cumsum(sizes)[:-1])
+
+
+def _runs(labels):
+    """Start indices of the runs of equal values in ``labels`` (m,), and each run's value."""
+    labels = np.asarray(labels)
+    start = np.flatnonzero(np.r_[True, labels[1:] != labels[:-1]]) if len(labels) else np.zeros(0, np.int64)
+    return start, labels[start]
+
+
+def write_obj(path, V, faces, corner_uv=None, vertex_colors=None, face_material=None, materials=(),
+              mtllib=None, face_group=None, groups=()) -> None:
+    """Write a polygon OBJ atomically (1-based ``v``, ``vt`` and ``f`` records).
+
+    Parameters
+    ----------
+    V : (n, 3) float64
+    faces : (m, k) int64 (or a list of (k_i,) arrays when there are no corner UVs)
+    corner_uv : (m, k, 2) float64, optional
+        Texture coordinates per face corner: a vertex on a UV seam has one per side. Equal
+        coordinates share one ``vt`` record.
+    vertex_colors : (n, 3) float64 in [0, 1], optional
+        Written as ``v x y z r g b``.
+    face_material, face_group : (m,) int64, optional
+        Index into ``materials`` / ``groups`` (-1: none) of every face; a ``usemtl`` / ``g``
+        record is written where it changes, the face order is kept.
+    mtllib : str, optional
+        Material file name for the ``mtllib`` record (relative to the OBJ).
+    """
+    V = np.asarray(V, dtype=np.float64)
+    c = polygon_corners(faces, len(V))
+    vi = (c.vertex + 1).astype(str)
+    if corner_uv is not None:
+        uvs = np.asarray(corner_uv, dtype=np.float64).reshape(-1, 2)
+        if len(uvs) != len(c.vertex):
+            raise ValueError(f"corner_uv must have one (u, v) per face corner ({len(c.vertex)}), got {len(uvs)}")
+        VT, ti = np.unique(np.round(uvs, 12), axis=0, return_inverse=True)
+        vi = np.char.add(np.char.add(vi, "/"), (ti.ravel() + 1).astype(str))
+    labels = np.zeros((c.n_faces, 2), dtype=np.int64) - 1
+    if face_material is not None:
+        labels[:, 0] = face_material
+    if face_group is not None:
+        labels[:, 1] = face_group
+    with atomic_write(path) as fh:
+        fh.write(f"# {len(V)} vertices, {c.n_faces} faces (CrossLift)\n")
+        if mtllib:
+            fh.write(f"mtllib {mtllib}\n")
+        if vertex_colors is not None:
+            np.savetxt(fh, np.hstack([V, np.asarray(vertex_colors, dtype=np.float64)[:, :3]]),
+                       fmt="v %.9g %.9g %.9g %.6g %.6g %.6g")
+        else:
+            np.savetxt(fh, V, fmt="v %.9g %.9g %.9g")
+        if corner_uv is not None:
+            np.savetxt(fh, VT, fmt="vt %.9g %.9g")
+        lines = np.char.add("f ", [" ".join(vi[s:s + n]) for s, n in zip(c.start.tolist(), c.sizes.tolist())])
+        key = labels[:, 0] * (len(groups) + 1) + labels[:, 1] if len(labels) else labels[:, 0]
+        starts, _ = _runs(key)
+        ends = np.r_[starts[1:], c.n_faces]
+        prev = (-1, -1)
+        for s, e in zip(starts.tolist(), ends.tolist()):
+            mat, grp = int(labels[s, 0]), int(labels[s, 1])
+            # a record stays in force until the next one: faces without a group (material)
+            # after faces with one get OBJ's "default"
+            if grp != prev[1]:
+                fh.write(f"g {groups[grp] if grp >= 0 else 'default'}\n")
+            if mat != prev[0]:
+                fh.write(f"usemtl {materials[mat] if mat >= 0 else 'default'}\n")
+            prev = (mat, grp)
+            fh.write("\n".join(lines[s:e].tolist()) + "\n")
+
+
+# material-file statements that name an image (the file name is their last token)
+_MAP_STATEMENTS = ("map_", "bump", "disp", "decal", "refl", "norm")
+
+
+def _image_beside(img, ddir, written) -> str:
+    """The name by which a material file in ``ddir`` refers to the image ``img``: its file name,
+    after copying it there (``written`` gets the copy), unless another file of that name is
+    there already, which is never overwritten: then a path relative to ``ddir``."""
+    target = os.path.join(ddir, os.path.basename(img))
+    if os.path.abspath(img) == os.path.abspath(target):
+        return os.path.basename(img)
+    if not os.path.exists(target):
+        with atomic_write(target, "wb") as out, open(img, "rb") as inp:
+            shutil.copyfileobj(inp, out)
+        written.append(target)
+        return os.path.basename(img)
+    with open(target, "rb") as a, open(img, "rb") as b:
+        if a.read() == b.read():
+            return os.path.basename(img)
+    return os.path.relpath(os.path.abspath(img), ddir).replace(os.sep, "/")
+
+
+def copy_material_library(src, dst) -> list[str]:
+    """Copy the material library ``src`` to ``dst`` (atomically), with the images it names: an
+    image found (relative to ``src``) is copied beside ``dst`` under its file name and the
+    statement names the copy, so the new OBJ finds its textures wherever it is written; where a
+    different file of that name is there already, the statement names the image by a relative
+    path instead (nothing is overwritten). Images that are not found keep their statement as it
+    is. Returns the files written."""
+    src, dst = os.fspath(src), os.fspath(dst)
+    sdir, ddir = os.path.dirname(os.path.abspath(src)), os.path.dirname(os.path.abspath(dst))
+    written = []
+    out_lines = []
+    with open(src, "r", encoding="utf-8-sig", errors="replace") as fh:
+        for line in fh:
+            parts = line.split()
+            if parts and parts[0].lower().startswith(_MAP_STATEMENTS) and len(parts) > 1:
+                name = parts[-1]
+                img = name if os.path.isabs(name) else os.path.join(sdir, name)
+                if os.path.isfile(img):
+                    ref = _image_beside(img, ddir, written)
+                    head = line.rstrip("\r\n")
+                    line = head[:head.rfind(name)] + ref + "\n"
+            out_lines.append(line)
+    with atomic_write(dst) as fh:
+        fh.writelines(out_lines)
+    return [dst] + written

@@ -1,4 +1,5 @@
-"""The one OFF reader of the package (meshes to remesh and quad meshes), vectorized.
+"""The one OFF reader of the package (meshes to remesh and quad meshes), vectorized, and the
+OFF writer of quad meshes (:func:`write_off`).
 
 An ASCII OFF file is a header (``OFF``, or ``COFF``/``NOFF``/``CNOFF``/``STOFF``... whose extra
 vertex values are ignored), the counts ``nv nf ne`` (on the header line or the next), ``nv``
@@ -11,10 +12,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from crosslift.core.topology import polygon_corners
 from crosslift.errors import MeshError
+from crosslift.io.atomic import atomic_write
 from crosslift.io.text import read_text_mesh_bytes, blank_comments, leading_values, parse_numbers, tokens_per_line
 
-__all__ = ["OffArrays", "read_off", "parse_off"]
+__all__ = ["OffArrays", "read_off", "parse_off", "write_off"]
 
 
 class OffArrays:
@@ -124,3 +127,20 @@ def parse_off(data: bytes) -> OffArrays:
     if len(corners) and (corners.min() < 0 or corners.max() >= nv):
         raise MeshError(f"a face index is out of range (the file has {nv} vertices)")
     return OffArrays(V, corners, sizes)
+
+
+def write_off(path, V, faces) -> None:
+    """Write a polygon OFF (``OFF``, counts, vertices, ``k i_1 .. i_k`` per face) atomically.
+
+    Parameters
+    ----------
+    V : (n, 3) float64
+    faces : (m, k) int64 or a list of (k_i,) int arrays
+    """
+    V = np.asarray(V, dtype=np.float64)
+    c = polygon_corners(faces, len(V))
+    with atomic_write(path) as fh:
+        fh.write(f"OFF\n{len(V)} {c.n_faces} 0\n")
+        np.savetxt(fh, V, fmt="%.9g %.9g %.9g")
+        one = c.vertex.astype(str)
+        fh.writelines(f"{n} " + " ".join(one[s:s + n]) + "\n" for s, n in zip(c.start.tolist(), c.sizes.tolist()))

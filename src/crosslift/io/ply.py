@@ -19,7 +19,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["PlyError", "PlyData", "read_ply", "strips_to_triangles"]
+from crosslift.io.atomic import atomic_write
+
+__all__ = ["PlyError", "PlyData", "read_ply", "strips_to_triangles", "write_ply"]
 
 TYPES = {
     "char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1",
@@ -66,6 +68,7 @@ class PlyData:
     n_skipped : int, input faces with fewer than 3 vertices
     uv : (m, 3, 2) float64 or None, per-corner texture coordinates
     texture_file : str or None, the ``comment TextureFile`` name
+    vertex_colors : (n, 3) float64 in [0, 1] or None, ``red green blue`` of the vertices
     """
 
     V: np.ndarray
@@ -76,6 +79,7 @@ class PlyData:
     n_skipped: int = 0
     uv: np.ndarray | None = None
     texture_file: str | None = None
+    vertex_colors: np.ndarray | None = None
 
 
 def _parse_header(buf: bytes):
@@ -446,4 +450,62 @@ def read_ply(path_or_bytes) -> PlyData:
         vuv = _uv_of_vertices(vx)
         if vuv is not None and len(F):
             uv = vuv[F]
-    return PlyData(V, F, np.concatenate(src).astype(np.int64), n_faces, n_polygons, n_skipped, uv, texture)
+    return PlyData(V, F, np.concatenate(src).astype(np.int64), n_faces, n_polygons, n_skipped, uv, texture,
+                   _colors_of_vertices(vx))
+
+
+def _colors_of_vertices(vx):
+    """(n, 3) float64 colours in [0, 1] of ``red green blue`` (integers over their type's maximum)."""
+    if not all(k in vx for k in ("red", "green", "blue")):
+        return None
+    c = np.stack([vx["red"], vx["green"], vx["blue"]], axis=1)
+    if np.issubdtype(c.dtype, np.integer):
+        return c.astype(np.float64) / float(np.iinfo(c.dtype).max)
+    return c.astype(np.float64)
+
+
+def write_ply(path, V, faces, vertex_colors=None, corner_uv=None, texture_file=None) -> None:
+    """Write a polygon mesh as binary little-endian PLY atomically.
+
+    Parameters
+    ----------
+    V : (n, 3) float64, written as ``double x y z``
+    faces : (m, k) int64 (``list uchar int vertex_indices``)
+    vertex_colors : (n, 3) float64 in [0, 1], optional (``uchar red green blue``)
+    corner_uv : (m, k, 2) float64, optional (``list uchar float texcoord``, MeshLab's layout)
+    texture_file : str, optional (``comment TextureFile``)
+    """
+    V = np.asarray(V, dtype=np.float64).reshape(-1, 3)
+    Fk = np.asarray(faces, dtype=np.int64)
+    if Fk.ndim != 2 or Fk.shape[1] < 3 or Fk.shape[1] > 255:
+        raise ValueError(f"faces must be an (m, k) array with 3 <= k <= 255, got shape {Fk.shape}")
+    m, k = Fk.shape
+    vdt = [("x", "<f8"), ("y", "<f8"), ("z", "<f8")]
+    if vertex_colors is not None:
+        vdt += [("red", "u1"), ("green", "u1"), ("blue", "u1")]
+    va = np.empty(len(V), dtype=vdt)
+    va["x"], va["y"], va["z"] = V.T
+    if vertex_colors is not None:
+        c8 = np.clip(np.round(np.asarray(vertex_colors, dtype=np.float64)[:, :3] * 255), 0, 255).astype(np.uint8)
+        va["red"], va["green"], va["blue"] = c8.T
+    fdt = [("n", "u1"), ("v", "<i4", (k,))]
+    if corner_uv is not None:
+        fdt += [("nt", "u1"), ("t", "<f4", (2 * k,))]
+    fa = np.empty(m, dtype=fdt)
+    fa["n"], fa["v"] = k, Fk
+    if corner_uv is not None:
+        fa["nt"], fa["t"] = 2 * k, np.asarray(corner_uv, dtype=np.float64).reshape(m, 2 * k)
+    head = ["ply", "format binary_little_endian 1.0", "comment CrossLift"]
+    if texture_file:
+        head.append(f"comment TextureFile {texture_file}")
+    head += [f"element vertex {len(V)}", "property double x", "property double y", "property double z"]
+    if vertex_colors is not None:
+        head += ["property uchar red", "property uchar green", "property uchar blue"]
+    head += [f"element face {m}", "property list uchar int vertex_indices"]
+    if corner_uv is not None:
+        head.append("property list uchar float texcoord")
+    head.append("end_header")
+    with atomic_write(path, "wb") as fh:
+        fh.write(("\n".join(head) + "\n").encode("ascii"))
+        fh.write(va.tobytes())
+        fh.write(fa.tobytes())

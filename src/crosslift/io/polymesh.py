@@ -1,4 +1,10 @@
-"""io.polymesh."""
+"""io.polymesh: polygon meshes in and out (the quad meshes of ``crosslift quad`` / ``run`` and the
+meshes ``crosslift eval`` reads).
+
+:func:`write_polygon_mesh` is the one place that picks the writer by the file's extension:
+OBJ (``vt`` per corner, ``usemtl``, ``g``, vertex colours), PLY (binary, vertex colours, corner
+``texcoord``), OFF, and glTF/GLB as triangles (glTF has no quads: every quad is split along
+its 0-2 diagonal, and a note says so)."""
 
 from __future__ import annotations
 
@@ -6,13 +12,19 @@ import os
 
 import numpy as np
 import trimesh
+from PIL import Image
 
 from crosslift.core.topology import polygon_corners
 from crosslift.errors import InputError, MeshError
 from crosslift.io.atomic import atomic_write
-from crosslift.io.obj import polygons_of_fans, read_obj
-from crosslift.io.off import read_off
-from crosslift.io.ply import PlyError, read_ply
+from crosslift.io.obj import polygons_of_fans, read_obj, write_obj
+from crosslift.io.off import read_off, write_off
+from crosslift.io.ply import PlyError, polygons_to_triangles, read_ply, write_ply
+
+# quad-mesh formats by extension; the triangle ones get a note
+POLYGON_FORMATS = (".obj", ".ply", ".off")
+TRIANGLE_FORMATS = (".glb", ".gltf")
+OUTPUT_FORMATS = POLYGON_FORMATS + TRIANGLE_FORMATS
 
 
 def _uniform(polys: list) -> np.ndarray | list:
@@ -134,3 +146,92 @@ def write_polygon_obj(path, V, faces) -> None:
         else:
             one = (c.vertex + 1).astype(str)
             fh.writelines("f " + " ".join(one[s:s + n]) + "\n" for s, n in zip(c.start, c.sizes))
+
+
+def check_output_format(path, what: str = "the quad mesh") -> str:
+    """The lower-case extension of ``path`` when it is one :func:`write_polygon_mesh` writes.
+
+    Raises
+    ------
+    InputError
+        Any other extension, in one line (called before any work starts).
+    """
+    ext = os.path.splitext(os.fspath(path))[1].lower()
+    if ext not in OUTPUT_FORMATS:
+        raise InputError(f"cannot write {what} as '{ext or os.path.basename(os.fspath(path))}' ({path}); give a "
+                         f"file name ending in {', '.join(OUTPUT_FORMATS)}")
+    return ext
+
+
+def gltf_mesh(V, faces, corner_uv=None, vertex_colors=None, texture=None) -> trimesh.Trimesh:
+    """The triangles of polygon ``faces`` (fans) as a trimesh for glTF export: with a ``texture``
+    and ``corner_uv`` (k per face) the vertices are split where their corners' UVs differ (glTF
+    holds one UV per vertex) and the texture is the base colour; else the vertex colours."""
+    V = np.asarray(V, dtype=np.float64)
+    c = polygon_corners(faces, len(V))
+    fan, _, _, _ = polygons_to_triangles(np.arange(len(c.vertex)), c.sizes)  # corner indices
+    if corner_uv is not None and texture is not None:
+        cuv = np.asarray(corner_uv, dtype=np.float64).reshape(-1, 2)
+        key = np.c_[c.vertex, np.round(cuv * 1e9)]
+        _, first, inv = np.unique(key, axis=0, return_index=True, return_inverse=True)
+        visual = trimesh.visual.TextureVisuals(uv=cuv[first], image=Image.fromarray(np.asarray(texture)[..., :3]))
+        return trimesh.Trimesh(V[c.vertex[first]], inv.ravel()[fan], visual=visual, process=False)
+    tm = trimesh.Trimesh(V, c.vertex[fan], process=False)
+    if vertex_colors is not None:
+        c8 = np.clip(np.round(np.asarray(vertex_colors)[:, :3] * 255), 0, 255).astype(np.uint8)
+        tm.visual = trimesh.visual.ColorVisuals(tm, vertex_colors=np.hstack([c8, np.full((len(c8), 1), 255, np.uint8)]))
+    return tm
+
+
+def write_polygon_mesh(path, V, faces, corner_uv=None, vertex_colors=None, face_material=None, materials=(),
+                       mtllib=None, face_group=None, groups=(), texture_file=None, texture=None) -> str | None:
+    """Write a polygon mesh in the format of ``path``'s extension (see the module), atomically.
+
+    Parameters
+    ----------
+    V : (n, 3) float64
+    faces : (m, k) int64 (or a list of (k_i,) arrays for OBJ and OFF without attributes)
+    corner_uv : (m, k, 2) float64, optional
+        OBJ ``vt`` per corner; PLY ``texcoord`` per face; glTF ``TEXCOORD_0`` with ``texture``
+        (vertices split where their corners differ); dropped by OFF.
+    vertex_colors : (n, 3) float64 in [0, 1], optional
+        OBJ ``v x y z r g b``; PLY ``red green blue``; glTF ``COLOR_0``.
+    face_material, materials, mtllib, face_group, groups :
+        OBJ ``usemtl``, ``mtllib`` and ``g`` records (:func:`crosslift.io.obj.write_obj`).
+    texture_file : str, optional
+        PLY ``comment TextureFile``.
+    texture : (h, w, 3) uint8, optional
+        glTF: the base-colour texture (embedded).
+
+    Returns
+    -------
+    str or None
+        A one-line note on what the format could not hold (glTF: triangles), else None.
+
+    Raises
+    ------
+    InputError
+        An extension that is not one of ``OUTPUT_FORMATS``.
+    """
+    ext = check_output_format(path)
+    if ext == ".obj":
+        write_obj(path, V, faces, corner_uv=corner_uv, vertex_colors=vertex_colors, face_material=face_material,
+                  materials=materials, mtllib=mtllib, face_group=face_group, groups=groups)
+        return None
+    if ext == ".ply":
+        write_ply(path, V, faces, vertex_colors=vertex_colors, corner_uv=corner_uv,
+                  texture_file=texture_file if corner_uv is not None else None)
+        return None
+    if ext == ".off":
+        write_off(path, V, faces)
+        return None
+    T = gltf_mesh(V, faces, corner_uv, vertex_colors, texture)
+    # one self-contained file: a .gltf with its buffer embedded, or a .glb
+    data = T.export(file_type="glb") if ext == ".glb" else T.export(file_type="gltf", embed_buffers=True)
+    if isinstance(data, dict):
+        data = data["model.gltf"]
+    with atomic_write(path, "wb") as fh:
+        fh.write(data)
+    n = polygon_corners(faces).n_faces
+    return (f"{os.path.basename(os.fspath(path))}: glTF has no quads, so the {n} faces are written as "
+            f"{len(T.faces)} triangles (each quad split along a diagonal); use .obj, .ply or .off to keep the quads")

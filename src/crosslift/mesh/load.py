@@ -3,6 +3,9 @@
 :func:`load_mesh` reads a file (OBJ, OFF, PLY, STL, GLB/glTF) into a :class:`Mesh`, keeping
 per-corner UVs and the texture image where the file has them (OBJ through its ``mtllib`` /
 ``map_Kd``, glTF/GLB through the base-colour texture, PLY through ``comment TextureFile``),
+vertex colours (OBJ ``v x y z r g b``, PLY ``red green blue``, OFF/glTF through trimesh) and the
+OBJ's materials (``usemtl``) and groups (``g``, else ``o``), which the quads keep
+(:mod:`crosslift.quad.attributes`),
 then :func:`repair_mesh` checks it and fixes what can be fixed safely:
 
 * NaN/inf coordinates, out-of-range indices and empty meshes are refused;
@@ -62,7 +65,20 @@ def _read_obj(path: str):
     """
     d = read_obj(path)
     texture = _read_mtl_texture(os.path.join(os.path.dirname(path), d.mtllib)) if d.mtllib else None
-    return d.V, d.F, d.uv, texture, d.poly_of_tri, d.n_poly, d.n_skipped, d.n_polygons
+    return d.V, d.F, d.uv, texture, d.poly_of_tri, d.n_poly, d.n_skipped, d.n_polygons, _obj_attributes(d, path)
+
+
+def _obj_attributes(d, path: str) -> dict:
+    """The :class:`Mesh` attributes of an OBJ besides geometry and UVs: vertex colours, the
+    material and group of every triangle (through its face line), the material library."""
+    out: dict = {"vertex_colors": d.vertex_colors}
+    if d.poly_material is not None:
+        out.update(face_material=d.poly_material[d.poly_of_tri], materials=d.materials)
+    if d.poly_group is not None:
+        out.update(face_group=d.poly_group[d.poly_of_tri], groups=d.groups)
+    mtl = os.path.join(os.path.dirname(os.path.abspath(path)), d.mtllib) if d.mtllib else None
+    out["material_file"] = mtl if mtl is not None and os.path.isfile(mtl) else None
+    return out
 
 
 def _read_mtl_texture(mtl_path: str):
@@ -128,7 +144,10 @@ def _read_trimesh(path: str):
     # glTF keeps the texture as the PBR baseColorTexture
     if isinstance(mat, trimesh.visual.material.PBRMaterial) and mat.baseColorTexture is not None:
         texture = np.asarray(mat.baseColorTexture.convert("RGB"))
-    return V, F, uv, texture
+    colors = None
+    if getattr(visual, "kind", None) == "vertex" and len(getattr(visual, "vertex_colors", ())) == len(V):
+        colors = np.asarray(visual.vertex_colors, dtype=np.float64)[:, :3] / 255.0
+    return V, F, uv, texture, colors
 
 
 def _read_ply(path: str):
@@ -143,7 +162,7 @@ def _read_ply(path: str):
     texture = None
     if d.texture_file is not None and os.path.exists(os.path.join(os.path.dirname(path), d.texture_file)):
         texture = read_texture(os.path.join(os.path.dirname(path), d.texture_file))
-    return d.V, d.F, d.uv, texture, d.face_of_tri, d.n_skipped, d.n_polygons
+    return d.V, d.F, d.uv, texture, d.face_of_tri, d.n_skipped, d.n_polygons, d.vertex_colors
 
 
 def load_mesh(path, texture: str | None = None, repair: bool = True,
@@ -179,19 +198,22 @@ def load_mesh(path, texture: str | None = None, repair: bool = True,
     if not os.access(path, os.R_OK):
         raise MeshError(f"mesh file {path} cannot be read (permission denied); check its permissions")
     n_skipped = n_polygons = 0
+    attributes: dict = {}
     if ext == ".obj":
-        V, F, uv, tex, face_map, n_input, n_skipped, n_polygons = _read_obj(path)
+        V, F, uv, tex, face_map, n_input, n_skipped, n_polygons, attributes = _read_obj(path)
     elif ext == ".ply":
-        V, F, uv, tex, face_map, n_skipped, n_polygons = _read_ply(path)
+        V, F, uv, tex, face_map, n_skipped, n_polygons, colors = _read_ply(path)
+        attributes["vertex_colors"] = colors
     elif ext == ".off":
         V, F, face_map, n_skipped, n_polygons = _read_off(path)
         uv = tex = None
     else:
-        V, F, uv, tex = _read_trimesh(path)
+        V, F, uv, tex, colors = _read_trimesh(path)
+        attributes["vertex_colors"] = colors
         face_map = None
     if texture is not None:
         tex = read_texture(texture)
-    mesh = Mesh(V, F, uv, tex, face_map=face_map, source=path)
+    mesh = Mesh(V, F, uv, tex, face_map=face_map, source=path, **attributes)
     if n_polygons:
         mesh.repairs.append(f"triangulated {n_polygons} polygons (fans), {len(F)} triangles in all")
     if n_skipped:

@@ -292,6 +292,27 @@ def check_extent(V, src: str = "") -> None:
                         f"scale it up (any unit between {MIN_EXTENT:g} and {MAX_COORDINATE:g} works)")
 
 
+def _by_input(mesh: Mesh) -> dict:
+    """The per-vertex and per-face attributes (colours, materials, groups) indexed by input vertex /
+    face, so that :func:`_from_input` can give them to the repaired mesh through its maps."""
+    out = {}
+    if mesh.vertex_colors is not None:
+        a = np.zeros((int(mesh.vertex_map.max()) + 1, mesh.vertex_colors.shape[1]))
+        a[mesh.vertex_map] = mesh.vertex_colors
+        out["vertex_colors"] = a
+    for name in ("face_material", "face_group"):
+        if getattr(mesh, name) is not None:
+            a = np.full(int(mesh.face_map.max()) + 1, -1, dtype=np.int64)
+            a[mesh.face_map] = getattr(mesh, name)
+            out[name] = a
+    return out
+
+
+def _from_input(mesh: Mesh, by_input: dict) -> None:
+    for name, a in by_input.items():
+        setattr(mesh, name, a[mesh.vertex_map] if name == "vertex_colors" else a[mesh.face_map])
+
+
 def repair_mesh(mesh: Mesh, merge_tolerance: float = 1e-9, area_tolerance: float = 1e-14) -> Mesh:
     """Validate and repair a mesh in the order listed in the module docstring.
 
@@ -316,6 +337,9 @@ def repair_mesh(mesh: Mesh, merge_tolerance: float = 1e-9, area_tolerance: float
     """
     mesh = mesh.copy()
     src = f"{mesh.source}: " if mesh.source else ""
+    if len(mesh.V) and len(mesh.F):
+        _check_attributes(mesh, src)
+        by_input = _by_input(mesh)
     if len(mesh.V) == 0 or len(mesh.F) == 0:
         raise MeshError(
             f"{src}mesh is empty: no triangles could be read ({len(mesh.V)} vertices, {len(mesh.F)} "
@@ -385,4 +409,15 @@ def repair_mesh(mesh: Mesh, merge_tolerance: float = 1e-9, area_tolerance: float
     n = _drop_unreferenced(mesh) - n_merged
     if n:
         mesh.repairs.append(f"dropped {n} unreferenced vertices")
+    _from_input(mesh, by_input)
     return mesh
+
+
+def _check_attributes(mesh: Mesh, src: str) -> None:
+    """Attributes of the right length (a mismatch would index the wrong vertices or faces)."""
+    if mesh.vertex_colors is not None and len(mesh.vertex_colors) != len(mesh.V):
+        raise MeshError(f"{src}{len(mesh.vertex_colors)} vertex colours for {len(mesh.V)} vertices; give one per vertex")
+    for name in ("face_material", "face_group"):
+        a = getattr(mesh, name)
+        if a is not None and len(a) != len(mesh.F):
+            raise MeshError(f"{src}{len(a)} values of {name} for {len(mesh.F)} faces; give one per face")

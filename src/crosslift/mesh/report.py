@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
@@ -28,6 +28,9 @@ class MeshReport:
     has_uv: bool
     has_texture: bool
     repairs: list
+    materials: list = field(default_factory=list)
+    groups: list = field(default_factory=list)
+    has_colors: bool = False
 
     def lines(self) -> list[str]:
         return [
@@ -43,6 +46,11 @@ class MeshReport:
             f"bbox max        {' '.join(f'{x:.6g}' for x in self.bbox_max)}",
             f"diagonal        {self.diagonal:.6g}",
             f"uv / texture    {'yes' if self.has_uv else 'no'} / {'yes' if self.has_texture else 'no'}",
+            f"vertex colours  {'yes' if self.has_colors else 'no'}",
+            f"materials       {len(self.materials)}" + (f" ({', '.join(self.materials[:8])}"
+                                                       f"{', ...' if len(self.materials) > 8 else ''})"
+                                                       if self.materials else ""),
+            f"groups          {len(self.groups)}",
             "repairs         " + ("; ".join(self.repairs) if self.repairs else "none"),
         ]
 
@@ -85,4 +93,5 @@ def mesh_report(mesh: Mesh) -> MeshReport:
         euler_characteristic=int(chi_c.sum()), closed=not np.any(topo.boundary),
         bbox_min=mesh.V.min(0).tolist(), bbox_max=mesh.V.max(0).tolist(), diagonal=mesh.diagonal,
         has_uv=mesh.uv is not None, has_texture=mesh.texture is not None, repairs=list(mesh.repairs),
+        materials=list(mesh.materials), groups=list(mesh.groups), has_colors=mesh.vertex_colors is not None,
     )

@@ -29,10 +29,16 @@ class Mesh:
         What repair changed, empty when the input was used as is.
     source : str or None
         File the mesh came from.
-    vertex_colors : (n, 3) float64 or None
-        RGB in 0..1 per vertex where known (``--density vertex-colors`` paints the quad density
-        with them, :func:`crosslift.quad.density.colors_to_density`); the loader leaves it None
-        and the density reads the colours from ``source`` when asked.
+    vertex_colors : (n, 3) float64 in [0, 1] or None
+        Per-vertex colours of the input (OBJ ``v x y z r g b``, PLY ``red green blue``).
+    face_material : (m,) int64 or None
+        Index into ``materials`` of every face (-1: none), from the OBJ ``usemtl`` records.
+    materials : list of str
+    face_group : (m,) int64 or None
+        Index into ``groups`` of every face (-1: none), from the OBJ ``g`` (else ``o``) records.
+    groups : list of str
+    material_file : str or None
+        The input's material library (the OBJ ``mtllib``), when it exists.
     """
 
     V: np.ndarray
@@ -44,6 +50,11 @@ class Mesh:
     repairs: list[str] = field(default_factory=list)
     source: str | None = None
     vertex_colors: np.ndarray | None = None
+    face_material: np.ndarray | None = None
+    materials: list[str] = field(default_factory=list)
+    face_group: np.ndarray | None = None
+    groups: list[str] = field(default_factory=list)
+    material_file: str | None = None
 
     def __post_init__(self):
         self.V = np.ascontiguousarray(self.V, dtype=np.float64)
@@ -67,9 +78,12 @@ class Mesh:
         return float(np.linalg.norm(self.V.max(0) - self.V.min(0)))
 
     def copy(self) -> "Mesh":
+        def c(a):
+            return None if a is None else a.copy()
+
         return Mesh(
-            self.V.copy(), self.F.copy(),
-            None if self.uv is None else self.uv.copy(), self.texture,
+            self.V.copy(), self.F.copy(), c(self.uv), self.texture,
             self.face_map.copy(), self.vertex_map.copy(), list(self.repairs), self.source,
-            None if self.vertex_colors is None else self.vertex_colors.copy(),
+            c(self.vertex_colors), c(self.face_material), list(self.materials), c(self.face_group),
+            list(self.groups), self.material_file,
         )

@@ -34,6 +34,8 @@ class QuadMesh:
         Vertex positions before :func:`relax_quads`.
     has_holes : bool
         The quad mesh has boundary where the input has none (squares that could not be built).
+    attributes : crosslift.quad.attributes.QuadAttributes or None
+        The input's UVs, colours, materials and groups on the quads (set by the pipeline).
     """
 
     Vq: np.ndarray
@@ -44,6 +46,7 @@ class QuadMesh:
     vertex_face: np.ndarray | None = None
     V_extracted: np.ndarray | None = None
     has_holes: bool = False
+    attributes: object = None
 
 
 def check_quad_mesh(Q, n_vertices: int) -> dict:

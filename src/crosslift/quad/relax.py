@@ -25,6 +25,11 @@ class ClosestPoints:
         d2, _, C = self.tree.squared_distance(self.V, self.F, np.asarray(P, dtype=np.float64).reshape(-1, 3))
         return d2, C
 
+    def closest_faces(self, P):
+        """Squared distances (p,), closest triangles (p,) int64 and closest points (p, 3)."""
+        d2, idx, C = self.tree.squared_distance(self.V, self.F, np.asarray(P, dtype=np.float64).reshape(-1, 3))
+        return d2, np.asarray(idx, dtype=np.int64).ravel(), C
+
     def __call__(self, P):
         return self.squared_distance(P)[1]
 

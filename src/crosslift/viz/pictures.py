@@ -24,6 +24,7 @@ from crosslift.core.topology import (
 )
 from crosslift.views.cameras import Camera, frame_cameras, orthonormal_frame
 from crosslift.views.raycast import Raycaster, ViewRaster
+from crosslift.views.render import textured_image
 from crosslift.viz.colors import colormap, hsv_to_rgb
 
 LIGHT_GREY = (205, 205, 205)
@@ -594,3 +595,40 @@ def coverage_picture(V, F, weights, weak: float = 0.25, views=4, resolution: int
     grid = view_grid(imgs, [c.name for c in cams], cols)
     bar = colorbar(grid.shape[0], "coolwarm", 0.0, 1.0, "best w_view")
     return np.concatenate([grid, bar], axis=1)
+
+
+def textured_quad_picture(Vq, Q, corner_uv, texture, views=3, resolution: int = 768, up=(0.0, 1.0, 0.0),
+                          cols: int | None = None):
+    """Shaded views of a quad mesh with its texture (looked up through the UVs of the quad
+    corners, :func:`crosslift.views.render.textured_image`) and its edges: what the quads carried
+    over from a textured input.
+
+    Parameters
+    ----------
+    Vq : (k, 3) float64
+    Q : (q, 4) int64
+    corner_uv : (q, 4, 2) float64
+    texture : (h, w, 3) uint8
+
+    Returns
+    -------
+    (H, W, 3) uint8
+    """
+    Vq = np.asarray(Vq, dtype=np.float64)
+    Q = np.asarray(Q, dtype=np.int64).reshape(-1, 4)
+    cuv = np.asarray(corner_uv, dtype=np.float64)
+    if cuv.shape != (len(Q), 4, 2):
+        raise ValueError(f"corner_uv must have shape ({len(Q)}, 4, 2), got {cuv.shape}")
+    # the two triangles of every quad, with their corners' UVs
+    T = np.concatenate([Q[:, [0, 1, 2]], Q[:, [0, 2, 3]]])
+    Tuv = np.concatenate([cuv[:, [0, 1, 2]], cuv[:, [0, 2, 3]]])
+    edges, _, _ = undirected_edges(polygon_corners(Q, len(Vq)))
+    cams = picture_cameras(Vq, views, resolution, up)
+    rc = Raycaster(Vq, T)
+    imgs = []
+    for cam in cams:
+        raster = rc.render(cam)
+        img = shade(raster, pixel_colors=textured_image(raster, Tuv, texture), ambient=0.6)
+        draw_segments(img, raster, Vq[edges[:, 0]], Vq[edges[:, 1]], EDGE_COLOR)
+        imgs.append(img)
+    return view_grid(imgs, [c.name for c in cams], cols)

@@ -62,7 +62,7 @@ def write_report(path, title: str, sections: dict) -> str:
     sections : dict
         ``views``: list of dicts with ``view``, ``guidance``, ``directions``, ``field`` paths;
         ``field``: field picture path; ``quads``: quad picture path; ``sj``: SJ heat map path;
-        ``param``: checkerboard path; ``coverage``: coverage picture path; ``metrics``: dict; ``timings``: dict; ``parameters``: dict;
+        ``param``: checkerboard path; ``textured``: textured quads path; ``coverage``: coverage picture path; ``metrics``: dict; ``timings``: dict; ``parameters``: dict;
         ``status``: list of (ok: bool, text) lines; ``files``: dict of output paths.
     """
     out = [f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
@@ -78,6 +78,7 @@ def write_report(path, title: str, sections: dict) -> str:
     for key, heading in (("field", "Final cross field"), ("quads", "Quad mesh"),
                          ("sj", "Scaled Jacobian (coolwarm, clamped to [0.8, 1])"),
                          ("param", "Parameterization (checkerboard)"),
+                         ("textured", "The input's texture on the quads (their UVs)"),
                          ("coverage", "Coverage: best view weight w_view per face (magenta: no guidance)")):
         cell = _img(sections.get(key), cls="cell wide")
         if cell:

@@ -1,0 +1,137 @@
+"""The input's attributes carried to the quads: UVs per quad corner (across seams), vertex
+colours, materials and face groups.
+
+Every quad vertex lies on the input surface; its closest input triangle and the barycentric
+coordinates there give it the interpolated colour. UVs are interpolated per quad *corner*, in
+the UV chart of the quad: a vertex on a UV seam has one UV on each side, so a corner whose
+closest triangle lies in another chart than the triangle under the quad's centre takes the
+closest point of the centre's chart instead (the seam itself, where the corner lies). A quad
+gets the material and group of the input triangle under its centre.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from crosslift.mesh.features import uv_charts
+from crosslift.quad.relax import ClosestPoints
+
+
+@dataclass
+class QuadAttributes:
+    """What the quads keep of the input (None / empty where the input has none).
+
+    Attributes
+    ----------
+    corner_uv : (q, 4, 2) float64 or None
+        Texture coordinates of every quad corner.
+    vertex_colors : (k, 3) float64 in [0, 1] or None
+    quad_material : (q,) int64 or None
+        Index into ``materials`` (-1: none).
+    materials : list of str
+    quad_group : (q,) int64 or None
+        Index into ``groups`` (-1: none).
+    groups : list of str
+    material_file : str or None
+        The input's material library (copied beside an OBJ output).
+    texture : (h, w, 3) uint8 or None
+        The input's texture image (written beside an OBJ output without a material library).
+    """
+
+    corner_uv: np.ndarray | None = None
+    vertex_colors: np.ndarray | None = None
+    quad_material: np.ndarray | None = None
+    materials: list = field(default_factory=list)
+    quad_group: np.ndarray | None = None
+    groups: list = field(default_factory=list)
+    material_file: str | None = None
+    texture: np.ndarray | None = None
+
+
+def barycentric_coordinates(P, A, B, C) -> np.ndarray:
+    """(p, 3) barycentric coordinates of the points ``P`` (p, 3) in the triangles ``A, B, C``
+    (each (p, 3)), of their projections onto the triangles' planes; degenerate triangles give
+    the first corner."""
+    v0, v1, v2 = B - A, C - A, P - A
+    d00 = np.einsum("ij,ij->i", v0, v0)
+    d01 = np.einsum("ij,ij->i", v0, v1)
+    d11 = np.einsum("ij,ij->i", v1, v1)
+    d20 = np.einsum("ij,ij->i", v2, v0)
+    d21 = np.einsum("ij,ij->i", v2, v1)
+    den = d00 * d11 - d01 * d01
+    ok = np.abs(den) > 1e-300
+    den = np.where(ok, den, 1.0)
+    b1 = np.where(ok, (d11 * d20 - d01 * d21) / den, 0.0)
+    b2 = np.where(ok, (d00 * d21 - d01 * d20) / den, 0.0)
+    return np.stack([1.0 - b1 - b2, b1, b2], axis=1)
+
+
+def _interpolate(V, F, faces, points, values_per_corner):
+    """Values at ``points`` on triangles ``faces``: barycentric mix of ``values_per_corner``
+    (p, 3, d)."""
+    T = F[faces]
+    lam = barycentric_coordinates(points, V[T[:, 0]], V[T[:, 1]], V[T[:, 2]])
+    return np.einsum("pk,pkd->pd", lam, values_per_corner)
+
+
+def corner_uvs(V, F, uv, Q, corner_face, corner_point, centre_face) -> np.ndarray:
+    """(q, 4, 2) UV of every quad corner, in the chart of the quad's centre triangle.
+
+    Parameters
+    ----------
+    V, F, uv : the input mesh and its per-corner UVs (m, 3, 2)
+    Q : (q, 4) int64
+    corner_face : (q, 4) int64, closest input triangle of every corner
+    corner_point : (q, 4, 3) float64, the closest point there
+    centre_face : (q,) int64, input triangle under every quad's centre
+    """
+    chart = uv_charts(F, uv)
+    faces = corner_face.copy()
+    points = corner_point.copy()
+    off = chart[faces] != chart[centre_face][:, None]
+    for c in np.unique(chart[centre_face][np.any(off, axis=1)]):
+        # corners beyond a seam: the closest point of the quad's own chart
+        sel = off & (chart[centre_face] == c)[:, None]
+        in_chart = np.flatnonzero(chart == c)
+        d2, idx, pts = ClosestPoints(V, F[in_chart]).closest_faces(corner_point[sel])
+        faces[sel] = in_chart[idx]
+        points[sel] = pts
+    flat = _interpolate(V, F, faces.ravel(), points.reshape(-1, 3), uv[faces.ravel()])
+    return flat.reshape(len(Q), 4, 2)
+
+
+def quad_attributes(mesh, Vq, Q, closest: ClosestPoints | None = None) -> QuadAttributes:
+    """The attributes of ``mesh`` (a :class:`crosslift.mesh.types.Mesh`) on the quads ``(Vq, Q)``
+    lying on its surface (see the module).
+
+    Parameters
+    ----------
+    mesh : Mesh
+    Vq : (k, 3) float64
+    Q : (q, 4) int64
+    closest : ClosestPoints of ``(mesh.V, mesh.F)``, optional (reused when given)
+    """
+    Vq = np.asarray(Vq, dtype=np.float64)
+    Q = np.asarray(Q, dtype=np.int64).reshape(-1, 4)
+    out = QuadAttributes(materials=list(mesh.materials), groups=list(mesh.groups),
+                         material_file=mesh.material_file, texture=mesh.texture)
+    need_uv = mesh.uv is not None
+    if not (need_uv or mesh.vertex_colors is not None or mesh.face_material is not None
+            or mesh.face_group is not None) or len(Q) == 0:
+        return out
+    V, F = mesh.V, mesh.F
+    closest = closest or ClosestPoints(V, F)
+    _, vface, vpoint = closest.closest_faces(Vq)
+    _, cface, _ = closest.closest_faces(Vq[Q].mean(axis=1))
+    if mesh.vertex_colors is not None:
+        col = np.asarray(mesh.vertex_colors, dtype=np.float64)
+        out.vertex_colors = np.clip(_interpolate(V, F, vface, vpoint, col[F[vface]]), 0.0, 1.0)
+    if need_uv:
+        out.corner_uv = corner_uvs(V, F, np.asarray(mesh.uv, dtype=np.float64), Q, vface[Q], vpoint[Q], cface)
+    if mesh.face_material is not None:
+        out.quad_material = np.asarray(mesh.face_material, dtype=np.int64)[cface]
+    if mesh.face_group is not None:
+        out.quad_group = np.asarray(mesh.face_group, dtype=np.int64)[cface]
+    return out
