@@ -123,3 +123,29 @@ def open_cylinder(sections=48, rings=12, radius=1.0, height=3.0):
     a, b = j * sections + i, j * sections + (i + 1) % sections
     c, d = b + sections, a + sections
     return V, np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
+
+
+def mirror_shape(sub=3, symmetric=True, shift=0.0):
+    """A sphere with smooth bumps, mirror-symmetric in x (two mirrored bumps off the other planes)
+    or, with ``symmetric=False``, with three unequal bumps and no mirror plane; its icosphere is
+    turned by a generic rotation first, so the triangulation is not symmetric about any plane.
+    Returns (V, F), moved by ``shift`` along x."""
+    import trimesh
+
+    s = trimesh.creation.icosphere(subdivisions=sub)
+    V = np.asarray(s.vertices, float)
+    F = np.asarray(s.faces, np.int64)
+    a, b = 0.7, 0.4
+    Rz = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
+    Rx = np.array([[1, 0, 0], [0, np.cos(b), -np.sin(b)], [0, np.sin(b), np.cos(b)]])
+    V = V @ (Rx @ Rz).T
+    if symmetric:
+        bumps = [((0.5, 0.6, 0.62), 0.3), ((-0.5, 0.6, 0.62), 0.3)]
+    else:
+        bumps = [((0.5, 0.6, 0.62), 0.35), ((-0.7, -0.2, 0.68), 0.2), ((0.1, -0.8, -0.59), 0.12)]
+    r = np.ones(len(V))
+    for c, amp in bumps:
+        c = np.asarray(c) / np.linalg.norm(c)
+        r += amp * np.exp(-np.sum((V - c) ** 2, axis=1) / 0.15)
+    V = V * r[:, None] * np.array([1.0, 1.3, 0.8])
+    return V + np.array([shift, 0.0, 0.0]), F

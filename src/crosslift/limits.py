@@ -95,6 +95,7 @@ RANGES: dict[str, Range] = {
     "time_limit": Range(0, 1e7, lo_open=True),
     "adaptive": Range(0, 1),
     "count_reruns": Range(0, 10, integer=True),
+    "symmetry_tolerance": Range(0, 1, lo_open=True),
 }
 
 

@@ -48,11 +48,13 @@ from crosslift.field.sharp_chains import choose_sharp_edges
 from crosslift.field.power_field import PowerFieldSolver
 from crosslift.field.ransac import ransac_views
 from crosslift.field.singularities import vertex_indices
+from crosslift.field.symmetry import half_field, symmetric_field
 from crosslift.io.jsonio import write_json
 from crosslift.io.polymesh import check_output_format
 from crosslift.limits import check_quad_count, check_range
 from crosslift.mesh.features import feature_line_edges, parse_feature_lines
 from crosslift.mesh.load import load_mesh
+from crosslift.mesh.symmetry import DEFAULT_TOLERANCE, MirrorPlane, cut_along_plane, mirror_plane
 from crosslift.mesh.types import Mesh
 from crosslift.outputs import (
     quads_ok,
@@ -73,6 +75,7 @@ from crosslift.quad.quadmesh import append_quads, uncovered_components
 from crosslift.quad.relax import ClosestPoints
 from crosslift.quad.repair import boundary_vertices
 from crosslift.quad.seamless import parameterize
+from crosslift.quad.symmetry import mirror_quads
 from crosslift.quad.size import estimated_quads, target_edge_length
 from crosslift.quad.working_mesh import (
     TRIANGLES_PER_QUAD,
@@ -819,6 +822,9 @@ def small_components_stage(mesh: Mesh, fr, q, h: float, keep: bool, deadline, pr
 
 
 WORKING_MESH = ("auto", "on", "off")
+# options of mesh_quads that the parameterization of small components does not take
+QUAD_ONLY_OPTIONS = ("working_mesh", "triangles_per_quad", "adaptive", "count_reruns", "feature_edges",
+                     "vertex_density")
 # the working mesh is made when the input has more than this many times its triangles and more
 # than AUTO_WORKING_MIN faces: below that, simplifying saves little (the full path takes seconds)
 # and the input is used as it is, bit-identical (the 16 benchmark meshes have 1k to 40k faces)
@@ -1035,11 +1041,14 @@ def quad_stages(mesh: Mesh, fr: FieldResult, progress: Progress | None = None, *
         if quad_options.get("feature_edges") is not None:
             pairs = np.vstack([np.asarray(quad_options["feature_edges"], np.int64).reshape(-1, 2), pairs])
         quad_options["feature_edges"] = pairs
-    param, q = feature_line_quads(mesh, fr, progress, deadline, quad_options)
-    quad_options = {k: v for k, v in quad_options.items()
-                    if k not in ("working_mesh", "triangles_per_quad", "adaptive", "count_reruns", "feature_edges",
-                                 "vertex_density")}
-    q = small_components_stage(mesh, fr, q, param.h, keep_small, deadline, progress, quad_options)
+    plane = resolve_plane(mesh, quad_options.pop("symmetry", None), quad_options.pop("symmetry_tolerance", None),
+                          progress)
+    if plane is not None:
+        param, q = symmetric_quads(mesh, fr.power, plane, progress, deadline, keep_small, quad_options)
+    else:
+        param, q = feature_line_quads(mesh, fr, progress, deadline, quad_options)
+        quad_options = {k: v for k, v in quad_options.items() if k not in QUAD_ONLY_OPTIONS}
+        q = small_components_stage(mesh, fr, q, param.h, keep_small, deadline, progress, quad_options)
     record_count(param, q, quad_options.get("target_quads"))
     if not len(q.Q):
         raise SolveError("the quad extraction gave no quads (the mesh is too small or too coarse for the "
@@ -1048,6 +1057,71 @@ def quad_stages(mesh: Mesh, fr: FieldResult, progress: Progress | None = None, *
         met = quad_metrics(q.Vq, q.Q, mesh.V, mesh.F)
     q.attributes = quad_attributes(mesh, q.Vq, q.Q)
     return param, q, met
+
+
+def resolve_plane(mesh: Mesh, symmetry, tolerance: float | None, progress: Progress) -> MirrorPlane | None:
+    """The mirror plane of ``--symmetry`` (None without it; a :class:`MirrorPlane` is taken as
+    it is), said in one line. ``auto`` refuses when none fits; a plane asked for by axis is
+    used however well it fits, with a warning past the tolerance (the quads then mirror the
+    half on the positive side)."""
+    if symmetry is None or isinstance(symmetry, MirrorPlane):
+        return symmetry
+    tolerance = DEFAULT_TOLERANCE if tolerance is None else float(tolerance)
+    with progress.stage("mirror plane") as st:
+        plane = mirror_plane(mesh.V, mesh.F, symmetry, tolerance)
+        st["info"] = plane.label
+    progress.message(f"mirror plane {plane.describe()}")
+    if plane.error > tolerance:
+        progress.message(f"warning: the mesh is not symmetric about {symmetry} (mirror error above the tolerance "
+                         f"{100 * tolerance:.2g} %): the quads mirror its half on the + side")
+    return plane
+
+
+def symmetric_quads(mesh: Mesh, power, plane: MirrorPlane, progress: Progress, deadline, keep_small: bool,
+                    quad_options: dict):
+    """Mirror-symmetric quads (issue 15): the mesh cut along ``plane``, the quads of its +
+    half (the symmetric field, :func:`crosslift.field.symmetry.half_field`; the plane is a
+    boundary, so an iso-line of the map) mirrored and welded on the plane
+    (:func:`crosslift.quad.symmetry.mirror_quads`). The quad size is the whole mesh's. Returns
+    (param of the half, QuadMesh of the whole)."""
+    h = quad_options.get("h")
+    if h is None:
+        h = target_edge_length(mesh.V, mesh.F, quad_options.get("scale"), quad_options.get("target_quads"))
+    with progress.stage("mirror cut") as st:
+        half = cut_along_plane(mesh.V, mesh.F, plane)
+        hp = half_field(mesh.V, mesh.F, power, half, plane.point, plane.normal)
+        st["info"] = f"{len(half.F)} triangles on the + side, {len(half.plane_edges)} edges on the plane"
+    opts = {k: v for k, v in quad_options.items() if k not in ("scale", "target_quads", "h", "feature_edges")}
+    if quad_options.get("feature_edges") is not None:
+        # the input's feature edges on the + side, in the half's vertices (the mirror copies them)
+        opts["feature_edges"] = half.map_edges(quad_options["feature_edges"])
+    if opts.get("vertex_density") is not None:
+        # a painted density at the half's vertices: that of the nearest input vertex (the cut adds
+        # vertices on the plane)
+        opts["vertex_density"] = np.asarray(opts["vertex_density"])[cKDTree(mesh.V).query(half.V)[1]]
+    # the count is the whole mesh's through h (no calibration on the half: it would count half)
+    param, q = mesh_quads(half.V, half.F, hp, progress, deadline=deadline, h=h, **opts)
+    opts = {k: v for k, v in opts.items() if k not in QUAD_ONLY_OPTIONS}
+    q = small_components_stage(Mesh(half.V, half.F), FieldResult(hp, None, None), q, param.h, keep_small,
+                               deadline, progress, opts)
+    with progress.stage("mirror quads") as st:
+        # boundary vertices of the half within half a quad of the plane chain belong on it (a
+        # working mesh leaves them near it); two quads, the reach of the extraction's snapping
+        # onto the boundary, merged distinct vertices on the cow at 500 quads
+        q = mirror_quads(q, plane, mesh.V, mesh.F, half.parent, tol=0.5 * param.h,
+                         plane_segments=half.V[half.plane_edges], other_segments=half.V[half.other_boundary])
+        sym = q.diagnostics["symmetry"]
+        st["info"] = f"{sym['plane_edges']} quad edges on the plane, mirror error {sym['quad_mirror_error']:.2g}"
+    return param, q
+
+
+def symmetrize_field(mesh: Mesh, fr: FieldResult, plane: MirrorPlane, n: int = 4) -> FieldResult:
+    """``fr`` with its field merged with its mirror image (the guidance of both sides), in place."""
+    fr.power = symmetric_field(mesh.V, mesh.F, fr.power, plane.point, plane.normal, n)
+    fr.face_dirs = field_directions(mesh.V, mesh.F, fr.power, n)
+    fr.indices = vertex_indices(mesh.V, mesh.F, fr.power, n)
+    fr.diagnostics["symmetry"] = plane.to_dict()
+    return fr
 
 
 def run(mesh_or_path, prior="geometry", out_dir=None, progress: Progress | None = None,
@@ -1105,8 +1179,12 @@ def run(mesh_or_path, prior="geometry", out_dir=None, progress: Progress | None 
     if isinstance(prior, str) and prior not in GEOMETRIC:
         prior = get_prior(prior, **(prior_options or {}))
     mesh = load_stage(mesh_or_path, texture, progress)
+    quad_options = dict(quad_options or {})
     if quad:
-        check_quad_size(mesh, **(quad_options or {}))
+        check_quad_size(mesh, **quad_options)
+    # before the field: an input without a mirror plane is refused before the costly stages
+    plane = resolve_plane(mesh, quad_options.get("symmetry"), quad_options.get("symmetry_tolerance"), progress)
+    quad_options["symmetry"] = plane
     stages: dict = {}
     cache = None
     if out_dir is not None:
@@ -1115,6 +1193,8 @@ def run(mesh_or_path, prior="geometry", out_dir=None, progress: Progress | None 
             cache = reuse_renders(mesh, opts, out_dir, stages, progress)
     gdir = os.path.join(out_dir, "guidance") if out_dir is not None else None
     fr = compute_field(mesh, prior, opts, gdir, progress, stages)
+    if plane is not None:
+        fr = symmetrize_field(mesh, fr, plane, opts.n)
     result = Result(mesh, fr, stages, out_dir=out_dir)
     if out_dir is not None:
         _write_field_stage(result, opts, cache, progress, picture_resolution)
@@ -1191,6 +1271,8 @@ def _quad_stage(result: Result, quad_options: dict, progress: Progress, picture_
     ok = quads_ok(result.quads) and met.is_pure_quad and met.is_manifold
     result.metrics["holes"] = bool(getattr(result.quads, "has_holes", False))
     stem, ext = os.path.splitext(quads_name)
+    if "symmetry" in result.quads.diagnostics:
+        result.metrics["symmetry"] = result.quads.diagnostics["symmetry"]
     result.status.append((ok, "pure quad, manifold" if ok else
                           "the quad mesh is not pure quad, not manifold or has holes (see "
                           f"metrics); written as {stem}_broken{ext}"))

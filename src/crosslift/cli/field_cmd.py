@@ -108,6 +108,9 @@ def add_parser(sub):
     p.add_argument("mesh", help="input triangle mesh")
     p.add_argument("-o", "--out", required=True, help="output folder")
     add_field_options(p)
+    from crosslift.cli.run_cmd import add_symmetry_options
+
+    add_symmetry_options(p.add_argument_group("symmetry"))
     return p
 
 
@@ -253,10 +256,13 @@ def run(args) -> int:
 
     progress = Progress(quiet=args.quiet, json_lines=args.json)
     t0 = time.perf_counter()
+    from crosslift.cli.run_cmd import symmetry_options
+
     kwargs = job_kwargs(args)
+    sym = symmetry_options(args)
     with output_folder(args, "field"):
         res = run_pipeline(args.mesh, out_dir=args.out, progress=progress, quad=False, report=False,
-                           config=used_config(args), **kwargs)
+                           config=used_config(args), quad_options=sym, **kwargs)
     d = res.field.diagnostics["singularities"]
     paths = res.paths
     nz = res.field.diagnostics.get("near_zero_faces", 0)
@@ -275,6 +281,10 @@ def run(args) -> int:
               f"singularities, index sum {d['index_sum']:g})")
         if "picture" in paths:
             print(f"picture: {paths['picture']}")
+        if "symmetry" in res.field.diagnostics:
+            sym = res.field.diagnostics["symmetry"]
+            print(f"mirror plane: {sym['label']} (the input's mirror error {100 * sym['error']:.2g} % of the diagonal); "
+                  "the field is merged with its mirror image")
         for line in coverage_lines(res):
             print(line)
     return 0

@@ -78,6 +78,10 @@ def print_summary(args, mesh, param, q, met, elapsed):
     print(f"holes            {'yes' if q.has_holes else 'no'} ({d['hole_vertices']} quad boundary vertices inside the "
           f"input surface; {d['filled_holes']} small holes closed, {d['dropped_squares']} squares dropped, "
           f"{param.diagnostics.get('flipped', 0)} flipped triangles in the map)")
+    if "symmetry" in d:
+        s = d["symmetry"]
+        print(f"symmetry         {s['label']}: {s['plane_edges']} quad edges on the plane, mirror error of the quads "
+              f"{s['quad_mirror_error']:.2g}, of the input {100 * s['error']:.2g} % of the diagonal")
     if len(q.Q):
         print(f"scaled Jacobian  mean {met.sj_mean:.4f}  min {met.sj_min:.4f}")
     print(f"time             {elapsed:.2f} s")

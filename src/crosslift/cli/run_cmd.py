@@ -27,6 +27,31 @@ def default_out(mesh: str) -> str:
     return os.path.join(folder, os.path.splitext(name)[0] + "_crosslift")
 
 
+def add_symmetry_options(g):
+    """``--symmetry`` and ``--symmetry-tolerance`` (run, quad and field)."""
+    g.add_argument("--symmetry", choices=("x", "y", "z", "auto"), default=None,
+                   help="mirror symmetry: the field merged with its mirror image and the quads of the half on the + "
+                        "side of a mirror plane normal to the axis (its offset fitted; auto: the best plane along the "
+                        "principal or coordinate axes, refused when none fits) mirrored, with quad edges on the plane")
+    g.add_argument("--symmetry-tolerance", type=float, default=None,
+                   help="largest mean distance of the mirrored surface from the surface, as a fraction of the "
+                        "diagonal, that --symmetry auto accepts (default 0.005)")
+
+
+def symmetry_options(args) -> dict:
+    """The pipeline's ``symmetry`` and ``symmetry_tolerance`` from the flags (checked)."""
+    from crosslift.errors import InputError
+
+    kw = {}
+    if getattr(args, "symmetry", None) is not None:
+        kw["symmetry"] = args.symmetry
+    if getattr(args, "symmetry_tolerance", None) is not None:
+        if getattr(args, "symmetry", None) is None:
+            raise InputError("--symmetry-tolerance needs --symmetry (x, y, z or auto)")
+        kw["symmetry_tolerance"] = args.symmetry_tolerance
+    return kw
+
+
 def add_quad_options(p, stop_option: bool = True):
     """The options of ``crosslift quad``, shared by ``crosslift run`` (which also has ``--no-quads``)."""
     q = p.add_argument_group("quads")
@@ -56,6 +81,7 @@ def add_quad_options(p, stop_option: bool = True):
     q.add_argument("--count-reruns", type=int, default=None, metavar="N",
                    help="with --quads: map again with a rescaled quad size, up to N times, while the count is "
                         "off by more than 2.5%% (default 2; 0: one try)")
+    add_symmetry_options(q)
     if stop_option:
         q.add_argument("--no-quads", action="store_true", help="stop after the field")
         q.add_argument("--quad-format", default="obj", choices=("obj", "ply", "off", "glb", "gltf"),
@@ -95,6 +121,7 @@ def quad_options(args) -> dict:
         kw["density"] = args.density
     if getattr(args, "count_reruns", None) is not None:
         kw["count_reruns"] = check_range("count_reruns", args.count_reruns)
+    kw.update(symmetry_options(args))
     if args.time_limit is not None and not args.time_limit > 0:
         raise InputError(f"--time-limit must be positive seconds, got {args.time_limit}")
     if args.scale is not None:
@@ -144,6 +171,11 @@ def summary_lines(res) -> list[tuple[bool, str]]:
         asked = (f", {count['asked']} asked: {100 * count['error']:+.1f} %" if count.get("asked") else "")
         lines.append((True, f"quads: {res.paths.get('quads')} ({m['faces']} faces{asked}, SJ mean {m['sj_mean']:.4f}, "
                             f"irregular {m['iv_pct']:.2f} %)"))
+    sym = (res.metrics or {}).get("symmetry") or res.field.diagnostics.get("symmetry")
+    if sym:
+        lines.append((True, f"mirror plane: {sym['label']}, normal ({', '.join(f'{x:.4f}' for x in sym['normal'])}), "
+                            f"the input's mirror error {100 * sym['error']:.2g} % of the diagonal"
+                            + (f"; {sym['plane_edges']} quad edges on it" if "plane_edges" in sym else "")))
     lines += [(True, line) for line in coverage_lines(res)]
     if "report" in res.paths:
         lines.append((True, f"report: {res.paths['report']}"))
