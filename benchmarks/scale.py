@@ -154,10 +154,13 @@ def scale_table(args):
         path = make_mesh(args.work, args.base, level)
         mesh = load_mesh(path)
         out = os.path.join(args.work, f"run_loop{level}")
-        cmd = ["run", path, "-o", out, "--prior", "curvature", "--quads", str(args.quads)] + args.extra
+        # --overwrite: the folder of an earlier benchmark run is ours to replace
+        cmd = ["run", path, "-o", out, "--prior", "curvature", "--quads", str(args.quads), "--overwrite"] + args.extra
         rc, wall, cpu, rss = child_rusage(cmd, out + ".log")
         row = dict(level=level, faces=len(mesh.F), method="crosslift", rc=rc, wall=wall, cpu=cpu, rss=rss)
         try:
+            if rc != 0:  # never report an earlier run's files as this one's
+                raise ValueError(f"crosslift exited {rc}, see {out}.log")
             diag = json.load(open(os.path.join(out, "diagnostics.json")))
             row["stages"] = diag.get("timings", {})
             row["working_mesh"] = diag.get("working_mesh", {})
