@@ -26,10 +26,11 @@ from crosslift.quad.size import target_edge_length
 __all__ = ["COUNT_TOLERANCE", "COUNT_RERUNS", "COUNT_ACCEPT", "count_error", "next_edge_length", "try_rank",
            "quads_for_count"]
 
-# a rerun is made when the count is off by more than this (2.5 %: the issue asks for 5 %, and a
+# a rerun is made when the count is off by more than this (4 %: the issue asks for 5 %, and a
 # rescaled map lands within about 2 % of its own prediction, so a try that triggers no rerun
-# and a rescaled one are both inside 5 %)
-COUNT_TOLERANCE = 0.025
+# and a rescaled one are both inside 5 %). A rerun costs a whole map: at 2.5 % the 213k-triangle
+# scale mesh (20000 asked, 2.9 % short) doubled its quad stage (benchmarks/README.md, Scale)
+COUNT_TOLERANCE = 0.04
 COUNT_RERUNS = 2
 # the error the issue accepts: a try within it and without inverted quads beats a closer count
 COUNT_ACCEPT = 0.05
