@@ -65,7 +65,7 @@ from crosslift.outputs import (
 from crosslift.priors import get_prior
 from crosslift.priors.base import GEOMETRIC
 from crosslift.progress import Deadline, Progress
-from crosslift.quad.count import COUNT_RERUNS, quads_for_count
+from crosslift.quad.count import COUNT_RERUNS, calibrate_count, quads_for_count
 from crosslift.quad.density import face_density_from_vertices, painted_vertex_density, quad_density
 from crosslift.quad.attributes import quad_attributes
 from crosslift.quad.extract import extract_quads
@@ -1044,7 +1044,7 @@ def quad_stages(mesh: Mesh, fr: FieldResult, progress: Progress | None = None, *
     plane = resolve_plane(mesh, quad_options.pop("symmetry", None), quad_options.pop("symmetry_tolerance", None),
                           progress)
     if plane is not None:
-        param, q = symmetric_quads(mesh, fr.power, plane, progress, deadline, keep_small, quad_options)
+        param, q = counted_symmetric_quads(mesh, fr.power, plane, progress, deadline, keep_small, quad_options)
     else:
         param, q = feature_line_quads(mesh, fr, progress, deadline, quad_options)
         quad_options = {k: v for k, v in quad_options.items() if k not in QUAD_ONLY_OPTIONS}
@@ -1112,6 +1112,27 @@ def symmetric_quads(mesh: Mesh, power, plane: MirrorPlane, progress: Progress, d
                          plane_segments=half.V[half.plane_edges], other_segments=half.V[half.other_boundary])
         sym = q.diagnostics["symmetry"]
         st["info"] = f"{sym['plane_edges']} quad edges on the plane, mirror error {sym['quad_mirror_error']:.2g}"
+    return param, q
+
+
+def counted_symmetric_quads(mesh: Mesh, power, plane: MirrorPlane, progress: Progress, deadline, keep_small: bool,
+                            quad_options: dict):
+    """:func:`symmetric_quads`, with a count asked for (``target_quads``) calibrated to it over
+    the whole mirrored mesh (:func:`crosslift.quad.count.calibrate_count`, ``count_reruns``
+    reruns at most)."""
+    asked = quad_options.get("target_quads")
+    reruns = quad_options.get("count_reruns")
+    reruns = COUNT_RERUNS if reruns is None else int(reruns)
+    if asked is None or reruns <= 0:
+        return symmetric_quads(mesh, power, plane, progress, deadline, keep_small, quad_options)
+    h0 = quad_options.get("h") or target_edge_length(mesh.V, mesh.F, target_quads=int(asked))
+
+    def make(edge):
+        return symmetric_quads(mesh, power, plane, progress, deadline, keep_small, dict(quad_options, h=edge))
+
+    param, q, rec = calibrate_count(make, int(asked), float(h0), deadline, reruns=reruns)
+    progress.message(f"mirrored quads: {rec['got']} for {rec['asked']} asked ({100 * rec['error']:+.1f} %, "
+                     f"{len(rec['tries'])} {'try' if len(rec['tries']) == 1 else 'tries'})")
     return param, q
 
 

@@ -5,7 +5,7 @@ import pytest
 from quad.helpers import icosphere, torus
 
 from crosslift.field.power_field import smoothest_field
-from crosslift.quad.count import count_error, next_edge_length, quads_for_count
+from crosslift.quad.count import COUNT_RERUNS, count_error, next_edge_length, quads_for_count
 
 
 def test_next_edge_length_scales_with_the_square_root_then_the_secant():
@@ -22,6 +22,12 @@ def test_next_edge_length_scales_with_the_square_root_then_the_secant():
     # the slope is kept within [-4, -1]: a flat step of the count does not send h anywhere
     h = next_edge_length([[1.0, 950], [0.99, 950]], 1000)
     assert 0.9 < h < 0.99
+    # bracketed (a noisy count: the smaller h gave fewer quads): between the closest on each side
+    tries = [[0.1877, 372], [0.1810, 364], [0.1647, 434]]
+    h = next_edge_length(tries, 400)
+    assert 0.1647 < h < 0.1877
+    lo, hi = np.log(0.1647), np.log(0.1877)
+    assert lo + 0.1 * (hi - lo) <= np.log(h) <= hi - 0.1 * (hi - lo)
 
 
 @pytest.mark.parametrize("shape", ["sphere", "torus"])
@@ -32,7 +38,7 @@ def test_the_count_lands_within_five_percent(shape):
         param, q, rec = quads_for_count(V, F, power, asked)
         assert abs(count_error(len(q.Q), asked)) <= 0.05, rec
         assert rec["got"] == len(q.Q) and param.diagnostics["count"] is rec
-        assert len(rec["tries"]) <= 3
+        assert len(rec["tries"]) <= 1 + COUNT_RERUNS
 
 
 def test_no_rerun_when_asked_for_none():

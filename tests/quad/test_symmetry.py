@@ -95,6 +95,19 @@ def test_a_symmetric_shape_gives_mirror_symmetric_quads_with_edges_on_the_plane(
     assert length == pytest.approx(section_length(V, F, plane), rel=0.03)
     # the chain is a closed loop: every vertex on it has two edges on it
     assert np.all(np.bincount(on.ravel())[np.unique(on)] == 2)
+    # the count asked for holds for the mirrored whole (issue 15: within 5 %)
+    rec = q.diagnostics["count"]
+    assert rec["asked"] == 400 and abs(len(q.Q) - 400) <= 0.05 * 400
+
+
+def test_the_mirrored_count_is_calibrated_and_one_try_is_not():
+    V, F = mirror_shape()
+    mesh = from_arrays(V, F)
+    fr = compute_field(mesh, "smooth")
+    _, q, _ = quad_stages(mesh, fr, symmetry="x", target_quads=250)
+    tries = q.diagnostics["count"]["tries"]
+    assert abs(len(q.Q) - 250) <= 0.05 * 250 and len(tries) >= 1
+    assert tries[0][1] == quad_stages(mesh, fr, symmetry="x", target_quads=250, count_reruns=0)[1].Q.shape[0]
 
 
 def test_an_open_mesh_is_mirrored_with_its_boundary():

@@ -80,7 +80,7 @@ def add_quad_options(p, stop_option: bool = True):
                         "4^(red-blue) (red 4x the quads, blue a quarter, white/grey/black 1x)")
     q.add_argument("--count-reruns", type=int, default=None, metavar="N",
                    help="with --quads: map again with a rescaled quad size, up to N times, while the count is "
-                        "off by more than 4%% (default 2; 0: one try)")
+                        "off by more than 4%% (default 3; 0: one try)")
     add_symmetry_options(q)
     if stop_option:
         q.add_argument("--no-quads", action="store_true", help="stop after the field")

@@ -24,14 +24,16 @@ from crosslift.quad.seamless import parameterize
 from crosslift.quad.size import target_edge_length
 
 __all__ = ["COUNT_TOLERANCE", "COUNT_RERUNS", "COUNT_ACCEPT", "count_error", "next_edge_length", "try_rank",
-           "quads_for_count"]
+           "quads_for_count", "calibrate_count"]
 
 # a rerun is made when the count is off by more than this (4 %: the issue asks for 5 %, and a
 # rescaled map lands within about 2 % of its own prediction, so a try that triggers no rerun
 # and a rescaled one are both inside 5 %). A rerun costs a whole map: at 2.5 % the 213k-triangle
 # scale mesh (20000 asked, 2.9 % short) doubled its quad stage (benchmarks/README.md, Scale)
 COUNT_TOLERANCE = 0.04
-COUNT_RERUNS = 2
+# at most this many reruns: the count is a noisy step function of the edge length at coarse sizes,
+# and the third rerun is the first that can interpolate inside a bracket found by the first two
+COUNT_RERUNS = 3
 # the error the issue accepts: a try within it and without inverted quads beats a closer count
 COUNT_ACCEPT = 0.05
 
@@ -46,6 +48,18 @@ def next_edge_length(tries, target_quads: int) -> float:
     asked)`` after one (the count goes with ``1 / h**2``), then the secant of ``log quads`` over
     ``log h`` through the last two, its slope kept within [-4, -1] (the rounding makes the count
     a step function of ``h``, so two close tries can give any slope)."""
+    below = [t for t in tries if 0 < t[1] < target_quads]
+    above = [t for t in tries if t[1] > target_quads]
+    if below and above:
+        # the count is bracketed: interpolate (log-log) between the closest try on either side.
+        # The rounding makes the count a noisy step function of h (a smaller h may even give
+        # fewer quads), so a secant through the last two can leave a bracket it had found
+        hb, gb = max(below, key=lambda t: t[1])
+        ha, ga = min(above, key=lambda t: t[1])
+        if gb != ga and hb != ha:
+            t = np.log(target_quads / gb) / np.log(ga / gb)
+            return float(np.exp(np.log(hb) + float(np.clip(t, 0.1, 0.9)) * np.log(ha / hb)))
+        return float(np.sqrt(ha * hb))
     h, got = tries[-1]
     slope = -2.0
     if len(tries) > 1:
@@ -97,11 +111,23 @@ def quads_for_count(V, F, power, target_quads: int, h: float | None = None, dead
     param_options.pop("target_quads", None)
     param_options.pop("scale", None)
     h = float(target_edge_length(V, F, target_quads=target_quads) if h is None else h)
+
+    def make(edge):
+        param = parameterize(V, F, power, h=edge, deadline=deadline, **param_options)
+        return param, extract_quads(param, deadline=deadline, **(extract_options or {}))
+
+    return calibrate_count(make, target_quads, h, deadline, tolerance, reruns)
+
+
+def calibrate_count(make, target_quads: int, h: float, deadline: Deadline | None = None,
+                    tolerance: float = COUNT_TOLERANCE, reruns: int = COUNT_RERUNS):
+    """The loop of :func:`quads_for_count` around any quad maker: ``make(h)`` returns
+    ``(param, quads)`` for an edge length ``h`` (one map and extraction, or the mirrored halves
+    of ``--symmetry``). Returns ``(param, quads, record)`` as :func:`quads_for_count`."""
     tries, best, longest = [], None, 0.0
     for attempt in range(int(reruns) + 1):
         t0 = time.perf_counter()
-        param = parameterize(V, F, power, h=h, deadline=deadline, **param_options)
-        q = extract_quads(param, deadline=deadline, **(extract_options or {}))
+        param, q = make(h)
         longest = max(longest, time.perf_counter() - t0)
         got = len(q.Q)
         tries.append([h, got])
@@ -111,7 +137,8 @@ def quads_for_count(V, F, power, target_quads: int, h: float | None = None, dead
         # a count within the tolerance ends it, unless that map folded a quad
         if got == 0 or (key[2] <= tolerance and not key[1]) or attempt == reruns:
             break
-        if deadline.limit is not None and deadline.limit - (time.perf_counter() - deadline.t0) < 1.5 * longest:
+        if (deadline is not None and deadline.limit is not None
+                and deadline.limit - (time.perf_counter() - deadline.t0) < 1.5 * longest):
             break  # no room for another try: the best so far
         h = next_edge_length(tries, target_quads)
     param, q, _ = best
