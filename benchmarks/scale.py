@@ -70,6 +70,28 @@ def make_mesh(work, base, level):
     return path
 
 
+def make_faces_mesh(work, base, faces):
+    """``base`` Loop-subdivided until it has at least ``faces`` triangles, then decimated to
+    ``faces`` (``crosslift.mesh.simplify.decimate``; a scan-like irregular triangulation), as
+    binary PLY in ``work`` (cached): the issue's "1M triangles" exactly."""
+    import trimesh
+
+    from crosslift.mesh.load import load_mesh
+    from crosslift.mesh.simplify import decimate
+
+    name = os.path.splitext(os.path.basename(base))[0]
+    path = os.path.join(work, f"{name}_{faces}.ply")
+    if not os.path.exists(path):
+        level = 0
+        while len(load_mesh(make_mesh(work, base, level)).F) < faces:
+            level += 1
+        m = load_mesh(make_mesh(work, base, level))
+        V, F = decimate(m.V, m.F, faces, compact=True)
+        trimesh.Trimesh(V, F, process=False).export(path + ".tmp.ply")
+        os.replace(path + ".tmp.ply", path)
+    return path
+
+
 def child_rusage(cmd, log):
     """Run ``cmd``; returns (return code, wall s, CPU s, peak RSS bytes) of that child alone."""
     wrapper = ("import resource, runpy, sys, json, time\n"
@@ -150,8 +172,9 @@ def scale_table(args):
 
     os.makedirs(args.work, exist_ok=True)
     rows = []
-    for level in args.levels:
-        path = make_mesh(args.work, args.base, level)
+    inputs = [(level, make_mesh(args.work, args.base, level)) for level in args.levels]
+    inputs += [(f"f{n}", make_faces_mesh(args.work, args.base, n)) for n in args.faces]
+    for level, path in inputs:
         mesh = load_mesh(path)
         out = os.path.join(args.work, f"run_loop{level}")
         # --overwrite: the folder of an earlier benchmark run is ours to replace
@@ -347,7 +370,10 @@ def memory_table(args):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--base", default="cheburashka.obj", help="shared mesh to subdivide")
-    ap.add_argument("--levels", type=int, nargs="+", default=[2, 3], help="Loop subdivision levels (2: 213k, 3: 853k, 4: 3.4M)")
+    ap.add_argument("--levels", type=int, nargs="*", default=[2, 3],
+                    help="Loop subdivision levels (2: 213k, 3: 853k, 4: 3.4M; none with --faces alone)")
+    ap.add_argument("--faces", type=int, nargs="*", default=[], metavar="N",
+                    help="also meshes of exactly N triangles (subdivided, then decimated to N; e.g. 1000000)")
     ap.add_argument("--quads", type=int, default=20000, help="quad count of every method")
     ap.add_argument("--peers", nargs="*", default=["quadriflow", "instant-meshes"])
     ap.add_argument("--timeout", type=float, default=1800.0)

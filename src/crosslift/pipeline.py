@@ -882,7 +882,7 @@ def mesh_quads(V, F, power, progress: Progress | None = None, working_mesh: str 
     if wm is None:
         return _param_and_extract(V, F, power, progress, deadline, dict(quad_options, density=density), count)
     opts = {k: v for k, v in quad_options.items() if k not in ("scale", "target_quads", "h", "feature_edges")}
-    if quad_options.get("feature_edges") is not None:
+    if quad_options.get("feature_edges") is not None and len(quad_options["feature_edges"]):
         # vertex pairs of the input: the simplified mesh has other vertices
         progress.message("the sharp edges are not held as quad edges on the working mesh (--working-mesh off does)")
     if density is not None:

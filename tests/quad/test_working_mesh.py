@@ -200,3 +200,16 @@ def test_cli_working_mesh_options(tmp_path, capsys):
     assert code == 2 and err[-1].startswith("crosslift: error: --triangles-per-quad must be positive")
     with pytest.raises(SystemExit):
         main(["run", str(mesh), "-o", str(tmp_path / "out"), "--working-mesh", "sometimes"])
+
+
+def test_a_simplifier_that_gives_up_hands_over_to_the_next(monkeypatch):
+    """libigl's qslim returns empty arrays when it gives up (seen on a 1M-triangle decimated
+    scan): the next simplifier is used and the reason recorded, no IndexError."""
+    import igl
+
+    m = torus()
+    monkeypatch.setattr(igl, "qslim", lambda V, F, n: (np.zeros((0, 0)), np.zeros((0, 0), np.int32)))
+    wm = simplify_mesh(m.V, m.F, len(m.F) // 6, methods=("fast-then-qslim", "fast-simplification"))
+    assert wm.method == "fast-simplification"
+    assert any("fast-then-qslim: returned no triangles" in t for t in wm.tried)
+    assert topology_signature(wm.V, wm.F) == topology_signature(m.V, m.F)

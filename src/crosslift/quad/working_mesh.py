@@ -180,6 +180,11 @@ def simplify_mesh(V, F, target_faces: int, methods=METHODS, closest=None, progre
         except DependencyError as exc:
             tried.append(f"{method}: {exc}")
             continue
+        if Fw.ndim != 2 or Fw.shape[1] != 3 or len(Fw) == 0:
+            # libigl's qslim and decimate return empty arrays when they give up (e.g. on an
+            # input they find not edge-manifold): the next simplifier is tried
+            tried.append(f"{method}: returned no triangles")
+            continue
         used = np.zeros(len(Vw), dtype=bool)
         used[Fw.ravel()] = True
         remap = np.cumsum(used) - 1
