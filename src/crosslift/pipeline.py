@@ -65,7 +65,7 @@ from crosslift.outputs import (
 from crosslift.priors import get_prior
 from crosslift.priors.base import GEOMETRIC
 from crosslift.progress import Deadline, Progress
-from crosslift.quad.count import COUNT_RERUNS, calibrate_count, quads_for_count
+from crosslift.quad.count import COUNT_RERUNS, calibrate_count, count_line, quads_for_count
 from crosslift.quad.density import face_density_from_vertices, painted_vertex_density, quad_density
 from crosslift.quad.attributes import quad_attributes
 from crosslift.quad.extract import extract_quads
@@ -250,10 +250,11 @@ class RenderStage:
     views: list
 
 
-def make_cameras(mesh: Mesh, opts: FieldOptions, info: dict | None = None) -> list:
+def make_cameras(mesh: Mesh, opts: FieldOptions, info: dict | None = None, enclosed=None) -> list:
     """The canonical views asked for, then the extra ones: ``extra_views`` Fibonacci views, or
     with ``"auto"`` the views :func:`crosslift.views.planning.plan_views` adds (``info``, when
-    given, receives what the planner did)."""
+    given, receives what the planner did; ``enclosed``, the mesh's
+    :func:`crosslift.views.planning.enclosed_faces` when already known)."""
 
     up = parse_up(opts.up)
     names = select_canonical(opts.views)
@@ -261,7 +262,7 @@ def make_cameras(mesh: Mesh, opts: FieldOptions, info: dict | None = None) -> li
     if opts.extra_views != AUTO:
         return cams + fibonacci_views(mesh.V, opts.extra_views, opts.resolution, up=up)
     plan = plan_views(mesh.V, mesh.F, cams, weak=opts.coverage_threshold, max_weak_area=opts.weak_area,
-                      budget=int(opts.view_budget), resolution=opts.resolution, up=up)
+                      budget=int(opts.view_budget), resolution=opts.resolution, up=up, enclosed=enclosed)
     if info is not None:
         before = coverage_summary(mesh.V, mesh.F, plan.weights_before, opts.coverage_threshold, plan.enclosed)
         after = coverage_summary(mesh.V, mesh.F, plan.weights_after, opts.coverage_threshold, plan.enclosed)
@@ -273,10 +274,12 @@ def make_cameras(mesh: Mesh, opts: FieldOptions, info: dict | None = None) -> li
     return cams + plan.cameras
 
 
-def render_stage(mesh: Mesh, opts: FieldOptions, cameras=None, info: dict | None = None) -> RenderStage:
-    """Render depth, normals, shaded and textured images of every view."""
+def render_stage(mesh: Mesh, opts: FieldOptions, cameras=None, info: dict | None = None,
+                 enclosed=None) -> RenderStage:
+    """Render depth, normals, shaded and textured images of every view (the cameras of
+    :func:`make_cameras` unless given)."""
 
-    cams = cameras if cameras is not None else make_cameras(mesh, opts, info)
+    cams = cameras if cameras is not None else make_cameras(mesh, opts, info, enclosed)
     return RenderStage(cams, render_views(mesh, cams))
 
 
@@ -607,7 +610,7 @@ def compute_field(mesh: Mesh, prior, opts: FieldOptions | None = None, out_dir=N
     diagnostics["views"] = _view_rows(solver, render, guidance, dirs, bps, view_fields)
     weight = guided_view_weight(solver, render, guidance, bps, view_fields)
     diagnostics["coverage_report"] = coverage_summary(mesh.V, mesh.F, weight, opts.coverage_threshold,
-                                                      enclosed_faces(mesh.V, mesh.F))
+                                                      enclosed_stage(mesh, stages))
     if stages.get("view_plan"):
         diagnostics["view_plan"] = stages["view_plan"]
     progress.message(coverage_line(diagnostics["coverage_report"]))
@@ -623,7 +626,8 @@ def image_stages(mesh: Mesh, prior, opts: FieldOptions, out_dir, progress: Progr
     ``stages``; returns (render, guidance, directions, backprojected)."""
     plan_info = stages.setdefault("view_plan", {})
     with progress.stage("render") as st:
-        render = stages.get("render") or render_stage(mesh, opts, stages.get("cameras"), plan_info)
+        render = stages.get("render") or render_stage(mesh, opts, stages.get("cameras"), plan_info,
+                                                      enclosed_stage(mesh, stages))
         st["info"] = f"{len(render.cameras)} views at {opts.resolution} px"
     stages["render"] = render
     if plan_info:
@@ -756,13 +760,21 @@ class Result:
     out_dir: str | None = None
 
 
+def enclosed_stage(mesh: Mesh, stages: dict) -> np.ndarray:
+    """The faces no outside camera sees (:func:`crosslift.views.planning.enclosed_faces`), cast
+    once per run and kept in ``stages["enclosed"]`` for the view planner and the coverage report."""
+    if stages.get("enclosed") is None or len(stages["enclosed"]) != mesh.n_faces:
+        stages["enclosed"] = enclosed_faces(mesh.V, mesh.F)
+    return stages["enclosed"]
+
+
 def reuse_renders(mesh: Mesh, opts: FieldOptions, out_dir, stages: dict, progress: Progress):
     """Put a previous run's renders into ``stages`` when the mesh and cameras are unchanged.
 
     Returns (cache path, key, reused?)."""
 
 
-    cams = make_cameras(mesh, opts, stages.setdefault("view_plan", {}))
+    cams = make_cameras(mesh, opts, stages.setdefault("view_plan", {}), enclosed_stage(mesh, stages))
     key = render_key(mesh, cams)
     path = os.path.join(out_dir, "views", "rasters.npz")
     rasters = load_rasters(path, key, mesh, cams)
@@ -940,8 +952,7 @@ def _param_and_extract(V, F, power, progress: Progress, deadline, quad_options: 
         with progress.stage("parameterization and extraction") as st:
             param, q, rec = quads_for_count(V, F, power, int(asked), h=quad_options.get("h"), deadline=deadline,
                                             reruns=reruns, **opts)
-            st["info"] = (f"{rec['got']} faces for {rec['asked']} asked ({100 * rec['error']:+.1f} %, "
-                          f"{len(rec['tries'])} {'try' if len(rec['tries']) == 1 else 'tries'})")
+            st["info"] = count_line(rec)
         return param, q
     with progress.stage("parameterization"):
         param = parameterize(V, F, power, deadline=deadline, **quad_options)
@@ -1131,8 +1142,7 @@ def counted_symmetric_quads(mesh: Mesh, power, plane: MirrorPlane, progress: Pro
         return symmetric_quads(mesh, power, plane, progress, deadline, keep_small, dict(quad_options, h=edge))
 
     param, q, rec = calibrate_count(make, int(asked), float(h0), deadline, reruns=reruns)
-    progress.message(f"mirrored quads: {rec['got']} for {rec['asked']} asked ({100 * rec['error']:+.1f} %, "
-                     f"{len(rec['tries'])} {'try' if len(rec['tries']) == 1 else 'tries'})")
+    progress.message(f"mirrored quads: {count_line(rec)}")
     return param, q
 
 

@@ -203,3 +203,29 @@ def test_planner_spends_no_views_on_enclosed_faces():
     assert plan.enclosed[n_outer:].all() and not plan.weights_after[n_outer:].any()
     assert plan.reason == "covered" and len(plan.cameras) < 12
     assert plan.history[-1]["weak_area"] <= 0.01
+
+
+def test_a_run_casts_the_enclosed_faces_once(tmp_path, monkeypatch):
+    """The planner and the coverage report share one cast (pipeline.enclosed_stage)."""
+    import textured
+
+    import crosslift.pipeline as pipeline
+    from crosslift.mesh.load import load_mesh
+    from crosslift.pipeline import FieldOptions, compute_field
+
+    import crosslift.views.planning as planning
+
+    calls = []
+    real = planning.enclosed_faces
+
+    def counted(V, F, raycaster=None, directions=64):
+        calls.append(len(F))
+        return real(V, F, raycaster, directions)
+
+    # both the planner's own cast and the pipeline's are counted
+    monkeypatch.setattr(planning, "enclosed_faces", counted)
+    monkeypatch.setattr(pipeline, "enclosed_faces", counted)
+    mesh = load_mesh(textured.write_box_obj(str(tmp_path), n=4))
+    fr = compute_field(mesh, "texture", FieldOptions(resolution=64, extra_views="auto", view_budget=2))
+    assert calls == [mesh.n_faces]
+    assert fr.diagnostics["coverage_report"]["enclosed"] == 0.0 and "enclosed_area" in fr.diagnostics["view_plan"]

@@ -24,7 +24,7 @@ from crosslift.quad.seamless import parameterize
 from crosslift.quad.size import target_edge_length
 
 __all__ = ["COUNT_TOLERANCE", "COUNT_RERUNS", "COUNT_ACCEPT", "count_error", "next_edge_length", "try_rank",
-           "quads_for_count", "calibrate_count"]
+           "quads_for_count", "calibrate_count", "count_line"]
 
 # a rerun is made when the count is off by more than this (4 %: the issue asks for 5 %, and a
 # rescaled map lands within about 2 % of its own prediction, so a try that triggers no rerun
@@ -36,6 +36,13 @@ COUNT_TOLERANCE = 0.04
 COUNT_RERUNS = 3
 # the error the issue accepts: a try within it and without inverted quads beats a closer count
 COUNT_ACCEPT = 0.05
+
+
+def count_line(record: dict) -> str:
+    """One line of a calibration ``record``: ``"N faces for M asked (+x.x %, k tries)"``."""
+    k = len(record["tries"])
+    return (f"{record['got']} faces for {record['asked']} asked ({100 * record['error']:+.1f} %, "
+            f"{k} {'try' if k == 1 else 'tries'})")
 
 
 def count_error(got: int, asked: int) -> float:

@@ -281,7 +281,7 @@ def _gain(w, best, area, weak):
 def plan_views(V, F, cameras, weak: float = 0.25, max_weak_area: float = 0.01, budget: int = 12,
                resolution: int = 1024, up="y", candidates: int = 48, closeups: bool = True,
                use_near: bool = True, raycaster: Raycaster | None = None,
-               prefix: str = "auto") -> ViewPlan:
+               prefix: str = "auto", enclosed=None) -> ViewPlan:
     """Greedy view planning: add the candidate view that lifts most of the weakly seen area.
 
     Parameters
@@ -309,6 +309,8 @@ def plan_views(V, F, cameras, weak: float = 0.25, max_weak_area: float = 0.01, b
         Close-ups whose line of sight is blocked get a near plane (else move into the cavity).
     prefix : str
         Added views are named ``prefix00``, ``prefix01``, ...
+    enclosed : (m,) bool, optional
+        :func:`enclosed_faces` of the mesh when already cast (else cast here).
 
     Returns
     -------
@@ -318,7 +320,7 @@ def plan_views(V, F, cameras, weak: float = 0.25, max_weak_area: float = 0.01, b
     if budget < 0:
         raise ValueError(f"budget must be >= 0, got {budget}")
     rc = raycaster or Raycaster(V, F)
-    enclosed = enclosed_faces(V, F, rc)
+    enclosed = enclosed_faces(V, F, rc) if enclosed is None else np.asarray(enclosed, dtype=bool)
     # faces no outside camera sees neither count as weakly seen nor attract views
     area = np.where(enclosed, 0.0, face_areas(V, F))
     A = max(float(area.sum()), 1e-300)
