@@ -82,9 +82,10 @@ def make_faces_mesh(work, base, faces):
     name = os.path.splitext(os.path.basename(base))[0]
     path = os.path.join(work, f"{name}_{faces}.ply")
     if not os.path.exists(path):
-        level = 0
-        while len(load_mesh(make_mesh(work, base, level)).F) < faces:
-            level += 1
+        # Loop subdivision makes 4 triangles of each: the level is known from the base's count
+        # (no loading of every level's mesh to count it)
+        n0 = len(load_mesh(os.path.join(SHARED, base)).F)
+        level = max(0, int(np.ceil(np.log(faces / n0) / np.log(4.0))))
         m = load_mesh(make_mesh(work, base, level))
         V, F = decimate(m.V, m.F, faces, compact=True)
         trimesh.Trimesh(V, F, process=False).export(path + ".tmp.ply")

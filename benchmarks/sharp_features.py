@@ -23,25 +23,22 @@ import time
 import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-MESH_DIR = os.path.normpath(os.path.join(HERE, "..", "..", "shared", "meshes"))
 DEFAULT = ["fandisk", "teapot", "rocker-arm", "screwdriver", "3holes", "bumpy-cube", "bunny", "cow", "homer",
            "fertility", "camelhead", "spot", "suzanne", "barber_pole"]
 
 
 def load(name):
-    from crosslift.mesh.load import from_arrays, load_mesh
-
+    """The demo's barber pole, else a mesh by name as ``geometry_prior.py`` finds it."""
     if name == "barber_pole":
         from crosslift.examples import barber_pole
+        from crosslift.mesh.load import from_arrays
 
         V, F, _, _ = barber_pole()
         return from_arrays(V, F)
-    if name == "spot":
-        return load_mesh(os.path.join(MESH_DIR, "spot", "spot_triangulated.obj"))
-    for f in sorted(os.listdir(MESH_DIR)):
-        if os.path.splitext(f)[0] == name:
-            return load_mesh(os.path.join(MESH_DIR, f))
-    raise SystemExit(f"unknown mesh {name}")
+    sys.path.insert(0, HERE)
+    from geometry_prior import load as load_named
+
+    return load_named(name)
 
 
 def rim_distances(q, V, pairs, h):

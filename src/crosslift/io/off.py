@@ -61,7 +61,7 @@ def _lines(data: bytes):
     return buf, ls[keep], cnt[keep]
 
 
-def _header(buf, ls, cnt):
+def _header(buf, ls):
     """(vertex count, face count, index of the first vertex line among the non-empty lines)."""
     if len(ls) == 0:
         raise MeshError("the file is empty")
@@ -97,7 +97,7 @@ def _block(buf, ls, lines):
 def parse_off(data: bytes) -> OffArrays:
     """Parse the bytes of an ASCII OFF file (see the module)."""
     buf, ls, cnt = _lines(data)
-    nv, nf, first = _header(buf, ls, cnt)
+    nv, nf, first = _header(buf, ls)
     if len(ls) < first + nv + nf:
         raise MeshError(f"truncated file: {nv} vertices and {nf} faces announced, "
                         f"{max(len(ls) - first, 0)} lines given")
