@@ -797,6 +797,11 @@ def check_quad_size(mesh: Mesh, scale: float | None = None, target_quads: int | 
     painted_vertex_density(mesh, density)
 
 
+# the quad-size options, dropped where a map is made at an edge length decided here (a working
+# mesh, a mirrored half, the small components, the count calibration)
+SIZE_OPTIONS = ("scale", "target_quads", "h")
+
+
 def small_components_stage(mesh: Mesh, fr, q, h: float, keep: bool, deadline, progress: Progress,
                            quad_options: dict):
     """Components smaller than a quad get no quads from the extraction: say so (count and size),
@@ -816,7 +821,7 @@ def small_components_stage(mesh: Mesh, fr, q, h: float, keep: bool, deadline, pr
         progress.message(f"warning: {what} got no quads and are left out; --keep-small-components "
                          "meshes them with smaller quads")
         return q
-    opts = {k: v for k, v in quad_options.items() if k not in ("scale", "target_quads", "h")}
+    opts = {k: v for k, v in quad_options.items() if k not in SIZE_OPTIONS}
     parts = []
     for faces, size in zip(small, sizes):
         used, Fc = np.unique(mesh.F[faces], return_inverse=True)
@@ -893,7 +898,7 @@ def mesh_quads(V, F, power, progress: Progress | None = None, working_mesh: str 
                 wm = None
     if wm is None:
         return _param_and_extract(V, F, power, progress, deadline, dict(quad_options, density=density), count)
-    opts = {k: v for k, v in quad_options.items() if k not in ("scale", "target_quads", "h", "feature_edges")}
+    opts = {k: v for k, v in quad_options.items() if k not in SIZE_OPTIONS + ("feature_edges",)}
     if quad_options.get("feature_edges") is not None and len(quad_options["feature_edges"]):
         # vertex pairs of the input: the simplified mesh has other vertices
         progress.message("the sharp edges are not held as quad edges on the working mesh (--working-mesh off does)")
@@ -948,7 +953,7 @@ def _param_and_extract(V, F, power, progress: Progress, deadline, quad_options: 
     it (:func:`crosslift.quad.count.quads_for_count`)."""
     asked, reruns = count
     if asked is not None:
-        opts = {k: v for k, v in quad_options.items() if k not in ("scale", "target_quads", "h")}
+        opts = {k: v for k, v in quad_options.items() if k not in SIZE_OPTIONS}
         with progress.stage("parameterization and extraction") as st:
             param, q, rec = quads_for_count(V, F, power, int(asked), h=quad_options.get("h"), deadline=deadline,
                                             reruns=reruns, **opts)
@@ -1102,7 +1107,7 @@ def symmetric_quads(mesh: Mesh, power, plane: MirrorPlane, progress: Progress, d
         half = cut_along_plane(mesh.V, mesh.F, plane)
         hp = half_field(mesh.V, mesh.F, power, half, plane.point, plane.normal)
         st["info"] = f"{len(half.F)} triangles on the + side, {len(half.plane_edges)} edges on the plane"
-    opts = {k: v for k, v in quad_options.items() if k not in ("scale", "target_quads", "h", "feature_edges")}
+    opts = {k: v for k, v in quad_options.items() if k not in SIZE_OPTIONS + ("feature_edges",)}
     if quad_options.get("feature_edges") is not None:
         # the input's feature edges on the + side, in the half's vertices (the mirror copies them)
         opts["feature_edges"] = half.map_edges(quad_options["feature_edges"])
