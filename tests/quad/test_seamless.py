@@ -190,7 +190,7 @@ def test_seamless_system_solve_is_the_least_squares_optimum_and_flips_detect_a_m
     system, info, cm = seamless_system_of(V, F, smoothest_field(V, F).field, 0.3)
     assert system.n_integer == info["n_integer"] > 0 and system.n_free == info["n_unknowns"]
     factored = system.assemble(np.ones(len(F)), Deadline(None))
-    Kz, rz, _, _ = factored
+    Kz, rz = factored.K, factored.r
     S, rI = schur_complement(system, factored, Deadline(None))
     zI = greedy_round(S, rI, Deadline(None), 1e-9)
     z = np.zeros(system.n_free)

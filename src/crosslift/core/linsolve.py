@@ -98,6 +98,8 @@ class HermitianSolver:
 
     def __init__(self, A, backend: str = "auto", reuse: "HermitianSolver | None" = None):
         A = sp.csr_matrix(A)
+        # canonical (sorted, no duplicates), so that one pattern always gives the same arrays
+        A.sum_duplicates()
         #: the symbolic analysis of ``reuse`` when ``A`` has its sparsity pattern (CHOLMOD): the
         #: ordering and supernodes depend on the pattern only, so the factor is the same as a
         #: fresh one, without the analysis (a third of a factorization's time on the seamless

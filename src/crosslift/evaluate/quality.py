@@ -50,6 +50,9 @@ def corner_scaled_jacobians(V, faces) -> np.ndarray:
     corners of a face with zero vector area, score 0.
     """
     V = np.asarray(V, dtype=np.float64)
+    uniform = uniform_faces(faces)
+    if uniform is not None:
+        return uniform_scaled_jacobians(V, uniform).ravel()
     c = as_corners(faces, len(V))
     n = newell_normals(V, c)
     P = V[c.vertex]
@@ -60,9 +63,44 @@ def corner_scaled_jacobians(V, faces) -> np.ndarray:
     return np.divide(num, den, out=np.zeros_like(num), where=den > 0)
 
 
+def uniform_faces(faces):
+    """``faces`` as an (m, k) int64 array when every face has the same number k >= 3 of
+    corners (an array, not a list of polygons), else None."""
+    if isinstance(faces, np.ndarray) and faces.ndim == 2 and faces.shape[1] >= 3 and faces.dtype.kind in "iu":
+        return faces
+    return None
+
+
+def uniform_scaled_jacobians(V, faces) -> np.ndarray:
+    """(m, k) corner scaled Jacobians of faces that all have k corners: the
+    :func:`corner_scaled_jacobians` of a uniform array in array form (the relaxation and
+    untangling call it every round: no per-corner scatter)."""
+    P = np.moveaxis(V[faces], 2, 0)  # (3, m, k): components first, each (m, k) contiguous
+    # Newell normal from the corners relative to the first (crosslift.core.geometry.newell_normals)
+    D = P - P[:, :, :1]
+    Dn = np.roll(D, -1, axis=2)
+    N = np.stack([(D[1] * Dn[2] - D[2] * Dn[1]).sum(1), (D[2] * Dn[0] - D[0] * Dn[2]).sum(1),
+                  (D[0] * Dn[1] - D[1] * Dn[0]).sum(1)])
+    L = np.sqrt((N * N).sum(0))
+    size2 = (D * D).sum((0, 2))
+    ok = (L > 1e-12 * size2) & (L > 0)
+    n = np.divide(N, L, out=np.zeros_like(N), where=ok)[:, :, None]
+    a = np.roll(P, -1, axis=2) - P
+    b = np.roll(P, 1, axis=2) - P
+    den = np.sqrt((a * a).sum(0) * (b * b).sum(0))
+    num = ((a[1] * b[2] - a[2] * b[1]) * n[0] + (a[2] * b[0] - a[0] * b[2]) * n[1]
+           + (a[0] * b[1] - a[1] * b[0]) * n[2])
+    return np.divide(num, den, out=np.zeros_like(num), where=den > 0)
+
+
 def face_scaled_jacobian(V, faces) -> np.ndarray:
     """Minimum corner scaled Jacobian of every face, (m,) float64 (the paper's per-face SJ)."""
     V = np.asarray(V, dtype=np.float64)
+    uniform = uniform_faces(faces)
+    if uniform is not None:
+        if len(uniform) == 0:
+            return np.zeros(0)
+        return uniform_scaled_jacobians(V, uniform).min(axis=1)
     c = as_corners(faces, len(V))
     sj = corner_scaled_jacobians(V, c)
     out = np.full(c.n_faces, np.inf)

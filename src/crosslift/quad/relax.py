@@ -151,15 +151,14 @@ def trial_positions(Vq, Q, A, deg, S, closest):
     neighbours, the mean of the points that make each of their quads a parallelogram, and the
     midpoints of those with each other and with the present place."""
     k = len(Vq)
-    lap = (A @ Vq) / deg[:, None]
+    lap = (A[S] @ Vq) / deg[S, None]
     # sum of the parallelogram points (prev + next - opposite) of a vertex's corners
-    para = np.zeros((k, 3))
-    for c in range(4):
-        np.add.at(para, Q[:, c], Vq[Q[:, (c + 3) % 4]] + Vq[Q[:, (c + 1) % 4]] - Vq[Q[:, (c + 2) % 4]])
-    cnt = np.maximum(np.bincount(Q.ravel(), minlength=k), 1)
-    pm = para / cnt[:, None]
+    X = (Vq[np.roll(Q, 1, axis=1)] + Vq[np.roll(Q, -1, axis=1)] - Vq[np.roll(Q, 2, axis=1)]).reshape(-1, 3)
+    at = Q.ravel()
+    cnt = np.maximum(np.bincount(at, minlength=k), 1)
+    pm = np.stack([np.bincount(at, X[:, j], minlength=k) for j in range(3)], axis=1)[S] / cnt[S, None]
     cur = Vq[S]
-    options = [lap[S], pm[S], 0.5 * (cur + lap[S]), 0.5 * (cur + pm[S]), 0.5 * (lap[S] + pm[S])]
+    options = [lap, pm, 0.5 * (cur + lap), 0.5 * (cur + pm), 0.5 * (lap + pm)]
     return closest(np.concatenate(options)).reshape(len(options), len(S), 3)
 
 
@@ -231,10 +230,10 @@ def untangle_quads(Vq, Q, V, F, fixed=None, threshold: float = 0.5, rounds: int 
     A = edge_adjacency(Q, k)
     deg = np.maximum(np.asarray(A.sum(1)).ravel(), 1)
     closest = closest_of(V, F, closest)
+    sj = face_scaled_jacobian(Vq, Q)
     for _ in range(rounds):
         if deadline is not None:
             deadline.check("untangling")
-        sj = face_scaled_jacobian(Vq, Q)
         bad = sj < threshold
         if not np.any(bad):
             break
@@ -253,4 +252,7 @@ def untangle_quads(Vq, Q, V, F, fixed=None, threshold: float = 0.5, rounds: int 
         fixed = fixed.copy()
         fixed[S[~moved]] = True
         Vq[S] = best_pos
+        # only the quads of the moved vertices change
+        touched = np.flatnonzero(np.asarray(Mq[S[moved]].sum(0)).ravel() > 0)
+        sj[touched] = face_scaled_jacobian(Vq, Q[touched])
     return Vq

@@ -144,9 +144,9 @@ def schur_complement(system, factored, deadline):
     """Energy of the integer unknowns with the continuous ones solved out exactly: ``(S, r)``
     with ``S = K_II - K_CI' K_CC^-1 K_CI`` and ``r = r_I - K_CI' K_CC^-1 r_C``, so that one
     factorization of ``K_CC`` serves every greedy-rounding step (MIQ, Bommes et al. 2009, greedy rounding)."""
-    Kz, rz, solver, Kci = factored
+    rz, solver, Kci = factored.r, factored.solver, factored.K_ci
     ii, ci = system.ii, system.ci
-    S = Kz[ii][:, ii].toarray().copy()
+    S = factored.K[ii][:, ii].toarray().copy()
     rhs_c = solver.solve(rz[ci])
     rI = rz[ii] - Kci.T @ rhs_c
     deadline.check("Schur complement")
@@ -181,7 +181,9 @@ def round_and_stiffen(system, f0, f1, stiffening_iterations, deadline, rounding_
     passes = 0
     factored = None
     for rp in range(rounding_passes):
-        factored = system.assemble(weights, deadline, factored)
+        if factored is None:
+            # later passes start from the last stiffened solve's system: same weights
+            factored = system.assemble(weights, deadline)
         S, rI = schur_complement(system, factored, deadline)
         s_scale = float(np.abs(np.diag(S)).mean()) if len(system.ii) else 1.0
         zI = greedy_round(S, rI, deadline, 1e-9 * max(s_scale, 1e-300))

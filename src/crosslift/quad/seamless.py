@@ -283,6 +283,25 @@ def seam_constraints(elim, cm, matching, boundary, deadline):
             deadline.check("seam constraints")
 
 
+#: the share of changed face weights up to which :meth:`SeamlessSystem.assemble` updates the
+#: previous matrices instead of forming them again
+DELTA_SHARE = 0.25
+
+
+@dataclass
+class Assembled:
+    """The seamless system at one set of face weights: ``K`` (all free unknowns), ``r``, the
+    factored continuous block (``solver``), the blocks ``K_ci`` (continuous x integer, CSC) and
+    ``K_cc`` (continuous, without the ridge) and the weights ``wd`` they were made with."""
+
+    K: sp.csr_matrix
+    r: np.ndarray
+    solver: HermitianSolver
+    K_ci: sp.csc_matrix
+    K_cc: sp.csr_matrix
+    wd: np.ndarray
+
+
 class SeamlessSystem:
     """The least-squares seamless map over the free unknowns ``z`` (CrossLift Sec. 4.1; MIQ,
     Bommes et al. 2009, the seamless energy): minimise ``sum_f w_f A_f (|grad u - t_u|^2 + |grad v - t_v|^2)``
@@ -320,29 +339,46 @@ class SeamlessSystem:
         self.wscale = 1.0 / max(area.sum(), 1e-300)
         self.tu, self.tv = target_u, target_v
 
-    def assemble(self, weights, deadline, previous=None):
+    def assemble(self, weights, deadline, previous: "Assembled | None" = None) -> "Assembled":
         """Normal equations ``(K, r)`` for face weights ``w``, and the factorization of their
-        continuous block. Returns ``(K, r, solver, K_CI)``. ``previous``, an earlier result
-        that is no longer needed, lends its symbolic factorization (same pattern: the same
-        factor, without the analysis)."""
-        Wd = sp.diags(weights * self.area * self.wscale)
-        Kz = sp.csr_matrix((self.BuH @ Wd @ self.Bu).real + (self.BvH @ Wd @ self.Bv).real)
-        rz = (self.BuH @ (Wd @ self.tu)).real + (self.BvH @ (Wd @ self.tv)).real
-        ci = self.ci
-        Kcc = Kz[ci][:, ci]
+        continuous block. ``previous``, an earlier result that is no longer needed, lends its
+        symbolic factorization (same pattern: the same factor, without the analysis) and, when
+        few weights changed (a stiffening raises those of the flipped faces and their
+        neighbours), its matrices: ``K`` is updated by ``B_S' dW B_S`` over the changed faces
+        ``S`` instead of formed again (two sparse products over every face before, 4 s of a
+        13 s parameterization of an 80k-triangle mesh; see benchmarks/README.md, Scale)."""
+        wd = weights * self.area * self.wscale
+        rz = (self.BuH @ (wd * self.tu)).real + (self.BvH @ (wd * self.tv)).real
+        ci, ii = self.ci, self.ii
+        changed = None if previous is None else np.flatnonzero(wd != previous.wd)
+        if changed is not None and len(changed) <= DELTA_SHARE * len(wd):
+            dW = sp.diags(wd[changed] - previous.wd[changed])
+            Bu, Bv = self.Bu[changed], self.Bv[changed]
+            dK = sp.csr_matrix((Bu.conj().T @ dW @ Bu).real + (Bv.conj().T @ dW @ Bv).real)
+            dci = dK[ci]
+            Kz = previous.K + dK
+            Kcc = previous.K_cc + dci[:, ci]
+            Kci = (previous.K_ci + dci[:, ii]).tocsc()
+        else:
+            Wd = sp.diags(wd)
+            Kz = sp.csr_matrix((self.BuH @ Wd @ self.Bu).real + (self.BvH @ Wd @ self.Bv).real)
+            # entries whose real part is 0 are not kept: the sums of the updates drop them, and
+            # the factorization's symbolic reuse needs one pattern
+            Kz.eliminate_zeros()
+            Kzc = Kz[ci]
+            Kcc, Kci = Kzc[:, ci], Kzc[:, ii].tocsc()
         ridge = 1e-9 * (float(np.abs(Kcc.diagonal()).mean()) if len(ci) else 1.0)
         try:
             solver = HermitianSolver(sp.csr_matrix(Kcc + sp.identity(len(ci)) * ridge),
-                                     reuse=previous[2] if previous is not None else None)
+                                     reuse=previous.solver if previous is not None else None)
         except Exception as exc:  # noqa: BLE001 - report a failed factorization as one line
             raise SolveError(f"the seamless-map system could not be factored ({exc})") from exc
         deadline.check("factorization")
-        return Kz, rz, solver, Kz[ci][:, self.ii].tocsc()
+        return Assembled(Kz, rz, solver, Kci, Kcc, wd)
 
-    def solve_continuous(self, factored, zI):
+    def solve_continuous(self, factored: "Assembled", zI):
         """The continuous unknowns minimising the energy with the integer ones fixed at ``zI``."""
-        _, rz, solver, Kci = factored
-        return solver.solve(rz[self.ci] - Kci @ zI)
+        return factored.solver.solve(factored.r[self.ci] - factored.K_ci @ zI)
 
     def flips(self, z):
         """``(uv, flipped)``: per cut-mesh vertex ``u + i v`` and the inverted faces. Faces
