@@ -64,6 +64,7 @@ from crosslift.outputs import (
 )
 from crosslift.priors import get_prior
 from crosslift.priors.base import GEOMETRIC
+from crosslift.background import Ahead, BackgroundError
 from crosslift.progress import Deadline, Progress
 from crosslift.quad.count import COUNT_RERUNS, calibrate_count, count_line, quads_for_count
 from crosslift.quad.density import face_density_from_vertices, painted_vertex_density, quad_density
@@ -841,7 +842,7 @@ def small_components_stage(mesh: Mesh, fr, q, h: float, keep: bool, deadline, pr
 WORKING_MESH = ("auto", "on", "off")
 # options of mesh_quads that the parameterization of small components does not take
 QUAD_ONLY_OPTIONS = ("working_mesh", "triangles_per_quad", "adaptive", "count_reruns", "feature_edges",
-                     "vertex_density")
+                     "vertex_density", "ahead")
 # the working mesh is made when the input has more than this many times its triangles and more
 # than AUTO_WORKING_MIN faces: below that, simplifying saves little (the full path takes seconds)
 # and the input is used as it is, bit-identical (the 16 benchmark meshes have 1k to 40k faces)
@@ -851,7 +852,8 @@ AUTO_WORKING_MIN = 100_000
 
 def mesh_quads(V, F, power, progress: Progress | None = None, working_mesh: str = "auto",
                triangles_per_quad: float | None = None, deadline: Deadline | None = None,
-               vertex_density=None, adaptive: float = 0.0, count_reruns: int = COUNT_RERUNS, **quad_options):
+               vertex_density=None, adaptive: float = 0.0, count_reruns: int = COUNT_RERUNS, ahead: Ahead | None = None,
+               **quad_options):
     """Parameterization and extraction of a cross field, on a working mesh where that pays.
 
     Parameters
@@ -868,6 +870,9 @@ def mesh_quads(V, F, power, progress: Progress | None = None, working_mesh: str 
     adaptive : float in [0, 1], smaller quads where the curvature is high
         (:func:`crosslift.quad.density.curvature_density`)
     count_reruns : int, with ``target_quads``: the most reruns of :func:`crosslift.quad.count.quads_for_count`
+    ahead : crosslift.background.Ahead, optional
+        The working mesh being simplified in a second process (:func:`working_mesh_ahead`); used
+        when its ``key`` is this mesh's and this target's, else stopped.
     **quad_options : :func:`crosslift.quad.seamless.parameterize` options
 
     Returns
@@ -886,13 +891,17 @@ def mesh_quads(V, F, power, progress: Progress | None = None, working_mesh: str 
         quad_options = dict(quad_options, adapt_field=True)
     count = (quad_options.get("target_quads"), count_reruns)
     wm = None
-    if _use_working_mesh(len(F), target, working_mesh, progress):
+    if ahead is not None and (not _use_working_mesh(len(F), target, working_mesh, progress)
+                              or ahead.key != working_key(V, F, target)):
+        ahead.cancel()
+        ahead = None
+    if ahead is not None or _use_working_mesh(len(F), target, working_mesh, progress):
         with progress.stage("working mesh") as st:
             closest = ClosestPoints(V, F)
             try:
-                wm = simplify_mesh(V, F, target, closest=closest, progress=progress.message)
+                wm, alongside = ahead_or_here(ahead, V, F, target, closest, progress)
                 power = transfer_field(V, F, power, wm.V, wm.F, closest_input=closest)
-                st["info"] = f"{len(wm.F)} triangles ({wm.method}, {tpq:g} per quad)"
+                st["info"] = f"{len(wm.F)} triangles ({wm.method}, {tpq:g} per quad{alongside})"
             except CrossLiftError as exc:
                 progress.message(f"no working mesh ({exc}); parameterizing the input")
                 wm = None
@@ -914,6 +923,44 @@ def mesh_quads(V, F, power, progress: Progress | None = None, working_mesh: str 
     q.Vq, q.vertex_face = project_to_surface(q.Vq, closest)
     q.diagnostics["working_mesh_faces"] = int(len(wm.F))
     return param, q
+
+
+def working_key(V, F, target: int) -> tuple:
+    """What a working mesh made ahead was made for (the mirrored half of ``--symmetry`` or a
+    small component has other counts)."""
+    return (len(V), len(F), int(target))
+
+
+def working_mesh_ahead(mesh: Mesh, quad_options: dict) -> Ahead | None:
+    """Start simplifying ``mesh`` to its working mesh in a second process
+    (:mod:`crosslift.background`) when the quad stage will use one, so that it is made while
+    the field is computed; None when it will not (a small input, ``--working-mesh off``, a
+    mirror plane, whose half is parameterized, or ``overlap=False``)."""
+    if not quad_options.get("overlap", True) or quad_options.get("symmetry") is not None:
+        return None
+    mode = quad_options.get("working_mesh", "auto")
+    if mode not in WORKING_MESH:
+        return None  # refused with its message by mesh_quads
+    _, target, _ = _working_target(mesh.V, mesh.F, mode, quad_options.get("triangles_per_quad"), quad_options)
+    n = len(mesh.F)
+    if not ((mode == "on" and n > target) or (mode == "auto" and n > max(AUTO_WORKING_RATIO * target,
+                                                                          AUTO_WORKING_MIN))):
+        return None
+    return Ahead(simplify_mesh, mesh.V, mesh.F, target, key=working_key(mesh.V, mesh.F, target))
+
+
+def ahead_or_here(ahead: Ahead | None, V, F, target: int, closest, progress: Progress):
+    """``(working mesh, note)``: the one made ahead when there is one and it came back, else
+    made here (the simplifiers' notes are said either way)."""
+    if ahead is not None:
+        try:
+            wm = ahead.result()
+            if wm.tried:
+                progress.message(f"working mesh: {'; '.join(wm.tried)}; used {wm.method}")
+            return wm, ", made alongside the field" if ahead.forked else ""
+        except BackgroundError as exc:
+            progress.message(f"{exc}; simplifying here")
+    return simplify_mesh(V, F, target, closest=closest, progress=progress.message), ""
 
 
 def _working_target(V, F, working_mesh, triangles_per_quad, quad_options):
@@ -1221,6 +1268,22 @@ def run(mesh_or_path, prior="geometry", out_dir=None, progress: Progress | None 
     # before the field: an input without a mirror plane is refused before the costly stages
     plane = resolve_plane(mesh, quad_options.get("symmetry"), quad_options.get("symmetry_tolerance"), progress)
     quad_options["symmetry"] = plane
+    overlap = bool(quad_options.pop("overlap", True))
+    if quad:
+        # the working mesh of a large input is simplified in a second process during the field
+        quad_options["ahead"] = working_mesh_ahead(mesh, dict(quad_options, overlap=overlap))
+    try:
+        return _run_stages(mesh, prior, opts, out_dir, progress, quad, quad_options, report, config,
+                           picture_resolution, quads_name, t0)
+    finally:
+        if quad_options.get("ahead") is not None:
+            quad_options["ahead"].cancel()
+
+
+def _run_stages(mesh: Mesh, prior, opts: FieldOptions, out_dir, progress: Progress, quad: bool, quad_options: dict,
+                report: bool, config, picture_resolution: int, quads_name: str, t0: float) -> Result:
+    """The stages of :func:`run` after the mesh is loaded and the quad options checked."""
+    plane = quad_options.get("symmetry")
     stages: dict = {}
     cache = None
     if out_dir is not None:

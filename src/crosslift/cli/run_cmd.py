@@ -97,6 +97,9 @@ def add_parser(sub):
                    help="output folder (default: MESH_STEM_crosslift beside the input mesh)")
     add_field_options(p, default_prior=DEFAULT_PRIOR)
     add_quad_options(p)
+    p.add_argument("--no-overlap", action="store_true",
+                   help="run every stage in this process, one after the other (default: the working mesh of a "
+                        "large input is simplified in a second process while the field is computed)")
     return p
 
 
@@ -155,6 +158,8 @@ def run_job(args, progress, prior=None):
     if prior is not None:
         kwargs["prior"] = prior
     qopts = quad_options(args)
+    if getattr(args, "no_overlap", False):
+        qopts["overlap"] = False
     config = used_config(args)
     with output_folder(args, "run"):
         write_toml(os.path.join(args.out, "config.toml"), config)

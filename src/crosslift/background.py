@@ -1,0 +1,101 @@
+"""One piece of work run in a second process while this one goes on.
+
+``crosslift run`` on a large input simplifies the working mesh (:mod:`crosslift.quad.working_mesh`)
+while it computes the field: both take seconds, neither needs the other, and each keeps one core
+busy (the simplifiers hold Python's GIL, so a thread would not run beside the field; measured on
+a 213k-triangle mesh: 5.3 s one after the other, 7.0 s as two threads). The child is forked, so
+the mesh is shared with it, not copied; only the result comes back through a pipe.
+
+Where ``fork`` is not available (Windows, macOS's default), or it fails, the work is done in this
+process when its result is asked for: the outcome is the same, only later.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+
+
+class BackgroundError(RuntimeError):
+    """The background process ended without a result (killed, out of memory)."""
+
+
+def _child(conn, fn, args):
+    try:
+        out = (True, fn(*args))
+    except BaseException as exc:  # noqa: BLE001 - handed to the parent, which decides
+        out = (False, exc)
+    try:
+        conn.send(out)
+    except Exception as exc:  # noqa: BLE001 - an exception that does not pickle: its text
+        conn.send((False, BackgroundError(f"{type(out[1]).__name__}: {out[1]}" if not out[0] else str(exc))))
+    conn.close()
+
+
+class Ahead:
+    """``fn(*args)`` started now in a forked process; :meth:`result` waits for it.
+
+    Parameters
+    ----------
+    fn : callable (a module-level function)
+    *args : its arguments (inherited by the child, not pickled)
+    key : any, optional
+        What the result is for; the caller compares it before using the result.
+
+    Examples
+    --------
+    >>> a = Ahead(pow, 2, 10)
+    >>> a.result()
+    1024
+    """
+
+    def __init__(self, fn, *args, key=None):
+        self.fn, self.args, self.key = fn, args, key
+        self.forked = False
+        self._proc = self._conn = None
+        self._done = None
+        try:
+            ctx = mp.get_context("fork")
+            self._conn, send = ctx.Pipe(duplex=False)
+            self._proc = ctx.Process(target=_child, args=(send, fn, args), daemon=True)
+            self._proc.start()
+            send.close()
+            self.forked = True
+        except (ValueError, OSError):
+            self._proc = self._conn = None
+
+    def result(self):
+        """The value of ``fn(*args)``; its exception is raised here. Without a child (no
+        ``fork``) the work runs now, in this process. Raises :class:`BackgroundError` when the
+        child ended without a result."""
+        if self._done is not None:
+            return self._done
+        if not self.forked:
+            self._done = self.fn(*self.args)
+            return self._done
+        if self._proc is None:
+            raise BackgroundError("the background work was stopped before its result was taken")
+        try:
+            ok, value = self._conn.recv()
+        except (EOFError, OSError) as exc:
+            raise BackgroundError(f"the background process ended without a result (exit code "
+                                  f"{self._finish()})") from exc
+        self._finish()
+        if not ok:
+            raise value
+        self._done = value
+        return value
+
+    def cancel(self):
+        """Stop the child if it still runs (its result is not needed)."""
+        if self.forked and self._proc is not None and self._proc.is_alive():
+            self._proc.terminate()
+        self._finish()
+
+    def _finish(self):
+        if self._proc is None:
+            return None
+        self._proc.join()
+        code = self._proc.exitcode
+        self._conn.close()
+        self._proc = None
+        return code

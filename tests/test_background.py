@@ -1,0 +1,112 @@
+"""Work in a second process (crosslift.background): results and exceptions come back, a child
+that dies or is stopped says so, and the working mesh made ahead gives the same quads as one
+made in the pipeline's own process."""
+
+import os
+import signal
+import time
+
+import numpy as np
+import pytest
+
+from crosslift.background import Ahead, BackgroundError
+from crosslift.errors import MeshError
+from crosslift.pipeline import FieldOptions, geometric_field, mesh_quads, working_key, working_mesh_ahead
+from crosslift.quad.working_mesh import simplify_mesh
+from quad.test_working_mesh import torus
+
+
+def fail(message):
+    raise MeshError(message)
+
+
+def die():
+    os.kill(os.getpid(), signal.SIGKILL)
+
+
+def child_pid():
+    return os.getpid()
+
+
+def test_the_result_and_the_exception_come_back_from_a_child():
+    a = Ahead(sum, [1, 2, 3])
+    assert a.forked and a.result() == 6 and a.result() == 6  # kept after the first call
+    assert Ahead(child_pid).result() != os.getpid()  # it really ran elsewhere
+    with pytest.raises(MeshError, match="^no such thing$"):
+        Ahead(fail, "no such thing").result()
+
+
+def test_a_child_that_dies_or_is_stopped_says_so():
+    with pytest.raises(BackgroundError, match="ended without a result"):
+        Ahead(die).result()
+    a = Ahead(time.sleep, 30)
+    t0 = time.perf_counter()
+    a.cancel()
+    assert time.perf_counter() - t0 < 5
+    with pytest.raises(BackgroundError, match="stopped before its result"):
+        a.result()
+
+
+def test_without_fork_the_work_runs_when_asked(monkeypatch):
+    import multiprocessing
+
+    def no_fork(method):
+        raise ValueError("cannot find context for 'fork'")
+
+    monkeypatch.setattr(multiprocessing, "get_context", no_fork)
+    a = Ahead(pow, 3, 4)
+    assert not a.forked and a.result() == 81
+
+
+@pytest.fixture(scope="module")
+def torus_case():
+    m = torus(96, 48)
+    return m, geometric_field(m, "curvature", FieldOptions())
+
+
+def test_the_working_mesh_made_ahead_gives_the_same_quads(torus_case):
+    m, fr = torus_case
+    opts = dict(working_mesh="on", triangles_per_quad=4, target_quads=300)
+    ahead = working_mesh_ahead(m, opts)
+    assert ahead is not None and ahead.forked
+    pa, qa = mesh_quads(m.V, m.F, fr.power, ahead=ahead, **opts)
+    pb, qb = mesh_quads(m.V, m.F, fr.power, **opts)
+    assert pa.diagnostics["working_mesh"]["faces"] == pb.diagnostics["working_mesh"]["faces"] < len(m.F)
+    assert np.array_equal(qa.Q, qb.Q) and np.allclose(qa.Vq, qb.Vq, atol=0, rtol=0)
+    # no working mesh ahead where none is used: a small input in auto, off, a mirror plane, asked not to
+    assert working_mesh_ahead(m, dict(opts, working_mesh="auto")) is None
+    assert working_mesh_ahead(m, dict(opts, working_mesh="off")) is None
+    assert working_mesh_ahead(m, dict(opts, overlap=False)) is None
+
+
+def test_a_working_mesh_made_for_another_mesh_is_not_used(torus_case):
+    m, fr = torus_case
+    other = torus(48, 24)
+    target = 1200
+    stale = Ahead(simplify_mesh, other.V, other.F, 600, key=working_key(other.V, other.F, 600))
+    param, q = mesh_quads(m.V, m.F, fr.power, working_mesh="on", triangles_per_quad=4, target_quads=300,
+                          ahead=stale)
+    assert param.diagnostics["working_mesh"]["faces"] > 0.8 * target
+    with pytest.raises(BackgroundError):
+        stale.result()  # stopped, not waited for
+
+
+def test_run_makes_the_working_mesh_alongside_the_field_unless_told_not_to(tmp_path, capsys):
+    from crosslift.cli import main
+
+    mesh = tmp_path / "torus.obj"
+    t = torus(64, 32)
+    import trimesh
+
+    trimesh.Trimesh(t.V, t.F, process=False).export(mesh)
+    outs = {}
+    for flag in ([], ["--no-overlap"]):
+        out = tmp_path / ("serial" if flag else "overlap")
+        code = main(["run", str(mesh), "-o", str(out), "--prior", "curvature", "--working-mesh", "on", "--quads",
+                     "300", "--picture-resolution", "64", "--no-refine-lines"] + flag)
+        err = capsys.readouterr().err
+        assert code == 0
+        line = [ln for ln in err.splitlines() if "working mesh: done" in ln][0]
+        assert ("made alongside the field" in line) == (not flag), line
+        outs[bool(flag)] = (out / "quads.obj").read_text()
+    assert outs[True] == outs[False]
