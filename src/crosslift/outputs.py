@@ -30,7 +30,7 @@ from crosslift.viz.pictures import (
     coverage_picture,
     direction_overlay,
     field_picture,
-    quad_picture,
+    quad_pictures,
     textured_quad_picture,
     view_field_picture,
 )
@@ -211,11 +211,10 @@ def write_quad_outputs(out_dir, mesh, param, q, metrics: dict | None, progress, 
     if not pictures or not len(q.Q):
         return paths
     with progress.stage("quad pictures"):
-        paths["quads_picture"] = base + ".png"
-        save_png(paths["quads_picture"], quad_picture(q.Vq, q.Q, resolution=picture_resolution))
-        paths["sj"] = base + "_sj.png"
-        save_png(paths["sj"], quad_picture(q.Vq, q.Q, face_values=face_scaled_jacobian(q.Vq, q.Q),
-                                           resolution=picture_resolution))
+        paths["quads_picture"], paths["sj"] = base + ".png", base + "_sj.png"
+        plain, sj = quad_pictures(q.Vq, q.Q, [None, face_scaled_jacobian(q.Vq, q.Q)], resolution=picture_resolution)
+        save_png(paths["quads_picture"], plain)
+        save_png(paths["sj"], sj)
         a = getattr(q, "attributes", None)
         if a is not None and a.corner_uv is not None and a.texture is not None:
             # the input's texture on the quads, through the UVs they carried over

@@ -463,30 +463,44 @@ def quad_picture(Vq, faces, views=3, face_values=None, cmap: str = "coolwarm", v
     -------
     (H, W, 3) uint8
     """
+    return quad_pictures(Vq, faces, [face_values], views, cmap, vmin, vmax, resolution, up, cols, label)[0]
 
+
+def quad_pictures(Vq, faces, face_values_list, views=3, cmap: str = "coolwarm", vmin: float = 0.8,
+                  vmax: float = 1.0, resolution: int = 768, up=(0.0, 1.0, 0.0), cols: int | None = None,
+                  label: str = "min corner SJ"):
+    """:func:`quad_picture` for each entry of ``face_values_list`` (None: plain shading) from one
+    ray cast of the views: ``quads.png`` and ``quads_sj.png`` show the same mesh from the same
+    cameras."""
     Vq = np.asarray(Vq, dtype=np.float64)
     c = polygon_corners(faces, len(Vq))
     T, poly = triangulate_polygons(c)
-    face_colors = None
-    if face_values is not None:
+    colors = []
+    for face_values in face_values_list:
+        if face_values is None:
+            colors.append(None)
+            continue
         fv = np.asarray(face_values, dtype=np.float64)
         if fv.shape != (c.n_faces,):
             raise ValueError(f"face_values must have shape ({c.n_faces},), got {fv.shape}")
-        face_colors = value_colors(fv, cmap, vmin, vmax)[poly]
+        colors.append(value_colors(fv, cmap, vmin, vmax)[poly])
     edges, _, _ = undirected_edges(c)
     cams = picture_cameras(Vq, views, resolution, up)
     rc = Raycaster(Vq, T)
-    imgs = []
+    imgs = [[] for _ in colors]
     for cam in cams:
         raster = rc.render(cam)
-        img = shade(raster, face_colors=face_colors)
-        draw_segments(img, raster, Vq[edges[:, 0]], Vq[edges[:, 1]], EDGE_COLOR)
-        imgs.append(img)
-    grid = view_grid(imgs, [cm.name for cm in cams], cols)
-    if face_values is None:
-        return grid
-    bar = colorbar(grid.shape[0], cmap, vmin, vmax, label)
-    return np.concatenate([grid, bar], axis=1)
+        for out, face_colors in zip(imgs, colors):
+            img = shade(raster, face_colors=face_colors)
+            draw_segments(img, raster, Vq[edges[:, 0]], Vq[edges[:, 1]], EDGE_COLOR)
+            out.append(img)
+    grids = []
+    for views_img, face_colors in zip(imgs, colors):
+        grid = view_grid(views_img, [cm.name for cm in cams], cols)
+        if face_colors is not None:
+            grid = np.concatenate([grid, colorbar(grid.shape[0], cmap, vmin, vmax, label)], axis=1)
+        grids.append(grid)
+    return grids
 
 
 def checkerboard_picture(V, F, corner_uv, views=3, resolution: int = 768, up=(0.0, 1.0, 0.0),
