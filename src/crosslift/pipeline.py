@@ -842,7 +842,7 @@ def small_components_stage(mesh: Mesh, fr, q, h: float, keep: bool, deadline, pr
 WORKING_MESH = ("auto", "on", "off")
 # options of mesh_quads that the parameterization of small components does not take
 QUAD_ONLY_OPTIONS = ("working_mesh", "triangles_per_quad", "adaptive", "count_reruns", "feature_edges",
-                     "vertex_density", "ahead")
+                     "vertex_density", "ahead", "field_singularities")
 # the working mesh is made when the input has more than this many times its triangles and more
 # than AUTO_WORKING_MIN faces: below that, simplifying saves little (the full path takes seconds)
 # and the input is used as it is, bit-identical (the 16 benchmark meshes have 1k to 40k faces)
@@ -853,7 +853,7 @@ AUTO_WORKING_MIN = 100_000
 def mesh_quads(V, F, power, progress: Progress | None = None, working_mesh: str = "auto",
                triangles_per_quad: float | None = None, deadline: Deadline | None = None,
                vertex_density=None, adaptive: float = 0.0, count_reruns: int = COUNT_RERUNS, ahead: Ahead | None = None,
-               **quad_options):
+               field_singularities: int | None = None, **quad_options):
     """Parameterization and extraction of a cross field, on a working mesh where that pays.
 
     Parameters
@@ -873,6 +873,10 @@ def mesh_quads(V, F, power, progress: Progress | None = None, working_mesh: str 
     ahead : crosslift.background.Ahead, optional
         The working mesh being simplified in a second process (:func:`working_mesh_ahead`); used
         when its ``key`` is this mesh's and this target's, else stopped.
+    field_singularities : int, optional
+        The singular vertices of ``power`` on ``(V, F)`` (counted here when not given): a working
+        mesh that adds more than :data:`WORKING_EXTRA_SINGULARITIES` is made again with twice
+        the triangles (:func:`working_mesh_and_field`).
     **quad_options : :func:`crosslift.quad.seamless.parameterize` options
 
     Returns
@@ -899,9 +903,8 @@ def mesh_quads(V, F, power, progress: Progress | None = None, working_mesh: str 
         with progress.stage("working mesh") as st:
             closest = ClosestPoints(V, F)
             try:
-                wm, alongside = ahead_or_here(ahead, V, F, target, closest, progress)
-                power = transfer_field(V, F, power, wm.V, wm.F, closest_input=closest)
-                st["info"] = f"{len(wm.F)} triangles ({wm.method}, {tpq:g} per quad{alongside})"
+                wm, power, tpq, st["info"] = working_mesh_and_field(V, F, power, target, tpq, ahead, closest,
+                                                                    progress, field_singularities)
             except CrossLiftError as exc:
                 progress.message(f"no working mesh ({exc}); parameterizing the input")
                 wm = None
@@ -918,11 +921,48 @@ def mesh_quads(V, F, power, progress: Progress | None = None, working_mesh: str 
     param, q = _param_and_extract(wm.V, wm.F, power, progress, deadline, dict(opts, h=h, density=density), count)
     param.diagnostics["working_mesh"] = {"faces": int(len(wm.F)), "vertices": int(len(wm.V)),
                                          "method": wm.method, "triangles_per_quad": tpq,
-                                         "input_faces": int(len(F)), "rejected": list(wm.tried)}
+                                         "input_faces": int(len(F)), "rejected": list(wm.tried),
+                                         "singularities": list(getattr(wm, "singularities", ()))}
     # onto the input surface: the quads describe the input, not its simplification
     q.Vq, q.vertex_face = project_to_surface(q.Vq, closest)
     q.diagnostics["working_mesh_faces"] = int(len(wm.F))
     return param, q
+
+
+#: a working mesh may add this share of the field's singularities (and at least 8) before it is
+#: made again with twice the triangles per quad
+WORKING_EXTRA_SINGULARITIES = 0.1
+
+
+def working_mesh_and_field(V, F, power, target: int, tpq: float, ahead: Ahead | None, closest, progress: Progress,
+                           field_singularities: int | None = None):
+    """``(working mesh, its field, triangles per quad, stage note)``.
+
+    The field carried to the working mesh must keep its singularities. On a smooth scan it
+    does (cheburashka Loop-subdivided to 213k triangles: 136 on the input, 136 on the 80k
+    working mesh); on a surface faceted at the quad scale (a coarse model subdivided flat) the
+    simplification spreads each crease's curvature over many small angle defects of both signs,
+    and the field gets singularities there (fertility: 44 -> 214 at 4 triangles per quad,
+    121 at 8), which cost the quads (benchmarks/README.md, Scale: the working-mesh path against
+    full resolution). A working mesh that adds more than ``WORKING_EXTRA_SINGULARITIES`` of them
+    (at least 8) is made once more with twice the triangles, when the input has them.
+    """
+    wm, alongside = ahead_or_here(ahead, V, F, target, closest, progress)
+    wpower = transfer_field(V, F, power, wm.V, wm.F, closest_input=closest)
+    n_in = int(np.sum(vertex_indices(V, F, power) != 0)) if field_singularities is None else int(field_singularities)
+    n_w = int(np.sum(vertex_indices(wm.V, wm.F, wpower) != 0))
+    allowed = n_in + max(8, WORKING_EXTRA_SINGULARITIES * n_in)
+    note = ""
+    if n_w > allowed and 2 * target < len(F):
+        progress.message(f"working mesh: the field has {n_w} singularities on it, {n_in} on the input: the surface "
+                         f"is faceted at this size; again with {2 * tpq:g} triangles per quad")
+        wm = simplify_mesh(V, F, 2 * target, closest=closest, progress=progress.message)
+        wpower = transfer_field(V, F, power, wm.V, wm.F, closest_input=closest)
+        tpq, alongside, note = 2 * tpq, "", f", {n_w} singularities at {tpq:g}"
+        n_w = int(np.sum(vertex_indices(wm.V, wm.F, wpower) != 0))
+    wm.singularities = (n_in, n_w)
+    return wm, wpower, tpq, f"{len(wm.F)} triangles ({wm.method}, {tpq:g} per quad{alongside}{note}; " \
+                            f"singularities {n_in} on the input, {n_w} on it)"
 
 
 def working_key(V, F, target: int) -> tuple:
@@ -1109,6 +1149,10 @@ def quad_stages(mesh: Mesh, fr: FieldResult, progress: Progress | None = None, *
     if plane is not None:
         param, q = counted_symmetric_quads(mesh, fr.power, plane, progress, deadline, keep_small, quad_options)
     else:
+        sv = getattr(fr, "singular_vertices", None)
+        if sv is not None and len(fr.power) == len(mesh.F):
+            # the working mesh is checked against them (working_mesh_and_field)
+            quad_options["field_singularities"] = len(sv)
         param, q = feature_line_quads(mesh, fr, progress, deadline, quad_options)
         quad_options = {k: v for k, v in quad_options.items() if k not in QUAD_ONLY_OPTIONS}
         q = small_components_stage(mesh, fr, q, param.h, keep_small, deadline, progress, quad_options)

@@ -70,12 +70,15 @@ class WorkingMesh:
     F : (m, 3) int64
     method : str, the simplifier that made it
     tried : list of str, what each simplifier gave before (rejected ones and why)
+    singularities : (int, int), the field's singular vertices on the input and on this mesh
     """
 
     V: np.ndarray
     F: np.ndarray
     method: str
     tried: list = field(default_factory=list)
+    #: singular vertices of the field on the input and on this mesh (when counted)
+    singularities: tuple = ()
 
 
 def working_face_count(n_quads: float, triangles_per_quad: float = TRIANGLES_PER_QUAD) -> int:
