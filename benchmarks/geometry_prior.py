@@ -12,6 +12,7 @@ Usage::
 
     .venv/bin/python benchmarks/geometry_prior.py                       # CAD parts + torus + cylinder
     .venv/bin/python benchmarks/geometry_prior.py --meshes bunny spot cow
+    .venv/bin/python benchmarks/geometry_prior.py --geometry-strength 1      # the weight before issue 19's fix
 """
 
 from __future__ import annotations
@@ -58,6 +59,8 @@ def load(name):
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--meshes", nargs="+", default=DEFAULT)
+    ap.add_argument("--geometry-strength", type=float, default=None, metavar="X",
+                    help="the geometry prior's alignment strength (default: the library's)")
     args = ap.parse_args(argv)
 
     from crosslift.core.geometry import face_areas
@@ -79,7 +82,8 @@ def main(argv=None) -> int:
         aligned = None
         for prior in PRIORS:
             t0 = time.perf_counter()
-            fr = geometric_field(m, prior, FieldOptions())
+            opts = FieldOptions() if args.geometry_strength is None else FieldOptions(geometry_strength=args.geometry_strength)
+            fr = geometric_field(m, prior, opts)
             err = alignment_errors(fr.power[sel], ref[sel])
             s = fr.diagnostics["singularities"]
             cells.append(f"{s['positive'] + s['negative']:5d} / {np.average(err, weights=area[sel]):5.2f}"

@@ -31,6 +31,7 @@ from crosslift.evaluate.quality import quad_metrics
 from crosslift.field.backproject import back_project
 from crosslift.field.constraints import (
     CURVATURE_PROXY_FACES,
+    GEOMETRY_STRENGTH,
     curvature_constraints,
     edge_constraints,
     geometry_constraints,
@@ -193,6 +194,9 @@ class FieldOptions:
     geometry_high: float = 0.5
     geometry_dipole_radius: float = 2.0
     geometry_scale: float = 1.0  # the curvature is averaged over this many default quad edge lengths
+    # the alignment weight factor where the anisotropy is sure (field.constraints.geometry_constraints):
+    # it holds the aligned parts on the principal directions against the free neighbours
+    geometry_strength: float = GEOMETRY_STRENGTH
     # curvature and geometry priors: meshes above this many faces get their principal curvatures
     # fitted on a copy decimated to it (field.constraints.CURVATURE_PROXY_FACES; 0: never)
     curvature_proxy_faces: int = CURVATURE_PROXY_FACES
@@ -224,6 +228,8 @@ class FieldOptions:
                              f"{self.geometry_low} and {self.geometry_high}")
         if not (self.geometry_scale > 0):
             raise InputError(f"the geometry prior's averaging scale must be > 0 quads, got {self.geometry_scale}")
+        if not (np.isfinite(self.geometry_strength) and self.geometry_strength > 0):
+            raise InputError(f"the geometry prior's alignment strength must be > 0, got {self.geometry_strength}")
         if not (self.geometry_dipole_radius >= 0):
             raise InputError(f"the geometry prior's dipole radius must be >= 0, got {self.geometry_dipole_radius}")
         if not select_canonical(self.views) and self.extra_views in (0, AUTO):
@@ -560,6 +566,7 @@ def geometric_field(mesh: Mesh, prior: str, opts: FieldOptions, solver: PowerFie
             align = opts.curvature_smoothing * h if opts.curvature_smoothing > 0 else None
             g = geometry_constraints(mesh.V, mesh.F, opts.geometry_scale * h, opts.n, low=opts.geometry_low,
                                      high=opts.geometry_high, align_length=align, solver=solver,
+                                     strength=opts.geometry_strength,
                                      curvatures=_curvatures(mesh, opts, progress, diagnostics))
             c = g.constraints
             diagnostics["constraints"] = int(len(c))

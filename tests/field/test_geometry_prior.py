@@ -1,16 +1,25 @@
 """The geometry prior: principal directions where the curvature is anisotropic at the quad scale,
 the smoothest field elsewhere (issue 19)."""
 
+import os
+from itertools import pairwise
+
 import numpy as np
 import pytest
 import synthetic
 import trimesh
 
-from crosslift.core.geometry import directions_to_power, face_normals
+from crosslift.core.geometry import directions_to_power, face_areas, face_normals
 from crosslift.errors import InputError
-from crosslift.field.constraints import curvature_constraints, geometry_constraints
+from crosslift.evaluate.alignment import alignment_errors
+from crosslift.field.constraints import (
+    GEOMETRY_STRENGTH,
+    curvature_constraints,
+    geometry_constraints,
+    principal_curvatures,
+)
 from crosslift.field.power_field import rosy_angle_difference
-from crosslift.mesh.load import from_arrays
+from crosslift.mesh.load import from_arrays, load_mesh
 from crosslift.pipeline import FieldOptions, geometric_field
 from crosslift.quad.size import target_edge_length
 
@@ -87,6 +96,11 @@ def test_geometry_options_are_checked():
     V, F = synthetic.open_cylinder(8, 2)
     with pytest.raises(InputError, match="averaging length"):
         geometry_constraints(V, F, 0.0)
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(InputError, match="alignment strength"):
+            FieldOptions(geometry_strength=bad).validate()
+        with pytest.raises(InputError, match="alignment strength"):
+            geometry_constraints(V, F, 1.0, strength=bad)
 
 
 def test_geometry_flags_reach_the_field_options():
@@ -94,6 +108,77 @@ def test_geometry_flags_reach_the_field_options():
     from crosslift.cli.field_cmd import field_options
 
     args = build_parser().parse_args(["field", "m.obj", "-o", "o", "--prior", "geometry", "--geometry-low", "0.1",
-                                      "--geometry-high", "0.3", "--geometry-scale", "2"])
+                                      "--geometry-high", "0.3", "--geometry-scale", "2", "--geometry-strength", "2.5"])
     o = field_options(args)
-    assert (o.geometry_low, o.geometry_high, o.geometry_scale) == (0.1, 0.3, 2.0)
+    assert (o.geometry_low, o.geometry_high, o.geometry_scale, o.geometry_strength) == (0.1, 0.3, 2.0, 2.5)
+    # the flag's default (written out: the command line does not import the numerics) is the library's
+    o = field_options(build_parser().parse_args(["field", "m.obj", "-o", "o"]))
+    assert o.geometry_strength == FieldOptions().geometry_strength == GEOMETRY_STRENGTH
+
+
+def shape(name):
+    if name == "torus":
+        t = trimesh.creation.torus(2.0, 0.7, 96, 32)
+    elif name == "capped cylinder":  # anisotropic side, flat (isotropic) caps
+        t = trimesh.creation.cylinder(radius=1.0, height=3.0, sections=64).subdivide_to_size(0.2)
+    else:
+        return load_mesh(os.path.join(synthetic.SHARED, name))
+    return from_arrays(t.vertices, t.faces)
+
+
+def alignment(m, prior, **opts):
+    """(singularities, area-weighted 4-RoSy angle in degrees to the per-face principal directions
+    on the faces where the curvature baseline's own weight is above 0.5), as
+    benchmarks/geometry_prior.py measures it."""
+    c = curvature_constraints(m.V, m.F)
+    w = np.zeros(len(m.F))
+    ref = np.zeros(len(m.F), complex)
+    w[c.faces], ref[c.faces] = c.weights, c.values
+    sel = w > 0.5
+    fr = geometric_field(m, prior, FieldOptions(**opts))
+    s = fr.diagnostics["singularities"]
+    err = np.average(alignment_errors(fr.power[sel], ref[sel]), weights=face_areas(m.V, m.F)[sel])
+    return s["positive"] + s["negative"], err
+
+
+@pytest.mark.parametrize("name", ["torus", "capped cylinder", "screwdriver.off", "lilium.obj"])
+def test_curvature_aligned_shapes_follow_the_principal_directions(name):
+    # issue 19: on curvature-aligned shapes the geometry prior's field is no further from the
+    # principal directions than the paper's curvature prior's by more than 0.5 degrees (measured:
+    # screwdriver 4.44 against 4.09, lilium 3.27 against 3.20; with strength 1, 5.89 and 5.19)
+    m = shape(name)
+    _, curvature = alignment(m, "curvature")
+    _, geometry = alignment(m, "geometry")
+    assert geometry <= curvature + 0.5
+
+
+def test_strength_holds_the_aligned_parts():
+    m = shape("screwdriver.off")
+    errs = [alignment(m, "geometry", geometry_strength=x)[1] for x in (1.0, 2.0, 4.0, 8.0)]
+    # the stronger the weight where the anisotropy is sure, the closer the field to the directions
+    assert all(a > b for a, b in pairwise(errs))
+    # and strength 1 (the curvature baseline's weight, faded by the anisotropy) is not close enough
+    assert errs[0] > alignment(m, "curvature")[1] + 1.0
+
+
+def test_strength_leaves_the_fringe_soft():
+    m = shape("capped cylinder")
+    cv = principal_curvatures(m.V, m.F)
+    h = 0.3
+    one = geometry_constraints(m.V, m.F, h, curvatures=cv, strength=1.0)
+    four = geometry_constraints(m.V, m.F, h, curvatures=cv, strength=4.0)
+    assert np.array_equal(one.constraints.faces, four.constraints.faces)
+    s = one.weight[one.constraints.faces]
+    ratio = four.constraints.weights / one.constraints.weights
+    # where the anisotropy at the quad scale is sure (the cylinder's side) the full factor ...
+    assert np.allclose(ratio[s == 1], 4.0) and np.sum(s == 1) > len(m.F) / 2
+    # ... and where it fades towards the caps, little of it: the transition stays as it was
+    fringe = s < 0.3
+    assert fringe.any() and np.all(ratio[fringe] < 1.3) and np.all(ratio >= 1.0)
+
+
+@pytest.mark.parametrize("name", ["bunny.off", "bumpy-cube.obj"])
+def test_organic_shapes_keep_the_singularity_savings(name):
+    # measured: bunny 70 -> 54, bumpy-cube 104 -> 56 singularities (curvature -> geometry)
+    m = shape(name)
+    assert alignment(m, "geometry")[0] <= 0.8 * alignment(m, "curvature")[0]

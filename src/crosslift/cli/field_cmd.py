@@ -86,6 +86,11 @@ def add_field_options(p, default_prior: str | None = None):
     s.add_argument("--geometry-scale", type=float, default=1.0, metavar="QUADS",
                    help="geometry prior: average the curvature over this many default quad edge lengths "
                         "(default 1)")
+    s.add_argument("--geometry-strength", type=float, default=4.0, metavar="X",
+                   help="geometry prior: alignment weight factor where the curvature is surely anisotropic "
+                        "(default 4; 1: the curvature prior's weight, fewer "
+                        "singularities on CAD parts and tubes but a field further from their principal "
+                        "directions)")
     s.add_argument("--curvature-proxy-faces", type=int, default=250_000, metavar="N",
                    help="fit the principal curvatures of larger meshes on a copy decimated to N faces "
                         "(default 250000; 0: always on the mesh itself)")
@@ -127,6 +132,7 @@ def field_options(args):
         geometry_low=getattr(args, "geometry_low", FieldOptions.geometry_low),
         geometry_high=getattr(args, "geometry_high", FieldOptions.geometry_high),
         geometry_scale=getattr(args, "geometry_scale", FieldOptions.geometry_scale),
+        geometry_strength=getattr(args, "geometry_strength", FieldOptions.geometry_strength),
         curvature_proxy_faces=getattr(args, "curvature_proxy_faces", FieldOptions.curvature_proxy_faces),
         interpolation=args.interpolation, ransac=args.ransac, ransac_iterations=args.ransac_iterations,
         ransac_threshold=args.ransac_threshold, sharp_edges=args.sharp_edges, seed=args.seed,

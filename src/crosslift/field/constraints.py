@@ -224,9 +224,17 @@ def smoothstep(x, low, high):
     return t * t * (3 - 2 * t)
 
 
+# the alignment weight factor of the faces anisotropic at the quad scale (geometry_constraints'
+# ``strength``): 4 brings the alignment on CAD parts and tubes to the curvature baseline's while
+# the organic shapes keep their singularity savings (benchmarks/README.md, "Geometry prior on
+# curvature-aligned shapes")
+GEOMETRY_STRENGTH = 4.0
+
+
 def geometry_constraints(V, F, length: float, n: int = 4, radius: int = 5, low: float = 0.25,
                          high: float = 0.5, align_length: float | None = None, solver=None,
-                         topo=None, curvatures: Curvatures | None = None) -> GeometryAlignment:
+                         topo=None, curvatures: Curvatures | None = None,
+                         strength: float = GEOMETRY_STRENGTH) -> GeometryAlignment:
     """Principal-direction constraints only where the curvature is anisotropic at the quad scale.
 
     Per face the traceless part of the shape operator as a 4-RoSy value ``(k1 - k2) u^4``
@@ -235,10 +243,19 @@ def geometry_constraints(V, F, length: float, n: int = 4, radius: int = 5, low: 
     4-RoSy one through the solver's connection). Their ratio is the anisotropy *at that scale*:
     where the principal directions are noise (nearly umbilic scans, flat parts), the 4-RoSy values
     cancel in the average and the ratio drops, where the surface bends in one direction over a
-    whole quad it stays near 1. Faces get the averaged direction as a soft constraint with
-    weight ``smoothstep(anisotropy; low, high) * min(1, A_f / align_length^2)`` (the screening of
+    whole quad it stays near 1. Faces get the curvature baseline's per-face direction as a soft
+    constraint, with its per-face weight times ``s (1 + (strength - 1) s^2)``, ``s =
+    smoothstep(anisotropy; low, high)``, times ``min(1, A_f / align_length^2)`` (the screening of
     :func:`curvature_constraints`); faces below ``low`` get none, so there the smoothness term
     alone decides: the smoothest field, bent only by the aligned parts around.
+
+    ``strength`` (> 0; 1: the baseline's weight times ``s``) is why the aligned parts follow the
+    principal directions as closely as the baseline does: there, the baseline's field is held by
+    constraints on every face around, while here the unconstrained neighbours pull the kept faces
+    towards the smoothest field; a stronger weight where the anisotropy is sure (``s`` near 1)
+    holds them, and the ``s^2`` leaves the fringe, where the constraint fades into the free
+    region, as soft as before (a factor on every kept face cost more singularities for the same
+    alignment; measured in ``benchmarks/geometry_prior.py``).
 
     ``solver``: a :class:`crosslift.field.power_field.PowerFieldSolver` of the mesh to reuse;
     ``curvatures``: its :func:`principal_curvatures`, when already computed (fitted once for
@@ -248,6 +265,8 @@ def geometry_constraints(V, F, length: float, n: int = 4, radius: int = 5, low: 
     F = np.asarray(F, dtype=np.int64)
     if not (np.isfinite(length) and length > 0):
         raise InputError(f"the geometry prior's averaging length must be a positive number, got {length}")
+    if not (np.isfinite(strength) and strength > 0):
+        raise InputError(f"the geometry prior's alignment strength must be a positive number, got {strength}")
     solver = solver if solver is not None else PowerFieldSolver(V, F, n, topo=topo)
     cv = curvatures if curvatures is not None else principal_curvatures(V, F, radius)
     pd1, k1, k2 = cv.pd1, cv.k1, cv.k2
@@ -279,7 +298,7 @@ def geometry_constraints(V, F, length: float, n: int = 4, radius: int = 5, low: 
     local_dir[base.faces] = base.values
     keep = (weight > 0) & (local > 0)
     fk = np.flatnonzero(keep)
-    w = weight[fk] * local[fk]
+    w = weight[fk] * (1 + (float(strength) - 1) * weight[fk] ** 2) * local[fk]
     if align_length is not None:
         w = w * np.minimum(1.0, area[fk] / float(align_length) ** 2)
     return GeometryAlignment(Constraints(fk, local_dir[fk], w), aniso, weight, direction)
