@@ -2,15 +2,20 @@
 that dies or is stopped says so, and the working mesh made ahead gives the same quads as one
 made in the pipeline's own process."""
 
+import io
 import os
 import signal
+import subprocess
+import sys
 import time
 
 import numpy as np
 import pytest
+import trimesh
 
 from crosslift.background import Ahead, BackgroundError
 from crosslift.errors import MeshError
+from crosslift.progress import Progress
 from crosslift.pipeline import FieldOptions, geometric_field, mesh_quads, working_key, working_mesh_ahead
 from crosslift.quad.working_mesh import simplify_mesh
 from quad.test_working_mesh import torus
@@ -91,22 +96,50 @@ def test_a_working_mesh_made_for_another_mesh_is_not_used(torus_case):
         stale.result()  # stopped, not waited for
 
 
-def test_run_makes_the_working_mesh_alongside_the_field_unless_told_not_to(tmp_path, capsys):
-    from crosslift.cli import main
-
+def test_run_overlaps_the_working_mesh_and_the_field_files_unless_told_not_to(tmp_path):
     mesh = tmp_path / "torus.obj"
     t = torus(64, 32)
-    import trimesh
-
     trimesh.Trimesh(t.V, t.F, process=False).export(mesh)
     outs = {}
     for flag in ([], ["--no-overlap"]):
         out = tmp_path / ("serial" if flag else "overlap")
-        code = main(["run", str(mesh), "-o", str(out), "--prior", "curvature", "--working-mesh", "on", "--quads",
-                     "300", "--picture-resolution", "64", "--no-refine-lines"] + flag)
-        err = capsys.readouterr().err
-        assert code == 0
+        # a fresh process: the field writer forks only where no ray was cast yet (Embree's thread
+        # pool does not survive a fork), which other tests in this one have done
+        proc = subprocess.run([sys.executable, "-m", "crosslift", "run", str(mesh), "-o", str(out), "--prior",
+                               "curvature", "--working-mesh", "on", "--quads", "300", "--picture-resolution", "64",
+                               "--no-refine-lines"] + flag, capture_output=True, text=True, timeout=300)
+        err = proc.stderr
+        assert proc.returncode == 0, err
         line = [ln for ln in err.splitlines() if "working mesh: done" in ln][0]
         assert ("made alongside the field" in line) == (not flag), line
-        outs[bool(flag)] = (out / "quads.obj").read_text()
-    assert outs[True] == outs[False]
+        assert ("write field: in a second process" in err) == (not flag)
+        assert [ln for ln in err.splitlines() if "write field: done" in ln][-1].endswith(
+            "(alongside the quad stage)") == (not flag)
+        field = np.load(out / "field.npz")
+        outs[bool(flag)] = ((out / "quads.obj").read_text(), field["power"], (out / "field.png").stat().st_size > 0,
+                            (out / "field.rosy").read_text())
+        report = (out / "report.html").read_text()
+        assert "field.png" in report or "data:image/png" in report
+    assert outs[True][0] == outs[False][0] and np.array_equal(outs[True][1], outs[False][1])
+    assert outs[True][2] and outs[False][2] and outs[True][3] == outs[False][3]
+
+
+def test_the_field_files_are_written_here_once_a_ray_was_cast(tmp_path, monkeypatch):
+    from crosslift import pipeline
+    from crosslift.views.raycast import Raycaster
+
+    monkeypatch.setattr(Raycaster, "scenes_built", 1)
+    m = torus(32, 16)
+    buf = io.StringIO()
+    res = pipeline.run(m, prior="curvature", out_dir=str(tmp_path / "o"), quad_options={"target_quads": 100},
+                       picture_resolution=48, progress=Progress(stream=buf))
+    assert os.path.isfile(res.paths["field"]) and os.path.isfile(res.paths["quads"])
+    assert "write field: done" in buf.getvalue() and "second process" not in buf.getvalue()
+
+
+def test_a_daemonic_worker_does_the_work_itself(monkeypatch):
+    import multiprocessing
+
+    monkeypatch.setattr(multiprocessing.current_process(), "daemon", True, raising=False)
+    a = Ahead(child_pid)
+    assert not a.forked and a.result() == os.getpid()

@@ -6,7 +6,8 @@ busy (the simplifiers hold Python's GIL, so a thread would not run beside the fi
 a 213k-triangle mesh: 5.3 s one after the other, 7.0 s as two threads). The child is forked, so
 the mesh is shared with it, not copied; only the result comes back through a pipe.
 
-Where ``fork`` is not available (Windows, macOS's default), or it fails, the work is done in this
+Where ``fork`` is not available (Windows, macOS's default) or fails, and in a daemonic process (a
+worker of ``crosslift batch``, whose siblings use the other cores), the work is done in this
 process when its result is asked for: the outcome is the same, only later.
 """
 
@@ -53,6 +54,10 @@ class Ahead:
         self.forked = False
         self._proc = self._conn = None
         self._done = None
+        if mp.current_process().daemon:
+            # a worker of a process pool (crosslift batch): it may not have children, and its
+            # siblings keep the other cores busy anyway
+            return
         try:
             ctx = mp.get_context("fork")
             self._conn, send = ctx.Pipe(duplex=False)

@@ -1325,14 +1325,15 @@ def run(mesh_or_path, prior="geometry", out_dir=None, progress: Progress | None 
         quad_options["ahead"] = working_mesh_ahead(mesh, dict(quad_options, overlap=overlap))
     try:
         return _run_stages(mesh, prior, opts, out_dir, progress, quad, quad_options, report, config,
-                           picture_resolution, quads_name, t0)
+                           picture_resolution, quads_name, t0, overlap)
     finally:
         if quad_options.get("ahead") is not None:
             quad_options["ahead"].cancel()
 
 
 def _run_stages(mesh: Mesh, prior, opts: FieldOptions, out_dir, progress: Progress, quad: bool, quad_options: dict,
-                report: bool, config, picture_resolution: int, quads_name: str, t0: float) -> Result:
+                report: bool, config, picture_resolution: int, quads_name: str, t0: float,
+                overlap: bool = True) -> Result:
     """The stages of :func:`run` after the mesh is loaded and the quad options checked."""
     plane = quad_options.get("symmetry")
     stages: dict = {}
@@ -1346,16 +1347,20 @@ def _run_stages(mesh: Mesh, prior, opts: FieldOptions, out_dir, progress: Progre
     if plane is not None:
         fr = symmetrize_field(mesh, fr, plane, opts.n)
     result = Result(mesh, fr, stages, out_dir=out_dir)
+    writer = None
     if out_dir is not None:
-        _write_field_stage(result, opts, cache, progress, picture_resolution)
+        writer = _write_field_stage(result, opts, cache, progress, picture_resolution, background=quad and overlap)
     error = None
-    if quad:
-        try:
+    try:
+        if quad:
             _quad_stage(result, quad_options or {}, progress, picture_resolution, quads_name)
-        except CrossLiftError as exc:
-            error = exc
-            where = result.paths.get("field", "the returned Result")
-            result.status.append((False, f"quad stage failed: {exc}; the field is in {where}"))
+    except CrossLiftError as exc:
+        error = exc
+    finally:
+        finish_field_writer(result, writer, progress)
+    if error is not None:
+        where = result.paths.get("field", "the returned Result")
+        result.status.append((False, f"quad stage failed: {error}; the field is in {where}"))
     result.timings = dict(progress.timings, total=time.perf_counter() - t0)
     if out_dir is not None and "diagnostics" in result.paths:
         # every stage's time, the quad stages included (diagnostics.json was written after the field)
@@ -1396,9 +1401,13 @@ def load_stage(mesh_or_path, texture, progress: Progress) -> Mesh:
     return mesh
 
 
-def _write_field_stage(result: Result, opts: FieldOptions, cache, progress: Progress, picture_resolution: int):
-    """Renders, the field files and their pictures."""
+def _write_field_stage(result: Result, opts: FieldOptions, cache, progress: Progress, picture_resolution: int,
+                       background: bool = False) -> Ahead | None:
+    """Renders, the field files and their pictures; with ``background`` (and where that is safe)
+    the field files are written by a second process while the quad stage runs, and the
+    :class:`crosslift.background.Ahead` writing them is returned (:func:`finish_field_writer`)."""
     stages, out_dir = result.stages, result.out_dir
+    result.field.diagnostics["repairs"] = list(result.mesh.repairs)
     if stages.get("render") is not None:
         # the renders are written on every run (an earlier run's pictures were removed with its
         # other outputs, io.outdir); only the ray cast itself is reused
@@ -1408,8 +1417,36 @@ def _write_field_stage(result: Result, opts: FieldOptions, cache, progress: Prog
                 # the key of the cameras rendered (the line refinement may have changed some)
                 save_rasters(cache[0], render_key(result.mesh, stages["render"].cameras),
                              [v.raster for v in stages["render"].views])
+    # A forked child must not use a ray-casting thread pool its parent started (Embree's tasks do
+    # not survive a fork): only a run that has cast no ray yet (the geometric priors) writes its
+    # field files alongside; those runs have no per-view pictures either.
+    if background and Raycaster.scenes_built == 0 and stages.get("guidance") is None:
+        writer = Ahead(write_field_files, out_dir, result.mesh, result.field, stages, opts, picture_resolution)
+        if writer.forked:
+            progress.message("write field: in a second process, alongside the quad stage")
+            return writer
     result.paths.update(write_field_outputs(out_dir, result.mesh, result.field, stages, opts, progress,
                                             picture_resolution))
+    return None
+
+
+def write_field_files(out_dir, mesh: Mesh, fr, stages: dict, opts: FieldOptions, picture_resolution: int):
+    """``(paths, timings)`` of :func:`crosslift.outputs.write_field_outputs`, silently (the work
+    of the field writer in a second process)."""
+    quiet = Progress(quiet=True)
+    paths = write_field_outputs(out_dir, mesh, fr, stages, opts, quiet, picture_resolution)
+    return paths, quiet.timings
+
+
+def finish_field_writer(result: Result, writer: Ahead | None, progress: Progress):
+    """Wait for the field files written alongside the quad stage (:func:`_write_field_stage`)
+    and take their paths; a failure there is raised here. Without a writer, nothing to do."""
+    if writer is None:
+        return
+    paths, timings = writer.result()
+    result.paths.update(paths)
+    for name, seconds in timings.items():
+        progress.record(name, seconds, "alongside the quad stage")
 
 
 def _quad_stage(result: Result, quad_options: dict, progress: Progress, picture_resolution: int,

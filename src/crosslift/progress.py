@@ -38,6 +38,11 @@ class Progress:
     def message(self, text: str):
         self._emit(event="message", message=text)
 
+    def record(self, name: str, seconds: float, info: str = ""):
+        """A stage that ran elsewhere (a second process): its time and its done line."""
+        self.timings[name] = self.timings.get(name, 0.0) + float(seconds)
+        self._emit(event="done", stage=name, seconds=round(float(seconds), 3), info=info)
+
     @contextlib.contextmanager
     def stage(self, name: str):
         """Time a stage; the body may set ``info['info']`` to a short summary."""

@@ -68,8 +68,12 @@ class Raycaster:
     float64 from the barycentrics, so they lie exactly on the face plane.
     """
 
-    def __init__(self, V, F):
+    #: Embree scenes made in this process (a forked child must not use its parent's Embree:
+    #: crosslift.pipeline writes field files in a child only before the first)
+    scenes_built = 0
 
+    def __init__(self, V, F):
+        Raycaster.scenes_built += 1
         self.V = np.asarray(V, dtype=np.float64)
         self.F = np.asarray(F, dtype=np.int64)
         if self.V.ndim != 2 or self.V.shape[1] != 3 or self.F.ndim != 2 or self.F.shape[1] != 3:
