@@ -13,6 +13,8 @@ Usage::
     .venv/bin/python benchmarks/geometry_prior.py                       # CAD parts + torus + cylinder
     .venv/bin/python benchmarks/geometry_prior.py --meshes bunny spot cow
     .venv/bin/python benchmarks/geometry_prior.py --geometry-strength 1      # the weight before issue 19's fix
+    .venv/bin/python benchmarks/geometry_prior.py --smoothness extrinsic   # smooth and geometry priors
+                                                  # with Instant Meshes' extrinsic smoothness
 """
 
 from __future__ import annotations
@@ -61,6 +63,8 @@ def main(argv=None) -> int:
     ap.add_argument("--meshes", nargs="+", default=DEFAULT)
     ap.add_argument("--geometry-strength", type=float, default=None, metavar="X",
                     help="the geometry prior's alignment strength (default: the library's)")
+    ap.add_argument("--smoothness", default="intrinsic", choices=["intrinsic", "extrinsic"],
+                    help="smoothness energy of the geometry and smooth fields (FieldOptions.smoothness)")
     args = ap.parse_args(argv)
 
     from crosslift.core.geometry import face_areas
@@ -82,7 +86,9 @@ def main(argv=None) -> int:
         aligned = None
         for prior in PRIORS:
             t0 = time.perf_counter()
-            opts = FieldOptions() if args.geometry_strength is None else FieldOptions(geometry_strength=args.geometry_strength)
+            opts = FieldOptions(smoothness=args.smoothness)
+            if args.geometry_strength is not None:
+                opts = FieldOptions(smoothness=args.smoothness, geometry_strength=args.geometry_strength)
             fr = geometric_field(m, prior, opts)
             err = alignment_errors(fr.power[sel], ref[sel])
             s = fr.diagnostics["singularities"]

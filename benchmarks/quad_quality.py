@@ -99,7 +99,7 @@ def _quiet():
 
 
 def run_crosslift(V, F, target, timeout, scale, field=None, curl_reduction=True, relax=True, prior="geometry",
-                  adaptive=0.0, count_reruns=None, geometry_strength=None):
+                  adaptive=0.0, count_reruns=None, geometry_strength=None, smoothness="intrinsic"):
     from crosslift.mesh.types import Mesh
     from crosslift.pipeline import FieldOptions, geometric_field
 
@@ -112,7 +112,8 @@ def run_crosslift(V, F, target, timeout, scale, field=None, curl_reduction=True,
     if field is None:
         # the field `crosslift field --prior geometry` (or curvature, smooth) computes, with its
         # default options
-        opts = FieldOptions() if geometry_strength is None else FieldOptions(geometry_strength=geometry_strength)
+        opts = FieldOptions(smoothness=smoothness) if geometry_strength is None else \
+            FieldOptions(geometry_strength=geometry_strength, smoothness=smoothness)
         fr = geometric_field(Mesh(V=V, F=F), prior, opts)
         power = fr.power
         s = fr.diagnostics["singularities"]
@@ -422,7 +423,7 @@ def run_mesh(args, name, V, F, target, refused, crosslift_target):
         t_arg = matched if not ours else (target if crosslift_target else None)
         extra = dict(curl_reduction=not args.no_curl_reduction, relax=not args.no_relax,
                      prior=args.prior, adaptive=args.adaptive, count_reruns=args.count_reruns,
-                     geometry_strength=args.geometry_strength) if ours else None
+                     geometry_strength=args.geometry_strength, smoothness=args.smoothness) if ours else None
         if method == "crosslift-wireframe":
             if name not in REFERENCE:
                 continue  # the wireframe field needs an artist layout
@@ -463,6 +464,9 @@ def main(argv=None) -> int:
     ap.add_argument("--geometry-strength", type=float, default=None, metavar="X",
                     help="the geometry prior's alignment strength (default: the library's, "
                          "`crosslift field --geometry-strength`)")
+    ap.add_argument("--smoothness", default="intrinsic", choices=["intrinsic", "extrinsic"],
+                    help="smoothness energy of the smooth and geometry fields (as `crosslift run "
+                         "--smoothness`; benchmarks/README.md, 'Extrinsic smoothness')")
     ap.add_argument("--no-curl-reduction", action="store_true",
                     help="CrossLift integrates the unit cross (ablation of the curl reduction)")
     ap.add_argument("--subdivide-to", type=int, default=None, metavar="FACES",

@@ -38,6 +38,7 @@ from crosslift.field.constraints import (
     principal_curvatures,
 )
 from crosslift.field.directions import extract_directions
+from crosslift.field.extrinsic import ExtrinsicSmoother
 from crosslift.field.line_spacing import line_spacing, resolved_spacing
 from crosslift.field.multi_view import (
     best_view_weight,
@@ -111,6 +112,9 @@ __all__ = ["FieldOptions", "RenderStage", "DirectionStage", "FieldResult", "Resu
            "INTERPOLATIONS", "parse_up"]
 
 INTERPOLATIONS = ("two-stage", "single", "image")
+# the smoothness energy of the smooth and geometry priors (field.extrinsic; benchmarks/README.md,
+# "Extrinsic smoothness")
+SMOOTHNESS = ("intrinsic", "extrinsic")
 AUTO = "auto"
 
 
@@ -197,6 +201,16 @@ class FieldOptions:
     # the alignment weight factor where the anisotropy is sure (field.constraints.geometry_constraints):
     # it holds the aligned parts on the principal directions against the free neighbours
     geometry_strength: float = GEOMETRY_STRENGTH
+    # smooth and geometry priors: "intrinsic" (the power-field solve's unfolded comparison) or
+    # "extrinsic" (crosses compared in space as Instant Meshes and QuadriFlow do, refined from the
+    # intrinsic field by up to `extrinsic_steps` linearised steps and `extrinsic_sweeps`
+    # Gauss-Seidel sweeps, field.extrinsic), comparing them through normals smoothed over
+    # `extrinsic_normal_scale` default quad edge lengths (0: the face normals, whose single-edge
+    # folds pull the crosses towards the triangulation's edges)
+    smoothness: str = "intrinsic"
+    extrinsic_steps: int = 10
+    extrinsic_sweeps: int = 100
+    extrinsic_normal_scale: float = 1.0
     # curvature and geometry priors: meshes above this many faces get their principal curvatures
     # fitted on a copy decimated to it (field.constraints.CURVATURE_PROXY_FACES; 0: never)
     curvature_proxy_faces: int = CURVATURE_PROXY_FACES
@@ -230,6 +244,13 @@ class FieldOptions:
             raise InputError(f"the geometry prior's averaging scale must be > 0 quads, got {self.geometry_scale}")
         if not (np.isfinite(self.geometry_strength) and self.geometry_strength > 0):
             raise InputError(f"the geometry prior's alignment strength must be > 0, got {self.geometry_strength}")
+        if self.smoothness not in SMOOTHNESS:
+            raise InputError(f"unknown smoothness '{self.smoothness}'; use one of {', '.join(SMOOTHNESS)}")
+        if not (self.extrinsic_normal_scale >= 0):
+            raise InputError(f"the extrinsic normal smoothing must be >= 0 quads, got {self.extrinsic_normal_scale}")
+        if int(self.extrinsic_steps) < 0 or int(self.extrinsic_sweeps) < 0:
+            raise InputError("the extrinsic steps and sweeps must be >= 0, got "
+                             f"{self.extrinsic_steps} and {self.extrinsic_sweeps}")
         if not (self.geometry_dipole_radius >= 0):
             raise InputError(f"the geometry prior's dipole radius must be >= 0, got {self.geometry_dipole_radius}")
         if not select_canonical(self.views) and self.extra_views in (0, AUTO):
@@ -535,6 +556,30 @@ def _curvatures(mesh: Mesh, opts: FieldOptions, progress: Progress, diagnostics:
     return cv
 
 
+def _extrinsic(mesh, solver, res, c, hf, opts, diagnostics, progress):
+    """With ``opts.smoothness == "extrinsic"``: the intrinsic solve ``res`` refined to lower the
+    extrinsic energy (field.extrinsic) under the same soft constraints ``c`` (None: none) and with
+    the hard faces ``hf`` kept; otherwise ``res`` itself."""
+    if opts.smoothness != "extrinsic":
+        return res
+    t0 = time.perf_counter()
+    if mesh.n_faces > 200_000:
+        progress.message(f"extrinsic smoothness over {mesh.n_faces} faces ...")
+    nl = opts.extrinsic_normal_scale * target_edge_length(mesh.V, mesh.F) if opts.extrinsic_normal_scale > 0 else None
+    sm = ExtrinsicSmoother(mesh.V, mesh.F, opts.n, topo=solver.topo, seed=opts.seed, normal_length=nl)
+    kw = dict(lambda_s=opts.lambda_s, lambda_c=opts.lambda_c, hard_faces=hf)
+    args = (c.faces, c.values, c.weights) if c is not None else (None, None, None)
+    before = vertex_indices(mesh.V, mesh.F, res.field, opts.n, topo=solver.topo)
+    out = sm.smooth(res.field, *args, sweeps=opts.extrinsic_sweeps, linear_steps=opts.extrinsic_steps, **kw)
+    diagnostics["extrinsic"] = {"energy_intrinsic_field": out.energy[0], "energy": out.energy[-1],
+                                "linear_steps": out.linear_steps, "sweeps": out.sweeps,
+                                "converged": out.converged, "singularities_intrinsic": int(np.sum(before != 0)),
+                                "seconds": time.perf_counter() - t0}
+    progress.message(f"extrinsic smoothness: energy {out.energy[0]:.4g} -> {out.energy[-1]:.4g} "
+                     f"({out.linear_steps} linear steps, {out.sweeps} sweeps)")
+    return type(res)(out.power, res.raw, res.near_zero, res.smoothest_components, res.n, res.active)
+
+
 def geometric_field(mesh: Mesh, prior: str, opts: FieldOptions, solver: PowerFieldSolver | None = None,
                     progress: Progress | None = None) -> FieldResult:
     """Geometry-only fields: ``smooth`` (the smoothest field), ``curvature`` (principal
@@ -549,6 +594,7 @@ def geometric_field(mesh: Mesh, prior: str, opts: FieldOptions, solver: PowerFie
     with progress.stage(f"{prior} field") as st:
         if prior == "smooth":
             res = solver.solve(hard_faces=hf, hard_values=hv, lambda_s=opts.lambda_s)
+            res = _extrinsic(mesh, solver, res, None, hf, opts, diagnostics, progress)
         elif prior == "curvature":
             length = None
             if opts.curvature_smoothing > 0:
@@ -573,6 +619,7 @@ def geometric_field(mesh: Mesh, prior: str, opts: FieldOptions, solver: PowerFie
             diagnostics["aligned_area"] = float(np.average(g.weight, weights=solver.areas))
             res = solver.solve(c.faces, c.values, c.weights, lambda_s=opts.lambda_s, lambda_c=opts.lambda_c,
                                hard_faces=hf, hard_values=hv)
+            res = _extrinsic(mesh, solver, res, c, hf, opts, diagnostics, progress)
             if opts.geometry_dipole_radius > 0:
                 before = vertex_indices(mesh.V, mesh.F, res.field, opts.n, topo=solver.topo)
                 protect = g.weight.copy()

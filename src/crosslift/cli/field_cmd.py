@@ -91,6 +91,10 @@ def add_field_options(p, default_prior: str | None = None):
                         "(default 4; 1: the curvature prior's weight, fewer "
                         "singularities on CAD parts and tubes but a field further from their principal "
                         "directions)")
+    s.add_argument("--smoothness", choices=["intrinsic", "extrinsic"], default="intrinsic",
+                   help="smooth and geometry priors: compare neighbouring crosses unfolded (intrinsic, "
+                        "default) or in space as Instant Meshes does (extrinsic: turns to the folds; "
+                        "benchmarks/README.md, 'Extrinsic smoothness')")
     s.add_argument("--curvature-proxy-faces", type=int, default=250_000, metavar="N",
                    help="fit the principal curvatures of larger meshes on a copy decimated to N faces "
                         "(default 250000; 0: always on the mesh itself)")
@@ -134,6 +138,7 @@ def field_options(args):
         geometry_scale=getattr(args, "geometry_scale", FieldOptions.geometry_scale),
         geometry_strength=getattr(args, "geometry_strength", FieldOptions.geometry_strength),
         curvature_proxy_faces=getattr(args, "curvature_proxy_faces", FieldOptions.curvature_proxy_faces),
+        smoothness=getattr(args, "smoothness", FieldOptions.smoothness),
         interpolation=args.interpolation, ransac=args.ransac, ransac_iterations=args.ransac_iterations,
         ransac_threshold=args.ransac_threshold, sharp_edges=args.sharp_edges, seed=args.seed,
         feature_lines=getattr(args, "feature_lines", None),
