@@ -41,6 +41,7 @@ import os
 import resource
 import subprocess
 import sys
+import threading
 import time
 
 import numpy as np
@@ -93,8 +94,34 @@ def make_faces_mesh(work, base, faces):
     return path
 
 
+def tree_peak_rss(proc, stop, out):
+    """Largest sum of the RSS of ``proc`` and its descendants, sampled every 50 ms until ``stop``
+    is set: ``crosslift run`` works in two processes at times (crosslift.background), and
+    getrusage gives each process's peak alone. Shared pages count in each process, so the sum
+    is an upper bound."""
+    try:
+        import psutil
+    except ImportError:
+        return
+    try:
+        root = psutil.Process(proc.pid)
+        while not stop.is_set():
+            total = 0
+            for q in [root] + root.children(recursive=True):
+                try:
+                    total += q.memory_info().rss
+                except psutil.Error:
+                    pass
+            out[0] = max(out[0], total)
+            stop.wait(0.05)
+    except psutil.Error:
+        pass
+
+
 def child_rusage(cmd, log):
-    """Run ``cmd``; returns (return code, wall s, CPU s, peak RSS bytes) of that child alone."""
+    """Run ``cmd``; returns (return code, wall s, CPU s, peak RSS bytes): CPU of the process and
+    its children; peak RSS of the process tree (:func:`tree_peak_rss`, or the largest single
+    process's without psutil)."""
     wrapper = ("import resource, runpy, sys, json, time\n"
                "sys.argv = sys.argv[1:]\n"
                "code = 0\n"
@@ -104,17 +131,25 @@ def child_rusage(cmd, log):
                "except SystemExit as e:\n"
                "    code = e.code or 0\n"
                "r = resource.getrusage(resource.RUSAGE_SELF)\n"
-               "print('RUSAGE', json.dumps([r.ru_utime + r.ru_stime, r.ru_maxrss * 1024]), file=sys.stderr)\n"
+               "c = resource.getrusage(resource.RUSAGE_CHILDREN)\n"
+               "print('RUSAGE', json.dumps([r.ru_utime + r.ru_stime + c.ru_utime + c.ru_stime,"
+               " max(r.ru_maxrss, c.ru_maxrss) * 1024]), file=sys.stderr)\n"
                "sys.exit(code)\n")
     t0 = time.perf_counter()
+    peak, stop = [0], threading.Event()
     with open(log, "w") as fh:
-        p = subprocess.run([sys.executable, "-c", wrapper, "crosslift"] + cmd, stdout=fh, stderr=subprocess.STDOUT)
+        p = subprocess.Popen([sys.executable, "-c", wrapper, "crosslift"] + cmd, stdout=fh, stderr=subprocess.STDOUT)
+        sampler = threading.Thread(target=tree_peak_rss, args=(p, stop, peak), daemon=True)
+        sampler.start()
+        p.wait()
+        stop.set()
+        sampler.join()
     wall = time.perf_counter() - t0
     cpu, rss = None, None
     for line in open(log):
         if line.startswith("RUSAGE"):
             cpu, rss = json.loads(line.split(None, 1)[1])
-    return p.returncode, wall, cpu, rss
+    return p.returncode, wall, cpu, max(rss or 0, peak[0]) or None
 
 
 def _peer(conn, method, path, quads):
