@@ -180,8 +180,15 @@ def collapse_close_pairs(V, topo, loc, cut_vertex, singular, index, on_boundary,
     if len(ii) == 0:
         return 0
     order = np.argsort(dist[ii, sv[jj]])
-    # edge id and a face holding it, for the per-face chart of each path edge
-    key = {(int(a), int(b)): k for k, (a, b) in enumerate(e)}
+    # edge id of a vertex pair (sorted edge keys, one search per path edge), and a face holding
+    # it, for the per-face chart of each path edge
+    ekey = np.minimum(e[:, 0], e[:, 1]).astype(np.int64) * n + np.maximum(e[:, 0], e[:, 1])
+    korder = np.argsort(ekey)
+    ksorted = ekey[korder]
+
+    def edge_id(u_, w_):
+        return int(korder[np.searchsorted(ksorted, min(u_, w_) * n + max(u_, w_))])
+
     taken = np.zeros(n, dtype=bool)
     count = 0
     for t in order:
@@ -202,7 +209,7 @@ def collapse_close_pairs(V, topo, loc, cut_vertex, singular, index, on_boundary,
         for v in path:
             taken[v] = True
         for u_, w_ in zip(path[:-1], path[1:]):
-            k = key[(min(u_, w_), max(u_, w_))]
+            k = edge_id(u_, w_)
             side = 0 if topo.edge_faces[k, 0] >= 0 else 1
             f_ = topo.edge_faces[k, side]
             j_ = loc[k, side]
