@@ -4,9 +4,9 @@ made in the pipeline's own process."""
 
 import io
 import os
-import signal
 import subprocess
 import sys
+import threading
 import time
 
 import numpy as np
@@ -15,8 +15,8 @@ import trimesh
 
 from crosslift.background import Ahead, BackgroundError
 from crosslift.errors import MeshError
-from crosslift.progress import Progress
 from crosslift.pipeline import FieldOptions, geometric_field, mesh_quads, working_key, working_mesh_ahead
+from crosslift.progress import Progress
 from crosslift.quad.working_mesh import simplify_mesh
 from quad.test_working_mesh import torus
 
@@ -25,31 +25,50 @@ def fail(message):
     raise MeshError(message)
 
 
-def die():
-    os.kill(os.getpid(), signal.SIGKILL)
-
-
 def child_pid():
     return os.getpid()
 
 
 def test_the_result_and_the_exception_come_back_from_a_child():
+    # a child only where this process has no other thread (the suite may have left some)
+    single = threading.active_count() == 1
     a = Ahead(sum, [1, 2, 3])
-    assert a.forked and a.result() == 6 and a.result() == 6  # kept after the first call
-    assert Ahead(child_pid).result() != os.getpid()  # it really ran elsewhere
+    assert a.forked == single and a.result() == 6 and a.result() == 6  # kept after the first call
+    assert (Ahead(child_pid).result() != os.getpid()) == single  # it really ran elsewhere
     with pytest.raises(MeshError, match="^no such thing$"):
         Ahead(fail, "no such thing").result()
 
 
+DIES_OR_STOPPED = """
+import os, signal, time
+from crosslift.background import Ahead, BackgroundError
+
+def die():
+    os.kill(os.getpid(), signal.SIGKILL)
+
+try:
+    Ahead(die).result()
+    print("no error")
+except BackgroundError as exc:
+    print("died:", exc)
+a = Ahead(time.sleep, 30)
+t0 = time.perf_counter()
+a.cancel()
+print("cancelled in", round(time.perf_counter() - t0, 1))
+try:
+    a.result()
+except BackgroundError as exc:
+    print("stopped:", exc)
+"""
+
+
 def test_a_child_that_dies_or_is_stopped_says_so():
-    with pytest.raises(BackgroundError, match="ended without a result"):
-        Ahead(die).result()
-    a = Ahead(time.sleep, 30)
-    t0 = time.perf_counter()
-    a.cancel()
-    assert time.perf_counter() - t0 < 5
-    with pytest.raises(BackgroundError, match="stopped before its result"):
-        a.result()
+    # in a fresh single-threaded process (a child here would not be made if the suite left threads)
+    out = subprocess.run([sys.executable, "-c", DIES_OR_STOPPED], capture_output=True, text=True, timeout=60).stdout
+    lines = out.splitlines()
+    assert lines[0].startswith("died: the background process ended without a result (exit code -9)"), out
+    assert float(lines[1].split()[-1]) < 5, out
+    assert lines[2] == "stopped: the background work was stopped before its result was taken", out
 
 
 def test_without_fork_the_work_runs_when_asked(monkeypatch):
@@ -73,7 +92,7 @@ def test_the_working_mesh_made_ahead_gives_the_same_quads(torus_case):
     m, fr = torus_case
     opts = dict(working_mesh="on", triangles_per_quad=4, target_quads=300)
     ahead = working_mesh_ahead(m, opts)
-    assert ahead is not None and ahead.forked
+    assert ahead is not None and ahead.forked == (threading.active_count() == 1)
     pa, qa = mesh_quads(m.V, m.F, fr.power, ahead=ahead, **opts)
     pb, qb = mesh_quads(m.V, m.F, fr.power, **opts)
     assert pa.diagnostics["working_mesh"]["faces"] == pb.diagnostics["working_mesh"]["faces"] < len(m.F)
@@ -143,3 +162,15 @@ def test_a_daemonic_worker_does_the_work_itself(monkeypatch):
     monkeypatch.setattr(multiprocessing.current_process(), "daemon", True, raising=False)
     a = Ahead(child_pid)
     assert not a.forked and a.result() == os.getpid()
+
+
+def test_a_process_with_other_threads_does_not_fork():
+    stop = threading.Event()
+    t = threading.Thread(target=stop.wait)
+    t.start()
+    try:
+        a = Ahead(child_pid)
+        assert not a.forked and a.result() == os.getpid()
+    finally:
+        stop.set()
+        t.join()

@@ -6,14 +6,16 @@ busy (the simplifiers hold Python's GIL, so a thread would not run beside the fi
 a 213k-triangle mesh: 5.3 s one after the other, 7.0 s as two threads). The child is forked, so
 the mesh is shared with it, not copied; only the result comes back through a pipe.
 
-Where ``fork`` is not available (Windows, macOS's default) or fails, and in a daemonic process (a
-worker of ``crosslift batch``, whose siblings use the other cores), the work is done in this
-process when its result is asked for: the outcome is the same, only later.
+Where ``fork`` is not available (Windows, macOS's default) or fails, in a daemonic process (a
+worker of ``crosslift batch``, whose siblings use the other cores) and in a process with more
+than one thread (the studio's server), the work is done in this process when its result is
+asked for: the outcome is the same, only later.
 """
 
 from __future__ import annotations
 
 import multiprocessing as mp
+import threading
 
 
 class BackgroundError(RuntimeError):
@@ -54,9 +56,11 @@ class Ahead:
         self.forked = False
         self._proc = self._conn = None
         self._done = None
-        if mp.current_process().daemon:
-            # a worker of a process pool (crosslift batch): it may not have children, and its
-            # siblings keep the other cores busy anyway
+        if mp.current_process().daemon or threading.active_count() > 1:
+            # a worker of a process pool (crosslift batch) may not have children, and its
+            # siblings keep the other cores busy anyway; a fork copies only the calling thread, so
+            # a lock another thread holds (the allocator's, BLAS's) would stay locked in the child
+            # (the studio's server threads)
             return
         try:
             ctx = mp.get_context("fork")
