@@ -56,6 +56,7 @@ class Ahead:
         self.forked = False
         self._proc = self._conn = None
         self._done = None
+        self._cancelled = False
         if mp.current_process().daemon or threading.active_count() > 1:
             # a worker of a process pool (crosslift batch) may not have children, and its
             # siblings keep the other cores busy anyway; a fork copies only the calling thread, so
@@ -78,6 +79,8 @@ class Ahead:
         child ended without a result."""
         if self._done is not None:
             return self._done
+        if self._cancelled:
+            raise BackgroundError("the background work was stopped before its result was taken")
         if not self.forked:
             self._done = self.fn(*self.args)
             return self._done
@@ -95,7 +98,9 @@ class Ahead:
         return value
 
     def cancel(self):
-        """Stop the child if it still runs (its result is not needed)."""
+        """Stop the child if it still runs (its result is not needed); :meth:`result` then
+        raises :class:`BackgroundError`."""
+        self._cancelled = self._done is None
         if self.forked and self._proc is not None and self._proc.is_alive():
             self._proc.terminate()
         self._finish()
