@@ -949,11 +949,11 @@ def mesh_quads(V, F, power, progress: Progress | None = None, working_mesh: str 
         quad_options = dict(quad_options, adapt_field=True)
     count = (quad_options.get("target_quads"), count_reruns)
     wm = None
-    if ahead is not None and (not _use_working_mesh(len(F), target, working_mesh, progress)
-                              or ahead.key != working_key(V, F, target)):
+    use = _use_working_mesh(len(F), target, working_mesh, progress)
+    if ahead is not None and (not use or ahead.key != working_key(V, F, target)):
         ahead.cancel()
         ahead = None
-    if ahead is not None or _use_working_mesh(len(F), target, working_mesh, progress):
+    if use:
         with progress.stage("working mesh") as st:
             closest = ClosestPoints(V, F)
             try:
