@@ -33,6 +33,7 @@ Usage::
     .venv/bin/python benchmarks/quad_quality.py --methods quadriflow instant-meshes --out q.csv
     .venv/bin/python benchmarks/quad_quality.py --methods crosslift --no-curl-reduction   # ablations
     .venv/bin/python benchmarks/quad_quality.py --methods crosslift --no-relax
+    .venv/bin/python benchmarks/quad_quality.py --methods crosslift --no-square
     .venv/bin/python benchmarks/quad_quality.py --methods crosslift --no-reference --prior smooth \
         --target 1000 --crosslift-target                                       # coarse stress case
     .venv/bin/python benchmarks/quad_quality.py --methods crosslift --meshes cow spot bunny --quads 1000 1500 \
@@ -99,7 +100,7 @@ def _quiet():
 
 
 def run_crosslift(V, F, target, timeout, scale, field=None, curl_reduction=True, relax=True, prior="geometry",
-                  adaptive=0.0, count_reruns=None, geometry_strength=None, smoothness="intrinsic"):
+                  adaptive=0.0, count_reruns=None, geometry_strength=None, smoothness="intrinsic", square=True):
     from crosslift.mesh.types import Mesh
     from crosslift.pipeline import FieldOptions, geometric_field
 
@@ -132,6 +133,8 @@ def run_crosslift(V, F, target, timeout, scale, field=None, curl_reduction=True,
     if adaptive:
         kw["density"] = quad_density(V, F, target_edge_length(V, F, scale, target), adaptive)
     ex = {} if relax else dict(relax_iterations=0)
+    if not square:
+        ex["square_sweeps"] = 0
     if target is not None:
         # the count asked for, calibrated as `crosslift run --quads` does (the times include the reruns)
         param, res, _ = quads_for_count(V, F, power, int(target), reruns=COUNT_RERUNS if count_reruns is None
@@ -421,7 +424,7 @@ def run_mesh(args, name, V, F, target, refused, crosslift_target):
     for method in args.methods:
         ours = method.startswith("crosslift")
         t_arg = matched if not ours else (target if crosslift_target else None)
-        extra = dict(curl_reduction=not args.no_curl_reduction, relax=not args.no_relax,
+        extra = dict(curl_reduction=not args.no_curl_reduction, relax=not args.no_relax, square=not args.no_square,
                      prior=args.prior, adaptive=args.adaptive, count_reruns=args.count_reruns,
                      geometry_strength=args.geometry_strength, smoothness=args.smoothness) if ours else None
         if method == "crosslift-wireframe":
@@ -473,6 +476,8 @@ def main(argv=None) -> int:
                     help="split every triangle in four until the mesh has at least FACES faces (speed runs)")
     ap.add_argument("--no-relax", action="store_true",
                     help="CrossLift quads as extracted, without relaxation and untangling (ablation)")
+    ap.add_argument("--no-square", action="store_true",
+                    help="CrossLift quads without the last corner-angle step (quad.relax.square_quads; ablation)")
     ap.add_argument("--mesh-dir", default=DEFAULT_MESH_DIR)
     ap.add_argument("--out", default=None, help="write the rows and summary to a .csv or .json file")
     ap.add_argument("--pictures", default=None, metavar="DIR",

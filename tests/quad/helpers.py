@@ -136,3 +136,60 @@ def smooth_field(V, F):
         verts, Fc = np.unique(F[faces], return_inverse=True)
         P4[faces] = smoothest_field(V[verts], Fc.reshape(-1, 3)).field
     return P4
+
+
+def polygon_fan(n=5, m=4):
+    """A flat regular n-gon (circumradius 1, in z = 0) cut into n quads around its centre
+    (centre, edge midpoints, corners), each split into m x m quads: a planar quad mesh whose
+    centre (vertex 0) has valence n, and the triangles of its quads as the input surface.
+    Returns ``Vq, Q, V, F``."""
+    t = 2 * np.pi * np.arange(n) / n
+    corner = np.c_[np.cos(t), np.sin(t)]
+    mid = 0.5 * (corner + np.roll(corner, -1, axis=0))
+    s = np.linspace(0, 1, m + 1)
+    pts, quads, offset = [], [], 0
+    for i in range(n):
+        # bilinear patch centre -> mid[i-1] -> corner[i] -> mid[i] (counter-clockwise)
+        c0, c1, c2, c3 = np.zeros(2), mid[i - 1], corner[i], mid[i]
+        u, v = np.meshgrid(s, s, indexing="ij")
+        P = ((1 - u) * (1 - v))[..., None] * c0 + (u * (1 - v))[..., None] * c3 + (u * v)[..., None] * c2 \
+            + ((1 - u) * v)[..., None] * c1
+        pts.append(P.reshape(-1, 2))
+        g = offset + np.arange((m + 1) ** 2).reshape(m + 1, m + 1)
+        offset += (m + 1) ** 2
+        quads.append(np.c_[g[:-1, :-1].ravel(), g[1:, :-1].ravel(), g[1:, 1:].ravel(), g[:-1, 1:].ravel()])
+    P = np.concatenate(pts)
+    # the patches share their sides: one vertex per point, numbered in order of first use
+    _, first, inv = np.unique(np.round(P, 9), axis=0, return_index=True, return_inverse=True)
+    order = np.argsort(first)
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    Vq = np.c_[P[first[order]], np.zeros(len(order))]
+    Q = rank[inv.ravel()][np.concatenate(quads)]
+    F = np.r_[Q[:, [0, 1, 2]], Q[:, [0, 2, 3]]]
+    return Vq, Q, Vq.copy(), F
+
+
+def cube_sphere(n=4):
+    """The surface of the cube [-1, 1]^3 cut into n x n quads per side, projected onto the unit
+    sphere: a closed quad mesh, outward oriented, with eight valence-3 vertices (the cube's
+    corners). Returns ``Vq (k, 3), Q (q, 4)``."""
+    s = np.linspace(-1, 1, n + 1)
+    pts, quads, offset = [], [], 0
+    for axis in range(3):
+        for sign in (-1.0, 1.0):
+            u, v = np.meshgrid(s, s, indexing="ij")
+            P = np.zeros(u.shape + (3,))
+            P[..., axis] = sign
+            P[..., (axis + 1) % 3], P[..., (axis + 2) % 3] = u, v
+            g = offset + np.arange((n + 1) ** 2).reshape(n + 1, n + 1)
+            offset += (n + 1) ** 2
+            q = np.c_[g[:-1, :-1].ravel(), g[1:, :-1].ravel(), g[1:, 1:].ravel(), g[:-1, 1:].ravel()]
+            # (axis+1) x (axis+2) = axis: counter-clockwise seen from outside on the + side
+            pts.append(P.reshape(-1, 3))
+            quads.append(q if sign > 0 else q[:, ::-1])
+    P = np.concatenate(pts)
+    _, first, inv = np.unique(np.round(P, 9), axis=0, return_index=True, return_inverse=True)
+    Vq = P[first]
+    Q = inv.ravel()[np.concatenate(quads)]
+    return Vq / np.linalg.norm(Vq, axis=1, keepdims=True), Q

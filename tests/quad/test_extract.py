@@ -5,6 +5,7 @@ import numpy as np
 
 from crosslift.core.geometry import directions_to_power
 from crosslift.core.topology import edge_topology, vertex_valences
+from crosslift.evaluate.quality import face_scaled_jacobian
 from crosslift.field.power_field import smoothest_field
 from crosslift.quad.extract import (
     barycentric,
@@ -83,6 +84,10 @@ def test_sphere_cube_field_has_exactly_eight_valence_three_vertices():
     assert sj.min() > 0.5
     # vertices on the input surface (the unit sphere, up to the chordal error of its triangles)
     assert np.all(np.abs(np.linalg.norm(q.Vq, axis=1) - 1) < 0.01)
+    # without the corner-angle step (quad.relax.square_quads): the same quads, a lower mean SJ
+    plain = extract_quads(p, square_sweeps=0)
+    before = face_scaled_jacobian(plain.Vq, plain.Q)
+    assert np.array_equal(plain.Q, q.Q) and sj.mean() > before.mean() + 2e-4 and sj.min() >= before.min()
 
 
 def test_two_triangle_square_with_only_integer_unknowns():
@@ -197,3 +202,23 @@ def test_degenerate_and_duplicate_squares_are_dropped_and_unused_vertices_compac
     Q3, pos3 = compact(Q2, 9, pos)
     assert Q3.max() == len(pos3) - 1 == 5
     assert np.array_equal(pos3[Q3], pos[Q2])
+
+
+
+def test_grid_vertices_on_held_feature_edges_stay_and_the_others_square_up():
+    from crosslift.examples import barber_pole
+    from crosslift.field.constraints import sharp_edge_constraints
+    from crosslift.field.power_field import PowerFieldSolver
+
+    # the capped cylinder with its two rims held on grid lines by the map
+    V, F, _, _ = barber_pole(sections=48, rings=24)
+    hf, hv, edges = sharp_edge_constraints(V, F, 35.0)
+    power = PowerFieldSolver(V, F).solve(hard_faces=hf, hard_values=hv).field
+    p = parameterize(V, F, power, h=0.25, feature_edges=edge_topology(F, len(V)).edges[edges])
+    q, plain = extract_quads(p), extract_quads(p, square_sweeps=0)
+    rim = np.flatnonzero(np.isclose(np.abs(plain.Vq[:, 2] - V[:, 2].mean()), np.ptp(V[:, 2]) / 2, atol=1e-3)
+                         & (np.linalg.norm(plain.Vq[:, :2], axis=1) > 0.9 * np.abs(V[:, :2]).max()))
+    assert len(rim) > 20
+    assert np.array_equal(q.Vq[rim], plain.Vq[rim])
+    sj, sj0 = face_scaled_jacobian(q.Vq, q.Q), face_scaled_jacobian(plain.Vq, plain.Q)
+    assert sj.mean() > sj0.mean() and sj.min() >= sj0.min()

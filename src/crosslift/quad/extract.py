@@ -23,7 +23,8 @@ to the copies of seam triangles. We therefore
    boundary, within two quads of it) onto the boundary;
 5. relax the badly shaped quads tangentially on the input surface (:func:`relax_quads`), then
    move the vertices of the quads still below SJ 0.5 to where their worst quad is best
-   (:func:`untangle_quads`), and check the result for manifoldness, orientation and holes.
+   (:func:`untangle_quads`), polish the quads below SJ 0.98, optimize every vertex's corner
+   angles (:func:`square_quads`), and check the result for manifoldness, orientation and holes.
 
 The walk is vectorised over all corners at once (one numpy pass per triangle crossed).
 """
@@ -40,7 +41,7 @@ from crosslift.core.topology import edge_topology
 from crosslift.evaluate.quality import face_scaled_jacobian
 from crosslift.field.constraints import sharp_edges
 from crosslift.quad.quadmesh import QuadMesh, check_quad_mesh
-from crosslift.quad.relax import ClosestPoints, relax_quads, untangle_quads
+from crosslift.quad.relax import ClosestPoints, relax_quads, square_quads, untangle_quads
 from crosslift.quad.repair import (
     boundary_corners,
     boundary_detours,
@@ -347,12 +348,15 @@ class GridRoles:
         The input's boundary edges.
     on_boundary : ClosestPoints or None
         Closest points on the input boundary (None without a boundary).
+    on_held : (k,) bool
+        On a feature edge the map held on an iso-line (part of ``on_feature``).
     """
 
     input_boundary: np.ndarray
     on_feature: np.ndarray
     bedges: np.ndarray
     on_boundary: ClosestPoints | None
+    on_held: np.ndarray
 
 
 def grid_roles(V, F, topo, Vq, Q, vkey, sharp_angle, feature_edges=None):
@@ -365,8 +369,13 @@ def grid_roles(V, F, topo, Vq, Q, vkey, sharp_angle, feature_edges=None):
     sharp[sharp_edges(V, F, sharp_angle, topo)] = True
     if feature_edges is not None:
         sharp[np.asarray(feature_edges, dtype=np.int64)] = True
+    held = np.zeros(len(topo.edges), dtype=bool)
+    if feature_edges is not None:
+        held[np.asarray(feature_edges, dtype=np.int64)] = True
     on_sharp_v = np.zeros(len(V), dtype=bool)
     on_sharp_v[topo.edges[sharp].ravel()] = True
+    on_held_v = np.zeros(len(V), dtype=bool)
+    on_held_v[topo.edges[held].ravel()] = True
     is_v, is_e = vkey[:, 0] == 0, vkey[:, 0] == 1
     vid = np.where(is_v, vkey[:, 1], 0)
     eid = np.where(is_e, vkey[:, 1], 0)
@@ -383,7 +392,8 @@ def grid_roles(V, F, topo, Vq, Q, vkey, sharp_angle, feature_edges=None):
             diag = float(np.linalg.norm(V.max(0) - V.min(0)))
             input_boundary[cand[d2 <= (1e-9 * diag) ** 2]] = True
     on_feature = (is_v & on_sharp_v[vid]) | (is_e & sharp[eid])
-    return GridRoles(input_boundary, on_feature, bedges, on_boundary)
+    on_held = (is_v & on_held_v[vid]) | (is_e & held[eid])
+    return GridRoles(input_boundary, on_feature, bedges, on_boundary, on_held)
 
 
 def close_folds(Vq, Q, roles, reach, counts):
@@ -434,6 +444,7 @@ def split_pinches(Vq, Q, vface, vkey, roles, counts):
         n_split = len(parent) - len(Vq)
         Vq, vface, vkey = Vq[parent], vface[parent], vkey[parent]
         roles.input_boundary, roles.on_feature = roles.input_boundary[parent], roles.on_feature[parent]
+        roles.on_held = roles.on_held[parent]
     counts["split_vertices"] = n_split
     return Vq, Q, vface, vkey
 
@@ -446,8 +457,8 @@ def repair_topology(Vq, Q, vface, vkey, roles, reach):
     Q = close_folds(Vq, Q, roles, reach, counts)
     Vq, Q, vface, vkey = split_pinches(Vq, Q, vface, vkey, roles, counts)
     if any(counts.values()):
-        Q, Vq, vface, vkey, roles.input_boundary, roles.on_feature = compact(
-            Q, len(Vq), Vq, vface, vkey, roles.input_boundary, roles.on_feature)
+        Q, Vq, vface, vkey, roles.input_boundary, roles.on_feature, roles.on_held = compact(
+            Q, len(Vq), Vq, vface, vkey, roles.input_boundary, roles.on_feature, roles.on_held)
     quad_boundary = boundary_vertices(Q, len(Vq))
     n_snapped = 0
     if roles.on_boundary is not None and np.any(quad_boundary & ~roles.input_boundary):
@@ -458,12 +469,15 @@ def repair_topology(Vq, Q, vface, vkey, roles, reach):
 
 
 def improve_quads(Vq, Q, V, F, vkey, roles, relax_iterations, polish, boundary_corner, polish_rounds,
-                  deadline=None):
+                  deadline=None, square_sweeps=30):
     """Improvement steps (CrossLift Sec. 4.1 after extraction; not part of QEx): tangential
     relaxation of the badly shaped quads (:func:`relax_quads`),
     then the polish of the quads below SJ ``polish`` (:func:`untangle_quads` with
     ``objective="sum"``): interior vertices on the surface, boundary ones along the input
-    boundary (its corners and sharp features stay). Returns the new ``Vq``."""
+    boundary (its corners and sharp features stay); last, ``square_sweeps`` sweeps of the
+    corner-angle optimization of every vertex (:func:`square_quads`; the same boundary
+    vertices slide, and of the feature vertices only those on edges the map held stay).
+    Returns the new ``Vq``."""
     quad_boundary = boundary_vertices(Q, len(Vq))
     # feature vertices stay put, unless a quad they belong to is inverted: a folded quad is
     # worse than a feature line bent by a fraction of a quad
@@ -473,24 +487,28 @@ def improve_quads(Vq, Q, V, F, vkey, roles, relax_iterations, polish, boundary_c
     on_surface = ClosestPoints(V, F)
     Vq = relax_quads(Vq, Q, V, F, fixed=fixed, iterations=relax_iterations, closest=on_surface,
                      deadline=deadline)
-    if polish <= 0:
-        return Vq
     slide = quad_boundary & roles.input_boundary & ~roles.on_feature
     if roles.on_boundary is not None:
         corner = boundary_corners(V, roles.bedges, boundary_corner)
         slide &= ~((vkey[:, 0] == 0) & corner[np.where(vkey[:, 0] == 0, vkey[:, 1], 0)])
-    for _ in range(3):
+    for _ in range(3 if polish > 0 else 0):
         if roles.on_boundary is not None and np.any(slide):
             Vq = untangle_quads(Vq, Q, V, roles.bedges, fixed=~slide, threshold=polish, rounds=polish_rounds,
                                 objective="sum", gain=1e-4, closest=roles.on_boundary, deadline=deadline)
         Vq = untangle_quads(Vq, Q, V, F, fixed=fixed, threshold=polish, rounds=polish_rounds,
                             objective="sum", gain=1e-4, closest=on_surface, deadline=deadline)
+    if square_sweeps > 0:
+        # a vertex that merely landed on a sharp edge the map does not follow may leave it: the
+        # quads cross that crease anyway, and the SJ (with its non-planarity) decides
+        Vq = square_quads(Vq, Q, V, F, fixed=roles.on_held | (quad_boundary & ~slide), slide=slide,
+                          sweeps=square_sweeps, closest=on_surface, on_boundary=roles.on_boundary,
+                          deadline=deadline)
     return Vq
 
 
 def extract_quads(param, snap: float = 1e-6, relax_iterations: int = 10,
                   sharp_angle: float = 60.0, polish: float = 0.98, boundary_corner: float = 30.0,
-                  polish_rounds: int = 20, deadline=None) -> "QuadMesh":
+                  polish_rounds: int = 20, square_sweeps: int = 30, deadline=None) -> "QuadMesh":
     """Extract the quads of an integer-grid map.
 
     Parameters
@@ -512,6 +530,10 @@ def extract_quads(param, snap: float = 1e-6, relax_iterations: int = 10,
     boundary_corner : float
     polish_rounds : int
         Rounds of each of the three polish passes.
+    square_sweeps : int
+        Sweeps of the corner-angle optimization after the polish (:func:`square_quads`: every
+        vertex climbs the SJ of its own quads on the surface, boundary ones along the boundary,
+        no quad falls below ``min(its vertex's worst quad, 0.9)``; 0: off).
     deadline : crosslift.progress.Deadline, optional
         The quad stage's time limit, checked between the steps and inside the walk, repair and
         relaxation loops (a :class:`crosslift.errors.TimeLimitError` past it).
@@ -549,14 +571,15 @@ def extract_quads(param, snap: float = 1e-6, relax_iterations: int = 10,
     Vraw = Vq
     if relax_iterations > 0 and len(Q):
         Vq = improve_quads(Vq, Q, V, F, vkey, roles, relax_iterations, polish, boundary_corner, polish_rounds,
-                           deadline)
+                           deadline, square_sweeps)
     check("relaxation")
     diag = dict(
         centres=int(len(centre)), failed_walks=int((~ok).sum()), dropped_squares=int((~quad_ok).sum()),
         degenerate_squares=n_degenerate, flipped_triangles=int(np.sum(D <= 0)), hole_vertices=hole_vertices,
         dropped_overlaps=counts["dropped_overlaps"], filled_holes=counts["filled_holes"],
         merged_valence2=counts["merged_valence2"], split_vertices=counts["split_vertices"],
-        snapped_to_boundary=counts["snapped_to_boundary"], relax_iterations=int(relax_iterations), **chk,
+        snapped_to_boundary=counts["snapped_to_boundary"], relax_iterations=int(relax_iterations),
+        square_sweeps=int(square_sweeps) if relax_iterations > 0 else 0, **chk,
     )
     return QuadMesh(Vq=Vq, Q=np.asarray(Q, dtype=np.int64), is_pure_quad=len(Q) > 0,
                     is_manifold=bool(chk["manifold"]), diagnostics=diag, vertex_face=vface,

@@ -256,3 +256,243 @@ def untangle_quads(Vq, Q, V, F, fixed=None, threshold: float = 0.5, rounds: int 
         touched = np.flatnonzero(np.asarray(Mq[S[moved]].sum(0)).ravel() > 0)
         sj[touched] = face_scaled_jacobian(Vq, Q[touched])
     return Vq
+
+
+def cross3(a, b):
+    """Cross product over the last axis of (..., 3) arrays (np.cross without its overhead on the
+    many small arrays of :class:`VertexStar`)."""
+    return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
+                     a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+                     a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
+
+
+def dot3(a, b):
+    """Dot product over the last axis of (..., 3) arrays."""
+    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
+
+
+def soft_minimum(x, beta):
+    """Smooth minimum ``-log(sum exp(-beta x)) / beta`` over the last axis of ``x``: a quad's
+    score whose gradient moves every nearly-worst corner, not only the worst."""
+    m = x.min(-1, keepdims=True)
+    return m[..., 0] - np.log(np.exp(-beta * (x - m)).sum(-1)) / beta
+
+
+def vertex_colouring(Q, k, cand, seed=0):
+    """Independent sets covering ``cand`` (list of index arrays): no two vertices of one set
+    share a quad, so the vertices of a set move at once and each quad sees one of them move."""
+    tie = np.random.default_rng(seed).random(k)
+    left = np.asarray(cand, dtype=bool).copy()
+    zero = np.zeros(len(Q))
+    sets = []
+    while np.any(left):
+        S = independent_movers(zero, Q, left, tie)
+        sets.append(S)
+        left[S] = False
+    return sets
+
+
+def boundary_tangents(Vq, Q):
+    """(k, 3) unit tangents of the quad mesh's boundary at its vertices (the sum of the two
+    boundary edges' directions; zero inside) and (k,) bool: the vertices on the boundary."""
+    a = Q.ravel()
+    b = np.roll(Q, -1, axis=1).ravel()
+    key = np.minimum(a, b) * len(Vq) + np.maximum(a, b)
+    _, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
+    once = cnt[inv] == 1
+    d = Vq[b[once]] - Vq[a[once]]
+    d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-300)
+    t = np.zeros_like(Vq)
+    np.add.at(t, a[once], d)
+    np.add.at(t, b[once], d)
+    on = np.zeros(len(Vq), dtype=bool)
+    on[a[once]] = True
+    return t / np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-300), on
+
+
+def tangent_frames(Vq, Q):
+    """(k, 3), (k, 3): two unit tangents per vertex, orthogonal to its quad vertex normal."""
+    nv = quad_vertex_normals(Vq, Q)
+    t1 = np.cross(nv, np.eye(3)[np.argmin(np.abs(nv), axis=1)])
+    t1 /= np.maximum(np.linalg.norm(t1, axis=1, keepdims=True), 1e-300)
+    return t1, np.cross(nv, t1)
+
+
+def mean_edge_lengths(Vq, A):
+    """(k,) mean length of the quad edges at each vertex (``A`` from :func:`edge_adjacency`)."""
+    C = A.tocoo()
+    L = np.linalg.norm(Vq[C.row] - Vq[C.col], axis=1)
+    return np.bincount(C.row, weights=L, minlength=len(Vq)) / np.maximum(np.bincount(C.row, minlength=len(Vq)), 1)
+
+
+class VertexStar:
+    """The quads of the independent vertices ``S`` (rows of the vertex-quad incidence ``Mq``,
+    CSR), each turned to start at its one vertex of ``S``, with what does not depend on that
+    vertex computed once: the scaled Jacobians of trial positions of ``S`` then cost three
+    cross products per quad.
+
+    With the quad's corners ``p, P1, P2, P3`` (``p`` moving), edges ``e0 = P1 - p``,
+    ``e1 = P2 - P1``, ``e2 = P3 - P2``, ``e3 = p - P3`` and the vector area ``N = (P2 - p) x
+    (P3 - P1)`` (the Newell normal's direction), corner ``i`` scores
+    ``(e_(i-1) x e_i) . N / (|e_(i-1)| |e_i| |N|)`` (:func:`crosslift.evaluate.quality.corner_scaled_jacobians`;
+    0 for a zero-length side or a vanishing vector area, as there).
+    """
+
+    def __init__(self, Vq, Q, S, Mq):
+        rows = Mq[S]
+        self.start = rows.indptr[:-1]
+        self.owner = np.repeat(np.arange(len(S)), np.diff(rows.indptr))
+        QS = Q[rows.indices]
+        slot = np.argmax(QS == S[self.owner][:, None], axis=1)
+        turned = QS[np.arange(len(QS))[:, None], (slot[:, None] + np.arange(4)) % 4]
+        self.P1, self.P2, self.P3 = (Vq[turned[:, i]] for i in (1, 2, 3))
+        self.e1, self.e2 = self.P2 - self.P1, self.P3 - self.P2
+        self.l1, self.l2 = np.sqrt(dot3(self.e1, self.e1)), np.sqrt(dot3(self.e2, self.e2))
+        self.c12 = cross3(self.e1, self.e2)
+        self.d13 = self.P3 - self.P1
+        # a vector area below this counts as zero (the size of the fixed corners, squared)
+        self.tiny = 1e-12 * (self.l1 ** 2 + self.l2 ** 2 + dot3(self.d13, self.d13))
+
+    def corner_sj(self, P):
+        """(o, n, 4) corner SJ of the quads (corners in the turned order) with ``S`` at the trial
+        positions ``P`` (o, s, 3)."""
+        p = P[:, self.owner]
+        e0, e3 = self.P1 - p, p - self.P3
+        N = cross3(self.P2 - p, self.d13)
+        nn = np.sqrt(dot3(N, N))
+        nn = np.where(nn > self.tiny, nn, 0.0)
+        l0, l3 = np.sqrt(dot3(e0, e0)), np.sqrt(dot3(e3, e3))
+        num = np.stack([dot3(cross3(e3, e0), N), dot3(cross3(e0, self.e1), N), dot3(self.c12, N),
+                        dot3(cross3(self.e2, e3), N)], axis=-1)
+        den = np.stack([l3 * l0, l0 * self.l1, np.broadcast_to(self.l1 * self.l2, l0.shape), self.l2 * l3],
+                       axis=-1) * nn[..., None]
+        return np.divide(num, den, out=np.zeros_like(num), where=den > 0)
+
+    def total(self, values):
+        """(o, s): per vertex of ``S`` the sum of ``values`` (o, n) over its quads."""
+        return np.add.reduceat(values, self.start, axis=1)
+
+    def least(self, values):
+        """(o, s): per vertex of ``S`` the minimum of ``values`` (o, n) over its quads."""
+        return np.minimum.reduceat(values, self.start, axis=1)
+
+
+def squaring_moves(Vq, star, S, frames, L, slide, project, beta, gain, floor, steps):
+    """One gradient step of the independent vertices ``S`` (their quads in ``star``, a
+    :class:`VertexStar`) on the sum of their quads' soft-minimum corner SJ.
+
+    The gradient is a forward difference along the two tangents ``frames`` ((k, 3) each, the
+    second zero for vertices on the boundary); the steps are ``steps`` times the mean edge
+    length ``L`` at the vertex along it, projected back (``project(P, on_boundary)``, onto the
+    boundary for the ``slide`` vertices). A vertex takes the step with the largest SJ sum of its
+    quads among those that raise it by more than ``gain`` and keep their minimum at
+    ``min(old minimum, floor)``, or stays. Returns the positions (s, 3) and the gains (s,).
+    """
+    P0 = Vq[S]
+    eps = 1e-6 * L[S, None]
+    trial = np.stack([P0] + [P0 + eps * T[S] for T in frames])
+    c = star.corner_sj(trial)
+    soft = star.total(soft_minimum(c, beta))
+    g = sum(((soft[j + 1] - soft[0])[:, None] / eps) * T[S] for j, T in enumerate(frames))
+    gn = np.linalg.norm(g, axis=1, keepdims=True)
+    d = np.divide(g, gn, out=np.zeros_like(g), where=gn > 0)
+    alpha = np.asarray(steps, dtype=np.float64)[:, None, None]
+    P = (P0[None] + alpha * L[S, None] * d[None]).reshape(-1, 3)
+    P = project(P, np.tile(slide[S], len(steps))).reshape(len(steps), len(S), 3)
+    sj0 = c[:1].min(-1)
+    sum0 = star.total(sj0)[0]
+    sj = star.corner_sj(P).min(-1)
+    sums = star.total(sj)
+    ok = (sums > sum0 + gain) & (star.least(sj) >= np.minimum(star.least(sj0), floor) - 1e-12)
+    score = np.where(ok, sums, -np.inf)
+    best = np.argmax(score, axis=0)
+    take = ok[best, np.arange(len(S))]
+    gained = np.where(take, score[best, np.arange(len(S))] - sum0, 0.0)
+    return np.where(take[:, None], P[best, np.arange(len(S))], P0), gained
+
+
+def square_quads(Vq, Q, V, F, fixed=None, slide=None, sweeps: int = 30, beta: float = 100.0,
+                 floor: float = 0.9, gain: float = 1e-6, wake: float = 1e-4, steps=(0.15, 0.05, 0.015),
+                 closest=None, on_boundary=None, deadline=None):
+    """Corner-angle optimization of a quad mesh on the input surface (CrossLift's own step).
+
+    Laplacian smoothing and the parallelogram points of :func:`untangle_quads` aim every corner
+    at 90°, which an irregular vertex cannot give (on a flat patch the three quads of a
+    valence-3 vertex have at best 120° there, SJ 0.866), so its quads and their neighbours stay
+    skewed, and the quads along the boundary keep the shape the map gave them. Here every
+    vertex not ``fixed`` climbs the scaled Jacobians of its own quads (the sum of each quad's
+    soft-minimum corner SJ, :func:`soft_minimum`) by gradient steps in its tangent plane, or
+    along the boundary for the ``slide`` vertices, projected back onto the input surface (or
+    boundary) (:func:`squaring_moves`). A step is kept only where it raises the sum of its
+    quads' SJ and keeps their minimum at ``min(old minimum, floor)``: no quad folds and the
+    mesh's minimum SJ does not fall (a quad above ``floor`` may give some of its SJ to a worse
+    neighbour, down to ``floor``). The vertices move in independent sets
+    (:func:`vertex_colouring`), each set at once; a sweep visits every set, the next one only
+    the vertices of quads where a move gained more than ``wake``.
+
+    Parameters
+    ----------
+    Vq : (k, 3) float64
+    Q : (q, 4) int64
+    V : (n, 3) float64
+    F : (m, 3) int64
+        The input surface.
+    fixed : (k,) bool, optional
+        Vertices that stay (corners, sharp features); boundary vertices not in ``slide`` stay too.
+    slide : (k,) bool, optional
+        Boundary vertices that move along the input boundary (``on_boundary`` projects onto it).
+    sweeps, beta, floor, gain, wake : int, float, float, float, float
+        Sweeps at most; sharpness of the soft minimum; see above.
+    steps : sequence of float
+        Step lengths tried, in mean edge lengths at the vertex.
+    closest, on_boundary : callable, optional
+        Closest points on the surface (built when not given) and on the input boundary.
+
+    Returns
+    -------
+    (k, 3) float64
+    """
+    Vq = np.asarray(Vq, dtype=np.float64).copy()
+    Q = np.asarray(Q, dtype=np.int64)
+    k, nq = len(Vq), len(Q)
+    if nq == 0 or sweeps <= 0:
+        return Vq
+    fixed = np.zeros(k, dtype=bool) if fixed is None else np.asarray(fixed, dtype=bool)
+    on_quad_boundary = boundary_tangents(Vq, Q)[1]
+    slide = np.zeros(k, dtype=bool) if slide is None or on_boundary is None else np.asarray(slide, dtype=bool)
+    slide = slide & on_quad_boundary
+    cand = (np.bincount(Q.ravel(), minlength=k) > 0) & ~fixed & (slide | ~on_quad_boundary)
+    closest = closest_of(V, F, closest)
+
+    def project(P, on_bnd):
+        P = P.copy()
+        if np.any(~on_bnd):
+            P[~on_bnd] = closest(P[~on_bnd])
+        if np.any(on_bnd):
+            P[on_bnd] = on_boundary(P[on_bnd])
+        return P
+
+    A = edge_adjacency(Q, k)
+    Mq = sp.csr_matrix((np.ones(4 * nq), (Q.ravel(), np.repeat(np.arange(nq), 4))), shape=(k, nq))
+    sets = vertex_colouring(Q, k, cand)
+    active = cand.copy()
+    for _ in range(sweeps):
+        if deadline is not None:
+            deadline.check("squaring")
+        t1, t2 = tangent_frames(Vq, Q)
+        t1[slide], t2[slide] = boundary_tangents(Vq, Q)[0][slide], 0.0
+        L = mean_edge_lengths(Vq, A)
+        woke = np.zeros(k, dtype=bool)
+        for S in sets:
+            S = S[active[S]]
+            if len(S):
+                P, gained = squaring_moves(Vq, VertexStar(Vq, Q, S, Mq), S, (t1, t2), L, slide, project,
+                                           beta, gain, floor, steps)
+                Vq[S] = P
+                woke[S] = gained > wake
+        if not np.any(woke):
+            break
+        # the next sweep: the vertices of the quads around a move that gained
+        near = (Mq.T @ woke.astype(np.float64)) > 0
+        active = cand & ((Mq @ near.astype(np.float64)) > 0)
+    return Vq
