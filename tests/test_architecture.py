@@ -12,6 +12,9 @@ SRC = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "src", "cro
 OPTIONAL = {"torch", "diffusers", "transformers", "accelerate", "google", "openai", "cvxopt", "cholespy",
             "matplotlib", "yaml", "ray", "playwright", "psutil", "huggingface_hub", "safetensors",
             "sentencepiece", "bpy"}
+# core dependencies imported where used: trimesh reads STL and glTF only, and its import is
+# 0.6 s of every start (crosslift run on 213k triangles takes 20 s)
+ON_DEMAND = {"trimesh"}
 # front ends whose commands load their stage's modules on demand (a CLI start stays fast)
 LAZY = ("cli", "__init__.py", os.path.join("batch", "__init__.py"))
 MAX_LINES = 80  # code lines of a function body, docstring excluded
@@ -67,7 +70,7 @@ def test_imports_are_at_module_top_outside_optional_boundaries():
             for n in ast.walk(fn):
                 if isinstance(n, (ast.Import, ast.ImportFrom)):
                     mod = n.names[0].name if isinstance(n, ast.Import) else (n.module or "")
-                    if mod.split(".")[0] not in OPTIONAL and not _in_import_error_guard(tree, n):
+                    if mod.split(".")[0] not in OPTIONAL | ON_DEMAND and not _in_import_error_guard(tree, n):
                         bad.append(f"{rel}:{n.lineno} {mod}")
     assert not bad, bad
 

@@ -11,7 +11,6 @@ from __future__ import annotations
 import os
 
 import numpy as np
-import trimesh
 from PIL import Image
 
 from crosslift.core.topology import polygon_corners
@@ -106,6 +105,8 @@ def read_polygon_mesh(path):
     InputError
         Missing, empty or unreadable files.
     """
+    import trimesh  # on demand: STL and glTF only (its import is 0.6 s of every start)
+
     path = os.fspath(path)
     if not os.path.exists(path):
         raise InputError(f"mesh file not found: {path}; check the path")
@@ -167,6 +168,8 @@ def gltf_mesh(V, faces, corner_uv=None, vertex_colors=None, texture=None) -> tri
     """The triangles of polygon ``faces`` (fans) as a trimesh for glTF export: with a ``texture``
     and ``corner_uv`` (k per face) the vertices are split where their corners' UVs differ (glTF
     holds one UV per vertex) and the texture is the base colour; else the vertex colours."""
+    import trimesh  # on demand: STL and glTF only (its import is 0.6 s of every start)
+
     V = np.asarray(V, dtype=np.float64)
     c = polygon_corners(faces, len(V))
     fan, _, _, _ = polygons_to_triangles(np.arange(len(c.vertex)), c.sizes)  # corner indices

@@ -11,7 +11,6 @@ from __future__ import annotations
 import os
 
 import numpy as np
-import trimesh
 
 from crosslift.errors import InputError
 
@@ -75,6 +74,8 @@ def read_vertex_colors(path) -> np.ndarray:
     InputError
         The file has no vertex colours (or cannot be read).
     """
+    import trimesh  # on demand: STL and glTF only (its import is 0.6 s of every start)
+
     path = os.fspath(path)
     colors = None
     if path.lower().endswith(".obj"):

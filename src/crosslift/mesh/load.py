@@ -36,7 +36,6 @@ import os
 import warnings
 
 import numpy as np
-import trimesh
 
 from crosslift.errors import ImageError, MeshError
 from crosslift.io.images import read_image
@@ -125,6 +124,7 @@ def _read_off(path: str):
 def _read_trimesh(path: str):
     """Read STL, GLB or glTF through trimesh, without its processing (which would
     merge and reorder vertices); a scene of several meshes is concatenated."""
+    import trimesh  # on demand: STL and glTF only (its import is 0.6 s of every start)
 
     try:
         loaded = trimesh.load(path, process=False, force="mesh")

@@ -397,18 +397,23 @@ def squaring_moves(Vq, star, S, frames, L, slide, project, beta, gain, floor, st
     gn = np.linalg.norm(g, axis=1, keepdims=True)
     d = np.divide(g, gn, out=np.zeros_like(g), where=gn > 0)
     alpha = np.asarray(steps, dtype=np.float64)[:, None, None]
-    P = (P0[None] + alpha * L[S, None] * d[None]).reshape(-1, 3)
-    P = project(P, np.tile(slide[S], len(steps))).reshape(len(steps), len(S), 3)
+    P = P0[None] + alpha * L[S, None] * d[None]
     sj0 = c[:1].min(-1)
     sum0 = star.total(sj0)[0]
+    floor_s = np.minimum(star.least(sj0)[0], floor) - 1e-12
+    # the step chosen in the tangent plane, then projected once and checked on the surface (the
+    # projection, a closest-point query, is most of the cost: one per vertex, not one per step)
     sj = star.corner_sj(P).min(-1)
     sums = star.total(sj)
-    ok = (sums > sum0 + gain) & (star.least(sj) >= np.minimum(star.least(sj0), floor) - 1e-12)
-    score = np.where(ok, sums, -np.inf)
+    score = np.where((sums > sum0 + gain) & (star.least(sj) >= floor_s), sums, -np.inf)
     best = np.argmax(score, axis=0)
-    take = ok[best, np.arange(len(S))]
-    gained = np.where(take, score[best, np.arange(len(S))] - sum0, 0.0)
-    return np.where(take[:, None], P[best, np.arange(len(S))], P0), gained
+    pick = np.isfinite(score[best, np.arange(len(S))])
+    Pb = project(P[best, np.arange(len(S))], slide[S])
+    sjb = star.corner_sj(Pb[None]).min(-1)
+    sb = star.total(sjb)[0]
+    take = pick & (sb > sum0 + gain) & (star.least(sjb)[0] >= floor_s)
+    gained = np.where(take, sb - sum0, 0.0)
+    return np.where(take[:, None], Pb, P0), gained
 
 
 def square_quads(Vq, Q, V, F, fixed=None, slide=None, sweeps: int = 30, beta: float = 100.0,
