@@ -469,7 +469,7 @@ def repair_topology(Vq, Q, vface, vkey, roles, reach):
 
 
 def improve_quads(Vq, Q, V, F, vkey, roles, relax_iterations, polish, boundary_corner, polish_rounds,
-                  deadline=None, square_sweeps=30):
+                  deadline=None, square_sweeps=10):
     """Improvement steps (CrossLift Sec. 4.1 after extraction; not part of QEx): tangential
     relaxation of the badly shaped quads (:func:`relax_quads`),
     then the polish of the quads below SJ ``polish`` (:func:`untangle_quads` with
@@ -508,7 +508,7 @@ def improve_quads(Vq, Q, V, F, vkey, roles, relax_iterations, polish, boundary_c
 
 def extract_quads(param, snap: float = 1e-6, relax_iterations: int = 10,
                   sharp_angle: float = 60.0, polish: float = 0.98, boundary_corner: float = 30.0,
-                  polish_rounds: int = 20, square_sweeps: int = 30, deadline=None) -> "QuadMesh":
+                  polish_rounds: int = 20, square_sweeps: int = 10, deadline=None) -> "QuadMesh":
     """Extract the quads of an integer-grid map.
 
     Parameters

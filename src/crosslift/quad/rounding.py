@@ -167,13 +167,24 @@ def stiffen(weights, flipped, f0, f1):
     return np.minimum(weights, 1e4)
 
 
-def round_and_stiffen(system, f0, f1, stiffening_iterations, deadline, rounding_passes=3):
+#: another rounding pass is made only while more than this share of the triangles is flipped
+#: (a pass costs a Schur complement and up to six factorizations; the extraction repairs a few
+#: flips). Measured (benchmarks/README.md, Scale, session 5): on an 80k-triangle working mesh
+#: one pass leaves 26 flipped (0.03 %), three leave 12, for the same quads (mean SJ 0.99133 and
+#: 0.99125, IV 0.69 and 0.67 %) and 4.4 s less; over the 16 benchmark meshes one pass against
+#: three: mean SJ 0.98652 / 0.98634, IV 1.390 / 1.378 %.
+ROUNDING_STOP_SHARE = 5e-4
+
+
+def round_and_stiffen(system, f0, f1, stiffening_iterations, deadline, rounding_passes=3,
+                      stop_share: float = ROUNDING_STOP_SHARE):
     """Greedy rounding followed by stiffened solves of the continuous unknowns.
 
     Up to ``rounding_passes`` rounding passes of ``stiffening_iterations`` stiffened solves each
-    (the stiffened weights carry over to the next pass), stopping at the first map without
-    flipped triangles. Returns ``(uv, flipped, passes)``: the map with the fewest flipped
-    triangles (per cut-mesh vertex), its flipped faces and the number of solves.
+    (the stiffened weights carry over to the next pass), stopping at the first map with at most
+    ``stop_share`` of its triangles flipped (0: none). Returns ``(uv, flipped, passes)``: the
+    map with the fewest flipped triangles (per cut-mesh vertex), its flipped faces and the
+    number of solves.
     """
     weights = np.ones(system.n_faces)
     flipped = np.zeros(system.n_faces, dtype=bool)
@@ -201,6 +212,6 @@ def round_and_stiffen(system, f0, f1, stiffening_iterations, deadline, rounding_
             if not np.any(flipped):
                 break
         deadline.lap(f"solve, rounding pass {rp + 1}, stiffening ({int(flipped.sum())} flipped)")
-        if not np.any(flipped):
+        if flipped.sum() <= stop_share * system.n_faces:
             break
     return best[0], best[1], passes

@@ -71,7 +71,7 @@ from crosslift.quad.density import (
     smooth_face_scalar,
 )
 from crosslift.quad.prepare import align_to_boundary, cancel_close_dipoles
-from crosslift.quad.rounding import Eliminator, round_and_stiffen
+from crosslift.quad.rounding import ROUNDING_STOP_SHARE, Eliminator, round_and_stiffen
 from crosslift.quad.size import target_edge_length
 
 
@@ -514,7 +514,8 @@ def parameterize(V, F, power_field, scale: float | None = None, target_quads: in
                  time_limit: float | None = 600.0, curl_reduction: bool = True, stiffening_iterations: int = 5,
                  h: float | None = None, progress=None, collapse_radius: float = 0.5, dipole_radius: float = 1.0,
                  boundary_alignment: bool = True, deadline: Deadline | None = None,
-                 feature_edges=None, density=None, adapt_field: bool = False) -> Parameterization:
+                 feature_edges=None, density=None, adapt_field: bool = False,
+                 rounding_stop_share: float = ROUNDING_STOP_SHARE) -> Parameterization:
     """Seamless integer-grid map of a cross field (MIQ, Bommes et al. 2009; CrossLift Sec. 4.1).
 
     Any genus, several components and boundaries. The steps: the field prepared at the scale of
@@ -545,6 +546,9 @@ def parameterize(V, F, power_field, scale: float | None = None, target_quads: in
         0.94 to 0.96-0.98).
     stiffening_iterations : int
         How many times flipped triangles are stiffened and the map solved again.
+    rounding_stop_share : float
+        Another rounding pass (up to three) only while more than this share of the triangles
+        comes out flipped (:data:`crosslift.quad.rounding.ROUNDING_STOP_SHARE`; 0: until none is).
     h : float, optional
         Explicit target edge length (overrides ``scale`` and ``target_quads``).
     progress : callable(str), optional
@@ -629,7 +633,8 @@ def parameterize(V, F, power_field, scale: float | None = None, target_quads: in
 
     system, info = build_seamless_system(V, F, topo, loc, comb, cm, sing, h, collapse_radius,
                                          curl_reduction, deadline, features, density, curl_rho)
-    uvc, flipped, passes = round_and_stiffen(system, f0, f1, stiffening_iterations, deadline)
+    uvc, flipped, passes = round_and_stiffen(system, f0, f1, stiffening_iterations, deadline,
+                                             stop_share=rounding_stop_share)
     info.update(field_dipoles_removed=n_dipoles, h=h, stiffening_passes=passes)
     param = seamless_map(V, F, topo, loc, comb, sing, cm, uvc, flipped, info, deadline.timings)
     param.feature_edges = features
