@@ -13,6 +13,7 @@ Usage::
     .venv/bin/python benchmarks/geometry_prior.py                       # CAD parts + torus + cylinder
     .venv/bin/python benchmarks/geometry_prior.py --meshes bunny spot cow
     .venv/bin/python benchmarks/geometry_prior.py --geometry-strength 1      # the weight before issue 19's fix
+    .venv/bin/python benchmarks/geometry_prior.py --geometry-region-cost 0  # every aligned region followed
     .venv/bin/python benchmarks/geometry_prior.py --smoothness extrinsic   # smooth and geometry priors
                                                   # with Instant Meshes' extrinsic smoothness
 """
@@ -63,6 +64,9 @@ def main(argv=None) -> int:
     ap.add_argument("--meshes", nargs="+", default=DEFAULT)
     ap.add_argument("--geometry-strength", type=float, default=None, metavar="X",
                     help="the geometry prior's alignment strength (default: the library's)")
+    ap.add_argument("--geometry-region-cost", type=float, default=None, metavar="QUADS",
+                    help="the geometry prior's region cost (FieldOptions.geometry_region_cost; 0: follow "
+                         "every aligned region; default: the library's)")
     ap.add_argument("--smoothness", default="intrinsic", choices=["intrinsic", "extrinsic"],
                     help="smoothness energy of the geometry and smooth fields (FieldOptions.smoothness)")
     args = ap.parse_args(argv)
@@ -86,9 +90,12 @@ def main(argv=None) -> int:
         aligned = None
         for prior in PRIORS:
             t0 = time.perf_counter()
-            opts = FieldOptions(smoothness=args.smoothness)
+            kw = dict(smoothness=args.smoothness)
             if args.geometry_strength is not None:
-                opts = FieldOptions(smoothness=args.smoothness, geometry_strength=args.geometry_strength)
+                kw["geometry_strength"] = args.geometry_strength
+            if args.geometry_region_cost is not None:
+                kw["geometry_region_cost"] = args.geometry_region_cost
+            opts = FieldOptions(**kw)
             fr = geometric_field(m, prior, opts)
             err = alignment_errors(fr.power[sel], ref[sel])
             s = fr.diagnostics["singularities"]

@@ -100,7 +100,8 @@ def _quiet():
 
 
 def run_crosslift(V, F, target, timeout, scale, field=None, curl_reduction=True, relax=True, prior="geometry",
-                  adaptive=0.0, count_reruns=None, geometry_strength=None, smoothness="intrinsic", square=True):
+                  adaptive=0.0, count_reruns=None, geometry_strength=None, smoothness="intrinsic", square=True,
+                  geometry_region_cost=None):
     from crosslift.mesh.types import Mesh
     from crosslift.pipeline import FieldOptions, geometric_field
 
@@ -113,8 +114,12 @@ def run_crosslift(V, F, target, timeout, scale, field=None, curl_reduction=True,
     if field is None:
         # the field `crosslift field --prior geometry` (or curvature, smooth) computes, with its
         # default options
-        opts = FieldOptions(smoothness=smoothness) if geometry_strength is None else \
-            FieldOptions(geometry_strength=geometry_strength, smoothness=smoothness)
+        kw = dict(smoothness=smoothness)
+        if geometry_strength is not None:
+            kw["geometry_strength"] = geometry_strength
+        if geometry_region_cost is not None:
+            kw["geometry_region_cost"] = geometry_region_cost
+        opts = FieldOptions(**kw)
         fr = geometric_field(Mesh(V=V, F=F), prior, opts)
         power = fr.power
         s = fr.diagnostics["singularities"]
@@ -426,7 +431,8 @@ def run_mesh(args, name, V, F, target, refused, crosslift_target):
         t_arg = matched if not ours else (target if crosslift_target else None)
         extra = dict(curl_reduction=not args.no_curl_reduction, relax=not args.no_relax, square=not args.no_square,
                      prior=args.prior, adaptive=args.adaptive, count_reruns=args.count_reruns,
-                     geometry_strength=args.geometry_strength, smoothness=args.smoothness) if ours else None
+                     geometry_strength=args.geometry_strength, smoothness=args.smoothness,
+                     geometry_region_cost=args.geometry_region_cost) if ours else None
         if method == "crosslift-wireframe":
             if name not in REFERENCE:
                 continue  # the wireframe field needs an artist layout
@@ -467,6 +473,9 @@ def main(argv=None) -> int:
     ap.add_argument("--geometry-strength", type=float, default=None, metavar="X",
                     help="the geometry prior's alignment strength (default: the library's, "
                          "`crosslift field --geometry-strength`)")
+    ap.add_argument("--geometry-region-cost", type=float, default=None, metavar="QUADS",
+                    help="the geometry prior's region cost (default: the library's, `crosslift field "
+                         "--geometry-region-cost`; 0: every aligned region followed)")
     ap.add_argument("--smoothness", default="intrinsic", choices=["intrinsic", "extrinsic"],
                     help="smoothness energy of the smooth and geometry fields (as `crosslift run "
                          "--smoothness`; benchmarks/README.md, 'Extrinsic smoothness')")

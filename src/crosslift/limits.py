@@ -78,6 +78,7 @@ RANGES: dict[str, Range] = {
     "geometry_high": Range(0, 1e6),
     "geometry_scale": Range(0, 1e6, lo_open=True),
     "geometry_strength": Range(0, 1e6, lo_open=True),
+    "geometry_region_cost": Range(0, 1e6),
     "geometry_dipole_radius": Range(0, 1e6),
     "ransac_threshold": Range(0, 90, lo_open=True),
     "seed": Range(0, 2**32 - 1, integer=True),

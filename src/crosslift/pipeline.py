@@ -32,6 +32,7 @@ from crosslift.field.backproject import back_project
 from crosslift.field.constraints import (
     CURVATURE_PROXY_FACES,
     GEOMETRY_STRENGTH,
+    Constraints,
     curvature_constraints,
     edge_constraints,
     geometry_constraints,
@@ -40,6 +41,7 @@ from crosslift.field.constraints import (
 from crosslift.field.directions import extract_directions
 from crosslift.field.extrinsic import ExtrinsicSmoother
 from crosslift.field.line_spacing import line_spacing, resolved_spacing
+from crosslift.field.regions import REGION_COST, drop_costly_regions
 from crosslift.field.multi_view import (
     best_view_weight,
     multi_view_field,
@@ -201,6 +203,11 @@ class FieldOptions:
     # the alignment weight factor where the anisotropy is sure (field.constraints.geometry_constraints):
     # it holds the aligned parts on the principal directions against the free neighbours
     geometry_strength: float = GEOMETRY_STRENGTH
+    # a connected region of aligned faces that adds singularities over the smoothest field is
+    # followed only with at least this much aligned area (default quads, h^2) per added valence
+    # defect (field.regions.drop_costly_regions; 0: every region is followed): a tube or a fillet
+    # is worth its singularities, a short bump is not
+    geometry_region_cost: float = REGION_COST
     # smooth and geometry priors: "intrinsic" (the power-field solve's unfolded comparison) or
     # "extrinsic" (crosses compared in space as Instant Meshes and QuadriFlow do, refined from the
     # intrinsic field by up to `extrinsic_steps` linearised steps and `extrinsic_sweeps`
@@ -244,6 +251,9 @@ class FieldOptions:
             raise InputError(f"the geometry prior's averaging scale must be > 0 quads, got {self.geometry_scale}")
         if not (np.isfinite(self.geometry_strength) and self.geometry_strength > 0):
             raise InputError(f"the geometry prior's alignment strength must be > 0, got {self.geometry_strength}")
+        if not (np.isfinite(self.geometry_region_cost) and self.geometry_region_cost >= 0):
+            raise InputError(f"the geometry prior's region cost must be a number >= 0 (0: follow every "
+                             f"aligned region), got {self.geometry_region_cost}")
         if self.smoothness not in SMOOTHNESS:
             raise InputError(f"unknown smoothness '{self.smoothness}'; use one of {', '.join(SMOOTHNESS)}")
         if not (self.extrinsic_normal_scale >= 0):
@@ -580,6 +590,30 @@ def _extrinsic(mesh, solver, res, c, hf, opts, diagnostics, progress):
     return type(res)(out.power, res.raw, res.near_zero, res.smoothest_components, res.n, res.active)
 
 
+def _costly_regions(solver, g, res, h, hf, hv, opts, diagnostics, progress):
+    """The geometry prior's constraints ``g`` without the aligned regions not worth their
+    singularities (``opts.geometry_region_cost``; field.regions.drop_costly_regions), the
+    alignment weight left and the field solved with what is kept; the choice in
+    ``diagnostics["regions"]``."""
+    c = g.constraints
+    if opts.geometry_region_cost <= 0 or len(c) == 0:
+        return c, g.weight, res
+    ch = drop_costly_regions(solver, c, g.weight, res, h, opts.geometry_region_cost, opts.n,
+                             lambda_s=opts.lambda_s, lambda_c=opts.lambda_c, hard_faces=hf, hard_values=hv)
+    weight = np.where(ch.dropped_faces, 0.0, g.weight)
+    area = ch.costs.area / h**2
+    diagnostics["regions"] = {"count": ch.costs.n_regions, "dropped": int(len(ch.dropped)),
+                              "dropped_area_quads": float(area[ch.dropped].sum()),
+                              "dropped_added_defects": int(ch.costs.added[ch.dropped].sum())}
+    if len(ch.dropped):
+        progress.message(f"geometry prior: {len(ch.dropped)} aligned region(s) not followed "
+                         f"({area[ch.dropped].sum():.0f} quads of area for "
+                         f"{int(ch.costs.added[ch.dropped].sum())} more irregular vertices than the smoothest "
+                         f"field; --geometry-region-cost 0 follows them)")
+    kept = Constraints(c.faces[ch.keep], c.values[ch.keep], c.weights[ch.keep])
+    return kept, weight, ch.result
+
+
 def geometric_field(mesh: Mesh, prior: str, opts: FieldOptions, solver: PowerFieldSolver | None = None,
                     progress: Progress | None = None) -> FieldResult:
     """Geometry-only fields: ``smooth`` (the smoothest field), ``curvature`` (principal
@@ -615,14 +649,15 @@ def geometric_field(mesh: Mesh, prior: str, opts: FieldOptions, solver: PowerFie
                                      strength=opts.geometry_strength,
                                      curvatures=_curvatures(mesh, opts, progress, diagnostics))
             c = g.constraints
-            diagnostics["constraints"] = int(len(c))
-            diagnostics["aligned_area"] = float(np.average(g.weight, weights=solver.areas))
             res = solver.solve(c.faces, c.values, c.weights, lambda_s=opts.lambda_s, lambda_c=opts.lambda_c,
                                hard_faces=hf, hard_values=hv)
+            c, weight, res = _costly_regions(solver, g, res, h, hf, hv, opts, diagnostics, progress)
+            diagnostics["constraints"] = int(len(c))
+            diagnostics["aligned_area"] = float(np.average(weight, weights=solver.areas))
             res = _extrinsic(mesh, solver, res, c, hf, opts, diagnostics, progress)
             if opts.geometry_dipole_radius > 0:
                 before = vertex_indices(mesh.V, mesh.F, res.field, opts.n, topo=solver.topo)
-                protect = g.weight.copy()
+                protect = weight.copy()
                 if hf is not None and len(hf):
                     protect[hf] = 1.0  # never re-solve across sharp edges
                 # the faces on sharp edges keep their hard values (the re-solve has none)

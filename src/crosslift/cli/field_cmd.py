@@ -91,6 +91,11 @@ def add_field_options(p, default_prior: str | None = None):
                         "(default 4; 1: the curvature prior's weight, fewer "
                         "singularities on CAD parts and tubes but a field further from their principal "
                         "directions)")
+    s.add_argument("--geometry-region-cost", type=float, default=80.0, metavar="QUADS",
+                   help="geometry prior: follow a connected region of anisotropic faces only where it has at "
+                        "least this much area (in default quads) per irregular vertex it adds over the "
+                        "smoothest field (default 80: tubes and fillets are followed, short bumps are not; "
+                        "0: follow every region)")
     s.add_argument("--smoothness", choices=["intrinsic", "extrinsic"], default="intrinsic",
                    help="smooth and geometry priors: compare neighbouring crosses unfolded (intrinsic, "
                         "default) or in space as Instant Meshes does (extrinsic: turns to the folds; "
@@ -137,6 +142,7 @@ def field_options(args):
         geometry_high=getattr(args, "geometry_high", FieldOptions.geometry_high),
         geometry_scale=getattr(args, "geometry_scale", FieldOptions.geometry_scale),
         geometry_strength=getattr(args, "geometry_strength", FieldOptions.geometry_strength),
+        geometry_region_cost=getattr(args, "geometry_region_cost", FieldOptions.geometry_region_cost),
         curvature_proxy_faces=getattr(args, "curvature_proxy_faces", FieldOptions.curvature_proxy_faces),
         smoothness=getattr(args, "smoothness", FieldOptions.smoothness),
         interpolation=args.interpolation, ransac=args.ransac, ransac_iterations=args.ransac_iterations,
