@@ -416,7 +416,7 @@ def squaring_moves(Vq, star, S, frames, L, slide, project, beta, gain, floor, st
     return np.where(take[:, None], Pb, P0), gained
 
 
-def square_quads(Vq, Q, V, F, fixed=None, slide=None, sweeps: int = 30, beta: float = 100.0,
+def square_quads(Vq, Q, V, F, fixed=None, slide=None, sweeps: int = 10, beta: float = 100.0,
                  floor: float = 0.9, gain: float = 1e-6, wake: float = 1e-4, steps=(0.15, 0.05, 0.015),
                  closest=None, on_boundary=None, deadline=None):
     """Corner-angle optimization of a quad mesh on the input surface (CrossLift's own step).
