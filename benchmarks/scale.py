@@ -94,6 +94,20 @@ def make_faces_mesh(work, base, faces):
     return path
 
 
+def own_peak_rss() -> int:
+    """Peak RSS of this process in bytes since it started its program: ``VmHWM``. Not
+    ``ru_maxrss``: Linux carries that over an exec from the process that forked, so every
+    child of a benchmark holding a 3.4M-triangle mesh reported at least that mesh's 2.9 GB."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+
+
 def tree_peak_rss(proc, stop, out):
     """Largest sum of the RSS of ``proc`` and its descendants, sampled every 50 ms until ``stop``
     is set: ``crosslift run`` works in two processes at times (crosslift.background), and
@@ -120,8 +134,8 @@ def tree_peak_rss(proc, stop, out):
 
 def child_rusage(cmd, log):
     """Run ``cmd``; returns (return code, wall s, CPU s, peak RSS bytes): CPU of the process and
-    its children; peak RSS of the process tree (:func:`tree_peak_rss`, or the largest single
-    process's without psutil)."""
+    its children; peak RSS of the process tree (:func:`tree_peak_rss`; without psutil the
+    process's own, :func:`own_peak_rss`)."""
     wrapper = ("import resource, runpy, sys, json, time\n"
                "sys.argv = sys.argv[1:]\n"
                "code = 0\n"
@@ -132,8 +146,9 @@ def child_rusage(cmd, log):
                "    code = e.code or 0\n"
                "r = resource.getrusage(resource.RUSAGE_SELF)\n"
                "c = resource.getrusage(resource.RUSAGE_CHILDREN)\n"
+               "hwm = [int(ln.split()[1]) * 1024 for ln in open('/proc/self/status') if ln.startswith('VmHWM:')]\n"
                "print('RUSAGE', json.dumps([r.ru_utime + r.ru_stime + c.ru_utime + c.ru_stime,"
-               " max(r.ru_maxrss, c.ru_maxrss) * 1024]), file=sys.stderr)\n"
+               " hwm[0] if hwm else r.ru_maxrss * 1024]), file=sys.stderr)\n"
                "sys.exit(code)\n")
     t0 = time.perf_counter()
     peak, stop = [0], threading.Event()
@@ -168,7 +183,7 @@ def _peer(conn, method, path, quads):
         out, status = {"note": f"{type(exc).__name__}: {exc}"[:120]}, "failed"
     r1 = resource.getrusage(resource.RUSAGE_SELF)
     out["cpu"] = (r1.ru_utime + r1.ru_stime) - (r0.ru_utime + r0.ru_stime)
-    out["rss"] = r1.ru_maxrss * 1024
+    out["rss"] = own_peak_rss()
     out["status"] = status
     conn.send(out)
     conn.close()

@@ -527,7 +527,7 @@ def _hard_constraints(mesh: Mesh, opts: FieldOptions, solver: PowerFieldSolver, 
 
 
 def _finish(mesh, solver, power, opts, view_fields, diagnostics, hard_faces, hard_edges) -> FieldResult:
-    idx = vertex_indices(mesh.V, mesh.F, power, opts.n, topo=solver.topo)
+    idx = vertex_indices(mesh.V, mesh.F, power, opts.n, geometry=solver.index_geometry)
     diagnostics["singularities"] = {"positive": int((idx > 0).sum()), "negative": int((idx < 0).sum()),
                                     "index_sum": float(idx.sum())}
     return FieldResult(power, field_directions(mesh.V, mesh.F, power, opts.n), idx, view_fields,
@@ -579,7 +579,7 @@ def _extrinsic(mesh, solver, res, c, hf, opts, diagnostics, progress):
     sm = ExtrinsicSmoother(mesh.V, mesh.F, opts.n, topo=solver.topo, seed=opts.seed, normal_length=nl)
     kw = dict(lambda_s=opts.lambda_s, lambda_c=opts.lambda_c, hard_faces=hf)
     args = (c.faces, c.values, c.weights) if c is not None else (None, None, None)
-    before = vertex_indices(mesh.V, mesh.F, res.field, opts.n, topo=solver.topo)
+    before = vertex_indices(mesh.V, mesh.F, res.field, opts.n, geometry=solver.index_geometry)
     out = sm.smooth(res.field, *args, sweeps=opts.extrinsic_sweeps, linear_steps=opts.extrinsic_steps, **kw)
     diagnostics["extrinsic"] = {"energy_intrinsic_field": out.energy[0], "energy": out.energy[-1],
                                 "linear_steps": out.linear_steps, "sweeps": out.sweeps,
@@ -656,13 +656,13 @@ def geometric_field(mesh: Mesh, prior: str, opts: FieldOptions, solver: PowerFie
             diagnostics["aligned_area"] = float(np.average(weight, weights=solver.areas))
             res = _extrinsic(mesh, solver, res, c, hf, opts, diagnostics, progress)
             if opts.geometry_dipole_radius > 0:
-                before = vertex_indices(mesh.V, mesh.F, res.field, opts.n, topo=solver.topo)
+                before = vertex_indices(mesh.V, mesh.F, res.field, opts.n, geometry=solver.index_geometry)
                 protect = weight.copy()
                 if hf is not None and len(hf):
                     protect[hf] = 1.0  # never re-solve across sharp edges
                 # the faces on sharp edges keep their hard values (the re-solve has none)
                 power, n_pairs = cancel_close_dipoles(mesh.V, mesh.F, res.field, h, opts.geometry_dipole_radius,
-                                                      rounds=3, protect=protect, fixed=hf)
+                                                      rounds=3, protect=protect, fixed=hf, solver=solver)
                 diagnostics["dipoles"] = {"singularities_before": int(np.sum(before != 0)),
                                           "cancelled_pairs": int(n_pairs)}
                 res = type(res)(power, res.raw, res.near_zero, res.smoothest_components, res.n, res.active)

@@ -8,7 +8,6 @@ from dataclasses import dataclass
 import igl
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse.linalg import spsolve
 from scipy.spatial import cKDTree
 
 from crosslift.core.geometry import (
@@ -18,6 +17,7 @@ from crosslift.core.geometry import (
     tangent_basis,
     to_complex,
 )
+from crosslift.core.linsolve import HermitianSolver
 from crosslift.core.topology import edge_topology
 from crosslift.errors import InputError
 from crosslift.field.power_field import PowerFieldSolver
@@ -216,7 +216,9 @@ def _screened_scalar(V, F, topo, values, length):
     m = len(F)
     L = sp.coo_matrix((np.r_[w, w, -w, -w], (np.r_[f, g, f, g], np.r_[f, g, g, f])), shape=(m, m)).tocsc()
     s = area / length**2
-    return spsolve((L + sp.diags(s)).tocsc(), s * values)
+    # symmetric positive definite: one Cholesky factorization (CHOLMOD when installed; SuperLU's
+    # general solve took 1.4 s of the geometry prior's 13 s on 213k faces)
+    return HermitianSolver(L + sp.diags(s)).solve(s * values)
 
 
 def smoothstep(x, low, high):

@@ -32,6 +32,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from crosslift.core.geometry import (
+    angle_defect,
     dual_edge_weights,
     edge_transport,
     face_areas,
@@ -40,6 +41,7 @@ from crosslift.core.geometry import (
 from crosslift.core.linsolve import HermitianSolver, resolve_backend
 from crosslift.core.topology import EdgeTopology, edge_topology
 from crosslift.errors import SolveError
+from crosslift.field.singularities import IndexGeometry
 from crosslift.limits import require_memory, solve_bytes
 
 
@@ -121,6 +123,18 @@ class PowerFieldSolver:
         self._cache = None
         self._L_key = None
         self._L = None
+        self._index_geometry = None
+
+    @property
+    def index_geometry(self) -> IndexGeometry:
+        """What :func:`crosslift.field.singularities.vertex_indices` needs of this mesh (its
+        transports are this solver's), made once for the many singularity counts of a field."""
+        if self._index_geometry is None:
+            boundary = np.zeros(len(self.V), dtype=bool)
+            boundary[self.topo.edges[self.topo.boundary].ravel()] = True
+            self._index_geometry = IndexGeometry(self.topo, self.ef, self.eg,
+                                                 angle_defect(self.V, self.F, self.topo), boundary)
+        return self._index_geometry
 
     # -------------------------------------------------------------------- operators
 

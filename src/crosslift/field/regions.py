@@ -170,7 +170,7 @@ def drop_costly_regions(solver, constraints, weight, result, h: float, cost: flo
     V, F, topo = solver.V, solver.F, solver.topo
     in_set = np.zeros(solver.m, dtype=bool)
     in_set[constraints.faces] = True
-    idx = vertex_indices(V, F, result.field, n, topo=topo)
+    idx = vertex_indices(V, F, result.field, n, geometry=solver.index_geometry)
     if not np.any(idx != 0):
         ref = idx  # nothing to add: no reference needed (a torus)
     else:
@@ -178,7 +178,7 @@ def drop_costly_regions(solver, constraints, weight, result, h: float, cost: flo
             # the smoothest field (an eigenvector: several factorised solves, on symmetric
             # shapes a few more for the degenerate eigenspace)
             reference = solver.solve(**solve_kw).field
-        ref = vertex_indices(V, F, reference, n, topo=topo)
+        ref = vertex_indices(V, F, reference, n, geometry=solver.index_geometry)
     rc = region_singularity_cost(V, F, topo, in_set, idx, ref, n=n, weight=weight)
     h2 = float(h) ** 2
     bad = np.flatnonzero((rc.added > 0) & (rc.area < float(cost) * h2 * rc.added) & (rc.area >= float(min_area) * h2))

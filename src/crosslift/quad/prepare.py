@@ -9,7 +9,7 @@ from scipy.spatial import cKDTree
 from crosslift.core.geometry import face_areas, tangent_basis, to_complex
 from crosslift.core.topology import edge_topology
 from crosslift.field.power_field import PowerFieldSolver
-from crosslift.field.singularities import vertex_indices
+from crosslift.field.singularities import index_geometry, vertex_indices
 
 
 def align_to_boundary(V, F, power_field, h: float, topo=None):
@@ -53,7 +53,7 @@ def align_to_boundary(V, F, power_field, h: float, topo=None):
 
 
 def cancel_close_dipoles(V, F, power_field, h: float, radius: float = 1.0, rounds: int = 2,
-                         protect=None, max_protect: float = 0.5, fixed=None):
+                         protect=None, max_protect: float = 0.5, fixed=None, solver: PowerFieldSolver | None = None):
     """Remove pairs of opposite singularities closer than ``radius * h`` from a cross field.
 
     Singularities closer than a quad edge cannot both get their own grid vertex without strong
@@ -81,6 +81,8 @@ def cancel_close_dipoles(V, F, power_field, h: float, radius: float = 1.0, round
     fixed : (f,) int64, optional
         Faces whose value never changes (on feature edges: a re-solve would turn them off the
         edge that must become a quad edge).
+    solver : PowerFieldSolver of ``(V, F)``, optional
+        Reused (its singularity geometry too) instead of made here.
 
     Returns
     -------
@@ -91,11 +93,11 @@ def cancel_close_dipoles(V, F, power_field, h: float, radius: float = 1.0, round
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)
     P = np.asarray(power_field, dtype=np.complex128).copy()
-    solver = None
     total = 0
     tree_f = cKDTree(V[F].mean(1))
+    geometry = solver.index_geometry if solver is not None else index_geometry(V, F)
     for _ in range(rounds):
-        idx = vertex_indices(V, F, P)
+        idx = vertex_indices(V, F, P, geometry=geometry)
         free = dipole_discs(V, idx, tree_f, len(F), radius, h, protect, max_protect)
         if free is None:
             break
@@ -108,7 +110,7 @@ def cancel_close_dipoles(V, F, power_field, h: float, radius: float = 1.0, round
             break
         after_field = solver.solve(hard_faces=hard, hard_values=P[hard]).field
         before = int(np.sum(idx != 0))
-        after = int(np.sum(vertex_indices(V, F, after_field) != 0))
+        after = int(np.sum(vertex_indices(V, F, after_field, geometry=geometry) != 0))
         if after >= before:
             break
         P = after_field
