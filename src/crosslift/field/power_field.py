@@ -297,7 +297,9 @@ class PowerFieldSolver:
         A = A + sp.diags(np.full(len(idx), ridge))
         key = (self.backend, keep.tobytes(), free.tobytes(), D[idx].tobytes(), lambda_s)
         if self._cache_key != key:
-            self._cache = HermitianSolver(A, self.backend)
+            # another constraint set on the same free faces has the same pattern: the last
+            # factorization lends its symbolic analysis (CHOLMOD; 0.9 s of every 2.1 s on 853k faces)
+            self._cache = HermitianSolver(A, self.backend, reuse=self._cache)
             self._cache_key = key
         return self._cache.solve(b)
 
