@@ -171,6 +171,7 @@ class PowerFieldSolver:
         hard_values=None,
         active=None,
         zero_tol: float = 1e-6,
+        eigen_tol: float = 1e-8,
     ) -> PowerFieldResult:
         """Minimise ``lambda_s E_s + lambda_c E_c`` (CrossLift eq. powerfields).
 
@@ -191,6 +192,9 @@ class PowerFieldSolver:
             Faces to solve on; others get 0 and do not take part.
         zero_tol : float
             Relative magnitude below which a solved face counts as ~0.
+        eigen_tol : float
+            Relative change of the eigenvalue estimates at which the smoothest field's inverse
+            iteration stops (components without any constraint).
 
         Returns
         -------
@@ -209,7 +213,7 @@ class PowerFieldSolver:
             cf = np.flatnonzero((comp == c) & active)
             if len(cf):
                 n_smooth += 1
-                x[cf] = self._smoothest_on(cf, keep)
+                x[cf] = self._smoothest_on(cf, keep, eigen_tol)
         field, near_zero = self._normalise(x, hard, active, keep, zero_tol)
         return PowerFieldResult(field, x.copy(), near_zero, n_smooth, self.n, active)
 
@@ -327,7 +331,7 @@ class PowerFieldSolver:
         vals = np.concatenate([w + 0j, w + 0j, -w * np.conj(a) * b, -w * a * np.conj(b)])
         return sp.csr_matrix((vals, (rows, cols)), shape=(self.m, self.m))
 
-    def _smoothest_on(self, cf: np.ndarray, keep) -> np.ndarray:
+    def _smoothest_on(self, cf: np.ndarray, keep, tol: float = 1e-8) -> np.ndarray:
         """Smoothest field on the faces ``cf`` of one component (Knoeppel et al. 2013, Sec. 5).
 
         The eigenvector of the smallest eigenvalue of ``L x = lambda M x`` (``L`` the E_s
@@ -358,7 +362,7 @@ class PowerFieldSolver:
                 except SolveError:
                     return None
 
-            lam, vec = _subspace_iteration(L, mass, solver, p=min(4, k_faces - 1), tol=1e-8,
+            lam, vec = _subspace_iteration(L, mass, solver, p=min(4, k_faces - 1), tol=tol,
                                            refactor=refactor)
         order = np.argsort(lam)
         lam, vec = lam[order], vec[:, order]

@@ -152,6 +152,13 @@ class RegionChoice:
     dropped: np.ndarray
 
 
+#: the smoothest field of the reference needs its singularities only: its inverse iteration stops
+#: at this relative change of the eigenvalue (the solver's default is 1e-8). On bumpy-cube, bunny,
+#: cheburashka, spot, rocker-arm and cheburashka Loop 2x (213k faces) the regions dropped and the
+#: field's singularities are the same as at 1e-8, in fewer block solves.
+REFERENCE_EIGEN_TOL = 1e-5
+
+
 def drop_costly_regions(solver, constraints, weight, result, h: float, cost: float = REGION_COST,
                         n: int = 4, reference=None, min_area: float = MIN_REGION_AREA,
                         **solve_kw) -> RegionChoice:
@@ -177,7 +184,7 @@ def drop_costly_regions(solver, constraints, weight, result, h: float, cost: flo
         if reference is None:
             # the smoothest field (an eigenvector: several factorised solves, on symmetric
             # shapes a few more for the degenerate eigenspace)
-            reference = solver.solve(**solve_kw).field
+            reference = solver.solve(**dict(solve_kw, eigen_tol=REFERENCE_EIGEN_TOL)).field
         ref = vertex_indices(V, F, reference, n, geometry=solver.index_geometry)
     rc = region_singularity_cost(V, F, topo, in_set, idx, ref, n=n, weight=weight)
     h2 = float(h) ** 2
