@@ -622,10 +622,11 @@ def geometric_field(mesh: Mesh, prior: str, opts: FieldOptions, solver: PowerFie
     field elsewhere, close singularity pairs it does not need cancelled)."""
 
     progress = progress or Progress(quiet=True)
-    solver = solver or PowerFieldSolver(mesh.V, mesh.F, opts.n)
-    diagnostics: dict = {"prior": prior, "faces": int(solver.m), "sharp_edges": 0}
-    hf, hv, sharp = _hard_constraints(mesh, opts, solver, diagnostics, progress)
     with progress.stage(f"{prior} field") as st:
+        # the operator and the sharp features are part of the stage (seconds on a large mesh)
+        solver = solver or PowerFieldSolver(mesh.V, mesh.F, opts.n)
+        diagnostics: dict = {"prior": prior, "faces": int(solver.m), "sharp_edges": 0}
+        hf, hv, sharp = _hard_constraints(mesh, opts, solver, diagnostics, progress)
         if prior == "smooth":
             res = solver.solve(hard_faces=hf, hard_values=hv, lambda_s=opts.lambda_s)
             res = _extrinsic(mesh, solver, res, None, hf, opts, diagnostics, progress)
@@ -669,9 +670,10 @@ def geometric_field(mesh: Mesh, prior: str, opts: FieldOptions, solver: PowerFie
         else:
             raise InputError(f"'{prior}' is not a geometric prior")
         st["info"] = f"{solver.m} faces"
-    diagnostics["near_zero_faces"] = int(len(res.near_zero))
+        diagnostics["near_zero_faces"] = int(len(res.near_zero))
+        fr = _finish(mesh, solver, res.field, opts, [], diagnostics, hf, sharp)
     diagnostics["timings"] = dict(progress.timings)
-    return _finish(mesh, solver, res.field, opts, [], diagnostics, hf, sharp)
+    return fr
 
 
 def compute_field(mesh: Mesh, prior, opts: FieldOptions | None = None, out_dir=None,
