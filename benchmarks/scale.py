@@ -94,20 +94,6 @@ def make_faces_mesh(work, base, faces):
     return path
 
 
-def own_peak_rss() -> int:
-    """Peak RSS of this process in bytes since it started its program: ``VmHWM``. Not
-    ``ru_maxrss``: Linux carries that over an exec from the process that forked, so every
-    child of a benchmark holding a 3.4M-triangle mesh reported at least that mesh's 2.9 GB."""
-    try:
-        with open("/proc/self/status") as fh:
-            for line in fh:
-                if line.startswith("VmHWM:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
-
-
 def tree_peak_rss(proc, stop, out):
     """Largest sum of the RSS of ``proc`` and its descendants, sampled every 50 ms until ``stop``
     is set: ``crosslift run`` works in two processes at times (crosslift.background), and
@@ -135,7 +121,9 @@ def tree_peak_rss(proc, stop, out):
 def child_rusage(cmd, log):
     """Run ``cmd``; returns (return code, wall s, CPU s, peak RSS bytes): CPU of the process and
     its children; peak RSS of the process tree (:func:`tree_peak_rss`; without psutil the
-    process's own, :func:`own_peak_rss`)."""
+    process's own, ``VmHWM`` through :func:`crosslift.batch.worker.peak_rss_mb`: not
+    ``ru_maxrss``, which after a fork and exec still counts the forking process's memory, so
+    every child of a benchmark holding a 3.4M-triangle mesh reported at least its 2.9 GB)."""
     wrapper = ("import resource, runpy, sys, json, time\n"
                "sys.argv = sys.argv[1:]\n"
                "code = 0\n"
@@ -146,9 +134,9 @@ def child_rusage(cmd, log):
                "    code = e.code or 0\n"
                "r = resource.getrusage(resource.RUSAGE_SELF)\n"
                "c = resource.getrusage(resource.RUSAGE_CHILDREN)\n"
-               "hwm = [int(ln.split()[1]) * 1024 for ln in open('/proc/self/status') if ln.startswith('VmHWM:')]\n"
+               "from crosslift.batch.worker import peak_rss_mb\n"
                "print('RUSAGE', json.dumps([r.ru_utime + r.ru_stime + c.ru_utime + c.ru_stime,"
-               " hwm[0] if hwm else r.ru_maxrss * 1024]), file=sys.stderr)\n"
+               " int((peak_rss_mb() or 0) * 2**20)]), file=sys.stderr)\n"
                "sys.exit(code)\n")
     t0 = time.perf_counter()
     peak, stop = [0], threading.Event()
@@ -168,6 +156,7 @@ def child_rusage(cmd, log):
 
 
 def _peer(conn, method, path, quads):
+    from crosslift.batch.worker import peak_rss_mb
     from crosslift.mesh.load import load_mesh
 
     sys.path.insert(0, HERE)
@@ -183,7 +172,7 @@ def _peer(conn, method, path, quads):
         out, status = {"note": f"{type(exc).__name__}: {exc}"[:120]}, "failed"
     r1 = resource.getrusage(resource.RUSAGE_SELF)
     out["cpu"] = (r1.ru_utime + r1.ru_stime) - (r0.ru_utime + r0.ru_stime)
-    out["rss"] = own_peak_rss()
+    out["rss"] = int((peak_rss_mb() or 0) * 2**20)
     out["status"] = status
     conn.send(out)
     conn.close()
