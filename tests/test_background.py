@@ -15,10 +15,10 @@ import trimesh
 
 from crosslift.background import Ahead, BackgroundError
 from crosslift.errors import MeshError
-from crosslift.pipeline import FieldOptions, geometric_field, mesh_quads, working_key, working_mesh_ahead
+from crosslift.pipeline import mesh_quads, working_key, working_mesh_ahead
 from crosslift.progress import Progress
 from crosslift.quad.working_mesh import simplify_mesh
-from quad.test_working_mesh import torus
+from quad.test_working_mesh import torus, torus_field  # noqa: F401 - torus_field is a fixture
 
 
 def fail(message):
@@ -82,14 +82,8 @@ def test_without_fork_the_work_runs_when_asked(monkeypatch):
     assert not a.forked and a.result() == 81
 
 
-@pytest.fixture(scope="module")
-def torus_case():
-    m = torus(96, 48)
-    return m, geometric_field(m, "curvature", FieldOptions())
-
-
-def test_the_working_mesh_made_ahead_gives_the_same_quads(torus_case):
-    m, fr = torus_case
+def test_the_working_mesh_made_ahead_gives_the_same_quads(torus_field):
+    m, fr = torus_field
     opts = dict(working_mesh="on", triangles_per_quad=4, target_quads=300)
     ahead = working_mesh_ahead(m, opts)
     assert ahead is not None and ahead.forked == (threading.active_count() == 1)
@@ -103,8 +97,8 @@ def test_the_working_mesh_made_ahead_gives_the_same_quads(torus_case):
     assert working_mesh_ahead(m, dict(opts, overlap=False)) is None
 
 
-def test_a_working_mesh_made_for_another_mesh_is_not_used(torus_case):
-    m, fr = torus_case
+def test_a_working_mesh_made_for_another_mesh_is_not_used(torus_field):
+    m, fr = torus_field
     other = torus(48, 24)
     target = 1200
     stale = Ahead(simplify_mesh, other.V, other.F, 600, key=working_key(other.V, other.F, 600))

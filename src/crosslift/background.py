@@ -79,13 +79,11 @@ class Ahead:
         child ended without a result."""
         if self._done is not None:
             return self._done
-        if self._cancelled:
+        if self._cancelled or (self.forked and self._proc is None):
             raise BackgroundError("the background work was stopped before its result was taken")
         if not self.forked:
             self._done = self.fn(*self.args)
             return self._done
-        if self._proc is None:
-            raise BackgroundError("the background work was stopped before its result was taken")
         try:
             ok, value = self._conn.recv()
         except (EOFError, OSError) as exc:

@@ -88,6 +88,7 @@ from crosslift.quad.working_mesh import (
     quad_count,
     simplify_mesh,
     transfer_field,
+    tried_line,
     working_face_count,
 )
 from crosslift.views.cache import (
@@ -1073,9 +1074,7 @@ def working_mesh_ahead(mesh: Mesh, quad_options: dict) -> Ahead | None:
     if mode not in WORKING_MESH:
         return None  # refused with its message by mesh_quads
     _, target, _ = _working_target(mesh.V, mesh.F, mode, quad_options.get("triangles_per_quad"), quad_options)
-    n = len(mesh.F)
-    if not ((mode == "on" and n > target) or (mode == "auto" and n > max(AUTO_WORKING_RATIO * target,
-                                                                          AUTO_WORKING_MIN))):
+    if not wants_working_mesh(len(mesh.F), target, mode):
         return None
     return Ahead(simplify_mesh, mesh.V, mesh.F, target, key=working_key(mesh.V, mesh.F, target))
 
@@ -1087,7 +1086,7 @@ def ahead_or_here(ahead: Ahead | None, V, F, target: int, closest, progress: Pro
         try:
             wm = ahead.result()
             if wm.tried:
-                progress.message(f"working mesh: {'; '.join(wm.tried)}; used {wm.method}")
+                progress.message(tried_line(wm.tried, wm.method))
             return wm, ", made alongside the field" if ahead.forked else ""
         except BackgroundError as exc:
             progress.message(f"{exc}; simplifying here")
@@ -1107,11 +1106,18 @@ def _working_target(V, F, working_mesh, triangles_per_quad, quad_options):
     return h, working_face_count(quad_count(V, F, h), tpq), tpq
 
 
+def wants_working_mesh(n_faces: int, target: int, working_mesh: str) -> bool:
+    """Whether ``--working-mesh`` asks for a working mesh of ``target`` triangles: ``on`` when it
+    has fewer than the input, ``auto`` when the input has more than ``AUTO_WORKING_RATIO`` times
+    its triangles and more than ``AUTO_WORKING_MIN``."""
+    return (working_mesh == "on" and n_faces > target) or (
+        working_mesh == "auto" and n_faces > max(AUTO_WORKING_RATIO * target, AUTO_WORKING_MIN))
+
+
 def _use_working_mesh(n_faces: int, target: int, working_mesh: str, progress: Progress) -> bool:
     """Whether to parameterize a working mesh of ``target`` triangles: asked for, worth it, or the
     only way the seamless solve fits in memory (else refused in one line)."""
-    use = (working_mesh == "on" and n_faces > target) or (
-        working_mesh == "auto" and n_faces > max(AUTO_WORKING_RATIO * target, AUTO_WORKING_MIN))
+    use = wants_working_mesh(n_faces, target, working_mesh)
     fits, need, have = check_memory(n_faces)
     if not fits and not use:
         if working_mesh == "off" or n_faces <= target:

@@ -18,6 +18,20 @@ import numpy as np
 from crosslift.core.topology import EdgeTopology, as_corners, edge_topology
 
 
+def cross3(a, b):
+    """Cross product over the last axis of (..., 3) arrays (np.cross without its overhead, on the
+    many small arrays of the corner-SJ evaluations: crosslift.evaluate.quality,
+    crosslift.quad.relax.VertexStar)."""
+    return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
+                     a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+                     a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
+
+
+def dot3(a, b):
+    """Dot product over the last axis of (..., 3) arrays."""
+    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
+
+
 def face_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     """Unit face normals, (m, 3) float64 (zero for degenerate faces)."""
     n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])

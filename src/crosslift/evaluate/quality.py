@@ -32,7 +32,7 @@ from dataclasses import asdict, dataclass
 import igl
 import numpy as np
 
-from crosslift.core.geometry import newell_normals
+from crosslift.core.geometry import cross3, dot3, newell_normals
 from crosslift.core.topology import (
     as_corners,
     corner_fans,
@@ -75,21 +75,17 @@ def uniform_scaled_jacobians(V, faces) -> np.ndarray:
     """(m, k) corner scaled Jacobians of faces that all have k corners: the
     :func:`corner_scaled_jacobians` of a uniform array in array form (the relaxation and
     untangling call it every round: no per-corner scatter)."""
-    P = np.moveaxis(V[faces], 2, 0)  # (3, m, k): components first, each (m, k) contiguous
+    P = V[faces]
     # Newell normal from the corners relative to the first (crosslift.core.geometry.newell_normals)
-    D = P - P[:, :, :1]
-    Dn = np.roll(D, -1, axis=2)
-    N = np.stack([(D[1] * Dn[2] - D[2] * Dn[1]).sum(1), (D[2] * Dn[0] - D[0] * Dn[2]).sum(1),
-                  (D[0] * Dn[1] - D[1] * Dn[0]).sum(1)])
-    L = np.sqrt((N * N).sum(0))
-    size2 = (D * D).sum((0, 2))
-    ok = (L > 1e-12 * size2) & (L > 0)
-    n = np.divide(N, L, out=np.zeros_like(N), where=ok)[:, :, None]
-    a = np.roll(P, -1, axis=2) - P
-    b = np.roll(P, 1, axis=2) - P
-    den = np.sqrt((a * a).sum(0) * (b * b).sum(0))
-    num = ((a[1] * b[2] - a[2] * b[1]) * n[0] + (a[2] * b[0] - a[0] * b[2]) * n[1]
-           + (a[0] * b[1] - a[1] * b[0]) * n[2])
+    D = P - P[:, :1]
+    N = cross3(D, np.roll(D, -1, axis=1)).sum(axis=1)
+    L = np.sqrt(dot3(N, N))
+    ok = (L > 1e-12 * dot3(D, D).sum(axis=1)) & (L > 0)
+    n = np.divide(N, L[:, None], out=np.zeros_like(N), where=ok[:, None])
+    a = np.roll(P, -1, axis=1) - P
+    b = np.roll(P, 1, axis=1) - P
+    den = np.sqrt(dot3(a, a) * dot3(b, b))
+    num = dot3(cross3(a, b), n[:, None, :])
     return np.divide(num, den, out=np.zeros_like(num), where=den > 0)
 
 

@@ -7,6 +7,7 @@ import igl
 import numpy as np
 import scipy.sparse as sp
 
+from crosslift.core.geometry import cross3, dot3
 from crosslift.evaluate.quality import face_scaled_jacobian
 
 
@@ -256,19 +257,6 @@ def untangle_quads(Vq, Q, V, F, fixed=None, threshold: float = 0.5, rounds: int 
         touched = np.flatnonzero(np.asarray(Mq[S[moved]].sum(0)).ravel() > 0)
         sj[touched] = face_scaled_jacobian(Vq, Q[touched])
     return Vq
-
-
-def cross3(a, b):
-    """Cross product over the last axis of (..., 3) arrays (np.cross without its overhead on the
-    many small arrays of :class:`VertexStar`)."""
-    return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
-                     a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
-                     a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
-
-
-def dot3(a, b):
-    """Dot product over the last axis of (..., 3) arrays."""
-    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
 
 
 def soft_minimum(x, beta):

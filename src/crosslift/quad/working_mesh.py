@@ -50,7 +50,7 @@ from crosslift.mesh.simplify import decimate
 from crosslift.mesh.types import Mesh
 from crosslift.quad.relax import ClosestPoints
 
-__all__ = ["WorkingMesh", "working_face_count", "simplify_mesh", "transfer_field", "project_to_surface",
+__all__ = ["WorkingMesh", "working_face_count", "simplify_mesh", "tried_line", "transfer_field", "project_to_surface",
            "topology_signature", "quad_count", "TRIANGLES_PER_QUAD", "METHODS"]
 
 # benchmarks/scale.py --quality (the 16 benchmark meshes): at 4 triangles per quad mean SJ -0.0025,
@@ -147,6 +147,11 @@ def _simplify_with(method, V, F, target):
     return np.asarray(Vw, dtype=np.float64), np.asarray(Fw, dtype=np.int64)
 
 
+def tried_line(tried, method: str) -> str:
+    """The line that says which simplifiers were passed over (and why) and which was used."""
+    return f"working mesh: {'; '.join(tried)}; used {method}"
+
+
 def simplify_mesh(V, F, target_faces: int, methods=METHODS, closest=None, progress=None) -> WorkingMesh:
     """Simplify ``(V, F)`` to about ``target_faces`` triangles, keeping its topology.
 
@@ -212,7 +217,7 @@ def simplify_mesh(V, F, target_faces: int, methods=METHODS, closest=None, progre
             tried.append(f"{method}: needed repairs ({'; '.join(m.repairs)})")
             continue
         if progress is not None and tried:
-            progress(f"working mesh: {'; '.join(tried)}; used {method}")
+            progress(tried_line(tried, method))
         Vs = smooth_working(m.V, m.F, closest)
         # a vertex whose move folds or closes a triangle goes back (a few rounds: reverting one
         # can fold a neighbour)
