@@ -136,6 +136,27 @@ def test_a_regular_grid_is_a_fixed_point_of_the_squaring():
     assert np.array_equal(square_quads(Vq, Q, V, F), Vq)
 
 
+def test_squaring_with_keep_areas_keeps_every_quad_area_within_the_band():
+    from crosslift.quad.relax import quad_areas_of, square_quads
+
+    # a graded grid (columns 0.41 to 1.44 wide), its interior vertices shaken
+    Vq, Q = plane_grid(6)
+    V, F = grid_square(12, size=6.0)
+    J = Vq.copy()
+    J[:, 0] = 6.0 * (Vq[:, 0] / 6.0) ** 1.5
+    inner = (Vq[:, 0] > 0) & (Vq[:, 0] < 6) & (Vq[:, 1] > 0) & (Vq[:, 1] < 6)
+    J[inner, :2] += np.random.default_rng(3).uniform(-0.12, 0.12, (inner.sum(), 2))
+    a0, sj0 = quad_areas_of(J, Q), face_scaled_jacobian(J, Q)
+    free = square_quads(J, Q, V, F)
+    bound = square_quads(J, Q, V, F, keep_areas=0.03)
+    change = lambda P: np.max(np.abs(np.log(quad_areas_of(P, Q) / a0)))
+    # unbounded, squaring changes areas by more than 3 %; bounded, none does, and the SJ still rises
+    assert change(free) > np.log(1.03)
+    assert change(bound) <= np.log(1.03) + 1e-12
+    sj = face_scaled_jacobian(bound, Q)
+    assert sj.mean() > sj0.mean() + 0.002 and sj.min() >= sj0.min() - 1e-12
+
+
 def test_squaring_slides_boundary_vertices_along_the_boundary():
     from crosslift.core.topology import edge_topology
     from crosslift.quad.relax import ClosestPoints, square_quads

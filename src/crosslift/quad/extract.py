@@ -468,16 +468,32 @@ def repair_topology(Vq, Q, vface, vkey, roles, reach):
     return Vq, Q, vface, vkey, counts
 
 
+# Squaring alone evens the quad sizes out: under a density asked for, each quad's area stays
+# within 3 % of the map's. Measured on a rounded cube at --adaptive 1, 300 quads, without the
+# cvxopt extra: the mean area of the flattest quarter of the quads over that of the most curved
+# one is 1.31 from the map, 1.20 after unbounded squaring, 1.27 with this bound (1.25 at 5 %,
+# 1.28 at 2 %); the mean SJ 0.9748, 0.9778, 0.9761. A parameter of extract_quads.
+KEEP_AREAS = 0.03
+
+
+def density_keep_areas(param, keep_areas):
+    """``keep_areas`` where the map ``param`` has a non-uniform density, else None."""
+    rng = param.diagnostics.get("density_range")
+    if keep_areas is None or rng is None or rng[1] <= rng[0] * (1.0 + 1e-9):
+        return None
+    return keep_areas
+
+
 def improve_quads(Vq, Q, V, F, vkey, roles, relax_iterations, polish, boundary_corner, polish_rounds,
-                  deadline=None, square_sweeps=10):
+                  deadline=None, square_sweeps=10, keep_areas=None):
     """Improvement steps (CrossLift Sec. 4.1 after extraction; not part of QEx): tangential
     relaxation of the badly shaped quads (:func:`relax_quads`),
     then the polish of the quads below SJ ``polish`` (:func:`untangle_quads` with
     ``objective="sum"``): interior vertices on the surface, boundary ones along the input
     boundary (its corners and sharp features stay); last, ``square_sweeps`` sweeps of the
     corner-angle optimization of every vertex (:func:`square_quads`; the same boundary
-    vertices slide, and of the feature vertices only those on edges the map held stay).
-    Returns the new ``Vq``."""
+    vertices slide, and of the feature vertices only those on edges the map held stay; with
+    ``keep_areas``, no quad's area changes there by more than that share). Returns the new ``Vq``."""
     quad_boundary = boundary_vertices(Q, len(Vq))
     # feature vertices stay put, unless a quad they belong to is inverted: a folded quad is
     # worse than a feature line bent by a fraction of a quad
@@ -502,13 +518,14 @@ def improve_quads(Vq, Q, V, F, vkey, roles, relax_iterations, polish, boundary_c
         # quads cross that crease anyway, and the SJ (with its non-planarity) decides
         Vq = square_quads(Vq, Q, V, F, fixed=roles.on_held | (quad_boundary & ~slide), slide=slide,
                           sweeps=square_sweeps, closest=on_surface, on_boundary=roles.on_boundary,
-                          deadline=deadline)
+                          deadline=deadline, keep_areas=keep_areas)
     return Vq
 
 
 def extract_quads(param, snap: float = 1e-6, relax_iterations: int = 10,
                   sharp_angle: float = 60.0, polish: float = 0.98, boundary_corner: float = 30.0,
-                  polish_rounds: int = 20, square_sweeps: int = 10, deadline=None) -> "QuadMesh":
+                  polish_rounds: int = 20, square_sweeps: int = 10, deadline=None,
+                  keep_areas: float = KEEP_AREAS) -> "QuadMesh":
     """Extract the quads of an integer-grid map.
 
     Parameters
@@ -534,6 +551,10 @@ def extract_quads(param, snap: float = 1e-6, relax_iterations: int = 10,
         Sweeps of the corner-angle optimization after the polish (:func:`square_quads`: every
         vertex climbs the SJ of its own quads on the surface, boundary ones along the boundary,
         no quad falls below ``min(its vertex's worst quad, 0.9)``; 0: off).
+    keep_areas : float
+        Where the map has a density asked for (``parameterize(density=)``, not uniform), the
+        corner-angle step changes no quad's area by more than this share, so that the sizes stay
+        those of the density (:func:`square_quads`); uniform quads are not bound.
     deadline : crosslift.progress.Deadline, optional
         The quad stage's time limit, checked between the steps and inside the walk, repair and
         relaxation loops (a :class:`crosslift.errors.TimeLimitError` past it).
@@ -571,7 +592,7 @@ def extract_quads(param, snap: float = 1e-6, relax_iterations: int = 10,
     Vraw = Vq
     if relax_iterations > 0 and len(Q):
         Vq = improve_quads(Vq, Q, V, F, vkey, roles, relax_iterations, polish, boundary_corner, polish_rounds,
-                           deadline, square_sweeps)
+                           deadline, square_sweeps, keep_areas=density_keep_areas(param, keep_areas))
     check("relaxation")
     diag = dict(
         centres=int(len(centre)), failed_walks=int((~ok).sum()), dropped_squares=int((~quad_ok).sum()),

@@ -330,6 +330,7 @@ class VertexStar:
         rows = Mq[S]
         self.start = rows.indptr[:-1]
         self.owner = np.repeat(np.arange(len(S)), np.diff(rows.indptr))
+        self.quads = rows.indices
         QS = Q[rows.indices]
         slot = np.argmax(QS == S[self.owner][:, None], axis=1)
         turned = QS[np.arange(len(QS))[:, None], (slot[:, None] + np.arange(4)) % 4]
@@ -356,6 +357,11 @@ class VertexStar:
                        axis=-1) * nn[..., None]
         return np.divide(num, den, out=np.zeros_like(num), where=den > 0)
 
+    def areas(self, P):
+        """(o, n) areas of the quads (half their vector area) with ``S`` at ``P`` (o, s, 3)."""
+        N = cross3(self.P2 - P[:, self.owner], self.d13)
+        return 0.5 * np.sqrt(dot3(N, N))
+
     def total(self, values):
         """(o, s): per vertex of ``S`` the sum of ``values`` (o, n) over its quads."""
         return np.add.reduceat(values, self.start, axis=1)
@@ -365,7 +371,20 @@ class VertexStar:
         return np.minimum.reduceat(values, self.start, axis=1)
 
 
-def squaring_moves(Vq, star, S, frames, L, slide, project, beta, gain, floor, steps):
+def quad_areas_of(Vq, Q):
+    """(q,) areas of quads: half the norm of their vector area ``(P2 - P0) x (P3 - P1)``."""
+    P = Vq[Q]
+    N = cross3(P[:, 2] - P[:, 0], P[:, 3] - P[:, 1])
+    return 0.5 * np.sqrt(dot3(N, N))
+
+
+def in_band(star, areas, band):
+    """(o, s): whether every quad of each vertex of ``star`` has its area (o, n) within ``band``."""
+    inside = (areas >= band[0]) & (areas <= band[1])
+    return np.minimum.reduceat(inside.astype(np.int8), star.start, axis=1) > 0
+
+
+def squaring_moves(Vq, star, S, frames, L, slide, project, beta, gain, floor, steps, area_band=None):
     """One gradient step of the independent vertices ``S`` (their quads in ``star``, a
     :class:`VertexStar`) on the sum of their quads' soft-minimum corner SJ.
 
@@ -374,7 +393,9 @@ def squaring_moves(Vq, star, S, frames, L, slide, project, beta, gain, floor, st
     length ``L`` at the vertex along it, projected back (``project(P, on_boundary)``, onto the
     boundary for the ``slide`` vertices). A vertex takes the step with the largest SJ sum of its
     quads among those that raise it by more than ``gain`` and keep their minimum at
-    ``min(old minimum, floor)``, or stays. Returns the positions (s, 3) and the gains (s,).
+    ``min(old minimum, floor)``, or stays. With ``area_band`` ``(lo, hi)`` ((n,) each, per quad of
+    ``star``), the step must also keep every quad's area within its band. Returns the positions
+    (s, 3) and the gains (s,).
     """
     P0 = Vq[S]
     eps = 1e-6 * L[S, None]
@@ -393,20 +414,25 @@ def squaring_moves(Vq, star, S, frames, L, slide, project, beta, gain, floor, st
     # projection, a closest-point query, is most of the cost: one per vertex, not one per step)
     sj = star.corner_sj(P).min(-1)
     sums = star.total(sj)
-    score = np.where((sums > sum0 + gain) & (star.least(sj) >= floor_s), sums, -np.inf)
+    ok = (sums > sum0 + gain) & (star.least(sj) >= floor_s)
+    if area_band is not None:
+        ok &= in_band(star, star.areas(P), area_band)
+    score = np.where(ok, sums, -np.inf)
     best = np.argmax(score, axis=0)
     pick = np.isfinite(score[best, np.arange(len(S))])
     Pb = project(P[best, np.arange(len(S))], slide[S])
     sjb = star.corner_sj(Pb[None]).min(-1)
     sb = star.total(sjb)[0]
     take = pick & (sb > sum0 + gain) & (star.least(sjb)[0] >= floor_s)
+    if area_band is not None:
+        take &= in_band(star, star.areas(Pb[None]), area_band)[0]
     gained = np.where(take, sb - sum0, 0.0)
     return np.where(take[:, None], Pb, P0), gained
 
 
 def square_quads(Vq, Q, V, F, fixed=None, slide=None, sweeps: int = 10, beta: float = 100.0,
                  floor: float = 0.9, gain: float = 1e-6, wake: float = 1e-4, steps=(0.15, 0.05, 0.015),
-                 closest=None, on_boundary=None, deadline=None):
+                 closest=None, on_boundary=None, deadline=None, keep_areas: float | None = None):
     """Corner-angle optimization of a quad mesh on the input surface (CrossLift's own step).
 
     Laplacian smoothing and the parallelogram points of :func:`untangle_quads` aim every corner
@@ -440,6 +466,12 @@ def square_quads(Vq, Q, V, F, fixed=None, slide=None, sweeps: int = 10, beta: fl
         Step lengths tried, in mean edge lengths at the vertex.
     closest, on_boundary : callable, optional
         Closest points on the surface (built when not given) and on the input boundary.
+    keep_areas : float, optional
+        A move must keep the area of each of its quads within this relative change of its area
+        at the start (0.1: within a factor 1.1 either way). Squaring alone evens out the quad
+        sizes a little (a corner of a large quad next to a small one is straightened partly by
+        growing the small one), which a density asked for (``--adaptive``, painted) must not
+        lose; None: no bound (uniform quads).
 
     Returns
     -------
@@ -468,6 +500,9 @@ def square_quads(Vq, Q, V, F, fixed=None, slide=None, sweeps: int = 10, beta: fl
     A = edge_adjacency(Q, k)
     Mq = sp.csr_matrix((np.ones(4 * nq), (Q.ravel(), np.repeat(np.arange(nq), 4))), shape=(k, nq))
     sets = vertex_colouring(Q, k, cand)
+    if keep_areas is not None:
+        a0 = quad_areas_of(Vq, Q)
+        lo, hi = a0 / (1.0 + keep_areas), a0 * (1.0 + keep_areas)
     active = cand.copy()
     for _ in range(sweeps):
         if deadline is not None:
@@ -479,8 +514,10 @@ def square_quads(Vq, Q, V, F, fixed=None, slide=None, sweeps: int = 10, beta: fl
         for S in sets:
             S = S[active[S]]
             if len(S):
-                P, gained = squaring_moves(Vq, VertexStar(Vq, Q, S, Mq), S, (t1, t2), L, slide, project,
-                                           beta, gain, floor, steps)
+                star = VertexStar(Vq, Q, S, Mq)
+                band = None if keep_areas is None else (lo[star.quads], hi[star.quads])
+                P, gained = squaring_moves(Vq, star, S, (t1, t2), L, slide, project, beta, gain, floor, steps,
+                                           band)
                 Vq[S] = P
                 woke[S] = gained > wake
         if not np.any(woke):
