@@ -72,6 +72,7 @@ RANGES: dict[str, Range] = {
     "sharp_edges": Range(0, 180),
     "curvature_smoothing": Range(0, 1e6),
     "curvature_proxy_faces": Range(0, 2**31 - 1, integer=True),
+    "region_reference_faces": Range(0, 2**31 - 1, integer=True),
     "ransac_iterations": Range(1, 100_000, integer=True),
     # geometry prior (its relations, low < high, are checked by FieldOptions.validate)
     "geometry_low": Range(0, 1e6),

@@ -41,7 +41,7 @@ from crosslift.field.constraints import (
 from crosslift.field.directions import extract_directions
 from crosslift.field.extrinsic import ExtrinsicSmoother
 from crosslift.field.line_spacing import line_spacing, resolved_spacing
-from crosslift.field.regions import REGION_COST, drop_costly_regions
+from crosslift.field.regions import REFERENCE_PROXY_FACES, REGION_COST, drop_costly_regions, proxy_reference_index
 from crosslift.field.multi_view import (
     best_view_weight,
     multi_view_field,
@@ -57,8 +57,9 @@ from crosslift.io.jsonio import write_json
 from crosslift.io.polymesh import check_output_format
 from crosslift.limits import check_quad_count, check_range
 from crosslift.mesh.features import feature_line_edges, parse_feature_lines
-from crosslift.mesh.load import load_mesh
+from crosslift.mesh.load import from_arrays, load_mesh
 from crosslift.mesh.symmetry import DEFAULT_TOLERANCE, MirrorPlane, cut_along_plane, mirror_plane
+from crosslift.mesh.simplify import decimate
 from crosslift.mesh.types import Mesh
 from crosslift.outputs import (
     quads_ok,
@@ -222,6 +223,9 @@ class FieldOptions:
     # curvature and geometry priors: meshes above this many faces get their principal curvatures
     # fitted on a copy decimated to it (field.constraints.CURVATURE_PROXY_FACES; 0: never)
     curvature_proxy_faces: int = CURVATURE_PROXY_FACES
+    # geometry prior: meshes above this many faces get the region cost's reference (the smoothest
+    # field) solved on a copy decimated to it (field.regions.REFERENCE_PROXY_FACES; 0: never)
+    region_reference_faces: int = REFERENCE_PROXY_FACES
     seed: int = 0
     n: int = 4
 
@@ -233,7 +237,7 @@ class FieldOptions:
             raise InputError(f"refine_lines is true, false or 'auto', got {self.refine_lines!r}")
         # the ranges of crosslift.limits, the same table the command line checks its flags against
         for name in ("resolution", "silhouette_px", "lambda_s", "lambda_c", "lambda_c_multi",
-                     "sharp_edges", "curvature_smoothing", "curvature_proxy_faces", "ransac_iterations", "ransac_threshold", "seed"):
+                     "sharp_edges", "curvature_smoothing", "curvature_proxy_faces", "region_reference_faces", "ransac_iterations", "ransac_threshold", "seed"):
             check_range(name, getattr(self, name))
         if not 0 < self.coverage_threshold <= 1:
             raise InputError(f"--coverage-threshold must be in (0, 1], got {self.coverage_threshold}")
@@ -591,16 +595,32 @@ def _extrinsic(mesh, solver, res, c, hf, opts, diagnostics, progress):
     return type(res)(out.power, res.raw, res.near_zero, res.smoothest_components, res.n, res.active)
 
 
-def _costly_regions(solver, g, res, h, hf, hv, opts, diagnostics, progress):
+def _costly_regions(solver, g, res, h, hf, hv, opts, diagnostics, progress, proxy=None):
     """The geometry prior's constraints ``g`` without the aligned regions not worth their
     singularities (``opts.geometry_region_cost``; field.regions.drop_costly_regions), the
     alignment weight left and the field solved with what is kept; the choice in
-    ``diagnostics["regions"]``."""
+    ``diagnostics["regions"]``. On a mesh above ``opts.region_reference_faces`` the reference is
+    solved on a decimated copy (``proxy``, the curvature fit's when it has that size, or made
+    here)."""
     c = g.constraints
     if opts.geometry_region_cost <= 0 or len(c) == 0:
         return c, g.weight, res
+    kw = dict(lambda_s=opts.lambda_s, lambda_c=opts.lambda_c, hard_faces=hf, hard_values=hv)
+    reference_index = None
+    if opts.region_reference_faces and solver.m > opts.region_reference_faces:
+        def reference_index():
+            # the copy repaired as an input would be (a quadric decimation can leave folded-over
+            # fins, whose vertex indices mean nothing); one that cannot be: the mesh itself
+            try:
+                copy = from_arrays(*(proxy or decimate(solver.V, solver.F, int(opts.region_reference_faces),
+                                                       compact=True)))
+            except InputError:
+                return None
+            diagnostics["region_reference_faces"] = int(copy.n_faces)
+            progress.message(f"region cost: the smoothest field on a copy of {copy.n_faces} faces ...")
+            return proxy_reference_index(solver.V, solver.F, (copy.V, copy.F), opts.n, **kw)
     ch = drop_costly_regions(solver, c, g.weight, res, h, opts.geometry_region_cost, opts.n,
-                             lambda_s=opts.lambda_s, lambda_c=opts.lambda_c, hard_faces=hf, hard_values=hv)
+                             reference_index=reference_index, **kw)
     weight = np.where(ch.dropped_faces, 0.0, g.weight)
     area = ch.costs.area / h**2
     diagnostics["regions"] = {"count": ch.costs.n_regions, "dropped": int(len(ch.dropped)),
@@ -646,14 +666,17 @@ def geometric_field(mesh: Mesh, prior: str, opts: FieldOptions, solver: PowerFie
         elif prior == "geometry":
             h = target_edge_length(mesh.V, mesh.F)
             align = opts.curvature_smoothing * h if opts.curvature_smoothing > 0 else None
+            cv = _curvatures(mesh, opts, progress, diagnostics)
             g = geometry_constraints(mesh.V, mesh.F, opts.geometry_scale * h, opts.n, low=opts.geometry_low,
                                      high=opts.geometry_high, align_length=align, solver=solver,
-                                     strength=opts.geometry_strength,
-                                     curvatures=_curvatures(mesh, opts, progress, diagnostics))
+                                     strength=opts.geometry_strength, curvatures=cv)
             c = g.constraints
             res = solver.solve(c.faces, c.values, c.weights, lambda_s=opts.lambda_s, lambda_c=opts.lambda_c,
                                hard_faces=hf, hard_values=hv)
-            c, weight, res = _costly_regions(solver, g, res, h, hf, hv, opts, diagnostics, progress)
+            # the curvature fit's decimated copy serves the region cost when it has the size asked
+            same = opts.curvature_proxy_faces == opts.region_reference_faces
+            c, weight, res = _costly_regions(solver, g, res, h, hf, hv, opts, diagnostics, progress,
+                                             proxy=cv.proxy if same else None)
             diagnostics["constraints"] = int(len(c))
             diagnostics["aligned_area"] = float(np.average(weight, weights=solver.areas))
             res = _extrinsic(mesh, solver, res, c, hf, opts, diagnostics, progress)

@@ -109,3 +109,28 @@ def test_region_cost_option_is_checked_and_reaches_the_field_options():
     # the flag's default (written out: the command line does not import the numerics) is the library's
     o = field_options(build_parser().parse_args(["field", "m.obj", "-o", "o"]))
     assert o.geometry_region_cost == FieldOptions().geometry_region_cost == REGION_COST
+
+
+def test_the_reference_on_a_decimated_copy_counts_the_spheres_turns_at_input_vertices():
+    from crosslift.field.regions import proxy_reference_index
+    from crosslift.mesh.simplify import decimate
+
+    t = trimesh.creation.icosphere(subdivisions=4)
+    V, F = np.asarray(t.vertices, np.float64), np.asarray(t.faces)
+    ref = proxy_reference_index(V, F, decimate(V, F, 1500, compact=True))
+    # Poincare-Hopf: the smoothest field's singularities on a sphere add up to 2 turns (eight
+    # of +1/4 at most), each counted at an input vertex
+    assert ref.shape == (len(V),) and ref.sum() == pytest.approx(2.0)
+    assert 1 <= np.count_nonzero(ref) <= 8 and np.all(np.isin(np.round(4 * ref[ref > 0]), [1, 2, 3, 4, 8]))
+
+
+def test_regions_judged_against_a_decimated_reference_are_the_same():
+    m = from_arrays(*six_bumps())
+    full = geometric_field(m, "geometry", FieldOptions(region_reference_faces=0))
+    copy = geometric_field(m, "geometry", FieldOptions(region_reference_faces=m.n_faces // 3))
+    assert "region_reference_faces" not in full.diagnostics
+    assert 0 < copy.diagnostics["region_reference_faces"] <= m.n_faces // 3 + 10
+    assert copy.diagnostics["regions"] == full.diagnostics["regions"] and copy.diagnostics["regions"]["dropped"] >= 1
+    assert np.array_equal(copy.power, full.power)
+    with pytest.raises(InputError, match="--region-reference-faces must be an integer >= 0"):
+        FieldOptions(region_reference_faces=-1).validate()

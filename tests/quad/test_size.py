@@ -18,3 +18,15 @@ def test_quad_size_matches_the_paper_formula_and_is_scale_invariant():
     Vs, Fs = grid_square()
     assert quad_size(Vs, Fs, 16) == pytest.approx(32.0)
     assert target_edge_length(Vs, Fs, target_quads=100) == pytest.approx(0.1)
+
+
+def test_the_remembered_quad_size_follows_a_mesh_changed_in_place():
+    from crosslift.quad.size import total_curvature_and_area
+
+    V, F = icosphere(2)
+    first = target_edge_length(V, F)
+    assert target_edge_length(V, F) == first  # remembered
+    V *= 2.0  # in place: the same arrays, another mesh
+    assert target_edge_length(V, F) == pytest.approx(2.0 * first, rel=1e-12)
+    # a copy gets the same answer as the arrays themselves
+    assert total_curvature_and_area(V.copy(), F.copy()) == total_curvature_and_area(V, F)

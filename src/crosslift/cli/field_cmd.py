@@ -103,6 +103,9 @@ def add_field_options(p, default_prior: str | None = None):
     s.add_argument("--curvature-proxy-faces", type=int, default=250_000, metavar="N",
                    help="fit the principal curvatures of larger meshes on a copy decimated to N faces "
                         "(default 250000; 0: always on the mesh itself)")
+    s.add_argument("--region-reference-faces", type=int, default=250_000, metavar="N",
+                   help="geometry prior: solve the region cost's smoothest reference field of larger meshes "
+                        "on a copy decimated to N faces (default 250000; 0: always on the mesh itself)")
     s.add_argument("--silhouette-px", type=int, default=2,
                    help="drop directions within this many pixels of contours (0: keep)")
     s.add_argument("--seed", type=int, default=0)
@@ -144,6 +147,7 @@ def field_options(args):
         geometry_strength=getattr(args, "geometry_strength", FieldOptions.geometry_strength),
         geometry_region_cost=getattr(args, "geometry_region_cost", FieldOptions.geometry_region_cost),
         curvature_proxy_faces=getattr(args, "curvature_proxy_faces", FieldOptions.curvature_proxy_faces),
+        region_reference_faces=getattr(args, "region_reference_faces", FieldOptions.region_reference_faces),
         smoothness=getattr(args, "smoothness", FieldOptions.smoothness),
         interpolation=args.interpolation, ransac=args.ransac, ransac_iterations=args.ransac_iterations,
         ransac_threshold=args.ransac_threshold, sharp_edges=args.sharp_edges, seed=args.seed,

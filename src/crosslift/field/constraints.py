@@ -52,12 +52,13 @@ CURVATURE_PROXY_FACES = 250_000
 class Curvatures:
     """Per-vertex principal curvatures: ``pd1`` (n, 3) direction of maximal curvature, ``k1``,
     ``k2`` (n,) the curvatures, ``proxy_faces`` the faces they were fitted on (the mesh's own
-    count when not on a proxy)."""
+    count when not on a proxy), ``proxy`` the decimated copy ``(Vp, Fp)`` (None when not on one)."""
 
     pd1: np.ndarray
     k1: np.ndarray
     k2: np.ndarray
     proxy_faces: int
+    proxy: tuple | None = None
 
 
 def principal_curvatures(V, F, radius: int = 5, max_faces: int | None = CURVATURE_PROXY_FACES) -> Curvatures:
@@ -76,7 +77,7 @@ def principal_curvatures(V, F, radius: int = 5, max_faces: int | None = CURVATUR
     Vp, Fp = decimate(V, F, int(max_faces), compact=True)
     pd1, _, k1, k2, _ = igl.principal_curvature(Vp, Fp, radius)
     near = cKDTree(Vp).query(V)[1]
-    return Curvatures(pd1[near], k1[near], k2[near], len(Fp))
+    return Curvatures(pd1[near], k1[near], k2[near], len(Fp), (Vp, Fp))
 
 
 def curvature_constraints(V, F, n: int = 4, radius: int = 5, min_anisotropy: float = 0.05,

@@ -17,8 +17,11 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components, dijkstra
 
-from crosslift.core.geometry import face_areas
+from scipy.spatial import cKDTree
+
+from crosslift.core.geometry import face_areas, tangent_basis, to_complex
 from crosslift.core.topology import EdgeTopology
+from crosslift.field.power_field import PowerFieldSolver
 from crosslift.field.singularities import vertex_indices
 
 
@@ -159,9 +162,61 @@ class RegionChoice:
 REFERENCE_EIGEN_TOL = 1e-5
 
 
+#: inputs above this many faces get the reference (the smoothest field) solved on a decimated
+#: copy of about this size (FieldOptions.region_reference_faces; 0: never): only its
+#: singularities are used, which a copy with a dozen triangles per default quad places as well.
+#: Measured (scratch script, geometry field with this copy against the mesh itself): cheburashka
+#: Loop 3x, 853k faces, the reference 24.6 -> 4.3 s and the same field; copies of a third of the
+#: faces on bumpy-cube, screwdriver, rocker-arm, spot, lilium, fandisk, cheburashka, bunny and cow
+#: the same fields. Loop 2x at half its faces kept one region more: its 2143 h^2 for about 27
+#: defects sit at 79 h^2 per defect, on the edge of REGION_COST.
+REFERENCE_PROXY_FACES = 250_000
+
+
+def proxy_reference_index(V, F, proxy, n: int = 4, hard_faces=None, hard_values=None,
+                          eigen_tol: float = REFERENCE_EIGEN_TOL, **solve_kw) -> np.ndarray:
+    """The reference of :func:`drop_costly_regions` solved on a decimated copy ``proxy``
+    ``(Vp, Fp)`` of ``(V, F)``: the smoothest field there (with the hard constraints carried
+    over: a copy face takes the one of the input face nearest its centre, its direction projected
+    into the copy face's plane), each of its singular vertices counted at the nearest input vertex.
+
+    Returns
+    -------
+    (n_vertices,) float64
+        Per input vertex the summed ``|index|`` (turns) of the copy's singularities nearest to it.
+    """
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    Vp, Fp = (np.asarray(a) for a in proxy)
+    sp_solver = PowerFieldSolver(Vp, Fp, n)
+    hf = hv = None
+    if hard_faces is not None and len(hard_faces):
+        hard = np.zeros(len(F), dtype=bool)
+        hard[np.asarray(hard_faces, dtype=np.int64)] = True
+        value = np.zeros(len(F), dtype=np.complex128)
+        value[np.asarray(hard_faces, dtype=np.int64)] = hard_values
+        fi = cKDTree(V[F].mean(1)).query(Vp[Fp].mean(1))[1]
+        hf = np.flatnonzero(hard[fi])
+        if len(hf):
+            bx, by, _ = tangent_basis(V, F)
+            src = fi[hf]
+            u = np.exp(1j * np.angle(value[src]) / n)
+            d = bx[src] * u.real[:, None] + by[src] * u.imag[:, None]
+            z = to_complex(d, sp_solver.bx[hf], sp_solver.by[hf])
+            ok = np.abs(z) > 1e-6
+            hf, hv = hf[ok], (z[ok] / np.abs(z[ok])) ** n
+    ref = sp_solver.solve(hard_faces=hf, hard_values=hv, eigen_tol=eigen_tol, **solve_kw).field
+    idx = vertex_indices(Vp, Fp, ref, n, geometry=sp_solver.index_geometry)
+    out = np.zeros(len(V))
+    sing = np.flatnonzero(idx != 0)
+    if len(sing):
+        np.add.at(out, cKDTree(V).query(Vp[sing])[1], np.abs(idx[sing]))
+    return out
+
+
 def drop_costly_regions(solver, constraints, weight, result, h: float, cost: float = REGION_COST,
                         n: int = 4, reference=None, min_area: float = MIN_REGION_AREA,
-                        **solve_kw) -> RegionChoice:
+                        reference_index=None, **solve_kw) -> RegionChoice:
     """Drop the aligned regions whose area per added singularity is below ``cost * h^2``.
 
     ``constraints`` (faces, values, weights) gave ``result`` (a solve of ``solver``);
@@ -172,7 +227,9 @@ def drop_costly_regions(solver, constraints, weight, result, h: float, cost: flo
     is solved once more without its constraints. Following a long tube or a fillet strip adds
     few singularities over a large area and is kept; a short bump (tip and foot: 8 valence
     defects over about 100 h^2) is not worth following. Regions of less than ``min_area * h^2``
-    are kept (:data:`MIN_REGION_AREA`).
+    are kept (:data:`MIN_REGION_AREA`). ``reference_index``, a function giving the reference's
+    vertex indices (:func:`proxy_reference_index`) or None (then the solve), is called instead of
+    a solve when needed.
     """
     V, F, topo = solver.V, solver.F, solver.topo
     in_set = np.zeros(solver.m, dtype=bool)
@@ -181,11 +238,13 @@ def drop_costly_regions(solver, constraints, weight, result, h: float, cost: flo
     if not np.any(idx != 0):
         ref = idx  # nothing to add: no reference needed (a torus)
     else:
-        if reference is None:
-            # the smoothest field (an eigenvector: several factorised solves, on symmetric
-            # shapes a few more for the degenerate eigenspace)
-            reference = solver.solve(**dict(solve_kw, eigen_tol=REFERENCE_EIGEN_TOL)).field
-        ref = vertex_indices(V, F, reference, n, geometry=solver.index_geometry)
+        ref = reference_index() if reference is None and reference_index is not None else None
+        if ref is None:
+            if reference is None:
+                # the smoothest field (an eigenvector: several factorised solves, on symmetric
+                # shapes a few more for the degenerate eigenspace)
+                reference = solver.solve(**dict(solve_kw, eigen_tol=REFERENCE_EIGEN_TOL)).field
+            ref = vertex_indices(V, F, reference, n, geometry=solver.index_geometry)
     rc = region_singularity_cost(V, F, topo, in_set, idx, ref, n=n, weight=weight)
     h2 = float(h) ** 2
     bad = np.flatnonzero((rc.added > 0) & (rc.area < float(cost) * h2 * rc.added) & (rc.area >= float(min_area) * h2))

@@ -3,6 +3,8 @@ edge length it gives."""
 
 from __future__ import annotations
 
+import weakref
+
 import numpy as np
 
 from crosslift.core.geometry import dihedral_angles, face_areas
@@ -32,13 +34,40 @@ def quad_size(V, F, s: float = 16.0) -> float:
     F = np.asarray(F, dtype=np.int64)
     if s <= 0 or not np.isfinite(s):
         raise InputError(f"the quad scale must be a positive number, got {s}")
+    k, A = total_curvature_and_area(V, F)
+    ratio = k / np.sqrt(A) if A > 0 else 0.0
+    return float(s * np.sqrt(max(ratio, 4.0)))
+
+
+# the last meshes' (k, A) of total_curvature_and_area: a run asks for its quad size at several
+# stages (the field's sharp features and smoothing, the map, the count calibration), and on
+# millions of faces each answer walks every edge (seconds)
+_SIZE_CACHE: list = []
+_SIZE_CACHE_LEN = 4
+
+
+def _fingerprint(V, F) -> tuple:
+    """What a cached answer is checked against: the arrays' identity, shape and sums (an array
+    changed in place gets another sum)."""
+    return (id(V), id(F), V.shape, F.shape, float(V.sum()), int(F.sum()))
+
+
+def total_curvature_and_area(V, F) -> tuple[float, float]:
+    """``k``, the sum over interior edges of length times |dihedral angle|, and the area ``A``
+    of the mesh (the two numbers of :func:`quad_size`), remembered for the last few meshes."""
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    key = _fingerprint(V, F)
+    for ref_v, ref_f, k0, value in _SIZE_CACHE:
+        if ref_v() is V and ref_f() is F and k0 == key:
+            return value
     topo = edge_topology(F, len(V))
     theta = dihedral_angles(V, F, topo)
     length = np.linalg.norm(V[topo.edges[:, 1]] - V[topo.edges[:, 0]], axis=1)
-    k = float(np.sum(length[topo.interior] * np.abs(theta[topo.interior])))
-    A = float(face_areas(V, F).sum())
-    ratio = k / np.sqrt(A) if A > 0 else 0.0
-    return float(s * np.sqrt(max(ratio, 4.0)))
+    value = (float(np.sum(length[topo.interior] * np.abs(theta[topo.interior]))), float(face_areas(V, F).sum()))
+    _SIZE_CACHE.insert(0, (weakref.ref(V), weakref.ref(F), key, value))
+    del _SIZE_CACHE[_SIZE_CACHE_LEN:]
+    return value
 
 
 def target_edge_length(V, F, scale: float | None = None, target_quads: int | None = None) -> float:
