@@ -14,6 +14,7 @@ Usage::
     .venv/bin/python benchmarks/geometry_prior.py --meshes bunny spot cow
     .venv/bin/python benchmarks/geometry_prior.py --geometry-strength 1      # the weight before issue 19's fix
     .venv/bin/python benchmarks/geometry_prior.py --geometry-region-cost 0  # every aligned region followed
+    .venv/bin/python benchmarks/geometry_prior.py --geometry-dipole-radius 3  # close pairs cancelled farther
     .venv/bin/python benchmarks/geometry_prior.py --smoothness extrinsic   # smooth and geometry priors
                                                   # with Instant Meshes' extrinsic smoothness
 """
@@ -67,6 +68,9 @@ def main(argv=None) -> int:
     ap.add_argument("--geometry-region-cost", type=float, default=None, metavar="QUADS",
                     help="the geometry prior's region cost (FieldOptions.geometry_region_cost; 0: follow "
                          "every aligned region; default: the library's)")
+    ap.add_argument("--geometry-dipole-radius", type=float, default=None, metavar="QUADS",
+                    help="the geometry prior's dipole cancellation radius (FieldOptions.geometry_dipole_radius; "
+                         "default: the library's)")
     ap.add_argument("--smoothness", default="intrinsic", choices=["intrinsic", "extrinsic"],
                     help="smoothness energy of the geometry and smooth fields (FieldOptions.smoothness)")
     args = ap.parse_args(argv)
@@ -95,6 +99,8 @@ def main(argv=None) -> int:
                 kw["geometry_strength"] = args.geometry_strength
             if args.geometry_region_cost is not None:
                 kw["geometry_region_cost"] = args.geometry_region_cost
+            if args.geometry_dipole_radius is not None:
+                kw["geometry_dipole_radius"] = args.geometry_dipole_radius
             opts = FieldOptions(**kw)
             fr = geometric_field(m, prior, opts)
             err = alignment_errors(fr.power[sel], ref[sel])

@@ -200,7 +200,11 @@ class FieldOptions:
     # `geometry_dipole_radius` quad lengths are cancelled where the alignment weight is low
     geometry_low: float = 0.25
     geometry_high: float = 0.5
-    geometry_dipole_radius: float = 2.0
+    # 3: the pairs within three quads, each disc kept only where its own count falls
+    # (quad.prepare.cancel_close_dipoles): screwdriver 38 -> 32 singularities at 4.47 deg (within
+    # 0.5 of the curvature prior's 4.09), bunny 54 -> 52, spot 68 -> 66, homer 99 -> 97, none
+    # more on 15 meshes; 4 only screwdriver's 32 -> 30 (benchmarks/README.md, "Dipole radius")
+    geometry_dipole_radius: float = 3.0
     geometry_scale: float = 1.0  # the curvature is averaged over this many default quad edge lengths
     # the alignment weight factor where the anisotropy is sure (field.constraints.geometry_constraints):
     # it holds the aligned parts on the principal directions against the free neighbours

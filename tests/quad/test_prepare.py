@@ -57,3 +57,28 @@ def test_align_to_boundary_turns_the_field_to_the_edges_and_keeps_the_interior()
     Vs, Fs = icosphere(2)
     Ps = smoothest_field(Vs, Fs).field
     assert np.allclose(align_to_boundary(Vs, Fs, Ps, h=0.1), Ps)
+
+
+def test_a_disc_whose_resolve_does_not_lower_its_count_keeps_its_field():
+    from crosslift.field.singularities import vertex_indices
+    from crosslift.quad.prepare import cancel_close_dipoles
+
+    V, F = grid_square(24)
+    c = V[F].mean(1)
+    z = c[:, 0] + 1j * c[:, 1]
+    # two close pairs, one on each half of the square
+    a1, a2, b1, b2 = 0.21 + 0.51j, 0.31 + 0.49j, 0.71 + 0.51j, 0.81 + 0.49j
+    theta = (np.angle(z - a1) - np.angle(z - a2) + np.angle(z - b1) - np.angle(z - b2)) / 4
+    P = directions_to_power(V, F, np.c_[np.cos(theta), np.sin(theta), np.zeros(len(F))])
+    idx = vertex_indices(V, F, P)
+    assert sorted(idx[idx != 0]) == [-0.25, -0.25, 0.25, 0.25]
+    # the faces around both singularities of the right pair never change: its re-solve cannot
+    # remove them, so that disc keeps its field exactly, and the left pair is cancelled
+    held = np.flatnonzero((np.abs(z - b1) < 0.06) | (np.abs(z - b2) < 0.06))
+    P2, k = cancel_close_dipoles(V, F, P, h=0.2, fixed=held)
+    assert k == 1
+    right = np.abs(z - 0.76 - 0.5j) < 0.3
+    assert np.array_equal(P2[right], P[right])
+    idx2 = vertex_indices(V, F, P2)
+    assert sorted(idx2[idx2 != 0]) == [-0.25, 0.25]
+    assert np.all(V[idx2 != 0, 0] > 0.6)

@@ -98,9 +98,12 @@ def cancel_close_dipoles(V, F, power_field, h: float, radius: float = 1.0, round
     geometry = solver.index_geometry if solver is not None else index_geometry(V, F)
     for _ in range(rounds):
         idx = vertex_indices(V, F, P, geometry=geometry)
-        free = dipole_discs(V, idx, tree_f, len(F), radius, h, protect, max_protect)
-        if free is None:
+        discs = dipole_disc_faces(V, idx, tree_f, radius, h, protect, max_protect)
+        if not discs:
             break
+        free = np.zeros(len(F), dtype=bool)
+        for d in discs:
+            free[d] = True
         if fixed is not None:
             free[np.asarray(fixed, dtype=np.int64)] = False
         if solver is None:
@@ -108,7 +111,17 @@ def cancel_close_dipoles(V, F, power_field, h: float, radius: float = 1.0, round
         hard = np.flatnonzero(~free)
         if len(hard) == 0:
             break
-        after_field = solver.solve(hard_faces=hard, hard_values=P[hard]).field
+        solved = solver.solve(hard_faces=hard, hard_values=P[hard]).field
+        # each disc is kept only where its own singularities became fewer (a re-solved disc can
+        # also gain some: the field around it turns more than the pair needed); the whole round
+        # only where the mesh's count falls
+        after_idx = vertex_indices(V, F, solved, geometry=geometry)
+        take = np.zeros(len(F), dtype=bool)
+        for d in discs:
+            vs = np.unique(F[d])
+            if np.count_nonzero(after_idx[vs]) < np.count_nonzero(idx[vs]):
+                take[d] = True
+        after_field = np.where(take & free, solved, P)
         before = int(np.sum(idx != 0))
         after = int(np.sum(vertex_indices(V, F, after_field, geometry=geometry) != 0))
         if after >= before:
@@ -118,33 +131,32 @@ def cancel_close_dipoles(V, F, power_field, h: float, radius: float = 1.0, round
     return P, total
 
 
-def dipole_discs(V, idx, tree_f, m, radius, h, protect=None, max_protect=0.5):
-    """(m,) bool faces to re-solve: a disc around every pair of opposite singularities
-    (+1/4 and its nearest -1/4) closer than ``radius * h``, the closest pairs first, each
-    singularity in one pair at most; None when there is no such pair. ``tree_f``: a k-d tree of
-    the face centroids. With ``protect`` (per-face weights), pairs whose disc has a mean weight
-    above ``max_protect`` are left alone."""
+def dipole_disc_faces(V, idx, tree_f, radius, h, protect=None, max_protect=0.5) -> list:
+    """The faces of a disc around every pair of opposite singularities (+1/4 and its nearest
+    -1/4) closer than ``radius * h``, the closest pairs first, each singularity in one pair at
+    most: a list of (k,) int64 face arrays (empty when there is no such pair). ``tree_f``: a k-d
+    tree of the face centroids. With ``protect`` (per-face weights), pairs whose disc has a mean
+    weight above ``max_protect`` are left alone."""
     pos = np.flatnonzero(idx > 0)
     neg = np.flatnonzero(idx < 0)
     if len(pos) == 0 or len(neg) == 0:
-        return None
+        return []
     d, j = cKDTree(V[neg]).query(V[pos], distance_upper_bound=radius * h)
     ok = np.isfinite(d)
     if not np.any(ok):
-        return None
+        return []
     order = np.argsort(d[ok])
     pp, nn, dd = pos[ok][order], neg[j[ok]][order], d[ok][order]
     used = set()
-    free = np.zeros(m, dtype=bool)
+    discs = []
     for a, b, dist in zip(pp, nn, dd):
         if a in used or b in used:
             continue
         mid = 0.5 * (V[a] + V[b])
-        disc = tree_f.query_ball_point(mid, 0.5 * dist + 0.5 * h)
+        disc = np.asarray(tree_f.query_ball_point(mid, 0.5 * dist + 0.5 * h), dtype=np.int64)
         if protect is not None and len(disc) and float(np.mean(protect[disc])) > max_protect:
             continue
         used.update((a, b))
-        free[disc] = True
-    if not free.any():
-        return None
-    return free
+        if len(disc):
+            discs.append(disc)
+    return discs
