@@ -71,6 +71,9 @@ def main(argv=None) -> int:
     ap.add_argument("--geometry-dipole-radius", type=float, default=None, metavar="QUADS",
                     help="the geometry prior's dipole cancellation radius (FieldOptions.geometry_dipole_radius; "
                          "default: the library's)")
+    ap.add_argument("--geometry-scale", type=float, default=None, metavar="QUADS",
+                    help="the geometry prior's curvature averaging length in default quads "
+                         "(FieldOptions.geometry_scale; default: the library's)")
     ap.add_argument("--smoothness", default="intrinsic", choices=["intrinsic", "extrinsic"],
                     help="smoothness energy of the geometry and smooth fields (FieldOptions.smoothness)")
     args = ap.parse_args(argv)
@@ -99,6 +102,8 @@ def main(argv=None) -> int:
                 kw["geometry_strength"] = args.geometry_strength
             if args.geometry_region_cost is not None:
                 kw["geometry_region_cost"] = args.geometry_region_cost
+            if args.geometry_scale is not None:
+                kw["geometry_scale"] = args.geometry_scale
             if args.geometry_dipole_radius is not None:
                 kw["geometry_dipole_radius"] = args.geometry_dipole_radius
             opts = FieldOptions(**kw)

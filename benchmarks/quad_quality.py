@@ -99,9 +99,22 @@ def _quiet():
     os.dup2(devnull, 2)
 
 
+def field_option(text):
+    """``NAME=VALUE`` of --field-option: the value as a number where it reads as one."""
+    name, sep, value = text.partition("=")
+    if not sep or not name:
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {text!r}")
+    for kind in (int, float):
+        try:
+            return name, kind(value)
+        except ValueError:
+            pass
+    return name, value
+
+
 def run_crosslift(V, F, target, timeout, scale, field=None, curl_reduction=True, relax=True, prior="geometry",
                   adaptive=0.0, count_reruns=None, geometry_strength=None, smoothness="intrinsic", square=True,
-                  geometry_region_cost=None):
+                  geometry_region_cost=None, field_options=None):
     from crosslift.mesh.types import Mesh
     from crosslift.pipeline import FieldOptions, geometric_field
 
@@ -119,6 +132,7 @@ def run_crosslift(V, F, target, timeout, scale, field=None, curl_reduction=True,
             kw["geometry_strength"] = geometry_strength
         if geometry_region_cost is not None:
             kw["geometry_region_cost"] = geometry_region_cost
+        kw.update(field_options or {})
         opts = FieldOptions(**kw)
         fr = geometric_field(Mesh(V=V, F=F), prior, opts)
         power = fr.power
@@ -432,7 +446,8 @@ def run_mesh(args, name, V, F, target, refused, crosslift_target):
         extra = dict(curl_reduction=not args.no_curl_reduction, relax=not args.no_relax, square=not args.no_square,
                      prior=args.prior, adaptive=args.adaptive, count_reruns=args.count_reruns,
                      geometry_strength=args.geometry_strength, smoothness=args.smoothness,
-                     geometry_region_cost=args.geometry_region_cost) if ours else None
+                     geometry_region_cost=args.geometry_region_cost,
+                     field_options=dict(args.field_option or [])) if ours else None
         if method == "crosslift-wireframe":
             if name not in REFERENCE:
                 continue  # the wireframe field needs an artist layout
@@ -470,6 +485,8 @@ def main(argv=None) -> int:
     ap.add_argument("--prior", default="geometry", choices=["geometry", "curvature", "smooth"],
                     help="geometric field of the 'crosslift' rows (default geometry, the default of "
                          "`crosslift run`; curvature: the paper's baseline)")
+    ap.add_argument("--field-option", action="append", type=field_option, metavar="NAME=VALUE",
+                    help="any FieldOptions value of the geometric field (repeatable; e.g. geometry_scale=2)")
     ap.add_argument("--geometry-strength", type=float, default=None, metavar="X",
                     help="the geometry prior's alignment strength (default: the library's, "
                          "`crosslift field --geometry-strength`)")

@@ -73,6 +73,7 @@ RANGES: dict[str, Range] = {
     "curvature_smoothing": Range(0, 1e6),
     "curvature_proxy_faces": Range(0, 2**31 - 1, integer=True),
     "region_reference_faces": Range(0, 2**31 - 1, integer=True),
+    "field_proxy_faces": Range(0, 2**31 - 1, integer=True),
     "ransac_iterations": Range(1, 100_000, integer=True),
     # geometry prior (its relations, low < high, are checked by FieldOptions.validate)
     "geometry_low": Range(0, 1e6),

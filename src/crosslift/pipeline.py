@@ -13,7 +13,7 @@ from __future__ import annotations
 import os
 import time
 import warnings
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, replace
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -85,6 +85,7 @@ from crosslift.quad.symmetry import mirror_quads
 from crosslift.quad.size import estimated_quads, target_edge_length
 from crosslift.quad.working_mesh import (
     TRIANGLES_PER_QUAD,
+    carry_field_to_finer,
     project_to_surface,
     quad_count,
     simplify_mesh,
@@ -141,6 +142,12 @@ def parse_extra_views(spec) -> int | str:
         raise InputError(f"--extra-views takes a count >= 0 or 'auto', got {spec!r}")
     # the view cap of crosslift.limits (the memory of a render is checked when it starts)
     return check_range("extra_views", int(spec))
+
+
+# the geometry prior of meshes above this many faces is solved on a copy decimated to it (the
+# size of the curvature fit's copy, CURVATURE_PROXY_FACES): at 853k faces the field takes
+# 32 s on the mesh itself (benchmarks/README.md, "The geometry field on a decimated copy")
+FIELD_PROXY_FACES = 250_000
 
 
 @dataclass
@@ -230,6 +237,10 @@ class FieldOptions:
     # geometry prior: meshes above this many faces get the region cost's reference (the smoothest
     # field) solved on a copy decimated to it (field.regions.REFERENCE_PROXY_FACES; 0: never)
     region_reference_faces: int = REFERENCE_PROXY_FACES
+    # geometry prior: meshes above this many faces get their field solved on a copy decimated to
+    # it and carried back (pipeline.field_copy; 0: never), where that copy still has a dozen
+    # triangles per default quad
+    field_proxy_faces: int = FIELD_PROXY_FACES
     seed: int = 0
     n: int = 4
 
@@ -241,7 +252,7 @@ class FieldOptions:
             raise InputError(f"refine_lines is true, false or 'auto', got {self.refine_lines!r}")
         # the ranges of crosslift.limits, the same table the command line checks its flags against
         for name in ("resolution", "silhouette_px", "lambda_s", "lambda_c", "lambda_c_multi",
-                     "sharp_edges", "curvature_smoothing", "curvature_proxy_faces", "region_reference_faces", "ransac_iterations", "ransac_threshold", "seed"):
+                     "sharp_edges", "curvature_smoothing", "curvature_proxy_faces", "region_reference_faces", "field_proxy_faces", "ransac_iterations", "ransac_threshold", "seed"):
             check_range(name, getattr(self, name))
         if not 0 < self.coverage_threshold <= 1:
             raise InputError(f"--coverage-threshold must be in (0, 1], got {self.coverage_threshold}")
@@ -510,13 +521,16 @@ class FieldResult:
 
 
 def _hard_constraints(mesh: Mesh, opts: FieldOptions, solver: PowerFieldSolver, diagnostics: dict,
-                      progress: Progress):
+                      progress: Progress, h: float | None = None):
     """Hard constraints along the sharp edges (:func:`choose_sharp_edges`), the artist's
     feature edges and the feature lines of the attributes (``feature_lines``,
     :func:`crosslift.mesh.features.feature_line_edges`): ``(faces, values, edges)``, and the choice in ``diagnostics["sharp_features"]``
     (said on ``progress`` when the default found chains)."""
     # the chain lengths are measured against the default quad size: decided from the mesh alone
-    h = target_edge_length(mesh.V, mesh.F) if opts.sharp_edges is None else None
+    if opts.sharp_edges is not None:
+        h = None
+    elif h is None:
+        h = target_edge_length(mesh.V, mesh.F)
     choice = choose_sharp_edges(mesh.V, mesh.F, opts.sharp_edges, h, solver.topo)
     diagnostics["sharp_features"] = choice.summary()
     if choice.mode == "auto" and len(choice.edges):
@@ -575,7 +589,7 @@ def _curvatures(mesh: Mesh, opts: FieldOptions, progress: Progress, diagnostics:
     return cv
 
 
-def _extrinsic(mesh, solver, res, c, hf, opts, diagnostics, progress):
+def _extrinsic(mesh, solver, res, c, hf, opts, diagnostics, progress, h=None):
     """With ``opts.smoothness == "extrinsic"``: the intrinsic solve ``res`` refined to lower the
     extrinsic energy (field.extrinsic) under the same soft constraints ``c`` (None: none) and with
     the hard faces ``hf`` kept; otherwise ``res`` itself."""
@@ -584,7 +598,8 @@ def _extrinsic(mesh, solver, res, c, hf, opts, diagnostics, progress):
     t0 = time.perf_counter()
     if mesh.n_faces > 200_000:
         progress.message(f"extrinsic smoothness over {mesh.n_faces} faces ...")
-    nl = opts.extrinsic_normal_scale * target_edge_length(mesh.V, mesh.F) if opts.extrinsic_normal_scale > 0 else None
+    h = target_edge_length(mesh.V, mesh.F) if h is None else h
+    nl = opts.extrinsic_normal_scale * h if opts.extrinsic_normal_scale > 0 else None
     sm = ExtrinsicSmoother(mesh.V, mesh.F, opts.n, topo=solver.topo, seed=opts.seed, normal_length=nl)
     kw = dict(lambda_s=opts.lambda_s, lambda_c=opts.lambda_c, hard_faces=hf)
     args = (c.faces, c.values, c.weights) if c is not None else (None, None, None)
@@ -640,26 +655,33 @@ def _costly_regions(solver, g, res, h, hf, hv, opts, diagnostics, progress, prox
 
 
 def geometric_field(mesh: Mesh, prior: str, opts: FieldOptions, solver: PowerFieldSolver | None = None,
-                    progress: Progress | None = None) -> FieldResult:
+                    progress: Progress | None = None, h: float | None = None) -> FieldResult:
     """Geometry-only fields: ``smooth`` (the smoothest field), ``curvature`` (principal
     curvature constraints weighted by anisotropy, the paper's baseline) or ``geometry`` (the
     principal directions where the curvature is anisotropic at the quad scale, the smoothest
-    field elsewhere, close singularity pairs it does not need cancelled)."""
+    field elsewhere, close singularity pairs it does not need cancelled).
+
+    ``h``: the default quad edge length the field's scales are measured in (the mesh's own when
+    not given). The geometry prior of a mesh above ``opts.field_proxy_faces`` faces is solved on a
+    decimated copy (:func:`field_copy`) and carried back (:func:`_geometric_field_on_copy`).
+    """
 
     progress = progress or Progress(quiet=True)
+    if prior == "geometry" and solver is None and h is None:
+        copy = field_copy(mesh, opts, progress)
+        if copy is not None:
+            return _geometric_field_on_copy(mesh, copy, prior, opts, progress)
+    h = target_edge_length(mesh.V, mesh.F) if h is None else float(h)
     with progress.stage(f"{prior} field") as st:
         # the operator and the sharp features are part of the stage (seconds on a large mesh)
         solver = solver or PowerFieldSolver(mesh.V, mesh.F, opts.n)
         diagnostics: dict = {"prior": prior, "faces": int(solver.m), "sharp_edges": 0}
-        hf, hv, sharp = _hard_constraints(mesh, opts, solver, diagnostics, progress)
+        hf, hv, sharp = _hard_constraints(mesh, opts, solver, diagnostics, progress, h)
         if prior == "smooth":
             res = solver.solve(hard_faces=hf, hard_values=hv, lambda_s=opts.lambda_s)
-            res = _extrinsic(mesh, solver, res, None, hf, opts, diagnostics, progress)
+            res = _extrinsic(mesh, solver, res, None, hf, opts, diagnostics, progress, h)
         elif prior == "curvature":
-            length = None
-            if opts.curvature_smoothing > 0:
-
-                length = opts.curvature_smoothing * target_edge_length(mesh.V, mesh.F)
+            length = opts.curvature_smoothing * h if opts.curvature_smoothing > 0 else None
             cv = _curvatures(mesh, opts, progress, diagnostics)
             c = curvature_constraints(mesh.V, mesh.F, opts.n, length=length, curvatures=cv)
             diagnostics["constraints"] = int(len(c))
@@ -668,7 +690,6 @@ def geometric_field(mesh: Mesh, prior: str, opts: FieldOptions, solver: PowerFie
             res = solver.solve(c.faces, c.values, c.weights, lambda_s=opts.lambda_s, lambda_c=opts.lambda_c,
                                hard_faces=hf, hard_values=hv)
         elif prior == "geometry":
-            h = target_edge_length(mesh.V, mesh.F)
             align = opts.curvature_smoothing * h if opts.curvature_smoothing > 0 else None
             cv = _curvatures(mesh, opts, progress, diagnostics)
             g = geometry_constraints(mesh.V, mesh.F, opts.geometry_scale * h, opts.n, low=opts.geometry_low,
@@ -683,7 +704,7 @@ def geometric_field(mesh: Mesh, prior: str, opts: FieldOptions, solver: PowerFie
                                              proxy=cv.proxy if same else None)
             diagnostics["constraints"] = int(len(c))
             diagnostics["aligned_area"] = float(np.average(weight, weights=solver.areas))
-            res = _extrinsic(mesh, solver, res, c, hf, opts, diagnostics, progress)
+            res = _extrinsic(mesh, solver, res, c, hf, opts, diagnostics, progress, h)
             if opts.geometry_dipole_radius > 0:
                 before = vertex_indices(mesh.V, mesh.F, res.field, opts.n, geometry=solver.index_geometry)
                 protect = weight.copy()
@@ -702,6 +723,59 @@ def geometric_field(mesh: Mesh, prior: str, opts: FieldOptions, solver: PowerFie
         fr = _finish(mesh, solver, res.field, opts, [], diagnostics, hf, sharp)
     diagnostics["timings"] = dict(progress.timings)
     return fr
+
+
+# the geometry prior's field on a decimated copy needs at least this many copy triangles per
+# default-size quad (the averaging over a quad and the region cost at the quad scale resolve on
+# a dozen); a finer quad size than the default keeps the field on the mesh itself
+FIELD_COPY_TRIANGLES_PER_QUAD = 12
+# a copy that kept more than this share of the faces saves too little to be worth its error
+FIELD_COPY_MAX_SHARE = 0.75
+
+
+def field_copy(mesh: Mesh, opts: FieldOptions, progress: Progress) -> Mesh | None:
+    """The decimated copy the geometry prior of a large mesh is solved on: ``opts.field_proxy_faces``
+    faces (repaired as an input would be), or None where the mesh is not above that size (or 0),
+    the copy would have fewer than :data:`FIELD_COPY_TRIANGLES_PER_QUAD` triangles per default
+    quad, or it cannot be made smaller than :data:`FIELD_COPY_MAX_SHARE` of the faces."""
+    n = int(opts.field_proxy_faces or 0)
+    if n <= 0 or mesh.n_faces <= n:
+        return None
+    h = target_edge_length(mesh.V, mesh.F)
+    if n < FIELD_COPY_TRIANGLES_PER_QUAD * quad_count(mesh.V, mesh.F, h):
+        return None
+    progress.message(f"geometry prior: the field of {mesh.n_faces} faces solved on a copy of {n} ...")
+    with progress.stage("field copy"):
+        try:
+            copy = from_arrays(*decimate(mesh.V, mesh.F, n, compact=True))
+        except InputError:
+            return None
+    # a decimation that stopped far above the size asked (flat parts it will not collapse)
+    return copy if copy.n_faces <= FIELD_COPY_MAX_SHARE * mesh.n_faces else None
+
+
+def _geometric_field_on_copy(mesh: Mesh, copy: Mesh, prior: str, opts: FieldOptions, progress: Progress):
+    """The geometric field of ``mesh`` solved on its decimated ``copy`` (at the mesh's quad
+    size, the copy's curvature fitted on itself) and carried back face by face
+    (:func:`crosslift.quad.working_mesh.carry_field_to_finer`: each input face takes the cross of
+    a copy face near its centre, turned into its plane); the input's own sharp features then keep their
+    hard values, and the singularities and diagnostics are the input's."""
+    h = target_edge_length(mesh.V, mesh.F)
+    inner = replace(opts, field_proxy_faces=0)
+    fr = geometric_field(copy, prior, inner, progress=progress, h=h)
+    with progress.stage("field to input") as st:
+        solver = PowerFieldSolver(mesh.V, mesh.F, opts.n)
+        power = carry_field_to_finer(copy.V, copy.F, fr.power, mesh.V, mesh.F, opts.n,
+                                     frames=(solver.bx, solver.by, solver.normals))
+        diagnostics = dict(fr.diagnostics)
+        diagnostics.update(faces=int(solver.m), field_copy_faces=int(copy.n_faces), sharp_edges=0)
+        hf, hv, sharp = _hard_constraints(mesh, opts, solver, diagnostics, Progress(quiet=True), h)
+        if hf is not None and len(hf):
+            power[hf] = hv
+        st["info"] = f"{copy.n_faces} -> {solver.m} faces"
+        out = _finish(mesh, solver, power, opts, [], diagnostics, hf, sharp)
+    diagnostics["timings"] = dict(progress.timings)
+    return out
 
 
 def compute_field(mesh: Mesh, prior, opts: FieldOptions | None = None, out_dir=None,

@@ -134,3 +134,29 @@ def test_regions_judged_against_a_decimated_reference_are_the_same():
     assert np.array_equal(copy.power, full.power)
     with pytest.raises(InputError, match="--region-reference-faces must be an integer >= 0"):
         FieldOptions(region_reference_faces=-1).validate()
+
+
+def test_the_geometry_field_of_a_large_mesh_solved_on_a_decimated_copy_follows_the_same_shape():
+    from crosslift.core.geometry import face_areas
+    from crosslift.pipeline import FIELD_COPY_TRIANGLES_PER_QUAD, field_copy
+    from crosslift.progress import Progress
+    from crosslift.quad.size import target_edge_length
+    from crosslift.quad.working_mesh import quad_count
+
+    t = trimesh.creation.torus(2.0, 0.7, 384, 128)
+    m = from_arrays(t.vertices, t.faces)
+    full = geometric_field(m, "geometry", FieldOptions(field_proxy_faces=0))
+    fr = geometric_field(m, "geometry", FieldOptions(field_proxy_faces=40000))
+    assert "field_copy_faces" not in full.diagnostics
+    assert 30000 < fr.diagnostics["field_copy_faces"] <= 40000 and fr.power.shape == (m.n_faces,)
+    # the input's singularities: none on a torus (Poincare-Hopf: 0 turns), as on the mesh itself
+    assert fr.indices.shape == (m.n_vertices,) and np.count_nonzero(fr.indices) == np.count_nonzero(full.indices) == 0
+    # the crosses follow the torus's circles as the field solved on the mesh itself does (mean
+    # 0.83 deg apart: the copy's faces are 2.5 input faces in area)
+    err = np.rad2deg(rosy_angle_difference(fr.power, full.power))
+    assert np.average(err, weights=face_areas(m.V, m.F)) < 1.0 and np.percentile(err, 99) < 4.0
+    # not made: a copy with fewer than a dozen triangles per default quad, or no smaller mesh
+    quads = quad_count(m.V, m.F, target_edge_length(m.V, m.F))
+    few = int(0.9 * FIELD_COPY_TRIANGLES_PER_QUAD * quads)
+    assert field_copy(m, FieldOptions(field_proxy_faces=few), Progress(quiet=True)) is None
+    assert field_copy(m, FieldOptions(field_proxy_faces=m.n_faces), Progress(quiet=True)) is None

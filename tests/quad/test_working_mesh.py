@@ -12,6 +12,7 @@ from crosslift.pipeline import FieldOptions, geometric_field, mesh_quads
 from crosslift.quad import memory
 from crosslift.quad.relax import ClosestPoints
 from crosslift.quad.working_mesh import (
+    carry_field_to_finer,
     project_to_surface,
     simplify_mesh,
     topology_signature,
@@ -85,6 +86,29 @@ def test_transfer_field_on_a_curved_surface():
     ref = np.c_[-cw[:, 1], cw[:, 0], np.zeros(len(cw))]
     err = np.degrees(np.angle(pw * np.conj(directions_to_power(wm.V, wm.F, ref)))) / 4
     assert np.percentile(np.abs(err), 95) < 3.0
+
+
+def test_carry_field_to_finer_keeps_the_direction_and_the_side_of_a_thin_slab():
+    # a slab 0.02 thick: the field along x on top, along the diagonal below, from a coarse copy
+    coarse = trimesh.creation.box(extents=[1.0, 1.0, 0.02]).subdivide().subdivide().subdivide()
+    fine = coarse.subdivide().subdivide()
+    Vc, Fc = np.asarray(coarse.vertices), np.asarray(coarse.faces)
+    V, F = np.asarray(fine.vertices), np.asarray(fine.faces)
+
+    def field(V, F):
+        from crosslift.core.geometry import face_normals
+
+        top = face_normals(V, F)[:, 2] > 0.5
+        d = np.where(top[:, None], [1.0, 0.0, 0.0], [np.cos(0.3), np.sin(0.3), 0.0])
+        return directions_to_power(V, F, d), face_normals(V, F)[:, 2]
+
+    pc, _ = field(Vc, Fc)
+    want, nz = field(V, F)
+    got = carry_field_to_finer(Vc, Fc, pc, V, F)
+    flat = np.abs(nz) > 0.5  # top and bottom (the slab's rim has its own planes)
+    np.testing.assert_allclose(np.abs(got), 1.0)
+    err = np.degrees(np.abs(np.angle(got[flat] * np.conj(want[flat])))) / 4
+    assert np.max(err) < 1e-6
 
 
 def test_project_to_surface():

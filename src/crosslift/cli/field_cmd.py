@@ -106,6 +106,9 @@ def add_field_options(p, default_prior: str | None = None):
     s.add_argument("--geometry-dipole-radius", type=float, default=3.0, metavar="QUADS",
                    help="geometry prior: cancel pairs of opposite singularities closer than this many "
                         "default quads where the field follows no feature (default 3; 0: keep them)")
+    s.add_argument("--field-proxy-faces", type=int, default=250_000, metavar="N",
+                   help="geometry prior: solve the field of larger meshes on a copy decimated to N faces and "
+                        "carry it back (default 250000; 0: always on the mesh itself)")
     s.add_argument("--region-reference-faces", type=int, default=250_000, metavar="N",
                    help="geometry prior: solve the region cost's smoothest reference field of larger meshes "
                         "on a copy decimated to N faces (default 250000; 0: always on the mesh itself)")
@@ -151,6 +154,7 @@ def field_options(args):
         geometry_region_cost=getattr(args, "geometry_region_cost", FieldOptions.geometry_region_cost),
         curvature_proxy_faces=getattr(args, "curvature_proxy_faces", FieldOptions.curvature_proxy_faces),
         geometry_dipole_radius=getattr(args, "geometry_dipole_radius", FieldOptions.geometry_dipole_radius),
+        field_proxy_faces=getattr(args, "field_proxy_faces", FieldOptions.field_proxy_faces),
         region_reference_faces=getattr(args, "region_reference_faces", FieldOptions.region_reference_faces),
         smoothness=getattr(args, "smoothness", FieldOptions.smoothness),
         interpolation=args.interpolation, ransac=args.ransac, ransac_iterations=args.ransac_iterations,

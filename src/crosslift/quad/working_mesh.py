@@ -246,6 +246,27 @@ def _rotate_between(d, n_from, n_to):
     return np.where((s > 1e-12)[:, None], out, d)
 
 
+def carry_field_to_finer(Vc, Fc, power, V, F, n: int = 4, frames=None):
+    """Carry a unit n-RoSy power field from a coarser copy ``(Vc, Fc)`` to the finer mesh
+    ``(V, F)`` it was made from: each face takes the cross of the copy face closest to its
+    centre, turned into its plane. Cheaper than :func:`transfer_field` in this direction (one
+    tree, of the copy, and one query per face). ``frames``: ``tangent_basis(V, F)`` when already
+    computed."""
+    Vc = np.asarray(Vc, dtype=np.float64)
+    Fc = np.asarray(Fc, dtype=np.int64)
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    bxc, byc, nc = tangent_basis(Vc, Fc)
+    bx, by, nrm = frames if frames is not None else tangent_basis(V, F)
+    u = np.exp(1j * np.angle(power) / n)
+    d = bxc * u.real[:, None] + byc * u.imag[:, None]
+    tree = ClosestPoints(Vc, Fc)
+    _, pick, _ = tree.tree.squared_distance(tree.V, tree.F, V[F].mean(axis=1))
+    pick = np.asarray(pick, dtype=np.int64).ravel()
+    z = to_complex(_rotate_between(d[pick], nc[pick], nrm), bx, by)
+    return (z / np.maximum(np.abs(z), 1e-300)) ** n
+
+
 def transfer_field(V, F, power, Vw, Fw, n: int = 4, closest_input=None):
     """Carry a unit n-RoSy power field from ``(V, F)`` to the working mesh ``(Vw, Fw)``.
 
