@@ -160,3 +160,19 @@ def test_the_geometry_field_of_a_large_mesh_solved_on_a_decimated_copy_follows_t
     few = int(0.9 * FIELD_COPY_TRIANGLES_PER_QUAD * quads)
     assert field_copy(m, FieldOptions(field_proxy_faces=few), Progress(quiet=True)) is None
     assert field_copy(m, FieldOptions(field_proxy_faces=m.n_faces), Progress(quiet=True)) is None
+
+
+def test_the_copy_and_dipole_flags_reach_the_field_options_with_the_librarys_defaults():
+    from crosslift.cli import build_parser
+    from crosslift.cli.field_cmd import field_options
+
+    args = ["field", "m.obj", "-o", "o", "--field-proxy-faces", "0", "--region-reference-faces", "1000",
+            "--geometry-dipole-radius", "2"]
+    o = field_options(build_parser().parse_args(args))
+    assert (o.field_proxy_faces, o.region_reference_faces, o.geometry_dipole_radius) == (0, 1000, 2.0)
+    d = field_options(build_parser().parse_args(["field", "m.obj", "-o", "o"]))
+    lib = FieldOptions()
+    assert (d.field_proxy_faces, d.region_reference_faces, d.geometry_dipole_radius) == (
+        lib.field_proxy_faces, lib.region_reference_faces, lib.geometry_dipole_radius)
+    with pytest.raises(InputError, match="--field-proxy-faces must be an integer >= 0"):
+        FieldOptions(field_proxy_faces=-5).validate()
