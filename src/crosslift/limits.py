@@ -153,9 +153,12 @@ def render_bytes(n_views: int, resolution: int) -> float:
     return px * (_RENDER_PEAK + _RENDER_KEPT * max(int(n_views) - 1, 0))
 
 
-# the power-field solver (operator, factorization, solve) peaks at about 4.7 kB per face on a
-# 20k-face sphere and 5.3 kB on an 82k-face one (fill-in grows slowly); 6 kB leaves room
-_SOLVE_PER_FACE = 6000
+# the power-field solver (operator, factorization, solve) with the curvature fit and its
+# constraints peaks at 1.9 kB per face over the loaded mesh on cheburashka Loop 2x (213k faces),
+# 2.2 kB at 853k and 2.3 kB at 3.4M (VmHWM, /work/scratch/solve_mem.py; fill-in grows slowly);
+# 3 kB leaves room. (The 6 kB of earlier sessions, from small spheres where the fixed cost
+# weighs, refused 3.4M faces on a 23 GiB machine whose whole run peaks at 9.6 GiB.)
+_SOLVE_PER_FACE = 3000
 
 
 def solve_bytes(n_faces: int) -> float:

@@ -14,6 +14,7 @@ import os
 import time
 import warnings
 from dataclasses import asdict, dataclass, field, fields, replace
+from types import SimpleNamespace
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -51,7 +52,7 @@ from crosslift.field.per_view import image_space_view_field, per_view_field
 from crosslift.field.sharp_chains import choose_sharp_edges
 from crosslift.field.power_field import PowerFieldSolver
 from crosslift.field.ransac import ransac_views
-from crosslift.field.singularities import vertex_indices
+from crosslift.field.singularities import index_geometry, vertex_indices
 from crosslift.field.symmetry import half_field, symmetric_field
 from crosslift.io.jsonio import write_json
 from crosslift.io.polymesh import check_output_format
@@ -764,16 +765,17 @@ def _geometric_field_on_copy(mesh: Mesh, copy: Mesh, prior: str, opts: FieldOpti
     inner = replace(opts, field_proxy_faces=0)
     fr = geometric_field(copy, prior, inner, progress=progress, h=h)
     with progress.stage("field to input") as st:
-        solver = PowerFieldSolver(mesh.V, mesh.F, opts.n)
-        power = carry_field_to_finer(copy.V, copy.F, fr.power, mesh.V, mesh.F, opts.n,
-                                     frames=(solver.bx, solver.by, solver.normals))
+        # what the input's sharp features and singularities need of it (no solve here)
+        topo = edge_topology(mesh.F, mesh.n_vertices)
+        geo = SimpleNamespace(topo=topo, index_geometry=index_geometry(mesh.V, mesh.F, topo))
+        power = carry_field_to_finer(copy.V, copy.F, fr.power, mesh.V, mesh.F, opts.n)
         diagnostics = dict(fr.diagnostics)
-        diagnostics.update(faces=int(solver.m), field_copy_faces=int(copy.n_faces), sharp_edges=0)
-        hf, hv, sharp = _hard_constraints(mesh, opts, solver, diagnostics, Progress(quiet=True), h)
+        diagnostics.update(faces=int(mesh.n_faces), field_copy_faces=int(copy.n_faces), sharp_edges=0)
+        hf, hv, sharp = _hard_constraints(mesh, opts, geo, diagnostics, Progress(quiet=True), h)
         if hf is not None and len(hf):
             power[hf] = hv
-        st["info"] = f"{copy.n_faces} -> {solver.m} faces"
-        out = _finish(mesh, solver, power, opts, [], diagnostics, hf, sharp)
+        st["info"] = f"{copy.n_faces} -> {mesh.n_faces} faces"
+        out = _finish(mesh, geo, power, opts, [], diagnostics, hf, sharp)
     diagnostics["timings"] = dict(progress.timings)
     return out
 
