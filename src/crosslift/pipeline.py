@@ -737,10 +737,13 @@ FIELD_COPY_MAX_SHARE = 0.75
 def field_copy(mesh: Mesh, opts: FieldOptions, progress: Progress) -> Mesh | None:
     """The decimated copy the geometry prior of a large mesh is solved on: ``opts.field_proxy_faces``
     faces (repaired as an input would be), or None where the mesh is not above that size (or 0),
-    the copy would have fewer than :data:`FIELD_COPY_TRIANGLES_PER_QUAD` triangles per default
+    feature edges or feature lines of the input are asked for, the copy would have fewer than :data:`FIELD_COPY_TRIANGLES_PER_QUAD` triangles per default
     quad, or it cannot be made smaller than :data:`FIELD_COPY_MAX_SHARE` of the faces."""
     n = int(opts.field_proxy_faces or 0)
     if n <= 0 or mesh.n_faces <= n:
+        return None
+    if opts.feature_edges is not None or opts.feature_lines:
+        # edges named by the input's vertices and lines of its attributes: not on a copy
         return None
     h = target_edge_length(mesh.V, mesh.F)
     if n < FIELD_COPY_TRIANGLES_PER_QUAD * quad_count(mesh.V, mesh.F, h):

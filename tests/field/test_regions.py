@@ -160,6 +160,9 @@ def test_the_geometry_field_of_a_large_mesh_solved_on_a_decimated_copy_follows_t
     few = int(0.9 * FIELD_COPY_TRIANGLES_PER_QUAD * quads)
     assert field_copy(m, FieldOptions(field_proxy_faces=few), Progress(quiet=True)) is None
     assert field_copy(m, FieldOptions(field_proxy_faces=m.n_faces), Progress(quiet=True)) is None
+    # nor where the input's own edges are named (vertex pairs, attribute lines)
+    assert field_copy(m, FieldOptions(field_proxy_faces=40000, feature_edges=[[0, 1]]), Progress(quiet=True)) is None
+    assert field_copy(m, FieldOptions(field_proxy_faces=40000), Progress(quiet=True)) is not None
 
 
 def test_the_copy_and_dipole_flags_reach_the_field_options_with_the_librarys_defaults():
