@@ -22,7 +22,8 @@ mesh midpoint-subdivided until it has 12 triangles per target quad, every child 
 its parent's cross.
 
 ``--memory`` measures the peak RSS of the seamless solve per face (the constant of
-``crosslift.quad.memory``).
+``crosslift.quad.memory``); ``--field-memory`` that of the field solve (the curvature field on the
+``--levels`` meshes, over the loaded mesh's RSS: the constant of ``crosslift.limits.solve_bytes``).
 
 Usage::
 
@@ -30,6 +31,7 @@ Usage::
     nice .venv/bin/python benchmarks/scale.py --levels 2 3 4        # and 3.4M (minutes)
     nice .venv/bin/python benchmarks/scale.py --quality
     nice .venv/bin/python benchmarks/scale.py --memory
+    nice .venv/bin/python benchmarks/scale.py --field-memory --levels 2 3 4
 """
 
 from __future__ import annotations
@@ -393,6 +395,39 @@ print(len(F), r0, peak)
 """
 
 
+FIELD_MEMORY_PROBE = """
+import sys
+import crosslift.field.power_field as pf
+pf.require_memory = lambda *a, **k: None  # measured here, not refused
+from crosslift.limits import solve_bytes
+from crosslift.mesh.load import load_mesh
+from crosslift.pipeline import FieldOptions, geometric_field
+def status(key):
+    for line in open("/proc/self/status"):
+        if line.startswith(key):
+            return int(line.split()[1]) * 1024
+m = load_mesh(sys.argv[1])
+r0 = status("VmRSS:")
+geometric_field(m, "curvature", FieldOptions().validate())
+print(m.n_faces, r0, status("VmHWM:"), int(solve_bytes(m.n_faces)))
+"""
+
+
+def field_memory_table(args):
+    print("| faces | RSS with the mesh MB | peak MB | bytes per face | guard's estimate MB |")
+    print("|---|---|---|---|---|")
+    for level in args.levels:
+        path = make_mesh(args.work, args.base, level)
+        out = subprocess.run([sys.executable, "-c", FIELD_MEMORY_PROBE, path], capture_output=True, text=True)
+        try:
+            m, r0, peak, est = (int(x) for x in out.stdout.split()[-4:])
+        except ValueError:
+            print(out.stderr[-300:])
+            continue
+        print(f"| {m} | {r0 / 2**20:.0f} | {peak / 2**20:.0f} | {(peak - r0) / m:.0f} | {est / 2**20:.0f} |",
+              flush=True)
+
+
 def memory_table(args):
     print("| faces | RSS before the solve MB | peak MB | bytes per face |")
     print("|---|---|---|---|")
@@ -423,12 +458,16 @@ def main(argv=None):
     ap.add_argument("--meshes", nargs="+", default=None, help="--quality: only these benchmark meshes")
     ap.add_argument("--tpq", type=float, nargs="+", default=[4.0, 8.0], help="--quality: triangles per quad")
     ap.add_argument("--memory", action="store_true", help="peak memory of the seamless solve per face")
+    ap.add_argument("--field-memory", action="store_true",
+                    help="peak memory of the field solve per face on the --levels meshes")
     ap.add_argument("extra", nargs="*", help="extra options for crosslift run (after --)")
     args = ap.parse_args(argv)
     if args.quality:
         quality_table(args)
     elif args.memory:
         memory_table(args)
+    elif args.field_memory:
+        field_memory_table(args)
     else:
         scale_table(args)
     return 0

@@ -155,7 +155,7 @@ def render_bytes(n_views: int, resolution: int) -> float:
 
 # the power-field solver (operator, factorization, solve) with the curvature fit and its
 # constraints peaks at 1.9 kB per face over the loaded mesh on cheburashka Loop 2x (213k faces),
-# 2.2 kB at 853k and 2.3 kB at 3.4M (VmHWM, /work/scratch/solve_mem.py; fill-in grows slowly);
+# 2.2 kB at 853k and 2.3 kB at 3.4M (VmHWM, benchmarks/scale.py --field-memory; fill-in grows slowly);
 # 3 kB leaves room. (The 6 kB of earlier sessions, from small spheres where the fixed cost
 # weighs, refused 3.4M faces on a 23 GiB machine whose whole run peaks at 9.6 GiB.)
 _SOLVE_PER_FACE = 3000
