@@ -73,7 +73,9 @@ def _split_nonmanifold_vertices(mesh: Mesh) -> int:
     keys_in = corner_v * len(mesh.V) + prv  # edge (v, prev) seen from corner at v
     allkeys = np.concatenate([keys_out, keys_in])
     allc = np.concatenate([c, c])
-    order = np.argsort(allkeys, kind="stable")
+    # any order of equal keys links the same corners (the components do not depend on it): the
+    # default sort, 2.5x faster than a stable one on the 20M keys of 3.4M faces
+    order = np.argsort(allkeys)
     sk, sc = allkeys[order], allc[order]
     same = sk[1:] == sk[:-1]
     a, b = sc[:-1][same], sc[1:][same]
