@@ -19,7 +19,7 @@ from types import SimpleNamespace
 import numpy as np
 from scipy.spatial import cKDTree
 
-from crosslift.core.geometry import field_directions
+from crosslift.core.geometry import field_directions, tangent_basis
 from crosslift.core.topology import edge_indices, edge_topology
 from crosslift.errors import (
     CrossLiftError,
@@ -770,8 +770,9 @@ def _geometric_field_on_copy(mesh: Mesh, copy: Mesh, prior: str, opts: FieldOpti
     with progress.stage("field to input") as st:
         # what the input's sharp features and singularities need of it (no solve here)
         topo = edge_topology(mesh.F, mesh.n_vertices)
-        geo = SimpleNamespace(topo=topo, index_geometry=index_geometry(mesh.V, mesh.F, topo))
-        power = carry_field_to_finer(copy.V, copy.F, fr.power, mesh.V, mesh.F, opts.n)
+        frames = tangent_basis(mesh.V, mesh.F)
+        geo = SimpleNamespace(topo=topo, index_geometry=index_geometry(mesh.V, mesh.F, topo, frames))
+        power = carry_field_to_finer(copy.V, copy.F, fr.power, mesh.V, mesh.F, opts.n, frames=frames)
         diagnostics = dict(fr.diagnostics)
         diagnostics.update(faces=int(mesh.n_faces), field_copy_faces=int(copy.n_faces), sharp_edges=0)
         hf, hv, sharp = _hard_constraints(mesh, opts, geo, diagnostics, Progress(quiet=True), h)

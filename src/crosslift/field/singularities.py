@@ -26,13 +26,14 @@ class IndexGeometry:
     boundary: np.ndarray
 
 
-def index_geometry(V, F, topo: EdgeTopology | None = None) -> IndexGeometry:
-    """The :class:`IndexGeometry` of ``(V, F)``, for many :func:`vertex_indices` calls."""
+def index_geometry(V, F, topo: EdgeTopology | None = None, frames=None) -> IndexGeometry:
+    """The :class:`IndexGeometry` of ``(V, F)``, for many :func:`vertex_indices` calls
+    (``frames``: its ``tangent_basis`` when already computed)."""
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)
     if topo is None:
         topo = edge_topology(F, len(V))
-    bx, by, _ = tangent_basis(V, F)
+    bx, by, _ = tangent_basis(V, F) if frames is None else frames
     ef, eg = edge_transport(V, F, topo, bx, by)
     boundary = np.zeros(len(V), dtype=bool)
     boundary[topo.edges[topo.boundary].ravel()] = True
