@@ -728,7 +728,9 @@ def geometric_field(mesh: Mesh, prior: str, opts: FieldOptions, solver: PowerFie
 
 # the geometry prior's field on a decimated copy needs at least this many copy triangles per
 # default-size quad (the averaging over a quad and the region cost at the quad scale resolve on
-# a dozen); a finer quad size than the default keeps the field on the mesh itself
+# a dozen). The field stage knows the default quad size only (its scales are measured in it),
+# not a --quads or --scale asked of the quad stage: a much finer quad size than the default on a
+# large mesh wants --field-proxy-faces 0 or a larger copy
 FIELD_COPY_TRIANGLES_PER_QUAD = 12
 # a copy that kept more than this share of the faces saves too little to be worth its error
 FIELD_COPY_MAX_SHARE = 0.75
