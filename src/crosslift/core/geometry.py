@@ -19,9 +19,9 @@ from crosslift.core.topology import EdgeTopology, as_corners, edge_topology
 
 
 def cross3(a, b):
-    """Cross product over the last axis of (..., 3) arrays: np.cross without its overhead, the
-    same bits (on 3M rows 0.14 s against np.cross's 2.2 s; the face geometry here, the corner-SJ
-    evaluations of crosslift.evaluate.quality and crosslift.quad.relax.VertexStar)."""
+    """Cross product over the last axis of (..., 3) arrays (np.cross without its overhead, on the
+    many small arrays of the corner-SJ evaluations: crosslift.evaluate.quality,
+    crosslift.quad.relax.VertexStar)."""
     return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
                      a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
                      a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
@@ -34,14 +34,14 @@ def dot3(a, b):
 
 def face_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     """Unit face normals, (m, 3) float64 (zero for degenerate faces)."""
-    n = cross3(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
     ln = np.linalg.norm(n, axis=1, keepdims=True)
     return np.divide(n, ln, out=np.zeros_like(n), where=ln > 0)
 
 
 def face_areas(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     """Face areas, (m,) float64."""
-    return 0.5 * np.linalg.norm(cross3(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1)
+    return 0.5 * np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1)
 
 
 def tangent_basis(V: np.ndarray, F: np.ndarray):
@@ -55,7 +55,7 @@ def tangent_basis(V: np.ndarray, F: np.ndarray):
     n = face_normals(V, F)
     e0 = V[F[:, 1]] - V[F[:, 0]]
     bx = e0 / np.linalg.norm(e0, axis=1, keepdims=True)
-    by = cross3(n, bx)
+    by = np.cross(n, bx)
     return bx, by, n
 
 
@@ -119,7 +119,7 @@ def dihedral_angles(V, F, topo: EdgeTopology, normals=None) -> np.ndarray:
     e = e / np.linalg.norm(e, axis=1, keepdims=True)
     # f traverses a -> b (counter-clockwise seen from outside), so at a convex edge the normal
     # turns from nf to ng in the positive sense about e: (nf x ng) . e > 0
-    sin = np.einsum("ij,ij->i", cross3(nf, ng), e)
+    sin = np.einsum("ij,ij->i", np.cross(nf, ng), e)
     cos = np.clip(np.einsum("ij,ij->i", nf, ng), -1.0, 1.0)
     ang[ei] = np.arctan2(sin, cos)
     return ang
@@ -131,7 +131,7 @@ def corner_angles(V, F) -> np.ndarray:
     for k in range(3):
         a = V[F[:, (k + 1) % 3]] - V[F[:, k]]
         b = V[F[:, (k + 2) % 3]] - V[F[:, k]]
-        out[:, k] = np.arctan2(np.linalg.norm(cross3(a, b), axis=1), np.einsum("ij,ij->i", a, b))
+        out[:, k] = np.arctan2(np.linalg.norm(np.cross(a, b), axis=1), np.einsum("ij,ij->i", a, b))
     return out
 
 
@@ -156,7 +156,7 @@ def newell_normals(V, faces) -> np.ndarray:
     P = V[c.vertex]
     # Subtract each face's first vertex: the same normal, less cancellation far from the origin.
     P = P - V[c.vertex[c.start[c.face]]]
-    cr = cross3(P, P[c.next])
+    cr = np.cross(P, P[c.next])
     N = np.zeros((c.n_faces, 3))
     np.add.at(N, c.face, cr)
     L = np.linalg.norm(N, axis=1, keepdims=True)

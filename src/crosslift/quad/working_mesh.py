@@ -41,7 +41,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from crosslift.core.geometry import cross3, face_areas, tangent_basis, to_complex
+from crosslift.core.geometry import face_areas, tangent_basis, to_complex
 from crosslift.core.topology import edge_topology
 from crosslift.errors import DependencyError, MeshError
 from crosslift.field.constraints import sharp_edges
@@ -236,13 +236,13 @@ def simplify_mesh(V, F, target_faces: int, methods=METHODS, closest=None, progre
 
 def _rotate_between(d, n_from, n_to):
     """Rotate vectors ``d`` (k, 3) by the smallest rotation taking unit ``n_from`` to ``n_to``."""
-    axis = cross3(n_from, n_to)
+    axis = np.cross(n_from, n_to)
     s = np.linalg.norm(axis, axis=1)
     c = np.einsum("ij,ij->i", n_from, n_to)
     k = axis / np.maximum(s, 1e-300)[:, None]
     # Rodrigues: d cos + (k x d) sin + k (k . d)(1 - cos)
     kd = np.einsum("ij,ij->i", k, d)
-    out = d * c[:, None] + cross3(k, d) * s[:, None] + k * (kd * (1 - c))[:, None]
+    out = d * c[:, None] + np.cross(k, d) * s[:, None] + k * (kd * (1 - c))[:, None]
     return np.where((s > 1e-12)[:, None], out, d)
 
 
