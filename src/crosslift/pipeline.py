@@ -1117,8 +1117,8 @@ def mesh_quads(V, F, power, progress: Progress | None = None, working_mesh: str 
         progress.message("the sharp edges are not held as quad edges on the working mesh (--working-mesh off does)")
     if density is not None:
         # the density of the input face under each working face's centroid
-        _, wf, _ = closest.tree.squared_distance(closest.V, closest.F, wm.V[wm.F].mean(axis=1))
-        density = density[np.asarray(wf, dtype=np.int64).ravel()]
+        _, wf, _ = closest.closest_faces(wm.V[wm.F].mean(axis=1))
+        density = density[wf]
     param, q = _param_and_extract(wm.V, wm.F, power, progress, deadline, dict(opts, h=h, density=density), count)
     param.diagnostics["working_mesh"] = {"faces": int(len(wm.F)), "vertices": int(len(wm.V)),
                                          "method": wm.method, "triangles_per_quad": tpq,

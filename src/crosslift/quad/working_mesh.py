@@ -41,7 +41,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from crosslift.core.geometry import face_areas, tangent_basis, to_complex
+from crosslift.core.geometry import face_areas, tangent_basis, to_complex, to_world
 from crosslift.core.topology import edge_topology
 from crosslift.errors import DependencyError, MeshError
 from crosslift.field.constraints import sharp_edges
@@ -246,6 +246,18 @@ def _rotate_between(d, n_from, n_to):
     return np.where((s > 1e-12)[:, None], out, d)
 
 
+def _cross_directions(power, bx, by, n):
+    """(m, 3) world direction of one branch of each face's n-RoSy (unit power field ``power``)."""
+    return to_world(np.exp(1j * np.angle(power) / n), bx, by)
+
+
+def _unit_powers(d, n_from, n_to, bx, by, n):
+    """Directions ``d`` (k, 3) of faces with normals ``n_from`` turned into the faces with
+    normals ``n_to`` and frames ``bx, by`` (the smallest rotation), as unit n-th powers."""
+    z = to_complex(_rotate_between(d, n_from, n_to), bx, by)
+    return (z / np.maximum(np.abs(z), 1e-300)) ** n
+
+
 def carry_field_to_finer(Vc, Fc, power, V, F, n: int = 4, frames=None):
     """Carry a unit n-RoSy power field from a coarser copy ``(Vc, Fc)`` to the finer mesh
     ``(V, F)`` it was made from: each face takes the cross of the copy face closest to its
@@ -258,13 +270,9 @@ def carry_field_to_finer(Vc, Fc, power, V, F, n: int = 4, frames=None):
     F = np.asarray(F, dtype=np.int64)
     bxc, byc, nc = tangent_basis(Vc, Fc)
     bx, by, nrm = frames if frames is not None else tangent_basis(V, F)
-    u = np.exp(1j * np.angle(power) / n)
-    d = bxc * u.real[:, None] + byc * u.imag[:, None]
-    tree = ClosestPoints(Vc, Fc)
-    _, pick, _ = tree.tree.squared_distance(tree.V, tree.F, V[F].mean(axis=1))
-    pick = np.asarray(pick, dtype=np.int64).ravel()
-    z = to_complex(_rotate_between(d[pick], nc[pick], nrm), bx, by)
-    return (z / np.maximum(np.abs(z), 1e-300)) ** n
+    d = _cross_directions(power, bxc, byc, n)
+    _, pick, _ = ClosestPoints(Vc, Fc).closest_faces(V[F].mean(axis=1))
+    return _unit_powers(d[pick], nc[pick], nrm, bx, by, n)
 
 
 def transfer_field(V, F, power, Vw, Fw, n: int = 4, closest_input=None):
@@ -285,35 +293,25 @@ def transfer_field(V, F, power, Vw, Fw, n: int = 4, closest_input=None):
     F = np.asarray(F, dtype=np.int64)
     bx, by, nrm = tangent_basis(V, F)
     bxw, byw, nw = tangent_basis(Vw, Fw)
-    u = np.exp(1j * np.angle(power) / n)
-    d = bx * u.real[:, None] + by * u.imag[:, None]
+    d = _cross_directions(power, bx, by, n)
     # every input face into the working face under its centroid
-    tree_w = ClosestPoints(Vw, Fw)
-    _, wf, _ = tree_w.tree.squared_distance(tree_w.V, tree_w.F, V[F].mean(axis=1))
-    wf = np.asarray(wf, dtype=np.int64).ravel()
-    dw = _rotate_between(d, nrm, nw[wf])
-    z = to_complex(dw, bxw[wf], byw[wf])
-    z = z / np.maximum(np.abs(z), 1e-300)
+    _, wf, _ = ClosestPoints(Vw, Fw).closest_faces(V[F].mean(axis=1))
     acc = np.zeros(len(Fw), dtype=np.complex128)
-    np.add.at(acc, wf, face_areas(V, F) * z**n)
+    np.add.at(acc, wf, face_areas(V, F) * _unit_powers(d, nrm, nw[wf], bxw[wf], byw[wf], n))
     weight = np.bincount(wf, weights=face_areas(V, F), minlength=len(Fw))
     # faces no centroid landed on (or whose crosses cancelled): the input cross nearest their centre
     empty = np.flatnonzero(np.abs(acc) <= 1e-3 * np.maximum(weight, 1e-300))
     if len(empty):
         tree = closest_input if closest_input is not None else ClosestPoints(V, F)
-        _, fi, _ = tree.tree.squared_distance(tree.V, tree.F, Vw[Fw[empty]].mean(axis=1))
-        fi = np.asarray(fi, dtype=np.int64).ravel()
-        de = _rotate_between(d[fi], nrm[fi], nw[empty])
-        ze = to_complex(de, bxw[empty], byw[empty])
-        acc[empty] = (ze / np.maximum(np.abs(ze), 1e-300)) ** n
+        _, fi, _ = tree.closest_faces(Vw[Fw[empty]].mean(axis=1))
+        acc[empty] = _unit_powers(d[fi], nrm[fi], nw[empty], bxw[empty], byw[empty], n)
     return acc / np.maximum(np.abs(acc), 1e-300)
 
 
 def project_to_surface(P, closest):
     """Closest points (p, 3) on the input surface and the input face of each, (p,)."""
-    P = np.asarray(P, dtype=np.float64).reshape(-1, 3)
-    _, fi, C = closest.tree.squared_distance(closest.V, closest.F, P)
-    return np.asarray(C, dtype=np.float64), np.asarray(fi, dtype=np.int64).ravel()
+    _, fi, C = closest.closest_faces(P)
+    return np.asarray(C, dtype=np.float64), fi
 
 
 def quad_count(V, F, h: float) -> float:
