@@ -59,8 +59,8 @@ from crosslift.io.polymesh import check_output_format
 from crosslift.limits import check_quad_count, check_range
 from crosslift.mesh.features import feature_line_edges, parse_feature_lines
 from crosslift.mesh.load import from_arrays, load_mesh
-from crosslift.mesh.symmetry import DEFAULT_TOLERANCE, MirrorPlane, cut_along_plane, mirror_plane
 from crosslift.mesh.simplify import decimate
+from crosslift.mesh.symmetry import DEFAULT_TOLERANCE, MirrorPlane, cut_along_plane, mirror_plane
 from crosslift.mesh.types import Mesh
 from crosslift.outputs import (
     quads_ok,
@@ -253,7 +253,8 @@ class FieldOptions:
             raise InputError(f"refine_lines is true, false or 'auto', got {self.refine_lines!r}")
         # the ranges of crosslift.limits, the same table the command line checks its flags against
         for name in ("resolution", "silhouette_px", "lambda_s", "lambda_c", "lambda_c_multi",
-                     "sharp_edges", "curvature_smoothing", "curvature_proxy_faces", "region_reference_faces", "field_proxy_faces", "ransac_iterations", "ransac_threshold", "seed"):
+                     "sharp_edges", "curvature_smoothing", "curvature_proxy_faces", "region_reference_faces",
+                     "field_proxy_faces", "ransac_iterations", "ransac_threshold", "seed"):
             check_range(name, getattr(self, name))
         if not 0 < self.coverage_threshold <= 1:
             raise InputError(f"--coverage-threshold must be in (0, 1], got {self.coverage_threshold}")
@@ -615,6 +616,16 @@ def _extrinsic(mesh, solver, res, c, hf, opts, diagnostics, progress, h=None):
     return type(res)(out.power, res.raw, res.near_zero, res.smoothest_components, res.n, res.active)
 
 
+def decimated_copy(V, F, n_faces: int, decimated=None) -> Mesh | None:
+    """A copy of ``(V, F)`` decimated to about ``n_faces`` faces (``decimated``, arrays already
+    made so, when given), repaired as an input would be: a quadric decimation can leave
+    folded-over fins, on which vertex indices mean nothing. None where the repair refuses it."""
+    try:
+        return from_arrays(*(decimated or decimate(V, F, int(n_faces), compact=True)))
+    except InputError:
+        return None
+
+
 def _costly_regions(solver, g, res, h, hf, hv, opts, diagnostics, progress, proxy=None):
     """The geometry prior's constraints ``g`` without the aligned regions not worth their
     singularities (``opts.geometry_region_cost``; field.regions.drop_costly_regions), the
@@ -629,16 +640,13 @@ def _costly_regions(solver, g, res, h, hf, hv, opts, diagnostics, progress, prox
     reference_index = None
     if opts.region_reference_faces and solver.m > opts.region_reference_faces:
         def reference_index():
-            # the copy repaired as an input would be (a quadric decimation can leave folded-over
-            # fins, whose vertex indices mean nothing); one that cannot be: the mesh itself
-            try:
-                copy = from_arrays(*(proxy or decimate(solver.V, solver.F, int(opts.region_reference_faces),
-                                                       compact=True)))
-            except InputError:
-                return None
+            copy = decimated_copy(solver.V, solver.F, int(opts.region_reference_faces), proxy)
+            if copy is None:
+                return None  # the reference on the mesh itself
             diagnostics["region_reference_faces"] = int(copy.n_faces)
             progress.message(f"region cost: the smoothest field on a copy of {copy.n_faces} faces ...")
-            return proxy_reference_index(solver.V, solver.F, (copy.V, copy.F), opts.n, **kw)
+            return proxy_reference_index(solver.V, solver.F, (copy.V, copy.F), opts.n,
+                                         frames=(solver.bx, solver.by), **kw)
     ch = drop_costly_regions(solver, c, g.weight, res, h, opts.geometry_region_cost, opts.n,
                              reference_index=reference_index, **kw)
     weight = np.where(ch.dropped_faces, 0.0, g.weight)
@@ -737,10 +745,11 @@ FIELD_COPY_MAX_SHARE = 0.75
 
 
 def field_copy(mesh: Mesh, opts: FieldOptions, progress: Progress) -> Mesh | None:
-    """The decimated copy the geometry prior of a large mesh is solved on: ``opts.field_proxy_faces``
-    faces (repaired as an input would be), or None where the mesh is not above that size (or 0),
-    feature edges or feature lines of the input are asked for, the copy would have fewer than :data:`FIELD_COPY_TRIANGLES_PER_QUAD` triangles per default
-    quad, or it cannot be made smaller than :data:`FIELD_COPY_MAX_SHARE` of the faces."""
+    """The decimated copy the geometry prior of a large mesh is solved on:
+    ``opts.field_proxy_faces`` faces (:func:`decimated_copy`), or None where the mesh is not
+    above that size (or 0), feature edges or feature lines of the input are asked for, the copy
+    would have fewer than :data:`FIELD_COPY_TRIANGLES_PER_QUAD` triangles per default quad, or it
+    cannot be made smaller than :data:`FIELD_COPY_MAX_SHARE` of the faces."""
     n = int(opts.field_proxy_faces or 0)
     if n <= 0 or mesh.n_faces <= n:
         return None
@@ -752,20 +761,17 @@ def field_copy(mesh: Mesh, opts: FieldOptions, progress: Progress) -> Mesh | Non
         return None
     progress.message(f"geometry prior: the field of {mesh.n_faces} faces solved on a copy of {n} ...")
     with progress.stage("field copy"):
-        try:
-            copy = from_arrays(*decimate(mesh.V, mesh.F, n, compact=True))
-        except InputError:
-            return None
+        copy = decimated_copy(mesh.V, mesh.F, n)
     # a decimation that stopped far above the size asked (flat parts it will not collapse)
-    return copy if copy.n_faces <= FIELD_COPY_MAX_SHARE * mesh.n_faces else None
+    return copy if copy is not None and copy.n_faces <= FIELD_COPY_MAX_SHARE * mesh.n_faces else None
 
 
 def _geometric_field_on_copy(mesh: Mesh, copy: Mesh, prior: str, opts: FieldOptions, progress: Progress):
     """The geometric field of ``mesh`` solved on its decimated ``copy`` (at the mesh's quad
     size, the copy's curvature fitted on itself) and carried back face by face
     (:func:`crosslift.quad.working_mesh.carry_field_to_finer`: each input face takes the cross of
-    a copy face near its centre, turned into its plane); the input's own sharp features then keep their
-    hard values, and the singularities and diagnostics are the input's."""
+    the copy face closest to its centre, turned into its plane); the input's own sharp features
+    then keep their hard values, and the singularities and diagnostics are the input's."""
     h = target_edge_length(mesh.V, mesh.F)
     inner = replace(opts, field_proxy_faces=0)
     fr = geometric_field(copy, prior, inner, progress=progress, h=h)

@@ -16,10 +16,9 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components, dijkstra
-
 from scipy.spatial import cKDTree
 
-from crosslift.core.geometry import face_areas, tangent_basis, to_complex
+from crosslift.core.geometry import face_areas, tangent_basis, to_complex, to_world
 from crosslift.core.topology import EdgeTopology
 from crosslift.field.power_field import PowerFieldSolver
 from crosslift.field.singularities import vertex_indices
@@ -174,11 +173,12 @@ REFERENCE_PROXY_FACES = 250_000
 
 
 def proxy_reference_index(V, F, proxy, n: int = 4, hard_faces=None, hard_values=None,
-                          eigen_tol: float = REFERENCE_EIGEN_TOL, **solve_kw) -> np.ndarray:
+                          eigen_tol: float = REFERENCE_EIGEN_TOL, frames=None, **solve_kw) -> np.ndarray:
     """The reference of :func:`drop_costly_regions` solved on a decimated copy ``proxy``
     ``(Vp, Fp)`` of ``(V, F)``: the smoothest field there (with the hard constraints carried
     over: a copy face takes the one of the input face nearest its centre, its direction projected
     into the copy face's plane), each of its singular vertices counted at the nearest input vertex.
+    ``frames``: ``(bx, by)`` of :func:`tangent_basis` of ``(V, F)`` when already computed.
 
     Returns
     -------
@@ -198,10 +198,9 @@ def proxy_reference_index(V, F, proxy, n: int = 4, hard_faces=None, hard_values=
         fi = cKDTree(V[F].mean(1)).query(Vp[Fp].mean(1))[1]
         hf = np.flatnonzero(hard[fi])
         if len(hf):
-            bx, by, _ = tangent_basis(V, F)
+            bx, by = tangent_basis(V, F)[:2] if frames is None else frames
             src = fi[hf]
-            u = np.exp(1j * np.angle(value[src]) / n)
-            d = bx[src] * u.real[:, None] + by[src] * u.imag[:, None]
+            d = to_world(np.exp(1j * np.angle(value[src]) / n), bx[src], by[src])
             z = to_complex(d, sp_solver.bx[hf], sp_solver.by[hf])
             ok = np.abs(z) > 1e-6
             hf, hv = hf[ok], (z[ok] / np.abs(z[ok])) ** n
