@@ -380,8 +380,7 @@ def quad_areas_of(Vq, Q):
 
 def in_band(star, areas, band):
     """(o, s): whether every quad of each vertex of ``star`` has its area (o, n) within ``band``."""
-    inside = (areas >= band[0]) & (areas <= band[1])
-    return np.minimum.reduceat(inside.astype(np.int8), star.start, axis=1) > 0
+    return star.least(((areas >= band[0]) & (areas <= band[1])).astype(np.int8)) > 0
 
 
 def squaring_moves(Vq, star, S, frames, L, slide, project, beta, gain, floor, steps, area_band=None):
