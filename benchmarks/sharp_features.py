@@ -2,7 +2,9 @@
 their rims become quad edges.
 
 Per mesh: the edges sharper than 35 degrees, their chains (``crosslift.field.sharp_chains``), the
-longest chains with their length in default quad edges and roughness, and what the default keeps.
+longest chains with their length in default quad edges and roughness, and what the default keeps;
+the share of the bending on creases at least a quad long (``faceted_share``: at 0.5 or more the
+mesh is faceted and every edge above 35 degrees guides the field without being held).
 With ``--quads``, the geometry prior's quads with the default and with ``--sharp-edges 0``: quad
 count, mean / min scaled Jacobian, and the share of the default rims' edge midpoints within
 0.05 quad edges of a quad edge (the chord of a curved rim sags by up to about 0.01 quad edges).
@@ -24,7 +26,7 @@ import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 DEFAULT = ["fandisk", "teapot", "rocker-arm", "screwdriver", "3holes", "bumpy-cube", "bunny", "cow", "homer",
-           "fertility", "camelhead", "spot", "suzanne", "barber_pole"]
+           "fertility", "camelhead", "spot", "suzanne", "horse_quad", "cheburashka", "lilium", "woody", "barber_pole"]
 
 
 def load(name):
@@ -68,8 +70,9 @@ def chain_table(name, mesh):
     n = np.bincount(c.chains.chain, minlength=len(c.chains)) if len(c.chains) else np.zeros(0, int)
     top = np.argsort(-n)[:3]
     longest = ", ".join(f"{n[k]} edges {c.chains.length[k] / h:.1f} h rough {c.chains.roughness[k]:.3f}" for k in top)
+    guides = f"{len(c.guides)} guides" if len(c.guides) else "-"
     print(f"| {name} | {len(mesh.F)} | {len(c.chains.edges)} | {len(c.chains)} | {longest or '-'} | "
-          f"{int(c.kept.sum())} ({len(c.edges)} edges) |", flush=True)
+          f"{int(c.kept.sum())} ({len(c.edges)} edges) | {c.faceted:.2f} | {guides} |", flush=True)
     return c
 
 
@@ -92,8 +95,8 @@ def main(argv=None) -> int:
     ap.add_argument("--meshes", nargs="+", default=DEFAULT)
     ap.add_argument("--quads", action="store_true", help="also mesh the ones with default features")
     args = ap.parse_args(argv)
-    print("| mesh | faces | edges > 35° | chains | longest chains | kept by default |")
-    print("|---|---|---|---|---|---|")
+    print("| mesh | faces | edges > 35° | chains | longest chains | kept by default | faceted share | faceted guides |")
+    print("|---|---|---|---|---|---|---|---|")
     meshes = {name: load(name) for name in args.meshes}
     found = [name for name, mesh in meshes.items() if len(chain_table(name, mesh).edges)]
     if args.quads and found:

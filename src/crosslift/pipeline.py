@@ -503,7 +503,9 @@ class FieldResult:
         geometric priors.
     feature_edges : (k, 2) int64 or None
         Vertex pairs of the edges the field was hard-constrained to (sharp and artist-marked);
-        the quad stage makes them quad edges.
+        the quad stage makes them quad edges. The creases of a faceted mesh, which constrain the
+        field too but only guide the quads (``diagnostics["sharp_features"]["faceted_guides"]``,
+        :func:`crosslift.field.sharp_chains.choose_sharp_edges`), are not among them.
     """
 
     power: np.ndarray
@@ -526,8 +528,9 @@ def _hard_constraints(mesh: Mesh, opts: FieldOptions, solver: PowerFieldSolver, 
                       progress: Progress, h: float | None = None):
     """Hard constraints along the sharp edges (:func:`choose_sharp_edges`), the artist's
     feature edges and the feature lines of the attributes (``feature_lines``,
-    :func:`crosslift.mesh.features.feature_line_edges`): ``(faces, values, edges)``, and the choice in ``diagnostics["sharp_features"]``
-    (said on ``progress`` when the default found chains)."""
+    :func:`crosslift.mesh.features.feature_line_edges`): ``(faces, values, edges)``, the edges
+    those the quad stage holds on quad edges (all but the guides of a faceted mesh), and the choice
+    in ``diagnostics["sharp_features"]`` (said on ``progress`` when the default found chains)."""
     # the chain lengths are measured against the default quad size: decided from the mesh alone
     if opts.sharp_edges is not None:
         h = None
@@ -535,20 +538,23 @@ def _hard_constraints(mesh: Mesh, opts: FieldOptions, solver: PowerFieldSolver, 
         h = target_edge_length(mesh.V, mesh.F)
     choice = choose_sharp_edges(mesh.V, mesh.F, opts.sharp_edges, h, solver.topo)
     diagnostics["sharp_features"] = choice.summary()
-    if choice.mode == "auto" and len(choice.edges):
+    if choice.mode == "auto" and len(choice.all_edges):
         progress.message(choice.line())
-    edges = [choice.edges]
+    edges = [choice.all_edges]
     if opts.feature_edges is not None:
         edges.append(edge_indices(solver.topo, opts.feature_edges))
     if opts.feature_lines:
         # material borders, UV seams: hard constraints like sharp edges, and quad edges
         edges.append(feature_line_edges(mesh, opts.feature_lines, solver.topo))
+    # the creases of a faceted mesh guide the field only (unless the artist marked them too): the
+    # quad stage holds the other edges on quad edges
+    guide_only = np.setdiff1d(choice.guides, np.concatenate(edges[1:])) if len(edges) > 1 else choice.guides
     edges = np.concatenate(edges)
     if len(edges) == 0:
         return None, None, edges
     hf, hv, used = edge_constraints(mesh.V, mesh.F, edges, opts.n, topo=solver.topo)
     diagnostics["sharp_edges"] = int(len(used))
-    return hf, hv, used
+    return hf, hv, np.setdiff1d(used, guide_only)
 
 
 def _finish(mesh, solver, power, opts, view_fields, diagnostics, hard_faces, hard_edges) -> FieldResult:

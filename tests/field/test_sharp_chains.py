@@ -3,6 +3,7 @@
 import os
 
 import numpy as np
+import pytest
 import trimesh
 
 from crosslift.core.topology import edge_topology
@@ -12,11 +13,13 @@ from crosslift.field.sharp_chains import (
     MAX_ROUGHNESS,
     MIN_CHAIN_QUADS,
     choose_sharp_edges,
+    faceted_share,
     feature_chains,
     sharp_chains,
 )
 from crosslift.mesh import from_arrays, load_mesh
 from crosslift.quad.size import target_edge_length
+from quad.helpers import grid_square
 from synthetic import SHARED  # noqa: E402
 
 
@@ -129,7 +132,65 @@ def test_fandisk_rims_are_constrained_and_organic_meshes_get_none():
     choice = _default(fandisk)
     # nearly all of its 716 edges above 35 degrees lie on the rims
     assert choice.kept.sum() >= 30 and len(choice.edges) >= 0.95 * len(choice.chains.edges)
+    assert len(choice.guides) == 0
     for name in ("bunny.off", "cow.obj", "suzanne.obj"):
         m = load_mesh(os.path.join(SHARED, name))
         c = _default(m)
         assert len(c.chains.edges) > 100 and len(c.edges) == 0, name
+        # the low-poly suzanne is faceted: its creases guide the field; the scans' do not
+        assert (len(c.guides) == len(c.chains.edges)) == (name == "suzanne.obj"), name
+
+
+def _prism(sections=8):
+    p = trimesh.creation.cylinder(radius=1.0, height=2.0, sections=sections)
+    return from_arrays(p.vertices, p.faces)
+
+
+def test_a_low_poly_prism_is_faceted_and_its_creases_guide_the_field():
+    m = _prism()
+    choice = _default(m)
+    topo = edge_topology(m.F, len(m.V))
+    every = sharp_edges(m.V, m.F, 35.0, topo)
+    # 8 side edges (45 degrees) and 16 rim edges (90): all of its bending, each edge many quads long
+    assert len(every) == 24 and choice.faceted == pytest.approx(1.0)
+    # no chain is long and steady enough (the rims have 8 edges), so none is held on quad edges ...
+    assert len(choice.edges) == 0
+    # ... but every crease guides the field
+    assert set(choice.guides) == set(every) and set(choice.all_edges) == set(every)
+    assert choice.line().startswith("faceted mesh (100% of its bending")
+    assert choice.summary()["faceted_guides"] == 24
+
+
+def test_smooth_and_cad_meshes_are_not_faceted():
+    m = _noisy_sphere()
+    choice = _default(m)
+    assert choice.faceted < 0.5 and len(choice.guides) == 0
+    # the box's rims are held chains, and its facets are finer than the quads
+    box = _default(_box())
+    assert len(box.guides) == 0 and box.kept.all()
+    # a flat sheet has no bending at all
+    V, F = grid_square()
+    assert faceted_share(V, F, 0.1) == 0.0
+
+
+def test_faceted_creases_constrain_the_field_but_are_not_quad_edges():
+    from crosslift.pipeline import FieldOptions, geometric_field
+
+    m = _prism()
+    fr = geometric_field(m, "geometry", FieldOptions())
+    assert fr.diagnostics["sharp_edges"] == 24
+    assert fr.feature_edges is not None and len(fr.feature_edges) == 0
+    # the faces along a side edge have a cross direction along it (the side's triangles)
+    topo = edge_topology(m.F, len(m.V))
+    side = [e for e in sharp_edges(m.V, m.F, 35.0, topo) if abs(np.diff(m.V[topo.edges[e], 2])[0]) > 1.0]
+    assert len(side) == 8
+    for e in side:
+        d = m.V[topo.edges[e, 1]] - m.V[topo.edges[e, 0]]
+        d /= np.linalg.norm(d)
+        for f in topo.edge_faces[e]:
+            c = abs(float(np.dot(fr.face_dirs[f], d)))
+            # one of the cross's two axes lies along the edge
+            assert min(abs(c), abs(1 - c)) < 1e-6
+    # with --sharp-edges 0 nothing is constrained
+    off = geometric_field(m, "geometry", FieldOptions(sharp_edges=0.0))
+    assert off.diagnostics["sharp_edges"] == 0

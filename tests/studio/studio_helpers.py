@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import os
 import re
+import signal
 import subprocess
 import sys
 import time
@@ -86,6 +87,12 @@ def field_helix_error_deg(field_npz) -> float:
     return float(np.rad2deg(err).mean())
 
 
+def _default_sigint():
+    # a test run started in the background of a non-interactive shell ignores SIGINT, and an
+    # ignored signal stays ignored in its children: the studio must see its Ctrl-C as a terminal's
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def start_studio(mesh, out, *extra, timeout=60.0):
     """``crosslift studio MESH -o OUT --no-browser ...`` as a subprocess; returns
     (process, base URL, token, the first stdout line)."""
@@ -95,7 +102,7 @@ def start_studio(mesh, out, *extra, timeout=60.0):
     with open(log, "w") as err:
         proc = subprocess.Popen([sys.executable, "-m", "crosslift", "studio", str(mesh), "-o", str(out),
                                  "--no-browser", *map(str, extra)], stdout=subprocess.PIPE, stderr=err, text=True,
-                                env=env)
+                                env=env, preexec_fn=_default_sigint)
     proc.stderr_path = log
     t0 = time.time()
     line = proc.stdout.readline().rstrip("\n")

@@ -9,11 +9,18 @@ it is long compared with the quad size, bends the same way along its length (all
 concave) and keeps its angle (noise flickers around the threshold). Only those chains are
 constrained by default (:func:`choose_sharp_edges`); ``--sharp-edges DEG`` keeps the paper's rule
 of every edge above DEG, ``--sharp-edges 0`` constrains none.
+
+A low-poly mesh (a box-modelled head, a game asset) is the other way round: its facets are larger
+than the quads, so every crease is a fold the quads see, and most of its bending sits on them
+(:func:`faceted_share`). There the default is the paper's rule too, every edge above 35 degrees,
+as guides of the field: a network of creases meeting at all angles cannot be held on the integer
+iso-lines of one map (on suzanne every attempt tore it), so the quads follow them without being
+pinned to them.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
@@ -43,6 +50,13 @@ MIN_SIGN_AGREEMENT = 0.9
 # median change of the angle from one edge to the next over the chain's median angle: a
 # crease keeps its angle or changes it slowly, noise flickers
 MAX_ROUGHNESS = 0.02
+# a mesh is faceted at the quad scale when at least this share of its bending (the sum of length
+# times |dihedral angle| over the interior edges, quad.size's k) lies on sharp edges at least
+# FACET_EDGE_QUADS quad edges long: the low-poly suzanne has 0.70; the organic and CAD meshes of
+# ../shared at most 0.32 (horse_quad 0.32, cow 0.31, bunny 0.14, fandisk 0.00: its rims are
+# finer than the quads) (benchmarks/README.md, "Faceted meshes")
+FACETED_SHARE = 0.5
+FACET_EDGE_QUADS = 1.0
 
 
 @dataclass
@@ -224,6 +238,11 @@ class SharpChoice:
         The chains kept (``auto`` only).
     h : float or None
         The quad edge length the chain lengths were measured against (``auto`` only).
+    guides : (g,) int64
+        Edges that constrain the field but are not held on quad edges: the creases of a
+        faceted mesh (``auto`` only).
+    faceted : float or None
+        :func:`faceted_share` of the mesh (``auto`` only).
     """
 
     edges: np.ndarray
@@ -232,6 +251,13 @@ class SharpChoice:
     chains: SharpChains | None = None
     kept: np.ndarray | None = None
     h: float | None = None
+    guides: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    faceted: float | None = None
+
+    @property
+    def all_edges(self) -> np.ndarray:
+        """The edges the field is constrained to: those held on quad edges and the guides."""
+        return np.union1d(self.edges, self.guides).astype(np.int64)
 
     def summary(self) -> dict:
         """For the diagnostics: what was chosen, with the thresholds of the automatic choice."""
@@ -242,7 +268,7 @@ class SharpChoice:
                        chains_found=int(len(self.chains)), h=float(self.h), min_chain_quads=MIN_CHAIN_QUADS,
                        min_chain_edges=MIN_CHAIN_EDGES, max_roughness=MAX_ROUGHNESS,
                        chain_lengths_h=[round(float(x) / self.h, 2) for x in self.chains.length[kept]],
-                       line=self.line())
+                       faceted_share=self.faceted, faceted_guides=int(len(self.guides)), line=self.line())
         return out
 
     def line(self) -> str:
@@ -252,6 +278,11 @@ class SharpChoice:
         if self.mode == "angle":
             return f"{len(self.edges)} sharp edges above {self.angle:g} degrees constrained (--sharp-edges)"
         n, m = int(self.kept.sum()), int(len(self.edges))
+        if len(self.guides):
+            held = f", {n} chains ({m} edges) of them held on quad edges" if n else ""
+            return (f"faceted mesh ({self.faceted:.0%} of its bending on creases longer than a quad): its "
+                    f"{len(self.all_edges)} edges above {self.angle:g} degrees guide the field{held}; "
+                    "--sharp-edges 0 turns it off")
         if n == 0:
             return (f"no sharp feature chains ({len(self.chains.edges)} edges above {self.angle:g} degrees, none "
                     "in a long steady chain); --sharp-edges DEG constrains every edge above DEG")
@@ -271,4 +302,25 @@ def choose_sharp_edges(V, F, sharp_edges: float | None, h: float, topo=None) -> 
         return SharpChoice(edges_above(V, F, float(sharp_edges), topo), "angle", float(sharp_edges))
     chains = sharp_chains(V, F, SHARP_ANGLE, topo=topo)
     kept = feature_chains(chains, h, topo)
-    return SharpChoice(chains.edges[kept[chains.chain]], "auto", SHARP_ANGLE, chains, kept, float(h))
+    held = chains.edges[kept[chains.chain]]
+    share = faceted_share(V, F, h, SHARP_ANGLE, topo)
+    guides = np.setdiff1d(chains.edges, held) if share >= FACETED_SHARE else np.zeros(0, np.int64)
+    return SharpChoice(held, "auto", SHARP_ANGLE, chains, kept, float(h), guides.astype(np.int64), share)
+
+
+def faceted_share(V, F, h: float, angle_deg: float = SHARP_ANGLE, topo=None,
+                  min_quads: float = FACET_EDGE_QUADS) -> float:
+    """The share of a mesh's bending (length times |dihedral angle|, summed over the interior
+    edges) on edges sharper than ``angle_deg`` and at least ``min_quads * h`` long: near 1 for a
+    low-poly mesh whose facets are larger than the quads, near 0 for a fine mesh of a smooth
+    shape (its sharp edges, if any, are shorter than a quad), and 0 for a flat one."""
+    V = np.asarray(V, dtype=np.float64)
+    topo = topo if topo is not None else edge_topology(np.asarray(F, dtype=np.int64), len(V))
+    ang = np.abs(dihedral_angles(V, F, topo))
+    length = np.linalg.norm(V[topo.edges[:, 1]] - V[topo.edges[:, 0]], axis=1)
+    bend = np.where(topo.interior, length * ang, 0.0)
+    total = float(bend.sum())
+    if not total > 0:
+        return 0.0
+    crease = (ang > np.deg2rad(angle_deg)) & (length >= min_quads * float(h))
+    return float(bend[crease].sum() / total)

@@ -475,6 +475,22 @@ def repair_topology(Vq, Q, vface, vkey, roles, reach):
 # 1.28 at 2 %); the mean SJ 0.9748, 0.9778, 0.9761. A parameter of extract_quads.
 KEEP_AREAS = 0.03
 
+# sweeps of the corner-angle step at most (quad.relax.square_quads stops earlier once no move
+# gains): 10 leave it short of where it settles on meshes whose quads cross creases (suzanne's
+# faceted head: 0.9837 after 10, 0.9850 after 20, 0.9855 after 30, 0.9858 after 50); over the 16
+# shared meshes 30 raise the mean SJ by 0.0006 and lower none (benchmarks/README.md, "Squaring
+# sweeps"). Above SQUARE_LARGE_QUADS quads 10: there the quads are finer than the shape's
+# features, the further sweeps gain 0.0006 (a 19490-quad scan: 0.99334 -> 0.99390) for 2 s of a
+# 25-s run, and large inputs have a time target against QuadriFlow
+SQUARE_SWEEPS = 30
+SQUARE_SWEEPS_LARGE = 10
+SQUARE_LARGE_QUADS = 15000
+
+
+def default_square_sweeps(n_quads: int) -> int:
+    """The corner-angle step's sweeps for a mesh of ``n_quads`` quads (see SQUARE_SWEEPS)."""
+    return SQUARE_SWEEPS if n_quads <= SQUARE_LARGE_QUADS else SQUARE_SWEEPS_LARGE
+
 
 def density_keep_areas(param, keep_areas):
     """``keep_areas`` where the map ``param`` has a non-uniform density, else None."""
@@ -485,7 +501,7 @@ def density_keep_areas(param, keep_areas):
 
 
 def improve_quads(Vq, Q, V, F, vkey, roles, relax_iterations, polish, boundary_corner, polish_rounds,
-                  deadline=None, square_sweeps=10, keep_areas=None):
+                  deadline=None, square_sweeps=None, keep_areas=None):
     """Improvement steps (CrossLift Sec. 4.1 after extraction; not part of QEx): tangential
     relaxation of the badly shaped quads (:func:`relax_quads`),
     then the polish of the quads below SJ ``polish`` (:func:`untangle_quads` with
@@ -494,6 +510,8 @@ def improve_quads(Vq, Q, V, F, vkey, roles, relax_iterations, polish, boundary_c
     corner-angle optimization of every vertex (:func:`square_quads`; the same boundary
     vertices slide, and of the feature vertices only those on edges the map held stay; with
     ``keep_areas``, no quad's area changes there by more than that share). Returns the new ``Vq``."""
+    if square_sweeps is None:
+        square_sweeps = default_square_sweeps(len(Q))
     quad_boundary = boundary_vertices(Q, len(Vq))
     # feature vertices stay put, unless a quad they belong to is inverted: a folded quad is
     # worse than a feature line bent by a fraction of a quad
@@ -524,7 +542,7 @@ def improve_quads(Vq, Q, V, F, vkey, roles, relax_iterations, polish, boundary_c
 
 def extract_quads(param, snap: float = 1e-6, relax_iterations: int = 10,
                   sharp_angle: float = 60.0, polish: float = 0.98, boundary_corner: float = 30.0,
-                  polish_rounds: int = 20, square_sweeps: int = 10, deadline=None,
+                  polish_rounds: int = 20, square_sweeps: int | None = None, deadline=None,
                   keep_areas: float = KEEP_AREAS) -> "QuadMesh":
     """Extract the quads of an integer-grid map.
 
@@ -547,10 +565,11 @@ def extract_quads(param, snap: float = 1e-6, relax_iterations: int = 10,
     boundary_corner : float
     polish_rounds : int
         Rounds of each of the three polish passes.
-    square_sweeps : int
+    square_sweeps : int, optional
         Sweeps of the corner-angle optimization after the polish (:func:`square_quads`: every
         vertex climbs the SJ of its own quads on the surface, boundary ones along the boundary,
-        no quad falls below ``min(its vertex's worst quad, 0.9)``; 0: off).
+        no quad falls below ``min(its vertex's worst quad, 0.9)``; 0: off; None: 30, or 10 above
+        15000 quads, :func:`default_square_sweeps`).
     keep_areas : float
         Where the map has a density asked for (``parameterize(density=)``, not uniform), the
         corner-angle step changes no quad's area by more than this share, so that the sizes stay
@@ -590,6 +609,8 @@ def extract_quads(param, snap: float = 1e-6, relax_iterations: int = 10,
     chk = check_quad_mesh(Q, len(Vq))
     hole_vertices = int(np.sum(boundary_vertices(Q, len(Vq)) & ~roles.input_boundary))
     Vraw = Vq
+    if square_sweeps is None:
+        square_sweeps = default_square_sweeps(len(Q))
     if relax_iterations > 0 and len(Q):
         Vq = improve_quads(Vq, Q, V, F, vkey, roles, relax_iterations, polish, boundary_corner, polish_rounds,
                            deadline, square_sweeps, keep_areas=density_keep_areas(param, keep_areas))

@@ -27,21 +27,38 @@ def quad_size(V, F, s: float = 16.0) -> float:
     -------
     float
         Dimensionless gradient size: the number of quad edges along the bounding-box diagonal
-        (see the module docstring). ``k / sqrt(A)`` is floored at 4 so that flat or tiny meshes
-        still get ``g >= 2 s``.
+        (see the module docstring). ``k / sqrt(A)`` is floored by :func:`outline_ratio`, so that
+        a flat or nearly flat open sheet, where the paper's ``k`` (interior edges only) is 0 or
+        small, gets quads that resolve its outline, and at 4 (``g >= 2 s``) for anything else.
     """
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)
     if s <= 0 or not np.isfinite(s):
         raise InputError(f"the quad scale must be a positive number, got {s}")
-    k, A = total_curvature_and_area(V, F)
+    k, A, P = _measures(V, F)
     ratio = k / np.sqrt(A) if A > 0 else 0.0
-    return float(s * np.sqrt(max(ratio, 4.0)))
+    return float(s * np.sqrt(max(ratio, outline_ratio(P, A), 4.0)))
 
 
-# the last meshes' (k, A) of total_curvature_and_area: a run asks for its quad size at several
-# stages (the field's sharp features and smoothing, the map, the count calibration), and on
-# millions of faces each answer walks every edge (seconds)
+def outline_ratio(perimeter: float, area: float) -> float:
+    """The floor of ``k / sqrt(A)`` for an open sheet: ``pi P / sqrt(2 A)`` for its boundary
+    length ``P`` and area ``A``.
+
+    The paper's ``k`` sums the interior edges only, so a flat sheet has none and the formula gives
+    no size (a floor of 4 alone gives 242 quads on woody's 1267 triangles, three across a hand,
+    where the singularities its round ends need hold the mean SJ at 0.977). A sheet is here sized as
+    the thin closed slab it is a side of: the slab's rim is two right-angle folds along ``P``
+    (``k = pi P``) on twice the area. That floor is above the curved shapes' own ratio only for
+    nearly flat sheets: of the shared meshes only woody (18.3 / sqrt 2 = 12.9: 810 quads, SJ 0.988;
+    benchmarks/README.md, "Flat sheets"); lilium's petals keep their 9.3 (outline 7.9)."""
+    if not (area > 0 and perimeter > 0):
+        return 0.0
+    return float(np.pi * perimeter / np.sqrt(2.0 * area))
+
+
+# the last meshes' (k, A, P) of _measures: a run asks for its quad size at several stages (the
+# field's sharp features and smoothing, the map, the count calibration), and on millions of faces
+# each answer walks every edge (seconds)
 _SIZE_CACHE: list = []
 _SIZE_CACHE_LEN = 4
 
@@ -52,9 +69,9 @@ def _fingerprint(V, F) -> tuple:
     return (id(V), id(F), V.shape, F.shape, float(V.sum()), int(F.sum()))
 
 
-def total_curvature_and_area(V, F) -> tuple[float, float]:
-    """``k``, the sum over interior edges of length times |dihedral angle|, and the area ``A``
-    of the mesh (the two numbers of :func:`quad_size`), remembered for the last few meshes."""
+def _measures(V, F) -> tuple[float, float, float]:
+    """``(k, A, P)``: :func:`total_curvature_and_area` and the boundary length, remembered for the
+    last few meshes."""
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)
     key = _fingerprint(V, F)
@@ -64,10 +81,18 @@ def total_curvature_and_area(V, F) -> tuple[float, float]:
     topo = edge_topology(F, len(V))
     theta = dihedral_angles(V, F, topo)
     length = np.linalg.norm(V[topo.edges[:, 1]] - V[topo.edges[:, 0]], axis=1)
-    value = (float(np.sum(length[topo.interior] * np.abs(theta[topo.interior]))), float(face_areas(V, F).sum()))
+    value = (float(np.sum(length[topo.interior] * np.abs(theta[topo.interior]))), float(face_areas(V, F).sum()),
+             float(np.sum(length[topo.boundary])))
     _SIZE_CACHE.insert(0, (weakref.ref(V), weakref.ref(F), key, value))
     del _SIZE_CACHE[_SIZE_CACHE_LEN:]
     return value
+
+
+def total_curvature_and_area(V, F) -> tuple[float, float]:
+    """``k``, the sum over interior edges of length times |dihedral angle|, and the area ``A``
+    of the mesh (the two numbers of :func:`quad_size`), remembered for the last few meshes."""
+    k, A, _ = _measures(V, F)
+    return k, A
 
 
 def target_edge_length(V, F, scale: float | None = None, target_quads: int | None = None) -> float:
