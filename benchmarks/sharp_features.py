@@ -95,7 +95,8 @@ def main(argv=None) -> int:
     ap.add_argument("--meshes", nargs="+", default=DEFAULT)
     ap.add_argument("--quads", action="store_true", help="also mesh the ones with default features")
     args = ap.parse_args(argv)
-    print("| mesh | faces | edges > 35° | chains | longest chains | kept by default | faceted share | faceted guides |")
+    print("| mesh | faces | edges > 35° | chains | longest chains | kept by default | faceted share "
+          "| faceted guides |")
     print("|---|---|---|---|---|---|---|---|")
     meshes = {name: load(name) for name in args.meshes}
     found = [name for name, mesh in meshes.items() if len(chain_table(name, mesh).edges)]

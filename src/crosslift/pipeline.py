@@ -49,7 +49,7 @@ from crosslift.field.multi_view import (
     single_solve_field,
 )
 from crosslift.field.per_view import image_space_view_field, per_view_field
-from crosslift.field.sharp_chains import choose_sharp_edges
+from crosslift.field.sharp_chains import choose_sharp_edges, release_forced_singularities
 from crosslift.field.power_field import PowerFieldSolver
 from crosslift.field.ransac import ransac_views
 from crosslift.field.singularities import index_geometry, vertex_indices
@@ -537,15 +537,20 @@ def _hard_constraints(mesh: Mesh, opts: FieldOptions, solver: PowerFieldSolver, 
     elif h is None:
         h = target_edge_length(mesh.V, mesh.F)
     choice = choose_sharp_edges(mesh.V, mesh.F, opts.sharp_edges, h, solver.topo)
-    diagnostics["sharp_features"] = choice.summary()
-    if choice.mode == "auto" and len(choice.all_edges):
-        progress.message(choice.line())
-    edges = [choice.all_edges]
+    edges = []
     if opts.feature_edges is not None:
         edges.append(edge_indices(solver.topo, opts.feature_edges))
     if opts.feature_lines:
         # material borders, UV seams: hard constraints like sharp edges, and quad edges
         edges.append(feature_line_edges(mesh, opts.feature_lines, solver.topo))
+    if len(choice.guides) and hasattr(solver, "solve"):
+        # (the field carried from a decimated copy has no solver here: its guides were checked on the copy)
+        release_forced_singularities(choice, mesh.V, mesh.F, solver, np.concatenate(edges) if edges else None,
+                                     opts.n)
+    diagnostics["sharp_features"] = choice.summary()
+    if choice.mode == "auto" and len(choice.all_edges):
+        progress.message(choice.line())
+    edges = [choice.all_edges] + edges
     # the creases of a faceted mesh guide the field only (unless the artist marked them too): the
     # quad stage holds the other edges on quad edges
     guide_only = np.setdiff1d(choice.guides, np.concatenate(edges[1:])) if len(edges) > 1 else choice.guides

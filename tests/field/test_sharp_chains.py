@@ -194,3 +194,45 @@ def test_faceted_creases_constrain_the_field_but_are_not_quad_edges():
     # with --sharp-edges 0 nothing is constrained
     off = geometric_field(m, "geometry", FieldOptions(sharp_edges=0.0))
     assert off.diagnostics["sharp_edges"] == 0
+
+
+def test_guides_that_would_pin_a_whole_turn_around_a_vertex_are_let_go():
+    from crosslift.field.constraints import edge_constraints
+    from crosslift.field.power_field import PowerFieldSolver
+    from crosslift.field.sharp_chains import release_forced_singularities
+    from crosslift.field.singularities import vertex_indices
+    from crosslift.pipeline import run
+
+    # a low-poly capsule: the faces along its 8 meridians, pinned to them, turn the cross by a
+    # whole turn around each pole (index +1: a quad vertex of valence 0)
+    t = trimesh.creation.capsule(height=2, radius=0.6, count=[8, 8])
+    m = from_arrays(t.vertices, t.faces)
+    choice = _default(m)
+    assert choice.faceted >= 0.5 and len(choice.guides) > 0
+    solver = PowerFieldSolver(m.V, m.F, 4)
+    hf, hv, _ = edge_constraints(m.V, m.F, choice.guides, 4, topo=solver.topo)
+    idx = vertex_indices(m.V, m.F, solver.solve(hard_faces=hf, hard_values=hv).field, 4,
+                         geometry=solver.index_geometry)
+    assert idx.max() > 0.3  # the poles
+    n = len(choice.guides)
+    release_forced_singularities(choice, m.V, m.F, solver)
+    assert choice.released == n - len(choice.guides) and choice.released > 0
+    if len(choice.guides):
+        hf, hv, _ = edge_constraints(m.V, m.F, choice.guides, 4, topo=solver.topo)
+        idx = vertex_indices(m.V, m.F, solver.solve(hard_faces=hf, hard_values=hv).field, 4,
+                             geometry=solver.index_geometry)
+        assert idx.max() <= 0.25 + 1e-9 and idx.min() >= -0.5 - 1e-9
+    # the run meshes it (with the pinned poles the map gave no quads)
+    r = run(m, report=False)
+    assert r.metrics["quads"] > 500 and r.metrics["pure_quad"] and r.metrics["manifold"] and not r.metrics["holes"]
+    assert r.field.diagnostics["sharp_features"]["faceted_released"] == choice.released
+
+
+def test_a_valence_six_vertex_is_no_reason_to_let_guides_go():
+    # suzanne's guides give two index -1/2 vertices (valence 6 quad vertices): all 514 are kept
+    from crosslift.field.power_field import PowerFieldSolver
+    from crosslift.field.sharp_chains import release_forced_singularities
+
+    m = load_mesh(os.path.join(SHARED, "suzanne.obj"))
+    choice = release_forced_singularities(_default(m), m.V, m.F, PowerFieldSolver(m.V, m.F, 4))
+    assert len(choice.guides) == 514 and choice.released == 0

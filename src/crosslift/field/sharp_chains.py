@@ -28,7 +28,9 @@ from scipy.sparse.csgraph import connected_components
 
 from crosslift.core.geometry import dihedral_angles
 from crosslift.core.topology import edge_topology
+from crosslift.field.constraints import edge_constraints
 from crosslift.field.constraints import sharp_edges as edges_above
+from crosslift.field.singularities import vertex_indices
 
 # defaults of the automatic choice, measured on the shared meshes (benchmarks/README.md, "Sharp
 # features"): the rims of fandisk, the teapot and the barber pole are chains of 10 to 64 edges whose
@@ -57,6 +59,8 @@ MAX_ROUGHNESS = 0.02
 # finer than the quads) (benchmarks/README.md, "Faceted meshes")
 FACETED_SHARE = 0.5
 FACET_EDGE_QUADS = 1.0
+# rounds of release_forced_singularities: the guides within 1, 2, 3 rings of a forced singularity
+RELEASE_ROUNDS = 3
 
 
 @dataclass
@@ -243,6 +247,9 @@ class SharpChoice:
         faceted mesh (``auto`` only).
     faceted : float or None
         :func:`faceted_share` of the mesh (``auto`` only).
+    released : int
+        Guides let go where they would force a singularity no quad mesh has
+        (:func:`release_forced_singularities`).
     """
 
     edges: np.ndarray
@@ -253,6 +260,7 @@ class SharpChoice:
     h: float | None = None
     guides: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     faceted: float | None = None
+    released: int = 0
 
     @property
     def all_edges(self) -> np.ndarray:
@@ -268,7 +276,8 @@ class SharpChoice:
                        chains_found=int(len(self.chains)), h=float(self.h), min_chain_quads=MIN_CHAIN_QUADS,
                        min_chain_edges=MIN_CHAIN_EDGES, max_roughness=MAX_ROUGHNESS,
                        chain_lengths_h=[round(float(x) / self.h, 2) for x in self.chains.length[kept]],
-                       faceted_share=self.faceted, faceted_guides=int(len(self.guides)), line=self.line())
+                       faceted_share=self.faceted, faceted_guides=int(len(self.guides)),
+                       faceted_released=int(self.released), line=self.line())
         return out
 
     def line(self) -> str:
@@ -280,8 +289,9 @@ class SharpChoice:
         n, m = int(self.kept.sum()), int(len(self.edges))
         if len(self.guides):
             held = f", {n} chains ({m} edges) of them held on quad edges" if n else ""
-            return (f"faceted mesh ({self.faceted:.0%} of its bending on creases longer than a quad): its "
-                    f"{len(self.all_edges)} edges above {self.angle:g} degrees guide the field{held}; "
+            freed = f" ({self.released} let go around vertices they would pin)" if self.released else ""
+            return (f"faceted mesh ({self.faceted:.0%} of its bending on creases longer than a quad): "
+                    f"{len(self.all_edges)} edges above {self.angle:g} degrees guide the field{held}{freed}; "
                     "--sharp-edges 0 turns it off")
         if n == 0:
             return (f"no sharp feature chains ({len(self.chains.edges)} edges above {self.angle:g} degrees, none "
@@ -324,3 +334,50 @@ def faceted_share(V, F, h: float, angle_deg: float = SHARP_ANGLE, topo=None,
         return 0.0
     crease = (ang > np.deg2rad(angle_deg)) & (length >= min_quads * float(h))
     return float(bend[crease].sum() / total)
+
+
+def release_forced_singularities(choice: SharpChoice, V, F, solver, others=None, n: int = 4,
+                                 rounds: int = RELEASE_ROUNDS) -> SharpChoice:
+    """``choice`` with the guides let go that force a singularity no quad mesh has.
+
+    A ring of faces pinned to creases fixes how far the field turns around what it encloses: the
+    fan of a low-poly cap pinned to its rim, or the faces along the meridians around a pole, turn
+    the cross by a whole turn around one vertex (index +1: a quad vertex of valence 0), which the
+    map then tears at (a low-poly capsule gave no quads, an 8-sided cone 94 quads with holes).
+    Here the smoothest field under the hard constraints of the guides, ``choice.edges`` and
+    ``others`` (edge indices: the artist's, feature lines) is solved (``solver``, a
+    :class:`crosslift.field.power_field.PowerFieldSolver`), and the guides with an end within
+    ``r`` rings of a vertex whose index is above 1/n or below -2/n (for quads: a vertex of valence
+    2 or less, or 7 or more) are let go (``r`` = 1, 2, ... over the rounds). If after ``rounds``
+    rounds such a vertex is left, no guide is kept. The edges held on quad edges are not touched.
+    Returns ``choice`` itself (``guides`` and ``released`` set).
+    """
+    guides = np.asarray(choice.guides, dtype=np.int64)
+    if len(guides) == 0:
+        return choice
+    topo = solver.topo
+    fixed = [np.asarray(choice.edges, np.int64)] + ([np.asarray(others, np.int64)] if others is not None else [])
+    adj = sp.coo_matrix((np.ones(2 * len(topo.edges)), (topo.edges.ravel(), topo.edges[:, ::-1].ravel())),
+                        shape=(len(V), len(V))).tocsr()
+    start = len(guides)
+    for r in range(1, rounds + 2):
+        hf, hv, _ = edge_constraints(V, F, np.concatenate(fixed + [guides]), n, topo=topo)
+        res = solver.solve(hard_faces=hf, hard_values=hv)
+        idx = vertex_indices(V, F, res.field, n, geometry=solver.index_geometry)
+        # the valence n (1 - index) of a quad vertex there: 3 to 6 (index +1/4 to -1/2) are quad
+        # vertices; 2 or less (a whole turn: 0) and 7 or more are not usable ones
+        bad = (idx > 1.0 / n + 1e-6) | (idx < -2.0 / n - 1e-6)
+        if not bad.any():
+            break
+        if r > rounds:
+            guides = guides[:0]
+            break
+        near = bad.astype(np.float64)
+        for _ in range(r):
+            near = near + adj @ near
+        guides = guides[~(near[topo.edges[guides]] > 0).any(axis=1)]
+        if len(guides) == 0:
+            break
+    choice.guides = guides
+    choice.released = int(start - len(guides))
+    return choice
