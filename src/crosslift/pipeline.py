@@ -544,11 +544,14 @@ def _hard_constraints(mesh: Mesh, opts: FieldOptions, solver: PowerFieldSolver, 
         # material borders, UV seams: hard constraints like sharp edges, and quad edges
         edges.append(feature_line_edges(mesh, opts.feature_lines, solver.topo))
     if len(choice.guides) and hasattr(solver, "solve"):
-        # (the field carried from a decimated copy has no solver here: its guides were checked on the copy)
         release_forced_singularities(choice, mesh.V, mesh.F, solver, np.concatenate(edges) if edges else None,
                                      opts.n)
+    elif len(choice.guides):
+        # the field carried from a decimated copy (no solver here) followed the copy's own checked
+        # guides; unchecked ones are not pinned on the input
+        choice.released, choice.guides = int(len(choice.guides)), choice.guides[:0]
     diagnostics["sharp_features"] = choice.summary()
-    if choice.mode == "auto" and len(choice.all_edges):
+    if choice.mode == "auto" and (len(choice.all_edges) or choice.released):
         progress.message(choice.line())
     edges = [choice.all_edges] + edges
     # the creases of a faceted mesh guide the field only (unless the artist marked them too): the

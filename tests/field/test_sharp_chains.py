@@ -225,7 +225,10 @@ def test_guides_that_would_pin_a_whole_turn_around_a_vertex_are_let_go():
     # the run meshes it (with the pinned poles the map gave no quads)
     r = run(m, report=False)
     assert r.metrics["quads"] > 500 and r.metrics["pure_quad"] and r.metrics["manifold"] and not r.metrics["holes"]
-    assert r.field.diagnostics["sharp_features"]["faceted_released"] == choice.released
+    sf = r.field.diagnostics["sharp_features"]
+    assert sf["faceted_released"] == choice.released
+    if not len(choice.guides):
+        assert sf["line"].startswith("faceted mesh (66% of its bending") and "are let go" in sf["line"]
 
 
 def test_a_valence_six_vertex_is_no_reason_to_let_guides_go():

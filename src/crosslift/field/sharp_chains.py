@@ -287,6 +287,10 @@ class SharpChoice:
         if self.mode == "angle":
             return f"{len(self.edges)} sharp edges above {self.angle:g} degrees constrained (--sharp-edges)"
         n, m = int(self.kept.sum()), int(len(self.edges))
+        if self.released and not len(self.guides):
+            return (f"faceted mesh ({self.faceted:.0%} of its bending on creases longer than a quad): its "
+                    f"{self.released} creases are let go (they would pin a singularity no quad mesh has)"
+                    + (f"; {n} sharp chains ({m} edges) constrained" if n else ""))
         if len(self.guides):
             held = f", {n} chains ({m} edges) of them held on quad edges" if n else ""
             freed = f" ({self.released} let go around vertices they would pin)" if self.released else ""
