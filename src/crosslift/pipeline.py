@@ -525,18 +525,19 @@ class FieldResult:
 
 
 def _hard_constraints(mesh: Mesh, opts: FieldOptions, solver: PowerFieldSolver, diagnostics: dict,
-                      progress: Progress, h: float | None = None):
+                      progress: Progress, h: float | None = None, faceted: bool = True):
     """Hard constraints along the sharp edges (:func:`choose_sharp_edges`), the artist's
     feature edges and the feature lines of the attributes (``feature_lines``,
     :func:`crosslift.mesh.features.feature_line_edges`): ``(faces, values, edges)``, the edges
-    those the quad stage holds on quad edges (all but the guides of a faceted mesh), and the choice
-    in ``diagnostics["sharp_features"]`` (said on ``progress`` when the default found chains)."""
+    those the quad stage holds on quad edges (all but the guides of a faceted mesh; with
+    ``faceted=False``, for the image priors, a faceted mesh gets no guides), and the choice in
+    ``diagnostics["sharp_features"]`` (said on ``progress`` when the default found chains)."""
     # the chain lengths are measured against the default quad size: decided from the mesh alone
     if opts.sharp_edges is not None:
         h = None
     elif h is None:
         h = target_edge_length(mesh.V, mesh.F)
-    choice = choose_sharp_edges(mesh.V, mesh.F, opts.sharp_edges, h, solver.topo)
+    choice = choose_sharp_edges(mesh.V, mesh.F, opts.sharp_edges, h, solver.topo, faceted=faceted)
     edges = []
     if opts.feature_edges is not None:
         edges.append(edge_indices(solver.topo, opts.feature_edges))
@@ -827,7 +828,9 @@ def compute_field(mesh: Mesh, prior, opts: FieldOptions | None = None, out_dir=N
                                                (solver.bx, solver.by, solver.normals))
     diagnostics: dict = {"prior": prior.name, "faces": int(solver.m), "interpolation": opts.interpolation,
                          "sharp_edges": 0, "line_spacing": stages.get("line_spacing", {})}
-    hf, hv, sharp = _hard_constraints(mesh, opts, solver, diagnostics, progress)
+    # the guidance images decide the directions: a faceted mesh's creases are not pinned here
+    # (suzanne's artist wireframe: 7.32 deg from its layout without them, 8.52 with)
+    hf, hv, sharp = _hard_constraints(mesh, opts, solver, diagnostics, progress, faceted=False)
     view_fields, power = solve_stages(solver, render, guidance, dirs, bps, opts, (hf, hv), progress, diagnostics)
     diagnostics["views"] = _view_rows(solver, render, guidance, dirs, bps, view_fields)
     weight = guided_view_weight(solver, render, guidance, bps, view_fields)

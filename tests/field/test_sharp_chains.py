@@ -239,3 +239,11 @@ def test_a_valence_six_vertex_is_no_reason_to_let_guides_go():
     m = load_mesh(os.path.join(SHARED, "suzanne.obj"))
     choice = release_forced_singularities(_default(m), m.V, m.F, PowerFieldSolver(m.V, m.F, 4))
     assert len(choice.guides) == 514 and choice.released == 0
+
+
+def test_image_priors_get_no_faceted_guides():
+    m = load_mesh(os.path.join(SHARED, "suzanne.obj"))
+    h = target_edge_length(m.V, m.F)
+    assert len(choose_sharp_edges(m.V, m.F, None, h).guides) == 514
+    off = choose_sharp_edges(m.V, m.F, None, h, faceted=False)
+    assert len(off.guides) == 0 and len(off.edges) == 0 and off.faceted == pytest.approx(0.70, abs=0.01)

@@ -303,10 +303,13 @@ class SharpChoice:
         return f"{n} sharp chains ({m} edges) constrained by default; --sharp-edges 0 turns it off"
 
 
-def choose_sharp_edges(V, F, sharp_edges: float | None, h: float, topo=None) -> SharpChoice:
+def choose_sharp_edges(V, F, sharp_edges: float | None, h: float, topo=None, faceted: bool = True) -> SharpChoice:
     """The sharp edges to constrain for the ``--sharp-edges`` setting: ``None`` (the default)
-    the edges of the :func:`feature_chains` at the quad edge length ``h``, ``0`` none, ``DEG``
-    every interior edge whose |dihedral angle| exceeds DEG (the paper's rule)."""
+    the edges of the :func:`feature_chains` at the quad edge length ``h``, and on a faceted mesh
+    (:func:`faceted_share` at least :data:`FACETED_SHARE`, and ``faceted``) every other edge above
+    35 degrees as a guide; ``0`` none; ``DEG`` every interior edge whose |dihedral angle| exceeds
+    DEG (the paper's rule). ``faceted=False`` (the image priors: their guidance decides the
+    directions) gives a faceted mesh no guides."""
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)
     topo = topo if topo is not None else edge_topology(F, len(V))
@@ -318,7 +321,7 @@ def choose_sharp_edges(V, F, sharp_edges: float | None, h: float, topo=None) -> 
     kept = feature_chains(chains, h, topo)
     held = chains.edges[kept[chains.chain]]
     share = faceted_share(V, F, h, SHARP_ANGLE, topo)
-    guides = np.setdiff1d(chains.edges, held) if share >= FACETED_SHARE else np.zeros(0, np.int64)
+    guides = np.setdiff1d(chains.edges, held) if faceted and share >= FACETED_SHARE else np.zeros(0, np.int64)
     return SharpChoice(held, "auto", SHARP_ANGLE, chains, kept, float(h), guides.astype(np.int64), share)
 
 
