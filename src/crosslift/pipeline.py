@@ -538,15 +538,15 @@ def _hard_constraints(mesh: Mesh, opts: FieldOptions, solver: PowerFieldSolver, 
     elif h is None:
         h = target_edge_length(mesh.V, mesh.F)
     choice = choose_sharp_edges(mesh.V, mesh.F, opts.sharp_edges, h, solver.topo, faceted=faceted)
-    edges = []
+    others = [np.zeros(0, np.int64)]
     if opts.feature_edges is not None:
-        edges.append(edge_indices(solver.topo, opts.feature_edges))
+        others.append(edge_indices(solver.topo, opts.feature_edges))
     if opts.feature_lines:
         # material borders, UV seams: hard constraints like sharp edges, and quad edges
-        edges.append(feature_line_edges(mesh, opts.feature_lines, solver.topo))
+        others.append(feature_line_edges(mesh, opts.feature_lines, solver.topo))
+    others = np.concatenate(others)
     if len(choice.guides) and hasattr(solver, "solve"):
-        release_forced_singularities(choice, mesh.V, mesh.F, solver, np.concatenate(edges) if edges else None,
-                                     opts.n)
+        release_forced_singularities(choice, mesh.V, mesh.F, solver, others, opts.n)
     elif len(choice.guides):
         # the field carried from a decimated copy (no solver here) followed the copy's own checked
         # guides; unchecked ones are not pinned on the input
@@ -554,11 +554,10 @@ def _hard_constraints(mesh: Mesh, opts: FieldOptions, solver: PowerFieldSolver, 
     diagnostics["sharp_features"] = choice.summary()
     if choice.mode == "auto" and (len(choice.all_edges) or choice.released):
         progress.message(choice.line())
-    edges = [choice.all_edges] + edges
     # the creases of a faceted mesh guide the field only (unless the artist marked them too): the
     # quad stage holds the other edges on quad edges
-    guide_only = np.setdiff1d(choice.guides, np.concatenate(edges[1:])) if len(edges) > 1 else choice.guides
-    edges = np.concatenate(edges)
+    guide_only = np.setdiff1d(choice.guides, others)
+    edges = np.concatenate([choice.all_edges, others])
     if len(edges) == 0:
         return None, None, edges
     hf, hv, used = edge_constraints(mesh.V, mesh.F, edges, opts.n, topo=solver.topo)
@@ -829,7 +828,8 @@ def compute_field(mesh: Mesh, prior, opts: FieldOptions | None = None, out_dir=N
     diagnostics: dict = {"prior": prior.name, "faces": int(solver.m), "interpolation": opts.interpolation,
                          "sharp_edges": 0, "line_spacing": stages.get("line_spacing", {})}
     # the guidance images decide the directions: a faceted mesh's creases are not pinned here
-    # (suzanne's artist wireframe: 7.32 deg from its layout without them, 8.52 with)
+    # (suzanne's artist wireframe: 7.13 deg from its layout without them, 8.52 with;
+    # benchmarks/alignment.py --meshes suzanne)
     hf, hv, sharp = _hard_constraints(mesh, opts, solver, diagnostics, progress, faceted=False)
     view_fields, power = solve_stages(solver, render, guidance, dirs, bps, opts, (hf, hv), progress, diagnostics)
     diagnostics["views"] = _view_rows(solver, render, guidance, dirs, bps, view_fields)

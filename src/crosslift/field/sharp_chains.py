@@ -101,7 +101,8 @@ class SharpChains:
         return self.edges[self.chain == k]
 
 
-def sharp_chains(V, F, angle_deg: float = SHARP_ANGLE, max_turn: float = MAX_TURN, topo=None) -> SharpChains:
+def sharp_chains(V, F, angle_deg: float = SHARP_ANGLE, max_turn: float = MAX_TURN, topo=None,
+                 ang=None) -> SharpChains:
     """Join the edges sharper than ``angle_deg`` into chains.
 
     Two sharp edges belong to one chain when they share a vertex that no other sharp edge
@@ -115,6 +116,9 @@ def sharp_chains(V, F, angle_deg: float = SHARP_ANGLE, max_turn: float = MAX_TUR
     angle_deg : float
     max_turn : float
     topo : EdgeTopology, optional
+    ang : (e,) float64, optional
+        The signed dihedral angles of ``topo.edges`` (:func:`crosslift.core.geometry.dihedral_angles`),
+        when already computed.
 
     Returns
     -------
@@ -123,7 +127,7 @@ def sharp_chains(V, F, angle_deg: float = SHARP_ANGLE, max_turn: float = MAX_TUR
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)
     topo = topo if topo is not None else edge_topology(F, len(V))
-    ang = dihedral_angles(V, F, topo)
+    ang = dihedral_angles(V, F, topo) if ang is None else ang
     sharp = np.flatnonzero(topo.interior & (np.abs(ang) > np.deg2rad(angle_deg)))
     s = len(sharp)
     if s == 0:
@@ -317,23 +321,25 @@ def choose_sharp_edges(V, F, sharp_edges: float | None, h: float, topo=None, fac
         return SharpChoice(np.zeros(0, np.int64), "off", 0.0)
     if sharp_edges is not None:
         return SharpChoice(edges_above(V, F, float(sharp_edges), topo), "angle", float(sharp_edges))
-    chains = sharp_chains(V, F, SHARP_ANGLE, topo=topo)
+    ang = dihedral_angles(V, F, topo)  # once for both
+    chains = sharp_chains(V, F, SHARP_ANGLE, topo=topo, ang=ang)
     kept = feature_chains(chains, h, topo)
     held = chains.edges[kept[chains.chain]]
-    share = faceted_share(V, F, h, SHARP_ANGLE, topo)
+    share = faceted_share(V, F, h, SHARP_ANGLE, topo, ang=ang)
     guides = np.setdiff1d(chains.edges, held) if faceted and share >= FACETED_SHARE else np.zeros(0, np.int64)
     return SharpChoice(held, "auto", SHARP_ANGLE, chains, kept, float(h), guides.astype(np.int64), share)
 
 
 def faceted_share(V, F, h: float, angle_deg: float = SHARP_ANGLE, topo=None,
-                  min_quads: float = FACET_EDGE_QUADS) -> float:
+                  min_quads: float = FACET_EDGE_QUADS, ang=None) -> float:
     """The share of a mesh's bending (length times |dihedral angle|, summed over the interior
     edges) on edges sharper than ``angle_deg`` and at least ``min_quads * h`` long: near 1 for a
     low-poly mesh whose facets are larger than the quads, near 0 for a fine mesh of a smooth
-    shape (its sharp edges, if any, are shorter than a quad), and 0 for a flat one."""
+    shape (its sharp edges, if any, are shorter than a quad), and 0 for a flat one (``ang``: the
+    dihedral angles of ``topo.edges`` when already computed)."""
     V = np.asarray(V, dtype=np.float64)
     topo = topo if topo is not None else edge_topology(np.asarray(F, dtype=np.int64), len(V))
-    ang = np.abs(dihedral_angles(V, F, topo))
+    ang = np.abs(dihedral_angles(V, F, topo) if ang is None else ang)
     length = np.linalg.norm(V[topo.edges[:, 1]] - V[topo.edges[:, 0]], axis=1)
     bend = np.where(topo.interior, length * ang, 0.0)
     total = float(bend.sum())

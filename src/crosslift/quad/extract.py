@@ -501,7 +501,7 @@ def density_keep_areas(param, keep_areas):
 
 
 def improve_quads(Vq, Q, V, F, vkey, roles, relax_iterations, polish, boundary_corner, polish_rounds,
-                  deadline=None, square_sweeps=None, keep_areas=None):
+                  deadline=None, square_sweeps=SQUARE_SWEEPS, keep_areas=None):
     """Improvement steps (CrossLift Sec. 4.1 after extraction; not part of QEx): tangential
     relaxation of the badly shaped quads (:func:`relax_quads`),
     then the polish of the quads below SJ ``polish`` (:func:`untangle_quads` with
@@ -510,8 +510,6 @@ def improve_quads(Vq, Q, V, F, vkey, roles, relax_iterations, polish, boundary_c
     corner-angle optimization of every vertex (:func:`square_quads`; the same boundary
     vertices slide, and of the feature vertices only those on edges the map held stay; with
     ``keep_areas``, no quad's area changes there by more than that share). Returns the new ``Vq``."""
-    if square_sweeps is None:
-        square_sweeps = default_square_sweeps(len(Q))
     quad_boundary = boundary_vertices(Q, len(Vq))
     # feature vertices stay put, unless a quad they belong to is inverted: a folded quad is
     # worse than a feature line bent by a fraction of a quad

@@ -102,8 +102,7 @@ def cancel_close_dipoles(V, F, power_field, h: float, radius: float = 1.0, round
         if not discs:
             break
         free = np.zeros(len(F), dtype=bool)
-        for d in discs:
-            free[d] = True
+        free[np.concatenate(discs)] = True
         if fixed is not None:
             free[np.asarray(fixed, dtype=np.int64)] = False
         if solver is None:

@@ -49,7 +49,7 @@ def outline_ratio(perimeter: float, area: float) -> float:
     where the singularities its round ends need hold the mean SJ at 0.977). A sheet is here sized as
     the thin closed slab it is a side of: the slab's rim is two right-angle folds along ``P``
     (``k = pi P``) on twice the area. That floor is above the curved shapes' own ratio only for
-    nearly flat sheets: of the shared meshes only woody (18.3 / sqrt 2 = 12.9: 810 quads, SJ 0.988;
+    nearly flat sheets: of the shared meshes only woody (18.3 / sqrt 2 = 12.9: 771 quads, SJ 0.9891;
     benchmarks/README.md, "Flat sheets"); lilium's petals keep their 9.3 (outline 7.9)."""
     if not (area > 0 and perimeter > 0):
         return 0.0
