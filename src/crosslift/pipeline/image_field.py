@@ -1,0 +1,390 @@
+"""The field stages of an image prior (Secs. 3.1-3.6): render, guidance, line spacing and
+refinement, directions, back-projection, per-view and multi-view solves, coverage."""
+
+from __future__ import annotations
+
+import os
+import warnings
+
+import numpy as np
+
+from crosslift.errors import CrossLiftWarning, ImageError, SolveError
+from crosslift.field.backproject import back_project
+from crosslift.field.directions import extract_directions
+from crosslift.field.line_spacing import line_spacing, resolved_spacing
+from crosslift.field.multi_view import best_view_weight, multi_view_field, single_solve_field
+from crosslift.field.per_view import image_space_view_field, per_view_field
+from crosslift.field.power_field import PowerFieldSolver
+from crosslift.field.ransac import ransac_views
+from crosslift.mesh.types import Mesh
+from crosslift.pipeline.features import finish_field, hard_constraints
+from crosslift.pipeline.options import AUTO, FieldOptions
+from crosslift.pipeline.results import FieldResult, RenderStage
+from crosslift.progress import Progress
+from crosslift.views.cache import CachedRaycaster, load_rasters, render_key
+from crosslift.views.cameras import canonical_views, fibonacci_views, parse_up, scaled_camera, select_canonical
+from crosslift.views.planning import coverage_summary, enclosed_faces, plan_views
+from crosslift.views.raycast import Raycaster
+from crosslift.views.render import render_views
+
+__all__ = ["make_cameras", "render_stage", "guidance_stage", "line_spacing_stage", "line_scales", "refine_stage",
+           "directions_stage", "backproject_stage", "per_view_stage", "multi_view_stage", "image_stages",
+           "solve_stages", "guided_view_weight", "coverage_line", "enclosed_stage", "reuse_renders", "image_field"]
+
+
+def make_cameras(mesh: Mesh, opts: FieldOptions, info: dict | None = None, enclosed=None) -> list:
+    """The canonical views asked for, then the extra ones: ``extra_views`` Fibonacci views, or
+    with ``"auto"`` the views :func:`crosslift.views.planning.plan_views` adds (``info``, when
+    given, receives what the planner did; ``enclosed``, the mesh's
+    :func:`crosslift.views.planning.enclosed_faces` when already known)."""
+
+    up = parse_up(opts.up)
+    names = select_canonical(opts.views)
+    cams = [c for c in canonical_views(mesh.V, opts.resolution, up=up) if c.name in names]
+    if opts.extra_views != AUTO:
+        return cams + fibonacci_views(mesh.V, opts.extra_views, opts.resolution, up=up)
+    plan = plan_views(mesh.V, mesh.F, cams, weak=opts.coverage_threshold, max_weak_area=opts.weak_area,
+                      budget=int(opts.view_budget), resolution=opts.resolution, up=up, enclosed=enclosed)
+    if info is not None:
+        before = coverage_summary(mesh.V, mesh.F, plan.weights_before, opts.coverage_threshold, plan.enclosed)
+        after = coverage_summary(mesh.V, mesh.F, plan.weights_after, opts.coverage_threshold, plan.enclosed)
+        # the weakly seen share of the area an outside camera can see (what the planner works on)
+        info.update(added=len(plan.cameras), stopped=plan.reason, budget=int(opts.view_budget),
+                    weak_area_before=1.0 - before["covered_visible"],
+                    weak_area_after=1.0 - after["covered_visible"], enclosed_area=after["enclosed"],
+                    views=plan.history)
+    return cams + plan.cameras
+
+
+def render_stage(mesh: Mesh, opts: FieldOptions, cameras=None, info: dict | None = None,
+                 enclosed=None) -> RenderStage:
+    """Render depth, normals, shaded and textured images of every view (the cameras of
+    :func:`make_cameras` unless given)."""
+
+    cams = cameras if cameras is not None else make_cameras(mesh, opts, info, enclosed)
+    return RenderStage(cams, render_views(mesh, cams))
+
+
+def guidance_stage(prior, render: RenderStage, out_dir=None):
+    """Ask the prior for guidance images (crosslift.priors.Guidance)."""
+    g = prior.guidance(render.views, out_dir)
+    if not g.images:
+        raise SolveError(f"prior '{prior.name}' returned no guidance images")
+    for img, v in zip(g.images, g.view):
+        view = render.views[v]
+        H, W = view.raster.face_id.shape
+        if img.shape[:2] != (H, W):
+
+            raise ImageError(f"guidance image for view '{view.name}' is {img.shape[1]}x{img.shape[0]}, "
+                             f"expected {W}x{H}; resize it or render at that resolution")
+    return g
+
+
+def line_spacing_stage(guidance, render: RenderStage, opts: FieldOptions) -> dict:
+    """Line spacing of every guidance image (:func:`crosslift.field.line_spacing.line_spacing`).
+
+    Returns
+    -------
+    dict
+        ``resolved_px`` (the spacing the filters need), ``views``: per image its view, the 10 %
+        quantile of its tile spacings (``spacing_px``, None without lines) and the share of
+        tiles with denser lines; ``dense``: names of the views with too dense lines.
+    """
+    need = resolved_spacing(opts.structure_window)
+    rows, dense = [], []
+    for img, v in zip(guidance.images, guidance.view):
+        view = render.views[v]
+        ls = line_spacing(img, view.raster.mask)
+        q = ls.densest(0.1)
+        rows.append({"view": view.name, "spacing_px": q, "dense_share": ls.dense_share(need),
+                     "resolution": int(view.raster.camera.width)})
+        if q is not None and q < need and view.name not in dense:
+            dense.append(view.name)
+    found = [r["spacing_px"] for r in rows if r["spacing_px"] is not None]
+    summary = (f"densest lines {min(found):.1f} px" if found else "no line repeats found") + (
+        f", {len(dense)} view(s) under {need:g} px" if dense else "")
+    return {"resolved_px": need, "views": rows, "dense": dense, "summary": summary}
+
+
+def line_scales(sizes, spacings, need: float, max_scale: float, max_pixels: int):
+    """Resolution factor per view so that its densest lines reach ``need`` pixels, within the
+    pixel cap.
+
+    Parameters
+    ----------
+    sizes : list of (W, H)
+    spacings : list of float or None
+        Densest line spacing of each view (None: no lines, or resolved).
+    need, max_scale, max_pixels
+        Target spacing, largest factor, pixel cap of all views together.
+
+    Returns
+    -------
+    scales : list of float (>= 1)
+    capped : bool
+        Whether the cap lowered any factor: then every raised view gets the same fraction of
+        its wish (the largest that fits), never below 1.
+    """
+    want = [min(max_scale, need / s) if s is not None and 0 < s < need else 1.0 for s in spacings]
+    px = lambda f: sum(w * h * max(1.0, 1.0 + (x - 1.0) * f) ** 2 for (w, h), x in zip(sizes, want))  # noqa: E731
+    if px(1.0) <= max_pixels:
+        return want, False
+    lo, hi = 0.0, 1.0
+    for _ in range(40):  # bisection on the share of the wished increase
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if px(mid) <= max_pixels else (lo, mid)
+    return [1.0 + (x - 1.0) * lo for x in want], True
+
+
+def refine_stage(mesh: Mesh, prior, render: RenderStage, guidance, spacing: dict, opts: FieldOptions,
+                 out_dir, progress: Progress):
+    """Re-render the views whose lines are too dense at a higher resolution and ask the prior
+    again (all views, so that its per-view seeds and choices stay the same).
+
+    Returns (render, guidance, record of what was done)."""
+    by_view: dict = {}
+    for row in spacing["views"]:
+        if row["spacing_px"] is not None:
+            by_view[row["view"]] = min(by_view.get(row["view"], np.inf), row["spacing_px"])
+    cams = render.cameras
+    scales, capped = line_scales([(c.width, c.height) for c in cams], [by_view.get(c.name) for c in cams],
+                                 spacing["resolved_px"], opts.max_line_scale, int(opts.max_pixels))
+    total = int(sum(c.width * c.height * s * s for c, s in zip(cams, scales)))
+    record = {"scales": {c.name: round(s, 3) for c, s in zip(cams, scales) if s > 1.0},
+              "pixels": total, "max_pixels": int(opts.max_pixels), "cap_hit": capped}
+    if capped:
+        progress.message(f"line refinement: the pixel cap ({int(opts.max_pixels):,} pixels, --max-pixels) "
+                         "is hit; the dense views get less resolution than their lines need")
+    if not record["scales"]:
+        return render, guidance, record
+    rc = Raycaster(mesh.V, mesh.F)
+    with progress.stage("refine dense views") as st:
+        new_cams = [scaled_camera(c, s) if s > 1.0 else c for c, s in zip(cams, scales)]
+        redo = [k for k, s in enumerate(scales) if s > 1.0]
+        fresh = dict(zip(redo, render_views(mesh, [new_cams[k] for k in redo], raycaster=rc)))
+        views = [fresh.get(k, v) for k, v in enumerate(render.views)]
+        render = RenderStage(new_cams, views)
+        guidance = guidance_stage(prior, render, out_dir)
+        st["info"] = ", ".join(f"{k} x{v:.2f}" for k, v in record["scales"].items())
+    return render, guidance, record
+
+
+def directions_stage(guidance, render: RenderStage, opts: FieldOptions) -> list:
+    """Kept per-pixel directions of every guidance image (Sec. 3.2)."""
+
+    out = []
+    for img, v in zip(guidance.images, guidance.view):
+        r = render.views[v].raster
+        out.append(extract_directions(
+            img, r.mask, r.depth, r.camera.fx, opts.magnitude_threshold, opts.coherence_threshold,
+            opts.structure_window, opts.silhouette_px))
+    return out
+
+
+def backproject_stage(mesh: Mesh, render: RenderStage, guidance, directions, basis=None) -> list:
+    """Tangent-space directions and weights of every kept pixel (Sec. 3.3)."""
+
+    return [back_project(mesh.V, mesh.F, render.views[v].raster, d, basis=basis)
+            for d, v in zip(directions, guidance.view)]
+
+
+def per_view_stage(solver: PowerFieldSolver, render: RenderStage, guidance, backprojected,
+                   opts: FieldOptions, directions=None) -> list:
+    """Per-view fields F^b (Sec. 3.5), or the image-space ablation's per-view fields."""
+
+    out = []
+    for k, (bp, v) in enumerate(zip(backprojected, guidance.view)):
+        r = render.views[v].raster
+        if opts.interpolation == "image":
+            out.append(image_space_view_field(solver, r, directions[k], view=v))
+        else:
+            out.append(per_view_field(solver, r.visible_faces(solver.m), bp, r.camera.position, view=v,
+                                      lambda_s=opts.lambda_s, lambda_c=opts.lambda_c))
+    return out
+
+
+def multi_view_stage(solver: PowerFieldSolver, view_fields: list, opts: FieldOptions,
+                     hard=(None, None)):
+    """Multi-view solve (Sec. 3.6), with view RANSAC when asked; returns (power, info)."""
+
+    lc = opts.lambda_c if opts.lambda_c_multi is None else opts.lambda_c_multi
+    kw = dict(lambda_s=opts.lambda_s, lambda_c=lc, hard_faces=hard[0], hard_values=hard[1])
+    info: dict = {}
+    if opts.ransac:
+        rr = ransac_views(solver, view_fields, opts.ransac_iterations, opts.ransac_subset,
+                          opts.ransac_threshold, opts.ransac_min_inliers, opts.seed, **kw)
+        mv = rr.field
+        info["ransac"] = {"inliers": [int(i) for i in rr.inliers], "fallback": rr.fallback,
+                          "view_error_deg": {str(k): float(v) for k, v in rr.errors_deg.items()}}
+    else:
+        mv = multi_view_field(solver, view_fields, **kw)
+    info["coverage"] = mv.coverage
+    info["near_zero_faces"] = int(len(mv.result.near_zero))
+    return mv.field, info
+
+
+def image_stages(mesh: Mesh, prior, opts: FieldOptions, out_dir, progress: Progress, stages: dict, basis):
+    """Render (with the planned views), guidance, line spacing (and the re-rendering of views
+    with too dense lines), directions and back-projection (Secs. 3.1 to 3.3), each recorded in
+    ``stages``; returns (render, guidance, directions, backprojected)."""
+    plan_info = stages.setdefault("view_plan", {})
+    with progress.stage("render") as st:
+        render = stages.get("render") or render_stage(mesh, opts, stages.get("cameras"), plan_info,
+                                                      enclosed_stage(mesh, stages))
+        st["info"] = f"{len(render.cameras)} views at {opts.resolution} px"
+    stages["render"] = render
+    if plan_info:
+        progress.message(f"view planning: {plan_info['added']} views added ({plan_info['stopped']}); weakly "
+                         f"seen area {plan_info['weak_area_before']:.1%} -> {plan_info['weak_area_after']:.1%}")
+    with progress.stage(f"guidance ({prior.name})") as st:
+        guidance = guidance_stage(prior, render, out_dir)
+        reused = guidance.record.get("reused_from") if isinstance(guidance.record, dict) else None
+        st["info"] = f"{len(guidance.images)} images" + (f", reused from {reused}" if reused else "")
+    with progress.stage("line spacing") as st:
+        spacing = line_spacing_stage(guidance, render, opts)
+        st["info"] = spacing["summary"]
+    refine = opts.refine_lines if opts.refine_lines != AUTO else getattr(prior, "cheap_redraw", False)
+    if spacing["dense"] and refine and getattr(prior, "redraws", True):
+        render, guidance, refined = refine_stage(mesh, prior, render, guidance, spacing, opts, out_dir, progress)
+        spacing["refined"] = refined
+        stages["render"] = render
+    elif spacing["dense"]:
+        progress.message(f"lines closer than {spacing['resolved_px']:g} px in view(s) "
+                         f"{', '.join(spacing['dense'])}: the filters miss them; use --refine-lines "
+                         "(or a higher --resolution, or guidance with fewer lines)")
+    stages["guidance"] = guidance
+    with progress.stage("directions") as st:
+        dirs = directions_stage(guidance, render, opts)
+        st["info"] = f"{sum(d.counts['kept'] for d in dirs)} pixels kept"
+    stages["directions"] = dirs
+    with progress.stage("back-projection"):
+        bps = backproject_stage(mesh, render, guidance, dirs, basis)
+    stages["backprojected"] = bps
+    stages["line_spacing"] = {k: v for k, v in spacing.items() if k != "summary"}
+    return render, guidance, dirs, bps
+
+
+def solve_stages(solver: PowerFieldSolver, render: RenderStage, guidance, dirs, bps, opts: FieldOptions,
+                 hard, progress: Progress, diagnostics: dict):
+    """The two-stage interpolation (Secs. 3.5 and 3.6), or the ablation ``opts.interpolation``
+    names; guidance without any direction falls back to the smoothest field. Returns
+    (per-view fields, power field)."""
+    hf, hv = hard
+    if sum(len(bp) for bp in bps) == 0:
+        warnings.warn("the guidance images gave no usable directions (blank or featureless images?); "
+                      "falling back to the smoothest field", CrossLiftWarning)
+        progress.message("warning: no directions found in the guidance images; using the smoothest field")
+        diagnostics["fallback"] = "smooth"
+        return [], solver.solve(hard_faces=hf, hard_values=hv).field
+    if opts.interpolation == "single":
+        with progress.stage("single multi-view solve (ablation)"):
+            return [], single_solve_field(solver, bps, opts.lambda_s, opts.lambda_c, hf, hv).field
+    with progress.stage("per-view solves") as st:
+        view_fields = per_view_stage(solver, render, guidance, bps, opts, dirs)
+        st["info"] = f"{len(view_fields)} views"
+    with progress.stage("multi-view solve") as st:
+        power, info = multi_view_stage(solver, view_fields, opts, hard)
+        st["info"] = f"coverage {info['coverage']:.1%}"
+    diagnostics.update(info)
+    return view_fields, power
+
+
+def _view_rows(solver, render, guidance, dirs, bps, view_fields) -> list:
+    """One diagnostics row per guidance image: pixels kept, constraints, faces seen and defined."""
+    rows = []
+    for k, (d, bp, v) in enumerate(zip(dirs, bps, guidance.view)):
+        # the per-view stage already found each view's visible faces
+        visible = view_fields[k].visible if view_fields else render.views[v].raster.visible_faces(solver.m)
+        row = {"image": k, "view": render.views[v].name, "pixels": d.counts, "constraints": int(len(bp)),
+               "visible_faces": int(visible.sum()),
+               "constrained_faces": int(len(np.unique(bp.faces)))}
+        if view_fields:
+            row["defined_faces"] = int(view_fields[k].defined.sum())
+            row["coverage"] = float(view_fields[k].defined.sum() / max(visible.sum(), 1))
+        rows.append(row)
+    return rows
+
+
+def guided_view_weight(solver: PowerFieldSolver, render: RenderStage, guidance, bps, view_fields) -> np.ndarray:
+    """(m,) best ``w_view`` per face over the views whose guidance reaches it: the per-view
+    fields' defined faces (two-stage), else the faces holding a back-projected constraint."""
+    if view_fields:
+        return best_view_weight(solver, view_fields)
+    best = np.zeros(solver.m)
+    c = solver.V[solver.F].mean(axis=1)
+    for bp, v in zip(bps, guidance.view):
+        f = np.unique(bp.faces)
+        if len(f) == 0:
+            continue
+        l = render.views[v].raster.camera.position - c[f]
+        l /= np.linalg.norm(l, axis=1, keepdims=True)
+        best[f] = np.maximum(best[f], np.einsum("ij,ij->i", l, solver.normals[f]) ** 2)
+    return best
+
+
+def coverage_line(report: dict) -> str:
+    """One line for people: where the guidance does not reach."""
+    line = (f"coverage: {report['no_guidance']:.1%} of the area without guidance, {report['weak_guidance']:.1%} "
+            f"weakly guided (best w_view < {report['weak_threshold']:g})")
+    if report.get("enclosed"):
+        line += (f"; {report['enclosed']:.1%} is enclosed (inside other parts, no camera sees it), "
+                 f"{report['covered_visible']:.1%} of the rest is covered")
+    return line
+
+
+def enclosed_stage(mesh: Mesh, stages: dict) -> np.ndarray:
+    """The faces no outside camera sees (:func:`crosslift.views.planning.enclosed_faces`), cast
+    once per run and kept in ``stages["enclosed"]`` for the view planner and the coverage report."""
+    if stages.get("enclosed") is None or len(stages["enclosed"]) != mesh.n_faces:
+        stages["enclosed"] = enclosed_faces(mesh.V, mesh.F)
+    return stages["enclosed"]
+
+
+def reuse_renders(mesh: Mesh, opts: FieldOptions, out_dir, stages: dict, progress: Progress):
+    """Put a previous run's renders into ``stages`` when the mesh and cameras are unchanged.
+
+    Returns (cache path, key, reused?)."""
+
+
+    cams = make_cameras(mesh, opts, stages.setdefault("view_plan", {}), enclosed_stage(mesh, stages))
+    key = render_key(mesh, cams)
+    path = os.path.join(out_dir, "views", "rasters.npz")
+    rasters = load_rasters(path, key, mesh, cams)
+    if rasters is None:
+        stages["cameras"] = cams  # the render stage uses these instead of making them again
+        return path, key, False
+    stages["render"] = RenderStage(cams, render_views(mesh, cams, raycaster=CachedRaycaster(rasters)))
+    progress.message(f"reusing the renders of a previous run ({path})")
+    return path, key, True
+
+
+def image_field(mesh: Mesh, prior, opts: FieldOptions, out_dir=None, progress: Progress | None = None,
+                stages: dict | None = None) -> FieldResult:
+    """The field of an image prior (a :class:`crosslift.priors.base.Prior`), Secs. 3.1 to 3.6.
+
+    ``stages``, when given, receives the intermediate results by stage name (render, guidance,
+    directions, backprojected), for pictures and reports; a ``render`` (or ``cameras``) already
+    there is used instead of rendering (or framing) again.
+    """
+    progress = progress or Progress(quiet=True)
+    stages = {} if stages is None else stages
+    solver = PowerFieldSolver(mesh.V, mesh.F, opts.n)
+    render, guidance, dirs, bps = image_stages(mesh, prior, opts, out_dir, progress, stages,
+                                               (solver.bx, solver.by, solver.normals))
+    diagnostics: dict = {"prior": prior.name, "faces": int(solver.m), "interpolation": opts.interpolation,
+                         "sharp_edges": 0, "line_spacing": stages.get("line_spacing", {})}
+    # the guidance images decide the directions: a faceted mesh's creases are not pinned here
+    # (measured on an artist wireframe: the field is further from the layout with them)
+    hf, hv, sharp = hard_constraints(mesh, opts, solver, diagnostics, progress, faceted=False)
+    view_fields, power = solve_stages(solver, render, guidance, dirs, bps, opts, (hf, hv), progress, diagnostics)
+    diagnostics["views"] = _view_rows(solver, render, guidance, dirs, bps, view_fields)
+    weight = guided_view_weight(solver, render, guidance, bps, view_fields)
+    diagnostics["coverage_report"] = coverage_summary(mesh.V, mesh.F, weight, opts.coverage_threshold,
+                                                      enclosed_stage(mesh, stages))
+    if stages.get("view_plan"):
+        diagnostics["view_plan"] = stages["view_plan"]
+    progress.message(coverage_line(diagnostics["coverage_report"]))
+    diagnostics["timings"] = dict(progress.timings)
+    fr = finish_field(mesh, solver, power, opts, view_fields, diagnostics, hf, sharp)
+    fr.view_weight = weight
+    return fr

@@ -1,0 +1,309 @@
+"""The whole job, :func:`run`: load, field, quads, files and report, as numbered steps."""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass
+
+from crosslift.background import Ahead
+from crosslift.errors import CrossLiftError
+from crosslift.io.jsonio import write_json
+from crosslift.io.polymesh import check_output_format
+from crosslift.mesh.load import load_mesh
+from crosslift.mesh.symmetry import MirrorPlane
+from crosslift.mesh.types import Mesh
+from crosslift.outputs import quads_ok, write_field_outputs, write_quad_outputs, write_renders
+from crosslift.pipeline.field import compute_field
+from crosslift.pipeline.image_field import reuse_renders
+from crosslift.pipeline.mapping import working_mesh_ahead
+from crosslift.pipeline.options import FieldOptions, QuadOptions
+from crosslift.pipeline.quads import check_quad_size, quad_stages
+from crosslift.pipeline.quads import quad_options as quad_options_of
+from crosslift.pipeline.results import Result
+from crosslift.pipeline.symmetry import resolve_plane, symmetrize_field
+from crosslift.priors import get_prior
+from crosslift.priors.base import GEOMETRIC
+from crosslift.progress import Progress
+from crosslift.views.cache import render_key, save_rasters
+from crosslift.views.raycast import Raycaster
+from crosslift.viz.report import write_report
+
+__all__ = ["run", "run_stages", "split_options", "RunJob", "load_stage", "write_field_files"]
+
+
+def run(mesh_or_path, prior="geometry", out_dir=None, progress: Progress | None = None,
+        quad: bool = True, quad_options: QuadOptions | dict | None = None, prior_options: dict | None = None,
+        report: bool = True, texture: str | None = None, config: dict | None = None,
+        picture_resolution: int = 768, quad_format: str = "obj", field_options: FieldOptions | None = None,
+        **options) -> Result:
+    """The whole job: mesh -> cross field -> quad mesh -> metrics, and every file when ``out_dir``.
+
+    Parameters
+    ----------
+    mesh_or_path : Mesh or path
+    prior : str or Prior
+        ``geometry`` (the default: needs nothing but the mesh), ``smooth``, ``curvature``,
+        ``wireframe``, ``images``, ``texture``, ``flux``, ...
+    out_dir : str, optional
+        Write cameras and renders, guidance images, kept directions, per-view fields, field.npz
+        and the exchange formats, quads.obj, metrics.json, diagnostics.json and report.html.
+        Renders of a previous run into the same folder are reused when still valid.
+    quad : bool
+        Also parameterize and extract quads.
+    quad_options : QuadOptions or dict
+        The quad stage's options (:class:`crosslift.pipeline.options.QuadOptions`: ``scale`` or
+        ``quads``, ``time_limit``, ``adaptive``, ``density``, ``count_reruns``, ``symmetry``, ...).
+    prior_options : dict
+        Passed to the prior's constructor (e.g. ``reference=``, ``directory=``).
+    report : bool
+        Write report.html (with ``out_dir``).
+    config : dict
+        The parameters to record in the report.
+    picture_resolution : int
+        Pixels per view of field.png and the quad pictures (their renders are most of a small
+        mesh's time).
+    quad_format : str
+        Format of the quad mesh in ``out_dir``: ``obj`` (``quads.obj``, the default), ``ply``,
+        ``off``, or ``glb`` / ``gltf`` (triangles, with a note in the status: glTF has no quads).
+    field_options : FieldOptions
+        The field stages' options.
+    **options
+        Any field or quad option by name (``resolution=512``, ``quads=2000``); they replace
+        those of ``field_options`` and ``quad_options``.
+
+    Returns
+    -------
+    Result
+
+    Raises
+    ------
+    CrossLiftError
+        After writing what the stages before the failing one produced (and the report).
+    TypeError
+        An option name that is neither a field nor a quad option.
+
+    Examples
+    --------
+    >>> import crosslift
+    >>> res = crosslift.run("mesh.obj", quads=2000)          # doctest: +SKIP
+    >>> res.metrics["sj_mean"], res.quads.Q.shape             # doctest: +SKIP
+    """
+    progress = progress or Progress(quiet=True)
+    t0 = time.perf_counter()
+    # 1. the options, all checked before anything runs
+    fopts, qopts = split_options(field_options, quad_options, options)
+    quads_name = "quads." + str(quad_format).lower().lstrip(".")
+    check_output_format(quads_name, "the quad mesh (quad_format)")
+    # 2. the prior (a geometric one is computed from the mesh alone)
+    if isinstance(prior, str) and prior not in GEOMETRIC:
+        prior = get_prior(prior, **(prior_options or {}))
+    # 3. the mesh, validated and repaired
+    mesh = load_stage(mesh_or_path, texture, progress)
+    # 4. the quad size and the mirror plane, refused before the costly stages when unusable
+    if quad:
+        check_quad_size(mesh, qopts)
+    plane = resolve_plane(mesh, qopts.symmetry, qopts.symmetry_tolerance, progress)
+    # 5. the working mesh of a large input, simplified in a second process during the field
+    ahead = working_mesh_ahead(mesh, qopts, mirrored=plane is not None) if quad else None
+    job = RunJob(prior, fopts, qopts, plane, ahead, out_dir, picture_resolution, quads_name)
+    try:
+        return run_stages(mesh, job, progress, quad, report, config, t0)
+    finally:
+        if ahead is not None:
+            ahead.cancel()
+
+
+def split_options(field_options: FieldOptions | None, quad_options, options: dict):
+    """``(FieldOptions, QuadOptions)`` from the objects and the options by name (checked).
+
+    Raises
+    ------
+    TypeError
+        A name that is neither a field nor a quad option.
+    """
+    flat_field = {k: v for k, v in options.items() if k in FieldOptions.names()}
+    rest = {k: v for k, v in options.items() if k not in flat_field}
+    fopts = (field_options or FieldOptions()).with_options(**flat_field).validate()
+    qopts = quad_options_of(quad_options, **rest).validate()
+    return fopts, qopts
+
+
+@dataclass
+class RunJob:
+    """What :func:`run_stages` works with after the mesh is loaded and the options checked."""
+
+    prior: object
+    field: FieldOptions
+    quad: QuadOptions
+    plane: MirrorPlane | None
+    ahead: Ahead | None
+    out_dir: str | None
+    picture_resolution: int
+    quads_name: str
+
+
+def run_stages(mesh: Mesh, job: RunJob, progress: Progress, quad: bool, report: bool, config, t0: float) -> Result:
+    """The stages of :func:`run` after the mesh is loaded and the options checked."""
+    stages: dict = {}
+    cache = None
+    out_dir = job.out_dir
+    if out_dir is not None:
+        os.makedirs(out_dir, exist_ok=True)
+        if not isinstance(job.prior, str):
+            cache = reuse_renders(mesh, job.field, out_dir, stages, progress)
+    # 6. the field: render, guidance, directions, back-projection, per-view and multi-view
+    #    solves (or a geometric prior's solve), merged with its mirror image under --symmetry
+    gdir = os.path.join(out_dir, "guidance") if out_dir is not None else None
+    fr = compute_field(mesh, job.prior, job.field, gdir, progress, stages)
+    if job.plane is not None:
+        fr = symmetrize_field(mesh, fr, job.plane, job.field.n)
+    result = Result(mesh, fr, stages, out_dir=out_dir)
+    # 7. the field files, alongside the quad stage where that is safe
+    writer = None
+    if out_dir is not None:
+        writer = write_field_stage(result, job.field, cache, progress, job.picture_resolution,
+                                   background=quad and job.quad.overlap)
+    # 8. the quads: parameterization, extraction, metrics and their files
+    error = None
+    try:
+        if quad:
+            quad_stage(result, job, progress)
+    except CrossLiftError as exc:
+        error = exc
+    finally:
+        finish_field_writer(result, writer, progress)
+    if error is not None:
+        where = result.paths.get("field", "the returned Result")
+        result.status.append((False, f"quad stage failed: {error}; the field is in {where}"))
+    result.timings = dict(progress.timings, total=time.perf_counter() - t0)
+    # 9. diagnostics with every stage's time, and the report
+    if out_dir is not None and "diagnostics" in result.paths:
+        record_quad_diagnostics(result, job.quad)
+        write_json(result.paths["diagnostics"], fr.diagnostics)
+    if out_dir is not None and report:
+        parameters = config if config is not None else {"prior": getattr(job.prior, "name", job.prior),
+                                                        **job.field.to_dict()}
+        result.paths["report"] = write_run_report(result, parameters)
+    if error is not None:
+        error.result = result
+        raise error
+    return result
+
+
+def record_quad_diagnostics(result: Result, opts: QuadOptions) -> None:
+    """The quad stage's part of diagnostics.json (written after the field): the timings, the
+    working mesh, the count and the density."""
+    fr = result.field
+    fr.diagnostics["timings"] = dict(result.timings)
+    param = result.parameterization
+    if param is not None and "working_mesh" in param.diagnostics:
+        fr.diagnostics["working_mesh"] = param.diagnostics["working_mesh"]
+    if param is not None:
+        fr.diagnostics["quad_count"] = param.diagnostics.get("count")
+        fr.diagnostics["quad_density"] = density_record(opts, param)
+
+
+def density_record(opts: QuadOptions, param) -> dict:
+    """What the quad density followed, for diagnostics.json: the adaptive size, the painting
+    (a file name, ``vertex-colors``, an array or none) and the density range on the faces."""
+    spec = opts.density
+    painted = None if spec is None else (spec if isinstance(spec, str) else
+                                         os.fspath(spec) if isinstance(spec, os.PathLike) else "array")
+    rng = param.diagnostics.get("density_range")
+    return {"adaptive": float(opts.adaptive or 0.0), "painted": painted,
+            "range": None if rng is None else [float(rng[0]), float(rng[1])]}
+
+
+def load_stage(mesh_or_path, texture, progress: Progress) -> Mesh:
+    """Read and validate the input mesh (a :class:`Mesh` is taken as it is)."""
+    with progress.stage("load mesh") as st:
+        mesh = mesh_or_path if isinstance(mesh_or_path, Mesh) else load_mesh(mesh_or_path, texture=texture)
+        st["info"] = f"{mesh.n_vertices} vertices, {mesh.n_faces} faces" + (
+            f"; repairs: {'; '.join(mesh.repairs)}" if mesh.repairs else "")
+    return mesh
+
+
+def write_field_stage(result: Result, opts: FieldOptions, cache, progress: Progress, picture_resolution: int,
+                       background: bool = False) -> Ahead | None:
+    """Renders, the field files and their pictures; with ``background`` (and where that is safe)
+    the field files are written by a second process while the quad stage runs, and the
+    :class:`crosslift.background.Ahead` writing them is returned (:func:`finish_field_writer`)."""
+    stages, out_dir = result.stages, result.out_dir
+    result.field.diagnostics["repairs"] = list(result.mesh.repairs)
+    if stages.get("render") is not None:
+        # the renders are written on every run (an earlier run's pictures were removed with its
+        # other outputs, io.outdir); only the ray cast itself is reused
+        with progress.stage("write renders"):
+            write_renders(out_dir, stages["render"])
+            if cache is not None and not cache[2]:
+                # the key of the cameras rendered (the line refinement may have changed some)
+                save_rasters(cache[0], render_key(result.mesh, stages["render"].cameras),
+                             [v.raster for v in stages["render"].views])
+    # A forked child must not use a ray-casting thread pool its parent started (Embree's tasks do
+    # not survive a fork): only a run that has cast no ray yet (the geometric priors) writes its
+    # field files alongside; those runs have no per-view pictures either.
+    if background and Raycaster.scenes_built == 0 and stages.get("guidance") is None:
+        writer = Ahead(write_field_files, out_dir, result.mesh, result.field, stages, opts, picture_resolution)
+        if writer.forked:
+            progress.message("write field: in a second process, alongside the quad stage")
+            return writer
+    result.paths.update(write_field_outputs(out_dir, result.mesh, result.field, stages, opts, progress,
+                                            picture_resolution))
+    return None
+
+
+def write_field_files(out_dir, mesh: Mesh, fr, stages: dict, opts: FieldOptions, picture_resolution: int):
+    """``(paths, timings)`` of :func:`crosslift.outputs.write_field_outputs`, silently (the work
+    of the field writer in a second process)."""
+    quiet = Progress(quiet=True)
+    paths = write_field_outputs(out_dir, mesh, fr, stages, opts, quiet, picture_resolution)
+    return paths, quiet.timings
+
+
+def finish_field_writer(result: Result, writer: Ahead | None, progress: Progress):
+    """Wait for the field files written alongside the quad stage (:func:`write_field_stage`)
+    and take their paths; a failure there is raised here. Without a writer, nothing to do."""
+    if writer is None:
+        return
+    paths, timings = writer.result()
+    result.paths.update(paths)
+    for name, seconds in timings.items():
+        progress.record(name, seconds, "alongside the quad stage")
+
+
+def quad_stage(result: Result, job: RunJob, progress: Progress):
+    """The quad stages into ``result`` (and their files, the quad mesh as ``job.quads_name``, when
+    it has an output folder)."""
+    result.parameterization, result.quads, met = quad_stages(result.mesh, result.field, progress, job.quad,
+                                                             plane=job.plane, ahead=job.ahead)
+    result.metrics = met.to_dict()
+    ok = quads_ok(result.quads) and met.is_pure_quad and met.is_manifold
+    result.metrics["holes"] = bool(getattr(result.quads, "has_holes", False))
+    stem, ext = os.path.splitext(job.quads_name)
+    if "symmetry" in result.quads.diagnostics:
+        result.metrics["symmetry"] = result.quads.diagnostics["symmetry"]
+    result.status.append((ok, "pure quad, manifold" if ok else
+                          "the quad mesh is not pure quad, not manifold or has holes (see "
+                          f"metrics); written as {stem}_broken{ext}"))
+    if result.out_dir is not None:
+        result.paths.update(write_quad_outputs(result.out_dir, result.mesh, result.parameterization, result.quads,
+                                               result.metrics, progress, picture_resolution=job.picture_resolution,
+                                               quads_path=os.path.join(result.out_dir, job.quads_name)))
+        if result.quads.diagnostics.get("format_note"):
+            result.status.append((True, result.quads.diagnostics["format_note"]))
+
+
+def write_run_report(result: Result, parameters: dict) -> str:
+    """report.html: every picture, the diagnostics, parameters, metrics, timings and status."""
+    p = result.paths
+    sections = {"views": p.get("views", []), "field": p.get("picture"), "quads": p.get("quads_picture"),
+                "sj": p.get("sj"), "param": p.get("param"), "coverage": p.get("coverage"),
+                "textured": p.get("textured"),
+                "diagnostics": {k: v for k, v in result.field.diagnostics.items() if k not in ("views", "timings")},
+                # metrics and files only of what is there (never an earlier run's or a missing mesh)
+                "parameters": parameters, "metrics": result.metrics if p.get("quads") else None,
+                "timings": result.timings, "status": result.status,
+                "files": {k: v for k, v in p.items() if isinstance(v, str) and os.path.exists(v)}}
+    name = os.path.basename(getattr(result.mesh, "source", None) or "mesh")
+    return write_report(os.path.join(result.out_dir, "report.html"), f"CrossLift: {name}", sections)
