@@ -1,6 +1,6 @@
 """The geometry prior against the paper's curvature baseline and the smoothest field (issue 19).
 
-Per mesh: the singularities of each geometric field (``crosslift.pipeline.geometric_field`` with
+Per mesh: the singularities of each geometric field (``crosslift.pipeline.geometric`` with
 the default options) and, on the faces where the curvature is anisotropic (the curvature
 baseline's per-face weight ``anisotropy * agreement`` above 0.5), the area-weighted 4-RoSy angle
 between the field and the principal directions there (:func:`crosslift.evaluate.alignment.

@@ -2,7 +2,7 @@
 
 For every shared mesh (``../shared/meshes``, teapot left out: it is the bad-input case) this runs
 
-* **CrossLift**: the ``geometry`` prior's cross field (``--prior``; :func:`crosslift.pipeline.geometric_field`
+* **CrossLift**: the ``geometry`` prior's cross field (``--prior``; :func:`crosslift.pipeline.geometric`
   with the default :class:`crosslift.pipeline.FieldOptions`: principal curvature directions where
   the curvature is anisotropic at the quad scale, the smoothest field elsewhere; ``curvature`` is
   the paper's baseline), :func:`crosslift.parameterization.parameterize`

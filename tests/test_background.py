@@ -84,7 +84,7 @@ def test_without_fork_the_work_runs_when_asked(monkeypatch):
 
 def test_the_working_mesh_made_ahead_gives_the_same_quads(torus_field):
     m, fr = torus_field
-    opts = dict(working_mesh="on", triangles_per_quad=4, target_quads=300)
+    opts = dict(working_mesh="on", triangles_per_quad=4, quads=300)
     ahead = working_mesh_ahead(m, opts)
     assert ahead is not None and ahead.forked == (threading.active_count() == 1)
     pa, qa = mesh_quads(m.V, m.F, fr.power, ahead=ahead, **opts)
@@ -102,7 +102,7 @@ def test_a_working_mesh_made_for_another_mesh_is_not_used(torus_field):
     other = torus(48, 24)
     target = 1200
     stale = Ahead(simplify_mesh, other.V, other.F, 600, key=working_key(other.V, other.F, 600))
-    param, q = mesh_quads(m.V, m.F, fr.power, working_mesh="on", triangles_per_quad=4, target_quads=300,
+    param, q = mesh_quads(m.V, m.F, fr.power, working_mesh="on", triangles_per_quad=4, quads=300,
                           ahead=stale)
     assert param.diagnostics["working_mesh"]["faces"] > 0.8 * target
     with pytest.raises(BackgroundError):
@@ -144,7 +144,7 @@ def test_the_field_files_are_written_here_once_a_ray_was_cast(tmp_path, monkeypa
     monkeypatch.setattr(Raycaster, "scenes_built", 1)
     m = torus(32, 16)
     buf = io.StringIO()
-    res = pipeline.run(m, prior="curvature", out_dir=str(tmp_path / "o"), quad_options={"target_quads": 100},
+    res = pipeline.run(m, prior="curvature", out_dir=str(tmp_path / "o"), quad_options={"quads": 100},
                        picture_resolution=48, progress=Progress(stream=buf))
     assert os.path.isfile(res.paths["field"]) and os.path.isfile(res.paths["quads"])
     assert "write field: done" in buf.getvalue() and "second process" not in buf.getvalue()

@@ -61,7 +61,7 @@ def test_quad_command_errors(tmp_path, capsys):
 
 
 def test_broken_result_is_not_written_as_the_output(tmp_path, capsys, monkeypatch):
-    import crosslift.pipeline as qe
+    import crosslift.pipeline.mapping as qe
 
     mesh_path, field_path, mesh = write_sphere(tmp_path)
     real = qe.extract_quads
@@ -86,7 +86,7 @@ def test_broken_result_is_not_written_as_the_output(tmp_path, capsys, monkeypatc
 
 
 def test_no_curl_reduction_reaches_the_parameterization(tmp_path, capsys, monkeypatch):
-    import crosslift.pipeline as pm
+    import crosslift.pipeline.mapping as pm
 
     mesh_path, field_path, mesh = write_sphere(tmp_path)
     seen = []

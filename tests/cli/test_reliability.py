@@ -139,7 +139,7 @@ def test_interrupted_rerun_keeps_no_stale_report(tmp_path, sphere, capsys, monke
     def interrupted(*a, **kw):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(pipeline, "compute_field", interrupted)
+    monkeypatch.setattr("crosslift.pipeline.job.compute_field", interrupted)
     assert main(["run", str(sphere), "-o", str(out), "--prior", "smooth", "--no-quads", *FAST]) == 130
     assert not (out / "report.html").exists() and not (out / "field.npz").exists()
     assert json.loads((out / MANIFEST).read_text())["status"] == "interrupted"
@@ -283,7 +283,7 @@ def test_sigterm_removes_temporary_files_and_exits_143(tmp_path, sphere, capsys,
             os.kill(os.getpid(), signal.SIGTERM)
             fh.write(b"never")
 
-    monkeypatch.setattr(pipeline, "compute_field", killed)
+    monkeypatch.setattr("crosslift.pipeline.job.compute_field", killed)
     assert main(["run", str(sphere), "-o", str(out), "--prior", "smooth", *FAST]) == 143
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "terminated" in err
@@ -422,11 +422,11 @@ def test_small_components_are_reported_and_kept_when_asked():
         power = smoothest_field(mesh.V, mesh.F).field
 
     log = _io.StringIO()
-    _, q, _ = quad_stages(mesh, Field, Progress(stream=log), target_quads=300)
+    _, q, _ = quad_stages(mesh, Field, Progress(stream=log), quads=300)
     small = np.asarray(q.vertex_face) >= len(a.faces)
     assert not small.any()
     assert "1 small component(s) (320-320 faces" in log.getvalue() and "--keep-small-components" in log.getvalue()
-    _, q2, met = quad_stages(mesh, Field, Progress(quiet=True), target_quads=300, keep_small_components=True)
+    _, q2, met = quad_stages(mesh, Field, Progress(quiet=True), quads=300, keep_small_components=True)
     on_small = np.asarray(q2.vertex_face) >= len(a.faces)
     assert on_small.sum() >= 8 and len(q2.Q) > len(q.Q) and q2.diagnostics["small_components"]["kept"]
     # the kept quads lie on the small sphere

@@ -172,7 +172,7 @@ def test_options_and_errors():
     with pytest.raises(ValueError, match="even symmetry"):
         ExtrinsicSmoother(*grid(2), n=3)
     from crosslift.cli import build_parser
-    from crosslift.cli.field_cmd import field_options
+    from crosslift.cli.options import field_options
 
     args = build_parser().parse_args(["field", "m.obj", "-o", "o", "--prior", "geometry", "--smoothness", "extrinsic"])
     assert field_options(args).smoothness == "extrinsic"

@@ -105,7 +105,7 @@ def test_geometry_options_are_checked():
 
 def test_geometry_flags_reach_the_field_options():
     from crosslift.cli import build_parser
-    from crosslift.cli.field_cmd import field_options
+    from crosslift.cli.options import field_options
 
     args = build_parser().parse_args(["field", "m.obj", "-o", "o", "--prior", "geometry", "--geometry-low", "0.1",
                                       "--geometry-high", "0.3", "--geometry-scale", "2", "--geometry-strength", "2.5"])

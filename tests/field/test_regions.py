@@ -102,7 +102,7 @@ def test_region_cost_option_is_checked_and_reaches_the_field_options():
         with pytest.raises(InputError, match="region cost"):
             FieldOptions(geometry_region_cost=bad).validate()
     from crosslift.cli import build_parser
-    from crosslift.cli.field_cmd import field_options
+    from crosslift.cli.options import field_options
 
     o = field_options(build_parser().parse_args(["field", "m.obj", "-o", "o", "--geometry-region-cost", "0"]))
     assert o.geometry_region_cost == 0.0
@@ -167,7 +167,7 @@ def test_the_geometry_field_of_a_large_mesh_solved_on_a_decimated_copy_follows_t
 
 def test_the_copy_and_dipole_flags_reach_the_field_options_with_the_librarys_defaults():
     from crosslift.cli import build_parser
-    from crosslift.cli.field_cmd import field_options
+    from crosslift.cli.options import field_options
 
     args = ["field", "m.obj", "-o", "o", "--field-proxy-faces", "0", "--region-reference-faces", "1000",
             "--geometry-dipole-radius", "2"]

@@ -23,7 +23,7 @@ def box_quads():
                     face_group=np.zeros(len(F), np.int64), groups=["box"])
     lines = "materials,seams"
     fr = compute_field(m, "geometry", FieldOptions(feature_lines=lines))
-    param, q, met = quad_stages(m, fr, feature_lines=lines, target_quads=300)
+    param, q, met = quad_stages(m, fr, feature_lines=lines, quads=300)
     return m, param, q, met
 
 
@@ -101,7 +101,7 @@ def test_feature_lines_closer_than_a_quad_fall_back_to_a_valid_mesh():
     m = from_arrays(V, F, face_material=np.random.default_rng(0).integers(0, 2, patch.max() + 1)[patch])
     fr = compute_field(m, "geometry", FieldOptions(feature_lines="materials"))
     log = io.StringIO()
-    param, q, met = quad_stages(m, fr, Progress(stream=log), target_quads=300)
+    param, q, met = quad_stages(m, fr, Progress(stream=log), quads=300)
     dropped = param.diagnostics["feature_edges_dropped"]
     assert quads_ok(q) and 0 < dropped < len(fr.feature_edges)
     assert param.diagnostics["feature_edges"] == len(fr.feature_edges) - dropped

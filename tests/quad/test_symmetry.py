@@ -74,7 +74,7 @@ def test_a_symmetric_shape_gives_mirror_symmetric_quads_with_edges_on_the_plane(
     V, F = mirror_shape()
     mesh = from_arrays(V, F)
     fr = compute_field(mesh, prior)
-    _, q, met = quad_stages(mesh, fr, symmetry="auto", target_quads=400)
+    _, q, met = quad_stages(mesh, fr, symmetry="auto", quads=400)
     assert_valid(q)
     assert met.is_pure_quad and met.is_manifold
     plane = mirror_plane(V, F, "x")
@@ -104,10 +104,10 @@ def test_the_mirrored_count_is_calibrated_and_one_try_is_not():
     V, F = mirror_shape()
     mesh = from_arrays(V, F)
     fr = compute_field(mesh, "smooth")
-    _, q, _ = quad_stages(mesh, fr, symmetry="x", target_quads=250)
+    _, q, _ = quad_stages(mesh, fr, symmetry="x", quads=250)
     tries = q.diagnostics["count"]["tries"]
     assert abs(len(q.Q) - 250) <= 0.05 * 250 and len(tries) >= 1
-    assert tries[0][1] == quad_stages(mesh, fr, symmetry="x", target_quads=250, count_reruns=0)[1].Q.shape[0]
+    assert tries[0][1] == quad_stages(mesh, fr, symmetry="x", quads=250, count_reruns=0)[1].Q.shape[0]
 
 
 def test_an_open_mesh_is_mirrored_with_its_boundary():
@@ -115,7 +115,7 @@ def test_an_open_mesh_is_mirrored_with_its_boundary():
     V, F = cylinder(n_around=31, n_height=10, radius=1.0, height=2.0)
     mesh = from_arrays(V, F)
     fr = compute_field(mesh, "geometry")
-    _, q, _ = quad_stages(mesh, fr, symmetry="x", target_quads=200)
+    _, q, _ = quad_stages(mesh, fr, symmetry="x", quads=200)
     assert_valid(q)
     sym = q.diagnostics["symmetry"]
     assert sym["quad_mirror_error"] < 1e-12 and sym["error"] < 1e-3

@@ -129,7 +129,7 @@ def torus_field():
 
 def test_working_mesh_quads_lie_on_the_input(torus_field):
     m, fr = torus_field
-    param, q = mesh_quads(m.V, m.F, fr.power, working_mesh="on", triangles_per_quad=4, target_quads=300)
+    param, q = mesh_quads(m.V, m.F, fr.power, working_mesh="on", triangles_per_quad=4, quads=300)
     wmd = param.diagnostics["working_mesh"]
     assert wmd["faces"] < len(m.F) and wmd["input_faces"] == len(m.F)
     assert q.is_pure_quad and q.is_manifold and not q.has_holes
@@ -141,8 +141,8 @@ def test_working_mesh_quads_lie_on_the_input(torus_field):
 
 def test_auto_leaves_small_inputs_unchanged(torus_field):
     m, fr = torus_field
-    a = mesh_quads(m.V, m.F, fr.power, working_mesh="auto", target_quads=1500)[1]
-    b = mesh_quads(m.V, m.F, fr.power, working_mesh="off", target_quads=1500)[1]
+    a = mesh_quads(m.V, m.F, fr.power, working_mesh="auto", quads=1500)[1]
+    b = mesh_quads(m.V, m.F, fr.power, working_mesh="off", quads=1500)[1]
     assert np.array_equal(a.Q, b.Q) and np.array_equal(a.Vq, b.Vq)
 
 
@@ -153,12 +153,12 @@ def test_memory_guard_refuses_in_one_line(torus_field, monkeypatch):
     assert memory.check_memory(100, available=2**30)[0]
     monkeypatch.setattr(memory, "available_memory", lambda: 10 * 2**20)
     with pytest.raises(SolveError) as e:
-        mesh_quads(m.V, m.F, fr.power, working_mesh="off", target_quads=300)
+        mesh_quads(m.V, m.F, fr.power, working_mesh="off", quads=300)
     msg = str(e.value)
     assert "\n" not in msg and "decimate the mesh to about" in msg and f"{len(m.F)} triangles" in msg
     # with auto, a solve that does not fit goes to the working mesh, and that one must fit too
     monkeypatch.setattr(memory, "available_memory", lambda: int(memory.BYTES_PER_FACE * 3000 / memory.HEADROOM))
-    param, q = mesh_quads(m.V, m.F, fr.power, working_mesh="auto", triangles_per_quad=4, target_quads=300)
+    param, q = mesh_quads(m.V, m.F, fr.power, working_mesh="auto", triangles_per_quad=4, quads=300)
     assert param.diagnostics["working_mesh"]["faces"] <= 3000 and q.is_manifold
 
 

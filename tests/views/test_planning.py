@@ -224,7 +224,7 @@ def test_a_run_casts_the_enclosed_faces_once(tmp_path, monkeypatch):
 
     # both the planner's own cast and the pipeline's are counted
     monkeypatch.setattr(planning, "enclosed_faces", counted)
-    monkeypatch.setattr(pipeline, "enclosed_faces", counted)
+    monkeypatch.setattr("crosslift.pipeline.guided.enclosed_faces", counted)
     mesh = load_mesh(textured.write_box_obj(str(tmp_path), n=4))
     fr = compute_field(mesh, "texture", FieldOptions(resolution=64, extra_views="auto", view_budget=2))
     assert calls == [mesh.n_faces]

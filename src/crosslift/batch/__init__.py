@@ -58,6 +58,7 @@ def batch(inputs, out_dir, jobs: int | None = None, ray: str | None = None, resu
     # the CLI's batch command imports this package)
     from crosslift.cli import build_parser
     from crosslift.cli.batch_cmd import execute
+    from crosslift.cli.options import parser_specs
 
     if isinstance(inputs, (str, os.PathLike)):
         inputs = [inputs]
@@ -65,7 +66,7 @@ def batch(inputs, out_dir, jobs: int | None = None, ray: str | None = None, resu
     build_parser(commands)
     sp = commands["batch"]
     args = sp.parse_args([os.fspath(i) for i in inputs] + ["-o", os.fspath(out_dir)])
-    known = {a.dest for a in sp._actions} - {"inputs", "out", "help"}
+    known = set(parser_specs(sp))
     settings = {}
     if config is not None:
         settings.update(load_config(config))

@@ -22,13 +22,13 @@ import os
 import re
 from dataclasses import dataclass
 
-from crosslift.cli.field_cmd import add_field_options, used_config
-from crosslift.cli.run_cmd import add_quad_options
+from crosslift.cli.common import used_config
+from crosslift.cli.options import run_specs
 from crosslift.errors import InputError
 from crosslift.mesh.load import SUPPORTED
 
 __all__ = ["Job", "MANIFEST_SUFFIXES", "collect_jobs", "read_manifest", "content_hash", "options_hash",
-           "run_option_actions", "unique_names"]
+           "run_option_specs", "unique_names"]
 
 MANIFEST_SUFFIXES = (".csv", ".jsonl", ".ndjson")
 PATH_COLUMNS = ("path", "mesh")
@@ -74,13 +74,10 @@ class Job:
         return getattr(self.args, "time_limit", None)
 
 
-def run_option_actions() -> dict:
-    """``dest -> argparse.Action`` of every ``crosslift run`` option (the parser the run command
-    itself builds, so the two cannot drift apart)."""
-    p = argparse.ArgumentParser(add_help=False)
-    add_field_options(p)
-    add_quad_options(p)
-    return {a.dest: a for a in p._actions if a.dest not in BATCH_ONLY}
+def run_option_specs() -> dict:
+    """``dest -> OptionSpec`` of every ``crosslift run`` option a manifest row may set (the
+    option table the run command's flags are made from, so the two cannot drift apart)."""
+    return {d: s for d, s in run_specs().items() if d not in BATCH_ONLY}
 
 
 def content_hash(path: str) -> str:
@@ -117,15 +114,15 @@ def _bool(value, where: str, key: str) -> bool:
     raise InputError(f"{where}: {key} must be true or false, got '{value}'")
 
 
-def _convert(action: argparse.Action, value, where: str, key: str):
-    """A manifest value as the flag's parser would give it."""
-    if action.nargs == 0:  # a flag (store_true / store_false)
-        on = _bool(value, where, key)
-        return on if action.const is not False else not on
-    if isinstance(action.default, list):  # a repeatable option (--prior-option)
+def _convert(spec, value, where: str, key: str):
+    """A manifest value as the flag's parser would give it (``spec``: the option's row of the
+    table, :class:`crosslift.pipeline.options.OptionSpec`)."""
+    if spec.kind in ("switch", "negated", "tristate"):  # a flag: the manifest says whether it is given
+        return _bool(value, where, key)
+    if spec.kind == "append":  # a repeatable option (--prior-option)
         items = value if isinstance(value, list) else [t for t in str(value).split(";") if t.strip()]
         return [str(t).strip() for t in items]
-    conv = action.type or str
+    conv = spec.type or str
     try:
         if conv is int and isinstance(value, float):
             if value != int(value):
@@ -135,8 +132,8 @@ def _convert(action: argparse.Action, value, where: str, key: str):
     except (TypeError, ValueError):
         kind = {int: "a whole number", float: "a number"}.get(conv, "a value")
         raise InputError(f"{where}: {key} must be {kind}, got '{value}'") from None
-    if action.choices is not None and out not in action.choices:
-        raise InputError(f"{where}: {key} must be one of {', '.join(map(str, action.choices))}, got '{value}'")
+    if spec.choices is not None and out not in spec.choices:
+        raise InputError(f"{where}: {key} must be one of {', '.join(map(str, spec.choices))}, got '{value}'")
     return out
 
 
@@ -184,7 +181,7 @@ def read_manifest(path: str, actions: dict | None = None) -> list[dict]:
     would be. Raises :class:`InputError` naming the file and line of a row without a path, an
     unknown option or a bad value.
     """
-    actions = run_option_actions() if actions is None else actions
+    actions = run_option_specs() if actions is None else actions
     base = os.path.dirname(os.path.abspath(path))
     rows = []
     for lineno, rec in _manifest_rows(path):
@@ -249,7 +246,7 @@ def unique_names(wanted: list[str]) -> list[str]:
 def collect_jobs(inputs, out_dir: str, base_args: argparse.Namespace, actions: dict | None = None) -> list[Job]:
     """One :class:`Job` per mesh of ``inputs`` (files, folders, manifests), in the order given
     (folders sorted). The same file listed twice with the same options runs once."""
-    actions = run_option_actions() if actions is None else actions
+    actions = run_option_specs() if actions is None else actions
     entries = []  # (path, name or None, options, source)
     for item in inputs:
         item = os.fspath(item)

@@ -18,7 +18,7 @@ import time
 
 from crosslift.batch.local import died_row, timeout_row
 from crosslift.batch.worker import remove_partial_files, run_one, test_kill_names
-from crosslift.cli.field_cmd import prior_options
+from crosslift.cli.common import prior_options
 from crosslift.errors import InputError, require
 from crosslift.priors.base import GEOMETRIC, Prior, get_prior
 

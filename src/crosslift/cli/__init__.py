@@ -17,7 +17,7 @@ import sys
 import threading
 import warnings
 
-from crosslift.cli.options import check_options
+from crosslift.cli.options import check_options, parser_specs
 from crosslift.errors import CrossLiftError, InputError, Terminated
 
 COMMANDS = ["info", "render", "field", "quad", "eval", "run", "batch", "demo", "studio"]
@@ -61,7 +61,8 @@ def _apply_config(argv: list, commands: dict) -> None:
         return
     sp = commands[cmd]
     cfg = load_config(path)
-    known = {a.dest for a in sp._actions}
+    # the option table's names (crosslift.pipeline.options), and the output folder
+    known = set(parser_specs(sp)) | {"out"}
     unknown = sorted(set(cfg) - known)
     if unknown:
         raise InputError(f"unknown option(s) in config file {path}: {', '.join(unknown)}; "

@@ -8,12 +8,31 @@ import argparse
 import json
 import re
 import sys
+from dataclasses import dataclass
 
-from crosslift.cli.field_cmd import add_field_options
-from crosslift.cli.run_cmd import add_quad_options
+from crosslift.cli.options import add_field_options, add_options, add_quad_options
+from crosslift.pipeline.options import option
 
 INPUT_HELP = ("mesh files, folders (searched recursively for .obj .off .ply .stl .glb .gltf) or CSV/JSONL "
               "manifests (a 'path' column, optional 'name' and any run option per mesh)")
+
+
+@dataclass
+class BatchFlags:
+    """The batch's own flags (config keys too)."""
+
+    jobs: int | None = option(None, "meshes at once (default: the CPU cores; with --ray: the cluster's CPUs)",
+                              type=int, short="-j")
+    ray: str | None = option(None, "run on a Ray cluster (its address, e.g. 10.0.0.5:6379 or auto) or 'local' "
+                                   "(needs pip install 'crosslift[ray]')", metavar="ADDRESS")
+    resume: bool = option(False, "keep the meshes that results.jsonl has as ok with the same file content and "
+                                 "options", kind="switch")
+    retries: int = option(1, "runs again of a mesh whose worker process died (crash, out-of-memory kill, lost node; "
+                             "default 1)", type=int)
+    task_memory: float = option(2.0, "--ray: memory each mesh task asks for (default 2)", type=float, metavar="GB")
+    prior_actors: str = option("auto", "--ray: run the prior in GPU actors (num_gpus=1) that load it once; auto: the "
+                                       "generative priors (flux, sd) when the cluster has GPUs",
+                               choices=("auto", "on", "off"))
 
 
 def add_parser(sub):
@@ -21,35 +40,18 @@ def add_parser(sub):
                                      "summary.html, --resume")
     p.add_argument("inputs", nargs="+", metavar="INPUT", help=INPUT_HELP)
     p.add_argument("-o", "--out", required=True, help="output folder: results.jsonl, summary.html, one folder per mesh")
-    b = p.add_argument_group("batch")
-    b.add_argument("-j", "--jobs", type=int, default=None,
-                   help="meshes at once (default: the CPU cores; with --ray: the cluster's CPUs)")
-    b.add_argument("--ray", metavar="ADDRESS", default=None,
-                   help="run on a Ray cluster (its address, e.g. 10.0.0.5:6379 or auto) or 'local' "
-                        "(needs pip install 'crosslift[ray]')")
-    b.add_argument("--resume", action="store_true",
-                   help="keep the meshes that results.jsonl has as ok with the same file content and options")
-    b.add_argument("--retries", type=int, default=1,
-                   help="runs again of a mesh whose worker process died (crash, out-of-memory kill, lost node; default 1)")
-    b.add_argument("--task-memory", type=float, default=2.0, metavar="GB",
-                   help="--ray: memory each mesh task asks for (default 2)")
-    b.add_argument("--prior-actors", default="auto", choices=["auto", "on", "off"],
-                   help="--ray: run the prior in GPU actors (num_gpus=1) that load it once; auto: the "
-                        "generative priors (flux, sd) when the cluster has GPUs")
+    add_options(p, BatchFlags, "batch")
     add_field_options(p)
-    add_quad_options(p)
-    for a in p._actions:
-        if a.dest == "time_limit":
-            a.help = ("seconds per mesh before it is stopped and recorded as timeout; the run's "
-                      "parameterization + extraction get the same limit (default 600)")
+    add_quad_options(p, helps={"time_limit": "seconds per mesh before it is stopped and recorded as timeout; the "
+                                             "run's parameterization + extraction get the same limit (default 600)"})
     return p
 
 
 def base_run_args(args) -> argparse.Namespace:
     """The ``crosslift run`` options of the batch (every mesh starts from them)."""
-    from crosslift.batch.inputs import run_option_actions
+    from crosslift.batch.inputs import run_option_specs
 
-    ns = argparse.Namespace(**{d: getattr(args, d) for d in run_option_actions() if hasattr(args, d)})
+    ns = argparse.Namespace(**{d: getattr(args, d) for d in run_option_specs() if hasattr(args, d)})
     ns.mesh, ns.out = None, None
     ns.quiet, ns.json = True, False
     return ns
@@ -57,8 +59,8 @@ def base_run_args(args) -> argparse.Namespace:
 
 def check_jobs(jobs) -> None:
     """Check every mesh's options as ``crosslift run`` would, before anything runs."""
-    from crosslift.cli.field_cmd import job_kwargs
-    from crosslift.cli.run_cmd import quad_options
+    from crosslift.cli.common import job_kwargs
+    from crosslift.cli.options import quad_options
     from crosslift.errors import InputError
 
     for job in jobs:

@@ -10,11 +10,15 @@ from __future__ import annotations
 import os
 import time
 
+from crosslift.cli.options import add_options
+from crosslift.pipeline.options import ViewOptions
+
 
 def add_parser(sub):
     p = sub.add_parser("demo", help="run the whole job on the bundled examples")
     p.add_argument("-o", "--out", default=os.path.join("out", "demo"), help="output folder (default out/demo)")
-    p.add_argument("--resolution", type=int, default=512, help="render resolution (default 512 for speed)")
+    add_options(p, ViewOptions, only=("resolution",), defaults={"resolution": 512},
+                helps={"resolution": "render resolution (default 512 for speed)"})
     p.add_argument("--quiet", action="store_true")
     return p
 

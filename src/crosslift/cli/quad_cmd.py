@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 
-from crosslift.cli.run_cmd import add_quad_options, quad_options
+from crosslift.cli.options import add_quad_options, quad_options
 from crosslift.errors import InputError
 from crosslift.io.fieldfiles import check_field_matches_mesh, load_field
 from crosslift.io.paths import refuse_output_over_input
@@ -88,16 +88,16 @@ def print_summary(args, mesh, param, q, met, elapsed):
 
 
 def run(args) -> int:
-    kw = quad_options(args)
+    opts = quad_options(args)
     check_output_format(args.output)
     if parse_feature_lines(getattr(args, "feature_lines", None)):
-        kw["feature_lines"] = args.feature_lines
+        opts.feature_lines = args.feature_lines
     refuse_output_over_input(args.output, [args.mesh, args.field])
     progress = Progress(quiet=args.quiet)
     t0 = time.perf_counter()
     mesh, fd = field_mesh(args)
-    check_quad_size(mesh, **kw)
-    param, q, met = quad_stages(mesh, fd, progress, **kw)
+    check_quad_size(mesh, opts)
+    param, q, met = quad_stages(mesh, fd, progress, opts)
     elapsed = time.perf_counter() - t0
     out_dir = os.path.dirname(os.path.abspath(args.output))
     paths = write_quad_outputs(out_dir, mesh, param, q, None, progress, quads_path=args.output,

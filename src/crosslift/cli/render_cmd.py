@@ -19,23 +19,26 @@ import os
 import sys
 import time
 
+from crosslift.cli.options import add_options
+from crosslift.pipeline.options import GuidanceOptions, ViewOptions
+
 
 def add_parser(sub):
     p = sub.add_parser("render", help="render cameras, depth / normal / shaded / textured views and grids",
                        description=__doc__.split("\n\n")[0])
     p.add_argument("mesh", help="mesh file (OBJ, OFF, PLY, STL, GLB/glTF)")
     p.add_argument("-o", "--output", required=True, metavar="VIEWS", help="output folder")
-    p.add_argument("--views", default="6",
-                   help="canonical views: a count k in 0..6 takes the first k of left, right, front, back, "
-                        "top, bottom (6 = all, the paper's setting; 0 = only --extra-views), or a "
-                        "comma-separated list of those names (default 6)")
-    p.add_argument("--extra-views", default="0", metavar="K|auto",
-                   help="extra views: K on a Fibonacci sphere, or 'auto': planned where the canonical views see "
-                        "the surface poorly (as 'crosslift field --extra-views auto' with the default "
-                        "--coverage-threshold, --weak-area and --view-budget)")
-    p.add_argument("--resolution", type=int, default=1024, help="image width = height in pixels (default 1024)")
-    p.add_argument("--up", default="y", help="the mesh's up axis: x, y, z, -x, -y or -z (default y)")
-    p.add_argument("--texture", metavar="PNG", help="texture image for the mesh's UVs (overrides the file's own)")
+    add_options(p, ViewOptions, only=("views", "extra_views", "resolution", "up"), helps={
+        "views": "canonical views: a count k in 0..6 takes the first k of left, right, front, back, top, bottom "
+                 "(6 = all, the paper's setting; 0 = only --extra-views), or a comma-separated list of those "
+                 "names (default 6)",
+        "extra_views": "extra views: K on a Fibonacci sphere, or 'auto': planned where the canonical views see the "
+                       "surface poorly (as 'crosslift field --extra-views auto' with the default "
+                       "--coverage-threshold, --weak-area and --view-budget)",
+        "resolution": "image width = height in pixels (default 1024)",
+        "up": "the mesh's up axis: x, y, z, -x, -y or -z (default y)"})
+    add_options(p, GuidanceOptions, only=("texture",),
+                helps={"texture": "texture image for the mesh's UVs (overrides the file's own)"})
     return p
 
 

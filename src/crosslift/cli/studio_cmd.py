@@ -19,14 +19,8 @@ import signal
 import sys
 import threading
 
-from crosslift.cli.field_cmd import (
-    add_field_options,
-    field_options,
-    job_kwargs,
-    prior_options,
-    used_config,
-)
-from crosslift.cli.run_cmd import add_quad_options, quad_options
+from crosslift.cli.common import job_kwargs, prior_options, used_config
+from crosslift.cli.options import add_field_options, add_quad_options, field_options, quad_options
 from crosslift.errors import InputError
 from crosslift.priors.base import GEOMETRIC
 
@@ -122,10 +116,8 @@ def run(args) -> int:
     config = {k: v for k, v in used_config(solve_args).items() if k not in ("port", "no_browser")}
     solve_spec = {"mesh": os.path.abspath(args.mesh), "out": out, "run": job_kwargs(solve_args),
                   "quad": not args.no_quads, "quad_options": qopts, "config": config}
-    from dataclasses import asdict
-
     prior_spec = {"mesh": os.path.abspath(args.mesh), "out": out, "texture": args.texture,
-                  "field": asdict(opts), "prior_options": popts}
+                  "field": opts.to_dict(), "prior_options": popts}
     if args.prior:
         chosen = next((p for p in priors if p["name"] == args.prior), None)
         if chosen is None:

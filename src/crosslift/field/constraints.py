@@ -96,7 +96,7 @@ def curvature_constraints(V, F, n: int = 4, radius: int = 5, min_anisotropy: flo
     quad, and a singularity pair for many of them. Multiplying the weights by
     ``min(1, A_f / length^2)`` makes the solve a screened smoothing over ``length`` instead
     (``-Laplace u + u / length^2 = c / length^2`` in the limit), never below one face.
-    :func:`crosslift.pipeline.geometric_field` uses twice the default quad edge length
+    :func:`crosslift.pipeline.geometric.geometric_field` uses twice the default quad edge length
     (``FieldOptions.curvature_smoothing``); measured in ``benchmarks/quad_quality.py``.
 
     ``curvatures``: the mesh's :func:`principal_curvatures`, when already computed.

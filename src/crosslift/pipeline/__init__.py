@@ -9,21 +9,30 @@ Each stage takes the previous stage's result and returns a small dataclass
 - :mod:`~crosslift.pipeline.options`: every option as small typed objects (:class:`FieldOptions`
   in six groups, :class:`QuadOptions`, :class:`GuidanceOptions`), the one table the command line
   and config files are made from;
-- :mod:`~crosslift.pipeline.image_field`: the stages of an image prior (Secs. 3.1-3.6);
-- :mod:`~crosslift.pipeline.geometric_field`: the geometric priors (``geometry``, ``curvature``,
-  ``smooth``);
+- :mod:`~crosslift.pipeline.guided`: the stages of an image prior (Secs. 3.1-3.6),
+  :func:`image_field`;
+- :mod:`~crosslift.pipeline.geometric`: the geometric priors (``geometry``, ``curvature``,
+  ``smooth``), :func:`geometric_field`;
 - :mod:`~crosslift.pipeline.field`: :func:`compute_field`, either of them;
 - :mod:`~crosslift.pipeline.quads`, :mod:`~crosslift.pipeline.mapping` and
   :mod:`~crosslift.pipeline.symmetry`: the quad stage (Sec. 4.1);
-- :mod:`~crosslift.pipeline.run`: :func:`run`, the whole job with its files and report.
+- :mod:`~crosslift.pipeline.job`: :func:`run`, the whole job with its files and report.
 
-Nothing here writes files but :func:`run` through :mod:`crosslift.outputs`.
+Nothing here writes files but :func:`run` through :mod:`crosslift.outputs`. (No module is named
+like a function this package exports, so that ``crosslift.pipeline.job`` and the others stay
+reachable as modules.)
 """
 
 from crosslift.pipeline.features import finish_field, hard_constraints
 from crosslift.pipeline.field import compute_field
-from crosslift.pipeline.geometric_field import decimated_copy, field_copy, geometric_field
-from crosslift.pipeline.image_field import (
+from crosslift.pipeline.geometric import (
+    FIELD_COPY_MAX_SHARE,
+    FIELD_COPY_TRIANGLES_PER_QUAD,
+    decimated_copy,
+    field_copy,
+    geometric_field,
+)
+from crosslift.pipeline.guided import (
     backproject_stage,
     coverage_line,
     directions_stage,
@@ -71,7 +80,7 @@ from crosslift.pipeline.options import (
 )
 from crosslift.pipeline.quads import check_quad_size, feature_line_quads, quad_stages, record_count, trouble_points
 from crosslift.pipeline.results import DirectionStage, FieldResult, RenderStage, Result
-from crosslift.pipeline.run import load_stage, run, write_field_files
+from crosslift.pipeline.job import load_stage, run, write_field_files
 from crosslift.pipeline.symmetry import counted_symmetric_quads, resolve_plane, symmetric_quads, symmetrize_field
 from crosslift.views.cameras import parse_up
 
@@ -86,7 +95,7 @@ __all__ = [
     "make_cameras", "render_stage", "guidance_stage", "line_spacing_stage", "line_scales", "refine_stage",
     "directions_stage", "backproject_stage", "per_view_stage", "multi_view_stage", "image_stages", "solve_stages",
     "guided_view_weight", "coverage_line", "enclosed_stage", "reuse_renders", "image_field", "geometric_field",
-    "field_copy", "decimated_copy", "hard_constraints", "finish_field", "compute_field",
+    "field_copy", "decimated_copy", "FIELD_COPY_TRIANGLES_PER_QUAD", "FIELD_COPY_MAX_SHARE", "hard_constraints", "finish_field", "compute_field",
     # the quad stage
     "quad_stages", "check_quad_size", "feature_line_quads", "record_count", "trouble_points", "mesh_quads",
     "MapInputs", "small_components_stage", "working_mesh_ahead", "working_key", "wants_working_mesh",

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 from crosslift.mesh.types import Mesh
-from crosslift.pipeline.geometric_field import geometric_field
-from crosslift.pipeline.image_field import image_field
+from crosslift.pipeline.geometric import geometric_field
+from crosslift.pipeline.guided import image_field
 from crosslift.pipeline.options import FieldOptions
 from crosslift.pipeline.results import FieldResult
 from crosslift.priors import get_prior
@@ -17,9 +17,9 @@ __all__ = ["compute_field"]
 def compute_field(mesh: Mesh, prior, opts: FieldOptions | None = None, out_dir=None,
                   progress: Progress | None = None, stages: dict | None = None) -> FieldResult:
     """The cross field of ``mesh`` from a prior: a geometric one by name (``geometry``,
-    ``curvature``, ``smooth``: :func:`crosslift.pipeline.geometric_field.geometric_field`) or an
+    ``curvature``, ``smooth``: :func:`crosslift.pipeline.geometric.geometric_field`) or an
     image prior (a :class:`crosslift.priors.base.Prior` or its name:
-    :func:`crosslift.pipeline.image_field.image_field`).
+    :func:`crosslift.pipeline.guided.image_field`).
 
     ``stages``, when given, receives the intermediate results by stage name (render, guidance,
     directions, backprojected), for pictures and reports; a ``render`` (or ``cameras``) already

@@ -113,8 +113,10 @@ def mesh_quads(V, F, power, progress: Progress | None = None, options: QuadOptio
     used (``param.diagnostics["working_mesh"]`` says which), the quads on the input surface.
     """
     progress = progress or Progress(quiet=True)
+    # the runtime inputs among the keywords of earlier versions
+    given = {k: old.pop(k) for k in list(old) if k in MapInputs.__dataclass_fields__}
+    inputs = replace(inputs or MapInputs(), **given)
     opts = QuadOptions.from_dict(dict((options or QuadOptions()).to_dict(), **old)) if old else (options or QuadOptions())
-    inputs = inputs or MapInputs()
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)
     h, target, tpq = working_target(V, F, opts, inputs.h)

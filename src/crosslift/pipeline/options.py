@@ -41,7 +41,7 @@ FIELD_PROXY_FACES = 250_000
 
 def option(default: Any = None, help: str = "", *, type: Any = None, metavar: str | None = None,
            choices: tuple | None = None, kind: str = "value", dest: str | None = None, cli: bool = True,
-           default_factory: Any = MISSING):
+           short: str | None = None, default_factory: Any = MISSING):
     """A dataclass field that is also an option of the command line and of config files.
 
     Parameters
@@ -60,9 +60,11 @@ def option(default: Any = None, help: str = "", *, type: Any = None, metavar: st
         The flag's and config key's name when it is not the field's (``no_curl_reduction``).
     cli : bool
         False for options that only the library takes (arrays, the field's symmetry order).
+    short : str, optional
+        A one-letter flag besides the long one (``-j``).
     """
     meta = {"help": help, "type": type, "metavar": metavar, "choices": choices, "kind": kind,
-            "dest": dest, "cli": cli}
+            "dest": dest, "cli": cli, "short": short}
     if default_factory is not MISSING:
         return field(default_factory=default_factory, metadata=meta)
     return field(default=default, metadata=meta)
@@ -81,6 +83,7 @@ class OptionSpec:
     metavar: str | None
     choices: tuple | None
     kind: str
+    short: str | None = None
 
     @property
     def flag(self) -> str:
@@ -116,7 +119,7 @@ def specs(cls: type, cli_only: bool = True) -> list[OptionSpec]:
         if "kind" not in m or (cli_only and not m["cli"]):
             continue
         out.append(OptionSpec(f.name, m["dest"] or f.name, cls, _default(f), m["help"], m["type"], m["metavar"],
-                              m["choices"], m["kind"]))
+                              m["choices"], m["kind"], m["short"]))
     return out
 
 
@@ -546,8 +549,9 @@ class QuadOptions:
         for old, new in QUAD_ALIASES.items():
             if old in d:
                 warnings.warn(f"the quad option '{old}' is now '{new}'", DeprecationWarning, stacklevel=3)
-                d.setdefault(new, d.pop(old))
-                d.pop(old, None)
+                value = d.pop(old)
+                if d.get(new) is None:
+                    d[new] = value
         names = {f.name for f in fields(cls)}
         unknown = sorted(set(d) - names)
         if unknown:

@@ -15,7 +15,7 @@ from crosslift.mesh.symmetry import MirrorPlane
 from crosslift.mesh.types import Mesh
 from crosslift.outputs import quads_ok, write_field_outputs, write_quad_outputs, write_renders
 from crosslift.pipeline.field import compute_field
-from crosslift.pipeline.image_field import reuse_renders
+from crosslift.pipeline.guided import reuse_renders
 from crosslift.pipeline.mapping import working_mesh_ahead
 from crosslift.pipeline.options import FieldOptions, QuadOptions
 from crosslift.pipeline.quads import check_quad_size, quad_stages
