@@ -1,5 +1,5 @@
 """Writing results: field files, per-view pictures, diagnostics. Every file goes through
-:func:`crosslift.fieldio.atomic_write`, so an interrupted run leaves no half-written file."""
+:func:`crosslift.io.atomic.atomic_write`, so an interrupted run leaves no half-written file."""
 
 from __future__ import annotations
 

@@ -79,7 +79,7 @@ class HermitianSolver:
     ----------
     A : (k, k) sparse complex128 or float64
         Hermitian positive-definite matrix (both triangles stored). A real matrix is factored as
-        a real one (the seamless-map systems of :mod:`crosslift.parameterization`); its solves
+        a real one (the seamless-map systems of :mod:`crosslift.quad.seamless`); its solves
         return real arrays for real right-hand sides.
     backend : {"auto", "cholmod", "cholespy", "superlu", "superlu-colamd"}
 

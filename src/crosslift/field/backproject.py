@@ -85,10 +85,10 @@ def back_project(V, F, raster, directions, basis=None, min_conditioning: float =
     Parameters
     ----------
     V, F : mesh arrays
-    raster : crosslift.raycast.ViewRaster
-    directions : crosslift.directions.ImageDirections
+    raster : crosslift.views.raycast.ViewRaster
+    directions : crosslift.field.directions.ImageDirections
     basis : tuple (bx, by, n), optional
-        Precomputed :func:`crosslift.geometry.tangent_basis`.
+        Precomputed :func:`crosslift.core.geometry.tangent_basis`.
     min_conditioning : float
         Pixels whose 2 x 2 map is nearly singular (the face seen edge-on: ratio of its singular
         values below this) are dropped, since any image direction maps to the same tangent

@@ -57,7 +57,7 @@ def per_view_field(solver: PowerFieldSolver, visible: np.ndarray, bp, camera_pos
         Smoothness operator of the mesh (shared by all views).
     visible : (m,) bool
         Faces the view sees.
-    bp : crosslift.backproject.BackProjected
+    bp : crosslift.field.backproject.BackProjected
     """
     m = solver.m
     n = solver.n

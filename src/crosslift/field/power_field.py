@@ -1,18 +1,18 @@
 """n-RoSy power fields on faces: the smooth interpolation of CrossLift Sec. 3.4.
 
 A cross (4-RoSy) with representative direction ``u`` (unit complex number in the face basis,
-see :mod:`crosslift.geometry`) is stored as its power ``F = u**4``, which is the same for all
+see :mod:`crosslift.core.geometry`) is stored as its power ``F = u**4``, which is the same for all
 four rotations of the cross (Knoeppel et al. 2013; Azencot et al. 2017).
 
 :class:`PowerFieldSolver` minimises ``lambda_s E_s + lambda_c E_c`` with
 
 * ``E_s = sum_e w_e |F_f conj(e_f)^n - F_g conj(e_g)^n|^2`` over interior edges not masked out
-  (``w_e`` from :func:`crosslift.geometry.dual_edge_weights`), and
+  (``w_e`` from :func:`crosslift.core.geometry.dual_edge_weights`), and
 * ``E_c = sum_c w_c |F_{f_c} - F*_c|^2`` over soft constraints,
 
 optionally with hard constraints ``F_f = F*_f``. The minimiser solves the Hermitian system
 ``(lambda_s L + diag(lambda_c sum w_c)) F = lambda_c sum w_c F*_c`` (one complex unknown per
-face), factored by :class:`crosslift.linsolve.HermitianSolver` (CHOLMOD by default, chosen by
+face), factored by :class:`crosslift.core.linsolve.HermitianSolver` (CHOLMOD by default, chosen by
 ``benchmarks/field_solve.py``). The smoothness matrix is kept per edge mask, and the
 factorization is reused while the constraint weights stay the same (RANSAC, sweeps over
 targets). Each connected part of the face graph without any constraint gets the smoothest
@@ -82,7 +82,7 @@ class PowerFieldSolver:
     n : int
         Symmetry (4 for crosses).
     backend : str
-        Sparse solver, see :class:`crosslift.linsolve.HermitianSolver`.
+        Sparse solver, see :class:`crosslift.core.linsolve.HermitianSolver`.
 
     Examples
     --------
@@ -336,7 +336,7 @@ class PowerFieldSolver:
 
         The eigenvector of the smallest eigenvalue of ``L x = lambda M x`` (``L`` the E_s
         matrix, ``M`` the face areas), found by inverse subspace iteration with the
-        factorization of :class:`~crosslift.linsolve.HermitianSolver` (block solves; cheaper
+        factorization of :class:`~crosslift.core.linsolve.HermitianSolver` (block solves; cheaper
         and more predictable here than ARPACK's shift-invert Lanczos, whose reorthogonalisation
         dominated), scaled to ``max |x| = 1``.
         """

@@ -61,7 +61,7 @@ def vertex_indices(V, F, field: np.ndarray, n: int = 4, topo: EdgeTopology | Non
     delta = np.angle(zg * np.conj(zf))
     a, b = topo.edges[ei, 0], topo.edges[ei, 1]
     # Around vertex a (counter-clockwise) the edge a->b is crossed from g into f; around b from
-    # f into g (see crosslift.geometry for the orientation convention).
+    # f into g (see crosslift.core.geometry for the orientation convention).
     nv = len(geo.K)
     s = np.bincount(b, weights=delta, minlength=nv) - np.bincount(a, weights=delta, minlength=nv)
     idx = s / (2 * np.pi * n) + geo.K / (2 * np.pi)

@@ -8,7 +8,7 @@ Directional (``.rawfield``). See ``../shared/FORMATS.md``.
   its 90-degree rotations about the face normal);
 * ``singular_vertices`` (k,) int64 and ``singular_indices`` (k,) float64 (in turns, e.g. 0.25);
 * ``power`` (m,) complex128: the power field ``u**n`` in the bases of
-  :func:`crosslift.geometry.tangent_basis` (exact round trip), and ``n`` the symmetry;
+  :func:`crosslift.core.geometry.tangent_basis` (exact round trip), and ``n`` the symmetry;
 * ``face_map`` (m,) int64: the input face of every face;
 * ``feature_edges`` (k, 2) int64: the vertex pairs of the edges the field was hard-constrained to
   (the sharp edges chosen and the artist's feature edges), which ``crosslift quad`` makes quad

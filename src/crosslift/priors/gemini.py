@@ -6,9 +6,9 @@ Each view's untextured render, depth map and normal map are sent with the paper'
 
 With ``grid=True`` the six canonical views are sent at once as three 3x2 grids (renders, depth
 maps, normal maps; rows Left, Front / Right, Back / Top, Bottom, see
-:func:`crosslift.render.compose_grid`) with the paper's grid prompt
+:func:`crosslift.views.grid.compose_grid`) with the paper's grid prompt
 (:data:`~crosslift.priors.prompts.GRID_PROMPT`), for better multi-view consistency; the answer is
-split back into the six views (:func:`crosslift.render.split_grid`).
+split back into the six views (:func:`crosslift.views.grid.split_grid`).
 
 Configuration: the key from ``GEMINI_API_KEY`` (or ``GOOGLE_API_KEY``); the endpoint from the
 ``base_url`` option, ``CROSSLIFT_GEMINI_BASE_URL`` or ``GOOGLE_GEMINI_BASE_URL`` (default: Google's).

@@ -7,7 +7,7 @@ that shows the quad lines as dark strokes on a light surface works: the output o
 a painting, hand-drawn coarse lines over ``VIEW_render.png``. More samples of one view may be
 added as ``VIEW_guidance_1.png``, ``VIEW_guidance_2.png``, ...; each becomes its own constraint
 set. For the 6 canonical views a single 3 x 2 grid ``grid_guidance.png`` (layout of
-:data:`crosslift.render.GRID_LAYOUT`) may replace the per-view files; it is resized to the grid
+:data:`crosslift.views.grid.GRID_LAYOUT`) may replace the per-view files; it is resized to the grid
 size first, as a model may return another size.
 
 When the folder holds the ``cameras.json`` that ``crosslift render`` wrote, its cameras must be

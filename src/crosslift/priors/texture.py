@@ -2,7 +2,7 @@
 
 CrossLift's texture-aligned quads application (Sec. 4.5): the edges of a texture (patches, stripes,
 painted lines) define the alignment directions, so quads follow the texture. The guidance of a
-view is the unlit textured render of :func:`crosslift.render.textured_image`, which shows texture
+view is the unlit textured render of :func:`crosslift.views.render.textured_image`, which shows texture
 colour changes only (no shading gradients).
 """
 

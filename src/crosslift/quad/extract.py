@@ -546,7 +546,7 @@ def extract_quads(param, snap: float = 1e-6, relax_iterations: int = 10,
 
     Parameters
     ----------
-    param : crosslift.parameterization.Parameterization
+    param : crosslift.quad.seamless.Parameterization
     snap : float
         Barycentric tolerance below which a corner counts as lying on a mesh edge / vertex.
     relax_iterations : int

@@ -18,7 +18,7 @@ def align_to_boundary(V, F, power_field, h: float, topo=None):
     Faces with a boundary edge get that edge's direction as a hard constraint (the longest one
     where a face has two); every other face keeps its value as a soft constraint of weight
     ``mean area / h^2`` per unit area, so the field turns from the boundary direction to its
-    own over about one quad (:class:`crosslift.fields.PowerFieldSolver`). Meshes without
+    own over about one quad (:class:`crosslift.field.power_field.PowerFieldSolver`). Meshes without
     boundary are returned unchanged.
 
     Returns
@@ -59,7 +59,7 @@ def cancel_close_dipoles(V, F, power_field, h: float, radius: float = 1.0, round
     Singularities closer than a quad edge cannot both get their own grid vertex without strong
     distortion. Around each such pair (+1/4, -1/4) the field is replaced, inside a disc that
     holds both, by the smoothest power field with the values outside fixed (a Dirichlet
-    problem for E_s of :class:`crosslift.fields.PowerFieldSolver`); the disc's total index is 0,
+    problem for E_s of :class:`crosslift.field.power_field.PowerFieldSolver`); the disc's total index is 0,
     so the interpolant generically has no singularity there. Elsewhere the field is unchanged.
 
     Parameters

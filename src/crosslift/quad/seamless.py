@@ -88,7 +88,7 @@ class Parameterization:
     cut_vertex : (m, 3) int64
         Vertex of the cut mesh at every corner.
     frame : (m,) complex128
-        Combed frame direction ``X_f`` (unit, face basis of :func:`crosslift.geometry.tangent_basis`).
+        Combed frame direction ``X_f`` (unit, face basis of :func:`crosslift.core.geometry.tangent_basis`).
     matching : (l,) int64
         Quarter turns from face ``edge_faces[e, 0]`` to ``edge_faces[e, 1]`` (0 on boundary edges).
     cut_edges : (l,) bool
@@ -531,7 +531,7 @@ def parameterize(V, F, power_field, scale: float | None = None, target_quads: in
         Consistently oriented manifold triangle mesh (as :func:`crosslift.mesh.load_mesh` gives).
     power_field : (m,) complex128
         Cross field as power values ``u**4`` in the face bases of
-        :func:`crosslift.geometry.tangent_basis` (``FieldData.power``).
+        :func:`crosslift.core.geometry.tangent_basis` (``FieldData.power``).
     scale : float, optional
         The user scale ``s`` of :func:`quad_size` (16 when neither ``scale`` nor
         ``target_quads`` is given).

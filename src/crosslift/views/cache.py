@@ -57,7 +57,7 @@ def load_rasters(path, key: str, mesh, cameras) -> list | None:
 
 
 class CachedRaycaster:
-    """Stands in for :class:`crosslift.raycast.Raycaster` with rasters loaded from disk."""
+    """Stands in for :class:`crosslift.views.raycast.Raycaster` with rasters loaded from disk."""
 
     def __init__(self, rasters: list):
         self._by_name = {r.camera.name: r for r in rasters}

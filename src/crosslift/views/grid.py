@@ -18,7 +18,7 @@ def compose_grid(images) -> np.ndarray:
     Parameters
     ----------
     images : dict name -> (H, W[, C]) array, or a sequence of 6 arrays in
-        :data:`crosslift.cameras.CANONICAL_NAMES` order (left, right, front, back, top, bottom)
+        :data:`crosslift.views.cameras.CANONICAL_NAMES` order (left, right, front, back, top, bottom)
 
     Returns
     -------

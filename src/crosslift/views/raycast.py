@@ -3,7 +3,7 @@ depth and normal for every pixel of a camera. One Embree scene per mesh serves a
 
 This is CrossLift's "rasterizer" (Sec. 3.1 renders depth maps, Sec. 3.3 back-projects image
 gradients through the same per-pixel face ids and barycentrics). Rays go through pixel centres
-in the convention of :mod:`crosslift.cameras` (pixel ``(i, j)`` has its centre at ``u = j,
+in the convention of :mod:`crosslift.views.cameras` (pixel ``(i, j)`` has its centre at ``u = j,
 v = i``), so ``raster.face_id[i, j]`` is the face seen at the projection ``(u, v) = (j, i)``.
 """
 
@@ -25,7 +25,7 @@ class ViewRaster:
 
     Attributes
     ----------
-    camera : crosslift.cameras.Camera
+    camera : crosslift.views.cameras.Camera
     face_id : (H, W) int64, -1 for background
     bary : (H, W, 3) float64, barycentric coordinates of the hit in its face (weights of the
         face's vertices ``F[f, 0..2]``; 0 on background)

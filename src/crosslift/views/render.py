@@ -4,7 +4,7 @@
 CrossLift Sec. 3.1 conditions a depth ControlNet on depth maps of ``B = 6`` canonical views; the
 appendix conditions Gemini / GPT image models on depth, normal and untextured renders, optionally
 all six views in one 3 x 2 grid image. Everything here is computed from one
-:class:`crosslift.raycast.ViewRaster` per view (one Embree scene for all views), with array
+:class:`crosslift.views.raycast.ViewRaster` per view (one Embree scene for all views), with array
 expressions only.
 
 Image conventions (all ``uint8``, rows top to bottom):
@@ -367,8 +367,8 @@ class ViewInputs:
     ----------
     name : str
         View name ("front", ..., "fib03").
-    camera : crosslift.cameras.Camera
-    raster : crosslift.raycast.ViewRaster
+    camera : crosslift.views.cameras.Camera
+    raster : crosslift.views.raycast.ViewRaster
     depth : (H, W) uint8
         Depth-ControlNet convention: near bright, far dark, background black.
     normal : (H, W, 3) uint8

@@ -3,7 +3,7 @@ singularities, quad meshes (optionally coloured by a per-face value such as the 
 as in the paper's SJ figure), checkerboard parameterizations and the 4-RoSy colour coding of the
 kept image directions (CrossLift Fig. "Gradient Extraction").
 
-Everything is drawn on the CPU: :class:`crosslift.raycast.Raycaster` gives per-pixel face ids,
+Everything is drawn on the CPU: :class:`crosslift.views.raycast.Raycaster` gives per-pixel face ids,
 barycentrics and depths; the surface is shaded with a headlight Lambert model; overlays are drawn
 in image space with OpenCV's anti-aliased lines. An overlay point is drawn only where it is
 visible, i.e. where its camera depth matches the ray-cast depth near its pixel
@@ -53,7 +53,7 @@ def picture_cameras(V, views=3, resolution: int = 768, up=(0.0, 1.0, 0.0), eleva
     V : (n, 3) float64
     views : int or list of Camera
         An int ``k`` gives ``k`` views at azimuths ``-30 + 360 j / k`` degrees around ``up``
-        (starting from the front, see :func:`crosslift.cameras.canonical_views`), looking
+        (starting from the front, see :func:`crosslift.views.cameras.canonical_views`), looking
         ``elevation_deg`` down; a list of cameras is returned as is.
     resolution : int
         Image width and height in pixels.
@@ -389,7 +389,7 @@ def field_picture(V, F, power, n: int = 4, singular_vertices=None, singular_indi
     ----------
     V : (n, 3) float64, F : (m, 3) int64
     power : (m,) complex128
-        Power field ``u**n`` in the bases of :func:`crosslift.geometry.tangent_basis`; faces with
+        Power field ``u**n`` in the bases of :func:`crosslift.core.geometry.tangent_basis`; faces with
         ``power == 0`` (inactive) get no glyph.
     n : int
         Symmetry: every glyph shows the ``n`` directions of its face.
@@ -452,7 +452,7 @@ def quad_picture(Vq, faces, views=3, face_values=None, cmap: str = "coolwarm", v
     face_values : (m,) float64, optional
         When given, faces are coloured by value through ``cmap`` clamped to ``[vmin, vmax]``
         (:func:`value_colors`) and a colour bar is added on the right: the paper's SJ heat map
-        with the per-face minimum corner SJ (:func:`crosslift.metrics.face_scaled_jacobian`).
+        with the per-face minimum corner SJ (:func:`crosslift.evaluate.quality.face_scaled_jacobian`).
     resolution : int
     up : (3,) float
     cols : int, optional
