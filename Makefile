@@ -1,4 +1,4 @@
-# make demo: the whole job on a bundled example; make test: the test suite.
+# make demo: the whole job on a bundled example; make test: the test suite; make docs: the site.
 # Both create (or reuse) .venv and install the package with what it needs.
 PY ?= python3
 VENV := .venv
@@ -7,9 +7,11 @@ STAMP := $(VENV)/.installed
 # the required dependencies only (no extra): the core tests also run there
 CORE_VENV := .venv-core
 CORE_STAMP := $(CORE_VENV)/.installed
+# the documentation tools (the docs extra) on top of .venv
+DOCS_STAMP := $(VENV)/.docs-installed
 export PIP_DISABLE_PIP_VERSION_CHECK = 1
 
-.PHONY: demo test test-core lint-imports bench clean blender
+.PHONY: demo test test-core lint-imports bench clean blender docs
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -43,5 +45,14 @@ bench: $(STAMP)
 blender: $(STAMP)
 	$(BIN)/python blender/build.py --out dist
 
+$(DOCS_STAMP): $(STAMP) pyproject.toml
+	$(BIN)/python -m pip install -q -e '.[docs]'
+	touch $(DOCS_STAMP)
+
+# the documentation site into site/, strict: a broken link or a crosslift.* reference that no
+# longer resolves (docs/hooks/references.py) fails the build
+docs: $(DOCS_STAMP)
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict -d site
+
 clean:
-	rm -rf out .pytest_cache
+	rm -rf out .pytest_cache site
