@@ -2,8 +2,9 @@
 
 ``crosslift run`` on a large input simplifies the working mesh (:mod:`crosslift.quad.working_mesh`)
 while it computes the field: both take seconds, neither needs the other, and each keeps one core
-busy (the simplifiers hold Python's GIL, so a thread would not run beside the field; measured on
-a 213k-triangle mesh: 5.3 s one after the other, 7.0 s as two threads). The child is forked, so
+busy (the simplifiers hold Python's GIL, so a thread would not run beside the field: two threads
+took longer than the two steps one after the other; benchmarks/README.md, "Two processes in
+`crosslift run`"). The child is forked, so
 the mesh is shared with it, not copied; only the result comes back through a pipe.
 
 Where ``fork`` is not available (Windows, macOS's default) or fails, in a daemonic process (a

@@ -142,8 +142,8 @@ def require_memory(nbytes: float, what: str, fix: str) -> None:
         raise InputError(f"{what} would need about {_gib(nbytes)} of memory but {_gib(have)} is available; {fix}")
 
 
-# bytes per pixel: the ray cast of one view peaks at about 265 (measured on 1024^2 and 2048^2
-# views of an icosphere); each finished view keeps its raster and images, about 100
+# bytes per pixel: the peak of one view's ray cast, and what each finished view keeps (its raster
+# and images), measured on icosphere views (benchmarks/README.md, "Constants of the code")
 _RENDER_PEAK, _RENDER_KEPT = 280, 110
 
 
@@ -154,10 +154,10 @@ def render_bytes(n_views: int, resolution: int) -> float:
 
 
 # the power-field solver (operator, factorization, solve) with the curvature fit and its
-# constraints peaks at 1.9 kB per face over the loaded mesh on cheburashka Loop 2x (213k faces),
-# 2.2 kB at 853k and 2.3 kB at 3.4M (VmHWM, benchmarks/scale.py --field-memory; fill-in grows slowly);
-# 3 kB leaves room. (The 6 kB of earlier sessions, from small spheres where the fixed cost
-# weighs, refused 3.4M faces on a 23 GiB machine whose whole run peaks at 9.6 GiB.)
+# constraints, per face over the loaded mesh, with room above the peak measured on subdivided
+# scans (benchmarks/scale.py --field-memory; fill-in grows slowly). Estimates from small spheres,
+# where the fixed cost weighs, refused large scans that fit (benchmarks/README.md, "Memory of the
+# field solve")
 _SOLVE_PER_FACE = 3000
 
 

@@ -184,8 +184,8 @@ class HermitianSolver:
         With CHOLMOD (``A = P' L D L' P``) this is ``Z' D^-1 Z`` with ``Z = L^-1 P B`` from
         sparse triangular solves: a column of ``B`` with a few entries only fills the
         elimination-tree paths above them, so this costs less than ``r`` full solves (the Schur
-        complement of the seamless map's integer unknowns; with the symbolic reuse, the
-        parameterization of a 53k-face mesh went from 8.9 to 6.4 s of CPU, the map unchanged).
+        complement of the seamless map's integer unknowns, where it and the symbolic reuse make
+        the parameterization markedly faster with the same map).
         Other back ends solve with ``B`` densely, 64 columns at a time.
         """
         B = sp.csc_matrix(B)

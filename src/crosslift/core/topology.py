@@ -191,7 +191,7 @@ def corner_fans(faces, n_vertices: int) -> np.ndarray:
     keys = np.concatenate([v * n + v[c.next], v * n + v[c.prev]])
     corner = np.concatenate([np.arange(k), np.arange(k)])
     # any order of equal keys links the same corners (the components do not depend on it): the
-    # default sort, 2.5x faster than a stable one on the 20M keys of 3.4M faces
+    # default sort, much faster than a stable one on the tens of millions of keys of a large scan
     order = np.argsort(keys)
     sk, sc = keys[order], corner[order]
     same = sk[1:] == sk[:-1]

@@ -44,7 +44,7 @@ class Constraints:
 # principal curvatures of inputs above this many faces are fitted on a decimated copy of this
 # size: the fields that use them follow the curvature at the quad scale (twice the default quad
 # edge, FieldOptions.curvature_smoothing), which a few hundred thousand faces resolve many times
-# over, while the fit costs a minute per million vertices (benchmarks/README.md, "Scale")
+# over, while the fit's time grows with the vertices (benchmarks/README.md, "Scale")
 CURVATURE_PROXY_FACES = 250_000
 
 
@@ -217,8 +217,8 @@ def _screened_scalar(V, F, topo, values, length):
     m = len(F)
     L = sp.coo_matrix((np.r_[w, w, -w, -w], (np.r_[f, g, f, g], np.r_[f, g, g, f])), shape=(m, m)).tocsc()
     s = area / length**2
-    # symmetric positive definite: one Cholesky factorization (CHOLMOD when installed; SuperLU's
-    # general solve took 1.4 s of the geometry prior's 13 s on 213k faces)
+    # symmetric positive definite: one Cholesky factorization (CHOLMOD when installed; a general
+    # LU solve was a sizeable share of the geometry prior's time on large scans)
     return HermitianSolver(L + sp.diags(s)).solve(s * values)
 
 

@@ -302,7 +302,7 @@ class PowerFieldSolver:
         key = (self.backend, keep.tobytes(), free.tobytes(), D[idx].tobytes(), lambda_s)
         if self._cache_key != key:
             # another constraint set on the same free faces has the same pattern: the last
-            # factorization lends its symbolic analysis (CHOLMOD; 0.9 s of every 2.1 s on 853k faces)
+            # factorization lends its symbolic analysis (CHOLMOD; a large share of a factorization)
             self._cache = HermitianSolver(A, self.backend, reuse=self._cache)
             self._cache_key = key
         return self._cache.solve(b)

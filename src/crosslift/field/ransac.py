@@ -68,8 +68,8 @@ def ransac_views(solver: PowerFieldSolver, view_fields: list[ViewField], iterati
       the other inliers.
 
     We measured the paper's rule to favour small inlier sets (a field solved on fewer views fits
-    them better whatever their quality), dropping good views: on the horse with 30 % line dropout
-    it kept 3 of 6 views and made the alignment error 1.6x worse (``benchmarks/alignment.py``). The
+    them better whatever their quality), dropping good views: on the horse with line dropout it
+    kept half of the views and made the alignment error worse (``benchmarks/alignment.py``). The
     leave-one-out score has no such bias and still rejects a view that disagrees with the rest.
     A view that no other view sees enough of to judge stays in. If no iteration finds enough
     inliers the field of all views is returned with ``fallback=True``.

@@ -1,4 +1,4 @@
-"""Connected regions of an aligned face set and the singularities each one costs (issue 19).
+"""Connected regions of an aligned face set and the singularities each one costs.
 
 The geometry prior aligns the field to the principal directions only where the curvature is
 anisotropic at the quad scale; those faces fall into connected regions (a tube, a fillet strip,
@@ -119,14 +119,14 @@ def region_singularity_cost(V, F, topo: EdgeTopology, in_set: np.ndarray, index:
 
 # aligned regions that add singularities get at least this much aligned area (in default quads,
 # h^2) per added valence defect, or their constraints are dropped (FieldOptions.
-# geometry_region_cost): bumpy-cube's bumps and rounded edges buy 47 h^2 per defect, the
-# curvature-aligned shapes 114 h^2 and more (lilium 119, screwdriver 170, fandisk 551);
+# geometry_region_cost): the value lies between what bumpy-cube's bumps and rounded edges buy per
+# defect and the least that the curvature-aligned shapes (tubes, limbs, fillets) buy;
 # benchmarks/README.md, "Singularity cost of aligned regions"
 REGION_COST = 80.0
 # regions smaller than a 2 x 2 patch of default quads are left as they are: such a speck carries
 # no singularity pattern of its own, and the singularities nearest to it belong to the shape
-# around (dropping them moved rocker-arm 40 -> 42 and spot 68 -> 66 singularities with spot's
-# mean SJ 0.9884 -> 0.9877 and the same IV)
+# around (dropping them changed the singularities of rocker-arm and spot and lowered spot's mean SJ;
+# benchmarks/README.md, "Singularity cost of aligned regions")
 MIN_REGION_AREA = 4.0
 
 
@@ -155,20 +155,18 @@ class RegionChoice:
 
 
 #: the smoothest field of the reference needs its singularities only: its inverse iteration stops
-#: at this relative change of the eigenvalue (the solver's default is 1e-8). On bumpy-cube, bunny,
-#: cheburashka, spot, rocker-arm and cheburashka Loop 2x (213k faces) the regions dropped and the
-#: field's singularities are the same as at 1e-8, in fewer block solves.
+#: at this relative change of the eigenvalue (the solver's default is 1e-8). On the shared meshes
+#: and a subdivided scan the regions dropped and the field's singularities are the same as at
+#: 1e-8, in fewer block solves.
 REFERENCE_EIGEN_TOL = 1e-5
 
 
 #: inputs above this many faces get the reference (the smoothest field) solved on a decimated
 #: copy of about this size (FieldOptions.region_reference_faces; 0: never): only its
 #: singularities are used, which a copy with a dozen triangles per default quad places as well.
-#: Measured (scratch script, geometry field with this copy against the mesh itself): cheburashka
-#: Loop 3x, 853k faces, the reference 24.6 -> 4.3 s and the same field; copies of a third of the
-#: faces on bumpy-cube, screwdriver, rocker-arm, spot, lilium, fandisk, cheburashka, bunny and cow
-#: the same fields. Loop 2x at half its faces kept one region more: its 2143 h^2 for about 27
-#: defects sit at 79 h^2 per defect, on the edge of REGION_COST.
+#: Measured with this copy against the mesh itself: the same fields, the reference several times
+#: faster on a large scan, one region on the edge of REGION_COST kept where the full reference
+#: drops it (benchmarks/README.md, "The reference on a decimated copy").
 REFERENCE_PROXY_FACES = 250_000
 
 

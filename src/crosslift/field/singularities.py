@@ -17,7 +17,7 @@ class IndexGeometry:
     """What :func:`vertex_indices` needs of the mesh alone: the edge transports ``ef, eg``
     (crosslift.core.geometry.edge_transport), the angle defects ``K`` and the boundary vertices.
     The geometry prior counts singularities up to eight times per field (the region cost, the
-    dipole rule); these took 1.4 s of each count on 853k faces."""
+    dipole rule); on a large scan these are a sizeable share of each count."""
 
     topo: EdgeTopology
     ef: np.ndarray

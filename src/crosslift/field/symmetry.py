@@ -1,4 +1,4 @@
-"""Mirror-symmetric cross fields (``--symmetry``, issue 15): the guidance of both sides merged.
+"""Mirror-symmetric cross fields (``--symmetry``): the guidance of both sides merged.
 
 A cross is a set of four tangent directions, so its mirror image is well defined without a
 choice of orientation: one direction ``d`` of the cross is reflected (``R d = d - 2 (d . n) n``),

@@ -105,7 +105,7 @@ def read_polygon_mesh(path):
     InputError
         Missing, empty or unreadable files.
     """
-    import trimesh  # on demand: STL and glTF only (its import is 0.6 s of every start)
+    import trimesh  # on demand: STL and glTF only (its import would slow every start)
 
     path = os.fspath(path)
     if not os.path.exists(path):
@@ -168,7 +168,7 @@ def gltf_mesh(V, faces, corner_uv=None, vertex_colors=None, texture=None) -> tri
     """The triangles of polygon ``faces`` (fans) as a trimesh for glTF export: with a ``texture``
     and ``corner_uv`` (k per face) the vertices are split where their corners' UVs differ (glTF
     holds one UV per vertex) and the texture is the base colour; else the vertex colours."""
-    import trimesh  # on demand: STL and glTF only (its import is 0.6 s of every start)
+    import trimesh  # on demand: STL and glTF only (its import would slow every start)
 
     V = np.asarray(V, dtype=np.float64)
     c = polygon_corners(faces, len(V))

@@ -74,7 +74,7 @@ def read_vertex_colors(path) -> np.ndarray:
     InputError
         The file has no vertex colours (or cannot be read).
     """
-    import trimesh  # on demand: STL and glTF only (its import is 0.6 s of every start)
+    import trimesh  # on demand: STL and glTF only (its import would slow every start)
 
     path = os.fspath(path)
     colors = None

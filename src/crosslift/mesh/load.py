@@ -124,7 +124,7 @@ def _read_off(path: str):
 def _read_trimesh(path: str):
     """Read STL, GLB or glTF through trimesh, without its processing (which would
     merge and reorder vertices); a scene of several meshes is concatenated."""
-    import trimesh  # on demand: STL and glTF only (its import is 0.6 s of every start)
+    import trimesh  # on demand: STL and glTF only (its import would slow every start)
 
     try:
         loaded = trimesh.load(path, process=False, force="mesh")

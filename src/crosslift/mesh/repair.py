@@ -74,7 +74,7 @@ def _split_nonmanifold_vertices(mesh: Mesh) -> int:
     allkeys = np.concatenate([keys_out, keys_in])
     allc = np.concatenate([c, c])
     # any order of equal keys links the same corners (the components do not depend on it): the
-    # default sort, 2.5x faster than a stable one on the 20M keys of 3.4M faces
+    # default sort, much faster than a stable one on the tens of millions of keys of a large scan
     order = np.argsort(allkeys)
     sk, sc = allkeys[order], allc[order]
     same = sk[1:] == sk[:-1]

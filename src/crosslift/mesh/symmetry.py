@@ -1,6 +1,6 @@
 """Mirror planes of a mesh: finding one (``--symmetry x|y|z|auto``) and cutting the mesh along it.
 
-A mirror-symmetric quad mesh is made by meshing one half and mirroring it (issue 15). This module
+A mirror-symmetric quad mesh is made by meshing one half and mirroring it. This module
 holds the mesh side of that: :func:`mirror_plane` finds the plane (the area-weighted surface
 centroid and principal axes, refined by matching mirrored points to the surface, an ICP on the
 plane), :func:`mirror_error` says how far the mirror image of the surface lies from it (relative
@@ -39,10 +39,8 @@ __all__ = [
 SYMMETRY_CHOICES = ("x", "y", "z", "auto")
 AXES = {"x": np.array([1.0, 0.0, 0.0]), "y": np.array([0.0, 1.0, 0.0]), "z": np.array([0.0, 0.0, 1.0])}
 # mean distance of the mirrored surface from the surface, relative to the diagonal, up to which
-# ``auto`` accepts a plane. Measured on the shared meshes (best plane, mean / max in % of the
-# diagonal): woody 3e-16 / 1e-14, suzanne 3e-6 / 1e-5, spot 5e-4 / 0.08, teapot 8e-4 / 0.03,
-# cow 0.017 / 1.3, 3holes 0.026 / 0.3, homer 0.047 / 0.33, cheburashka 0.43 / 4.5 (a pose) are
-# accepted; rocker-arm 0.84 / 4.8, bunny 2.2 / 22 and fandisk 2.3 / 16 are refused
+# ``auto`` accepts a plane: it separates the shared meshes that are symmetric up to a pose from
+# those that are not (benchmarks/README.md, "Mirror symmetry")
 DEFAULT_TOLERANCE = 0.005
 
 
@@ -168,7 +166,7 @@ def _axis_name(normal) -> str:
 
 def mirror_plane(V, F, symmetry: str = "auto", tolerance: float = DEFAULT_TOLERANCE,
                  max_samples: int = 20000) -> MirrorPlane:
-    """The mirror plane of ``--symmetry`` (CrossLift issue 15).
+    """The mirror plane of ``--symmetry``.
 
     Parameters
     ----------

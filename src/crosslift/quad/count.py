@@ -1,4 +1,4 @@
-"""The quad count asked for (issue 15, "The count asked for"): ``--quads N`` within a few percent.
+"""The quad count asked for: ``--quads N`` within a few percent.
 
 ``h = sqrt(A / N)`` predicts ``N`` quads, but the extraction gives fewer: the grid loses part of
 a quad along every boundary, around every singularity and where close singularities are put on
@@ -26,10 +26,10 @@ from crosslift.quad.size import target_edge_length
 __all__ = ["COUNT_TOLERANCE", "COUNT_RERUNS", "COUNT_ACCEPT", "count_error", "next_edge_length", "try_rank",
            "quads_for_count", "calibrate_count", "count_line"]
 
-# a rerun is made when the count is off by more than this (4 %: the issue asks for 5 %, and a
-# rescaled map lands within about 2 % of its own prediction, so a try that triggers no rerun
-# and a rescaled one are both inside 5 %). A rerun costs a whole map: at 2.5 % the 213k-triangle
-# scale mesh (20000 asked, 2.9 % short) doubled its quad stage (benchmarks/README.md, Scale)
+# a rerun is made when the count is off by more than this (the promise is 5 %, and a rescaled map
+# lands within a few percent of its own prediction, so a try that triggers no rerun and a
+# rescaled one are both inside 5 %). A rerun costs a whole map, so a tighter threshold doubled
+# the quad stage of a large scan that was only a little short (CHANGELOG.md, session 4)
 COUNT_TOLERANCE = 0.04
 # at most this many reruns: the count is a noisy step function of the edge length at coarse sizes,
 # and the third rerun is the first that can interpolate inside a bracket found by the first two

@@ -1,4 +1,4 @@
-"""Quad density: where the quads should be smaller or larger (issue 15, "Density").
+"""Quad density: where the quads should be smaller or larger.
 
 A *density* is a per-face relative number of quads per unit area, ``d_f > 0``. The seamless map
 (:func:`crosslift.quad.seamless.parameterize`) then aims at the local edge length
@@ -255,8 +255,8 @@ def smallest_eigenvalue(L, M, iterations: int = 12) -> float:
     """About the smallest eigenvalue of ``L x = mu diag(M) x`` (``L`` Hermitian positive
     semi-definite): the Rayleigh quotient after ``iterations`` inverse iterations with one
     factorization of ``L + 1e-6 mean(diag L) M`` (an upper bound of the eigenvalue, within a few
-    percent after a dozen steps on the shared meshes; ARPACK's shift-invert took 5 to 25 s at 7k
-    to 40k faces)."""
+    percent after a dozen steps on the shared meshes; ARPACK's shift-invert took many times
+    longer)."""
     M = np.asarray(M, dtype=np.float64)
     eps = 1e-6 * float(np.real(L.diagonal()).mean())
     solver = HermitianSolver(sp.csr_matrix(L + sp.diags(eps * M)))
@@ -280,9 +280,9 @@ def density_adapted_field(V, F, power, density, h: float, weight: float = ADAPT_
     Y``, ``c = weight``, ``s = shift`` in [0, 1)): ``s`` near 1 lets the smoothest field of the
     scaled metric through, which moves the singularities to where the scaled metric bends and
     so lets the grid change its density (a field that merely stays close to ``power`` keeps the
-    rows of the map running through the change, and only one direction scales). On a sphere
-    painted 4x on one half, ``s = 0.9``, ``c = 0.1`` give 3.0x the quads per area there (1.4x
-    with the targets scaled alone; ``c = 1`` or ``s = 0.5``: 1.0x to 2.1x).
+    rows of the map running through the change, and only one direction scales). The defaults
+    ``s = 0.9``, ``c = 0.1`` came closest to the density painted on a sphere (benchmarks/README.md,
+    "Adaptive size and painted density").
     """
     topo = topo or edge_topology(F, len(V))
     P = np.asarray(power, dtype=np.complex128)

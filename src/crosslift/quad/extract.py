@@ -469,19 +469,17 @@ def repair_topology(Vq, Q, vface, vkey, roles, reach):
 
 
 # Squaring alone evens the quad sizes out: under a density asked for, each quad's area stays
-# within 3 % of the map's. Measured on a rounded cube at --adaptive 1, 300 quads, without the
-# cvxopt extra: the mean area of the flattest quarter of the quads over that of the most curved
-# one is 1.31 from the map, 1.20 after unbounded squaring, 1.27 with this bound (1.25 at 5 %,
-# 1.28 at 2 %); the mean SJ 0.9748, 0.9778, 0.9761. A parameter of extract_quads.
+# within this share of the map's, which keeps most of the size contrast the map made and most of
+# the squaring's gain in SJ (benchmarks/README.md, "Adaptive size and painted density"). A
+# parameter of extract_quads.
 KEEP_AREAS = 0.03
 
 # sweeps of the corner-angle step at most (quad.relax.square_quads stops earlier once no move
-# gains): 10 leave it short of where it settles on meshes whose quads cross creases (suzanne's
-# faceted head: 0.9837 after 10, 0.9850 after 20, 0.9855 after 30, 0.9858 after 50); over the 16
-# shared meshes 30 raise the mean SJ by 0.0006 and lower none (benchmarks/README.md, "Squaring
-# sweeps"). Above SQUARE_LARGE_QUADS quads 10: there the quads are finer than the shape's
-# features, the further sweeps gain 0.0006 (a 19490-quad scan: 0.99334 -> 0.99390) for 2 s of a
-# 25-s run, and large inputs have a time target against QuadriFlow
+# gains): fewer leave it short of where it settles on meshes whose quads cross creases (suzanne's
+# faceted head), and over the shared meshes the further sweeps raise the mean SJ and lower none
+# (benchmarks/README.md, "Squaring sweeps"). Above SQUARE_LARGE_QUADS quads fewer: there the quads
+# are finer than the shape's features, the further sweeps gain little for their time, and large
+# inputs have a time target against QuadriFlow
 SQUARE_SWEEPS = 30
 SQUARE_SWEEPS_LARGE = 10
 SQUARE_LARGE_QUADS = 15000

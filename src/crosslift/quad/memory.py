@@ -3,11 +3,10 @@
 The peak of :func:`crosslift.quad.seamless.parameterize` grows linearly with the triangles
 (the sparse factorization of about one unknown per vertex copy, its fill, the sparse energy
 matrices and the per-face arrays; the dense Schur complement over the integer unknowns is a few
-hundred squared). Measured peak RSS minus the RSS before the call (``benchmarks/scale.py
---memory``; cheburashka, cow and bunny, 13k to 53k faces, Loop-subdivided): 4.3 to 5.2 kB per
-face (the issue's 269k-face scan: 1.7 GB peak for the whole run, about 6 kB per face). The
-estimate uses 8 kB per face, so that it errs on the side of refusing early over being killed
-by the kernel.
+hundred squared). The estimate per face lies above the peak RSS measured over the call
+(``benchmarks/scale.py --memory`` on Loop-subdivided shared meshes; benchmarks/README.md, "Memory
+of the seamless solve"), so that it errs on the side of refusing early over being killed by the
+kernel.
 """
 
 from __future__ import annotations

@@ -169,10 +169,8 @@ def stiffen(weights, flipped, f0, f1):
 
 #: another rounding pass is made only while more than this share of the triangles is flipped
 #: (a pass costs a Schur complement and up to six factorizations; the extraction repairs a few
-#: flips). Measured (benchmarks/README.md, Scale, session 5): on an 80k-triangle working mesh
-#: one pass leaves 26 flipped (0.03 %), three leave 12, for the same quads (mean SJ 0.99133 and
-#: 0.99125, IV 0.69 and 0.67 %) and 4.4 s less; over the 16 benchmark meshes one pass against
-#: three: mean SJ 0.98652 / 0.98634, IV 1.390 / 1.378 %.
+#: flips): on a large working mesh one pass leaves a few more flipped triangles than three, for
+#: about the same quads in much less time (CHANGELOG.md, session 5).
 ROUNDING_STOP_SHARE = 5e-4
 
 

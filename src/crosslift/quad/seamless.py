@@ -352,8 +352,8 @@ class SeamlessSystem:
         symbolic factorization (same pattern: the same factor, without the analysis) and, when
         few weights changed (a stiffening raises those of the flipped faces and their
         neighbours), its matrices: ``K`` is updated by ``B_S' dW B_S`` over the changed faces
-        ``S`` instead of formed again (two sparse products over every face before, 4 s of a
-        13 s parameterization of an 80k-triangle mesh; see benchmarks/README.md, Scale)."""
+        ``S`` instead of formed again (two sparse products over every face, a sizeable share of
+        a large mesh's parameterization; CHANGELOG.md, session 5)."""
         wd = weights * self.area * self.wscale
         rz = (self.BuH @ (wd * self.tu)).real + (self.BvH @ (wd * self.tv)).real
         ci, ii = self.ci, self.ii
@@ -494,8 +494,8 @@ def build_seamless_system(V, F, topo, loc, comb, cm, sing, h, collapse_radius, c
         # the sizes multiply; renormalised so that the count A / h^2 stays the one asked for
         area = face_areas(V, F)
         if curl_reduction:
-            # the curl reduction's scale varies by up to 4x over whole regions (spot: its upper
-            # half gets quads 4x the area of the lower one); with a density asked for, only its
+            # the curl reduction's scale varies over whole regions (on spot it makes the quads of
+            # its upper half much larger than those of the lower one); with a density asked for, only its
             # variation within about two quads is kept (near the singularities, where it makes
             # the map integrable), so that the sizes are those of the density
             trend = smooth_face_scalar(V, F, np.log(face_scale), DENSITY_DETREND * h, topo)
@@ -576,10 +576,9 @@ def parameterize(V, F, power_field, scale: float | None = None, target_quads: in
     adapt_field : bool
         With ``density``: also turn the frame to the metric scaled by the density
         (:func:`crosslift.quad.density.density_adapted_field`; the curl reduction stays that of
-        the field as given). Painted 4x on one half, the quads per area of that half over the
-        other's at 1000 quads: sphere 3.0 (1.4 without), spot 2.9 (2.5), bunny 2.4 (2.2),
-        fandisk 2.1 (2.0), cow 2.5 (2.7), with the frame 5 to 12 degrees off the field on average
-        (the guidance) and an eigenvalue solve more (about 1 s at 7k faces). ``crosslift run``
+        the field as given). It brings the quads per area closer to a painted density, at the
+        cost of a frame some degrees off the field (the guidance) and one eigenvalue solve more
+        (benchmarks/README.md, "Adaptive size and painted density"). ``crosslift run``
         uses it for painted densities, not for ``--adaptive`` alone (whose correlation of quad
         area and curvature it did not raise).
 

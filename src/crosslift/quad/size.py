@@ -45,12 +45,12 @@ def outline_ratio(perimeter: float, area: float) -> float:
     length ``P`` and area ``A``.
 
     The paper's ``k`` sums the interior edges only, so a flat sheet has none and the formula gives
-    no size (a floor of 4 alone gives 242 quads on woody's 1267 triangles, three across a hand,
-    where the singularities its round ends need hold the mean SJ at 0.977). A sheet is here sized as
+    no size (a floor of 4 alone gives woody three quads across a hand, where the singularities its
+    round ends need hold the mean SJ low). A sheet is here sized as
     the thin closed slab it is a side of: the slab's rim is two right-angle folds along ``P``
     (``k = pi P``) on twice the area. That floor is above the curved shapes' own ratio only for
-    nearly flat sheets: of the shared meshes only woody (18.3 / sqrt 2 = 12.9: 771 quads, SJ 0.9891;
-    benchmarks/README.md, "Flat sheets"); lilium's petals keep their 9.3 (outline 7.9)."""
+    nearly flat sheets: of the shared meshes only woody, while lilium's petals keep their own
+    ratio (benchmarks/README.md, "Flat sheets")."""
     if not (area > 0 and perimeter > 0):
         return 0.0
     return float(np.pi * perimeter / np.sqrt(2.0 * area))

@@ -1,4 +1,4 @@
-"""Mirror-symmetric quad meshes (``--symmetry``, issue 15): the quads of one half, mirrored.
+"""Mirror-symmetric quad meshes (``--symmetry``): the quads of one half, mirrored.
 
 The half is cut along the mirror plane (:func:`crosslift.mesh.symmetry.cut_along_plane`), so the
 plane is part of its boundary; the seamless parameterization makes every boundary edge an

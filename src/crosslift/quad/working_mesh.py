@@ -6,11 +6,10 @@ few triangles each. For a large input the quad stages therefore run on a simplif
 
 1. **Simplify** (:func:`simplify_mesh`) to ``triangles_per_quad`` triangles per target quad
    with quadric edge collapses (Garland-Heckbert). ``fast-simplification`` (MIT) keeps sharp
-   edges and, with ``preserve_border``, the boundary, and takes about 2 s for a million
-   triangles, but leaves many slivers (13 to 50 % of its triangles with an angle below 10
-   degrees), which cost the quads quality (3holes: mean SJ 0.990 against 0.996 at full
-   resolution); libigl's ``qslim`` leaves few (1 to 6 %) and gives the full-resolution quads
-   but is 10 to 20 times slower. So the first simplifier, ``fast-then-qslim``, does the bulk
+   edges and, with ``preserve_border``, the boundary, and is fast, but leaves many slivers
+   (triangles with an angle below 10 degrees), which cost the quads quality; libigl's ``qslim``
+   leaves few and gives the full-resolution quads but is many times slower
+   (benchmarks/README.md, "Choices, measured"). So the first simplifier, ``fast-then-qslim``, does the bulk
    of the collapses with the fast one, down to 4 times the target, and the last ones with
    qslim. Zero-area triangles (two vertices placed on one point) are opened by moving their
    vertices to the mean of their neighbours on the input surface. A result is accepted only
@@ -19,8 +18,8 @@ few triangles each. For a large input the quad stages therefore run on a simplif
    ``qslim``, then libigl's ``decimate`` (shortest edges: topology-safe, loses sharp edges).
    The accepted mesh is smoothed tangentially on the input (:func:`smooth_working`, three
    rounds, boundary and sharp edges fixed): collapses leave needles, on which the field turns
-   by chance (fertility, 4x subdivided: mean SJ 0.967 without, 0.986 with). The comparison is
-   in ``benchmarks/README.md`` (section Scale).
+   by chance (a subdivided fertility lost much of its mean SJ without). The comparison is in
+   ``benchmarks/README.md`` (section Scale).
 2. **Transfer the field** (:func:`transfer_field`): every input face adds its cross, carried
    to the working face under its centroid by the rotation between the two normals (discrete
    parallel transport across nearly parallel planes), as an area-weighted power ``u^4``; the
@@ -53,9 +52,9 @@ from crosslift.quad.relax import ClosestPoints
 __all__ = ["WorkingMesh", "working_face_count", "simplify_mesh", "tried_line", "transfer_field", "project_to_surface",
            "topology_signature", "quad_count", "TRIANGLES_PER_QUAD", "METHODS"]
 
-# benchmarks/scale.py --quality (the 16 benchmark meshes): at 4 triangles per quad mean SJ -0.0025,
-# IV +0.22 points against the full-resolution path (-0.0006 / +0.04 without the three inputs
-# coarser than 1.3 triangles per quad; benchmarks/README.md); 8 cost twice the solve
+# benchmarks/scale.py --quality (the 16 benchmark meshes): 4 triangles per quad keep the quads
+# of the full-resolution path within the bounds asked (benchmarks/README.md, "Working mesh against
+# full resolution"); 8 cost twice the solve
 TRIANGLES_PER_QUAD = 4
 METHODS = ("fast-then-qslim", "fast-simplification", "qslim", "decimate")
 
