@@ -20,7 +20,7 @@ def cancel_close_dipoles(V, F, power_field, h: float, radius: float = 1.0, round
     Singularities closer than a quad edge cannot both get their own grid vertex without strong
     distortion. Around each such pair (+1/4, -1/4) the field is replaced, inside a disc that
     holds both, by the smoothest power field with the values outside fixed (a Dirichlet
-    problem for E_s of :class:`crosslift.fields.PowerFieldSolver`); the disc's total index is 0,
+    problem for E_s of :class:`crosslift.field.power_field.PowerFieldSolver`); the disc's total index is 0,
     so the interpolant generically has no singularity there. Elsewhere the field is unchanged.
 
     Parameters

@@ -17,7 +17,7 @@ class IndexGeometry:
     """What :func:`vertex_indices` needs of the mesh alone: the edge transports ``ef, eg``
     (crosslift.core.geometry.edge_transport), the angle defects ``K`` and the boundary vertices.
     The geometry prior counts singularities up to eight times per field (the region cost, the
-    dipole rule); these took 1.4 s of each count on 853k faces."""
+    dipole rule); on a large scan these are a sizeable share of each count."""
 
     topo: EdgeTopology
     ef: np.ndarray
@@ -61,7 +61,7 @@ def vertex_indices(V, F, field: np.ndarray, n: int = 4, topo: EdgeTopology | Non
     delta = np.angle(zg * np.conj(zf))
     a, b = topo.edges[ei, 0], topo.edges[ei, 1]
     # Around vertex a (counter-clockwise) the edge a->b is crossed from g into f; around b from
-    # f into g (see crosslift.geometry for the orientation convention).
+    # f into g (see crosslift.core.geometry for the orientation convention).
     nv = len(geo.K)
     s = np.bincount(b, weights=delta, minlength=nv) - np.bincount(a, weights=delta, minlength=nv)
     idx = s / (2 * np.pi * n) + geo.K / (2 * np.pi)

@@ -20,7 +20,7 @@ def align_to_boundary(V, F, power_field, h: float, topo=None):
     Faces with a boundary edge get that edge's direction as a hard constraint (the longest one
     where a face has two); every other face keeps its value as a soft constraint of weight
     ``mean area / h^2`` per unit area, so the field turns from the boundary direction to its
-    own over about one quad (:class:`crosslift.fields.PowerFieldSolver`). Meshes without
+    own over about one quad (:class:`crosslift.field.power_field.PowerFieldSolver`). Meshes without
     boundary are returned unchanged.
 
     Returns
