@@ -24,7 +24,7 @@ from crosslift.batch.worker import remove_partial_files, run_one, test_kill_name
 __all__ = ["Stop", "run_local", "describe_exit", "died_row", "timeout_row"]
 
 # imported once by the fork server, so that every mesh process starts with them loaded: what a
-# run imports on its way (measured: 1.6 s of a 2.9 s run of a 120-quad mesh in a fresh process)
+# run imports on its way (most of the time of a small mesh in a fresh process)
 _PRELOAD = ["crosslift.batch.worker", "crosslift.pipeline", "crosslift.outputs", "crosslift.config",
             "crosslift.priors", "crosslift.viz.pictures", "crosslift.viz.report", "crosslift.quad.seamless",
             "crosslift.quad.extract", "crosslift.evaluate.quality", "crosslift.field.multi_view",

@@ -2,7 +2,7 @@
 
 The plain output is a table whose last line is exactly ``sj_mean=<value> iv_pct=<value>`` (for
 scripts that read only the last line); ``--json`` prints one JSON object instead. The measures
-are defined in :mod:`crosslift.metrics`.
+are defined in :mod:`crosslift.evaluate.quality`.
 """
 
 from __future__ import annotations

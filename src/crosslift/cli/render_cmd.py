@@ -2,9 +2,9 @@
 
 Writes, all atomically, into ``VIEWS``:
 
-* ``cameras.json`` (:func:`crosslift.cameras.save_cameras`);
+* ``cameras.json`` (:func:`crosslift.views.cameras.save_cameras`);
 * for every view ``VIEW_depth.png``, ``VIEW_normal.png``, ``VIEW_render.png`` and, when the mesh
-  has UVs and a texture, ``VIEW_textured.png`` (conventions in :mod:`crosslift.render`);
+  has UVs and a texture, ``VIEW_textured.png`` (conventions in :mod:`crosslift.views.render`);
 * with all 6 canonical views, the appendix's 3 x 2 grids ``grid_depth.png``, ``grid_normal.png``,
   ``grid_render.png`` (and ``grid_textured.png``).
 

@@ -566,7 +566,7 @@ class QuadOptions:
 @dataclass
 class GuidanceOptions:
     """The command line's flags of the priors (turned into a prior's constructor options by
-    :func:`crosslift.pipeline.guidance.prior_options`)."""
+    :func:`crosslift.cli.common.prior_options`)."""
 
     prior: str | None = option(None, "geometry, smooth, curvature, wireframe, images, texture, flux, sd, gemini, "
                                      "openai")

@@ -34,7 +34,7 @@ class FieldResult:
     power : (m,) complex128 unit power field
     face_dirs : (m, 3) float64 one direction of each face's cross
     indices : (n_vertices,) float64 singularity index per vertex (turns)
-    view_fields : list of crosslift.interpolation.ViewField (empty for geometric priors)
+    view_fields : list of crosslift.field.per_view.ViewField (empty for geometric priors)
     diagnostics : dict
     view_weight : (m,) float64 or None
         Best ``w_view`` per face over the views that guide it (0: no guidance); None for the
@@ -72,7 +72,7 @@ class Result:
         Intermediate results by stage name: render, guidance, directions, backprojected.
     parameterization, quads : the quad stages' results (None when not run or failed)
     metrics : dict or None
-        :class:`crosslift.metrics.QuadMetrics` as a dict.
+        :class:`crosslift.evaluate.quality.QuadMetrics` as a dict.
     status : list of (bool, str)
         What went well or not, in words.
     paths : dict
