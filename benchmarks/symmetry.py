@@ -34,7 +34,7 @@ MESHES = ["suzanne.obj", "cow.obj", "spot/spot_triangulated.obj", "homer.obj"]
 
 def one_run(mesh, fr, plane, symmetry, quads):
     t0 = time.perf_counter()
-    _, q, met = quad_stages(mesh, fr, symmetry=symmetry, target_quads=quads)
+    _, q, met = quad_stages(mesh, fr, symmetry=symmetry, quads=quads)
     seconds = time.perf_counter() - t0
     diag = float(np.linalg.norm(mesh.V.max(0) - mesh.V.min(0)))
     d, _ = cKDTree(q.Vq).query(reflect_points(q.Vq, plane.point, plane.normal))

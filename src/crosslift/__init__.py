@@ -10,12 +10,13 @@ import sys
 from crosslift.errors import CrossLiftError
 from crosslift.mesh import Mesh, load_mesh
 
-__all__ = ["CrossLiftError", "Mesh", "load_mesh", "run", "batch", "compute_field", "FieldOptions", "Result"]
+__all__ = ["CrossLiftError", "Mesh", "load_mesh", "run", "batch", "compute_field", "FieldOptions", "QuadOptions",
+           "Result"]
 
 
 def __getattr__(name):
     # the pipeline (and what it imports) loads on first use, keeping `import crosslift` light
-    if name in ("run", "compute_field", "FieldOptions", "Result"):
+    if name in ("run", "compute_field", "FieldOptions", "QuadOptions", "Result"):
         from crosslift import pipeline
 
         return getattr(pipeline, name)
