@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import os
+import warnings
 
 import numpy as np
 
@@ -18,10 +19,10 @@ from crosslift.io.fieldfiles import (
     write_rosy,
     write_sharp,
 )
-from crosslift.io.atomic import atomic_write
+from crosslift.io.atomic import atomic_write, file_perms
 from crosslift.io.images import save_png
 from crosslift.io.jsonio import write_json
-from crosslift.io.obj import copy_material_library
+from crosslift.io.material import copy_material_library, skipped_line
 from crosslift.io.polymesh import write_polygon_mesh
 from crosslift.views.cameras import parse_up, save_cameras
 from crosslift.views.render import write_view_images
@@ -36,7 +37,7 @@ from crosslift.viz.pictures import (
 )
 
 __all__ = ["write_field", "write_view_outputs", "write_json", "write_renders",
-           "write_field_outputs", "quads_ok", "write_quads", "quad_attribute_kwargs", "write_quad_outputs", "sharp_records"]
+           "write_field_outputs", "quads_ok", "write_quads", "quad_side_files", "quad_attribute_kwargs", "write_quad_outputs", "sharp_records"]
 
 
 def write_field(out_dir, mesh, fr, n: int = 4, sharp=None, picture: bool = True,
@@ -141,8 +142,10 @@ def quads_ok(q) -> bool:
 def quad_attribute_kwargs(target, attributes) -> dict:
     """The :func:`crosslift.io.polymesh.write_polygon_mesh` attributes of the quads written to
     ``target``, and for an OBJ its material library beside it (``STEM.mtl``): the input's,
-    copied with its images (:func:`crosslift.io.obj.copy_material_library`), or for a textured
-    input without one a material ``texture`` whose ``map_Kd`` is ``STEM_texture.png``."""
+    written with the images inside its folder (:func:`crosslift.io.material.copy_material_library`;
+    the files skipped are said in one warning), or for a textured input without one a material
+    ``texture`` whose ``map_Kd`` is ``STEM_texture.png`` (never more readable than the texture
+    file)."""
     a = attributes
     if a is None:
         return {}
@@ -154,15 +157,17 @@ def quad_attribute_kwargs(target, attributes) -> dict:
         kw["texture"] = a.texture  # embedded in the file
     if target.lower().endswith(".ply") and a.texture is not None and a.corner_uv is not None:
         # PLY names its texture in a comment (MeshLab's TextureFile)
-        save_png(base + "_texture.png", a.texture)
+        save_png(base + "_texture.png", a.texture, perms=file_perms(a.texture_file))
         kw["texture_file"] = stem + "_texture.png"
     if not target.lower().endswith(".obj"):
         return kw
     if a.material_file is not None and os.path.isfile(a.material_file):
-        copy_material_library(a.material_file, base + ".mtl")
+        _, skipped = copy_material_library(a.material_file, base + ".mtl")
+        if skipped:
+            warnings.warn(skipped_line(f"material {a.material_file}", skipped), UserWarning)
         kw["mtllib"] = stem + ".mtl"
     elif a.texture is not None and a.corner_uv is not None:
-        save_png(base + "_texture.png", a.texture)
+        save_png(base + "_texture.png", a.texture, perms=file_perms(a.texture_file))
         with atomic_write(base + ".mtl") as fh:
             fh.write(f"# CrossLift: the input's texture\nnewmtl texture\nKd 1 1 1\nmap_Kd {stem}_texture.png\n")
         kw.update(mtllib=stem + ".mtl", materials=["texture"], face_material=np.zeros(len(a.corner_uv), np.int64))
@@ -186,6 +191,14 @@ def write_quads(path, q) -> tuple[str, bool]:
     if note:
         q.diagnostics["format_note"] = note
     return target, ok
+
+
+def quad_side_files(path) -> list[str]:
+    """The names of the files that :func:`write_quad_outputs` may write beside the quad mesh
+    ``path`` (in its folder): pictures, material library, texture, the broken mesh's."""
+    stem, ext = os.path.splitext(os.path.basename(os.fspath(path)))
+    tails = [".png", "_sj.png", "_param.png", "_textured.png", ".mtl", "_texture.png"]
+    return ([stem + t for t in tails] + [stem + "_broken" + ext, stem + "_broken.mtl", stem + "_broken_texture.png"])
 
 
 def write_quad_outputs(out_dir, mesh, param, q, metrics: dict | None, progress, quads_path=None,

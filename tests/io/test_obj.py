@@ -84,37 +84,3 @@ def test_malformed_number_gets_a_line_number(tmp_path):
     p.write_text(cube_obj("v").replace("v 1 1 0", "v 1 one 0"))
     with pytest.raises(MeshError, match=r"line \d+: malformed 'v' line"):
         load_module.load_mesh(p)
-
-
-def test_material_library_copied_with_its_images(tmp_path):
-    from crosslift.io.obj import copy_material_library
-
-    src = tmp_path / "in"
-    src.mkdir()
-    (src / "tex").mkdir()
-    (src / "tex" / "albedo.png").write_bytes(b"PNG-BYTES")
-    (src / "m.mtl").write_text("newmtl a\nKd 1 0 0\nmap_Kd -s 1 1 1 tex/albedo.png\nmap_Bump missing.png\n")
-    out = tmp_path / "out" / "q.mtl"
-    written = copy_material_library(src / "m.mtl", out)
-    assert (tmp_path / "out" / "albedo.png").read_bytes() == b"PNG-BYTES"
-    text = out.read_text()
-    # the image statement names the copy (options kept); a missing image keeps its statement
-    assert "map_Kd -s 1 1 1 albedo.png\n" in text and "map_Bump missing.png\n" in text and "Kd 1 0 0" in text
-    assert sorted(written) == sorted([str(out), str(tmp_path / "out" / "albedo.png")])
-
-
-def test_material_library_never_overwrites_another_image(tmp_path):
-    from crosslift.io.obj import copy_material_library
-
-    (tmp_path / "in").mkdir()
-    (tmp_path / "out").mkdir()
-    (tmp_path / "in" / "a.png").write_bytes(b"INPUT")
-    (tmp_path / "out" / "a.png").write_bytes(b"SOMETHING ELSE")
-    (tmp_path / "in" / "m.mtl").write_text("newmtl a\nmap_Kd a.png\n")
-    written = copy_material_library(tmp_path / "in" / "m.mtl", tmp_path / "out" / "q.mtl")
-    assert (tmp_path / "out" / "a.png").read_bytes() == b"SOMETHING ELSE" and written == [str(tmp_path / "out" / "q.mtl")]
-    assert "map_Kd ../in/a.png\n" in (tmp_path / "out" / "q.mtl").read_text()
-    # the same image already there is used as it is
-    (tmp_path / "out" / "a.png").write_bytes(b"INPUT")
-    copy_material_library(tmp_path / "in" / "m.mtl", tmp_path / "out" / "q.mtl")
-    assert "map_Kd a.png\n" in (tmp_path / "out" / "q.mtl").read_text()

@@ -16,11 +16,12 @@ import numpy as np
 from crosslift.cli.run_cmd import add_quad_options, quad_options
 from crosslift.errors import InputError
 from crosslift.io.fieldfiles import check_field_matches_mesh, load_field
+from crosslift.io.outdir import BesideOutput
 from crosslift.io.paths import refuse_output_over_input
 from crosslift.io.polymesh import check_output_format
 from crosslift.mesh.features import parse_feature_lines
 from crosslift.mesh import from_arrays, load_mesh
-from crosslift.outputs import write_quad_outputs
+from crosslift.outputs import quad_side_files, write_quad_outputs
 from crosslift.pipeline import check_quad_size, quad_stages
 from crosslift.progress import Progress
 
@@ -53,7 +54,8 @@ def field_mesh(args):
     V, F = np.asarray(fd.V, np.float64), np.asarray(fd.F, np.int64)
     on = from_arrays(V, F, repair=False, uv=mesh.uv, texture=mesh.texture, vertex_colors=mesh.vertex_colors,
                      face_material=mesh.face_material, materials=mesh.materials, face_group=mesh.face_group,
-                     groups=mesh.groups, material_file=mesh.material_file, source=mesh.source,
+                     groups=mesh.groups, material_file=mesh.material_file, texture_file=mesh.texture_file,
+                     source=mesh.source,
                      # the input's vertex numbers: a painted --density is given per input vertex
                      vertex_map=mesh.vertex_map)
     return on, fd
@@ -95,13 +97,15 @@ def run(args) -> int:
     refuse_output_over_input(args.output, [args.mesh, args.field])
     progress = Progress(quiet=args.quiet)
     t0 = time.perf_counter()
-    mesh, fd = field_mesh(args)
-    check_quad_size(mesh, **kw)
-    param, q, met = quad_stages(mesh, fd, progress, **kw)
-    elapsed = time.perf_counter() - t0
-    out_dir = os.path.dirname(os.path.abspath(args.output))
-    paths = write_quad_outputs(out_dir, mesh, param, q, None, progress, quads_path=args.output,
-                               pictures=not args.no_pictures)
+    # the pictures and material beside the quads never replace a file no crosslift run wrote
+    with BesideOutput(args.output, quad_side_files(args.output), command="quad"):
+        mesh, fd = field_mesh(args)
+        check_quad_size(mesh, **kw)
+        param, q, met = quad_stages(mesh, fd, progress, **kw)
+        elapsed = time.perf_counter() - t0
+        out_dir = os.path.dirname(os.path.abspath(args.output))
+        paths = write_quad_outputs(out_dir, mesh, param, q, None, progress, quads_path=args.output,
+                                   pictures=not args.no_pictures)
     print_summary(args, mesh, param, q, met, elapsed)
     if q.diagnostics.get("format_note"):
         print(f"note             {q.diagnostics['format_note']}")

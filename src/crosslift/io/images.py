@@ -65,9 +65,10 @@ def read_image(path, what: str = "image", over_white: bool = True) -> np.ndarray
         raise ImageError(f"cannot read {what} {path} ({exc}); save it as a PNG or JPEG file") from exc
 
 
-def save_png(path, image) -> None:
+def save_png(path, image, perms: int = 0o666) -> None:
     """Write an RGB (H, W, 3), RGBA (H, W, 4) or grey (H, W) uint8 image as PNG, atomically
-    (temporary file + rename)."""
+    (temporary file + rename), with at most the permissions ``perms`` (a copy of a user's image
+    passes that image's: :func:`crosslift.io.atomic.file_perms`)."""
     im = np.asarray(image)
     if im.dtype != np.uint8 or im.ndim not in (2, 3) or (im.ndim == 3 and im.shape[2] not in (3, 4)):
         raise ValueError(f"save_png needs an (H, W), (H, W, 3) or (H, W, 4) uint8 image, got {im.shape} {im.dtype}")
@@ -76,5 +77,5 @@ def save_png(path, image) -> None:
     ok, buf = cv2.imencode(".png", im)
     if not ok:  # pragma: no cover - OpenCV fails only on invalid arrays, checked above
         raise ValueError("PNG encoding failed")
-    with atomic_write(path, "wb") as fh:
+    with atomic_write(path, "wb", perms=perms) as fh:
         fh.write(buf.tobytes())

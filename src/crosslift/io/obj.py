@@ -12,8 +12,6 @@ returns None, and the caller's line-by-line reader reports it with a line number
 from __future__ import annotations
 
 import io
-import os
-import shutil
 
 import numpy as np
 
@@ -23,8 +21,7 @@ from crosslift.io.atomic import atomic_write
 from crosslift.io.ply import polygons_to_triangles
 from crosslift.io.text import read_text_mesh_bytes, WHITESPACE, leading_values, tokens_per_line
 
-__all__ = ["ObjArrays", "read_obj", "read_obj_arrays", "polygons_of_fans", "write_obj",
-           "copy_material_library"]
+__all__ = ["ObjArrays", "read_obj", "read_obj_arrays", "polygons_of_fans", "write_obj"]
 
 class ObjArrays:
     """Result of :func:`read_obj_arrays`.
@@ -391,52 +388,3 @@ def write_obj(path, V, faces, corner_uv=None, vertex_colors=None, face_material=
                 fh.write(f"usemtl {materials[mat] if mat >= 0 else 'default'}\n")
             prev = (mat, grp)
             fh.write("\n".join(lines[s:e].tolist()) + "\n")
-
-
-# material-file statements that name an image (the file name is their last token)
-_MAP_STATEMENTS = ("map_", "bump", "disp", "decal", "refl", "norm")
-
-
-def _image_beside(img, ddir, written) -> str:
-    """The name by which a material file in ``ddir`` refers to the image ``img``: its file name,
-    after copying it there (``written`` gets the copy), unless another file of that name is
-    there already, which is never overwritten: then a path relative to ``ddir``."""
-    target = os.path.join(ddir, os.path.basename(img))
-    if os.path.abspath(img) == os.path.abspath(target):
-        return os.path.basename(img)
-    if not os.path.exists(target):
-        with atomic_write(target, "wb") as out, open(img, "rb") as inp:
-            shutil.copyfileobj(inp, out)
-        written.append(target)
-        return os.path.basename(img)
-    with open(target, "rb") as a, open(img, "rb") as b:
-        if a.read() == b.read():
-            return os.path.basename(img)
-    return os.path.relpath(os.path.abspath(img), ddir).replace(os.sep, "/")
-
-
-def copy_material_library(src, dst) -> list[str]:
-    """Copy the material library ``src`` to ``dst`` (atomically), with the images it names: an
-    image found (relative to ``src``) is copied beside ``dst`` under its file name and the
-    statement names the copy, so the new OBJ finds its textures wherever it is written; where a
-    different file of that name is there already, the statement names the image by a relative
-    path instead (nothing is overwritten). Images that are not found keep their statement as it
-    is. Returns the files written."""
-    src, dst = os.fspath(src), os.fspath(dst)
-    sdir, ddir = os.path.dirname(os.path.abspath(src)), os.path.dirname(os.path.abspath(dst))
-    written = []
-    out_lines = []
-    with open(src, "r", encoding="utf-8-sig", errors="replace") as fh:
-        for line in fh:
-            parts = line.split()
-            if parts and parts[0].lower().startswith(_MAP_STATEMENTS) and len(parts) > 1:
-                name = parts[-1]
-                img = name if os.path.isabs(name) else os.path.join(sdir, name)
-                if os.path.isfile(img):
-                    ref = _image_beside(img, ddir, written)
-                    head = line.rstrip("\r\n")
-                    line = head[:head.rfind(name)] + ref + "\n"
-            out_lines.append(line)
-    with atomic_write(dst) as fh:
-        fh.writelines(out_lines)
-    return [dst] + written

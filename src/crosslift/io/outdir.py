@@ -2,6 +2,9 @@
 
 :class:`OutputFolder` is entered before a command writes anything into ``OUT``:
 
+* it refuses, before anything is written, a folder that is or holds one of the run's inputs
+  (the mesh, the reference, the images folder, the texture, the config file): the user's own
+  folder is never mixed with results;
 * it takes an exclusive lock on ``OUT/.crosslift.lock`` (``fcntl.flock``), so a second run into
   the same folder at the same time stops with one line instead of mixing its files with the
   first run's;
@@ -9,24 +12,33 @@
   interrupted re-run never leaves an older ``quads.obj``, ``metrics.json`` or ``report.html``
   beside the new ``config.toml``; only the caches that check themselves against the mesh and the
   cameras (:data:`CACHES`: the renders' rasters and generated guidance) stay for reuse;
-* it refuses a folder that holds files no crosslift run wrote, unless ``overwrite`` (then they
-  are removed too; the run's own input files are never removed);
-* on the way out (success, error or interrupt) it writes the manifest: every file now in the
-  folder, and whether the run completed.
+* it refuses a folder that holds files no crosslift run wrote (the manifest does not list
+  them), unless ``overwrite``: then the run writes beside them and they are kept, never
+  removed nor replaced (:func:`crosslift.io.atomic.guard`); one with the name of an output
+  (:data:`OUTPUT_NAMES`), or a ``manifest.json`` that is not crosslift's, is refused even then;
+* on the way out (success, error or interrupt) it writes the manifest: every file the run
+  left in the folder, and whether the run completed.
+
+A refused run leaves nothing behind (no lock file, no manifest).
+
+:class:`BesideOutput` does the same for a command that writes one named file and its side
+files into a folder it does not own (``crosslift quad -o DIR/q.obj``).
 """
 
 from __future__ import annotations
 
 import contextlib
 import fcntl
+import fnmatch
 import json
 import os
 import time
 
 from crosslift.errors import InputError
-from crosslift.io.atomic import atomic_write
+from crosslift.io.atomic import atomic_write, guard, unguard
 
-__all__ = ["OutputFolder", "MANIFEST", "LOCK", "CACHES"]
+__all__ = ["OutputFolder", "BesideOutput", "MANIFEST", "LOCK", "CACHES", "OUTPUT_NAMES", "listed_files",
+           "refuse_folder_holding_inputs"]
 
 MANIFEST = "manifest.json"
 LOCK = ".crosslift.lock"
@@ -36,10 +48,19 @@ CACHES = ("views/rasters.npz", "guidance/")
 # written next to a run by whoever started it (crosslift batch's per-mesh log): neither removed
 # nor a reason to refuse the folder
 ALONGSIDE = ("batch.log", ".ray-attempts")  # the Ray tasks' attempt count (batch.ray_backend)
+# the files a run writes under names known before it starts (fnmatch patterns, relative to
+# OUT); a user's file of such a name would be replaced, so --overwrite refuses it up front.
+# Copied texture images never replace another file (crosslift.io.material).
+OUTPUT_NAMES = ("config.toml", "diagnostics.json", "metrics.json", "report.html", "cameras.json",
+                "coverage.png", "field.*", "quads.*", "quads_*", "views/*")
 
 
 def _is_cache(rel: str) -> bool:
     return any(rel == c or (c.endswith("/") and rel.startswith(c)) for c in CACHES)
+
+
+def _is_output_name(rel: str) -> bool:
+    return any(fnmatch.fnmatchcase(rel, p) for p in OUTPUT_NAMES)
 
 
 def _files(root: str) -> set[str]:
@@ -53,6 +74,74 @@ def _files(root: str) -> set[str]:
     return out
 
 
+def _shown(names) -> str:
+    names = sorted(names)
+    return ", ".join(names[:3]) + (f" and {len(names) - 3} more" if len(names) > 3 else "")
+
+
+def _read_manifest(folder: str) -> dict | None:
+    """The manifest of ``folder`` when it is crosslift's (a status and a list of files), else None."""
+    try:
+        with open(os.path.join(folder, MANIFEST), encoding="utf-8") as fh:
+            data = json.load(fh)
+    except (OSError, ValueError):
+        return None
+    if not isinstance(data, dict) or not isinstance(data.get("files"), list) or "status" not in data:
+        return None
+    return data
+
+
+def listed_files(folder) -> set[str] | None:
+    """The files the manifest of ``folder`` lists, or None when it has no crosslift manifest."""
+    data = _read_manifest(os.fspath(folder))
+    return None if data is None else {str(f) for f in data["files"]}
+
+
+def _foreign_manifest(folder: str) -> bool:
+    """A ``manifest.json`` that crosslift did not write (another tool's): never replaced."""
+    return os.path.lexists(os.path.join(folder, MANIFEST)) and _read_manifest(folder) is None
+
+
+def refuse_folder_holding_inputs(folder, inputs) -> None:
+    """Refuse ``folder`` as an output folder when it is one of ``inputs``, or holds one (at any
+    depth, through any link): its files are the user's, which a run must not mix with results.
+
+    Raises
+    ------
+    InputError
+        Naming the input and the fix.
+    """
+    root = os.path.realpath(os.fspath(folder))
+    for src in inputs:
+        if not src:
+            continue
+        real = os.path.realpath(os.fspath(src))
+        if real == root or real.startswith(root.rstrip(os.sep) + os.sep):
+            raise InputError(f"output folder {os.fspath(folder)} holds the input {os.fspath(src)}; give -o a new "
+                             "folder outside the input's folder (e.g. beside it)")
+
+
+def _lock(path: str):
+    """Open and lock ``path`` (without waiting); returns the open file.
+
+    The lock file of a refused run is removed; a run that opened it just before it went locks a
+    file no one else can see, so it opens the file again."""
+    while True:
+        fh = open(path, "a+")
+        try:
+            fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            fh.close()
+            raise InputError(f"output folder {os.path.dirname(path)} is in use by another crosslift run; "
+                             "wait for it to finish or choose another -o") from None
+        try:
+            if os.path.samestat(os.fstat(fh.fileno()), os.stat(path)):
+                return fh
+        except FileNotFoundError:
+            pass
+        fh.close()
+
+
 class OutputFolder:
     """Context manager that owns ``path`` for one run (see the module docstring).
 
@@ -61,9 +150,10 @@ class OutputFolder:
     path : str
         The output folder (created when missing).
     overwrite : bool
-        Remove files in the folder that no crosslift run wrote, instead of refusing the folder.
+        Accept a folder holding files that no crosslift run wrote; they are kept as they are.
     keep : iterable of str
-        Paths that must never be removed (the run's inputs, when they lie inside the folder).
+        The run's inputs (mesh, reference, images folder, texture, config): the folder must
+        neither be nor hold any of them.
     command : str
         Recorded in the manifest.
     """
@@ -71,78 +161,86 @@ class OutputFolder:
     def __init__(self, path, overwrite: bool = False, keep=(), command: str = ""):
         self.path = os.fspath(path)
         self.overwrite = overwrite
-        root = os.path.abspath(self.path)
-        self.keep = set()
-        for k in keep:
-            if k:
-                rel = os.path.relpath(os.path.abspath(os.fspath(k)), root).replace(os.sep, "/")
-                if not rel.startswith(".."):
-                    self.keep.add(rel)
+        self.inputs = [os.fspath(k) for k in keep if k]
         self.command = command
         self._fh = None
+        self.foreign: set[str] = set()
         self.status = "running"
-
-    def _kept(self, rel: str) -> bool:
-        if rel in ALONGSIDE:
-            return True
-        return any(rel == k or rel.startswith(k.rstrip("/") + "/") for k in self.keep)
 
     def __enter__(self):
         if os.path.exists(self.path) and not os.path.isdir(self.path):
             raise InputError(f"output folder {self.path} is a file; choose another -o")
+        refuse_folder_holding_inputs(self.path, self.inputs)
         os.makedirs(self.path, exist_ok=True)
-        self._fh = open(os.path.join(self.path, LOCK), "a+")
-        try:
-            fcntl.flock(self._fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            self._fh.close()
-            self._fh = None
-            raise InputError(f"output folder {self.path} is in use by another crosslift run; "
-                             "wait for it to finish or choose another -o") from None
+        lock = os.path.join(self.path, LOCK)
+        made_lock = not os.path.lexists(lock)
+        self._fh = _lock(lock)
         try:
             self._clean()
         except BaseException:
+            if made_lock:
+                with contextlib.suppress(OSError):
+                    os.unlink(lock)
             self._release()
             raise
         return self
 
     def previous_files(self) -> set[str] | None:
-        """The files the manifest lists, or None when there is no readable manifest."""
-        try:
-            with open(os.path.join(self.path, MANIFEST), encoding="utf-8") as fh:
-                data = json.load(fh)
-            return {str(f) for f in data.get("files", [])}
-        except (OSError, ValueError, AttributeError, TypeError):
-            return None
+        """The files the manifest lists, or None when there is no crosslift manifest."""
+        return listed_files(self.path)
+
+    def _refuse_foreign(self, foreign: list[str]):
+        if _foreign_manifest(self.path):
+            raise InputError(f"output folder {self.path} holds a {MANIFEST} that crosslift did not write; "
+                             "move it away or choose another -o")
+        if not foreign:
+            return
+        if not self.overwrite:
+            raise InputError(f"output folder {self.path} holds files that crosslift did not write "
+                             f"({_shown(foreign)}); choose an empty or new folder, or add --overwrite to "
+                             "write beside them (they are kept)")
+        clash = [f for f in foreign if _is_output_name(f)]
+        if clash:
+            raise InputError(f"output folder {self.path} holds {_shown(clash)}, which crosslift did not write "
+                             "and this run would replace; move it away or choose another -o")
 
     def _clean(self):
         present = _files(self.path)
         listed = self.previous_files() or set()
-        foreign = sorted(f for f in present - listed if not _is_cache(f) and not self._kept(f))
-        if foreign and not self.overwrite:
-            shown = ", ".join(foreign[:3]) + (f" and {len(foreign) - 3} more" if len(foreign) > 3 else "")
-            raise InputError(f"output folder {self.path} holds files that crosslift did not write ({shown}); "
-                             "choose an empty or new folder, or add --overwrite to replace them")
-        remove = (present & listed) | set(foreign)
-        for rel in sorted(remove):
-            if _is_cache(rel) or self._kept(rel):
+        foreign = sorted(f for f in present - listed if not _is_cache(f) and f not in ALONGSIDE)
+        self._refuse_foreign(foreign)
+        self.foreign = set(foreign)
+        guard(os.path.join(self.path, f) for f in self.foreign)
+        removed_from = set()
+        for rel in sorted(present & listed):
+            if _is_cache(rel) or rel in ALONGSIDE:
                 continue
             with contextlib.suppress(FileNotFoundError):
                 os.unlink(os.path.join(self.path, rel))
-        # folders left empty by the removal (deepest first); the folder itself stays
-        for d, _, _ in sorted(os.walk(self.path), key=lambda t: -len(t[0])):
-            if os.path.abspath(d) != os.path.abspath(self.path):
-                with contextlib.suppress(OSError):
-                    os.rmdir(d)
+                removed_from.add(os.path.dirname(rel))
+        self._remove_emptied(removed_from)
         self._write_manifest("running")
 
+    def _remove_emptied(self, folders):
+        """Remove the folders (relative) that the removal left empty, deepest first, and their
+        parents up to the output folder itself; a user's empty folder stays."""
+        todo = set()
+        for rel in folders:
+            while rel:
+                todo.add(rel)
+                rel = os.path.dirname(rel)
+        for rel in sorted(todo, key=lambda r: -r.count("/")):
+            with contextlib.suppress(OSError):
+                os.rmdir(os.path.join(self.path, rel))
+
     def _write_manifest(self, status: str):
-        files = sorted(f for f in _files(self.path) if not self._kept(f))
+        files = sorted(f for f in _files(self.path) if f not in self.foreign and f not in ALONGSIDE)
         with atomic_write(os.path.join(self.path, MANIFEST)) as fh:
             json.dump({"status": status, "command": self.command, "files": files,
                        "written": time.strftime("%Y-%m-%dT%H:%M:%S%z")}, fh, indent=1)
 
     def _release(self):
+        unguard(os.path.join(self.path, f) for f in self.foreign)
         if self._fh is not None:
             with contextlib.suppress(OSError):
                 fcntl.flock(self._fh.fileno(), fcntl.LOCK_UN)
@@ -163,3 +261,75 @@ class OutputFolder:
         finally:
             self._release()
         return False
+
+
+def _top_files(folder: str) -> dict:
+    """``name -> (inode, mtime)`` of the files (and links) directly in ``folder``."""
+    out = {}
+    with contextlib.suppress(FileNotFoundError):
+        for e in os.scandir(folder):
+            if e.name not in (MANIFEST, LOCK) and not e.is_dir(follow_symlinks=False):
+                st = e.stat(follow_symlinks=False)
+                out[e.name] = (st.st_ino, st.st_mtime_ns)
+    return out
+
+
+class BesideOutput:
+    """Context manager for a command that writes the file ``output`` that the user named and
+    side files beside it (``crosslift quad -o DIR/q.obj``: ``q.png``, ``q.mtl``, ...) into a
+    folder that no run owns.
+
+    A side file may replace only a file that a crosslift command wrote (``DIR/manifest.json``
+    lists it); any other file of a side file's name is refused before anything is written, and
+    every file there that crosslift did not write is guarded for the command's writes. On the
+    way out the files the command wrote join the folder's manifest (one is made when there is
+    none; another tool's ``manifest.json`` is left alone).
+
+    Parameters
+    ----------
+    output : str
+        The file the user named (replaced when it is there: the user asked for it).
+    side_names : iterable of str
+        File names (in the output's folder) of the side files the command may write.
+    command : str
+        Recorded in a new manifest.
+    """
+
+    def __init__(self, output, side_names, command: str = ""):
+        self.output = os.fspath(output)
+        self.folder = os.path.dirname(os.path.abspath(self.output))
+        self.side_names = set(side_names)
+        self.command = command
+        self.foreign: set[str] = set()
+        self._before: dict = {}
+
+    def __enter__(self):
+        self._before = _top_files(self.folder)
+        listed = listed_files(self.folder) or set()
+        named = os.path.basename(self.output)
+        self.foreign = {n for n in self._before if n not in listed and n != named}
+        clash = sorted(self.foreign & self.side_names)
+        if clash:
+            raise InputError(f"{os.path.join(self.folder, clash[0])} is there and crosslift did not write it; "
+                             f"the pictures and material beside {self.output} would replace it: move it away or "
+                             "choose another -o name")
+        guard(os.path.join(self.folder, n) for n in self.foreign)
+        return self
+
+    def _written(self) -> list[str]:
+        now = _top_files(self.folder)
+        return sorted(n for n, st in now.items() if n not in self.foreign and self._before.get(n) != st)
+
+    def __exit__(self, exc_type, exc, tb):
+        unguard(os.path.join(self.folder, n) for n in self.foreign)
+        with contextlib.suppress(OSError):
+            self._record(self._written())
+        return False
+
+    def _record(self, names):
+        if not names or _foreign_manifest(self.folder):
+            return
+        data = _read_manifest(self.folder) or {"status": "complete", "command": self.command, "files": []}
+        data["files"] = sorted(set(map(str, data["files"])) | set(names))
+        with atomic_write(os.path.join(self.folder, MANIFEST)) as fh:
+            json.dump(data, fh, indent=1)

@@ -39,6 +39,7 @@ import numpy as np
 
 from crosslift.errors import ImageError, MeshError
 from crosslift.io.images import read_image
+from crosslift.io.material import asset_file, material_library, material_texture
 from crosslift.io.obj import read_obj
 from crosslift.io.off import read_off
 from crosslift.io.ply import PlyError, polygons_to_triangles, read_ply
@@ -63,11 +64,28 @@ def _read_obj(path: str):
     with fewer than 3 vertices), n_polygons (input faces with more than 3 vertices).
     """
     d = read_obj(path)
-    texture = _read_mtl_texture(os.path.join(os.path.dirname(path), d.mtllib)) if d.mtllib else None
-    return d.V, d.F, d.uv, texture, d.poly_of_tri, d.n_poly, d.n_skipped, d.n_polygons, _obj_attributes(d, path)
+    mtl = _material_file(path, d.mtllib) if d.mtllib else None
+    texture, texture_file = _read_mtl_texture(mtl) if mtl else (None, None)
+    attributes = _obj_attributes(d, mtl)
+    attributes["texture_file"] = texture_file
+    return d.V, d.F, d.uv, texture, d.poly_of_tri, d.n_poly, d.n_skipped, d.n_polygons, attributes
 
 
-def _obj_attributes(d, path: str) -> dict:
+def _material_file(path: str, mtllib: str) -> str | None:
+    """The OBJ's material library when it is a file inside the OBJ's folder
+    (:func:`crosslift.io.material.material_library`), else None with a warning: a file
+    elsewhere is never read."""
+    mtl, why = material_library(path, mtllib)
+    if why == "missing":
+        warnings.warn(f"material file {os.path.join(os.path.dirname(path), mtllib)} not found; the mesh is read "
+                      "without its texture", UserWarning)
+    elif mtl is None:
+        warnings.warn(f"material file {mtllib} of {path} is not read ({why}: only a file inside the mesh's "
+                      "folder is); the mesh is read without its materials' texture", UserWarning)
+    return mtl
+
+
+def _obj_attributes(d, mtl: str | None) -> dict:
     """The :class:`Mesh` attributes of an OBJ besides geometry and UVs: vertex colours, the
     material and group of every triangle (through its face line), the material library."""
     out: dict = {"vertex_colors": d.vertex_colors}
@@ -75,34 +93,28 @@ def _obj_attributes(d, path: str) -> dict:
         out.update(face_material=d.poly_material[d.poly_of_tri], materials=d.materials)
     if d.poly_group is not None:
         out.update(face_group=d.poly_group[d.poly_of_tri], groups=d.groups)
-    mtl = os.path.join(os.path.dirname(os.path.abspath(path)), d.mtllib) if d.mtllib else None
-    out["material_file"] = mtl if mtl is not None and os.path.isfile(mtl) else None
+    out["material_file"] = mtl
     return out
 
 
 def _read_mtl_texture(mtl_path: str):
-    """The ``map_Kd`` image of a material file, or None with a warning when the material file or
-    its image is missing or unreadable: geometry-only runs do not need it (the texture prior
-    says so itself when the mesh has no texture)."""
-    if not os.path.exists(mtl_path):
-        warnings.warn(f"material file {mtl_path} not found; the mesh is read without its texture", UserWarning)
-        return None
-    with open(mtl_path, "r", encoding="utf-8-sig", errors="replace") as fh:
-        for line in fh:
-            parts = line.split(None, 1)
-            if len(parts) == 2 and parts[0] == "map_Kd":
-                name = parts[1].strip().split()[-1]
-                img_path = os.path.join(os.path.dirname(mtl_path), name)
-                if not os.path.exists(img_path):
-                    warnings.warn(f"texture {img_path} (map_Kd of {mtl_path}) not found; the mesh is read "
-                                  "without its texture", UserWarning)
-                    return None
-                try:
-                    return read_texture(img_path)
-                except MeshError as exc:
-                    warnings.warn(f"{exc}; the mesh is read without its texture", UserWarning)
-                    return None
-    return None
+    """The ``map_Kd`` image of a material file and its path, or (None, None) with a warning
+    when the image is missing, unreadable or not inside the material file's folder
+    (:func:`crosslift.io.material.material_texture`): geometry-only runs do not need it (the
+    texture prior says so itself when the mesh has no texture)."""
+    img_path, name, why = material_texture(mtl_path)
+    if img_path is None:
+        if name:
+            where = os.path.join(os.path.dirname(mtl_path), name)
+            what = "not found" if why == "missing" else f"not read ({why})"
+            warnings.warn(f"texture {where} (map_Kd of {mtl_path}) {what}; the mesh is read without its texture",
+                          UserWarning)
+        return None, None
+    try:
+        return read_texture(img_path), img_path
+    except MeshError as exc:
+        warnings.warn(f"{exc}; the mesh is read without its texture", UserWarning)
+        return None, None
 
 
 def read_texture(path: str) -> np.ndarray:
@@ -159,10 +171,15 @@ def _read_ply(path: str):
         raise MeshError(f"cannot read mesh {path}: {exc}; re-export the file") from exc
     except OSError as exc:
         raise MeshError(f"cannot read mesh {path} ({exc}); check the path and permissions") from exc
-    texture = None
-    if d.texture_file is not None and os.path.exists(os.path.join(os.path.dirname(path), d.texture_file)):
-        texture = read_texture(os.path.join(os.path.dirname(path), d.texture_file))
-    return d.V, d.F, d.uv, texture, d.face_of_tri, d.n_skipped, d.n_polygons, d.vertex_colors
+    texture = tex_path = None
+    if d.texture_file is not None:
+        tex_path, why = asset_file(d.texture_file, os.path.dirname(os.path.abspath(path)))
+        if tex_path is not None:
+            texture = read_texture(tex_path)
+        elif why != "missing":
+            warnings.warn(f"texture {d.texture_file} of {path} is not read ({why}: only a file inside the mesh's "
+                          "folder is); the mesh is read without its texture", UserWarning)
+    return d.V, d.F, d.uv, texture, tex_path, d.face_of_tri, d.n_skipped, d.n_polygons, d.vertex_colors
 
 
 def load_mesh(path, texture: str | None = None, repair: bool = True,
@@ -202,17 +219,18 @@ def load_mesh(path, texture: str | None = None, repair: bool = True,
     if ext == ".obj":
         V, F, uv, tex, face_map, n_input, n_skipped, n_polygons, attributes = _read_obj(path)
     elif ext == ".ply":
-        V, F, uv, tex, face_map, n_skipped, n_polygons, colors = _read_ply(path)
-        attributes["vertex_colors"] = colors
+        V, F, uv, tex, tex_file, face_map, n_skipped, n_polygons, colors = _read_ply(path)
+        attributes.update(vertex_colors=colors, texture_file=tex_file)
     elif ext == ".off":
         V, F, face_map, n_skipped, n_polygons = _read_off(path)
         uv = tex = None
     else:
         V, F, uv, tex, colors = _read_trimesh(path)
-        attributes["vertex_colors"] = colors
+        attributes.update(vertex_colors=colors, texture_file=path if tex is not None else None)
         face_map = None
     if texture is not None:
         tex = read_texture(texture)
+        attributes["texture_file"] = os.fspath(texture)
     mesh = Mesh(V, F, uv, tex, face_map=face_map, source=path, **attributes)
     if n_polygons:
         mesh.repairs.append(f"triangulated {n_polygons} polygons (fans), {len(F)} triangles in all")

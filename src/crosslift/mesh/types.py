@@ -39,6 +39,8 @@ class Mesh:
     groups : list of str
     material_file : str or None
         The input's material library (the OBJ ``mtllib``), when it exists.
+    texture_file : str or None
+        The file ``texture`` was read from (a copy of it is never more readable than it).
     """
 
     V: np.ndarray
@@ -55,6 +57,7 @@ class Mesh:
     face_group: np.ndarray | None = None
     groups: list[str] = field(default_factory=list)
     material_file: str | None = None
+    texture_file: str | None = None
 
     def __post_init__(self):
         self.V = np.ascontiguousarray(self.V, dtype=np.float64)
@@ -85,5 +88,5 @@ class Mesh:
             self.V.copy(), self.F.copy(), c(self.uv), self.texture,
             self.face_map.copy(), self.vertex_map.copy(), list(self.repairs), self.source,
             c(self.vertex_colors), c(self.face_material), list(self.materials), c(self.face_group),
-            list(self.groups), self.material_file,
+            list(self.groups), self.material_file, self.texture_file,
         )

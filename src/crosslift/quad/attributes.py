@@ -38,6 +38,8 @@ class QuadAttributes:
         The input's material library (copied beside an OBJ output).
     texture : (h, w, 3) uint8 or None
         The input's texture image (written beside an OBJ output without a material library).
+    texture_file : str or None
+        The file it was read from (its copy is never more readable than it).
     """
 
     corner_uv: np.ndarray | None = None
@@ -48,6 +50,7 @@ class QuadAttributes:
     groups: list = field(default_factory=list)
     material_file: str | None = None
     texture: np.ndarray | None = None
+    texture_file: str | None = None
 
 
 def barycentric_coordinates(P, A, B, C) -> np.ndarray:
@@ -116,7 +119,8 @@ def quad_attributes(mesh, Vq, Q, closest: ClosestPoints | None = None) -> QuadAt
     Vq = np.asarray(Vq, dtype=np.float64)
     Q = np.asarray(Q, dtype=np.int64).reshape(-1, 4)
     out = QuadAttributes(materials=list(mesh.materials), groups=list(mesh.groups),
-                         material_file=mesh.material_file, texture=mesh.texture)
+                         material_file=mesh.material_file, texture=mesh.texture,
+                         texture_file=mesh.texture_file)
     need_uv = mesh.uv is not None
     if not (need_uv or mesh.vertex_colors is not None or mesh.face_material is not None
             or mesh.face_group is not None) or len(Q) == 0:
