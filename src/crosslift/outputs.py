@@ -233,7 +233,8 @@ def write_quad_outputs(out_dir, mesh, param, q, metrics: dict | None, progress, 
             # the input's texture on the quads, through the UVs they carried over
             paths["textured"] = base + "_textured.png"
             save_png(paths["textured"], textured_quad_picture(q.Vq, q.Q, a.corner_uv, a.texture,
-                                                              resolution=picture_resolution))
+                                                              resolution=picture_resolution),
+                     perms=file_perms(a.texture_file))
         if getattr(param, "uv", None) is not None:
             paths["param"] = base + "_param.png"
             save_png(paths["param"], checkerboard_picture(param.V, param.F, param.uv, resolution=picture_resolution))

@@ -105,18 +105,20 @@ def test_folder_with_foreign_files_is_refused_unless_overwrite(tmp_path, sphere,
     assert main(["run", str(sphere), "-o", str(out), "--prior", "smooth", "--no-quads", *FAST]) == 2
     line = error_line(capsys)
     assert str(out) in line and "notes.txt" in line and "--overwrite" in line
+    assert not (out / LOCK).exists() and not (out / MANIFEST).exists()  # a refused run leaves nothing
+    # --overwrite writes beside the user's file and keeps it (issue 32)
     assert main(["run", str(sphere), "-o", str(out), "--prior", "smooth", "--no-quads", "--overwrite", *FAST]) == 0
-    assert not (out / "notes.txt").exists() and (out / "field.npz").exists()
+    assert (out / "notes.txt").read_text() == "mine" and (out / "field.npz").exists()
 
 
-def test_input_inside_the_folder_is_never_removed(tmp_path, capsys):
+def test_input_inside_the_folder_is_refused(tmp_path, capsys):
     out = tmp_path / "o"
     out.mkdir()
     V, F = icosphere(2)
     mesh = write_obj(out / "in.obj", V, F)
-    assert main(["field", str(mesh), "-o", str(out), "--prior", "smooth", *FAST]) == 0
-    assert main(["field", str(mesh), "-o", str(out), "--prior", "smooth", *FAST]) == 0
-    assert mesh.exists() and "in.obj" not in json.loads((out / MANIFEST).read_text())["files"]
+    assert main(["field", str(mesh), "-o", str(out), "--prior", "smooth", *FAST]) == 2
+    assert "holds the input" in error_line(capsys)
+    assert os.listdir(out) == ["in.obj"]
 
 
 def test_concurrent_run_is_refused_naming_the_folder(tmp_path, sphere, capsys):

@@ -10,7 +10,7 @@ import html
 import json
 import os
 
-from crosslift.io.atomic import atomic_write
+from crosslift.io.atomic import atomic_write, file_perms
 from crosslift.redact import redact_options
 
 _CSS = """
@@ -92,6 +92,19 @@ def write_report(path, title: str, sections: dict) -> str:
             # a key given on the command line must not land in the report
             out.append(f"<h2>{heading}</h2>{_table(redact_options(sections[key]))}")
     out.append("</body></html>")
-    with atomic_write(path) as fh:
+    with atomic_write(path, perms=_embedded_perms(sections)) as fh:
         fh.write("\n".join(out))
     return path
+
+
+def _embedded_perms(sections: dict) -> int:
+    """The permissions that the page may have: never more readable than a picture it embeds
+    (the textured quads of a private texture are private)."""
+    views = sections.get("views") or []
+    paths = [v.get(k) for v in views for k in ("guidance", "directions", "field")]
+    paths += [sections.get(k) for k in ("field", "quads", "sj", "param", "textured", "coverage")]
+    perms = 0o666
+    for p in paths:
+        if isinstance(p, (str, os.PathLike)):
+            perms &= file_perms(p)
+    return perms
