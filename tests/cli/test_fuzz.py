@@ -6,6 +6,7 @@ internal error, and leaves no temporary file."""
 import io
 import os
 import random
+import stat
 
 import numpy as np
 import pytest
@@ -177,3 +178,67 @@ def test_fuzzed_options_are_one_line(tmp_path, capsys, argv_tail):
     captured = capsys.readouterr()
     assert rc == 2 and "Traceback" not in captured.err
     assert captured.err.strip().splitlines()[-1].startswith(("crosslift: error:", "crosslift render: error:"))
+
+
+# material libraries (issue 32): random image statements naming files everywhere ----------------
+
+N_MTL = 80
+STATEMENTS = ["map_Kd", "map_Ks", "map_Ka", "map_Bump", "bump", "disp", "decal", "refl", "norm", "map_d"]
+
+
+def material_tree(root):
+    """``asset/`` (the mesh's folder) with images and other files of every kind, and files
+    outside it; returns (the names an MTL in ``asset/`` may give, the images that may be carried)."""
+    from crosslift.io.images import save_png
+
+    asset, home = root / "asset", root / "home"
+    (asset / "tex").mkdir(parents=True)
+    (asset / ".cache").mkdir()
+    home.mkdir(mode=0o700)
+    for i, p in enumerate([asset / "a.png", asset / "tex" / "b.png", asset / ".h.png", asset / ".cache" / "c.png",
+                           home / "secret.png"]):
+        save_png(p, np.full((4, 4, 3), 40 * i, np.uint8))
+    os.chmod(asset / "tex" / "b.png", 0o600)
+    os.chmod(home / "secret.png", 0o600)
+    (asset / "notes.txt").write_text("notes")
+    (asset / "cut.png").write_bytes(b"\x89PNG\r\n\x1a\n\x00\x00")
+    (home / ".gitconfig").write_text("[user]")
+    os.symlink(home / "secret.png", asset / "out_link.png")
+    os.symlink(asset / "a.png", asset / "in_link.png")
+    names = ["a.png", "tex/b.png", "./tex/../a.png", "in_link.png", ".h.png", ".cache/c.png", "notes.txt",
+             "cut.png", "missing.png", "out_link.png", "../home/secret.png", str(home / "secret.png"),
+             "../home/.gitconfig", "~/.gitconfig", "/etc/passwd", "../" * 12 + "etc/passwd", "tex", "x" * 300]
+    allowed = {"a.png", "tex/b.png", "./tex/../a.png", "in_link.png"}
+    return names, allowed
+
+
+def test_fuzzed_material_libraries_carry_only_images_from_their_folder(tmp_path):
+    from crosslift.io.material import copy_material_library
+
+    rng = random.Random(SEED)
+    names, allowed = material_tree(tmp_path)
+    asset = tmp_path / "asset"
+    sources = {os.path.realpath(asset / n): open(asset / n, "rb").read() for n in allowed}
+    seen = {"copied": 0, "skipped": 0}
+    for i in range(N_MTL):
+        picked = [rng.choice(names) for _ in range(rng.randrange(1, 6))]
+        lines = ["newmtl m", "Kd 1 1 1"] + [f"{rng.choice(STATEMENTS)} {n}" for n in picked]
+        mtl = asset / f"m{i}.mtl"
+        mtl.write_text("\n".join(rng.sample(lines, len(lines))) + "\n")
+        out = tmp_path / f"out{i}"
+        written, skipped = copy_material_library(mtl, out / "q.mtl")
+        seen["copied"] += len(written) - 1
+        seen["skipped"] += len(skipped)
+        assert sorted(n for n, _ in skipped) == sorted(n for n in picked if n not in allowed)
+        for name in os.listdir(out):
+            assert not name.startswith("."), name
+            if name == "q.mtl":
+                continue
+            data = open(out / name, "rb").read()
+            src = [p for p, b in sources.items() if b == data and os.path.basename(p) == name]
+            assert src, name  # a copy of an allowed image, byte for byte
+            mode = stat.S_IMODE(os.stat(out / name).st_mode)
+            assert mode & ~stat.S_IMODE(os.stat(src[0]).st_mode) == 0, (name, oct(mode))
+        text = (out / "q.mtl").read_text()
+        assert "secret" not in text and "passwd" not in text and "notes" not in text and "gitconfig" not in text
+    assert seen["copied"] > 20 and seen["skipped"] > 100, seen
