@@ -207,7 +207,8 @@ def material_tree(root):
     os.symlink(asset / "a.png", asset / "in_link.png")
     names = ["a.png", "tex/b.png", "./tex/../a.png", "in_link.png", ".h.png", ".cache/c.png", "notes.txt",
              "cut.png", "missing.png", "out_link.png", "../home/secret.png", str(home / "secret.png"),
-             "../home/.gitconfig", "~/.gitconfig", "/etc/passwd", "../" * 12 + "etc/passwd", "tex", "x" * 300]
+             "../home/.gitconfig", "~/.gitconfig", "/etc/passwd", "../" * 12 + "etc/passwd", "tex", "x" * 300,
+             "a\x00.png", "\u00e9.png"]
     allowed = {"a.png", "tex/b.png", "./tex/../a.png", "in_link.png"}
     return names, allowed
 
@@ -218,7 +219,7 @@ def test_fuzzed_material_libraries_carry_only_images_from_their_folder(tmp_path)
     rng = random.Random(SEED)
     names, allowed = material_tree(tmp_path)
     asset = tmp_path / "asset"
-    sources = {os.path.realpath(asset / n): open(asset / n, "rb").read() for n in allowed}
+    sources = {os.path.realpath(asset / n): (asset / n).read_bytes() for n in allowed}
     seen = {"copied": 0, "skipped": 0}
     for i in range(N_MTL):
         picked = [rng.choice(names) for _ in range(rng.randrange(1, 6))]
@@ -234,7 +235,7 @@ def test_fuzzed_material_libraries_carry_only_images_from_their_folder(tmp_path)
             assert not name.startswith("."), name
             if name == "q.mtl":
                 continue
-            data = open(out / name, "rb").read()
+            data = (out / name).read_bytes()
             src = [p for p, b in sources.items() if b == data and os.path.basename(p) == name]
             assert src, name  # a copy of an allowed image, byte for byte
             mode = stat.S_IMODE(os.stat(out / name).st_mode)

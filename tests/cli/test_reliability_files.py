@@ -52,7 +52,11 @@ def snapshot(folder):
         for n in names + [x + "/" for x in dirs]:
             p = os.path.join(d, n)
             rel = os.path.relpath(p, folder) + ("/" if n.endswith("/") else "")
-            out[rel] = None if n.endswith("/") else (open(p, "rb").read(), stat.S_IMODE(os.stat(p).st_mode))
+            if n.endswith("/"):
+                out[rel] = None
+            else:
+                with open(p, "rb") as fh:
+                    out[rel] = (fh.read(), stat.S_IMODE(os.stat(p).st_mode))
     return out
 
 
@@ -154,9 +158,9 @@ def test_a_foreign_file_is_guarded_while_the_folder_is_held(tmp_path):
     out.mkdir()
     (out / "albedo.png").write_text("the user's")
     with OutputFolder(out, overwrite=True):
-        with pytest.raises(InputError, match="albedo.png was not written by crosslift"):
-            with atomic_write(out / "albedo.png") as fh:
-                fh.write("ours")
+        with pytest.raises(InputError, match="albedo.png was not written by crosslift"), \
+                atomic_write(out / "albedo.png") as fh:
+            fh.write("ours")
         with atomic_write(out / "quads.obj") as fh:
             fh.write("ours")
     assert (out / "albedo.png").read_text() == "the user's"
@@ -165,7 +169,7 @@ def test_a_foreign_file_is_guarded_while_the_folder_is_held(tmp_path):
 
 
 def test_batch_row_with_overwrite_keeps_the_users_file(tmp_path):
-    mesh = write_uv_obj(tmp_path / "m.obj")
+    write_uv_obj(tmp_path / "m.obj")
     out = tmp_path / "out"
     (out / "first").mkdir(parents=True)
     (out / "first" / "notes.txt").write_text("mine")

@@ -111,7 +111,10 @@ def test_asset_file_resolves_links_and_dots(tree):
     assert asset_file("tex/../tex/albedo.png", str(tree / "in"))[0] == os.path.realpath(tree / "in" / "tex" / "albedo.png")
     assert asset_file("../in/tex/albedo.png", str(tree / "in"))[1] == ""  # back inside: fine
     assert asset_file("../home/secret.png", str(tree / "in")) == (None, "outside its folder")
-    assert asset_file("tex", str(tree / "in")) == (None, "missing")  # a folder is not a file
+    assert asset_file("tex", str(tree / "in")) == (None, "not a file")  # a folder
+    assert asset_file("", str(tree / "in")) == (None, "not a file")
+    assert asset_file("a\x00b.png", str(tree / "in")) == (None, "not a file")
+    assert asset_file("nothing.png", str(tree / "in")) == (None, "missing")
 
 
 def test_skipped_line_is_one_line_naming_the_files():

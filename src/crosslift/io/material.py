@@ -51,16 +51,22 @@ def asset_file(name: str, folder: str) -> tuple[str | None, str]:
     (path, why)
         The resolved path and "" when it is a regular file inside ``folder`` (through any link)
         with no hidden part there; else None and why not ("outside its folder", "hidden",
-        "missing").
+        "missing", "not a file").
     """
+    if "\x00" in name:
+        return None, "not a file"
     root = os.path.realpath(folder)
     real = os.path.realpath(os.path.join(folder, name))
-    if real != root and not real.startswith(root.rstrip(os.sep) + os.sep):
+    if real == root:
+        return None, "not a file"
+    if not real.startswith(root.rstrip(os.sep) + os.sep):
         return None, "outside its folder"
     if any(p.startswith(".") for p in os.path.relpath(real, root).split(os.sep)):
         return None, "hidden"
-    if not os.path.isfile(real):
+    if not os.path.exists(real):
         return None, "missing"
+    if not os.path.isfile(real):
+        return None, "not a file"
     return real, ""
 
 
