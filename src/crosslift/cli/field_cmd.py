@@ -119,8 +119,8 @@ def add_field_options(p, default_prior: str | None = None):
                    help="pixels per view of field.png and the quad pictures (default 768; lower is faster)")
     p.add_argument("--config", default=None, help="TOML/YAML/JSON file of option values (flags win)")
     p.add_argument("--overwrite", action="store_true",
-                   help="replace files in the output folder that no crosslift run wrote (default: refuse "
-                        "such a folder; an earlier run's outputs are always replaced)")
+                   help="write into an output folder holding files that no crosslift run wrote, keeping them "
+                        "(default: refuse such a folder; an earlier run's outputs are always replaced)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.add_argument("--json", action="store_true", help="machine-readable progress and summary")
     return p
