@@ -154,7 +154,7 @@ def quad_attribute_kwargs(target, attributes) -> dict:
     base = os.path.splitext(target)[0]
     stem = os.path.basename(base)
     if target.lower().endswith((".glb", ".gltf")):
-        kw["texture"] = a.texture  # embedded in the file
+        kw.update(texture=a.texture, perms=file_perms(a.texture_file))  # embedded in the file
     if target.lower().endswith(".ply") and a.texture is not None and a.corner_uv is not None:
         # PLY names its texture in a comment (MeshLab's TextureFile)
         save_png(base + "_texture.png", a.texture, perms=file_perms(a.texture_file))

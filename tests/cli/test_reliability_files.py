@@ -173,7 +173,9 @@ def test_batch_row_with_overwrite_keeps_the_users_file(tmp_path):
     out = tmp_path / "out"
     (out / "first").mkdir(parents=True)
     (out / "first" / "notes.txt").write_text("mine")
-    (tmp_path / "list.csv").write_text("path,name,overwrite,quads\nm.obj,first,true,100\n")
+    (tmp_path / "private").mkdir(mode=0o700)
+    png(tmp_path / "private" / "t.png", mode=0o600)  # the texture column: read, its copy stays private
+    (tmp_path / "list.csv").write_text("path,name,overwrite,quads,texture\nm.obj,first,true,100,private/t.png\n")
     commands: dict = {}
     build_parser(commands)
     base = base_run_args(commands["batch"].parse_args([str(tmp_path / "list.csv"), "-o", str(out), *FAST]))
@@ -182,6 +184,7 @@ def test_batch_row_with_overwrite_keeps_the_users_file(tmp_path):
     row = run_one(job)
     assert row["status"] == "ok", row
     assert (out / "first" / "notes.txt").read_text() == "mine" and (out / "first" / "quads.obj").exists()
+    assert stat.S_IMODE(os.stat(out / "first" / "quads_texture.png").st_mode) & 0o077 == 0
 
 
 def field_file(tmp_path, mesh_path):
@@ -272,3 +275,6 @@ def test_a_named_texture_is_read_but_its_copy_is_not_more_readable(tmp_path, cap
     assert (out / "quads_texture.png").exists()
     for name in ("quads_texture.png", "quads_textured.png", "report.html"):
         assert stat.S_IMODE(os.stat(out / name).st_mode) & 0o077 == 0, name
+    glb = tmp_path / "glb"  # the texture embedded in the quads
+    assert main(["run", str(mesh), "-o", str(glb), *FAST, *QUADS, "--texture", str(tex), "--quad-format", "glb"]) == 0
+    assert stat.S_IMODE(os.stat(glb / "quads.glb").st_mode) & 0o077 == 0

@@ -187,7 +187,8 @@ def gltf_mesh(V, faces, corner_uv=None, vertex_colors=None, texture=None) -> tri
 
 
 def write_polygon_mesh(path, V, faces, corner_uv=None, vertex_colors=None, face_material=None, materials=(),
-                       mtllib=None, face_group=None, groups=(), texture_file=None, texture=None) -> str | None:
+                       mtllib=None, face_group=None, groups=(), texture_file=None, texture=None,
+                       perms: int = 0o666) -> str | None:
     """Write a polygon mesh in the format of ``path``'s extension (see the module), atomically.
 
     Parameters
@@ -205,6 +206,9 @@ def write_polygon_mesh(path, V, faces, corner_uv=None, vertex_colors=None, face_
         PLY ``comment TextureFile``.
     texture : (h, w, 3) uint8, optional
         glTF: the base-colour texture (embedded).
+    perms : int
+        glTF: the file's permissions at most (the texture file's, so that the copy embedded in
+        it is never more readable: :func:`crosslift.io.atomic.file_perms`).
 
     Returns
     -------
@@ -233,7 +237,7 @@ def write_polygon_mesh(path, V, faces, corner_uv=None, vertex_colors=None, face_
     data = T.export(file_type="glb") if ext == ".glb" else T.export(file_type="gltf", embed_buffers=True)
     if isinstance(data, dict):
         data = data["model.gltf"]
-    with atomic_write(path, "wb") as fh:
+    with atomic_write(path, "wb", perms=perms) as fh:
         fh.write(data)
     n = polygon_corners(faces).n_faces
     return (f"{os.path.basename(os.fspath(path))}: glTF has no quads, so the {n} faces are written as "
