@@ -180,7 +180,7 @@ def test_fuzzed_options_are_one_line(tmp_path, capsys, argv_tail):
     assert captured.err.strip().splitlines()[-1].startswith(("crosslift: error:", "crosslift render: error:"))
 
 
-# material libraries (issue 32): random image statements naming files everywhere ----------------
+# material libraries: random image statements naming files everywhere -----------------------------
 
 N_MTL = 80
 STATEMENTS = ["map_Kd", "map_Ks", "map_Ka", "map_Bump", "bump", "disp", "decal", "refl", "norm", "map_d"]

@@ -106,7 +106,7 @@ def test_folder_with_foreign_files_is_refused_unless_overwrite(tmp_path, sphere,
     line = error_line(capsys)
     assert str(out) in line and "notes.txt" in line and "--overwrite" in line
     assert not (out / LOCK).exists() and not (out / MANIFEST).exists()  # a refused run leaves nothing
-    # --overwrite writes beside the user's file and keeps it (issue 32)
+    # --overwrite writes beside the user's file and keeps it
     assert main(["run", str(sphere), "-o", str(out), "--prior", "smooth", "--no-quads", "--overwrite", *FAST]) == 0
     assert (out / "notes.txt").read_text() == "mine" and (out / "field.npz").exists()
 

@@ -140,12 +140,16 @@ def test_overwrite_keeps_foreign_files_and_replaces_only_crosslifts(tmp_path, ca
     assert "notes.txt" in error_line(capsys)
 
 
-@pytest.mark.parametrize("name", ["report.html", "quads.png", "views/front_guidance.png", MANIFEST])
+@pytest.mark.parametrize("name", ["report.html", "quads.png", "views/front_guidance.png", MANIFEST, "views"])
 def test_overwrite_refuses_a_foreign_file_with_an_output_name(tmp_path, capsys, name):
     mesh = write_uv_obj(tmp_path / "m.obj")
     out = tmp_path / "o"
     (out / name).parent.mkdir(parents=True, exist_ok=True)
-    (out / name).write_text("the user's")
+    if name == "views":  # a link to the user's own folder is never written through
+        (tmp_path / "mine").mkdir()
+        os.symlink(tmp_path / "mine", out / name)
+    else:
+        (out / name).write_text("the user's")
     before = snapshot(out)
     assert main(["run", str(mesh), "-o", str(out), *FAST, *QUADS, "--overwrite"]) == 2
     line = error_line(capsys)

@@ -52,7 +52,7 @@ ALONGSIDE = ("batch.log", ".ray-attempts")  # the Ray tasks' attempt count (batc
 # OUT); a user's file of such a name would be replaced, so --overwrite refuses it up front.
 # Copied texture images never replace another file (crosslift.io.material).
 OUTPUT_NAMES = ("config.toml", "diagnostics.json", "metrics.json", "report.html", "cameras.json",
-                "coverage.png", "field.*", "quads.*", "quads_*", "views/*")
+                "coverage.png", "field.*", "quads.*", "quads_*", "views", "views/*", "guidance")
 
 
 def _is_cache(rel: str) -> bool:
@@ -64,10 +64,11 @@ def _is_output_name(rel: str) -> bool:
 
 
 def _files(root: str) -> set[str]:
-    """Relative paths (with '/') of the files under ``root``, without the lock and the manifest."""
+    """Relative paths (with '/') of the files under ``root``, without the lock and the manifest;
+    a link to a folder counts as a file (never followed: its folder is not the run's)."""
     out = set()
-    for d, _, names in os.walk(root):
-        for n in names:
+    for d, dirs, names in os.walk(root):
+        for n in names + [x for x in dirs if os.path.islink(os.path.join(d, x))]:
             rel = os.path.relpath(os.path.join(d, n), root).replace(os.sep, "/")
             if rel not in (MANIFEST, LOCK):
                 out.add(rel)
