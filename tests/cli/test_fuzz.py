@@ -1,5 +1,6 @@
 """Fuzz test (issue 18): a few hundred malformed OBJ, PLY, OFF and STL files and images from a
-fixed seed, through the real command line in-process. Every case ends with exit 0 and a valid
+fixed seed, through the real command line in-process (and random material libraries, which
+carry only images from their own folder). Every case ends with exit 0 and a valid
 result or exactly one ``crosslift: error:`` line with a user error code, never a traceback or an
 internal error, and leaves no temporary file."""
 
