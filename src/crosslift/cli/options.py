@@ -44,9 +44,9 @@ class OutputFlags:
     picture_resolution: int = option(768, "pixels per view of field.png and the quad pictures (default 768; "
                                           "lower is faster)", type=int, metavar="PX")
     config: str | None = option(None, "TOML/YAML/JSON file of option values (flags win)")
-    overwrite: bool = option(False, "replace files in the output folder that no crosslift run wrote (default: "
-                                    "refuse such a folder; an earlier run's outputs are always replaced)",
-                             kind="switch")
+    overwrite: bool = option(False, "write into an output folder holding files that no crosslift run wrote, "
+                                    "keeping them (default: refuse such a folder; an earlier run's outputs are "
+                                    "always replaced)", kind="switch")
     quiet: bool = option(False, "no progress lines", kind="switch")
     json: bool = option(False, "machine-readable progress and summary", kind="switch")
 
