@@ -33,12 +33,11 @@ def quad_reference(path):
 
 
 def spec(tmp_path, mesh, prior, **prior_options):
-    from dataclasses import asdict
 
     from crosslift.pipeline import FieldOptions
 
     return {"out": str(tmp_path / "out"), "mesh": mesh, "texture": None, "prior": prior,
-            "field": asdict(FieldOptions(resolution=64)), "prior_options": prior_options}
+            "field": FieldOptions(resolution=64).to_dict(), "prior_options": prior_options}
 
 
 @pytest.mark.parametrize("prior", ["texture", "wireframe", "smooth"])
