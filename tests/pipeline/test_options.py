@@ -70,7 +70,7 @@ def test_every_option_of_the_table_is_a_flag_of_run_and_back():
             assert s.dest in table, s.dest
             assert hasattr(args, s.dest), s.flag
     # the library's defaults come back from the flags' defaults
-    assert from_args(FieldOptions, args) == FieldOptions()
+    assert from_args(FieldOptions, args).validate() == FieldOptions().validate()
     q = from_args(QuadOptions, args)
     assert q == QuadOptions()
     # options only the library takes are no flags

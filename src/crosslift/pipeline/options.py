@@ -183,6 +183,8 @@ class ViewOptions:
     up: str = option("y", "up axis of the mesh: x, y, z, -x, ... (default y)")
 
     def validate(self) -> None:
+        if isinstance(self.views, str) and self.views.strip().lstrip("+").isdigit():
+            self.views = int(self.views)  # a flag's text: the same views as the count
         self.extra_views = parse_extra_views(self.extra_views)
         _check(self.refine_lines in (True, False, AUTO),
                f"refine_lines is true, false or 'auto', got {self.refine_lines!r}")
