@@ -166,10 +166,10 @@ def run_crosslift(V, F, target, timeout, scale, field=None, curl_reduction=True,
         t3 = time.perf_counter()
     Vq = getattr(res, "Vq", None)
     if Vq is None:
-        Vq = getattr(res, "V")
+        Vq = res.V
     faces = getattr(res, "Q", None)
     if faces is None:
-        faces = getattr(res, "faces")
+        faces = res.faces
     flipped = int(np.sum(getattr(param, "flipped", np.zeros(0, bool))))
     d = param.diagnostics
     # after the quad stage's own cancellation, and with the collapsed close pairs merged

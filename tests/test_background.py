@@ -7,18 +7,17 @@ import os
 import subprocess
 import sys
 import threading
-import time
 
 import numpy as np
 import pytest
 import trimesh
+from quad.test_working_mesh import torus, torus_field  # noqa: F401 - torus_field is a fixture
 
 from crosslift.background import Ahead, BackgroundError
 from crosslift.errors import MeshError
 from crosslift.pipeline import mesh_quads, working_key, working_mesh_ahead
 from crosslift.progress import Progress
 from crosslift.quad.working_mesh import simplify_mesh
-from quad.test_working_mesh import torus, torus_field  # noqa: F401 - torus_field is a fixture
 
 
 def fail(message):

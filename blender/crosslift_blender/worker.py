@@ -101,9 +101,9 @@ def curvature_with_strokes(mesh, opts, prior, progress):
     Returns the (m,) complex unit power field."""
     import numpy as np
 
+    from crosslift.core.topology import edge_indices
     from crosslift.field.constraints import curvature_constraints, edge_constraints, sharp_edges
     from crosslift.field.power_field import PowerFieldSolver
-    from crosslift.core.topology import edge_indices
     from crosslift.pipeline import backproject_stage, directions_stage, guidance_stage, render_stage
     from crosslift.quad.size import target_edge_length
 
@@ -148,9 +148,9 @@ def run_job(job_dir: str) -> dict:
     import numpy as np
 
     from crosslift.errors import InputError, SolveError
+    from crosslift.evaluate.quality import quad_metrics
     from crosslift.io.atomic import atomic_write
     from crosslift.mesh.load import from_arrays
-    from crosslift.evaluate.quality import quad_metrics
     from crosslift.pipeline import FieldOptions, compute_field
     from crosslift.quad.extract import extract_quads
     from crosslift.quad.seamless import parameterize

@@ -11,6 +11,7 @@ from crosslift.core.geometry import dihedral_angles, face_normals
 from crosslift.core.topology import edge_indices, edge_topology
 from crosslift.evaluate.quality import face_scaled_jacobian
 from crosslift.field.constraints import sharp_edges
+from crosslift.io.atomic import atomic_write
 from crosslift.io.fieldfiles import (
     FieldData,
     save_field,
@@ -18,7 +19,6 @@ from crosslift.io.fieldfiles import (
     write_rosy,
     write_sharp,
 )
-from crosslift.io.atomic import atomic_write
 from crosslift.io.images import save_png
 from crosslift.io.jsonio import write_json
 from crosslift.io.obj import copy_material_library

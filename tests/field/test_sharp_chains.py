@@ -5,6 +5,8 @@ import os
 import numpy as np
 import pytest
 import trimesh
+from quad.helpers import grid_square
+from synthetic import SHARED  # noqa: E402
 
 from crosslift.core.topology import edge_topology
 from crosslift.examples import barber_pole
@@ -19,8 +21,6 @@ from crosslift.field.sharp_chains import (
 )
 from crosslift.mesh import from_arrays, load_mesh
 from crosslift.quad.size import target_edge_length
-from quad.helpers import grid_square
-from synthetic import SHARED  # noqa: E402
 
 
 def _box(extents=(2.0, 1.0, 1.5), subdiv=4):

@@ -4,8 +4,8 @@ negative indices, polygons and line endings; what it cannot read goes to the gen
 import numpy as np
 import pytest
 
-from crosslift.io.obj import read_obj_arrays
 from crosslift.io import obj as obj_module
+from crosslift.io.obj import read_obj_arrays
 from crosslift.mesh import load as load_module
 
 

@@ -2,10 +2,10 @@
 
 import numpy as np
 import pytest
-from quad.helpers import icosphere, torus
 
 from crosslift.field.power_field import smoothest_field
 from crosslift.quad.count import COUNT_RERUNS, count_error, next_edge_length, quads_for_count
+from quad.helpers import icosphere, torus
 
 
 def test_next_edge_length_scales_with_the_square_root_then_the_secant():

@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-from quad.helpers import grid_square, icosphere
 from scipy.spatial import cKDTree
 from scipy.stats import spearmanr
 
@@ -26,6 +25,7 @@ from crosslift.quad.density import (
 from crosslift.quad.extract import extract_quads
 from crosslift.quad.seamless import parameterize
 from crosslift.quad.size import target_edge_length
+from quad.helpers import grid_square, icosphere
 
 
 def rounded_cube(sub=3, p=8):

@@ -210,10 +210,9 @@ def test_a_run_casts_the_enclosed_faces_once(tmp_path, monkeypatch):
     import textured
 
     import crosslift.pipeline as pipeline
+    import crosslift.views.planning as planning
     from crosslift.mesh.load import load_mesh
     from crosslift.pipeline import FieldOptions, compute_field
-
-    import crosslift.views.planning as planning
 
     calls = []
     real = planning.enclosed_faces

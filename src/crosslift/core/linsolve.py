@@ -96,7 +96,7 @@ class HermitianSolver:
     True
     """
 
-    def __init__(self, A, backend: str = "auto", reuse: "HermitianSolver | None" = None):
+    def __init__(self, A, backend: str = "auto", reuse: HermitianSolver | None = None):
         A = sp.csr_matrix(A)
         # canonical (sorted, no duplicates), so that one pattern always gives the same arrays
         A.sum_duplicates()

@@ -34,7 +34,7 @@ class Constraints:
     weights: np.ndarray
 
     @staticmethod
-    def empty() -> "Constraints":
+    def empty() -> Constraints:
         return Constraints(np.zeros(0, np.int64), np.zeros(0, complex), np.zeros(0))
 
     def __len__(self) -> int:

@@ -21,7 +21,7 @@ from crosslift.core.topology import polygon_corners
 from crosslift.errors import MeshError
 from crosslift.io.atomic import atomic_write
 from crosslift.io.ply import polygons_to_triangles
-from crosslift.io.text import read_text_mesh_bytes, WHITESPACE, leading_values, tokens_per_line
+from crosslift.io.text import WHITESPACE, leading_values, read_text_mesh_bytes, tokens_per_line
 
 __all__ = ["ObjArrays", "read_obj", "read_obj_arrays", "polygons_of_fans", "write_obj",
            "copy_material_library"]
@@ -426,7 +426,7 @@ def copy_material_library(src, dst) -> list[str]:
     sdir, ddir = os.path.dirname(os.path.abspath(src)), os.path.dirname(os.path.abspath(dst))
     written = []
     out_lines = []
-    with open(src, "r", encoding="utf-8-sig", errors="replace") as fh:
+    with open(src, encoding="utf-8-sig", errors="replace") as fh:
         for line in fh:
             parts = line.split()
             if parts and parts[0].lower().startswith(_MAP_STATEMENTS) and len(parts) > 1:

@@ -15,7 +15,7 @@ import numpy as np
 from crosslift.core.topology import polygon_corners
 from crosslift.errors import MeshError
 from crosslift.io.atomic import atomic_write
-from crosslift.io.text import read_text_mesh_bytes, blank_comments, leading_values, parse_numbers, tokens_per_line
+from crosslift.io.text import blank_comments, leading_values, parse_numbers, read_text_mesh_bytes, tokens_per_line
 
 __all__ = ["OffArrays", "read_off", "parse_off", "write_off"]
 

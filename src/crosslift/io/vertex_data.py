@@ -38,7 +38,7 @@ def read_vertex_scalars(path) -> np.ndarray:
         if path.lower().endswith(".npy"):
             values = np.load(path, allow_pickle=False)
         else:
-            with open(path, "r", encoding="utf-8-sig") as fh:
+            with open(path, encoding="utf-8-sig") as fh:
                 text = fh.read()
             rows = [line.split("#", 1)[0].replace(",", " ") for line in text.splitlines()]
             values = np.array(" ".join(rows).split(), dtype=np.float64)
@@ -53,7 +53,7 @@ def read_vertex_scalars(path) -> np.ndarray:
 
 def _obj_colors(path: str):
     rows = []
-    with open(path, "r", encoding="utf-8-sig", errors="replace") as fh:
+    with open(path, encoding="utf-8-sig", errors="replace") as fh:
         for line in fh:
             parts = line.split()
             if parts and parts[0] == "v":

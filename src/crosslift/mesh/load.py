@@ -87,7 +87,7 @@ def _read_mtl_texture(mtl_path: str):
     if not os.path.exists(mtl_path):
         warnings.warn(f"material file {mtl_path} not found; the mesh is read without its texture", UserWarning)
         return None
-    with open(mtl_path, "r", encoding="utf-8-sig", errors="replace") as fh:
+    with open(mtl_path, encoding="utf-8-sig", errors="replace") as fh:
         for line in fh:
             parts = line.split(None, 1)
             if len(parts) == 2 and parts[0] == "map_Kd":

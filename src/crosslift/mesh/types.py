@@ -77,7 +77,7 @@ class Mesh:
         """Length of the bounding-box diagonal."""
         return float(np.linalg.norm(self.V.max(0) - self.V.min(0)))
 
-    def copy(self) -> "Mesh":
+    def copy(self) -> Mesh:
         def c(a):
             return None if a is None else a.copy()
 

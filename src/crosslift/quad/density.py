@@ -28,8 +28,8 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from crosslift.core.linsolve import HermitianSolver
 from crosslift.core.geometry import dihedral_angles, dual_edge_weights, edge_transport, face_areas, tangent_basis
+from crosslift.core.linsolve import HermitianSolver
 from crosslift.core.topology import edge_topology
 from crosslift.errors import InputError
 from crosslift.io.vertex_data import read_vertex_colors, read_vertex_scalars

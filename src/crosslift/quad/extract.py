@@ -541,7 +541,7 @@ def improve_quads(Vq, Q, V, F, vkey, roles, relax_iterations, polish, boundary_c
 def extract_quads(param, snap: float = 1e-6, relax_iterations: int = 10,
                   sharp_angle: float = 60.0, polish: float = 0.98, boundary_corner: float = 30.0,
                   polish_rounds: int = 20, square_sweeps: int | None = None, deadline=None,
-                  keep_areas: float = KEEP_AREAS) -> "QuadMesh":
+                  keep_areas: float = KEEP_AREAS) -> QuadMesh:
     """Extract the quads of an integer-grid map.
 
     Parameters

@@ -346,7 +346,7 @@ class SeamlessSystem:
         self.wscale = 1.0 / max(area.sum(), 1e-300)
         self.tu, self.tv = target_u, target_v
 
-    def assemble(self, weights, deadline, previous: "Assembled | None" = None) -> "Assembled":
+    def assemble(self, weights, deadline, previous: Assembled | None = None) -> Assembled:
         """Normal equations ``(K, r)`` for face weights ``w``, and the factorization of their
         continuous block. ``previous``, an earlier result that is no longer needed, lends its
         symbolic factorization (same pattern: the same factor, without the analysis) and, when
@@ -383,7 +383,7 @@ class SeamlessSystem:
         deadline.check("factorization")
         return Assembled(Kz, rz, solver, Kci, Kcc, wd)
 
-    def solve_continuous(self, factored: "Assembled", zI):
+    def solve_continuous(self, factored: Assembled, zI):
         """The continuous unknowns minimising the energy with the integer ones fixed at ``zI``."""
         return factored.solver.solve(factored.r[self.ci] - factored.K_ci @ zI)
 

@@ -132,7 +132,7 @@ class Camera:
         return d
 
     @staticmethod
-    def from_dict(d: dict) -> "Camera":
+    def from_dict(d: dict) -> Camera:
         return Camera(d["name"], int(d["width"]), int(d["height"]), float(d["fx"]), float(d["fy"]),
                       float(d["cx"]), float(d["cy"]), np.array(d["world_to_camera"], dtype=np.float64),
                       float(d.get("near", 0.0)))
