@@ -42,7 +42,7 @@ from crosslift.evaluate.alignment import (  # noqa: E402
     reference_power_field,
     summarize_alignment,
 )
-from crosslift.io.polymesh import read_polygon_mesh
+from crosslift.io.polymesh import read_polygon_mesh  # noqa: E402
 from crosslift.mesh.load import from_arrays, load_mesh  # noqa: E402
 from crosslift.pipeline import FieldOptions, compute_field, render_stage  # noqa: E402
 from crosslift.priors import get_prior  # noqa: E402
@@ -127,7 +127,8 @@ def coverage_rows(name, mesh, ref, ref_path, opts0, seed, variants=COVERAGE_VARI
             split = [f"{np.average(err[m], weights=a[m]):.2f}" if m.any() else "-" for m in (good, ~good)]
             views = len(stages["render"].cameras)
             rows.append([name, label, *s.row(), f"{100 * cov['covered']:.1f}%", f"{100 * cov['no_guidance']:.1f}%",
-                         f"{100 * cov.get('enclosed', 0.0):.1f}%", f"{100 * cov.get('covered_visible', cov['covered']):.1f}%",
+                         f"{100 * cov.get('enclosed', 0.0):.1f}%",
+                         f"{100 * cov.get('covered_visible', cov['covered']):.1f}%",
                          *split, str(views), f"{dt:.1f}"])
             print(" | ".join(rows[-1]), file=sys.stderr, flush=True)
     return rows

@@ -115,11 +115,12 @@ def child(path: str, backend: str, smooth: bool) -> dict:
     t = time.perf_counter()
     s.solve(faces, values, weights)
     first = time.perf_counter() - t
-    factor = s._cache.factor_seconds
+    factor = s._cache.factor_seconds  # noqa: SLF001 - the solver's cached factorization, measured
     t = time.perf_counter()
     s.solve(faces, values * 1j, weights)  # new targets, same weights: factorization reused
     solve = time.perf_counter() - t
-    out = dict(faces=len(F), backend=s._cache.backend, first=first, factor=factor, solve=solve,
+    out = dict(faces=len(F), backend=s._cache.backend,  # noqa: SLF001
+               first=first, factor=factor, solve=solve,
                assembly=assembly, constraints=len(faces), t_curv=float(z["t_curv"]))
     if smooth:
         t = time.perf_counter()
@@ -151,7 +152,8 @@ def main(argv=None) -> int:
     os.makedirs(args.cache, exist_ok=True)
     print(f"cpus={os.cpu_count()}, OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}, "
           f"load average at start {os.getloadavg()[0]:.1f}, best of {args.repeat}")
-    head = f"{'faces':>8} {'backend':>15} {'assembly s':>10} {'factor s':>9} {'solve s':>8} {'first s':>8} {'peak MB':>8}"
+    head = (f"{'faces':>8} {'backend':>15} {'assembly s':>10} {'factor s':>9} {'solve s':>8} {'first s':>8} "
+            f"{'peak MB':>8}")
     if args.smooth:
         head += f" {'smooth s':>9}"
     print(head)

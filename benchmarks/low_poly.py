@@ -50,8 +50,9 @@ def row(name, mesh, faceted: bool):
         t = time.perf_counter()
         r = run(mesh, prior="geometry", report=False)
         dt = time.perf_counter() - t
-    except Exception as exc:  # a row per failure, the table goes on
-        return f"| {name} | {'default' if faceted else 'no faceted rule'} | - | - | - | - | {type(exc).__name__}: {exc} | - |"
+    except Exception as exc:  # noqa: BLE001 - a row per failure, the table goes on
+        rule = "default" if faceted else "no faceted rule"
+        return f"| {name} | {rule} | - | - | - | - | {type(exc).__name__}: {exc} | - |"
     finally:
         sc.FACETED_SHARE = saved
     m, sf = r.metrics, r.field.diagnostics["sharp_features"]

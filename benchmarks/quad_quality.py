@@ -344,7 +344,7 @@ KEYS = ["mesh", "method", "faces", "pure_quad", "manifold", "sj_mean", "sj_min",
 
 def _fmt(row):
     cells = []
-    for (title, fmt, width), key in zip(COLUMNS, KEYS):
+    for (_title, fmt, width), key in zip(COLUMNS, KEYS):
         v = row.get(key)
         if v is None or (isinstance(v, float) and not np.isfinite(v)):
             s = "-"

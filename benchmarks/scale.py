@@ -255,14 +255,16 @@ def print_scale(rows):
     def f(x, fmt):
         return "-" if x is None else format(x, fmt)
 
-    print("\n| input tris | method | wall s | CPU s | peak RSS GiB | quads | mean SJ | IV % | pure quad + manifold | wall vs QuadriFlow |")
+    print("\n| input tris | method | wall s | CPU s | peak RSS GiB | quads | mean SJ | IV % | pure quad + manifold "
+          "| wall vs QuadriFlow |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     qf = {r["level"]: r for r in rows if r["method"] == "quadriflow" and r.get("status") == "ok"}
     for r in rows:
         ratio = (r["wall"] / qf[r["level"]]["wall"]) if r["level"] in qf and r.get("wall") else None
         print(f"| {r['faces']} | {r['method']} | {f(r.get('wall'), '.1f')} | {f(r.get('cpu'), '.1f')} | "
               f"{f((r.get('rss') or 0) / 2**30 if r.get('rss') else None, '.2f')} | {r.get('faces_q', '-')} | "
-              f"{f(r.get('sj'), '.4f')} | {f(r.get('iv'), '.2f')} | {'yes' if r.get('ok') else 'no'} | {f(ratio, '.2f')} |")
+              f"{f(r.get('sj'), '.4f')} | {f(r.get('iv'), '.2f')} | {'yes' if r.get('ok') else 'no'} | "
+              f"{f(ratio, '.2f')} |")
     cl = [r for r in rows if r["method"] == "crosslift"]
     if cl:
         print("\nCrossLift stage times (wall s):")
@@ -357,7 +359,8 @@ def print_quality(rows, names, tpqs):
     nan = float("nan")
     for name in names:
         a = by.get((name, "full"), {})
-        cells = [f"{a.get('faces_in', '-')}", f"{a.get('faces', '-')}", f"{a.get('sj', nan):.4f}", f"{a.get('iv', nan):.2f}"]
+        cells = [f"{a.get('faces_in', '-')}", f"{a.get('faces', '-')}", f"{a.get('sj', nan):.4f}",
+                 f"{a.get('iv', nan):.2f}"]
         for m in modes:
             b = by.get((name, m), {})
             cells += [f"{b.get('working', '-')}", f"{b.get('faces', '-')}", f"{b.get('sj', nan):.4f}",

@@ -82,11 +82,13 @@ def quad_rows(name, mesh):
     auto = geometric_field(mesh, "geometry", FieldOptions())
     if not len(auto.feature_edges):
         return
-    for label, fr in (("default", auto), ("--sharp-edges 0", geometric_field(mesh, "geometry", FieldOptions(sharp_edges=0)))):
+    unsharp = geometric_field(mesh, "geometry", FieldOptions(sharp_edges=0))
+    for label, fr in (("default", auto), ("--sharp-edges 0", unsharp)):
         t = time.perf_counter()
         p, q, m = quad_stages(mesh, fr)
         d = rim_distances(q, mesh.V, auto.feature_edges, p.h)
-        print(f"| {name} | {label} | {len(q.Q)} | {m.sj_mean:.4f} / {m.sj_min:.3f} | {q.is_manifold and not q.has_holes} "
+        print(f"| {name} | {label} | {len(q.Q)} | {m.sj_mean:.4f} / {m.sj_min:.3f} | "
+              f"{q.is_manifold and not q.has_holes} "
               f"| {np.mean(d < 0.05):.3f} | {np.median(d):.4f} | {time.perf_counter() - t:.1f} |", flush=True)
 
 

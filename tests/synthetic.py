@@ -55,7 +55,7 @@ class CoordinateGridPrior(Prior):
 
     def guidance(self, views, out_dir=None):
         imgs = []
-        for k, v in enumerate(views):
+        for v in views:
             r = v.raster
             if self.blank:
                 imgs.append(np.full(r.face_id.shape + (3,), 255, np.uint8))

@@ -10,14 +10,18 @@ import threading
 
 import numpy as np
 import pytest
+import quad.test_working_mesh as working_mesh_tests
 import trimesh
-from quad.test_working_mesh import torus, torus_field  # noqa: F401 - torus_field is a fixture
+from quad.test_working_mesh import torus
 
 from crosslift.background import Ahead, BackgroundError
 from crosslift.errors import MeshError
 from crosslift.pipeline import mesh_quads, working_key, working_mesh_ahead
 from crosslift.progress import Progress
 from crosslift.quad.working_mesh import simplify_mesh
+
+# the module-scoped fixture of the working-mesh tests, used here by its name
+torus_field = working_mesh_tests.torus_field
 
 
 def fail(message):

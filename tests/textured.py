@@ -81,8 +81,9 @@ def write_box_obj(folder, n=8, materials=True, texture=True, colors=False, name=
     top = V[F].mean(1)[:, 2] > BORDER_Z
     lines = [f"mtllib {name}.mtl"] if materials or texture else []
     for p in V:
-        lines.append("v %.9g %.9g %.9g" % tuple(p) + (" %.9g %.9g %.9g" % tuple(p / 2 + 0.5) if colors else ""))
-    lines += ["vt %.9g %.9g" % tuple(t) for t in uv.reshape(-1, 2)]
+        color = " {:.9g} {:.9g} {:.9g}".format(*(p / 2 + 0.5)) if colors else ""
+        lines.append("v {:.9g} {:.9g} {:.9g}".format(*p) + color)
+    lines += ["vt {:.9g} {:.9g}".format(*t) for t in uv.reshape(-1, 2)]
     order = np.r_[np.flatnonzero(~top), np.flatnonzero(top)] if materials else np.arange(len(F))
     current = None
     for f in order:

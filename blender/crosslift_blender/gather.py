@@ -67,7 +67,7 @@ def image_texture(obj):
             continue
         for node in mat.node_tree.nodes:
             if node.type == "TEX_IMAGE" and node.image is not None:
-                linked = any(l.to_socket.name == "Base Color" for o in node.outputs for l in o.links)
+                linked = any(k.to_socket.name == "Base Color" for o in node.outputs for k in o.links)
                 found.append((not linked, node.image))
     if not found:
         return None

@@ -36,7 +36,8 @@ from crosslift.viz.pictures import (
 )
 
 __all__ = ["write_field", "write_view_outputs", "write_json", "write_renders",
-           "write_field_outputs", "quads_ok", "write_quads", "quad_attribute_kwargs", "write_quad_outputs", "sharp_records"]
+           "write_field_outputs", "quads_ok", "write_quads", "quad_attribute_kwargs", "write_quad_outputs",
+           "sharp_records"]
 
 
 def write_field(out_dir, mesh, fr, n: int = 4, sharp=None, picture: bool = True,
@@ -123,8 +124,8 @@ def write_field_outputs(out_dir, mesh, fr, stages: dict, opts, progress, picture
     if fr.view_weight is not None:
         with progress.stage("coverage picture"):
             paths["coverage"] = os.path.join(out_dir, "coverage.png")
-            save_png(paths["coverage"], coverage_picture(mesh.V, mesh.F, fr.view_weight,
-                                                         opts.coverage_threshold, resolution=min(640, picture_resolution),
+            save_png(paths["coverage"], coverage_picture(mesh.V, mesh.F, fr.view_weight, opts.coverage_threshold,
+                                                         resolution=min(640, picture_resolution),
                                                          up=parse_up(opts.up)))
     fr.diagnostics["timings"] = dict(progress.timings)
     fr.diagnostics["repairs"] = list(mesh.repairs)

@@ -282,7 +282,8 @@ def test_ray_prior_actor_serves_every_mesh_and_passes_on_the_priors_errors(meshe
     assert rows[0]["prior_pid"] == rows[1]["prior_pid"] and rows[0]["prior_pid"] not in {r["pid"] for r in rows[:3]}
     assert os.path.exists(os.path.join(out, "a", "views", "front_guidance.png"))
     # the prior's own one-line message, not Ray's wrapper
-    assert rows[2]["error"].startswith("the wireframe reference") and "does not lie on the input surface" in rows[2]["error"]
+    error = rows[2]["error"]
+    assert error.startswith("the wireframe reference") and "does not lie on the input surface" in error
 
 
 def test_second_sigint_stops_the_running_meshes_at_once(tmp_path):

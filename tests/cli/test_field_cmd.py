@@ -120,7 +120,7 @@ def test_noisy_sphere_gets_no_default_sharp_edges(tmp_path, capsys):
 def test_field_errors_are_one_line(sphere_file, tmp_path, capsys, argv, msg, code):
     assert main(["field", sphere_file, "-o", str(tmp_path / "o")] + argv) == code
     err = capsys.readouterr().err
-    lines = [l for l in err.splitlines() if l.startswith("crosslift: error")]
+    lines = [ln for ln in err.splitlines() if ln.startswith("crosslift: error")]
     assert len(lines) == 1 and msg in lines[0] and "Traceback" not in err
 
 

@@ -99,7 +99,7 @@ def test_config_file_gives_the_same_result_as_flags(case, tmp_path):
 
 def _one_error_line(capsys):
     err = capsys.readouterr().err
-    lines = [l for l in err.splitlines() if l.startswith("crosslift: error")]
+    lines = [ln for ln in err.splitlines() if ln.startswith("crosslift: error")]
     assert len(lines) == 1 and "Traceback" not in err
     return lines[0]
 

@@ -63,7 +63,6 @@ def test_edge_topology_conventions():
 
 
 def test_edge_topology_boundary():
-    V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0.0]])
     t = edge_topology(np.array([[0, 1, 2], [1, 3, 2]]), 4)
     assert t.boundary.sum() == 4 and t.interior.sum() == 1
     assert np.all((t.edge_faces[t.boundary] < 0).sum(1) == 1)

@@ -63,7 +63,8 @@ def test_sphere_has_weak_curvature_constraints():
     assert cs.weights.sum() / len(sph.faces) < 0.2 * cyl.weights.sum() / len(open_cylinder().F)
 
 
-def _box(subdiv=2, Q=np.eye(3)):
+def _box(subdiv=2, Q=None):
+    Q = np.eye(3) if Q is None else Q
     b = trimesh.creation.box(extents=(2.0, 1.0, 1.5))
     for _ in range(subdiv):
         b = b.subdivide()

@@ -115,14 +115,16 @@ def test_refine_lines_rerenders_only_the_dense_view_and_keeps_the_order():
     front = [r for r in fr.diagnostics["line_spacing"]["views"] if r["view"] == "front"][0]
     assert 6 < front["spacing_px"] < 10
     r = stages["render"]
-    assert [v.name for v in r.views] == [c.name for c in r.cameras] == ["left", "right", "front", "back", "top", "bottom"]
+    names = ["left", "right", "front", "back", "top", "bottom"]
+    assert [v.name for v in r.views] == [c.name for c in r.cameras] == names
     sizes = {v.name: v.raster.face_id.shape[0] for v in r.views}
     assert sizes["front"] > 192 and all(sizes[n] == 192 for n in sizes if n != "front")
     assert [row["view"] for row in fr.diagnostics["views"]] == [c.name for c in r.cameras]
     # by default ("auto") only a prior whose redraw is a render refines: this one does not say so
     for opts in (FieldOptions(resolution=192), FieldOptions(resolution=192, refine_lines=False)):
         fr0 = compute_field(mesh, prior, opts)
-        assert fr0.diagnostics["line_spacing"]["dense"] == ["front"] and "refined" not in fr0.diagnostics["line_spacing"]
+        spacing = fr0.diagnostics["line_spacing"]
+        assert spacing["dense"] == ["front"] and "refined" not in spacing
     prior.cheap_redraw = True
     fr1 = compute_field(mesh, prior, FieldOptions(resolution=192))
     assert list(fr1.diagnostics["line_spacing"]["refined"]["scales"]) == ["front"]

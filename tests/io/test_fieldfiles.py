@@ -59,7 +59,7 @@ def test_rosy_format(field, tmp_path):
     write_rosy(p, field.face_dirs)
     lines = p.read_text().splitlines()
     assert lines[0] == str(len(field.F)) and lines[1] == "4"
-    assert len(lines) == 2 + len(field.F) and all(len(l.split()) == 3 for l in lines[2:])
+    assert len(lines) == 2 + len(field.F) and all(len(ln.split()) == 3 for ln in lines[2:])
     assert np.allclose(read_rosy(p), field.face_dirs, atol=1e-8)
 
 

@@ -112,7 +112,8 @@ def test_material_library_never_overwrites_another_image(tmp_path):
     (tmp_path / "out" / "a.png").write_bytes(b"SOMETHING ELSE")
     (tmp_path / "in" / "m.mtl").write_text("newmtl a\nmap_Kd a.png\n")
     written = copy_material_library(tmp_path / "in" / "m.mtl", tmp_path / "out" / "q.mtl")
-    assert (tmp_path / "out" / "a.png").read_bytes() == b"SOMETHING ELSE" and written == [str(tmp_path / "out" / "q.mtl")]
+    assert (tmp_path / "out" / "a.png").read_bytes() == b"SOMETHING ELSE"
+    assert written == [str(tmp_path / "out" / "q.mtl")]
     assert "map_Kd ../in/a.png\n" in (tmp_path / "out" / "q.mtl").read_text()
     # the same image already there is used as it is
     (tmp_path / "out" / "a.png").write_bytes(b"INPUT")

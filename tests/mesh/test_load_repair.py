@@ -59,7 +59,7 @@ def test_clean_mesh_keeps_order_exactly():
 def test_shared_obj_with_uv_keeps_file_order():
     path = os.path.join(SHARED, "spot", "spot_triangulated.obj")
     m = load_mesh(path)
-    V = np.array([l.split()[1:4] for l in open(path) if l.startswith("v ")], float)
+    V = np.array([ln.split()[1:4] for ln in open(path) if ln.startswith("v ")], float)
     assert m.repairs == [] and np.array_equal(m.V, V)
     assert m.uv is not None and m.uv.shape == (len(m.F), 3, 2)
 

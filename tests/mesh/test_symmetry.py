@@ -48,7 +48,8 @@ def test_auto_finds_the_mirror_plane_of_a_symmetric_shape():
     p = mirror_plane(V, F, "auto")
     assert abs(abs(p.normal[0]) - 1) < 1e-9
     assert p.point[0] == pytest.approx(0.25, abs=1e-3)
-    assert p.error < 1e-3 and p.label in ("x", "principal axis 1 (~x)", "principal axis 2 (~x)", "principal axis 3 (~x)")
+    assert p.error < 1e-3
+    assert p.label in ("x", "principal axis 1 (~x)", "principal axis 2 (~x)", "principal axis 3 (~x)")
     # the other axes do not fit
     assert mirror_plane(V, F, "y").error > 10 * p.error
     assert "mirror error" in p.describe() and p.to_dict()["normal"] == list(p.normal)

@@ -301,7 +301,8 @@ def test_flux_missing_weights_say_what_to_download(tmp_path):
         get_prior("flux", model="crosslift-test/no-such-flux-model", **FLUX_FAST)
     msg = str(err.value)
     assert msg.startswith("Flux base model 'crosslift-test/no-such-flux-model' is not in the local Hugging Face cache")
-    assert "hf download crosslift-test/no-such-flux-model" in msg and "--model (prior option model=PATH)" in msg and "\n" not in msg
+    assert "hf download crosslift-test/no-such-flux-model" in msg and "--model (prior option model=PATH)" in msg
+    assert "\n" not in msg
     tiny_flux(True).save_pretrained(tmp_path / "base")
     with pytest.raises(DependencyError, match="hf download crosslift-test/no-such-cn.*--controlnet"):
         get_prior("flux", model=str(tmp_path / "base"), controlnet="crosslift-test/no-such-cn", **FLUX_FAST)

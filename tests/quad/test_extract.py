@@ -118,7 +118,8 @@ def test_open_wavy_patch_gives_quads_without_holes():
     # every quad-boundary vertex lies on the input boundary
     val, bnd, used = vertex_valences(q.Q, len(q.Vq))
     P = q.Vq[bnd]
-    on_edge = (np.abs(P[:, 0]) < 1e-9) | (np.abs(P[:, 0] - 1) < 1e-9) | (np.abs(P[:, 1]) < 1e-9) | (np.abs(P[:, 1] - 1) < 1e-9)
+    on_edge = ((np.abs(P[:, 0]) < 1e-9) | (np.abs(P[:, 0] - 1) < 1e-9)
+               | (np.abs(P[:, 1]) < 1e-9) | (np.abs(P[:, 1] - 1) < 1e-9))
     assert on_edge.all()
 
 

@@ -149,7 +149,10 @@ def test_squaring_with_keep_areas_keeps_every_quad_area_within_the_band():
     a0, sj0 = quad_areas_of(J, Q), face_scaled_jacobian(J, Q)
     free = square_quads(J, Q, V, F)
     bound = square_quads(J, Q, V, F, keep_areas=0.03)
-    change = lambda P: np.max(np.abs(np.log(quad_areas_of(P, Q) / a0)))
+
+    def change(P):
+        return np.max(np.abs(np.log(quad_areas_of(P, Q) / a0)))
+
     # unbounded, squaring changes areas by more than 3 %; bounded, none does, and the SJ still rises
     assert change(free) > np.log(1.03)
     assert change(bound) <= np.log(1.03) + 1e-12

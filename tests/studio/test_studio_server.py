@@ -88,7 +88,8 @@ def test_studio_token_guards_every_request(studio):
     assert request(studio, "GET", "/static/vendor/three.module.min.js")[0] == 200
 
 
-@pytest.mark.parametrize("path", ["/files/../cylinder.obj", "/files/%2e%2e/cylinder.obj", "/files/views/../../cylinder.obj",
+@pytest.mark.parametrize("path", ["/files/../cylinder.obj", "/files/%2e%2e/cylinder.obj",
+                                  "/files/views/../../cylinder.obj",
                                   "/files//etc/passwd", "/static/../server.py", "/static/%2e%2e/session.py",
                                   "/files/views", "/files/missing.png"])
 def test_studio_serves_only_files_under_out(studio, path):
@@ -199,5 +200,6 @@ def test_studio_bad_input_is_one_line(tmp_path):
     assert r.stderr.startswith("crosslift: error: ") and len(r.stderr.strip().splitlines()) == 1
     mesh = cylinder_obj(tmp_path / "c.obj", sections=16, rings=4)
     r = subprocess.run([sys.executable, "-m", "crosslift", "studio", mesh, "-o", str(tmp_path / "o"), "--no-browser",
-                        "--prior", "wireframe", "--resolution", "32"], check=False, capture_output=True, text=True, timeout=60)
+                        "--prior", "wireframe", "--resolution", "32"],
+                       check=False, capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "needs --reference" in r.stderr and r.stdout == ""

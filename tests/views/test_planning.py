@@ -85,9 +85,9 @@ def test_cube_canonical_views_weights_match_hand_computation():
     n /= np.linalg.norm(n, axis=1, keepdims=True)
     expect = np.zeros(len(F))
     for cam in cams:
-        l = cam.position - c
-        dot = np.einsum("ij,ij->i", l, n)
-        wc = np.where(dot > 0, (dot / np.linalg.norm(l, axis=1)) ** 2, 0.0)
+        look = cam.position - c
+        dot = np.einsum("ij,ij->i", look, n)
+        wc = np.where(dot > 0, (dot / np.linalg.norm(look, axis=1)) ** 2, 0.0)
         expect = np.maximum(expect, wc)
     np.testing.assert_allclose(w, expect, atol=1e-12)
     assert w.min() > 0.85  # perspective: corners of a face are seen slightly obliquely

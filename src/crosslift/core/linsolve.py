@@ -144,10 +144,11 @@ class HermitianSolver:
         self._pattern = (low.shape, low.row.copy(), low.col.copy())
         prev = self._reuse
         self._reuse = None
+        # prev is another HermitianSolver: its private pattern and symbolic factor are this class's own
         if (prev is not None and getattr(prev, "_symbolic", None) is not None and prev.real == self.real
-                and prev._pattern[0] == low.shape and np.array_equal(prev._pattern[1], low.row)
-                and np.array_equal(prev._pattern[2], low.col)):
-            self._symbolic, prev._symbolic = prev._symbolic, None
+                and prev._pattern[0] == low.shape and np.array_equal(prev._pattern[1], low.row)  # noqa: SLF001
+                and np.array_equal(prev._pattern[2], low.col)):  # noqa: SLF001
+            self._symbolic, prev._symbolic = prev._symbolic, None  # noqa: SLF001
             self.reused_symbolic = True
         else:
             self._symbolic = cholmod.symbolic(M, uplo="L")

@@ -241,7 +241,8 @@ class QuadMetrics:
             f"({self.irregular_interior} interior valence != 4, {self.irregular_boundary} boundary valence != 3)",
             f"edge-manifold        {yn(self.edge_manifold)} ({self.nonmanifold_edges} edges on > 2 faces)",
             f"vertex-manifold      {yn(self.vertex_manifold)} ({self.nonmanifold_vertices} vertices with > 1 fan)",
-            f"oriented             {yn(self.oriented)} (consistently; {self.misoriented_edges} directed edges used twice)",
+            f"oriented             {yn(self.oriented)} (consistently; {self.misoriented_edges} directed edges "
+            "used twice)",
         ]
         if self.dist_mean is not None:
             out.append(f"distance / diagonal  mean {self.dist_mean:.3e}  max {self.dist_max:.3e}")

@@ -334,7 +334,8 @@ def _blocks(M, rl, rk):
 def _assemble(f, g, w, B, diag, m):
     """The (2m, 2m) symmetric matrix of ``sum w (|x_f|^2 + |x_g|^2 - 2 x_f^T B x_g)`` (its
     diagonal given) in the layout ``[real parts, imaginary parts]``."""
-    rows, cols, vals = [np.r_[np.arange(m), np.arange(m) + m]], [np.r_[np.arange(m), np.arange(m) + m]], [np.r_[diag, diag]]
+    rows, cols = [np.r_[np.arange(m), np.arange(m) + m]], [np.r_[np.arange(m), np.arange(m) + m]]
+    vals = [np.r_[diag, diag]]
     for i in range(2):
         for j in range(2):
             rows += [f + i * m, g + j * m]

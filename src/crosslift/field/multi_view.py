@@ -29,9 +29,9 @@ def view_weights(solver: PowerFieldSolver, vf: ViewField) -> np.ndarray:
     perspective (for an orthographic camera it is the constant viewing direction).
     """
     c = solver.V[solver.F].mean(axis=1)
-    l = vf.camera_position[None, :] - c
-    l /= np.linalg.norm(l, axis=1, keepdims=True)
-    w = np.einsum("ij,ij->i", l, solver.normals) ** 2
+    look = vf.camera_position[None, :] - c
+    look /= np.linalg.norm(look, axis=1, keepdims=True)
+    w = np.einsum("ij,ij->i", look, solver.normals) ** 2
     return np.where(vf.defined, w, 0.0)
 
 

@@ -116,7 +116,7 @@ def ransac_views(solver: PowerFieldSolver, view_fields: list[ViewField], iterati
         if best is None or val < best[0]:
             best = (val, final, inl)
     if best is None:
-        warnings.warn("view RANSAC found no consistent set of views; using all views", CrossLiftWarning)
+        warnings.warn("view RANSAC found no consistent set of views; using all views", CrossLiftWarning, stacklevel=2)
         final = multi_view_field(solver, view_fields, **solve_kw)
         errs = {i: _view_error_deg(solver, view_fields[i], final.field) for i in usable}
         return RansacResult(final, usable, errs, iterations, fallback=True)

@@ -69,5 +69,5 @@ def vertex_indices(V, F, field: np.ndarray, n: int = 4, topo: EdgeTopology | Non
     # snap to the exact multiple of 1/n (the value is one up to rounding)
     snapped = np.round(idx * n) / n
     if np.any(np.abs(snapped - idx) > 1e-3):
-        warnings.warn("vertex indices are not multiples of 1/n; is the field finite?", CrossLiftWarning)
+        warnings.warn("vertex indices are not multiples of 1/n; is the field finite?", CrossLiftWarning, stacklevel=2)
     return snapped

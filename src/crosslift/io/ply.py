@@ -409,7 +409,7 @@ def read_ply(path_or_bytes) -> PlyData:
     if vx is None or not all(k in vx for k in ("x", "y", "z")):
         raise PlyError("the PLY file has no 'vertex' element with x, y, z properties")
     V = np.stack([vx["x"], vx["y"], vx["z"]], axis=1).astype(np.float64)
-    Fs, src, uvs = [], [], []
+    Fs, src = [], []
     n_faces = n_polygons = n_skipped = 0
     face_uv = None
     fe = data.get("face")

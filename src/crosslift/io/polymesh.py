@@ -9,6 +9,7 @@ its 0-2 diagonal, and a note says so)."""
 from __future__ import annotations
 
 import os
+from typing import TYPE_CHECKING
 
 import numpy as np
 from PIL import Image
@@ -19,6 +20,9 @@ from crosslift.io.atomic import atomic_write
 from crosslift.io.obj import polygons_of_fans, read_obj, write_obj
 from crosslift.io.off import read_off, write_off
 from crosslift.io.ply import PlyError, polygons_to_triangles, read_ply, write_ply
+
+if TYPE_CHECKING:
+    import trimesh
 
 # quad-mesh formats by extension; the triangle ones get a note
 POLYGON_FORMATS = (".obj", ".ply", ".off")

@@ -9,7 +9,8 @@ import numpy as np
 
 from crosslift.errors import MeshError
 
-__all__ = ["write_rows", "read_text_mesh_bytes", "WHITESPACE", "tokens_per_line", "leading_values", "parse_numbers", "blank_comments"]
+__all__ = ["write_rows", "read_text_mesh_bytes", "WHITESPACE", "tokens_per_line", "leading_values", "parse_numbers",
+           "blank_comments"]
 
 # bytes that separate tokens: tab, newline, vertical tab, form feed, carriage return, space
 WHITESPACE = np.zeros(256, dtype=bool)

@@ -85,7 +85,8 @@ def _read_mtl_texture(mtl_path: str):
     its image is missing or unreadable: geometry-only runs do not need it (the texture prior
     says so itself when the mesh has no texture)."""
     if not os.path.exists(mtl_path):
-        warnings.warn(f"material file {mtl_path} not found; the mesh is read without its texture", UserWarning)
+        warnings.warn(f"material file {mtl_path} not found; the mesh is read without its texture", UserWarning,
+                      stacklevel=2)
         return None
     with open(mtl_path, encoding="utf-8-sig", errors="replace") as fh:
         for line in fh:
@@ -95,12 +96,12 @@ def _read_mtl_texture(mtl_path: str):
                 img_path = os.path.join(os.path.dirname(mtl_path), name)
                 if not os.path.exists(img_path):
                     warnings.warn(f"texture {img_path} (map_Kd of {mtl_path}) not found; the mesh is read "
-                                  "without its texture", UserWarning)
+                                  "without its texture", UserWarning, stacklevel=2)
                     return None
                 try:
                     return read_texture(img_path)
                 except MeshError as exc:
-                    warnings.warn(f"{exc}; the mesh is read without its texture", UserWarning)
+                    warnings.warn(f"{exc}; the mesh is read without its texture", UserWarning, stacklevel=2)
                     return None
     return None
 

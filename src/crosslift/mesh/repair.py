@@ -418,7 +418,8 @@ def repair_mesh(mesh: Mesh, merge_tolerance: float = 1e-9, area_tolerance: float
 def _check_attributes(mesh: Mesh, src: str) -> None:
     """Attributes of the right length (a mismatch would index the wrong vertices or faces)."""
     if mesh.vertex_colors is not None and len(mesh.vertex_colors) != len(mesh.V):
-        raise MeshError(f"{src}{len(mesh.vertex_colors)} vertex colours for {len(mesh.V)} vertices; give one per vertex")
+        raise MeshError(f"{src}{len(mesh.vertex_colors)} vertex colours for {len(mesh.V)} vertices; "
+                        "give one per vertex")
     for name in ("face_material", "face_group"):
         a = getattr(mesh, name)
         if a is not None and len(a) != len(mesh.F):

@@ -74,7 +74,8 @@ class MirrorPlane:
     def describe(self) -> str:
         n, p = self.normal, self.point
         return (f"{self.label}: normal ({n[0]:.4f}, {n[1]:.4f}, {n[2]:.4f}) through ({p[0]:.4g}, {p[1]:.4g}, "
-                f"{p[2]:.4g}), mirror error {100 * self.error:.3g} % of the diagonal (max {100 * self.max_error:.3g} %)")
+                f"{p[2]:.4g}), mirror error {100 * self.error:.3g} % of the diagonal "
+                f"(max {100 * self.max_error:.3g} %)")
 
     def to_dict(self) -> dict:
         return {"label": self.label, "point": [float(x) for x in self.point],

@@ -88,7 +88,7 @@ def _hub_cache() -> str:
         from huggingface_hub import constants
 
         return str(constants.HF_HUB_CACHE)
-    except Exception:  # pragma: no cover - huggingface_hub comes with diffusers
+    except Exception:  # noqa: BLE001  # pragma: no cover - huggingface_hub comes with diffusers
         return "~/.cache/huggingface/hub"
 
 

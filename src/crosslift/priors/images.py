@@ -174,7 +174,7 @@ class ImagesPrior(Prior):
             raise ImageError(f"every guidance image is blank (a single colour), e.g. {blank[0]}; draw the quad "
                              "lines as dark strokes over the view's render")
         for p in blank:
-            warnings.warn(f"{p} is blank (a single colour); that view gives no constraints", UserWarning)
+            warnings.warn(f"{p} is blank (a single colour); that view gives no constraints", UserWarning, stacklevel=2)
         if missing and (not self.allow_missing or not images):
             want = ", ".join(f"{n}_guidance.png" for n in missing)
             raise ImageError(f"no guidance image for view(s) {', '.join(missing)} in {d}: add {want} "

@@ -2,9 +2,10 @@
 
 Safety on a shared machine: it binds 127.0.0.1 only; every request needs the session's random
 token, as ``?token=`` in the URL (the address printed at start), an ``X-Studio-Token`` header
-or, for GET only, the cookie the first page load sets, else 403; files are served only from the output folder and the package's ``static``
-folder, by a resolved path that must stay inside them (anything else, traversal included, is
-404); request bodies are limited to :data:`MAX_BODY` bytes and URLs to :data:`MAX_URL`.
+or, for GET only, the cookie the first page load sets, else 403; files are served only from the
+output folder and the package's ``static`` folder, by a resolved path that must stay inside
+them (anything else, traversal included, is 404); request bodies are limited to
+:data:`MAX_BODY` bytes and URLs to :data:`MAX_URL`.
 
 Routes
 ------

@@ -165,7 +165,8 @@ class Session:
             if self.job is not None:
                 raise JobBusy(f"a {self.job['kind']} job is running; wait for it or cancel it")
             q = self._mp.Queue()
-            proc = self._mp.Process(target=worker_main, args=(kind, spec, q), daemon=True, name=f"crosslift-studio-{kind}")
+            proc = self._mp.Process(target=worker_main, args=(kind, spec, q), daemon=True,
+                                    name=f"crosslift-studio-{kind}")
             proc.start()
             self.job = {"kind": kind, "proc": proc, "queue": q, "started": time.time(), "stage": "starting",
                         "cancelled": False, "apply_prior": apply_prior, "prior": spec.get("prior")}

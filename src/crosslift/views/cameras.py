@@ -73,11 +73,11 @@ class Camera:
         self.near = float(self.near)
 
     @property
-    def K(self) -> np.ndarray:
+    def K(self) -> np.ndarray:  # noqa: N802 - the intrinsic matrix, as the literature names it
         return np.array([[self.fx, 0, self.cx], [0, self.fy, self.cy], [0, 0, 1.0]])
 
     @property
-    def R(self) -> np.ndarray:
+    def R(self) -> np.ndarray:  # noqa: N802 - the rotation
         return self.world_to_camera[:3, :3]
 
     @property

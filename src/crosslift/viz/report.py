@@ -30,7 +30,8 @@ def _img(path, cls="cell", caption=None):
     with open(path, "rb") as fh:
         b64 = base64.b64encode(fh.read()).decode("ascii")
     cap = f"<div>{html.escape(caption)}</div>" if caption else ""
-    return f'<div class="{cls}"><img alt="{html.escape(os.path.basename(path))}" src="data:image/png;base64,{b64}">{cap}</div>'
+    alt = html.escape(os.path.basename(path))
+    return f'<div class="{cls}"><img alt="{alt}" src="data:image/png;base64,{b64}">{cap}</div>'
 
 
 def _table(rows: dict) -> str:
@@ -62,7 +63,8 @@ def write_report(path, title: str, sections: dict) -> str:
     sections : dict
         ``views``: list of dicts with ``view``, ``guidance``, ``directions``, ``field`` paths;
         ``field``: field picture path; ``quads``: quad picture path; ``sj``: SJ heat map path;
-        ``param``: checkerboard path; ``textured``: textured quads path; ``coverage``: coverage picture path; ``metrics``: dict; ``timings``: dict; ``parameters``: dict;
+        ``param``: checkerboard path; ``textured``: textured quads path; ``coverage``: coverage picture path;
+        ``metrics``: dict; ``timings``: dict; ``parameters``: dict;
         ``status``: list of (ok: bool, text) lines; ``files``: dict of output paths.
     """
     out = [f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
