@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 import trimesh
-from synthetic import SHARED  # noqa: E402
+from synthetic import SHARED
 
 from crosslift.cli import main
 

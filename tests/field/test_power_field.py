@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 import trimesh
-from synthetic import SHARED  # noqa: E402
+from synthetic import SHARED
 
 from crosslift.core.geometry import (
     directions_to_power,

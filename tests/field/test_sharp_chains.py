@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import trimesh
 from quad.helpers import grid_square
-from synthetic import SHARED  # noqa: E402
+from synthetic import SHARED
 
 from crosslift.core.topology import edge_topology
 from crosslift.examples import barber_pole

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import trimesh
 from PIL import Image
-from synthetic import SHARED  # noqa: E402
+from synthetic import SHARED
 
 from crosslift.core.geometry import face_areas
 from crosslift.errors import MeshError

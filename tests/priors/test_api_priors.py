@@ -25,13 +25,13 @@ from PIL import Image
 pytest.importorskip("google.genai")
 pytest.importorskip("openai")
 
-from crosslift.errors import DependencyError, ImageError, InputError  # noqa: E402
-from crosslift.priors import get_prior  # noqa: E402
-from crosslift.priors.api_common import fit_answer, pad_to_aspect  # noqa: E402
-from crosslift.priors.prompts import API_PROMPT, GRID_PROMPT  # noqa: E402
-from crosslift.views.cameras import CANONICAL_NAMES  # noqa: E402
-from crosslift.views.grid import compose_grid  # noqa: E402
-from crosslift.views.render import ViewInputs  # noqa: E402
+from crosslift.errors import DependencyError, ImageError, InputError
+from crosslift.priors import get_prior
+from crosslift.priors.api_common import fit_answer, pad_to_aspect
+from crosslift.priors.prompts import API_PROMPT, GRID_PROMPT
+from crosslift.views.cameras import CANONICAL_NAMES
+from crosslift.views.grid import compose_grid
+from crosslift.views.render import ViewInputs
 
 
 def _png(img):
@@ -71,7 +71,7 @@ class Stub:
         stub = self
 
         class Handler(BaseHTTPRequestHandler):
-            def do_POST(self):  # noqa: N802 - http.server API
+            def do_POST(self):  # the http.server API
                 body = self.rfile.read(int(self.headers.get("Content-Length", 0)))
                 req = {"path": self.path, "headers": {k.lower(): v for k, v in self.headers.items()}}
                 ctype = self.headers.get("Content-Type", "")

@@ -381,7 +381,7 @@ def test_sd_loads_from_local_folder_and_caches(tmp_path):
     assert rec["prior"] == "sd" and rec["models"]["model"] == str(tmp_path / "base")
     again = get_prior("sd", model=str(tmp_path / "base"), controlnet=str(tmp_path / "cn"), device="cpu",
                       samples=2, **FAST)
-    again._pipeline = _Forbidden()  # noqa: SLF001 - the cache must answer before any loading
+    again._pipeline = _Forbidden()  # the cache must answer before any loading
     g2 = again.guidance(views, out_dir=tmp_path / "out")
     for a, b in zip(g.images, g2.images):
         np.testing.assert_array_equal(a, b)

@@ -83,7 +83,7 @@ def read_vertex_colors(path) -> np.ndarray:
     else:
         try:
             loaded = trimesh.load(path, process=False, force="mesh")
-        except Exception as exc:  # noqa: BLE001 - trimesh raises many types for corrupt files
+        except Exception as exc:  # trimesh raises many types for corrupt files
             raise InputError(f"cannot read the vertex colours of {path} ({type(exc).__name__})") from exc
         visual = getattr(loaded, "visual", None)
         if getattr(visual, "kind", None) == "vertex":

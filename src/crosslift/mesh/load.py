@@ -129,7 +129,7 @@ def _read_trimesh(path: str):
 
     try:
         loaded = trimesh.load(path, process=False, force="mesh")
-    except Exception as exc:  # noqa: BLE001 - trimesh raises many types for corrupt files
+    except Exception as exc:  # trimesh raises many types for corrupt files
         raise MeshError(f"cannot read mesh {path} ({type(exc).__name__}: {exc}); check that the file "
                         "is a valid, complete mesh file") from exc
     if isinstance(loaded, (list, tuple)):

@@ -378,7 +378,7 @@ class SeamlessSystem:
         try:
             solver = HermitianSolver(sp.csr_matrix(Kcc + sp.identity(len(ci)) * ridge),
                                      reuse=previous.solver if previous is not None else None)
-        except Exception as exc:  # noqa: BLE001 - report a failed factorization as one line
+        except Exception as exc:  # report a failed factorization as one line
             raise SolveError(f"the seamless-map system could not be factored ({exc})") from exc
         deadline.check("factorization")
         return Assembled(Kz, rz, solver, Kci, Kcc, wd)
