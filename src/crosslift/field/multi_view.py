@@ -13,7 +13,8 @@ unseen ones too, through the smoothness term.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import dataclasses
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -61,7 +62,7 @@ class MultiViewResult:
     result: PowerFieldResult
     coherence: np.ndarray
     coverage: float
-    views_used: list = field(default_factory=list)
+    views_used: list = dataclasses.field(default_factory=list)
 
 
 def _multi_view_constraints(solver, view_fields):

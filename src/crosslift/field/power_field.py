@@ -25,6 +25,7 @@ listed in :attr:`PowerFieldResult.near_zero` and filled from their neighbours, n
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.linalg
@@ -119,11 +120,11 @@ class PowerFieldSolver:
         # E_s term per edge: w |a x_f - b x_g|^2 with a = conj(ef)^n, b = conj(eg)^n
         self.a = np.conj(self.ef) ** self.n
         self.b = np.conj(self.eg) ** self.n
-        self._cache_key = None
-        self._cache = None
-        self._L_key = None
-        self._L = None
-        self._index_geometry = None
+        self._cache_key: tuple | None = None
+        self._cache: HermitianSolver | None = None
+        self._L_key: tuple | None = None
+        self._L: Any = None  # a scipy sparse matrix
+        self._index_geometry: IndexGeometry | None = None
 
     @property
     def index_geometry(self) -> IndexGeometry:
@@ -305,6 +306,7 @@ class PowerFieldSolver:
             # factorization lends its symbolic analysis (CHOLMOD; 0.9 s of every 2.1 s on 853k faces)
             self._cache = HermitianSolver(A, self.backend, reuse=self._cache)
             self._cache_key = key
+        assert self._cache is not None  # made above for this key or an earlier call's
         return self._cache.solve(b)
 
     def _normalise(self, x, hard, active, keep, zero_tol):

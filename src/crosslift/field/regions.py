@@ -234,6 +234,7 @@ def drop_costly_regions(solver, constraints, weight, result, h: float, cost: flo
     in_set = np.zeros(solver.m, dtype=bool)
     in_set[constraints.faces] = True
     idx = vertex_indices(V, F, result.field, n, geometry=solver.index_geometry)
+    ref: np.ndarray | None
     if not np.any(idx != 0):
         ref = idx  # nothing to add: no reference needed (a torus)
     else:

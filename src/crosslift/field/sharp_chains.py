@@ -275,11 +275,12 @@ class SharpChoice:
         """For the diagnostics: what was chosen, with the thresholds of the automatic choice."""
         out = {"mode": self.mode, "angle": float(self.angle), "edges": int(len(self.edges))}
         if self.mode == "auto":
-            kept = self.kept
-            out.update(chains=int(kept.sum()), sharp_edges_found=int(len(self.chains.edges)),
-                       chains_found=int(len(self.chains)), h=float(self.h), min_chain_quads=MIN_CHAIN_QUADS,
+            kept, chains, h = self.kept, self.chains, self.h
+            assert kept is not None and chains is not None and h is not None  # the automatic choice sets them
+            out.update(chains=int(kept.sum()), sharp_edges_found=int(len(chains.edges)),
+                       chains_found=int(len(chains)), h=float(h), min_chain_quads=MIN_CHAIN_QUADS,
                        min_chain_edges=MIN_CHAIN_EDGES, max_roughness=MAX_ROUGHNESS,
-                       chain_lengths_h=[round(float(x) / self.h, 2) for x in self.chains.length[kept]],
+                       chain_lengths_h=[round(float(x) / h, 2) for x in chains.length[kept]],
                        faceted_share=self.faceted, faceted_guides=int(len(self.guides)),
                        faceted_released=int(self.released), line=self.line())
         return out
@@ -290,7 +291,9 @@ class SharpChoice:
             return "sharp edges off (--sharp-edges 0)"
         if self.mode == "angle":
             return f"{len(self.edges)} sharp edges above {self.angle:g} degrees constrained (--sharp-edges)"
-        n, m = int(self.kept.sum()), int(len(self.edges))
+        kept, chains = self.kept, self.chains
+        assert kept is not None and chains is not None  # mode "auto": the automatic choice sets them
+        n, m = int(kept.sum()), int(len(self.edges))
         if self.released and not len(self.guides):
             return (f"faceted mesh ({self.faceted:.0%} of its bending on creases longer than a quad): its "
                     f"{self.released} creases are let go (they would pin a singularity no quad mesh has)"
@@ -302,7 +305,7 @@ class SharpChoice:
                     f"{len(self.all_edges)} edges above {self.angle:g} degrees guide the field{held}{freed}; "
                     "--sharp-edges 0 turns it off")
         if n == 0:
-            return (f"no sharp feature chains ({len(self.chains.edges)} edges above {self.angle:g} degrees, none "
+            return (f"no sharp feature chains ({len(chains.edges)} edges above {self.angle:g} degrees, none "
                     "in a long steady chain); --sharp-edges DEG constrains every edge above DEG")
         return f"{n} sharp chains ({m} edges) constrained by default; --sharp-edges 0 turns it off"
 

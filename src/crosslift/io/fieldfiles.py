@@ -22,6 +22,7 @@ from __future__ import annotations
 import os
 import zipfile
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -49,7 +50,7 @@ class FieldData:
 
 def save_field(path, data: FieldData) -> None:
     """Write ``field.npz`` atomically."""
-    arrays = dict(
+    arrays: dict[str, Any] = dict(
         V=np.asarray(data.V, np.float64), F=np.asarray(data.F, np.int64),
         face_dirs=np.asarray(data.face_dirs, np.float64), power=np.asarray(data.power, np.complex128),
         singular_vertices=np.asarray(data.singular_vertices, np.int64),

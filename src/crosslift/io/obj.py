@@ -219,7 +219,9 @@ def read_obj(path) -> ObjArrays:
 def parse_obj_lines(text: str, path) -> ObjArrays:
     """The line-by-line OBJ parser (any record layout), with the line number of a bad record."""
     V, VT, tris, tri_uv, poly_of_tri = [], [], [], [], []
-    colors, labels, names = [], {"usemtl": [], "g": [], "o": []}, {"usemtl": {}, "g": {}, "o": {}}
+    colors: list = []
+    labels: dict[str, list[int]] = {"usemtl": [], "g": [], "o": []}
+    names: dict[str, dict[str, int]] = {"usemtl": {}, "g": {}, "o": {}}
     current = {"usemtl": -1, "g": -1, "o": -1}
     mtllib = None
     n_poly = n_skipped = n_polygons = 0
@@ -291,7 +293,9 @@ def _face_record(corners, nv: int, nt: int):
     """0-based vertex and texture indices of one ``f`` record (negative indices count back from
     the ``nv`` vertices and ``nt`` texture coordinates read so far, as the OBJ specification says;
     None where a corner has no texture index), and the largest vertex index written."""
-    idx, tix, top = [], [], 0
+    idx: list[int] = []
+    tix: list[int | None] = []
+    top = 0
     for p in corners:
         sp_ = p.split("/")
         i = int(sp_[0])
@@ -424,7 +428,7 @@ def copy_material_library(src, dst) -> list[str]:
     is. Returns the files written."""
     src, dst = os.fspath(src), os.fspath(dst)
     sdir, ddir = os.path.dirname(os.path.abspath(src)), os.path.dirname(os.path.abspath(dst))
-    written = []
+    written: list[str] = []
     out_lines = []
     with open(src, encoding="utf-8-sig", errors="replace") as fh:
         for line in fh:

@@ -86,7 +86,7 @@ def read_vertex_colors(path) -> np.ndarray:
         except Exception as exc:  # trimesh raises many types for corrupt files
             raise InputError(f"cannot read the vertex colours of {path} ({type(exc).__name__})") from exc
         visual = getattr(loaded, "visual", None)
-        if getattr(visual, "kind", None) == "vertex":
+        if visual is not None and getattr(visual, "kind", None) == "vertex":
             colors = np.asarray(visual.vertex_colors)[:, :3].astype(np.float64) / 255.0
     if colors is None:
         raise InputError(f"{path} has no vertex colours; paint them (OBJ 'v x y z r g b', PLY red/green/blue) "

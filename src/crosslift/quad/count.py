@@ -148,6 +148,7 @@ def calibrate_count(make, target_quads: int, h: float, deadline: Deadline | None
                 and deadline.limit - (time.perf_counter() - deadline.t0) < 1.5 * longest):
             break  # no room for another try: the best so far
         h = next_edge_length(tries, target_quads)
+    assert best is not None  # the loop above runs at least once
     param, q, _ = best
     got = len(q.Q)
     record = {"asked": int(target_quads), "got": int(got), "error": count_error(got, target_quads),

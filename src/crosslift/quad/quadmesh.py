@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
@@ -111,7 +112,9 @@ def uncovered_components(F, n_vertices: int, q: QuadMesh) -> list[np.ndarray]:
 def append_quads(q: QuadMesh, parts: list) -> QuadMesh:
     """``q`` with the quads of ``parts`` (QuadMesh objects whose ``vertex_face`` already indexes
     the input faces) added as further components."""
-    Vq, Q, vf, Vx = [q.Vq], [q.Q], [q.vertex_face], [q.V_extracted]
+    Vq, Q = [q.Vq], [q.Q]
+    vf: list[Any] = [q.vertex_face]
+    Vx: list[Any] = [q.V_extracted]
     n = len(q.Vq)
     manifold, holes = q.is_manifold, q.has_holes
     for p in parts:

@@ -214,4 +214,5 @@ def round_and_stiffen(system, f0, f1, stiffening_iterations, deadline, rounding_
         deadline.lap(f"solve, rounding pass {rp + 1}, stiffening ({int(flipped.sum())} flipped)")
         if flipped.sum() <= stop_share * system.n_faces:
             break
+    assert best is not None  # the loop above runs at least once
     return best[0], best[1], passes

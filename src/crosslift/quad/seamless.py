@@ -358,7 +358,7 @@ class SeamlessSystem:
         rz = (self.BuH @ (wd * self.tu)).real + (self.BvH @ (wd * self.tv)).real
         ci, ii = self.ci, self.ii
         changed = None if previous is None else np.flatnonzero(wd != previous.wd)
-        if changed is not None and len(changed) <= DELTA_SHARE * len(wd):
+        if previous is not None and changed is not None and len(changed) <= DELTA_SHARE * len(wd):
             dW = sp.diags(wd[changed] - previous.wd[changed])
             Bu, Bv = self.Bu[changed], self.Bv[changed]
             dK = sp.csr_matrix((Bu.conj().T @ dW @ Bu).real + (Bv.conj().T @ dW @ Bv).real)

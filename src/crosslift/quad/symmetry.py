@@ -270,7 +270,7 @@ def hole_vertices(Vq, Q, boundary_segments, plane: MirrorPlane, tol: float) -> n
     b = boundary_vertices(Q, len(Vq))
     if boundary_segments is None or len(boundary_segments) == 0 or not np.any(b):
         return b
-    S = np.asarray(boundary_segments, dtype=np.float64).reshape(-1, 3)
+    S: np.ndarray = np.asarray(boundary_segments, dtype=np.float64).reshape(-1, 3)
     S = np.vstack([S, reflect_points(S, plane.point, plane.normal)]).reshape(-1, 2, 3)
     d, _ = _closest_on_segments(S, Vq[b])
     out = np.zeros(len(Vq), dtype=bool)
