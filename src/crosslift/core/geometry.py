@@ -15,10 +15,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from crosslift.core.topology import EdgeTopology, as_corners, edge_topology
+from crosslift.core.topology import EdgeTopology, Faces, as_corners, edge_topology
 
 
-def cross3(a, b):
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Cross product over the last axis of (..., 3) arrays (np.cross without its overhead, on the
     many small arrays of the corner-SJ evaluations: crosslift.evaluate.quality,
     crosslift.quad.relax.VertexStar)."""
@@ -27,7 +27,7 @@ def cross3(a, b):
                      a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
 
 
-def dot3(a, b):
+def dot3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Dot product over the last axis of (..., 3) arrays."""
     return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
 
@@ -69,7 +69,8 @@ def to_world(z: np.ndarray, bx: np.ndarray, by: np.ndarray) -> np.ndarray:
     return z.real[:, None] * bx + z.imag[:, None] * by
 
 
-def edge_transport(V, F, topo: EdgeTopology, bx, by):
+def edge_transport(V: np.ndarray, F: np.ndarray, topo: EdgeTopology, bx: np.ndarray,
+                   by: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Unit complex representation of every interior edge in the bases of its two faces.
 
     Returns
@@ -87,7 +88,7 @@ def edge_transport(V, F, topo: EdgeTopology, bx, by):
     return to_complex(e, bx[f], by[f]), to_complex(e, bx[g], by[g])
 
 
-def dual_edge_weights(V, F, topo: EdgeTopology, areas=None) -> np.ndarray:
+def dual_edge_weights(V: np.ndarray, F: np.ndarray, topo: EdgeTopology, areas: np.ndarray | None = None) -> np.ndarray:
     """Dual-edge ("harmonic") weights of the interior edges, (k,) float64.
 
     Following Brandt et al. 2018 (face-based Dirichlet energy), ``w_e = |e| / |e*|`` with the
@@ -104,7 +105,7 @@ def dual_edge_weights(V, F, topo: EdgeTopology, areas=None) -> np.ndarray:
     return 3.0 * l2 / (2.0 * (areas[f] + areas[g]))
 
 
-def dihedral_angles(V, F, topo: EdgeTopology, normals=None) -> np.ndarray:
+def dihedral_angles(V: np.ndarray, F: np.ndarray, topo: EdgeTopology, normals: np.ndarray | None = None) -> np.ndarray:
     """Signed dihedral angle of every edge, (l,) float64 in radians (0 on the boundary).
 
     Positive for convex edges, negative for concave ones; 0 means flat.
@@ -125,7 +126,7 @@ def dihedral_angles(V, F, topo: EdgeTopology, normals=None) -> np.ndarray:
     return ang
 
 
-def corner_angles(V, F) -> np.ndarray:
+def corner_angles(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     """Interior angle at every corner, (m, 3) float64."""
     out = np.empty(F.shape)
     for k in range(3):
@@ -135,7 +136,7 @@ def corner_angles(V, F) -> np.ndarray:
     return out
 
 
-def angle_defect(V, F, topo: EdgeTopology | None = None) -> np.ndarray:
+def angle_defect(V: np.ndarray, F: np.ndarray, topo: EdgeTopology | None = None) -> np.ndarray:
     """Angle defect ``2 pi - sum of corner angles`` per vertex (discrete Gaussian curvature),
     (n,) float64; boundary vertices get ``pi - sum`` (geodesic curvature), so that the defects
     sum to ``2 pi chi`` (Gauss-Bonnet)."""
@@ -147,7 +148,7 @@ def angle_defect(V, F, topo: EdgeTopology | None = None) -> np.ndarray:
     return np.where(on_boundary, np.pi, 2 * np.pi) - s
 
 
-def newell_normals(V, faces) -> np.ndarray:
+def newell_normals(V: np.ndarray, faces: Faces) -> np.ndarray:
     """Unit Newell normals ``sum_i v_i x v_(i+1)`` of polygons, (m, 3) float64; 0 where the
     vector area vanishes. For a planar polygon this is its normal; for a non-planar quad the
     normal of its best-fit plane in the sense of the vector area (Newell 1972)."""
@@ -166,14 +167,14 @@ def newell_normals(V, faces) -> np.ndarray:
     return np.divide(N, L, out=np.zeros_like(N), where=ok[:, None])
 
 
-def field_directions(V, F, field: np.ndarray, n: int = 4) -> np.ndarray:
+def field_directions(V: np.ndarray, F: np.ndarray, field: np.ndarray, n: int = 4) -> np.ndarray:
     """Representative world direction of each face's n-RoSy, (m, 3) float64 unit vectors."""
     bx, by, _ = tangent_basis(V, F)
     u = np.exp(1j * np.angle(field) / n)
     return to_world(u, bx, by)
 
 
-def directions_to_power(V, F, dirs: np.ndarray, n: int = 4) -> np.ndarray:
+def directions_to_power(V: np.ndarray, F: np.ndarray, dirs: np.ndarray, n: int = 4) -> np.ndarray:
     """World tangent directions (m, 3) -> unit power field (m,) complex128."""
     bx, by, _ = tangent_basis(V, F)
     z = to_complex(np.asarray(dirs, dtype=np.float64), bx, by)

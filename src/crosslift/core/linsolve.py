@@ -19,6 +19,7 @@ for many right-hand sides. Back ends:
 from __future__ import annotations
 
 import time
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
@@ -96,7 +97,7 @@ class HermitianSolver:
     True
     """
 
-    def __init__(self, A, backend: str = "auto", reuse: HermitianSolver | None = None):
+    def __init__(self, A: Any, backend: str = "auto", reuse: HermitianSolver | None = None) -> None:
         A = sp.csr_matrix(A)
         # canonical (sorted, no duplicates), so that one pattern always gives the same arrays
         A.sum_duplicates()
@@ -179,7 +180,7 @@ class HermitianSolver:
 
     # ------------------------------------------------------------------------ solve
 
-    def inverse_form(self, B) -> np.ndarray:
+    def inverse_form(self, B: Any) -> np.ndarray:
         """``B' A^-1 B`` for a sparse real ``B`` (k, r), as a dense (r, r) array.
 
         With CHOLMOD (``A = P' L D L' P``) this is ``Z' D^-1 Z`` with ``Z = L^-1 P B`` from

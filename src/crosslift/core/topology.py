@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TypeAlias
 
 import numpy as np
 import scipy.sparse as sp
@@ -78,7 +80,12 @@ class PolygonCorners:
         return len(self.sizes)
 
 
-def polygon_corners(faces, n_vertices: int | None = None) -> PolygonCorners:
+# polygon faces: an (m, k) int array or a list of int sequences (k_i each); Faces: or their corners
+PolygonFaces: TypeAlias = np.ndarray | Sequence
+Faces: TypeAlias = PolygonFaces | PolygonCorners
+
+
+def polygon_corners(faces: PolygonFaces, n_vertices: int | None = None) -> PolygonCorners:
     """Flatten polygon faces into a :class:`PolygonCorners` layout.
 
     Parameters
@@ -114,11 +121,11 @@ def polygon_corners(faces, n_vertices: int | None = None) -> PolygonCorners:
     return PolygonCorners(flat, face, nxt, prv, sizes, start)
 
 
-def as_corners(faces, n_vertices=None) -> PolygonCorners:
+def as_corners(faces: Faces, n_vertices: int | None = None) -> PolygonCorners:
     return faces if isinstance(faces, PolygonCorners) else polygon_corners(faces, n_vertices)
 
 
-def undirected_edges(c: PolygonCorners):
+def undirected_edges(c: PolygonCorners) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Unique undirected edges (l, 2), the edge of every corner's outgoing side (k,), and the
     number of faces on every edge (l,)."""
     a = c.vertex
@@ -128,7 +135,7 @@ def undirected_edges(c: PolygonCorners):
     return edges, inv.ravel(), counts
 
 
-def vertex_valences(faces, n_vertices: int):
+def vertex_valences(faces: Faces, n_vertices: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Valence (number of distinct incident edges) and boundary flag of every vertex.
 
     Returns
@@ -149,7 +156,7 @@ def vertex_valences(faces, n_vertices: int):
     return valence, boundary, used
 
 
-def triangulate_polygons(faces) -> tuple[np.ndarray, np.ndarray]:
+def triangulate_polygons(faces: Faces) -> tuple[np.ndarray, np.ndarray]:
     """Fan-triangulate polygons: triangles (t, 3) int64 and the polygon of every triangle (t,).
 
     A quad ``(a, b, c, d)`` becomes ``(a, b, c), (a, c, d)``.
@@ -163,7 +170,7 @@ def triangulate_polygons(faces) -> tuple[np.ndarray, np.ndarray]:
     return T.astype(np.int64), c.face[j]
 
 
-def edge_indices(topo, pairs) -> np.ndarray:
+def edge_indices(topo: EdgeTopology, pairs: np.ndarray) -> np.ndarray:
     """Indices into ``topo.edges`` of the vertex pairs ``pairs`` (k, 2); non-edges are dropped."""
     pairs = np.sort(np.asarray(pairs, dtype=np.int64).reshape(-1, 2), axis=1)
     n = int(topo.edges.max()) + 1 if len(topo.edges) else 1
@@ -175,7 +182,7 @@ def edge_indices(topo, pairs) -> np.ndarray:
     return order[pos[hit]]
 
 
-def corner_fans(faces, n_vertices: int) -> np.ndarray:
+def corner_fans(faces: Faces, n_vertices: int) -> np.ndarray:
     """Fan label of every corner, (k,) int64 in :class:`PolygonCorners` order.
 
     Two corners of one vertex are in one fan when their faces share an edge through that vertex
