@@ -1,6 +1,28 @@
-"""Test tree mirroring src/crosslift/; shared helpers (synthetic.py) live beside this file."""
+"""Test tree mirroring src/crosslift/; shared helpers (synthetic.py) live beside this file.
+
+The larger meshes (bunny, fertility, woody, 3holes, ...) come from the shared mesh set, the folder
+``shared/meshes`` beside the repository (``../shared/meshes`` from its root), or the folder named by
+the environment variable ``CROSSLIFT_SHARED_MESHES``. The tests that need it take the
+``shared_meshes`` fixture and are skipped, with the reason, where the folder is absent.
+"""
 
 import os
 import sys
+from pathlib import Path
+
+import pytest
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+SHARED_MESHES = Path(os.environ.get("CROSSLIFT_SHARED_MESHES")
+                     or Path(__file__).resolve().parents[1].parent / "shared" / "meshes")
+
+
+@pytest.fixture(scope="session")
+def shared_meshes() -> Path:
+    """The shared mesh folder; skips the test where it is absent."""
+    if not SHARED_MESHES.is_dir():
+        pytest.skip(f"../shared/meshes is absent: {SHARED_MESHES} holds the shared test meshes (bunny, "
+                    "fertility, woody, 3holes, ...); put the shared set beside the repository or name "
+                    "its folder in CROSSLIFT_SHARED_MESHES")
+    return SHARED_MESHES

@@ -3,17 +3,12 @@ expected cross field is known analytically."""
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 
 from crosslift.pipeline import RenderStage
 from crosslift.priors.base import Guidance, Prior
 from crosslift.views.raycast import Raycaster
 from crosslift.views.render import ViewInputs
-
-#: the project's shared test meshes (../shared/meshes beside the checkout)
-SHARED = os.path.normpath(os.path.join(os.path.dirname(__file__), "..", "..", "shared", "meshes"))
 
 
 def grid_image(mask, u, v, period, width=0.06, angle=0.0):

@@ -85,6 +85,7 @@ def test_without_fork_the_work_runs_when_asked(monkeypatch):
     assert not a.forked and a.result() == 81
 
 
+@pytest.mark.slow
 def test_the_working_mesh_made_ahead_gives_the_same_quads(torus_field):
     m, fr = torus_field
     opts = dict(working_mesh="on", triangles_per_quad=4, target_quads=300)
@@ -112,6 +113,7 @@ def test_a_working_mesh_made_for_another_mesh_is_not_used(torus_field):
         stale.result()  # stopped, not waited for
 
 
+@pytest.mark.slow
 def test_run_overlaps_the_working_mesh_and_the_field_files_unless_told_not_to(tmp_path):
     mesh = tmp_path / "torus.obj"
     t = torus(64, 32)

@@ -21,6 +21,8 @@ from crosslift.batch.results import ROW_FIELDS
 from crosslift.batch.worker import TEST_KILL_ENV
 from crosslift.cli import main
 
+# every test here runs whole batches in worker processes (or a Ray cluster): 2 to 30 s each
+pytestmark = pytest.mark.slow
 NAMES = sorted(["annulus", "box", "capsule", "ellipsoid", "ico1", "ico2", "torus", "ico2-2", "torus_fat",
                 "ellipsoid_tilted", "corrupt", "nan_vertex"])
 

@@ -168,6 +168,7 @@ def test_curvature_smoothing_zero_is_the_per_face_field(tmp_path):
     assert np.rad2deg(rosy_angle_difference(fa.power, fb.power)).max() > 1e-3
 
 
+@pytest.mark.slow
 def test_field_extra_views_auto_writes_the_coverage(tmp_path, capsys):
     data = os.path.join(os.path.dirname(__file__), "..", "..", "src", "crosslift", "data")
     out = tmp_path / "auto"

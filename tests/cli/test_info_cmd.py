@@ -8,7 +8,6 @@ import sys
 import numpy as np
 import pytest
 import trimesh
-from synthetic import SHARED
 
 from crosslift.cli import main
 
@@ -33,8 +32,8 @@ def _moebius(n=20):
     return V, F
 
 
-def test_info_report(capsys):
-    assert main(["info", os.path.join(SHARED, "fertility.off")]) == 0
+def test_info_report(shared_meshes, capsys):
+    assert main(["info", os.path.join(shared_meshes, "fertility.off")]) == 0
     out = capsys.readouterr().out
     assert "faces           9000" in out and "genus           4" in out
     assert "repairs         none" in out and "closed          yes" in out

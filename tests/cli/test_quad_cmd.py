@@ -1,6 +1,7 @@
 """``crosslift quad``: files, report, exit codes."""
 
 import numpy as np
+import pytest
 from quad.helpers import icosphere
 
 from crosslift.cli import main
@@ -85,6 +86,7 @@ def test_broken_result_is_not_written_as_the_output(tmp_path, capsys, monkeypatc
     assert not out.exists() and (tmp_path / "q_broken.obj").exists()
 
 
+@pytest.mark.slow
 def test_no_curl_reduction_reaches_the_parameterization(tmp_path, capsys, monkeypatch):
     import crosslift.pipeline as pm
 

@@ -78,6 +78,7 @@ def test_metrics_match_eval(case, capsys):
     assert met["pure_quad"] and met["manifold"] and met["sj_min"] > 0
 
 
+@pytest.mark.slow
 def test_second_run_reuses_renders_and_gives_the_same_field(case, capsys):
     before = load_field(case["out"] / "field.npz").power
     capsys.readouterr()
@@ -87,6 +88,7 @@ def test_second_run_reuses_renders_and_gives_the_same_field(case, capsys):
     assert np.array_equal(load_field(case["out"] / "field.npz").power, before)
 
 
+@pytest.mark.slow
 def test_config_file_gives_the_same_result_as_flags(case, tmp_path):
     cfg = case["out"] / "config.toml"
     out2 = tmp_path / "again"
@@ -204,6 +206,7 @@ def test_barber_pole_rims_are_quad_edges_by_default(tmp_path, capsys):
     assert rim_crossings(Vq, np.asarray(faces)) > 20
 
 
+@pytest.mark.slow
 def test_demo_runs_both_examples(tmp_path, capsys):
     assert main(["demo", "-o", str(tmp_path), "--resolution", "160", "--quiet"]) == 0
     out = capsys.readouterr().out

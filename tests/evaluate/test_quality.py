@@ -5,7 +5,6 @@ import os
 
 import numpy as np
 import pytest
-from synthetic import SHARED
 
 from crosslift.core.geometry import newell_normals
 from crosslift.core.topology import (
@@ -233,11 +232,8 @@ def test_obj_reader_handles_slashes_and_negative_indices(tmp_path):
     assert Q.tolist() == [[0, 1, 2, 3]]
 
 
-def test_shared_quad_meshes_read_as_quads():
-    base = SHARED
-    path = os.path.join(base, "horse_quad.obj")
-    if not os.path.exists(path):
-        pytest.skip("shared meshes not available")
+def test_shared_quad_meshes_read_as_quads(shared_meshes):
+    path = os.path.join(shared_meshes, "horse_quad.obj")
     V, Q = read_polygon_mesh(path)
     m = quad_metrics(V, Q)
     assert m.faces == 2398 and m.quads == 2398 and m.is_pure_quad

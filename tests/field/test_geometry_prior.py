@@ -116,13 +116,14 @@ def test_geometry_flags_reach_the_field_options():
     assert o.geometry_strength == FieldOptions().geometry_strength == GEOMETRY_STRENGTH
 
 
-def shape(name):
+def shape(name, request):
+    """A torus, a capped cylinder or a mesh of the shared set (the test skips where it is absent)."""
     if name == "torus":
         t = trimesh.creation.torus(2.0, 0.7, 96, 32)
     elif name == "capped cylinder":  # anisotropic side, flat (isotropic) caps
         t = trimesh.creation.cylinder(radius=1.0, height=3.0, sections=64).subdivide_to_size(0.2)
     else:
-        return load_mesh(os.path.join(synthetic.SHARED, name))
+        return load_mesh(os.path.join(request.getfixturevalue("shared_meshes"), name))
     return from_arrays(t.vertices, t.faces)
 
 
@@ -142,18 +143,18 @@ def alignment(m, prior, **opts):
 
 
 @pytest.mark.parametrize("name", ["torus", "capped cylinder", "screwdriver.off", "lilium.obj"])
-def test_curvature_aligned_shapes_follow_the_principal_directions(name):
+def test_curvature_aligned_shapes_follow_the_principal_directions(name, request):
     # issue 19: on curvature-aligned shapes the geometry prior's field is no further from the
     # principal directions than the paper's curvature prior's by more than 0.5 degrees (measured:
     # screwdriver 4.44 against 4.09, lilium 3.27 against 3.20; with strength 1, 5.89 and 5.19)
-    m = shape(name)
+    m = shape(name, request)
     _, curvature = alignment(m, "curvature")
     _, geometry = alignment(m, "geometry")
     assert geometry <= curvature + 0.5
 
 
-def test_strength_holds_the_aligned_parts():
-    m = shape("screwdriver.off")
+def test_strength_holds_the_aligned_parts(request):
+    m = shape("screwdriver.off", request)
     errs = [alignment(m, "geometry", geometry_strength=x)[1] for x in (1.0, 2.0, 4.0, 8.0)]
     # the stronger the weight where the anisotropy is sure, the closer the field to the directions
     assert all(a > b for a, b in pairwise(errs))
@@ -161,8 +162,8 @@ def test_strength_holds_the_aligned_parts():
     assert errs[0] > alignment(m, "curvature")[1] + 1.0
 
 
-def test_strength_leaves_the_fringe_soft():
-    m = shape("capped cylinder")
+def test_strength_leaves_the_fringe_soft(request):
+    m = shape("capped cylinder", request)
     cv = principal_curvatures(m.V, m.F)
     h = 0.3
     one = geometry_constraints(m.V, m.F, h, curvatures=cv, strength=1.0)
@@ -177,8 +178,8 @@ def test_strength_leaves_the_fringe_soft():
     assert fringe.any() and np.all(ratio[fringe] < 1.3) and np.all(ratio >= 1.0)
 
 
-@pytest.mark.parametrize("name", ["bunny.off", "bumpy-cube.obj"])
-def test_organic_shapes_keep_the_singularity_savings(name):
+@pytest.mark.parametrize("name", ["bunny.off", pytest.param("bumpy-cube.obj", marks=pytest.mark.slow)])
+def test_organic_shapes_keep_the_singularity_savings(name, request):
     # measured: bunny 70 -> 54, bumpy-cube 104 -> 56 singularities (curvature -> geometry)
-    m = shape(name)
+    m = shape(name, request)
     assert alignment(m, "geometry")[0] <= 0.8 * alignment(m, "curvature")[0]

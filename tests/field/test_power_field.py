@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 import trimesh
-from synthetic import SHARED
 
 from crosslift.core.geometry import (
     directions_to_power,
@@ -88,18 +87,18 @@ def test_smoothest_field_sphere_indices_sum_to_two(n):
     assert np.allclose(np.abs(r.field), 1)
 
 
-def test_poincare_hopf_curvature_field_on_shared_mesh():
+def test_poincare_hopf_curvature_field_on_shared_mesh(shared_meshes):
     from crosslift.field.constraints import curvature_constraints
 
-    m = load_mesh(os.path.join(SHARED, "bunny.off"))
+    m = load_mesh(os.path.join(shared_meshes, "bunny.off"))
     c = curvature_constraints(m.V, m.F)
     r = power_field(m.V, m.F, c.faces, c.values, c.weights)
     idx = vertex_indices(m.V, m.F, r.field)
     assert idx.sum() == pytest.approx(2.0) and np.allclose(idx * 4, np.round(idx * 4))
 
 
-def test_poincare_hopf_genus_four():
-    m = load_mesh(os.path.join(SHARED, "fertility.off"))
+def test_poincare_hopf_genus_four(shared_meshes):
+    m = load_mesh(os.path.join(shared_meshes, "fertility.off"))
     r = smoothest_field(m.V, m.F)
     idx = vertex_indices(m.V, m.F, r.field)
     assert idx.sum() == pytest.approx(-6.0)  # chi = 2 - 2 * 4
@@ -113,8 +112,8 @@ def test_smoothest_field_is_deterministic():
     assert np.array_equal(a, b)
 
 
-def test_rotating_the_mesh_rotates_the_field():
-    m = load_mesh(os.path.join(SHARED, "woody.obj"))
+def test_rotating_the_mesh_rotates_the_field(shared_meshes):
+    m = load_mesh(os.path.join(shared_meshes, "woody.obj"))
     rng = np.random.default_rng(0)
     faces = rng.choice(len(m.F), 20, replace=False)
     n = face_normals(m.V, m.F)[faces]
@@ -145,8 +144,8 @@ def test_several_constraints_per_face_average():
     assert one.raw[0] == pytest.approx((w1 * z1 + w2 * z2) / (w1 + w2))
 
 
-def test_hard_constraints_are_met_exactly():
-    m = load_mesh(os.path.join(SHARED, "woody.obj"))
+def test_hard_constraints_are_met_exactly(shared_meshes):
+    m = load_mesh(os.path.join(shared_meshes, "woody.obj"))
     rng = np.random.default_rng(2)
     hf = rng.choice(len(m.F), 15, replace=False)
     hv = np.exp(1j * rng.uniform(0, 2 * np.pi, 15))
@@ -229,8 +228,8 @@ def test_bad_constraint_arguments():
         s.solve([0], [1.0], [1.0], active=np.ones(2, bool))
 
 
-def test_directions_power_round_trip():
-    m = load_mesh(os.path.join(SHARED, "woody.obj"))
+def test_directions_power_round_trip(shared_meshes):
+    m = load_mesh(os.path.join(shared_meshes, "woody.obj"))
     rng = np.random.default_rng(3)
     p = np.exp(1j * rng.uniform(-np.pi, np.pi, len(m.F)))
     d = field_directions(m.V, m.F, p)
@@ -298,8 +297,8 @@ def test_every_backend_refuses_an_indefinite_matrix(backend, dtype):
 
 
 @pytest.mark.parametrize("backend", available_backends())
-def test_smoothest_field_is_the_same_with_every_backend(backend):
-    m = load_mesh(os.path.join(SHARED, "woody.obj"))
+def test_smoothest_field_is_the_same_with_every_backend(shared_meshes, backend):
+    m = load_mesh(os.path.join(shared_meshes, "woody.obj"))
     ref = smoothest_field(m.V, m.F, backend="superlu").field
     got = smoothest_field(m.V, m.F, backend=backend).field
     # the smoothest field is defined up to one global rotation (the energy is phase invariant)
@@ -308,8 +307,8 @@ def test_smoothest_field_is_the_same_with_every_backend(backend):
     assert np.max(rosy_angle_difference(ref, got)) < 1e-3
 
 
-def test_factorization_is_reused_for_new_targets():
-    m = load_mesh(os.path.join(SHARED, "woody.obj"))
+def test_factorization_is_reused_for_new_targets(shared_meshes):
+    m = load_mesh(os.path.join(shared_meshes, "woody.obj"))
     s = PowerFieldSolver(m.V, m.F)
     faces, w = np.arange(0, len(m.F), 7), np.ones(len(range(0, len(m.F), 7)))
     s.solve(faces, np.ones(len(faces), complex), w)
@@ -321,7 +320,7 @@ def test_factorization_is_reused_for_new_targets():
     assert np.allclose(r.raw, 1j * r0.raw)
 
 
-def test_curvature_field_on_woody_does_not_break_the_eigen_solver():
+def test_curvature_field_on_woody_does_not_break_the_eigen_solver(shared_meshes):
     """woody.obj (flat, open) sends a component through the smoothest-field path, whose
     subspace iteration loses block columns; it must still give a unit field."""
     import os
@@ -329,7 +328,7 @@ def test_curvature_field_on_woody_does_not_break_the_eigen_solver():
     from crosslift.field.constraints import curvature_constraints
     from crosslift.mesh.load import load_mesh
 
-    path = os.path.join(SHARED, "woody.obj")
+    path = os.path.join(shared_meshes, "woody.obj")
     m = load_mesh(path)
     c = curvature_constraints(m.V, m.F)
     r = PowerFieldSolver(m.V, m.F).solve(c.faces, c.values, c.weights)

@@ -136,6 +136,7 @@ def test_regions_judged_against_a_decimated_reference_are_the_same():
         FieldOptions(region_reference_faces=-1).validate()
 
 
+@pytest.mark.slow
 def test_the_geometry_field_of_a_large_mesh_solved_on_a_decimated_copy_follows_the_same_shape():
     from crosslift.core.geometry import face_areas
     from crosslift.pipeline import FIELD_COPY_TRIANGLES_PER_QUAD, field_copy

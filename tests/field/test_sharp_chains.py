@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 import trimesh
 from quad.helpers import grid_square
-from synthetic import SHARED
 
 from crosslift.core.topology import edge_topology
 from crosslift.examples import barber_pole
@@ -127,14 +126,14 @@ def test_sharp_edges_zero_is_off_and_an_angle_is_the_papers_rule():
     assert on.summary() == {"mode": "angle", "angle": 35.0, "edges": len(on.edges)}
 
 
-def test_fandisk_rims_are_constrained_and_organic_meshes_get_none():
-    fandisk = load_mesh(os.path.join(SHARED, "fandisk.obj"))
+def test_fandisk_rims_are_constrained_and_organic_meshes_get_none(shared_meshes):
+    fandisk = load_mesh(os.path.join(shared_meshes, "fandisk.obj"))
     choice = _default(fandisk)
     # nearly all of its 716 edges above 35 degrees lie on the rims
     assert choice.kept.sum() >= 30 and len(choice.edges) >= 0.95 * len(choice.chains.edges)
     assert len(choice.guides) == 0
     for name in ("bunny.off", "cow.obj", "suzanne.obj"):
-        m = load_mesh(os.path.join(SHARED, name))
+        m = load_mesh(os.path.join(shared_meshes, name))
         c = _default(m)
         assert len(c.chains.edges) > 100 and len(c.edges) == 0, name
         # the low-poly suzanne is faceted: its creases guide the field; the scans' do not
@@ -231,18 +230,18 @@ def test_guides_that_would_pin_a_whole_turn_around_a_vertex_are_let_go():
         assert sf["line"].startswith("faceted mesh (66% of its bending") and "are let go" in sf["line"]
 
 
-def test_a_valence_six_vertex_is_no_reason_to_let_guides_go():
+def test_a_valence_six_vertex_is_no_reason_to_let_guides_go(shared_meshes):
     # suzanne's guides give two index -1/2 vertices (valence 6 quad vertices): all 514 are kept
     from crosslift.field.power_field import PowerFieldSolver
     from crosslift.field.sharp_chains import release_forced_singularities
 
-    m = load_mesh(os.path.join(SHARED, "suzanne.obj"))
+    m = load_mesh(os.path.join(shared_meshes, "suzanne.obj"))
     choice = release_forced_singularities(_default(m), m.V, m.F, PowerFieldSolver(m.V, m.F, 4))
     assert len(choice.guides) == 514 and choice.released == 0
 
 
-def test_image_priors_get_no_faceted_guides():
-    m = load_mesh(os.path.join(SHARED, "suzanne.obj"))
+def test_image_priors_get_no_faceted_guides(shared_meshes):
+    m = load_mesh(os.path.join(shared_meshes, "suzanne.obj"))
     h = target_edge_length(m.V, m.F)
     assert len(choose_sharp_edges(m.V, m.F, None, h).guides) == 514
     off = choose_sharp_edges(m.V, m.F, None, h, faceted=False)

@@ -13,12 +13,10 @@ from crosslift.io.off import parse_off, read_off
 from crosslift.io.polymesh import read_polygon_mesh
 from crosslift.mesh.load import load_mesh
 
-SHARED = os.path.join(os.path.dirname(__file__), "..", "..", "..", "shared", "meshes")
-
 
 @pytest.mark.parametrize("name", ["bunny", "3holes"])
-def test_shared_off_reads_like_trimesh(name):
-    path = os.path.join(SHARED, f"{name}.off")
+def test_shared_off_reads_like_trimesh(shared_meshes, name):
+    path = os.path.join(shared_meshes, f"{name}.off")
     d = read_off(path)
     tm = trimesh.load(path, process=False)
     assert np.allclose(d.V, tm.vertices) and np.array_equal(d.corners.reshape(-1, 3), tm.faces)

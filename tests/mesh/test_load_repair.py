@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 import trimesh
 from PIL import Image
-from synthetic import SHARED
 
 from crosslift.core.geometry import face_areas
 from crosslift.errors import MeshError
@@ -56,8 +55,8 @@ def test_clean_mesh_keeps_order_exactly():
     assert np.array_equal(m.face_map, np.arange(len(tm.faces)))
 
 
-def test_shared_obj_with_uv_keeps_file_order():
-    path = os.path.join(SHARED, "spot", "spot_triangulated.obj")
+def test_shared_obj_with_uv_keeps_file_order(shared_meshes):
+    path = os.path.join(shared_meshes, "spot", "spot_triangulated.obj")
     m = load_mesh(path)
     V = np.array([ln.split()[1:4] for ln in open(path) if ln.startswith("v ")], float)
     assert m.repairs == [] and np.array_equal(m.V, V)
@@ -229,8 +228,8 @@ def test_report_open_and_multi_component():
     assert np.allclose(r2.bbox_max, V.max(0)) and r2.diagonal == pytest.approx(np.linalg.norm(np.ptp(V, 0)))
 
 
-def test_report_genus_of_shared_mesh():
-    r = mesh_report(load_mesh(os.path.join(SHARED, "fertility.off")))
+def test_report_genus_of_shared_mesh(shared_meshes):
+    r = mesh_report(load_mesh(os.path.join(shared_meshes, "fertility.off")))
     assert r.genus == 4 and r.closed and r.n_faces == 9000
 
 
@@ -314,8 +313,8 @@ def test_obj_with_uv_and_mtl_texture(tmp_path):
     assert np.array_equal(load_mesh(tmp_path / "m.obj", texture=tmp_path / "o.png").texture, other)
 
 
-def test_shared_polygon_mesh():
-    m = load_mesh(os.path.join(SHARED, "spot", "spot_control_mesh.obj"))
+def test_shared_polygon_mesh(shared_meshes):
+    m = load_mesh(os.path.join(shared_meshes, "spot", "spot_control_mesh.obj"))
     # 160 quads + 16 pentagons + 4 triangles
     assert len(m.F) == 160 * 2 + 16 * 3 + 4 and m.face_map.max() == 179
     assert mesh_report(m).genus == 0
@@ -351,10 +350,10 @@ def test_folder_refused(tmp_path):
         load_mesh(d)
 
 
-def test_teapot_bad_input_handled():
+def test_teapot_bad_input_handled(shared_meshes):
     # several components, non-manifold parts: either repaired or refused with a MeshError
     try:
-        m = load_mesh(os.path.join(SHARED, "teapot.obj"))
+        m = load_mesh(os.path.join(shared_meshes, "teapot.obj"))
     except MeshError as exc:
         assert "non-manifold" in str(exc) or "orientable" in str(exc)
     else:
@@ -373,8 +372,8 @@ def test_folded_fin_faces_dropped_and_double_sided_triangle_kept_once():
     assert len(one.F) == 1 and any("dropped 1 duplicate faces" in r for r in one.repairs)
 
 
-def test_shared_suzanne_is_repaired():
-    m = load_mesh(os.path.join(SHARED, "suzanne.obj"))
+def test_shared_suzanne_is_repaired(shared_meshes):
+    m = load_mesh(os.path.join(shared_meshes, "suzanne.obj"))
     assert consistent(m.F, len(m.V)) and any("fins" in r for r in m.repairs)
     assert mesh_report(m).n_components == 3  # head and two eyes
 
@@ -389,11 +388,11 @@ def test_row_keys_identify_equal_rows(n):
 
 
 @pytest.mark.parametrize("name", ["spot/spot_triangulated.obj", "cow.obj"])
-def test_fast_obj_reader_agrees_with_general_reader(name, monkeypatch):
+def test_fast_obj_reader_agrees_with_general_reader(shared_meshes, name, monkeypatch):
     import crosslift.io.obj as obj
     import crosslift.mesh.load as cm
 
-    path = os.path.join(SHARED, name)
+    path = os.path.join(shared_meshes, name)
     assert obj.read_obj_arrays(open(path, "rb").read()) is not None  # the fast path is taken
     fast = cm._read_obj(path)
     monkeypatch.setattr(obj, "read_obj_arrays", lambda data: None)

@@ -96,12 +96,10 @@ def interior_valences(q):
     return val[used & ~boundary], val[used & boundary]
 
 
-SHARED = os.path.join(os.path.dirname(__file__), "..", "..", "..", "shared", "meshes")
-
-
-def shared_mesh(name):
-    """A validated mesh of the shared set (``3holes.off``: genus 3, 7200 faces)."""
-    return load_mesh(os.path.join(SHARED, name))
+def shared_mesh(folder, name):
+    """A validated mesh of the shared set in ``folder`` (the ``shared_meshes`` fixture;
+    ``3holes.off``: genus 3, 7200 faces)."""
+    return load_mesh(os.path.join(folder, name))
 
 
 def concatenate(*meshes):

@@ -63,11 +63,12 @@ def test_path_sums_add_along_the_tree_to_the_root():
 
 
 @pytest.mark.parametrize("surface, chi", [("sphere", 2), ("torus", 0), ("3holes", -4)])
-def test_indices_sum_to_the_euler_characteristic(surface, chi):
+def test_indices_sum_to_the_euler_characteristic(surface, chi, request):
     # a constant 3D direction projected to the surface has singularities wherever the normal
     # turns through it: a field with many singularities of both signs
     V, F = {"sphere": lambda: icosphere(3), "torus": lambda: torus(),
-            "3holes": lambda: (lambda m: (m.V, m.F))(shared_mesh("3holes.off"))}[surface]()
+            "3holes": lambda: (lambda m: (m.V, m.F))(shared_mesh(request.getfixturevalue("shared_meshes"),
+                                                                 "3holes.off"))}[surface]()
     P4 = constant_field(V, F, [1.0, 0.3, 0.2])
     topo, ei, f0, f1, ef, eg, comb = combed(V, F, P4)
     sing = find_singularities(V, F, topo, ei, comb.rho)

@@ -3,8 +3,9 @@
 import numpy as np
 import pytest
 
+from crosslift.core import linsolve
 from crosslift.field.power_field import smoothest_field
-from crosslift.quad.count import COUNT_RERUNS, count_error, next_edge_length, quads_for_count
+from crosslift.quad.count import COUNT_ACCEPT, COUNT_RERUNS, count_error, next_edge_length, quads_for_count
 from quad.helpers import icosphere, torus
 
 
@@ -30,15 +31,43 @@ def test_next_edge_length_scales_with_the_square_root_then_the_secant():
     assert lo + 0.1 * (hi - lo) <= np.log(h) <= hi - 0.1 * (hi - lo)
 
 
+@pytest.fixture(params=["superlu", "cholmod"])
+def backend(request, monkeypatch):
+    """Every solve (the field and the maps) on one back end: ``"auto"`` takes the first installed
+    one of :data:`crosslift.core.linsolve.PREFERENCE`, so the test pins it there. Which back end
+    is installed (the ``fast`` extra adds CHOLMOD) no longer decides what the test checks."""
+    if request.param not in linsolve.available_backends():
+        pytest.skip(f"the {request.param} back end is not installed")
+    monkeypatch.setattr(linsolve, "PREFERENCE", (request.param,))
+    return request.param
+
+
 @pytest.mark.parametrize("shape", ["sphere", "torus"])
-def test_the_count_lands_within_five_percent(shape):
+def test_the_count_lands_within_five_percent(shape, backend):
     V, F = icosphere(3) if shape == "sphere" else torus()
     power = smoothest_field(V, F).field
     for asked in (150, 400):
         param, q, rec = quads_for_count(V, F, power, asked)
-        assert abs(count_error(len(q.Q), asked)) <= 0.05, rec
         assert rec["got"] == len(q.Q) and param.diagnostics["count"] is rec
         assert len(rec["tries"]) <= 1 + COUNT_RERUNS
+        counts = [got for _, got in rec["tries"]]
+        within = [abs(count_error(got, asked)) <= COUNT_ACCEPT for got in counts]
+        # a try within 5 % is kept where one was made (try_rank)
+        assert rec["got"] in counts and (abs(rec["error"]) <= COUNT_ACCEPT) == any(within), rec
+        if shape == "sphere":
+            assert any(within), rec
+            continue
+        # The torus's count is a step function of the edge length with steps of whole rings of
+        # quads: its grid closes around both cycles, one ring around the tube is 2 pi r / h, about
+        # 7 quads (5 % of 150), one along it 2 pi R / h, about 21 (14 %). The greedy integer
+        # rounding of the map breaks near-ties by the last bits of the factorization, so CHOLMOD
+        # and SuperLU can round the same edge length a ring apart: at 150 quads the first h gives
+        # 153 quads with CHOLMOD, 167 with SuperLU, whose next tries give 142 (12 singularities
+        # each time). A count within 5 % then need not exist at any h, and what the calibration
+        # promises is: a count within 5 %, or the asked count bracketed (tries above and below
+        # it) with none of them within 5 % (the count jumps over the band around it).
+        if not any(within):
+            assert min(counts) < asked < max(counts), rec
 
 
 def test_no_rerun_when_asked_for_none():

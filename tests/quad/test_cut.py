@@ -30,18 +30,20 @@ def cut_of(V, F, P4):
     return topo, comb, sing, cut, cut_open(F, topo, loc, cut)
 
 
-def surfaces():
-    m = shared_mesh("3holes.off")
-    return {
-        "sphere": icosphere(3), "torus": torus(), "cylinder": cylinder(),
-        "3holes": (m.V, m.F), "sphere+torus": concatenate(icosphere(2), torus(24, 12)),
-    }
+def surface(name, request):
+    """The mesh ``name``; 3holes from the shared set (the test skips where it is absent)."""
+    if name == "3holes":
+        m = shared_mesh(request.getfixturevalue("shared_meshes"), "3holes.off")
+        return m.V, m.F
+    makers = {"sphere": lambda: icosphere(3), "torus": torus, "cylinder": cylinder,
+              "sphere+torus": lambda: concatenate(icosphere(2), torus(24, 12))}
+    return makers[name]()
 
 
 @pytest.mark.parametrize("name, components", [("sphere", 1), ("torus", 1), ("cylinder", 1), ("3holes", 1),
                                               ("sphere+torus", 2)])
-def test_cutting_gives_one_disk_per_component(name, components):
-    V, F = surfaces()[name]
+def test_cutting_gives_one_disk_per_component(name, components, request):
+    V, F = surface(name, request)
     topo, comb, sing, cut, cm = cut_of(V, F, smooth_field(V, F))
     # the cut mesh: faces on the cut-mesh vertices; a disk has V - E + F = 1
     assert euler_characteristic(cm.cut_vertex) == components
@@ -54,8 +56,8 @@ def test_cutting_gives_one_disk_per_component(name, components):
     assert np.all(comb.matching[~cm.cut_interior] == 0)
 
 
-def test_cut_branches_end_only_at_singularities_or_the_boundary():
-    m = shared_mesh("3holes.off")
+def test_cut_branches_end_only_at_singularities_or_the_boundary(shared_meshes):
+    m = shared_mesh(shared_meshes, "3holes.off")
     topo, comb, sing, cut, cm = cut_of(m.V, m.F, smoothest_field(m.V, m.F).field)
     deg = np.bincount(topo.edges[cut].ravel(), minlength=len(m.V))
     leaves = np.flatnonzero(deg == 1)

@@ -68,12 +68,12 @@ def test_stiffening_weighs_flipped_faces_and_their_neighbours():
 
 
 @pytest.mark.parametrize("surface", ["sphere", "3holes"])
-def test_singular_vertices_land_exactly_on_integer_points(surface):
+def test_singular_vertices_land_exactly_on_integer_points(surface, request):
     if surface == "sphere":
         V, F = icosphere(3)
         kw = {}
     else:
-        m = shared_mesh("3holes.off")
+        m = shared_mesh(request.getfixturevalue("shared_meshes"), "3holes.off")
         V, F, kw = m.V, m.F, dict(target_quads=1000)
     p = parameterize(V, F, smoothest_field(V, F).field, **kw)
     assert len(p.singular_vertices) > 0

@@ -124,9 +124,9 @@ def test_transition_functions_hold_on_every_edge_of_the_sphere():
     assert np.any(p.edge_rotation[f, j] != 0) and np.any(p.edge_translation[f, j] != 0)
 
 
-def test_genus_three_surface():
+def test_genus_three_surface(shared_meshes):
     # the docstring promises any genus: 3holes (genus 3) at about 1000 quads
-    m = shared_mesh("3holes.off")
+    m = shared_mesh(shared_meshes, "3holes.off")
     p = parameterize(m.V, m.F, smoothest_field(m.V, m.F).field, target_quads=1000)
     assert p.singular_indices.sum() == pytest.approx(-4.0)  # chi = 2 - 2 g
     assert p.diagnostics["components"] == 1
