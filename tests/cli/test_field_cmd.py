@@ -133,6 +133,7 @@ def test_missing_mesh_exit_code_via_console_script(tmp_path):
     assert not (tmp_path / "o" / "field.npz").exists()
 
 
+@pytest.mark.slow
 def test_config_file_gives_the_same_as_flags(sphere_file, tmp_path):
     cfg = tmp_path / "c.toml"
     cfg.write_text('prior = "curvature"\nlambda-c = 0.5\n')

@@ -135,6 +135,7 @@ def check(rc, captured, folder):
     assert not left, left
 
 
+@pytest.mark.slow
 def test_fuzzed_meshes_and_images_end_in_a_result_or_one_error_line(tmp_path, capsys):
     rng = random.Random(SEED)
     outcomes = {"ok": 0, "error": 0}

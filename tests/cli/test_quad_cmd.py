@@ -26,6 +26,7 @@ def write_sphere(tmp_path):
     return path, fpath, mesh
 
 
+@pytest.mark.slow
 def test_quad_command_writes_quads_and_pictures(tmp_path, capsys):
     mesh_path, field_path, mesh = write_sphere(tmp_path)
     out = tmp_path / "out" / "quads.obj"

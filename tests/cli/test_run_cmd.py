@@ -186,6 +186,7 @@ def rim_length_on_quad_edges(Vq, Q):
     return float(np.linalg.norm(Vq[e[:, 0]] - Vq[e[:, 1]], axis=1).sum())
 
 
+@pytest.mark.slow
 def test_barber_pole_rims_are_quad_edges_by_default(tmp_path, capsys):
     from crosslift.examples import barber_pole, write_textured_obj
 

@@ -3,11 +3,13 @@ mesh, a summary naming the quads and the report (issue 19)."""
 
 import os
 
+import pytest
 import trimesh
 
 from crosslift.cli import build_parser, main
 
 
+@pytest.mark.slow
 def test_run_with_no_flags_writes_beside_the_mesh_and_names_the_files(tmp_path, capsys):
     mesh = tmp_path / "ball.obj"
     trimesh.creation.icosphere(3).export(mesh)

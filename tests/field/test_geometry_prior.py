@@ -153,6 +153,7 @@ def test_curvature_aligned_shapes_follow_the_principal_directions(name, request)
     assert geometry <= curvature + 0.5
 
 
+@pytest.mark.slow
 def test_strength_holds_the_aligned_parts(request):
     m = shape("screwdriver.off", request)
     errs = [alignment(m, "geometry", geometry_strength=x)[1] for x in (1.0, 2.0, 4.0, 8.0)]

@@ -90,6 +90,7 @@ def test_mesh_without_attributes_gives_none():
     assert a.corner_uv is None and a.vertex_colors is None and a.quad_material is None and a.materials == []
 
 
+@pytest.mark.slow
 def test_feature_lines_closer_than_a_quad_fall_back_to_a_valid_mesh():
     # materials in random patches a quad across: holding every border on quad edges collapses
     # the map between borders closer than a quad (holes); the borders near the trouble are let

@@ -193,6 +193,7 @@ def test_studio_ctrl_c_stops_it_cleanly(tmp_path):
     stop_studio(proc)
 
 
+@pytest.mark.slow
 def test_studio_bad_input_is_one_line(tmp_path):
     r = subprocess.run([sys.executable, "-m", "crosslift", "studio", str(tmp_path / "nope.obj"), "--no-browser"],
                        check=False, capture_output=True, text=True, timeout=60)
