@@ -1,15 +1,17 @@
-# make demo: the whole job on a bundled example; make test: the test suite.
-# Both create (or reuse) .venv and install the package with what it needs.
+# make demo: the whole job on a bundled example; make test: the test suite; make lint: ruff and mypy.
+# They create (or reuse) .venv and install the package with what it needs.
 PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+# the `lint` extra (ruff, mypy) on top of the test environment
+LINT_STAMP := $(VENV)/.installed-lint
 # the required dependencies only (no extra): the core tests also run there
 CORE_VENV := .venv-core
 CORE_STAMP := $(CORE_VENV)/.installed
 export PIP_DISABLE_PIP_VERSION_CHECK = 1
 
-.PHONY: demo test test-core lint-imports bench clean blender
+.PHONY: demo test test-core lint lint-imports bench clean blender
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -26,6 +28,15 @@ demo: $(STAMP)
 
 test: $(STAMP) lint-imports
 	$(BIN)/python -m pytest
+
+$(LINT_STAMP): $(STAMP) pyproject.toml
+	$(BIN)/python -m pip install -q -e '.[lint]'
+	touch $(LINT_STAMP)
+
+# ruff ([tool.ruff]) on the code, mypy ([tool.mypy]: core, field, quad, io); .pre-commit-config.yaml runs the same
+lint: $(LINT_STAMP)
+	$(BIN)/ruff check src tests benchmarks blender
+	$(BIN)/mypy
 
 # the layer contract of the package (pyproject.toml [tool.importlinter])
 lint-imports: $(STAMP)

@@ -49,8 +49,9 @@ class BuildError(Exception):
 
 
 def version() -> str:
-    with open(os.path.join(ROOT, "pyproject.toml")) as fh:
-        m = re.search(r'^version\s*=\s*"([^"]+)"', fh.read(), re.M)
+    """The package version: ``__version__`` of ``src/crosslift/__init__.py``, its one source."""
+    with open(os.path.join(ROOT, "src", "crosslift", "__init__.py")) as fh:
+        m = re.search(r'^__version__\s*=\s*"([^"]+)"', fh.read(), re.M)
     return m.group(1) if m else "0.0.0"
 
 
