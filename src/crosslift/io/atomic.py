@@ -9,6 +9,10 @@ from __future__ import annotations
 import contextlib
 import os
 import tempfile
+from collections.abc import Iterator
+from typing import IO, Any
+
+from crosslift.io.paths import StrPath
 
 
 def _umask() -> int:
@@ -27,7 +31,7 @@ def _umask() -> int:
 
 
 @contextlib.contextmanager
-def atomic_write(path, mode: str = "w"):
+def atomic_write(path: StrPath, mode: str = "w") -> Iterator[IO[Any]]:
     """Open a temporary file beside ``path``; rename it over ``path`` only on success.
 
     The file gets the permissions a plain ``open()`` would give it (``0o666`` less the umask):

@@ -30,6 +30,7 @@ from crosslift.core.geometry import directions_to_power
 from crosslift.errors import InputError
 from crosslift.io.atomic import atomic_write
 from crosslift.io.npz import save_npz
+from crosslift.io.paths import StrPath
 from crosslift.io.text import write_rows
 
 
@@ -48,7 +49,7 @@ class FieldData:
     feature_edges: np.ndarray | None = None
 
 
-def save_field(path, data: FieldData) -> None:
+def save_field(path: StrPath, data: FieldData) -> None:
     """Write ``field.npz`` atomically."""
     arrays: dict[str, Any] = dict(
         V=np.asarray(data.V, np.float64), F=np.asarray(data.F, np.int64),
@@ -63,7 +64,7 @@ def save_field(path, data: FieldData) -> None:
         save_npz(fh, **arrays)
 
 
-def load_field(path) -> FieldData:
+def load_field(path: StrPath) -> FieldData:
     """Read ``field.npz``.
 
     Raises
@@ -110,14 +111,14 @@ def load_field(path) -> FieldData:
     )
 
 
-def write_rosy(path, face_dirs: np.ndarray, n: int = 4) -> None:
+def write_rosy(path: StrPath, face_dirs: np.ndarray, n: int = 4) -> None:
     """QuadWild ``.rosy``: face count, symmetry, then one world direction per face."""
     with atomic_write(path) as fh:
         fh.write(f"{len(face_dirs)}\n{n}\n")
         write_rows(fh, face_dirs)
 
 
-def read_rosy(path) -> np.ndarray:
+def read_rosy(path: StrPath) -> np.ndarray:
     """Read a QuadWild ``.rosy`` file: (m, 3) float64 directions.
 
     Raises
@@ -139,7 +140,7 @@ def read_rosy(path) -> np.ndarray:
     return dirs
 
 
-def read_rawfield(path):
+def read_rawfield(path: StrPath) -> tuple[int, np.ndarray]:
     """Read a Directional raw field: (N, (m, 3N) float64 rows)."""
     try:
         with open(path) as fh:
@@ -152,7 +153,7 @@ def read_rawfield(path):
     return N, rows
 
 
-def write_rawfield(path, face_dirs: np.ndarray, normals: np.ndarray, n: int = 4) -> None:
+def write_rawfield(path: StrPath, face_dirs: np.ndarray, normals: np.ndarray, n: int = 4) -> None:
     """Directional raw field: ``N numFaces`` then the N vectors of each face, CCW."""
     vecs = [face_dirs]
     for _ in range(n - 1):
@@ -163,7 +164,7 @@ def write_rawfield(path, face_dirs: np.ndarray, normals: np.ndarray, n: int = 4)
         write_rows(fh, rows)
 
 
-def write_sharp(path, sharp: list[tuple[int, int, int]]) -> None:
+def write_sharp(path: StrPath, sharp: list[tuple[int, int, int]]) -> None:
     """QuadWild ``.sharp``: count, then ``type,face,edge`` lines (0 concave, 1 convex)."""
     with atomic_write(path) as fh:
         fh.write(f"{len(sharp)}\n")
@@ -171,7 +172,7 @@ def write_sharp(path, sharp: list[tuple[int, int, int]]) -> None:
             fh.write(f"{t},{f},{e}\n")
 
 
-def check_field_matches_mesh(fd: FieldData, mesh, field_path="the field", mesh_path="the mesh",
+def check_field_matches_mesh(fd: FieldData, mesh: Any, field_path: str = "the field", mesh_path: str = "the mesh",
                              rtol: float = 1e-6) -> None:
     """Refuse a field made for another mesh: same faces, and every vertex within ``rtol`` times
     the bounding-box diagonal of the mesh's (a mesh of the same connectivity but another shape

@@ -11,6 +11,7 @@ from PIL import Image
 
 from crosslift.errors import ImageError
 from crosslift.io.atomic import atomic_write
+from crosslift.io.paths import StrPath
 
 # the largest render is 8192^2 (crosslift.limits.MAX_RESOLUTION); a texture or guidance image up
 # to 16384^2 is read, anything larger (a decompression bomb) is refused before decoding
@@ -18,7 +19,7 @@ MAX_SIDE = 16384
 MAX_PIXELS = MAX_SIDE * MAX_SIDE
 
 
-def read_image(path, what: str = "image", over_white: bool = True) -> np.ndarray:
+def read_image(path: StrPath, what: str = "image", over_white: bool = True) -> np.ndarray:
     """Read an image file as (H, W, 3) uint8 RGB.
 
     Parameters
@@ -65,7 +66,7 @@ def read_image(path, what: str = "image", over_white: bool = True) -> np.ndarray
         raise ImageError(f"cannot read {what} {path} ({exc}); save it as a PNG or JPEG file") from exc
 
 
-def save_png(path, image) -> None:
+def save_png(path: StrPath, image: np.ndarray) -> None:
     """Write an RGB (H, W, 3), RGBA (H, W, 4) or grey (H, W) uint8 image as PNG, atomically
     (temporary file + rename)."""
     im = np.asarray(image)

@@ -8,6 +8,7 @@ takes seconds for files a few percent smaller than level 1 gives (measured in
 from __future__ import annotations
 
 import zipfile
+from typing import IO
 
 import numpy as np
 
@@ -17,7 +18,7 @@ __all__ = ["save_npz"]
 COMPRESS_LEVEL = 1
 
 
-def save_npz(fh, level: int = COMPRESS_LEVEL, **arrays) -> None:
+def save_npz(fh: IO[bytes], level: int = COMPRESS_LEVEL, **arrays: np.ndarray | np.generic) -> None:
     """Write ``arrays`` to the open binary file ``fh`` as a compressed ``.npz`` (as
     ``np.savez_compressed``, at zlib ``level``)."""
     with zipfile.ZipFile(fh, mode="w", compression=zipfile.ZIP_DEFLATED, compresslevel=level,

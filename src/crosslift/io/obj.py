@@ -14,12 +14,14 @@ from __future__ import annotations
 import io
 import os
 import shutil
+from collections.abc import Iterable, Sequence
 
 import numpy as np
 
-from crosslift.core.topology import polygon_corners
+from crosslift.core.topology import PolygonFaces, polygon_corners
 from crosslift.errors import MeshError
 from crosslift.io.atomic import atomic_write
+from crosslift.io.paths import StrPath
 from crosslift.io.ply import polygons_to_triangles
 from crosslift.io.text import WHITESPACE, leading_values, read_text_mesh_bytes, tokens_per_line
 
@@ -46,8 +48,10 @@ class ObjArrays:
     materials, groups : list of str
     """
 
-    def __init__(self, V, F, uv, poly_of_tri, n_poly, n_skipped, n_polygons, mtllib, vertex_colors=None,
-                 poly_material=None, materials=(), poly_group=None, groups=()):
+    def __init__(self, V: np.ndarray, F: np.ndarray, uv: np.ndarray | None, poly_of_tri: np.ndarray, n_poly: int,
+                 n_skipped: int, n_polygons: int, mtllib: str | None, vertex_colors: np.ndarray | None = None,
+                 poly_material: np.ndarray | None = None, materials: Iterable[str] = (),
+                 poly_group: np.ndarray | None = None, groups: Iterable[str] = ()) -> None:
         self.V, self.F, self.uv, self.poly_of_tri = V, F, uv, poly_of_tri
         self.n_poly, self.n_skipped, self.n_polygons, self.mtllib = n_poly, n_skipped, n_polygons, mtllib
         self.vertex_colors = vertex_colors
@@ -195,7 +199,7 @@ def read_obj_arrays(data: bytes) -> ObjArrays | None:
                      None if colors is None else np.ascontiguousarray(colors), mat, materials, group, groups)
 
 
-def read_obj(path) -> ObjArrays:
+def read_obj(path: StrPath) -> ObjArrays:
     """Read an OBJ file: the one OBJ reader of the package (meshes to remesh and quad meshes).
 
     The vectorized parser takes the common files; anything else goes to the line-by-line
@@ -216,7 +220,7 @@ def read_obj(path) -> ObjArrays:
     return fast
 
 
-def parse_obj_lines(text: str, path) -> ObjArrays:
+def parse_obj_lines(text: str, path: StrPath) -> ObjArrays:
     """The line-by-line OBJ parser (any record layout), with the line number of a bad record."""
     V, VT, tris, tri_uv, poly_of_tri = [], [], [], [], []
     colors: list = []
@@ -311,7 +315,7 @@ def _face_record(corners, nv: int, nt: int):
 
 
 
-def polygons_of_fans(F, poly_of_tri) -> list:
+def polygons_of_fans(F: np.ndarray, poly_of_tri: np.ndarray) -> list:
     """The polygons whose fans are the triangles ``F`` (m, 3) (consecutive per polygon, as
     :func:`polygons_to_triangles` makes them): the first triangle's corners, then the last
     corner of each further one. Returns a list of (k_i,) int64 arrays."""
@@ -336,8 +340,10 @@ def _runs(labels):
     return start, labels[start]
 
 
-def write_obj(path, V, faces, corner_uv=None, vertex_colors=None, face_material=None, materials=(),
-              mtllib=None, face_group=None, groups=()) -> None:
+def write_obj(path: StrPath, V: np.ndarray, faces: PolygonFaces, corner_uv: np.ndarray | None = None,
+              vertex_colors: np.ndarray | None = None, face_material: np.ndarray | None = None,
+              materials: Sequence[str] = (),
+              mtllib: str | None = None, face_group: np.ndarray | None = None, groups: Sequence[str] = ()) -> None:
     """Write a polygon OBJ atomically (1-based ``v``, ``vt`` and ``f`` records).
 
     Parameters
@@ -419,7 +425,7 @@ def _image_beside(img, ddir, written) -> str:
     return os.path.relpath(os.path.abspath(img), ddir).replace(os.sep, "/")
 
 
-def copy_material_library(src, dst) -> list[str]:
+def copy_material_library(src: StrPath, dst: StrPath) -> list[str]:
     """Copy the material library ``src`` to ``dst`` (atomically), with the images it names: an
     image found (relative to ``src``) is copied beside ``dst`` under its file name and the
     statement names the copy, so the new OBJ finds its textures wherever it is written; where a

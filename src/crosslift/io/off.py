@@ -12,9 +12,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from crosslift.core.topology import polygon_corners
+from crosslift.core.topology import PolygonFaces, polygon_corners
 from crosslift.errors import MeshError
 from crosslift.io.atomic import atomic_write
+from crosslift.io.paths import StrPath
 from crosslift.io.text import blank_comments, leading_values, parse_numbers, read_text_mesh_bytes, tokens_per_line
 
 __all__ = ["OffArrays", "read_off", "parse_off", "write_off"]
@@ -31,11 +32,11 @@ class OffArrays:
         skips or refuses them)
     """
 
-    def __init__(self, V, corners, sizes):
+    def __init__(self, V: np.ndarray, corners: np.ndarray, sizes: np.ndarray) -> None:
         self.V, self.corners, self.sizes = V, corners, sizes
 
 
-def read_off(path) -> OffArrays:
+def read_off(path: StrPath) -> OffArrays:
     """Read an ASCII OFF file.
 
     Raises
@@ -129,7 +130,7 @@ def parse_off(data: bytes) -> OffArrays:
     return OffArrays(V, corners, sizes)
 
 
-def write_off(path, V, faces) -> None:
+def write_off(path: StrPath, V: np.ndarray, faces: PolygonFaces) -> None:
     """Write a polygon OFF (``OFF``, counts, vertices, ``k i_1 .. i_k`` per face) atomically.
 
     Parameters

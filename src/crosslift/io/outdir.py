@@ -22,9 +22,11 @@ import fcntl
 import json
 import os
 import time
+from collections.abc import Iterable
 
 from crosslift.errors import InputError
 from crosslift.io.atomic import atomic_write
+from crosslift.io.paths import StrPath
 
 __all__ = ["OutputFolder", "MANIFEST", "LOCK", "CACHES"]
 
@@ -68,7 +70,7 @@ class OutputFolder:
         Recorded in the manifest.
     """
 
-    def __init__(self, path, overwrite: bool = False, keep=(), command: str = ""):
+    def __init__(self, path: StrPath, overwrite: bool = False, keep: Iterable[StrPath] = (), command: str = "") -> None:
         self.path = os.fspath(path)
         self.overwrite = overwrite
         root = os.path.abspath(self.path)

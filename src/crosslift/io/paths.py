@@ -3,13 +3,18 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Iterable
+from typing import TypeAlias
 
 from crosslift.errors import InputError
 
-__all__ = ["refuse_output_over_input"]
+__all__ = ["StrPath", "refuse_output_over_input"]
+
+#: a file name: a string or an ``os.PathLike`` (``pathlib.Path``)
+StrPath: TypeAlias = str | os.PathLike
 
 
-def refuse_output_over_input(output, inputs) -> None:
+def refuse_output_over_input(output: StrPath, inputs: Iterable[StrPath | None]) -> None:
     """Refuse to write ``output`` when it is one of ``inputs`` (the same file, through any path
     or link): a command must not overwrite what it reads."""
     output = os.fspath(output)

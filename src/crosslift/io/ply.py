@@ -19,7 +19,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from crosslift.core.topology import PolygonFaces
 from crosslift.io.atomic import atomic_write
+from crosslift.io.paths import StrPath
 
 __all__ = ["PlyError", "PlyData", "read_ply", "strips_to_triangles", "write_ply"]
 
@@ -317,7 +319,7 @@ def _read_ascii(buf, start, elements, want):
 # ----------------------------------------------------------------------------- faces
 
 
-def polygons_to_triangles(flat, counts):
+def polygons_to_triangles(flat: np.ndarray, counts: np.ndarray) -> tuple[np.ndarray, np.ndarray, int, int]:
     """Fan-triangulate polygons given as flat indices and per-polygon lengths.
 
     Returns (F (t, 3) int64, polygon of every triangle (t,), n_polygons, n_skipped)."""
@@ -332,7 +334,7 @@ def polygons_to_triangles(flat, counts):
     return F, poly, int((counts > 3).sum()), int((counts < 3).sum())
 
 
-def strips_to_triangles(flat, counts=None):
+def strips_to_triangles(flat: np.ndarray, counts: np.ndarray | None = None):
     """Unroll triangle strips (``-1`` restarts a strip) into triangles.
 
     Parameters
@@ -379,7 +381,7 @@ def _uv_of_vertices(vx):
     return None
 
 
-def read_ply(path_or_bytes) -> PlyData:
+def read_ply(path_or_bytes: StrPath | bytes) -> PlyData:
     """Read a PLY file (or its bytes) into triangles.
 
     Raises
@@ -464,7 +466,8 @@ def _colors_of_vertices(vx):
     return c.astype(np.float64)
 
 
-def write_ply(path, V, faces, vertex_colors=None, corner_uv=None, texture_file=None) -> None:
+def write_ply(path: StrPath, V: np.ndarray, faces: PolygonFaces, vertex_colors: np.ndarray | None = None,
+              corner_uv: np.ndarray | None = None, texture_file: str | None = None) -> None:
     """Write a polygon mesh as binary little-endian PLY atomically.
 
     Parameters

@@ -9,16 +9,18 @@ its 0-2 diagonal, and a note says so)."""
 from __future__ import annotations
 
 import os
-from typing import TYPE_CHECKING
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from PIL import Image
 
-from crosslift.core.topology import polygon_corners
+from crosslift.core.topology import PolygonFaces, polygon_corners
 from crosslift.errors import InputError, MeshError
 from crosslift.io.atomic import atomic_write
 from crosslift.io.obj import polygons_of_fans, read_obj, write_obj
 from crosslift.io.off import read_off, write_off
+from crosslift.io.paths import StrPath
 from crosslift.io.ply import PlyError, polygons_to_triangles, read_ply, write_ply
 
 if TYPE_CHECKING:
@@ -37,7 +39,7 @@ def _uniform(polys: list) -> np.ndarray | list:
     return [np.asarray(p, dtype=np.int64) for p in polys]
 
 
-def read_polygon_obj(path):
+def read_polygon_obj(path: StrPath) -> tuple[np.ndarray, np.ndarray | list]:
     """Read an OBJ keeping its polygons (no triangulation).
 
     Returns
@@ -67,7 +69,7 @@ def read_polygon_obj(path):
     return Va, _uniform(polys)
 
 
-def read_polygon_off(path):
+def read_polygon_off(path: StrPath) -> tuple[np.ndarray, np.ndarray | list]:
     """Read an OFF keeping its polygons (:func:`crosslift.io.off.read_off`, the reader of
     input meshes too); returns ``(V, faces)`` as :func:`read_polygon_obj`."""
     try:
@@ -82,7 +84,7 @@ def read_polygon_off(path):
     return d.V, np.split(d.corners, np.cumsum(d.sizes)[:-1])
 
 
-def read_polygon_ply(path):
+def read_polygon_ply(path: StrPath) -> tuple[np.ndarray, np.ndarray | list]:
     """Read a PLY keeping its polygons (:func:`crosslift.io.ply.read_ply`, the reader of input
     meshes too; triangle strips come back as triangles); returns ``(V, faces)`` as
     :func:`read_polygon_obj`."""
@@ -98,7 +100,7 @@ def read_polygon_ply(path):
     return d.V, _uniform(polygons_of_fans(d.F, d.face_of_tri))
 
 
-def read_polygon_mesh(path):
+def read_polygon_mesh(path: StrPath) -> tuple[np.ndarray, np.ndarray | list]:
     """Read a polygon mesh: OBJ, OFF and PLY keep their polygons (the package's own readers);
     STL and glTF are read through trimesh (triangles).
 
@@ -123,7 +125,7 @@ def read_polygon_mesh(path):
         V, faces = read_polygon_ply(path)
     elif ext in (".stl", ".glb", ".gltf"):
         try:
-            tm = trimesh.load(path, process=False, force="mesh")
+            tm: Any = trimesh.load(path, process=False, force="mesh")  # a Trimesh (force="mesh")
             V = np.asarray(tm.vertices, dtype=np.float64)
             faces = np.asarray(tm.faces, dtype=np.int64)
         except Exception as exc:  # trimesh raises many types for corrupt files
@@ -137,7 +139,7 @@ def read_polygon_mesh(path):
     return V, faces
 
 
-def write_polygon_obj(path, V, faces) -> None:
+def write_polygon_obj(path: StrPath, V: np.ndarray, faces: PolygonFaces) -> None:
     """Write a polygon OBJ (``v`` and ``f`` lines, 1-based) atomically."""
 
     V = np.asarray(V, dtype=np.float64)
@@ -153,7 +155,7 @@ def write_polygon_obj(path, V, faces) -> None:
             fh.writelines("f " + " ".join(one[s:s + n]) + "\n" for s, n in zip(c.start, c.sizes))
 
 
-def check_output_format(path, what: str = "the quad mesh") -> str:
+def check_output_format(path: StrPath, what: str = "the quad mesh") -> str:
     """The lower-case extension of ``path`` when it is one :func:`write_polygon_mesh` writes.
 
     Raises
@@ -168,7 +170,8 @@ def check_output_format(path, what: str = "the quad mesh") -> str:
     return ext
 
 
-def gltf_mesh(V, faces, corner_uv=None, vertex_colors=None, texture=None) -> trimesh.Trimesh:
+def gltf_mesh(V: np.ndarray, faces: PolygonFaces, corner_uv: np.ndarray | None = None,
+              vertex_colors: np.ndarray | None = None, texture: np.ndarray | None = None) -> trimesh.Trimesh:
     """The triangles of polygon ``faces`` (fans) as a trimesh for glTF export: with a ``texture``
     and ``corner_uv`` (k per face) the vertices are split where their corners' UVs differ (glTF
     holds one UV per vertex) and the texture is the base colour; else the vertex colours."""
@@ -190,8 +193,11 @@ def gltf_mesh(V, faces, corner_uv=None, vertex_colors=None, texture=None) -> tri
     return tm
 
 
-def write_polygon_mesh(path, V, faces, corner_uv=None, vertex_colors=None, face_material=None, materials=(),
-                       mtllib=None, face_group=None, groups=(), texture_file=None, texture=None) -> str | None:
+def write_polygon_mesh(path: StrPath, V: np.ndarray, faces: PolygonFaces, corner_uv: np.ndarray | None = None,
+                       vertex_colors: np.ndarray | None = None, face_material: np.ndarray | None = None,
+                       materials: Sequence[str] = (), mtllib: str | None = None, face_group: np.ndarray | None = None,
+                       groups: Sequence[str] = (), texture_file: str | None = None,
+                       texture: np.ndarray | None = None) -> str | None:
     """Write a polygon mesh in the format of ``path``'s extension (see the module), atomically.
 
     Parameters

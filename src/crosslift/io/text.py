@@ -4,10 +4,13 @@ leading values of every line, on a uint8 buffer of the file's bytes."""
 from __future__ import annotations
 
 import warnings
+from typing import IO
 
 import numpy as np
+from numpy.typing import DTypeLike
 
 from crosslift.errors import MeshError
+from crosslift.io.paths import StrPath
 
 __all__ = ["write_rows", "read_text_mesh_bytes", "WHITESPACE", "tokens_per_line", "leading_values", "parse_numbers",
            "blank_comments"]
@@ -17,7 +20,7 @@ WHITESPACE = np.zeros(256, dtype=bool)
 WHITESPACE[[9, 10, 11, 12, 13, 32]] = True
 
 
-def tokens_per_line(buf, ls):
+def tokens_per_line(buf: np.ndarray, ls: np.ndarray) -> np.ndarray:
     """Number of whitespace-separated tokens on every line (line starts ``ls``) of ``buf``."""
     ws = WHITESPACE[buf]
     start = ~ws
@@ -25,7 +28,7 @@ def tokens_per_line(buf, ls):
     return np.add.reduceat(start, ls, dtype=np.int64) if len(ls) else np.zeros(0, np.int64)
 
 
-def leading_values(flat, counts, k):
+def leading_values(flat: np.ndarray, counts: np.ndarray, k: int) -> np.ndarray:
     """The first ``k`` values of every line (lines with ``counts`` values each, all >= k)."""
     if np.all(counts == k):
         return flat.reshape(-1, k)
@@ -33,7 +36,7 @@ def leading_values(flat, counts, k):
     return flat[st[:, None] + np.arange(k)]
 
 
-def parse_numbers(buf, n_tokens: int, dtype=np.float64):
+def parse_numbers(buf: np.ndarray | bytes, n_tokens: int, dtype: DTypeLike = np.float64) -> np.ndarray | None:
     """All whitespace-separated numbers of ``buf`` in one C pass; None when fewer than
     ``n_tokens`` parse (a malformed number stops ``np.fromstring``)."""
     with warnings.catch_warnings():
@@ -45,7 +48,7 @@ def parse_numbers(buf, n_tokens: int, dtype=np.float64):
     return vals if len(vals) == n_tokens else None
 
 
-def blank_comments(buf, comment: int = ord("#")):
+def blank_comments(buf: np.ndarray | bytes, comment: int = ord("#")) -> np.ndarray:
     """``buf`` (uint8, a copy) with every byte from a comment character to the end of its line
     turned into a space; the newlines stay."""
     buf = np.array(buf, dtype=np.uint8, copy=True)
@@ -61,7 +64,7 @@ def blank_comments(buf, comment: int = ord("#")):
     return buf
 
 
-def read_text_mesh_bytes(path) -> bytes:
+def read_text_mesh_bytes(path: StrPath) -> bytes:
     """The bytes of a text mesh file without a UTF-8 byte-order mark.
 
     Windows editors write the mark; it would glue itself to the first record, drop the first
@@ -80,7 +83,8 @@ def read_text_mesh_bytes(path) -> bytes:
     return data[3:] if data.startswith(b"\xef\xbb\xbf") else data
 
 
-def write_rows(fh, rows, fmt: str = "%.9g", sep: str = " ", prefix: str = "", chunk: int = 65536) -> None:
+def write_rows(fh: IO[str], rows: np.ndarray, fmt: str = "%.9g", sep: str = " ", prefix: str = "",
+               chunk: int = 65536) -> None:
     """Write a 2D array as text, one line per row (as ``np.savetxt(fh, rows, fmt)``).
 
     Each chunk of rows is formatted by one ``%`` over a repeated line template, in C, instead of

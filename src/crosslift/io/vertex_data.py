@@ -13,11 +13,12 @@ import os
 import numpy as np
 
 from crosslift.errors import InputError
+from crosslift.io.paths import StrPath
 
 __all__ = ["read_vertex_scalars", "read_vertex_colors"]
 
 
-def read_vertex_scalars(path) -> np.ndarray:
+def read_vertex_scalars(path: StrPath) -> np.ndarray:
     """One number per vertex from ``path``: a ``.npy`` array (any shape with one value per
     vertex), else text with one number per line (or separated by spaces or commas; ``#``
     comments).
@@ -66,7 +67,7 @@ def _obj_colors(path: str):
         return None
 
 
-def read_vertex_colors(path) -> np.ndarray:
+def read_vertex_colors(path: StrPath) -> np.ndarray:
     """The vertex colours of a mesh file, (k, 3) float64 in 0..1, in the file's vertex order.
 
     Raises
