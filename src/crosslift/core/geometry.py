@@ -13,9 +13,14 @@ Conventions (used by every module):
 
 from __future__ import annotations
 
+from typing import TypeAlias
+
 import numpy as np
 
 from crosslift.core.topology import EdgeTopology, Faces, as_corners, edge_topology
+
+#: per-face tangent frames ``(bx, by, n)``, each (m, 3) float64 (:func:`tangent_basis`)
+Basis: TypeAlias = tuple[np.ndarray, np.ndarray, np.ndarray]
 
 
 def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -44,7 +49,7 @@ def face_areas(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     return 0.5 * np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1)
 
 
-def tangent_basis(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def tangent_basis(V: np.ndarray, F: np.ndarray) -> Basis:
     """Orthonormal per-face tangent bases.
 
     Returns

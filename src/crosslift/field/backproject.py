@@ -18,7 +18,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from crosslift.core.geometry import tangent_basis
+from crosslift.core.geometry import Basis, tangent_basis
+from crosslift.field.directions import ImageDirections
+from crosslift.views.cameras import Camera
+from crosslift.views.raycast import ViewRaster
 
 
 @dataclass
@@ -60,7 +63,8 @@ def _jacobian_times_basis(camera, points, bx, by):
     return out
 
 
-def project_tangent(camera, points, faces, tangent, V, F, basis=None) -> np.ndarray:
+def project_tangent(camera: Camera, points: np.ndarray, faces: np.ndarray, tangent: np.ndarray, V: np.ndarray,
+                    F: np.ndarray, basis: Basis | None = None) -> np.ndarray:
     """Image direction (complex, pixel axes) of tangent directions ``tangent`` (k,) complex of
     ``faces`` at world ``points``: the forward map ``J_p R B_f``, for tests and pictures."""
     bx, by, _ = basis if basis is not None else tangent_basis(V, F)
@@ -70,7 +74,7 @@ def project_tangent(camera, points, faces, tangent, V, F, basis=None) -> np.ndar
     return img[:, 0] + 1j * img[:, 1]
 
 
-def gaussian_weights(V, F, faces, points) -> np.ndarray:
+def gaussian_weights(V: np.ndarray, F: np.ndarray, faces: np.ndarray, points: np.ndarray) -> np.ndarray:
     """``w_c = exp(-d_p^2 / (2 sigma_f^2))`` (CrossLift eq. wc1), (k,) float64."""
     tri = V[F[faces]]
     c = tri.mean(axis=1)
@@ -79,7 +83,8 @@ def gaussian_weights(V, F, faces, points) -> np.ndarray:
     return np.exp(-d2 / (2.0 * np.maximum(s2, 1e-300)))
 
 
-def back_project(V, F, raster, directions, basis=None, min_conditioning: float = 1e-3) -> BackProjected:
+def back_project(V: np.ndarray, F: np.ndarray, raster: ViewRaster, directions: ImageDirections,
+                 basis: Basis | None = None, min_conditioning: float = 1e-3) -> BackProjected:
     """Back-project the kept directions of one view to the tangent planes of the faces they hit.
 
     Parameters

@@ -18,7 +18,7 @@ from crosslift.core.geometry import (
     to_complex,
 )
 from crosslift.core.linsolve import HermitianSolver
-from crosslift.core.topology import edge_topology
+from crosslift.core.topology import EdgeTopology, edge_topology
 from crosslift.errors import InputError
 from crosslift.field.power_field import PowerFieldSolver
 from crosslift.mesh.simplify import decimate
@@ -61,7 +61,8 @@ class Curvatures:
     proxy: tuple | None = None
 
 
-def principal_curvatures(V, F, radius: int = 5, max_faces: int | None = CURVATURE_PROXY_FACES) -> Curvatures:
+def principal_curvatures(V: np.ndarray, F: np.ndarray, radius: int = 5,
+                         max_faces: int | None = CURVATURE_PROXY_FACES) -> Curvatures:
     """libigl's quadric fit over a ``radius``-ring (``principal_curvature``), on a decimated copy of
     ``max_faces`` faces when the mesh has more (None or 0: never).
 
@@ -80,7 +81,7 @@ def principal_curvatures(V, F, radius: int = 5, max_faces: int | None = CURVATUR
     return Curvatures(pd1[near], k1[near], k2[near], len(Fp), (Vp, Fp))
 
 
-def curvature_constraints(V, F, n: int = 4, radius: int = 5, min_anisotropy: float = 0.05,
+def curvature_constraints(V: np.ndarray, F: np.ndarray, n: int = 4, radius: int = 5, min_anisotropy: float = 0.05,
                           length: float | None = None, curvatures: Curvatures | None = None) -> Constraints:
     """One constraint per face along the principal curvature directions.
 
@@ -127,15 +128,16 @@ def curvature_constraints(V, F, n: int = 4, radius: int = 5, min_anisotropy: flo
     return Constraints(faces, acc[keep] / mag[keep], w)
 
 
-def sharp_edges(V, F, angle_deg: float = 35.0, topo=None) -> np.ndarray:
+def sharp_edges(V: np.ndarray, F: np.ndarray, angle_deg: float = 35.0, topo: EdgeTopology | None = None) -> np.ndarray:
     """Indices of the edges whose |dihedral angle| exceeds ``angle_deg``."""
     topo = topo if topo is not None else edge_topology(F, len(V))
     ang = dihedral_angles(V, F, topo)
     return np.flatnonzero(np.abs(ang) > np.deg2rad(angle_deg))
 
 
-def sharp_edge_constraints(V, F, angle_deg: float = 35.0, n: int = 4, topo=None,
-                           min_agreement: float = 0.9):
+def sharp_edge_constraints(V: np.ndarray, F: np.ndarray, angle_deg: float = 35.0, n: int = 4,
+                           topo: EdgeTopology | None = None, min_agreement: float = 0.9) -> tuple[np.ndarray,
+                           np.ndarray, np.ndarray]:
     """Hard constraints aligning the crosses of both faces of every sharp edge with the edge.
 
     A face on several sharp edges gets the normalised mean of their power values when they
@@ -156,7 +158,8 @@ def sharp_edge_constraints(V, F, angle_deg: float = 35.0, n: int = 4, topo=None,
     return edge_constraints(V, F, sharp_edges(V, F, angle_deg, topo), n, topo, min_agreement)
 
 
-def edge_constraints(V, F, edges, n: int = 4, topo=None, min_agreement: float = 0.9):
+def edge_constraints(V: np.ndarray, F: np.ndarray, edges: np.ndarray, n: int = 4, topo: EdgeTopology | None = None,
+                     min_agreement: float = 0.9) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Hard constraints aligning the crosses of both faces of the given ``edges`` (indices into
     ``topo.edges``, e.g. edges an artist marked) with them; as :func:`sharp_edge_constraints`,
     whose returns these are. Boundary edges are left out (the boundary aligns the map anyway)."""
@@ -222,7 +225,7 @@ def _screened_scalar(V, F, topo, values, length):
     return HermitianSolver(L + sp.diags(s)).solve(s * values)
 
 
-def smoothstep(x, low, high):
+def smoothstep(x: np.ndarray, low: float, high: float) -> np.ndarray:
     t = np.clip((np.asarray(x, dtype=np.float64) - low) / max(high - low, 1e-12), 0.0, 1.0)
     return t * t * (3 - 2 * t)
 
@@ -234,9 +237,9 @@ def smoothstep(x, low, high):
 GEOMETRY_STRENGTH = 4.0
 
 
-def geometry_constraints(V, F, length: float, n: int = 4, radius: int = 5, low: float = 0.25,
-                         high: float = 0.5, align_length: float | None = None, solver=None,
-                         topo=None, curvatures: Curvatures | None = None,
+def geometry_constraints(V: np.ndarray, F: np.ndarray, length: float, n: int = 4, radius: int = 5, low: float = 0.25,
+                         high: float = 0.5, align_length: float | None = None, solver: PowerFieldSolver | None = None,
+                         topo: EdgeTopology | None = None, curvatures: Curvatures | None = None,
                          strength: float = GEOMETRY_STRENGTH) -> GeometryAlignment:
     """Principal-direction constraints only where the curvature is anisotropic at the quad scale.
 

@@ -40,6 +40,7 @@ benchmarks/README.md, "Extrinsic smoothness").
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
@@ -119,8 +120,8 @@ class ExtrinsicSmoother:
         None: the face normals (Instant Meshes' energy on the faces themselves).
     """
 
-    def __init__(self, V, F, n: int = 4, topo: EdgeTopology | None = None, seed: int = 0,
-                 backend: str = "auto", normal_length: float | None = None):
+    def __init__(self, V: np.ndarray, F: np.ndarray, n: int = 4, topo: EdgeTopology | None = None, seed: int = 0,
+                 backend: str = "auto", normal_length: float | None = None) -> None:
         if int(n) < 2 or int(n) % 2:
             raise ValueError(f"the extrinsic energy needs an even symmetry order, got {n}")
         self.V = np.asarray(V, dtype=np.float64)
@@ -155,7 +156,7 @@ class ExtrinsicSmoother:
 
     # ------------------------------------------------------------------ representation
 
-    def representatives(self, power) -> np.ndarray:
+    def representatives(self, power: np.ndarray) -> np.ndarray:
         """Unit n-th roots ``u`` of the power values (the one of smallest argument)."""
         power = np.asarray(power, dtype=np.complex128)
         return np.exp(1j * np.angle(power) / self.n)
@@ -191,8 +192,8 @@ class ExtrinsicSmoother:
 
     # ------------------------------------------------------------------ energy
 
-    def energy(self, power, faces=None, values=None, weights=None, lambda_s: float = 1.0,
-               lambda_c: float = 1.0) -> float:
+    def energy(self, power: np.ndarray, faces: np.ndarray | None = None, values: np.ndarray | None = None,
+               weights: np.ndarray | None = None, lambda_s: float = 1.0, lambda_c: float = 1.0) -> float:
         """``lambda_s sum_e w_e min |R_k o_f - R_l o_g|^2 + lambda_c sum_c w_c min_k |u_f -
         omega^k u_c|^2`` of a unit power field."""
         u = self.representatives(power)
@@ -223,10 +224,10 @@ class ExtrinsicSmoother:
             u[upd] = acc[upd] / mag
         return u
 
-    def smooth(self, power, faces=None, values=None, weights=None, *, lambda_s: float = 1.0,
-               lambda_c: float = 1.0, hard_faces=None, sweeps: int = 200, tol: float = 1e-5,
-               linear_steps: int = 0, step_length: float | None = None,
-               min_gain: float = 0.01) -> ExtrinsicResult:
+    def smooth(self, power: np.ndarray, faces: np.ndarray | None = None, values: np.ndarray | None = None,
+               weights: np.ndarray | None = None, *, lambda_s: float = 1.0, lambda_c: float = 1.0,
+               hard_faces: np.ndarray | None = None, sweeps: int = 200, tol: float = 1e-5, linear_steps: int = 0,
+               step_length: float | None = None, min_gain: float = 0.01) -> ExtrinsicResult:
         """Lower the extrinsic energy from the unit power field ``power``.
 
         Parameters
@@ -391,7 +392,9 @@ def _constraints(faces, values, weights):
     return faces, values, weights
 
 
-def extrinsic_field(V, F, power, faces=None, values=None, weights=None, n: int = 4, **kw) -> ExtrinsicResult:
+def extrinsic_field(V: np.ndarray, F: np.ndarray, power: np.ndarray, faces: np.ndarray | None = None,
+                    values: np.ndarray | None = None, weights: np.ndarray | None = None, n: int = 4,
+                    **kw: Any) -> ExtrinsicResult:
     """One-shot :meth:`ExtrinsicSmoother.smooth` (see there for the parameters)."""
     seed = kw.pop("seed", 0)
     return ExtrinsicSmoother(V, F, n, topo=kw.pop("topo", None), seed=seed).smooth(power, faces, values, weights, **kw)

@@ -98,8 +98,8 @@ def _refine(C, i, j, n):
     return float(np.hypot(i + off[0] - n // 2, j + off[1] - n // 2))
 
 
-def line_spacing(image, mask=None, tile: int = 64, min_period: float = 2.5, min_correlation: float = 0.3,
-                 min_dip: float = 0.25, min_cover: float = 0.5) -> LineSpacing:
+def line_spacing(image: np.ndarray, mask: np.ndarray | None = None, tile: int = 64, min_period: float = 2.5,
+                 min_correlation: float = 0.3, min_dip: float = 0.25, min_cover: float = 0.5) -> LineSpacing:
     """Spacing of parallel lines per ``tile`` x ``tile`` tile (non-overlapping tiles).
 
     Parameters

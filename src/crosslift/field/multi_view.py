@@ -14,10 +14,12 @@ unseen ones too, through the smoothness term.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
+from crosslift.field.backproject import BackProjected
 from crosslift.field.per_view import ViewField
 from crosslift.field.power_field import PowerFieldResult, PowerFieldSolver
 
@@ -87,7 +89,8 @@ def _multi_view_constraints(solver, view_fields):
 
 
 def multi_view_field(solver: PowerFieldSolver, view_fields: list[ViewField], lambda_s: float = 1.0,
-                     lambda_c: float = 1.0, hard_faces=None, hard_values=None) -> MultiViewResult:
+                     lambda_c: float = 1.0, hard_faces: np.ndarray | None = None,
+                     hard_values: np.ndarray | None = None) -> MultiViewResult:
     """Stage 2 (CrossLift Sec. 3.6): one unit cross field from all per-view fields."""
     faces, values, wview, coh = _multi_view_constraints(solver, view_fields)
     w = coh[faces] * wview
@@ -99,8 +102,9 @@ def multi_view_field(solver: PowerFieldSolver, view_fields: list[ViewField], lam
     return MultiViewResult(res.field, res, coh, float(covered.mean()), [vf.view for vf in view_fields])
 
 
-def single_solve_field(solver: PowerFieldSolver, bps, lambda_s: float = 1.0, lambda_c: float = 1.0,
-                       hard_faces=None, hard_values=None) -> PowerFieldResult:
+def single_solve_field(solver: PowerFieldSolver, bps: Sequence[BackProjected], lambda_s: float = 1.0,
+                       lambda_c: float = 1.0, hard_faces: np.ndarray | None = None,
+                       hard_values: np.ndarray | None = None) -> PowerFieldResult:
     """Ablation "Multi-view solve": every back-projected pixel of every view as a constraint of
     one solve (views with denser lines dominate)."""
     n = solver.n

@@ -9,9 +9,11 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-from crosslift.field.backproject import back_project
+from crosslift.core.geometry import Basis
+from crosslift.field.backproject import BackProjected, back_project
 from crosslift.field.directions import ImageDirections
 from crosslift.field.power_field import PowerFieldSolver
+from crosslift.views.raycast import ViewRaster
 
 
 @dataclass
@@ -47,8 +49,8 @@ def _constrained_components(solver: PowerFieldSolver, active, edge_keep, faces) 
     return active & has[comp]
 
 
-def per_view_field(solver: PowerFieldSolver, visible: np.ndarray, bp, camera_position, view: int = 0,
-                   lambda_s: float = 1.0, lambda_c: float = 1.0) -> ViewField:
+def per_view_field(solver: PowerFieldSolver, visible: np.ndarray, bp: BackProjected, camera_position: np.ndarray,
+                   view: int = 0, lambda_s: float = 1.0, lambda_c: float = 1.0) -> ViewField:
     """Stage 1 for one guidance image (CrossLift Sec. 3.5).
 
     Parameters
@@ -73,8 +75,8 @@ def per_view_field(solver: PowerFieldSolver, visible: np.ndarray, bp, camera_pos
                      len(bp), visible)
 
 
-def image_space_view_field(solver: PowerFieldSolver, raster, directions, view: int = 0,
-                           sigma_px: float = 8.0, basis=None) -> ViewField:
+def image_space_view_field(solver: PowerFieldSolver, raster: ViewRaster, directions: ImageDirections, view: int = 0,
+                           sigma_px: float = 8.0, basis: Basis | None = None) -> ViewField:
     """Ablation "Image Interpolation": interpolate the 4-RoSy power of the image directions in
     image space (normalised Gaussian convolution of ``d**4`` over the kept pixels, ``sigma_px``
     wide), then give every visible face the 4th root of its mean image power back-projected.

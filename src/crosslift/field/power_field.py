@@ -97,7 +97,8 @@ class PowerFieldSolver:
     True
     """
 
-    def __init__(self, V, F, n: int = 4, backend: str = "auto", topo: EdgeTopology | None = None):
+    def __init__(self, V: np.ndarray, F: np.ndarray, n: int = 4, backend: str = "auto",
+                 topo: EdgeTopology | None = None) -> None:
         self.V = np.asarray(V, dtype=np.float64)
         self.F = np.asarray(F, dtype=np.int64)
         # refuse before factorizing what the machine cannot hold
@@ -161,16 +162,16 @@ class PowerFieldSolver:
 
     def solve(
         self,
-        faces=None,
-        values=None,
-        weights=None,
+        faces: np.ndarray | None = None,
+        values: np.ndarray | None = None,
+        weights: np.ndarray | None = None,
         *,
         lambda_s: float = 1.0,
         lambda_c: float = 1.0,
-        edge_mask=None,
-        hard_faces=None,
-        hard_values=None,
-        active=None,
+        edge_mask: np.ndarray | None = None,
+        hard_faces: np.ndarray | None = None,
+        hard_values: np.ndarray | None = None,
+        active: np.ndarray | None = None,
         zero_tol: float = 1e-6,
         eigen_tol: float = 1e-8,
     ) -> PowerFieldResult:
@@ -453,12 +454,13 @@ def _dense_eigh(L, mass):
     return scipy.linalg.eigh(L.toarray(), np.diag(mass))
 
 
-def power_field(V, F, faces=None, values=None, weights=None, n: int = 4, **kw) -> PowerFieldResult:
+def power_field(V: np.ndarray, F: np.ndarray, faces: np.ndarray | None = None, values: np.ndarray | None = None,
+                weights: np.ndarray | None = None, n: int = 4, **kw: Any) -> PowerFieldResult:
     """One-shot :meth:`PowerFieldSolver.solve` (see there for the parameters)."""
     return PowerFieldSolver(V, F, n=n, backend=kw.pop("backend", "auto")).solve(faces, values, weights, **kw)
 
 
-def smoothest_field(V, F, n: int = 4, **kw) -> PowerFieldResult:
+def smoothest_field(V: np.ndarray, F: np.ndarray, n: int = 4, **kw: Any) -> PowerFieldResult:
     """The smoothest unit n-RoSy power field (Knoeppel et al. 2013), per connected component."""
     return power_field(V, F, n=n, **kw)
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -53,7 +54,7 @@ def _support(solver, view_fields, ids) -> np.ndarray:
 def ransac_views(solver: PowerFieldSolver, view_fields: list[ViewField], iterations: int = 20,
                  subset_size: int | None = None, threshold_deg: float = 20.0,
                  min_inliers: int | None = None, seed: int = 0, select: str = "loo",
-                 **solve_kw) -> RansacResult:
+                 **solve_kw: Any) -> RansacResult:
     """View RANSAC (CrossLift appendix): keep the views that agree.
 
     Each iteration solves the multi-view field on a random subset of ``subset_size`` views

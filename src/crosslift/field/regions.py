@@ -11,7 +11,9 @@ smoothest one), so a caller can drop the regions whose area per added singularit
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
@@ -20,7 +22,8 @@ from scipy.spatial import cKDTree
 
 from crosslift.core.geometry import face_areas, tangent_basis, to_complex, to_world
 from crosslift.core.topology import EdgeTopology
-from crosslift.field.power_field import PowerFieldSolver
+from crosslift.field.constraints import Constraints
+from crosslift.field.power_field import PowerFieldResult, PowerFieldSolver
 from crosslift.field.singularities import vertex_indices
 
 
@@ -68,7 +71,7 @@ def face_regions(topo: EdgeTopology, in_set: np.ndarray) -> np.ndarray:
     return labels
 
 
-def vertex_regions(V, F, topo: EdgeTopology, labels: np.ndarray, radius: float) -> np.ndarray:
+def vertex_regions(V: np.ndarray, F: np.ndarray, topo: EdgeTopology, labels: np.ndarray, radius: float) -> np.ndarray:
     """The region each vertex counts for: the region of the nearest vertex of a region's faces
     along the mesh edges, where that is at most ``radius`` away (-1 otherwise)."""
     V = np.asarray(V, dtype=np.float64)
@@ -92,9 +95,9 @@ def vertex_regions(V, F, topo: EdgeTopology, labels: np.ndarray, radius: float) 
     return out
 
 
-def region_singularity_cost(V, F, topo: EdgeTopology, in_set: np.ndarray, index: np.ndarray,
+def region_singularity_cost(V: np.ndarray, F: np.ndarray, topo: EdgeTopology, in_set: np.ndarray, index: np.ndarray,
                             reference_index: np.ndarray, radius: float = np.inf, n: int = 4,
-                            weight=None) -> RegionCosts:
+                            weight: np.ndarray | None = None) -> RegionCosts:
     """Regions of ``in_set`` (face mask) and the singularities each adds.
 
     ``index`` and ``reference_index`` are the vertex indices (in turns,
@@ -172,8 +175,10 @@ REFERENCE_EIGEN_TOL = 1e-5
 REFERENCE_PROXY_FACES = 250_000
 
 
-def proxy_reference_index(V, F, proxy, n: int = 4, hard_faces=None, hard_values=None,
-                          eigen_tol: float = REFERENCE_EIGEN_TOL, frames=None, **solve_kw) -> np.ndarray:
+def proxy_reference_index(V: np.ndarray, F: np.ndarray, proxy: tuple[np.ndarray, np.ndarray], n: int = 4,
+                          hard_faces: np.ndarray | None = None, hard_values: np.ndarray | None = None,
+                          eigen_tol: float = REFERENCE_EIGEN_TOL, frames: tuple[np.ndarray, np.ndarray] | None = None,
+                          **solve_kw: Any) -> np.ndarray:
     """The reference of :func:`drop_costly_regions` solved on a decimated copy ``proxy``
     ``(Vp, Fp)`` of ``(V, F)``: the smoothest field there (with the hard constraints carried
     over: a copy face takes the one of the input face nearest its centre, its direction projected
@@ -213,9 +218,11 @@ def proxy_reference_index(V, F, proxy, n: int = 4, hard_faces=None, hard_values=
     return out
 
 
-def drop_costly_regions(solver, constraints, weight, result, h: float, cost: float = REGION_COST,
-                        n: int = 4, reference=None, min_area: float = MIN_REGION_AREA,
-                        reference_index=None, **solve_kw) -> RegionChoice:
+def drop_costly_regions(solver: PowerFieldSolver, constraints: Constraints, weight: np.ndarray | None,
+                        result: PowerFieldResult, h: float, cost: float = REGION_COST, n: int = 4,
+                        reference: np.ndarray | None = None, min_area: float = MIN_REGION_AREA,
+                        reference_index: Callable[[], np.ndarray | None] | None = None,
+                        **solve_kw: Any) -> RegionChoice:
     """Drop the aligned regions whose area per added singularity is below ``cost * h^2``.
 
     ``constraints`` (faces, values, weights) gave ``result`` (a solve of ``solver``);
@@ -243,7 +250,8 @@ def drop_costly_regions(solver, constraints, weight, result, h: float, cost: flo
             if reference is None:
                 # the smoothest field (an eigenvector: several factorised solves, on symmetric
                 # shapes a few more for the degenerate eigenspace)
-                reference = solver.solve(**dict(solve_kw, eigen_tol=REFERENCE_EIGEN_TOL)).field
+                kw: dict[str, Any] = dict(solve_kw, eigen_tol=REFERENCE_EIGEN_TOL)
+                reference = solver.solve(**kw).field
             ref = vertex_indices(V, F, reference, n, geometry=solver.index_geometry)
     rc = region_singularity_cost(V, F, topo, in_set, idx, ref, n=n, weight=weight)
     h2 = float(h) ** 2

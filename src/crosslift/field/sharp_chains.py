@@ -27,9 +27,10 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from crosslift.core.geometry import dihedral_angles
-from crosslift.core.topology import edge_topology
+from crosslift.core.topology import EdgeTopology, edge_topology
 from crosslift.field.constraints import edge_constraints
 from crosslift.field.constraints import sharp_edges as edges_above
+from crosslift.field.power_field import PowerFieldSolver
 from crosslift.field.singularities import vertex_indices
 
 # defaults of the automatic choice, measured on the shared meshes (benchmarks/README.md, "Sharp
@@ -101,8 +102,8 @@ class SharpChains:
         return self.edges[self.chain == k]
 
 
-def sharp_chains(V, F, angle_deg: float = SHARP_ANGLE, max_turn: float = MAX_TURN, topo=None,
-                 ang=None) -> SharpChains:
+def sharp_chains(V: np.ndarray, F: np.ndarray, angle_deg: float = SHARP_ANGLE, max_turn: float = MAX_TURN,
+                 topo: EdgeTopology | None = None, ang: np.ndarray | None = None) -> SharpChains:
     """Join the edges sharper than ``angle_deg`` into chains.
 
     Two sharp edges belong to one chain when they share a vertex that no other sharp edge
@@ -193,7 +194,7 @@ def _chain_stats(V, topo, sharp, label, n_chains, ang) -> SharpChains:
     return SharpChains(sharp, label, length, med, agree, closed, np.zeros(n_chains))
 
 
-def chain_ends(chains: SharpChains, topo) -> list:
+def chain_ends(chains: SharpChains, topo: EdgeTopology) -> list:
     """The end vertices of every chain (none for a loop): vertices used by one of its edges."""
     out = []
     for k in range(len(chains)):
@@ -203,7 +204,7 @@ def chain_ends(chains: SharpChains, topo) -> list:
     return out
 
 
-def feature_chains(chains: SharpChains, h: float, topo, min_quads: float = MIN_CHAIN_QUADS,
+def feature_chains(chains: SharpChains, h: float, topo: EdgeTopology, min_quads: float = MIN_CHAIN_QUADS,
                    min_edges: int = MIN_CHAIN_EDGES, min_sign_agreement: float = MIN_SIGN_AGREEMENT,
                    max_roughness: float = MAX_ROUGHNESS) -> np.ndarray:
     """(c,) bool: the chains that are features at the quad edge length ``h``.
@@ -310,7 +311,8 @@ class SharpChoice:
         return f"{n} sharp chains ({m} edges) constrained by default; --sharp-edges 0 turns it off"
 
 
-def choose_sharp_edges(V, F, sharp_edges: float | None, h: float, topo=None, faceted: bool = True) -> SharpChoice:
+def choose_sharp_edges(V: np.ndarray, F: np.ndarray, sharp_edges: float | None, h: float,
+                       topo: EdgeTopology | None = None, faceted: bool = True) -> SharpChoice:
     """The sharp edges to constrain for the ``--sharp-edges`` setting: ``None`` (the default)
     the edges of the :func:`feature_chains` at the quad edge length ``h``, and on a faceted mesh
     (:func:`faceted_share` at least :data:`FACETED_SHARE`, and ``faceted``) every other edge above
@@ -333,8 +335,9 @@ def choose_sharp_edges(V, F, sharp_edges: float | None, h: float, topo=None, fac
     return SharpChoice(held, "auto", SHARP_ANGLE, chains, kept, float(h), guides.astype(np.int64), share)
 
 
-def faceted_share(V, F, h: float, angle_deg: float = SHARP_ANGLE, topo=None,
-                  min_quads: float = FACET_EDGE_QUADS, ang=None) -> float:
+def faceted_share(V: np.ndarray, F: np.ndarray, h: float, angle_deg: float = SHARP_ANGLE,
+                  topo: EdgeTopology | None = None, min_quads: float = FACET_EDGE_QUADS,
+                  ang: np.ndarray | None = None) -> float:
     """The share of a mesh's bending (length times |dihedral angle|, summed over the interior
     edges) on edges sharper than ``angle_deg`` and at least ``min_quads * h`` long: near 1 for a
     low-poly mesh whose facets are larger than the quads, near 0 for a fine mesh of a smooth
@@ -352,7 +355,8 @@ def faceted_share(V, F, h: float, angle_deg: float = SHARP_ANGLE, topo=None,
     return float(bend[crease].sum() / total)
 
 
-def release_forced_singularities(choice: SharpChoice, V, F, solver, others=None, n: int = 4,
+def release_forced_singularities(choice: SharpChoice, V: np.ndarray, F: np.ndarray, solver: PowerFieldSolver,
+                                 others: np.ndarray | None = None, n: int = 4,
                                  rounds: int = RELEASE_ROUNDS) -> SharpChoice:
     """``choice`` with the guides let go that force a singularity no quad mesh has.
 

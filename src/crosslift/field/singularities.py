@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from crosslift.core.geometry import angle_defect, edge_transport, tangent_basis
+from crosslift.core.geometry import Basis, angle_defect, edge_transport, tangent_basis
 from crosslift.core.topology import EdgeTopology, edge_topology
 from crosslift.errors import CrossLiftWarning
 
@@ -26,7 +26,8 @@ class IndexGeometry:
     boundary: np.ndarray
 
 
-def index_geometry(V, F, topo: EdgeTopology | None = None, frames=None) -> IndexGeometry:
+def index_geometry(V: np.ndarray, F: np.ndarray, topo: EdgeTopology | None = None,
+                   frames: Basis | None = None) -> IndexGeometry:
     """The :class:`IndexGeometry` of ``(V, F)``, for many :func:`vertex_indices` calls
     (``frames``: its ``tangent_basis`` when already computed)."""
     V = np.asarray(V, dtype=np.float64)
@@ -40,7 +41,7 @@ def index_geometry(V, F, topo: EdgeTopology | None = None, frames=None) -> Index
     return IndexGeometry(topo, ef, eg, angle_defect(V, F, topo), boundary)
 
 
-def vertex_indices(V, F, field: np.ndarray, n: int = 4, topo: EdgeTopology | None = None,
+def vertex_indices(V: np.ndarray, F: np.ndarray, field: np.ndarray, n: int = 4, topo: EdgeTopology | None = None,
                    geometry: IndexGeometry | None = None) -> np.ndarray:
     """Index of the n-RoSy field at every vertex, (n_vertices,) float64, in turns.
 

@@ -33,7 +33,8 @@ def _power_in(D, bx, by, nrm, n: int):
     return z**n
 
 
-def mirrored_power(V, F, power, point, normal, Vt, Ft, n: int = 4) -> np.ndarray:
+def mirrored_power(V: np.ndarray, F: np.ndarray, power: np.ndarray, point: np.ndarray, normal: np.ndarray,
+                   Vt: np.ndarray, Ft: np.ndarray, n: int = 4) -> np.ndarray:
     """The mirror image of the field ``power`` of ``(V, F)`` on the faces of ``(Vt, Ft)``.
 
     Parameters
@@ -57,7 +58,7 @@ def mirrored_power(V, F, power, point, normal, Vt, Ft, n: int = 4) -> np.ndarray
     return _power_in(reflect_vectors(d, normal), *tangent_basis(Vt, Ft), n)
 
 
-def merge_mirrored(own, mirrored) -> np.ndarray:
+def merge_mirrored(own: np.ndarray, mirrored: np.ndarray) -> np.ndarray:
     """Normalised mean of two unit power fields; a face where they cancel (crosses 45 degrees
     apart: no symmetric cross is closer to one than to the other) keeps ``own``."""
     own = np.asarray(own, dtype=np.complex128)
@@ -66,12 +67,14 @@ def merge_mirrored(own, mirrored) -> np.ndarray:
     return np.where(mag > 1e-6, acc / np.maximum(mag, 1e-300), own)
 
 
-def symmetric_field(V, F, power, point, normal, n: int = 4) -> np.ndarray:
+def symmetric_field(V: np.ndarray, F: np.ndarray, power: np.ndarray, point: np.ndarray, normal: np.ndarray,
+                    n: int = 4) -> np.ndarray:
     """(m,) complex128: the field of ``(V, F)`` merged with its own mirror image."""
     return merge_mirrored(power, mirrored_power(V, F, power, point, normal, V, F, n))
 
 
-def half_field(V, F, power, half: HalfMesh, point, normal, n: int = 4) -> np.ndarray:
+def half_field(V: np.ndarray, F: np.ndarray, power: np.ndarray, half: HalfMesh, point: np.ndarray, normal: np.ndarray,
+               n: int = 4) -> np.ndarray:
     """The symmetric field on the faces of the cut half (:func:`crosslift.mesh.symmetry.cut_along_plane`).
 
     A triangle of the half lies in its input face (``half.parent``), so its own cross is the
