@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from crosslift.mesh.features import uv_charts
+from crosslift.mesh.types import Mesh
 from crosslift.quad.relax import ClosestPoints
 
 
@@ -50,7 +51,7 @@ class QuadAttributes:
     texture: np.ndarray | None = None
 
 
-def barycentric_coordinates(P, A, B, C) -> np.ndarray:
+def barycentric_coordinates(P: np.ndarray, A: np.ndarray, B: np.ndarray, C: np.ndarray) -> np.ndarray:
     """(p, 3) barycentric coordinates of the points ``P`` (p, 3) in the triangles ``A, B, C``
     (each (p, 3)), of their projections onto the triangles' planes; degenerate triangles give
     the first corner."""
@@ -76,7 +77,8 @@ def _interpolate(V, F, faces, points, values_per_corner):
     return np.einsum("pk,pkd->pd", lam, values_per_corner)
 
 
-def corner_uvs(V, F, uv, Q, corner_face, corner_point, centre_face) -> np.ndarray:
+def corner_uvs(V: np.ndarray, F: np.ndarray, uv: np.ndarray, Q: np.ndarray, corner_face: np.ndarray,
+               corner_point: np.ndarray, centre_face: np.ndarray) -> np.ndarray:
     """(q, 4, 2) UV of every quad corner, in the chart of the quad's centre triangle.
 
     Parameters
@@ -102,7 +104,7 @@ def corner_uvs(V, F, uv, Q, corner_face, corner_point, centre_face) -> np.ndarra
     return flat.reshape(len(Q), 4, 2)
 
 
-def quad_attributes(mesh, Vq, Q, closest: ClosestPoints | None = None) -> QuadAttributes:
+def quad_attributes(mesh: Mesh, Vq: np.ndarray, Q: np.ndarray, closest: ClosestPoints | None = None) -> QuadAttributes:
     """The attributes of ``mesh`` (a :class:`crosslift.mesh.types.Mesh`) on the quads ``(Vq, Q)``
     lying on its surface (see the module).
 

@@ -14,13 +14,16 @@ try (:func:`try_rank`).
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
 from crosslift.evaluate.quality import face_scaled_jacobian
 from crosslift.progress import Deadline
 from crosslift.quad.extract import extract_quads
-from crosslift.quad.seamless import parameterize
+from crosslift.quad.quadmesh import QuadMesh
+from crosslift.quad.seamless import Parameterization, parameterize
 from crosslift.quad.size import target_edge_length
 
 __all__ = ["COUNT_TOLERANCE", "COUNT_RERUNS", "COUNT_ACCEPT", "count_error", "next_edge_length", "try_rank",
@@ -50,7 +53,7 @@ def count_error(got: int, asked: int) -> float:
     return (float(got) - float(asked)) / float(asked)
 
 
-def next_edge_length(tries, target_quads: int) -> float:
+def next_edge_length(tries: list[list], target_quads: int) -> float:
     """The edge length of the next try from the ``[h, quads]`` pairs so far: ``h sqrt(got /
     asked)`` after one (the count goes with ``1 / h**2``), then the secant of ``log quads`` over
     ``log h`` through the last two, its slope kept within [-4, -1] (the rounding makes the count
@@ -76,7 +79,7 @@ def next_edge_length(tries, target_quads: int) -> float:
     return float(h * (target_quads / got) ** (1.0 / slope))
 
 
-def try_rank(q, target_quads: int, accept: float = COUNT_ACCEPT) -> tuple:
+def try_rank(q: QuadMesh, target_quads: int, accept: float = COUNT_ACCEPT) -> tuple:
     """Sort key of a try (smaller is better): within ``accept`` of the count first, then without
     inverted quads (the maps of two edge lengths differ in their rounding, and one may fold a
     quad the other does not), then the closest count."""
@@ -85,9 +88,10 @@ def try_rank(q, target_quads: int, accept: float = COUNT_ACCEPT) -> tuple:
     return (err > accept, inverted, err)
 
 
-def quads_for_count(V, F, power, target_quads: int, h: float | None = None, deadline: Deadline | None = None,
-                    tolerance: float = COUNT_TOLERANCE, reruns: int = COUNT_RERUNS, extract_options: dict | None = None,
-                    **param_options):
+def quads_for_count(V: np.ndarray, F: np.ndarray, power: np.ndarray, target_quads: int, h: float | None = None,
+                    deadline: Deadline | None = None, tolerance: float = COUNT_TOLERANCE, reruns: int = COUNT_RERUNS,
+                    extract_options: dict | None = None, **param_options: Any) -> tuple[Parameterization, QuadMesh,
+                    dict]:
     """Map and extract ``target_quads`` quads, rescaling the edge length until the count is
     within ``tolerance`` (see the module docstring).
 
@@ -126,8 +130,9 @@ def quads_for_count(V, F, power, target_quads: int, h: float | None = None, dead
     return calibrate_count(make, target_quads, h, deadline, tolerance, reruns)
 
 
-def calibrate_count(make, target_quads: int, h: float, deadline: Deadline | None = None,
-                    tolerance: float = COUNT_TOLERANCE, reruns: int = COUNT_RERUNS):
+def calibrate_count(make: Callable[[float], tuple[Any, Any]], target_quads: int, h: float,
+                    deadline: Deadline | None = None, tolerance: float = COUNT_TOLERANCE,
+                    reruns: int = COUNT_RERUNS) -> tuple[Any, Any, dict]:
     """The loop of :func:`quads_for_count` around any quad maker: ``make(h)`` returns
     ``(param, quads)`` for an edge length ``h`` (one map and extraction, or the mirrored halves
     of ``--symmetry``). Returns ``(param, quads, record)`` as :func:`quads_for_count`."""

@@ -23,6 +23,7 @@ seamless solve absorbs the difference; the density is smoothed over about one qu
 from __future__ import annotations
 
 import os
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
@@ -30,9 +31,10 @@ import scipy.sparse.linalg as spla
 
 from crosslift.core.geometry import dihedral_angles, dual_edge_weights, edge_transport, face_areas, tangent_basis
 from crosslift.core.linsolve import HermitianSolver
-from crosslift.core.topology import edge_topology
+from crosslift.core.topology import EdgeTopology, edge_topology
 from crosslift.errors import InputError
 from crosslift.io.vertex_data import read_vertex_colors, read_vertex_scalars
+from crosslift.mesh.types import Mesh
 
 __all__ = ["normalized_density", "smooth_face_scalar", "absolute_mean_curvature", "curvature_density",
            "face_density_from_vertices", "colors_to_density", "predicted_quads", "quad_density",
@@ -55,7 +57,7 @@ DENSITY_DETREND = 2.0
 MAX_DENSITY_RATIO = 16.0
 
 
-def normalized_density(V, F, density) -> np.ndarray:
+def normalized_density(V: np.ndarray, F: np.ndarray, density: np.ndarray) -> np.ndarray:
     """``density`` (m,) divided by its area-weighted mean, clamped to a ratio of
     :data:`MAX_DENSITY_RATIO` between its largest and smallest value.
 
@@ -75,14 +77,15 @@ def normalized_density(V, F, density) -> np.ndarray:
     return d / (np.sum(area * d) / area.sum())
 
 
-def predicted_quads(V, F, h: float, density=None) -> float:
+def predicted_quads(V: np.ndarray, F: np.ndarray, h: float, density: np.ndarray | None = None) -> float:
     """``sum_f area_f d_f / h**2``: the quads of edge ``h / sqrt(d_f)`` that cover the surface."""
     area = face_areas(V, F)
     d = np.ones(len(F)) if density is None else np.asarray(density, dtype=np.float64)
     return float(np.sum(area * d) / h**2)
 
 
-def smooth_face_scalar(V, F, x, length: float, topo=None) -> np.ndarray:
+def smooth_face_scalar(V: np.ndarray, F: np.ndarray, x: np.ndarray, length: float,
+                       topo: EdgeTopology | None = None) -> np.ndarray:
     """Heat diffusion of a per-face scalar ``x`` (m,) over about ``length``: solves
     ``(M + length**2 L) y = M x`` with ``M`` the face areas and ``L`` the dual-graph Laplacian of
     :func:`crosslift.core.geometry.dual_edge_weights` (the cotangent-like weights ``|e| / |e*|``)."""
@@ -101,7 +104,7 @@ def smooth_face_scalar(V, F, x, length: float, topo=None) -> np.ndarray:
     return spla.spsolve(A, area * x)
 
 
-def absolute_mean_curvature(V, F, topo=None) -> np.ndarray:
+def absolute_mean_curvature(V: np.ndarray, F: np.ndarray, topo: EdgeTopology | None = None) -> np.ndarray:
     """Per-face absolute mean curvature (m,) float64, 1 / length: every interior edge gives
     ``|e| |theta_e| / 4`` (half its integrated mean curvature ``|e| theta_e / 2``) to each of its
     two faces, divided by the face area (a sphere of radius r: 1 / r on average)."""
@@ -114,7 +117,8 @@ def absolute_mean_curvature(V, F, topo=None) -> np.ndarray:
     return per_face / np.maximum(face_areas(V, F), 1e-300)
 
 
-def curvature_density(V, F, h: float, adaptive: float, topo=None) -> np.ndarray:
+def curvature_density(V: np.ndarray, F: np.ndarray, h: float, adaptive: float,
+                      topo: EdgeTopology | None = None) -> np.ndarray:
     """Adaptive size: density ``(1 + k_f / k_mean) ** (2 A)`` (m,), with ``k`` the absolute mean
     curvature smoothed over one quad edge ``h`` and ``k_mean`` its area-weighted mean; the edge
     length goes down as ``(1 + k / k_mean) ** -A``. ``A = 0`` gives 1 everywhere; ``A = 1`` lets
@@ -139,7 +143,8 @@ def curvature_density(V, F, h: float, adaptive: float, topo=None) -> np.ndarray:
     return np.minimum(d, d.min() * (1.0 + 3.0 * adaptive) ** 2)
 
 
-def face_density_from_vertices(V, F, values, h: float | None = None, topo=None) -> np.ndarray:
+def face_density_from_vertices(V: np.ndarray, F: np.ndarray, values: np.ndarray, h: float | None = None,
+                               topo: EdgeTopology | None = None) -> np.ndarray:
     """Per-face density (m,) from a per-vertex one (n,): the geometric mean of the three corners,
     smoothed (in log space) over ``h`` when given.
 
@@ -161,7 +166,7 @@ def face_density_from_vertices(V, F, values, h: float | None = None, topo=None) 
     return np.exp(logd)
 
 
-def colors_to_density(colors) -> np.ndarray:
+def colors_to_density(colors: np.ndarray) -> np.ndarray:
     """Painted density of vertex colours (n, 3 or 4), RGB in 0..1 (or 0..255 integers): ``4 **
     (R - B)``, as ZRemesher's polypaint: red paints 4x the quads per area, blue a quarter, and
     white, grey and black leave the size as it is."""
@@ -174,7 +179,8 @@ def colors_to_density(colors) -> np.ndarray:
     return 4.0 ** (c[:, 0] - c[:, 2])
 
 
-def quad_density(V, F, h: float, adaptive: float = 0.0, painted=None) -> np.ndarray | None:
+def quad_density(V: np.ndarray, F: np.ndarray, h: float, adaptive: float = 0.0,
+                 painted: np.ndarray | None = None) -> np.ndarray | None:
     """The density the seamless map follows (m,), normalised (:func:`normalized_density`): the
     painted per-face density (or 1) times the adaptive one (:func:`curvature_density`). None
     when both are off (uniform quads, the map exactly as without a density)."""
@@ -189,7 +195,7 @@ def quad_density(V, F, h: float, adaptive: float = 0.0, painted=None) -> np.ndar
 VERTEX_COLORS = "vertex-colors"
 
 
-def painted_vertex_density(mesh, spec) -> np.ndarray | None:
+def painted_vertex_density(mesh: Mesh, spec: str | os.PathLike | np.ndarray | None) -> np.ndarray | None:
     """The painted density (n,) at the vertices of ``mesh`` (a :class:`crosslift.mesh.types.Mesh`)
     from ``spec``: None (no painting), ``"vertex-colors"`` (``mesh.vertex_colors``, else the colours
     of the file ``mesh.source``, through :func:`colors_to_density`), a path (a ``.npy`` or text
@@ -208,8 +214,9 @@ def painted_vertex_density(mesh, spec) -> np.ndarray | None:
     n = len(mesh.V)
     vmap = np.asarray(mesh.vertex_map, dtype=np.int64)
     if isinstance(spec, str) and spec == VERTEX_COLORS:
-        if getattr(mesh, "vertex_colors", None) is not None:
-            values = colors_to_density(mesh.vertex_colors)
+        colors = getattr(mesh, "vertex_colors", None)
+        if colors is not None:
+            values = colors_to_density(colors)
             per_input = False
         elif mesh.source:
             values, per_input = colors_to_density(read_vertex_colors(mesh.source)), True
@@ -234,7 +241,7 @@ def painted_vertex_density(mesh, spec) -> np.ndarray | None:
     return values
 
 
-def density_turning(V, F, density, topo=None) -> np.ndarray:
+def density_turning(V: np.ndarray, F: np.ndarray, density: np.ndarray, topo: EdgeTopology | None = None) -> np.ndarray:
     """The frame turning a density asks for across the interior edges (l_i,) float64, in the order
     of ``flatnonzero(topo.interior)``: with the log-scale ``sigma = log(density) / 2`` at the
     vertices (area-weighted over their faces), Cauchy-Riemann (a map ``grad u = e^sigma X`` is
@@ -251,7 +258,7 @@ def density_turning(V, F, density, topo=None) -> np.ndarray:
     return (sigma[topo.edges[ei, 1]] - sigma[topo.edges[ei, 0]]) / dual_edge_weights(V, F, topo)
 
 
-def smallest_eigenvalue(L, M, iterations: int = 12) -> float:
+def smallest_eigenvalue(L: Any, M: np.ndarray, iterations: int = 12) -> float:
     """About the smallest eigenvalue of ``L x = mu diag(M) x`` (``L`` Hermitian positive
     semi-definite): the Rayleigh quotient after ``iterations`` inverse iterations with one
     factorization of ``L + 1e-6 mean(diag L) M`` (an upper bound of the eigenvalue, within a few
@@ -267,8 +274,9 @@ def smallest_eigenvalue(L, M, iterations: int = 12) -> float:
     return max(float(np.real(np.vdot(x, L @ x))), 0.0)
 
 
-def density_adapted_field(V, F, power, density, h: float, weight: float = ADAPT_WEIGHT, shift: float = ADAPT_SHIFT,
-                          topo=None) -> np.ndarray:
+def density_adapted_field(V: np.ndarray, F: np.ndarray, power: np.ndarray, density: np.ndarray, h: float,
+                          weight: float = ADAPT_WEIGHT, shift: float = ADAPT_SHIFT,
+                          topo: EdgeTopology | None = None) -> np.ndarray:
     """A cross field (m,) unit complex128 that turns as ``density`` asks (:func:`density_turning`)
     while keeping what it can of ``power``.
 

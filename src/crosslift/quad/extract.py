@@ -32,6 +32,7 @@ The walk is vectorised over all corners at once (one numpy pass per triangle cro
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.sparse import coo_matrix
@@ -40,6 +41,7 @@ from scipy.sparse.csgraph import connected_components
 from crosslift.core.topology import edge_topology
 from crosslift.evaluate.quality import face_scaled_jacobian
 from crosslift.field.constraints import sharp_edges
+from crosslift.progress import Deadline
 from crosslift.quad.quadmesh import QuadMesh, check_quad_mesh
 from crosslift.quad.relax import ClosestPoints, relax_quads, square_quads, untangle_quads
 from crosslift.quad.repair import (
@@ -52,6 +54,9 @@ from crosslift.quad.repair import (
     remove_valence_two,
     split_pinched_vertices,
 )
+
+if TYPE_CHECKING:
+    from crosslift.quad.seamless import Parameterization
 
 
 def barycentric(q, p):
@@ -538,9 +543,9 @@ def improve_quads(Vq, Q, V, F, vkey, roles, relax_iterations, polish, boundary_c
     return Vq
 
 
-def extract_quads(param, snap: float = 1e-6, relax_iterations: int = 10,
+def extract_quads(param: Parameterization, snap: float = 1e-6, relax_iterations: int = 10,
                   sharp_angle: float = 60.0, polish: float = 0.98, boundary_corner: float = 30.0,
-                  polish_rounds: int = 20, square_sweeps: int | None = None, deadline=None,
+                  polish_rounds: int = 20, square_sweeps: int | None = None, deadline: Deadline | None = None,
                   keep_areas: float = KEEP_AREAS) -> QuadMesh:
     """Extract the quads of an integer-grid map.
 

@@ -36,7 +36,7 @@ def available_memory() -> int | None:
     return None
 
 
-def check_memory(n_faces: int, available: int | None = None):
+def check_memory(n_faces: int, available: int | None = None) -> tuple[bool, int, int]:
     """(fits, needed bytes, available bytes) for a solve of ``n_faces`` triangles; fits is
     True when the available memory is unknown."""
     need = solve_memory(n_faces)

@@ -50,7 +50,7 @@ class QuadMesh:
     attributes: object = None
 
 
-def check_quad_mesh(Q, n_vertices: int) -> dict:
+def check_quad_mesh(Q: np.ndarray, n_vertices: int) -> dict:
     """Manifoldness and orientation of a quad mesh.
 
     Parameters
@@ -89,7 +89,7 @@ def check_quad_mesh(Q, n_vertices: int) -> dict:
                 misoriented_edges=misoriented, nonmanifold_vertices=nonman_v, manifold=em and orr and vm)
 
 
-def face_components(F, n_vertices: int) -> np.ndarray:
+def face_components(F: np.ndarray, n_vertices: int) -> np.ndarray:
     """(m,) int64 connected component (through shared vertices) of every face of ``F``."""
     F = np.asarray(F, dtype=np.int64)
     m = len(F)
@@ -99,7 +99,7 @@ def face_components(F, n_vertices: int) -> np.ndarray:
     return label.astype(np.int64)
 
 
-def uncovered_components(F, n_vertices: int, q: QuadMesh) -> list[np.ndarray]:
+def uncovered_components(F: np.ndarray, n_vertices: int, q: QuadMesh) -> list[np.ndarray]:
     """The faces of every input component that no quad vertex lies on (components smaller than
     a quad, which the extraction leaves out), as one (k,) int64 array of face indices each."""
     label = face_components(F, n_vertices)

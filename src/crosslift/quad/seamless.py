@@ -45,7 +45,9 @@ box diagonal, as the number of quad edges per bounding-box diagonal: the target 
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
@@ -433,7 +435,7 @@ def edge_transitions(topo, loc, cm, matching, cuv):
     return neighbor, neighbor_edge, erot, etr, float(err.max()) if len(err) else 0.0
 
 
-def checked_input(V, F, power_field):
+def checked_input(V: np.ndarray, F: np.ndarray, power_field: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(V, F, P4)`` as float64 / int64 / complex128 arrays, or an :class:`InputError`."""
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)
@@ -449,7 +451,8 @@ def checked_input(V, F, power_field):
     return V, F, P4
 
 
-def prepare_field(V, F, P4, h, boundary_alignment, dipole_radius, fixed=None):
+def prepare_field(V: np.ndarray, F: np.ndarray, P4: np.ndarray, h: float, boundary_alignment: bool,
+                  dipole_radius: float, fixed: np.ndarray | None = None) -> tuple[np.ndarray, int]:
     """The field at the scale of the quads: turned to the boundary, close dipoles removed
     (:mod:`crosslift.quad.prepare`), the faces ``fixed`` (on feature edges) left as they are.
     Returns ``(P4, n_dipoles)``."""
@@ -510,11 +513,12 @@ def build_seamless_system(V, F, topo, loc, comb, cm, sing, h, collapse_radius, c
     return system, info
 
 
-def parameterize(V, F, power_field, scale: float | None = None, target_quads: int | None = None,
-                 time_limit: float | None = 600.0, curl_reduction: bool = True, stiffening_iterations: int = 5,
-                 h: float | None = None, progress=None, collapse_radius: float = 0.5, dipole_radius: float = 1.0,
-                 boundary_alignment: bool = True, deadline: Deadline | None = None,
-                 feature_edges=None, density=None, adapt_field: bool = False,
+def parameterize(V: np.ndarray, F: np.ndarray, power_field: np.ndarray, scale: float | None = None,
+                 target_quads: int | None = None, time_limit: float | None = 600.0, curl_reduction: bool = True,
+                 stiffening_iterations: int = 5, h: float | None = None, progress: Callable[[str], Any] | None = None,
+                 collapse_radius: float = 0.5, dipole_radius: float = 1.0, boundary_alignment: bool = True,
+                 deadline: Deadline | None = None, feature_edges: np.ndarray | None = None,
+                 density: np.ndarray | None = None, adapt_field: bool = False,
                  rounding_stop_share: float = ROUNDING_STOP_SHARE) -> Parameterization:
     """Seamless integer-grid map of a cross field (MIQ, Bommes et al. 2009; CrossLift Sec. 4.1).
 

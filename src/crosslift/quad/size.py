@@ -12,7 +12,7 @@ from crosslift.core.topology import edge_topology
 from crosslift.errors import InputError
 
 
-def quad_size(V, F, s: float = 16.0) -> float:
+def quad_size(V: np.ndarray, F: np.ndarray, s: float = 16.0) -> float:
     """The paper's gradient size ``g = s sqrt(k / sqrt(A))`` (CrossLift appendix, "Quad
     Extraction Scale").
 
@@ -88,14 +88,15 @@ def _measures(V, F) -> tuple[float, float, float]:
     return value
 
 
-def total_curvature_and_area(V, F) -> tuple[float, float]:
+def total_curvature_and_area(V: np.ndarray, F: np.ndarray) -> tuple[float, float]:
     """``k``, the sum over interior edges of length times |dihedral angle|, and the area ``A``
     of the mesh (the two numbers of :func:`quad_size`), remembered for the last few meshes."""
     k, A, _ = _measures(V, F)
     return k, A
 
 
-def target_edge_length(V, F, scale: float | None = None, target_quads: int | None = None) -> float:
+def target_edge_length(V: np.ndarray, F: np.ndarray, scale: float | None = None,
+                       target_quads: int | None = None) -> float:
     """Target quad edge length ``h``: ``sqrt(A / N)`` for a quad count ``N``, otherwise
     ``diagonal / quad_size(V, F, scale)`` (scale 16 when not given)."""
     V = np.asarray(V, dtype=np.float64)
@@ -108,7 +109,7 @@ def target_edge_length(V, F, scale: float | None = None, target_quads: int | Non
     return diag / g
 
 
-def estimated_quads(V, F, scale: float | None = None, target_quads: int | None = None) -> float:
+def estimated_quads(V: np.ndarray, F: np.ndarray, scale: float | None = None, target_quads: int | None = None) -> float:
     """About how many quads a quad size gives: ``A / h**2`` for the target edge length ``h`` of
     :func:`target_edge_length` (``target_quads`` itself when given). Cheap (one pass over the
     edges), so a size that cannot fit is refused before the field and the map are computed."""

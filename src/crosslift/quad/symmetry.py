@@ -144,8 +144,8 @@ def close_plane_notches(Q, k, on, copy):
     return np.vstack([Q, np.asarray(new, dtype=np.int64)]), len(new)
 
 
-def mirror_quads(q: QuadMesh, plane: MirrorPlane, V, F, parent, tol: float, plane_segments=None,
-                 other_segments=None) -> QuadMesh:
+def mirror_quads(q: QuadMesh, plane: MirrorPlane, V: np.ndarray, F: np.ndarray, parent: np.ndarray, tol: float,
+                 plane_segments: np.ndarray | None = None, other_segments: np.ndarray | None = None) -> QuadMesh:
     """The quads of the half ``q`` and their mirror image, welded on the plane.
 
     Parameters
@@ -258,7 +258,8 @@ def untangle_symmetric(Vq, Q, on, mirror_of, plane: MirrorPlane, V, F, plane_seg
     return out, True
 
 
-def hole_vertices(Vq, Q, boundary_segments, plane: MirrorPlane, tol: float) -> np.ndarray:
+def hole_vertices(Vq: np.ndarray, Q: np.ndarray, boundary_segments: np.ndarray | None, plane: MirrorPlane,
+                  tol: float) -> np.ndarray:
     """(k,) bool boundary vertices of the mirrored quads farther than ``tol`` from the input's
     boundary (``boundary_segments`` of the half and their mirror image; none on a closed input).
 
@@ -278,7 +279,7 @@ def hole_vertices(Vq, Q, boundary_segments, plane: MirrorPlane, tol: float) -> n
     return out
 
 
-def plane_quad_edges(Vq, Q, plane: MirrorPlane, tol: float) -> np.ndarray:
+def plane_quad_edges(Vq: np.ndarray, Q: np.ndarray, plane: MirrorPlane, tol: float) -> np.ndarray:
     """Undirected quad edges (p, 2) with both ends within ``tol`` of the plane."""
     Q = np.asarray(Q, dtype=np.int64)
     e = np.sort(np.stack([Q.ravel(), np.roll(Q, -1, axis=1).ravel()], axis=1), axis=1)
@@ -287,7 +288,7 @@ def plane_quad_edges(Vq, Q, plane: MirrorPlane, tol: float) -> np.ndarray:
     return e[near[e[:, 0]] & near[e[:, 1]]]
 
 
-def quad_mirror_error(Vq, Q, plane: MirrorPlane) -> float:
+def quad_mirror_error(Vq: np.ndarray, Q: np.ndarray, plane: MirrorPlane) -> float:
     """How far the quads are from their mirror image, over the diagonal of the quads: the
     largest distance of a mirrored vertex from the nearest vertex, or 1.0 when the mirrored quads
     are not the same faces (a mirrored quad whose vertices are not the nearest ones of a quad)."""

@@ -34,14 +34,16 @@ Where the input is already small the working mesh is not made: nothing changes.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import igl
 import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from crosslift.core.geometry import face_areas, tangent_basis, to_complex, to_world
+from crosslift.core.geometry import Basis, face_areas, tangent_basis, to_complex, to_world
 from crosslift.core.topology import edge_topology
 from crosslift.errors import DependencyError, MeshError
 from crosslift.field.constraints import sharp_edges
@@ -86,7 +88,7 @@ def working_face_count(n_quads: float, triangles_per_quad: float = TRIANGLES_PER
     return int(max(2000, round(triangles_per_quad * n_quads)))
 
 
-def topology_signature(V, F) -> tuple[int, int, int]:
+def topology_signature(V: np.ndarray, F: np.ndarray) -> tuple[int, int, int]:
     """(Euler characteristic, connected components, boundary loops) of a triangle mesh."""
 
     F = np.asarray(F, dtype=np.int64)
@@ -147,12 +149,13 @@ def _simplify_with(method, V, F, target):
     return np.asarray(Vw, dtype=np.float64), np.asarray(Fw, dtype=np.int64)
 
 
-def tried_line(tried, method: str) -> str:
+def tried_line(tried: list, method: str) -> str:
     """The line that says which simplifiers were passed over (and why) and which was used."""
     return f"working mesh: {'; '.join(tried)}; used {method}"
 
 
-def simplify_mesh(V, F, target_faces: int, methods=METHODS, closest=None, progress=None) -> WorkingMesh:
+def simplify_mesh(V: np.ndarray, F: np.ndarray, target_faces: int, methods: Sequence[str] = METHODS,
+                  closest: ClosestPoints | None = None, progress: Callable[[str], Any] | None = None) -> WorkingMesh:
     """Simplify ``(V, F)`` to about ``target_faces`` triangles, keeping its topology.
 
     Parameters
@@ -258,7 +261,8 @@ def _unit_powers(d, n_from, n_to, bx, by, n):
     return (z / np.maximum(np.abs(z), 1e-300)) ** n
 
 
-def carry_field_to_finer(Vc, Fc, power, V, F, n: int = 4, frames=None):
+def carry_field_to_finer(Vc: np.ndarray, Fc: np.ndarray, power: np.ndarray, V: np.ndarray, F: np.ndarray, n: int = 4,
+                         frames: Basis | None = None) -> np.ndarray:
     """Carry a unit n-RoSy power field from a coarser copy ``(Vc, Fc)`` to the finer mesh
     ``(V, F)`` it was made from: each face takes the cross of the copy face closest to its
     centre, turned into its plane. Cheaper than :func:`transfer_field` in this direction (one
@@ -275,7 +279,8 @@ def carry_field_to_finer(Vc, Fc, power, V, F, n: int = 4, frames=None):
     return _unit_powers(d[pick], nc[pick], nrm, bx, by, n)
 
 
-def transfer_field(V, F, power, Vw, Fw, n: int = 4, closest_input=None):
+def transfer_field(V: np.ndarray, F: np.ndarray, power: np.ndarray, Vw: np.ndarray, Fw: np.ndarray, n: int = 4,
+                   closest_input: ClosestPoints | None = None) -> np.ndarray:
     """Carry a unit n-RoSy power field from ``(V, F)`` to the working mesh ``(Vw, Fw)``.
 
     Parameters
@@ -308,13 +313,13 @@ def transfer_field(V, F, power, Vw, Fw, n: int = 4, closest_input=None):
     return acc / np.maximum(np.abs(acc), 1e-300)
 
 
-def project_to_surface(P, closest):
+def project_to_surface(P: np.ndarray, closest: ClosestPoints) -> tuple[np.ndarray, np.ndarray]:
     """Closest points (p, 3) on the input surface and the input face of each, (p,)."""
     _, fi, C = closest.closest_faces(P)
     return np.asarray(C, dtype=np.float64), fi
 
 
-def quad_count(V, F, h: float) -> float:
+def quad_count(V: np.ndarray, F: np.ndarray, h: float) -> float:
     """Quads of edge ``h`` that cover the surface."""
     return float(face_areas(V, F).sum() / (h * h))
 
