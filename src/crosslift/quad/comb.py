@@ -15,6 +15,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import breadth_first_order, connected_components
 
 from crosslift.core.geometry import angle_defect
+from crosslift.core.topology import EdgeTopology
 from crosslift.errors import SolveError
 
 
@@ -44,7 +45,7 @@ class CombedField:
     n_components: int
 
 
-def path_sums(parent, delta):
+def path_sums(parent: np.ndarray, delta: np.ndarray) -> np.ndarray:
     """Sum of ``delta`` over every node and its ancestors up to its root (``parent[root] ==
     root``, ``delta[root] == 0``), by pointer doubling: log(depth) numpy passes."""
     acc = np.asarray(delta, dtype=np.int64).copy()
@@ -55,7 +56,8 @@ def path_sums(parent, delta):
     return acc
 
 
-def quarter_turns(X, f0, f1, ef, eg):
+def quarter_turns(X: np.ndarray, f0: np.ndarray, f1: np.ndarray, ef: np.ndarray, eg: np.ndarray) -> tuple[np.ndarray,
+                  np.ndarray]:
     """Transported angle difference of ``X`` across the edges ``(f0, f1)`` as quarter turns ``k``
     (unreduced) and rest ``rho``: ``conj(X_f1) e_g X_f0 conj(e_f) = i^k exp(i rho)`` (MIQ's period jump)."""
     w = np.conj(X[f1]) * eg * X[f0] * np.conj(ef)
@@ -63,7 +65,7 @@ def quarter_turns(X, f0, f1, ef, eg):
     return kq, np.angle(w * (1j ** (-kq)))
 
 
-def dual_spanning_forest(f0, f1, m):
+def dual_spanning_forest(f0: np.ndarray, f1: np.ndarray, m: int) -> tuple[np.ndarray, np.ndarray, int]:
     """Breadth-first spanning tree of the dual graph of every component.
 
     Returns ``(parent, is_tree, n_components)``: the parent face of every face (itself at a
@@ -93,7 +95,7 @@ def dual_spanning_forest(f0, f1, m):
     return parent, is_tree, n_comp
 
 
-def comb_field(P4, f0, f1, ef, eg):
+def comb_field(P4: np.ndarray, f0: np.ndarray, f1: np.ndarray, ef: np.ndarray, eg: np.ndarray) -> CombedField:
     """Comb the cross field ``P4 = u**4`` (m,) so that the matching is 0 across the dual
     spanning tree (MIQ, Bommes et al. 2009: period jumps fixed to 0 on a tree).
 
@@ -142,7 +144,8 @@ class Singularities:
         return np.flatnonzero(self.singular)
 
 
-def find_singularities(V, F, topo, ei, rho):
+def find_singularities(V: np.ndarray, F: np.ndarray, topo: EdgeTopology, ei: np.ndarray,
+                       rho: np.ndarray) -> Singularities:
     """Singular vertices of a combed field from the rests ``rho`` of its interior edges ``ei``.
 
     Discrete Poincaré–Hopf (Ray, Vallet, Li, Lévy 2008, "N-symmetry direction field design"):

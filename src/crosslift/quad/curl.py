@@ -8,9 +8,11 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from crosslift.core.geometry import dual_edge_weights, face_areas
+from crosslift.core.topology import EdgeTopology
 
 
-def conformal_scale(V, F, topo, ei, rho, clamp: float = 4.0):
+def conformal_scale(V: np.ndarray, F: np.ndarray, topo: EdgeTopology, ei: np.ndarray, rho: np.ndarray,
+                    clamp: float = 4.0) -> np.ndarray:
     """Per-face isotropic scale ``exp(sigma)`` that makes the scaled cross field as close to
     curl free as a scale can (a linear stand-in for curl reduction, Meekes and Vaxman 2021).
 

@@ -15,6 +15,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
+from crosslift.core.topology import EdgeTopology
+
 
 @dataclass
 class CutMesh:
@@ -46,7 +48,7 @@ class CutMesh:
         return len(self.copy_vertex)
 
 
-def local_edge_index(F, topo):
+def local_edge_index(F: np.ndarray, topo: EdgeTopology) -> np.ndarray:
     """``loc[e, side]``: local index of edge e in face ``edge_faces[e, side]`` (-1 if none)."""
     m = len(F)
     loc = np.full((len(topo.edges), 2), -1, dtype=np.int64)
@@ -57,7 +59,7 @@ def local_edge_index(F, topo):
     return loc
 
 
-def cut_graph(topo, is_tree, matching, keep_end):
+def cut_graph(topo: EdgeTopology, is_tree: np.ndarray, matching: np.ndarray, keep_end: np.ndarray) -> np.ndarray:
     """(l,) bool cut edges: the interior edges the dual tree does not cross plus the boundary,
     with dangling branches pruned unless their end is in ``keep_end`` (n,) bool (singular and
     boundary vertices); MIQ, Bommes et al. 2009 (cut graph).
@@ -85,7 +87,7 @@ def cut_graph(topo, is_tree, matching, keep_end):
     return cut
 
 
-def cut_open(F, topo, loc, cut):
+def cut_open(F: np.ndarray, topo: EdgeTopology, loc: np.ndarray, cut: np.ndarray) -> CutMesh:
     """Cut the mesh along ``cut``: corners joined across non-cut interior edges are one cut-mesh
     vertex (a connected component of the corner graph). Returns a :class:`CutMesh`."""
     m = len(F)

@@ -3,30 +3,37 @@ relaxation of the badly shaped quads and a local search that untangles (or polis
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
+from typing import Any, TypeAlias
+
 import igl
 import numpy as np
 import scipy.sparse as sp
 
 from crosslift.core.geometry import cross3, dot3
 from crosslift.evaluate.quality import face_scaled_jacobian
+from crosslift.progress import Deadline
+
+#: closest points on a surface (or a boundary): (p, 3) points to (p, 3) points
+Projector: TypeAlias = Callable[[np.ndarray], np.ndarray]
 
 
 class ClosestPoints:
     """Closest points on triangles (or segments) ``(V, F)``, with one libigl AABB tree built
     once for the many queries of the relaxation and untangling rounds."""
 
-    def __init__(self, V, F):
+    def __init__(self, V: np.ndarray, F: np.ndarray) -> None:
         self.V = np.asarray(V, dtype=np.float64)
         self.F = np.asarray(F, dtype=np.int64)
         self.tree = igl.AABB()
         self.tree.init(self.V, self.F)
 
-    def squared_distance(self, P):
+    def squared_distance(self, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Squared distances (p,) and closest points (p, 3) of the points ``P``."""
         d2, _, C = self.tree.squared_distance(self.V, self.F, np.asarray(P, dtype=np.float64).reshape(-1, 3))
         return d2, C
 
-    def closest_faces(self, P):
+    def closest_faces(self, P: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Squared distances (p,), closest triangles (p,) int64 and closest points (p, 3)."""
         d2, idx, C = self.tree.squared_distance(self.V, self.F, np.asarray(P, dtype=np.float64).reshape(-1, 3))
         return d2, np.asarray(idx, dtype=np.int64).ravel(), C
@@ -35,12 +42,12 @@ class ClosestPoints:
         return self.squared_distance(P)[1]
 
 
-def closest_of(V, F, closest):
+def closest_of(V: np.ndarray, F: np.ndarray, closest: Projector | None) -> Projector:
     """``closest`` when given, else a new :class:`ClosestPoints` of ``(V, F)``."""
     return closest if closest is not None else ClosestPoints(V, F)
 
 
-def edge_adjacency(Q, k):
+def edge_adjacency(Q: np.ndarray, k: int) -> Any:
     """(k, k) float64 CSR: 1 between grid vertices joined by a quad edge."""
     a = Q.ravel()
     b = np.roll(Q, -1, axis=1).ravel()
@@ -48,7 +55,7 @@ def edge_adjacency(Q, k):
     return ((A + A.T) > 0).astype(np.float64).tocsr()
 
 
-def quad_vertex_normals(Vq, Q):
+def quad_vertex_normals(Vq: np.ndarray, Q: np.ndarray) -> np.ndarray:
     """(k, 3) unit vertex normals: quad normals (diagonal cross products) summed per vertex."""
     nq = np.cross(Vq[Q[:, 2]] - Vq[Q[:, 0]], Vq[Q[:, 3]] - Vq[Q[:, 1]])
     nv = np.zeros_like(Vq)
@@ -73,8 +80,9 @@ def undo_worse(Vq, Vprev, Q, sj_prev):
         Vq[back] = Vprev[back]
 
 
-def relax_quads(Vq, Q, V, F, fixed=None, iterations: int = 10, step: float = 0.5, rings: int = 2,
-                threshold: float = 0.95, closest=None, deadline=None):
+def relax_quads(Vq: np.ndarray, Q: np.ndarray, V: np.ndarray, F: np.ndarray, fixed: np.ndarray | None = None,
+                iterations: int = 10, step: float = 0.5, rings: int = 2, threshold: float = 0.95,
+                closest: Projector | None = None, deadline: Deadline | None = None) -> np.ndarray:
     """Tangential smoothing of the badly shaped part of a quad mesh, kept on the input surface.
 
     The vertices of quads whose minimum corner scaled Jacobian is below ``threshold``, grown by
@@ -196,8 +204,9 @@ def best_positions(Vq, Q, Mq, S, sj, C, objective, gain):
     return best_pos
 
 
-def untangle_quads(Vq, Q, V, F, fixed=None, threshold: float = 0.5, rounds: int = 40, seed: int = 0,
-                   objective: str = "min", gain: float = 1e-3, closest=None, deadline=None):
+def untangle_quads(Vq: np.ndarray, Q: np.ndarray, V: np.ndarray, F: np.ndarray, fixed: np.ndarray | None = None,
+                   threshold: float = 0.5, rounds: int = 40, seed: int = 0, objective: str = "min", gain: float = 1e-3,
+                   closest: Projector | None = None, deadline: Deadline | None = None) -> np.ndarray:
     """Move the vertices of the worst quads to where the worst of their quads is best.
 
     Laplacian smoothing cannot open every badly shaped quad (a quad between two adjacent
@@ -259,7 +268,7 @@ def untangle_quads(Vq, Q, V, F, fixed=None, threshold: float = 0.5, rounds: int 
     return Vq
 
 
-def soft_minimum(x, beta):
+def soft_minimum(x: np.ndarray, beta: float) -> np.ndarray:
     """Smooth minimum ``-log(sum exp(-beta x)) / beta`` over the last axis of ``x``: a quad's
     score whose gradient moves every nearly-worst corner, not only the worst."""
     m = x.min(-1, keepdims=True)
@@ -371,7 +380,7 @@ class VertexStar:
         return np.minimum.reduceat(values, self.start, axis=1)
 
 
-def quad_areas_of(Vq, Q):
+def quad_areas_of(Vq: np.ndarray, Q: np.ndarray) -> np.ndarray:
     """(q,) areas of quads: half the norm of their vector area ``(P2 - P0) x (P3 - P1)``."""
     P = Vq[Q]
     N = cross3(P[:, 2] - P[:, 0], P[:, 3] - P[:, 1])
@@ -429,9 +438,11 @@ def squaring_moves(Vq, star, S, frames, L, slide, project, beta, gain, floor, st
     return np.where(take[:, None], Pb, P0), gained
 
 
-def square_quads(Vq, Q, V, F, fixed=None, slide=None, sweeps: int = 10, beta: float = 100.0,
-                 floor: float = 0.9, gain: float = 1e-6, wake: float = 1e-4, steps=(0.15, 0.05, 0.015),
-                 closest=None, on_boundary=None, deadline=None, keep_areas: float | None = None):
+def square_quads(Vq: np.ndarray, Q: np.ndarray, V: np.ndarray, F: np.ndarray, fixed: np.ndarray | None = None,
+                 slide: np.ndarray | None = None, sweeps: int = 10, beta: float = 100.0, floor: float = 0.9,
+                 gain: float = 1e-6, wake: float = 1e-4, steps: Sequence[float] = (0.15, 0.05, 0.015),
+                 closest: Projector | None = None, on_boundary: Projector | None = None,
+                 deadline: Deadline | None = None, keep_areas: float | None = None) -> np.ndarray:
     """Corner-angle optimization of a quad mesh on the input surface (CrossLift's own step).
 
     Laplacian smoothing and the parallelogram points of :func:`untangle_quads` aim every corner
