@@ -58,6 +58,7 @@ def test_torus_field_follows_the_principal_directions():
     assert fr.diagnostics["singularities"]["positive"] == 0
 
 
+@pytest.mark.slow
 def test_sphere_gets_the_smoothest_field():
     s = trimesh.creation.icosphere(4)
     m = from_arrays(s.vertices, s.faces)

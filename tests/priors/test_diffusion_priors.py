@@ -24,6 +24,9 @@ from crosslift.priors.diffusion_common import generation_size, seed_for  # noqa:
 from crosslift.priors.prompts import FLUX_PROMPT  # noqa: E402
 from crosslift.views.render import ViewInputs  # noqa: E402
 
+# the real diffusers pipelines run (tiny ones, on the CPU): 1 to 60 s a test
+pytestmark = pytest.mark.slow
+
 H, W = 24, 40  # view size; generated at 32 px on the long side
 
 
@@ -162,7 +165,6 @@ def test_generation_size_keeps_aspect_on_the_latent_grid():
 
 
 # --- flux ----------------------------------------------------------------------------------------------
-@pytest.mark.slow
 def test_flux_depth_maps_reach_the_controlnet():
     pipe = tiny_flux(hint_block=True)
     seen = []
@@ -426,7 +428,6 @@ def test_views_of_different_sizes_are_generated_in_their_own_batches():
     assert sorted(c.shape for c in seen) == [(2, 3, 32, 20), (4, 3, 20, 32)]
 
 
-@pytest.mark.slow
 def test_field_command_with_sd_prior_reuses_generated_images(tmp_path, capsys):
     """The whole chain from the command line with a (tiny, local) SD ControlNet, twice."""
     import trimesh

@@ -24,7 +24,8 @@ from studio_helpers import (
     stop_studio,
 )
 
-pytestmark = pytest.mark.browser
+# a real chromium drives the page: 2 to 20 s a test
+pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
 RES = 256
 
