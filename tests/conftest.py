@@ -22,7 +22,7 @@ SHARED_MESHES = Path(os.environ.get("CROSSLIFT_SHARED_MESHES")
 def shared_meshes() -> Path:
     """The shared mesh folder; skips the test where it is absent."""
     if not SHARED_MESHES.is_dir():
-        pytest.skip(f"../shared/meshes is absent: {SHARED_MESHES} holds the shared test meshes (bunny, "
-                    "fertility, woody, 3holes, ...); put the shared set beside the repository or name "
-                    "its folder in CROSSLIFT_SHARED_MESHES")
+        pytest.skip(f"../shared/meshes is absent (looked for {SHARED_MESHES}): this test needs the shared "
+                    "test meshes (bunny, fertility, woody, 3holes, ...); put the shared set beside the "
+                    "repository or name its folder in CROSSLIFT_SHARED_MESHES")
     return SHARED_MESHES
