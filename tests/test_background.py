@@ -7,18 +7,21 @@ import os
 import subprocess
 import sys
 import threading
-import time
 
 import numpy as np
 import pytest
+import quad.test_working_mesh as working_mesh_tests
 import trimesh
+from quad.test_working_mesh import torus
 
 from crosslift.background import Ahead, BackgroundError
 from crosslift.errors import MeshError
 from crosslift.pipeline import mesh_quads, working_key, working_mesh_ahead
 from crosslift.progress import Progress
 from crosslift.quad.working_mesh import simplify_mesh
-from quad.test_working_mesh import torus, torus_field  # noqa: F401 - torus_field is a fixture
+
+# the module-scoped fixture of the working-mesh tests, used here by its name
+torus_field = working_mesh_tests.torus_field
 
 
 def fail(message):
@@ -82,6 +85,7 @@ def test_without_fork_the_work_runs_when_asked(monkeypatch):
     assert not a.forked and a.result() == 81
 
 
+@pytest.mark.slow
 def test_the_working_mesh_made_ahead_gives_the_same_quads(torus_field):
     m, fr = torus_field
     opts = dict(working_mesh="on", triangles_per_quad=4, quads=300)
@@ -109,6 +113,7 @@ def test_a_working_mesh_made_for_another_mesh_is_not_used(torus_field):
         stale.result()  # stopped, not waited for
 
 
+@pytest.mark.slow
 def test_run_overlaps_the_working_mesh_and_the_field_files_unless_told_not_to(tmp_path):
     mesh = tmp_path / "torus.obj"
     t = torus(64, 32)

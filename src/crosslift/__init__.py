@@ -22,7 +22,7 @@ def __getattr__(name):
         return getattr(pipeline, name)
     if name == "batch":
         # the package crosslift.batch, which is callable: crosslift.batch(inputs, out_dir, ...)
-        import crosslift.batch
+        import crosslift.batch  # noqa: F401 - the import makes the submodule
 
         return sys.modules["crosslift.batch"]
     raise AttributeError(f"module 'crosslift' has no attribute {name!r}")

@@ -41,7 +41,7 @@ def load_config(path) -> dict:
             raise InputError(f"unknown config format '{ext}' ({path}); use .toml, .yaml or .json")
     except CrossLiftError:
         raise
-    except Exception as exc:  # noqa: BLE001 - TOMLDecodeError, JSONDecodeError, yaml.YAMLError, OSError
+    except Exception as exc:
         first = " ".join(str(exc).split())  # YAML errors span several lines: one line
         raise InputError(f"cannot parse config file {path}: {first}; fix the syntax there") from exc
     if not isinstance(data, dict):

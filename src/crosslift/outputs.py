@@ -12,6 +12,7 @@ from crosslift.core.geometry import dihedral_angles, face_normals
 from crosslift.core.topology import edge_indices, edge_topology
 from crosslift.evaluate.quality import face_scaled_jacobian
 from crosslift.field.constraints import sharp_edges
+from crosslift.io.atomic import atomic_write, file_perms
 from crosslift.io.fieldfiles import (
     FieldData,
     save_field,
@@ -19,7 +20,6 @@ from crosslift.io.fieldfiles import (
     write_rosy,
     write_sharp,
 )
-from crosslift.io.atomic import atomic_write, file_perms
 from crosslift.io.images import save_png
 from crosslift.io.jsonio import write_json
 from crosslift.io.material import copy_material_library, skipped_line
@@ -37,7 +37,8 @@ from crosslift.viz.pictures import (
 )
 
 __all__ = ["write_field", "write_view_outputs", "write_json", "write_renders",
-           "write_field_outputs", "quads_ok", "write_quads", "quad_side_files", "quad_attribute_kwargs", "write_quad_outputs", "sharp_records"]
+           "write_field_outputs", "quads_ok", "write_quads", "quad_side_files", "quad_attribute_kwargs",
+           "write_quad_outputs", "sharp_records"]
 
 
 def write_field(out_dir, mesh, fr, n: int = 4, sharp=None, picture: bool = True,
@@ -124,8 +125,8 @@ def write_field_outputs(out_dir, mesh, fr, stages: dict, opts, progress, picture
     if fr.view_weight is not None:
         with progress.stage("coverage picture"):
             paths["coverage"] = os.path.join(out_dir, "coverage.png")
-            save_png(paths["coverage"], coverage_picture(mesh.V, mesh.F, fr.view_weight,
-                                                         opts.coverage_threshold, resolution=min(640, picture_resolution),
+            save_png(paths["coverage"], coverage_picture(mesh.V, mesh.F, fr.view_weight, opts.coverage_threshold,
+                                                         resolution=min(640, picture_resolution),
                                                          up=parse_up(opts.up)))
     fr.diagnostics["timings"] = dict(progress.timings)
     fr.diagnostics["repairs"] = list(mesh.repairs)
@@ -164,7 +165,7 @@ def quad_attribute_kwargs(target, attributes) -> dict:
     if a.material_file is not None and os.path.isfile(a.material_file):
         _, skipped = copy_material_library(a.material_file, base + ".mtl")
         if skipped:
-            warnings.warn(skipped_line(f"material {a.material_file}", skipped), UserWarning)
+            warnings.warn(skipped_line(f"material {a.material_file}", skipped), UserWarning, stacklevel=2)
         kw["mtllib"] = stem + ".mtl"
     elif a.texture is not None and a.corner_uv is not None:
         save_png(base + "_texture.png", a.texture, perms=file_perms(a.texture_file))

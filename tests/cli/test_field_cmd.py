@@ -120,7 +120,7 @@ def test_noisy_sphere_gets_no_default_sharp_edges(tmp_path, capsys):
 def test_field_errors_are_one_line(sphere_file, tmp_path, capsys, argv, msg, code):
     assert main(["field", sphere_file, "-o", str(tmp_path / "o")] + argv) == code
     err = capsys.readouterr().err
-    lines = [l for l in err.splitlines() if l.startswith("crosslift: error")]
+    lines = [ln for ln in err.splitlines() if ln.startswith("crosslift: error")]
     assert len(lines) == 1 and msg in lines[0] and "Traceback" not in err
 
 
@@ -133,6 +133,7 @@ def test_missing_mesh_exit_code_via_console_script(tmp_path):
     assert not (tmp_path / "o" / "field.npz").exists()
 
 
+@pytest.mark.slow
 def test_config_file_gives_the_same_as_flags(sphere_file, tmp_path):
     cfg = tmp_path / "c.toml"
     cfg.write_text('prior = "curvature"\nlambda-c = 0.5\n')
@@ -168,6 +169,7 @@ def test_curvature_smoothing_zero_is_the_per_face_field(tmp_path):
     assert np.rad2deg(rosy_angle_difference(fa.power, fb.power)).max() > 1e-3
 
 
+@pytest.mark.slow
 def test_field_extra_views_auto_writes_the_coverage(tmp_path, capsys):
     data = os.path.join(os.path.dirname(__file__), "..", "..", "src", "crosslift", "data")
     out = tmp_path / "auto"

@@ -1,6 +1,7 @@
 """``crosslift quad``: files, report, exit codes."""
 
 import numpy as np
+import pytest
 from quad.helpers import icosphere
 
 from crosslift.cli import main
@@ -25,6 +26,7 @@ def write_sphere(tmp_path):
     return path, fpath, mesh
 
 
+@pytest.mark.slow
 def test_quad_command_writes_quads_and_pictures(tmp_path, capsys):
     mesh_path, field_path, mesh = write_sphere(tmp_path)
     out = tmp_path / "out" / "quads.obj"
@@ -85,6 +87,7 @@ def test_broken_result_is_not_written_as_the_output(tmp_path, capsys, monkeypatc
     assert not out.exists() and (tmp_path / "q_broken.obj").exists()
 
 
+@pytest.mark.slow
 def test_no_curl_reduction_reaches_the_parameterization(tmp_path, capsys, monkeypatch):
     import crosslift.pipeline.mapping as pm
 

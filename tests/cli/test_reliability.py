@@ -136,7 +136,6 @@ def test_interrupted_rerun_keeps_no_stale_report(tmp_path, sphere, capsys, monke
     out = tmp_path / "o"
     assert main(["run", str(sphere), "-o", str(out), "--prior", "smooth", "--no-quads", *FAST]) == 0
     assert (out / "report.html").exists()
-    import crosslift.pipeline as pipeline
 
     def interrupted(*a, **kw):
         raise KeyboardInterrupt
@@ -277,7 +276,6 @@ def test_malformed_yaml_config_is_one_line(tmp_path, sphere, capsys):
 
 def test_sigterm_removes_temporary_files_and_exits_143(tmp_path, sphere, capsys, monkeypatch):
     out = tmp_path / "o"
-    import crosslift.pipeline as pipeline
 
     def killed(*a, **kw):
         with atomic_write(out / "field.npz", "wb") as fh:

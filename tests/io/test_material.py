@@ -108,7 +108,8 @@ def test_a_copy_is_never_more_readable_than_its_source(tree, mode):
 
 
 def test_asset_file_resolves_links_and_dots(tree):
-    assert asset_file("tex/../tex/albedo.png", str(tree / "in"))[0] == os.path.realpath(tree / "in" / "tex" / "albedo.png")
+    albedo = os.path.realpath(tree / "in" / "tex" / "albedo.png")
+    assert asset_file("tex/../tex/albedo.png", str(tree / "in"))[0] == albedo
     assert asset_file("../in/tex/albedo.png", str(tree / "in"))[1] == ""  # back inside: fine
     assert asset_file("../home/secret.png", str(tree / "in")) == (None, "outside its folder")
     assert asset_file("tex", str(tree / "in")) == (None, "not a file")  # a folder

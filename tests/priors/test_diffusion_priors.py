@@ -24,6 +24,9 @@ from crosslift.priors.diffusion_common import generation_size, seed_for  # noqa:
 from crosslift.priors.prompts import FLUX_PROMPT  # noqa: E402
 from crosslift.views.render import ViewInputs  # noqa: E402
 
+# the real diffusers pipelines run (tiny ones, on the CPU): 1 to 60 s a test
+pytestmark = pytest.mark.slow
+
 H, W = 24, 40  # view size; generated at 32 px on the long side
 
 
@@ -301,7 +304,8 @@ def test_flux_missing_weights_say_what_to_download(tmp_path):
         get_prior("flux", model="crosslift-test/no-such-flux-model", **FLUX_FAST)
     msg = str(err.value)
     assert msg.startswith("Flux base model 'crosslift-test/no-such-flux-model' is not in the local Hugging Face cache")
-    assert "hf download crosslift-test/no-such-flux-model" in msg and "--model (prior option model=PATH)" in msg and "\n" not in msg
+    assert "hf download crosslift-test/no-such-flux-model" in msg and "--model (prior option model=PATH)" in msg
+    assert "\n" not in msg
     tiny_flux(True).save_pretrained(tmp_path / "base")
     with pytest.raises(DependencyError, match="hf download crosslift-test/no-such-cn.*--controlnet"):
         get_prior("flux", model=str(tmp_path / "base"), controlnet="crosslift-test/no-such-cn", **FLUX_FAST)
@@ -380,7 +384,7 @@ def test_sd_loads_from_local_folder_and_caches(tmp_path):
     assert rec["prior"] == "sd" and rec["models"]["model"] == str(tmp_path / "base")
     again = get_prior("sd", model=str(tmp_path / "base"), controlnet=str(tmp_path / "cn"), device="cpu",
                       samples=2, **FAST)
-    again._pipeline = _Forbidden()  # noqa: SLF001 - the cache must answer before any loading
+    again._pipeline = _Forbidden()  # the cache must answer before any loading
     g2 = again.guidance(views, out_dir=tmp_path / "out")
     for a, b in zip(g.images, g2.images):
         np.testing.assert_array_equal(a, b)

@@ -77,8 +77,8 @@ class BatchBar:
         elif self.tty:
             self._draw()
         else:
-            what = (f"{row.get('quads')} quads, SJ {row['sj_mean']:.4f}" if st == "ok" and row.get("sj_mean") is not None
-                    else (row.get("error") or ""))
+            ok = st == "ok" and row.get("sj_mean") is not None
+            what = f"{row.get('quads')} quads, SJ {row['sj_mean']:.4f}" if ok else (row.get("error") or "")
             eta = self.eta()
             print(f"[crosslift] {self.done}/{self.total} {row.get('name')}: {st}"
                   + (f" ({what})" if what else "") + f", {row.get('seconds') or 0:.1f} s"

@@ -134,7 +134,8 @@ def write_summary_html(path, rows, title: str = "CrossLift batch", notes=()) -> 
     parts = ["<!DOCTYPE html><html><head><meta charset='utf-8'>",
              f"<title>{html.escape(title)}</title><style>",
              "body{font-family:sans-serif;margin:2em;max-width:80em} table{border-collapse:collapse;font-size:13px}"
-             " td,th{border:1px solid #ccc;padding:2px 6px;text-align:left} tr.failed td,tr.timeout td{background:#fde8e8}"
+             " td,th{border:1px solid #ccc;padding:2px 6px;text-align:left}"
+             " tr.failed td,tr.timeout td{background:#fde8e8}"
              " svg.hist{margin-right:1em;border:1px solid #eee}",
              "</style></head><body>", f"<h1>{html.escape(title)}</h1>"]
     parts += [f"<p>{html.escape(line)}</p>" for line in summary_lines(rows)]

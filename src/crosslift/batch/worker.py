@@ -11,7 +11,7 @@ import socket
 import sys
 import time
 import traceback
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 
 from crosslift.batch.inputs import content_hash
 from crosslift.batch.results import new_row, one_line
@@ -132,6 +132,6 @@ def run_one(job, prior=None, attempt: int = 1, test_kill: str = "") -> dict:
                                                        f"(traceback in {log_path})"))
         row["seconds"] = round(time.perf_counter() - t0, 3)
         row["peak_rss_mb"] = peak_rss_mb()
-        row["finished"] = datetime.now(timezone.utc).isoformat(timespec="seconds")
+        row["finished"] = datetime.now(UTC).isoformat(timespec="seconds")
         log.write(f"status: {row['status']}" + (f": {row['error']}" if row["error"] else "") + "\n")
     return row

@@ -158,7 +158,7 @@ def main(argv=None) -> int:
             warnings.simplefilter("ignore")
             warnings.simplefilter("default", UserWarning)
             warnings.showwarning = _show_warning
-            return int(args._run(args) or 0)
+            return int(args._run(args) or 0)  # noqa: SLF001 - the command, set by build_parser
     except CrossLiftError as exc:
         if debug:
             raise
@@ -177,7 +177,7 @@ def main(argv=None) -> int:
         if debug:
             raise
         return _fail(os_error_message(exc), 2)
-    except Exception as exc:  # noqa: BLE001 - the one place that turns bugs into one line
+    except Exception as exc:
         if debug:
             raise
         print(f"crosslift: internal error: {type(exc).__name__}: {exc} (run with --debug for the traceback)",

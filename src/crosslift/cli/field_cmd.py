@@ -49,8 +49,8 @@ def run(args) -> int:
             print(f"picture: {paths['picture']}")
         if "symmetry" in res.field.diagnostics:
             sym = res.field.diagnostics["symmetry"]
-            print(f"mirror plane: {sym['label']} (the input's mirror error {100 * sym['error']:.2g} % of the diagonal); "
-                  "the field is merged with its mirror image")
+            print(f"mirror plane: {sym['label']} (the input's mirror error {100 * sym['error']:.2g} % of the "
+                  "diagonal); the field is merged with its mirror image")
         for line in coverage_lines(res):
             print(line)
     return 0

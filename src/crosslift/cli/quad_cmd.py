@@ -19,8 +19,8 @@ from crosslift.io.fieldfiles import check_field_matches_mesh, load_field
 from crosslift.io.outdir import BesideOutput
 from crosslift.io.paths import refuse_output_over_input
 from crosslift.io.polymesh import check_output_format
-from crosslift.mesh.features import parse_feature_lines
 from crosslift.mesh import from_arrays, load_mesh
+from crosslift.mesh.features import parse_feature_lines
 from crosslift.outputs import quad_side_files, write_quad_outputs
 from crosslift.pipeline import check_quad_size, quad_stages
 from crosslift.progress import Progress

@@ -56,7 +56,7 @@ def run(args) -> int:
         print(f"[render {time.perf_counter() - t0:6.1f}s] {msg}", file=sys.stderr, flush=True)
 
     names = select_canonical(args.views)
-    up = parse_up(args.up)
+    parse_up(args.up)  # refused here, before anything is written
     extra = parse_extra_views(args.extra_views)
     if not names and extra in (0, "auto"):
         raise InputError("no views requested; use --views 1..6 and/or --extra-views K")

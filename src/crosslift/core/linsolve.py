@@ -19,6 +19,7 @@ for many right-hand sides. Back ends:
 from __future__ import annotations
 
 import time
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
@@ -96,7 +97,7 @@ class HermitianSolver:
     True
     """
 
-    def __init__(self, A, backend: str = "auto", reuse: "HermitianSolver | None" = None):
+    def __init__(self, A: Any, backend: str = "auto", reuse: HermitianSolver | None = None) -> None:
         A = sp.csr_matrix(A)
         # canonical (sorted, no duplicates), so that one pattern always gives the same arrays
         A.sum_duplicates()
@@ -144,10 +145,11 @@ class HermitianSolver:
         self._pattern = (low.shape, low.row.copy(), low.col.copy())
         prev = self._reuse
         self._reuse = None
+        # prev is another HermitianSolver: its private pattern and symbolic factor are this class's own
         if (prev is not None and getattr(prev, "_symbolic", None) is not None and prev.real == self.real
-                and prev._pattern[0] == low.shape and np.array_equal(prev._pattern[1], low.row)
-                and np.array_equal(prev._pattern[2], low.col)):
-            self._symbolic, prev._symbolic = prev._symbolic, None
+                and prev._pattern[0] == low.shape and np.array_equal(prev._pattern[1], low.row)  # noqa: SLF001
+                and np.array_equal(prev._pattern[2], low.col)):  # noqa: SLF001
+            self._symbolic, prev._symbolic = prev._symbolic, None  # noqa: SLF001
             self.reused_symbolic = True
         else:
             self._symbolic = cholmod.symbolic(M, uplo="L")
@@ -178,7 +180,7 @@ class HermitianSolver:
 
     # ------------------------------------------------------------------------ solve
 
-    def inverse_form(self, B) -> np.ndarray:
+    def inverse_form(self, B: Any) -> np.ndarray:
         """``B' A^-1 B`` for a sparse real ``B`` (k, r), as a dense (r, r) array.
 
         With CHOLMOD (``A = P' L D L' P``) this is ``Z' D^-1 Z`` with ``Z = L^-1 P B`` from

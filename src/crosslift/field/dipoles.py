@@ -107,7 +107,7 @@ def dipole_disc_faces(V, idx, tree_f, radius, h, protect=None, max_protect=0.5) 
         return []
     order = np.argsort(d[ok])
     pp, nn, dd = pos[ok][order], neg[j[ok]][order], d[ok][order]
-    used = set()
+    used: set[int] = set()
     discs = []
     for a, b, dist in zip(pp, nn, dd):
         if a in used or b in used:

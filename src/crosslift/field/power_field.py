@@ -25,6 +25,7 @@ listed in :attr:`PowerFieldResult.near_zero` and filled from their neighbours, n
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.linalg
@@ -96,7 +97,8 @@ class PowerFieldSolver:
     True
     """
 
-    def __init__(self, V, F, n: int = 4, backend: str = "auto", topo: EdgeTopology | None = None):
+    def __init__(self, V: np.ndarray, F: np.ndarray, n: int = 4, backend: str = "auto",
+                 topo: EdgeTopology | None = None) -> None:
         self.V = np.asarray(V, dtype=np.float64)
         self.F = np.asarray(F, dtype=np.int64)
         # refuse before factorizing what the machine cannot hold
@@ -119,11 +121,11 @@ class PowerFieldSolver:
         # E_s term per edge: w |a x_f - b x_g|^2 with a = conj(ef)^n, b = conj(eg)^n
         self.a = np.conj(self.ef) ** self.n
         self.b = np.conj(self.eg) ** self.n
-        self._cache_key = None
-        self._cache = None
-        self._L_key = None
-        self._L = None
-        self._index_geometry = None
+        self._cache_key: tuple | None = None
+        self._cache: HermitianSolver | None = None
+        self._L_key: tuple | None = None
+        self._L: Any = None  # a scipy sparse matrix
+        self._index_geometry: IndexGeometry | None = None
 
     @property
     def index_geometry(self) -> IndexGeometry:
@@ -160,16 +162,16 @@ class PowerFieldSolver:
 
     def solve(
         self,
-        faces=None,
-        values=None,
-        weights=None,
+        faces: np.ndarray | None = None,
+        values: np.ndarray | None = None,
+        weights: np.ndarray | None = None,
         *,
         lambda_s: float = 1.0,
         lambda_c: float = 1.0,
-        edge_mask=None,
-        hard_faces=None,
-        hard_values=None,
-        active=None,
+        edge_mask: np.ndarray | None = None,
+        hard_faces: np.ndarray | None = None,
+        hard_values: np.ndarray | None = None,
+        active: np.ndarray | None = None,
         zero_tol: float = 1e-6,
         eigen_tol: float = 1e-8,
     ) -> PowerFieldResult:
@@ -305,6 +307,7 @@ class PowerFieldSolver:
             # factorization lends its symbolic analysis (CHOLMOD; a large share of a factorization)
             self._cache = HermitianSolver(A, self.backend, reuse=self._cache)
             self._cache_key = key
+        assert self._cache is not None  # made above for this key or an earlier call's
         return self._cache.solve(b)
 
     def _normalise(self, x, hard, active, keep, zero_tol):
@@ -451,12 +454,13 @@ def _dense_eigh(L, mass):
     return scipy.linalg.eigh(L.toarray(), np.diag(mass))
 
 
-def power_field(V, F, faces=None, values=None, weights=None, n: int = 4, **kw) -> PowerFieldResult:
+def power_field(V: np.ndarray, F: np.ndarray, faces: np.ndarray | None = None, values: np.ndarray | None = None,
+                weights: np.ndarray | None = None, n: int = 4, **kw: Any) -> PowerFieldResult:
     """One-shot :meth:`PowerFieldSolver.solve` (see there for the parameters)."""
     return PowerFieldSolver(V, F, n=n, backend=kw.pop("backend", "auto")).solve(faces, values, weights, **kw)
 
 
-def smoothest_field(V, F, n: int = 4, **kw) -> PowerFieldResult:
+def smoothest_field(V: np.ndarray, F: np.ndarray, n: int = 4, **kw: Any) -> PowerFieldResult:
     """The smoothest unit n-RoSy power field (Knoeppel et al. 2013), per connected component."""
     return power_field(V, F, n=n, **kw)
 

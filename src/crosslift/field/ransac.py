@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -53,7 +54,7 @@ def _support(solver, view_fields, ids) -> np.ndarray:
 def ransac_views(solver: PowerFieldSolver, view_fields: list[ViewField], iterations: int = 20,
                  subset_size: int | None = None, threshold_deg: float = 20.0,
                  min_inliers: int | None = None, seed: int = 0, select: str = "loo",
-                 **solve_kw) -> RansacResult:
+                 **solve_kw: Any) -> RansacResult:
     """View RANSAC (CrossLift appendix): keep the views that agree.
 
     Each iteration solves the multi-view field on a random subset of ``subset_size`` views
@@ -116,7 +117,7 @@ def ransac_views(solver: PowerFieldSolver, view_fields: list[ViewField], iterati
         if best is None or val < best[0]:
             best = (val, final, inl)
     if best is None:
-        warnings.warn("view RANSAC found no consistent set of views; using all views", CrossLiftWarning)
+        warnings.warn("view RANSAC found no consistent set of views; using all views", CrossLiftWarning, stacklevel=2)
         final = multi_view_field(solver, view_fields, **solve_kw)
         errs = {i: _view_error_deg(solver, view_fields[i], final.field) for i in usable}
         return RansacResult(final, usable, errs, iterations, fallback=True)

@@ -27,9 +27,10 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from crosslift.core.geometry import dihedral_angles
-from crosslift.core.topology import edge_topology
+from crosslift.core.topology import EdgeTopology, edge_topology
 from crosslift.field.constraints import edge_constraints
 from crosslift.field.constraints import sharp_edges as edges_above
+from crosslift.field.power_field import PowerFieldSolver
 from crosslift.field.singularities import vertex_indices
 
 # defaults of the automatic choice, measured on the shared meshes (benchmarks/README.md, "Sharp
@@ -101,8 +102,8 @@ class SharpChains:
         return self.edges[self.chain == k]
 
 
-def sharp_chains(V, F, angle_deg: float = SHARP_ANGLE, max_turn: float = MAX_TURN, topo=None,
-                 ang=None) -> SharpChains:
+def sharp_chains(V: np.ndarray, F: np.ndarray, angle_deg: float = SHARP_ANGLE, max_turn: float = MAX_TURN,
+                 topo: EdgeTopology | None = None, ang: np.ndarray | None = None) -> SharpChains:
     """Join the edges sharper than ``angle_deg`` into chains.
 
     Two sharp edges belong to one chain when they share a vertex that no other sharp edge
@@ -193,7 +194,7 @@ def _chain_stats(V, topo, sharp, label, n_chains, ang) -> SharpChains:
     return SharpChains(sharp, label, length, med, agree, closed, np.zeros(n_chains))
 
 
-def chain_ends(chains: SharpChains, topo) -> list:
+def chain_ends(chains: SharpChains, topo: EdgeTopology) -> list:
     """The end vertices of every chain (none for a loop): vertices used by one of its edges."""
     out = []
     for k in range(len(chains)):
@@ -203,7 +204,7 @@ def chain_ends(chains: SharpChains, topo) -> list:
     return out
 
 
-def feature_chains(chains: SharpChains, h: float, topo, min_quads: float = MIN_CHAIN_QUADS,
+def feature_chains(chains: SharpChains, h: float, topo: EdgeTopology, min_quads: float = MIN_CHAIN_QUADS,
                    min_edges: int = MIN_CHAIN_EDGES, min_sign_agreement: float = MIN_SIGN_AGREEMENT,
                    max_roughness: float = MAX_ROUGHNESS) -> np.ndarray:
     """(c,) bool: the chains that are features at the quad edge length ``h``.
@@ -275,11 +276,12 @@ class SharpChoice:
         """For the diagnostics: what was chosen, with the thresholds of the automatic choice."""
         out = {"mode": self.mode, "angle": float(self.angle), "edges": int(len(self.edges))}
         if self.mode == "auto":
-            kept = self.kept
-            out.update(chains=int(kept.sum()), sharp_edges_found=int(len(self.chains.edges)),
-                       chains_found=int(len(self.chains)), h=float(self.h), min_chain_quads=MIN_CHAIN_QUADS,
+            kept, chains, h = self.kept, self.chains, self.h
+            assert kept is not None and chains is not None and h is not None  # the automatic choice sets them
+            out.update(chains=int(kept.sum()), sharp_edges_found=int(len(chains.edges)),
+                       chains_found=int(len(chains)), h=float(h), min_chain_quads=MIN_CHAIN_QUADS,
                        min_chain_edges=MIN_CHAIN_EDGES, max_roughness=MAX_ROUGHNESS,
-                       chain_lengths_h=[round(float(x) / self.h, 2) for x in self.chains.length[kept]],
+                       chain_lengths_h=[round(float(x) / h, 2) for x in chains.length[kept]],
                        faceted_share=self.faceted, faceted_guides=int(len(self.guides)),
                        faceted_released=int(self.released), line=self.line())
         return out
@@ -290,7 +292,9 @@ class SharpChoice:
             return "sharp edges off (--sharp-edges 0)"
         if self.mode == "angle":
             return f"{len(self.edges)} sharp edges above {self.angle:g} degrees constrained (--sharp-edges)"
-        n, m = int(self.kept.sum()), int(len(self.edges))
+        kept, chains = self.kept, self.chains
+        assert kept is not None and chains is not None  # mode "auto": the automatic choice sets them
+        n, m = int(kept.sum()), int(len(self.edges))
         if self.released and not len(self.guides):
             return (f"faceted mesh ({self.faceted:.0%} of its bending on creases longer than a quad): its "
                     f"{self.released} creases are let go (they would pin a singularity no quad mesh has)"
@@ -302,12 +306,13 @@ class SharpChoice:
                     f"{len(self.all_edges)} edges above {self.angle:g} degrees guide the field{held}{freed}; "
                     "--sharp-edges 0 turns it off")
         if n == 0:
-            return (f"no sharp feature chains ({len(self.chains.edges)} edges above {self.angle:g} degrees, none "
+            return (f"no sharp feature chains ({len(chains.edges)} edges above {self.angle:g} degrees, none "
                     "in a long steady chain); --sharp-edges DEG constrains every edge above DEG")
         return f"{n} sharp chains ({m} edges) constrained by default; --sharp-edges 0 turns it off"
 
 
-def choose_sharp_edges(V, F, sharp_edges: float | None, h: float, topo=None, faceted: bool = True) -> SharpChoice:
+def choose_sharp_edges(V: np.ndarray, F: np.ndarray, sharp_edges: float | None, h: float,
+                       topo: EdgeTopology | None = None, faceted: bool = True) -> SharpChoice:
     """The sharp edges to constrain for the ``--sharp-edges`` setting: ``None`` (the default)
     the edges of the :func:`feature_chains` at the quad edge length ``h``, and on a faceted mesh
     (:func:`faceted_share` at least :data:`FACETED_SHARE`, and ``faceted``) every other edge above
@@ -330,8 +335,9 @@ def choose_sharp_edges(V, F, sharp_edges: float | None, h: float, topo=None, fac
     return SharpChoice(held, "auto", SHARP_ANGLE, chains, kept, float(h), guides.astype(np.int64), share)
 
 
-def faceted_share(V, F, h: float, angle_deg: float = SHARP_ANGLE, topo=None,
-                  min_quads: float = FACET_EDGE_QUADS, ang=None) -> float:
+def faceted_share(V: np.ndarray, F: np.ndarray, h: float, angle_deg: float = SHARP_ANGLE,
+                  topo: EdgeTopology | None = None, min_quads: float = FACET_EDGE_QUADS,
+                  ang: np.ndarray | None = None) -> float:
     """The share of a mesh's bending (length times |dihedral angle|, summed over the interior
     edges) on edges sharper than ``angle_deg`` and at least ``min_quads * h`` long: near 1 for a
     low-poly mesh whose facets are larger than the quads, near 0 for a fine mesh of a smooth
@@ -349,7 +355,8 @@ def faceted_share(V, F, h: float, angle_deg: float = SHARP_ANGLE, topo=None,
     return float(bend[crease].sum() / total)
 
 
-def release_forced_singularities(choice: SharpChoice, V, F, solver, others=None, n: int = 4,
+def release_forced_singularities(choice: SharpChoice, V: np.ndarray, F: np.ndarray, solver: PowerFieldSolver,
+                                 others: np.ndarray | None = None, n: int = 4,
                                  rounds: int = RELEASE_ROUNDS) -> SharpChoice:
     """``choice`` with the guides let go that force a singularity no quad mesh has.
 

@@ -11,8 +11,11 @@ import contextlib
 import os
 import stat
 import tempfile
+from collections.abc import Iterator
+from typing import IO, Any
 
 from crosslift.errors import InputError
+from crosslift.io.paths import StrPath
 
 __all__ = ["atomic_write", "guard", "unguard", "file_perms"]
 
@@ -62,7 +65,7 @@ def file_perms(path) -> int:
 
 
 @contextlib.contextmanager
-def atomic_write(path, mode: str = "w", perms: int = 0o666):
+def atomic_write(path: StrPath, mode: str = "w", perms: int = 0o666) -> Iterator[IO[Any]]:
     """Open a temporary file beside ``path``; rename it over ``path`` only on success.
 
     The file gets the permissions a plain ``open()`` would give it (``0o666`` less the umask):

@@ -92,7 +92,7 @@ def material_library(obj_path, mtllib: str) -> tuple[str | None, str]:
 
 
 def _lines(mtl: str) -> list[str]:
-    with open(mtl, "r", encoding="utf-8-sig", errors="replace") as fh:
+    with open(mtl, encoding="utf-8-sig", errors="replace") as fh:
         return fh.read(MAX_BYTES).splitlines()
 
 
@@ -160,7 +160,9 @@ def copy_material_library(src, dst) -> tuple[list[str], list[tuple[str, str]]]:
     """
     src, dst = os.fspath(src), os.fspath(dst)
     sdir, ddir = os.path.dirname(os.path.abspath(src)), os.path.dirname(os.path.abspath(dst))
-    written, skipped, out = [], [], ["# CrossLift: the input's materials"]
+    written: list[str] = []
+    skipped: list = []
+    out = ["# CrossLift: the input's materials"]
     seen: dict = {}  # an image named by several materials is checked once
     for line in _lines(src):
         parts = line.split()

@@ -33,9 +33,11 @@ import fnmatch
 import json
 import os
 import time
+from collections.abc import Iterable
 
 from crosslift.errors import InputError
 from crosslift.io.atomic import atomic_write, guard, unguard
+from crosslift.io.paths import StrPath
 
 __all__ = ["OutputFolder", "BesideOutput", "MANIFEST", "LOCK", "CACHES", "OUTPUT_NAMES", "listed_files",
            "refuse_folder_holding_inputs"]
@@ -159,7 +161,7 @@ class OutputFolder:
         Recorded in the manifest.
     """
 
-    def __init__(self, path, overwrite: bool = False, keep=(), command: str = ""):
+    def __init__(self, path: StrPath, overwrite: bool = False, keep: Iterable[StrPath] = (), command: str = "") -> None:
         self.path = os.fspath(path)
         self.overwrite = overwrite
         self.inputs = [os.fspath(k) for k in keep if k]

@@ -13,11 +13,12 @@ import os
 import numpy as np
 
 from crosslift.errors import InputError
+from crosslift.io.paths import StrPath
 
 __all__ = ["read_vertex_scalars", "read_vertex_colors"]
 
 
-def read_vertex_scalars(path) -> np.ndarray:
+def read_vertex_scalars(path: StrPath) -> np.ndarray:
     """One number per vertex from ``path``: a ``.npy`` array (any shape with one value per
     vertex), else text with one number per line (or separated by spaces or commas; ``#``
     comments).
@@ -38,7 +39,7 @@ def read_vertex_scalars(path) -> np.ndarray:
         if path.lower().endswith(".npy"):
             values = np.load(path, allow_pickle=False)
         else:
-            with open(path, "r", encoding="utf-8-sig") as fh:
+            with open(path, encoding="utf-8-sig") as fh:
                 text = fh.read()
             rows = [line.split("#", 1)[0].replace(",", " ") for line in text.splitlines()]
             values = np.array(" ".join(rows).split(), dtype=np.float64)
@@ -53,7 +54,7 @@ def read_vertex_scalars(path) -> np.ndarray:
 
 def _obj_colors(path: str):
     rows = []
-    with open(path, "r", encoding="utf-8-sig", errors="replace") as fh:
+    with open(path, encoding="utf-8-sig", errors="replace") as fh:
         for line in fh:
             parts = line.split()
             if parts and parts[0] == "v":
@@ -66,7 +67,7 @@ def _obj_colors(path: str):
         return None
 
 
-def read_vertex_colors(path) -> np.ndarray:
+def read_vertex_colors(path: StrPath) -> np.ndarray:
     """The vertex colours of a mesh file, (k, 3) float64 in 0..1, in the file's vertex order.
 
     Raises
@@ -83,10 +84,10 @@ def read_vertex_colors(path) -> np.ndarray:
     else:
         try:
             loaded = trimesh.load(path, process=False, force="mesh")
-        except Exception as exc:  # noqa: BLE001 - trimesh raises many types for corrupt files
+        except Exception as exc:  # trimesh raises many types for corrupt files
             raise InputError(f"cannot read the vertex colours of {path} ({type(exc).__name__})") from exc
         visual = getattr(loaded, "visual", None)
-        if getattr(visual, "kind", None) == "vertex":
+        if visual is not None and getattr(visual, "kind", None) == "vertex":
             colors = np.asarray(visual.vertex_colors)[:, :3].astype(np.float64) / 255.0
     if colors is None:
         raise InputError(f"{path} has no vertex colours; paint them (OBJ 'v x y z r g b', PLY red/green/blue) "

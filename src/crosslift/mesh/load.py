@@ -78,10 +78,10 @@ def _material_file(path: str, mtllib: str) -> str | None:
     mtl, why = material_library(path, mtllib)
     if why == "missing":
         warnings.warn(f"material file {os.path.join(os.path.dirname(path), mtllib)} not found; the mesh is read "
-                      "without its texture", UserWarning)
+                      "without its texture", UserWarning, stacklevel=2)
     elif mtl is None:
         warnings.warn(f"material file {mtllib} of {path} is not read ({why}: only a file inside the mesh's "
-                      "folder is); the mesh is read without its materials' texture", UserWarning)
+                      "folder is); the mesh is read without its materials' texture", UserWarning, stacklevel=2)
     return mtl
 
 
@@ -108,12 +108,13 @@ def _read_mtl_texture(mtl_path: str):
             where = os.path.join(os.path.dirname(mtl_path), name)
             what = "not found" if why == "missing" else f"not read ({why})"
             warnings.warn(f"texture {where} (map_Kd of {mtl_path}) {what}; the mesh is read without its texture",
-                          UserWarning)
+                          UserWarning,
+                          stacklevel=2)
         return None, None
     try:
         return read_texture(img_path), img_path
     except MeshError as exc:
-        warnings.warn(f"{exc}; the mesh is read without its texture", UserWarning)
+        warnings.warn(f"{exc}; the mesh is read without its texture", UserWarning, stacklevel=2)
         return None, None
 
 
@@ -140,7 +141,7 @@ def _read_trimesh(path: str):
 
     try:
         loaded = trimesh.load(path, process=False, force="mesh")
-    except Exception as exc:  # noqa: BLE001 - trimesh raises many types for corrupt files
+    except Exception as exc:  # trimesh raises many types for corrupt files
         raise MeshError(f"cannot read mesh {path} ({type(exc).__name__}: {exc}); check that the file "
                         "is a valid, complete mesh file") from exc
     if isinstance(loaded, (list, tuple)):
@@ -178,7 +179,7 @@ def _read_ply(path: str):
             texture = read_texture(tex_path)
         elif why != "missing":
             warnings.warn(f"texture {d.texture_file} of {path} is not read ({why}: only a file inside the mesh's "
-                          "folder is); the mesh is read without its texture", UserWarning)
+                          "folder is); the mesh is read without its texture", UserWarning, stacklevel=2)
     return d.V, d.F, d.uv, texture, tex_path, d.face_of_tri, d.n_skipped, d.n_polygons, d.vertex_colors
 
 

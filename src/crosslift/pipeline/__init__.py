@@ -51,6 +51,7 @@ from crosslift.pipeline.guided import (
     reuse_renders,
     solve_stages,
 )
+from crosslift.pipeline.job import load_stage, run, write_field_files
 from crosslift.pipeline.mapping import (
     AUTO_WORKING_MIN,
     AUTO_WORKING_RATIO,
@@ -80,7 +81,6 @@ from crosslift.pipeline.options import (
 )
 from crosslift.pipeline.quads import check_quad_size, feature_line_quads, quad_stages, record_count, trouble_points
 from crosslift.pipeline.results import DirectionStage, FieldResult, RenderStage, Result
-from crosslift.pipeline.job import load_stage, run, write_field_files
 from crosslift.pipeline.symmetry import counted_symmetric_quads, resolve_plane, symmetric_quads, symmetrize_field
 from crosslift.views.cameras import parse_up
 
@@ -95,7 +95,8 @@ __all__ = [
     "make_cameras", "render_stage", "guidance_stage", "line_spacing_stage", "line_scales", "refine_stage",
     "directions_stage", "backproject_stage", "per_view_stage", "multi_view_stage", "image_stages", "solve_stages",
     "guided_view_weight", "coverage_line", "enclosed_stage", "reuse_renders", "image_field", "geometric_field",
-    "field_copy", "decimated_copy", "FIELD_COPY_TRIANGLES_PER_QUAD", "FIELD_COPY_MAX_SHARE", "hard_constraints", "finish_field", "compute_field",
+    "field_copy", "decimated_copy", "FIELD_COPY_TRIANGLES_PER_QUAD", "FIELD_COPY_MAX_SHARE", "hard_constraints",
+    "finish_field", "compute_field",
     # the quad stage
     "quad_stages", "check_quad_size", "feature_line_quads", "record_count", "trouble_points", "mesh_quads",
     "MapInputs", "small_components_stage", "working_mesh_ahead", "working_key", "wants_working_mesh",

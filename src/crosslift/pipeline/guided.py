@@ -272,7 +272,7 @@ def solve_stages(solver: PowerFieldSolver, render: RenderStage, guidance, dirs, 
     hf, hv = hard
     if sum(len(bp) for bp in bps) == 0:
         warnings.warn("the guidance images gave no usable directions (blank or featureless images?); "
-                      "falling back to the smoothest field", CrossLiftWarning)
+                      "falling back to the smoothest field", CrossLiftWarning, stacklevel=2)
         progress.message("warning: no directions found in the guidance images; using the smoothest field")
         diagnostics["fallback"] = "smooth"
         return [], solver.solve(hard_faces=hf, hard_values=hv).field
@@ -316,9 +316,9 @@ def guided_view_weight(solver: PowerFieldSolver, render: RenderStage, guidance, 
         f = np.unique(bp.faces)
         if len(f) == 0:
             continue
-        l = render.views[v].raster.camera.position - c[f]
-        l /= np.linalg.norm(l, axis=1, keepdims=True)
-        best[f] = np.maximum(best[f], np.einsum("ij,ij->i", l, solver.normals[f]) ** 2)
+        look = render.views[v].raster.camera.position - c[f]
+        look /= np.linalg.norm(look, axis=1, keepdims=True)
+        best[f] = np.maximum(best[f], np.einsum("ij,ij->i", look, solver.normals[f]) ** 2)
     return best
 
 

@@ -116,7 +116,9 @@ def mesh_quads(V, F, power, progress: Progress | None = None, options: QuadOptio
     # the runtime inputs among the keywords of earlier versions
     given = {k: old.pop(k) for k in list(old) if k in MapInputs.__dataclass_fields__}
     inputs = replace(inputs or MapInputs(), **given)
-    opts = QuadOptions.from_dict(dict((options or QuadOptions()).to_dict(), **old)) if old else (options or QuadOptions())
+    opts = options or QuadOptions()
+    if old:
+        opts = QuadOptions.from_dict(dict(opts.to_dict(), **old))
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)
     h, target, tpq = working_target(V, F, opts, inputs.h)

@@ -189,7 +189,8 @@ class ViewOptions:
         _check(self.refine_lines in (True, False, AUTO),
                f"refine_lines is true, false or 'auto', got {self.refine_lines!r}")
         check_range("resolution", self.resolution)
-        _check(0 < self.coverage_threshold <= 1, f"--coverage-threshold must be in (0, 1], got {self.coverage_threshold}")
+        _check(0 < self.coverage_threshold <= 1,
+               f"--coverage-threshold must be in (0, 1], got {self.coverage_threshold}")
         _check(0 <= self.weak_area < 1, f"--weak-area must be a share of the area in [0, 1), got {self.weak_area}")
         _check(self.max_line_scale >= 1, f"--max-line-scale must be >= 1, got {self.max_line_scale}")
         _check(int(self.max_pixels) >= 1, f"--max-pixels must be positive, got {self.max_pixels}")

@@ -13,13 +13,13 @@ from crosslift.limits import check_quad_count, check_range
 from crosslift.mesh.features import feature_line_edges
 from crosslift.mesh.symmetry import MirrorPlane
 from crosslift.mesh.types import Mesh
+from crosslift.outputs import quads_ok
 from crosslift.pipeline.mapping import MapInputs, mesh_quads, small_components_stage
 from crosslift.pipeline.options import QuadOptions
 from crosslift.pipeline.symmetry import counted_symmetric_quads, resolve_plane
 from crosslift.progress import Deadline, Progress
 from crosslift.quad.attributes import quad_attributes
 from crosslift.quad.density import painted_vertex_density
-from crosslift.outputs import quads_ok
 from crosslift.quad.relax import ClosestPoints
 from crosslift.quad.repair import boundary_vertices
 from crosslift.quad.size import estimated_quads
@@ -41,7 +41,8 @@ def check_quad_size(mesh: Mesh, options: QuadOptions | dict | None = None, **old
     (:func:`crosslift.limits.check_quad_count` on :func:`crosslift.quad.size.estimated_quads`), and
     a painted density or adaptive size that cannot be used."""
     opts = quad_options(options, **old)
-    how = f"--quads {opts.quads}" if opts.quads is not None else f"--scale {16.0 if opts.scale is None else opts.scale:g}"
+    scale = 16.0 if opts.scale is None else opts.scale
+    how = f"--quads {opts.quads}" if opts.quads is not None else f"--scale {scale:g}"
     check_quad_count(estimated_quads(mesh.V, mesh.F, opts.scale, opts.quads), how)
     check_range("adaptive", opts.adaptive)
     painted_vertex_density(mesh, opts.density)

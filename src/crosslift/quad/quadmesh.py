@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
@@ -49,7 +50,7 @@ class QuadMesh:
     attributes: object = None
 
 
-def check_quad_mesh(Q, n_vertices: int) -> dict:
+def check_quad_mesh(Q: np.ndarray, n_vertices: int) -> dict:
     """Manifoldness and orientation of a quad mesh.
 
     Parameters
@@ -88,7 +89,7 @@ def check_quad_mesh(Q, n_vertices: int) -> dict:
                 misoriented_edges=misoriented, nonmanifold_vertices=nonman_v, manifold=em and orr and vm)
 
 
-def face_components(F, n_vertices: int) -> np.ndarray:
+def face_components(F: np.ndarray, n_vertices: int) -> np.ndarray:
     """(m,) int64 connected component (through shared vertices) of every face of ``F``."""
     F = np.asarray(F, dtype=np.int64)
     m = len(F)
@@ -98,7 +99,7 @@ def face_components(F, n_vertices: int) -> np.ndarray:
     return label.astype(np.int64)
 
 
-def uncovered_components(F, n_vertices: int, q: QuadMesh) -> list[np.ndarray]:
+def uncovered_components(F: np.ndarray, n_vertices: int, q: QuadMesh) -> list[np.ndarray]:
     """The faces of every input component that no quad vertex lies on (components smaller than
     a quad, which the extraction leaves out), as one (k,) int64 array of face indices each."""
     label = face_components(F, n_vertices)
@@ -111,7 +112,9 @@ def uncovered_components(F, n_vertices: int, q: QuadMesh) -> list[np.ndarray]:
 def append_quads(q: QuadMesh, parts: list) -> QuadMesh:
     """``q`` with the quads of ``parts`` (QuadMesh objects whose ``vertex_face`` already indexes
     the input faces) added as further components."""
-    Vq, Q, vf, Vx = [q.Vq], [q.Q], [q.vertex_face], [q.V_extracted]
+    Vq, Q = [q.Vq], [q.Q]
+    vf: list[Any] = [q.vertex_face]
+    Vx: list[Any] = [q.V_extracted]
     n = len(q.Vq)
     manifold, holes = q.is_manifold, q.has_holes
     for p in parts:

@@ -45,7 +45,9 @@ box diagonal, as the number of quad edges per bounding-box diagonal: the target 
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
@@ -346,7 +348,7 @@ class SeamlessSystem:
         self.wscale = 1.0 / max(area.sum(), 1e-300)
         self.tu, self.tv = target_u, target_v
 
-    def assemble(self, weights, deadline, previous: "Assembled | None" = None) -> "Assembled":
+    def assemble(self, weights, deadline, previous: Assembled | None = None) -> Assembled:
         """Normal equations ``(K, r)`` for face weights ``w``, and the factorization of their
         continuous block. ``previous``, an earlier result that is no longer needed, lends its
         symbolic factorization (same pattern: the same factor, without the analysis) and, when
@@ -358,7 +360,7 @@ class SeamlessSystem:
         rz = (self.BuH @ (wd * self.tu)).real + (self.BvH @ (wd * self.tv)).real
         ci, ii = self.ci, self.ii
         changed = None if previous is None else np.flatnonzero(wd != previous.wd)
-        if changed is not None and len(changed) <= DELTA_SHARE * len(wd):
+        if previous is not None and changed is not None and len(changed) <= DELTA_SHARE * len(wd):
             dW = sp.diags(wd[changed] - previous.wd[changed])
             Bu, Bv = self.Bu[changed], self.Bv[changed]
             dK = sp.csr_matrix((Bu.conj().T @ dW @ Bu).real + (Bv.conj().T @ dW @ Bv).real)
@@ -378,12 +380,12 @@ class SeamlessSystem:
         try:
             solver = HermitianSolver(sp.csr_matrix(Kcc + sp.identity(len(ci)) * ridge),
                                      reuse=previous.solver if previous is not None else None)
-        except Exception as exc:  # noqa: BLE001 - report a failed factorization as one line
+        except Exception as exc:  # report a failed factorization as one line
             raise SolveError(f"the seamless-map system could not be factored ({exc})") from exc
         deadline.check("factorization")
         return Assembled(Kz, rz, solver, Kci, Kcc, wd)
 
-    def solve_continuous(self, factored: "Assembled", zI):
+    def solve_continuous(self, factored: Assembled, zI):
         """The continuous unknowns minimising the energy with the integer ones fixed at ``zI``."""
         return factored.solver.solve(factored.r[self.ci] - factored.K_ci @ zI)
 
@@ -433,7 +435,7 @@ def edge_transitions(topo, loc, cm, matching, cuv):
     return neighbor, neighbor_edge, erot, etr, float(err.max()) if len(err) else 0.0
 
 
-def checked_input(V, F, power_field):
+def checked_input(V: np.ndarray, F: np.ndarray, power_field: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(V, F, P4)`` as float64 / int64 / complex128 arrays, or an :class:`InputError`."""
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)
@@ -449,7 +451,8 @@ def checked_input(V, F, power_field):
     return V, F, P4
 
 
-def prepare_field(V, F, P4, h, boundary_alignment, dipole_radius, fixed=None):
+def prepare_field(V: np.ndarray, F: np.ndarray, P4: np.ndarray, h: float, boundary_alignment: bool,
+                  dipole_radius: float, fixed: np.ndarray | None = None) -> tuple[np.ndarray, int]:
     """The field at the scale of the quads: turned to the boundary, close dipoles removed
     (:mod:`crosslift.quad.prepare`), the faces ``fixed`` (on feature edges) left as they are.
     Returns ``(P4, n_dipoles)``."""
@@ -510,11 +513,12 @@ def build_seamless_system(V, F, topo, loc, comb, cm, sing, h, collapse_radius, c
     return system, info
 
 
-def parameterize(V, F, power_field, scale: float | None = None, target_quads: int | None = None,
-                 time_limit: float | None = 600.0, curl_reduction: bool = True, stiffening_iterations: int = 5,
-                 h: float | None = None, progress=None, collapse_radius: float = 0.5, dipole_radius: float = 1.0,
-                 boundary_alignment: bool = True, deadline: Deadline | None = None,
-                 feature_edges=None, density=None, adapt_field: bool = False,
+def parameterize(V: np.ndarray, F: np.ndarray, power_field: np.ndarray, scale: float | None = None,
+                 target_quads: int | None = None, time_limit: float | None = 600.0, curl_reduction: bool = True,
+                 stiffening_iterations: int = 5, h: float | None = None, progress: Callable[[str], Any] | None = None,
+                 collapse_radius: float = 0.5, dipole_radius: float = 1.0, boundary_alignment: bool = True,
+                 deadline: Deadline | None = None, feature_edges: np.ndarray | None = None,
+                 density: np.ndarray | None = None, adapt_field: bool = False,
                  rounding_stop_share: float = ROUNDING_STOP_SHARE) -> Parameterization:
     """Seamless integer-grid map of a cross field (MIQ, Bommes et al. 2009; CrossLift Sec. 4.1).
 
