@@ -100,3 +100,13 @@ def write_box_obj(folder, n=8, materials=True, texture=True, colors=False, name=
             for m in ("bottom", "top"):
                 fh.write(f"newmtl {m}\nKd 1 1 1\nmap_Kd checker.png\n")
     return path
+
+
+def solid_png(path, value=128, mode=None, size=8):
+    """A ``size`` x ``size`` grey PNG at ``path`` (with the permission bits ``mode`` when given)."""
+    import os
+
+    save_png(path, np.full((size, size, 3), value, np.uint8))
+    if mode is not None:
+        os.chmod(path, mode)
+    return path

@@ -9,6 +9,7 @@ import stat
 import numpy as np
 import pytest
 from quad.helpers import icosphere
+from textured import solid_png
 
 from crosslift.batch.inputs import collect_jobs
 from crosslift.batch.worker import run_one
@@ -19,7 +20,6 @@ from crosslift.errors import InputError
 from crosslift.field.power_field import smoothest_field
 from crosslift.io.atomic import atomic_write
 from crosslift.io.fieldfiles import FieldData, save_field
-from crosslift.io.images import save_png
 from crosslift.io.outdir import LOCK, MANIFEST, OutputFolder
 from crosslift.mesh.load import load_mesh
 
@@ -39,10 +39,7 @@ def write_uv_obj(path, mtllib=None):
 
 
 def png(path, value=128, mode=None):
-    save_png(path, np.full((8, 8, 3), value, np.uint8))
-    if mode is not None:
-        os.chmod(path, mode)
-    return path
+    return solid_png(path, value, mode, size=8)
 
 
 def snapshot(folder):

@@ -5,10 +5,9 @@ output is written by us; everything skipped is said in one line."""
 import os
 import stat
 
-import numpy as np
 import pytest
+from textured import solid_png
 
-from crosslift.io.images import save_png
 from crosslift.io.material import asset_file, copy_material_library, skipped_line
 from crosslift.mesh.load import load_mesh
 
@@ -16,10 +15,7 @@ TRI = "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nf 1/1 2/2 3/3\n"
 
 
 def png(path, value=128, mode=None):
-    save_png(path, np.full((4, 4, 3), value, np.uint8))
-    if mode is not None:
-        os.chmod(path, mode)
-    return path
+    return solid_png(path, value, mode, size=4)
 
 
 def perms(path):
