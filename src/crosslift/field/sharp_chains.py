@@ -33,11 +33,9 @@ from crosslift.field.constraints import sharp_edges as edges_above
 from crosslift.field.power_field import PowerFieldSolver
 from crosslift.field.singularities import vertex_indices
 
-# defaults of the automatic choice, measured on the shared meshes (benchmarks/README.md, "Sharp
-# features"): the rims of fandisk, the teapot and the barber pole are chains of 10 to 64 edges whose
-# angle changes by at most 0.2 % of itself from one edge to the next; the longest chains of the
-# organic meshes (bunny, cow, homer, fertility, camelhead, spot, suzanne) have at most 16 edges and
-# change by 4 % (camelhead) to 28 % (fertility)
+# defaults of the automatic choice (measured in benchmarks/README.md, "Sharp features"): the rims
+# of CAD parts are long chains whose angle hardly changes from one edge to the next; the longest
+# chains of organic meshes are short and their angle wanders
 SHARP_ANGLE = 35.0  # degrees, the paper's threshold
 # a chain shorter than this many quad edges is at most a notch in a few quads: constraining it
 # buys no visible rim and pins the field for nothing; CAD rims span many quads

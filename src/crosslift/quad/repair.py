@@ -215,7 +215,7 @@ def fill_small_holes(Vq, Q, input_boundary, to_boundary=None):
     hb = HoleBoundary(Q, k, input_boundary)
     if len(hb.ba) == 0:
         return Q, 0
-    # a fold on a coarse map can leave a hole of a dozen edges (fertility at 1000 quads: 14)
+    # a fold on a coarse map can leave a hole of a dozen edges
     new = close_inner_holes(Vq, Q, hb, max_loop=16)
     for s0 in np.unique(hb.bb[input_boundary[hb.bb]]):
         if hb.out_deg[s0] == 1:

@@ -182,7 +182,7 @@ def mirror_quads(q: QuadMesh, plane: MirrorPlane, V: np.ndarray, F: np.ndarray, 
     vface = np.asarray(q.vertex_face, dtype=np.int64)
     Q, n_flat = drop_flat_quads(Q, on, face_scaled_jacobian(Vq, Q))
     # holes of the half away from the plane and the input's boundary (the extraction leaves one
-    # where it took a vertex of the hole for a boundary vertex: homer at 1000 quads), filled
+    # where it took a vertex of the hole for a boundary vertex), filled
     # before mirroring so that the fill is mirrored too
     Q, n_filled = fill_small_holes(Vq, Q, on | _near_segments(Vq, other_segments, tol))
     if n_flat or n_filled:
