@@ -45,8 +45,10 @@ lint-imports: $(STAMP)
 	$(BIN)/lint-imports
 
 # the numerical core's tests with the required dependencies alone (no GPL solver, no matplotlib)
+# (the slow tests ran with every dependency in `make test`; here the permissive solver's factorizations
+# make a few of them take many minutes)
 test-core: $(CORE_STAMP)
-	$(CORE_VENV)/bin/python -m pytest tests/core tests/io tests/mesh tests/views tests/field tests/quad tests/evaluate
+	$(CORE_VENV)/bin/python -m pytest -m "not slow" tests/core tests/io tests/mesh tests/views tests/field tests/quad tests/evaluate
 
 bench: $(STAMP)
 	$(BIN)/python -m pip install -q -e '.[bench]'

@@ -26,3 +26,16 @@ def shared_meshes() -> Path:
                     "test meshes (bunny, fertility, woody, 3holes, ...); put the shared set beside the "
                     "repository or name its folder in CROSSLIFT_SHARED_MESHES")
     return SHARED_MESHES
+
+
+@pytest.fixture(params=["superlu", "cholmod"])
+def solver_backend(request, monkeypatch):
+    """Every solve (the field and the maps) on one back end: ``"auto"`` takes the first installed
+    one of :data:`crosslift.core.linsolve.PREFERENCE`, so the test pins it there. Which back end
+    is installed (the ``fast`` extra adds CHOLMOD) no longer decides what the test checks."""
+    from crosslift.core import linsolve
+
+    if request.param not in linsolve.available_backends():
+        pytest.skip(f"the {request.param} back end is not installed")
+    monkeypatch.setattr(linsolve, "PREFERENCE", (request.param,))
+    return request.param

@@ -3,7 +3,6 @@
 import numpy as np
 import pytest
 
-from crosslift.core import linsolve
 from crosslift.field.power_field import smoothest_field
 from crosslift.quad.count import COUNT_ACCEPT, COUNT_RERUNS, count_error, next_edge_length, quads_for_count
 from quad.helpers import icosphere, torus
@@ -31,19 +30,8 @@ def test_next_edge_length_scales_with_the_square_root_then_the_secant():
     assert lo + 0.1 * (hi - lo) <= np.log(h) <= hi - 0.1 * (hi - lo)
 
 
-@pytest.fixture(params=["superlu", "cholmod"])
-def backend(request, monkeypatch):
-    """Every solve (the field and the maps) on one back end: ``"auto"`` takes the first installed
-    one of :data:`crosslift.core.linsolve.PREFERENCE`, so the test pins it there. Which back end
-    is installed (the ``fast`` extra adds CHOLMOD) no longer decides what the test checks."""
-    if request.param not in linsolve.available_backends():
-        pytest.skip(f"the {request.param} back end is not installed")
-    monkeypatch.setattr(linsolve, "PREFERENCE", (request.param,))
-    return request.param
-
-
 @pytest.mark.parametrize("shape", ["sphere", "torus"])
-def test_the_count_lands_within_five_percent(shape, backend):
+def test_the_count_lands_within_five_percent(shape, solver_backend):
     V, F = icosphere(3) if shape == "sphere" else torus()
     power = smoothest_field(V, F).field
     for asked in (150, 400):
