@@ -15,7 +15,10 @@ then :func:`repair_mesh` checks it and fixes what can be fixed safely:
 * faces with a repeated vertex or zero area are dropped; of faces with the same vertices in the
   same order the first is kept; a pair with opposite order (a fin folded onto itself) is dropped
   when it makes an edge non-manifold;
-* non-manifold edges (three or more faces on one edge) are refused;
+* non-manifold edges (three or more faces on one edge, where parts touch) are split: the faces
+  around such an edge are paired, each pair the two sides of one part's surface there, and each
+  pair gets its own copy of the edge (:mod:`crosslift.mesh.nonmanifold`); a mesh with such edges
+  on more than half its faces is no surface and is refused;
 * inconsistent orientation is fixed per connected component (a closed component gets outward
   normals, an open one keeps the orientation of most of its faces); a non-orientable component
   (a Moebius strip) is refused;

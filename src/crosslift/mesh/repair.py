@@ -8,7 +8,12 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from crosslift.errors import MeshError
+from crosslift.mesh.nonmanifold import pair_faces_at_edges, split_fans
 from crosslift.mesh.types import Mesh
+
+# a mesh with non-manifold edges on more than this share of its faces is no surface (faces
+# stacked on shared edges): refused; at or below it, the touching parts are separated
+NONMANIFOLD_SHARE = 0.5
 
 
 def _directed_edges(F):
@@ -53,54 +58,41 @@ def _drop_unreferenced(mesh: Mesh) -> int:
     return n_drop
 
 
-def _split_nonmanifold_vertices(mesh: Mesh) -> int:
-    """Give every fan of faces around a vertex its own copy of the vertex.
+def _split(mesh: Mesh, side_label: np.ndarray | None = None) -> int:
+    """Give every fan of faces around a vertex its own copy of the vertex
+    (:func:`crosslift.mesh.nonmanifold.split_fans`); returns the vertices split."""
+    F, source, n = split_fans(mesh.F, len(mesh.V), side_label)
+    if len(source) > len(mesh.V):
+        extra = source[len(mesh.V):]
+        mesh.V = np.concatenate([mesh.V, mesh.V[extra]])
+        mesh.vertex_map = np.concatenate([mesh.vertex_map, mesh.vertex_map[extra]])
+        mesh.F = F
+    return n
 
-    Corners (face, local index) that share a vertex and an edge belong to the same fan; a vertex
-    with more than one fan is a non-manifold ("bow-tie") vertex. Splitting it keeps the geometry.
-    """
-    F = mesh.F
-    m = len(F)
-    corner_v = F.ravel()
-    c = np.arange(3 * m)
-    f, k = c // 3, c % 3
-    # Corner (f, k) and corner (f, k+1) are joined by the edge F[f,k]-F[f,k+1]. Two corners of
-    # the same vertex in adjacent faces are in the same fan if their faces share an edge
-    # through that vertex: link corners through half-edges keyed by (vertex, other vertex).
-    nxt = F[f, (k + 1) % 3]
-    prv = F[f, (k + 2) % 3]
-    keys_out = corner_v * len(mesh.V) + nxt  # edge (v, next) seen from corner at v
-    keys_in = corner_v * len(mesh.V) + prv  # edge (v, prev) seen from corner at v
-    allkeys = np.concatenate([keys_out, keys_in])
-    allc = np.concatenate([c, c])
-    # any order of equal keys links the same corners (the components do not depend on it): the
-    # default sort, much faster than a stable one on the tens of millions of keys of a large scan
-    order = np.argsort(allkeys)
-    sk, sc = allkeys[order], allc[order]
-    same = sk[1:] == sk[:-1]
-    a, b = sc[:-1][same], sc[1:][same]
-    g = sp.coo_matrix((np.ones(len(a)), (a, b)), shape=(3 * m, 3 * m))
-    _, fan = connected_components(g, directed=False)
-    # fans per vertex: the distinct (vertex, fan) pairs, sorted by vertex
-    # one int64 key per (vertex, fan) pair: far faster than np.unique(axis=0) on the rows
-    n_fan = int(fan.max()) + 1
-    ukey, which = np.unique(corner_v * n_fan + fan, return_inverse=True)
-    vf = np.stack([ukey // n_fan, ukey % n_fan], 1)
-    which = which.ravel()
-    fans_per_vertex = np.bincount(vf[:, 0], minlength=len(mesh.V))
-    bad = np.flatnonzero(fans_per_vertex > 1)
-    if len(bad) == 0:
+
+def _split_nonmanifold_edges(mesh: Mesh, adjacency, src: str) -> int:
+    """Split the edges with three or more faces, where parts touch: their faces paired around
+    each edge (:func:`crosslift.mesh.nonmanifold.pair_faces_at_edges`), each pair with its own
+    copy of the edge. Refused where so much of the mesh is non-manifold that it is no surface
+    (a soup of triangles). Returns the edges split."""
+    fa, fb, _, counts, keys, inverse = adjacency
+    nm = counts > 2
+    if not np.any(nm):
         return 0
-    # the first fan of a vertex keeps it, every other fan gets a new vertex at the same place
-    is_first = np.ones(len(vf), dtype=bool)
-    is_first[1:] = vf[1:, 0] != vf[:-1, 0]
-    new_ids = vf[:, 0].copy()
-    extra = np.flatnonzero(~is_first)
-    new_ids[extra] = len(mesh.V) + np.arange(len(extra))
-    mesh.V = np.concatenate([mesh.V, mesh.V[vf[extra, 0]]])
-    mesh.vertex_map = np.concatenate([mesh.vertex_map, mesh.vertex_map[vf[extra, 0]]])
-    mesh.F = new_ids[which].reshape(-1, 3)
-    return len(bad)
+    sides = nm[inverse]
+    if np.count_nonzero(sides.reshape(-1, 3).any(1)) > NONMANIFOLD_SHARE * len(mesh.F):
+        k = keys[nm][0]
+        a, b = divmod(int(k), len(mesh.V))
+        raise MeshError(
+            f"{src}{int(nm.sum())} non-manifold edges (3 or more faces on one edge, e.g. between "
+            f"input vertices {int(mesh.vertex_map[a])} and {int(mesh.vertex_map[b])} (0-based) at "
+            f"{np.round(mesh.V[a], 4).tolist()}) on more than {NONMANIFOLD_SHARE:.0%} of the faces: this is "
+            "not a surface; give a mesh whose faces form surfaces"
+        )
+    g = sp.coo_matrix((np.ones(len(fa)), (fa, fb)), shape=(len(mesh.F),) * 2)
+    _, part = connected_components(g, directed=False)
+    _split(mesh, pair_faces_at_edges(mesh.V, mesh.F, inverse, counts, part))
+    return int(nm.sum())
 
 
 def _row_keys(T: np.ndarray, n: int) -> np.ndarray:
@@ -387,24 +379,17 @@ def repair_mesh(mesh: Mesh, merge_tolerance: float = 1e-9, area_tolerance: float
         raise MeshError(f"{src}no valid faces remain after dropping degenerate ones; the mesh is empty")
 
     adjacency = face_adjacency(mesh.F, len(mesh.V), return_inverse=True)
-    counts, keys = adjacency[3], adjacency[4]
-    nm = counts > 2
-    if np.any(nm):
-        k = keys[nm][0]
-        a, b = divmod(int(k), len(mesh.V))
-        raise MeshError(
-            f"{src}{int(nm.sum())} non-manifold edges (3 or more faces on one edge, e.g. between "
-            f"input vertices {int(mesh.vertex_map[a])} and {int(mesh.vertex_map[b])} (0-based) at "
-            f"{np.round(mesh.V[a], 4).tolist()}); clean the mesh "
-            "(e.g. separate touching parts) and try again"
-        )
+    n_edges = _split_nonmanifold_edges(mesh, adjacency, src)
+    if n_edges:
+        mesh.repairs.append(f"split {n_edges} non-manifold edges (parts touching there were separated)")
+        adjacency = face_adjacency(mesh.F, len(mesh.V), return_inverse=True)
 
     n, inside_out = _orient(mesh, adjacency)
     if inside_out:
         mesh.repairs.append(f"reversed {inside_out} closed inside-out components (normals now point outward)")
     if n:
         mesh.repairs.append(f"flipped {n} faces to make the orientation consistent")
-    n = _split_nonmanifold_vertices(mesh)
+    n = _split(mesh)
     if n:
         mesh.repairs.append(f"split {n} non-manifold vertices")
     # merged duplicates are unreferenced now; report only the others
