@@ -7,13 +7,16 @@ the mesh, white elsewhere, the look of the wireframe prior's images):
 * ``{"mode": "pen", "width": W, "points": [[u, v], ...]}`` draws a dark line of ``W`` pixels;
 * ``{"mode": "erase", "width": W, "points": [...]}`` paints the blank image back under the line;
 * ``{"mode": "base", "prior": NAME or null}`` replaces the whole image by a prior's guidance for
-  the view (``OUT/studio/priors/NAME/VIEW.png``) or, with ``null``, by the blank image ("clear").
+  the view (``OUT/studio/priors/NAME/VIEW.png``) or, with ``null``, by the blank image ("clear");
+  with ``"under": true`` the strokes drawn since the previous base op are drawn again over the
+  new image (a prior loaded under the user's strokes, which stay on top).
 
 Points are in the pixel coordinates of :mod:`crosslift.views.cameras`: ``u`` the column, ``v`` the
 row, pixel centres at integers. Lines are anti-aliased by the exact coverage of a round-capped
 thick polyline, ``a = clip(W / 2 + 1/2 - d, 0, 1)`` with ``d`` the distance of the pixel centre to
-the polyline, so the result depends only on the document (no drawing library, no fonts): the
-same strokes give the same PNG bytes on every machine. The images are what ``--prior images``
+the polyline, so the result depends only on the document: the same strokes give the same PNG
+bytes on every machine. OpenCV only picks the pixels near each segment (a band wider than the
+line), where the distance is measured; the pixels are those of measuring every pixel. The images are what ``--prior images``
 reads (dark lines on a light surface).
 """
 
@@ -22,6 +25,7 @@ from __future__ import annotations
 import math
 import os
 
+import cv2
 import numpy as np
 
 from crosslift.errors import InputError
@@ -94,7 +98,7 @@ def validate_document(doc, views, priors=None) -> dict:
                 prior = op.get("prior")
                 if prior is not None and (not isinstance(prior, str) or (priors is not None and prior not in priors)):
                     raise InputError(f"strokes: {where} names an unknown prior {prior!r}")
-                clean.append({"mode": "base", "prior": prior})
+                clean.append({"mode": "base", "prior": prior, **({"under": True} if op.get("under") else {})})
                 continue
             width = _number(op.get("width", 3), f"{where} width")
             if not 0.5 <= width <= MAX_WIDTH:
@@ -123,6 +127,53 @@ def plain_image(mask: np.ndarray) -> np.ndarray:
     return np.where(np.asarray(mask, dtype=bool), SURFACE, BACKGROUND)
 
 
+def segment_pixels(a, b, width: float, shape):
+    """Coverage of one round-capped segment ``a``-``b`` near it: ``(flat pixel indices,
+    coverage)`` of the pixels of a band around the segment (empty when it misses the image).
+
+    OpenCV draws the band (a thick line 1.5 px wider than the coverage on each side, so no
+    covered pixel is left out) and the exact distance is taken on its pixels alone: a long
+    diagonal stroke costs its own area, not its bounding box's."""
+    H, W = shape
+    r = 0.5 * float(width) + 0.5  # coverage reaches 0 this far from the centre line
+    lo = np.floor(np.minimum(a, b) - r).astype(int)
+    hi = np.ceil(np.maximum(a, b) + r).astype(int)
+    j0, i0 = max(lo[0], 0), max(lo[1], 0)
+    j1, i1 = min(hi[0], W - 1), min(hi[1], H - 1)
+    if j0 > j1 or i0 > i1:
+        return np.zeros(0, np.int64), np.zeros(0)
+    band = np.zeros((i1 - i0 + 1, j1 - j0 + 1), np.uint8)
+    fix = 16  # OpenCV's sub-pixel coordinates: 4 fractional bits
+    pa = (int(round((a[0] - j0) * fix)), int(round((a[1] - i0) * fix)))
+    pb = (int(round((b[0] - j0) * fix)), int(round((b[1] - i0) * fix)))
+    cv2.line(band, pa, pb, 1, thickness=2 * int(math.ceil(r)) + 3, lineType=cv2.LINE_8, shift=4)
+    ii, jj = np.nonzero(band)
+    ii, jj = ii + i0, jj + j0
+    uu, vv = jj.astype(np.float64), ii.astype(np.float64)
+    d = b - a
+    L2 = float(d @ d)
+    t = np.zeros_like(uu) if L2 == 0 else np.clip(((uu - a[0]) * d[0] + (vv - a[1]) * d[1]) / L2, 0, 1)
+    c = np.clip(r - np.hypot(uu - a[0] - t * d[0], vv - a[1] - t * d[1]), 0.0, 1.0)
+    return ii.astype(np.int64) * W + jj, c
+
+
+def stroke_pixels(points, width: float, shape):
+    """Coverage of a round-capped polyline near it: ``(unique flat pixel indices, coverage)``,
+    the largest of its segments' (:func:`segment_pixels`) at each pixel."""
+    P = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    segs = [(P[i], P[i + 1]) for i in range(len(P) - 1)] or [(P[0], P[0])]
+    parts = [segment_pixels(a, b, width, shape) for a, b in segs]
+    if len(parts) == 1:
+        return parts[0]
+    idx = np.concatenate([p[0] for p in parts])
+    val = np.concatenate([p[1] for p in parts])
+    order = np.lexsort((val, idx))  # by pixel, then coverage: each pixel's last entry is its largest
+    idx, val = idx[order], val[order]
+    last = np.ones(len(idx), bool)
+    last[:-1] = idx[1:] != idx[:-1]
+    return idx[last], val[last]
+
+
 def polyline_coverage(points, width: float, shape, out: np.ndarray | None = None) -> np.ndarray:
     """Coverage in [0, 1] of a round-capped polyline of ``width`` pixels, (H, W) float64.
 
@@ -134,26 +185,33 @@ def polyline_coverage(points, width: float, shape, out: np.ndarray | None = None
     out : (H, W) float64, optional
         Coverage so far; the polyline's is maxed into it (many lines, one buffer).
     """
-    H, W = shape
-    P = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-    cov = np.zeros((H, W)) if out is None else out
-    r = 0.5 * float(width) + 0.5  # coverage reaches 0 this far from the centre line
-    segs = [(P[i], P[i + 1]) for i in range(len(P) - 1)] or [(P[0], P[0])]
-    for a, b in segs:
-        lo = np.floor(np.minimum(a, b) - r).astype(int)
-        hi = np.ceil(np.maximum(a, b) + r).astype(int)
-        j0, i0 = max(lo[0], 0), max(lo[1], 0)
-        j1, i1 = min(hi[0], W - 1), min(hi[1], H - 1)
-        if j0 > j1 or i0 > i1:
-            continue
-        uu, vv = np.meshgrid(np.arange(j0, j1 + 1, dtype=np.float64), np.arange(i0, i1 + 1, dtype=np.float64))
-        d = b - a
-        L2 = float(d @ d)
-        t = np.zeros_like(uu) if L2 == 0 else np.clip(((uu - a[0]) * d[0] + (vv - a[1]) * d[1]) / L2, 0, 1)
-        dist = np.hypot(uu - a[0] - t * d[0], vv - a[1] - t * d[1])
-        c = np.clip(r - dist, 0.0, 1.0)
-        np.maximum(cov[i0:i1 + 1, j0:j1 + 1], c, out=cov[i0:i1 + 1, j0:j1 + 1])
+    cov = np.zeros(tuple(shape)) if out is None else out
+    idx, c = stroke_pixels(points, width, shape)
+    flat = cov.reshape(-1)
+    flat[idx] = np.maximum(flat[idx], c)
     return cov
+
+
+def base_of(op, mask: np.ndarray, plain: np.ndarray, base_image) -> np.ndarray:
+    """The grey image a ``base`` op starts from: the blank one, or a prior's guidance."""
+    if op["prior"] is None:
+        return plain.copy()
+    if base_image is None:
+        raise InputError(f"strokes: no guidance image of prior '{op['prior']}' is available")
+    b = np.asarray(base_image(op["prior"]), dtype=np.float64)
+    img = b @ np.array([0.299, 0.587, 0.114]) if b.ndim == 3 else b.copy()
+    if img.shape != mask.shape:
+        raise InputError(f"strokes: the '{op['prior']}' guidance is {img.shape[1]}x{img.shape[0]}, "
+                         f"the view {mask.shape[1]}x{mask.shape[0]}")
+    return img
+
+
+def apply_stroke(img: np.ndarray, op, plain: np.ndarray) -> None:
+    """Blend one pen or eraser op into ``img`` in place (only where it covers)."""
+    idx, a = stroke_pixels(op["points"], op["width"], img.shape)
+    flat = img.reshape(-1)
+    target = INK if op["mode"] == "pen" else plain.reshape(-1)[idx]
+    flat[idx] = flat[idx] * (1.0 - a) + target * a
 
 
 def rasterize_view(ops, mask: np.ndarray, base_image=None) -> np.ndarray:
@@ -171,22 +229,18 @@ def rasterize_view(ops, mask: np.ndarray, base_image=None) -> np.ndarray:
     mask = np.asarray(mask, dtype=bool)
     plain = plain_image(mask)
     img = plain.copy()
+    since: list = []  # the strokes since the last base op: an "under" base keeps them on top
     for op in ops:
         if op["mode"] == "base":
-            if op["prior"] is None:
-                img = plain.copy()
+            img = base_of(op, mask, plain, base_image)
+            if op.get("under"):
+                for s in since:
+                    apply_stroke(img, s, plain)
             else:
-                if base_image is None:
-                    raise InputError(f"strokes: no guidance image of prior '{op['prior']}' is available")
-                b = np.asarray(base_image(op["prior"]), dtype=np.float64)
-                img = b @ np.array([0.299, 0.587, 0.114]) if b.ndim == 3 else b.copy()
-                if img.shape != mask.shape:
-                    raise InputError(f"strokes: the '{op['prior']}' guidance is {img.shape[1]}x{img.shape[0]}, "
-                                     f"the view {mask.shape[1]}x{mask.shape[0]}")
+                since = []
             continue
-        a = polyline_coverage(op["points"], op["width"], mask.shape)
-        target = INK if op["mode"] == "pen" else plain
-        img = img * (1.0 - a) + target * a
+        apply_stroke(img, op, plain)
+        since.append(op)
     g = np.clip(np.rint(img), 0, 255).astype(np.uint8)
     return np.repeat(g[..., None], 3, axis=2)
 
