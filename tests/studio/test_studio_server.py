@@ -73,19 +73,116 @@ def test_studio_first_line_and_loopback(studio):
 
 
 def test_studio_token_guards_every_request(studio):
-    for path in ("/", "/api/state", "/static/app.js", "/files/strokes.json", "/api/events", "/nothing"):
+    for path in ("/api/state", "/files/strokes.json", "/files/views/front_render.png", "/api/events", "/api/scene",
+                 "/nothing"):
         assert request(studio, "GET", path, token=False)[0] == 403, path
     assert request(studio, "GET", "/api/state?token=wrong", token=False)[0] == 403
     assert request(studio, "POST", "/api/solve", body={}, token=False)[0] == 403
-    status, headers, body = request(studio, "GET", "/")
-    assert status == 200 and b"<canvas" in body
-    cookie = headers["Set-Cookie"].split(";")[0]
-    assert "HttpOnly" in headers["Set-Cookie"]
-    # the page's cookie serves its scripts and images, but a change needs the token itself
-    assert request(studio, "GET", "/api/state", token=False, headers={"Cookie": cookie})[0] == 200
-    assert request(studio, "PUT", "/api/strokes", body={"views": {}}, token=False,
-                   headers={"Cookie": cookie})[0] == 403
-    assert request(studio, "GET", "/static/vendor/three.module.min.js")[0] == 200
+    assert request(studio, "GET", "/api/state", token=False, headers={"X-Studio-Token": studio["token"]})[0] == 200
+    # the page and its scripts are the package's own files: served without the token, and
+    # holding none
+    status, headers, body = request(studio, "GET", "/", token=False)
+    assert status == 200 and b"<canvas" in body and studio["token"].encode() not in body
+    assert request(studio, "GET", "/static/vendor/three.module.min.js", token=False)[0] == 200
+
+
+def test_studio_token_is_never_a_cookie(studio):
+    for path in ("/", "/api/state", "/static/app.js"):
+        status, headers, _ = request(studio, "GET", path)
+        assert status == 200 and not any(k.lower() == "set-cookie" for k in headers), (path, headers)
+    # a cookie holding the token (an older studio's, or set by hand) authorizes nothing
+    for name in ("crosslift_studio", f"crosslift_studio_{urllib.parse.urlsplit(studio['base']).port}"):
+        cookie = {"Cookie": f"{name}={studio['token']}"}
+        assert request(studio, "GET", "/api/state", token=False, headers=cookie)[0] == 403
+        assert request(studio, "GET", "/files/strokes.json", token=False, headers=cookie)[0] == 403
+
+
+def raw(studio, data: bytes, timeout=10.0) -> bytes:
+    """The server's whole reply to ``data`` sent as it is on a fresh connection."""
+    import socket
+
+    u = urllib.parse.urlsplit(studio["base"])
+    with socket.create_connection((u.hostname, u.port), timeout=timeout) as sock:
+        sock.sendall(data)
+        out = b""
+        while True:
+            try:
+                chunk = sock.recv(65536)
+            except TimeoutError:
+                break
+            if not chunk:
+                break
+            out += chunk
+            if b"\r\n\r\n" in out:
+                head, _, rest = out.partition(b"\r\n\r\n")
+                n = [int(x.split(b":")[1]) for x in head.split(b"\r\n") if x.lower().startswith(b"content-length:")]
+                if n and len(rest) >= n[0]:
+                    break
+    return out
+
+
+@pytest.mark.parametrize("host", ["evil.example:{port}", "127.0.0.1.evil.example:{port}", "127.0.0.1:1",
+                                  "localhost", "", "[::1]:{port}"])
+def test_studio_refuses_other_hosts(studio, host):
+    port = urllib.parse.urlsplit(studio["base"]).port
+    h = host.format(port=port)
+    for path in ("/", f"/api/state?token={studio['token']}"):
+        reply = raw(studio, f"GET {path} HTTP/1.1\r\nHost: {h}\r\nConnection: close\r\n\r\n".encode())
+        assert reply.startswith(b"HTTP/1.1 403"), (h, reply[:200])
+        assert b"wrong Host" in reply
+    reply = raw(studio, f"GET /api/state?token={studio['token']} HTTP/1.1\r\nConnection: close\r\n\r\n".encode())
+    assert reply.startswith(b"HTTP/1.1 403")  # no Host at all
+    for ok in (f"127.0.0.1:{port}", f"localhost:{port}", f"LOCALHOST:{port}"):
+        assert request(studio, "GET", "/api/state", headers={"Host": ok})[0] == 200, ok
+
+
+def test_studio_refuses_cross_origin_requests(studio):
+    port = urllib.parse.urlsplit(studio["base"]).port
+    doc = state(studio)["strokes"]
+    for origin in ("http://evil.example", f"http://evil.example:{port}", "null", f"https://127.0.0.1:{port}"):
+        h = {"Origin": origin}
+        assert request(studio, "PUT", "/api/strokes", body=doc, headers=h)[0] == 403, origin
+        assert request(studio, "POST", "/api/solve", body={}, headers=h)[0] == 403, origin
+        assert request(studio, "GET", "/api/state", headers=h)[0] == 403, origin
+    assert request(studio, "POST", "/api/cancel", body={}, headers={"Sec-Fetch-Site": "cross-site"})[0] == 403
+    for origin in (f"http://127.0.0.1:{port}", f"http://localhost:{port}"):
+        status, _, body = request(studio, "PUT", "/api/strokes", body=doc, headers={"Origin": origin,
+                                                                                 "Sec-Fetch-Site": "same-origin"})
+        assert status == 200, body
+
+
+def test_studio_security_headers(studio):
+    for path, token in (("/", False), ("/api/state", True), ("/static/app.js", False), ("/nothing", True),
+                        ("/api/state", False)):
+        status, headers, _ = request(studio, "GET", path, token=token)
+        csp = headers.get("Content-Security-Policy", "")
+        assert "default-src 'none'" in csp and "frame-ancestors 'none'" in csp, (path, headers)
+        assert "script-src 'self' 'sha256-" in csp and "unsafe-inline" not in csp.split("style-src")[0]
+        assert headers.get("X-Frame-Options") == "DENY" and headers.get("Referrer-Policy") == "no-referrer"
+        assert headers.get("X-Content-Type-Options") == "nosniff"
+
+
+@pytest.mark.parametrize("what", ["nul", "nul-query", "length", "length-letters", "event-id", "since", "utf8"])
+def test_studio_malformed_requests_are_400(studio, what):
+    t, port = studio["token"], urllib.parse.urlsplit(studio["base"]).port
+    host = f"Host: 127.0.0.1:{port}\r\n"
+    data = {
+        "nul": f"GET /files/%00?token={t} HTTP/1.1\r\n{host}\r\n".encode(),
+        "nul-query": f"GET /api/state?token={t}&x=%00 HTTP/1.1\r\n{host}\r\n".encode(),
+        "length": f"PUT /api/strokes?token={t} HTTP/1.1\r\n{host}Content-Length: \u00b2\r\n\r\n".encode("latin-1"),
+        "length-letters": f"PUT /api/strokes?token={t} HTTP/1.1\r\n{host}Content-Length: 1e3\r\n\r\n".encode(),
+        "event-id": f"GET /api/events?token={t} HTTP/1.1\r\n{host}Last-Event-ID: \u0663\r\n\r\n".encode("latin-1",
+                                                                                                   "replace"),
+        "since": f"GET /api/events?token={t}&since=%C2%B2 HTTP/1.1\r\n{host}\r\n".encode(),
+        "utf8": f"GET /files/%FF%FE?token={t} HTTP/1.1\r\n{host}\r\n".encode(),
+    }[what]
+    if what == "event-id":
+        data = data.replace(b"Last-Event-ID: ?", "Last-Event-ID: \u00b9".encode("latin-1"))
+    reply = raw(studio, data)
+    assert reply.startswith(b"HTTP/1.1 400"), reply[:300]
+    assert b'"error"' in reply
+    with open(studio["proc"].stderr_path) as fh:
+        assert "Traceback" not in fh.read()
 
 
 @pytest.mark.parametrize("path", ["/files/../cylinder.obj", "/files/%2e%2e/cylinder.obj", "/files/views/../../cylinder.obj",
@@ -117,7 +214,7 @@ def test_studio_prior_at_start_then_strokes(studio):
     s = wait_idle(studio)
     assert s["last_job"]["kind"] == "prior" and s["last_job"]["state"] == "done", s["last_job"]
     # --prior curvature: every view starts from the curvature hatching
-    assert all(ops == [{"mode": "base", "prior": "curvature"}] for ops in s["strokes"]["views"].values())
+    assert all(ops == [{"mode": "base", "prior": "curvature", "under": True}] for ops in s["strokes"]["views"].values())
     from crosslift.io.images import read_image
 
     g = read_image(os.path.join(studio["out"], "views", "front_guidance.png"))
@@ -201,3 +298,87 @@ def test_studio_bad_input_is_one_line(tmp_path):
     r = subprocess.run([sys.executable, "-m", "crosslift", "studio", mesh, "-o", str(tmp_path / "o"), "--no-browser",
                         "--prior", "wireframe", "--resolution", "32"], check=False, capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "needs --reference" in r.stderr and r.stdout == ""
+
+
+class _Idle:
+    """The least of a session a server needs to answer ``/``."""
+
+    out = "."
+    closed = False
+
+
+def test_studio_idle_connections_time_out_and_threads_are_bounded():
+    import socket
+    import threading
+
+    from crosslift.studio.server import StudioServer
+
+    server = StudioServer(_Idle(), idle_timeout=2.0, max_connections=4)
+    t = threading.Thread(target=server.serve_forever, kwargs={"poll_interval": 0.05}, daemon=True)
+    t.start()
+    threads = threading.active_count()
+    try:
+        idle = [socket.create_connection(("127.0.0.1", server.port), timeout=5) for _ in range(4)]
+        time.sleep(0.1)
+        extra = [socket.create_connection(("127.0.0.1", server.port), timeout=5) for _ in range(20)]
+        for s in extra:  # over the bound: answered at once, and closed
+            assert s.recv(200).startswith(b"HTTP/1.1 503")
+        assert threading.active_count() <= threads + 4
+        t0 = time.perf_counter()
+        for s in idle:  # silent past the timeout: closed by the server
+            assert s.recv(10) == b""
+        assert time.perf_counter() - t0 < 4.0
+        conn = http.client.HTTPConnection("127.0.0.1", server.port, timeout=5)
+        conn.request("GET", "/")
+        assert conn.getresponse().status == 200
+        conn.close()
+        for s in idle + extra:
+            s.close()
+    finally:
+        server.shutdown()
+        server.server_close()
+
+
+def test_studio_wide_strokes_rasterize_off_the_request_thread(tmp_path):
+    """200 wide strokes across 1024-px views: stored at once, rasterized in about a second,
+    and the other requests answered meanwhile."""
+    import threading
+
+    mesh = cylinder_obj(tmp_path / "c.obj", sections=16, rings=4)
+    proc, base, token, _ = start_studio(mesh, tmp_path / "out", "--resolution", 1024)
+    st = {"base": base, "token": token, "proc": proc}
+    try:
+        doc = state(st)["strokes"]
+        rng = np.random.default_rng(0)
+        doc["views"]["front"] = [{"mode": "pen", "width": 64, "points": rng.uniform(0, 1023, (2, 2)).round(1).tolist()}
+                                 for _ in range(200)]
+        assert len(json.dumps(doc)) < 20000
+        waits = []
+
+        def poll():
+            for _ in range(10):
+                t0 = time.perf_counter()
+                assert request(st, "GET", "/api/state")[0] == 200
+                waits.append(time.perf_counter() - t0)
+
+        t0 = time.perf_counter()
+        th = threading.Thread(target=poll)
+        th.start()
+        status, _, body = request(st, "PUT", "/api/strokes", body=doc)
+        put = time.perf_counter() - t0
+        th.join(30)
+        assert status == 200 and json.loads(body)["rasterized"] == ["front"]
+        assert put < 10.0, put  # 27 s before
+        assert max(waits) < 2.0, waits
+        deadline = time.time() + 30
+        while state(st)["strokes_version"] and time.time() < deadline:
+            from crosslift.io.images import read_image
+
+            g = read_image(os.path.join(tmp_path, "out", "views", "front_guidance.png"))
+            if (g[..., 0] == 20).mean() > 0.3:
+                break
+            time.sleep(0.2)
+        else:
+            raise AssertionError("the strokes were not rasterized")
+    finally:
+        stop_studio(proc)

@@ -1,10 +1,25 @@
 """The studio's HTTP server (standard library only).
 
-Safety on a shared machine: it binds 127.0.0.1 only; every request needs the session's random
-token, as ``?token=`` in the URL (the address printed at start), an ``X-Studio-Token`` header
-or, for GET only, the cookie the first page load sets, else 403; files are served only from the output folder and the package's ``static``
-folder, by a resolved path that must stay inside them (anything else, traversal included, is
-404); request bodies are limited to :data:`MAX_BODY` bytes and URLs to :data:`MAX_URL`.
+Safety on a shared machine:
+
+* it binds 127.0.0.1 only and answers only requests whose ``Host`` is ``127.0.0.1:PORT`` or
+  ``localhost:PORT`` (another name is a site's DNS rebound to this machine) and whose ``Origin``,
+  when there is one, is the studio's own (any other is a request made by another site's page),
+  else 403;
+* every request but those of the page itself and its scripts (``/``, ``/static/``: the
+  package's own files, no user data) needs the session's random token, as an
+  ``X-Studio-Token`` header (the page's requests) or ``?token=`` (the printed address, and the
+  page's images and downloads), else 403. The token is never a cookie: a browser sends the
+  cookies of 127.0.0.1 to every port of it, to any other local server the user visits. The page
+  keeps the token in its tab's ``sessionStorage`` and takes it out of the address bar;
+* every reply has a Content-Security-Policy (this origin's scripts, styles, images and
+  requests only), ``X-Frame-Options: DENY`` and ``Referrer-Policy: no-referrer``;
+* files are served only from the output folder and the package's ``static`` folder, by a
+  resolved path that must stay inside them (anything else, traversal included, is 404);
+  request bodies are limited to :data:`MAX_BODY` bytes and URLs to :data:`MAX_URL`; a
+  malformed request (a null byte in the URL, a number that is not ASCII digits) is a 400;
+* at most :data:`MAX_CONNECTIONS` connections are served at once (one thread each; one more
+  is answered 503), and one silent for :data:`IDLE_TIMEOUT` seconds is closed.
 
 Routes
 ------
@@ -14,32 +29,45 @@ Routes
 ``GET /api/state``         views, strokes, priors, job and result (JSON)
 ``GET /api/events``        server-sent events: job progress, results, stroke changes
 ``GET /api/scene``         the 3D viewer's data (quads, field hatching, singularities)
-``PUT /api/strokes``       store and rasterize the strokes document
-``POST /api/solve``        start field + quads in a worker (409 while a job runs)
+``PUT /api/strokes``       store the strokes document (rasterized by the session's own thread)
+``POST /api/solve``        start field + quads in a worker (409 while a job runs); the body's
+                           ``options`` are the page's quad controls
 ``POST /api/cancel``       terminate the running job
 ``POST /api/prior``        ``{"name": PRIOR}``: a prior's guidance as the start of every view
 """
 
 from __future__ import annotations
 
+import base64
+import hashlib
 import hmac
-import http.cookies
 import json
 import mimetypes
 import os
+import re
 import secrets
+import sys
+import threading
 import urllib.parse
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 from crosslift.errors import CrossLiftError
 from crosslift.studio.session import JobBusy, scene
 
-__all__ = ["MAX_BODY", "MAX_URL", "STATIC", "StudioServer", "make_server"]
+__all__ = ["IDLE_TIMEOUT", "MAX_BODY", "MAX_CONNECTIONS", "MAX_URL", "STATIC", "StudioServer", "make_server"]
 
 MAX_BODY = 16 * 1024 * 1024  # a strokes document of MAX_POINTS points is about 6 MB
 MAX_URL = 4096
+MAX_CONNECTIONS = 48  # open connections (one thread each); a page holds about six
+IDLE_TIMEOUT = 20.0  # seconds a connection may wait between requests or inside one
 STATIC = os.path.join(os.path.dirname(__file__), "static")
 HOST = "127.0.0.1"
+REPORT_CSP = "sandbox; default-src 'none'; img-src data: 'self'; style-src 'unsafe-inline'"
+PUBLIC = ("index", "static", "favicon_ico")  # the package's own files: no user data, no token
+DIGITS = re.compile(r"[0-9]{1,15}")  # ASCII only: int() would take other scripts' digits
+BUSY_TEXT = b"too many connections; try again\n"
+BUSY = (b"HTTP/1.1 503 Service Unavailable\r\nContent-Type: text/plain; charset=utf-8\r\nContent-Length: "
+        + str(len(BUSY_TEXT)).encode() + b"\r\nConnection: close\r\n\r\n" + BUSY_TEXT)
 
 
 def contained_file(root: str, rel: str) -> str | None:
@@ -52,24 +80,90 @@ def contained_file(root: str, rel: str) -> str | None:
     return p
 
 
+def inline_script_hashes(html: str) -> str:
+    """The CSP sources (``'sha256-...'``) of the page's inline scripts (its import map)."""
+    out = []
+    for body in re.findall(r"<script[^>]*>(.*?)</script>", html, re.S):
+        if body.strip():
+            out.append("'sha256-" + base64.b64encode(hashlib.sha256(body.encode()).digest()).decode() + "'")
+    return " ".join(out)
+
+
+def security_headers() -> dict:
+    """Headers of every reply: a Content-Security-Policy allowing only this origin's scripts,
+    styles, images and requests, no framing, no referrer (the address of an image holds the
+    token) and no reading of its replies by other origins."""
+    with open(os.path.join(STATIC, "index.html"), encoding="utf-8") as fh:
+        hashes = inline_script_hashes(fh.read())
+    csp = ("default-src 'none'; script-src 'self' " + hashes + "; style-src 'self'; img-src 'self' data: blob:; "
+           "connect-src 'self'; base-uri 'none'; form-action 'none'; frame-ancestors 'none'")
+    return {"Content-Security-Policy": csp, "X-Frame-Options": "DENY", "Referrer-Policy": "no-referrer",
+            "X-Content-Type-Options": "nosniff", "Cross-Origin-Resource-Policy": "same-origin",
+            "Cross-Origin-Opener-Policy": "same-origin"}
+
+
 class StudioServer(ThreadingHTTPServer):
+    """The studio's server: one thread per connection, at most ``max_connections`` of them (a
+    connection over that gets a 503 at once), each closed after ``idle_timeout`` seconds of
+    silence."""
+
     daemon_threads = True  # open event streams must not hold up the shutdown
     allow_reuse_address = False
+    request_queue_size = 128  # connections waiting for accept(): a burst is answered, not left to retry
 
-    def __init__(self, session, port: int = 0, token: str | None = None):
+    def __init__(self, session, port: int = 0, token: str | None = None, idle_timeout: float = IDLE_TIMEOUT,
+                 max_connections: int = MAX_CONNECTIONS):
         self.session = session
         self.token = token or secrets.token_urlsafe(24)
+        self.idle_timeout = idle_timeout
+        self.slots = threading.BoundedSemaphore(max_connections)
+        self.headers = security_headers()
         super().__init__((HOST, port), Handler)
         self.port = self.server_address[1]
-        self.cookie_name = f"crosslift_studio_{self.port}"  # cookies ignore ports: one name per studio
+        self.hosts = {f"127.0.0.1:{self.port}", f"localhost:{self.port}"}
+        self.origins = {f"http://{h}" for h in self.hosts}
 
     @property
     def url(self) -> str:
         return f"http://{HOST}:{self.port}/?token={self.token}"
 
+    def process_request(self, request, client_address):
+        if not self.slots.acquire(blocking=False):
+            try:
+                request.settimeout(1.0)
+                request.sendall(BUSY)
+            except OSError:
+                pass
+            self.shutdown_request(request)
+            return
+        try:
+            super().process_request(request, client_address)
+        except BaseException:
+            self.slots.release()
+            raise
 
-def make_server(session, port: int = 0) -> StudioServer:
-    return StudioServer(session, port)
+    def process_request_thread(self, request, client_address):
+        try:
+            super().process_request_thread(request, client_address)
+        finally:
+            self.slots.release()
+
+
+def make_server(session, port: int = 0, **kwargs) -> StudioServer:
+    return StudioServer(session, port, **kwargs)
+
+
+class BadRequest(ValueError):
+    """A malformed request (answered 400 with the message)."""
+
+
+def ascii_int(value, what: str) -> int | None:
+    """``value`` (a header or query string) as a non-negative int, None when absent."""
+    if value is None or value == "":
+        return None
+    if not DIGITS.fullmatch(value):
+        raise BadRequest(f"{what} must be a number of ASCII digits")
+    return int(value)
 
 
 class Handler(BaseHTTPRequestHandler):
@@ -77,8 +171,19 @@ class Handler(BaseHTTPRequestHandler):
     protocol_version = "HTTP/1.1"
     server_version = "crosslift-studio"
 
+    def setup(self):
+        self.timeout = self.server.idle_timeout
+        super().setup()
+
     def log_message(self, fmt, *args):  # requests are not news on stderr
         pass
+
+    def end_headers(self):
+        for k, v in self.server.headers.items():
+            if k == "Content-Security-Policy" and getattr(self, "document_csp", None):
+                v, self.document_csp = self.document_csp, None
+            self.send_header(k, v)
+        super().end_headers()
 
     # ------------------------------------------------------------------ helpers
 
@@ -87,7 +192,6 @@ class Handler(BaseHTTPRequestHandler):
         self.send_header("Content-Type", ctype)
         self.send_header("Content-Length", str(len(body)))
         self.send_header("Cache-Control", "no-store")
-        self.send_header("X-Content-Type-Options", "nosniff")
         for k, v in (headers or {}).items():
             self.send_header(k, v)
         self.end_headers()
@@ -100,30 +204,37 @@ class Handler(BaseHTTPRequestHandler):
     def _error(self, code: int, message: str):
         self._json({"error": message}, code)
 
-    def _authorized(self, query, cookie_ok: bool = True) -> bool:
+    def _authorized(self, query) -> bool:
         want = self.server.token.encode()
-        given = query.get("token", [None])[0] or self.headers.get("X-Studio-Token")
-        if given is None and cookie_ok:
-            jar = http.cookies.SimpleCookie()
-            try:
-                jar.load(self.headers.get("Cookie", ""))
-            except http.cookies.CookieError:
-                return False
-            c = jar.get(self.server.cookie_name)
-            given = c.value if c is not None else None
-        return given is not None and hmac.compare_digest(given.encode(), want)
+        given = self.headers.get("X-Studio-Token") or query.get("token", [None])[0]
+        return given is not None and hmac.compare_digest(given.encode("utf-8", "replace"), want)
+
+    def _foreign(self) -> str | None:
+        """Why the request is not this studio's own page's (None when it is): a Host other
+        than 127.0.0.1:PORT or localhost:PORT (a name rebound to 127.0.0.1 by another site's
+        DNS), or an Origin other than the studio's (a request made by another site's page)."""
+        host = (self.headers.get("Host") or "").strip().lower()
+        if host not in self.server.hosts:
+            return f"wrong Host {host!r}: open http://127.0.0.1:{self.server.port}/"
+        origin = self.headers.get("Origin")
+        if origin is not None and origin.strip().lower() not in self.server.origins:
+            return f"cross-origin request from {origin!r} refused"
+        site = self.headers.get("Sec-Fetch-Site")
+        if self.command not in ("GET", "HEAD") and site is not None and site not in ("same-origin", "none"):
+            return f"cross-site request ({site}) refused"
+        return None
 
     def _body(self):
         """The request's JSON body (None after an error reply)."""
-        n = self.headers.get("Content-Length")
-        if n is None or not n.isdigit():
+        n = ascii_int(self.headers.get("Content-Length"), "Content-Length")
+        if n is None:
             self._error(411, "a Content-Length is required")
             return None
-        if int(n) > MAX_BODY:
+        if n > MAX_BODY:
             self._error(413, f"request body over {MAX_BODY} bytes")
             self.close_connection = True
             return None
-        raw = self.rfile.read(int(n)) if int(n) else b"{}"
+        raw = self.rfile.read(n) if n else b"{}"
         try:
             return json.loads(raw)
         except (ValueError, UnicodeDecodeError):
@@ -137,6 +248,9 @@ class Handler(BaseHTTPRequestHandler):
         with open(path, "rb") as fh:
             body = fh.read()
         headers = {}
+        if ctype.startswith("text/html"):
+            # an output folder's page (report.html): its own styles and inline pictures, no script
+            self.document_csp = REPORT_CSP
         if download:
             headers["Content-Disposition"] = f'attachment; filename="{os.path.basename(path)}"'
         self._send(200, body, ctype, headers)
@@ -147,24 +261,41 @@ class Handler(BaseHTTPRequestHandler):
         if len(self.path) > MAX_URL:
             self._error(414, "URL too long")
             return
-        url = urllib.parse.urlsplit(self.path)
-        query = urllib.parse.parse_qs(url.query)
-        # a change needs the token itself, not only the cookie another local page could ride on
-        if not self._authorized(query, cookie_ok=method == "get"):
-            self._error(403, "missing or wrong token: open the address that 'crosslift studio' printed")
+        why = self._foreign()
+        if why:
+            self.close_connection = True
+            self._error(403, why)
             return
-        path = urllib.parse.unquote(url.path)
         try:
-            head = path.strip("/").split("/")[0].replace(".", "_") or "index"
-            handler = getattr(self, f"_{method}_{head}", None)
-            if handler is None:
-                self._error(404, "not found")
-                return
-            handler(path, query)
+            self._dispatch(method)
+        except (BadRequest, UnicodeError) as exc:
+            self._error(400, f"bad request: {exc}")
         except CrossLiftError as exc:
             self._error(400, str(exc))
-        except (BrokenPipeError, ConnectionResetError):
+        except (BrokenPipeError, ConnectionResetError, TimeoutError):
             self.close_connection = True
+        except Exception as exc:  # noqa: BLE001 - one line on stderr and a reply, never a dead socket
+            print(f"[crosslift] studio: {self.command} {self.path[:200]!r}: {type(exc).__name__}: {exc}",
+                  file=sys.stderr, flush=True)
+            self.close_connection = True
+            self._error(500, f"internal error: {type(exc).__name__}")
+
+    def _dispatch(self, method: str):
+        url = urllib.parse.urlsplit(self.path)
+        query = urllib.parse.parse_qs(url.query)
+        path = urllib.parse.unquote(url.path, errors="strict")
+        if "\x00" in path or any("\x00" in v for vs in query.values() for v in vs):
+            raise BadRequest("a null byte in the URL")
+        head = path.strip("/").split("/")[0].replace(".", "_") or "index"
+        public = method == "get" and head in PUBLIC
+        if not public and not self._authorized(query):
+            self._error(403, "missing or wrong token: open the address that 'crosslift studio' printed")
+            return
+        handler = getattr(self, f"_{method}_{head}", None)
+        if handler is None:
+            self._error(404, "not found")
+            return
+        handler(path, query)
 
     def do_GET(self):
         self._route("get")
@@ -186,8 +317,7 @@ class Handler(BaseHTTPRequestHandler):
             return
         with open(os.path.join(STATIC, "index.html"), "rb") as fh:
             body = fh.read()
-        cookie = (f"{self.server.cookie_name}={self.server.token}; Path=/; HttpOnly; SameSite=Strict")
-        self._send(200, body, "text/html; charset=utf-8", {"Set-Cookie": cookie})
+        self._send(200, body, "text/html; charset=utf-8")
 
     def _get_favicon_ico(self, path, query):
         self._send(204)
@@ -220,8 +350,10 @@ class Handler(BaseHTTPRequestHandler):
     def _events(self, query):
         """Server-sent events from the session's log; ``Last-Event-ID`` (or ``?since=``) resumes."""
         s = self.server.session
-        last = self.headers.get("Last-Event-ID") or query.get("since", [None])[0]
-        last = int(last) if last and str(last).isdigit() else s.next_id - 1
+        last = ascii_int(self.headers.get("Last-Event-ID"), "Last-Event-ID")
+        if last is None:
+            last = ascii_int(query.get("since", [None])[0], "since")
+        last = s.next_id - 1 if last is None else last
         self.send_response(200)
         self.send_header("Content-Type", "text/event-stream")
         self.send_header("Cache-Control", "no-store")
@@ -251,18 +383,23 @@ class Handler(BaseHTTPRequestHandler):
         doc = self._body()
         if doc is None:
             return
-        changed = self.server.session.set_strokes(doc)
-        self.server.session.emit({"event": "guidance", "views": changed})
-        self._json({"saved": True, "rasterized": changed})
+        changed, done = self.server.session.set_strokes(doc)
+        self._json({"saved": True, "rasterized": changed, "pending": not done,
+                    "version": self.server.session.version})
 
     def _post_api(self, path, query):
         s = self.server.session
         body = self._body()
         if body is None:
             return
+        if not isinstance(body, dict):
+            raise BadRequest("the body must be a JSON object")
         try:
             if path == "/api/solve":
-                self._json({"pid": s.solve()})
+                options = body.get("options") if isinstance(body, dict) else None
+                if options is not None and not isinstance(options, dict):
+                    raise BadRequest("options must be an object")
+                self._json({"pid": s.solve(options)})
             elif path == "/api/prior":
                 self._json({"pid": s.load_prior(str(body.get("name", "")), bool(body.get("apply", True)))})
             elif path == "/api/cancel":

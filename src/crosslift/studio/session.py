@@ -3,15 +3,22 @@ and the event log the page listens to.
 
 Everything the server does goes through a :class:`Session`; it is thread safe (the HTTP server
 handles each request in its own thread). Jobs run one at a time in a worker process
-(:mod:`crosslift.studio.worker`); a reader thread turns the worker's queue into events.
+(:mod:`crosslift.studio.worker`); a reader thread turns the worker's queue into events. The
+strokes are rasterized by the session's own thread, never under its lock nor on a request's.
+
+A solve writes into ``OUT/studio/staging``; only a finished one is swapped into ``OUT``
+(:func:`promote`), so a cancelled or failed solve leaves the last good result whole (a failed
+one's files are kept in ``OUT/studio/failed`` to look at).
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import multiprocessing
 import os
 import queue as queue_mod
+import shutil
 import threading
 import time
 
@@ -30,11 +37,13 @@ from crosslift.studio.strokes import (
     rasterize_view,
     validate_document,
 )
+from crosslift.studio.worker import FAILED, RESULT_RECORD, STAGING, STALE_RESULTS, result_files, solve_options
 from crosslift.studio.worker import main as worker_main
 
-__all__ = ["MAX_EVENTS", "JobBusy", "Session", "scene"]
+__all__ = ["MAX_EVENTS", "JobBusy", "Session", "promote", "scene"]
 
 MAX_EVENTS = 2000  # events kept for pages that (re)connect
+RASTER_WAIT = 2.0  # seconds a strokes request waits for its images before answering "pending"
 
 
 class JobBusy(RuntimeError):
@@ -76,11 +85,19 @@ class Session:
         self.events: list = []
         self.next_id = 1
         self.job = None
-        self.last_job: dict = {}
+        self.last_job: dict = self._load_last_job()
         self.closed = False
         self._mp = multiprocessing.get_context("spawn")  # no fork of a threaded server
         self.strokes = self._load_strokes()
+        self.version = 0  # of the strokes document; the images on disk are of ``rasterized``
+        self.rasterized = 0
+        self.pending: set = set()  # views whose guidance image is behind the document
+        self.solved_version = None  # the document version of the result in OUT (None: unknown)
+        shutil.rmtree(os.path.join(self.out, STAGING), ignore_errors=True)  # a solve killed with the studio
+        if self._result_matches_strokes():
+            self.solved_version = 0
         self.rasterize_all()
+        threading.Thread(target=self._rasterizer, daemon=True, name="crosslift-studio-raster").start()
 
     # ------------------------------------------------------------------ files
 
@@ -109,6 +126,21 @@ class Session:
             return read_image(p, "prior guidance image")
         return get
 
+    def _result_matches_strokes(self) -> bool:
+        """Whether the result in OUT (of an earlier session) was solved from the stored strokes."""
+        field = os.path.join(self.out, "field.npz")
+        if self.last_job.get("kind") != "solve" or self.last_job.get("state") != "done" or not os.path.exists(field):
+            return False
+        return not os.path.exists(self.strokes_path) or os.stat(self.strokes_path).st_mtime <= os.stat(field).st_mtime
+
+    def _load_last_job(self) -> dict:
+        try:
+            with open(os.path.join(self.out, "studio", "last_job.json")) as fh:
+                data = json.load(fh)
+            return data if isinstance(data, dict) else {}
+        except (OSError, ValueError):
+            return {}
+
     def rasterize(self, view: str) -> None:
         img = rasterize_view(self.strokes["views"].get(view, []), self.masks[view], self._base_image(view))
         save_png(self.guidance_path(view), img)
@@ -118,20 +150,68 @@ class Session:
             for v in self.view_names:
                 self.rasterize(v)
 
-    def set_strokes(self, doc) -> list:
-        """Validate, store (``strokes.json``) and rasterize a new document; returns the views whose
-        guidance changed."""
+    def _check_bases(self, doc) -> None:
+        """Refuse a document whose ``base`` ops name a prior image that is not there."""
+        for v, ops in doc["views"].items():
+            for op in ops:
+                p = None if op["mode"] != "base" or op["prior"] is None else prior_image_path(self.out, op["prior"], v)
+                if p is not None and not os.path.exists(p):
+                    raise InputError(f"strokes: no '{op['prior']}' guidance for view '{v}' ({p} is missing)")
+
+    def set_strokes(self, doc, wait: float = RASTER_WAIT) -> tuple[list, bool]:
+        """Validate and store (``strokes.json``) a new document, and have its images rasterized;
+        waits up to ``wait`` seconds for them. Returns the views whose guidance changes and
+        whether their images are on disk yet."""
         with self.lock:
             new = validate_document(doc, self.view_names, [p["name"] for p in self.priors])
+            self._check_bases(new)  # a document with a missing base image changes nothing
             changed = [v for v in self.view_names if new["views"][v] != self.strokes["views"].get(v)]
-            # every image first: a document with a missing base image changes nothing
-            images = {v: rasterize_view(new["views"][v], self.masks[v], self._base_image(v)) for v in changed}
             self.strokes = new
             with atomic_write(self.strokes_path) as fh:
                 json.dump(new, fh)
-            for v, img in images.items():
-                save_png(self.guidance_path(v), img)
-            return changed
+            if changed:
+                self.version += 1
+                self.pending.update(changed)
+                self.cond.notify_all()
+            version = self.version
+        return changed, self.wait_rasterized(version, wait)
+
+    def wait_rasterized(self, version: int | None = None, timeout: float = 60.0) -> bool:
+        """Wait until the images on disk are those of document ``version`` (the current one
+        when None); returns whether they are."""
+        deadline = time.monotonic() + timeout
+        with self.cond:
+            version = self.version if version is None else version
+            while self.rasterized < version and not self.closed:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return False
+                self.cond.wait(left)
+            return self.rasterized >= version
+
+    def _rasterizer(self) -> None:
+        """The thread that turns the document's changed views into guidance images."""
+        while True:
+            with self.cond:
+                while not self.pending and not self.closed:
+                    self.cond.wait()
+                if self.closed:
+                    return
+                views, self.pending = sorted(self.pending), set()
+                version, doc = self.version, self.strokes
+            t0 = time.perf_counter()
+            for v in views:
+                try:
+                    save_png(self.guidance_path(v), rasterize_view(doc["views"][v], self.masks[v],
+                                                                   self._base_image(v)))
+                except (InputError, OSError) as exc:  # a prior image removed meanwhile
+                    self.emit({"event": "message", "message": f"strokes of view '{v}': {exc}"})
+            with self.cond:
+                if not self.pending:
+                    self.rasterized = max(self.rasterized, version)
+                self.cond.notify_all()
+            self.emit({"event": "guidance", "views": views, "version": version,
+                       "seconds": time.perf_counter() - t0})
 
     def file_url(self, rel: str) -> str | None:
         p = os.path.join(self.out, rel)
@@ -168,14 +248,24 @@ class Session:
             proc = self._mp.Process(target=worker_main, args=(kind, spec, q), daemon=True, name=f"crosslift-studio-{kind}")
             proc.start()
             self.job = {"kind": kind, "proc": proc, "queue": q, "started": time.time(), "stage": "starting",
-                        "cancelled": False, "apply_prior": apply_prior, "prior": spec.get("prior")}
+                        "cancelled": False, "apply_prior": apply_prior, "prior": spec.get("prior"),
+                        "version": self.version}
             self.emit({"event": "job", "kind": kind, "state": "running", "pid": proc.pid})
-            threading.Thread(target=self._read_job, args=(self.job,), daemon=True).start()
+            self.job["reader"] = threading.Thread(target=self._read_job, args=(self.job,), daemon=True)
+            self.job["reader"].start()
             return proc.pid
 
-    def solve(self) -> int:
-        self.rasterize_all()  # the guidance on disk is the document's, whatever happened before
-        return self.start_job("solve", self.solve_spec)
+    def solve(self, options: dict | None = None) -> int:
+        """Start a solve of the current strokes (their images first); ``options`` are the
+        page's quad controls (:func:`crosslift.studio.worker.solve_options`)."""
+        spec = solve_options(self.solve_spec, options or {})
+        if not self.wait_rasterized(None, 60.0):
+            raise JobBusy("the strokes are still being rasterized; try again in a moment")
+        pid = self.start_job("solve", spec)
+        with self.lock:
+            if self.job is not None:
+                self.job["options"] = dict(options or {})
+        return pid
 
     def load_prior(self, name: str, apply: bool = True) -> int:
         known = {p["name"]: p for p in self.priors}
@@ -201,8 +291,9 @@ class Session:
             proc.join(5)
         return True
 
-    def _read_job(self, job) -> None:
-        """Relay the worker's events until it ends, then record how it ended."""
+    def _relay(self, job):
+        """The worker's events until it ends, as session events; returns its last
+        ``result`` or ``error`` message (None when it sent none)."""
         q, proc = job["queue"], job["proc"]
         final = None
         while True:
@@ -226,13 +317,22 @@ class Session:
                 job["stage"] = ev.get("stage")
             self.emit(dict(ev, kind=job["kind"]))
         proc.join(5)
+        return final
+
+    def _read_job(self, job) -> None:
+        """Relay the worker's events until it ends, then record how it ended: a finished
+        solve's files are swapped into OUT, a cancelled or failed one's never are."""
+        final = self._relay(job)
+        proc = job["proc"]
         with self.lock:
             if job["cancelled"]:
-                state, final = "cancelled", {"message": "cancelled"}
+                state, final = "cancelled", {"message": "cancelled; the last result is kept"}
             elif final is None:
                 state, final = "failed", {"message": f"the worker stopped unexpectedly (exit code {proc.exitcode})"}
             else:
-                state = "done" if final["event"] == "result" else "failed"
+                state = "done" if final["event"] == "result" and not final.get("error") else "failed"
+            if job["kind"] == "solve":
+                final = dict(final, **self._finish_solve(state, job))
             if state == "done" and job["kind"] == "prior" and job["apply_prior"]:
                 self._apply_prior(final["prior"], final["views"])
             self.last_job = {"kind": job["kind"], "state": state, "pid": proc.pid,
@@ -243,20 +343,51 @@ class Session:
                 json.dump(self.last_job, fh, default=str)
             self.emit({"event": "job", **self.last_job})
 
+    def _finish_solve(self, state: str, job) -> dict:
+        """Swap a finished solve's staging folder into OUT; keep a failed one's aside (in
+        ``OUT/studio/failed``), drop a cancelled one's. Returns what to add to the record."""
+        stage = os.path.join(self.out, STAGING)
+        if state == "done":
+            promote(stage, self.out)
+            self.solved_version = job["version"]
+            return {"strokes_version": job["version"]}
+        failed = os.path.join(self.out, FAILED)
+        shutil.rmtree(failed, ignore_errors=True)
+        if state == "failed" and os.path.isdir(stage):
+            os.replace(stage, failed)
+            return {"kept": "the last result; this attempt's files are in " + failed}
+        shutil.rmtree(stage, ignore_errors=True)
+        return {}
+
     def _apply_prior(self, prior: str, views: list) -> None:
-        """Start every view that got an image from the prior's guidance (one ``base`` op)."""
+        """Put the prior's guidance under every view that got an image (one ``base`` op each,
+        ``under`` the strokes drawn since the view's last base, which stay on top)."""
         doc = json.loads(json.dumps(self.strokes))
         for v in views:
             if v in doc["views"]:
-                doc["views"][v].append({"mode": "base", "prior": prior})
-        self.set_strokes(doc)
+                doc["views"][v].append({"mode": "base", "prior": prior, "under": True})
+        self.set_strokes(doc, wait=0.0)
         self.emit({"event": "strokes", "views": views})
 
     def close(self) -> None:
+        """Stop: cancel the running job and wait for its record (``last_job.json``)."""
         with self.cond:
             self.closed = True
             self.cond.notify_all()
+            reader = self.job.get("reader") if self.job is not None else None
         self.cancel()
+        if reader is not None:
+            reader.join(10)
+
+    def solve_defaults(self) -> dict:
+        """The page's quad controls as the command line set them."""
+        q = self.solve_spec["quad_options"]
+        return {"quads": q.quads, "symmetry": q.symmetry, "adaptive": q.adaptive,
+                "sharp_edges": self.solve_spec["run"].get("sharp_edges")}
+
+    def stale(self) -> bool:
+        """Whether the strokes changed since the solve whose result is in OUT."""
+        return self.solved_version is None or self.solved_version != self.version
 
     # ------------------------------------------------------------------ what the page shows
 
@@ -281,7 +412,8 @@ class Session:
             job = None
             if self.job is not None:
                 job = {"kind": self.job["kind"], "state": "running", "pid": self.job["proc"].pid,
-                       "stage": self.job["stage"], "seconds": time.time() - self.job["started"]}
+                       "stage": self.job["stage"], "seconds": time.time() - self.job["started"],
+                       "options": self.job.get("options")}
             files = {k: self.file_url(k) for k in ("quads.obj", "quads_broken.obj", "field.npz", "field.rosy",
                                                    "field.rawfield", "metrics.json", "report.html",
                                                    "config.toml", "strokes.json")}
@@ -294,6 +426,7 @@ class Session:
                     "priors": self.priors, "bases": self.bases(), "job": job, "last_job": self.last_job or None,
                     "files": {k: u for k, u in files.items() if u}, "metrics": metrics,
                     "has_field": os.path.exists(os.path.join(self.out, "field.npz")),
+                    "stale": self.stale(), "strokes_version": self.version, "solve_options": self.solve_defaults(),
                     "command": self.command, "last_event": self.next_id - 1}
 
 
@@ -333,3 +466,33 @@ def scene(out_dir, max_glyphs: int = 20000) -> dict:
                             "sj": np.round(sj, 4).tolist()}
             break
     return out
+
+
+def promote(stage: str, out: str) -> list:
+    """Move the files of a finished solve from ``stage`` into ``out`` and remove the previous
+    result's files that the new one does not have; returns the new result's files (relative).
+
+    The guidance images stay ``out``'s own (the strokes may have changed during the solve: its
+    copies in ``stage`` are the ones it read). The previous result is what
+    ``OUT/studio/result.json`` lists (the old fixed names before a first promote)."""
+    new = result_files(stage)
+    record = os.path.join(out, RESULT_RECORD)
+    try:
+        with open(record) as fh:
+            old = set(json.load(fh))
+    except (OSError, ValueError, TypeError):
+        old = set(STALE_RESULTS)
+    # the field last: a page reading the scene meanwhile sees the old field or the new one, whole
+    order = sorted(new, key=lambda r: (r == "field.npz", r.count("/"), r))
+    for rel in order:
+        dst = os.path.join(out, rel)
+        os.makedirs(os.path.dirname(dst), exist_ok=True)
+        os.replace(os.path.join(stage, rel), dst)
+    for rel in sorted(old - set(new)):
+        if ".." not in rel.split("/"):
+            with contextlib.suppress(FileNotFoundError, IsADirectoryError):
+                os.unlink(os.path.join(out, rel))
+    with atomic_write(record) as fh:
+        json.dump(sorted(new), fh)
+    shutil.rmtree(stage, ignore_errors=True)
+    return new

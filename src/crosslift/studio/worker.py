@@ -10,13 +10,16 @@ as dicts and, last, one ``{"event": "result", ...}`` or ``{"event": "error", "me
 
 from __future__ import annotations
 
+import dataclasses
+import math
 import os
+import shutil
 import sys
 import traceback
 
 from crosslift.config import write_toml
 from crosslift.core.geometry import face_normals
-from crosslift.errors import CrossLiftError
+from crosslift.errors import CrossLiftError, InputError
 from crosslift.io.images import save_png
 from crosslift.mesh.load import load_mesh
 from crosslift.outputs import write_renders
@@ -35,10 +38,18 @@ from crosslift.studio.strokes import prior_image_path
 from crosslift.views.cache import save_rasters
 from crosslift.views.cameras import save_cameras
 
-__all__ = ["STALE_RESULTS", "QueueProgress", "main", "prepare_views", "prior_job", "solve_job"]
+__all__ = ["FAILED", "RESULT_RECORD", "STAGING", "STALE_RESULTS", "QueueProgress", "main", "prepare_views",
+           "prior_job", "result_files", "solve_job", "solve_options"]
 
-# files of a previous solve that must not be shown next to a new one
-STALE_RESULTS = ("field.npz", "quads.obj", "quads_broken.obj", "metrics.json")
+STAGING = os.path.join("studio", "staging")  # a solve's folder until it is swapped into OUT
+FAILED = os.path.join("studio", "failed")  # the files of the last failed solve
+RESULT_RECORD = os.path.join("studio", "result.json")  # the files the last promoted solve wrote
+# a previous solve's files when no record lists them (a folder of an older studio)
+STALE_RESULTS = ("field.npz", "field.rosy", "field.rawfield", "field.sharp", "field.png", "quads.obj",
+                 "quads_broken.obj", "quads.png", "quads_sj.png", "metrics.json", "report.html", "diagnostics.json",
+                 "coverage.png")
+# the page's quad controls (POST /api/solve {"options": ...}) and the option each one sets
+PAGE_OPTIONS = ("quads", "symmetry", "adaptive", "sharp_edges")
 
 
 class QueueProgress(Progress):
@@ -73,16 +84,84 @@ def prepare_views(mesh, opts, out_dir, progress):
     return render
 
 
+def solve_options(spec: dict, options: dict) -> dict:
+    """``spec`` of :func:`solve_job` with the page's quad controls applied (checked):
+    ``quads`` (a count; null: the command line's size), ``symmetry`` (``x``, ``y``, ``z``,
+    ``auto`` or null), ``adaptive`` (0 to 1) and ``sharp_edges`` (degrees; 0: none; null: the
+    default chains).
+
+    Raises
+    ------
+    InputError
+        An unknown control or a value out of range.
+    """
+    unknown = sorted(set(options) - set(PAGE_OPTIONS))
+    if unknown:
+        raise InputError(f"unknown solve option {unknown[0]!r}; the page sets {', '.join(PAGE_OPTIONS)}")
+    q = spec["quad_options"]
+    change = {}
+    if "quads" in options:
+        n = options["quads"]
+        if n is not None and (isinstance(n, bool) or not isinstance(n, int)):
+            raise InputError(f"quads must be a whole number, got {n!r}")
+        change.update(quads=n, scale=None if n is not None else q.scale)
+    if "symmetry" in options:
+        change["symmetry"] = options["symmetry"] or None
+        if change["symmetry"] is None:
+            change["symmetry_tolerance"] = None
+    if "adaptive" in options:
+        change["adaptive"] = number(options["adaptive"], "adaptive")
+    if change.get("symmetry") not in (None, "x", "y", "z", "auto"):
+        raise InputError(f"symmetry must be x, y, z, auto or none, got {change['symmetry']!r}")
+    run = dict(spec["run"])
+    if "sharp_edges" in options:
+        run["sharp_edges"] = None if options["sharp_edges"] is None else number(options["sharp_edges"], "sharp_edges")
+        FieldOptions.from_dict({k: v for k, v in run.items() if k in FieldOptions.names()}).validate()
+    quad_options = dataclasses.replace(q, **change).validate()
+    return dict(spec, quad_options=quad_options, run=run)
+
+
+def number(x, what: str) -> float:
+    if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
+        raise InputError(f"{what} must be a number, got {x!r}")
+    return float(x)
+
+
+def result_files(folder: str) -> list:
+    """The files a solve wrote under ``folder`` (relative, with '/'), without the guidance
+    images (the session's own: the strokes are rasterized into ``OUT/views``)."""
+    out = []
+    for d, _, names in os.walk(folder):
+        for n in names:
+            rel = os.path.relpath(os.path.join(d, n), folder).replace(os.sep, "/")
+            if not (rel.startswith("views/") and rel.endswith("_guidance.png")):
+                out.append(rel)
+    return sorted(out)
+
+
+def staging_folder(out: str) -> str:
+    """An empty ``OUT/studio/staging`` holding the renders' cache of ``OUT`` (a hard link, else
+    a copy), so that the solve into it reuses the renders."""
+    stage = os.path.join(out, STAGING)
+    shutil.rmtree(stage, ignore_errors=True)
+    os.makedirs(os.path.join(stage, "views"))
+    src = os.path.join(out, "views", "rasters.npz")
+    if os.path.exists(src):
+        dst = os.path.join(stage, "views", "rasters.npz")
+        try:
+            os.link(src, dst)
+        except OSError:
+            shutil.copy2(src, dst)
+    return stage
+
+
 def solve_job(spec: dict, progress) -> dict:
-    """Field and quads from ``OUT/views`` (the images prior); returns the result summary."""
-    out = spec["out"]
-    for name in STALE_RESULTS:
-        p = os.path.join(out, name)
-        if os.path.exists(p):
-            os.unlink(p)
-    write_toml(os.path.join(out, "config.toml"), spec["config"])
+    """Field and quads from ``OUT/views`` (the images prior) into ``OUT/studio/staging``,
+    which the session swaps into ``OUT`` when the job ends well; returns the result summary."""
+    stage = staging_folder(spec["out"])
+    write_toml(os.path.join(stage, "config.toml"), spec["config"])
     try:
-        res = run_pipeline(spec["mesh"], out_dir=out, progress=progress, quad=spec["quad"],
+        res = run_pipeline(spec["mesh"], out_dir=stage, progress=progress, quad=spec["quad"],
                            quad_options=spec["quad_options"], config=spec["config"], **spec["run"])
         error = None
     except CrossLiftError as exc:

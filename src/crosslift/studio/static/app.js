@@ -7,8 +7,25 @@
 import * as THREE from "three";
 import { OrbitControls } from "/static/vendor/OrbitControls.js";
 
-const TOKEN = new URLSearchParams(location.search).get("token") || "";
+const TOKEN = takeToken();
 const $ = (id) => document.getElementById(id);
+
+// The token comes in the printed address once; the tab keeps it (sessionStorage, never a cookie:
+// a browser would send that to every server on 127.0.0.1) and it leaves the address bar.
+function takeToken() {
+  const q = new URLSearchParams(location.search);
+  const given = q.get("token");
+  if (given) {
+    sessionStorage.setItem("crosslift-studio-token", given);
+    q.delete("token");
+    const rest = q.toString();
+    history.replaceState(null, "", location.pathname + (rest ? `?${rest}` : "") + location.hash);
+  }
+  return given || sessionStorage.getItem("crosslift-studio-token") || "";
+}
+
+// the address of a file for an <img> or a link, which cannot send the token as a header
+const withToken = (url) => `${url}${url.includes("?") ? "&" : "?"}token=${encodeURIComponent(TOKEN)}`;
 
 const app = {
   state: null,        // /api/state
@@ -110,7 +127,7 @@ function updateBackgrounds() {
     if (!v) continue;
     v.info = info;
     const imgs = info.images;
-    const url = imgs[app.show] || imgs.render;
+    const url = withToken(imgs[app.show] || imgs.render);
     if (v.bg.getAttribute("src") !== url) v.bg.src = url;
     v.canvas.classList.toggle("hidden", !$("show-ink").checked || app.show === "guidance");
   }
@@ -161,7 +178,7 @@ function baseImage(prior, view) {
     if (!url) return null;
     const img = new Image();
     img.onload = () => redraw(view);
-    img.src = url;
+    img.src = withToken(url);
     app.baseImages[key] = img;
   }
   const img = app.baseImages[key];
@@ -291,7 +308,7 @@ async function reloadStrokes(groupViews) {
 }
 
 function listen() {
-  const es = new EventSource(`/api/events?since=${app.state.last_event}`);
+  const es = new EventSource(withToken(`/api/events?since=${app.state.last_event}`));
   es.onmessage = async (msg) => {
     const ev = JSON.parse(msg.data);
     if (ev.event === "start") {
@@ -370,8 +387,8 @@ function renderDownloads() {
   d.textContent = "";
   for (const [name, url] of Object.entries(app.state.files)) {
     const a = document.createElement("a");
-    a.href = name === "report.html" ? url : url + "&download=1";
-    if (name === "report.html") a.target = "_blank";
+    a.href = withToken(name === "report.html" ? url : url + "&download=1");
+    if (name === "report.html") { a.target = "_blank"; a.rel = "noreferrer"; }
     a.textContent = name;
     d.append(a);
   }
@@ -547,4 +564,5 @@ async function start() {
   document.body.dataset.ready = "1";  // for tests and scripts
 }
 
-start().catch((e) => setStatus(e.message, true));
+if (TOKEN) start().catch((e) => setStatus(e.message, true));
+else setStatus("no token: open the address that 'crosslift studio' printed", true);
