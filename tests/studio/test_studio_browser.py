@@ -47,6 +47,8 @@ def page(chromium, studio):
     pg = ctx.new_page()
     errors = []
     pg.on("pageerror", lambda e: errors.append(str(e)))
+    # the page runs under its Content-Security-Policy: a refused script, style or request is a bug
+    pg.on("console", lambda m: errors.append(m.text) if "Content Security Policy" in m.text else None)
     pg.goto(f"{studio['base']}/?token={studio['token']}")
     pg.wait_for_selector("body[data-ready='1']", timeout=30000)
     pg.errors = errors
@@ -72,7 +74,7 @@ def wait_job(studio, kind: str, timeout: float = 90.0) -> dict:
 
 def wait_saved(page):
     """Until the page's pending save reached the server."""
-    page.wait_for_function("document.body.dataset.dirty === '0'", timeout=10000)
+    page.wait_for_function("() => document.body.dataset.dirty === '0'", timeout=10000)
 
 
 def draw(page, view: str, strokes, width: int | None = None):
@@ -129,7 +131,7 @@ def test_browser_studio_helix_strokes_solve_field(page, studio):
     assert np.abs(a["power"] - b["power"]).max() < 1e-9
 
     # the 3D viewer shows the quads: its canvas is not one colour
-    page.wait_for_function("document.getElementById('viewer-empty').style.display === 'none'", timeout=20000)
+    page.wait_for_function("() => document.getElementById('viewer-empty').style.display === 'none'", timeout=20000)
     page.wait_for_timeout(300)
     from PIL import Image
 
@@ -152,7 +154,7 @@ def test_browser_studio_helix_strokes_solve_field(page, studio):
     page.select_option("#show", "directions")
     src = page.get_attribute("div.view[data-view='front'] img", "src")
     assert "front_directions.png" in src
-    page.wait_for_function("document.querySelector(\"div.view[data-view='front'] img\").naturalWidth > 0")
+    page.wait_for_function("() => document.querySelector(\"div.view[data-view='front'] img\").naturalWidth > 0")
     page.select_option("#show", "field")
     assert "front_field.png" in page.get_attribute("div.view[data-view='front'] img", "src")
     page.screenshot(path=os.path.join(studio["out"], "studio_page.png"))
@@ -229,7 +231,7 @@ def test_browser_studio_start_from_prior(page, studio):
     page.click("#load-prior")
     job = wait_job(studio, "prior")
     assert job["state"] == "done", job
-    page.wait_for_function("document.getElementById('undo').disabled === false")
+    page.wait_for_function("() => document.getElementById('undo').disabled === false")
     doc = state(studio)["strokes"]["views"]
     assert all(doc[v][-1] == {"mode": "base", "prior": "curvature"} and len(doc[v]) == before[v] + 1 for v in doc)
     base = os.path.join(studio["out"], "studio", "priors", "curvature", "top.png")
@@ -249,11 +251,11 @@ def test_browser_studio_start_from_prior(page, studio):
 
 def test_browser_studio_cancel_stops_worker(page, studio):
     page.click("#solve")
-    page.wait_for_function("!document.getElementById('cancel').disabled", timeout=10000)
+    page.wait_for_function("() => !document.getElementById('cancel').disabled", timeout=10000)
     page.click("#cancel")
     job = wait_job(studio, "solve", timeout=30)
     assert job["state"] == "cancelled"
     assert not os.path.exists(f"/proc/{job['pid']}"), "the worker process is still there"
-    page.wait_for_function("document.getElementById('status-text').textContent.includes('cancelled')",
+    page.wait_for_function("() => document.getElementById('status-text').textContent.includes('cancelled')",
                            timeout=10000)
     assert page.evaluate("() => document.getElementById('solve').disabled") is False

@@ -205,12 +205,15 @@ def check_options(table: dict[str, OptionSpec] | argparse.ArgumentParser, values
 # ----------------------------------------------------------------------------- the run's flags
 
 
-def add_field_options(p: argparse.ArgumentParser, default_prior: str | None = None) -> argparse.ArgumentParser:
+def add_field_options(p: argparse.ArgumentParser, default_prior: str | None = None,
+                      helps: dict | None = None) -> argparse.ArgumentParser:
     """The flags of the field stages (``field``, ``run``, ``studio``, ``batch``): guidance, views,
-    directions, the solve, features, geometry and proxies, and the output flags."""
+    directions, the solve, features, geometry and proxies, and the output flags; ``helps``
+    replaces some guidance help texts (the studio's optional ``--prior``)."""
     names = GuidanceOptions.__dataclass_fields__["prior"].metadata["help"]
     help_prior = f"{names} (default {default_prior})" if default_prior else f"(required) {names}"
-    add_options(p, GuidanceOptions, "guidance", defaults={"prior": default_prior}, helps={"prior": help_prior})
+    add_options(p, GuidanceOptions, "guidance", defaults={"prior": default_prior},
+                helps={"prior": help_prior, **(helps or {})})
     from crosslift.pipeline.options import (
         DirectionOptions,
         FeatureOptions,

@@ -40,7 +40,8 @@ def add_parser(sub):
     p.add_argument("-o", "--out", default=None, help="output folder (default: MESHNAME_studio)")
     p.add_argument("--port", type=int, default=0, help="port on 127.0.0.1 (default 0: any free port)")
     p.add_argument("--no-browser", action="store_true", help="do not open the page in the default browser")
-    add_field_options(p)
+    add_field_options(p, helps={"prior": "start every view from this prior's guidance (optional; default: blank "
+                                         "views, or the strokes kept in OUT/strokes.json): " + ", ".join(PRIORS)})
     add_quad_options(p)
     return p
 
@@ -66,10 +67,31 @@ def offered_priors(args, mesh) -> tuple[list, dict]:
             reason = "the mesh has no texture (UVs and a texture image; --texture PNG)"
         if not reason and name in PACKAGES and not _find_spec(PACKAGES[name][0]):
             reason = f"pip install 'crosslift[{PACKAGES[name][1]}]'"
+        if not reason and name in PACKAGES:
+            reason = missing_on_this_machine(name, options.get(name, {}))
         out.append({"name": name, "ready": not reason, "reason": reason})
     if args.prior and args.prior_option:  # the command line's --prior-option belongs to its --prior
         options[args.prior] = prior_options(args)
     return out, options
+
+
+def missing_on_this_machine(name: str, options: dict) -> str:
+    """Why a model prior cannot run here ('' when it can): no API key in the environment, or
+    weights not on this machine (a cheap look, so that the page says so at once rather than
+    the job failing after its renders)."""
+    from crosslift.errors import CrossLiftError
+    from crosslift.priors import get_prior
+
+    try:
+        prior = get_prior(name, **options)
+        check = getattr(prior, "check_weights", None) or getattr(prior, "api_key", None)
+        if check is not None:
+            check()
+    except CrossLiftError as exc:
+        return str(exc)
+    except (ImportError, OSError, ValueError) as exc:
+        return f"{type(exc).__name__}: {exc}"
+    return ""
 
 
 def shell_command(args, out: str) -> str:

@@ -40,7 +40,7 @@ from crosslift.studio.strokes import (
 from crosslift.studio.worker import FAILED, RESULT_RECORD, STAGING, STALE_RESULTS, result_files, solve_options
 from crosslift.studio.worker import main as worker_main
 
-__all__ = ["MAX_EVENTS", "JobBusy", "Session", "promote", "scene"]
+__all__ = ["MAX_EVENTS", "JobBusy", "Session", "camera_pose", "promote", "scene"]
 
 MAX_EVENTS = 2000  # events kept for pages that (re)connect
 RASTER_WAIT = 2.0  # seconds a strokes request waits for its images before answering "pending"
@@ -407,7 +407,7 @@ class Session:
                 H, W = v.raster.face_id.shape
                 imgs = {k: self.file_url(f"views/{v.name}_{k}.png")
                         for k in ("render", "textured", "guidance", "directions", "field")}
-                views.append({"name": v.name, "width": W, "height": H,
+                views.append({"name": v.name, "width": W, "height": H, "camera": camera_pose(v.raster.camera),
                               "images": {k: u for k, u in imgs.items() if u}})
             job = None
             if self.job is not None:
@@ -428,6 +428,15 @@ class Session:
                     "has_field": os.path.exists(os.path.join(self.out, "field.npz")),
                     "stale": self.stale(), "strokes_version": self.version, "solve_options": self.solve_defaults(),
                     "command": self.command, "last_event": self.next_id - 1}
+
+
+def camera_pose(cam) -> dict:
+    """Where a view's camera is, for the 3D viewer's jump to it: position, viewing direction,
+    image up, vertical field of view in degrees."""
+    R = cam.world_to_camera[:3, :3]
+    fov = float(np.degrees(2 * np.arctan2(cam.height / 2, cam.fy)))
+    return {"position": np.round(cam.position, 6).tolist(), "forward": np.round(R[2], 6).tolist(),
+            "up": np.round(-R[1], 6).tolist(), "fov": round(fov, 3)}
 
 
 def scene(out_dir, max_glyphs: int = 20000) -> dict:
@@ -452,7 +461,7 @@ def scene(out_dir, max_glyphs: int = 20000) -> dict:
         segs = np.concatenate([lift[pick] - h * d1[pick], lift[pick] + h * d1[pick],
                                lift[pick] - h * d2[pick], lift[pick] + h * d2[pick]], axis=1)
         sv = np.asarray(fd.singular_vertices, np.int64)
-        out["field"] = {"segments": np.round(segs.reshape(-1, 3), 6).tolist(),
+        out["field"] = {"segments": np.round(segs.reshape(-1, 3), 6).tolist(), "edge": float(e),
                         "singularities": [{"p": V[i].round(6).tolist(), "index": float(k)}
                                           for i, k in zip(sv, fd.singular_indices)]}
         out["mesh"] = {"V": np.round(V, 6).tolist(), "F": F.tolist()}

@@ -67,6 +67,7 @@ function log(line) {
 
 function scheduleSave() {
   document.body.dataset.dirty = "1";  // "0" once the server has the document (tests wait on it)
+  markStale(true);
   clearTimeout(app.saveTimer);
   app.saveTimer = setTimeout(flushSave, 150);
 }
@@ -98,13 +99,26 @@ function buildViews() {
     head.className = "view-head";
     const title = document.createElement("strong");
     title.textContent = info.name;
+    title.title = `${info.width}×${info.height} px; wheel: zoom, right or middle drag (or Space + drag): pan, double-click: fit`;
     const clear = document.createElement("button");
     clear.textContent = "Clear";
     clear.title = "clear this view (undoable)";
     clear.addEventListener("click", () => addOps([[info.name, { mode: "base", prior: null }]]));
-    head.append(title, clear);
+    const big = document.createElement("button");
+    big.textContent = "Enlarge";
+    big.className = "enlarge";
+    big.title = "draw on this view at full width (again: back to the grid)";
+    big.addEventListener("click", () => enlarge(info.name));
+    const look = document.createElement("button");
+    look.textContent = "3D";
+    look.title = "turn the 3D viewer to this view's camera";
+    look.addEventListener("click", () => lookFrom(info.name));
+    head.append(title, clear, big, look);
     const stage = document.createElement("div");
     stage.className = "stage";
+    stage.style.aspectRatio = `${info.width} / ${info.height}`;
+    const zoom = document.createElement("div");
+    zoom.className = "zoom";
     const bg = document.createElement("img");
     bg.alt = `${info.name} view`;
     bg.draggable = false;
@@ -112,11 +126,14 @@ function buildViews() {
     canvas.width = info.width;
     canvas.height = info.height;
     canvas.dataset.view = info.name;
-    stage.append(bg, canvas);
+    zoom.append(bg, canvas);
+    stage.append(zoom);
     card.append(head, stage);
     root.append(card);
-    app.views[info.name] = { canvas, ctx: canvas.getContext("2d"), bg, info };
+    app.views[info.name] = { canvas, ctx: canvas.getContext("2d"), bg, info, card, stage, zoom,
+      view: { s: 1, x: 0, y: 0 } };
     attachPen(canvas, info.name);
+    attachZoom(stage, info.name);
   }
   updateBackgrounds();
 }
@@ -133,6 +150,64 @@ function updateBackgrounds() {
   }
 }
 
+// ------------------------------------------------------------------ zoom and pan of a view
+
+function enlarge(name) {
+  const v = app.views[name];
+  const on = !v.card.classList.contains("big");
+  for (const w of Object.values(app.views)) w.card.classList.remove("big");
+  v.card.classList.toggle("big", on);
+  if (on) v.card.scrollIntoView({ block: "nearest" });
+}
+
+function setTransform(name) {
+  const v = app.views[name];
+  v.zoom.style.transform = `translate(${v.view.x}px, ${v.view.y}px) scale(${v.view.s})`;
+  v.card.dataset.zoom = v.view.s.toFixed(3);
+}
+
+function attachZoom(stage, name) {
+  const v = app.views[name];
+  stage.addEventListener("wheel", (ev) => {
+    ev.preventDefault();
+    const r = stage.getBoundingClientRect();
+    const px = ev.clientX - r.left, py = ev.clientY - r.top;
+    const s = Math.min(32, Math.max(1, v.view.s * Math.exp(-ev.deltaY * 0.0015)));
+    // the point under the cursor stays there
+    v.view.x = px - ((px - v.view.x) * s) / v.view.s;
+    v.view.y = py - ((py - v.view.y) * s) / v.view.s;
+    v.view.s = s;
+    clampView(v, r);
+    setTransform(name);
+  }, { passive: false });
+  let pan = null;
+  stage.addEventListener("pointerdown", (ev) => {
+    if (!(ev.button === 1 || ev.button === 2 || (ev.button === 0 && app.space))) return;
+    ev.preventDefault();
+    ev.stopPropagation();
+    stage.setPointerCapture(ev.pointerId);
+    pan = { x: ev.clientX - v.view.x, y: ev.clientY - v.view.y };
+  }, { capture: true });
+  stage.addEventListener("pointermove", (ev) => {
+    if (!pan) return;
+    v.view.x = ev.clientX - pan.x;
+    v.view.y = ev.clientY - pan.y;
+    clampView(v, stage.getBoundingClientRect());
+    setTransform(name);
+  });
+  const stop = () => { pan = null; };
+  stage.addEventListener("pointerup", stop);
+  stage.addEventListener("pointercancel", stop);
+  stage.addEventListener("contextmenu", (ev) => ev.preventDefault());
+  stage.addEventListener("dblclick", () => { v.view = { s: 1, x: 0, y: 0 }; setTransform(name); });
+}
+
+// the zoomed view always covers its frame
+function clampView(v, r) {
+  v.view.x = Math.min(0, Math.max(r.width * (1 - v.view.s), v.view.x));
+  v.view.y = Math.min(0, Math.max(r.height * (1 - v.view.s), v.view.y));
+}
+
 // pixel coordinates of the view (u column, v row, pixel centres at integers) of a pointer event
 function toPixel(canvas, ev) {
   const r = canvas.getBoundingClientRect();
@@ -143,7 +218,7 @@ function toPixel(canvas, ev) {
 function attachPen(canvas, view) {
   let op = null;
   canvas.addEventListener("pointerdown", (ev) => {
-    if (ev.button !== 0) return;
+    if (ev.button !== 0 || app.space) return;
     canvas.setPointerCapture(ev.pointerId);
     op = { mode: app.tool, width: app.width, points: [toPixel(canvas, ev).map(round2)] };
     app.doc.views[view].push(op);  // drawn live; becomes an undo entry on pointerup
@@ -189,15 +264,19 @@ function redraw(view) {
   const { canvas, ctx } = app.views[view];
   ctx.globalCompositeOperation = "source-over";
   ctx.clearRect(0, 0, canvas.width, canvas.height);
+  let since = [];  // the strokes since the last base: a base "under" them keeps them on top
   for (const op of app.doc.views[view]) {
     if (op.mode === "base") {
       ctx.globalCompositeOperation = "source-over";
       ctx.clearRect(0, 0, canvas.width, canvas.height);
       const img = op.prior && baseImage(op.prior, view);
       if (img) ctx.drawImage(img, 0, 0, canvas.width, canvas.height);
+      if (op.under) since.forEach((s) => drawOp(ctx, s));
+      else since = [];
       continue;
     }
     drawOp(ctx, op);
+    since.push(op);
   }
 }
 
@@ -266,6 +345,14 @@ function rebuildHistory(groupViews) {
   if (group.size) app.history.push([...group]);
 }
 
+// the result on the right was solved from other strokes than those drawn now
+function markStale(stale) {
+  const has = !!(app.state && app.state.has_field);
+  const on = has && stale;
+  $("stale").hidden = !on;
+  document.body.dataset.stale = on ? "1" : "0";
+}
+
 function updateButtons() {
   $("undo").disabled = app.history.length === 0;
   $("redo").disabled = app.redo.length === 0;
@@ -291,11 +378,35 @@ async function refresh() {
       o.title = p.reason || "";
       sel.append(o);
     }
+    sel.addEventListener("change", showPriorReason);
+    initSolveOptions(app.state.solve_options || {});
   }
+  markStale(app.state.stale);
   renderMetrics();
   renderDownloads();
   updateBackgrounds();
   updateButtons();
+}
+
+function showPriorReason() {
+  const p = app.state.priors.find((x) => x.name === $("prior").value);
+  $("prior-reason").textContent = p && !p.ready ? `unavailable: ${p.reason}` : "";
+}
+
+function initSolveOptions(o) {
+  if (o.quads != null) $("opt-quads").value = o.quads;
+  $("opt-symmetry").value = o.symmetry || "";
+  $("opt-adaptive").value = o.adaptive || 0;
+  $("opt-adaptive-out").textContent = String(o.adaptive || 0);
+  if (o.sharp_edges != null) $("opt-sharp").value = o.sharp_edges;
+  $("opt-adaptive").addEventListener("input", (e) => { $("opt-adaptive-out").textContent = e.target.value; });
+}
+
+// the quad controls as POST /api/solve's "options" (empty fields: the command line's values)
+function solveOptions() {
+  const q = $("opt-quads").value.trim(), sharp = $("opt-sharp").value.trim();
+  return { quads: q === "" ? null : Math.round(Number(q)), symmetry: $("opt-symmetry").value || null,
+    adaptive: Number($("opt-adaptive").value), sharp_edges: sharp === "" ? null : Number(sharp) };
 }
 
 async function reloadStrokes(groupViews) {
@@ -312,6 +423,7 @@ function listen() {
   es.onmessage = async (msg) => {
     const ev = JSON.parse(msg.data);
     if (ev.event === "start") {
+      if (!app.state.job) { app.state.job = { kind: ev.kind, state: "running" }; updateButtons(); }
       setStatus(`${ev.kind}: ${ev.stage} …`);
       log(`${ev.stage} …`);
       $("progress").removeAttribute("value");
@@ -321,16 +433,20 @@ function listen() {
       log(ev.message);
     } else if (ev.event === "job") {
       if (ev.state === "running") {
+        // this tab's or another's: either way Solve waits for it
+        app.state.job = { kind: ev.kind, state: "running", pid: ev.pid };
         log(`— ${ev.kind} started (worker ${ev.pid})`);
         setStatus(`${ev.kind} running …`);
       } else {
+        app.state.job = null;
         $("progress").value = ev.state === "done" ? 1 : 0;
         const msg = ev.state === "done" ? `${ev.kind} done in ${ev.seconds.toFixed(1)} s`
           : `${ev.kind} ${ev.state}: ${ev.message || ""}`;
         log(`— ${msg}`);
         setStatus(msg + (ev.error ? ` — ${ev.error}` : ""), ev.state === "failed" || !!ev.error);
         await refresh();
-        if (ev.kind === "solve" && ev.state !== "cancelled") await loadScene();
+        // a cancelled or failed solve left the last result as it was: the viewer keeps it
+        if (ev.kind === "solve" && ev.state === "done") await loadScene();
       }
       updateButtons();
     } else if (ev.event === "guidance") {
@@ -344,10 +460,14 @@ function listen() {
 async function solve() {
   await flushSave();
   try {
-    await api("POST", "/api/solve", {});
+    await api("POST", "/api/solve", { options: solveOptions() });
     app.state.job = { kind: "solve" };
     updateButtons();
-  } catch (e) { setStatus(e.message, true); }
+  } catch (e) {
+    setStatus(e.message, true);
+    log(`— ${e.message}`);
+    await refresh();  // a job another tab started: show it running
+  }
 }
 
 async function cancel() {
@@ -360,7 +480,10 @@ async function loadPrior() {
     await api("POST", "/api/prior", { name: $("prior").value });
     app.state.job = { kind: "prior" };
     updateButtons();
-  } catch (e) { setStatus(e.message, true); }
+  } catch (e) {
+    setStatus(e.message, true);
+    await refresh();
+  }
 }
 
 // ------------------------------------------------------------------ metrics and downloads
@@ -490,14 +613,67 @@ async function loadScene() {
     const sg = new THREE.BufferGeometry();
     sg.setAttribute("position", new THREE.Float32BufferAttribute(sp, 3));
     sg.setAttribute("color", new THREE.Float32BufferAttribute(sc, 3));
-    viewer.layers.sing = new THREE.Points(sg, new THREE.PointsMaterial({ size: 9, sizeAttenuation: false,
-      vertexColors: true, depthTest: false }));
+    // world-sized (they shrink as the camera backs off) and hidden behind the surface
+    viewer.layers.sing = new THREE.Points(sg, new THREE.PointsMaterial({ size: 2.5 * (data.field.edge || 0.02),
+      sizeAttenuation: true, vertexColors: true, depthTest: true }));
   }
   for (const obj of Object.values(viewer.layers)) viewer.scene.add(obj);
   const any = viewer.layers.quadsSJ || viewer.layers.surface;
   $("viewer-empty").style.display = any ? "none" : "";
   if (any) frame(any);
   applyLayers();
+}
+
+// the 3D camera where a drawn view's camera is (its position, direction, up and field of view)
+function lookFrom(name) {
+  const v = app.views[name];
+  if (!v || !v.info.camera) return;
+  const c = v.info.camera;
+  const pos = new THREE.Vector3(...c.position), fwd = new THREE.Vector3(...c.forward);
+  const target = viewer.controls.target.clone();
+  const d = Math.max(1e-6, target.clone().sub(pos).dot(fwd));
+  viewer.camera.position.copy(pos);
+  viewer.camera.up.set(...c.up);
+  viewer.camera.fov = c.fov;
+  viewer.camera.near = d / 100;
+  viewer.camera.far = d * 10;
+  viewer.camera.updateProjectionMatrix();
+  viewer.controls.target.copy(pos.clone().add(fwd.multiplyScalar(d)));
+  viewer.controls.update();
+  document.body.dataset.camera = name;
+  renderViewer();
+}
+
+function buildCameraButtons() {
+  const root = $("cameras");
+  root.textContent = "";
+  const label = document.createElement("span");
+  label.textContent = "look from";
+  root.append(label);
+  for (const info of app.state.views) {
+    const b = document.createElement("button");
+    b.textContent = info.name;
+    b.dataset.view = info.name;
+    b.title = `the 3D camera at the ${info.name} view's camera`;
+    b.addEventListener("click", () => lookFrom(info.name));
+    root.append(b);
+  }
+}
+
+// the kept directions' colours: hue = 4 x the angle, so a cross and its quarter turn match
+function drawDirectionLegend() {
+  const c = $("legend-dir"), ctx = c.getContext("2d");
+  const n = 9;
+  for (let k = 0; k < n; k++) {
+    const a = (k / (n - 1)) * (Math.PI / 2);
+    ctx.strokeStyle = `hsl(${((4 * a) / (2 * Math.PI)) * 360 % 360}, 100%, 45%)`;
+    ctx.lineWidth = 3;
+    const x = 10 + k * 20, y = 11;
+    ctx.beginPath();
+    ctx.moveTo(x - 8 * Math.cos(a), y + 8 * Math.sin(a));
+    ctx.lineTo(x + 8 * Math.cos(a), y - 8 * Math.sin(a));
+    ctx.stroke();
+  }
 }
 
 function frame(obj) {
@@ -540,8 +716,10 @@ function bindToolbar() {
   $("load-prior").addEventListener("click", loadPrior);
   $("show").addEventListener("change", (e) => { app.show = e.target.value; updateBackgrounds(); });
   $("show-ink").addEventListener("change", updateBackgrounds);
+  document.addEventListener("keyup", (e) => { if (e.key === " ") app.space = false; });
   document.addEventListener("keydown", (e) => {
     if (e.target.tagName === "INPUT" || e.target.tagName === "SELECT") return;
+    if (e.key === " ") { app.space = true; e.preventDefault(); return; }
     if ((e.ctrlKey || e.metaKey) && e.key === "z") { e.preventDefault(); e.shiftKey ? redoOne() : undo(); }
     else if ((e.ctrlKey || e.metaKey) && e.key === "y") { e.preventDefault(); redoOne(); }
     else if (e.key === "p") setTool("pen");
@@ -555,12 +733,16 @@ async function start() {
   await refresh();
   app.doc = app.state.strokes;
   buildViews();
+  buildCameraButtons();
+  drawDirectionLegend();
+  showPriorReason();
   rebuildHistory();
   redrawAll();
   updateButtons();
   listen();
   if (app.state.has_field) await loadScene();
   setStatus(app.state.job ? `${app.state.job.kind} running …` : "ready: draw the edge flow, then Solve");
+  markStale(app.state.stale);
   document.body.dataset.ready = "1";  // for tests and scripts
 }
 
