@@ -61,12 +61,13 @@ def state(studio) -> dict:
         return json.load(r)
 
 
-def wait_job(studio, kind: str, timeout: float = 90.0) -> dict:
-    """The finished job's record once no job runs and the last one was ``kind``."""
+def wait_job(studio, kind: str, timeout: float = 90.0, after: dict | None = None) -> dict:
+    """The finished job's record once no job runs and the last one was ``kind`` (and not the
+    record ``after``, the last one before the job was started)."""
     t0 = time.time()
     while time.time() - t0 < timeout:
         s = state(studio)
-        if s["job"] is None and s["last_job"] and s["last_job"]["kind"] == kind:
+        if s["job"] is None and s["last_job"] and s["last_job"]["kind"] == kind and s["last_job"] != after:
             return s["last_job"]
         time.sleep(0.3)
     raise AssertionError(f"the {kind} job did not finish in {timeout} s")
@@ -223,17 +224,20 @@ def test_browser_studio_token_and_traversal(chromium, studio):
         ctx.close()
 
 
-def test_browser_studio_start_from_prior(page, studio):
-    """'start from curvature': every view gets the curvature hatching as its base, drawn on the
-    canvas; one undo takes it back from all views."""
+def test_browser_studio_start_from_prior_keeps_strokes(page, studio):
+    """'start from curvature': every view gets the curvature hatching under its strokes, which
+    stay on top, on the canvas and in the guidance image; one undo takes it back from all views."""
     before = {v: len(ops) for v, ops in state(studio)["strokes"]["views"].items()}
+    drawn = guidance(studio, "top").copy()
+    assert drawn[128, 70] == 20  # the pen line of the undo test
     page.select_option("#prior", "curvature")
     page.click("#load-prior")
     job = wait_job(studio, "prior")
     assert job["state"] == "done", job
     page.wait_for_function("() => document.getElementById('undo').disabled === false")
     doc = state(studio)["strokes"]["views"]
-    assert all(doc[v][-1] == {"mode": "base", "prior": "curvature"} and len(doc[v]) == before[v] + 1 for v in doc)
+    assert all(doc[v][-1] == {"mode": "base", "prior": "curvature", "under": True} and len(doc[v]) == before[v] + 1
+               for v in doc)
     base = os.path.join(studio["out"], "studio", "priors", "curvature", "top.png")
     from crosslift.io.images import read_image
 
@@ -242,20 +246,119 @@ def test_browser_studio_start_from_prior(page, studio):
         const a = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
         let n = 0; for (let i = 0; i < a.length; i += 4) if (a[i + 3] > 0 && a[i] < 100) n++;
         return n > 300; }""", timeout=10000)  # the hatching's dark lines, previewed on the canvas
-    assert np.array_equal(guidance(studio, "top"), read_image(base)[..., 0])
+    ink = page.evaluate("""() => {
+        const c = document.querySelector("canvas[data-view='top']");
+        return Array.from(c.getContext('2d').getImageData(70, 128, 1, 1).data); }""")
+    assert ink[3] > 200 and ink[0] < 60, ink  # the stroke is still drawn over the hatching
+    wait_saved(page)
+    g, b = guidance(studio, "top"), read_image(base)[..., 0]
+    assert g[128, 70] == 20  # the stroke stays on top of the prior
+    assert np.array_equal(g[:110], b[:110]) and (b[:110] < 100).sum() > 50  # the prior around it
     page.click("#undo")
     wait_saved(page)
     doc = state(studio)["strokes"]["views"]
     assert {v: len(ops) for v, ops in doc.items()} == before
+    assert np.array_equal(guidance(studio, "top"), drawn)
 
 
-def test_browser_studio_cancel_stops_worker(page, studio):
+RESULT_FILES = ("quads.obj", "field.npz", "metrics.json", "report.html", "field.rosy", "quads.png")
+
+
+def result_hashes(out) -> dict:
+    import hashlib
+
+    return {n: hashlib.sha256(open(os.path.join(out, n), "rb").read()).hexdigest() for n in RESULT_FILES
+            if os.path.exists(os.path.join(out, n))}
+
+
+def test_browser_studio_cancel_keeps_the_result(page, studio):
+    """A cancelled solve leaves the last good result whole, on disk and in the viewer."""
+    kept = result_hashes(studio["out"])
+    assert set(kept) >= {"quads.obj", "field.npz", "metrics.json", "report.html"}, kept
     page.click("#solve")
     page.wait_for_function("() => !document.getElementById('cancel').disabled", timeout=10000)
+    t0 = time.time()
+    while time.time() - t0 < 30:  # into the field stage, where the old code had removed the result
+        s = state(studio)
+        if s["job"] and s["job"]["stage"] not in ("starting", "load mesh"):
+            break
+        time.sleep(0.1)
+    before = state(studio)["last_job"]
     page.click("#cancel")
-    job = wait_job(studio, "solve", timeout=30)
+    job = wait_job(studio, "solve", timeout=30, after=before)
     assert job["state"] == "cancelled"
     assert not os.path.exists(f"/proc/{job['pid']}"), "the worker process is still there"
     page.wait_for_function("() => document.getElementById('status-text').textContent.includes('cancelled')",
                            timeout=10000)
     assert page.evaluate("() => document.getElementById('solve').disabled") is False
+    assert result_hashes(studio["out"]) == kept
+    assert not os.path.exists(os.path.join(studio["out"], "studio", "staging"))
+    with open(os.path.join(studio["out"], "studio", "last_job.json")) as fh:
+        assert json.load(fh)["state"] == "cancelled"
+    s = state(studio)
+    assert "quads.obj" in s["files"] and s["metrics"] is not None
+    assert page.evaluate("() => document.getElementById('viewer-empty').style.display") == "none"
+    assert page.locator("#downloads a", has_text="quads.obj").count() == 1
+
+
+def test_browser_studio_second_tab_sees_the_job(page, studio, chromium):
+    """A job started in one tab disables Solve in another, and a refused solve says why."""
+    other = page.context.new_page()
+    try:
+        other.goto(f"{studio['base']}/?token={studio['token']}")
+        other.wait_for_selector("body[data-ready='1']", timeout=30000)
+        assert "token=" not in other.url  # out of the address bar
+        assert other.evaluate("() => document.getElementById('solve').disabled") is False
+        before = state(studio)["last_job"]
+        page.click("#solve")
+        other.wait_for_function("() => document.getElementById('solve').disabled", timeout=10000)
+        assert other.evaluate("() => document.getElementById('cancel').disabled") is False
+        # forced past the disabled button: the server's 409 shows on the page
+        other.evaluate("() => { const b = document.getElementById('solve'); b.disabled = false; b.click(); }")
+        other.wait_for_function("() => document.getElementById('status-text').textContent.includes('running')",
+                                timeout=10000)
+        assert other.evaluate("() => document.getElementById('status').classList.contains('error')")
+        other.click("#cancel")
+        job = wait_job(studio, "solve", timeout=30, after=before)
+        assert job["state"] == "cancelled"
+        page.wait_for_function("() => !document.getElementById('solve').disabled", timeout=10000)
+    finally:
+        other.close()
+
+
+def test_browser_studio_controls_stale_marker_and_zoom(page, studio):
+    """A stroke on a zoomed view lands at the view's own pixels and marks the result stale; the
+    quad controls go with Solve, whose result is no longer stale; the 3D camera jumps to a view."""
+    # zoom 4x about the centre of the top view, then a short stroke there
+    box = page.locator("div.view[data-view='top'] .stage").bounding_box()
+    cx, cy = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+    page.mouse.move(cx, cy)
+    for _ in range(4):
+        page.mouse.wheel(0, -240)
+    page.wait_for_function("() => Number(document.querySelector(\"div.view[data-view='top']\").dataset.zoom) > 3")
+    draw(page, "top", [[(120.0, 150.0), (136.0, 150.0)]], width=2)
+    wait_saved(page)
+    g = guidance(studio, "top")
+    assert g[150, 128] < 60 and g[150, 110] > 150  # at the view's pixels, not the screen's
+    page.locator("#stale").wait_for(state="visible", timeout=5000)
+    assert page.evaluate("() => document.body.dataset.stale") == "1"
+    page.dblclick("div.view[data-view='top'] .stage")
+    assert page.evaluate("() => document.querySelector(\"div.view[data-view='top']\").dataset.zoom") == "1.000"
+    # the controls: 60 quads, no symmetry, a little adaptivity, no sharp features
+    page.fill("#opt-quads", "60")
+    page.select_option("#opt-symmetry", "")
+    page.eval_on_selector("#opt-adaptive", "(e) => { e.value = 0.25; e.dispatchEvent(new Event('input')); }")
+    page.fill("#opt-sharp", "0")
+    before = state(studio)["last_job"]
+    page.click("#solve")
+    job = wait_job(studio, "solve", after=before)
+    assert job["state"] == "done", job
+    assert job["options"] == {"quads": 60, "symmetry": None, "adaptive": 0.25, "sharp_edges": 0}
+    assert 30 <= state(studio)["metrics"]["faces"] <= 120
+    page.wait_for_function("() => document.body.dataset.stale === '0'", timeout=10000)
+    assert page.locator("#stale").is_hidden()
+    # the 3D camera at the front view's camera
+    page.click("#cameras button[data-view='front']")
+    assert page.evaluate("() => document.body.dataset.camera") == "front"
+    assert page.locator("#legend-sj").is_visible() and page.locator("#legend-directions").is_visible()
+    assert not page.errors

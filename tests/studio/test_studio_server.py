@@ -265,13 +265,32 @@ def test_studio_events_stream(studio):
     conn.close()
 
 
-def test_studio_ctrl_c_stops_it_cleanly(tmp_path):
+def result_hashes(out) -> dict:
+    import hashlib
+
+    names = ("quads.obj", "field.npz", "metrics.json", "report.html", "field.rosy", "quads.png")
+    return {n: hashlib.sha256(open(os.path.join(out, n), "rb").read()).hexdigest() for n in names
+            if os.path.exists(os.path.join(out, n))}
+
+
+def test_studio_ctrl_c_stops_it_cleanly_and_keeps_the_result(tmp_path):
     mesh = cylinder_obj(tmp_path / "c.obj", sections=16, rings=4)
-    proc, base, token, _ = start_studio(mesh, tmp_path / "out", "--resolution", 32)
-    urllib.request.urlopen(f"{base}/api/state?token={token}").read()
-    # a solve in flight must not hold the shutdown up
-    req = urllib.request.Request(f"{base}/api/solve?token={token}", data=b"{}", method="POST")
-    pid = json.load(urllib.request.urlopen(req))["pid"]
+    out = tmp_path / "out"
+    proc, base, token, _ = start_studio(mesh, out, "--resolution", 32, "--quads", 40)
+    st = {"base": base, "token": token}
+    assert request(st, "POST", "/api/solve", body={})[0] == 200
+    s = wait_idle(st, timeout=120)
+    assert s["last_job"]["state"] == "done", s["last_job"]
+    kept = result_hashes(out)
+    assert {"quads.obj", "field.npz", "metrics.json", "report.html"} <= set(kept)
+    # a solve in flight must not hold the shutdown up, nor cost the last result
+    pid = json.loads(request(st, "POST", "/api/solve", body={})[2])["pid"]
+    t0 = time.time()
+    while time.time() - t0 < 30:
+        job = state(st)["job"]
+        if job is None or job["stage"] not in ("starting", "load mesh"):
+            break
+        time.sleep(0.05)
     u = urllib.parse.urlsplit(base)
     events = http.client.HTTPConnection(u.hostname, u.port, timeout=30)  # an open event stream too
     events.request("GET", f"/api/events?token={token}")
@@ -287,6 +306,37 @@ def test_studio_ctrl_c_stops_it_cleanly(tmp_path):
         urllib.request.urlopen(f"{base}/api/state?token={token}", timeout=2)
     events.close()
     stop_studio(proc)
+    assert result_hashes(out) == kept
+    with open(out / "studio" / "last_job.json") as fh:
+        last = json.load(fh)
+    assert last["state"] in ("cancelled", "done") and last["pid"] == pid, last
+
+
+def test_studio_solve_options_are_checked(studio):
+    wait_idle(studio)
+    for options, message in (({"quads": "many"}, "whole number"), ({"bogus": 1}, "unknown solve option"),
+                             ({"adaptive": 2}, "adaptive"), ({"symmetry": "w"}, "symmetry"),
+                             ({"sharp_edges": -5}, "sharp")):
+        status, _, body = request(studio, "POST", "/api/solve", body={"options": options})
+        assert status == 400 and message in json.loads(body)["error"], (options, body)
+    assert state(studio)["job"] is None
+
+
+def test_studio_model_priors_unavailable_with_a_reason(studio):
+    t0 = time.time()
+    while time.time() - t0 < 60:
+        priors = {p["name"]: p for p in state(studio)["priors"]}
+        if not any(p["reason"].startswith("checking") for p in priors.values()):
+            break
+        time.sleep(0.5)
+    for name, envs in (("gemini", ("GEMINI_API_KEY", "GOOGLE_API_KEY")), ("openai", ("OPENAI_API_KEY",))):
+        if not any(os.environ.get(e) for e in envs):
+            assert not priors[name]["ready"] and ("API key" in priors[name]["reason"] or
+                                                  "pip install" in priors[name]["reason"]), priors[name]
+    assert priors["curvature"]["ready"] and priors["curvature"]["reason"] == ""
+    status, _, body = request(studio, "POST", "/api/prior", body={"name": "openai"})
+    if not priors["openai"]["ready"]:
+        assert status == 400 and "not available" in json.loads(body)["error"]
 
 
 def test_studio_bad_input_is_one_line(tmp_path):

@@ -28,6 +28,7 @@ from crosslift.priors.base import GEOMETRIC
 PRIORS = ("geometry", "curvature", "smooth", "wireframe", "texture", "images", "flux", "sd", "gemini", "openai")
 PACKAGES = {"flux": ("diffusers", "diffusion"), "sd": ("diffusers", "diffusion"),
             "gemini": ("google.genai", "gemini"), "openai": ("openai", "openai")}
+CHECKING = "checking whether it can run here (an API key, the weights) …"
 VIEW_FLAGS = ("views", "extra_views", "coverage_threshold", "weak_area", "view_budget", "resolution", "up", "silhouette_px", "interpolation", "ransac",
               "ransac_iterations", "ransac_threshold", "lambda_s", "lambda_c", "lambda_c_multi", "sharp_edges",
               "seed")
@@ -68,11 +69,46 @@ def offered_priors(args, mesh) -> tuple[list, dict]:
         if not reason and name in PACKAGES and not _find_spec(PACKAGES[name][0]):
             reason = f"pip install 'crosslift[{PACKAGES[name][1]}]'"
         if not reason and name in PACKAGES:
-            reason = missing_on_this_machine(name, options.get(name, {}))
+            # a look at the key or the weights takes seconds (the model packages' imports): done
+            # after the start (check_model_priors), unavailable until then
+            reason = CHECKING
         out.append({"name": name, "ready": not reason, "reason": reason})
     if args.prior and args.prior_option:  # the command line's --prior-option belongs to its --prior
         options[args.prior] = prior_options(args)
     return out, options
+
+
+def check_model_priors(session, options: dict) -> None:
+    """Tell the session which model priors can run here. The look runs in a second process
+    (a daemon, ended with the studio): the model packages' imports would hold the server's
+    interpreter for seconds."""
+    import multiprocessing
+    import queue
+
+    names = [p["name"] for p in session.priors if p["reason"] == CHECKING]
+    if not names:
+        return
+    ctx = multiprocessing.get_context("spawn")
+    q = ctx.Queue()
+    proc = ctx.Process(target=report_missing, args=(names, options, q), daemon=True, name="crosslift-studio-priors")
+    proc.start()
+    for _ in names:
+        try:
+            name, reason = q.get(timeout=300)
+        except queue.Empty:
+            break
+        session.set_prior_status(name, reason)
+    proc.join(5)
+
+
+def report_missing(names, options: dict, q) -> None:
+    """``(name, reason)`` of :func:`missing_on_this_machine` for each prior, into ``q``."""
+    for n in names:
+        try:
+            reason = missing_on_this_machine(n, options.get(n, {}))
+        except Exception as exc:  # noqa: BLE001 - a broken install is a reason like any other
+            reason = f"cannot check it: {type(exc).__name__}: {exc}"
+        q.put((n, reason))
 
 
 def missing_on_this_machine(name: str, options: dict) -> str:
@@ -144,6 +180,9 @@ def run(args) -> int:
         chosen = next((p for p in priors if p["name"] == args.prior), None)
         if chosen is None:
             raise InputError(f"unknown prior '{args.prior}' for the studio; choose one of: {', '.join(PRIORS)}")
+        if chosen["reason"] == CHECKING:
+            chosen["reason"] = missing_on_this_machine(args.prior, popts.get(args.prior, {}))
+            chosen["ready"] = not chosen["reason"]
         if not chosen["ready"]:
             raise InputError(f"prior '{args.prior}' is not available: {chosen['reason']}")
     session = Session(out, render, solve_spec, prior_spec, priors, shell_command(args, out),
@@ -154,6 +193,7 @@ def run(args) -> int:
         raise InputError(f"cannot listen on 127.0.0.1:{args.port} ({exc.strerror or exc}); "
                          "choose another --port or 0 for any free one") from exc
     print(f"studio: {server.url}", flush=True)
+    threading.Thread(target=check_model_priors, args=(session, popts), daemon=True).start()
     print(f"[crosslift] studio: output folder {out}; Ctrl-C stops the studio", file=sys.stderr, flush=True)
     if args.prior and not any(session.strokes["views"].values()):  # a session with strokes keeps them
         session.load_prior(args.prior)

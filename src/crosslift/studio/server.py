@@ -28,7 +28,8 @@ Routes
 ``GET /files/PATH``        a file of the output folder (``?download=1``: as an attachment)
 ``GET /api/state``         views, strokes, priors, job and result (JSON)
 ``GET /api/events``        server-sent events: job progress, results, stroke changes
-``GET /api/scene``         the 3D viewer's data (quads, field hatching, singularities)
+``GET /api/scene``         the 3D viewer's data (quads, field hatching, singularities); with
+                           ``?staging=1`` the running solve's field, before its quads
 ``PUT /api/strokes``       store the strokes document (rasterized by the session's own thread)
 ``POST /api/solve``        start field + quads in a worker (409 while a job runs); the body's
                            ``options`` are the page's quad controls
@@ -53,6 +54,7 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 from crosslift.errors import CrossLiftError
 from crosslift.studio.session import JobBusy, scene
+from crosslift.studio.worker import STAGING
 
 __all__ = ["IDLE_TIMEOUT", "MAX_BODY", "MAX_CONNECTIONS", "MAX_URL", "STATIC", "StudioServer", "make_server"]
 
@@ -341,7 +343,8 @@ class Handler(BaseHTTPRequestHandler):
         if path == "/api/state":
             self._json(s.state())
         elif path == "/api/scene":
-            self._json(scene(s.out))
+            staged = query.get("staging", ["0"])[0] == "1"  # the running solve's field, before its quads
+            self._json(scene(os.path.join(s.out, STAGING) if staged else s.out))
         elif path == "/api/events":
             self._events(query)
         else:

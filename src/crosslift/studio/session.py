@@ -14,6 +14,7 @@ one's files are kept in ``OUT/studio/failed`` to look at).
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import multiprocessing
 import os
@@ -43,6 +44,8 @@ from crosslift.studio.worker import main as worker_main
 __all__ = ["MAX_EVENTS", "JobBusy", "Session", "camera_pose", "promote", "scene"]
 
 MAX_EVENTS = 2000  # events kept for pages that (re)connect
+# the stages after which a solve's field is on disk (in staging), before its quads: the page shows it
+PREVIEW_STAGES = ("write field", "per-view pictures")
 RASTER_WAIT = 2.0  # seconds a strokes request waits for its images before answering "pending"
 
 
@@ -92,10 +95,11 @@ class Session:
         self.version = 0  # of the strokes document; the images on disk are of ``rasterized``
         self.rasterized = 0
         self.pending: set = set()  # views whose guidance image is behind the document
-        self.solved_version = None  # the document version of the result in OUT (None: unknown)
+        self.digest = document_digest(self.strokes)
+        self.solved_digest = None  # that of the strokes the result in OUT was solved from (None: unknown)
         shutil.rmtree(os.path.join(self.out, STAGING), ignore_errors=True)  # a solve killed with the studio
         if self._result_matches_strokes():
-            self.solved_version = 0
+            self.solved_digest = self.digest
         self.rasterize_all()
         threading.Thread(target=self._rasterizer, daemon=True, name="crosslift-studio-raster").start()
 
@@ -167,6 +171,7 @@ class Session:
             self._check_bases(new)  # a document with a missing base image changes nothing
             changed = [v for v in self.view_names if new["views"][v] != self.strokes["views"].get(v)]
             self.strokes = new
+            self.digest = document_digest(new)
             with atomic_write(self.strokes_path) as fh:
                 json.dump(new, fh)
             if changed:
@@ -249,7 +254,7 @@ class Session:
             proc.start()
             self.job = {"kind": kind, "proc": proc, "queue": q, "started": time.time(), "stage": "starting",
                         "cancelled": False, "apply_prior": apply_prior, "prior": spec.get("prior"),
-                        "version": self.version}
+                        "version": self.version, "digest": self.digest}
             self.emit({"event": "job", "kind": kind, "state": "running", "pid": proc.pid})
             self.job["reader"] = threading.Thread(target=self._read_job, args=(self.job,), daemon=True)
             self.job["reader"].start()
@@ -316,6 +321,8 @@ class Session:
             if ev.get("event") == "start":
                 job["stage"] = ev.get("stage")
             self.emit(dict(ev, kind=job["kind"]))
+            if job["kind"] == "solve" and ev.get("event") == "done" and ev.get("stage") in PREVIEW_STAGES:
+                self.emit(self.preview(ev["stage"]))
         proc.join(5)
         return final
 
@@ -336,12 +343,25 @@ class Session:
             if state == "done" and job["kind"] == "prior" and job["apply_prior"]:
                 self._apply_prior(final["prior"], final["views"])
             self.last_job = {"kind": job["kind"], "state": state, "pid": proc.pid,
-                             "seconds": time.time() - job["started"],
+                             "seconds": time.time() - job["started"], "options": job.get("options"),
                              **{k: v for k, v in final.items() if k not in ("event", "kind")}}
             self.job = None
             with atomic_write(os.path.join(self.out, "studio", "last_job.json")) as fh:
                 json.dump(self.last_job, fh, default=str)
             self.emit({"event": "job", **self.last_job})
+
+    def preview(self, stage: str) -> dict:
+        """The ``preview`` event: the running solve's field files so far (in staging), for the
+        page to show before the quads."""
+        rel = STAGING.replace(os.sep, "/")
+        views = {}
+        for v in self.view_names:
+            for k in ("field", "directions"):
+                url = self.file_url(f"{rel}/views/{v}_{k}.png")
+                if url:
+                    views.setdefault(v, {})[k] = url
+        return {"event": "preview", "stage": stage, "views": views,
+                "field": os.path.exists(os.path.join(self.out, STAGING, "field.npz"))}
 
     def _finish_solve(self, state: str, job) -> dict:
         """Swap a finished solve's staging folder into OUT; keep a failed one's aside (in
@@ -349,7 +369,7 @@ class Session:
         stage = os.path.join(self.out, STAGING)
         if state == "done":
             promote(stage, self.out)
-            self.solved_version = job["version"]
+            self.solved_digest = job["digest"]
             return {"strokes_version": job["version"]}
         failed = os.path.join(self.out, FAILED)
         shutil.rmtree(failed, ignore_errors=True)
@@ -379,6 +399,14 @@ class Session:
         if reader is not None:
             reader.join(10)
 
+    def set_prior_status(self, name: str, reason: str) -> None:
+        """Whether prior ``name`` can run here (``reason`` empty) or why not; the pages hear it."""
+        with self.lock:
+            for p in self.priors:
+                if p["name"] == name:
+                    p["ready"], p["reason"] = not reason, reason
+        self.emit({"event": "priors", "name": name, "ready": not reason, "reason": reason})
+
     def solve_defaults(self) -> dict:
         """The page's quad controls as the command line set them."""
         q = self.solve_spec["quad_options"]
@@ -387,7 +415,7 @@ class Session:
 
     def stale(self) -> bool:
         """Whether the strokes changed since the solve whose result is in OUT."""
-        return self.solved_version is None or self.solved_version != self.version
+        return self.solved_digest != self.digest
 
     # ------------------------------------------------------------------ what the page shows
 
@@ -428,6 +456,11 @@ class Session:
                     "has_field": os.path.exists(os.path.join(self.out, "field.npz")),
                     "stale": self.stale(), "strokes_version": self.version, "solve_options": self.solve_defaults(),
                     "command": self.command, "last_event": self.next_id - 1}
+
+
+def document_digest(doc) -> str:
+    """A digest of a strokes document's content (an undo back to the solved strokes is not stale)."""
+    return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()
 
 
 def camera_pose(cam) -> dict:

@@ -144,10 +144,26 @@ function updateBackgrounds() {
     if (!v) continue;
     v.info = info;
     const imgs = info.images;
-    const url = withToken(imgs[app.show] || imgs.render);
+    const pre = (app.preview || {})[info.name] || {};
+    const url = withToken(pre[app.show] || imgs[app.show] || imgs.render);
     if (v.bg.getAttribute("src") !== url) v.bg.src = url;
     v.canvas.classList.toggle("hidden", !$("show-ink").checked || app.show === "guidance");
   }
+}
+
+// the running solve's field, before its quads: on the views (their field and kept directions)
+// and in 3D (the hatching); the job's end replaces it by the result, or the last result
+async function showPreview(ev) {
+  app.preview = Object.assign(app.preview || {}, ev.views || {});
+  updateBackgrounds();
+  if (ev.field) {
+    try {
+      const data = await api("GET", "/api/scene?staging=1");
+      if (data.field) showFieldPreview(data);
+    } catch (e) { /* the solve ended meanwhile: its result follows */ }
+  }
+  document.body.dataset.preview = "1";
+  setStatus("field ready (shown on the views and in 3D); quads …");
 }
 
 // ------------------------------------------------------------------ zoom and pan of a view
@@ -370,22 +386,32 @@ async function refresh() {
   $("command").textContent = app.state.command;
   const sel = $("prior");
   if (!sel.options.length) {
-    for (const p of app.state.priors) {
-      const o = document.createElement("option");
-      o.value = p.name;
-      o.textContent = p.ready ? p.name : `${p.name} (unavailable)`;
-      o.disabled = !p.ready;
-      o.title = p.reason || "";
-      sel.append(o);
-    }
     sel.addEventListener("change", showPriorReason);
     initSolveOptions(app.state.solve_options || {});
   }
+  renderPriors();
   markStale(app.state.stale);
   renderMetrics();
   renderDownloads();
   updateBackgrounds();
   updateButtons();
+}
+
+// the "start from" menu: a prior that cannot run here is there, unavailable, with the reason
+function renderPriors() {
+  const sel = $("prior");
+  const chosen = sel.value;
+  sel.textContent = "";
+  for (const p of app.state.priors) {
+    const o = document.createElement("option");
+    o.value = p.name;
+    o.textContent = p.ready ? p.name : `${p.name} (unavailable)`;
+    o.disabled = !p.ready;
+    o.title = p.reason || "";
+    sel.append(o);
+  }
+  if (chosen) sel.value = chosen;
+  showPriorReason();
 }
 
 function showPriorReason() {
@@ -439,6 +465,8 @@ function listen() {
         setStatus(`${ev.kind} running …`);
       } else {
         app.state.job = null;
+        app.preview = null;
+        document.body.dataset.preview = "0";
         $("progress").value = ev.state === "done" ? 1 : 0;
         const msg = ev.state === "done" ? `${ev.kind} done in ${ev.seconds.toFixed(1)} s`
           : `${ev.kind} ${ev.state}: ${ev.message || ""}`;
@@ -446,11 +474,16 @@ function listen() {
         setStatus(msg + (ev.error ? ` — ${ev.error}` : ""), ev.state === "failed" || !!ev.error);
         await refresh();
         // a cancelled or failed solve left the last result as it was: the viewer keeps it
-        if (ev.kind === "solve" && ev.state === "done") await loadScene();
+        if (ev.kind === "solve" && (ev.state === "done" || viewer.previewing)) await loadScene();
       }
       updateButtons();
     } else if (ev.event === "guidance") {
       if (app.show === "guidance") await refresh();
+    } else if (ev.event === "preview") {
+      await showPreview(ev);
+    } else if (ev.event === "priors") {
+      const p = app.state.priors.find((x) => x.name === ev.name);
+      if (p) { p.ready = ev.ready; p.reason = ev.reason; renderPriors(); }
     } else if (ev.event === "strokes") {
       await reloadStrokes(ev.views);
     }
@@ -589,6 +622,7 @@ function edgeLines(V, faces) {
 
 async function loadScene() {
   const data = await api("GET", "/api/scene");
+  viewer.previewing = false;
   for (const obj of Object.values(viewer.layers)) viewer.scene.remove(obj);
   viewer.layers = {};
   const material = (opts) => new THREE.MeshStandardMaterial({ vertexColors: true, side: THREE.DoubleSide,
@@ -674,6 +708,25 @@ function drawDirectionLegend() {
     ctx.lineTo(x + 8 * Math.cos(a), y - 8 * Math.sin(a));
     ctx.stroke();
   }
+}
+
+function showFieldPreview(data) {
+  if (viewer.layers.field) viewer.scene.remove(viewer.layers.field);
+  const g = new THREE.BufferGeometry();
+  g.setAttribute("position", new THREE.Float32BufferAttribute(data.field.segments.flat(), 3));
+  viewer.layers.field = new THREE.LineSegments(g, new THREE.LineBasicMaterial({ color: 0xea580c }));
+  viewer.scene.add(viewer.layers.field);
+  if (!viewer.layers.surface && data.mesh) {
+    viewer.layers.surface = new THREE.Mesh(polygonMesh(data.mesh.V, data.mesh.F, () => [0.85, 0.85, 0.85]),
+      new THREE.MeshStandardMaterial({ vertexColors: true, side: THREE.DoubleSide, flatShading: true,
+        polygonOffset: true, polygonOffsetFactor: 1, polygonOffsetUnits: 1 }));
+    viewer.scene.add(viewer.layers.surface);
+    frame(viewer.layers.surface);
+    $("viewer-empty").style.display = "none";
+  }
+  viewer.previewing = true;
+  $("layer-field").checked = true;
+  applyLayers();
 }
 
 function frame(obj) {

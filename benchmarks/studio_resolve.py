@@ -1,0 +1,166 @@
+"""The studio's re-solve: the first solve of a drawing against a solve after one more stroke.
+
+Starts ``crosslift studio MESH --no-browser`` (spot by default) as a user would, draws the same
+strokes on every view through ``PUT /api/strokes`` (straight lines across the mesh, as a user
+marks the flow), solves, adds one stroke to one view and solves again. Printed per solve: the
+seconds to the field preview (the ``preview`` event: hatching and per-view fields on the page),
+to the finished result, and the stage times the worker reported; and the seconds the strokes
+took to be stored and rasterized.
+
+Usage::
+
+    nice .venv/bin/python benchmarks/studio_resolve.py                          # spot, 512 px views
+    nice .venv/bin/python benchmarks/studio_resolve.py --mesh MESH --resolution 1024 --quads 2000
+"""
+
+from __future__ import annotations
+
+import argparse
+import http.client
+import json
+import os
+import re
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+
+import numpy as np
+
+SHARED = [os.path.normpath(os.path.join(os.path.dirname(__file__), "..", "..", "shared", "meshes")),
+          "/work/shared/meshes"]
+MESH = "spot/spot_triangulated.obj"
+URL = re.compile(r"^studio: http://127\.0\.0\.1:(\d+)/\?token=(\S+)$")
+# the stages shown, in order (the others are summed into "other")
+STAGES = ("render", "guidance", "directions", "back-projection", "solve views", "multi-view solve", "write field",
+          "per-view pictures", "parameterization", "extraction", "metrics", "quad pictures", "report")
+
+
+class Studio:
+    """A studio subprocess and plain requests to it."""
+
+    def __init__(self, mesh, out, args):
+        self.proc = subprocess.Popen([sys.executable, "-m", "crosslift", "studio", mesh, "-o", out, "--no-browser",
+                                      *args], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+        m = URL.match(self.proc.stdout.readline().strip())
+        if m is None:
+            raise SystemExit("the studio did not start")
+        self.port, self.token = int(m.group(1)), m.group(2)
+        self.events: list = []
+        threading.Thread(target=self._listen, daemon=True).start()
+
+    def request(self, method, path, body=None):
+        conn = http.client.HTTPConnection("127.0.0.1", self.port, timeout=600)
+        data = None if body is None else json.dumps(body).encode()
+        conn.request(method, path, body=data, headers={"X-Studio-Token": self.token})
+        r = conn.getresponse()
+        out = json.loads(r.read() or b"{}")
+        conn.close()
+        if r.status != 200:
+            raise SystemExit(f"{method} {path}: {r.status} {out}")
+        return out
+
+    def _listen(self):
+        conn = http.client.HTTPConnection("127.0.0.1", self.port, timeout=None)
+        conn.request("GET", "/api/events?since=0", headers={"X-Studio-Token": self.token})
+        r = conn.getresponse()
+        while True:
+            line = r.fp.readline()
+            if not line:
+                return
+            if line.startswith(b"data: "):
+                self.events.append((time.perf_counter(), json.loads(line[6:])))
+
+    def wait_event(self, pred, since: float, timeout=1800.0):
+        t0 = time.perf_counter()
+        while time.perf_counter() - t0 < timeout:
+            for t, e in list(self.events):
+                if t >= since and pred(e):
+                    return t, e
+            time.sleep(0.05)
+        raise SystemExit("timed out waiting for the studio")
+
+    def stop(self):
+        self.proc.terminate()
+        self.proc.wait(30)
+
+
+def strokes_for(view, rows: int, offset: float = 0.0) -> list:
+    """Horizontal pen strokes across the part of the view that sees the mesh."""
+    H, W = view["height"], view["width"]
+    out = []
+    for k in range(rows):
+        v = (k + 1 + offset) * H / (rows + 1)
+        out.append({"mode": "pen", "width": max(2.0, W / 256), "points": [[0.1 * W, v], [0.5 * W, v + 0.02 * H],
+                                                                          [0.9 * W, v]]})
+    return out
+
+
+def solve(st: Studio, label: str) -> dict:
+    t0 = time.perf_counter()
+    st.request("POST", "/api/solve", {})
+    preview = None
+    t_end, end = st.wait_event(lambda e: e.get("event") == "job" and e.get("state") != "running"
+                               and e.get("kind") == "solve", t0)
+    for t, e in st.events:
+        if t >= t0 and e.get("event") == "preview":
+            preview = t - t0
+            break
+    if end["state"] != "done":
+        raise SystemExit(f"{label}: the solve {end['state']}: {end.get('message') or end.get('error')}")
+    return {"label": label, "preview": preview, "total": t_end - t0, "timings": end.get("timings") or {}}
+
+
+def table(rows, strokes_s):
+    names = [s for s in STAGES if any(s in r["timings"] for r in rows)]
+    print(f"\n{'':28s}" + "".join(f"{r['label']:>16s}" for r in rows))
+    print(f"{'field preview on the page':28s}" + "".join(
+        f"{r['preview']:16.2f}" if r["preview"] is not None else f"{'-':>16s}" for r in rows))
+    print(f"{'result (wall, s)':28s}" + "".join(f"{r['total']:16.2f}" for r in rows))
+    for n in names:
+        print(f"  {n:26s}" + "".join(f"{r['timings'].get(n, 0.0):16.2f}" for r in rows))
+    other = [r["timings"].get("total", 0.0) - sum(r["timings"].get(n, 0.0) for n in names) for r in rows]
+    print(f"  {'other':26s}" + "".join(f"{o:16.2f}" for o in other))
+    print(f"{'re-solve / first':28s}{'':16s}{rows[1]['total'] / rows[0]['total']:16.2f}")
+    print(f"\nstrokes stored and rasterized: {', '.join(f'{s:.2f} s' for s in strokes_s)}")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--mesh", default=next((os.path.join(d, MESH) for d in SHARED if os.path.exists(os.path.join(d, MESH))),
+                                           None))
+    ap.add_argument("--resolution", type=int, default=512)
+    ap.add_argument("--quads", type=int, default=1500)
+    ap.add_argument("--rows", type=int, default=8, help="strokes per view")
+    args = ap.parse_args(argv)
+    if not args.mesh:
+        raise SystemExit("no mesh: give --mesh")
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        st = Studio(args.mesh, os.path.join(tmp, "out"), ["--resolution", str(args.resolution), "--quads",
+                                                          str(args.quads)])
+        print(f"{os.path.basename(args.mesh)}: studio started in {time.perf_counter() - t0:.1f} s "
+              f"({args.resolution} px views, {args.quads} quads)")
+        try:
+            s = st.request("GET", "/api/state")
+            doc = {"version": 1, "views": {v["name"]: strokes_for(v, args.rows) for v in s["views"]}}
+            t = time.perf_counter()
+            st.request("PUT", "/api/strokes", doc)
+            strokes_s = [time.perf_counter() - t]
+            rows = [solve(st, "first solve")]
+            first = s["views"][0]
+            doc["views"][first["name"]] += strokes_for(first, 1, offset=0.5)
+            t = time.perf_counter()
+            st.request("PUT", "/api/strokes", doc)
+            strokes_s.append(time.perf_counter() - t)
+            rows.append(solve(st, "after a stroke"))
+        finally:
+            st.stop()
+    table(rows, strokes_s)
+    return 0
+
+
+if __name__ == "__main__":
+    np.set_printoptions(precision=3)
+    sys.exit(main())
