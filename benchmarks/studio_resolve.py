@@ -32,9 +32,6 @@ SHARED = [os.path.normpath(os.path.join(os.path.dirname(__file__), "..", "..", "
           "/work/shared/meshes"]
 MESH = "spot/spot_triangulated.obj"
 URL = re.compile(r"^studio: http://127\.0\.0\.1:(\d+)/\?token=(\S+)$")
-# the stages shown, in order (the others are summed into "other")
-STAGES = ("render", "guidance", "directions", "back-projection", "solve views", "multi-view solve", "write field",
-          "per-view pictures", "parameterization", "extraction", "metrics", "quad pictures", "report")
 
 
 class Studio:
@@ -113,15 +110,18 @@ def solve(st: Studio, label: str) -> dict:
 
 
 def table(rows, strokes_s):
-    names = [s for s in STAGES if any(s in r["timings"] for r in rows)]
+    names = []
+    for r in rows:
+        names += [n for n in r["timings"] if n not in names and n != "total"]
     print(f"\n{'':28s}" + "".join(f"{r['label']:>16s}" for r in rows))
     print(f"{'field preview on the page':28s}" + "".join(
         f"{r['preview']:16.2f}" if r["preview"] is not None else f"{'-':>16s}" for r in rows))
     print(f"{'result (wall, s)':28s}" + "".join(f"{r['total']:16.2f}" for r in rows))
     for n in names:
         print(f"  {n:26s}" + "".join(f"{r['timings'].get(n, 0.0):16.2f}" for r in rows))
-    other = [r["timings"].get("total", 0.0) - sum(r["timings"].get(n, 0.0) for n in names) for r in rows]
-    print(f"  {'other':26s}" + "".join(f"{o:16.2f}" for o in other))
+    print(f"  {'pipeline total':26s}" + "".join(f"{r['timings'].get('total', 0.0):16.2f}" for r in rows))
+    other = [r["total"] - r["timings"].get("total", 0.0) for r in rows]
+    print(f"  {'worker start, swap':26s}" + "".join(f"{o:16.2f}" for o in other))
     print(f"{'re-solve / first':28s}{'':16s}{rows[1]['total'] / rows[0]['total']:16.2f}")
     print(f"\nstrokes stored and rasterized: {', '.join(f'{s:.2f} s' for s in strokes_s)}")
 

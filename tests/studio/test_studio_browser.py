@@ -356,6 +356,7 @@ def test_browser_studio_controls_stale_marker_and_zoom(page, studio):
     assert job["options"] == {"quads": 60, "symmetry": None, "adaptive": 0.25, "sharp_edges": 0}
     assert 30 <= state(studio)["metrics"]["faces"] <= 120
     page.wait_for_function("() => document.body.dataset.stale === '0'", timeout=10000)
+    assert int(page.evaluate("() => document.body.dataset.previews || '0'")) > 0  # the field before the quads
     assert page.locator("#stale").is_hidden()
     # the 3D camera at the front view's camera
     page.click("#cameras button[data-view='front']")

@@ -85,7 +85,7 @@ def contained_file(root: str, rel: str) -> str | None:
 def inline_script_hashes(html: str) -> str:
     """The CSP sources (``'sha256-...'``) of the page's inline scripts (its import map)."""
     out = []
-    for body in re.findall(r"<script[^>]*>(.*?)</script>", html, re.S):
+    for body in re.findall(r"<script[^>]*>(.*?)</script>", html, re.DOTALL):
         if body.strip():
             out.append("'sha256-" + base64.b64encode(hashlib.sha256(body.encode()).digest()).decode() + "'")
     return " ".join(out)

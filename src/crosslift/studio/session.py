@@ -3,7 +3,9 @@ and the event log the page listens to.
 
 Everything the server does goes through a :class:`Session`; it is thread safe (the HTTP server
 handles each request in its own thread). Jobs run one at a time in a worker process
-(:mod:`crosslift.studio.worker`); a reader thread turns the worker's queue into events. The
+(:mod:`crosslift.studio.worker`), started ahead of the job and kept for the next one while
+its jobs end well (a cancel terminates it; a fresh one takes its place); a reader thread turns
+the worker's queue into events. The
 strokes are rasterized by the session's own thread, never under its lock nor on a request's.
 
 A solve writes into ``OUT/studio/staging``; only a finished one is swapped into ``OUT``
@@ -38,8 +40,15 @@ from crosslift.studio.strokes import (
     rasterize_view,
     validate_document,
 )
-from crosslift.studio.worker import FAILED, RESULT_RECORD, STAGING, STALE_RESULTS, result_files, solve_options
-from crosslift.studio.worker import main as worker_main
+from crosslift.studio.worker import (
+    FAILED,
+    RESULT_RECORD,
+    STAGING,
+    STALE_RESULTS,
+    WarmWorker,
+    result_files,
+    solve_options,
+)
 
 __all__ = ["MAX_EVENTS", "JobBusy", "Session", "camera_pose", "promote", "scene"]
 
@@ -102,6 +111,7 @@ class Session:
             self.solved_digest = self.digest
         self.rasterize_all()
         threading.Thread(target=self._rasterizer, daemon=True, name="crosslift-studio-raster").start()
+        self.warm = WarmWorker(self._mp)  # ready before the first Solve
 
     # ------------------------------------------------------------------ files
 
@@ -249,10 +259,12 @@ class Session:
                 raise JobBusy("the studio is shutting down")
             if self.job is not None:
                 raise JobBusy(f"a {self.job['kind']} job is running; wait for it or cancel it")
-            q = self._mp.Queue()
-            proc = self._mp.Process(target=worker_main, args=(kind, spec, q), daemon=True, name=f"crosslift-studio-{kind}")
-            proc.start()
+            worker = self.warm if self.warm is not None and self.warm.alive() else WarmWorker(self._mp)
+            self.warm = None
+            worker.submit(kind, spec)
+            proc, q = worker.proc, worker.events
             self.job = {"kind": kind, "proc": proc, "queue": q, "started": time.time(), "stage": "starting",
+                        "worker": worker,
                         "cancelled": False, "apply_prior": apply_prior, "prior": spec.get("prior"),
                         "version": self.version, "digest": self.digest}
             self.emit({"event": "job", "kind": kind, "state": "running", "pid": proc.pid})
@@ -288,12 +300,7 @@ class Session:
             if job is None:
                 return False
             job["cancelled"] = True
-            proc = job["proc"]
-        proc.terminate()
-        proc.join(5)
-        if proc.is_alive():  # pragma: no cover - a worker stuck in native code
-            proc.kill()
-            proc.join(5)
+        job["worker"].stop()
         return True
 
     def _relay(self, job):
@@ -317,13 +324,12 @@ class Session:
                 break
             if ev.get("event") in ("result", "error"):
                 final = ev
-                continue
+                break  # a warm worker lives on, waiting for the next job
             if ev.get("event") == "start":
                 job["stage"] = ev.get("stage")
             self.emit(dict(ev, kind=job["kind"]))
             if job["kind"] == "solve" and ev.get("event") == "done" and ev.get("stage") in PREVIEW_STAGES:
                 self.emit(self.preview(ev["stage"]))
-        proc.join(5)
         return final
 
     def _read_job(self, job) -> None:
@@ -342,6 +348,7 @@ class Session:
                 final = dict(final, **self._finish_solve(state, job))
             if state == "done" and job["kind"] == "prior" and job["apply_prior"]:
                 self._apply_prior(final["prior"], final["views"])
+            self._keep_worker(job["worker"], job["cancelled"])
             self.last_job = {"kind": job["kind"], "state": state, "pid": proc.pid,
                              "seconds": time.time() - job["started"], "options": job.get("options"),
                              **{k: v for k, v in final.items() if k not in ("event", "kind")}}
@@ -362,6 +369,15 @@ class Session:
                     views.setdefault(v, {})[k] = url
         return {"event": "preview", "stage": stage, "views": views,
                 "field": os.path.exists(os.path.join(self.out, STAGING, "field.npz"))}
+
+    def _keep_worker(self, worker, cancelled: bool) -> None:
+        """The worker of a job that ended: waiting for the next one, or replaced by a fresh one."""
+        if not cancelled and not self.closed and worker.reusable() and self.warm is None:
+            self.warm = worker
+            return
+        worker.stop()
+        if not self.closed and self.warm is None:
+            self.warm = WarmWorker(self._mp)
 
     def _finish_solve(self, state: str, job) -> dict:
         """Swap a finished solve's staging folder into OUT; keep a failed one's aside (in
@@ -395,9 +411,12 @@ class Session:
             self.closed = True
             self.cond.notify_all()
             reader = self.job.get("reader") if self.job is not None else None
+            warm, self.warm = self.warm, None
         self.cancel()
         if reader is not None:
             reader.join(10)
+        if warm is not None:
+            warm.stop()
 
     def set_prior_status(self, name: str, reason: str) -> None:
         """Whether prior ``name`` can run here (``reason`` empty) or why not; the pages hear it."""

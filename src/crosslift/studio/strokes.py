@@ -144,8 +144,8 @@ def segment_pixels(a, b, width: float, shape):
         return np.zeros(0, np.int64), np.zeros(0)
     band = np.zeros((i1 - i0 + 1, j1 - j0 + 1), np.uint8)
     fix = 16  # OpenCV's sub-pixel coordinates: 4 fractional bits
-    pa = (int(round((a[0] - j0) * fix)), int(round((a[1] - i0) * fix)))
-    pb = (int(round((b[0] - j0) * fix)), int(round((b[1] - i0) * fix)))
+    pa = (round((a[0] - j0) * fix), round((a[1] - i0) * fix))
+    pb = (round((b[0] - j0) * fix), round((b[1] - i0) * fix))
     cv2.line(band, pa, pb, 1, thickness=2 * int(math.ceil(r)) + 3, lineType=cv2.LINE_8, shift=4)
     ii, jj = np.nonzero(band)
     ii, jj = ii + i0, jj + j0

@@ -38,8 +38,8 @@ from crosslift.studio.strokes import prior_image_path
 from crosslift.views.cache import save_rasters
 from crosslift.views.cameras import save_cameras
 
-__all__ = ["FAILED", "RESULT_RECORD", "STAGING", "STALE_RESULTS", "QueueProgress", "main", "prepare_views",
-           "prior_job", "result_files", "solve_job", "solve_options"]
+__all__ = ["FAILED", "MAX_JOBS", "RESULT_RECORD", "STAGING", "STALE_RESULTS", "QueueProgress", "WarmWorker", "main",
+           "prepare_views", "prior_job", "result_files", "serve", "solve_job", "solve_options"]
 
 STAGING = os.path.join("studio", "staging")  # a solve's folder until it is swapped into OUT
 FAILED = os.path.join("studio", "failed")  # the files of the last failed solve
@@ -48,6 +48,7 @@ RESULT_RECORD = os.path.join("studio", "result.json")  # the files the last prom
 STALE_RESULTS = ("field.npz", "field.rosy", "field.rawfield", "field.sharp", "field.png", "quads.obj",
                  "quads_broken.obj", "quads.png", "quads_sj.png", "metrics.json", "report.html", "diagnostics.json",
                  "coverage.png")
+MAX_JOBS = 25  # jobs one warm worker runs before a fresh one replaces it (no state grows without end)
 # the page's quad controls (POST /api/solve {"options": ...}) and the option each one sets
 PAGE_OPTIONS = ("quads", "symmetry", "adaptive", "sharp_edges")
 
@@ -221,3 +222,56 @@ def main(kind: str, spec: dict, queue) -> None:
     except Exception as exc:  # noqa: BLE001 - reported on the page; the traceback goes to stderr
         traceback.print_exc(file=sys.stderr)
         queue.put({"event": "error", "kind": kind, "message": f"internal error: {type(exc).__name__}: {exc}"})
+
+
+def serve(jobs, events) -> None:
+    """A warm worker's loop: ``(kind, spec)`` jobs from ``jobs`` run one after the other by
+    :func:`main`, their events into ``events``; None ends it. The imports (seconds) are made
+    once, when the process starts, not at every solve."""
+    while True:
+        item = jobs.get()
+        if item is None:
+            return
+        main(item[0], item[1], events)
+
+
+class WarmWorker:
+    """A worker process started ahead of its job (:func:`serve`), so that a solve starts at
+    once: the studio keeps one waiting, and one that ended its job well runs the next.
+
+    Parameters
+    ----------
+    mp : multiprocessing context
+        ``spawn`` (never fork a threaded server).
+    """
+
+    def __init__(self, mp):
+        self.jobs = mp.Queue()
+        self.events = mp.Queue()
+        self.proc = mp.Process(target=serve, args=(self.jobs, self.events), daemon=True,
+                               name="crosslift-studio-worker")
+        self.proc.start()
+        self.served = 0
+
+    @property
+    def pid(self) -> int:
+        return self.proc.pid
+
+    def alive(self) -> bool:
+        return self.proc.is_alive()
+
+    def submit(self, kind: str, spec: dict) -> None:
+        self.served += 1
+        self.jobs.put((kind, spec))
+
+    def reusable(self) -> bool:
+        return self.alive() and self.served < MAX_JOBS
+
+    def stop(self, timeout: float = 5.0) -> None:
+        """Terminate the process (a job in it included) and reap it."""
+        if self.proc.is_alive():
+            self.proc.terminate()
+            self.proc.join(timeout)
+            if self.proc.is_alive():  # pragma: no cover - a worker stuck in native code
+                self.proc.kill()
+        self.proc.join(timeout)

@@ -163,6 +163,7 @@ async function showPreview(ev) {
     } catch (e) { /* the solve ended meanwhile: its result follows */ }
   }
   document.body.dataset.preview = "1";
+  document.body.dataset.previews = String(Number(document.body.dataset.previews || 0) + 1);
   setStatus("field ready (shown on the views and in 3D); quads …");
 }
 
