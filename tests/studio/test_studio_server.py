@@ -283,6 +283,11 @@ def test_studio_ctrl_c_stops_it_cleanly_and_keeps_the_result(tmp_path):
     assert s["last_job"]["state"] == "done", s["last_job"]
     kept = result_hashes(out)
     assert {"quads.obj", "field.npz", "metrics.json", "report.html"} <= set(kept)
+    # the quads in the other formats of 'crosslift quad -o'
+    for fmt, magic in (("ply", b"ply"), ("off", b"OFF"), ("glb", b"glTF")):
+        status, headers, body = request(st, "GET", f"/api/download?format={fmt}")
+        assert status == 200 and body.startswith(magic) and "attachment" in headers["Content-Disposition"], fmt
+    assert request(st, "GET", "/api/download?format=stl")[0] == 400
     # a solve in flight must not hold the shutdown up, nor cost the last result
     pid = json.loads(request(st, "POST", "/api/solve", body={})[2])["pid"]
     t0 = time.time()

@@ -85,3 +85,53 @@ def test_studio_shell_command_names_changed_view_options(tmp_path):
     assert cmd.startswith("crosslift field m.obj -o /o/shell --prior images --images /o/views")
     assert "--resolution 256" in cmd and "--up z" in cmd and cmd.endswith("--ransac")
     assert "--views" not in cmd  # left at its default
+
+
+def test_studio_promote_swaps_a_finished_solve_in(tmp_path):
+    """The staged result replaces the last one whole: its files in, the last one's files that
+    it lacks out, the guidance images (the session's own) left as they are."""
+    import json
+
+    from crosslift.studio.session import promote
+
+    out, stage = tmp_path / "out", tmp_path / "out" / "studio" / "staging"
+    for rel, text in (("quads_broken.obj", "old"), ("field.npz", "old"), ("views/front_guidance.png", "mine"),
+                      ("views/front_field.png", "old"), ("notes.txt", "the user's")):
+        (out / rel).parent.mkdir(parents=True, exist_ok=True)
+        (out / rel).write_text(text)
+    for rel in ("quads.obj", "field.npz", "views/front_field.png", "views/front_guidance.png"):
+        (stage / rel).parent.mkdir(parents=True, exist_ok=True)
+        (stage / rel).write_text("new")
+    new = promote(str(stage), str(out))
+    assert new == ["field.npz", "quads.obj", "views/front_field.png"]
+    assert (out / "quads.obj").read_text() == "new" and (out / "field.npz").read_text() == "new"
+    assert not (out / "quads_broken.obj").exists()  # the last result's, not the new one's
+    assert (out / "views/front_guidance.png").read_text() == "mine" and (out / "notes.txt").exists()
+    assert not stage.exists()
+    assert json.loads((out / "studio" / "result.json").read_text()) == new
+
+
+def test_studio_solve_options_from_the_page():
+    from crosslift.errors import InputError
+    from crosslift.pipeline import QuadOptions
+    from crosslift.studio.worker import solve_options
+
+    spec = {"quad_options": QuadOptions(scale=12.0), "run": {"sharp_edges": None, "resolution": 64}}
+    got = solve_options(spec, {"quads": 80, "symmetry": "auto", "adaptive": 0.5, "sharp_edges": 30})
+    q = got["quad_options"]
+    assert (q.quads, q.scale, q.symmetry, q.adaptive) == (80, None, "auto", 0.5)
+    assert got["run"]["sharp_edges"] == 30.0 and spec["run"]["sharp_edges"] is None  # a copy
+    assert solve_options(spec, {"quads": None})["quad_options"].scale == 12.0  # the command line's size
+    with pytest.raises(InputError, match="adaptive"):
+        solve_options(spec, {"adaptive": -1})
+
+
+def test_studio_help_shows_prior_as_optional():
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "crosslift", "studio", "--help"], capture_output=True, text=True,
+                       timeout=60, check=True)
+    text = " ".join(r.stdout.split())
+    assert "--prior PRIOR start every view from this prior's guidance (optional" in text
+    assert "(required)" not in text

@@ -28,6 +28,7 @@ Routes
 ``GET /files/PATH``        a file of the output folder (``?download=1``: as an attachment)
 ``GET /api/state``         views, strokes, priors, job and result (JSON)
 ``GET /api/events``        server-sent events: job progress, results, stroke changes
+``GET /api/download``      ``?format=ply|off|glb``: the quads in another format of ``crosslift quad``
 ``GET /api/scene``         the 3D viewer's data (quads, field hatching, singularities); with
                            ``?staging=1`` the running solve's field, before its quads
 ``PUT /api/strokes``       store the strokes document (rasterized by the session's own thread)
@@ -347,6 +348,8 @@ class Handler(BaseHTTPRequestHandler):
             self._json(scene(os.path.join(s.out, STAGING) if staged else s.out))
         elif path == "/api/events":
             self._events(query)
+        elif path == "/api/download":
+            self._file(s.export_quads(query.get("format", [""])[0]), download=True)
         else:
             self._error(404, "not found")
 

@@ -33,7 +33,7 @@ from crosslift.evaluate.quality import face_scaled_jacobian
 from crosslift.io.atomic import atomic_write
 from crosslift.io.fieldfiles import load_field
 from crosslift.io.images import read_image, save_png
-from crosslift.io.polymesh import read_polygon_obj
+from crosslift.io.polymesh import read_polygon_obj, write_polygon_mesh
 from crosslift.studio.strokes import (
     empty_document,
     prior_image_path,
@@ -50,9 +50,10 @@ from crosslift.studio.worker import (
     solve_options,
 )
 
-__all__ = ["MAX_EVENTS", "JobBusy", "Session", "camera_pose", "promote", "scene"]
+__all__ = ["EXPORT_FORMATS", "MAX_EVENTS", "JobBusy", "Session", "camera_pose", "promote", "scene"]
 
 MAX_EVENTS = 2000  # events kept for pages that (re)connect
+EXPORT_FORMATS = ("ply", "off", "glb")  # the quad mesh formats of 'crosslift quad -o' besides OBJ
 # the stages after which a solve's field is on disk (in staging), before its quads: the page shows it
 PREVIEW_STAGES = ("write field", "per-view pictures")
 RASTER_WAIT = 2.0  # seconds a strokes request waits for its images before answering "pending"
@@ -417,6 +418,29 @@ class Session:
             reader.join(10)
         if warm is not None:
             warm.stop()
+
+    def export_quads(self, fmt: str) -> str:
+        """The result's quad mesh in another format of ``crosslift quad -o`` (written once per
+        result, into ``OUT/studio/export``); returns its path.
+
+        Raises
+        ------
+        InputError
+            An unknown format, or no quad mesh yet.
+        """
+        if fmt not in EXPORT_FORMATS:
+            raise InputError(f"unknown format '{fmt}'; the quads download as obj, {', '.join(EXPORT_FORMATS)}")
+        with self.lock:
+            src = next((os.path.join(self.out, n) for n in ("quads.obj", "quads_broken.obj")
+                        if os.path.exists(os.path.join(self.out, n))), None)
+            if src is None:
+                raise InputError("no quad mesh yet: Solve first")
+            dst = os.path.join(self.out, "studio", "export", os.path.splitext(os.path.basename(src))[0] + "." + fmt)
+            if not os.path.exists(dst) or os.stat(dst).st_mtime_ns < os.stat(src).st_mtime_ns:
+                os.makedirs(os.path.dirname(dst), exist_ok=True)
+                V, Q = read_polygon_obj(src)
+                write_polygon_mesh(dst, V, Q)
+            return dst
 
     def set_prior_status(self, name: str, reason: str) -> None:
         """Whether prior ``name`` can run here (``reason`` empty) or why not; the pages hear it."""

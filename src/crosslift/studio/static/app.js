@@ -547,7 +547,18 @@ function renderDownloads() {
     a.href = withToken(name === "report.html" ? url : url + "&download=1");
     if (name === "report.html") { a.target = "_blank"; a.rel = "noreferrer"; }
     a.textContent = name;
+    a.title = name === "report.html" ? "every picture, the diagnostics and the timings (a new tab)" : `download ${name}`;
     d.append(a);
+  }
+  const quads = app.state.files["quads.obj"] || app.state.files["quads_broken.obj"];
+  if (quads) {
+    for (const fmt of ["ply", "off", "glb"]) {  // the other formats 'crosslift quad -o' writes
+      const a = document.createElement("a");
+      a.href = withToken(`/api/download?format=${fmt}&v=${encodeURIComponent(quads.split("v=")[1] || "")}`);
+      a.textContent = `quads.${fmt}`;
+      a.title = `the quad mesh as ${fmt.toUpperCase()}${fmt === "glb" ? " (triangles: glTF has no quads)" : ""}`;
+      d.append(a);
+    }
   }
 }
 
