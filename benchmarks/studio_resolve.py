@@ -2,7 +2,8 @@
 
 Starts ``crosslift studio MESH --no-browser`` (spot by default) as a user would, draws the same
 strokes on every view through ``PUT /api/strokes`` (straight lines across the mesh, as a user
-marks the flow), solves, adds one stroke to one view and solves again. Printed per solve: the
+marks the flow), solves, then adds one stroke to one view and solves again, ``--resolves`` times
+(the fastest of those is shown beside the first). Printed per solve: the
 seconds to the field preview (the ``preview`` event: hatching and per-view fields on the page),
 to the finished result, and the stage times the worker reported; and the seconds the strokes
 took to be stored and rasterized.
@@ -123,6 +124,7 @@ def table(rows, strokes_s):
     other = [r["total"] - r["timings"].get("total", 0.0) for r in rows]
     print(f"  {'worker start, swap':26s}" + "".join(f"{o:16.2f}" for o in other))
     print(f"{'re-solve / first':28s}{'':16s}{rows[1]['total'] / rows[0]['total']:16.2f}")
+    print(f"re-solves (s): {', '.join(f'{t:.2f}' for t in rows[1]['all'])} (the fastest shown)")
     print(f"\nstrokes stored and rasterized: {', '.join(f'{s:.2f} s' for s in strokes_s)}")
 
 
@@ -133,6 +135,7 @@ def main(argv=None):
     ap.add_argument("--resolution", type=int, default=512)
     ap.add_argument("--quads", type=int, default=1500)
     ap.add_argument("--rows", type=int, default=8, help="strokes per view")
+    ap.add_argument("--resolves", type=int, default=3, help="solves after one more stroke each (the fastest shown)")
     args = ap.parse_args(argv)
     if not args.mesh:
         raise SystemExit("no mesh: give --mesh")
@@ -149,12 +152,16 @@ def main(argv=None):
             st.request("PUT", "/api/strokes", doc)
             strokes_s = [time.perf_counter() - t]
             rows = [solve(st, "first solve")]
-            first = s["views"][0]
-            doc["views"][first["name"]] += strokes_for(first, 1, offset=0.5)
-            t = time.perf_counter()
-            st.request("PUT", "/api/strokes", doc)
-            strokes_s.append(time.perf_counter() - t)
-            rows.append(solve(st, "after a stroke"))
+            again = []
+            for k in range(args.resolves):
+                view = s["views"][k % len(s["views"])]
+                doc["views"][view["name"]] += strokes_for(view, 1, offset=0.5 + 0.1 * k)
+                t = time.perf_counter()
+                st.request("PUT", "/api/strokes", doc)
+                strokes_s.append(time.perf_counter() - t)
+                again.append(solve(st, "after a stroke"))
+            rows.append(min(again, key=lambda r: r["total"]))
+            rows[-1]["all"] = [r["total"] for r in again]
         finally:
             st.stop()
     table(rows, strokes_s)

@@ -132,7 +132,7 @@ def test_browser_studio_helix_strokes_solve_field(page, studio):
     assert np.abs(a["power"] - b["power"]).max() < 1e-9
 
     # the 3D viewer shows the quads: its canvas is not one colour
-    page.wait_for_function("() => document.getElementById('viewer-empty').style.display === 'none'", timeout=20000)
+    page.wait_for_function("() => document.body.dataset.quads === '1'", timeout=20000)
     page.wait_for_timeout(300)
     from PIL import Image
 
@@ -362,4 +362,31 @@ def test_browser_studio_controls_stale_marker_and_zoom(page, studio):
     page.click("#cameras button[data-view='front']")
     assert page.evaluate("() => document.body.dataset.camera") == "front"
     assert page.locator("#legend-sj").is_visible() and page.locator("#legend-directions").is_visible()
+    assert not page.errors
+
+
+def test_browser_studio_draw_on_the_3d_surface(page, studio):
+    """A stroke drawn on the 3D surface lands in the views that see it, as one undo step."""
+    before = {v: len(ops) for v, ops in state(studio)["strokes"]["views"].items()}
+    page.click("#cameras button[data-view='front']")
+    page.click("#draw3d")
+    box = page.locator("#viewer").bounding_box()
+    cx, cy = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+    page.mouse.move(cx - 0.15 * box["width"], cy)
+    page.mouse.down()
+    for k in range(1, 16):
+        page.mouse.move(cx - 0.15 * box["width"] + k * 0.02 * box["width"], cy + k)
+    page.mouse.up()
+    page.wait_for_function("() => document.getElementById('status-text').textContent.includes('stroke added')",
+                           timeout=10000)
+    page.click("#draw3d")
+    after = {v: len(ops) for v, ops in state(studio)["strokes"]["views"].items()}
+    grown = [v for v in after if after[v] > before[v]]
+    assert "front" in grown and "back" not in grown, (before, after)  # never through the surface
+    op = state(studio)["strokes"]["views"]["front"][-1]
+    assert op["mode"] == "pen" and len(op["points"]) >= 5
+    page.wait_for_function("() => document.getElementById('undo').disabled === false")
+    page.click("#undo")
+    wait_saved(page)
+    assert {v: len(ops) for v, ops in state(studio)["strokes"]["views"].items()} == before
     assert not page.errors

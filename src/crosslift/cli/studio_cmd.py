@@ -186,7 +186,7 @@ def run(args) -> int:
         if not chosen["ready"]:
             raise InputError(f"prior '{args.prior}' is not available: {chosen['reason']}")
     session = Session(out, render, solve_spec, prior_spec, priors, shell_command(args, out),
-                      mesh_name=os.path.basename(args.mesh))
+                      mesh_name=os.path.basename(args.mesh), surface=(mesh.V, mesh.F))
     try:
         server = make_server(session, args.port)
     except OSError as exc:

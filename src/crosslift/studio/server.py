@@ -34,6 +34,8 @@ Routes
 ``PUT /api/strokes``       store the strokes document (rasterized by the session's own thread)
 ``POST /api/solve``        start field + quads in a worker (409 while a job runs); the body's
                            ``options`` are the page's quad controls
+``POST /api/surface-stroke`` ``{"points": [[x, y, z], ...], "width": W}``: a stroke drawn on the
+                           3D surface, added to every view that sees it
 ``POST /api/cancel``       terminate the running job
 ``POST /api/prior``        ``{"name": PRIOR}``: a prior's guidance as the start of every view
 """
@@ -345,7 +347,7 @@ class Handler(BaseHTTPRequestHandler):
             self._json(s.state())
         elif path == "/api/scene":
             staged = query.get("staging", ["0"])[0] == "1"  # the running solve's field, before its quads
-            self._json(scene(os.path.join(s.out, STAGING) if staged else s.out))
+            self._json(scene(os.path.join(s.out, STAGING), surface=None) if staged else scene(s.out, surface=s.surface))
         elif path == "/api/events":
             self._events(query)
         elif path == "/api/download":
@@ -408,6 +410,8 @@ class Handler(BaseHTTPRequestHandler):
                 self._json({"pid": s.solve(options)})
             elif path == "/api/prior":
                 self._json({"pid": s.load_prior(str(body.get("name", "")), bool(body.get("apply", True)))})
+            elif path == "/api/surface-stroke":
+                self._json({"views": s.surface_stroke(body.get("points"), body.get("width", 3))})
             elif path == "/api/cancel":
                 self._json({"cancelled": s.cancel()})
             else:

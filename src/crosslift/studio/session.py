@@ -35,9 +35,12 @@ from crosslift.io.fieldfiles import load_field
 from crosslift.io.images import read_image, save_png
 from crosslift.io.polymesh import read_polygon_obj, write_polygon_mesh
 from crosslift.studio.strokes import (
+    MAX_POINTS,
+    MAX_WIDTH,
     empty_document,
     prior_image_path,
     rasterize_view,
+    surface_stroke_ops,
     validate_document,
 )
 from crosslift.studio.worker import (
@@ -80,10 +83,13 @@ class Session:
         ``{"name", "ready", "reason"}`` of every prior the page offers.
     command : str
         The shell command that reproduces the studio's field.
+    mesh_name : str
+    surface : tuple of (V, F), optional
+        The input surface, shown (and drawn on) in 3D before there is a field.
     """
 
     def __init__(self, out_dir, render, solve_spec: dict, prior_spec: dict, priors: list, command: str,
-                 mesh_name: str = "mesh"):
+                 mesh_name: str = "mesh", surface=None):
         self.out = os.path.abspath(out_dir)
         self.render = render
         self.view_names = [v.name for v in render.views]
@@ -93,6 +99,7 @@ class Session:
         self.priors = priors
         self.command = command
         self.mesh_name = mesh_name
+        self.surface = surface  # (V, F) of the input, for the 3D viewer before a first solve
         self.lock = threading.RLock()
         self.cond = threading.Condition(self.lock)
         self.events: list = []
@@ -442,6 +449,30 @@ class Session:
                 write_polygon_mesh(dst, V, Q)
             return dst
 
+    def surface_stroke(self, points, width: float) -> dict:
+        """Add a stroke drawn on the 3D surface to every view that sees it (one undo step on
+        the page); returns ``{view: ops added}``.
+
+        Raises
+        ------
+        InputError
+            Points that are not finite ``[x, y, z]``, or a width out of range.
+        """
+        P = np.asarray(points, dtype=np.float64) if isinstance(points, list) and points else None
+        if P is None or P.ndim != 2 or P.shape[1] != 3 or not np.isfinite(P).all() or len(P) > MAX_POINTS:
+            raise InputError(f"a surface stroke needs 1 to {MAX_POINTS} finite [x, y, z] points")
+        if not isinstance(width, (int, float)) or not 0.5 <= width <= MAX_WIDTH:
+            raise InputError(f"the stroke width must be in 0.5..{MAX_WIDTH:g} pixels")
+        added = surface_stroke_ops(P, float(width), {v.name: v.raster for v in self.render.views})
+        if added:
+            with self.lock:
+                doc = json.loads(json.dumps(self.strokes))
+                for v, ops in added.items():
+                    doc["views"][v] += ops
+                self.set_strokes(doc, wait=0.0)
+            self.emit({"event": "strokes", "views": sorted(added), "ops": {v: len(o) for v, o in added.items()}})
+        return {v: len(o) for v, o in added.items()}
+
     def set_prior_status(self, name: str, reason: str) -> None:
         """Whether prior ``name`` can run here (``reason`` empty) or why not; the pages hear it."""
         with self.lock:
@@ -515,10 +546,11 @@ def camera_pose(cam) -> dict:
             "up": np.round(-R[1], 6).tolist(), "fov": round(fov, 3)}
 
 
-def scene(out_dir, max_glyphs: int = 20000) -> dict:
+def scene(out_dir, max_glyphs: int = 20000, surface=None) -> dict:
     """What the 3D viewer draws, from the files of the last solve: the quads (vertices, faces,
     per-face SJ), the cross field as short crossing segments at face centroids and the
-    singular vertices with their indices. Plain lists, for JSON."""
+    singular vertices with their indices; without a field, the ``surface`` (V, F) given.
+    Plain lists, for JSON."""
     out: dict = {}
     fp = os.path.join(out_dir, "field.npz")
     if os.path.exists(fp):
@@ -541,6 +573,9 @@ def scene(out_dir, max_glyphs: int = 20000) -> dict:
                         "singularities": [{"p": V[i].round(6).tolist(), "index": float(k)}
                                           for i, k in zip(sv, fd.singular_indices)]}
         out["mesh"] = {"V": np.round(V, 6).tolist(), "F": F.tolist()}
+    if "mesh" not in out and surface is not None:
+        out["mesh"] = {"V": np.round(np.asarray(surface[0], np.float64), 6).tolist(),
+                       "F": np.asarray(surface[1], np.int64).tolist()}
     for name in ("quads.obj", "quads_broken.obj"):
         qp = os.path.join(out_dir, name)
         if os.path.exists(qp):

@@ -35,12 +35,14 @@ __all__ = [
     "INK",
     "MAX_OPS",
     "MAX_POINTS",
+    "MAX_WIDTH",
     "SURFACE",
     "empty_document",
     "plain_image",
     "polyline_coverage",
     "prior_image_path",
     "rasterize_view",
+    "surface_stroke_ops",
     "validate_document",
 ]
 
@@ -243,6 +245,43 @@ def rasterize_view(ops, mask: np.ndarray, base_image=None) -> np.ndarray:
         since.append(op)
     g = np.clip(np.rint(img), 0, 255).astype(np.uint8)
     return np.repeat(g[..., None], 3, axis=2)
+
+
+def surface_stroke_ops(points, width: float, rasters: dict) -> dict:
+    """A stroke drawn on the 3D surface as pen ops of the views that see it: ``{view: [op]}``.
+
+    Parameters
+    ----------
+    points : (k, 3) float
+        The stroke's points on the surface (world coordinates).
+    width : float
+        Pen width in pixels of each view.
+    rasters : dict of view name -> :class:`crosslift.views.raycast.ViewRaster`
+        What each view sees: a point is drawn in a view where the view's depth at its pixel is
+        the point's (within a few pixels' footprint), so never through the surface; each run of
+        seen points is one op.
+    """
+    P = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    out = {}
+    for name, r in rasters.items():
+        uv, z = r.camera.project(P)
+        H, W = r.face_id.shape
+        ok = np.isfinite(uv).all(axis=1) & (z > 0)
+        ij = np.zeros((len(P), 2), np.int64)
+        ij[ok] = np.rint(uv[ok][:, ::-1]).astype(np.int64)
+        ok &= (ij[:, 0] >= 0) & (ij[:, 0] < H) & (ij[:, 1] >= 0) & (ij[:, 1] < W)
+        seen = np.zeros(len(P), bool)
+        d = r.depth[ij[ok, 0], ij[ok, 1]]
+        tol = 3.0 * z[ok] / r.camera.fx + 0.003 * z[ok]  # a few pixels' footprint, and 0.3 % of the distance
+        seen[ok] = (r.face_id[ij[ok, 0], ij[ok, 1]] >= 0) & (np.abs(d - z[ok]) <= tol)
+        ops = []
+        for run in np.split(np.arange(len(P)), np.flatnonzero(np.diff(seen.astype(np.int8)) != 0) + 1):
+            if len(run) and seen[run[0]]:
+                ops.append({"mode": "pen", "width": float(width),
+                            "points": np.round(uv[run], 2).tolist()})
+        if ops:
+            out[name] = ops
+    return out
 
 
 def prior_image_path(out_dir, prior: str, view: str) -> str:

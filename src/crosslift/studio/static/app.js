@@ -332,7 +332,7 @@ function addOps(pairs) {
 function undo() {
   const entry = app.history.pop();
   if (!entry) return;
-  app.redo.push(entry.map((v) => [v, app.doc.views[v].pop()]));
+  app.redo.push(entry.map((v) => [v, app.doc.views[v].pop()]));  // a view twice: two of its ops
   entry.forEach(redraw);
   scheduleSave();
   updateButtons();
@@ -341,25 +341,27 @@ function undo() {
 function redoOne() {
   const pairs = app.redo.pop();
   if (!pairs) return;
-  for (const [v, op] of pairs) app.doc.views[v].push(op);
+  for (const [v, op] of [...pairs].reverse()) app.doc.views[v].push(op);  // popped last first
   app.history.push(pairs.map(([v]) => v));
   pairs.forEach(([v]) => redraw(v));
   scheduleSave();
   updateButtons();
 }
 
-// undo entries of a document loaded from the server: one per op, except that the base ops a
-// prior load just added to many views are one entry
-function rebuildHistory(groupViews) {
+// undo entries of a document loaded from the server: one per op, except that the ops the server
+// just added to many views (a prior's base ops, a stroke drawn in 3D) are one entry;
+// ``counts`` is {view: ops added} (one each when only the views are known)
+function rebuildHistory(groupViews, counts) {
   app.history = [];
   app.redo = [];
-  const group = new Set(groupViews || []);
+  const n = counts || Object.fromEntries((groupViews || []).map((v) => [v, 1]));
+  const group = [];
   for (const [view, ops] of Object.entries(app.doc.views)) {
-    ops.forEach((op, k) => {
-      if (!(group.has(view) && k === ops.length - 1)) app.history.push([view]);
-    });
+    const k = Math.min(n[view] || 0, ops.length);
+    for (let i = 0; i < ops.length - k; i++) app.history.push([view]);
+    for (let i = 0; i < k; i++) group.push(view);
   }
-  if (group.size) app.history.push([...group]);
+  if (group.length) app.history.push(group);
 }
 
 // the result on the right was solved from other strokes than those drawn now
@@ -436,11 +438,11 @@ function solveOptions() {
     adaptive: Number($("opt-adaptive").value), sharp_edges: sharp === "" ? null : Number(sharp) };
 }
 
-async function reloadStrokes(groupViews) {
+async function reloadStrokes(groupViews, counts) {
   await refresh();
   app.doc = app.state.strokes;
   app.baseImages = {};
-  rebuildHistory(groupViews);
+  rebuildHistory(groupViews, counts);
   redrawAll();
   updateButtons();
 }
@@ -486,7 +488,8 @@ function listen() {
       const p = app.state.priors.find((x) => x.name === ev.name);
       if (p) { p.ready = ev.ready; p.reason = ev.reason; renderPriors(); }
     } else if (ev.event === "strokes") {
-      await reloadStrokes(ev.views);
+      await reloadStrokes(ev.views, ev.ops);
+      markStale(true);
     }
   };
 }
@@ -585,7 +588,71 @@ function initViewer() {
     $(`layer-${id}`).addEventListener("change", applyLayers);
   }
   new ResizeObserver(resizeViewer).observe($("viewer-wrap"));
+  attachSurfacePen(canvas);
   resizeViewer();
+}
+
+// a stroke drawn on the 3D surface: its points go to the server, which adds it to every view
+// that sees them (never through the surface), as one undo step
+function attachSurfacePen(canvas) {
+  const ray = new THREE.Raycaster();
+  let pts = null;
+  const hit = (ev) => {
+    const target = viewer.layers.surface;
+    if (!target) return null;
+    const r = canvas.getBoundingClientRect();
+    ray.setFromCamera(new THREE.Vector2(((ev.clientX - r.left) / r.width) * 2 - 1,
+      -((ev.clientY - r.top) / r.height) * 2 + 1), viewer.camera);
+    const h = ray.intersectObject(target, false)[0];
+    return h ? h.point : null;
+  };
+  canvas.addEventListener("pointerdown", (ev) => {
+    if (!app.draw3d || ev.button !== 0) return;
+    const p = hit(ev);
+    if (!p) return;
+    ev.preventDefault();
+    ev.stopImmediatePropagation();
+    canvas.setPointerCapture(ev.pointerId);
+    pts = [p.toArray()];
+    showSurfaceStroke(pts);
+  }, { capture: true });
+  canvas.addEventListener("pointermove", (ev) => {
+    if (!pts) return;
+    ev.stopImmediatePropagation();
+    const p = hit(ev);
+    if (!p) return;
+    const q = pts[pts.length - 1];
+    if (Math.hypot(p.x - q[0], p.y - q[1], p.z - q[2]) < (viewer.edge || 0.01) * 0.25) return;
+    pts.push(p.toArray());
+    showSurfaceStroke(pts);
+  }, { capture: true });
+  const end = async (ev) => {
+    if (!pts) return;
+    ev.stopImmediatePropagation();
+    const points = pts.map((p) => p.map(round2));
+    pts = null;
+    try {
+      await flushSave();
+      const res = await api("POST", "/api/surface-stroke", { points, width: app.width });
+      const views = Object.keys(res.views);
+      setStatus(views.length ? `stroke added to ${views.join(", ")}` : "no view sees that stroke", !views.length);
+    } catch (e) { setStatus(e.message, true); }
+    showSurfaceStroke([]);
+  };
+  canvas.addEventListener("pointerup", end, { capture: true });
+  canvas.addEventListener("pointercancel", end, { capture: true });
+}
+
+function showSurfaceStroke(pts) {
+  if (viewer.stroke) viewer.scene.remove(viewer.stroke);
+  viewer.stroke = null;
+  if (pts.length > 1) {
+    const g = new THREE.BufferGeometry();
+    g.setAttribute("position", new THREE.Float32BufferAttribute(pts.flat(), 3));
+    viewer.stroke = new THREE.Line(g, new THREE.LineBasicMaterial({ color: 0x141414, depthTest: false }));
+    viewer.scene.add(viewer.stroke);
+  }
+  renderViewer();
 }
 
 function resizeViewer() {
@@ -635,6 +702,7 @@ function edgeLines(V, faces) {
 async function loadScene() {
   const data = await api("GET", "/api/scene");
   viewer.previewing = false;
+  if (data.field) viewer.edge = data.field.edge;
   for (const obj of Object.values(viewer.layers)) viewer.scene.remove(obj);
   viewer.layers = {};
   const material = (opts) => new THREE.MeshStandardMaterial({ vertexColors: true, side: THREE.DoubleSide,
@@ -648,6 +716,8 @@ async function loadScene() {
   if (data.mesh) {
     const { V, F } = data.mesh;
     viewer.layers.surface = new THREE.Mesh(polygonMesh(V, F, () => [0.85, 0.85, 0.85]), material());
+  }
+  if (data.field) {
     const g = new THREE.BufferGeometry();
     g.setAttribute("position", new THREE.Float32BufferAttribute(data.field.segments.flat(), 3));
     viewer.layers.field = new THREE.LineSegments(g, new THREE.LineBasicMaterial({ color: 0x1d4ed8 }));
@@ -666,7 +736,11 @@ async function loadScene() {
   for (const obj of Object.values(viewer.layers)) viewer.scene.add(obj);
   const any = viewer.layers.quadsSJ || viewer.layers.surface;
   $("viewer-empty").style.display = any ? "none" : "";
+  document.body.dataset.quads = data.quads ? "1" : "0";
   if (any) frame(any);
+  if (any && !data.field) {  // no field yet: a stroke's point spacing from the size of the surface
+    viewer.edge = new THREE.Box3().setFromObject(any).getBoundingSphere(new THREE.Sphere()).radius / 50;
+  }
   applyLayers();
 }
 
@@ -781,6 +855,11 @@ function bindToolbar() {
   $("load-prior").addEventListener("click", loadPrior);
   $("show").addEventListener("change", (e) => { app.show = e.target.value; updateBackgrounds(); });
   $("show-ink").addEventListener("change", updateBackgrounds);
+  $("draw3d").addEventListener("click", () => {
+    app.draw3d = !app.draw3d;
+    $("draw3d").classList.toggle("active", app.draw3d);
+    viewer.controls.enableRotate = !app.draw3d;  // left drag draws; right drag still pans
+  });
   document.addEventListener("keyup", (e) => { if (e.key === " ") app.space = false; });
   document.addEventListener("keydown", (e) => {
     if (e.target.tagName === "INPUT" || e.target.tagName === "SELECT") return;
@@ -805,7 +884,7 @@ async function start() {
   redrawAll();
   updateButtons();
   listen();
-  if (app.state.has_field) await loadScene();
+  await loadScene();  // the quads, or the input surface to look at and draw on
   setStatus(app.state.job ? `${app.state.job.kind} running …` : "ready: draw the edge flow, then Solve");
   markStale(app.state.stale);
   document.body.dataset.ready = "1";  // for tests and scripts
