@@ -149,3 +149,25 @@ def test_studio_hatching_reads_back_as_its_field(cylinder_views):
     err = np.abs(np.angle((d.directions[d.mask] / want) ** 4)) / 4  # 4-RoSy: modulo 90 degrees
     assert np.rad2deg(err).mean() < 5.0
 
+
+
+def test_studio_surface_stroke_goes_to_the_views_that_see_it(tmp_path):
+    """A ring around the cylinder's side, drawn in 3D: each side view gets the half that faces
+    it, never the half behind the surface; the caps' views see it edge-on at most."""
+    from crosslift.mesh.load import load_mesh
+    from crosslift.pipeline import FieldOptions, render_stage
+    from crosslift.studio.strokes import surface_stroke_ops
+
+    mesh = load_mesh(cylinder_obj(tmp_path / "c.obj", sections=48, rings=6))
+    render = render_stage(mesh, FieldOptions(resolution=96).validate())
+    rasters = {v.name: v.raster for v in render.views}
+    t = np.linspace(-np.pi, np.pi, 361)
+    ring = np.stack([np.cos(t), np.full_like(t, 0.3), np.sin(t)], axis=1) * [0.999, 1, 0.999]
+    ops = surface_stroke_ops(ring, 3.0, rasters)
+    for name in ("left", "right", "front", "back"):
+        cam = rasters[name].camera
+        facing = np.einsum("kd,kd->k", ring * [1, 0, 1], cam.position - ring) > 0
+        drawn = sum(len(op["points"]) for op in ops[name])
+        assert 0.6 * facing.sum() <= drawn <= facing.sum() + 2, (name, drawn, facing.sum())
+        assert all(op["mode"] == "pen" and op["width"] == 3.0 for op in ops[name])
+    assert sum(len(op["points"]) for op in ops.get("top", [])) < 0.5 * len(ring)

@@ -393,7 +393,7 @@ class Handler(BaseHTTPRequestHandler):
             return
         changed, done = self.server.session.set_strokes(doc)
         self._json({"saved": True, "rasterized": changed, "pending": not done,
-                    "version": self.server.session.version})
+                    "version": self.server.session.version, "stale": self.server.session.stale()})
 
     def _post_api(self, path, query):
         s = self.server.session

@@ -77,8 +77,11 @@ function flushSave() {
   app.saveTimer = null;
   const doc = JSON.parse(JSON.stringify(app.doc));
   app.saving = app.saving.then(() => api("PUT", "/api/strokes", doc)).then(
-    () => {
-      if (!app.saveTimer) document.body.dataset.dirty = "0";
+    (res) => {
+      if (!app.saveTimer) {
+        document.body.dataset.dirty = "0";
+        markStale(res.stale);  // an undo back to the solved strokes is not stale
+      }
       setStatus("saved");
     },
     (e) => setStatus(e.message, true));
@@ -393,7 +396,7 @@ async function refresh() {
     initSolveOptions(app.state.solve_options || {});
   }
   renderPriors();
-  markStale(app.state.stale);
+  markStale(app.state.stale || document.body.dataset.dirty === "1");
   renderMetrics();
   renderDownloads();
   updateBackgrounds();
