@@ -390,3 +390,27 @@ def test_browser_studio_draw_on_the_3d_surface(page, studio):
     wait_saved(page)
     assert {v: len(ops) for v, ops in state(studio)["strokes"]["views"].items()} == before
     assert not page.errors
+
+
+def test_browser_studio_density_brush(page, studio):
+    """The density brush paints the 3D surface; the next solve follows the painting."""
+    page.select_option("#density-brush", "4")
+    box = page.locator("#viewer").bounding_box()
+    cx, cy = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+    page.mouse.move(cx, cy - 20)
+    page.mouse.down()
+    for k in range(1, 9):
+        page.mouse.move(cx, cy - 20 + 5 * k)
+    page.mouse.up()
+    page.wait_for_function("() => Number(document.body.dataset.density || 0) > 0", timeout=10000)
+    page.select_option("#density-brush", "")
+    assert state(studio)["density"] > 0
+    before = state(studio)["last_job"]
+    page.click("#solve")
+    job = wait_job(studio, "solve", after=before)
+    assert job["state"] == "done", job
+    with open(os.path.join(studio["out"], "diagnostics.json")) as fh:
+        assert json.load(fh)["quad_density"]["painted"] == "array"
+    page.click("#density-clear")
+    page.wait_for_function("() => document.body.dataset.density === '0'", timeout=10000)
+    assert not page.errors

@@ -437,3 +437,21 @@ def test_studio_wide_strokes_rasterize_off_the_request_thread(tmp_path):
             raise AssertionError("the strokes were not rasterized")
     finally:
         stop_studio(proc)
+
+
+def test_studio_density_painting(studio):
+    wait_idle(studio)
+    V = np.asarray(json.loads(request(studio, "GET", "/api/scene")[2])["mesh"]["V"])
+    status, _, body = request(studio, "POST", "/api/density", body={"points": V[:2].tolist(), "radius": 1e-6,
+                                                                    "factor": 4})
+    assert status == 200 and json.loads(body)["vertices"] == 2
+    s = state(studio)
+    assert s["density"] == 2
+    d = np.load(os.path.join(studio["out"], "studio", "density.npy"))
+    assert d.shape == (len(V),) and (d[:2] == 4).all() and (d[2:] == 1).all()
+    assert json.loads(request(studio, "GET", "/api/scene")[2])["density"][:3] == [4.0, 4.0, 1.0]
+    for bad in ({"points": [[0, 0]], "radius": 1, "factor": 2}, {"points": V[:1].tolist(), "radius": 1, "factor": 99},
+                {"points": V[:1].tolist(), "radius": -1, "factor": 2}):
+        assert request(studio, "POST", "/api/density", body=bad)[0] == 400, bad
+    assert request(studio, "POST", "/api/density", body={"points": None})[0] == 200
+    assert state(studio)["density"] == 0 and not os.path.exists(os.path.join(studio["out"], "studio", "density.npy"))

@@ -36,6 +36,8 @@ Routes
                            ``options`` are the page's quad controls
 ``POST /api/surface-stroke`` ``{"points": [[x, y, z], ...], "width": W}``: a stroke drawn on the
                            3D surface, added to every view that sees it
+``POST /api/density``      ``{"points": [[x, y, z], ...], "radius": R, "factor": F}``: paint the quad
+                           density on the surface (``"points": null`` clears it)
 ``POST /api/cancel``       terminate the running job
 ``POST /api/prior``        ``{"name": PRIOR}``: a prior's guidance as the start of every view
 """
@@ -347,7 +349,7 @@ class Handler(BaseHTTPRequestHandler):
             self._json(s.state())
         elif path == "/api/scene":
             staged = query.get("staging", ["0"])[0] == "1"  # the running solve's field, before its quads
-            self._json(scene(os.path.join(s.out, STAGING), surface=None) if staged else scene(s.out, surface=s.surface))
+            self._json(scene(os.path.join(s.out, STAGING)) if staged else s.scene())
         elif path == "/api/events":
             self._events(query)
         elif path == "/api/download":
@@ -412,6 +414,9 @@ class Handler(BaseHTTPRequestHandler):
                 self._json({"pid": s.load_prior(str(body.get("name", "")), bool(body.get("apply", True)))})
             elif path == "/api/surface-stroke":
                 self._json({"views": s.surface_stroke(body.get("points"), body.get("width", 3))})
+            elif path == "/api/density":
+                self._json({"vertices": s.paint_density(body.get("points"), body.get("radius", 0),
+                                                        body.get("factor", 1))})
             elif path == "/api/cancel":
                 self._json({"cancelled": s.cancel()})
             else:

@@ -16,8 +16,10 @@ one's files are kept in ``OUT/studio/failed`` to look at).
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import hashlib
 import json
+import math
 import multiprocessing
 import os
 import queue as queue_mod
@@ -26,6 +28,7 @@ import threading
 import time
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from crosslift.core.geometry import face_normals
 from crosslift.errors import InputError
@@ -100,6 +103,8 @@ class Session:
         self.command = command
         self.mesh_name = mesh_name
         self.surface = surface  # (V, F) of the input, for the 3D viewer before a first solve
+        self.density = self._load_density()  # painted quad density per vertex of the surface (None: none)
+        self._tree = None
         self.lock = threading.RLock()
         self.cond = threading.Condition(self.lock)
         self.events: list = []
@@ -284,6 +289,8 @@ class Session:
         """Start a solve of the current strokes (their images first); ``options`` are the
         page's quad controls (:func:`crosslift.studio.worker.solve_options`)."""
         spec = solve_options(self.solve_spec, options or {})
+        if self.density is not None and (self.density != 1).any():
+            spec["quad_options"] = dataclasses.replace(spec["quad_options"], density=self.density.copy())
         if not self.wait_rasterized(None, 60.0):
             raise JobBusy("the strokes are still being rasterized; try again in a moment")
         pid = self.start_job("solve", spec)
@@ -473,6 +480,67 @@ class Session:
             self.emit({"event": "strokes", "views": sorted(added), "ops": {v: len(o) for v, o in added.items()}})
         return {v: len(o) for v, o in added.items()}
 
+    @property
+    def density_path(self) -> str:
+        return os.path.join(self.out, "studio", "density.npy")
+
+    def _load_density(self):
+        if self.surface is None or not os.path.exists(self.density_path):
+            return None
+        try:
+            d = np.load(self.density_path)
+        except (OSError, ValueError):
+            return None
+        ok = d.shape == (len(self.surface[0]),) and np.isfinite(d).all() and (d > 0).all()
+        return d.astype(np.float64) if ok else None
+
+    def paint_density(self, points, radius: float, factor: float) -> int:
+        """Set the quad density ``factor`` (relative quads per area: 4 is four times the quads,
+        0.25 a quarter) on the surface's vertices within ``radius`` of ``points``; the next
+        solves follow it (``OUT/studio/density.npy``, one value per vertex of the loaded mesh).
+        ``points`` None clears the painting. Returns the vertices painted.
+
+        Raises
+        ------
+        InputError
+            No surface, points that are not finite ``[x, y, z]``, a factor out of 1/16..16.
+        """
+        if self.surface is None:
+            raise InputError("density painting needs the surface (start the studio from a mesh)")
+        with self.lock:
+            if points is None:
+                self.density = None
+                with contextlib.suppress(FileNotFoundError):
+                    os.unlink(self.density_path)
+                self.emit({"event": "density", "painted": 0})
+                return 0
+            P = np.asarray(points, dtype=np.float64) if isinstance(points, list) and points else None
+            if P is None or P.ndim != 2 or P.shape[1] != 3 or not np.isfinite(P).all() or len(P) > MAX_POINTS:
+                raise InputError(f"density painting needs 1 to {MAX_POINTS} finite [x, y, z] points")
+            if not isinstance(factor, (int, float)) or not 1 / 16 <= factor <= 16:
+                raise InputError("the density factor must be in 1/16..16")
+            if not isinstance(radius, (int, float)) or not radius > 0 or not math.isfinite(radius):
+                raise InputError("the brush radius must be a positive number")
+            if self._tree is None:
+                self._tree = cKDTree(np.asarray(self.surface[0], np.float64))
+            hit = sorted({i for row in self._tree.query_ball_point(P, float(radius)) for i in row})
+            if self.density is None:
+                self.density = np.ones(len(self.surface[0]))
+            self.density[hit] = float(factor)
+            os.makedirs(os.path.dirname(self.density_path), exist_ok=True)
+            with atomic_write(self.density_path, "wb") as fh:
+                np.save(fh, self.density)
+            painted = int((self.density != 1).sum())
+        self.emit({"event": "density", "painted": painted})
+        return len(hit)
+
+    def scene(self) -> dict:
+        """:func:`scene` of the result, with the input surface before a first solve and the
+        painted density per surface vertex (None when there is none)."""
+        out = scene(self.out, surface=self.surface)
+        out["density"] = None if self.density is None else np.round(self.density, 4).tolist()
+        return out
+
     def set_prior_status(self, name: str, reason: str) -> None:
         """Whether prior ``name`` can run here (``reason`` empty) or why not; the pages hear it."""
         with self.lock:
@@ -528,7 +596,8 @@ class Session:
                     "priors": self.priors, "bases": self.bases(), "job": job, "last_job": self.last_job or None,
                     "files": {k: u for k, u in files.items() if u}, "metrics": metrics,
                     "has_field": os.path.exists(os.path.join(self.out, "field.npz")),
-                    "stale": self.stale(), "strokes_version": self.version, "solve_options": self.solve_defaults(),
+                    "stale": self.stale(),
+                    "density": 0 if self.density is None else int((self.density != 1).sum()), "strokes_version": self.version, "solve_options": self.solve_defaults(),
                     "command": self.command, "last_event": self.next_id - 1}
 
 

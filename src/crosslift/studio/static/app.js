@@ -487,6 +487,8 @@ function listen() {
       if (app.show === "guidance") await refresh();
     } else if (ev.event === "preview") {
       await showPreview(ev);
+    } else if (ev.event === "density") {
+      await loadScene();
     } else if (ev.event === "priors") {
       const p = app.state.priors.find((x) => x.name === ev.name);
       if (p) { p.ready = ev.ready; p.reason = ev.reason; renderPriors(); }
@@ -610,7 +612,7 @@ function attachSurfacePen(canvas) {
     return h ? h.point : null;
   };
   canvas.addEventListener("pointerdown", (ev) => {
-    if (!app.draw3d || ev.button !== 0) return;
+    if (!(app.draw3d || app.densityBrush) || ev.button !== 0) return;
     const p = hit(ev);
     if (!p) return;
     ev.preventDefault();
@@ -632,8 +634,13 @@ function attachSurfacePen(canvas) {
   const end = async (ev) => {
     if (!pts) return;
     ev.stopImmediatePropagation();
-    const points = pts.map((p) => p.map(round2));
+    const points = pts.map((p) => p.map((x) => Math.round(x * 1e5) / 1e5));
     pts = null;
+    if (app.densityBrush) {
+      await paintDensity(points);
+      showSurfaceStroke([]);
+      return;
+    }
     try {
       await flushSave();
       const res = await api("POST", "/api/surface-stroke", { points, width: app.width });
@@ -644,6 +651,22 @@ function attachSurfacePen(canvas) {
   };
   canvas.addEventListener("pointerup", end, { capture: true });
   canvas.addEventListener("pointercancel", end, { capture: true });
+}
+
+async function paintDensity(points) {
+  try {
+    const radius = 2.5 * (viewer.edge || 0.01);
+    const res = await api("POST", "/api/density", { points, radius, factor: app.densityBrush });
+    setStatus(`density ${app.densityBrush}× on ${res.vertices} vertices; Solve to follow it`);
+  } catch (e) { setStatus(e.message, true); }
+}
+
+// the surface coloured by the painted density: red more quads, blue fewer, grey as painted 1x
+function densityColor(d) {
+  const t = Math.max(-1, Math.min(1, Math.log(d) / Math.log(4)));
+  const grey = [0.85, 0.85, 0.85], hi = [0.86, 0.2, 0.15], lo = [0.2, 0.35, 0.85];
+  const [a, b, u] = t >= 0 ? [grey, hi, t] : [grey, lo, -t];
+  return a.map((x, i) => x + (b[i] - x) * u);
 }
 
 function showSurfaceStroke(pts) {
@@ -718,8 +741,12 @@ async function loadScene() {
   }
   if (data.mesh) {
     const { V, F } = data.mesh;
-    viewer.layers.surface = new THREE.Mesh(polygonMesh(V, F, () => [0.85, 0.85, 0.85]), material());
+    const dens = data.density;
+    const color = dens ? (k) => densityColor((dens[F[k][0]] + dens[F[k][1]] + dens[F[k][2]]) / 3) : () => [0.85, 0.85, 0.85];
+    viewer.layers.surface = new THREE.Mesh(polygonMesh(V, F, color), material());
   }
+  document.body.dataset.density = String(data.density ? data.density.filter((d) => d !== 1).length : 0);
+  $("density-info").textContent = data.density ? "painted density: the next solves follow it" : "";
   if (data.field) {
     const g = new THREE.BufferGeometry();
     g.setAttribute("position", new THREE.Float32BufferAttribute(data.field.segments.flat(), 3));
@@ -740,7 +767,7 @@ async function loadScene() {
   const any = viewer.layers.quadsSJ || viewer.layers.surface;
   $("viewer-empty").style.display = any ? "none" : "";
   document.body.dataset.quads = data.quads ? "1" : "0";
-  if (any) frame(any);
+  if (any && !viewer.framed) { frame(any); viewer.framed = true; }  // later loads keep the user's camera
   if (any && !data.field) {  // no field yet: a stroke's point spacing from the size of the surface
     viewer.edge = new THREE.Box3().setFromObject(any).getBoundingSphere(new THREE.Sphere()).radius / 50;
   }
@@ -831,7 +858,7 @@ function frame(obj) {
 
 function applyLayers() {
   const L = viewer.layers, on = (id) => $(`layer-${id}`).checked;
-  const quads = on("quads") && !!L.quadsSJ;
+  const quads = on("quads") && !!L.quadsSJ && !app.densityBrush;  // the brush paints the surface
   if (L.quadsSJ) { L.quadsSJ.visible = quads && on("sj"); L.quadsGrey.visible = quads && !on("sj"); }
   if (L.wire) L.wire.visible = quads && on("wire");
   if (L.surface) L.surface.visible = !quads;
@@ -858,10 +885,19 @@ function bindToolbar() {
   $("load-prior").addEventListener("click", loadPrior);
   $("show").addEventListener("change", (e) => { app.show = e.target.value; updateBackgrounds(); });
   $("show-ink").addEventListener("change", updateBackgrounds);
+  $("density-brush").addEventListener("change", (e) => {
+    app.densityBrush = e.target.value ? Number(e.target.value) : 0;
+    if (app.densityBrush && app.draw3d) $("draw3d").click();
+    viewer.controls.enableRotate = !app.densityBrush && !app.draw3d;
+    applyLayers();
+  });
+  $("density-clear").addEventListener("click", async () => {
+    try { await api("POST", "/api/density", { points: null }); } catch (e) { setStatus(e.message, true); }
+  });
   $("draw3d").addEventListener("click", () => {
     app.draw3d = !app.draw3d;
     $("draw3d").classList.toggle("active", app.draw3d);
-    viewer.controls.enableRotate = !app.draw3d;  // left drag draws; right drag still pans
+    viewer.controls.enableRotate = !app.draw3d && !app.densityBrush;  // left drag draws; right drag still pans
   });
   document.addEventListener("keyup", (e) => { if (e.key === " ") app.space = false; });
   document.addEventListener("keydown", (e) => {
