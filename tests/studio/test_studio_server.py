@@ -81,7 +81,7 @@ def test_studio_token_guards_every_request(studio):
     assert request(studio, "GET", "/api/state", token=False, headers={"X-Studio-Token": studio["token"]})[0] == 200
     # the page and its scripts are the package's own files: served without the token, and
     # holding none
-    status, headers, body = request(studio, "GET", "/", token=False)
+    status, _, body = request(studio, "GET", "/", token=False)
     assert status == 200 and b"<canvas" in body and studio["token"].encode() not in body
     assert request(studio, "GET", "/static/vendor/three.module.min.js", token=False)[0] == 200
 
@@ -154,7 +154,7 @@ def test_studio_refuses_cross_origin_requests(studio):
 def test_studio_security_headers(studio):
     for path, token in (("/", False), ("/api/state", True), ("/static/app.js", False), ("/nothing", True),
                         ("/api/state", False)):
-        status, headers, _ = request(studio, "GET", path, token=token)
+        _, headers, _ = request(studio, "GET", path, token=token)
         csp = headers.get("Content-Security-Policy", "")
         assert "default-src 'none'" in csp and "frame-ancestors 'none'" in csp, (path, headers)
         assert "script-src 'self' 'sha256-" in csp and "unsafe-inline" not in csp.split("style-src")[0]

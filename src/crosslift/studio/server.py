@@ -209,6 +209,8 @@ class Handler(BaseHTTPRequestHandler):
         self._send(code, json.dumps(obj).encode(), "application/json")
 
     def _error(self, code: int, message: str):
+        if self.command not in ("GET", "HEAD"):
+            self.close_connection = True  # its body may be unread: never parse it as the next request
         self._json({"error": message}, code)
 
     def _authorized(self, query) -> bool:

@@ -148,7 +148,7 @@ def segment_pixels(a, b, width: float, shape):
     fix = 16  # OpenCV's sub-pixel coordinates: 4 fractional bits
     pa = (round((a[0] - j0) * fix), round((a[1] - i0) * fix))
     pb = (round((b[0] - j0) * fix), round((b[1] - i0) * fix))
-    cv2.line(band, pa, pb, 1, thickness=2 * int(math.ceil(r)) + 3, lineType=cv2.LINE_8, shift=4)
+    cv2.line(band, pa, pb, 1, thickness=2 * math.ceil(r) + 3, lineType=cv2.LINE_8, shift=4)
     ii, jj = np.nonzero(band)
     ii, jj = ii + i0, jj + j0
     uu, vv = jj.astype(np.float64), ii.astype(np.float64)
