@@ -288,6 +288,14 @@ def test_studio_ctrl_c_stops_it_cleanly_and_keeps_the_result(tmp_path):
         status, headers, body = request(st, "GET", f"/api/download?format={fmt}")
         assert status == 200 and body.startswith(magic) and "attachment" in headers["Content-Disposition"], fmt
     assert request(st, "GET", "/api/download?format=stl")[0] == 400
+    # a failed solve (a quad count no machine holds, refused in the worker) keeps it too
+    pid = json.loads(request(st, "POST", "/api/solve", body={"options": {"quads": 10 ** 10}})[2])["pid"]
+    t0 = time.time()
+    while not (state(st)["job"] is None and state(st)["last_job"]["state"] == "failed") and time.time() - t0 < 60:
+        time.sleep(0.2)
+    last = state(st)["last_job"]
+    assert last["state"] == "failed" and last["pid"] == pid and "quads" in last["message"], last
+    assert result_hashes(out) == kept and os.path.isdir(out / "studio" / "failed")
     # a solve in flight must not hold the shutdown up, nor cost the last result
     pid = json.loads(request(st, "POST", "/api/solve", body={})[2])["pid"]
     t0 = time.time()
