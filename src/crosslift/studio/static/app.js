@@ -597,6 +597,21 @@ function initViewer() {
   resizeViewer();
 }
 
+// a round marker for the singularities (points are squares otherwise)
+function discTexture() {
+  if (!viewer.disc) {
+    const c = document.createElement("canvas");
+    c.width = c.height = 64;
+    const ctx = c.getContext("2d");
+    ctx.fillStyle = "#fff";
+    ctx.beginPath();
+    ctx.arc(32, 32, 30, 0, 2 * Math.PI);
+    ctx.fill();
+    viewer.disc = new THREE.CanvasTexture(c);
+  }
+  return viewer.disc;
+}
+
 // a stroke drawn on the 3D surface: its points go to the server, which adds it to every view
 // that sees them (never through the surface), as one undo step
 function attachSurfacePen(canvas) {
@@ -760,8 +775,8 @@ async function loadScene() {
     sg.setAttribute("position", new THREE.Float32BufferAttribute(sp, 3));
     sg.setAttribute("color", new THREE.Float32BufferAttribute(sc, 3));
     // world-sized (they shrink as the camera backs off) and hidden behind the surface
-    viewer.layers.sing = new THREE.Points(sg, new THREE.PointsMaterial({ size: 2.5 * (data.field.edge || 0.02),
-      sizeAttenuation: true, vertexColors: true, depthTest: true }));
+    viewer.layers.sing = new THREE.Points(sg, new THREE.PointsMaterial({ size: 0.9 * (data.field.edge || 0.02),
+      sizeAttenuation: true, vertexColors: true, depthTest: true, map: discTexture(), alphaTest: 0.5 }));
   }
   for (const obj of Object.values(viewer.layers)) viewer.scene.add(obj);
   const any = viewer.layers.quadsSJ || viewer.layers.surface;
