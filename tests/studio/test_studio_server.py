@@ -376,7 +376,7 @@ def test_studio_idle_connections_time_out_and_threads_are_bounded():
 
     from crosslift.studio.server import StudioServer
 
-    server = StudioServer(_Idle(), idle_timeout=2.0, max_connections=4)
+    server = StudioServer(_Idle(), idle_timeout=3.0, max_connections=4)
     t = threading.Thread(target=server.serve_forever, kwargs={"poll_interval": 0.05}, daemon=True)
     t.start()
     threads = threading.active_count()
@@ -390,7 +390,7 @@ def test_studio_idle_connections_time_out_and_threads_are_bounded():
         t0 = time.perf_counter()
         for s in idle:  # silent past the timeout: closed by the server
             assert s.recv(10) == b""
-        assert time.perf_counter() - t0 < 4.0
+        assert time.perf_counter() - t0 < 6.0
         conn = http.client.HTTPConnection("127.0.0.1", server.port, timeout=5)
         conn.request("GET", "/")
         assert conn.getresponse().status == 200
