@@ -28,6 +28,7 @@ from crosslift.priors.base import GEOMETRIC
 PRIORS = ("geometry", "curvature", "smooth", "wireframe", "texture", "images", "flux", "sd", "gemini", "openai")
 PACKAGES = {"flux": ("diffusers", "diffusion"), "sd": ("diffusers", "diffusion"),
             "gemini": ("google.genai", "gemini"), "openai": ("openai", "openai")}
+CHECKING = "checking whether it can run here (an API key, the weights) …"
 VIEW_FLAGS = ("views", "extra_views", "coverage_threshold", "weak_area", "view_budget", "resolution", "up",
               "silhouette_px", "interpolation", "ransac", "ransac_iterations", "ransac_threshold", "lambda_s",
               "lambda_c", "lambda_c_multi", "sharp_edges", "seed")
@@ -40,7 +41,8 @@ def add_parser(sub):
     p.add_argument("-o", "--out", default=None, help="output folder (default: MESHNAME_studio)")
     p.add_argument("--port", type=int, default=0, help="port on 127.0.0.1 (default 0: any free port)")
     p.add_argument("--no-browser", action="store_true", help="do not open the page in the default browser")
-    add_field_options(p)
+    add_field_options(p, helps={"prior": "start every view from this prior's guidance (optional; default: blank "
+                                         "views, or the strokes kept in OUT/strokes.json): " + ", ".join(PRIORS)})
     add_quad_options(p)
     return p
 
@@ -66,10 +68,66 @@ def offered_priors(args, mesh) -> tuple[list, dict]:
             reason = "the mesh has no texture (UVs and a texture image; --texture PNG)"
         if not reason and name in PACKAGES and not _find_spec(PACKAGES[name][0]):
             reason = f"pip install 'crosslift[{PACKAGES[name][1]}]'"
+        if not reason and name in PACKAGES:
+            # a look at the key or the weights takes seconds (the model packages' imports): done
+            # after the start (check_model_priors), unavailable until then
+            reason = CHECKING
         out.append({"name": name, "ready": not reason, "reason": reason})
     if args.prior and args.prior_option:  # the command line's --prior-option belongs to its --prior
         options[args.prior] = prior_options(args)
     return out, options
+
+
+def check_model_priors(session, options: dict) -> None:
+    """Tell the session which model priors can run here. The look runs in a second process
+    (a daemon, ended with the studio): the model packages' imports would hold the server's
+    interpreter for seconds."""
+    import multiprocessing
+    import queue
+
+    names = [p["name"] for p in session.priors if p["reason"] == CHECKING]
+    if not names:
+        return
+    ctx = multiprocessing.get_context("spawn")
+    q = ctx.Queue()
+    proc = ctx.Process(target=report_missing, args=(names, options, q), daemon=True, name="crosslift-studio-priors")
+    proc.start()
+    for _ in names:
+        try:
+            name, reason = q.get(timeout=300)
+        except queue.Empty:
+            break
+        session.set_prior_status(name, reason)
+    proc.join(5)
+
+
+def report_missing(names, options: dict, q) -> None:
+    """``(name, reason)`` of :func:`missing_on_this_machine` for each prior, into ``q``."""
+    for n in names:
+        try:
+            reason = missing_on_this_machine(n, options.get(n, {}))
+        except Exception as exc:  # noqa: BLE001 - a broken install is a reason like any other
+            reason = f"cannot check it: {type(exc).__name__}: {exc}"
+        q.put((n, reason))
+
+
+def missing_on_this_machine(name: str, options: dict) -> str:
+    """Why a model prior cannot run here ('' when it can): no API key in the environment, or
+    weights not on this machine (a cheap look, so that the page says so at once rather than
+    the job failing after its renders)."""
+    from crosslift.errors import CrossLiftError
+    from crosslift.priors import get_prior
+
+    try:
+        prior = get_prior(name, **options)
+        check = getattr(prior, "check_weights", None) or getattr(prior, "api_key", None)
+        if check is not None:
+            check()
+    except CrossLiftError as exc:
+        return str(exc)
+    except (ImportError, OSError, ValueError) as exc:
+        return f"{type(exc).__name__}: {exc}"
+    return ""
 
 
 def shell_command(args, out: str) -> str:
@@ -122,16 +180,20 @@ def run(args) -> int:
         chosen = next((p for p in priors if p["name"] == args.prior), None)
         if chosen is None:
             raise InputError(f"unknown prior '{args.prior}' for the studio; choose one of: {', '.join(PRIORS)}")
+        if chosen["reason"] == CHECKING:
+            chosen["reason"] = missing_on_this_machine(args.prior, popts.get(args.prior, {}))
+            chosen["ready"] = not chosen["reason"]
         if not chosen["ready"]:
             raise InputError(f"prior '{args.prior}' is not available: {chosen['reason']}")
     session = Session(out, render, solve_spec, prior_spec, priors, shell_command(args, out),
-                      mesh_name=os.path.basename(args.mesh))
+                      mesh_name=os.path.basename(args.mesh), surface=(mesh.V, mesh.F))
     try:
         server = make_server(session, args.port)
     except OSError as exc:
         raise InputError(f"cannot listen on 127.0.0.1:{args.port} ({exc.strerror or exc}); "
                          "choose another --port or 0 for any free one") from exc
     print(f"studio: {server.url}", flush=True)
+    threading.Thread(target=check_model_priors, args=(session, popts), daemon=True).start()
     print(f"[crosslift] studio: output folder {out}; Ctrl-C stops the studio", file=sys.stderr, flush=True)
     if args.prior and not any(session.strokes["views"].values()):  # a session with strokes keeps them
         session.load_prior(args.prior)

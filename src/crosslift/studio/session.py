@@ -3,19 +3,32 @@ and the event log the page listens to.
 
 Everything the server does goes through a :class:`Session`; it is thread safe (the HTTP server
 handles each request in its own thread). Jobs run one at a time in a worker process
-(:mod:`crosslift.studio.worker`); a reader thread turns the worker's queue into events.
+(:mod:`crosslift.studio.worker`), started ahead of the job and kept for the next one while
+its jobs end well (a cancel terminates it; a fresh one takes its place); a reader thread turns
+the worker's queue into events. The
+strokes are rasterized by the session's own thread, never under its lock nor on a request's.
+
+A solve writes into ``OUT/studio/staging``; only a finished one is swapped into ``OUT``
+(:func:`promote`), so a cancelled or failed solve leaves the last good result whole (a failed
+one's files are kept in ``OUT/studio/failed`` to look at).
 """
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
+import hashlib
 import json
+import math
 import multiprocessing
 import os
 import queue as queue_mod
+import shutil
 import threading
 import time
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from crosslift.core.geometry import face_normals
 from crosslift.errors import InputError
@@ -23,18 +36,33 @@ from crosslift.evaluate.quality import face_scaled_jacobian
 from crosslift.io.atomic import atomic_write
 from crosslift.io.fieldfiles import load_field
 from crosslift.io.images import read_image, save_png
-from crosslift.io.polymesh import read_polygon_obj
+from crosslift.io.polymesh import read_polygon_obj, write_polygon_mesh
 from crosslift.studio.strokes import (
+    MAX_POINTS,
+    MAX_WIDTH,
     empty_document,
     prior_image_path,
     rasterize_view,
+    surface_stroke_ops,
     validate_document,
 )
-from crosslift.studio.worker import main as worker_main
+from crosslift.studio.worker import (
+    FAILED,
+    RESULT_RECORD,
+    STAGING,
+    STALE_RESULTS,
+    WarmWorker,
+    result_files,
+    solve_options,
+)
 
-__all__ = ["MAX_EVENTS", "JobBusy", "Session", "scene"]
+__all__ = ["EXPORT_FORMATS", "MAX_EVENTS", "JobBusy", "Session", "camera_pose", "promote", "scene"]
 
 MAX_EVENTS = 2000  # events kept for pages that (re)connect
+EXPORT_FORMATS = ("ply", "off", "glb")  # the quad mesh formats of 'crosslift quad -o' besides OBJ
+# the stages after which a solve's field is on disk (in staging), before its quads: the page shows it
+PREVIEW_STAGES = ("write field", "per-view pictures")
+RASTER_WAIT = 2.0  # seconds a strokes request waits for its images before answering "pending"
 
 
 class JobBusy(RuntimeError):
@@ -58,10 +86,13 @@ class Session:
         ``{"name", "ready", "reason"}`` of every prior the page offers.
     command : str
         The shell command that reproduces the studio's field.
+    mesh_name : str
+    surface : tuple of (V, F), optional
+        The input surface, shown (and drawn on) in 3D before there is a field.
     """
 
     def __init__(self, out_dir, render, solve_spec: dict, prior_spec: dict, priors: list, command: str,
-                 mesh_name: str = "mesh"):
+                 mesh_name: str = "mesh", surface=None):
         self.out = os.path.abspath(out_dir)
         self.render = render
         self.view_names = [v.name for v in render.views]
@@ -71,16 +102,29 @@ class Session:
         self.priors = priors
         self.command = command
         self.mesh_name = mesh_name
+        self.surface = surface  # (V, F) of the input, for the 3D viewer before a first solve
+        self.density = self._load_density()  # painted quad density per vertex of the surface (None: none)
+        self._tree = None
         self.lock = threading.RLock()
         self.cond = threading.Condition(self.lock)
         self.events: list = []
         self.next_id = 1
         self.job = None
-        self.last_job: dict = {}
+        self.last_job: dict = self._load_last_job()
         self.closed = False
         self._mp = multiprocessing.get_context("spawn")  # no fork of a threaded server
         self.strokes = self._load_strokes()
+        self.version = 0  # of the strokes document; the images on disk are of ``rasterized``
+        self.rasterized = 0
+        self.pending: set = set()  # views whose guidance image is behind the document
+        self.digest = document_digest(self.strokes)
+        self.solved_digest = None  # that of the strokes the result in OUT was solved from (None: unknown)
+        shutil.rmtree(os.path.join(self.out, STAGING), ignore_errors=True)  # a solve killed with the studio
+        if self._result_matches_strokes():
+            self.solved_digest = self.digest
         self.rasterize_all()
+        threading.Thread(target=self._rasterizer, daemon=True, name="crosslift-studio-raster").start()
+        self.warm = WarmWorker(self._mp)  # ready before the first Solve
 
     # ------------------------------------------------------------------ files
 
@@ -109,6 +153,21 @@ class Session:
             return read_image(p, "prior guidance image")
         return get
 
+    def _result_matches_strokes(self) -> bool:
+        """Whether the result in OUT (of an earlier session) was solved from the stored strokes."""
+        field = os.path.join(self.out, "field.npz")
+        if self.last_job.get("kind") != "solve" or self.last_job.get("state") != "done" or not os.path.exists(field):
+            return False
+        return not os.path.exists(self.strokes_path) or os.stat(self.strokes_path).st_mtime <= os.stat(field).st_mtime
+
+    def _load_last_job(self) -> dict:
+        try:
+            with open(os.path.join(self.out, "studio", "last_job.json")) as fh:
+                data = json.load(fh)
+            return data if isinstance(data, dict) else {}
+        except (OSError, ValueError):
+            return {}
+
     def rasterize(self, view: str) -> None:
         img = rasterize_view(self.strokes["views"].get(view, []), self.masks[view], self._base_image(view))
         save_png(self.guidance_path(view), img)
@@ -118,20 +177,69 @@ class Session:
             for v in self.view_names:
                 self.rasterize(v)
 
-    def set_strokes(self, doc) -> list:
-        """Validate, store (``strokes.json``) and rasterize a new document; returns the views whose
-        guidance changed."""
+    def _check_bases(self, doc) -> None:
+        """Refuse a document whose ``base`` ops name a prior image that is not there."""
+        for v, ops in doc["views"].items():
+            for op in ops:
+                p = None if op["mode"] != "base" or op["prior"] is None else prior_image_path(self.out, op["prior"], v)
+                if p is not None and not os.path.exists(p):
+                    raise InputError(f"strokes: no '{op['prior']}' guidance for view '{v}' ({p} is missing)")
+
+    def set_strokes(self, doc, wait: float = RASTER_WAIT) -> tuple[list, bool]:
+        """Validate and store (``strokes.json``) a new document, and have its images rasterized;
+        waits up to ``wait`` seconds for them. Returns the views whose guidance changes and
+        whether their images are on disk yet."""
         with self.lock:
             new = validate_document(doc, self.view_names, [p["name"] for p in self.priors])
+            self._check_bases(new)  # a document with a missing base image changes nothing
             changed = [v for v in self.view_names if new["views"][v] != self.strokes["views"].get(v)]
-            # every image first: a document with a missing base image changes nothing
-            images = {v: rasterize_view(new["views"][v], self.masks[v], self._base_image(v)) for v in changed}
             self.strokes = new
+            self.digest = document_digest(new)
             with atomic_write(self.strokes_path) as fh:
                 json.dump(new, fh)
-            for v, img in images.items():
-                save_png(self.guidance_path(v), img)
-            return changed
+            if changed:
+                self.version += 1
+                self.pending.update(changed)
+                self.cond.notify_all()
+            version = self.version
+        return changed, self.wait_rasterized(version, wait)
+
+    def wait_rasterized(self, version: int | None = None, timeout: float = 60.0) -> bool:
+        """Wait until the images on disk are those of document ``version`` (the current one
+        when None); returns whether they are."""
+        deadline = time.monotonic() + timeout
+        with self.cond:
+            version = self.version if version is None else version
+            while self.rasterized < version and not self.closed:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return False
+                self.cond.wait(left)
+            return self.rasterized >= version
+
+    def _rasterizer(self) -> None:
+        """The thread that turns the document's changed views into guidance images."""
+        while True:
+            with self.cond:
+                while not self.pending and not self.closed:
+                    self.cond.wait()
+                if self.closed:
+                    return
+                views, self.pending = sorted(self.pending), set()
+                version, doc = self.version, self.strokes
+            t0 = time.perf_counter()
+            for v in views:
+                try:
+                    save_png(self.guidance_path(v), rasterize_view(doc["views"][v], self.masks[v],
+                                                                   self._base_image(v)))
+                except (InputError, OSError) as exc:  # a prior image removed meanwhile
+                    self.emit({"event": "message", "message": f"strokes of view '{v}': {exc}"})
+            with self.cond:
+                if not self.pending:
+                    self.rasterized = max(self.rasterized, version)
+                self.cond.notify_all()
+            self.emit({"event": "guidance", "views": views, "version": version,
+                       "seconds": time.perf_counter() - t0})
 
     def file_url(self, rel: str) -> str | None:
         p = os.path.join(self.out, rel)
@@ -164,19 +272,32 @@ class Session:
                 raise JobBusy("the studio is shutting down")
             if self.job is not None:
                 raise JobBusy(f"a {self.job['kind']} job is running; wait for it or cancel it")
-            q = self._mp.Queue()
-            proc = self._mp.Process(target=worker_main, args=(kind, spec, q), daemon=True,
-                                    name=f"crosslift-studio-{kind}")
-            proc.start()
+            worker = self.warm if self.warm is not None and self.warm.alive() else WarmWorker(self._mp)
+            self.warm = None
+            worker.submit(kind, spec)
+            proc, q = worker.proc, worker.events
             self.job = {"kind": kind, "proc": proc, "queue": q, "started": time.time(), "stage": "starting",
-                        "cancelled": False, "apply_prior": apply_prior, "prior": spec.get("prior")}
+                        "worker": worker,
+                        "cancelled": False, "apply_prior": apply_prior, "prior": spec.get("prior"),
+                        "version": self.version, "digest": self.digest}
             self.emit({"event": "job", "kind": kind, "state": "running", "pid": proc.pid})
-            threading.Thread(target=self._read_job, args=(self.job,), daemon=True).start()
+            self.job["reader"] = threading.Thread(target=self._read_job, args=(self.job,), daemon=True)
+            self.job["reader"].start()
             return proc.pid
 
-    def solve(self) -> int:
-        self.rasterize_all()  # the guidance on disk is the document's, whatever happened before
-        return self.start_job("solve", self.solve_spec)
+    def solve(self, options: dict | None = None) -> int:
+        """Start a solve of the current strokes (their images first); ``options`` are the
+        page's quad controls (:func:`crosslift.studio.worker.solve_options`)."""
+        spec = solve_options(self.solve_spec, options or {})
+        if self.density is not None and (self.density != 1).any():
+            spec["quad_options"] = dataclasses.replace(spec["quad_options"], density=self.density.copy())
+        if not self.wait_rasterized(None, 60.0):
+            raise JobBusy("the strokes are still being rasterized; try again in a moment")
+        pid = self.start_job("solve", spec)
+        with self.lock:
+            if self.job is not None:
+                self.job["options"] = dict(options or {})
+        return pid
 
     def load_prior(self, name: str, apply: bool = True) -> int:
         known = {p["name"]: p for p in self.priors}
@@ -194,16 +315,12 @@ class Session:
             if job is None:
                 return False
             job["cancelled"] = True
-            proc = job["proc"]
-        proc.terminate()
-        proc.join(5)
-        if proc.is_alive():  # pragma: no cover - a worker stuck in native code
-            proc.kill()
-            proc.join(5)
+        job["worker"].stop()
         return True
 
-    def _read_job(self, job) -> None:
-        """Relay the worker's events until it ends, then record how it ended."""
+    def _relay(self, job):
+        """The worker's events until it ends, as session events; returns its last
+        ``result`` or ``error`` message (None when it sent none)."""
         q, proc = job["queue"], job["proc"]
         final = None
         while True:
@@ -222,42 +339,225 @@ class Session:
                 break
             if ev.get("event") in ("result", "error"):
                 final = ev
-                continue
+                break  # a warm worker lives on, waiting for the next job
             if ev.get("event") == "start":
                 job["stage"] = ev.get("stage")
             self.emit(dict(ev, kind=job["kind"]))
-        proc.join(5)
+            if job["kind"] == "solve" and ev.get("event") == "done" and ev.get("stage") in PREVIEW_STAGES:
+                self.emit(self.preview(ev["stage"]))
+        return final
+
+    def _read_job(self, job) -> None:
+        """Relay the worker's events until it ends, then record how it ended: a finished
+        solve's files are swapped into OUT, a cancelled or failed one's never are."""
+        final = self._relay(job)
+        proc = job["proc"]
         with self.lock:
             if job["cancelled"]:
-                state, final = "cancelled", {"message": "cancelled"}
+                state, final = "cancelled", {"message": "cancelled; the last result is kept"}
             elif final is None:
                 state, final = "failed", {"message": f"the worker stopped unexpectedly (exit code {proc.exitcode})"}
             else:
-                state = "done" if final["event"] == "result" else "failed"
+                state = "done" if final["event"] == "result" and not final.get("error") else "failed"
+            if job["kind"] == "solve":
+                final = dict(final, **self._finish_solve(state, job))
             if state == "done" and job["kind"] == "prior" and job["apply_prior"]:
                 self._apply_prior(final["prior"], final["views"])
+            self._keep_worker(job["worker"], job["cancelled"])
             self.last_job = {"kind": job["kind"], "state": state, "pid": proc.pid,
-                             "seconds": time.time() - job["started"],
+                             "seconds": time.time() - job["started"], "options": job.get("options"),
                              **{k: v for k, v in final.items() if k not in ("event", "kind")}}
             self.job = None
             with atomic_write(os.path.join(self.out, "studio", "last_job.json")) as fh:
                 json.dump(self.last_job, fh, default=str)
             self.emit({"event": "job", **self.last_job})
 
+    def preview(self, stage: str) -> dict:
+        """The ``preview`` event: the running solve's field files so far (in staging), for the
+        page to show before the quads."""
+        rel = STAGING.replace(os.sep, "/")
+        views = {}
+        for v in self.view_names:
+            for k in ("field", "directions"):
+                url = self.file_url(f"{rel}/views/{v}_{k}.png")
+                if url:
+                    views.setdefault(v, {})[k] = url
+        return {"event": "preview", "stage": stage, "views": views,
+                "field": os.path.exists(os.path.join(self.out, STAGING, "field.npz"))}
+
+    def _keep_worker(self, worker, cancelled: bool) -> None:
+        """The worker of a job that ended: waiting for the next one, or replaced by a fresh one."""
+        if not cancelled and not self.closed and worker.reusable() and self.warm is None:
+            self.warm = worker
+            return
+        worker.stop()
+        if not self.closed and self.warm is None:
+            self.warm = WarmWorker(self._mp)
+
+    def _finish_solve(self, state: str, job) -> dict:
+        """Swap a finished solve's staging folder into OUT; keep a failed one's aside (in
+        ``OUT/studio/failed``), drop a cancelled one's. Returns what to add to the record."""
+        stage = os.path.join(self.out, STAGING)
+        if state == "done":
+            promote(stage, self.out)
+            self.solved_digest = job["digest"]
+            return {"strokes_version": job["version"]}
+        failed = os.path.join(self.out, FAILED)
+        shutil.rmtree(failed, ignore_errors=True)
+        if state == "failed" and os.path.isdir(stage):
+            os.replace(stage, failed)
+            return {"kept": "the last result; this attempt's files are in " + failed}
+        shutil.rmtree(stage, ignore_errors=True)
+        return {}
+
     def _apply_prior(self, prior: str, views: list) -> None:
-        """Start every view that got an image from the prior's guidance (one ``base`` op)."""
+        """Put the prior's guidance under every view that got an image (one ``base`` op each,
+        ``under`` the strokes drawn since the view's last base, which stay on top)."""
         doc = json.loads(json.dumps(self.strokes))
         for v in views:
             if v in doc["views"]:
-                doc["views"][v].append({"mode": "base", "prior": prior})
-        self.set_strokes(doc)
+                doc["views"][v].append({"mode": "base", "prior": prior, "under": True})
+        self.set_strokes(doc, wait=0.0)
         self.emit({"event": "strokes", "views": views})
 
     def close(self) -> None:
+        """Stop: cancel the running job and wait for its record (``last_job.json``)."""
         with self.cond:
             self.closed = True
             self.cond.notify_all()
+            reader = self.job.get("reader") if self.job is not None else None
+            warm, self.warm = self.warm, None
         self.cancel()
+        if reader is not None:
+            reader.join(10)
+        if warm is not None:
+            warm.stop()
+
+    def export_quads(self, fmt: str) -> str:
+        """The result's quad mesh in another format of ``crosslift quad -o`` (written once per
+        result, into ``OUT/studio/export``); returns its path.
+
+        Raises
+        ------
+        InputError
+            An unknown format, or no quad mesh yet.
+        """
+        if fmt not in EXPORT_FORMATS:
+            raise InputError(f"unknown format '{fmt}'; the quads download as obj, {', '.join(EXPORT_FORMATS)}")
+        with self.lock:
+            src = next((os.path.join(self.out, n) for n in ("quads.obj", "quads_broken.obj")
+                        if os.path.exists(os.path.join(self.out, n))), None)
+            if src is None:
+                raise InputError("no quad mesh yet: Solve first")
+            dst = os.path.join(self.out, "studio", "export", os.path.splitext(os.path.basename(src))[0] + "." + fmt)
+            if not os.path.exists(dst) or os.stat(dst).st_mtime_ns < os.stat(src).st_mtime_ns:
+                os.makedirs(os.path.dirname(dst), exist_ok=True)
+                V, Q = read_polygon_obj(src)
+                write_polygon_mesh(dst, V, Q)
+            return dst
+
+    def surface_stroke(self, points, width: float) -> dict:
+        """Add a stroke drawn on the 3D surface to every view that sees it (one undo step on
+        the page); returns ``{view: ops added}``.
+
+        Raises
+        ------
+        InputError
+            Points that are not finite ``[x, y, z]``, or a width out of range.
+        """
+        P = np.asarray(points, dtype=np.float64) if isinstance(points, list) and points else None
+        if P is None or P.ndim != 2 or P.shape[1] != 3 or not np.isfinite(P).all() or len(P) > MAX_POINTS:
+            raise InputError(f"a surface stroke needs 1 to {MAX_POINTS} finite [x, y, z] points")
+        if not isinstance(width, (int, float)) or not 0.5 <= width <= MAX_WIDTH:
+            raise InputError(f"the stroke width must be in 0.5..{MAX_WIDTH:g} pixels")
+        added = surface_stroke_ops(P, float(width), {v.name: v.raster for v in self.render.views})
+        if added:
+            with self.lock:
+                doc = json.loads(json.dumps(self.strokes))
+                for v, ops in added.items():
+                    doc["views"][v] += ops
+                self.set_strokes(doc, wait=0.0)
+            self.emit({"event": "strokes", "views": sorted(added), "ops": {v: len(o) for v, o in added.items()}})
+        return {v: len(o) for v, o in added.items()}
+
+    @property
+    def density_path(self) -> str:
+        return os.path.join(self.out, "studio", "density.npy")
+
+    def _load_density(self):
+        if self.surface is None or not os.path.exists(self.density_path):
+            return None
+        try:
+            d = np.load(self.density_path)
+        except (OSError, ValueError):
+            return None
+        ok = d.shape == (len(self.surface[0]),) and np.isfinite(d).all() and (d > 0).all()
+        return d.astype(np.float64) if ok else None
+
+    def paint_density(self, points, radius: float, factor: float) -> int:
+        """Set the quad density ``factor`` (relative quads per area: 4 is four times the quads,
+        0.25 a quarter) on the surface's vertices within ``radius`` of ``points``; the next
+        solves follow it (``OUT/studio/density.npy``, one value per vertex of the loaded mesh).
+        ``points`` None clears the painting. Returns the vertices painted.
+
+        Raises
+        ------
+        InputError
+            No surface, points that are not finite ``[x, y, z]``, a factor out of 1/16..16.
+        """
+        if self.surface is None:
+            raise InputError("density painting needs the surface (start the studio from a mesh)")
+        with self.lock:
+            if points is None:
+                self.density = None
+                with contextlib.suppress(FileNotFoundError):
+                    os.unlink(self.density_path)
+                self.emit({"event": "density", "painted": 0})
+                return 0
+            P = np.asarray(points, dtype=np.float64) if isinstance(points, list) and points else None
+            if P is None or P.ndim != 2 or P.shape[1] != 3 or not np.isfinite(P).all() or len(P) > MAX_POINTS:
+                raise InputError(f"density painting needs 1 to {MAX_POINTS} finite [x, y, z] points")
+            if not isinstance(factor, (int, float)) or not 1 / 16 <= factor <= 16:
+                raise InputError("the density factor must be in 1/16..16")
+            if not isinstance(radius, (int, float)) or not radius > 0 or not math.isfinite(radius):
+                raise InputError("the brush radius must be a positive number")
+            if self._tree is None:
+                self._tree = cKDTree(np.asarray(self.surface[0], np.float64))
+            hit = sorted({i for row in self._tree.query_ball_point(P, float(radius)) for i in row})
+            if self.density is None:
+                self.density = np.ones(len(self.surface[0]))
+            self.density[hit] = float(factor)
+            os.makedirs(os.path.dirname(self.density_path), exist_ok=True)
+            with atomic_write(self.density_path, "wb") as fh:
+                np.save(fh, self.density)
+            painted = int((self.density != 1).sum())
+        self.emit({"event": "density", "painted": painted})
+        return len(hit)
+
+    def scene(self) -> dict:
+        """:func:`scene` of the result, with the input surface before a first solve and the
+        painted density per surface vertex (None when there is none)."""
+        out = scene(self.out, surface=self.surface)
+        out["density"] = None if self.density is None else np.round(self.density, 4).tolist()
+        return out
+
+    def set_prior_status(self, name: str, reason: str) -> None:
+        """Whether prior ``name`` can run here (``reason`` empty) or why not; the pages hear it."""
+        with self.lock:
+            for p in self.priors:
+                if p["name"] == name:
+                    p["ready"], p["reason"] = not reason, reason
+        self.emit({"event": "priors", "name": name, "ready": not reason, "reason": reason})
+
+    def solve_defaults(self) -> dict:
+        """The page's quad controls as the command line set them."""
+        q = self.solve_spec["quad_options"]
+        return {"quads": q.quads, "symmetry": q.symmetry, "adaptive": q.adaptive,
+                "sharp_edges": self.solve_spec["run"].get("sharp_edges")}
+
+    def stale(self) -> bool:
+        """Whether the strokes changed since the solve whose result is in OUT."""
+        return self.solved_digest != self.digest
 
     # ------------------------------------------------------------------ what the page shows
 
@@ -277,12 +577,13 @@ class Session:
                 H, W = v.raster.face_id.shape
                 imgs = {k: self.file_url(f"views/{v.name}_{k}.png")
                         for k in ("render", "textured", "guidance", "directions", "field")}
-                views.append({"name": v.name, "width": W, "height": H,
+                views.append({"name": v.name, "width": W, "height": H, "camera": camera_pose(v.raster.camera),
                               "images": {k: u for k, u in imgs.items() if u}})
             job = None
             if self.job is not None:
                 job = {"kind": self.job["kind"], "state": "running", "pid": self.job["proc"].pid,
-                       "stage": self.job["stage"], "seconds": time.time() - self.job["started"]}
+                       "stage": self.job["stage"], "seconds": time.time() - self.job["started"],
+                       "options": self.job.get("options")}
             files = {k: self.file_url(k) for k in ("quads.obj", "quads_broken.obj", "field.npz", "field.rosy",
                                                    "field.rawfield", "metrics.json", "report.html",
                                                    "config.toml", "strokes.json")}
@@ -295,13 +596,31 @@ class Session:
                     "priors": self.priors, "bases": self.bases(), "job": job, "last_job": self.last_job or None,
                     "files": {k: u for k, u in files.items() if u}, "metrics": metrics,
                     "has_field": os.path.exists(os.path.join(self.out, "field.npz")),
+                    "stale": self.stale(),
+                    "density": 0 if self.density is None else int((self.density != 1).sum()),
+                    "strokes_version": self.version, "solve_options": self.solve_defaults(),
                     "command": self.command, "last_event": self.next_id - 1}
 
 
-def scene(out_dir, max_glyphs: int = 20000) -> dict:
+def document_digest(doc) -> str:
+    """A digest of a strokes document's content (an undo back to the solved strokes is not stale)."""
+    return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()
+
+
+def camera_pose(cam) -> dict:
+    """Where a view's camera is, for the 3D viewer's jump to it: position, viewing direction,
+    image up, vertical field of view in degrees."""
+    R = cam.world_to_camera[:3, :3]
+    fov = float(np.degrees(2 * np.arctan2(cam.height / 2, cam.fy)))
+    return {"position": np.round(cam.position, 6).tolist(), "forward": np.round(R[2], 6).tolist(),
+            "up": np.round(-R[1], 6).tolist(), "fov": round(fov, 3)}
+
+
+def scene(out_dir, max_glyphs: int = 20000, surface=None) -> dict:
     """What the 3D viewer draws, from the files of the last solve: the quads (vertices, faces,
     per-face SJ), the cross field as short crossing segments at face centroids and the
-    singular vertices with their indices. Plain lists, for JSON."""
+    singular vertices with their indices; without a field, the ``surface`` (V, F) given.
+    Plain lists, for JSON."""
     out: dict = {}
     fp = os.path.join(out_dir, "field.npz")
     if os.path.exists(fp):
@@ -320,10 +639,13 @@ def scene(out_dir, max_glyphs: int = 20000) -> dict:
         segs = np.concatenate([lift[pick] - h * d1[pick], lift[pick] + h * d1[pick],
                                lift[pick] - h * d2[pick], lift[pick] + h * d2[pick]], axis=1)
         sv = np.asarray(fd.singular_vertices, np.int64)
-        out["field"] = {"segments": np.round(segs.reshape(-1, 3), 6).tolist(),
+        out["field"] = {"segments": np.round(segs.reshape(-1, 3), 6).tolist(), "edge": float(e),
                         "singularities": [{"p": V[i].round(6).tolist(), "index": float(k)}
                                           for i, k in zip(sv, fd.singular_indices)]}
         out["mesh"] = {"V": np.round(V, 6).tolist(), "F": F.tolist()}
+    if "mesh" not in out and surface is not None:
+        out["mesh"] = {"V": np.round(np.asarray(surface[0], np.float64), 6).tolist(),
+                       "F": np.asarray(surface[1], np.int64).tolist()}
     for name in ("quads.obj", "quads_broken.obj"):
         qp = os.path.join(out_dir, name)
         if os.path.exists(qp):
@@ -334,3 +656,33 @@ def scene(out_dir, max_glyphs: int = 20000) -> dict:
                             "sj": np.round(sj, 4).tolist()}
             break
     return out
+
+
+def promote(stage: str, out: str) -> list:
+    """Move the files of a finished solve from ``stage`` into ``out`` and remove the previous
+    result's files that the new one does not have; returns the new result's files (relative).
+
+    The guidance images stay ``out``'s own (the strokes may have changed during the solve: its
+    copies in ``stage`` are the ones it read). The previous result is what
+    ``OUT/studio/result.json`` lists (the old fixed names before a first promote)."""
+    new = result_files(stage)
+    record = os.path.join(out, RESULT_RECORD)
+    try:
+        with open(record) as fh:
+            old = set(json.load(fh))
+    except (OSError, ValueError, TypeError):
+        old = set(STALE_RESULTS)
+    # the field last: a page reading the scene meanwhile sees the old field or the new one, whole
+    order = sorted(new, key=lambda r: (r == "field.npz", r.count("/"), r))
+    for rel in order:
+        dst = os.path.join(out, rel)
+        os.makedirs(os.path.dirname(dst), exist_ok=True)
+        os.replace(os.path.join(stage, rel), dst)
+    for rel in sorted(old - set(new)):
+        if ".." not in rel.split("/"):
+            with contextlib.suppress(FileNotFoundError, IsADirectoryError):
+                os.unlink(os.path.join(out, rel))
+    with atomic_write(record) as fh:
+        json.dump(sorted(new), fh)
+    shutil.rmtree(stage, ignore_errors=True)
+    return new

@@ -1,0 +1,173 @@
+"""The studio's re-solve: the first solve of a drawing against a solve after one more stroke.
+
+Starts ``crosslift studio MESH --no-browser`` (spot by default) as a user would, draws the same
+strokes on every view through ``PUT /api/strokes`` (straight lines across the mesh, as a user
+marks the flow), solves, then adds one stroke to one view and solves again, ``--resolves`` times
+(the fastest of those is shown beside the first). Printed per solve: the
+seconds to the field preview (the ``preview`` event: hatching and per-view fields on the page),
+to the finished result, and the stage times the worker reported; and the seconds the strokes
+took to be stored and rasterized.
+
+Usage::
+
+    nice .venv/bin/python benchmarks/studio_resolve.py                          # spot, 512 px views
+    nice .venv/bin/python benchmarks/studio_resolve.py --mesh MESH --resolution 1024 --quads 2000
+"""
+
+from __future__ import annotations
+
+import argparse
+import http.client
+import json
+import os
+import re
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+
+import numpy as np
+
+SHARED = [os.path.normpath(os.path.join(os.path.dirname(__file__), "..", "..", "shared", "meshes")),
+          "/work/shared/meshes"]
+MESH = "spot/spot_triangulated.obj"
+URL = re.compile(r"^studio: http://127\.0\.0\.1:(\d+)/\?token=(\S+)$")
+
+
+class Studio:
+    """A studio subprocess and plain requests to it."""
+
+    def __init__(self, mesh, out, args):
+        self.proc = subprocess.Popen([sys.executable, "-m", "crosslift", "studio", mesh, "-o", out, "--no-browser",
+                                      *args], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+        m = URL.match(self.proc.stdout.readline().strip())
+        if m is None:
+            raise SystemExit("the studio did not start")
+        self.port, self.token = int(m.group(1)), m.group(2)
+        self.events: list = []
+        threading.Thread(target=self._listen, daemon=True).start()
+
+    def request(self, method, path, body=None):
+        conn = http.client.HTTPConnection("127.0.0.1", self.port, timeout=600)
+        data = None if body is None else json.dumps(body).encode()
+        conn.request(method, path, body=data, headers={"X-Studio-Token": self.token})
+        r = conn.getresponse()
+        out = json.loads(r.read() or b"{}")
+        conn.close()
+        if r.status != 200:
+            raise SystemExit(f"{method} {path}: {r.status} {out}")
+        return out
+
+    def _listen(self):
+        conn = http.client.HTTPConnection("127.0.0.1", self.port, timeout=None)
+        conn.request("GET", "/api/events?since=0", headers={"X-Studio-Token": self.token})
+        r = conn.getresponse()
+        while True:
+            line = r.fp.readline()
+            if not line:
+                return
+            if line.startswith(b"data: "):
+                self.events.append((time.perf_counter(), json.loads(line[6:])))
+
+    def wait_event(self, pred, since: float, timeout=1800.0):
+        t0 = time.perf_counter()
+        while time.perf_counter() - t0 < timeout:
+            for t, e in list(self.events):
+                if t >= since and pred(e):
+                    return t, e
+            time.sleep(0.05)
+        raise SystemExit("timed out waiting for the studio")
+
+    def stop(self):
+        self.proc.terminate()
+        self.proc.wait(30)
+
+
+def strokes_for(view, rows: int, offset: float = 0.0) -> list:
+    """Horizontal pen strokes across the part of the view that sees the mesh."""
+    H, W = view["height"], view["width"]
+    out = []
+    for k in range(rows):
+        v = (k + 1 + offset) * H / (rows + 1)
+        out.append({"mode": "pen", "width": max(2.0, W / 256), "points": [[0.1 * W, v], [0.5 * W, v + 0.02 * H],
+                                                                          [0.9 * W, v]]})
+    return out
+
+
+def solve(st: Studio, label: str) -> dict:
+    t0 = time.perf_counter()
+    st.request("POST", "/api/solve", {})
+    preview = None
+    t_end, end = st.wait_event(lambda e: e.get("event") == "job" and e.get("state") != "running"
+                               and e.get("kind") == "solve", t0)
+    for t, e in st.events:
+        if t >= t0 and e.get("event") == "preview":
+            preview = t - t0
+            break
+    if end["state"] != "done":
+        raise SystemExit(f"{label}: the solve {end['state']}: {end.get('message') or end.get('error')}")
+    return {"label": label, "preview": preview, "total": t_end - t0, "timings": end.get("timings") or {}}
+
+
+def table(rows, strokes_s):
+    names = []
+    for r in rows:
+        names += [n for n in r["timings"] if n not in names and n != "total"]
+    print(f"\n{'':28s}" + "".join(f"{r['label']:>16s}" for r in rows))
+    print(f"{'field preview on the page':28s}" + "".join(
+        f"{r['preview']:16.2f}" if r["preview"] is not None else f"{'-':>16s}" for r in rows))
+    print(f"{'result (wall, s)':28s}" + "".join(f"{r['total']:16.2f}" for r in rows))
+    for n in names:
+        print(f"  {n:26s}" + "".join(f"{r['timings'].get(n, 0.0):16.2f}" for r in rows))
+    print(f"  {'pipeline total':26s}" + "".join(f"{r['timings'].get('total', 0.0):16.2f}" for r in rows))
+    other = [r["total"] - r["timings"].get("total", 0.0) for r in rows]
+    print(f"  {'worker start, swap':26s}" + "".join(f"{o:16.2f}" for o in other))
+    print(f"{'re-solve / first':28s}{'':16s}{rows[1]['total'] / rows[0]['total']:16.2f}")
+    print(f"re-solves (s): {', '.join(f'{t:.2f}' for t in rows[1]['all'])} (the fastest shown)")
+    print(f"\nstrokes stored and rasterized: {', '.join(f'{s:.2f} s' for s in strokes_s)}")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    found = [os.path.join(d, MESH) for d in SHARED if os.path.exists(os.path.join(d, MESH))]
+    ap.add_argument("--mesh", default=found[0] if found else None)
+    ap.add_argument("--resolution", type=int, default=512)
+    ap.add_argument("--quads", type=int, default=1500)
+    ap.add_argument("--rows", type=int, default=8, help="strokes per view")
+    ap.add_argument("--resolves", type=int, default=3, help="solves after one more stroke each (the fastest shown)")
+    args = ap.parse_args(argv)
+    if not args.mesh:
+        raise SystemExit("no mesh: give --mesh")
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        st = Studio(args.mesh, os.path.join(tmp, "out"), ["--resolution", str(args.resolution), "--quads",
+                                                          str(args.quads)])
+        print(f"{os.path.basename(args.mesh)}: studio started in {time.perf_counter() - t0:.1f} s "
+              f"({args.resolution} px views, {args.quads} quads)")
+        try:
+            s = st.request("GET", "/api/state")
+            doc = {"version": 1, "views": {v["name"]: strokes_for(v, args.rows) for v in s["views"]}}
+            t = time.perf_counter()
+            st.request("PUT", "/api/strokes", doc)
+            strokes_s = [time.perf_counter() - t]
+            rows = [solve(st, "first solve")]
+            again = []
+            for k in range(args.resolves):
+                view = s["views"][k % len(s["views"])]
+                doc["views"][view["name"]] += strokes_for(view, 1, offset=0.5 + 0.1 * k)
+                t = time.perf_counter()
+                st.request("PUT", "/api/strokes", doc)
+                strokes_s.append(time.perf_counter() - t)
+                again.append(solve(st, "after a stroke"))
+            rows.append(min(again, key=lambda r: r["total"]))
+            rows[-1]["all"] = [r["total"] for r in again]
+        finally:
+            st.stop()
+    table(rows, strokes_s)
+    return 0
+
+
+if __name__ == "__main__":
+    np.set_printoptions(precision=3)
+    sys.exit(main())
