@@ -16,7 +16,7 @@ OPTIONAL = {"torch", "diffusers", "transformers", "accelerate", "google", "opena
 # 0.6 s of every start (crosslift run on 213k triangles takes 20 s)
 ON_DEMAND = {"trimesh"}
 # front ends whose commands load their stage's modules on demand (a CLI start stays fast)
-LAZY = ("cli", "__init__.py", os.path.join("batch", "__init__.py"))
+LAZY = ("cli", "__init__.py", "__main__.py", os.path.join("batch", "__init__.py"))
 MAX_LINES = 80  # code lines of a function body, docstring excluded
 
 

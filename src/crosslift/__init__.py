@@ -8,14 +8,18 @@ __version__ = "0.1.0"
 import sys
 
 from crosslift.errors import CrossLiftError
-from crosslift.mesh import Mesh, load_mesh
 
 __all__ = ["CrossLiftError", "Mesh", "load_mesh", "run", "batch", "compute_field", "FieldOptions", "QuadOptions",
            "Result"]
 
 
 def __getattr__(name):
-    # the pipeline (and what it imports) loads on first use, keeping `import crosslift` light
+    # the mesh and the pipeline (and what they import) load on first use, keeping `import
+    # crosslift` light: `python -m crosslift` takes over the stop signals right after it
+    if name in ("Mesh", "load_mesh"):
+        from crosslift import mesh
+
+        return getattr(mesh, name)
     if name in ("run", "compute_field", "FieldOptions", "QuadOptions", "Result"):
         from crosslift import pipeline
 

@@ -1,5 +1,27 @@
+"""``python -m crosslift`` and the ``crosslift`` command.
+
+The stop signals are taken over first (:mod:`crosslift.signals`), before the command line's
+imports, which take a while: Ctrl-C, SIGTERM or SIGHUP at any moment of a start ends with one
+line and its exit code (130, 143, 129), never a traceback."""
+
 import sys
 
-from crosslift.cli import main
+from crosslift import signals
 
-sys.exit(main())
+
+def main() -> int:
+    """Run the command line of ``sys.argv`` and return its exit code."""
+    signals.install()
+    try:
+        from crosslift.cli import main as cli_main
+
+        return cli_main()
+    except KeyboardInterrupt as exc:
+        line, code = signals.stop_line(exc)
+        signals.delivered()
+        print(line, file=sys.stderr)
+        return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -11,28 +11,74 @@ Where ``fork`` is not available (Windows, macOS's default) or fails, in a daemon
 worker of ``crosslift batch``, whose siblings use the other cores) and in a process with more
 than one thread (the studio's server), the work is done in this process when its result is
 asked for: the outcome is the same, only later.
+
+The child never outlives this process (:func:`crosslift.signals.die_with_parent`), holds no
+lock of it (:mod:`crosslift.io.outdir` drops its locks in forked children), ignores Ctrl-C (the
+parent decides), unwinds quietly on SIGTERM or SIGHUP (its atomic writes remove their temporary
+files) and always ends with ``os._exit``: it never prints a traceback. The stop signals are held
+back while it is forked (:func:`crosslift.signals.deferred`).
 """
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing as mp
+import os
 import threading
+import weakref
+
+from crosslift import signals
+
+__all__ = ["Ahead", "BackgroundError", "children_stopped"]
+
+# the children running now (an Ahead whose result is not taken yet)
+_LIVE: weakref.WeakSet = weakref.WeakSet()
 
 
 class BackgroundError(RuntimeError):
     """The background process ended without a result (killed, out of memory)."""
 
 
-def _child(conn, fn, args):
+def _work(conn, fn, args) -> int:
     try:
         out = (True, fn(*args))
+    except signals.ChildStopped:
+        return 1  # stopped by the parent (cancel) or a signal: no one waits for a result
     except BaseException as exc:  # noqa: BLE001 - handed to the parent, which decides
         out = (False, exc)
+    with signals.deferred():  # nothing cuts the hand-over short
+        try:
+            conn.send(out)
+        except Exception as exc:  # noqa: BLE001 - an exception that does not pickle: its text
+            conn.send((False, BackgroundError(f"{type(out[1]).__name__}: {out[1]}" if not out[0] else str(exc))))
+        conn.close()
+    return 0
+
+
+def _child(conn, fn, args, parent):
+    code = 1
     try:
-        conn.send(out)
-    except Exception as exc:  # noqa: BLE001 - an exception that does not pickle: its text
-        conn.send((False, BackgroundError(f"{type(out[1]).__name__}: {out[1]}" if not out[0] else str(exc))))
-    conn.close()
+        signals.child_signals()
+        signals.die_with_parent(parent)
+        code = _work(conn, fn, args)
+    except BaseException:  # noqa: BLE001 - a child says nothing; the parent sees no result
+        code = 1
+    finally:
+        os._exit(code)
+
+
+@contextlib.contextmanager
+def children_stopped():
+    """On any exception out of the block (an interrupt above all), stop the children started in
+    it whose result was not taken: none of them goes on writing once the block has unwound."""
+    before = set(_LIVE)
+    try:
+        yield
+    except BaseException:
+        for child in list(_LIVE):
+            if child not in before:
+                child.cancel()
+        raise
 
 
 class Ahead:
@@ -67,12 +113,28 @@ class Ahead:
         try:
             ctx = mp.get_context("fork")
             self._conn, send = ctx.Pipe(duplex=False)
-            self._proc = ctx.Process(target=_child, args=(send, fn, args), daemon=True)
-            self._proc.start()
-            send.close()
-            self.forked = True
+            self._proc = ctx.Process(target=_child, args=(send, fn, args, os.getpid()), daemon=True)
         except (ValueError, OSError):
             self._proc = self._conn = None
+            return
+        self._start(send)
+
+    def _start(self, send):
+        try:
+            with signals.deferred():
+                self._proc.start()
+                self.forked = True
+                _LIVE.add(self)
+            send.close()  # a stop signal held back during the fork may be raised up to here
+        except BaseException as exc:
+            with contextlib.suppress(OSError):
+                send.close()
+            if self.forked:
+                self.cancel()  # stopped while forking: the child goes with this process
+                raise
+            self._proc = self._conn = None
+            if not isinstance(exc, OSError):
+                raise
 
     def result(self):
         """The value of ``fn(*args)``; its exception is raised here. Without a child (no
@@ -105,6 +167,7 @@ class Ahead:
         self._finish()
 
     def _finish(self):
+        _LIVE.discard(self)
         if self._proc is None:
             return None
         self._proc.join()

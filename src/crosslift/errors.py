@@ -53,6 +53,11 @@ class Terminated(KeyboardInterrupt):
     """SIGTERM, turned into an exception so that cleanup runs as for Ctrl-C (exit 143)."""
 
 
+class Hangup(KeyboardInterrupt):
+    """SIGHUP (the terminal closed), turned into an exception so that cleanup runs as for Ctrl-C
+    (exit 129)."""
+
+
 def require(module: str, extra: str, what: str | None = None):
     """Import an optional dependency or raise a :class:`DependencyError` naming the extra.
 

@@ -12,6 +12,7 @@ import json
 import sys
 import time
 
+from crosslift import signals
 from crosslift.errors import TimeLimitError
 
 
@@ -45,7 +46,9 @@ class Progress:
 
     @contextlib.contextmanager
     def stage(self, name: str):
-        """Time a stage; the body may set ``info['info']`` to a short summary."""
+        """Time a stage; the body may set ``info['info']`` to a short summary. A stop signal whose
+        exception was swallowed on the way (:func:`crosslift.signals.check`) stops the run here."""
+        signals.check()
         info: dict = {}
         self._emit(event="start", stage=name)
         t0 = time.perf_counter()

@@ -9,16 +9,14 @@ other exception is reported as an internal error (``--debug`` shows the tracebac
 from __future__ import annotations
 
 import argparse
-import contextlib
 import errno
 import importlib
-import signal
 import sys
-import threading
 import warnings
 
 from crosslift.cli.options import check_options, parser_specs
-from crosslift.errors import CrossLiftError, InputError, Terminated
+from crosslift import signals
+from crosslift.errors import CrossLiftError, InputError
 
 COMMANDS = ["info", "render", "field", "quad", "eval", "run", "batch", "demo", "studio"]
 
@@ -100,24 +98,6 @@ def os_error_message(exc: OSError) -> str:
     return f"{cause}{where}; {fix}"
 
 
-@contextlib.contextmanager
-def _sigterm_as_interrupt():
-    """SIGTERM raises :class:`crosslift.errors.Terminated` (a KeyboardInterrupt), so the temporary
-    files of atomic writes are removed on the way out as for Ctrl-C."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
-    def handler(signum, frame):
-        raise Terminated()
-
-    old = signal.signal(signal.SIGTERM, handler)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, old)
-
-
 def _show_warning(message, category, filename, lineno, file=None, line=None):
     print(f"[crosslift] warning: {message}", file=sys.stderr, flush=True)
 
@@ -128,7 +108,23 @@ def _fail(exc_line: str, code: int) -> int:
 
 
 def main(argv=None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
+    """Run the command line ``argv`` (default ``sys.argv[1:]``); returns the exit code.
+
+    Ctrl-C, SIGTERM and SIGHUP, at any moment, unwind the run (temporary files removed, the output
+    folder's manifest written, its lock released) and end with one line: exit 130, 143, 129."""
+    with signals.stop_on_signals():
+        try:
+            code = _main(list(sys.argv[1:] if argv is None else argv))
+            signals.check()  # a stop whose exception was swallowed on the way is no success
+            return code
+        except KeyboardInterrupt as exc:
+            line, code = signals.stop_line(exc)
+            signals.delivered()
+            print(line, file=sys.stderr)
+            return code
+
+
+def _main(argv: list) -> int:
     commands: dict = {}
     parser = build_parser(commands)
     debug = "--debug" in argv
@@ -149,8 +145,12 @@ def main(argv=None) -> int:
         check_options(commands[args.command], vars(args))
     except CrossLiftError as exc:
         return _fail(str(exc), exc.exit_code)
+    return _run_command(args, debug)
+
+
+def _run_command(args, debug: bool) -> int:
     try:
-        with _sigterm_as_interrupt(), warnings.catch_warnings():
+        with warnings.catch_warnings():
             # numpy's floating-point RuntimeWarnings would print a source path and line, as would
             # the dependencies' deprecation notes; what the library tells the user (UserWarning
             # and errors.CrossLiftWarning: a blank view, a missing texture, a prior on the CPU)
@@ -163,12 +163,6 @@ def main(argv=None) -> int:
         if debug:
             raise
         return _fail(str(exc), exc.exit_code)
-    except Terminated:
-        print("crosslift: terminated (SIGTERM); no partial output files were left", file=sys.stderr)
-        return 143
-    except KeyboardInterrupt:
-        print("crosslift: interrupted; no partial output files were left", file=sys.stderr)
-        return 130
     except MemoryError:
         if debug:
             raise

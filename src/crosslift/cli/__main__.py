@@ -1,5 +1,5 @@
 import sys
 
-from crosslift.cli import main
+from crosslift.__main__ import main
 
 sys.exit(main())

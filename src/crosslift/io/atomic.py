@@ -2,22 +2,46 @@
 
 A reader never sees a half-written file, and a failed or interrupted write leaves the old file
 (or none) in place. A file that no crosslift run wrote can be guarded (:func:`guard`): while
-guarded, no atomic write replaces it.
+guarded, no atomic write replaces it. Whoever owns a folder can ask to hear of every write into
+it before the write begins (:func:`on_write`): the output folder's manifest names a file before
+it exists, so a run killed while writing it leaves nothing the next run takes for the user's.
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
+import re
 import stat
 import tempfile
 
 from crosslift.errors import InputError
 
-__all__ = ["atomic_write", "guard", "unguard", "file_perms"]
+__all__ = ["atomic_write", "guard", "unguard", "file_perms", "on_write", "off_write", "temp_target"]
 
 # the user's own files in an output folder (crosslift.io.outdir): never replaced by a write
 _GUARDED: set[str] = set()
+# called with the target's path before each write (crosslift.io.outdir records it)
+_ON_WRITE: list = []
+# the temporary file of a write: "." + the target's name + mkstemp's random part + ".tmp"
+_TEMP = re.compile(r"^\.(.+)\.[A-Za-z0-9_]{6,}\.tmp$")
+
+
+def on_write(fn) -> None:
+    """Call ``fn(path)`` before every later :func:`atomic_write` (until :func:`off_write`)."""
+    _ON_WRITE.append(fn)
+
+
+def off_write(fn) -> None:
+    """Undo :func:`on_write`."""
+    with contextlib.suppress(ValueError):
+        _ON_WRITE.remove(fn)
+
+
+def temp_target(name: str) -> str | None:
+    """The name of the file whose temporary file :func:`atomic_write` names ``name``, else None."""
+    m = _TEMP.match(name)
+    return m.group(1) if m else None
 
 
 def _umask() -> int:
@@ -79,6 +103,8 @@ def atomic_write(path, mode: str = "w", perms: int = 0o666):
     if _GUARDED and _key(path) in _GUARDED:
         raise InputError(f"{path} was not written by crosslift and is not replaced; move it away or "
                          "choose another output folder")
+    for fn in list(_ON_WRITE):
+        fn(path)
     d = os.path.dirname(os.path.abspath(path))
     os.makedirs(d, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=d, prefix="." + os.path.basename(path) + ".", suffix=".tmp")

@@ -5,9 +5,11 @@
 * it refuses, before anything is written, a folder that is or holds one of the run's inputs
   (the mesh, the reference, the images folder, the texture, the config file): the user's own
   folder is never mixed with results;
-* it takes an exclusive lock on ``OUT/.crosslift.lock`` (``fcntl.flock``), so a second run into
-  the same folder at the same time stops with one line instead of mixing its files with the
-  first run's;
+* it takes an exclusive lock on ``OUT/.crosslift.lock`` (``fcntl.flock``, the holder's pid
+  written in it), so a second run into the same folder at the same time stops with one line
+  instead of mixing its files with the first run's. The kernel releases the lock of a process
+  that dies, however it dies, and a forked child never keeps it (it is dropped in the child), so
+  a killed run's lock is taken over by the next run; the lock file is removed on the way out;
 * it removes every file the previous run listed in ``OUT/manifest.json``, so a failed or
   interrupted re-run never leaves an older ``quads.obj``, ``metrics.json`` or ``report.html``
   beside the new ``config.toml``; only the caches that check themselves against the mesh and the
@@ -16,10 +18,18 @@
   them), unless ``overwrite``: then the run writes beside them and they are kept, never
   removed nor replaced (:func:`crosslift.io.atomic.guard`); one with the name of an output
   (:data:`OUTPUT_NAMES`), or a ``manifest.json`` that is not crosslift's, is refused even then;
-* on the way out (success, error or interrupt) it writes the manifest: every file the run
-  left in the folder, and whether the run completed.
+* while the run goes on, the manifest (status ``running``) names every file before it is
+  written (``pending``: :func:`crosslift.io.atomic.on_write`, from this process or a forked
+  child), so the folder of a run killed at any moment (kill -9 included) is recognised as
+  crosslift's by the next run, retry or resume: the files it lists or names as pending, and the
+  temporary files of those, are removed like any earlier output;
+* on the way out (success, error or interrupt) it removes the temporary files a stopped child
+  left and writes the manifest: every file the run left in the folder, and whether the run
+  completed.
 
 A refused run leaves nothing behind (no lock file, no manifest).
+
+:class:`FolderLock` holds the same lock for a whole ``crosslift batch`` on its ``OUT``.
 
 :class:`BesideOutput` does the same for a command that writes one named file and its side
 files into a folder it does not own (``crosslift quad -o DIR/q.obj``).
@@ -35,10 +45,10 @@ import os
 import time
 
 from crosslift.errors import InputError
-from crosslift.io.atomic import atomic_write, guard, unguard
+from crosslift.io.atomic import atomic_write, guard, off_write, on_write, temp_target, unguard
 
-__all__ = ["OutputFolder", "BesideOutput", "MANIFEST", "LOCK", "CACHES", "OUTPUT_NAMES", "listed_files",
-           "refuse_folder_holding_inputs"]
+__all__ = ["OutputFolder", "BesideOutput", "FolderLock", "MANIFEST", "LOCK", "CACHES", "OUTPUT_NAMES",
+           "listed_files", "refuse_folder_holding_inputs", "is_output_folder"]
 
 MANIFEST = "manifest.json"
 LOCK = ".crosslift.lock"
@@ -93,9 +103,14 @@ def _read_manifest(folder: str) -> dict | None:
 
 
 def listed_files(folder) -> set[str] | None:
-    """The files the manifest of ``folder`` lists, or None when it has no crosslift manifest."""
+    """The files the manifest of ``folder`` lists or names as pending (a killed run's), or None
+    when it has no crosslift manifest."""
     data = _read_manifest(os.fspath(folder))
-    return None if data is None else {str(f) for f in data["files"]}
+    return None if data is None else _listed(data)
+
+
+def _listed(data: dict) -> set[str]:
+    return {str(f) for f in data["files"]} | {str(f) for f in data.get("pending") or []}
 
 
 def _foreign_manifest(folder: str) -> bool:
@@ -122,25 +137,124 @@ def refuse_folder_holding_inputs(folder, inputs) -> None:
                              "folder outside the input's folder (e.g. beside it)")
 
 
-def _lock(path: str):
-    """Open and lock ``path`` (without waiting); returns the open file.
+# the descriptors of the locks this process holds (dropped in a forked child)
+_HELD: set[int] = set()
 
-    The lock file of a refused run is removed; a run that opened it just before it went locks a
-    file no one else can see, so it opens the file again."""
+
+def _drop_held_locks() -> None:
+    # a child forked while a lock is held must not keep it: killed with its parent or not, the
+    # folder is free when the parent is gone. The descriptor is pointed at /dev/null rather than
+    # closed, so the child's copy of the file object never closes another file of that number.
+    if not _HELD:
+        return
+    nul = os.open(os.devnull, os.O_RDWR)
+    for fd in list(_HELD):
+        with contextlib.suppress(OSError):
+            os.dup2(nul, fd)
+    os.close(nul)
+    _HELD.clear()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_drop_held_locks)
+
+
+def _holder(path: str) -> str:
+    with contextlib.suppress(OSError, ValueError):
+        with open(path, encoding="ascii") as fh:
+            return f" (pid {int(fh.read(32).strip())})"
+    return ""
+
+
+def _lock(path: str, who: str = "another crosslift run"):
+    """Open and lock ``path`` (without waiting) and write this process's pid in it; returns the
+    open file.
+
+    The lock file is removed on release; a run that opened it just before it went locks a file
+    no one else can see, so it opens the file again."""
     while True:
-        fh = open(path, "a+")
+        fh = open(path, "a+", encoding="ascii")
         try:
             fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             fh.close()
-            raise InputError(f"output folder {os.path.dirname(path)} is in use by another crosslift run; "
+            raise InputError(f"output folder {os.path.dirname(path)} is in use by {who}{_holder(path)}; "
                              "wait for it to finish or choose another -o") from None
         try:
             if os.path.samestat(os.fstat(fh.fileno()), os.stat(path)):
+                _HELD.add(fh.fileno())
+                with contextlib.suppress(OSError):
+                    fh.truncate(0)
+                    fh.write(str(os.getpid()))
+                    fh.flush()
                 return fh
         except FileNotFoundError:
             pass
         fh.close()
+
+
+def _unlock(fh, path: str) -> None:
+    """Remove the lock file (still locked: whoever opened it meanwhile opens it again) and release it."""
+    with contextlib.suppress(OSError):
+        if os.path.samestat(os.fstat(fh.fileno()), os.stat(path)):
+            os.unlink(path)
+    _HELD.discard(fh.fileno())
+    with contextlib.suppress(OSError):
+        fcntl.flock(fh.fileno(), fcntl.LOCK_UN)
+    fh.close()
+
+
+@contextlib.contextmanager
+def _folder_held(path: str):
+    """A short exclusive lock on the folder itself: the run and its forked child (which share the
+    run's lock) take turns at the manifest."""
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        yield
+        return
+    try:
+        with contextlib.suppress(OSError):
+            fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)
+
+
+def is_output_folder(folder) -> bool:
+    """Whether ``folder`` holds a crosslift manifest: a run's (or a killed run's) output folder."""
+    return _read_manifest(os.fspath(folder)) is not None
+
+
+class FolderLock:
+    """Hold ``path/.crosslift.lock`` for the length of a block: ``crosslift batch`` on its OUT,
+    so a second batch (or a run) into the same folder is refused in one line instead of mixing
+    its ``results.jsonl`` with the first's. Released, and its file removed, on any way out; a
+    killed batch's lock is free again (the kernel releases it).
+
+    Raises
+    ------
+    InputError
+        The folder is a file, or another batch or run holds it.
+    """
+
+    def __init__(self, path, who: str = "another crosslift batch or run"):
+        self.path = os.fspath(path)
+        self.who = who
+        self._fh = None
+
+    def __enter__(self):
+        if os.path.exists(self.path) and not os.path.isdir(self.path):
+            raise InputError(f"output folder {self.path} is a file; choose another -o")
+        os.makedirs(self.path, exist_ok=True)
+        self._fh = _lock(os.path.join(self.path, LOCK), self.who)
+        return self
+
+    def __exit__(self, *exc):
+        if self._fh is not None:
+            _unlock(self._fh, os.path.join(self.path, LOCK))
+            self._fh = None
+        return False
 
 
 class OutputFolder:
@@ -166,29 +280,58 @@ class OutputFolder:
         self.command = command
         self._fh = None
         self.foreign: set[str] = set()
+        self.pending: set[str] = set()
         self.status = "running"
+        self.taken_over = False  # the folder of a run that was killed (its manifest said running)
 
     def __enter__(self):
         if os.path.exists(self.path) and not os.path.isdir(self.path):
             raise InputError(f"output folder {self.path} is a file; choose another -o")
         refuse_folder_holding_inputs(self.path, self.inputs)
         os.makedirs(self.path, exist_ok=True)
-        lock = os.path.join(self.path, LOCK)
-        made_lock = not os.path.lexists(lock)
-        self._fh = _lock(lock)
+        self._fh = _lock(os.path.join(self.path, LOCK))
         try:
             self._clean()
         except BaseException:
-            if made_lock:
-                with contextlib.suppress(OSError):
-                    os.unlink(lock)
             self._release()
             raise
+        on_write(self._claim)
         return self
 
     def previous_files(self) -> set[str] | None:
-        """The files the manifest lists, or None when there is no crosslift manifest."""
-        return listed_files(self.path)
+        """The files the manifest lists or names as pending, or None when there is no crosslift
+        manifest."""
+        data = _read_manifest(self.path)
+        if data is None:
+            return None
+        self.taken_over = data.get("status") == "running"
+        return _listed(data)
+
+    def _ours_temp(self, rel: str, listed: set) -> bool:
+        """Whether ``rel`` is the temporary file of a write into a file the run owns (a write
+        that was killed: its process never removed it)."""
+        target = temp_target(os.path.basename(rel))
+        if target is None:
+            return False
+        target = os.path.join(os.path.dirname(rel), target).replace(os.sep, "/")
+        return target in listed or target == MANIFEST or _is_cache(target) or target in self.pending
+
+    def _claim(self, path) -> None:
+        """Name ``path`` in the manifest as pending before it is written (an atomic write's hook)."""
+        rel = self._rel(path)
+        if rel is None or rel in (MANIFEST, LOCK) or rel in self.pending or rel in ALONGSIDE:
+            return
+        self.pending.add(rel)
+        with _folder_held(self.path):
+            # a forked child (the field writer) claims its files too: merge, never drop its names
+            self.pending |= {str(f) for f in (_read_manifest(self.path) or {}).get("pending") or []}
+            self._write_manifest("running")
+
+    def _rel(self, path) -> str | None:
+        path = os.path.abspath(os.fspath(path))
+        full = os.path.join(os.path.realpath(os.path.dirname(path)), os.path.basename(path))
+        rel = os.path.relpath(full, os.path.realpath(self.path))
+        return None if rel == "." or rel.startswith("..") else rel.replace(os.sep, "/")
 
     def _refuse_foreign(self, foreign: list[str]):
         if _foreign_manifest(self.path):
@@ -208,13 +351,14 @@ class OutputFolder:
     def _clean(self):
         present = _files(self.path)
         listed = self.previous_files() or set()
+        listed |= {f for f in present if self._ours_temp(f, listed)}
         foreign = sorted(f for f in present - listed if not _is_cache(f) and f not in ALONGSIDE)
         self._refuse_foreign(foreign)
         self.foreign = set(foreign)
         guard(os.path.join(self.path, f) for f in self.foreign)
         removed_from = set()
         for rel in sorted(present & listed):
-            if _is_cache(rel) or rel in ALONGSIDE:
+            if (_is_cache(rel) or rel in ALONGSIDE) and not temp_target(os.path.basename(rel)):
                 continue
             with contextlib.suppress(FileNotFoundError):
                 os.unlink(os.path.join(self.path, rel))
@@ -235,17 +379,28 @@ class OutputFolder:
                 os.rmdir(os.path.join(self.path, rel))
 
     def _write_manifest(self, status: str):
-        files = sorted(f for f in _files(self.path) if f not in self.foreign and f not in ALONGSIDE)
+        files = sorted(f for f in _files(self.path) if f not in self.foreign and f not in ALONGSIDE
+                       and not temp_target(os.path.basename(f)))
+        data = {"status": status, "command": self.command, "files": files,
+                "written": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+        if status == "running":
+            # what is being written: the next run takes these for crosslift's if this one is killed
+            data.update(pid=os.getpid(), pending=sorted(self.pending))
         with atomic_write(os.path.join(self.path, MANIFEST)) as fh:
-            json.dump({"status": status, "command": self.command, "files": files,
-                       "written": time.strftime("%Y-%m-%dT%H:%M:%S%z")}, fh, indent=1)
+            json.dump(data, fh, indent=1)
+
+    def _remove_temps(self):
+        """Remove the temporary files a stopped writer left (a child killed mid-write)."""
+        for rel in _files(self.path):
+            if rel not in self.foreign and self._ours_temp(rel, set()):
+                with contextlib.suppress(OSError):
+                    os.unlink(os.path.join(self.path, rel))
 
     def _release(self):
+        off_write(self._claim)
         unguard(os.path.join(self.path, f) for f in self.foreign)
         if self._fh is not None:
-            with contextlib.suppress(OSError):
-                fcntl.flock(self._fh.fileno(), fcntl.LOCK_UN)
-            self._fh.close()
+            _unlock(self._fh, os.path.join(self.path, LOCK))
             self._fh = None
 
     def __exit__(self, exc_type, exc, tb):
@@ -256,6 +411,8 @@ class OutputFolder:
         else:
             status = "failed"
         try:
+            self.pending |= {str(f) for f in (_read_manifest(self.path) or {}).get("pending") or []}
+            self._remove_temps()
             self._write_manifest(status)
         except OSError:
             pass  # a full disk must not hide the run's own error

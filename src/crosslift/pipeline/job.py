@@ -6,7 +6,7 @@ import os
 import time
 from dataclasses import dataclass
 
-from crosslift.background import Ahead
+from crosslift.background import Ahead, children_stopped
 from crosslift.errors import CrossLiftError
 from crosslift.io.jsonio import write_json
 from crosslift.io.polymesh import check_output_format
@@ -108,7 +108,8 @@ def run(mesh_or_path, prior="geometry", out_dir=None, progress: Progress | None 
     ahead = working_mesh_ahead(mesh, qopts, mirrored=plane is not None) if quad else None
     job = RunJob(prior, fopts, qopts, plane, ahead, out_dir, picture_resolution, quads_name)
     try:
-        return run_stages(mesh, job, progress, quad, report, config, t0)
+        with children_stopped():  # the field writer too, wherever an interrupt finds it
+            return run_stages(mesh, job, progress, quad, report, config, t0)
     finally:
         if ahead is not None:
             ahead.cancel()
@@ -171,8 +172,11 @@ def run_stages(mesh: Mesh, job: RunJob, progress: Progress, quad: bool, report: 
             quad_stage(result, job, progress)
     except CrossLiftError as exc:
         error = exc
-    finally:
-        finish_field_writer(result, writer, progress)
+    except BaseException:
+        if writer is not None:
+            writer.cancel()  # an interrupt (or a bug): the field files are not waited for
+        raise
+    finish_field_writer(result, writer, progress)
     if error is not None:
         where = result.paths.get("field", "the returned Result")
         result.status.append((False, f"quad stage failed: {error}; the field is in {where}"))
@@ -266,7 +270,11 @@ def finish_field_writer(result: Result, writer: Ahead | None, progress: Progress
     and take their paths; a failure there is raised here. Without a writer, nothing to do."""
     if writer is None:
         return
-    paths, timings = writer.result()
+    try:
+        paths, timings = writer.result()
+    except KeyboardInterrupt:
+        writer.cancel()  # stopped while waiting: the child goes first, so nothing is written after
+        raise
     result.paths.update(paths)
     for name, seconds in timings.items():
         progress.record(name, seconds, "alongside the quad stage")

@@ -1,0 +1,174 @@
+"""Stop signals and child processes: every stop ends the same way, and no child outlives its parent.
+
+* :func:`stop_on_signals` turns SIGINT, SIGTERM and SIGHUP into exceptions
+  (``KeyboardInterrupt``, :class:`crosslift.errors.Terminated`, :class:`crosslift.errors.Hangup`),
+  so the ``with`` blocks on the way out remove temporary files, write the output folder's
+  manifest and release its lock; the command line then prints one line and exits with
+  :data:`EXIT_CODES` (130, 143, 129). The first signal raises; a second one while the first is
+  unwinding is only recorded (it would cut the clean-up short).
+* A signal whose exception was swallowed (raised inside an interpreter callback, which only
+  prints ``Exception ignored``) is raised again at the next stage (:func:`check`).
+* :func:`deferred` holds the stop signals back while a process forks, so neither the fork
+  machinery nor the child sees them half-way; a forked child calls :func:`child_signals` and
+  :func:`die_with_parent` first.
+* :func:`watch_pipe` ends a process whose parent (the reader of a pipe it writes) is gone, for a
+  child that is not its parent's own (the batch's workers are forked by a fork server).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import os
+import select
+import signal
+import sys
+import threading
+import time
+
+from crosslift.errors import Hangup, Terminated
+
+__all__ = ["EXIT_CODES", "STOP_SIGNALS", "stop_on_signals", "install", "check", "delivered", "deferred",
+           "child_signals", "die_with_parent", "watch_pipe", "stop_line", "ChildStopped"]
+
+STOP_SIGNALS = tuple(s for s in (signal.SIGINT, signal.SIGTERM, getattr(signal, "SIGHUP", None)) if s is not None)
+# the shell's convention: 128 + the signal's number
+EXIT_CODES = {KeyboardInterrupt: 130, Terminated: 143, Hangup: 129}
+_EXCEPTIONS = {signal.SIGINT: KeyboardInterrupt, signal.SIGTERM: Terminated}
+if hasattr(signal, "SIGHUP"):
+    _EXCEPTIONS[signal.SIGHUP] = Hangup
+PR_SET_PDEATHSIG = 1
+
+
+class _State:
+    pending: int | None = None  # the signal received and not yet reported by the command line
+    raised_at: float = 0.0
+
+
+_STATE = _State()
+
+
+class ChildStopped(BaseException):
+    """SIGTERM or SIGHUP in a forked child (:func:`child_signals`): unwinds its work quietly."""
+
+
+def _handler(signum, frame):
+    if _STATE.pending is not None and time.monotonic() - _STATE.raised_at < 5.0:
+        return  # the first one is unwinding; the clean-up must run to its end
+    _STATE.pending, _STATE.raised_at = signum, time.monotonic()
+    raise _EXCEPTIONS.get(signum, KeyboardInterrupt)()
+
+
+def install() -> dict:
+    """Raise on the stop signals from now on (main thread only); returns the handlers replaced."""
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    return {s: signal.signal(s, _handler) for s in STOP_SIGNALS}
+
+
+@contextlib.contextmanager
+def stop_on_signals():
+    """:func:`install` for the length of the block; the old handlers come back after it."""
+    old = install()
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h if h is not None else signal.SIG_DFL)
+
+
+def check() -> None:
+    """Raise the exception of a stop signal received whose first raise was swallowed."""
+    signum = _STATE.pending
+    if signum is not None:
+        _STATE.pending = None
+        raise _EXCEPTIONS.get(signum, KeyboardInterrupt)()
+
+
+def delivered() -> None:
+    """The command line has reported the stop: nothing is pending any more."""
+    _STATE.pending = None
+
+
+def stop_line(exc: BaseException) -> tuple[str, int]:
+    """The one line and the exit code of a stop (a ``KeyboardInterrupt`` or a subclass)."""
+    if isinstance(exc, Hangup):
+        return "crosslift: hung up (SIGHUP); no partial output files were left", 129
+    if isinstance(exc, Terminated):
+        return "crosslift: terminated (SIGTERM); no partial output files were left", 143
+    return "crosslift: interrupted; no partial output files were left", 130
+
+
+def _mask(how) -> None:
+    if how is not None and hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(how, STOP_SIGNALS)
+
+
+@contextlib.contextmanager
+def deferred():
+    """Hold the stop signals back (they stay pending) for the block, e.g. a fork: the child starts
+    with them held too, and :func:`child_signals` lets them in once its handlers are set."""
+    _mask(getattr(signal, "SIG_BLOCK", None))
+    try:
+        yield
+    finally:
+        _mask(getattr(signal, "SIG_UNBLOCK", None))
+
+
+def _child_handler(signum, frame):
+    if getattr(_child_handler, "stopping", False):
+        os._exit(128 + signum)
+    _child_handler.stopping = True
+    raise ChildStopped()
+
+
+def child_signals() -> None:
+    """In a forked child: Ctrl-C is its parent's to decide (ignored here); SIGTERM and SIGHUP
+    raise :class:`ChildStopped`, so its atomic writes remove their temporary files; then the
+    signals held back by :func:`deferred` are let in."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    for s in STOP_SIGNALS:
+        if s != signal.SIGINT:
+            signal.signal(s, _child_handler)
+    _mask(getattr(signal, "SIG_UNBLOCK", None))
+
+
+def _watch_parent(parent: int) -> None:
+    while os.getppid() == parent:
+        time.sleep(0.2)
+    os._exit(1)
+
+
+def die_with_parent(parent: int | None = None) -> None:
+    """End this (forked) process when its parent ends, however it ends (kill -9 included):
+    Linux's parent-death signal (SIGKILL), else a thread that watches the parent's id.
+    ``parent``: the parent's pid seen before the fork (a parent already gone ends this one now)."""
+    set_by_kernel = False
+    if sys.platform.startswith("linux"):
+        try:
+            set_by_kernel = ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0) == 0
+        except (OSError, AttributeError):
+            set_by_kernel = False
+    if parent is not None and os.getppid() != parent:
+        os._exit(1)  # the parent died before the signal was asked for
+    if not set_by_kernel and parent is not None:
+        threading.Thread(target=_watch_parent, args=(parent,), daemon=True, name="crosslift-parent-watch").start()
+
+
+def _watch(fd: int) -> None:
+    p = select.poll()
+    p.register(fd, select.POLLERR | select.POLLHUP)
+    while True:
+        try:
+            if p.poll():
+                break
+        except InterruptedError:  # pragma: no cover - poll is retried by Python itself
+            continue
+    os.kill(os.getpid(), signal.SIGKILL)
+
+
+def watch_pipe(fd: int) -> None:
+    """End this process (SIGKILL) as soon as the reading end of the pipe ``fd`` writes to is closed:
+    its reader, the process that waits for this one's result, is gone."""
+    if hasattr(select, "poll"):
+        threading.Thread(target=_watch, args=(fd,), daemon=True, name="crosslift-pipe-watch").start()
