@@ -43,6 +43,8 @@ PR_SET_PDEATHSIG = 1
 class _State:
     pending: int | None = None  # the signal received and not yet reported by the command line
     raised_at: float = 0.0
+    holding: int = 0  # inside deferred(): a signal is kept for its end
+    held: int | None = None
 
 
 _STATE = _State()
@@ -53,6 +55,9 @@ class ChildStopped(BaseException):
 
 
 def _handler(signum, frame):
+    if _STATE.holding:
+        _STATE.held = signum  # a signal the kernel let through before the block began
+        return
     if _STATE.pending is not None and time.monotonic() - _STATE.raised_at < 5.0:
         return  # the first one is unwinding; the clean-up must run to its end
     _STATE.pending, _STATE.raised_at = signum, time.monotonic()
@@ -106,13 +111,20 @@ def _mask(how) -> None:
 
 @contextlib.contextmanager
 def deferred():
-    """Hold the stop signals back (they stay pending) for the block, e.g. a fork: the child starts
-    with them held too, and :func:`child_signals` lets them in once its handlers are set."""
+    """Hold the stop signals back for the block, e.g. a fork, and raise the one received at its
+    end: the kernel keeps them pending (the child starts with them held too, and
+    :func:`child_signals` lets them in once its handlers are set), and one that reached Python
+    before the block began waits for its end as well."""
     _mask(getattr(signal, "SIG_BLOCK", None))
+    _STATE.holding += 1
     try:
         yield
     finally:
+        _STATE.holding -= 1
         _mask(getattr(signal, "SIG_UNBLOCK", None))
+        if not _STATE.holding and _STATE.held is not None:
+            signum, _STATE.held = _STATE.held, None
+            _handler(signum, None)
 
 
 def _child_handler(signum, frame):
