@@ -137,9 +137,11 @@ def test_sigint_keeps_finished_rows_and_resume_completes_without_recomputing(mes
     rows = by_name(rows_of(out))
     assert sorted(rows) == sorted(names) and len(rows_of(out)) == len(names)
     for n in done_ok:
-        assert rows[n]["status"] == "skipped" and rows[n]["quads"] > 0
+        # kept: ok as before (a filter on ok finds it), marked as resumed
+        assert rows[n]["status"] == "ok" and rows[n]["resumed"] is True and rows[n]["quads"] > 0
         assert mtimes(os.path.join(out, n)) == before[n], n  # outputs untouched
-    assert sorted(n for n, r in rows.items() if r["status"] == "ok") == sorted(set(names) - set(BROKEN) - set(done_ok))
+    ran = sorted(n for n, r in rows.items() if r["status"] == "ok" and not r["resumed"])
+    assert ran == sorted(set(names) - set(BROKEN) - set(done_ok))
     assert sorted(n for n, r in rows.items() if r["status"] == "failed") == sorted(BROKEN)
 
 
@@ -322,11 +324,11 @@ def test_python_api_returns_the_rows_and_resumes(meshes, tmp_path):
     assert [(r["name"], r["status"]) for r in rows] == [("ico1", "ok"), ("box", "ok")]
     assert all(40 <= r["quads"] <= 90 for r in rows)
     again = crosslift.batch([ico1, box], tmp_path / "out", jobs=2, resume=True, **opts)
-    assert [r["status"] for r in again] == ["skipped", "skipped"]
+    assert [(r["status"], r["resumed"]) for r in again] == [("ok", True), ("ok", True)]
     assert [r["quads"] for r in again] == [r["quads"] for r in rows]
     # other options: both run again
     third = crosslift.batch([ico1, box], tmp_path / "out", jobs=2, resume=True, **dict(opts, quads=80))
-    assert [r["status"] for r in third] == ["ok", "ok"]
+    assert [(r["status"], r["resumed"]) for r in third] == [("ok", False), ("ok", False)]
 
 
 def test_missing_ray_is_one_clear_line(meshes, tmp_path, monkeypatch, capsys):

@@ -47,7 +47,8 @@ def batch(inputs, out_dir, jobs: int | None = None, ray: str | None = None, resu
     Returns
     -------
     list of dict
-        One row per mesh: ``name``, ``input``, ``status`` (ok, failed, timeout, skipped),
+        One row per mesh: ``name``, ``input``, ``status`` (ok, failed, timeout; ``resumed``
+        is true for a mesh a resume kept as it was),
         ``error``, ``quads``, ``sj_mean``, ``iv_pct``, ``seconds``, ``peak_rss_mb``, ...
 
     Examples

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 from crosslift.cli.common import used_config
 from crosslift.cli.options import run_specs
 from crosslift.errors import InputError
+from crosslift.io.outdir import is_output_folder
 from crosslift.mesh.load import SUPPORTED
 
 __all__ = ["Job", "MANIFEST_SUFFIXES", "collect_jobs", "read_manifest", "content_hash", "options_hash",
@@ -213,12 +214,15 @@ def read_manifest(path: str, actions: dict | None = None) -> list[dict]:
 
 
 def _mesh_files(folder: str, skip: str | None) -> list[str]:
-    """Mesh files under ``folder`` (sorted, hidden folders and the batch's output folder left out)."""
+    """Mesh files under ``folder`` (sorted), leaving out hidden folders, the batch's output folder
+    and every crosslift output folder (one with a crosslift manifest: a run's, or a mesh folder of
+    an earlier batch into this folder), whose quad meshes are results, not inputs."""
     out = []
     skip = os.path.realpath(skip) if skip else None
     for root, dirs, files in os.walk(folder):
         dirs[:] = sorted(d for d in dirs if not d.startswith(".")
-                         and os.path.realpath(os.path.join(root, d)) != skip)
+                         and os.path.realpath(os.path.join(root, d)) != skip
+                         and not is_output_folder(os.path.join(root, d)))
         out.extend(os.path.join(root, f) for f in sorted(files) if f.lower().endswith(SUPPORTED))
     return out
 

@@ -4,20 +4,20 @@ Each mesh runs in a fresh process forked from a server process that has already 
 CrossLift (``forkserver``, where the platform has it), so a mesh costs no import time, and a
 crash or an out-of-memory kill takes down that one mesh: the scheduler sees the process end
 without a result, runs the mesh again up to ``retries`` times, then records it as ``failed``.
-A mesh that runs past its ``time_limit`` is stopped and recorded as ``timeout``.
+A mesh that runs past its ``time_limit`` is stopped and recorded as ``timeout``. The workers
+share the batch's process group and end with it, however it ends.
 """
 
 from __future__ import annotations
 
 import collections
-import ctypes
 import multiprocessing as mp
 import multiprocessing.connection
 import signal
-import sys
 import time
 from dataclasses import dataclass, field
 
+from crosslift import signals
 from crosslift.batch.results import new_row
 from crosslift.batch.worker import remove_partial_files, run_one, test_kill_names
 
@@ -84,19 +84,14 @@ def timeout_row(job, attempts: int, seconds: float) -> dict:
     return row
 
 
-def _die_with_parent() -> None:
-    # a batch killed hard must not leave its workers running (Linux: PR_SET_PDEATHSIG)
-    if sys.platform.startswith("linux"):
-        try:
-            ctypes.CDLL(None).prctl(1, signal.SIGKILL)
-        except (OSError, AttributeError):
-            pass
-
-
 def _child_main(job, conn, attempt: int, test_kill: str) -> None:
     # Ctrl-C in the terminal reaches the whole process group: the batch decides what stops
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    _die_with_parent()
+    # a batch killed in any way (kill -9 included) takes its workers with it at once: the worker's
+    # parent is the fork server (which goes with it, Linux's parent-death signal), and the batch
+    # itself is the only reader of the pipe the row goes through
+    signals.die_with_parent()
+    signals.watch_pipe(conn.fileno())
     row = run_one(job, attempt=attempt, test_kill=test_kill)
     conn.send(row)
     conn.close()

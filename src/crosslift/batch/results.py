@@ -17,9 +17,10 @@ from crosslift.io.atomic import atomic_write
 
 __all__ = ["ROW_FIELDS", "STATUSES", "ResultsFile", "new_row", "one_line"]
 
+# "skipped": how an earlier version recorded a mesh kept by --resume (now "ok" with "resumed")
 STATUSES = ("ok", "failed", "timeout", "skipped")
 ROW_FIELDS = ("name", "input", "content_hash", "options_hash", "status", "error", "quads", "sj_mean",
-              "iv_pct", "seconds", "peak_rss_mb", "attempts", "source", "out", "host", "pid", "finished")
+              "iv_pct", "seconds", "peak_rss_mb", "attempts", "source", "out", "host", "pid", "finished", "resumed")
 
 
 def one_line(text, limit: int = 400) -> str:
@@ -32,7 +33,7 @@ def new_row(job) -> dict:
     """The row of ``job`` before it runs (status ``failed`` until the worker says otherwise)."""
     row = dict.fromkeys(ROW_FIELDS)
     row.update(name=job.name, input=job.input, content_hash=job.content_hash, options_hash=job.options_hash,
-               status="failed", source=job.source, out=job.name, attempts=1)
+               status="failed", source=job.source, out=job.name, attempts=1, resumed=False)
     return row
 
 

@@ -4,6 +4,11 @@ comes, the summary at the end.
 Ctrl-C once: no new mesh starts, the running ones finish and are recorded; Ctrl-C again: the
 running ones are stopped at once. Either way every finished row is already in
 ``results.jsonl`` and ``--resume`` goes on from there.
+
+The batch holds ``OUT/.crosslift.lock`` from its first write to its end
+(:class:`crosslift.io.outdir.FolderLock`): a second batch into the same OUT is refused in one
+line rather than replacing the first's rows. A mesh a resume keeps is recorded ``ok`` with
+``resumed: true`` (its metrics as they were).
 """
 
 from __future__ import annotations
@@ -21,6 +26,7 @@ from crosslift.batch.ray_backend import run_ray
 from crosslift.batch.results import ResultsFile
 from crosslift.batch.summary import summary_lines, write_summary_html
 from crosslift.errors import CrossLiftError
+from crosslift.io.outdir import FolderLock
 
 __all__ = ["BatchOutcome", "run_batch", "resumable"]
 
@@ -38,8 +44,8 @@ class BatchOutcome:
 
 
 def resumable(row: dict | None, job, out_dir: str) -> bool:
-    """Whether a previous ``row`` may stand for ``job``: ``ok`` (or kept before), the same
-    options, the same file content, and its quad mesh still there."""
+    """Whether a previous ``row`` may stand for ``job``: ``ok`` (``skipped``: kept by a resume of
+    an earlier version), the same options, the same file content, and its quad mesh still there."""
     if not row or row.get("status") not in ("ok", "skipped") or row.get("options_hash") != job.options_hash:
         return False
     quads = "quads." + getattr(job.args, "quad_format", "obj")
@@ -99,28 +105,40 @@ def run_batch(jobs, out_dir, n_jobs: int | None = None, ray: str | None = None, 
         A Ray cluster address, or ``"local"``; None runs local processes.
     resume : bool
         Keep the rows of ``results.jsonl`` that are ``ok`` with the same content and options
-        hash (they come back as ``skipped``); without it the file starts anew.
+        hash (they come back ``ok`` with ``resumed: true``); without it the file starts anew.
     retries : int
         Runs again of a mesh whose worker died (crash, out-of-memory kill, lost node).
     """
     stream = stream or sys.stderr
-    os.makedirs(out_dir, exist_ok=True)
-    results = ResultsFile(os.path.join(out_dir, RESULTS))
+    with FolderLock(out_dir):
+        return _run_held(jobs, out_dir, n_jobs, ray, resume, retries, task_memory_gb, prior_actors, quiet,
+                         json_lines, stream, title)
+
+
+def _kept_rows(results: ResultsFile, jobs, out_dir: str, resume: bool):
+    """``(rows kept, jobs to run, name -> row)``: with ``resume``, the rows of meshes not in this
+    batch and those a resume keeps (``ok``, ``resumed``); without, none."""
+    if not resume:
+        return [], list(jobs), {}
     names = {(j.name, j.input) for j in jobs}
-    kept, todo, rows_by_name = [], [], {}
-    if resume:
-        latest = {}
-        for r in results.read():
-            latest[(r.get("name"), r.get("input"))] = r
-        kept = [r for k, r in latest.items() if k not in names]  # rows of meshes not in this batch stay
-        for job in jobs:
-            prev = latest.get((job.name, job.input))
-            if resumable(prev, job, out_dir):
-                rows_by_name[job.name] = dict(prev, status="skipped")
-            else:
-                todo.append(job)
-    else:
-        todo = list(jobs)
+    latest, todo, rows_by_name = {}, [], {}
+    for r in results.read():
+        latest[(r.get("name"), r.get("input"))] = r
+    kept = [r for k, r in latest.items() if k not in names]  # rows of meshes not in this batch stay
+    for job in jobs:
+        prev = latest.get((job.name, job.input))
+        if resumable(prev, job, out_dir):
+            # finished before: ok as it was (a filter on ok keeps it), marked as not run again
+            rows_by_name[job.name] = dict(prev, status="ok", resumed=True)
+        else:
+            todo.append(job)
+    return kept, todo, rows_by_name
+
+
+def _run_held(jobs, out_dir, n_jobs, ray, resume, retries, task_memory_gb, prior_actors, quiet, json_lines,
+              stream, title) -> BatchOutcome:
+    results = ResultsFile(os.path.join(out_dir, RESULTS))
+    kept, todo, rows_by_name = _kept_rows(results, jobs, out_dir, resume)
     results.reset(kept + list(rows_by_name.values()))
     bar = BatchBar(len(todo), quiet=quiet, json_lines=json_lines, stream=stream)
     if rows_by_name:

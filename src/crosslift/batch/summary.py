@@ -54,7 +54,7 @@ def summary_table(rows) -> str:
     """The terminal summary: one line per mesh (failures only past MAX_TABLE_ROWS), then totals."""
     shown = rows if len(rows) <= MAX_TABLE_ROWS else [r for r in rows if r.get("status") in ("failed", "timeout")]
     head = ("name", "status", "quads", "SJ mean", "IV %", "s", "RSS MB", "error")
-    body = [(str(r.get("name")), str(r.get("status")), _fmt(r.get("quads"), "d"), _fmt(r.get("sj_mean"), ".4f"),
+    body = [(str(r.get("name")), str(r.get("status")) + (" (resumed)" if r.get("resumed") else ""), _fmt(r.get("quads"), "d"), _fmt(r.get("sj_mean"), ".4f"),
              _fmt(r.get("iv_pct"), ".2f"), _fmt(r.get("seconds"), ".1f"), _fmt(r.get("peak_rss_mb"), ".0f"),
              (r.get("error") or "")[:100]) for r in shown]
     widths = [max([len(head[i])] + [len(b[i]) for b in body]) for i in range(len(head) - 1)]
