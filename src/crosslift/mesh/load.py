@@ -82,7 +82,21 @@ def _material_file(path: str, mtllib: str) -> str | None:
     elif mtl is None:
         warnings.warn(f"material file {mtllib} of {path} is not read ({why}: only a file inside the mesh's "
                       "folder is); the mesh is read without its materials' texture", UserWarning)
+    elif not _readable(mtl):
+        # as for a missing one: the geometry does not need it (the texture prior says so itself)
+        warnings.warn(f"material file {mtl} cannot be read (no permission or not a readable file); the mesh is "
+                      "read without its texture", UserWarning)
+        return None
     return mtl
+
+
+def _readable(path: str) -> bool:
+    try:
+        with open(path, "rb") as fh:
+            fh.read(1)
+    except OSError:
+        return False
+    return True
 
 
 def _obj_attributes(d, mtl: str | None) -> dict:
