@@ -91,8 +91,15 @@ def check() -> None:
 
 
 def delivered() -> None:
-    """The command line has reported the stop: nothing is pending any more."""
+    """The command line has reported the stop: nothing is pending any more, and the process ends
+    with the stop's exit code."""
     _STATE.pending = None
+    if sys.implementation.name == "cpython":
+        # CPython remembers a KeyboardInterrupt that crossed code run through PyRun_String (some
+        # extension modules import that way) and would end the process by SIGINT instead of its
+        # exit code; a PyRun_String that succeeds forgets it
+        with contextlib.suppress(Exception):
+            ctypes.pythonapi.PyRun_SimpleString(b"pass")
 
 
 def stop_line(exc: BaseException) -> tuple[str, int]:
