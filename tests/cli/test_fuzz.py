@@ -1,12 +1,14 @@
 """Fuzz test (issue 18): a few hundred malformed OBJ, PLY, OFF and STL files and images from a
 fixed seed, through the real command line in-process (and random material libraries, which
-carry only images from their own folder). Every case ends with exit 0 and a valid
+carry only images from their own folder, and runs killed at random moments of their writes,
+whose folders the next run takes over). Every case ends with exit 0 and a valid
 result or exactly one ``crosslift: error:`` line with a user error code, never a traceback or an
 internal error, and leaves no temporary file."""
 
 import io
 import os
 import random
+import signal
 import stat
 
 import numpy as np
@@ -14,6 +16,8 @@ import pytest
 from PIL import Image
 
 from crosslift.cli import main
+from crosslift.io.atomic import atomic_write
+from crosslift.io.outdir import LOCK, MANIFEST, OutputFolder
 
 SEED = 18
 N_MESH = 260
@@ -244,3 +248,54 @@ def test_fuzzed_material_libraries_carry_only_images_from_their_folder(tmp_path)
         text = (out / "q.mtl").read_text()
         assert "secret" not in text and "passwd" not in text and "notes" not in text and "gitconfig" not in text
     assert seen["copied"] > 20 and seen["skipped"] > 100, seen
+
+
+# runs killed at random moments of their writes: the next run takes the folder over ------------
+
+N_KILLS = 30
+NAMES = ["config.toml", "field.npz", "field.rosy", "quads.obj", "quads.png", "metrics.json", "report.html",
+         "views/front_depth.png", "views/left_normal.png", "guidance/front.png", "quads_texture.png"]
+
+
+def _killed_run(out, plan, kill_at):
+    """In a forked child: hold ``out`` (with --overwrite), do ``plan`` (names, each written whole
+    or left half-written) and be killed (SIGKILL) before step ``kill_at``."""
+    unfinished = []
+    with OutputFolder(out, overwrite=True, command="run"):
+        for i, (name, whole) in enumerate(plan):
+            if i == kill_at:
+                break
+            cm = atomic_write(out / name)
+            fh = cm.__enter__()
+            fh.write("x" * (i + 1))
+            if whole:
+                cm.__exit__(None, None, None)
+            else:
+                fh.flush()
+                unfinished.append(cm)  # a write the kill cuts short: its temporary file stays
+        os.kill(os.getpid(), signal.SIGKILL)
+
+
+def test_fuzzed_kills_leave_folders_the_next_run_takes_over(tmp_path):
+    rng = random.Random(SEED)
+    for case in range(N_KILLS):
+        out = tmp_path / f"o{case}"
+        out.mkdir()
+        (out / "notes.txt").write_text("mine")  # the user's, kept by --overwrite
+        plan = [(rng.choice(NAMES), rng.random() < 0.7) for _ in range(rng.randrange(1, 8))]
+        kill_at = rng.randrange(len(plan) + 1)
+        for _ in range(rng.randrange(2)):  # killed once or twice in a row
+            pid = os.fork()
+            if pid == 0:
+                try:
+                    _killed_run(out, plan, kill_at)
+                finally:
+                    os._exit(1)
+            _, status = os.waitpid(pid, 0)
+            assert os.WIFSIGNALED(status), (case, plan, kill_at)
+        with OutputFolder(out, overwrite=True, command="run"):
+            left = sorted(os.path.relpath(os.path.join(d, n), out) for d, _, names in os.walk(out) for n in names)
+            # only the user's file, the caches a run reuses, and the run's own two
+            assert all(f in ("notes.txt", LOCK, MANIFEST) or f.startswith("guidance/") and not f.endswith(".tmp")
+                       for f in left), (case, plan, kill_at, left)
+        assert (out / "notes.txt").read_text() == "mine" and not (out / LOCK).exists()
