@@ -9,13 +9,20 @@ import sys
 from crosslift import signals
 
 
+def _command_line():
+    try:
+        from crosslift.cli import main as cli_main
+    except Exception:
+        signals.check()  # a stop that broke an import on its way (a library's own handler) is the stop
+        raise
+    return cli_main()
+
+
 def main() -> int:
     """Run the command line of ``sys.argv`` and return its exit code."""
     signals.install()
     try:
-        from crosslift.cli import main as cli_main
-
-        return cli_main()
+        return _command_line()
     except KeyboardInterrupt as exc:
         line, code = signals.stop_line(exc)
         signals.delivered()

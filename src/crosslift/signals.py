@@ -102,13 +102,14 @@ def delivered() -> None:
             ctypes.pythonapi.PyRun_SimpleString(b"pass")
 
 
+_WHAT = {KeyboardInterrupt: "interrupted", Terminated: "terminated (SIGTERM)", Hangup: "hung up (SIGHUP)"}
+
+
 def stop_line(exc: BaseException) -> tuple[str, int]:
-    """The one line and the exit code of a stop (a ``KeyboardInterrupt`` or a subclass)."""
-    if isinstance(exc, Hangup):
-        return "crosslift: hung up (SIGHUP); no partial output files were left", 129
-    if isinstance(exc, Terminated):
-        return "crosslift: terminated (SIGTERM); no partial output files were left", 143
-    return "crosslift: interrupted; no partial output files were left", 130
+    """The one line and the exit code (:data:`EXIT_CODES`) of a stop: a ``KeyboardInterrupt``
+    or a subclass."""
+    kind = next((k for k in (Hangup, Terminated) if isinstance(exc, k)), KeyboardInterrupt)
+    return f"crosslift: {_WHAT[kind]}; no partial output files were left", EXIT_CODES[kind]
 
 
 def _mask(how) -> None:

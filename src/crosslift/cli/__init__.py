@@ -114,14 +114,24 @@ def main(argv=None) -> int:
     folder's manifest written, its lock released) and end with one line: exit 130, 143, 129."""
     with signals.stop_on_signals():
         try:
-            code = _main(list(sys.argv[1:] if argv is None else argv))
-            signals.check()  # a stop whose exception was swallowed on the way is no success
-            return code
+            return _main_stopped(list(sys.argv[1:] if argv is None else argv))
         except KeyboardInterrupt as exc:
             line, code = signals.stop_line(exc)
             signals.delivered()
             print(line, file=sys.stderr)
             return code
+
+
+def _main_stopped(argv: list) -> int:
+    """:func:`_main`, where a stop signal received is the outcome: one whose exception was
+    swallowed on the way is no success, and an error it caused (an import it broke) is the stop."""
+    try:
+        code = _main(argv)
+    except Exception:
+        signals.check()
+        raise
+    signals.check()
+    return code
 
 
 def _main(argv: list) -> int:
@@ -168,10 +178,12 @@ def _run_command(args, debug: bool) -> int:
             raise
         return _fail("out of memory; use a smaller --resolution, fewer views or a coarser --scale / --quads", 2)
     except OSError as exc:
+        signals.check()  # an error a stop signal caused on its way out is the stop
         if debug:
             raise
         return _fail(os_error_message(exc), 2)
     except Exception as exc:  # noqa: BLE001 - the one place that turns bugs into one line
+        signals.check()
         if debug:
             raise
         print(f"crosslift: internal error: {type(exc).__name__}: {exc} (run with --debug for the traceback)",
