@@ -23,7 +23,7 @@ from crosslift.cli import build_parser, main
 from crosslift.cli.batch_cmd import base_run_args
 from crosslift.errors import InputError, Terminated
 from crosslift.io.atomic import atomic_write
-from crosslift.io.outdir import LOCK, MANIFEST, FolderLock, OutputFolder, listed_files
+from crosslift.io.outdir import LOCK, MANIFEST, BesideOutput, FolderLock, OutputFolder, listed_files
 
 FAST = ["--prior", "smooth", "--resolution", "32", "--picture-resolution", "32", "--quiet"]
 
@@ -105,6 +105,25 @@ def test_a_run_killed_at_any_step_leaves_a_folder_the_next_run_takes_over(tmp_pa
     with OutputFolder(out, command="run"):  # no --overwrite: the folder is crosslift's
         assert files_under(out) == [LOCK, MANIFEST]
     assert files_under(out) == [MANIFEST] and json.loads((out / MANIFEST).read_text())["status"] == "complete"
+
+
+def test_a_killed_quad_beside_the_users_files_leaves_files_the_next_may_replace(tmp_path):
+    (tmp_path / "notes.txt").write_text("mine")
+    side = {"q.png", "q.mtl"}
+    pid = os.fork()
+    if pid == 0:
+        try:
+            with BesideOutput(tmp_path / "q.obj", side):
+                write_rosy(tmp_path / "q.png")
+                _begin(tmp_path / "q.mtl")
+                os.kill(os.getpid(), signal.SIGKILL)
+        finally:
+            os._exit(1)
+    os.waitpid(pid, 0)
+    with BesideOutput(tmp_path / "q.obj", side):  # q.png is crosslift's: not refused
+        assert sorted(os.listdir(tmp_path)) == [MANIFEST, "notes.txt", "q.png"]  # the half-written q.mtl went
+        write_rosy(tmp_path / "q.png")
+    assert (tmp_path / "notes.txt").read_text() == "mine"
 
 
 def test_a_users_file_is_still_refused_after_a_killed_run(tmp_path):

@@ -439,9 +439,11 @@ class BesideOutput:
 
     A side file may replace only a file that a crosslift command wrote (``DIR/manifest.json``
     lists it); any other file of a side file's name is refused before anything is written, and
-    every file there that crosslift did not write is guarded for the command's writes. On the
-    way out the files the command wrote join the folder's manifest (one is made when there is
-    none; another tool's ``manifest.json`` is left alone).
+    every file there that crosslift did not write is guarded for the command's writes. Each file
+    the command writes joins the folder's manifest before it is written (one is made when there
+    is none; another tool's ``manifest.json`` is left alone), so a command killed half-way
+    leaves files the next one may replace; the temporary files such a command left of
+    crosslift's files are removed on the way in.
 
     Parameters
     ----------
@@ -460,11 +462,14 @@ class BesideOutput:
         self.command = command
         self.foreign: set[str] = set()
         self._before: dict = {}
+        self._listed: set[str] = set()
 
     def __enter__(self):
-        self._before = _top_files(self.folder)
         listed = listed_files(self.folder) or set()
         named = os.path.basename(self.output)
+        self._listed = listed | {named}
+        self._remove_killed_temps()
+        self._before = _top_files(self.folder)
         self.foreign = {n for n in self._before if n not in listed and n != named}
         clash = sorted(self.foreign & self.side_names)
         if clash:
@@ -472,13 +477,33 @@ class BesideOutput:
                              f"the pictures and material beside {self.output} would replace it: move it away or "
                              "choose another -o name")
         guard(os.path.join(self.folder, n) for n in self.foreign)
+        on_write(self._claim)
         return self
+
+    def _remove_killed_temps(self):
+        for name in _top_files(self.folder):
+            target = temp_target(name)
+            if target is not None and (target in self._listed or target == MANIFEST):
+                with contextlib.suppress(OSError):
+                    os.unlink(os.path.join(self.folder, name))
+
+    def _claim(self, path) -> None:
+        """Record a file of the command in the manifest before it is written (an atomic write's hook)."""
+        path = os.path.abspath(os.fspath(path))
+        name = os.path.basename(path)
+        if (name in self._listed or name == MANIFEST or name not in self.side_names
+                or os.path.realpath(os.path.dirname(path)) != os.path.realpath(self.folder)):
+            return
+        self._listed.add(name)
+        with contextlib.suppress(OSError):
+            self._record([name])
 
     def _written(self) -> list[str]:
         now = _top_files(self.folder)
         return sorted(n for n, st in now.items() if n not in self.foreign and self._before.get(n) != st)
 
     def __exit__(self, exc_type, exc, tb):
+        off_write(self._claim)
         unguard(os.path.join(self.folder, n) for n in self.foreign)
         with contextlib.suppress(OSError):
             self._record(self._written())
