@@ -24,10 +24,7 @@ def main() -> int:
     try:
         return _command_line()
     except KeyboardInterrupt as exc:
-        line, code = signals.stop_line(exc)
-        signals.delivered()
-        print(line, file=sys.stderr)
-        return code
+        return signals.report(exc)
 
 
 if __name__ == "__main__":

@@ -29,7 +29,7 @@ import time
 from crosslift.errors import Hangup, Terminated
 
 __all__ = ["EXIT_CODES", "STOP_SIGNALS", "stop_on_signals", "install", "check", "delivered", "deferred",
-           "child_signals", "die_with_parent", "watch_pipe", "stop_line", "ChildStopped"]
+           "child_signals", "die_with_parent", "watch_pipe", "stop_line", "report", "ChildStopped"]
 
 STOP_SIGNALS = tuple(s for s in (signal.SIGINT, signal.SIGTERM, getattr(signal, "SIGHUP", None)) if s is not None)
 # the shell's convention: 128 + the signal's number
@@ -103,6 +103,16 @@ def delivered() -> None:
 
 
 _WHAT = {KeyboardInterrupt: "interrupted", Terminated: "terminated (SIGTERM)", Hangup: "hung up (SIGHUP)"}
+
+
+def report(exc: BaseException) -> int:
+    """Say the stop's one line on stderr (a terminal that hung up takes nothing: never an error)
+    and return its exit code; nothing is pending any more (:func:`delivered`)."""
+    line, code = stop_line(exc)
+    delivered()
+    with contextlib.suppress(OSError, ValueError):
+        print(line, file=sys.stderr, flush=True)
+    return code
 
 
 def stop_line(exc: BaseException) -> tuple[str, int]:

@@ -116,10 +116,7 @@ def main(argv=None) -> int:
         try:
             return _main_stopped(list(sys.argv[1:] if argv is None else argv))
         except KeyboardInterrupt as exc:
-            line, code = signals.stop_line(exc)
-            signals.delivered()
-            print(line, file=sys.stderr)
-            return code
+            return signals.report(exc)
 
 
 def _main_stopped(argv: list) -> int:
