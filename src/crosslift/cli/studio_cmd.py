@@ -19,6 +19,7 @@ import signal
 import sys
 import threading
 
+from crosslift import signals
 from crosslift.cli.common import job_kwargs, prior_options, used_config
 from crosslift.cli.options import add_field_options, add_quad_options, field_options, quad_options
 from crosslift.errors import InputError
@@ -143,7 +144,7 @@ def run(args) -> int:
     try:
         server.serve_forever(poll_interval=0.25)
     except KeyboardInterrupt:
-        pass
+        signals.delivered()  # Ctrl-C is how the studio is meant to stop: exit 0, not 130
     finally:
         signal.signal(signal.SIGTERM, old)
         session.close()
