@@ -12,7 +12,9 @@
   machinery nor the child sees them half-way; a forked child calls :func:`child_signals` and
   :func:`die_with_parent` first.
 * :func:`watch_pipe` ends a process whose parent (the reader of a pipe it writes) is gone, for a
-  child that is not its parent's own (the batch's workers are forked by a fork server).
+  child that is not its parent's own (the batch's workers are forked by a fork server);
+  :func:`watch_process` one whose driver on the same machine is gone (a Ray worker, whose
+  parent is Ray's own).
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ import time
 from crosslift.errors import Hangup, Terminated
 
 __all__ = ["EXIT_CODES", "STOP_SIGNALS", "stop_on_signals", "install", "check", "delivered", "deferred",
-           "child_signals", "die_with_parent", "watch_pipe", "stop_line", "report", "ChildStopped"]
+           "child_signals", "die_with_parent", "watch_pipe", "watch_process", "stop_line", "report", "ChildStopped"]
 
 STOP_SIGNALS = tuple(s for s in (signal.SIGINT, signal.SIGTERM, getattr(signal, "SIGHUP", None)) if s is not None)
 # the shell's convention: 128 + the signal's number
@@ -202,3 +204,40 @@ def watch_pipe(fd: int) -> None:
     its reader, the process that waits for this one's result, is gone."""
     if hasattr(select, "poll"):
         threading.Thread(target=_watch, args=(fd,), daemon=True, name="crosslift-pipe-watch").start()
+
+
+_WATCHED: set[int] = set()
+
+
+def _alive(pid: int) -> bool:
+    """Whether the process ``pid`` runs (a zombie, dead but not yet reaped, does not)."""
+    try:
+        with open(f"/proc/{pid}/stat", encoding="ascii", errors="replace") as fh:
+            return fh.read().rsplit(")", 1)[-1].split()[:1] != ["Z"]
+    except FileNotFoundError:
+        return False
+    except OSError:
+        pass
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _watch_process(pid: int) -> None:
+    while _alive(pid):
+        time.sleep(0.25)
+    os.kill(os.getpid(), signal.SIGKILL)
+
+
+def watch_process(pid: int) -> None:
+    """End this process (SIGKILL) within a quarter of a second of the end of the process ``pid``
+    on this machine, however it ends (one watch per ``pid``: a worker that runs many tasks of
+    the same driver starts one)."""
+    if pid in _WATCHED:
+        return
+    _WATCHED.add(pid)
+    threading.Thread(target=_watch_process, args=(pid,), daemon=True, name="crosslift-driver-watch").start()

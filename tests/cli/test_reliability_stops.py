@@ -270,6 +270,24 @@ def test_a_forked_child_ends_with_its_parent_and_says_nothing(how):
     assert proc.stderr == "", proc.stderr  # no traceback from the child, stopped or orphaned
 
 
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_a_ray_task_ends_with_its_driver_on_the_same_machine():
+    driver = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    pid = os.fork()
+    if pid == 0:  # the task: watches the driver, whose parent here is the test (a zombie once killed)
+        try:
+            signals.watch_process(driver.pid)
+            time.sleep(30)
+        finally:
+            os._exit(0)
+    time.sleep(0.3)
+    driver.kill()
+    t0 = time.monotonic()
+    _, status = os.waitpid(pid, 0)
+    driver.wait()
+    assert os.WIFSIGNALED(status) and os.WTERMSIG(status) == signal.SIGKILL and time.monotonic() - t0 < 3
+
+
 # the material library ---------------------------------------------------------------------------
 
 

@@ -14,8 +14,10 @@ from __future__ import annotations
 import json
 import logging
 import os
+import socket
 import time
 
+from crosslift import signals
 from crosslift.batch.local import died_row, timeout_row
 from crosslift.batch.worker import remove_partial_files, run_one, test_kill_names
 from crosslift.cli.common import prior_options
@@ -73,7 +75,11 @@ def _started(job) -> float | None:
         return None
 
 
-def _task(job, actor, test_kill: str = ""):
+def _task(job, actor, test_kill: str = "", driver=None):
+    if driver is not None and driver[0] == socket.gethostname():
+        # the batch killed in any way (kill -9 included) takes this task with it; on another
+        # machine Ray ends the tasks of a driver that is gone
+        signals.watch_process(driver[1])
     # Ray does not tell a task which attempt it is: a counter file in the mesh's folder does
     # (the driver removes it before submitting)
     os.makedirs(job.args.out, exist_ok=True)
@@ -168,6 +174,7 @@ def _run(ray, jobs, on_row, stop, n_jobs, retries, task_memory_gb, prior_actors,
     task = ray.remote(_task).options(num_cpus=1, memory=int(task_memory_gb * 2**30), max_retries=retries,
                                      retry_exceptions=False)
     kill = test_kill_names()
+    driver = (socket.gethostname(), os.getpid())
     queue = list(reversed(jobs))
     inflight: dict = {}  # ObjectRef -> (job, submitted at)
     turn: dict = {}
@@ -192,7 +199,7 @@ def _run(ray, jobs, on_row, stop, n_jobs, retries, task_memory_gb, prior_actors,
                     os.unlink(os.path.join(job.args.out, _ATTEMPTS))
                 except OSError:
                     pass
-                inflight[task.remote(job, actor, kill)] = (job, time.monotonic())
+                inflight[task.remote(job, actor, kill, driver)] = (job, time.monotonic())
             if not inflight:
                 break
             done, _ = ray.wait(list(inflight), num_returns=1, timeout=0.25)
