@@ -11,9 +11,11 @@ import tomllib
 
 from crosslift.errors import CrossLiftError, DependencyError, InputError
 from crosslift.io.atomic import atomic_write
-from crosslift.redact import NOT_SAVED, is_secret
+from crosslift.redact import NOT_SAVED, holds_secret, is_secret
 
-__all__ = ["load_config", "write_toml"]
+__all__ = ["load_config", "write_toml", "secret_lines", "recorded_options", "UNKNOWN"]
+
+UNKNOWN = "<not an option of the prior, not saved>"
 
 
 def load_config(path) -> dict:
@@ -61,38 +63,74 @@ def _toml_value(v) -> str:
     return json.dumps(str(v))  # a JSON string is a valid TOML basic string
 
 
-def secret_lines(options: dict) -> tuple[dict, list[str]]:
+def _not_saved(name, value, known_items) -> str | None:
+    """Why the option (or ``prior_option`` item) ``name = value`` is not written, or None."""
+    if is_secret(name):
+        return NOT_SAVED
+    if holds_secret(value):
+        return "<holds a credential, not saved>"
+    if known_items is not None and name not in known_items:
+        return UNKNOWN
+    return None
+
+
+def _kept_items(v, notes: list, known_items) -> list:
+    """The ``KEY=VALUE`` items of a list option that may be written; a note for each other one."""
+    items = []
+    for item in v:
+        name, sep, value = str(item).partition("=")
+        name = name.strip().replace("-", "_")
+        why = _not_saved(name, value, known_items) if sep else (
+            "<holds a credential, not saved>" if holds_secret(item) else None)
+        if why is None:
+            items.append(item)
+        else:
+            notes.append(f'# {name} = "{why}"')
+    return items
+
+
+def recorded_options(options: dict, known_items) -> dict:
+    """``options`` as a run records them (the report's parameters): a ``prior_option`` item
+    whose name is not in ``known_items`` (the prior's option names) loses its value."""
+    items = options.get("prior_option")
+    if known_items is None or not isinstance(items, (list, tuple)):
+        return options
+    kept = []
+    for item in items:
+        name, sep, _ = str(item).partition("=")
+        unknown = sep and name.strip().replace("-", "_") not in known_items
+        kept.append(f"{name.strip()}={UNKNOWN}" if unknown else item)
+    return dict(options, prior_option=kept)
+
+
+def secret_lines(options: dict, known_items=None) -> tuple[dict, list[str]]:
     """``options`` without its secrets, and one comment line per secret saying where it came from.
 
-    A secret is an option named like a credential (:func:`crosslift.redact.is_secret`), at the
-    top level or as a ``KEY=VALUE`` item of ``prior_option``. The comments keep the file usable
-    with ``--config``: the key is then taken from the environment (or given again)."""
+    A secret is an option named like a credential (:func:`crosslift.redact.is_secret`) or whose
+    value holds one (:func:`crosslift.redact.holds_secret`: a URL with ``user:password@``), at the
+    top level or as a ``KEY=VALUE`` item of a list option (``prior_option``). With
+    ``known_items`` (the prior's option names), an item of another name is not written either.
+    The comments keep the file usable with ``--config``: the key is then taken from the
+    environment (or given again)."""
     kept, notes = {}, []
     for k, v in options.items():
-        if is_secret(k):
-            if v is not None:
-                notes.append(f'# {k.replace("-", "_")} = "{NOT_SAVED}"')
+        if v is not None and (is_secret(k) or holds_secret(v)):
+            notes.append(f'# {k.replace("-", "_")} = "{_not_saved(k, v, None)}"')
             continue
         if isinstance(v, (list, tuple)):
-            items = []
-            for item in v:
-                name, sep, _ = str(item).partition("=")
-                if sep and is_secret(name):
-                    notes.append(f'# {name.strip().replace("-", "_")} = "{NOT_SAVED}"')
-                else:
-                    items.append(item)
-            v = items
+            v = _kept_items(v, notes, known_items if k == "prior_option" else None)
         kept[k] = v
     return kept, notes
 
 
-def write_toml(path, options: dict) -> None:
-    """Write flat ``options`` as TOML (None values are left out: they mean 'default'). Secrets
-    are never written: a comment says where each came from instead (:func:`secret_lines`)."""
-    options, notes = secret_lines(options)
+def write_toml(path, options: dict, known_items=None) -> None:
+    """Write flat ``options`` as TOML (None values are left out: they mean 'default'). Secrets,
+    and with ``known_items`` (the prior's option names) any ``prior_option`` item of another
+    name, are never written: a comment says so instead (:func:`secret_lines`)."""
+    options, notes = secret_lines(options, known_items)
     lines = ["# crosslift configuration used for this run; repeat it with --config"]
     if notes:
-        lines.append("# secrets are not saved; give them again or through the environment:")
+        lines.append("# secrets (and unknown prior options) are not saved; give them again or through the environment:")
         lines.extend(notes)
     for k in sorted(options):
         v = options[k]

@@ -39,8 +39,9 @@ def run_job(args, progress, prior=None):
     ``prior`` (a :class:`crosslift.priors.base.Prior`) replaces the one the flags name, e.g. a
     stand-in that asks a model loaded elsewhere (``crosslift batch --ray``); the flags are still
     checked."""
-    from crosslift.config import write_toml
+    from crosslift.config import recorded_options, write_toml
     from crosslift.pipeline import run as run_pipeline
+    from crosslift.priors.base import prior_option_names
 
     if not args.out:
         from crosslift.errors import MeshError
@@ -50,15 +51,23 @@ def run_job(args, progress, prior=None):
             raise MeshError(f"mesh file not found: {args.mesh}; check the path")
         args.out = default_out(args.mesh)
     kwargs = job_kwargs(args)
-    if prior is not None:
-        kwargs["prior"] = prior
+    kwargs["prior"] = prior if prior is not None else checked_prior(args.prior, kwargs["prior_options"])
     qopts = quad_options(args)
-    config = used_config(args)
+    known = prior_option_names(args.prior)
+    config = recorded_options(used_config(args), known)
     with output_folder(args, "run"):
-        write_toml(os.path.join(args.out, "config.toml"), config)
+        write_toml(os.path.join(args.out, "config.toml"), config, known_items=known)
         return run_pipeline(args.mesh, out_dir=args.out, progress=progress, quad=not args.no_quads,
                             quad_options=qopts, config=config, quad_format=getattr(args, "quad_format", "obj"),
                             **kwargs)
+
+
+def checked_prior(name: str, options: dict):
+    """The prior ``name`` built with its ``options`` (the name itself for a geometric prior):
+    the prior checks its options before anything of the run is written (config.toml)."""
+    from crosslift.priors.base import GEOMETRIC, get_prior
+
+    return name if name in GEOMETRIC else get_prior(name, **options)
 
 
 def summary_lines(res) -> list[tuple[bool, str]]:

@@ -43,6 +43,14 @@ class Prior:
     def guidance(self, views: list[ViewInputs], out_dir: str | None = None) -> Guidance:
         raise NotImplementedError
 
+    @classmethod
+    def option_names(cls) -> tuple[str, ...] | None:
+        """The names of the options the prior takes (None: any name)."""
+        params = inspect.signature(cls.__init__).parameters
+        if any(p.kind is p.VAR_KEYWORD for p in params.values()):
+            return None
+        return tuple(k for k in params if k != "self")
+
 
 _REGISTRY: dict[str, type] = {}
 
@@ -78,8 +86,9 @@ def available_priors() -> list[str]:
     return list(GEOMETRIC) + list(_MODULES)
 
 
-def get_prior(name: str, **options) -> Prior:
-    """Build the prior ``name`` with its options; unknown names get an :class:`InputError`."""
+def prior_class(name: str) -> type:
+    """The class of the prior ``name`` (its module imported); unknown names get an
+    :class:`InputError`."""
     if name not in _REGISTRY:
         mod = _MODULES.get(name)
         if mod is None:
@@ -90,11 +99,23 @@ def get_prior(name: str, **options) -> Prior:
             if exc.name == mod:
                 raise InputError(f"prior '{name}' is not available in this version") from exc
             raise
-    cls = _REGISTRY[name]
+    return _REGISTRY[name]
 
-    params = inspect.signature(cls.__init__).parameters
-    if not any(p.kind is p.VAR_KEYWORD for p in params.values()):
-        accepted = [k for k in params if k != "self"]
+
+def prior_option_names(name: str) -> tuple[str, ...]:
+    """The option names the prior ``name`` takes; none for a geometric prior (computed from the
+    mesh alone, it takes no options)."""
+    if name in GEOMETRIC:
+        return ()
+    names = prior_class(name).option_names()
+    return () if names is None else names
+
+
+def get_prior(name: str, **options) -> Prior:
+    """Build the prior ``name`` with its options; unknown names get an :class:`InputError`."""
+    cls = prior_class(name)
+    accepted = cls.option_names()
+    if accepted is not None:
         unknown = sorted(set(options) - set(accepted))
         if unknown:
             raise InputError(f"prior '{name}' has no option {', '.join(unknown)}; "

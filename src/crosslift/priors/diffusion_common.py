@@ -184,8 +184,14 @@ class DiffusionPrior(GeneratedPrior):
         if self._pipeline is None:
             self.check_weights()
 
-    def _extra_options(self) -> tuple[str, ...]:
+    @classmethod
+    def _extra_options(cls) -> tuple[str, ...]:
         return ()
+
+    @classmethod
+    def option_names(cls) -> tuple[str, ...]:
+        """The names of the options the prior takes."""
+        return cls._OPTIONS + cls._extra_options()
 
     def _base_defaults(self) -> dict:
 

@@ -48,7 +48,8 @@ class FluxPrior(DiffusionPrior):
     defaults = dict(steps=28, guidance_scale=3.5, conditioning_scale=0.5, resolution=1024,
                     max_sequence_length=512)
 
-    def _extra_options(self) -> tuple[str, ...]:
+    @classmethod
+    def _extra_options(cls) -> tuple[str, ...]:
         return ("max_sequence_length",)
 
     def _load(self, dtype):

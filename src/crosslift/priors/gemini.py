@@ -60,7 +60,8 @@ class GeminiPrior(ImageAPIPrior):
             options["prompt"] = GRID_PROMPT
         super().__init__(**options)
 
-    def _extra_options(self) -> tuple[str, ...]:
+    @classmethod
+    def _extra_options(cls) -> tuple[str, ...]:
         return ("grid",)
 
     def _extra_defaults(self) -> dict:

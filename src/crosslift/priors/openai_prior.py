@@ -47,7 +47,8 @@ class OpenAIPrior(ImageAPIPrior):
         if q is not None and q not in ("low", "medium", "high", "auto"):
             raise InputError(f"prior option quality must be low, medium, high or auto, got {q!r}")
 
-    def _extra_options(self) -> tuple[str, ...]:
+    @classmethod
+    def _extra_options(cls) -> tuple[str, ...]:
         return ("quality",)
 
     def _extra_defaults(self) -> dict:

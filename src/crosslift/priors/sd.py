@@ -77,7 +77,8 @@ class StableDiffusionPrior(DiffusionPrior):
         super().__init__(**{k: v for k, v in options.items() if k != "xl"})
         self.options["xl"] = self.xl
 
-    def _extra_options(self) -> tuple[str, ...]:
+    @classmethod
+    def _extra_options(cls) -> tuple[str, ...]:
         return ("negative_prompt", "xl")
 
     def _load(self, dtype):

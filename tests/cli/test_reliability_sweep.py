@@ -1,0 +1,95 @@
+"""Reliability, second sweep: secrets under other names, special files, bounded reads, one-line
+errors where an internal error or a hang was (hangs are bounded by small limits and timeouts)."""
+
+import json
+import os
+
+import pytest
+from quad.helpers import icosphere
+
+from crosslift.cli import main
+from crosslift.config import secret_lines, write_toml
+from crosslift.redact import holds_secret, is_secret, redact_options, redact_text
+
+FAST = ["--resolution", "32", "--picture-resolution", "32", "--quiet"]
+
+
+def write_obj(path, V, F):
+    text = "".join(f"v {float(x)!r} {float(y)!r} {float(z)!r}\n" for x, y, z in V) + "".join(
+        f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in F)
+    path.write_bytes(text.encode())
+    return path
+
+
+@pytest.fixture
+def sphere(tmp_path):
+    V, F = icosphere(2)
+    return write_obj(tmp_path / "sphere.obj", V, F)
+
+
+def error_line(capsys):
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if ln.startswith("crosslift: error:")]
+    assert len(lines) == 1 and "Traceback" not in err and "internal error" not in err, err
+    return lines[0]
+
+
+def all_text(folder):
+    out = []
+    for d, _, names in os.walk(folder):
+        for n in names:
+            out.append(open(os.path.join(d, n), "rb").read().decode("latin-1"))
+    return "\n".join(out)
+
+
+# secrets under other names ---------------------------------------------------------------------
+
+
+def test_credential_names_by_pattern():
+    assert all(is_secret(n) for n in ("api_keys", "pwd", "db_pwd", "x-api-key", "authToken", "HF_TOKEN",
+                                      "client_secrets", "dbpassword", "passphrase"))
+    assert not any(is_secret(n) for n in ("keep_small", "monkey_patch", "author", "hotkey", "samples", "prompt"))
+
+
+def test_url_userinfo_and_known_keys_are_redacted_in_any_value():
+    text = "see https://alice:hunter2@example.com/v1 and sk-abcdefghijklmnopqrstuv"
+    assert holds_secret(text) and not holds_secret("https://example.com/v1")
+    red = redact_text(text)
+    assert "hunter2" not in red and "alice" not in red and "sk-abc" not in red and "example.com/v1" in red
+    opts = redact_options({"prompt": "x", "prior_option": ["base_url=https://u:pw@host"], "nested": {"u": text}})
+    assert "pw@" not in json.dumps(opts) and "hunter2" not in json.dumps(opts)
+
+
+def test_config_toml_keeps_no_credential_and_no_unknown_item(tmp_path):
+    opts = {"prior": "openai", "note": "https://bob:s3cr3t@h", "prior_option": [
+        "base_url=https://u:pw@host", "api_keys=K3Y", "pwd=hunter2", "nonsense=VALUE", "quality=high"]}
+    kept, notes = secret_lines(opts, known_items=("base_url", "quality"))
+    assert kept["prior_option"] == ["quality=high"] and "note" not in kept and len(notes) == 5
+    write_toml(tmp_path / "c.toml", opts, known_items=("base_url", "quality"))
+    text = (tmp_path / "c.toml").read_text()
+    for secret in ("pw@", "K3Y", "hunter2", "VALUE", "s3cr3t"):
+        assert secret not in text
+    assert '"quality=high"' in text
+
+
+def test_run_saves_no_credential_under_another_name(tmp_path, sphere, capsys):
+    out = tmp_path / "o"
+    rc = main(["run", str(sphere), "-o", str(out), "--prior", "smooth", "--no-quads", *FAST,
+               "--prior-option", "pwd=hunter2", "--prior-option", "api_keys=K3Y42",
+               "--prior-option", "base_url=https://u:pa55@host", "--prior-option", "foo=UNKNOWNVAL"])
+    assert rc == 0, capsys.readouterr().err
+    text = all_text(out)
+    for secret in ("hunter2", "K3Y42", "pa55", "UNKNOWNVAL"):
+        assert secret not in text
+    assert 'pwd = "<from command line, not saved>"' in (out / "config.toml").read_text()
+
+
+def test_prior_options_are_checked_before_config_toml(tmp_path, sphere, capsys):
+    out = tmp_path / "o"
+    (tmp_path / "imgs").mkdir()
+    rc = main(["run", str(sphere), "-o", str(out), "--prior", "images", "--images", str(tmp_path / "imgs"),
+               "--prior-option", "api_keys=K3Y42", *FAST])
+    assert rc == 2
+    line = error_line(capsys)
+    assert "no option api_keys" in line and "K3Y42" not in line
+    assert not (out / "config.toml").exists()
