@@ -93,3 +93,23 @@ def test_prior_options_are_checked_before_config_toml(tmp_path, sphere, capsys):
     line = error_line(capsys)
     assert "no option api_keys" in line and "K3Y42" not in line
     assert not (out / "config.toml").exists()
+
+
+# internal errors turned into one line -----------------------------------------------------------
+
+
+def test_a_file_name_that_is_not_utf8_reaches_the_report(tmp_path, sphere, capsys):
+    name = os.fsdecode(b"sph\xffere.obj")
+    mesh = tmp_path / name
+    mesh.write_bytes(sphere.read_bytes())
+    out = tmp_path / os.fsdecode(b"o\xfe")
+    assert main(["run", str(mesh), "-o", str(out), "--prior", "smooth", "--quads", "60", *FAST]) == 0, \
+        capsys.readouterr().err
+    page = (out / "report.html").read_bytes().decode("utf-8")  # UTF-8, the byte as its escape
+    assert "sph\\udcffere" in page
+
+
+@pytest.mark.parametrize("scale", ["1e-300", "5e-324", "1e-30"])
+def test_a_scale_near_zero_is_fewer_than_one_quad(tmp_path, sphere, capsys, scale):
+    assert main(["run", str(sphere), "-o", str(tmp_path / "o"), "--prior", "smooth", "--scale", scale, *FAST]) == 2
+    assert "fewer than one quad" in error_line(capsys)

@@ -52,20 +52,22 @@ class ResultsFile:
         self.torn = 0  # lines that could not be read (a torn last line after a crash)
 
     def read(self) -> list[dict]:
-        """Every readable row, in file order (none when the file does not exist)."""
+        """Every readable row, in file order (none when the file does not exist). A line that
+        is not one JSON object in UTF-8 (torn by a crash, or a byte changed) is left out and
+        counted in :attr:`torn`: its mesh runs again."""
         rows = []
         self.torn = 0
         try:
-            fh = open(self.path, encoding="utf-8")
+            fh = open(self.path, "rb")
         except FileNotFoundError:
             return rows
         with fh:
-            for line in fh:
-                if not line.strip():
+            for raw in fh:
+                if not raw.strip():
                     continue
                 try:
-                    row = json.loads(line)
-                except json.JSONDecodeError:
+                    row = json.loads(raw.decode("utf-8"))
+                except (UnicodeDecodeError, json.JSONDecodeError):
                     self.torn += 1
                     continue
                 if isinstance(row, dict) and "name" in row and "status" in row:

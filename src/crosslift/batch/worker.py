@@ -4,6 +4,7 @@ Stage lines and any internal traceback go to ``OUT/<name>/batch.log``."""
 
 from __future__ import annotations
 
+import contextlib
 import os
 import resource
 import signal
@@ -15,6 +16,7 @@ from datetime import datetime, timezone
 
 from crosslift.batch.inputs import content_hash
 from crosslift.batch.results import new_row, one_line
+from crosslift.cli import memory_line, os_error_message
 from crosslift.cli.run_cmd import run_job
 from crosslift.errors import CrossLiftError, TimeLimitError
 from crosslift.progress import Progress
@@ -91,47 +93,92 @@ def _test_fault(job, names: str) -> None:
     os.kill(os.getpid(), signal.SIGKILL)
 
 
+def _failure(exc: BaseException, log, log_path: str) -> dict:
+    """The status and error of a mesh that raised ``exc``: the one line ``crosslift run`` prints
+    for it (an internal error's traceback goes to ``log``)."""
+    if isinstance(exc, TimeLimitError):
+        return dict(status="timeout", error=one_line(exc))
+    if isinstance(exc, CrossLiftError):
+        return dict(status="failed", error=one_line(exc))
+    if isinstance(exc, MemoryError):
+        return dict(status="failed", error=memory_line("batch"))
+    if isinstance(exc, OSError):
+        # a full disk, a folder without write permission: the same line as crosslift run
+        return dict(status="failed", error=one_line(os_error_message(exc)))
+    with contextlib.suppress(OSError):
+        traceback.print_exc(file=log)
+    return dict(status="failed", error=one_line(f"internal error: {type(exc).__name__}: {exc} "
+                                                f"(traceback in {log_path})"))
+
+
+def _run(job, prior, log, row: dict, test_kill: str) -> None:
+    """Run the mesh of ``job`` into ``row`` (its status, error and metrics)."""
+    _test_fault(job, test_kill)
+    row["content_hash"] = job.content_hash or content_hash(job.input)
+    res = run_job(job.args, Progress(stream=log), prior=prior)
+    m = res.metrics or {}
+    row.update(quads=m.get("quads"), sj_mean=m.get("sj_mean"), iv_pct=m.get("iv_pct"))
+    bad = [text for ok, text in res.status if not ok]
+    row["status"] = "failed" if bad else "ok"
+    row["error"] = one_line("; ".join(bad)) if bad else None
+    served = getattr(prior, "served_by", None)
+    if served:
+        row["prior_pid"] = served
+
+
+class _Log:
+    """``OUT/<name>/batch.log``, whose writes never fail the mesh: on a full disk the log is
+    what is lost, not the result row."""
+
+    def __init__(self, path: str):
+        try:
+            # a file name's undecodable byte is written as its escape
+            self.fh = open(path, "w", encoding="utf-8", errors="backslashreplace")
+        except OSError:
+            self.fh = None
+
+    def write(self, text: str) -> None:
+        if self.fh is not None:
+            with contextlib.suppress(OSError):
+                self.fh.write(text)
+
+    def flush(self) -> None:
+        if self.fh is not None:
+            with contextlib.suppress(OSError):
+                self.fh.flush()
+
+    def close(self) -> None:
+        if self.fh is not None:
+            with contextlib.suppress(OSError):
+                self.fh.close()
+
+
 def run_one(job, prior=None, attempt: int = 1, test_kill: str = "") -> dict:
     """Run ``job`` (a :class:`crosslift.batch.inputs.Job`) and return its result row.
 
     Never raises for a failure of the mesh: a :class:`CrossLiftError` becomes status ``failed``
-    (``timeout`` for a time limit) with its one-line message; any other exception ``failed``
-    with ``internal error: ...`` (the traceback in ``OUT/<name>/batch.log``).
+    (``timeout`` for a time limit) with its one-line message, an OS error (a full disk) the line
+    ``crosslift run`` prints for it; any other exception ``failed`` with ``internal error: ...``
+    (the traceback in ``OUT/<name>/batch.log``).
     """
     reset_peak_rss()
     t0 = time.perf_counter()
     row = new_row(job)
     row.update(attempts=attempt, host=socket.gethostname(), pid=os.getpid())
-    os.makedirs(job.args.out, exist_ok=True)
     log_path = os.path.join(job.args.out, "batch.log")
-    with open(log_path, "w", encoding="utf-8") as log:
+    log = None
+    try:
+        os.makedirs(job.args.out, exist_ok=True)
+        log = _Log(log_path)
         log.write(f"crosslift batch: {job.input} (attempt {attempt}, pid {os.getpid()})\n")
         log.flush()
-        try:
-            _test_fault(job, test_kill)
-            row["content_hash"] = job.content_hash or content_hash(job.input)
-            res = run_job(job.args, Progress(stream=log), prior=prior)
-            m = res.metrics or {}
-            row.update(quads=m.get("quads"), sj_mean=m.get("sj_mean"), iv_pct=m.get("iv_pct"))
-            bad = [text for ok, text in res.status if not ok]
-            row["status"] = "failed" if bad else "ok"
-            row["error"] = one_line("; ".join(bad)) if bad else None
-            served = getattr(prior, "served_by", None)
-            if served:
-                row["prior_pid"] = served
-        except TimeLimitError as exc:
-            row.update(status="timeout", error=one_line(exc))
-        except CrossLiftError as exc:
-            row.update(status="failed", error=one_line(exc))
-        except MemoryError:
-            row.update(status="failed", error="out of memory; give each mesh more memory (--task-memory with "
-                                              "--ray) or ask for fewer quads")
-        except Exception as exc:  # noqa: BLE001 - one mesh's bug must not stop the batch
-            traceback.print_exc(file=log)
-            row.update(status="failed", error=one_line(f"internal error: {type(exc).__name__}: {exc} "
-                                                       f"(traceback in {log_path})"))
-        row["seconds"] = round(time.perf_counter() - t0, 3)
-        row["peak_rss_mb"] = peak_rss_mb()
-        row["finished"] = datetime.now(timezone.utc).isoformat(timespec="seconds")
+        _run(job, prior, log, row, test_kill)
+    except Exception as exc:  # noqa: BLE001 - one mesh's failure must not stop the batch
+        row.update(_failure(exc, log or _Log(os.devnull), log_path))
+    row["seconds"] = round(time.perf_counter() - t0, 3)
+    row["peak_rss_mb"] = peak_rss_mb()
+    row["finished"] = datetime.now(timezone.utc).isoformat(timespec="seconds")
+    if log is not None:
         log.write(f"status: {row['status']}" + (f": {row['error']}" if row["error"] else "") + "\n")
+        log.close()
     return row

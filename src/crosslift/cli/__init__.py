@@ -92,6 +92,25 @@ _OS_FIXES = {
 }
 
 
+# what to change when a command runs out of memory: the options that command has
+_MEMORY_FIXES = {
+    "info": "the mesh is too large for the memory here; decimate or split the mesh file, or use a machine with "
+            "more memory",
+    "render": "use a smaller --resolution or fewer views",
+    "field": "use a smaller --resolution or fewer views (--views, --extra-views)",
+    "quad": "ask for fewer quads (--quads or a smaller --scale), or decimate the mesh",
+    "eval": "the meshes are too large for the memory here; decimate them or use a machine with more memory",
+    "demo": "use a smaller --resolution",
+    "batch": "give each mesh more memory (--task-memory with --ray, fewer --jobs) or ask for fewer quads",
+}
+_MEMORY_DEFAULT = "use a smaller --resolution, fewer views or a coarser --scale / --quads"
+
+
+def memory_line(command: str | None) -> str:
+    """The one line of an allocation that failed in ``command``: what to change for it."""
+    return "out of memory; " + _MEMORY_FIXES.get(command or "", _MEMORY_DEFAULT)
+
+
 def os_error_message(exc: OSError) -> str:
     """One line for an OS error: what failed on which path, and the fix."""
     where = f": {exc.filename}" if exc.filename else ""
@@ -127,8 +146,18 @@ def _fail(exc_line: str, code: int) -> int:
     return code
 
 
+def _printable_streams() -> None:
+    """Print a file name's undecodable byte (a lone surrogate) as its escape: a strict UTF-8
+    terminal would fail the summary line after every output was written."""
+    for stream in (sys.stdout, sys.stderr):
+        if getattr(stream, "errors", None) == "strict" and hasattr(stream, "reconfigure"):
+            with contextlib.suppress(Exception):
+                stream.reconfigure(errors="backslashreplace")
+
+
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    _printable_streams()
     commands: dict = {}
     parser = build_parser(commands)
     debug = "--debug" in argv
@@ -172,7 +201,7 @@ def main(argv=None) -> int:
     except MemoryError:
         if debug:
             raise
-        return _fail("out of memory; use a smaller --resolution, fewer views or a coarser --scale / --quads", 2)
+        return _fail(memory_line(args.command), 2)
     except OSError as exc:
         if debug:
             raise

@@ -70,6 +70,10 @@ def atomic_write(path, mode: str = "w", perms: int = 0o666):
     server. ``perms`` lowers them further: a copy of a user's file passes that file's
     (:func:`file_perms`), so the copy is never more readable than its source.
 
+    A text file is UTF-8 whatever the locale; a character UTF-8 cannot hold (a file name's
+    undecodable byte, which Python keeps as a lone surrogate) is written as its escape
+    (``\\udcff``), so that a name the file system allows never fails a write.
+
     Raises
     ------
     InputError
@@ -83,7 +87,8 @@ def atomic_write(path, mode: str = "w", perms: int = 0o666):
     os.makedirs(d, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=d, prefix="." + os.path.basename(path) + ".", suffix=".tmp")
     try:
-        with os.fdopen(fd, mode) as fh:
+        text = {} if "b" in mode else {"encoding": "utf-8", "errors": "backslashreplace"}
+        with os.fdopen(fd, mode, **text) as fh:
             yield fh
         os.chmod(tmp, perms & 0o666 & ~_umask())
         os.replace(tmp, path)

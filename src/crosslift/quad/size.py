@@ -119,4 +119,11 @@ def estimated_quads(V, F, scale: float | None = None, target_quads: int | None =
     if not A > 0:
         return 0.0
     h = target_edge_length(V, F, scale)
-    return A / h**2 if h > 0 else float("inf")
+    if not h > 0:
+        return float("inf")
+    try:
+        return A / h**2
+    except OverflowError:  # h**2 beyond the largest float (a scale near 0): far below one quad
+        return 0.0
+    except ZeroDivisionError:  # h**2 below the smallest float: beyond any count
+        return float("inf")
