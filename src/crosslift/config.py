@@ -11,11 +11,14 @@ import tomllib
 
 from crosslift.errors import CrossLiftError, DependencyError, InputError
 from crosslift.io.atomic import atomic_write
+from crosslift.io.paths import read_regular
 from crosslift.redact import NOT_SAVED, holds_secret, is_secret
 
 __all__ = ["load_config", "write_toml", "secret_lines", "recorded_options", "UNKNOWN"]
 
 UNKNOWN = "<not an option of the prior, not saved>"
+# a configuration is a few kilobytes
+MAX_CONFIG_BYTES = 1 << 20
 
 
 def load_config(path) -> dict:
@@ -25,22 +28,21 @@ def load_config(path) -> dict:
         raise InputError(f"config file not found: {path}; check the path")
     ext = os.path.splitext(path)[1].lower()
     try:
+        if ext not in (".toml", ".yaml", ".yml", ".json"):
+            raise InputError(f"unknown config format '{ext}' ({path}); use .toml, .yaml or .json")
+        # a regular file of a few kilobytes: never a named pipe, a device or a huge file
+        text = read_regular(path, "config file", InputError, limit=MAX_CONFIG_BYTES).decode("utf-8-sig")
         if ext == ".toml":
-            with open(path, "rb") as fh:
-                data = tomllib.load(fh)
+            data = tomllib.loads(text)
         elif ext in (".yaml", ".yml"):
             try:
                 import yaml
             except ImportError as exc:
                 raise DependencyError("YAML config files need PyYAML: pip install 'crosslift[config]' "
                                       "(or use a .toml file)") from exc
-            with open(path) as fh:
-                data = yaml.safe_load(fh) or {}
-        elif ext == ".json":
-            with open(path) as fh:
-                data = json.load(fh)
+            data = yaml.safe_load(text) or {}
         else:
-            raise InputError(f"unknown config format '{ext}' ({path}); use .toml, .yaml or .json")
+            data = json.loads(text)
     except CrossLiftError:
         raise
     except Exception as exc:  # noqa: BLE001 - TOMLDecodeError, JSONDecodeError, yaml.YAMLError, OSError

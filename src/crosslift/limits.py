@@ -11,13 +11,14 @@ from __future__ import annotations
 
 import math
 import os
+import resource
 from dataclasses import dataclass
 
 from crosslift.errors import InputError
 
 __all__ = ["Range", "RANGES", "MAX_VIEWS", "MAX_QUADS", "MIN_RESOLUTION", "MAX_RESOLUTION",
-           "check_range", "available_memory", "require_memory", "render_bytes", "quad_bytes", "solve_bytes",
-           "check_quad_count"]
+           "check_range", "available_memory", "memory_limit_left", "require_memory", "render_bytes", "quad_bytes",
+           "solve_bytes", "mesh_file_bytes", "check_quad_count"]
 
 MIN_RESOLUTION = 16  # one rule for render, field and run: below 16 px no structure tensor fits
 MAX_RESOLUTION = 8192
@@ -116,19 +117,77 @@ def check_range(name: str, value, label: str | None = None):
     return value
 
 
+def _status_bytes(field: str) -> int | None:
+    """A ``kB`` field of /proc/self/status (``VmSize``) in bytes, or None."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith(field + ":"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
+def _cgroup_left() -> int | None:
+    """What the cgroup (v2) of this process may still take (``memory.max`` less
+    ``memory.current``), or None without a limit."""
+    try:
+        with open("/proc/self/cgroup") as fh:
+            rel = next((line.split(":", 2)[2].strip() for line in fh if line.startswith("0::")), None)
+        if rel is None:
+            return None
+        folder = os.path.join("/sys/fs/cgroup", rel.lstrip("/"))
+        with open(os.path.join(folder, "memory.max")) as fh:
+            top = fh.read().strip()
+        if top == "max":
+            return None
+        with open(os.path.join(folder, "memory.current")) as fh:
+            return max(int(top) - int(fh.read().strip()), 0)
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def memory_limit_left() -> int | None:
+    """What the limits on this process still allow, in bytes: its address space
+    (``RLIMIT_AS``, ``ulimit -v``) less what it maps, and its cgroup's memory limit; None
+    without either. Past them an allocation fails however much the machine has free, and
+    OpenBLAS, whose buffers are mapped on demand, then retries for ever."""
+    left = []
+    try:
+        soft = resource.getrlimit(resource.RLIMIT_AS)[0]
+    except (OSError, ValueError, AttributeError):  # pragma: no cover - no RLIMIT_AS
+        soft = resource.RLIM_INFINITY
+    if soft != resource.RLIM_INFINITY:
+        left.append(max(soft - (_status_bytes("VmSize") or 0), 0))
+    group = _cgroup_left()
+    if group is not None:
+        left.append(group)
+    return min(left) if left else None
+
+
 def available_memory() -> int:
-    """Bytes the machine can still give this process (MemAvailable, else physical memory)."""
+    """Bytes the machine can still give this process: MemAvailable (else physical memory),
+    within :func:`memory_limit_left`."""
+    have = _status_meminfo()
+    if have is None:
+        try:
+            have = int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+        except (ValueError, OSError, AttributeError):  # pragma: no cover - non-POSIX
+            have = 1 << 62
+    limit = memory_limit_left()
+    return have if limit is None else min(have, limit)
+
+
+def _status_meminfo() -> int | None:
     try:
         with open("/proc/meminfo") as fh:
             for line in fh:
                 if line.startswith("MemAvailable:"):
                     return int(line.split()[1]) * 1024
-    except OSError:
+    except (OSError, ValueError, IndexError):
         pass
-    try:
-        return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
-    except (ValueError, OSError, AttributeError):  # pragma: no cover - non-POSIX
-        return 1 << 62
+    return None
 
 
 def _gib(n: float) -> str:
@@ -164,6 +223,19 @@ _SOLVE_PER_FACE = 3000
 def solve_bytes(n_faces: int) -> float:
     """Estimated peak memory of the field solve on ``n_faces`` faces."""
     return float(_SOLVE_PER_FACE) * int(n_faces)
+
+
+# reading a mesh file (OBJ, OFF, PLY): per byte of the file (its bytes, the tokenizer's masks,
+# the records joined and parsed, the triangles fanned) and per line of a text file (line starts
+# and ends, the tag masks), with room above the peaks of the vectorized OBJ reader (10 per byte),
+# the line-by-line one (14 per byte, 480 per line) and the PLY reader (ASCII 11, binary 9 per
+# byte) on a sphere of 330k faces
+_TEXT_PER_BYTE, _TEXT_PER_LINE = 12, 64
+
+
+def mesh_file_bytes(n_bytes: int, n_lines: int = 0) -> float:
+    """Estimated peak memory of parsing a mesh file of ``n_bytes`` bytes and (text) ``n_lines`` lines."""
+    return float(_TEXT_PER_BYTE) * n_bytes + float(_TEXT_PER_LINE) * n_lines
 
 
 def quad_bytes(n_quads: float) -> float:

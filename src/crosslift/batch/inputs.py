@@ -25,6 +25,7 @@ from dataclasses import dataclass
 from crosslift.cli.common import used_config
 from crosslift.cli.options import run_specs
 from crosslift.errors import InputError
+from crosslift.io.paths import open_regular, require_regular_file
 from crosslift.mesh.load import SUPPORTED
 
 __all__ = ["Job", "MANIFEST_SUFFIXES", "collect_jobs", "read_manifest", "content_hash", "options_hash",
@@ -84,7 +85,8 @@ def content_hash(path: str) -> str:
     """SHA-256 (hex) of a file's bytes."""
     h = hashlib.sha256()
     try:
-        with open(path, "rb") as fh:
+        # a named pipe would block the batch before its first mesh
+        with open_regular(path, "mesh file") as fh:
             for chunk in iter(lambda: fh.read(1 << 20), b""):
                 h.update(chunk)
     except OSError as exc:
@@ -140,6 +142,7 @@ def _convert(spec, value, where: str, key: str):
 def _manifest_rows(path: str):
     """Yield ``(line number, {column: value})`` of a CSV or JSONL manifest."""
     ext = os.path.splitext(path)[1].lower()
+    require_regular_file(path, "manifest")
     try:
         if ext == ".csv":
             with open(path, newline="", encoding="utf-8-sig") as fh:

@@ -29,6 +29,7 @@ from crosslift.core.geometry import directions_to_power
 from crosslift.errors import InputError
 from crosslift.io.atomic import atomic_write
 from crosslift.io.npz import save_npz
+from crosslift.io.paths import require_regular_file
 from crosslift.io.text import write_rows
 
 
@@ -74,6 +75,7 @@ def load_field(path) -> FieldData:
     path = os.fspath(path)
     if not os.path.exists(path):
         raise InputError(f"field file not found: {path}; create it with 'crosslift field'")
+    require_regular_file(path, "field file")
     try:
         with np.load(path, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
@@ -124,6 +126,7 @@ def read_rosy(path) -> np.ndarray:
     InputError
         Malformed header or a number of rows that does not match it.
     """
+    require_regular_file(path, ".rosy file")
     try:
         with open(path) as fh:
             m = int(fh.readline())
@@ -140,6 +143,7 @@ def read_rosy(path) -> np.ndarray:
 
 def read_rawfield(path):
     """Read a Directional raw field: (N, (m, 3N) float64 rows)."""
+    require_regular_file(path, "raw field")
     try:
         with open(path) as fh:
             N, m = (int(t) for t in fh.readline().split())

@@ -11,6 +11,7 @@ from PIL import Image
 
 from crosslift.errors import ImageError
 from crosslift.io.atomic import atomic_write
+from crosslift.io.paths import open_regular
 
 # the largest render is 8192^2 (crosslift.limits.MAX_RESOLUTION); a texture or guidance image up
 # to 16384^2 is read, anything larger (a decompression bomb) is refused before decoding
@@ -35,34 +36,43 @@ def read_image(path, what: str = "image", over_white: bool = True) -> np.ndarray
         Missing or unreadable file, naming it.
     """
     path = os.fspath(path)
-    if not os.path.isfile(path):
+    if not os.path.exists(path) or os.path.isdir(path):
         raise ImageError(f"{what} not found: {path}; check the file name")
     try:
-        with warnings.catch_warnings():
-            # PIL only warns between MAX_IMAGE_PIXELS and twice that; every oversized image is refused
-            warnings.simplefilter("error", Image.DecompressionBombWarning)
-            im = Image.open(path)
-        with im:
-            w, h = im.size
-            if w * h > MAX_PIXELS:
-                raise ImageError(f"{what} {path} is {w}x{h} pixels, more than the {MAX_PIXELS:,} accepted; "
-                                 f"resize it to at most {MAX_SIDE}x{MAX_SIDE}")
-            im.load()
-            if over_white and (im.mode in ("RGBA", "LA", "PA") or (im.mode == "P" and "transparency" in im.info)):
-                rgba = np.asarray(im.convert("RGBA")).astype(np.float64)
-                a = rgba[..., 3:4] / 255.0
-                return np.rint(rgba[..., :3] * a + 255.0 * (1 - a)).astype(np.uint8)
-            if im.mode in ("I;16", "I;16B", "I;16L", "I"):
-                # 16-bit grey: scale to 8 bits instead of clipping
-                a = np.asarray(im).astype(np.float64)
-                a = np.rint(255.0 * a / max(a.max(), 1.0)).astype(np.uint8)
-                return np.repeat(a[..., None], 3, axis=2)
-            return np.asarray(im.convert("RGB")).copy()
+        # a named pipe or a device is refused, never read
+        with open_regular(path, what, ImageError) as fh:
+            return _decode(fh, path, what, over_white)
+    except ImageError:
+        raise
     except (Image.DecompressionBombError, Image.DecompressionBombWarning) as exc:
         raise ImageError(f"{what} {path} is too large to decode safely ({exc}); resize it to at most "
                          f"{MAX_SIDE}x{MAX_SIDE}") from exc
     except (OSError, ValueError, SyntaxError, EOFError) as exc:
         raise ImageError(f"cannot read {what} {path} ({exc}); save it as a PNG or JPEG file") from exc
+
+
+def _decode(fh, path: str, what: str, over_white: bool) -> np.ndarray:
+    """The image of the open file ``fh`` as :func:`read_image` returns it."""
+    with warnings.catch_warnings():
+        # PIL only warns between MAX_IMAGE_PIXELS and twice that; every oversized image is refused
+        warnings.simplefilter("error", Image.DecompressionBombWarning)
+        im = Image.open(fh)
+    with im:
+        w, h = im.size
+        if w * h > MAX_PIXELS:
+            raise ImageError(f"{what} {path} is {w}x{h} pixels, more than the {MAX_PIXELS:,} accepted; "
+                             f"resize it to at most {MAX_SIDE}x{MAX_SIDE}")
+        im.load()
+        if over_white and (im.mode in ("RGBA", "LA", "PA") or (im.mode == "P" and "transparency" in im.info)):
+            rgba = np.asarray(im.convert("RGBA")).astype(np.float64)
+            a = rgba[..., 3:4] / 255.0
+            return np.rint(rgba[..., :3] * a + 255.0 * (1 - a)).astype(np.uint8)
+        if im.mode in ("I;16", "I;16B", "I;16L", "I"):
+            # 16-bit grey: scale to 8 bits instead of clipping
+            a = np.asarray(im).astype(np.float64)
+            a = np.rint(255.0 * a / max(a.max(), 1.0)).astype(np.uint8)
+            return np.repeat(a[..., None], 3, axis=2)
+        return np.asarray(im.convert("RGB")).copy()
 
 
 def save_png(path, image, perms: int = 0o666) -> None:

@@ -4,7 +4,7 @@ carried beside an OBJ output.
 A mesh file names other files by any path (``mtllib /etc/passwd``, ``bump ../../key.png``,
 ``refl ~/.gitconfig``); a run reads or copies only these:
 
-* the material library inside the OBJ's own folder;
+* the material library inside the OBJ's own folder, a regular file of at most 4 MB;
 * an image inside the material library's own folder, a regular file that decodes as an image
   of at most :data:`crosslift.io.images.MAX_PIXELS` pixels.
 
@@ -24,9 +24,10 @@ import os
 import re
 import shutil
 
-from crosslift.errors import ImageError
+from crosslift.errors import ImageError, InputError
 from crosslift.io.atomic import atomic_write, file_perms
 from crosslift.io.images import read_image
+from crosslift.io.paths import open_regular, read_regular
 
 __all__ = ["asset_file", "image_file", "material_library", "material_texture", "copy_material_library", "skipped_line",
            "MAP_STATEMENTS"]
@@ -39,8 +40,8 @@ _NUMERIC = {"ka", "kd", "ks", "ke", "tf", "ns", "ni", "d", "tr", "illum", "sharp
 # an image statement's options (-s 1 1 1, -clamp on, -imfchan r): short words and numbers
 _OPTION = re.compile(r"^[-+\w.]{1,32}$")
 _NAME = re.compile(r"^[^\x00-\x1f]{1,256}$")
-# a material library is a few kilobytes; more is not one
-MAX_BYTES = 16 << 20
+# a material library is a few kilobytes; a larger file is not one and is not read
+MAX_BYTES = 4 << 20
 
 
 def asset_file(name: str, folder: str) -> tuple[str | None, str]:
@@ -87,13 +88,18 @@ def image_file(name: str, folder: str) -> tuple[str | None, str]:
 
 
 def material_library(obj_path, mtllib: str) -> tuple[str | None, str]:
-    """The material library ``mtllib`` of the OBJ ``obj_path`` (:func:`asset_file` in its folder)."""
-    return asset_file(mtllib, os.path.dirname(os.path.abspath(os.fspath(obj_path))))
+    """The material library ``mtllib`` of the OBJ ``obj_path`` (:func:`asset_file` in its folder);
+    None, "larger than 4 MB" for a file over :data:`MAX_BYTES`."""
+    path, why = asset_file(mtllib, os.path.dirname(os.path.abspath(os.fspath(obj_path))))
+    if path is not None and os.path.getsize(path) > MAX_BYTES:
+        return None, f"larger than {MAX_BYTES >> 20} MB"
+    return path, why
 
 
 def _lines(mtl: str) -> list[str]:
-    with open(mtl, "r", encoding="utf-8-sig", errors="replace") as fh:
-        return fh.read(MAX_BYTES).splitlines()
+    """The lines of the material library ``mtl``: a regular file of at most :data:`MAX_BYTES`."""
+    data = read_regular(mtl, "material file", InputError, limit=MAX_BYTES)
+    return data.decode("utf-8-sig", errors="replace").splitlines()
 
 
 def _image_statement(parts) -> bool:
@@ -122,7 +128,8 @@ def _image_beside(img, ddir, written) -> str:
     if os.path.abspath(img) == os.path.abspath(target):
         return os.path.basename(img)
     if not os.path.lexists(target):
-        with atomic_write(target, "wb", perms=file_perms(img)) as out, open(img, "rb") as inp:
+        with open_regular(img, "texture image", ImageError) as inp, \
+                atomic_write(target, "wb", perms=file_perms(img)) as out:
             shutil.copyfileobj(inp, out)
         written.append(target)
         return os.path.basename(img)

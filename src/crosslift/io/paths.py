@@ -1,12 +1,14 @@
-"""Checks on the paths a command writes."""
+"""Checks on the paths a command writes, and the one way a file that a user or an asset names
+is read: a regular file only (never a named pipe, a device or a socket), in bounded chunks."""
 
 from __future__ import annotations
 
 import os
+import stat
 
 from crosslift.errors import InputError
 
-__all__ = ["refuse_output_over_input"]
+__all__ = ["refuse_output_over_input", "special_kind", "require_regular_file", "open_regular", "read_regular"]
 
 
 def refuse_output_over_input(output, inputs) -> None:
@@ -21,3 +23,113 @@ def refuse_output_over_input(output, inputs) -> None:
             os.path.realpath(output) == os.path.realpath(src))
         if same:
             raise InputError(f"the output {output} is the input {src}; choose another output name")
+
+
+def special_kind(mode: int) -> str | None:
+    """What a file of ``st_mode`` ``mode`` is when it is not a regular file ("a named pipe
+    (FIFO)", "a device", "a socket", "a folder"), else None."""
+    if stat.S_ISREG(mode):
+        return None
+    if stat.S_ISDIR(mode):
+        return "a folder"
+    if stat.S_ISFIFO(mode):
+        return "a named pipe (FIFO)"
+    if stat.S_ISSOCK(mode):
+        return "a socket"
+    if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
+        return "a device"
+    return "not a regular file"
+
+
+def _refusal(path, what: str, kind: str) -> str:
+    return f"{what} {os.fspath(path)} is {kind}, not a regular file; give the path of a file"
+
+
+def require_regular_file(path, what: str, error=InputError) -> None:
+    """Refuse (``error``) a ``path`` that exists but is not a regular file: reading a named pipe
+    waits forever for a writer, a device (``/dev/zero``) never ends. A missing path passes (its
+    reader says so)."""
+    try:
+        mode = os.stat(path).st_mode
+    except (OSError, ValueError):
+        return
+    kind = special_kind(mode)
+    if kind is not None:
+        raise error(_refusal(path, what, kind))
+
+
+def open_regular(path, what: str, error=InputError):
+    """Open ``path`` for reading in binary, refusing (``error``) anything but a regular file.
+
+    The file is opened without blocking and checked on the open descriptor, so a named pipe
+    swapped in after a check cannot block the open or the read.
+
+    Raises
+    ------
+    OSError
+        The file cannot be opened (missing, no permission).
+    """
+    fd = os.open(os.fspath(path), os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0))
+    try:
+        kind = special_kind(os.fstat(fd).st_mode)
+        if kind is not None:
+            raise error(_refusal(path, what, kind))
+        os.set_blocking(fd, True)
+    except BaseException:
+        os.close(fd)
+        raise
+    return os.fdopen(fd, "rb")
+
+
+def read_regular(path, what: str, error=InputError, limit: int | None = None, chunk: int = 1 << 24,
+                 text: bool = False) -> bytearray:
+    """The bytes of the regular file ``path``, read in chunks (:func:`open_regular`).
+
+    Parameters
+    ----------
+    limit : int, optional
+        Refuse a file of more bytes, before reading it.
+    text : bool
+        Refuse a file holding a NUL byte, which no text file holds, at the first chunk that
+        has one: a sparse file of zeros is not read to its end.
+
+    Raises
+    ------
+    error
+        Not a regular file, over ``limit``, or (``text``) a NUL byte.
+    OSError
+        The file cannot be opened or read.
+    """
+    with open_regular(path, what, error) as fh:
+        size = os.fstat(fh.fileno()).st_size
+        if limit is not None and size > limit:
+            raise error(f"{what} {os.fspath(path)} has {size:,} bytes, more than the {limit:,} such a file may "
+                        "have; check that it is the right file")
+        # filled in place: no second copy of a large file while it is read
+        data = bytearray(size)
+        n = 0
+        with memoryview(data) as view:
+            while n < size:
+                got = fh.readinto(view[n:n + chunk])
+                if not got:
+                    break
+                if text:
+                    _refuse_nul(data, n, n + got, path, what, error)
+                n += got
+        del data[n:]
+        rest = fh.read((limit - n + 1) if limit is not None else -1) if n == size else b""
+    if rest:  # the file grew while it was read
+        if text:
+            _refuse_nul(rest, 0, len(rest), path, what, error, data.count(b"\n"))
+        data += rest
+        if limit is not None and len(data) > limit:
+            raise error(f"{what} {os.fspath(path)} has more than the {limit:,} bytes such a file may have")
+    return data
+
+
+def _refuse_nul(data, start: int, end: int, path, what: str, error, lines_before: int = 0) -> None:
+    nul = data.find(b"\0", start, end)
+    if nul >= 0:
+        line = lines_before + data.count(b"\n", 0, nul) + 1
+        raise error(f"{what} {os.fspath(path)}, line {line}: a NUL byte, which no text file holds "
+                    "(a binary or damaged file); re-export it as text")

@@ -14,12 +14,15 @@ row offsets are found by a scan that handles each run of equal lengths with one 
 
 from __future__ import annotations
 
+import os
 import re
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from crosslift.io.atomic import atomic_write
+from crosslift.io.paths import read_regular
+from crosslift.limits import mesh_file_bytes, require_memory
 
 __all__ = ["PlyError", "PlyData", "read_ply", "strips_to_triangles", "write_ply"]
 
@@ -259,6 +262,32 @@ def _gather(b, offs, dt):
 # ----------------------------------------------------------------------------- ascii
 
 
+def _read_file(path) -> bytearray:
+    """The bytes of the PLY file ``path``: a regular file only, whose reading fits in memory."""
+    require_memory(os.path.getsize(path), f"reading the mesh file {path}", "decimate or split the mesh file, "
+                   "or use a machine with more memory")
+    return read_regular(path, "mesh file", PlyError)
+
+
+def _row_bytes(el, ascii_: bool) -> int:
+    """The fewest bytes a row of ``el`` takes: a character and a separator per value (ASCII),
+    or the scalars' and the list lengths' sizes (binary)."""
+    if ascii_:
+        return 2 * max(len(el.properties), 1)
+    return sum(np.dtype(p.count_dtype if p.is_list else p.dtype).itemsize for p in el.properties)
+
+
+def _check_counts(fmt: str, elements, body: int) -> None:
+    """Refuse rows the file cannot hold before anything is allocated for them: a header may
+    declare any count (a corrupt or hostile file)."""
+    need = 0
+    for el in elements:
+        need += el.count * _row_bytes(el, fmt == "ascii")
+        if need > body + 1:
+            raise PlyError(f"element '{el.name}' declares {el.count:,} rows, more than the {body:,} bytes after "
+                           "the header can hold (corrupt or truncated file)")
+
+
 def _read_ascii(buf, start, elements, want):
     lines = buf[start:].split(b"\n")
     line_no = 0
@@ -392,9 +421,14 @@ def read_ply(path_or_bytes) -> PlyData:
     if isinstance(path_or_bytes, (bytes, bytearray, memoryview)):
         buf = bytes(path_or_bytes)
     else:
-        with open(path_or_bytes, "rb") as fh:
-            buf = fh.read()
+        buf = _read_file(path_or_bytes)
     fmt, elements, texture, start = _parse_header(buf)
+    _check_counts(fmt, elements, len(buf) - start)
+    if not isinstance(path_or_bytes, (bytes, bytearray, memoryview)):
+        lines = buf.count(b"\n", start) if fmt == "ascii" else 0
+        require_memory(mesh_file_bytes(len(buf), lines), f"reading the mesh file {path_or_bytes} "
+                       f"({len(buf) / 2**20:,.0f} MiB)", "decimate or split the mesh file, or use a machine with "
+                       "more memory")
     want = {"vertex", "face", "tristrips"}
     if fmt == "ascii":
         data = _read_ascii(buf, start, elements, want)

@@ -18,6 +18,7 @@ from crosslift.errors import InputError, MeshError
 from crosslift.io.atomic import atomic_write
 from crosslift.io.obj import polygons_of_fans, read_obj, write_obj
 from crosslift.io.off import read_off, write_off
+from crosslift.io.paths import require_regular_file
 from crosslift.io.ply import PlyError, polygons_to_triangles, read_ply, write_ply
 
 # quad-mesh formats by extension; the triangle ones get a note
@@ -110,6 +111,7 @@ def read_polygon_mesh(path):
     path = os.fspath(path)
     if not os.path.exists(path):
         raise InputError(f"mesh file not found: {path}; check the path")
+    require_regular_file(path, "mesh file")
     ext = os.path.splitext(path)[1].lower()
     if ext == ".obj":
         V, faces = read_polygon_obj(path)

@@ -3,11 +3,14 @@ leading values of every line, on a uint8 buffer of the file's bytes."""
 
 from __future__ import annotations
 
+import os
 import warnings
 
 import numpy as np
 
 from crosslift.errors import MeshError
+from crosslift.io.paths import read_regular
+from crosslift.limits import require_memory, mesh_file_bytes
 
 __all__ = ["write_rows", "read_text_mesh_bytes", "WHITESPACE", "tokens_per_line", "leading_values", "parse_numbers", "blank_comments"]
 
@@ -60,23 +63,33 @@ def blank_comments(buf, comment: int = ord("#")):
     return buf
 
 
-def read_text_mesh_bytes(path) -> bytes:
+def read_text_mesh_bytes(path) -> bytearray:
     """The bytes of a text mesh file without a UTF-8 byte-order mark.
 
     Windows editors write the mark; it would glue itself to the first record, drop the first
-    vertex and shift every face onto the wrong vertices.
+    vertex and shift every face onto the wrong vertices. Only a regular file is read, in chunks
+    (:func:`crosslift.io.paths.read_regular`): a named pipe or a device is refused, a file of
+    zeros stops at its first chunk; a file whose parsing the memory cannot hold is refused
+    before it is parsed (:func:`crosslift.limits.mesh_file_bytes`).
 
     Raises
     ------
     MeshError
-        The file cannot be read.
+        The file cannot be read, is not a regular file or holds a NUL byte.
+    InputError
+        Its parsing would need more memory than is available.
     """
+    fix = "decimate or split the mesh file, or use a machine with more memory"
     try:
-        with open(path, "rb") as fh:
-            data = fh.read()
+        require_memory(os.path.getsize(path), f"reading the mesh file {path}", fix)
+        data = read_regular(path, "mesh file", MeshError, text=True)
     except OSError as exc:
         raise MeshError(f"cannot read mesh {path} ({exc}); check the path and permissions") from exc
-    return data[3:] if data.startswith(b"\xef\xbb\xbf") else data
+    require_memory(mesh_file_bytes(len(data), data.count(b"\n")),
+                   f"parsing the mesh file {path} ({len(data) / 2**20:,.0f} MiB)", fix)
+    if data.startswith(b"\xef\xbb\xbf"):
+        del data[:3]
+    return data
 
 
 def write_rows(fh, rows, fmt: str = "%.9g", sep: str = " ", prefix: str = "", chunk: int = 65536) -> None:

@@ -13,6 +13,7 @@ import os
 import numpy as np
 
 from crosslift.errors import InputError
+from crosslift.io.paths import require_regular_file
 
 __all__ = ["read_vertex_scalars", "read_vertex_colors"]
 
@@ -32,6 +33,7 @@ def read_vertex_scalars(path) -> np.ndarray:
         Missing or unreadable file, not numbers.
     """
     path = os.fspath(path)
+    require_regular_file(path, "density file")
     if not os.path.isfile(path):
         raise InputError(f"density file not found: {path}; give a .npy or text file with one value per vertex")
     try:

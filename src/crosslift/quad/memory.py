@@ -11,6 +11,8 @@ kernel.
 
 from __future__ import annotations
 
+from crosslift.limits import memory_limit_left
+
 __all__ = ["BYTES_PER_FACE", "solve_memory", "available_memory", "check_memory", "refuse_line"]
 
 BYTES_PER_FACE = 8192
@@ -24,15 +26,22 @@ def solve_memory(n_faces: int) -> int:
 
 
 def available_memory() -> int | None:
-    """``MemAvailable`` of /proc/meminfo in bytes (None where there is no /proc)."""
+    """``MemAvailable`` of /proc/meminfo in bytes, within what the process's limits still allow
+    (:func:`crosslift.limits.memory_limit_left`: ``ulimit -v``, a cgroup); None where neither
+    is known."""
+    have = None
     try:
         with open("/proc/meminfo") as fh:
             for line in fh:
                 if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
+                    have = int(line.split()[1]) * 1024
+                    break
     except (OSError, ValueError, IndexError):
-        return None
-    return None
+        have = None
+    limit = memory_limit_left()
+    if limit is None:
+        return have
+    return limit if have is None else min(have, limit)
 
 
 def check_memory(n_faces: int, available: int | None = None):

@@ -31,6 +31,7 @@ import numpy as np
 
 from crosslift.errors import InputError
 from crosslift.io.atomic import atomic_write
+from crosslift.io.paths import require_regular_file
 
 CANONICAL_NAMES = ("left", "right", "front", "back", "top", "bottom")
 
@@ -418,6 +419,7 @@ def load_cameras(path) -> list[Camera]:
         path = os.path.join(path, "cameras.json")
     if not os.path.exists(path):
         raise InputError(f"cameras file not found: {path}; create it with 'crosslift render'")
+    require_regular_file(path, "cameras file")
     try:
         with open(path) as fh:
             d = json.load(fh)
