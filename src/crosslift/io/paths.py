@@ -105,31 +105,23 @@ def read_regular(path, what: str, error=InputError, limit: int | None = None, ch
         if limit is not None and size > limit:
             raise error(f"{what} {os.fspath(path)} has {size:,} bytes, more than the {limit:,} such a file may "
                         "have; check that it is the right file")
-        # filled in place: no second copy of a large file while it is read
-        data = bytearray(size)
-        n = 0
-        with memoryview(data) as view:
-            while n < size:
-                got = fh.readinto(view[n:n + chunk])
-                if not got:
-                    break
-                if text:
-                    _refuse_nul(data, n, n + got, path, what, error)
-                n += got
-        del data[n:]
-        rest = fh.read((limit - n + 1) if limit is not None else -1) if n == size else b""
-    if rest:  # the file grew while it was read
-        if text:
-            _refuse_nul(rest, 0, len(rest), path, what, error, data.count(b"\n"))
-        data += rest
-        if limit is not None and len(data) > limit:
-            raise error(f"{what} {os.fspath(path)} has more than the {limit:,} bytes such a file may have")
-    return data
+        # grown chunk by chunk (a large block grows in place): what is refused stops at its chunk
+        data = bytearray()
+        while True:
+            part = fh.read(chunk)
+            if not part:
+                return data
+            if text:
+                _refuse_nul(part, data, path, what, error)
+            data += part
+            if limit is not None and len(data) > limit:  # a file that grows while it is read
+                raise error(f"{what} {os.fspath(path)} has more than the {limit:,} bytes such a file may have")
 
 
-def _refuse_nul(data, start: int, end: int, path, what: str, error, lines_before: int = 0) -> None:
-    nul = data.find(b"\0", start, end)
+def _refuse_nul(part, before, path, what: str, error) -> None:
+    """Refuse the chunk ``part`` (read after the bytes ``before``) when it holds a NUL byte."""
+    nul = part.find(b"\0")
     if nul >= 0:
-        line = lines_before + data.count(b"\n", 0, nul) + 1
+        line = before.count(b"\n") + part.count(b"\n", 0, nul) + 1
         raise error(f"{what} {os.fspath(path)}, line {line}: a NUL byte, which no text file holds "
                     "(a binary or damaged file); re-export it as text")

@@ -83,7 +83,7 @@ def _material_file(path: str, mtllib: str) -> str | None:
         warnings.warn(f"material file {os.path.join(os.path.dirname(path), mtllib)} not found; the mesh is read "
                       "without its texture", UserWarning)
     elif mtl is None:
-        warnings.warn(f"material file {mtllib} of {path} is not read ({why}: only a file inside the mesh's "
+        warnings.warn(f"material file {mtllib} of {path} is not read ({why}: only a regular file inside the mesh's "
                       "folder is); the mesh is read without its materials' texture", UserWarning)
     return mtl
 
@@ -216,8 +216,8 @@ def _read_ply(path: str):
         if tex_path is not None:
             texture = read_texture(tex_path)
         elif why != "missing":
-            warnings.warn(f"texture {d.texture_file} of {path} is not read ({why}: only a file inside the mesh's "
-                          "folder is); the mesh is read without its texture", UserWarning)
+            warnings.warn(f"texture {d.texture_file} of {path} is not read ({why}: only a regular file inside the "
+                          "mesh's folder is); the mesh is read without its texture", UserWarning)
     return d.V, d.F, d.uv, texture, tex_path, d.face_of_tri, d.n_skipped, d.n_polygons, d.vertex_colors
 
 
