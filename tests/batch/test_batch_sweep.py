@@ -82,3 +82,42 @@ def test_out_of_memory_in_a_worker_names_the_batch_options(tmp_path, monkeypatch
 def test_memory_line_names_only_the_commands_options():
     assert "--resolution" not in memory_line("info") and "--scale" not in memory_line("info")
     assert "--quads" in memory_line("quad") and "--resolution" in memory_line("render")
+
+
+def test_cluster_endpoints():
+    from crosslift.batch.ray_backend import cluster_endpoint
+
+    assert cluster_endpoint("127.0.0.1:1") == ("127.0.0.1", 1)
+    assert cluster_endpoint("ray://10.0.0.5:10001") == ("10.0.0.5", 10001)
+    assert cluster_endpoint("[::1]:6379") == ("::1", 6379)
+    assert cluster_endpoint("local") is None and cluster_endpoint("host-without-port") is None
+
+
+def _closed_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_a_cluster_address_where_nothing_listens_is_refused_at_once(tmp_path, capsys):
+    pytest.importorskip("ray")
+    from quad.helpers import icosphere
+
+    V, F = icosphere(1)
+    mesh = tmp_path / "ico.obj"
+    mesh.write_text("".join(f"v {x} {y} {z}\n" for x, y, z in V) + "".join(f"f {a + 1} {b + 1} {c + 1}\n"
+                                                                          for a, b, c in F))
+    t0 = time.monotonic()
+    rc = main(["batch", str(mesh), "-o", str(tmp_path / "out"), "--ray", f"127.0.0.1:{_closed_port()}",
+               "--prior", "smooth", "--quiet"])
+    err = capsys.readouterr().err
+    assert rc == 2 and time.monotonic() - t0 < 30, err
+    lines = [ln for ln in err.splitlines() if ln.startswith("crosslift: error:")]
+    assert len(lines) == 1 and "cannot connect to the Ray cluster" in lines[0] and "GCS" not in err
+
+
+def test_probe_refuses_an_unresolvable_host():
+    from crosslift.batch.ray_backend import probe_cluster
+
+    with pytest.raises(InputError, match="cannot connect to the Ray cluster"):
+        probe_cluster("no-such-host.invalid:6379", timeout=2)

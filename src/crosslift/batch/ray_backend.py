@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+import socket
 import time
 
 from crosslift.batch.local import died_row, timeout_row
@@ -22,9 +23,44 @@ from crosslift.cli.common import prior_options
 from crosslift.errors import InputError, require
 from crosslift.priors.base import GEOMETRIC, Prior, get_prior
 
-__all__ = ["run_ray", "GPU_PRIORS", "PriorServer", "ActorPrior"]
+__all__ = ["run_ray", "GPU_PRIORS", "PriorServer", "ActorPrior", "cluster_endpoint", "probe_cluster",
+           "CONNECT_TIMEOUT"]
 
 GPU_PRIORS = ("flux", "sd")
+# seconds to wait for the cluster's address to answer: ray.init retries an address where
+# nothing listens for minutes, one "Failed to connect to GCS" line after another
+CONNECT_TIMEOUT = 5.0
+
+
+def cluster_endpoint(address: str) -> tuple[str, int] | None:
+    """``(host, port)`` of a cluster address (``HOST:PORT``, ``ray://HOST:PORT``, ``[IPv6]:PORT``;
+    ``auto`` through ``RAY_ADDRESS``), or None where Ray finds the cluster itself (``local``,
+    ``auto`` without ``RAY_ADDRESS``) or the address has no port."""
+    if address == "auto":
+        address = os.environ.get("RAY_ADDRESS", "")
+    if not address or address == "local" or address == "auto":
+        return None
+    rest = address.split("://", 1)[1] if "://" in address else address
+    host, sep, port = rest.rstrip("/").rpartition(":")
+    if not sep or not port.isdigit():
+        return None
+    return host.strip("[]") or "127.0.0.1", int(port)
+
+
+def probe_cluster(address: str, timeout: float = CONNECT_TIMEOUT) -> None:
+    """Refuse (InputError, one line) a cluster address where nothing answers within ``timeout``
+    seconds, before ray.init would retry it for minutes."""
+    end = cluster_endpoint(address)
+    if end is None:
+        return
+    try:
+        with socket.create_connection(end, timeout=timeout):
+            pass
+    except OSError as exc:
+        why = "no answer in {:g} s".format(timeout) if isinstance(exc, TimeoutError) else (
+            exc.strerror or str(exc) or type(exc).__name__)
+        raise InputError(f"cannot connect to the Ray cluster at {address} ({why}); check the address "
+                         "(ray status on the head node) or use --ray local") from exc
 
 
 class PriorServer:
@@ -146,6 +182,7 @@ def run_ray(jobs, on_row, stop, address: str = "local", n_jobs: int | None = Non
     say = log or (lambda text: None)
     started = not ray.is_initialized()
     if started:
+        probe_cluster(address)
         kw = dict(logging_level=logging.WARNING, include_dashboard=False, log_to_driver=False)
         try:
             ray.init(address=address, **kw)  # "local" starts a new one-machine cluster
