@@ -209,11 +209,13 @@ class PowerFieldSolver:
         if np.any(free):
             x[free] = self._solve_free(keep, lambda_s, free, D, rhs, hard, x)
         n_smooth = 0
+        unit = None  # the smoothness matrix of every component, built once for all of them
         for c in np.flatnonzero(~constrained):
             cf = np.flatnonzero((comp == c) & active)
             if len(cf):
                 n_smooth += 1
-                x[cf] = self._smoothest_on(cf, keep, eigen_tol)
+                unit = self._matrix(keep, 1.0) if unit is None else unit
+                x[cf] = self._smoothest_on(cf, keep, eigen_tol, unit)
         field, near_zero = self._normalise(x, hard, active, keep, zero_tol)
         return PowerFieldResult(field, x.copy(), near_zero, n_smooth, self.n, active)
 
@@ -331,19 +333,20 @@ class PowerFieldSolver:
         vals = np.concatenate([w + 0j, w + 0j, -w * np.conj(a) * b, -w * a * np.conj(b)])
         return sp.csr_matrix((vals, (rows, cols)), shape=(self.m, self.m))
 
-    def _smoothest_on(self, cf: np.ndarray, keep, tol: float = 1e-8) -> np.ndarray:
+    def _smoothest_on(self, cf: np.ndarray, keep, tol: float = 1e-8, unit=None) -> np.ndarray:
         """Smoothest field on the faces ``cf`` of one component (Knoeppel et al. 2013, Sec. 5).
 
         The eigenvector of the smallest eigenvalue of ``L x = lambda M x`` (``L`` the E_s
         matrix, ``M`` the face areas), found by inverse subspace iteration with the
         factorization of :class:`~crosslift.core.linsolve.HermitianSolver` (block solves; cheaper
         and more predictable here than ARPACK's shift-invert Lanczos, whose reorthogonalisation
-        dominated), scaled to ``max |x| = 1``.
+        dominated), scaled to ``max |x| = 1``. ``unit`` is ``self._matrix(keep, 1.0)`` when the
+        caller has it (a mesh of many components would build it once per component).
         """
         k_faces = len(cf)
         if k_faces == 1:
             return np.ones(1, dtype=np.complex128)
-        L = self._matrix(keep, 1.0)
+        L = self._matrix(keep, 1.0) if unit is None else unit
         if k_faces < self.m:
             L = L[cf][:, cf]
         mass = self.areas[cf] / self.areas[cf].mean()
