@@ -113,3 +113,75 @@ def test_a_file_name_that_is_not_utf8_reaches_the_report(tmp_path, sphere, capsy
 def test_a_scale_near_zero_is_fewer_than_one_quad(tmp_path, sphere, capsys, scale):
     assert main(["run", str(sphere), "-o", str(tmp_path / "o"), "--prior", "smooth", "--scale", scale, *FAST]) == 2
     assert "fewer than one quad" in error_line(capsys)
+
+
+# components far below one quad ------------------------------------------------------------------
+
+
+def _spheres(n_small, big=True):
+    """A unit sphere (when ``big``) and ``n_small`` spheres of radius 0.004 beside it."""
+    import numpy as np
+    import trimesh
+
+    from crosslift.mesh.load import from_arrays
+
+    parts = [trimesh.creation.icosphere(2)] if big else []
+    small = trimesh.creation.icosphere(1)
+    V, F, n = [], [], 0
+    for p in parts:
+        V.append(p.vertices)
+        F.append(p.faces)
+        n += len(p.vertices)
+    for i in range(n_small):
+        V.append(small.vertices * 0.004 + [3 + (i % 10) * 0.1, (i // 10) * 0.1, 0])
+        F.append(small.faces + n)
+        n += len(small.vertices)
+    return from_arrays(np.vstack(V), np.vstack(F)), len(parts[0].faces) if big else 0
+
+
+def _field(mesh):
+    from crosslift.field.power_field import smoothest_field
+
+    class Field:
+        power = smoothest_field(mesh.V, mesh.F).field
+
+    return Field
+
+
+def test_components_far_below_a_quad_are_left_out_of_the_map_at_once():
+    import io
+    import time
+
+    import numpy as np
+
+    from crosslift.pipeline import quad_stages
+    from crosslift.progress import Progress
+
+    mesh, n_big = _spheres(20)
+    fr = _field(mesh)
+    log = io.StringIO()
+    t0 = time.monotonic()
+    param, q, _ = quad_stages(mesh, fr, Progress(stream=log), quads=100)
+    assert time.monotonic() - t0 < 60
+    text = log.getvalue()
+    assert "20 component(s) far below one quad" in text and "20 small component(s)" in text, text
+    assert len(param.F) == n_big  # the map saw the large sphere alone
+    assert np.all(np.asarray(q.vertex_face) < n_big) and 60 <= len(q.Q) <= 140
+    _, q2, _ = quad_stages(mesh, fr, Progress(quiet=True), quads=100, keep_small_components=True)
+    assert q2.diagnostics["small_components"]["kept"] and q2.diagnostics["small_components"]["count"] == 20
+    assert np.asarray(q2.vertex_face).max() >= n_big  # meshed alone, on their own faces
+
+
+def test_a_mesh_of_components_all_far_below_a_quad_ends_at_once(tmp_path, capsys):
+    import time
+
+    from crosslift.io.obj import write_obj
+
+    mesh, _ = _spheres(100, big=False)
+    path = tmp_path / "dust.obj"
+    write_obj(path, mesh.V * 100, mesh.F)
+    t0 = time.monotonic()
+    rc = main(["run", str(path), "-o", str(tmp_path / "o"), "--prior", "smooth", "--quads", "20", *FAST])
+    line = error_line(capsys)
+    assert rc == 4 and "no quads" in line
+    assert time.monotonic() - t0 < 120

@@ -9,6 +9,7 @@ import numpy as np
 
 from crosslift.background import Ahead, BackgroundError
 from crosslift.errors import CrossLiftError, InputError, SolveError
+from crosslift.core.geometry import face_areas
 from crosslift.field.singularities import vertex_indices
 from crosslift.mesh.types import Mesh
 from crosslift.pipeline.options import WORKING_MESH, QuadOptions
@@ -17,7 +18,7 @@ from crosslift.quad.count import count_line, quads_for_count
 from crosslift.quad.density import face_density_from_vertices, quad_density
 from crosslift.quad.extract import extract_quads
 from crosslift.quad.memory import check_memory, refuse_line
-from crosslift.quad.quadmesh import append_quads, uncovered_components
+from crosslift.quad.quadmesh import append_quads, face_components, uncovered_components
 from crosslift.quad.relax import ClosestPoints
 from crosslift.quad.seamless import parameterize
 from crosslift.quad.size import target_edge_length
@@ -31,7 +32,7 @@ from crosslift.quad.working_mesh import (
     working_face_count,
 )
 
-__all__ = ["MapInputs", "mesh_quads", "small_components_stage", "working_mesh_ahead", "working_key",
+__all__ = ["MapInputs", "MapPart", "map_part", "FAR_BELOW_QUAD", "mesh_quads", "small_components_stage", "working_mesh_ahead", "working_key",
            "wants_working_mesh", "AUTO_WORKING_RATIO", "AUTO_WORKING_MIN", "WORKING_EXTRA_SINGULARITIES"]
 
 # the working mesh is made when the input has more than this many times its triangles and more
@@ -42,6 +43,11 @@ AUTO_WORKING_MIN = 100_000
 #: a working mesh may add this share of the field's singularities (and at least 8) before it is
 #: made again with twice the triangles per quad
 WORKING_EXTRA_SINGULARITIES = 0.1
+#: a component whose quads (its area times the density, over h^2) come to less than this share of
+#: one quad holds no cell of the map's grid, so it gets no quad, while its cut, seams and rounding
+#: cost as much as a large component's (a thousand of them ran the whole time limit): it is left
+#: out of the map, and then reported or meshed alone with the other components smaller than a quad
+FAR_BELOW_QUAD = 0.5
 
 
 @dataclass
@@ -69,6 +75,82 @@ class MapInputs:
     field_singularities: int | None = None
     ahead: Ahead | None = None
     h: float | None = None
+
+
+@dataclass
+class MapPart:
+    """The faces the map is made on: the input's, or the input's less its components far below
+    one quad (:func:`map_part`).
+
+    Attributes
+    ----------
+    mesh : Mesh
+        The part (the input itself when nothing is left out).
+    power : (m,) complex128
+        The field on its faces.
+    faces, vertices : (m,) and (n,) int64 or None
+        The input face (vertex) of each of its faces (vertices); None when it is the input.
+    h : float or None
+        The input's quad edge, which the part keeps (its own diagonal would give another size).
+    left_out : int
+        Components left out.
+    """
+
+    mesh: Mesh
+    power: np.ndarray
+    faces: np.ndarray | None = None
+    vertices: np.ndarray | None = None
+    h: float | None = None
+    left_out: int = 0
+
+    def inputs(self, inputs: MapInputs) -> MapInputs:
+        """``inputs`` on the part's vertices (feature edges, painted density); the field's
+        singularities are counted on the part again."""
+        if self.vertices is None:
+            return inputs
+        new = np.full(int(self.vertices.max()) + 1, -1, dtype=np.int64)
+        new[self.vertices] = np.arange(len(self.vertices))
+        fe = inputs.feature_edges
+        if fe is not None:
+            fe = np.asarray(fe, dtype=np.int64).reshape(-1, 2)
+            inside = np.all(fe <= self.vertices.max(), axis=1)
+            fe = new[fe[inside]]
+            fe = fe[np.all(fe >= 0, axis=1)]
+        vd = None if inputs.vertex_density is None else np.asarray(inputs.vertex_density)[self.vertices]
+        return replace(inputs, feature_edges=fe, vertex_density=vd, field_singularities=None,
+                       h=self.h if inputs.h is None else inputs.h)
+
+    def on_input(self, q):
+        """The quads ``q`` of the part with ``vertex_face`` on the input's faces."""
+        if self.faces is not None:
+            vf = np.asarray(q.vertex_face, dtype=np.int64)
+            q.vertex_face = np.where(vf >= 0, self.faces[np.maximum(vf, 0)], -1)
+        return q
+
+
+def map_part(mesh: Mesh, power, opts: QuadOptions, vertex_density=None, progress: Progress | None = None) -> MapPart:
+    """The part of ``mesh`` the map is made on: all of it but the components far below one quad
+    (:data:`FAR_BELOW_QUAD`), said in one line. The largest component always stays, so a mesh
+    of components that are all far below a quad is mapped on one of them, not a thousand."""
+    V, F = mesh.V, mesh.F
+    label = face_components(F, len(V))
+    if not len(label) or label.max() == 0:
+        return MapPart(mesh, power)
+    h = target_edge_length(V, F, opts.scale, opts.quads)
+    density = quad_density(V, F, h, opts.adaptive, None if vertex_density is None else
+                           face_density_from_vertices(V, F, vertex_density, h))
+    area = face_areas(V, F) if density is None else face_areas(V, F) * density
+    quads = np.bincount(label, weights=area) / h**2
+    far = quads < FAR_BELOW_QUAD
+    far[int(np.argmax(quads))] = False
+    if not far.any():
+        return MapPart(mesh, power)
+    faces = np.flatnonzero(~far[label])
+    used, Fp = np.unique(F[faces], return_inverse=True)
+    if progress is not None:
+        progress.message(f"{int(far.sum())} component(s) far below one quad (the quad edge is {h:.3g}) are left out "
+                         "of the map")
+    return MapPart(Mesh(V[used], Fp.reshape(-1, 3)), np.asarray(power)[faces], faces, used, h, int(far.sum()))
 
 
 def map_options(opts: QuadOptions, h: float | None, feature_edges=None, density=None, sized: bool = True) -> dict:

@@ -13,7 +13,7 @@ from crosslift.limits import check_quad_count, check_range
 from crosslift.mesh.features import feature_line_edges
 from crosslift.mesh.symmetry import MirrorPlane
 from crosslift.mesh.types import Mesh
-from crosslift.pipeline.mapping import MapInputs, mesh_quads, small_components_stage
+from crosslift.pipeline.mapping import MapInputs, map_part, mesh_quads, small_components_stage
 from crosslift.pipeline.options import QuadOptions
 from crosslift.pipeline.symmetry import counted_symmetric_quads, resolve_plane
 from crosslift.progress import Deadline, Progress
@@ -165,8 +165,11 @@ def quad_stages(mesh: Mesh, fr, progress: Progress | None = None, options: QuadO
         # the working mesh is checked against them (mapping.working_mesh_and_field)
         singular = len(sv) if sv is not None and len(fr.power) == len(mesh.F) else None
         inputs = MapInputs(feature_edges=pairs, vertex_density=density, field_singularities=singular, ahead=ahead)
-        param, q = feature_line_quads(mesh, fr, progress, deadline, opts, inputs)
-        q = small_components_stage(mesh, fr.power, q, param.h, opts.keep_small_components, deadline, progress, opts)
+        # the components far below one quad are left out of the map at once, and handled below
+        part = map_part(mesh, fr.power, opts, density, progress)
+        param, q = feature_line_quads(part.mesh, part, progress, deadline, opts, part.inputs(inputs))
+        q = small_components_stage(mesh, fr.power, part.on_input(q), param.h, opts.keep_small_components, deadline,
+                                   progress, opts)
     record_count(param, q, opts.quads)
     if not len(q.Q):
         raise SolveError("the quad extraction gave no quads (the mesh is too small or too coarse for the "
