@@ -185,3 +185,36 @@ def test_a_mesh_of_components_all_far_below_a_quad_ends_at_once(tmp_path, capsys
     line = error_line(capsys)
     assert rc == 4 and "no quads" in line
     assert time.monotonic() - t0 < 120
+
+
+# an address-space limit (ulimit -v) --------------------------------------------------------------
+
+_UNDER_LIMIT = """
+import resource, sys
+sys.path.insert(0, {tests!r})
+from quad.helpers import icosphere
+import crosslift.cli.field_cmd, crosslift.field.power_field, crosslift.mesh.load, crosslift.pipeline  # noqa: F401
+from crosslift.cli import main
+from crosslift.io.obj import write_obj
+from crosslift.limits import available_memory
+from crosslift.quad import memory
+V, F = icosphere(6)
+write_obj({mesh!r}, V, F)
+vm = int([ln for ln in open("/proc/self/status") if ln.startswith("VmSize")][0].split()[1]) * 1024
+resource.setrlimit(resource.RLIMIT_AS, (vm + (150 << 20), resource.RLIM_INFINITY))
+assert available_memory() <= 150 << 20 and memory.available_memory() <= 150 << 20, available_memory()
+sys.exit(main(["field", {mesh!r}, "-o", {out!r}, "--prior", "smooth", "--resolution", "32", "--quiet"]))
+"""
+
+
+def test_a_solve_past_ulimit_v_is_refused_before_it_allocates(tmp_path):
+    import subprocess
+    import sys
+
+    tests = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    script = _UNDER_LIMIT.format(tests=tests, mesh=str(tmp_path / "m.obj"), out=str(tmp_path / "o"))
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1")
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120, env=env)
+    assert proc.returncode == 2, proc.stderr
+    lines = [ln for ln in proc.stderr.splitlines() if ln.startswith("crosslift: error:")]
+    assert len(lines) == 1 and "field solve on 81,920 faces" in lines[0] and "available" in lines[0], proc.stderr

@@ -97,13 +97,13 @@ _MEMORY_FIXES = {
     "info": "the mesh is too large for the memory here; decimate or split the mesh file, or use a machine with "
             "more memory",
     "render": "use a smaller --resolution or fewer views",
-    "field": "use a smaller --resolution or fewer views (--views, --extra-views)",
+    "field": "use a smaller --resolution or fewer views (--views, --extra-views), or simplify the mesh",
     "quad": "ask for fewer quads (--quads or a smaller --scale), or decimate the mesh",
     "eval": "the meshes are too large for the memory here; decimate them or use a machine with more memory",
     "demo": "use a smaller --resolution",
     "batch": "give each mesh more memory (--task-memory with --ray, fewer --jobs) or ask for fewer quads",
 }
-_MEMORY_DEFAULT = "use a smaller --resolution, fewer views or a coarser --scale / --quads"
+_MEMORY_DEFAULT = "use a smaller --resolution, fewer views or a coarser --scale / --quads, or simplify the mesh"
 
 
 def memory_line(command: str | None) -> str:
