@@ -244,3 +244,78 @@ def test_fuzzed_material_libraries_carry_only_images_from_their_folder(tmp_path)
         text = (out / "q.mtl").read_text()
         assert "secret" not in text and "passwd" not in text and "notes" not in text and "gitconfig" not in text
     assert seen["copied"] > 20 and seen["skipped"] > 100, seen
+
+
+# special, oversized and oddly named inputs (second sweep) ------------------------------------------
+
+HAZARDS = ["fifo", "dev-zero", "sparse-zeros", "nul", "not-utf8-name", "ply-count"]
+N_HAZARD = 24
+
+
+def hazard_case(rng, folder, i):
+    """A mesh (or what a mesh names) made hostile in one way; returns the mesh path to give."""
+    kind, ext = rng.choice(HAZARDS), rng.choice(["obj", "off", "ply", "stl", "gltf"])
+    name = f"h{i:02d}.{ext}" if kind != "not-utf8-name" else os.fsdecode(b"h%02d\xff\xfe." % i) + ext
+    path = folder / name
+    body = ("\n".join(obj_text(None)) if ext == "obj" else "\n".join(off_text(None)) if ext == "off" else
+            "\n".join(ply_text(None)) if ext == "ply" else "\n".join(stl_text(None)) if ext == "stl" else "{}")
+    if kind == "fifo":
+        os.mkfifo(path)
+    elif kind == "dev-zero":
+        os.symlink("/dev/zero", path)
+    elif kind == "sparse-zeros":
+        with open(path, "wb") as fh:
+            fh.truncate(rng.choice([1 << 20, 1 << 28]))
+    elif kind == "nul":
+        data = bytearray((body + "\n").encode())
+        data[rng.randrange(len(data))] = 0
+        path.write_bytes(bytes(data))
+    elif kind == "ply-count":
+        path = path.with_suffix(".ply")
+        count = f"element vertex {10 ** rng.randrange(9, 19)}"
+        path.write_text("\n".join(ply_text(None)).replace("element vertex 6", count))
+    else:
+        path.write_text(body + "\n")
+    return kind, path
+
+
+def test_fuzzed_special_files_end_at_once_in_one_line(tmp_path, capsys):
+    import signal
+    import time
+
+    def stop(signum, frame):
+        raise TimeoutError("blocked on a special file")
+
+    old = signal.signal(signal.SIGALRM, stop)
+    rng = random.Random(SEED + 1)
+    folder = tmp_path / "hazards"
+    folder.mkdir()
+    kinds = set()
+    try:
+        for i in range(N_HAZARD):
+            kind, path = hazard_case(rng, folder, i)
+            kinds.add(kind)
+            signal.alarm(20)
+            t0 = time.monotonic()
+            rc = main(["info", str(path)])
+            signal.alarm(0)
+            check(rc, capsys.readouterr(), folder)
+            assert time.monotonic() - t0 < 15, path
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, old)
+    assert kinds == set(HAZARDS), kinds
+
+
+@pytest.mark.parametrize("argv_tail", [["--scale", "1e-300"], ["--scale", "5e-324"], ["--scale", "1e-310"],
+                                       ["--scale", "1e300"], ["--quads", "1e308"]])
+def test_fuzzed_sizes_are_one_line(tmp_path, capsys, argv_tail):
+    mesh = tmp_path / "m.obj"
+    mesh.write_text("\n".join(obj_text(None)) + "\n")
+    try:
+        rc = main(["run", str(mesh), "-o", str(tmp_path / "o"), "--prior", "smooth", "--resolution", "16",
+                   *argv_tail])
+    except SystemExit as exc:  # argparse refuses an unconvertible flag itself (exit 2, usage line)
+        rc = exc.code
+    captured = capsys.readouterr()
+    assert rc == 2 and "Traceback" not in captured.err and "internal error" not in captured.err, captured.err

@@ -32,7 +32,8 @@ from crosslift.quad.working_mesh import (
     working_face_count,
 )
 
-__all__ = ["MapInputs", "MapPart", "map_part", "FAR_BELOW_QUAD", "mesh_quads", "small_components_stage", "working_mesh_ahead", "working_key",
+__all__ = ["MapInputs", "MapPart", "map_part", "FAR_BELOW_QUAD", "mesh_quads",
+           "small_components_stage", "working_mesh_ahead", "working_key",
            "wants_working_mesh", "AUTO_WORKING_RATIO", "AUTO_WORKING_MIN", "WORKING_EXTRA_SINGULARITIES"]
 
 # the working mesh is made when the input has more than this many times its triangles and more
@@ -128,7 +129,8 @@ class MapPart:
         return q
 
 
-def map_part(mesh: Mesh, power, opts: QuadOptions, vertex_density=None, progress: Progress | None = None) -> MapPart:
+def map_part(mesh: Mesh, power, opts: QuadOptions, vertex_density=None,
+             progress: Progress | None = None) -> MapPart:
     """The part of ``mesh`` the map is made on: all of it but the components far below one quad
     (:data:`FAR_BELOW_QUAD`), said in one line. The largest component always stays, so a mesh
     of components that are all far below a quad is mapped on one of them, not a thousand."""
