@@ -55,7 +55,7 @@ def _job(tmp_path) -> Job:
 
 
 def test_a_full_disk_in_a_worker_is_the_line_run_prints(tmp_path, monkeypatch):
-    import crosslift.batch.worker as worker
+    from crosslift.batch import worker
 
     exc = OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(tmp_path / "m" / "quads.obj"))
 
@@ -69,7 +69,7 @@ def test_a_full_disk_in_a_worker_is_the_line_run_prints(tmp_path, monkeypatch):
 
 
 def test_out_of_memory_in_a_worker_names_the_batch_options(tmp_path, monkeypatch):
-    import crosslift.batch.worker as worker
+    from crosslift.batch import worker
 
     def oom(*a, **k):
         raise MemoryError()

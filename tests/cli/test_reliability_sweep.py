@@ -38,7 +38,8 @@ def all_text(folder):
     out = []
     for d, _, names in os.walk(folder):
         for n in names:
-            out.append(open(os.path.join(d, n), "rb").read().decode("latin-1"))
+            with open(os.path.join(d, n), "rb") as fh:
+                out.append(fh.read().decode("latin-1"))
     return "\n".join(out)
 
 
@@ -214,7 +215,8 @@ def test_a_solve_past_ulimit_v_is_refused_before_it_allocates(tmp_path):
     tests = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     script = _UNDER_LIMIT.format(tests=tests, mesh=str(tmp_path / "m.obj"), out=str(tmp_path / "o"))
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1")
-    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120, env=env)
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120, env=env,
+                          check=False)
     assert proc.returncode == 2, proc.stderr
     lines = [ln for ln in proc.stderr.splitlines() if ln.startswith("crosslift: error:")]
     assert len(lines) == 1 and "field solve on 81,920 faces" in lines[0] and "available" in lines[0], proc.stderr

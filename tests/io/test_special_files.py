@@ -169,7 +169,7 @@ def test_ply_row_counts_beyond_the_file_are_refused_before_allocating(tmp_path):
 
 
 def test_a_mesh_whose_parsing_cannot_fit_is_refused_naming_the_file(tmp_path, monkeypatch, capsys):
-    import crosslift.limits as limits
+    from crosslift import limits
 
     p = tmp_path / "m.obj"
     p.write_text(TRI * 50)

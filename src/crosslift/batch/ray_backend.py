@@ -57,7 +57,7 @@ def probe_cluster(address: str, timeout: float = CONNECT_TIMEOUT) -> None:
         with socket.create_connection(end, timeout=timeout):
             pass
     except OSError as exc:
-        why = "no answer in {:g} s".format(timeout) if isinstance(exc, TimeoutError) else (
+        why = f"no answer in {timeout:g} s" if isinstance(exc, TimeoutError) else (
             exc.strerror or str(exc) or type(exc).__name__)
         raise InputError(f"cannot connect to the Ray cluster at {address} ({why}); check the address "
                          "(ray status on the head node) or use --ray local") from exc

@@ -28,7 +28,7 @@ from crosslift.pipeline import (
 )
 from crosslift.pipeline import run as run_pipeline
 from crosslift.priors import get_prior
-from crosslift.priors.base import GEOMETRIC
+from crosslift.priors.base import GEOMETRIC, prior_option_names
 from crosslift.progress import Progress
 from crosslift.studio.hatching import hatching_image
 from crosslift.studio.strokes import prior_image_path
@@ -80,7 +80,10 @@ def solve_job(spec: dict, progress) -> dict:
         p = os.path.join(out, name)
         if os.path.exists(p):
             os.unlink(p)
-    write_toml(os.path.join(out, "config.toml"), spec["config"])
+    prior = spec["run"].get("prior")
+    # an option the prior does not take is never saved
+    known = prior_option_names(prior) if isinstance(prior, str) else None
+    write_toml(os.path.join(out, "config.toml"), spec["config"], known_items=known)
     try:
         res = run_pipeline(spec["mesh"], out_dir=out, progress=progress, quad=spec["quad"],
                            quad_options=spec["quad_options"], config=spec["config"], **spec["run"])
