@@ -129,21 +129,45 @@ def _status_bytes(field: str) -> int | None:
     return None
 
 
+def _cgroup_files() -> tuple[str, str, str, str] | None:
+    """(limit file, usage file, stat file, inactive-file key) of this process's memory cgroup
+    (v2, else v1), or None."""
+    with open("/proc/self/cgroup") as fh:
+        lines = [line.strip().split(":", 2) for line in fh if line.count(":") >= 2]
+    for _, controllers, rel in lines:
+        if controllers == "":
+            folder = os.path.join("/sys/fs/cgroup", rel.lstrip("/"))
+            if os.path.exists(os.path.join(folder, "memory.max")):
+                return (os.path.join(folder, "memory.max"), os.path.join(folder, "memory.current"),
+                        os.path.join(folder, "memory.stat"), "inactive_file")
+    for _, controllers, rel in lines:
+        if "memory" in controllers.split(","):
+            folder = os.path.join("/sys/fs/cgroup/memory", rel.lstrip("/"))
+            return (os.path.join(folder, "memory.limit_in_bytes"), os.path.join(folder, "memory.usage_in_bytes"),
+                    os.path.join(folder, "memory.stat"), "total_inactive_file")
+    return None
+
+
+def _read(path: str) -> str:
+    with open(path) as fh:
+        return fh.read()
+
+
 def _cgroup_left() -> int | None:
-    """What the cgroup (v2) of this process may still take (``memory.max`` less
-    ``memory.current``), or None without a limit."""
+    """What the memory cgroup of this process may still take: its limit less its usage, of
+    which the inactive page cache (reclaimed before the limit bites) is not counted; None
+    without a limit."""
     try:
-        with open("/proc/self/cgroup") as fh:
-            rel = next((line.split(":", 2)[2].strip() for line in fh if line.startswith("0::")), None)
-        if rel is None:
+        files = _cgroup_files()
+        if files is None:
             return None
-        folder = os.path.join("/sys/fs/cgroup", rel.lstrip("/"))
-        with open(os.path.join(folder, "memory.max")) as fh:
-            top = fh.read().strip()
-        if top == "max":
+        top = _read(files[0]).strip()
+        if top == "max" or int(top) >= 1 << 60:
             return None
-        with open(os.path.join(folder, "memory.current")) as fh:
-            return max(int(top) - int(fh.read().strip()), 0)
+        used = int(_read(files[1]).strip())
+        cache = next((int(v) for k, v in (ln.split() for ln in _read(files[2]).splitlines() if ln.count(" ") == 1)
+                      if k == files[3]), 0)
+        return max(int(top) - used + cache, 0)
     except (OSError, ValueError, IndexError):
         return None
 

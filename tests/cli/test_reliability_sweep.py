@@ -220,3 +220,18 @@ def test_a_solve_past_ulimit_v_is_refused_before_it_allocates(tmp_path):
     assert proc.returncode == 2, proc.stderr
     lines = [ln for ln in proc.stderr.splitlines() if ln.startswith("crosslift: error:")]
     assert len(lines) == 1 and "field solve on 81,920 faces" in lines[0] and "available" in lines[0], proc.stderr
+
+
+@pytest.mark.parametrize("limit, used, cache, left", [("1000000", "600000", 100000, 500000), ("max", "5", 0, None),
+                                                     (str(1 << 62), "5", 0, None), ("100", "300", 0, 0)])
+def test_a_cgroup_limit_bounds_the_memory_checks(tmp_path, monkeypatch, limit, used, cache, left):
+    from crosslift import limits
+
+    (tmp_path / "max").write_text(limit + "\n")
+    (tmp_path / "cur").write_text(used + "\n")
+    (tmp_path / "stat").write_text(f"anon 5\ninactive_file {cache}\nactive_file 7\n")
+    files = (str(tmp_path / "max"), str(tmp_path / "cur"), str(tmp_path / "stat"), "inactive_file")
+    monkeypatch.setattr(limits, "_cgroup_files", lambda: files)
+    assert limits._cgroup_left() == left
+    if left is not None:
+        assert limits.available_memory() <= left
