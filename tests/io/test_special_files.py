@@ -136,14 +136,16 @@ def test_a_named_pipe_as_config_or_texture_is_one_line(tmp_path, capsys):
     assert rc == 2 and "named pipe" in error_line(capsys)
 
 
-def test_a_sparse_obj_of_zeros_stops_at_its_first_chunk(tmp_path, capsys):
-    p = tmp_path / "zeros.obj"
+@pytest.mark.parametrize("ext", ["obj", "off", "ply", "stl", "gltf", "glb"])
+def test_a_sparse_file_of_zeros_stops_at_its_first_chunk(tmp_path, capsys, ext):
+    p = tmp_path / f"zeros.{ext}"
     with open(p, "wb") as fh:
         fh.truncate(1 << 30)  # sparse: 1 GiB of zeros, no disk used
     t0 = time.monotonic()
     assert main(["info", str(p)]) == 2
     line = error_line(capsys)
-    assert "NUL byte" in line or "memory" in line  # a small machine refuses the size itself
+    # a small machine refuses the size itself
+    assert any(w in line for w in ("NUL byte", "memory", "not a PLY", "not a binary STL", "JSON", "glTF")), line
     assert time.monotonic() - t0 < 10
 
 
@@ -177,3 +179,11 @@ def test_a_mesh_whose_parsing_cannot_fit_is_refused_naming_the_file(tmp_path, mo
     assert main(["info", str(p)]) == 2
     line = error_line(capsys)
     assert "mesh file" in line and "memory" in line and "--resolution" not in line
+
+
+def test_eval_reads_gltf_buffers_only_as_regular_files(tmp_path, capsys):
+    path = _gltf(tmp_path, "pipe.bin")
+    fifo(tmp_path / "pipe.bin")
+    (tmp_path / "m.obj").write_text(TRI)
+    rc = main(["eval", str(path), "--input", str(tmp_path / "m.obj")])
+    assert rc == 2 and "only a regular file inside the mesh's folder" in error_line(capsys)

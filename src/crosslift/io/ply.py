@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from crosslift.io.atomic import atomic_write
-from crosslift.io.paths import read_regular
+from crosslift.io.paths import open_regular, read_regular
 from crosslift.limits import mesh_file_bytes, require_memory
 
 __all__ = ["PlyError", "PlyData", "read_ply", "strips_to_triangles", "write_ply"]
@@ -263,7 +263,13 @@ def _gather(b, offs, dt):
 
 
 def _read_file(path) -> bytearray:
-    """The bytes of the PLY file ``path``: a regular file only, whose reading fits in memory."""
+    """The bytes of the PLY file ``path``: a regular file only, whose header is read and checked
+    first (a file that is no PLY, or declares rows it cannot hold, is refused before its body
+    is read), and whose reading fits in memory."""
+    with open_regular(path, "mesh file", PlyError) as fh:
+        head = fh.read(1 << 20)
+    fmt, elements, _, start = _parse_header(head)
+    _check_counts(fmt, elements, os.path.getsize(path) - start)
     require_memory(os.path.getsize(path), f"reading the mesh file {path}", "decimate or split the mesh file, "
                    "or use a machine with more memory")
     return read_regular(path, "mesh file", PlyError)

@@ -20,6 +20,7 @@ from crosslift.io.obj import polygons_of_fans, read_obj, write_obj
 from crosslift.io.off import read_off, write_off
 from crosslift.io.paths import require_regular_file
 from crosslift.io.ply import PlyError, polygons_to_triangles, read_ply, write_ply
+from crosslift.io.trimesh_files import AssetFiles, check_head
 
 # quad-mesh formats by extension; the triangle ones get a note
 POLYGON_FORMATS = (".obj", ".ply", ".off")
@@ -121,9 +122,12 @@ def read_polygon_mesh(path):
         V, faces = read_polygon_ply(path)
     elif ext in (".stl", ".glb", ".gltf"):
         try:
-            tm = trimesh.load(path, process=False, force="mesh")
+            check_head(path)
+            tm = trimesh.load(path, process=False, force="mesh", resolver=AssetFiles(path))
             V = np.asarray(tm.vertices, dtype=np.float64)
             faces = np.asarray(tm.faces, dtype=np.int64)
+        except MeshError as exc:
+            raise InputError(str(exc)) from exc
         except Exception as exc:  # trimesh raises many types for corrupt files
             raise InputError(f"cannot read mesh {path}: {exc}; check that the file is a valid mesh") from exc
     else:

@@ -33,7 +33,6 @@ genus are valid.
 from __future__ import annotations
 
 import os
-import urllib.parse
 import warnings
 
 import numpy as np
@@ -42,7 +41,8 @@ from crosslift.errors import ImageError, MeshError
 from crosslift.io.images import read_image
 from crosslift.io.material import asset_file, material_library, material_texture
 from crosslift.io.obj import read_obj
-from crosslift.io.paths import read_regular, require_regular_file
+from crosslift.io.paths import require_regular_file
+from crosslift.io.trimesh_files import AssetFiles, check_head
 from crosslift.io.off import read_off
 from crosslift.io.ply import PlyError, polygons_to_triangles, read_ply
 from crosslift.limits import mesh_file_bytes, require_memory
@@ -136,37 +136,6 @@ def _read_off(path: str):
     return d.V, F, poly, n_skipped, n_polygons
 
 
-class AssetFiles:
-    """The files a glTF names (its buffers and images) as trimesh asks for them
-    (``resolver[name]``): a regular file inside the glTF's folder only
-    (:func:`crosslift.io.material.asset_file`), read in chunks; anything else (a named pipe,
-    ``/dev/zero``, a file elsewhere) is refused in one line, never opened."""
-
-    def __init__(self, path: str):
-        self.path = path
-        self.folder = os.path.dirname(os.path.abspath(path))
-
-    def get(self, name) -> bytes:
-        name = str(name).strip()
-        real, why = asset_file(name, self.folder)
-        if real is None and urllib.parse.unquote(name) != name:
-            real, why = asset_file(urllib.parse.unquote(name), self.folder)
-        if real is None:
-            raise MeshError(f"cannot read mesh {self.path}: the file {name[:200]} it names is not read ({why}; only "
-                            "a regular file inside the mesh's folder is); put it beside the mesh or embed it")
-        require_memory(mesh_file_bytes(os.path.getsize(real)), f"reading {real}, named by the mesh {self.path}",
-                       "decimate or split the mesh, or use a machine with more memory")
-        return bytes(read_regular(real, "the file named by the mesh", MeshError))
-
-    __getitem__ = get
-
-    def keys(self):
-        return []
-
-    def __contains__(self, name) -> bool:
-        return asset_file(str(name).strip(), self.folder)[0] is not None
-
-
 def _read_trimesh(path: str):
     """Read STL, GLB or glTF through trimesh, without its processing (which would
     merge and reorder vertices); a scene of several meshes is concatenated. The files a glTF
@@ -175,6 +144,7 @@ def _read_trimesh(path: str):
 
     require_memory(mesh_file_bytes(os.path.getsize(path)), f"reading the mesh file {path}",
                    "decimate or split the mesh file, or use a machine with more memory")
+    check_head(path)
     try:
         loaded = trimesh.load(path, process=False, force="mesh", resolver=AssetFiles(path))
     except MeshError:
