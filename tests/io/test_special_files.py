@@ -145,15 +145,17 @@ def test_a_sparse_file_of_zeros_stops_at_its_first_chunk(tmp_path, capsys, ext):
     assert main(["info", str(p)]) == 2
     line = error_line(capsys)
     # a small machine refuses the size itself
-    assert any(w in line for w in ("NUL byte", "memory", "not a PLY", "not a binary STL", "JSON", "glTF")), line
+    assert any(w in line for w in ("NUL bytes", "memory", "not a PLY", "not a binary STL", "JSON", "glTF")), line
     assert time.monotonic() - t0 < 10
 
 
-def test_text_after_records_stops_at_the_nul(tmp_path):
+def test_zeros_after_the_records_stop_at_their_line(tmp_path):
     p = tmp_path / "m.obj"
-    p.write_bytes(TRI.encode() + b"# x\0y\n")
-    with pytest.raises(MeshError, match="line 9: a NUL byte"):
+    p.write_bytes(TRI.encode() + b"# x\0y\n" + b"\0" * 8192)
+    with pytest.raises(MeshError, match="line 9: NUL bytes"):
         load_mesh(p)
+    p.write_bytes(TRI.encode() + b"# x\0y\n")  # a stray NUL byte in a comment spoils nothing
+    assert len(load_mesh(p).F) == 4
 
 
 def test_ply_row_counts_beyond_the_file_are_refused_before_allocating(tmp_path):

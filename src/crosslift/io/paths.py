@@ -90,13 +90,14 @@ def read_regular(path, what: str, error=InputError, limit: int | None = None, ch
     limit : int, optional
         Refuse a file of more bytes, before reading it.
     text : bool
-        Refuse a file holding a NUL byte, which no text file holds, at the first chunk that
-        has one: a sparse file of zeros is not read to its end.
+        Refuse a file with a run of NUL bytes (:data:`MAX_NUL` in one chunk), which no text
+        file holds, at the first chunk that has it: a sparse file of zeros is not read to its
+        end.
 
     Raises
     ------
     error
-        Not a regular file, over ``limit``, or (``text``) a NUL byte.
+        Not a regular file, over ``limit``, or (``text``) NUL bytes.
     OSError
         The file cannot be opened or read.
     """
@@ -118,10 +119,16 @@ def read_regular(path, what: str, error=InputError, limit: int | None = None, ch
                 raise error(f"{what} {os.fspath(path)} has more than the {limit:,} bytes such a file may have")
 
 
+# NUL bytes in one chunk past which a text file is a zero-filled (sparse) or binary region; a
+# stray NUL byte is left to the parser, which names the line it spoils
+MAX_NUL = 4096
+
+
 def _refuse_nul(part, before, path, what: str, error) -> None:
-    """Refuse the chunk ``part`` (read after the bytes ``before``) when it holds a NUL byte."""
-    nul = part.find(b"\0")
-    if nul >= 0:
+    """Refuse the chunk ``part`` (read after the bytes ``before``) when it holds
+    :data:`MAX_NUL` NUL bytes or more."""
+    if part.count(b"\0") >= MAX_NUL:
+        nul = part.find(b"\0")
         line = before.count(b"\n") + part.count(b"\n", 0, nul) + 1
-        raise error(f"{what} {os.fspath(path)}, line {line}: a NUL byte, which no text file holds "
-                    "(a binary or damaged file); re-export it as text")
+        raise error(f"{what} {os.fspath(path)}, line {line}: NUL bytes, which no text file holds "
+                    "(a binary, damaged or zero-filled file); re-export it as text")

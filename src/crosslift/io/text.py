@@ -75,7 +75,7 @@ def read_text_mesh_bytes(path) -> bytearray:
     Raises
     ------
     MeshError
-        The file cannot be read, is not a regular file or holds a NUL byte.
+        The file cannot be read, is not a regular file or holds a run of NUL bytes.
     InputError
         Its parsing would need more memory than is available.
     """
