@@ -235,3 +235,12 @@ def test_a_cgroup_limit_bounds_the_memory_checks(tmp_path, monkeypatch, limit, u
     assert limits._cgroup_left() == left
     if left is not None:
         assert limits.available_memory() <= left
+
+
+def test_an_error_quoting_a_key_given_in_the_wrong_place_does_not_show_it(tmp_path, sphere, capsys):
+    from crosslift.batch.results import one_line
+
+    missing = tmp_path / "missing-sk-abcdefghijklmnopqrstuv.toml"
+    assert main(["run", str(sphere), "-o", str(tmp_path / "o"), "--config", str(missing)]) == 2
+    assert "abcdefghijklmnop" not in error_line(capsys)
+    assert "hunter2" not in one_line("cannot reach https://bob:hunter2@example.com")

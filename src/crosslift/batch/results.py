@@ -14,6 +14,7 @@ import math
 import os
 
 from crosslift.io.atomic import atomic_write
+from crosslift.redact import redact_text
 
 __all__ = ["ROW_FIELDS", "STATUSES", "ResultsFile", "new_row", "one_line"]
 
@@ -23,8 +24,9 @@ ROW_FIELDS = ("name", "input", "content_hash", "options_hash", "status", "error"
 
 
 def one_line(text, limit: int = 400) -> str:
-    """An error message as one line of at most ``limit`` characters."""
-    s = " ".join(str(text).split())
+    """An error message as one line of at most ``limit`` characters, without a credential it
+    may quote (:func:`crosslift.redact.redact_text`)."""
+    s = " ".join(redact_text(str(text)).split())
     return s if len(s) <= limit else s[: limit - 3] + "..."
 
 

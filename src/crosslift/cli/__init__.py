@@ -19,6 +19,7 @@ import warnings
 
 from crosslift.cli.options import check_options, parser_specs
 from crosslift.errors import CrossLiftError, InputError, Terminated
+from crosslift.redact import redact_text
 
 COMMANDS = ["info", "render", "field", "quad", "eval", "run", "batch", "demo", "studio"]
 
@@ -142,7 +143,8 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):
 
 
 def _fail(exc_line: str, code: int) -> int:
-    print(f"crosslift: error: {exc_line}", file=sys.stderr)
+    # an error may quote a value given in the wrong place: a key, a URL with its password
+    print(f"crosslift: error: {redact_text(exc_line)}", file=sys.stderr)
     return code
 
 
