@@ -13,7 +13,8 @@ import os
 import numpy as np
 
 from crosslift.errors import InputError
-from crosslift.io.paths import require_regular_file
+from crosslift.io.paths import read_regular, require_regular_file
+from crosslift.limits import mesh_file_bytes, require_memory
 
 __all__ = ["read_vertex_scalars", "read_vertex_colors"]
 
@@ -40,8 +41,9 @@ def read_vertex_scalars(path) -> np.ndarray:
         if path.lower().endswith(".npy"):
             values = np.load(path, allow_pickle=False)
         else:
-            with open(path, "r", encoding="utf-8-sig") as fh:
-                text = fh.read()
+            require_memory(mesh_file_bytes(os.path.getsize(path)), f"reading the density file {path}",
+                           "give one number per vertex, or use a machine with more memory")
+            text = read_regular(path, "density file", InputError, text=True).decode("utf-8-sig")
             rows = [line.split("#", 1)[0].replace(",", " ") for line in text.splitlines()]
             values = np.array(" ".join(rows).split(), dtype=np.float64)
     except (ValueError, OSError, UnicodeDecodeError) as exc:
