@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import tomllib
 
 from crosslift.errors import CrossLiftError, DependencyError, InputError
@@ -87,7 +88,8 @@ def _kept_items(v, notes: list, known_items) -> list:
         if why is None:
             items.append(item)
         else:
-            notes.append(f'# {name} = "{why}"')
+            # the name as a comment: never a line break or a quote that would end it
+            notes.append(f'# {re.sub(r"[^A-Za-z0-9_.-]", "?", name)[:64]} = "{why}"')
     return items
 
 

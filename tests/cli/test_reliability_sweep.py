@@ -244,3 +244,12 @@ def test_an_error_quoting_a_key_given_in_the_wrong_place_does_not_show_it(tmp_pa
     assert main(["run", str(sphere), "-o", str(tmp_path / "o"), "--config", str(missing)]) == 2
     assert "abcdefghijklmnop" not in error_line(capsys)
     assert "hunter2" not in one_line("cannot reach https://bob:hunter2@example.com")
+
+
+def test_a_note_on_an_item_not_saved_cannot_add_a_line(tmp_path):
+    import tomllib
+
+    write_toml(tmp_path / "c.toml", {"prior_option": ["x\nresolution=99=1", "api_key\nscale=1=k", "ok=1"]},
+               known_items=("ok",))
+    with open(tmp_path / "c.toml", "rb") as fh:
+        assert tomllib.load(fh) == {"prior-option": ["ok=1"]}
