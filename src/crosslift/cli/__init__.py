@@ -9,6 +9,7 @@ other exception is reported as an internal error (``--debug`` shows the tracebac
 from __future__ import annotations
 
 import argparse
+import contextlib
 import errno
 import importlib
 import sys
@@ -17,6 +18,7 @@ import warnings
 from crosslift import signals
 from crosslift.cli.options import check_options, parser_specs
 from crosslift.errors import CrossLiftError, InputError
+from crosslift.redact import redact_text
 
 COMMANDS = ["info", "render", "field", "quad", "eval", "run", "batch", "demo", "studio"]
 
@@ -90,6 +92,25 @@ _OS_FIXES = {
 }
 
 
+# what to change when a command runs out of memory: the options that command has
+_MEMORY_FIXES = {
+    "info": "the mesh is too large for the memory here; decimate or split the mesh file, or use a machine with "
+            "more memory",
+    "render": "use a smaller --resolution or fewer views",
+    "field": "use a smaller --resolution or fewer views (--views, --extra-views), or simplify the mesh",
+    "quad": "ask for fewer quads (--quads or a smaller --scale), or decimate the mesh",
+    "eval": "the meshes are too large for the memory here; decimate them or use a machine with more memory",
+    "demo": "use a smaller --resolution",
+    "batch": "give each mesh more memory (--task-memory with --ray, fewer --jobs) or ask for fewer quads",
+}
+_MEMORY_DEFAULT = "use a smaller --resolution, fewer views or a coarser --scale / --quads, or simplify the mesh"
+
+
+def memory_line(command: str | None) -> str:
+    """The one line of an allocation that failed in ``command``: what to change for it."""
+    return "out of memory; " + _MEMORY_FIXES.get(command or "", _MEMORY_DEFAULT)
+
+
 def os_error_message(exc: OSError) -> str:
     """One line for an OS error: what failed on which path, and the fix."""
     where = f": {exc.filename}" if exc.filename else ""
@@ -103,8 +124,18 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):
 
 
 def _fail(exc_line: str, code: int) -> int:
-    print(f"crosslift: error: {exc_line}", file=sys.stderr)
+    # an error may quote a value given in the wrong place: a key, a URL with its password
+    print(f"crosslift: error: {redact_text(exc_line)}", file=sys.stderr)
     return code
+
+
+def _printable_streams() -> None:
+    """Print a file name's undecodable byte (a lone surrogate) as its escape: a strict UTF-8
+    terminal would fail the summary line after every output was written."""
+    for stream in (sys.stdout, sys.stderr):
+        if getattr(stream, "errors", None) == "strict" and hasattr(stream, "reconfigure"):
+            with contextlib.suppress(Exception):
+                stream.reconfigure(errors="backslashreplace")
 
 
 def main(argv=None) -> int:
@@ -112,6 +143,7 @@ def main(argv=None) -> int:
 
     Ctrl-C, SIGTERM and SIGHUP, at any moment, unwind the run (temporary files removed, the output
     folder's manifest written, its lock released) and end with one line: exit 130, 143, 129."""
+    _printable_streams()
     with signals.stop_on_signals():
         try:
             return _main_stopped(list(sys.argv[1:] if argv is None else argv))
@@ -173,7 +205,7 @@ def _run_command(args, debug: bool) -> int:
     except MemoryError:
         if debug:
             raise
-        return _fail("out of memory; use a smaller --resolution, fewer views or a coarser --scale / --quads", 2)
+        return _fail(memory_line(args.command), 2)
     except OSError as exc:
         signals.check()  # an error a stop signal caused on its way out is the stop
         if debug:

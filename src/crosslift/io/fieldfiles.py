@@ -30,7 +30,7 @@ from crosslift.core.geometry import directions_to_power
 from crosslift.errors import InputError
 from crosslift.io.atomic import atomic_write
 from crosslift.io.npz import save_npz
-from crosslift.io.paths import StrPath
+from crosslift.io.paths import StrPath, require_regular_file
 from crosslift.io.text import write_rows
 
 
@@ -76,6 +76,7 @@ def load_field(path: StrPath) -> FieldData:
     path = os.fspath(path)
     if not os.path.exists(path):
         raise InputError(f"field file not found: {path}; create it with 'crosslift field'")
+    require_regular_file(path, "field file")
     try:
         with np.load(path, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
@@ -126,6 +127,7 @@ def read_rosy(path: StrPath) -> np.ndarray:
     InputError
         Malformed header or a number of rows that does not match it.
     """
+    require_regular_file(path, ".rosy file")
     try:
         with open(path) as fh:
             m = int(fh.readline())
@@ -142,6 +144,7 @@ def read_rosy(path: StrPath) -> np.ndarray:
 
 def read_rawfield(path: StrPath) -> tuple[int, np.ndarray]:
     """Read a Directional raw field: (N, (m, 3N) float64 rows)."""
+    require_regular_file(path, "raw field")
     try:
         with open(path) as fh:
             N, m = (int(t) for t in fh.readline().split())

@@ -56,7 +56,7 @@ class ObjArrays:
         self.poly_group, self.groups = poly_group, list(groups)
 
 
-def _records(data: bytes, starts, ends, lines, tag_len):
+def _records(data: bytes | bytearray, starts, ends, lines, tag_len):
     """The lines ``lines`` (sorted) joined, tags blanked; returns (uint8 buffer, line starts in it)."""
     if len(lines) == 0:
         return np.zeros(0, np.uint8), np.zeros(0, np.int64)
@@ -128,7 +128,7 @@ def _record_labels(data, starts, ends, rec, fl):
     return np.where(k >= 0, ids[np.maximum(k, 0)], -1), uniq
 
 
-def read_obj_arrays(data: bytes) -> ObjArrays | None:
+def read_obj_arrays(data: bytes | bytearray) -> ObjArrays | None:
     """Parse OBJ bytes; None where the line-by-line reader must take over (see the module)."""
     a = np.frombuffer(data, np.uint8)
     if len(a) == 0:

@@ -52,7 +52,7 @@ def read_off(path: StrPath) -> OffArrays:
         raise MeshError(f"cannot read OFF {path}: {exc}; fix or re-export the file") from exc
 
 
-def _lines(data: bytes):
+def _lines(data: bytes | bytearray):
     """(buffer with comments blanked, starts of the non-empty lines, their token counts)."""
     buf = blank_comments(np.frombuffer(data, np.uint8))
     ls = np.r_[0, np.flatnonzero(buf == 10) + 1]
@@ -95,7 +95,7 @@ def _block(buf, ls, lines):
     return buf[ls[lines.start]:end] if lines.stop > lines.start else buf[:0]
 
 
-def parse_off(data: bytes) -> OffArrays:
+def parse_off(data: bytes | bytearray) -> OffArrays:
     """Parse the bytes of an ASCII OFF file (see the module)."""
     buf, ls, cnt = _lines(data)
     nv, nf, first = _header(buf, ls)

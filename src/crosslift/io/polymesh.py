@@ -20,8 +20,9 @@ from crosslift.errors import InputError, MeshError
 from crosslift.io.atomic import atomic_write
 from crosslift.io.obj import polygons_of_fans, read_obj, write_obj
 from crosslift.io.off import read_off, write_off
-from crosslift.io.paths import StrPath
+from crosslift.io.paths import StrPath, require_regular_file
 from crosslift.io.ply import PlyError, polygons_to_triangles, read_ply, write_ply
+from crosslift.io.trimesh_files import AssetFiles, check_head
 
 if TYPE_CHECKING:
     import trimesh
@@ -116,6 +117,7 @@ def read_polygon_mesh(path: StrPath) -> tuple[np.ndarray, np.ndarray | list]:
     path = os.fspath(path)
     if not os.path.exists(path):
         raise InputError(f"mesh file not found: {path}; check the path")
+    require_regular_file(path, "mesh file")
     ext = os.path.splitext(path)[1].lower()
     if ext == ".obj":
         V, faces = read_polygon_obj(path)
@@ -125,9 +127,12 @@ def read_polygon_mesh(path: StrPath) -> tuple[np.ndarray, np.ndarray | list]:
         V, faces = read_polygon_ply(path)
     elif ext in (".stl", ".glb", ".gltf"):
         try:
-            tm: Any = trimesh.load(path, process=False, force="mesh")  # a Trimesh (force="mesh")
+            check_head(path)
+            tm: Any = trimesh.load(path, process=False, force="mesh", resolver=AssetFiles(path))  # type: ignore[arg-type]
             V = np.asarray(tm.vertices, dtype=np.float64)
             faces = np.asarray(tm.faces, dtype=np.int64)
+        except MeshError as exc:
+            raise InputError(str(exc)) from exc
         except Exception as exc:  # trimesh raises many types for corrupt files
             raise InputError(f"cannot read mesh {path}: {exc}; check that the file is a valid mesh") from exc
     else:

@@ -45,7 +45,10 @@ from crosslift.io.images import read_image
 from crosslift.io.material import asset_file, material_library, material_texture
 from crosslift.io.obj import read_obj
 from crosslift.io.off import read_off
+from crosslift.io.paths import require_regular_file
 from crosslift.io.ply import PlyError, polygons_to_triangles, read_ply
+from crosslift.io.trimesh_files import AssetFiles, check_head
+from crosslift.limits import mesh_file_bytes, require_memory
 from crosslift.mesh.repair import repair_mesh
 from crosslift.mesh.types import Mesh
 
@@ -83,8 +86,8 @@ def _material_file(path: str, mtllib: str) -> str | None:
         warnings.warn(f"material file {os.path.join(os.path.dirname(path), mtllib)} not found; the mesh is read "
                       "without its texture", UserWarning, stacklevel=2)
     elif mtl is None:
-        warnings.warn(f"material file {mtllib} of {path} is not read ({why}: only a file inside the mesh's "
-                      "folder is); the mesh is read without its materials' texture", UserWarning, stacklevel=2)
+        warnings.warn(f"material file {mtllib} of {path} is not read ({why}: only a regular file inside the "
+                      "mesh's folder is); the mesh is read without its materials' texture", UserWarning, stacklevel=2)
     elif not _readable(mtl):
         # as for a missing one: the geometry does not need it (the texture prior says so itself)
         warnings.warn(f"material file {mtl} cannot be read (no permission or not a readable file); the mesh is "
@@ -153,11 +156,17 @@ def _read_off(path: str):
 
 def _read_trimesh(path: str):
     """Read STL, GLB or glTF through trimesh, without its processing (which would
-    merge and reorder vertices); a scene of several meshes is concatenated."""
+    merge and reorder vertices); a scene of several meshes is concatenated. The files a glTF
+    names are read through :class:`AssetFiles`."""
     import trimesh  # on demand: STL and glTF only (its import would slow every start)
 
+    require_memory(mesh_file_bytes(os.path.getsize(path)), f"reading the mesh file {path}",
+                   "decimate or split the mesh file, or use a machine with more memory")
+    check_head(path)
     try:
-        loaded = trimesh.load(path, process=False, force="mesh")
+        loaded = trimesh.load(path, process=False, force="mesh", resolver=AssetFiles(path))
+    except MeshError:
+        raise
     except Exception as exc:  # trimesh raises many types for corrupt files
         raise MeshError(f"cannot read mesh {path} ({type(exc).__name__}: {exc}); check that the file "
                         "is a valid, complete mesh file") from exc
@@ -195,8 +204,8 @@ def _read_ply(path: str):
         if tex_path is not None:
             texture = read_texture(tex_path)
         elif why != "missing":
-            warnings.warn(f"texture {d.texture_file} of {path} is not read ({why}: only a file inside the mesh's "
-                          "folder is); the mesh is read without its texture", UserWarning, stacklevel=2)
+            warnings.warn(f"texture {d.texture_file} of {path} is not read ({why}: only a regular file inside the "
+                          "mesh's folder is); the mesh is read without its texture", UserWarning, stacklevel=2)
     return d.V, d.F, d.uv, texture, tex_path, d.face_of_tri, d.n_skipped, d.n_polygons, d.vertex_colors
 
 
@@ -228,6 +237,7 @@ def load_mesh(path, texture: str | None = None, repair: bool = True,
         raise MeshError(f"unsupported mesh format '{ext}' ({path}); use one of {', '.join(SUPPORTED)}")
     if os.path.isdir(path):
         raise MeshError(f"{path} is a folder, not a mesh file; give the path of a mesh file")
+    require_regular_file(path, "mesh file", MeshError)
     if os.path.getsize(path) == 0:
         raise MeshError(f"mesh file {path} is empty (0 bytes); give a mesh with triangles")
     if not os.access(path, os.R_OK):

@@ -31,7 +31,7 @@ from crosslift.pipeline import (
 )
 from crosslift.pipeline import run as run_pipeline
 from crosslift.priors import get_prior
-from crosslift.priors.base import GEOMETRIC
+from crosslift.priors.base import GEOMETRIC, prior_option_names
 from crosslift.progress import Progress
 from crosslift.studio.hatching import hatching_image
 from crosslift.studio.strokes import prior_image_path
@@ -160,7 +160,10 @@ def solve_job(spec: dict, progress) -> dict:
     """Field and quads from ``OUT/views`` (the images prior) into ``OUT/studio/staging``,
     which the session swaps into ``OUT`` when the job ends well; returns the result summary."""
     stage = staging_folder(spec["out"])
-    write_toml(os.path.join(stage, "config.toml"), spec["config"])
+    prior = spec["run"].get("prior")
+    # an option the prior does not take is never saved
+    known = prior_option_names(prior) if isinstance(prior, str) else None
+    write_toml(os.path.join(stage, "config.toml"), spec["config"], known_items=known)
     try:
         res = run_pipeline(spec["mesh"], out_dir=stage, progress=progress, quad=spec["quad"],
                            quad_options=spec["quad_options"], config=spec["config"], **spec["run"])
