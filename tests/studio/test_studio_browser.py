@@ -95,8 +95,13 @@ def draw(page, view: str, strokes, width: int | None = None):
 
 
 def guidance(studio, view: str) -> np.ndarray:
+    """The view's guidance image on disk, once it is that of the strokes (the studio rasterizes
+    off the request thread, and a loaded machine may take longer than a request waits)."""
     from crosslift.io.images import read_image
 
+    t0 = time.time()
+    while not state(studio).get("guidance_current", True) and time.time() - t0 < 30:
+        time.sleep(0.1)
     return read_image(os.path.join(studio["out"], "views", f"{view}_guidance.png"))[..., 0]
 
 

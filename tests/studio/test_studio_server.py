@@ -50,10 +50,11 @@ def state(studio) -> dict:
 
 
 def wait_idle(studio, timeout=60.0) -> dict:
+    """The state once no job runs and the guidance images are those of the strokes."""
     t0 = time.time()
     while time.time() - t0 < timeout:
         s = state(studio)
-        if s["job"] is None and s["last_job"]:
+        if s["job"] is None and s["last_job"] and s.get("guidance_current", True):
             return s
         time.sleep(0.2)
     raise AssertionError("a job did not finish")
@@ -229,6 +230,7 @@ def test_studio_prior_at_start_then_strokes(studio):
     assert status == 200 and json.loads(body)["rasterized"] == ["front"]
     with open(os.path.join(studio["out"], "strokes.json")) as fh:
         assert json.load(fh)["views"]["front"][-1]["points"] == [[10.0, 32.0], [54.0, 32.0]]
+    wait_idle(studio)
     g = read_image(os.path.join(studio["out"], "views", "front_guidance.png"))[..., 0]
     assert g[32, 32] == 20 and g[20, 32] >= 200
     bad = dict(doc, views={"front": [{"mode": "pen", "width": 3, "points": "x"}]})

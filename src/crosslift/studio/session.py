@@ -599,6 +599,9 @@ class Session:
                     "stale": self.stale(),
                     "density": 0 if self.density is None else int((self.density != 1).sum()),
                     "strokes_version": self.version, "solve_options": self.solve_defaults(),
+                    # whether the guidance images on disk are those of the strokes (rasterized off
+                    # the request thread)
+                    "guidance_current": self.rasterized >= self.version and not self.pending,
                     "command": self.command, "last_event": self.next_id - 1}
 
 
