@@ -28,6 +28,8 @@ from studio_helpers import (
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
 RES = 256
+# a wait on the page: bounded, and long enough for a loaded 2-core machine (the jobs take seconds)
+WAIT_MS = 30000
 
 
 @pytest.fixture(scope="module")
@@ -76,7 +78,7 @@ def wait_job(studio, kind: str, timeout: float = 90.0, after: dict | None = None
 
 def wait_saved(page):
     """Until the page's pending save reached the server."""
-    page.wait_for_function("() => document.body.dataset.dirty === '0'", timeout=10000)
+    page.wait_for_function("() => document.body.dataset.dirty === '0'", timeout=WAIT_MS)
 
 
 def draw(page, view: str, strokes, width: int | None = None):
@@ -251,7 +253,7 @@ def test_browser_studio_start_from_prior_keeps_strokes(page, studio):
         const c = document.querySelector("canvas[data-view='top']");
         const a = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
         let n = 0; for (let i = 0; i < a.length; i += 4) if (a[i + 3] > 0 && a[i] < 100) n++;
-        return n > 300; }""", timeout=10000)  # the hatching's dark lines, previewed on the canvas
+        return n > 300; }""", timeout=WAIT_MS)  # the hatching's dark lines, previewed on the canvas
     ink = page.evaluate("""() => {
         const c = document.querySelector("canvas[data-view='top']");
         return Array.from(c.getContext('2d').getImageData(70, 128, 1, 1).data); }""")
@@ -282,7 +284,7 @@ def test_browser_studio_cancel_keeps_the_result(page, studio):
     kept = result_hashes(studio["out"])
     assert set(kept) >= {"quads.obj", "field.npz", "metrics.json", "report.html"}, kept
     page.click("#solve")
-    page.wait_for_function("() => !document.getElementById('cancel').disabled", timeout=10000)
+    page.wait_for_function("() => !document.getElementById('cancel').disabled", timeout=WAIT_MS)
     t0 = time.time()
     while time.time() - t0 < 30:  # into the field stage, where the old code had removed the result
         s = state(studio)
@@ -291,11 +293,11 @@ def test_browser_studio_cancel_keeps_the_result(page, studio):
         time.sleep(0.1)
     before = state(studio)["last_job"]
     page.click("#cancel")
-    job = wait_job(studio, "solve", timeout=30, after=before)
+    job = wait_job(studio, "solve", timeout=90, after=before)
     assert job["state"] == "cancelled"
     assert not os.path.exists(f"/proc/{job['pid']}"), "the worker process is still there"
     page.wait_for_function("() => document.getElementById('status-text').textContent.includes('cancelled')",
-                           timeout=10000)
+                           timeout=WAIT_MS)
     assert page.evaluate("() => document.getElementById('solve').disabled") is False
     assert result_hashes(studio["out"]) == kept
     assert not os.path.exists(os.path.join(studio["out"], "studio", "staging"))
@@ -317,17 +319,17 @@ def test_browser_studio_second_tab_sees_the_job(page, studio, chromium):
         assert other.evaluate("() => document.getElementById('solve').disabled") is False
         before = state(studio)["last_job"]
         page.click("#solve")
-        other.wait_for_function("() => document.getElementById('solve').disabled", timeout=10000)
+        other.wait_for_function("() => document.getElementById('solve').disabled", timeout=WAIT_MS)
         assert other.evaluate("() => document.getElementById('cancel').disabled") is False
         # forced past the disabled button: the server's 409 shows on the page
         other.evaluate("() => { const b = document.getElementById('solve'); b.disabled = false; b.click(); }")
         other.wait_for_function("() => document.getElementById('status-text').textContent.includes('running')",
-                                timeout=10000)
+                                timeout=WAIT_MS)
         assert other.evaluate("() => document.getElementById('status').classList.contains('error')")
         other.click("#cancel")
-        job = wait_job(studio, "solve", timeout=30, after=before)
+        job = wait_job(studio, "solve", timeout=90, after=before)
         assert job["state"] == "cancelled"
-        page.wait_for_function("() => !document.getElementById('solve').disabled", timeout=10000)
+        page.wait_for_function("() => !document.getElementById('solve').disabled", timeout=WAIT_MS)
     finally:
         other.close()
 
@@ -346,7 +348,7 @@ def test_browser_studio_controls_stale_marker_and_zoom(page, studio):
     wait_saved(page)
     g = guidance(studio, "top")
     assert g[150, 128] < 60 and g[150, 110] > 150  # at the view's pixels, not the screen's
-    page.locator("#stale").wait_for(state="visible", timeout=5000)
+    page.locator("#stale").wait_for(state="visible", timeout=WAIT_MS)
     assert page.evaluate("() => document.body.dataset.stale") == "1"
     page.dblclick("div.view[data-view='top'] .stage")
     assert page.evaluate("() => document.querySelector(\"div.view[data-view='top']\").dataset.zoom") == "1.000"
@@ -361,7 +363,7 @@ def test_browser_studio_controls_stale_marker_and_zoom(page, studio):
     assert job["state"] == "done", job
     assert job["options"] == {"quads": 60, "symmetry": None, "adaptive": 0.25, "sharp_edges": 0}
     assert 30 <= state(studio)["metrics"]["faces"] <= 120
-    page.wait_for_function("() => document.body.dataset.stale === '0'", timeout=10000)
+    page.wait_for_function("() => document.body.dataset.stale === '0'", timeout=WAIT_MS)
     assert int(page.evaluate("() => document.body.dataset.previews || '0'")) > 0  # the field before the quads
     assert page.locator("#stale").is_hidden()
     # the 3D camera at the front view's camera
@@ -384,7 +386,7 @@ def test_browser_studio_draw_on_the_3d_surface(page, studio):
         page.mouse.move(cx - 0.15 * box["width"] + k * 0.02 * box["width"], cy + k)
     page.mouse.up()
     page.wait_for_function("() => document.getElementById('status-text').textContent.includes('stroke added')",
-                           timeout=10000)
+                           timeout=WAIT_MS)
     page.click("#draw3d")
     after = {v: len(ops) for v, ops in state(studio)["strokes"]["views"].items()}
     grown = [v for v in after if after[v] > before[v]]
@@ -408,7 +410,7 @@ def test_browser_studio_density_brush(page, studio):
     for k in range(1, 9):
         page.mouse.move(cx, cy - 20 + 5 * k)
     page.mouse.up()
-    page.wait_for_function("() => Number(document.body.dataset.density || 0) > 0", timeout=10000)
+    page.wait_for_function("() => Number(document.body.dataset.density || 0) > 0", timeout=WAIT_MS)
     page.select_option("#density-brush", "")
     assert state(studio)["density"] > 0
     before = state(studio)["last_job"]
@@ -418,5 +420,5 @@ def test_browser_studio_density_brush(page, studio):
     with open(os.path.join(studio["out"], "diagnostics.json")) as fh:
         assert json.load(fh)["quad_density"]["painted"] == "array"
     page.click("#density-clear")
-    page.wait_for_function("() => document.body.dataset.density === '0'", timeout=10000)
+    page.wait_for_function("() => document.body.dataset.density === '0'", timeout=WAIT_MS)
     assert not page.errors
