@@ -1,8 +1,11 @@
 """CrossLift Remesh for Blender (4.2+ extension).
 
-View3D > Sidebar > CrossLift, or ``bpy.ops.object.crosslift_remesh(prior='CURVATURE', quads=5000,
-sharp_angle=35.0)`` on the active mesh object: a new object ``<name>_quads`` with pure quads at the
-same world place, the original untouched. Annotation and Grease Pencil strokes drawn on the object
+View3D > Sidebar > CrossLift, or ``bpy.ops.object.crosslift_remesh(quads=5000)`` on the active mesh
+object: the options and defaults of ``crosslift run`` (the geometry prior, automatic sharp
+features, symmetry, adaptive size, a painted density, the time limit), and a new object
+``<name>_quads`` with pure quads placed and shaded as the original (parent, transform, UV map,
+colours, materials), the original untouched and still selected (or, with Replace Mesh, the
+quads put into the object itself). Annotation and Grease Pencil strokes drawn on the object
 guide the quads; edges marked sharp or as seams become feature lines. The remeshing runs in a
 background process (:mod:`.job`, :mod:`.worker`), so Blender stays responsive and Esc cancels.
 
@@ -40,16 +43,28 @@ class CrossLiftPreferences(bpy.types.AddonPreferences):
 
 
 class CrossLiftSettings(bpy.types.PropertyGroup):
-    """The panel's settings (saved with the scene; no keys here)."""
+    """The panel's settings (saved with the scene; no keys here), as the operator's properties."""
 
-    prior: EnumProperty(name="Prior", items=PRIORS, default="CURVATURE")
+    prior: EnumProperty(name="Prior", items=PRIORS, default="GEOMETRY")
     quads: IntProperty(name="Quads", default=5000, min=10, max=2_000_000)
+    sharp_mode: EnumProperty(name="Sharp Features", items=_operator.SHARP_MODES, default="AUTO")
     sharp_angle: FloatProperty(name="Sharp Angle", default=35.0, min=0.0, max=180.0,
-                               description="Dihedral angle (degrees) above which edges are feature lines; 0: off")
+                               description="Dihedral angle (degrees) above which edges are feature lines")
     use_marked_edges: BoolProperty(name="Marked Sharp / Seams", default=True)
     use_strokes: BoolProperty(name="Strokes as Guidance", default=True)
     images_dir: StringProperty(name="Images Folder", subtype="DIR_PATH", default="")
     resolution: IntProperty(name="Resolution", default=512, min=64, max=4096)
+    time_limit: FloatProperty(name="Time Limit", default=600.0, min=1.0, max=86400.0, subtype="TIME_ABSOLUTE",
+                              description="Seconds for the quad stage before it gives up")
+    symmetry: EnumProperty(name="Symmetry", items=_operator.SYMMETRY, default="NONE")
+    adaptive: FloatProperty(name="Adaptive Size", default=0.0, min=0.0, max=1.0, subtype="FACTOR",
+                            description="Smaller quads where the curvature is high (0: uniform)")
+    density_attribute: StringProperty(name="Density", default="",
+                                      description="Colour attribute painting the quad density (red: 4x the "
+                                                  "quads, blue: a quarter); empty: none")
+    replace_mesh: BoolProperty(name="Replace Mesh", default=False,
+                               description="Put the quads into the object itself, as QuadriFlow does (Undo "
+                                           "brings the mesh back)")
 
 
 class VIEW3D_PT_crosslift(bpy.types.Panel):
@@ -60,6 +75,7 @@ class VIEW3D_PT_crosslift(bpy.types.Panel):
 
     def draw(self, context):
         s = context.scene.crosslift
+        obj = context.active_object
         col = self.layout.column()
         col.prop(s, "prior")
         if s.prior == "IMAGES":
@@ -67,15 +83,23 @@ class VIEW3D_PT_crosslift(bpy.types.Panel):
         if s.prior in _operator.DIFFUSION and not _operator.diffusion_ready(_operator.addon_prefs(context)):
             col.label(text="Set a torch environment in the preferences", icon="ERROR")
         col.prop(s, "quads")
-        col.prop(s, "sharp_angle")
+        col.prop(s, "sharp_mode")
+        if s.sharp_mode == "ANGLE":
+            col.prop(s, "sharp_angle")
         col.prop(s, "use_marked_edges")
         col.prop(s, "use_strokes")
+        col.prop(s, "symmetry")
+        col.prop(s, "adaptive")
+        if obj is not None and obj.type == "MESH":
+            col.prop_search(s, "density_attribute", obj.data, "color_attributes", text="Density")
+        else:
+            col.prop(s, "density_attribute")
+        col.prop(s, "time_limit")
         col.prop(s, "resolution")
+        col.prop(s, "replace_mesh")
         op = col.operator(OBJECT_OT_crosslift_remesh.bl_idname, icon="MOD_REMESH")
-        for name in ("prior", "quads", "sharp_angle", "use_marked_edges", "use_strokes", "images_dir",
-                     "resolution"):
+        for name in _operator.SETTINGS:
             setattr(op, name, getattr(s, name))
-        obj = context.active_object
         if obj is None or obj.type != "MESH":
             col.label(text="Select a mesh object", icon="INFO")
 

@@ -16,11 +16,35 @@ def _foreach(coll, attr, n, dtype, width=1):
     return a.reshape(n, width) if width > 1 else a
 
 
-def mesh_arrays(obj, depsgraph, use_marked_edges: bool = True, want_texture: bool = False) -> dict:
-    """World-space triangles of ``obj`` with its modifiers applied (the original is not changed).
+def object_frame(obj) -> np.ndarray:
+    """4x4 rigid transform from the object's frame to world space: the rotation of the polar
+    decomposition of ``matrix_world`` (a proper rotation, also under a negative scale) and its
+    translation. In this frame the mesh has its world shape and the object's axes."""
+    M = np.array(obj.matrix_world, dtype=np.float64)
+    U, _, Vt = np.linalg.svd(M[:3, :3])
+    R = U @ Vt
+    if np.linalg.det(R) < 0:
+        R = U @ np.diag([1.0, 1.0, -1.0]) @ Vt
+    out = np.eye(4)
+    out[:3, :3], out[:3, 3] = R, M[:3, 3]
+    return out
 
-    Returns a dict with ``V`` (n, 3), ``F`` (m, 3), ``material`` (m,), ``features`` (k, 2) (edges
-    marked sharp or as seams) and, with ``want_texture``, ``uv`` (m, 3, 2) and ``texture``."""
+
+def to_frame(frame: np.ndarray, P: np.ndarray) -> np.ndarray:
+    """World points ``P`` (k, 3) in the frame of :func:`object_frame`."""
+    return (np.asarray(P, np.float64) - frame[:3, 3]) @ frame[:3, :3]
+
+
+def mesh_arrays(obj, depsgraph, use_marked_edges: bool = True, want_texture: bool = False,
+                density_attribute: str = "") -> dict:
+    """The triangles of ``obj`` with its modifiers applied (the original is not changed), in the
+    object's frame (:func:`object_frame`).
+
+    Returns a dict with ``V`` (n, 3), ``F`` (m, 3) (wound outwards in world space: reversed under
+    a negative scale), ``material`` (m,), ``features`` (k, 2) (edges marked sharp or as seams),
+    ``uv`` (m, 3, 2) of the active UV map, ``vertex_colors`` (n, 3) of the active colour
+    attribute, ``density_colors`` (n, 3) of ``density_attribute``, ``smooth`` (share of smooth
+    faces), ``flipped`` and, with ``want_texture``, ``texture``."""
     ev = obj.evaluated_get(depsgraph)
     me = ev.to_mesh()
     try:
@@ -31,30 +55,78 @@ def mesh_arrays(obj, depsgraph, use_marked_edges: bool = True, want_texture: boo
                               "another object)")
         co = _foreach(me.vertices, "co", nv, np.float64, 3)
         M = np.array(obj.matrix_world, dtype=np.float64)
-        V = co @ M[:3, :3].T + M[:3, 3]
+        frame = object_frame(obj)
+        flipped = bool(np.linalg.det(M[:3, :3]) < 0)
         F = _foreach(me.loop_triangles, "vertices", nt, np.int64, 3)
-        out = {"V": V, "F": F, "material": _foreach(me.loop_triangles, "material_index", nt, np.int64)}
+        loops = _foreach(me.loop_triangles, "loops", nt, np.int64, 3)
+        if flipped:  # a mirror image: the world's outside is the other winding
+            F, loops = F[:, ::-1].copy(), loops[:, ::-1].copy()
+        out = {"V": to_frame(frame, co @ M[:3, :3].T + M[:3, 3]), "F": F,
+               "material": _foreach(me.loop_triangles, "material_index", nt, np.int64),
+               "frame": frame, "flipped": flipped}
         if use_marked_edges and len(me.edges):
-            ne = len(me.edges)
-            ev_ = _foreach(me.edges, "vertices", ne, np.int64, 2)
-            mark = _foreach(me.edges, "use_seam", ne, bool)
-            sharp = me.attributes.get("sharp_edge")
-            if sharp is not None and sharp.domain == "EDGE":
-                s = np.empty(ne, bool)
-                sharp.data.foreach_get("value", s)
-                mark |= s
-            out["features"] = ev_[mark]
+            out["features"] = marked_edges(me)
+        out.update(surface_attributes(me, loops, density_attribute))
         if want_texture:
             tex = image_texture(obj)
-            uvl = me.uv_layers.active
-            if tex is not None and uvl is not None:
-                loops = _foreach(me.loop_triangles, "loops", nt, np.int64, 3)
-                uv = _foreach(uvl.data, "uv", len(me.loops), np.float64, 2)
-                out["uv"] = uv[loops]
+            if tex is not None and "uv" in out:
                 out["texture"] = tex
         return out
     finally:
         ev.to_mesh_clear()
+
+
+def marked_edges(me) -> np.ndarray:
+    """(k, 2) vertex pairs of the edges marked sharp or as seams."""
+    ne = len(me.edges)
+    ev_ = _foreach(me.edges, "vertices", ne, np.int64, 2)
+    mark = _foreach(me.edges, "use_seam", ne, bool)
+    sharp = me.attributes.get("sharp_edge")
+    if sharp is not None and sharp.domain == "EDGE":
+        s = np.empty(ne, bool)
+        sharp.data.foreach_get("value", s)
+        mark |= s
+    return ev_[mark]
+
+
+def point_colors(me, attr) -> np.ndarray | None:
+    """(n, 3) linear RGB of a colour attribute at the vertices (a corner attribute averaged)."""
+    if attr is None or attr.domain not in ("POINT", "CORNER"):
+        return None
+    k = len(attr.data)
+    rgba = _foreach(attr.data, "color", k, np.float64, 4)
+    if attr.domain == "POINT":
+        return rgba[:, :3]
+    vi = _foreach(me.loops, "vertex_index", len(me.loops), np.int64)
+    out = np.zeros((len(me.vertices), 3))
+    np.add.at(out, vi, rgba[:, :3])
+    count = np.bincount(vi, minlength=len(me.vertices))[:, None]
+    return out / np.maximum(count, 1)
+
+
+def surface_attributes(me, loops: np.ndarray, density_attribute: str = "") -> dict:
+    """UVs of the active UV map per triangle corner, the active colour attribute, the density's
+    colour attribute and the share of smooth-shaded faces, as :func:`mesh_arrays` returns them."""
+    out = {}
+    uvl = me.uv_layers.active
+    if uvl is not None:
+        out["uv"] = _foreach(uvl.data, "uv", len(me.loops), np.float64, 2)[loops]
+    colors = getattr(me, "color_attributes", None)
+    if colors is not None and len(colors):
+        c = point_colors(me, colors.active_color if colors.active_color is not None else colors[0])
+        if c is not None:
+            out["vertex_colors"] = c
+    if density_attribute:
+        attr = colors.get(density_attribute) if colors is not None else None
+        c = point_colors(me, attr)
+        if c is None:
+            raise GatherError(f"the Density attribute '{density_attribute}' is not a colour attribute of the "
+                              "mesh; paint one (Vertex Paint) or clear the field")
+        out["density_colors"] = c
+    n = len(me.polygons)
+    if n:
+        out["smooth"] = float(_foreach(me.polygons, "use_smooth", n, bool).mean())
+    return out
 
 
 def image_texture(obj):

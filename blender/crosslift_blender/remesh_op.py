@@ -18,6 +18,8 @@ from . import gather
 from .job import JobError, RemeshJob
 
 PRIORS = [
+    ("GEOMETRY", "Geometry", "The command line's default: principal directions where the curvature is clear, "
+                             "the smoothest field elsewhere (no images)"),
     ("CURVATURE", "Curvature", "Principal curvature directions (no images)"),
     ("SMOOTH", "Smooth", "The smoothest field (no images)"),
     ("TEXTURE", "Texture", "Follow the edges of the object's image texture"),
@@ -27,6 +29,22 @@ PRIORS = [
     ("FLUX", "Flux", "Flux with a depth ControlNet (needs a configured torch environment)"),
     ("SD", "Stable Diffusion", "Stable Diffusion with a depth ControlNet (needs a configured torch environment)"),
 ]
+SHARP_MODES = [
+    ("AUTO", "Auto", "Long, steady chains of sharp edges (rims and creases), as the command line does; "
+                     "noise on scans is left alone"),
+    ("OFF", "Off", "No sharp edges (marked edges still count)"),
+    ("ANGLE", "Angle", "Every edge above the Sharp Angle"),
+]
+SYMMETRY = [
+    ("NONE", "None", "No mirror symmetry"),
+    ("X", "X", "Mirror about the object's X axis (the plane's offset fitted)"),
+    ("Y", "Y", "Mirror about the object's Y axis"),
+    ("Z", "Z", "Mirror about the object's Z axis"),
+    ("AUTO", "Auto", "The best mirror plane, refused when none fits"),
+]
+# the settings the panel hands to the operator (and the job's options, by the same names)
+SETTINGS = ("prior", "quads", "sharp_mode", "sharp_angle", "use_marked_edges", "use_strokes", "images_dir",
+            "resolution", "time_limit", "symmetry", "adaptive", "density_attribute", "replace_mesh")
 DIFFUSION = ("FLUX", "SD")
 API = ("GEMINI", "OPENAI")
 
@@ -56,12 +74,14 @@ class OBJECT_OT_crosslift_remesh(bpy.types.Operator):
     bl_label = "CrossLift Remesh"
     bl_options = {"REGISTER", "UNDO"}
 
-    prior: EnumProperty(name="Prior", items=PRIORS, default="CURVATURE",
+    prior: EnumProperty(name="Prior", items=PRIORS, default="GEOMETRY",
                         description="What the cross field follows")
     quads: IntProperty(name="Quads", default=5000, min=10, max=2_000_000, description="Target number of quads")
+    sharp_mode: EnumProperty(name="Sharp Features", items=SHARP_MODES, default="AUTO",
+                             description="Which sharp edges become feature lines")
     sharp_angle: FloatProperty(name="Sharp Angle", default=35.0, min=0.0, max=180.0,
-                               description="Edges with a dihedral angle above this (degrees) become feature "
-                                           "lines; 0 turns it off")
+                               description="With Sharp Features 'Angle': edges with a dihedral angle above this "
+                                           "(degrees) become feature lines")
     use_marked_edges: BoolProperty(name="Marked Edges", default=True,
                                    description="Edges marked sharp or as seams become feature lines")
     use_strokes: BoolProperty(name="Strokes", default=True,
@@ -69,8 +89,21 @@ class OBJECT_OT_crosslift_remesh(bpy.types.Operator):
     images_dir: StringProperty(name="Images Folder", subtype="DIR_PATH", default="",
                                description="Folder of VIEW_guidance.png images (IMAGES prior)")
     resolution: IntProperty(name="Resolution", default=512, min=64, max=4096,
-                            description="Pixels of each rendered view")
-    time_limit: FloatProperty(name="Time Limit", default=600.0, min=1.0, description="Seconds for the quad stage")
+                            description="Pixels of each rendered view (image priors and strokes)")
+    time_limit: FloatProperty(name="Time Limit", default=600.0, min=1.0, max=86400.0, subtype="TIME_ABSOLUTE",
+                              description="Seconds for the quad stage before it gives up")
+    symmetry: EnumProperty(name="Symmetry", items=SYMMETRY, default="NONE",
+                           description="Mirror symmetric quads, with quad edges on the mirror plane")
+    adaptive: FloatProperty(name="Adaptive Size", default=0.0, min=0.0, max=1.0, subtype="FACTOR",
+                            description="Smaller quads where the curvature is high (0: uniform); the count "
+                                        "still follows Quads")
+    density_attribute: StringProperty(name="Density", default="",
+                                      description="Colour attribute painting the quad density: red 4x the quads "
+                                                  "per area, blue a quarter, white, grey and black as they are")
+    replace_mesh: BoolProperty(name="Replace Mesh", default=False,
+                               description="Put the quads into the object itself (its modifiers applied), as "
+                                           "QuadriFlow does, instead of a new object <name>_quads; Undo "
+                                           "brings the mesh back")
     stroke_distance: FloatProperty(name="Stroke Distance", default=0.05, min=0.0, max=1.0,
                                    description="Stroke points farther from the surface than this share of the "
                                                "object's size are ignored")
@@ -78,6 +111,7 @@ class OBJECT_OT_crosslift_remesh(bpy.types.Operator):
     _job = None
     _timer = None
     _source = None
+    _placement = None
 
     @classmethod
     def poll(cls, context):
@@ -108,25 +142,12 @@ class OBJECT_OT_crosslift_remesh(bpy.types.Operator):
                 return f"{prior} calls a web API: allow online access in Preferences > System > Network"
         if prior == "IMAGES" and not (self.images_dir and os.path.isdir(bpy.path.abspath(self.images_dir))):
             return "the IMAGES prior needs a folder of VIEW_guidance.png files; set 'Images Folder'"
-        if obj.mode == "EDIT":
-            obj.update_from_editmode()
-        try:
-            arrays = gather.mesh_arrays(obj, context.evaluated_depsgraph_get(), self.use_marked_edges,
-                                        want_texture=prior == "TEXTURE")
-        except gather.GatherError as exc:
-            return str(exc)
-        if prior == "TEXTURE" and "texture" not in arrays:
-            return (f"the TEXTURE prior needs a UV map and an Image Texture node in '{obj.name}''s material; "
-                    "add them or choose another prior")
-        if self.use_strokes:
-            lines = gather.strokes(context)
-            if lines:
-                arrays["stroke_points"] = np.concatenate(lines)
-                arrays["stroke_sizes"] = np.array([len(p) for p in lines], np.int64)
-        options = dict(prior=prior.lower(), quads=self.quads, sharp_angle=self.sharp_angle,
-                       resolution=self.resolution, time_limit=self.time_limit,
-                       images_dir=bpy.path.abspath(self.images_dir) if self.images_dir else "",
-                       stroke_distance=self.stroke_distance)
+        arrays = self._gather(context, obj)
+        if isinstance(arrays, str):
+            return arrays
+        options = {name: getattr(self, name) for name in SETTINGS if name not in ("replace_mesh",)}
+        options.update(prior=prior.lower(), stroke_distance=self.stroke_distance,
+                       images_dir=bpy.path.abspath(self.images_dir) if self.images_dir else "")
         extra = [bpy.path.abspath(prefs.site_packages)] if prefs is not None and prefs.site_packages else []
         try:
             self._job = RemeshJob(arrays, options, extra_paths=extra, keys=keys)
@@ -134,6 +155,29 @@ class OBJECT_OT_crosslift_remesh(bpy.types.Operator):
             return f"cannot start the background remesher: {exc}"
         self._source = obj.name
         return None
+
+    def _gather(self, context, obj):
+        """The job's arrays (the object's mesh, strokes), or an error line. Leaves Edit Mode first:
+        its edits are then in the mesh, and the source ends in Object Mode as the result is."""
+        if obj.mode == "EDIT":
+            bpy.ops.object.mode_set(mode="OBJECT")
+        try:
+            arrays = gather.mesh_arrays(obj, context.evaluated_depsgraph_get(), self.use_marked_edges,
+                                        want_texture=self.prior == "TEXTURE",
+                                        density_attribute=self.density_attribute)
+        except gather.GatherError as exc:
+            return str(exc)
+        if self.prior == "TEXTURE" and "texture" not in arrays:
+            return (f"the TEXTURE prior needs a UV map and an Image Texture node in '{obj.name}''s material; "
+                    "add them or choose another prior")
+        self._placement = {k: arrays.pop(k) for k in ("frame", "flipped", "smooth")}
+        if self.use_strokes:
+            lines = gather.strokes(context)
+            if lines:
+                frame = self._placement["frame"]
+                arrays["stroke_points"] = gather.to_frame(frame, np.concatenate(lines))
+                arrays["stroke_sizes"] = np.array([len(p) for p in lines], np.int64)
+        return arrays
 
     # ----------------------------------------------------------------- finish
 
@@ -151,7 +195,7 @@ class OBJECT_OT_crosslift_remesh(bpy.types.Operator):
         if src is None:
             self.report({"ERROR"}, "CrossLift: the object was deleted while it was remeshed")
             return {"CANCELLED"}
-        ob = build_object(context, src, res)
+        ob = build_object(context, src, res, self._placement, replace=self.replace_mesh)
         self.report({"INFO"}, f"CrossLift: {ob.name} with {len(res['Q'])} quads"
                               + (f", mean scaled Jacobian {summary['sj_mean']:.3f}" if "sj_mean" in summary else ""))
         return {"FINISHED"}
@@ -224,34 +268,84 @@ class OBJECT_OT_crosslift_remesh(bpy.types.Operator):
             self._job = None
 
 
-def build_object(context, src, res):
-    """A new object ``<src>_quads`` in ``src``'s collections, with its transform and materials."""
-    Vw = np.asarray(res["Vq"], np.float64)
+def quad_mesh(name, src, res, placement):
+    """A new mesh of the quads in ``src``'s local coordinates, with its materials, UV map, colour
+    attribute and shading."""
+    frame = np.asarray(placement["frame"], np.float64)
+    world = np.asarray(res["Vq"], np.float64) @ frame[:3, :3].T + frame[:3, 3]
     Q = np.asarray(res["Q"], np.int64)
+    uv = res.get("corner_uv")
+    if placement["flipped"]:  # back to the local winding (see gather.mesh_arrays)
+        Q = Q[:, ::-1]
+        uv = uv[:, ::-1] if uv is not None else None
     M = np.array(src.matrix_world, dtype=np.float64)
-    matrix = src.matrix_world.copy()
-    if abs(np.linalg.det(M[:3, :3])) > 1e-12:
-        Minv = np.linalg.inv(M)
-        local = Vw @ Minv[:3, :3].T + Minv[:3, 3]
-    else:  # a flattened object: keep world coordinates under an identity transform
-        import mathutils
-
-        local, matrix = Vw, mathutils.Matrix.Identity(4)
-    name = f"{src.name}_quads"
+    flat = abs(np.linalg.det(M[:3, :3])) <= 1e-12
+    local = world if flat else world @ np.linalg.inv(M)[:3, :3].T + np.linalg.inv(M)[:3, 3]
     me = bpy.data.meshes.new(name)
     me.from_pydata(local.tolist(), [], Q.tolist())
     for mat in src.data.materials:
         me.materials.append(mat)
-    mats = np.asarray(res.get("material", np.zeros(len(Q))), np.int64)
     if len(src.data.materials):
+        mats = np.asarray(res.get("material", np.zeros(len(Q))), np.int64)
         me.polygons.foreach_set("material_index", np.clip(mats, 0, len(src.data.materials) - 1).astype(np.int32))
+    if uv is not None:
+        active = src.data.uv_layers.active
+        layer = me.uv_layers.new(name=active.name if active is not None else "UVMap")
+        layer.data.foreach_set("uv", np.asarray(uv, np.float32).ravel())
+    if res.get("vertex_colors") is not None:
+        write_colors(me, src, np.asarray(res["vertex_colors"], np.float32))
+    me.polygons.foreach_set("use_smooth", np.full(len(Q), placement.get("smooth", 0.0) >= 0.5))
     me.update(calc_edges=True)
+    return me, flat
+
+
+def write_colors(me, src, rgb):
+    """The quads' colours as a point colour attribute named as the source's active one."""
+    colors = src.data.color_attributes
+    active = colors.active_color if len(colors) else None
+    attr = me.color_attributes.new(active.name if active is not None else "Color", "FLOAT_COLOR", "POINT")
+    rgba = np.concatenate([rgb, np.ones((len(rgb), 1), np.float32)], axis=1)
+    attr.data.foreach_set("color", rgba.ravel())
+    me.color_attributes.active_color = attr
+
+
+def copy_placement(ob, src):
+    """``src``'s parent and transform channels on ``ob`` (not its matrix: a negative scale stays a
+    scale, a parent stays the parent)."""
+    ob.parent = src.parent
+    ob.parent_type = src.parent_type
+    ob.parent_bone = src.parent_bone
+    ob.matrix_parent_inverse = src.matrix_parent_inverse.copy()
+    ob.rotation_mode = src.rotation_mode
+    for attr in ("location", "rotation_euler", "rotation_quaternion", "rotation_axis_angle", "scale",
+                 "delta_location", "delta_rotation_euler", "delta_rotation_quaternion", "delta_scale"):
+        setattr(ob, attr, getattr(src, attr))
+
+
+def build_object(context, src, res, placement, replace: bool = False):
+    """The quads as a new object ``<src>_quads`` in ``src``'s collections, placed and shaded as it
+    (``src`` stays selected and active, for the next click), or, with ``replace``, as ``src``'s
+    own mesh (its modifiers, already applied into the quads, removed)."""
+    name = src.data.name if replace else f"{src.name}_quads"
+    me, flat = quad_mesh(name, src, res, placement)
+    if replace:
+        old = src.data
+        src.data = me
+        src.modifiers.clear()
+        if old.users == 0:
+            bpy.data.meshes.remove(old)
+        me.name = name
+        return src
     ob = bpy.data.objects.new(name, me)
     for coll in src.users_collection or [context.scene.collection]:
         coll.objects.link(ob)
-    ob.matrix_world = matrix
-    for o in context.selected_objects:
-        o.select_set(False)
-    ob.select_set(True)
-    context.view_layer.objects.active = ob
+    if flat:  # a flattened object: world coordinates under an identity transform
+        import mathutils
+
+        ob.matrix_world = mathutils.Matrix.Identity(4)
+    else:
+        copy_placement(ob, src)
+    ob.select_set(False)
+    src.select_set(True)
+    context.view_layer.objects.active = src
     return ob

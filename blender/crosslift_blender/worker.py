@@ -81,7 +81,7 @@ def _stage_key(name: str) -> str:
         return "field"
     if name.startswith("guidance"):
         return "guidance"
-    if name in ("parameterization and extraction", "mirror quads"):
+    if name == "parameterization and extraction":
         return "parameterization"
     return name
 
@@ -109,7 +109,8 @@ class StageBar:
             self.key, self.t0 = key, time.monotonic()
             self.runs[key] = self.runs.get(key, 0) + 1
             self.percent = max(self.percent, 100.0 * self._base(key) / self.total)
-        return name if self.runs.get(key, 1) < 2 else f"{name} (try {self.runs[key]})"
+        tries = self.runs.get(key, 1) if key == "parameterization" else 1
+        return name if tries < 2 else f"{name} (try {tries})"
 
     def done(self, name):
         key = _stage_key(name)

@@ -83,8 +83,10 @@ def _install():
         import subprocess
 
         job = importlib.import_module("bl_ext.user_default.crosslift.job")
-        code = ("import numpy, scipy, cv2, igl, embreex, cvxopt, cholespy, trimesh, PIL, openai, google.genai, "
-                "crosslift, os; print(numpy.__version__, os.path.dirname(crosslift.__file__))")
+        code = ("import numpy, scipy, cv2, igl, embreex, cholespy, trimesh, PIL, openai, google.genai, "
+                "crosslift, os, importlib.util as u; from crosslift.core.linsolve import resolve_backend; "
+                "print(numpy.__version__, os.path.dirname(crosslift.__file__), u.find_spec('cvxopt') is None, "
+                "resolve_backend('auto'))")
         r = subprocess.run([job.python_executable(), "-c", code], env=job.worker_environment(), capture_output=True,
                            text=True, cwd=job.HERE)
         out["imports"] = (r.stdout.strip() or r.stderr.strip()[-500:])
@@ -118,7 +120,7 @@ def _suzanne():
     before = np.array([v.co for v in ob.data.vertices])
     M0 = np.array(ob.matrix_world)
     t0 = time.time()
-    err = run_op(prior="CURVATURE", quads=1500, sharp_angle=35.0, resolution=256)
+    err = run_op(quads=1500)  # the defaults: the geometry prior, automatic sharp features
     out = {"error": err, "op_s": round(time.time() - t0, 1)}
     q = bpy.data.objects.get("Suzanne_quads")
     out["exists"] = q is not None
@@ -141,6 +143,8 @@ def _suzanne():
         original_untouched=bool(np.array_equal(before, np.array([v.co for v in ob.data.vertices]))
                                 and np.allclose(np.array(ob.matrix_world), M0)),
         undo_flag="UNDO" in bpy.types.OBJECT_OT_crosslift_remesh.bl_options,
+        source_active=bpy.context.view_layer.objects.active == ob and ob.select_get() and not q.select_get(),
+        uv_layers=[u.name for u in q.data.uv_layers], smooth=all(p.use_smooth for p in q.data.polygons),
         in_collections=[c.name for c in q.users_collection] == [c.name for c in ob.users_collection])
     return out
 
@@ -204,7 +208,7 @@ def _strokes():
     out = {}
     for ang in (0.0, 30.0):
         ob = sphere_with_strokes(ang)
-        err = run_op(prior="SMOOTH", quads=800, sharp_angle=0.0, resolution=256, use_strokes=True)
+        err = run_op(prior="SMOOTH", quads=800, sharp_mode="OFF", resolution=256, use_strokes=True)
         q = bpy.data.objects.get("Sphere_quads")
         if err or q is None:
             out[f"error_{ang:g}"] = err or "no Sphere_quads"
@@ -241,7 +245,7 @@ def _texture():
     bsdf = mat.node_tree.nodes["Principled BSDF"]
     mat.node_tree.links.new(tex.outputs["Color"], bsdf.inputs["Base Color"])
     ob.data.materials.append(mat)
-    err = run_op(prior="TEXTURE", quads=800, sharp_angle=0.0, use_marked_edges=False, resolution=256,
+    err = run_op(prior="TEXTURE", quads=800, sharp_mode="OFF", use_marked_edges=False, resolution=256,
                  use_strokes=False)
     q = bpy.data.objects.get("Cube_quads")
     if err or q is None:
@@ -279,7 +283,9 @@ def _cancel():
     job_mod = importlib.import_module(pkg + ".job")
     op_mod = importlib.import_module(pkg + ".remesh_op")
     arrays = gather.mesh_arrays(ob, bpy.context.evaluated_depsgraph_get())
-    job = job_mod.RemeshJob(arrays, dict(prior="curvature", quads=40000, sharp_angle=35.0, resolution=256))
+    for k in ("frame", "flipped", "smooth"):
+        arrays.pop(k, None)
+    job = job_mod.RemeshJob(arrays, dict(prior="geometry", quads=40000, resolution=256))
     t0 = time.time()
     while job.stage == "starting" and time.time() - t0 < 60 and not job.poll():
         time.sleep(0.05)
@@ -316,7 +322,7 @@ def _marked_edges():
     arrays = gather.mesh_arrays(ob, bpy.context.evaluated_depsgraph_get(), use_marked_edges=True)
     got = sorted(tuple(sorted(map(int, e))) for e in arrays["features"])
     off = gather.mesh_arrays(ob, bpy.context.evaluated_depsgraph_get(), use_marked_edges=False)
-    err = run_op(prior="SMOOTH", quads=800, sharp_angle=0.0, resolution=256, use_strokes=False)
+    err = run_op(prior="SMOOTH", quads=800, sharp_mode="OFF", resolution=256, use_strokes=False)
     return {"same": got == want, "count": len(got), "off": "features" in off, "error": err}
 
 
@@ -332,6 +338,100 @@ def _keys():
         data = fh.read()
     prefs.openai_api_key = ""
     return {"saved_bytes": len(data), "key_in_blend": secret.encode() in data}
+
+
+@check("defaults")
+def _defaults():
+    """The operator's defaults are the command line's, and the default UV sphere gives quads."""
+    props = bpy.types.OBJECT_OT_crosslift_remesh.bl_rna.properties
+    out = {name: props[name].default for name in ("prior", "sharp_mode", "symmetry", "adaptive", "time_limit",
+                                                  "replace_mesh")}
+    out["priors"] = [i.identifier for i in props["prior"].enum_items]
+    clear_scene()
+    bpy.ops.mesh.primitive_uv_sphere_add()
+    t0 = time.time()
+    out["sphere_error"] = run_op(quads=1000)
+    q = bpy.data.objects.get("Sphere_quads")
+    out["sphere_quads"] = len(q.data.polygons) if q else 0
+    out["sphere_s"] = round(time.time() - t0, 1)
+    return out
+
+
+@check("placement")
+def _placement():
+    """Parent, negative scale, Edit Mode, UVs, colours and smooth shading carried to the result;
+    Replace Mesh puts the quads into the object and Undo-able (a new mesh datablock)."""
+    clear_scene()
+    bpy.ops.object.empty_add(location=(1.0, 2.0, 0.0))
+    parent = bpy.context.active_object
+    bpy.ops.mesh.primitive_ico_sphere_add(subdivisions=4, radius=1.0)
+    ob = bpy.context.active_object
+    ob.parent = parent
+    ob.scale = (-1.0, 1.0, 1.0)
+    ob.rotation_euler = (0.0, 0.0, math.radians(30))
+    bpy.ops.object.shade_smooth()
+    me = ob.data
+    me.uv_layers.new(name="Paint")
+    col = me.color_attributes.new("Tint", "FLOAT_COLOR", "POINT")
+    rgba = np.array([[0.5 + 0.5 * v.co.x, 0.2, 0.5 - 0.5 * v.co.x, 1.0] for v in me.vertices], np.float32)
+    col.data.foreach_set("color", rgba.ravel())
+    bpy.ops.object.mode_set(mode="EDIT")
+    err = run_op(quads=400, density_attribute="Tint", time_limit=120.0)
+    q = bpy.data.objects.get("Icosphere_quads")
+    out = {"error": err, "exists": q is not None, "source_mode": ob.mode}
+    if q is None:
+        return out
+    Vq, _ = world_mesh(q)
+    # wound outwards in the object's own coordinates, as the source (a negative scale flips both)
+    normals_out = np.mean([p.normal.dot(p.center) > 0 for p in q.data.polygons])
+    colors = np.array([c.color[:] for c in q.data.color_attributes["Tint"].data]) if "Tint" in \
+        q.data.color_attributes else np.zeros((0, 4))
+    out.update(parent=q.parent.name if q.parent else None, scale=list(q.scale),
+               same_matrix=bool(np.allclose(np.array(q.matrix_world), np.array(ob.matrix_world))),
+               radius_err=float(np.abs(np.linalg.norm(Vq - np.array(ob.matrix_world.translation), axis=1) - 1).max()),
+               outward=float(normals_out), uv_layers=[u.name for u in q.data.uv_layers],
+               color_range=[float(colors[:, 0].min()), float(colors[:, 0].max())] if len(colors) else None,
+               smooth=all(p.use_smooth for p in q.data.polygons), active=bpy.context.view_layer.objects.active.name)
+    mesh_before = ob.data.name
+    out["replace_error"] = run_op(quads=300, replace_mesh=True)
+    out["replaced"] = dict(objects=sorted(o.name for o in bpy.data.objects), sides=sorted(
+        {len(p.vertices) for p in ob.data.polygons}), faces=len(ob.data.polygons), mesh=ob.data.name,
+        mesh_before=mesh_before)
+    return out
+
+
+@check("mirror")
+def _mirror():
+    """Half of Suzanne under a Mirror and a Subsurf modifier, remeshed with Symmetry X: a closed,
+    manifold, mirror-symmetric result."""
+    clear_scene()
+    bpy.ops.mesh.primitive_monkey_add()
+    ob = bpy.context.active_object
+    bpy.ops.object.mode_set(mode="EDIT")
+    bpy.ops.mesh.select_all(action="DESELECT")
+    bpy.ops.object.mode_set(mode="OBJECT")
+    for v in ob.data.vertices:
+        v.select = v.co.x < -1e-6
+    bpy.ops.object.mode_set(mode="EDIT")
+    bpy.ops.mesh.delete(type="VERT")
+    bpy.ops.object.mode_set(mode="OBJECT")
+    ob.modifiers.new("mirror", "MIRROR").use_clip = True
+    ob.modifiers.new("sub", "SUBSURF").levels = 1
+    err = run_op(quads=1200, symmetry="X")
+    q = bpy.data.objects.get("Suzanne_quads")
+    if q is None:
+        return {"error": err}
+    import bmesh
+
+    bm = bmesh.new()
+    bm.from_mesh(q.data)
+    nonmanifold = sum(1 for e in bm.edges if not e.is_manifold and not e.is_boundary)
+    V = np.array([v.co for v in bm.verts])
+    bm.free()
+    d = np.linalg.norm(V[:, None, :] - (V * [-1, 1, 1])[None, :, :], axis=2)
+    mirror_err = float(d.min(1).max())
+    return {"error": err, "nonmanifold": nonmanifold, "mirror_err": mirror_err, "faces": len(q.data.polygons),
+            "sides": sorted({len(p.vertices) for p in q.data.polygons})}
 
 
 with open(OUT, "w") as fh:

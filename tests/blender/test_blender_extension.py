@@ -82,8 +82,12 @@ def test_zip_validates_with_blender_ext(checks):
 
     names = zipfile.ZipFile(checks["_zip"]).namelist()
     assert "blender_manifest.toml" in names and "crosslift/pipeline/job.py" in names
-    # Blender's own numpy (< 2) is used: none may be bundled
-    assert not [n for n in names if n.startswith("wheels/numpy-")]
+    # Blender's own numpy (< 2) is used: none may be bundled; no GPL wheel (cvxopt) either
+    assert not [n for n in names if n.startswith(("wheels/numpy-", "wheels/cvxopt-"))]
+    manifest = zipfile.ZipFile(checks["_zip"]).read("blender_manifest.toml").decode()
+    for line in ('license = ["SPDX:GPL-3.0-or-later", "SPDX:MIT"]', "copyright = [", 'blender_version_min = "4.2.0"',
+                 'blender_version_max = "5.1.0"'):
+        assert line in manifest, line
     assert any(n.startswith("wheels/scipy-") for n in names)
 
 
@@ -93,9 +97,11 @@ def test_install_enables_operator_and_panel(checks):
     assert r["key_subtypes"] == ["PASSWORD", "PASSWORD"]
     assert r["scene_key_props"] == []
     # numpy is Blender's (1.x), crosslift the copy inside the extension
-    numpy_version, pkg = r["imports"].split()
+    numpy_version, pkg, no_cvxopt, backend = r["imports"].split()
     assert numpy_version.startswith("1."), r["imports"]
     assert pkg == os.path.join(r["ext_dir"], "crosslift")
+    # the fast permissive solver, with no GPL one in the bundle
+    assert no_cvxopt == "True" and backend == "cholespy"
 
 
 def test_keys_stay_out_of_the_blend(checks):
@@ -116,6 +122,38 @@ def test_suzanne_quads_at_the_same_world_place(checks):
     assert r["same_matrix"] and r["original_untouched"] and r["in_collections"]
     assert r["materials"] == ["Skin", "Eyes"] and r["material_indices"] == [0, 1]
     assert r["undo_flag"]
+    # the source stays selected and active for the next click; the result is smooth and has a UV map
+    assert r["source_active"] and r["smooth"] and r["uv_layers"] == ["UVMap"]
+
+
+def test_defaults_are_the_command_lines(checks):
+    r = ok(checks, "defaults")
+    assert (r["prior"], r["sharp_mode"], r["symmetry"], r["adaptive"], r["time_limit"], r["replace_mesh"]) == \
+        ("GEOMETRY", "AUTO", "NONE", 0.0, 600.0, False)
+    assert r["priors"][0] == "GEOMETRY"
+    # Blender's default UV sphere at 1000 quads
+    assert r["sphere_error"] is None and abs(r["sphere_quads"] - 1000) <= 200, r
+
+
+def test_result_placed_and_shaded_as_the_source(checks):
+    r = ok(checks, "placement")
+    assert r["error"] is None and r["exists"], r
+    assert r["parent"] == "Empty" and r["scale"] == [-1.0, 1.0, 1.0] and r["same_matrix"]
+    assert r["radius_err"] < 0.02 and r["outward"] > 0.99
+    assert r["source_mode"] == "OBJECT" and r["active"] == "Icosphere"
+    assert r["uv_layers"] == ["Paint"] and r["smooth"]
+    lo, hi = r["color_range"]
+    assert lo < 0.1 and hi > 0.9  # the colour attribute carried across the sphere
+    rep = r["replaced"]
+    assert r["replace_error"] is None and rep["sides"] == [4] and abs(rep["faces"] - 300) <= 90
+    assert rep["objects"] == ["Empty", "Icosphere", "Icosphere_quads"]
+    assert rep["mesh"] == rep["mesh_before"]
+
+
+def test_mirrored_half_with_subsurf_is_manifold(checks):
+    r = ok(checks, "mirror")
+    assert r["error"] is None, r
+    assert r["sides"] == [4] and r["nonmanifold"] == 0 and r["mirror_err"] < 1e-4, r
 
 
 def test_strokes_turn_the_field(checks):
