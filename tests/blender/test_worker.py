@@ -132,7 +132,9 @@ def sphere_job_arrays(level=3):
 def test_job_runs_the_worker_and_keeps_materials():
     job_mod = load_job_module()
     arrays = sphere_job_arrays(4)
-    job = job_mod.RemeshJob(arrays, dict(prior="curvature", quads=600, sharp_angle=35.0, resolution=128),
+    arrays["uv"] = arrays["V"][arrays["F"]][:, :, :2] * 0.25 + 0.5
+    arrays["vertex_colors"] = np.clip(arrays["V"] * 0.25 + 0.5, 0, 1)
+    job = job_mod.RemeshJob(arrays, dict(prior="geometry", quads=600, sharp_mode="AUTO", resolution=128),
                             python=sys.executable)
     seen = []
     assert job.wait(120, callback=lambda j: seen.append(j.percent))
@@ -145,6 +147,50 @@ def test_job_runs_the_worker_and_keeps_materials():
     assert np.mean(res["material"][np.abs(cx) > 0.3] == (cx[np.abs(cx) > 0.3] > 0)) > 0.99
     assert job.percent == 100.0 and job.summary["quads"] == len(res["Q"])
     assert not os.path.exists(job.dir)
+    # UVs per quad corner and colours per quad vertex, as the command line carries them
+    assert res["corner_uv"].shape == (len(res["Q"]), 4, 2) and res["vertex_colors"].shape == res["Vq"].shape
+    corner = res["Vq"][res["Q"]][:, :, :2] * 0.25 + 0.5
+    assert np.abs(res["corner_uv"] - corner).max() < 0.02
+    assert np.abs(res["vertex_colors"] - np.clip(res["Vq"] * 0.25 + 0.5, 0, 1)).max() < 0.02
+    assert seen == sorted(seen)  # the bar never moves back
+
+
+def test_worker_options_are_the_command_lines():
+    worker = load_worker_module()
+    assert worker.sharp_option({}) is None and worker.sharp_option({"sharp_mode": "OFF"}) == 0.0
+    assert worker.sharp_option({"sharp_mode": "ANGLE", "sharp_angle": 40.0}) == 40.0
+    data = {"density_colors": np.array([[1.0, 0, 0], [0, 0, 1.0], [1, 1, 1.0]])}
+    q = worker.quad_options({"quads": 900, "symmetry": "X", "adaptive": 0.5, "time_limit": 30}, data)
+    assert (q.quads, q.symmetry, q.adaptive, q.time_limit) == (900, "x", 0.5, 30.0)
+    assert np.allclose(q.density, [4.0, 0.25, 1.0])
+    assert worker.quad_options({"quads": 10, "symmetry": "NONE"}, {}).symmetry is None
+
+
+def test_messages_name_the_panel_not_flags():
+    worker = load_worker_module()
+    msg = worker.panel_message("quad meshing passed its time limit of 600 s during 'map'; the field is kept; raise "
+                               "--time-limit or use a coarser --scale\nmore")
+    assert "--" not in msg and "Time Limit" in msg and "Quads" in msg and "\n" not in msg
+
+
+def test_the_bar_moves_within_a_stage(monkeypatch):
+    worker = load_worker_module()
+    clock = [0.0]
+    monkeypatch.setattr(worker.time, "monotonic", lambda: clock[0])
+    bar = worker.StageBar(worker.GEOMETRIC_STAGES)
+    for name in ("load mesh", "geometry field"):
+        bar.start(name)
+        bar.done(name)
+    assert bar.start("parameterization") == "parameterization"
+    p0 = bar.percent
+    seen = []
+    for t in (1.0, 10.0, 60.0, 600.0):
+        clock[0] = t
+        seen.append(bar.tick())
+    end = 100.0 * sum(worker.STAGE_WEIGHTS[s] for s in worker.GEOMETRIC_STAGES[:4]) / bar.total
+    assert p0 < seen[0] < seen[1] < seen[2] < seen[3] < end
+    bar.done("parameterization")
+    assert bar.start("parameterization") == "parameterization (try 2)" and bar.percent >= seen[3]
 
 
 @pytest.mark.parametrize("arrays,options,words", [
@@ -217,7 +263,8 @@ def test_curvature_with_strokes_follows_both():
     mesh = from_arrays(V * [1.6, 1.0, 1.0], F)
     pieces = snap_strokes(mesh.V, mesh.F, front_lines(30.0), 0.1)
     opts = FieldOptions(resolution=256, up="z")
-    power = worker.curvature_with_strokes(mesh, opts, StrokesPrior(pieces), Progress(quiet=True))
+    power, held = worker.curvature_with_strokes(mesh, opts, StrokesPrior(pieces), Progress(quiet=True))
+    assert held is None  # a smooth spheroid has no sharp chains
     dirs = field_directions(mesh.V, mesh.F, power, 4)
     assert cap_deviation(mesh.V, mesh.F, dirs, 30.0) < 8.0
     Vb = mesh.V * [1, -1, 1]  # the back cap, as the front cap of the mirrored mesh
