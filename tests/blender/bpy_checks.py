@@ -39,7 +39,10 @@ def check(name):
 def clear_scene():
     for ob in list(bpy.data.objects):
         bpy.data.objects.remove(ob, do_unlink=True)
-    for gp in list(bpy.data.grease_pencils_v3):
+    for attr in ("grease_pencil", "annotation"):  # the scene's annotation (4.x, 5.x)
+        if getattr(bpy.context.scene, attr, None) is not None:
+            setattr(bpy.context.scene, attr, None)
+    for gp in list(getattr(bpy.data, "grease_pencils_v3", ())):  # 4.3+
         bpy.data.grease_pencils_v3.remove(gp)
 
 
@@ -103,6 +106,7 @@ def suzanne():
     bpy.ops.object.modifier_apply(modifier=mod.name)
     mod = ob.modifiers.new("tri", "TRIANGULATE")
     bpy.ops.object.modifier_apply(modifier=mod.name)
+    bpy.ops.object.shade_smooth()
     for name in ("Skin", "Eyes"):
         ob.data.materials.append(bpy.data.materials.new(name))
     idx = np.array([1 if p.center.x > 0 else 0 for p in ob.data.polygons], np.int32)
@@ -161,9 +165,6 @@ def sphere_with_strokes(angle_deg):
     a = math.radians(angle_deg)
     d = np.array([math.cos(a), 0.0, math.sin(a)])
     n = np.array([-math.sin(a), 0.0, math.cos(a)])
-    gp = bpy.data.grease_pencils_v3.new("Strokes")
-    layer = gp.layers.new("Lines")
-    drawing = layer.frames.new(bpy.context.scene.frame_current).drawing
     lines = []
     for off in np.linspace(-0.6, 0.6, 7):
         pts = []
@@ -173,17 +174,43 @@ def sphere_with_strokes(angle_deg):
             if hit:
                 pts.append(tuple(loc))
         lines.append(pts)
-    drawing.add_strokes([len(p) for p in lines])
-    for st, pts in zip(drawing.strokes, lines):
-        for pt, co in zip(st.points, pts):
-            pt.position = co
-    gpo = bpy.data.objects.new("Strokes", gp)
-    bpy.context.scene.collection.objects.link(gpo)
+    if hasattr(bpy.data, "grease_pencils_v3"):
+        grease_pencil_object(lines)
+    else:  # 4.2: an annotation (the legacy grease pencil data)
+        annotation(lines)
     for o in bpy.context.selected_objects:
         o.select_set(False)
     ob.select_set(True)
     bpy.context.view_layer.objects.active = ob
     return ob
+
+
+def grease_pencil_object(lines):
+    """A Grease Pencil (v3, Blender 4.3+) object with the polylines as strokes."""
+    gp = bpy.data.grease_pencils_v3.new("Strokes")
+    layer = gp.layers.new("Lines")
+    drawing = layer.frames.new(bpy.context.scene.frame_current).drawing
+    drawing.add_strokes([len(p) for p in lines])
+    for st, pts in zip(drawing.strokes, lines):
+        for pt, co in zip(st.points, pts):
+            pt.position = co
+    bpy.context.scene.collection.objects.link(bpy.data.objects.new("Strokes", gp))
+
+
+def annotation(lines):
+    """The scene's annotation with the polylines as 3D strokes (Blender 4.2)."""
+    scene = bpy.context.scene
+    gp = scene.grease_pencil or bpy.data.grease_pencils.new("Annotations")
+    scene.grease_pencil = gp
+    for layer in list(gp.layers):
+        gp.layers.remove(layer)
+    frame = gp.layers.new("Lines").frames.new(scene.frame_current)
+    for pts in lines:
+        st = frame.strokes.new()
+        st.display_mode = "3DSPACE"
+        st.points.add(len(pts))
+        for pt, co in zip(st.points, pts):
+            pt.co = co
 
 
 def front_edge_deviation(q, angle_deg, cap=-0.8):
@@ -343,7 +370,7 @@ def _keys():
 @check("defaults")
 def _defaults():
     """The operator's defaults are the command line's, and the default UV sphere gives quads."""
-    props = bpy.types.OBJECT_OT_crosslift_remesh.bl_rna.properties
+    props = bpy.ops.object.crosslift_remesh.get_rna_type().properties
     out = {name: props[name].default for name in ("prior", "sharp_mode", "symmetry", "adaptive", "time_limit",
                                                   "replace_mesh")}
     out["priors"] = [i.identifier for i in props["prior"].enum_items]
@@ -371,7 +398,7 @@ def _placement():
     ob.rotation_euler = (0.0, 0.0, math.radians(30))
     bpy.ops.object.shade_smooth()
     me = ob.data
-    me.uv_layers.new(name="Paint")
+    me.uv_layers.active = me.uv_layers.new(name="Paint")
     col = me.color_attributes.new("Tint", "FLOAT_COLOR", "POINT")
     rgba = np.array([[0.5 + 0.5 * v.co.x, 0.2, 0.5 - 0.5 * v.co.x, 1.0] for v in me.vertices], np.float32)
     col.data.foreach_set("color", rgba.ravel())
@@ -382,6 +409,10 @@ def _placement():
     if q is None:
         return out
     Vq, _ = world_mesh(q)
+    # the painted density: red (local +x) 4x the quads per area of blue (local -x)
+    area = np.array([p.area for p in q.data.polygons])
+    cx = np.array([p.center.x for p in q.data.polygons])
+    out["area_ratio"] = float(area[cx < -0.5].mean() / area[cx > 0.5].mean())
     # wound outwards in the object's own coordinates, as the source (a negative scale flips both)
     normals_out = np.mean([p.normal.dot(p.center) > 0 for p in q.data.polygons])
     colors = np.array([c.color[:] for c in q.data.color_attributes["Tint"].data]) if "Tint" in \

@@ -142,6 +142,7 @@ def test_result_placed_and_shaded_as_the_source(checks):
     assert r["radius_err"] < 0.02 and r["outward"] > 0.99
     assert r["source_mode"] == "OBJECT" and r["active"] == "Icosphere"
     assert r["uv_layers"] == ["Paint"] and r["smooth"]
+    assert r["area_ratio"] > 2.0  # the Density attribute painted smaller quads on the red side
     lo, hi = r["color_range"]
     assert lo < 0.1 and hi > 0.9  # the colour attribute carried across the sphere
     rep = r["replaced"]
