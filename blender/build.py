@@ -48,6 +48,40 @@ class BuildError(Exception):
     pass
 
 
+# the licences a bundled wheel may declare: the extension platform takes GPL-compatible ones, and
+# the project's own core is permissive, so no GPL wheel is bundled (LGPL and the GCC runtime
+# exception of scipy's bundled libgfortran are not declared in these fields)
+GPL = re.compile(r"(?<!L)GPL|GNU General Public License|GNU Affero")
+
+
+def wheel_licences(path: str) -> list[str]:
+    """The licence fields of a wheel's METADATA (License-Expression, the first line of License,
+    the License classifiers)."""
+    with zipfile.ZipFile(path) as z:
+        meta = next((n for n in z.namelist() if n.endswith(".dist-info/METADATA")), None)
+        text = z.read(meta).decode("utf-8", "replace") if meta else ""
+    out = []
+    for line in text.split("\n\n", 1)[0].splitlines():
+        if line.startswith(("License-Expression:", "License:", "Classifier: License ::")):
+            out.append(line.split(":", 1)[1].strip())
+    return out
+
+
+def check_licences(wheels: list[str]) -> None:
+    """Refuse a GPL wheel.
+
+    Raises
+    ------
+    BuildError
+        A wheel whose metadata declares a GPL licence.
+    """
+    for w in wheels:
+        bad = [x for x in wheel_licences(w) if GPL.search(x)]
+        if bad:
+            raise BuildError(f"{os.path.basename(w)} is GPL licensed ({bad[0][:80]}); leave it out of "
+                             "blender/requirements.txt")
+
+
 def version() -> str:
     """The package version: ``__version__`` of ``src/crosslift/__init__.py``, its one source."""
     with open(os.path.join(ROOT, "src", "crosslift", "__init__.py")) as fh:
@@ -109,6 +143,7 @@ def assemble(stage: str, platforms: list[str], wheels: list[str]) -> None:
     shutil.copytree(ADDON, stage, ignore=ignore)
     shutil.copytree(os.path.join(ROOT, "src", "crosslift"), os.path.join(stage, "crosslift"),
                     ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+    shutil.copy2(os.path.join(ROOT, "blender", "THIRD_PARTY.md"), stage)  # the bundled wheels' licences
     os.makedirs(os.path.join(stage, "wheels"))
     for w in wheels:
         shutil.copy2(w, os.path.join(stage, "wheels"))
@@ -159,6 +194,7 @@ def build(out: str, platforms: list[str], cache: str, blender_ext: str | None = 
             print(f"[build] warning: {exc}; leaving {p} out", file=sys.stderr)
     # pure-Python wheels come once per platform: keep one of each file name
     wheels = list({os.path.basename(w): w for w in wheels}.values())
+    check_licences(wheels)
     stage = os.path.join(ROOT, "build", "blender", "crosslift")
     assemble(stage, kept, wheels)
     os.makedirs(out, exist_ok=True)

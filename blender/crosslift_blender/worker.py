@@ -54,6 +54,7 @@ CREEP_SECONDS = 10.0
 PANEL_WORDS = (
     ("the field is kept; raise --time-limit or use a coarser --scale",
      "raise Time Limit in the panel or ask for fewer Quads"),
+    ("try a finer --scale or a larger --quads", "ask for more Quads"), ("a larger --quads", "more Quads"),
     ("--time-limit", "Time Limit"), ("a coarser --scale", "fewer Quads"), ("a finer --scale", "more Quads"),
     ("--scale", "Quads"), ("--quads", "Quads"), ("--symmetry-tolerance", "the symmetry tolerance"),
     ("--symmetry", "Symmetry"), ("--sharp-edges", "Sharp Features"), ("--density FILE", "a Density attribute"),

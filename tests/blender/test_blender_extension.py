@@ -81,7 +81,7 @@ def test_zip_validates_with_blender_ext(checks):
     import zipfile
 
     names = zipfile.ZipFile(checks["_zip"]).namelist()
-    assert "blender_manifest.toml" in names and "crosslift/pipeline/job.py" in names
+    assert "blender_manifest.toml" in names and "crosslift/pipeline/job.py" in names and "THIRD_PARTY.md" in names
     # Blender's own numpy (< 2) is used: none may be bundled; no GPL wheel (cvxopt) either
     assert not [n for n in names if n.startswith(("wheels/numpy-", "wheels/cvxopt-"))]
     manifest = zipfile.ZipFile(checks["_zip"]).read("blender_manifest.toml").decode()
