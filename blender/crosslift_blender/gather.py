@@ -155,13 +155,22 @@ def image_texture(obj):
     return np.clip(px * 255.0 + 0.5, 0, 255).astype(np.uint8)
 
 
-def _legacy_strokes(gp, M=None) -> list:
+def _current_frame(layer, frame_current: int):
+    """The layer's frame shown at ``frame_current`` (``active_frame`` is None until the scene has
+    been drawn or its frame set, as in a script or headless)."""
+    if layer.active_frame is not None:
+        return layer.active_frame
+    shown = [f for f in layer.frames if f.frame_number <= frame_current]
+    return max(shown, key=lambda f: f.frame_number) if shown else None
+
+
+def _legacy_strokes(gp, M=None, frame_current: int = 1) -> list:
     """Strokes of a legacy grease pencil datablock (annotations in 4.x; GP objects in 4.2)."""
     out = []
     for layer in gp.layers:
         if getattr(layer, "annotation_hide", False) or getattr(layer, "hide", False):
             continue
-        frame = layer.active_frame
+        frame = _current_frame(layer, frame_current)
         if frame is None:
             continue
         for st in frame.strokes:
@@ -181,14 +190,14 @@ def strokes(context) -> list:
     for attr in ("grease_pencil", "annotation"):  # 4.x, 5.x
         data = getattr(scene, attr, None)
         if data is not None and hasattr(data, "layers"):
-            out += _legacy_strokes(data)
+            out += _legacy_strokes(data, frame_current=scene.frame_current)
             break
     for ob in scene.objects:
         if ob.type not in ("GREASEPENCIL", "GPENCIL") or not ob.visible_get():
             continue
         M = np.array(ob.matrix_world, dtype=np.float64)
         if ob.type == "GPENCIL":
-            out += _legacy_strokes(ob.data, M)
+            out += _legacy_strokes(ob.data, M, scene.frame_current)
             continue
         for layer in ob.data.layers:
             if layer.hide:
