@@ -42,8 +42,17 @@ def clear_scene():
     for attr in ("grease_pencil", "annotation"):  # the scene's annotation (4.x, 5.x)
         if getattr(bpy.context.scene, attr, None) is not None:
             setattr(bpy.context.scene, attr, None)
-    for gp in list(getattr(bpy.data, "grease_pencils_v3", ())):  # 4.3+
-        bpy.data.grease_pencils_v3.remove(gp)
+    gps = grease_pencils()
+    for gp in list(gps or ()):
+        gps.remove(gp)
+
+
+def grease_pencils():
+    """The Grease Pencil (v3) datablocks: ``grease_pencils_v3`` in 4.3 to 4.5, ``grease_pencils``
+    in 5.0; None in 4.2 (legacy Grease Pencil only)."""
+    if hasattr(bpy.data, "grease_pencils_v3"):
+        return bpy.data.grease_pencils_v3
+    return bpy.data.grease_pencils if bpy.app.version >= (5, 0, 0) else None
 
 
 def world_mesh(ob):
@@ -174,7 +183,7 @@ def sphere_with_strokes(angle_deg):
             if hit:
                 pts.append(tuple(loc))
         lines.append(pts)
-    if hasattr(bpy.data, "grease_pencils_v3"):
+    if grease_pencils() is not None:
         grease_pencil_object(lines)
     else:  # 4.2: an annotation (the legacy grease pencil data)
         annotation(lines)
@@ -187,7 +196,7 @@ def sphere_with_strokes(angle_deg):
 
 def grease_pencil_object(lines):
     """A Grease Pencil (v3, Blender 4.3+) object with the polylines as strokes."""
-    gp = bpy.data.grease_pencils_v3.new("Strokes")
+    gp = grease_pencils().new("Strokes")
     layer = gp.layers.new("Lines")
     drawing = layer.frames.new(bpy.context.scene.frame_current).drawing
     drawing.add_strokes([len(p) for p in lines])
