@@ -15,7 +15,6 @@ and prints the Markdown table of docs/tutorials/blender.md.
 
 import argparse
 import json
-import math
 import os
 import sys
 import time
@@ -107,7 +106,8 @@ def run_method(src, method, n):
 
 
 def render(ob, path, size=360):
-    """Workbench picture of ``ob``: grey faces, a dark wireframe, an orthographic three-quarter view."""
+    """Workbench picture of ``ob`` (greyscale PNG): grey faces, a dark wireframe, an orthographic
+    three-quarter view."""
     scene = bpy.context.scene
     cp = duplicate(ob, ob.name + "_render")
     cp.data.materials.clear()
@@ -129,7 +129,8 @@ def render(ob, path, size=360):
     cam = bpy.data.objects.new("cam", cam_data)
     scene.collection.objects.link(cam)
     centre = (lo + hi) / 2
-    d = np.array([0.9, -1.4, 0.7]) if ob.name.startswith("spot") is False else np.array([1.2, 1.0, 0.6])
+    # Suzanne and the sphere face -Y; Spot faces +X
+    d = np.array([1.2, 1.0, 0.6]) if ob.name.startswith("spot") else np.array([0.9, -1.4, 0.7])
     cam.location = tuple(centre + 2.0 * diag * d / np.linalg.norm(d))
     from mathutils import Vector
 
@@ -141,7 +142,7 @@ def render(ob, path, size=360):
     scene.render.resolution_x = scene.render.resolution_y = size
     scene.render.resolution_percentage = 100
     scene.render.image_settings.file_format = "PNG"
-    scene.render.image_settings.color_mode = "RGB"
+    scene.render.image_settings.color_mode = "BW"  # grey pictures: a third of the bytes
     scene.render.image_settings.compression = 100
     scene.render.filepath = path
     bpy.ops.render.render(write_still=True)
