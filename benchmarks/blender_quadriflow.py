@@ -22,9 +22,12 @@ import time
 import bpy
 import numpy as np
 
-SPOT = "/work/shared/meshes/spot/spot_triangulated.obj"
+MESHES = {"spot": "/work/shared/meshes/spot/spot_triangulated.obj",
+          # noisy like a scan, on a cube: every bump is above a 35 degree sharp angle
+          "bumpy_cube": "/work/shared/meshes/bumpy-cube.obj"}
 # (case, mesh, quad counts)
-CASES = (("suzanne", "suzanne", (2000,)), ("uv_sphere", "uv_sphere", (1000, 5000)), ("spot", "spot", (2000, 5000)))
+CASES = (("suzanne", "suzanne", (2000,)), ("uv_sphere", "uv_sphere", (1000, 5000)), ("spot", "spot", (2000, 5000)),
+         ("bumpy_cube", "bumpy_cube", (2000,)))
 
 
 def clear_scene():
@@ -35,7 +38,8 @@ def clear_scene():
 
 
 def make_mesh(kind):
-    """The input object: Suzanne subdivided twice (smooth), Blender's default UV sphere, or Spot."""
+    """The input object: Suzanne subdivided twice (smooth), Blender's default UV sphere, or a mesh
+    file of :data:`MESHES`."""
     if kind == "suzanne":
         bpy.ops.mesh.primitive_monkey_add()
         ob = bpy.context.active_object
@@ -45,7 +49,7 @@ def make_mesh(kind):
         bpy.ops.mesh.primitive_uv_sphere_add()
         ob = bpy.context.active_object
     else:
-        bpy.ops.wm.obj_import(filepath=SPOT)
+        bpy.ops.wm.obj_import(filepath=MESHES[kind])
         ob = bpy.context.selected_objects[0]
     bpy.ops.object.shade_smooth()
     ob.name = kind
