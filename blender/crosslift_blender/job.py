@@ -64,7 +64,8 @@ class RemeshJob:
     arrays : dict
         ``V``, ``F``, ``material`` and the optional inputs of :mod:`worker`.
     options : dict
-        ``prior``, ``quads``, ``sharp_angle``, ``resolution``, ``images_dir``, ``time_limit``, ...
+        The panel's settings by their names (``prior``, ``quads``, ``sharp_mode``, ``sharp_angle``,
+        ``symmetry``, ``adaptive``, ``time_limit``, ``resolution``, ``images_dir``, ...).
     extra_paths : list of str
         Extra import paths for the worker (a site-packages with torch/diffusers).
     keys : dict
@@ -162,7 +163,8 @@ class RemeshJob:
         self.cleanup()
 
     def result(self) -> dict:
-        """The result arrays ``Vq``, ``Q``, ``material``; raises :class:`JobError` with one line."""
+        """The result arrays ``Vq``, ``Q``, ``material`` (and ``corner_uv``, ``vertex_colors`` when
+        the input had them); raises :class:`JobError` with one line."""
         if self.cancelled:
             raise JobError("cancelled")
         if self.error:
