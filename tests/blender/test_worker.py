@@ -269,3 +269,16 @@ def test_curvature_with_strokes_follows_both():
     assert cap_deviation(mesh.V, mesh.F, dirs, 30.0) < 8.0
     Vb = mesh.V * [1, -1, 1]  # the back cap, as the front cap of the mirrored mesh
     assert cap_deviation(Vb, mesh.F, dirs * [1, -1, 1], 0.0) < 8.0
+
+
+def test_time_limit_message_names_the_panel():
+    job_mod = load_job_module()
+    job = job_mod.RemeshJob(sphere_job_arrays(5), dict(prior="smooth", quads=60000, time_limit=0.01),
+                            python=sys.executable)
+    assert job.wait(120)
+    with pytest.raises(job_mod.JobError) as exc:
+        job.result()
+    job.cleanup()
+    msg = str(exc.value)
+    assert "time limit" in msg and "Time Limit in the panel" in msg and "--" not in msg, msg
+    assert job.proc.returncode == 5
