@@ -376,6 +376,40 @@ def _keys():
     return {"saved_bytes": len(data), "key_in_blend": secret.encode() in data}
 
 
+class FakeLayout:
+    """Records what a panel draws (headless Blender has no UI to draw into)."""
+
+    def __init__(self):
+        self.props = []
+
+    def column(self):
+        return self
+
+    def prop(self, data, name, **kw):
+        getattr(data, name)
+        self.props.append(name)
+
+    def prop_search(self, data, name, search_data, search_name, **kw):
+        getattr(data, name), getattr(search_data, search_name)
+        self.props.append(name)
+
+    def label(self, **kw):
+        pass
+
+    def operator(self, idname, **kw):
+        return types.SimpleNamespace()
+
+
+def draw_panel():
+    """The panel's fields, drawn for the active mesh."""
+    clear_scene()
+    bpy.ops.mesh.primitive_monkey_add()
+    layout = FakeLayout()
+    panel = types.SimpleNamespace(layout=layout)
+    bpy.types.VIEW3D_PT_crosslift.draw(panel, bpy.context)
+    return layout.props
+
+
 @check("defaults")
 def _defaults():
     """The operator's defaults are the command line's, and the default UV sphere gives quads."""
@@ -383,6 +417,12 @@ def _defaults():
     out = {name: props[name].default for name in ("prior", "sharp_mode", "symmetry", "adaptive", "time_limit",
                                                   "replace_mesh")}
     out["priors"] = [i.identifier for i in props["prior"].enum_items]
+    import importlib
+
+    op_mod = importlib.import_module("bl_ext.user_default.crosslift.remesh_op")
+    scene_settings = bpy.context.scene.crosslift
+    out["settings_missing"] = [n for n in op_mod.SETTINGS if n not in props or not hasattr(scene_settings, n)]
+    out["panel_drawn"] = draw_panel()
     clear_scene()
     bpy.ops.mesh.primitive_uv_sphere_add()
     t0 = time.time()

@@ -131,6 +131,11 @@ def test_defaults_are_the_command_lines(checks):
     assert (r["prior"], r["sharp_mode"], r["symmetry"], r["adaptive"], r["time_limit"], r["replace_mesh"]) == \
         ("GEOMETRY", "AUTO", "NONE", 0.0, 600.0, False)
     assert r["priors"][0] == "GEOMETRY"
+    # the panel hands every setting to the operator, and shows the new ones
+    assert r["settings_missing"] == []
+    for name in ("prior", "quads", "sharp_mode", "symmetry", "adaptive", "density_attribute", "time_limit",
+                 "replace_mesh"):
+        assert name in r["panel_drawn"], r["panel_drawn"]
     # Blender's default UV sphere at 1000 quads
     assert r["sphere_error"] is None and abs(r["sphere_quads"] - 1000) <= 200, r
 
