@@ -22,9 +22,11 @@ or an exception of one peer is reported in its row and the benchmark goes on. Ti
 inside that process (the ``pyQuadriFlow`` time includes its Python-side conversion of the arrays
 to ctypes; the CrossLift time includes the field solve).
 
-The measures are those of :mod:`crosslift.metrics`: per-face minimum corner scaled Jacobian,
-irregular vertices (interior valence != 4, boundary valence != 3), manifoldness and the max
-distance of the quad vertices to the input surface over its bounding-box diagonal.
+The measures are those of :mod:`crosslift.evaluate.quality`: per-face minimum corner scaled
+Jacobian, irregular vertices (interior valence != 4, boundary valence != 3; in % and as a count,
+``irr``), how even the quad areas are (``area CV``, the coefficient of variation of the face areas,
+and ``p99:p1``, their 99th over their 1st percentile), manifoldness and the max distance of the
+quad vertices to the input surface over its bounding-box diagonal.
 
 Usage::
 
@@ -60,7 +62,8 @@ DEFAULT_MESH_DIR = os.path.normpath(os.path.join(HERE, "..", "..", "shared", "me
 METHODS = ("crosslift", "crosslift-wireframe", "quadriflow", "instant-meshes")
 SKIP = {"teapot"}
 # artist quad layouts: mesh name -> file (relative to the mesh folder)
-REFERENCE = {"horse_quad": "horse_quad.obj", "suzanne": "suzanne.obj", "spot": "spot/spot_quadrangulated.obj"}
+REFERENCE = {"horse_quad": "horse_quad.obj", "suzanne": "suzanne.obj", "spot": "spot/spot_quadrangulated.obj",
+             "bob": "artist/bob_quads.obj", "blub": "artist/blub_quads.obj"}
 
 # pass criteria of the summary rows
 PASS = {
@@ -85,6 +88,11 @@ def find_meshes(mesh_dir: str) -> dict[str, str]:
     spot = os.path.join(mesh_dir, "spot", "spot_triangulated.obj")
     if os.path.exists(spot):
         out["spot"] = spot
+    # the triangle remeshes of the artist layouts (artist/NAME_remeshed.obj, beside NAME_quads.obj)
+    artist = os.path.join(mesh_dir, "artist")
+    for name in sorted(os.listdir(artist)) if os.path.isdir(artist) else []:
+        if name.endswith("_remeshed.obj"):
+            out[name[: -len("_remeshed.obj")]] = os.path.join(artist, name)
     return out
 
 
@@ -295,6 +303,7 @@ def measure(out, V, F, pictures=None):
         return row
     row.update(faces=m.faces, pure_quad=m.is_pure_quad, manifold=m.is_manifold, sj_mean=m.sj_mean,
                sj_min=m.sj_min, sj_nonpos_pct=m.sj_nonpositive_pct, iv_pct=m.iv_pct,
+               irregular=m.irregular, area_cv=m.area_cv, area_p99_p1=m.area_p99_p1,
                non_quad_pct=m.non_quad_pct, dist_max=m.dist_max, dist_mean=m.dist_mean,
                nonmanifold_edges=m.nonmanifold_edges, nonmanifold_vertices=m.nonmanifold_vertices,
                misoriented_edges=m.misoriented_edges)
@@ -335,11 +344,12 @@ def _picture(path, Vq, faces):
 
 COLUMNS = [("mesh", "{}", 12), ("method", "{}", 14), ("faces", "{:.0f}", 6), ("pure quad?", "{}", 10),
            ("manifold?", "{}", 9), ("SJ mean", "{:.4f}", 7), ("SJ min", "{:.3f}", 7),
-           ("% SJ<=0", "{:.2f}", 7), ("IV%", "{:.2f}", 6), ("non-quad%", "{:.2f}", 9),
+           ("% SJ<=0", "{:.2f}", 7), ("IV%", "{:.2f}", 6), ("irr", "{:.0f}", 5), ("area CV", "{:.3f}", 7),
+           ("p99:p1", "{:.1f}", 6), ("non-quad%", "{:.2f}", 9),
            ("maxdist/diag", "{:.2e}", 12), ("time (s)", "{:.2f}", 8), ("asked", "{:.0f}", 6),
            ("count err%", "{:+.1f}", 10)]
 KEYS = ["mesh", "method", "faces", "pure_quad", "manifold", "sj_mean", "sj_min", "sj_nonpos_pct",
-        "iv_pct", "non_quad_pct", "dist_max", "time", "target", "count_err_pct"]
+        "iv_pct", "irregular", "area_cv", "area_p99_p1", "non_quad_pct", "dist_max", "time", "target", "count_err_pct"]
 
 
 def _fmt(row):
@@ -375,7 +385,8 @@ def summarize(rows, methods):
         rs = [r for r in rows if r["method"] == method]
         ok = [r for r in rs if r["status"] == "ok"]
         s = dict(method=method, meshes=len(rs), ok=len(ok))
-        for key in ("faces", "sj_mean", "sj_min", "sj_nonpos_pct", "iv_pct", "non_quad_pct", "dist_max", "time"):
+        for key in ("faces", "sj_mean", "sj_min", "sj_nonpos_pct", "iv_pct", "irregular", "area_cv", "area_p99_p1",
+                    "non_quad_pct", "dist_max", "time"):
             vals = [r[key] for r in ok if r.get(key) is not None]
             s[key] = float(np.mean(vals)) if vals else None
         errs = [r["count_err_pct"] for r in ok if r.get("count_err_pct") is not None]

@@ -27,11 +27,13 @@ from crosslift.io.polymesh import write_polygon_mesh
 from crosslift.views.cameras import parse_up, save_cameras
 from crosslift.views.render import write_view_images
 from crosslift.viz.pictures import (
+    AREA_SCALE,
     checkerboard_picture,
     coverage_picture,
     direction_overlay,
     field_picture,
     quad_pictures,
+    relative_log_areas,
     textured_quad_picture,
     view_field_picture,
 )
@@ -198,7 +200,7 @@ def quad_side_files(path) -> list[str]:
     """The names of the files that :func:`write_quad_outputs` may write beside the quad mesh
     ``path`` (in its folder): pictures, material library, texture, the broken mesh's."""
     stem, ext = os.path.splitext(os.path.basename(os.fspath(path)))
-    tails = [".png", "_sj.png", "_param.png", "_textured.png", ".mtl", "_texture.png"]
+    tails = [".png", "_sj.png", "_area.png", "_param.png", "_textured.png", ".mtl", "_texture.png"]
     return ([stem + t for t in tails] + [stem + "_broken" + ext, stem + "_broken.mtl", stem + "_broken_texture.png"])
 
 
@@ -207,8 +209,9 @@ def write_quad_outputs(out_dir, mesh, param, q, metrics: dict | None, progress, 
     """The quad stage's files: ``quads.obj`` (or ``quads_broken.obj``; another format by the
     extension of ``quads_path``, with its material library or texture beside it: :func:`write_quads`),
     ``quads_textured.png`` (a textured input's texture on the quads), ``metrics.json`` (when
-    ``metrics`` is given) and the pictures ``quads.png``, ``quads_sj.png``, ``quads_param.png``
-    (``picture_resolution`` pixels per view).
+    ``metrics`` is given) and the pictures ``quads.png``, ``quads_sj.png``, ``quads_area.png`` (quads
+    coloured by ``log2`` of their area over the median), ``quads_param.png`` (``picture_resolution``
+    pixels per view).
 
     ``quads_path`` names the quad mesh instead of ``out_dir/quads.obj``; the pictures take its
     stem (``q.obj`` -> ``q.png``, ``q_sj.png``, ``q_param.png``). The path is None in the result
@@ -225,10 +228,13 @@ def write_quad_outputs(out_dir, mesh, param, q, metrics: dict | None, progress, 
     if not pictures or not len(q.Q):
         return paths
     with progress.stage("quad pictures"):
-        paths["quads_picture"], paths["sj"] = base + ".png", base + "_sj.png"
-        plain, sj = quad_pictures(q.Vq, q.Q, [None, face_scaled_jacobian(q.Vq, q.Q)], resolution=picture_resolution)
+        paths["quads_picture"], paths["sj"], paths["area"] = base + ".png", base + "_sj.png", base + "_area.png"
+        plain, sj, area = quad_pictures(q.Vq, q.Q, [None, face_scaled_jacobian(q.Vq, q.Q),
+                                                    relative_log_areas(q.Vq, q.Q)],
+                                        resolution=picture_resolution, scales=[None, None, AREA_SCALE])
         save_png(paths["quads_picture"], plain)
         save_png(paths["sj"], sj)
+        save_png(paths["area"], area)
         a = getattr(q, "attributes", None)
         if a is not None and a.corner_uv is not None and a.texture is not None:
             # the input's texture on the quads, through the UVs they carried over

@@ -14,10 +14,12 @@ from crosslift.core.topology import (
 )
 from crosslift.errors import InputError
 from crosslift.evaluate.quality import (
+    area_uniformity,
     corner_scaled_jacobians,
     face_scaled_jacobian,
     irregular_vertices,
     manifoldness,
+    polygon_areas,
     quad_metrics,
     surface_distance,
 )
@@ -61,6 +63,44 @@ def cube_quads(k):
     flip = np.einsum("ij,ij->i", n, out) < 0
     Q[flip] = Q[flip][:, ::-1]
     return V, Q
+
+
+def test_uniform_grid_has_area_cv_0_and_ratio_1():
+    V, Q = grid(7, 5, h=0.3)
+    assert np.allclose(polygon_areas(V, Q), 0.09)
+    m = quad_metrics(V, Q)
+    assert m.area_cv == pytest.approx(0.0, abs=1e-12)
+    assert m.area_p99_p1 == pytest.approx(1.0)
+    d = m.to_dict()
+    assert d["area_cv"] == m.area_cv and d["area_p99_p1"] == m.area_p99_p1 and d["irregular"] == 4
+    assert any(line.startswith("quad area") for line in m.lines())
+
+
+def test_grid_with_one_row_stretched_has_the_cv_computed_by_hand():
+    # 10 x 10 unit quads, the bottom row stretched to height 2: 10 quads of area 2, 90 of area 1
+    V, Q = grid(10, 10)
+    V[:, 1] = np.where(V[:, 1] > 0, V[:, 1] + 1.0, 0.0)
+    a = polygon_areas(V, Q)
+    assert np.sum(np.isclose(a, 2.0)) == 10 and np.sum(np.isclose(a, 1.0)) == 90
+    mean = (10 * 2 + 90 * 1) / 100
+    cv = np.sqrt((10 * 2**2 + 90 * 1**2) / 100 - mean**2) / mean  # 0.3 / 1.1
+    m = quad_metrics(V, Q)
+    assert m.area_cv == pytest.approx(cv) and cv == pytest.approx(0.3 / 1.1)
+    # the top 10 % are the stretched quads, the bottom 1 % the unit ones
+    assert m.area_p99_p1 == pytest.approx(2.0)
+
+
+def test_polygon_areas_of_a_bent_quad_and_a_triangle():
+    V = np.array([[0, 0, 0], [2, 0, 0], [2, 1, 0], [0, 1, 0], [1, 0.5, 1.0]], float)
+    a = polygon_areas(V, [[0, 1, 2, 3], [0, 1, 4]])
+    # the triangle: base 2, height sqrt(0.5^2 + 1); the planar rectangle 2 x 1
+    assert a == pytest.approx([2.0, np.sqrt(1.25)])
+    # a quad's vector area is half the cross product of its diagonals: raising two opposite
+    # corners alike leaves it at 2
+    V2 = V.copy()
+    V2[[1, 3], 2] = 0.5
+    assert polygon_areas(V2, np.array([[0, 1, 2, 3]]))[0] == pytest.approx(2.0)
+    assert area_uniformity(np.array([1.0, 1.0, 1.0])) == (0.0, 1.0)
 
 
 def test_regular_grid_has_unit_sj_and_no_interior_irregularity():

@@ -249,3 +249,18 @@ def test_hsv_wheel_and_coolwarm_without_matplotlib():
     assert np.all(warm[:49] < 0) and np.all(warm[52:] > 0)
     assert np.ptp(c[50]) < 0.01  # a neutral grey in the middle
     assert np.all((c >= 0) & (c <= 1))
+
+
+def test_relative_log_areas_of_a_grid_with_one_row_doubled():
+    from crosslift.viz.pictures import AREA_SCALE, quad_pictures, relative_log_areas
+
+    x, y = np.meshgrid(np.arange(5.0), np.r_[0.0, 2.0, 3.0, 4.0, 5.0])
+    V = np.stack([x.ravel(), y.ravel(), np.zeros(x.size)], axis=1)
+    i, j = np.meshgrid(np.arange(4), np.arange(4))
+    a = (j * 5 + i).ravel()
+    Q = np.stack([a, a + 1, a + 6, a + 5], axis=1)
+    r = relative_log_areas(V, Q)
+    # the median quad has area 1: the bottom row's (area 2) is one doubling above it
+    assert np.allclose(r[:4], 1.0) and np.allclose(r[4:], 0.0)
+    plain, area = quad_pictures(V, Q, [None, r], views=1, resolution=64, scales=[None, AREA_SCALE])
+    assert area.shape[0] == plain.shape[0] and area.shape[1] > plain.shape[1]  # the colour bar

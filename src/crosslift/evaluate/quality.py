@@ -15,6 +15,10 @@ evaluation (Sec. 5, "Quad Quality Metrics" and the SJ figure):
   boundary vertices of valence != 3, over all vertices used by a face. By this convention the
   four corners of an open regular grid (valence 2) are irregular, as are the 8 corners of a cube
   (valence 3).
+* **size uniformity**: the area of a face is half the length of its vector area (the Newell
+  vector, exact for planar polygons); ``area_cv`` is the coefficient of variation of the face
+  areas (standard deviation over mean: 0 for equal areas) and ``area_p99_p1`` the ratio of their
+  99th to their 1st percentile (1 for equal areas), which a few slivers do not dominate.
 * **manifoldness**: edge-manifold (no edge on more than 2 faces), vertex-manifold (the faces
   around every vertex form one fan) and consistently oriented (no directed edge used twice).
 * **distance to the input surface**: mean and max over the quad vertices of the exact distance to
@@ -104,6 +108,29 @@ def face_scaled_jacobian(V, faces) -> np.ndarray:
     return out
 
 
+def polygon_areas(V, faces) -> np.ndarray:
+    """Area of every face, (m,) float64: half the length of its vector area (the Newell vector
+    ``sum_i v_i x v_(i+1)``; exact for planar polygons, the best-fit area of a bent quad)."""
+    V = np.asarray(V, dtype=np.float64)
+    c = as_corners(faces, len(V))
+    P = V[c.vertex] - V[c.vertex[c.start[c.face]]]
+    N = np.zeros((c.n_faces, 3))
+    np.add.at(N, c.face, np.cross(P, P[c.next]))
+    return 0.5 * np.linalg.norm(N, axis=1)
+
+
+def area_uniformity(areas: np.ndarray) -> tuple[float, float]:
+    """``(cv, p99_p1)`` of face areas: the coefficient of variation (population standard
+    deviation over the mean; 0 for equal areas) and the 99th over the 1st percentile (1 for
+    equal areas; inf when the 1st percentile is 0)."""
+    a = np.asarray(areas, dtype=np.float64)
+    mean = float(a.mean()) if len(a) else 0.0
+    if mean <= 0:
+        return 0.0, 1.0
+    p1, p99 = np.percentile(a, [1, 99])
+    return float(a.std() / mean), float(p99 / p1) if p1 > 0 else float("inf")
+
+
 def irregular_vertices(faces, n_vertices: int) -> np.ndarray:
     """(n,) bool: used vertices that are irregular (interior valence != 4, boundary valence != 3).
 
@@ -188,7 +215,8 @@ class QuadMetrics:
 
     ``sj_*`` are over faces of the per-face minimum corner SJ; ``iv_pct`` and the shares are in
     percent; ``dist_mean`` / ``dist_max`` are over the input's bounding-box diagonal (None when
-    no input mesh was given).
+    no input mesh was given); ``area_cv`` and ``area_p99_p1`` measure how even the face areas
+    are (:func:`area_uniformity`); ``irregular`` is the count of irregular vertices.
     """
 
     vertices: int
@@ -211,6 +239,8 @@ class QuadMetrics:
     nonmanifold_edges: int
     nonmanifold_vertices: int
     misoriented_edges: int
+    area_cv: float = 0.0
+    area_p99_p1: float = 1.0
     dist_mean: float | None = None
     dist_max: float | None = None
 
@@ -239,6 +269,7 @@ class QuadMetrics:
             f"faces with SJ <= 0   {self.sj_nonpositive_pct:.2f} %",
             f"irregular vertices   {self.irregular} = {self.iv_pct:.2f} % "
             f"({self.irregular_interior} interior valence != 4, {self.irregular_boundary} boundary valence != 3)",
+            f"quad area            CV {self.area_cv:.3f}  p99:p1 {self.area_p99_p1:.2f}",
             f"edge-manifold        {yn(self.edge_manifold)} ({self.nonmanifold_edges} edges on > 2 faces)",
             f"vertex-manifold      {yn(self.vertex_manifold)} ({self.nonmanifold_vertices} vertices with > 1 fan)",
             f"oriented             {yn(self.oriented)} (consistently; {self.misoriented_edges} directed edges "
@@ -282,6 +313,7 @@ def quad_metrics(Vq, faces, V_in=None, F_in=None, reference=None) -> QuadMetrics
     if m == 0:
         raise InputError("the quad mesh has no faces; give a mesh with polygon faces")
     sj = face_scaled_jacobian(Vq, c)
+    area_cv, area_p99_p1 = area_uniformity(polygon_areas(Vq, c))
     valence, boundary, used = vertex_valences(c, len(Vq))
     irr = used & np.where(boundary, valence != 3, valence != 4)
     n_used = int(used.sum())
@@ -302,5 +334,5 @@ def quad_metrics(Vq, faces, V_in=None, F_in=None, reference=None) -> QuadMetrics
         boundary_vertices=int(np.sum(boundary & used)),
         edge_manifold=man["edge_manifold"], vertex_manifold=man["vertex_manifold"], oriented=man["oriented"],
         nonmanifold_edges=man["nonmanifold_edges"], nonmanifold_vertices=man["nonmanifold_vertices"],
-        misoriented_edges=man["misoriented_edges"], dist_mean=dmean, dist_max=dmax,
+        misoriented_edges=man["misoriented_edges"], area_cv=area_cv, area_p99_p1=area_p99_p1, dist_mean=dmean, dist_max=dmax,
     )

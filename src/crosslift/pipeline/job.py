@@ -298,7 +298,7 @@ def write_run_report(result: Result, parameters: dict) -> str:
     """report.html: every picture, the diagnostics, parameters, metrics, timings and status."""
     p = result.paths
     sections = {"views": p.get("views", []), "field": p.get("picture"), "quads": p.get("quads_picture"),
-                "sj": p.get("sj"), "param": p.get("param"), "coverage": p.get("coverage"),
+                "sj": p.get("sj"), "area": p.get("area"), "param": p.get("param"), "coverage": p.get("coverage"),
                 "textured": p.get("textured"),
                 "diagnostics": {k: v for k, v in result.field.diagnostics.items() if k not in ("views", "timings")},
                 # metrics and files only of what is there (never an earlier run's or a missing mesh)

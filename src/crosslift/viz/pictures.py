@@ -22,6 +22,7 @@ from crosslift.core.topology import (
     triangulate_polygons,
     undirected_edges,
 )
+from crosslift.evaluate.quality import polygon_areas
 from crosslift.views.cameras import Camera, frame_cameras, orthonormal_frame
 from crosslift.views.raycast import Raycaster, ViewRaster
 from crosslift.views.render import textured_image
@@ -468,22 +469,25 @@ def quad_picture(Vq, faces, views=3, face_values=None, cmap: str = "coolwarm", v
 
 def quad_pictures(Vq, faces, face_values_list, views=3, cmap: str = "coolwarm", vmin: float = 0.8,
                   vmax: float = 1.0, resolution: int = 768, up=(0.0, 1.0, 0.0), cols: int | None = None,
-                  label: str = "min corner SJ"):
+                  label: str = "min corner SJ", scales: list | None = None):
     """:func:`quad_picture` for each entry of ``face_values_list`` (None: plain shading) from one
-    ray cast of the views: ``quads.png`` and ``quads_sj.png`` show the same mesh from the same
-    cameras."""
+    ray cast of the views: ``quads.png``, ``quads_sj.png`` and ``quads_area.png`` show the same
+    mesh from the same cameras. ``scales``, one ``(cmap, vmin, vmax, label)`` or None per entry,
+    gives an entry its own colour scale (None: the common one)."""
     Vq = np.asarray(Vq, dtype=np.float64)
     c = polygon_corners(faces, len(Vq))
     T, poly = triangulate_polygons(c)
+    common = (cmap, vmin, vmax, label)
+    scales = [(s or common) for s in (scales or [None] * len(face_values_list))]
     colors = []
-    for face_values in face_values_list:
+    for face_values, (cm_, lo, hi, _lab) in zip(face_values_list, scales):
         if face_values is None:
             colors.append(None)
             continue
         fv = np.asarray(face_values, dtype=np.float64)
         if fv.shape != (c.n_faces,):
             raise ValueError(f"face_values must have shape ({c.n_faces},), got {fv.shape}")
-        colors.append(value_colors(fv, cmap, vmin, vmax)[poly])
+        colors.append(value_colors(fv, cm_, lo, hi)[poly])
     edges, _, _ = undirected_edges(c)
     cams = picture_cameras(Vq, views, resolution, up)
     rc = Raycaster(Vq, T)
@@ -495,12 +499,25 @@ def quad_pictures(Vq, faces, face_values_list, views=3, cmap: str = "coolwarm", 
             draw_segments(img, raster, Vq[edges[:, 0]], Vq[edges[:, 1]], EDGE_COLOR)
             out.append(img)
     grids = []
-    for views_img, face_colors in zip(imgs, colors):
+    for views_img, face_colors, (cm_, lo, hi, lab) in zip(imgs, colors, scales):
         grid = view_grid(views_img, [cm.name for cm in cams], cols)
         if face_colors is not None:
-            grid = np.concatenate([grid, colorbar(grid.shape[0], cmap, vmin, vmax, label)], axis=1)
+            grid = np.concatenate([grid, colorbar(grid.shape[0], cm_, lo, hi, lab)], axis=1)
         grids.append(grid)
     return grids
+
+
+#: colour scale of the relative-area picture: log2 of a quad's area over the median, a quarter
+#: (blue) to four times (red) the median
+AREA_SCALE = ("coolwarm", -2.0, 2.0, "log2 area / median")
+
+
+def relative_log_areas(Vq, faces) -> np.ndarray:
+    """``log2(area / median area)`` of every face, (m,) float64: 0 for a quad of the median size,
+    +1 for twice its area (the values of the relative-area picture, :data:`AREA_SCALE`)."""
+    a = polygon_areas(Vq, faces)
+    med = float(np.median(a)) if len(a) else 0.0
+    return np.log2(np.maximum(a, 1e-300) / med) if med > 0 else np.zeros(len(a))
 
 
 def checkerboard_picture(V, F, corner_uv, views=3, resolution: int = 768, up=(0.0, 1.0, 0.0),

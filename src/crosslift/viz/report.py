@@ -62,7 +62,7 @@ def write_report(path, title: str, sections: dict) -> str:
     title : str
     sections : dict
         ``views``: list of dicts with ``view``, ``guidance``, ``directions``, ``field`` paths;
-        ``field``: field picture path; ``quads``: quad picture path; ``sj``: SJ heat map path;
+        ``field``: field picture path; ``quads``: quad picture path; ``sj``: SJ heat map path; ``area``: relative quad area picture path;
         ``param``: checkerboard path; ``textured``: textured quads path; ``coverage``: coverage picture path;
         ``metrics``: dict; ``timings``: dict; ``parameters``: dict;
         ``status``: list of (ok: bool, text) lines; ``files``: dict of output paths.
@@ -79,6 +79,7 @@ def write_report(path, title: str, sections: dict) -> str:
             out.append(f"<h2>{heading}</h2><div class='row'>{cells}</div>")
     for key, heading in (("field", "Final cross field"), ("quads", "Quad mesh"),
                          ("sj", "Scaled Jacobian (coolwarm, clamped to [0.8, 1])"),
+                         ("area", "Relative quad area (log2 of area / median, blue 1/4x to red 4x)"),
                          ("param", "Parameterization (checkerboard)"),
                          ("textured", "The input's texture on the quads (their UVs)"),
                          ("coverage", "Coverage: best view weight w_view per face (magenta: no guidance)")):
