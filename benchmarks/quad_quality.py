@@ -122,7 +122,7 @@ def field_option(text):
 
 def run_crosslift(V, F, target, timeout, scale, field=None, curl_reduction=True, relax=True, prior="geometry",
                   adaptive=0.0, count_reruns=None, geometry_strength=None, smoothness="intrinsic", square=True,
-                  geometry_region_cost=None, field_options=None):
+                  geometry_region_cost=None, field_options=None, size_uniformity=None):
     from crosslift.mesh.types import Mesh
     from crosslift.pipeline import FieldOptions, geometric_field
 
@@ -157,6 +157,8 @@ def run_crosslift(V, F, target, timeout, scale, field=None, curl_reduction=True,
     from crosslift.quad.size import target_edge_length
 
     kw = dict(time_limit=timeout, curl_reduction=curl_reduction)
+    if size_uniformity is not None:
+        kw["size_uniformity"] = size_uniformity
     if adaptive:
         kw["density"] = quad_density(V, F, target_edge_length(V, F, scale, target), adaptive)
     ex = {} if relax else dict(relax_iterations=0)
@@ -457,7 +459,7 @@ def run_mesh(args, name, V, F, target, refused, crosslift_target):
         extra = dict(curl_reduction=not args.no_curl_reduction, relax=not args.no_relax, square=not args.no_square,
                      prior=args.prior, adaptive=args.adaptive, count_reruns=args.count_reruns,
                      geometry_strength=args.geometry_strength, smoothness=args.smoothness,
-                     geometry_region_cost=args.geometry_region_cost,
+                     geometry_region_cost=args.geometry_region_cost, size_uniformity=args.size_uniformity,
                      field_options=dict(args.field_option or [])) if ours else None
         if method == "crosslift-wireframe":
             if name not in REFERENCE:
@@ -509,6 +511,8 @@ def main(argv=None) -> int:
                          "--smoothness`; benchmarks/README.md, 'Extrinsic smoothness')")
     ap.add_argument("--no-curl-reduction", action="store_true",
                     help="CrossLift integrates the unit cross (ablation of the curl reduction)")
+    ap.add_argument("--size-uniformity", type=float, default=None, metavar="U",
+                    help="CrossLift's size uniformity (0 to 1; default: the library's, `crosslift run --size-uniformity`)")
     ap.add_argument("--subdivide-to", type=int, default=None, metavar="FACES",
                     help="split every triangle in four until the mesh has at least FACES faces (speed runs)")
     ap.add_argument("--no-relax", action="store_true",

@@ -77,6 +77,8 @@ def map_options(opts: QuadOptions, h: float | None, feature_edges=None, density=
     ``h`` replaces the options' size when given; ``sized=False`` leaves the size out (the count
     calibration sets it)."""
     kw: dict = {"curl_reduction": opts.curl_reduction, "feature_edges": feature_edges, "density": density}
+    if opts.size_uniformity is not None:
+        kw["size_uniformity"] = opts.size_uniformity
     if not sized:
         return kw
     if h is not None:

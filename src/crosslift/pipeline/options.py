@@ -479,6 +479,11 @@ class QuadOptions:
                                          kind="switch")
     curl_reduction: bool = option(True, "integrate the unit cross as it is (default: rescale it per face towards "
                                         "curl free)", kind="negated", dest="no_curl_reduction")
+    size_uniformity: float | None = option(None, "0 to 1: how much of the curl reduction's per-face scale is "
+                                                  "traded for even quad sizes (0: all of it kept, the fewest frame "
+                                                  "distortions, quads up to several times larger in some regions; "
+                                                  "1: none, the unit cross integrated; default "
+                                                  "crosslift.quad.seamless.SIZE_UNIFORMITY)", type=float, metavar="U")
     working_mesh: str = option("auto", "parameterize and extract on a simplified copy whose size follows the quads "
                                        "(auto: when the input has more than twice its triangles and more than "
                                        "100k; default auto)", choices=WORKING_MESH)
@@ -529,6 +534,8 @@ class QuadOptions:
                f"--triangles-per-quad must be positive, got {self.triangles_per_quad}")
         _check(self.symmetry_tolerance is None or self.symmetry is not None,
                "--symmetry-tolerance needs --symmetry (x, y, z or auto)")
+        _check(self.size_uniformity is None or 0.0 <= self.size_uniformity <= 1.0,
+               f"--size-uniformity must be in [0, 1], got {self.size_uniformity}")
         for name in ("adaptive", "count_reruns", "symmetry_tolerance", "time_limit"):
             check_range(name, getattr(self, name))
         parse_feature_lines(self.feature_lines)

@@ -92,6 +92,12 @@ def smooth_face_scalar(V: np.ndarray, F: np.ndarray, x: np.ndarray, length: floa
     x = np.asarray(x, dtype=np.float64)
     if not length > 0:
         return x.copy()
+    return face_smoother(V, F, length, topo)(x)
+
+
+def face_smoother(V: np.ndarray, F: np.ndarray, length: float, topo: EdgeTopology | None = None):
+    """:func:`smooth_face_scalar` over ``length`` (> 0) factored once: a function of ``x`` (m,)
+    that returns the smoothed (m,) float64 (for the many rounds of one mesh)."""
     topo = topo or edge_topology(F, len(V))
     area = face_areas(V, F)
     ei = np.flatnonzero(topo.interior)
@@ -100,8 +106,8 @@ def smooth_face_scalar(V: np.ndarray, F: np.ndarray, x: np.ndarray, length: floa
     m = len(F)
     W = sp.coo_matrix((np.r_[w, w], (np.r_[a, b], np.r_[b, a])), shape=(m, m)).tocsr()
     L = sp.diags(np.asarray(W.sum(1)).ravel()) - W
-    A = (sp.diags(area) + length**2 * L).tocsc()
-    return spla.spsolve(A, area * x)
+    solve = spla.factorized((sp.diags(area) + length**2 * L).tocsc())
+    return lambda x: solve(area * np.asarray(x, dtype=np.float64))
 
 
 def absolute_mean_curvature(V: np.ndarray, F: np.ndarray, topo: EdgeTopology | None = None) -> np.ndarray:

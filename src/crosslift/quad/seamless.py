@@ -65,6 +65,7 @@ from crosslift.errors import InputError, SolveError
 from crosslift.progress import Deadline
 from crosslift.quad.comb import comb_field, find_singularities
 from crosslift.quad.curl import conformal_scale
+from crosslift.quad.equalize import equalize_scale
 from crosslift.quad.cut import cut_graph, cut_open, local_edge_index
 from crosslift.quad.density import (
     DENSITY_DETREND,
@@ -75,6 +76,9 @@ from crosslift.quad.density import (
 from crosslift.quad.prepare import align_to_boundary, cancel_close_dipoles
 from crosslift.quad.rounding import ROUNDING_STOP_SHARE, Eliminator, round_and_stiffen
 from crosslift.quad.size import target_edge_length
+
+#: the default ``size_uniformity`` of :func:`parameterize` (benchmarks/README.md, "Even quads")
+SIZE_UNIFORMITY = 1.0
 
 
 @dataclass
@@ -465,11 +469,13 @@ def prepare_field(V: np.ndarray, F: np.ndarray, P4: np.ndarray, h: float, bounda
 
 
 def build_seamless_system(V, F, topo, loc, comb, cm, sing, h, collapse_radius, curl_reduction, deadline,
-                          features=None, density=None, curl_rho=None):
+                          features=None, density=None, curl_rho=None, size_uniformity=0.0):
     """Unknowns, constraints and energy of the seamless map (MIQ, Bommes et al. 2009, seam constraints).
 
     ``density`` (m,), normalised to an area-weighted mean of 1, makes the target gradient of face
     ``f`` the frame scaled by ``sqrt(density_f) / h`` (local edge ``h / sqrt(density_f)``).
+    ``size_uniformity`` > 0 corrects the scale towards the quads per area asked for
+    (:func:`crosslift.quad.equalize.equalize_scale`).
 
     Returns ``(system, info)``, ``info`` the counts for the diagnostics.
     """
@@ -507,9 +513,14 @@ def build_seamless_system(V, F, topo, loc, comb, cm, sing, h, collapse_radius, c
         face_scale = face_scale / np.sqrt(np.sum(area * face_scale**2) / area.sum())
     system = SeamlessSystem(P, free, is_int, face_gradient_operator(V, F, bx, by), cm.cut_vertex, cm.n_copies,
                             face_areas(V, F), face_scale * comb.frame / h, 1j * face_scale * comb.frame / h)
+    even = None
+    if size_uniformity > 0:
+        face_scale, even = equalize_scale(system, V, F, topo, comb.frame, face_scale, h, size_uniformity, density)
+        deadline.lap(f"even sizes ({even['rounds']} rounds)")
     info = dict(n_unknowns=int(len(free)), n_integer=system.n_integer, nonintegral_pivots=elim.nonintegral,
                 cancelled_pairs=n_pairs, scale_range=(float(face_scale.min()), float(face_scale.max())),
-                density_range=None if density is None else (float(density.min()), float(density.max())))
+                density_range=None if density is None else (float(density.min()), float(density.max())),
+                even_sizes=even)
     return system, info
 
 
@@ -519,7 +530,8 @@ def parameterize(V: np.ndarray, F: np.ndarray, power_field: np.ndarray, scale: f
                  collapse_radius: float = 0.5, dipole_radius: float = 1.0, boundary_alignment: bool = True,
                  deadline: Deadline | None = None, feature_edges: np.ndarray | None = None,
                  density: np.ndarray | None = None, adapt_field: bool = False,
-                 rounding_stop_share: float = ROUNDING_STOP_SHARE) -> Parameterization:
+                 rounding_stop_share: float = ROUNDING_STOP_SHARE,
+                 size_uniformity: float = SIZE_UNIFORMITY) -> Parameterization:
     """Seamless integer-grid map of a cross field (MIQ, Bommes et al. 2009; CrossLift Sec. 4.1).
 
     Any genus, several components and boundaries. The steps: the field prepared at the scale of
@@ -548,6 +560,14 @@ def parameterize(V: np.ndarray, F: np.ndarray, power_field: np.ndarray, scale: f
         target gradients are closer to curl free (on by default: on the shared meshes with
         curvature fields it raised the mean scaled Jacobian of the extracted quads from about
         0.94 to 0.96-0.98).
+    size_uniformity : float
+        0 to 1: the share of the variation of the quads per area (against the density asked
+        for, or even) that the target scale is corrected by before rounding
+        (:func:`crosslift.quad.equalize.equalize_scale`; default :data:`SIZE_UNIFORMITY`). 0 keeps
+        the scale of the curl reduction alone (the best corner angles, quad areas that vary over
+        whole regions, up to 10x); 1 evens the sizes as far as the map allows (areas about as
+        even as QuadriFlow's, the corners some degrees off square where the surface is curved
+        between singularities).
     stiffening_iterations : int
         How many times flipped triangles are stiffened and the map solved again.
     rounding_stop_share : float
@@ -635,7 +655,7 @@ def parameterize(V: np.ndarray, F: np.ndarray, power_field: np.ndarray, scale: f
     deadline.lap(f"cut to disk ({int(np.sum(cut & topo.interior))} cut edges)")
 
     system, info = build_seamless_system(V, F, topo, loc, comb, cm, sing, h, collapse_radius,
-                                         curl_reduction, deadline, features, density, curl_rho)
+                                         curl_reduction, deadline, features, density, curl_rho, size_uniformity)
     uvc, flipped, passes = round_and_stiffen(system, f0, f1, stiffening_iterations, deadline,
                                              stop_share=rounding_stop_share)
     info.update(field_dipoles_removed=n_dipoles, h=h, stiffening_passes=passes)
@@ -661,6 +681,7 @@ def seamless_map(V, F, topo, loc, comb, sing, cm, uvc, flipped, info, timings):
         scale_range=info["scale_range"], density_range=info.get("density_range"),
         stiffening_passes=info["stiffening_passes"],
         flipped=int(flipped.sum()), seam_error=seam_error, singular_offgrid=float(off.max()) if len(off) else 0.0,
+        even_sizes=info.get("even_sizes"),
     )
     matching = np.zeros(len(topo.edges), dtype=np.int64)
     matching[np.flatnonzero(topo.interior)] = comb.matching
