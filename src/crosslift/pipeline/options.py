@@ -479,11 +479,12 @@ class QuadOptions:
                                          kind="switch")
     curl_reduction: bool = option(True, "integrate the unit cross as it is (default: rescale it per face towards "
                                         "curl free)", kind="negated", dest="no_curl_reduction")
-    size_uniformity: float | None = option(None, "0 to 1: how much of the curl reduction's per-face scale is "
-                                                  "traded for even quad sizes (0: all of it kept, the fewest frame "
-                                                  "distortions, quads up to several times larger in some regions; "
-                                                  "1: none, the unit cross integrated; default "
-                                                  "crosslift.quad.seamless.SIZE_UNIFORMITY)", type=float, metavar="U")
+    size_uniformity: float | None = option(None, "0 to 1: how far the quad sizes are evened out (or brought to "
+                                                  "--adaptive/--density) before rounding. 1: areas about as even as "
+                                                  "QuadriFlow's, corners a little less square on curved parts; 0: "
+                                                  "the curl reduction's sizes alone, the squarest corners but quads "
+                                                  "up to 10x larger in some regions (default 1)", type=float,
+                                           metavar="U")
     working_mesh: str = option("auto", "parameterize and extract on a simplified copy whose size follows the quads "
                                        "(auto: when the input has more than twice its triangles and more than "
                                        "100k; default auto)", choices=WORKING_MESH)
