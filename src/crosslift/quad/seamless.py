@@ -474,8 +474,8 @@ def build_seamless_system(V, F, topo, loc, comb, cm, sing, h, collapse_radius, c
 
     ``density`` (m,), normalised to an area-weighted mean of 1, makes the target gradient of face
     ``f`` the frame scaled by ``sqrt(density_f) / h`` (local edge ``h / sqrt(density_f)``).
-    ``size_uniformity`` > 0 corrects the scale towards the quads per area asked for
-    (:func:`crosslift.quad.equalize.equalize_scale`).
+    ``size_uniformity`` > 0 corrects the curl reduction's scale towards the quads per area asked
+    for (:func:`crosslift.quad.equalize.equalize_scale`; not without ``curl_reduction``).
 
     Returns ``(system, info)``, ``info`` the counts for the diagnostics.
     """
@@ -514,7 +514,8 @@ def build_seamless_system(V, F, topo, loc, comb, cm, sing, h, collapse_radius, c
     system = SeamlessSystem(P, free, is_int, face_gradient_operator(V, F, bx, by), cm.cut_vertex, cm.n_copies,
                             face_areas(V, F), face_scale * comb.frame / h, 1j * face_scale * comb.frame / h)
     even = None
-    if size_uniformity > 0:
+    # without the curl reduction the cross is integrated as it is (the ablation): no scale at all
+    if curl_reduction and size_uniformity > 0:
         face_scale, even = equalize_scale(system, V, F, topo, comb.frame, face_scale, h, size_uniformity, density)
         deadline.lap(f"even sizes ({even['rounds']} rounds)")
     info = dict(n_unknowns=int(len(free)), n_integer=system.n_integer, nonintegral_pivots=elim.nonintegral,
@@ -567,7 +568,8 @@ def parameterize(V: np.ndarray, F: np.ndarray, power_field: np.ndarray, scale: f
         the scale of the curl reduction alone (the best corner angles, quad areas that vary over
         whole regions, up to 10x); 1 evens the sizes as far as the map allows (areas about as
         even as QuadriFlow's, the corners some degrees off square where the surface is curved
-        between singularities).
+        between singularities). Only with ``curl_reduction`` (without it the unit cross is
+        integrated as it is).
     stiffening_iterations : int
         How many times flipped triangles are stiffened and the map solved again.
     rounding_stop_share : float
