@@ -512,7 +512,8 @@ def main(argv=None) -> int:
     ap.add_argument("--no-curl-reduction", action="store_true",
                     help="CrossLift integrates the unit cross (ablation of the curl reduction)")
     ap.add_argument("--size-uniformity", type=float, default=None, metavar="U",
-                    help="CrossLift's size uniformity (0 to 1; default: the library's, `crosslift run --size-uniformity`)")
+                    help="CrossLift's size uniformity (0 to 1; default: the library's, "
+                         "`crosslift run --size-uniformity`)")
     ap.add_argument("--subdivide-to", type=int, default=None, metavar="FACES",
                     help="split every triangle in four until the mesh has at least FACES faces (speed runs)")
     ap.add_argument("--no-relax", action="store_true",

@@ -44,6 +44,9 @@ def test_plain_output_last_line(quad_files, capsys):
     assert float(mt.group(2)) == pytest.approx(ref.iv_pct, abs=1e-6)
     assert ref.sj_mean < 1
     assert len(lines) > 3  # a table above the last line
+    # the moved vertex makes its four quads' areas differ: the size measures are printed
+    area = next(line for line in lines if line.startswith("quad area"))
+    assert f"CV {ref.area_cv:.3f}" in area and ref.area_cv > 0
 
 
 def test_json_round_trip_with_input(quad_files, capsys):
@@ -55,6 +58,7 @@ def test_json_round_trip_with_input(quad_files, capsys):
         assert d[key] == pytest.approx(val, abs=1e-12) if isinstance(val, float) else d[key] == val
     assert d["dist_max"] == pytest.approx(0.2 / np.sqrt(32))
     assert d["pure_quad"] is True and d["faces"] == 16
+    assert d["area_cv"] > 0 and d["area_p99_p1"] > 1 and d["irregular"] == ref.irregular
 
 
 def test_triangle_file_reports_non_quad_share(quad_files, capsys):

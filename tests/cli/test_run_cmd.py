@@ -44,8 +44,8 @@ def test_every_promised_file_exists_and_loads(case):
     assert np.allclose(np.abs(fd.power), 1) and fd.singular_indices.sum() == pytest.approx(2.0)
     Vq, faces = read_polygon_mesh(str(out / "quads.obj"))
     assert len(faces) > 100 and all(len(f) == 4 for f in faces)
-    for f in ("field.rosy", "field.rawfield", "field.png", "quads.png", "quads_sj.png", "metrics.json",
-              "diagnostics.json", "config.toml", "report.html", "coverage.png"):
+    for f in ("field.rosy", "field.rawfield", "field.png", "quads.png", "quads_sj.png", "quads_area.png",
+              "metrics.json", "diagnostics.json", "config.toml", "report.html", "coverage.png"):
         assert (out / f).stat().st_size > 0, f
     diag = json.loads((out / "diagnostics.json").read_text())
     assert len(diag["views"]) == 6 and all(v["constraints"] > 0 for v in diag["views"])

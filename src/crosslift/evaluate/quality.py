@@ -334,5 +334,6 @@ def quad_metrics(Vq, faces, V_in=None, F_in=None, reference=None) -> QuadMetrics
         boundary_vertices=int(np.sum(boundary & used)),
         edge_manifold=man["edge_manifold"], vertex_manifold=man["vertex_manifold"], oriented=man["oriented"],
         nonmanifold_edges=man["nonmanifold_edges"], nonmanifold_vertices=man["nonmanifold_vertices"],
-        misoriented_edges=man["misoriented_edges"], area_cv=area_cv, area_p99_p1=area_p99_p1, dist_mean=dmean, dist_max=dmax,
+        misoriented_edges=man["misoriented_edges"], area_cv=area_cv, area_p99_p1=area_p99_p1,
+        dist_mean=dmean, dist_max=dmax,
     )

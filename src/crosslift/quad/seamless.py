@@ -65,7 +65,6 @@ from crosslift.errors import InputError, SolveError
 from crosslift.progress import Deadline
 from crosslift.quad.comb import comb_field, find_singularities
 from crosslift.quad.curl import conformal_scale
-from crosslift.quad.equalize import equalize_scale
 from crosslift.quad.cut import cut_graph, cut_open, local_edge_index
 from crosslift.quad.density import (
     DENSITY_DETREND,
@@ -73,6 +72,7 @@ from crosslift.quad.density import (
     normalized_density,
     smooth_face_scalar,
 )
+from crosslift.quad.equalize import equalize_scale
 from crosslift.quad.prepare import align_to_boundary, cancel_close_dipoles
 from crosslift.quad.rounding import ROUNDING_STOP_SHARE, Eliminator, round_and_stiffen
 from crosslift.quad.size import target_edge_length

@@ -62,7 +62,8 @@ def write_report(path, title: str, sections: dict) -> str:
     title : str
     sections : dict
         ``views``: list of dicts with ``view``, ``guidance``, ``directions``, ``field`` paths;
-        ``field``: field picture path; ``quads``: quad picture path; ``sj``: SJ heat map path; ``area``: relative quad area picture path;
+        ``field``: field picture path; ``quads``: quad picture path; ``sj``: SJ heat map path;
+        ``area``: relative quad area picture path;
         ``param``: checkerboard path; ``textured``: textured quads path; ``coverage``: coverage picture path;
         ``metrics``: dict; ``timings``: dict; ``parameters``: dict;
         ``status``: list of (ok: bool, text) lines; ``files``: dict of output paths.
