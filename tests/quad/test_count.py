@@ -9,6 +9,13 @@ from crosslift.quad.count import COUNT_ACCEPT, COUNT_RERUNS, count_error, next_e
 from quad.helpers import icosphere, torus
 
 
+def test_a_tie_on_the_count_narrows_the_bracket_instead_of_repeating_a_try():
+    # two edge lengths gave 228: the next try lies between the nearer one and the 266 side
+    tries = [[0.2374, 266], [0.2449, 228], [0.2404, 228]]
+    h = next_edge_length(tries, 250)
+    assert 0.2374 < h < 0.2404
+
+
 def test_next_edge_length_scales_with_the_square_root_then_the_secant():
     assert next_edge_length([[1.0, 900]], 1000) == pytest.approx(np.sqrt(0.9))
     # a count that goes exactly with h^-3: the secant lands on it

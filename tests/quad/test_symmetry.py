@@ -104,10 +104,13 @@ def test_the_mirrored_count_is_calibrated_and_one_try_is_not():
     V, F = mirror_shape()
     mesh = from_arrays(V, F)
     fr = compute_field(mesh, "smooth")
-    _, q, _ = quad_stages(mesh, fr, symmetry="x", quads=250)
+    # the sizes of the curl reduction alone: with even sizes the mirrored half's count jumps from
+    # 266 to 228 between two edge lengths 0.8 % apart (a row of quads), which no length meets
+    _, q, _ = quad_stages(mesh, fr, symmetry="x", quads=250, size_uniformity=0.0)
     tries = q.diagnostics["count"]["tries"]
     assert abs(len(q.Q) - 250) <= 0.05 * 250 and len(tries) >= 1
-    assert tries[0][1] == quad_stages(mesh, fr, symmetry="x", quads=250, count_reruns=0)[1].Q.shape[0]
+    one = quad_stages(mesh, fr, symmetry="x", quads=250, count_reruns=0, size_uniformity=0.0)[1]
+    assert tries[0][1] == one.Q.shape[0]
 
 
 def test_an_open_mesh_is_mirrored_with_its_boundary():

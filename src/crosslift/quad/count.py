@@ -64,8 +64,10 @@ def next_edge_length(tries: list[list], target_quads: int) -> float:
         # the count is bracketed: interpolate (log-log) between the closest try on either side.
         # The rounding makes the count a noisy step function of h (a smaller h may even give
         # fewer quads), so a secant through the last two can leave a bracket it had found
-        hb, gb = max(below, key=lambda t: t[1])
-        ha, ga = min(above, key=lambda t: t[1])
+        # of tries with the same count, the one nearest the other side (a tie on the count would
+        # otherwise give the same edge length, and the same map, again)
+        hb, gb = max(below, key=lambda t: (t[1], -t[0]))
+        ha, ga = min(above, key=lambda t: (t[1], -t[0]))
         if gb != ga and hb != ha:
             t = np.log(target_quads / gb) / np.log(ga / gb)
             return float(np.exp(np.log(hb) + float(np.clip(t, 0.1, 0.9)) * np.log(ha / hb)))
