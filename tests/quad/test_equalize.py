@@ -73,3 +73,24 @@ def test_size_uniformity_out_of_range_is_refused():
 
     with pytest.raises(InputError, match="size-uniformity"):
         QuadOptions(size_uniformity=1.5).validate()
+
+
+def test_a_folded_even_map_falls_back_to_half_the_share_then_none():
+    from crosslift.quad.seamless import folding_fallback
+
+    folds = {1.0: 6, 0.5: 0, 0.0: 0}
+    asked = []
+
+    def solve(share):
+        asked.append(share)
+        return {"even_sizes": {} if share else None}, share, np.arange(10) < folds[share], 1
+
+    info, uv, flipped, _ = folding_fallback(solve, 1.0)
+    assert asked == [1.0, 0.5] and uv == 0.5 and not flipped.any() and info["even_sizes"]["share"] == 0.5
+    # every share folds: the fewest folds, the earliest of equals
+    folds.update({0.5: 3, 0.0: 3})
+    asked.clear()
+    assert folding_fallback(solve, 1.0)[1] == 0.5 and asked == [1.0, 0.5, 0.0]
+    # a share of 0 is solved once
+    asked.clear()
+    assert folding_fallback(solve, 0.0)[1] == 0.0 and asked == [0.0]
