@@ -75,22 +75,31 @@ def test_size_uniformity_out_of_range_is_refused():
         QuadOptions(size_uniformity=1.5).validate()
 
 
-def test_a_folded_even_map_falls_back_to_half_the_share_then_none():
-    from crosslift.quad.seamless import folding_fallback
+def test_broken_even_quads_are_made_again_with_less_even_sizes(monkeypatch):
+    import crosslift.quad.count as qc
 
-    folds = {1.0: 6, 0.5: 0, 0.0: 0}
-    asked = []
+    V, F = grid_square(12)
+    P = constant_field(V, F, [1.0, 0.0, 0.0])
+    real = qc.extract_quads
+    shares = []
 
-    def solve(share):
-        asked.append(share)
-        return {"even_sizes": {} if share else None}, share, np.arange(10) < folds[share], 1
+    def extract(param, **kw):
+        q = real(param, **kw)
+        share = param.diagnostics["even_sizes"]["share"] if param.diagnostics["even_sizes"] else 0.0
+        shares.append(share)
+        q.has_holes = share > 0.6  # the map at the full share has a hole
+        return q
 
-    info, uv, flipped, _ = folding_fallback(solve, 1.0)
-    assert asked == [1.0, 0.5] and uv == 0.5 and not flipped.any() and info["even_sizes"]["share"] == 0.5
-    # every share folds: the fewest folds, the earliest of equals
-    folds.update({0.5: 3, 0.0: 3})
-    asked.clear()
-    assert folding_fallback(solve, 1.0)[1] == 0.5 and asked == [1.0, 0.5, 0.0]
-    # a share of 0 is solved once
-    asked.clear()
-    assert folding_fallback(solve, 0.0)[1] == 0.0 and asked == [0.0]
+    monkeypatch.setattr(qc, "extract_quads", extract)
+    param, q = qc.map_and_quads(V, F, P, target_quads=36, size_uniformity=1.0)
+    assert shares == [1.0, 0.5] and not q.has_holes and param.diagnostics["even_sizes"]["share"] == 0.5
+    # every share broken: the last (the curl reduction's sizes) is returned
+    def broken(param, **kw):
+        q = extract(param, **kw)
+        q.has_holes = True
+        return q
+
+    monkeypatch.setattr(qc, "extract_quads", broken)
+    shares.clear()
+    param, q = qc.map_and_quads(V, F, P, target_quads=36, size_uniformity=1.0)
+    assert shares == [1.0, 0.5, 0.0] and q.has_holes and param.diagnostics["even_sizes"] is None

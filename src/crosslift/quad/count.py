@@ -23,11 +23,11 @@ from crosslift.evaluate.quality import face_scaled_jacobian
 from crosslift.progress import Deadline
 from crosslift.quad.extract import extract_quads
 from crosslift.quad.quadmesh import QuadMesh
-from crosslift.quad.seamless import Parameterization, parameterize
+from crosslift.quad.seamless import SIZE_UNIFORMITY, Parameterization, parameterize
 from crosslift.quad.size import target_edge_length
 
 __all__ = ["COUNT_TOLERANCE", "COUNT_RERUNS", "COUNT_ACCEPT", "count_error", "next_edge_length", "try_rank",
-           "quads_for_count", "calibrate_count", "count_line"]
+           "quads_for_count", "calibrate_count", "count_line", "map_and_quads"]
 
 # a rerun is made when the count is off by more than this (the promise is 5 %, and a rescaled map
 # lands within a few percent of its own prediction, so a try that triggers no rerun and a
@@ -126,10 +126,30 @@ def quads_for_count(V: np.ndarray, F: np.ndarray, power: np.ndarray, target_quad
     h = float(target_edge_length(V, F, target_quads=target_quads) if h is None else h)
 
     def make(edge):
-        param = parameterize(V, F, power, h=edge, deadline=deadline, **param_options)
-        return param, extract_quads(param, deadline=deadline, **(extract_options or {}))
+        return map_and_quads(V, F, power, deadline, extract_options, h=edge, **param_options)
 
     return calibrate_count(make, target_quads, h, deadline, tolerance, reruns)
+
+
+def map_and_quads(V: np.ndarray, F: np.ndarray, power: np.ndarray, deadline: Deadline | None = None,
+                  extract_options: dict | None = None, **param_options: Any) -> tuple[Parameterization, QuadMesh]:
+    """:func:`crosslift.quad.seamless.parameterize` and :func:`crosslift.quad.extract.extract_quads`;
+    where even sizes (``size_uniformity`` > 0) give quads that are broken (holes, not pure quad
+    or not manifold), the map is made again at half the size uniformity, then at 0 (the curl
+    reduction's sizes), and the first unbroken result (else the last) is returned.
+
+    Even sizes ask for targets further from integrable; now and then the rounding folds the map
+    where the extraction then leaves a hole (fertility at scale 16: holes at 1, none at 0.5).
+    ``param.diagnostics["even_sizes"]["share"]`` says which size uniformity was kept.
+    """
+    u = float(param_options.pop("size_uniformity", SIZE_UNIFORMITY))
+    shares = [u, 0.5 * u, 0.0] if u > 0 and param_options.get("curl_reduction", True) else [u]
+    for share in shares:
+        param = parameterize(V, F, power, deadline=deadline, size_uniformity=share, **param_options)
+        q = extract_quads(param, deadline=deadline, **(extract_options or {}))
+        if len(q.Q) == 0 or (q.is_pure_quad and q.is_manifold and not q.has_holes):
+            break
+    return param, q
 
 
 def calibrate_count(make: Callable[[float], tuple[Any, Any]], target_quads: int, h: float,

@@ -517,6 +517,7 @@ def build_seamless_system(V, F, topo, loc, comb, cm, sing, h, collapse_radius, c
     # without the curl reduction the cross is integrated as it is (the ablation): no scale at all
     if curl_reduction and size_uniformity > 0:
         face_scale, even = equalize_scale(system, V, F, topo, comb.frame, face_scale, h, size_uniformity, density)
+        even["share"] = float(size_uniformity)
         deadline.lap(f"even sizes ({even['rounds']} rounds)")
     info = dict(n_unknowns=int(len(free)), n_integer=system.n_integer, nonintegral_pivots=elim.nonintegral,
                 cancelled_pairs=n_pairs, scale_range=(float(face_scale.min()), float(face_scale.max())),
@@ -656,38 +657,15 @@ def parameterize(V: np.ndarray, F: np.ndarray, power_field: np.ndarray, scale: f
     cm = cut_open(F, topo, loc, cut)
     deadline.lap(f"cut to disk ({int(np.sum(cut & topo.interior))} cut edges)")
 
-    def solve(share):
-        system, info = build_seamless_system(V, F, topo, loc, comb, cm, sing, h, collapse_radius,
-                                             curl_reduction, deadline, features, density, curl_rho, share)
-        return (info, *round_and_stiffen(system, f0, f1, stiffening_iterations, deadline,
-                                         stop_share=rounding_stop_share))
-
-    info, uvc, flipped, passes = folding_fallback(solve, size_uniformity if curl_reduction else 0.0)
+    system, info = build_seamless_system(V, F, topo, loc, comb, cm, sing, h, collapse_radius,
+                                         curl_reduction, deadline, features, density, curl_rho, size_uniformity)
+    uvc, flipped, passes = round_and_stiffen(system, f0, f1, stiffening_iterations, deadline,
+                                             stop_share=rounding_stop_share)
     info.update(field_dipoles_removed=n_dipoles, h=h, stiffening_passes=passes)
     param = seamless_map(V, F, topo, loc, comb, sing, cm, uvc, flipped, info, deadline.timings)
     param.feature_edges = features
     param.diagnostics["feature_edges"] = int(len(features))
     return param
-
-
-def folding_fallback(solve: Callable[[float], tuple], size_uniformity: float) -> tuple:
-    """``solve(share)`` (``(info, uv, flipped, passes)``) at ``size_uniformity``, then, while its
-    map folds triangles, at half that share and at 0: the first map without folds, else the one
-    with the fewest (the earliest of equals). Even sizes ask for targets further from integrable,
-    and a folded map is where the extraction leaves holes (fertility at scale 16: 6 folded
-    triangles at share 1, none at 0.5); ``info["even_sizes"]["share"]`` says which was kept."""
-    shares = [size_uniformity, 0.5 * size_uniformity, 0.0] if size_uniformity > 0 else [0.0]
-    best = None
-    for share in shares:
-        out = solve(share)
-        if out[0].get("even_sizes") is not None:
-            out[0]["even_sizes"]["share"] = share
-        if best is None or out[2].sum() < best[2].sum():
-            best = out
-        if not best[2].any():
-            break
-    assert best is not None  # one share at least
-    return best
 
 
 def seamless_map(V, F, topo, loc, comb, sing, cm, uvc, flipped, info, timings):
