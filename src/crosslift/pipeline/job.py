@@ -193,7 +193,8 @@ def run_stages(mesh: Mesh, job: RunJob, progress: Progress, quad: bool, report: 
 
 def record_quad_diagnostics(result: Result, opts: QuadOptions) -> None:
     """The quad stage's part of diagnostics.json (written after the field): the timings, the
-    working mesh, the count and the density."""
+    working mesh, the count, the density and the size correction (``even_sizes``, None when none
+    was made: :func:`crosslift.quad.equalize.equalize_scale`)."""
     fr = result.field
     fr.diagnostics["timings"] = dict(result.timings)
     param = result.parameterization
@@ -202,6 +203,7 @@ def record_quad_diagnostics(result: Result, opts: QuadOptions) -> None:
     if param is not None:
         fr.diagnostics["quad_count"] = param.diagnostics.get("count")
         fr.diagnostics["quad_density"] = density_record(opts, param)
+        fr.diagnostics["even_sizes"] = param.diagnostics.get("even_sizes")
 
 
 def density_record(opts: QuadOptions, param) -> dict:
