@@ -127,8 +127,7 @@ def run_crosslift(V, F, target, timeout, scale, field=None, curl_reduction=True,
     from crosslift.pipeline import FieldOptions, geometric_field
 
     try:
-        from crosslift.quad.extract import extract_quads
-        from crosslift.quad.seamless import parameterize
+        from crosslift.quad.count import map_and_quads
     except ImportError as exc:
         return dict(status="not available", note=f"{exc}")
     t0 = time.perf_counter()
@@ -170,10 +169,9 @@ def run_crosslift(V, F, target, timeout, scale, field=None, curl_reduction=True,
                                         else count_reruns, extract_options=ex, **kw)
         t2 = t3 = time.perf_counter()
     else:
-        param = parameterize(V, F, power, scale=scale, **kw)
-        t2 = time.perf_counter()
-        res = extract_quads(param, **ex)
-        t3 = time.perf_counter()
+        # as `crosslift run` does: broken quads of even sizes made again with less even ones
+        param, res = map_and_quads(V, F, power, extract_options=ex, scale=scale, **kw)
+        t2 = t3 = time.perf_counter()
     Vq = getattr(res, "Vq", None)
     if Vq is None:
         Vq = res.V

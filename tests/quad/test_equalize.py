@@ -92,7 +92,7 @@ def test_broken_even_quads_are_made_again_with_less_even_sizes(monkeypatch):
 
     monkeypatch.setattr(qc, "extract_quads", extract)
     param, q = qc.map_and_quads(V, F, P, target_quads=36, size_uniformity=1.0)
-    assert shares == [1.0, 0.5] and not q.has_holes and param.diagnostics["even_sizes"]["share"] == 0.5
+    assert shares == [1.0, 0.9, 0.5] and not q.has_holes and param.diagnostics["even_sizes"]["share"] == 0.5
     # every share broken: the last (the curl reduction's sizes) is returned
     def broken(param, **kw):
         q = extract(param, **kw)
@@ -102,4 +102,4 @@ def test_broken_even_quads_are_made_again_with_less_even_sizes(monkeypatch):
     monkeypatch.setattr(qc, "extract_quads", broken)
     shares.clear()
     param, q = qc.map_and_quads(V, F, P, target_quads=36, size_uniformity=1.0)
-    assert shares == [1.0, 0.5, 0.0] and q.has_holes and param.diagnostics["even_sizes"] is None
+    assert shares == [1.0, 0.9, 0.5, 0.0] and q.has_holes and param.diagnostics["even_sizes"] is None

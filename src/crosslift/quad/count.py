@@ -41,6 +41,11 @@ COUNT_RERUNS = 3
 COUNT_ACCEPT = 0.05
 
 
+#: the shares of the size uniformity that broken quads are made again with, in turn
+#: (:func:`map_and_quads`): a little less even first, the curl reduction's sizes last
+FALLBACK_SHARES = (1.0, 0.9, 0.5, 0.0)
+
+
 def count_line(record: dict) -> str:
     """One line of a calibration ``record``: ``"N faces for M asked (+x.x %, k tries)"``."""
     k = len(record["tries"])
@@ -135,15 +140,17 @@ def map_and_quads(V: np.ndarray, F: np.ndarray, power: np.ndarray, deadline: Dea
                   extract_options: dict | None = None, **param_options: Any) -> tuple[Parameterization, QuadMesh]:
     """:func:`crosslift.quad.seamless.parameterize` and :func:`crosslift.quad.extract.extract_quads`;
     where even sizes (``size_uniformity`` > 0) give quads that are broken (holes, not pure quad
-    or not manifold), the map is made again at half the size uniformity, then at 0 (the curl
-    reduction's sizes), and the first unbroken result (else the last) is returned.
+    or not manifold), the map is made again at the shares :data:`FALLBACK_SHARES` of the size
+    uniformity (the last 0: the curl reduction's sizes), and the first unbroken result (else
+    the last) is returned.
 
     Even sizes ask for targets further from integrable; now and then the rounding folds the map
-    where the extraction then leaves a hole (fertility at scale 16: holes at 1, none at 0.5).
+    where the extraction then leaves a hole (at 5000 quads cow has one at 1, none at 0.9;
+    fertility at scale 16 at 1 and 0.9, none at 0.5).
     ``param.diagnostics["even_sizes"]["share"]`` says which size uniformity was kept.
     """
     u = float(param_options.pop("size_uniformity", SIZE_UNIFORMITY))
-    shares = [u, 0.5 * u, 0.0] if u > 0 and param_options.get("curl_reduction", True) else [u]
+    shares = [u * f for f in FALLBACK_SHARES] if u > 0 and param_options.get("curl_reduction", True) else [u]
     for share in shares:
         param = parameterize(V, F, power, deadline=deadline, size_uniformity=share, **param_options)
         q = extract_quads(param, deadline=deadline, **(extract_options or {}))
