@@ -22,9 +22,11 @@ or an exception of one peer is reported in its row and the benchmark goes on. Ti
 inside that process (the ``pyQuadriFlow`` time includes its Python-side conversion of the arrays
 to ctypes; the CrossLift time includes the field solve).
 
-The measures are those of :mod:`crosslift.metrics`: per-face minimum corner scaled Jacobian,
-irregular vertices (interior valence != 4, boundary valence != 3), manifoldness and the max
-distance of the quad vertices to the input surface over its bounding-box diagonal.
+The measures are those of :mod:`crosslift.evaluate.quality`: per-face minimum corner scaled
+Jacobian, irregular vertices (interior valence != 4, boundary valence != 3; in % and as a count,
+``irr``), how even the quad areas are (``area CV``, the coefficient of variation of the face areas,
+and ``p99:p1``, their 99th over their 1st percentile), manifoldness and the max distance of the
+quad vertices to the input surface over its bounding-box diagonal.
 
 Usage::
 
@@ -60,7 +62,8 @@ DEFAULT_MESH_DIR = os.path.normpath(os.path.join(HERE, "..", "..", "shared", "me
 METHODS = ("crosslift", "crosslift-wireframe", "quadriflow", "instant-meshes")
 SKIP = {"teapot"}
 # artist quad layouts: mesh name -> file (relative to the mesh folder)
-REFERENCE = {"horse_quad": "horse_quad.obj", "suzanne": "suzanne.obj", "spot": "spot/spot_quadrangulated.obj"}
+REFERENCE = {"horse_quad": "horse_quad.obj", "suzanne": "suzanne.obj", "spot": "spot/spot_quadrangulated.obj",
+             "bob": "artist/bob_quads.obj", "blub": "artist/blub_quads.obj"}
 
 # pass criteria of the summary rows
 PASS = {
@@ -85,6 +88,11 @@ def find_meshes(mesh_dir: str) -> dict[str, str]:
     spot = os.path.join(mesh_dir, "spot", "spot_triangulated.obj")
     if os.path.exists(spot):
         out["spot"] = spot
+    # the triangle remeshes of the artist layouts (artist/NAME_remeshed.obj, beside NAME_quads.obj)
+    artist = os.path.join(mesh_dir, "artist")
+    for name in sorted(os.listdir(artist)) if os.path.isdir(artist) else []:
+        if name.endswith("_remeshed.obj"):
+            out[name[: -len("_remeshed.obj")]] = os.path.join(artist, name)
     return out
 
 
@@ -114,13 +122,12 @@ def field_option(text):
 
 def run_crosslift(V, F, target, timeout, scale, field=None, curl_reduction=True, relax=True, prior="geometry",
                   adaptive=0.0, count_reruns=None, geometry_strength=None, smoothness="intrinsic", square=True,
-                  geometry_region_cost=None, field_options=None):
+                  geometry_region_cost=None, field_options=None, size_uniformity=None):
     from crosslift.mesh.types import Mesh
     from crosslift.pipeline import FieldOptions, geometric_field
 
     try:
-        from crosslift.quad.extract import extract_quads
-        from crosslift.quad.seamless import parameterize
+        from crosslift.quad.count import map_and_quads
     except ImportError as exc:
         return dict(status="not available", note=f"{exc}")
     t0 = time.perf_counter()
@@ -149,6 +156,8 @@ def run_crosslift(V, F, target, timeout, scale, field=None, curl_reduction=True,
     from crosslift.quad.size import target_edge_length
 
     kw = dict(time_limit=timeout, curl_reduction=curl_reduction)
+    if size_uniformity is not None:
+        kw["size_uniformity"] = size_uniformity
     if adaptive:
         kw["density"] = quad_density(V, F, target_edge_length(V, F, scale, target), adaptive)
     ex = {} if relax else dict(relax_iterations=0)
@@ -160,10 +169,9 @@ def run_crosslift(V, F, target, timeout, scale, field=None, curl_reduction=True,
                                         else count_reruns, extract_options=ex, **kw)
         t2 = t3 = time.perf_counter()
     else:
-        param = parameterize(V, F, power, scale=scale, **kw)
-        t2 = time.perf_counter()
-        res = extract_quads(param, **ex)
-        t3 = time.perf_counter()
+        # as `crosslift run` does: broken quads of even sizes made again with less even ones
+        param, res = map_and_quads(V, F, power, extract_options=ex, scale=scale, **kw)
+        t2 = t3 = time.perf_counter()
     Vq = getattr(res, "Vq", None)
     if Vq is None:
         Vq = res.V
@@ -295,6 +303,7 @@ def measure(out, V, F, pictures=None):
         return row
     row.update(faces=m.faces, pure_quad=m.is_pure_quad, manifold=m.is_manifold, sj_mean=m.sj_mean,
                sj_min=m.sj_min, sj_nonpos_pct=m.sj_nonpositive_pct, iv_pct=m.iv_pct,
+               irregular=m.irregular, area_cv=m.area_cv, area_p99_p1=m.area_p99_p1,
                non_quad_pct=m.non_quad_pct, dist_max=m.dist_max, dist_mean=m.dist_mean,
                nonmanifold_edges=m.nonmanifold_edges, nonmanifold_vertices=m.nonmanifold_vertices,
                misoriented_edges=m.misoriented_edges)
@@ -335,11 +344,12 @@ def _picture(path, Vq, faces):
 
 COLUMNS = [("mesh", "{}", 12), ("method", "{}", 14), ("faces", "{:.0f}", 6), ("pure quad?", "{}", 10),
            ("manifold?", "{}", 9), ("SJ mean", "{:.4f}", 7), ("SJ min", "{:.3f}", 7),
-           ("% SJ<=0", "{:.2f}", 7), ("IV%", "{:.2f}", 6), ("non-quad%", "{:.2f}", 9),
+           ("% SJ<=0", "{:.2f}", 7), ("IV%", "{:.2f}", 6), ("irr", "{:.0f}", 5), ("area CV", "{:.3f}", 7),
+           ("p99:p1", "{:.1f}", 6), ("non-quad%", "{:.2f}", 9),
            ("maxdist/diag", "{:.2e}", 12), ("time (s)", "{:.2f}", 8), ("asked", "{:.0f}", 6),
            ("count err%", "{:+.1f}", 10)]
 KEYS = ["mesh", "method", "faces", "pure_quad", "manifold", "sj_mean", "sj_min", "sj_nonpos_pct",
-        "iv_pct", "non_quad_pct", "dist_max", "time", "target", "count_err_pct"]
+        "iv_pct", "irregular", "area_cv", "area_p99_p1", "non_quad_pct", "dist_max", "time", "target", "count_err_pct"]
 
 
 def _fmt(row):
@@ -375,7 +385,8 @@ def summarize(rows, methods):
         rs = [r for r in rows if r["method"] == method]
         ok = [r for r in rs if r["status"] == "ok"]
         s = dict(method=method, meshes=len(rs), ok=len(ok))
-        for key in ("faces", "sj_mean", "sj_min", "sj_nonpos_pct", "iv_pct", "non_quad_pct", "dist_max", "time"):
+        for key in ("faces", "sj_mean", "sj_min", "sj_nonpos_pct", "iv_pct", "irregular", "area_cv", "area_p99_p1",
+                    "non_quad_pct", "dist_max", "time"):
             vals = [r[key] for r in ok if r.get(key) is not None]
             s[key] = float(np.mean(vals)) if vals else None
         errs = [r["count_err_pct"] for r in ok if r.get("count_err_pct") is not None]
@@ -446,7 +457,7 @@ def run_mesh(args, name, V, F, target, refused, crosslift_target):
         extra = dict(curl_reduction=not args.no_curl_reduction, relax=not args.no_relax, square=not args.no_square,
                      prior=args.prior, adaptive=args.adaptive, count_reruns=args.count_reruns,
                      geometry_strength=args.geometry_strength, smoothness=args.smoothness,
-                     geometry_region_cost=args.geometry_region_cost,
+                     geometry_region_cost=args.geometry_region_cost, size_uniformity=args.size_uniformity,
                      field_options=dict(args.field_option or [])) if ours else None
         if method == "crosslift-wireframe":
             if name not in REFERENCE:
@@ -498,6 +509,9 @@ def main(argv=None) -> int:
                          "--smoothness`; benchmarks/README.md, 'Extrinsic smoothness')")
     ap.add_argument("--no-curl-reduction", action="store_true",
                     help="CrossLift integrates the unit cross (ablation of the curl reduction)")
+    ap.add_argument("--size-uniformity", type=float, default=None, metavar="U",
+                    help="CrossLift's size uniformity (0 to 1; default: the library's, "
+                         "`crosslift run --size-uniformity`)")
     ap.add_argument("--subdivide-to", type=int, default=None, metavar="FACES",
                     help="split every triangle in four until the mesh has at least FACES faces (speed runs)")
     ap.add_argument("--no-relax", action="store_true",

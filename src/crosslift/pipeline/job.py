@@ -197,7 +197,8 @@ def run_stages(mesh: Mesh, job: RunJob, progress: Progress, quad: bool, report: 
 
 def record_quad_diagnostics(result: Result, opts: QuadOptions) -> None:
     """The quad stage's part of diagnostics.json (written after the field): the timings, the
-    working mesh, the count and the density."""
+    working mesh, the count, the density and the size correction (``even_sizes``, None when none
+    was made: :func:`crosslift.quad.equalize.equalize_scale`)."""
     fr = result.field
     fr.diagnostics["timings"] = dict(result.timings)
     param = result.parameterization
@@ -206,6 +207,7 @@ def record_quad_diagnostics(result: Result, opts: QuadOptions) -> None:
     if param is not None:
         fr.diagnostics["quad_count"] = param.diagnostics.get("count")
         fr.diagnostics["quad_density"] = density_record(opts, param)
+        fr.diagnostics["even_sizes"] = param.diagnostics.get("even_sizes")
 
 
 def density_record(opts: QuadOptions, param) -> dict:
@@ -306,7 +308,7 @@ def write_run_report(result: Result, parameters: dict) -> str:
     """report.html: every picture, the diagnostics, parameters, metrics, timings and status."""
     p = result.paths
     sections = {"views": p.get("views", []), "field": p.get("picture"), "quads": p.get("quads_picture"),
-                "sj": p.get("sj"), "param": p.get("param"), "coverage": p.get("coverage"),
+                "sj": p.get("sj"), "area": p.get("area"), "param": p.get("param"), "coverage": p.get("coverage"),
                 "textured": p.get("textured"),
                 "diagnostics": {k: v for k, v in result.field.diagnostics.items() if k not in ("views", "timings")},
                 # metrics and files only of what is there (never an earlier run's or a missing mesh)

@@ -23,11 +23,11 @@ from crosslift.evaluate.quality import face_scaled_jacobian
 from crosslift.progress import Deadline
 from crosslift.quad.extract import extract_quads
 from crosslift.quad.quadmesh import QuadMesh
-from crosslift.quad.seamless import Parameterization, parameterize
+from crosslift.quad.seamless import SIZE_UNIFORMITY, Parameterization, parameterize
 from crosslift.quad.size import target_edge_length
 
 __all__ = ["COUNT_TOLERANCE", "COUNT_RERUNS", "COUNT_ACCEPT", "count_error", "next_edge_length", "try_rank",
-           "quads_for_count", "calibrate_count", "count_line"]
+           "quads_for_count", "calibrate_count", "count_line", "map_and_quads"]
 
 # a rerun is made when the count is off by more than this (the promise is 5 %, and a rescaled map
 # lands within a few percent of its own prediction, so a try that triggers no rerun and a
@@ -39,6 +39,11 @@ COUNT_TOLERANCE = 0.04
 COUNT_RERUNS = 3
 # the error the issue accepts: a try within it and without inverted quads beats a closer count
 COUNT_ACCEPT = 0.05
+
+
+#: the shares of the size uniformity that broken quads are made again with, in turn
+#: (:func:`map_and_quads`): a little less even first, the curl reduction's sizes last
+FALLBACK_SHARES = (1.0, 0.9, 0.5, 0.0)
 
 
 def count_line(record: dict) -> str:
@@ -64,8 +69,10 @@ def next_edge_length(tries: list[list], target_quads: int) -> float:
         # the count is bracketed: interpolate (log-log) between the closest try on either side.
         # The rounding makes the count a noisy step function of h (a smaller h may even give
         # fewer quads), so a secant through the last two can leave a bracket it had found
-        hb, gb = max(below, key=lambda t: t[1])
-        ha, ga = min(above, key=lambda t: t[1])
+        # of tries with the same count, the one nearest the other side (a tie on the count would
+        # otherwise give the same edge length, and the same map, again)
+        hb, gb = max(below, key=lambda t: (t[1], -t[0]))
+        ha, ga = min(above, key=lambda t: (t[1], -t[0]))
         if gb != ga and hb != ha:
             t = np.log(target_quads / gb) / np.log(ga / gb)
             return float(np.exp(np.log(hb) + float(np.clip(t, 0.1, 0.9)) * np.log(ha / hb)))
@@ -124,10 +131,32 @@ def quads_for_count(V: np.ndarray, F: np.ndarray, power: np.ndarray, target_quad
     h = float(target_edge_length(V, F, target_quads=target_quads) if h is None else h)
 
     def make(edge):
-        param = parameterize(V, F, power, h=edge, deadline=deadline, **param_options)
-        return param, extract_quads(param, deadline=deadline, **(extract_options or {}))
+        return map_and_quads(V, F, power, deadline, extract_options, h=edge, **param_options)
 
     return calibrate_count(make, target_quads, h, deadline, tolerance, reruns)
+
+
+def map_and_quads(V: np.ndarray, F: np.ndarray, power: np.ndarray, deadline: Deadline | None = None,
+                  extract_options: dict | None = None, **param_options: Any) -> tuple[Parameterization, QuadMesh]:
+    """:func:`crosslift.quad.seamless.parameterize` and :func:`crosslift.quad.extract.extract_quads`;
+    where even sizes (``size_uniformity`` > 0) give quads that are broken (holes, not pure quad
+    or not manifold), the map is made again at the shares :data:`FALLBACK_SHARES` of the size
+    uniformity (the last 0: the curl reduction's sizes), and the first unbroken result (else
+    the last) is returned.
+
+    Even sizes ask for targets further from integrable; now and then the rounding folds the map
+    where the extraction then leaves a hole (at 5000 quads cow has one at 1, none at 0.9;
+    fertility at scale 16 at 1 and 0.9, none at 0.5).
+    ``param.diagnostics["even_sizes"]["share"]`` says which size uniformity was kept.
+    """
+    u = float(param_options.pop("size_uniformity", SIZE_UNIFORMITY))
+    shares = [u * f for f in FALLBACK_SHARES] if u > 0 and param_options.get("curl_reduction", True) else [u]
+    for share in shares:
+        param = parameterize(V, F, power, deadline=deadline, size_uniformity=share, **param_options)
+        q = extract_quads(param, deadline=deadline, **(extract_options or {}))
+        if len(q.Q) == 0 or (q.is_pure_quad and q.is_manifold and not q.has_holes):
+            break
+    return param, q
 
 
 def calibrate_count(make: Callable[[float], tuple[Any, Any]], target_quads: int, h: float,
