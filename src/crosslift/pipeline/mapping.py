@@ -20,7 +20,7 @@ from crosslift.quad.extract import extract_quads
 from crosslift.quad.memory import check_memory, refuse_line
 from crosslift.quad.quadmesh import append_quads, face_components, uncovered_components
 from crosslift.quad.relax import ClosestPoints
-from crosslift.quad.seamless import parameterize
+from crosslift.quad.seamless import SIZE_UNIFORMITY, parameterize
 from crosslift.quad.size import target_edge_length
 from crosslift.quad.working_mesh import (
     TRIANGLES_PER_QUAD,
@@ -364,9 +364,16 @@ def param_and_extract(V, F, power, progress: Progress, deadline, kw: dict, opts:
                                             reruns=opts.reruns, **sized)
             st["info"] = count_line(rec)
         return param, q
-    with progress.stage("parameterization and extraction") as st:
-        # broken quads of even sizes are made again with less even ones (quad.count.map_and_quads)
-        param, q = map_and_quads(V, F, power, deadline, **kw)
+    if float(kw.get("size_uniformity", SIZE_UNIFORMITY) or 0.0) > 0:
+        with progress.stage("parameterization and extraction") as st:
+            # broken quads of even sizes are made again with less even ones (quad.count.map_and_quads)
+            param, q = map_and_quads(V, F, power, deadline, **kw)
+            st["info"] = f"{len(q.Q)} faces"
+        return param, q
+    with progress.stage("parameterization"):
+        param = parameterize(V, F, power, deadline=deadline, **kw)
+    with progress.stage("quad extraction") as st:
+        q = extract_quads(param, deadline=deadline)
         st["info"] = f"{len(q.Q)} faces"
     return param, q
 
