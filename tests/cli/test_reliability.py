@@ -11,6 +11,7 @@ import zlib
 
 import numpy as np
 import pytest
+from cli_helpers import error_line, write_obj
 from quad.helpers import icosphere
 
 from crosslift.cli import main, os_error_message
@@ -30,24 +31,8 @@ from crosslift.redact import is_secret, redact_options
 FAST = ["--resolution", "32", "--picture-resolution", "32", "--quiet"]
 
 
-def write_obj(path, V, F, bom=False):
-    text = "".join(f"v {float(x)!r} {float(y)!r} {float(z)!r}\n" for x, y, z in V) + "".join(
-        f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in F)
-    path.write_bytes((b"\xef\xbb\xbf" if bom else b"") + text.encode())
-    return path
 
 
-@pytest.fixture
-def sphere(tmp_path):
-    V, F = icosphere(2)
-    return write_obj(tmp_path / "sphere.obj", V, F)
-
-
-def error_line(capsys):
-    err = capsys.readouterr().err
-    lines = [ln for ln in err.splitlines() if ln.startswith("crosslift: error:")]
-    assert len(lines) == 1 and "Traceback" not in err, err
-    return lines[0]
 
 
 def all_text(folder):

@@ -12,6 +12,7 @@ import sys
 import time
 
 import pytest
+from cli_helpers import gone
 from quad.helpers import icosphere
 
 from crosslift.batch.runner import RESULTS
@@ -70,17 +71,6 @@ def lock_is_free(folder, within=5.0) -> bool:
     return False
 
 
-def gone(pid, within=5.0) -> bool:
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < within:
-        try:
-            with open(f"/proc/{pid}/status") as fh:
-                if "zombie" in fh.read().lower():
-                    return True
-        except FileNotFoundError:
-            return True
-        time.sleep(0.05)
-    return False
 
 
 # the start (the command line's imports), the fork of the field writer, the quad stage, the

@@ -12,6 +12,7 @@ import textwrap
 import time
 
 import pytest
+from cli_helpers import gone
 from quad.helpers import icosphere
 
 from crosslift import signals
@@ -247,17 +248,6 @@ a.cancel()
 """
 
 
-def gone(pid, within=5.0) -> bool:
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < within:
-        try:
-            with open(f"/proc/{pid}/status") as fh:
-                if "zombie" in fh.read().lower():
-                    return True
-        except FileNotFoundError:
-            return True
-        time.sleep(0.05)
-    return False
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")

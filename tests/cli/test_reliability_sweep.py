@@ -5,7 +5,7 @@ import json
 import os
 
 import pytest
-from quad.helpers import icosphere
+from cli_helpers import error_line
 
 from crosslift.cli import main
 from crosslift.config import secret_lines, write_toml
@@ -14,24 +14,8 @@ from crosslift.redact import holds_secret, is_secret, redact_options, redact_tex
 FAST = ["--resolution", "32", "--picture-resolution", "32", "--quiet"]
 
 
-def write_obj(path, V, F):
-    text = "".join(f"v {float(x)!r} {float(y)!r} {float(z)!r}\n" for x, y, z in V) + "".join(
-        f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in F)
-    path.write_bytes(text.encode())
-    return path
 
 
-@pytest.fixture
-def sphere(tmp_path):
-    V, F = icosphere(2)
-    return write_obj(tmp_path / "sphere.obj", V, F)
-
-
-def error_line(capsys):
-    err = capsys.readouterr().err
-    lines = [ln for ln in err.splitlines() if ln.startswith("crosslift: error:")]
-    assert len(lines) == 1 and "Traceback" not in err and "internal error" not in err, err
-    return lines[0]
 
 
 def all_text(folder):
