@@ -76,7 +76,6 @@ class OptionSpec:
 
     name: str  # the field
     dest: str  # the flag's dest and the config key (underscores)
-    owner: type
     default: Any
     help: str
     type: Any
@@ -118,7 +117,7 @@ def specs(cls: type, cli_only: bool = True) -> list[OptionSpec]:
         m = f.metadata
         if "kind" not in m or (cli_only and not m["cli"]):
             continue
-        out.append(OptionSpec(f.name, m["dest"] or f.name, cls, _default(f), m["help"], m["type"], m["metavar"],
+        out.append(OptionSpec(f.name, m["dest"] or f.name, _default(f), m["help"], m["type"], m["metavar"],
                               m["choices"], m["kind"], m["short"]))
     return out
 
