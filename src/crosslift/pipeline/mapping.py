@@ -14,7 +14,7 @@ from crosslift.field.singularities import vertex_indices
 from crosslift.mesh.types import Mesh
 from crosslift.pipeline.options import WORKING_MESH, QuadOptions
 from crosslift.progress import Deadline, Progress
-from crosslift.quad.count import count_line, map_and_quads, quads_for_count
+from crosslift.quad.count import count_line, fallback_shares, is_broken, quads_for_count
 from crosslift.quad.density import face_density_from_vertices, quad_density
 from crosslift.quad.extract import extract_quads
 from crosslift.quad.memory import check_memory, refuse_line
@@ -364,17 +364,18 @@ def param_and_extract(V, F, power, progress: Progress, deadline, kw: dict, opts:
                                             reruns=opts.reruns, **sized)
             st["info"] = count_line(rec)
         return param, q
-    if float(kw.get("size_uniformity", SIZE_UNIFORMITY) or 0.0) > 0:
-        with progress.stage("parameterization and extraction") as st:
-            # broken quads of even sizes are made again with less even ones (quad.count.map_and_quads)
-            param, q = map_and_quads(V, F, power, deadline, **kw)
+    # broken quads of even sizes are made again with less even ones (quad.count.map_and_quads),
+    # each try as its two stages (the progress lines users, the Blender panel and the stop
+    # signals watch for)
+    rest = {k: v for k, v in kw.items() if k != "size_uniformity"}
+    for share in fallback_shares(kw.get("size_uniformity", SIZE_UNIFORMITY), kw.get("curl_reduction", True)):
+        with progress.stage("parameterization"):
+            param = parameterize(V, F, power, deadline=deadline, size_uniformity=share, **rest)
+        with progress.stage("quad extraction") as st:
+            q = extract_quads(param, deadline=deadline)
             st["info"] = f"{len(q.Q)} faces"
-        return param, q
-    with progress.stage("parameterization"):
-        param = parameterize(V, F, power, deadline=deadline, **kw)
-    with progress.stage("quad extraction") as st:
-        q = extract_quads(param, deadline=deadline)
-        st["info"] = f"{len(q.Q)} faces"
+        if not is_broken(q):
+            break
     return param, q
 
 

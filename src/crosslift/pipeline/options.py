@@ -482,7 +482,7 @@ class QuadOptions:
                                                   "--adaptive/--density) before rounding. 1: areas about as even as "
                                                   "QuadriFlow's, corners a little less square on curved parts; 0: "
                                                   "the curl reduction's sizes alone, the squarest corners but quads "
-                                                  "up to 10x larger in some regions (default 0)", type=float,
+                                                  "up to 10x larger in some regions (default 1)", type=float,
                                            metavar="U")
     working_mesh: str = option("auto", "parameterize and extract on a simplified copy whose size follows the quads "
                                        "(auto: when the input has more than twice its triangles and more than "

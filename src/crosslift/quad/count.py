@@ -150,13 +150,28 @@ def map_and_quads(V: np.ndarray, F: np.ndarray, power: np.ndarray, deadline: Dea
     ``param.diagnostics["even_sizes"]["share"]`` says which size uniformity was kept.
     """
     u = float(param_options.pop("size_uniformity", SIZE_UNIFORMITY))
-    shares = [u * f for f in FALLBACK_SHARES] if u > 0 and param_options.get("curl_reduction", True) else [u]
-    for share in shares:
+    param = q = None
+    for share in fallback_shares(u, param_options.get("curl_reduction", True)):
         param = parameterize(V, F, power, deadline=deadline, size_uniformity=share, **param_options)
         q = extract_quads(param, deadline=deadline, **(extract_options or {}))
-        if len(q.Q) == 0 or (q.is_pure_quad and q.is_manifold and not q.has_holes):
+        if not is_broken(q):
             break
+    assert param is not None and q is not None  # fallback_shares is never empty
     return param, q
+
+
+def fallback_shares(size_uniformity: float, curl_reduction: bool = True) -> list[float]:
+    """The size uniformities :func:`map_and_quads` tries in turn: ``size_uniformity`` times
+    :data:`FALLBACK_SHARES` where even sizes are asked (and the curl reduction is on), else
+    ``size_uniformity`` alone."""
+    u = float(size_uniformity)
+    return [u * f for f in FALLBACK_SHARES] if u > 0 and curl_reduction else [u]
+
+
+def is_broken(q: QuadMesh) -> bool:
+    """Whether extracted quads are broken (holes, not pure quad or not manifold); no quads at
+    all are not broken here (a mesh too coarse for the size: the caller says so)."""
+    return bool(len(q.Q)) and not (q.is_pure_quad and q.is_manifold and not q.has_holes)
 
 
 def calibrate_count(make: Callable[[float], tuple[Any, Any]], target_quads: int, h: float,

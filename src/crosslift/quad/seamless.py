@@ -78,9 +78,10 @@ from crosslift.quad.rounding import ROUNDING_STOP_SHARE, Eliminator, round_and_s
 from crosslift.quad.size import target_edge_length
 
 #: the default ``size_uniformity`` of :func:`parameterize` (benchmarks/README.md, "Even quads"):
-#: 0 for now, the curl reduction's sizes; the even sizes of 1 cost the squarest corners on curved
-#: parts (the mean scaled Jacobian of the benchmark set falls below its target) and time
-SIZE_UNIFORMITY = 0.0
+#: 1, the quad areas about as even as QuadriFlow's (area CV 0.7 -> 0.2-0.3 on the benchmark
+#: meshes), the corners still squarer than QuadriFlow's on every one; 0 (the curl reduction's
+#: sizes) keeps the squarest corners, at quads up to 10x larger in some regions
+SIZE_UNIFORMITY = 1.0
 
 
 @dataclass
