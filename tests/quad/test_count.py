@@ -83,3 +83,18 @@ def test_a_try_within_five_percent_without_folds_beats_a_closer_one():
     far = SimpleNamespace(Vq=Vq, Q=np.array([[0, 1, 2, 3]] * 90))  # 10 % short
     ranks = sorted([(try_rank(q, 100), name) for q, name in ((good, "good"), (folded, "folded"), (far, "far"))])
     assert [name for _, name in ranks] == ["good", "folded", "far"]
+
+
+def test_fallback_shares_and_broken_quads():
+    from types import SimpleNamespace
+
+    from crosslift.quad.count import FALLBACK_SHARES, fallback_shares, is_broken
+
+    assert fallback_shares(1.0) == list(FALLBACK_SHARES)
+    assert fallback_shares(0.5) == [0.5 * f for f in FALLBACK_SHARES]
+    assert fallback_shares(0.0) == [0.0] and fallback_shares(1.0, curl_reduction=False) == [1.0]
+    good = dict(Q=np.zeros((4, 4), int), is_pure_quad=True, is_manifold=True, has_holes=False)
+    assert not is_broken(SimpleNamespace(**good))
+    for bad in ({"has_holes": True}, {"is_pure_quad": False}, {"is_manifold": False}):
+        assert is_broken(SimpleNamespace(**{**good, **bad}))
+    assert not is_broken(SimpleNamespace(**{**good, "Q": np.zeros((0, 4), int), "has_holes": True}))

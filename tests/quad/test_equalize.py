@@ -103,3 +103,40 @@ def test_broken_even_quads_are_made_again_with_less_even_sizes(monkeypatch):
     shares.clear()
     param, q = qc.map_and_quads(V, F, P, target_quads=36, size_uniformity=1.0)
     assert shares == [1.0, 0.9, 0.5, 0.0] and q.has_holes and param.diagnostics["even_sizes"] is None
+
+
+def test_the_default_evens_the_sizes():
+    # no size_uniformity given: the default (1) evens the annulus' radial map as share 1 does
+    from crosslift.quad.seamless import SIZE_UNIFORMITY
+
+    assert SIZE_UNIFORMITY == 1.0
+    V, F, P = radial_annulus()
+    p = parameterize(V, F, P, target_quads=1200)
+    assert p.diagnostics["even_sizes"]["share"] == 1.0
+    det, _ = map_density(p)
+    r = np.linalg.norm(V[F].mean(1), axis=1)
+    assert det[r < 1.3].mean() / det[r > 2.6].mean() < 2.5
+
+
+def test_an_ellipsoid_at_the_default_has_more_even_quads_than_without():
+    # an elongated ellipsoid with the smoothest field's 8 singularities: the conformal scale
+    # makes the quads by the tips much smaller than those of the middle (area CV 0.65, largest
+    # to smallest 19x); the default evens them (0.48, 9x) and keeps the mesh pure quad
+    from crosslift.evaluate.quality import quad_metrics
+    from crosslift.field.power_field import smoothest_field
+    from crosslift.quad.count import map_and_quads
+    from quad.helpers import icosphere
+
+    V, F = icosphere(3)
+    V = V * np.array([1.0, 1.0, 2.5])
+    P = smoothest_field(V, F).field
+    out = {}
+    for kw in ({}, {"size_uniformity": 0.0}):
+        _, q = map_and_quads(V, F, P, target_quads=400, **kw)
+        assert q.is_pure_quad and q.is_manifold and not q.has_holes
+        out[bool(kw)] = quad_metrics(q.Vq, q.Q, V, F)
+    even, before = out[False], out[True]
+    assert even.area_cv < 0.8 * before.area_cv, (even.area_cv, before.area_cv)
+    assert even.area_p99_p1 < 0.6 * before.area_p99_p1, (even.area_p99_p1, before.area_p99_p1)
+    assert even.irregular == before.irregular == 8
+    assert even.sj_min > 0
