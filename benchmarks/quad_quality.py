@@ -140,6 +140,9 @@ def run_crosslift(V, F, target, timeout, scale, field=None, curl_reduction=True,
         if geometry_region_cost is not None:
             kw["geometry_region_cost"] = geometry_region_cost
         kw.update(field_options or {})
+        if target is not None:
+            # as `crosslift run --quads N` does (crosslift.pipeline.job.field_for_count)
+            kw.setdefault("geometry_region_quads", int(target))
         opts = FieldOptions(**kw)
         fr = geometric_field(Mesh(V=V, F=F), prior, opts)
         power = fr.power

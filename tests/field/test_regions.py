@@ -180,3 +180,33 @@ def test_the_copy_and_dipole_flags_reach_the_field_options_with_the_librarys_def
         lib.field_proxy_faces, lib.region_reference_faces, lib.geometry_dipole_radius)
     with pytest.raises(InputError, match="--field-proxy-faces must be an integer >= 0"):
         FieldOptions(field_proxy_faces=-5).validate()
+
+
+def test_the_region_cost_counted_in_finer_quads_follows_the_bumps_the_default_drops():
+    # six_bumps' bumps cost more singularities than their area in default quads buys; counted in
+    # the quads of a remesh with 8 times as many, each is worth its singularities
+    from crosslift.core.geometry import face_areas
+    from crosslift.quad.size import target_edge_length
+
+    m = from_arrays(*six_bumps())
+    n0 = face_areas(m.V, m.F).sum() / target_edge_length(m.V, m.F) ** 2
+    default = geometric_field(m, "geometry", FieldOptions())
+    same = geometric_field(m, "geometry", FieldOptions(geometry_region_quads=int(round(n0))))
+    fine = geometric_field(m, "geometry", FieldOptions(geometry_region_quads=int(8 * n0)))
+    assert default.diagnostics["regions"]["dropped"] >= 1
+    assert same.diagnostics["regions"]["dropped"] == default.diagnostics["regions"]["dropped"]
+    assert fine.diagnostics["regions"]["dropped"] < default.diagnostics["regions"]["dropped"]
+    assert fine.diagnostics["aligned_area"] > default.diagnostics["aligned_area"]
+    with pytest.raises(InputError, match="region-quads"):
+        FieldOptions(geometry_region_quads=0).validate()
+
+
+def test_a_run_with_a_count_counts_the_region_cost_in_its_quads():
+    from crosslift.pipeline.job import field_for_count, split_options
+    from crosslift.pipeline.options import QuadOptions
+
+    assert field_for_count(FieldOptions(), QuadOptions(quads=500)).geometry_region_quads == 500
+    assert field_for_count(FieldOptions(), QuadOptions()).geometry_region_quads is None
+    assert field_for_count(FieldOptions(geometry_region_quads=90), QuadOptions(quads=500)).geometry_region_quads == 90
+    fopts, _ = split_options(None, None, {"quads": 700})
+    assert fopts.geometry_region_quads == 700

@@ -4,11 +4,12 @@ default even sizes, one pair per try where broken quads are made again with less
 import io
 import json
 
+from quad.helpers import icosphere
+
 from crosslift.field.power_field import smoothest_field
 from crosslift.pipeline.mapping import mesh_quads
 from crosslift.pipeline.options import QuadOptions
 from crosslift.progress import Progress
-from quad.helpers import icosphere
 
 
 def stages(stream):

@@ -99,10 +99,13 @@ def _costly_regions(solver, g, res, h, hf, hv, opts, diagnostics, progress, prox
             progress.message(f"region cost: the smoothest field on a copy of {copy.n_faces} faces ...")
             return proxy_reference_index(solver.V, solver.F, (copy.V, copy.F), opts.n,
                                          frames=(solver.bx, solver.by), **kw)
-    ch = drop_costly_regions(solver, c, g.weight, res, h, opts.geometry_region_cost, opts.n,
+    # the cost in quads of the count asked for, where one is (geometry_region_quads), else of h
+    hc = h if opts.geometry_region_quads is None else target_edge_length(solver.V, solver.F,
+                                                                         target_quads=opts.geometry_region_quads)
+    ch = drop_costly_regions(solver, c, g.weight, res, hc, opts.geometry_region_cost, opts.n,
                              reference_index=reference_index, **kw)
     weight = np.where(ch.dropped_faces, 0.0, g.weight)
-    area = ch.costs.area / h**2
+    area = ch.costs.area / hc**2
     diagnostics["regions"] = {"count": ch.costs.n_regions, "dropped": int(len(ch.dropped)),
                               "dropped_area_quads": float(area[ch.dropped].sum()),
                               "dropped_added_defects": int(ch.costs.added[ch.dropped].sum())}

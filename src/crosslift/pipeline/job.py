@@ -127,7 +127,18 @@ def split_options(field_options: FieldOptions | None, quad_options, options: dic
     rest = {k: v for k, v in options.items() if k not in flat_field}
     fopts = (field_options or FieldOptions()).with_options(**flat_field).validate()
     qopts = quad_options_of(quad_options, **rest).validate()
-    return fopts, qopts
+    return field_for_count(fopts, qopts), qopts
+
+
+def field_for_count(fopts: FieldOptions, qopts: QuadOptions) -> FieldOptions:
+    """The field options with the geometry prior's region cost counted in the quads asked for
+    (``geometry_region_quads`` = ``quads``) where a count is asked and that is not set: the
+    field stage otherwise knows the default quad size only, and at a coarser count it follows
+    curvature regions that only a few of the quads cover, each with its singularities (igea at
+    5000 quads: 60 irregular vertices, 22 with the count; benchmarks/README.md, "Smooth scans")."""
+    if qopts.quads is None or fopts.geometry_region_quads is not None:
+        return fopts
+    return fopts.with_options(geometry_region_quads=int(qopts.quads))
 
 
 @dataclass

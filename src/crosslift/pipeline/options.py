@@ -324,7 +324,17 @@ class GeometryOptions:
                                                 "than this many default quads where the field follows no feature "
                                                 "(default 3; 0: keep them)", type=float, metavar="QUADS")
 
+    # the region cost is in quads: those of the default size unless the quad stage asks for
+    # another count (`crosslift run --quads N` sets it to N), so that a coarse remesh of a scan
+    # does not pay singularities for curvature regions only a few of its quads cover
+    # (benchmarks/README.md, "Smooth scans")
+    geometry_region_quads: int | None = option(None, "geometry prior: count the region cost in quads of a mesh of "
+                                                     "N quads (default: the default quad size; `run --quads N` "
+                                                     "sets N)", type=int, metavar="N")
+
     def validate(self) -> None:
+        _check(self.geometry_region_quads is None or self.geometry_region_quads > 0,
+               f"--geometry-region-quads must be a positive count, got {self.geometry_region_quads}")
         for name in ("curvature_smoothing", "geometry_low", "geometry_high"):
             check_range(name, getattr(self, name))
         _check(0 <= self.geometry_low < self.geometry_high,
