@@ -38,7 +38,8 @@ def main(argv=None) -> int:
     from crosslift.viz.pictures import AREA_SCALE, quad_picture, relative_log_areas
 
     mesh = load_mesh(find_meshes(DEFAULT_MESH_DIR)[args.mesh])
-    power = geometric_field(mesh, "geometry", FieldOptions()).power
+    # the field of `crosslift run --quads N` (the region cost counted in its quads)
+    power = geometric_field(mesh, "geometry", FieldOptions(geometry_region_quads=args.quads)).power
     cmap, lo, hi, label = AREA_SCALE
     print("| --size-uniformity | quads | area CV | p99:p1 | mean SJ | irr |\n|---|---|---|---|---|---|")
     for u in args.shares:
