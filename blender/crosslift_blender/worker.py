@@ -296,8 +296,11 @@ def field_stage(job: dict, data: dict, mesh, features, progress):
     strokes = []
     if "stroke_sizes" in data and len(data["stroke_sizes"]):
         strokes = np.split(data["stroke_points"], np.cumsum(data["stroke_sizes"])[:-1])
+    # the region cost counted in the quads asked for, as `crosslift run --quads` does
+    # (crosslift.pipeline.job.field_for_count)
     opts = FieldOptions(resolution=int(job.get("resolution", 512)), up="z", sharp_edges=sharp_option(job),
-                        feature_edges=features, seed=int(job.get("seed", 0)))
+                        feature_edges=features, seed=int(job.get("seed", 0)),
+                        geometry_region_quads=int(job["quads"]) if job.get("quads") else None)
     prior = base
     if strokes:
         from crosslift.priors.strokes import StrokesPrior, snap_strokes
