@@ -227,15 +227,6 @@ class ImageAPIPrior(GeneratedPrior):
         self._client = None
         require(self.client_module, self.extra, f"the '{self.name}' prior")
 
-    @classmethod
-    def _extra_options(cls) -> tuple[str, ...]:
-        return ()
-
-    @classmethod
-    def option_names(cls) -> tuple[str, ...]:
-        """The names of the options the prior takes."""
-        return cls._OPTIONS + cls._extra_options()
-
     def _extra_defaults(self) -> dict:
         return {}
 

@@ -218,7 +218,21 @@ def cached_guidance(out_dir, record: dict, views: list[ViewInputs],
 class GeneratedPrior(Prior):
     """A prior whose images a model makes (diffusion pipelines, image APIs): the views are
     checked, the request is described by :meth:`record`, and :func:`cached_guidance` reuses the
-    images of a matching earlier record or calls :meth:`_generate`."""
+    images of a matching earlier record or calls :meth:`_generate`.
+
+    A subclass names its common options in ``_OPTIONS`` and a model's own in
+    :meth:`_extra_options`."""
+
+    _OPTIONS: tuple[str, ...] = ()
+
+    @classmethod
+    def _extra_options(cls) -> tuple[str, ...]:
+        return ()
+
+    @classmethod
+    def option_names(cls) -> tuple[str, ...]:
+        """The names of the options the prior takes."""
+        return cls._OPTIONS + cls._extra_options()
 
     def guidance(self, views: list[ViewInputs], out_dir=None) -> Guidance:
         """``samples`` generated images per view; reused when cached.

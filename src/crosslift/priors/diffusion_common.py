@@ -184,15 +184,6 @@ class DiffusionPrior(GeneratedPrior):
         if self._pipeline is None:
             self.check_weights()
 
-    @classmethod
-    def _extra_options(cls) -> tuple[str, ...]:
-        return ()
-
-    @classmethod
-    def option_names(cls) -> tuple[str, ...]:
-        """The names of the options the prior takes."""
-        return cls._OPTIONS + cls._extra_options()
-
     def _base_defaults(self) -> dict:
 
         return dict(model=self.default_model, controlnet=self.default_controlnet, prompt=FLUX_PROMPT,
