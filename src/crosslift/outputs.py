@@ -40,7 +40,7 @@ from crosslift.viz.pictures import (
 
 __all__ = ["write_field", "write_view_outputs", "write_json", "write_renders",
            "write_field_outputs", "quads_ok", "write_quads", "quad_side_files", "quad_attribute_kwargs",
-           "write_quad_outputs", "sharp_records"]
+           "write_quad_outputs", "sharp_records", "write_field_pictures", "write_quad_pictures"]
 
 
 def write_field(out_dir, mesh, fr, n: int = 4, sharp=None, picture: bool = True,
@@ -113,14 +113,34 @@ def sharp_records(mesh, angle_deg: float | None = None, pairs=None) -> list:
     return [(int(ang[ei] > 0), int(fi), int(ki)) for ei, fi, ki in zip(e, f, k)]
 
 
-def write_field_outputs(out_dir, mesh, fr, stages: dict, opts, progress, picture_resolution: int = 768) -> dict:
-    """Everything the field stages write: field files, per-view pictures, diagnostics.json."""
+def write_field_outputs(out_dir, mesh, fr, stages: dict, opts, progress, picture_resolution: int = 768,
+                        pictures: bool = True) -> dict:
+    """Everything the field stages write: field files, per-view pictures, diagnostics.json
+    (``pictures=False``: no picture; :func:`write_field_pictures` makes them later)."""
     with progress.stage("write field"):
         # the edges the field was constrained to: the sharp edges chosen (by default the feature
         # chains) and the artist's
         pairs = getattr(fr, "feature_edges", None)
         sharp = sharp_records(mesh, pairs=pairs) if pairs is not None and len(pairs) else None
-        paths = write_field(out_dir, mesh, fr, opts.n, sharp, picture_resolution=picture_resolution)
+        paths = write_field(out_dir, mesh, fr, opts.n, sharp, picture=False)
+    if pictures:
+        paths.update(write_field_pictures(out_dir, mesh, fr, stages, opts, progress, picture_resolution))
+    fr.diagnostics["timings"] = dict(progress.timings)
+    fr.diagnostics["repairs"] = list(mesh.repairs)
+    paths["diagnostics"] = os.path.join(out_dir, "diagnostics.json")
+    write_json(paths["diagnostics"], fr.diagnostics)
+    return paths
+
+
+def write_field_pictures(out_dir, mesh, fr, stages: dict, opts, progress, picture_resolution: int = 768) -> dict:
+    """The field's pictures: field.png, the per-view pictures and coverage.png."""
+    paths: dict = {}
+    with progress.stage("field picture"):
+        sv = fr.singular_vertices
+        paths["picture"] = os.path.join(out_dir, "field.png")
+        save_png(paths["picture"], field_picture(mesh.V, mesh.F, fr.power, n=opts.n, singular_vertices=sv,
+                                                   singular_indices=fr.indices[sv],
+                                                   resolution=picture_resolution))
     if stages.get("guidance") is not None:
         with progress.stage("per-view pictures"):
             paths["views"] = write_view_outputs(os.path.join(out_dir, "views"), mesh, stages, fr, opts.n)
@@ -130,10 +150,6 @@ def write_field_outputs(out_dir, mesh, fr, stages: dict, opts, progress, picture
             save_png(paths["coverage"], coverage_picture(mesh.V, mesh.F, fr.view_weight, opts.coverage_threshold,
                                                          resolution=min(640, picture_resolution),
                                                          up=parse_up(opts.up)))
-    fr.diagnostics["timings"] = dict(progress.timings)
-    fr.diagnostics["repairs"] = list(mesh.repairs)
-    paths["diagnostics"] = os.path.join(out_dir, "diagnostics.json")
-    write_json(paths["diagnostics"], fr.diagnostics)
     return paths
 
 
@@ -218,14 +234,22 @@ def write_quad_outputs(out_dir, mesh, param, q, metrics: dict | None, progress, 
     when there were no quads to write.
     """
     path = quads_path or os.path.join(out_dir, "quads.obj")
-    base = os.path.splitext(path)[0]
     paths = {}
     paths["quads"], ok = write_quads(path, q)
     # metrics.json describes the quad mesh written beside it, never one that is not there
     if metrics is not None and paths["quads"] is not None:
         paths["metrics"] = os.path.join(out_dir, "metrics.json")
         write_json(paths["metrics"], metrics)
-    if not pictures or not len(q.Q):
+    if pictures:
+        paths.update(write_quad_pictures(path, param, q, progress, picture_resolution))
+    return paths
+
+
+def write_quad_pictures(path, param, q, progress, picture_resolution: int = 768) -> dict:
+    """The pictures of :func:`write_quad_outputs` beside the quad mesh ``path``."""
+    base = os.path.splitext(path)[0]
+    paths: dict = {}
+    if not len(q.Q):
         return paths
     with progress.stage("quad pictures"):
         paths["quads_picture"], paths["sj"], paths["area"] = base + ".png", base + "_sj.png", base + "_area.png"

@@ -3,6 +3,7 @@ refinement, directions, back-projection, per-view and multi-view solves, coverag
 
 from __future__ import annotations
 
+import hashlib
 import os
 import warnings
 
@@ -29,7 +30,79 @@ from crosslift.views.render import render_views
 
 __all__ = ["make_cameras", "render_stage", "guidance_stage", "line_spacing_stage", "line_scales", "refine_stage",
            "directions_stage", "backproject_stage", "per_view_stage", "multi_view_stage", "image_stages",
-           "solve_stages", "guided_view_weight", "coverage_line", "enclosed_stage", "reuse_renders", "image_field"]
+           "solve_stages", "guided_view_weight", "coverage_line", "enclosed_stage", "reuse_renders", "image_field",
+           "FieldMemo"]
+
+
+class FieldMemo:
+    """What a solve of the same mesh and views with other guidance reuses (the studio's worker
+    keeps one across its solves; ``stages["memo"]``): the field solver (its matrices and its
+    last factorization, whose symbolic analysis the next one borrows), the faces no camera
+    sees, and per guidance image, keyed by a digest of its pixels and of its view's camera,
+    the line spacing, the kept directions, the back-projection and the per-view field. An
+    image that did not change costs nothing; the others, and the multi-view solve, are redone,
+    so the field is the one a fresh solve gives (bit for bit where nothing changed).
+
+    Everything is dropped when the mesh, ``n`` or any field option changes.
+    """
+
+    def __init__(self) -> None:
+        self.key: tuple | None = None
+        self.solver: PowerFieldSolver | None = None
+        self.mesh: str | None = None  # the digest of the mesh ``enclosed`` is of
+        self.enclosed: np.ndarray | None = None
+        self.images: dict = {}  # image key -> {stage name: result}
+        self.hits = 0
+        self.misses = 0
+
+    def start(self, mesh: Mesh, opts: FieldOptions) -> None:
+        """Keep what is kept for this mesh and these options, else forget everything."""
+        key = (mesh_digest(mesh), repr(sorted(opts.to_dict().items())))
+        if key != self.key:
+            self.key, self.solver, self.images = key, None, {}
+        self.hits = self.misses = 0
+
+    def solver_for(self, mesh: Mesh, n: int) -> PowerFieldSolver:
+        if self.solver is None:
+            self.solver = PowerFieldSolver(mesh.V, mesh.F, n)
+        return self.solver
+
+    def image_key(self, img: np.ndarray, raster) -> str:
+        """A digest of a guidance image and of the camera and render it is read with."""
+        h = hashlib.sha1(np.ascontiguousarray(img).tobytes())
+        h.update(repr((img.shape, str(img.dtype))).encode())
+        cam = raster.camera
+        h.update(np.ascontiguousarray(cam.world_to_camera, dtype=np.float64).tobytes())
+        h.update(repr((cam.width, cam.height, float(cam.fx), float(cam.fy))).encode())
+        h.update(np.ascontiguousarray(raster.face_id).tobytes())
+        return h.hexdigest()
+
+    def entry(self, key: str) -> dict:
+        return self.images.setdefault(key, {})
+
+    def prune(self, keys) -> None:
+        """Forget the images not among ``keys`` (the last solve's), so memory stays bounded."""
+        keep = set(keys)
+        self.images = {k: v for k, v in self.images.items() if k in keep}
+
+
+def _memo_keys(memo: FieldMemo | None, guidance, render: RenderStage) -> list:
+    if memo is None:
+        return [None] * len(guidance.images)
+    return [memo.image_key(img, render.views[v].raster) for img, v in zip(guidance.images, guidance.view)]
+
+
+def _memoized(memo: FieldMemo | None, key, stage: str, make):
+    """``make()``, or what it gave for image ``key`` before (``memo`` None: always ``make()``)."""
+    if memo is None or key is None:
+        return make()
+    e = memo.entry(key)
+    if stage not in e:
+        memo.misses += 1
+        e[stage] = make()
+    else:
+        memo.hits += 1
+    return e[stage]
 
 
 def make_cameras(mesh: Mesh, opts: FieldOptions, info: dict | None = None, enclosed=None) -> list:
@@ -80,7 +153,7 @@ def guidance_stage(prior, render: RenderStage, out_dir=None):
     return g
 
 
-def line_spacing_stage(guidance, render: RenderStage, opts: FieldOptions) -> dict:
+def line_spacing_stage(guidance, render: RenderStage, opts: FieldOptions, memo: FieldMemo | None = None) -> dict:
     """Line spacing of every guidance image (:func:`crosslift.field.line_spacing.line_spacing`).
 
     Returns
@@ -92,11 +165,15 @@ def line_spacing_stage(guidance, render: RenderStage, opts: FieldOptions) -> dic
     """
     need = resolved_spacing(opts.structure_window)
     rows, dense = [], []
-    for img, v in zip(guidance.images, guidance.view):
+    for img, v, key in zip(guidance.images, guidance.view, _memo_keys(memo, guidance, render)):
         view = render.views[v]
-        ls = line_spacing(img, view.raster.mask)
-        q = ls.densest(0.1)
-        rows.append({"view": view.name, "spacing_px": q, "dense_share": ls.dense_share(need),
+
+        def measure(img=img, view=view):
+            ls = line_spacing(img, view.raster.mask)
+            return ls.densest(0.1), ls.dense_share(need)
+
+        q, share = _memoized(memo, key, "line spacing", measure)
+        rows.append({"view": view.name, "spacing_px": q, "dense_share": share,
                      "resolution": int(view.raster.camera.width)})
         if q is not None and q < need and view.name not in dense:
             dense.append(view.name)
@@ -169,37 +246,47 @@ def refine_stage(mesh: Mesh, prior, render: RenderStage, guidance, spacing: dict
     return render, guidance, record
 
 
-def directions_stage(guidance, render: RenderStage, opts: FieldOptions) -> list:
+def directions_stage(guidance, render: RenderStage, opts: FieldOptions, memo: FieldMemo | None = None) -> list:
     """Kept per-pixel directions of every guidance image (Sec. 3.2)."""
 
     out = []
-    for img, v in zip(guidance.images, guidance.view):
+    for img, v, key in zip(guidance.images, guidance.view, _memo_keys(memo, guidance, render)):
         r = render.views[v].raster
-        out.append(extract_directions(
+        out.append(_memoized(memo, key, "directions", lambda img=img, r=r: extract_directions(
             img, r.mask, r.depth, r.camera.fx, opts.magnitude_threshold, opts.coherence_threshold,
-            opts.structure_window, opts.silhouette_px))
+            opts.structure_window, opts.silhouette_px)))
     return out
 
 
-def backproject_stage(mesh: Mesh, render: RenderStage, guidance, directions, basis=None) -> list:
+def backproject_stage(mesh: Mesh, render: RenderStage, guidance, directions, basis=None,
+                      memo: FieldMemo | None = None) -> list:
     """Tangent-space directions and weights of every kept pixel (Sec. 3.3)."""
 
-    return [back_project(mesh.V, mesh.F, render.views[v].raster, d, basis=basis)
-            for d, v in zip(directions, guidance.view)]
+    keys = _memo_keys(memo, guidance, render)
+    return [_memoized(memo, key, "back-projection",
+                      lambda d=d, v=v: back_project(mesh.V, mesh.F, render.views[v].raster, d, basis=basis))
+            for d, v, key in zip(directions, guidance.view, keys)]
 
 
 def per_view_stage(solver: PowerFieldSolver, render: RenderStage, guidance, backprojected,
-                   opts: FieldOptions, directions=None) -> list:
+                   opts: FieldOptions, directions=None, memo: FieldMemo | None = None) -> list:
     """Per-view fields F^b (Sec. 3.5), or the image-space ablation's per-view fields."""
 
     out = []
+    keys = _memo_keys(memo, guidance, render)
     for k, (bp, v) in enumerate(zip(backprojected, guidance.view)):
         r = render.views[v].raster
         if opts.interpolation == "image":
-            out.append(image_space_view_field(solver, r, directions[k], view=v))
+            make = lambda r=r, k=k, v=v: image_space_view_field(solver, r, directions[k], view=v)  # noqa: E731
         else:
-            out.append(per_view_field(solver, r.visible_faces(solver.m), bp, r.camera.position, view=v,
-                                      lambda_s=opts.lambda_s, lambda_c=opts.lambda_c))
+            make = lambda r=r, bp=bp, v=v: per_view_field(  # noqa: E731
+                solver, r.visible_faces(solver.m), bp, r.camera.position, view=v,
+                lambda_s=opts.lambda_s, lambda_c=opts.lambda_c)
+        # the view index is part of the field (and of its key only through the camera)
+        vf = _memoized(memo, keys[k], f"per-view solve {v}", make)
+        out.append(vf)
+    if memo is not None:
+        memo.prune(keys)
     return out
 
 
@@ -240,8 +327,9 @@ def image_stages(mesh: Mesh, prior, opts: FieldOptions, out_dir, progress: Progr
         guidance = guidance_stage(prior, render, out_dir)
         reused = guidance.record.get("reused_from") if isinstance(guidance.record, dict) else None
         st["info"] = f"{len(guidance.images)} images" + (f", reused from {reused}" if reused else "")
+    memo = stages.get("memo")
     with progress.stage("line spacing") as st:
-        spacing = line_spacing_stage(guidance, render, opts)
+        spacing = line_spacing_stage(guidance, render, opts, memo)
         st["info"] = spacing["summary"]
     refine = opts.refine_lines if opts.refine_lines != AUTO else getattr(prior, "cheap_redraw", False)
     if spacing["dense"] and refine and getattr(prior, "redraws", True):
@@ -254,18 +342,18 @@ def image_stages(mesh: Mesh, prior, opts: FieldOptions, out_dir, progress: Progr
                          "(or a higher --resolution, or guidance with fewer lines)")
     stages["guidance"] = guidance
     with progress.stage("directions") as st:
-        dirs = directions_stage(guidance, render, opts)
+        dirs = directions_stage(guidance, render, opts, memo)
         st["info"] = f"{sum(d.counts['kept'] for d in dirs)} pixels kept"
     stages["directions"] = dirs
     with progress.stage("back-projection"):
-        bps = backproject_stage(mesh, render, guidance, dirs, basis)
+        bps = backproject_stage(mesh, render, guidance, dirs, basis, memo)
     stages["backprojected"] = bps
     stages["line_spacing"] = {k: v for k, v in spacing.items() if k != "summary"}
     return render, guidance, dirs, bps
 
 
 def solve_stages(solver: PowerFieldSolver, render: RenderStage, guidance, dirs, bps, opts: FieldOptions,
-                 hard, progress: Progress, diagnostics: dict):
+                 hard, progress: Progress, diagnostics: dict, memo: FieldMemo | None = None):
     """The two-stage interpolation (Secs. 3.5 and 3.6), or the ablation ``opts.interpolation``
     names; guidance without any direction falls back to the smoothest field. Returns
     (per-view fields, power field)."""
@@ -280,8 +368,10 @@ def solve_stages(solver: PowerFieldSolver, render: RenderStage, guidance, dirs, 
         with progress.stage("single multi-view solve (ablation)"):
             return [], single_solve_field(solver, bps, opts.lambda_s, opts.lambda_c, hf, hv).field
     with progress.stage("per-view solves") as st:
-        view_fields = per_view_stage(solver, render, guidance, bps, opts, dirs)
+        view_fields = per_view_stage(solver, render, guidance, bps, opts, dirs, memo)
         st["info"] = f"{len(view_fields)} views"
+        if memo is not None:
+            st["info"] += f", {memo.hits} results reused, {memo.misses} made"
     with progress.stage("multi-view solve") as st:
         power, info = multi_view_stage(solver, view_fields, opts, hard)
         st["info"] = f"coverage {info['coverage']:.1%}"
@@ -335,9 +425,20 @@ def coverage_line(report: dict) -> str:
 def enclosed_stage(mesh: Mesh, stages: dict) -> np.ndarray:
     """The faces no outside camera sees (:func:`crosslift.views.planning.enclosed_faces`), cast
     once per run and kept in ``stages["enclosed"]`` for the view planner and the coverage report."""
+    memo = stages.get("memo")
     if stages.get("enclosed") is None or len(stages["enclosed"]) != mesh.n_faces:
-        stages["enclosed"] = enclosed_faces(mesh.V, mesh.F)
+        known = memo.enclosed if memo is not None and memo.mesh == mesh_digest(mesh) else None
+        stages["enclosed"] = known if known is not None else enclosed_faces(mesh.V, mesh.F)
+        if memo is not None:
+            memo.mesh, memo.enclosed = mesh_digest(mesh), stages["enclosed"]
     return stages["enclosed"]
+
+
+def mesh_digest(mesh: Mesh) -> str:
+    """A digest of a mesh's vertices and faces."""
+    h = hashlib.sha1(np.ascontiguousarray(mesh.V).tobytes())
+    h.update(np.ascontiguousarray(mesh.F).tobytes())
+    return h.hexdigest()
 
 
 def reuse_renders(mesh: Mesh, opts: FieldOptions, out_dir, stages: dict, progress: Progress):
@@ -368,7 +469,10 @@ def image_field(mesh: Mesh, prior, opts: FieldOptions, out_dir=None, progress: P
     """
     progress = progress or Progress(quiet=True)
     stages = {} if stages is None else stages
-    solver = PowerFieldSolver(mesh.V, mesh.F, opts.n)
+    memo = stages.get("memo")
+    if memo is not None:
+        memo.start(mesh, opts)
+    solver = memo.solver_for(mesh, opts.n) if memo is not None else PowerFieldSolver(mesh.V, mesh.F, opts.n)
     render, guidance, dirs, bps = image_stages(mesh, prior, opts, out_dir, progress, stages,
                                                (solver.bx, solver.by, solver.normals))
     diagnostics: dict = {"prior": prior.name, "faces": int(solver.m), "interpolation": opts.interpolation,
@@ -376,7 +480,8 @@ def image_field(mesh: Mesh, prior, opts: FieldOptions, out_dir=None, progress: P
     # the guidance images decide the directions: a faceted mesh's creases are not pinned here
     # (measured on an artist wireframe: the field is further from the layout with them)
     hf, hv, sharp = hard_constraints(mesh, opts, solver, diagnostics, progress, faceted=False)
-    view_fields, power = solve_stages(solver, render, guidance, dirs, bps, opts, (hf, hv), progress, diagnostics)
+    view_fields, power = solve_stages(solver, render, guidance, dirs, bps, opts, (hf, hv), progress, diagnostics,
+                                      memo)
     diagnostics["views"] = _view_rows(solver, render, guidance, dirs, bps, view_fields)
     weight = guided_view_weight(solver, render, guidance, bps, view_fields)
     diagnostics["coverage_report"] = coverage_summary(mesh.V, mesh.F, weight, opts.coverage_threshold,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from crosslift.background import Ahead, children_stopped
@@ -13,7 +14,14 @@ from crosslift.io.polymesh import check_output_format
 from crosslift.mesh.load import load_mesh
 from crosslift.mesh.symmetry import MirrorPlane
 from crosslift.mesh.types import Mesh
-from crosslift.outputs import quads_ok, write_field_outputs, write_quad_outputs, write_renders
+from crosslift.outputs import (
+    quads_ok,
+    write_field_outputs,
+    write_field_pictures,
+    write_quad_outputs,
+    write_quad_pictures,
+    write_renders,
+)
 from crosslift.pipeline.field import compute_field
 from crosslift.pipeline.guided import reuse_renders
 from crosslift.pipeline.mapping import working_mesh_ahead
@@ -36,7 +44,7 @@ def run(mesh_or_path, prior="geometry", out_dir=None, progress: Progress | None 
         quad: bool = True, quad_options: QuadOptions | dict | None = None, prior_options: dict | None = None,
         report: bool = True, texture: str | None = None, config: dict | None = None,
         picture_resolution: int = 768, quad_format: str = "obj", field_options: FieldOptions | None = None,
-        **options) -> Result:
+        stages: dict | None = None, notify=None, late_pictures: bool = False, **options) -> Result:
     """The whole job: mesh -> cross field -> quad mesh -> metrics, and every file when ``out_dir``.
 
     Parameters
@@ -68,6 +76,17 @@ def run(mesh_or_path, prior="geometry", out_dir=None, progress: Progress | None 
         ``off``, or ``glb`` / ``gltf`` (triangles, with a note in the status: glTF has no quads).
     field_options : FieldOptions
         The field stages' options.
+    stages : dict, optional
+        What the stages start from: a ``memo`` (:class:`crosslift.pipeline.guided.FieldMemo`)
+        that a re-solve with other guidance reuses, ``enclosed`` faces, ``first_h`` (the count
+        calibration's first edge length, :class:`crosslift.pipeline.mapping.MapInputs`); it
+        receives the stages' results.
+    notify : callable, optional
+        ``notify(what, result)`` with ``"field"`` once the field is solved (before its files)
+        and ``"quads"`` once the quad mesh and metrics are written (before the pictures).
+    late_pictures : bool
+        Make every picture (field, per-view, coverage, quads) after the quad mesh is written,
+        so that the quads are there sooner (the studio).
     **options
         Any field or quad option by name (``resolution=512``, ``quads=2000``); they replace
         those of ``field_options`` and ``quad_options``.
@@ -106,10 +125,11 @@ def run(mesh_or_path, prior="geometry", out_dir=None, progress: Progress | None 
     plane = resolve_plane(mesh, qopts.symmetry, qopts.symmetry_tolerance, progress)
     # 5. the working mesh of a large input, simplified in a second process during the field
     ahead = working_mesh_ahead(mesh, qopts, mirrored=plane is not None) if quad else None
-    job = RunJob(prior, fopts, qopts, plane, ahead, out_dir, picture_resolution, quads_name)
+    job = RunJob(prior, fopts, qopts, plane, ahead, out_dir, picture_resolution, quads_name, notify,
+                 late_pictures)
     try:
         with children_stopped():  # the field writer too, wherever an interrupt finds it
-            return run_stages(mesh, job, progress, quad, report, config, t0)
+            return run_stages(mesh, job, progress, quad, report, config, t0, stages)
     finally:
         if ahead is not None:
             ahead.cancel()
@@ -142,11 +162,19 @@ class RunJob:
     out_dir: str | None
     picture_resolution: int
     quads_name: str
+    notify: Callable[[str, Result], None] | None = None
+    late_pictures: bool = False
+
+    def tell(self, what: str, result: Result) -> None:
+        if self.notify is not None:
+            self.notify(what, result)
 
 
-def run_stages(mesh: Mesh, job: RunJob, progress: Progress, quad: bool, report: bool, config, t0: float) -> Result:
-    """The stages of :func:`run` after the mesh is loaded and the options checked."""
-    stages: dict = {}
+def run_stages(mesh: Mesh, job: RunJob, progress: Progress, quad: bool, report: bool, config, t0: float,
+               stages: dict | None = None) -> Result:
+    """The stages of :func:`run` after the mesh is loaded and the options checked (``stages``:
+    what they start from, see :func:`run`)."""
+    stages = {} if stages is None else stages
     cache = None
     out_dir = job.out_dir
     if out_dir is not None:
@@ -160,11 +188,13 @@ def run_stages(mesh: Mesh, job: RunJob, progress: Progress, quad: bool, report: 
     if job.plane is not None:
         fr = symmetrize_field(mesh, fr, job.plane, job.field.n)
     result = Result(mesh, fr, stages, out_dir=out_dir)
+    job.tell("field", result)
     # 7. the field files, alongside the quad stage where that is safe
     writer = None
+    late = job.late_pictures and out_dir is not None
     if out_dir is not None:
         writer = write_field_stage(result, job.field, cache, progress, job.picture_resolution,
-                                   background=quad and job.quad.overlap)
+                                   background=quad and job.quad.overlap and not late, pictures=not late)
     # 8. the quads: parameterization, extraction, metrics and their files
     error = None
     try:
@@ -177,6 +207,10 @@ def run_stages(mesh: Mesh, job: RunJob, progress: Progress, quad: bool, report: 
             writer.cancel()  # an interrupt (or a bug): the field files are not waited for
         raise
     finish_field_writer(result, writer, progress)
+    if late:
+        if error is None and quad:
+            job.tell("quads", result)
+        late_picture_stage(result, job, progress)
     if error is not None:
         where = result.paths.get("field", "the returned Result")
         result.status.append((False, f"quad stage failed: {error}; the field is in {where}"))
@@ -193,6 +227,15 @@ def run_stages(mesh: Mesh, job: RunJob, progress: Progress, quad: bool, report: 
         error.result = result
         raise error
     return result
+
+
+def late_picture_stage(result: Result, job: RunJob, progress: Progress) -> None:
+    """The pictures of a run with ``late_pictures``: the field's, then the quads'."""
+    result.paths.update(write_field_pictures(result.out_dir, result.mesh, result.field, result.stages, job.field,
+                                             progress, job.picture_resolution))
+    if result.quads is not None and result.paths.get("quads"):
+        result.paths.update(write_quad_pictures(result.paths["quads"], result.parameterization, result.quads,
+                                                progress, job.picture_resolution))
 
 
 def record_quad_diagnostics(result: Result, opts: QuadOptions) -> None:
@@ -231,7 +274,7 @@ def load_stage(mesh_or_path, texture, progress: Progress) -> Mesh:
 
 
 def write_field_stage(result: Result, opts: FieldOptions, cache, progress: Progress, picture_resolution: int,
-                       background: bool = False) -> Ahead | None:
+                       background: bool = False, pictures: bool = True) -> Ahead | None:
     """Renders, the field files and their pictures; with ``background`` (and where that is safe)
     the field files are written by a second process while the quad stage runs, and the
     :class:`crosslift.background.Ahead` writing them is returned (:func:`finish_field_writer`)."""
@@ -255,7 +298,7 @@ def write_field_stage(result: Result, opts: FieldOptions, cache, progress: Progr
             progress.message("write field: in a second process, alongside the quad stage")
             return writer
     result.paths.update(write_field_outputs(out_dir, result.mesh, result.field, stages, opts, progress,
-                                            picture_resolution))
+                                            picture_resolution, pictures=pictures))
     return None
 
 
@@ -286,7 +329,8 @@ def quad_stage(result: Result, job: RunJob, progress: Progress):
     """The quad stages into ``result`` (and their files, the quad mesh as ``job.quads_name``, when
     it has an output folder)."""
     result.parameterization, result.quads, met = quad_stages(result.mesh, result.field, progress, job.quad,
-                                                             plane=job.plane, ahead=job.ahead)
+                                                             plane=job.plane, ahead=job.ahead,
+                                                             first_h=result.stages.get("first_h"))
     result.metrics = met.to_dict()
     ok = quads_ok(result.quads) and met.is_pure_quad and met.is_manifold
     result.metrics["holes"] = bool(getattr(result.quads, "has_holes", False))
@@ -298,7 +342,8 @@ def quad_stage(result: Result, job: RunJob, progress: Progress):
                           f"metrics); written as {stem}_broken{ext}"))
     if result.out_dir is not None:
         result.paths.update(write_quad_outputs(result.out_dir, result.mesh, result.parameterization, result.quads,
-                                               result.metrics, progress, picture_resolution=job.picture_resolution,
+                                               result.metrics, progress, pictures=not job.late_pictures,
+                                               picture_resolution=job.picture_resolution,
                                                quads_path=os.path.join(result.out_dir, job.quads_name)))
         if result.quads.diagnostics.get("format_note"):
             result.status.append((True, result.quads.diagnostics["format_note"]))

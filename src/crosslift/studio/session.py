@@ -60,8 +60,6 @@ __all__ = ["EXPORT_FORMATS", "MAX_EVENTS", "JobBusy", "Session", "camera_pose", 
 
 MAX_EVENTS = 2000  # events kept for pages that (re)connect
 EXPORT_FORMATS = ("ply", "off", "glb")  # the quad mesh formats of 'crosslift quad -o' besides OBJ
-# the stages after which a solve's field is on disk (in staging), before its quads: the page shows it
-PREVIEW_STAGES = ("write field", "per-view pictures")
 RASTER_WAIT = 2.0  # seconds a strokes request waits for its images before answering "pending"
 
 
@@ -342,9 +340,12 @@ class Session:
                 break  # a warm worker lives on, waiting for the next job
             if ev.get("event") == "start":
                 job["stage"] = ev.get("stage")
+            if ev.get("event") in ("field", "quads"):
+                # the worker's files in staging so far: the field (before the quads), then the quads
+                # (before their pictures)
+                self.emit(self.preview(ev["event"]))
+                continue
             self.emit(dict(ev, kind=job["kind"]))
-            if job["kind"] == "solve" and ev.get("event") == "done" and ev.get("stage") in PREVIEW_STAGES:
-                self.emit(self.preview(ev["stage"]))
         return final
 
     def _read_job(self, job) -> None:
@@ -382,8 +383,11 @@ class Session:
                 url = self.file_url(f"{rel}/views/{v}_{k}.png")
                 if url:
                     views.setdefault(v, {})[k] = url
-        return {"event": "preview", "stage": stage, "views": views,
-                "field": os.path.exists(os.path.join(self.out, STAGING, "field.npz"))}
+        started = self.job["started"] if self.job is not None else time.time()
+        return {"event": "preview", "stage": stage, "views": views, "seconds": time.time() - started,
+                "field": os.path.exists(os.path.join(self.out, STAGING, "field.npz")),
+                "quads": stage == "quads" and any(os.path.exists(os.path.join(self.out, STAGING, n))
+                                                  for n in ("quads.obj", "quads_broken.obj"))}
 
     def _keep_worker(self, worker, cancelled: bool) -> None:
         """The worker of a job that ended: waiting for the next one, or replaced by a fresh one."""

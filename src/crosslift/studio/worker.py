@@ -11,18 +11,22 @@ as dicts and, last, one ``{"event": "result", ...}`` or ``{"event": "error", "me
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import math
 import os
 import shutil
 import sys
+import time
 import traceback
+
+import numpy as np
 
 from crosslift.config import write_toml
 from crosslift.core.geometry import face_normals
 from crosslift.errors import CrossLiftError, InputError
 from crosslift.io.images import save_png
 from crosslift.mesh.load import load_mesh
-from crosslift.outputs import write_renders
+from crosslift.outputs import write_field, write_renders, write_view_outputs
 from crosslift.pipeline import (
     FieldOptions,
     geometric_field,
@@ -30,6 +34,7 @@ from crosslift.pipeline import (
     reuse_renders,
 )
 from crosslift.pipeline import run as run_pipeline
+from crosslift.pipeline.guided import FieldMemo
 from crosslift.priors import get_prior
 from crosslift.priors.base import GEOMETRIC, prior_option_names
 from crosslift.progress import Progress
@@ -156,23 +161,78 @@ def staging_folder(out: str) -> str:
     return stage
 
 
+class Reuse:
+    """What this worker's solves hand on to the next one (the worker lives across jobs): the
+    field stages' :class:`crosslift.pipeline.guided.FieldMemo` (solver, factorizations, the
+    per-view results of every guidance image) and the edge length the count calibration
+    settled on, per mesh and quad options."""
+
+    def __init__(self) -> None:
+        self.memo = FieldMemo()
+        self.edge: dict = {}
+
+    @staticmethod
+    def quad_key(spec: dict) -> str:
+        q = spec["quad_options"]
+        d = q.density
+        dens = None if d is None else (hashlib.sha1(np.ascontiguousarray(d).tobytes()).hexdigest()
+                                       if isinstance(d, np.ndarray) else str(d))
+        return repr((spec["mesh"], q.quads, q.scale, q.adaptive, q.symmetry, dens,
+                     spec["run"].get("sharp_edges")))
+
+
+REUSE = Reuse()
+
+
+def field_preview(out_dir: str, result, opts, queue) -> None:
+    """The solved field's files the page shows before the quads: ``field.npz`` and the
+    per-view pictures in ``out_dir``, then a ``field`` event."""
+    t0 = time.perf_counter()
+    write_field(out_dir, result.mesh, result.field, opts.n, picture=False)
+    if result.stages.get("guidance") is not None:
+        # the per-view pictures now (the page's hatching on the views); the other pictures after the quads
+        result.paths["views"] = write_view_outputs(os.path.join(out_dir, "views"), result.mesh, result.stages,
+                                                   result.field, opts.n)
+    queue.put({"event": "field", "seconds": time.perf_counter() - t0})
+
+
 def solve_job(spec: dict, progress) -> dict:
     """Field and quads from ``OUT/views`` (the images prior) into ``OUT/studio/staging``,
-    which the session swaps into ``OUT`` when the job ends well; returns the result summary."""
+    which the session swaps into ``OUT`` when the job ends well; returns the result summary.
+
+    What did not change since this worker's last solve is reused (:class:`Reuse`); the field
+    is announced (a ``field`` event, its files in staging) as soon as it is solved, the quads
+    (``quads``) as soon as they are written, and the pictures are made after them."""
     stage = staging_folder(spec["out"])
     prior = spec["run"].get("prior")
     # an option the prior does not take is never saved
     known = prior_option_names(prior) if isinstance(prior, str) else None
     write_toml(os.path.join(stage, "config.toml"), spec["config"], known_items=known)
+    key = Reuse.quad_key(spec)
+    stages = {"memo": REUSE.memo, "first_h": REUSE.edge.get(key)}
+    queue = getattr(progress, "queue", None)
+
+    def notify(what, result):
+        if queue is None:
+            return
+        if what == "field":
+            field_preview(stage, result, FieldOptions.from_dict(
+                {k: v for k, v in spec["run"].items() if k in FieldOptions.names()}), queue)
+        else:
+            queue.put({"event": "quads"})
+
     try:
         res = run_pipeline(spec["mesh"], out_dir=stage, progress=progress, quad=spec["quad"],
-                           quad_options=spec["quad_options"], config=spec["config"], **spec["run"])
+                           quad_options=spec["quad_options"], config=spec["config"], stages=stages,
+                           notify=notify, late_pictures=True, **spec["run"])
         error = None
     except CrossLiftError as exc:
         res = getattr(exc, "result", None)
         if res is None:
             raise
         error = str(exc)
+    if res.parameterization is not None and getattr(res.parameterization, "h", None):
+        REUSE.edge[key] = float(res.parameterization.h)
     d = res.field.diagnostics
     return {"ok": error is None and all(ok for ok, _ in res.status), "error": error,
             "status": [[bool(ok), str(t)] for ok, t in res.status], "metrics": res.metrics,

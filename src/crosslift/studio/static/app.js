@@ -159,6 +159,15 @@ function updateBackgrounds() {
 async function showPreview(ev) {
   app.preview = Object.assign(app.preview || {}, ev.views || {});
   updateBackgrounds();
+  if (ev.quads) {
+    // the quads, before their pictures and the report: shown at once
+    try {
+      await loadScene(true);
+      document.body.dataset.quadsPreview = String(Number(document.body.dataset.quadsPreview || 0) + 1);
+    } catch (e) { /* the solve ended meanwhile: its result follows */ }
+    setStatus(`quads ready in ${(ev.seconds || 0).toFixed(1)} s; pictures and report …`);
+    return;
+  }
   if (ev.field) {
     try {
       const data = await api("GET", "/api/scene?staging=1");
@@ -167,7 +176,7 @@ async function showPreview(ev) {
   }
   document.body.dataset.preview = "1";
   document.body.dataset.previews = String(Number(document.body.dataset.previews || 0) + 1);
-  setStatus("field ready (shown on the views and in 3D); quads …");
+  setStatus(`field ready in ${(ev.seconds || 0).toFixed(1)} s (shown on the views and in 3D); quads …`);
 }
 
 // ------------------------------------------------------------------ zoom and pan of a view
@@ -740,9 +749,9 @@ function edgeLines(V, faces) {
   return g;
 }
 
-async function loadScene() {
-  const data = await api("GET", "/api/scene");
-  viewer.previewing = false;
+async function loadScene(staged = false) {
+  const data = await api("GET", staged ? "/api/scene?staging=1" : "/api/scene");
+  viewer.previewing = staged;
   if (data.field) viewer.edge = data.field.edge;
   for (const obj of Object.values(viewer.layers)) viewer.scene.remove(obj);
   viewer.layers = {};
