@@ -3,10 +3,11 @@
 Starts ``crosslift studio MESH --no-browser`` (spot by default) as a user would, draws the same
 strokes on every view through ``PUT /api/strokes`` (straight lines across the mesh, as a user
 marks the flow), solves, then adds one stroke to one view and solves again, ``--resolves`` times
-(the fastest of those is shown beside the first). Printed per solve: the
-seconds to the field preview (the ``preview`` event: hatching and per-view fields on the page),
-to the finished result, and the stage times the worker reported; and the seconds the strokes
-took to be stored and rasterized.
+(the median of those is shown beside the first; each timed from the stroke's request, as the
+page's "solve as I draw" sends it). Printed per solve: the seconds to the field preview (the
+``preview`` events: the hatching in 3D, then the per-view fields on the views), to the quads on
+the page (before their pictures), to the finished result (pictures and report too), and the
+stage times the worker reported; and the seconds the strokes took to be stored and rasterized.
 
 Usage::
 
@@ -95,36 +96,46 @@ def strokes_for(view, rows: int, offset: float = 0.0) -> list:
     return out
 
 
-def solve(st: Studio, label: str) -> dict:
-    t0 = time.perf_counter()
-    st.request("POST", "/api/solve", {})
-    preview = None
-    t_end, end = st.wait_event(lambda e: e.get("event") == "job" and e.get("state") != "running"
+def solve(st: Studio, label: str, t0: float | None = None, supersede: bool = False) -> dict:
+    """One solve, timed from ``t0`` (the stroke's request; default: now): to the field preview
+    (the ``preview`` event of the field), to the quads on the page (that of the quads) and to
+    the end of the job (pictures and report included)."""
+    t0 = time.perf_counter() if t0 is None else t0
+    st.request("POST", "/api/solve", {"supersede": True} if supersede else {})
+    t_end, end = st.wait_event(lambda e: e.get("event") == "job" and e.get("state") not in ("running", "superseded")
                                and e.get("kind") == "solve", t0)
+    first = {}
     for t, e in st.events:
-        if t >= t0 and e.get("event") == "preview":
-            preview = t - t0
-            break
+        if t0 <= t <= t_end and e.get("event") == "preview":
+            first.setdefault(e.get("stage"), t - t0)
     if end["state"] != "done":
         raise SystemExit(f"{label}: the solve {end['state']}: {end.get('message') or end.get('error')}")
-    return {"label": label, "preview": preview, "total": t_end - t0, "timings": end.get("timings") or {}}
+    return {"label": label, "preview": first.get("field"), "views": first.get("views"), "quads": first.get("quads"),
+            "total": t_end - t0, "timings": end.get("timings") or {}}
 
 
 def table(rows, strokes_s):
     names = []
     for r in rows:
         names += [n for n in r["timings"] if n not in names and n != "total"]
+    def line(name, key):
+        print(f"{name:28s}" + "".join(f"{r[key]:16.2f}" if r.get(key) is not None else f"{'-':>16s}" for r in rows))
+
     print(f"\n{'':28s}" + "".join(f"{r['label']:>16s}" for r in rows))
-    print(f"{'field preview on the page':28s}" + "".join(
-        f"{r['preview']:16.2f}" if r["preview"] is not None else f"{'-':>16s}" for r in rows))
-    print(f"{'result (wall, s)':28s}" + "".join(f"{r['total']:16.2f}" for r in rows))
+    line("field preview, 3D (s)", "preview")
+    line("field preview, views (s)", "views")
+    line("quads on the page (s)", "quads")
+    line("result, pictures too (s)", "total")
     for n in names:
         print(f"  {n:26s}" + "".join(f"{r['timings'].get(n, 0.0):16.2f}" for r in rows))
     print(f"  {'pipeline total':26s}" + "".join(f"{r['timings'].get('total', 0.0):16.2f}" for r in rows))
     other = [r["total"] - r["timings"].get("total", 0.0) for r in rows]
     print(f"  {'worker start, swap':26s}" + "".join(f"{o:16.2f}" for o in other))
-    print(f"{'re-solve / first':28s}{'':16s}{rows[1]['total'] / rows[0]['total']:16.2f}")
-    print(f"re-solves (s): {', '.join(f'{t:.2f}' for t in rows[1]['all'])} (the fastest shown)")
+    for name, key in (("re-solve / first, quads", "quads"), ("re-solve / first, result", "total")):
+        if rows[0].get(key) and rows[1].get(key):
+            print(f"{name:28s}{'':16s}{rows[1][key] / rows[0][key]:16.2f}")
+    print(f"re-solves, stroke to quads (s): {', '.join(f'{t:.2f}' for t in rows[1]['all'])} (the median shown)")
+    print(f"re-solves, stroke to field preview (s): {', '.join(f'{t:.2f}' for t in rows[1]['all_preview'])}")
     print(f"\nstrokes stored and rasterized: {', '.join(f'{s:.2f} s' for s in strokes_s)}")
 
 
@@ -135,7 +146,9 @@ def main(argv=None):
     ap.add_argument("--resolution", type=int, default=512)
     ap.add_argument("--quads", type=int, default=1500)
     ap.add_argument("--rows", type=int, default=8, help="strokes per view")
-    ap.add_argument("--resolves", type=int, default=3, help="solves after one more stroke each (the fastest shown)")
+    ap.add_argument("--resolves", type=int, default=5, help="solves after one more stroke each (the median shown)")
+    ap.add_argument("--settle", type=float, default=0.0,
+                    help="seconds to wait before the first solve (the worker's start: a user draws meanwhile)")
     args = ap.parse_args(argv)
     if not args.mesh:
         raise SystemExit("no mesh: give --mesh")
@@ -151,6 +164,7 @@ def main(argv=None):
             t = time.perf_counter()
             st.request("PUT", "/api/strokes", doc)
             strokes_s = [time.perf_counter() - t]
+            time.sleep(args.settle)
             rows = [solve(st, "first solve")]
             again = []
             for k in range(args.resolves):
@@ -159,9 +173,11 @@ def main(argv=None):
                 t = time.perf_counter()
                 st.request("PUT", "/api/strokes", doc)
                 strokes_s.append(time.perf_counter() - t)
-                again.append(solve(st, "after a stroke"))
-            rows.append(min(again, key=lambda r: r["total"]))
-            rows[-1]["all"] = [r["total"] for r in again]
+                # as the page's "solve as I draw" does: the stroke, then a solve of it
+                again.append(solve(st, "after a stroke", t0=t, supersede=True))
+            rows.append(sorted(again, key=lambda r: r["quads"] or r["total"])[len(again) // 2])
+            rows[-1]["all"] = [r["quads"] or r["total"] for r in again]
+            rows[-1]["all_preview"] = [r["preview"] or 0.0 for r in again]
         finally:
             st.stop()
     table(rows, strokes_s)

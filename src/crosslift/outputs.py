@@ -132,8 +132,10 @@ def write_field_outputs(out_dir, mesh, fr, stages: dict, opts, progress, picture
     return paths
 
 
-def write_field_pictures(out_dir, mesh, fr, stages: dict, opts, progress, picture_resolution: int = 768) -> dict:
-    """The field's pictures: field.png, the per-view pictures and coverage.png."""
+def write_field_pictures(out_dir, mesh, fr, stages: dict, opts, progress, picture_resolution: int = 768,
+                         views: bool = True) -> dict:
+    """The field's pictures: field.png, the per-view pictures (unless ``views`` is False) and
+    coverage.png."""
     paths: dict = {}
     with progress.stage("field picture"):
         sv = fr.singular_vertices
@@ -141,7 +143,7 @@ def write_field_pictures(out_dir, mesh, fr, stages: dict, opts, progress, pictur
         save_png(paths["picture"], field_picture(mesh.V, mesh.F, fr.power, n=opts.n, singular_vertices=sv,
                                                    singular_indices=fr.indices[sv],
                                                    resolution=picture_resolution))
-    if stages.get("guidance") is not None:
+    if views and stages.get("guidance") is not None:
         with progress.stage("per-view pictures"):
             paths["views"] = write_view_outputs(os.path.join(out_dir, "views"), mesh, stages, fr, opts.n)
     if fr.view_weight is not None:

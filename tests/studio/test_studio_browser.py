@@ -54,6 +54,7 @@ def page(chromium, studio):
     pg.on("console", lambda m: errors.append(m.text) if "Content Security Policy" in m.text else None)
     pg.goto(f"{studio['base']}/?token={studio['token']}")
     pg.wait_for_selector("body[data-ready='1']", timeout=30000)
+    pg.uncheck("#auto-solve")  # these tests start their solves themselves
     pg.errors = errors
     yield pg
     ctx.close()

@@ -52,6 +52,7 @@ class FieldMemo:
         self.mesh: str | None = None  # the digest of the mesh ``enclosed`` is of
         self.enclosed: np.ndarray | None = None
         self.images: dict = {}  # image key -> {stage name: result}
+        self.renders: dict = {}  # render key (mesh and cameras) -> RenderStage read from the cache
         self.hits = 0
         self.misses = 0
 
@@ -450,11 +451,17 @@ def reuse_renders(mesh: Mesh, opts: FieldOptions, out_dir, stages: dict, progres
     cams = make_cameras(mesh, opts, stages.setdefault("view_plan", {}), enclosed_stage(mesh, stages))
     key = render_key(mesh, cams)
     path = os.path.join(out_dir, "views", "rasters.npz")
+    memo = stages.get("memo")
+    if memo is not None and key in memo.renders:
+        stages["render"] = memo.renders[key]  # this worker's last solve's, unchanged
+        return path, key, True
     rasters = load_rasters(path, key, mesh, cams)
     if rasters is None:
         stages["cameras"] = cams  # the render stage uses these instead of making them again
         return path, key, False
     stages["render"] = RenderStage(cams, render_views(mesh, cams, raycaster=CachedRaycaster(rasters)))
+    if memo is not None:
+        memo.renders = {key: stages["render"]}
     progress.message(f"reusing the renders of a previous run ({path})")
     return path, key, True
 

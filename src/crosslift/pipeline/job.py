@@ -230,9 +230,13 @@ def run_stages(mesh: Mesh, job: RunJob, progress: Progress, quad: bool, report: 
 
 
 def late_picture_stage(result: Result, job: RunJob, progress: Progress) -> None:
-    """The pictures of a run with ``late_pictures``: the field's, then the quads'."""
+    """The pictures of a run with ``late_pictures``: the renders, the field's (the per-view ones
+    unless already written: ``result.paths["views"]``), then the quads'."""
+    if result.stages.get("render") is not None:
+        with progress.stage("write renders"):
+            write_renders(result.out_dir, result.stages["render"])
     result.paths.update(write_field_pictures(result.out_dir, result.mesh, result.field, result.stages, job.field,
-                                             progress, job.picture_resolution))
+                                             progress, job.picture_resolution, views="views" not in result.paths))
     if result.quads is not None and result.paths.get("quads"):
         result.paths.update(write_quad_pictures(result.paths["quads"], result.parameterization, result.quads,
                                                 progress, job.picture_resolution))
@@ -282,9 +286,11 @@ def write_field_stage(result: Result, opts: FieldOptions, cache, progress: Progr
     result.field.diagnostics["repairs"] = list(result.mesh.repairs)
     if stages.get("render") is not None:
         # the renders are written on every run (an earlier run's pictures were removed with its
-        # other outputs, io.outdir); only the ray cast itself is reused
+        # other outputs, io.outdir); only the ray cast itself is reused. Without ``pictures``
+        # the images come later (late_picture_stage), the raster cache now
         with progress.stage("write renders"):
-            write_renders(out_dir, stages["render"])
+            if pictures:
+                write_renders(out_dir, stages["render"])
             if cache is not None and not cache[2]:
                 # the key of the cameras rendered (the line refinement may have changed some)
                 save_rasters(cache[0], render_key(result.mesh, stages["render"].cameras),

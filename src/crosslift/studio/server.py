@@ -33,11 +33,14 @@ Routes
                            ``?staging=1`` the running solve's field, before its quads
 ``PUT /api/strokes``       store the strokes document (rasterized by the session's own thread)
 ``POST /api/solve``        start field + quads in a worker (409 while a job runs); the body's
-                           ``options`` are the page's quad controls
+                           ``options`` are the page's quad controls; ``"supersede": true`` stops a
+                           running solve of older strokes and queues this one
 ``POST /api/surface-stroke`` ``{"points": [[x, y, z], ...], "width": W}``: a stroke drawn on the
                            3D surface, added to every view that sees it
 ``POST /api/density``      ``{"points": [[x, y, z], ...], "radius": R, "factor": F}``: paint the quad
                            density on the surface (``"points": null`` clears it)
+``PUT /api/density-views`` ``{"version": 1, "views": {VIEW: [{"width", "points", "factor"}]}}``:
+                           the quad density painted on the views, back-projected to the surface
 ``POST /api/cancel``       terminate the running job
 ``POST /api/prior``        ``{"name": PRIOR}``: a prior's guidance as the start of every view
 """
@@ -389,11 +392,14 @@ class Handler(BaseHTTPRequestHandler):
     # ------------------------------------------------------------------ PUT / POST
 
     def _put_api(self, path, query):
-        if path != "/api/strokes":
+        if path not in ("/api/strokes", "/api/density-views"):
             self._error(404, "not found")
             return
         doc = self._body()
         if doc is None:
+            return
+        if path == "/api/density-views":
+            self._json({"vertices": self.server.session.set_view_density(doc)})
             return
         changed, done = self.server.session.set_strokes(doc)
         self._json({"saved": True, "rasterized": changed, "pending": not done,
@@ -411,7 +417,8 @@ class Handler(BaseHTTPRequestHandler):
                 options = body.get("options") if isinstance(body, dict) else None
                 if options is not None and not isinstance(options, dict):
                     raise BadRequest("options must be an object")
-                self._json({"pid": s.solve(options)})
+                pid = s.solve(options, supersede=body.get("supersede") is True)
+                self._json({"pid": pid, "queued": pid is None})
             elif path == "/api/prior":
                 self._json({"pid": s.load_prior(str(body.get("name", "")), bool(body.get("apply", True)))})
             elif path == "/api/surface-stroke":

@@ -39,12 +39,16 @@ from crosslift.io.images import read_image, save_png
 from crosslift.io.polymesh import read_polygon_obj, write_polygon_mesh
 from crosslift.studio.strokes import (
     MAX_POINTS,
+    DENSITY_FACTORS,
     MAX_WIDTH,
+    density_image,
     empty_document,
     prior_image_path,
     rasterize_view,
     surface_stroke_ops,
+    validate_density_document,
     validate_document,
+    view_density_vertices,
 )
 from crosslift.studio.worker import (
     FAILED,
@@ -102,12 +106,15 @@ class Session:
         self.mesh_name = mesh_name
         self.surface = surface  # (V, F) of the input, for the 3D viewer before a first solve
         self.density = self._load_density()  # painted quad density per vertex of the surface (None: none)
+        self.view_density_doc = self._load_view_density()  # the density painted on the views
+        self.view_density = self._view_density_vertices(self.view_density_doc)  # (n,) or None
         self._tree = None
         self.lock = threading.RLock()
         self.cond = threading.Condition(self.lock)
         self.events: list = []
         self.next_id = 1
         self.job = None
+        self.queued = None  # the options of a solve to start when the superseded one has ended
         self.last_job: dict = self._load_last_job()
         self.closed = False
         self._mp = multiprocessing.get_context("spawn")  # no fork of a threaded server
@@ -283,12 +290,28 @@ class Session:
             self.job["reader"].start()
             return proc.pid
 
-    def solve(self, options: dict | None = None) -> int:
+    def solve(self, options: dict | None = None, supersede: bool = False) -> int | None:
         """Start a solve of the current strokes (their images first); ``options`` are the
-        page's quad controls (:func:`crosslift.studio.worker.solve_options`)."""
+        page's quad controls (:func:`crosslift.studio.worker.solve_options`). With
+        ``supersede`` (the page's "solve as I draw"), a running solve of older strokes is
+        stopped at once, keeping its worker and what it reuses, and this one starts when it
+        has ended: returns None then (queued)."""
+        solve_options(self.solve_spec, options or {})  # refused now, not when the queued one starts
+        with self.lock:
+            job = self.job
+            if supersede and job is not None and job["kind"] == "solve":
+                self.queued = dict(options or {})
+                if not job.get("superseded"):
+                    job["superseded"] = True
+                    job["worker"].interrupt()
+                return None
+        return self._start_solve(options)
+
+    def _start_solve(self, options: dict | None) -> int:
         spec = solve_options(self.solve_spec, options or {})
-        if self.density is not None and (self.density != 1).any():
-            spec["quad_options"] = dataclasses.replace(spec["quad_options"], density=self.density.copy())
+        density = self.painted_density()
+        if density is not None:
+            spec["quad_options"] = dataclasses.replace(spec["quad_options"], density=density)
         if not self.wait_rasterized(None, 60.0):
             raise JobBusy("the strokes are still being rasterized; try again in a moment")
         pid = self.start_job("solve", spec)
@@ -340,7 +363,7 @@ class Session:
                 break  # a warm worker lives on, waiting for the next job
             if ev.get("event") == "start":
                 job["stage"] = ev.get("stage")
-            if ev.get("event") in ("field", "quads"):
+            if ev.get("event") in ("field", "views", "quads"):
                 # the worker's files in staging so far: the field (before the quads), then the quads
                 # (before their pictures)
                 self.emit(self.preview(ev["event"]))
@@ -356,6 +379,8 @@ class Session:
         with self.lock:
             if job["cancelled"]:
                 state, final = "cancelled", {"message": "cancelled; the last result is kept"}
+            elif job.get("superseded") and (final is None or final.get("event") == "error"):
+                state, final = "superseded", {"message": "superseded by newer strokes"}
             elif final is None:
                 state, final = "failed", {"message": f"the worker stopped unexpectedly (exit code {proc.exitcode})"}
             else:
@@ -372,6 +397,12 @@ class Session:
             with atomic_write(os.path.join(self.out, "studio", "last_job.json")) as fh:
                 json.dump(self.last_job, fh, default=str)
             self.emit({"event": "job", **self.last_job})
+            queued, self.queued = self.queued, None
+        if queued is not None and not self.closed:
+            try:
+                self._start_solve(queued)
+            except (JobBusy, InputError) as exc:
+                self.emit({"event": "message", "message": f"the queued solve did not start: {exc}"})
 
     def preview(self, stage: str) -> dict:
         """The ``preview`` event: the running solve's field files so far (in staging), for the
@@ -498,6 +529,60 @@ class Session:
         ok = d.shape == (len(self.surface[0]),) and np.isfinite(d).all() and (d > 0).all()
         return d.astype(np.float64) if ok else None
 
+    @property
+    def view_density_path(self) -> str:
+        return os.path.join(self.out, "studio", "density_views.json")
+
+    def _load_view_density(self) -> dict:
+        empty = {"version": 1, "views": {v: [] for v in self.view_names}}
+        try:
+            with open(self.view_density_path) as fh:
+                doc = validate_density_document(json.load(fh), self.view_names)
+        except (OSError, ValueError, InputError):
+            return empty
+        return {"version": 1, "views": {**empty["views"], **doc["views"]}}
+
+    def _view_density_vertices(self, doc):
+        if self.surface is None or not any(doc["views"].values()):
+            return None
+        rasters = {v.name: v.raster for v in self.render.views}
+        images = {v: density_image(ops, rasters[v].face_id.shape) for v, ops in doc["views"].items() if ops}
+        return view_density_vertices(images, rasters, self.surface[1], len(self.surface[0]))
+
+    def set_view_density(self, doc) -> int:
+        """Store the density painted on the views (``OUT/studio/density_views.json``, a
+        document of :func:`crosslift.studio.strokes.validate_density_document`) and its
+        back-projection to the surface's vertices, which the next solves follow (with the
+        surface's own painting: :meth:`painted_density`). Returns the vertices painted.
+
+        Raises
+        ------
+        InputError
+            No surface, or a bad document.
+        """
+        if self.surface is None:
+            raise InputError("density painting needs the surface (start the studio from a mesh)")
+        new = validate_density_document(doc, self.view_names)
+        new["views"] = {v: new["views"].get(v, []) for v in self.view_names}
+        dens = self._view_density_vertices(new)
+        with self.lock:
+            self.view_density_doc, self.view_density = new, dens
+            os.makedirs(os.path.dirname(self.view_density_path), exist_ok=True)
+            with atomic_write(self.view_density_path) as fh:
+                json.dump(new, fh)
+        painted = 0 if dens is None else int((np.abs(np.log2(dens)) > 1e-9).sum())
+        self.emit({"event": "density", "painted": painted, "views": True})
+        return painted
+
+    def painted_density(self):
+        """(n,) quads per area painted on the surface's vertices, the 3D brush's times the
+        views' (within 1/16..16), or None where nothing is painted."""
+        parts = [d for d in (self.density, self.view_density) if d is not None]
+        if not parts:
+            return None
+        d = np.clip(np.prod(parts, axis=0), DENSITY_FACTORS[0], DENSITY_FACTORS[1])
+        return None if np.allclose(d, 1.0) else d
+
     def paint_density(self, points, radius: float, factor: float) -> int:
         """Set the quad density ``factor`` (relative quads per area: 4 is four times the quads,
         0.25 a quarter) on the surface's vertices within ``radius`` of ``points``; the next
@@ -542,7 +627,9 @@ class Session:
         """:func:`scene` of the result, with the input surface before a first solve and the
         painted density per surface vertex (None when there is none)."""
         out = scene(self.out, surface=self.surface)
-        out["density"] = None if self.density is None else np.round(self.density, 4).tolist()
+        d = self.painted_density()
+        out["density"] = None if d is None else np.round(d, 4).tolist()
+        out["density_views"] = self.view_density_doc
         return out
 
     def set_prior_status(self, name: str, reason: str) -> None:
@@ -601,7 +688,8 @@ class Session:
                     "files": {k: u for k, u in files.items() if u}, "metrics": metrics,
                     "has_field": os.path.exists(os.path.join(self.out, "field.npz")),
                     "stale": self.stale(),
-                    "density": 0 if self.density is None else int((self.density != 1).sum()),
+                    "density": 0 if self.painted_density() is None else int((self.painted_density() != 1).sum()),
+                    "density_views": self.view_density_doc,
                     "strokes_version": self.version, "solve_options": self.solve_defaults(),
                     # whether the guidance images on disk are those of the strokes (rasterized off
                     # the request thread)

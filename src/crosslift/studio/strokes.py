@@ -38,6 +38,9 @@ __all__ = [
     "MAX_WIDTH",
     "SURFACE",
     "empty_document",
+    "density_image",
+    "validate_density_document",
+    "view_density_vertices",
     "plain_image",
     "polyline_coverage",
     "prior_image_path",
@@ -53,6 +56,7 @@ MAX_OPS = 5000  # per view
 MAX_POINTS = 200_000  # per document
 MAX_WIDTH = 64.0
 MODES = ("pen", "erase", "base")
+DENSITY_FACTORS = (1 / 16, 16.0)  # the painted quad density's range (quad.density.MAX_DENSITY_RATIO each way)
 
 
 def empty_document(views) -> dict:
@@ -287,3 +291,83 @@ def surface_stroke_ops(points, width: float, rasters: dict) -> dict:
 def prior_image_path(out_dir, prior: str, view: str) -> str:
     """Where a prior's guidance for ``view`` is kept: ``OUT/studio/priors/PRIOR/VIEW.png``."""
     return os.path.join(out_dir, "studio", "priors", prior, f"{view}.png")
+
+
+def validate_density_document(doc, views) -> dict:
+    """Check a view density document, ``{"version": 1, "views": {VIEW: [op, ...]}}`` with ops
+    ``{"width": W, "points": [[u, v], ...], "factor": F}`` (quads per area ``F`` times as many
+    under the stroke; 1 paints the painting away), and return it normalized.
+
+    Raises
+    ------
+    InputError
+        Naming the first bad entry.
+    """
+    if not isinstance(doc, dict) or not isinstance(doc.get("views"), dict):
+        raise InputError("density: expected an object {'version': 1, 'views': {VIEW: [ops]}}")
+    pen = {"version": 1, "views": {}}
+    factors: dict = {}
+    for name, ops in doc["views"].items():
+        if not isinstance(ops, list):
+            raise InputError(f"density: view '{name}' needs a list of ops")
+        pen["views"][name] = [dict(op, mode="pen") if isinstance(op, dict) else op for op in ops]
+        for k, op in enumerate(ops):
+            f = _number(op.get("factor") if isinstance(op, dict) else None, f"density view '{name}' op {k} factor")
+            if not DENSITY_FACTORS[0] <= f <= DENSITY_FACTORS[1]:
+                raise InputError(f"density: view '{name}' op {k} factor must be in 1/16..16, got {f:g}")
+            factors[(name, k)] = f
+    try:
+        clean = validate_document(pen, views)  # the same checks of views, widths and points as strokes
+    except InputError as exc:
+        raise InputError(str(exc).replace("strokes:", "density:", 1)) from None
+    out = {"version": 1, "views": {}}
+    for name, ops in clean["views"].items():
+        out["views"][name] = [{"width": op["width"], "points": op["points"], "factor": factors[(name, k)]}
+                              for k, op in enumerate(ops)]
+    return out
+
+
+def density_image(ops, shape) -> np.ndarray:
+    """(H, W) float64: ``log2`` of the quad density painted on a view by ``ops`` (of
+    :func:`validate_density_document`), in order, each blended in by its coverage (0: unpainted)."""
+    img = np.zeros(tuple(shape))
+    for op in ops:
+        cov = polyline_coverage(np.asarray(op["points"], np.float64), op["width"], shape)
+        img += cov * (math.log2(op["factor"]) - img)
+    return img
+
+
+def view_density_vertices(images: dict, rasters: dict, F: np.ndarray, n_vertices: int) -> np.ndarray | None:
+    """The density painted on the views, back-projected to the mesh's vertices (n,), or None
+    where nothing is painted.
+
+    Each face takes the mean ``log2`` density of the pixels that see it in each view, and of
+    the views the one painted most (the one furthest from 1: a view that sees the face but was
+    not painted there does not undo another's painting); each vertex the mean of its faces'
+    (in log space), so a painted region's rim blends over one ring of faces.
+
+    Parameters
+    ----------
+    images : {view: (H, W) float64} from :func:`density_image`
+    rasters : {view: crosslift.views.raycast.ViewRaster}
+    F : (m, 3) int64
+    n_vertices : int
+    """
+    F = np.asarray(F, np.int64)
+    m = len(F)
+    best = np.zeros(m)
+    for name, img in images.items():
+        if not np.any(img):
+            continue
+        fid = rasters[name].face_id.ravel()
+        ok = fid >= 0
+        total = np.bincount(fid[ok], weights=img.ravel()[ok], minlength=m)
+        count = np.bincount(fid[ok], minlength=m)
+        mean = total / np.maximum(count, 1)
+        take = np.abs(mean) > np.abs(best)
+        best[take] = mean[take]
+    if not np.any(best):
+        return None
+    total = np.bincount(F.ravel(), weights=np.repeat(best, 3), minlength=n_vertices)
+    count = np.bincount(F.ravel(), minlength=n_vertices)
+    return np.exp2(total / np.maximum(count, 1))

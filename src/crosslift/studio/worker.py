@@ -10,13 +10,14 @@ as dicts and, last, one ``{"event": "result", ...}`` or ``{"event": "error", "me
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import math
 import os
 import shutil
+import signal
 import sys
-import time
 import traceback
 
 import numpy as np
@@ -184,16 +185,18 @@ class Reuse:
 REUSE = Reuse()
 
 
-def field_preview(out_dir: str, result, opts, queue) -> None:
-    """The solved field's files the page shows before the quads: ``field.npz`` and the
-    per-view pictures in ``out_dir``, then a ``field`` event."""
-    t0 = time.perf_counter()
-    write_field(out_dir, result.mesh, result.field, opts.n, picture=False)
+def field_preview(out_dir: str, result, opts, queue, progress) -> None:
+    """The solved field's files the page shows before the quads: ``field.npz`` (then a
+    ``field`` event: the hatching in 3D) and the per-view pictures (then ``views``)."""
+    with progress.stage("field preview"):
+        write_field(out_dir, result.mesh, result.field, opts.n, picture=False)
+    queue.put({"event": "field"})
     if result.stages.get("guidance") is not None:
-        # the per-view pictures now (the page's hatching on the views); the other pictures after the quads
-        result.paths["views"] = write_view_outputs(os.path.join(out_dir, "views"), result.mesh, result.stages,
-                                                   result.field, opts.n)
-    queue.put({"event": "field", "seconds": time.perf_counter() - t0})
+        # the per-view pictures now (the hatching on the views); the other pictures after the quads
+        with progress.stage("per-view pictures"):
+            result.paths["views"] = write_view_outputs(os.path.join(out_dir, "views"), result.mesh, result.stages,
+                                                       result.field, opts.n)
+        queue.put({"event": "views"})
 
 
 def solve_job(spec: dict, progress) -> dict:
@@ -217,7 +220,7 @@ def solve_job(spec: dict, progress) -> dict:
             return
         if what == "field":
             field_preview(stage, result, FieldOptions.from_dict(
-                {k: v for k, v in spec["run"].items() if k in FieldOptions.names()}), queue)
+                {k: v for k, v in spec["run"].items() if k in FieldOptions.names()}), queue, progress)
         else:
             queue.put({"event": "quads"})
 
@@ -280,6 +283,11 @@ def main(kind: str, spec: dict, queue) -> None:
     try:
         result = (solve_job if kind == "solve" else prior_job)(spec, progress)
         queue.put({"event": "result", "kind": kind, **result})
+    except KeyboardInterrupt:
+        # superseded (WarmWorker.interrupt: newer strokes); the worker and what it keeps live on.
+        # The solver's factorization may be one of a half-made solve: made again next time
+        REUSE.memo.solver = None
+        queue.put({"event": "error", "kind": kind, "message": "superseded by newer strokes", "superseded": True})
     except CrossLiftError as exc:
         queue.put({"event": "error", "kind": kind, "message": str(exc)})
     except Exception as exc:  # noqa: BLE001 - reported on the page; the traceback goes to stderr
@@ -292,10 +300,13 @@ def serve(jobs, events) -> None:
     :func:`main`, their events into ``events``; None ends it. The imports (seconds) are made
     once, when the process starts, not at every solve."""
     while True:
-        item = jobs.get()
-        if item is None:
-            return
-        main(item[0], item[1], events)
+        try:
+            item = jobs.get()
+            if item is None:
+                return
+            main(item[0], item[1], events)
+        except KeyboardInterrupt:
+            continue  # an interrupt meant for a job that had just ended
 
 
 class WarmWorker:
@@ -326,6 +337,13 @@ class WarmWorker:
     def submit(self, kind: str, spec: dict) -> None:
         self.served += 1
         self.jobs.put((kind, spec))
+
+    def interrupt(self) -> None:
+        """Stop the running job at once (SIGINT: a KeyboardInterrupt in the worker, which
+        reports the job superseded and waits for the next one, keeping what it reuses)."""
+        if self.proc.is_alive() and self.proc.pid is not None:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(self.proc.pid, signal.SIGINT)
 
     def reusable(self) -> bool:
         return self.alive() and self.served < MAX_JOBS

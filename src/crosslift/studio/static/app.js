@@ -83,6 +83,7 @@ function flushSave() {
         markStale(res.stale);  // an undo back to the solved strokes is not stale
       }
       setStatus("saved");
+      if (!app.saveTimer && res.stale && $("auto-solve").checked) autoSolve();
     },
     (e) => setStatus(e.message, true));
   return app.saving;
@@ -129,12 +130,16 @@ function buildViews() {
     canvas.width = info.width;
     canvas.height = info.height;
     canvas.dataset.view = info.name;
-    zoom.append(bg, canvas);
+    const dcanvas = document.createElement("canvas");  // the density painted on the view
+    dcanvas.width = info.width;
+    dcanvas.height = info.height;
+    dcanvas.className = "density";
+    zoom.append(bg, canvas, dcanvas);
     stage.append(zoom);
     card.append(head, stage);
     root.append(card);
     app.views[info.name] = { canvas, ctx: canvas.getContext("2d"), bg, info, card, stage, zoom,
-      view: { s: 1, x: 0, y: 0 } };
+      dcanvas, dctx: dcanvas.getContext("2d"), view: { s: 1, x: 0, y: 0 } };
     attachPen(canvas, info.name);
     attachZoom(stage, info.name);
   }
@@ -249,6 +254,14 @@ function attachPen(canvas, view) {
   canvas.addEventListener("pointerdown", (ev) => {
     if (ev.button !== 0 || app.space) return;
     canvas.setPointerCapture(ev.pointerId);
+    if (app.tool === "density") {
+      // a density stroke, four times the pen's width: it paints regions, not lines
+      op = { width: Math.min(64, 4 * app.width), points: [toPixel(canvas, ev).map(round2)],
+        factor: Number($("view-density-factor").value) };
+      (app.densityDoc.views[view] = app.densityDoc.views[view] || []).push(op);
+      redrawDensity(view);
+      return;
+    }
     op = { mode: app.tool, width: app.width, points: [toPixel(canvas, ev).map(round2)] };
     app.doc.views[view].push(op);  // drawn live; becomes an undo entry on pointerup
     redraw(view);
@@ -259,10 +272,12 @@ function attachPen(canvas, view) {
     const q = op.points[op.points.length - 1];
     if (Math.hypot(p[0] - q[0], p[1] - q[1]) < 0.75) return;  // no sub-pixel clutter
     op.points.push(p);
-    drawOp(app.views[view].ctx, { ...op, points: [q, p] });  // only the new piece: long strokes stay fast
+    if (op.factor) drawDensityOp(app.views[view].dctx, { ...op, points: [q, p] });
+    else drawOp(app.views[view].ctx, { ...op, points: [q, p] });  // only the new piece: long strokes stay fast
   });
   const end = () => {
     if (!op) return;
+    if (op.factor) { op = null; saveDensity(); return; }
     op = null;
     app.history.push([view]);
     app.redo = [];
@@ -328,7 +343,48 @@ function drawOp(ctx, op) {
   ctx.globalCompositeOperation = "source-over";
 }
 
-function redrawAll() { for (const v of Object.keys(app.views)) redraw(v); }
+function redrawAll() { for (const v of Object.keys(app.views)) { redraw(v); redrawDensity(v); } }
+
+// ------------------------------------------------------------------ density painted on the views
+
+function drawDensityOp(ctx, op) {
+  // red: more quads, blue: fewer; 1x paints the painting away
+  ctx.globalCompositeOperation = op.factor === 1 ? "destination-out" : "source-over";
+  ctx.strokeStyle = ctx.fillStyle = op.factor > 1 ? "rgba(220, 38, 38, 1)" : "rgba(37, 99, 235, 1)";
+  ctx.lineWidth = op.width;
+  ctx.lineCap = ctx.lineJoin = "round";
+  const pts = op.points;
+  ctx.beginPath();
+  if (pts.length === 1) {
+    ctx.arc(pts[0][0] + 0.5, pts[0][1] + 0.5, op.width / 2, 0, 2 * Math.PI);
+    ctx.fill();
+  } else {
+    ctx.moveTo(pts[0][0] + 0.5, pts[0][1] + 0.5);
+    for (const p of pts.slice(1)) ctx.lineTo(p[0] + 0.5, p[1] + 0.5);
+    ctx.stroke();
+  }
+  ctx.globalCompositeOperation = "source-over";
+}
+
+function redrawDensity(view) {
+  const { dcanvas, dctx } = app.views[view];
+  dctx.clearRect(0, 0, dcanvas.width, dcanvas.height);
+  for (const op of (app.densityDoc.views[view] || [])) drawDensityOp(dctx, op);
+}
+
+async function saveDensity() {
+  document.body.dataset.densitySaved = "0";
+  try {
+    const res = await api("PUT", "/api/density-views", app.densityDoc);
+    document.body.dataset.density = String(res.vertices);
+    setStatus(`density painted on the views: ${res.vertices} vertices; the next solves follow it`);
+    markStale(true);
+    if ($("auto-solve").checked) autoSolve();
+  } catch (e) {
+    setStatus(e.message, true);
+  }
+  document.body.dataset.densitySaved = "1";
+}
 
 // ------------------------------------------------------------------ edits, undo, redo
 
@@ -489,7 +545,10 @@ function listen() {
         setStatus(msg + (ev.error ? ` — ${ev.error}` : ""), ev.state === "failed" || !!ev.error);
         await refresh();
         // a cancelled or failed solve left the last result as it was: the viewer keeps it
-        if (ev.kind === "solve" && (ev.state === "done" || viewer.previewing)) await loadScene();
+        // (a superseded one: the next solve's preview follows at once)
+        if (ev.kind === "solve" && (ev.state === "done" || (viewer.previewing && ev.state !== "superseded"))) {
+          await loadScene();
+        }
       }
       updateButtons();
     } else if (ev.event === "guidance") {
@@ -518,6 +577,18 @@ async function solve() {
     setStatus(e.message, true);
     log(`— ${e.message}`);
     await refresh();  // a job another tab started: show it running
+  }
+}
+
+// "solve as I draw": a solve of the new strokes, stopping the one of older strokes (the worker
+// keeps what it reuses); refused while a prior job runs (its end leaves the result stale)
+async function autoSolve() {
+  if (app.state.job && app.state.job.kind !== "solve") return;
+  try {
+    await api("POST", "/api/solve", { options: solveOptions(), supersede: true });
+    document.body.dataset.autoSolves = String(Number(document.body.dataset.autoSolves || 0) + 1);
+  } catch (e) {
+    log(`— ${e.message}`);
   }
 }
 
@@ -898,9 +969,11 @@ function bindToolbar() {
     app.tool = t;
     $("tool-pen").classList.toggle("active", t === "pen");
     $("tool-erase").classList.toggle("active", t === "erase");
+    $("tool-density").classList.toggle("active", t === "density");
   };
   $("tool-pen").addEventListener("click", () => setTool("pen"));
   $("tool-erase").addEventListener("click", () => setTool("erase"));
+  $("tool-density").addEventListener("click", () => setTool("density"));
   $("width").addEventListener("input", (e) => { app.width = Number(e.target.value); $("width-out").textContent = e.target.value; });
   $("undo").addEventListener("click", undo);
   $("redo").addEventListener("click", redoOne);
@@ -916,7 +989,12 @@ function bindToolbar() {
     applyLayers();
   });
   $("density-clear").addEventListener("click", async () => {
-    try { await api("POST", "/api/density", { points: null }); } catch (e) { setStatus(e.message, true); }
+    try {
+      await api("POST", "/api/density", { points: null });
+      app.densityDoc = { version: 1, views: {} };
+      await api("PUT", "/api/density-views", app.densityDoc);
+      redrawAll();
+    } catch (e) { setStatus(e.message, true); }
   });
   $("draw3d").addEventListener("click", () => {
     app.draw3d = !app.draw3d;
@@ -931,6 +1009,7 @@ function bindToolbar() {
     else if ((e.ctrlKey || e.metaKey) && e.key === "y") { e.preventDefault(); redoOne(); }
     else if (e.key === "p") setTool("pen");
     else if (e.key === "e") setTool("erase");
+    else if (e.key === "d") setTool("density");
   });
 }
 
@@ -939,6 +1018,7 @@ async function start() {
   initViewer();
   await refresh();
   app.doc = app.state.strokes;
+  app.densityDoc = app.state.density_views || { version: 1, views: {} };
   buildViews();
   buildCameraButtons();
   drawDirectionLegend();
