@@ -423,3 +423,81 @@ def test_browser_studio_density_brush(page, studio):
     page.click("#density-clear")
     page.wait_for_function("() => document.body.dataset.density === '0'", timeout=WAIT_MS)
     assert not page.errors
+
+
+def test_browser_studio_solve_as_you_draw_shows_the_field_before_the_quads(page, studio):
+    """With "solve as I draw", a stroke alone starts a solve: the field shows (views and 3D)
+    before the quads, which show before the job ends; a second stroke while it runs supersedes
+    it, and the result is that of the last strokes."""
+    page.check("#auto-solve")
+    try:
+        before = state(studio)["last_job"]
+        page.evaluate("() => { for (const k of ['fieldAt', 'quadsAt', 'autoSolveAt']) "
+                      "delete document.body.dataset[k]; }")
+        draw(page, "front", [[(100.0, 120.0), (150.0, 118.0)]], width=2)
+        page.wait_for_function("() => document.body.dataset.fieldAt !== undefined", timeout=WAIT_MS)
+        page.wait_for_function("() => document.body.dataset.quadsAt !== undefined", timeout=WAIT_MS)
+        field_at, quads_at, asked = page.evaluate("() => [document.body.dataset.fieldAt, document.body.dataset.quadsAt,"
+                                                  " document.body.dataset.autoSolveAt].map(Number)")
+        assert asked < field_at < quads_at
+        job = wait_job(studio, "solve", after=before)
+        assert job["state"] == "done", job
+        page.wait_for_function("() => document.body.dataset.stale === '0'", timeout=WAIT_MS)
+        # two strokes in quick succession: the first one's solve is superseded (or had not started)
+        before = state(studio)["last_job"]
+        draw(page, "front", [[(100.0, 140.0), (150.0, 138.0)]], width=2)
+        wait_saved(page)
+        draw(page, "front", [[(100.0, 100.0), (150.0, 98.0)]], width=2)
+        wait_saved(page)
+        t0 = time.time()
+        while time.time() - t0 < 120:
+            s = state(studio)
+            if s["job"] is None and not s["stale"] and s["last_job"] != before and s["last_job"]["state"] == "done":
+                break
+            time.sleep(0.3)
+        s = state(studio)
+        assert s["last_job"]["state"] == "done" and not s["stale"], s["last_job"]
+    finally:
+        page.uncheck("#auto-solve")
+    assert not page.errors
+
+
+def test_browser_studio_density_painted_on_a_view_raises_the_quads_there(page, studio):
+    """4x density painted over the upper half of the front view: the next solve's quads there
+    are smaller (more quads per area) than on the lower half, seen by the same view."""
+    from crosslift.io.polymesh import read_polygon_obj
+
+    page.click("#tool-density")
+    page.select_option("#view-density-factor", "4")
+    draw(page, "front", [[(8.0, v), (248.0, v)] for v in np.arange(8.0, 104.0, 12.0)], width=8)
+    page.wait_for_function("() => document.body.dataset.densitySaved === '1' && "
+                           "Number(document.body.dataset.density || 0) > 0", timeout=WAIT_MS)
+    page.click("#tool-pen")
+    assert state(studio)["density"] > 0
+    page.fill("#opt-quads", "150")
+    before = state(studio)["last_job"]
+    page.click("#solve")
+    job = wait_job(studio, "solve", after=before)
+    assert job["state"] == "done", job
+    V, Q = read_polygon_obj(os.path.join(studio["out"], "quads.obj"))
+    cam = np.asarray(next(v for v in state(studio)["views"] if v["name"] == "front")["camera"]["position"])
+    areas, centres = [], []
+    for f in Q:
+        P = V[list(f)]
+        c = P.mean(axis=0)
+        areas.append(0.5 * np.linalg.norm(np.cross(P[2] - P[0], P[3] - P[1])))
+        centres.append(c)
+    areas, centres = np.asarray(areas), np.asarray(centres)
+    radial = centres * [1, 0, 1]
+    side = np.linalg.norm(radial, axis=1) > 0.9
+    toward = np.einsum("ij,ij->i", radial, cam - centres) > 0.5 * np.linalg.norm(cam - centres, axis=1)
+    upper = side & toward & (centres[:, 1] > 0.4) & (centres[:, 1] < 1.3)
+    lower = side & toward & (centres[:, 1] < -0.4) & (centres[:, 1] > -1.3)
+    assert upper.sum() >= 3 and lower.sum() >= 3, (upper.sum(), lower.sum())
+    # the quad stage smooths a density over about a quad: at 150 quads on this cylinder a painted
+    # 4x gives about 1.5x the quads per area (as --density with the same painting: 0.65 of the
+    # area; 0.5 at 600 quads), clearly more than the unpainted half
+    assert np.median(areas[upper]) < 0.8 * np.median(areas[lower]), (np.median(areas[upper]), np.median(areas[lower]))
+    page.click("#density-clear")
+    page.wait_for_function("() => document.body.dataset.density === '0'", timeout=WAIT_MS)
+    assert not page.errors

@@ -38,8 +38,8 @@ from crosslift.io.fieldfiles import load_field
 from crosslift.io.images import read_image, save_png
 from crosslift.io.polymesh import read_polygon_obj, write_polygon_mesh
 from crosslift.studio.strokes import (
-    MAX_POINTS,
     DENSITY_FACTORS,
+    MAX_POINTS,
     MAX_WIDTH,
     density_image,
     empty_document,

@@ -329,11 +329,12 @@ def validate_density_document(doc, views) -> dict:
 
 def density_image(ops, shape) -> np.ndarray:
     """(H, W) float64: ``log2`` of the quad density painted on a view by ``ops`` (of
-    :func:`validate_density_document`), in order, each blended in by its coverage (0: unpainted)."""
+    :func:`validate_density_document`), in order, each setting the pixels it covers at least
+    half (0: unpainted; no anti-aliasing, so a 1x stroke over another paints it away exactly)."""
     img = np.zeros(tuple(shape))
     for op in ops:
         cov = polyline_coverage(np.asarray(op["points"], np.float64), op["width"], shape)
-        img += cov * (math.log2(op["factor"]) - img)
+        img[cov >= 0.5] = math.log2(op["factor"])
     return img
 
 
@@ -344,7 +345,8 @@ def view_density_vertices(images: dict, rasters: dict, F: np.ndarray, n_vertices
     Each face takes the mean ``log2`` density of the pixels that see it in each view, and of
     the views the one painted most (the one furthest from 1: a view that sees the face but was
     not painted there does not undo another's painting); each vertex the mean of its faces'
-    (in log space), so a painted region's rim blends over one ring of faces.
+    (in log space) that a painted view sees, so a painted region's rim blends over one ring of
+    faces and the faces no such view sees change nothing.
 
     Parameters
     ----------
@@ -356,6 +358,7 @@ def view_density_vertices(images: dict, rasters: dict, F: np.ndarray, n_vertices
     F = np.asarray(F, np.int64)
     m = len(F)
     best = np.zeros(m)
+    seen = np.zeros(m, dtype=bool)
     for name, img in images.items():
         if not np.any(img):
             continue
@@ -363,11 +366,14 @@ def view_density_vertices(images: dict, rasters: dict, F: np.ndarray, n_vertices
         ok = fid >= 0
         total = np.bincount(fid[ok], weights=img.ravel()[ok], minlength=m)
         count = np.bincount(fid[ok], minlength=m)
+        seen |= count > 0
         mean = total / np.maximum(count, 1)
         take = np.abs(mean) > np.abs(best)
         best[take] = mean[take]
     if not np.any(best):
         return None
-    total = np.bincount(F.ravel(), weights=np.repeat(best, 3), minlength=n_vertices)
-    count = np.bincount(F.ravel(), minlength=n_vertices)
+    # a face no painted view sees says nothing: its vertices take their seen faces' value
+    w = np.repeat(seen.astype(np.float64), 3)
+    total = np.bincount(F.ravel(), weights=np.repeat(best, 3) * w, minlength=n_vertices)
+    count = np.bincount(F.ravel(), weights=w, minlength=n_vertices)
     return np.exp2(total / np.maximum(count, 1))

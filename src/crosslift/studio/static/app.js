@@ -169,6 +169,7 @@ async function showPreview(ev) {
     try {
       await loadScene(true);
       document.body.dataset.quadsPreview = String(Number(document.body.dataset.quadsPreview || 0) + 1);
+      document.body.dataset.quadsAt = String(performance.now());
     } catch (e) { /* the solve ended meanwhile: its result follows */ }
     setStatus(`quads ready in ${(ev.seconds || 0).toFixed(1)} s; pictures and report …`);
     return;
@@ -181,6 +182,7 @@ async function showPreview(ev) {
   }
   document.body.dataset.preview = "1";
   document.body.dataset.previews = String(Number(document.body.dataset.previews || 0) + 1);
+  if (ev.stage === "field") document.body.dataset.fieldAt = String(performance.now());
   setStatus(`field ready in ${(ev.seconds || 0).toFixed(1)} s (shown on the views and in 3D); quads …`);
 }
 
@@ -585,6 +587,7 @@ async function solve() {
 async function autoSolve() {
   if (app.state.job && app.state.job.kind !== "solve") return;
   try {
+    document.body.dataset.autoSolveAt = String(performance.now());
     await api("POST", "/api/solve", { options: solveOptions(), supersede: true });
     document.body.dataset.autoSolves = String(Number(document.body.dataset.autoSolves || 0) + 1);
   } catch (e) {
