@@ -69,13 +69,19 @@ def write_field(out_dir, mesh, fr, n: int = 4, sharp=None, picture: bool = True,
     return paths
 
 
-def write_view_outputs(out_dir, mesh, stages: dict, fr, n: int = 4) -> list[dict]:
-    """Per guidance image: the guidance image, the kept directions and the per-view field."""
+def write_view_outputs(out_dir, mesh, stages: dict, fr, n: int = 4, cache: dict | None = None,
+                       keys: list | None = None) -> list[dict]:
+    """Per guidance image: the guidance image, the kept directions and the per-view field.
+
+    ``cache`` (a dict kept across runs) with ``keys`` (one per guidance image, a digest of what
+    its pictures are drawn from: :meth:`crosslift.pipeline.guided.FieldMemo.image_key`) keeps
+    the pictures of the images whose key is there instead of drawing them again."""
 
     os.makedirs(out_dir, exist_ok=True)
     render, guidance, dirs = stages["render"], stages["guidance"], stages["directions"]
     counts: dict = {}
     rows = []
+    fresh: dict = {}
     for k, (img, v) in enumerate(zip(guidance.images, guidance.view)):
         view = render.views[v]
         s = counts.get(v, 0)
@@ -84,13 +90,24 @@ def write_view_outputs(out_dir, mesh, stages: dict, fr, n: int = 4) -> list[dict
         row = {"view": view.name, "guidance": os.path.join(out_dir, f"{tag}_guidance.png"),
                "directions": os.path.join(out_dir, f"{tag}_directions.png")}
         save_png(row["guidance"], img)
-        d = dirs[k]
-        save_png(row["directions"], direction_overlay(img, d.mask, d.directions))
-        if fr.view_fields:
-            vf = fr.view_fields[k]
+        key = None if cache is None or keys is None else (keys[k], v, bool(fr.view_fields))
+        pictures = cache.get(key) if key is not None and cache is not None else None
+        if pictures is None:
+            d = dirs[k]
+            pictures = (direction_overlay(img, d.mask, d.directions), None)
+            if fr.view_fields:
+                vf = fr.view_fields[k]
+                pictures = (pictures[0], view_field_picture(mesh.V, mesh.F, vf.field, vf.defined, view.raster, n=n))
+        save_png(row["directions"], pictures[0])
+        if pictures[1] is not None:
             row["field"] = os.path.join(out_dir, f"{tag}_field.png")
-            save_png(row["field"], view_field_picture(mesh.V, mesh.F, vf.field, vf.defined, view.raster, n=n))
+            save_png(row["field"], pictures[1])
+        if key is not None and cache is not None:
+            fresh[key] = pictures
         rows.append(row)
+    if cache is not None:
+        cache.clear()
+        cache.update(fresh)  # only this run's: the cache stays as small as one run's pictures
     return rows
 
 

@@ -92,6 +92,7 @@ def test_resolve_after_one_view_changed_matches_a_fresh_solve(drawn):
     assert not np.allclose(before.power, fresh.power, atol=1e-3)  # the stroke did change the field
 
 
+@pytest.mark.slow  # two solves with quads and pictures: 10 to 20 s on a loaded 2-core machine
 def test_solve_job_announces_the_field_before_the_quads(drawn, tmp_path):
     """The studio's solve: the field event (field.npz in staging) comes before the quads
     event, which comes before any picture; the next solve reuses the per-view results."""

@@ -165,12 +165,15 @@ def staging_folder(out: str) -> str:
 class Reuse:
     """What this worker's solves hand on to the next one (the worker lives across jobs): the
     field stages' :class:`crosslift.pipeline.guided.FieldMemo` (solver, factorizations, the
-    per-view results of every guidance image) and the edge length the count calibration
-    settled on, per mesh and quad options."""
+    per-view results of every guidance image), the per-view pictures of the last solve, and
+    the edge length the count calibration settled on and the stiffness the map's rounding
+    ended with, per mesh and quad options."""
 
     def __init__(self) -> None:
         self.memo = FieldMemo()
         self.edge: dict = {}
+        self.stiffness: dict = {}  # the last map's per-face stiffness (quad.seamless.parameterize)
+        self.view_pictures: dict = {}  # the last solve's per-view pictures by image key (outputs.write_view_outputs)
 
     @staticmethod
     def quad_key(spec: dict) -> str:
@@ -194,8 +197,12 @@ def field_preview(out_dir: str, result, opts, queue, progress) -> None:
     if result.stages.get("guidance") is not None:
         # the per-view pictures now (the hatching on the views); the other pictures after the quads
         with progress.stage("per-view pictures"):
+            # the views whose guidance did not change: their pictures of the last solve
+            g, render = result.stages["guidance"], result.stages["render"]
+            keys = [(REUSE.memo.key, REUSE.memo.image_key(img, render.views[v].raster))
+                    for img, v in zip(g.images, g.view)]
             result.paths["views"] = write_view_outputs(os.path.join(out_dir, "views"), result.mesh, result.stages,
-                                                       result.field, opts.n)
+                                                       result.field, opts.n, REUSE.view_pictures, keys)
         queue.put({"event": "views"})
 
 
@@ -212,7 +219,7 @@ def solve_job(spec: dict, progress) -> dict:
     known = prior_option_names(prior) if isinstance(prior, str) else None
     write_toml(os.path.join(stage, "config.toml"), spec["config"], known_items=known)
     key = Reuse.quad_key(spec)
-    stages = {"memo": REUSE.memo, "first_h": REUSE.edge.get(key)}
+    stages = {"memo": REUSE.memo, "first_h": REUSE.edge.get(key), "stiffness": REUSE.stiffness.get(key)}
     queue = getattr(progress, "queue", None)
 
     def notify(what, result):
@@ -235,7 +242,8 @@ def solve_job(spec: dict, progress) -> dict:
             raise
         error = str(exc)
     if res.parameterization is not None and getattr(res.parameterization, "h", None):
-        REUSE.edge[key] = float(res.parameterization.h)
+        REUSE.edge = {key: float(res.parameterization.h)}
+        REUSE.stiffness = {key: res.parameterization.stiffness}
     d = res.field.diagnostics
     return {"ok": error is None and all(ok for ok, _ in res.status), "error": error,
             "status": [[bool(ok), str(t)] for ok, t in res.status], "metrics": res.metrics,

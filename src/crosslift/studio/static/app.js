@@ -977,6 +977,9 @@ function bindToolbar() {
   $("tool-pen").addEventListener("click", () => setTool("pen"));
   $("tool-erase").addEventListener("click", () => setTool("erase"));
   $("tool-density").addEventListener("click", () => setTool("density"));
+  // "solve as I draw" is remembered by the browser (on unless turned off)
+  $("auto-solve").checked = localStorage.getItem("crosslift-auto-solve") !== "0";
+  $("auto-solve").addEventListener("change", (e) => localStorage.setItem("crosslift-auto-solve", e.target.checked ? "1" : "0"));
   $("width").addEventListener("input", (e) => { app.width = Number(e.target.value); $("width-out").textContent = e.target.value; });
   $("undo").addEventListener("click", undo);
   $("redo").addEventListener("click", redoOne);
