@@ -110,8 +110,10 @@ def solve(st: Studio, label: str, t0: float | None = None, supersede: bool = Fal
             first.setdefault(e.get("stage"), t - t0)
     if end["state"] != "done":
         raise SystemExit(f"{label}: the solve {end['state']}: {end.get('message') or end.get('error')}")
+    met = end.get("metrics") or {}
     return {"label": label, "preview": first.get("field"), "views": first.get("views"), "quads": first.get("quads"),
-            "total": t_end - t0, "timings": end.get("timings") or {}}
+            "total": t_end - t0, "timings": end.get("timings") or {}, "faces": met.get("faces"),
+            "sj": met.get("sj_mean")}
 
 
 def table(rows, strokes_s):
@@ -136,6 +138,8 @@ def table(rows, strokes_s):
             print(f"{name:28s}{'':16s}{rows[1][key] / rows[0][key]:16.2f}")
     print(f"re-solves, stroke to quads (s): {', '.join(f'{t:.2f}' for t in rows[1]['all'])} (the median shown)")
     print(f"re-solves, stroke to field preview (s): {', '.join(f'{t:.2f}' for t in rows[1]['all_preview'])}")
+    print(f"quads (mean SJ): first {rows[0]['faces']} ({rows[0]['sj'] or 0:.4f}); re-solves "
+          + ", ".join(f"{f} ({s or 0:.4f})" for f, s in rows[1]["all_quality"]))
     print(f"\nstrokes stored and rasterized: {', '.join(f'{s:.2f} s' for s in strokes_s)}")
 
 
@@ -178,6 +182,7 @@ def main(argv=None):
             rows.append(sorted(again, key=lambda r: r["quads"] or r["total"])[len(again) // 2])
             rows[-1]["all"] = [r["quads"] or r["total"] for r in again]
             rows[-1]["all_preview"] = [r["preview"] or 0.0 for r in again]
+            rows[-1]["all_quality"] = [(r["faces"], r["sj"]) for r in again]
         finally:
             st.stop()
     table(rows, strokes_s)

@@ -79,8 +79,8 @@ def run(mesh_or_path, prior="geometry", out_dir=None, progress: Progress | None 
     stages : dict, optional
         What the stages start from: a ``memo`` (:class:`crosslift.pipeline.guided.FieldMemo`)
         that a re-solve with other guidance reuses, ``enclosed`` faces, ``first_h`` (the count
-        calibration's first edge length) and ``stiffness`` (the map's rounding starts from it),
-        both of :class:`crosslift.pipeline.mapping.MapInputs`; it receives the stages' results.
+        calibration's first edge length, :class:`crosslift.pipeline.mapping.MapInputs`); it
+        receives the stages' results.
     notify : callable, optional
         ``notify(what, result)`` with ``"field"`` once the field is solved (before its files)
         and ``"quads"`` once the quad mesh and metrics are written (before the pictures).
@@ -336,8 +336,7 @@ def quad_stage(result: Result, job: RunJob, progress: Progress):
     it has an output folder)."""
     result.parameterization, result.quads, met = quad_stages(result.mesh, result.field, progress, job.quad,
                                                              plane=job.plane, ahead=job.ahead,
-                                                             first_h=result.stages.get("first_h"),
-                                                             stiffness=result.stages.get("stiffness"))
+                                                             first_h=result.stages.get("first_h"))
     result.metrics = met.to_dict()
     ok = quads_ok(result.quads) and met.is_pure_quad and met.is_manifold
     result.metrics["holes"] = bool(getattr(result.quads, "has_holes", False))

@@ -73,10 +73,6 @@ class MapInputs:
         The first edge length the count calibration tries (``--quads``), where a solve of the
         same mesh and count before settled on it (the studio's re-solve): a field that changed
         a little lands within the tolerance at once, where ``sqrt(A / N)`` needs a rerun.
-    stiffness : (m,) float64 or None
-        The per-face stiffness the map's rounding starts from (``param.stiffness`` of the last
-        map of this mesh: :func:`crosslift.quad.seamless.parameterize`); one of another face
-        count (a working mesh, a part) is not used.
     """
 
     feature_edges: np.ndarray | None = None
@@ -85,7 +81,6 @@ class MapInputs:
     ahead: Ahead | None = None
     h: float | None = None
     first_h: float | None = None
-    stiffness: np.ndarray | None = None
 
 
 @dataclass
@@ -239,8 +234,7 @@ def mesh_quads(V, F, power, progress: Progress | None = None, options: QuadOptio
                 wm = None
     if wm is None:
         kw = map_options(opts, inputs.h, inputs.feature_edges, density)
-        return param_and_extract(V, F, power, progress, deadline, kw, opts, adapt, inputs.first_h,
-                                 inputs.stiffness)
+        return param_and_extract(V, F, power, progress, deadline, kw, opts, adapt, inputs.first_h)
     if inputs.feature_edges is not None and len(inputs.feature_edges):
         # vertex pairs of the input: the simplified mesh has other vertices
         progress.message("the sharp edges are not held as quad edges on the working mesh (--working-mesh off does)")
@@ -249,8 +243,7 @@ def mesh_quads(V, F, power, progress: Progress | None = None, options: QuadOptio
         _, wf, _ = closest.closest_faces(wm.V[wm.F].mean(axis=1))
         density = density[wf]
     kw = map_options(opts, h, None, density)
-    param, q = param_and_extract(wm.V, wm.F, power, progress, deadline, kw, opts, adapt, inputs.first_h,
-                                 inputs.stiffness)
+    param, q = param_and_extract(wm.V, wm.F, power, progress, deadline, kw, opts, adapt, inputs.first_h)
     param.diagnostics["working_mesh"] = {"faces": int(len(wm.F)), "vertices": int(len(wm.V)),
                                          "method": wm.method, "triangles_per_quad": tpq,
                                          "input_faces": int(len(F)), "rejected": list(wm.tried),
@@ -365,14 +358,12 @@ def use_working_mesh(n_faces: int, target: int, working_mesh: str, progress: Pro
 
 
 def param_and_extract(V, F, power, progress: Progress, deadline, kw: dict, opts: QuadOptions, adapt: bool = False,
-                      first_h: float | None = None, stiffness=None):
+                      first_h: float | None = None):
     """The map (``kw``: :func:`map_options`) and its quads; with a count asked for
     (``opts.quads``), calibrated to it (:func:`crosslift.quad.count.quads_for_count`), from
-    ``first_h`` when given, the rounding from ``stiffness`` (:class:`MapInputs`)."""
+    ``first_h`` when given (:class:`MapInputs`)."""
     if adapt:
         kw = dict(kw, adapt_field=True)
-    if stiffness is not None and len(stiffness) == len(F):
-        kw = dict(kw, stiffness=stiffness)
     if opts.quads is not None:
         sized = {k: v for k, v in kw.items() if k not in ("scale", "target_quads", "h")}
         with progress.stage("parameterization and extraction") as st:

@@ -175,19 +175,16 @@ ROUNDING_STOP_SHARE = 5e-4
 
 
 def round_and_stiffen(system, f0, f1, stiffening_iterations, deadline, rounding_passes=3,
-                      stop_share: float = ROUNDING_STOP_SHARE, weights: np.ndarray | None = None):
+                      stop_share: float = ROUNDING_STOP_SHARE):
     """Greedy rounding followed by stiffened solves of the continuous unknowns.
 
     Up to ``rounding_passes`` rounding passes of ``stiffening_iterations`` stiffened solves each
     (the stiffened weights carry over to the next pass), stopping at the first map with at most
-    ``stop_share`` of its triangles flipped (0: none). ``weights`` (per face, default 1) are the
-    stiffness to start from: a map of a field that changed a little since the last one, on the
-    same mesh, starts from that one's final stiffness (where it folded, it likely folds again).
-    Returns ``(uv, flipped, passes, weights)``: the map with the fewest flipped triangles (per
-    cut-mesh vertex), its flipped faces, the number of solves and the final stiffness.
+    ``stop_share`` of its triangles flipped (0: none). Returns ``(uv, flipped, passes)``: the
+    map with the fewest flipped triangles (per cut-mesh vertex), its flipped faces and the
+    number of solves.
     """
-    weights = np.ones(system.n_faces) if weights is None or len(weights) != system.n_faces else \
-        np.asarray(weights, np.float64).copy()
+    weights = np.ones(system.n_faces)
     flipped = np.zeros(system.n_faces, dtype=bool)
     best = None
     passes = 0
@@ -216,4 +213,4 @@ def round_and_stiffen(system, f0, f1, stiffening_iterations, deadline, rounding_
         if flipped.sum() <= stop_share * system.n_faces:
             break
     assert best is not None  # the loop above runs at least once
-    return best[0], best[1], passes, weights
+    return best[0], best[1], passes

@@ -120,9 +120,6 @@ class Parameterization:
     timings : dict
         Seconds per stage.
     diagnostics : dict
-    stiffness : (m,) float64 or None
-        The rounding's final per-face stiffness (:func:`crosslift.quad.rounding.round_and_stiffen`),
-        for a re-solve to start from.
     """
 
     V: np.ndarray
@@ -143,7 +140,6 @@ class Parameterization:
     feature_edges: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     timings: dict = field(default_factory=dict)
     diagnostics: dict = field(default_factory=dict)
-    stiffness: np.ndarray | None = None  # the rounding's final per-face stiffness (parameterize)
 
     @property
     def uv_complex(self) -> np.ndarray:
@@ -539,7 +535,7 @@ def parameterize(V: np.ndarray, F: np.ndarray, power_field: np.ndarray, scale: f
                  deadline: Deadline | None = None, feature_edges: np.ndarray | None = None,
                  density: np.ndarray | None = None, adapt_field: bool = False,
                  rounding_stop_share: float = ROUNDING_STOP_SHARE,
-                 size_uniformity: float = SIZE_UNIFORMITY, stiffness: np.ndarray | None = None) -> Parameterization:
+                 size_uniformity: float = SIZE_UNIFORMITY) -> Parameterization:
     """Seamless integer-grid map of a cross field (MIQ, Bommes et al. 2009; CrossLift Sec. 4.1).
 
     Any genus, several components and boundaries. The steps: the field prepared at the scale of
@@ -614,10 +610,6 @@ def parameterize(V: np.ndarray, F: np.ndarray, power_field: np.ndarray, scale: f
         (benchmarks/README.md, "Adaptive size and painted density"). ``crosslift run``
         uses it for painted densities, not for ``--adaptive`` alone (whose correlation of quad
         area and curvature it did not raise).
-    stiffness : (m,) float64, optional
-        The per-face stiffness the rounding starts from (default 1 everywhere): a re-solve after
-        a small change of the field passes the last map's ``param.stiffness`` (the studio), so
-        that the faces that folded then weigh more at once.
 
     Returns
     -------
@@ -669,12 +661,11 @@ def parameterize(V: np.ndarray, F: np.ndarray, power_field: np.ndarray, scale: f
 
     system, info = build_seamless_system(V, F, topo, loc, comb, cm, sing, h, collapse_radius,
                                          curl_reduction, deadline, features, density, curl_rho, size_uniformity)
-    uvc, flipped, passes, stiffness = round_and_stiffen(system, f0, f1, stiffening_iterations, deadline,
-                                                        stop_share=rounding_stop_share, weights=stiffness)
+    uvc, flipped, passes = round_and_stiffen(system, f0, f1, stiffening_iterations, deadline,
+                                             stop_share=rounding_stop_share)
     info.update(field_dipoles_removed=n_dipoles, h=h, stiffening_passes=passes)
     param = seamless_map(V, F, topo, loc, comb, sing, cm, uvc, flipped, info, deadline.timings)
     param.feature_edges = features
-    param.stiffness = stiffness
     param.diagnostics["feature_edges"] = int(len(features))
     return param
 

@@ -166,13 +166,11 @@ class Reuse:
     """What this worker's solves hand on to the next one (the worker lives across jobs): the
     field stages' :class:`crosslift.pipeline.guided.FieldMemo` (solver, factorizations, the
     per-view results of every guidance image), the per-view pictures of the last solve, and
-    the edge length the count calibration settled on and the stiffness the map's rounding
-    ended with, per mesh and quad options."""
+    the edge length the count calibration settled on, per mesh and quad options."""
 
     def __init__(self) -> None:
         self.memo = FieldMemo()
         self.edge: dict = {}
-        self.stiffness: dict = {}  # the last map's per-face stiffness (quad.seamless.parameterize)
         self.view_pictures: dict = {}  # the last solve's per-view pictures by image key (outputs.write_view_outputs)
 
     @staticmethod
@@ -219,7 +217,7 @@ def solve_job(spec: dict, progress) -> dict:
     known = prior_option_names(prior) if isinstance(prior, str) else None
     write_toml(os.path.join(stage, "config.toml"), spec["config"], known_items=known)
     key = Reuse.quad_key(spec)
-    stages = {"memo": REUSE.memo, "first_h": REUSE.edge.get(key), "stiffness": REUSE.stiffness.get(key)}
+    stages = {"memo": REUSE.memo, "first_h": REUSE.edge.get(key)}
     queue = getattr(progress, "queue", None)
 
     def notify(what, result):
@@ -241,9 +239,11 @@ def solve_job(spec: dict, progress) -> dict:
         if res is None:
             raise
         error = str(exc)
-    if res.parameterization is not None and getattr(res.parameterization, "h", None):
-        REUSE.edge = {key: float(res.parameterization.h)}
-        REUSE.stiffness = {key: res.parameterization.stiffness}
+    count = (res.parameterization.diagnostics.get("count") or {}) if res.parameterization is not None else {}
+    if count.get("asked") and count.get("got") and getattr(res.parameterization, "h", None):
+        # the next solve's first try: this edge length corrected by this count's error (the step a
+        # rerun would take), so that a small drift of the field does not add up over the solves
+        REUSE.edge = {key: float(res.parameterization.h) * float(np.sqrt(count["got"] / count["asked"]))}
     d = res.field.diagnostics
     return {"ok": error is None and all(ok for ok, _ in res.status), "error": error,
             "status": [[bool(ok), str(t)] for ok, t in res.status], "metrics": res.metrics,
