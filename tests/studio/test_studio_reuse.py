@@ -171,3 +171,28 @@ def test_view_density_document_refused_with_the_reason(bad, message):
 
     with pytest.raises(InputError, match=message):
         validate_density_document(bad, ["front", "back"])
+
+
+def test_working_mesh_kept_for_the_next_map_of_the_same_surface(drawn, monkeypatch):
+    """A working mesh made once (MapInputs.working_cache) serves the next map of the same
+    surface and size without simplifying again; another surface gets its own."""
+    import crosslift.pipeline.mapping as mapping
+    from crosslift.field.power_field import smoothest_field
+    from crosslift.pipeline.options import QuadOptions
+
+    made = []
+    real = mapping.simplify_mesh
+    monkeypatch.setattr(mapping, "simplify_mesh", lambda *a, **k: made.append(1) or real(*a, **k))
+    mesh = load_mesh(cylinder_obj(drawn["out"] / "fine.obj", sections=64, rings=24))  # 3.2k triangles
+    power = smoothest_field(mesh.V, mesh.F).field
+    opts = QuadOptions(quads=40, working_mesh="on")
+    cache: dict = {}
+    p1, q1 = mapping.mesh_quads(mesh.V, mesh.F, power, options=opts, inputs=mapping.MapInputs(working_cache=cache))
+    assert len(made) == 1 and len(cache) == 1
+    p2, q2 = mapping.mesh_quads(mesh.V, mesh.F, power, options=opts, inputs=mapping.MapInputs(working_cache=cache))
+    assert len(made) == 1  # not simplified again
+    assert p1.diagnostics["working_mesh"]["faces"] == p2.diagnostics["working_mesh"]["faces"] < len(mesh.F)
+    assert np.array_equal(q1.Vq, q2.Vq) and [list(f) for f in q1.Q] == [list(f) for f in q2.Q]
+    V2 = mesh.V * 1.01
+    mapping.mesh_quads(V2, mesh.F, power, options=opts, inputs=mapping.MapInputs(working_cache=cache))
+    assert len(made) == 2 and len(cache) == 1  # another surface: made, and the only one kept

@@ -79,7 +79,8 @@ def run(mesh_or_path, prior="geometry", out_dir=None, progress: Progress | None 
     stages : dict, optional
         What the stages start from: a ``memo`` (:class:`crosslift.pipeline.guided.FieldMemo`)
         that a re-solve with other guidance reuses, ``enclosed`` faces, ``first_h`` (the count
-        calibration's first edge length, :class:`crosslift.pipeline.mapping.MapInputs`); it
+        calibration's first edge length) and ``working_cache`` (a dict that keeps the working
+        mesh for the next run), both of :class:`crosslift.pipeline.mapping.MapInputs`; it
         receives the stages' results.
     notify : callable, optional
         ``notify(what, result)`` with ``"field"`` once the field is solved (before its files)
@@ -124,7 +125,8 @@ def run(mesh_or_path, prior="geometry", out_dir=None, progress: Progress | None 
         check_quad_size(mesh, qopts)
     plane = resolve_plane(mesh, qopts.symmetry, qopts.symmetry_tolerance, progress)
     # 5. the working mesh of a large input, simplified in a second process during the field
-    ahead = working_mesh_ahead(mesh, qopts, mirrored=plane is not None) if quad else None
+    ahead = (working_mesh_ahead(mesh, qopts, mirrored=plane is not None,
+                                cache=(stages or {}).get("working_cache")) if quad else None)
     job = RunJob(prior, fopts, qopts, plane, ahead, out_dir, picture_resolution, quads_name, notify,
                  late_pictures)
     try:
@@ -336,7 +338,8 @@ def quad_stage(result: Result, job: RunJob, progress: Progress):
     it has an output folder)."""
     result.parameterization, result.quads, met = quad_stages(result.mesh, result.field, progress, job.quad,
                                                              plane=job.plane, ahead=job.ahead,
-                                                             first_h=result.stages.get("first_h"))
+                                                             first_h=result.stages.get("first_h"),
+                                                             working_cache=result.stages.get("working_cache"))
     result.metrics = met.to_dict()
     ok = quads_ok(result.quads) and met.is_pure_quad and met.is_manifold
     result.metrics["holes"] = bool(getattr(result.quads, "has_holes", False))

@@ -3,6 +3,7 @@ count asked for calibrated, and the components smaller than a quad."""
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -33,7 +34,7 @@ from crosslift.quad.working_mesh import (
 )
 
 __all__ = ["MapInputs", "MapPart", "map_part", "FAR_BELOW_QUAD", "mesh_quads",
-           "small_components_stage", "working_mesh_ahead", "working_key",
+           "small_components_stage", "working_mesh_ahead", "working_key", "working_cache_key",
            "wants_working_mesh", "AUTO_WORKING_RATIO", "AUTO_WORKING_MIN", "WORKING_EXTRA_SINGULARITIES"]
 
 # the working mesh is made when the input has more than this many times its triangles and more
@@ -73,6 +74,9 @@ class MapInputs:
         The first edge length the count calibration tries (``--quads``), where a solve of the
         same mesh and count before settled on it (the studio's re-solve): a field that changed
         a little lands within the tolerance at once, where ``sqrt(A / N)`` needs a rerun.
+    working_cache : dict or None
+        Keeps the working mesh made (by :func:`working_cache_key`) for the next run of the same
+        mesh and size (the studio's re-solve: the simplification depends on the surface only).
     """
 
     feature_edges: np.ndarray | None = None
@@ -81,6 +85,7 @@ class MapInputs:
     ahead: Ahead | None = None
     h: float | None = None
     first_h: float | None = None
+    working_cache: dict | None = None
 
 
 @dataclass
@@ -228,7 +233,8 @@ def mesh_quads(V, F, power, progress: Progress | None = None, options: QuadOptio
             closest = ClosestPoints(V, F)
             try:
                 wm, power, tpq, st["info"] = working_mesh_and_field(V, F, power, target, tpq, ahead, closest,
-                                                                    progress, inputs.field_singularities)
+                                                                    progress, inputs.field_singularities,
+                                                                    inputs.working_cache)
             except CrossLiftError as exc:
                 progress.message(f"no working mesh ({exc}); parameterizing the input")
                 wm = None
@@ -255,7 +261,7 @@ def mesh_quads(V, F, power, progress: Progress | None = None, options: QuadOptio
 
 
 def working_mesh_and_field(V, F, power, target: int, tpq: float, ahead: Ahead | None, closest, progress: Progress,
-                           field_singularities: int | None = None):
+                           field_singularities: int | None = None, cache: dict | None = None):
     """``(working mesh, its field, triangles per quad, stage note)``.
 
     The field carried to the working mesh must keep its singularities. On a smooth scan it
@@ -265,7 +271,16 @@ def working_mesh_and_field(V, F, power, target: int, tpq: float, ahead: Ahead | 
     than ``WORKING_EXTRA_SINGULARITIES`` of them (at least 8) is made once more with twice the
     triangles, when the input has them.
     """
-    wm, alongside = ahead_or_here(ahead, V, F, target, closest, progress)
+    key = working_cache_key(V, F, target) if cache is not None else None
+    if key is not None and key in cache:
+        wm, alongside = cache[key], ", kept from the last run"
+        if ahead is not None:
+            ahead.cancel()
+    else:
+        wm, alongside = ahead_or_here(ahead, V, F, target, closest, progress)
+        if key is not None:
+            cache.clear()  # one mesh at a time
+            cache[key] = wm
     wpower = transfer_field(V, F, power, wm.V, wm.F, closest_input=closest)
     n_in = int(np.sum(vertex_indices(V, F, power) != 0)) if field_singularities is None else int(field_singularities)
     n_w = int(np.sum(vertex_indices(wm.V, wm.F, wpower) != 0))
@@ -283,13 +298,22 @@ def working_mesh_and_field(V, F, power, target: int, tpq: float, ahead: Ahead | 
                             f"singularities {n_in} on the input, {n_w} on it)"
 
 
+def working_cache_key(V, F, target: int) -> tuple:
+    """The key of a working mesh in :attr:`MapInputs.working_cache`: a digest of the surface and
+    the triangles asked for."""
+    h = hashlib.sha1(np.ascontiguousarray(V, dtype=np.float64).tobytes())
+    h.update(np.ascontiguousarray(F, dtype=np.int64).tobytes())
+    return (h.hexdigest(), int(target))
+
+
 def working_key(V, F, target: int) -> tuple:
     """What a working mesh made ahead was made for (the mirrored half of ``--symmetry`` or a
     small component has other counts)."""
     return (len(V), len(F), int(target))
 
 
-def working_mesh_ahead(mesh: Mesh, options: QuadOptions | dict, mirrored: bool = False) -> Ahead | None:
+def working_mesh_ahead(mesh: Mesh, options: QuadOptions | dict, mirrored: bool = False,
+                       cache: dict | None = None) -> Ahead | None:
     """Start simplifying ``mesh`` to its working mesh in a second process
     (:mod:`crosslift.background`) when the quad stage will use one, so that it is made while
     the field is computed; None when it will not (a small input, ``--working-mesh off``, a
@@ -302,6 +326,8 @@ def working_mesh_ahead(mesh: Mesh, options: QuadOptions | dict, mirrored: bool =
     _, target, _ = working_target(mesh.V, mesh.F, opts)
     if not wants_working_mesh(len(mesh.F), target, opts.working_mesh):
         return None
+    if cache is not None and working_cache_key(mesh.V, mesh.F, target) in cache:
+        return None  # kept from the last run (MapInputs.working_cache)
     return Ahead(simplify_mesh, mesh.V, mesh.F, target, key=working_key(mesh.V, mesh.F, target))
 
 

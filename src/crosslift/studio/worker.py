@@ -165,12 +165,14 @@ def staging_folder(out: str) -> str:
 class Reuse:
     """What this worker's solves hand on to the next one (the worker lives across jobs): the
     field stages' :class:`crosslift.pipeline.guided.FieldMemo` (solver, factorizations, the
-    per-view results of every guidance image), the per-view pictures of the last solve, and
-    the edge length the count calibration settled on, per mesh and quad options."""
+    per-view results of every guidance image), the per-view pictures of the last solve, the
+    working mesh of a large input, and the edge length the count calibration settled on, per
+    mesh and quad options."""
 
     def __init__(self) -> None:
         self.memo = FieldMemo()
         self.edge: dict = {}
+        self.working: dict = {}  # the working mesh of a large input (pipeline.mapping.MapInputs.working_cache)
         self.view_pictures: dict = {}  # the last solve's per-view pictures by image key (outputs.write_view_outputs)
 
     @staticmethod
@@ -217,7 +219,7 @@ def solve_job(spec: dict, progress) -> dict:
     known = prior_option_names(prior) if isinstance(prior, str) else None
     write_toml(os.path.join(stage, "config.toml"), spec["config"], known_items=known)
     key = Reuse.quad_key(spec)
-    stages = {"memo": REUSE.memo, "first_h": REUSE.edge.get(key)}
+    stages = {"memo": REUSE.memo, "first_h": REUSE.edge.get(key), "working_cache": REUSE.working}
     queue = getattr(progress, "queue", None)
 
     def notify(what, result):
