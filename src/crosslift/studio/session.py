@@ -366,6 +366,7 @@ class Session:
             if ev.get("event") in ("field", "views", "quads"):
                 # the worker's files in staging so far: the field (before the quads), then the quads
                 # (before their pictures)
+                job["quads_ready"] = job.get("quads_ready") or ev["event"] == "quads"
                 self.emit(self.preview(ev["event"]))
                 continue
             self.emit(dict(ev, kind=job["kind"]))
@@ -379,6 +380,12 @@ class Session:
         with self.lock:
             if job["cancelled"]:
                 state, final = "cancelled", {"message": "cancelled; the last result is kept"}
+            elif job.get("superseded") and final is not None and final.get("event") == "error" \
+                    and job.get("quads_ready"):
+                # stopped while making its pictures: its quads, field and metrics are whole (the
+                # page shows them already) and are the result, without pictures and report
+                state, final = "done", {"message": "superseded after its quads: no pictures or report",
+                                        "pictures": False}
             elif job.get("superseded") and (final is None or final.get("event") == "error"):
                 state, final = "superseded", {"message": "superseded by newer strokes"}
             elif final is None:

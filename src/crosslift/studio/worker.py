@@ -136,11 +136,14 @@ def number(x, what: str) -> float:
 
 def result_files(folder: str) -> list:
     """The files a solve wrote under ``folder`` (relative, with '/'), without the guidance
-    images (the session's own: the strokes are rasterized into ``OUT/views``)."""
+    images (the session's own: the strokes are rasterized into ``OUT/views``) and without the
+    temporary files of writes cut short."""
     out = []
     for d, _, names in os.walk(folder):
         for n in names:
             rel = os.path.relpath(os.path.join(d, n), folder).replace(os.sep, "/")
+            if n.startswith(".") and n.endswith(".tmp"):
+                continue  # a file being written when the solve was stopped (crosslift.io.atomic)
             if not (rel.startswith("views/") and rel.endswith("_guidance.png")):
                 out.append(rel)
     return sorted(out)
