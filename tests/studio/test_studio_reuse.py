@@ -26,7 +26,7 @@ from crosslift.studio.strokes import (
 )
 from crosslift.studio.worker import prepare_views
 
-RES = 96
+RES = 64
 
 
 @pytest.fixture(scope="module")
