@@ -11,6 +11,12 @@ strokes are rasterized by the session's own thread, never under its lock nor on 
 A solve writes into ``OUT/studio/staging``; only a finished one is swapped into ``OUT``
 (:func:`promote`), so a cancelled or failed solve leaves the last good result whole (a failed
 one's files are kept in ``OUT/studio/failed`` to look at).
+
+The worker keeps what a re-solve reuses (:class:`crosslift.studio.worker.Reuse`) and announces
+the field and then the quads before its pictures (``preview`` events). A solve asked to
+``supersede`` (the page's "solve as I draw") stops a running solve of older strokes by SIGINT
+(the worker reports it superseded and stays warm) and starts when it has ended; one stopped
+while making its pictures keeps its quads as the result.
 """
 
 from __future__ import annotations

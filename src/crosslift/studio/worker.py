@@ -10,7 +10,6 @@ as dicts and, last, one ``{"event": "result", ...}`` or ``{"event": "error", "me
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import hashlib
 import math
@@ -351,12 +350,17 @@ class WarmWorker:
         self.served += 1
         self.jobs.put((kind, spec))
 
-    def interrupt(self) -> None:
+    def interrupt(self) -> bool:
         """Stop the running job at once (SIGINT: a KeyboardInterrupt in the worker, which
-        reports the job superseded and waits for the next one, keeping what it reuses)."""
-        if self.proc.is_alive() and self.proc.pid is not None:
-            with contextlib.suppress(ProcessLookupError):
-                os.kill(self.proc.pid, signal.SIGINT)
+        reports the job superseded and waits for the next one, keeping what it reuses).
+        Returns whether the signal was sent (where it cannot be, the job runs to its end)."""
+        if not self.proc.is_alive() or self.proc.pid is None:
+            return False
+        try:
+            os.kill(self.proc.pid, signal.SIGINT)
+        except (OSError, ValueError):  # gone meanwhile, or no SIGINT to another process here
+            return False
+        return True
 
     def reusable(self) -> bool:
         return self.alive() and self.served < MAX_JOBS
