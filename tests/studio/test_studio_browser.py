@@ -77,6 +77,12 @@ def wait_job(studio, kind: str, timeout: float = 90.0, after: dict | None = None
     raise AssertionError(f"the {kind} job did not finish in {timeout} s")
 
 
+def frames(page, n: int = 3):
+    """Until the page has drawn ``n`` more animation frames (the 3D viewer renders in them)."""
+    page.evaluate("(n) => new Promise((done) => { const step = (k) => k ? requestAnimationFrame(() => step(k - 1))"
+                  " : done(); step(n); })", n)
+
+
 def wait_saved(page):
     """Until the page's pending save reached the server."""
     page.wait_for_function("() => document.body.dataset.dirty === '0'", timeout=WAIT_MS)
@@ -141,8 +147,8 @@ def test_browser_studio_helix_strokes_solve_field(page, studio):
     assert np.abs(a["power"] - b["power"]).max() < 1e-9
 
     # the 3D viewer shows the quads: its canvas is not one colour
-    page.wait_for_function("() => document.body.dataset.quads === '1'", timeout=20000)
-    page.wait_for_timeout(300)
+    page.wait_for_function("() => document.body.dataset.quads === '1'", timeout=WAIT_MS)
+    frames(page)
     from PIL import Image
 
     shot = np.asarray(Image.open(io.BytesIO(page.locator("#viewer").screenshot())).convert("RGB")).astype(int)
@@ -156,7 +162,7 @@ def test_browser_studio_helix_strokes_solve_field(page, studio):
     page.mouse.down()
     page.mouse.move(cx + 120, cy + 30, steps=5)
     page.mouse.up()
-    page.wait_for_timeout(200)
+    frames(page)
     turned = np.asarray(Image.open(io.BytesIO(page.locator("#viewer").screenshot())).convert("RGB")).astype(int)
     assert np.abs(turned - shot).sum(axis=2).astype(bool).mean() > 0.02
 
