@@ -11,6 +11,7 @@ from crosslift.field.constraints import edge_constraints
 from crosslift.field.power_field import PowerFieldSolver
 from crosslift.field.sharp_chains import choose_sharp_edges, release_forced_singularities
 from crosslift.field.singularities import vertex_indices
+from crosslift.field.transitions import transition_constraints
 from crosslift.mesh.features import feature_line_edges
 from crosslift.mesh.types import Mesh
 from crosslift.pipeline.options import FieldOptions
@@ -18,7 +19,7 @@ from crosslift.pipeline.results import FieldResult
 from crosslift.progress import Progress
 from crosslift.quad.size import target_edge_length
 
-__all__ = ["hard_constraints", "finish_field"]
+__all__ = ["hard_constraints", "finish_field", "transition_stage"]
 
 
 def hard_constraints(mesh: Mesh, opts: FieldOptions, solver: PowerFieldSolver, diagnostics: dict,
@@ -60,6 +61,31 @@ def hard_constraints(mesh: Mesh, opts: FieldOptions, solver: PowerFieldSolver, d
     hf, hv, used = edge_constraints(mesh.V, mesh.F, edges, opts.n, topo=solver.topo)
     diagnostics["sharp_edges"] = int(len(used))
     return hf, hv, np.setdiff1d(used, guide_only)
+
+
+def transition_stage(mesh: Mesh, solver: PowerFieldSolver, power, hard_faces, hard_values, held_edges,
+                     opts: FieldOptions, diagnostics: dict, progress: Progress):
+    """The strips of singularity pairs by the closed held loops that ``power`` meets at an angle
+    (:func:`crosslift.field.transitions.transition_constraints`), at the default quad size:
+    ``(hard_faces, hard_values, strip_faces)`` with the loops' own constraints first, or None
+    where no loop needs one (or ``rim_transitions`` is off). Said in one line and recorded in
+    ``diagnostics["rim_transitions"]``."""
+    if not opts.rim_transitions or opts.n != 4 or hard_faces is None or not len(held_edges):
+        return None
+    # the smoothest field of the loops' constraints alone: "along the loop" near it
+    along = solver.solve(hard_faces=hard_faces, hard_values=hard_values).field
+    h = target_edge_length(mesh.V, mesh.F)
+    faces, values, info = transition_constraints(mesh.V, mesh.F, solver.topo, power, along, held_edges, h)
+    diagnostics["rim_transitions"] = info
+    if not len(faces):
+        return None
+    new = ~np.isin(faces, hard_faces)
+    n = sum(s["dislocations"] for s in info["sides"])
+    turns = ", ".join(f"{s['turn_deg']:.0f}" for s in info["sides"] if s["dislocations"])
+    progress.message(f"rim transitions: the field meets held rims at {turns} degrees; {n} singularity pairs "
+                     "by them let the quads turn (--no-rim-transitions shears them instead)")
+    return (np.concatenate([hard_faces, faces[new]]), np.concatenate([hard_values, values[new]]),
+            np.unique(faces))
 
 
 def finish_field(mesh, solver, power, opts, view_fields, diagnostics, hard_faces, hard_edges) -> FieldResult:

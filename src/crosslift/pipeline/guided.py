@@ -18,7 +18,7 @@ from crosslift.field.per_view import image_space_view_field, per_view_field
 from crosslift.field.power_field import PowerFieldSolver
 from crosslift.field.ransac import ransac_views
 from crosslift.mesh.types import Mesh
-from crosslift.pipeline.features import finish_field, hard_constraints
+from crosslift.pipeline.features import finish_field, hard_constraints, transition_stage
 from crosslift.pipeline.options import AUTO, FieldOptions
 from crosslift.pipeline.results import FieldResult, RenderStage
 from crosslift.progress import Progress
@@ -489,6 +489,12 @@ def image_field(mesh: Mesh, prior, opts: FieldOptions, out_dir=None, progress: P
     hf, hv, sharp = hard_constraints(mesh, opts, solver, diagnostics, progress, faceted=False)
     view_fields, power = solve_stages(solver, render, guidance, dirs, bps, opts, (hf, hv), progress, diagnostics,
                                       memo)
+    strips = transition_stage(mesh, solver, power, hf, hv, sharp, opts, diagnostics, progress)
+    if strips is not None:
+        # solved again with the strips by the rims held (crosslift.field.transitions)
+        hf, hv = strips[0], strips[1]
+        view_fields, power = solve_stages(solver, render, guidance, dirs, bps, opts, (hf, hv), progress,
+                                          diagnostics, memo)
     diagnostics["views"] = _view_rows(solver, render, guidance, dirs, bps, view_fields)
     weight = guided_view_weight(solver, render, guidance, bps, view_fields)
     diagnostics["coverage_report"] = coverage_summary(mesh.V, mesh.F, weight, opts.coverage_threshold,
@@ -499,4 +505,5 @@ def image_field(mesh: Mesh, prior, opts: FieldOptions, out_dir=None, progress: P
     diagnostics["timings"] = dict(progress.timings)
     fr = finish_field(mesh, solver, power, opts, view_fields, diagnostics, hf, sharp)
     fr.view_weight = weight
+    fr.transition_faces = None if strips is None else strips[2]
     return fr

@@ -77,6 +77,9 @@ class MapInputs:
     working_cache : dict or None
         Keeps the working mesh made (by :func:`working_cache_key`) for the next run of the same
         mesh and size (the studio's re-solve: the simplification depends on the surface only).
+    held_faces : (f,) int64 or None
+        Faces of the input whose field the map's dipole removal keeps (the strips of
+        :mod:`crosslift.field.transitions`); not used on a working mesh.
     """
 
     feature_edges: np.ndarray | None = None
@@ -86,6 +89,7 @@ class MapInputs:
     h: float | None = None
     first_h: float | None = None
     working_cache: dict | None = None
+    held_faces: np.ndarray | None = None
 
 
 @dataclass
@@ -128,8 +132,15 @@ class MapPart:
             fe = new[fe[inside]]
             fe = fe[np.all(fe >= 0, axis=1)]
         vd = None if inputs.vertex_density is None else np.asarray(inputs.vertex_density)[self.vertices]
+        held = inputs.held_faces
+        if held is not None and self.faces is not None:
+            newf = np.full(int(self.faces.max()) + 1 if len(self.faces) else 0, -1, dtype=np.int64)
+            newf[self.faces] = np.arange(len(self.faces))
+            held = np.asarray(held, dtype=np.int64)
+            held = newf[held[held < len(newf)]]
+            held = held[held >= 0]
         return replace(inputs, feature_edges=fe, vertex_density=vd, field_singularities=None,
-                       h=self.h if inputs.h is None else inputs.h)
+                       h=self.h if inputs.h is None else inputs.h, held_faces=held)
 
     def on_input(self, q):
         """The quads ``q`` of the part with ``vertex_face`` on the input's faces."""
@@ -165,12 +176,15 @@ def map_part(mesh: Mesh, power, opts: QuadOptions, vertex_density=None,
     return MapPart(Mesh(V[used], Fp.reshape(-1, 3)), np.asarray(power)[faces], faces, used, h, int(far.sum()))
 
 
-def map_options(opts: QuadOptions, h: float | None, feature_edges=None, density=None, sized: bool = True) -> dict:
+def map_options(opts: QuadOptions, h: float | None, feature_edges=None, density=None, sized: bool = True,
+                held_faces=None) -> dict:
     """Keyword arguments of :func:`crosslift.quad.seamless.parameterize` (without ``deadline``).
 
     ``h`` replaces the options' size when given; ``sized=False`` leaves the size out (the count
     calibration sets it)."""
     kw: dict = {"curl_reduction": opts.curl_reduction, "feature_edges": feature_edges, "density": density}
+    if held_faces is not None and len(held_faces):
+        kw["held_faces"] = held_faces
     if opts.size_uniformity is not None:
         kw["size_uniformity"] = opts.size_uniformity
     if not sized:
@@ -239,7 +253,7 @@ def mesh_quads(V, F, power, progress: Progress | None = None, options: QuadOptio
                 progress.message(f"no working mesh ({exc}); parameterizing the input")
                 wm = None
     if wm is None:
-        kw = map_options(opts, inputs.h, inputs.feature_edges, density)
+        kw = map_options(opts, inputs.h, inputs.feature_edges, density, held_faces=inputs.held_faces)
         return param_and_extract(V, F, power, progress, deadline, kw, opts, adapt, inputs.first_h)
     if inputs.feature_edges is not None and len(inputs.feature_edges):
         # vertex pairs of the input: the simplified mesh has other vertices

@@ -284,6 +284,11 @@ class FeatureOptions:
     feature_lines: str | None = option(None, "also make these attribute borders hard constraints and quad edges, "
                                              "comma-separated: materials (material borders), seams (UV seams), "
                                              "boundaries", metavar="KINDS")
+    # image priors only: their guidance may meet a held rim at an angle (crosslift.field.transitions)
+    rim_transitions: bool = option(True, "image priors: let the field meet held rims at an angle without "
+                                         "shearing the quads (default: a strip of singularity pairs by each "
+                                         "closed rim the guidance crosses at 15 degrees or more)",
+                                   kind="negated", dest="no_rim_transitions")
 
     def validate(self) -> None:
         check_range("sharp_edges", self.sharp_edges)

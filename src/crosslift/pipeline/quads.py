@@ -95,7 +95,7 @@ def feature_line_quads(mesh: Mesh, fr, progress: Progress, deadline: Deadline, o
         keep = cKDTree(pts).query(mid)[0] > 2.0 * param.h
     for held in ([fe[keep]] if keep.any() else []) + [fe[:0]]:
         retry = MapInputs(held, inputs.vertex_density, inputs.field_singularities, inputs.ahead, inputs.h,
-                          inputs.first_h, inputs.working_cache)
+                          inputs.first_h, inputs.working_cache, inputs.held_faces)
         p2, q2 = mesh_quads(mesh.V, mesh.F, fr.power, progress, opts, deadline, retry)
         if quads_ok(q2):
             progress.message(f"warning: holding all {len(fe)} feature-line edges on quad edges gave "
@@ -173,8 +173,11 @@ def quad_stages(mesh: Mesh, fr, progress: Progress | None = None, options: QuadO
         sv = getattr(fr, "singular_vertices", None)
         # the working mesh is checked against them (mapping.working_mesh_and_field)
         singular = len(sv) if sv is not None and len(fr.power) == len(mesh.F) else None
+        strips = getattr(fr, "transition_faces", None)
+        if strips is not None and len(fr.power) != len(mesh.F):
+            strips = None
         inputs = MapInputs(feature_edges=pairs, vertex_density=density, field_singularities=singular, ahead=ahead,
-                           first_h=first_h, working_cache=working_cache)
+                           first_h=first_h, working_cache=working_cache, held_faces=strips)
         # the components far below one quad are left out of the map at once, and handled below
         part = map_part(mesh, fr.power, opts, density, progress)
         param, q = feature_line_quads(part.mesh, part, progress, deadline, opts, part.inputs(inputs))

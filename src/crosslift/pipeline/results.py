@@ -44,6 +44,9 @@ class FieldResult:
         the quad stage makes them quad edges. The creases of a faceted mesh, which constrain the
         field too but only guide the quads (``diagnostics["sharp_features"]["faceted_guides"]``,
         :func:`crosslift.field.sharp_chains.choose_sharp_edges`), are not among them.
+    transition_faces : (f,) int64 or None
+        The faces of the strips of singularity pairs by held rims
+        (:mod:`crosslift.field.transitions`), which the map's dipole removal keeps.
     """
 
     power: np.ndarray
@@ -54,6 +57,7 @@ class FieldResult:
     hard_faces: np.ndarray | None = None
     view_weight: np.ndarray | None = None
     feature_edges: np.ndarray | None = None
+    transition_faces: np.ndarray | None = None
 
     @property
     def singular_vertices(self) -> np.ndarray:

@@ -536,7 +536,7 @@ def parameterize(V: np.ndarray, F: np.ndarray, power_field: np.ndarray, scale: f
                  deadline: Deadline | None = None, feature_edges: np.ndarray | None = None,
                  density: np.ndarray | None = None, adapt_field: bool = False,
                  rounding_stop_share: float = ROUNDING_STOP_SHARE,
-                 size_uniformity: float = SIZE_UNIFORMITY) -> Parameterization:
+                 size_uniformity: float = SIZE_UNIFORMITY, held_faces: np.ndarray | None = None) -> Parameterization:
     """Seamless integer-grid map of a cross field (MIQ, Bommes et al. 2009; CrossLift Sec. 4.1).
 
     Any genus, several components and boundaries. The steps: the field prepared at the scale of
@@ -611,6 +611,10 @@ def parameterize(V: np.ndarray, F: np.ndarray, power_field: np.ndarray, scale: f
         (benchmarks/README.md, "Adaptive size and painted density"). ``crosslift run``
         uses it for painted densities, not for ``--adaptive`` alone (whose correlation of quad
         area and curvature it did not raise).
+    held_faces : (f,) int64, optional
+        Faces whose field the dipole removal leaves as it is, besides those on feature edges:
+        the strips of singularity pairs by a held rim (:mod:`crosslift.field.transitions`), whose
+        pairs are about a quad apart on purpose.
 
     Returns
     -------
@@ -637,8 +641,11 @@ def parameterize(V: np.ndarray, F: np.ndarray, power_field: np.ndarray, scale: f
     if feature_edges is not None and np.size(feature_edges):
         features = edge_indices(topo, feature_edges)
         features = np.unique(features[topo.interior[features]])
+    fixed = [np.unique(topo.edge_faces[features])] if len(features) else []
+    if held_faces is not None and np.size(held_faces):
+        fixed.append(np.asarray(held_faces, dtype=np.int64).reshape(-1))
     P4, n_dipoles = prepare_field(V, F, P4, h, boundary_alignment, dipole_radius,
-                                  fixed=np.unique(topo.edge_faces[features]) if len(features) else None)
+                                  fixed=np.unique(np.concatenate(fixed)) if fixed else None)
     loc = local_edge_index(F, topo)
     ei = np.flatnonzero(topo.interior)
     f0, f1 = topo.edge_faces[ei, 0], topo.edge_faces[ei, 1]
