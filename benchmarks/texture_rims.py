@@ -10,12 +10,15 @@ the irregular vertices and the seconds of the whole run (texture prior, ``--up z
 Usage::
 
     .venv/bin/python benchmarks/texture_rims.py
-    .venv/bin/python benchmarks/texture_rims.py --sections 48 --rings 30 --turns 2
+    .venv/bin/python benchmarks/texture_rims.py --turns 2       # stripes at 32 degrees
+    .venv/bin/python benchmarks/texture_rims.py --quads 5000
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import json
 import os
 import tempfile
@@ -44,7 +47,9 @@ def main_(argv=None) -> None:
     ap.add_argument("--rings", type=int, default=40)
     ap.add_argument("--turns", type=int, default=3)
     ap.add_argument("--resolution", type=int, default=512)
+    ap.add_argument("--quads", type=int, default=None, help="--quads N for both runs (default: the default size)")
     args = ap.parse_args(argv)
+    args.extra = [] if args.quads is None else ["--quads", str(args.quads)]
     with tempfile.TemporaryDirectory() as tmp:
         pole = write_textured_obj(os.path.join(tmp, "pole.obj"),
                                   *barber_pole(sections=args.sections, rings=args.rings, turns=args.turns))
@@ -53,8 +58,9 @@ def main_(argv=None) -> None:
         for name, extra in (("default", []), ("--no-rim-transitions", ["--no-rim-transitions"])):
             out = os.path.join(tmp, name.strip("-"))
             t0 = time.perf_counter()
-            rc = main(["run", pole, "-o", out, "--prior", "texture", "--up", "z", "--resolution",
-                       str(args.resolution), "--picture-resolution", "64", "--quiet", *extra])
+            with contextlib.redirect_stdout(io.StringIO()):
+                rc = main(["run", pole, "-o", out, "--prior", "texture", "--up", "z", "--resolution",
+                           str(args.resolution), "--picture-resolution", "64", "--quiet", *extra, *args.extra])
             dt = time.perf_counter() - t0
             if rc != 0:
                 print(f"| {name} | failed ({rc}) | | | | | {dt:.1f} |")
