@@ -38,7 +38,8 @@ def rim_share(Vq, Q, sections: int, height: float = 4.0) -> float:
         (np.hypot(Vq[:, 0], Vq[:, 1]) > np.cos(np.pi / sections) - 1e-6)
     e = np.unique(np.sort(np.stack([Q, np.roll(Q, -1, 1)], -1).reshape(-1, 2), 1), axis=0)
     e = e[rim[e].all(1)]
-    return float(np.linalg.norm(Vq[e[:, 0]] - Vq[e[:, 1]], axis=1).sum() / (2 * 2 * sections * np.sin(np.pi / sections)))
+    rims = 2 * 2 * sections * np.sin(np.pi / sections)
+    return float(np.linalg.norm(Vq[e[:, 0]] - Vq[e[:, 1]], axis=1).sum() / rims)
 
 
 def main_(argv=None) -> None:

@@ -50,7 +50,7 @@ def write_field(out_dir, mesh, fr, n: int = 4, sharp=None, picture: bool = True,
     os.makedirs(out_dir, exist_ok=True)
     sv = fr.singular_vertices
     data = FieldData(mesh.V, mesh.F, fr.face_dirs, fr.power, sv, fr.indices[sv], n, mesh.face_map,
-                     getattr(fr, "feature_edges", None))
+                     getattr(fr, "feature_edges", None), getattr(fr, "transition_faces", None))
     paths = {"field": os.path.join(out_dir, "field.npz")}
     save_field(paths["field"], data)
     paths["rosy"] = os.path.join(out_dir, "field.rosy")

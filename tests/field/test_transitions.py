@@ -97,3 +97,21 @@ def test_no_strip_where_the_field_follows_the_rims():
     half = rim_edges[V[topo.edges[rim_edges]][:, :, 1].min(1) > 0]
     assert len(transition_constraints(V, F, topo, along, along, half, H)[0]) == 0
     assert len(transition_constraints(V, F, topo, along, along, edge_indices(topo, np.zeros((0, 2), int)), H)[0]) == 0
+
+
+def test_field_file_keeps_the_strip_faces(tmp_path):
+    from crosslift.errors import InputError
+    from crosslift.io.fieldfiles import FieldData, load_field, save_field
+
+    V, F, _, _ = barber_pole(sections=12, rings=4)
+    dirs = np.tile([1.0, 0, 0], (len(F), 1))
+    power = np.ones(len(F), complex)
+    strips = np.array([3, 5, 8])
+    save_field(tmp_path / "f.npz", FieldData(V, F, dirs, power, np.zeros(0, int), np.zeros(0), transition_faces=strips))
+    assert np.array_equal(load_field(tmp_path / "f.npz").transition_faces, strips)
+    save_field(tmp_path / "g.npz", FieldData(V, F, dirs, power, np.zeros(0, int), np.zeros(0)))
+    assert load_field(tmp_path / "g.npz").transition_faces is None
+    save_field(tmp_path / "bad.npz", FieldData(V, F, dirs, power, np.zeros(0, int), np.zeros(0),
+                                               transition_faces=np.array([len(F)])))
+    with pytest.raises(InputError, match="transition_faces .* must be face indices below"):
+        load_field(tmp_path / "bad.npz")

@@ -12,7 +12,9 @@ Directional (``.rawfield``). See ``../shared/FORMATS.md``.
 * ``face_map`` (m,) int64: the input face of every face;
 * ``feature_edges`` (k, 2) int64: the vertex pairs of the edges the field was hard-constrained to
   (the sharp edges chosen and the artist's feature edges), which ``crosslift quad`` makes quad
-  edges (absent in files of earlier versions: no feature edges).
+  edges (absent in files of earlier versions: no feature edges);
+* ``transition_faces`` (f,) int64, where there are any: the faces of the strips of singularity
+  pairs by held rims (:mod:`crosslift.field.transitions`), which the map's dipole removal keeps.
 
 All writers go through :func:`atomic_write`, so a failure leaves no half-written file.
 """
@@ -47,6 +49,7 @@ class FieldData:
     n: int = 4
     face_map: np.ndarray | None = None
     feature_edges: np.ndarray | None = None
+    transition_faces: np.ndarray | None = None
 
 
 def save_field(path: StrPath, data: FieldData) -> None:
@@ -60,6 +63,8 @@ def save_field(path: StrPath, data: FieldData) -> None:
     )
     if data.feature_edges is not None:
         arrays["feature_edges"] = np.asarray(data.feature_edges, np.int64).reshape(-1, 2)
+    if data.transition_faces is not None and len(data.transition_faces):
+        arrays["transition_faces"] = np.asarray(data.transition_faces, np.int64).reshape(-1)
     with atomic_write(path, "wb") as fh:
         save_npz(fh, **arrays)
 
@@ -104,11 +109,15 @@ def load_field(path: StrPath) -> FieldData:
                                  or np.any(features >= len(V))):
         raise InputError(f"field file {path} is inconsistent: feature_edges {features.shape} must be (k, 2) "
                          f"vertex indices below {len(V)}; re-create it with 'crosslift field'")
+    strips = arrays.get("transition_faces")
+    if strips is not None and (strips.ndim != 1 or np.any(strips < 0) or np.any(strips >= len(F))):
+        raise InputError(f"field file {path} is inconsistent: transition_faces {strips.shape} must be face "
+                         f"indices below {len(F)}; re-create it with 'crosslift field'")
     return FieldData(
         V, F, dirs, power,
         arrays.get("singular_vertices", np.zeros(0, np.int64)),
         arrays.get("singular_indices", np.zeros(0)),
-        n, arrays.get("face_map"), features,
+        n, arrays.get("face_map"), features, strips,
     )
 
 
