@@ -28,7 +28,7 @@ def shared_meshes() -> Path:
     return SHARED_MESHES
 
 
-@pytest.fixture(params=["superlu", "cholmod"])
+@pytest.fixture(params=["superlu", "qdldl", "cholmod"])
 def solver_backend(request, monkeypatch):
     """Every solve (the field and the maps) on one back end: ``"auto"`` takes the first installed
     one of :data:`crosslift.core.linsolve.PREFERENCE`, so the test pins it there. Which back end
@@ -38,4 +38,5 @@ def solver_backend(request, monkeypatch):
     if request.param not in linsolve.available_backends():
         pytest.skip(f"the {request.param} back end is not installed")
     monkeypatch.setattr(linsolve, "PREFERENCE", (request.param,))
+    monkeypatch.delenv("CROSSLIFT_SOLVER", raising=False)
     return request.param

@@ -4,20 +4,31 @@ The power-field system of CrossLift Sec. 3.4 (``lambda_s L + diag(lambda_c w)``,
 Hermitian, one unknown per face) and the real seamless-map systems are factored once and solved
 for many right-hand sides. Back ends:
 
-* ``"superlu"``: scipy's SuperLU (BSD) on the matrix itself, minimum degree on ``A + A^T``,
-  symmetric mode without pivoting, so ``U``'s diagonal is ``D`` of ``A = L D L^H`` and tells
-  whether ``A`` is positive definite. Always installed: the default install is permissive.
 * ``"cholmod"``: supernodal CHOLMOD through *cvxopt* (``pip install 'crosslift[fast]'``), the
-  fastest (see benchmarks/README.md) but GPL-3.0 licensed, so an opt-in extra;
+  fastest (see benchmarks/README.md, Solvers) but GPL-3.0 licensed, so an opt-in extra;
 * ``"cholespy"``: CHOLMOD through *cholespy* on the real embedding ``[[Ar, -Ai], [Ai, Ar]]``;
   its wheel compiles CHOLMOD's GPL Supernodal module in, so it is opt-in too;
+* ``"qdldl"``: QDLDL (Apache-2.0, a required dependency), a simplicial ``L D L^T`` with the AMD
+  ordering, on the real embedding of a complex matrix. The default of the permissive install:
+  on the pipeline's systems 10 to 60 times faster than SuperLU, 3 to 10 times slower than
+  CHOLMOD (benchmarks/solvers.py);
+* ``"pardiso"``: Intel MKL PARDISO through *pypardiso*, on the real embedding; measured, not
+  preferred: no faster than QDLDL on two cores, and MKL (a ~200 MB wheel) is under the Intel
+  Simplified Software License, permissive but proprietary;
+* ``"superlu"``: scipy's SuperLU (BSD) on the matrix itself, minimum degree on ``A + A^T``,
+  symmetric mode without pivoting, so ``U``'s diagonal is ``D`` of ``A = L D L^H`` and tells
+  whether ``A`` is positive definite. Always there (scipy), the last fallback; very slow on
+  the complex power-field systems (100 s for a 40k-face one, QDLDL 1.5 s);
 * ``"superlu-colamd"``: SuperLU with the COLAMD column ordering.
 
-``"auto"`` takes the first installed back end in :data:`PREFERENCE`, fastest first.
+``"auto"`` takes the ``CROSSLIFT_SOLVER`` environment variable's back end where that is set,
+else the first installed back end in :data:`PREFERENCE`, fastest first. Every back end refuses
+a matrix that is not positive definite (:class:`~crosslift.errors.SolveError`).
 """
 
 from __future__ import annotations
 
+import os
 import time
 from typing import Any
 
@@ -28,11 +39,14 @@ import scipy.sparse.linalg as spla
 from crosslift.errors import SolveError
 
 #: Every back end this module knows.
-BACKENDS = ("cholmod", "cholespy", "superlu", "superlu-colamd")
+BACKENDS = ("cholmod", "cholespy", "qdldl", "pardiso", "superlu", "superlu-colamd")
 
 
 #: Order in which ``"auto"`` tries them (fastest first, by the measurement in the docstring).
-PREFERENCE = ("cholmod", "cholespy", "superlu")
+PREFERENCE = ("cholmod", "cholespy", "qdldl", "superlu")
+
+#: the package each optional back end needs
+_PACKAGE = {"cholmod": "cvxopt", "cholespy": "cholespy", "qdldl": "qdldl", "pardiso": "pypardiso"}
 
 
 def _installed(backend: str) -> bool:
@@ -41,6 +55,10 @@ def _installed(backend: str) -> bool:
             import cvxopt.cholmod  # noqa: F401
         elif backend == "cholespy":
             import cholespy  # noqa: F401
+        elif backend == "qdldl":
+            import qdldl  # noqa: F401
+        elif backend == "pardiso":
+            import pypardiso  # noqa: F401
     except ImportError:
         return False
     return backend in BACKENDS
@@ -55,19 +73,29 @@ def available_backends() -> list[str]:
 def resolve_backend(backend: str) -> str:
     """Map ``"auto"`` to the preferred installed back end; check a named one is installed.
 
+    ``"auto"`` is the ``CROSSLIFT_SOLVER`` environment variable's back end where that is set (for
+    benchmarks and for comparing back ends on one install), else the first installed one of
+    :data:`PREFERENCE`.
+
     Raises
     ------
     ValueError
         Unknown name, or a back end whose package is not installed.
     """
     if backend == "auto":
+        forced = os.environ.get("CROSSLIFT_SOLVER", "").strip()
+        if forced and forced != "auto":
+            try:
+                return resolve_backend(forced)
+            except ValueError as exc:
+                raise ValueError(f"CROSSLIFT_SOLVER: {exc}") from None
         return available_backends()[0]
     if backend not in BACKENDS:
         raise ValueError(f"unknown solver backend '{backend}'; use 'auto' or one of {list(BACKENDS)}")
     if not _installed(backend):
         raise ValueError(
             f"solver backend '{backend}' is not installed (needs "
-            f"{'cvxopt' if backend == 'cholmod' else 'cholespy'}); installed: {available_backends()}"
+            f"{_PACKAGE[backend]}); installed: {available_backends()}"
         )
     return backend
 
@@ -164,6 +192,47 @@ class HermitianSolver:
             R.data.astype(np.float64), MatrixType.COO,
         )
 
+    def _embed(self, A):
+        """``A`` itself when real, else its real embedding ``[[Ar, -Ai], [Ai, Ar]]`` (symmetric,
+        positive definite exactly when ``A`` is: ``x^H A x`` is the embedding's form of ``[xr; xi]``)."""
+        if self.real:
+            return A
+        return sp.bmat([[A.real, -A.imag], [A.imag, A.real]], format="csr")
+
+    def _factor_qdldl(self, A):
+        import qdldl
+
+        U = sp.triu(self._embed(A), format="csc")
+        U.sort_indices()
+        self._pattern = (U.shape, U.indptr.copy(), U.indices.copy())
+        prev = self._reuse
+        self._reuse = None
+        # the same pattern: QDLDL's update keeps the AMD ordering and elimination tree (about a
+        # third of a factorization) and gives the factor a fresh one would
+        if (prev is not None and getattr(prev, "_ldl", None) is not None and prev.real == self.real
+                and prev._pattern[0] == U.shape and np.array_equal(prev._pattern[1], U.indptr)  # noqa: SLF001
+                and np.array_equal(prev._pattern[2], U.indices)):  # noqa: SLF001
+            self._ldl, prev._ldl = prev._ldl, None  # noqa: SLF001
+            self._ldl.update(U, upper=True)
+            self.reused_symbolic = True
+        else:
+            self._ldl = qdldl.Solver(U, upper=True)
+        # L D L^T without pivoting: positive definite exactly when every d > 0 (as for SuperLU below)
+        d = self._ldl.factors()[1]
+        if not np.all(d > 0):
+            raise ArithmeticError(f"the matrix is not positive definite (smallest pivot {d.min():.3g})")
+
+    def _factor_pardiso(self, A):
+        import pypardiso
+
+        R = sp.csr_matrix(self._embed(A))
+        self._pardiso = pypardiso.PyPardisoSolver(mtype=2)  # real symmetric positive definite
+        self._pardiso_A = sp.triu(R, format="csr")
+        try:
+            self._pardiso.factorize(self._pardiso_A)
+        except pypardiso.pardiso_wrapper.PyPardisoError as exc:  # -4: not positive definite
+            raise ArithmeticError(str(exc)) from exc
+
     def _factor_superlu(self, A, spec="MMD_AT_PLUS_A"):
         # No pivoting (threshold 0) and a symmetric permutation: then P A P^T = L U with
         # U = D L^H, and A is positive definite exactly when D > 0. The Cholesky back ends refuse
@@ -251,6 +320,18 @@ class HermitianSolver:
             x = cvxopt.matrix(np.asfortranarray(b.reshape(self.n, -1)))
             cholmod.solve(self._symbolic, x)
             return np.array(x).reshape(b.shape)
+        if self.backend in ("qdldl", "pardiso"):
+            rb = b if self.real else np.concatenate([b.real, b.imag], axis=0)
+            if self.backend == "qdldl":
+                if self._ldl is None:
+                    raise RuntimeError("this factorization was handed over to another HermitianSolver (reuse=)")
+                if rb.ndim == 1:
+                    x = self._ldl.solve(rb)
+                else:
+                    x = np.column_stack([self._ldl.solve(np.ascontiguousarray(c)) for c in rb.T])
+            else:
+                x = self._pardiso.solve(self._pardiso_A, rb)
+            return x if self.real else x[: self.n] + 1j * x[self.n:]
         if self.backend == "cholespy":
             rb = np.ascontiguousarray(np.concatenate([b.real, b.imag], axis=0))
             x = np.zeros_like(rb)
