@@ -113,18 +113,20 @@ def sharp_records(mesh, angle_deg: float | None = None, pairs=None) -> list:
     return [(int(ang[ei] > 0), int(fi), int(ki)) for ei, fi, ki in zip(e, f, k)]
 
 
-def write_field_outputs(out_dir, mesh, fr, stages: dict, opts, progress, picture_resolution: int = 768) -> dict:
-    """Everything the field stages write: field files, per-view pictures, diagnostics.json."""
+def write_field_outputs(out_dir, mesh, fr, stages: dict, opts, progress, picture_resolution: int = 768,
+                        pictures: bool = True) -> dict:
+    """Everything the field stages write: field files, per-view pictures, diagnostics.json
+    (without ``pictures``: no field.png, per-view or coverage pictures)."""
     with progress.stage("write field"):
         # the edges the field was constrained to: the sharp edges chosen (by default the feature
         # chains) and the artist's
         pairs = getattr(fr, "feature_edges", None)
         sharp = sharp_records(mesh, pairs=pairs) if pairs is not None and len(pairs) else None
-        paths = write_field(out_dir, mesh, fr, opts.n, sharp, picture_resolution=picture_resolution)
-    if stages.get("guidance") is not None:
+        paths = write_field(out_dir, mesh, fr, opts.n, sharp, picture=pictures, picture_resolution=picture_resolution)
+    if pictures and stages.get("guidance") is not None:
         with progress.stage("per-view pictures"):
             paths["views"] = write_view_outputs(os.path.join(out_dir, "views"), mesh, stages, fr, opts.n)
-    if fr.view_weight is not None:
+    if pictures and fr.view_weight is not None:
         with progress.stage("coverage picture"):
             paths["coverage"] = os.path.join(out_dir, "coverage.png")
             save_png(paths["coverage"], coverage_picture(mesh.V, mesh.F, fr.view_weight, opts.coverage_threshold,

@@ -240,3 +240,20 @@ def test_run_density_options_reach_diagnostics_and_config(tmp_path, capsys):
     assert main(["run", str(mesh), "-o", str(tmp_path / "bad"), "--config", str(cfg), "--quiet"]) == 2
     err = capsys.readouterr().err
     assert "'adaptive' in config file" in err and "<= 1" in err
+
+
+def test_no_pictures_writes_the_meshes_and_metrics_and_says_so(tmp_path, capsys):
+    mesh = tmp_path / "sphere.obj"
+    trimesh.creation.icosphere(3).export(mesh)
+    out = tmp_path / "plain"
+    rc = main(["run", str(mesh), "-o", str(out), "--quads", "200", "--no-pictures", "--quiet"])
+    text = capsys.readouterr().out
+    assert rc == 0, text
+    written = {p.name for p in out.iterdir()}
+    assert {"quads.obj", "metrics.json", "field.npz", "field.rosy", "diagnostics.json", "report.html"} <= written
+    assert not [n for n in written if n.endswith(".png")]
+    Vq, faces = read_polygon_mesh(str(out / "quads.obj"))
+    assert len(faces) > 100 and all(len(f) == 4 for f in faces)
+    assert "pictures skipped" in (out / "report.html").read_text()
+    assert "pictures skipped" in text
+    assert "no-pictures = true" in (out / "config.toml").read_text()  # a config key too

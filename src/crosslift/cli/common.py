@@ -80,7 +80,7 @@ def job_kwargs(args) -> dict:
     if not 16 <= pres <= 8192:
         raise InputError(f"--picture-resolution {pres} is out of range; use 16..8192 pixels")
     return dict(prior=args.prior, prior_options=prior_options(args), texture=args.texture,
-                picture_resolution=pres, **opts.to_dict())
+                picture_resolution=pres, pictures=not getattr(args, "no_pictures", False), **opts.to_dict())
 
 
 def used_config(args) -> dict:

@@ -43,6 +43,9 @@ class OutputFlags:
 
     picture_resolution: int = option(768, "pixels per view of field.png and the quad pictures (default 768; "
                                           "lower is faster)", type=int, metavar="PX")
+    no_pictures: bool = option(False, "skip the pictures (field.png, per-view and quad pictures): the meshes, field "
+                                      "files, metrics and report are still written (batch and editor use)",
+                               kind="switch")
     config: str | None = option(None, "TOML/YAML/JSON file of option values (flags win)")
     overwrite: bool = option(False, "write into an output folder holding files that no crosslift run wrote, "
                                     "keeping them (default: refuse such a folder; an earlier run's outputs are "

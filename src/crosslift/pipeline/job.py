@@ -36,7 +36,7 @@ def run(mesh_or_path, prior="geometry", out_dir=None, progress: Progress | None 
         quad: bool = True, quad_options: QuadOptions | dict | None = None, prior_options: dict | None = None,
         report: bool = True, texture: str | None = None, config: dict | None = None,
         picture_resolution: int = 768, quad_format: str = "obj", field_options: FieldOptions | None = None,
-        **options) -> Result:
+        pictures: bool = True, **options) -> Result:
     """The whole job: mesh -> cross field -> quad mesh -> metrics, and every file when ``out_dir``.
 
     Parameters
@@ -63,6 +63,10 @@ def run(mesh_or_path, prior="geometry", out_dir=None, progress: Progress | None 
     picture_resolution : int
         Pixels per view of field.png and the quad pictures (their renders are most of a small
         mesh's time).
+    pictures : bool
+        Write the pictures (field.png, the per-view and coverage pictures, quads*.png); without
+        them the meshes, field files, metrics and report are still written, and the report says
+        the pictures were skipped.
     quad_format : str
         Format of the quad mesh in ``out_dir``: ``obj`` (``quads.obj``, the default), ``ply``,
         ``off``, or ``glb`` / ``gltf`` (triangles, with a note in the status: glTF has no quads).
@@ -106,7 +110,7 @@ def run(mesh_or_path, prior="geometry", out_dir=None, progress: Progress | None 
     plane = resolve_plane(mesh, qopts.symmetry, qopts.symmetry_tolerance, progress)
     # 5. the working mesh of a large input, simplified in a second process during the field
     ahead = working_mesh_ahead(mesh, qopts, mirrored=plane is not None) if quad else None
-    job = RunJob(prior, fopts, qopts, plane, ahead, out_dir, picture_resolution, quads_name)
+    job = RunJob(prior, fopts, qopts, plane, ahead, out_dir, picture_resolution, quads_name, pictures)
     try:
         with children_stopped():  # the field writer too, wherever an interrupt finds it
             return run_stages(mesh, job, progress, quad, report, config, t0)
@@ -142,6 +146,7 @@ class RunJob:
     out_dir: str | None
     picture_resolution: int
     quads_name: str
+    pictures: bool = True
 
 
 def run_stages(mesh: Mesh, job: RunJob, progress: Progress, quad: bool, report: bool, config, t0: float) -> Result:
@@ -164,7 +169,7 @@ def run_stages(mesh: Mesh, job: RunJob, progress: Progress, quad: bool, report: 
     writer = None
     if out_dir is not None:
         writer = write_field_stage(result, job.field, cache, progress, job.picture_resolution,
-                                   background=quad and job.quad.overlap)
+                                   background=quad and job.quad.overlap, pictures=job.pictures)
     # 8. the quads: parameterization, extraction, metrics and their files
     error = None
     try:
@@ -177,6 +182,9 @@ def run_stages(mesh: Mesh, job: RunJob, progress: Progress, quad: bool, report: 
             writer.cancel()  # an interrupt (or a bug): the field files are not waited for
         raise
     finish_field_writer(result, writer, progress)
+    if out_dir is not None and not job.pictures:
+        result.status.append((True, "pictures skipped (--no-pictures): the meshes, field files and metrics are "
+                                    "written, no field.png or quad pictures"))
     if error is not None:
         where = result.paths.get("field", "the returned Result")
         result.status.append((False, f"quad stage failed: {error}; the field is in {where}"))
@@ -231,7 +239,7 @@ def load_stage(mesh_or_path, texture, progress: Progress) -> Mesh:
 
 
 def write_field_stage(result: Result, opts: FieldOptions, cache, progress: Progress, picture_resolution: int,
-                       background: bool = False) -> Ahead | None:
+                       background: bool = False, pictures: bool = True) -> Ahead | None:
     """Renders, the field files and their pictures; with ``background`` (and where that is safe)
     the field files are written by a second process while the quad stage runs, and the
     :class:`crosslift.background.Ahead` writing them is returned (:func:`finish_field_writer`)."""
@@ -250,20 +258,22 @@ def write_field_stage(result: Result, opts: FieldOptions, cache, progress: Progr
     # not survive a fork): only a run that has cast no ray yet (the geometric priors) writes its
     # field files alongside; those runs have no per-view pictures either.
     if background and Raycaster.scenes_built == 0 and stages.get("guidance") is None:
-        writer = Ahead(write_field_files, out_dir, result.mesh, result.field, stages, opts, picture_resolution)
+        writer = Ahead(write_field_files, out_dir, result.mesh, result.field, stages, opts, picture_resolution,
+                       pictures)
         if writer.forked:
             progress.message("write field: in a second process, alongside the quad stage")
             return writer
     result.paths.update(write_field_outputs(out_dir, result.mesh, result.field, stages, opts, progress,
-                                            picture_resolution))
+                                            picture_resolution, pictures))
     return None
 
 
-def write_field_files(out_dir, mesh: Mesh, fr, stages: dict, opts: FieldOptions, picture_resolution: int):
+def write_field_files(out_dir, mesh: Mesh, fr, stages: dict, opts: FieldOptions, picture_resolution: int,
+                      pictures: bool = True):
     """``(paths, timings)`` of :func:`crosslift.outputs.write_field_outputs`, silently (the work
     of the field writer in a second process)."""
     quiet = Progress(quiet=True)
-    paths = write_field_outputs(out_dir, mesh, fr, stages, opts, quiet, picture_resolution)
+    paths = write_field_outputs(out_dir, mesh, fr, stages, opts, quiet, picture_resolution, pictures)
     return paths, quiet.timings
 
 
@@ -299,6 +309,7 @@ def quad_stage(result: Result, job: RunJob, progress: Progress):
     if result.out_dir is not None:
         result.paths.update(write_quad_outputs(result.out_dir, result.mesh, result.parameterization, result.quads,
                                                result.metrics, progress, picture_resolution=job.picture_resolution,
+                                               pictures=job.pictures,
                                                quads_path=os.path.join(result.out_dir, job.quads_name)))
         if result.quads.diagnostics.get("format_note"):
             result.status.append((True, result.quads.diagnostics["format_note"]))
