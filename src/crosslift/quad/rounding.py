@@ -14,6 +14,8 @@ from collections import defaultdict
 import numpy as np
 import scipy.sparse as sp
 
+from crosslift.core.blas import one_blas_thread
+
 
 class Eliminator:
     """Exact elimination of homogeneous linear equality constraints with small integer
@@ -96,6 +98,12 @@ class Eliminator:
         return P, free
 
 
+#: the greedy rounding runs its dense algebra on one BLAS thread up to this many integer unknowns
+#: (crosslift.core.blas: there the threads' hand-offs cost more than they share; a larger
+#: inverse, O(n^3), gains from them on free cores)
+ONE_THREAD_MAX = 2000
+
+
 def greedy_round(S, r, deadline, ridge):
     """Greedy rounding (MIQ, Bommes et al. 2009): minimise ``1/2 z' S z - r' z`` over
     integer ``z``, fixing one unknown at a time (the one whose relaxed value is closest to an
@@ -104,6 +112,13 @@ def greedy_round(S, r, deadline, ridge):
     n = len(r)
     if n == 0:
         return np.zeros(0)
+    if n > ONE_THREAD_MAX:
+        return _greedy_round(S, r, deadline, ridge, n)
+    with one_blas_thread():
+        return _greedy_round(S, r, deadline, ridge, n)
+
+
+def _greedy_round(S, r, deadline, ridge, n):
     S = S + ridge * np.eye(n)
     Sig = np.linalg.inv(S)
     Sig = 0.5 * (Sig + Sig.T)

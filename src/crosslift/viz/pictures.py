@@ -13,6 +13,9 @@ visible, i.e. where its camera depth matches the ray-cast depth near its pixel
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
+
 import cv2
 import numpy as np
 
@@ -44,6 +47,19 @@ POSITIVE_COLOR = (220, 30, 30)   # singularity of index > 0 (e.g. +1/4): red
 
 
 NEGATIVE_COLOR = (30, 60, 220)   # singularity of index < 0: blue
+
+
+#: threads that make the views of one picture at once (the ray casts and most numpy steps release
+#: the GIL); the views are independent, so the picture is the same with any number
+PICTURE_THREADS = min(4, os.cpu_count() or 1)
+
+
+def per_camera(view, cams) -> list:
+    """``[view(cam) for cam in cams]``, the views made in :data:`PICTURE_THREADS` threads."""
+    if PICTURE_THREADS <= 1 or len(cams) <= 1:
+        return [view(cam) for cam in cams]
+    with ThreadPoolExecutor(min(PICTURE_THREADS, len(cams)), thread_name_prefix="crosslift-picture") as pool:
+        return list(pool.map(view, cams))
 
 
 def picture_cameras(V, views=3, resolution: int = 768, up=(0.0, 1.0, 0.0), elevation_deg: float = 20.0):
@@ -79,8 +95,18 @@ def picture_cameras(V, views=3, resolution: int = 768, up=(0.0, 1.0, 0.0), eleva
     return frame_cameras(V, dirs, names, [up_] * views, resolution)
 
 
+def headlight(raster: ViewRaster) -> np.ndarray:
+    """``|n . d|`` at the hit pixels of a ray-cast view (face normal ``n``, unit viewing ray ``d``),
+    in the order of ``raster.face_id >= 0``: what :func:`shade` lights with, computed once for
+    the several colourings of one view (``light=``)."""
+    hit = raster.face_id >= 0
+    d = raster.position[hit] - raster.camera.position
+    d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-300)
+    return np.abs(np.einsum("ij,ij->i", raster.normal[hit], d))
+
+
 def shade(raster: ViewRaster, base_color=LIGHT_GREY, face_colors=None, pixel_colors=None,
-          background=BACKGROUND, ambient: float = 0.3) -> np.ndarray:
+          background=BACKGROUND, ambient: float = 0.3, light: np.ndarray | None = None) -> np.ndarray:
     """Headlight Lambert shading of a ray-cast view.
 
     ``color = base * (ambient + (1 - ambient) |n . d|)`` with ``n`` the face normal and ``d`` the
@@ -97,6 +123,8 @@ def shade(raster: ViewRaster, base_color=LIGHT_GREY, face_colors=None, pixel_col
         Colour of every pixel (a texture lookup, a checkerboard).
     background : (3,) int
     ambient : float
+    light : (hits,) float64, optional
+        :func:`headlight` of ``raster``, when the caller has it.
 
     Returns
     -------
@@ -108,10 +136,7 @@ def shade(raster: ViewRaster, base_color=LIGHT_GREY, face_colors=None, pixel_col
     img[:] = np.asarray(background, dtype=np.float64)
     if not hit.any():
         return img.astype(np.uint8)
-    cam = raster.camera
-    d = raster.position[hit] - cam.position
-    d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-300)
-    lam = np.abs(np.einsum("ij,ij->i", raster.normal[hit], d))
+    lam = headlight(raster) if light is None else light
     if pixel_colors is not None:
         base = np.asarray(pixel_colors, dtype=np.float64)[hit]
     elif face_colors is not None:
@@ -169,10 +194,17 @@ def draw_segments(image, raster: ViewRaster, P0, P1, color, thickness: int = 1, 
     A segment is drawn when most of ``samples`` points along it (end points excluded) are
     visible (:func:`visible_points`). ``image`` is modified in place and returned.
     """
+    _polylines(image, *visible_segments(raster, P0, P1, samples, rel_tol), color, thickness)
+    return image
+
+
+def visible_segments(raster: ViewRaster, P0, P1, samples: int = 3, rel_tol: float = 0.003):
+    """``(uv0, uv1)``: image end points of the segments :func:`draw_segments` draws (found once
+    for several images of one view)."""
     P0 = np.asarray(P0, dtype=np.float64).reshape(-1, 3)
     P1 = np.asarray(P1, dtype=np.float64).reshape(-1, 3)
     if len(P0) == 0:
-        return image
+        return np.zeros((0, 2)), np.zeros((0, 2))
     t = (np.arange(samples) + 1.0) / (samples + 1)
     S = P0[None] + t[:, None, None] * (P1 - P0)[None]
     vis, _ = visible_points(raster, S.reshape(-1, 3), rel_tol)
@@ -180,8 +212,7 @@ def draw_segments(image, raster: ViewRaster, P0, P1, color, thickness: int = 1, 
     uv0, z0 = raster.camera.project(P0[keep])
     uv1, z1 = raster.camera.project(P1[keep])
     good = np.isfinite(uv0).all(1) & np.isfinite(uv1).all(1) & (z0 > 0) & (z1 > 0)
-    _polylines(image, uv0[good], uv1[good], color, thickness)
-    return image
+    return uv0[good], uv1[good]
 
 
 def _polylines(image, uv0, uv1, color, thickness):
@@ -491,13 +522,22 @@ def quad_pictures(Vq, faces, face_values_list, views=3, cmap: str = "coolwarm", 
     edges, _, _ = undirected_edges(c)
     cams = picture_cameras(Vq, views, resolution, up)
     rc = Raycaster(Vq, T)
-    imgs = [[] for _ in colors]
-    for cam in cams:
+    P0, P1 = Vq[edges[:, 0]], Vq[edges[:, 1]]
+
+    def view(cam):
+        # one ray cast, one lighting and one visibility test of the edges for every colouring
         raster = rc.render(cam)
-        for out, face_colors in zip(imgs, colors):
-            img = shade(raster, face_colors=face_colors)
-            draw_segments(img, raster, Vq[edges[:, 0]], Vq[edges[:, 1]], EDGE_COLOR)
+        light = headlight(raster)
+        segments = visible_segments(raster, P0, P1)
+        out = []
+        for face_colors in colors:
+            img = shade(raster, face_colors=face_colors, light=light)
+            _polylines(img, *segments, EDGE_COLOR, 1)
             out.append(img)
+        return out
+
+    per_view = per_camera(view, cams)
+    imgs = [[v[i] for v in per_view] for i in range(len(colors))]
     grids = []
     for views_img, face_colors, (cm_, lo, hi, lab) in zip(imgs, colors, scales):
         grid = view_grid(views_img, [cm.name for cm in cams], cols)
@@ -546,16 +586,17 @@ def checkerboard_picture(V, F, corner_uv, views=3, resolution: int = 768, up=(0.
     pal = np.asarray(colors, dtype=np.uint8)
     cams = picture_cameras(V, views, resolution, up)
     rc = Raycaster(V, F)
-    imgs = []
-    for cam in cams:
+
+    def view(cam):
         raster = rc.render(cam)
         hit = raster.mask
         pix = np.zeros(raster.face_id.shape + (3,), dtype=np.uint8)
         uv = np.einsum("kj,kjd->kd", raster.bary[hit], UV[raster.face_id[hit]])
         parity = (np.floor(uv[:, 0]).astype(np.int64) + np.floor(uv[:, 1]).astype(np.int64)) % 2
         pix[hit] = pal[parity]
-        imgs.append(shade(raster, pixel_colors=pix))
-    return view_grid(imgs, [c.name for c in cams], cols)
+        return shade(raster, pixel_colors=pix)
+
+    return view_grid(per_camera(view, cams), [c.name for c in cams], cols)
 
 
 def direction_overlay(guidance_image, mask, directions, n: int = 4, fade: float = 0.6) -> np.ndarray:
