@@ -449,8 +449,8 @@ def field_picture(V, F, power, n: int = 4, singular_vertices=None, singular_indi
     dirs, normals, defined = _unit_dirs(V, F, power, n)
     cams = picture_cameras(V, views, resolution, up)
     rc = Raycaster(V, F)
-    imgs = [_field_view(rc, cam, V, F, dirs, normals, defined, glyphs, n, singular_vertices, singular_indices)
-            for cam in cams]
+    imgs = per_camera(lambda cam: _field_view(rc, cam, V, F, dirs, normals, defined, glyphs, n, singular_vertices,
+                                              singular_indices), cams)
     return view_grid(imgs, [c.name for c in cams], cols)
 
 
