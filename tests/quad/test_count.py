@@ -83,3 +83,37 @@ def test_a_try_within_five_percent_without_folds_beats_a_closer_one():
     far = SimpleNamespace(Vq=Vq, Q=np.array([[0, 1, 2, 3]] * 90))  # 10 % short
     ranks = sorted([(try_rank(q, 100), name) for q, name in ((good, "good"), (folded, "folded"), (far, "far"))])
     assert [name for _, name in ranks] == ["good", "folded", "far"]
+
+
+def test_only_the_kept_try_is_improved_and_the_choice_is_that_of_the_eager_rank(monkeypatch):
+    from types import SimpleNamespace
+
+    import crosslift.quad.count as count
+
+    Vq = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [2, 0, 0], [2, 1, 0]], float)
+    flat, folded = np.array([[0, 1, 2, 3], [1, 4, 5, 2]]), np.array([[0, 1, 2, 3], [1, 5, 4, 2]])
+    # (quad pairs, what the improvement leaves): the raw quads are never inverted
+    plans = {1.0: (45, flat), 2.0: (50, folded), 3.0: (47, flat), 4.0: (49, folded)}
+    finished = []
+
+    def quads(Q, finish=None):
+        return SimpleNamespace(Vq=Vq, Q=Q, finish=finish, diagnostics={})
+
+    def make(h):
+        pairs, improved = plans[h]
+
+        def finish():
+            finished.append(h)
+            return quads(np.tile(improved, (pairs, 1)))
+
+        return SimpleNamespace(h=h, diagnostics={}), quads(np.tile(flat, (pairs, 1)), finish)
+
+    hs = iter([2.0, 3.0, 4.0])
+    monkeypatch.setattr(count, "next_edge_length", lambda tries, target: next(hs))
+    param, q, rec = count.calibrate_count(make, 100, 1.0, reruns=3)
+    # 90 quads (10 % off): on; 100: within the tolerance but folded once improved: on; 94; 98 (folded)
+    assert [t[1] for t in rec["tries"]] == [90, 100, 94, 98]
+    eager = min(plans, key=lambda h: (count.try_rank(quads(np.tile(plans[h][1], (plans[h][0], 1))), 100), h))
+    assert param.h == eager and q.finish is None and len(q.Q) == 2 * plans[eager][0]
+    # within 5 % all tries are folded: the closest (100) is kept; 90 and 94 quads were never improved
+    assert eager == 2.0 and sorted(set(finished)) == [2.0, 4.0]

@@ -131,7 +131,9 @@ def quads_for_count(V: np.ndarray, F: np.ndarray, power: np.ndarray, target_quad
     h = float(target_edge_length(V, F, target_quads=target_quads) if h is None else h)
 
     def make(edge):
-        return map_and_quads(V, F, power, deadline, extract_options, h=edge, **param_options)
+        # only the try kept is improved (extract_quads' defer_improvement; calibrate_count)
+        return map_and_quads(V, F, power, deadline, {**(extract_options or {}), "defer_improvement": True},
+                             h=edge, **param_options)
 
     return calibrate_count(make, target_quads, h, deadline, tolerance, reruns)
 
@@ -159,31 +161,59 @@ def map_and_quads(V: np.ndarray, F: np.ndarray, power: np.ndarray, deadline: Dea
     return param, q
 
 
+def _finished(entry: list) -> Any:
+    """The improved quads of a try ``[param, quads]`` (improved once, in place)."""
+    q = entry[1]
+    if getattr(q, "finish", None) is not None:
+        entry[1] = q.finish()
+    return entry[1]
+
+
+def _inverted(entry: list) -> bool:
+    """Whether the (improved) quads of a try have an inverted quad (:func:`try_rank`)."""
+    return try_rank(_finished(entry), 1)[1]
+
+
+def _best_try(made: list[list], target_quads: int) -> tuple[Any, Any]:
+    """``(param, quads)`` of the try :func:`try_rank` puts first (the earliest on a tie), improving
+    only the tries that decides: by the count first (within ``COUNT_ACCEPT``, then the error),
+    the first of them without inverted quads, else the first."""
+    def count_key(i):
+        err = abs(count_error(len(made[i][1].Q), target_quads))
+        return (err > COUNT_ACCEPT, err, i)
+
+    order = sorted(range(len(made)), key=count_key)
+    group = [i for i in order if count_key(i)[0] == count_key(order[0])[0]]
+    pick = next((i for i in group if not _inverted(made[i])), group[0])
+    _finished(made[pick])
+    return made[pick][0], made[pick][1]
+
+
 def calibrate_count(make: Callable[[float], tuple[Any, Any]], target_quads: int, h: float,
                     deadline: Deadline | None = None, tolerance: float = COUNT_TOLERANCE,
                     reruns: int = COUNT_RERUNS) -> tuple[Any, Any, dict]:
     """The loop of :func:`quads_for_count` around any quad maker: ``make(h)`` returns
     ``(param, quads)`` for an edge length ``h`` (one map and extraction, or the mirrored halves
     of ``--symmetry``). Returns ``(param, quads, record)`` as :func:`quads_for_count`."""
-    tries, best, longest = [], None, 0.0
+    tries: list[list] = []
+    made: list[list] = []  # [param, quads] of every try; quads with ``finish`` set are not improved yet
+    longest = 0.0
     for attempt in range(int(reruns) + 1):
         t0 = time.perf_counter()
         param, q = make(h)
         longest = max(longest, time.perf_counter() - t0)
         got = len(q.Q)
         tries.append([h, got])
-        key = try_rank(q, target_quads)
-        if best is None or key < best[2]:
-            best = (param, q, key)
+        made.append([param, q])
         # a count within the tolerance ends it, unless that map folded a quad
-        if got == 0 or (key[2] <= tolerance and not key[1]) or attempt == reruns:
+        if (got == 0 or (abs(count_error(got, target_quads)) <= tolerance and not _inverted(made[-1]))
+                or attempt == reruns):
             break
         if (deadline is not None and deadline.limit is not None
                 and deadline.limit - (time.perf_counter() - deadline.t0) < 1.5 * longest):
             break  # no room for another try: the best so far
         h = next_edge_length(tries, target_quads)
-    assert best is not None  # the loop above runs at least once
-    param, q, _ = best
+    param, q = _best_try(made, target_quads)
     got = len(q.Q)
     record = {"asked": int(target_quads), "got": int(got), "error": count_error(got, target_quads),
               "tries": tries, "tolerance": tolerance}

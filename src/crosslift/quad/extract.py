@@ -544,7 +544,7 @@ def improve_quads(Vq, Q, V, F, vkey, roles, relax_iterations, polish, boundary_c
 def extract_quads(param: Parameterization, snap: float = 1e-6, relax_iterations: int = 10,
                   sharp_angle: float = 60.0, polish: float = 0.98, boundary_corner: float = 30.0,
                   polish_rounds: int = 20, square_sweeps: int | None = None, deadline: Deadline | None = None,
-                  keep_areas: float = KEEP_AREAS) -> QuadMesh:
+                  keep_areas: float = KEEP_AREAS, defer_improvement: bool = False) -> QuadMesh:
     """Extract the quads of an integer-grid map.
 
     Parameters
@@ -578,6 +578,13 @@ def extract_quads(param: Parameterization, snap: float = 1e-6, relax_iterations:
     deadline : crosslift.progress.Deadline, optional
         The quad stage's time limit, checked between the steps and inside the walk, repair and
         relaxation loops (a :class:`crosslift.errors.TimeLimitError` past it).
+    defer_improvement : bool
+        Return the quads as extracted and repaired, with ``finish`` (a callable) set: it makes
+        the improvement steps and returns the very QuadMesh this function returns without the
+        flag. The improvement moves vertices only (the faces, the count and the topology checks
+        are those of the extraction), so the count calibration finishes only the try it keeps
+        (:func:`crosslift.quad.count.calibrate_count`): the improvement is about half of an
+        extraction.
 
     Returns
     -------
@@ -612,10 +619,27 @@ def extract_quads(param: Parameterization, snap: float = 1e-6, relax_iterations:
     Vraw = Vq
     if square_sweeps is None:
         square_sweeps = default_square_sweeps(len(Q))
-    if relax_iterations > 0 and len(Q):
-        Vq = improve_quads(Vq, Q, V, F, vkey, roles, relax_iterations, polish, boundary_corner, polish_rounds,
-                           deadline, square_sweeps, keep_areas=density_keep_areas(param, keep_areas))
-    check("relaxation")
+
+    def finish() -> QuadMesh:
+        Vq = Vraw
+        if relax_iterations > 0 and len(Q):
+            Vq = improve_quads(Vraw, Q, V, F, vkey, roles, relax_iterations, polish, boundary_corner, polish_rounds,
+                               deadline, square_sweeps, keep_areas=density_keep_areas(param, keep_areas))
+        check("relaxation")
+        return _quad_mesh(Vq, Q, vface, Vraw, centre, ok, quad_ok, n_degenerate, D, hole_vertices, counts,
+                          relax_iterations, square_sweeps, chk)
+
+    if not defer_improvement:
+        return finish()
+    raw = _quad_mesh(Vraw, Q, vface, Vraw, centre, ok, quad_ok, n_degenerate, D, hole_vertices, counts,
+                     relax_iterations, square_sweeps, chk)
+    raw.finish = finish
+    return raw
+
+
+def _quad_mesh(Vq, Q, vface, Vraw, centre, ok, quad_ok, n_degenerate, D, hole_vertices, counts, relax_iterations,
+               square_sweeps, chk) -> QuadMesh:
+    """The QuadMesh of :func:`extract_quads` with its diagnostics."""
     diag = dict(
         centres=int(len(centre)), failed_walks=int((~ok).sum()), dropped_squares=int((~quad_ok).sum()),
         degenerate_squares=n_degenerate, flipped_triangles=int(np.sum(D <= 0)), hole_vertices=hole_vertices,

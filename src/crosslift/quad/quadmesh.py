@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -37,6 +38,8 @@ class QuadMesh:
         The quad mesh has boundary where the input has none (squares that could not be built).
     attributes : crosslift.quad.attributes.QuadAttributes or None
         The input's UVs, colours, materials and groups on the quads (set by the pipeline).
+    finish : callable or None
+        See below.
     """
 
     Vq: np.ndarray
@@ -48,6 +51,9 @@ class QuadMesh:
     V_extracted: np.ndarray | None = None
     has_holes: bool = False
     attributes: object = None
+    #: set on quads extracted with ``defer_improvement``: makes the improvement steps and returns
+    #: the finished QuadMesh (:func:`crosslift.quad.extract.extract_quads`); None once finished
+    finish: Callable[[], QuadMesh] | None = field(default=None, repr=False, compare=False)
 
 
 def check_quad_mesh(Q: np.ndarray, n_vertices: int) -> dict:
