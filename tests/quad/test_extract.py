@@ -2,6 +2,7 @@
 the sphere's cube field, an open wavy patch."""
 
 import numpy as np
+import pytest
 
 from crosslift.core.geometry import directions_to_power
 from crosslift.core.topology import edge_topology, vertex_valences
@@ -223,3 +224,38 @@ def test_grid_vertices_on_held_feature_edges_stay_and_the_others_square_up():
     assert np.array_equal(q.Vq[rim], plain.Vq[rim])
     sj, sj0 = face_scaled_jacobian(q.Vq, q.Q), face_scaled_jacobian(plain.Vq, plain.Q)
     assert sj.mean() > sj0.mean() and sj.min() >= sj0.min()
+
+
+def _toy_walks(n):
+    from types import SimpleNamespace
+
+    return SimpleNamespace(face=np.arange(n) % 5, entered=np.full(n, -1), p=np.zeros(n, complex),
+                           t=np.arange(n) * (1 + 1j), cr=np.zeros(n, complex), failed=np.zeros(n, bool))
+
+
+def _toy_step(st, active):
+    """A walk's own state decides its next one: faces go round a cycle of 5 (with a point
+    rotating by i each step: period 20 in the state), walk 0 drifts (never repeats)."""
+    st.face[active] = (st.face[active] + 1) % 5
+    st.entered[active] = st.face[active] % 3
+    st.p[active] = 1j * st.p[active] + 0.5
+    st.t[active] = 1j * st.t[active]
+    st.cr[active] = st.cr[active] + np.where(active == 0, 1.0, 0.0)
+
+
+@pytest.mark.parametrize("max_steps", [100, 137])
+def test_cycling_walks_end_in_the_state_the_step_limit_leaves(max_steps):
+    from crosslift.quad.extract import _drop_cycles
+
+    slow, fast = _toy_walks(4), _toy_walks(4)
+    active = np.arange(4)
+    for _ in range(max_steps):
+        _toy_step(slow, active)
+    seen, active = {}, np.arange(4)
+    for k in range(max_steps):
+        _toy_step(fast, active)
+        active = _drop_cycles(fast, active, k, max_steps, seen)
+    assert active.tolist() == [0]  # the drifting walk is never dropped
+    assert fast.failed.tolist() == [False, True, True, True]
+    for name in ("face", "entered", "p", "t", "cr"):
+        assert np.array_equal(getattr(fast, name), getattr(slow, name)), name

@@ -162,6 +162,42 @@ class _Walks:
         return np.concatenate([act, nxt_keep])
 
 
+#: the walks still going after this many triangles, when at most :data:`CYCLE_WALKS` are left,
+#: are watched for a state they had before (:func:`_drop_cycles`); a successful walk crosses
+#: at most 14 triangles on the benchmark meshes, and a walk caught in a fold cycles with a
+#: period of a few steps until ``max_steps`` (10000 numpy passes for one walk, 2 s of the cow's
+#: 2000 quads before)
+CYCLE_AFTER = 32
+CYCLE_WALKS = 16
+
+
+def _drop_cycles(st: _Walks, active: np.ndarray, k: int, max_steps: int, seen: dict) -> np.ndarray:
+    """The walks of ``active`` that do not repeat a state (face, edge entered by, point, target,
+    carried point) they had after an earlier step; ``seen`` keeps, per walk, its states since it
+    was first watched. A walk's step depends on its own state alone, so a repeated state repeats
+    forever: such a walk would run until the last of the ``max_steps`` steps and fail there. It
+    fails now, left in the state it would have had after that last step (the cycle's phase), so
+    that the walk's results are the same bit for bit."""
+    keep = np.ones(len(active), dtype=bool)
+    for j, w in enumerate(active.tolist()):
+        # bit patterns, so that -0.0 and 0.0 (or two NaNs) are told apart as the arithmetic would
+        state = (int(st.face[w]), int(st.entered[w]), st.p[w].tobytes(), st.t[w].tobytes(), st.cr[w].tobytes())
+        first, states = seen.setdefault(w, ({}, []))
+        if state in first:
+            a = first[state]
+            last = max_steps - 1  # the last step the loop of walk() would make
+            start = k - len(states)  # the step after which states[0] was recorded
+            face_, entered_, p_, t_, cr_ = states[a + (last - a) % (k - a) - start]
+            st.face[w], st.entered[w] = face_, entered_
+            st.p[w], st.t[w], st.cr[w] = (np.frombuffer(b, dtype=np.complex128)[0] for b in (p_, t_, cr_))
+            st.failed[w] = True
+            keep[j] = False
+            continue
+        states.append(state)
+        first[state] = k
+    return active[keep]
+
+
 def walk(param, face, start, target, max_steps=10000, eps=1e-9, carry=None, deadline=None):
     """Straight-line walks in the parameter domain from ``start`` (inside ``face``) to
     ``target``, crossing seams with the transition functions (the iso-line tracing of QEx,
@@ -176,6 +212,7 @@ def walk(param, face, start, target, max_steps=10000, eps=1e-9, carry=None, dead
     """
     st = _Walks(param, face, start, target, carry)
     active = np.arange(len(face))
+    seen: dict = {}
     for k in range(max_steps):
         if len(active) == 0:
             break
@@ -187,6 +224,8 @@ def walk(param, face, start, target, max_steps=10000, eps=1e-9, carry=None, dead
         active = st.step(active, eps)
         if len(active) == 0:
             break
+        if k >= CYCLE_AFTER and len(active) <= CYCLE_WALKS:
+            active = _drop_cycles(st, active, k, max_steps, seen)
     st.failed[active] = True
     end_face = np.where(st.done & ~st.failed, st.face, -1)
     return end_face, st.t, st.cr
