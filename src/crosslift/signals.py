@@ -36,7 +36,7 @@ __all__ = ["EXIT_CODES", "STOP_SIGNALS", "stop_on_signals", "install", "check", 
 STOP_SIGNALS = tuple(s for s in (signal.SIGINT, signal.SIGTERM, getattr(signal, "SIGHUP", None)) if s is not None)
 # the shell's convention: 128 + the signal's number
 EXIT_CODES = {KeyboardInterrupt: 130, Terminated: 143, Hangup: 129}
-_EXCEPTIONS = {signal.SIGINT: KeyboardInterrupt, signal.SIGTERM: Terminated}
+_EXCEPTIONS: dict[int, type[KeyboardInterrupt]] = {signal.SIGINT: KeyboardInterrupt, signal.SIGTERM: Terminated}
 if hasattr(signal, "SIGHUP"):
     _EXCEPTIONS[signal.SIGHUP] = Hangup
 PR_SET_PDEATHSIG = 1
