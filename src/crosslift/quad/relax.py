@@ -322,6 +322,16 @@ def mean_edge_lengths(Vq, A):
     return np.bincount(C.row, weights=L, minlength=len(Vq)) / np.maximum(np.bincount(C.row, minlength=len(Vq)), 1)
 
 
+def _cross(a, b):
+    """:func:`crosslift.core.geometry.cross3` on vectors given as three component arrays."""
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _dot(a, b):
+    """:func:`crosslift.core.geometry.dot3` on vectors given as three component arrays."""
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
 class VertexStar:
     """The quads of the independent vertices ``S`` (rows of the vertex-quad incidence ``Mq``,
     CSR), each turned to start at its one vertex of ``S``, with what does not depend on that
@@ -336,11 +346,15 @@ class VertexStar:
     """
 
     def __init__(self, Vq, Q, S, Mq):
-        rows = Mq[S]
-        self.start = rows.indptr[:-1]
-        self.owner = np.repeat(np.arange(len(S)), np.diff(rows.indptr))
-        self.quads = rows.indices
-        QS = Q[rows.indices]
+        # the rows S of the CSR incidence, gathered directly (what Mq[S] gives, without scipy's
+        # fancy-indexing overhead on the many small sets)
+        ptr = Mq.indptr
+        cnt = ptr[S + 1] - ptr[S]
+        indptr = np.concatenate([[0], np.cumsum(cnt)])
+        self.start = indptr[:-1]
+        self.owner = np.repeat(np.arange(len(S)), cnt)
+        self.quads = Mq.indices[np.repeat(ptr[S] - self.start, cnt) + np.arange(indptr[-1])]
+        QS = Q[self.quads]
         slot = np.argmax(QS == S[self.owner][:, None], axis=1)
         turned = QS[np.arange(len(QS))[:, None], (slot[:, None] + np.arange(4)) % 4]
         self.P1, self.P2, self.P3 = (Vq[turned[:, i]] for i in (1, 2, 3))
@@ -350,18 +364,28 @@ class VertexStar:
         self.d13 = self.P3 - self.P1
         # a vector area below this counts as zero (the size of the fixed corners, squared)
         self.tiny = 1e-12 * (self.l1 ** 2 + self.l2 ** 2 + dot3(self.d13, self.d13))
+        # components of the fixed vectors, for corner_sj's component-wise arithmetic
+        self._fixed = [tuple(a[:, i] for i in range(3)) for a in (self.P1, self.P2, self.P3, self.e1, self.e2,
+                                                                  self.d13)]
 
     def corner_sj(self, P):
         """(o, n, 4) corner SJ of the quads (corners in the turned order) with ``S`` at the trial
         positions ``P`` (o, s, 3)."""
+        # component by component, each with the very operations of cross3 and dot3 (so the same
+        # bits), without their stacked temporaries: most of the squaring's time on small sets
         p = P[:, self.owner]
-        e0, e3 = self.P1 - p, p - self.P3
-        N = cross3(self.P2 - p, self.d13)
-        nn = np.sqrt(dot3(N, N))
+        px, py, pz = p[..., 0], p[..., 1], p[..., 2]
+        (P1x, P1y, P1z), (P2x, P2y, P2z), (P3x, P3y, P3z), e1, e2, (dx, dy, dz) = self._fixed
+        e0 = (P1x - px, P1y - py, P1z - pz)
+        e3 = (px - P3x, py - P3y, pz - P3z)
+        ax, ay, az = P2x - px, P2y - py, P2z - pz
+        N = (ay * dz - az * dy, az * dx - ax * dz, ax * dy - ay * dx)
+        nn = np.sqrt(_dot(N, N))
         nn = np.where(nn > self.tiny, nn, 0.0)
-        l0, l3 = np.sqrt(dot3(e0, e0)), np.sqrt(dot3(e3, e3))
-        num = np.stack([dot3(cross3(e3, e0), N), dot3(cross3(e0, self.e1), N), dot3(self.c12, N),
-                        dot3(cross3(self.e2, e3), N)], axis=-1)
+        l0, l3 = np.sqrt(_dot(e0, e0)), np.sqrt(_dot(e3, e3))
+        c12 = (self.c12[:, 0], self.c12[:, 1], self.c12[:, 2])
+        num = np.stack([_dot(_cross(e3, e0), N), _dot(_cross(e0, e1), N), _dot(c12, N),
+                        _dot(_cross(e2, e3), N)], axis=-1)
         den = np.stack([l3 * l0, l0 * self.l1, np.broadcast_to(self.l1 * self.l2, l0.shape), self.l2 * l3],
                        axis=-1) * nn[..., None]
         return np.divide(num, den, out=np.zeros_like(num), where=den > 0)
