@@ -19,9 +19,9 @@ def test_threaded_views_make_the_same_pictures(monkeypatch):
                    pictures.field_picture(V, F, power, singular_vertices=[0, 5], singular_indices=[1, -1],
                                           resolution=96)])
 
-    monkeypatch.setattr(pictures, "PICTURE_THREADS", 1)
+    monkeypatch.setattr(pictures, "picture_threads", lambda: 1)
     one = make()
-    monkeypatch.setattr(pictures, "PICTURE_THREADS", 3)
+    monkeypatch.setattr(pictures, "picture_threads", lambda: 3)
     three = make()
     assert len(one) == 4 and all(a.shape == b.shape and np.array_equal(a, b) for a, b in zip(one, three))
     # the shared lighting and edge visibility give what drawing each picture alone gives

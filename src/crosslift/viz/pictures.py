@@ -54,11 +54,23 @@ NEGATIVE_COLOR = (30, 60, 220)   # singularity of index < 0: blue
 PICTURE_THREADS = min(4, os.cpu_count() or 1)
 
 
+def picture_threads() -> int:
+    """:data:`PICTURE_THREADS`, or 1 while the machine is busy (a 1-minute load average above
+    its cores less one half): there the threads found no free core and made the quad pictures
+    10 to 20 % slower (measured at load 8 on 2 cores)."""
+    try:
+        busy = os.getloadavg()[0] > (os.cpu_count() or 1) - 0.5
+    except OSError:  # no load average on this platform
+        busy = False
+    return 1 if busy else PICTURE_THREADS
+
+
 def per_camera(view, cams) -> list:
-    """``[view(cam) for cam in cams]``, the views made in :data:`PICTURE_THREADS` threads."""
-    if PICTURE_THREADS <= 1 or len(cams) <= 1:
+    """``[view(cam) for cam in cams]``, the views made in :func:`picture_threads` threads."""
+    threads = picture_threads()
+    if threads <= 1 or len(cams) <= 1:
         return [view(cam) for cam in cams]
-    with ThreadPoolExecutor(min(PICTURE_THREADS, len(cams)), thread_name_prefix="crosslift-picture") as pool:
+    with ThreadPoolExecutor(min(threads, len(cams)), thread_name_prefix="crosslift-picture") as pool:
         return list(pool.map(view, cams))
 
 
