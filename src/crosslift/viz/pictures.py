@@ -144,9 +144,9 @@ def shade(raster: ViewRaster, base_color=LIGHT_GREY, face_colors=None, pixel_col
     """
     H, W = raster.face_id.shape
     hit = raster.face_id >= 0
-    img = np.empty((H, W, 3), dtype=np.float64)
-    img[:] = np.asarray(background, dtype=np.float64)
     if not hit.any():
+        img = np.empty((H, W, 3), dtype=np.float64)
+        img[:] = np.asarray(background, dtype=np.float64)
         return img.astype(np.uint8)
     lam = headlight(raster) if light is None else light
     if pixel_colors is not None:
@@ -155,8 +155,11 @@ def shade(raster: ViewRaster, base_color=LIGHT_GREY, face_colors=None, pixel_col
         base = np.asarray(face_colors, dtype=np.float64)[raster.face_id[hit]]
     else:
         base = np.broadcast_to(np.asarray(base_color, dtype=np.float64), (int(hit.sum()), 3))
-    img[hit] = base * (ambient + (1.0 - ambient) * lam)[:, None]
-    return np.clip(np.rint(img), 0, 255).astype(np.uint8)
+    # rounded and clipped per pixel as a whole float image would be, on the hit pixels only
+    out = np.empty((H, W, 3), dtype=np.uint8)
+    out[:] = np.clip(np.rint(np.asarray(background, dtype=np.float64)), 0, 255).astype(np.uint8)
+    out[hit] = np.clip(np.rint(base * (ambient + (1.0 - ambient) * lam)[:, None]), 0, 255).astype(np.uint8)
+    return out
 
 
 def visible_points(raster: ViewRaster, points, rel_tol: float = 0.01, window: int = 1):
