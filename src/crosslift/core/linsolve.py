@@ -10,8 +10,9 @@ for many right-hand sides. Back ends:
   its wheel compiles CHOLMOD's GPL Supernodal module in, so it is opt-in too;
 * ``"qdldl"``: QDLDL (Apache-2.0, a required dependency), a simplicial ``L D L^T`` with the AMD
   ordering, on the real embedding of a complex matrix. The default of the permissive install:
-  on the pipeline's systems 10 to 60 times faster than SuperLU, 3 to 10 times slower than
-  CHOLMOD (benchmarks/solvers.py);
+  on a 40k-face run's systems 6 to 60 times faster than SuperLU on the complex power-field
+  ones (1 to 11 times on the real ones), 2 to 12 times slower than CHOLMOD
+  (benchmarks/solvers.py; benchmarks/README.md, The default install's solver);
 * ``"pardiso"``: Intel MKL PARDISO through *pypardiso*, on the real embedding; measured, not
   preferred: no faster than QDLDL on two cores, and MKL (a ~200 MB wheel) is under the Intel
   Simplified Software License, permissive but proprietary;
