@@ -14,6 +14,11 @@ Usage::
     python benchmarks/solvers.py [--meshes spot/spot_remeshed.obj bumpy-cube.obj] [--quads 2000]
                                  [--backends all] [--largest 4]
 
+``--run-backend`` is the back end of the captured run itself (default ``"auto"``); SuperLU
+takes about 100 s per complex factorization of bumpy-cube, so leave it out there
+(``--backends cholmod qdldl``) unless that is the point. Measured tables: benchmarks/README.md,
+"The default install's solver".
+
 The systems are the distinct ones of the run (a system factored twice with the same pattern and
 values appears once); ``--largest`` keeps the largest few of each kind, so the table stays short.
 """
