@@ -10,6 +10,7 @@ import pytest
 SRC = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "src", "crosslift")
 # imported where used on purpose: optional extras, and the lazy package API of crosslift/__init__
 OPTIONAL = {"torch", "diffusers", "transformers", "accelerate", "google", "openai", "cvxopt", "cholespy",
+            "pypardiso", "qdldl",  # linsolve back ends (qdldl is required; without it SuperLU serves)
             "matplotlib", "yaml", "ray", "playwright", "psutil", "huggingface_hub", "safetensors",
             "sentencepiece", "bpy"}
 # core dependencies imported where used: trimesh reads STL and glTF only, and its import is
