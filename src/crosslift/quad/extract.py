@@ -619,8 +619,8 @@ def extract_quads(param: Parameterization, snap: float = 1e-6, relax_iterations:
         relaxation loops (a :class:`crosslift.errors.TimeLimitError` past it).
     defer_improvement : bool
         Return the quads as extracted and repaired, with ``finish`` (a callable) set: it makes
-        the improvement steps and returns the very QuadMesh this function returns without the
-        flag. The improvement moves vertices only (the faces, the count and the topology checks
+        the improvement steps on this QuadMesh in place (its ``Vq``) and returns it, the very
+        QuadMesh this function returns without the flag. The improvement moves vertices only (the faces, the count and the topology checks
         are those of the extraction), so the count calibration finishes only the try it keeps
         (:func:`crosslift.quad.count.calibrate_count`): the improvement is about half of an
         extraction.
@@ -659,21 +659,22 @@ def extract_quads(param: Parameterization, snap: float = 1e-6, relax_iterations:
     if square_sweeps is None:
         square_sweeps = default_square_sweeps(len(Q))
 
+    q = _quad_mesh(Vraw, Q, vface, Vraw, centre, ok, quad_ok, n_degenerate, D, hole_vertices, counts,
+                   relax_iterations, square_sweeps, chk)
+
     def finish() -> QuadMesh:
-        Vq = Vraw
+        # in place: the diagnostics and checks are those of the extraction; only Vq moves
         if relax_iterations > 0 and len(Q):
-            Vq = improve_quads(Vraw, Q, V, F, vkey, roles, relax_iterations, polish, boundary_corner, polish_rounds,
-                               deadline, square_sweeps, keep_areas=density_keep_areas(param, keep_areas))
+            q.Vq = improve_quads(Vraw, Q, V, F, vkey, roles, relax_iterations, polish, boundary_corner, polish_rounds,
+                                 deadline, square_sweeps, keep_areas=density_keep_areas(param, keep_areas))
         check("relaxation")
-        return _quad_mesh(Vq, Q, vface, Vraw, centre, ok, quad_ok, n_degenerate, D, hole_vertices, counts,
-                          relax_iterations, square_sweeps, chk)
+        q.finish = None
+        return q
 
     if not defer_improvement:
         return finish()
-    raw = _quad_mesh(Vraw, Q, vface, Vraw, centre, ok, quad_ok, n_degenerate, D, hole_vertices, counts,
-                     relax_iterations, square_sweeps, chk)
-    raw.finish = finish
-    return raw
+    q.finish = finish
+    return q
 
 
 def _quad_mesh(Vq, Q, vface, Vraw, centre, ok, quad_ok, n_degenerate, D, hole_vertices, counts, relax_iterations,
