@@ -620,10 +620,10 @@ def extract_quads(param: Parameterization, snap: float = 1e-6, relax_iterations:
     defer_improvement : bool
         Return the quads as extracted and repaired, with ``finish`` (a callable) set: it makes
         the improvement steps on this QuadMesh in place (its ``Vq``) and returns it, the very
-        QuadMesh this function returns without the flag. The improvement moves vertices only (the faces, the count and the topology checks
-        are those of the extraction), so the count calibration finishes only the try it keeps
-        (:func:`crosslift.quad.count.calibrate_count`): the improvement is about half of an
-        extraction.
+        QuadMesh this function returns without the flag. The improvement moves vertices only
+        (the faces, the count and the topology checks are those of the extraction), so the count
+        calibration finishes only the try it keeps (:func:`crosslift.quad.count.calibrate_count`):
+        the improvement is about half of an extraction.
 
     Returns
     -------
