@@ -44,7 +44,8 @@ def run(mesh_or_path, prior="geometry", out_dir=None, progress: Progress | None 
         quad: bool = True, quad_options: QuadOptions | dict | None = None, prior_options: dict | None = None,
         report: bool = True, texture: str | None = None, config: dict | None = None,
         picture_resolution: int = 768, quad_format: str = "obj", field_options: FieldOptions | None = None,
-        stages: dict | None = None, notify=None, late_pictures: bool = False, **options) -> Result:
+        stages: dict | None = None, notify=None, late_pictures: bool = False, pictures: bool = True,
+        **options) -> Result:
     """The whole job: mesh -> cross field -> quad mesh -> metrics, and every file when ``out_dir``.
 
     Parameters
@@ -71,6 +72,10 @@ def run(mesh_or_path, prior="geometry", out_dir=None, progress: Progress | None 
     picture_resolution : int
         Pixels per view of field.png and the quad pictures (their renders are most of a small
         mesh's time).
+    pictures : bool
+        Write the pictures (field.png, the per-view and coverage pictures, quads*.png); without
+        them the meshes, field files, metrics and report are still written, and the report says
+        the pictures were skipped.
     quad_format : str
         Format of the quad mesh in ``out_dir``: ``obj`` (``quads.obj``, the default), ``ply``,
         ``off``, or ``glb`` / ``gltf`` (triangles, with a note in the status: glTF has no quads).
@@ -128,7 +133,7 @@ def run(mesh_or_path, prior="geometry", out_dir=None, progress: Progress | None 
     ahead = (working_mesh_ahead(mesh, qopts, mirrored=plane is not None,
                                 cache=(stages or {}).get("working_cache")) if quad else None)
     job = RunJob(prior, fopts, qopts, plane, ahead, out_dir, picture_resolution, quads_name, notify,
-                 late_pictures)
+                 late_pictures and pictures, pictures)
     try:
         with children_stopped():  # the field writer too, wherever an interrupt finds it
             return run_stages(mesh, job, progress, quad, report, config, t0, stages)
@@ -177,6 +182,7 @@ class RunJob:
     quads_name: str
     notify: Callable[[str, Result], None] | None = None
     late_pictures: bool = False
+    pictures: bool = True
 
     def tell(self, what: str, result: Result) -> None:
         if self.notify is not None:
@@ -207,7 +213,8 @@ def run_stages(mesh: Mesh, job: RunJob, progress: Progress, quad: bool, report: 
     late = job.late_pictures and out_dir is not None
     if out_dir is not None:
         writer = write_field_stage(result, job.field, cache, progress, job.picture_resolution,
-                                   background=quad and job.quad.overlap and not late, pictures=not late)
+                                   background=quad and job.quad.overlap and not late,
+                                   pictures=job.pictures and not late)
     # 8. the quads: parameterization, extraction, metrics and their files
     error = None
     try:
@@ -224,6 +231,9 @@ def run_stages(mesh: Mesh, job: RunJob, progress: Progress, quad: bool, report: 
         if error is None and quad:
             job.tell("quads", result)
         late_picture_stage(result, job, progress)
+    if out_dir is not None and not job.pictures:
+        result.status.append((True, "pictures skipped (--no-pictures): the meshes, field files and metrics are "
+                                    "written, no field.png or quad pictures"))
     if error is not None:
         where = result.paths.get("field", "the returned Result")
         result.status.append((False, f"quad stage failed: {error}; the field is in {where}"))
@@ -312,7 +322,8 @@ def write_field_stage(result: Result, opts: FieldOptions, cache, progress: Progr
     # not survive a fork): only a run that has cast no ray yet (the geometric priors) writes its
     # field files alongside; those runs have no per-view pictures either.
     if background and Raycaster.scenes_built == 0 and stages.get("guidance") is None:
-        writer = Ahead(write_field_files, out_dir, result.mesh, result.field, stages, opts, picture_resolution)
+        writer = Ahead(write_field_files, out_dir, result.mesh, result.field, stages, opts, picture_resolution,
+                       pictures)
         if writer.forked:
             progress.message("write field: in a second process, alongside the quad stage")
             return writer
@@ -321,11 +332,12 @@ def write_field_stage(result: Result, opts: FieldOptions, cache, progress: Progr
     return None
 
 
-def write_field_files(out_dir, mesh: Mesh, fr, stages: dict, opts: FieldOptions, picture_resolution: int):
+def write_field_files(out_dir, mesh: Mesh, fr, stages: dict, opts: FieldOptions, picture_resolution: int,
+                      pictures: bool = True):
     """``(paths, timings)`` of :func:`crosslift.outputs.write_field_outputs`, silently (the work
     of the field writer in a second process)."""
     quiet = Progress(quiet=True)
-    paths = write_field_outputs(out_dir, mesh, fr, stages, opts, quiet, picture_resolution)
+    paths = write_field_outputs(out_dir, mesh, fr, stages, opts, quiet, picture_resolution, pictures)
     return paths, quiet.timings
 
 
@@ -362,7 +374,8 @@ def quad_stage(result: Result, job: RunJob, progress: Progress):
                           f"metrics); written as {stem}_broken{ext}"))
     if result.out_dir is not None:
         result.paths.update(write_quad_outputs(result.out_dir, result.mesh, result.parameterization, result.quads,
-                                               result.metrics, progress, pictures=not job.late_pictures,
+                                               result.metrics, progress,
+                                               pictures=job.pictures and not job.late_pictures,
                                                picture_resolution=job.picture_resolution,
                                                quads_path=os.path.join(result.out_dir, job.quads_name)))
         if result.quads.diagnostics.get("format_note"):

@@ -162,6 +162,42 @@ class _Walks:
         return np.concatenate([act, nxt_keep])
 
 
+#: the walks still going after this many triangles, when at most :data:`CYCLE_WALKS` are left,
+#: are watched for a state they had before (:func:`_drop_cycles`); a successful walk crosses
+#: at most 14 triangles on the benchmark meshes, and a walk caught in a fold cycles with a
+#: period of a few steps until ``max_steps`` (10000 numpy passes for one walk, 2 s of the cow's
+#: 2000 quads before)
+CYCLE_AFTER = 32
+CYCLE_WALKS = 16
+
+
+def _drop_cycles(st: _Walks, active: np.ndarray, k: int, max_steps: int, seen: dict) -> np.ndarray:
+    """The walks of ``active`` that do not repeat a state (face, edge entered by, point, target,
+    carried point) they had after an earlier step; ``seen`` keeps, per walk, its states since it
+    was first watched. A walk's step depends on its own state alone, so a repeated state repeats
+    forever: such a walk would run until the last of the ``max_steps`` steps and fail there. It
+    fails now, left in the state it would have had after that last step (the cycle's phase), so
+    that the walk's results are the same bit for bit."""
+    keep = np.ones(len(active), dtype=bool)
+    for j, w in enumerate(active.tolist()):
+        # bit patterns, so that -0.0 and 0.0 (or two NaNs) are told apart as the arithmetic would
+        state = (int(st.face[w]), int(st.entered[w]), st.p[w].tobytes(), st.t[w].tobytes(), st.cr[w].tobytes())
+        first, states = seen.setdefault(w, ({}, []))
+        if state in first:
+            a = first[state]
+            last = max_steps - 1  # the last step the loop of walk() would make
+            start = k - len(states)  # the step after which states[0] was recorded
+            face_, entered_, p_, t_, cr_ = states[a + (last - a) % (k - a) - start]
+            st.face[w], st.entered[w] = face_, entered_
+            st.p[w], st.t[w], st.cr[w] = (np.frombuffer(b, dtype=np.complex128)[0] for b in (p_, t_, cr_))
+            st.failed[w] = True
+            keep[j] = False
+            continue
+        states.append(state)
+        first[state] = k
+    return active[keep]
+
+
 def walk(param, face, start, target, max_steps=10000, eps=1e-9, carry=None, deadline=None):
     """Straight-line walks in the parameter domain from ``start`` (inside ``face``) to
     ``target``, crossing seams with the transition functions (the iso-line tracing of QEx,
@@ -176,6 +212,7 @@ def walk(param, face, start, target, max_steps=10000, eps=1e-9, carry=None, dead
     """
     st = _Walks(param, face, start, target, carry)
     active = np.arange(len(face))
+    seen: dict = {}
     for k in range(max_steps):
         if len(active) == 0:
             break
@@ -187,6 +224,8 @@ def walk(param, face, start, target, max_steps=10000, eps=1e-9, carry=None, dead
         active = st.step(active, eps)
         if len(active) == 0:
             break
+        if k >= CYCLE_AFTER and len(active) <= CYCLE_WALKS:
+            active = _drop_cycles(st, active, k, max_steps, seen)
     st.failed[active] = True
     end_face = np.where(st.done & ~st.failed, st.face, -1)
     return end_face, st.t, st.cr
@@ -544,7 +583,7 @@ def improve_quads(Vq, Q, V, F, vkey, roles, relax_iterations, polish, boundary_c
 def extract_quads(param: Parameterization, snap: float = 1e-6, relax_iterations: int = 10,
                   sharp_angle: float = 60.0, polish: float = 0.98, boundary_corner: float = 30.0,
                   polish_rounds: int = 20, square_sweeps: int | None = None, deadline: Deadline | None = None,
-                  keep_areas: float = KEEP_AREAS) -> QuadMesh:
+                  keep_areas: float = KEEP_AREAS, defer_improvement: bool = False) -> QuadMesh:
     """Extract the quads of an integer-grid map.
 
     Parameters
@@ -578,6 +617,13 @@ def extract_quads(param: Parameterization, snap: float = 1e-6, relax_iterations:
     deadline : crosslift.progress.Deadline, optional
         The quad stage's time limit, checked between the steps and inside the walk, repair and
         relaxation loops (a :class:`crosslift.errors.TimeLimitError` past it).
+    defer_improvement : bool
+        Return the quads as extracted and repaired, with ``finish`` (a callable) set: it makes
+        the improvement steps on this QuadMesh in place (its ``Vq``) and returns it, the very
+        QuadMesh this function returns without the flag. The improvement moves vertices only
+        (the faces, the count and the topology checks are those of the extraction), so the count
+        calibration finishes only the try it keeps (:func:`crosslift.quad.count.calibrate_count`):
+        the improvement is about half of an extraction.
 
     Returns
     -------
@@ -612,10 +658,28 @@ def extract_quads(param: Parameterization, snap: float = 1e-6, relax_iterations:
     Vraw = Vq
     if square_sweeps is None:
         square_sweeps = default_square_sweeps(len(Q))
-    if relax_iterations > 0 and len(Q):
-        Vq = improve_quads(Vq, Q, V, F, vkey, roles, relax_iterations, polish, boundary_corner, polish_rounds,
-                           deadline, square_sweeps, keep_areas=density_keep_areas(param, keep_areas))
-    check("relaxation")
+
+    q = _quad_mesh(Vraw, Q, vface, Vraw, centre, ok, quad_ok, n_degenerate, D, hole_vertices, counts,
+                   relax_iterations, square_sweeps, chk)
+
+    def finish() -> QuadMesh:
+        # in place: the diagnostics and checks are those of the extraction; only Vq moves
+        if relax_iterations > 0 and len(Q):
+            q.Vq = improve_quads(Vraw, Q, V, F, vkey, roles, relax_iterations, polish, boundary_corner, polish_rounds,
+                                 deadline, square_sweeps, keep_areas=density_keep_areas(param, keep_areas))
+        check("relaxation")
+        q.finish = None
+        return q
+
+    if not defer_improvement:
+        return finish()
+    q.finish = finish
+    return q
+
+
+def _quad_mesh(Vq, Q, vface, Vraw, centre, ok, quad_ok, n_degenerate, D, hole_vertices, counts, relax_iterations,
+               square_sweeps, chk) -> QuadMesh:
+    """The QuadMesh of :func:`extract_quads` with its diagnostics."""
     diag = dict(
         centres=int(len(centre)), failed_walks=int((~ok).sum()), dropped_squares=int((~quad_ok).sum()),
         degenerate_squares=n_degenerate, flipped_triangles=int(np.sum(D <= 0)), hole_vertices=hole_vertices,
