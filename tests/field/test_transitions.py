@@ -61,7 +61,7 @@ def test_strips_turn_the_grid_from_the_helix_to_the_rims(pitch):
     turned = [s for s in info["sides"] if s["dislocations"]]
     assert len(turned) == 2
     for s in turned:
-        assert s["turn_deg"] == pytest.approx(pitch, abs=2.0)
+        assert s["turn_deg"] == pytest.approx(pitch, abs=2.0) and s["coherence"] > 0.95
         length = 48 * 2 * np.sin(np.pi / 48)
         a = np.radians(s["turn_deg"])
         assert s["dislocations"] == round(length / H * (np.cos(a) + np.sin(a) - 1))
@@ -93,6 +93,11 @@ def test_no_strip_where_the_field_follows_the_rims():
     faces, values, info = transition_constraints(V, F, topo, along, along, rim_edges, H)
     assert len(faces) == 0 and len(values) == 0
     assert len(info["sides"]) == 4 and all(s["turn_deg"] < 1 for s in info["sides"])
+    # a field beyond that turns along the loop (a whole turn round the cylinder) has no one turn
+    c = V[F].mean(1)
+    spun = along * np.exp(1j * np.arctan2(c[:, 1], c[:, 0]))
+    f2, _, info2 = transition_constraints(V, F, topo, spun, along, rim_edges, H)
+    assert len(f2) == 0 and all(s["coherence"] < 0.5 for s in info2["sides"])
     # open chains fix no period: no strip either
     half = rim_edges[V[topo.edges[rim_edges]][:, :, 1].min(1) > 0]
     assert len(transition_constraints(V, F, topo, along, along, half, H)[0]) == 0

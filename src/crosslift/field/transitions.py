@@ -32,7 +32,7 @@ from scipy.sparse.csgraph import connected_components, dijkstra
 
 from crosslift.core.topology import EdgeTopology
 
-__all__ = ["transition_constraints", "MIN_TURN_DEG", "TRANSITION_BAND"]
+__all__ = ["transition_constraints", "MIN_TURN_DEG", "TRANSITION_BAND", "MIN_COHERENCE", "LONG_HALF"]
 
 #: a loop whose neighbouring field turns less than this (degrees) gets no strip: the shear it
 #: leaves costs little (SJ cos of the turn, 0.97 at 15 degrees), singularity pairs cost more
@@ -40,6 +40,10 @@ MIN_TURN_DEG = 15.0
 #: quads between the loop and the strip (on the barber pole: 1.5 gave mean SJ 0.982, 1 0.962,
 #: 0.5 0.976 at an edge of 0.12; the strip needs room for the grid by the rim to settle)
 TRANSITION_BAND = 1.5
+#: the turn must be the same all along the loop: ``|sum z| / sum |z|`` of the relative power values
+#: beyond the strip at least this (a field with singularities there, or guidance that turns
+#: along the loop, has no one turn to make; the barber pole's body: 1.00)
+MIN_COHERENCE = 0.8
 #: the long way's share turned on the strip (below 1/2, see :func:`transition_constraints`)
 LONG_HALF = 0.45
 
@@ -97,7 +101,8 @@ def transition_constraints(V: np.ndarray, F: np.ndarray, topo: EdgeTopology, pow
     -------
     faces : (c,) int64, values : (c,) complex128 (unit power values), info : dict
         Empty arrays when no loop needs a strip; ``info`` lists per loop side the turn (degrees)
-        and the dislocations asked for.
+        and the dislocations asked for; a side whose field beyond turns unevenly along the loop
+    (coherence below :data:`MIN_COHERENCE`) gets none.
     """
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)
@@ -152,13 +157,14 @@ def transition_constraints(V: np.ndarray, F: np.ndarray, topo: EdgeTopology, pow
             z = rel[beyond].sum()
             if abs(z) < 1e-12:
                 continue
+            coherence = float(abs(z) / np.abs(rel[beyond]).sum())
             delta = float(np.angle(z)) / 4.0  # (-45, 45] degrees
             turn = abs(np.degrees(delta))
             ad = abs(delta)
             n_disl = int(round(L / h * (np.cos(ad) + np.sin(ad) - 1.0)))
-            side = {"loop": k, "turn_deg": round(turn, 2), "dislocations": 0}
+            side = {"loop": k, "turn_deg": round(turn, 2), "coherence": round(coherence, 3), "dislocations": 0}
             info["sides"].append(side)
-            if turn < min_turn_deg or n_disl < 1:
+            if turn < min_turn_deg or n_disl < 1 or coherence < MIN_COHERENCE:
                 continue
             side["dislocations"] = n_disl
             period = L / n_disl
