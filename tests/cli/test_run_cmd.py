@@ -257,3 +257,30 @@ def test_no_pictures_writes_the_meshes_and_metrics_and_says_so(tmp_path, capsys)
     assert "pictures skipped" in (out / "report.html").read_text()
     assert "pictures skipped" in text
     assert "no-pictures = true" in (out / "config.toml").read_text()  # a config key too
+
+
+def test_texture_prior_turns_the_quads_from_the_stripes_to_the_rims(tmp_path, capsys):
+    """The barber pole's stripes meet its held rims at 44 degrees: the rim transitions
+    (crosslift.field.transitions) keep the body's quads square, the flag leaves them sheared."""
+    from crosslift.evaluate.quality import face_scaled_jacobian
+    from crosslift.examples import barber_pole, write_textured_obj
+
+    pole = write_textured_obj(str(tmp_path / "pole.obj"), *barber_pole(sections=64, rings=24, texture_size=256))
+    sj = {}
+    for name, extra in (("on", []), ("off", ["--no-rim-transitions"])):
+        out = tmp_path / name
+        assert main(["run", pole, "-o", str(out), "--prior", "texture", "--up", "z", "--resolution", "256",
+                     "--picture-resolution", "32", "--no-pictures", *extra]) == 0
+        err = capsys.readouterr().err
+        assert ("singularity pairs by them let the quads turn" in err) == (name == "on")
+        Vq, faces = read_polygon_mesh(str(out / "quads.obj"))
+        Q = np.asarray(faces)
+        assert rim_crossings(Vq, Q) == 0
+        assert rim_length_on_quad_edges(Vq, Q) == pytest.approx(2 * 2 * np.pi, rel=0.01)
+        sj[name] = face_scaled_jacobian(Vq, Q).mean()
+        diag = json.loads((out / "diagnostics.json").read_text())
+        if name == "on":
+            sides = [s for s in diag["rim_transitions"]["sides"] if s["dislocations"]]
+            assert len(sides) == 2 and all(40 < s["turn_deg"] < 46 for s in sides)
+            assert len(load_field(out / "field.npz").transition_faces) > 0
+    assert sj["on"] > 0.97 and sj["off"] < 0.8
