@@ -78,6 +78,10 @@ def test_strips_turn_the_grid_from_the_helix_to_the_rims(pitch):
     # the rims are quad-edge loops all the way round, and the quads square
     assert rim_length_on_quad_edges(Vq, Q) == pytest.approx(2 * length, rel=0.01)
     assert face_scaled_jacobian(Vq, Q).mean() > 0.97
+    # the map's dipole removal (radius one quad) keeps the pairs only where the strips are held
+    kept = parameterize(V, F, rebuilt, h=H, feature_edges=rims, held_faces=np.unique(faces))
+    removed = parameterize(V, F, rebuilt, h=H, feature_edges=rims)
+    assert kept.diagnostics["field_dipoles_removed"] == 0 < removed.diagnostics["field_dipoles_removed"]
     # without the strips the same rims shear the body's quads
     Vq0, Q0 = quads(V, F, power, rims)
     assert rim_length_on_quad_edges(Vq0, Q0) == pytest.approx(2 * length, rel=0.01)

@@ -38,3 +38,20 @@ def test_default_even_sizes_report_the_two_stages_and_each_fallback_try(monkeypa
     param, q = mesh_quads(V, F, P, Progress(json_lines=True, stream=stream), QuadOptions(scale=4.0))
     assert stages(stream) == ["parameterization", "quad extraction"] * 2
     assert param.diagnostics["even_sizes"]["share"] == 0.9 and not q.has_holes
+
+
+def test_held_faces_follow_the_part_and_reach_the_map():
+    import numpy as np
+
+    from crosslift.mesh.types import Mesh
+    from crosslift.pipeline.mapping import MapInputs, MapPart, map_options
+
+    V, F = icosphere(1)
+    faces = np.array([2, 3, 5, 9])
+    used, Fp = np.unique(F[faces], return_inverse=True)
+    part = MapPart(Mesh(V[used], Fp.reshape(-1, 3)), np.ones(len(faces), complex), faces, used, 0.1)
+    got = part.inputs(MapInputs(held_faces=np.array([3, 5, 7, 40])))
+    # input faces 3 and 5 are the part's faces 1 and 2; 7 and 40 are not in it
+    assert got.held_faces.tolist() == [1, 2]
+    assert map_options(QuadOptions(), 0.1, held_faces=got.held_faces)["held_faces"].tolist() == [1, 2]
+    assert "held_faces" not in map_options(QuadOptions(), 0.1)
