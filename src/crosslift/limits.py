@@ -71,6 +71,7 @@ RANGES: dict[str, Range] = {
     "lambda_c": Range(0, 1e12, lo_open=True),
     "lambda_c_multi": Range(0, 1e12, lo_open=True),
     "sharp_edges": Range(0, 180),
+    "rim_transition_angle": Range(0, 45),
     "curvature_smoothing": Range(0, 1e6),
     "curvature_proxy_faces": Range(0, 2**31 - 1, integer=True),
     "region_reference_faces": Range(0, 2**31 - 1, integer=True),

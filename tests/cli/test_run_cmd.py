@@ -284,3 +284,12 @@ def test_texture_prior_turns_the_quads_from_the_stripes_to_the_rims(tmp_path, ca
             assert len(sides) == 2 and all(40 < s["turn_deg"] < 46 for s in sides)
             assert len(load_field(out / "field.npz").transition_faces) > 0
     assert sj["on"] > 0.97 and sj["off"] < 0.8
+
+
+def test_rim_transition_angle_is_checked_before_any_stage(tmp_path, capsys):
+    mesh = tmp_path / "sphere.obj"
+    trimesh.creation.icosphere(1).export(mesh)
+    out = tmp_path / "x"
+    assert main(["run", str(mesh), "-o", str(out), "--prior", "texture", "--rim-transition-angle", "60"]) == 2
+    assert "--rim-transition-angle must be a finite number >= 0 and <= 45, got 60.0" in capsys.readouterr().err
+    assert not out.exists()

@@ -8,7 +8,7 @@ an angle ``delta`` to the rim (a barber pole's helical stripes) wants the period
 body instead (the barber pole: parallelograms of 45 degrees, mean SJ 0.71).
 
 :func:`transition_constraints` writes that row into hard constraints of the field, on each side
-of every closed held loop where the field turns by more than :data:`MIN_TURN_DEG`:
+of every closed held loop where the field turns by at least :data:`MIN_TURN_DEG`:
 
 - a band of ``band`` quads by the loop follows the loop (the smoothest field with the loop's
   own constraints only);
@@ -35,8 +35,10 @@ from crosslift.core.topology import EdgeTopology
 __all__ = ["transition_constraints", "MIN_TURN_DEG", "TRANSITION_BAND", "MIN_COHERENCE", "LONG_HALF"]
 
 #: a loop whose neighbouring field turns less than this (degrees) gets no strip: the shear it
-#: leaves costs little (SJ cos of the turn, 0.97 at 15 degrees), singularity pairs cost more
-MIN_TURN_DEG = 15.0
+#: leaves costs little, the pairs cost irregular vertices (tests/field/test_transitions.py's
+#: cylinder, mean SJ without / with the strips: 8 degrees 0.978 / 0.981, 10 degrees 0.971 / -,
+#: 12 degrees 0.961 / 0.985, 15 degrees 0.948 / 0.984)
+MIN_TURN_DEG = 10.0
 #: quads between the loop and the strip (on the barber pole: 1.5 gave mean SJ 0.982, 1 0.962,
 #: 0.5 0.976 at an edge of 0.12; the strip needs room for the grid by the rim to settle)
 TRANSITION_BAND = 1.5

@@ -75,7 +75,8 @@ def transition_stage(mesh: Mesh, solver: PowerFieldSolver, power, hard_faces, ha
     # the smoothest field of the loops' constraints alone: "along the loop" near it
     along = solver.solve(hard_faces=hard_faces, hard_values=hard_values).field
     h = target_edge_length(mesh.V, mesh.F)
-    faces, values, info = transition_constraints(mesh.V, mesh.F, solver.topo, power, along, held_edges, h)
+    faces, values, info = transition_constraints(mesh.V, mesh.F, solver.topo, power, along, held_edges, h,
+                                                 min_turn_deg=opts.rim_transition_angle)
     diagnostics["rim_transitions"] = info
     if not len(faces):
         return None

@@ -20,6 +20,7 @@ import numpy as np
 from crosslift.errors import InputError
 from crosslift.field.constraints import CURVATURE_PROXY_FACES, GEOMETRY_STRENGTH
 from crosslift.field.regions import REFERENCE_PROXY_FACES, REGION_COST
+from crosslift.field.transitions import MIN_TURN_DEG
 from crosslift.limits import check_range
 from crosslift.mesh.features import parse_feature_lines
 from crosslift.quad.count import COUNT_RERUNS
@@ -287,11 +288,17 @@ class FeatureOptions:
     # image priors only: their guidance may meet a held rim at an angle (crosslift.field.transitions)
     rim_transitions: bool = option(True, "image priors: let the field meet held rims at an angle without "
                                          "shearing the quads (default: a strip of singularity pairs by each "
-                                         "closed rim the guidance crosses at 15 degrees or more)",
+                                         "closed rim the guidance crosses at 10 degrees or more)",
                                    kind="negated", dest="no_rim_transitions")
+    # crosslift.field.transitions.MIN_TURN_DEG, measured there
+    rim_transition_angle: float = option(MIN_TURN_DEG, "image priors: the least angle (degrees, 0 to 45) between the "
+                                               "guidance and a held rim that gets a strip of singularity pairs "
+                                               "(default 10; below it the quads shear a little, SJ about 0.97 "
+                                               "at 10)", type=float, metavar="DEG")
 
     def validate(self) -> None:
         check_range("sharp_edges", self.sharp_edges)
+        check_range("rim_transition_angle", self.rim_transition_angle)
         parse_feature_lines(self.feature_lines)
         _check(self.feature_edges is None or np.asarray(self.feature_edges).reshape(-1).size % 2 == 0,
                "feature edges must be (k, 2) vertex index pairs")
