@@ -22,6 +22,15 @@ Usage::
 
     .venv/bin/python benchmarks/alignment.py [--resolution 1024] [--meshes spot horse suzanne]
     .venv/bin/python benchmarks/alignment.py --coverage [--meshes spot horse suzanne bob blub]
+    .venv/bin/python benchmarks/alignment.py --diagnose [--meshes ...] [--pictures DIR]
+
+With ``--diagnose`` (issue 31) it runs the default path of the ideal guidance (planned views, line
+refinement) on every case, the dense ones too (``bob-dense``, ``horse-dense``: the artist layout
+with every quad split in four, so the drawn lines are twice as dense), and splits each face's
+error by cause (``crosslift.evaluate.diagnosis``: weakly seen, near a silhouette, lines denser
+than the filters resolve, near a layout singularity, thin part; each face its first cause in
+that order): the share of the area and of the mean error each carries, the layout's quad skew
+there (``layout_floor``: half the corners' deviation from square), and pictures of the error and the causes on the mesh in ``--pictures``.
 """
 
 from __future__ import annotations
@@ -48,6 +57,45 @@ from crosslift.pipeline import FieldOptions, compute_field, render_stage  # noqa
 from crosslift.priors import get_prior  # noqa: E402
 
 
+DENSE = {"bob-dense": "bob", "blub-dense": "blub", "horse-dense": "horse"}
+
+
+def split_quads(Vq, polys):
+    """Every quad of a layout split in four through its edge midpoints and centre (the same edge
+    flow, lines twice as dense); other polygons are kept. Returns (V, quads list)."""
+    import numpy as np
+
+    Vq = np.asarray(Vq, dtype=np.float64)
+    V = [Vq]
+    mid: dict = {}
+    out = []
+    n = len(Vq)
+    extra = []
+
+    def midpoint(a, b):
+        nonlocal n
+        key = (min(a, b), max(a, b))
+        if key not in mid:
+            mid[key] = n
+            extra.append(0.5 * (Vq[a] + Vq[b]))
+            n += 1
+        return mid[key]
+
+    for p in polys:
+        p = list(p)
+        if len(p) != 4:
+            out.append(p)
+            continue
+        m = [midpoint(p[k], p[(k + 1) % 4]) for k in range(4)]
+        c = n
+        extra.append(Vq[p].mean(axis=0))
+        n += 1
+        for k in range(4):
+            out.append([p[k], m[k], c, m[k - 1]])
+    V.append(np.asarray(extra).reshape(-1, 3))
+    return np.concatenate(V), out
+
+
 def cases(names):
     out = []
     if "spot" in names:
@@ -60,17 +108,30 @@ def cases(names):
         if name in names:
             out.append((name, os.path.join(SHARED, "artist", f"{name}_remeshed.obj"),
                         os.path.join(SHARED, "artist", f"{name}_quads.obj"), "y"))
+    for dense, base in DENSE.items():  # the same layouts, every quad split in four
+        if dense in names:
+            (_, mesh_path, ref_path, up), = cases([base])
+            out.append((dense, mesh_path, ("split", ref_path), up))
     return out
 
 
-def load_case(mesh_path, ref_path):
-    Vq, polys = read_polygon_mesh(ref_path)
+def load_case(mesh_path, ref_path, tmp=None):
+    """(mesh, reference vertices, reference polygons, reference file): a split layout
+    (``("split", path)``) is written to ``tmp`` for the wireframe prior to read."""
+    split = isinstance(ref_path, tuple)
+    Vq, polys = read_polygon_mesh(ref_path[1] if split else ref_path)
     if mesh_path is None:  # the triangulated reference itself
         tris, _ = triangulate_polygons(polys)
         mesh = from_arrays(Vq, tris)
     else:
         mesh = load_mesh(mesh_path)
-    return mesh, Vq, polys
+    if split:
+        from crosslift.io.polymesh import write_polygon_obj
+
+        Vq, polys = split_quads(Vq, polys)
+        ref_path = os.path.join(tmp or tempfile.mkdtemp(), "split_reference.obj")
+        write_polygon_obj(ref_path, Vq, polys)
+    return mesh, Vq, polys, ref_path
 
 
 VARIANTS = [
@@ -134,6 +195,128 @@ def coverage_rows(name, mesh, ref, ref_path, opts0, seed, variants=COVERAGE_VARI
     return rows
 
 
+CAUSE_COLORS = {"weak": (120, 120, 120), "silhouette": (230, 160, 40), "dense": (200, 50, 50),
+                "singular": (60, 110, 220), "thin": (150, 70, 190), "other": (235, 235, 235)}
+
+
+def diagnose_case(name, mesh, Vq, polys, ref_path, opts0, seed, fopts=None, popts=None, pictures=None,
+                  label="ideal, planned views (default)"):
+    """Rows of the --diagnose tables for one mesh: the summary row and the cause rows."""
+    import numpy as np
+
+    from crosslift.evaluate import diagnosis as dg
+    from crosslift.evaluate.alignment import layout_floor, nearest_polygon
+    from crosslift.field.directions import contour_mask
+    from crosslift.field.line_spacing import resolved_spacing
+    from crosslift.views.raycast import Raycaster
+
+    fopts = dict(extra_views="auto", **(fopts or {}))
+    opts = FieldOptions(**opts0, **fopts)
+    stages: dict = {}
+    poly = nearest_polygon(mesh.V, mesh.F, Vq, polys)
+    ref = reference_power_field(mesh.V, mesh.F, Vq, polys, poly=poly)
+    floor = layout_floor(mesh.V, mesh.F, Vq, polys, poly=poly)
+    with tempfile.TemporaryDirectory() as tmp:
+        prior = get_prior("wireframe", reference=ref_path, seed=seed, **(popts or {}))
+        t0 = time.perf_counter()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            fr = compute_field(mesh, prior, opts, tmp, stages=stages)
+        dt = time.perf_counter() - t0
+    err = alignment_errors(fr.power, ref)
+    summ = summarize_alignment(mesh.V, mesh.F, err)
+    render = stages["render"]
+    vfs = fr.view_fields
+    m = mesh.n_faces
+    best_w, best_k = dg.best_view(mesh.V, mesh.F, [vf.camera_position for vf in vfs],
+                                  np.array([vf.defined for vf in vfs]).reshape(len(vfs), m))
+    window = opts.structure_window
+    dist = np.full(m, np.inf)
+    spacing = np.full(m, np.nan)
+    thick_px = np.full(m, np.inf)
+    thickness = dg.shape_diameter(mesh.V, mesh.F, Raycaster(mesh.V, mesh.F))
+    quad_of = np.array([k if len(p) == 4 else -1 for k, p in enumerate(polys)])
+    quads = np.array([list(p) if len(p) == 4 else [0, 0, 0, 0] for p in polys], dtype=np.int64)
+    centroids = mesh.V[mesh.F].mean(axis=1)
+    for k, vf in enumerate(vfs):
+        sel = np.flatnonzero(best_k == k)
+        if len(sel) == 0:
+            continue
+        r = render.views[vf.view].raster
+        cam = r.camera
+        d = dg.contour_distance(contour_mask(r.mask, r.depth, cam.fx, silhouette_px=1))
+        dist[sel] = dg.face_pixel_mean(r.face_id, d, m)[sel]
+        spacing[sel] = dg.projected_line_spacing(cam, Vq, quads, quad_of[poly[sel]])
+        _, z = cam.project(centroids[sel])
+        thick_px[sel] = thickness[sel] * cam.fx / np.maximum(z, 1e-12)
+    irr = dg.irregular_vertices(polys, len(Vq))
+    # local layout edge length at each irregular vertex: the mean of its edges
+    a = np.concatenate([np.asarray(p) for p in polys])
+    b = np.concatenate([np.roll(np.asarray(p), -1) for p in polys])
+    ln = np.linalg.norm(Vq[a] - Vq[b], axis=1)
+    vlen = np.bincount(a, ln, len(Vq)) / np.maximum(np.bincount(a, minlength=len(Vq)), 1)
+    masks = {
+        "weak": best_w < opts.coverage_threshold,
+        "silhouette": dist < 0.5 * window,
+        "dense": spacing < resolved_spacing(window),
+        "singular": dg.near_points(mesh.V, mesh.F, Vq[irr], vlen[irr]),
+        "thin": thick_px < window,
+    }
+    label_f, rows = dg.cause_table(mesh.V, mesh.F, err, masks)
+    from crosslift.core.geometry import face_areas
+
+    area = face_areas(mesh.V, mesh.F)
+    cov = fr.diagnostics["coverage_report"]
+    refined = stages.get("line_spacing", {}).get("refined") or {}
+    scales = refined.get("scales") or {}
+    ref_txt = (f"x{max(scales.values()):.2f}" + (" (cap)" if refined.get("cap_hit") else "")) if scales else "-"
+    summary = [name, label, *summ.row(), f"{np.average(floor, weights=area):.2f}", ref_txt,
+               f"{100 * cov.get('covered_visible', cov['covered']):.1f}%", str(len(render.cameras)),
+               f"{len(polys)}", f"{dt:.1f}"]
+    cause_rows = []
+    for k, row in enumerate(rows):
+        sel = label_f == k
+        fl = f"{np.average(floor[sel], weights=area[sel]):.2f}" if sel.any() else "-"
+        cause_rows.append([name, *row.row(), fl])
+    if pictures:
+        write_pictures(pictures, name, mesh, err, label_f, opts0.get("up", "y"))
+    return summary, cause_rows, dict(errors=err, labels=label_f, floor=floor)
+
+
+def write_pictures(folder, name, mesh, err, labels, up):
+    """``NAME_error.png`` (the error on the mesh, 0 to 15 degrees) and ``NAME_causes.png`` (each
+    face's cause) from three oblique views."""
+    import cv2
+    import numpy as np
+
+    from crosslift.evaluate.diagnosis import CAUSE_LABELS, CAUSES
+    from crosslift.viz.pictures import colorbar, picture_cameras, shade, value_colors, view_grid
+    from crosslift.views.cameras import parse_up
+    from crosslift.views.raycast import Raycaster
+
+    os.makedirs(folder, exist_ok=True)
+    rc = Raycaster(mesh.V, mesh.F)
+    cams = picture_cameras(mesh.V, 3, 512, parse_up(up))
+    rasters = [rc.render(c) for c in cams]
+    ec = value_colors(err, "coolwarm", 0.0, 15.0)
+    grid = view_grid([shade(r, face_colors=ec) for r in rasters], [c.name for c in cams])
+    grid = np.concatenate([grid, colorbar(grid.shape[0], "coolwarm", 0.0, 15.0, "error deg")], axis=1)
+    cv2.imwrite(os.path.join(folder, f"{name}_error.png"), grid[..., ::-1])
+    cc = np.array([CAUSE_COLORS[c] for c in CAUSES], dtype=np.uint8)[labels]
+    grid = view_grid([shade(r, face_colors=cc) for r in rasters], [c.name for c in cams])
+    legend = np.full((24 * len(CAUSES) + 8, grid.shape[1], 3), 255, np.uint8)
+    for k, c in enumerate(CAUSES):
+        y = 8 + 24 * k
+        legend[y:y + 16, 8:24] = CAUSE_COLORS[c]
+        cv2.putText(legend, CAUSE_LABELS[c], (32, y + 13), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.imwrite(os.path.join(folder, f"{name}_causes.png"), np.concatenate([grid, legend], axis=0)[..., ::-1])
+
+
+DIAGNOSE_VARIANTS = [
+    ("ideal, planned views (default)", dict(), dict()),
+]
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--resolution", type=int, default=1024)
@@ -142,17 +325,27 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--coverage", action="store_true",
                     help="the coverage table of issue 17 (planned views, line refinement, covered/uncovered error)")
+    ap.add_argument("--diagnose", action="store_true",
+                    help="the error split by cause (issue 31), with the dense layouts; pictures with --pictures")
+    ap.add_argument("--pictures", default=None, help="--diagnose: folder for the error and cause pictures")
+    ap.add_argument("--degraded", action="store_true",
+                    help="--diagnose: also the degraded guidance rows (dropout + jitter, one inconsistent view, "
+                         "with and without RANSAC)")
     ap.add_argument("--baselines-only", action="store_true",
                     help="only the geometry-only rows (curvature, smooth): no rendering")
     args = ap.parse_args(argv)
     if args.meshes is None:
-        args.meshes = ["spot", "horse", "suzanne"] + (["bob", "blub"] if args.coverage else [])
-    rows = []
+        args.meshes = ["spot", "horse", "suzanne"] + (["bob", "blub"] if args.coverage or args.diagnose else []) + (
+            ["bob-dense", "horse-dense"] if args.diagnose else [])
     from crosslift.errors import CrossLiftError
+
+    if args.diagnose:
+        return diagnose(args)
+    rows = []
 
     for name, mesh_path, ref_path, up in cases(args.meshes):
         try:
-            mesh, Vq, polys = load_case(mesh_path, ref_path)
+            mesh, Vq, polys, ref_path = load_case(mesh_path, ref_path)
         except CrossLiftError as exc:
             rows.append([name, f"skipped: {exc}"[:100], "-", "-", "-", "-", "-"])
             print(" | ".join(rows[-1]), file=sys.stderr, flush=True)
@@ -183,17 +376,65 @@ def main(argv=None):
                 s = summarize_alignment(mesh.V, mesh.F, alignment_errors(fr.power, ref))
                 rows.append([name, prior, *s.row(), f"{dt:.1f}"])
                 print(" | ".join(rows[-1]), file=sys.stderr, flush=True)
+    print_table(head_for(args), rows)
+
+
+def head_for(args):
     head = ["mesh", "variant", "mean deg", "median", "p90", ">15 deg", "time s"]
     if args.coverage:
         head = ["mesh", "variant", "mean deg", "median", "p90", ">15 deg", "covered (w>=0.25)", "no guidance",
                 "enclosed", "covered of the visible",
                 "mean covered", "mean rest", "views", "time s"]
+    return head
+
+
+def print_table(head, rows):
     widths = [max(len(str(r[i])) for r in rows + [head]) for i in range(len(head))]
     line = lambda r: "  ".join(str(c).ljust(w) for c, w in zip(r, widths))  # noqa: E731
     print(line(head))
     print("  ".join("-" * w for w in widths))
     for r in rows:
         print(line(r))
+
+
+DEGRADED = [
+    ("degraded (30% dropout, 2 px jitter)", dict(dropout=0.3, jitter=2.0), dict()),
+    ("one view inconsistent", dict(inconsistent_views=1), dict()),
+    ("one view inconsistent + RANSAC", dict(inconsistent_views=1), dict(ransac=True)),
+    ("degraded + one inconsistent", dict(dropout=0.3, jitter=2.0, inconsistent_views=1), dict()),
+    ("degraded + one inconsistent + RANSAC", dict(dropout=0.3, jitter=2.0, inconsistent_views=1),
+     dict(ransac=True)),
+]
+
+
+def diagnose(args):
+    """--diagnose: the summary table, then the cause table of every case."""
+    from crosslift.errors import CrossLiftError
+
+    summary, causes = [], []
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, mesh_path, ref_path, up in cases(args.meshes):
+            try:
+                mesh, Vq, polys, ref_file = load_case(mesh_path, ref_path, tmp)
+            except CrossLiftError as exc:
+                summary.append([name, f"skipped: {exc}"[:100]] + ["-"] * 9)
+                continue
+            opts0 = dict(resolution=args.resolution, up=up, seed=args.seed)
+            variants = DIAGNOSE_VARIANTS + (DEGRADED if args.degraded else [])
+            for k, (label, popts, fopts) in enumerate(variants):
+                s, c, _ = diagnose_case(name, mesh, Vq, polys, ref_file, opts0, args.seed, fopts, popts,
+                                        args.pictures if k == 0 else None, label)
+                summary.append(s)
+                print(" | ".join(s), file=sys.stderr, flush=True)
+                if k == 0:
+                    causes += c
+                    for r in c:
+                        print("   " + " | ".join(r), file=sys.stderr, flush=True)
+    print_table(["mesh", "variant", "mean deg", "median", "p90", ">15 deg", "quad skew", "refined", "covered of visible",
+                 "views", "layout faces", "time s"], summary)
+    print()
+    print_table(["mesh", "cause (first that holds)", "area", "share of error", "mean deg", "deg of the mean",
+                 "area where it holds", "quad skew"], causes)
 
 
 if __name__ == "__main__":

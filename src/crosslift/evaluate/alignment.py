@@ -36,16 +36,8 @@ def _polygon_axes(Vq, polys):
     return e1, e2
 
 
-def reference_power_field(V, F, Vq, polys, n: int = 4) -> np.ndarray:
-    """Unit reference power field (m,) complex of a triangle mesh from a polygon mesh.
-
-    Parameters
-    ----------
-    V, F : the triangle mesh
-    Vq : (k, 3) float64 reference vertices
-    polys : list of index sequences, or (q, 4) int array of quads
-    """
-
+def nearest_polygon(V, F, Vq, polys) -> np.ndarray:
+    """(m,) int64: the reference polygon nearest each triangle's centroid."""
     polys = [list(p) for p in polys]
     # fan-triangulate the reference to find, per triangle centroid, the nearest polygon
     tris, owner = [], []
@@ -56,15 +48,46 @@ def reference_power_field(V, F, Vq, polys, n: int = 4) -> np.ndarray:
     c = V[F].mean(axis=1)
     _, tri_id, _ = igl.point_mesh_squared_distance(c, np.asarray(Vq, dtype=np.float64),
                                                    np.asarray(tris, dtype=np.int64))
-    poly = np.asarray(owner)[tri_id]
+    return np.asarray(owner, dtype=np.int64)[tri_id]
+
+
+def _reference_axes(V, F, Vq, polys, poly=None):
+    polys = [list(p) for p in polys]
+    if poly is None:
+        poly = nearest_polygon(V, F, Vq, polys)
     e1, e2 = _polygon_axes(np.asarray(Vq, dtype=np.float64), polys)
     bx, by, _ = tangent_basis(V, F)
     z1 = to_complex(e1[poly], bx, by)
     z2 = to_complex(e2[poly], bx, by)
     z1 /= np.maximum(np.abs(z1), 1e-300)
     z2 /= np.maximum(np.abs(z2), 1e-300)
+    return z1, z2
+
+
+def reference_power_field(V, F, Vq, polys, n: int = 4, poly=None) -> np.ndarray:
+    """Unit reference power field (m,) complex of a triangle mesh from a polygon mesh.
+
+    Parameters
+    ----------
+    V, F : the triangle mesh
+    Vq : (k, 3) float64 reference vertices
+    polys : list of index sequences, or (q, 4) int array of quads
+    poly : (m,) int, optional
+        :func:`nearest_polygon` when already known.
+    """
+    z1, z2 = _reference_axes(V, F, Vq, polys, poly)
     r = z1**n + z2**n
     return r / np.maximum(np.abs(r), 1e-300)
+
+
+def layout_floor(V, F, Vq, polys, n: int = 4, poly=None) -> np.ndarray:
+    """Per-face skew of the layout (degrees): a quad whose sides meet at ``90 + d`` degrees has
+    each side ``|d| / 2`` from its reference cross (the 4-RoSy bisector of the two), so a field
+    that follows one family of lines exactly is that far from the reference, (m,) float64."""
+    z1, z2 = _reference_axes(V, F, Vq, polys, poly)
+    r = z1**n + z2**n
+    r = r / np.maximum(np.abs(r), 1e-300)
+    return alignment_errors(z1**n, r, n)
 
 
 def alignment_errors(power: np.ndarray, reference: np.ndarray, n: int = 4) -> np.ndarray:

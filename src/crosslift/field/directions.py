@@ -10,6 +10,13 @@ the drawn grid lines, kept where
 3. the pixel sees the mesh, and
 4. the pixel is not within ``silhouette_px`` of an object silhouette or depth discontinuity.
 
+Where the lines are closer than the window resolves (``dense``, from
+:func:`crosslift.field.line_spacing.spacing_map`), rule 2 uses a smaller ``fine_window`` instead
+(ours, issue 31): an 11 px window over lines 5 px apart always holds crossings of both families,
+so the coherence test drops nearly every pixel there, or keeps only the denser family's; a 5 px
+window between the crossings sees one line at a time. The Scharr directions themselves (3 x 3)
+are the same either way.
+
 Rule 4 is ours (the paper leaves it open): a generated image draws the object's outline against
 the white background and occlusion contours inside it; those strong, coherent edges follow the
 view-dependent contour, not the surface's edge flow. We find contours from the raster (background
@@ -100,6 +107,15 @@ def contour_mask(hit: np.ndarray, depth: np.ndarray | None, fx: float | None = N
     return edge
 
 
+def _coherence(gu, gv, window: int) -> np.ndarray:
+    """Structure-tensor coherence ``(l1 - l2) / (l1 + l2)`` over a ``window`` Gaussian window."""
+    jxx = cv2.GaussianBlur(gu * gu, (window, window), 0)
+    jxy = cv2.GaussianBlur(gu * gv, (window, window), 0)
+    jyy = cv2.GaussianBlur(gv * gv, (window, window), 0)
+    tr = jxx + jyy
+    return np.divide(np.sqrt((jxx - jyy) ** 2 + 4 * jxy**2), tr, out=np.zeros_like(tr), where=tr > 1e-20)
+
+
 def extract_directions(
     image: np.ndarray,
     hit: np.ndarray | None = None,
@@ -110,6 +126,8 @@ def extract_directions(
     window: int = 11,
     silhouette_px: int = 2,
     depth_jump_px: float = 30.0,
+    fine_window: int = 0,
+    dense: np.ndarray | None = None,
 ) -> ImageDirections:
     """Extract the kept per-pixel directions of a guidance image (CrossLift Sec. 3.2).
 
@@ -132,6 +150,10 @@ def extract_directions(
         the kernel size (2.0 for 11).
     silhouette_px : int
         Contour exclusion radius in pixels (0: off).
+    fine_window : int
+        Structure-tensor window used instead of ``window`` on the ``dense`` pixels (0: never).
+    dense : (H, W) bool, optional
+        Pixels whose lines are closer than ``window`` resolves.
 
     Returns
     -------
@@ -151,11 +173,12 @@ def extract_directions(
     gu = cv2.Scharr(gray, cv2.CV_64F, 1, 0, borderType=cv2.BORDER_REPLICATE)
     gv = cv2.Scharr(gray, cv2.CV_64F, 0, 1, borderType=cv2.BORDER_REPLICATE)
     mag = np.hypot(gu, gv)
-    jxx = cv2.GaussianBlur(gu * gu, (window, window), 0)
-    jxy = cv2.GaussianBlur(gu * gv, (window, window), 0)
-    jyy = cv2.GaussianBlur(gv * gv, (window, window), 0)
-    tr = jxx + jyy
-    coh = np.divide(np.sqrt((jxx - jyy) ** 2 + 4 * jxy**2), tr, out=np.zeros_like(tr), where=tr > 1e-20)
+    coh = _coherence(gu, gv, window)
+    if fine_window and dense is not None and np.any(dense):
+        dense = np.asarray(dense, dtype=bool)
+        if dense.shape != (H, W):
+            raise ValueError(f"dense must have shape {(H, W)}, got {dense.shape}")
+        coh = np.where(dense, _coherence(gu, gv, int(fine_window)), coh)
 
     gmax = float(mag.max())
     strong = mag >= magnitude_threshold * gmax if gmax > 0 else np.zeros((H, W), dtype=bool)

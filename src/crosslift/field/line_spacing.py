@@ -25,7 +25,7 @@ import numpy as np
 
 from crosslift.field.directions import to_gray
 
-__all__ = ["LineSpacing", "line_spacing", "resolved_spacing", "RESOLVED_SPACING"]
+__all__ = ["LineSpacing", "line_spacing", "resolved_spacing", "spacing_map", "RESOLVED_SPACING"]
 
 
 def resolved_spacing(window: int = 11) -> float:
@@ -54,6 +54,7 @@ class LineSpacing:
     centers: np.ndarray
     spacing: np.ndarray
     tiles: int
+    tile: int = 64
 
     def densest(self, q: float = 0.1) -> float | None:
         """The ``q`` quantile of the tile spacings (None without lines)."""
@@ -169,4 +170,26 @@ def line_spacing(image: np.ndarray, mask: np.ndarray | None = None, tile: int = 
                 centers.append((j0 + (tile - 1) / 2.0, i0 + (tile - 1) / 2.0))
     tiles = len(origins)
     return LineSpacing(np.asarray(centers, dtype=np.float64).reshape(-1, 2), np.asarray(spacing, dtype=np.float64),
-                       tiles)
+                       tiles, tile)
+
+
+def spacing_map(ls: LineSpacing, shape) -> np.ndarray:
+    """Per-pixel line spacing, (H, W) float64: every pixel takes the spacing of the nearest tile
+    where lines were found (tiles without a repeat, at silhouettes or between sparse lines, take
+    their nearest neighbour's); ``inf`` everywhere when no tile found lines."""
+    from scipy.ndimage import distance_transform_edt
+
+    H, W = int(shape[0]), int(shape[1])
+    t = int(ls.tile)
+    if len(ls.spacing) == 0:
+        return np.full((H, W), np.inf)
+    gh, gw = -(-H // t), -(-W // t)
+    grid = np.full((gh, gw), np.nan)
+    gi = np.clip(((ls.centers[:, 1] - (t - 1) / 2.0) / t).round().astype(int), 0, gh - 1)
+    gj = np.clip(((ls.centers[:, 0] - (t - 1) / 2.0) / t).round().astype(int), 0, gw - 1)
+    grid[gi, gj] = ls.spacing
+    missing = np.isnan(grid)
+    if missing.any():
+        _, (ii, jj) = distance_transform_edt(missing, return_indices=True)
+        grid = grid[ii, jj]
+    return np.repeat(np.repeat(grid, t, axis=0), t, axis=1)[:H, :W]

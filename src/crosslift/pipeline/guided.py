@@ -11,7 +11,7 @@ import numpy as np
 from crosslift.errors import CrossLiftWarning, ImageError, SolveError
 from crosslift.field.backproject import back_project
 from crosslift.field.directions import extract_directions
-from crosslift.field.line_spacing import line_spacing, resolved_spacing
+from crosslift.field.line_spacing import line_spacing, resolved_spacing, spacing_map
 from crosslift.field.multi_view import best_view_weight, multi_view_field, single_solve_field
 from crosslift.field.per_view import image_space_view_field, per_view_field
 from crosslift.field.power_field import PowerFieldSolver
@@ -173,11 +173,16 @@ def directions_stage(guidance, render: RenderStage, opts: FieldOptions) -> list:
     """Kept per-pixel directions of every guidance image (Sec. 3.2)."""
 
     out = []
+    need = resolved_spacing(opts.structure_window)
     for img, v in zip(guidance.images, guidance.view):
         r = render.views[v].raster
+        dense = None
+        if opts.fine_window:
+            # the line spacing of the image as drawn (after any refinement), per pixel
+            dense = spacing_map(line_spacing(img, r.mask), r.mask.shape) < need
         out.append(extract_directions(
             img, r.mask, r.depth, r.camera.fx, opts.magnitude_threshold, opts.coherence_threshold,
-            opts.structure_window, opts.silhouette_px))
+            opts.structure_window, opts.silhouette_px, fine_window=opts.fine_window, dense=dense))
     return out
 
 

@@ -210,6 +210,8 @@ class DirectionOptions:
     structure_window: int = option(11, "side of the structure tensor's Gaussian window in pixels (default 11, "
                                        "the paper's)", type=int)
     silhouette_px: int = option(2, "drop directions within this many pixels of contours (0: keep)", type=int)
+    fine_window: int = option(5, "structure-tensor window where the guidance lines are closer than "
+                                 "--structure-window resolves (default 5; 0: the one window everywhere)", type=int)
 
     def validate(self) -> None:
         _check(0 <= self.magnitude_threshold < 1,
@@ -219,6 +221,8 @@ class DirectionOptions:
         _check(int(self.structure_window) >= 3 and int(self.structure_window) % 2 == 1,
                f"--structure-window must be an odd number of pixels >= 3, got {self.structure_window}")
         check_range("silhouette_px", self.silhouette_px)
+        _check(int(self.fine_window) == 0 or (int(self.fine_window) >= 3 and int(self.fine_window) % 2 == 1),
+               f"--fine-window must be 0 or an odd number of pixels >= 3, got {self.fine_window}")
 
 
 @dataclass
