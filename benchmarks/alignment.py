@@ -29,8 +29,10 @@ refinement) on every case, the dense ones too (``bob-dense``, ``horse-dense``: t
 with every quad split in four, so the drawn lines are twice as dense), and splits each face's
 error by cause (``crosslift.evaluate.diagnosis``: weakly seen, near a silhouette, lines denser
 than the filters resolve, near a layout singularity, thin part; each face its first cause in
-that order): the share of the area and of the mean error each carries, the layout's quad skew
-there (``layout_floor``: half the corners' deviation from square), and pictures of the error and the causes on the mesh in ``--pictures``.
+that order): the share of the area and of the mean error each carries, the solve's own floor (the
+multi-view solve given the reference itself on every face), the layout's quad skew there
+(``layout_floor``: half the corners' deviation from square), and pictures of the error and the
+causes on the mesh in ``--pictures``.
 """
 
 from __future__ import annotations
@@ -55,7 +57,6 @@ from crosslift.io.polymesh import read_polygon_mesh  # noqa: E402
 from crosslift.mesh.load import from_arrays, load_mesh  # noqa: E402
 from crosslift.pipeline import FieldOptions, compute_field, render_stage  # noqa: E402
 from crosslift.priors import get_prior  # noqa: E402
-
 
 DENSE = {"bob-dense": "bob", "blub-dense": "blub", "horse-dense": "horse"}
 
@@ -216,6 +217,14 @@ def diagnose_case(name, mesh, Vq, polys, ref_path, opts0, seed, fopts=None, popt
     poly = nearest_polygon(mesh.V, mesh.F, Vq, polys)
     ref = reference_power_field(mesh.V, mesh.F, Vq, polys, poly=poly)
     floor = layout_floor(mesh.V, mesh.F, Vq, polys, poly=poly)
+    # the solve's own floor: the multi-view solve given the reference itself on every face
+    # (weight 1, the highest a multi-view constraint gets), so perfect per-view fields
+    from crosslift.field.power_field import PowerFieldSolver
+
+    lc = opts0.get("lambda_c_multi") or 1.0
+    fit = PowerFieldSolver(mesh.V, mesh.F, 4).solve(np.arange(mesh.n_faces), ref, np.ones(mesh.n_faces),
+                                                   lambda_s=1.0, lambda_c=lc).field
+    fit_err = alignment_errors(fit, ref)
     with tempfile.TemporaryDirectory() as tmp:
         prior = get_prior("wireframe", reference=ref_path, seed=seed, **(popts or {}))
         t0 = time.perf_counter()
@@ -270,14 +279,16 @@ def diagnose_case(name, mesh, Vq, polys, ref_path, opts0, seed, fopts=None, popt
     refined = stages.get("line_spacing", {}).get("refined") or {}
     scales = refined.get("scales") or {}
     ref_txt = (f"x{max(scales.values()):.2f}" + (" (cap)" if refined.get("cap_hit") else "")) if scales else "-"
-    summary = [name, label, *summ.row(), f"{np.average(floor, weights=area):.2f}", ref_txt,
+    summary = [name, label, *summ.row(), f"{np.average(fit_err, weights=area):.2f}",
+               f"{np.average(floor, weights=area):.2f}", ref_txt,
                f"{100 * cov.get('covered_visible', cov['covered']):.1f}%", str(len(render.cameras)),
                f"{len(polys)}", f"{dt:.1f}"]
     cause_rows = []
     for k, row in enumerate(rows):
         sel = label_f == k
         fl = f"{np.average(floor[sel], weights=area[sel]):.2f}" if sel.any() else "-"
-        cause_rows.append([name, *row.row(), fl])
+        ff = f"{np.average(fit_err[sel], weights=area[sel]):.2f}" if sel.any() else "-"
+        cause_rows.append([name, *row.row(), ff, fl])
     if pictures:
         write_pictures(pictures, name, mesh, err, label_f, opts0.get("up", "y"))
     return summary, cause_rows, dict(errors=err, labels=label_f, floor=floor)
@@ -290,9 +301,9 @@ def write_pictures(folder, name, mesh, err, labels, up):
     import numpy as np
 
     from crosslift.evaluate.diagnosis import CAUSE_LABELS, CAUSES
-    from crosslift.viz.pictures import colorbar, picture_cameras, shade, value_colors, view_grid
     from crosslift.views.cameras import parse_up
     from crosslift.views.raycast import Raycaster
+    from crosslift.viz.pictures import colorbar, picture_cameras, shade, value_colors, view_grid
 
     os.makedirs(folder, exist_ok=True)
     rc = Raycaster(mesh.V, mesh.F)
@@ -331,6 +342,8 @@ def main(argv=None):
     ap.add_argument("--degraded", action="store_true",
                     help="--diagnose: also the degraded guidance rows (dropout + jitter, one inconsistent view, "
                          "with and without RANSAC)")
+    ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
+                    help="--diagnose: field options for every row (e.g. fine_window=0 for the path before issue 31)")
     ap.add_argument("--baselines-only", action="store_true",
                     help="only the geometry-only rows (curvature, smooth): no rendering")
     args = ap.parse_args(argv)
@@ -409,9 +422,18 @@ DEGRADED = [
 
 def diagnose(args):
     """--diagnose: the summary table, then the cause table of every case."""
+    import ast
+
     from crosslift.errors import CrossLiftError
 
     summary, causes = [], []
+    overrides = {}
+    for kv in args.set:
+        key, _, value = kv.partition("=")
+        try:
+            overrides[key] = ast.literal_eval(value)
+        except (ValueError, SyntaxError):
+            overrides[key] = value
     with tempfile.TemporaryDirectory() as tmp:
         for name, mesh_path, ref_path, up in cases(args.meshes):
             try:
@@ -422,6 +444,7 @@ def diagnose(args):
             opts0 = dict(resolution=args.resolution, up=up, seed=args.seed)
             variants = DIAGNOSE_VARIANTS + (DEGRADED if args.degraded else [])
             for k, (label, popts, fopts) in enumerate(variants):
+                fopts = {**fopts, **overrides}
                 s, c, _ = diagnose_case(name, mesh, Vq, polys, ref_file, opts0, args.seed, fopts, popts,
                                         args.pictures if k == 0 else None, label)
                 summary.append(s)
@@ -430,11 +453,11 @@ def diagnose(args):
                     causes += c
                     for r in c:
                         print("   " + " | ".join(r), file=sys.stderr, flush=True)
-    print_table(["mesh", "variant", "mean deg", "median", "p90", ">15 deg", "quad skew", "refined", "covered of visible",
-                 "views", "layout faces", "time s"], summary)
+    print_table(["mesh", "variant", "mean deg", "median", "p90", ">15 deg", "solve floor", "quad skew", "refined",
+                 "covered of visible", "views", "layout faces", "time s"], summary)
     print()
     print_table(["mesh", "cause (first that holds)", "area", "share of error", "mean deg", "deg of the mean",
-                 "area where it holds", "quad skew"], causes)
+                 "area where it holds", "solve floor", "quad skew"], causes)
 
 
 if __name__ == "__main__":

@@ -132,3 +132,45 @@ def test_refine_lines_rerenders_only_the_dense_view_and_keeps_the_order():
     assert "refined" not in fr2.diagnostics["line_spacing"]
     with pytest.raises(InputError, match="refine_lines"):
         FieldOptions(refine_lines="sometimes").validate()
+
+
+def test_spacing_map_paints_each_tile_and_fills_the_rest_from_the_nearest():
+    from crosslift.field.line_spacing import spacing_map
+
+    img = lines_image(6.0, N=256)
+    img[:, 128:] = lines_image(16.0, N=256)[:, 128:]  # dense left half, sparse right half
+    sm = spacing_map(line_spacing(img), img.shape[:2])
+    assert sm.shape == (256, 256)
+    assert np.median(sm[:, :128]) == pytest.approx(6.0, rel=0.06)
+    assert np.median(sm[:, 128:]) == pytest.approx(16.0, rel=0.06)
+    # no tile with lines: infinite spacing everywhere (the standard window)
+    assert np.isinf(spacing_map(line_spacing(np.full((128, 128, 3), 200, np.uint8)), (128, 128))).all()
+    # a tile without a repeat (a flat quarter) takes its neighbour's spacing
+    img2 = lines_image(6.0, N=128)
+    img2[:64, :64] = 200
+    sm2 = spacing_map(line_spacing(img2), (128, 128))
+    assert np.isfinite(sm2).all() and np.median(sm2[:64, :64]) == pytest.approx(6.0, rel=0.06)
+
+
+@pytest.mark.parametrize("period", [5.0, 6.0, 7.0])
+def test_fine_window_keeps_dense_grid_directions_and_they_follow_the_lines(period):
+    angle = 0.5
+    img = lines_image(period, width=1.5, angle=angle, grid=True)
+    dense = np.ones(img.shape[:2], bool)
+    coarse = extract_directions(img)
+    fine = extract_directions(img, fine_window=5, dense=dense)
+    assert coarse.mask.mean() < 0.01  # the 11 px window drops nearly everything at these spacings
+    assert fine.mask.mean() > 0.1
+    # the kept directions lie along one of the two line families: 4-RoSy angle to the grid small
+    # (about 3 degrees: the pixelation of 1.5 px lines; the same with the 11 px window at 8 px)
+    d = fine.directions[fine.mask]
+    err = np.degrees(np.abs(np.angle(d**4 * np.exp(-4j * angle)))) / 4
+    assert np.median(err) < 5.0
+    # only the dense pixels change
+    half = dense.copy()
+    half[:, 128:] = False
+    part = extract_directions(img, fine_window=5, dense=half)
+    np.testing.assert_array_equal(part.mask[:, 133:], coarse.mask[:, 133:])
+    np.testing.assert_array_equal(part.mask[:, :123], fine.mask[:, :123])
+    with pytest.raises(ValueError, match="dense"):
+        extract_directions(img, fine_window=5, dense=dense[:10])

@@ -84,7 +84,8 @@ def gaussian_weights(V: np.ndarray, F: np.ndarray, faces: np.ndarray, points: np
 
 
 def back_project(V: np.ndarray, F: np.ndarray, raster: ViewRaster, directions: ImageDirections,
-                 basis: Basis | None = None, min_conditioning: float = 1e-3) -> BackProjected:
+                 basis: Basis | None = None, min_conditioning: float = 1e-3,
+                 pixel_weights: np.ndarray | None = None) -> BackProjected:
     """Back-project the kept directions of one view to the tangent planes of the faces they hit.
 
     Parameters
@@ -98,6 +99,8 @@ def back_project(V: np.ndarray, F: np.ndarray, raster: ViewRaster, directions: I
         Pixels whose 2 x 2 map is nearly singular (the face seen edge-on: ratio of its singular
         values below this) are dropped, since any image direction maps to the same tangent
         direction there.
+    pixel_weights : (H, W) float, optional
+        A factor on every pixel's ``w_c`` (:func:`crosslift.field.directions.family_weights`).
 
     Returns
     -------
@@ -126,4 +129,7 @@ def back_project(V: np.ndarray, F: np.ndarray, raster: ViewRaster, directions: I
     t = t[good] / mag[good]
     faces, points = faces[good], points[good]
     w = gaussian_weights(V, F, faces, points)
-    return BackProjected(faces.astype(np.int64), t, w, np.stack([rows[good], cols[good]], axis=1))
+    rr, cc = rows[good], cols[good]
+    if pixel_weights is not None:
+        w = w * np.asarray(pixel_weights, dtype=np.float64)[rr, cc]
+    return BackProjected(faces.astype(np.int64), t, w, np.stack([rr, cc], axis=1))

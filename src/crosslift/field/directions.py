@@ -116,6 +116,37 @@ def _coherence(gu, gv, window: int) -> np.ndarray:
     return np.divide(np.sqrt((jxx - jyy) ** 2 + 4 * jxy**2), tr, out=np.zeros_like(tr), where=tr > 1e-20)
 
 
+def family_weights(directions: ImageDirections, sigma: float = 8.0, n: int = 4, clip: float = 4.0) -> np.ndarray:
+    """Per-pixel weights that give the two line families of a neighbourhood equal weight, (H, W).
+
+    A cross follows two families of lines; where one family is denser (a layout of long, thin
+    quads: many lines one way, few the other) its pixels outnumber the other's, and the mean of
+    ``d**n`` over them leans towards it. On a sheared layout (families not at right angles) the
+    cross that is as close to both as it can be is their bisector, which the unweighted mean
+    misses by up to the shear. The kept pixels of a ``sigma``-wide Gaussian neighbourhood are
+    split by the side of the neighbourhood's mean ``d**n`` they lie on (a family each; for one
+    family with noise, the two halves of its noise), and each pixel is weighted by half the
+    neighbourhood's kept density over its side's, clipped to ``[1/clip, clip]``: both sides then
+    weigh the same. Ours (issue 31); the paper weights every kept pixel alike.
+    """
+    mask = directions.mask
+    w = np.zeros(mask.shape)
+    if not mask.any():
+        return w
+    p = directions.directions**n
+    k = int(2 * round(3 * sigma) + 1)
+    blur = lambda a: cv2.GaussianBlur(a, (k, k), sigma)  # noqa: E731
+    mf = mask.astype(np.float64)
+    mean = blur(p.real * mf) + 1j * blur(p.imag * mf)
+    side = (np.imag(p * np.conj(mean)) >= 0) & mask
+    d_all = blur(mf)
+    d_pos = blur(side.astype(np.float64))
+    d_own = np.where(side, d_pos, d_all - d_pos)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        w = np.where(mask, 0.5 * d_all / np.maximum(d_own, 1e-12), 0.0)
+    return np.clip(w, 1.0 / clip, clip) * mask
+
+
 def extract_directions(
     image: np.ndarray,
     hit: np.ndarray | None = None,

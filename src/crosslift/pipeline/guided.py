@@ -10,7 +10,7 @@ import numpy as np
 
 from crosslift.errors import CrossLiftWarning, ImageError, SolveError
 from crosslift.field.backproject import back_project
-from crosslift.field.directions import extract_directions
+from crosslift.field.directions import extract_directions, family_weights
 from crosslift.field.line_spacing import line_spacing, resolved_spacing, spacing_map
 from crosslift.field.multi_view import best_view_weight, multi_view_field, single_solve_field
 from crosslift.field.per_view import image_space_view_field, per_view_field
@@ -169,27 +169,117 @@ def refine_stage(mesh: Mesh, prior, render: RenderStage, guidance, spacing: dict
     return render, guidance, record
 
 
-def directions_stage(guidance, render: RenderStage, opts: FieldOptions) -> list:
-    """Kept per-pixel directions of every guidance image (Sec. 3.2)."""
+def spacing_maps(guidance, render: RenderStage, known: dict | None = None) -> dict:
+    """Per-pixel line spacing (:func:`crosslift.field.line_spacing.spacing_map`) of every guidance
+    image as drawn, by image index; ``known`` maps (view name, width) to maps already measured."""
+    known = known or {}
+    out = {}
+    for k, (img, v) in enumerate(zip(guidance.images, guidance.view)):
+        r = render.views[v].raster
+        key = (render.views[v].name, int(r.camera.width))
+        out[k] = known[key] if key in known else spacing_map(line_spacing(img, r.mask), r.mask.shape)
+    return out
+
+
+def dense_faces(mesh: Mesh, render: RenderStage, guidance, maps: dict, need: float):
+    """Faces whose lines are too dense in their best view (largest ``w_view``): (m,) bool, and
+    their line spacing in world units there (spacing in pixels times depth over focal length)."""
+    from crosslift.evaluate.diagnosis import face_pixel_mean
+    from crosslift.views.planning import face_view_weights
+
+    m = mesh.n_faces
+    best = np.zeros(m)
+    px = np.full(m, np.inf)
+    world = np.full(m, np.inf)
+    rc = Raycaster(mesh.V, mesh.F)
+    for k, v in enumerate(guidance.view):
+        view = render.views[v]
+        r = view.raster
+        w = face_view_weights(mesh.V, mesh.F, r.camera, rc)
+        s = face_pixel_mean(r.face_id, np.where(np.isfinite(maps[k]), maps[k], 1e6), m)
+        z = face_pixel_mean(r.face_id, r.depth, m)
+        better = (w > best) & np.isfinite(s)
+        best[better] = w[better]
+        px[better] = s[better]
+        world[better] = s[better] * z[better] / r.camera.fx
+    return px < need, world
+
+
+def closeup_stage(mesh: Mesh, prior, render: RenderStage, guidance, opts: FieldOptions, out_dir,
+                  progress: Progress, maps: dict):
+    """Close-up views of the regions whose lines are still too dense in their best view, each
+    framed so that its lines come out ``resolved_spacing`` apart (at most ``opts.dense_closeups``
+    views; the prior draws them). Ours (issue 31): the line refinement scales whole views and hits
+    the pixel cap on dense layouts; a close-up spends pixels only where the lines need them.
+
+    Returns (render, guidance, record)."""
+    from scipy.spatial import cKDTree
+
+    from crosslift.core.geometry import face_areas
+    from crosslift.views.planning import closeup_camera
+
+    need = resolved_spacing(opts.structure_window)
+    dense, world = dense_faces(mesh, render, guidance, maps, need)
+    area = face_areas(mesh.V, mesh.F)
+    record = {"dense_area": float(area[dense].sum() / max(area.sum(), 1e-300)), "closeups": []}
+    if not dense.any() or int(opts.dense_closeups) <= 0:
+        return render, guidance, record
+    c = mesh.V[mesh.F].mean(axis=1)
+    rc = Raycaster(mesh.V, mesh.F)
+    left = dense.copy()
+    cams = []
+    while left.any() and len(cams) < int(opts.dense_closeups):
+        idx = np.flatnonzero(left)
+        seed = idx[np.argmin(world[idx])]
+        # the frame that makes the seed's lines `need` pixels apart covers this much of the surface
+        radius = 0.5 * 0.9 * opts.resolution * world[seed] / need
+        near = idx[cKDTree(c[idx]).query_ball_point(c[seed], radius)]
+        left[near] = False
+        if area[near].sum() < 0.002 * area.sum():
+            continue  # too small to be worth a view
+        cam = closeup_camera(mesh.V, mesh.F, near, f"dense{len(cams):02d}", opts.resolution, parse_up(opts.up), rc)
+        if cam is not None:
+            cams.append(cam)
+            record["closeups"].append({"name": cam.name, "faces": int(len(near)),
+                                       "area": float(area[near].sum() / area.sum())})
+    if not cams:
+        return render, guidance, record
+    with progress.stage("close-ups of dense lines") as st:
+        fresh = render_views(mesh, cams, raycaster=rc)
+        render = RenderStage(list(render.cameras) + cams, list(render.views) + list(fresh))
+        guidance = guidance_stage(prior, render, out_dir)
+        st["info"] = f"{len(cams)} views"
+    return render, guidance, record
+
+
+def directions_stage(guidance, render: RenderStage, opts: FieldOptions, maps: dict | None = None) -> list:
+    """Kept per-pixel directions of every guidance image (Sec. 3.2); ``maps``: the images'
+    :func:`spacing_maps` when already measured."""
 
     out = []
     need = resolved_spacing(opts.structure_window)
-    for img, v in zip(guidance.images, guidance.view):
+    for k, (img, v) in enumerate(zip(guidance.images, guidance.view)):
         r = render.views[v].raster
         dense = None
         if opts.fine_window:
             # the line spacing of the image as drawn (after any refinement), per pixel
-            dense = spacing_map(line_spacing(img, r.mask), r.mask.shape) < need
+            sm = maps[k] if maps is not None and k in maps else spacing_map(line_spacing(img, r.mask), r.mask.shape)
+            dense = sm < need
         out.append(extract_directions(
             img, r.mask, r.depth, r.camera.fx, opts.magnitude_threshold, opts.coherence_threshold,
             opts.structure_window, opts.silhouette_px, fine_window=opts.fine_window, dense=dense))
     return out
 
 
-def backproject_stage(mesh: Mesh, render: RenderStage, guidance, directions, basis=None) -> list:
-    """Tangent-space directions and weights of every kept pixel (Sec. 3.3)."""
+def backproject_stage(mesh: Mesh, render: RenderStage, guidance, directions, basis=None,
+                      opts: FieldOptions | None = None) -> list:
+    """Tangent-space directions and weights of every kept pixel (Sec. 3.3), each line family of a
+    neighbourhood weighted alike when ``opts.balance_families`` is on
+    (:func:`crosslift.field.directions.family_weights`)."""
 
-    return [back_project(mesh.V, mesh.F, render.views[v].raster, d, basis=basis)
+    sigma = float(opts.balance_families) if opts is not None else 0.0
+    return [back_project(mesh.V, mesh.F, render.views[v].raster, d, basis=basis,
+                         pixel_weights=family_weights(d, sigma, opts.n) if sigma > 0 else None)
             for d, v in zip(directions, guidance.view)]
 
 
@@ -257,13 +347,24 @@ def image_stages(mesh: Mesh, prior, opts: FieldOptions, out_dir, progress: Progr
         progress.message(f"lines closer than {spacing['resolved_px']:g} px in view(s) "
                          f"{', '.join(spacing['dense'])}: the filters miss them; use --refine-lines "
                          "(or a higher --resolution, or guidance with fewer lines)")
+    maps = None
+    if refine and getattr(prior, "redraws", True) and int(opts.dense_closeups) > 0:
+        maps = spacing_maps(guidance, render)
+        n_before = len(guidance.images)
+        render, guidance, spacing["closeups"] = closeup_stage(mesh, prior, render, guidance, opts, out_dir,
+                                                              progress, maps)
+        stages["render"] = render
+        if len(guidance.images) != n_before:  # the prior drew every view again: measure the new ones
+            known = {(render.views[v].name, int(render.views[v].raster.camera.width)): maps[k]
+                     for k, v in enumerate(guidance.view[:n_before])}
+            maps = spacing_maps(guidance, render, known)
     stages["guidance"] = guidance
     with progress.stage("directions") as st:
-        dirs = directions_stage(guidance, render, opts)
+        dirs = directions_stage(guidance, render, opts, maps)
         st["info"] = f"{sum(d.counts['kept'] for d in dirs)} pixels kept"
     stages["directions"] = dirs
     with progress.stage("back-projection"):
-        bps = backproject_stage(mesh, render, guidance, dirs, basis)
+        bps = backproject_stage(mesh, render, guidance, dirs, basis, opts)
     stages["backprojected"] = bps
     stages["line_spacing"] = {k: v for k, v in spacing.items() if k != "summary"}
     return render, guidance, dirs, bps

@@ -178,6 +178,9 @@ class ViewOptions:
     # the renders take about 90 bytes a pixel
     max_pixels: int = option(16_000_000, "--refine-lines: pixels of all views together at most (default "
                                          "16000000, about 1.4 GB of renders)", type=int)
+    dense_closeups: int = option(4, "with the line refinement: at most this many close-up views of the regions "
+                                    "whose lines are still too dense in their best view (default 4; 0: none)",
+                                 type=int)
     resolution: int = option(1024, "render resolution in pixels (default 1024)", type=int)
     up: str = option("y", "up axis of the mesh: x, y, z, -x, ... (default y)")
 
@@ -194,6 +197,7 @@ class ViewOptions:
         _check(self.max_line_scale >= 1, f"--max-line-scale must be >= 1, got {self.max_line_scale}")
         _check(int(self.max_pixels) >= 1, f"--max-pixels must be positive, got {self.max_pixels}")
         _check(int(self.view_budget) >= 0, f"--view-budget must be >= 0, got {self.view_budget}")
+        _check(int(self.dense_closeups) >= 0, f"--dense-closeups must be >= 0, got {self.dense_closeups}")
         _check(bool(select_canonical(self.views)) or self.extra_views not in (0, AUTO),
                "no views selected; use --views 1..6 (or names) and/or --extra-views K")
         parse_up(self.up)
@@ -213,6 +217,11 @@ class DirectionOptions:
     fine_window: int = option(5, "structure-tensor window where the guidance lines are closer than "
                                  "--structure-window resolves (default 5; 0: the one window everywhere)", type=int)
 
+    balance_families: float = option(8.0, "weigh the two line families of every SIGMA-pixel neighbourhood alike, "
+                                          "so that the denser family of long, thin quads does not pull the cross "
+                                          "off the bisector of a sheared layout (default 8; 0: every pixel alike, "
+                                          "the paper)", type=float, metavar="SIGMA")
+
     def validate(self) -> None:
         _check(0 <= self.magnitude_threshold < 1,
                f"--magnitude-threshold must be in [0, 1), got {self.magnitude_threshold}")
@@ -223,6 +232,7 @@ class DirectionOptions:
         check_range("silhouette_px", self.silhouette_px)
         _check(int(self.fine_window) == 0 or (int(self.fine_window) >= 3 and int(self.fine_window) % 2 == 1),
                f"--fine-window must be 0 or an odd number of pixels >= 3, got {self.fine_window}")
+        _check(self.balance_families >= 0, f"--balance-families must be >= 0 pixels, got {self.balance_families}")
 
 
 @dataclass
