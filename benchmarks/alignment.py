@@ -294,7 +294,7 @@ def diagnose_case(name, mesh, Vq, polys, ref_path, opts0, seed, fopts=None, popt
     return summary, cause_rows, dict(errors=err, labels=label_f, floor=floor)
 
 
-def write_pictures(folder, name, mesh, err, labels, up):
+def write_pictures(folder, name, mesh, err, labels, up, size=384):
     """``NAME_error.png`` (the error on the mesh, 0 to 15 degrees) and ``NAME_causes.png`` (each
     face's cause) from three oblique views."""
     import cv2
@@ -307,7 +307,7 @@ def write_pictures(folder, name, mesh, err, labels, up):
 
     os.makedirs(folder, exist_ok=True)
     rc = Raycaster(mesh.V, mesh.F)
-    cams = picture_cameras(mesh.V, 3, 512, parse_up(up))
+    cams = picture_cameras(mesh.V, 3, size, parse_up(up))
     rasters = [rc.render(c) for c in cams]
     ec = value_colors(err, "coolwarm", 0.0, 15.0)
     grid = view_grid([shade(r, face_colors=ec) for r in rasters], [c.name for c in cams])
@@ -411,7 +411,9 @@ def print_table(head, rows):
 
 
 DEGRADED = [
+    ("ideal + RANSAC", dict(), dict(ransac=True)),
     ("degraded (30% dropout, 2 px jitter)", dict(dropout=0.3, jitter=2.0), dict()),
+    ("degraded + RANSAC", dict(dropout=0.3, jitter=2.0), dict(ransac=True)),
     ("one view inconsistent", dict(inconsistent_views=1), dict()),
     ("one view inconsistent + RANSAC", dict(inconsistent_views=1), dict(ransac=True)),
     ("degraded + one inconsistent", dict(dropout=0.3, jitter=2.0, inconsistent_views=1), dict()),

@@ -85,3 +85,49 @@ def test_wrong_size_is_an_image_error():
 
     with pytest.raises(ImageError, match="expected|view is"):
         extract_directions(np.zeros((10, 10, 3), np.uint8), hit=np.ones((12, 12), bool))
+
+
+def _two_families(share_a, angle_b_deg, shape=(64, 64)):
+    """ImageDirections of two interleaved line families: direction 0 on ``share_a`` of the
+    columns, ``angle_b_deg`` on the rest."""
+    from crosslift.field.directions import ImageDirections
+
+    H, W = shape
+    period = 8
+    col = np.arange(W) % period
+    a = np.broadcast_to(col < round(share_a * period), (H, W))
+    d = np.where(a, 1.0 + 0j, np.exp(1j * np.radians(angle_b_deg)))
+    mask = np.ones((H, W), bool)
+    return ImageDirections(mask, d, np.ones((H, W)), np.ones((H, W)), {})
+
+
+def test_family_weights_put_a_sheared_grid_on_its_bisector():
+    from crosslift.field.directions import family_weights
+
+    dirs = _two_families(0.75, 70.0)  # three pixels of the 0-degree family for one of the 70-degree one
+    p = dirs.directions**4
+    inner = (slice(16, 48), slice(16, 48))
+    plain = np.degrees(np.angle(p[inner].mean())) / 4
+    w = family_weights(dirs, sigma=4.0)
+    balanced = np.degrees(np.angle((w * p)[inner].mean())) / 4
+    # the bisector of lines at 0 and 70 degrees as a cross: -10 (80) degrees, 10 from each
+    assert balanced == pytest.approx(-10.0, abs=0.5)
+    assert abs(plain - -10.0) > 3.0
+    # both families weigh the same after the weights
+    fam_a = np.broadcast_to((np.arange(64) % 8) < 6, (64, 64))[inner]
+    wa, wb = w[inner][fam_a].sum(), w[inner][~fam_a].sum()
+    assert wa == pytest.approx(wb, rel=0.05)
+
+
+def test_family_weights_leave_one_noisy_family_alone():
+    from crosslift.field.directions import ImageDirections, family_weights
+
+    rng = np.random.default_rng(0)
+    d = np.exp(1j * np.radians(20.0 + rng.normal(0, 3.0, (64, 64))))
+    dirs = ImageDirections(np.ones((64, 64), bool), d, np.ones((64, 64)), np.ones((64, 64)), {})
+    w = family_weights(dirs, sigma=6.0)
+    p = d**4
+    assert np.degrees(np.angle((w * p).mean())) / 4 == pytest.approx(20.0, abs=0.3)
+    assert np.all(w[~dirs.mask] == 0) and 0.7 < np.median(w) < 1.3
+    empty = ImageDirections(np.zeros((8, 8), bool), np.zeros((8, 8), complex), np.zeros((8, 8)), np.zeros((8, 8)), {})
+    assert not family_weights(empty).any()

@@ -109,7 +109,8 @@ def test_refine_lines_rerenders_only_the_dense_view_and_keeps_the_order():
     mesh = from_arrays(np.asarray(s.vertices), np.asarray(s.faces))
     prior = Grid()
     stages = {}
-    fr = compute_field(mesh, prior, FieldOptions(resolution=192, refine_lines=True), stages=stages)
+    # the refinement alone (its close-ups of what stays dense: test_dense_closeups_...)
+    fr = compute_field(mesh, prior, FieldOptions(resolution=192, refine_lines=True, dense_closeups=0), stages=stages)
     refined = fr.diagnostics["line_spacing"]["refined"]
     assert list(refined["scales"]) == ["front"] and refined["scales"]["front"] > 1.05
     front = [r for r in fr.diagnostics["line_spacing"]["views"] if r["view"] == "front"][0]
@@ -145,11 +146,16 @@ def test_spacing_map_paints_each_tile_and_fills_the_rest_from_the_nearest():
     assert np.median(sm[:, 128:]) == pytest.approx(16.0, rel=0.06)
     # no tile with lines: infinite spacing everywhere (the standard window)
     assert np.isinf(spacing_map(line_spacing(np.full((128, 128, 3), 200, np.uint8)), (128, 128))).all()
-    # a tile without a repeat (a flat quarter) takes its neighbour's spacing
+    # an examined tile without a repeat (a flat quarter) is resolved; one with too little surface
+    # (masked out) takes its neighbour's spacing
     img2 = lines_image(6.0, N=128)
     img2[:64, :64] = 200
     sm2 = spacing_map(line_spacing(img2), (128, 128))
-    assert np.isfinite(sm2).all() and np.median(sm2[:64, :64]) == pytest.approx(6.0, rel=0.06)
+    assert np.isinf(sm2[:64, :64]).all() and np.median(sm2[64:, 64:]) == pytest.approx(6.0, rel=0.06)
+    mask = np.ones((128, 128), bool)
+    mask[:64, :64] = False
+    sm3 = spacing_map(line_spacing(lines_image(6.0, N=128), mask), (128, 128))
+    assert np.isfinite(sm3).all() and np.median(sm3[:64, :64]) == pytest.approx(6.0, rel=0.06)
 
 
 @pytest.mark.parametrize("period", [5.0, 6.0, 7.0])
@@ -174,3 +180,51 @@ def test_fine_window_keeps_dense_grid_directions_and_they_follow_the_lines(perio
     np.testing.assert_array_equal(part.mask[:, :123], fine.mask[:, :123])
     with pytest.raises(ValueError, match="dense"):
         extract_directions(img, fine_window=5, dense=dense[:10])
+
+
+def test_dense_closeups_frame_the_dense_region_so_that_its_lines_are_resolved():
+    import trimesh
+    from synthetic import grid_image
+
+    from crosslift.field.line_spacing import line_spacing
+    from crosslift.mesh.load import from_arrays
+    from crosslift.pipeline import FieldOptions, compute_field
+    from crosslift.priors.base import Guidance, Prior
+
+    class Dense(Prior):
+        """Lines 0.04 apart (about 3 px at 192 px) where x < -0.5, 0.5 apart elsewhere."""
+
+        name = "dense"
+        cheap_redraw = True
+
+        def guidance(self, views, out_dir=None):
+            imgs = []
+            for v in views:
+                p = v.raster.position
+                dense = v.raster.mask & (p[..., 0] < -0.5)
+                a = grid_image(v.raster.mask & ~dense, p[..., 0], p[..., 1], 0.5, width=0.04)
+                b = grid_image(dense, p[..., 0], p[..., 1], 0.04, width=0.3)
+                imgs.append(np.where(dense[..., None], b, a))
+            return Guidance(imgs, list(range(len(views))), {"prior": self.name})
+
+    s = trimesh.creation.icosphere(3)
+    mesh = from_arrays(np.asarray(s.vertices), np.asarray(s.faces))
+    stages = {}
+    opts = FieldOptions(resolution=192, max_line_scale=1.0, dense_closeups=2)
+    fr = compute_field(mesh, Dense(), opts, stages=stages)
+    rec = fr.diagnostics["line_spacing"]["closeups"]
+    assert rec["dense_area"] > 0.1 and 1 <= len(rec["closeups"]) <= 2
+    r = stages["render"]
+    names = [c.name for c in r.cameras]
+    assert names[:6] == ["left", "right", "front", "back", "top", "bottom"] and names[6] == "dense00"
+    # it looks at the dense side: the centre of its image is there
+    view = r.views[6]
+    assert view.raster.position[96, 96, 0] < -0.5
+    # in the close-up the dense lines are about the resolved spacing apart (10 px), not 3
+    img = stages["guidance"].images[stages["guidance"].view.index(6)]
+    sp = line_spacing(img, view.raster.mask & (view.raster.position[..., 0] < -0.5)).spacing
+    assert len(sp) and np.median(sp) > 7.0
+    # off: no close-ups
+    fr0 = compute_field(mesh, Dense(), FieldOptions(resolution=192, max_line_scale=1.0, dense_closeups=0))
+    assert "closeups" not in fr0.diagnostics["line_spacing"]
+    assert len(fr0.diagnostics["views"]) == 6

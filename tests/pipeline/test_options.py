@@ -117,3 +117,28 @@ def test_the_run_and_field_commands_do_not_import_each_other():
 
 def test_parser_specs_of_a_plain_parser_is_empty():
     assert parser_specs(argparse.ArgumentParser()) == {}
+
+
+@pytest.mark.parametrize("name, on", [("flux", True), ("sd", True), ("gemini", True), ("openai", True),
+                                      ("wireframe", False), ("texture", False), ("images", False)])
+def test_view_ransac_is_on_by_default_for_the_generative_priors_only(name, on):
+    from crosslift.pipeline.guided import use_ransac
+    from crosslift.priors.base import prior_class
+
+    cls = prior_class(name)  # the class alone: no model is loaded
+    assert use_ransac(FieldOptions(), cls) is on
+    assert use_ransac(FieldOptions(ransac=True), cls) is True
+    assert use_ransac(FieldOptions(ransac=False), cls) is False
+
+
+def test_ransac_flags_and_bad_values():
+    from crosslift.pipeline.guided import use_ransac
+
+    assert FieldOptions().ransac == "auto" and use_ransac(FieldOptions()) is False
+    with pytest.raises(InputError, match="ransac is true, false or 'auto'"):
+        FieldOptions(ransac="maybe").validate()
+    for bad, msg in ((dict(fine_window=4), "--fine-window must be 0 or an odd"),
+                     (dict(balance_families=-1.0), "--balance-families must be >= 0"),
+                     (dict(dense_closeups=-1), "--dense-closeups must be >= 0")):
+        with pytest.raises(InputError, match=msg):
+            FieldOptions(**bad).validate()

@@ -55,6 +55,7 @@ class LineSpacing:
     spacing: np.ndarray
     tiles: int
     tile: int = 64
+    resolved: np.ndarray | None = None  # (j, 2) centres of the examined tiles without a repeat
 
     def densest(self, q: float = 0.1) -> float | None:
         """The ``q`` quantile of the tile spacings (None without lines)."""
@@ -147,7 +148,7 @@ def line_spacing(image: np.ndarray, mask: np.ndarray | None = None, tile: int = 
                for j0 in range(0, max(W - tile, 0) + 1, step)
                if m[i0:i0 + tile, j0:j0 + tile].shape == (tile, tile)
                and m[i0:i0 + tile, j0:j0 + tile].mean() >= min_cover]
-    centers, spacing = [], []
+    centers, spacing, resolved = [], [], []
     for b0 in range(0, len(origins), 64):  # batches of tiles: one FFT call each
         batch = origins[b0:b0 + 64]
         mt = np.stack([m[i0:i0 + tile, j0:j0 + tile] for i0, j0 in batch]).astype(np.float64)
@@ -160,23 +161,28 @@ def line_spacing(image: np.ndarray, mask: np.ndarray | None = None, tile: int = 
         Wa = np.fft.ifft2(np.abs(np.fft.fft2(mt * win, s=(n, n))) ** 2).real
         for k, (i0, j0) in enumerate(batch):
             a, wa = A[k], Wa[k]
+            centre = (j0 + (tile - 1) / 2.0, i0 + (tile - 1) / 2.0)
             if a[0, 0] <= 1e-12 * max(wa[0, 0], 1e-300):
+                resolved.append(centre)
                 continue  # a flat tile
             ok = wa > 0.2 * wa[0, 0]
             C = np.where(ok, a / np.where(ok, wa, 1.0), 0.0) / (a[0, 0] / wa[0, 0])
             sp = _nearest_repeat(np.fft.fftshift(C).astype(np.float32), band_c, n, min_correlation, min_dip)
             if sp is not None:
                 spacing.append(sp)
-                centers.append((j0 + (tile - 1) / 2.0, i0 + (tile - 1) / 2.0))
+                centers.append(centre)
+            else:
+                resolved.append(centre)
     tiles = len(origins)
     return LineSpacing(np.asarray(centers, dtype=np.float64).reshape(-1, 2), np.asarray(spacing, dtype=np.float64),
-                       tiles, tile)
+                       tiles, tile, np.asarray(resolved, dtype=np.float64).reshape(-1, 2))
 
 
 def spacing_map(ls: LineSpacing, shape) -> np.ndarray:
-    """Per-pixel line spacing, (H, W) float64: every pixel takes the spacing of the nearest tile
-    where lines were found (tiles without a repeat, at silhouettes or between sparse lines, take
-    their nearest neighbour's); ``inf`` everywhere when no tile found lines."""
+    """Per-pixel line spacing, (H, W) float64: the spacing of the tile's lines where a repeat was
+    found, ``inf`` in the examined tiles without one (flat, or lines further apart than half a
+    tile: resolved anyway), and in the tiles with too little surface (at silhouettes) that of
+    the nearest examined tile; ``inf`` everywhere when no tile found lines."""
     from scipy.ndimage import distance_transform_edt
 
     H, W = int(shape[0]), int(shape[1])
@@ -188,6 +194,10 @@ def spacing_map(ls: LineSpacing, shape) -> np.ndarray:
     gi = np.clip(((ls.centers[:, 1] - (t - 1) / 2.0) / t).round().astype(int), 0, gh - 1)
     gj = np.clip(((ls.centers[:, 0] - (t - 1) / 2.0) / t).round().astype(int), 0, gw - 1)
     grid[gi, gj] = ls.spacing
+    if ls.resolved is not None and len(ls.resolved):
+        ri = np.clip(((ls.resolved[:, 1] - (t - 1) / 2.0) / t).round().astype(int), 0, gh - 1)
+        rj = np.clip(((ls.resolved[:, 0] - (t - 1) / 2.0) / t).round().astype(int), 0, gw - 1)
+        grid[ri, rj] = np.inf
     missing = np.isnan(grid)
     if missing.any():
         _, (ii, jj) = distance_transform_edt(missing, return_indices=True)

@@ -29,7 +29,8 @@ from crosslift.views.render import render_views
 
 __all__ = ["make_cameras", "render_stage", "guidance_stage", "line_spacing_stage", "line_scales", "refine_stage",
            "directions_stage", "backproject_stage", "per_view_stage", "multi_view_stage", "image_stages",
-           "solve_stages", "guided_view_weight", "coverage_line", "enclosed_stage", "reuse_renders", "image_field"]
+           "solve_stages", "use_ransac", "guided_view_weight", "coverage_line", "enclosed_stage", "reuse_renders",
+           "image_field", "spacing_maps", "dense_faces", "closeup_stage"]
 
 
 def make_cameras(mesh: Mesh, opts: FieldOptions, info: dict | None = None, enclosed=None) -> list:
@@ -219,7 +220,8 @@ def closeup_stage(mesh: Mesh, prior, render: RenderStage, guidance, opts: FieldO
     from crosslift.views.planning import closeup_camera
 
     need = resolved_spacing(opts.structure_window)
-    dense, world = dense_faces(mesh, render, guidance, maps, need)
+    # 0.9: the tile spacings scatter by a few per cent; lines just at the limit need no view
+    dense, world = dense_faces(mesh, render, guidance, maps, 0.9 * need)
     area = face_areas(mesh.V, mesh.F)
     record = {"dense_area": float(area[dense].sum() / max(area.sum(), 1e-300)), "closeups": []}
     if not dense.any() or int(opts.dense_closeups) <= 0:
@@ -230,14 +232,19 @@ def closeup_stage(mesh: Mesh, prior, render: RenderStage, guidance, opts: FieldO
     cams = []
     while left.any() and len(cams) < int(opts.dense_closeups):
         idx = np.flatnonzero(left)
-        seed = idx[np.argmin(world[idx])]
-        # the frame that makes the seed's lines `need` pixels apart covers this much of the surface
-        radius = 0.5 * 0.9 * opts.resolution * world[seed] / need
-        near = idx[cKDTree(c[idx]).query_ball_point(c[seed], radius)]
+        # the frame that makes a face's lines `need` pixels apart covers this radius of surface
+        radius = 0.5 * 0.9 * opts.resolution * np.maximum(world[idx], 1e-12) / need
+        tree = cKDTree(c[idx])
+        # greedy: the centre whose frame holds the most dense faces still left (of up to 2000 tried)
+        trial = np.arange(0, len(idx), max(1, len(idx) // 2000))
+        held = tree.query_ball_point(c[idx[trial]], radius[trial], return_length=True)
+        seed = idx[trial[int(np.argmax(held))]]
+        near = idx[tree.query_ball_point(c[seed], radius[np.searchsorted(idx, seed)])]
         left[near] = False
         if area[near].sum() < 0.002 * area.sum():
             continue  # too small to be worth a view
-        cam = closeup_camera(mesh.V, mesh.F, near, f"dense{len(cams):02d}", opts.resolution, parse_up(opts.up), rc)
+        cam = closeup_camera(mesh.V, mesh.F, near, f"dense{len(cams):02d}", opts.resolution, parse_up(opts.up), rc,
+                             from_surface=True)
         if cam is not None:
             cams.append(cam)
             record["closeups"].append({"name": cam.name, "faces": int(len(near)),
@@ -298,14 +305,26 @@ def per_view_stage(solver: PowerFieldSolver, render: RenderStage, guidance, back
     return out
 
 
+def use_ransac(opts: FieldOptions, prior=None) -> bool:
+    """Whether the multi-view solve runs view RANSAC: ``opts.ransac`` when given, else ("auto")
+    the prior's ``view_ransac`` (on for the generative priors, whose views can disagree: measured
+    in ``benchmarks/README.md``, "Alignment: causes", it costs nothing when they agree)."""
+    if opts.ransac != AUTO:
+        return bool(opts.ransac)
+    return bool(getattr(prior, "view_ransac", False))
+
+
 def multi_view_stage(solver: PowerFieldSolver, view_fields: list, opts: FieldOptions,
-                     hard=(None, None)):
-    """Multi-view solve (Sec. 3.6), with view RANSAC when asked; returns (power, info)."""
+                     hard=(None, None), ransac: bool | None = None):
+    """Multi-view solve (Sec. 3.6), with view RANSAC when asked (``ransac``; None: ``opts.ransac``
+    with "auto" as off); returns (power, info)."""
 
     lc = opts.lambda_c if opts.lambda_c_multi is None else opts.lambda_c_multi
     kw = dict(lambda_s=opts.lambda_s, lambda_c=lc, hard_faces=hard[0], hard_values=hard[1])
     info: dict = {}
-    if opts.ransac:
+    if ransac is None:
+        ransac = use_ransac(opts)
+    if ransac:
         rr = ransac_views(solver, view_fields, opts.ransac_iterations, opts.ransac_subset,
                           opts.ransac_threshold, opts.ransac_min_inliers, opts.seed, **kw)
         mv = rr.field
@@ -371,7 +390,7 @@ def image_stages(mesh: Mesh, prior, opts: FieldOptions, out_dir, progress: Progr
 
 
 def solve_stages(solver: PowerFieldSolver, render: RenderStage, guidance, dirs, bps, opts: FieldOptions,
-                 hard, progress: Progress, diagnostics: dict):
+                 hard, progress: Progress, diagnostics: dict, ransac: bool | None = None):
     """The two-stage interpolation (Secs. 3.5 and 3.6), or the ablation ``opts.interpolation``
     names; guidance without any direction falls back to the smoothest field. Returns
     (per-view fields, power field)."""
@@ -389,7 +408,7 @@ def solve_stages(solver: PowerFieldSolver, render: RenderStage, guidance, dirs, 
         view_fields = per_view_stage(solver, render, guidance, bps, opts, dirs)
         st["info"] = f"{len(view_fields)} views"
     with progress.stage("multi-view solve") as st:
-        power, info = multi_view_stage(solver, view_fields, opts, hard)
+        power, info = multi_view_stage(solver, view_fields, opts, hard, ransac)
         st["info"] = f"coverage {info['coverage']:.1%}"
     diagnostics.update(info)
     return view_fields, power
@@ -482,7 +501,8 @@ def image_field(mesh: Mesh, prior, opts: FieldOptions, out_dir=None, progress: P
     # the guidance images decide the directions: a faceted mesh's creases are not pinned here
     # (measured on an artist wireframe: the field is further from the layout with them)
     hf, hv, sharp = hard_constraints(mesh, opts, solver, diagnostics, progress, faceted=False)
-    view_fields, power = solve_stages(solver, render, guidance, dirs, bps, opts, (hf, hv), progress, diagnostics)
+    view_fields, power = solve_stages(solver, render, guidance, dirs, bps, opts, (hf, hv), progress, diagnostics,
+                                      use_ransac(opts, prior))
     diagnostics["views"] = _view_rows(solver, render, guidance, dirs, bps, view_fields)
     weight = guided_view_weight(solver, render, guidance, bps, view_fields)
     diagnostics["coverage_report"] = coverage_summary(mesh.V, mesh.F, weight, opts.coverage_threshold,

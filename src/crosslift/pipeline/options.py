@@ -246,7 +246,11 @@ class SolveOptions:
                                           type=float)
     interpolation: str = option("two-stage", "two-stage (the paper) or an ablation variant",
                                 choices=INTERPOLATIONS)
-    ransac: bool = option(False, "view RANSAC (appendix)", kind="switch")
+    # True, False or "auto": on for the generative priors (Prior.view_ransac)
+    ransac: bool | str = option(AUTO, "view RANSAC (appendix): drop the views that disagree with the consensus "
+                                      "(--no-ransac: never; default: on for the generative priors flux, sd, gemini "
+                                      "and openai, whose views can disagree, off for the priors drawn from the "
+                                      "mesh or given as images)", kind="tristate")
     ransac_iterations: int = option(20, "view RANSAC: subsets tried (default 20)", type=int)
     ransac_subset: int | None = option(None, "view RANSAC: views per subset (default: half of them)", type=int)
     ransac_threshold: float = option(20.0, "inlier angle in degrees", type=float)
@@ -278,6 +282,7 @@ class SolveOptions:
                f"the extrinsic normal smoothing must be >= 0 quads, got {self.extrinsic_normal_scale}")
         _check(int(self.extrinsic_steps) >= 0 and int(self.extrinsic_sweeps) >= 0,
                f"the extrinsic steps and sweeps must be >= 0, got {self.extrinsic_steps} and {self.extrinsic_sweeps}")
+        _check(self.ransac in (True, False, AUTO), f"ransac is true, false or 'auto', got {self.ransac!r}")
         for name in ("ransac_subset", "ransac_min_inliers"):
             value = getattr(self, name)
             _check(value is None or int(value) >= 1, f"--{name.replace('_', '-')} must be >= 1, got {value}")

@@ -220,6 +220,11 @@ class GeneratedPrior(Prior):
     checked, the request is described by :meth:`record`, and :func:`cached_guidance` reuses the
     images of a matching earlier record or calls :meth:`_generate`."""
 
+    # a model draws each view on its own and may draw one that disagrees with the rest: view
+    # RANSAC is on by default (FieldOptions.ransac "auto"; measured in benchmarks/README.md,
+    # "Alignment: causes": it drops such a view and costs nothing when all views agree)
+    view_ransac = True
+
     def guidance(self, views: list[ViewInputs], out_dir=None) -> Guidance:
         """``samples`` generated images per view; reused when cached.
 

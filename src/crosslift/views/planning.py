@@ -204,14 +204,17 @@ def _face_adjacency(F, m):
 
 
 def closeup_camera(V, F, faces, name: str, resolution: int, up, raycaster: Raycaster,
-                   fov_deg: float = 40.0, margin: float = 0.1, use_near: bool = True) -> Camera | None:
+                   fov_deg: float = 40.0, margin: float = 0.1, use_near: bool = True,
+                   from_surface: bool = False) -> Camera | None:
     """A camera framed on a group of faces, looking against their mean normal.
 
     The camera looks at the area-weighted centroid of ``faces`` from along their area-weighted
     mean normal, at the distance that frames their extent. When the surface blocks the line
     from the centroid to that eye (a cavity: the opposite wall is in between), either a near
     plane just before the blocking surface clips it (``use_near``) or, without one, the eye moves
-    to 80 % of the free distance (inside the cavity).
+    to 80 % of the free distance (inside the cavity). With ``from_surface`` the test starts at
+    the faces' own highest point along the normal, so that a convex group (whose centroid lies
+    under its own surface) does not block itself.
 
     Returns
     -------
@@ -236,7 +239,9 @@ def closeup_camera(V, F, faces, name: str, resolution: int, up, raycaster: Rayca
     diag = float(np.linalg.norm(V.max(0) - V.min(0)))
     dist = max(float((P @ n + lat / T).max()), 0.05 * diag)
     # how far the line from the target along n is free
-    fid, t, _ = raycaster.intersect(target + 1e-5 * diag * n, n[None, :])
+    lift = max(float((P @ n).max()), 0.0) if from_surface else 0.0
+    fid, t, _ = raycaster.intersect(target + (lift + 1e-5 * diag) * n, n[None, :])
+    t = t + lift
     near = 0.0
     if fid[0] >= 0 and t[0] < dist:
         if use_near:
