@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from scipy.ndimage import distance_transform_edt
 
 from crosslift.field.directions import to_gray
 
@@ -183,8 +184,6 @@ def spacing_map(ls: LineSpacing, shape) -> np.ndarray:
     found, ``inf`` in the examined tiles without one (flat, or lines further apart than half a
     tile: resolved anyway), and in the tiles with too little surface (at silhouettes) that of
     the nearest examined tile; ``inf`` everywhere when no tile found lines."""
-    from scipy.ndimage import distance_transform_edt
-
     H, W = int(shape[0]), int(shape[1])
     t = int(ls.tile)
     if len(ls.spacing) == 0:

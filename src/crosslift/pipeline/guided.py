@@ -7,8 +7,11 @@ import os
 import warnings
 
 import numpy as np
+from scipy.spatial import cKDTree
 
+from crosslift.core.geometry import face_areas
 from crosslift.errors import CrossLiftWarning, ImageError, SolveError
+from crosslift.evaluate.diagnosis import face_pixel_mean
 from crosslift.field.backproject import back_project
 from crosslift.field.directions import extract_directions, family_weights
 from crosslift.field.line_spacing import line_spacing, resolved_spacing, spacing_map
@@ -23,7 +26,7 @@ from crosslift.pipeline.results import FieldResult, RenderStage
 from crosslift.progress import Progress
 from crosslift.views.cache import CachedRaycaster, load_rasters, render_key
 from crosslift.views.cameras import canonical_views, fibonacci_views, parse_up, scaled_camera, select_canonical
-from crosslift.views.planning import coverage_summary, enclosed_faces, plan_views
+from crosslift.views.planning import closeup_camera, coverage_summary, enclosed_faces, face_view_weights, plan_views
 from crosslift.views.raycast import Raycaster
 from crosslift.views.render import render_views
 
@@ -185,9 +188,6 @@ def spacing_maps(guidance, render: RenderStage, known: dict | None = None) -> di
 def dense_faces(mesh: Mesh, render: RenderStage, guidance, maps: dict, need: float):
     """Faces whose lines are too dense in their best view (largest ``w_view``): (m,) bool, and
     their line spacing in world units there (spacing in pixels times depth over focal length)."""
-    from crosslift.evaluate.diagnosis import face_pixel_mean
-    from crosslift.views.planning import face_view_weights
-
     m = mesh.n_faces
     best = np.zeros(m)
     px = np.full(m, np.inf)
@@ -214,11 +214,6 @@ def closeup_stage(mesh: Mesh, prior, render: RenderStage, guidance, opts: FieldO
     the pixel cap on dense layouts; a close-up spends pixels only where the lines need them.
 
     Returns (render, guidance, record)."""
-    from scipy.spatial import cKDTree
-
-    from crosslift.core.geometry import face_areas
-    from crosslift.views.planning import closeup_camera
-
     need = resolved_spacing(opts.structure_window)
     # 0.9: the tile spacings scatter by a few per cent; lines just at the limit need no view
     dense, world = dense_faces(mesh, render, guidance, maps, 0.9 * need)
