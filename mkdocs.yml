@@ -93,4 +93,5 @@ nav:
   - Architecture: architecture.md
   - Choices where the paper is silent: choices.md
   - Benchmarks: benchmarks.md
+  - "Alignment: where the field leaves the layout": alignment.md
   - Changelog: changelog.md

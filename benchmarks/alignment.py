@@ -234,6 +234,9 @@ def diagnose_case(name, mesh, Vq, polys, ref_path, opts0, seed, fopts=None, popt
         dt = time.perf_counter() - t0
     err = alignment_errors(fr.power, ref)
     summ = summarize_alignment(mesh.V, mesh.F, err)
+    # on long, thin quads (aspect > 2.5): the error against their long sides instead of the
+    # reference cross (the bisector of the two sides, which a sheared quad's long side misses)
+    e_long, thin_area = long_side_error(mesh, Vq, polys, poly, fr.power, err)
     render = stages["render"]
     vfs = fr.view_fields
     m = mesh.n_faces
@@ -279,7 +282,7 @@ def diagnose_case(name, mesh, Vq, polys, ref_path, opts0, seed, fopts=None, popt
     refined = stages.get("line_spacing", {}).get("refined") or {}
     scales = refined.get("scales") or {}
     ref_txt = (f"x{max(scales.values()):.2f}" + (" (cap)" if refined.get("cap_hit") else "")) if scales else "-"
-    summary = [name, label, *summ.row(), f"{np.average(fit_err, weights=area):.2f}",
+    summary = [name, label, *summ.row(), f"{np.average(fit_err, weights=area):.2f}", e_long,
                f"{np.average(floor, weights=area):.2f}", ref_txt,
                f"{100 * cov.get('covered_visible', cov['covered']):.1f}%", str(len(render.cameras)),
                f"{len(polys)}", f"{dt:.1f}"]
@@ -292,6 +295,31 @@ def diagnose_case(name, mesh, Vq, polys, ref_path, opts0, seed, fopts=None, popt
     if pictures:
         write_pictures(pictures, name, mesh, err, label_f, opts0.get("up", "y"))
     return summary, cause_rows, dict(errors=err, labels=label_f, floor=floor)
+
+
+def long_side_error(mesh, Vq, polys, poly, power, err, aspect_min=2.5):
+    """'a / b (c%)': on the faces whose layout quad is longer than ``aspect_min`` times its width,
+    the mean error against the reference cross (a) and against the quad's long sides (b), and
+    their share of the area (c)."""
+    import numpy as np
+
+    from crosslift.core.geometry import face_areas, tangent_basis, to_complex
+    from crosslift.evaluate.alignment import _polygon_axes
+
+    e1, e2 = _polygon_axes(np.asarray(Vq, dtype=np.float64), [list(p) for p in polys])
+    l1, l2 = np.linalg.norm(e1, axis=1)[poly], np.linalg.norm(e2, axis=1)[poly]
+    sel = np.maximum(l1, l2) > aspect_min * np.maximum(np.minimum(l1, l2), 1e-300)
+    a = face_areas(mesh.V, mesh.F)
+    if not sel.any():
+        return "-", 0.0
+    bx, by, _ = tangent_basis(mesh.V, mesh.F)
+    long_ = np.where((l1 >= l2)[:, None], e1[poly], e2[poly])
+    z = to_complex(long_, bx, by)
+    z /= np.maximum(np.abs(z), 1e-300)
+    e_long = alignment_errors(power, z**4)
+    share = float(a[sel].sum() / a.sum())
+    return (f"{np.average(err[sel], weights=a[sel]):.2f} / {np.average(e_long[sel], weights=a[sel]):.2f} "
+            f"({100 * share:.1f}%)"), share
 
 
 def write_pictures(folder, name, mesh, err, labels, up, size=384):
@@ -455,7 +483,8 @@ def diagnose(args):
                     causes += c
                     for r in c:
                         print("   " + " | ".join(r), file=sys.stderr, flush=True)
-    print_table(["mesh", "variant", "mean deg", "median", "p90", ">15 deg", "solve floor", "quad skew", "refined",
+    print_table(["mesh", "variant", "mean deg", "median", "p90", ">15 deg", "solve floor",
+                 "thin quads: vs bisector / long sides (area)", "quad skew", "refined",
                  "covered of visible", "views", "layout faces", "time s"], summary)
     print()
     print_table(["mesh", "cause (first that holds)", "area", "share of error", "mean deg", "deg of the mean",
