@@ -370,6 +370,7 @@ def main(argv=None):
     ap.add_argument("--degraded", action="store_true",
                     help="--diagnose: also the degraded guidance rows (dropout + jitter, one inconsistent view, "
                          "with and without RANSAC)")
+    ap.add_argument("--only", default=None, help="--diagnose: only the rows whose variant contains this text")
     ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
                     help="--diagnose: field options for every row (e.g. fine_window=0 for the path before issue 31)")
     ap.add_argument("--baselines-only", action="store_true",
@@ -442,10 +443,12 @@ DEGRADED = [
     ("ideal + RANSAC", dict(), dict(ransac=True)),
     ("degraded (30% dropout, 2 px jitter)", dict(dropout=0.3, jitter=2.0), dict()),
     ("degraded + RANSAC", dict(dropout=0.3, jitter=2.0), dict(ransac=True)),
-    ("one view inconsistent", dict(inconsistent_views=1), dict()),
-    ("one view inconsistent + RANSAC", dict(inconsistent_views=1), dict(ransac=True)),
-    ("degraded + one inconsistent", dict(dropout=0.3, jitter=2.0, inconsistent_views=1), dict()),
-    ("degraded + one inconsistent + RANSAC", dict(dropout=0.3, jitter=2.0, inconsistent_views=1),
+    # the inconsistent view is named: a count picks one at random among the views, which the
+    # planned views and close-ups change
+    ("front view inconsistent", dict(inconsistent_views="front"), dict()),
+    ("front view inconsistent + RANSAC", dict(inconsistent_views="front"), dict(ransac=True)),
+    ("degraded + front inconsistent", dict(dropout=0.3, jitter=2.0, inconsistent_views="front"), dict()),
+    ("degraded + front inconsistent + RANSAC", dict(dropout=0.3, jitter=2.0, inconsistent_views="front"),
      dict(ransac=True)),
 ]
 
@@ -473,6 +476,8 @@ def diagnose(args):
                 continue
             opts0 = dict(resolution=args.resolution, up=up, seed=args.seed)
             variants = DIAGNOSE_VARIANTS + (DEGRADED if args.degraded else [])
+            if args.only:
+                variants = [v for v in variants if args.only in v[0]]
             for k, (label, popts, fopts) in enumerate(variants):
                 fopts = {**fopts, **overrides}
                 s, c, _ = diagnose_case(name, mesh, Vq, polys, ref_file, opts0, args.seed, fopts, popts,
