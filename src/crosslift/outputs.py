@@ -40,7 +40,7 @@ from crosslift.viz.pictures import (
 
 __all__ = ["write_field", "write_view_outputs", "write_json", "write_renders",
            "write_field_outputs", "quads_ok", "write_quads", "quad_side_files", "quad_attribute_kwargs",
-           "write_quad_outputs", "sharp_records"]
+           "write_quad_outputs", "sharp_records", "write_field_pictures", "write_quad_pictures"]
 
 
 def write_field(out_dir, mesh, fr, n: int = 4, sharp=None, picture: bool = True,
@@ -69,13 +69,19 @@ def write_field(out_dir, mesh, fr, n: int = 4, sharp=None, picture: bool = True,
     return paths
 
 
-def write_view_outputs(out_dir, mesh, stages: dict, fr, n: int = 4) -> list[dict]:
-    """Per guidance image: the guidance image, the kept directions and the per-view field."""
+def write_view_outputs(out_dir, mesh, stages: dict, fr, n: int = 4, cache: dict | None = None,
+                       keys: list | None = None) -> list[dict]:
+    """Per guidance image: the guidance image, the kept directions and the per-view field.
+
+    ``cache`` (a dict kept across runs) with ``keys`` (one per guidance image, a digest of what
+    its pictures are drawn from: :meth:`crosslift.pipeline.guided.FieldMemo.image_key`) keeps
+    the pictures of the images whose key is there instead of drawing them again."""
 
     os.makedirs(out_dir, exist_ok=True)
     render, guidance, dirs = stages["render"], stages["guidance"], stages["directions"]
     counts: dict = {}
     rows = []
+    fresh: dict = {}
     for k, (img, v) in enumerate(zip(guidance.images, guidance.view)):
         view = render.views[v]
         s = counts.get(v, 0)
@@ -84,13 +90,24 @@ def write_view_outputs(out_dir, mesh, stages: dict, fr, n: int = 4) -> list[dict
         row = {"view": view.name, "guidance": os.path.join(out_dir, f"{tag}_guidance.png"),
                "directions": os.path.join(out_dir, f"{tag}_directions.png")}
         save_png(row["guidance"], img)
-        d = dirs[k]
-        save_png(row["directions"], direction_overlay(img, d.mask, d.directions))
-        if fr.view_fields:
-            vf = fr.view_fields[k]
+        key = None if cache is None or keys is None else (keys[k], v, bool(fr.view_fields))
+        pictures = cache.get(key) if key is not None and cache is not None else None
+        if pictures is None:
+            d = dirs[k]
+            pictures = (direction_overlay(img, d.mask, d.directions), None)
+            if fr.view_fields:
+                vf = fr.view_fields[k]
+                pictures = (pictures[0], view_field_picture(mesh.V, mesh.F, vf.field, vf.defined, view.raster, n=n))
+        save_png(row["directions"], pictures[0])
+        if pictures[1] is not None:
             row["field"] = os.path.join(out_dir, f"{tag}_field.png")
-            save_png(row["field"], view_field_picture(mesh.V, mesh.F, vf.field, vf.defined, view.raster, n=n))
+            save_png(row["field"], pictures[1])
+        if key is not None and cache is not None:
+            fresh[key] = pictures
         rows.append(row)
+    if cache is not None:
+        cache.clear()
+        cache.update(fresh)  # only this run's: the cache stays as small as one run's pictures
     return rows
 
 
@@ -113,15 +130,37 @@ def sharp_records(mesh, angle_deg: float | None = None, pairs=None) -> list:
     return [(int(ang[ei] > 0), int(fi), int(ki)) for ei, fi, ki in zip(e, f, k)]
 
 
-def write_field_outputs(out_dir, mesh, fr, stages: dict, opts, progress, picture_resolution: int = 768) -> dict:
-    """Everything the field stages write: field files, per-view pictures, diagnostics.json."""
+def write_field_outputs(out_dir, mesh, fr, stages: dict, opts, progress, picture_resolution: int = 768,
+                        pictures: bool = True) -> dict:
+    """Everything the field stages write: field files, per-view pictures, diagnostics.json
+    (``pictures=False``: no picture; :func:`write_field_pictures` makes them later)."""
     with progress.stage("write field"):
         # the edges the field was constrained to: the sharp edges chosen (by default the feature
         # chains) and the artist's
         pairs = getattr(fr, "feature_edges", None)
         sharp = sharp_records(mesh, pairs=pairs) if pairs is not None and len(pairs) else None
-        paths = write_field(out_dir, mesh, fr, opts.n, sharp, picture_resolution=picture_resolution)
-    if stages.get("guidance") is not None:
+        paths = write_field(out_dir, mesh, fr, opts.n, sharp, picture=False)
+    if pictures:
+        paths.update(write_field_pictures(out_dir, mesh, fr, stages, opts, progress, picture_resolution))
+    fr.diagnostics["timings"] = dict(progress.timings)
+    fr.diagnostics["repairs"] = list(mesh.repairs)
+    paths["diagnostics"] = os.path.join(out_dir, "diagnostics.json")
+    write_json(paths["diagnostics"], fr.diagnostics)
+    return paths
+
+
+def write_field_pictures(out_dir, mesh, fr, stages: dict, opts, progress, picture_resolution: int = 768,
+                         views: bool = True) -> dict:
+    """The field's pictures: field.png, the per-view pictures (unless ``views`` is False) and
+    coverage.png."""
+    paths: dict = {}
+    with progress.stage("field picture"):
+        sv = fr.singular_vertices
+        paths["picture"] = os.path.join(out_dir, "field.png")
+        save_png(paths["picture"], field_picture(mesh.V, mesh.F, fr.power, n=opts.n, singular_vertices=sv,
+                                                   singular_indices=fr.indices[sv],
+                                                   resolution=picture_resolution))
+    if views and stages.get("guidance") is not None:
         with progress.stage("per-view pictures"):
             paths["views"] = write_view_outputs(os.path.join(out_dir, "views"), mesh, stages, fr, opts.n)
     if fr.view_weight is not None:
@@ -130,10 +169,6 @@ def write_field_outputs(out_dir, mesh, fr, stages: dict, opts, progress, picture
             save_png(paths["coverage"], coverage_picture(mesh.V, mesh.F, fr.view_weight, opts.coverage_threshold,
                                                          resolution=min(640, picture_resolution),
                                                          up=parse_up(opts.up)))
-    fr.diagnostics["timings"] = dict(progress.timings)
-    fr.diagnostics["repairs"] = list(mesh.repairs)
-    paths["diagnostics"] = os.path.join(out_dir, "diagnostics.json")
-    write_json(paths["diagnostics"], fr.diagnostics)
     return paths
 
 
@@ -218,14 +253,22 @@ def write_quad_outputs(out_dir, mesh, param, q, metrics: dict | None, progress, 
     when there were no quads to write.
     """
     path = quads_path or os.path.join(out_dir, "quads.obj")
-    base = os.path.splitext(path)[0]
     paths = {}
     paths["quads"], ok = write_quads(path, q)
     # metrics.json describes the quad mesh written beside it, never one that is not there
     if metrics is not None and paths["quads"] is not None:
         paths["metrics"] = os.path.join(out_dir, "metrics.json")
         write_json(paths["metrics"], metrics)
-    if not pictures or not len(q.Q):
+    if pictures:
+        paths.update(write_quad_pictures(path, param, q, progress, picture_resolution))
+    return paths
+
+
+def write_quad_pictures(path, param, q, progress, picture_resolution: int = 768) -> dict:
+    """The pictures of :func:`write_quad_outputs` beside the quad mesh ``path``."""
+    base = os.path.splitext(path)[0]
+    paths: dict = {}
+    if not len(q.Q):
         return paths
     with progress.stage("quad pictures"):
         paths["quads_picture"], paths["sj"], paths["area"] = base + ".png", base + "_sj.png", base + "_area.png"

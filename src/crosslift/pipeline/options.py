@@ -343,7 +343,17 @@ class GeometryOptions:
                                                 "than this many default quads where the field follows no feature "
                                                 "(default 3; 0: keep them)", type=float, metavar="QUADS")
 
+    # the region cost is in quads: those of the default size unless the quad stage asks for
+    # another count (`crosslift run --quads N` sets it to N), so that a coarse remesh of a scan
+    # does not pay singularities for curvature regions only a few of its quads cover
+    # (benchmarks/README.md, "Smooth scans")
+    geometry_region_quads: int | None = option(None, "geometry prior: count the region cost in quads of a mesh of "
+                                                     "N quads (default: the default quad size; `run --quads N` "
+                                                     "sets N)", type=int, metavar="N")
+
     def validate(self) -> None:
+        _check(self.geometry_region_quads is None or self.geometry_region_quads > 0,
+               f"--geometry-region-quads must be a positive count, got {self.geometry_region_quads}")
         for name in ("curvature_smoothing", "geometry_low", "geometry_high"):
             check_range(name, getattr(self, name))
         _check(0 <= self.geometry_low < self.geometry_high,
@@ -501,7 +511,7 @@ class QuadOptions:
                                                   "--adaptive/--density) before rounding. 1: areas about as even as "
                                                   "QuadriFlow's, corners a little less square on curved parts; 0: "
                                                   "the curl reduction's sizes alone, the squarest corners but quads "
-                                                  "up to 10x larger in some regions (default 0)", type=float,
+                                                  "up to 10x larger in some regions (default 1)", type=float,
                                            metavar="U")
     working_mesh: str = option("auto", "parameterize and extract on a simplified copy whose size follows the quads "
                                        "(auto: when the input has more than twice its triangles and more than "

@@ -11,18 +11,22 @@ as dicts and, last, one ``{"event": "result", ...}`` or ``{"event": "error", "me
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import math
 import os
 import shutil
+import signal
 import sys
 import traceback
+
+import numpy as np
 
 from crosslift.config import write_toml
 from crosslift.core.geometry import face_normals
 from crosslift.errors import CrossLiftError, InputError
 from crosslift.io.images import save_png
 from crosslift.mesh.load import load_mesh
-from crosslift.outputs import write_renders
+from crosslift.outputs import write_field, write_renders, write_view_outputs
 from crosslift.pipeline import (
     FieldOptions,
     geometric_field,
@@ -30,6 +34,7 @@ from crosslift.pipeline import (
     reuse_renders,
 )
 from crosslift.pipeline import run as run_pipeline
+from crosslift.pipeline.guided import FieldMemo
 from crosslift.priors import get_prior
 from crosslift.priors.base import GEOMETRIC, prior_option_names
 from crosslift.progress import Progress
@@ -130,11 +135,14 @@ def number(x, what: str) -> float:
 
 def result_files(folder: str) -> list:
     """The files a solve wrote under ``folder`` (relative, with '/'), without the guidance
-    images (the session's own: the strokes are rasterized into ``OUT/views``)."""
+    images (the session's own: the strokes are rasterized into ``OUT/views``) and without the
+    temporary files of writes cut short."""
     out = []
     for d, _, names in os.walk(folder):
         for n in names:
             rel = os.path.relpath(os.path.join(d, n), folder).replace(os.sep, "/")
+            if n.startswith(".") and n.endswith(".tmp"):
+                continue  # a file being written when the solve was stopped (crosslift.io.atomic)
             if not (rel.startswith("views/") and rel.endswith("_guidance.png")):
                 out.append(rel)
     return sorted(out)
@@ -156,23 +164,90 @@ def staging_folder(out: str) -> str:
     return stage
 
 
+class Reuse:
+    """What this worker's solves hand on to the next one (the worker lives across jobs): the
+    field stages' :class:`crosslift.pipeline.guided.FieldMemo` (solver, factorizations, the
+    per-view results of every guidance image), the per-view pictures of the last solve, the
+    working mesh of a large input, and the edge length the count calibration settled on, per
+    mesh and quad options."""
+
+    def __init__(self) -> None:
+        self.memo = FieldMemo()
+        self.edge: dict = {}
+        self.working: dict = {}  # the working mesh of a large input (pipeline.mapping.MapInputs.working_cache)
+        self.view_pictures: dict = {}  # the last solve's per-view pictures by image key (outputs.write_view_outputs)
+
+    @staticmethod
+    def quad_key(spec: dict) -> str:
+        q = spec["quad_options"]
+        d = q.density
+        dens = None if d is None else (hashlib.sha1(np.ascontiguousarray(d).tobytes()).hexdigest()
+                                       if isinstance(d, np.ndarray) else str(d))
+        return repr((spec["mesh"], q.quads, q.scale, q.adaptive, q.symmetry, dens,
+                     spec["run"].get("sharp_edges")))
+
+
+REUSE = Reuse()
+
+
+def field_preview(out_dir: str, result, opts, queue, progress) -> None:
+    """The solved field's files the page shows before the quads: ``field.npz`` (then a
+    ``field`` event: the hatching in 3D) and the per-view pictures (then ``views``)."""
+    with progress.stage("field preview"):
+        write_field(out_dir, result.mesh, result.field, opts.n, picture=False)
+    queue.put({"event": "field"})
+    if result.stages.get("guidance") is not None:
+        # the per-view pictures now (the hatching on the views); the other pictures after the quads
+        with progress.stage("per-view pictures"):
+            # the views whose guidance did not change: their pictures of the last solve
+            g, render = result.stages["guidance"], result.stages["render"]
+            keys = [(REUSE.memo.key, REUSE.memo.image_key(img, render.views[v].raster))
+                    for img, v in zip(g.images, g.view)]
+            result.paths["views"] = write_view_outputs(os.path.join(out_dir, "views"), result.mesh, result.stages,
+                                                       result.field, opts.n, REUSE.view_pictures, keys)
+        queue.put({"event": "views"})
+
+
 def solve_job(spec: dict, progress) -> dict:
     """Field and quads from ``OUT/views`` (the images prior) into ``OUT/studio/staging``,
-    which the session swaps into ``OUT`` when the job ends well; returns the result summary."""
+    which the session swaps into ``OUT`` when the job ends well; returns the result summary.
+
+    What did not change since this worker's last solve is reused (:class:`Reuse`); the field
+    is announced (a ``field`` event, its files in staging) as soon as it is solved, the quads
+    (``quads``) as soon as they are written, and the pictures are made after them."""
     stage = staging_folder(spec["out"])
     prior = spec["run"].get("prior")
     # an option the prior does not take is never saved
     known = prior_option_names(prior) if isinstance(prior, str) else None
     write_toml(os.path.join(stage, "config.toml"), spec["config"], known_items=known)
+    key = Reuse.quad_key(spec)
+    stages = {"memo": REUSE.memo, "first_h": REUSE.edge.get(key), "working_cache": REUSE.working}
+    queue = getattr(progress, "queue", None)
+
+    def notify(what, result):
+        if queue is None:
+            return
+        if what == "field":
+            field_preview(stage, result, FieldOptions.from_dict(
+                {k: v for k, v in spec["run"].items() if k in FieldOptions.names()}), queue, progress)
+        else:
+            queue.put({"event": "quads"})
+
     try:
         res = run_pipeline(spec["mesh"], out_dir=stage, progress=progress, quad=spec["quad"],
-                           quad_options=spec["quad_options"], config=spec["config"], **spec["run"])
+                           quad_options=spec["quad_options"], config=spec["config"], stages=stages,
+                           notify=notify, late_pictures=True, **spec["run"])
         error = None
     except CrossLiftError as exc:
         res = getattr(exc, "result", None)
         if res is None:
             raise
         error = str(exc)
+    count = (res.parameterization.diagnostics.get("count") or {}) if res.parameterization is not None else {}
+    if count.get("asked") and count.get("got") and getattr(res.parameterization, "h", None):
+        # the next solve's first try: this edge length corrected by this count's error (the step a
+        # rerun would take), so that a small drift of the field does not add up over the solves
+        REUSE.edge = {key: float(res.parameterization.h) * float(np.sqrt(count["got"] / count["asked"]))}
     d = res.field.diagnostics
     return {"ok": error is None and all(ok for ok, _ in res.status), "error": error,
             "status": [[bool(ok), str(t)] for ok, t in res.status], "metrics": res.metrics,
@@ -220,6 +295,11 @@ def main(kind: str, spec: dict, queue) -> None:
     try:
         result = (solve_job if kind == "solve" else prior_job)(spec, progress)
         queue.put({"event": "result", "kind": kind, **result})
+    except KeyboardInterrupt:
+        # superseded (WarmWorker.interrupt: newer strokes); the worker and what it keeps live on.
+        # The solver's factorization may be one of a half-made solve: made again next time
+        REUSE.memo.solver = None
+        queue.put({"event": "error", "kind": kind, "message": "superseded by newer strokes", "superseded": True})
     except CrossLiftError as exc:
         queue.put({"event": "error", "kind": kind, "message": str(exc)})
     except Exception as exc:  # noqa: BLE001 - reported on the page; the traceback goes to stderr
@@ -232,10 +312,13 @@ def serve(jobs, events) -> None:
     :func:`main`, their events into ``events``; None ends it. The imports (seconds) are made
     once, when the process starts, not at every solve."""
     while True:
-        item = jobs.get()
-        if item is None:
-            return
-        main(item[0], item[1], events)
+        try:
+            item = jobs.get()
+            if item is None:
+                return
+            main(item[0], item[1], events)
+        except KeyboardInterrupt:
+            continue  # an interrupt meant for a job that had just ended
 
 
 class WarmWorker:
@@ -266,6 +349,18 @@ class WarmWorker:
     def submit(self, kind: str, spec: dict) -> None:
         self.served += 1
         self.jobs.put((kind, spec))
+
+    def interrupt(self) -> bool:
+        """Stop the running job at once (SIGINT: a KeyboardInterrupt in the worker, which
+        reports the job superseded and waits for the next one, keeping what it reuses).
+        Returns whether the signal was sent (where it cannot be, the job runs to its end)."""
+        if not self.proc.is_alive() or self.proc.pid is None:
+            return False
+        try:
+            os.kill(self.proc.pid, signal.SIGINT)
+        except (OSError, ValueError):  # gone meanwhile, or no SIGINT to another process here
+            return False
+        return True
 
     def reusable(self) -> bool:
         return self.alive() and self.served < MAX_JOBS
