@@ -458,7 +458,7 @@ def image_stages(mesh: Mesh, prior, opts: FieldOptions, out_dir, progress: Progr
                          f"{', '.join(spacing['dense'])}: the filters miss them; use --refine-lines "
                          "(or a higher --resolution, or guidance with fewer lines)")
     maps = None
-    if refine and getattr(prior, "redraws", True) and int(opts.dense_closeups) > 0:
+    if spacing["dense"] and refine and getattr(prior, "redraws", True) and int(opts.dense_closeups) > 0:
         maps = spacing_maps(guidance, render)
         n_before = len(guidance.images)
         render, guidance, spacing["closeups"] = closeup_stage(mesh, prior, render, guidance, opts, out_dir,
