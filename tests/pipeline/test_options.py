@@ -4,6 +4,7 @@ import argparse
 import dataclasses
 import warnings
 
+import numpy as np
 import pytest
 
 from crosslift.cli import build_parser, main
@@ -117,3 +118,56 @@ def test_the_run_and_field_commands_do_not_import_each_other():
 
 def test_parser_specs_of_a_plain_parser_is_empty():
     assert parser_specs(argparse.ArgumentParser()) == {}
+
+
+@pytest.mark.parametrize("name, on", [("flux", True), ("sd", True), ("gemini", True), ("openai", True),
+                                      ("wireframe", False), ("texture", False), ("images", False)])
+def test_view_ransac_is_on_by_default_for_the_generative_priors_only(name, on):
+    from crosslift.pipeline.guided import use_ransac
+    from crosslift.priors.base import prior_class
+
+    cls = prior_class(name)  # the class alone: no model is loaded
+    assert use_ransac(FieldOptions(), cls) is on
+    assert use_ransac(FieldOptions(ransac=True), cls) is True
+    assert use_ransac(FieldOptions(ransac=False), cls) is False
+
+
+def test_ransac_flags_and_bad_values():
+    from crosslift.pipeline.guided import use_ransac
+
+    assert FieldOptions().ransac == "auto" and use_ransac(FieldOptions()) is False
+    with pytest.raises(InputError, match="ransac is true, false or 'auto'"):
+        FieldOptions(ransac="maybe").validate()
+    for bad, msg in ((dict(fine_window=4), "--fine-window must be 0 or an odd"),
+                     (dict(balance_families=-1.0), "--balance-families must be >= 0"),
+                     (dict(dense_closeups=-1), "--dense-closeups must be >= 0")):
+        with pytest.raises(InputError, match=msg):
+            FieldOptions(**bad).validate()
+
+
+def test_family_balance_only_for_priors_that_draw_a_layout(monkeypatch):
+    """The balance of line families weighs a wireframe's pixels, never a texture's own lines."""
+    from types import SimpleNamespace
+
+    import crosslift.pipeline.guided as guided
+    from crosslift.field.directions import ImageDirections
+    from crosslift.pipeline.options import FieldOptions
+    from crosslift.priors.texture import TexturePrior
+    from crosslift.priors.wireframe import WireframePrior
+
+    got = []
+    monkeypatch.setattr(guided, "back_project", lambda V, F, raster, d, basis=None, pixel_weights=None:
+                        got.append(pixel_weights) or "bp")
+    cols = np.arange(32) % 8
+    d = np.where(np.broadcast_to(cols < 6, (32, 32)), 1.0 + 0j, np.exp(1j * np.radians(70.0)))
+    dirs = ImageDirections(np.ones((32, 32), bool), d, np.ones((32, 32)), np.ones((32, 32)), {})
+    mesh = SimpleNamespace(V=np.zeros((3, 3)), F=np.zeros((1, 3), int))
+    render = SimpleNamespace(views=[SimpleNamespace(raster=None)])
+    guidance = SimpleNamespace(view=[0], images=[None])
+    opts = FieldOptions()
+    assert opts.balance_families > 0
+    for prior in (WireframePrior.__new__(WireframePrior), TexturePrior()):
+        guided.backproject_stage(mesh, render, guidance, [dirs], opts=opts, prior=prior)
+    wire, texture = got
+    assert wire is not None and wire.std() > 0.1  # the sparse 70-degree family weighs more
+    assert texture is None  # every kept pixel alike

@@ -8,11 +8,14 @@ import os
 import warnings
 
 import numpy as np
+from scipy.spatial import cKDTree
 
+from crosslift.core.geometry import face_areas
 from crosslift.errors import CrossLiftWarning, ImageError, SolveError
+from crosslift.evaluate.diagnosis import face_pixel_mean
 from crosslift.field.backproject import back_project
-from crosslift.field.directions import extract_directions
-from crosslift.field.line_spacing import line_spacing, resolved_spacing
+from crosslift.field.directions import extract_directions, family_weights
+from crosslift.field.line_spacing import line_spacing, resolved_spacing, spacing_map
 from crosslift.field.multi_view import best_view_weight, multi_view_field, single_solve_field
 from crosslift.field.per_view import image_space_view_field, per_view_field
 from crosslift.field.power_field import PowerFieldSolver
@@ -24,14 +27,14 @@ from crosslift.pipeline.results import FieldResult, RenderStage
 from crosslift.progress import Progress
 from crosslift.views.cache import CachedRaycaster, load_rasters, render_key
 from crosslift.views.cameras import canonical_views, fibonacci_views, parse_up, scaled_camera, select_canonical
-from crosslift.views.planning import coverage_summary, enclosed_faces, plan_views
+from crosslift.views.planning import closeup_camera, coverage_summary, enclosed_faces, face_view_weights, plan_views
 from crosslift.views.raycast import Raycaster
 from crosslift.views.render import render_views
 
 __all__ = ["make_cameras", "render_stage", "guidance_stage", "line_spacing_stage", "line_scales", "refine_stage",
            "directions_stage", "backproject_stage", "per_view_stage", "multi_view_stage", "image_stages",
-           "solve_stages", "guided_view_weight", "coverage_line", "enclosed_stage", "reuse_renders", "image_field",
-           "FieldMemo"]
+           "solve_stages", "use_ransac", "guided_view_weight", "coverage_line", "enclosed_stage", "reuse_renders",
+           "image_field", "spacing_maps", "dense_faces", "closeup_stage", "FieldMemo"]
 
 
 class FieldMemo:
@@ -247,25 +250,127 @@ def refine_stage(mesh: Mesh, prior, render: RenderStage, guidance, spacing: dict
     return render, guidance, record
 
 
-def directions_stage(guidance, render: RenderStage, opts: FieldOptions, memo: FieldMemo | None = None) -> list:
-    """Kept per-pixel directions of every guidance image (Sec. 3.2)."""
+def spacing_maps(guidance, render: RenderStage, known: dict | None = None) -> dict:
+    """Per-pixel line spacing (:func:`crosslift.field.line_spacing.spacing_map`) of every guidance
+    image as drawn, by image index; ``known`` maps (view name, width) to maps already measured."""
+    known = known or {}
+    out = {}
+    for k, (img, v) in enumerate(zip(guidance.images, guidance.view)):
+        r = render.views[v].raster
+        key = (render.views[v].name, int(r.camera.width))
+        out[k] = known[key] if key in known else spacing_map(line_spacing(img, r.mask), r.mask.shape)
+    return out
+
+
+def dense_faces(mesh: Mesh, render: RenderStage, guidance, maps: dict, need: float):
+    """Faces whose lines are too dense in their best view (largest ``w_view``): (m,) bool, and
+    their line spacing in world units there (spacing in pixels times depth over focal length)."""
+    m = mesh.n_faces
+    best = np.zeros(m)
+    px = np.full(m, np.inf)
+    world = np.full(m, np.inf)
+    rc = Raycaster(mesh.V, mesh.F)
+    for k, v in enumerate(guidance.view):
+        view = render.views[v]
+        r = view.raster
+        w = face_view_weights(mesh.V, mesh.F, r.camera, rc)
+        s = face_pixel_mean(r.face_id, np.where(np.isfinite(maps[k]), maps[k], 1e6), m)
+        z = face_pixel_mean(r.face_id, r.depth, m)
+        better = (w > best) & np.isfinite(s)
+        best[better] = w[better]
+        px[better] = s[better]
+        world[better] = s[better] * z[better] / r.camera.fx
+    return px < need, world
+
+
+def closeup_stage(mesh: Mesh, prior, render: RenderStage, guidance, opts: FieldOptions, out_dir,
+                  progress: Progress, maps: dict):
+    """Close-up views of the regions whose lines are still too dense in their best view, each
+    framed so that its lines come out ``resolved_spacing`` apart (at most ``opts.dense_closeups``
+    views; the prior draws them). Ours (issue 31): the line refinement scales whole views and hits
+    the pixel cap on dense layouts; a close-up spends pixels only where the lines need them.
+
+    Returns (render, guidance, record)."""
+    need = resolved_spacing(opts.structure_window)
+    # 0.9: the tile spacings scatter by a few per cent; lines just at the limit need no view
+    dense, world = dense_faces(mesh, render, guidance, maps, 0.9 * need)
+    area = face_areas(mesh.V, mesh.F)
+    record = {"dense_area": float(area[dense].sum() / max(area.sum(), 1e-300)), "closeups": []}
+    if not dense.any() or int(opts.dense_closeups) <= 0:
+        return render, guidance, record
+    c = mesh.V[mesh.F].mean(axis=1)
+    rc = Raycaster(mesh.V, mesh.F)
+    left = dense.copy()
+    cams = []
+    while left.any() and len(cams) < int(opts.dense_closeups):
+        idx = np.flatnonzero(left)
+        # the frame that makes a face's lines `need` pixels apart covers this radius of surface
+        radius = 0.5 * 0.9 * opts.resolution * np.maximum(world[idx], 1e-12) / need
+        tree = cKDTree(c[idx])
+        # greedy: the centre whose frame holds the most dense faces still left (of up to 2000 tried)
+        trial = np.arange(0, len(idx), max(1, len(idx) // 2000))
+        held = tree.query_ball_point(c[idx[trial]], radius[trial], return_length=True)
+        seed = idx[trial[int(np.argmax(held))]]
+        near = idx[tree.query_ball_point(c[seed], radius[np.searchsorted(idx, seed)])]
+        left[near] = False
+        if area[near].sum() < 0.002 * area.sum():
+            continue  # too small to be worth a view
+        cam = closeup_camera(mesh.V, mesh.F, near, f"dense{len(cams):02d}", opts.resolution, parse_up(opts.up), rc,
+                             from_surface=True)
+        if cam is not None:
+            cams.append(cam)
+            record["closeups"].append({"name": cam.name, "faces": int(len(near)),
+                                       "area": float(area[near].sum() / area.sum())})
+    if not cams:
+        return render, guidance, record
+    with progress.stage("close-ups of dense lines") as st:
+        fresh = render_views(mesh, cams, raycaster=rc)
+        render = RenderStage(list(render.cameras) + cams, list(render.views) + list(fresh))
+        guidance = guidance_stage(prior, render, out_dir)
+        st["info"] = f"{len(cams)} views"
+    return render, guidance, record
+
+
+def directions_stage(guidance, render: RenderStage, opts: FieldOptions, memo: FieldMemo | None = None,
+                     maps: dict | None = None) -> list:
+    """Kept per-pixel directions of every guidance image (Sec. 3.2); ``maps``: the images'
+    :func:`spacing_maps` when already measured."""
 
     out = []
-    for img, v, key in zip(guidance.images, guidance.view, _memo_keys(memo, guidance, render)):
+    need = resolved_spacing(opts.structure_window)
+
+    def one(k, img, r):
+        dense = None
+        if opts.fine_window:
+            # the line spacing of the image as drawn (after any refinement), per pixel
+            sm = maps[k] if maps is not None and k in maps else spacing_map(line_spacing(img, r.mask), r.mask.shape)
+            dense = sm < need
+        return extract_directions(img, r.mask, r.depth, r.camera.fx, opts.magnitude_threshold,
+                                  opts.coherence_threshold, opts.structure_window, opts.silhouette_px,
+                                  fine_window=opts.fine_window, dense=dense)
+
+    for k, (img, v, key) in enumerate(zip(guidance.images, guidance.view, _memo_keys(memo, guidance, render))):
         r = render.views[v].raster
-        out.append(_memoized(memo, key, "directions", lambda img=img, r=r: extract_directions(
-            img, r.mask, r.depth, r.camera.fx, opts.magnitude_threshold, opts.coherence_threshold,
-            opts.structure_window, opts.silhouette_px)))
+        out.append(_memoized(memo, key, "directions", lambda k=k, img=img, r=r: one(k, img, r)))
     return out
 
 
 def backproject_stage(mesh: Mesh, render: RenderStage, guidance, directions, basis=None,
-                      memo: FieldMemo | None = None) -> list:
-    """Tangent-space directions and weights of every kept pixel (Sec. 3.3)."""
+                      memo: FieldMemo | None = None, opts: FieldOptions | None = None, prior=None) -> list:
+    """Tangent-space directions and weights of every kept pixel (Sec. 3.3), each line family of a
+    neighbourhood weighted alike when ``opts.balance_families`` is on and the prior draws a quad
+    layout (``prior.draws_layout``; :func:`crosslift.field.directions.family_weights`)."""
+
+    layout = bool(getattr(prior, "draws_layout", True))
+    sigma = float(opts.balance_families) if opts is not None and layout else 0.0
+    n = opts.n if opts is not None else 4
+
+    def one(d, v):
+        return back_project(mesh.V, mesh.F, render.views[v].raster, d, basis=basis,
+                            pixel_weights=family_weights(d, sigma, n) if sigma > 0 else None)
 
     keys = _memo_keys(memo, guidance, render)
-    return [_memoized(memo, key, "back-projection",
-                      lambda d=d, v=v: back_project(mesh.V, mesh.F, render.views[v].raster, d, basis=basis))
+    return [_memoized(memo, key, "back-projection", lambda d=d, v=v: one(d, v))
             for d, v, key in zip(directions, guidance.view, keys)]
 
 
@@ -291,14 +396,26 @@ def per_view_stage(solver: PowerFieldSolver, render: RenderStage, guidance, back
     return out
 
 
+def use_ransac(opts: FieldOptions, prior=None) -> bool:
+    """Whether the multi-view solve runs view RANSAC: ``opts.ransac`` when given, else ("auto")
+    the prior's ``view_ransac`` (on for the generative priors, whose views can disagree: measured
+    in ``benchmarks/README.md``, "Alignment: causes", it costs nothing when they agree)."""
+    if opts.ransac != AUTO:
+        return bool(opts.ransac)
+    return bool(getattr(prior, "view_ransac", False))
+
+
 def multi_view_stage(solver: PowerFieldSolver, view_fields: list, opts: FieldOptions,
-                     hard=(None, None)):
-    """Multi-view solve (Sec. 3.6), with view RANSAC when asked; returns (power, info)."""
+                     hard=(None, None), ransac: bool | None = None):
+    """Multi-view solve (Sec. 3.6), with view RANSAC when asked (``ransac``; None: ``opts.ransac``
+    with "auto" as off); returns (power, info)."""
 
     lc = opts.lambda_c if opts.lambda_c_multi is None else opts.lambda_c_multi
     kw = dict(lambda_s=opts.lambda_s, lambda_c=lc, hard_faces=hard[0], hard_values=hard[1])
     info: dict = {}
-    if opts.ransac:
+    if ransac is None:
+        ransac = use_ransac(opts)
+    if ransac:
         rr = ransac_views(solver, view_fields, opts.ransac_iterations, opts.ransac_subset,
                           opts.ransac_threshold, opts.ransac_min_inliers, opts.seed, **kw)
         mv = rr.field
@@ -341,20 +458,32 @@ def image_stages(mesh: Mesh, prior, opts: FieldOptions, out_dir, progress: Progr
         progress.message(f"lines closer than {spacing['resolved_px']:g} px in view(s) "
                          f"{', '.join(spacing['dense'])}: the filters miss them; use --refine-lines "
                          "(or a higher --resolution, or guidance with fewer lines)")
+    maps = None
+    if spacing["dense"] and refine and getattr(prior, "redraws", True) and int(opts.dense_closeups) > 0:
+        maps = spacing_maps(guidance, render)
+        n_before = len(guidance.images)
+        render, guidance, spacing["closeups"] = closeup_stage(mesh, prior, render, guidance, opts, out_dir,
+                                                              progress, maps)
+        stages["render"] = render
+        if len(guidance.images) != n_before:  # the prior drew every view again: measure the new ones
+            known = {(render.views[v].name, int(render.views[v].raster.camera.width)): maps[k]
+                     for k, v in enumerate(guidance.view[:n_before])}
+            maps = spacing_maps(guidance, render, known)
     stages["guidance"] = guidance
     with progress.stage("directions") as st:
-        dirs = directions_stage(guidance, render, opts, memo)
+        dirs = directions_stage(guidance, render, opts, memo, maps)
         st["info"] = f"{sum(d.counts['kept'] for d in dirs)} pixels kept"
     stages["directions"] = dirs
     with progress.stage("back-projection"):
-        bps = backproject_stage(mesh, render, guidance, dirs, basis, memo)
+        bps = backproject_stage(mesh, render, guidance, dirs, basis, memo, opts, prior)
     stages["backprojected"] = bps
     stages["line_spacing"] = {k: v for k, v in spacing.items() if k != "summary"}
     return render, guidance, dirs, bps
 
 
 def solve_stages(solver: PowerFieldSolver, render: RenderStage, guidance, dirs, bps, opts: FieldOptions,
-                 hard, progress: Progress, diagnostics: dict, memo: FieldMemo | None = None):
+                 hard, progress: Progress, diagnostics: dict, memo: FieldMemo | None = None,
+                 ransac: bool | None = None):
     """The two-stage interpolation (Secs. 3.5 and 3.6), or the ablation ``opts.interpolation``
     names; guidance without any direction falls back to the smoothest field. Returns
     (per-view fields, power field)."""
@@ -374,7 +503,7 @@ def solve_stages(solver: PowerFieldSolver, render: RenderStage, guidance, dirs, 
         if memo is not None:
             st["info"] += f", {memo.hits} results reused, {memo.misses} made"
     with progress.stage("multi-view solve") as st:
-        power, info = multi_view_stage(solver, view_fields, opts, hard)
+        power, info = multi_view_stage(solver, view_fields, opts, hard, ransac)
         st["info"] = f"coverage {info['coverage']:.1%}"
     diagnostics.update(info)
     return view_fields, power
@@ -488,13 +617,13 @@ def image_field(mesh: Mesh, prior, opts: FieldOptions, out_dir=None, progress: P
     # (measured on an artist wireframe: the field is further from the layout with them)
     hf, hv, sharp = hard_constraints(mesh, opts, solver, diagnostics, progress, faceted=False)
     view_fields, power = solve_stages(solver, render, guidance, dirs, bps, opts, (hf, hv), progress, diagnostics,
-                                      memo)
+                                      memo, use_ransac(opts, prior))
     strips = transition_stage(mesh, solver, power, hf, hv, sharp, opts, diagnostics, progress)
     if strips is not None:
         # solved again with the strips by the rims held (crosslift.field.transitions)
         hf, hv = strips[0], strips[1]
         view_fields, power = solve_stages(solver, render, guidance, dirs, bps, opts, (hf, hv), progress,
-                                          diagnostics, memo)
+                                          diagnostics, memo, use_ransac(opts, prior))
     diagnostics["views"] = _view_rows(solver, render, guidance, dirs, bps, view_fields)
     weight = guided_view_weight(solver, render, guidance, bps, view_fields)
     diagnostics["coverage_report"] = coverage_summary(mesh.V, mesh.F, weight, opts.coverage_threshold,

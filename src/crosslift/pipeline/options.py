@@ -179,6 +179,9 @@ class ViewOptions:
     # the renders take about 90 bytes a pixel
     max_pixels: int = option(16_000_000, "--refine-lines: pixels of all views together at most (default "
                                          "16000000, about 1.4 GB of renders)", type=int)
+    dense_closeups: int = option(4, "with the line refinement: at most this many close-up views of the regions "
+                                    "whose lines are still too dense in their best view (default 4; 0: none)",
+                                 type=int)
     resolution: int = option(1024, "render resolution in pixels (default 1024)", type=int)
     up: str = option("y", "up axis of the mesh: x, y, z, -x, ... (default y)")
 
@@ -195,6 +198,7 @@ class ViewOptions:
         _check(self.max_line_scale >= 1, f"--max-line-scale must be >= 1, got {self.max_line_scale}")
         _check(int(self.max_pixels) >= 1, f"--max-pixels must be positive, got {self.max_pixels}")
         _check(int(self.view_budget) >= 0, f"--view-budget must be >= 0, got {self.view_budget}")
+        _check(int(self.dense_closeups) >= 0, f"--dense-closeups must be >= 0, got {self.dense_closeups}")
         _check(bool(select_canonical(self.views)) or self.extra_views not in (0, AUTO),
                "no views selected; use --views 1..6 (or names) and/or --extra-views K")
         parse_up(self.up)
@@ -211,6 +215,14 @@ class DirectionOptions:
     structure_window: int = option(11, "side of the structure tensor's Gaussian window in pixels (default 11, "
                                        "the paper's)", type=int)
     silhouette_px: int = option(2, "drop directions within this many pixels of contours (0: keep)", type=int)
+    fine_window: int = option(5, "structure-tensor window where the guidance lines are closer than "
+                                 "--structure-window resolves (default 5; 0: the one window everywhere)", type=int)
+
+    balance_families: float = option(8.0, "weigh the two line families of every SIGMA-pixel neighbourhood alike, "
+                                          "so that the denser family of long, thin quads does not pull the cross "
+                                          "off the bisector of a sheared layout; for priors that draw a quad "
+                                          "layout, not the texture prior (default 8; 0: every pixel alike, the "
+                                          "paper)", type=float, metavar="SIGMA")
 
     def validate(self) -> None:
         _check(0 <= self.magnitude_threshold < 1,
@@ -220,6 +232,9 @@ class DirectionOptions:
         _check(int(self.structure_window) >= 3 and int(self.structure_window) % 2 == 1,
                f"--structure-window must be an odd number of pixels >= 3, got {self.structure_window}")
         check_range("silhouette_px", self.silhouette_px)
+        _check(int(self.fine_window) == 0 or (int(self.fine_window) >= 3 and int(self.fine_window) % 2 == 1),
+               f"--fine-window must be 0 or an odd number of pixels >= 3, got {self.fine_window}")
+        _check(self.balance_families >= 0, f"--balance-families must be >= 0 pixels, got {self.balance_families}")
 
 
 @dataclass
@@ -233,7 +248,11 @@ class SolveOptions:
                                           type=float)
     interpolation: str = option("two-stage", "two-stage (the paper) or an ablation variant",
                                 choices=INTERPOLATIONS)
-    ransac: bool = option(False, "view RANSAC (appendix)", kind="switch")
+    # True, False or "auto": on for the generative priors (Prior.view_ransac)
+    ransac: bool | str = option(AUTO, "view RANSAC (appendix): drop the views that disagree with the consensus "
+                                      "(--no-ransac: never; default: on for the generative priors flux, sd, gemini "
+                                      "and openai, whose views can disagree, off for the priors drawn from the "
+                                      "mesh or given as images)", kind="tristate")
     ransac_iterations: int = option(20, "view RANSAC: subsets tried (default 20)", type=int)
     ransac_subset: int | None = option(None, "view RANSAC: views per subset (default: half of them)", type=int)
     ransac_threshold: float = option(20.0, "inlier angle in degrees", type=float)
@@ -265,6 +284,7 @@ class SolveOptions:
                f"the extrinsic normal smoothing must be >= 0 quads, got {self.extrinsic_normal_scale}")
         _check(int(self.extrinsic_steps) >= 0 and int(self.extrinsic_sweeps) >= 0,
                f"the extrinsic steps and sweeps must be >= 0, got {self.extrinsic_steps} and {self.extrinsic_sweeps}")
+        _check(self.ransac in (True, False, AUTO), f"ransac is true, false or 'auto', got {self.ransac!r}")
         for name in ("ransac_subset", "ransac_min_inliers"):
             value = getattr(self, name)
             _check(value is None or int(value) >= 1, f"--{name.replace('_', '-')} must be >= 1, got {value}")

@@ -39,6 +39,11 @@ class Prior:
     # whether a redraw costs no more than a render (wireframe, texture): then the refinement is on
     # by default (FieldOptions.refine_lines "auto"); a generative model or an API would run again
     cheap_redraw = False
+    # whether the prior's lines draw a quad layout, two families of lines (a wireframe, a model's
+    # quad drawing): then the direction extraction weighs the two families of a neighbourhood
+    # alike (FieldOptions.balance_families); a texture's lines are whatever the texture has (one
+    # family of stripes, crossed by its own edges at any angle), which the balance would tilt
+    draws_layout = True
 
     def guidance(self, views: list[ViewInputs], out_dir: str | None = None) -> Guidance:
         raise NotImplementedError

@@ -234,6 +234,11 @@ class GeneratedPrior(Prior):
         """The names of the options the prior takes."""
         return cls._OPTIONS + cls._extra_options()
 
+    # a model draws each view on its own and may draw one that disagrees with the rest: view
+    # RANSAC is on by default (FieldOptions.ransac "auto"; measured in benchmarks/README.md,
+    # "Alignment: causes": it drops such a view and costs nothing when all views agree)
+    view_ransac = True
+
     def guidance(self, views: list[ViewInputs], out_dir=None) -> Guidance:
         """``samples`` generated images per view; reused when cached.
 

@@ -20,6 +20,9 @@ class TexturePrior(Prior):
     """Guidance = the textured render of each view (needs a mesh with UVs and a texture)."""
 
     cheap_redraw = True  # drawn from the mesh: a redraw is a render
+    # the texture's own lines, not a quad layout: no family balance (measured: on the barber pole
+    # the balance tilts the field where the stripes meet the rims, and quads crossed them)
+    draws_layout = False
 
     def guidance(self, views: list[ViewInputs], out_dir: str | None = None) -> Guidance:
         """Return the views' textured renders.
