@@ -10,7 +10,7 @@ from crosslift.mesh.load import from_arrays
 from crosslift.outputs import quads_ok
 from crosslift.pipeline import FieldOptions, compute_field, quad_stages
 from crosslift.progress import Progress
-from crosslift.quad.attributes import barycentric_coordinates, quad_attributes
+from crosslift.quad.attributes import barycentric_coordinates, corner_uvs, quad_attributes
 
 
 @pytest.fixture(scope="module")
@@ -107,3 +107,63 @@ def test_feature_lines_closer_than_a_quad_fall_back_to_a_valid_mesh():
     assert quads_ok(q) and 0 < dropped < len(fr.feature_edges)
     assert param.diagnostics["feature_edges"] == len(fr.feature_edges) - dropped
     assert f"holding all {len(fr.feature_edges)} feature-line edges" in log.getvalue()
+
+
+def _strip(u_right):
+    """Two unit squares side by side (x in [0, 1] and [1, 2]), a UV seam between them: the left
+    one has UV (x / 4, y / 4), the right one ``u_right(x)`` and y / 4."""
+    V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [2, 0, 0], [2, 1, 0]], float)
+    F = np.array([[0, 1, 2], [0, 2, 3], [1, 4, 5], [1, 5, 2]])
+    P = V[F]
+    uv = np.stack([P[..., 0] / 4, P[..., 1] / 4], -1)
+    uv[2:, :, 0] = u_right(P[2:, :, 0])
+    return V, F, uv
+
+
+def _crossing_quad(V, F):
+    from crosslift.quad.relax import ClosestPoints
+    Vq = np.array([[0.7, 0.2, 0], [1.2, 0.2, 0], [1.2, 0.6, 0], [0.7, 0.6, 0]])
+    Q = np.array([[0, 1, 2, 3]])
+    cp = ClosestPoints(V, F)
+    _, face, pts = cp.closest_faces(Vq)
+    _, centre, _ = cp.closest_faces(Vq.mean(0, keepdims=True))
+    assert face[1] >= 2 and centre[0] < 2  # the quad crosses the seam, its centre on the left
+    return Vq, Q, face[Q], pts[Q], centre
+
+
+def test_quad_across_a_periodic_seam_takes_its_chart_shifted_by_the_period():
+    # the right square is the left one's map continued, one period lower (0.3 - 1 = -0.7 at x = 1.2)
+    V, F, uv = _strip(lambda x: x / 4 - 1.0)
+    Vq, Q, face, pts, centre = _crossing_quad(V, F)
+    got = corner_uvs(V, F, uv, Q, face, pts, centre)[0]
+    np.testing.assert_allclose(got, Vq[:, :2] / 4, atol=1e-12)  # the left chart extended across
+
+
+def test_quad_across_an_atlas_seam_is_clamped_to_the_seam_on_its_side():
+    # the right square lies elsewhere in the texture (0.5 + (x - 1) / 4): not a whole period away
+    V, F, uv = _strip(lambda x: 0.5 + (x - 1) / 4)
+    Vq, Q, face, pts, centre = _crossing_quad(V, F)
+    got = corner_uvs(V, F, uv, Q, face, pts, centre)[0]
+    want = np.minimum(Vq[:, :2], 1.0) / 4  # the seam x = 1 of the left chart: u = 0.25
+    np.testing.assert_allclose(got, want, atol=1e-12)
+
+
+def test_cylinder_quads_across_its_seam_carry_the_analytic_uvs():
+    # the barber pole's side: u = theta / 2 pi with its seam at u = 0 / 1, v linear in z; no
+    # quad may mix the seam's two sides (0.98 and 0.02 averaging to 0.5 in a zigzag band)
+    from crosslift.examples import barber_pole
+    V, F, UV, _ = barber_pole(sections=48, rings=24)
+    m = from_arrays(V, F, uv=UV)
+    param, q, met = quad_stages(m, compute_field(m, "geometry", FieldOptions()), quads=300)
+    P, a = q.Vq[q.Q], q.attributes.corner_uv
+    side = np.all(np.abs(P[..., 2]) < 2 - 1e-6, axis=1)  # quads off the caps (a constant UV)
+    u = np.arctan2(P[..., 1], P[..., 0]) / (2 * np.pi)
+    assert np.sum(side) > 100
+    # quads across the seam: corners on both sides of theta = 0
+    across = side & (np.ptp(u % 1.0, axis=1) > 0.5)
+    assert np.sum(across) >= 3
+    span = np.ptp(a, axis=1).max(axis=1)
+    assert span[side].max() < 0.15  # a quad's size in UV, not the texture's width
+    du = a[..., 0] - u
+    np.testing.assert_allclose((du - np.round(du))[side], 0.0, atol=1e-4)  # theta, up to the period
+    np.testing.assert_allclose(a[..., 1][side], (0.9 * (P[..., 2] + 2) / 4)[side], atol=1e-9)

@@ -2,11 +2,11 @@
 colours, materials and face groups.
 
 Every quad vertex lies on the input surface; its closest input triangle and the barycentric
-coordinates there give it the interpolated colour. UVs are interpolated per quad *corner*, in
-the UV chart of the quad: a vertex on a UV seam has one UV on each side, so a corner whose
-closest triangle lies in another chart than the triangle under the quad's centre takes the
-closest point of the centre's chart instead (the seam itself, where the corner lies). A quad
-gets the material and group of the input triangle under its centre.
+coordinates there give it the interpolated colour. UVs are interpolated per quad *corner*,
+continuous over the quad: a vertex on a UV seam has one UV on each side, and a quad crossing a
+seam takes its corners' UVs in the chart of the triangle under its centre, shifted by whole
+texture periods across a periodic seam, clamped to the seam across an atlas seam
+(:func:`corner_uvs`). A quad gets the material and group of the input triangle under its centre.
 """
 
 from __future__ import annotations
@@ -80,9 +80,36 @@ def _interpolate(V, F, faces, points, values_per_corner):
     return np.einsum("pk,pkd->pd", lam, values_per_corner)
 
 
+#: a corner's UV is "continuous" with its quad's when it lies within this fraction of the quad's
+#: UV diameter of the UV the quad's centre triangle extends to it (a seam jump is many quads)
+SEAM_TOLERANCE = 0.5
+
+
+def _extend(V, F, uv, faces, points):
+    """UVs of ``points`` on the planes of the triangles ``faces`` by the triangles' affine UV
+    maps, extended beyond their edges (barycentric coordinates unclamped)."""
+    T = F[faces]
+    lam = barycentric_coordinates(points, V[T[:, 0]], V[T[:, 1]], V[T[:, 2]])
+    return np.einsum("pk,pkd->pd", lam, uv[faces])
+
+
 def corner_uvs(V: np.ndarray, F: np.ndarray, uv: np.ndarray, Q: np.ndarray, corner_face: np.ndarray,
                corner_point: np.ndarray, centre_face: np.ndarray) -> np.ndarray:
-    """(q, 4, 2) UV of every quad corner, in the chart of the quad's centre triangle.
+    """(q, 4, 2) UV of every quad corner, continuous over the quad (one chart per quad).
+
+    A corner's UV is interpolated on its closest input triangle unless that triangle lies
+    across a UV seam from the quad's centre triangle, which the UV the centre triangle's
+    affine map extends to the corner (``pred``) tells: the two differ by far more than the
+    quad's size in UV. Then
+
+    - *a periodic seam* (the two sides differ by a whole number of texture periods, as where
+      a cylinder's ``u`` goes from 0.98 to 0.02 again): the corner keeps its UV shifted by
+      those periods, which samples the same texel under the texture's repeat wrap and is
+      continuous with the quad's other corners (0.98 and 1.02, not 0.98 and 0.02);
+    - *an atlas seam* (the other side lies elsewhere in the texture): no UV of a quad crossing
+      it is right, the corner takes the closest point of ``pred`` in the UV image of the
+      centre triangle's chart (the seam, on the quad's side). ``--feature-lines seams`` puts
+      such seams on quad edges, so that no quad crosses one.
 
     Parameters
     ----------
@@ -92,19 +119,47 @@ def corner_uvs(V: np.ndarray, F: np.ndarray, uv: np.ndarray, Q: np.ndarray, corn
     corner_point : (q, 4, 3) float64, the closest point there
     centre_face : (q,) int64, input triangle under every quad's centre
     """
-    chart = uv_charts(F, uv)
-    faces = corner_face.copy()
-    points = corner_point.copy()
-    off = chart[faces] != chart[centre_face][:, None]
-    for c in np.unique(chart[centre_face][np.any(off, axis=1)]):
-        # corners beyond a seam: the closest point of the quad's own chart
-        sel = off & (chart[centre_face] == c)[:, None]
-        in_chart = np.flatnonzero(chart == c)
-        d2, idx, pts = ClosestPoints(V, F[in_chart]).closest_faces(corner_point[sel])
-        faces[sel] = in_chart[idx]
-        points[sel] = pts
-    flat = _interpolate(V, F, faces.ravel(), points.reshape(-1, 3), uv[faces.ravel()])
-    return flat.reshape(len(Q), 4, 2)
+    q = len(Q)
+    raw = _interpolate(V, F, corner_face.ravel(), corner_point.reshape(-1, 3),
+                       uv[corner_face.ravel()]).reshape(q, 4, 2)
+    cf = np.repeat(centre_face, 4)
+    pred = _extend(V, F, uv, cf, corner_point.reshape(-1, 3)).reshape(q, 4, 2)
+    # the quad's UV diameter as its centre triangle sees it
+    diam = np.max(np.linalg.norm(pred[:, :, None] - pred[:, None, :], axis=-1), axis=(1, 2))
+    tol = (SEAM_TOLERANCE * diam + 1e-9)[:, None]
+    T = F[centre_face]
+    area2 = np.linalg.norm(np.cross(V[T[:, 1]] - V[T[:, 0]], V[T[:, 2]] - V[T[:, 0]]), axis=1)
+    flat = area2 <= 1e-12 * max(float(np.ptp(V, axis=0).max()) ** 2, 1e-300)
+    # a degenerate centre triangle extends no UV: its corners keep theirs
+    off = (np.linalg.norm(raw - pred, axis=-1) > tol) & ~flat[:, None]
+    out = raw.copy()
+    if not np.any(off):
+        return out
+    # periodic seams: a whole number of texture periods apart
+    wrapped = raw + np.round(pred - raw)
+    periodic = off & (np.linalg.norm(wrapped - pred, axis=-1) <= tol)
+    out[periodic] = wrapped[periodic]
+    atlas = off & ~periodic
+    if np.any(atlas):
+        chart = uv_charts(F, uv)
+        quad_chart = np.broadcast_to(chart[centre_face][:, None], atlas.shape)
+        for c in np.unique(quad_chart[atlas]):
+            sel = atlas & (quad_chart == c)
+            in_chart = np.flatnonzero(chart == c)
+            # the closest point on the surface of the quad's chart (the seam, where the corner
+            # lies on it), unless that is the chart's other side (a chart cut open by the seam)
+            _, idx, pts = ClosestPoints(V, F[in_chart]).closest_faces(corner_point[sel])
+            got = _interpolate(V, F, in_chart[idx], pts, uv[in_chart[idx]])
+            far = np.linalg.norm(got - pred[sel], axis=-1) > np.broadcast_to(tol, sel.shape)[sel]
+            if np.any(far):
+                # the closest point of pred in the chart's UV image, a flat triangle mesh
+                Vuv = np.column_stack([uv[in_chart].reshape(-1, 2), np.zeros(3 * len(in_chart))])
+                tri = np.arange(3 * len(in_chart)).reshape(-1, 3)
+                _, C = ClosestPoints(Vuv, tri).squared_distance(
+                    np.column_stack([pred[sel][far], np.zeros(int(far.sum()))]))
+                got[far] = C[:, :2]
+            out[sel] = got
+    return out
 
 
 def quad_attributes(mesh: Mesh, Vq: np.ndarray, Q: np.ndarray, closest: ClosestPoints | None = None) -> QuadAttributes:
