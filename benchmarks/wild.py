@@ -301,6 +301,9 @@ def main(argv=None) -> int:
     entries = wild_corpus.load_manifest(a.manifest)
     if a.only:
         entries = [e for e in entries if any(s in e["name"] for s in a.only)]
+    # smallest first: a run cut short has covered the most meshes
+    size = {e["name"]: e.get("bytes", 0) for e in entries}
+    entries.sort(key=lambda e: size.get(e.get("derived_from", e["name"]), 0))
     done = set()
     if a.out and os.path.exists(a.out):
         with open(a.out) as fh:

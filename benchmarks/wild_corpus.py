@@ -41,8 +41,8 @@ MESH_EXT = (".obj", ".off", ".ply", ".stl", ".glb", ".gltf")
 # files of the sources that are no meshes at all on purpose: the run must refuse them in one line
 NOT_SURFACES = re.compile(r"(empty|points|wireframe|notenoughindices|no_face_in_chunk)", re.I)
 # the derived entries: (source entry, scale)
-SCALED = [("common-3d-test-models/stanford-bunny", 1e-4), ("libigl-tutorial-data/fandisk", 1e4),
-          ("trimesh/featuretype", 1e-4), ("libigl-tutorial-data/cow", 1e4)]
+SCALED = [("common-3d-test-models/stanford-bunny.obj", 1e-4), ("libigl-tutorial-data/fandisk.off", 1e4),
+          ("trimesh/featuretype.STL", 1e-4), ("libigl-tutorial-data/cow.off", 1e4)]
 
 
 def _git(gitdir, *args) -> bytes:
@@ -128,7 +128,7 @@ def scan(gitdirs: list[str], max_bytes: int) -> list[dict]:
             if h in seen:  # the same bytes under another name or in another repository
                 continue
             seen.add(h)
-            stem = os.path.splitext(path)[0].replace("/", "_")
+            stem = path.replace("/", "_")  # with the extension: bunny.off and bunny.obj both
             for pre in ("models_", "data_"):
                 stem = stem[len(pre):] if stem.startswith(pre) else stem
             name = f"{repo.split('/')[1]}/{stem}"
