@@ -115,7 +115,8 @@ def run_crosslift(path, quads, timeout, keep=None):
         p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
         rc, err = p.returncode, p.stderr
     except subprocess.TimeoutExpired as exc:
-        rc, err = None, (exc.stderr or b"").decode("utf-8", "replace") if isinstance(exc.stderr, bytes) else (exc.stderr or "")
+        e = exc.stderr or ""
+        rc, err = None, e.decode("utf-8", "replace") if isinstance(e, bytes) else e
     wall = time.perf_counter() - t0
     row: dict = dict(wall=wall, rc=rc)
     lines = [ln for ln in err.splitlines() if ln.strip()]
@@ -244,7 +245,8 @@ def table(rows, quads):
         ratio = c["time"] / qf["time"] if c.get("time") and qf.get("time") and c.get("outcome") == "ok" else None
         tex = r.get("tex")
         tex_s = "-" if tex is None else (f"{tex[0]} {tex[1]:.2f}" if isinstance(tex, (list, tuple)) else "err")
-        out.append(f"{r['name'][:44]:44s} {t.get('faces', 0):7d} {_f(t.get('parts'), 'd'):>5s} {_f(t.get('loops'), 'd'):>5s} "
+        out.append(f"{r['name'][:44]:44s} {t.get('faces', 0):7d} {_f(t.get('parts'), 'd'):>5s} "
+                   f"{_f(t.get('loops'), 'd'):>5s} "
                    f"{_f(t.get('nm_edges'), 'd'):>4s} {'y' if t.get('uv') else '':>2s} | {c.get('outcome', '-'):8s} "
                    f"{_f(c.get('time'), '7.1f'):>7s} {_f(ratio, '6.2f'):>6s} {_f(c.get('got'), 'd'):>6s} "
                    f"{_f(c.get('sj'), '.3f'):>6s} {_f(c.get('iv'), '.1f'):>5s} {_f(c.get('irr'), 'd'):>4s} "
