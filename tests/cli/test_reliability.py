@@ -323,12 +323,17 @@ def test_one_lowest_resolution(tmp_path, sphere, capsys):
 # 11. empty extraction ---------------------------------------------------------------------
 
 
-def test_empty_extraction_is_no_usable_result(tmp_path, capsys):
+def test_a_lone_triangle_the_map_gives_no_quads_is_split_into_quads(tmp_path, capsys):
+    # the map holds its three boundary sides on grid lines, which no square grid can: its
+    # triangles are split into quads instead (a mesh of components all smaller than a quad
+    # still ends with "no quads", test_reliability_sweep)
     p = tmp_path / "tri.obj"
     p.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
-    assert main(["run", str(p), "-o", str(tmp_path / "o"), "--prior", "smooth", *FAST]) == 4
-    assert "no usable result" in error_line(capsys)
-    assert not (tmp_path / "o" / "metrics.json").exists()
+    assert main(["run", str(p), "-o", str(tmp_path / "o"), "--prior", "smooth", *FAST[:-1]]) == 0
+    assert "split into" in capsys.readouterr().err
+    with open(tmp_path / "o" / "metrics.json") as fh:
+        met = json.load(fh)
+    assert met["pure_quad"] and met["manifold"] and not met["holes"] and met["sj_min"] > 0
 
 
 # 12. the smaller ones -------------------------------------------------------------------------

@@ -21,6 +21,7 @@ from crosslift.quad.memory import check_memory, refuse_line
 from crosslift.quad.quadmesh import append_quads, face_components, uncovered_components
 from crosslift.quad.relax import ClosestPoints
 from crosslift.quad.seamless import SIZE_UNIFORMITY, parameterize
+from crosslift.quad.split import split_into_quads
 from crosslift.quad.size import target_edge_length
 from crosslift.quad.working_mesh import (
     TRIANGLES_PER_QUAD,
@@ -385,6 +386,23 @@ def small_components_stage(mesh: Mesh, power, q, h: float, keep: bool, deadline,
     small = uncovered_components(mesh.F, len(mesh.V), q)
     if not small:
         return q
+    # components of a quad's area or more that the map still gave none (a lone triangle, whose
+    # three boundary sides no square grid bounds): split into quads rather than left out
+    area = face_areas(mesh.V, mesh.F)
+    big = [f for f in small if area[f].sum() >= h**2]
+    if big:
+        small = [f for f in small if area[f].sum() < h**2]
+        faces = np.concatenate(big)
+        used, Fc = np.unique(mesh.F[faces], return_inverse=True)
+        qs = split_into_quads(mesh.V[used], Fc.reshape(-1, 3), h)
+        qs.vertex_face = faces[np.asarray(qs.vertex_face, dtype=np.int64)]
+        progress.message(f"warning: {len(big)} component(s) of {area[faces].sum() / h**2:.0f} quads of area got no "
+                         f"quads from the map (a lone triangle or strip, whose sides no square grid follows): "
+                         f"split into {len(qs.Q)} quads from their triangles instead")
+        q = append_quads(q, [qs]) if len(q.Q) else qs
+        q.diagnostics["split_components"] = len(big)
+        if not small:
+            return q
     sizes = []
     for faces in small:
         P = mesh.V[np.unique(mesh.F[faces])]
