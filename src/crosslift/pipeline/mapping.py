@@ -21,8 +21,8 @@ from crosslift.quad.memory import check_memory, refuse_line
 from crosslift.quad.quadmesh import append_quads, face_components, uncovered_components
 from crosslift.quad.relax import ClosestPoints
 from crosslift.quad.seamless import SIZE_UNIFORMITY, parameterize
-from crosslift.quad.split import split_into_quads
 from crosslift.quad.size import target_edge_length
+from crosslift.quad.split import split_into_quads
 from crosslift.quad.working_mesh import (
     TRIANGLES_PER_QUAD,
     project_to_surface,
