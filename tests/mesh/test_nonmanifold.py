@@ -105,3 +105,28 @@ def test_split_fans_of_a_bow_tie():
     F2, source, n = split_fans(F, 5)
     assert n == 1 and len(source) == 6 and source[5] == 0
     assert F2[0, 0] != F2[1, 0] and {F2[0, 0], F2[1, 0]} == {0, 5}
+
+
+def test_a_cube_and_a_tetrahedron_in_one_corner_come_apart_into_surfaces():
+    # trimesh's two_objects.obj: the tetrahedron's three faces at the corner lie in the cube's
+    # sides, so 3 edges have 4 faces, on more than half of the 16 faces; split, the faces pair
+    # up into closed surfaces (not a soup of pieces of a face or two), so it is meshed
+    c = np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)], float)
+    Fc = np.array([[0, 6, 4], [0, 2, 6], [0, 3, 2], [0, 1, 3], [2, 7, 6], [2, 3, 7], [4, 6, 7], [4, 7, 5],
+                   [0, 4, 5], [0, 5, 1], [1, 5, 7], [1, 7, 3]])
+    t = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], float)
+    Ft = np.array([[0, 2, 1], [0, 3, 2], [1, 3, 0], [1, 2, 3]]) + 8
+    m = from_arrays(np.vstack([c, t]), np.vstack([Fc, Ft]))
+    assert any("split 3 non-manifold edges" in r for r in m.repairs)
+    assert len(m.F) == 16 and min(len(p) for p in _components(m)) >= 4
+    assert _euler(m.V, m.F)[1] == 0  # closed: no boundary edge
+
+
+def test_a_soup_of_unrelated_triangles_is_refused_in_one_line():
+    rng = np.random.default_rng(0)
+    V = rng.random((60, 3))
+    with pytest.raises(MeshError, match=r"20 of 20 faces lie in pieces of 2 faces or fewer .*soup of unrelated "
+                                        r"triangles, not a surface; weld its vertices"):
+        from_arrays(V, np.arange(60).reshape(-1, 3))
+    # one or two lone triangles are a surface
+    assert len(from_arrays(V[:6], np.arange(6).reshape(-1, 3)).F) == 2

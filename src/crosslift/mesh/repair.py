@@ -11,9 +11,12 @@ from crosslift.errors import MeshError
 from crosslift.mesh.nonmanifold import pair_faces_at_edges, split_fans
 from crosslift.mesh.types import Mesh
 
-# a mesh with non-manifold edges on more than this share of its faces is no surface (faces
-# stacked on shared edges): refused; at or below it, the touching parts are separated
+# a mesh whose non-manifold edges, split, leave more than this share of its faces in pieces of
+# SOUP_PIECE faces or fewer is no surface (faces stacked on shared edges): refused; otherwise
+# the touching parts are separated
 NONMANIFOLD_SHARE = 0.5
+# ... the pieces of at most this many faces the split leaves them in
+SOUP_PIECE = 2
 
 
 def _directed_edges(F):
@@ -70,29 +73,22 @@ def _split(mesh: Mesh, side_label: np.ndarray | None = None) -> int:
     return n
 
 
-def _split_nonmanifold_edges(mesh: Mesh, adjacency, src: str) -> int:
+def _split_nonmanifold_edges(mesh: Mesh, adjacency, src: str) -> tuple[int, tuple]:
     """Split the edges with three or more faces, where parts touch: their faces paired around
     each edge (:func:`crosslift.mesh.nonmanifold.pair_faces_at_edges`), each pair with its own
     copy of the edge. Refused where so much of the mesh is non-manifold that it is no surface
-    (a soup of triangles). Returns the edges split."""
+    (a soup of triangles, :func:`_refuse_soup`). Returns the edges split and one of them
+    (its input vertices and position) for the message."""
     fa, fb, _, counts, keys, inverse = adjacency
     nm = counts > 2
     if not np.any(nm):
-        return 0
-    sides = nm[inverse]
-    if np.count_nonzero(sides.reshape(-1, 3).any(1)) > NONMANIFOLD_SHARE * len(mesh.F):
-        k = keys[nm][0]
-        a, b = divmod(int(k), len(mesh.V))
-        raise MeshError(
-            f"{src}{int(nm.sum())} non-manifold edges (3 or more faces on one edge, e.g. between "
-            f"input vertices {int(mesh.vertex_map[a])} and {int(mesh.vertex_map[b])} (0-based) at "
-            f"{np.round(mesh.V[a], 4).tolist()}) on more than {NONMANIFOLD_SHARE:.0%} of the faces: this is "
-            "not a surface; give a mesh whose faces form surfaces"
-        )
+        return 0, ()
+    a, b = divmod(int(keys[nm][0]), len(mesh.V))
+    example = (int(mesh.vertex_map[a]), int(mesh.vertex_map[b]), np.round(mesh.V[a], 4).tolist())
     g = sp.coo_matrix((np.ones(len(fa)), (fa, fb)), shape=(len(mesh.F),) * 2)
     _, part = connected_components(g, directed=False)
     _split(mesh, pair_faces_at_edges(mesh.V, mesh.F, inverse, counts, part))
-    return int(nm.sum())
+    return int(nm.sum()), example
 
 
 def _row_keys(T: np.ndarray, n: int) -> np.ndarray:
@@ -379,7 +375,7 @@ def repair_mesh(mesh: Mesh, merge_tolerance: float = 1e-9, area_tolerance: float
         raise MeshError(f"{src}no valid faces remain after dropping degenerate ones; the mesh is empty")
 
     adjacency = face_adjacency(mesh.F, len(mesh.V), return_inverse=True)
-    n_edges = _split_nonmanifold_edges(mesh, adjacency, src)
+    n_edges, example = _split_nonmanifold_edges(mesh, adjacency, src)
     if n_edges:
         mesh.repairs.append(f"split {n_edges} non-manifold edges (parts touching there were separated)")
         adjacency = face_adjacency(mesh.F, len(mesh.V), return_inverse=True)
@@ -392,12 +388,45 @@ def repair_mesh(mesh: Mesh, merge_tolerance: float = 1e-9, area_tolerance: float
     n = _split(mesh)
     if n:
         mesh.repairs.append(f"split {n} non-manifold vertices")
+    _refuse_soup(mesh, src, n_edges, example)
     # merged duplicates are unreferenced now; report only the others
     n = _drop_unreferenced(mesh) - n_merged
     if n:
         mesh.repairs.append(f"dropped {n} unreferenced vertices")
     _from_input(mesh, by_input)
     return mesh
+
+
+def _refuse_soup(mesh: Mesh, src: str, n_nonmanifold_edges: int, example: tuple) -> None:
+    """No surface: most faces (more than :data:`NONMANIFOLD_SHARE`) in pieces of
+    :data:`SOUP_PIECE` faces or fewer once touching parts are split, either around split
+    non-manifold edges (faces stacked on shared edges) or in four or more such pieces (a soup of
+    unrelated triangles). A mesh of one or two lone triangles is a surface, and so are touching
+    parts that come apart into surfaces (a cube and a tetrahedron in one corner)."""
+    F, n = mesh.F, len(mesh.V)
+    e = np.concatenate([F[:, [0, 1]], F[:, [1, 2]]])
+    lab = connected_components(sp.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n)),
+                               directed=False)[1][F[:, 0]]
+    per_piece = np.bincount(lab)
+    tiny = per_piece[lab] <= SOUP_PIECE
+    n_tiny_pieces = int(np.count_nonzero((per_piece > 0) & (per_piece <= SOUP_PIECE)))
+    if np.count_nonzero(tiny) <= NONMANIFOLD_SHARE * len(F) or not (n_nonmanifold_edges or n_tiny_pieces >= 4):
+        return
+    what = f"{np.count_nonzero(tiny)} of {len(F)} faces lie in pieces of {SOUP_PIECE} faces or fewer"
+    if n_nonmanifold_edges:
+        a, b, at = example
+        raise MeshError(
+            f"{src}{n_nonmanifold_edges} non-manifold edges (3 or more faces on one edge, e.g. between input "
+            f"vertices {a} and {b} (0-based) at {at}), and split there {what}: this is not a surface; give a "
+            "mesh whose faces form surfaces"
+        )
+    f0 = int(np.flatnonzero(tiny)[0])
+    raise MeshError(
+        f"{src}{what} (e.g. face {int(mesh.face_map[f0]) if mesh.face_map is not None else f0} at "
+        f"{np.round(mesh.V[F[f0, 0]], 4).tolist()}): a soup of unrelated triangles, not a surface; weld its "
+        "vertices (triangles stored apart farther than 1e-9 of the diagonal) or give a mesh whose faces form "
+        "surfaces"
+    )
 
 
 def _check_attributes(mesh: Mesh, src: str) -> None:
