@@ -78,3 +78,15 @@ def test_polygon_ply_keeps_its_quads(tmp_path):
                  "0 0 0\n1 0 0\n2 0 0\n0 1 0\n1 1 0\n2 1 0\n4 0 1 4 3\n4 1 2 5 4\n")
     V, Q = read_polygon_mesh(p)
     assert V.shape == (6, 3) and Q.tolist() == [[0, 1, 4, 3], [1, 2, 5, 4]]
+
+
+def test_a_vertex_count_glued_to_the_keyword_is_read():
+    # trimesh's whitespace.off: leading tabs and "OFF8 6 12" (8 vertices, 6 faces)
+    cube = "\n".join(f"{x} {y} {z}" for x in (0, 1) for y in (0, 1) for z in (0, 1))
+    faces = "4 0 1 3 2\n4 4 6 7 5\n4 0 4 5 1\n4 2 3 7 6\n4 0 2 6 4\n4 1 5 7 3\n"
+    glued = parse_off(("\t  OFF8 6 12 # or nah\n" + cube + "\n" + faces).encode())
+    plain = parse_off(("OFF\n8 6 12\n" + cube + "\n" + faces).encode())
+    np.testing.assert_array_equal(glued.V, plain.V)
+    assert len(glued.V) == 8
+    with pytest.raises(MeshError, match="missing OFF header"):
+        parse_off(b"OFFX 8 6 12\n")

@@ -10,6 +10,8 @@ block, so a million faces read in about a second; a bad file names what is wrong
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 
 from crosslift.core.topology import PolygonFaces, polygon_corners
@@ -68,6 +70,10 @@ def _header(buf, ls):
         raise MeshError("the file is empty")
     head = bytes(buf[ls[0]:ls[1] if len(ls) > 1 else len(buf)]).split()
     tag = head[0].decode("ascii", "replace")
+    glued = re.fullmatch(r"([A-Za-z4]*OFF)(\d+)", tag, re.I)
+    if glued:  # "OFF8 6 12": the vertex count written against the keyword (trimesh reads it too)
+        tag = glued.group(1)
+        head = [head[0][: len(tag)], glued.group(2).encode(), *head[1:]]
     if not tag.upper().endswith("OFF") or set(tag[:-3].upper()) - set("STCN4"):
         raise MeshError(f"missing OFF header (the first word is '{tag[:20]}')")
     # [ST][C][N][4][n]OFF (Geomview): 4 is a 4D file, a final lowercase n gives the dimension
