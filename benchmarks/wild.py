@@ -38,6 +38,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -126,7 +127,7 @@ def run_crosslift(path, quads, timeout, keep=None):
         row.update(outcome="failed", reason=lines[-1][:160] if lines else "traceback")
     elif rc != 0:
         bad = [ln for ln in lines if not ln.startswith("[crosslift]")]
-        row.update(outcome="refused" if rc in (1, 2, 3) else "failed", reason=(bad or lines or ["?"])[-1][:160])
+        row.update(outcome="refused" if rc in (1, 2, 3) else "failed", reason=(bad or lines or ["?"])[-1][:400])
     d = os.path.join(out, "run")
     try:
         with open(os.path.join(d, "diagnostics.json")) as fh:
@@ -234,6 +235,12 @@ def _f(x, fmt):
     return "-" if x is None else format(x, fmt)
 
 
+def _short(reason: str) -> str:
+    """The reason without the program's prefix and the folders of the cached file."""
+    reason = re.sub(r"^crosslift: (error: )?", "", reason)
+    return re.sub(r"(/[^/\s]+)+/([^/\s]+)", r"\2", reason)[:170]
+
+
 def table(rows, quads):
     hdr = (f"{'mesh':44s} {'faces':>7s} {'parts':>5s} {'loops':>5s} {'nm':>4s} {'uv':>2s} | {'outcome':8s} "
            f"{'time':>7s} {'x QF':>6s} {'got':>6s} {'SJ':>6s} {'IV%':>5s} {'irr':>4s} {'aCV':>5s} {'tex':>9s} | "
@@ -254,7 +261,7 @@ def table(rows, quads):
                    f"{_f(qf.get('got'), 'd'):>6s} {_f(qf.get('sj'), '.3f'):>6s} {_f(qf.get('iv'), '.1f'):>6s} | "
                    f"{_f(im.get('time'), '6.1f'):>6s} {_f(im.get('sj'), '.3f'):>6s}")
         if c.get("outcome") in ("refused", "failed"):
-            out.append(f"    {c['outcome']}: {c.get('reason', '')}")
+            out.append(f"    {c['outcome']} (exit {c.get('rc')}): {_short(c.get('reason', ''))}")
     out += ["", *summary(rows)]
     return "\n".join(out)
 
@@ -298,6 +305,9 @@ def main(argv=None) -> int:
     if a.table:
         with open(a.table) as fh:
             rows = [json.loads(ln) for ln in fh if ln.strip()]
+        expect = {e["name"]: e["expect"] for e in wild_corpus.load_manifest(a.manifest)}
+        for r in rows:  # the manifest's word on what is a surface
+            r["expect"] = expect.get(r["name"], r["expect"])
         print(table(rows, a.quads))
         return 0
     entries = wild_corpus.load_manifest(a.manifest)

@@ -39,7 +39,7 @@ DEFAULT_CACHE = os.path.expanduser("~/.cache/crosslift-wild")
 DEFAULT_MIRRORS = "/work/.mirror"
 MESH_EXT = (".obj", ".off", ".ply", ".stl", ".glb", ".gltf")
 # files of the sources that are no meshes at all on purpose: the run must refuse them in one line
-NOT_SURFACES = re.compile(r"(empty|points|wireframe|notenoughindices|no_face_in_chunk)", re.I)
+NOT_SURFACES = re.compile(r"(empty|points|wireframe|^face_in_group_name\.obj$)", re.I)
 # the derived entries: (source entry, scale)
 SCALED = [("common-3d-test-models/stanford-bunny.obj", 1e-4), ("libigl-tutorial-data/fandisk.off", 1e4),
           ("trimesh/featuretype.STL", 1e-4), ("libigl-tutorial-data/cow.off", 1e4)]
