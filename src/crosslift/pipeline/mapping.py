@@ -33,7 +33,7 @@ from crosslift.quad.working_mesh import (
     working_face_count,
 )
 
-__all__ = ["MapInputs", "MapPart", "map_part", "FAR_BELOW_QUAD", "mesh_quads",
+__all__ = ["MapInputs", "MapPart", "map_part", "FAR_BELOW_QUAD", "mesh_quads", "broken_parts_stage",
            "small_components_stage", "working_mesh_ahead", "working_key",
            "wants_working_mesh", "AUTO_WORKING_RATIO", "AUTO_WORKING_MIN", "WORKING_EXTRA_SINGULARITIES"]
 
@@ -50,6 +50,9 @@ WORKING_EXTRA_SINGULARITIES = 0.1
 #: cost as much as a large component's (a thousand of them ran the whole time limit): it is left
 #: out of the map, and then reported or meshed alone with the other components smaller than a quad
 FAR_BELOW_QUAD = 0.5
+#: a component the map gives no quads is split into quads from its triangles (3 per triangle,
+#: then 4 per quad) only where that makes at most this many times its count (area / h^2)
+SPLIT_OVER_COUNT = 1.5
 
 
 @dataclass
@@ -386,23 +389,39 @@ def small_components_stage(mesh: Mesh, power, q, h: float, keep: bool, deadline,
     small = uncovered_components(mesh.F, len(mesh.V), q)
     if not small:
         return q
-    # components of a quad's area or more that the map still gave none (a lone triangle, whose
-    # three boundary sides no square grid bounds): split into quads rather than left out
+    # components of a quad's area or more that the map still gave none: each mapped alone at the
+    # quad size (a part the joint map collapsed), else, where its triangles are few enough,
+    # split into quads (a lone triangle, whose three boundary sides no square grid follows)
     area = face_areas(mesh.V, mesh.F)
     big = [f for f in small if area[f].sum() >= h**2]
-    if big:
-        small = [f for f in small if area[f].sum() < h**2]
-        faces = np.concatenate(big)
+    small = [f for f in small if area[f].sum() < h**2]
+    parts: list = []
+    left: list = []
+    n_split = 0
+    for faces in big:
         used, Fc = np.unique(mesh.F[faces], return_inverse=True)
-        qs = split_into_quads(mesh.V[used], Fc.reshape(-1, 3), h)
-        qs.vertex_face = faces[np.asarray(qs.vertex_face, dtype=np.int64)]
-        progress.message(f"warning: {len(big)} component(s) of {area[faces].sum() / h**2:.0f} quads of area got no "
-                         f"quads from the map (a lone triangle or strip, whose sides no square grid follows): "
-                         f"split into {len(qs.Q)} quads from their triangles instead")
-        q = append_quads(q, [qs]) if len(q.Q) else qs
-        q.diagnostics["split_components"] = len(big)
-        if not small:
-            return q
+        Fc = Fc.reshape(-1, 3)
+        qc, hc = _map_alone(mesh.V[used], Fc, np.asarray(power)[faces], h, deadline, opts)
+        if qc is None:
+            if 3 * len(faces) > SPLIT_OVER_COUNT * max(area[faces].sum() / h**2, 1.0):
+                left.append(faces)
+                continue
+            qc = split_into_quads(mesh.V[used], Fc, h)
+            n_split += 1
+        qc.vertex_face = faces[np.asarray(qc.vertex_face, dtype=np.int64)]
+        parts.append(qc)
+    if big:
+        quads_area = sum(area[f].sum() for f in big) / h**2
+        progress.message(f"warning: {len(big)} component(s) of {quads_area:.0f} quads of area got no quads from the "
+                         f"map: {len(parts) - n_split} mapped alone, {n_split} split into quads from their triangles "
+                         f"(a lone triangle or strip, whose sides no square grid follows)"
+                         + (f", {len(left)} left out" if left else ""))
+        q = append_quads(q, parts) if len(q.Q) else (append_quads(parts[0], parts[1:]) if parts else q)
+        q.diagnostics["split_components"] = n_split
+        q.diagnostics["alone_components"] = len(parts) - n_split
+    small += left
+    if not small:
+        return q
     sizes = []
     for faces in small:
         P = mesh.V[np.unique(mesh.F[faces])]
@@ -434,3 +453,115 @@ def small_components_stage(mesh: Mesh, power, q, h: float, keep: bool, deadline,
 def unsized(opts: QuadOptions) -> QuadOptions:
     """``opts`` without a quad size (where the edge length is decided elsewhere)."""
     return replace(opts, scale=None, quads=None)
+
+
+#: a part mapped on its own (a part the joint map tore or left out) is tried at the quad edge
+#: over each of these, the first pure, manifold, hole-free result kept (finer quads there rather
+#: than none); the finer tries only for parts of at most ALONE_REFINE_QUADS quads of area
+ALONE_REFINE = (1, 2)
+ALONE_REFINE_QUADS = 200
+
+
+def _map_alone(V, F, power, h: float, deadline, opts: QuadOptions, refine: bool = True):
+    """``(quads, edge length)`` of one part mapped on its own at the edge length ``h`` (or
+    finer, :data:`ALONE_REFINE`) with the run's map options (sharp edges, the retry with less even
+    sizes), or ``(None, finest edge length)`` where every try fails."""
+    e1, e2 = V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]
+    count = 0.5 * float(np.linalg.norm(np.cross(e1, e2), axis=1).sum()) / h**2
+    tries = ALONE_REFINE if refine and count <= ALONE_REFINE_QUADS else ALONE_REFINE[:1]
+    for k in tries:
+        try:
+            _, qc = param_and_extract(V, F, power, Progress(quiet=True), deadline,
+                                      map_options(unsized(opts), h / k, None, None), opts)
+        except (InputError, SolveError):
+            continue
+        if len(qc.Q) and qc.is_manifold and not qc.has_holes:
+            return qc, h / k
+    return None, h / tries[-1]
+
+
+def _quads_subset(q, keep: np.ndarray):
+    """The quads ``keep`` (bool per quad) of ``q`` as a QuadMesh of their own vertices."""
+    from crosslift.quad.quadmesh import QuadMesh, check_quad_mesh
+
+    Q = q.Q[keep]
+    used, inv = np.unique(Q, return_inverse=True)
+    Qn = inv.reshape(-1, 4).astype(np.int64)
+    chk = check_quad_mesh(Qn, len(used))
+    vx = q.V_extracted[used] if q.V_extracted is not None else None
+    vf = np.asarray(q.vertex_face)[used] if q.vertex_face is not None else None
+    return QuadMesh(Vq=q.Vq[used], Q=Qn, is_pure_quad=len(Qn) > 0, is_manifold=bool(chk["manifold"]),
+                    diagnostics=dict(q.diagnostics), vertex_face=vf, V_extracted=vx, has_holes=q.has_holes)
+
+
+def hole_vertices_of(mesh: Mesh, Vq: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """(k,) bool: boundary vertices of the quads that lie on no input boundary (within 1e-6 of
+    the diagonal): where the quads have a hole the input has not."""
+    from crosslift.core.topology import edge_topology
+    from crosslift.quad.repair import boundary_vertices
+
+    b = boundary_vertices(Q, len(Vq))
+    if not b.any():
+        return b
+    topo = edge_topology(mesh.F, len(mesh.V))
+    be = topo.edges[topo.boundary]
+    if not len(be):
+        return b
+    diag = float(np.linalg.norm(mesh.V.max(0) - mesh.V.min(0)))
+    d2, _ = ClosestPoints(mesh.V, be).squared_distance(Vq[b])
+    out = np.zeros(len(Vq), dtype=bool)
+    out[np.flatnonzero(b)[d2 > (1e-6 * diag) ** 2]] = True
+    return out
+
+
+def broken_parts_stage(mesh: Mesh, power, q, h: float, deadline, progress: Progress, opts: QuadOptions):
+    """Parts (input components) whose quads have holes or are not manifold, made again each on
+    its own at the quad size ``h`` (a part solved independently of the others, where the joint
+    map tore it), or split into quads from its triangles where that fails and they are few
+    (:data:`SPLIT_OVER_COUNT`); a part that neither mends keeps its quads. Said in one line."""
+    from crosslift.quad.quadmesh import check_quad_mesh
+
+    if not len(q.Q) or (q.is_manifold and not q.has_holes) or q.vertex_face is None:
+        return q
+    label = face_components(mesh.F, len(mesh.V))
+    if label.max() == 0:
+        return q
+    vf = np.asarray(q.vertex_face, dtype=np.int64)
+    qpart = label[np.maximum(vf[q.Q], 0).max(axis=1)]
+    holes = hole_vertices_of(mesh, q.Vq, q.Q)
+    bad = set(np.unique(qpart[holes[q.Q].any(axis=1)]).tolist())
+    if not q.is_manifold:
+        for c in np.unique(qpart):
+            if c not in bad and not check_quad_mesh(q.Q[qpart == c], len(q.Vq))["manifold"]:
+                bad.add(int(c))
+    if not bad:
+        return q
+    area = face_areas(mesh.V, mesh.F)
+    mended, drop = [], np.zeros(len(q.Q), dtype=bool)
+    n_split = 0
+    for c in sorted(bad):
+        faces = np.flatnonzero(label == c)
+        used, Fc = np.unique(mesh.F[faces], return_inverse=True)
+        Fc = Fc.reshape(-1, 3)
+        qc, _ = _map_alone(mesh.V[used], Fc, np.asarray(power)[faces], h, deadline, opts, refine=False)
+        if qc is None:
+            if 3 * len(faces) > SPLIT_OVER_COUNT * max(area[faces].sum() / h**2, 1.0):
+                continue
+            qc = split_into_quads(mesh.V[used], Fc, h)
+            n_split += 1
+        qc.vertex_face = faces[np.asarray(qc.vertex_face, dtype=np.int64)]
+        mended.append(qc)
+        drop |= qpart == c
+    progress.message(f"warning: {len(bad)} of {label.max() + 1} parts had holes or non-manifold quads from the joint "
+                     f"map: {len(mended) - n_split} made again on their own, {n_split} split into quads from their "
+                     f"triangles, {len(bad) - len(mended)} kept as they were")
+    if not mended:
+        return q
+    kept = _quads_subset(q, ~drop)
+    if len(kept.Q):
+        kept.has_holes = bool(hole_vertices_of(mesh, kept.Vq, kept.Q).any())
+        out = append_quads(kept, mended)
+    else:
+        out = append_quads(mended[0], mended[1:])
+    out.diagnostics = dict(q.diagnostics, mended_parts=len(mended), mended_split=n_split)
+    return out

@@ -14,7 +14,7 @@ from crosslift.mesh.features import feature_line_edges
 from crosslift.mesh.symmetry import MirrorPlane
 from crosslift.mesh.types import Mesh
 from crosslift.outputs import quads_ok
-from crosslift.pipeline.mapping import MapInputs, map_part, mesh_quads, small_components_stage
+from crosslift.pipeline.mapping import MapInputs, broken_parts_stage, map_part, mesh_quads, small_components_stage
 from crosslift.pipeline.options import QuadOptions
 from crosslift.pipeline.symmetry import counted_symmetric_quads, resolve_plane
 from crosslift.progress import Deadline, Progress
@@ -171,6 +171,7 @@ def quad_stages(mesh: Mesh, fr, progress: Progress | None = None, options: QuadO
         param, q = feature_line_quads(part.mesh, part, progress, deadline, opts, part.inputs(inputs))
         q = small_components_stage(mesh, fr.power, part.on_input(q), param.h, opts.keep_small_components, deadline,
                                    progress, opts)
+        q = broken_parts_stage(mesh, fr.power, q, param.h, deadline, progress, opts)
     record_count(param, q, opts.quads)
     if not len(q.Q):
         raise SolveError("the quad extraction gave no quads (the mesh is too small or too coarse for the "
