@@ -518,14 +518,14 @@ def broken_parts_stage(mesh: Mesh, power, q, h: float, deadline, progress: Progr
     """Parts (input components) whose quads have holes or are not manifold, made again each on
     its own at the quad size ``h`` (a part solved independently of the others, where the joint
     map tore it), or split into quads from its triangles where that fails and they are few
-    (:data:`SPLIT_OVER_COUNT`); a part that neither mends keeps its quads. Said in one line."""
+    (:data:`SPLIT_OVER_COUNT`: a low-poly model, whose map tore at a fan's centre or a concave
+    corner); a part that neither mends keeps its quads. Said in one line."""
     from crosslift.quad.quadmesh import check_quad_mesh
 
     if not len(q.Q) or (q.is_manifold and not q.has_holes) or q.vertex_face is None:
         return q
     label = face_components(mesh.F, len(mesh.V))
-    if label.max() == 0:
-        return q
+    one_part = label.max() == 0  # mapped alone already: only the split is left to try
     vf = np.asarray(q.vertex_face, dtype=np.int64)
     qpart = label[np.maximum(vf[q.Q], 0).max(axis=1)]
     holes = hole_vertices_of(mesh, q.Vq, q.Q)
@@ -543,7 +543,8 @@ def broken_parts_stage(mesh: Mesh, power, q, h: float, deadline, progress: Progr
         faces = np.flatnonzero(label == c)
         used, Fc = np.unique(mesh.F[faces], return_inverse=True)
         Fc = Fc.reshape(-1, 3)
-        qc, _ = _map_alone(mesh.V[used], Fc, np.asarray(power)[faces], h, deadline, opts, refine=False)
+        qc = None if one_part else _map_alone(mesh.V[used], Fc, np.asarray(power)[faces], h, deadline, opts,
+                                              refine=False)[0]
         if qc is None:
             if 3 * len(faces) > SPLIT_OVER_COUNT * max(area[faces].sum() / h**2, 1.0):
                 continue
@@ -552,9 +553,14 @@ def broken_parts_stage(mesh: Mesh, power, q, h: float, deadline, progress: Progr
         qc.vertex_face = faces[np.asarray(qc.vertex_face, dtype=np.int64)]
         mended.append(qc)
         drop |= qpart == c
-    progress.message(f"warning: {len(bad)} of {label.max() + 1} parts had holes or non-manifold quads from the joint "
-                     f"map: {len(mended) - n_split} made again on their own, {n_split} split into quads from their "
-                     f"triangles, {len(bad) - len(mended)} kept as they were")
+    if one_part:
+        progress.message("warning: the map's quads have holes or are not manifold: "
+                         + (f"split into quads from the {len(mesh.F)} triangles instead (a low-poly input)" if mended
+                            else "kept as they are (too many triangles to split them into quads instead)"))
+    else:
+        progress.message(f"warning: {len(bad)} of {label.max() + 1} parts had holes or non-manifold quads from the "
+                         f"joint map: {len(mended) - n_split} made again on their own, {n_split} split into quads "
+                         f"from their triangles, {len(bad) - len(mended)} kept as they were")
     if not mended:
         return q
     kept = _quads_subset(q, ~drop)
