@@ -9,6 +9,7 @@ import numpy as np
 
 from crosslift.background import Ahead, BackgroundError
 from crosslift.core.geometry import face_areas
+from crosslift.core.topology import edge_topology
 from crosslift.errors import CrossLiftError, InputError, SolveError
 from crosslift.field.singularities import vertex_indices
 from crosslift.mesh.types import Mesh
@@ -18,8 +19,9 @@ from crosslift.quad.count import count_line, map_and_quads, quads_for_count
 from crosslift.quad.density import face_density_from_vertices, quad_density
 from crosslift.quad.extract import extract_quads
 from crosslift.quad.memory import check_memory, refuse_line
-from crosslift.quad.quadmesh import append_quads, face_components, uncovered_components
+from crosslift.quad.quadmesh import QuadMesh, append_quads, check_quad_mesh, face_components, uncovered_components
 from crosslift.quad.relax import ClosestPoints
+from crosslift.quad.repair import boundary_vertices
 from crosslift.quad.seamless import SIZE_UNIFORMITY, parameterize
 from crosslift.quad.size import target_edge_length
 from crosslift.quad.split import split_into_quads
@@ -482,8 +484,6 @@ def _map_alone(V, F, power, h: float, deadline, opts: QuadOptions, refine: bool 
 
 def _quads_subset(q, keep: np.ndarray):
     """The quads ``keep`` (bool per quad) of ``q`` as a QuadMesh of their own vertices."""
-    from crosslift.quad.quadmesh import QuadMesh, check_quad_mesh
-
     Q = q.Q[keep]
     used, inv = np.unique(Q, return_inverse=True)
     Qn = inv.reshape(-1, 4).astype(np.int64)
@@ -497,9 +497,6 @@ def _quads_subset(q, keep: np.ndarray):
 def hole_vertices_of(mesh: Mesh, Vq: np.ndarray, Q: np.ndarray) -> np.ndarray:
     """(k,) bool: boundary vertices of the quads that lie on no input boundary (within 1e-6 of
     the diagonal): where the quads have a hole the input has not."""
-    from crosslift.core.topology import edge_topology
-    from crosslift.quad.repair import boundary_vertices
-
     b = boundary_vertices(Q, len(Vq))
     if not b.any():
         return b
@@ -520,8 +517,6 @@ def broken_parts_stage(mesh: Mesh, power, q, h: float, deadline, progress: Progr
     map tore it), or split into quads from its triangles where that fails and they are few
     (:data:`SPLIT_OVER_COUNT`: a low-poly model, whose map tore at a fan's centre or a concave
     corner); a part that neither mends keeps its quads. Said in one line."""
-    from crosslift.quad.quadmesh import check_quad_mesh
-
     if not len(q.Q) or (q.is_manifold and not q.has_holes) or q.vertex_face is None:
         return q
     label = face_components(mesh.F, len(mesh.V))
