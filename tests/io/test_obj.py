@@ -84,3 +84,14 @@ def test_malformed_number_gets_a_line_number(tmp_path):
     p.write_text(cube_obj("v").replace("v 1 1 0", "v 1 one 0"))
     with pytest.raises(MeshError, match=r"line \d+: malformed 'v' line"):
         load_module.load_mesh(p)
+
+
+def test_a_face_continued_on_the_next_line_is_one_face(tmp_path):
+    # trimesh's wallhole.obj: "f 14 17 18 19 11 15 12 \" then "16 10 13 9" (the OBJ line continuation)
+    from crosslift.io.obj import read_obj
+
+    p = tmp_path / "cont.obj"
+    p.write_text("v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 \\\n3 4\n")
+    got = read_obj(str(p))
+    assert got.n_polygons == 1 and len(got.F) == 2
+    np.testing.assert_array_equal(np.unique(got.F), [0, 1, 2, 3])

@@ -90,3 +90,15 @@ def test_a_vertex_count_glued_to_the_keyword_is_read():
     assert len(glued.V) == 8
     with pytest.raises(MeshError, match="missing OFF header"):
         parse_off(b"OFFX 8 6 12\n")
+
+
+def test_face_records_written_over_several_lines_are_read():
+    # libigl's inspired_mesh_quads_Smooth.off: "4 a" then b, c, d on lines of their own
+    cube = "\n".join(f"{x} {y} {z}" for x in (0, 1) for y in (0, 1) for z in (0, 1))
+    faces = [[0, 1, 3, 2], [4, 6, 7, 5], [0, 4, 5, 1], [2, 3, 7, 6], [0, 2, 6, 4], [1, 5, 7, 3]]
+    spread = "".join(f"4 {f[0]}\n{f[1]}\n{f[2]}\n{f[3]}\n\n" for f in faces)
+    got = parse_off(("OFF\n8 6 0\n" + cube + "\n" + spread).encode())
+    np.testing.assert_array_equal(got.corners, np.ravel(faces))
+    np.testing.assert_array_equal(got.sizes, [4] * 6)
+    with pytest.raises(MeshError, match="face 0 announces 4 corners"):
+        parse_off(("OFF\n8 6 0\n" + cube + "\n" + spread[:-8]).encode())  # a corner short

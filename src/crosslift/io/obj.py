@@ -12,6 +12,7 @@ returns None, and the caller's line-by-line reader reports it with a line number
 from __future__ import annotations
 
 import io
+import re
 from collections.abc import Iterable, Sequence
 
 import numpy as np
@@ -208,6 +209,9 @@ def read_obj(path: StrPath) -> ObjArrays:
         Unreadable file, malformed records, faces using vertices the file does not define.
     """
     data = read_text_mesh_bytes(path)
+    if b"\\\n" in data or b"\\\r\n" in data:
+        # a line ending in a backslash continues on the next (the OBJ format allows it)
+        data = re.sub(rb"\\\r?\n", b" ", bytes(data))
     fast = read_obj_arrays(data)
     if fast is None:
         return parse_obj_lines(data.decode("utf-8", errors="replace"), path)

@@ -101,6 +101,33 @@ def _block(buf, ls, lines):
     return buf[ls[lines.start]:end] if lines.stop > lines.start else buf[:0]
 
 
+def _faces_across_lines(buf, ls, first_face_line: int, nv: int, nf: int):
+    """``(corners, sizes)`` of face records read as one stream of numbers (a record's corners
+    written over several lines, as libigl's inspired_mesh_quads_*.off), or None unless the
+    numbers after the vertices are exactly ``nf`` records ``k i_1 .. i_k`` of whole numbers."""
+    if first_face_line >= len(ls):
+        return None
+    tail = bytes(buf[ls[first_face_line]:]).split()
+    try:
+        vals = np.array([int(t) for t in tail], dtype=np.int64)
+    except ValueError:
+        return None
+    sizes, pos = [], 0
+    for _ in range(nf):
+        if pos >= len(vals) or vals[pos] < 3 or pos + 1 + vals[pos] > len(vals):
+            return None
+        sizes.append(int(vals[pos]))
+        pos += 1 + int(vals[pos])
+    if pos != len(vals):
+        return None
+    sizes_a = np.array(sizes, dtype=np.int64)
+    starts = np.cumsum(sizes_a + 1) - sizes_a
+    corners = vals[np.repeat(starts - (np.cumsum(sizes_a) - sizes_a), sizes_a) + np.arange(int(sizes_a.sum()))]
+    if len(corners) and (corners.min() < 0 or corners.max() >= nv):
+        return None
+    return corners, sizes_a
+
+
 def parse_off(data: bytes | bytearray) -> OffArrays:
     """Parse the bytes of an ASCII OFF file (see the module)."""
     buf, ls, cnt = _lines(data)
@@ -123,6 +150,9 @@ def parse_off(data: bytes | bytearray) -> OffArrays:
     start = np.cumsum(fc) - fc
     k = fv[start] if nf else np.zeros(0)
     if np.any(k != np.round(k)) or np.any(k < 0) or np.any(k + 1 > fc):
+        spread = _faces_across_lines(buf, ls, first + nv, nv, nf)
+        if spread is not None:
+            return OffArrays(V, *spread)
         bad = int(np.argmax((k != np.round(k)) | (k < 0) | (k + 1 > fc)))
         raise MeshError(f"face {bad} announces {fv[start[bad]]:g} corners but its line holds {fc[bad] - 1} numbers")
     sizes = k.astype(np.int64)
