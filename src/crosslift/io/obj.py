@@ -211,7 +211,7 @@ def read_obj(path: StrPath) -> ObjArrays:
     data = read_text_mesh_bytes(path)
     if b"\\\n" in data or b"\\\r\n" in data:
         # a line ending in a backslash continues on the next (the OBJ format allows it)
-        data = re.sub(rb"\\\r?\n", b" ", bytes(data))
+        data = bytearray(re.sub(rb"\\\r?\n", b" ", bytes(data)))
     fast = read_obj_arrays(data)
     if fast is None:
         return parse_obj_lines(data.decode("utf-8", errors="replace"), path)
