@@ -46,6 +46,7 @@ class Studio:
         if m is None:
             raise SystemExit("the studio did not start")
         self.port, self.token = int(m.group(1)), m.group(2)
+        self.out = out
         self.events: list = []
         threading.Thread(target=self._listen, daemon=True).start()
 
@@ -96,6 +97,16 @@ def strokes_for(view, rows: int, offset: float = 0.0) -> list:
     return out
 
 
+def map_kept(out: str):
+    """Whether the last solve's map used the matrix pieces of the one before
+    (``diagnostics.json``'s ``map_kept``: the same singularities and cut), None if unknown."""
+    try:
+        with open(os.path.join(out, "diagnostics.json")) as f:
+            return json.load(f).get("map_kept")
+    except (OSError, ValueError):
+        return None
+
+
 def solve(st: Studio, label: str, t0: float | None = None, supersede: bool = False) -> dict:
     """One solve, timed from ``t0`` (the stroke's request; default: now): to the field preview
     (the ``preview`` event of the field), to the quads on the page (that of the quads) and to
@@ -113,7 +124,7 @@ def solve(st: Studio, label: str, t0: float | None = None, supersede: bool = Fal
     met = end.get("metrics") or {}
     return {"label": label, "preview": first.get("field"), "views": first.get("views"), "quads": first.get("quads"),
             "total": t_end - t0, "timings": end.get("timings") or {}, "faces": met.get("faces"),
-            "sj": met.get("sj_mean")}
+            "sj": met.get("sj_mean"), "kept": map_kept(st.out)}
 
 
 def table(rows, strokes_s):
@@ -138,6 +149,8 @@ def table(rows, strokes_s):
             print(f"{name:28s}{'':16s}{rows[1][key] / rows[0][key]:16.2f}")
     print(f"re-solves, stroke to quads (s): {', '.join(f'{t:.2f}' for t in rows[1]['all'])} (the median shown)")
     print(f"re-solves, stroke to field preview (s): {', '.join(f'{t:.2f}' for t in rows[1]['all_preview'])}")
+    print("re-solves whose map kept the last one's matrix pieces (same singularities and cut): "
+          + ", ".join("yes" if r["kept"] else "no" if r["kept"] is not None else "?" for r in rows[1]["all_runs"]))
     print(f"quads (mean SJ): first {rows[0]['faces']} ({rows[0]['sj'] or 0:.4f}); re-solves "
           + ", ".join(f"{f} ({s or 0:.4f})" for f, s in rows[1]["all_quality"]))
     print(f"\nstrokes stored and rasterized: {', '.join(f'{s:.2f} s' for s in strokes_s)}")
@@ -183,6 +196,7 @@ def main(argv=None):
             rows[-1]["all"] = [r["quads"] or r["total"] for r in again]
             rows[-1]["all_preview"] = [r["preview"] or 0.0 for r in again]
             rows[-1]["all_quality"] = [(r["faces"], r["sj"]) for r in again]
+            rows[-1]["all_runs"] = again
         finally:
             st.stop()
     table(rows, strokes_s)

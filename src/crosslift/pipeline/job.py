@@ -85,8 +85,9 @@ def run(mesh_or_path, prior="geometry", out_dir=None, progress: Progress | None 
         What the stages start from: a ``memo`` (:class:`crosslift.pipeline.guided.FieldMemo`)
         that a re-solve with other guidance reuses, ``enclosed`` faces, ``first_h`` (the count
         calibration's first edge length) and ``working_cache`` (a dict that keeps the working
-        mesh for the next run), both of :class:`crosslift.pipeline.mapping.MapInputs`; it
-        receives the stages' results.
+        mesh for the next run) and ``map_memo`` (a :class:`crosslift.quad.memo.MapMemo`: the
+        seamless map's matrix pieces for the next map with the same singularities and cut),
+        all of :class:`crosslift.pipeline.mapping.MapInputs`; it receives the stages' results.
     notify : callable, optional
         ``notify(what, result)`` with ``"field"`` once the field is solved (before its files)
         and ``"quads"`` once the quad mesh and metrics are written (before the pictures).
@@ -267,8 +268,8 @@ def late_picture_stage(result: Result, job: RunJob, progress: Progress) -> None:
 
 def record_quad_diagnostics(result: Result, opts: QuadOptions) -> None:
     """The quad stage's part of diagnostics.json (written after the field): the timings, the
-    working mesh, the count, the density and the size correction (``even_sizes``, None when none
-    was made: :func:`crosslift.quad.equalize.equalize_scale`)."""
+    working mesh, the count, the density, the size correction (``even_sizes``, None when none
+    was made: :func:`crosslift.quad.equalize.equalize_scale`) and ``map_kept``."""
     fr = result.field
     fr.diagnostics["timings"] = dict(result.timings)
     param = result.parameterization
@@ -278,6 +279,8 @@ def record_quad_diagnostics(result: Result, opts: QuadOptions) -> None:
         fr.diagnostics["quad_count"] = param.diagnostics.get("count")
         fr.diagnostics["quad_density"] = density_record(opts, param)
         fr.diagnostics["even_sizes"] = param.diagnostics.get("even_sizes")
+        # whether the map used the matrix pieces of an earlier one (crosslift.quad.memo)
+        fr.diagnostics["map_kept"] = bool(param.diagnostics.get("map_kept", False))
 
 
 def density_record(opts: QuadOptions, param) -> dict:
@@ -362,7 +365,8 @@ def quad_stage(result: Result, job: RunJob, progress: Progress):
     result.parameterization, result.quads, met = quad_stages(result.mesh, result.field, progress, job.quad,
                                                              plane=job.plane, ahead=job.ahead,
                                                              first_h=result.stages.get("first_h"),
-                                                             working_cache=result.stages.get("working_cache"))
+                                                             working_cache=result.stages.get("working_cache"),
+                                                             map_memo=result.stages.get("map_memo"))
     result.metrics = met.to_dict()
     ok = quads_ok(result.quads) and met.is_pure_quad and met.is_manifold
     result.metrics["holes"] = bool(getattr(result.quads, "has_holes", False))

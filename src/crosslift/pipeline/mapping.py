@@ -18,6 +18,7 @@ from crosslift.progress import Deadline, Progress
 from crosslift.quad.count import count_line, fallback_shares, is_broken, quads_for_count
 from crosslift.quad.density import face_density_from_vertices, quad_density
 from crosslift.quad.extract import extract_quads
+from crosslift.quad.memo import MapMemo
 from crosslift.quad.memory import check_memory, refuse_line
 from crosslift.quad.quadmesh import append_quads, face_components, uncovered_components
 from crosslift.quad.relax import ClosestPoints
@@ -80,6 +81,10 @@ class MapInputs:
     held_faces : (f,) int64 or None
         Faces of the input whose field the map's dipole removal keeps (the strips of
         :mod:`crosslift.field.transitions`); not used on a working mesh.
+    map_memo : crosslift.quad.memo.MapMemo or None
+        Keeps what a map's system matrix alone gives for the next map of the same mesh, and
+        lends it to a map with the same singularities, cut and edge length (the studio's
+        re-solve; bit-identical quads, :mod:`crosslift.quad.memo`).
     """
 
     feature_edges: np.ndarray | None = None
@@ -90,6 +95,7 @@ class MapInputs:
     first_h: float | None = None
     working_cache: dict | None = None
     held_faces: np.ndarray | None = None
+    map_memo: MapMemo | None = None
 
 
 @dataclass
@@ -254,6 +260,8 @@ def mesh_quads(V, F, power, progress: Progress | None = None, options: QuadOptio
                 wm = None
     if wm is None:
         kw = map_options(opts, inputs.h, inputs.feature_edges, density, held_faces=inputs.held_faces)
+        if inputs.map_memo is not None:
+            kw["memo"] = inputs.map_memo
         return param_and_extract(V, F, power, progress, deadline, kw, opts, adapt, inputs.first_h)
     if inputs.feature_edges is not None and len(inputs.feature_edges):
         # vertex pairs of the input: the simplified mesh has other vertices
@@ -263,6 +271,8 @@ def mesh_quads(V, F, power, progress: Progress | None = None, options: QuadOptio
         _, wf, _ = closest.closest_faces(wm.V[wm.F].mean(axis=1))
         density = density[wf]
     kw = map_options(opts, h, None, density)
+    if inputs.map_memo is not None:
+        kw["memo"] = inputs.map_memo
     param, q = param_and_extract(wm.V, wm.F, power, progress, deadline, kw, opts, adapt, inputs.first_h)
     param.diagnostics["working_mesh"] = {"faces": int(len(wm.F)), "vertices": int(len(wm.V)),
                                          "method": wm.method, "triangles_per_quad": tpq,

@@ -95,7 +95,7 @@ def feature_line_quads(mesh: Mesh, fr, progress: Progress, deadline: Deadline, o
         keep = cKDTree(pts).query(mid)[0] > 2.0 * param.h
     for held in ([fe[keep]] if keep.any() else []) + [fe[:0]]:
         retry = MapInputs(held, inputs.vertex_density, inputs.field_singularities, inputs.ahead, inputs.h,
-                          inputs.first_h, inputs.working_cache, inputs.held_faces)
+                          inputs.first_h, inputs.working_cache, inputs.held_faces, inputs.map_memo)
         p2, q2 = mesh_quads(mesh.V, mesh.F, fr.power, progress, opts, deadline, retry)
         if quads_ok(q2):
             progress.message(f"warning: holding all {len(fe)} feature-line edges on quad edges gave "
@@ -125,7 +125,7 @@ def held_edges(mesh: Mesh, fr, opts: QuadOptions, feature_edges=None):
 
 def quad_stages(mesh: Mesh, fr, progress: Progress | None = None, options: QuadOptions | dict | None = None, *,
                 plane: MirrorPlane | None = None, ahead=None, feature_edges=None, first_h: float | None = None,
-                working_cache: dict | None = None, **old):
+                working_cache: dict | None = None, map_memo=None, **old):
     """Parameterization, extraction and metrics (Sec. 4.1); returns (param, quads, metrics).
 
     Parameters
@@ -149,6 +149,9 @@ def quad_stages(mesh: Mesh, fr, progress: Progress | None = None, options: QuadO
     working_cache : dict, optional
         Keeps the working mesh for the next call on the same mesh
         (:class:`crosslift.pipeline.mapping.MapInputs`).
+    map_memo : crosslift.quad.memo.MapMemo, optional
+        Keeps the map's matrix pieces for the next call on the same mesh, and uses those of an
+        earlier map with the same singularities and cut (:class:`crosslift.pipeline.mapping.MapInputs`).
     **old
         Quad options by name (the keywords of earlier versions).
 
@@ -177,7 +180,8 @@ def quad_stages(mesh: Mesh, fr, progress: Progress | None = None, options: QuadO
         if strips is not None and len(fr.power) != len(mesh.F):
             strips = None
         inputs = MapInputs(feature_edges=pairs, vertex_density=density, field_singularities=singular, ahead=ahead,
-                           first_h=first_h, working_cache=working_cache, held_faces=strips)
+                           first_h=first_h, working_cache=working_cache, held_faces=strips,
+                           map_memo=map_memo)
         # the components far below one quad are left out of the map at once, and handled below
         part = map_part(mesh, fr.power, opts, density, progress)
         param, q = feature_line_quads(part.mesh, part, progress, deadline, opts, part.inputs(inputs))

@@ -56,7 +56,7 @@ def map_area_scale(system, solver: HermitianSolver, tu: np.ndarray, tv: np.ndarr
 
 def equalize_scale(system, V: np.ndarray, F: np.ndarray, topo: EdgeTopology, frame: np.ndarray,
                    face_scale: np.ndarray, h: float, share: float, density: np.ndarray | None = None,
-                   rounds: int = EQUALIZE_ROUNDS) -> tuple[np.ndarray, dict]:
+                   rounds: int = EQUALIZE_ROUNDS, state=None) -> tuple[np.ndarray, dict]:
     """The per-face scale whose relaxed map has its quads per area closer to those asked for,
     and the system's targets set to it.
 
@@ -83,6 +83,9 @@ def equalize_scale(system, V: np.ndarray, F: np.ndarray, topo: EdgeTopology, fra
     density : (m,) float64, optional
         Relative quads per area asked for (area-weighted mean 1); None: even.
     rounds : int
+    state : crosslift.quad.memo.MapState, optional
+        Lends the relaxed solver and the smoother of an earlier map with the same system matrix
+        and edge length, or keeps this one's.
 
     Returns
     -------
@@ -95,8 +98,14 @@ def equalize_scale(system, V: np.ndarray, F: np.ndarray, topo: EdgeTopology, fra
     area = system.area
     want = np.ones(len(F)) if density is None else np.asarray(density, dtype=np.float64)
     log_s = np.log(np.maximum(face_scale, 1e-12))
-    solver = relaxed_solver(system)
-    smooth = face_smoother(V, F, EQUALIZE_SMOOTHING * h, topo)
+    solver = None if state is None else state.relaxed
+    smooth = None if state is None else state.smoother
+    if solver is None:
+        solver = relaxed_solver(system)
+    if smooth is None:
+        smooth = face_smoother(V, F, EQUALIZE_SMOOTHING * h, topo)
+    if state is not None:
+        state.relaxed, state.smoother = solver, smooth
     goal, cv = want, []
     n_rounds = max(int(rounds), 0) if share > 0 else 0
     for k in range(n_rounds + 1):

@@ -104,24 +104,28 @@ class Eliminator:
 ONE_THREAD_MAX = 2000
 
 
-def greedy_round(S, r, deadline, ridge):
+def greedy_round(S, r, deadline, ridge, state=None):
     """Greedy rounding (MIQ, Bommes et al. 2009): minimise ``1/2 z' S z - r' z`` over
     integer ``z``, fixing one unknown at a time (the one whose relaxed value is closest to an
     integer) and updating the relaxed optimum of the rest exactly (conditional mean / covariance
-    updates of the Gaussian with precision ``S``)."""
+    updates of the Gaussian with precision ``S``). ``state`` (a
+    :class:`crosslift.quad.memo.MapState` whose ``schur`` is ``S``) keeps or lends the inverse."""
     n = len(r)
     if n == 0:
         return np.zeros(0)
     if n > ONE_THREAD_MAX:
-        return _greedy_round(S, r, deadline, ridge, n)
+        return _greedy_round(S, r, deadline, ridge, n, state)
     with one_blas_thread():
-        return _greedy_round(S, r, deadline, ridge, n)
+        return _greedy_round(S, r, deadline, ridge, n, state)
 
 
-def _greedy_round(S, r, deadline, ridge, n):
-    S = S + ridge * np.eye(n)
-    Sig = np.linalg.inv(S)
-    Sig = 0.5 * (Sig + Sig.T)
+def _greedy_round(S, r, deadline, ridge, n, state=None):
+    Sig = None if state is None else state.sigma
+    if Sig is None:
+        Sig = np.linalg.inv(S + ridge * np.eye(n))
+        Sig = 0.5 * (Sig + Sig.T)
+        if state is not None:
+            state.sigma = Sig
     z = Sig @ r
     free = np.ones(n, dtype=bool)
     out = np.zeros(n)
@@ -155,16 +159,19 @@ def _greedy_round(S, r, deadline, ridge, n):
     return out
 
 
-def schur_complement(system, factored, deadline):
+def schur_complement(system, factored, deadline, S=None):
     """Energy of the integer unknowns with the continuous ones solved out exactly: ``(S, r)``
     with ``S = K_II - K_CI' K_CC^-1 K_CI`` and ``r = r_I - K_CI' K_CC^-1 r_C``, so that one
-    factorization of ``K_CC`` serves every greedy-rounding step (MIQ, Bommes et al. 2009, greedy rounding)."""
+    factorization of ``K_CC`` serves every greedy-rounding step (MIQ, Bommes et al. 2009, greedy rounding).
+    ``S`` given (kept from a map with the same matrix): only ``r`` is computed."""
     rz, solver, Kci = factored.r, factored.solver, factored.K_ci
     ii, ci = system.ii, system.ci
-    S = factored.K[ii][:, ii].toarray().copy()
     rhs_c = solver.solve(rz[ci])
     rI = rz[ii] - Kci.T @ rhs_c
     deadline.check("Schur complement")
+    if S is not None:
+        return S, rI
+    S = factored.K[ii][:, ii].toarray().copy()
     S -= solver.inverse_form(Kci)
     deadline.check("Schur complement")
     return 0.5 * (S + S.T), rI
@@ -208,9 +215,14 @@ def round_and_stiffen(system, f0, f1, stiffening_iterations, deadline, rounding_
         if factored is None:
             # later passes start from the last stiffened solve's system: same weights
             factored = system.assemble(weights, deadline)
-        S, rI = schur_complement(system, factored, deadline)
+        # the first pass has unit weights: its Schur complement and inverse depend on the
+        # system matrix alone, which a map with the same one kept (crosslift.quad.memo)
+        state = getattr(system, "state", None) if rp == 0 else None
+        S, rI = schur_complement(system, factored, deadline, None if state is None else state.schur)
+        if state is not None:
+            state.schur = S
         s_scale = float(np.abs(np.diag(S)).mean()) if len(system.ii) else 1.0
-        zI = greedy_round(S, rI, deadline, 1e-9 * max(s_scale, 1e-300))
+        zI = greedy_round(S, rI, deadline, 1e-9 * max(s_scale, 1e-300), state)
         z = np.zeros(system.n_free)
         z[system.ii] = zI
         for it in range(max(0, int(stiffening_iterations)) + 1):

@@ -45,6 +45,7 @@ box diagonal, as the number of quad edges per bounding-box diagonal: the target 
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -73,6 +74,7 @@ from crosslift.quad.density import (
     smooth_face_scalar,
 )
 from crosslift.quad.equalize import equalize_scale
+from crosslift.quad.memo import MapMemo, MapState, map_key
 from crosslift.quad.prepare import align_to_boundary, cancel_close_dipoles
 from crosslift.quad.rounding import ROUNDING_STOP_SHARE, Eliminator, round_and_stiffen
 from crosslift.quad.size import target_edge_length
@@ -354,6 +356,8 @@ class SeamlessSystem:
         self.area = area
         self.wscale = 1.0 / max(area.sum(), 1e-300)
         self.tu, self.tv = target_u, target_v
+        #: the crosslift.quad.memo.MapState this system's target-independent pieces are kept in
+        self.state: MapState | None = None
 
     def assemble(self, weights, deadline, previous: Assembled | None = None) -> Assembled:
         """Normal equations ``(K, r)`` for face weights ``w``, and the factorization of their
@@ -472,32 +476,51 @@ def prepare_field(V: np.ndarray, F: np.ndarray, P4: np.ndarray, h: float, bounda
 
 
 def build_seamless_system(V, F, topo, loc, comb, cm, sing, h, collapse_radius, curl_reduction, deadline,
-                          features=None, density=None, curl_rho=None, size_uniformity=0.0):
+                          features=None, density=None, curl_rho=None, size_uniformity=0.0,
+                          memo: MapMemo | None = None):
     """Unknowns, constraints and energy of the seamless map (MIQ, Bommes et al. 2009, seam constraints).
 
     ``density`` (m,), normalised to an area-weighted mean of 1, makes the target gradient of face
     ``f`` the frame scaled by ``sqrt(density_f) / h`` (local edge ``h / sqrt(density_f)``).
     ``size_uniformity`` > 0 corrects the curl reduction's scale towards the quads per area asked
     for (:func:`crosslift.quad.equalize.equalize_scale`; not without ``curl_reduction``).
+    ``memo`` (:class:`crosslift.quad.memo.MapMemo`) lends the pieces of an earlier map with the
+    same mesh, cut, matchings, integer unknowns and edge length (the same system matrix), and
+    keeps this one's; ``system.state`` is the :class:`~crosslift.quad.memo.MapState` used
+    (None without a memo).
 
     Returns ``(system, info)``, ``info`` the counts for the diagnostics.
     """
     bx, by, _ = tangent_basis(V, F)
     is_int, boundary = integer_unknowns(V, F, topo, loc, bx, by, comb.frame, cm, sing.singular, features)
-    elim = Eliminator(is_int)
-    # Singularities closer than half a quad (by default) are put on one integer point, with the
-    # vertices of the shortest path between them (the faces along it collapse, which the extraction
-    # handles): a +1/4 / -1/4 pair cancels into a regular grid vertex, two +1/4 make a valence-2
-    # vertex that the extraction merges away, two -1/4 a valence-6 vertex. Rounded apart, they
-    # get two grid points a unit apart, far more than their distance, or the same point with
-    # folded faces in between.
-    n_pairs = 0
-    if collapse_radius > 0 and np.any(sing.singular):
-        n_pairs = collapse_close_pairs(V, topo, loc, cm.cut_vertex, sing.singular, sing.index, sing.on_boundary,
-                                       collapse_radius * h, elim)
-    seam_constraints(elim, cm, comb.matching, boundary, deadline)
-    P, free = elim.matrix(len(is_int))
-    deadline.lap(f"seam constraints ({len(free)} unknowns, {int(is_int[free].sum())} integer)")
+    state, found = MapState(), False
+    if memo is not None:
+        # everything the system matrix is made of (the matchings count on the cut edges only;
+        # the indices, sums of angles, in quarter turns: they are used only against a threshold
+        # between quarter turns, collapse_close_pairs)
+        key = map_key(V, F, is_int, *boundary, cm.cut, cm.cut_vertex, cm.copy_vertex,
+                      comb.matching[cm.cut_interior], sing.singular, np.rint(4 * sing.index).astype(np.int64),
+                      sing.on_boundary,
+                      np.float64(h), np.float64(collapse_radius))
+        state, found = memo.state(key)
+    if not found:
+        elim = Eliminator(is_int)
+        # Singularities closer than half a quad (by default) are put on one integer point, with the
+        # vertices of the shortest path between them (the faces along it collapse, which the extraction
+        # handles): a +1/4 / -1/4 pair cancels into a regular grid vertex, two +1/4 make a valence-2
+        # vertex that the extraction merges away, two -1/4 a valence-6 vertex. Rounded apart, they
+        # get two grid points a unit apart, far more than their distance, or the same point with
+        # folded faces in between.
+        if collapse_radius > 0 and np.any(sing.singular):
+            state.n_pairs = collapse_close_pairs(V, topo, loc, cm.cut_vertex, sing.singular, sing.index,
+                                                 sing.on_boundary, collapse_radius * h, elim)
+        seam_constraints(elim, cm, comb.matching, boundary, deadline)
+        state.P, state.free = elim.matrix(len(is_int))
+        state.nonintegral = elim.nonintegral
+    free = state.free
+    assert free is not None
+    deadline.lap(f"seam constraints ({len(free)} unknowns, {int(is_int[free].sum())} integer"
+                 f"{', kept from the last map' if found else ''})")
     face_scale = np.ones(len(F))
     if curl_reduction:
         rho = comb.rho if curl_rho is None else curl_rho
@@ -514,18 +537,25 @@ def build_seamless_system(V, F, topo, loc, comb, cm, sing, h, collapse_radius, c
             face_scale = face_scale / np.exp(trend)
         face_scale = face_scale * np.sqrt(density)
         face_scale = face_scale / np.sqrt(np.sum(area * face_scale**2) / area.sum())
-    system = SeamlessSystem(P, free, is_int, face_gradient_operator(V, F, bx, by), cm.cut_vertex, cm.n_copies,
-                            face_areas(V, F), face_scale * comb.frame / h, 1j * face_scale * comb.frame / h)
+    tu, tv = face_scale * comb.frame / h, 1j * face_scale * comb.frame / h
+    if state.system is None:
+        state.system = SeamlessSystem(state.P, free, is_int, face_gradient_operator(V, F, bx, by), cm.cut_vertex,
+                                      cm.n_copies, face_areas(V, F), tu, tv)
+    # the matrices are shared, the targets are this map's own
+    system = copy.copy(state.system)
+    system.tu, system.tv = tu, tv
+    system.state = state if memo is not None else None
     even = None
     # without the curl reduction the cross is integrated as it is (the ablation): no scale at all
     if curl_reduction and size_uniformity > 0:
-        face_scale, even = equalize_scale(system, V, F, topo, comb.frame, face_scale, h, size_uniformity, density)
+        face_scale, even = equalize_scale(system, V, F, topo, comb.frame, face_scale, h, size_uniformity, density,
+                                          state=system.state)
         even["share"] = float(size_uniformity)
         deadline.lap(f"even sizes ({even['rounds']} rounds)")
-    info = dict(n_unknowns=int(len(free)), n_integer=system.n_integer, nonintegral_pivots=elim.nonintegral,
-                cancelled_pairs=n_pairs, scale_range=(float(face_scale.min()), float(face_scale.max())),
+    info = dict(n_unknowns=int(len(free)), n_integer=system.n_integer, nonintegral_pivots=state.nonintegral,
+                cancelled_pairs=state.n_pairs, scale_range=(float(face_scale.min()), float(face_scale.max())),
                 density_range=None if density is None else (float(density.min()), float(density.max())),
-                even_sizes=even)
+                even_sizes=even, map_kept=bool(found))
     return system, info
 
 
@@ -536,7 +566,8 @@ def parameterize(V: np.ndarray, F: np.ndarray, power_field: np.ndarray, scale: f
                  deadline: Deadline | None = None, feature_edges: np.ndarray | None = None,
                  density: np.ndarray | None = None, adapt_field: bool = False,
                  rounding_stop_share: float = ROUNDING_STOP_SHARE,
-                 size_uniformity: float = SIZE_UNIFORMITY, held_faces: np.ndarray | None = None) -> Parameterization:
+                 size_uniformity: float = SIZE_UNIFORMITY, held_faces: np.ndarray | None = None,
+                 memo: MapMemo | None = None) -> Parameterization:
     """Seamless integer-grid map of a cross field (MIQ, Bommes et al. 2009; CrossLift Sec. 4.1).
 
     Any genus, several components and boundaries. The steps: the field prepared at the scale of
@@ -615,6 +646,12 @@ def parameterize(V: np.ndarray, F: np.ndarray, power_field: np.ndarray, scale: f
         Faces whose field the dipole removal leaves as it is, besides those on feature edges:
         the strips of singularity pairs by a held rim (:mod:`crosslift.field.transitions`), whose
         pairs are about a quad apart on purpose.
+    memo : crosslift.quad.memo.MapMemo, optional
+        Keeps what the system matrix alone gives (the seam elimination, the system, the relaxed
+        and smoothing factorizations, the first rounding's Schur complement) for the next map
+        of this mesh, and uses what an earlier map with the same singularities, cut, matchings
+        and edge length kept: the same map, bit-identical, in less time (the studio's
+        re-solve). ``diagnostics["map_kept"]`` says whether it was used.
 
     Returns
     -------
@@ -668,7 +705,8 @@ def parameterize(V: np.ndarray, F: np.ndarray, power_field: np.ndarray, scale: f
     deadline.lap(f"cut to disk ({int(np.sum(cut & topo.interior))} cut edges)")
 
     system, info = build_seamless_system(V, F, topo, loc, comb, cm, sing, h, collapse_radius,
-                                         curl_reduction, deadline, features, density, curl_rho, size_uniformity)
+                                         curl_reduction, deadline, features, density, curl_rho, size_uniformity,
+                                         memo)
     uvc, flipped, passes = round_and_stiffen(system, f0, f1, stiffening_iterations, deadline,
                                              stop_share=rounding_stop_share)
     info.update(field_dipoles_removed=n_dipoles, h=h, stiffening_passes=passes)
@@ -694,7 +732,7 @@ def seamless_map(V, F, topo, loc, comb, sing, cm, uvc, flipped, info, timings):
         scale_range=info["scale_range"], density_range=info.get("density_range"),
         stiffening_passes=info["stiffening_passes"],
         flipped=int(flipped.sum()), seam_error=seam_error, singular_offgrid=float(off.max()) if len(off) else 0.0,
-        even_sizes=info.get("even_sizes"),
+        even_sizes=info.get("even_sizes"), map_kept=info.get("map_kept", False),
     )
     matching = np.zeros(len(topo.edges), dtype=np.int64)
     matching[np.flatnonzero(topo.interior)] = comb.matching

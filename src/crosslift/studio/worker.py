@@ -38,6 +38,7 @@ from crosslift.pipeline.guided import FieldMemo
 from crosslift.priors import get_prior
 from crosslift.priors.base import GEOMETRIC, prior_option_names
 from crosslift.progress import Progress
+from crosslift.quad.memo import MapMemo
 from crosslift.studio.hatching import hatching_image
 from crosslift.studio.strokes import prior_image_path
 from crosslift.views.cache import save_rasters
@@ -174,6 +175,7 @@ class Reuse:
     def __init__(self) -> None:
         self.memo = FieldMemo()
         self.edge: dict = {}
+        self.map = MapMemo()  # the seamless map's matrix pieces (crosslift.quad.memo)
         self.working: dict = {}  # the working mesh of a large input (pipeline.mapping.MapInputs.working_cache)
         self.view_pictures: dict = {}  # the last solve's per-view pictures by image key (outputs.write_view_outputs)
 
@@ -221,7 +223,8 @@ def solve_job(spec: dict, progress) -> dict:
     known = prior_option_names(prior) if isinstance(prior, str) else None
     write_toml(os.path.join(stage, "config.toml"), spec["config"], known_items=known)
     key = Reuse.quad_key(spec)
-    stages = {"memo": REUSE.memo, "first_h": REUSE.edge.get(key), "working_cache": REUSE.working}
+    stages = {"memo": REUSE.memo, "first_h": REUSE.edge.get(key), "working_cache": REUSE.working,
+              "map_memo": REUSE.map}
     queue = getattr(progress, "queue", None)
 
     def notify(what, result):
