@@ -107,6 +107,15 @@ def map_kept(out: str):
         return None
 
 
+def singular_set(out: str):
+    """The field's singular vertices of the last solve (``field.npz``), or None."""
+    try:
+        with np.load(os.path.join(out, "field.npz")) as d:
+            return set(np.asarray(d["singular_vertices"]).tolist())
+    except (OSError, KeyError, ValueError):
+        return None
+
+
 def solve(st: Studio, label: str, t0: float | None = None, supersede: bool = False) -> dict:
     """One solve, timed from ``t0`` (the stroke's request; default: now): to the field preview
     (the ``preview`` event of the field), to the quads on the page (that of the quads) and to
@@ -124,7 +133,8 @@ def solve(st: Studio, label: str, t0: float | None = None, supersede: bool = Fal
     met = end.get("metrics") or {}
     return {"label": label, "preview": first.get("field"), "views": first.get("views"), "quads": first.get("quads"),
             "total": t_end - t0, "timings": end.get("timings") or {}, "faces": met.get("faces"),
-            "sj": met.get("sj_mean"), "kept": map_kept(st.out)}
+            "sj": met.get("sj_mean"), "kept": map_kept(st.out),
+            "singular": singular_set(st.out)}
 
 
 def table(rows, strokes_s):
@@ -151,6 +161,10 @@ def table(rows, strokes_s):
     print(f"re-solves, stroke to field preview (s): {', '.join(f'{t:.2f}' for t in rows[1]['all_preview'])}")
     print("re-solves whose map kept the last one's matrix pieces (same singularities and cut): "
           + ", ".join("yes" if r["kept"] else "no" if r["kept"] is not None else "?" for r in rows[1]["all_runs"]))
+    sets = [rows[0]["singular"]] + [r["singular"] for r in rows[1]["all_runs"]]
+    if all(x is not None for x in sets):
+        print("field singularities per solve: " + ", ".join(str(len(x)) for x in sets) + "; moved since the solve "
+              "before (left, new): " + ", ".join(f"{len(a - b)}/{len(b - a)}" for a, b in zip(sets, sets[1:])))
     print(f"quads (mean SJ): first {rows[0]['faces']} ({rows[0]['sj'] or 0:.4f}); re-solves "
           + ", ".join(f"{f} ({s or 0:.4f})" for f, s in rows[1]["all_quality"]))
     print(f"\nstrokes stored and rasterized: {', '.join(f'{s:.2f} s' for s in strokes_s)}")

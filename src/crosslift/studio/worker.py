@@ -165,6 +165,12 @@ def staging_folder(out: str) -> str:
     return stage
 
 
+#: the share of the quads asked for within which the next solve keeps this solve's edge length
+#: (half the count calibration's rerun threshold, crosslift.quad.count.COUNT_TOLERANCE: the same
+#: edge length lets the next map reuse this one's matrix pieces; a drift beyond it is corrected)
+KEEP_EDGE = 0.02
+
+
 class Reuse:
     """What this worker's solves hand on to the next one (the worker lives across jobs): the
     field stages' :class:`crosslift.pipeline.guided.FieldMemo` (solver, factorizations, the
@@ -249,8 +255,11 @@ def solve_job(spec: dict, progress) -> dict:
     count = (res.parameterization.diagnostics.get("count") or {}) if res.parameterization is not None else {}
     if count.get("asked") and count.get("got") and getattr(res.parameterization, "h", None):
         # the next solve's first try: this edge length corrected by this count's error (the step a
-        # rerun would take), so that a small drift of the field does not add up over the solves
-        REUSE.edge = {key: float(res.parameterization.h) * float(np.sqrt(count["got"] / count["asked"]))}
+        # rerun would take), so that a small drift of the field does not add up over the solves;
+        # kept as it is while the count is within KEEP_EDGE of the one asked for, so that a map
+        # with the same singularities and cut reuses this one's matrix pieces (crosslift.quad.memo)
+        h, ratio = float(res.parameterization.h), float(count["got"] / count["asked"])
+        REUSE.edge = {key: h if abs(ratio - 1.0) <= KEEP_EDGE else h * float(np.sqrt(ratio))}
     d = res.field.diagnostics
     return {"ok": error is None and all(ok for ok, _ in res.status), "error": error,
             "status": [[bool(ok), str(t)] for ok, t in res.status], "metrics": res.metrics,
