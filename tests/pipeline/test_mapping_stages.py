@@ -55,3 +55,27 @@ def test_held_faces_follow_the_part_and_reach_the_map():
     assert got.held_faces.tolist() == [1, 2]
     assert map_options(QuadOptions(), 0.1, held_faces=got.held_faces)["held_faces"].tolist() == [1, 2]
     assert "held_faces" not in map_options(QuadOptions(), 0.1)
+
+
+def test_a_map_memo_gives_the_quads_of_a_fresh_map_and_is_used_at_the_same_edge_length():
+    # the studio's re-solve (crosslift.quad.memo through MapInputs.map_memo): a field turned a
+    # little keeps its singularities, so the next map at the edge length the last one kept
+    # reuses its matrix pieces, and its quads are those of a map made without them
+    import numpy as np
+
+    from crosslift.pipeline.mapping import MapInputs
+    from crosslift.quad.memo import MapMemo
+
+    V, F = icosphere(3)
+    V = V * np.array([1.0, 1.0, 2.5])
+    P = smoothest_field(V, F).field
+    memo = MapMemo()
+    opts = QuadOptions(quads=300)
+    first, _ = mesh_quads(V, F, P, None, opts, inputs=MapInputs(map_memo=memo))
+    assert not first.diagnostics["map_kept"]
+    P2 = P * np.exp(4j * 0.03 * np.sin(2.0 * V[F].mean(1)[:, 2]))
+    param, q = mesh_quads(V, F, P2, None, opts, inputs=MapInputs(map_memo=memo, first_h=first.h))
+    fresh, qf = mesh_quads(V, F, P2, None, opts, inputs=MapInputs(first_h=first.h))
+    assert param.diagnostics["map_kept"] and not fresh.diagnostics["map_kept"] and memo.hits >= 1
+    assert np.array_equal(q.Q, qf.Q) and np.array_equal(q.Vq, qf.Vq)
+    assert not np.array_equal(param.uv, first.uv)  # the turned field did change the map

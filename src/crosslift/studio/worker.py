@@ -38,6 +38,7 @@ from crosslift.pipeline.guided import FieldMemo
 from crosslift.priors import get_prior
 from crosslift.priors.base import GEOMETRIC, prior_option_names
 from crosslift.progress import Progress
+from crosslift.quad.count import COUNT_TOLERANCE
 from crosslift.quad.memo import MapMemo
 from crosslift.studio.hatching import hatching_image
 from crosslift.studio.strokes import prior_image_path
@@ -165,10 +166,12 @@ def staging_folder(out: str) -> str:
     return stage
 
 
-#: the share of the quads asked for within which the next solve keeps this solve's edge length
-#: (half the count calibration's rerun threshold, crosslift.quad.count.COUNT_TOLERANCE: the same
-#: edge length lets the next map reuse this one's matrix pieces; a drift beyond it is corrected)
-KEEP_EDGE = 0.02
+#: the share of the quads asked for within which the next solve keeps this solve's edge length:
+#: the count calibration's own rerun threshold (a count within it is accepted by a fresh solve
+#: too), so that the next map, at the same edge length, can reuse this one's matrix pieces
+#: (crosslift.quad.memo); a drift beyond it is corrected. Half of it (2 %) kept the edge length
+#: in only 1 of 5 re-solves on spot at 1500 quads (benchmarks/README.md, the studio's re-solve)
+KEEP_EDGE = COUNT_TOLERANCE
 
 
 class Reuse:
