@@ -75,3 +75,16 @@ def test_map_key_tells_dtype_shape_and_values_apart():
     assert map_key(x) != map_key(x.astype(np.int32))
     assert map_key(x) != map_key(x.reshape(2, 3))
     assert map_key(x, np.float64(1.0)) != map_key(x, np.float64(1.0 + 1e-12))
+
+
+def test_above_the_dense_limit_the_schur_complement_is_not_kept_and_the_map_is_the_same(ellipsoid, monkeypatch):
+    import crosslift.quad.rounding as rounding
+
+    V, F, P = ellipsoid
+    monkeypatch.setattr(rounding, "MEMO_DENSE_MAX", 0)
+    memo = MapMemo()
+    first = parameterize(V, F, P, target_quads=300, memo=memo)
+    state = next(iter(memo.states.values()))
+    assert state.schur is None and state.sigma is None and state.relaxed is not None
+    again = parameterize(V, F, P, h=first.h, memo=memo)
+    assert again.diagnostics["map_kept"] and same_map(again, first)

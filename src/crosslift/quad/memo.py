@@ -9,7 +9,8 @@ keeps, per digest of those inputs (:func:`map_key`), what is made from them alon
 eliminated seam constraints, the :class:`~crosslift.quad.seamless.SeamlessSystem`'s matrices,
 the factored relaxed system and the smoother of the even sizes
 (:func:`crosslift.quad.equalize.equalize_scale`), and the Schur complement of the first rounding
-pass with its inverse (:func:`crosslift.quad.rounding.round_and_stiffen`, unit weights). Every
+pass with its inverse (:func:`crosslift.quad.rounding.round_and_stiffen`, unit weights; up to
+:data:`crosslift.quad.rounding.MEMO_DENSE_MAX` integer unknowns, these are dense). Every
 kept piece is what the same deterministic code computes from equal inputs, so a map made with
 the memo is bit-identical to one made without it; any change of those inputs (a singularity
 moved, another cut) gives another digest, and the map is made fresh.

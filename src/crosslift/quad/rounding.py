@@ -196,6 +196,11 @@ def stiffen(weights, flipped, f0, f1):
 ROUNDING_STOP_SHARE = 5e-4
 
 
+#: the most integer unknowns whose dense Schur complement and inverse a map memo keeps
+#: (crosslift.quad.memo: two (n, n) float64 matrices per kept map, 32 MB each at this size)
+MEMO_DENSE_MAX = 2000
+
+
 def round_and_stiffen(system, f0, f1, stiffening_iterations, deadline, rounding_passes=3,
                       stop_share: float = ROUNDING_STOP_SHARE):
     """Greedy rounding followed by stiffened solves of the continuous unknowns.
@@ -217,7 +222,7 @@ def round_and_stiffen(system, f0, f1, stiffening_iterations, deadline, rounding_
             factored = system.assemble(weights, deadline)
         # the first pass has unit weights: its Schur complement and inverse depend on the
         # system matrix alone, which a map with the same one kept (crosslift.quad.memo)
-        state = getattr(system, "state", None) if rp == 0 else None
+        state = getattr(system, "state", None) if rp == 0 and len(system.ii) <= MEMO_DENSE_MAX else None
         S, rI = schur_complement(system, factored, deadline, None if state is None else state.schur)
         if state is not None:
             state.schur = S
