@@ -7,7 +7,9 @@ marks the flow), solves, then adds one stroke to one view and solves again, ``--
 page's "solve as I draw" sends it). Printed per solve: the seconds to the field preview (the
 ``preview`` events: the hatching in 3D, then the per-view fields on the views), to the quads on
 the page (before their pictures), to the finished result (pictures and report too), and the
-stage times the worker reported; and the seconds the strokes took to be stored and rasterized.
+stage times the worker reported; which re-solves' maps reused the last map's matrix pieces
+(``crosslift.quad.memo``) and how many field singularities moved between solves; and the seconds
+the strokes took to be stored and rasterized.
 
 Usage::
 
