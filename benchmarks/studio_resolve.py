@@ -7,7 +7,9 @@ marks the flow), solves, then adds one stroke to one view and solves again, ``--
 page's "solve as I draw" sends it). Printed per solve: the seconds to the field preview (the
 ``preview`` events: the hatching in 3D, then the per-view fields on the views), to the quads on
 the page (before their pictures), to the finished result (pictures and report too), and the
-stage times the worker reported; and the seconds the strokes took to be stored and rasterized.
+stage times the worker reported; which re-solves' maps reused the last map's matrix pieces
+(``crosslift.quad.memo``) and how many field singularities moved between solves; and the seconds
+the strokes took to be stored and rasterized.
 
 Usage::
 
@@ -46,6 +48,7 @@ class Studio:
         if m is None:
             raise SystemExit("the studio did not start")
         self.port, self.token = int(m.group(1)), m.group(2)
+        self.out = out
         self.events: list = []
         threading.Thread(target=self._listen, daemon=True).start()
 
@@ -96,6 +99,25 @@ def strokes_for(view, rows: int, offset: float = 0.0) -> list:
     return out
 
 
+def map_kept(out: str):
+    """Whether the last solve's map used the matrix pieces of the one before
+    (``diagnostics.json``'s ``map_kept``: the same singularities and cut), None if unknown."""
+    try:
+        with open(os.path.join(out, "diagnostics.json")) as f:
+            return json.load(f).get("map_kept")
+    except (OSError, ValueError):
+        return None
+
+
+def singular_set(out: str):
+    """The field's singular vertices of the last solve (``field.npz``), or None."""
+    try:
+        with np.load(os.path.join(out, "field.npz")) as d:
+            return set(np.asarray(d["singular_vertices"]).tolist())
+    except (OSError, KeyError, ValueError):
+        return None
+
+
 def solve(st: Studio, label: str, t0: float | None = None, supersede: bool = False) -> dict:
     """One solve, timed from ``t0`` (the stroke's request; default: now): to the field preview
     (the ``preview`` event of the field), to the quads on the page (that of the quads) and to
@@ -113,7 +135,8 @@ def solve(st: Studio, label: str, t0: float | None = None, supersede: bool = Fal
     met = end.get("metrics") or {}
     return {"label": label, "preview": first.get("field"), "views": first.get("views"), "quads": first.get("quads"),
             "total": t_end - t0, "timings": end.get("timings") or {}, "faces": met.get("faces"),
-            "sj": met.get("sj_mean")}
+            "sj": met.get("sj_mean"), "kept": map_kept(st.out),
+            "singular": singular_set(st.out)}
 
 
 def table(rows, strokes_s):
@@ -138,6 +161,12 @@ def table(rows, strokes_s):
             print(f"{name:28s}{'':16s}{rows[1][key] / rows[0][key]:16.2f}")
     print(f"re-solves, stroke to quads (s): {', '.join(f'{t:.2f}' for t in rows[1]['all'])} (the median shown)")
     print(f"re-solves, stroke to field preview (s): {', '.join(f'{t:.2f}' for t in rows[1]['all_preview'])}")
+    print("re-solves whose map kept the last one's matrix pieces (same singularities and cut): "
+          + ", ".join("yes" if r["kept"] else "no" if r["kept"] is not None else "?" for r in rows[1]["all_runs"]))
+    sets = [rows[0]["singular"]] + [r["singular"] for r in rows[1]["all_runs"]]
+    if all(x is not None for x in sets):
+        print("field singularities per solve: " + ", ".join(str(len(x)) for x in sets) + "; moved since the solve "
+              "before (left, new): " + ", ".join(f"{len(a - b)}/{len(b - a)}" for a, b in zip(sets, sets[1:])))
     print(f"quads (mean SJ): first {rows[0]['faces']} ({rows[0]['sj'] or 0:.4f}); re-solves "
           + ", ".join(f"{f} ({s or 0:.4f})" for f, s in rows[1]["all_quality"]))
     print(f"\nstrokes stored and rasterized: {', '.join(f'{s:.2f} s' for s in strokes_s)}")
@@ -183,6 +212,7 @@ def main(argv=None):
             rows[-1]["all"] = [r["quads"] or r["total"] for r in again]
             rows[-1]["all_preview"] = [r["preview"] or 0.0 for r in again]
             rows[-1]["all_quality"] = [(r["faces"], r["sj"]) for r in again]
+            rows[-1]["all_runs"] = again
         finally:
             st.stop()
     table(rows, strokes_s)

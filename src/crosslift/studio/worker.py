@@ -38,6 +38,8 @@ from crosslift.pipeline.guided import FieldMemo
 from crosslift.priors import get_prior
 from crosslift.priors.base import GEOMETRIC, prior_option_names
 from crosslift.progress import Progress
+from crosslift.quad.count import COUNT_TOLERANCE
+from crosslift.quad.memo import MapMemo
 from crosslift.studio.hatching import hatching_image
 from crosslift.studio.strokes import prior_image_path
 from crosslift.views.cache import save_rasters
@@ -164,6 +166,14 @@ def staging_folder(out: str) -> str:
     return stage
 
 
+#: the share of the quads asked for within which the next solve keeps this solve's edge length:
+#: the count calibration's own rerun threshold (a count within it is accepted by a fresh solve
+#: too), so that the next map, at the same edge length, can reuse this one's matrix pieces
+#: (crosslift.quad.memo); a drift beyond it is corrected. Half of it (2 %) kept the edge length
+#: in only 1 of 5 re-solves on spot at 1500 quads (benchmarks/README.md, the studio's re-solve)
+KEEP_EDGE = COUNT_TOLERANCE
+
+
 class Reuse:
     """What this worker's solves hand on to the next one (the worker lives across jobs): the
     field stages' :class:`crosslift.pipeline.guided.FieldMemo` (solver, factorizations, the
@@ -174,6 +184,7 @@ class Reuse:
     def __init__(self) -> None:
         self.memo = FieldMemo()
         self.edge: dict = {}
+        self.map = MapMemo()  # the seamless map's matrix pieces (crosslift.quad.memo)
         self.working: dict = {}  # the working mesh of a large input (pipeline.mapping.MapInputs.working_cache)
         self.view_pictures: dict = {}  # the last solve's per-view pictures by image key (outputs.write_view_outputs)
 
@@ -221,7 +232,8 @@ def solve_job(spec: dict, progress) -> dict:
     known = prior_option_names(prior) if isinstance(prior, str) else None
     write_toml(os.path.join(stage, "config.toml"), spec["config"], known_items=known)
     key = Reuse.quad_key(spec)
-    stages = {"memo": REUSE.memo, "first_h": REUSE.edge.get(key), "working_cache": REUSE.working}
+    stages = {"memo": REUSE.memo, "first_h": REUSE.edge.get(key), "working_cache": REUSE.working,
+              "map_memo": REUSE.map}
     queue = getattr(progress, "queue", None)
 
     def notify(what, result):
@@ -246,8 +258,11 @@ def solve_job(spec: dict, progress) -> dict:
     count = (res.parameterization.diagnostics.get("count") or {}) if res.parameterization is not None else {}
     if count.get("asked") and count.get("got") and getattr(res.parameterization, "h", None):
         # the next solve's first try: this edge length corrected by this count's error (the step a
-        # rerun would take), so that a small drift of the field does not add up over the solves
-        REUSE.edge = {key: float(res.parameterization.h) * float(np.sqrt(count["got"] / count["asked"]))}
+        # rerun would take), so that a small drift of the field does not add up over the solves;
+        # kept as it is while the count is within KEEP_EDGE of the one asked for, so that a map
+        # with the same singularities and cut reuses this one's matrix pieces (crosslift.quad.memo)
+        h, ratio = float(res.parameterization.h), float(count["got"] / count["asked"])
+        REUSE.edge = {key: h if abs(ratio - 1.0) <= KEEP_EDGE else h * float(np.sqrt(ratio))}
     d = res.field.diagnostics
     return {"ok": error is None and all(ok for ok, _ in res.status), "error": error,
             "status": [[bool(ok), str(t)] for ok, t in res.status], "metrics": res.metrics,
