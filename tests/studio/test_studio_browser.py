@@ -330,9 +330,10 @@ def test_browser_studio_second_tab_sees_the_job(page, studio, chromium):
         assert other.evaluate("() => document.getElementById('cancel').disabled") is False
         # forced past the disabled button: the server's 409 shows on the page
         other.evaluate("() => { const b = document.getElementById('solve'); b.disabled = false; b.click(); }")
-        other.wait_for_function("() => document.getElementById('status-text').textContent.includes('running')",
+        # the running job's own status says 'running' too: wait for the refusal's error state
+        other.wait_for_function("() => document.getElementById('status').classList.contains('error') && "
+                                "document.getElementById('status-text').textContent.includes('running')",
                                 timeout=WAIT_MS)
-        assert other.evaluate("() => document.getElementById('status').classList.contains('error')")
         other.click("#cancel")
         job = wait_job(studio, "solve", timeout=90, after=before)
         assert job["state"] == "cancelled"
