@@ -14,6 +14,7 @@ from crosslift.field.sharp_chains import (
     MAX_ROUGHNESS,
     MIN_CHAIN_QUADS,
     choose_sharp_edges,
+    crowded_chains,
     faceted_share,
     feature_chains,
     sharp_chains,
@@ -246,3 +247,43 @@ def test_image_priors_get_no_faceted_guides(shared_meshes):
     assert len(choose_sharp_edges(m.V, m.F, None, h).guides) == 514
     off = choose_sharp_edges(m.V, m.F, None, h, faceted=False)
     assert len(off.guides) == 0 and len(off.edges) == 0 and off.faceted == pytest.approx(0.70, abs=0.01)
+
+
+def _chamfered_prism(cut, length=4.0, nz=12):
+    """A 4 x 4 square prism along z whose corner (4, 4) is chamfered by ``cut`` along x and y (the
+    two chamfer rims ``cut * sqrt 2`` apart), caps fanned from their centres."""
+    poly = np.array([(0, 0), (4, 0), (4, 4 - cut), (4 - cut, 4), (0, 4)], dtype=float)
+    n = len(poly)
+    zs = np.linspace(0.0, length, nz + 1)
+    V = np.concatenate([np.column_stack([np.tile(poly, (nz + 1, 1)), np.repeat(zs, n)]),
+                        [[*poly.mean(0), 0.0], [*poly.mean(0), length]]])
+    ring = np.arange(nz + 1)[:, None] * n + np.arange(n)[None, :]
+    a, b = ring[:-1], np.roll(ring[:-1], -1, axis=1)
+    c, d = np.roll(ring[1:], -1, axis=1), ring[1:]
+    side = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)])
+    lo, hi = len(V) - 2, len(V) - 1
+    caps = np.concatenate([np.column_stack([np.full(n, lo), np.roll(ring[0], -1), ring[0]]),
+                           np.column_stack([np.full(n, hi), ring[-1], np.roll(ring[-1], -1)])])
+    return from_arrays(V, np.concatenate([side, caps]))
+
+
+@pytest.mark.parametrize("cut, released", [(0.15, 1), (1.5, 0)])
+def test_the_rims_of_a_chamfer_narrower_than_a_quad_are_not_both_held(cut, released):
+    # the two rims of a chamfer 0.2 quads wide cannot lie on two integer iso-lines of one map: the
+    # strip between them would round to no width (its triangles collapse, the map folds at its
+    # ends and the quads there are lost); one of them is let go, the other rims all stay
+    m = _chamfered_prism(cut)
+    h = 1.0
+    topo = edge_topology(m.F, len(m.V))
+    chains = sharp_chains(m.V, m.F, topo=topo)
+    kept = np.ones(len(chains), dtype=bool)
+    out = crowded_chains(m.V, chains, kept, h, topo)
+    assert int(out.sum()) == released
+    if released:
+        (c,) = np.flatnonzero(out)
+        xy = m.V[topo.edges[chains.chain_edges(c)].ravel(), :2]
+        # the released chain is one of the two chamfer rims, which run along z
+        assert np.allclose(xy, xy[0]) and tuple(np.round(xy[0], 6)) in {(4.0, 4 - cut), (4 - cut, 4.0)}
+    choice = choose_sharp_edges(m.V, m.F, None, h, topo)
+    # the automatic choice (long steady chains at h) holds the same rims less the released one
+    assert not np.isin(chains.chain_edges(c) if released else [], choice.edges).any()

@@ -58,6 +58,16 @@ MAX_ROUGHNESS = 0.02
 # finer than the quads) (benchmarks/README.md, "Faceted meshes")
 FACETED_SHARE = 0.5
 FACET_EDGE_QUADS = 1.0
+# two held chains closer than this many quad edges along most of their length (the two rims of
+# a chamfer, a step or a thin rib narrower than a quad) cannot both lie on integer iso-lines of
+# one map without the strip between them rounding to no width (its triangles collapse and the
+# map folds where the strip ends: the holes idler_riser, octagonal_pocket and featuretype had)
+# or to a whole quad: the shorter of the two is let go (:func:`crowded_chains`); the paper is
+# silent, 1.0 is the width below which the nearest integer width can be 0
+CROWDED_QUADS = 1.0
+# share of a chain's length (away from the vertices where chains meet) that must be that close
+# to another held chain for it to be let go: a rim passing another one at a corner is not a strip
+CROWDED_SHARE = 0.5
 # rounds of release_forced_singularities: the guides within 1, 2, 3 rings of a forced singularity
 RELEASE_ROUNDS = 3
 
@@ -309,6 +319,53 @@ class SharpChoice:
         return f"{n} sharp chains ({m} edges) constrained by default; --sharp-edges 0 turns it off"
 
 
+def crowded_chains(V: np.ndarray, chains: SharpChains, kept: np.ndarray, h: float, topo: EdgeTopology,
+                   close: float = CROWDED_QUADS, min_share: float = CROWDED_SHARE) -> np.ndarray:
+    """(c,) bool: kept chains to let go because another kept chain runs within ``close * h`` of
+    them along more than ``min_share`` of their length (away from the vertices where kept chains
+    meet, within ``close * h`` of which every rim is close to its neighbours). Decided from the
+    shortest chain up, each against the chains still held, so that of two parallel rims of a
+    strip narrower than a quad the shorter goes and the other stays.
+
+    The chains are sampled every ``h / 4`` along their edges and compared by nearest samples
+    (one k-d tree per chain looked at: the chains are few)."""
+    from scipy.spatial import cKDTree
+
+    out = np.zeros(len(chains), dtype=bool)
+    if kept.sum() < 2:
+        return out
+    sel = kept[chains.chain]
+    ce, cc = chains.edges[sel], chains.chain[sel]
+    a, b = V[topo.edges[ce, 0]], V[topo.edges[ce, 1]]
+    n = np.maximum(np.ceil(np.linalg.norm(b - a, axis=1) / (0.25 * h)).astype(np.int64), 1)
+    owner = np.repeat(np.arange(len(ce)), n)
+    t = (np.arange(len(owner)) - np.repeat(np.cumsum(n) - n, n) + 0.5) / n[owner]
+    pts = a[owner] + t[:, None] * (b - a)[owner]
+    lab = cc[owner]
+    # vertices where two or more kept chains meet
+    ends = np.zeros(len(V), dtype=np.int64)
+    for c in np.unique(cc):
+        np.add.at(ends, np.unique(topo.edges[ce[cc == c]].ravel()), 1)
+    junction = V[ends >= 2]
+    far = np.ones(len(pts), dtype=bool)
+    if len(junction):
+        d, _ = cKDTree(junction).query(pts)
+        far = d >= close * h
+    held = kept.copy()
+    for c in np.argsort(chains.length, kind="stable"):
+        if not held[c]:
+            continue
+        mine = (lab == c) & far
+        other = held[lab] & (lab != c)
+        if not mine.any() or not other.any():
+            continue
+        d, _ = cKDTree(pts[other]).query(pts[mine])
+        if np.mean(d < close * h) > min_share:
+            held[c] = False
+            out[c] = True
+    return out
+
+
 def choose_sharp_edges(V: np.ndarray, F: np.ndarray, sharp_edges: float | None, h: float,
                        topo: EdgeTopology | None = None, faceted: bool = True) -> SharpChoice:
     """The sharp edges to constrain for the ``--sharp-edges`` setting: ``None`` (the default)
@@ -327,6 +384,7 @@ def choose_sharp_edges(V: np.ndarray, F: np.ndarray, sharp_edges: float | None, 
     ang = dihedral_angles(V, F, topo)  # once for both
     chains = sharp_chains(V, F, SHARP_ANGLE, topo=topo, ang=ang)
     kept = feature_chains(chains, h, topo)
+    kept &= ~crowded_chains(V, chains, kept, h, topo)
     held = chains.edges[kept[chains.chain]]
     share = faceted_share(V, F, h, SHARP_ANGLE, topo, ang=ang)
     guides = np.setdiff1d(chains.edges, held) if faceted and share >= FACETED_SHARE else np.zeros(0, np.int64)
