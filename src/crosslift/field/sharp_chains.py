@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
 
 from crosslift.core.geometry import dihedral_angles
 from crosslift.core.topology import EdgeTopology, edge_topology
@@ -329,8 +330,6 @@ def crowded_chains(V: np.ndarray, chains: SharpChains, kept: np.ndarray, h: floa
 
     The chains are sampled every ``h / 4`` along their edges and compared by nearest samples
     (one k-d tree per chain looked at: the chains are few)."""
-    from scipy.spatial import cKDTree
-
     out = np.zeros(len(chains), dtype=bool)
     if kept.sum() < 2:
         return out
