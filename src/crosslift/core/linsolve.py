@@ -171,13 +171,8 @@ class HermitianSolver:
         # cvxopt keeps options in a module-level dict; set what we rely on for every factor.
         cholmod.options["supernodal"] = 2
         cholmod.options["postorder"] = True
-        self._pattern = (low.shape, low.row.copy(), low.col.copy())
-        prev = self._reuse
-        self._reuse = None
-        # prev is another HermitianSolver: its private pattern and symbolic factor are this class's own
-        if (prev is not None and getattr(prev, "_symbolic", None) is not None and prev.real == self.real
-                and prev._pattern[0] == low.shape and np.array_equal(prev._pattern[1], low.row)  # noqa: SLF001
-                and np.array_equal(prev._pattern[2], low.col)):  # noqa: SLF001
+        prev = self._same_pattern("_symbolic", (low.shape, low.row.copy(), low.col.copy()))
+        if prev is not None:
             self._symbolic, prev._symbolic = prev._symbolic, None  # noqa: SLF001
             self.reused_symbolic = True
         else:
@@ -193,6 +188,20 @@ class HermitianSolver:
             R.data.astype(np.float64), MatrixType.COO,
         )
 
+    def _same_pattern(self, factor: str, pattern: tuple):
+        """Record ``pattern`` (shape and index arrays of the matrix factored) and return the
+        ``reuse`` solver (taken: it is given only once) when it holds ``factor`` of a matrix of
+        the same pattern and kind, else None."""
+        self._pattern = pattern
+        prev, self._reuse = self._reuse, None
+        # prev is another HermitianSolver: its private pattern and factors are this class's own
+        if prev is None or getattr(prev, factor, None) is None or prev.real != self.real:
+            return None
+        old = prev._pattern  # noqa: SLF001
+        if old[0] != pattern[0] or not all(np.array_equal(a, b) for a, b in zip(old[1:], pattern[1:])):
+            return None
+        return prev
+
     def _embed(self, A):
         """``A`` itself when real, else its real embedding ``[[Ar, -Ai], [Ai, Ar]]`` (symmetric,
         positive definite exactly when ``A`` is: ``x^H A x`` is the embedding's form of ``[xr; xi]``)."""
@@ -205,14 +214,10 @@ class HermitianSolver:
 
         U = sp.triu(self._embed(A), format="csc")
         U.sort_indices()
-        self._pattern = (U.shape, U.indptr.copy(), U.indices.copy())
-        prev = self._reuse
-        self._reuse = None
         # the same pattern: QDLDL's update keeps the AMD ordering and elimination tree (about a
         # third of a factorization) and gives the factor a fresh one would
-        if (prev is not None and getattr(prev, "_ldl", None) is not None and prev.real == self.real
-                and prev._pattern[0] == U.shape and np.array_equal(prev._pattern[1], U.indptr)  # noqa: SLF001
-                and np.array_equal(prev._pattern[2], U.indices)):  # noqa: SLF001
+        prev = self._same_pattern("_ldl", (U.shape, U.indptr.copy(), U.indices.copy()))
+        if prev is not None:
             self._ldl, prev._ldl = prev._ldl, None  # noqa: SLF001
             self._ldl.update(U, upper=True)
             self.reused_symbolic = True

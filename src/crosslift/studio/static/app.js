@@ -326,10 +326,10 @@ function redraw(view) {
   }
 }
 
-// a pen or eraser op; the eraser restores the blank guidance, i.e. lets the render show through
-function drawOp(ctx, op) {
-  ctx.globalCompositeOperation = op.mode === "erase" ? "destination-out" : "source-over";
-  ctx.strokeStyle = ctx.fillStyle = "#141414";
+// one painted op: a dot or a polyline of op.width, in colour, or cleared where erase
+function paintOp(ctx, op, colour, erase) {
+  ctx.globalCompositeOperation = erase ? "destination-out" : "source-over";
+  ctx.strokeStyle = ctx.fillStyle = colour;
   ctx.lineWidth = op.width;
   ctx.lineCap = ctx.lineJoin = "round";
   const pts = op.points;
@@ -345,27 +345,16 @@ function drawOp(ctx, op) {
   ctx.globalCompositeOperation = "source-over";
 }
 
+// a pen or eraser op; the eraser restores the blank guidance, i.e. lets the render show through
+function drawOp(ctx, op) { paintOp(ctx, op, "#141414", op.mode === "erase"); }
+
 function redrawAll() { for (const v of Object.keys(app.views)) { redraw(v); redrawDensity(v); } }
 
 // ------------------------------------------------------------------ density painted on the views
 
 function drawDensityOp(ctx, op) {
   // red: more quads, blue: fewer; 1x paints the painting away
-  ctx.globalCompositeOperation = op.factor === 1 ? "destination-out" : "source-over";
-  ctx.strokeStyle = ctx.fillStyle = op.factor > 1 ? "rgba(220, 38, 38, 1)" : "rgba(37, 99, 235, 1)";
-  ctx.lineWidth = op.width;
-  ctx.lineCap = ctx.lineJoin = "round";
-  const pts = op.points;
-  ctx.beginPath();
-  if (pts.length === 1) {
-    ctx.arc(pts[0][0] + 0.5, pts[0][1] + 0.5, op.width / 2, 0, 2 * Math.PI);
-    ctx.fill();
-  } else {
-    ctx.moveTo(pts[0][0] + 0.5, pts[0][1] + 0.5);
-    for (const p of pts.slice(1)) ctx.lineTo(p[0] + 0.5, p[1] + 0.5);
-    ctx.stroke();
-  }
-  ctx.globalCompositeOperation = "source-over";
+  paintOp(ctx, op, op.factor > 1 ? "rgba(220, 38, 38, 1)" : "rgba(37, 99, 235, 1)", op.factor === 1);
 }
 
 function redrawDensity(view) {
